@@ -1,0 +1,272 @@
+"""Physical parameters of a Collinear Mecanum Drive.
+
+`CmdParameters` holds every constant the model needs, for any number of
+wheels ``n_w >= 3``.  Its defaults are the thesis prototype, as listed in
+Appendix B's ``substituteParameters`` (with ``h_cm = 0.07`` m, as in the
+author's code; Section 4.4 measured 0.072 m, see `CmdParameters.prototype`).
+
+Symbols follow the thesis:
+
+===========  ==============================================================
+``alpha``    roller angle of each wheel (rad), strictly inside (-pi/2, 0) or
+             (0, pi/2) so that cot(alpha) exists and is non-zero (Remark 1)
+``l``        position of each wheel centre along the body x axis (m)
+``r_w``      wheel radius to the roller contact point (m)
+``r_r``      roller radius (m)
+``m_p``      pendulum (body) mass, without wheels (kg)
+``m_w``      mass of one wheel (kg)
+``h_p``      height of the pendulum CoM above the wheel axis (m)
+``I_pb*``    pendulum inertias about its CoM (kg m^2), see README on item 5
+``I_wx``     wheel inertia about its rotation axis (kg m^2)
+``I_wyz``    wheel inertia about a diameter (kg m^2)
+``k_vw``     viscous friction body-to-wheel joint (N m s/rad)
+``k_vr``     viscous friction wheel-to-roller joint (N m s/rad)
+``k_rw``     rolling friction roller-to-ground, about the wheel axis (N m s/rad)
+``g``        gravitational acceleration (m/s^2)
+===========  ==============================================================
+
+The motor data are those of Table 4.1 (Maxon 397172).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import List
+
+import numpy as np
+
+from cmd_drake.errors import ParameterError
+
+_PROTOTYPE_TOTAL_MASS = 3.22  # kg, Appendix B
+_PROTOTYPE_WHEEL_MASS = 0.145  # kg
+_PROTOTYPE_H_CM = 0.07  # m, CoM height of the whole robot (author's code)
+
+
+def _prototype_h_p(h_cm: float, n_w: int = 4) -> float:
+    """Pendulum CoM height from the whole robot's CoM height (Appendix B).
+
+    The wheels' CoM lies on the wheel axis, so
+    ``h_p = n_w m_w h_cm / m_p + h_cm`` with ``m_p = m_total - n_w m_w``.
+    """
+    m_p = _PROTOTYPE_TOTAL_MASS - n_w * _PROTOTYPE_WHEEL_MASS
+    return n_w * _PROTOTYPE_WHEEL_MASS * h_cm / m_p + h_cm
+
+
+@dataclass
+class MotorParameters:
+    """Wheel motor data, Table 4.1 (Maxon 397172 external-rotor BLDC)."""
+
+    torque_constant: float = 0.0369  # N m / A
+    terminal_resistance: float = 0.608  # Ohm
+    nominal_torque: float = 0.128  # N m
+    stall_torque: float = 1.46  # N m
+    nominal_current: float = 3.21  # A
+    controller_current_limit: float = 5.0  # A, ESCON 50/5 rating
+    encoder_lines: int = 2048  # lines per revolution
+    encoder_counts_per_rev: int = 8192  # quadrature: 4 counts per line
+
+    def validate(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ParameterError(f"motor.{f.name}: must be a finite number, got {value!r}")
+            if value <= 0:
+                raise ParameterError(f"motor.{f.name}: must be positive, got {value!r}")
+
+    @property
+    def controller_torque_limit(self) -> float:
+        """Torque the motor controllers' current rating allows (0.18 N m)."""
+        return self.torque_constant * self.controller_current_limit
+
+
+@dataclass
+class CmdParameters:
+    """Parameters of a CMD robot with ``n_w`` collinear Mecanum wheels.
+
+    Defaults are the thesis prototype (Appendix B).  Construction validates
+    every field and raises `ParameterError` (a ValueError) naming the field
+    and the reason.  ``h_p == 0`` is allowed but warns: the linearisation is
+    then only rank 7 controllable (Section 3.2.2).
+
+    Modelling options (where the thesis text and the author's code differ;
+    the defaults follow the code, see README "Conventions"):
+
+    ``roller_self_friction``
+        False (code, Appendix A.3): the roller's own viscous term
+        ``-k_vr dOmega_i`` is left out of the projected friction.  True:
+        the term of Section 3.2 is included (F[0,0] -6.49 -> -33.2 N s/m).
+    ``pendulum_inertia``
+        ``"com"`` (code, Appendix A.3): ``I_pb*`` are inertias about the
+        pendulum CoM, so ``M[3,3] = I_pbx + m_p h_p^2``.  ``"text"``: the
+        text's parallel-axis move of ``I_p`` to the wheel axis *and* the
+        CoM's kinetic energy, i.e. ``m_p h_p^2`` counted twice.
+    """
+
+    alpha: List[float] = field(
+        default_factory=lambda: [math.pi / 4, -math.pi / 4, math.pi / 4, -math.pi / 4])
+    l: List[float] = field(default_factory=lambda: [-0.105, -0.063, 0.063, 0.105])
+    r_w: float = 0.0595 / 2
+    r_r: float = 0.0055
+    m_p: float = _PROTOTYPE_TOTAL_MASS - 4 * _PROTOTYPE_WHEEL_MASS
+    m_w: float = _PROTOTYPE_WHEEL_MASS
+    h_p: float = _prototype_h_p(_PROTOTYPE_H_CM)
+    I_pbx: float = 0.0315
+    I_pby: float = 0.0534
+    I_pbz: float = 0.0271
+    I_wx: float = 5.12e-5
+    I_wyz: float = 0.00011
+    k_vw: float = 2.33e-5
+    k_vr: float = 1.01e-4
+    k_rw: float = 1.97e-4
+    g: float = 9.81
+    motor: MotorParameters = field(default_factory=MotorParameters)
+    roller_self_friction: bool = False
+    pendulum_inertia: str = "com"
+
+    def __post_init__(self):
+        self.validate()
+
+    # ------------------------------------------------------------------
+    @property
+    def n_w(self) -> int:
+        """Number of wheels (the length of ``alpha`` and ``l``)."""
+        return len(self.alpha)
+
+    @classmethod
+    def prototype(cls, h_cm: float = _PROTOTYPE_H_CM, **overrides) -> "CmdParameters":
+        """The thesis prototype (Appendix B ``substituteParameters``).
+
+        Parameters
+        ----------
+        h_cm : float
+            CoM height of the whole robot.  0.07 m as in the author's code
+            (the default); Section 4.4 measured 0.072 m.
+        **overrides
+            Any other field, e.g. ``h_p=0.0``.
+        """
+        kwargs = dict(h_p=_prototype_h_p(h_cm))
+        kwargs.update(overrides)
+        return cls(**kwargs)
+
+    # ------------------------------------------------------------------
+    def validate(self) -> None:
+        """Check every field; raise `ParameterError` naming the first bad one."""
+        for name in ("alpha", "l"):
+            seq = getattr(self, name)
+            try:
+                arr = np.asarray(seq, dtype=float)
+            except (TypeError, ValueError):
+                raise ParameterError(f"{name}: must be a list of numbers, got {seq!r}") from None
+            if arr.ndim != 1:
+                raise ParameterError(f"{name}: must be a flat list of numbers, got {seq!r}")
+            if not np.all(np.isfinite(arr)):
+                raise ParameterError(f"{name}: every entry must be finite, got {list(arr)}")
+            setattr(self, name, [float(x) for x in arr])
+        n_w = len(self.alpha)
+        if n_w < 3:
+            raise ParameterError(
+                f"alpha: a CMD needs n_w >= 3 wheels (Remark 1), got {n_w}")
+        if len(self.l) != n_w:
+            raise ParameterError(
+                f"l: has {len(self.l)} entries but alpha has {n_w}; the lengths must agree")
+        for i, a in enumerate(self.alpha):
+            if not (0.0 < abs(a) < math.pi / 2):
+                raise ParameterError(
+                    f"alpha[{i}]: must lie strictly inside (-pi/2, 0) or (0, pi/2) so that "
+                    f"cot(alpha) exists and is non-zero, got {a!r}")
+        l_sorted = sorted(self.l)
+        for a, b in zip(l_sorted, l_sorted[1:]):
+            if b - a < 1e-9:
+                raise ParameterError(f"l: wheel positions must be distinct, {a!r} appears twice")
+        scalars = ("r_w", "r_r", "m_p", "m_w", "h_p", "I_pbx", "I_pby", "I_pbz", "I_wx",
+                   "I_wyz", "k_vw", "k_vr", "k_rw", "g")
+        for name in scalars:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
+                raise ParameterError(f"{name}: must be a number, got {value!r}")
+            if not math.isfinite(value):
+                raise ParameterError(f"{name}: must be finite, got {value!r}")
+            setattr(self, name, float(value))
+        for name in ("r_w", "r_r", "m_p", "m_w", "I_pbx", "I_pby", "I_pbz", "I_wx", "I_wyz", "g"):
+            if getattr(self, name) <= 0:
+                raise ParameterError(f"{name}: must be positive, got {getattr(self, name)!r}")
+        if not self.r_r < self.r_w:
+            raise ParameterError(
+                f"r_r: the roller radius must be smaller than the wheel radius r_w = {self.r_w!r}, "
+                f"got {self.r_r!r}")
+        for name in ("k_vw", "k_vr", "k_rw"):
+            if getattr(self, name) < 0:
+                raise ParameterError(f"{name}: friction coefficients must be >= 0, got "
+                                     f"{getattr(self, name)!r}")
+        if self.h_p < 0:
+            raise ParameterError(f"h_p: the CoM height must be >= 0, got {self.h_p!r}")
+        if self.pendulum_inertia not in ("com", "text"):
+            raise ParameterError(
+                f"pendulum_inertia: must be 'com' or 'text', got {self.pendulum_inertia!r}")
+        if not isinstance(self.roller_self_friction, bool):
+            raise ParameterError(
+                f"roller_self_friction: must be true or false, got {self.roller_self_friction!r}")
+        if not isinstance(self.motor, MotorParameters):
+            raise ParameterError(f"motor: must be a motor parameter mapping, got {self.motor!r}")
+        self.motor.validate()
+        if self.h_p == 0:
+            warnings.warn(
+                "h_p = 0: the pendulum CoM lies on the wheel axis and the upright "
+                "linearisation loses controllability (rank 7 of 8, thesis 3.2.2)",
+                stacklevel=3)
+
+    # ------------------------------------------------------------------
+    def replace(self, **changes) -> "CmdParameters":
+        """A validated copy with some fields changed."""
+        return dataclasses.replace(self, **changes)
+
+    def to_yaml(self) -> str:
+        """The parameters as a YAML document (exact round trip via `from_yaml`)."""
+        from pydrake.common.yaml import yaml_dump_typed
+        return yaml_dump_typed(self)
+
+    def save(self, filename) -> None:
+        with open(filename, "w") as f:
+            f.write(self.to_yaml())
+
+    @classmethod
+    def from_yaml(cls, text: str = None, *, filename=None, child_name=None) -> "CmdParameters":
+        """Load parameters from YAML text or a file; missing fields keep the
+        prototype's values.  Raises `ParameterError` on a bad field."""
+        return load_typed(cls, text=text, filename=filename, child_name=child_name,
+                          error=ParameterError)
+
+    @classmethod
+    def load(cls, filename) -> "CmdParameters":
+        return cls.from_yaml(filename=filename)
+
+
+def load_typed(schema, *, text=None, filename=None, child_name=None, error=ParameterError):
+    """`yaml_load_typed` with one-line errors, then each dataclass's validate()."""
+    from pydrake.common.yaml import yaml_load_typed
+    try:
+        if filename is not None:
+            obj = yaml_load_typed(schema=schema, filename=str(filename), child_name=child_name)
+        else:
+            obj = yaml_load_typed(schema=schema, data=text, child_name=child_name)
+    except FileNotFoundError:
+        raise error(f"{filename}: no such file") from None
+    except Exception as e:  # yaml and type errors from Drake's loader
+        msg = " ".join(str(e).split())
+        raise error(f"{filename or 'yaml'}: {msg}") from None
+    _validate_tree(obj)
+    return obj
+
+
+def _validate_tree(obj):
+    if dataclasses.is_dataclass(obj):
+        for f in dataclasses.fields(obj):
+            _validate_tree(getattr(obj, f.name))
+        if hasattr(obj, "validate"):
+            obj.validate()
+    elif isinstance(obj, list):
+        for item in obj:
+            _validate_tree(item)

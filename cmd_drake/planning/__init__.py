@@ -1,0 +1,1 @@
+"""cmd_drake.planning."""
