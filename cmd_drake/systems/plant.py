@@ -1,0 +1,128 @@
+"""`CmdPlant`: the CMD dynamics (3.2.34) as a Drake LeafSystem.
+
+Ports
+-----
+input ``wheel_torques`` (n_w)
+    Motor torques tau (N m); positive accelerates wheel i about +x.
+output ``state`` (8)
+    ``[x, y, phi, theta_p, vx, vy, dphi, dtheta_p]``.
+output ``wheel_angles`` (n_w)
+    Wheel angles theta_i about the wheel axis relative to the yaw frame (rad);
+    an encoder on the pendulum reads ``theta_i - theta_p`` (4.5.1).
+
+The continuous state is ``[p (4), v (4), theta_1..n]``.  With
+``wheel_angles=False`` it is only ``[p, v]`` and there is no ``wheel_angles``
+port: the wheel angles are integrators of the velocity that no input can
+steer independently of (x, y, phi) (n_w marginal, uncontrollable modes in the
+linearisation), so an LQR is designed on the plant without them.  The plant is a
+`TemplateSystem`, so it converts to AutoDiffXd (and symbolic Expression):
+Drake's ``Linearize``, ``LinearQuadraticRegulator(system, context, Q, R)`` and
+``FiniteHorizonLinearQuadraticRegulator`` work on it directly.  The float
+instantiation evaluates `CmdModel.forward_dynamics` (fast numpy); the others
+evaluate `CmdModel.forward_dynamics_generic` (pydrake.math).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.params import CmdParameters
+
+STATE_NAMES = ("x", "y", "phi", "theta_p", "vx", "vy", "dphi", "dtheta_p")
+
+
+@TemplateSystem.define("CmdPlant_")
+def CmdPlant_(T):
+
+    class Impl(LeafSystem_[T]):
+        """The CMD plant for scalar type T (see module docstring)."""
+
+        def _construct(self, params: CmdParameters | None = None, wheel_angles: bool = True,
+                       converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            params = params if params is not None else CmdParameters.prototype()
+            self.params = params
+            self.model = CmdModel(params)
+            n = params.n_w
+            self.n_w = n
+            self._is_float = T == float
+            self.has_wheel_angles = bool(wheel_angles)
+            self._n_z = n if wheel_angles else 0
+            # A plain continuous state [p, v, theta]: no (q, v) split, since
+            # dp/dt = (R(phi) (vx, vy), dphi, dtheta_p) is not v.
+            self.DeclareContinuousState(8 + self._n_z)
+            self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
+            state_ticket = {self.all_state_ticket()}
+            self._state_port = self.DeclareVectorOutputPort(
+                "state", 8, self._calc_state, prerequisites_of_calc=state_ticket)
+            self._wheel_port = None
+            if wheel_angles:
+                self._wheel_port = self.DeclareVectorOutputPort(
+                    "wheel_angles", n, self._calc_wheel_angles,
+                    prerequisites_of_calc=state_ticket)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other.params, other.has_wheel_angles, converter=converter)
+
+        def _calc_state(self, context, output):
+            s = context.get_continuous_state_vector().CopyToVector()
+            output.SetFromVector(s[:8])
+
+        def _calc_wheel_angles(self, context, output):
+            s = context.get_continuous_state_vector().CopyToVector()
+            output.SetFromVector(s[8:])
+
+        def DoCalcTimeDerivatives(self, context, derivatives):
+            s = context.get_continuous_state_vector().CopyToVector()
+            tau = self._torque_port.Eval(context)
+            v = s[4:8]
+            model = self.model
+            if self._is_float:
+                c, si = math.cos(s[2]), math.sin(s[2])
+                out = np.empty(8 + self._n_z)
+                out[4:8] = model.forward_dynamics(s[:4], v, tau)
+            else:
+                from pydrake.math import cos, sin
+                c, si = cos(s[2]), sin(s[2])
+                out = np.empty(8 + self._n_z, dtype=object)
+                out[4:8] = model.forward_dynamics_generic(s[:4], v, tau)
+            out[0] = c * v[0] - si * v[1]
+            out[1] = si * v[0] + c * v[1]
+            out[2] = v[2]
+            out[3] = v[3]
+            if self._n_z:
+                out[8:] = model._A @ v
+            derivatives.get_mutable_vector().SetFromVector(out)
+
+        # -- convenience ---------------------------------------------------
+        def get_wheel_torques_input_port(self):
+            return self._torque_port
+
+        def get_state_output_port(self):
+            return self._state_port
+
+        def get_wheel_angles_output_port(self):
+            return self._wheel_port
+
+        def SetState(self, context, x, wheel_angles=None):
+            """Set the plant state from ``x = [p, v]`` (8) and optional wheel angles."""
+            context.SetContinuousState(self.state_vector(x, wheel_angles))
+
+        def state_vector(self, x, wheel_angles=None):
+            """The full continuous-state vector ``[p, v, theta]`` for ``x = [p, v]``."""
+            x = np.asarray(x)
+            s = np.zeros(8 + self._n_z, dtype=object if x.dtype == object else float)
+            s[:8] = x[:8]
+            if self._n_z and wheel_angles is not None:
+                s[8:] = wheel_angles
+            return s
+
+    return Impl
+
+
+CmdPlant = CmdPlant_[None]  # the float instantiation
