@@ -195,8 +195,42 @@ class CmdModel:
         """dv = M^-1 (F v + B tau - C v - G)  (3.2.36)."""
         theta_p = float(p[3])
         v = np.asarray(v, dtype=float)
-        rhs = self.F @ v + self.B @ np.asarray(tau, dtype=float) - self._bias(theta_p, v)
-        return np.linalg.solve(self._mass_matrix_theta(theta_p), rhs)
+        r = self.F @ v + self.B @ np.asarray(tau, dtype=float) - self._bias(theta_p, v)
+        return self._solve_mass(theta_p, r)
+
+    def _solve_mass(self, theta_p, r):
+        """M(theta_p)^-1 r by block elimination, exploiting M's sparsity.
+
+        M = [[a, b, c, 0], [b, d, e, f], [c, e, J, 0], [0, f, 0, k]] with
+        c, J, f functions of theta_p: eliminate the pitch row, then solve the
+        symmetric 3x3 system by cofactors (about 4x faster than LAPACK here).
+        """
+        s, co = math.sin(theta_p), math.cos(theta_p)
+        Ms = self.M_spin
+        a = Ms[0, 0] + self._m_t
+        b = Ms[0, 1]
+        c = Ms[0, 2] + self._mphp * s
+        d = Ms[1, 1] + self._m_t
+        e = Ms[1, 2] + self._mw_sum_l
+        f = -self._mphp * co
+        J = Ms[2, 2] + self._J0 + self.params.I_pbz + self._J_s2 * s * s
+        k = self._M44
+        r0, r1, r2, r3 = r
+        d2 = d - f * f / k
+        r1b = r1 - f * r3 / k
+        # cofactors of the symmetric [[a, b, c], [b, d2, e], [c, e, J]]
+        A00 = d2 * J - e * e
+        A01 = c * e - b * J
+        A02 = b * e - c * d2
+        A11 = a * J - c * c
+        A12 = b * c - a * e
+        A22 = a * d2 - b * b
+        det = a * A00 + b * A01 + c * A02
+        x0 = (A00 * r0 + A01 * r1b + A02 * r2) / det
+        x1 = (A01 * r0 + A11 * r1b + A12 * r2) / det
+        x2 = (A02 * r0 + A12 * r1b + A22 * r2) / det
+        x3 = (r3 - f * x1) / k
+        return np.array([x0, x1, x2, x3])
 
     def _bias(self, theta_p, v):
         """C v + G, written out for speed."""
