@@ -28,8 +28,6 @@ Symbols follow the thesis:
 The motor data are those of Table 4.1 (Maxon 397172).
 """
 
-from __future__ import annotations
-
 import dataclasses
 import math
 import warnings
@@ -255,10 +253,48 @@ def load_typed(schema, *, text=None, filename=None, child_name=None, error=Param
     except FileNotFoundError:
         raise error(f"{filename}: no such file") from None
     except Exception as e:  # yaml and type errors from Drake's loader
+        where = _locate_yaml_error(schema, text, filename, child_name)
         msg = " ".join(str(e).split())
-        raise error(f"{filename or 'yaml'}: {msg}") from None
+        prefix = ": ".join(str(x) for x in (filename, where) if x) or "yaml"
+        raise error(f"{prefix}: {msg}") from None
     _validate_tree(obj)
     return obj
+
+
+def _locate_yaml_error(schema, text, filename, child_name):
+    """Name the (dotted) field whose value Drake's loader rejected, if we can:
+    re-load each top-level entry on its own until one fails."""
+    import yaml
+    from pydrake.common.yaml import yaml_load_typed
+    try:
+        if filename is not None:
+            with open(filename) as f:
+                data = yaml.safe_load(f)
+        else:
+            data = yaml.safe_load(text)
+        if child_name is not None:
+            data = data[child_name]
+    except Exception:
+        return None
+    return _first_bad_key(schema, data, "")
+
+
+def _first_bad_key(schema, data, prefix):
+    from pydrake.common.yaml import yaml_dump, yaml_load_typed
+    if not isinstance(data, dict) or not dataclasses.is_dataclass(schema):
+        return None
+    types = {f.name: f.type for f in dataclasses.fields(schema)}
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if key not in types:
+            return name
+        try:
+            yaml_load_typed(schema=schema, data=yaml_dump({key: value}))
+        except Exception:
+            sub = types[key]
+            deeper = _first_bad_key(sub, value, name + ".") if dataclasses.is_dataclass(sub) else None
+            return deeper or name
+    return None
 
 
 def _validate_tree(obj):

@@ -55,7 +55,8 @@ class TestValidation(unittest.TestCase):
             self.assertEqual(CmdParameters.prototype(alpha=alpha).alpha[2], ok)
 
     def test_distinct_wheel_positions(self):
-        self.assertRejected(r"^l: wheel positions must be distinct", l=[-0.105, 0.063, 0.063, 0.105])
+        self.assertRejected(r"^l: wheel positions must be distinct",
+                            l=[-0.105, 0.063, 0.063, 0.105])
 
     def test_roller_radius_between_zero_and_wheel_radius(self):
         self.assertRejected(r"^r_r: must be positive", r_r=0.0)
@@ -73,7 +74,8 @@ class TestValidation(unittest.TestCase):
     def test_friction_non_negative(self):
         for name in ("k_vw", "k_vr", "k_rw"):
             with self.subTest(field=name):
-                self.assertRejected(rf"^{name}: friction coefficients must be >= 0", **{name: -1e-6})
+                self.assertRejected(rf"^{name}: friction coefficients must be >= 0",
+                                    **{name: -1e-6})
                 self.assertEqual(getattr(CmdParameters.prototype(**{name: 0.0}), name), 0.0)
 
     def test_finite_numbers_only(self):
@@ -106,7 +108,8 @@ class TestValidation(unittest.TestCase):
                             motor=MotorParameters(torque_constant=0.0))
         self.assertRejected(r"^motor\.stall_torque: must be a finite number",
                             motor=MotorParameters(stall_torque=math.nan))
-        self.assertRejected(r"^motor: must be a motor parameter mapping", motor={"torque_constant": 1})
+        self.assertRejected(r"^motor: must be a motor parameter mapping",
+                            motor={"torque_constant": 1})
 
     def test_h_p_zero_allowed_but_warns(self):
         with self.assertWarnsRegex(UserWarning, r"h_p = 0.*rank 7"):

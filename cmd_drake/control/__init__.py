@@ -1,1 +1,32 @@
-"""cmd_drake.control."""
+"""cmd_drake.control: controllers of the CMD (pure math and, later, Drake systems).
+
+- `PartialFeedbackLinearization` (thesis 5.1): input and state transforms, feedback,
+  torques; the steady-state lean (5.3.2-5.3.13) in `cmd_drake.control.steady_state`.
+- `cmd_drake.control.backstepping_laws`: the backstepping laws of 5.3 and 5.5 as
+  pure functions.
+
+Names are imported on first use, so ``import cmd_drake.control`` stays cheap.
+"""
+
+_LAZY = {
+    "PartialFeedbackLinearization": "cmd_drake.control.pfl",
+    "lean_for": "cmd_drake.control.steady_state",
+    "steady_lean": "cmd_drake.control.steady_state",
+    "steady_lean_rate": "cmd_drake.control.steady_state",
+    "steady_velocity_set": "cmd_drake.control.steady_state",
+    "steady_velocity_boundary": "cmd_drake.control.steady_state",
+    "BodyVelocityGains": "cmd_drake.control.backstepping_laws",
+    "PositionGains": "cmd_drake.control.backstepping_laws",
+    "body_velocity_law": "cmd_drake.control.backstepping_laws",
+    "position_law": "cmd_drake.control.backstepping_laws",
+}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        import importlib
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'cmd_drake.control' has no attribute {name!r}")
+
+
+__all__ = list(_LAZY)

@@ -73,7 +73,8 @@ class CmdModel:
         A = np.zeros((n, 4))
         A[:, :3] = k.wheel_matrix
         self._A = A
-        self.M_spin = P.I_wx * A.T @ A
+        M_spin = P.I_wx * A.T @ A
+        self.M_spin = 0.5 * (M_spin + M_spin.T)  # exactly symmetric
 
         # Constant parts of M_b.
         self._m_t = P.m_p + n * P.m_w

@@ -1,0 +1,276 @@
+"""Backstepping control laws of thesis 5.3 and 5.5 as pure functions.
+
+Body-frame velocity (5.3).  The inner loop ``w3 = K_theta_p (theta_pr - theta_p)
+- K_dtheta_p dtheta_p`` (not here) drives theta_p to the internal reference
+theta_pr; the outer laws integrate ``(w1, w2, theta_pr)``:
+
+    dw1 = -Kw1 w1 + Kv (vxr - vx) (w1_max^2 - w1^2)^2                       (5.3.15)
+    dw2 = -Kw2 w2 + Kdphi (dphir - dphi) (w2_max^2 - w2^2)^2                 (5.3.16)
+    dtheta_pr = s * [ Q/(T - th_ss theta_pr) dtheta_ss
+                      - Kr (theta_pr - th_ss)(T - th_ss theta_pr)
+                      + Q^2 f_ss(theta_pr) Kv (vyr - vy) / ((T - th_ss theta_pr)(theta_pr - th_ss)) ]
+                                                                            (5.3.14)
+
+with ``T = theta_p_max^2``, ``Q = T - theta_pr^2``, ``th_ss = f^-1_dvy,ss(0)``,
+``f_ss = f_dvy,ss`` at ``theta_p = theta_pr``, ``dtheta_ss`` its drift (5.3.13)
+and the slow-down factor (5.3.25)
+``s = exp(-K_slow_theta_p |theta_p - theta_pr| - K_slow_dtheta_p |dtheta_p|)``.
+They make the Lyapunov function (`body_velocity_lyapunov`)
+
+    V = (theta_pr - th_ss)^2 / (2 Q) + Kv/2 ((vxr - vx)^2 + (vyr - vy)^2)
+        + Kdphi/2 (dphir - dphi)^2 + w1^2 / (2 w1_max^2 (w1_max^2 - w1^2))
+        + w2^2 / (2 w2_max^2 (w2_max^2 - w2^2))
+
+decrease as (5.3.17) while theta_p = theta_pr.
+
+Where these follow the author's code rather than the text (checked against
+``oracle_controllers.json``):
+
+* Sign of Kr.  The author's code writes ``- Kr (theta_pr - th_ss)(th_ss theta_pr - T)``
+  and needs a negative Kr to be stable (his Simulink Kr is 60 with that sign
+  flipped).  Here ``Kr > 0`` is stabilising, as in (5.3.17); the author's
+  ``Kr_code`` equals ``-Kr``.
+* The feedforward ``dtheta_ss`` (5.3.13) is evaluated at ``theta_p = theta_pr``
+  (the code), not at ``th_ss`` (the text): ``rate_at="theta_ss"`` gives the text's.
+  Its ``dvy`` term is dropped (Appendix B line 627 substitutes only w1, w2).
+* The slow-down factor multiplies the whole theta_pr law, with an extra
+  ``K_slow_dtheta_p |dtheta_p|`` in the exponent; dw1, dw2 are not slowed.
+
+Position (5.5), over a velocity controller with references ``(dxr, dyr, dphir)``:
+
+    ddxr = s_x (-K_vr dxr + (v_max^2 - dxr^2 - dyr^2)^2 K_p (xr - x))      (5.5.3)
+    ddyr = s_y (-K_vr dyr + (v_max^2 - dxr^2 - dyr^2)^2 K_p (yr - y))      (5.5.4)
+    ddphir = s_phi (-K_dphir dphir + (dphi_max^2 - dphir^2)^2 K_phi (phir - phi))  (5.5.5)
+
+with ``s_x = exp(-K_slow |dxr - dx|)`` (5.5.7), etc. (dx, dy inertial).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from cmd_drake.errors import DomainError, ParameterError
+
+#: |theta_pr - theta_ss| below which the removable singularity of (5.3.14) is
+#: replaced by its limit (5.3.22).
+LIMIT_TOL = 1e-7
+
+
+def _validate_positive(obj, allow_zero=()):
+    for f in fields(obj):
+        v = getattr(obj, f.name)
+        if not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ParameterError(f"{f.name}: must be a finite number, got {v!r}")
+        if f.name in allow_zero:
+            if v < 0:
+                raise ParameterError(f"{f.name}: must be >= 0, got {v!r}")
+        elif v <= 0:
+            raise ParameterError(f"{f.name}: must be > 0, got {v!r}")
+
+
+@dataclass
+class BodyVelocityGains:
+    """Gains and bounds of the body-frame velocity controller (5.3).
+
+    Defaults: the author's Simulink values for the prototype (issue 5); the
+    gains behind the thesis' figures are not published.  ``Kr > 0`` is
+    stabilising (the author's code uses ``-Kr``).
+    """
+    Kv: float = 4.0
+    Kdphi: float = 0.1
+    Kr: float = 60.0
+    Kw1: float = 5.0
+    Kw2: float = 150.0
+    theta_p_max: float = 0.4
+    w1_max: float = 3.0
+    w2_max: float = 15.0
+    K_slow_theta_p: float = 20.0
+    K_slow_dtheta_p: float = 0.0
+
+    def validate(self):
+        """Raise ParameterError unless every gain and bound is > 0 (slow-downs >= 0)."""
+        _validate_positive(self, allow_zero=("K_slow_theta_p", "K_slow_dtheta_p"))
+        if self.theta_p_max >= 0.5 * math.pi:
+            raise ParameterError(
+                f"theta_p_max: must be < pi/2 (the steady-lean interval), got {self.theta_p_max!r}")
+
+
+@dataclass
+class PositionGains:
+    """Gains and bounds of the position controller (5.5); defaults from issue 5."""
+    K_vr: float = 80.0
+    K_p: float = 100.0
+    K_dphir: float = 200.0
+    K_phi: float = 1.0
+    v_max: float = 1.0
+    dphi_max: float = 6.0
+    K_slow: float = 0.0
+
+    def validate(self):
+        """Raise ParameterError unless every gain and bound is > 0 (K_slow >= 0)."""
+        _validate_positive(self, allow_zero=("K_slow",))
+
+
+@dataclass(frozen=True)
+class BodyVelocityRates:
+    """Outputs of `body_velocity_law`: d/dt of the controller states."""
+    dw1: float
+    dw2: float
+    dtheta_pr: float
+
+
+# ---------------------------------------------------------------------- 5.3
+def check_body_velocity_state(w, theta_pr, theta_ss, gains: BodyVelocityGains):
+    """Raise DomainError unless |w1| < w1_max, |w2| < w2_max, |theta_pr|, |theta_ss| < theta_p_max.
+
+    The barrier functions of (5.3.11) are only defined inside; the controller
+    cannot recover from a violation (thesis, after 5.3.12).
+    """
+    T = gains.theta_p_max
+    if not abs(w[0]) < gains.w1_max:
+        raise DomainError(f"w1: |w1| = {abs(w[0]):.6g} is not below w1_max = {gains.w1_max:.6g}")
+    if not abs(w[1]) < gains.w2_max:
+        raise DomainError(f"w2: |w2| = {abs(w[1]):.6g} is not below w2_max = {gains.w2_max:.6g}")
+    if not abs(theta_pr) < T:
+        raise DomainError(
+            f"theta_pr: |theta_pr| = {abs(theta_pr):.6g} rad is not below theta_p_max = {T:.6g}")
+    if not abs(theta_ss) < T:
+        raise DomainError(
+            f"theta_ss: the steady lean f^-1(0) = {theta_ss:.6g} rad of this velocity is not "
+            f"below theta_p_max = {T:.6g} (reference or state outside the constraint set)")
+
+
+def body_velocity_law(pfl, x, w, theta_pr, reference, gains: BodyVelocityGains,
+                      theta_ss=None, *, rate_at: str = "theta_pr",
+                      check: bool = True) -> BodyVelocityRates:
+    """The outer laws (5.3.14-16) of the body-frame velocity controller.
+
+    Parameters
+    ----------
+    pfl : PartialFeedbackLinearization
+    x : (8,) state; w : (3,) the current PFL input (only w1, w2 enter).
+    theta_pr : float, the internal lean reference (controller state).
+    reference : (vxr, vyr, dphir)
+    gains : BodyVelocityGains
+    theta_ss : float, optional
+        f^-1_dvy,ss(0) at the velocities of x (default: computed by `steady_lean`).
+    rate_at : "theta_pr" (author's code) or "theta_ss" (text, 5.3.13)
+        Where the drift of the steady lean is evaluated.
+    check : bool
+        Refuse states outside the constraint set (`check_body_velocity_state`).
+    """
+    from cmd_drake.control.steady_state import steady_lean, steady_lean_rate
+    x = pfl.check_state(x)
+    w = pfl.check_input(w)
+    vxr, vyr, dphir = (float(r) for r in reference)
+    theta_pr = float(theta_pr)
+    if theta_ss is None:
+        theta_ss = steady_lean(pfl, x, 0.0)
+    theta_ss = float(theta_ss)
+    if check:
+        check_body_velocity_state(w, theta_pr, theta_ss, gains)
+    g = gains
+    vx, vy, dphi, dtheta_p = x[4], x[5], x[6], x[7]
+    dw1 = -g.Kw1 * w[0] + g.Kv * (vxr - vx) * (g.w1_max ** 2 - w[0] ** 2) ** 2
+    dw2 = -g.Kw2 * w[1] + g.Kdphi * (dphir - dphi) * (g.w2_max ** 2 - w[1] ** 2) ** 2
+
+    T = g.theta_p_max ** 2
+    Q = T - theta_pr ** 2
+    B = T - theta_ss * theta_pr
+    x_r = x.copy()
+    x_r[3] = theta_pr
+    if rate_at == "theta_pr":
+        th_rate = theta_pr
+    elif rate_at == "theta_ss":
+        th_rate = theta_ss
+    else:
+        raise DomainError(f"rate_at: must be 'theta_pr' or 'theta_ss', got {rate_at!r}")
+    dtheta_ss = steady_lean_rate(pfl, x, w, theta_ss=th_rate)
+    d = theta_pr - theta_ss
+    if abs(d) > LIMIT_TOL:
+        ratio = pfl.dvy_ss(x_r) / d
+    else:  # removable singularity: f_ss(theta_pr) / (theta_pr - theta_ss) -> f_ss' (5.3.22)
+        x_r[7] = 0.0
+        ratio = pfl.dvy_dtheta(x_r, np.zeros(3))
+    law = (Q / B * dtheta_ss
+           - g.Kr * d * B
+           + Q ** 2 * ratio * g.Kv * (vyr - vy) / B)
+    slow = math.exp(-g.K_slow_theta_p * abs(x[3] - theta_pr) - g.K_slow_dtheta_p * abs(dtheta_p))
+    return BodyVelocityRates(float(dw1), float(dw2), float(slow * law))
+
+
+def body_velocity_lyapunov(x, w, theta_pr, theta_ss, reference, gains: BodyVelocityGains):
+    """V_Sigma of (5.3.11) (module notes); +inf outside the constraint set."""
+    g = gains
+    vxr, vyr, dphir = (float(r) for r in reference)
+    T = g.theta_p_max ** 2
+    Q = T - theta_pr ** 2
+    q1 = g.w1_max ** 2 - w[0] ** 2
+    q2 = g.w2_max ** 2 - w[1] ** 2
+    if Q <= 0 or q1 <= 0 or q2 <= 0:
+        return math.inf
+    return float((theta_pr - theta_ss) ** 2 / (2 * Q)
+                 + 0.5 * g.Kv * ((vxr - x[4]) ** 2 + (vyr - x[5]) ** 2)
+                 + 0.5 * g.Kdphi * (dphir - x[6]) ** 2
+                 + w[0] ** 2 / (2 * g.w1_max ** 2 * q1)
+                 + w[1] ** 2 / (2 * g.w2_max ** 2 * q2))
+
+
+# ---------------------------------------------------------------------- 5.5
+def position_law(x, velocity_reference, position_reference, gains: PositionGains,
+                 *, check: bool = True) -> np.ndarray:
+    """(ddxr, ddyr, ddphir) of the position controller (5.5.3-5.5.5, 5.5.7).
+
+    Parameters
+    ----------
+    x : (8,) state [x, y, phi, theta_p, vx, vy, dphi, dtheta_p]
+    velocity_reference : (dxr, dyr, dphir), the controller's state: the inertial
+        velocity reference it feeds to the velocity controller.
+    position_reference : (xr, yr, phir)
+    gains : PositionGains
+    check : bool
+        Refuse ``dxr^2 + dyr^2 >= v_max^2`` or ``|dphir| >= dphi_max``.
+    """
+    x = np.asarray(x, dtype=float)
+    if x.shape != (8,) or not np.all(np.isfinite(x)):
+        raise DomainError(f"x: expected a finite 8-vector state, got {x!r}")
+    g = gains
+    dxr, dyr, dphir = (float(r) for r in velocity_reference)
+    xr, yr, phir = (float(r) for r in position_reference)
+    sp2 = dxr ** 2 + dyr ** 2
+    if check:
+        if not sp2 < g.v_max ** 2:
+            raise DomainError(f"velocity_reference: speed {math.sqrt(sp2):.6g} m/s is not below "
+                              f"v_max = {g.v_max:.6g}")
+        if not abs(dphir) < g.dphi_max:
+            raise DomainError(f"velocity_reference: |dphir| = {abs(dphir):.6g} rad/s is not below "
+                              f"dphi_max = {g.dphi_max:.6g}")
+    c, s = math.cos(x[2]), math.sin(x[2])
+    dx = c * x[4] - s * x[5]
+    dy = s * x[4] + c * x[5]
+    bv = (g.v_max ** 2 - sp2) ** 2
+    ddxr = -g.K_vr * dxr + bv * g.K_p * (xr - x[0])
+    ddyr = -g.K_vr * dyr + bv * g.K_p * (yr - x[1])
+    ddphir = -g.K_dphir * dphir + (g.dphi_max ** 2 - dphir ** 2) ** 2 * g.K_phi * (phir - x[2])
+    return np.array([ddxr * math.exp(-g.K_slow * abs(dxr - dx)),
+                     ddyr * math.exp(-g.K_slow * abs(dyr - dy)),
+                     ddphir * math.exp(-g.K_slow * abs(dphir - x[6]))])
+
+
+def position_lyapunov(x, velocity_reference, position_reference, gains: PositionGains):
+    """V_Sigma of (5.5.1): ``K_p/2 |p_r - p|^2 + K_phi/2 (phir - phi)^2`` plus the
+    barriers ``s / (2 v_max^2 (v_max^2 - s))``, ``s = dxr^2 + dyr^2``, and
+    ``dphir^2 / (2 dphi_max^2 (dphi_max^2 - dphir^2))``; +inf outside."""
+    g = gains
+    dxr, dyr, dphir = (float(r) for r in velocity_reference)
+    xr, yr, phir = (float(r) for r in position_reference)
+    s = dxr ** 2 + dyr ** 2
+    qv, qp = g.v_max ** 2 - s, g.dphi_max ** 2 - dphir ** 2
+    if qv <= 0 or qp <= 0:
+        return math.inf
+    return float(0.5 * g.K_p * ((xr - x[0]) ** 2 + (yr - x[1]) ** 2)
+                 + 0.5 * g.K_phi * (phir - x[2]) ** 2
+                 + s / (2 * g.v_max ** 2 * qv) + dphir ** 2 / (2 * g.dphi_max ** 2 * qp))

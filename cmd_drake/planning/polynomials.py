@@ -1,0 +1,476 @@
+"""Optimally smooth piecewise polynomials through waypoints (thesis 7.3).
+
+Each flat output is a chain of polynomial `Segment` s between `Vertex` es
+(vocabulary of ethz-asl/mav_trajectory_generation).  The trajectory minimises
+the integral of the squared k-th derivative (7.3.2, default k = 4, snap)::
+
+    J = sum_i int_0^{T_i} (d^k p_i / dt^k)^2 dt
+
+subject to (7.3.1): the fixed derivatives of every vertex, and continuity of
+the derivatives ``0 .. continuity`` at every junction.  Two kinds of vertex
+(the thesis' waypoint kinds):
+
+* *boundary* (`Vertex.start_or_end`): every derivative ``0 .. continuity`` is
+  fixed (the given values, zero otherwise: at rest);
+* *position* (`Vertex.waypoint`): only the position (plus any derivatives
+  added with `Vertex.add_constraint`).
+
+Conventions
+-----------
+Coefficients are in ascending powers of the *local* segment time
+``t in [0, T_i]`` (as Drake's `PiecewisePolynomial`): ``p_i(t) = sum_m c_m t^m``.
+Defaults: degree ``2k + 1`` and continuity ``k`` (for k = 4: nonic
+segments, C^4 at the junctions, which the flat map needs for S1, S2, and a
+single segment between two boundary vertices is the thesis' unique nonic of
+7.3).
+
+Internally each segment uses the normalised time ``s = t / T_i`` and each
+constraint of derivative order j is scaled by ``T^j``; this keeps the problem
+well conditioned for any durations and leaves the solution unchanged.
+
+Solvers
+-------
+``closed_form`` (7.3.12-15): with ``A^T = [Q_hat Q_N] [R_hat; 0]``,
+``x = Q_N v + Q_hat R_hat^-T b`` and
+``v = -(Q_N^T H Q_N)^-1 Q_N^T H Q_hat R_hat^-T b``.
+``qp``: the same program (7.3.5-11) posed with `MathematicalProgram` and
+solved by Clarabel (default) or OSQP.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from typing import Dict, List, Sequence
+
+import numpy as np
+import scipy.linalg
+
+from cmd_drake.errors import ScenarioError
+
+__all__ = ["Derivative", "Vertex", "Segment", "PolynomialSolution", "PolynomialOptimization",
+           "solve_closed_form", "solve_qp"]
+
+
+class Derivative(enum.IntEnum):
+    """Named derivative orders."""
+
+    POSITION = 0
+    VELOCITY = 1
+    ACCELERATION = 2
+    JERK = 3
+    SNAP = 4
+    CRACKLE = 5
+    POP = 6
+
+
+def _finite_vector(value, name, dim=None):
+    try:
+        a = np.atleast_1d(np.asarray(value, dtype=float))
+    except (TypeError, ValueError):
+        raise ScenarioError(f"{name}: must be a number or a 1-D array of numbers, got {value!r}")
+    if a.ndim != 1:
+        raise ScenarioError(f"{name}: must be a number or a 1-D array, got shape {a.shape}")
+    if dim is not None and a.shape[0] != dim:
+        raise ScenarioError(f"{name}: has {a.shape[0]} dimensions, expected {dim}")
+    if not np.all(np.isfinite(a)):
+        raise ScenarioError(f"{name}: contains NaN or inf ({a.tolist()})")
+    return a
+
+
+class Vertex:
+    """A waypoint: a time and fixed values of some derivatives (D dimensions).
+
+    Parameters
+    ----------
+    time : float
+        Absolute time (s) at which the trajectory passes the vertex.
+    position : float or (D,) array
+        The position (derivative 0), one value per flat output.
+    boundary : bool
+        If True, every derivative up to the problem's continuity order that is
+        not given is fixed to zero (a start or end at rest).
+    """
+
+    def __init__(self, time, position, boundary: bool = False):
+        try:
+            self.time = float(time)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"vertex.time: must be a number, got {time!r}")
+        if not math.isfinite(self.time):
+            raise ScenarioError(f"vertex.time: must be finite, got {time!r}")
+        pos = _finite_vector(position, "vertex.position")
+        self.constraints: Dict[int, np.ndarray] = {0: pos}
+        self.boundary = bool(boundary)
+
+    @classmethod
+    def start_or_end(cls, time, position, derivatives: Dict[int, object] | None = None):
+        """A boundary vertex: all derivatives fixed, zero unless given in
+        ``derivatives`` ({order: value})."""
+        v = cls(time, position, boundary=True)
+        for order, value in (derivatives or {}).items():
+            v.add_constraint(order, value)
+        return v
+
+    @classmethod
+    def waypoint(cls, time, position):
+        """A position-only vertex."""
+        return cls(time, position)
+
+    @property
+    def dimension(self) -> int:
+        return self.constraints[0].shape[0]
+
+    def add_constraint(self, order, value) -> "Vertex":
+        """Fix derivative ``order`` (>= 1) to ``value`` (D,)."""
+        if int(order) != order or order < 0:
+            raise ScenarioError(f"vertex derivative order: must be a non-negative integer, "
+                                f"got {order!r}")
+        self.constraints[int(order)] = _finite_vector(
+            value, f"vertex.derivative[{int(order)}]", self.dimension)
+        return self
+
+    def __repr__(self):
+        kind = "boundary" if self.boundary else "waypoint"
+        cons = {k: v.tolist() for k, v in sorted(self.constraints.items())}
+        return f"Vertex({kind}, t={self.time:g}, {cons})"
+
+
+@dataclass
+class Segment:
+    """One polynomial piece: a duration and a (D, degree + 1) coefficient
+    array, ascending powers of local time ``t in [0, duration]``."""
+
+    duration: float
+    coefficients: np.ndarray
+
+    def evaluate(self, t, derivative: int = 0) -> np.ndarray:
+        """The ``derivative``-th derivative at local times t: (D,) or (D, N)."""
+        c = self.coefficients
+        for _ in range(derivative):
+            c = c[:, 1:] * np.arange(1, c.shape[1])
+        t = np.asarray(t, dtype=float)
+        out = np.zeros((c.shape[0],) + t.shape)
+        for m in range(c.shape[1] - 1, -1, -1):
+            out = out * t + c[:, m].reshape((-1,) + (1,) * t.ndim)
+        return out
+
+
+@dataclass
+class PolynomialSolution:
+    """The optimal piecewise polynomial of one solve.
+
+    Attributes
+    ----------
+    segments : list of Segment
+    breaks : (M + 1,) array of absolute times
+    cost : (D,) array, J of (7.3.2) per dimension
+    method : str
+    multipliers : (m, D) array or None
+        Lagrange multipliers of the (raw, unscaled) constraints (closed form).
+    """
+
+    segments: List[Segment]
+    breaks: np.ndarray
+    cost: np.ndarray
+    method: str
+    multipliers: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def total_cost(self) -> float:
+        """J summed over the dimensions (the first term of 7.3.16)."""
+        return float(np.sum(self.cost))
+
+    def trajectory(self):
+        """The solution as a Drake `PiecewisePolynomial` (D rows, 1 column)."""
+        from pydrake.polynomial import Polynomial
+        from pydrake.trajectories import PiecewisePolynomial
+        mats = [np.array([[Polynomial(np.ascontiguousarray(row))] for row in s.coefficients])
+                for s in self.segments]
+        return PiecewisePolynomial(mats, [float(t) for t in self.breaks])
+
+
+class PolynomialOptimization:
+    """The optimally smooth polynomial program of (7.3.1-11) for fixed vertices.
+
+    Parameters
+    ----------
+    vertices : sequence of Vertex
+        At least two, strictly increasing times, equal dimensions.
+    derivative_to_optimize : int
+        k of (7.3.2) (default 4, snap).
+    degree : int, optional
+        Polynomial degree of every segment (default ``2k + 1``).
+    continuity : int, optional
+        Highest derivative continuous at junctions and fixed at boundary
+        vertices (default ``k``).
+
+    Raises
+    ------
+    ScenarioError
+        Bad vertices (count, times, shapes, NaN) or an ill-posed problem.
+    """
+
+    def __init__(self, vertices: Sequence[Vertex], derivative_to_optimize: int = Derivative.SNAP,
+                 degree: int | None = None, continuity: int | None = None):
+        k = derivative_to_optimize
+        if isinstance(k, bool) or int(k) != k or k < 1:
+            raise ScenarioError(f"derivative_to_optimize: must be an integer >= 1, got {k!r}")
+        self.k = k = int(k)
+        self.degree = N = 2 * k + 1 if degree is None else degree
+        self.continuity = c = k if continuity is None else continuity
+        if isinstance(N, bool) or int(N) != N or N < k:
+            raise ScenarioError(f"degree: must be an integer >= derivative_to_optimize ({k}), "
+                                f"got {N!r}")
+        if isinstance(c, bool) or int(c) != c or not 0 <= c <= N:
+            raise ScenarioError(f"continuity: must be an integer in [0, degree={N}], got {c!r}")
+        self.degree, self.continuity = N, c = int(N), int(c)
+        vertices = list(vertices)
+        if len(vertices) < 2:
+            raise ScenarioError(f"vertices: need at least 2 waypoints, got {len(vertices)}")
+        for i, v in enumerate(vertices):
+            if not isinstance(v, Vertex):
+                raise ScenarioError(f"vertices[{i}]: must be a Vertex, got {type(v).__name__}")
+        D = vertices[0].dimension
+        for i, v in enumerate(vertices):
+            if v.dimension != D:
+                raise ScenarioError(f"vertices[{i}].position: has {v.dimension} dimensions, "
+                                    f"vertices[0] has {D}")
+            for order in v.constraints:
+                if order > c:
+                    raise ScenarioError(
+                        f"vertices[{i}]: derivative {order} is fixed but only derivatives up to "
+                        f"continuity={c} are constrained")
+            if i and not v.time > vertices[i - 1].time:
+                raise ScenarioError(
+                    f"vertices[{i}].time: must be greater than vertices[{i - 1}].time "
+                    f"({vertices[i - 1].time:g}), got {v.time:g}")
+        self.vertices = vertices
+        self.dimension = D
+        self.n_segments = M = len(vertices) - 1
+        self.n_coefficients = N + 1
+        self.durations = np.diff([v.time for v in vertices])
+        self._build_structure()
+        # Constant unit-time matrices.
+        m = np.arange(N + 1)
+        self._fall = np.array([[_falling(mm, j) for mm in m] for j in range(N + 1)])  # [j, m]
+        fk = self._fall[k]
+        e = m[:, None] + m[None, :] - 2 * k + 1
+        with np.errstate(divide="ignore", invalid="ignore"):
+            H = np.where((m[:, None] >= k) & (m[None, :] >= k), np.outer(fk, fk) / e, 0.0)
+        self._H_unit = H
+
+    # ------------------------------------------------------------ structure
+    def _fixed_orders(self, v: Vertex):
+        orders = set(v.constraints)
+        if v.boundary:
+            orders |= set(range(self.continuity + 1))
+        return sorted(orders)
+
+    def _value(self, v: Vertex, order):
+        return v.constraints.get(order, np.zeros(self.dimension))
+
+    def _build_structure(self):
+        """Constraint rows as (kind, segment, order, value) records.
+
+        kind "start": p_seg^(j)(0) = value; "end": p_seg^(j)(T) = value;
+        "cont": p_seg^(j)(T) - p_{seg+1}^(j)(0) = 0.
+        """
+        rows = []
+        M, c = self.n_segments, self.continuity
+        for i, v in enumerate(self.vertices):
+            fixed = self._fixed_orders(v)
+            if i > 0:
+                for j in fixed:
+                    rows.append(("end", i - 1, j, self._value(v, j)))
+            if i < M:
+                for j in fixed:
+                    rows.append(("start", i, j, self._value(v, j)))
+            if 0 < i < M:
+                for j in range(c + 1):
+                    if j not in fixed:
+                        rows.append(("cont", i - 1, j, np.zeros(self.dimension)))
+        self._rows = rows
+        n_rows, n_var = len(rows), M * (self.degree + 1)
+        if n_rows > n_var:
+            raise ScenarioError(
+                f"degree: {self.degree} is too low for these vertices ({n_rows} constraints on "
+                f"{n_var} coefficients); raise it or lower continuity")
+
+    def _constraints(self, T):
+        """Scaled A (m x n) and b (m x D) for durations T, and the row scales."""
+        N1 = self.degree + 1
+        A = np.zeros((len(self._rows), self.n_segments * N1))
+        b = np.zeros((len(self._rows), self.dimension))
+        scale = np.zeros(len(self._rows))
+        for r, (kind, i, j, value) in enumerate(self._rows):
+            s = T[i] ** j
+            scale[r] = s
+            if kind == "start":
+                A[r, i * N1 + j] = self._fall[j, j]
+            else:
+                A[r, i * N1:(i + 1) * N1] = self._fall[j]
+                if kind == "cont":
+                    A[r, (i + 1) * N1 + j] -= self._fall[j, j] * (T[i] / T[i + 1]) ** j
+            b[r] = value * s
+        return A, b, scale
+
+    def _cost_matrix(self, T):
+        N1 = self.degree + 1
+        H = np.zeros((self.n_segments * N1,) * 2)
+        for i, Ti in enumerate(T):
+            H[i * N1:(i + 1) * N1, i * N1:(i + 1) * N1] = self._H_unit * Ti ** (1 - 2 * self.k)
+        return H
+
+    def _to_segments(self, a, T):
+        N1 = self.degree + 1
+        segs = []
+        for i, Ti in enumerate(T):
+            coeffs = a[i * N1:(i + 1) * N1].T / Ti ** np.arange(N1)
+            segs.append(Segment(float(Ti), coeffs))
+        return segs
+
+    def _check_durations(self, T):
+        T = np.asarray(T if T is not None else self.durations, dtype=float)
+        if T.shape != (self.n_segments,):
+            raise ScenarioError(f"durations: need {self.n_segments} values, got shape {T.shape}")
+        if not np.all(np.isfinite(T)) or np.any(T <= 0):
+            raise ScenarioError(f"durations: must be positive and finite, got {T.tolist()}")
+        return T
+
+    def breaks(self, T):
+        return self.vertices[0].time + np.concatenate([[0.0], np.cumsum(T)])
+
+    # ------------------------------------------------------------ solvers
+    def solve_closed_form(self, durations=None) -> PolynomialSolution:
+        """The QR-nullspace closed form (7.3.12-15).
+
+        Parameters
+        ----------
+        durations : (M,) array, optional
+            Segment durations; default: from the vertex times.  (The breaks are
+            then re-based at the first vertex's time.)
+        """
+        T = self._check_durations(durations)
+        A, b, scale = self._constraints(T)
+        H = self._cost_matrix(T)
+        m, n = A.shape
+        Q, R = np.linalg.qr(A.T, mode="complete")
+        R_hat = R[:m, :m]
+        d = np.abs(np.diag(R_hat))
+        if m and d.min() <= 1e-10 * d.max():
+            raise ScenarioError("vertices: the constraints are redundant or contradictory "
+                                "(rank-deficient A of 7.3.5); check fixed derivatives")
+        Q_hat, Q_N = Q[:, :m], Q[:, m:]
+        u = scipy.linalg.solve_triangular(R_hat, b, trans="T")          # (7.3.13)
+        x_fixed = Q_hat @ u
+        if n > m:
+            H_N = Q_N.T @ H @ Q_N
+            try:
+                cho = scipy.linalg.cho_factor(H_N)
+            except np.linalg.LinAlgError:
+                raise ScenarioError(
+                    "vertices: the problem is under-constrained (the cost has a flat "
+                    "direction); fix more derivatives at the first and last vertex")
+            if np.min(np.diag(cho[0])) ** 2 <= 1e-12 * np.max(np.abs(np.diag(H_N))):
+                raise ScenarioError(
+                    "vertices: the problem is under-constrained (the cost has a flat "
+                    "direction); fix more derivatives at the first and last vertex")
+            v = -scipy.linalg.cho_solve(cho, Q_N.T @ H @ x_fixed)         # (7.3.15)
+            x = Q_N @ v + x_fixed                                         # (7.3.14)
+        else:
+            x = x_fixed
+        cost = np.einsum("id,ij,jd->d", x, H, x)
+        # Multipliers of the scaled constraints: 2 H x + A^T nu = 0, converted to
+        # the raw constraints (nu_raw = scale * nu).
+        nu = -2.0 * scipy.linalg.solve_triangular(R_hat, Q_hat.T @ (H @ x))
+        return PolynomialSolution(self._to_segments(x, T), self.breaks(T), cost, "closed_form",
+                                  multipliers=nu * scale[:, None])
+
+    def solve_qp(self, durations=None, solver: str = "clarabel",
+                 tolerance: float = 1e-10) -> PolynomialSolution:
+        """The same program as a QP through `MathematicalProgram` (7.3.5-11).
+
+        Parameters
+        ----------
+        solver : {"clarabel", "osqp"}
+        tolerance : float
+            Solver feasibility/optimality tolerance.
+        """
+        from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
+                                     SolverOptions)
+        T = self._check_durations(durations)
+        A, b, _ = self._constraints(T)
+        H = self._cost_matrix(T)
+        n, D = A.shape[1], self.dimension
+        prog = MathematicalProgram()
+        X = prog.NewContinuousVariables(n * D, "c")
+        HD = np.kron(np.eye(D), H)
+        prog.AddQuadraticCost(2.0 * HD, np.zeros(n * D), X, is_convex=True)
+        prog.AddLinearEqualityConstraint(np.kron(np.eye(D), A), b.T.reshape(-1), X)
+        options = SolverOptions()
+        if solver == "clarabel":
+            s = ClarabelSolver()
+            for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio"):
+                options.SetOption(s.id(), name, tolerance)
+        elif solver == "osqp":
+            s = OsqpSolver()
+            options.SetOption(s.id(), "eps_abs", tolerance)
+            options.SetOption(s.id(), "eps_rel", tolerance)
+            options.SetOption(s.id(), "max_iter", 200000)
+            options.SetOption(s.id(), "polishing", 1)
+        else:
+            raise ScenarioError(f"solver: must be 'clarabel' or 'osqp', got {solver!r}")
+        result = s.Solve(prog, None, options)
+        if not result.is_success():
+            raise ScenarioError(f"solver: {solver} failed ({result.get_solution_result()})")
+        x = result.GetSolution(X).reshape(D, n).T
+        cost = np.einsum("id,ij,jd->d", x, H, x)
+        return PolynomialSolution(self._to_segments(x, T), self.breaks(T), cost, "qp:" + solver)
+
+    # ------------------------------------------------------------ cost gradient
+    def cost_gradient(self, solution: PolynomialSolution) -> np.ndarray:
+        """dJ/dT_i of the optimal cost (summed over dimensions) at a closed-form
+        solution, by the envelope theorem::
+
+            dJ*/dT_i = sum_d [ (p_i^(k)(T_i))^2 + sum_r nu_r p_i^(j_r + 1)(T_i) ]
+
+        over the constraints r that evaluate segment i at its end (order j_r),
+        with the Lagrange multipliers nu of the closed form.
+        """
+        if solution.multipliers is None:
+            raise ScenarioError("solution: needs the closed-form multipliers")
+        segs = solution.segments
+        g = np.array([np.sum(s.evaluate(s.duration, self.k) ** 2) for s in segs])
+        for r, (kind, i, j, _) in enumerate(self._rows):
+            if kind in ("end", "cont"):
+                s = segs[i]
+                g[i] += float(solution.multipliers[r] @ s.evaluate(s.duration, j + 1))
+        return g
+
+
+def _falling(m, j):
+    """m! / (m - j)! (0 if j > m)."""
+    if j > m:
+        return 0.0
+    out = 1.0
+    for q in range(m - j + 1, m + 1):
+        out *= q
+    return out
+
+
+def solve_closed_form(vertices, derivative_to_optimize=Derivative.SNAP, degree=None,
+                      continuity=None):
+    """Optimal piecewise polynomial by the closed form (7.3.12-15), as a Drake
+    `PiecewisePolynomial` (one row per dimension)."""
+    return PolynomialOptimization(vertices, derivative_to_optimize, degree,
+                                  continuity).solve_closed_form().trajectory()
+
+
+def solve_qp(vertices, derivative_to_optimize=Derivative.SNAP, degree=None, continuity=None,
+             solver="clarabel"):
+    """Optimal piecewise polynomial by a `MathematicalProgram` QP, as a Drake
+    `PiecewisePolynomial` (one row per dimension)."""
+    return PolynomialOptimization(vertices, derivative_to_optimize, degree,
+                                  continuity).solve_qp(solver=solver).trajectory()
