@@ -6,13 +6,11 @@ theta_pr; the outer laws integrate ``(w1, w2, theta_pr)``:
 
     dw1 = -Kw1 w1 + Kv (vxr - vx) (w1_max^2 - w1^2)^2                       (5.3.15)
     dw2 = -Kw2 w2 + Kdphi (dphir - dphi) (w2_max^2 - w2^2)^2                 (5.3.16)
-    dtheta_pr = s * [ Q/(T - th_ss theta_pr) dtheta_ss
-                      - Kr (theta_pr - th_ss)(T - th_ss theta_pr)
-                      + Q^2 f_ss(theta_pr) Kv (vyr - vy) / ((T - th_ss theta_pr)(theta_pr - th_ss)) ]
-                                                                            (5.3.14)
+    dtheta_pr = s [ Q / B dtheta_ss - Kr (theta_pr - th_ss) B
+                    + Q^2 f_ss(theta_pr) Kv (vyr - vy) / (B (theta_pr - th_ss)) ]   (5.3.14)
 
-with ``T = theta_p_max^2``, ``Q = T - theta_pr^2``, ``th_ss = f^-1_dvy,ss(0)``,
-``f_ss = f_dvy,ss`` at ``theta_p = theta_pr``, ``dtheta_ss`` its drift (5.3.13)
+with ``T = theta_p_max^2``, ``Q = T - theta_pr^2``, ``B = T - th_ss theta_pr``,
+``th_ss = f^-1_dvy,ss(0)``, ``f_ss = f_dvy,ss`` at ``theta_p = theta_pr``, ``dtheta_ss`` its drift (5.3.13)
 and the slow-down factor (5.3.25)
 ``s = exp(-K_slow_theta_p |theta_p - theta_pr| - K_slow_dtheta_p |dtheta_p|)``.
 They make the Lyapunov function (`body_velocity_lyapunov`)
@@ -182,6 +180,7 @@ def body_velocity_law(pfl, x, w, theta_pr, reference, gains: BodyVelocityGains,
     B = T - theta_ss * theta_pr
     x_r = x.copy()
     x_r[3] = theta_pr
+    x_r[7] = 0.0  # f_ss: dtheta_p = 0, w = 0
     if rate_at == "theta_pr":
         th_rate = theta_pr
     elif rate_at == "theta_ss":
@@ -191,9 +190,8 @@ def body_velocity_law(pfl, x, w, theta_pr, reference, gains: BodyVelocityGains,
     dtheta_ss = steady_lean_rate(pfl, x, w, theta_ss=th_rate)
     d = theta_pr - theta_ss
     if abs(d) > LIMIT_TOL:
-        ratio = pfl.dvy_ss(x_r) / d
+        ratio = pfl.lateral_acceleration(x_r, np.zeros(3)) / d
     else:  # removable singularity: f_ss(theta_pr) / (theta_pr - theta_ss) -> f_ss' (5.3.22)
-        x_r[7] = 0.0
         ratio = pfl.dvy_dtheta(x_r, np.zeros(3))
     law = (Q / B * dtheta_ss
            - g.Kr * d * B

@@ -285,6 +285,21 @@ class PartialFeedbackLinearization:
         gt = self.g_tilde(x[3])
         return float(f[5] + gt @ (w - f[[4, 6, 7]]))
 
+    def lateral_acceleration(self, x, w) -> float:
+        """dvy under w from the unactuated row ``e^T (M dv + C v + G - F v) = 0``.
+
+        The same value as `dvy` (5.3.2) by another route (one bias evaluation, no
+        3 x 3 inverse): ``dvy = -e^T (M dv0 + C v + G - F v) / (e^T M e_vy)``,
+        ``dv0 = (w1, 0, w2, w3)``.  No validation (hot path); see `dvy`.
+        """
+        x = np.asarray(x, dtype=float)
+        m = self.model
+        p, v = x[:4], x[4:]
+        M = self._mass(x[3])
+        dv0 = np.array([w[0], 0.0, w[1], w[2]])
+        h = M @ dv0 + m.coriolis_vector(p, v) + m.gravity(p) - m.F @ v
+        return float(-(self.e_unact @ h) / (self.e_unact @ M[:, 1]))
+
     def dvy_ss(self, x, w=None) -> float:
         """Steady-state lateral acceleration f_dvy,ss: (5.3.2) with dtheta_p = 0, w3 = 0.
 
@@ -312,6 +327,8 @@ class PartialFeedbackLinearization:
         c_n, c_d : (5,) ndarrays
         """
         x = np.asarray(x, dtype=float)
+        if x.shape != (8,) or not np.all(np.isfinite(x)):
+            raise DomainError(f"x: expected a finite 8-vector state, got {x.tolist()}")
         w = self.check_input(w)
         m = self.model
         v = x[4:]

@@ -226,7 +226,7 @@ def steady_lean_rate(pfl, x, w, theta_ss=None, dvy_rate=0.0, bound=None):
     def fss(dx):
         xx = xs.copy()
         xx[4:7] += dx
-        return pfl.dvy(xx, zero)
+        return pfl.lateral_acceleration(xx, zero)
 
     grad = np.array([(fss(e) - fss(-e)) / 2.0 for e in np.eye(3)])  # vx, vy, dphi
     dth = pfl.dvy_dtheta(xs, zero)
