@@ -26,7 +26,7 @@ quantisation is far below the swing), ``theta = -mean_i(theta_ei)``; the
 equilibrium offset is a fitted parameter.
 
 Fit.  Output error: the model is integrated (RK4 at the sample interval, the
-sign function smoothed as ``tanh(theta' / 1e-3 rad/s)``) from a fitted
+sign function smoothed as ``tanh(theta' / 1e-2 rad/s)``) from a fitted
 initial angle and rate, and ``(omega_n^2, c/I, tau_c/I, theta_eq, theta(0),
 theta'(0))`` are adjusted by nonlinear least squares on the encoder angle; an
 equation-error fit on Savitzky-Golay derivatives provides the start.
@@ -50,20 +50,27 @@ decaying to 0.02 rad; defaults ``h_cm = 0.07``, ``m_p = 2.64`` kg,
   damping only; MATLAB-style NRMSE fit 94.4 %, so the thesis' 99.1 % is not
   reproduced under that definition).  The residual is largest in the first
   0.3 s (release) and at the swing frequency (amplitude-dependent damping
-  the model leaves out).
+  the model leaves out); fitting from 0.3 s gives 99.79 % and the same
+  inertia to 0.3 %.  With viscous damping only, ``c = 1.3e-2 N m s/rad``.
+  Both friction terms are far from the model's: the wheel joints' viscous
+  friction ``n_w k_vw = 9.3e-5 N m s/rad`` is 70 times smaller than the
+  identified ``c`` (which also holds air drag and the fixture), and the
+  Coulomb torque is about 1 mN m per motor against 3.5 mN m in 4.3.
 * The model's pitch inertia about the wheel axis, ``M[3,3] = I_pbx + m_p
   h_p^2 = 0.0315 + 0.0192 = 0.0507 kg m^2``, is 70 % larger than the
   identified 0.0297 kg m^2.  The identified value is instead close to
   ``I_pbx = 0.0315`` itself (which the author's code labels "measured in
-  pendulum experiment"; with ``h_cm = 0.072`` m the fit gives 0.0306).  So
-  the author's ``I_pbx`` is the inertia *about the wheel axis*, and the
-  model (code and Appendix A.3) adds ``m_p h_p^2`` a second time; the CoM
+  pendulum experiment"; with ``h_cm = 0.072`` m the fit gives 0.0306).  This
+  strongly suggests that the author's ``I_pbx`` is the inertia *about the
+  wheel axis*, and that the model (code and Appendix A.3) adds ``m_p h_p^2``
+  a second time (README item 5 is the same double count); the CoM
   inertia consistent with this log is ``I - m_p h_p^2 = 0.0105 kg m^2``
   (``com_inertia_kgm2``).  No model file is changed here.
 * Gyro scale about p: 1.038 against the mean encoder (1.024 to 1.045
   against single encoders: the encoders disagree by 2 %, encoder 1 swinging
-  more than 2-4, so the wheels were not perfectly held); bias 2e-4 rad/s;
-  cross-axis q/p = -0.4 %, r/p = -0.5 %.
+  more than 2-4, so the wheels were not perfectly held), i.e. beyond the
+  MPU9250's +-3 % scale tolerance, unless the encoders under-read the swing;
+  bias 2e-4 rad/s; cross-axis q/p = -0.4 %, r/p = -0.5 %.
 """
 
 import math
@@ -76,7 +83,7 @@ from cmd_drake.calibration import CalibrationError, read_csv_columns
 
 _COLUMNS = ("p", "q", "r")
 _MIN_ROWS = 500
-_SIGN_EPS = 1e-3  # rad/s, smoothing of sgn(theta') in the Coulomb term
+_SIGN_EPS = 1e-2  # rad/s, smoothing of sgn(theta') in the Coulomb term
 FRICTION_MODELS = ("viscous", "viscous+coulomb")
 
 
@@ -250,7 +257,7 @@ def simulate_pendulum(n: int, dt: float, inertia: float, damping: float, coulomb
     """Samples of the damped physical pendulum (4.4.7) at ``t = k dt``, k < n.
 
     ``theta`` is measured from the hanging equilibrium; the sign function of
-    the Coulomb term is smoothed as ``tanh(theta' / 1e-3 rad/s)``.
+    the Coulomb term is smoothed as ``tanh(theta' / 1e-2 rad/s)``.
     """
     if not (inertia > 0 and dt > 0 and n >= 1):
         raise CalibrationError(f"simulate_pendulum: need inertia > 0, dt > 0, n >= 1, got "
