@@ -1,1 +1,36 @@
-"""cmd_drake.visualization."""
+"""cmd_drake.visualization: Meshcat rendering, standalone HTML replays and plots.
+
+`meshcat_viz` draws the robot (`CmdMeshcatVisualizer`, `add_cmd_visualizer`),
+static extras (`draw_waypoints`, `draw_planned_path`, `draw_walls`) and
+handles recordings (`start_recording`, `finish_recording`,
+`save_replay_html`).  `plots` writes PNG figures (`plot_states`,
+`plot_torques`, `plot_path`).  Typical use::
+
+    viz = add_cmd_visualizer(builder, plant, meshcat)
+    ...
+    start_recording(meshcat)
+    simulator.AdvanceTo(T)
+    finish_recording(meshcat)
+    save_replay_html(meshcat, out / "replay.html")
+"""
+
+from cmd_drake.visualization.meshcat_viz import (
+    CmdMeshcatVisualizer,
+    add_cmd_visualizer,
+    body_dimensions,
+    draw_planned_path,
+    draw_walls,
+    draw_waypoints,
+    finish_recording,
+    look_at,
+    robot_poses,
+    save_replay_html,
+    start_recording,
+)
+from cmd_drake.visualization.plots import plot_path, plot_states, plot_torques
+
+__all__ = [
+    "CmdMeshcatVisualizer", "add_cmd_visualizer", "body_dimensions", "draw_planned_path",
+    "draw_walls", "draw_waypoints", "finish_recording", "look_at", "robot_poses",
+    "save_replay_html", "start_recording", "plot_path", "plot_states", "plot_torques",
+]

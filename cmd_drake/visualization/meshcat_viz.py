@@ -13,7 +13,7 @@ Scene tree (under ``prefix``, default ``"cmd"``)
     The pendulum: origin on the wheel axis (height ``r_w``), rotation
     ``R_x(theta_p)``.  A point ``(0, 0, h)`` of the body is then at
     ``(0, -h sin theta_p, h cos theta_p)`` in b, so a positive ``theta_p``
-    moves the CoM toward body -y, as in the model (3.2.x, README
+    moves the CoM toward body -y, as in the model (`CmdModel`, README
     "Conventions").  Children: the body box, the axle, a strut and a CoM
     marker (a disk through the box at height ``h_p``).
 ``yaw/wheel_i``
@@ -54,7 +54,12 @@ Transforms are sent with ``time_in_recording = t``, so a Meshcat recording
 tree *and* the published animation (drake#16142), as a standalone replay.
 Meshcat animations cannot record ``SetObject``/``SetLine``, so the trail is
 replayed by key-framing each chunk's ``visible`` property directly in the
-animation (hidden at frame 0, shown from the frame of its newest point).
+animation (hidden at frame 0, shown from the frame of its newest point), so
+in the replay the trail lags the robot by at most ``TRAIL_CHUNK - 1``
+publishes (0.17 s at 30 Hz); the live view is never delayed.  The runner's
+sequence is ``start_recording`` -> simulate -> ``finish_recording`` ->
+``save_replay_html``.  A publish costs about 0.1 ms (measured: 83 us live,
+101 us while recording, prototype, n_w = 4).
 """
 
 from __future__ import annotations
@@ -73,7 +78,7 @@ from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 
 N_ROLLERS = 9
-TRAIL_CHUNK = 64  # points per trail line object (consecutive chunks share one point)
+TRAIL_CHUNK = 6  # points per trail line object (consecutive chunks share one point)
 TRAIL_MIN_SPACING = 1e-3  # m; samples closer than this to the last one are skipped
 TRAIL_HEIGHT = 1e-3  # m above the ground, to avoid z-fighting with the grid
 
@@ -141,18 +146,22 @@ def roller_axes(params: CmdParameters) -> np.ndarray:
 def robot_poses(params: CmdParameters, x, wheel_angles=None):
     """World poses of the drawn frames for state ``x`` (8) and wheel angles.
 
+    ``wheel_angles=None`` draws every wheel at angle 0.
+
     Returns
     -------
     (X_WB, X_BP, [X_BW_i])
         The yaw frame in world, the pendulum (origin on the wheel axis) in
         the yaw frame, and each wheel in the yaw frame.
     """
-    px, py, phi, theta_p = (float(v) for v in x[:4])
-    X_WB = RigidTransform(RotationMatrix.MakeZRotation(phi), [px, py, 0.0])
-    X_BP = RigidTransform(RotationMatrix.MakeXRotation(theta_p), [0.0, 0.0, params.r_w])
-    th = np.zeros(params.n_w) if wheel_angles is None else np.asarray(wheel_angles, float)
-    X_BW = [RigidTransform(RotationMatrix.MakeXRotation(float(th[i])),
-                           [float(params.l[i]), 0.0, params.r_w]) for i in range(params.n_w)]
+    r_w = params.r_w
+    X_WB = RigidTransform(RotationMatrix.MakeZRotation(float(x[2])), [float(x[0]), float(x[1]), 0.0])
+    X_BP = RigidTransform(RotationMatrix.MakeXRotation(float(x[3])), [0.0, 0.0, r_w])
+    if wheel_angles is None:
+        X_BW = [RigidTransform([float(l_i), 0.0, r_w]) for l_i in params.l]
+    else:
+        X_BW = [RigidTransform(RotationMatrix.MakeXRotation(float(a)), [float(l_i), 0.0, r_w])
+                for l_i, a in zip(params.l, wheel_angles)]
     return X_WB, X_BP, X_BW
 
 
@@ -186,7 +195,6 @@ def _draw_robot_geometry(meshcat: Meshcat, params: CmdParameters, prefix: str) -
     meshcat.SetTransform(f"{body}/com", _cylinder_pose([0, 1, 0], [0, 0, params.h_p]))
     # Wheels: hub, rollers (tangent to the rim at alpha_i), marker roller, bar.
     hub_r = r_w - 1.6 * r_r
-    psi = 2.0 * math.pi * np.arange(N_ROLLERS) / N_ROLLERS
     for i in range(params.n_w):
         wheel = f"{prefix}/yaw/wheel_{i}"
         meshcat.SetObject(f"{wheel}/hub", Cylinder(hub_r, 0.85 * t_w), HUB_RGBA)
@@ -195,13 +203,29 @@ def _draw_robot_geometry(meshcat: Meshcat, params: CmdParameters, prefix: str) -
         alpha = float(params.alpha[i])
         rgba = ROLLER_POS_RGBA if alpha > 0 else ROLLER_NEG_RGBA
         length = min(0.95 * t_w / abs(math.cos(alpha)), 2.5 * t_w)
-        a0 = np.array([math.cos(alpha), math.sin(alpha), 0.0])
-        c0 = np.array([0.0, 0.0, -(r_w - r_r)])
-        for j in range(N_ROLLERS):
-            R = RotationMatrix.MakeXRotation(float(psi[j]))
+        for j, X in enumerate(roller_poses(params, i)):
             path = f"{wheel}/roller_{j}"
             meshcat.SetObject(path, Cylinder(r_r, length), MARKER_RGBA if j == 0 else rgba)
-            meshcat.SetTransform(path, _cylinder_pose(R.multiply(a0), R.multiply(c0)))
+            meshcat.SetTransform(path, X)
+
+
+def roller_poses(params: CmdParameters, i: int) -> list:
+    """Poses of wheel i's drawn rollers in the wheel frame (Cylinder z = roller axis).
+
+    Roller j sits at rim angle ``psi_j = 2 pi j / N_ROLLERS`` from the
+    bottom, centre ``R_x(psi_j) (0, 0, -(r_w - r_r))``, axis
+    ``R_x(psi_j) (cos alpha_i, sin alpha_i, 0)``: tangent to the rim, at
+    ``alpha_i`` from the wheel axis.  Roller 0 (drawn red) touches the ground
+    at wheel angle 0, along the no-slip direction of (3.1.5).
+    """
+    alpha = float(params.alpha[i])
+    a0 = np.array([math.cos(alpha), math.sin(alpha), 0.0])
+    c0 = np.array([0.0, 0.0, -(params.r_w - params.r_r)])
+    poses = []
+    for j in range(N_ROLLERS):
+        R = RotationMatrix.MakeXRotation(2.0 * math.pi * j / N_ROLLERS)
+        poses.append(_cylinder_pose(R.multiply(a0), R.multiply(c0)))
+    return poses
 
 
 # ---------------------------------------------------------------------------
@@ -223,6 +247,9 @@ class CmdMeshcatVisualizer(LeafSystem):
         the recording) once more than this many points have been drawn.
     prefix : str
         Meshcat path of the robot.
+    camera : bool
+        At the first initialization, point Meshcat's camera at the robot's
+        initial position with `look_at` (later runs keep the camera).
 
     Ports
     -----
@@ -240,7 +267,7 @@ class CmdMeshcatVisualizer(LeafSystem):
     """
 
     def __init__(self, meshcat: Meshcat, params: CmdParameters, publish_period: float = 1 / 30,
-                 path_points: int = 2000, prefix: str = "cmd"):
+                 path_points: int = 2000, prefix: str = "cmd", camera: bool = True):
         LeafSystem.__init__(self)
         if not (publish_period > 0 and math.isfinite(publish_period)):
             raise ScenarioError(f"publish_period: must be positive and finite, got {publish_period!r}")
@@ -261,9 +288,8 @@ class CmdMeshcatVisualizer(LeafSystem):
         self._yaw_path = f"{self.prefix}/yaw"
         self._body_path = f"{self.prefix}/yaw/body"
         self._wheel_paths = [f"{self.prefix}/yaw/wheel_{i}" for i in range(n)]
-        self._p_wheels = [np.array([float(params.l[i]), 0.0, params.r_w]) for i in range(n)]
-        self._p_body = np.array([0.0, 0.0, params.r_w])
         self._trail_path = f"{self.prefix}/trail"
+        self._aim_camera = bool(camera)
         _draw_robot_geometry(meshcat, params, self.prefix)
         self._reset_trail()
 
@@ -291,6 +317,10 @@ class CmdMeshcatVisualizer(LeafSystem):
         if not self._meshcat.HasPath(f"{self._body_path}/box"):
             _draw_robot_geometry(self._meshcat, self.params, self.prefix)
         self._reset_trail()
+        if self._aim_camera:
+            x = self._state_port.Eval(context)
+            look_at(self._meshcat, (float(x[0]), float(x[1]), 0.15))
+            self._aim_camera = False
         return self._on_publish(context)
 
     def _on_publish(self, context):
@@ -301,18 +331,12 @@ class CmdMeshcatVisualizer(LeafSystem):
             meshcat.Delete(self._trail_path)
             self._reset_trail()
         self._last_t = t
-        phi, theta_p = float(x[2]), float(x[3])
-        meshcat.SetTransform(self._yaw_path, RigidTransform(
-            RotationMatrix.MakeZRotation(phi), [float(x[0]), float(x[1]), 0.0]), t)
-        meshcat.SetTransform(self._body_path, RigidTransform(
-            RotationMatrix.MakeXRotation(theta_p), self._p_body), t)
-        if self._wheel_port.HasValue(context):
-            th = self._wheel_port.Eval(context)
-            for path, p, a in zip(self._wheel_paths, self._p_wheels, th):
-                meshcat.SetTransform(path, RigidTransform(RotationMatrix.MakeXRotation(float(a)), p), t)
-        else:
-            for path, p in zip(self._wheel_paths, self._p_wheels):
-                meshcat.SetTransform(path, RigidTransform(p), t)
+        th = self._wheel_port.Eval(context) if self._wheel_port.HasValue(context) else None
+        X_WB, X_BP, X_BW = robot_poses(self.params, x, th)
+        meshcat.SetTransform(self._yaw_path, X_WB, t)
+        meshcat.SetTransform(self._body_path, X_BP, t)
+        for path, X in zip(self._wheel_paths, X_BW):
+            meshcat.SetTransform(path, X, t)
         self._extend_trail(float(x[0]), float(x[1]), t)
         meshcat.SetSimulationTime(t)
         return EventStatus.Succeeded()

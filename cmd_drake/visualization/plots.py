@@ -1,0 +1,196 @@
+"""Matplotlib plots of a CMD run, labelled in the thesis' notation.
+
+Every function renders off-screen (the Agg canvas; no window ever opens),
+writes a PNG atomically (a temporary file in the same directory, then
+``os.replace``), creates missing parent directories and returns the path.
+
+State order (README "Conventions"): ``x = [x, y, phi, theta_p, vx, vy, dphi,
+dtheta_p]`` with ``(vx, vy)`` in the body (yaw) frame (3.2.34).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from cmd_drake.errors import ScenarioError
+
+STATE_LABELS = (
+    r"$x$ (m)", r"$y$ (m)", r"$\phi$ (rad)", r"$\theta_p$ (rad)",
+    r"$v_x$ (m/s)", r"$v_y$ (m/s)", r"$\dot\phi$ (rad/s)", r"$\dot\theta_p$ (rad/s)",
+)
+
+
+def _save(fig: Figure, path) -> Path:
+    """Render ``fig`` with Agg and write it to ``path`` atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(fig)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            fig.savefig(f, format="png", dpi=110)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _series(t, values, name, rows=None):
+    """``t`` (N,) and ``values`` as (N, k); accepts (k, N) too when N != k."""
+    t = np.asarray(t, dtype=float).reshape(-1)
+    v = np.asarray(values, dtype=float)
+    if v.ndim == 1:
+        v = v[:, None]
+    if v.ndim != 2:
+        raise ScenarioError(f"{name}: must be a 2-D array, got shape {v.shape}")
+    if v.shape[0] != t.size and v.shape[1] == t.size:
+        v = v.T
+    if v.shape[0] != t.size:
+        raise ScenarioError(f"{name}: {v.shape} does not match {t.size} time samples")
+    if rows is not None and v.shape[1] != rows:
+        raise ScenarioError(f"{name}: must have {rows} columns, got {v.shape[1]}")
+    return t, v
+
+
+def _floor_ylim(ax, values, ref=None, floor=1e-4):
+    """Give an axis at least ``+-floor`` of span, so that round-off (1e-17)
+    draws as a flat line rather than as magnified noise."""
+    v = values[np.isfinite(values)]
+    if ref is not None:
+        v = np.concatenate([v, ref[np.isfinite(ref)]])
+    if v.size == 0:
+        return
+    lo, hi = float(v.min()), float(v.max())
+    if hi - lo < 2 * floor:
+        mid = 0.5 * (lo + hi)
+        ax.set_ylim(mid - 1.1 * floor, mid + 1.1 * floor)
+
+
+def plot_states(t, x, path, reference=None, title=None) -> Path:
+    """The eight states over time in a 4 x 2 grid (3.2.34 notation).
+
+    Parameters
+    ----------
+    t : (N,) array
+        Time (s).
+    x : (N, 8) array (or (8, N))
+        ``[x, y, phi, theta_p, vx, vy, dphi, dtheta_p]``.
+    path : path-like
+        Output PNG.
+    reference : (N, 8) or (M, 8) array, or ``(t_ref, x_ref)``, optional
+        Overlaid dashed; NaN entries (unreferenced states) are not drawn.
+    title : str, optional
+    """
+    t, x = _series(t, x, "x", rows=8)
+    ref = None
+    if reference is not None:
+        if isinstance(reference, tuple) and len(reference) == 2:
+            ref = _series(reference[0], reference[1], "reference", rows=8)
+        else:
+            ref = _series(t, reference, "reference", rows=8)
+    fig = Figure(figsize=(10, 9))
+    axes = fig.subplots(4, 2, sharex=True).T.reshape(-1)  # positions left, velocities right
+    for k, ax in enumerate(axes):
+        ax.plot(t, x[:, k], color="C0", lw=1.4, label="state")
+        if ref is not None and np.any(np.isfinite(ref[1][:, k])):
+            ax.plot(ref[0], ref[1][:, k], color="C3", lw=1.2, ls="--", label="reference")
+        ax.set_ylabel(STATE_LABELS[k])
+        ax.grid(True, alpha=0.3)
+        _floor_ylim(ax, x[:, k], None if ref is None else ref[1][:, k])
+    for ax in (axes[3], axes[7]):
+        ax.set_xlabel(r"$t$ (s)")
+    if ref is not None:
+        axes[0].legend(loc="best", fontsize="small")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_torques(t, tau, path, limit=None, title=None) -> Path:
+    """Wheel torques ``tau_i`` over time, with ``+-limit`` lines.
+
+    Parameters
+    ----------
+    t : (N,) array
+        Time (s).
+    tau : (N, n_w) array (or (n_w, N))
+        Wheel torques (N m).
+    path : path-like
+        Output PNG.
+    limit : float, optional
+        Torque limit (N m), drawn as dotted lines at ``+-limit``.
+    """
+    t, tau = _series(t, tau, "tau")
+    if limit is not None and not (np.isfinite(limit) and limit > 0):
+        raise ScenarioError(f"limit: must be a positive number, got {limit!r}")
+    fig = Figure(figsize=(9, 5))
+    ax = fig.subplots()
+    for i in range(tau.shape[1]):
+        ax.plot(t, tau[:, i], lw=1.2, label=rf"$\tau_{{{i + 1}}}$")
+    if limit is not None:
+        for s in (1, -1):
+            ax.axhline(s * limit, color="k", ls=":", lw=1.0,
+                       label=r"$\pm\tau_{\max}$" if s == 1 else None)
+    ax.set_xlabel(r"$t$ (s)")
+    ax.set_ylabel(r"$\tau_i$ (N m)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.15), fontsize="small",
+              ncol=min(tau.shape[1] + 1, 8), frameon=False)
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_path(x, y, path, reference_xy=None, waypoints=None, title=None) -> Path:
+    """Top view of the travelled path ``(x, y)`` with equal axes.
+
+    Parameters
+    ----------
+    x, y : (N,) arrays
+        Position (m) in the inertial frame.
+    path : path-like
+        Output PNG.
+    reference_xy : (M, 2) array, optional
+        Reference path, dashed (a single point is drawn as a star).
+    waypoints : (K, 2) array, optional
+        Marked with crosses.
+    """
+    x = np.asarray(x, dtype=float).reshape(-1)
+    y = np.asarray(y, dtype=float).reshape(-1)
+    if x.size != y.size or x.size == 0:
+        raise ScenarioError(f"x, y: need equal non-zero lengths, got {x.size} and {y.size}")
+    fig = Figure(figsize=(6, 6))
+    ax = fig.subplots()
+    ax.plot(x, y, color="C0", lw=1.6, label="path")
+    ax.plot(x[0], y[0], "o", color="C0", ms=6, label="start")
+    ax.plot(x[-1], y[-1], "s", color="C0", ms=6, label="end")
+    if reference_xy is not None:
+        r = np.asarray(reference_xy, dtype=float).reshape(-1, 2)
+        if r.shape[0] == 1:  # a set point
+            ax.plot(r[:, 0], r[:, 1], "*", color="C3", mfc="none", ms=14, mew=1.5,
+                    label="reference", zorder=4)
+        else:
+            ax.plot(r[:, 0], r[:, 1], color="C3", ls="--", lw=1.2, label="reference")
+    if waypoints is not None:
+        w = np.asarray(waypoints, dtype=float)
+        w = w.reshape(-1, w.shape[-1])[:, :2]
+        ax.plot(w[:, 0], w[:, 1], "x", color="C2", ms=8, mew=2, label="waypoints")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(r"$x$ (m)")
+    ax.set_ylabel(r"$y$ (m)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    if title:
+        ax.set_title(title)
+    fig.tight_layout()
+    return _save(fig, path)
