@@ -1,1 +1,23 @@
-"""cmd_drake.planning."""
+"""cmd_drake.planning: differential flatness and polynomial trajectories (thesis ch. 7).
+
+* `FlatModel` (flatness.py): the flat outputs of (7.1.2) and the map from
+  their derivatives to states, accelerations and wheel torques (7.1.3-6).
+* `Vertex`, `Segment`, `PolynomialOptimization` (polynomials.py): optimally
+  smooth piecewise polynomials through waypoints (7.3), by the QR-nullspace
+  closed form or a `MathematicalProgram` QP; `solve_closed_form` and
+  `solve_qp` return Drake `PiecewisePolynomial` s.
+* `optimize_segment_times` (timing.py): segment durations by gradient descent
+  on (7.3.16).
+
+Pure math: nothing here builds Drake systems.
+"""
+
+from cmd_drake.planning.flatness import FlatModel
+from cmd_drake.planning.polynomials import (Derivative, PolynomialOptimization,
+                                            PolynomialSolution, Segment, Vertex,
+                                            solve_closed_form, solve_qp)
+from cmd_drake.planning.timing import TimingResult, optimize_segment_times
+
+__all__ = ["FlatModel", "Derivative", "Vertex", "Segment", "PolynomialOptimization",
+           "PolynomialSolution", "solve_closed_form", "solve_qp", "TimingResult",
+           "optimize_segment_times"]

@@ -20,34 +20,42 @@ Its first-order expansion in ``(theta_p, dtheta_p, ddtheta_p)`` about zero is
     E ~= c0 + c1 theta_p + b_theta dtheta_p + d_theta ddtheta_p
 
 ``lam`` is chosen so that ``d_theta = 0`` (7.1.5-6: ``lam = -g/d`` in the
-thesis' letters; here ``lam = (M_33 - r_w M_13) / (M_31 - r_w M_11)`` at
-``theta_p = 0``, -0.1751 m for the prototype).  As in the thesis the
-``dtheta_p`` terms (``-b lam dtheta_p``, which vanishes without rolling
-friction, and for asymmetric layouts ``lam dtheta_p dphi`` terms) and the
-centripetal ``theta_p dtheta_p^2`` term are dropped, which leaves the algebraic
-(7.1.6)::
+thesis' letters; here, 0-based, ``lam = (M[3,3] - r_w M[1,3]) / (M[3,1] - r_w
+M[1,1])`` at ``theta_p = 0``: -0.175110332882681 m for the prototype, the
+oracle's value).  As in the thesis the ``dtheta_p`` terms (``-b lam dtheta_p``,
+which vanishes without rolling friction, and for asymmetric layouts
+``lam dtheta_p dphi`` terms) and the centripetal ``theta_p dtheta_p^2`` term are
+dropped, which leaves the algebraic (7.1.6)::
 
     theta_p = -c0 / c1
 
-with, for a general layout (``m h = m_p h_p``, ``m_t`` the total mass,
-``J_s = dM_22 / d(sin^2 theta_p)``, ``f = r_w F_2 - F_4`` (rows, 1-based),
-``d = m h + r_w M_22``)::
+with, for a general layout (0-based indices; ``m h = m_p h_p = -M[1,3]``,
+``m_t`` the total mass, ``J_s = dM[2,2] / d(sin^2 theta_p)``,
+``f = r_w F[1] - F[3]`` (rows of F), ``d = m h + r_w M[1,1]``, every M at
+``theta_p = 0``)::
 
-    c0 = -d (rho_y - dphi sigma_x) - r_w M_21 (rho_x + dphi sigma_y) - r_w M_23 ddphi
-         - (m h + r_w m_t) sigma_x dphi + f_1 sigma_x + f_2 sigma_y + f_3 dphi
+    c0 = -d (rho_y - dphi sigma_x) - r_w M[1,0] (rho_x + dphi sigma_y) - r_w M[1,2] ddphi
+         - (m h + r_w m_t) sigma_x dphi + f[0] sigma_x + f[1] sigma_y + f[2] dphi
     c1 = -m g h - (J_s + r_w m h + lam (m h + r_w m_t)) dphi^2
-         + f_1 lam dphi - r_w M_21 lam ddphi
+         + f[0] lam dphi - r_w M[1,0] lam ddphi
 
-For the symmetric prototype (``M_21 = M_23 = f_1 = f_3 = 0``) this is exactly
-the thesis' (7.1.6) with ``a = m g h``, ``b = -f_2``, ``h = r_w (M_22 - m_t)``.
-``c1`` vanishes at the singular yaw rate ``|dphi| = sqrt(m g h / -(J_s + r_w m h
-+ lam (m h + r_w m_t)))``: 23.53 rad/s with the code's parameters (the thesis
-prints 23.8; 23.87 with ``h_cm = 0.072`` m).
+``c0`` is exactly the full model's unactuated residual at ``theta_p = 0`` and
+``c1`` its ``theta_p``-derivative (tested against `CmdModel` for n_w = 3, 4, 5).
+For the symmetric prototype (``M[1,0] = M[1,2] = f[0] = f[2] = 0``) this is the
+thesis' (7.1.6) with ``a = m g h``, ``b = -f[1] = n_w k_rw / r_w``,
+``d = m h + r_w M[1,1]``, ``e = J_s + r_w m h``, ``f = m h + r_w m_t``,
+``g = M[3,3] + r_w m h``, ``h = r_w (M[1,1] - m_t)``.  ``c1`` vanishes at the
+singular yaw rate ``|dphi| = sqrt(-a / (e - f g / d))``: 23.53 rad/s with the
+code's parameters (the thesis prints 23.8; 23.87 with ``h_cm = 0.072`` m).
+For asymmetric layouts the two roots differ in magnitude (`singular_yaw_rates`).
+(Equation numbers 7.1.2-5 are reconstructed: the extracted text lost them.)
 
 Derivatives of ``theta_p`` (needed for ``v`` and ``dv``) are computed exactly by
 truncated Taylor-series arithmetic on the flat outputs' derivatives, which is
-why S1, S2 must be C^4 and S3 C^3.  The torques are the least-norm
-``tau = Lambda^+ u`` of `CmdModel.inverse_dynamics` on the full model.
+why S1, S2 must be C^4 and S3 C^3.  The torques are least-norm on the full
+model ``h = M dv + C v + G - F v``: ``B^+ h`` by default (the author's code and
+the oracle), or ``Lambda^+ h[:3]`` as `CmdModel.inverse_dynamics`
+(``torques="lambda"``).
 """
 
 from __future__ import annotations
@@ -218,6 +226,47 @@ class FlatModel:
             raise DomainError(f"{name}: contains NaN or inf")
         return out
 
+    def _series(self, S1, S2, S3, K):
+        """Taylor series (K coefficients) of the quantities of (7.1.3-6)."""
+        s1 = self._stack(S1, K + 2, "S1")
+        s2 = self._stack(S2, K + 2, "S2")
+        s3 = self._stack(S3, K + 2, "S3")
+        scalar = s1.ndim == 1 and s2.ndim == 1 and s3.ndim == 1
+        N = np.broadcast_shapes(s1.shape[1:], s2.shape[1:], s3.shape[1:])
+        s1, s2, s3 = (np.broadcast_to(a.reshape(a.shape + (1,) * (len(N) + 1 - a.ndim)),
+                                      (K + 2,) + N) for a in (s1, s2, s3))
+        S1s, S2s, phs = _to_series(s1, K + 2), _to_series(s2, K + 2), _to_series(s3, K + 2)
+        sn, cs = _sincos(phs[..., :K])
+        dS1, dS2 = _deriv(S1s), _deriv(S2s)
+        dS1, ddS1 = dS1[..., :K], _deriv(dS1)[..., :K]
+        dS2, ddS2 = dS2[..., :K], _deriv(dS2)[..., :K]
+        dph = _deriv(phs)[..., :K]
+        ddph = _deriv(_deriv(phs))[..., :K]
+        sig_x = _mul(cs, dS1) + _mul(sn, dS2)
+        sig_y = _mul(cs, dS2) - _mul(sn, dS1)
+        rho_x = _mul(cs, ddS1) + _mul(sn, ddS2)
+        rho_y = _mul(cs, ddS2) - _mul(sn, ddS1)
+        r_w, lam, f = self.params.r_w, self.lam, self._f
+        c0 = (-self._d * (rho_y - _mul(dph, sig_x))
+              - r_w * self._M10 * (rho_x + _mul(dph, sig_y)) - r_w * self._M12 * ddph
+              - (self._mh + r_w * self._m_t) * _mul(sig_x, dph)
+              + f[0] * sig_x + f[1] * sig_y + f[2] * dph)
+        c1 = self._q2 * _mul(dph, dph) + self._q1 * dph + self._q3 * ddph
+        c1[..., 0] += self._q0
+        return dict(c0=c0, c1=c1, scalar=scalar, S1=S1s, S2=S2s, phi=phs, sin=sn, cos=cs,
+                    dphi=dph, sig_x=sig_x, sig_y=sig_y, s3=s3)
+
+    def linear_coefficients(self, S1, S2, S3):
+        """``(c0, c1)`` of the linearised unactuated row ``E ~= c0 + c1 theta_p``
+        (7.1.5) at each sample (N m, N m/rad); ``theta_p = -c0 / c1`` (7.1.6).
+
+        ``c0`` is exactly the full model's unactuated residual at ``theta_p =
+        dtheta_p = ddtheta_p = 0`` and ``c1`` its derivative in ``theta_p``.
+        """
+        z = self._series(S1, S2, S3, 1)
+        c0, c1 = z["c0"][..., 0], z["c1"][..., 0]
+        return (float(c0), float(c1)) if z["scalar"] else (c0, c1)
+
     def jet(self, S1, S2, S3, order: int = 1, check: bool = True):
         """Time derivatives of the states along a flat-output jet.
 
@@ -245,32 +294,11 @@ class FlatModel:
         if int(order) != order or order < 0:
             raise DomainError(f"order: must be a non-negative integer, got {order!r}")
         K = order + 2                     # degree + 1 of the theta_p series
-        s1 = self._stack(S1, K + 2, "S1")
-        s2 = self._stack(S2, K + 2, "S2")
-        s3 = self._stack(S3, K + 2, "S3")
-        scalar = s1.ndim == 1 and s2.ndim == 1 and s3.ndim == 1
-        N = np.broadcast_shapes(s1.shape[1:], s2.shape[1:], s3.shape[1:])
-        s1 = np.broadcast_to(s1, (K + 2,) + N)
-        s2 = np.broadcast_to(s2, (K + 2,) + N)
-        s3 = np.broadcast_to(s3, (K + 2,) + N)
-        S1s, S2s, phs = _to_series(s1, K + 2), _to_series(s2, K + 2), _to_series(s3, K + 2)
-        sn, cs = _sincos(phs[..., :K])
-        dS1, dS2 = _deriv(S1s), _deriv(S2s)
-        dS1, ddS1 = dS1[..., :K], _deriv(dS1)[..., :K]
-        dS2, ddS2 = dS2[..., :K], _deriv(dS2)[..., :K]
-        dph = _deriv(phs)[..., :K]
-        ddph = _deriv(_deriv(phs))[..., :K]
-        sig_x = _mul(cs, dS1) + _mul(sn, dS2)
-        sig_y = _mul(cs, dS2) - _mul(sn, dS1)
-        rho_x = _mul(cs, ddS1) + _mul(sn, ddS2)
-        rho_y = _mul(cs, ddS2) - _mul(sn, ddS1)
-        r_w, lam, f = self.params.r_w, self.lam, self._f
-        c0 = (-self._d * (rho_y - _mul(dph, sig_x))
-              - r_w * self._M10 * (rho_x + _mul(dph, sig_y)) - r_w * self._M12 * ddph
-              - (self._mh + r_w * self._m_t) * _mul(sig_x, dph)
-              + f[0] * sig_x + f[1] * sig_y + f[2] * dph)
-        c1 = self._q2 * _mul(dph, dph) + self._q1 * dph + self._q3 * ddph
-        c1[..., 0] += self._q0
+        z = self._series(S1, S2, S3, K)
+        c0, c1, scalar = z["c0"], z["c1"], z["scalar"]
+        S1s, S2s, phs, sn, cs, dph = z["S1"], z["S2"], z["phi"], z["sin"], z["cos"], z["dphi"]
+        sig_x, sig_y, s3 = z["sig_x"], z["sig_y"], z["s3"]
+        lam = self.lam
         if check:
             ratio = c1[..., 0] / self._q0
             limit = 1.0 - (1.0 - self.singularity_margin) ** 2

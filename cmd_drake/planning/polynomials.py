@@ -357,18 +357,18 @@ class PolynomialOptimization:
         H = self._cost_matrix(T)
         m, n = A.shape
         Q, R = np.linalg.qr(A.T, mode="complete")
-        R_hat = R[:m, :m]
+        R_hat = np.ascontiguousarray(R[:m, :m])  # (a strided view is ~30x slower)
         d = np.abs(np.diag(R_hat))
         if m and d.min() <= 1e-10 * d.max():
             raise ScenarioError("vertices: the constraints are redundant or contradictory "
                                 "(rank-deficient A of 7.3.5); check fixed derivatives")
         Q_hat, Q_N = Q[:, :m], Q[:, m:]
-        u = scipy.linalg.solve_triangular(R_hat, b, trans="T")          # (7.3.13)
+        u = np.linalg.solve(R_hat.T, b)  # triangular; LAPACK trtrs was erratically slow here          # (7.3.13)
         x_fixed = Q_hat @ u
         if n > m:
             H_N = Q_N.T @ H @ Q_N
             try:
-                cho = scipy.linalg.cho_factor(H_N)
+                cho = scipy.linalg.cho_factor(H_N, check_finite=False)
             except np.linalg.LinAlgError:
                 raise ScenarioError(
                     "vertices: the problem is under-constrained (the cost has a flat "
@@ -377,26 +377,29 @@ class PolynomialOptimization:
                 raise ScenarioError(
                     "vertices: the problem is under-constrained (the cost has a flat "
                     "direction); fix more derivatives at the first and last vertex")
-            v = -scipy.linalg.cho_solve(cho, Q_N.T @ H @ x_fixed)         # (7.3.15)
+            v = -scipy.linalg.cho_solve(cho, Q_N.T @ H @ x_fixed, check_finite=False)         # (7.3.15)
             x = Q_N @ v + x_fixed                                         # (7.3.14)
         else:
             x = x_fixed
         cost = np.einsum("id,ij,jd->d", x, H, x)
         # Multipliers of the scaled constraints: 2 H x + A^T nu = 0, converted to
         # the raw constraints (nu_raw = scale * nu).
-        nu = -2.0 * scipy.linalg.solve_triangular(R_hat, Q_hat.T @ (H @ x))
+        nu = -2.0 * np.linalg.solve(R_hat, Q_hat.T @ (H @ x))
         return PolynomialSolution(self._to_segments(x, T), self.breaks(T), cost, "closed_form",
                                   multipliers=nu * scale[:, None])
 
     def solve_qp(self, durations=None, solver: str = "clarabel",
-                 tolerance: float = 1e-10) -> PolynomialSolution:
+                 tolerance: float | None = None) -> PolynomialSolution:
         """The same program as a QP through `MathematicalProgram` (7.3.5-11).
 
         Parameters
         ----------
         solver : {"clarabel", "osqp"}
-        tolerance : float
-            Solver feasibility/optimality tolerance.
+        tolerance : float, optional
+            Solver feasibility/optimality tolerance (default 1e-10 for Clarabel;
+            1e-6 for OSQP, a first-order method that rarely reaches tighter
+            tolerances here; its solution polishing then gives costs within
+            about 1e-7 of the closed form).
         """
         from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
                                      SolverOptions)
@@ -411,10 +414,12 @@ class PolynomialOptimization:
         prog.AddLinearEqualityConstraint(np.kron(np.eye(D), A), b.T.reshape(-1), X)
         options = SolverOptions()
         if solver == "clarabel":
+            tolerance = 1e-10 if tolerance is None else tolerance
             s = ClarabelSolver()
             for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio"):
                 options.SetOption(s.id(), name, tolerance)
         elif solver == "osqp":
+            tolerance = 1e-6 if tolerance is None else tolerance
             s = OsqpSolver()
             options.SetOption(s.id(), "eps_abs", tolerance)
             options.SetOption(s.id(), "eps_rel", tolerance)

@@ -59,7 +59,7 @@ class TimingResult:
 
 def optimize_segment_times(problem: PolynomialOptimization, K_t: float | None = None,
                            total_time: float | None = None, durations=None,
-                           max_iterations: int = 5000, tolerance: float = 1e-9) -> TimingResult:
+                           max_iterations: int = 5000, tolerance: float = 1e-5) -> TimingResult:
     """Gradient descent on (7.3.16) over the closed form.
 
     Parameters
