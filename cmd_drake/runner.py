@@ -18,10 +18,20 @@ and ``torque_limit`` (N m).
 
 `run_scenario` simulates it with Drake's Simulator.  Integrator (scenario
 ``integrator``, default): fixed-step RK3 with the step equal to the control
-period, so no step straddles a torque change.  On balance.yaml it stays within
-6e-8 m / 2e-7 m/s of RK5 at accuracy 1e-12, while error-controlled RK3 at 1e-6
-takes about as many steps (the 2 ms control events cap the step anyway) plus
-error estimation: about 1.7x slower for no useful gain in accuracy.
+period, so no step straddles a torque change.  Measured on balance.yaml against
+RK5 at accuracy 1e-12 (max state error over 10 s; wall time on a shared core):
+
+=================================  ==========  ============  =========
+integrator                          pos. error  vel. error    wall (s)
+=================================  ==========  ============  =========
+RK2 fixed 2 ms                      1.6e-5 m    7.2e-5 m/s    0.30
+RK3 fixed 2 ms (default)            5.7e-8 m    1.7e-7 m/s    0.39
+RK3 error control, accuracy 1e-6    3.0e-8 m    6.0e-8 m/s    0.47
+RK5 fixed 2 ms                      7e-14 m     3e-13 m/s     0.86
+=================================  ==========  ============  =========
+
+Error-controlled RK3 takes about as many steps (the 2 ms control events cap
+the step anyway) plus error estimation, for no useful gain in accuracy.
 
 Logged torques: Drake handles the periodic discrete update at ``t_k`` at the
 start of the step that leaves ``t_k`` and the loggers' publish at the end of
@@ -49,7 +59,6 @@ import shutil
 import subprocess
 import tempfile
 import time
-import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -186,20 +195,20 @@ def _recording_meshcat():
     """One Meshcat per process for the HTML replays (no browser needed)."""
     global _MESHCAT
     if _MESHCAT is None:
+        import logging
+
         from pydrake.geometry import Meshcat, MeshcatParams
-        _MESHCAT = Meshcat(MeshcatParams(host="localhost", port=None))
+        logger = logging.getLogger("drake")
+        level = logger.level
+        logger.setLevel(logging.WARNING)  # its URL is of no use: it only records
+        try:
+            _MESHCAT = Meshcat(MeshcatParams(host="localhost", port=None))
+        finally:
+            logger.setLevel(level)
     return _MESHCAT
 
 
 _MESHCAT = None
-
-
-def _viz_module():
-    try:
-        from cmd_drake.visualization import meshcat_viz
-        return meshcat_viz
-    except ImportError:
-        return None
 
 
 def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
@@ -233,19 +242,14 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
     if changes:
         scenario = scenario.replace(**changes)
     scenario.validate()
-    viz = None
     if meshcat is None and out_dir is not None and replay:
-        viz = _viz_module()
-        if viz is None:
-            warnings.warn("cmd_drake.visualization.meshcat_viz is not available: no replay.html")
-        else:
-            meshcat = _recording_meshcat()
-            meshcat.Delete()
-    elif meshcat is not None:
-        viz = _viz_module()
-    built = build_diagram(scenario, meshcat=meshcat if viz is not None else None)
+        meshcat = _recording_meshcat()
+        meshcat.Delete()
+    built = build_diagram(scenario, meshcat=meshcat)
     simulator, max_step = _make_simulator(scenario, built, scenario.realtime_rate)
-    recording = viz is not None and meshcat is not None
+    recording = meshcat is not None and (out_dir is not None and replay)
+    if meshcat is not None:
+        from cmd_drake.visualization import meshcat_viz as viz
     if recording:
         viz.start_recording(meshcat, fps=30)
 
@@ -260,7 +264,7 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
     result = _collect(scenario, built, simulator, wall, fell, max_step)
     if out_dir is not None:
         result.files = _write_outputs(result, Path(out_dir), meshcat if recording else None,
-                                      viz, plots)
+                                      plots)
     return result
 
 
@@ -323,6 +327,7 @@ def _summary(scenario, built, times, states, refs, torques, t_end, wall, fell, m
         "requested_duration_s": float(scenario.duration),
         "wall_s": wall,
         "realtime_factor": t_end / wall if wall > 0 else math.inf,
+        "target_realtime_rate": float(scenario.realtime_rate),
         "final_state": [float(v) for v in states[-1]],
         "final_position_error_m": float(pos_err[-1]),
         "final_yaw_error_rad": float(abs(yaw_err[-1])),
@@ -358,15 +363,18 @@ def csv_header(n_w: int):
             + [f"tau_{i + 1}" for i in range(n_w)] + ["x_r", "y_r", "phi_r"])
 
 
-def _write_outputs(result, out_dir, meshcat, viz, plots):
+def _write_outputs(result, out_dir, meshcat, plots):
     """Write every output into a temp folder, then move each file into ``out_dir``."""
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
     try:
-        names = _write_all(result, tmp, meshcat, viz, plots)
+        names = _write_all(result, tmp, meshcat, plots)
         out_dir.mkdir(parents=True, exist_ok=True)
+        umask = os.umask(0)
+        os.umask(umask)
         files = {}
         for key, name in names.items():
+            os.chmod(tmp / name, 0o666 & ~umask)
             os.replace(tmp / name, out_dir / name)
             files[key] = str(out_dir / name)
         return files
@@ -374,7 +382,7 @@ def _write_outputs(result, out_dir, meshcat, viz, plots):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _write_all(result, d, meshcat, viz, plots):
+def _write_all(result, d, meshcat, plots):
     s = result.scenario
     n = s.plant.n_w
     names = {}
@@ -389,23 +397,19 @@ def _write_all(result, d, meshcat, viz, plots):
                comments="", fmt="%.10g")
     names["csv"] = "log.csv"
     if plots:
-        try:
-            from cmd_drake.visualization import plots as P
-        except ImportError:
-            P = None
-            warnings.warn("cmd_drake.visualization.plots is not available: no PNG plots")
-        if P is not None:
-            title = f"{s.name}: {s.controller.type}"
-            P.plot_states(result.times, result.states, d / "states.png",
-                          reference=result.references, title=title)
-            P.plot_torques(result.torque_times, result.torques, d / "torques.png",
-                           limit=s.torque_limit)
-            ref_xy = None if s.reference is None else result.references[-1, :2]
-            P.plot_path(result.states[:, 0], result.states[:, 1], d / "path.png",
-                        reference_xy=ref_xy)
-            names.update(states_png="states.png", torques_png="torques.png", path_png="path.png")
-    if meshcat is not None and viz is not None:
-        viz.save_replay_html(meshcat, d / "replay.html")
+        from cmd_drake.visualization import plots as P
+        title = f"{s.name}: {s.controller.type}"
+        P.plot_states(result.times, result.states, d / "states.png",
+                      reference=result.references, title=title)
+        P.plot_torques(result.torque_times, result.torques, d / "torques.png",
+                       limit=s.torque_limit, title=title)
+        ref_xy = None if s.reference is None else result.references[-1, :2]
+        P.plot_path(result.states[:, 0], result.states[:, 1], d / "path.png",
+                    reference_xy=ref_xy, title=title)
+        names.update(states_png="states.png", torques_png="torques.png", path_png="path.png")
+    if meshcat is not None:
+        from cmd_drake.visualization.meshcat_viz import save_replay_html
+        save_replay_html(meshcat, d / "replay.html")
         names["replay"] = "replay.html"
     summary = dict(result.summary)
     summary["files"] = sorted(names.values()) + ["summary.json"]
@@ -420,8 +424,33 @@ def _write_all(result, d, meshcat, viz, plots):
 # Diagram graphs
 # ----------------------------------------------------------------------------
 def graphviz_string(scenario: Scenario) -> str:
-    """The closed loop's graph (Graphviz dot source), without a visualiser."""
-    return build_diagram(scenario).diagram.GetGraphvizString()
+    """The closed loop's graph (Graphviz dot source), without a visualiser.
+
+    Drake numbers the nodes by process-wide system ids and emits the edges in
+    an unspecified order; both are made canonical here (ids renumbered in
+    order of appearance, edges sorted) so that re-rendering gives the same SVG.
+    """
+    return _canonical_dot(build_diagram(scenario).diagram.GetGraphvizString())
+
+
+def _canonical_dot(src: str) -> str:
+    import re
+    ids = {}
+
+    def renumber(m):
+        key = (m.group(1), m.group(2))
+        if key not in ids:
+            ids[key] = len([k for k in ids if k[0] == m.group(1)]) + 1
+        return f"{m.group(1)}{ids[key]}"
+
+    src = re.sub(r"\b(s|cluster|_)(\d+)(?=[:\s\[;{]|diagram|subsystems)", renumber, src)
+    lines = src.splitlines()
+    edge = [i for i, line in enumerate(lines) if " -> " in line]
+    if edge:
+        block = sorted(lines[i] for i in edge)
+        for i, line in zip(edge, block):
+            lines[i] = line
+    return "\n".join(lines) + "\n"
 
 
 def render_graph(scenario: Scenario, path) -> Path:

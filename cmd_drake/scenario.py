@@ -202,9 +202,10 @@ class IntegratorConfig:
     Default: ``runge_kutta3`` in fixed-step mode with the step equal to the
     control period (``max_step_s: null``), so every step lies inside one
     zero-order-hold interval.  On balance.yaml this is within 6e-8 m and
-    2e-7 m/s of RK5 at accuracy 1e-12 and runs about 1.7x faster than RK3 with
-    error control at 1e-6 (see README / benchmarks).  ``fixed_step: false``
-    uses error control at ``accuracy``.
+    2e-7 m/s of RK5 at accuracy 1e-12 with 3 derivative evaluations per 2 ms;
+    RK3 with error control at 1e-6 is only slightly more accurate (3e-8 m) and
+    about 1.2x slower, fixed-step RK2 about 1.3x faster but 300x less accurate
+    (2e-5 m).  ``fixed_step: false`` uses error control at ``accuracy``.
     """
 
     scheme: str = "runge_kutta3"

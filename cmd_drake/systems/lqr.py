@@ -54,7 +54,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
+from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
@@ -276,33 +276,27 @@ class LqrBalanceController(LeafSystem):
     # -- control law -----------------------------------------------------
     def error(self, x, x_ref=None) -> np.ndarray:
         """The error ``e`` (8) of state ``x`` against ``x_ref`` (module docstring)."""
-        x = np.asarray(x, dtype=float)
-        e = x.copy()
-        c, s = math.cos(x[2]), math.sin(x[2])
+        X, Y, phi, th, vx, vy, dphi, dth = np.asarray(x, dtype=float).tolist()
         if x_ref is None:
-            dx, dy = x[0], x[1]
+            dx, dy, d = X, Y, phi
+            vxe, vye, the, dphie, dthe = vx, vy, th, dphi, dth
         else:
-            x_ref = np.asarray(x_ref, dtype=float)
-            dx, dy = x[0] - x_ref[0], x[1] - x_ref[1]
-            d = x[2] - x_ref[2]
+            xr, yr, phir, thr, vxr, vyr, dphir, dthr = np.asarray(x_ref, dtype=float).tolist()
+            dx, dy, d = X - xr, Y - yr, phi - phir
             cd, sd = math.cos(d), math.sin(d)
-            vxr, vyr = x_ref[4], x_ref[5]
-            e[3] -= x_ref[3]
-            e[4] -= cd * vxr + sd * vyr
-            e[5] -= -sd * vxr + cd * vyr
-            e[6] -= x_ref[6]
-            e[7] -= x_ref[7]
-            e[2] = d
-        e[0] = c * dx + s * dy
-        e[1] = -s * dx + c * dy
-        e[2] = (e[2] + math.pi) % (2.0 * math.pi) - math.pi
-        return e
+            vxe = vx - (cd * vxr + sd * vyr)
+            vye = vy - (-sd * vxr + cd * vyr)
+            the, dphie, dthe = th - thr, dphi - dphir, dth - dthr
+        c, s = math.cos(phi), math.sin(phi)
+        return np.array([c * dx + s * dy, -s * dx + c * dy,
+                         (d + math.pi) % (2.0 * math.pi) - math.pi,
+                         the, vxe, vye, dphie, dthe])
 
     def control(self, x, x_ref=None) -> np.ndarray:
         """``sat(tau_ff - K e)`` for state ``x`` and reference ``x_ref``."""
         tau = self.tau_ff - self.K @ self.error(x, x_ref)
         lim = self.torque_limit
-        return np.clip(tau, -lim, lim)
+        return np.minimum(np.maximum(tau, -lim), lim)
 
     def _update(self, context, discrete_state):
         x = self._state_port.Eval(context)

@@ -1,0 +1,215 @@
+"""The ``cmd-drake`` command line (also ``python -m cmd_drake``).
+
+Subcommands::
+
+    cmd-drake run SCENARIO.yaml [--out DIR] [--duration T] [--meshcat]
+    cmd-drake graph SCENARIO.yaml [--out FILE.svg]
+    cmd-drake params show [--yaml FILE]
+    cmd-drake analyze controllability [--params FILE]
+
+Every user error (bad or missing scenario file, unknown controller, missing
+field, invalid parameter, bad option) exits with status 2 and one line
+``cmd-drake: error: ...`` on stderr, without a traceback and without writing
+anything.
+"""
+
+import argparse
+import sys
+from pathlib import Path
+
+PROG = "cmd-drake"
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit status 2)."""
+
+    def error(self, message):
+        raise _UsageError(f"{message} (see '{self.prog} --help')")
+
+
+class _UsageError(Exception):
+    pass
+
+
+def _fail(message) -> int:
+    print(f"{PROG}: error: {' '.join(str(message).split())}", file=sys.stderr)
+    return 2
+
+
+def _positive_float(text):
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+    if not value > 0 or value == float("inf"):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog=PROG,
+        description="The Collinear Mecanum Drive (CMD) in Drake: run scenarios, show the "
+                    "parameters, analyse the model.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+
+    run = sub.add_parser(
+        "run", help="simulate a scenario and write its logs, plots, replay and summary",
+        description="Simulate SCENARIO.yaml (see diagrams/balance.yaml), print a summary and "
+                    "write log.npz, log.csv, states/torques/path PNG plots, replay.html and "
+                    "summary.json into DIR.")
+    run.add_argument("scenario", metavar="SCENARIO.yaml", help="the scenario file")
+    run.add_argument("--out", metavar="DIR", default=None,
+                     help="output folder (default: out/<scenario name>)")
+    run.add_argument("--duration", metavar="T", type=_positive_float, default=None,
+                     help="simulated time in s (overrides the scenario's duration)")
+    run.add_argument("--meshcat", action="store_true",
+                     help="serve a live Meshcat on localhost, print its URL and run at real "
+                          "time (in a terminal it then waits for Enter before quitting)")
+
+    graph = sub.add_parser(
+        "graph", help="render a scenario's diagram graph as SVG (graphviz dot)",
+        description="Build the scenario's closed loop and render Diagram.GetGraphvizString() "
+                    "with graphviz 'dot -Tsvg'.")
+    graph.add_argument("scenario", metavar="SCENARIO.yaml")
+    graph.add_argument("--out", metavar="FILE.svg", default=None,
+                       help="output file (default: the scenario path with .svg)")
+
+    params = sub.add_parser("params", help="robot parameters",
+                            description="Show the robot parameters.")
+    psub = params.add_subparsers(dest="params_command", metavar="ACTION", parser_class=_Parser)
+    psub.required = True
+    show = psub.add_parser("show", help="print the parameters as YAML",
+                           description="Print the parameters as YAML (the prototype of "
+                                       "Appendix B, or FILE with missing fields filled in).")
+    show.add_argument("--yaml", metavar="FILE", default=None,
+                      help="a parameter YAML (missing fields take the prototype's values)")
+
+    analyze = sub.add_parser("analyze", help="model analysis",
+                             description="Analyse the linearised model.")
+    asub = analyze.add_subparsers(dest="analyze_command", metavar="ANALYSIS",
+                                  parser_class=_Parser)
+    asub.required = True
+    ctrb = asub.add_parser(
+        "controllability",
+        help="linearisation at upright: Kalman rank, eigenvalues, accessibility rank",
+        description="Print the controllability report of the upright linearisation "
+                    "(thesis 3.2.2).")
+    ctrb.add_argument("--params", metavar="FILE", default=None,
+                      help="a parameter YAML (default: the prototype)")
+    return parser
+
+
+# ----------------------------------------------------------------------------
+def _load_params(filename):
+    from cmd_drake.errors import ParameterError
+    from cmd_drake.params import CmdParameters
+    if filename is None:
+        return CmdParameters.prototype()
+    if not Path(filename).is_file():
+        raise ParameterError(f"{filename}: no such file")
+    return CmdParameters.from_yaml(filename=filename)
+
+
+def _cmd_run(args) -> int:
+    from cmd_drake.runner import build_diagram, run_scenario
+    from cmd_drake.scenario import load_scenario
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None:
+        scenario = scenario.replace(duration=args.duration)
+    # Build once before anything is written or served: a scenario that cannot be
+    # wired fails here.
+    build_diagram(scenario)
+    out = Path(args.out) if args.out is not None else Path("out") / scenario.name
+    if out.exists() and not out.is_dir():
+        return _fail(f"--out: {out} exists and is not a directory")
+    meshcat = None
+    realtime = None
+    if args.meshcat:
+        from pydrake.geometry import Meshcat, MeshcatParams
+        meshcat = Meshcat(MeshcatParams(host="localhost"))
+        print(f"Meshcat: {meshcat.web_url()}  (open it in a browser; running at real time)",
+              flush=True)
+        realtime = 1.0
+    result = run_scenario(scenario, out_dir=out, meshcat=meshcat, realtime_rate=realtime)
+    print(format_summary(result.summary))
+    print(f"wrote {out}/: {', '.join(Path(p).name for p in result.files.values())}")
+    if meshcat is not None and sys.stdin.isatty():
+        try:
+            input(f"Meshcat keeps serving the replay at {meshcat.web_url()}; press Enter to quit. ")
+        except EOFError:
+            pass
+    return 0
+
+
+def format_summary(s: dict) -> str:
+    """A short table of a run's summary."""
+    rows = [
+        ("scenario", s["scenario"]),
+        ("controller", s["controller"]),
+        ("simulated", f"{s['duration_s']:.3f} s"),
+        ("wall", f"{s['wall_s']:.3f} s ({s['realtime_factor']:.1f}x real time)"),
+        ("upright", "yes" if s["upright"] else f"NO (fell at {s['fell_at_s']:.3f} s)"),
+        ("max |theta_p|", f"{s['max_abs_theta_p_rad']:.4f} rad"),
+        ("final position error", f"{s['final_position_error_m'] * 100:.2f} cm"),
+    ]
+    if "rms_position_error_m" in s:
+        rows.append(("rms position error", f"{s['rms_position_error_m'] * 100:.2f} cm"))
+    rows.append(("max |tau|", f"{s['max_abs_tau_Nm']:.4f} N m (limit {s['torque_limit_Nm']:g}, "
+                              f"saturated {s['saturated_steps']}/{s['control_steps']} steps)"))
+    width = max(len(k) for k, _ in rows)
+    return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
+
+
+def _cmd_graph(args) -> int:
+    from cmd_drake.runner import render_graph
+    from cmd_drake.scenario import load_scenario
+    scenario = load_scenario(args.scenario)
+    out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".svg")
+    print(render_graph(scenario, out))
+    return 0
+
+
+def _cmd_params(args) -> int:
+    params = _load_params(args.yaml)
+    sys.stdout.write(params.to_yaml())
+    return 0
+
+
+def _cmd_analyze(args) -> int:
+    params = _load_params(args.params)
+    from cmd_drake.analysis.controllability import (controllability_report,
+                                                    format_controllability_report)
+    print(format_controllability_report(controllability_report(params)))
+    return 0
+
+
+_COMMANDS = {"run": _cmd_run, "graph": _cmd_graph, "params": _cmd_params,
+             "analyze": _cmd_analyze}
+
+
+def main(argv=None) -> int:
+    """Entry point of ``cmd-drake``; returns the exit status (0 ok, 2 user error)."""
+    import warnings
+
+    from cmd_drake.errors import CmdError
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except _UsageError as e:
+        return _fail(e)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("default")
+            return _COMMANDS[args.command](args)
+    except CmdError as e:
+        return _fail(e)
+    except (OSError, ValueError) as e:  # e.g. an unwritable --out
+        return _fail(f"{type(e).__name__}: {e}")
+    except KeyboardInterrupt:
+        return _fail("interrupted")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

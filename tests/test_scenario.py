@@ -1,0 +1,145 @@
+"""Scenario YAML -> typed dataclasses, and the one-line errors of bad files."""
+
+import math
+import tempfile
+import textwrap
+import unittest
+from pathlib import Path
+
+import numpy as np
+
+from cmd_drake import CmdParameters
+from cmd_drake.errors import ScenarioError
+from cmd_drake.scenario import (CONTROLLER_TYPES, IntegratorConfig, LqrControllerConfig,
+                                Scenario, SetpointReference, load_scenario)
+
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+
+MINIMAL = "name: t\nduration: 1.0\ncontroller: {type: lqr}\n"
+
+
+class BalanceYamlTest(unittest.TestCase):
+
+    def test_balance_yaml(self):
+        s = load_scenario(DIAGRAMS / "balance.yaml")
+        self.assertEqual(s.name, "balance")
+        self.assertEqual(s.duration, 10.0)
+        self.assertEqual(s.initial_state, [0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0])
+        self.assertIsInstance(s.controller, LqrControllerConfig)
+        self.assertEqual(s.controller.Q, [0.05, 0.05, 0.05, 1.0, 0.1, 0.1, 0.1, 0.1])
+        self.assertEqual(s.controller.R, 5.0)
+        self.assertEqual(s.controller.rate_hz, 500.0)
+        self.assertEqual(s.torque_limit, 0.1)
+        self.assertIsInstance(s.reference, SetpointReference)
+        self.assertEqual(s.reference.target, [0.0, 1.0, 0.0])
+        self.assertEqual(s.upright_limit_rad, math.pi / 2)
+        self.assertEqual(s.estimator, "none")
+        self.assertEqual(s.plant, CmdParameters.prototype())
+
+    def test_every_yaml_in_diagrams_loads(self):
+        files = sorted(DIAGRAMS.glob("*.yaml"))
+        self.assertGreaterEqual(len(files), 2)
+        for f in files:
+            with self.subTest(file=f.name):
+                self.assertEqual(load_scenario(f).name, f.stem)
+
+    def test_defaults(self):
+        s = load_scenario(text=MINIMAL)
+        self.assertEqual(s.plant, CmdParameters.prototype())
+        self.assertEqual(s.initial_state, [0.0] * 8)
+        self.assertIsNone(s.reference)
+        self.assertEqual(s.upright_limit_rad, math.pi / 2)
+        self.assertEqual(s.controller, LqrControllerConfig())
+        self.assertEqual(s.integrator, IntegratorConfig())
+        self.assertEqual(s.realtime_rate, 0.0)
+
+    def test_plant_fields_override_the_prototype(self):
+        s = load_scenario(text=MINIMAL + "plant: {m_p: 3.0, motor: {controller_current_limit: 4.0}}\n")
+        self.assertEqual(s.plant.m_p, 3.0)
+        self.assertEqual(s.plant.motor.controller_current_limit, 4.0)
+        self.assertEqual(s.plant.r_w, CmdParameters.prototype().r_w)
+
+    def test_delayed_step_reference_source(self):
+        s = load_scenario(text=MINIMAL + "reference: {type: setpoint, target: [1, 2, 0.5], time_s: 0.5}\n")
+        src = s.reference.make_source()
+        ctx = src.CreateDefaultContext()
+        for t, expected in [(0.0, np.zeros(8)), (0.49, np.zeros(8)),
+                            (0.5, [1, 2, 0.5, 0, 0, 0, 0, 0]), (3.0, [1, 2, 0.5, 0, 0, 0, 0, 0])]:
+            ctx.SetTime(t)
+            np.testing.assert_array_equal(src.get_output_port().Eval(ctx), expected)
+
+    def test_python_construction_validates(self):
+        with self.assertRaisesRegex(ScenarioError, r"^duration: must be positive"):
+            Scenario(name="a", duration=-1.0, controller=LqrControllerConfig())
+        s = Scenario(name="a", duration=1.0, controller=LqrControllerConfig())
+        with self.assertRaisesRegex(ScenarioError, r"^initial_state: needs 8"):
+            s.replace(initial_state=[0.0])
+
+    def test_registry_has_lqr(self):
+        self.assertIs(CONTROLLER_TYPES["lqr"], LqrControllerConfig)
+
+
+class ScenarioErrorTest(unittest.TestCase):
+    """Each bad input raises ScenarioError with one line naming the field."""
+
+    CASES = [
+        # (yaml text, regex the message must match)
+        ("duration: 1.0\ncontroller: {type: lqr}\n", r"name: missing required field"),
+        ("name: t\ncontroller: {type: lqr}\n", r"duration: missing required field"),
+        ("name: t\nduration: 1\n", r"controller: missing required field"),
+        (MINIMAL + "colour: red\n", r"colour: unknown field"),
+        ("name: t\nduration: 1\ncontroller: {type: pid}\n", r"controller.type: unknown controller 'pid'"),
+        ("name: t\nduration: 1\ncontroller: {Q: [1,1,1,1,1,1,1,1]}\n", r"controller.type: missing"),
+        ("name: t\nduration: 1\ncontroller: {type: lqr, gain: 3}\n", r"controller.gain: unknown field"),
+        ("name: t\nduration: 1\ncontroller: {type: lqr, Q: [1, 2]}\n", r"controller.Q: needs 8 numbers"),
+        ("name: t\nduration: 1\ncontroller: {type: lqr, R: -5}\n", r"controller.R: must be positive"),
+        ("name: t\nduration: 1\ncontroller: {type: lqr, R: abc}\n", r"controller.R: "),
+        ("name: t\nduration: 1\ncontroller: {type: lqr, rate_hz: [1]}\n", r"controller.rate_hz: "),
+        ("name: t\nduration: 1\ncontroller: {type: lqr, torque_limit: .nan}\n",
+         r"controller.torque_limit: must be a finite number"),
+        ("name: t\nduration: 1\ncontroller: lqr\n", r"controller: must be a mapping"),
+        ("name: t\nduration: -1\ncontroller: {type: lqr}\n", r"duration: must be positive"),
+        ("name: t\nduration: soon\ncontroller: {type: lqr}\n", r"duration: "),
+        (MINIMAL + "initial_state: [0, 0, 0]\n", r"initial_state: needs 8 numbers"),
+        (MINIMAL + "initial_state: [0, 0, 0, 2.0, 0, 0, 0, 0]\n", r"initial_state\[3\]: .*upright_limit"),
+        (MINIMAL + "plant: {m_p: -1.0}\n", r"plant.m_p: must be positive"),
+        (MINIMAL + "plant: {wheels: 4}\n", r"plant.wheels: unknown field"),
+        (MINIMAL + "plant: {alpha: [0.7, -0.7, 0.7]}\n", r"plant.l: has 4 entries"),
+        (MINIMAL + "reference: {type: spline}\n", r"reference.type: unknown reference 'spline'"),
+        (MINIMAL + "reference: {type: setpoint, target: [1, 2]}\n", r"reference.target: needs 3"),
+        (MINIMAL + "estimator: ekf\n", r"estimator: unknown estimator 'ekf'"),
+        (MINIMAL + "log_rate_hz: 0\n", r"log_rate_hz: must be positive"),
+        (MINIMAL + "integrator: {scheme: euler}\n", r"integrator.scheme: unknown integrator"),
+        ("name: a/b\nduration: 1\ncontroller: {type: lqr}\n", r"name: must not contain path"),
+        ("- 1\n- 2\n", r"must be a mapping"),
+        ("name: [\n", r"not valid YAML"),
+    ]
+
+    def test_each_case(self):
+        for text, regex in self.CASES:
+            with self.subTest(text=text):
+                with self.assertRaises(ScenarioError) as cm:
+                    load_scenario(text=text)
+                msg = str(cm.exception)
+                self.assertRegex(msg, regex)
+                self.assertNotIn("\n", msg)
+                self.assertTrue(msg.startswith("scenario: "), msg)
+
+    def test_missing_file(self):
+        with self.assertRaisesRegex(ScenarioError, r"nope.yaml: no such file"):
+            load_scenario("nope.yaml")
+
+    def test_file_name_in_message(self):
+        with tempfile.TemporaryDirectory() as d:
+            p = Path(d) / "bad.yaml"
+            p.write_text(textwrap.dedent("""\
+                name: bad
+                duration: 1
+                controller: {type: mpc}
+                """))
+            with self.assertRaisesRegex(ScenarioError, r"bad.yaml: controller.type: unknown"):
+                load_scenario(p)
+
+
+if __name__ == "__main__":
+    unittest.main()
