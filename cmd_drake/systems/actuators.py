@@ -56,9 +56,13 @@ loop-free as long as the estimator's output is held in discrete state.
 
 Both blocks are float-only (not scalar-convertible); linearise the plant
 without them.
+
+Cost: `WheelMotors.torques` ~8 us, the output port ~21 us per evaluation
+(three input evaluations); it is evaluated at every integrator stage.  The
+48 cycles/rev cogging also shortens the error-controlled steps: plant alone
+~120 simulated s per wall s, plant + motors ~17 (measured, Drake 1.51.1).
 """
 
-from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
@@ -118,6 +122,9 @@ class CoggingParameters:
     phases: List[float] = field(default_factory=lambda: [0.0])
     wheel_offsets: List[float] = field(default_factory=list)
 
+    def __post_init__(self):
+        self.validate()
+
     def validate(self) -> None:
         k = len(self.harmonics)
         if len(self.amplitudes) != k or len(self.phases) != k:
@@ -165,6 +172,9 @@ class WheelMotorParameters:
     kinetic_friction: float = PROTOTYPE_KINETIC_FRICTION
     friction_rate_width: float = 0.1
 
+    def __post_init__(self):
+        self.validate()
+
     def validate(self) -> None:
         _bool("motors.saturation", self.saturation)
         _bool("motors.cogging", self.cogging)
@@ -202,6 +212,9 @@ class MotorCompensationParameters:
     friction: bool = True
     model: WheelMotorParameters = field(default_factory=WheelMotorParameters)
 
+    def __post_init__(self):
+        self.validate()
+
     def validate(self) -> None:
         _bool("compensation.cogging", self.cogging)
         _bool("compensation.friction", self.friction)
@@ -221,10 +234,19 @@ class CoggingModel:
             raise ParameterError(
                 f"cogging.wheel_offsets: must hold 0 or n_w = {n_w} angles, got {offsets.size}")
         self.offsets = offsets if offsets.size else np.zeros(n_w)
+        # Fast path for the common one-harmonic model (a few us per call).
+        self._single = len(self.n) == 1
+        if self._single:
+            self._n0, self._A0 = float(self.n[0]), float(self.A[0])
+            self._phase_i = self._n0 * self.offsets + float(self.phase[0])
 
     def __call__(self, theta_e) -> np.ndarray:
-        """Cogging torque on each wheel (N m) at the relative angles ``theta_e``."""
-        arg = np.multiply.outer(np.asarray(theta_e, dtype=float) + self.offsets, self.n)
+        """Cogging torque on each wheel (N m) at the relative angles ``theta_e``
+        (shape (..., n_w))."""
+        theta_e = np.asarray(theta_e, dtype=float)
+        if self._single:
+            return self._A0 * np.sin(self._n0 * theta_e + self._phase_i)
+        arg = np.multiply.outer(theta_e + self.offsets, self.n)
         return np.sin(arg + self.phase) @ self.A
 
 
@@ -300,15 +322,14 @@ class WheelMotors(_WheelTorqueBlock):
         """Wheel torques for a command at state ``x`` and wheel angles (pure)."""
         m = self.motors
         tau = np.asarray(command, dtype=float)
+        x = np.asarray(x, dtype=float)
         if m.saturation:
-            tau = np.clip(tau, -self.torque_limit, self.torque_limit)
-        if m.cogging or m.friction:
-            theta_e, dtheta_e = self.relative_motion(x, wheel_angles)
-            if m.cogging:
-                tau = tau + self.cogging_model(theta_e)
-            if m.friction:
-                tau = tau + kinetic_friction(dtheta_e, m.kinetic_friction,
-                                             m.friction_rate_width)
+            tau = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
+        if m.cogging:
+            tau = tau + self.cogging_model(np.asarray(wheel_angles, dtype=float) - x[3])
+        if m.friction:
+            dtheta_e = self._W @ x[4:7] - x[7]
+            tau = tau - m.kinetic_friction * np.tanh(dtheta_e * (1.0 / m.friction_rate_width))
         return tau
 
     def get_wheel_torques_output_port(self):

@@ -82,9 +82,14 @@ Timing.  The initialization event stores a first sample; the periodic events
 then sample at ``t_k = k / rate_hz`` (including t = 0).  As for any Drake
 discrete update, a value sampled at ``t_k`` is visible from just after ``t_k``
 on; a logger publishing at ``t_k`` sees the sample of ``t_{k-1}``.
+
+Cost (measured on this machine, Drake 1.51.1, standalone with constant inputs,
+including the simulator's event handling): encoders ~9 us, gyro ~14 us,
+accelerometer ~27 us per sample (the last evaluates the forward dynamics).
+The larger price of 1 kHz sensors is that the integrator must stop at every
+sample: plant alone ~120 simulated s per wall s, with the three sensors ~8.
 """
 
-from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
@@ -117,15 +122,22 @@ def _finite(name, value, *, positive=False, nonnegative=False):
     return value
 
 
+def _array(name, value):
+    try:
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name}: must hold numbers, got {value!r}") from None
+
+
 def _vec3(name, value):
-    arr = np.asarray(value, dtype=float)
+    arr = _array(name, value)
     if arr.shape != (3,) or not np.all(np.isfinite(arr)):
         raise ParameterError(f"{name}: must be 3 finite numbers, got {value!r}")
     return arr
 
 
 def _mat3(name, value):
-    arr = np.asarray(value, dtype=float)
+    arr = _array(name, value)
     if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
         raise ParameterError(f"{name}: must be a finite 3 x 3 matrix, got {value!r}")
     if not np.allclose(np.diag(arr), 1.0):
@@ -203,6 +215,9 @@ class EncoderParameters:
     noise_std: float = 0.0
     seed: int = 0
 
+    def __post_init__(self):
+        self.validate()
+
     def validate(self) -> None:
         _check_common("encoders", self)
         if self.counts_per_rev is not None:
@@ -244,14 +259,17 @@ class GyroscopeParameters:
 
     rate_hz: float = DEFAULT_RATE_HZ
     noise_std: float = 1.75e-3
-    bias: Optional[List[float]] = None
+    bias: Optional[list[float]] = None
     bias_std: float = 0.01
     bias_random_walk: float = 2e-5
-    scale: Optional[List[float]] = None
-    misalignment: Optional[List[List[float]]] = None
+    scale: Optional[list[float]] = None
+    misalignment: Optional[list[list[float]]] = None
     scale_error_max: float = 0.03
     cross_axis_max: float = 0.02
     seed: int = 0
+
+    def __post_init__(self):
+        self.validate()
 
     def validate(self) -> None:
         _check_common("gyroscope", self)
@@ -297,13 +315,16 @@ class AccelerometerParameters:
     rate_hz: float = DEFAULT_RATE_HZ
     position: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.1])
     noise_std: float = 0.1
-    bias: Optional[List[float]] = None
+    bias: Optional[list[float]] = None
     bias_std: float = 0.05
-    scale: Optional[List[float]] = None
-    misalignment: Optional[List[List[float]]] = None
+    scale: Optional[list[float]] = None
+    misalignment: Optional[list[list[float]]] = None
     scale_error_max: float = 0.03
     cross_axis_max: float = 0.02
     seed: int = 0
+
+    def __post_init__(self):
+        self.validate()
 
     def validate(self) -> None:
         _check_common("accelerometer", self)
