@@ -87,6 +87,10 @@ class CmdModel:
         self._J_s2 = P.I_pby - P.I_pbz + k_text * P.m_p * P.h_p ** 2
         self._M44 = P.I_pbx + k_text * P.m_p * P.h_p ** 2
         self._mgh = P.m_p * P.g * P.h_p
+        Ms = self.M_spin
+        self._mass_consts = (Ms[0, 0] + self._m_t, Ms[0, 1], Ms[0, 2], Ms[1, 1] + self._m_t,
+                             Ms[1, 2] + self._mw_sum_l, self._M44,
+                             Ms[2, 2] + self._J0 + P.I_pbz)
 
         # Input map (3.2.28): u = Lambda tau; B = [Lambda; -1^T] = B_hat Lambda.
         self.Lambda = k.wheel_matrix.T.copy()  # (3 x n) = -(1/r_w)[cot; 1; l]
@@ -248,6 +252,44 @@ class CmdModel:
         cv2 = (hc * vx + ds * w) * dth + vx * mu_y - vy * mu_x
         cv3 = -(hc * vx * w + 0.5 * ds * w * w) - self._mgh * s
         return np.array([cv0, cv1, cv2, cv3])
+
+    def plant_derivative(self, s, tau, wheel_angles: bool = True) -> np.ndarray:
+        """d/dt of the plant state ``s = [p, v(, theta_1..n)]`` in one fused,
+        scalar float evaluation (the Simulator's hot path; equal to
+        `state_derivative` plus the wheel rates ``a_i . v``)."""
+        x_, y_, phi, th, vx, vy, w, dth = s[:8].tolist()
+        sn, cs = math.sin(th), math.cos(th)
+        hs, hc = self._mphp * sn, self._mphp * cs
+        mu_x = self._m_t * vx + hs * w
+        mu_y = self._m_t * vy + self._mw_sum_l * w - hc * dth
+        ds = 2.0 * self._J_s2 * sn * cs
+        r0, r1, r2, r3 = (self.F @ s[4:8] + self.B @ tau).tolist()
+        r0 -= hc * w * dth - w * mu_y
+        r1 -= hs * dth * dth + w * mu_x
+        r2 -= (hc * vx + ds * w) * dth + vx * mu_y - vy * mu_x
+        r3 += hc * vx * w + 0.5 * ds * w * w + self._mgh * sn
+        a, b, c0, d, e, k, J0 = self._mass_consts
+        c = c0 + hs
+        f = -hc
+        J = J0 + self._J_s2 * sn * sn
+        d2 = d - f * f / k
+        r1b = r1 - f * r3 / k
+        A00 = d2 * J - e * e
+        A01 = c * e - b * J
+        A02 = b * e - c * d2
+        A11 = a * J - c * c
+        A12 = b * c - a * e
+        A22 = a * d2 - b * b
+        inv_det = 1.0 / (a * A00 + b * A01 + c * A02)
+        dvx = (A00 * r0 + A01 * r1b + A02 * r2) * inv_det
+        dvy = (A01 * r0 + A11 * r1b + A12 * r2) * inv_det
+        ddphi = (A02 * r0 + A12 * r1b + A22 * r2) * inv_det
+        cp, sp = math.cos(phi), math.sin(phi)
+        head = [cp * vx - sp * vy, sp * vx + cp * vy, w, dth,
+                dvx, dvy, ddphi, (r3 - f * dvy) / k]
+        if wheel_angles:
+            return np.concatenate([head, self._A @ s[4:8]])
+        return np.array(head)
 
     def state_derivative(self, x, tau) -> np.ndarray:
         """d/dt [p, v] (8,) for the state x = [p, v]."""

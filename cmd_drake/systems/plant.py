@@ -24,8 +24,6 @@ evaluate `CmdModel.forward_dynamics_generic` (pydrake.math).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
@@ -80,17 +78,16 @@ def CmdPlant_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             s = context.get_continuous_state_vector().CopyToVector()
             tau = self._torque_port.Eval(context)
-            v = s[4:8]
             model = self.model
             if self._is_float:
-                c, si = math.cos(s[2]), math.sin(s[2])
-                out = np.empty(8 + self._n_z)
-                out[4:8] = model.forward_dynamics(s[:4], v, tau)
-            else:
-                from pydrake.math import cos, sin
-                c, si = cos(s[2]), sin(s[2])
-                out = np.empty(8 + self._n_z, dtype=object)
-                out[4:8] = model.forward_dynamics_generic(s[:4], v, tau)
+                derivatives.get_mutable_vector().SetFromVector(
+                    model.plant_derivative(s, tau, self._n_z > 0))
+                return
+            from pydrake.math import cos, sin
+            v = s[4:8]
+            c, si = cos(s[2]), sin(s[2])
+            out = np.empty(8 + self._n_z, dtype=object)
+            out[4:8] = model.forward_dynamics_generic(s[:4], v, tau)
             out[0] = c * v[0] - si * v[1]
             out[1] = si * v[0] + c * v[1]
             out[2] = v[2]
