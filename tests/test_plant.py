@@ -66,22 +66,34 @@ class TestPlantPorts(unittest.TestCase):
         self.assertFalse(plant.HasOutputPort("wheel_angles"))
 
     def test_state_output_and_derivatives_match_model(self):
-        params = CmdParameters.prototype()
-        plant = CmdPlant(params)
-        model = CmdModel(params)
+        """The fused hot path equals the model's reference evaluation, for
+        every layout and both text variants."""
+        variants = [dict(layout, **opts) for layout in LAYOUTS.values()
+                    for opts in ({}, dict(roller_self_friction=True, pendulum_inertia="text"))]
         rng = np.random.default_rng(1)
-        ctx = plant.CreateDefaultContext()
-        x = rng.uniform(-1, 1, 8)
-        theta = rng.uniform(-3, 3, 4)
-        tau = rng.uniform(-0.1, 0.1, 4)
-        plant.SetState(ctx, x, theta)
-        plant.get_input_port(0).FixValue(ctx, tau)
-        np.testing.assert_allclose(plant.GetOutputPort("state").Eval(ctx), x)
-        np.testing.assert_allclose(plant.GetOutputPort("wheel_angles").Eval(ctx), theta)
-        d = plant.EvalTimeDerivatives(ctx).CopyToVector()
-        np.testing.assert_allclose(d[:8], model.state_derivative(x, tau), rtol=1e-13, atol=1e-13)
-        np.testing.assert_allclose(d[8:], model.kinematics.wheel_rates(x[4:]), rtol=1e-13,
-                                   atol=1e-13)
+        for kwargs in variants:
+            with self.subTest(**{k: str(v) for k, v in kwargs.items()}):
+                params = CmdParameters.prototype(**kwargs)
+                n = params.n_w
+                plant = CmdPlant(params)
+                model = CmdModel(params)
+                ctx = plant.CreateDefaultContext()
+                x = rng.uniform(-1, 1, 8)
+                theta = rng.uniform(-3, 3, n)
+                tau = rng.uniform(-0.1, 0.1, n)
+                plant.SetState(ctx, x, theta)
+                plant.get_input_port(0).FixValue(ctx, tau)
+                np.testing.assert_allclose(plant.GetOutputPort("state").Eval(ctx), x)
+                np.testing.assert_allclose(plant.GetOutputPort("wheel_angles").Eval(ctx), theta)
+                d = plant.EvalTimeDerivatives(ctx).CopyToVector()
+                np.testing.assert_allclose(d[:8], model.state_derivative(x, tau), rtol=1e-13,
+                                           atol=1e-13)
+                np.testing.assert_allclose(d[8:], model.kinematics.wheel_rates(x[4:]),
+                                           rtol=1e-13, atol=1e-13)
+                # ... and the scalar-generic path used under AutoDiffXd.
+                np.testing.assert_allclose(
+                    np.asarray(model.forward_dynamics_generic(x[:4], x[4:], tau), dtype=float),
+                    d[4:8], rtol=1e-12, atol=1e-12)
 
 
 class TestScalarConversion(unittest.TestCase):
