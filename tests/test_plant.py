@@ -123,6 +123,23 @@ class TestScalarConversion(unittest.TestCase):
                 np.testing.assert_allclose(lin.A(), A_fd, rtol=1e-6, atol=1e-6 * np.abs(A_fd).max())
                 np.testing.assert_allclose(lin.B(), B_fd, rtol=1e-6, atol=1e-6 * np.abs(B_fd).max())
 
+    def test_drake_linearize_equals_the_analysis_linearisation(self):
+        """Drake's Linearize on the plant equals cmd_drake.analysis.linearize
+        at the upright and hanging equilibria."""
+        from cmd_drake.analysis.linearization import linearize
+        for n_w, layout in LAYOUTS.items():
+            params = CmdParameters.prototype(**layout)
+            plant = CmdPlant(params, wheel_angles=False)
+            for theta_p in (0.0, np.pi):
+                with self.subTest(n_w=n_w, theta_p=theta_p):
+                    ctx = plant.CreateDefaultContext()
+                    plant.SetState(ctx, [0.3, -0.2, 0.7, theta_p, 0, 0, 0, 0])
+                    plant.get_input_port(0).FixValue(ctx, np.zeros(n_w))
+                    lin = Linearize(plant, ctx)
+                    ref = linearize(params, theta_p, x=0.3, y=-0.2, phi=0.7)
+                    np.testing.assert_allclose(lin.A(), ref.A, rtol=1e-12, atol=1e-12)
+                    np.testing.assert_allclose(lin.B(), ref.B, rtol=1e-12, atol=1e-12)
+
     def test_lqr_directly_on_the_plant(self):
         for n_w, layout in LAYOUTS.items():
             with self.subTest(n_w=n_w):

@@ -35,21 +35,31 @@ by central differences of that bracket's exact value, with the step
 ``h_k = FD_STEP * max(1, |x_k|)``, ``FD_STEP = eps^(1/3) = 6.1e-6`` (the
 optimum for central differences: truncation ``O(h^2)`` and rounding
 ``O(eps / h)`` balance at about ``eps^(2/3) = 4e-11`` relative).  Depth-2
-brackets agree with the exact symbolic ones to about 1e-9 relative (measured in
-the tests); each further level of nesting loses roughly another factor
-``1 / h`` of rounding, so levels beyond 2 should be cross-checked with
-``method="symbolic"``.
+brackets agree with the exact symbolic ones to better than 1e-10 relative
+(5e-11 measured for ``[[f, g1], [f, g3]]`` at a random state; checked in the
+tests).  Each further level of nesting adds one more central difference of a
+central-difference result, so the error grows by roughly ``1 / h`` per level;
+beyond depth 2 treat small singular values with care.
 
 ``method="symbolic"`` (exact, slow).  The fields are built as
 `pydrake.symbolic.Expression` s of the 8 state variables and differentiated
-symbolically with `pydrake.symbolic.Jacobian`; values are exact to rounding at
-every depth, but the expressions grow quickly (a depth-2 bracket is a few
-million characters; about 1.5 s each to build), so use it for cross-checks.
+symbolically with `pydrake.symbolic.Jacobian`; values are exact to rounding,
+but the expressions grow quickly: a depth-2 bracket takes 0.2-1 s (millions of
+characters), a depth-3 one about 500 s.  Use it to cross-check depth <= 2.
 
 Rank tolerance: `cmd_drake.analysis.controllability.numerical_rank` with
 ``ACCESSIBILITY_RTOL = 1e-7``: three decades above the central-difference error
 of depth-2 brackets, and far below the smallest genuine equilibrated singular
-value measured (about 1e-2).
+value measured (0.29-0.53 at the report's states for the prototype).
+
+Results (prototype, n_w = 3, 4, 5 layouts): rank Q0 = 3, Q1 = 6, Q2 = 8 at the
+equilibria and at random states, and the thesis set (3.2.57) alone has rank 8,
+so the CMD is STLA.  With ``h_p = 0`` the linearisation is only rank 7 (the
+uncontrollable direction mixes y, vy and dtheta_p: the y force and the pitch
+share the input ``sum tau``), yet the bracket rank is still 8: ``[g_1, [f, g_3]]``
+is a pure vy acceleration from combining x force and yaw torque (the
+centripetal term ``dphi mu_x``), which the pitch does not feel when ``h_p = 0``.
+That is accessibility, not the linear STLC test of Theorem 1.
 """
 
 from __future__ import annotations
@@ -245,8 +255,11 @@ class LieBracketEvaluator:
         return np.column_stack(cols) if cols else np.zeros((8, 0))
 
     # -- autodiff + central differences
-    @staticmethod
-    def _check_state(x):
+    _CACHE_LIMIT = 50000  # entries; values and Jacobians at perturbed states are memoised
+
+    def _check_state(self, x):
+        if len(self._cache) > self._CACHE_LIMIT:
+            self._cache.clear()
         x = np.asarray(x, dtype=float).ravel()
         if x.shape != (8,) or not np.all(np.isfinite(x)):
             raise DomainError(f"x: must be 8 finite numbers [p, v], got shape {x.shape}")
@@ -267,7 +280,8 @@ class LieBracketEvaluator:
         hit = self._cache.get(key)
         if hit is None:
             X, Y = node
-            hit = self._jacobian(Y, x) @ self._value(X, x) - self._jacobian(X, x) @ self._value(Y, x)
+            hit = (self._jacobian(Y, x) @ self._value(X, x)
+                   - self._jacobian(X, x) @ self._value(Y, x))
             self._cache[key] = hit
         return hit
 
@@ -309,7 +323,8 @@ class LieBracketEvaluator:
         name = bracket_name(node)
         if name not in exprs:
             X, Y = node
-            exprs[name] = self._sym_jac(Y) @ self._sym_expr(X) - self._sym_jac(X) @ self._sym_expr(Y)
+            exprs[name] = (self._sym_jac(Y) @ self._sym_expr(X)
+                           - self._sym_jac(X) @ self._sym_expr(Y))
         return exprs[name]
 
     def _sym_eval(self, expr, x):
@@ -445,7 +460,8 @@ def accessibility_summary(params=None, *, n_random: int = 3, seed: int = 0,
     # pad level ranks so the table has one column per level
     width = max(len(r["level_ranks"]) for r in rows)
     for r in rows:
-        r["level_ranks"] = r["level_ranks"] + [r["level_ranks"][-1]] * (width - len(r["level_ranks"]))
+        ranks = r["level_ranks"]
+        r["level_ranks"] = ranks + [ranks[-1]] * (width - len(ranks))
     return {"states": rows, "rank": min(r["rank"] for r in rows), "basis": rows[0]["basis"],
             "thesis_set": list(THESIS_SET), "method": method, "rtol": ACCESSIBILITY_RTOL,
             "fd_step": FD_STEP if method == "autodiff" else None}

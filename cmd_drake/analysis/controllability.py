@@ -21,11 +21,16 @@ rank:
    ``A``), which the row scaling would otherwise amplify;
 3. every non-zero row is scaled to unit 2-norm (state units);
 
-and then counts the singular values above ``rtol * sigma_max``.  The default
+and then counts the singular values above ``rtol * sigma_max``.  Step 2
+assumes that genuine entries lie within a factor ``1 / rtol`` of their
+column's largest one, i.e. that the state units are not absurdly disparate; a
+diagonal rescaling of rows and columns by up to 1e3 each leaves the rank
+unchanged (tested), whereas a plain SVD rank is unit dependent.  The default
 ``KALMAN_RTOL = 1e-9`` sits between the rounding level of exact (AutoDiff)
 Jacobians (about 1e-15 relative; the exactly uncontrollable ``h_p = 0`` mode
-gives 2e-18) and the smallest genuine equilibrated singular value measured for
-the layouts in the tests (about 1e-2), with six decades of margin either side.
+gives 2e-16 after equilibration) and the smallest genuine equilibrated singular
+value measured (0.12-0.19 for the n_w = 3, 4, 5 layouts of the tests, 0.02 with
+the text's friction and inertia variants): six decades of margin either side.
 Every result carries the equilibrated singular values, so the gap can be read
 off.
 
@@ -228,9 +233,8 @@ def controllability_report(params=None, *, rtol: float = KALMAN_RTOL, accessibil
         "h_p": float(model.params.h_p),
         "rank_tolerance": {
             "kalman_rtol": rtol,
-            "description": ("rank = number of singular values > rtol * sigma_max of the Kalman "
-                            "matrix after unit-norm column scaling, zeroing of entries below "
-                            "rtol of their column, and unit-norm row scaling"),
+            "description": ("count of singular values > rtol * sigma_max after unit-norm "
+                            "columns, zeroing entries < rtol of their column, unit-norm rows"),
         },
     }
     for name, theta_p in (("upright", 0.0), ("hanging", math.pi)):
@@ -272,7 +276,10 @@ def _fmt_complex(z, digits=4):
 
 
 def format_controllability_report(report: dict) -> str:
-    """A plain-text table of `controllability_report` (for ``cmd-drake analyze controllability``)."""
+    """A plain-text table of `controllability_report`.
+
+    Used by ``cmd-drake analyze controllability``.
+    """
     n = report["n_states"]
     lines = [
         f"CMD controllability (thesis 3.2.2): n_w = {report['n_w']}, h_p = {report['h_p']:.6g} m, "
@@ -288,19 +295,25 @@ def format_controllability_report(report: dict) -> str:
                      f" ({e['n_positive']} eigenvalue(s) with Re > 0)")
     for name in ("upright", "hanging"):
         e = report[name]
-        lines.append(f"  eigenvalues {name:<8}: " + ", ".join(_fmt_complex(z) for z in e["eigenvalues"]))
+        lines.append(f"  eigenvalues {name:<8}: "
+                     + ", ".join(_fmt_complex(z) for z in e["eigenvalues"]))
         if e["uncontrollable_modes"]:
             lines.append(f"  uncontrollable modes (PBH) {name}: "
                          + ", ".join(_fmt_complex(z) for z in e["uncontrollable_modes"]))
     lines.append(f"  linearisation controllable at both equilibria (STLC there): "
                  f"{'yes' if report['controllable'] else 'no'}")
     tol = report["rank_tolerance"]
-    lines.append(f"  Kalman rank tolerance: rtol = {tol['kalman_rtol']:.1e} ({tol['description']})")
+    lines.append(f"  Kalman rank tolerance: rtol = {tol['kalman_rtol']:.1e}")
+    lines.append(f"    ({tol['description']})")
     acc = report.get("accessibility")
     if acc:
-        lines += ["", f"Lie-bracket accessibility (3.2.44-57), u = Lambda tau (3 inputs), "
-                      f"bracket Jacobians by {tol.get('method', '?')}, "
-                      f"rtol = {tol.get('accessibility_rtol', float('nan')):.1e}"]
+        if acc.get("method") == "autodiff":
+            how = (f"AutoDiffXd, nested brackets by central differences "
+                   f"(relative step {acc['fd_step']:.1e})")
+        else:
+            how = "exact symbolic Jacobians"
+        lines += ["", "Lie-bracket accessibility (3.2.44-57), u = Lambda tau (3 inputs)",
+                  f"  bracket Jacobians: {how}; rank rtol = {acc['rtol']:.1e}"]
         lines.append(f"{'state':<26}" + "".join(f"{'rank Q' + str(k):>10}" for k in
                                                  range(len(acc['states'][0]['level_ranks'])))
                      + f"{'rank (3.2.57)':>15}{'min sv':>11}")
