@@ -102,6 +102,7 @@ class Vertex:
             raise ScenarioError(f"vertex.time: must be finite, got {time!r}")
         pos = _finite_vector(position, "vertex.position")
         self.constraints: Dict[int, np.ndarray] = {0: pos}
+        self._dimension = pos.shape[0]
         self.boundary = bool(boundary)
 
     @classmethod
@@ -118,9 +119,17 @@ class Vertex:
         """A position-only vertex."""
         return cls(time, position)
 
+    @classmethod
+    def free(cls, time, dimension: int):
+        """A vertex with no fixed derivative (only continuity): a subsegment
+        boundary of (7.4.1-3)."""
+        v = cls(time, np.zeros(int(dimension)))
+        del v.constraints[0]
+        return v
+
     @property
     def dimension(self) -> int:
-        return self.constraints[0].shape[0]
+        return self._dimension
 
     def add_constraint(self, order, value) -> "Vertex":
         """Fix derivative ``order`` (>= 1) to ``value`` (D,)."""
@@ -388,8 +397,20 @@ class PolynomialOptimization:
         return PolynomialSolution(self._to_segments(x, T), self.breaks(T), cost, "closed_form",
                                   multipliers=nu * scale[:, None])
 
+    def derivative_rows(self, durations, segment: int, order: int, t) -> np.ndarray:
+        """Rows r (len(t), degree + 1) with ``p_segment^(order)(t) = r @ a``,
+        where ``a`` are the *scaled* coefficients of one dimension of that
+        segment (``a_m = c_m T^m``, the decision variables of `solve_qp`) and
+        t is local time in [0, T]."""
+        T = float(self._check_durations(durations)[segment])
+        s = np.atleast_1d(np.asarray(t, dtype=float)) / T
+        m = np.arange(self.degree + 1)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            powers = np.where(m >= order, s[:, None] ** np.maximum(m - order, 0), 0.0)
+        return powers * self._fall[order] / T ** order
+
     def solve_qp(self, durations=None, solver: str = "clarabel",
-                 tolerance: float | None = None) -> PolynomialSolution:
+                 tolerance: float | None = None, augment=None) -> PolynomialSolution:
         """The same program as a QP through `MathematicalProgram` (7.3.5-11).
 
         Parameters
@@ -400,6 +421,12 @@ class PolynomialOptimization:
             1e-6 for OSQP, a first-order method that rarely reaches tighter
             tolerances here; its solution polishing then gives costs within
             about 1e-7 of the closed form).
+        augment : callable, optional
+            ``augment(prog, X, T)``, called before solving with the program,
+            the (D, M * (degree + 1)) array of scaled-coefficient variables
+            (segment i of dimension d is ``X[d, i*(degree+1):(i+1)*(degree+1)]``,
+            see `derivative_rows`) and the durations, to add constraints (the
+            velocity constraints of 7.4).
         """
         from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
                                      SolverOptions)
@@ -412,6 +439,8 @@ class PolynomialOptimization:
         HD = np.kron(np.eye(D), H)
         prog.AddQuadraticCost(2.0 * HD, np.zeros(n * D), X, is_convex=True)
         prog.AddLinearEqualityConstraint(np.kron(np.eye(D), A), b.T.reshape(-1), X)
+        if augment is not None:
+            augment(prog, X.reshape(D, n), T)
         options = SolverOptions()
         if solver == "clarabel":
             tolerance = 1e-10 if tolerance is None else tolerance
