@@ -8,6 +8,11 @@
   `solve_qp` return Drake `PiecewisePolynomial` s.
 * `optimize_segment_times` (timing.py): segment durations by gradient descent
   on (7.3.16).
+* `solve_recursive`, `solve_sos` (constrained.py, sos.py): velocity-constrained
+  trajectories on three subsegments per segment (7.4.1-8), per axis or under a
+  circular limit through an M-gon.
+* `TrapezoidalLimits`, `plan_min_time`, `solve_min_time` (min_time.py): the
+  two-stage trapezoidal minimum-time timing (7.4.22-30).
 
 Pure math: nothing here builds Drake systems.
 """
@@ -17,7 +22,10 @@ from cmd_drake.planning.polynomials import (Derivative, PolynomialOptimization,
                                             PolynomialSolution, Segment, Vertex,
                                             solve_closed_form, solve_qp)
 from cmd_drake.planning.timing import TimingResult, optimize_segment_times
+from cmd_drake.planning.constrained import solve_recursive, solve_sos
+from cmd_drake.planning.min_time import TrapezoidalLimits, plan_min_time, solve_min_time
 
 __all__ = ["FlatModel", "Derivative", "Vertex", "Segment", "PolynomialOptimization",
            "PolynomialSolution", "solve_closed_form", "solve_qp", "TimingResult",
-           "optimize_segment_times"]
+           "optimize_segment_times", "solve_recursive", "solve_sos", "TrapezoidalLimits",
+           "plan_min_time", "solve_min_time"]
