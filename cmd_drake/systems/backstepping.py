@@ -1,0 +1,917 @@
+"""The backstepping controllers of thesis chapter 5 as discrete Drake systems.
+
+One `BacksteppingController` class, three modes:
+
+``body_velocity`` (5.3)
+    body-frame velocity ``(vx, vy, dphi) -> (vxr, vyr, dphir)``; laws
+    `cmd_drake.control.backstepping_laws.body_velocity_law`.
+``inertial_velocity`` (5.4)
+    inertial-frame velocity ``(dx, dy, dphi) -> (dxr, dyr, dphir)``; laws
+    `cmd_drake.control.inertial_velocity_law.inertial_velocity_law` (rebuilt
+    from 5.4.7, see that module).
+``position`` (5.5)
+    global pose ``(x, y, phi) -> (xr, yr, phir)``: the position law
+    `cmd_drake.control.backstepping_laws.position_law` generates the inertial
+    velocity reference ``(dxr, dyr, dphir)`` of an inner inertial velocity
+    controller.
+
+Every update (period ``1/rate_hz``, 500 Hz by default), with the plant state
+``x`` sampled and held:
+
+1. the fast inner lean loop ``w3 = K_theta_p (theta_pr - theta_p) - K_dtheta_p dtheta_p``
+   (5.3, linear, gains ``[1000, 60]`` by default: ``omega_n = 31.6 rad/s``,
+   damping 0.95) drives theta_p to the internal reference theta_pr;
+2. the wheel torques realising ``w = (w1, w2, w3)`` through the PFL
+   (``PartialFeedbackLinearization.torques``: w -> vin -> u -> tau, 5.1.4)
+   are written to the held output (no direct feedthrough; a zero-order hold);
+3. the controller states ``(w1, w2, theta_pr[, dxr, dyr, dphir])`` are
+   advanced over the period by explicit Euler on the outer laws with ``x``
+   held.  A step that would leave the constraint set (the barriers'
+   domain, where the laws are not defined) is split in halves, recursively,
+   up to ``max_substeps``; the steady lean ``f^-1_dvy,ss`` depends only on the
+   held ``x`` and is computed once per update.
+
+The torques are not saturated unless ``torque_limit`` is finite (the thesis'
+simulations bound accelerations, not torques).
+
+Ports
+-----
+input ``state`` (8)
+    ``[x, y, phi, theta_p, vx, vy, dphi, dtheta_p]``.
+input ``reference`` (8), slots by mode (the rest is ignored):
+    body_velocity: ``reference[4:7] = (vxr, vyr, dphir)`` (body frame);
+    inertial_velocity: ``reference[4:7] = (dxr, dyr, dphir)`` (inertial frame);
+    position: ``reference[0:3] = (xr, yr, phir)`` (the ``setpoint`` layout).
+output ``wheel_torques`` (n_w)
+output ``law_state`` (6)
+    ``(w1, w2, theta_pr, dxr, dyr, dphir)`` after the last update (the last
+    three: the position mode's velocity reference, else 0).
+output ``diagnostics`` (len `DIAGNOSTICS`)
+    values at the last update time ``t_k``, from ``x(t_k)`` and the states
+    before the update: see `DIAGNOSTICS`.
+
+Initialisation (an initialisation event reads the initial state): ``theta_pr
+= theta_p(0)``, ``w2 = 0``, ``w1 = 0`` (body) or ``vy dphi`` (inertial,
+position: zero forced acceleration), the position mode's velocity reference
+= the initial inertial velocity.  A start outside the constraint set raises
+DomainError (the controller cannot recover from a violation, thesis 5.3).
+
+Cost: about 0.19 ms (body), 0.21 ms (inertial), 0.27 ms (position) per update
+on a shared core, 6-8x real time with the plant at 500 Hz: f_ss is evaluated
+from precomputed coefficients (`SteadyStateModel`) and the steady lean by
+Newton's method from the last update's, with the exact bracketing search
+every `EXACT_LEAN_EVERY` updates (the reference functions alone cost ~0.8 ms).
+
+Also here: the scenario configs (``type: body_velocity``, ``inertial_velocity``,
+``backstepping_position``; registered in `cmd_drake.scenario`) and the
+``type: velocity`` reference, `simulate` (a run with the controller's
+internals logged), `PflFeedback` and `square_wave_response` (thesis Fig 5.1).
+"""
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from cmd_drake.control.backstepping_laws import (BodyVelocityGains, PositionGains,
+                                                 SteadyStateModel, body_velocity_law,
+                                                 body_velocity_lyapunov, position_law,
+                                                 position_lyapunov)
+from cmd_drake.control.inertial_velocity_law import (InertialVelocityGains, body_reference,
+                                                     inertial_velocity_law,
+                                                     inertial_velocity_lyapunov,
+                                                     steady_inertial_leans)
+from cmd_drake.control.pfl import PartialFeedbackLinearization
+from cmd_drake.errors import DomainError, ParameterError, ScenarioError
+from cmd_drake.params import CmdParameters
+
+MODES = ("body_velocity", "inertial_velocity", "position")
+DEFAULT_RATE_HZ = 500.0
+
+#: Entries of the ``diagnostics`` output.
+DIAGNOSTICS = (
+    "w3",            # inner-loop ddtheta_p command (rad/s^2)
+    "theta_ss",      # steady lean f^-1_dvy,ss(0) (body) or f^-1(-vx dphi) (inertial, position)
+    "V",             # velocity controller's Lyapunov function (5.3.11 / 5.4.7)
+    "V_position",    # position controller's Lyapunov function (5.5.1), 0 otherwise
+    "slow",          # slow-down factor exp(-K |theta_p - theta_pr| ...) (5.3.25 / 5.4.17)
+    "u1",            # constrained acceleration: w1 (body) or w1 - vy dphi
+    "substeps",      # Euler substeps used in this update
+)
+LAW_STATE = ("w1", "w2", "theta_pr", "dxr", "dyr", "dphir")
+#: Every this many updates the steady lean is found by the exact (bracketing,
+#: uniqueness-checking) search; in between by Newton's method from the last one.
+EXACT_LEAN_EVERY = 25
+
+
+@dataclass
+class InnerLoopGains:
+    """The linear inner lean loop ``w3 = K_theta_p (theta_pr - theta_p) - K_dtheta_p dtheta_p``."""
+    K_theta_p: float = 1000.0
+    K_dtheta_p: float = 60.0
+
+    def validate(self):
+        for f in dataclasses.fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) \
+                    or not v > 0:
+                raise ParameterError(f"{f.name}: must be a finite number > 0, got {v!r}")
+
+
+class BacksteppingLaw:
+    """The numerics of a `BacksteppingController`, without Drake (plain numpy).
+
+    Same parameters as `BacksteppingController`.  `step` is one control
+    update; the checks (`check_reference`, `check_position_bounds`,
+    `initial_law_state`) are also what scenario validation runs.
+    """
+
+    def __init__(self, params: CmdParameters, mode: str, gains, position_gains=None,
+                 inner: InnerLoopGains | None = None, rate_hz: float = DEFAULT_RATE_HZ,
+                 torque_limit: float = math.inf, rate_at: str = "theta_pr",
+                 max_substeps: int = 64):
+        if mode not in MODES:
+            raise ParameterError(f"mode: must be one of {', '.join(MODES)}, got {mode!r}")
+        want = BodyVelocityGains if mode == "body_velocity" else InertialVelocityGains
+        if not isinstance(gains, want):
+            raise ParameterError(f"gains: mode {mode} needs {want.__name__}, "
+                                 f"got {type(gains).__name__}")
+        gains.validate()
+        if mode == "position":
+            if not isinstance(position_gains, PositionGains):
+                raise ParameterError("position_gains: the position mode needs PositionGains")
+            position_gains.validate()
+        inner = inner if inner is not None else InnerLoopGains()
+        inner.validate()
+        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
+            raise ParameterError(f"rate_hz: must be a positive number, got {rate_hz!r}")
+        if not torque_limit > 0:
+            raise ParameterError(f"torque_limit: must be positive (inf for none), "
+                                 f"got {torque_limit!r}")
+        if rate_at not in ("theta_pr", "theta_ss"):
+            raise ParameterError(f"rate_at: must be 'theta_pr' or 'theta_ss', got {rate_at!r}")
+        if not (isinstance(max_substeps, int) and max_substeps >= 1):
+            raise ParameterError(f"max_substeps: must be an integer >= 1, got {max_substeps!r}")
+        self.params = params
+        self.mode = mode
+        self.gains = gains
+        self.position_gains = position_gains
+        self.inner = inner
+        self.rate_hz = float(rate_hz)
+        self.period = 1.0 / self.rate_hz
+        self.torque_limit = float(torque_limit)
+        self.rate_at = rate_at
+        self.max_substeps = int(max_substeps)
+        self.pfl = PartialFeedbackLinearization(params)
+        self.ss_model = SteadyStateModel.for_pfl(self.pfl)
+        self.n_w = params.n_w
+        self._last_reference = None
+
+    @property
+    def _bound(self):
+        return self.gains.theta_p_max
+
+    def reference_triple(self, r):
+        """The reference this mode reads from the 8-vector ``r`` (module docstring)."""
+        r = np.asarray(r, dtype=float)
+        return r[0:3].copy() if self.mode == "position" else r[4:7].copy()
+
+    def steady_lean(self, x, guess=None):
+        """theta_ss of the held state: f^-1(0) (body) or f^-1(-vx dphi) (else).
+
+        With ``guess`` Newton's method from there (`SteadyStateModel.lean`)."""
+        target = 0.0 if self.mode == "body_velocity" else -x[4] * x[6]
+        return self.ss_model.lean(x, target, guess=guess)
+
+    def check_reference(self, ref3):
+        """Raise DomainError unless the velocity reference is in A_ss with a steady
+        lean inside ``theta_p_max`` (body: at the reference; inertial: at every
+        heading); the position mode checks its velocity bounds instead
+        (`check_position_bounds`)."""
+        b = self._bound
+        if self.mode == "body_velocity":
+            x = np.array([0.0, 0.0, 0.0, 0.0, ref3[0], ref3[1], ref3[2], 0.0])
+            try:
+                th = self.ss_model.lean(x, 0.0)
+            except DomainError as e:
+                raise DomainError(f"reference: (vxr, vyr, dphir) = {tuple(np.round(ref3, 6))} is "
+                                  f"outside A_ss ({e})") from None
+            if not abs(th) < b:
+                raise DomainError(f"reference: (vxr, vyr, dphir) = {tuple(np.round(ref3, 6))} "
+                                  f"needs the steady lean {th:.4g} rad, not below theta_p_max "
+                                  f"= {b:.4g}")
+        elif self.mode == "inertial_velocity":
+            try:
+                th = steady_inertial_leans(self.pfl, ref3, ss_model=self.ss_model)
+            except DomainError as e:
+                raise DomainError(f"reference: (dxr, dyr, dphir) = {tuple(np.round(ref3, 6))} is "
+                                  f"outside A_ss at some heading ({e})") from None
+            worst = float(th[np.argmax(np.abs(th))])
+            if not abs(worst) < b:
+                raise DomainError(f"reference: (dxr, dyr, dphir) = {tuple(np.round(ref3, 6))} "
+                                  f"needs steady leans up to {worst:.4g} rad over the headings, "
+                                  f"not below theta_p_max = {b:.4g}")
+
+    def check_position_bounds(self):
+        """Position mode: every inertial velocity reference the position law can
+        produce (speed < v_max, |dphir| < dphi_max) must have steady leans inside
+        theta_p_max; checked on a grid of the bounds' extremes."""
+        pg = self.position_gains
+        worst = 0.0
+        for speed in (pg.v_max, 0.5 * pg.v_max):
+            for dphi in (-pg.dphi_max, -0.5 * pg.dphi_max, 0.0, 0.5 * pg.dphi_max, pg.dphi_max):
+                ref = (speed, 0.0, dphi)
+                try:
+                    th = steady_inertial_leans(self.pfl, ref, ss_model=self.ss_model)
+                except DomainError as e:
+                    raise DomainError(f"position bounds: v_max = {pg.v_max:.4g} m/s, dphi_max = "
+                                      f"{pg.dphi_max:.4g} rad/s reach outside A_ss ({e})") from None
+                worst = max(worst, float(np.max(np.abs(th))))
+        if not worst < self._bound:
+            raise DomainError(f"position bounds: v_max = {pg.v_max:.4g} m/s, dphi_max = "
+                              f"{pg.dphi_max:.4g} rad/s need steady leans up to {worst:.4g} rad, "
+                              f"not below theta_p_max = {self._bound:.4g}")
+        return worst
+
+    def initial_law_state(self, x0):
+        """(w1, w2, theta_pr, dxr, dyr, dphir) at the start (module docstring);
+        DomainError for a start outside the constraint set."""
+        x0 = self.pfl.check_state(x0, "initial_state")
+        s = np.zeros(len(LAW_STATE))
+        s[2] = x0[3]
+        if self.mode != "body_velocity":
+            s[0] = x0[5] * x0[6]
+        if self.mode == "position":
+            c, sn = math.cos(x0[2]), math.sin(x0[2])
+            s[3] = c * x0[4] - sn * x0[5]
+            s[4] = sn * x0[4] + c * x0[5]
+            s[5] = x0[6]
+            pg = self.position_gains
+            if not math.hypot(s[3], s[4]) < pg.v_max:
+                raise DomainError(f"initial_state: speed {math.hypot(s[3], s[4]):.4g} m/s is not "
+                                  f"below v_max = {pg.v_max:.4g}")
+            if not abs(s[5]) < pg.dphi_max:
+                raise DomainError(f"initial_state: |dphi| = {abs(s[5]):.4g} rad/s is not below "
+                                  f"dphi_max = {pg.dphi_max:.4g}")
+        if not abs(x0[3]) < self._bound:
+            raise DomainError(f"initial_state: |theta_p| = {abs(x0[3]):.4g} rad is not below "
+                              f"theta_p_max = {self._bound:.4g} (theta_pr starts at theta_p)")
+        try:
+            th = self.steady_lean(x0)
+        except DomainError as e:
+            raise DomainError(f"initial_state: the initial velocity is outside A_ss ({e})") \
+                from None
+        if not abs(th) < self._bound:
+            raise DomainError(f"initial_state: the steady lean of the initial velocity, "
+                              f"{th:.4g} rad, is not below theta_p_max = {self._bound:.4g}")
+        return s
+
+    def inner_loop(self, x, theta_pr):
+        """w3 = K_theta_p (theta_pr - theta_p) - K_dtheta_p dtheta_p."""
+        return self.inner.K_theta_p * (theta_pr - x[3]) - self.inner.K_dtheta_p * x[7]
+
+    def rates(self, x, s, ref3, theta_ss):
+        """d/dt of the law state ``s`` (6) at the held state ``x``."""
+        w = np.array([s[0], s[1], self.inner_loop(x, s[2])])
+        out = np.zeros(len(LAW_STATE))
+        if self.mode == "body_velocity":
+            r = body_velocity_law(self.pfl, x, w, s[2], ref3, self.gains, theta_ss=theta_ss,
+                                  rate_at=self.rate_at, check=False, ss_model=self.ss_model)
+        else:
+            vel_ref = s[3:6] if self.mode == "position" else ref3
+            r = inertial_velocity_law(self.pfl, x, w, s[2], vel_ref, self.gains,
+                                      theta_ss=theta_ss, rate_at=self.rate_at, check=False,
+                                      ss_model=self.ss_model)
+            if self.mode == "position":
+                out[3:6] = position_law(x, s[3:6], ref3, self.position_gains, check=False)
+        out[0], out[1], out[2] = r.dw1, r.dw2, r.dtheta_pr
+        return out
+
+    def constrained(self, x, s):
+        """The barrier arguments (all must stay > 0) of the law state ``s``."""
+        g = self.gains
+        if self.mode == "body_velocity":
+            m = [g.w1_max - abs(s[0])]
+        else:
+            m = [g.vxf_max - abs(s[0] - x[5] * x[6])]
+        m += [g.w2_max - abs(s[1]), g.theta_p_max - abs(s[2])]
+        if self.mode == "position":
+            pg = self.position_gains
+            m += [pg.v_max - math.hypot(s[3], s[4]), pg.dphi_max - abs(s[5])]
+        return min(m)
+
+    def advance(self, x, s, ref3, theta_ss, dt):
+        """Euler over ``dt`` with step halving at the barriers; returns (s_new, substeps)."""
+        n = 1
+        while n <= self.max_substeps:
+            h = dt / n
+            z = s.copy()
+            ok = True
+            for _ in range(n):
+                z = z + h * self.rates(x, z, ref3, theta_ss)
+                if not self.constrained(x, z) > 0.0:
+                    ok = False
+                    break
+            if ok:
+                return z, n
+            n *= 2
+        raise DomainError(
+            f"law_state: the controller states {np.round(s, 6).tolist()} leave the constraint "
+            f"set within one period even with {self.max_substeps} Euler substeps (gains too "
+            f"aggressive for rate_hz = {self.rate_hz:g}, or the state left A_ss)")
+
+    def lyapunov(self, x, s, ref3, theta_ss):
+        """(V, V_position) at ``x`` and the law state ``s``."""
+        w = (s[0], s[1], 0.0)
+        if self.mode == "body_velocity":
+            return body_velocity_lyapunov(x, w, s[2], theta_ss, ref3, self.gains), 0.0
+        vel_ref = s[3:6] if self.mode == "position" else ref3
+        V = inertial_velocity_lyapunov(x, w, s[2], theta_ss, vel_ref, self.gains)
+        Vp = position_lyapunov(x, s[3:6], ref3, self.position_gains) \
+            if self.mode == "position" else 0.0
+        return V, Vp
+
+    def step(self, x, s, r8, theta_ss_guess=None):
+        """One control update: ``(tau, s_next, diagnostics)`` (plain numpy).
+
+        ``theta_ss_guess`` (the previous update's steady lean) lets the steady
+        lean be found by Newton's method instead of the exact bracketing search
+        (`SteadyStateModel.lean`); the controller passes it except at every
+        `EXACT_LEAN_EVERY`-th update.
+        """
+        x = self.pfl.check_state(x, "state")
+        ref3 = self.reference_triple(r8)
+        if self._last_reference is None or not np.array_equal(ref3, self._last_reference):
+            if self.mode != "position":
+                self.check_reference(ref3)
+            self._last_reference = ref3
+        try:
+            theta_ss = self.steady_lean(x, theta_ss_guess)
+        except DomainError as e:
+            raise DomainError(f"state: the velocity left A_ss ({e})") from None
+        if not abs(theta_ss) < self._bound:
+            raise DomainError(f"state: the steady lean {theta_ss:.4g} rad of the current velocity "
+                              f"is not below theta_p_max = {self._bound:.4g} (the state left the "
+                              f"constraint set)")
+        w3 = self.inner_loop(x, s[2])
+        w = np.array([s[0], s[1], w3])
+        tau = self.pfl.torques(x, w)
+        if math.isfinite(self.torque_limit):
+            tau = np.clip(tau, -self.torque_limit, self.torque_limit)
+        V, Vp = self.lyapunov(x, s, ref3, theta_ss)
+        g = self.gains
+        slow = math.exp(-g.K_slow_theta_p * abs(x[3] - s[2]) - g.K_slow_dtheta_p * abs(x[7]))
+        u1 = s[0] if self.mode == "body_velocity" else s[0] - x[5] * x[6]
+        s_next, n = self.advance(x, s, ref3, theta_ss, self.period)
+        diag = np.array([w3, theta_ss, V, Vp, slow, u1, n], dtype=float)
+        return tau, s_next, diag
+
+class BacksteppingController(LeafSystem):
+    """Discrete backstepping controller (module docstring).
+
+    Parameters
+    ----------
+    params : CmdParameters
+    mode : "body_velocity", "inertial_velocity" or "position"
+    gains : BodyVelocityGains (body_velocity) or InertialVelocityGains (the others)
+    position_gains : PositionGains (position mode only)
+    inner : InnerLoopGains
+    rate_hz : float
+    torque_limit : float
+        Per-wheel saturation (N m); ``inf`` (default) for none.
+    rate_at : "theta_pr" or "theta_ss"
+        Where the steady-lean drift (5.3.13) is evaluated (see the laws).
+    max_substeps : int
+        Most Euler substeps per period before a constraint violation is an error.
+    """
+
+    def __init__(self, params: CmdParameters, mode: str, gains, position_gains=None,
+                 inner: InnerLoopGains | None = None, rate_hz: float = DEFAULT_RATE_HZ,
+                 torque_limit: float = math.inf, rate_at: str = "theta_pr",
+                 max_substeps: int = 64):
+        LeafSystem.__init__(self)
+        self.law = BacksteppingLaw(params, mode, gains, position_gains=position_gains,
+                                   inner=inner, rate_hz=rate_hz, torque_limit=torque_limit,
+                                   rate_at=rate_at, max_substeps=max_substeps)
+        self.mode = mode
+        self.n_w = self.law.n_w
+        self.period = self.law.period
+        self.torque_limit = self.law.torque_limit
+        self._state_port = self.DeclareVectorInputPort("state", 8)
+        self._reference_port = self.DeclareVectorInputPort("reference", 8)
+        self._tau_index = self.DeclareDiscreteState(self.n_w)
+        self._law_index = self.DeclareDiscreteState(len(LAW_STATE))
+        self._diag_index = self.DeclareDiscreteState(len(DIAGNOSTICS))
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
+        self._law_port = self.DeclareStateOutputPort("law_state", self._law_index)
+        self._diag_port = self.DeclareStateOutputPort("diagnostics", self._diag_index)
+
+    # -- ports ----------------------------------------------------------------
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_reference_input_port(self):
+        return self._reference_port
+
+    def get_wheel_torques_output_port(self):
+        return self._torque_port
+
+    def get_law_state_output_port(self):
+        return self._law_port
+
+    def get_diagnostics_output_port(self):
+        return self._diag_port
+
+    # -- events -----------------------------------------------------------------
+    def _initialize(self, context, discrete_state):
+        x0 = self._state_port.Eval(context)
+        s = self.law.initial_law_state(x0)
+        r8 = self._reference_port.Eval(context)
+        ref3 = self.law.reference_triple(r8)
+        if self.law.mode == "position":
+            self.law.check_position_bounds()
+        else:
+            self.law.check_reference(ref3)
+        self.law._last_reference = ref3
+        discrete_state.set_value(self._law_index, s)
+        discrete_state.set_value(self._tau_index, np.zeros(self.n_w))
+        discrete_state.set_value(self._diag_index, np.zeros(len(DIAGNOSTICS)))
+
+    def _update(self, context, discrete_state):
+        x = self._state_port.Eval(context)
+        r8 = self._reference_port.Eval(context)
+        s = context.get_discrete_state(self._law_index).get_value()
+        prev = context.get_discrete_state(self._diag_index).get_value()
+        k = int(round(context.get_time() / self.period))
+        # Newton from the last steady lean, the exact root search every EXACT_LEAN_EVERY steps.
+        guess = prev[1] if (prev[-1] > 0 and k % EXACT_LEAN_EVERY) else None
+        tau, s_next, diag = self.law.step(x, np.array(s), r8, guess)
+        discrete_state.set_value(self._tau_index, tau)
+        discrete_state.set_value(self._law_index, s_next)
+        discrete_state.set_value(self._diag_index, diag)
+
+
+# ----------------------------------------------------------------------------
+# Scenario configs (registered in cmd_drake.scenario)
+# ----------------------------------------------------------------------------
+def _check_number(where, value, positive=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
+        raise ScenarioError(f"{where}: must be a number, got {value!r}")
+    if positive and not value > 0:
+        raise ScenarioError(f"{where}: must be positive, got {value!r}")
+
+
+def _validate_dataclass(obj, where):
+    try:
+        obj.validate()
+    except ParameterError as e:
+        raise ScenarioError(f"{where}.{e}") from None
+
+
+@dataclass
+class _BacksteppingConfigBase:
+    """Fields common to the three controller configs."""
+
+    def _validate_common(self, where):
+        _validate_dataclass(self.gains, f"{where}.gains")
+        _validate_dataclass(self.inner, f"{where}.inner")
+        _check_number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        if not math.isfinite(self.rate_hz):
+            raise ScenarioError(f"{where}.rate_hz: must be finite, got {self.rate_hz!r}")
+        _check_number(f"{where}.torque_limit", self.torque_limit, positive=True)
+        if self.rate_at not in ("theta_pr", "theta_ss"):
+            raise ScenarioError(f"{where}.rate_at: must be 'theta_pr' or 'theta_ss', "
+                                f"got {self.rate_at!r}")
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+    def _build(self, params, mode, position_gains=None):
+        system = BacksteppingController(params, mode, self.gains, position_gains=position_gains,
+                                        inner=self.inner, rate_hz=self.rate_hz,
+                                        torque_limit=self.torque_limit, rate_at=self.rate_at)
+        info = {"type": self.type, "rate_hz": self.rate_hz,
+                "torque_limit_Nm": self.torque_limit if math.isfinite(self.torque_limit)
+                else None,
+                "gains": dataclasses.asdict(self.gains),
+                "inner": dataclasses.asdict(self.inner), "rate_at": self.rate_at}
+        if position_gains is not None:
+            info["position_gains"] = dataclasses.asdict(position_gains)
+        return system, info
+
+    def check_scenario(self, scenario):
+        """Cross-checks against the rest of the scenario (called by Scenario.validate):
+        the reference type and A_ss, the start inside the constraint set."""
+        where = "controller"
+        ref = scenario.reference
+        want = self._reference_kind
+        kind = None if ref is None else getattr(ref, "type", None)
+        frame = getattr(ref, "frame", None)
+        ok = (kind == "setpoint") if want == "setpoint" else (kind == "velocity" and
+                                                              frame == want)
+        if not ok:
+            need = "type: setpoint" if want == "setpoint" else f"type: velocity, frame: {want}"
+            got = "none" if ref is None else f"{kind}" + (f" ({frame})" if frame else "")
+            raise ScenarioError(f"reference: the {self.type} controller needs a reference with "
+                                f"{need}, got {got}")
+        key = (repr(scenario.plant), repr(self), repr(ref), repr(list(scenario.initial_state)))
+        if key in _CHECKED:
+            return
+        try:
+            system = BacksteppingLaw(
+                scenario.plant, self._mode, self.gains,
+                position_gains=getattr(self, "position_gains", None), inner=self.inner,
+                rate_hz=self.rate_hz, torque_limit=self.torque_limit, rate_at=self.rate_at)
+        except ParameterError as e:
+            raise ScenarioError(f"{where}.{e}") from None
+        try:
+            if want == "setpoint":
+                system.check_position_bounds()
+            else:
+                system.check_reference(np.asarray(ref.velocity, dtype=float))
+        except DomainError as e:
+            raise ScenarioError(f"{'controller' if want == 'setpoint' else 'reference'}: "
+                                f"{e}") from None
+        try:
+            system.initial_law_state(np.asarray(scenario.initial_state, dtype=float))
+        except DomainError as e:
+            raise ScenarioError(str(e)) from None
+        if len(_CHECKED) > 64:
+            _CHECKED.clear()
+        _CHECKED.add(key)
+
+
+#: Scenario checks already passed (validation runs several times per run).
+_CHECKED = set()
+
+
+@dataclass
+class BodyVelocityControllerConfig(_BacksteppingConfigBase):
+    """``type: body_velocity``: the body-frame velocity backstepping controller (5.3).
+
+    ``gains`` (`BodyVelocityGains`: Kv, Kdphi, Kr, Kw1, Kw2, theta_p_max,
+    w1_max, w2_max, K_slow_theta_p, K_slow_dtheta_p), ``inner``
+    (`InnerLoopGains`), ``rate_hz`` (500), ``torque_limit`` (``.inf``: none),
+    ``rate_at`` (``theta_pr``).  Needs ``reference: {type: velocity, frame: body}``.
+    """
+
+    type: str = "body_velocity"
+    gains: BodyVelocityGains = field(default_factory=BodyVelocityGains)
+    inner: InnerLoopGains = field(default_factory=InnerLoopGains)
+    rate_hz: float = DEFAULT_RATE_HZ
+    torque_limit: float = math.inf
+    rate_at: str = "theta_pr"
+
+    _mode = "body_velocity"
+    _reference_kind = "body"
+
+    def validate(self, where="controller"):
+        self._validate_common(where)
+
+    def make_controller(self, params: CmdParameters):
+        return self._build(params, self._mode)
+
+
+@dataclass
+class InertialVelocityControllerConfig(_BacksteppingConfigBase):
+    """``type: inertial_velocity``: the inertial-frame velocity controller (5.4).
+
+    ``gains`` (`InertialVelocityGains`: ..., ``vxf_max`` bounds ``|w1 - vy dphi|``);
+    otherwise as `BodyVelocityControllerConfig`.  Needs
+    ``reference: {type: velocity, frame: inertial}``.
+    """
+
+    type: str = "inertial_velocity"
+    gains: InertialVelocityGains = field(default_factory=InertialVelocityGains)
+    inner: InnerLoopGains = field(default_factory=InnerLoopGains)
+    rate_hz: float = DEFAULT_RATE_HZ
+    torque_limit: float = math.inf
+    rate_at: str = "theta_pr"
+
+    _mode = "inertial_velocity"
+    _reference_kind = "inertial"
+
+    def validate(self, where="controller"):
+        self._validate_common(where)
+
+    def make_controller(self, params: CmdParameters):
+        return self._build(params, self._mode)
+
+
+@dataclass
+class PositionControllerConfig(_BacksteppingConfigBase):
+    """``type: backstepping_position``: the global position controller (5.5) over the
+    inertial velocity controller.
+
+    ``position_gains`` (`PositionGains`: K_vr, K_p, K_dphir, K_phi, v_max,
+    dphi_max, K_slow) and the inner velocity controller's ``gains``
+    (`InertialVelocityGains`).  Needs ``reference: {type: setpoint}``.
+    """
+
+    type: str = "backstepping_position"
+    gains: InertialVelocityGains = field(default_factory=InertialVelocityGains)
+    position_gains: PositionGains = field(default_factory=PositionGains)
+    inner: InnerLoopGains = field(default_factory=InnerLoopGains)
+    rate_hz: float = DEFAULT_RATE_HZ
+    torque_limit: float = math.inf
+    rate_at: str = "theta_pr"
+
+    _mode = "position"
+    _reference_kind = "setpoint"
+
+    def validate(self, where="controller"):
+        self._validate_common(where)
+        _validate_dataclass(self.position_gains, f"{where}.position_gains")
+
+    def make_controller(self, params: CmdParameters):
+        return self._build(params, self._mode, self.position_gains)
+
+
+# ----------------------------------------------------------------------------
+# Velocity reference
+# ----------------------------------------------------------------------------
+@dataclass
+class VelocityReference:
+    """``type: velocity``: a step to the velocity ``velocity = [v1, v2, dphi]``.
+
+    ``frame: body`` reads ``(vxr, vyr, dphir)`` in the body frame (5.3),
+    ``frame: inertial`` ``(dxr, dyr, dphir)`` in the inertial frame (5.4).  The
+    reference 8-vector is ``[0, 0, 0, 0, v1, v2, dphi, 0]`` from ``time_s`` on
+    (zeros before); with ``frame: inertial`` slots 4, 5 hold the *inertial*
+    velocity (the state's slots 4, 5 are body-frame).
+    """
+
+    type: str = "velocity"
+    frame: str = "body"
+    velocity: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    time_s: float = 0.0
+
+    def validate(self, where="reference"):
+        if self.frame not in ("body", "inertial"):
+            raise ScenarioError(f"{where}.frame: must be 'body' or 'inertial', got {self.frame!r}")
+        if len(self.velocity) != 3:
+            raise ScenarioError(f"{where}.velocity: needs 3 numbers, got {len(self.velocity)}")
+        for i, v in enumerate(self.velocity):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ScenarioError(f"{where}.velocity[{i}]: must be a finite number, got {v!r}")
+        if isinstance(self.time_s, bool) or not isinstance(self.time_s, (int, float)) \
+                or not (math.isfinite(self.time_s) and self.time_s >= 0):
+            raise ScenarioError(f"{where}.time_s: must be a finite number >= 0, "
+                                f"got {self.time_s!r}")
+
+    def state(self, t: float = math.inf) -> np.ndarray:
+        """Reference 8-vector at time t."""
+        r = np.zeros(8)
+        if t >= self.time_s:
+            r[4:7] = self.velocity
+        return r
+
+    def velocity_error(self, times, states):
+        """Errors of ``(v1, v2)`` (in this reference's frame) and of dphi, per sample.
+
+        Returns
+        -------
+        e12 : (N, 2), e_dphi : (N,), active : (N,) bool (t >= time_s)
+        """
+        x = np.asarray(states, dtype=float)
+        v = x[:, 4:6].copy()
+        if self.frame == "inertial":
+            c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
+            v = np.column_stack([c * x[:, 4] - s * x[:, 5], s * x[:, 4] + c * x[:, 5]])
+        active = np.asarray(times) >= self.time_s
+        ref = np.where(active[:, None], np.asarray(self.velocity, dtype=float)[None, :], 0.0)
+        return v - ref[:, :2], x[:, 6] - ref[:, 2], active
+
+    def summary_extras(self, times, states, plant=None):
+        """Velocity-tracking numbers for ``summary.json`` (runner hook).
+
+        ``rms_velocity_error_rel``: RMS of |(v1, v2) - reference| over the last
+        third of the run divided by |reference| (the thesis' "RMS error" of
+        Fig 5.10 is read this way), ``final_*`` at the last sample.
+        """
+        e12, ed, _ = self.velocity_error(times, states)
+        tail = np.asarray(times) >= (2.0 / 3.0) * float(np.asarray(times)[-1])
+        speed = math.hypot(self.velocity[0], self.velocity[1])
+        rms = float(np.sqrt(np.mean(np.sum(e12[tail] ** 2, axis=1))))
+        return {"velocity_frame": self.frame,
+                "final_velocity_error_mps": float(np.linalg.norm(e12[-1])),
+                "final_yaw_rate_error_radps": float(abs(ed[-1])),
+                "rms_velocity_error_last_third_mps": rms,
+                "rms_velocity_error_rel": rms / speed if speed > 0 else None}
+
+    def make_source(self):
+        """A Drake source with the reference 8-vector output."""
+        from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
+        from pydrake.trajectories import PiecewisePolynomial
+        if self.time_s == 0:
+            return ConstantVectorSource(self.state())
+        values = np.column_stack([np.zeros(8), self.state(), self.state()])
+        pp = PiecewisePolynomial.ZeroOrderHold([0.0, self.time_s, self.time_s + 1.0], values)
+        return TrajectorySource(pp)
+
+
+CONFIG_TYPES = {"body_velocity": BodyVelocityControllerConfig,
+                "inertial_velocity": InertialVelocityControllerConfig,
+                "backstepping_position": PositionControllerConfig}
+REFERENCE_CONFIG_TYPES = {"velocity": VelocityReference}
+
+
+# ----------------------------------------------------------------------------
+# A closed loop with the controller's internal signals logged
+# ----------------------------------------------------------------------------
+@dataclass
+class BacksteppingRun:
+    """Logs of `simulate`, one row per control update ``t_k = k / rate_hz``.
+
+    ``t`` (N); ``x`` (N x 8) the state at ``t_k``; ``law_state`` (N x 6) the
+    controller states used at ``t_k`` (`LAW_STATE`); ``diagnostics`` (N x
+    len(`DIAGNOSTICS`)) computed at ``t_k``; ``tau`` (N x n_w) the torque held
+    on ``[t_k, t_k+1)``; ``reference`` (N x 8); ``wall_s`` the simulation's wall time.
+    """
+    t: np.ndarray
+    x: np.ndarray
+    law_state: np.ndarray
+    diagnostics: np.ndarray
+    tau: np.ndarray
+    reference: np.ndarray
+    wall_s: float
+    controller: object = None
+
+    def diag(self, name):
+        """One column of ``diagnostics`` by name."""
+        return self.diagnostics[:, DIAGNOSTICS.index(name)]
+
+    def law(self, name):
+        """One column of ``law_state`` by name."""
+        return self.law_state[:, LAW_STATE.index(name)]
+
+    @property
+    def realtime_factor(self) -> float:
+        return float(self.t[-1] / self.wall_s) if self.wall_s > 0 else math.inf
+
+
+def simulate(scenario, duration=None) -> BacksteppingRun:
+    """Run a backstepping scenario and log the controller's internals at every update.
+
+    The loop of `cmd_drake.runner.build_diagram` (same plant, controller,
+    reference and integrator settings), without files; use
+    `cmd_drake.runner.run_scenario` (``cmd-drake run``) for the standard outputs.
+    """
+    import time
+
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from cmd_drake.systems.plant import CmdPlant
+
+    if duration is not None:
+        scenario = scenario.replace(duration=duration)
+    params = scenario.plant
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("cmd_plant", CmdPlant(params, wheel_angles=True))
+    controller, _ = scenario.controller.make_controller(params)
+    builder.AddNamedSystem(f"{scenario.controller.type}_controller", controller)
+    source = builder.AddNamedSystem("reference", scenario.reference.make_source())
+    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
+    builder.Connect(source.get_output_port(), controller.get_reference_input_port())
+    builder.Connect(controller.get_wheel_torques_output_port(),
+                    plant.get_wheel_torques_input_port())
+    T = controller.period
+    loggers = [LogVectorOutput(p, builder, T) for p in (
+        plant.get_state_output_port(), controller.get_law_state_output_port(),
+        controller.get_diagnostics_output_port(), controller.get_wheel_torques_output_port(),
+        source.get_output_port())]
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    integ = scenario.integrator
+    ApplySimulatorConfig(SimulatorConfig(
+        integration_scheme=integ.scheme,
+        max_step_size=integ.max_step_s if integ.max_step_s is not None else T,
+        accuracy=integ.accuracy, use_error_control=not integ.fixed_step), simulator)
+    context = simulator.get_mutable_context()
+    plant.SetState(plant.GetMyContextFromRoot(context),
+                   np.asarray(scenario.initial_state, dtype=float), np.zeros(plant.n_w))
+    simulator.Initialize()
+    wall = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration)
+    wall = time.perf_counter() - wall
+    logs = [lg.FindLog(context) for lg in loggers]
+    t = logs[0].sample_times()
+    x, s, diag, tau, ref = (lg.data().T.copy() for lg in logs)
+    # The loggers publish at t_k before the update at t_k (runner docs): row k holds
+    # x(t_k), the law state s_k the update at t_k uses, and the diagnostics and torque
+    # of the update at t_k-1.  Align everything to the update at t_k.
+    n = len(t) - 1
+    t, x, s, ref = t[:n], x[:n], s[:n], ref[:n]
+    diag, tau = diag[1:n + 1], tau[1:n + 1]
+    return BacksteppingRun(t=t, x=x, law_state=s, diagnostics=diag, tau=tau,
+                           reference=ref, wall_s=wall, controller=controller)
+
+
+# ----------------------------------------------------------------------------
+# The bare PFL feedback (thesis Fig 5.1)
+# ----------------------------------------------------------------------------
+class PflFeedback(LeafSystem):
+    """The partial feedback linearisation (5.1.4) as a system: ``w -> wheel torques``.
+
+    Input ``state`` (8) and ``w`` (3: dvx, ddphi, ddtheta_p); output
+    ``wheel_torques`` (n_w) = `PartialFeedbackLinearization.torques` (x, w).
+    Without ``rate_hz`` the output is a direct-feedthrough function of both
+    inputs, evaluated at every integrator stage, so the closed loop has
+    ``dvx = w1``, ``ddphi = w2``, ``ddtheta_p = w3`` exactly (up to integration
+    error); with ``rate_hz`` it is sampled and held like the controllers.
+    """
+
+    def __init__(self, params: CmdParameters, rate_hz: Optional[float] = None):
+        LeafSystem.__init__(self)
+        self.pfl = PartialFeedbackLinearization(params)
+        self.n_w = params.n_w
+        self._state_port = self.DeclareVectorInputPort("state", 8)
+        self._w_port = self.DeclareVectorInputPort("w", 3)
+        if rate_hz is None:
+            self.period = 0.0
+            self._torque_port = self.DeclareVectorOutputPort("wheel_torques", self.n_w,
+                                                             self._calc)
+        else:
+            if not (math.isfinite(rate_hz) and rate_hz > 0):
+                raise ParameterError(f"rate_hz: must be a positive number, got {rate_hz!r}")
+            self.period = 1.0 / rate_hz
+            self._tau_index = self.DeclareDiscreteState(self.n_w)
+            self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+            self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
+
+    def _torques(self, context):
+        return self.pfl.torques(self._state_port.Eval(context), self._w_port.Eval(context))
+
+    def _calc(self, context, output):
+        output.SetFromVector(self._torques(context))
+
+    def _update(self, context, discrete_state):
+        discrete_state.set_value(self._tau_index, self._torques(context))
+
+
+class _SquareWave(LeafSystem):
+    """``amplitude * sign(cos(2 pi f t))`` on 3 outputs, as a discrete state
+    toggled at ``t = (k + 1/2) / (2 f)`` (exact switching instants)."""
+
+    def __init__(self, frequency_hz, amplitude):
+        LeafSystem.__init__(self)
+        half = 0.5 / frequency_hz
+        index = self.DeclareDiscreteState(np.full(3, float(amplitude)))
+        self.DeclarePeriodicDiscreteUpdateEvent(half, 0.5 * half, self._toggle)
+        self.DeclareStateOutputPort("w", index)
+
+    def _toggle(self, context, discrete_state):
+        discrete_state.set_value(0, -context.get_discrete_state(0).get_value())
+
+
+def square_wave_response(params: CmdParameters | None = None, duration: float = 10.0,
+                         frequency_hz: float = 0.25, amplitude: float = 1.0,
+                         dt: float = 0.002):
+    """Thesis Fig 5.1: the PFL-linearised CMD with each of w a square wave.
+
+    ``w_i(t) = amplitude * sign(cos(2 pi f t))`` (so vx, dphi, dtheta_p are
+    triangles between -amplitude/(4 f) and +amplitude/(4 f)), from rest at the
+    origin, through `PflFeedback` (continuous), integrated by fixed-step RK3 of
+    ``dt`` (the switching times are multiples of dt).  The wave is a discrete
+    state toggled by periodic events, so the simulator steps to each switch
+    and no integration step sees both levels.
+
+    Returns
+    -------
+    t (N,), x (N x 8), w (N x 3), tau (N x n_w) sampled every ``dt``.
+    """
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import LogVectorOutput
+
+    from cmd_drake.systems.plant import CmdPlant
+
+    params = params if params is not None else CmdParameters.prototype()
+    builder = DiagramBuilder()
+    plant = builder.AddNamedSystem("cmd_plant", CmdPlant(params, wheel_angles=False))
+    pfl = builder.AddNamedSystem("pfl_feedback", PflFeedback(params))
+    source = builder.AddNamedSystem("w_square_wave", _SquareWave(frequency_hz, amplitude))
+    builder.Connect(plant.get_state_output_port(), pfl.GetInputPort("state"))
+    builder.Connect(source.get_output_port(), pfl.GetInputPort("w"))
+    builder.Connect(pfl.GetOutputPort("wheel_torques"), plant.get_wheel_torques_input_port())
+    logs = [LogVectorOutput(p, builder, dt) for p in (
+        plant.get_state_output_port(), source.get_output_port(),
+        pfl.GetOutputPort("wheel_torques"))]
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=dt,
+                                         use_error_control=False), simulator)
+    simulator.Initialize()
+    simulator.AdvanceTo(duration)
+    ctx = simulator.get_context()
+    t = logs[0].FindLog(ctx).sample_times().copy()
+    x, w, tau = (lg.FindLog(ctx).data().T.copy() for lg in logs)
+    return t, x, w, tau
