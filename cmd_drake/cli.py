@@ -3,6 +3,7 @@
 Subcommands::
 
     cmd-drake run SCENARIO.yaml [--out DIR] [--duration T] [--meshcat]
+    cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat]
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]
     cmd-drake params show [--yaml FILE]
     cmd-drake analyze controllability [--params FILE]
@@ -68,6 +69,21 @@ def build_parser() -> argparse.ArgumentParser:
                      help="serve a live Meshcat on localhost, print its URL and run at real "
                           "time (in a terminal it then waits for Enter before quitting)")
 
+    track = sub.add_parser(
+        "track", help="track a planned .trj trajectory with the TVLQR (thesis 7.2)",
+        description="Track FILE.trj (CSV at 1 kHz: x, y, phi, theta_p, vx, vy, dphi, "
+                    "dtheta_p, tau_1..tau_n; the author's planner format) in closed loop with "
+                    "the TVLQR of thesis 7.2 (the author's weights, 500 Hz), starting at the "
+                    "file's first state, and write the same outputs as 'run' into DIR; "
+                    "summary.json's rms_position_error_m is against the file's path.")
+    track.add_argument("trajectory", metavar="FILE.trj", help="the trajectory file")
+    track.add_argument("--out", metavar="DIR", default=None,
+                       help="output folder (default: out/track_<file stem>)")
+    track.add_argument("--duration", metavar="T", type=_positive_float, default=None,
+                       help="simulated time in s (default: the file's duration + 0.5 s)")
+    track.add_argument("--meshcat", action="store_true",
+                       help="serve a live Meshcat on localhost (as for 'run')")
+
     graph = sub.add_parser(
         "graph", help="render a scenario's diagram graph as SVG (graphviz dot)",
         description="Build the scenario's closed loop and render Diagram.GetGraphvizString() "
@@ -113,11 +129,33 @@ def _load_params(filename):
 
 
 def _cmd_run(args) -> int:
-    from cmd_drake.runner import build_diagram, run_scenario
     from cmd_drake.scenario import load_scenario
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = scenario.replace(duration=args.duration)
+    return _run(scenario, args)
+
+
+def _cmd_track(args) -> int:
+    from cmd_drake.params import CmdParameters
+    from cmd_drake.scenario import Scenario
+    from cmd_drake.systems.trajectory_source import TrajectoryFileReference
+    from cmd_drake.systems.tvlqr import TvlqrControllerConfig
+    path = Path(args.trajectory)
+    reference = TrajectoryFileReference(file=str(path.resolve()))
+    params = CmdParameters.prototype()
+    trajectory = reference.trajectory(params)   # one-line ScenarioError if malformed
+    name = "track_" + "".join(c if c.isalnum() or c in "-_" else "_" for c in path.stem)
+    scenario = Scenario(name=name, duration=args.duration or trajectory.duration + 0.5,
+                        controller=TvlqrControllerConfig(), reference=reference,
+                        description=f"TVLQR tracking of {path}", plant=params,
+                        initial_state=[float(v) for v in trajectory.initial_state])
+    return _run(scenario, args)
+
+
+def _run(scenario, args) -> int:
+    """Build, simulate and write a scenario's outputs (``run`` and ``track``)."""
+    from cmd_drake.runner import build_diagram, run_scenario
     # Build once before anything is written or served: a scenario that cannot be
     # wired fails here.
     build_diagram(scenario)
@@ -156,7 +194,9 @@ def format_summary(s: dict) -> str:
     ]
     if "rms_position_error_m" in s:
         rows.append(("rms position error", f"{s['rms_position_error_m'] * 100:.2f} cm"))
-    rows.append(("max |tau|", f"{s['max_abs_tau_Nm']:.4f} N m (limit {s['torque_limit_Nm']:g}, "
+    limit = s["torque_limit_Nm"]
+    limit = "none" if limit is None else f"{limit:g}"
+    rows.append(("max |tau|", f"{s['max_abs_tau_Nm']:.4f} N m (limit {limit}, "
                               f"saturated {s['saturated_steps']}/{s['control_steps']} steps)"))
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
@@ -185,7 +225,7 @@ def _cmd_analyze(args) -> int:
     return 0
 
 
-_COMMANDS = {"run": _cmd_run, "graph": _cmd_graph, "params": _cmd_params,
+_COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
              "analyze": _cmd_analyze}
 
 

@@ -85,6 +85,7 @@ class BuiltDiagram:
     reference_logger: object
     controller_info: dict
     visualizer: object = None
+    estimation: object = None  # cmd_drake.systems.ekf.EkfEstimator with estimator: ekf
 
 
 @dataclass
@@ -107,6 +108,7 @@ class RunResult:
     torques_at_log: np.ndarray
     summary: dict
     files: dict = field(default_factory=dict)
+    estimation: dict = None  # estimator: ekf: EkfEstimator.collect() logs at `times`
 
 
 # ----------------------------------------------------------------------------
@@ -122,19 +124,33 @@ def build_diagram(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     params = scenario.plant
     builder = DiagramBuilder()
     plant = builder.AddNamedSystem("cmd_plant", CmdPlant(params, wheel_angles=True))
-    controller, info = scenario.controller.make_controller(params)
+    if getattr(scenario.controller, "needs_reference", False):  # e.g. tvlqr: gains along it
+        controller, info = scenario.controller.make_controller(params, scenario.reference)
+    else:
+        controller, info = scenario.controller.make_controller(params)
     controller.set_name(f"{scenario.controller.type}_controller")
     builder.AddSystem(controller)
     reference = scenario.reference
     if reference is None:
         from pydrake.systems.primitives import ConstantVectorSource
         source = ConstantVectorSource(np.zeros(8))
+    elif hasattr(reference, "trajectory"):  # planned trajectories: sampled for this plant
+        source = reference.make_source(params)
     else:
         source = reference.make_source()
     source.set_name("reference")
     builder.AddSystem(source)
-    builder.Connect(plant.get_state_output_port(), controller.GetInputPort("state"))
+    estimation = None
+    state_port = plant.get_state_output_port()
+    if scenario.estimator == "ekf":  # plant -> sensors -> EKF -> controller (4.5-4.6)
+        from cmd_drake.systems.ekf import add_ekf_estimator
+        estimation = add_ekf_estimator(builder, plant, controller.GetOutputPort("wheel_torques"),
+                                       params, scenario.ekf, scenario.initial_state)
+        state_port = estimation.ekf.get_estimated_state_output_port()
+    builder.Connect(state_port, controller.GetInputPort("state"))
     builder.Connect(source.get_output_port(), controller.GetInputPort("reference"))
+    if controller.HasInputPort("feedforward") and source.HasOutputPort("feedforward"):
+        builder.Connect(source.GetOutputPort("feedforward"), controller.GetInputPort("feedforward"))
     builder.Connect(controller.GetOutputPort("wheel_torques"), plant.get_wheel_torques_input_port())
 
     log_period = 1.0 / scenario.log_rate_hz
@@ -147,6 +163,8 @@ def build_diagram(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     torque_logger = LogVectorOutput(controller.GetOutputPort("wheel_torques"), builder,
                                     controller.period)
     torque_logger.set_name("torque_logger")
+    if estimation is not None:
+        estimation.add_loggers(builder, log_period)
     visualizer = None
     if meshcat is not None:
         from cmd_drake.visualization.meshcat_viz import add_cmd_visualizer
@@ -157,7 +175,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> BuiltDiagram:
                         reference_source=source, state_logger=state_logger,
                         wheel_angle_logger=wheel_logger, torque_logger=torque_logger,
                         reference_logger=reference_logger, controller_info=info,
-                        visualizer=visualizer)
+                        visualizer=visualizer, estimation=estimation)
 
 
 def _make_simulator(scenario, built, realtime_rate):
@@ -250,6 +268,9 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
     recording = meshcat is not None and (out_dir is not None and replay)
     if meshcat is not None:
         from cmd_drake.visualization import meshcat_viz as viz
+        draw = getattr(scenario.reference, "draw", None)  # waypoints, planned path, walls
+        if draw is not None:
+            draw(meshcat, scenario.plant)
     if recording:
         viz.start_recording(meshcat, fps=30)
 
@@ -303,9 +324,27 @@ def _collect(scenario, built, simulator, wall, fell, max_step):
     tau_at_log = torques[idx]
     summary = _summary(scenario, built, times, states, refs, torques, t_end, wall, fell,
                        max_step)
+    summary["estimator"] = scenario.estimator
+    estimation = None
+    if built.estimation is not None:
+        from cmd_drake.systems.ekf import estimation_summary
+        estimation = built.estimation.collect(context, times)
+        summary.update(estimation_summary(times, states, estimation))
+        summary["estimator_info"] = built.estimation.info
     return RunResult(scenario=scenario, times=times, states=states, wheel_angles=wheel,
                      references=refs, torque_times=torque_times, torques=torques,
-                     torques_at_log=tau_at_log, summary=summary)
+                     torques_at_log=tau_at_log, summary=summary, estimation=estimation)
+
+
+def _json_safe(obj):
+    """Strict JSON: non-finite floats become null (JSON has no inf or NaN)."""
+    if isinstance(obj, dict):
+        return {k: _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
 
 
 def _summary(scenario, built, times, states, refs, torques, t_end, wall, fell, max_step):
@@ -334,7 +373,7 @@ def _summary(scenario, built, times, states, refs, torques, t_end, wall, fell, m
         "max_abs_theta_p_rad": float(np.max(abs_theta)),
         "final_abs_theta_p_rad": float(abs_theta[-1]),
         "max_abs_tau_Nm": max_tau,
-        "torque_limit_Nm": limit,
+        "torque_limit_Nm": limit if math.isfinite(limit) else None,  # null: unsaturated
         "saturated_steps": int(np.sum(saturated)),
         "control_steps": int(len(torques)),
         "upright": (not fell) and bool(np.all(abs_theta <= scenario.upright_limit_rad)),
@@ -351,6 +390,9 @@ def _summary(scenario, built, times, states, refs, torques, t_end, wall, fell, m
     if scenario.reference is not None:
         s["reference"] = scenario.reference.type
         s["rms_position_error_m"] = float(np.sqrt(np.mean(pos_err ** 2)))
+        extras = getattr(scenario.reference, "summary_extras", None)  # e.g. min_clearance_m
+        if extras is not None:
+            s.update(extras(times, states, scenario.plant))
     return s
 
 
@@ -389,7 +431,12 @@ def _write_all(result, d, meshcat, plots):
     np.savez(d / "log.npz", t=result.times, x=result.states, wheel_angles=result.wheel_angles,
              x_ref=result.references, tau=result.torques_at_log,
              tau_t=result.torque_times, tau_control=result.torques,
-             state_names=np.array(STATE_NAMES))
+             state_names=np.array(STATE_NAMES),
+             **({} if result.estimation is None else  # estimator: ekf
+                {"x_hat": result.estimation["estimated_state"],
+                 "bias_hat": result.estimation["bias_estimates"],
+                 "bias_true": result.estimation["true_gyro_bias_filter_frame"],
+                 "P_diag": result.estimation["covariance"]}))
     names["npz"] = "log.npz"
     table = np.column_stack([result.times, result.states, result.wheel_angles,
                              result.torques_at_log, result.references[:, :3]])
@@ -402,11 +449,21 @@ def _write_all(result, d, meshcat, plots):
         P.plot_states(result.times, result.states, d / "states.png",
                       reference=result.references, title=title)
         P.plot_torques(result.torque_times, result.torques, d / "torques.png",
-                       limit=s.torque_limit, title=title)
+                       limit=s.torque_limit if math.isfinite(s.torque_limit) else None,
+                       title=title)
         ref_xy = None if s.reference is None else result.references[-1, :2]
+        waypoints = None
+        if hasattr(s.reference, "trajectory"):  # a planned path, not a set point
+            planned = s.reference.trajectory(s.plant)
+            ref_xy = planned.path_xy()
+            waypoints = None if not planned.waypoints else \
+                [[w.x, w.y] for w in planned.waypoints]
         P.plot_path(result.states[:, 0], result.states[:, 1], d / "path.png",
-                    reference_xy=ref_xy, title=title)
+                    reference_xy=ref_xy, waypoints=waypoints, title=title)
         names.update(states_png="states.png", torques_png="torques.png", path_png="path.png")
+        write = getattr(s.reference, "write_outputs", None)  # thesis-style figures
+        if write is not None:
+            names.update(write(result, d))
     if meshcat is not None:
         from cmd_drake.visualization.meshcat_viz import save_replay_html
         save_replay_html(meshcat, d / "replay.html")
@@ -414,7 +471,7 @@ def _write_all(result, d, meshcat, plots):
     summary = dict(result.summary)
     summary["files"] = sorted(names.values()) + ["summary.json"]
     with open(d / "summary.json", "w") as f:
-        json.dump(summary, f, indent=2)
+        json.dump(_json_safe(summary), f, indent=2, allow_nan=False)
     result.summary = summary
     names["summary"] = "summary.json"
     return names
