@@ -365,7 +365,7 @@ class RunnerTest(unittest.TestCase):
                 r = run_scenario(load_scenario(DIAGRAMS / f"{name}.yaml"), duration=0.1)
                 self.assertTrue(r.summary["upright"])
                 self.assertEqual(r.summary["saturated_steps"], 0)
-                self.assertTrue(math.isinf(r.summary["torque_limit_Nm"]))
+                self.assertIsNone(r.summary["torque_limit_Nm"])  # unsaturated: null in JSON
                 self.assertGreater(r.summary["max_abs_tau_Nm"], 0.0)
                 if name != "position":
                     self.assertIn("rms_velocity_error_rel", r.summary)
