@@ -3,7 +3,8 @@
 - `PartialFeedbackLinearization` (thesis 5.1): input and state transforms, feedback,
   torques; the steady-state lean (5.3.2-5.3.13) in `cmd_drake.control.steady_state`.
 - `cmd_drake.control.backstepping_laws`: the backstepping laws of 5.3 and 5.5 as
-  pure functions.
+  pure functions; `cmd_drake.control.inertial_velocity_law` the law of 5.4.
+- The Drake systems built on them live in `cmd_drake.systems.backstepping`.
 
 Names are imported on first use, so ``import cmd_drake.control`` stays cheap.
 """
@@ -19,6 +20,8 @@ _LAZY = {
     "PositionGains": "cmd_drake.control.backstepping_laws",
     "body_velocity_law": "cmd_drake.control.backstepping_laws",
     "position_law": "cmd_drake.control.backstepping_laws",
+    "InertialVelocityGains": "cmd_drake.control.inertial_velocity_law",
+    "inertial_velocity_law": "cmd_drake.control.inertial_velocity_law",
 }
 
 
