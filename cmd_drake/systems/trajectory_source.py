@@ -1,0 +1,422 @@
+"""A trajectory reference as a Drake source, and its scenario glue.
+
+`TrajectoryReferenceSource` is a LeafSystem without inputs and with two
+output ports, ``reference`` (8: the state ``x_r(t)``) and ``feedforward``
+(n_w: ``tau_ff(t)``), evaluated from a `ReferenceTrajectory`'s first-order
+holds (`PiecewisePolynomial.value`, which clamps: before the start and after
+the end the source holds the first and last sample).  Both depend only on
+time (``prerequisites_of_calc = time``).  `get_output_port()` without an index
+is the ``reference`` port (the runner's contract for every reference source).
+
+Scenario references (registered in `cmd_drake.scenario`):
+
+* ``type: waypoints`` (`WaypointsReference`): optimally smooth flat outputs
+  through waypoints (7.3, closed form; optional segment timing (7.3.16) or,
+  when `cmd_drake.planning.min_time` is available, the two-stage minimum-time
+  scheme of 7.4), mapped by the flat model (7.1), optionally with walls for a
+  gap (their clearance from the robot's footprint is checked,
+  ``min_clearance_m``);
+* ``type: trajectory`` (`TrajectoryFileReference`): a ``.trj`` file.
+
+Both provide ``trajectory(params)`` (the `ReferenceTrajectory`, planned once
+and cached), ``make_source(params)``, and the runner hooks ``draw`` (waypoints,
+planned path and walls in Meshcat), ``summary_extras`` and ``write_outputs``
+(thesis-style tracking figures, Figs 7.18-7.19).
+"""
+
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import List
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from cmd_drake.errors import ScenarioError
+from cmd_drake.params import CmdParameters
+
+__all__ = ["TrajectoryReferenceSource", "WaypointConfig", "WallConfig", "WaypointsReference",
+           "TrajectoryFileReference", "plot_tracking", "plot_top_view"]
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+class TrajectoryReferenceSource(LeafSystem):
+    """Outputs ``reference`` (8) = ``x_r(t)`` and ``feedforward`` (n_w) = ``tau_ff(t)``.
+
+    Parameters
+    ----------
+    trajectory : ReferenceTrajectory
+    """
+
+    def __init__(self, trajectory):
+        LeafSystem.__init__(self)
+        self.trajectory = trajectory
+        self.n_w = trajectory.n_w
+        self._x = trajectory.state_trajectory
+        self._tau = trajectory.tau_trajectory
+        t = {self.time_ticket()}
+        self._ref_port = self.DeclareVectorOutputPort("reference", 8, self._calc_reference,
+                                                      prerequisites_of_calc=t)
+        self._ff_port = self.DeclareVectorOutputPort("feedforward", self.n_w, self._calc_ff,
+                                                     prerequisites_of_calc=t)
+
+    def get_output_port(self, port_index=0):
+        """Port ``port_index`` (default 0: ``reference``)."""
+        return LeafSystem.get_output_port(self, port_index)
+
+    def get_reference_output_port(self):
+        return self._ref_port
+
+    def get_feedforward_output_port(self):
+        return self._ff_port
+
+    def _calc_reference(self, context, output):
+        output.SetFromVector(self._x.value(context.get_time())[:, 0])
+
+    def _calc_ff(self, context, output):
+        output.SetFromVector(self._tau.value(context.get_time())[:, 0])
+
+
+# ----------------------------------------------------------------------------
+# scenario configs
+# ----------------------------------------------------------------------------
+def _number(where, value, positive=False, nonnegative=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ScenarioError(f"{where}: must be a finite number, got {value!r}")
+    if positive and not value > 0:
+        raise ScenarioError(f"{where}: must be positive, got {value!r}")
+    if nonnegative and not value >= 0:
+        raise ScenarioError(f"{where}: must be >= 0, got {value!r}")
+
+
+def _numbers(where, value, n):
+    if len(value) != n:
+        raise ScenarioError(f"{where}: needs {n} numbers, got {len(value)}")
+    for i, v in enumerate(value):
+        _number(f"{where}[{i}]", v)
+
+
+@dataclass
+class WaypointConfig:
+    """One waypoint of a ``waypoints`` reference: flat-output pose at time t.
+
+    ``kind``: ``rest`` (all derivatives zero: the thesis' boundary waypoint),
+    ``position`` (position only), ``yaw_rest`` (position only for x, y; the
+    yaw held: its derivatives zero), or ``auto`` (default: ``rest`` for the
+    first and last waypoint, ``position`` otherwise).
+    """
+
+    t: float = 0.0
+    x: float = 0.0
+    y: float = 0.0
+    phi: float = 0.0
+    kind: str = "auto"
+
+
+WAYPOINT_KINDS = ("auto", "rest", "position", "yaw_rest")
+
+
+def _validate_walls(where, walls):
+    for i, w in enumerate(walls):
+        if not isinstance(w, WallConfig):
+            raise ScenarioError(f"{where}.walls[{i}]: must be a mapping of center, size")
+        _numbers(f"{where}.walls[{i}].center", w.center, 2)
+        _numbers(f"{where}.walls[{i}].size", w.size, 2)
+        if min(w.size) <= 0:
+            raise ScenarioError(f"{where}.walls[{i}].size: must be positive, got "
+                                f"{list(w.size)}")
+        _number(f"{where}.walls[{i}].height", w.height, positive=True)
+
+
+@dataclass
+class WallConfig:
+    """An axis-aligned wall: ``center`` (x, y) and ``size`` (x, y extents) in m,
+    drawn ``height`` m tall."""
+
+    center: List[float] = field(default_factory=lambda: [0.0, 0.0])
+    size: List[float] = field(default_factory=lambda: [0.1, 0.1])
+    height: float = 0.3
+
+
+TIMINGS = ("fixed", "optimize", "min_time")
+SMOOTHING = ("closed_form", "recursive", "sos")
+
+
+class _TrajectoryReferenceMixin:
+    """Shared behaviour of the trajectory references (caching, hooks)."""
+
+    walls: list
+
+    def _cache(self):
+        c = self.__dict__.get("_trajectory_cache")
+        if c is None:
+            c = {}
+            self.__dict__["_trajectory_cache"] = c
+        return c
+
+    def trajectory(self, params: CmdParameters | None = None):
+        """The planned `ReferenceTrajectory` for the robot ``params`` (cached)."""
+        params = params if params is not None else CmdParameters.prototype()
+        key = params.to_yaml()
+        cache = self._cache()
+        if key not in cache:
+            cache.clear()
+            cache[key] = self._plan(params)
+        return cache[key]
+
+    def make_source(self, params: CmdParameters | None = None):
+        return TrajectoryReferenceSource(self.trajectory(params))
+
+    def position(self, t, params: CmdParameters | None = None):
+        return self.trajectory(params).position(t)
+
+    def state(self, t: float = math.inf, params: CmdParameters | None = None):
+        return self.trajectory(params).sample(t)[0][0]
+
+    def wall_boxes(self):
+        return [(list(w.center), list(w.size)) for w in self.walls]
+
+    # -- runner hooks --------------------------------------------------------
+    def draw(self, meshcat, params: CmdParameters | None = None):
+        """Draw the waypoints, the planned path and the walls into ``meshcat``."""
+        from cmd_drake.visualization import meshcat_viz as viz
+        ref = self.trajectory(params)
+        viz.draw_planned_path(meshcat, ref.path_xy())
+        if ref.waypoints:
+            viz.draw_waypoints(meshcat, [[w.x, w.y] for w in ref.waypoints])
+        if self.walls:
+            viz.draw_walls(meshcat, [([w.center[0], w.center[1], 0.5 * w.height],
+                                      [w.size[0], w.size[1], w.height]) for w in self.walls])
+
+    def summary_extras(self, times, states, params: CmdParameters | None = None) -> dict:
+        """Extra ``summary.json`` entries: the reference's size and feasibility
+        and, with walls, the footprint clearance."""
+        from cmd_drake.planning.trajectory import clearance, footprint_size
+        ref = self.trajectory(params)
+        out = {"reference_duration_s": ref.duration,
+               "reference_max_abs_tau_ff_Nm": float(np.max(np.abs(ref.tau))),
+               "reference_max_abs_theta_p_rad": float(np.max(np.abs(ref.states[:, 3]))),
+               "reference_max_abs_unactuated_residual_Nm":
+                   float(np.max(np.abs(ref.unactuated_residual(params))))}
+        if ref.waypoints:
+            out["waypoints"] = [[w.t, w.x, w.y, w.phi] for w in ref.waypoints]
+        if self.walls:
+            size = footprint_size(params)
+            c_run = clearance(states, self.wall_boxes(), size)
+            c_plan = clearance(ref.states[::10], self.wall_boxes(), size)
+            k = int(np.argmin(c_run))
+            out.update({"min_clearance_m": float(c_run[k]),
+                        "min_clearance_at_s": float(times[k]),
+                        "planned_min_clearance_m": float(np.min(c_plan)),
+                        "footprint_m": {"width": size[0], "depth": size[1], "height": size[2]},
+                        "walls": [{"center": list(w.center), "size": list(w.size)}
+                                  for w in self.walls],
+                        "collision_free": bool(c_run[k] > 0)})
+        return out
+
+    def write_outputs(self, result, directory) -> dict:
+        """Thesis-style figures: ``tracking.png`` (Figs 7.18-7.19) and
+        ``top_view.png`` (Fig 7.16: the path, footprints and walls)."""
+        ref = self.trajectory(result.scenario.plant)
+        d = Path(directory)
+        plot_tracking(result, ref, d / "tracking.png")
+        plot_top_view(result, ref, self.wall_boxes(), d / "top_view.png")
+        return {"tracking_png": "tracking.png", "top_view_png": "top_view.png"}
+
+
+@dataclass
+class WaypointsReference(_TrajectoryReferenceMixin):
+    """``type: waypoints``: a trajectory planned through flat-output waypoints.
+
+    Fields: ``waypoints`` (at least 2, `WaypointConfig`, strictly increasing
+    ``t``); ``derivative_to_optimize`` (k of 7.3.2, default 4); ``timing``:
+    ``fixed`` (the waypoint times), ``optimize`` (segment durations by
+    gradient descent on 7.3.16 at the same total time; yaw-held waypoints are
+    then re-solved on those durations) or ``min_time`` (the two-stage scheme of
+    7.4 with ``v_max``, ``a_max``, ``dphi_max``, ``ddphi_max``; needs
+    `cmd_drake.planning.min_time`) with its second stage ``smooth``:
+    ``closed_form`` (default), ``recursive`` or ``sos`` (velocity limits
+    enforced); ``rate_hz`` of the sampled reference
+    (1000); ``settle_s``: time at rest appended after the last waypoint;
+    ``walls``: `WallConfig` list.
+    """
+
+    type: str = "waypoints"
+    waypoints: List[WaypointConfig] = field(default_factory=list)
+    derivative_to_optimize: int = 4
+    timing: str = "fixed"
+    v_max: float = 1.0
+    a_max: float = 1.0
+    dphi_max: float = 4.0
+    ddphi_max: float = 2.0
+    smooth: str = "closed_form"
+    rate_hz: float = 1000.0
+    settle_s: float = 0.0
+    walls: List[WallConfig] = field(default_factory=list)
+
+    def validate(self, where="reference"):
+        if len(self.waypoints) < 2:
+            raise ScenarioError(f"{where}.waypoints: need at least 2, got {len(self.waypoints)}")
+        for i, w in enumerate(self.waypoints):
+            if not isinstance(w, WaypointConfig):
+                raise ScenarioError(f"{where}.waypoints[{i}]: must be a mapping of t, x, y, phi, "
+                                    f"kind")
+            for name in ("t", "x", "y", "phi"):
+                _number(f"{where}.waypoints[{i}].{name}", getattr(w, name))
+            if w.kind not in WAYPOINT_KINDS:
+                raise ScenarioError(f"{where}.waypoints[{i}].kind: must be one of "
+                                    f"{', '.join(WAYPOINT_KINDS)}, got {w.kind!r}")
+            if i and not w.t > self.waypoints[i - 1].t:
+                raise ScenarioError(f"{where}.waypoints[{i}].t: must be greater than the "
+                                    f"previous waypoint's ({self.waypoints[i - 1].t:g}), "
+                                    f"got {w.t:g}")
+        k = self.derivative_to_optimize
+        if isinstance(k, bool) or not isinstance(k, int) or not 1 <= k <= 6:
+            raise ScenarioError(f"{where}.derivative_to_optimize: must be an integer in 1..6, "
+                                f"got {k!r}")
+        if self.timing not in TIMINGS:
+            raise ScenarioError(f"{where}.timing: must be one of {', '.join(TIMINGS)}, "
+                                f"got {self.timing!r}")
+        if self.smooth not in SMOOTHING:
+            raise ScenarioError(f"{where}.smooth: must be one of {', '.join(SMOOTHING)}, "
+                                f"got {self.smooth!r}")
+        for name in ("v_max", "a_max", "dphi_max", "ddphi_max", "rate_hz"):
+            _number(f"{where}.{name}", getattr(self, name), positive=True)
+        _number(f"{where}.settle_s", self.settle_s, nonnegative=True)
+        _validate_walls(where, self.walls)
+
+    def planning_waypoints(self):
+        """The waypoints as `cmd_drake.planning.trajectory.Waypoint` s."""
+        from cmd_drake.planning.trajectory import Waypoint
+        n = len(self.waypoints)
+        out = []
+        for i, w in enumerate(self.waypoints):
+            kind = w.kind if w.kind != "auto" else ("rest" if i in (0, n - 1) else "position")
+            out.append(Waypoint(w.t, w.x, w.y, w.phi, at_rest=kind == "rest",
+                                yaw_at_rest=kind == "yaw_rest"))
+        return out
+
+    def _plan(self, params):
+        from cmd_drake.planning.trajectory import ReferenceTrajectory, plan_waypoints
+        wps = self.planning_waypoints()
+        S, info = plan_waypoints(wps, self.derivative_to_optimize, timing=self.timing,
+                                 limits=(self.v_max, self.a_max, self.dphi_max, self.ddphi_max),
+                                 smooth=self.smooth)
+        ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz, name="waypoints",
+                                            waypoints=info["waypoints"], settle_s=self.settle_s)
+        ref.planning = info
+        return ref
+
+
+@dataclass
+class TrajectoryFileReference(_TrajectoryReferenceMixin):
+    """``type: trajectory``: track a ``.trj`` file (`cmd_drake.planning.trajectory.load_trj`).
+
+    ``file``: the path; a relative path is looked up from the current
+    directory, then from the repository root.  ``settle_s``: time at rest
+    appended after the file's last sample (the reference holds it anyway).
+    ``walls``: optional, as for ``waypoints``.
+    """
+
+    type: str = "trajectory"
+    file: str = ""
+    settle_s: float = 0.0
+    walls: List[WallConfig] = field(default_factory=list)
+
+    def validate(self, where="reference"):
+        if not isinstance(self.file, str) or not self.file.strip():
+            raise ScenarioError(f"{where}.file: must name a .trj file, got {self.file!r}")
+        _number(f"{where}.settle_s", self.settle_s, nonnegative=True)
+        _validate_walls(where, self.walls)
+
+    def path(self) -> Path:
+        p = Path(self.file).expanduser()
+        if p.is_absolute() or p.exists():
+            return p
+        alt = REPO / p
+        return alt if alt.exists() else p
+
+    def _plan(self, params):
+        from cmd_drake.planning.trajectory import load_trj
+        return load_trj(self.path(), n_w=params.n_w).with_settle(self.settle_s)
+
+
+# ----------------------------------------------------------------------------
+# thesis-style figures
+# ----------------------------------------------------------------------------
+_LABELS = (("x", "x_r"), ("y", "y_r"), (r"\phi", r"\phi_r"), (r"\theta_p", r"\theta_{p,r}"),
+           ("v_x", "v_{x,r}"), ("v_y", "v_{y,r}"), (r"\dot\phi", r"\dot\phi_r"),
+           (r"\dot\theta_p", r"\dot\theta_{p,r}"))
+
+
+def plot_tracking(result, reference, path):
+    """State and torque tracking in the layout of the thesis' Figs 7.18-7.19:
+    four rows of (position, velocity) with their references, and the wheel
+    torques ``tau_i`` with the feed-forward ``tau_ff,i`` below."""
+    from matplotlib.figure import Figure
+
+    from cmd_drake.visualization.plots import _save
+    t, x = result.times, result.states
+    t_r = reference.times
+    step = max(1, len(t_r) // 3000)
+    tr, xr = t_r[::step], reference.states[::step]
+    fig = Figure(figsize=(10, 11))
+    gs = fig.add_gridspec(5, 2, height_ratios=[1, 1, 1, 1, 1.2])
+    for row in range(4):
+        for col, k in enumerate((row, row + 4)):
+            name, ref_name = _LABELS[k]
+            ax = fig.add_subplot(gs[row, col])
+            ax.plot(t, x[:, k], color="C0", lw=1.4, label=f"${name}$")
+            ax.plot(tr, xr[:, k], color="C3", lw=1.1, ls="--", label=f"${ref_name}$")
+            ax.legend(loc="best", fontsize="small")
+            ax.grid(True, alpha=0.3)
+    ax = fig.add_subplot(gs[4, :])
+    tt, tau = result.torque_times, result.torques
+    for i in range(tau.shape[1]):
+        ax.plot(tt, tau[:, i], lw=1.1, color=f"C{i}", label=rf"$\tau_{{{i + 1}}}$")
+    for i in range(reference.tau.shape[1]):
+        ax.plot(tr, reference.tau[::step, i], lw=1.0, ls="--", color=f"C{i}",
+                label=rf"$\tau_{{ff,{i + 1}}}$")
+    ax.set_xlabel(r"$t$ (s)")
+    ax.set_ylabel(r"$\tau$ (N m)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="small", frameon=False)
+    fig.suptitle(f"{result.scenario.name}: TVLQR tracking (SI units)")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
+    """Top view (Fig 7.16): planned and travelled paths, waypoints, the walls
+    and the robot's footprint at ``n_footprints`` instants."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Polygon, Rectangle
+
+    from cmd_drake.planning.trajectory import footprint_polygon, footprint_size
+    from cmd_drake.visualization.plots import _save
+    fig = Figure(figsize=(7, 7))
+    ax = fig.subplots()
+    plan = reference.path_xy()
+    ax.plot(plan[:, 0], plan[:, 1], color="C3", ls="--", lw=1.2, label="planned")
+    ax.plot(result.states[:, 0], result.states[:, 1], color="C0", lw=1.5, label="tracked")
+    if reference.waypoints:
+        w = np.array([[p.x, p.y] for p in reference.waypoints])
+        ax.plot(w[:, 0], w[:, 1], "x", color="C2", ms=9, mew=2, label="waypoints")
+    for k, (c, s) in enumerate(walls):
+        ax.add_patch(Rectangle((c[0] - s[0] / 2, c[1] - s[1] / 2), s[0], s[1], color="0.45",
+                               label="walls" if k == 0 else None))
+    size = footprint_size(result.scenario.plant)
+    idx = np.linspace(0, len(result.times) - 1, n_footprints).astype(int)
+    for n, i in enumerate(idx):
+        ax.add_patch(Polygon(footprint_polygon(result.states[i], size), closed=True, fill=False,
+                             ec="C1", lw=0.9, label="footprint" if n == 0 else None))
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel(r"$x$ (m)")
+    ax.set_ylabel(r"$y$ (m)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize="small")
+    ax.set_title(f"{result.scenario.name}: top view")
+    fig.tight_layout()
+    return _save(fig, path)

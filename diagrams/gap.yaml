@@ -1,0 +1,39 @@
+# Gap navigation (thesis Fig 7.16-7.18): 2 m in 3 s through four waypoints, with
+# phi = 90 deg at the middle two, so the CMD drives along its wheel axis through a
+# gap (0.2 m) narrower than its width (0.334 m, the bounding box of the inertia
+# model 4.4.8) but wider than its depth (0.109 m).  Flat outputs: optimally
+# smooth nonics (snap, 7.3, closed form) with segment durations optimised by
+# (7.3.16) at the same 3 s total (1.295, 0.411, 1.295 s); the yaw is held at
+# 90 deg between the middle two waypoints.  States and feed-forward torques from
+# the flat map (7.1); tracked by the TVLQR of 7.2 with the author's weights.
+#
+#   cmd-drake run diagrams/gap.yaml --out out/gap
+#
+# summary.json reports rms_position_error_m (against the planned path),
+# min_clearance_m (footprint to the walls, leaning box included) and the torques.
+name: gap
+description: >-
+  Pass a 0.2 m gap narrower than the robot's width by turning 90 deg and driving
+  along the wheel axis; 2 m in 3 s, TVLQR tracking of a flat-output plan.
+duration: 3.5
+initial_state: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+controller:
+  type: tvlqr
+  # the author's weights over the 11 error states of (7.2.1):
+  # integral (x, y, phi), position (x, y, phi), theta_p, vx, vy, dphi, dtheta_p
+  Q: [1.0, 1.0, 0.01, 1.0, 1.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0]
+  R: 1000.0
+  method: finite_horizon
+  rate_hz: 500.0
+  torque_limit: 0.1845   # N m: the prototype's 5 A motor controllers
+reference:
+  type: waypoints
+  timing: optimize       # segment durations by (7.3.16), total kept at 3 s
+  waypoints:
+    - {t: 0.0, x: 0.0, y: 0.0, phi: 0.0, kind: rest}
+    - {t: 1.0, x: 0.0, y: 0.6666666666666666, phi: 1.5707963267948966, kind: yaw_rest}
+    - {t: 2.0, x: 0.0, y: 1.3333333333333333, phi: 1.5707963267948966, kind: yaw_rest}
+    - {t: 3.0, x: 0.0, y: 2.0, phi: 0.0, kind: rest}
+  walls:                 # a 0.1 m thick wall across the path at y = 1 m, 0.2 m gap
+    - {center: [-0.35, 1.0], size: [0.5, 0.1], height: 0.3}
+    - {center: [0.35, 1.0], size: [0.5, 0.1], height: 0.3}
