@@ -13,6 +13,9 @@
   circular limit through an M-gon.
 * `TrapezoidalLimits`, `plan_min_time`, `solve_min_time` (min_time.py): the
   two-stage trapezoidal minimum-time timing (7.4.22-30).
+* `Waypoint`, `plan_waypoints`, `ReferenceTrajectory`, `load_trj` (trajectory.py):
+  planned references (flat plan -> states, accelerations and feed-forward
+  torques) and the author's ``.trj`` files; footprint clearance checks.
 
 Pure math: nothing here builds Drake systems.
 """
@@ -24,8 +27,10 @@ from cmd_drake.planning.polynomials import (Derivative, PolynomialOptimization,
 from cmd_drake.planning.timing import TimingResult, optimize_segment_times
 from cmd_drake.planning.constrained import solve_recursive, solve_sos
 from cmd_drake.planning.min_time import TrapezoidalLimits, plan_min_time, solve_min_time
+from cmd_drake.planning.trajectory import ReferenceTrajectory, Waypoint, load_trj, plan_waypoints
 
 __all__ = ["FlatModel", "Derivative", "Vertex", "Segment", "PolynomialOptimization",
            "PolynomialSolution", "solve_closed_form", "solve_qp", "TimingResult",
            "optimize_segment_times", "solve_recursive", "solve_sos", "TrapezoidalLimits",
-           "plan_min_time", "solve_min_time"]
+           "plan_min_time", "solve_min_time", "ReferenceTrajectory", "Waypoint", "load_trj",
+           "plan_waypoints"]
