@@ -1,24 +1,41 @@
 """Benchmark of the polynomial planners (thesis 7.3-7.4), printed side by side.
 
-1. Solve time of the unconstrained closed form (7.3.12-15), the unconstrained
-   `MathematicalProgram` QP (Clarabel), the recursively constrained QP
-   (7.4.4-7, Clarabel) and the SOS-constrained SDP (7.4.8-21, Clarabel) for
-   5, 10 and 20 seeded standard-normal waypoints in (x, y), |dx/dt|, |dy/dt|
-   <= 1, every segment split into three equal subsegments, segment durations
-   1.25 x the trapezoidal minimum time (v = a = 1; the minimum itself leaves
-   a full-degree polynomial almost no room).  Median of ``--repeats`` runs.
-2. The trapezoidal minimum-time NLP (7.4.22-30; SNOPT) vs the gradient-descent
+1. Unconstrained closed form (7.3.12-15) vs the `MathematicalProgram` QP
+   (Clarabel) over 2, 5, 10, 20, 50 seeded standard-normal waypoints in three
+   flat outputs (rest to rest, position-only inside, seeded durations in
+   [0.5, 1.5] s): each closed-form method (``banded``, the default;
+   ``reduced``; ``qr``, the thesis' QR-nullspace form) timed as the solve on a
+   built `PolynomialOptimization` and as build + solve, next to the QP (whose
+   time includes building its program), medians, and the QP / closed-form
+   ratios.  (Thesis: sub-millisecond; issue 3's target: < 1 ms at 10
+   waypoints and >= 10x faster than the QP.)
+2. Velocity-constrained planners at 5, 10, 20 waypoints in (x, y),
+   |dx/dt|, |dy/dt| <= 1, every segment split into three equal subsegments,
+   durations ``--slack`` (1.25) x the trapezoidal minimum time (v = a = 1; the
+   minimum itself leaves a full-degree polynomial little room): closed form,
+   QP, recursive QP (7.4.4-7) and SOS SDP (7.4.8-21), both Clarabel.
+3. The Monte Carlo of Fig 7.12: SOS SDP vs recursive QP over 2..10 waypoints
+   drawn from a standard normal (seeded), ``--sets`` sets per count (default
+   20; the thesis used 1000), the problem of 2 but with the thesis' durations,
+   the trapezoidal minimum itself (``--mc-slack 1``); a set where either
+   solver fails is counted under "failed" and left out.  Medians per count, the mean
+   of the per-set ratio t_SOS / t_rec and the mean reduction
+   1 - mean(t_SOS) / mean(t_rec) (the thesis reports a 40% mean reduction).
+4. The trapezoidal minimum-time NLP (7.4.22-30; SNOPT) vs the gradient-descent
    timing of 7.3.16 (`optimize_segment_times`, equal total duration) on the
-   same waypoints.
-3. Total durations planned for the waypoints of the author's .trj files
+   same waypoints; gradient descent over the default (banded) closed form and
+   over the QR form.  (Thesis: trapezoidal 100 to 1000 times faster.)
+5. Total durations planned for the waypoints of the author's .trj files
    (../shared/data/README.md; limits (1, 0.75, 4, 2)) next to the files'
    lengths (1 kHz samples).
 
 BLAS threads are pinned to one (OPENBLAS_NUM_THREADS=1, set below before
 numpy is imported) so that the numbers do not depend on the machine's load
-from other processes.  No asserts: this only prints.
+from other processes.  No asserts: this only prints.  Measured figures:
+benchmarks/BENCHMARKS_planning.md.
 
-Run:  /tmp/venv/bin/python benchmarks/bench_planning.py [--repeats 3]
+Run:  /tmp/venv/bin/python benchmarks/bench_planning.py [--repeats 5] [--sets 20]
+      [--sections 1,2,3,4,5]   (``--sets 1000`` for the thesis' size: hours)
 """
 
 import os
@@ -37,6 +54,7 @@ import numpy as np  # noqa: E402
 from cmd_drake.planning.constrained import VelocityConstrainedProblem, velocity_bounds  # noqa
 from cmd_drake.planning.min_time import TrapezoidalLimits, trapezoidal_timing  # noqa: E402
 from cmd_drake.planning.polynomials import PolynomialOptimization, Vertex  # noqa: E402
+from cmd_drake.errors import ScenarioError  # noqa: E402
 from cmd_drake.planning.timing import optimize_segment_times  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "trajectories"
@@ -51,25 +69,57 @@ def _median_time(fn, repeats):
     return float(np.median(ts)), out
 
 
-def waypoint_problem(n, seed):
+def waypoint_problem(n, seed, slack=1.25):
     rng = np.random.default_rng(seed)
     P = rng.normal(size=(n, 2))
     lim = TrapezoidalLimits(1.0, 1.0)
     tt = trapezoidal_timing(np.hstack([P, np.zeros((n, 1))]), lim)
-    times = np.concatenate([[0.0], np.cumsum(1.25 * tt.durations)])
+    times = np.concatenate([[0.0], np.cumsum(slack * tt.durations)])
     V = ([Vertex.start_or_end(times[0], P[0])]
          + [Vertex.waypoint(times[i], P[i]) for i in range(1, n - 1)]
          + [Vertex.start_or_end(times[-1], P[-1])])
     return P, V
 
 
-def bench_solvers(repeats):
-    print("1. Velocity-constrained planners, 2-D, |dS/dt| <= 1, 3 subsegments per segment "
+def unconstrained_problem(n, seed, dim=3):
+    """Seeded standard-normal waypoints, rest to rest, durations in [0.5, 1.5]."""
+    rng = np.random.default_rng(seed)
+    P = rng.normal(size=(n, dim))
+    t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.5, 1.5, n - 1))])
+    return ([Vertex.start_or_end(t[0], P[0])]
+            + [Vertex.waypoint(t[i], P[i]) for i in range(1, n - 1)]
+            + [Vertex.start_or_end(t[-1], P[-1])])
+
+
+def bench_closed_form(repeats):
+    methods = ("banded", "reduced", "qr")
+    print("1. Unconstrained closed form vs MathematicalProgram QP (Clarabel), 3 flat outputs, "
+          f"snap (k = 4), median of {max(repeats, 50)} (closed form) / {repeats} (QP) runs; ms")
+    print(f"{'n_wp':>5} " + " ".join(f"{m:>8}" for m in methods)
+          + f" {'banded+build':>13} {'QP':>8} {'QP/banded':>10} {'QP/reduced':>11} "
+          f"{'QP/(banded+build)':>18} {'QP/qr':>6}")
+    for n in (2, 5, 10, 20, 50):
+        V = unconstrained_problem(n, seed=n)
+        opt = PolynomialOptimization(V)
+        t = {}
+        for m in methods:
+            opt.solve_closed_form(method=m)                     # build the cached structure
+            t[m], _ = _median_time(lambda: opt.solve_closed_form(method=m), max(repeats, 50))
+        t_build, _ = _median_time(lambda: PolynomialOptimization(V).solve_closed_form(),
+                                  max(repeats, 50))
+        t_qp, _ = _median_time(opt.solve_qp, repeats)
+        print(f"{n:>5} " + " ".join(f"{1e3 * t[m]:>8.3f}" for m in methods)
+              + f" {1e3 * t_build:>13.3f} {1e3 * t_qp:>8.2f} {t_qp / t['banded']:>10.0f} "
+              f"{t_qp / t['reduced']:>11.0f} {t_qp / t_build:>18.0f} {t_qp / t['qr']:>6.1f}")
+
+
+def bench_solvers(repeats, slack=1.25):
+    print("\n2. Velocity-constrained planners, 2-D, |dS/dt| <= 1, 3 subsegments per segment "
           f"(median of {repeats}; ms)")
     print(f"{'n_wp':>5} {'closed form':>12} {'QP':>9} {'recursive':>10} {'SOS':>9}  "
           f"{'rec iters':>9} {'J free':>10} {'J rec':>10} {'J sos':>10} {'rel diff':>9}")
     for n in (5, 10, 20):
-        _, V = waypoint_problem(n, seed=n)
+        _, V = waypoint_problem(n, seed=n, slack=slack)
         prob = VelocityConstrainedProblem(V, velocity_bounds(2, 1.0))
         t_cf, cf = _median_time(prob.problem.solve_closed_form, max(repeats, 20))
         t_qp, _ = _median_time(prob.problem.solve_qp, repeats)
@@ -80,20 +130,70 @@ def bench_solvers(repeats):
               f"{rec.cost:>10.6g} {sos.cost:>10.6g} {abs(sos.cost - rec.cost) / rec.cost:>9.1e}")
 
 
-def bench_timing(repeats):
-    print("\n2. Segment timing: trapezoidal NLP (SNOPT) vs gradient descent on (7.3.16) "
-          "(equal total duration; ms)")
-    print(f"{'n_wp':>5} {'trapezoid':>10} {'gradient':>10} {'ratio':>7} {'GD iters':>9}")
+def bench_monte_carlo(n_sets, slack=1.25, seed=712):
+    print(f"\n3. Fig 7.12 Monte Carlo: SOS SDP vs recursive QP (both Clarabel), {n_sets} sets of "
+          f"standard-normal waypoints per count (seed {seed}), 2-D, |dS/dt| <= 1, durations "
+          f"{slack} x trapezoidal minimum; ms")
+    print(f"{'n_wp':>5} {'median rec':>11} {'median SOS':>11} {'mean rec':>9} {'mean SOS':>9} "
+          f"{'mean t_SOS/t_rec':>17} {'reduction':>10} {'SOS faster':>11} {'max |dJ|/J':>11} "
+          f"{'failed':>7}")
+    all_rec, all_sos = [], []
+    for n in range(2, 11):
+        rng = np.random.default_rng([seed, n])
+        t_rec, t_sos, dj, failed = [], [], [], 0
+        for _ in range(n_sets):
+            _, V = waypoint_problem(n, seed=int(rng.integers(2 ** 31)), slack=slack)
+            prob = VelocityConstrainedProblem(V, velocity_bounds(2, 1.0))
+            try:
+                t0 = time.perf_counter()
+                rec = prob.solve_recursive()
+                t1 = time.perf_counter()
+                sos = prob.solve_sos()
+                t2 = time.perf_counter()
+            except ScenarioError:
+                failed += 1
+                continue
+            t_rec.append(t1 - t0)
+            t_sos.append(t2 - t1)
+            dj.append(abs(sos.cost - rec.cost) / rec.cost)
+        t_rec, t_sos = np.array(t_rec), np.array(t_sos)
+        all_rec.append(t_rec)
+        all_sos.append(t_sos)
+        print(f"{n:>5} {1e3 * np.median(t_rec):>11.1f} {1e3 * np.median(t_sos):>11.1f} "
+              f"{1e3 * t_rec.mean():>9.1f} {1e3 * t_sos.mean():>9.1f} "
+              f"{np.mean(t_sos / t_rec):>17.2f} {1 - t_sos.mean() / t_rec.mean():>10.0%} "
+              f"{np.mean(t_sos < t_rec):>11.0%} {max(dj):>11.1e} {failed:>7d}")
+    r, q = np.concatenate(all_rec), np.concatenate(all_sos)
+    print(f"  all counts: mean reduction 1 - mean(t_SOS)/mean(t_rec) = "
+          f"{1 - q.mean() / r.mean():.0%}, mean per-set t_SOS/t_rec = {np.mean(q / r):.2f} "
+          f"(thesis: 40% mean reduction)")
+
+
+class _QRProblem(PolynomialOptimization):
+    """The same program with the thesis' QR-nullspace closed form."""
+
+    def solve_closed_form(self, durations=None, method="qr"):
+        return super().solve_closed_form(durations, method=method)
+
+
+def bench_timing(repeats, slack=1.25):
+    print("\n4. Segment timing: trapezoidal NLP (SNOPT) vs gradient descent on (7.3.16) "
+          "(equal total duration) over the banded and the QR closed form; ms")
+    print(f"{'n_wp':>5} {'trapezoid':>10} {'GD banded':>10} {'ratio':>7} {'GD qr':>9} "
+          f"{'ratio':>7} {'GD iters':>9} {'ms/iter':>8}")
     lim = TrapezoidalLimits(1.0, 1.0)
     for n in (5, 10, 20):
-        P, V = waypoint_problem(n, seed=n)
+        P, V = waypoint_problem(n, seed=n, slack=slack)
         W = np.hstack([P, np.zeros((n, 1))])
         t_tr, tt = _median_time(lambda: trapezoidal_timing(W, lim), repeats)
-        opt = PolynomialOptimization(V)
+        opt, opt_qr = PolynomialOptimization(V), _QRProblem(V)
         t_gd, gd = _median_time(lambda: optimize_segment_times(
             opt, total_time=tt.total_duration), 1)
-        print(f"{n:>5} {1e3 * t_tr:>10.1f} {1e3 * t_gd:>10.1f} {t_gd / t_tr:>7.0f} "
-              f"{gd.iterations:>9d}")
+        t_qr, gq = _median_time(lambda: optimize_segment_times(
+            opt_qr, total_time=tt.total_duration), 1)
+        print(f"{n:>5} {1e3 * t_tr:>10.1f} {1e3 * t_gd:>10.1f} {t_gd / t_tr:>7.1f} "
+              f"{1e3 * t_qr:>9.1f} {t_qr / t_tr:>7.1f} {gd.iterations:>9d} "
+              f"{1e3 * t_gd / max(gd.iterations, 1):>8.2f}")
 
 
 def trj_waypoints():
@@ -138,7 +238,7 @@ def _plan_peaks(plan):
 
 
 def bench_trj():
-    print("\n3. Minimum-time plans for the author's .trj waypoints, limits (v, a, dphi, ddphi) "
+    print("\n5. Minimum-time plans for the author's .trj waypoints, limits (v, a, dphi, ddphi) "
           "= (1, 0.75, 4, 2); durations (s), peaks of the smooth stage 2 (closed form) "
           "vs the file")
     print(f"{'file':>13} {'.trj T':>7} {'ours T':>7} {'naive T':>8} {'README T':>9} "
@@ -159,13 +259,30 @@ def bench_trj():
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5,
+                        help="runs per median of the slow solvers (closed forms: >= 50)")
+    parser.add_argument("--sets", type=int, default=20,
+                        help="Monte Carlo sets per waypoint count (thesis: 1000)")
+    parser.add_argument("--slack", type=float, default=1.25,
+                        help="durations / trapezoidal minimum time in sections 2-4")
+    parser.add_argument("--mc-slack", type=float, default=1.0,
+                        help="durations / trapezoidal minimum time in the Monte Carlo (thesis: "
+                             "the minimum itself, 1.0)")
+    parser.add_argument("--sections", default="1,2,3,4,5")
     args = parser.parse_args()
+    sections = {int(x) for x in args.sections.split(",")}
     logging.getLogger("drake").setLevel(logging.WARNING)
     print("OPENBLAS_NUM_THREADS =", os.environ["OPENBLAS_NUM_THREADS"])
-    bench_solvers(args.repeats)
-    bench_timing(args.repeats)
-    bench_trj()
+    if 1 in sections:
+        bench_closed_form(args.repeats)
+    if 2 in sections:
+        bench_solvers(args.repeats, args.slack)
+    if 3 in sections:
+        bench_monte_carlo(args.sets, args.mc_slack)
+    if 4 in sections:
+        bench_timing(args.repeats, args.slack)
+    if 5 in sections:
+        bench_trj()
 
 
 if __name__ == "__main__":

@@ -2,8 +2,9 @@
 
 Subcommands::
 
-    cmd-drake run SCENARIO.yaml [--out DIR] [--duration T] [--meshcat]
-    cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat]
+    cmd-drake run SCENARIO.yaml [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
+    cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
+    cmd-drake calibrate accelerometer|pendulum CSV --out FILE.yaml
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]
     cmd-drake params show [--yaml FILE]
     cmd-drake analyze controllability [--params FILE]
@@ -68,6 +69,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--meshcat", action="store_true",
                      help="serve a live Meshcat on localhost, print its URL and run at real "
                           "time (in a terminal it then waits for Enter before quitting)")
+    _add_estimator_option(run)
 
     track = sub.add_parser(
         "track", help="track a planned .trj trajectory with the TVLQR (thesis 7.2)",
@@ -83,6 +85,25 @@ def build_parser() -> argparse.ArgumentParser:
                        help="simulated time in s (default: the file's duration + 0.5 s)")
     track.add_argument("--meshcat", action="store_true",
                        help="serve a live Meshcat on localhost (as for 'run')")
+    _add_estimator_option(track)
+
+    calibrate = sub.add_parser(
+        "calibrate", help="sensor calibration from the prototype's logs (thesis 4.4-4.5)",
+        description="Fit a calibration to a logged CSV, print a short report and write a YAML "
+                    "that the sensor and estimator systems accept.")
+    csub = calibrate.add_subparsers(dest="calibrate_command", metavar="SENSOR",
+                                    parser_class=_Parser)
+    csub.required = True
+    for name, text in (
+            ("accelerometer", "bias, scale and misalignment by an ellipsoid fit of slow "
+                              "rotations (CSV with columns x,y,z in g; 4.5.3, Fig 4.19)"),
+            ("pendulum", "pendulum inertia and damping from a free swing with the wheels held, "
+                         "and the gyro's scale about the wheel axis (CSV p,q,r,theta_1..n at "
+                         "1 kHz; 4.4.7, Fig 4.15)")):
+        c = csub.add_parser(name, help=text, description=f"Calibrate: {text}.")
+        c.add_argument("csv", metavar="CSV", help="the log")
+        c.add_argument("--out", metavar="FILE.yaml", required=True,
+                       help="where to write the calibration (written only on success)")
 
     graph = sub.add_parser(
         "graph", help="render a scenario's diagram graph as SVG (graphviz dot)",
@@ -115,6 +136,13 @@ def build_parser() -> argparse.ArgumentParser:
     ctrb.add_argument("--params", metavar="FILE", default=None,
                       help="a parameter YAML (default: the prototype)")
     return parser
+
+
+def _add_estimator_option(parser):
+    parser.add_argument("--estimator", choices=("ekf", "none"), default=None,
+                        help="close the loop on the EKF's estimate (plant -> sensors -> EKF -> "
+                             "controller, thesis 4.6) or on the true state (default: the "
+                             "scenario's 'estimator')")
 
 
 # ----------------------------------------------------------------------------
@@ -156,6 +184,8 @@ def _cmd_track(args) -> int:
 def _run(scenario, args) -> int:
     """Build, simulate and write a scenario's outputs (``run`` and ``track``)."""
     from cmd_drake.runner import build_diagram, run_scenario
+    if getattr(args, "estimator", None) is not None:
+        scenario = scenario.replace(estimator=args.estimator)
     # Build once before anything is written or served: a scenario that cannot be
     # wired fails here.
     build_diagram(scenario)
@@ -194,6 +224,14 @@ def format_summary(s: dict) -> str:
     ]
     if "rms_position_error_m" in s:
         rows.append(("rms position error", f"{s['rms_position_error_m'] * 100:.2f} cm"))
+    if "rms_theta_p_estimate_error_rad" in s:  # estimator: ekf
+        rows.append(("theta_p estimate error",
+                     f"{s['rms_theta_p_estimate_error_rad']:.5f} rad rms (max "
+                     f"{s['max_abs_theta_p_estimate_error_rad']:.5f}) from "
+                     f"{s['estimate_error_window_s'][0]:g} s"))
+        rows.append(("position estimate error",
+                     f"{s['final_position_estimate_error_m'] * 100:.2f} cm at the end "
+                     f"(dead reckoning)"))
     limit = s["torque_limit_Nm"]
     limit = "none" if limit is None else f"{limit:g}"
     rows.append(("max |tau|", f"{s['max_abs_tau_Nm']:.4f} N m (limit {limit}, "
@@ -225,8 +263,33 @@ def _cmd_analyze(args) -> int:
     return 0
 
 
+def _cmd_calibrate(args) -> int:
+    """Fit, print the report, then write the YAML atomically (nothing on failure)."""
+    import os
+    if args.calibrate_command == "accelerometer":
+        from cmd_drake.calibration import calibrate_accelerometer as fit
+    else:
+        from cmd_drake.calibration import calibrate_pendulum as fit
+    out = Path(args.out)
+    if out.is_dir():
+        return _fail(f"--out: {out} is a directory; give a file name")
+    result = fit(args.csv)          # CalibrationError (one line) on a bad log
+    text = result.to_yaml()
+    type(result).from_yaml(text)    # what is written loads back
+    tmp = out.with_name(f".{out.name}.tmp")
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, out)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    print(result.report())
+    print(f"wrote {out}")
+    return 0
+
+
 _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
-             "analyze": _cmd_analyze}
+             "analyze": _cmd_analyze, "calibrate": _cmd_calibrate}
 
 
 def main(argv=None) -> int:

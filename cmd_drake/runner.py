@@ -16,6 +16,15 @@ Controller contract (every ``controller.type``): a system with input ports
 output held between updates (no direct feedthrough), attributes ``period`` (s)
 and ``torque_limit`` (N m).
 
+Optional hooks (used by the trajectory references of
+`cmd_drake.systems.trajectory_source`): a controller config with
+``needs_reference = True`` gets the reference config in ``make_controller(params,
+reference)``; a reference with ``trajectory`` gets ``make_source(params)``; a
+controller input ``feedforward`` is wired to a source output of that name; and a
+reference's ``draw(meshcat, params)``, ``summary_extras(times, states, params)``
+(extra summary.json entries) and ``write_outputs(result, folder)`` (extra files)
+are called when present.
+
 `run_scenario` simulates it with Drake's Simulator.  Integrator (scenario
 ``integrator``, default): fixed-step RK3 with the step equal to the control
 period, so no step straddles a torque change.  Measured on balance.yaml against

@@ -35,12 +35,20 @@ Fields
     8 numbers ``[x, y, phi, theta_p, vx, vy, dphi, dtheta_p]`` (default zeros).
 ``reference``
     A mapping with a ``type``; one of `REFERENCE_TYPES` (``setpoint``: see
-    `SetpointReference`).  Absent: hold the upright origin.
+    `SetpointReference`; ``waypoints``, ``trajectory``: planned trajectories
+    for ``controller.type: tvlqr``, see `cmd_drake.systems.trajectory_source`).
+    Absent: hold the upright origin.
 ``upright_limit_rad``
     |theta_p| past which the robot counts as fallen (default pi/2: the body
     horizontal, where it would hit the ground).  The run stops there.
 ``estimator``
-    ``none`` (the controller sees the true state); ``ekf`` comes later.
+    ``none`` (default: the controller sees the true state) or ``ekf``: plant
+    -> sensors -> EKF -> controller, the controller's ``state`` input the
+    filter's estimate (thesis 4.5-4.6, `cmd_drake.systems.ekf`).  Either the
+    word ``ekf`` (default sensors and filter) or a mapping
+    ``{type: ekf, seed: ..., filter: {...}, encoders: {...}, gyroscope: {...},
+    accelerometer: {...}, ...}`` with the fields of
+    `cmd_drake.systems.ekf.EkfEstimatorConfig` (kept in ``Scenario.ekf``).
 ``log_rate_hz``
     Sample rate of the state log (default 100 Hz); the torques are logged at
     every control step.
@@ -64,6 +72,7 @@ import numpy as np
 
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
+from cmd_drake.systems.ekf import EkfEstimatorConfig
 from cmd_drake.systems.lqr import (DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ,
                                    DEFAULT_TORQUE_LIMIT)
 
@@ -138,7 +147,19 @@ class LqrControllerConfig:
 
 #: Controller ``type`` -> config dataclass.  Add later controllers here.
 CONTROLLER_TYPES = {"lqr": LqrControllerConfig}
-ControllerConfig = Union[LqrControllerConfig]
+# Backstepping controllers of thesis ch. 5 (cmd_drake.systems.backstepping).
+from cmd_drake.systems.backstepping import (BodyVelocityControllerConfig,  # noqa: E402
+                                            InertialVelocityControllerConfig,
+                                            PositionControllerConfig, VelocityReference)
+CONTROLLER_TYPES.update({"body_velocity": BodyVelocityControllerConfig,
+                         "inertial_velocity": InertialVelocityControllerConfig,
+                         "backstepping_position": PositionControllerConfig})
+ControllerConfig = Union[LqrControllerConfig, BodyVelocityControllerConfig,
+                         InertialVelocityControllerConfig, PositionControllerConfig]
+# TVLQR trajectory tracking of thesis ch. 7 (cmd_drake.systems.tvlqr).
+from cmd_drake.systems.tvlqr import TvlqrControllerConfig  # noqa: E402
+CONTROLLER_TYPES["tvlqr"] = TvlqrControllerConfig
+ControllerConfig = Union[ControllerConfig, TvlqrControllerConfig]
 
 
 # ----------------------------------------------------------------------------
@@ -185,8 +206,17 @@ class SetpointReference:
 
 
 #: Reference ``type`` -> config dataclass.
-REFERENCE_TYPES = {"setpoint": SetpointReference}
-ReferenceConfig = Union[SetpointReference]
+REFERENCE_TYPES = {"setpoint": SetpointReference, "velocity": VelocityReference}
+ReferenceConfig = Union[SetpointReference, VelocityReference]
+# Planned trajectories of thesis ch. 7 (cmd_drake.systems.trajectory_source).
+from cmd_drake.systems.trajectory_source import (TrajectoryFileReference,  # noqa: E402
+                                                 WaypointsReference)
+REFERENCE_TYPES.update({"waypoints": WaypointsReference, "trajectory": TrajectoryFileReference})
+ReferenceConfig = Union[ReferenceConfig, WaypointsReference, TrajectoryFileReference]
+# A seeded random drive back to the start, for dead-reckoning drift (4.6, Fig 4.20).
+from cmd_drake.systems.ekf import RandomDriveReference  # noqa: E402
+REFERENCE_TYPES["random_drive"] = RandomDriveReference
+ReferenceConfig = Union[ReferenceConfig, RandomDriveReference]
 
 
 # ----------------------------------------------------------------------------
@@ -222,7 +252,7 @@ class IntegratorConfig:
         _finite(f"{where}.accuracy", self.accuracy, positive=True)
 
 
-ESTIMATORS = ("none",)
+ESTIMATORS = ("none", "ekf")
 
 
 @dataclass
@@ -238,6 +268,7 @@ class Scenario:
     reference: Optional[ReferenceConfig] = None
     upright_limit_rad: float = math.pi / 2
     estimator: str = "none"
+    ekf: EkfEstimatorConfig = field(default_factory=EkfEstimatorConfig)
     log_rate_hz: float = 100.0
     realtime_rate: float = 0.0
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
@@ -273,10 +304,20 @@ class Scenario:
                                 f"already past upright_limit_rad = {self.upright_limit_rad!r}")
         if self.estimator not in ESTIMATORS:
             raise ScenarioError(f"estimator: unknown estimator {self.estimator!r} "
-                                f"(known: {', '.join(ESTIMATORS)}; ekf comes later)")
+                                f"(known: {', '.join(ESTIMATORS)})")
+        if not isinstance(self.ekf, EkfEstimatorConfig):
+            raise ScenarioError(f"estimator: the EKF's configuration must be an "
+                                f"EkfEstimatorConfig, got {type(self.ekf).__name__}")
+        try:
+            self.ekf.validate("estimator")
+        except ParameterError as e:
+            raise ScenarioError(str(e)) from None
         _finite("log_rate_hz", self.log_rate_hz, positive=True)
         _finite("realtime_rate", self.realtime_rate, nonnegative=True)
         self.integrator.validate("integrator")
+        check = getattr(self.controller, "check_scenario", None)
+        if check is not None:  # cross-checks of controller, reference, plant and start
+            check(self)
 
     @property
     def torque_limit(self) -> float:
@@ -382,6 +423,7 @@ def load_scenario(filename=None, *, text=None) -> Scenario:
     if "integrator" in raw:
         kwargs["integrator"] = _load_section(IntegratorConfig, raw["integrator"], "integrator",
                                              source)
+    raw = _load_estimator(raw, kwargs, source)
     scalars = _load_section(_ScalarFields, {k: v for k, v in raw.items()
                                             if k in _SCALAR_NAMES}, "", source)
     for name in _SCALAR_NAMES:
@@ -390,6 +432,31 @@ def load_scenario(filename=None, *, text=None) -> Scenario:
         return Scenario(**kwargs)
     except ScenarioError as e:
         raise ScenarioError(f"{source}: {e}") from None
+
+
+def _load_estimator(raw, kwargs, source):
+    """``estimator: none | ekf | {type: ekf, ...}`` (and an ``ekf:`` section):
+    sets ``kwargs["ekf"]``; returns ``raw`` with a mapping ``estimator``
+    replaced by its type."""
+    est, section = raw.get("estimator"), raw.get("ekf")
+    if isinstance(est, dict):
+        if "type" not in est:
+            raise ScenarioError(f"{source}: estimator.type: missing (known: ekf)")
+        if est["type"] != "ekf":
+            raise ScenarioError(f"{source}: estimator.type: unknown estimator {est['type']!r} "
+                                f"(known: ekf; or write estimator: none)")
+        if section is not None:
+            raise ScenarioError(f"{source}: ekf: give the EKF's fields either in "
+                                f"estimator: {{type: ekf, ...}} or in ekf:, not both")
+        section, raw = est, dict(raw, estimator="ekf")
+    if section is not None:
+        try:
+            kwargs["ekf"] = _load_section(EkfEstimatorConfig, section,
+                                          "estimator" if isinstance(est, dict) else "ekf",
+                                          source)
+        except ParameterError as e:
+            raise ScenarioError(f"{source}: {e}") from None
+    return raw
 
 
 @dataclass

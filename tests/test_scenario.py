@@ -107,7 +107,7 @@ class ScenarioErrorTest(unittest.TestCase):
         (MINIMAL + "plant: {alpha: [0.7, -0.7, 0.7]}\n", r"plant.l: has 4 entries"),
         (MINIMAL + "reference: {type: spline}\n", r"reference.type: unknown reference 'spline'"),
         (MINIMAL + "reference: {type: setpoint, target: [1, 2]}\n", r"reference.target: needs 3"),
-        (MINIMAL + "estimator: ekf\n", r"estimator: unknown estimator 'ekf'"),
+        (MINIMAL + "estimator: ukf\n", r"estimator: unknown estimator 'ukf'"),
         (MINIMAL + "log_rate_hz: 0\n", r"log_rate_hz: must be positive"),
         (MINIMAL + "integrator: {scheme: euler}\n", r"integrator.scheme: unknown integrator"),
         ("name: a/b\nduration: 1\ncontroller: {type: lqr}\n", r"name: must not contain path"),

@@ -3,6 +3,11 @@
 - `CmdPlant` (`cmd_drake.systems.plant`): the dynamics (3.2.34) as a LeafSystem.
 - `LqrBalanceController`, `design_lqr`, `make_lqr_controller`
   (`cmd_drake.systems.lqr`): the discrete LQR balance-and-position controller.
+- `WheelEncoders`, `Gyroscope`, `Accelerometer` (`cmd_drake.systems.sensors`) and
+  `SensorSuite` (all three in one 1 kHz event, `cmd_drake.systems.sensor_suite`):
+  the sensors of 4.5; `WheelMotors`, `MotorCompensation`
+  (`cmd_drake.systems.actuators`): the motor effects of 4.3.
+- `CmdEkf`, `EkfParameters`, `add_ekf_estimator` (`cmd_drake.systems.ekf`): the EKF of 4.6.
 
 Imported lazily, so ``import cmd_drake.systems`` stays cheap.
 """
@@ -15,6 +20,22 @@ _LAZY = {
     "design_lqr": "cmd_drake.systems.lqr",
     "make_lqr_controller": "cmd_drake.systems.lqr",
     "linearize_upright": "cmd_drake.systems.lqr",
+    # sensors (4.5), actuator effects (4.3), the EKF (4.6)
+    "WheelEncoders": "cmd_drake.systems.sensors",
+    "Gyroscope": "cmd_drake.systems.sensors",
+    "Accelerometer": "cmd_drake.systems.sensors",
+    "EncoderParameters": "cmd_drake.systems.sensors",
+    "GyroscopeParameters": "cmd_drake.systems.sensors",
+    "AccelerometerParameters": "cmd_drake.systems.sensors",
+    "SensorSuite": "cmd_drake.systems.sensor_suite",
+    "WheelMotors": "cmd_drake.systems.actuators",
+    "MotorCompensation": "cmd_drake.systems.actuators",
+    "CmdEkf": "cmd_drake.systems.ekf",
+    "EkfCore": "cmd_drake.systems.ekf",
+    "EkfParameters": "cmd_drake.systems.ekf",
+    "EkfEstimatorConfig": "cmd_drake.systems.ekf",
+    "add_ekf_estimator": "cmd_drake.systems.ekf",
+    "RandomDriveReference": "cmd_drake.systems.ekf",
 }
 
 

@@ -1,0 +1,46 @@
+# Balance and reposition closed on the EKF's estimate (thesis 4.5-4.6): the
+# scenario of balance.yaml, but the controller sees plant -> sensors (encoders,
+# gyroscope, accelerometer at 1 kHz, MPU9250-class noise) -> EKF, not the true
+# state.  The filter starts at the origin with P_0 = 1e2 I ("unknown initial
+# conditions", Fig 4.20): it must find the 0.3 rad lean while the LQR catches it.
+#
+#   cmd-drake run diagrams/balance_ekf.yaml          # writes out/balance_ekf/
+#   cmd-drake run diagrams/balance.yaml --estimator ekf   # the same loop
+name: balance_ekf
+description: >-
+  Recover from a 0.3 rad lean and step to y = 1 m with the gentle discrete LQR,
+  closed on the EKF's estimate (thesis prototype, n_w = 4).
+duration: 10.0
+initial_state: [0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0]
+plant: {}
+controller:
+  type: lqr
+  Q: [0.05, 0.05, 0.05, 1.0, 0.1, 0.1, 0.1, 0.1]
+  R: 5.0
+  rate_hz: 500.0
+  torque_limit: 0.1
+reference:
+  type: setpoint
+  target: [0.0, 1.0, 0.0]
+estimator:
+  type: ekf
+  seed: 0            # seeds all three sensors (3 seed, 3 seed + 1, 3 seed + 2)
+  rate_hz: 1000.0    # sensors and filter, as on the prototype
+  calibrated: true   # the filter knows the sensors' scale/misalignment (4.5 calibration)
+  initial_estimate: null   # null: the true start pose, theta_p and velocities 0
+  filter:
+    # Tuned defaults (cmd_drake.systems.ekf.EkfParameters documents each);
+    # the author's were Q = [1e-11, 5, 5, 1e-15, 1e-15], R = 100 / 10 / 10.
+    Q: [1.0e-10, 1.0e-5, 1.0e-5, 1.0e-13, 1.0e-13]
+    r_encoder: 1.0e-6
+    r_accelerometer: 1.0e-2
+    r_pseudo: 1.0e-4
+    accelerometer_gain: 1.0         # K of 1 + exp(K | |a| - g |), s^2/m
+    initial_covariance: 100.0       # P_0 = 1e2 I (Fig 4.20)
+    acceleration_compensation: model  # none: the thesis' filter (loses this catch)
+    velocity_model: inertial          # body: the author's random walk of (vx, vy)
+log_rate_hz: 100.0
+realtime_rate: 0.0
+integrator:
+  scheme: runge_kutta3
+  fixed_step: true

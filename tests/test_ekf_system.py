@@ -1,0 +1,343 @@
+"""The EKF (thesis 4.6) as a filter and as a Drake system, and the combined
+sensor system: one step against the model functions of
+`cmd_drake.estimation.ekf_model` (which match the author's code), the dead
+reckoning against the exact arc, convergence on synthetic readings, rejection
+of non-finite readings, ports, parameters, and the suite against the three
+separate sensors."""
+
+import math
+import unittest
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+
+from cmd_drake.errors import ParameterError
+from cmd_drake.estimation import ekf_model
+from cmd_drake.model.kinematics import CmdKinematics
+from cmd_drake.params import CmdParameters, load_typed
+from cmd_drake.systems.ekf import (AUTHOR_Q, CmdEkf, EkfCore, EkfEstimatorConfig,
+                                   EkfParameters, RandomDriveReference)
+from cmd_drake.systems.plant import CmdPlant
+from cmd_drake.systems.sensor_suite import SensorSuite
+from cmd_drake.systems.sensors import (Accelerometer, AccelerometerParameters,
+                                       EncoderParameters, Gyroscope, GyroscopeParameters,
+                                       WheelEncoders)
+
+P = CmdParameters.prototype()
+DT = 1e-3
+G = P.g
+
+
+def _reference_step(x, Pm, u, theta_prev, z_enc, a, dt, ekf: EkfParameters, params=P):
+    """One EKF step written from ekf_model's f, F, h, H and measurement_noise."""
+    model = ekf_model.EkfMeasurementModel(params, b_r=ekf.b_r)
+    xp = ekf_model.f(x, u, dt)
+    F = ekf_model.F(x, u, dt)
+    Pp = F @ Pm @ F.T + np.diag(ekf.Q)
+    z = np.concatenate([z_enc, ekf_model.accelerometer_measurement(a), [0.0]])
+    H = model.H(xp, u, theta_prev, dt)
+    R = ekf_model.measurement_noise(params.n_w, ekf.r_encoder, ekf.r_accelerometer,
+                                    ekf.r_pseudo, a_norm=float(np.linalg.norm(a)), g=G,
+                                    K=ekf.accelerometer_gain)
+    S = H @ Pp @ H.T + R
+    K = Pp @ H.T @ np.linalg.inv(S)
+    return xp + K @ (z - model.h(xp, u, theta_prev, dt)), (np.eye(5) - K @ H) @ Pp
+
+
+class TestFilterStep(unittest.TestCase):
+
+    def test_one_step_matches_the_model_functions(self):
+        rng = np.random.default_rng(3)
+        for n_w, params in ((4, P), (3, P.replace(alpha=[0.6, -0.7, 0.8], l=[-0.1, 0.02, 0.1]))):
+            with self.subTest(n_w=n_w):
+                ekf = EkfParameters(acceleration_compensation="none", b_r=0.004,
+                                    accelerometer_gain=2.0, velocity_model="body")
+                core = EkfCore(params, ekf)
+                s = core.initial_state()
+                x = np.array([0.2, 0.3, -0.1, 0.01, -0.02])
+                s[0:5] = x
+                A = rng.standard_normal((5, 5))
+                Pm = A @ A.T * 1e-2 + np.eye(5) * 1e-3
+                s[core.I_P:] = Pm.ravel()
+                theta_prev = rng.uniform(-3, 3, n_w)
+                s[core.I_THETA:core.I_THETA + n_w] = theta_prev
+                s[core.I_T], s[core.I_INIT] = 0.5, 1
+                u = np.array([0.4, 0.3, -1.2])
+                z_enc = theta_prev + rng.normal(0, 0.01, n_w)
+                a = np.array([0.3, G * math.sin(0.21) + 0.5, G * math.cos(0.21) - 0.2])
+                self.assertEqual(core.step(s, 0.5 + DT, z_enc, u, a), 1)
+                x_ref, P_ref = _reference_step(x, Pm, u, theta_prev, z_enc, a, DT, ekf, params)
+                np.testing.assert_allclose(s[0:5], x_ref, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(core.covariance(s), P_ref, rtol=0, atol=1e-12)
+                np.testing.assert_allclose(s[core.I_THETA:core.I_THETA + n_w], z_enc)
+                self.assertEqual(s[core.I_STEPS], 1)
+
+    def test_gap_scales_q_and_uses_the_elapsed_time(self):
+        ekf = EkfParameters(acceleration_compensation="none", initial_covariance=1e-3,
+                            velocity_model="body")
+        core = EkfCore(P, ekf)
+        s = core.initial_state()
+        s[core.I_T], s[core.I_INIT] = 0.0, 1
+        Pm = core.covariance(s).copy()
+        x = s[0:5].copy()
+        u, a = np.array([0.1, 0.0, 0.0]), np.array([0.0, 0.0, G])
+        core.step(s, 3 * DT, np.zeros(4), u, a)
+        x_ref, P_ref = _reference_step(x, Pm, u, np.zeros(4), np.zeros(4), a, 3 * DT,
+                                       ekf.replace(Q=list(3 * np.asarray(ekf.Q))))
+        np.testing.assert_allclose(s[0:5], x_ref, atol=1e-12)
+        np.testing.assert_allclose(core.covariance(s), P_ref, atol=1e-10)
+
+    def test_non_finite_readings_are_rejected_and_counted(self):
+        core = EkfCore(P, EkfParameters())
+        s = core.initial_state()
+        good = (np.zeros(4), np.zeros(3), np.array([0.0, 0.0, G]))
+        self.assertEqual(core.step(s, 0.0, *good, np.zeros(4)), 0)   # first sample: held
+        for bad in ((np.array([0, np.nan, 0, 0.0]), good[1], good[2]),
+                    (good[0], np.array([np.inf, 0, 0.0]), good[2]),
+                    (good[0], good[1], np.array([0, -np.inf, G]))):
+            before = s.copy()
+            self.assertEqual(core.step(s, DT, *bad, np.zeros(4)), -1)
+            self.assertEqual(s[core.I_REJECTED], before[core.I_REJECTED] + 1)
+            mask = np.ones(len(s), bool)
+            mask[core.I_REJECTED] = False
+            np.testing.assert_array_equal(s[mask], before[mask])
+        self.assertEqual(core.step(s, 4 * DT, *good, np.zeros(4)), 1)
+        self.assertTrue(np.all(np.isfinite(s)))
+        self.assertEqual(s[core.I_STEPS], 1)
+        self.assertEqual(core.step(s, 4 * DT, *good, np.zeros(4)), 0)  # same time stamp
+
+    def test_dead_reckoning_integrates_the_arc_exactly(self):
+        # Constant twist, upright, ideal readings: the pose must follow the
+        # exact arc of (x, y) under R(phi(t)) (vx, vy), phi(t) = phi0 + w t.
+        vx, vy, w, phi0 = 0.3, -0.2, 1.5, 0.4
+        core = EkfCore(P, EkfParameters(acceleration_compensation="none", initial_covariance=1e-12,
+                                        Q=[1e-20] * 5, velocity_model="body"))
+        s = core.initial_state([0.0, 0.0, phi0, 0.0, vx, vy, w, 0.0])
+        Wm = CmdKinematics(P).wheel_matrix
+        rate = Wm @ np.array([vx, vy, w])
+        n = 2000
+        for k in range(n + 1):
+            core.step(s, k * DT, rate * k * DT, np.array([0.0, 0.0, w]), np.array([0, 0, G]))
+        T = n * DT
+        phi = phi0 + w * T
+        x = (vx * (math.sin(phi) - math.sin(phi0)) + vy * (math.cos(phi) - math.cos(phi0))) / w
+        y = (-vx * (math.cos(phi) - math.cos(phi0)) + vy * (math.sin(phi) - math.sin(phi0))) / w
+        est = core.estimate(s)
+        np.testing.assert_allclose(est[:3], [x, y, phi], atol=1e-9)
+        np.testing.assert_allclose(est[4:8], [vx, vy, w, 0.0], atol=1e-9)
+
+    def test_inertial_velocity_model_predicts_the_rotation(self):
+        # "inertial": the prediction rotates (vx, vy) by -dt dphi, with F the
+        # Jacobian of that map (checked by finite differences of one predict).
+        ekf = EkfParameters(acceleration_compensation="none", Q=[0.0] * 5)
+        core = EkfCore(P, ekf)
+
+        def predict(x5, u):
+            s = core.initial_state()
+            s[0:5] = x5
+            s[core.I_P:] = np.eye(5).ravel() * 1e-300       # no update: K ~ 0
+            s[core.I_T], s[core.I_INIT] = 0.0, 1
+            core.step(s, DT, np.zeros(4), u, np.array([0.0, 0.0, G]))
+            return s[0:5].copy()
+
+        x5, u = np.array([0.3, 0.8, -0.5, 0.01, 0.02]), np.array([0.2, 1.1, 2.5])
+        d = DT * (math.sin(0.3) * (1.1 - 0.02) + math.cos(0.3) * 2.5)
+        expected = [0.3 + DT * (0.2 - 0.01), math.cos(d) * 0.8 + math.sin(d) * -0.5,
+                    -math.sin(d) * 0.8 + math.cos(d) * -0.5, 0.01, 0.02]
+        np.testing.assert_allclose(predict(x5, u), expected, atol=1e-12)
+        # the covariance is propagated with that map's Jacobian
+        s = core.initial_state()
+        s[0:5] = x5
+        s[core.I_T], s[core.I_INIT] = 0.0, 1
+        P0 = np.diag([1.0, 2.0, 3.0, 4.0, 5.0])
+        s[core.I_P:] = P0.ravel()
+        core._R[:] = 1e300                                # no update either
+        core._r_acc = 1e300
+        core.step(s, DT, np.zeros(4), u, np.array([0.0, 0.0, G]))
+        J = np.column_stack([(predict(x5 + e, u) - predict(x5 - e, u)) / 2e-6
+                             for e in 1e-6 * np.eye(5)])
+        np.testing.assert_allclose(core.covariance(s), J @ P0 @ J.T, atol=1e-7)
+
+    def test_converges_on_synthetic_readings_from_the_origin(self):
+        # Held at theta_p = 0.2 (by hand: no torque information, so no model
+        # compensation) with biased, noisy gyro and noisy accelerometer: from
+        # the origin and P_0 = 1e2 I, theta_p and both biases converge.
+        rng = np.random.default_rng(0)
+        th, b = 0.2, np.array([0.02, -0.015, 0.0])
+        core = EkfCore(P, EkfParameters())
+        s = core.initial_state()
+        enc = np.full(4, 0.3)
+        g_p = G * np.array([0.0, math.sin(th), math.cos(th)])
+        errs = []
+        for k in range(3000):
+            core.step(s, k * DT, enc, b + 1.75e-3 * rng.standard_normal(3),
+                      g_p + 0.1 * rng.standard_normal(3), None)
+            errs.append(s[0] - th)
+        errs = np.array(errs)
+        self.assertLess(np.max(np.abs(errs[200:])), 0.01)           # within 0.2 s
+        self.assertLess(np.sqrt(np.mean(errs[1000:] ** 2)), 0.002)
+        np.testing.assert_allclose(s[3:5], b[:2], rtol=0.1)
+        self.assertLess(np.max(np.abs(s[1:3])), 0.01)               # at rest
+
+
+    def test_model_compensation_leaves_gravity(self):
+        # With the true state and torques, the compensated reading of an
+        # ideal accelerometer is g (0, sin theta_p, cos theta_p) (4.5.3).
+        from cmd_drake.model.dynamics import CmdModel
+        from cmd_drake.systems.sensors import specific_force
+        core = EkfCore(P, EkfParameters(accelerometer_position=[0.01, -0.02, 0.12]))
+        x = np.array([0.0, 0.0, 0.3, 0.25, 0.4, -0.3, 1.2, -0.8])
+        tau = np.array([0.05, -0.03, 0.02, 0.01])
+        dv = CmdModel(P).forward_dynamics(x[:4], x[4:], tau)
+        a = specific_force(x, dv, [0.01, -0.02, 0.12], G)
+        s = core.initial_state(x)
+        b_p, b_q = 0.01, -0.02
+        s[3:5] = [b_p, b_q]                         # biases, removed from the rates
+        s[0] = x[3] - DT * x[7]                     # theta_p one step before the sample
+        u = np.array([x[7] + b_p, math.sin(x[3]) * x[6] + b_q, math.cos(x[3]) * x[6]])
+        comp = a - core._dynamic_acceleration(s, DT, u, tau)
+        np.testing.assert_allclose(comp, G * np.array([0, math.sin(x[3]), math.cos(x[3])]),
+                                   atol=1e-9)
+
+
+class TestParameters(unittest.TestCase):
+
+    def test_defaults_and_author_values(self):
+        self.assertEqual(EkfParameters().initial_covariance, 100.0)   # Fig 4.20
+        a = EkfParameters.author()
+        self.assertEqual(tuple(a.Q), AUTHOR_Q)
+        self.assertEqual((a.r_encoder, a.r_accelerometer, a.r_pseudo), (100.0, 10.0, 10.0))
+        np.testing.assert_array_equal(np.diag(a.Q), ekf_model.PROCESS_NOISE)
+
+    def test_bad_values_name_the_field(self):
+        for kw, field_name in ((dict(Q=[1, 2, 3]), "ekf.Q"), (dict(Q=[1, 1, 1, 1, -1]), "ekf.Q"),
+                               (dict(r_encoder=0.0), "ekf.r_encoder"),
+                               (dict(rate_hz=float("nan")), "ekf.rate_hz"),
+                               (dict(gyro_correction=np.zeros((3, 3)).tolist()),
+                                "ekf.gyro_correction"),
+                               (dict(acceleration_compensation="magic"),
+                                "ekf.acceleration_compensation"),
+                               (dict(initial_bias=[0.0]), "ekf.initial_bias")):
+            with self.subTest(field=field_name):
+                with self.assertRaisesRegex(ParameterError, "^" + field_name.replace(".", r"\.")):
+                    EkfParameters(**kw)
+
+    def test_estimator_config_loads_from_yaml(self):
+        text = ("seed: 3\nfilter: {r_pseudo: 0.5, Q: [1, 2, 3, 4, 5]}\n"
+                "gyroscope: {noise_std: 0.002}\n")
+        c = load_typed(EkfEstimatorConfig, text=text)
+        self.assertEqual(c.seed, 3)
+        self.assertEqual(c.filter.r_pseudo, 0.5)
+        self.assertEqual(c.filter.Q, [1, 2, 3, 4, 5])
+        self.assertEqual(c.gyroscope.noise_std, 0.002)
+        enc, gyro, acc = c.sensor_parameters()
+        self.assertEqual((enc.seed, gyro.seed, acc.seed), (9, 10, 11))
+        with self.assertRaisesRegex(ParameterError, r"estimator\.seed"):
+            EkfEstimatorConfig(seed=-1).validate()
+
+    def test_calibration_corrections(self):
+        from cmd_drake.calibration import AccelerometerCalibration, PendulumCalibration
+        cal = AccelerometerCalibration(bias=[0.01, -0.02, 0.03], scale=[1.01, 0.99, 1.02])
+        e = EkfParameters().with_accelerometer_calibration(cal, g=9.81)
+        np.testing.assert_allclose(e.accelerometer_correction, cal.matrix)
+        np.testing.assert_allclose(e.accelerometer_bias, 9.81 * np.array(cal.bias))
+        pend = PendulumCalibration(gyro_scale=1.04)
+        e = EkfParameters().with_pendulum_calibration(pend)
+        np.testing.assert_allclose(e.gyro_correction, np.diag([1 / 1.04, 1, 1]))
+
+
+class TestSystems(unittest.TestCase):
+
+    def test_ekf_ports_and_no_feedthrough(self):
+        ekf = CmdEkf(P)
+        for name, size in (("encoder_angles", 4), ("gyro_rates", 3), ("specific_force", 3),
+                           ("sample_time", 1), ("wheel_torques", 4)):
+            self.assertEqual(ekf.GetInputPort(name).size(), size)
+        for name, size in (("estimated_state", 8), ("bias_estimates", 3), ("covariance", 5),
+                           ("diagnostics", 2)):
+            self.assertEqual(ekf.GetOutputPort(name).size(), size)
+        self.assertFalse(ekf.HasAnyDirectFeedthrough())
+        self.assertEqual(ekf.period, 1e-3)
+        suite = SensorSuite(P)
+        self.assertFalse(suite.HasAnyDirectFeedthrough())
+        for name in ("encoder_angles", "gyro_rates", "specific_force", "sample_time",
+                     "gyro_bias", "sampled_state"):
+            self.assertTrue(suite.HasOutputPort(name))
+
+    def test_estimate_is_propagated_to_the_current_time(self):
+        core = EkfCore(P, EkfParameters())
+        s = core.initial_state([1.0, 2.0, 0.5, 0.1, 0.3, -0.2, 0.7, 0.4])
+        s[core.I_INIT], s[core.I_T] = 1, 2.0
+        e0, e1 = core.estimate(s), core.estimate(s, 2.002)
+        self.assertAlmostEqual(e1[3] - e0[3], 0.002 * 0.4)
+        self.assertAlmostEqual(e1[2] - e0[2], 0.002 * 0.7)
+        c, sn = math.cos(0.5), math.sin(0.5)
+        np.testing.assert_allclose(e1[:2] - e0[:2], 0.002 * np.array([c * 0.3 + sn * 0.2,
+                                                                      sn * 0.3 - c * 0.2]))
+        np.testing.assert_array_equal(e1[4:], e0[4:])
+
+    def test_suite_reproduces_the_separate_sensors(self):
+        enc_p = EncoderParameters(seed=5, noise_std=1e-4)
+        gyro_p = GyroscopeParameters(seed=6)
+        acc_p = AccelerometerParameters(seed=7)
+        b = DiagramBuilder()
+        plant = b.AddSystem(CmdPlant(P))
+        src = b.AddSystem(ConstantVectorSource(np.array([0.03, -0.02, 0.015, 0.005])))
+        b.Connect(src.get_output_port(0), plant.get_wheel_torques_input_port())
+        suite = b.AddSystem(SensorSuite(P, enc_p, gyro_p, acc_p))
+        separate = [b.AddSystem(WheelEncoders(P, enc_p)), b.AddSystem(Gyroscope(P, gyro_p)),
+                    b.AddSystem(Accelerometer(P, acc_p))]
+        for sys_ in [suite] + separate:
+            b.Connect(plant.get_state_output_port(), sys_.GetInputPort("state"))
+            if sys_.HasInputPort("wheel_angles"):
+                b.Connect(plant.get_wheel_angles_output_port(), sys_.GetInputPort("wheel_angles"))
+            if sys_.HasInputPort("wheel_torques"):
+                b.Connect(src.get_output_port(0), sys_.GetInputPort("wheel_torques"))
+        pairs = [(suite.GetOutputPort("encoder_angles"), separate[0].GetOutputPort("encoder_angles")),
+                 (suite.GetOutputPort("gyro_rates"), separate[1].GetOutputPort("rates")),
+                 (suite.GetOutputPort("gyro_bias"), separate[1].GetOutputPort("bias")),
+                 (suite.GetOutputPort("specific_force"),
+                  separate[2].GetOutputPort("specific_force"))]
+        loggers = [(LogVectorOutput(a, b, DT), LogVectorOutput(c, b, DT)) for a, c in pairs]
+        t_log = LogVectorOutput(suite.GetOutputPort("sample_time"), b, DT)
+        diagram = b.Build()
+        sim = Simulator(diagram)
+        ctx = sim.get_mutable_context()
+        plant.SetState(plant.GetMyMutableContextFromRoot(ctx), [0, 0, 0.3, 0.05, 0.2, -0.1, 2, 0.5],
+                       np.zeros(4))
+        sim.Initialize()
+        sim.AdvanceTo(0.05)
+        for la, lc in loggers:
+            A, C = la.FindLog(ctx).data(), lc.FindLog(ctx).data()
+            self.assertGreater(np.ptp(A), 0)
+            np.testing.assert_array_equal(A, C)
+        t = t_log.FindLog(ctx)
+        np.testing.assert_allclose(t.data()[0, 2:], t.sample_times()[2:] - DT, atol=1e-12)
+        # the filter's view of the gyro: the exact correction inverts S M^-1
+        np.testing.assert_allclose(suite.gyro_correction() @ separate[1].distortion, np.eye(3),
+                                   atol=1e-12)
+
+
+class TestRandomDrive(unittest.TestCase):
+
+    def test_starts_and_ends_at_rest_at_the_origin(self):
+        ref = RandomDriveReference(seed=2, duration_s=20.0)
+        ref.validate()
+        for t in (0.0, 20.0, 25.0):
+            np.testing.assert_allclose(ref.state(t), np.zeros(8), atol=1e-12)
+        t = np.linspace(0, 20, 2001)
+        pose, rate = ref.pose_and_rate(t)
+        self.assertGreater(np.max(np.abs(pose[:, :2])), 0.1)
+        np.testing.assert_allclose(np.gradient(pose, t, axis=0)[5:-5], rate[5:-5], atol=2e-3)
+        x = ref.state(7.3)
+        phi = x[2]
+        _, r = ref.pose_and_rate([7.3])
+        np.testing.assert_allclose(x[4:6], [[math.cos(phi), math.sin(phi)],
+                                            [-math.sin(phi), math.cos(phi)]] @ r[0, :2])
+        self.assertFalse(np.allclose(RandomDriveReference(seed=3).state(7.3), x))
+
+
+if __name__ == "__main__":
+    unittest.main()

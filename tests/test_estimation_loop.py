@@ -1,0 +1,184 @@
+"""Loops closed on the EKF's estimate (thesis 4.6; issue 4 "What must be shown").
+
+Every run here is plant -> sensors (1 kHz, default MPU9250-class noise) ->
+EKF -> controller, through `cmd_drake.runner.run_scenario` with
+``estimator: ekf``:
+
+* balance.yaml (a 0.3 rad lean, step to y = 1 m, estimate initialised at the
+  origin): stays upright, meets its bound, pitch RMS error < 0.005 rad after
+  the first second, gyro biases within 10 %;
+* a wrong initial pitch estimate (0.5 rad off either way) converges within 2 s;
+* a 60 s seeded random drive back to its start: the dead-reckoning position
+  error stays below 0.03 m (the thesis' prototype drifted 0.073 m over 68 s);
+* the thesis' filter without the model's acceleration compensation loses the
+  balance scenario's catch (why the default compensates);
+* another controller type on the estimate, the ground-truth summary, and the
+  CLI's ``--estimator``.
+
+Runtime: about 100 simulated seconds at ~4x real time on this machine, i.e.
+~25-30 s (the 60 s drive is ~15 s of it).
+"""
+
+import dataclasses
+import io
+import json
+import tempfile
+import unittest
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+
+import numpy as np
+
+from cmd_drake.runner import build_diagram, run_scenario
+from cmd_drake.scenario import load_scenario
+from cmd_drake.systems.ekf import EkfParameters, RandomDriveReference
+
+REPO = Path(__file__).resolve().parents[1]
+BALANCE = REPO / "diagrams" / "balance.yaml"
+
+
+def _on_estimate(path=BALANCE, **changes):
+    s = load_scenario(path)
+    return s.replace(estimator="ekf", **changes)
+
+
+def _with_ekf(scenario, **ekf_changes):
+    return scenario.replace(ekf=dataclasses.replace(scenario.ekf, **ekf_changes))
+
+
+class TestBalanceOnTheEstimate(unittest.TestCase):
+
+    @classmethod
+    def setUpClass(cls):
+        cls.result = run_scenario(_on_estimate(), plots=False)
+        cls.s = cls.result.summary
+
+    def test_upright_and_within_the_bound(self):
+        s = self.s
+        self.assertTrue(s["upright"])
+        self.assertEqual(s["estimator"], "ekf")
+        self.assertLess(abs(s["final_state"][1] - 1.0), 0.02, s["final_state"])
+        self.assertLess(abs(s["final_state"][0]), 0.02)
+
+    def test_pitch_estimate_rms_after_convergence(self):
+        s = self.s
+        self.assertEqual(s["estimate_error_window_s"][0], 1.0)
+        self.assertLess(s["rms_theta_p_estimate_error_rad"], 0.005)
+        # the summary's number is what the logs say
+        r = self.result
+        e = r.estimation["estimated_state"][:, 3] - r.states[:, 3]
+        w = r.times >= 1.0
+        self.assertAlmostEqual(np.sqrt(np.mean(e[w] ** 2)), s["rms_theta_p_estimate_error_rad"])
+
+    def test_gyro_biases_within_ten_percent(self):
+        est = self.result.estimation
+        true = est["true_gyro_bias_filter_frame"][-1, :2]
+        got = est["bias_estimates"][-1, :2]
+        self.assertTrue(np.all(np.abs(true) > 1e-3), true)   # a bias worth estimating
+        np.testing.assert_array_less(np.abs(got - true), 0.1 * np.abs(true))
+        self.assertEqual(self.s["ekf_rejected_readings"], 0)
+        self.assertGreater(self.s["ekf_steps"], 9990)
+
+    def test_dead_reckoning_is_reported(self):
+        self.assertIn("final_position_estimate_error_m", self.s)
+        self.assertLess(self.s["final_position_estimate_error_m"], 0.01)
+
+
+class TestWrongInitialEstimate(unittest.TestCase):
+
+    def test_pitch_off_by_half_a_radian_converges_within_2_s(self):
+        for offset in (0.5, -0.5):
+            with self.subTest(offset=offset):
+                s = _on_estimate(duration=3.0, initial_state=[0.0] * 8)
+                s = _with_ekf(s, initial_estimate=[0, 0, 0, offset, 0, 0, 0, 0])
+                r = run_scenario(s, plots=False)
+                self.assertTrue(r.summary["upright"])
+                e = r.estimation["estimated_state"][:, 3] - r.states[:, 3]
+                self.assertAlmostEqual(e[0], offset, places=6)    # it did start wrong
+                after = r.times >= 2.0
+                self.assertLess(np.max(np.abs(e[after])), 0.01)
+                self.assertLess(np.sqrt(np.mean(e[after] ** 2)), 0.005)
+
+
+class TestRandomDrive(unittest.TestCase):
+
+    def test_sixty_second_drive_back_to_the_start(self):
+        s = _on_estimate(duration=60.0, initial_state=[0.0] * 8,
+                         reference=RandomDriveReference(seed=0, duration_s=60.0))
+        r = run_scenario(s, plots=False)
+        summ = r.summary
+        x = r.states
+        path = float(np.sum(np.hypot(np.diff(x[:, 0]), np.diff(x[:, 1]))))
+        print(f"\n60 s random drive: path {path:.2f} m, yaw range "
+              f"{np.ptp(x[:, 2]):.2f} rad, dead-reckoning error "
+              f"{summ['final_position_estimate_error_m'] * 1000:.1f} mm (thesis prototype: 73 mm "
+              f"over 68 s), pitch RMS error {summ['rms_theta_p_estimate_error_rad']:.2e} rad, "
+              f"{summ['realtime_factor']:.1f}x real time")
+        self.assertTrue(summ["upright"])
+        self.assertGreater(path, 3.0)                  # it did drive
+        self.assertGreater(np.ptp(x[:, 2]), 1.0)       # and turn
+        self.assertLess(np.hypot(*x[-1, :2]), 0.05)    # back at the start
+        self.assertLess(summ["final_position_estimate_error_m"], 0.03)
+        self.assertLess(summ["rms_theta_p_estimate_error_rad"], 0.005)
+        est = r.estimation
+        np.testing.assert_array_less(
+            np.abs(est["bias_estimates"][-1, :2] - est["true_gyro_bias_filter_frame"][-1, :2]),
+            0.1 * np.abs(est["true_gyro_bias_filter_frame"][-1, :2]))
+
+
+class TestThesisFilter(unittest.TestCase):
+
+    def test_without_compensation_the_catch_is_lost(self):
+        # The thesis' filter (acceleration_compensation: none) trusts the
+        # accelerometer's apparent vertical; during the catch of a 0.3 rad lean
+        # the base accelerates at ~5 m/s^2 and the loop on the estimate falls.
+        s = _with_ekf(_on_estimate(duration=6.0),
+                      filter=EkfParameters(acceleration_compensation="none"))
+        r = run_scenario(s, plots=False)
+        self.assertFalse(r.summary["upright"])
+
+
+class TestWiring(unittest.TestCase):
+
+    def test_any_controller_type_reads_the_estimate(self):
+        s = _on_estimate(REPO / "diagrams" / "body_velocity.yaml", duration=2.0)
+        built = build_diagram(s)
+        conn = built.diagram.connection_map()
+        src = conn[(built.controller, built.controller.GetInputPort("state").get_index())]
+        self.assertIs(src[0], built.estimation.ekf)
+        r = run_scenario(s, plots=False)
+        self.assertTrue(r.summary["upright"])
+        self.assertLess(r.summary["rms_theta_p_estimate_error_rad"], 0.005)
+
+    def test_ground_truth_run_has_no_estimate(self):
+        s = load_scenario(BALANCE).replace(duration=0.2)
+        built = build_diagram(s)
+        self.assertIsNone(built.estimation)
+        r = run_scenario(s, plots=False)
+        self.assertEqual(r.summary["estimator"], "none")
+        self.assertNotIn("rms_theta_p_estimate_error_rad", r.summary)
+        self.assertIsNone(r.estimation)
+
+    def test_cli_estimator_option(self):
+        from cmd_drake.cli import main
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "run"
+            buf, err = io.StringIO(), io.StringIO()
+            with redirect_stdout(buf), redirect_stderr(err):
+                code = main(["run", str(BALANCE), "--estimator", "ekf", "--duration", "0.5",
+                             "--out", str(out)])
+            self.assertEqual(code, 0, err.getvalue())
+            self.assertIn("theta_p estimate error", buf.getvalue())
+            summary = json.loads((out / "summary.json").read_text())
+            self.assertEqual(summary["estimator"], "ekf")
+            self.assertIn("rms_theta_p_estimate_error_rad", summary)
+            self.assertIn("final_position_estimate_error_m", summary)
+            log = np.load(out / "log.npz")
+            self.assertEqual(log["x_hat"].shape, log["x"].shape)
+            with redirect_stdout(io.StringIO()), redirect_stderr(err):
+                code = main(["run", str(BALANCE), "--estimator", "kalman"])
+            self.assertEqual(code, 2)
+
+
+if __name__ == "__main__":
+    unittest.main()
