@@ -17,7 +17,7 @@ axis.  Every step of chapter 7 is visible here:
     python examples/gap_navigation.py --meshcat      # live view at real time
     python examples/gap_navigation.py --smoke        # a very short headless run (tests)
 
-The same run from the command line: ``cmd-drake run diagrams/gap.yaml --out out/gap``.
+The same run from the command line: ``cmd-drake run diagrams/gap_navigation.yaml --out out/gap_navigation``.
 """
 
 import argparse

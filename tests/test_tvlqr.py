@@ -7,7 +7,7 @@ R = 1000 I, 500 Hz, finite horizon) on the full plant (RK3 at 2 ms):
 ==============  ==========  =========  ============  ==========
 run             rms error   max th_p   max |tau|     other
 ==============  ==========  =========  ============  ==========
-gap.yaml        2.17 mm     0.163 rad  0.127 N m     clearance 44.2 mm
+gap_navigation  2.17 mm     0.163 rad  0.127 N m     clearance 44.2 mm
 pirouette.yaml  3.48 mm     0.170 rad  0.106 N m     final 2.8 mm
 gap1.trj        0.75 mm     0.071 rad  0.030 N m
 circle.trj      4.75 mm     0.156 rad  0.066 N m     (largest of the 7 files)
@@ -217,13 +217,27 @@ class ControllerSystemTest(unittest.TestCase):
 class ClosedLoopTest(unittest.TestCase):
     """The scenarios on the full plant through the runner (no output files)."""
 
-    def _run(self, name):
+    def _run(self, name, **changes):
         from cmd_drake.runner import run_scenario
         from cmd_drake.scenario import load_scenario
-        return run_scenario(load_scenario(DIAGRAMS / f"{name}.yaml")).summary
+        scenario = load_scenario(DIAGRAMS / f"{name}.yaml")
+        if changes:
+            scenario = scenario.replace(**changes)
+        return run_scenario(scenario).summary
+
+    def test_gap_navigation_on_the_estimate(self):
+        """The README's main job: closed on the EKF's estimate (issue 3: RMS
+        position error below 1 cm, no overlap with the walls)."""
+        s = self._run("gap_navigation")
+        self.assertEqual(s["estimator"], "ekf")
+        self.assertTrue(s["upright"])
+        self.assertLess(s["rms_position_error_m"], 0.01)           # measured 7.1 mm
+        self.assertGreater(s["min_clearance_m"], 0.02)             # measured 40.0 mm
+        self.assertTrue(s["collision_free"])
+        self.assertLess(s["rms_theta_p_estimate_error_rad"], 0.005)  # measured 8.6e-4 rad
 
     def test_gap_navigation(self):
-        s = self._run("gap")
+        s = self._run("gap_navigation", estimator="none")
         self.assertTrue(s["upright"])
         self.assertLess(s["rms_position_error_m"], 0.005)          # measured 2.2 mm
         self.assertLess(s["max_abs_theta_p_rad"], 0.2)             # measured 0.163

@@ -55,10 +55,10 @@ AutoDiffXd, ~0.2 ms a point) and interpolated linearly.  Three designs
   gap1.trj with the author's weights the explicit integration loses positive
   definiteness in a weakly weighted direction near t = 2.6 s and diverges
   (S ~ 1e13), while the discrete recursion stays bounded (max |S| = 49).
-  Where both work they agree (gap.yaml: rms error 2.15 vs 2.17 mm).
+  Where both work they agree (gap_navigation.yaml: rms error 2.15 vs 2.17 mm).
 * ``frozen``: the thesis' "time-varying infinite-horizon LQR": the continuous
   algebraic Riccati equation of the frozen ``(A(t), B(t))`` at every design
-  time, interpolated (4 s of design time for gap.yaml).
+  time, interpolated (4 s of design time for gap_navigation.yaml).
 
 Weights (over the 11 error states): the author's ``Q = blkdiag(I2, 0.01, I2,
 0.01, 0_5)`` and ``R = 1000 I`` are the defaults (`AUTHOR_Q_DIAG`,

@@ -7,11 +7,11 @@
 # 90 deg between the middle two waypoints.  States and feed-forward torques from
 # the flat map (7.1); tracked by the TVLQR of 7.2 with the author's weights.
 #
-#   cmd-drake run diagrams/gap.yaml --out out/gap
+#   cmd-drake run diagrams/gap_navigation.yaml --out out/gap_navigation   # on the estimate
 #
 # summary.json reports rms_position_error_m (against the planned path),
 # min_clearance_m (footprint to the walls, leaning box included) and the torques.
-name: gap
+name: gap_navigation
 description: >-
   Pass a 0.2 m gap narrower than the robot's width by turning 90 deg and driving
   along the wheel axis; 2 m in 3 s, TVLQR tracking of a flat-output plan.
@@ -37,3 +37,9 @@ reference:
   walls:                 # a 0.1 m thick wall across the path at y = 1 m, 0.2 m gap
     - {center: [-0.35, 1.0], size: [0.5, 0.1], height: 0.3}
     - {center: [0.35, 1.0], size: [0.5, 0.1], height: 0.3}
+# Closed on the estimate (thesis 4.5-4.6): encoders, gyroscope and accelerometer
+# at 1 kHz with the default noise, and the EKF; `--estimator none` feeds the
+# controller the true state instead.
+estimator:
+  type: ekf
+  seed: 0
