@@ -49,6 +49,12 @@ Fields
     ``{type: ekf, seed: ..., filter: {...}, encoders: {...}, gyroscope: {...},
     accelerometer: {...}, ...}`` with the fields of
     `cmd_drake.systems.ekf.EkfEstimatorConfig` (kept in ``Scenario.ekf``).
+``actuators``
+    Absent or null (default): the controller's torques drive the plant
+    directly.  A mapping (`ActuatorsConfig`): the wheel-motor effects of 4.3
+    (saturation, cogging, kinetic friction, each switchable) between
+    controller and plant, optionally with the thesis' compensation:
+    controller -> (compensation) -> motors -> plant.
 ``log_rate_hz``
     Sample rate of the state log (default 100 Hz); the torques are logged at
     every control step.
@@ -72,6 +78,8 @@ import numpy as np
 
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
+from cmd_drake.systems.actuators import (PROTOTYPE_KINETIC_FRICTION, CoggingParameters,
+                                         WheelMotorParameters)
 from cmd_drake.systems.ekf import EkfEstimatorConfig
 from cmd_drake.systems.lqr import (DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ,
                                    DEFAULT_TORQUE_LIMIT)
@@ -160,6 +168,10 @@ ControllerConfig = Union[LqrControllerConfig, BodyVelocityControllerConfig,
 from cmd_drake.systems.tvlqr import TvlqrControllerConfig  # noqa: E402
 CONTROLLER_TYPES["tvlqr"] = TvlqrControllerConfig
 ControllerConfig = Union[ControllerConfig, TvlqrControllerConfig]
+# Dual-mode model predictive control of thesis ch. 6 (cmd_drake.systems.mpc).
+from cmd_drake.systems.mpc import MpcControllerConfig  # noqa: E402
+CONTROLLER_TYPES["mpc"] = MpcControllerConfig
+ControllerConfig = Union[ControllerConfig, MpcControllerConfig]
 
 
 # ----------------------------------------------------------------------------
@@ -256,6 +268,58 @@ ESTIMATORS = ("none", "ekf")
 
 
 @dataclass
+class ActuatorsConfig:
+    """``actuators:``: the wheel motors of 4.3 in the loop
+    (`cmd_drake.systems.actuators`), wired by `cmd_drake.runner`::
+
+        controller -> [MotorCompensation] -> WheelMotors -> plant
+
+    ``saturation``, ``torque_limit`` (N m; null: the motor controllers'
+    ``params.motor.controller_torque_limit``), ``cogging``, ``cogging_model``
+    (a Fourier series, default 2.5 mN m at 48 cycles/rev), ``friction``,
+    ``kinetic_friction`` (N m, 3.5e-3 on the prototype),
+    ``friction_rate_width`` (rad/s): the fields of
+    `cmd_drake.systems.actuators.WheelMotorParameters` (every effect on by
+    default).  ``compensation: true`` adds the thesis' cogging feed-forward
+    and friction offset (with the motors' own model), fed the true state and
+    wheel angles, or with ``estimator: ekf`` the estimate and the encoder
+    angles.  Sensors see the applied torques; the EKF's acceleration
+    compensation the controller's command (what the robot means to apply).
+    """
+
+    saturation: bool = True
+    torque_limit: Optional[float] = None
+    cogging: bool = True
+    cogging_model: CoggingParameters = field(default_factory=CoggingParameters)
+    friction: bool = True
+    kinetic_friction: float = PROTOTYPE_KINETIC_FRICTION
+    friction_rate_width: float = 0.1
+    compensation: bool = False
+
+    def validate(self, where="actuators"):
+        for name in ("saturation", "cogging", "friction", "compensation"):
+            if not isinstance(getattr(self, name), bool):
+                raise ScenarioError(f"{where}.{name}: must be true or false, "
+                                    f"got {getattr(self, name)!r}")
+        if self.torque_limit is not None:
+            _finite(f"{where}.torque_limit", self.torque_limit, positive=True)
+        _finite(f"{where}.kinetic_friction", self.kinetic_friction, nonnegative=True)
+        _finite(f"{where}.friction_rate_width", self.friction_rate_width, positive=True)
+        try:
+            self.cogging_model.validate()
+        except ParameterError as e:
+            raise ScenarioError(f"{where}.cogging_model: {e}") from None
+
+    def motors(self) -> WheelMotorParameters:
+        """The `WheelMotorParameters` of this section."""
+        return WheelMotorParameters(
+            saturation=self.saturation, torque_limit=self.torque_limit, cogging=self.cogging,
+            cogging_model=self.cogging_model, friction=self.friction,
+            kinetic_friction=self.kinetic_friction,
+            friction_rate_width=self.friction_rate_width)
+
+
+@dataclass
 class Scenario:
     """One closed-loop run (see the module docstring for the fields)."""
 
@@ -269,6 +333,7 @@ class Scenario:
     upright_limit_rad: float = math.pi / 2
     estimator: str = "none"
     ekf: EkfEstimatorConfig = field(default_factory=EkfEstimatorConfig)
+    actuators: Optional[ActuatorsConfig] = None
     log_rate_hz: float = 100.0
     realtime_rate: float = 0.0
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
@@ -312,6 +377,11 @@ class Scenario:
             self.ekf.validate("estimator")
         except ParameterError as e:
             raise ScenarioError(str(e)) from None
+        if self.actuators is not None:
+            if not isinstance(self.actuators, ActuatorsConfig):
+                raise ScenarioError(f"actuators: must be an ActuatorsConfig, "
+                                    f"got {type(self.actuators).__name__}")
+            self.actuators.validate("actuators")
         _finite("log_rate_hz", self.log_rate_hz, positive=True)
         _finite("realtime_rate", self.realtime_rate, nonnegative=True)
         self.integrator.validate("integrator")
@@ -423,6 +493,9 @@ def load_scenario(filename=None, *, text=None) -> Scenario:
     if "integrator" in raw:
         kwargs["integrator"] = _load_section(IntegratorConfig, raw["integrator"], "integrator",
                                              source)
+    if raw.get("actuators") is not None:
+        kwargs["actuators"] = _load_section(ActuatorsConfig, raw["actuators"], "actuators",
+                                            source)
     raw = _load_estimator(raw, kwargs, source)
     scalars = _load_section(_ScalarFields, {k: v for k, v in raw.items()
                                             if k in _SCALAR_NAMES}, "", source)

@@ -232,7 +232,7 @@ class SubprocessTest(unittest.TestCase):
     def test_error_exit_status(self):
         with tempfile.TemporaryDirectory() as d:
             bad = Path(d) / "bad.yaml"
-            bad.write_text(BALANCE.read_text().replace("type: lqr", "type: mpc"))
+            bad.write_text(BALANCE.read_text().replace("type: lqr", "type: nmpc"))
             p = self._run("run", bad, "--out", Path(d) / "out")
             self.assertEqual(p.returncode, 2)
             self.assertEqual(p.stderr.strip().count("\n"), 0, p.stderr)

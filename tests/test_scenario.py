@@ -135,7 +135,7 @@ class ScenarioErrorTest(unittest.TestCase):
             p.write_text(textwrap.dedent("""\
                 name: bad
                 duration: 1
-                controller: {type: mpc}
+                controller: {type: nmpc}
                 """))
             with self.assertRaisesRegex(ScenarioError, r"bad.yaml: controller.type: unknown"):
                 load_scenario(p)
