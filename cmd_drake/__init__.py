@@ -3,6 +3,7 @@
 Data flow: parameters -> model (pure math) -> Drake systems -> diagrams -> runs.
 """
 
+from cmd_drake._lazy import lazy_getattr
 from cmd_drake.errors import CmdError, DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters, MotorParameters
 from cmd_drake.model.kinematics import CmdKinematics
@@ -18,11 +19,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'cmd_drake' has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)
 
 
 __all__ = ["CmdError", "DomainError", "ParameterError", "ScenarioError", "CmdParameters",

@@ -265,7 +265,7 @@ def _cmd_analyze(args) -> int:
 
 def _cmd_calibrate(args) -> int:
     """Fit, print the report, then write the YAML atomically (nothing on failure)."""
-    import os
+    from cmd_drake.fileio import write_atomically
     if args.calibrate_command == "accelerometer":
         from cmd_drake.calibration import calibrate_accelerometer as fit
     else:
@@ -276,13 +276,7 @@ def _cmd_calibrate(args) -> int:
     result = fit(args.csv)          # CalibrationError (one line) on a bad log
     text = result.to_yaml()
     type(result).from_yaml(text)    # what is written loads back
-    tmp = out.with_name(f".{out.name}.tmp")
-    try:
-        tmp.write_text(text)
-        os.replace(tmp, out)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
+    write_atomically(out, text)
     print(result.report())
     print(f"wrote {out}")
     return 0

@@ -53,6 +53,57 @@ def _prototype_h_p(h_cm: float, n_w: int = 4) -> float:
     return n_w * _PROTOTYPE_WHEEL_MASS * h_cm / m_p + h_cm
 
 
+def check_number(name, value, *, positive=False, nonnegative=False) -> float:
+    """``float(value)`` if ``value`` is a finite real number (not a bool), else a
+    one-line `ParameterError` naming ``name``; optionally also ``> 0``
+    (``positive``) or ``>= 0`` (``nonnegative``)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ParameterError(f"{name}: must be a number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ParameterError(f"{name}: must be finite, got {value!r}")
+    if positive and value <= 0:
+        raise ParameterError(f"{name}: must be positive, got {value!r}")
+    if nonnegative and value < 0:
+        raise ParameterError(f"{name}: must be non-negative, got {value!r}")
+    return value
+
+
+class TypedYaml:
+    """YAML round trip of a validated dataclass (mixin).
+
+    `to_yaml` is Drake's ``yaml_dump_typed``; `from_yaml` / `load` are
+    `load_typed` (missing fields keep their defaults, then every nested
+    dataclass's ``validate()``), raising ``_yaml_error`` (a class attribute,
+    default `ParameterError`) with a one-line message; `save` writes the YAML
+    atomically (`cmd_drake.fileio.write_atomically`).
+    """
+
+    _yaml_error = ParameterError
+
+    def to_yaml(self) -> str:
+        """The dataclass as a YAML document (exact round trip via `from_yaml`)."""
+        from pydrake.common.yaml import yaml_dump_typed
+        return yaml_dump_typed(self)
+
+    def save(self, filename) -> None:
+        """Write `to_yaml` to ``filename`` atomically."""
+        from cmd_drake.fileio import write_atomically
+        write_atomically(filename, self.to_yaml())
+
+    @classmethod
+    def from_yaml(cls, text: str = None, *, filename=None, child_name=None):
+        """Load from YAML text or a file (optionally its ``child_name`` entry);
+        missing fields keep their defaults.  Raises ``cls._yaml_error`` on a bad field."""
+        return load_typed(cls, text=text, filename=filename, child_name=child_name,
+                          error=cls._yaml_error)
+
+    @classmethod
+    def load(cls, filename):
+        """`from_yaml` of a file."""
+        return cls.from_yaml(filename=filename)
+
+
 @dataclass
 class MotorParameters:
     """Wheel motor data, Table 4.1 (Maxon 397172 external-rotor BLDC)."""
@@ -81,7 +132,7 @@ class MotorParameters:
 
 
 @dataclass
-class CmdParameters:
+class CmdParameters(TypedYaml):
     """Parameters of a CMD robot with ``n_w`` collinear Mecanum wheels.
 
     Defaults are the thesis prototype (Appendix B).  Construction validates
@@ -101,6 +152,9 @@ class CmdParameters:
         pendulum CoM, so ``M[3,3] = I_pbx + m_p h_p^2``.  ``"text"``: the
         text's parallel-axis move of ``I_p`` to the wheel axis *and* the
         CoM's kinetic energy, i.e. ``m_p h_p^2`` counted twice.
+
+    YAML (`TypedYaml`): `to_yaml`, `save`, `from_yaml`, `load`; fields missing
+    from a file keep the prototype's values.
     """
 
     alpha: List[float] = field(
@@ -220,26 +274,6 @@ class CmdParameters:
     def replace(self, **changes) -> "CmdParameters":
         """A validated copy with some fields changed."""
         return dataclasses.replace(self, **changes)
-
-    def to_yaml(self) -> str:
-        """The parameters as a YAML document (exact round trip via `from_yaml`)."""
-        from pydrake.common.yaml import yaml_dump_typed
-        return yaml_dump_typed(self)
-
-    def save(self, filename) -> None:
-        with open(filename, "w") as f:
-            f.write(self.to_yaml())
-
-    @classmethod
-    def from_yaml(cls, text: str = None, *, filename=None, child_name=None) -> "CmdParameters":
-        """Load parameters from YAML text or a file; missing fields keep the
-        prototype's values.  Raises `ParameterError` on a bad field."""
-        return load_typed(cls, text=text, filename=filename, child_name=child_name,
-                          error=ParameterError)
-
-    @classmethod
-    def load(cls, filename) -> "CmdParameters":
-        return cls.from_yaml(filename=filename)
 
 
 def load_typed(schema, *, text=None, filename=None, child_name=None, error=ParameterError):

@@ -8,9 +8,10 @@
   4.4.7, Fig 4.15), and the gyroscope's scale error about that axis against
   the wheel encoders (4.5.2).
 
-Both return typed dataclasses that round-trip through YAML (Drake's
-``yaml_dump_typed`` / `cmd_drake.params.load_typed`).  A log in the wrong
-format raises `CalibrationError` with a one-line message.
+Both return typed dataclasses that round-trip through YAML
+(`cmd_drake.params.TypedYaml`: Drake's ``yaml_dump_typed`` /
+`cmd_drake.params.load_typed`, files written atomically).  A log in the
+wrong format raises `CalibrationError` with a one-line message.
 """
 
 from __future__ import annotations

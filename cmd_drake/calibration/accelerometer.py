@@ -43,12 +43,13 @@ from typing import List
 import numpy as np
 
 from cmd_drake.calibration import CalibrationError, read_csv_columns
+from cmd_drake.params import TypedYaml
 
 _MIN_ROWS = 100
 
 
 @dataclass
-class AccelerometerCalibration:
+class AccelerometerCalibration(TypedYaml):
     """Result of `calibrate_accelerometer`; all accelerations in g.
 
     Attributes
@@ -69,6 +70,9 @@ class AccelerometerCalibration:
     units : str
         Unit of the readings and of ``bias`` (``"g"``).
     """
+
+    #: `TypedYaml` raises this for a bad file.
+    _yaml_error = CalibrationError
 
     bias: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     scale: List[float] = field(default_factory=lambda: [1.0, 1.0, 1.0])
@@ -123,25 +127,6 @@ class AccelerometerCalibration:
         ``a_m = S M^-1 a + b`` (the inverse of `apply`)."""
         a = np.asarray(a, dtype=float)
         return np.linalg.solve(self.matrix, a.T).T + np.asarray(self.bias)
-
-    # -- YAML -------------------------------------------------------------------
-    def to_yaml(self) -> str:
-        from pydrake.common.yaml import yaml_dump_typed
-        return yaml_dump_typed(self)
-
-    def save(self, filename) -> None:
-        with open(filename, "w") as f:
-            f.write(self.to_yaml())
-
-    @classmethod
-    def from_yaml(cls, text: str = None, *, filename=None) -> "AccelerometerCalibration":
-        """Load from YAML text or a file; raises `CalibrationError` on a bad field."""
-        from cmd_drake.params import load_typed
-        return load_typed(cls, text=text, filename=filename, error=CalibrationError)
-
-    @classmethod
-    def load(cls, filename) -> "AccelerometerCalibration":
-        return cls.from_yaml(filename=filename)
 
     def report(self) -> str:
         """A short human-readable summary (what the CLI prints)."""

@@ -80,6 +80,7 @@ from typing import List
 import numpy as np
 
 from cmd_drake.calibration import CalibrationError, read_csv_columns
+from cmd_drake.params import TypedYaml
 
 _COLUMNS = ("p", "q", "r")
 _MIN_ROWS = 500
@@ -88,7 +89,7 @@ FRICTION_MODELS = ("viscous", "viscous+coulomb")
 
 
 @dataclass
-class PendulumCalibration:
+class PendulumCalibration(TypedYaml):
     """Result of `calibrate_pendulum` (SI units).
 
     Attributes
@@ -130,6 +131,9 @@ class PendulumCalibration:
     samples : int
         Samples in the fitted window.
     """
+
+    #: `TypedYaml` raises this for a bad file.
+    _yaml_error = CalibrationError
 
     inertia_kgm2: float = 0.0
     damping: float = 0.0
@@ -186,25 +190,6 @@ class PendulumCalibration:
         if len(self.gyro_cross_axis) != 2:
             raise CalibrationError(
                 f"gyro_cross_axis: must hold 2 numbers (q/p, r/p), got {self.gyro_cross_axis}")
-
-    # -- YAML -------------------------------------------------------------------
-    def to_yaml(self) -> str:
-        from pydrake.common.yaml import yaml_dump_typed
-        return yaml_dump_typed(self)
-
-    def save(self, filename) -> None:
-        with open(filename, "w") as f:
-            f.write(self.to_yaml())
-
-    @classmethod
-    def from_yaml(cls, text: str = None, *, filename=None) -> "PendulumCalibration":
-        """Load from YAML text or a file; raises `CalibrationError` on a bad field."""
-        from cmd_drake.params import load_typed
-        return load_typed(cls, text=text, filename=filename, error=CalibrationError)
-
-    @classmethod
-    def load(cls, filename) -> "PendulumCalibration":
-        return cls.from_yaml(filename=filename)
 
     def report(self) -> str:
         """A short human-readable summary (what the CLI prints)."""

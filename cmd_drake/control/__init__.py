@@ -9,6 +9,8 @@
 Names are imported on first use, so ``import cmd_drake.control`` stays cheap.
 """
 
+from cmd_drake._lazy import lazy_getattr
+
 _LAZY = {
     "PartialFeedbackLinearization": "cmd_drake.control.pfl",
     "lean_for": "cmd_drake.control.steady_state",
@@ -25,11 +27,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'cmd_drake.control' has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)
 
 
 __all__ = list(_LAZY)

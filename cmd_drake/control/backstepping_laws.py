@@ -75,23 +75,16 @@ def _validate_positive(obj, allow_zero=()):
 
 
 @dataclass
-class BodyVelocityGains:
-    """Gains and bounds of the body-frame velocity controller (5.3).
-
-    Defaults: the author's Simulink values for the prototype (issue 5); the
-    gains behind the thesis' figures are not published.  ``Kr > 0`` is
-    stabilising (the author's code uses ``-Kr``).
-    """
+class _VelocityLawGains:
+    """The gains both velocity controllers (5.3, 5.4) have, with the author's
+    Simulink defaults (issue 5); each subclass appends its bounds and
+    slow-down gains."""
     Kv: float = 4.0
     Kdphi: float = 0.1
     Kr: float = 60.0
     Kw1: float = 5.0
     Kw2: float = 150.0
     theta_p_max: float = 0.4
-    w1_max: float = 3.0
-    w2_max: float = 15.0
-    K_slow_theta_p: float = 20.0
-    K_slow_dtheta_p: float = 0.0
 
     def validate(self):
         """Raise ParameterError unless every gain and bound is > 0 (slow-downs >= 0)."""
@@ -99,6 +92,22 @@ class BodyVelocityGains:
         if self.theta_p_max >= 0.5 * math.pi:
             raise ParameterError(
                 f"theta_p_max: must be < pi/2 (the steady-lean interval), got {self.theta_p_max!r}")
+
+
+@dataclass
+class BodyVelocityGains(_VelocityLawGains):
+    """Gains and bounds of the body-frame velocity controller (5.3).
+
+    ``Kv, Kdphi, Kr, Kw1, Kw2, theta_p_max`` (first, from `_VelocityLawGains`),
+    then ``w1_max, w2_max, K_slow_theta_p, K_slow_dtheta_p``.  Defaults: the
+    author's Simulink values for the prototype (issue 5); the gains behind the
+    thesis' figures are not published.  ``Kr > 0`` is stabilising (the
+    author's code uses ``-Kr``).
+    """
+    w1_max: float = 3.0
+    w2_max: float = 15.0
+    K_slow_theta_p: float = 20.0
+    K_slow_dtheta_p: float = 0.0
 
 
 @dataclass
@@ -132,9 +141,16 @@ def check_body_velocity_state(w, theta_pr, theta_ss, gains: BodyVelocityGains):
     The barrier functions of (5.3.11) are only defined inside; the controller
     cannot recover from a violation (thesis, after 5.3.12).
     """
-    T = gains.theta_p_max
     if not abs(w[0]) < gains.w1_max:
         raise DomainError(f"w1: |w1| = {abs(w[0]):.6g} is not below w1_max = {gains.w1_max:.6g}")
+    _check_w2_and_leans(w, theta_pr, theta_ss, gains, "f^-1(0)")
+
+
+def _check_w2_and_leans(w, theta_pr, theta_ss, gains, lean_name):
+    """The barriers both velocity laws share (5.3.11, 5.4.7): DomainError unless
+    |w2| < w2_max, |theta_pr| < theta_p_max and |theta_ss| < theta_p_max;
+    ``lean_name`` names the steady lean in the message."""
+    T = gains.theta_p_max
     if not abs(w[1]) < gains.w2_max:
         raise DomainError(f"w2: |w2| = {abs(w[1]):.6g} is not below w2_max = {gains.w2_max:.6g}")
     if not abs(theta_pr) < T:
@@ -142,8 +158,18 @@ def check_body_velocity_state(w, theta_pr, theta_ss, gains: BodyVelocityGains):
             f"theta_pr: |theta_pr| = {abs(theta_pr):.6g} rad is not below theta_p_max = {T:.6g}")
     if not abs(theta_ss) < T:
         raise DomainError(
-            f"theta_ss: the steady lean f^-1(0) = {theta_ss:.6g} rad of this velocity is not "
+            f"theta_ss: the steady lean {lean_name} = {theta_ss:.6g} rad of this velocity is not "
             f"below theta_p_max = {T:.6g} (reference or state outside the constraint set)")
+
+
+def _lean_rate_at(rate_at, theta_pr, theta_ss):
+    """The lean where the steady-lean drift (5.3.13) is evaluated: ``theta_pr``
+    (the author's code) or ``theta_ss`` (the text)."""
+    if rate_at == "theta_pr":
+        return theta_pr
+    if rate_at == "theta_ss":
+        return theta_ss
+    raise DomainError(f"rate_at: must be 'theta_pr' or 'theta_ss', got {rate_at!r}")
 
 
 def body_velocity_law(pfl, x, w, theta_pr, reference, gains: BodyVelocityGains,
@@ -190,12 +216,7 @@ def body_velocity_law(pfl, x, w, theta_pr, reference, gains: BodyVelocityGains,
     x_r = x.copy()
     x_r[3] = theta_pr
     x_r[7] = 0.0  # f_ss: dtheta_p = 0, w = 0
-    if rate_at == "theta_pr":
-        th_rate = theta_pr
-    elif rate_at == "theta_ss":
-        th_rate = theta_ss
-    else:
-        raise DomainError(f"rate_at: must be 'theta_pr' or 'theta_ss', got {rate_at!r}")
+    th_rate = _lean_rate_at(rate_at, theta_pr, theta_ss)
     d = theta_pr - theta_ss
     if ss_model is not None:
         dtheta_ss = ss_model.lean_rate(x, w, th_rate)

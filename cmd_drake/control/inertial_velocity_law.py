@@ -82,36 +82,26 @@ from dataclasses import dataclass
 import numpy as np
 
 from cmd_drake.control.backstepping_laws import (LIMIT_TOL, SteadyStateModel,
-                                                 _validate_positive)
-from cmd_drake.errors import DomainError, ParameterError
+                                                 _check_w2_and_leans, _lean_rate_at,
+                                                 _VelocityLawGains)
+from cmd_drake.errors import DomainError
 
 
 @dataclass
-class InertialVelocityGains:
+class InertialVelocityGains(_VelocityLawGains):
     """Gains and bounds of the inertial-frame velocity controller (5.4).
 
-    ``vxf_max`` bounds the forced acceleration ``|w1 - vy dphi|`` (the thesis'
-    ``v̇xf``), ``w2_max`` the yaw acceleration, ``theta_p_max`` the lean
-    reference.  The gains default to the body law's Simulink values (issue 5);
+    ``Kv, Kdphi, Kr, Kw1, Kw2, theta_p_max`` (first, from
+    `backstepping_laws._VelocityLawGains`: the body law's Simulink values,
+    issue 5), then ``vxf_max``, which bounds the forced acceleration
+    ``|w1 - vy dphi|`` (the thesis' ``v̇xf``), ``w2_max`` the yaw acceleration,
+    and the slow-down gains.  ``theta_p_max`` bounds the lean reference;
     ``Kr > 0`` is stabilising.
     """
-    Kv: float = 4.0
-    Kdphi: float = 0.1
-    Kr: float = 60.0
-    Kw1: float = 5.0
-    Kw2: float = 150.0
-    theta_p_max: float = 0.4
     vxf_max: float = 2.0
     w2_max: float = 4.0
     K_slow_theta_p: float = 20.0
     K_slow_dtheta_p: float = 0.0
-
-    def validate(self):
-        """Raise ParameterError unless every gain and bound is > 0 (slow-downs >= 0)."""
-        _validate_positive(self, allow_zero=("K_slow_theta_p", "K_slow_dtheta_p"))
-        if self.theta_p_max >= 0.5 * math.pi:
-            raise ParameterError(
-                f"theta_p_max: must be < pi/2 (the steady-lean interval), got {self.theta_p_max!r}")
 
 
 @dataclass(frozen=True)
@@ -134,19 +124,10 @@ def check_inertial_velocity_state(x, w, theta_pr, theta_ss, gains: InertialVeloc
     """Raise DomainError unless |w1 - vy dphi| < vxf_max, |w2| < w2_max,
     |theta_pr| < theta_p_max and |th_ss| < theta_p_max (the barriers of (5.4.7))."""
     u1 = w[0] - x[5] * x[6]
-    T = gains.theta_p_max
     if not abs(u1) < gains.vxf_max:
         raise DomainError(f"w1: |w1 - vy dphi| = {abs(u1):.6g} is not below vxf_max = "
                           f"{gains.vxf_max:.6g}")
-    if not abs(w[1]) < gains.w2_max:
-        raise DomainError(f"w2: |w2| = {abs(w[1]):.6g} is not below w2_max = {gains.w2_max:.6g}")
-    if not abs(theta_pr) < T:
-        raise DomainError(
-            f"theta_pr: |theta_pr| = {abs(theta_pr):.6g} rad is not below theta_p_max = {T:.6g}")
-    if not abs(theta_ss) < T:
-        raise DomainError(
-            f"theta_ss: the steady lean f^-1(-vx dphi) = {theta_ss:.6g} rad of this velocity is "
-            f"not below theta_p_max = {T:.6g} (reference or state outside the constraint set)")
+    _check_w2_and_leans(w, theta_pr, theta_ss, gains, "f^-1(-vx dphi)")
 
 
 def inertial_velocity_law(pfl, x, w, theta_pr, reference, gains: InertialVelocityGains,
@@ -194,12 +175,7 @@ def inertial_velocity_law(pfl, x, w, theta_pr, reference, gains: InertialVelocit
     T = g.theta_p_max ** 2
     Q = T - theta_pr ** 2
     B = T - theta_ss * theta_pr
-    if rate_at == "theta_pr":
-        th_rate = theta_pr
-    elif rate_at == "theta_ss":
-        th_rate = theta_ss
-    else:
-        raise DomainError(f"rate_at: must be 'theta_pr' or 'theta_ss', got {rate_at!r}")
+    th_rate = _lean_rate_at(rate_at, theta_pr, theta_ss)
     dtheta_ss = m.lean_rate(x, w, th_rate, dvy_rate=dvy, target_rate=-(w[0] * dphi + vx * w[1]))
     d = theta_pr - theta_ss
     if abs(d) > LIMIT_TOL:

@@ -425,13 +425,18 @@ class VelocityConstrainedProblem:
         return solve_sos_problem(self, solver=solver, tolerance=tolerance)
 
 
+def _velocity_problem(vertices, v_max, circular, sides, polygon, subsegment_durations):
+    """The `VelocityConstrainedProblem` of `solve_recursive` and `solve_sos`."""
+    D = list(vertices)[0].dimension
+    return VelocityConstrainedProblem(vertices, velocity_bounds(D, v_max, circular, sides, polygon),
+                                      subsegment_durations)
+
+
 def solve_recursive(vertices, v_max, circular=None, sides=None, polygon="inscribed",
                     subsegment_durations=None, **kwargs):
     """Velocity-constrained trajectory by the recursive QP, as a Drake
     `PiecewisePolynomial` (see `velocity_bounds` for the arguments)."""
-    D = list(vertices)[0].dimension
-    prob = VelocityConstrainedProblem(vertices, velocity_bounds(D, v_max, circular, sides, polygon),
-                                      subsegment_durations)
+    prob = _velocity_problem(vertices, v_max, circular, sides, polygon, subsegment_durations)
     return prob.solve_recursive(**kwargs).trajectory()
 
 
@@ -439,7 +444,5 @@ def solve_sos(vertices, v_max, circular=None, sides=None, polygon="inscribed",
               subsegment_durations=None, **kwargs):
     """Velocity-constrained trajectory by the SOS SDP, as a Drake
     `PiecewisePolynomial` (see `velocity_bounds` for the arguments)."""
-    D = list(vertices)[0].dimension
-    prob = VelocityConstrainedProblem(vertices, velocity_bounds(D, v_max, circular, sides, polygon),
-                                      subsegment_durations)
+    prob = _velocity_problem(vertices, v_max, circular, sides, polygon, subsegment_durations)
     return prob.solve_sos(**kwargs).trajectory()

@@ -12,6 +12,8 @@
 Imported lazily, so ``import cmd_drake.systems`` stays cheap.
 """
 
+from cmd_drake._lazy import lazy_getattr
+
 _LAZY = {
     "CmdPlant": "cmd_drake.systems.plant",
     "CmdPlant_": "cmd_drake.systems.plant",
@@ -39,11 +41,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name):
-    if name in _LAZY:
-        import importlib
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module 'cmd_drake.systems' has no attribute {name!r}")
+__getattr__ = lazy_getattr(__name__, _LAZY)
 
 
 __all__ = list(_LAZY)

@@ -64,7 +64,6 @@ Cost: `WheelMotors.torques` ~8 us, the output port ~21 us per evaluation
 """
 
 
-import math
 from dataclasses import dataclass, field
 from typing import List, Optional
 
@@ -73,7 +72,7 @@ from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.model.kinematics import CmdKinematics
-from cmd_drake.params import CmdParameters
+from cmd_drake.params import CmdParameters, check_number
 
 #: Kinetic friction torque of the prototype's motors, F_N mu_k (N m), 4.3.
 PROTOTYPE_KINETIC_FRICTION = 3.5e-3
@@ -81,19 +80,6 @@ PROTOTYPE_KINETIC_FRICTION = 3.5e-3
 COGGING_CYCLES_PER_REV = 48
 #: Default amplitude of the 48 cycles/rev component (N m), read off Fig 4.9a.
 DEFAULT_COGGING_AMPLITUDE = 2.5e-3
-
-
-def _number(name, value, *, positive=False, nonnegative=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ParameterError(f"{name}: must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{name}: must be finite, got {value!r}")
-    if positive and value <= 0:
-        raise ParameterError(f"{name}: must be positive, got {value!r}")
-    if nonnegative and value < 0:
-        raise ParameterError(f"{name}: must be non-negative, got {value!r}")
-    return value
 
 
 def _bool(name, value):
@@ -136,11 +122,11 @@ class CoggingParameters:
                 raise ParameterError(
                     f"cogging.harmonics[{i}]: must be a positive integer (cycles/rev), got {n!r}")
         for i, a in enumerate(self.amplitudes):
-            _number(f"cogging.amplitudes[{i}]", a)
+            check_number(f"cogging.amplitudes[{i}]", a)
         for i, a in enumerate(self.phases):
-            _number(f"cogging.phases[{i}]", a)
+            check_number(f"cogging.phases[{i}]", a)
         for i, a in enumerate(self.wheel_offsets):
-            _number(f"cogging.wheel_offsets[{i}]", a)
+            check_number(f"cogging.wheel_offsets[{i}]", a)
 
 
 @dataclass
@@ -180,10 +166,10 @@ class WheelMotorParameters:
         _bool("motors.cogging", self.cogging)
         _bool("motors.friction", self.friction)
         if self.torque_limit is not None:
-            _number("motors.torque_limit", self.torque_limit, positive=True)
+            check_number("motors.torque_limit", self.torque_limit, positive=True)
         self.cogging_model.validate()
-        _number("motors.kinetic_friction", self.kinetic_friction, nonnegative=True)
-        _number("motors.friction_rate_width", self.friction_rate_width, positive=True)
+        check_number("motors.kinetic_friction", self.kinetic_friction, nonnegative=True)
+        check_number("motors.friction_rate_width", self.friction_rate_width, positive=True)
 
     @classmethod
     def ideal(cls, **overrides) -> "WheelMotorParameters":

@@ -87,6 +87,7 @@ from cmd_drake.control.inertial_velocity_law import (InertialVelocityGains, body
 from cmd_drake.control.pfl import PartialFeedbackLinearization
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
+from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
 
 MODES = ("body_velocity", "inertial_velocity", "position")
 DEFAULT_RATE_HZ = 500.0
@@ -358,9 +359,7 @@ class BacksteppingLaw:
                               f"constraint set)")
         w3 = self.inner_loop(x, s[2])
         w = np.array([s[0], s[1], w3])
-        tau = self.pfl.torques(x, w)
-        if math.isfinite(self.torque_limit):
-            tau = np.clip(tau, -self.torque_limit, self.torque_limit)
+        tau = saturate(self.pfl.torques(x, w), self.torque_limit)
         V, Vp = self.lyapunov(x, s, ref3, theta_ss)
         g = self.gains
         slow = math.exp(-g.K_slow_theta_p * abs(x[3] - s[2]) - g.K_slow_dtheta_p * abs(x[7]))
@@ -369,7 +368,7 @@ class BacksteppingLaw:
         diag = np.array([w3, theta_ss, V, Vp, slow, u1, n], dtype=float)
         return tau, s_next, diag
 
-class BacksteppingController(LeafSystem):
+class BacksteppingController(DiscreteTorqueController):
     """Discrete backstepping controller (module docstring).
 
     Parameters
@@ -392,35 +391,20 @@ class BacksteppingController(LeafSystem):
                  inner: InnerLoopGains | None = None, rate_hz: float = DEFAULT_RATE_HZ,
                  torque_limit: float = math.inf, rate_at: str = "theta_pr",
                  max_substeps: int = 64):
-        LeafSystem.__init__(self)
-        self.law = BacksteppingLaw(params, mode, gains, position_gains=position_gains,
-                                   inner=inner, rate_hz=rate_hz, torque_limit=torque_limit,
-                                   rate_at=rate_at, max_substeps=max_substeps)
+        law = BacksteppingLaw(params, mode, gains, position_gains=position_gains,
+                              inner=inner, rate_hz=rate_hz, torque_limit=torque_limit,
+                              rate_at=rate_at, max_substeps=max_substeps)
+        DiscreteTorqueController.__init__(self, law.n_w, law.period)
+        self.law = law
         self.mode = mode
-        self.n_w = self.law.n_w
-        self.period = self.law.period
-        self.torque_limit = self.law.torque_limit
-        self._state_port = self.DeclareVectorInputPort("state", 8)
-        self._reference_port = self.DeclareVectorInputPort("reference", 8)
-        self._tau_index = self.DeclareDiscreteState(self.n_w)
+        self.torque_limit = law.torque_limit
         self._law_index = self.DeclareDiscreteState(len(LAW_STATE))
         self._diag_index = self.DeclareDiscreteState(len(DIAGNOSTICS))
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
-        self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
         self._law_port = self.DeclareStateOutputPort("law_state", self._law_index)
         self._diag_port = self.DeclareStateOutputPort("diagnostics", self._diag_index)
 
     # -- ports ----------------------------------------------------------------
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_reference_input_port(self):
-        return self._reference_port
-
-    def get_wheel_torques_output_port(self):
-        return self._torque_port
-
     def get_law_state_output_port(self):
         return self._law_port
 
@@ -475,7 +459,16 @@ def _validate_dataclass(obj, where):
 
 @dataclass
 class _BacksteppingConfigBase:
-    """Fields common to the three controller configs."""
+    """Validation, construction and scenario checks shared by the three controller
+    configs.  Each subclass declares the fields (``gains``, ``inner``, ``rate_hz``,
+    ``torque_limit``, ``rate_at``, in its own YAML order) and the class attributes
+    ``_mode`` and ``_reference_kind``."""
+
+    def validate(self, where="controller"):
+        self._validate_common(where)
+
+    def make_controller(self, params: CmdParameters):
+        return self._build(params, self._mode)
 
     def _validate_common(self, where):
         _validate_dataclass(self.gains, f"{where}.gains")
@@ -571,12 +564,6 @@ class BodyVelocityControllerConfig(_BacksteppingConfigBase):
     _mode = "body_velocity"
     _reference_kind = "body"
 
-    def validate(self, where="controller"):
-        self._validate_common(where)
-
-    def make_controller(self, params: CmdParameters):
-        return self._build(params, self._mode)
-
 
 @dataclass
 class InertialVelocityControllerConfig(_BacksteppingConfigBase):
@@ -596,12 +583,6 @@ class InertialVelocityControllerConfig(_BacksteppingConfigBase):
 
     _mode = "inertial_velocity"
     _reference_kind = "inertial"
-
-    def validate(self, where="controller"):
-        self._validate_common(where)
-
-    def make_controller(self, params: CmdParameters):
-        return self._build(params, self._mode)
 
 
 @dataclass

@@ -54,10 +54,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
+from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
 
 #: Gentle default weights (x, y, phi, theta_p, vx, vy, dphi, dtheta_p): see module docstring.
 DEFAULT_Q_DIAG = (0.05, 0.05, 0.05, 1.0, 0.1, 0.1, 0.1, 0.1)
@@ -206,7 +206,7 @@ def design_lqr(params: CmdParameters | None = None, Q=None, R=None, dt: float = 
                      dt=float(dt), closed_loop_eigenvalues=ev)
 
 
-class LqrBalanceController(LeafSystem):
+class LqrBalanceController(DiscreteTorqueController):
     """Discrete LQR wheel-torque controller ``tau = sat(tau_ff - K e)``.
 
     Ports
@@ -240,7 +240,6 @@ class LqrBalanceController(LeafSystem):
 
     def __init__(self, K, rate_hz: float = DEFAULT_RATE_HZ,
                  torque_limit: float = DEFAULT_TORQUE_LIMIT, tau_ff=None):
-        LeafSystem.__init__(self)
         K = np.asarray(K, dtype=float)
         if K.ndim != 2 or K.shape[1] != 8 or K.shape[0] < 3:
             raise ParameterError(f"K: must be n_w x 8 with n_w >= 3, got shape {K.shape}")
@@ -249,29 +248,13 @@ class LqrBalanceController(LeafSystem):
         if not torque_limit > 0:
             raise ParameterError(f"torque_limit: must be positive, got {torque_limit!r}")
         n = K.shape[0]
-        self.n_w = n
+        DiscreteTorqueController.__init__(self, n, 1.0 / float(rate_hz))
         self.K = K
         self.rate_hz = float(rate_hz)
-        self.period = 1.0 / self.rate_hz
         self.torque_limit = float(torque_limit)
         self.tau_ff = np.zeros(n) if tau_ff is None else np.asarray(tau_ff, dtype=float).copy()
         if self.tau_ff.shape != (n,):
             raise ParameterError(f"tau_ff: must have n_w = {n} entries, got {self.tau_ff.shape}")
-        self._state_port = self.DeclareVectorInputPort("state", 8)
-        self._reference_port = self.DeclareVectorInputPort("reference", 8)
-        self._tau_index = self.DeclareDiscreteState(n)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
-        self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
-
-    # -- ports -----------------------------------------------------------
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_reference_input_port(self):
-        return self._reference_port
-
-    def get_wheel_torques_output_port(self):
-        return self._torque_port
 
     # -- control law -----------------------------------------------------
     def error(self, x, x_ref=None) -> np.ndarray:
@@ -294,9 +277,7 @@ class LqrBalanceController(LeafSystem):
 
     def control(self, x, x_ref=None) -> np.ndarray:
         """``sat(tau_ff - K e)`` for state ``x`` and reference ``x_ref``."""
-        tau = self.tau_ff - self.K @ self.error(x, x_ref)
-        lim = self.torque_limit
-        return np.minimum(np.maximum(tau, -lim), lim)
+        return saturate(self.tau_ff - self.K @ self.error(x, x_ref), self.torque_limit)
 
     def _update(self, context, discrete_state):
         x = self._state_port.Eval(context)

@@ -100,7 +100,7 @@ from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.model.dynamics import CmdModel
-from cmd_drake.params import CmdParameters
+from cmd_drake.params import CmdParameters, check_number
 
 #: Default sample rate of every sensor (Hz): the prototype's 1 kHz loop.
 DEFAULT_RATE_HZ = 1000.0
@@ -109,19 +109,6 @@ DEFAULT_RATE_HZ = 1000.0
 # ---------------------------------------------------------------------------
 # Validation helpers
 # ---------------------------------------------------------------------------
-def _finite(name, value, *, positive=False, nonnegative=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ParameterError(f"{name}: must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{name}: must be finite, got {value!r}")
-    if positive and value <= 0:
-        raise ParameterError(f"{name}: must be positive, got {value!r}")
-    if nonnegative and value < 0:
-        raise ParameterError(f"{name}: must be non-negative, got {value!r}")
-    return value
-
-
 def _array(name, value):
     try:
         return np.asarray(value, dtype=float)
@@ -153,15 +140,15 @@ def _check_seed(name, seed):
 
 
 def _check_common(prefix, p):
-    _finite(f"{prefix}.rate_hz", p.rate_hz, positive=True)
+    check_number(f"{prefix}.rate_hz", p.rate_hz, positive=True)
     _check_seed(f"{prefix}.seed", p.seed)
-    _finite(f"{prefix}.noise_std", p.noise_std, nonnegative=True)
+    check_number(f"{prefix}.noise_std", p.noise_std, nonnegative=True)
 
 
 def _check_linear_errors(prefix, p):
-    _finite(f"{prefix}.bias_std", p.bias_std, nonnegative=True)
-    _finite(f"{prefix}.scale_error_max", p.scale_error_max, nonnegative=True)
-    _finite(f"{prefix}.cross_axis_max", p.cross_axis_max, nonnegative=True)
+    check_number(f"{prefix}.bias_std", p.bias_std, nonnegative=True)
+    check_number(f"{prefix}.scale_error_max", p.scale_error_max, nonnegative=True)
+    check_number(f"{prefix}.cross_axis_max", p.cross_axis_max, nonnegative=True)
     if p.scale_error_max >= 1:
         raise ParameterError(f"{prefix}.scale_error_max: must be below 1, got {p.scale_error_max}")
     if p.bias is not None:
@@ -274,7 +261,7 @@ class GyroscopeParameters:
     def validate(self) -> None:
         _check_common("gyroscope", self)
         _check_linear_errors("gyroscope", self)
-        _finite("gyroscope.bias_random_walk", self.bias_random_walk, nonnegative=True)
+        check_number("gyroscope.bias_random_walk", self.bias_random_walk, nonnegative=True)
 
     @classmethod
     def ideal(cls, **overrides) -> "GyroscopeParameters":

@@ -84,10 +84,10 @@ from dataclasses import dataclass, field
 from typing import List
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
+from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
 
 __all__ = ["AUTHOR_Q_DIAG", "AUTHOR_R", "ERROR_NAMES", "tracking_error", "error_dynamics",
            "linearize_error_dynamics", "solve_riccati_backward", "TvlqrDesign", "design_tvlqr",
@@ -375,20 +375,14 @@ def _weights(n_w, Q, R):
     return 0.5 * (Q + Q.T), 0.5 * (R + R.T)
 
 
-def _dare(Ad, Bd, Q, R, where):
+def _are(A, B, Q, R, where, discrete):
+    """The symmetrised stabilising solution of the discrete (``discrete=True``)
+    or continuous algebraic Riccati equation (scipy); ParameterError naming
+    ``where`` if there is none."""
     import scipy.linalg
+    solve = scipy.linalg.solve_discrete_are if discrete else scipy.linalg.solve_continuous_are
     try:
-        S = scipy.linalg.solve_discrete_are(Ad, Bd, Q, R)
-    except (ValueError, np.linalg.LinAlgError) as e:
-        raise ParameterError(f"Q, R: no stabilising Riccati solution {where} "
-                             f"({' '.join(str(e).split())})") from None
-    return 0.5 * (S + S.T)
-
-
-def _care(A, B, Q, R, where):
-    import scipy.linalg
-    try:
-        S = scipy.linalg.solve_continuous_are(A, B, Q, R)
+        S = solve(A, B, Q, R)
     except (ValueError, np.linalg.LinAlgError) as e:
         raise ParameterError(f"Q, R: no stabilising Riccati solution {where} "
                              f"({' '.join(str(e).split())})") from None
@@ -450,19 +444,19 @@ def design_tvlqr(reference, params: CmdParameters | None = None, Q=None, R=None,
         Ak = _interp_stack(td, A, tk + 0.5 * period)
         Bk = _interp_stack(td, B, tk + 0.5 * period)
         Ad, Bd = zoh_discretize_batch(Ak, Bk, period)
-        S_f = _dare(Ad[-1], Bd[-1], Q, R, "at the trajectory's end")
+        S_f = _are(Ad[-1], Bd[-1], Q, R, "at the trajectory's end", discrete=True)
         Kpos, _ = riccati_recursion(Ad, Bd, Q, R, S_f)
         K = -Kpos
         K_f = -np.linalg.solve(R + Bd[-1].T @ S_f @ Bd[-1], Bd[-1].T @ S_f @ Ad[-1])
         ev = np.log(np.abs(np.linalg.eigvals(Ad[-1] + Bd[-1] @ K_f))) / period
     else:
         Rinv = np.linalg.inv(R)
-        S_f = _care(A[-1], B[-1], Q, R, "at the trajectory's end")
+        S_f = _are(A[-1], B[-1], Q, R, "at the trajectory's end", discrete=False)
         K_f = -Rinv @ B[-1].T @ S_f
         if method == "continuous":
             S = solve_riccati_backward(td, A, B, Q, R, S_f, eval_times=tk)
         else:
-            S_d = np.array([_care(A[k], B[k], Q, R, f"at t = {td[k]:.3f} s")
+            S_d = np.array([_are(A[k], B[k], Q, R, f"at t = {td[k]:.3f} s", discrete=False)
                             for k in range(td.size)])
             S = _interp_stack(td, S_d, tk)
         Bk = _interp_stack(td, B, tk)
@@ -475,7 +469,7 @@ def design_tvlqr(reference, params: CmdParameters | None = None, Q=None, R=None,
                        wall_s=time.perf_counter() - wall0)
 
 
-class TvlqrController(LeafSystem):
+class TvlqrController(DiscreteTorqueController):
     """Discrete TVLQR ``tau = sat(tau_ff + K(t) e)`` with the error of (7.2.1).
 
     Ports
@@ -497,44 +491,26 @@ class TvlqrController(LeafSystem):
     """
 
     def __init__(self, design: TvlqrDesign, torque_limit: float = DEFAULT_TORQUE_LIMIT):
-        LeafSystem.__init__(self)
         if not torque_limit > 0:
             raise ParameterError(f"torque_limit: must be positive, got {torque_limit!r}")
+        DiscreteTorqueController.__init__(self, design.K.shape[1], design.period)
         self.design = design
-        self.n_w = n = design.K.shape[1]
-        self.period = design.period
         self.torque_limit = float(torque_limit)
         self._K = design.K
         self._t0 = float(design.times[0])
         self._last = len(design.times) - 1
-        self._state_port = self.DeclareVectorInputPort("state", 8)
-        self._reference_port = self.DeclareVectorInputPort("reference", 8)
-        self._ff_port = self.DeclareVectorInputPort("feedforward", n)
-        self._tau_index = self.DeclareDiscreteState(n)
+        self._ff_port = self.DeclareVectorInputPort("feedforward", self.n_w)
         self._int_index = self.DeclareDiscreteState(3)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
-        self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
-
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_reference_input_port(self):
-        return self._reference_port
 
     def get_feedforward_input_port(self):
         return self._ff_port
-
-    def get_wheel_torques_output_port(self):
-        return self._torque_port
 
     def control(self, t, x, x_r, tau_ff, integral):
         """``(tau, e)`` at time t (pure function of its arguments)."""
         k = int(round((t - self._t0) / self.period))
         k = 0 if k < 0 else (self._last if k > self._last else k)
         e = tracking_error(x, x_r, integral)
-        tau = tau_ff + self._K[k] @ e
-        lim = self.torque_limit
-        return np.minimum(np.maximum(tau, -lim), lim), e
+        return saturate(tau_ff + self._K[k] @ e, self.torque_limit), e
 
     def _update(self, context, discrete_state):
         x = self._state_port.Eval(context)

@@ -65,8 +65,6 @@ sequence is ``start_recording`` -> simulate -> ``finish_recording`` ->
 from __future__ import annotations
 
 import math
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +73,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import EventStatus, LeafSystem
 
 from cmd_drake.errors import ScenarioError
+from cmd_drake.fileio import write_atomically
 from cmd_drake.params import CmdParameters
 
 N_ROLLERS = 9
@@ -506,14 +505,4 @@ def save_replay_html(meshcat: Meshcat, path) -> Path:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    html = meshcat.StaticHtml()
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(html)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
+    return write_atomically(path, meshcat.StaticHtml(), encoding="utf-8")

@@ -10,8 +10,6 @@ dtheta_p]`` with ``(vx, vy)`` in the body (yaw) frame (3.2.34).
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +17,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from cmd_drake.errors import ScenarioError
+from cmd_drake.fileio import atomic_open
 
 STATE_LABELS = (
     r"$x$ (m)", r"$y$ (m)", r"$\phi$ (rad)", r"$\theta_p$ (rad)",
@@ -31,15 +30,8 @@ def _save(fig: Figure, path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            fig.savefig(f, format="png", dpi=110)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=110)
     return path
 
 

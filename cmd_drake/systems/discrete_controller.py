@@ -1,0 +1,64 @@
+"""The frame shared by the discrete wheel-torque controllers.
+
+`DiscreteTorqueController` is the LeafSystem base of `LqrBalanceController`,
+`TvlqrController` and `BacksteppingController`.  It declares what every
+controller type offers the runner (`cmd_drake.runner`):
+
+* input ports ``state`` (8, the plant state) and ``reference`` (8);
+* the held wheel torques as discrete state group 0 (n_w);
+* one periodic discrete update every ``period`` s from t = 0, which calls the
+  subclass's ``_update(context, discrete_state)``;
+* the output port ``wheel_torques`` (n_w), read from that discrete state, so
+  the torques are held between updates (a zero-order hold) and the output has
+  no direct feedthrough from any input.
+
+Subclasses declare their extra ports and state groups after calling
+``DiscreteTorqueController.__init__`` (their indices then follow these).
+"""
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+
+def saturate(tau, limit):
+    """Clip each wheel torque to ``[-limit, limit]``; ``limit = inf`` leaves it unchanged."""
+    return np.minimum(np.maximum(tau, -limit), limit)
+
+
+class DiscreteTorqueController(LeafSystem):
+    """Ports, held torques and the periodic update of a discrete controller.
+
+    Parameters
+    ----------
+    n_w : int
+        Number of wheels (the size of ``wheel_torques``).
+    period : float
+        Update period (s).
+
+    Attributes
+    ----------
+    n_w, period.
+    """
+
+    def __init__(self, n_w: int, period: float):
+        LeafSystem.__init__(self)
+        self.n_w = n_w
+        self.period = period
+        self._state_port = self.DeclareVectorInputPort("state", 8)
+        self._reference_port = self.DeclareVectorInputPort("reference", 8)
+        self._tau_index = self.DeclareDiscreteState(n_w)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
+
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_reference_input_port(self):
+        return self._reference_port
+
+    def get_wheel_torques_output_port(self):
+        return self._torque_port
+
+    def _update(self, context, discrete_state):
+        """One control update: set the ``_tau_index`` group (and the subclass's own)."""
+        raise NotImplementedError
