@@ -286,6 +286,10 @@ _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params"
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate}
 
 
+def _show_warning(message, category, filename, lineno, file=None, line=None):
+    print(f"cmd-drake: warning: {message}", file=sys.stderr if file is None else file)
+
+
 def main(argv=None) -> int:
     """Entry point of ``cmd-drake``; returns the exit status (0 ok, 2 user error)."""
     import warnings
@@ -299,7 +303,12 @@ def main(argv=None) -> int:
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")
-            return _COMMANDS[args.command](args)
+            shown = warnings.showwarning
+            warnings.showwarning = _show_warning  # one line each, like the errors
+            try:
+                return _COMMANDS[args.command](args)
+            finally:
+                warnings.showwarning = shown
     except CmdError as e:
         return _fail(e)
     except (OSError, ValueError) as e:  # e.g. an unwritable --out

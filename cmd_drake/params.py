@@ -265,10 +265,12 @@ class CmdParameters(TypedYaml):
             raise ParameterError(f"motor: must be a motor parameter mapping, got {self.motor!r}")
         self.motor.validate()
         if self.h_p == 0:
+            # One fixed warning location, so Python's default filter shows it
+            # once per process however many copies are validated.
             warnings.warn(
                 "h_p = 0: the pendulum CoM lies on the wheel axis and the upright "
                 "linearisation loses controllability (rank 7 of 8, thesis 3.2.2)",
-                stacklevel=3)
+                stacklevel=1)
 
     # ------------------------------------------------------------------
     def replace(self, **changes) -> "CmdParameters":

@@ -123,7 +123,8 @@ class ErrorTest(unittest.TestCase):
         before = sorted(p.name for p in self.dir.iterdir())
         code, stdout, stderr = run_cli(*argv, *(["--out", out_dir] if argv[0] == "run" else []))
         self.assertEqual(code, 2)
-        lines = stderr.strip().splitlines()
+        lines = [l for l in stderr.strip().splitlines()
+                 if not l.startswith("cmd-drake: warning: ")]
         self.assertEqual(len(lines), 1, stderr)
         self.assertTrue(lines[0].startswith("cmd-drake: error: "), lines[0])
         self.assertRegex(lines[0], regex)
@@ -140,6 +141,11 @@ class ErrorTest(unittest.TestCase):
             (base.replace("plant: {}", "plant: {r_r: 0.1}"), r"plant.r_r: "),
             (base + "extra: 1\n", r"extra: unknown field"),
             (base.replace("R: 5.0", "R: [1, 2]"), r"controller.R: "),
+            # The LQR's Riccati solver would abort the process on these.
+            (base.replace("plant: {}", "plant: {h_p: 0.0}"),
+             r"plant: the upright linearisation has an uncontrollable mode.*h_p = 0"),
+            (base.replace("Q: [0.05, 0.05, 0.05, 1.0, 0.1, 0.1, 0.1, 0.1]", "Q: [0, 0, 0, 0, 0, 0, 0, 0]"),
+             r"controller.Q: .*not detectable"),
         ]
         for text, regex in cases:
             with self.subTest(regex=regex):

@@ -190,6 +190,7 @@ def design_lqr(params: CmdParameters | None = None, Q=None, R=None, dt: float = 
         raise ParameterError(f"dt: must be a finite number >= 0, got {dt!r}")
     Q, R = _weights(params.n_w, Q, R)
     A, B = linearize_upright(params)
+    _check_stabilizable_detectable(A, B, Q, params)
     try:
         if dt > 0:
             Ad, Bd = zoh_discretize(A, B, dt)
@@ -204,6 +205,29 @@ def design_lqr(params: CmdParameters | None = None, Q=None, R=None, dt: float = 
                              f"({' '.join(str(e).split())})") from None
     return LqrDesign(K=np.asarray(K), S=np.asarray(S), A=A, B=B, Ad=Ad, Bd=Bd, Q=Q, R=R,
                      dt=float(dt), closed_loop_eigenvalues=ev)
+
+
+def _check_stabilizable_detectable(A, B, Q, params, rtol=1e-6):
+    """PBH tests for every mode with Re(lambda) >= 0 (rank of [A - lambda I, B]
+    and of [A - lambda I; Q]).  Drake's Riccati solvers abort the process
+    rather than raise when these fail, so check first and say why."""
+    n = A.shape[0]
+    for lam in np.linalg.eigvals(A):
+        if lam.real < -1e-9:
+            continue
+        shifted = A - lam * np.eye(n)
+        name = f"{lam.real:.3g}" + ("" if abs(lam.imag) < 1e-12 else f"{lam.imag:+.3g}j")
+        sv = np.linalg.svd(np.hstack([shifted, B]), compute_uv=False)
+        if sv[-1] < rtol * sv[0]:
+            hint = (" (h_p = 0: the CoM on the wheel axis loses controllability, thesis 3.2.2)"
+                    if params.h_p == 0 else "")
+            raise ParameterError(f"plant: the upright linearisation has an uncontrollable mode "
+                                 f"at eigenvalue {name}, so no LQR can stabilise it{hint}")
+        sv = np.linalg.svd(np.vstack([shifted, Q]), compute_uv=False)
+        if sv[-1] < rtol * sv[0]:
+            raise ParameterError(
+                f"controller.Q: the weights leave the mode at eigenvalue {name} unpenalised "
+                f"(not detectable); give the position and lean weights positive values")
 
 
 class LqrBalanceController(DiscreteTorqueController):
