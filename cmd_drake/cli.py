@@ -16,6 +16,7 @@ anything.
 """
 
 import argparse
+import os
 import sys
 from pathlib import Path
 
@@ -186,15 +187,18 @@ def _run(scenario, args) -> int:
     from cmd_drake.runner import build_diagram, run_scenario
     if getattr(args, "estimator", None) is not None:
         scenario = scenario.replace(estimator=args.estimator)
-    # Build once before anything is written or served: a scenario that cannot be
-    # wired fails here.
-    build_diagram(scenario)
     out = Path(args.out) if args.out is not None else Path("out") / scenario.name
     if out.exists() and not out.is_dir():
         return _fail(f"--out: {out} exists and is not a directory")
+    existing = next((p for p in [out, *out.parents] if p.exists()), Path("."))
+    if not os.access(existing, os.W_OK):
+        return _fail(f"--out: {existing} is not writable")
     meshcat = None
     realtime = None
     if args.meshcat:
+        # Build once before serving anything: a scenario that cannot be wired
+        # fails here.  (run_scenario builds before it writes anything.)
+        build_diagram(scenario)
         from pydrake.geometry import Meshcat, MeshcatParams
         meshcat = Meshcat(MeshcatParams(host="localhost"))
         print(f"Meshcat: {meshcat.web_url()}  (open it in a browser; running at real time)",

@@ -233,6 +233,12 @@ class CmdParameters(TypedYaml):
         for a, b in zip(l_sorted, l_sorted[1:]):
             if b - a < 1e-9:
                 raise ParameterError(f"l: wheel positions must be distinct, {a!r} appears twice")
+        cot = 1.0 / np.tan(np.asarray(self.alpha))
+        if np.linalg.matrix_rank(np.vstack([cot, np.ones(n_w), self.l])) < 3:
+            raise ParameterError(
+                f"alpha: with these l, cot(alpha_i) is an affine function of l_i, so the wheels "
+                f"cannot produce independent x force, y force and yaw torque (Lambda of 3.2.28 "
+                f"has rank < 3); mix roller handedness, e.g. alternate the signs of alpha")
         scalars = ("r_w", "r_r", "m_p", "m_w", "h_p", "I_pbx", "I_pby", "I_pbz", "I_wx",
                    "I_wyz", "k_vw", "k_vr", "k_rw", "g")
         for name in scalars:

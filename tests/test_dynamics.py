@@ -192,7 +192,7 @@ class TestInputAndFriction(unittest.TestCase):
 
     def test_rank_deficient_layout_rejected(self):
         # cot(alpha_i) affine in l_i: Lambda has rank 2
-        with self.assertRaisesRegex(ParameterError, r"^alpha, l: .*rank 2"):
+        with self.assertRaisesRegex(ParameterError, r"^alpha: .*affine function of l_i.*rank < 3"):
             CmdModel(CmdParameters.prototype(alpha=[0.4, 0.4, 0.4], l=[-0.1, 0.1, 0.2]))
 
     def test_roller_self_friction_variant(self):
