@@ -44,7 +44,6 @@ import math
 
 import numpy as np
 
-from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
 from cmd_drake.model.kinematics import CmdKinematics
 
@@ -96,12 +95,7 @@ class CmdModel:
         self.Lambda = k.wheel_matrix.T.copy()  # (3 x n) = -(1/r_w)[cot; 1; l]
         self.B = np.vstack([self.Lambda, -np.ones((1, n))])
         self.B_hat = np.vstack([np.eye(3), [[0.0, P.r_w, 0.0]]])
-        rank = np.linalg.matrix_rank(self.Lambda)
-        if rank < 3:
-            raise ParameterError(
-                "alpha, l: cot(alpha_i) is an affine function of l_i for this layout, so the "
-                "wheel torques cannot produce independent x force, y force and yaw torque "
-                "(Lambda has rank %d < 3)" % rank)
+        # rank(Lambda) = 3 is checked by CmdParameters.validate().
         self.Lambda_pinv = np.linalg.pinv(self.Lambda)
 
         # Friction F (constant).
