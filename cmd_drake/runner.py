@@ -11,6 +11,12 @@ state and wheel angles and of the reference at ``log_rate_hz``, and of the
 wheel torques at every control step; with a Meshcat, the CMD visualiser of
 `cmd_drake.visualization.meshcat_viz`.  Every system is named.
 
+With an ``actuators:`` section the torques pass through the wheel motors
+(and, with ``compensation: true``, the thesis' compensation) on their way to
+the plant: controller -> motor_compensation -> wheel_motors -> plant
+(`_add_actuators`); the sensors are fed the motors' applied torques, the EKF
+the controller's command (``actuators.filter_torques``).
+
 Controller contract (every ``controller.type``): a system with input ports
 ``state`` (8) and ``reference`` (8) and output ``wheel_torques`` (n_w), its
 output held between updates (no direct feedthrough), attributes ``period`` (s)
@@ -95,6 +101,7 @@ class BuiltDiagram:
     controller_info: dict
     visualizer: object = None
     estimation: object = None  # cmd_drake.systems.ekf.EkfEstimator with estimator: ekf
+    actuators: dict = None  # {"motors": WheelMotors, "compensation": ...} with actuators:
 
 
 @dataclass
@@ -151,16 +158,24 @@ def build_diagram(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     builder.AddSystem(source)
     estimation = None
     state_port = plant.get_state_output_port()
+    command_port = controller.GetOutputPort("wheel_torques")
+    # actuators: controller -> (compensation) -> motors -> plant (4.3)
+    applied_port, actuators = _add_actuators(builder, scenario, plant, command_port)
     if scenario.estimator == "ekf":  # plant -> sensors -> EKF -> controller (4.5-4.6)
         from cmd_drake.systems.ekf import add_ekf_estimator
-        estimation = add_ekf_estimator(builder, plant, controller.GetOutputPort("wheel_torques"),
-                                       params, scenario.ekf, scenario.initial_state)
+        applied = scenario.actuators is not None and \
+            scenario.actuators.filter_torques == "applied"
+        estimation = add_ekf_estimator(builder, plant, applied_port, params, scenario.ekf,
+                                       scenario.initial_state,
+                                       commanded_torques=applied_port if applied else command_port)
         state_port = estimation.ekf.get_estimated_state_output_port()
+    if actuators is not None and "compensation" in actuators:
+        _connect_compensation(builder, actuators["compensation"], plant, estimation, params)
     builder.Connect(state_port, controller.GetInputPort("state"))
     builder.Connect(source.get_output_port(), controller.GetInputPort("reference"))
     if controller.HasInputPort("feedforward") and source.HasOutputPort("feedforward"):
         builder.Connect(source.GetOutputPort("feedforward"), controller.GetInputPort("feedforward"))
-    builder.Connect(controller.GetOutputPort("wheel_torques"), plant.get_wheel_torques_input_port())
+    builder.Connect(applied_port, plant.get_wheel_torques_input_port())
 
     log_period = 1.0 / scenario.log_rate_hz
     state_logger = LogVectorOutput(plant.get_state_output_port(), builder, log_period)
@@ -184,7 +199,54 @@ def build_diagram(scenario: Scenario, meshcat=None) -> BuiltDiagram:
                         reference_source=source, state_logger=state_logger,
                         wheel_angle_logger=wheel_logger, torque_logger=torque_logger,
                         reference_logger=reference_logger, controller_info=info,
-                        visualizer=visualizer, estimation=estimation)
+                        visualizer=visualizer, estimation=estimation, actuators=actuators)
+
+
+def _add_actuators(builder, scenario, plant, command_port):
+    """Add `WheelMotors` (and `MotorCompensation`) for ``scenario.actuators``;
+    returns ``(port that drives the plant, {"motors": ..., "compensation":
+    ...} or None)``.  The compensation's state inputs are wired later
+    (`_connect_compensation`)."""
+    config = scenario.actuators
+    if config is None:
+        return command_port, None
+    from cmd_drake.systems.actuators import (MotorCompensation, MotorCompensationParameters,
+                                             WheelMotors)
+    motors = builder.AddNamedSystem("wheel_motors", WheelMotors(scenario.plant, config.motors()))
+    builder.Connect(plant.get_state_output_port(), motors.get_state_input_port())
+    builder.Connect(plant.get_wheel_angles_output_port(), motors.get_wheel_angles_input_port())
+    parts = {"motors": motors}
+    if config.compensation:
+        comp = builder.AddNamedSystem("motor_compensation", MotorCompensation(
+            scenario.plant, MotorCompensationParameters(model=config.motors())))
+        builder.Connect(command_port, comp.get_torque_command_input_port())
+        command_port = comp.get_compensated_command_output_port()
+        parts["compensation"] = comp
+    builder.Connect(command_port, motors.get_torque_command_input_port())
+    return motors.get_wheel_torques_output_port(), parts
+
+
+def _connect_compensation(builder, comp, plant, estimation, params):
+    """The compensation's state and wheel angles: the truth, or with the EKF
+    the estimate and ``encoder_angles + theta_p_hat`` (the encoders read the
+    wheel angle relative to the body, which is what cogging depends on)."""
+    if estimation is None:
+        builder.Connect(plant.get_state_output_port(), comp.get_state_input_port())
+        builder.Connect(plant.get_wheel_angles_output_port(), comp.get_wheel_angles_input_port())
+        return
+    from pydrake.systems.primitives import MatrixGain, Multiplexer
+    n = params.n_w
+    est = estimation.ekf.get_estimated_state_output_port()
+    mux = builder.AddNamedSystem("estimated_wheel_angles_mux", Multiplexer([8, n]))
+    D = np.zeros((n, 8 + n))
+    D[:, 3] = 1.0                      # + theta_p_hat
+    D[:, 8:] = np.eye(n)               # encoder angles
+    gain = builder.AddNamedSystem("estimated_wheel_angles", MatrixGain(D))
+    builder.Connect(est, mux.get_input_port(0))
+    builder.Connect(estimation.sensors.get_encoder_angles_output_port(), mux.get_input_port(1))
+    builder.Connect(mux.get_output_port(0), gain.get_input_port())
+    builder.Connect(est, comp.get_state_input_port())
+    builder.Connect(gain.get_output_port(), comp.get_wheel_angles_input_port())
 
 
 def _make_simulator(scenario, built, realtime_rate):
@@ -334,6 +396,9 @@ def _collect(scenario, built, simulator, wall, fell, max_step):
     summary = _summary(scenario, built, times, states, refs, torques, t_end, wall, fell,
                        max_step)
     summary["estimator"] = scenario.estimator
+    if scenario.actuators is not None:
+        import dataclasses
+        summary["actuators"] = dataclasses.asdict(scenario.actuators)
     estimation = None
     if built.estimation is not None:
         from cmd_drake.systems.ekf import estimation_summary

@@ -9,8 +9,15 @@ position, heading, velocity, pitch, the gyro-bias estimates against the
 true biases and the covariance diagonal, like Fig 4.20::
 
     python examples/estimation.py                    # 60 s, into out/examples/estimation
+    python examples/estimation.py --faults           # with sensor faults on the way
     python examples/estimation.py --benchmark        # also: ground truth vs EKF speed
     python examples/estimation.py --smoke --out /tmp/est   # a short headless run (tests)
+
+``--faults`` adds, 10 s apart from t = 5 s, a 100 ms encoder dropout, a
+0.05 rad/s gyro bias step about p_x, 1 s of accelerometer vibration bursts, a
+0.5 s stuck accelerometer, a stuck encoder and 10 ms of NaN gyro readings
+(`cmd_drake.systems.faults`), and reports what the filter skipped, rejected,
+gated and reset.  ``benchmarks/bench_estimation.py`` is the full benchmark.
 
 The same loop from the command line: ``cmd-drake run diagrams/balance_ekf.yaml``
 (or any scenario with ``--estimator ekf``).
@@ -26,19 +33,36 @@ import numpy as np
 from cmd_drake.scenario import LqrControllerConfig, Scenario
 from cmd_drake.systems.ekf import (EkfCore, EkfEstimatorConfig, EkfParameters,
                                    RandomDriveReference)
+from cmd_drake.systems.faults import SensorFault
 
 
-def scenario(duration: float, seed: int, estimator: str = "ekf") -> Scenario:
+def fault_list(duration: float):
+    """The ``--faults`` set, scheduled 10 s apart from t = 5 s (those that fit)."""
+    faults = [SensorFault(type="encoder_dropout", duration_s=0.1),
+              SensorFault(type="gyro_bias_step", magnitude=0.05, axis=0),
+              SensorFault(type="accelerometer_vibration", duration_s=1.0, magnitude=5.0),
+              SensorFault(type="stuck", sensor="accelerometer", duration_s=0.5),
+              SensorFault(type="stuck", sensor="encoders", channels=[0], duration_s=0.5),
+              SensorFault(type="non_finite", sensor="gyroscope", duration_s=0.01)]
+    out = []
+    for k, f in enumerate(faults):
+        f.start_s = (5.0 + 10.0 * k) if duration >= 20.0 else duration * (k + 1) / 8.0
+        out.append(f)
+    return out
+
+
+def scenario(duration: float, seed: int, estimator: str = "ekf", faults=()) -> Scenario:
     """The random drive as a scenario (upright start at the origin)."""
     return Scenario(name="estimation_drive", duration=duration,
                     controller=LqrControllerConfig(),
                     reference=RandomDriveReference(seed=seed, duration_s=duration),
-                    estimator=estimator, ekf=EkfEstimatorConfig(seed=seed),
+                    estimator=estimator, ekf=EkfEstimatorConfig(seed=seed, faults=list(faults)),
                     description="LQR on a seeded random drive back to the start")
 
 
 def ekf_step_time_us(n: int = 3000) -> float:
-    """Wall time of one `EkfCore.step` (default parameters, model compensation)."""
+    """Wall time of one `EkfCore.step` (default parameters, model compensation;
+    ``benchmarks/bench_estimation.py`` times it in the loop's configuration)."""
     from cmd_drake.params import CmdParameters
     core = EkfCore(CmdParameters.prototype(), EkfParameters())
     s = core.initial_state()
@@ -106,6 +130,8 @@ def main(argv=None):
     parser.add_argument("--out", default="out/examples/estimation", help="output folder")
     parser.add_argument("--benchmark", action="store_true",
                         help="also run the ground-truth loop and time the EKF step")
+    parser.add_argument("--faults", action="store_true",
+                        help="inject sensor faults along the drive")
     parser.add_argument("--smoke", "--headless", action="store_true", dest="smoke",
                         help="a short run (3 s) for tests")
     args = parser.parse_args(argv)
@@ -113,7 +139,8 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
 
-    result = run_scenario(scenario(duration, args.seed), plots=False)
+    faults = fault_list(duration) if args.faults else []
+    result = run_scenario(scenario(duration, args.seed, faults=faults), plots=False)
     s = result.summary
     x = result.states
     path_m = float(np.sum(np.hypot(np.diff(x[:, 0]), np.diff(x[:, 1]))))
@@ -128,6 +155,12 @@ def main(argv=None):
         "true_gyro_bias_rad_s": [float(v) for v in
                                  result.estimation["true_gyro_bias_filter_frame"][-1, :2]],
         "realtime_factor_ekf": s["realtime_factor"],
+        "faults": [f"{f.type} at {f.start_s:g} s" for f in faults],
+        "ekf_rejected_readings": s["ekf_rejected_readings"],
+        "ekf_encoder_updates_skipped": s["ekf_encoder_updates_skipped"],
+        "ekf_accelerometer_updates_skipped": s["ekf_accelerometer_updates_skipped"],
+        "ekf_encoder_rows_gated": s["ekf_encoder_rows_gated"],
+        "ekf_bias_resets": s["ekf_bias_resets"],
     }
     if args.benchmark:
         truth = run_scenario(scenario(duration, args.seed, estimator="none"), plots=False)

@@ -17,7 +17,7 @@ from cmd_drake.errors import ParameterError
 from cmd_drake.estimation import ekf_model
 from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.params import CmdParameters, load_typed
-from cmd_drake.systems.ekf import (AUTHOR_Q, CmdEkf, EkfCore, EkfEstimatorConfig,
+from cmd_drake.systems.ekf import (AUTHOR_Q, DIAGNOSTICS, CmdEkf, EkfCore, EkfEstimatorConfig,
                                    EkfParameters, RandomDriveReference)
 from cmd_drake.systems.plant import CmdPlant
 from cmd_drake.systems.sensor_suite import SensorSuite
@@ -63,7 +63,7 @@ class TestFilterStep(unittest.TestCase):
                 s[core.I_P:] = Pm.ravel()
                 theta_prev = rng.uniform(-3, 3, n_w)
                 s[core.I_THETA:core.I_THETA + n_w] = theta_prev
-                s[core.I_T], s[core.I_INIT] = 0.5, 1
+                s[core.I_T], s[core.I_T_ENC], s[core.I_INIT] = 0.5, 0.5, 1
                 u = np.array([0.4, 0.3, -1.2])
                 z_enc = theta_prev + rng.normal(0, 0.01, n_w)
                 a = np.array([0.3, G * math.sin(0.21) + 0.5, G * math.cos(0.21) - 0.2])
@@ -79,7 +79,7 @@ class TestFilterStep(unittest.TestCase):
                             velocity_model="body")
         core = EkfCore(P, ekf)
         s = core.initial_state()
-        s[core.I_T], s[core.I_INIT] = 0.0, 1
+        s[core.I_T], s[core.I_T_ENC], s[core.I_INIT] = 0.0, 0.0, 1
         Pm = core.covariance(s).copy()
         x = s[0:5].copy()
         u, a = np.array([0.1, 0.0, 0.0]), np.array([0.0, 0.0, G])
@@ -90,23 +90,77 @@ class TestFilterStep(unittest.TestCase):
         np.testing.assert_allclose(core.covariance(s), P_ref, atol=1e-10)
 
     def test_non_finite_readings_are_rejected_and_counted(self):
-        core = EkfCore(P, EkfParameters())
+        # A non-finite gyro reading (the filter's input) skips the whole step;
+        # a non-finite encoder or accelerometer reading only its own rows.
+        # Each is counted, none reaches the state.  (Repeated accelerometer
+        # readings are taken as stuck by default: off here, the readings are
+        # constant.)
+        core = EkfCore(P, EkfParameters(reject_repeated_accelerometer=False))
         s = core.initial_state()
         good = (np.zeros(4), np.zeros(3), np.array([0.0, 0.0, G]))
         self.assertEqual(core.step(s, 0.0, *good, np.zeros(4)), 0)   # first sample: held
-        for bad in ((np.array([0, np.nan, 0, 0.0]), good[1], good[2]),
-                    (good[0], np.array([np.inf, 0, 0.0]), good[2]),
-                    (good[0], good[1], np.array([0, -np.inf, G]))):
-            before = s.copy()
-            self.assertEqual(core.step(s, DT, *bad, np.zeros(4)), -1)
-            self.assertEqual(s[core.I_REJECTED], before[core.I_REJECTED] + 1)
-            mask = np.ones(len(s), bool)
-            mask[core.I_REJECTED] = False
-            np.testing.assert_array_equal(s[mask], before[mask])
-        self.assertEqual(core.step(s, 4 * DT, *good, np.zeros(4)), 1)
+        before = s.copy()
+        self.assertEqual(core.step(s, DT, good[0], np.array([np.inf, 0, 0.0]), good[2],
+                                   np.zeros(4)), -1)
+        self.assertEqual(s[core.I_REJECTED], 1)
+        mask = np.ones(len(s), bool)
+        mask[core.I_REJECTED] = False
+        np.testing.assert_array_equal(s[mask], before[mask])
+        # the next good gyro reading spans the gap (2 periods)
+        self.assertEqual(core.step(s, 2 * DT, *good, np.zeros(4)), 1)
+        self.assertEqual(s[core.I_T], 2 * DT)
+        # an encoder NaN: step done, encoder rows skipped, previous angles kept
+        theta_before = s[core.I_THETA:core.I_THETA + 4].copy()
+        self.assertEqual(core.step(s, 3 * DT, np.array([0, np.nan, 0, 0.0]), *good[1:],
+                                   np.zeros(4)), 1)
+        np.testing.assert_array_equal(s[core.I_THETA:core.I_THETA + 4], theta_before)
+        self.assertEqual((s[core.I_REJECTED], s[core.I_SKIP_ENC]), (2, 1))
+        # the next finite angles only re-synchronise (no increment over a gap)
+        moved = np.full(4, 0.5)
+        self.assertEqual(core.step(s, 4 * DT, moved, *good[1:], np.zeros(4)), 1)
+        self.assertEqual(s[core.I_SKIP_ENC], 2)
+        np.testing.assert_array_equal(s[core.I_THETA:core.I_THETA + 4], moved)
+        self.assertLess(np.max(np.abs(s[1:3])), 1e-6)      # not read as a 0.5 rad jump
+        # an accelerometer -inf: its rows skipped
+        self.assertEqual(core.step(s, 5 * DT, moved, good[1], np.array([0, -np.inf, G]),
+                                   np.zeros(4)), 1)
+        self.assertEqual((s[core.I_REJECTED], s[core.I_SKIP_ACC]), (3, 1))
         self.assertTrue(np.all(np.isfinite(s)))
-        self.assertEqual(s[core.I_STEPS], 1)
-        self.assertEqual(core.step(s, 4 * DT, *good, np.zeros(4)), 0)  # same time stamp
+        self.assertEqual(s[core.I_STEPS], 4)
+        self.assertEqual(core.step(s, 5 * DT, *good, np.zeros(4)), 0)  # same time stamp
+        self.assertEqual(core.diagnostics(s), [4, 3, 2, 1, 0, 0])
+
+    def test_stale_encoder_time_stamp_skips_the_rows(self):
+        # A dropout: the held angles come with their old time stamp.  The
+        # filter must skip them, not read a zero increment ("stopped").
+        Wm = CmdKinematics(P).wheel_matrix
+        v = np.array([0.4, 0.0, 0.0])
+        rate = Wm @ v
+        core = EkfCore(P, EkfParameters(acceleration_compensation="none"))
+        s = core.initial_state([0, 0, 0, 0, 0.4, 0, 0, 0])
+        a = np.array([0.0, 0.0, G])
+        for k in range(300):
+            core.step(s, k * DT, rate * k * DT, np.zeros(3), a)
+        self.assertAlmostEqual(s[1], 0.4, delta=1e-3)
+        held, t_held = rate * 299 * DT, 299 * DT
+        for k in range(300, 400):                           # 100 ms dropout
+            core.step(s, k * DT, held, np.zeros(3), a, t_encoder=t_held)
+        self.assertAlmostEqual(s[1], 0.4, delta=1e-3)        # still moving
+        self.assertEqual(s[core.I_SKIP_ENC], 100)
+        for k in range(400, 500):
+            core.step(s, k * DT, rate * k * DT, np.zeros(3), a)
+        self.assertEqual(s[core.I_SKIP_ENC], 101)            # one re-synchronisation
+        self.assertAlmostEqual(s[1], 0.4, delta=1e-3)
+        # reading the held angles as fresh data would have stopped it (at this
+        # speed the innovation gate would catch the zero increments too: off)
+        core2 = EkfCore(P, EkfParameters(acceleration_compensation="none",
+                                         encoder_gate_sigmas=0.0))
+        s2 = core2.initial_state([0, 0, 0, 0, 0.4, 0, 0, 0])
+        for k in range(300):
+            core2.step(s2, k * DT, rate * k * DT, np.zeros(3), a)
+        for k in range(300, 400):
+            core2.step(s2, k * DT, held, np.zeros(3), a)
+        self.assertLess(abs(s2[1]), 0.05)
 
     def test_dead_reckoning_integrates_the_arc_exactly(self):
         # Constant twist, upright, ideal readings: the pose must follow the
@@ -138,7 +192,7 @@ class TestFilterStep(unittest.TestCase):
             s = core.initial_state()
             s[0:5] = x5
             s[core.I_P:] = np.eye(5).ravel() * 1e-300       # no update: K ~ 0
-            s[core.I_T], s[core.I_INIT] = 0.0, 1
+            s[core.I_T], s[core.I_T_ENC], s[core.I_INIT] = 0.0, 0.0, 1
             core.step(s, DT, np.zeros(4), u, np.array([0.0, 0.0, G]))
             return s[0:5].copy()
 
@@ -150,10 +204,10 @@ class TestFilterStep(unittest.TestCase):
         # the covariance is propagated with that map's Jacobian
         s = core.initial_state()
         s[0:5] = x5
-        s[core.I_T], s[core.I_INIT] = 0.0, 1
+        s[core.I_T], s[core.I_T_ENC], s[core.I_INIT] = 0.0, 0.0, 1
         P0 = np.diag([1.0, 2.0, 3.0, 4.0, 5.0])
         s[core.I_P:] = P0.ravel()
-        core._R[:] = 1e300                                # no update either
+        core._Rm[np.diag_indices(core.n_z)] = 1e300       # no update either
         core._r_acc = 1e300
         core.step(s, DT, np.zeros(4), u, np.array([0.0, 0.0, G]))
         J = np.column_stack([(predict(x5 + e, u) - predict(x5 - e, u)) / 2e-6
@@ -256,7 +310,7 @@ class TestSystems(unittest.TestCase):
                            ("sample_time", 1), ("wheel_torques", 4)):
             self.assertEqual(ekf.GetInputPort(name).size(), size)
         for name, size in (("estimated_state", 8), ("bias_estimates", 3), ("covariance", 5),
-                           ("diagnostics", 2)):
+                           ("diagnostics", len(DIAGNOSTICS))):
             self.assertEqual(ekf.GetOutputPort(name).size(), size)
         self.assertFalse(ekf.HasAnyDirectFeedthrough())
         self.assertEqual(ekf.period, 1e-3)

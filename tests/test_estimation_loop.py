@@ -12,11 +12,14 @@ EKF -> controller, through `cmd_drake.runner.run_scenario` with
   error stays below 0.03 m (the thesis' prototype drifted 0.073 m over 68 s);
 * the thesis' filter without the model's acceleration compensation loses the
   balance scenario's catch (why the default compensates);
+* the wheel motors' cogging and friction in the loop (``actuators:``) with the
+  thesis' compensation: still upright and within the bound;
+* the fused sensors-and-filter system and the separate pair agree;
 * another controller type on the estimate, the ground-truth summary, and the
   CLI's ``--estimator``.
 
-Runtime: about 100 simulated seconds at ~4x real time on this machine, i.e.
-~25-30 s (the 60 s drive is ~15 s of it).
+Runtime: about 115 simulated seconds at ~6x real time on this machine, i.e.
+~20 s (the 60 s drive is ~10 s of it).
 """
 
 import dataclasses
@@ -79,6 +82,12 @@ class TestBalanceOnTheEstimate(unittest.TestCase):
         self.assertEqual(self.s["ekf_rejected_readings"], 0)
         self.assertGreater(self.s["ekf_steps"], 9990)
 
+    def test_no_fault_rule_fires_on_a_nominal_run(self):
+        # the fault handling (tests/test_faults.py) leaves a nominal run alone
+        for key in ("ekf_encoder_updates_skipped", "ekf_accelerometer_updates_skipped",
+                    "ekf_bias_resets", "ekf_encoder_rows_gated"):
+            self.assertEqual(self.s[key], 0, key)
+
     def test_dead_reckoning_is_reported(self):
         self.assertIn("final_position_estimate_error_m", self.s)
         self.assertLess(self.s["final_position_estimate_error_m"], 0.01)
@@ -124,6 +133,69 @@ class TestRandomDrive(unittest.TestCase):
         np.testing.assert_array_less(
             np.abs(est["bias_estimates"][-1, :2] - est["true_gyro_bias_filter_frame"][-1, :2]),
             0.1 * np.abs(est["true_gyro_bias_filter_frame"][-1, :2]))
+
+
+class TestActuatorsInTheLoop(unittest.TestCase):
+    """``actuators:``: controller -> compensation -> wheel motors (saturation,
+    cogging 2.5 mN m at 48 cycles/rev, kinetic friction 3.5 mN m) -> plant,
+    closed on the EKF's estimate."""
+
+    def test_cogging_and_friction_compensated_on_the_estimate(self):
+        text = BALANCE.read_text().replace("estimator: none", (
+            "estimator: ekf\nactuators: {saturation: true, cogging: true, friction: true,"
+            " compensation: true}\n"))
+        s = load_scenario(text=text)
+        built = build_diagram(s)
+        names = {built.diagram.GetSubsystemByName(n).get_name() for n in
+                 ("wheel_motors", "motor_compensation")}
+        self.assertEqual(names, {"wheel_motors", "motor_compensation"})
+        conn = built.diagram.connection_map()
+        plant_in = conn[(built.plant, built.plant.get_wheel_torques_input_port().get_index())]
+        self.assertEqual(plant_in[0].get_name(), "wheel_motors")
+        sensors = built.estimation.sensors
+        src = conn[(sensors, sensors.get_wheel_torques_input_port().get_index())]
+        self.assertEqual(src[0].get_name(), "wheel_motors")    # the sensors feel the applied torque
+        r = run_scenario(s, plots=False)
+        summ = r.summary
+        self.assertTrue(summ["upright"])
+        self.assertLess(abs(summ["final_state"][1] - 1.0), 0.02, summ["final_state"])
+        self.assertLess(abs(summ["final_state"][0]), 0.02)
+        self.assertLess(summ["rms_theta_p_estimate_error_rad"], 0.005)
+        self.assertTrue(summ["actuators"]["compensation"])
+
+    def test_the_filter_sees_the_command_or_the_applied_torques(self):
+        for choice, source in (("command", "lqr_controller"), ("applied", "wheel_motors")):
+            with self.subTest(filter_torques=choice):
+                text = BALANCE.read_text().replace("estimator: none", (
+                    f"estimator: ekf\nactuators: {{filter_torques: {choice}}}\n"))
+                built = build_diagram(load_scenario(text=text))
+                ekf = built.estimation.ekf
+                conn = built.diagram.connection_map()
+                port = ekf.get_torque_command_input_port().get_index()
+                self.assertEqual(conn[(ekf, port)][0].get_name(), source)
+        with self.assertRaisesRegex(Exception, r"actuators\.filter_torques"):
+            load_scenario(text=BALANCE.read_text() + "actuators: {filter_torques: oracle}\n")
+
+    def test_default_scenarios_have_no_actuators(self):
+        s = load_scenario(BALANCE)
+        self.assertIsNone(s.actuators)
+        built = build_diagram(s)
+        conn = built.diagram.connection_map()
+        src = conn[(built.plant, built.plant.get_wheel_torques_input_port().get_index())]
+        self.assertIs(src[0], built.controller)
+        self.assertIsNone(built.actuators)
+
+
+class TestFusedAndSeparateSystems(unittest.TestCase):
+
+    def test_same_estimate(self):
+        # SensorEkf (one event) and SensorSuite -> CmdEkf (two): same loop
+        runs = [run_scenario(_with_ekf(_on_estimate(duration=2.0), fused=f), plots=False)
+                for f in (True, False)]
+        for key in ("estimated_state", "bias_estimates", "covariance"):
+            np.testing.assert_allclose(runs[0].estimation[key], runs[1].estimation[key],
+                                       rtol=0, atol=1e-12)
+        np.testing.assert_array_equal(runs[0].states, runs[1].states)
 
 
 class TestThesisFilter(unittest.TestCase):

@@ -1,7 +1,8 @@
 """The thesis' extended Kalman filter (4.6) as a discrete Drake LeafSystem.
 
-Filter (`EkfCore`, pure numpy; `CmdEkf`, the LeafSystem)
---------------------------------------------------------
+Filter (`EkfCore`, pure numpy; `CmdEkf`, the LeafSystem; `SensorEkf`, the
+sensors and the filter in one system)
+---------------------------------------------------------------------------
 State ``x = (theta_p, vx, vy, b_p, b_q)``, input the gyro rates
 ``u = (p, q, r)``, measurements the ``n_w`` encoder angles, the gravity
 direction ``(a_y, a_z) / ||(a_y, a_z)||`` of the accelerometer and the
@@ -41,9 +42,28 @@ while the system is stationary" (`EkfParameters.b_r`).  The encoders alone do
 not separate ``vy`` from ``b_p`` (their columns of H are both constant across
 the wheels), so ``b_p`` is learnt through the accelerometer's pitch.
 
-A reading that is not finite (any element of any of the three sensors) is
-rejected: that step is skipped entirely and counted (output ``diagnostics``);
-the next good sample's step then spans the gap (``dt`` from the time stamps).
+Faulty readings (`cmd_drake.systems.faults` injects them; `EkfCore.step`
+documents each rule; every rule is counted in the ``diagnostics`` output and
+the run's summary, and none fires on the nominal scenarios):
+
+* a non-finite reading is rejected, never used: a non-finite gyro reading
+  skips the whole step (it is the filter's input; the next good step spans
+  the gap, ``dt`` from the time stamps), a non-finite encoder or
+  accelerometer reading only that sensor's rows;
+* encoder angles whose time stamp (the sensors' ``reading_times``) is not
+  newer than the last ones are no new data (a dropout): the encoder rows are
+  skipped instead of reading a zero increment as "the wheels stopped", and
+  the first new angles after a gap only re-synchronise;
+* an encoder row whose residual is more than ``encoder_gate_sigmas`` (6)
+  standard deviations of its innovation off is gated out (a stuck encoder,
+  and its jump when it comes free; nominal residuals stay below 2.1 sigma on
+  every scenario in diagrams/);
+* an accelerometer reading that repeats the previous one bit for bit is
+  stale (a stuck sensor: a MEMS reading has noise), its rows skipped
+  (``reject_repeated_accelerometer``; switch off for noise-free sensors);
+* a gyro bias step is detected from a persistent pitch (or zero-rate)
+  residual and the bias covariance re-opened (`EkfCore._detect_bias_fault`).
+
 A sample with the same time stamp as the previous one is ignored.
 
 Noise (`EkfParameters`; rows of Q and R in the units of the state and of z)
@@ -62,24 +82,33 @@ Timing
 `CmdEkf` updates periodically at ``rate_hz`` and processes the held readings
 of its inputs (`cmd_drake.systems.sensor_suite.SensorSuite` samples at the
 same instants, so the filter works on the sample taken one period earlier:
-the pipeline latency of a real sample-then-compute loop).  Its
+the pipeline latency of a real sample-then-compute loop).  `SensorEkf` does
+both in one event, in that order (filter the held sample, then take the
+next), which is why it gives the same estimate as the pair.  Its
 ``estimated_state`` output is the posterior propagated from the sample time
 to the current time with the last rates (``theta_p += tau dtheta_p``,
 ``phi += tau dphi``, ``(x, y) += tau R(phi) (vx, vy)``, ``tau = t - t_sample``
 <= 2 periods), so a consumer (the controller) and a logger see an estimate of
 *now*, not of one or two samples ago.
 
-Cost (measured on this machine, 2 shared cores, so +-30 %): one
-`EkfCore.step` ~30 us without and ~50 us with the model compensation (a
-forward-dynamics evaluation); small numpy work on preallocated arrays,
-LAPACK ``dposv`` for ``S^-1``.  The balance scenario runs at ~4.5x real time
-with sensors and EKF in the loop against ~30x on the true state: per
-simulated millisecond the suite (~50 us), the filter (~55 us with the event)
-and the plant's three RK3 evaluations between the 1 kHz events (~60 us).
-``examples/estimation.py --benchmark`` prints both rates and the step time.
+Cost (CPU time, this machine, 2 shared cores, so +-30 %; run
+``benchmarks/bench_estimation.py``).  One `EkfCore.step` in the loop's
+configuration ~32 us standalone (was ~53 us): small numpy work on
+preallocated arrays (F P F^T, H P, H P H^T, LAPACK ``dposv`` for S^-1, the
+P update), everything of size 3 or 4 in Python scalars, the model's
+acceleration compensation a scalar function (`specific_force_function`,
+4.5 us instead of 15 us), Q and R as full matrices so that each is one
+addition, the bookkeeping in two slice reads and writes.  The balance
+scenario closed on the estimate runs at ~6.3x real time (was ~4.5x; on the
+true state ~27x): per simulated millisecond the plant's three RK3
+evaluations between the 1 kHz events (~40 us), the filter step (~40 us in
+the loop), the sensors' sample (~18 us) and the event's port evaluations
+(~20 us).  The results are those of the slower code to rounding (10 s of
+balance.yaml: largest state difference 3e-16, estimate 2e-17).
 """
 
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import List, Optional
@@ -90,6 +119,8 @@ from scipy.linalg.lapack import dposv as _dposv
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
+from cmd_drake.systems.faults import SensorFault, validate_faults
+from cmd_drake.systems.sensor_suite import specific_force_function
 from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
                                        GyroscopeParameters)
 
@@ -221,6 +252,29 @@ class EkfParameters:
         inertial: inertial_velocity.yaml 0.188 -> 0.020 m, pirouette.yaml
         0.055 -> 0.006 m, square.yaml 0.038 -> 0.004 m, balance.yaml 1.4 mm
         either way.
+    bias_fault_detection : bool
+        Detect gyro bias steps and re-open the bias covariance
+        (`EkfCore._detect_bias_fault`; an addition to the thesis).  Without
+        it a 0.05 rad/s step about p_x during balance.yaml leaves the pitch
+        estimate 0.03 rad off for the rest of the run and the robot 0.39 m
+        off its target; with it the error peaks at 0.013 rad and is below
+        0.01 rad 0.4 s after the step.
+    pitch_residual_threshold : float
+        Threshold of the low-passed accelerometer pitch residual (rad).
+        Default 0.006; a 0.05 rad/s step reaches it in ~0.2 s.
+    rate_residual_threshold : float
+        Threshold of the low-passed zero-rate residual (rad/s).
+    residual_time_constant_s : float
+        Time constant of both low-pass filters (s).
+    bias_reset_std : float
+        Std the bias covariance is re-opened with (rad/s).
+    reject_repeated_accelerometer : bool
+        Skip an accelerometer reading equal, bit for bit, to the previous
+        one (a stuck sensor; noise makes a repeat impossible otherwise).
+        Switch off for noise-free simulated accelerometers.
+    encoder_gate_sigmas : float
+        Innovation gate of each encoder row, in standard deviations of its
+        innovation (0: off).  Default 6; nominal residuals stay below 2.1.
     """
 
     rate_hz: float = 1000.0
@@ -239,6 +293,13 @@ class EkfParameters:
     acceleration_compensation: str = "model"
     velocity_model: str = "inertial"
     accelerometer_position: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.1])
+    bias_fault_detection: bool = True
+    pitch_residual_threshold: float = 0.006
+    rate_residual_threshold: float = 0.01
+    residual_time_constant_s: float = 0.1
+    bias_reset_std: float = 0.1
+    reject_repeated_accelerometer: bool = True
+    encoder_gate_sigmas: float = 6.0
 
     def __post_init__(self):
         self.validate()
@@ -271,6 +332,14 @@ class EkfParameters:
         if self.velocity_model not in VELOCITY_MODELS:
             raise ParameterError(f"{where}.velocity_model: must be one of "
                                  f"{', '.join(VELOCITY_MODELS)}, got {self.velocity_model!r}")
+        for name in ("bias_fault_detection", "reject_repeated_accelerometer"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{where}.{name}: must be true or false, "
+                                     f"got {getattr(self, name)!r}")
+        _number(f"{where}.encoder_gate_sigmas", self.encoder_gate_sigmas, nonnegative=True)
+        for name in ("pitch_residual_threshold", "rate_residual_threshold",
+                     "residual_time_constant_s", "bias_reset_std"):
+            _number(f"{where}.{name}", getattr(self, name), positive=True)
 
     @classmethod
     def author(cls, **overrides) -> "EkfParameters":
@@ -306,17 +375,36 @@ class EkfParameters:
 # ----------------------------------------------------------------------------
 # The filter, pure numpy
 # ----------------------------------------------------------------------------
+#: The bias-step detector's margin over the residual mean's noise (`EkfCore`).
+DETECTION_SIGMAS = 5.0
+#: Entries of the ``diagnostics`` output of `CmdEkf` / `SensorEkf`.
+DIAGNOSTICS = ("steps", "rejected_readings", "encoder_updates_skipped",
+               "accelerometer_updates_skipped", "bias_resets", "encoder_rows_gated")
+
+
+def _all_finite(values) -> bool:
+    """True when every float of the list ``values`` is finite (a sum first:
+    one call in the common case)."""
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+
+
 class EkfCore:
     """One EKF (module docstring) operating on a flat state vector ``s``.
 
-    Layout of ``s`` (`size` = 14 + 2 n_w + 25 numbers, ``I_*`` attributes):
+    Layout of ``s`` (`size` = 25 + 2 n_w + 25 numbers, ``I_*`` attributes):
 
     ``s[0:5]`` x = (theta_p, vx, vy, b_p, b_q); ``s[5:8]`` pose (x, y, phi);
     ``s[8:10]`` the last bias-corrected rates (dtheta_p, dphi); ``s[10]`` the
     time of the last processed sample; ``s[11]`` 1 once a first sample is
-    held; ``s[12]`` steps done; ``s[13]`` readings rejected; ``s[14:14+n_w]``
-    the previous encoder angles; ``s[14+n_w:14+2n_w]`` the wheel torques
-    held when that sample was taken; then P (5 x 5, row-major).
+    held; ``s[12]`` steps done; ``s[13]`` readings rejected (non-finite);
+    ``s[14:14+n_w]`` the previous encoder angles; ``s[14+n_w:14+2n_w]`` the
+    wheel torques held when that sample was taken; ``I_T_ENC`` the time
+    stamp of the previous encoder angles; ``I_SKIP_ENC``, ``I_SKIP_ACC``
+    encoder and accelerometer updates skipped (no new data, or a
+    non-finite or unusable reading); ``I_M_TH``, ``I_M_Q``, ``I_V_TH`` the
+    bias-fault detector's low-passed residuals and variance, ``I_RESETS``
+    its resets; ``I_ACC_PREV`` (3) the previous accelerometer reading;
+    ``I_GATED`` encoder rows gated out; then P (5 x 5, row-major).
 
     Parameters
     ----------
@@ -336,7 +424,16 @@ class EkfCore:
         self.n_z = n + 3
         self.W = np.ascontiguousarray(CmdKinematics(params).wheel_matrix)
         self.I_TAU = self.I_THETA + n
-        self.I_P = self.I_TAU + n
+        self.I_T_ENC = self.I_TAU + n
+        self.I_SKIP_ENC = self.I_T_ENC + 1
+        self.I_SKIP_ACC = self.I_T_ENC + 2
+        # bias-fault detector: low-passed pitch and rate residuals, the pitch
+        # residual's low-passed square deviation, resets done
+        self.I_M_TH, self.I_M_Q, self.I_V_TH, self.I_RESETS = range(self.I_T_ENC + 3,
+                                                                     self.I_T_ENC + 7)
+        self.I_ACC_PREV = self.I_T_ENC + 7        # the previous accelerometer reading (3)
+        self.I_GATED = self.I_T_ENC + 10          # encoder rows gated out
+        self.I_P = self.I_T_ENC + 11
         self.size = self.I_P + N_X * N_X
         self.period = 1.0 / ekf.rate_hz
         self.Q = np.asarray(ekf.Q, dtype=float)
@@ -357,14 +454,36 @@ class EkfCore:
         self._r_acc = float(ekf.r_accelerometer)
         self._v3 = np.zeros(3)
         self._F = np.eye(N_X)
+        self._FT = self._F.T                     # a view: follows F
+        self._ye = self._y[:n]                   # views into the work arrays
+        self._H0 = self._H[:n, 0]
+        self._H4 = self._H[:n, 4]
+        self._Hn = self._H[:n]
+        self._Rm = np.diag(self._R)              # R as a matrix: S = H P H^T + R_m
+        self._Qm = np.zeros((N_X, N_X))
         self.inertial_velocity = ekf.velocity_model == "inertial"
         self._dt = None
         self._set_step(self.period)
         self.compensate = ekf.acceleration_compensation == "model"
         self.r_acc_mount = np.asarray(ekf.accelerometer_position, dtype=float)
+        self._r_mount = [float(v) for v in ekf.accelerometer_position]
+        self._x8 = [0.0] * 8
+        self.detect = ekf.bias_fault_detection
+        self.reject_repeated = ekf.reject_repeated_accelerometer
+        self.gate2 = float(ekf.encoder_gate_sigmas) ** 2
+        self._gate_floor = self.gate2 * float(ekf.r_encoder)
+        self._alpha = self.period / float(ekf.residual_time_constant_s)
+        # variance of a white residual's low-passed mean: var(e) alpha / 2;
+        # a reset needs |mean| > DETECTION_SIGMAS of its standard deviation
+        self._k2 = DETECTION_SIGMAS ** 2 * 0.5 * self._alpha
+        self._thr_th = float(ekf.pitch_residual_threshold)
+        self._thr_q = float(ekf.rate_residual_threshold)
+        self._reset_var = float(ekf.bias_reset_std) ** 2
+        self._armed_var = 1e-2 * self._reset_var
         if self.compensate:
             from cmd_drake.model.dynamics import CmdModel
             self.model = CmdModel(params)
+            self._body_force = specific_force_function(self.model, self._r_mount, 0.0)
 
     def _set_step(self, dt):
         """Cache the parts of F, Q and H that depend on dt only."""
@@ -372,7 +491,9 @@ class EkfCore:
         self._dt = dt
         self._F[0, 3] = -dt
         self._Q_step = self.Q * (dt / self.period)
+        self._Qm[np.diag_indices(N_X)] = self._Q_step
         self._W_dt = dt * self.W
+        self._W_dt_rows = [tuple(row) for row in self._W_dt.tolist()]
         self._Wphi_dt = dt * self.W[:, 2]
         H = self._H
         H[:n, 1] = dt * self.W[:, 0]
@@ -392,8 +513,21 @@ class EkfCore:
         s[8] = x8[7]
         s[9] = x8[6]
         s[self.I_T] = -math.inf
+        s[self.I_T_ENC] = -math.inf
         s[self.I_P:] = (self.ekf.initial_covariance * np.eye(N_X)).ravel()
         return s
+
+    def forget_sample(self, s) -> None:
+        """Keep the estimate in ``s`` but forget any held sample (the next
+        one is taken as the first)."""
+        s[self.I_INIT] = 0
+        s[self.I_T] = -math.inf
+        s[self.I_T_ENC] = -math.inf
+
+    def diagnostics(self, s) -> list:
+        """The `DIAGNOSTICS` counters of ``s``."""
+        return [s[self.I_STEPS], s[self.I_REJECTED], s[self.I_SKIP_ENC], s[self.I_SKIP_ACC],
+                s[self.I_RESETS], s[self.I_GATED]]
 
     def estimate(self, s, t=None) -> np.ndarray:
         """The full state estimate ``[p, v]`` (8) from ``s``, propagated from
@@ -417,65 +551,163 @@ class EkfCore:
         torques: ``specific_force(x, dv, r, g=0)`` (`cmd_drake.systems.sensors`),
         ``dv = forward_dynamics(p, v, tau)``, with ``theta_p`` propagated to
         the sample and the gyro's bias-corrected rates."""
-        from cmd_drake.systems.sensors import specific_force
         th = s[0] + dt * (u[0] - s[3])
         sn, cs = math.sin(th), math.cos(th)
         dphi = sn * (u[1] - s[4]) + cs * (u[2] - self.b_r)
-        dthp = u[0] - s[3]
-        x8 = np.array([0.0, 0.0, 0.0, th, s[1], s[2], dphi, dthp])
-        dv = self.model.forward_dynamics(x8[:4], x8[4:], tau)
-        return specific_force(x8, dv, self.r_acc_mount, 0.0)
+        x8 = [0.0, 0.0, 0.0, th, s[1], s[2], dphi, u[0] - s[3]]
+        return np.array(self._body_force(x8, tau))
 
     def covariance(self, s) -> np.ndarray:
         return s[self.I_P:].reshape(N_X, N_X)
 
+    def _detect_bias_fault(self, P, m_th, m_q, v_th, resets, e_th, weight, e_q):
+        """Bias-step detection and covariance reset (an addition to the thesis).
+
+        With the default Q the bias estimates are nearly frozen (``Q_b`` is
+        the gyro's slow random walk) and the pitch follows the gyro (the
+        accelerometer's gain is ~1e-4 per step), so a gyro bias *step* would
+        be learnt over tens of seconds while the pitch estimate drifts with
+        it.  A step shows as a persistent residual: the pitch residual of
+        the (compensated) accelerometer ``sin(theta_a - theta_p-)`` and the
+        zero-rate pseudo-measurement's ``-omega_by``, each low-passed with
+        ``residual_time_constant_s`` (the accelerometer's weighted by its
+        trust ``2 / (1 + exp(K | ||a|| - g |))``, so vibration and hard
+        accelerations count less).  The pitch residual must also stand out
+        of its own noise: its low-passed mean must exceed `DETECTION_SIGMAS`
+        standard deviations of such a mean, estimated from the residual's
+        running variance (vibration raises the variance, a bias step only the
+        mean).  When one passes its threshold while its
+        bias is "known" (variance below 1 % of ``bias_reset_std^2``: not
+        during the initial convergence from P_0, nor right after a reset),
+        the filter re-opens ``P`` for that bias (``bias_reset_std^2``) and,
+        for b_p, the pitch (twice the residual, squared): the bias is re-learnt
+        as from an unknown start.  Nominal runs never reach the thresholds
+        (the tests check that no reset happens there), so they are unaffected.
+        """
+        a = self._alpha
+        if e_th is not None:
+            d = weight * (e_th - m_th)
+            m_th += a * d
+            v_th += a * (d * (e_th - m_th) - v_th)
+        m_q += a * (e_q - m_q)
+        if abs(m_th) > self._thr_th and m_th * m_th > self._k2 * v_th \
+                and P[3, 3] < self._armed_var:
+            P[3, 3] += self._reset_var
+            P[0, 0] += 4.0 * m_th * m_th
+            resets += 1
+            m_th = 0.0
+        if abs(m_q) > self._thr_q and P[4, 4] < self._armed_var:
+            P[4, 4] += self._reset_var
+            resets += 1
+            m_q = 0.0
+        return m_th, m_q, v_th, resets
+
     # -- one step --------------------------------------------------------------
-    def step(self, s, t, theta_e, gyro, accel, tau=None) -> int:
+    def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
         """Process one sample taken at time ``t``, updating ``s`` in place.
 
-        ``tau`` (n_w) is the wheel-torque command in effect when the sample
-        was taken (for ``acceleration_compensation = "model"``; None: no
-        compensation this step).
+        Parameters
+        ----------
+        s : ndarray (`size`)
+        t : float
+            Time the readings were taken.
+        theta_e, gyro, accel : ndarray (n_w), (3), (3)
+            Encoder angles, gyro rates, specific force.
+        tau : ndarray (n_w), optional
+            The wheel-torque command in effect when the sample was taken
+            (for ``acceleration_compensation = "model"``; None: no
+            compensation this step).
+        t_encoder : float, optional
+            Time stamp of the encoder angles (default ``t``).  Angles no
+            newer than the previous ones are not new data (a dropout): the
+            encoder rows are skipped, not read as a zero increment; the first
+            new angles after a gap only re-synchronise the previous angles.
 
         Returns
         -------
         int
             1 filtered, 0 ignored (first sample or a repeated time stamp),
-            -1 rejected (a non-finite reading).
+            -1 rejected (a non-finite gyro reading or time: the step is
+            skipped; the next one spans the gap).  A non-finite encoder or
+            accelerometer reading only skips its own rows.  Every non-finite
+            reading counts in ``s[I_REJECTED]``; skipped encoder and
+            accelerometer updates in ``s[I_SKIP_ENC]`` / ``s[I_SKIP_ACC]``.
         """
         n = self.n_w
-        if not (np.isfinite(theta_e).all() and np.isfinite(gyro).all()
-                and np.isfinite(accel).all() and math.isfinite(t)):
+        p_, q_, r_ = (gyro if self.Tg is None else self.Tg @ gyro).tolist()
+        isfinite = math.isfinite
+        if not (isfinite(t) and (isfinite(p_ + q_ + r_) or _all_finite([p_, q_, r_]))):
             s[self.I_REJECTED] += 1
             return -1
-        if s[self.I_INIT] == 0:
-            s[self.I_THETA:self.I_THETA + n] = theta_e
+        te = theta_e if isinstance(theta_e, list) else theta_e.tolist()
+        enc_ok = isfinite(sum(te)) or _all_finite(te)
+        t_enc = t if t_encoder is None else float(t_encoder)
+        I_THETA, I_T_ENC, I_P = self.I_THETA, self.I_T_ENC, self.I_P
+        (th, vx, vy, b_p, b_q, xp, yp, phi, _, _, t_prev, init, steps,
+         rejected) = s[0:14].tolist()
+        if init == 0:
+            if enc_ok:
+                s[I_THETA:I_THETA + n] = te
+                s[I_T_ENC] = t_enc
+            else:
+                s[self.I_REJECTED] += 1
             s[self.I_T] = t
             s[self.I_INIT] = 1
             return 0
-        dt = t - s[self.I_T]
+        dt = t - t_prev
         if not dt > 0:
             return 0
+        # the bookkeeping scalars after the angles and torques (layout above)
+        (t_enc_prev, skip_enc, skip_acc, m_th, m_q, v_th, resets, ap0, ap1, ap2,
+         gated) = s[I_T_ENC:I_P].tolist()
+        # which measurement groups this step uses
+        use_enc = False
+        if not enc_ok:
+            rejected += 1
+            skip_enc += 1
+        elif t_enc > t_enc_prev:                # new encoder data
+            if t_enc_prev == t_prev:
+                use_enc = True
+            else:                               # after a gap: re-synchronise
+                s[I_THETA:I_THETA + n] = te
+                t_enc_prev = t_enc
+                skip_enc += 1
+        else:                                   # no new data (a dropout)
+            skip_enc += 1
+        a_x, a_y, a_z = accel.tolist() if isinstance(accel, np.ndarray) else accel
+        use_acc = isfinite(a_x + a_y + a_z) or _all_finite([a_x, a_y, a_z])
+        if use_acc and (self.ba is not None or self.Ta is not None):
+            a = accel if self.ba is None else accel - self.ba
+            if self.Ta is not None:
+                a = self.Ta @ a
+            a_x, a_y, a_z = a.tolist()
+        if not use_acc:
+            rejected += 1
+        elif self.reject_repeated:
+            if ap0 == a_x and ap1 == a_y and ap2 == a_z:
+                use_acc = False                 # a stuck sensor: no new data
+            else:
+                ap0, ap1, ap2 = a_x, a_y, a_z
         if abs(dt - self._dt) > 1e-9 * self._dt:   # a gap (or a new rate)
             self._set_step(dt)
-        u = gyro if self.Tg is None else self.Tg @ gyro
-        a = accel if self.ba is None else accel - self.ba
-        if self.Ta is not None:
-            a = self.Ta @ a
-        if self.compensate and tau is not None:
-            a = a - self._dynamic_acceleration(s, dt, u, tau)
-        p_, q_, r_ = u.tolist()
-        a_x, a_y, a_z = a.tolist()
-        th, vx, vy, b_p, b_q = s[0:N_X].tolist()
-        Pf = s[self.I_P:]                       # P, row-major (a view)
-        P = Pf.reshape(N_X, N_X)
-        theta_prev = s[self.I_THETA:self.I_THETA + n]
+        b_r = self.b_r
+        if use_acc and tau is not None and self.compensate:
+            # subtract the specific force of the body's own motion (3.2.36)
+            tp = th + dt * (p_ - b_p)
+            sn, cs = math.sin(tp), math.cos(tp)
+            x8 = self._x8
+            x8[3], x8[4], x8[5] = tp, vx, vy
+            x8[6] = sn * (q_ - b_q) + cs * (r_ - b_r)
+            x8[7] = p_ - b_p
+            fx, fy, fz = self._body_force(x8, tau)
+            a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
+        P = s[I_P:].reshape(N_X, N_X)          # P, row-major (a view)
 
         # -- predict: x- = f(x, u), P- = F P F^T + Q
         if self.inertial_velocity:
             # (vx, vy) rotated by -delta, delta = dt dphi (module docstring)
             sn, cs = math.sin(th), math.cos(th)
-            qq, rr = q_ - b_q, r_ - self.b_r
+            qq, rr = q_ - b_q, r_ - b_r
             d = dt * (sn * qq + cs * rr)
             sd, cd = math.sin(d), math.cos(d)
             dvx_dd = -sd * vx + cd * vy
@@ -487,43 +719,52 @@ class EkfCore:
             dd_dth, dd_dbq = dt * (cs * qq - sn * rr), -dt * sn
             F[1, 0], F[1, 4] = dvx_dd * dd_dth, dvx_dd * dd_dbq
             F[2, 0], F[2, 4] = dvy_dd * dd_dth, dvy_dd * dd_dbq
-            P[:] = F @ P @ F.T
+            np.add(F @ P @ self._FT, self._Qm, out=P)
         else:   # the author's f: F = I with F[0, 3] = -dt
             P[0, :] -= dt * P[3, :]
             P[:, 0] -= dt * P[:, 3]
+            P += self._Qm
         th += dt * (p_ - b_p)
-        Pf[::N_X + 1] += self._Q_step
 
         # -- measurement model at x- (cmd_drake.estimation.ekf_model.h, H)
         sn, cs = math.sin(th), math.cos(th)
-        qq, rr = q_ - b_q, r_ - self.b_r
+        qq, rr = q_ - b_q, r_ - b_r
         dphi = sn * qq + cs * rr
         omega_by = cs * qq - sn * rr
         dthp = p_ - b_p
-        v3 = self._v3
-        v3[0], v3[1], v3[2] = vx, vy, dphi
         y = self._y
-        ye = y[:n]
-        np.subtract(theta_e, theta_prev, out=ye)
-        ye -= self._W_dt @ v3
-        ye += dt * dthp
         H = self._H
-        np.multiply(self._Wphi_dt, omega_by, out=H[:n, 0])
-        np.multiply(self._Wphi_dt, -sn, out=H[:n, 4])
-        R = self._R
-        ayz = math.hypot(a_y, a_z)
+        if use_enc:
+            # h_i = theta_prev_i + dt (W_i (vx, vy, dphi) - dtheta_p), in scalars
+            c0 = dt * dthp
+            ye = [(e_ - p0) - (w0 * vx + w1 * vy + w2 * dphi) + c0 for e_, p0, (w0, w1, w2)
+                  in zip(te, s[I_THETA:I_THETA + n].tolist(), self._W_dt_rows)]
+            y[:n] = ye
+            np.multiply(self._Wphi_dt, omega_by, out=self._H0)
+            np.multiply(self._Wphi_dt, -sn, out=self._H4)
+        else:   # no encoder rows this step: zero rows leave P and x untouched
+            self._ye[:] = 0.0
+            self._Hn[:] = 0.0
+        ayz = math.hypot(a_y, a_z) if use_acc else 0.0
         if ayz > 0:
             y[n] = a_y / ayz - sn
             y[n + 1] = a_z / ayz - cs
             dev = abs(math.sqrt(a_x * a_x + ayz * ayz) - self.g)
-            r_acc = self._r_acc * (1.0 + math.exp(min(self.K_a * dev, 700.0)))
+            trust = 1.0 + math.exp(min(self.K_a * dev, 700.0))
+            r_acc = self._r_acc * trust
             H[n, 0] = cs
             H[n + 1, 0] = -sn
-        else:   # no pitch information in this reading: drop the rows
+        else:   # no (usable) pitch information in this reading: drop the rows
             y[n] = y[n + 1] = 0.0
             H[n, 0] = H[n + 1, 0] = 0.0
             r_acc = self._r_acc
-        R[n] = R[n + 1] = r_acc
+            skip_acc += 1
+        if self.detect:
+            m_th, m_q, v_th, resets = self._detect_bias_fault(
+                P, m_th, m_q, v_th, resets, (a_y * cs - a_z * sn) / ayz if ayz > 0 else None,
+                2.0 / trust if ayz > 0 else 0.0, -omega_by)
+        Rm = self._Rm
+        Rm[n, n] = Rm[n + 1, n + 1] = r_acc
         y[n + 2] = -omega_by
         H[n + 2, 0] = -sn * qq - cs * rr
         H[n + 2, 4] = -cs
@@ -531,26 +772,42 @@ class EkfCore:
         # -- update: S = H P H^T + R, K^T = S^-1 H P, x += K y, P -= K H P
         HP = H @ P                              # nz x 5
         S = HP @ self._HT
-        S.flat[::self.n_z + 1] += R
+        S += Rm
+        if use_enc and self.gate2 > 0 and max(map(abs, ye)) ** 2 > self._gate_floor:
+            # innovation gate: an encoder row whose residual is more than
+            # encoder_gate_sigmas standard deviations off is an outlier (a
+            # stuck encoder, or its jump when it comes free): skip that row.
+            # (S_ii >= r_encoder, so below gate * sqrt(r_encoder) no row can be.)
+            d = S.diagonal().tolist()
+            out = [i for i in range(n) if ye[i] * ye[i] > self.gate2 * d[i]]
+            for i in out:
+                HP[i, :] = 0.0
+                S[i, :] = 0.0
+                S[:, i] = 0.0
+                S[i, i] = Rm[i, i]
+                y[i] = 0.0
+            gated += len(out)
         _, Kt, info = _dposv(S, HP)
+        if not use_enc:                         # restore the cached encoder columns
+            self._set_step(dt)
+        s[I_T_ENC:I_P] = (t_enc_prev, skip_enc, skip_acc, m_th, m_q, v_th, resets, ap0, ap1,
+                          ap2, gated)
         if info != 0:                           # not positive definite: skip the update
-            s[self.I_REJECTED] += 1
+            s[self.I_REJECTED] = rejected + 1
             return -1
-        dx = y @ Kt
+        dx0, dx1, dx2, dx3, dx4 = (y @ Kt).tolist()
         P -= HP.T @ Kt
         P += P.T
         P *= 0.5
-        th += dx[0]
-        vx += dx[1]
-        vy += dx[2]
-        b_p += dx[3]
-        b_q += dx[4]
-        s[0:N_X] = (th, vx, vy, b_p, b_q)
+        th += dx0
+        vx += dx1
+        vy += dx2
+        b_p += dx3
+        b_q += dx4
 
         # -- dead reckoning of the pose with the posterior (4.6)
         sn, cs = math.sin(th), math.cos(th)
         dphi = sn * (q_ - b_q) + cs * rr
-        phi = s[7]
         d = dphi * dt
         if abs(d) > 1e-4:
             sd, cd = math.sin(d) / d, (1.0 - math.cos(d)) / d
@@ -560,21 +817,68 @@ class EkfCore:
         bx = dt * (sd * vx - cd * vy)
         by = dt * (cd * vx + sd * vy)
         cp, sp = math.cos(phi), math.sin(phi)
-        s[5] += cp * bx - sp * by
-        s[6] += sp * bx + cp * by
-        s[7] = phi + d
-        s[8] = p_ - b_p
-        s[9] = dphi
-        s[self.I_T] = t
-        s[self.I_STEPS] += 1
-        theta_prev[:] = theta_e
+        s[0:14] = (th, vx, vy, b_p, b_q, xp + (cp * bx - sp * by), yp + (sp * bx + cp * by),
+                   phi + d, p_ - b_p, dphi, t, 1.0, steps + 1, rejected)
+        if use_enc:
+            s[I_THETA:I_THETA + n] = te
+            s[I_T_ENC] = t_enc
         return 1
 
 
 # ----------------------------------------------------------------------------
-# The LeafSystem
+# The LeafSystems
 # ----------------------------------------------------------------------------
-class CmdEkf(LeafSystem):
+def _declare_estimate_outputs(system, index, offset=0):
+    """The filter's outputs, computed from ``s = xd[index][offset:offset +
+    core.size]`` (and, for the estimate, the time)."""
+    core = system.core
+    end = offset + core.size
+
+    def s_of(context):
+        return context.get_discrete_state(index).value()[offset:end]
+
+    def calc_estimate(context, output):
+        output.SetFromVector(core.estimate(s_of(context), context.get_time()))
+
+    def calc_bias(context, output):
+        s = s_of(context)
+        output.SetFromVector([s[3], s[4], core.b_r])
+
+    def calc_covariance(context, output):
+        output.SetFromVector(np.diag(core.covariance(s_of(context))))
+
+    def calc_diagnostics(context, output):
+        output.SetFromVector(core.diagnostics(s_of(context)))
+
+    xd = {system.xd_ticket()}
+    system._est_port = system.DeclareVectorOutputPort(
+        "estimated_state", 8, calc_estimate,
+        prerequisites_of_calc={system.time_ticket(), system.xd_ticket()})
+    system._bias_port = system.DeclareVectorOutputPort(
+        "bias_estimates", 3, calc_bias, prerequisites_of_calc=xd)
+    system._cov_port = system.DeclareVectorOutputPort(
+        "covariance", N_X, calc_covariance, prerequisites_of_calc=xd)
+    system._diag_port = system.DeclareVectorOutputPort(
+        "diagnostics", len(DIAGNOSTICS), calc_diagnostics, prerequisites_of_calc=xd)
+
+
+class _EstimateOutputs:
+    """Getters of the filter's output ports (`_declare_estimate_outputs`)."""
+
+    def get_estimated_state_output_port(self):
+        return self._est_port
+
+    def get_bias_estimates_output_port(self):
+        return self._bias_port
+
+    def get_covariance_output_port(self):
+        return self._cov_port
+
+    def get_diagnostics_output_port(self):
+        return self._diag_port
+
+
+class CmdEkf(_EstimateOutputs, LeafSystem):
     """The EKF of 4.6 as a discrete system (module docstring).
 
     Input ports
@@ -582,13 +886,17 @@ class CmdEkf(LeafSystem):
         ``specific_force`` (3, m/s^2), each held by the sensor between
         samples; ``sample_time`` (1, s), the time the held readings were
         taken -- optional: unconnected, a reading is taken to be one period
-        old.
+        old; ``reading_times`` (3, s), optional: the time stamp of each
+        sensor's reading (`SensorSuite`), of which the filter uses the
+        encoders' to notice a dropout; ``wheel_torques`` (n_w, N m),
+        optional: the torque command (for the acceleration compensation).
     Output ports
         ``estimated_state`` (8): ``[x, y, phi, theta_p, vx, vy, dphi,
         dtheta_p]`` propagated to the current time; ``bias_estimates`` (3):
         ``(b_p, b_q, b_r)`` (rad/s; ``b_r`` fixed); ``covariance`` (5): the
-        diagonal of P; ``diagnostics`` (2): steps filtered, readings
-        rejected.  None depends on an input (no feedthrough).
+        diagonal of P; ``diagnostics`` (len `DIAGNOSTICS`): steps filtered,
+        readings rejected (non-finite), encoder and accelerometer updates
+        skipped.  None depends on an input (no feedthrough).
 
     Parameters
     ----------
@@ -613,20 +921,12 @@ class CmdEkf(LeafSystem):
         self._gyro_port = self.DeclareVectorInputPort("gyro_rates", 3)
         self._acc_port = self.DeclareVectorInputPort("specific_force", 3)
         self._time_port = self.DeclareVectorInputPort("sample_time", 1)
+        self._stamps_port = self.DeclareVectorInputPort("reading_times", 3)
         self._torque_port = self.DeclareVectorInputPort("wheel_torques", self.n_w)
         self._index = self.DeclareDiscreteState(self._s0)
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_update)
-        xd = {self.xd_ticket()}
-        self._est_port = self.DeclareVectorOutputPort(
-            "estimated_state", 8, self._calc_estimate,
-            prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
-        self._bias_port = self.DeclareVectorOutputPort(
-            "bias_estimates", 3, self._calc_bias, prerequisites_of_calc=xd)
-        self._cov_port = self.DeclareVectorOutputPort(
-            "covariance", N_X, self._calc_covariance, prerequisites_of_calc=xd)
-        self._diag_port = self.DeclareVectorOutputPort(
-            "diagnostics", 2, self._calc_diagnostics, prerequisites_of_calc=xd)
+        _declare_estimate_outputs(self, self._index)
 
     def set_initial_estimate(self, context, initial_state) -> None:
         """Reset the filter in ``context`` to an initial estimate (8) and P_0."""
@@ -636,17 +936,18 @@ class CmdEkf(LeafSystem):
     def _on_initialize(self, context, discrete_state):
         # Keep whatever estimate the context was given (set_initial_estimate)
         # but forget any held sample.
-        s = context.get_discrete_state(self._index).CopyToVector()
-        s[EkfCore.I_INIT] = 0
-        s[EkfCore.I_T] = -math.inf
-        discrete_state.get_mutable_vector(self._index).SetFromVector(s)
+        self.core.forget_sample(discrete_state.get_mutable_vector(self._index).get_mutable_value())
 
     def _on_update(self, context, discrete_state):
-        s = context.get_discrete_state(self._index).CopyToVector()
+        # discrete_state holds a copy of the current state: update it in place
+        s = discrete_state.get_mutable_vector(self._index).get_mutable_value()
         if self._time_port.HasValue(context):
             t = float(self._time_port.Eval(context)[0])
         else:
             t = context.get_time() - self.period
+        t_enc = None
+        if self._stamps_port.HasValue(context):
+            t_enc = float(self._stamps_port.Eval(context)[0])
         core = self.core
         i = core.I_TAU
         tau = None
@@ -655,26 +956,9 @@ class CmdEkf(LeafSystem):
             # read at the previous update (module docstring)
             tau = s[i:i + self.n_w].copy()
         core.step(s, t, self._enc_port.Eval(context), self._gyro_port.Eval(context),
-                  self._acc_port.Eval(context), tau)
+                  self._acc_port.Eval(context), tau, t_enc)
         if tau is not None:
             s[i:i + self.n_w] = self._torque_port.Eval(context)
-        discrete_state.get_mutable_vector(self._index).SetFromVector(s)
-
-    def _calc_estimate(self, context, output):
-        s = context.get_discrete_state(self._index).value()
-        output.SetFromVector(self.core.estimate(s, context.get_time()))
-
-    def _calc_bias(self, context, output):
-        s = context.get_discrete_state(self._index).value()
-        output.SetFromVector([s[3], s[4], self.core.b_r])
-
-    def _calc_covariance(self, context, output):
-        s = context.get_discrete_state(self._index).value()
-        output.SetFromVector(np.diag(self.core.covariance(s)))
-
-    def _calc_diagnostics(self, context, output):
-        s = context.get_discrete_state(self._index).value()
-        output.SetFromVector([s[EkfCore.I_STEPS], s[EkfCore.I_REJECTED]])
 
     # -- ports ---------------------------------------------------------------
     def get_encoder_angles_input_port(self):
@@ -689,20 +973,184 @@ class CmdEkf(LeafSystem):
     def get_sample_time_input_port(self):
         return self._time_port
 
+    def get_reading_times_input_port(self):
+        return self._stamps_port
+
     def get_wheel_torques_input_port(self):
         return self._torque_port
 
-    def get_estimated_state_output_port(self):
-        return self._est_port
 
-    def get_bias_estimates_output_port(self):
-        return self._bias_port
+class SensorEkf(_EstimateOutputs, LeafSystem):
+    """`SensorSuite` and `CmdEkf` fused into one discrete system: one 1 kHz
+    event filters the held sample and then takes the next one.
 
-    def get_covariance_output_port(self):
-        return self._cov_port
+    Exactly the pair ``SensorSuite -> CmdEkf`` wired by `add_ekf_estimator`
+    with ``fused: false`` (same readings, same estimate: a test checks they
+    agree to 1e-12), at a fraction of the cost: one Python event per period
+    instead of two and no port evaluations between sensor and filter (the
+    readings stay in this system's state).  The price is modularity: to run
+    the filter on other readings (a log, another sensor model) use
+    `CmdEkf`.
 
-    def get_diagnostics_output_port(self):
-        return self._diag_port
+    Input ports
+        ``state`` (8), ``wheel_angles`` (n_w): from `CmdPlant`;
+        ``wheel_torques`` (n_w): the torques applied to the plant (the
+        accelerometer's physics); ``torque_command`` (n_w), optional: the
+        command the filter's acceleration compensation uses.
+    Output ports
+        The filter's (`CmdEkf`): ``estimated_state``, ``bias_estimates``,
+        ``covariance``, ``diagnostics``; the sensors' (`SensorSuite`):
+        ``encoder_angles``, ``gyro_rates``, ``specific_force``,
+        ``sample_time``, ``reading_times``, ``gyro_bias``, ``sampled_state``.
+
+    Parameters
+    ----------
+    params : CmdParameters
+    sensors : SensorModels
+        The sensor models (`cmd_drake.systems.sensor_suite.SensorModels`).
+    ekf : EkfParameters
+        The filter (its ``rate_hz`` must equal the sensors').
+    initial_state : array_like (8), optional
+        The initial estimate.
+    """
+
+    def __init__(self, params: CmdParameters, sensors, ekf: EkfParameters,
+                 initial_state=None):
+        LeafSystem.__init__(self)
+        self.params, self.ekf, self.sensor_models = params, ekf, sensors
+        self.core = core = EkfCore(params, ekf)
+        if abs(core.period - sensors.period) > 1e-12 * sensors.period:
+            raise ParameterError(f"ekf.rate_hz: must equal the sensors' rate "
+                                 f"{sensors.rate_hz}, got {ekf.rate_hz}")
+        n = self.n_w = params.n_w
+        self.period = sensors.period
+        # layout of the one discrete state vector: [filter s | readings]
+        o = core.size
+        self._sl_enc = slice(o, o + n)
+        self._sl_gyro = slice(o + n, o + n + 3)
+        self._sl_acc = slice(o + n + 3, o + n + 6)
+        self._i_t = o + n + 6
+        self._i_stamps = o + n + 7                  # 3 stamps
+        self._sl_walk = slice(o + n + 10, o + n + 13)
+        self._sl_bias = slice(o + n + 13, o + n + 16)
+        self._sl_x = slice(o + n + 16, o + n + 24)
+        size = o + n + 24
+        v0 = np.zeros(size)
+        v0[:o] = core.initial_state(initial_state)
+        self._state_port = self.DeclareVectorInputPort("state", 8)
+        self._wheel_port = self.DeclareVectorInputPort("wheel_angles", n)
+        self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
+        self._command_port = self.DeclareVectorInputPort("torque_command", n)
+        self._index = self.DeclareDiscreteState(v0)
+        self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_update)
+        _declare_estimate_outputs(self, self._index)
+        xd = {self.xd_ticket()}
+        index = self._index
+
+        def reading(sl):
+            def calc(context, output):
+                output.SetFromVector(context.get_discrete_state(index).value()[sl])
+            return calc
+
+        ports = {}
+        for name, sl in (("encoder_angles", self._sl_enc), ("gyro_rates", self._sl_gyro),
+                         ("specific_force", self._sl_acc),
+                         ("sample_time", slice(self._i_t, self._i_t + 1)),
+                         ("reading_times", slice(self._i_stamps, self._i_stamps + 3)),
+                         ("gyro_bias", self._sl_bias), ("sampled_state", self._sl_x)):
+            ports[name] = self.DeclareVectorOutputPort(name, sl.stop - sl.start, reading(sl),
+                                                       prerequisites_of_calc=xd)
+        self._reading_ports = ports
+
+    # -- events --------------------------------------------------------------
+    def set_initial_estimate(self, context, initial_state) -> None:
+        """Reset the filter in ``context`` to an initial estimate (8) and P_0."""
+        v = context.get_mutable_discrete_state(self._index).get_mutable_value()
+        v[:self.core.size] = self.core.initial_state(initial_state)
+
+    def _sample(self, context, v, first):
+        models = self.sensor_models
+        t = context.get_time()
+        o = self._sl_enc.start
+        previous = None
+        if not first and not models.faults.empty:
+            previous = (v[self._sl_enc].copy(), v[self._sl_gyro].copy(), v[self._sl_acc].copy())
+        x = self._state_port.Eval(context)
+        enc, gyro, acc, walk, bias, fresh = models.sample(
+            t, x, self._wheel_port.Eval(context), self._torque_port.Eval(context),
+            None if first else v[self._sl_walk].tolist(), previous)
+        t_enc = t if fresh else float(v[self._i_t + 1])
+        # one write of the readings block (layout in __init__)
+        v[o:self._sl_x.start] = enc + gyro + acc + [t, t_enc, t, t] + walk + bias
+        v[self._sl_x] = x
+
+    def _on_initialize(self, context, discrete_state):
+        v = discrete_state.get_mutable_vector(self._index).get_mutable_value()
+        self.core.forget_sample(v)
+        self.sensor_models.reset()
+        self._sample(context, v, True)
+
+    def _on_update(self, context, discrete_state):
+        v = discrete_state.get_mutable_vector(self._index).get_mutable_value()
+        core = self.core
+        s = v[:core.size]
+        # 1. filter the sample held since the previous period (CmdEkf._on_update)
+        i, n = core.I_TAU, self.n_w
+        tau = s[i:i + n].tolist() if self._command_port.HasValue(context) else None
+        o = self._sl_enc.start
+        held = v[o:o + n + 8].tolist()          # enc, gyro, acc, t, t_enc
+        core.step(s, held[n + 6], held[:n], v[self._sl_gyro], v[self._sl_acc], tau,
+                  held[n + 7])
+        if tau is not None:
+            s[i:i + n] = self._command_port.Eval(context)
+        # 2. take the next sample (SensorSuite._on_sample)
+        self._sample(context, v, False)
+
+    # -- calibration the estimator may be given (the sensors') ---------------
+    @property
+    def gyro_initial_bias(self):
+        return self.sensor_models.gyro_initial_bias
+
+    def gyro_correction(self):
+        return self.sensor_models.gyro_correction()
+
+    def accelerometer_correction(self):
+        return self.sensor_models.accelerometer_correction()
+
+    # -- ports ---------------------------------------------------------------
+    def get_state_input_port(self):
+        return self._state_port
+
+    def get_wheel_angles_input_port(self):
+        return self._wheel_port
+
+    def get_wheel_torques_input_port(self):
+        return self._torque_port
+
+    def get_torque_command_input_port(self):
+        return self._command_port
+
+    def get_encoder_angles_output_port(self):
+        return self._reading_ports["encoder_angles"]
+
+    def get_gyro_rates_output_port(self):
+        return self._reading_ports["gyro_rates"]
+
+    def get_specific_force_output_port(self):
+        return self._reading_ports["specific_force"]
+
+    def get_sample_time_output_port(self):
+        return self._reading_ports["sample_time"]
+
+    def get_reading_times_output_port(self):
+        return self._reading_ports["reading_times"]
+
+    def get_gyro_bias_output_port(self):
+        return self._reading_ports["gyro_bias"]
+
+    def get_sampled_state_output_port(self):
+        return self._reading_ports["sampled_state"]
 
 
 # ----------------------------------------------------------------------------
@@ -748,6 +1196,13 @@ class EkfEstimatorConfig:
         A YAML written by ``cmd-drake calibrate pendulum``: the simulated
         gyro's scale about p_x is its ``gyro_scale`` and the filter divides
         by it (the other axes keep the gyroscope section's scale, or 1).
+    faults : list of SensorFault
+        Faults of the sensors' readings, scheduled in time
+        (`cmd_drake.systems.faults`; default none).
+    fused : bool
+        True (default): sensors and filter as one system (`SensorEkf`, one
+        event per period, ~2x faster); False: `SensorSuite` -> `CmdEkf`.
+        Same readings and estimate either way.
     """
 
     type: str = "ekf"
@@ -761,6 +1216,8 @@ class EkfEstimatorConfig:
     accelerometer: AccelerometerParameters = field(default_factory=AccelerometerParameters)
     accelerometer_calibration: Optional[str] = None
     pendulum_calibration: Optional[str] = None
+    faults: List[SensorFault] = field(default_factory=list)
+    fused: bool = True
 
     def validate(self, where: str = "estimator") -> None:
         if self.type != "ekf":
@@ -784,6 +1241,10 @@ class EkfEstimatorConfig:
             value = getattr(self, name)
             if value is not None and (not isinstance(value, str) or not value.strip()):
                 raise ParameterError(f"{where}.{name}: must be a file name, got {value!r}")
+        if not isinstance(self.fused, bool):
+            raise ParameterError(f"{where}.fused: must be true or false, got {self.fused!r}")
+        # channel ranges need n_w: checked again when the sensors are built
+        validate_faults(self.faults, 1 << 30, f"{where}.faults")
 
     def calibrations(self):
         """``(AccelerometerCalibration or None, PendulumCalibration or None)``
@@ -832,12 +1293,14 @@ class EkfEstimator:
     loggers: dict = field(default_factory=dict)
 
     def add_loggers(self, builder, period: float) -> None:
-        """Log the estimate, the bias estimates, the true gyro bias and the
-        covariance diagonal every ``period`` (s), named ``*_logger``."""
+        """Log the estimate, the bias estimates, the true gyro bias, the
+        covariance diagonal and the diagnostics every ``period`` (s), named
+        ``*_logger``."""
         from pydrake.systems.primitives import LogVectorOutput
         ports = {"estimated_state": self.ekf.get_estimated_state_output_port(),
                  "bias_estimates": self.ekf.get_bias_estimates_output_port(),
                  "covariance": self.ekf.get_covariance_output_port(),
+                 "diagnostics": self.ekf.get_diagnostics_output_port(),
                  "true_gyro_bias": self.sensors.get_gyro_bias_output_port()}
         for name, port in ports.items():
             logger = LogVectorOutput(port, builder, period)
@@ -859,6 +1322,8 @@ class EkfEstimator:
         diag = self.ekf.get_diagnostics_output_port()
         d = diag.Eval(self.ekf.GetMyContextFromRoot(root_context))
         out["steps"], out["rejected"] = int(d[0]), int(d[1])
+        out["encoder_skipped"], out["accelerometer_skipped"] = int(d[2]), int(d[3])
+        out["bias_resets"], out["encoder_rows_gated"] = int(d[4]), int(d[5])
         return out
 
     def bias_in_filter_frame(self, gyro_bias) -> np.ndarray:
@@ -878,7 +1343,10 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
     ``final_yaw_estimate_error_rad``, ``rms_velocity_estimate_error_m_s``
     (``vx``, ``vy``), ``final_gyro_bias_estimate_error_rad_s`` (``b_p``, ``b_q``
     against the true bias in the filter's frame), ``ekf_steps``,
-    ``ekf_rejected_readings``.
+    ``ekf_rejected_readings`` (non-finite readings, never used),
+    ``ekf_encoder_updates_skipped`` and ``ekf_accelerometer_updates_skipped``
+    (no new data, a non-finite or an unusable reading: see `EkfCore.step`),
+    ``ekf_bias_resets`` (bias-step detections, `EkfCore._detect_bias_fault`).
     """
     times = np.asarray(times)
     est = logs["estimated_state"]
@@ -898,14 +1366,19 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
         "final_gyro_bias_estimate_error_rad_s": [float(v) for v in b_err],
         "ekf_steps": logs["steps"],
         "ekf_rejected_readings": logs["rejected"],
+        "ekf_encoder_updates_skipped": logs.get("encoder_skipped", 0),
+        "ekf_accelerometer_updates_skipped": logs.get("accelerometer_skipped", 0),
+        "ekf_bias_resets": logs.get("bias_resets", 0),
+        "ekf_encoder_rows_gated": logs.get("encoder_rows_gated", 0),
     }
 
 
 def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
                       config: EkfEstimatorConfig | None = None,
                       initial_state=None, commanded_torques=None) -> EkfEstimator:
-    """Add a `SensorSuite` and a `CmdEkf` to ``builder``, wired
-    plant -> sensors -> EKF.
+    """Add the sensors and the EKF to ``builder``, wired plant -> sensors ->
+    EKF: one `SensorEkf` ("sensors_ekf", ``config.fused``, default) or a
+    `SensorSuite` ("sensors") and a `CmdEkf` ("ekf").
 
     Parameters
     ----------
@@ -915,8 +1388,10 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
         The port that drives the plant's ``wheel_torques`` (the accelerometer
         needs the applied torque for ``dv``).
     commanded_torques : OutputPort, optional
-        The controller's torque command, which the filter's acceleration
-        compensation uses (default: ``applied_torques``).
+        The torque command the filter's acceleration compensation uses
+        (default: ``applied_torques``).  With wheel-motor effects in the loop
+        this is the controller's command, the torque the robot means to apply
+        (it cannot measure cogging or friction).
     params : CmdParameters
     config : EkfEstimatorConfig, optional
     initial_state : array_like (8), optional
@@ -926,16 +1401,20 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
     Returns
     -------
     EkfEstimator
-        ``sensors`` ("sensors") and ``ekf`` ("ekf") are named; connect
-        ``ekf.get_estimated_state_output_port()`` to the controller.
+        Connect ``ekf.get_estimated_state_output_port()`` to the controller
+        (``sensors`` and ``ekf`` are the same `SensorEkf` when fused).
     """
-    from cmd_drake.systems.sensor_suite import SensorSuite
+    from cmd_drake.systems.sensor_suite import SensorModels, SensorSuite
     config = config if config is not None else EkfEstimatorConfig()
     config.validate()
     calibrations = config.calibrations()
     enc, gyro, acc = config.sensor_parameters(params.g, calibrations)
-    suite = SensorSuite(params, enc, gyro, acc, rate_hz=config.rate_hz)
-    suite.set_name("sensors")
+    faults = list(config.faults)
+    if config.fused:
+        suite = SensorModels(params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults)
+    else:
+        suite = SensorSuite(params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults)
+        suite.set_name("sensors")
     filt = config.filter.replace(rate_hz=config.rate_hz,
                                  accelerometer_position=list(map(float, acc.position)))
     if config.calibrated:
@@ -955,20 +1434,37 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
         x_hat0 = np.zeros(8)
         if initial_state is not None:
             x_hat0[:3] = np.asarray(initial_state, dtype=float)[:3]
-    ekf = CmdEkf(params, filt, initial_state=x_hat0)
-    ekf.set_name("ekf")
-    builder.AddSystem(suite)
-    builder.AddSystem(ekf)
-    builder.Connect(plant.get_state_output_port(), suite.get_state_input_port())
-    builder.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())
-    builder.Connect(applied_torques, suite.get_wheel_torques_input_port())
-    builder.Connect(suite.get_encoder_angles_output_port(), ekf.get_encoder_angles_input_port())
-    builder.Connect(suite.get_gyro_rates_output_port(), ekf.get_gyro_rates_input_port())
-    builder.Connect(suite.get_specific_force_output_port(), ekf.get_specific_force_input_port())
-    builder.Connect(suite.get_sample_time_output_port(), ekf.get_sample_time_input_port())
-    builder.Connect(commanded_torques if commanded_torques is not None else applied_torques,
-                    ekf.get_wheel_torques_input_port())
+    command = commanded_torques if commanded_torques is not None else applied_torques
+    if config.fused:
+        ekf = SensorEkf(params, suite, filt, initial_state=x_hat0)
+        ekf.set_name("sensors_ekf")
+        builder.AddSystem(ekf)
+        builder.Connect(plant.get_state_output_port(), ekf.get_state_input_port())
+        builder.Connect(plant.get_wheel_angles_output_port(), ekf.get_wheel_angles_input_port())
+        builder.Connect(applied_torques, ekf.get_wheel_torques_input_port())
+        builder.Connect(command, ekf.get_torque_command_input_port())
+        suite = ekf
+    else:
+        ekf = CmdEkf(params, filt, initial_state=x_hat0)
+        ekf.set_name("ekf")
+        builder.AddSystem(suite)
+        builder.AddSystem(ekf)
+        builder.Connect(plant.get_state_output_port(), suite.get_state_input_port())
+        builder.Connect(plant.get_wheel_angles_output_port(),
+                        suite.get_wheel_angles_input_port())
+        builder.Connect(applied_torques, suite.get_wheel_torques_input_port())
+        for out, inp in ((suite.get_encoder_angles_output_port(),
+                          ekf.get_encoder_angles_input_port()),
+                         (suite.get_gyro_rates_output_port(), ekf.get_gyro_rates_input_port()),
+                         (suite.get_specific_force_output_port(),
+                          ekf.get_specific_force_input_port()),
+                         (suite.get_sample_time_output_port(), ekf.get_sample_time_input_port()),
+                         (suite.get_reading_times_output_port(),
+                          ekf.get_reading_times_input_port())):
+            builder.Connect(out, inp)
+        builder.Connect(command, ekf.get_wheel_torques_input_port())
     info = {"type": "ekf", "seed": int(config.seed), "rate_hz": float(config.rate_hz),
+            "fused": bool(config.fused),
             "calibrated": bool(config.calibrated), "Q": list(map(float, filt.Q)),
             "accelerometer_calibration": config.accelerometer_calibration,
             "pendulum_calibration": config.pendulum_calibration,
@@ -977,7 +1473,8 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
             "acceleration_compensation": filt.acceleration_compensation,
             "initial_covariance": filt.initial_covariance, "b_r": filt.b_r,
             "initial_estimate": [float(v) for v in x_hat0],
-            "true_gyro_initial_bias": [float(v) for v in suite.gyro_initial_bias]}
+            "true_gyro_initial_bias": [float(v) for v in suite.gyro_initial_bias],
+            "faults": [dataclasses.asdict(f) for f in faults]}
     return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info)
 
 

@@ -22,9 +22,25 @@ outputs (held between samples, from discrete state: no direct feedthrough)
     ``encoder_angles`` (n_w) rad, ``gyro_rates`` (3) rad/s,
     ``specific_force`` (3) m/s^2 (the readings, see `cmd_drake.systems.sensors`);
     ``sample_time`` (1) s, the time the held readings were taken;
-    ``gyro_bias`` (3) rad/s, the gyro's true current bias, and
+    ``reading_times`` (3) s, the time stamp of each sensor's held reading
+    (encoders, gyro, accelerometer): equal to ``sample_time`` except for
+    the encoders during a dropout (`cmd_drake.systems.faults`), whose
+    stamp stays that of their last delivered sample;
+    ``gyro_bias`` (3) rad/s, the gyro's true current bias (with any bias-step
+    fault), and
     ``sampled_state`` (8), the true plant state at ``sample_time`` (both for
     evaluating an estimator, never for feeding one).
+
+Faults (``faults``, a list of `cmd_drake.systems.faults.SensorFault`) act on
+the readings after the noise is drawn, so the noise streams are the same with
+and without them.
+
+The sampling itself is the pure method `SensorSuite.sample` (no Drake
+context), shared with the fused sensors-and-filter system
+`cmd_drake.systems.ekf.SensorEkf`.  The dynamics at the sample
+(`specific_force_function`) is one scalar function that reproduces
+`CmdModel.forward_dynamics` followed by `cmd_drake.systems.sensors.specific_force`
+bit for bit (a test checks it) at about a third of their cost.
 
 Timing is that of the separate sensors: an initialization sample at the
 start, then periodic samples at ``t_k = k / rate_hz`` (including t = 0), each
@@ -42,39 +58,122 @@ from pydrake.systems.framework import LeafSystem
 from cmd_drake.errors import ParameterError
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
+from cmd_drake.systems.faults import FaultSchedule
 from cmd_drake.systems.sensors import (DEFAULT_RATE_HZ, AccelerometerParameters,
                                        EncoderParameters, GyroscopeParameters,
-                                       _draw_linear_errors, specific_force)
+                                       _draw_linear_errors)
 
 
-class SensorSuite(LeafSystem):
-    """Wheel encoders (4.5.1), gyroscope (4.5.2) and accelerometer (4.5.3)
-    sampled together (module docstring).
+def specific_force_function(model: CmdModel, position, g: float):
+    """A fast ``f(x, tau) -> (fx, fy, fz)``: the specific force at
+    ``position`` (pendulum frame, m) for the state ``x`` (8, list or array)
+    under the wheel torques ``tau`` (n_w).
 
-    Parameters
-    ----------
-    params : CmdParameters
-        The robot (wheel count, encoder resolution, dynamics and ``g``).
-    encoders, gyroscope, accelerometer : optional
-        `EncoderParameters`, `GyroscopeParameters`, `AccelerometerParameters`
-        (defaults: the MPU9250-class defaults of `cmd_drake.systems.sensors`).
-    rate_hz : float
-        Sample rate of all three (Hz).
+    Exactly ``specific_force(x, model.forward_dynamics(x[:4], x[4:], tau),
+    position, g)`` (3.2.36, 4.5.3) -- the same floating-point operations in
+    the same order, so the same bits (a test checks it) -- written out in
+    scalars with the model's constants bound once: the sensors' and the
+    filter's hot path, about 3x cheaper than the two calls (4.5 us against
+    15 us measured standalone).
+    """
+    m = model
+    FB_F, FB_B = m.F, m.B
+    matvec = np.ndarray.__matmul__
+    asarray = np.asarray
+    mphp, m_t, mw_sum_l, J_s2, mgh = m._mphp, m._m_t, m._mw_sum_l, m._J_s2, m._mgh
+    Ms = m.M_spin
+    a = float(Ms[0, 0] + m._m_t)
+    b = float(Ms[0, 1])
+    c0 = float(Ms[0, 2])
+    d = float(Ms[1, 1] + m._m_t)
+    e = float(Ms[1, 2] + m._mw_sum_l)
+    J0 = float(Ms[2, 2] + m._J0 + m.params.I_pbz)
+    k = float(m._M44)
+    rx, ry, rz = (float(v) for v in position)
+    g = float(g)
+    sin, cos = math.sin, math.cos
 
-    Attributes
-    ----------
-    gyro_scale, gyro_misalignment, gyro_initial_bias : ndarray
-        The gyro's ``S`` (3), ``M`` (3 x 3) and ``b_0`` (3) in use.
-    accel_scale, accel_misalignment, accel_bias : ndarray
-        The accelerometer's ``S``, ``M`` and constant ``b`` in use.
+    def f(x, tau):
+        v = asarray(x[4:8], dtype=float)
+        r0, r1, r2, r3 = (matvec(FB_F, v) + matvec(FB_B, asarray(tau, dtype=float))).tolist()
+        vx, vy, w, dth = v.tolist()
+        th = float(x[3])
+        s, c = sin(th), cos(th)
+        # C v + G (CmdModel._bias)
+        hs, hc = mphp * s, mphp * c
+        mu_x = m_t * vx + hs * w
+        mu_y = m_t * vy + mw_sum_l * w - hc * dth
+        ds = 2.0 * J_s2 * s * c
+        r0 = r0 - (hc * w * dth - w * mu_y)
+        r1 = r1 - (hs * dth * dth + w * mu_x)
+        r2 = r2 - ((hc * vx + ds * w) * dth + vx * mu_y - vy * mu_x)
+        r3 = r3 - (-(hc * vx * w + 0.5 * ds * w * w) - mgh * s)
+        # M^-1 r (CmdModel._solve_mass)
+        cc = c0 + mphp * s
+        ff = -mphp * c
+        J = J0 + J_s2 * s * s
+        d2 = d - ff * ff / k
+        r1b = r1 - ff * r3 / k
+        A00 = d2 * J - e * e
+        A01 = cc * e - b * J
+        A02 = b * e - cc * d2
+        A11 = a * J - cc * cc
+        A12 = b * cc - a * e
+        A22 = a * d2 - b * b
+        det = a * A00 + b * A01 + cc * A02
+        dvx = (A00 * r0 + A01 * r1b + A02 * r2) / det
+        dvy = (A01 * r0 + A11 * r1b + A12 * r2) / det
+        ddphi = (A02 * r0 + A12 * r1b + A22 * r2) / det
+        ddth = (r3 - ff * dvy) / k
+        # specific force (cmd_drake.systems.sensors.specific_force)
+        ax_b = dvx - w * vy
+        ay_b = dvy + w * vx
+        fx, fy, fz = ax_b, c * ay_b + s * g, -s * ay_b + c * g
+        w1, w2 = s * w, c * w
+        al1, al2 = c * dth * w + s * ddphi, -s * dth * w + c * ddphi
+        fx += al1 * rz - al2 * ry
+        fy += al2 * rx - ddth * rz
+        fz += ddth * ry - al1 * rx
+        wr = dth * rx + w1 * ry + w2 * rz
+        ww = dth * dth + w1 * w1 + w2 * w2
+        fx += dth * wr - rx * ww
+        fy += w1 * wr - ry * ww
+        fz += w2 * wr - rz * ww
+        return fx, fy, fz
+
+    return f
+
+
+def dynamic_specific_force(model: CmdModel, x, tau, position, g: float):
+    """``specific_force(x, model.forward_dynamics(x[:4], x[4:], tau),
+    position, g)`` bit for bit (`specific_force_function`, built per call:
+    keep the function for repeated use)."""
+    return specific_force_function(model, position, g)(x, tau)
+
+
+#: Samples of gyro and accelerometer noise drawn per call of the generators.
+NOISE_BLOCK = 250
+
+
+class SensorModels:
+    """The error models, fixed errors, noise streams and faults of the three
+    sensors, and their sampling as a pure method (no Drake context).
+
+    Parameters are those of `SensorSuite`; attributes ``gyro_scale``,
+    ``gyro_misalignment``, ``gyro_initial_bias``, ``accel_scale``,
+    ``accel_misalignment``, ``accel_bias`` (the errors in use), ``n_w``,
+    ``period``, ``faults`` (a `FaultSchedule`).
     """
 
     def __init__(self, params: CmdParameters | None = None,
                  encoders: EncoderParameters | None = None,
                  gyroscope: GyroscopeParameters | None = None,
                  accelerometer: AccelerometerParameters | None = None,
-                 rate_hz: float = DEFAULT_RATE_HZ):
-        LeafSystem.__init__(self)
+                 rate_hz: float = DEFAULT_RATE_HZ, faults=None):
+        self._setup(params, encoders, gyroscope, accelerometer, rate_hz, faults)
+
+    def _setup(self, params, encoders, gyroscope, accelerometer, rate_hz, faults):
+        """Parameters, fixed errors and noise streams."""
         params = params if params is not None else CmdParameters.prototype()
         encoders = encoders if encoders is not None else EncoderParameters()
         gyroscope = gyroscope if gyroscope is not None else GyroscopeParameters()
@@ -91,6 +190,7 @@ class SensorSuite(LeafSystem):
         n = params.n_w
         self.n_w = n
         self.model = CmdModel(params)
+        self.faults = FaultSchedule(faults, n)
 
         counts = encoders.counts_per_rev or params.motor.encoder_counts_per_rev
         self.counts_per_rev = int(counts)
@@ -107,9 +207,160 @@ class SensorSuite(LeafSystem):
             np.random.default_rng(np.random.SeedSequence([accelerometer.seed, 1])))
         self.accel_scale, self.accel_misalignment, self.accel_bias = S, M, b
         self._accel_D = np.diag(S) @ np.linalg.inv(M)
-        self._accel_r = np.asarray(accelerometer.position, dtype=float)
-        self._reset_streams()
+        self._accel_bias_list = [float(v) for v in b]
+        self._accel_r = [float(v) for v in accelerometer.position]
+        self._g = float(params.g)
+        self._specific_force = specific_force_function(self.model, self._accel_r, self._g)
+        self.reset()
 
+    # -- sampling (pure) -------------------------------------------------------
+    def reset(self):
+        """Re-create the noise streams (at the simulation's initialization)."""
+        self._rng_enc = np.random.default_rng(np.random.SeedSequence([self.encoders.seed, 2]))
+        self._rng_gyro = np.random.default_rng(np.random.SeedSequence([self.gyroscope.seed, 2]))
+        self._rng_acc = np.random.default_rng(
+            np.random.SeedSequence([self.accelerometer.seed, 2]))
+        # The gyro's and the accelerometer's normals are drawn in blocks of
+        # NOISE_BLOCK samples: a Generator fills an array sequentially, so the
+        # stream is the one of one draw per sample, at a fraction of the calls.
+        self._gyro_noise, self._acc_noise = [], []
+        self._i_noise_gyro = self._i_noise_acc = 0
+        self.faults.reset()
+
+    _reset_streams = reset
+
+    def sample(self, t, x, theta, tau, walk=None, previous=None):
+        """One sample of all three sensors at time ``t`` (pure; advances the
+        noise streams).
+
+        Parameters
+        ----------
+        t : float
+        x : ndarray (8)
+            True plant state.
+        theta : ndarray (n_w)
+            True wheel angles (relative to the yaw frame).
+        tau : ndarray (n_w)
+            Wheel torques applied to the plant.
+        walk : ndarray (3) or None
+            The gyro bias's random-walk state at the previous sample; None:
+            the first sample (the initial bias).
+        previous : tuple of 3 ndarray or None
+            The readings held from the previous sample (needed by faults).
+
+        Returns
+        -------
+        enc, gyro, acc, walk, bias, fresh
+            Readings (lists of float), the new random-walk state, the true
+            bias (walk plus any bias step) and False when the encoders
+            delivered no new data.
+        """
+        xl = x.tolist()
+        th, dphi = xl[3], xl[6]
+        # encoders (4.5.1): theta_i - theta_p (+ noise), quantised.  Written
+        # in scalars: the same operations as step * floor((theta - th) / step)
+        # elementwise (math.floor is exact), at a third of numpy's cost.
+        step = self.encoder_step
+        enc = None
+        if self.encoders.noise_std == 0:
+            try:
+                floor = math.floor
+                enc = [step * floor((v - th) / step) for v in theta.tolist()]
+            except (ValueError, OverflowError):     # a non-finite angle: numpy's NaN
+                enc = None
+        if enc is None:
+            theta_e = theta - th
+            if self.encoders.noise_std > 0:
+                theta_e = theta_e + self.encoders.noise_std * self._rng_enc.standard_normal(
+                    self.n_w)
+            enc = (step * np.floor(theta_e / step)).tolist()
+        # gyroscope (4.5.2): S M^-1 Omega + b + n, random-walk bias
+        i = self._i_noise_gyro
+        if i == len(self._gyro_noise):
+            self._gyro_noise = self._rng_gyro.standard_normal((NOISE_BLOCK, 6)).tolist()
+            i = 0
+        w0, w1, w2, w3, w4, w5 = self._gyro_noise[i]
+        self._i_noise_gyro = i + 1
+        if walk is None:
+            walk = self.gyro_initial_bias.tolist()
+        else:
+            gw = self._gyro_walk
+            b0, b1, b2 = walk.tolist() if isinstance(walk, np.ndarray) else walk
+            walk = [b0 + gw * w3, b1 + gw * w4, b2 + gw * w5]
+        bias = walk
+        faults = self.faults
+        if not faults.empty:
+            step_b = faults.bias_step(t)
+            if step_b is not None:
+                bias = [walk[i] + float(step_b[i]) for i in range(3)]
+        omega = np.array([xl[7], math.sin(th) * dphi, math.cos(th) * dphi])
+        d0, d1, d2 = (self._gyro_D @ omega).tolist()
+        sg = self.gyroscope.noise_std
+        gyro = [d0 + bias[0] + sg * w0, d1 + bias[1] + sg * w1, d2 + bias[2] + sg * w2]
+        # accelerometer (4.5.3): S M^-1 f + b + n
+        f0, f1, f2 = (self._accel_D @ np.array(self._specific_force(x, tau))).tolist()
+        ab = self._accel_bias_list
+        acc = [f0 + ab[0], f1 + ab[1], f2 + ab[2]]
+        sa = self.accelerometer.noise_std
+        if sa > 0:
+            i = self._i_noise_acc
+            if i == len(self._acc_noise):
+                self._acc_noise = self._rng_acc.standard_normal((NOISE_BLOCK, 3)).tolist()
+                i = 0
+            n0, n1, n2 = self._acc_noise[i]
+            self._i_noise_acc = i + 1
+            acc = [acc[0] + sa * n0, acc[1] + sa * n1, acc[2] + sa * n2]
+        fresh = True
+        if not faults.empty and previous is not None:
+            enc, gyro, acc = np.array(enc), np.array(gyro), np.array(acc)
+            fresh = faults.apply(t, (enc, gyro, acc), previous)
+            enc, gyro, acc = enc.tolist(), gyro.tolist(), acc.tolist()
+        return enc, gyro, acc, walk, bias, fresh
+
+    # -- calibration the estimator may be given ------------------------------
+    def gyro_correction(self) -> np.ndarray:
+        """``M S^-1`` of the gyro (4.5.2): the matrix a perfect calibration
+        applies to the readings, ``Omega = M S^-1 (m - b)``."""
+        return np.linalg.inv(self._gyro_D)
+
+    def accelerometer_correction(self):
+        """``(M S^-1, b)`` of the accelerometer (4.5.3): a perfect calibration,
+        ``f = M S^-1 (m - b)``."""
+        return np.linalg.inv(self._accel_D), self.accel_bias.copy()
+
+
+class SensorSuite(SensorModels, LeafSystem):
+    """Wheel encoders (4.5.1), gyroscope (4.5.2) and accelerometer (4.5.3)
+    sampled together (module docstring).
+
+    Parameters
+    ----------
+    params : CmdParameters
+        The robot (wheel count, encoder resolution, dynamics and ``g``).
+    encoders, gyroscope, accelerometer : optional
+        `EncoderParameters`, `GyroscopeParameters`, `AccelerometerParameters`
+        (defaults: the MPU9250-class defaults of `cmd_drake.systems.sensors`).
+    rate_hz : float
+        Sample rate of all three (Hz).
+    faults : list of SensorFault, optional
+        Faults of the readings (`cmd_drake.systems.faults`).
+
+    Attributes
+    ----------
+    gyro_scale, gyro_misalignment, gyro_initial_bias : ndarray
+        The gyro's ``S`` (3), ``M`` (3 x 3) and ``b_0`` (3) in use.
+    accel_scale, accel_misalignment, accel_bias : ndarray
+        The accelerometer's ``S``, ``M`` and constant ``b`` in use.
+    """
+
+    def __init__(self, params: CmdParameters | None = None,
+                 encoders: EncoderParameters | None = None,
+                 gyroscope: GyroscopeParameters | None = None,
+                 accelerometer: AccelerometerParameters | None = None,
+                 rate_hz: float = DEFAULT_RATE_HZ, faults=None):
+        LeafSystem.__init__(self)
+        self._setup(params, encoders, gyroscope, accelerometer, rate_hz, faults)
+        n = self.n_w
         self._state_port = self.DeclareVectorInputPort("state", 8)
         self._wheel_port = self.DeclareVectorInputPort("wheel_angles", n)
         self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
@@ -120,6 +371,9 @@ class SensorSuite(LeafSystem):
         self._i_time = self.DeclareDiscreteState(1)
         self._i_bias = self.DeclareDiscreteState(3)
         self._i_x = self.DeclareDiscreteState(8)
+        # the random-walk part of the bias and the per-sensor time stamps
+        self._i_walk = self.DeclareDiscreteState(3)
+        self._i_stamps = self.DeclareDiscreteState(3)
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_sample)
 
@@ -127,54 +381,39 @@ class SensorSuite(LeafSystem):
         self._gyro_out = self.DeclareStateOutputPort("gyro_rates", self._i_gyro)
         self._acc_out = self.DeclareStateOutputPort("specific_force", self._i_acc)
         self._time_out = self.DeclareStateOutputPort("sample_time", self._i_time)
+        self._stamps_out = self.DeclareStateOutputPort("reading_times", self._i_stamps)
         self._bias_out = self.DeclareStateOutputPort("gyro_bias", self._i_bias)
         self._x_out = self.DeclareStateOutputPort("sampled_state", self._i_x)
 
-    # -- sampling ------------------------------------------------------------
-    def _reset_streams(self):
-        self._rng_enc = np.random.default_rng(np.random.SeedSequence([self.encoders.seed, 2]))
-        self._rng_gyro = np.random.default_rng(np.random.SeedSequence([self.gyroscope.seed, 2]))
-        self._rng_acc = np.random.default_rng(
-            np.random.SeedSequence([self.accelerometer.seed, 2]))
-
-    def _sample(self, context, discrete_state, bias):
+    def _store(self, context, discrete_state, walk):
+        t = context.get_time()
         x = self._state_port.Eval(context)
-        theta = self._wheel_port.Eval(context)
-        tau = self._torque_port.Eval(context)
-        th, dphi = x[3], x[6]
-        # encoders (4.5.1): theta_i - theta_p (+ noise), quantised
-        theta_e = theta - th
-        if self.encoders.noise_std > 0:
-            theta_e = theta_e + self.encoders.noise_std * self._rng_enc.standard_normal(self.n_w)
-        step = self.encoder_step
-        enc = step * np.floor(theta_e / step)
-        # gyroscope (4.5.2): S M^-1 Omega + b + n, random-walk bias
-        w = self._rng_gyro.standard_normal(6)
-        if bias is None:
-            bias = self.gyro_initial_bias.copy()
-        else:
-            bias = bias + self._gyro_walk * w[3:]
-        omega = np.array([x[7], math.sin(th) * dphi, math.cos(th) * dphi])
-        gyro = self._gyro_D @ omega + bias + self.gyroscope.noise_std * w[:3]
-        # accelerometer (4.5.3): S M^-1 f + b + n
-        dv = self.model.forward_dynamics(x[:4], x[4:8], tau)
-        acc = self._accel_D @ specific_force(x, dv, self._accel_r, self.params.g) \
-            + self.accel_bias
-        if self.accelerometer.noise_std > 0:
-            acc = acc + self.accelerometer.noise_std * self._rng_acc.standard_normal(3)
+        previous = None
+        if walk is not None and not self.faults.empty:
+            previous = tuple(context.get_discrete_state(i).value()
+                             for i in (self._i_enc, self._i_gyro, self._i_acc))
+        enc, gyro, acc, walk, bias, fresh = self.sample(
+            t, x, self._wheel_port.Eval(context), self._torque_port.Eval(context), walk,
+            previous)
         discrete_state.get_mutable_vector(self._i_enc).SetFromVector(enc)
         discrete_state.get_mutable_vector(self._i_gyro).SetFromVector(gyro)
         discrete_state.get_mutable_vector(self._i_acc).SetFromVector(acc)
-        discrete_state.get_mutable_vector(self._i_time).SetAtIndex(0, context.get_time())
+        discrete_state.get_mutable_vector(self._i_time).SetAtIndex(0, t)
         discrete_state.get_mutable_vector(self._i_bias).SetFromVector(bias)
+        discrete_state.get_mutable_vector(self._i_walk).SetFromVector(walk)
         discrete_state.get_mutable_vector(self._i_x).SetFromVector(x)
+        stamps = discrete_state.get_mutable_vector(self._i_stamps)
+        stamps.SetAtIndex(1, t)
+        stamps.SetAtIndex(2, t)
+        if fresh:
+            stamps.SetAtIndex(0, t)
 
     def _on_initialize(self, context, discrete_state):
-        self._reset_streams()
-        self._sample(context, discrete_state, None)
+        self.reset()
+        self._store(context, discrete_state, None)
 
     def _on_sample(self, context, discrete_state):
-        self._sample(context, discrete_state, context.get_discrete_state(self._i_bias).value())
+        self._store(context, discrete_state, context.get_discrete_state(self._i_walk).value())
 
     # -- ports ---------------------------------------------------------------
     def get_state_input_port(self):
@@ -198,19 +437,11 @@ class SensorSuite(LeafSystem):
     def get_sample_time_output_port(self):
         return self._time_out
 
+    def get_reading_times_output_port(self):
+        return self._stamps_out
+
     def get_gyro_bias_output_port(self):
         return self._bias_out
 
     def get_sampled_state_output_port(self):
         return self._x_out
-
-    # -- calibration the estimator may be given ------------------------------
-    def gyro_correction(self) -> np.ndarray:
-        """``M S^-1`` of the gyro (4.5.2): the matrix a perfect calibration
-        applies to the readings, ``Omega = M S^-1 (m - b)``."""
-        return np.linalg.inv(self._gyro_D)
-
-    def accelerometer_correction(self):
-        """``(M S^-1, b)`` of the accelerometer (4.5.3): a perfect calibration,
-        ``f = M S^-1 (m - b)``."""
-        return np.linalg.inv(self._accel_D), self.accel_bias.copy()
