@@ -7,7 +7,14 @@
   `SensorSuite` (all three in one 1 kHz event, `cmd_drake.systems.sensor_suite`):
   the sensors of 4.5; `WheelMotors`, `MotorCompensation`
   (`cmd_drake.systems.actuators`): the motor effects of 4.3.
-- `CmdEkf`, `EkfParameters`, `add_ekf_estimator` (`cmd_drake.systems.ekf`): the EKF of 4.6.
+- `CmdEkf`, `SensorEkf` (sensors and filter in one event), `EkfParameters`,
+  `add_ekf_estimator` (`cmd_drake.systems.ekf`): the EKF of 4.6; `SensorFault`,
+  `FaultSchedule` (`cmd_drake.systems.faults`): scheduled sensor faults.
+- `TvlqrController`, `design_tvlqr` (`cmd_drake.systems.tvlqr`) and
+  `TrajectoryReferenceSource` (`cmd_drake.systems.trajectory_source`): TVLQR
+  tracking of planned trajectories (7.2).
+- `BacksteppingController` (`cmd_drake.systems.backstepping`): the controllers of
+  5.3-5.5; `MpcController` (`cmd_drake.systems.mpc`): dual-mode MPC (ch. 6).
 
 Imported lazily, so ``import cmd_drake.systems`` stays cheap.
 """
@@ -38,6 +45,16 @@ _LAZY = {
     "EkfEstimatorConfig": "cmd_drake.systems.ekf",
     "add_ekf_estimator": "cmd_drake.systems.ekf",
     "RandomDriveReference": "cmd_drake.systems.ekf",
+    "SensorEkf": "cmd_drake.systems.ekf",
+    "SensorModels": "cmd_drake.systems.sensor_suite",
+    "SensorFault": "cmd_drake.systems.faults",
+    "FaultSchedule": "cmd_drake.systems.faults",
+    # controllers
+    "TvlqrController": "cmd_drake.systems.tvlqr",
+    "design_tvlqr": "cmd_drake.systems.tvlqr",
+    "TrajectoryReferenceSource": "cmd_drake.systems.trajectory_source",
+    "BacksteppingController": "cmd_drake.systems.backstepping",
+    "MpcController": "cmd_drake.systems.mpc",
 }
 
 
