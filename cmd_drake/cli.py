@@ -224,10 +224,16 @@ def format_summary(s: dict) -> str:
         ("wall", f"{s['wall_s']:.3f} s ({s['realtime_factor']:.1f}x real time)"),
         ("upright", "yes" if s["upright"] else f"NO (fell at {s['fell_at_s']:.3f} s)"),
         ("max |theta_p|", f"{s['max_abs_theta_p_rad']:.4f} rad"),
-        ("final position error", f"{s['final_position_error_m'] * 100:.2f} cm"),
     ]
-    if "rms_position_error_m" in s:
+    if s.get("final_position_error_m") is not None:  # null: the reference has no position
+        rows.append(("final position error", f"{s['final_position_error_m'] * 100:.2f} cm"))
+    if s.get("rms_position_error_m") is not None:
         rows.append(("rms position error", f"{s['rms_position_error_m'] * 100:.2f} cm"))
+    if s.get("final_velocity_error_mps") is not None:  # type: velocity (summary_extras)
+        rows.append(("final velocity error", f"{s['final_velocity_error_mps'] * 100:.2f} cm/s"))
+    if s.get("rms_velocity_error_last_third_mps") is not None:
+        rows.append(("rms velocity error", f"{s['rms_velocity_error_last_third_mps'] * 100:.2f} "
+                                           f"cm/s (last third)"))
     if "rms_theta_p_estimate_error_rad" in s:  # estimator: ekf
         rows.append(("theta_p estimate error",
                      f"{s['rms_theta_p_estimate_error_rad']:.5f} rad rms (max "

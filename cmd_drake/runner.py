@@ -61,7 +61,9 @@ Outputs (``out_dir``): ``log.npz``, ``log.csv``, ``states.png``,
 ``torques.png``, ``path.png``, ``replay.html`` and ``summary.json``.  Nothing is
 written until the simulation has finished; the files are first written into a
 temporary folder next to ``out_dir`` and then moved in one by one with
-``os.replace``, so a failure leaves ``out_dir`` as it was.
+``os.replace``, so a failure leaves ``out_dir`` as it was; files of an earlier
+run in ``out_dir`` that the new run does not write are then removed (only this
+tool's files: `KNOWN_OUTPUTS` and what the old ``summary.json`` lists).
 
 Run ``python -m cmd_drake.runner --render-graphs`` to regenerate the diagram
 graphs ``diagrams/<scenario>.svg`` (needs graphviz ``dot``).
@@ -422,7 +424,19 @@ def _json_safe(obj):
 
 
 def _summary(scenario, built, times, states, refs, torques, t_end, wall, fell, max_step):
+    """The run's ``summary.json`` entries.
+
+    ``final_position_error_m`` / ``rms_position_error_m``: ``|(x, y) - (x_r,
+    y_r)|`` at the last sample / RMS over every logged sample, the transient
+    included.  For a set-point step that RMS therefore mostly measures how far
+    and how fast the step goes, not a steady tracking error (the final error is
+    the steady one).  References whose 8-vector carries no position
+    (``has_position = False``, e.g. ``type: velocity``: slots 0-2 are zero) get
+    ``null`` for both and for ``final_yaw_error_rad``; their own errors come
+    from ``summary_extras``.
+    """
     limit = scenario.torque_limit
+    has_position = scenario.reference is None or getattr(scenario.reference, "has_position", True)
     pos_err = np.linalg.norm(states[:, :2] - refs[:, :2], axis=1)
     yaw_err = (states[:, 2] - refs[:, 2] + math.pi) % (2 * math.pi) - math.pi
     abs_theta = np.abs(states[:, 3])
@@ -442,8 +456,8 @@ def _summary(scenario, built, times, states, refs, torques, t_end, wall, fell, m
         "realtime_factor": t_end / wall if wall > 0 else math.inf,
         "target_realtime_rate": float(scenario.realtime_rate),
         "final_state": [float(v) for v in states[-1]],
-        "final_position_error_m": float(pos_err[-1]),
-        "final_yaw_error_rad": float(abs(yaw_err[-1])),
+        "final_position_error_m": float(pos_err[-1]) if has_position else None,
+        "final_yaw_error_rad": float(abs(yaw_err[-1])) if has_position else None,
         "max_abs_theta_p_rad": float(np.max(abs_theta)),
         "final_abs_theta_p_rad": float(abs_theta[-1]),
         "max_abs_tau_Nm": max_tau,
@@ -463,7 +477,8 @@ def _summary(scenario, built, times, states, refs, torques, t_end, wall, fell, m
     }
     if scenario.reference is not None:
         s["reference"] = scenario.reference.type
-        s["rms_position_error_m"] = float(np.sqrt(np.mean(pos_err ** 2)))
+        s["rms_position_error_m"] = float(np.sqrt(np.mean(pos_err ** 2))) if has_position \
+            else None
         extras = getattr(scenario.reference, "summary_extras", None)  # e.g. min_clearance_m
         if extras is not None:
             s.update(extras(times, states, scenario.plant))
@@ -479,13 +494,38 @@ def csv_header(n_w: int):
             + [f"tau_{i + 1}" for i in range(n_w)] + ["x_r", "y_r", "phi_r"])
 
 
+#: Files every run may write (the optional ones included); see `_previous_outputs`.
+KNOWN_OUTPUTS = ("log.npz", "log.csv", "states.png", "torques.png", "path.png",
+                 "tracking.png", "top_view.png", "replay.html", "summary.json")
+
+
+def _previous_outputs(out_dir):
+    """Names of the files an earlier run wrote into ``out_dir``: the
+    `KNOWN_OUTPUTS` present plus those its ``summary.json`` lists under
+    ``files`` (plain names only).  Nothing else in the folder is touched."""
+    names = {n for n in KNOWN_OUTPUTS if (out_dir / n).is_file()}
+    try:
+        listed = json.loads((out_dir / "summary.json").read_text()).get("files", [])
+    except (OSError, ValueError, AttributeError):
+        listed = []
+    for n in listed if isinstance(listed, list) else []:
+        if isinstance(n, str) and n and n == Path(n).name and not n.startswith(".") \
+                and (out_dir / n).is_file():
+            names.add(n)
+    return names
+
+
 def _write_outputs(result, out_dir, meshcat, plots):
-    """Write every output into a temp folder, then move each file into ``out_dir``."""
+    """Write every output into a temp folder, then move each file into ``out_dir``;
+    files of an earlier run there that this run does not write (e.g. a
+    ``top_view.png`` or a ``replay.html`` written with other options) are then
+    removed, so the folder holds one run's outputs only."""
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
     try:
         names = _write_all(result, tmp, meshcat, plots)
         out_dir.mkdir(parents=True, exist_ok=True)
+        stale = _previous_outputs(out_dir) - set(names.values())
         umask = os.umask(0)
         os.umask(umask)
         files = {}
@@ -493,6 +533,8 @@ def _write_outputs(result, out_dir, meshcat, plots):
             os.chmod(tmp / name, 0o666 & ~umask)
             os.replace(tmp / name, out_dir / name)
             files[key] = str(out_dir / name)
+        for name in sorted(stale):
+            (out_dir / name).unlink(missing_ok=True)
         return files
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

@@ -270,13 +270,31 @@ class _SpeedPI(LeafSystem):
         out.SetFromVector(np.full(self.n, context.get_discrete_state(self._s).GetAtIndex(1)))
 
 
-def _speed_loop(compensate, duration=2.5, kp=2e-3, setpoint=3.0):
+def _mismatched_model(gain=0.8, phase_deg=10.0):
+    """The compensation's motor model when it is identified imperfectly:
+    cogging amplitudes and the friction offset ``gain`` times the motor's, the
+    cogging phases shifted by ``phase_deg`` (in the cogging's own period)."""
+    true = WheelMotorParameters()
+    cog = true.cogging_model
+    return WheelMotorParameters(
+        cogging_model=CoggingParameters(
+            harmonics=list(cog.harmonics), amplitudes=[gain * a for a in cog.amplitudes],
+            phases=[ph + math.radians(phase_deg) for ph in cog.phases],
+            wheel_offsets=list(cog.wheel_offsets)),
+        kinetic_friction=gain * true.kinetic_friction,
+        friction_rate_width=true.friction_rate_width)
+
+
+def _speed_loop(compensate, duration=2.5, kp=2e-3, setpoint=3.0, model=None):
+    """The Fig 4.10 rig under the speed PI; ``model``: the compensation's motor
+    model (default: the motor's own, `WheelMotorParameters()`)."""
     b = DiagramBuilder()
     rig = b.AddSystem(_WheelRig(P))
     pi = b.AddSystem(_SpeedPI(P, kp=kp, ti=6.0, setpoint=setpoint))
     motors = b.AddSystem(WheelMotors(P))
     comp = b.AddSystem(MotorCompensation(P, MotorCompensationParameters(
-        cogging=compensate, friction=compensate)))
+        cogging=compensate, friction=compensate,
+        model=WheelMotorParameters() if model is None else model)))
     b.Connect(rig.GetOutputPort("state"), pi.GetInputPort("state"))
     b.Connect(pi.get_output_port(0), comp.GetInputPort("torque_command"))
     b.Connect(comp.get_output_port(0), motors.GetInputPort("torque_command"))
@@ -316,6 +334,28 @@ class TestFig410Ripple(unittest.TestCase):
         self.assertLess(std_on, 1e-3 * std_off)
         # and friction no longer pulls the speed below the setpoint
         self.assertLess(abs(np.mean(omega_on) - 3.0), abs(np.mean(omega) - 3.0))
+
+    def test_mismatched_compensation_reduces_the_ripple_partially(self):
+        """The case above cancels algebraically (model = motor).  With the
+        compensation's cogging amplitude and friction offset at 80 % of the
+        motor's and its cogging phase 10 degrees off, the cogging left over is
+        |1 - 0.8 exp(i 10 deg)| = 0.254 of the motor's.  Measured: ripple std
+        0.394 rad/s uncompensated (mean speed 1.60 rad/s: friction drags it
+        down), 0.0655 rad/s mismatched (mean 2.71 rad/s), 1.3e-6 rad/s exact:
+        a reduction to 0.166 (the wheel inertia also filters the faster
+        cogging more: 0.254 x 12.2 Hz / 20.7 Hz = 0.15)."""
+        _, omega_off, ripple_off = _speed_loop(compensate=False)
+        _, omega_mm, ripple_mm = _speed_loop(compensate=True, model=_mismatched_model())
+        ratio = ripple_mm.std() / ripple_off.std()
+        self.assertGreater(ratio, 0.08)   # partial: far from the exact case's 3e-6
+        self.assertLess(ratio, 0.3)       # but clear (measured 0.166)
+        # the ripple left is still the cogging's, at 48 omega / (2 pi)
+        freqs = np.fft.rfftfreq(len(ripple_mm), d=1e-3)
+        peak = freqs[np.argmax(np.abs(np.fft.rfft(ripple_mm)))]
+        self.assertAlmostEqual(peak, 48 * np.mean(omega_mm) / (2 * math.pi), delta=1.0)
+        # 80 % of the friction offset: the speed gets closer to the setpoint, not onto it
+        self.assertLess(abs(np.mean(omega_mm) - 3.0), 0.5 * abs(np.mean(omega_off) - 3.0))
+        self.assertGreater(abs(np.mean(omega_mm) - 3.0), 0.1)   # measured 0.29 rad/s
 
 
 if __name__ == "__main__":

@@ -356,7 +356,7 @@ class ScenarioErrorTest(unittest.TestCase):
 
 
 class RunnerTest(unittest.TestCase):
-    """``cmd-drake run`` drives the scenarios (a short run each) and the graphs are current."""
+    """``cmd-drake run`` drives the scenarios (a short run each)."""
 
     def test_run_scenario_short(self):
         from cmd_drake.runner import run_scenario
@@ -370,16 +370,7 @@ class RunnerTest(unittest.TestCase):
                 if name != "position":
                     self.assertIn("rms_velocity_error_rel", r.summary)
 
-    def test_graphs_are_current(self):
-        import tempfile
-
-        from cmd_drake.runner import render_graph
-        for name in ("body_velocity", "inertial_velocity", "position"):
-            with self.subTest(scenario=name), tempfile.TemporaryDirectory() as d:
-                fresh = render_graph(load_scenario(DIAGRAMS / f"{name}.yaml"),
-                                     Path(d) / "g.svg").read_text()
-                self.assertEqual((DIAGRAMS / f"{name}.svg").read_text(), fresh,
-                                 "regenerate with: python -m cmd_drake.runner --render-graphs")
+    # Their committed graphs (diagrams/*.svg) are checked in tests/test_graphs.py.
 
 
 if __name__ == "__main__":

@@ -205,17 +205,7 @@ class OtherCommandsTest(unittest.TestCase):
         for name in ("cmd_plant", "lqr_controller", "reference", "state_logger", "torque_logger"):
             self.assertIn(name, text)
 
-    def test_committed_graph_is_current(self):
-        if shutil.which("dot") is None:
-            self.skipTest("graphviz 'dot' is not installed (apt-get install graphviz)")
-        committed = REPO / "diagrams" / "balance.svg"
-        self.assertTrue(committed.is_file(), "diagrams/balance.svg is missing")
-        from cmd_drake.runner import render_graph
-        from cmd_drake.scenario import load_scenario
-        with tempfile.TemporaryDirectory() as d:
-            fresh = render_graph(load_scenario(BALANCE), Path(d) / "b.svg").read_text()
-        self.assertEqual(fresh, committed.read_text(),
-                         "regenerate with: python -m cmd_drake.runner --render-graphs")
+    # The committed diagrams/*.svg are checked against fresh renders in tests/test_graphs.py.
 
 
 class SubprocessTest(unittest.TestCase):

@@ -108,6 +108,11 @@ LAW_STATE = ("w1", "w2", "theta_pr", "dxr", "dyr", "dphir")
 EXACT_LEAN_EVERY = 25
 
 
+def _triple(v) -> str:
+    """``(a, b, c)`` with plain floats (6 significant digits) for messages."""
+    return "(" + ", ".join(f"{float(x):.6g}" for x in v) + ")"
+
+
 @dataclass
 class InnerLoopGains:
     """The linear inner lean loop ``w3 = K_theta_p (theta_pr - theta_p) - K_dtheta_p dtheta_p``."""
@@ -198,21 +203,21 @@ class BacksteppingLaw:
             try:
                 th = self.ss_model.lean(x, 0.0)
             except DomainError as e:
-                raise DomainError(f"reference: (vxr, vyr, dphir) = {tuple(np.round(ref3, 6))} is "
+                raise DomainError(f"reference: (vxr, vyr, dphir) = {_triple(ref3)} is "
                                   f"outside A_ss ({e})") from None
             if not abs(th) < b:
-                raise DomainError(f"reference: (vxr, vyr, dphir) = {tuple(np.round(ref3, 6))} "
+                raise DomainError(f"reference: (vxr, vyr, dphir) = {_triple(ref3)} "
                                   f"needs the steady lean {th:.4g} rad, not below theta_p_max "
                                   f"= {b:.4g}")
         elif self.mode == "inertial_velocity":
             try:
                 th = steady_inertial_leans(self.pfl, ref3, ss_model=self.ss_model)
             except DomainError as e:
-                raise DomainError(f"reference: (dxr, dyr, dphir) = {tuple(np.round(ref3, 6))} is "
+                raise DomainError(f"reference: (dxr, dyr, dphir) = {_triple(ref3)} is "
                                   f"outside A_ss at some heading ({e})") from None
             worst = float(th[np.argmax(np.abs(th))])
             if not abs(worst) < b:
-                raise DomainError(f"reference: (dxr, dyr, dphir) = {tuple(np.round(ref3, 6))} "
+                raise DomainError(f"reference: (dxr, dyr, dphir) = {_triple(ref3)} "
                                   f"needs steady leans up to {worst:.4g} rad over the headings, "
                                   f"not below theta_p_max = {b:.4g}")
 
@@ -529,8 +534,8 @@ class _BacksteppingConfigBase:
             else:
                 system.check_reference(np.asarray(ref.velocity, dtype=float))
         except DomainError as e:
-            raise ScenarioError(f"{'controller' if want == 'setpoint' else 'reference'}: "
-                                f"{e}") from None
+            # check_reference's messages already start with "reference: "
+            raise ScenarioError(f"controller: {e}" if want == "setpoint" else str(e)) from None
         try:
             system.initial_law_state(np.asarray(scenario.initial_state, dtype=float))
         except DomainError as e:
@@ -627,6 +632,10 @@ class VelocityReference:
     (zeros before); with ``frame: inertial`` slots 4, 5 hold the *inertial*
     velocity (the state's slots 4, 5 are body-frame).
     """
+
+    #: The 8-vector carries no position (slots 0-2 are zero): the runner
+    #: reports no position error for it (a class attribute, not a YAML field).
+    has_position = False
 
     type: str = "velocity"
     frame: str = "body"
