@@ -111,7 +111,7 @@ balance.yaml: largest state difference 3e-16, estimate 2e-17).
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import List, Optional
+from typing import List, Optional, Union
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
@@ -141,6 +141,8 @@ DEFAULT_ACCELEROMETER_GAIN = 1.0
 ACCELERATION_COMPENSATION = ("none", "model")
 #: ``EkfParameters.velocity_model`` choices.
 VELOCITY_MODELS = ("body", "inertial")
+#: ``EkfEstimatorConfig.calibrated`` choices (``true`` is ``"ideal"``, ``false`` ``"none"``).
+CALIBRATION_MODES = ("ideal", "fitted", "none")
 
 
 def _number(where, value, *, positive=False, nonnegative=False):
@@ -1170,15 +1172,24 @@ class EkfEstimatorConfig:
         fields are overridden, so one number reproduces a run).
     rate_hz : float
         Rate of the sensors and of the filter (Hz), 1 kHz as on the prototype.
-    calibrated : bool
-        True (default): the filter is given a perfect calibration of the
-        sensors it reads, as the procedures of 4.5 provide (the accelerometer
-        ellipsoid fit of `cmd-drake calibrate accelerometer` recovers ``b``,
-        ``S`` and ``M``): it corrects the gyro's and the accelerometer's scale
-        and misalignment and the accelerometer's bias exactly, and its fixed
-        ``b_r`` is the gyro's bias about p_z at the start ("measured while the
-        system is stationary", 4.6).  False: the filter uses ``filter``'s
-        corrections as given (identity by default) and ``filter.b_r``.
+    calibrated : {true, "ideal", "fitted", false, "none"}
+        What the filter knows of the sensors' errors (`CALIBRATION_MODES`).
+        ``true`` / ``"ideal"`` (default): the exact inverse of the simulated
+        sensors' scale and misalignment (gyro and accelerometer), the
+        accelerometer's bias and, as ``b_r``, the gyro's bias about p_z at
+        the start -- more than any procedure delivers.  ``"fitted"``: the
+        result of the thesis' procedures (4.5) run on the same seeded sensors
+        (`cmd_drake.calibration.simulated`): an ellipsoid fit of the
+        accelerometer at rest in 200 orientations (it cannot see a rotation
+        of the sensor frame, so a tilt of the order of the cross-axis
+        misalignment stays), the gyro's scale about p against the encoders in
+        a free swing, ``b_r`` from a 2 s standstill average.  ``false`` /
+        ``"none"``: ``filter``'s corrections as given (identity by default)
+        and ``filter.b_r``.  balance_ekf.yaml (seed 0), theta_p RMS estimate
+        error ideal / fitted / none 4.1e-4 / 2.2e-2 / 3.0e-2 rad, final
+        ``|y - 1|`` 0.7 mm / 0.28 m / 0.40 m: the fitted calibration's
+        unseen tilt is a pitch offset, which is why the default stays
+        ``ideal`` (the full table is in `cmd_drake.calibration.simulated`).
     initial_estimate : list of 8 float or None
         The filter's initial estimate.  None: the true initial pose
         ``(x, y, phi)`` (the robot starts where it is told it is) with
@@ -1208,7 +1219,7 @@ class EkfEstimatorConfig:
     type: str = "ekf"
     seed: int = 0
     rate_hz: float = 1000.0
-    calibrated: bool = True
+    calibrated: Union[bool, str] = True
     initial_estimate: Optional[List[float]] = None
     filter: EkfParameters = field(default_factory=EkfParameters)
     encoders: EncoderParameters = field(default_factory=EncoderParameters)
@@ -1226,9 +1237,7 @@ class EkfEstimatorConfig:
                 or self.seed < 0:
             raise ParameterError(f"{where}.seed: must be a non-negative integer, got {self.seed!r}")
         _number(f"{where}.rate_hz", self.rate_hz, positive=True)
-        if not isinstance(self.calibrated, bool):
-            raise ParameterError(f"{where}.calibrated: must be true or false, "
-                                 f"got {self.calibrated!r}")
+        self.calibration_mode(where)
         if self.initial_estimate is not None:
             _array(f"{where}.initial_estimate", self.initial_estimate, (8,))
         self.filter.validate(f"{where}.filter")
@@ -1245,6 +1254,16 @@ class EkfEstimatorConfig:
             raise ParameterError(f"{where}.fused: must be true or false, got {self.fused!r}")
         # channel ranges need n_w: checked again when the sensors are built
         validate_faults(self.faults, 1 << 30, f"{where}.faults")
+
+    def calibration_mode(self, where: str = "estimator") -> str:
+        """``calibrated`` as one of ``"ideal"``, ``"fitted"``, ``"none"``."""
+        c = self.calibrated
+        if c is True or c is False:
+            return "ideal" if c else "none"
+        if isinstance(c, str) and c in CALIBRATION_MODES:
+            return c
+        raise ParameterError(f"{where}.calibrated: must be true, false or one of "
+                             f"{', '.join(CALIBRATION_MODES)}, got {c!r}")
 
     def calibrations(self):
         """``(AccelerometerCalibration or None, PendulumCalibration or None)``
@@ -1417,7 +1436,16 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
         suite.set_name("sensors")
     filt = config.filter.replace(rate_hz=config.rate_hz,
                                  accelerometer_position=list(map(float, acc.position)))
-    if config.calibrated:
+    mode = config.calibration_mode()
+    fitted = None
+    if mode == "fitted":
+        from cmd_drake.calibration.simulated import fit_sensor_calibration
+        fitted = fit_sensor_calibration(suite, int(config.seed))
+        filt = filt.replace(gyro_correction=fitted.gyro_correction.tolist(),
+                            accelerometer_correction=fitted.accelerometer_correction.tolist(),
+                            accelerometer_bias=fitted.accelerometer_bias.tolist(),
+                            b_r=fitted.b_r)
+    elif mode == "ideal":
         Tg = suite.gyro_correction()
         Ta, ba = suite.accelerometer_correction()
         filt = filt.replace(gyro_correction=Tg.tolist(), accelerometer_correction=Ta.tolist(),
@@ -1465,7 +1493,8 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
         builder.Connect(command, ekf.get_wheel_torques_input_port())
     info = {"type": "ekf", "seed": int(config.seed), "rate_hz": float(config.rate_hz),
             "fused": bool(config.fused),
-            "calibrated": bool(config.calibrated), "Q": list(map(float, filt.Q)),
+            "calibrated": mode, "Q": list(map(float, filt.Q)),
+            "fitted_calibration": None if fitted is None else fitted.summary(),
             "accelerometer_calibration": config.accelerometer_calibration,
             "pendulum_calibration": config.pendulum_calibration,
             "r_encoder": filt.r_encoder, "r_accelerometer": filt.r_accelerometer,
