@@ -57,6 +57,7 @@ import numpy as np
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
+from cmd_drake.control.regulation import regulation_error
 from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
 
 #: Gentle default weights (x, y, phi, theta_p, vx, vy, dphi, dtheta_p): see module docstring.
@@ -283,21 +284,7 @@ class LqrBalanceController(DiscreteTorqueController):
     # -- control law -----------------------------------------------------
     def error(self, x, x_ref=None) -> np.ndarray:
         """The error ``e`` (8) of state ``x`` against ``x_ref`` (module docstring)."""
-        X, Y, phi, th, vx, vy, dphi, dth = np.asarray(x, dtype=float).tolist()
-        if x_ref is None:
-            dx, dy, d = X, Y, phi
-            vxe, vye, the, dphie, dthe = vx, vy, th, dphi, dth
-        else:
-            xr, yr, phir, thr, vxr, vyr, dphir, dthr = np.asarray(x_ref, dtype=float).tolist()
-            dx, dy, d = X - xr, Y - yr, phi - phir
-            cd, sd = math.cos(d), math.sin(d)
-            vxe = vx - (cd * vxr + sd * vyr)
-            vye = vy - (-sd * vxr + cd * vyr)
-            the, dphie, dthe = th - thr, dphi - dphir, dth - dthr
-        c, s = math.cos(phi), math.sin(phi)
-        return np.array([c * dx + s * dy, -s * dx + c * dy,
-                         (d + math.pi) % (2.0 * math.pi) - math.pi,
-                         the, vxe, vye, dphie, dthe])
+        return regulation_error(x, x_ref)
 
     def control(self, x, x_ref=None) -> np.ndarray:
         """``sat(tau_ff - K e)`` for state ``x`` and reference ``x_ref``."""
