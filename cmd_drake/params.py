@@ -236,9 +236,9 @@ class CmdParameters(TypedYaml):
         cot = 1.0 / np.tan(np.asarray(self.alpha))
         if np.linalg.matrix_rank(np.vstack([cot, np.ones(n_w), self.l])) < 3:
             raise ParameterError(
-                f"alpha: with these l, cot(alpha_i) is an affine function of l_i, so the wheels "
-                f"cannot produce independent x force, y force and yaw torque (Lambda of 3.2.28 "
-                f"has rank < 3); mix roller handedness, e.g. alternate the signs of alpha")
+                "alpha: with these l, cot(alpha_i) is an affine function of l_i, so the wheels "
+                "cannot produce independent x force, y force and yaw torque (Lambda of 3.2.28 "
+                "has rank < 3); mix roller handedness, e.g. alternate the signs of alpha")
         scalars = ("r_w", "r_r", "m_p", "m_w", "h_p", "I_pbx", "I_pby", "I_pbz", "I_wx",
                    "I_wyz", "k_vw", "k_vr", "k_rw", "g")
         for name in scalars:
@@ -307,7 +307,6 @@ def _locate_yaml_error(schema, text, filename, child_name):
     """Name the (dotted) field whose value Drake's loader rejected, if we can:
     re-load each top-level entry on its own until one fails."""
     import yaml
-    from pydrake.common.yaml import yaml_load_typed
     try:
         if filename is not None:
             with open(filename) as f:

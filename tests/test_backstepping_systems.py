@@ -4,7 +4,6 @@ One closed-loop run per figure (Figs 5.7, 5.10, 5.13: the diagrams/ scenarios, a
 few simulated seconds each) is shared by the tests of that figure.
 """
 
-import math
 import unittest
 from pathlib import Path
 

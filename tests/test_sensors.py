@@ -295,7 +295,6 @@ class TestGyroscope(unittest.TestCase):
     def test_conventions_match_the_ekf_model(self):
         from cmd_drake.estimation import ekf_model
         gyro = Gyroscope(P, GyroscopeParameters.ideal())
-        acc = Accelerometer(P, AccelerometerParameters.ideal(position=[0, 0, 0]))
         for x in (np.array([0, 0, 0.4, 0.3, 0.1, -0.2, 1.5, -0.7]),
                   np.array([0, 0, -2.0, -0.8, 0.0, 0.3, -0.6, 2.0])):
             u = _sample_once(gyro, {"state": x})

@@ -66,7 +66,7 @@ class CmdModel:
         n = P.n_w
         self.n_w = n
         k = self.kinematics
-        cot, l = k.cot_alpha, k.l
+        l = k.l
 
         # Wheel-rate rows a_i (n x 4) and the spin inertia M_s.
         A = np.zeros((n, 4))
@@ -194,95 +194,60 @@ class CmdModel:
         """dv = M^-1 (F v + B tau - C v - G)  (3.2.36)."""
         theta_p = float(p[3])
         v = np.asarray(v, dtype=float)
-        r = self.F @ v + self.B @ np.asarray(tau, dtype=float) - self._bias(theta_p, v)
-        return self._solve_mass(theta_p, r)
+        r = (self.F @ v + self.B @ np.asarray(tau, dtype=float)).tolist()
+        return np.array(self._dv_scalar(math.sin(theta_p), math.cos(theta_p), *v.tolist(), *r))
 
-    def _solve_mass(self, theta_p, r):
-        """M(theta_p)^-1 r by block elimination, exploiting M's sparsity.
+    def _dv_scalar(self, s, c, vx, vy, w, dth, r0, r1, r2, r3):
+        """dv from ``r = F v + B tau`` in scalars, for ``s, c = sin, cos(theta_p)``:
+        subtract C v + G (written out), then solve with M(theta_p) by block
+        elimination, exploiting its sparsity
 
-        M = [[a, b, c, 0], [b, d, e, f], [c, e, J, 0], [0, f, 0, k]] with
-        c, J, f functions of theta_p: eliminate the pitch row, then solve the
-        symmetric 3x3 system by cofactors (about 4x faster than LAPACK here).
+            M = [[a, b, c, 0], [b, d, e, f], [c, e, J, 0], [0, f, 0, k]]
+
+        (c, J, f depend on theta_p): eliminate the pitch row, then solve the
+        symmetric 3x3 system by cofactors, about 4x faster than LAPACK here.
+        The one implementation of the float dynamics: `forward_dynamics`,
+        `plant_derivative` and the sensors' specific force all call it.
         """
-        s, co = math.sin(theta_p), math.cos(theta_p)
-        Ms = self.M_spin
-        a = Ms[0, 0] + self._m_t
-        b = Ms[0, 1]
-        c = Ms[0, 2] + self._mphp * s
-        d = Ms[1, 1] + self._m_t
-        e = Ms[1, 2] + self._mw_sum_l
-        f = -self._mphp * co
-        J = Ms[2, 2] + self._J0 + self.params.I_pbz + self._J_s2 * s * s
-        k = self._M44
-        r0, r1, r2, r3 = r
-        d2 = d - f * f / k
-        r1b = r1 - f * r3 / k
-        # cofactors of the symmetric [[a, b, c], [b, d2, e], [c, e, J]]
-        A00 = d2 * J - e * e
-        A01 = c * e - b * J
-        A02 = b * e - c * d2
-        A11 = a * J - c * c
-        A12 = b * c - a * e
-        A22 = a * d2 - b * b
-        det = a * A00 + b * A01 + c * A02
-        x0 = (A00 * r0 + A01 * r1b + A02 * r2) / det
-        x1 = (A01 * r0 + A11 * r1b + A12 * r2) / det
-        x2 = (A02 * r0 + A12 * r1b + A22 * r2) / det
-        x3 = (r3 - f * x1) / k
-        return np.array([x0, x1, x2, x3])
-
-    def _bias(self, theta_p, v):
-        """C v + G, written out for speed."""
-        s, c = math.sin(theta_p), math.cos(theta_p)
-        vx, vy, w, dth = v
         hs, hc = self._mphp * s, self._mphp * c
-        # mu = M_b v
+        # mu = M_b v; the theta-dependence M_b' dth v - 1/2 e4 v^T M_b' v
         mu_x = self._m_t * vx + hs * w
         mu_y = self._m_t * vy + self._mw_sum_l * w - hc * dth
-        # theta-dependence: M_b' dth v - 1/2 e4 v^T M_b' v
         ds = 2.0 * self._J_s2 * s * c
-        cv0 = hc * w * dth - w * mu_y
-        cv1 = hs * dth * dth + w * mu_x
-        cv2 = (hc * vx + ds * w) * dth + vx * mu_y - vy * mu_x
-        cv3 = -(hc * vx * w + 0.5 * ds * w * w) - self._mgh * s
-        return np.array([cv0, cv1, cv2, cv3])
+        r0 = r0 - (hc * w * dth - w * mu_y)
+        r1 = r1 - (hs * dth * dth + w * mu_x)
+        r2 = r2 - ((hc * vx + ds * w) * dth + vx * mu_y - vy * mu_x)
+        r3 = r3 - (-(hc * vx * w + 0.5 * ds * w * w) - self._mgh * s)
+        a, b, c0, d, e, k, J0 = self._mass_consts
+        cc = c0 + hs
+        ff = -hc
+        J = J0 + self._J_s2 * s * s
+        d2 = d - ff * ff / k
+        r1b = r1 - ff * r3 / k
+        A00 = d2 * J - e * e
+        A01 = cc * e - b * J
+        A02 = b * e - cc * d2
+        A11 = a * J - cc * cc
+        A12 = b * cc - a * e
+        A22 = a * d2 - b * b
+        det = a * A00 + b * A01 + cc * A02
+        dvx = (A00 * r0 + A01 * r1b + A02 * r2) / det
+        dvy = (A01 * r0 + A11 * r1b + A12 * r2) / det
+        ddphi = (A02 * r0 + A12 * r1b + A22 * r2) / det
+        return dvx, dvy, ddphi, (r3 - ff * dvy) / k
 
     def plant_derivative(self, s, tau, wheel_angles: bool = True) -> np.ndarray:
         """d/dt of the plant state ``s = [p, v(, theta_1..n)]`` in one fused,
         scalar float evaluation (the Simulator's hot path; equal to
         `state_derivative` plus the wheel rates ``a_i . v``)."""
         x_, y_, phi, th, vx, vy, w, dth = s[:8].tolist()
-        sn, cs = math.sin(th), math.cos(th)
-        hs, hc = self._mphp * sn, self._mphp * cs
-        mu_x = self._m_t * vx + hs * w
-        mu_y = self._m_t * vy + self._mw_sum_l * w - hc * dth
-        ds = 2.0 * self._J_s2 * sn * cs
-        r0, r1, r2, r3 = (self.F @ s[4:8] + self.B @ tau).tolist()
-        r0 -= hc * w * dth - w * mu_y
-        r1 -= hs * dth * dth + w * mu_x
-        r2 -= (hc * vx + ds * w) * dth + vx * mu_y - vy * mu_x
-        r3 += hc * vx * w + 0.5 * ds * w * w + self._mgh * sn
-        a, b, c0, d, e, k, J0 = self._mass_consts
-        c = c0 + hs
-        f = -hc
-        J = J0 + self._J_s2 * sn * sn
-        d2 = d - f * f / k
-        r1b = r1 - f * r3 / k
-        A00 = d2 * J - e * e
-        A01 = c * e - b * J
-        A02 = b * e - c * d2
-        A11 = a * J - c * c
-        A12 = b * c - a * e
-        A22 = a * d2 - b * b
-        inv_det = 1.0 / (a * A00 + b * A01 + c * A02)
-        dvx = (A00 * r0 + A01 * r1b + A02 * r2) * inv_det
-        dvy = (A01 * r0 + A11 * r1b + A12 * r2) * inv_det
-        ddphi = (A02 * r0 + A12 * r1b + A22 * r2) * inv_det
+        v = s[4:8]
+        r = (self.F @ v + self.B @ tau).tolist()
+        dv = self._dv_scalar(math.sin(th), math.cos(th), vx, vy, w, dth, *r)
         cp, sp = math.cos(phi), math.sin(phi)
-        head = [cp * vx - sp * vy, sp * vx + cp * vy, w, dth,
-                dvx, dvy, ddphi, (r3 - f * dvy) / k]
+        head = [cp * vx - sp * vy, sp * vx + cp * vy, w, dth, *dv]
         if wheel_angles:
-            return np.concatenate([head, self._A @ s[4:8]])
+            return np.concatenate([head, self._A @ v])
         return np.array(head)
 
     def state_derivative(self, x, tau) -> np.ndarray:

@@ -246,7 +246,7 @@ class FlatModel:
         sig_y = _mul(cs, dS2) - _mul(sn, dS1)
         rho_x = _mul(cs, ddS1) + _mul(sn, ddS2)
         rho_y = _mul(cs, ddS2) - _mul(sn, ddS1)
-        r_w, lam, f = self.params.r_w, self.lam, self._f
+        r_w, f = self.params.r_w, self._f
         c0 = (-self._d * (rho_y - _mul(dph, sig_x))
               - r_w * self._M10 * (rho_x + _mul(dph, sig_y)) - r_w * self._M12 * ddph
               - (self._mh + r_w * self._m_t) * _mul(sig_x, dph)

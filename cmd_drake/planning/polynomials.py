@@ -267,7 +267,7 @@ class PolynomialOptimization:
                     f"({vertices[i - 1].time:g}), got {v.time:g}")
         self.vertices = vertices
         self.dimension = D
-        self.n_segments = M = len(vertices) - 1
+        self.n_segments = len(vertices) - 1
         self.n_coefficients = N + 1
         self.durations = np.diff([v.time for v in vertices])
         self._build_structure()

@@ -80,7 +80,7 @@ from cmd_drake.control.backstepping_laws import (BodyVelocityGains, PositionGain
                                                  SteadyStateModel, body_velocity_law,
                                                  body_velocity_lyapunov, position_law,
                                                  position_lyapunov)
-from cmd_drake.control.inertial_velocity_law import (InertialVelocityGains, body_reference,
+from cmd_drake.control.inertial_velocity_law import (InertialVelocityGains,
                                                      inertial_velocity_law,
                                                      inertial_velocity_lyapunov,
                                                      steady_inertial_leans)

@@ -25,7 +25,7 @@ evaluate `CmdModel.forward_dynamics_generic` (pydrake.math).
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cmd_drake.model.dynamics import CmdModel

@@ -78,17 +78,9 @@ def specific_force_function(model: CmdModel, position, g: float):
     """
     m = model
     FB_F, FB_B = m.F, m.B
+    dv_scalar = m._dv_scalar  # the model's own scalar dynamics (3.2.36)
     matvec = np.ndarray.__matmul__
     asarray = np.asarray
-    mphp, m_t, mw_sum_l, J_s2, mgh = m._mphp, m._m_t, m._mw_sum_l, m._J_s2, m._mgh
-    Ms = m.M_spin
-    a = float(Ms[0, 0] + m._m_t)
-    b = float(Ms[0, 1])
-    c0 = float(Ms[0, 2])
-    d = float(Ms[1, 1] + m._m_t)
-    e = float(Ms[1, 2] + m._mw_sum_l)
-    J0 = float(Ms[2, 2] + m._J0 + m.params.I_pbz)
-    k = float(m._M44)
     rx, ry, rz = (float(v) for v in position)
     g = float(g)
     sin, cos = math.sin, math.cos
@@ -99,32 +91,7 @@ def specific_force_function(model: CmdModel, position, g: float):
         vx, vy, w, dth = v.tolist()
         th = float(x[3])
         s, c = sin(th), cos(th)
-        # C v + G (CmdModel._bias)
-        hs, hc = mphp * s, mphp * c
-        mu_x = m_t * vx + hs * w
-        mu_y = m_t * vy + mw_sum_l * w - hc * dth
-        ds = 2.0 * J_s2 * s * c
-        r0 = r0 - (hc * w * dth - w * mu_y)
-        r1 = r1 - (hs * dth * dth + w * mu_x)
-        r2 = r2 - ((hc * vx + ds * w) * dth + vx * mu_y - vy * mu_x)
-        r3 = r3 - (-(hc * vx * w + 0.5 * ds * w * w) - mgh * s)
-        # M^-1 r (CmdModel._solve_mass)
-        cc = c0 + mphp * s
-        ff = -mphp * c
-        J = J0 + J_s2 * s * s
-        d2 = d - ff * ff / k
-        r1b = r1 - ff * r3 / k
-        A00 = d2 * J - e * e
-        A01 = cc * e - b * J
-        A02 = b * e - cc * d2
-        A11 = a * J - cc * cc
-        A12 = b * cc - a * e
-        A22 = a * d2 - b * b
-        det = a * A00 + b * A01 + cc * A02
-        dvx = (A00 * r0 + A01 * r1b + A02 * r2) / det
-        dvy = (A01 * r0 + A11 * r1b + A12 * r2) / det
-        ddphi = (A02 * r0 + A12 * r1b + A22 * r2) / det
-        ddth = (r3 - ff * dvy) / k
+        dvx, dvy, ddphi, ddth = dv_scalar(s, c, vx, vy, w, dth, r0, r1, r2, r3)
         # specific force (cmd_drake.systems.sensors.specific_force)
         ax_b = dvx - w * vy
         ay_b = dvy + w * vx

@@ -370,8 +370,8 @@ def _weights(n_w, Q, R):
         R = np.diag(R)
     if R.shape != (n_w, n_w) or not np.all(np.isfinite(R)) \
             or np.any(np.linalg.eigvalsh(0.5 * (R + R.T)) <= 0):
-        raise ParameterError(f"R: must be a positive scalar, diagonal or n_w x n_w matrix "
-                             f"(positive definite)")
+        raise ParameterError("R: must be a positive scalar, diagonal or n_w x n_w matrix "
+                             "(positive definite)")
     return 0.5 * (Q + Q.T), 0.5 * (R + R.T)
 
 
