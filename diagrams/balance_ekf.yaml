@@ -26,7 +26,11 @@ estimator:
   type: ekf
   seed: 0            # seeds all three sensors (3 seed, 3 seed + 1, 3 seed + 2)
   rate_hz: 1000.0    # sensors and filter, as on the prototype
-  calibrated: true   # the filter knows the sensors' scale/misalignment (4.5 calibration)
+  # true / ideal: the filter knows the sensors' exact errors.  fitted: the 4.5
+  # procedures simulated on these sensors (ellipsoid fit, tilt aligned hanging
+  # from the wheel axis, gyro swing + turns, standstill biases): theta_p RMS
+  # error 1.2e-3 rad and |y - 1| 12.7 mm (ideal: 4.1e-4 rad, 0.7 mm).
+  calibrated: true
   initial_estimate: null   # null: the true start pose, theta_p and velocities 0
   filter:
     # Tuned defaults (cmd_drake.systems.ekf.EkfParameters documents each);

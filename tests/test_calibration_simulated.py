@@ -6,14 +6,16 @@
   see) within 3e-3, the gyro's scale about p within 2e-4 (the drawn error
   is up to 3 %) and the standstill ``b_r`` within 5e-4 rad/s (the drawn bias
   has std 1e-2 rad/s);
-* what it cannot see: a rotation of the sensor frame, i.e. the true
-  ``T`` differs from the fitted one by a rotation, which is reported;
-* ``calibrated: fitted`` closes balance_ekf.yaml on the estimate upright, its
-  theta_p estimate error between the ideal calibration's and the
-  uncalibrated one's, and the robot within 0.6 m of its target: the residual
-  tilt (0.016 rad about p_x for seed 0) is a pitch offset, so the robot
-  does *not* meet the scenario's 2 cm bound -- why ``fitted`` is not the
-  default (the table in the report; `EkfEstimatorConfig.calibrated`).
+* the ellipsoid fit alone cannot see a rotation of the sensor frame (seed
+  0: 0.0158 rad about p_x); the alignment hanging from the wheel axis
+  (theta_p = pi) removes its tilt about p_x and p_y to below 1e-3 rad
+  (measured <= 8e-4 over seeds 0-4) and leaves the part about p_z (the
+  gravity axis of that pose) unchanged;
+* the gyro matrix from the swing and one known turn about p_y and p_z is
+  within 6e-3 of the true one (measured <= 4.9e-3 with the 2 mrad axis
+  error assumed);
+* ``calibrated: fitted`` on balance_ekf.yaml (seed 0) meets issue 4's
+  0.005 rad (measured 1.2e-3) and the scenario's 2 cm (measured 12.7 mm).
 """
 
 import dataclasses
@@ -58,14 +60,41 @@ class TestFittedCalibration(unittest.TestCase):
                 true_b_r = (Tg @ s.gyro_initial_bias)[2]
                 self.assertAlmostEqual(f.b_r, true_b_r, delta=5e-4)
 
-    def test_rotation_of_the_sensor_frame_is_unseen(self):
-        s = _sensors(0)
-        f = fit_sensor_calibration(s, 0)
-        Ta, _ = s.accelerometer_correction()
-        R = f.accelerometer_correction @ np.linalg.inv(Ta)
-        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=3e-3)     # a rotation ...
-        self.assertGreater(np.linalg.norm(f.residual_rotation), 5e-3)  # ... that is not I
-        np.testing.assert_allclose(np.tril(f.accelerometer_correction, -1), 0.0, atol=1e-15)
+    def test_hanging_alignment_removes_the_tilt(self):
+        for seed in range(5):
+            with self.subTest(seed=seed):
+                s = _sensors(seed)
+                f = fit_sensor_calibration(s, seed)
+                # the ellipsoid fit alone: upper triangular, off by a rotation
+                np.testing.assert_allclose(np.tril(f.ellipsoid_correction, -1), 0.0, atol=1e-15)
+                Ta, _ = s.accelerometer_correction()
+                R = f.accelerometer_correction @ np.linalg.inv(Ta)
+                np.testing.assert_allclose(R.T @ R, np.eye(3), atol=3e-3)
+                self.assertGreater(np.linalg.norm(f.ellipsoid_residual_rotation[:2]), 5e-3)
+                # after the hanging alignment: tilt about p_x, p_y below 1 mrad
+                np.testing.assert_array_less(np.abs(f.residual_rotation[:2]), 1e-3)
+                self.assertAlmostEqual(f.hanging_alignment[2], 0.0, delta=1e-15)
+                # about p_z (gravity when hanging): unobservable, unchanged
+                self.assertAlmostEqual(f.residual_rotation[2],
+                                       f.ellipsoid_residual_rotation[2], delta=1e-3)
+        without = fit_sensor_calibration(_sensors(0), 0, align_hanging=False)
+        np.testing.assert_allclose(without.accelerometer_correction,
+                                   without.ellipsoid_correction, atol=0)
+        self.assertGreater(abs(without.residual_rotation[0]), 0.01)    # seed 0: 0.0158
+
+    def test_gyro_matrix_from_the_swing_and_two_turns(self):
+        for seed in range(5):
+            with self.subTest(seed=seed):
+                s = _sensors(seed)
+                f = fit_sensor_calibration(s, seed)
+                Tg = s.gyro_correction()
+                np.testing.assert_allclose(f.gyro_correction, Tg, rtol=0, atol=6e-3)
+                self.assertGreater(np.abs(Tg - np.diag(np.diag(Tg))).max(), 1e-2)
+                np.testing.assert_allclose(f.initial_bias, (Tg @ s.gyro_initial_bias)[:2],
+                                           rtol=0, atol=2e-4)
+        only_p = fit_sensor_calibration(_sensors(0), 0, gyro_turns=False)
+        np.testing.assert_allclose(only_p.gyro_correction,
+                                   np.diag([1.0 / only_p.gyro_scale_p, 1.0, 1.0]))
 
     def test_reproducible_and_seeded(self):
         a = fit_sensor_calibration(_sensors(1), 1)
@@ -92,13 +121,12 @@ class TestBalanceWithFittedCalibration(unittest.TestCase):
         r = run_scenario(s, plots=False)
         m = r.summary
         self.assertTrue(m["upright"])
-        rms = m["rms_theta_p_estimate_error_rad"]
-        # between the ideal calibration (4e-4 rad) and none (3.0e-2 rad)
-        self.assertGreater(rms, 0.005)       # misses issue 4's bound: the unseen tilt
-        self.assertLess(rms, 0.03)
-        self.assertLess(abs(r.states[-1, 1] - 1.0), 0.6)
+        self.assertEqual(m["estimator_info"]["calibrated"], "fitted")
+        # issue 4's bound (measured 1.2e-3 rad; without the hanging alignment 2.16e-2)
+        self.assertLess(m["rms_theta_p_estimate_error_rad"], 0.005)
+        # the scenario's 2 cm (measured 12.7 mm; the ideal calibration 0.7 mm)
+        self.assertLess(abs(r.states[-1, 1] - 1.0), 0.02)
         self.assertLess(m["final_position_estimate_error_m"], 0.01)
-
 
 if __name__ == "__main__":
     unittest.main()

@@ -19,9 +19,9 @@ code that calibrates the real logs:
     ``T_fit = R T`` with ``T = M S^-1`` the true correction and ``R`` the
     rotation that makes ``T_fit`` upper triangular.  The corrected reading is
     ``R f``: scale, non-orthogonality and bias are removed, a tilt of the
-    order of the cross-axis misalignment (+-2 % for the MPU9250 class) stays,
-    and its part about ``p_x`` is a pitch offset the filter cannot tell from
-    a lean (`FittedCalibration.residual_rotation`).
+    order of the cross-axis misalignment (+-2 % for the MPU9250 class) stays
+    (seed 0: 0.0158 rad about p_x, a pitch offset the filter cannot tell
+    from a lean) until (d) removes it.
 (b) gyroscope scale about p_x, 4.5.2 (`simulate_gyro_swing`): wheels held,
     the body swings freely (a damped oscillation with the prototype's
     frequency and decay, `cmd_drake.calibration.pendulum`'s findings) while
@@ -34,40 +34,74 @@ code that calibrates the real logs:
     while the system is stationary", `simulate_gyro_standstill`): the mean of
     ``standstill_s`` seconds of readings at rest just before the run, the
     bias following its random walk backwards from its value at ``t = 0``.
+    Its mean, corrected by ``T_g``, also seeds the filter's ``(b_p, b_q)``.
+(d) accelerometer tilt, hanging from the wheel axis after the swing
+    (`simulate_accelerometer_hanging`, `hanging_alignment`): at rest the CoM
+    hangs straight below the axis, ``theta_p = pi`` exactly (gravity fixes
+    it, not the encoders' zero), so the true specific force is ``(0, 0, -g)``
+    in p.  The mean corrected reading of ``hang_s`` seconds is rotated onto
+    it by the smallest rotation ``R_h`` (axis in the p_x-p_y plane) and the
+    correction becomes ``R_h T_fit``.  That pins the tilts about p_x and p_y;
+    the rotation about p_z (the gravity axis of the pose) is unobservable
+    from it and stays the ellipsoid fit's (up to 0.019 rad, seeds 2-3).  It
+    mixes the accelerometer's x and y axes, i.e. adds ``eps f_x`` to the
+    y row (``g sin theta_p``): an apparent pitch of ``eps a_x / g`` only
+    while the body accelerates along p_x, which does not show in the runs
+    (gap_navigation, seeds 2 and 3 with 0.019 rad about p_z: tracking RMS
+    10.4 / 8.7 mm, against 12.0 / 6.8 mm with the ideal calibration).  The
+    bias error of (a) is not separated from the tilt in one pose: it enters
+    the upright reading twice, ``2 db / g`` (seed 0: ~6e-4 rad about p_x).
+(e) gyro matrix, 4.5.2 / Fig 4.18 ("rotated exactly about its body axes",
+    integrated, compared with the known angle; `simulate_gyro_turn`): the
+    column for p_x from the swing of (b) (all three channels regressed on
+    the encoders' angle), the columns for p_y and p_z from one full turn
+    each (``turn_s`` seconds), the standstill bias of (c) removed; ``T_g`` is
+    the inverse.  Each turn's axis is off the body axis by a drawn angle of
+    std ``turn_axis_error_rad`` (2 mrad assumed, a jig levelled to ~0.1 deg),
+    which sets the remaining cross-axis error (<= 4.9e-3, seeds 0-4).
+    Without (e) the gyro's yaw-into-pitch coupling (seed 0: ``T_g[0, 2] =
+    0.012``) is a pitch-rate error of ~1 % of the yaw rate: on
+    gap_navigation (90 deg turns) it alone gives 0.020 rad RMS pitch error
+    and 0.10 m tracking RMS even with (d).
 
 The procedures' noise comes from its own stream, ``SeedSequence([seed, 3])``
 (the sensors' fixed errors use ``[seed, 1]``, their run-time noise
 ``[seed, 2]``), so a scenario stays reproducible and the run's readings are
 unchanged by the calibration.
 
-What it recovers (default sensors, seeds 0-9, `tests/test_calibration_simulated.py`
-checks seeds 0-4): the accelerometer bias within 5e-3 m/s^2 (drawn std 0.05),
-``T^T T`` within 1.7e-3, the gyro's scale about p within 4e-5 (drawn error
-up to 3 %), the standstill ``b_r`` within 2e-4 rad/s (drawn std 1e-2).  What
-it cannot recover: the residual rotation of the accelerometer frame,
-0.6-2.0 % per axis (seed 0: 0.0158 rad about p_x, a pitch offset).
+What it recovers (default sensors, `tests/test_calibration_simulated.py`
+checks seeds 0-4): the accelerometer bias within 3.3e-3 m/s^2 (drawn std
+0.05), ``T^T T`` within 1.6e-3, the tilt about p_x and p_y within 8e-4 rad
+(the ellipsoid fit alone: up to 0.02 rad), the gyro's scale about p within
+4e-5 (drawn error up to 3 %), the gyro matrix within 4.9e-3, the standstill
+``b_r`` within 8e-5 rad/s (drawn std 1e-2).  What it cannot recover: the
+rotation about p_z (up to 0.019 rad) and the turns' axis error.
 
-Effect on the estimate (seed 0; ideal / fitted / none):
+Effect on the estimate (seed 0; ideal / fitted / none; fitted with (d) and
+(e), before them in brackets):
 
-=====================================  ==========  =========  =========
-balance_ekf.yaml  theta_p RMS (rad)     4.1e-4      2.16e-2    3.05e-2
-                  final |y - 1| (m)     0.0007      0.277      0.401
-                  dead reckoning (m)    0.0014      0.0023     0.027
-gap_navigation    theta_p RMS (rad)     8.6e-4      1.96e-2    2.21e-2
-                  tracking RMS (m)      0.0071      0.088      0.113
-                  min clearance (m)     0.040       -0.039     -0.058
-                  dead reckoning (m)    0.00016     0.0025     0.025
-60 s random drive theta_p RMS (rad)     2.7e-4      4.5e-2     3.7e-2
-                  final |(x, y)| (m)    0.0031      0.242      0.365
-                  dead reckoning (m)    0.00018     0.027      0.023
-=====================================  ==========  =========  =========
+=====================================  ==========  ===================  =========
+balance_ekf.yaml  theta_p RMS (rad)     4.1e-4      1.2e-3  (2.16e-2)    3.05e-2
+                  final |y - 1| (m)     0.0007      0.0127  (0.277)      0.401
+                  dead reckoning (m)    0.0014      0.0014  (0.0023)     0.027
+gap_navigation    theta_p RMS (rad)     8.6e-4      1.39e-3 (1.96e-2)    2.21e-2
+                  tracking RMS (m)      0.0071      0.00999 (0.088)      0.113
+                  min clearance (m)     0.040       0.039   (-0.039)     -0.058
+                  dead reckoning (m)    0.00016     0.0014  (0.0025)     0.025
+60 s random drive theta_p RMS (rad)     2.7e-4      4.9e-4  (4.5e-2)     3.7e-2
+                  final |(x, y)| (m)    0.0031      0.0050  (0.242)      0.365
+                  dead reckoning (m)    0.00018     0.00008 (0.027)      0.023
+=====================================  ==========  ===================  =========
 
-The fitted calibration removes the bias and scale errors (dead reckoning on
-the balance and gap scenarios 10x better than none) but not the tilt, so the
-pitch estimate keeps an offset of the order of the residual rotation about
-p_x, the LQR balances the robot leaning by it and holds a position offset
-(``-K_theta / K_y`` times the offset), and issue 4's 0.005 rad is missed by
-a factor 4-9.  ``fitted`` is therefore not the default (``ideal`` is).
+Only (d): balance 1.9e-3 rad / 11 mm, but gap 2.0e-2 rad / 0.104 m (wall
+contact) and the drive 2.7e-2 rad: the gyro's cross-axis error, not the
+accelerometer's tilt, limits the turning scenarios.  With (d) and (e)
+``fitted`` meets issue 4's 0.005 rad and balance's 2 cm, and gap's 1 cm
+only just (9.99 mm), a margin that depends on the assumed turn-axis error
+(gap tracking RMS 6.7 / 8.3 / 10.0 / 15.2 mm for 0 / 1 / 2 / 5 mrad) and on
+the seed (seeds 1-4 at 2 mrad: 9.6 / 10.4 / 8.7 / 16.8 mm; the ideal
+calibration 11.9 / 12.0 / 6.8 / 6.6 mm).  ``ideal`` therefore stays the
+default.
 """
 
 from __future__ import annotations
@@ -89,6 +123,9 @@ SWING_AMPLITUDE_RAD = 0.19          # the prototype's log: 0.19 rad decaying to 
 SWING_OMEGA_N = 8.624               # rad/s, identified on the prototype's log
 SWING_DAMPING_RATIO = 0.0125        # c / (2 I omega_n) with c = 6.4e-3, I = 0.0297
 STANDSTILL_S = 2.0
+HANG_S = 2.0                        # at rest hanging from the wheel axis after the swing
+TURN_S = 10.0                       # one full turn about p_y / p_z (4.5.2, Fig 4.18)
+TURN_AXIS_ERROR_RAD = 2.0e-3        # std of each turn's axis against the body axis
 
 
 @dataclass
@@ -106,7 +143,8 @@ class FittedCalibration:
     gyro_scale_p : float
         Fitted scale of the gyro's p axis (measured / true, 4.5.2).
     gyro_correction : ndarray (3, 3)
-        ``diag(1 / gyro_scale_p, 1, 1)``.
+        ``T_g``: the inverse of the sensitivity matrix of (e), or
+        ``diag(1 / gyro_scale_p, 1, 1)`` without the turns.
     gyro_standstill_bias : ndarray (3)
         Mean of the standstill readings (rad/s), in the sensor's frame.
     b_r : float
@@ -114,7 +152,19 @@ class FittedCalibration:
     residual_rotation : ndarray (3)
         Rotation vector (rad) of ``T_fit T^-1`` against the true correction
         (set by `fit_sensor_calibration` when the truth is known): what the
-        ellipsoid fit cannot see; its x component is a pitch offset.
+        calibration cannot see.  With the hanging alignment (d) its x and y
+        components are the alignment's error (~1e-3 rad), its z component
+        (about the gravity axis of the hanging pose) is the ellipsoid fit's.
+    ellipsoid_correction : ndarray (3, 3)
+        ``T`` of the ellipsoid fit alone (upper triangular), before (d).
+    ellipsoid_residual_rotation : ndarray (3)
+        Rotation vector of ``T_ellipsoid T^-1`` (the tilt (d) removes).
+    hanging_alignment : ndarray (3)
+        Rotation vector (rad) of the alignment ``R_h`` of (d)
+        (``accelerometer_correction = R_h T_ellipsoid``); its z component is 0.
+    initial_bias : ndarray (2)
+        ``(b_p, b_q)`` of the corrected standstill average, the filter's
+        initial bias estimate.
     """
 
     accelerometer: AccelerometerCalibration
@@ -125,6 +175,10 @@ class FittedCalibration:
     gyro_standstill_bias: np.ndarray
     b_r: float
     residual_rotation: np.ndarray
+    ellipsoid_correction: np.ndarray = None
+    ellipsoid_residual_rotation: np.ndarray = None
+    hanging_alignment: np.ndarray = None
+    initial_bias: np.ndarray = None
 
     def summary(self) -> dict:
         """JSON-friendly entries for the run's info."""
@@ -134,7 +188,15 @@ class FittedCalibration:
                 "gyro_standstill_bias_rad_s": [float(v) for v in self.gyro_standstill_bias],
                 "b_r": float(self.b_r),
                 "accelerometer_residual_rotation_rad": [float(v) for v in
-                                                        self.residual_rotation]}
+                                                        self.residual_rotation],
+                "accelerometer_ellipsoid_residual_rotation_rad":
+                    None if self.ellipsoid_residual_rotation is None
+                    else [float(v) for v in self.ellipsoid_residual_rotation],
+                "accelerometer_hanging_alignment_rad":
+                    None if self.hanging_alignment is None
+                    else [float(v) for v in self.hanging_alignment],
+                "initial_bias_rad_s": None if self.initial_bias is None
+                else [float(v) for v in self.initial_bias]}
 
 
 def _rng(seed: int):
@@ -215,6 +277,79 @@ def simulate_gyro_standstill(bias_at_start, noise_std: float, random_walk: float
     return b + noise_std * rng.standard_normal((n, 3))
 
 
+def simulate_accelerometer_hanging(distortion, bias, noise_std: float, g: float, rng,
+                                   rate_hz: float = 1000.0, duration_s: float = HANG_S):
+    """Accelerometer readings (N, 3) in m/s^2 while the robot hangs at rest
+    from its wheel axis (procedure (d)): ``theta_p = pi`` exactly (the CoM
+    straight below the axis), so ``f = (0, 0, -g)`` in the pendulum frame
+    (`cmd_drake.systems.sensors.specific_force` at rest)."""
+    n = max(1, int(round(duration_s * rate_hz)))
+    f = np.tile([0.0, 0.0, -float(g)], (n, 1))
+    D = np.asarray(distortion, dtype=float)
+    return f @ D.T + np.asarray(bias, dtype=float) + noise_std * rng.standard_normal(f.shape)
+
+
+def simulate_gyro_turn(distortion, bias, noise_std: float, axis, rng, rate_hz: float = 1000.0,
+                       duration_s: float = TURN_S, angle_rad: float = 2.0 * math.pi):
+    """Gyro readings (N, 3) of one turn through ``angle_rad`` about the unit
+    vector ``axis`` (pendulum frame), procedure (e): the angle follows
+    ``angle (t/T - sin(2 pi t/T) / (2 pi))``, at rest at both ends."""
+    dt = 1.0 / float(rate_hz)
+    T = float(duration_s)
+    t = np.arange(int(round(T * rate_hz))) * dt
+    rate = angle_rad / T * (1.0 - np.cos(2.0 * math.pi * t / T))
+    omega = rate[:, None] * np.asarray(axis, dtype=float)[None, :]
+    D = np.asarray(distortion, dtype=float)
+    return omega @ D.T + np.asarray(bias, dtype=float) \
+        + noise_std * rng.standard_normal(omega.shape)
+
+
+def _tilted_axis(k: int, error_std: float, rng) -> np.ndarray:
+    """Body axis ``e_k`` tilted by a random small angle (std ``error_std`` per
+    perpendicular direction)."""
+    a = np.zeros(3)
+    a[k] = 1.0
+    a[[i for i in range(3) if i != k]] = error_std * rng.standard_normal(2)
+    return a / np.linalg.norm(a)
+
+
+def hanging_alignment(correction, bias, readings, g: float):
+    """Tilt alignment from the hanging pose (procedure (d)).
+
+    Parameters
+    ----------
+    correction : array_like (3, 3)
+        ``T`` of the ellipsoid fit (4.5.3).
+    bias : array_like (3)
+        Its bias (m/s^2).
+    readings : array_like (N, 3)
+        Raw readings (m/s^2) hanging at rest, ``theta_p = pi``.
+    g : float
+
+    Returns
+    -------
+    R_h : ndarray (3, 3)
+        The smallest rotation taking the mean corrected reading
+        ``c = T (mean(m) - b)`` onto the expected ``(0, 0, -g)``; its axis
+        is ``c x (-e_z)``, in the p_x-p_y plane, so it fixes the tilts about
+        p_x and p_y and leaves the rotation about p_z (the gravity axis of
+        the pose, unobservable from it) as the ellipsoid fit's convention.
+    """
+    c = np.asarray(correction, dtype=float) @ (np.mean(np.asarray(readings, dtype=float), axis=0)
+                                               - np.asarray(bias, dtype=float))
+    nc = float(np.linalg.norm(c))
+    if not (math.isfinite(nc) and abs(nc - g) < 0.2 * g):
+        raise CalibrationError(f"hanging readings: corrected |a| = {nc!r} m/s^2 is not g = {g}")
+    u = c / nc
+    e = np.array([0.0, 0.0, -1.0])
+    axis = np.cross(u, e)
+    s = float(np.linalg.norm(axis))
+    angle = math.atan2(s, float(u @ e))
+    from scipy.spatial.transform import Rotation
+    rotvec = np.zeros(3) if s == 0.0 else axis / s * angle
+    return Rotation.from_rotvec(rotvec).as_matrix()
+
+
 def _rotation_vector(R) -> np.ndarray:
     """Rotation vector of the orthogonal polar factor of ``R`` (rad)."""
     U, _, Vt = np.linalg.svd(R)
@@ -227,8 +362,13 @@ def fit_sensor_calibration(sensors, seed: int = 0, *,
                            n_orientations: int = N_ORIENTATIONS,
                            samples_per_orientation: int = SAMPLES_PER_ORIENTATION,
                            swing_s: float = SWING_S,
-                           standstill_s: float = STANDSTILL_S) -> FittedCalibration:
-    """Run the procedures (a)-(c) on ``sensors`` and fit them.
+                           standstill_s: float = STANDSTILL_S,
+                           hang_s: float = HANG_S,
+                           align_hanging: bool = True,
+                           gyro_turns: bool = True,
+                           turn_s: float = TURN_S,
+                           turn_axis_error_rad: float = TURN_AXIS_ERROR_RAD) -> FittedCalibration:
+    """Run the procedures (a)-(e) on ``sensors`` and fit them.
 
     Parameters
     ----------
@@ -238,6 +378,17 @@ def fit_sensor_calibration(sensors, seed: int = 0, *,
         touched).
     seed : int
         Seed of the procedures' noise (``SeedSequence([seed, 3])``).
+    n_orientations, samples_per_orientation, swing_s, standstill_s, hang_s :
+        Sizes of the procedures (defaults: the module's constants).
+    align_hanging : bool
+        Apply (d), the tilt alignment from the hanging pose (default).
+        False: the ellipsoid fit's ``T`` as it is (its tilt stays).
+    gyro_turns : bool
+        Apply (e), the full gyro matrix from the swing (column p) and one
+        known turn about each of p_y and p_z (default).  False: only the
+        scale about p from the swing, ``T_g = diag(1 / S_p, 1, 1)``.
+    turn_s, turn_axis_error_rad : float
+        Duration of each turn and the std of its axis error (rad).
 
     Returns
     -------
@@ -260,7 +411,8 @@ def fit_sensor_calibration(sensors, seed: int = 0, *,
     gyro, enc = simulate_gyro_swing(Dg, b0, float(sensors.gyroscope.noise_std),
                                     float(sensors.encoder_step), int(sensors.n_w), rng,
                                     rate_hz=rate, duration_s=swing_s)
-    scale_p, _ = _gyro_scale(gyro[:, 0], -enc.mean(axis=1), 1.0 / rate)
+    theta_enc = -enc.mean(axis=1)
+    scale_p, _ = _gyro_scale(gyro[:, 0], theta_enc, 1.0 / rate)
     if not (math.isfinite(scale_p) and scale_p > 0):
         raise CalibrationError(f"gyro swing: the fitted scale {scale_p!r} is not positive")
     Tg = np.diag([1.0 / scale_p, 1.0, 1.0])
@@ -269,8 +421,32 @@ def fit_sensor_calibration(sensors, seed: int = 0, *,
                                     float(sensors.gyroscope.bias_random_walk), rng,
                                     rate_hz=rate, duration_s=standstill_s)
     b_rest = rest.mean(axis=0)
+    if gyro_turns:
+        # (e) sensitivity columns: p from the swing (q, r regressed on the
+        # encoders' angle like p), p_y and p_z from one known turn each,
+        # integrated after removing the standstill bias (4.5.2, Fig 4.18)
+        Dg_fit = np.eye(3)
+        Dg_fit[0, 0] = scale_p
+        for i in (1, 2):
+            Dg_fit[i, 0] = _gyro_scale(gyro[:, i], theta_enc, 1.0 / rate)[0]
+        for k in (1, 2):
+            axis = _tilted_axis(k, float(turn_axis_error_rad), rng)
+            w = simulate_gyro_turn(Dg, b0, float(sensors.gyroscope.noise_std), axis, rng,
+                                   rate_hz=rate, duration_s=turn_s)
+            Dg_fit[:, k] = (w - b_rest).sum(axis=0) / rate / (2.0 * math.pi)
+        Tg = np.linalg.inv(Dg_fit)
+    # (d) after the swing: hanging at rest, theta_p = pi, f = (0, 0, -g)
+    hang = simulate_accelerometer_hanging(Da, ba_true, float(sensors.accelerometer.noise_std), g,
+                                          rng, rate_hz=rate, duration_s=hang_s)
+    Ta_ell = Ta
+    Rh = hanging_alignment(Ta, ba, hang, g) if align_hanging else np.eye(3)
+    Ta = Rh @ Ta_ell
     return FittedCalibration(
         accelerometer=acc, accelerometer_correction=Ta, accelerometer_bias=ba,
         gyro_scale_p=float(scale_p), gyro_correction=Tg, gyro_standstill_bias=b_rest,
         b_r=float((Tg @ b_rest)[2]),
-        residual_rotation=_rotation_vector(Ta @ np.linalg.inv(Ta_true)))
+        residual_rotation=_rotation_vector(Ta @ np.linalg.inv(Ta_true)),
+        ellipsoid_correction=Ta_ell,
+        ellipsoid_residual_rotation=_rotation_vector(Ta_ell @ np.linalg.inv(Ta_true)),
+        hanging_alignment=_rotation_vector(Rh),
+        initial_bias=(Tg @ b_rest)[:2].copy())

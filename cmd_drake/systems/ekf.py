@@ -1180,16 +1180,19 @@ class EkfEstimatorConfig:
         the start -- more than any procedure delivers.  ``"fitted"``: the
         result of the thesis' procedures (4.5) run on the same seeded sensors
         (`cmd_drake.calibration.simulated`): an ellipsoid fit of the
-        accelerometer at rest in 200 orientations (it cannot see a rotation
-        of the sensor frame, so a tilt of the order of the cross-axis
-        misalignment stays), the gyro's scale about p against the encoders in
-        a free swing, ``b_r`` from a 2 s standstill average.  ``false`` /
-        ``"none"``: ``filter``'s corrections as given (identity by default)
-        and ``filter.b_r``.  balance_ekf.yaml (seed 0), theta_p RMS estimate
-        error ideal / fitted / none 4.1e-4 / 2.2e-2 / 3.0e-2 rad, final
-        ``|y - 1|`` 0.7 mm / 0.28 m / 0.40 m: the fitted calibration's
-        unseen tilt is a pitch offset, which is why the default stays
-        ``ideal`` (the full table is in `cmd_drake.calibration.simulated`).
+        accelerometer at rest in 200 orientations, its tilt about p_x and p_y
+        aligned hanging at rest from the wheel axis (theta_p = pi; the
+        rotation about p_z stays unobservable), the gyro matrix from a free
+        swing against the encoders and one known turn about p_y and p_z,
+        ``b_r`` and the initial ``(b_p, b_q)`` from a 2 s standstill average.
+        ``false`` / ``"none"``: ``filter``'s corrections as given (identity
+        by default) and ``filter.b_r``.  Seed 0, ideal / fitted / none:
+        balance_ekf.yaml theta_p RMS estimate error 4.1e-4 / 1.2e-3 /
+        3.0e-2 rad, final ``|y - 1|`` 0.7 / 12.7 / 401 mm; gap_navigation
+        tracking RMS 7.1 / 9.99 / 113 mm.  ``fitted`` meets the bounds for
+        seed 0 but gap's 1 cm only by 8 um, a margin set by the assumed
+        turn-axis error (2 mrad), so the default stays ``ideal`` (the full
+        table is in `cmd_drake.calibration.simulated`).
     initial_estimate : list of 8 float or None
         The filter's initial estimate.  None: the true initial pose
         ``(x, y, phi)`` (the robot starts where it is told it is) with
@@ -1444,7 +1447,8 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
         filt = filt.replace(gyro_correction=fitted.gyro_correction.tolist(),
                             accelerometer_correction=fitted.accelerometer_correction.tolist(),
                             accelerometer_bias=fitted.accelerometer_bias.tolist(),
-                            b_r=fitted.b_r)
+                            b_r=fitted.b_r,
+                            initial_bias=[float(v) for v in fitted.initial_bias])
     elif mode == "ideal":
         Tg = suite.gyro_correction()
         Ta, ba = suite.accelerometer_correction()
