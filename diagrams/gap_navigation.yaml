@@ -19,10 +19,13 @@ duration: 3.5
 initial_state: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 controller:
   type: tvlqr
-  # the author's weights over the 11 error states of (7.2.1):
+  # the author's Q over the 11 error states of (7.2.1):
   # integral (x, y, phi), position (x, y, phi), theta_p, vx, vy, dphi, dtheta_p
   Q: [1.0, 1.0, 0.01, 1.0, 1.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0]
-  R: 1000.0
+  # R = 100 instead of the author's 1000: on the EKF's estimate, sensor seeds 0-4
+  # give RMS errors 5.6-8.5 mm (1000: 6.6-12.0 mm, two seeds over 1 cm) for the
+  # same peak torque (0.128 N m); on the true state 1.5 mm (1000: 2.2 mm).
+  R: 100.0
   method: finite_horizon
   rate_hz: 500.0
   torque_limit: 0.1845   # N m: the prototype's 5 A motor controllers

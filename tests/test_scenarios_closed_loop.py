@@ -7,6 +7,7 @@ gives no numbers for the square and nine-waypoint runs, so those carry the
 1 cm bound of the gap scenario on the true state.
 """
 
+import dataclasses
 import math
 import unittest
 
@@ -53,6 +54,21 @@ class TrajectoryScenariosTest(unittest.TestCase):
                     x = np.asarray(s["final_state"])
                     self.assertLess(math.hypot(x[0], x[1] - 2.0), 0.02)
                     self.assertLess(abs(x[2] - 4 * math.pi), 0.05)
+
+
+class GapNavigationSeedsTest(unittest.TestCase):
+
+    def test_gap_on_the_estimate_over_sensor_seeds(self):
+        """The README's main job holds its bounds for other sensor-noise seeds
+        too, not only the scenario's seed 0 (measured 5.6-8.5 mm, 41-42 mm)."""
+        scenario = load_scenario(DIAGRAMS / "gap_navigation.yaml")
+        for seed in range(1, 5):
+            with self.subTest(seed=seed):
+                ekf = dataclasses.replace(scenario.ekf, seed=seed)
+                s = run_scenario(scenario.replace(ekf=ekf)).summary
+                self.assertTrue(s["upright"])
+                self.assertLess(s["rms_position_error_m"], 0.01)
+                self.assertGreater(s["min_clearance_m"], 0.02)
 
 
 if __name__ == "__main__":

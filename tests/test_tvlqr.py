@@ -231,17 +231,17 @@ class ClosedLoopTest(unittest.TestCase):
         s = self._run("gap_navigation")
         self.assertEqual(s["estimator"], "ekf")
         self.assertTrue(s["upright"])
-        self.assertLess(s["rms_position_error_m"], 0.01)           # measured 7.1 mm
-        self.assertGreater(s["min_clearance_m"], 0.02)             # measured 40.0 mm
+        self.assertLess(s["rms_position_error_m"], 0.01)           # measured 5.8 mm
+        self.assertGreater(s["min_clearance_m"], 0.02)             # measured 41.5 mm
         self.assertTrue(s["collision_free"])
         self.assertLess(s["rms_theta_p_estimate_error_rad"], 0.005)  # measured 8.6e-4 rad
 
     def test_gap_navigation(self):
         s = self._run("gap_navigation", estimator="none")
         self.assertTrue(s["upright"])
-        self.assertLess(s["rms_position_error_m"], 0.005)          # measured 2.2 mm
+        self.assertLess(s["rms_position_error_m"], 0.005)          # measured 1.5 mm
         self.assertLess(s["max_abs_theta_p_rad"], 0.2)             # measured 0.163
-        self.assertGreater(s["min_clearance_m"], 0.02)             # measured 44.2 mm
+        self.assertGreater(s["min_clearance_m"], 0.02)             # measured 44.9 mm
         self.assertTrue(s["collision_free"])
         self.assertLess(s["max_abs_tau_Nm"], CmdParameters.prototype().motor
                         .controller_torque_limit)                  # measured 0.127 N m
