@@ -337,17 +337,43 @@ def _chromium():
         "/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
 
 
-def screenshot(html: Path, png: Path, budget_ms: int, chromium: str) -> np.ndarray:
+def screenshot(html: Path, png: Path, budget_ms: int, chromium: str, attempts: int = 3,
+               timeout_s: float = 90.0) -> np.ndarray:
+    """A headless-chromium screenshot of ``html`` after ``budget_ms`` of
+    virtual time.  Chromium occasionally stalls in headless screenshot mode;
+    each attempt runs in its own process group, which is killed whole on a
+    time-out (its helper processes would otherwise hold the pipes open), and
+    a fresh attempt starts with a fresh profile."""
+    import signal
+
     import matplotlib.image as mpimg
-    with tempfile.TemporaryDirectory() as profile:
-        cmd = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
-               "--no-first-run", "--disable-background-networking", "--disable-component-update",
-               "--disable-sync", f"--user-data-dir={profile}", "--window-size=800,600",
-               f"--virtual-time-budget={budget_ms}", f"--screenshot={png}", html.as_uri()]
-        r = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
-    if not png.exists():
-        raise AssertionError(f"chromium wrote no screenshot (rc {r.returncode}): {r.stderr[-2000:]}")
-    return mpimg.imread(png)[..., :3]
+    log = ""
+    for _ in range(attempts):
+        if png.exists():
+            png.unlink()
+        with tempfile.TemporaryDirectory() as profile, tempfile.TemporaryFile("w+") as err:
+            cmd = [chromium, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                   "--no-first-run", "--disable-background-networking",
+                   "--disable-component-update", "--disable-sync", "--enable-unsafe-swiftshader",
+                   f"--user-data-dir={profile}", "--window-size=800,600",
+                   f"--virtual-time-budget={budget_ms}", f"--screenshot={png}", html.as_uri()]
+            proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=err,
+                                    start_new_session=True)
+            try:
+                proc.wait(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait()
+            else:
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)  # stray helper processes
+                except ProcessLookupError:
+                    pass
+            err.seek(0)
+            log = err.read()[-2000:]
+        if png.exists() and png.stat().st_size > 0:
+            return mpimg.imread(png)[..., :3]
+    raise AssertionError(f"chromium wrote no screenshot in {attempts} attempts: {log}")
 
 
 def blue_body_pixels(img: np.ndarray) -> int:
