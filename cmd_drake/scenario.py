@@ -76,6 +76,7 @@ from typing import List, Optional, Union
 
 import numpy as np
 
+from cmd_drake.validation import finite_number as _finite, finite_vector as _vector
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.actuators import (PROTOTYPE_KINETIC_FRICTION, CoggingParameters,
@@ -85,22 +86,6 @@ from cmd_drake.systems.lqr import (DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ,
                                    DEFAULT_TORQUE_LIMIT)
 
 STATE_NAMES = ("x", "y", "phi", "theta_p", "vx", "vy", "dphi", "dtheta_p")
-
-
-def _finite(where, value, positive=False, nonnegative=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f"{where}: must be a finite number, got {value!r}")
-    if positive and not value > 0:
-        raise ScenarioError(f"{where}: must be positive, got {value!r}")
-    if nonnegative and not value >= 0:
-        raise ScenarioError(f"{where}: must be >= 0, got {value!r}")
-
-
-def _vector(where, value, n):
-    if len(value) != n:
-        raise ScenarioError(f"{where}: needs {n} numbers, got {len(value)}")
-    for i, v in enumerate(value):
-        _finite(f"{where}[{i}]", v)
 
 
 # ----------------------------------------------------------------------------

@@ -76,6 +76,7 @@ from typing import List, Optional
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from cmd_drake.validation import real_number as _check_number
 from cmd_drake.control.backstepping_laws import (BodyVelocityGains, PositionGains,
                                                  SteadyStateModel, body_velocity_law,
                                                  body_velocity_lyapunov, position_law,
@@ -448,13 +449,6 @@ class BacksteppingController(DiscreteTorqueController):
 # ----------------------------------------------------------------------------
 # Scenario configs (registered in cmd_drake.scenario)
 # ----------------------------------------------------------------------------
-def _check_number(where, value, positive=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
-        raise ScenarioError(f"{where}: must be a number, got {value!r}")
-    if positive and not value > 0:
-        raise ScenarioError(f"{where}: must be positive, got {value!r}")
-
-
 def _validate_dataclass(obj, where):
     try:
         obj.validate()

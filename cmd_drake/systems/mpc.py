@@ -38,6 +38,7 @@ from typing import List
 
 import numpy as np
 
+from cmd_drake.validation import real_number as _number
 from cmd_drake.control.mpc import (AGGRESSIVE_Q_DIAG, AGGRESSIVE_R, DEFAULT_LAMBDA_MARGIN,
                                    DEFAULT_NC, DEFAULT_OFFSET_WEIGHT, DEFAULT_OUTPUT_LIMITS,
                                    DEFAULT_RATE_HZ, DEFAULT_SLACK_WEIGHTS,
@@ -211,13 +212,6 @@ def cached_design(params: CmdParameters, settings: MpcSettings) -> MpcDesign:
             _DESIGN_CACHE.pop(next(iter(_DESIGN_CACHE)))
         _DESIGN_CACHE[key] = design
     return design
-
-
-def _number(where, value, positive=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
-        raise ScenarioError(f"{where}: must be a number, got {value!r}")
-    if positive and not value > 0:
-        raise ScenarioError(f"{where}: must be positive, got {value!r}")
 
 
 @dataclass

@@ -33,6 +33,7 @@ from typing import List
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from cmd_drake.validation import finite_number as _number, finite_vector as _numbers
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 
@@ -82,22 +83,6 @@ class TrajectoryReferenceSource(LeafSystem):
 # ----------------------------------------------------------------------------
 # scenario configs
 # ----------------------------------------------------------------------------
-def _number(where, value, positive=False, nonnegative=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f"{where}: must be a finite number, got {value!r}")
-    if positive and not value > 0:
-        raise ScenarioError(f"{where}: must be positive, got {value!r}")
-    if nonnegative and not value >= 0:
-        raise ScenarioError(f"{where}: must be >= 0, got {value!r}")
-
-
-def _numbers(where, value, n):
-    if len(value) != n:
-        raise ScenarioError(f"{where}: needs {n} numbers, got {len(value)}")
-    for i, v in enumerate(value):
-        _number(f"{where}[{i}]", v)
-
-
 @dataclass
 class WaypointConfig:
     """One waypoint of a ``waypoints`` reference: flat-output pose at time t.

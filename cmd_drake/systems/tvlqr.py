@@ -85,6 +85,7 @@ from typing import List
 
 import numpy as np
 
+from cmd_drake.validation import finite_number as _check_number
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
@@ -527,13 +528,6 @@ class TvlqrController(DiscreteTorqueController):
 # ----------------------------------------------------------------------------
 # Scenario configuration (registered in cmd_drake.scenario as ``type: tvlqr``)
 # ----------------------------------------------------------------------------
-def _check_number(where, value, positive=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f"{where}: must be a finite number, got {value!r}")
-    if positive and not value > 0:
-        raise ScenarioError(f"{where}: must be positive, got {value!r}")
-
-
 @dataclass
 class TvlqrControllerConfig:
     """``type: tvlqr``: TVLQR tracking of a trajectory reference (7.2).
