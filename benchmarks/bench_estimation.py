@@ -34,8 +34,11 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.runner import _make_simulator, build_diagram
-from cmd_drake.scenario import ActuatorsConfig, load_scenario
+from pydrake.common import RandomGenerator
+
+from cmd_drake.diagram import build as build_diagram, make_simulator
+from cmd_drake.config.actuators import ActuatorsConfig
+from cmd_drake.scenario import load_scenario
 
 BALANCE = Path(__file__).resolve().parents[1] / "diagrams" / "balance.yaml"
 
@@ -46,7 +49,7 @@ def loop_rates(scenario, repeat):
     built = None
     for _ in range(repeat):
         built = build_diagram(scenario)
-        simulator, _ = _make_simulator(scenario, built, 0.0)
+        simulator = make_simulator(built, RandomGenerator(scenario.random_seed))
         simulator.Initialize()
         w0, c0 = time.perf_counter(), time.process_time()
         simulator.AdvanceTo(scenario.duration)
@@ -70,7 +73,7 @@ def recorded_readings(scenario):
     E.EkfCore.step = spy
     try:
         built = build_diagram(scenario)
-        simulator, _ = _make_simulator(scenario, built, 0.0)
+        simulator = make_simulator(built, RandomGenerator(scenario.random_seed))
         simulator.Initialize()
         simulator.AdvanceTo(scenario.duration)
     finally:
@@ -119,7 +122,7 @@ def profile(scenario, top):
     import cProfile
     import pstats
     built = build_diagram(scenario)
-    simulator, _ = _make_simulator(scenario, built, 0.0)
+    simulator = make_simulator(built, RandomGenerator(scenario.random_seed))
     simulator.Initialize()
     prof = cProfile.Profile()
     prof.enable()

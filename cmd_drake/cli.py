@@ -139,7 +139,31 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_scenario_options(parser):
+    parser.add_argument("--seed", metavar="N", type=_seed, default=None,
+                        help="the run's random seed (sensor errors and noise; default: the "
+                             "scenario's random_seed); the same seed gives the same run")
+    parser.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                        dest="overrides",
+                        help="override a scenario field, typed and checked like the file "
+                             "(e.g. --set controller.R=10 --set duration=3); repeatable")
+    parser.add_argument("--scenario-text", metavar="YAML", default=None,
+                        help="YAML merged over the scenario's fields, e.g. "
+                             "'{controller: {R: 10}}'")
+
+
+def _seed(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 0 <= value < 2 ** 32:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2^32), got {value}")
+    return value
+
+
 def _add_estimator_option(parser):
+    _add_scenario_options(parser)
     parser.add_argument("--estimator", choices=("ekf", "none"), default=None,
                         help="close the loop on the EKF's estimate (plant -> sensors -> EKF -> "
                              "controller, thesis 4.6) or on the true state (default: the "
@@ -159,17 +183,18 @@ def _load_params(filename):
 
 def _cmd_run(args) -> int:
     from cmd_drake.scenario import load_scenario
-    scenario = load_scenario(args.scenario)
+    scenario = load_scenario(args.scenario, overrides=args.overrides,
+                             scenario_text=args.scenario_text)
     if args.duration is not None:
         scenario = scenario.replace(duration=args.duration)
     return _run(scenario, args)
 
 
 def _cmd_track(args) -> int:
+    from cmd_drake.config.trajectories import TrajectoryFileReference
+    from cmd_drake.config.tvlqr import TvlqrControllerConfig
     from cmd_drake.params import CmdParameters
-    from cmd_drake.scenario import Scenario
-    from cmd_drake.systems.trajectory_source import TrajectoryFileReference
-    from cmd_drake.systems.tvlqr import TvlqrControllerConfig
+    from cmd_drake.scenario import Scenario, override_scenario
     path = Path(args.trajectory)
     reference = TrajectoryFileReference(file=str(path.resolve()))
     params = CmdParameters.prototype()
@@ -179,12 +204,14 @@ def _cmd_track(args) -> int:
                         controller=TvlqrControllerConfig(), reference=reference,
                         description=f"TVLQR tracking of {path}", plant=params,
                         initial_state=[float(v) for v in trajectory.initial_state])
+    scenario = override_scenario(scenario, args.overrides, args.scenario_text, name)
     return _run(scenario, args)
 
 
 def _run(scenario, args) -> int:
     """Build, simulate and write a scenario's outputs (``run`` and ``track``)."""
-    from cmd_drake.runner import build_diagram, run_scenario
+    from cmd_drake.diagram import build
+    from cmd_drake.runner import run_scenario
     if getattr(args, "estimator", None) is not None:
         scenario = scenario.replace(estimator=args.estimator)
     out = Path(args.out) if args.out is not None else Path("out") / scenario.name
@@ -198,13 +225,14 @@ def _run(scenario, args) -> int:
     if args.meshcat:
         # Build once before serving anything: a scenario that cannot be wired
         # fails here.  (run_scenario builds before it writes anything.)
-        build_diagram(scenario)
+        build(scenario)
         from pydrake.geometry import Meshcat, MeshcatParams
         meshcat = Meshcat(MeshcatParams(host="localhost"))
         print(f"Meshcat: {meshcat.web_url()}  (open it in a browser; running at real time)",
               flush=True)
         realtime = 1.0
-    result = run_scenario(scenario, out_dir=out, meshcat=meshcat, realtime_rate=realtime)
+    result = run_scenario(scenario, out_dir=out, meshcat=meshcat, realtime_rate=realtime,
+                          seed=getattr(args, "seed", None))
     print(format_summary(result.summary))
     print(f"wrote {out}/: {', '.join(Path(p).name for p in result.files.values())}")
     if meshcat is not None and sys.stdin.isatty():

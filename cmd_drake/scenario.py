@@ -24,9 +24,10 @@ Fields
 ``duration`` (required)
     Simulated time (s), > 0.
 ``controller`` (required)
-    A mapping with a ``type``; one of `CONTROLLER_TYPES` (``lqr``: see
-    `LqrControllerConfig`).  Later controllers (tvlqr, backstepping, mpc) are
-    added as further types.
+    A mapping with a ``type``: one of the registered controller configs
+    (`cmd_drake.config.CONTROLLERS`: ``lqr``, ``velocity_lqr``,
+    ``body_velocity``, ``inertial_velocity``, ``backstepping_position``,
+    ``tvlqr``, ``mpc``, ``pfl``).
 ``description``
     Free text.
 ``plant``
@@ -34,9 +35,9 @@ Fields
 ``initial_state``
     8 numbers ``[x, y, phi, theta_p, vx, vy, dphi, dtheta_p]`` (default zeros).
 ``reference``
-    A mapping with a ``type``; one of `REFERENCE_TYPES` (``setpoint``: see
-    `SetpointReference`; ``waypoints``, ``trajectory``: planned trajectories
-    for ``controller.type: tvlqr``, see `cmd_drake.systems.trajectory_source`).
+    A mapping with a ``type``: one of the registered reference configs
+    (`cmd_drake.config.REFERENCES`: ``setpoint``, ``velocity``,
+    ``waypoints``, ``trajectory``, ``random_drive``, ``square_wave``).
     Absent: hold the upright origin.
 ``upright_limit_rad``
     |theta_p| past which the robot counts as fallen (default pi/2: the body
@@ -58,260 +59,63 @@ Fields
 ``log_rate_hz``
     Sample rate of the state log (default 100 Hz); the torques are logged at
     every control step.
-``realtime_rate``
-    0 (default): as fast as possible; 1: paced at real time.
-``integrator``
-    See `IntegratorConfig` (default: fixed-step RK3 at the control period).
+``simulator``
+    Drake's own ``SimulatorConfig`` (``integration_scheme``,
+    ``max_step_size``, ``accuracy``, ``use_error_control``,
+    ``target_realtime_rate``, ``publish_every_time_step``), applied with
+    ``ApplySimulatorConfig``.  Fields left out take the scenario defaults
+    (`default_simulator_config`): fixed-step RK3 with the step equal to the
+    control period, as fast as possible.  (Renamed from ``integrator`` /
+    ``realtime_rate``: old files get a one-line error saying what to write.)
+``random_seed``
+    The seed of the run's randomness (sensor errors and noise live in the
+    Context: ``diagram.SetRandomContext(context, RandomGenerator(seed))``).
+
+Any field can be overridden when loading (`load_scenario`'s ``overrides``:
+``["controller.R=10", "duration=3"]``, each value YAML; or ``scenario_text``,
+YAML merged over the file), typed and validated like the file.
 
 Every error (unknown key, missing required field, bad value, unknown
 controller or reference type, invalid robot parameter) is a `ScenarioError`
 with a one-line message ``<source>: <field>: <reason>``.
 """
 
+import copy
 import dataclasses
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import List, Optional, Union
+from typing import List, Optional, Sequence, get_args, get_origin, get_type_hints
 
-import numpy as np
-
-from cmd_drake.validation import finite_number as _finite, finite_vector as _vector
+from cmd_drake.config import CONTROLLERS, ESTIMATORS, REFERENCES, load_registry
+from cmd_drake.config.actuators import ActuatorsConfig
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.systems.actuators import (PROTOTYPE_KINETIC_FRICTION, CoggingParameters,
-                                         WheelMotorParameters)
-from cmd_drake.systems.ekf import EkfEstimatorConfig
-from cmd_drake.systems.lqr import (DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ,
-                                   DEFAULT_TORQUE_LIMIT)
+from cmd_drake.validation import finite_number as _finite, finite_vector as _vector
 
-STATE_NAMES = ("x", "y", "phi", "theta_p", "vx", "vy", "dphi", "dtheta_p")
+load_registry()
 
+from cmd_drake.systems.ekf import EkfEstimatorConfig  # noqa: E402
+from cmd_drake.systems.plant import STATE_NAMES  # noqa: E402,F401  (re-exported)
 
-# ----------------------------------------------------------------------------
-# Controllers
-# ----------------------------------------------------------------------------
-@dataclass
-class LqrControllerConfig:
-    """``type: lqr``: the discrete LQR of `cmd_drake.systems.lqr`.
-
-    ``Q`` is the diagonal of the state weight (8, order of the state),
-    ``R`` the input weight (``R I``), ``rate_hz`` the update rate and
-    ``torque_limit`` the per-wheel saturation (N m).  Defaults: the gentle
-    weights of `cmd_drake.systems.lqr.DEFAULT_Q_DIAG` / `DEFAULT_R`, 500 Hz,
-    0.1 N m.
-    """
-
-    type: str = "lqr"
-    Q: List[float] = field(default_factory=lambda: list(DEFAULT_Q_DIAG))
-    R: float = DEFAULT_R
-    rate_hz: float = DEFAULT_RATE_HZ
-    torque_limit: float = DEFAULT_TORQUE_LIMIT
-
-    def validate(self, where="controller"):
-        _vector(f"{where}.Q", self.Q, 8)
-        if any(q < 0 for q in self.Q):
-            raise ScenarioError(f"{where}.Q: the diagonal must be >= 0, got {list(self.Q)}")
-        _finite(f"{where}.R", self.R, positive=True)
-        _finite(f"{where}.rate_hz", self.rate_hz, positive=True)
-        _finite(f"{where}.torque_limit", self.torque_limit, positive=True)
-
-    @property
-    def period(self) -> float:
-        return 1.0 / self.rate_hz
-
-    def make_controller(self, params: CmdParameters):
-        """Design the gain and build the system; returns ``(system, info)``.
-
-        The system has input ports ``state`` and ``reference`` (8 each) and
-        the output port ``wheel_torques`` (the contract of every controller
-        type, see `cmd_drake.runner`).
-        """
-        from cmd_drake.systems.lqr import make_lqr_controller
-        system, design = make_lqr_controller(params, np.asarray(self.Q), self.R,
-                                             rate_hz=self.rate_hz,
-                                             torque_limit=self.torque_limit)
-        info = {"type": self.type, "rate_hz": self.rate_hz, "torque_limit_Nm": self.torque_limit,
-                "Q_diag": list(self.Q), "R": self.R,
-                "closed_loop_max_abs_eigenvalue":
-                    float(np.max(np.abs(design.closed_loop_eigenvalues)))}
-        return system, info
+#: Kept for existing importers: the registries of `cmd_drake.config`.
+CONTROLLER_TYPES, REFERENCE_TYPES = CONTROLLERS, REFERENCES
+ESTIMATOR_NAMES = ("none",) + tuple(ESTIMATORS)
 
 
-#: Controller ``type`` -> config dataclass.  Add later controllers here.
-CONTROLLER_TYPES = {"lqr": LqrControllerConfig}
-# Backstepping controllers of thesis ch. 5 (cmd_drake.systems.backstepping).
-from cmd_drake.systems.backstepping import (BodyVelocityControllerConfig,  # noqa: E402
-                                            InertialVelocityControllerConfig,
-                                            PositionControllerConfig, VelocityReference)
-CONTROLLER_TYPES.update({"body_velocity": BodyVelocityControllerConfig,
-                         "inertial_velocity": InertialVelocityControllerConfig,
-                         "backstepping_position": PositionControllerConfig})
-ControllerConfig = Union[LqrControllerConfig, BodyVelocityControllerConfig,
-                         InertialVelocityControllerConfig, PositionControllerConfig]
-# TVLQR trajectory tracking of thesis ch. 7 (cmd_drake.systems.tvlqr).
-from cmd_drake.systems.tvlqr import TvlqrControllerConfig  # noqa: E402
-CONTROLLER_TYPES["tvlqr"] = TvlqrControllerConfig
-ControllerConfig = Union[ControllerConfig, TvlqrControllerConfig]
-# Dual-mode model predictive control of thesis ch. 6 (cmd_drake.systems.mpc).
-from cmd_drake.systems.mpc import MpcControllerConfig  # noqa: E402
-CONTROLLER_TYPES["mpc"] = MpcControllerConfig
-ControllerConfig = Union[ControllerConfig, MpcControllerConfig]
+def default_simulator_config(period: float):
+    """The scenario's default ``SimulatorConfig``: fixed-step RK3 with the step
+    equal to the control ``period`` (every step inside one zero-order-hold
+    interval; BENCHMARKS.md has the accuracy of the alternatives), accuracy
+    1e-6 (used only with error control), as fast as possible."""
+    from pydrake.systems.analysis import SimulatorConfig
+    return SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=float(period),
+                           accuracy=1e-6, use_error_control=False, target_realtime_rate=0.0)
 
 
-# ----------------------------------------------------------------------------
-# References
-# ----------------------------------------------------------------------------
-@dataclass
-class SetpointReference:
-    """``type: setpoint``: a step to the pose ``target = [x, y, phi]``.
-
-    The reference state is ``[x, y, phi, 0, 0, 0, 0, 0]`` (upright, at rest)
-    from ``time_s`` on (default 0) and the upright origin before.
-    """
-
-    type: str = "setpoint"
-    target: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    time_s: float = 0.0
-
-    def validate(self, where="reference"):
-        _vector(f"{where}.target", self.target, 3)
-        _finite(f"{where}.time_s", self.time_s, nonnegative=True)
-
-    def state(self, t: float = math.inf) -> np.ndarray:
-        """Reference state (8) at time t."""
-        x = np.zeros(8)
-        if t >= self.time_s:
-            x[:3] = self.target
-        return x
-
-    def position(self, t):
-        """Reference (x, y) at the times ``t`` (array), shape (len(t), 2)."""
-        t = np.asarray(t, dtype=float)
-        on = (t >= self.time_s)[:, None]
-        return np.where(on, np.asarray(self.target[:2], dtype=float)[None, :], 0.0)
-
-    def make_source(self):
-        """A Drake source system with an 8-vector output: the reference state."""
-        from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
-        from pydrake.trajectories import PiecewisePolynomial
-        if self.time_s == 0:
-            return ConstantVectorSource(self.state())
-        values = np.column_stack([np.zeros(8), self.state(), self.state()])
-        pp = PiecewisePolynomial.ZeroOrderHold([0.0, self.time_s, self.time_s + 1.0], values)
-        return TrajectorySource(pp)
-
-
-#: Reference ``type`` -> config dataclass.
-REFERENCE_TYPES = {"setpoint": SetpointReference, "velocity": VelocityReference}
-ReferenceConfig = Union[SetpointReference, VelocityReference]
-# Planned trajectories of thesis ch. 7 (cmd_drake.systems.trajectory_source).
-from cmd_drake.systems.trajectory_source import (TrajectoryFileReference,  # noqa: E402
-                                                 WaypointsReference)
-REFERENCE_TYPES.update({"waypoints": WaypointsReference, "trajectory": TrajectoryFileReference})
-ReferenceConfig = Union[ReferenceConfig, WaypointsReference, TrajectoryFileReference]
-# A seeded random drive back to the start, for dead-reckoning drift (4.6, Fig 4.20).
-from cmd_drake.systems.ekf import RandomDriveReference  # noqa: E402
-REFERENCE_TYPES["random_drive"] = RandomDriveReference
-ReferenceConfig = Union[ReferenceConfig, RandomDriveReference]
-
-
-# ----------------------------------------------------------------------------
-# Simulation settings
-# ----------------------------------------------------------------------------
-_SCHEMES = ("runge_kutta2", "runge_kutta3", "runge_kutta5", "bogacki_shampine3", "radau3")
-
-
-@dataclass
-class IntegratorConfig:
-    """How Drake's Simulator integrates the plant between control steps.
-
-    Default: ``runge_kutta3`` in fixed-step mode with the step equal to the
-    control period (``max_step_s: null``), so every step lies inside one
-    zero-order-hold interval.  On balance.yaml this is within 6e-8 m and
-    2e-7 m/s of RK5 at accuracy 1e-12 with 3 derivative evaluations per 2 ms;
-    RK3 with error control at 1e-6 is only slightly more accurate (3e-8 m) and
-    about 1.2x slower, fixed-step RK2 about 1.3x faster but 300x less accurate
-    (2e-5 m).  ``fixed_step: false`` uses error control at ``accuracy``.
-    """
-
-    scheme: str = "runge_kutta3"
-    fixed_step: bool = True
-    max_step_s: Optional[float] = None
-    accuracy: float = 1e-6
-
-    def validate(self, where="integrator"):
-        if self.scheme not in _SCHEMES:
-            raise ScenarioError(f"{where}.scheme: unknown integrator {self.scheme!r} "
-                                f"(known: {', '.join(_SCHEMES)})")
-        if self.max_step_s is not None:
-            _finite(f"{where}.max_step_s", self.max_step_s, positive=True)
-        _finite(f"{where}.accuracy", self.accuracy, positive=True)
-
-
-ESTIMATORS = ("none", "ekf")
-
-
-@dataclass
-class ActuatorsConfig:
-    """``actuators:``: the wheel motors of 4.3 in the loop
-    (`cmd_drake.systems.actuators`), wired by `cmd_drake.runner`::
-
-        controller -> [MotorCompensation] -> WheelMotors -> plant
-
-    ``saturation``, ``torque_limit`` (N m; null: the motor controllers'
-    ``params.motor.controller_torque_limit``), ``cogging``, ``cogging_model``
-    (a Fourier series, default 2.5 mN m at 48 cycles/rev), ``friction``,
-    ``kinetic_friction`` (N m, 3.5e-3 on the prototype),
-    ``friction_rate_width`` (rad/s): the fields of
-    `cmd_drake.systems.actuators.WheelMotorParameters` (every effect on by
-    default).  ``compensation: true`` adds the thesis' cogging feed-forward
-    and friction offset (with the motors' own model), fed the true state and
-    wheel angles, or with ``estimator: ekf`` the estimate and the encoder
-    angles.  The sensors see the applied torques (physics); the EKF's
-    acceleration compensation sees ``filter_torques``: ``command`` (default,
-    the controller's command: what the robot means to apply, it cannot
-    measure cogging or friction) or ``applied`` (the motors' output, an
-    oracle).  Measured on balance.yaml on the estimate: with compensation
-    both give a pitch-estimate RMS error of 4.3e-4 / 4.1e-4 rad; without,
-    the command's unmodelled cogging and friction raise it to 1.2e-2 rad
-    (applied: 4.1e-4).
-    """
-
-    saturation: bool = True
-    torque_limit: Optional[float] = None
-    cogging: bool = True
-    cogging_model: CoggingParameters = field(default_factory=CoggingParameters)
-    friction: bool = True
-    kinetic_friction: float = PROTOTYPE_KINETIC_FRICTION
-    friction_rate_width: float = 0.1
-    compensation: bool = False
-    filter_torques: str = "command"
-
-    def validate(self, where="actuators"):
-        for name in ("saturation", "cogging", "friction", "compensation"):
-            if not isinstance(getattr(self, name), bool):
-                raise ScenarioError(f"{where}.{name}: must be true or false, "
-                                    f"got {getattr(self, name)!r}")
-        if self.torque_limit is not None:
-            _finite(f"{where}.torque_limit", self.torque_limit, positive=True)
-        _finite(f"{where}.kinetic_friction", self.kinetic_friction, nonnegative=True)
-        _finite(f"{where}.friction_rate_width", self.friction_rate_width, positive=True)
-        if self.filter_torques not in ("command", "applied"):
-            raise ScenarioError(f"{where}.filter_torques: must be command or applied, "
-                                f"got {self.filter_torques!r}")
-        try:
-            self.cogging_model.validate()
-        except ParameterError as e:
-            raise ScenarioError(f"{where}.cogging_model: {e}") from None
-
-    def motors(self) -> WheelMotorParameters:
-        """The `WheelMotorParameters` of this section."""
-        return WheelMotorParameters(
-            saturation=self.saturation, torque_limit=self.torque_limit, cogging=self.cogging,
-            cogging_model=self.cogging_model, friction=self.friction,
-            kinetic_friction=self.kinetic_friction,
-            friction_rate_width=self.friction_rate_width)
+def _simulator_schema():
+    from pydrake.systems.analysis import SimulatorConfig
+    return SimulatorConfig
 
 
 @dataclass
@@ -320,18 +124,18 @@ class Scenario:
 
     name: str
     duration: float
-    controller: ControllerConfig
+    controller: object
     description: str = ""
     plant: CmdParameters = field(default_factory=CmdParameters.prototype)
     initial_state: List[float] = field(default_factory=lambda: [0.0] * 8)
-    reference: Optional[ReferenceConfig] = None
+    reference: Optional[object] = None
     upright_limit_rad: float = math.pi / 2
     estimator: str = "none"
     ekf: EkfEstimatorConfig = field(default_factory=EkfEstimatorConfig)
     actuators: Optional[ActuatorsConfig] = None
     log_rate_hz: float = 100.0
-    realtime_rate: float = 0.0
-    integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
+    simulator: Optional[object] = None
+    random_seed: int = 0
 
     def __post_init__(self):
         self.validate()
@@ -342,12 +146,12 @@ class Scenario:
         if any(c in self.name for c in "/\\") or self.name in (".", ".."):
             raise ScenarioError(f"name: must not contain path separators, got {self.name!r}")
         _finite("duration", self.duration, positive=True)
-        if not isinstance(self.controller, tuple(CONTROLLER_TYPES.values())):
+        if not isinstance(self.controller, tuple(CONTROLLERS.values())):
             raise ScenarioError(f"controller: must be one of the controller configs, "
                                 f"got {type(self.controller).__name__}")
         self.controller.validate("controller")
         if self.reference is not None:
-            if not isinstance(self.reference, tuple(REFERENCE_TYPES.values())):
+            if not isinstance(self.reference, tuple(REFERENCES.values())):
                 raise ScenarioError(f"reference: must be one of the reference configs, "
                                     f"got {type(self.reference).__name__}")
             self.reference.validate("reference")
@@ -362,9 +166,9 @@ class Scenario:
         if abs(self.initial_state[3]) >= self.upright_limit_rad:
             raise ScenarioError(f"initial_state[3]: theta_p = {self.initial_state[3]!r} is "
                                 f"already past upright_limit_rad = {self.upright_limit_rad!r}")
-        if self.estimator not in ESTIMATORS:
+        if self.estimator not in ESTIMATOR_NAMES:
             raise ScenarioError(f"estimator: unknown estimator {self.estimator!r} "
-                                f"(known: {', '.join(ESTIMATORS)})")
+                                f"(known: {', '.join(ESTIMATOR_NAMES)})")
         if not isinstance(self.ekf, EkfEstimatorConfig):
             raise ScenarioError(f"estimator: the EKF's configuration must be an "
                                 f"EkfEstimatorConfig, got {type(self.ekf).__name__}")
@@ -378,19 +182,47 @@ class Scenario:
                                     f"got {type(self.actuators).__name__}")
             self.actuators.validate("actuators")
         _finite("log_rate_hz", self.log_rate_hz, positive=True)
-        _finite("realtime_rate", self.realtime_rate, nonnegative=True)
-        self.integrator.validate("integrator")
-        check = getattr(self.controller, "check_scenario", None)
-        if check is not None:  # cross-checks of controller, reference, plant and start
-            check(self)
+        if self.simulator is not None:
+            _validate_simulator(self.simulator)
+        if isinstance(self.random_seed, bool) or not isinstance(self.random_seed, int) \
+                or not 0 <= self.random_seed < 2 ** 32:
+            raise ScenarioError(f"random_seed: must be an integer in [0, 2^32), "
+                                f"got {self.random_seed!r}")
+        self.controller.check_scenario(self)  # cross-checks of controller, reference, start
 
     @property
     def torque_limit(self) -> float:
         return float(self.controller.torque_limit)
 
+    @property
+    def estimator_config(self):
+        """The estimator's config, or None when the controller sees the true state."""
+        return None if self.estimator == "none" else self.ekf
+
+    def simulator_config(self):
+        """The ``SimulatorConfig`` this scenario runs with (`default_simulator_config`
+        when the file gives none)."""
+        if self.simulator is not None:
+            return self.simulator
+        period = self.controller.period
+        return default_simulator_config(period if period > 0 else 1.0 / self.log_rate_hz)
+
     def replace(self, **changes) -> "Scenario":
         """A validated copy with some fields changed."""
         return dataclasses.replace(self, **changes)
+
+
+def _validate_simulator(config):
+    from pydrake.systems.analysis import GetIntegrationSchemes
+    if not isinstance(config, _simulator_schema()):
+        raise ScenarioError(f"simulator: must be a SimulatorConfig, got {type(config).__name__}")
+    schemes = GetIntegrationSchemes()
+    if config.integration_scheme not in schemes:
+        raise ScenarioError(f"simulator.integration_scheme: unknown integrator "
+                            f"{config.integration_scheme!r} (known: {', '.join(schemes)})")
+    _finite("simulator.max_step_size", config.max_step_size, positive=True)
+    _finite("simulator.accuracy", config.accuracy, positive=True)
+    _finite("simulator.target_realtime_rate", config.target_realtime_rate, nonnegative=True)
 
 
 # ----------------------------------------------------------------------------
@@ -398,26 +230,108 @@ class Scenario:
 # ----------------------------------------------------------------------------
 _REQUIRED = ("name", "duration", "controller")
 
+#: Fields of earlier scenario files and what to write instead.
+_RENAMED = {
+    "integrator": "write simulator: {integration_scheme: ..., use_error_control: ..., "
+                  "max_step_size: ..., accuracy: ...} (Drake's SimulatorConfig) instead of "
+                  "integrator: {scheme, fixed_step, max_step_s, accuracy}",
+    "realtime_rate": "write simulator: {target_realtime_rate: ...} instead",
+}
+
+
+def _yaml_loader():
+    """PyYAML's safe loader reading ``1e-8`` as a number (YAML 1.2's float
+    syntax; YAML 1.1 wants ``1.0e-8``), so that a quoted ``"5"`` is the only
+    way a string reaches a numeric field -- and is rejected there."""
+    global _LOADER
+    if _LOADER is None:
+        import re
+
+        import yaml
+
+        class Loader(yaml.SafeLoader):
+            pass
+
+        Loader.add_implicit_resolver(
+            "tag:yaml.org,2002:float",
+            re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                        |[-+]?\.(?:inf|Inf|INF)
+                        |\.(?:nan|NaN|NAN))$""", re.X),
+            list("-+0123456789."))
+        _LOADER = Loader
+    return _LOADER
+
+
+_LOADER = None
+
+
+def _yaml(text):
+    import yaml
+    return yaml.load(text, Loader=_yaml_loader())
+
 
 def _one_line(e) -> str:
     return " ".join(str(e).split()) or type(e).__name__
 
 
+def _check_types(schema, key, value, name):
+    """Reject a string where the schema wants a number (``R: "5"``): Drake's
+    loader would convert it silently."""
+    try:
+        hints = get_type_hints(schema)
+    except Exception:
+        return
+    want = hints.get(key)
+    if want is None:
+        return
+    origin, args = get_origin(want), get_args(want)
+    if origin is not None and type(None) in args:       # Optional[X]
+        rest = [a for a in args if a is not type(None)]
+        if value is None or len(rest) != 1:
+            return
+        want = rest[0]
+        origin, args = get_origin(want), get_args(want)
+    if want in (float, int):
+        if isinstance(value, str) or isinstance(value, bool):
+            raise ScenarioError(f"{name}: must be a number, got {value!r}")
+    elif origin in (list, List) and args and args[0] in (float, int) \
+            and isinstance(value, list):
+        for i, v in enumerate(value):
+            if isinstance(v, (str, bool)):
+                raise ScenarioError(f"{name}[{i}]: must be a number, got {v!r}")
+    elif dataclasses.is_dataclass(want) and isinstance(value, dict):
+        for k, v in value.items():
+            _check_types(want, k, v, f"{name}.{k}")
+
+
 def _load_section(schema, raw, where, source, defaults=None):
     """Load the mapping ``raw`` into ``schema`` key by key with Drake's
     ``yaml_load_typed`` so that every error names its field."""
-    from pydrake.common.yaml import yaml_load_typed
     import yaml
+    from pydrake.common.yaml import yaml_load_typed
     if raw is None:
         raw = {}
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: {where}: must be a mapping, got {raw!r}")
     obj = defaults if defaults is not None else schema()
-    known = [f.name for f in dataclasses.fields(schema)]
+    if dataclasses.is_dataclass(schema):
+        known = [f.name for f in dataclasses.fields(schema)]
+    else:  # a bound Drake config (SimulatorConfig): its fields are in __fields__
+        types = {f.name: f.type for f in schema.__fields__}
+        known = list(types)
     for key, value in raw.items():
         name = f"{where}.{key}" if where else str(key)
         if key not in known:
             raise ScenarioError(f"{source}: {name}: unknown field (known: {', '.join(known)})")
+        if dataclasses.is_dataclass(schema):
+            try:
+                _check_types(schema, key, value, name)
+            except ScenarioError as e:
+                raise ScenarioError(f"{source}: {e}") from None
+        elif types[key] in (float, int) and isinstance(value, (str, bool)):
+            raise ScenarioError(f"{source}: {name}: must be a number, got {value!r}")
         try:
             obj = yaml_load_typed(schema=schema, data=yaml.safe_dump({key: value}),
                                   defaults=obj)
@@ -440,34 +354,182 @@ def _load_variant(registry, raw, where, source, what):
     return _load_section(registry[kind], raw, where, source)
 
 
-def load_scenario(filename=None, *, text=None) -> Scenario:
+def _parse_override(text: str, source: str):
+    """``"a.b.c=VALUE"`` -> (["a", "b", "c"], value parsed as YAML)."""
+    import yaml
+    if "=" not in text:
+        raise ScenarioError(f"{source}: --set {text!r}: expected KEY=VALUE "
+                            f"(e.g. controller.R=10)")
+    key, value = text.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(p.strip() for p in parts):
+        raise ScenarioError(f"{source}: --set {text!r}: empty field name in {key!r}")
+    try:
+        parsed = _yaml(value) if value.strip() else None
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{source}: --set {key}: not valid YAML ({_one_line(e)})") from None
+    return [p.strip() for p in parts], parsed
+
+
+def _merge(base: dict, over: dict) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def apply_overrides(raw: dict, overrides: Sequence[str] = (), scenario_text: str = None,
+                    source: str = "scenario") -> dict:
+    """The raw scenario mapping with ``scenario_text`` (YAML, merged field by
+    field, as hardware_sim's ``--scenario_text``) and then each ``KEY=VALUE``
+    of ``overrides`` applied (a dotted key into nested mappings)."""
+    import yaml
+    raw = copy.deepcopy(raw)
+    if scenario_text:
+        try:
+            over = _yaml(scenario_text)
+        except yaml.YAMLError as e:
+            raise ScenarioError(f"--scenario-text: not valid YAML ({_one_line(e)})") from None
+        if over is not None and not isinstance(over, dict):
+            raise ScenarioError("--scenario-text: must be a mapping of scenario fields")
+        raw = _merge(raw, over or {})
+    for text in overrides:
+        parts, value = _parse_override(text, source)
+        node = raw
+        for i, p in enumerate(parts[:-1]):
+            child = node.get(p)
+            if child is None or isinstance(child, str):
+                # e.g. estimator: ekf -> a mapping with its type kept
+                child = {} if child is None else {"type": child}
+                node[p] = child
+            if not isinstance(child, dict):
+                raise ScenarioError(f"--set {'.'.join(parts)}: {'.'.join(parts[:i + 1])} "
+                                    f"is not a mapping")
+            node = child
+        node[parts[-1]] = value
+    return raw
+
+
+def read_scenario_text(filename) -> str:
+    """The text of a scenario file (`ScenarioError` naming the file if unreadable)."""
+    source = str(filename)
+    path = Path(filename)
+    if path.is_dir():
+        raise ScenarioError(f"{source}: is a directory, not a scenario file")
+    if not path.exists():
+        raise ScenarioError(f"{source}: no such file")
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise ScenarioError(f"{source}: cannot read ({e.strerror or _one_line(e)})") from None
+    if b"\0" in data:
+        raise ScenarioError(f"{source}: not a YAML text file (binary data)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise ScenarioError(f"{source}: not a UTF-8 text file (byte {e.start})") from None
+
+
+def load_scenario(filename=None, *, text=None, overrides: Sequence[str] = (),
+                  scenario_text: str = None) -> Scenario:
     """Load and validate a scenario from a YAML file or text.
+
+    Parameters
+    ----------
+    filename : path, optional
+    text : str, optional
+        The YAML itself (give exactly one of ``filename`` and ``text``).
+    overrides : sequence of str
+        ``KEY=VALUE`` strings applied over the file (``controller.R=10``).
+    scenario_text : str, optional
+        YAML merged over the file's fields.
 
     Raises
     ------
     ScenarioError
         One line naming the source, the field and the reason.
     """
-    from pydrake.common.yaml import yaml_load
+    import yaml
     if (filename is None) == (text is None):
         raise ScenarioError("load_scenario: give exactly one of filename or text")
     source = str(filename) if filename is not None else "scenario"
     if filename is not None:
-        path = Path(filename)
-        if not path.is_file():
-            raise ScenarioError(f"{source}: no such file")
-        try:
-            text = path.read_text()
-        except OSError as e:
-            raise ScenarioError(f"{source}: cannot read ({_one_line(e)})") from None
+        text = read_scenario_text(filename)
     try:
-        raw = yaml_load(data=text)
-    except Exception as e:
+        raw = _yaml(text)
+    except yaml.YAMLError as e:
         raise ScenarioError(f"{source}: not valid YAML ({_one_line(e)})") from None
+    if raw is None:
+        raise ScenarioError(f"{source}: empty scenario (needs at least "
+                            f"{', '.join(_REQUIRED)})")
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: the document must be a mapping of scenario fields")
+    raw = apply_overrides(raw, overrides, scenario_text, source)
+    return scenario_from_dict(raw, source)
+
+
+def override_scenario(scenario: Scenario, overrides: Sequence[str] = (),
+                      scenario_text: str = None, source: str = "scenario") -> Scenario:
+    """``scenario`` with ``KEY=VALUE`` overrides and ``scenario_text`` (YAML)
+    loaded over its current values, typed and checked as in a file (a section
+    without a ``type`` is loaded over the scenario's own section)."""
+    raw = apply_overrides({}, overrides, scenario_text, source)
+    if not raw:
+        return scenario
+    known = [f.name for f in dataclasses.fields(Scenario)]
+    changes = {}
+    for key, value in raw.items():
+        if key in _RENAMED:
+            raise ScenarioError(f"{source}: {key}: renamed: {_RENAMED[key]}")
+        if key not in known:
+            raise ScenarioError(f"{source}: {key}: unknown field (known: {', '.join(known)})")
+        current = getattr(scenario, key)
+        registry = {"controller": CONTROLLERS, "reference": REFERENCES}.get(key)
+        if registry is not None:
+            if isinstance(value, dict) and "type" not in value and current is not None:
+                changes[key] = _load_section(type(current), value, key, source, defaults=current)
+            else:
+                changes[key] = _load_variant(registry, value, key, source, key)
+        elif key == "estimator":
+            if isinstance(value, dict):
+                kind = value.get("type", scenario.estimator if scenario.estimator != "none"
+                                 else "ekf")
+                body = {k: v for k, v in value.items() if k != "type"}
+                changes["ekf"] = _load_section(EkfEstimatorConfig, body, key, source,
+                                               defaults=scenario.ekf)
+                value = kind
+            changes["estimator"] = value
+        elif key == "simulator":
+            changes[key] = _load_section(_simulator_schema(), value, key, source,
+                                         defaults=scenario.simulator_config())
+        elif key in ("plant", "actuators", "ekf"):
+            schema = {"plant": CmdParameters, "actuators": ActuatorsConfig,
+                      "ekf": EkfEstimatorConfig}[key]
+            changes[key] = None if value is None and key == "actuators" else _load_section(
+                schema, value, key, source, defaults=current if current is not None else schema())
+        else:
+            scalars = _ScalarFields(**{n: getattr(scenario, n) for n in _SCALAR_NAMES})
+            try:
+                _check_types(_ScalarFields, key, value, key)
+            except ScenarioError as e:
+                raise ScenarioError(f"{source}: {e}") from None
+            changes[key] = getattr(_load_section(_ScalarFields, {key: value}, "", source,
+                                                 defaults=scalars), key)
+    try:
+        return scenario.replace(**changes)
+    except ScenarioError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+
+
+def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
+    """A validated `Scenario` from a mapping of its YAML fields."""
     known = [f.name for f in dataclasses.fields(Scenario)]
     for key in raw:
+        if key in _RENAMED:
+            raise ScenarioError(f"{source}: {key}: renamed: {_RENAMED[key]}")
         if key not in known:
             raise ScenarioError(f"{source}: {key}: unknown field (known: {', '.join(known)})")
     for key in _REQUIRED:
@@ -475,9 +537,9 @@ def load_scenario(filename=None, *, text=None) -> Scenario:
             raise ScenarioError(f"{source}: {key}: missing required field")
 
     kwargs = {}
-    kwargs["controller"] = _load_variant(CONTROLLER_TYPES, raw["controller"], "controller",
+    kwargs["controller"] = _load_variant(CONTROLLERS, raw["controller"], "controller",
                                          source, "controller")
-    kwargs["reference"] = _load_variant(REFERENCE_TYPES, raw.get("reference"), "reference",
+    kwargs["reference"] = _load_variant(REFERENCES, raw.get("reference"), "reference",
                                         source, "reference")
     if "plant" in raw:
         try:
@@ -485,17 +547,27 @@ def load_scenario(filename=None, *, text=None) -> Scenario:
                                             defaults=CmdParameters.prototype())
         except ParameterError as e:
             raise ScenarioError(f"{source}: plant.{e}") from None
-    if "integrator" in raw:
-        kwargs["integrator"] = _load_section(IntegratorConfig, raw["integrator"], "integrator",
-                                             source)
     if raw.get("actuators") is not None:
         kwargs["actuators"] = _load_section(ActuatorsConfig, raw["actuators"], "actuators",
                                             source)
+    if raw.get("simulator") is not None:
+        period = kwargs["controller"].period
+        rate = raw.get("log_rate_hz", 100.0)
+        default = default_simulator_config(
+            period if period > 0 else 1.0 / (rate if isinstance(rate, (int, float))
+                                             and rate > 0 else 100.0))
+        kwargs["simulator"] = _load_section(_simulator_schema(), raw["simulator"], "simulator",
+                                            source, defaults=default)
     raw = _load_estimator(raw, kwargs, source)
-    scalars = _load_section(_ScalarFields, {k: v for k, v in raw.items()
-                                            if k in _SCALAR_NAMES}, "", source)
+    scalars = {k: v for k, v in raw.items() if k in _SCALAR_NAMES}
+    for k, v in scalars.items():
+        try:
+            _check_types(_ScalarFields, k, v, k)
+        except ScenarioError as e:
+            raise ScenarioError(f"{source}: {e}") from None
+    loaded = _load_section(_ScalarFields, scalars, "", source)
     for name in _SCALAR_NAMES:
-        kwargs[name] = getattr(scalars, name)
+        kwargs[name] = getattr(loaded, name)
     try:
         return Scenario(**kwargs)
     except ScenarioError as e:
@@ -510,13 +582,14 @@ def _load_estimator(raw, kwargs, source):
     if isinstance(est, dict):
         if "type" not in est:
             raise ScenarioError(f"{source}: estimator.type: missing (known: ekf)")
-        if est["type"] != "ekf":
+        if est["type"] not in ESTIMATORS:
             raise ScenarioError(f"{source}: estimator.type: unknown estimator {est['type']!r} "
-                                f"(known: ekf; or write estimator: none)")
+                                f"(known: {', '.join(ESTIMATORS)}; or write estimator: none)")
         if section is not None:
             raise ScenarioError(f"{source}: ekf: give the EKF's fields either in "
                                 f"estimator: {{type: ekf, ...}} or in ekf:, not both")
-        section, raw = est, dict(raw, estimator="ekf")
+        section = {k: v for k, v in est.items()}
+        raw = dict(raw, estimator=est["type"])
     if section is not None:
         try:
             kwargs["ekf"] = _load_section(EkfEstimatorConfig, section,
@@ -538,7 +611,7 @@ class _ScalarFields:
     upright_limit_rad: float = math.pi / 2
     estimator: str = "none"
     log_rate_hz: float = 100.0
-    realtime_rate: float = 0.0
+    random_seed: int = 0
 
 
 _SCALAR_NAMES = [f.name for f in dataclasses.fields(_ScalarFields)]

@@ -27,7 +27,8 @@ reference:
 upright_limit_rad: 1.5707963267948966  # pi/2: |theta_p| past this counts as fallen
 estimator: none
 log_rate_hz: 100.0
-realtime_rate: 0.0   # 0: as fast as possible; the CLI's --meshcat paces at 1
-integrator:
-  scheme: runge_kutta3
-  fixed_step: true   # one RK3 step per 2 ms control period
+simulator:          # Drake's SimulatorConfig
+  integration_scheme: runge_kutta3
+  use_error_control: false   # fixed step: one RK3 step per 2 ms control period
+  max_step_size: 0.002
+  target_realtime_rate: 0.0  # as fast as possible; the CLI's --meshcat paces at 1

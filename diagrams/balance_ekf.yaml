@@ -44,7 +44,7 @@ estimator:
     acceleration_compensation: model  # none: the thesis' filter (loses this catch)
     velocity_model: inertial          # body: the author's random walk of (vx, vy)
 log_rate_hz: 100.0
-realtime_rate: 0.0
-integrator:
-  scheme: runge_kutta3
-  fixed_step: true
+simulator:
+  integration_scheme: runge_kutta3
+  use_error_control: false
+  max_step_size: 0.002

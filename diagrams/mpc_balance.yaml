@@ -24,7 +24,7 @@ controller:
 reference:
   type: setpoint
   target: [0.0, 1.0, 0.0]
-integrator:
-  scheme: runge_kutta3
-  fixed_step: true
-  max_step_s: 0.002    # 10 RK3 steps per 20 ms control period
+simulator:
+  integration_scheme: runge_kutta3
+  use_error_control: false
+  max_step_size: 0.002    # 10 RK3 steps per 20 ms control period

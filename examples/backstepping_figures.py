@@ -27,8 +27,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from cmd_drake.diagram import build, simulate
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.backstepping import simulate, square_wave_response
+from cmd_drake.systems.backstepping import DIAGNOSTICS, LAW_STATE
 
 REPO = Path(__file__).resolve().parents[1]
 DIAGRAMS = REPO / "diagrams"
@@ -53,8 +54,28 @@ def _finish(fig, axes, path):
     return path
 
 
+class _Run:
+    """A run's logs at the control updates (`RunResult.per_update`), with the
+    backstepping law's state (``law``: what the update at t_k read) and
+    diagnostics (``diag``) by column name."""
+
+    def __init__(self, result):
+        u = result.per_update()
+        self.t, self.x, self.tau = u["t"], u["x"], u["tau"]
+        self._law, self._diag = u["law_state_before"], u["diagnostics"]
+        self.realtime_factor = result.summary["realtime_factor"]
+
+    def law(self, name):
+        return self._law[:, LAW_STATE.index(name)]
+
+    def diag(self, name):
+        return self._diag[:, DIAGNOSTICS.index(name)]
+
+
 def figure_5_1(out, duration):
-    t, x, w, tau = square_wave_response(duration=duration)
+    scenario = load_scenario(DIAGRAMS / "pfl_square_wave.yaml").replace(duration=duration)
+    run = simulate(build(scenario))
+    t, x, tau = run.times, run.states, run.torques
     fig = Figure(figsize=(7, 7))
     axes = fig.subplots(3, 1, sharex=True)
     for j, name in ((4, r"$v_x$"), (6, r"$\dot\phi$"), (7, r"$\dot\theta_p$")):
@@ -73,7 +94,8 @@ def figure_5_1(out, duration):
 
 def _run(name, duration):
     scenario = load_scenario(DIAGRAMS / f"{name}.yaml")
-    return scenario, simulate(scenario, duration=duration)
+    scenario = scenario.replace(duration=duration, log_rate_hz=scenario.controller.rate_hz)
+    return scenario, _Run(simulate(build(scenario)))
 
 
 def figure_5_7(out, duration):

@@ -17,34 +17,20 @@ import time
 from pathlib import Path
 
 import numpy as np
-from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
-
-from cmd_drake import CmdParameters
-from cmd_drake.systems.lqr import DEFAULT_Q_DIAG, DEFAULT_R, make_lqr_controller
-from cmd_drake.systems.plant import CmdPlant
+from cmd_drake.config.lqr import LqrControllerConfig
+from cmd_drake.config.references import SetpointReference
+from cmd_drake.diagram import build, simulate
+from cmd_drake.scenario import Scenario
 from cmd_drake.visualization.plots import plot_path, plot_states, plot_torques
 
 
-def build(params, target_xy=(0.0, 1.0), torque_limit=0.1, rate_hz=500.0):
-    """The closed loop: plant, LQR controller, reference and loggers."""
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("cmd_plant", CmdPlant(params))
-    controller, design = make_lqr_controller(params, Q=DEFAULT_Q_DIAG, R=DEFAULT_R,
-                                             rate_hz=rate_hz, torque_limit=torque_limit)
-    builder.AddNamedSystem("lqr_controller", controller)
-    x_ref = np.zeros(8)
-    x_ref[:2] = target_xy
-    reference = builder.AddNamedSystem("reference", ConstantVectorSource(x_ref))
-    builder.Connect(plant.GetOutputPort("state"), controller.GetInputPort("state"))
-    builder.Connect(reference.get_output_port(), controller.GetInputPort("reference"))
-    builder.Connect(controller.GetOutputPort("wheel_torques"), plant.GetInputPort("wheel_torques"))
-    state_log = LogVectorOutput(plant.GetOutputPort("state"), builder, 0.01)
-    torque_log = LogVectorOutput(controller.GetOutputPort("wheel_torques"), builder,
-                                 controller.period)
-    diagram = builder.Build()
-    return diagram, plant, design, state_log, torque_log, x_ref
+def balance_scenario(theta0=0.3, target_xy=(0.0, 1.0), torque_limit=0.1, rate_hz=500.0,
+                     duration=10.0):
+    """The closed loop as data: the prototype, the LQR and a set point."""
+    return Scenario(name="balance_lqr", duration=duration,
+                    controller=LqrControllerConfig(rate_hz=rate_hz, torque_limit=torque_limit),
+                    reference=SetpointReference(target=[target_xy[0], target_xy[1], 0.0]),
+                    initial_state=[0.0, 0.0, 0.0, theta0, 0.0, 0.0, 0.0, 0.0])
 
 
 def main(argv=None):
@@ -57,38 +43,24 @@ def main(argv=None):
     args = parser.parse_args(argv)
     duration = 0.2 if args.smoke else args.duration
 
-    params = CmdParameters.prototype()
-    diagram, plant, design, state_log, torque_log, x_ref = build(params)
-    print(f"LQR at {1 / design.dt:.0f} Hz, K =\n{np.array2string(design.K, precision=3)}")
-    print(f"closed-loop |z|max = {np.max(np.abs(design.closed_loop_eigenvalues)):.5f}")
-
-    simulator = Simulator(diagram)
-    # Fixed-step RK3, one step per control period (see cmd_drake.runner).
-    integrator = simulator.get_mutable_integrator()
-    integrator.set_maximum_step_size(design.dt)
-    integrator.set_fixed_step_mode(True)
-    context = simulator.get_mutable_context()
-    x0 = np.array([0.0, 0.0, 0.0, args.theta0, 0.0, 0.0, 0.0, 0.0])
-    plant.SetState(plant.GetMyContextFromRoot(context), x0)
-    simulator.Initialize()
-    wall = time.perf_counter()
-    simulator.AdvanceTo(duration)
-    wall = time.perf_counter() - wall
-
-    log = state_log.FindLog(context)
-    t, x = log.sample_times(), log.data().T
-    tlog = torque_log.FindLog(context)
-    # The torque logged at t_k+1 is the one held on [t_k, t_k+1) (cmd_drake.runner).
-    t_tau, tau = tlog.sample_times()[1:] - design.dt, tlog.data().T[1:]
-    print(f"simulated {duration:g} s in {wall:.3f} s ({duration / wall:.1f}x real time)")
+    built = build(balance_scenario(args.theta0, duration=duration))
+    K = built.controller.K
+    print(f"LQR at {1 / built.period:.0f} Hz, K =\n{np.array2string(K, precision=3)}")
+    print(f"closed-loop |z|max = "
+          f"{built.controller_info['closed_loop_max_abs_eigenvalue']:.5f}")
+    # Fixed-step RK3, one step per control period (the scenario's default simulator).
+    run = simulate(built)
+    t, x, x_ref = run.times, run.states, run.references
+    t_tau, tau = run.torque_times, run.torques   # tau[k] is held from t_tau[k]
+    print(f"simulated {duration:g} s in {run.wall_s:.3f} s "
+          f"({duration / run.wall_s:.1f}x real time)")
     print(f"final (x, y) = ({x[-1, 0]:.4f}, {x[-1, 1]:.4f}) m, theta_p = {x[-1, 3]:.5f} rad, "
           f"max |tau| = {np.max(np.abs(tau)):.4f} N m")
 
     out = Path(args.out)
-    plot_states(t, x, out / "states.png", reference=np.tile(x_ref, (len(t), 1)),
-                title="LQR balance (Python API)")
+    plot_states(t, x, out / "states.png", reference=x_ref, title="LQR balance (Python API)")
     plot_torques(t_tau, tau, out / "torques.png", limit=0.1)
-    plot_path(x[:, 0], x[:, 1], out / "path.png", reference_xy=x_ref[:2])
+    plot_path(x[:, 0], x[:, 1], out / "path.png", reference_xy=x_ref[-1, :2])
     print(f"plots in {out}/")
     return 0
 

@@ -30,7 +30,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.scenario import LqrControllerConfig, Scenario
+from cmd_drake.config.lqr import LqrControllerConfig
+from cmd_drake.scenario import Scenario
 from cmd_drake.systems.ekf import (EkfCore, EkfEstimatorConfig, EkfParameters,
                                    RandomDriveReference)
 from cmd_drake.systems.faults import SensorFault

@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake import CmdParameters
-from cmd_drake.control.mpc import MpcSettings
-from cmd_drake.systems.mpc import (DIAGNOSTICS, MODE_LQR, MODE_QP, MpcController,
-                                   cached_design, simulate_closed_loop)
+from cmd_drake.config.mpc import MpcControllerConfig
+from cmd_drake.config.references import SetpointReference
+from cmd_drake.diagram import build, simulate
+from cmd_drake.scenario import Scenario, default_simulator_config
+from cmd_drake.systems.mpc import DIAGNOSTICS, MODE_LQR, MODE_QP
 
 CASES = {  # initial state, reference state
     "lean_step": ([0, 0, 0, 0.3, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0, 0, 0]),
@@ -89,16 +90,27 @@ def main(argv=None):
     args = parser.parse_args(argv)
     duration = 0.3 if args.smoke else args.duration
 
-    params = CmdParameters.prototype()
-    settings = MpcSettings(nc=args.nc)
-    design = cached_design(params, settings)
+    config = MpcControllerConfig(nc=args.nc, solver=args.solver)
+    settings = config.settings()
+    x0, x_ref = CASES[args.case]
+    scenario = Scenario(name=f"mpc_{args.case}", duration=duration, controller=config,
+                        reference=SetpointReference(target=list(map(float, x_ref[:3]))),
+                        initial_state=list(map(float, x0)), log_rate_hz=config.rate_hz,
+                        simulator=default_simulator_config(0.002))
+    built = build(scenario)
+    controller = built.controller
+    design = controller.design
     tset = design.terminal_set
     print(f"MPC at {settings.rate_hz:g} Hz, n_c = {design.nc}: {design.n_z} QP variables, "
           f"{design.qp.A.shape[0]} constraints; terminal set {tset.G.shape[0]} rows "
           f"(t* = {tset.steps}); lambda = {design.lam:.1f} (min {design.lambda_min:.1f})")
-    controller = MpcController(design, solver=args.solver)
-    x0, x_ref = CASES[args.case]
-    run = simulate_closed_loop(controller, params, x0, x_ref, duration)
+    result = simulate(built)
+    run = {"t_end": result.summary["duration_s"], "wall_s": result.wall_s, "fell": result.fell}
+    if result.fell:
+        print(f"{args.case}: fell at t = {run['t_end']:.2f} s")
+        return 1
+    run.update((k, v) for k, v in result.per_update().items() if k in ("t", "x", "tau",
+                                                                        "diagnostics"))
     D, x, tau = run["diagnostics"], run["x"], run["tau"]
     qp = D[:, 2] == MODE_QP
     st = controller.stats

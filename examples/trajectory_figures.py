@@ -81,7 +81,7 @@ def main(argv=None):
     for key in names:
         scenario = load_scenario(REPO / "diagrams" / f"{FIGURES[key]}.yaml")
         if key == "trj" and args.trj:
-            from cmd_drake.systems.trajectory_source import TrajectoryFileReference
+            from cmd_drake.config.trajectories import TrajectoryFileReference
             ref = TrajectoryFileReference(file=str(Path(args.trj).resolve()))
             traj = ref.trajectory(scenario.plant)
             scenario = scenario.replace(reference=ref, duration=traj.duration + 0.5,

@@ -15,11 +15,34 @@ from cmd_drake.control import backstepping_laws as bl
 from cmd_drake.control import inertial_velocity_law as iv
 from cmd_drake.control import steady_state as ss
 from cmd_drake.scenario import CONTROLLER_TYPES, REFERENCE_TYPES, load_scenario
+from cmd_drake.diagram import build, simulate as simulate_built
 from cmd_drake.systems.backstepping import (DIAGNOSTICS, LAW_STATE, BacksteppingController,
-                                            BacksteppingLaw, simulate, square_wave_response)
+                                            BacksteppingLaw)
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 CONVERGED = 3e-3  # |theta_p - theta_pr| (rad) below which the inner loop counts as converged
+
+
+class simulate:
+    """A backstepping scenario's run through the wiring layer, its logs row by row
+    at the control updates (`RunResult.per_update`): ``t``, ``x`` (the state at
+    ``t_k``), ``law_state`` (the controller state the update at ``t_k`` reads),
+    ``diagnostics`` and ``tau`` (what it computed), ``reference``."""
+
+    def __init__(self, scenario, duration):
+        s = scenario.replace(duration=duration, log_rate_hz=scenario.controller.rate_hz)
+        built = build(s)
+        result = simulate_built(built)
+        u = result.per_update()
+        self.t, self.x, self.reference, self.tau = u["t"], u["x"], u["reference"], u["tau"]
+        self.law_state, self.diagnostics = u["law_state_before"], u["diagnostics"]
+        self.controller, self.wall_s = built.controller, result.wall_s
+
+    def diag(self, name):
+        return self.diagnostics[:, DIAGNOSTICS.index(name)]
+
+    def law(self, name):
+        return self.law_state[:, LAW_STATE.index(name)]
 
 
 def inertial_velocity(x):
@@ -172,7 +195,11 @@ class Fig51Test(unittest.TestCase):
     """Fig 5.1: with the PFL feedback, a 0.25 Hz unit square wave in each of w."""
 
     def test_square_wave_response(self):
-        t, x, w, tau = square_wave_response(duration=6.0)
+        s = load_scenario(DIAGRAMS / "pfl_square_wave.yaml").replace(duration=6.0)
+        r = simulate_built(build(s))
+        t, x, tau = r.times, r.states, r.torques
+        np.testing.assert_array_equal(r.references[:, 3:], 0.0)
+        np.testing.assert_array_equal(np.abs(r.references[:, :3]), 1.0)   # w = +-1
         tri = np.interp(t % 4.0, [0, 1, 3, 4], [0, 1, -1, 0])  # integral of sign(cos(pi t / 2))
         for j, name in ((4, "vx"), (6, "dphi"), (7, "dtheta_p")):
             err = np.max(np.abs(x[:, j] - tri))

@@ -32,7 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.runner import build_diagram, run_scenario
+from cmd_drake.diagram import build as build_diagram
+from cmd_drake.runner import run_scenario
 from cmd_drake.scenario import load_scenario
 from cmd_drake.systems.ekf import EkfParameters, RandomDriveReference
 

@@ -8,7 +8,8 @@ import numpy as np
 
 from cmd_drake import CmdParameters
 from cmd_drake.errors import ParameterError
-from cmd_drake.scenario import SetpointReference, load_scenario
+from cmd_drake.config.references import SetpointReference
+from cmd_drake.scenario import load_scenario
 from cmd_drake.systems.lqr import (LqrBalanceController, design_lqr, linearize_upright,
                                    make_lqr_controller)
 

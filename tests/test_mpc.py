@@ -13,13 +13,34 @@ from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.scenario import load_scenario
 from cmd_drake.systems.lqr import (LqrBalanceController, linearize_upright,
                                    zoh_discretize)
-from cmd_drake.systems.mpc import (MODE_LQR, MODE_QP, MpcController, MpcQp, cached_design,
-                                   simulate_closed_loop)
+from cmd_drake.config.lqr import LqrControllerConfig
+from cmd_drake.config.mpc import MpcControllerConfig, cached_design
+from cmd_drake.config.references import SetpointReference
+from cmd_drake.diagram import build, simulate
+from cmd_drake.scenario import Scenario, default_simulator_config
+from cmd_drake.systems.mpc import MODE_LQR, MODE_QP, MpcQp
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 LEAN_STEP_X0 = [0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0]   # diagrams/balance.yaml's case
 STEP_Y = [0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 TAU = 0.1
+
+
+def simulate_closed_loop(config, x0, x_ref, duration):
+    """``plant <- controller <- set point`` through the wiring layer (fixed-step RK3
+    at 2 ms), logged at the control updates: ``x`` (the state at ``t_k``),
+    ``tau`` (held from ``t_k``), ``diagnostics`` (of the update at ``t_k``),
+    ``fell``, ``t_end`` and the ``controller`` system."""
+    s = Scenario(name="mpc_loop", duration=duration, controller=config,
+                 reference=SetpointReference(target=list(x_ref[:3])), initial_state=list(x0),
+                 log_rate_hz=config.rate_hz, simulator=default_simulator_config(0.002))
+    built = build(s)
+    r = simulate(built)
+    out = {"fell": r.fell, "t_end": r.summary["duration_s"], "controller": built.controller}
+    if not r.fell:
+        u = r.per_update()
+        out.update(x=u["x"], tau=u["tau"], diagnostics=u.get("diagnostics"))
+    return out
 
 
 def _points_in_set(tset, n, rng, scale):
@@ -184,8 +205,8 @@ class ClosedLoopTest(unittest.TestCase):
     def setUpClass(cls):
         cls.params = CmdParameters.prototype()
         cls.d = cached_design(cls.params, MpcSettings())
-        cls.ctrl = MpcController(cls.d)
-        cls.loop = simulate_closed_loop(cls.ctrl, cls.params, LEAN_STEP_X0, STEP_Y, 5.0)
+        cls.loop = simulate_closed_loop(MpcControllerConfig(), LEAN_STEP_X0, STEP_Y, 5.0)
+        cls.ctrl = cls.loop["controller"]
 
     def test_lean_and_step_is_recovered_within_the_torque_limit(self):
         r = self.loop
@@ -212,8 +233,10 @@ class ClosedLoopTest(unittest.TestCase):
 
     def test_the_same_gain_saturated_falls(self):
         # The MPC's terminal law itself (the aggressive LQR at 50 Hz), clipped at 0.1 N m.
-        lqr = LqrBalanceController(self.d.K, rate_hz=50.0, torque_limit=TAU)
-        r = simulate_closed_loop(lqr, self.params, LEAN_STEP_X0, STEP_Y, 2.0)
+        config = MpcControllerConfig()
+        lqr = LqrControllerConfig(Q=config.Q, R=config.R, rate_hz=50.0, torque_limit=TAU)
+        r = simulate_closed_loop(lqr, LEAN_STEP_X0, STEP_Y, 2.0)
+        np.testing.assert_allclose(r["controller"].K, self.d.K, rtol=1e-6, atol=1e-9)
         self.assertTrue(r["fell"])
         self.assertLess(r["t_end"], 1.0)
 
@@ -229,7 +252,7 @@ class ThesisFiguresTest(unittest.TestCase):
         cls.d = cached_design(cls.params, cls.settings)
 
     def _run(self, x0, ref, duration=4.0):
-        r = simulate_closed_loop(MpcController(self.d), self.params, x0, ref, duration)
+        r = simulate_closed_loop(MpcControllerConfig(), x0, ref, duration)
         self.assertFalse(r["fell"])
         return r
 

@@ -10,8 +10,10 @@ import numpy as np
 
 from cmd_drake import CmdParameters
 from cmd_drake.errors import ScenarioError
-from cmd_drake.scenario import (CONTROLLER_TYPES, IntegratorConfig, LqrControllerConfig,
-                                Scenario, SetpointReference, load_scenario)
+from cmd_drake.config.lqr import LqrControllerConfig
+from cmd_drake.config.references import SetpointReference
+from cmd_drake.scenario import (CONTROLLER_TYPES, Scenario, default_simulator_config,
+                                load_scenario, override_scenario)
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 
@@ -50,8 +52,22 @@ class BalanceYamlTest(unittest.TestCase):
         self.assertIsNone(s.reference)
         self.assertEqual(s.upright_limit_rad, math.pi / 2)
         self.assertEqual(s.controller, LqrControllerConfig())
-        self.assertEqual(s.integrator, IntegratorConfig())
-        self.assertEqual(s.realtime_rate, 0.0)
+        self.assertIsNone(s.simulator)
+        config = s.simulator_config()   # fixed-step RK3 at the control period
+        self.assertEqual(config.integration_scheme, "runge_kutta3")
+        self.assertFalse(config.use_error_control)
+        self.assertEqual(config.max_step_size, 1.0 / s.controller.rate_hz)
+        self.assertEqual(config.target_realtime_rate, 0.0)
+        self.assertEqual(s.random_seed, 0)
+
+    def test_simulator_section_is_drakes_config(self):
+        from pydrake.systems.analysis import SimulatorConfig
+        s = load_scenario(text=MINIMAL + "simulator: {accuracy: 1e-8, use_error_control: true}\n")
+        self.assertIsInstance(s.simulator, SimulatorConfig)
+        self.assertEqual(s.simulator.accuracy, 1e-8)
+        self.assertTrue(s.simulator.use_error_control)
+        # the fields not given keep the scenario defaults (not Drake's 0.01 s step)
+        self.assertEqual(s.simulator.max_step_size, default_simulator_config(0.002).max_step_size)
 
     def test_plant_fields_override_the_prototype(self):
         s = load_scenario(text=MINIMAL + "plant: {m_p: 3.0, motor: {controller_current_limit: 4.0}}\n")
@@ -77,6 +93,39 @@ class BalanceYamlTest(unittest.TestCase):
 
     def test_registry_has_lqr(self):
         self.assertIs(CONTROLLER_TYPES["lqr"], LqrControllerConfig)
+
+
+class OverrideTest(unittest.TestCase):
+    """``--set KEY=VALUE`` / ``--scenario-text``: typed and checked like the file."""
+
+    def test_set_and_scenario_text(self):
+        s = load_scenario(DIAGRAMS / "balance.yaml",
+                          overrides=["controller.R=10", "duration=3", "simulator.accuracy=1e-8"],
+                          scenario_text="{reference: {target: [0, 2, 0]}}")
+        self.assertEqual(s.controller.R, 10.0)
+        self.assertEqual(s.duration, 3.0)
+        self.assertEqual(s.simulator.accuracy, 1e-8)
+        self.assertEqual(s.reference.target, [0.0, 2.0, 0.0])
+        self.assertEqual(s.controller.Q, [0.05, 0.05, 0.05, 1.0, 0.1, 0.1, 0.1, 0.1])
+
+    def test_override_an_existing_scenario(self):
+        s = load_scenario(DIAGRAMS / "balance.yaml")
+        t = override_scenario(s, ["controller.R=7", "estimator=ekf", "random_seed=4"])
+        self.assertEqual((t.controller.R, t.estimator, t.random_seed), (7.0, "ekf", 4))
+        self.assertEqual(s.controller.R, 5.0)            # the original is unchanged
+        self.assertEqual(override_scenario(s, []), s)
+
+    def test_bad_overrides(self):
+        for overrides, regex in [(['controller.R="5"'], r"controller.R: must be a number"),
+                                 (["controller.R=-1"], r"controller.R: must be positive"),
+                                 (["nope=1"], r"nope: unknown field"),
+                                 (["controller.gain=1"], r"controller.gain: unknown field"),
+                                 (["R"], r"--set 'R': expected KEY=VALUE"),
+                                 (["duration.x=1"], r"duration is not a mapping")]:
+            with self.subTest(overrides=overrides):
+                with self.assertRaisesRegex(ScenarioError, regex) as cm:
+                    load_scenario(DIAGRAMS / "balance.yaml", overrides=overrides)
+                self.assertNotIn("\n", str(cm.exception))
 
 
 class ScenarioErrorTest(unittest.TestCase):
@@ -109,7 +158,20 @@ class ScenarioErrorTest(unittest.TestCase):
         (MINIMAL + "reference: {type: setpoint, target: [1, 2]}\n", r"reference.target: needs 3"),
         (MINIMAL + "estimator: ukf\n", r"estimator: unknown estimator 'ukf'"),
         (MINIMAL + "log_rate_hz: 0\n", r"log_rate_hz: must be positive"),
-        (MINIMAL + "integrator: {scheme: euler}\n", r"integrator.scheme: unknown integrator"),
+        (MINIMAL + "simulator: {integration_scheme: euler}\n",
+         r"simulator.integration_scheme: unknown integrator 'euler'"),
+        (MINIMAL + "simulator: {step: 1}\n", r"simulator.step: unknown field"),
+        (MINIMAL + "integrator: {scheme: runge_kutta3}\n",
+         r"integrator: renamed: write simulator: \{integration_scheme"),
+        (MINIMAL + "realtime_rate: 1\n", r"realtime_rate: renamed: write simulator: "
+                                         r"\{target_realtime_rate"),
+        ('name: t\nduration: 1\ncontroller: {type: lqr, R: "5"}\n',
+         r"controller.R: must be a number, got '5'"),
+        ('name: t\nduration: "1"\ncontroller: {type: lqr}\n', r"duration: must be a number"),
+        (MINIMAL + 'initial_state: [0, 0, 0, "0.1", 0, 0, 0, 0]\n',
+         r"initial_state\[3\]: must be a number"),
+        (MINIMAL + "random_seed: -3\n", r"random_seed: must be an integer"),
+        ("", r"empty scenario"),
         ("name: a/b\nduration: 1\ncontroller: {type: lqr}\n", r"name: must not contain path"),
         ("- 1\n- 2\n", r"must be a mapping"),
         ("name: [\n", r"not valid YAML"),
@@ -128,6 +190,23 @@ class ScenarioErrorTest(unittest.TestCase):
     def test_missing_file(self):
         with self.assertRaisesRegex(ScenarioError, r"nope.yaml: no such file"):
             load_scenario("nope.yaml")
+
+    def test_directory_binary_and_empty_files(self):
+        with tempfile.TemporaryDirectory() as d:
+            with self.assertRaisesRegex(ScenarioError, r"^\S+: is a directory, not a scenario"):
+                load_scenario(d)
+            binary = Path(d) / "b.yaml"
+            binary.write_bytes(bytes(range(256)))
+            with self.assertRaisesRegex(ScenarioError, r"b.yaml: not a YAML text file"):
+                load_scenario(binary)
+            latin = Path(d) / "l.yaml"
+            latin.write_bytes(b"name: caf\xe9\n")
+            with self.assertRaisesRegex(ScenarioError, r"l.yaml: not a UTF-8 text file"):
+                load_scenario(latin)
+            empty = Path(d) / "e.yaml"
+            empty.write_text("")
+            with self.assertRaisesRegex(ScenarioError, r"e.yaml: empty scenario"):
+                load_scenario(empty)
 
     def test_file_name_in_message(self):
         with tempfile.TemporaryDirectory() as d:

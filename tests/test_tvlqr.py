@@ -257,7 +257,7 @@ class ClosedLoopTest(unittest.TestCase):
         self.assertLess(s["rms_position_error_m"], 0.01)           # measured 3.5 mm
 
     def test_tvlqr_needs_a_trajectory_reference(self):
-        from cmd_drake.runner import build_diagram
+        from cmd_drake.diagram import build as build_diagram
         from cmd_drake.scenario import load_scenario
         text = ("name: t\nduration: 1\ncontroller: {type: tvlqr}\n"
                 "reference: {type: setpoint, target: [0, 1, 0]}\n")
@@ -277,8 +277,8 @@ class TrackTrjTest(unittest.TestCase):
         require(TRJ_DIR)
         from cmd_drake.runner import run_scenario
         from cmd_drake.scenario import Scenario
-        from cmd_drake.systems.trajectory_source import TrajectoryFileReference
-        from cmd_drake.systems.tvlqr import TvlqrControllerConfig
+        from cmd_drake.config.trajectories import TrajectoryFileReference
+        from cmd_drake.config.tvlqr import TvlqrControllerConfig
         rms = {}
         for f in sorted(TRJ_DIR.glob("*.trj")):
             with self.subTest(file=f.name):

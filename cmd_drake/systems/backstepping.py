@@ -70,13 +70,12 @@ internals logged), `PflFeedback` and `square_wave_response` (thesis Fig 5.1).
 
 import dataclasses
 import math
-from dataclasses import dataclass, field
-from typing import List, Optional
+from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from cmd_drake.validation import real_number as _check_number
 from cmd_drake.control.backstepping_laws import (BodyVelocityGains, PositionGains,
                                                  SteadyStateModel, body_velocity_law,
                                                  body_velocity_lyapunov, position_law,
@@ -86,7 +85,7 @@ from cmd_drake.control.inertial_velocity_law import (InertialVelocityGains,
                                                      inertial_velocity_lyapunov,
                                                      steady_inertial_leans)
 from cmd_drake.control.pfl import PartialFeedbackLinearization
-from cmd_drake.errors import DomainError, ParameterError, ScenarioError
+from cmd_drake.errors import DomainError, ParameterError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
 
@@ -446,358 +445,6 @@ class BacksteppingController(DiscreteTorqueController):
         discrete_state.set_value(self._diag_index, diag)
 
 
-# ----------------------------------------------------------------------------
-# Scenario configs (registered in cmd_drake.scenario)
-# ----------------------------------------------------------------------------
-def _validate_dataclass(obj, where):
-    try:
-        obj.validate()
-    except ParameterError as e:
-        raise ScenarioError(f"{where}.{e}") from None
-
-
-@dataclass
-class _BacksteppingConfigBase:
-    """Validation, construction and scenario checks shared by the three controller
-    configs.  Each subclass declares the fields (``gains``, ``inner``, ``rate_hz``,
-    ``torque_limit``, ``rate_at``, in its own YAML order) and the class attributes
-    ``_mode`` and ``_reference_kind``."""
-
-    def validate(self, where="controller"):
-        self._validate_common(where)
-
-    def make_controller(self, params: CmdParameters):
-        return self._build(params, self._mode)
-
-    def _validate_common(self, where):
-        _validate_dataclass(self.gains, f"{where}.gains")
-        _validate_dataclass(self.inner, f"{where}.inner")
-        _check_number(f"{where}.rate_hz", self.rate_hz, positive=True)
-        if not math.isfinite(self.rate_hz):
-            raise ScenarioError(f"{where}.rate_hz: must be finite, got {self.rate_hz!r}")
-        _check_number(f"{where}.torque_limit", self.torque_limit, positive=True)
-        if self.rate_at not in ("theta_pr", "theta_ss"):
-            raise ScenarioError(f"{where}.rate_at: must be 'theta_pr' or 'theta_ss', "
-                                f"got {self.rate_at!r}")
-
-    @property
-    def period(self) -> float:
-        return 1.0 / self.rate_hz
-
-    def _build(self, params, mode, position_gains=None):
-        system = BacksteppingController(params, mode, self.gains, position_gains=position_gains,
-                                        inner=self.inner, rate_hz=self.rate_hz,
-                                        torque_limit=self.torque_limit, rate_at=self.rate_at)
-        info = {"type": self.type, "rate_hz": self.rate_hz,
-                "torque_limit_Nm": self.torque_limit if math.isfinite(self.torque_limit)
-                else None,
-                "gains": dataclasses.asdict(self.gains),
-                "inner": dataclasses.asdict(self.inner), "rate_at": self.rate_at}
-        if position_gains is not None:
-            info["position_gains"] = dataclasses.asdict(position_gains)
-        return system, info
-
-    def check_scenario(self, scenario):
-        """Cross-checks against the rest of the scenario (called by Scenario.validate):
-        the reference type and A_ss, the start inside the constraint set."""
-        where = "controller"
-        ref = scenario.reference
-        want = self._reference_kind
-        kind = None if ref is None else getattr(ref, "type", None)
-        frame = getattr(ref, "frame", None)
-        ok = (kind == "setpoint") if want == "setpoint" else (kind == "velocity" and
-                                                              frame == want)
-        if not ok:
-            need = "type: setpoint" if want == "setpoint" else f"type: velocity, frame: {want}"
-            got = "none" if ref is None else f"{kind}" + (f" ({frame})" if frame else "")
-            raise ScenarioError(f"reference: the {self.type} controller needs a reference with "
-                                f"{need}, got {got}")
-        key = (repr(scenario.plant), repr(self), repr(ref), repr(list(scenario.initial_state)))
-        if key in _CHECKED:
-            return
-        try:
-            system = BacksteppingLaw(
-                scenario.plant, self._mode, self.gains,
-                position_gains=getattr(self, "position_gains", None), inner=self.inner,
-                rate_hz=self.rate_hz, torque_limit=self.torque_limit, rate_at=self.rate_at)
-        except ParameterError as e:
-            raise ScenarioError(f"{where}.{e}") from None
-        try:
-            if want == "setpoint":
-                system.check_position_bounds()
-            else:
-                system.check_reference(np.asarray(ref.velocity, dtype=float))
-        except DomainError as e:
-            # check_reference's messages already start with "reference: "
-            raise ScenarioError(f"controller: {e}" if want == "setpoint" else str(e)) from None
-        try:
-            system.initial_law_state(np.asarray(scenario.initial_state, dtype=float))
-        except DomainError as e:
-            raise ScenarioError(str(e)) from None
-        if len(_CHECKED) > 64:
-            _CHECKED.clear()
-        _CHECKED.add(key)
-
-
-#: Scenario checks already passed (validation runs several times per run).
-_CHECKED = set()
-
-
-@dataclass
-class BodyVelocityControllerConfig(_BacksteppingConfigBase):
-    """``type: body_velocity``: the body-frame velocity backstepping controller (5.3).
-
-    ``gains`` (`BodyVelocityGains`: Kv, Kdphi, Kr, Kw1, Kw2, theta_p_max,
-    w1_max, w2_max, K_slow_theta_p, K_slow_dtheta_p), ``inner``
-    (`InnerLoopGains`), ``rate_hz`` (500), ``torque_limit`` (``.inf``: none),
-    ``rate_at`` (``theta_pr``).  Needs ``reference: {type: velocity, frame: body}``.
-    """
-
-    type: str = "body_velocity"
-    gains: BodyVelocityGains = field(default_factory=BodyVelocityGains)
-    inner: InnerLoopGains = field(default_factory=InnerLoopGains)
-    rate_hz: float = DEFAULT_RATE_HZ
-    torque_limit: float = math.inf
-    rate_at: str = "theta_pr"
-
-    _mode = "body_velocity"
-    _reference_kind = "body"
-
-
-@dataclass
-class InertialVelocityControllerConfig(_BacksteppingConfigBase):
-    """``type: inertial_velocity``: the inertial-frame velocity controller (5.4).
-
-    ``gains`` (`InertialVelocityGains`: ..., ``vxf_max`` bounds ``|w1 - vy dphi|``);
-    otherwise as `BodyVelocityControllerConfig`.  Needs
-    ``reference: {type: velocity, frame: inertial}``.
-    """
-
-    type: str = "inertial_velocity"
-    gains: InertialVelocityGains = field(default_factory=InertialVelocityGains)
-    inner: InnerLoopGains = field(default_factory=InnerLoopGains)
-    rate_hz: float = DEFAULT_RATE_HZ
-    torque_limit: float = math.inf
-    rate_at: str = "theta_pr"
-
-    _mode = "inertial_velocity"
-    _reference_kind = "inertial"
-
-
-@dataclass
-class PositionControllerConfig(_BacksteppingConfigBase):
-    """``type: backstepping_position``: the global position controller (5.5) over the
-    inertial velocity controller.
-
-    ``position_gains`` (`PositionGains`: K_vr, K_p, K_dphir, K_phi, v_max,
-    dphi_max, K_slow) and the inner velocity controller's ``gains``
-    (`InertialVelocityGains`).  Needs ``reference: {type: setpoint}``.
-    """
-
-    type: str = "backstepping_position"
-    gains: InertialVelocityGains = field(default_factory=InertialVelocityGains)
-    position_gains: PositionGains = field(default_factory=PositionGains)
-    inner: InnerLoopGains = field(default_factory=InnerLoopGains)
-    rate_hz: float = DEFAULT_RATE_HZ
-    torque_limit: float = math.inf
-    rate_at: str = "theta_pr"
-
-    _mode = "position"
-    _reference_kind = "setpoint"
-
-    def validate(self, where="controller"):
-        self._validate_common(where)
-        _validate_dataclass(self.position_gains, f"{where}.position_gains")
-
-    def make_controller(self, params: CmdParameters):
-        return self._build(params, self._mode, self.position_gains)
-
-
-# ----------------------------------------------------------------------------
-# Velocity reference
-# ----------------------------------------------------------------------------
-@dataclass
-class VelocityReference:
-    """``type: velocity``: a step to the velocity ``velocity = [v1, v2, dphi]``.
-
-    ``frame: body`` reads ``(vxr, vyr, dphir)`` in the body frame (5.3),
-    ``frame: inertial`` ``(dxr, dyr, dphir)`` in the inertial frame (5.4).  The
-    reference 8-vector is ``[0, 0, 0, 0, v1, v2, dphi, 0]`` from ``time_s`` on
-    (zeros before); with ``frame: inertial`` slots 4, 5 hold the *inertial*
-    velocity (the state's slots 4, 5 are body-frame).
-    """
-
-    #: The 8-vector carries no position (slots 0-2 are zero): the runner
-    #: reports no position error for it (a class attribute, not a YAML field).
-    has_position = False
-
-    type: str = "velocity"
-    frame: str = "body"
-    velocity: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    time_s: float = 0.0
-
-    def validate(self, where="reference"):
-        if self.frame not in ("body", "inertial"):
-            raise ScenarioError(f"{where}.frame: must be 'body' or 'inertial', got {self.frame!r}")
-        if len(self.velocity) != 3:
-            raise ScenarioError(f"{where}.velocity: needs 3 numbers, got {len(self.velocity)}")
-        for i, v in enumerate(self.velocity):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ScenarioError(f"{where}.velocity[{i}]: must be a finite number, got {v!r}")
-        if isinstance(self.time_s, bool) or not isinstance(self.time_s, (int, float)) \
-                or not (math.isfinite(self.time_s) and self.time_s >= 0):
-            raise ScenarioError(f"{where}.time_s: must be a finite number >= 0, "
-                                f"got {self.time_s!r}")
-
-    def state(self, t: float = math.inf) -> np.ndarray:
-        """Reference 8-vector at time t."""
-        r = np.zeros(8)
-        if t >= self.time_s:
-            r[4:7] = self.velocity
-        return r
-
-    def velocity_error(self, times, states):
-        """Errors of ``(v1, v2)`` (in this reference's frame) and of dphi, per sample.
-
-        Returns
-        -------
-        e12 : (N, 2), e_dphi : (N,), active : (N,) bool (t >= time_s)
-        """
-        x = np.asarray(states, dtype=float)
-        v = x[:, 4:6].copy()
-        if self.frame == "inertial":
-            c, s = np.cos(x[:, 2]), np.sin(x[:, 2])
-            v = np.column_stack([c * x[:, 4] - s * x[:, 5], s * x[:, 4] + c * x[:, 5]])
-        active = np.asarray(times) >= self.time_s
-        ref = np.where(active[:, None], np.asarray(self.velocity, dtype=float)[None, :], 0.0)
-        return v - ref[:, :2], x[:, 6] - ref[:, 2], active
-
-    def summary_extras(self, times, states, plant=None):
-        """Velocity-tracking numbers for ``summary.json`` (runner hook).
-
-        ``rms_velocity_error_rel``: RMS of |(v1, v2) - reference| over the last
-        third of the run divided by |reference| (the thesis' "RMS error" of
-        Fig 5.10 is read this way), ``final_*`` at the last sample.
-        """
-        e12, ed, _ = self.velocity_error(times, states)
-        tail = np.asarray(times) >= (2.0 / 3.0) * float(np.asarray(times)[-1])
-        speed = math.hypot(self.velocity[0], self.velocity[1])
-        rms = float(np.sqrt(np.mean(np.sum(e12[tail] ** 2, axis=1))))
-        return {"velocity_frame": self.frame,
-                "final_velocity_error_mps": float(np.linalg.norm(e12[-1])),
-                "final_yaw_rate_error_radps": float(abs(ed[-1])),
-                "rms_velocity_error_last_third_mps": rms,
-                "rms_velocity_error_rel": rms / speed if speed > 0 else None}
-
-    def make_source(self):
-        """A Drake source with the reference 8-vector output."""
-        from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
-        from pydrake.trajectories import PiecewisePolynomial
-        if self.time_s == 0:
-            return ConstantVectorSource(self.state())
-        values = np.column_stack([np.zeros(8), self.state(), self.state()])
-        pp = PiecewisePolynomial.ZeroOrderHold([0.0, self.time_s, self.time_s + 1.0], values)
-        return TrajectorySource(pp)
-
-
-CONFIG_TYPES = {"body_velocity": BodyVelocityControllerConfig,
-                "inertial_velocity": InertialVelocityControllerConfig,
-                "backstepping_position": PositionControllerConfig}
-REFERENCE_CONFIG_TYPES = {"velocity": VelocityReference}
-
-
-# ----------------------------------------------------------------------------
-# A closed loop with the controller's internal signals logged
-# ----------------------------------------------------------------------------
-@dataclass
-class BacksteppingRun:
-    """Logs of `simulate`, one row per control update ``t_k = k / rate_hz``.
-
-    ``t`` (N); ``x`` (N x 8) the state at ``t_k``; ``law_state`` (N x 6) the
-    controller states used at ``t_k`` (`LAW_STATE`); ``diagnostics`` (N x
-    len(`DIAGNOSTICS`)) computed at ``t_k``; ``tau`` (N x n_w) the torque held
-    on ``[t_k, t_k+1)``; ``reference`` (N x 8); ``wall_s`` the simulation's wall time.
-    """
-    t: np.ndarray
-    x: np.ndarray
-    law_state: np.ndarray
-    diagnostics: np.ndarray
-    tau: np.ndarray
-    reference: np.ndarray
-    wall_s: float
-    controller: object = None
-
-    def diag(self, name):
-        """One column of ``diagnostics`` by name."""
-        return self.diagnostics[:, DIAGNOSTICS.index(name)]
-
-    def law(self, name):
-        """One column of ``law_state`` by name."""
-        return self.law_state[:, LAW_STATE.index(name)]
-
-    @property
-    def realtime_factor(self) -> float:
-        return float(self.t[-1] / self.wall_s) if self.wall_s > 0 else math.inf
-
-
-def simulate(scenario, duration=None) -> BacksteppingRun:
-    """Run a backstepping scenario and log the controller's internals at every update.
-
-    The loop of `cmd_drake.runner.build_diagram` (same plant, controller,
-    reference and integrator settings), without files; use
-    `cmd_drake.runner.run_scenario` (``cmd-drake run``) for the standard outputs.
-    """
-    import time
-
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import LogVectorOutput
-
-    from cmd_drake.systems.plant import CmdPlant
-
-    if duration is not None:
-        scenario = scenario.replace(duration=duration)
-    params = scenario.plant
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("cmd_plant", CmdPlant(params, wheel_angles=True))
-    controller, _ = scenario.controller.make_controller(params)
-    builder.AddNamedSystem(f"{scenario.controller.type}_controller", controller)
-    source = builder.AddNamedSystem("reference", scenario.reference.make_source())
-    builder.Connect(plant.get_state_output_port(), controller.get_state_input_port())
-    builder.Connect(source.get_output_port(), controller.get_reference_input_port())
-    builder.Connect(controller.get_wheel_torques_output_port(),
-                    plant.get_wheel_torques_input_port())
-    T = controller.period
-    loggers = [LogVectorOutput(p, builder, T) for p in (
-        plant.get_state_output_port(), controller.get_law_state_output_port(),
-        controller.get_diagnostics_output_port(), controller.get_wheel_torques_output_port(),
-        source.get_output_port())]
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    integ = scenario.integrator
-    ApplySimulatorConfig(SimulatorConfig(
-        integration_scheme=integ.scheme,
-        max_step_size=integ.max_step_s if integ.max_step_s is not None else T,
-        accuracy=integ.accuracy, use_error_control=not integ.fixed_step), simulator)
-    context = simulator.get_mutable_context()
-    plant.SetState(plant.GetMyContextFromRoot(context),
-                   np.asarray(scenario.initial_state, dtype=float), np.zeros(plant.n_w))
-    simulator.Initialize()
-    wall = time.perf_counter()
-    simulator.AdvanceTo(scenario.duration)
-    wall = time.perf_counter() - wall
-    logs = [lg.FindLog(context) for lg in loggers]
-    t = logs[0].sample_times()
-    x, s, diag, tau, ref = (lg.data().T.copy() for lg in logs)
-    # The loggers publish at t_k before the update at t_k (runner docs): row k holds
-    # x(t_k), the law state s_k the update at t_k uses, and the diagnostics and torque
-    # of the update at t_k-1.  Align everything to the update at t_k.
-    n = len(t) - 1
-    t, x, s, ref = t[:n], x[:n], s[:n], ref[:n]
-    diag, tau = diag[1:n + 1], tau[1:n + 1]
-    return BacksteppingRun(t=t, x=x, law_state=s, diagnostics=diag, tau=tau,
-                           reference=ref, wall_s=wall, controller=controller)
-
 
 # ----------------------------------------------------------------------------
 # The bare PFL feedback (thesis Fig 5.1)
@@ -807,18 +454,26 @@ class PflFeedback(LeafSystem):
 
     Input ``state`` (8) and ``w`` (3: dvx, ddphi, ddtheta_p); output
     ``wheel_torques`` (n_w) = `PartialFeedbackLinearization.torques` (x, w).
+    With ``w_from_reference`` the second input is ``reference`` (8, the
+    controller contract of `cmd_drake.config.ControllerConfig`) and ``w`` its
+    first three entries.
     Without ``rate_hz`` the output is a direct-feedthrough function of both
     inputs, evaluated at every integrator stage, so the closed loop has
     ``dvx = w1``, ``ddphi = w2``, ``ddtheta_p = w3`` exactly (up to integration
     error); with ``rate_hz`` it is sampled and held like the controllers.
     """
 
-    def __init__(self, params: CmdParameters, rate_hz: Optional[float] = None):
+    def __init__(self, params: CmdParameters, rate_hz: Optional[float] = None,
+                 w_from_reference: bool = False):
         LeafSystem.__init__(self)
         self.pfl = PartialFeedbackLinearization(params)
         self.n_w = params.n_w
+        self.torque_limit = math.inf
         self._state_port = self.DeclareVectorInputPort("state", 8)
-        self._w_port = self.DeclareVectorInputPort("w", 3)
+        if w_from_reference:
+            self._w_port = self.DeclareVectorInputPort("reference", 8)
+        else:
+            self._w_port = self.DeclareVectorInputPort("w", 3)
         if rate_hz is None:
             self.period = 0.0
             self._torque_port = self.DeclareVectorOutputPort("wheel_torques", self.n_w,
@@ -832,70 +487,10 @@ class PflFeedback(LeafSystem):
             self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
 
     def _torques(self, context):
-        return self.pfl.torques(self._state_port.Eval(context), self._w_port.Eval(context))
+        return self.pfl.torques(self._state_port.Eval(context), self._w_port.Eval(context)[:3])
 
     def _calc(self, context, output):
         output.SetFromVector(self._torques(context))
 
     def _update(self, context, discrete_state):
         discrete_state.set_value(self._tau_index, self._torques(context))
-
-
-class _SquareWave(LeafSystem):
-    """``amplitude * sign(cos(2 pi f t))`` on 3 outputs, as a discrete state
-    toggled at ``t = (k + 1/2) / (2 f)`` (exact switching instants)."""
-
-    def __init__(self, frequency_hz, amplitude):
-        LeafSystem.__init__(self)
-        half = 0.5 / frequency_hz
-        index = self.DeclareDiscreteState(np.full(3, float(amplitude)))
-        self.DeclarePeriodicDiscreteUpdateEvent(half, 0.5 * half, self._toggle)
-        self.DeclareStateOutputPort("w", index)
-
-    def _toggle(self, context, discrete_state):
-        discrete_state.set_value(0, -context.get_discrete_state(0).get_value())
-
-
-def square_wave_response(params: CmdParameters | None = None, duration: float = 10.0,
-                         frequency_hz: float = 0.25, amplitude: float = 1.0,
-                         dt: float = 0.002):
-    """Thesis Fig 5.1: the PFL-linearised CMD with each of w a square wave.
-
-    ``w_i(t) = amplitude * sign(cos(2 pi f t))`` (so vx, dphi, dtheta_p are
-    triangles between -amplitude/(4 f) and +amplitude/(4 f)), from rest at the
-    origin, through `PflFeedback` (continuous), integrated by fixed-step RK3 of
-    ``dt`` (the switching times are multiples of dt).  The wave is a discrete
-    state toggled by periodic events, so the simulator steps to each switch
-    and no integration step sees both levels.
-
-    Returns
-    -------
-    t (N,), x (N x 8), w (N x 3), tau (N x n_w) sampled every ``dt``.
-    """
-    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import LogVectorOutput
-
-    from cmd_drake.systems.plant import CmdPlant
-
-    params = params if params is not None else CmdParameters.prototype()
-    builder = DiagramBuilder()
-    plant = builder.AddNamedSystem("cmd_plant", CmdPlant(params, wheel_angles=False))
-    pfl = builder.AddNamedSystem("pfl_feedback", PflFeedback(params))
-    source = builder.AddNamedSystem("w_square_wave", _SquareWave(frequency_hz, amplitude))
-    builder.Connect(plant.get_state_output_port(), pfl.GetInputPort("state"))
-    builder.Connect(source.get_output_port(), pfl.GetInputPort("w"))
-    builder.Connect(pfl.GetOutputPort("wheel_torques"), plant.get_wheel_torques_input_port())
-    logs = [LogVectorOutput(p, builder, dt) for p in (
-        plant.get_state_output_port(), source.get_output_port(),
-        pfl.GetOutputPort("wheel_torques"))]
-    diagram = builder.Build()
-    simulator = Simulator(diagram)
-    ApplySimulatorConfig(SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=dt,
-                                         use_error_control=False), simulator)
-    simulator.Initialize()
-    simulator.AdvanceTo(duration)
-    ctx = simulator.get_context()
-    t = logs[0].FindLog(ctx).sample_times().copy()
-    x, w, tau = (lg.FindLog(ctx).data().T.copy() for lg in logs)
-    return t, x, w, tau

@@ -25,7 +25,7 @@ evaluate `CmdModel.forward_dynamics_generic` (pydrake.math).
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem_
+from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cmd_drake.model.dynamics import CmdModel
@@ -41,7 +41,7 @@ def CmdPlant_(T):
         """The CMD plant for scalar type T (see module docstring)."""
 
         def _construct(self, params: CmdParameters | None = None, wheel_angles: bool = True,
-                       converter=None):
+                       converter=None, initial_state=None):
             LeafSystem_[T].__init__(self, converter)
             params = params if params is not None else CmdParameters.prototype()
             self.params = params
@@ -52,8 +52,14 @@ def CmdPlant_(T):
             self.has_wheel_angles = bool(wheel_angles)
             self._n_z = n if wheel_angles else 0
             # A plain continuous state [p, v, theta]: no (q, v) split, since
-            # dp/dt = (R(phi) (vx, vy), dphi, dtheta_p) is not v.
-            self.DeclareContinuousState(8 + self._n_z)
+            # dp/dt = (R(phi) (vx, vy), dphi, dtheta_p) is not v.  Its default
+            # value is ``initial_state`` (8, wheel angles zero), so that
+            # SetDefaultContext / SetRandomContext start the run there.
+            self.initial_state = np.zeros(8) if initial_state is None else \
+                np.array(initial_state, dtype=float).reshape(8)
+            s0 = np.zeros(8 + self._n_z)
+            s0[:8] = self.initial_state
+            self.DeclareContinuousState(BasicVector_[T](s0.tolist()), 0, 0, 8 + self._n_z)
             self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
             state_ticket = {self.all_state_ticket()}
             self._state_port = self.DeclareVectorOutputPort(
@@ -65,7 +71,8 @@ def CmdPlant_(T):
                     prerequisites_of_calc=state_ticket)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other.params, other.has_wheel_angles, converter=converter)
+            Impl._construct(self, other.params, other.has_wheel_angles, converter=converter,
+                            initial_state=other.initial_state)
 
         def _calc_state(self, context, output):
             s = context.get_continuous_state_vector().CopyToVector()

@@ -80,19 +80,17 @@ matrix-vector product.
 
 import math
 import time
-from dataclasses import dataclass, field
-from typing import List
+from dataclasses import dataclass
 
 import numpy as np
 
-from cmd_drake.validation import finite_number as _check_number
-from cmd_drake.errors import ParameterError, ScenarioError
+from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
 
 __all__ = ["AUTHOR_Q_DIAG", "AUTHOR_R", "ERROR_NAMES", "tracking_error", "error_dynamics",
            "linearize_error_dynamics", "solve_riccati_backward", "TvlqrDesign", "design_tvlqr",
-           "TvlqrController", "TvlqrControllerConfig"]
+           "TvlqrController"]
 
 #: The author's TVLQR state weight: blkdiag(I2, 0.01, I2, 0.01, 0_5) over (7.2.1).
 AUTHOR_Q_DIAG = (1.0, 1.0, 0.01, 1.0, 1.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0)
@@ -525,81 +523,3 @@ class TvlqrController(DiscreteTorqueController):
         discrete_state.set_value(self._int_index, integral + self.period * d)
 
 
-# ----------------------------------------------------------------------------
-# Scenario configuration (registered in cmd_drake.scenario as ``type: tvlqr``)
-# ----------------------------------------------------------------------------
-@dataclass
-class TvlqrControllerConfig:
-    """``type: tvlqr``: TVLQR tracking of a trajectory reference (7.2).
-
-    Needs a reference of type ``waypoints`` or ``trajectory`` (its planned
-    states and feed-forward torques).  ``Q``: the diagonal over the 11 error
-    states of (7.2.1) (default: the author's ``blkdiag(I2, 0.01, I2, 0.01,
-    0_5)``); ``R``: ``R I`` (default 1000); ``method``: ``finite_horizon``
-    (default), ``continuous`` or ``frozen`` (module docstring); ``rate_hz`` (500), ``design_rate_hz`` (100) and
-    ``torque_limit`` (N m, default 0.1845: the prototype's 5 A motor
-    controllers, ``params.motor.controller_torque_limit``).
-    """
-
-    type: str = "tvlqr"
-    Q: List[float] = field(default_factory=lambda: list(AUTHOR_Q_DIAG))
-    R: float = AUTHOR_R
-    method: str = "finite_horizon"
-    rate_hz: float = DEFAULT_RATE_HZ
-    design_rate_hz: float = DEFAULT_DESIGN_RATE_HZ
-    torque_limit: float = DEFAULT_TORQUE_LIMIT
-
-    #: The runner passes the scenario's reference to `make_controller`.
-    needs_reference = True
-
-    def validate(self, where="controller"):
-        if len(self.Q) != 11:
-            raise ScenarioError(f"{where}.Q: needs 11 numbers (the error states of 7.2.1), "
-                                f"got {len(self.Q)}")
-        for i, q in enumerate(self.Q):
-            _check_number(f"{where}.Q[{i}]", q)
-            if q < 0:
-                raise ScenarioError(f"{where}.Q[{i}]: must be >= 0, got {q!r}")
-        _check_number(f"{where}.R", self.R, positive=True)
-        if self.method not in METHODS:
-            raise ScenarioError(f"{where}.method: must be one of {', '.join(METHODS)}, "
-                                f"got {self.method!r}")
-        _check_number(f"{where}.rate_hz", self.rate_hz, positive=True)
-        _check_number(f"{where}.design_rate_hz", self.design_rate_hz, positive=True)
-        _check_number(f"{where}.torque_limit", self.torque_limit, positive=True)
-
-    @property
-    def period(self) -> float:
-        return 1.0 / self.rate_hz
-
-    def make_controller(self, params: CmdParameters, reference=None):
-        """Design the gains along ``reference.trajectory(params)`` and build
-        the controller; returns ``(system, info)``."""
-        if reference is None or not hasattr(reference, "trajectory"):
-            kind = "none" if reference is None else repr(getattr(reference, "type", "?"))
-            raise ScenarioError(f"controller.type: tvlqr needs a reference of type waypoints "
-                                f"or trajectory, got {kind}")
-        ref = reference.trajectory(params)
-        # The design is cached per (weights, plant, reference): the CLI builds the
-        # diagram once to check it before the run builds it again.
-        key = (tuple(self.Q), self.R, self.method, self.rate_hz, self.design_rate_hz,
-               params.to_yaml(), id(ref))
-        cache = self.__dict__.setdefault("_design_cache", {})
-        design = cache.get(key)
-        if design is None:
-            try:
-                design = design_tvlqr(ref, params, np.asarray(self.Q), self.R,
-                                      rate_hz=self.rate_hz, method=self.method,
-                                      design_rate_hz=self.design_rate_hz)
-            except ParameterError as e:
-                raise ScenarioError(f"controller.{e}") from None
-            cache.clear()
-            cache[key] = design
-        system = TvlqrController(design, torque_limit=self.torque_limit)
-        info = {"type": self.type, "method": self.method, "rate_hz": self.rate_hz,
-                "design_rate_hz": self.design_rate_hz, "torque_limit_Nm": self.torque_limit,
-                "Q_diag": list(self.Q), "R": self.R, "design_wall_s": design.wall_s,
-                "reference_max_abs_drift": design.max_abs_drift,
-                "final_closed_loop_max_real_eigenvalue": design.final_closed_loop_max_real,
-                "max_abs_gain": float(np.max(np.abs(design.K)))}
-        return system, info

@@ -1,0 +1,478 @@
+"""The one wiring layer: a `Scenario` (data) -> a Drake diagram -> a simulated run.
+
+As Drake's ``examples/hardware_sim`` does it, `build` is a short list of
+``apply_*_config(config, builder, ...)`` calls, each adding what its config
+describes::
+
+    reference (source) --reference--> controller --wheel_torques--> [actuators] --> plant
+                                         ^                                           |
+                                         +--- state (truth, or the estimator's) -----+
+
+plus named vector loggers of the plant state and wheel angles and of the
+reference at ``log_rate_hz``, of the wheel torques (and the controller
+outputs its config lists in ``logged_outputs``) at every control step, and,
+with a Meshcat, the CMD visualiser.  Every system is named.  Nothing else in
+the package builds a closed loop.
+
+`simulate` owns the rest of a run: the simulator (the scenario's Drake
+``SimulatorConfig``, `ApplySimulatorConfig`), the run's randomness
+(``diagram.SetRandomContext(context, RandomGenerator(seed))``; the plant's
+default state is the scenario's initial state, so a randomised context starts
+there too), the fall monitor, the logs and their alignment (`held_samples`),
+and the summary.  `make_simulator` gives the same simulator for Drake's
+``RandomSimulation`` / ``MonteCarloSimulation``.
+
+Logged torques: Drake handles the periodic discrete update at ``t_k`` at the
+start of the step that leaves ``t_k`` and the loggers' publish at the end of
+the step that reaches it, so the sample logged at ``t_k+1`` is the one held
+on ``[t_k, t_k+1)`` (`held_samples`): ``RunResult.torques[k]`` is the torque
+held from ``torque_times[k] = k T``.
+
+The run stops early when ``|theta_p|`` passes ``upright_limit_rad`` (a Simulator
+monitor); the summary then says ``upright: false`` and ``fell_at_s``.
+"""
+
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from cmd_drake.errors import ScenarioError
+from cmd_drake.scenario import Scenario
+
+
+@dataclass
+class BuiltDiagram:
+    """The pieces of a built closed loop (``diagram`` is an ordinary Drake
+    ``Diagram``: use it with ``Simulator``, ``RandomSimulation`` and
+    ``MonteCarloSimulation``)."""
+
+    scenario: Scenario
+    diagram: object
+    plant: object
+    controller: object
+    reference_source: object
+    state_logger: object
+    wheel_angle_logger: object
+    torque_logger: object
+    reference_logger: object
+    controller_info: dict
+    controller_loggers: dict = field(default_factory=dict)
+    visualizer: object = None
+    estimation: object = None  # the estimator's wiring (EkfEstimator) when there is one
+    actuators: dict = None  # {"motors": WheelMotors, "compensation": ...} with actuators:
+
+    @property
+    def period(self) -> float:
+        """The controller's update period (s; 0 for a continuous law)."""
+        return float(self.controller.period)
+
+
+@dataclass
+class RunResult:
+    """Logs and summary of one run.
+
+    ``times`` (N) and ``states`` (N x 8), ``wheel_angles`` (N x n_w),
+    ``references`` (N x 8) at the log rate (the end state appended when the
+    log misses it); ``torques`` (M x n_w) the torque held from
+    ``torque_times`` (M) on, one row per control step; ``torques_at_log``
+    (N x n_w) the torque in effect at each ``times`` sample; ``controller``
+    the logged controller outputs by name, raw (row k: the value visible at
+    ``k T``, before the update at ``k T``; see `RunResult.held`).
+    """
+
+    scenario: Scenario
+    times: np.ndarray
+    states: np.ndarray
+    wheel_angles: np.ndarray
+    references: np.ndarray
+    torque_times: np.ndarray
+    torques: np.ndarray
+    torques_at_log: np.ndarray
+    summary: dict
+    files: dict = field(default_factory=dict)
+    estimation: dict = None  # the estimator's logs at `times`
+    controller: dict = field(default_factory=dict)
+    fell: bool = False
+    wall_s: float = 0.0
+
+    def held(self, name: str) -> np.ndarray:
+        """Controller output ``name`` as computed by the update at ``torque_times[k]``
+        (row k), i.e. the value held on ``[t_k, t_k+1)``."""
+        return held_samples(self.controller[name])
+
+    def per_update(self) -> dict:
+        """The logs row by row at the control updates ``t_k = k T`` (the
+        scenario's ``log_rate_hz`` must equal the control rate): ``t``, ``x``
+        (the state at ``t_k``), ``reference``, ``tau`` (held from ``t_k``) and,
+        per logged controller output, ``<name>`` (what the update at ``t_k``
+        computed) and ``<name>_before`` (the value it read: that of the update
+        at ``t_k-1``, e.g. a controller's internal state)."""
+        n = len(self.torques)
+        if len(self.times) != n + 1 or not np.allclose(self.times[:n], self.torque_times):
+            raise ValueError("per_update: log the state at the control rate "
+                             "(log_rate_hz = the controller's rate_hz)")
+        out = {"t": self.times[:n], "x": self.states[:n], "reference": self.references[:n],
+               "tau": self.torques}
+        for name, data in self.controller.items():
+            out[name] = held_samples(data)[:n]
+            out[f"{name}_before"] = data[:n]
+        return out
+
+
+def held_samples(logged: np.ndarray) -> np.ndarray:
+    """Rows of a log taken at every control instant ``k T`` of a value a
+    periodic update computes and holds: the sample at ``t_k+1`` is what the
+    update at ``t_k`` computed (module docstring), so row k of the result is
+    the value held from ``t_k``."""
+    return np.asarray(logged)[1:]
+
+
+# ----------------------------------------------------------------------------
+# apply_*_config: each adds what its config describes
+# ----------------------------------------------------------------------------
+def apply_plant_config(params, builder, initial_state):
+    """The CMD plant (`CmdPlant` with wheel angles), its default state the run's
+    initial state."""
+    from cmd_drake.systems.plant import CmdPlant
+    return builder.AddNamedSystem("cmd_plant", CmdPlant(params, wheel_angles=True,
+                                                        initial_state=initial_state))
+
+
+def apply_reference_config(config, builder, params):
+    """The reference source (named ``reference``): output port 0 the reference
+    state (8); a constant upright origin when ``config`` is None."""
+    if config is None:
+        from pydrake.systems.primitives import ConstantVectorSource
+        source = ConstantVectorSource(np.zeros(8))
+    else:
+        source = config.make_source(params)
+    source.set_name("reference")
+    builder.AddSystem(source)
+    return source
+
+
+def apply_controller_config(config, builder, params, reference=None):
+    """The controller (named ``<type>_controller``); returns ``(system, info)``."""
+    controller, info = config.make_controller(params, reference)
+    controller.set_name(f"{config.type}_controller")
+    builder.AddSystem(controller)
+    return controller, info
+
+
+def apply_actuators_config(config, builder, plant, command_port, params):
+    """Wheel motors (and the thesis' compensation) between the command and the
+    plant (4.3): controller -> [motor_compensation] -> wheel_motors -> plant.
+    Returns ``(port that drives the plant, parts or None)``; the compensation's
+    state inputs are wired by `connect_compensation`."""
+    if config is None:
+        return command_port, None
+    from cmd_drake.systems.actuators import (MotorCompensation, MotorCompensationParameters,
+                                             WheelMotors)
+    motors = builder.AddNamedSystem("wheel_motors", WheelMotors(params, config.motors()))
+    builder.Connect(plant.get_state_output_port(), motors.get_state_input_port())
+    builder.Connect(plant.get_wheel_angles_output_port(), motors.get_wheel_angles_input_port())
+    parts = {"motors": motors}
+    if config.compensation:
+        comp = builder.AddNamedSystem("motor_compensation", MotorCompensation(
+            params, MotorCompensationParameters(model=config.motors())))
+        builder.Connect(command_port, comp.get_torque_command_input_port())
+        command_port = comp.get_compensated_command_output_port()
+        parts["compensation"] = comp
+    builder.Connect(command_port, motors.get_torque_command_input_port())
+    return motors.get_wheel_torques_output_port(), parts
+
+
+def apply_estimator_config(config, builder, plant, applied_port, command_port, params,
+                           initial_state):
+    """Sensors and the state estimator (plant -> sensors -> filter); returns its
+    wiring (with ``ekf.get_estimated_state_output_port()``), or None when
+    ``config`` is None (the controller sees the true state)."""
+    if config is None:
+        return None
+    return config.add_to(builder, plant, applied_port, params, initial_state, command_port)
+
+
+def connect_compensation(builder, comp, plant, estimation, params):
+    """The compensation's state and wheel angles: the truth, or with an
+    estimator the estimate and ``encoder_angles + theta_p_hat`` (the encoders
+    read the wheel angle relative to the body, which is what cogging depends on)."""
+    if estimation is None:
+        builder.Connect(plant.get_state_output_port(), comp.get_state_input_port())
+        builder.Connect(plant.get_wheel_angles_output_port(), comp.get_wheel_angles_input_port())
+        return
+    from pydrake.systems.primitives import MatrixGain, Multiplexer
+    n = params.n_w
+    est = estimation.ekf.get_estimated_state_output_port()
+    mux = builder.AddNamedSystem("estimated_wheel_angles_mux", Multiplexer([8, n]))
+    D = np.zeros((n, 8 + n))
+    D[:, 3] = 1.0                      # + theta_p_hat
+    D[:, 8:] = np.eye(n)               # encoder angles
+    gain = builder.AddNamedSystem("estimated_wheel_angles", MatrixGain(D))
+    builder.Connect(est, mux.get_input_port(0))
+    builder.Connect(estimation.sensors.get_encoder_angles_output_port(), mux.get_input_port(1))
+    builder.Connect(mux.get_output_port(0), gain.get_input_port())
+    builder.Connect(est, comp.get_state_input_port())
+    builder.Connect(gain.get_output_port(), comp.get_wheel_angles_input_port())
+
+
+def _log(builder, port, period, name):
+    from pydrake.systems.primitives import LogVectorOutput
+    logger = LogVectorOutput(port, builder, period)
+    logger.set_name(name)
+    return logger
+
+
+def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
+    """Wire the scenario's closed loop (module docstring) and its loggers, and a
+    visualiser when a ``meshcat`` is given.  Raises `ScenarioError` /
+    `ParameterError` (one line naming the field)."""
+    from pydrake.systems.framework import DiagramBuilder
+
+    scenario.validate()
+    params = scenario.plant
+    builder = DiagramBuilder()
+    plant = apply_plant_config(params, builder, scenario.initial_state)
+    controller, info = apply_controller_config(scenario.controller, builder, params,
+                                               scenario.reference)
+    source = apply_reference_config(scenario.reference, builder, params)
+    command_port = controller.GetOutputPort("wheel_torques")
+    applied_port, actuators = apply_actuators_config(scenario.actuators, builder, plant,
+                                                     command_port, params)
+    filter_torques = command_port
+    if scenario.actuators is not None and scenario.actuators.filter_torques == "applied":
+        filter_torques = applied_port
+    estimation = apply_estimator_config(scenario.estimator_config, builder, plant,
+                                        applied_port, filter_torques, params,
+                                        scenario.initial_state)
+    state_port = plant.get_state_output_port() if estimation is None else \
+        estimation.ekf.get_estimated_state_output_port()
+    if actuators is not None and "compensation" in actuators:
+        connect_compensation(builder, actuators["compensation"], plant, estimation, params)
+    builder.Connect(state_port, controller.GetInputPort("state"))
+    builder.Connect(source.get_output_port(), controller.GetInputPort("reference"))
+    if controller.HasInputPort("feedforward"):
+        if not source.HasOutputPort("feedforward"):
+            raise ScenarioError(f"reference: the {scenario.controller.type} controller needs a "
+                                f"feed-forward torque, which a {scenario.reference.type!r} "
+                                f"reference does not give")
+        builder.Connect(source.GetOutputPort("feedforward"), controller.GetInputPort("feedforward"))
+    builder.Connect(applied_port, plant.get_wheel_torques_input_port())
+
+    log_period = 1.0 / scenario.log_rate_hz
+    control_period = controller.period if controller.period > 0 else log_period
+    state_logger = _log(builder, plant.get_state_output_port(), log_period, "state_logger")
+    wheel_logger = _log(builder, plant.get_wheel_angles_output_port(), log_period,
+                        "wheel_angle_logger")
+    reference_logger = _log(builder, source.get_output_port(), log_period, "reference_logger")
+    torque_logger = _log(builder, command_port, control_period, "torque_logger")
+    controller_loggers = {name: _log(builder, controller.GetOutputPort(name), control_period,
+                                     f"controller_{name}_logger")
+                          for name in scenario.controller.logged_outputs()}
+    if estimation is not None:
+        estimation.add_loggers(builder, log_period)
+    visualizer = None
+    if meshcat is not None:
+        from cmd_drake.visualization.meshcat_viz import add_cmd_visualizer
+        visualizer = add_cmd_visualizer(builder, plant, meshcat, params)
+    diagram = builder.Build()
+    diagram.set_name(f"cmd_{scenario.name}")
+    return BuiltDiagram(scenario=scenario, diagram=diagram, plant=plant, controller=controller,
+                        reference_source=source, state_logger=state_logger,
+                        wheel_angle_logger=wheel_logger, torque_logger=torque_logger,
+                        reference_logger=reference_logger, controller_info=info,
+                        controller_loggers=controller_loggers, visualizer=visualizer,
+                        estimation=estimation, actuators=actuators)
+
+
+# ----------------------------------------------------------------------------
+# Simulation
+# ----------------------------------------------------------------------------
+def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[float] = None):
+    """A Simulator of ``built.diagram`` with the scenario's ``SimulatorConfig``
+    and the fall monitor.  With a ``generator`` (Drake's ``RandomGenerator``)
+    the context is randomised from it; this is the ``make_simulator`` that
+    Drake's ``RandomSimulation`` / ``MonteCarloSimulation`` take (they then
+    randomise the context again from the same generator)."""
+    from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+    from pydrake.systems.framework import EventStatus
+
+    scenario = built.scenario
+    config = scenario.simulator_config()
+    if realtime_rate is not None:
+        from pydrake.systems.analysis import SimulatorConfig
+        config = SimulatorConfig(integration_scheme=config.integration_scheme,
+                                 max_step_size=config.max_step_size, accuracy=config.accuracy,
+                                 use_error_control=config.use_error_control,
+                                 start_time=config.start_time,
+                                 target_realtime_rate=float(realtime_rate),
+                                 publish_every_time_step=config.publish_every_time_step)
+    simulator = Simulator(built.diagram)
+    try:
+        ApplySimulatorConfig(config, simulator)
+    except Exception as e:
+        raise ScenarioError(f"simulator: {' '.join(str(e).split())}") from None
+    context = simulator.get_mutable_context()
+    if generator is not None:
+        built.diagram.SetRandomContext(context, generator)
+    plant = built.plant
+    limit = scenario.upright_limit_rad
+    state_vector = plant.GetMyContextFromRoot(context).get_continuous_state_vector()
+
+    def monitor(root_context):
+        if abs(state_vector.GetAtIndex(3)) > limit:
+            return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
+        return EventStatus.Succeeded()
+
+    simulator.set_monitor(monitor)
+    return simulator
+
+
+def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
+             seed: Optional[int] = None, realtime_rate: Optional[float] = None,
+             on_initialized=None) -> RunResult:
+    """Simulate a built closed loop and collect its logs and summary.
+
+    Parameters
+    ----------
+    built : BuiltDiagram
+    duration : float, optional
+        Simulated time (default: the scenario's ``duration``).
+    seed : int, optional
+        The run's random seed (default: the scenario's ``random_seed``): the
+        context is randomised with ``RandomGenerator(seed)``, so the same seed
+        gives the same run bit for bit.
+    realtime_rate : float, optional
+        Overrides the ``SimulatorConfig``'s ``target_realtime_rate``.
+    on_initialized : callable, optional
+        Called with the simulator after ``Initialize`` (e.g. to start a
+        Meshcat recording).
+    """
+    from pydrake.common import RandomGenerator
+
+    scenario = built.scenario
+    seed = scenario.random_seed if seed is None else int(seed)
+    simulator = make_simulator(built, RandomGenerator(seed), realtime_rate)
+    duration = scenario.duration if duration is None else float(duration)
+    simulator.Initialize()
+    if on_initialized is not None:
+        on_initialized(simulator)
+    wall0 = time.perf_counter()
+    status = simulator.AdvanceTo(duration)
+    wall = time.perf_counter() - wall0
+    fell = status.reason() == status.ReturnReason.kReachedTerminationCondition
+    result = collect(built, simulator.get_context(), wall, fell)
+    result.summary["random_seed"] = seed
+    if realtime_rate is not None:
+        result.summary["target_realtime_rate"] = float(realtime_rate)
+    return result
+
+
+def _logged(logger, context):
+    log = logger.FindLog(context)
+    return log.sample_times().copy(), log.data().T.copy()
+
+
+def collect(built: BuiltDiagram, context, wall: float = 0.0, fell: bool = False) -> RunResult:
+    """The run's logs (aligned: module docstring) and summary from a root context."""
+    scenario = built.scenario
+    t_end = float(context.get_time())
+    times, states = _logged(built.state_logger, context)
+    _, wheel = _logged(built.wheel_angle_logger, context)
+    _, refs = _logged(built.reference_logger, context)
+    tt, tau_logged = _logged(built.torque_logger, context)
+    continuous = built.period <= 0
+    period = built.period if not continuous else 1.0 / scenario.log_rate_hz
+    if continuous:  # a continuous law's torque at t is what acts at t: no shift
+        torque_times, torques = tt, tau_logged
+    else:
+        torque_times, torques = tt[1:] - period, held_samples(tau_logged)
+    plant_context = built.plant.GetMyContextFromRoot(context)
+    if times.size == 0 or times[-1] < t_end - 1e-12:  # the log missed the end state
+        times = np.append(times, t_end)
+        states = np.vstack([states, built.plant.GetOutputPort("state").Eval(plant_context)])
+        wheel = np.vstack([wheel, built.plant.GetOutputPort("wheel_angles").Eval(plant_context)])
+        refs = np.vstack([refs, built.reference_source.get_output_port().Eval(
+            built.reference_source.GetMyContextFromRoot(context))])
+    if torques.shape[0] == 0:
+        torque_times = np.zeros(1)
+        torques = np.asarray(built.controller.GetOutputPort("wheel_torques").Eval(
+            built.controller.GetMyContextFromRoot(context)))[None, :]
+    idx = np.clip(np.searchsorted(torque_times, times + 1e-9 * period, side="right") - 1,
+                  0, len(torque_times) - 1)
+    controller_logs = {name: _logged(lg, context)[1]
+                       for name, lg in built.controller_loggers.items()}
+    summary = run_summary(built, times, states, refs, torques, t_end, wall, fell)
+    estimation = None
+    if built.estimation is not None:
+        estimation = built.estimation.collect(context, times)
+        summary.update(scenario.estimator_config.summary(times, states, estimation))
+        summary["estimator_info"] = built.estimation.info
+    return RunResult(scenario=scenario, times=times, states=states, wheel_angles=wheel,
+                     references=refs, torque_times=torque_times, torques=torques,
+                     torques_at_log=torques[idx], summary=summary, estimation=estimation,
+                     controller=controller_logs, fell=bool(fell), wall_s=wall)
+
+
+def run_summary(built, times, states, refs, torques, t_end, wall, fell) -> dict:
+    """The run's ``summary.json`` entries.
+
+    ``final_position_error_m`` / ``rms_position_error_m``: ``|(x, y) - (x_r,
+    y_r)|`` at the last sample / RMS over every logged sample, the transient
+    included.  For a set-point step that RMS therefore mostly measures how far
+    and how fast the step goes, not a steady tracking error (the final error is
+    the steady one).  References whose vector carries no pose
+    (``has_position = False``, e.g. ``type: velocity``) get ``null`` for both
+    and for ``final_yaw_error_rad``; their own errors come from
+    ``summary_extras``.
+    """
+    scenario = built.scenario
+    limit = scenario.torque_limit
+    has_position = scenario.reference is None or scenario.reference.has_position
+    pos_err = np.linalg.norm(states[:, :2] - refs[:, :2], axis=1)
+    yaw_err = (states[:, 2] - refs[:, 2] + math.pi) % (2 * math.pi) - math.pi
+    abs_theta = np.abs(states[:, 3])
+    max_tau = float(np.max(np.abs(torques)))
+    saturated = np.any(np.abs(torques) >= limit * (1 - 1e-12), axis=1)
+    sim = scenario.simulator_config()
+    s = {
+        "scenario": scenario.name,
+        "controller": scenario.controller.type,
+        "controller_info": built.controller_info,
+        "n_w": scenario.plant.n_w,
+        "duration_s": t_end,
+        "requested_duration_s": float(scenario.duration),
+        "wall_s": wall,
+        "realtime_factor": t_end / wall if wall > 0 else math.inf,
+        "target_realtime_rate": float(sim.target_realtime_rate),
+        "final_state": [float(v) for v in states[-1]],
+        "final_position_error_m": float(pos_err[-1]) if has_position else None,
+        "final_yaw_error_rad": float(abs(yaw_err[-1])) if has_position else None,
+        "max_abs_theta_p_rad": float(np.max(abs_theta)),
+        "final_abs_theta_p_rad": float(abs_theta[-1]),
+        "max_abs_tau_Nm": max_tau,
+        "torque_limit_Nm": limit if math.isfinite(limit) else None,  # null: unsaturated
+        "saturated_steps": int(np.sum(saturated)),
+        "control_steps": int(len(torques)),
+        "upright": (not fell) and bool(np.all(abs_theta <= scenario.upright_limit_rad)),
+        "upright_limit_rad": scenario.upright_limit_rad,
+        "fell_at_s": t_end if fell else None,
+        "control_rate_hz": 1.0 / built.period if built.period > 0 else None,
+        "log_rate_hz": scenario.log_rate_hz,
+        "simulator": {"integration_scheme": sim.integration_scheme,
+                      "use_error_control": sim.use_error_control,
+                      "max_step_size": sim.max_step_size,
+                      "accuracy": sim.accuracy if sim.use_error_control else None},
+        "estimator": scenario.estimator,
+    }
+    if scenario.actuators is not None:
+        s["actuators"] = dataclasses.asdict(scenario.actuators)
+    if scenario.reference is not None:
+        s["reference"] = scenario.reference.type
+        s["rms_position_error_m"] = float(np.sqrt(np.mean(pos_err ** 2))) if has_position \
+            else None
+        s.update(scenario.reference.summary_extras(times, states, scenario.plant))
+    return s
