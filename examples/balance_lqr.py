@@ -13,7 +13,6 @@ The same run from the command line: ``cmd-drake run diagrams/balance.yaml``.
 """
 
 import argparse
-import time
 from pathlib import Path
 
 import numpy as np
