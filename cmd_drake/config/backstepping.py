@@ -8,6 +8,7 @@ from typing import List
 
 import numpy as np
 
+from cmd_drake.config.references import step_source
 from cmd_drake.config.registry import (ControllerConfigBase, ReferenceConfigBase,
                                        register_controller, register_reference)
 from cmd_drake.control.backstepping_laws import BodyVelocityGains, PositionGains
@@ -264,10 +265,4 @@ class VelocityReference(ReferenceConfigBase):
 
     def make_source(self, params=None):
         """A Drake source with the reference 8-vector output."""
-        from pydrake.systems.primitives import ConstantVectorSource, TrajectorySource
-        from pydrake.trajectories import PiecewisePolynomial
-        if self.time_s == 0:
-            return ConstantVectorSource(self.state())
-        values = np.column_stack([np.zeros(8), self.state(), self.state()])
-        pp = PiecewisePolynomial.ZeroOrderHold([0.0, self.time_s, self.time_s + 1.0], values)
-        return TrajectorySource(pp)
+        return step_source(np.zeros(8), self.state(), self.time_s)
