@@ -16,7 +16,6 @@ anything.
 """
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -184,15 +183,13 @@ def _cmd_track(args) -> int:
 
 def _run(scenario, args) -> int:
     """Build, simulate and write a scenario's outputs (``run`` and ``track``)."""
+    from cmd_drake.fileio import check_output_dir
     from cmd_drake.runner import build_diagram, run_scenario
     if getattr(args, "estimator", None) is not None:
         scenario = scenario.replace(estimator=args.estimator)
     out = Path(args.out) if args.out is not None else Path("out") / scenario.name
-    if out.exists() and not out.is_dir():
-        return _fail(f"--out: {out} exists and is not a directory")
-    existing = next((p for p in [out, *out.parents] if p.exists()), Path("."))
-    if not os.access(existing, os.W_OK):
-        return _fail(f"--out: {existing} is not writable")
+    # Before simulating: a run that cannot write its outputs is not started.
+    check_output_dir(out, "--out" if args.out is not None else "output folder")
     meshcat = None
     realtime = None
     if args.meshcat:
@@ -251,11 +248,16 @@ def format_summary(s: dict) -> str:
 
 
 def _cmd_graph(args) -> int:
+    from cmd_drake.fileio import OutputPathError, check_output_file
     from cmd_drake.runner import render_graph
     from cmd_drake.scenario import load_scenario
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".svg")
-    print(render_graph(scenario, out))
+    check_output_file(out, "--out" if args.out else "output file")  # before building
+    try:
+        print(render_graph(scenario, out))
+    except OutputPathError as e:
+        raise OutputPathError(f"{'--out' if args.out else 'output file'}: {e}") from None
     return 0
 
 
@@ -275,18 +277,20 @@ def _cmd_analyze(args) -> int:
 
 def _cmd_calibrate(args) -> int:
     """Fit, print the report, then write the YAML atomically (nothing on failure)."""
-    from cmd_drake.fileio import write_atomically
+    from cmd_drake.fileio import OutputPathError, check_output_file, write_atomically
     if args.calibrate_command == "accelerometer":
         from cmd_drake.calibration import calibrate_accelerometer as fit
     else:
         from cmd_drake.calibration import calibrate_pendulum as fit
-    out = Path(args.out)
-    if out.is_dir():
-        return _fail(f"--out: {out} is a directory; give a file name")
+    out = check_output_file(args.out, "--out")  # before fitting
     result = fit(args.csv)          # CalibrationError (one line) on a bad log
     text = result.to_yaml()
     type(result).from_yaml(text)    # what is written loads back
-    write_atomically(out, text)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_atomically(out, text)
+    except OSError as e:
+        raise OutputPathError(f"--out: cannot write {out}: {e.strerror or e}") from None
     print(result.report())
     print(f"wrote {out}")
     return 0
@@ -321,7 +325,10 @@ def main(argv=None) -> int:
                 warnings.showwarning = shown
     except CmdError as e:
         return _fail(e)
-    except (OSError, ValueError) as e:  # e.g. an unwritable --out
+    except OSError as e:  # not foreseen by the checks (e.g. a disk that fills up)
+        where = f"{e.filename}: " if e.filename else ""
+        return _fail(f"{where}{e.strerror or e}")
+    except ValueError as e:
         return _fail(f"{type(e).__name__}: {e}")
     except KeyboardInterrupt:
         return _fail("interrupted")

@@ -5,6 +5,12 @@ replaces the target with ``os.replace`` (atomic on POSIX and Windows), so a
 reader never sees a half-written file and a failure leaves the target as it
 was.  The temporary file is created like ``open(path, "w")`` would create the
 target (mode ``0o666`` less the umask).
+
+`check_output_file` and `check_output_dir` check, before any work is done,
+that an output can be written where the user asked (an existing directory
+given as a file name, a path under a regular file, a folder that refuses new
+files), raising `OutputPathError` with a one-line message that names the path
+and the reason.
 """
 
 from __future__ import annotations
@@ -13,6 +19,99 @@ import os
 import secrets
 from contextlib import contextmanager
 from pathlib import Path
+
+from cmd_drake.errors import CmdError
+
+
+class OutputPathError(CmdError, OSError):
+    """An output cannot be written where it was asked for (one-line message)."""
+
+
+def _label(what) -> str:
+    return f"{what}: " if what else ""
+
+
+def _reason(e: OSError) -> str:
+    return e.strerror or " ".join(str(e).split()) or type(e).__name__
+
+
+def _is_dir(path: Path) -> bool:
+    try:
+        return path.is_dir()
+    except OSError:
+        return False
+
+
+def _nearest_existing(path: Path, what) -> Path:
+    """The nearest existing ancestor of ``path`` (where missing folders would be
+    created); it must be a directory."""
+    for a in [path.parent, *path.parent.parents]:
+        try:
+            os.stat(a)
+        except FileNotFoundError:
+            continue
+        except NotADirectoryError:  # an ancestor further up is a file
+            continue
+        except OSError as e:
+            raise OutputPathError(f"{_label(what)}cannot create {path}: {a}: {_reason(e)}") \
+                from None
+        if not _is_dir(a):
+            raise OutputPathError(f"{_label(what)}cannot create {path}: {a} is not a directory")
+        return a
+    return Path(".")
+
+
+def _probe(directory: Path, what) -> None:
+    """Create and remove a temporary file in ``directory``: the real test of
+    being able to write there (``os.access`` says yes to root everywhere)."""
+    try:
+        fd, tmp = _create_temporary(directory / "probe")
+    except OSError as e:
+        raise OutputPathError(f"{_label(what)}cannot write into {directory}: {_reason(e)}") \
+            from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def check_output_file(path, what=None) -> Path:
+    """Check that the file ``path`` can be written (missing folders created).
+
+    Parameters
+    ----------
+    path : str or Path
+    what : str, optional
+        The option or field that named it (e.g. ``"--out"``), put first in the
+        message.
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    OutputPathError
+        ``path`` is a directory, an ancestor is not a directory, or the
+        folder refuses new files.  Nothing is left behind.
+    """
+    path = Path(path)
+    if _is_dir(path):
+        raise OutputPathError(f"{_label(what)}{path} is a directory; give a file name")
+    _probe(_nearest_existing(path, what), what)
+    return path
+
+
+def check_output_dir(path, what=None) -> Path:
+    """Check that the folder ``path`` can be created (or is a directory) and
+    filled, and that its parent takes the temporary folder the outputs are
+    written into first (`cmd_drake.runner`).  Raises `OutputPathError` like
+    `check_output_file`; nothing is created."""
+    path = Path(path)
+    if _is_dir(path):
+        _probe(path, what)
+    elif os.path.lexists(path):
+        raise OutputPathError(f"{_label(what)}{path} exists and is not a directory")
+    _probe(_nearest_existing(path, what), what)
+    return path
 
 
 def _create_temporary(path: Path):

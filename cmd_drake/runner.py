@@ -519,9 +519,14 @@ def _write_outputs(result, out_dir, meshcat, plots):
     """Write every output into a temp folder, then move each file into ``out_dir``;
     files of an earlier run there that this run does not write (e.g. a
     ``top_view.png`` or a ``replay.html`` written with other options) are then
-    removed, so the folder holds one run's outputs only."""
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    removed, so the folder holds one run's outputs only.  A folder that cannot
+    be created or written raises `OutputPathError` (one line)."""
+    from cmd_drake.fileio import OutputPathError
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    except OSError as e:
+        raise OutputPathError(f"cannot create {out_dir}: {e.strerror or e}") from None
     try:
         names = _write_all(result, tmp, meshcat, plots)
         out_dir.mkdir(parents=True, exist_ok=True)
@@ -536,6 +541,11 @@ def _write_outputs(result, out_dir, meshcat, plots):
         for name in sorted(stale):
             (out_dir / name).unlink(missing_ok=True)
         return files
+    except OSError as e:
+        if isinstance(e, OutputPathError):
+            raise
+        where = e.filename if e.filename else out_dir
+        raise OutputPathError(f"cannot write {where}: {e.strerror or e}") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
@@ -627,7 +637,13 @@ def _canonical_dot(src: str) -> str:
 
 
 def render_graph(scenario: Scenario, path) -> Path:
-    """Render the diagram graph to SVG with graphviz ``dot`` (written atomically)."""
+    """Render the diagram graph to SVG with graphviz ``dot`` (written atomically).
+
+    ``path`` is checked first (`cmd_drake.fileio.check_output_file`): a
+    directory, a path under a regular file or an unwritable folder raises
+    `OutputPathError` before anything is built, and nothing is left behind."""
+    from cmd_drake.fileio import OutputPathError, check_output_file, write_atomically
+    path = check_output_file(path)
     dot = shutil.which("dot")
     if dot is None:
         raise CmdError("graphviz 'dot' is not installed (apt-get install graphviz)")
@@ -635,11 +651,11 @@ def render_graph(scenario: Scenario, path) -> Path:
     proc = subprocess.run([dot, "-Tsvg"], input=src.encode(), capture_output=True, check=False)
     if proc.returncode != 0:
         raise CmdError(f"dot failed: {' '.join(proc.stderr.decode().split())}")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_bytes(proc.stdout)
-    os.replace(tmp, path)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_atomically(path, proc.stdout)
+    except OSError as e:
+        raise OutputPathError(f"cannot write {path}: {e.strerror or e}") from None
     return path
 
 

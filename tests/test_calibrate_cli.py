@@ -13,6 +13,7 @@ import numpy as np
 
 from cmd_drake.cli import main
 from tests._shared import DATA, require
+from tests.test_cli import assert_refuses_new_files, read_only_dir
 
 ACC_CSV = DATA / "calibration" / "accelerometer_calibration_data.csv"
 GYRO_CSV = DATA / "calibration" / "gyroscope_calibration_data.csv"
@@ -118,6 +119,48 @@ class TestErrors(unittest.TestCase):
                 ["calibrate", "accelerometer", str(bad), "--out", str(out)], out)
             self._assert_fails_cleanly(
                 ["calibrate", "accelerometer", str(d / "missing.csv"), "--out", str(out)], out)
+
+    @staticmethod
+    def _accelerometer_csv(path, n=200):
+        """A valid log: n unit vectors (g), as a level, ideal sensor would read."""
+        rng = np.random.default_rng(1)
+        a = rng.normal(size=(n, 3))
+        a /= np.linalg.norm(a, axis=1, keepdims=True)
+        path.write_text("x,y,z\n" + "".join(f"{r[0]:.6f},{r[1]:.6f},{r[2]:.6f}\n" for r in a))
+        return path
+
+    def _assert_output_refused(self, d, out, regex):
+        csv = self._accelerometer_csv(d / "in.csv")
+        before = sorted(p.name for p in d.iterdir())
+        code, text, err = _cli("calibrate", "accelerometer", str(csv), "--out", str(out))
+        self.assertEqual(code, 2, err)
+        self.assertNotIn("Traceback", err)
+        self.assertEqual(len(err.strip().splitlines()), 1, err)
+        self.assertRegex(err.strip(), r"^cmd-drake: error: " + regex)
+        self.assertEqual(text, "")  # refused before fitting: no report
+        self.assertEqual(sorted(p.name for p in d.iterdir()), before)
+        self.assertFalse(out.exists())
+
+    def test_output_under_a_regular_file(self):
+        with tempfile.TemporaryDirectory() as d:
+            d = Path(d)
+            (d / "somefile").write_text("not a folder\n")
+            out = d / "somefile" / "cal.yaml"
+            self._assert_output_refused(
+                d, out, rf"--out: cannot create {out}: {d / 'somefile'} is not a directory$")
+            self.assertEqual((d / "somefile").read_text(), "not a folder\n")
+
+    def test_output_into_a_read_only_directory(self):
+        with tempfile.TemporaryDirectory() as d:
+            d = Path(d)
+            ro = read_only_dir(d)
+            try:
+                assert_refuses_new_files(self, ro)
+                self._assert_output_refused(
+                    d, ro / "cal.yaml", rf"--out: cannot write into {ro}: Permission denied$")
+            finally:
+                if ro.parent == d:
+                    ro.chmod(0o755)
 
     def test_usage_errors(self):
         with tempfile.TemporaryDirectory() as d:

@@ -27,6 +27,32 @@ OUTPUTS = ("log.npz", "log.csv", "states.png", "torques.png", "path.png", "repla
            "summary.json")
 
 
+def subprocess_env() -> dict:
+    """The environment of a child ``python -m cmd_drake``: headless, and
+    importing this checkout's cmd_drake whatever the child's working folder
+    (not another checkout that happens to be installed)."""
+    path = os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p)
+    return dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=path)
+
+
+def read_only_dir(parent: Path) -> Path:
+    """A folder that refuses new files, for root too: a 0o555 folder for a
+    normal user; for root, whom mode bits do not stop, /sys (the kernel
+    refuses new files there).  The caller checks that it really refuses."""
+    if os.geteuid() != 0:
+        d = parent / "read_only"
+        d.mkdir()
+        d.chmod(0o555)
+        return d
+    return Path("/sys")
+
+
+def assert_refuses_new_files(test, directory: Path):
+    with test.assertRaises(OSError, msg=f"{directory} accepts new files"):
+        with open(directory / "cmd_drake_probe", "x"):
+            pass
+
+
 def run_cli(*argv):
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -169,6 +195,92 @@ class ErrorTest(unittest.TestCase):
         self.assertCliError(["params"], r"required")
 
 
+class OutputLocationTest(unittest.TestCase):
+    """An --out that cannot be written is one line on stderr (exit 2), found
+    before any work is done, and leaves nothing behind."""
+
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.dir = Path(self.tmp.name)
+        self.file = self.dir / "somefile"
+        self.file.write_text("not a folder\n")
+        self.existing = self.dir / "existing"
+        self.existing.mkdir()
+
+    def tearDown(self):
+        for p in self.dir.iterdir():
+            if p.is_dir():
+                p.chmod(0o755)
+        self.tmp.cleanup()
+
+    def listing(self):
+        return sorted(str(p.relative_to(self.dir)) for p in self.dir.rglob("*"))
+
+    def assertOneLineError(self, argv, regex):
+        before = self.listing()
+        code, stdout, stderr = run_cli(*argv)
+        self.assertEqual(code, 2, stderr)
+        self.assertNotIn("Traceback", stderr)
+        lines = stderr.strip().splitlines()
+        self.assertEqual(len(lines), 1, stderr)
+        self.assertRegex(lines[0], r"^cmd-drake: error: " + regex)
+        self.assertEqual(self.listing(), before)  # no .tmp, no folder, nothing
+        self.assertEqual(stdout, "")
+        return lines[0]
+
+    def test_graph_into_an_existing_directory(self):
+        self.assertOneLineError(["graph", BALANCE, "--out", self.existing],
+                                rf"--out: {self.existing} is a directory; give a file name$")
+
+    def test_render_graph_into_a_directory_leaves_no_temporary_file(self):
+        from cmd_drake.errors import CmdError
+        from cmd_drake.runner import render_graph
+        from cmd_drake.scenario import load_scenario
+        scenario = load_scenario(BALANCE)
+        with self.assertRaisesRegex(CmdError, "is a directory"):  # one line, not OSError's
+            render_graph(scenario, self.existing)
+        self.assertEqual(self.listing(), ["existing", "somefile"])
+
+    def test_graph_under_a_regular_file(self):
+        out = self.file / "out.svg"
+        self.assertOneLineError(["graph", BALANCE, "--out", out],
+                                rf"--out: cannot create {out}: {self.file} is not a directory$")
+
+    def test_graph_into_a_read_only_directory(self):
+        ro = read_only_dir(self.dir)
+        assert_refuses_new_files(self, ro)
+        self.assertOneLineError(["graph", BALANCE, "--out", ro / "out.svg"],
+                                rf"--out: cannot write into {ro}: Permission denied$")
+        self.assertFalse((ro / "out.svg").exists())
+
+    def test_run_under_a_regular_file_fails_before_simulating(self):
+        from unittest import mock
+        out = self.file / "sub"
+        never = mock.Mock(side_effect=AssertionError("simulated before checking --out"))
+        with mock.patch("cmd_drake.runner.run_scenario", never), \
+                mock.patch("cmd_drake.runner.build_diagram", never):
+            self.assertOneLineError(["run", BALANCE, "--out", out],
+                                    rf"--out: cannot create {out}: {self.file} is not a "
+                                    rf"directory$")
+            self.assertOneLineError(["run", BALANCE, "--out", out / "deeper"],
+                                    rf"--out: cannot create {out / 'deeper'}: {self.file} is "
+                                    rf"not a directory$")
+            self.assertOneLineError(["run", BALANCE, "--out", self.file],
+                                    rf"--out: {self.file} exists and is not a directory$")
+        never.assert_not_called()
+
+    def test_run_into_a_read_only_directory_fails_before_simulating(self):
+        from unittest import mock
+        ro = read_only_dir(self.dir)
+        assert_refuses_new_files(self, ro)
+        never = mock.Mock(side_effect=AssertionError("simulated before checking --out"))
+        with mock.patch("cmd_drake.runner.run_scenario", never):
+            self.assertOneLineError(["run", BALANCE, "--out", ro / "run"],
+                                    rf"--out: cannot write into {ro}: Permission denied$")
+        never.assert_not_called()
+        self.assertFalse((ro / "run").exists())
+
+
 class OtherCommandsTest(unittest.TestCase):
 
     def test_params_show_round_trips(self):
@@ -212,7 +324,7 @@ class SubprocessTest(unittest.TestCase):
     """The real entry points: exit status and streams of a separate process."""
 
     def _run(self, *args, timeout=120):
-        env = dict(os.environ, MPLBACKEND="Agg")
+        env = subprocess_env()
         return subprocess.run([PY, "-m", "cmd_drake", *map(str, args)], capture_output=True,
                               text=True, timeout=timeout, env=env, cwd=tempfile.gettempdir())
 
