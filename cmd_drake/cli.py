@@ -10,9 +10,11 @@ Subcommands::
     cmd-drake analyze controllability [--params FILE]
 
 Every user error (bad or missing scenario file, unknown controller, missing
-field, invalid parameter, bad option) exits with status 2 and one line
-``cmd-drake: error: ...`` on stderr, without a traceback and without writing
-anything.
+field, invalid parameter, bad option, an output location that cannot be
+written) exits with status 2 and one line ``cmd-drake: error: ...`` on
+stderr, without a traceback and without writing anything.  Ctrl-C (SIGINT)
+exits with status 130 and the one line ``cmd-drake: interrupted``, also
+without writing anything.
 """
 
 import argparse
@@ -20,6 +22,9 @@ import sys
 from pathlib import Path
 
 PROG = "cmd-drake"
+
+#: Exit status after Ctrl-C (128 + SIGINT, as shells report it).
+EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -207,8 +212,8 @@ def _run(scenario, args) -> int:
     if meshcat is not None and sys.stdin.isatty():
         try:
             input(f"Meshcat keeps serving the replay at {meshcat.web_url()}; press Enter to quit. ")
-        except EOFError:
-            pass
+        except (EOFError, KeyboardInterrupt):  # the outputs are written: Ctrl-C quits too
+            print()
     return 0
 
 
@@ -304,8 +309,48 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"cmd-drake: warning: {message}", file=sys.stderr if file is None else file)
 
 
+class _Sigint:
+    """Ctrl-C while a command runs: remember it, then raise KeyboardInterrupt.
+
+    Raised inside a callback that Drake calls from C++ (a LeafSystem's publish
+    building a ``RigidTransform``), pybind11 can turn the KeyboardInterrupt
+    into another exception (a ``TypeError: incompatible constructor
+    arguments``); `main` reports whatever ends a command after a Ctrl-C as the
+    interrupt.  Installed only in the main thread and only where SIGINT is not
+    ignored (a background job), and restored afterwards."""
+
+    def __init__(self):
+        import signal
+        import threading
+        self.hit = False
+        self._previous = None
+        if threading.current_thread() is not threading.main_thread():
+            return
+        previous = signal.getsignal(signal.SIGINT)
+        if previous in (signal.SIG_IGN, None):
+            return
+        self._previous = previous
+        signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum, frame):
+        self.hit = True
+        raise KeyboardInterrupt
+
+    def restore(self):
+        if self._previous is not None:
+            import signal
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+
+def _interrupted() -> int:
+    print(f"{PROG}: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
 def main(argv=None) -> int:
-    """Entry point of ``cmd-drake``; returns the exit status (0 ok, 2 user error)."""
+    """Entry point of ``cmd-drake``; returns the exit status (0 ok, 2 user
+    error, 130 interrupted by Ctrl-C)."""
     import warnings
 
     from cmd_drake.errors import CmdError
@@ -314,6 +359,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except _UsageError as e:
         return _fail(e)
+    sigint = _Sigint()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")
@@ -323,15 +369,20 @@ def main(argv=None) -> int:
                 return _COMMANDS[args.command](args)
             finally:
                 warnings.showwarning = shown
-    except CmdError as e:
-        return _fail(e)
-    except OSError as e:  # not foreseen by the checks (e.g. a disk that fills up)
-        where = f"{e.filename}: " if e.filename else ""
-        return _fail(f"{where}{e.strerror or e}")
-    except ValueError as e:
-        return _fail(f"{type(e).__name__}: {e}")
-    except KeyboardInterrupt:
-        return _fail("interrupted")
+    except BaseException as e:
+        # After a Ctrl-C whatever ends the command is the interrupt (see _Sigint).
+        if sigint.hit or isinstance(e, KeyboardInterrupt):
+            return _interrupted()
+        if isinstance(e, CmdError):
+            return _fail(e)
+        if isinstance(e, OSError):  # not foreseen by the checks (e.g. a disk that fills up)
+            return _fail(f"{e.filename}: {e.strerror or e}" if e.filename else
+                         (e.strerror or f"{type(e).__name__}: {e}"))
+        if isinstance(e, ValueError):
+            return _fail(f"{type(e).__name__}: {e}")
+        raise
+    finally:
+        sigint.restore()
 
 
 if __name__ == "__main__":

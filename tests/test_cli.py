@@ -5,9 +5,11 @@ import io
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 import unittest
 from pathlib import Path
 
@@ -279,6 +281,92 @@ class OutputLocationTest(unittest.TestCase):
                                     rf"--out: cannot write into {ro}: Permission denied$")
         never.assert_not_called()
         self.assertFalse((ro / "run").exists())
+
+
+def _interrupt_inside_a_callback(*args, **kwargs):
+    """Stands in for run_scenario: Ctrl-C arrives while Drake runs a Python
+    callback, and pybind11 turns the KeyboardInterrupt into the TypeError that
+    RigidTransform's constructor reports (seen in meshcat_viz.robot_poses)."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(10)  # the handler interrupts this
+    except KeyboardInterrupt:
+        raise TypeError("__init__(): incompatible constructor arguments. The following "
+                        "argument types are supported: ...") from None
+    raise AssertionError("SIGINT was not delivered")
+
+
+class InterruptTest(unittest.TestCase):
+    """Ctrl-C during run or track: exit 130, the one line 'cmd-drake: interrupted'
+    on stderr, no traceback, nothing written."""
+
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.dir = Path(self.tmp.name)
+
+    def tearDown(self):
+        self.tmp.cleanup()
+
+    def assertInterrupted(self, code, stderr):
+        self.assertEqual(code, 130, stderr)
+        self.assertNotIn("Traceback", stderr)
+        lines = [l for l in stderr.strip().splitlines()
+                 if not l.startswith("INFO:drake:Meshcat listening")]  # Drake's log, --meshcat
+        self.assertEqual(lines, ["cmd-drake: interrupted"], stderr)
+        self.assertEqual(list(self.dir.iterdir()), [], "something was written")
+
+    def test_interrupt_turned_into_another_exception_by_a_callback(self):
+        from unittest import mock
+        before = signal.getsignal(signal.SIGINT)
+        with mock.patch("cmd_drake.runner.run_scenario", _interrupt_inside_a_callback):
+            code, _, stderr = run_cli("run", BALANCE, "--out", self.dir / "out")
+        self.assertInterrupted(code, stderr)
+        self.assertIs(signal.getsignal(signal.SIGINT), before)  # handler restored
+
+    def test_track_interrupted(self):
+        from unittest import mock
+        trj = self.dir.parent / f"{self.dir.name}_rest.trj"  # outside the folder checked
+        self.addCleanup(trj.unlink, missing_ok=True)
+        trj.write_text("".join(",".join(["0"] * 12) + "\n" for _ in range(500)))
+        with mock.patch("cmd_drake.runner.run_scenario", _interrupt_inside_a_callback):
+            code, _, stderr = run_cli("track", trj, "--out", self.dir / "out")
+        self.assertInterrupted(code, stderr)
+
+    def _interrupt_child(self, argv, started, delay):
+        """Start ``python -m cmd_drake ARGV``, wait for the stdout line ``started``
+        (or none), then ``delay`` s, then send SIGINT."""
+        p = subprocess.Popen([PY, "-m", "cmd_drake", *map(str, argv)], cwd=self.dir,
+                             env=subprocess_env(), stdin=subprocess.DEVNULL,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            if started is not None:
+                line = p.stdout.readline()
+                self.assertRegex(line, started)
+            time.sleep(delay)
+            self.assertIsNone(p.poll(), "the run ended before it was interrupted")
+            p.send_signal(signal.SIGINT)
+            stdout, stderr = p.communicate(timeout=120)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+        return p.returncode, stderr
+
+    def test_sigint_while_simulating_with_meshcat(self):
+        # --meshcat paces at real time: 60 s of simulation, interrupted 2 s in;
+        # the URL is printed just before the simulation starts.
+        code, stderr = self._interrupt_child(
+            ["run", BALANCE, "--duration", "60", "--meshcat", "--out", self.dir / "out"],
+            started=r"^Meshcat: http://localhost:\d+", delay=2.0)
+        self.assertInterrupted(code, stderr)
+
+    def test_sigint_during_a_long_run(self):
+        # Gap navigation on the EKF, 60 s simulated (several times 6 s of wall
+        # time on the 2-core machine): 6 s in, it is in Simulator.AdvanceTo.
+        code, stderr = self._interrupt_child(
+            ["run", REPO / "diagrams" / "gap_navigation.yaml", "--duration", "60",
+             "--out", self.dir / "out"], started=None, delay=6.0)
+        self.assertInterrupted(code, stderr)
 
 
 class OtherCommandsTest(unittest.TestCase):
