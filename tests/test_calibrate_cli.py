@@ -173,5 +173,75 @@ class TestErrors(unittest.TestCase):
             self.assertIn("is a directory", err)
 
 
+class TestCsvLineNumbers(unittest.TestCase):
+    """Every error in a line of the CSV names the file and the line as an
+    editor numbers it (1-based, the header is line 1), blank lines and
+    comments counted, whatever the error."""
+
+    BAD_LINE = 40
+
+    @staticmethod
+    def _accelerometer_rows():
+        rng = np.random.default_rng(2)
+        a = rng.normal(size=(150, 3))
+        a /= np.linalg.norm(a, axis=1, keepdims=True)
+        return "x,y,z", [f"{r[0]:.6f},{r[1]:.6f},{r[2]:.6f}" for r in a]
+
+    @staticmethod
+    def _pendulum_rows():
+        t = np.arange(700) * 1e-3
+        th = 0.2 * np.cos(8.6 * t)
+        p = -0.2 * 8.6 * np.sin(8.6 * t)
+        return ("p,q,r,theta_1,theta_2,theta_3,theta_4",
+                [f"{a:.6f},0.0001,0.0002,{-b:.6f},{-b:.6f},{-b:.6f},{-b:.6f}"
+                 for a, b in zip(p, th)])
+
+    def _write(self, d, header, rows, bad):
+        lines = [header] + rows
+        lines.insert(4, "")               # line 5: blank
+        lines.insert(7, "# a comment")    # line 8: a comment
+        lines[self.BAD_LINE - 1] = bad
+        path = d / "log.csv"
+        path.write_bytes(("\n".join(lines) + "\n").encode(errors="surrogateescape"))
+        return path
+
+    def _check(self, sensor, header, rows, bad, reason):
+        with tempfile.TemporaryDirectory() as d:
+            d = Path(d)
+            csv = self._write(d, header, rows, bad)
+            out = d / "cal.yaml"
+            code, text, err = _cli("calibrate", sensor, str(csv), "--out", str(out))
+            self.assertEqual(code, 2, err)
+            self.assertNotIn("Traceback", err)
+            self.assertEqual(len(err.strip().splitlines()), 1, err)
+            self.assertRegex(err.strip(), rf"^cmd-drake: error: {csv}: line {self.BAD_LINE}: "
+                                          rf"{reason}$")
+            self.assertEqual(sorted(p.name for p in d.iterdir()), ["log.csv"])
+
+    def test_accelerometer(self):
+        header, rows = self._accelerometer_rows()
+        cases = [("0.1,oops,0.9", r"not a numeric table: 'oops' in column y is not a number"),
+                 ("0.1,,0.9", r"not a numeric table: column y is empty"),
+                 ("0.1,0.2", r"not a numeric table: 2 value\(s\), expected 3 \(x,y,z\)"),
+                 ("0.1,nan,0.9", r"non-finite value 'nan' in column y"),
+                 ("0.1,0.2,-inf", r"non-finite value '-inf' in column z"),
+                 ("1_0,0.2,0.3", r"not a numeric table: '1_0' in column x is not a number"),
+                 ("0.1,\udcff\udcfe,0.3", r"not text \(UTF-8\)")]
+        for bad, reason in cases:
+            with self.subTest(line=bad):
+                self._check("accelerometer", header, rows, bad, reason)
+
+    def test_pendulum(self):
+        header, rows = self._pendulum_rows()
+        cases = [("0.1,0,0,0.2,abc,0.2,0.2",
+                  r"not a numeric table: 'abc' in column theta_2 is not a number"),
+                 ("0.1,0,0,0.2", r"not a numeric table: 4 value\(s\), expected 7 \(p,q,r,"
+                                 r"theta_1,theta_2,theta_3,theta_4\)"),
+                 ("0.1,0,0,0.2,0.2,0.2,inf", r"non-finite value 'inf' in column theta_4")]
+        for bad, reason in cases:
+            with self.subTest(line=bad):
+                self._check("pendulum", header, rows, bad, reason)
+
+
 if __name__ == "__main__":
     unittest.main()

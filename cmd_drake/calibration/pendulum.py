@@ -79,7 +79,7 @@ from typing import List
 
 import numpy as np
 
-from cmd_drake.calibration import CalibrationError, read_csv_columns
+from cmd_drake.calibration import CalibrationError, read_csv_columns, read_csv_header
 from cmd_drake.params import TypedYaml
 
 _COLUMNS = ("p", "q", "r")
@@ -373,13 +373,7 @@ def calibrate_pendulum(csv_path, params=None, *, friction: str = "viscous+coulom
     dt = 1.0 / float(sample_rate_hz)
 
     from pathlib import Path
-    try:
-        with open(csv_path) as f:
-            header = [c.strip() for c in f.readline().strip().split(",")]
-    except FileNotFoundError:
-        raise CalibrationError(f"{csv_path}: no such file") from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise CalibrationError(f"{csv_path}: cannot be read as text ({e})") from None
+    header = [c.strip() for c in read_csv_header(csv_path).strip().split(",")]
     encoders = sorted((c for c in header if c.startswith("theta_") and c[6:].isdigit()),
                       key=lambda c: int(c[6:]))
     if not encoders:
