@@ -152,13 +152,23 @@ def _add_estimator_option(parser):
 
 # ----------------------------------------------------------------------------
 def _load_params(filename):
-    from cmd_drake.errors import ParameterError
+    """The prototype, or FILE with missing fields filled in; every error is one
+    line that starts with the file's name."""
+    from cmd_drake.errors import CmdError, ParameterError
     from cmd_drake.params import CmdParameters
     if filename is None:
         return CmdParameters.prototype()
+    if Path(filename).is_dir():
+        raise ParameterError(f"{filename}: is a directory, not a parameter file")
     if not Path(filename).is_file():
         raise ParameterError(f"{filename}: no such file")
-    return CmdParameters.from_yaml(filename=filename)
+    try:
+        return CmdParameters.from_yaml(filename=filename)
+    except CmdError as e:  # the loader names the file, the validation only the field
+        message = " ".join(str(e).split())
+        if not message.startswith(f"{filename}: "):
+            message = f"{filename}: {message}"
+        raise ParameterError(message) from None
 
 
 def _cmd_run(args) -> int:

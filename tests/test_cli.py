@@ -191,6 +191,25 @@ class ErrorTest(unittest.TestCase):
         p.write_text("h_p: -0.1\n")
         self.assertCliError(["params", "show", "--yaml", p], r"h_p")
 
+    def test_parameter_file_errors_name_the_file(self):
+        p = self.dir / "p.yaml"
+        cases = [("h_p: -0.1\n", r"p.yaml: h_p: the CoM height must be >= 0, got -0.1$"),
+                 ("m_p: 0\n", r"p.yaml: m_p: "),
+                 ("bogus: 1\n", r"p.yaml: bogus: "),
+                 ("h_p: abc\n", r"p.yaml: h_p: "),
+                 ("h_p: [1\n", r"p.yaml: "),
+                 ("", r"p.yaml: ")]
+        for text, regex in cases:
+            p.write_text(text)
+            for argv in (["params", "show", "--yaml", p], ["analyze", "controllability",
+                                                             "--params", p]):
+                with self.subTest(text=text, command=argv[0]):
+                    self.assertCliError(argv, rf"^cmd-drake: error: {self.dir}/{regex}")
+        p.unlink()
+        p.mkdir()
+        self.assertCliError(["params", "show", "--yaml", p],
+                            rf"^cmd-drake: error: {p}: is a directory, not a parameter file$")
+
     def test_usage_errors(self):
         self.assertCliError(["fly"], r"invalid choice")
         self.assertCliError(["run", BALANCE, "--duration", "-3"], r"--duration")
