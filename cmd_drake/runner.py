@@ -584,8 +584,10 @@ def _write_all(result, d, meshcat, plots):
             ref_xy = planned.path_xy()
             waypoints = None if not planned.waypoints else \
                 [[w.x, w.y] for w in planned.waypoints]
+        wall_boxes = getattr(s.reference, "wall_boxes", None)  # trajectory references
         P.plot_path(result.states[:, 0], result.states[:, 1], d / "path.png",
-                    reference_xy=ref_xy, waypoints=waypoints, title=title)
+                    reference_xy=ref_xy, waypoints=waypoints, title=title,
+                    walls=None if wall_boxes is None else wall_boxes())
         names.update(states_png="states.png", torques_png="torques.png", path_png="path.png")
         write = getattr(s.reference, "write_outputs", None)  # thesis-style figures
         if write is not None:

@@ -447,5 +447,70 @@ class TestPlots(unittest.TestCase):
         self.assertFalse(os.path.exists("/tmp/never.png"))
 
 
+class TestPathWalls(unittest.TestCase):
+    """path.png draws a scenario's walls (inspected on the matplotlib axes)."""
+
+    WALLS = [([-0.35, 1.0], [0.5, 0.1]), ([0.35, 1.0], [0.5, 0.1])]  # gap_navigation.yaml
+
+    @staticmethod
+    def _saved_figures(call):
+        """Run ``call(folder)`` and return ``{file name: Figure}`` of every plot saved."""
+        from unittest import mock
+        figures = {}
+        real = plots._save
+
+        def capture(fig, path):
+            figures[Path(path).name] = fig
+            return real(fig, path)
+
+        with mock.patch.object(plots, "_save", capture), tempfile.TemporaryDirectory() as d:
+            call(Path(d))
+        return figures
+
+    @staticmethod
+    def _rectangles(ax):
+        from matplotlib.patches import Rectangle
+        return [p for p in ax.patches if isinstance(p, Rectangle)]
+
+    def assertWalls(self, ax, walls):
+        rects = self._rectangles(ax)
+        self.assertEqual(len(rects), len(walls))
+        for r, (c, size) in zip(rects, walls):
+            np.testing.assert_allclose(r.get_xy(), [c[0] - size[0] / 2, c[1] - size[1] / 2])
+            self.assertAlmostEqual(r.get_width(), size[0])
+            self.assertAlmostEqual(r.get_height(), size[1])
+        self.assertIn("walls", ax.get_legend_handles_labels()[1])
+        lo, hi = ax.get_xlim()
+        self.assertLessEqual(lo, -0.6)   # the walls are inside the view
+        self.assertGreaterEqual(hi, 0.6)
+
+    def test_plot_path_draws_walls_as_rectangles(self):
+        t = np.linspace(0.0, 1.0, 50)
+        figs = self._saved_figures(lambda d: plots.plot_path(
+            0.01 * np.sin(t), 2 * t, d / "path.png", reference_xy=np.column_stack([0 * t, 2 * t]),
+            walls=self.WALLS))
+        self.assertWalls(figs["path.png"].axes[0], self.WALLS)
+
+    def test_plot_path_without_walls_draws_no_rectangle(self):
+        figs = self._saved_figures(lambda d: plots.plot_path([0, 1], [0, 1], d / "path.png"))
+        self.assertEqual(self._rectangles(figs["path.png"].axes[0]), [])
+
+    def test_bad_walls(self):
+        for walls in ([([0, 0], [0.0, 1.0])], [([0, 0],)], [([0, "a"], [1, 1])]):
+            with self.subTest(walls=walls), self.assertRaisesRegex(ScenarioError, r"walls\[0\]"):
+                plots.plot_path([0, 1], [0, 1], "/tmp/never.png", walls=walls)
+        self.assertFalse(os.path.exists("/tmp/never.png"))
+
+    def test_gap_navigation_path_png_has_its_walls(self):
+        from cmd_drake.runner import run_scenario
+        from cmd_drake.scenario import load_scenario
+        scenario = load_scenario(Path(__file__).resolve().parents[1] / "diagrams" /
+                                 "gap_navigation.yaml").replace(estimator="none")
+        self.assertEqual(scenario.reference.wall_boxes(), self.WALLS)
+        figs = self._saved_figures(lambda d: run_scenario(scenario, out_dir=d / "out",
+                                                          duration=0.05, replay=False))
+        self.assertWalls(figs["path.png"].axes[0], self.WALLS)
+
+
 if __name__ == "__main__":
     unittest.main()

@@ -143,7 +143,25 @@ def plot_torques(t, tau, path, limit=None, title=None) -> Path:
     return _save(fig, path)
 
 
-def plot_path(x, y, path, reference_xy=None, waypoints=None, title=None) -> Path:
+def _wall_rectangles(walls):
+    """``walls`` as ``(corner_x, corner_y, width, height)`` tuples, checked."""
+    out = []
+    for i, wall in enumerate(walls):
+        try:
+            center, size = wall
+            cx, cy = (float(v) for v in center)
+            sx, sy = (float(v) for v in size)
+        except (TypeError, ValueError):
+            raise ScenarioError(f"walls[{i}]: must be (center (x, y), size (x, y)), "
+                                f"got {wall!r}") from None
+        if not (np.isfinite([cx, cy, sx, sy]).all() and sx > 0 and sy > 0):
+            raise ScenarioError(f"walls[{i}]: need a finite center and a positive size, "
+                                f"got {wall!r}")
+        out.append((cx - sx / 2, cy - sy / 2, sx, sy))
+    return out
+
+
+def plot_path(x, y, path, reference_xy=None, waypoints=None, title=None, walls=None) -> Path:
     """Top view of the travelled path ``(x, y)`` with equal axes.
 
     Parameters
@@ -156,11 +174,15 @@ def plot_path(x, y, path, reference_xy=None, waypoints=None, title=None) -> Path
         Reference path, dashed (a single point is drawn as a star).
     waypoints : (K, 2) array, optional
         Marked with crosses.
+    walls : sequence of (center, size), optional
+        Axis-aligned walls as the references' ``wall_boxes()`` give them
+        (``center`` and ``size`` as (x, y) in m), drawn as grey rectangles.
     """
     x = np.asarray(x, dtype=float).reshape(-1)
     y = np.asarray(y, dtype=float).reshape(-1)
     if x.size != y.size or x.size == 0:
         raise ScenarioError(f"x, y: need equal non-zero lengths, got {x.size} and {y.size}")
+    rectangles = _wall_rectangles(walls or [])
     fig = Figure(figsize=(6, 6))
     ax = fig.subplots()
     ax.plot(x, y, color="C0", lw=1.6, label="path")
@@ -177,6 +199,11 @@ def plot_path(x, y, path, reference_xy=None, waypoints=None, title=None) -> Path
         w = np.asarray(waypoints, dtype=float)
         w = w.reshape(-1, w.shape[-1])[:, :2]
         ax.plot(w[:, 0], w[:, 1], "x", color="C2", ms=8, mew=2, label="waypoints")
+    if rectangles:
+        from matplotlib.patches import Rectangle
+        for k, (x0, y0, w, h) in enumerate(rectangles):
+            ax.add_patch(Rectangle((x0, y0), w, h, color="0.45", zorder=1,
+                                   label="walls" if k == 0 else None))
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel(r"$x$ (m)")
     ax.set_ylabel(r"$y$ (m)")
