@@ -173,6 +173,45 @@ class TestErrors(unittest.TestCase):
             self.assertIn("is a directory", err)
 
 
+class TestCalibrationInAScenario(unittest.TestCase):
+    """The README's recipe: a YAML written by 'calibrate' named in a scenario's
+    estimator section is what the simulated sensor and the filter use."""
+
+    def test_scenario_with_the_written_accelerometer_calibration(self):
+        import json
+        repo = Path(__file__).resolve().parents[1]
+        with tempfile.TemporaryDirectory() as d:
+            d = Path(d)
+            csv = TestErrors._accelerometer_csv(d / "in.csv")
+            lines = (d / "in.csv").read_text().splitlines()
+            # a sensor with a bias: shift every reading by (0.02, -0.03, 0.01) g
+            rows = [np.array(l.split(","), float) + [0.02, -0.03, 0.01] for l in lines[1:]]
+            csv.write_text("x,y,z\n" + "".join(",".join(f"{v:.6f}" for v in r) + "\n"
+                                               for r in rows))
+            cal = d / "cal" / "accelerometer.yaml"
+            code, _, err = _cli("calibrate", "accelerometer", str(csv), "--out", str(cal))
+            self.assertEqual(code, 0, err)
+            text = (repo / "diagrams" / "balance_ekf.yaml").read_text()
+            self.assertIn("  calibrated: true\n", text)
+            scenario = d / "s.yaml"
+            scenario.write_text(text.replace(
+                "  calibrated: true\n",
+                f"  calibrated: false\n  accelerometer_calibration: {cal}\n"))
+            code, _, err = _cli("run", str(scenario), "--duration", "0.2", "--out", str(d / "out"))
+            self.assertEqual(code, 0, err)
+            s = json.loads((d / "out" / "summary.json").read_text())
+            self.assertEqual(s["estimator_info"]["accelerometer_calibration"], str(cal))
+            self.assertEqual(s["estimator_info"]["calibrated"], "none")
+            from cmd_drake.calibration import AccelerometerCalibration
+            from cmd_drake.scenario import load_scenario
+            fitted = AccelerometerCalibration.load(cal)
+            np.testing.assert_allclose(fitted.bias, [0.02, -0.03, 0.01], atol=2e-3)
+            loaded = load_scenario(scenario)
+            g = loaded.plant.g
+            _, _, sensor = loaded.ekf.sensor_parameters(g)  # the simulated accelerometer's errors
+            np.testing.assert_allclose(sensor.bias, g * np.asarray(fitted.bias))
+
+
 class TestCsvLineNumbers(unittest.TestCase):
     """Every error in a line of the CSV names the file and the line as an
     editor numbers it (1-based, the header is line 1), blank lines and
