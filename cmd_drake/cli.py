@@ -64,8 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run", help="simulate a scenario and write its logs, plots, replay and summary",
         description="Simulate SCENARIO.yaml (see diagrams/balance.yaml), print a summary and "
-                    "write log.npz, log.csv, states/torques/path PNG plots, replay.html and "
-                    "summary.json into DIR.")
+                    "write log.npz, log.csv, states/torques/path PNG plots (trajectory "
+                    "scenarios also tracking.png and top_view.png), replay.html and "
+                    "summary.json into DIR. Nothing is written if the run fails or is "
+                    "interrupted (Ctrl-C: exit status 130).")
     run.add_argument("scenario", metavar="SCENARIO.yaml", help="the scenario file")
     run.add_argument("--out", metavar="DIR", default=None,
                      help="output folder (default: out/<scenario name>)")
