@@ -2,7 +2,7 @@
 
 Subcommands::
 
-    cmd-drake run SCENARIO.yaml [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
+    cmd-drake run SCENARIO.yaml [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none] [--seed N] [--set KEY=VALUE]
     cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
     cmd-drake calibrate accelerometer|pendulum CSV --out FILE.yaml
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]
@@ -10,17 +10,21 @@ Subcommands::
     cmd-drake analyze controllability [--params FILE]
 
 Every user error (bad or missing scenario file, unknown controller, missing
-field, invalid parameter, bad option) exits with status 2 and one line
-``cmd-drake: error: ...`` on stderr, without a traceback and without writing
-anything.
+field, invalid parameter, bad option, an output location that cannot be
+written) exits with status 2 and one line ``cmd-drake: error: ...`` on
+stderr, without a traceback and without writing anything.  Ctrl-C (SIGINT)
+exits with status 130 and the one line ``cmd-drake: interrupted``, also
+without writing anything.
 """
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
 PROG = "cmd-drake"
+
+#: Exit status after Ctrl-C (128 + SIGINT, as shells report it).
+EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -60,8 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser(
         "run", help="simulate a scenario and write its logs, plots, replay and summary",
         description="Simulate SCENARIO.yaml (see diagrams/balance.yaml), print a summary and "
-                    "write log.npz, log.csv, states/torques/path PNG plots, replay.html and "
-                    "summary.json into DIR.")
+                    "write log.npz, log.csv, states/torques/path PNG plots (trajectory "
+                    "scenarios also tracking.png and top_view.png), replay.html and "
+                    "summary.json into DIR. Nothing is written if the run fails or is "
+                    "interrupted (Ctrl-C: exit status 130).")
     run.add_argument("scenario", metavar="SCENARIO.yaml", help="the scenario file")
     run.add_argument("--out", metavar="DIR", default=None,
                      help="output folder (default: out/<scenario name>)")
@@ -172,13 +178,23 @@ def _add_estimator_option(parser):
 
 # ----------------------------------------------------------------------------
 def _load_params(filename):
-    from cmd_drake.errors import ParameterError
+    """The prototype, or FILE with missing fields filled in; every error is one
+    line that starts with the file's name."""
+    from cmd_drake.errors import CmdError, ParameterError
     from cmd_drake.params import CmdParameters
     if filename is None:
         return CmdParameters.prototype()
+    if Path(filename).is_dir():
+        raise ParameterError(f"{filename}: is a directory, not a parameter file")
     if not Path(filename).is_file():
         raise ParameterError(f"{filename}: no such file")
-    return CmdParameters.from_yaml(filename=filename)
+    try:
+        return CmdParameters.from_yaml(filename=filename)
+    except CmdError as e:  # the loader names the file, the validation only the field
+        message = " ".join(str(e).split())
+        if not message.startswith(f"{filename}: "):
+            message = f"{filename}: {message}"
+        raise ParameterError(message) from None
 
 
 def _cmd_run(args) -> int:
@@ -211,15 +227,13 @@ def _cmd_track(args) -> int:
 def _run(scenario, args) -> int:
     """Build, simulate and write a scenario's outputs (``run`` and ``track``)."""
     from cmd_drake.diagram import build
+    from cmd_drake.fileio import check_output_dir
     from cmd_drake.runner import run_scenario
     if getattr(args, "estimator", None) is not None:
         scenario = scenario.replace(estimator=args.estimator)
     out = Path(args.out) if args.out is not None else Path("out") / scenario.name
-    if out.exists() and not out.is_dir():
-        return _fail(f"--out: {out} exists and is not a directory")
-    existing = next((p for p in [out, *out.parents] if p.exists()), Path("."))
-    if not os.access(existing, os.W_OK):
-        return _fail(f"--out: {existing} is not writable")
+    # Before simulating: a run that cannot write its outputs is not started.
+    check_output_dir(out, "--out" if args.out is not None else "output folder")
     meshcat = None
     realtime = None
     if args.meshcat:
@@ -238,8 +252,8 @@ def _run(scenario, args) -> int:
     if meshcat is not None and sys.stdin.isatty():
         try:
             input(f"Meshcat keeps serving the replay at {meshcat.web_url()}; press Enter to quit. ")
-        except EOFError:
-            pass
+        except (EOFError, KeyboardInterrupt):  # the outputs are written: Ctrl-C quits too
+            print()
     return 0
 
 
@@ -279,11 +293,16 @@ def format_summary(s: dict) -> str:
 
 
 def _cmd_graph(args) -> int:
+    from cmd_drake.fileio import OutputPathError, check_output_file
     from cmd_drake.runner import render_graph
     from cmd_drake.scenario import load_scenario
     scenario = load_scenario(args.scenario)
     out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".svg")
-    print(render_graph(scenario, out))
+    check_output_file(out, "--out" if args.out else "output file")  # before building
+    try:
+        print(render_graph(scenario, out))
+    except OutputPathError as e:
+        raise OutputPathError(f"{'--out' if args.out else 'output file'}: {e}") from None
     return 0
 
 
@@ -303,18 +322,20 @@ def _cmd_analyze(args) -> int:
 
 def _cmd_calibrate(args) -> int:
     """Fit, print the report, then write the YAML atomically (nothing on failure)."""
-    from cmd_drake.fileio import write_atomically
+    from cmd_drake.fileio import OutputPathError, check_output_file, write_atomically
     if args.calibrate_command == "accelerometer":
         from cmd_drake.calibration import calibrate_accelerometer as fit
     else:
         from cmd_drake.calibration import calibrate_pendulum as fit
-    out = Path(args.out)
-    if out.is_dir():
-        return _fail(f"--out: {out} is a directory; give a file name")
+    out = check_output_file(args.out, "--out")  # before fitting
     result = fit(args.csv)          # CalibrationError (one line) on a bad log
     text = result.to_yaml()
     type(result).from_yaml(text)    # what is written loads back
-    write_atomically(out, text)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        write_atomically(out, text)
+    except OSError as e:
+        raise OutputPathError(f"--out: cannot write {out}: {e.strerror or e}") from None
     print(result.report())
     print(f"wrote {out}")
     return 0
@@ -328,8 +349,48 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"cmd-drake: warning: {message}", file=sys.stderr if file is None else file)
 
 
+class _Sigint:
+    """Ctrl-C while a command runs: remember it, then raise KeyboardInterrupt.
+
+    Raised inside a callback that Drake calls from C++ (a LeafSystem's publish
+    building a ``RigidTransform``), pybind11 can turn the KeyboardInterrupt
+    into another exception (a ``TypeError: incompatible constructor
+    arguments``); `main` reports whatever ends a command after a Ctrl-C as the
+    interrupt.  Installed only in the main thread and only where SIGINT is not
+    ignored (a background job), and restored afterwards."""
+
+    def __init__(self):
+        import signal
+        import threading
+        self.hit = False
+        self._previous = None
+        if threading.current_thread() is not threading.main_thread():
+            return
+        previous = signal.getsignal(signal.SIGINT)
+        if previous in (signal.SIG_IGN, None):
+            return
+        self._previous = previous
+        signal.signal(signal.SIGINT, self._handle)
+
+    def _handle(self, signum, frame):
+        self.hit = True
+        raise KeyboardInterrupt
+
+    def restore(self):
+        if self._previous is not None:
+            import signal
+            signal.signal(signal.SIGINT, self._previous)
+            self._previous = None
+
+
+def _interrupted() -> int:
+    print(f"{PROG}: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
 def main(argv=None) -> int:
-    """Entry point of ``cmd-drake``; returns the exit status (0 ok, 2 user error)."""
+    """Entry point of ``cmd-drake``; returns the exit status (0 ok, 2 user
+    error, 130 interrupted by Ctrl-C)."""
     import warnings
 
     from cmd_drake.errors import CmdError
@@ -338,6 +399,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except _UsageError as e:
         return _fail(e)
+    sigint = _Sigint()
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("default")
@@ -347,12 +409,20 @@ def main(argv=None) -> int:
                 return _COMMANDS[args.command](args)
             finally:
                 warnings.showwarning = shown
-    except CmdError as e:
-        return _fail(e)
-    except (OSError, ValueError) as e:  # e.g. an unwritable --out
-        return _fail(f"{type(e).__name__}: {e}")
-    except KeyboardInterrupt:
-        return _fail("interrupted")
+    except BaseException as e:
+        # After a Ctrl-C whatever ends the command is the interrupt (see _Sigint).
+        if sigint.hit or isinstance(e, KeyboardInterrupt):
+            return _interrupted()
+        if isinstance(e, CmdError):
+            return _fail(e)
+        if isinstance(e, OSError):  # not foreseen by the checks (e.g. a disk that fills up)
+            return _fail(f"{e.filename}: {e.strerror or e}" if e.filename else
+                         (e.strerror or f"{type(e).__name__}: {e}"))
+        if isinstance(e, ValueError):
+            return _fail(f"{type(e).__name__}: {e}")
+        raise
+    finally:
+        sigint.restore()
 
 
 if __name__ == "__main__":

@@ -5,9 +5,11 @@ import io
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
+import time
 import unittest
 from pathlib import Path
 
@@ -25,6 +27,32 @@ SUMMARY_KEYS = ("scenario", "controller", "duration_s", "wall_s", "realtime_fact
                 "max_abs_theta_p_rad", "max_abs_tau_Nm", "torque_limit_Nm", "upright")
 OUTPUTS = ("log.npz", "log.csv", "states.png", "torques.png", "path.png", "replay.html",
            "summary.json")
+
+
+def subprocess_env() -> dict:
+    """The environment of a child ``python -m cmd_drake``: headless, and
+    importing this checkout's cmd_drake whatever the child's working folder
+    (not another checkout that happens to be installed)."""
+    path = os.pathsep.join(p for p in (str(REPO), os.environ.get("PYTHONPATH")) if p)
+    return dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=path)
+
+
+def read_only_dir(parent: Path) -> Path:
+    """A folder that refuses new files, for root too: a 0o555 folder for a
+    normal user; for root, whom mode bits do not stop, /sys (the kernel
+    refuses new files there).  The caller checks that it really refuses."""
+    if os.geteuid() != 0:
+        d = parent / "read_only"
+        d.mkdir()
+        d.chmod(0o555)
+        return d
+    return Path("/sys")
+
+
+def assert_refuses_new_files(test, directory: Path):
+    with test.assertRaises(OSError, msg=f"{directory} accepts new files"):
+        with open(directory / "cmd_drake_probe", "x"):
+            pass
 
 
 def run_cli(*argv):
@@ -163,10 +191,201 @@ class ErrorTest(unittest.TestCase):
         p.write_text("h_p: -0.1\n")
         self.assertCliError(["params", "show", "--yaml", p], r"h_p")
 
+    def test_parameter_file_errors_name_the_file(self):
+        p = self.dir / "p.yaml"
+        cases = [("h_p: -0.1\n", r"p.yaml: h_p: the CoM height must be >= 0, got -0.1$"),
+                 ("m_p: 0\n", r"p.yaml: m_p: "),
+                 ("bogus: 1\n", r"p.yaml: bogus: "),
+                 ("h_p: abc\n", r"p.yaml: h_p: "),
+                 ("h_p: [1\n", r"p.yaml: "),
+                 ("", r"p.yaml: ")]
+        for text, regex in cases:
+            p.write_text(text)
+            for argv in (["params", "show", "--yaml", p], ["analyze", "controllability",
+                                                             "--params", p]):
+                with self.subTest(text=text, command=argv[0]):
+                    self.assertCliError(argv, rf"^cmd-drake: error: {self.dir}/{regex}")
+        p.unlink()
+        p.mkdir()
+        self.assertCliError(["params", "show", "--yaml", p],
+                            rf"^cmd-drake: error: {p}: is a directory, not a parameter file$")
+
     def test_usage_errors(self):
         self.assertCliError(["fly"], r"invalid choice")
         self.assertCliError(["run", BALANCE, "--duration", "-3"], r"--duration")
         self.assertCliError(["params"], r"required")
+
+
+class OutputLocationTest(unittest.TestCase):
+    """An --out that cannot be written is one line on stderr (exit 2), found
+    before any work is done, and leaves nothing behind."""
+
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.dir = Path(self.tmp.name)
+        self.file = self.dir / "somefile"
+        self.file.write_text("not a folder\n")
+        self.existing = self.dir / "existing"
+        self.existing.mkdir()
+
+    def tearDown(self):
+        for p in self.dir.iterdir():
+            if p.is_dir():
+                p.chmod(0o755)
+        self.tmp.cleanup()
+
+    def listing(self):
+        return sorted(str(p.relative_to(self.dir)) for p in self.dir.rglob("*"))
+
+    def assertOneLineError(self, argv, regex):
+        before = self.listing()
+        code, stdout, stderr = run_cli(*argv)
+        self.assertEqual(code, 2, stderr)
+        self.assertNotIn("Traceback", stderr)
+        lines = stderr.strip().splitlines()
+        self.assertEqual(len(lines), 1, stderr)
+        self.assertRegex(lines[0], r"^cmd-drake: error: " + regex)
+        self.assertEqual(self.listing(), before)  # no .tmp, no folder, nothing
+        self.assertEqual(stdout, "")
+        return lines[0]
+
+    def test_graph_into_an_existing_directory(self):
+        self.assertOneLineError(["graph", BALANCE, "--out", self.existing],
+                                rf"--out: {self.existing} is a directory; give a file name$")
+
+    def test_render_graph_into_a_directory_leaves_no_temporary_file(self):
+        from cmd_drake.errors import CmdError
+        from cmd_drake.runner import render_graph
+        from cmd_drake.scenario import load_scenario
+        scenario = load_scenario(BALANCE)
+        with self.assertRaisesRegex(CmdError, "is a directory"):  # one line, not OSError's
+            render_graph(scenario, self.existing)
+        self.assertEqual(self.listing(), ["existing", "somefile"])
+
+    def test_graph_under_a_regular_file(self):
+        out = self.file / "out.svg"
+        self.assertOneLineError(["graph", BALANCE, "--out", out],
+                                rf"--out: cannot create {out}: {self.file} is not a directory$")
+
+    def test_graph_into_a_read_only_directory(self):
+        ro = read_only_dir(self.dir)
+        assert_refuses_new_files(self, ro)
+        self.assertOneLineError(["graph", BALANCE, "--out", ro / "out.svg"],
+                                rf"--out: cannot write into {ro}: Permission denied$")
+        self.assertFalse((ro / "out.svg").exists())
+
+    def test_run_under_a_regular_file_fails_before_simulating(self):
+        from unittest import mock
+        out = self.file / "sub"
+        never = mock.Mock(side_effect=AssertionError("simulated before checking --out"))
+        with mock.patch("cmd_drake.runner.run_scenario", never), \
+                mock.patch("cmd_drake.diagram.build", never):
+            self.assertOneLineError(["run", BALANCE, "--out", out],
+                                    rf"--out: cannot create {out}: {self.file} is not a "
+                                    rf"directory$")
+            self.assertOneLineError(["run", BALANCE, "--out", out / "deeper"],
+                                    rf"--out: cannot create {out / 'deeper'}: {self.file} is "
+                                    rf"not a directory$")
+            self.assertOneLineError(["run", BALANCE, "--out", self.file],
+                                    rf"--out: {self.file} exists and is not a directory$")
+        never.assert_not_called()
+
+    def test_run_into_a_read_only_directory_fails_before_simulating(self):
+        from unittest import mock
+        ro = read_only_dir(self.dir)
+        assert_refuses_new_files(self, ro)
+        never = mock.Mock(side_effect=AssertionError("simulated before checking --out"))
+        with mock.patch("cmd_drake.runner.run_scenario", never):
+            self.assertOneLineError(["run", BALANCE, "--out", ro / "run"],
+                                    rf"--out: cannot write into {ro}: Permission denied$")
+        never.assert_not_called()
+        self.assertFalse((ro / "run").exists())
+
+
+def _interrupt_inside_a_callback(*args, **kwargs):
+    """Stands in for run_scenario: Ctrl-C arrives while Drake runs a Python
+    callback, and pybind11 turns the KeyboardInterrupt into the TypeError that
+    RigidTransform's constructor reports (seen in meshcat_viz.robot_poses)."""
+    try:
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(10)  # the handler interrupts this
+    except KeyboardInterrupt:
+        raise TypeError("__init__(): incompatible constructor arguments. The following "
+                        "argument types are supported: ...") from None
+    raise AssertionError("SIGINT was not delivered")
+
+
+class InterruptTest(unittest.TestCase):
+    """Ctrl-C during run or track: exit 130, the one line 'cmd-drake: interrupted'
+    on stderr, no traceback, nothing written."""
+
+    def setUp(self):
+        self.tmp = tempfile.TemporaryDirectory()
+        self.dir = Path(self.tmp.name)
+
+    def tearDown(self):
+        self.tmp.cleanup()
+
+    def assertInterrupted(self, code, stderr):
+        self.assertEqual(code, 130, stderr)
+        self.assertNotIn("Traceback", stderr)
+        lines = [l for l in stderr.strip().splitlines()
+                 if not l.startswith("INFO:drake:Meshcat listening")]  # Drake's log, --meshcat
+        self.assertEqual(lines, ["cmd-drake: interrupted"], stderr)
+        self.assertEqual(list(self.dir.iterdir()), [], "something was written")
+
+    def test_interrupt_turned_into_another_exception_by_a_callback(self):
+        from unittest import mock
+        before = signal.getsignal(signal.SIGINT)
+        with mock.patch("cmd_drake.runner.run_scenario", _interrupt_inside_a_callback):
+            code, _, stderr = run_cli("run", BALANCE, "--out", self.dir / "out")
+        self.assertInterrupted(code, stderr)
+        self.assertIs(signal.getsignal(signal.SIGINT), before)  # handler restored
+
+    def test_track_interrupted(self):
+        from unittest import mock
+        trj = self.dir.parent / f"{self.dir.name}_rest.trj"  # outside the folder checked
+        self.addCleanup(trj.unlink, missing_ok=True)
+        trj.write_text("".join(",".join(["0"] * 12) + "\n" for _ in range(500)))
+        with mock.patch("cmd_drake.runner.run_scenario", _interrupt_inside_a_callback):
+            code, _, stderr = run_cli("track", trj, "--out", self.dir / "out")
+        self.assertInterrupted(code, stderr)
+
+    def _interrupt_child(self, argv, started, delay):
+        """Start ``python -m cmd_drake ARGV``, wait for the stdout line ``started``
+        (or none), then ``delay`` s, then send SIGINT."""
+        p = subprocess.Popen([PY, "-m", "cmd_drake", *map(str, argv)], cwd=self.dir,
+                             env=subprocess_env(), stdin=subprocess.DEVNULL,
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            if started is not None:
+                line = p.stdout.readline()
+                self.assertRegex(line, started)
+            time.sleep(delay)
+            self.assertIsNone(p.poll(), "the run ended before it was interrupted")
+            p.send_signal(signal.SIGINT)
+            stdout, stderr = p.communicate(timeout=120)
+        finally:
+            if p.poll() is None:
+                p.kill()
+                p.communicate()
+        return p.returncode, stderr
+
+    def test_sigint_while_simulating_with_meshcat(self):
+        # --meshcat paces at real time: 60 s of simulation, interrupted 2 s in;
+        # the URL is printed just before the simulation starts.
+        code, stderr = self._interrupt_child(
+            ["run", BALANCE, "--duration", "60", "--meshcat", "--out", self.dir / "out"],
+            started=r"^Meshcat: http://localhost:\d+", delay=2.0)
+        self.assertInterrupted(code, stderr)
+
+    def test_sigint_during_a_long_run(self):
+        # Gap navigation on the EKF, 60 s simulated (several times 6 s of wall
+        # time on the 2-core machine): 6 s in, it is in Simulator.AdvanceTo.
+        code, stderr = self._interrupt_child(
+            ["run", REPO / "diagrams" / "gap_navigation.yaml", "--duration", "60",
+             "--out", self.dir / "out"], started=None, delay=6.0)
+        self.assertInterrupted(code, stderr)
 
 
 class OtherCommandsTest(unittest.TestCase):
@@ -212,7 +431,7 @@ class SubprocessTest(unittest.TestCase):
     """The real entry points: exit status and streams of a separate process."""
 
     def _run(self, *args, timeout=120):
-        env = dict(os.environ, MPLBACKEND="Agg")
+        env = subprocess_env()
         return subprocess.run([PY, "-m", "cmd_drake", *map(str, args)], capture_output=True,
                               text=True, timeout=timeout, env=env, cwd=tempfile.gettempdir())
 
