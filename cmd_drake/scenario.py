@@ -85,7 +85,7 @@ from cmd_drake.systems.ekf import EkfEstimatorConfig
 from cmd_drake.systems.lqr import (DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ,
                                    DEFAULT_TORQUE_LIMIT)
 
-STATE_NAMES = ("x", "y", "phi", "theta_p", "vx", "vy", "dphi", "dtheta_p")
+from cmd_drake.model.state import STATE_NAMES  # noqa: F401  (the runner imports it from here)
 
 
 # ----------------------------------------------------------------------------

@@ -50,8 +50,6 @@ __all__ = ["Waypoint", "ReferenceTrajectory", "plan_flat_outputs", "plan_waypoin
 #: Sample rate of the author's .trj files (Hz).
 TRJ_RATE_HZ = 1000.0
 
-STATE_NAMES = ("x", "y", "phi", "theta_p", "vx", "vy", "dphi", "dtheta_p")
-
 
 @dataclass
 class Waypoint:

@@ -31,8 +31,6 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
 
-STATE_NAMES = ("x", "y", "phi", "theta_p", "vx", "vy", "dphi", "dtheta_p")
-
 
 @TemplateSystem.define("CmdPlant_")
 def CmdPlant_(T):
