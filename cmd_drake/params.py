@@ -37,6 +37,7 @@ from typing import List
 import numpy as np
 
 from cmd_drake.errors import ParameterError
+from cmd_drake.validation import check_number  # noqa: F401  (sensors, actuators import it here)
 
 _PROTOTYPE_TOTAL_MASS = 3.22  # kg, Appendix B
 _PROTOTYPE_WHEEL_MASS = 0.145  # kg
@@ -51,22 +52,6 @@ def _prototype_h_p(h_cm: float, n_w: int = 4) -> float:
     """
     m_p = _PROTOTYPE_TOTAL_MASS - n_w * _PROTOTYPE_WHEEL_MASS
     return n_w * _PROTOTYPE_WHEEL_MASS * h_cm / m_p + h_cm
-
-
-def check_number(name, value, *, positive=False, nonnegative=False) -> float:
-    """``float(value)`` if ``value`` is a finite real number (not a bool), else a
-    one-line `ParameterError` naming ``name``; optionally also ``> 0``
-    (``positive``) or ``>= 0`` (``nonnegative``)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
-        raise ParameterError(f"{name}: must be a number, got {value!r}")
-    value = float(value)
-    if not math.isfinite(value):
-        raise ParameterError(f"{name}: must be finite, got {value!r}")
-    if positive and value <= 0:
-        raise ParameterError(f"{name}: must be positive, got {value!r}")
-    if nonnegative and value < 0:
-        raise ParameterError(f"{name}: must be non-negative, got {value!r}")
-    return value
 
 
 class TypedYaml:
@@ -242,12 +227,7 @@ class CmdParameters(TypedYaml):
         scalars = ("r_w", "r_r", "m_p", "m_w", "h_p", "I_pbx", "I_pby", "I_pbz", "I_wx",
                    "I_wyz", "k_vw", "k_vr", "k_rw", "g")
         for name in scalars:
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-                raise ParameterError(f"{name}: must be a number, got {value!r}")
-            if not math.isfinite(value):
-                raise ParameterError(f"{name}: must be finite, got {value!r}")
-            setattr(self, name, float(value))
+            setattr(self, name, check_number(name, getattr(self, name)))
         for name in ("r_w", "r_r", "m_p", "m_w", "I_pbx", "I_pby", "I_pbz", "I_wx", "I_wyz", "g"):
             if getattr(self, name) <= 0:
                 raise ParameterError(f"{name}: must be positive, got {getattr(self, name)!r}")
