@@ -22,7 +22,8 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from cmd_drake import CmdParameters
-from cmd_drake.systems.lqr import DEFAULT_Q_DIAG, DEFAULT_R, make_lqr_controller
+from cmd_drake.control.lqr import DEFAULT_Q_DIAG, DEFAULT_R
+from cmd_drake.systems.lqr import make_lqr_controller
 from cmd_drake.systems.plant import CmdPlant
 from cmd_drake.visualization.plots import plot_path, plot_states, plot_torques
 

@@ -9,8 +9,8 @@ import numpy as np
 from cmd_drake import CmdParameters
 from cmd_drake.errors import ParameterError
 from cmd_drake.scenario import SetpointReference, load_scenario
-from cmd_drake.systems.lqr import (LqrBalanceController, design_lqr, linearize_upright,
-                                   make_lqr_controller)
+from cmd_drake.control.lqr import design_lqr, linearize_upright
+from cmd_drake.systems.lqr import LqrBalanceController, make_lqr_controller
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 ALT = [math.pi / 4, -math.pi / 4]
@@ -67,6 +67,21 @@ class DesignTest(unittest.TestCase):
             design_lqr(self.params, R=-1.0)
         with self.assertRaisesRegex(ParameterError, r"^dt: "):
             design_lqr(self.params, dt=-0.1)
+
+    def test_linearisation_is_drakes_linearize_of_the_plant(self):
+        from pydrake.systems.primitives import Linearize
+
+        from cmd_drake.systems.plant import CmdPlant
+        for n in (3, 4, 5):
+            with self.subTest(n_w=n):
+                params = params_n(n)
+                plant = CmdPlant(params, wheel_angles=False)
+                ctx = plant.CreateDefaultContext()
+                plant.get_input_port(0).FixValue(ctx, np.zeros(n))
+                lin = Linearize(plant, ctx)
+                A, B = linearize_upright(params)
+                np.testing.assert_allclose(A, lin.A(), rtol=1e-12, atol=1e-12)
+                np.testing.assert_allclose(B, lin.B(), rtol=1e-12, atol=1e-12)
 
     def test_linearisation_of_n3_and_n5(self):
         for n in (3, 5):

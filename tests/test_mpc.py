@@ -11,8 +11,8 @@ from cmd_drake.control.mpc import (MpcSettings, design_mpc, maximal_admissible_s
                                    tracking_error)
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.lqr import (LqrBalanceController, linearize_upright,
-                                   zoh_discretize)
+from cmd_drake.control.lqr import linearize_upright, zoh_discretize
+from cmd_drake.systems.lqr import LqrBalanceController
 from cmd_drake.systems.mpc import (MODE_LQR, MODE_QP, MpcController, MpcQp, cached_design,
                                    simulate_closed_loop)
 

@@ -89,11 +89,17 @@ class ErrorModelTest(unittest.TestCase):
         np.testing.assert_allclose(rhs, fd, atol=1e-6)
 
     def test_linearisation_at_rest_matches_drakes_plant_linearisation(self):
-        from cmd_drake.systems.lqr import linearize_upright
+        from pydrake.systems.primitives import Linearize
+
+        from cmd_drake.systems.plant import CmdPlant
         params = CmdParameters.prototype()
         A, B, c = linearize_error_dynamics(CmdModel(params), np.zeros(8), np.zeros(4),
                                            np.zeros(4))
-        Ap, Bp = linearize_upright(params)           # Drake Linearize on CmdPlant
+        plant = CmdPlant(params, wheel_angles=False)
+        ctx = plant.CreateDefaultContext()
+        plant.get_input_port(0).FixValue(ctx, np.zeros(params.n_w))
+        lin = Linearize(plant, ctx)                  # Drake Linearize on CmdPlant
+        Ap, Bp = lin.A(), lin.B()
         np.testing.assert_allclose(c, 0.0, atol=1e-15)
         # e = x_r - x: the velocity rows see -dx; B_e = -B
         np.testing.assert_allclose(A[7:, 6:], Ap[4:, 3:], atol=1e-12)

@@ -1,10 +1,14 @@
-"""cmd_drake.control: controllers of the CMD (pure math and, later, Drake systems).
+"""cmd_drake.control: controllers of the CMD, pure math (no Drake systems).
 
 - `PartialFeedbackLinearization` (thesis 5.1): input and state transforms, feedback,
   torques; the steady-state lean (5.3.2-5.3.13) in `cmd_drake.control.steady_state`.
 - `cmd_drake.control.backstepping_laws`: the backstepping laws of 5.3 and 5.5 as
   pure functions; `cmd_drake.control.inertial_velocity_law` the law of 5.4.
-- The Drake systems built on them live in `cmd_drake.systems.backstepping`.
+- `design_lqr`, `linearize_upright`, `LqrDesign` (`cmd_drake.control.lqr`): the
+  discrete LQR balance design; `cmd_drake.control.mpc`: the dual-mode MPC of
+  chapter 6 (prediction model, terminal set, condensed QP).
+- The Drake systems built on them live in `cmd_drake.systems` (`lqr`,
+  `backstepping`, `mpc`).
 
 Names are imported on first use, so ``import cmd_drake.control`` stays cheap.
 """
@@ -24,6 +28,9 @@ _LAZY = {
     "position_law": "cmd_drake.control.backstepping_laws",
     "InertialVelocityGains": "cmd_drake.control.inertial_velocity_law",
     "inertial_velocity_law": "cmd_drake.control.inertial_velocity_law",
+    "LqrDesign": "cmd_drake.control.lqr",
+    "design_lqr": "cmd_drake.control.lqr",
+    "linearize_upright": "cmd_drake.control.lqr",
 }
 
 

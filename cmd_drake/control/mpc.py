@@ -5,9 +5,9 @@ controller system that solves the QP online is `cmd_drake.systems.mpc`.
 
 Prediction model (6.1.1)
 ------------------------
-The plant (3.2.34) is linearised at the upright origin with Drake's
-``Linearize`` on `CmdPlant` (`cmd_drake.systems.lqr.linearize_upright`) and
-discretised exactly for a zero-order hold at ``Ts`` (`zoh_discretize`), giving
+The plant (3.2.34) is linearised at the upright origin
+(`cmd_drake.control.lqr.linearize_upright`) and discretised exactly for a
+zero-order hold at ``Ts`` (`cmd_drake.control.lqr.zoh_discretize`), giving
 ``x[k+1] = A x[k] + B tau[k]`` (8 states, n_w wheel torques).  The error is
 formed as for the LQR (`tracking_error`): the position error in the body frame
 (the model is invariant under planar translation and rotation, so the design
@@ -474,7 +474,7 @@ def design_mpc(params: CmdParameters | None = None,
     """
     from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
 
-    from cmd_drake.systems.lqr import linearize_upright, zoh_discretize
+    from cmd_drake.control.lqr import linearize_upright, zoh_discretize
 
     params = params if params is not None else CmdParameters.prototype()
     settings = settings if settings is not None else MpcSettings()

@@ -1,8 +1,9 @@
 """cmd_drake.systems: the CMD as Drake systems.
 
 - `CmdPlant` (`cmd_drake.systems.plant`): the dynamics (3.2.34) as a LeafSystem.
-- `LqrBalanceController`, `design_lqr`, `make_lqr_controller`
-  (`cmd_drake.systems.lqr`): the discrete LQR balance-and-position controller.
+- `LqrBalanceController`, `make_lqr_controller` (`cmd_drake.systems.lqr`): the
+  discrete LQR balance-and-position controller (its design, `design_lqr`, is
+  pure math in `cmd_drake.control.lqr`).
 - `WheelEncoders`, `Gyroscope`, `Accelerometer` (`cmd_drake.systems.sensors`) and
   `SensorSuite` (all three in one 1 kHz event, `cmd_drake.systems.sensor_suite`):
   the sensors of 4.5; `WheelMotors`, `MotorCompensation`
@@ -25,10 +26,7 @@ _LAZY = {
     "CmdPlant": "cmd_drake.systems.plant",
     "CmdPlant_": "cmd_drake.systems.plant",
     "LqrBalanceController": "cmd_drake.systems.lqr",
-    "LqrDesign": "cmd_drake.systems.lqr",
-    "design_lqr": "cmd_drake.systems.lqr",
     "make_lqr_controller": "cmd_drake.systems.lqr",
-    "linearize_upright": "cmd_drake.systems.lqr",
     # sensors (4.5), actuator effects (4.3), the EKF (4.6)
     "WheelEncoders": "cmd_drake.systems.sensors",
     "Gyroscope": "cmd_drake.systems.sensors",
