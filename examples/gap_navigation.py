@@ -37,7 +37,8 @@ from cmd_drake.planning.trajectory import (ReferenceTrajectory, Waypoint, cleara
 from cmd_drake.systems.plant import CmdPlant
 from cmd_drake.systems.trajectory_source import (TrajectoryReferenceSource, plot_top_view,
                                                  plot_tracking)
-from cmd_drake.systems.tvlqr import AUTHOR_Q_DIAG, AUTHOR_R, TvlqrController, design_tvlqr
+from cmd_drake.control.tvlqr import AUTHOR_Q_DIAG, AUTHOR_R, design_tvlqr
+from cmd_drake.systems.tvlqr import TvlqrController
 
 H = math.pi / 2
 WAYPOINTS = [Waypoint(0.0, 0.0, 0.0, 0.0, at_rest=True),

@@ -30,9 +30,9 @@ from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
 from cmd_drake.planning.trajectory import ReferenceTrajectory
-from cmd_drake.systems.tvlqr import (TvlqrController, design_tvlqr,
-                                     error_dynamics, linearize_error_dynamics,
+from cmd_drake.control.tvlqr import (design_tvlqr, error_dynamics, linearize_error_dynamics,
                                      riccati_recursion, tracking_error, zoh_discretize_batch)
+from cmd_drake.systems.tvlqr import TvlqrController
 from tests._shared import DATA, require
 
 REPO = Path(__file__).resolve().parents[1]

@@ -5,9 +5,11 @@
 - `cmd_drake.control.backstepping_laws`: the backstepping laws of 5.3 and 5.5 as
   pure functions; `cmd_drake.control.inertial_velocity_law` the law of 5.4.
 - `design_lqr`, `linearize_upright`, `LqrDesign` (`cmd_drake.control.lqr`): the
-  discrete LQR balance design; `cmd_drake.control.mpc`: the dual-mode MPC of
-  chapter 6 (prediction model, terminal set, condensed QP).
-- The Drake systems built on them live in `cmd_drake.systems` (`lqr`,
+  discrete LQR balance design; `design_tvlqr`, `TvlqrDesign`
+  (`cmd_drake.control.tvlqr`): the TVLQR tracking gains of 7.2;
+  `cmd_drake.control.mpc`: the dual-mode MPC of chapter 6 (prediction model,
+  terminal set, condensed QP).
+- The Drake systems built on them live in `cmd_drake.systems` (`lqr`, `tvlqr`,
   `backstepping`, `mpc`).
 
 Names are imported on first use, so ``import cmd_drake.control`` stays cheap.
@@ -31,6 +33,8 @@ _LAZY = {
     "LqrDesign": "cmd_drake.control.lqr",
     "design_lqr": "cmd_drake.control.lqr",
     "linearize_upright": "cmd_drake.control.lqr",
+    "TvlqrDesign": "cmd_drake.control.tvlqr",
+    "design_tvlqr": "cmd_drake.control.tvlqr",
 }
 
 

@@ -11,9 +11,10 @@
 - `CmdEkf`, `SensorEkf` (sensors and filter in one event), `EkfParameters`,
   `add_ekf_estimator` (`cmd_drake.systems.ekf`): the EKF of 4.6; `SensorFault`,
   `FaultSchedule` (`cmd_drake.systems.faults`): scheduled sensor faults.
-- `TvlqrController`, `design_tvlqr` (`cmd_drake.systems.tvlqr`) and
-  `TrajectoryReferenceSource` (`cmd_drake.systems.trajectory_source`): TVLQR
-  tracking of planned trajectories (7.2).
+- `TvlqrController` (`cmd_drake.systems.tvlqr`; its gains, `design_tvlqr`, are
+  pure math in `cmd_drake.control.tvlqr`) and `TrajectoryReferenceSource`
+  (`cmd_drake.systems.trajectory_source`): TVLQR tracking of planned
+  trajectories (7.2).
 - `BacksteppingController` (`cmd_drake.systems.backstepping`): the controllers of
   5.3-5.5; `MpcController` (`cmd_drake.systems.mpc`): dual-mode MPC (ch. 6).
 
@@ -49,7 +50,6 @@ _LAZY = {
     "FaultSchedule": "cmd_drake.systems.faults",
     # controllers
     "TvlqrController": "cmd_drake.systems.tvlqr",
-    "design_tvlqr": "cmd_drake.systems.tvlqr",
     "TrajectoryReferenceSource": "cmd_drake.systems.trajectory_source",
     "BacksteppingController": "cmd_drake.systems.backstepping",
     "MpcController": "cmd_drake.systems.mpc",
