@@ -167,6 +167,14 @@ class FootprintTest(unittest.TestCase):
         self.assertAlmostEqual(w, 0.3337, places=4)
         self.assertAlmostEqual(d, 0.1087, places=4)
 
+    def test_inertia_cuboid_is_the_drawn_cuboid(self):
+        from cmd_drake.model.geometry import inertia_cuboid
+        from cmd_drake.visualization.meshcat_viz import body_dimensions
+        for p in (CmdParameters.prototype(), CmdParameters.prototype(I_pbz=0.09)):
+            with self.subTest(I_pbz=p.I_pbz):
+                self.assertEqual(inertia_cuboid(p), body_dimensions(p)["cuboid"])
+        self.assertIsNone(inertia_cuboid(CmdParameters.prototype(I_pbz=0.09))[2])
+
     def test_polygon_distance(self):
         sq = np.array([[0, 0], [1, 0], [1, 1], [0, 1]], dtype=float)
         self.assertAlmostEqual(polygon_distance(sq, sq + [2, 0]), 1.0)

@@ -1,5 +1,6 @@
-"""Pure-math model of the CMD: kinematics (3.1), dynamics (3.2, Appendix A.3) and the
-names of the state entries (`STATE_NAMES`)."""
+"""Pure-math model of the CMD: kinematics (3.1), dynamics (3.2, Appendix A.3), the
+names of the state entries (`STATE_NAMES`) and the inertia cuboid (4.4.8,
+`cmd_drake.model.geometry`)."""
 
 from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.model.dynamics import CmdModel

@@ -491,13 +491,13 @@ def footprint_size(params: CmdParameters | None = None):
     """``(width, depth, height)`` (m) of the pendulum's bounding cuboid.
 
     The cuboid that reproduces ``I_pbx, I_pby, I_pbz`` under the thesis'
-    cuboid inertia model (4.4.8), as `cmd_drake.visualization.meshcat_viz.
-    body_dimensions` ``["cuboid"]``: 0.334 x 0.109 x 0.362 m for the
-    prototype.  The width lies along the wheel axis (body x).
+    cuboid inertia model (4.4.8, `cmd_drake.model.geometry.inertia_cuboid`):
+    0.334 x 0.109 x 0.362 m for the prototype, widened to span the wheels.
+    The width lies along the wheel axis (body x).
     """
-    from cmd_drake.visualization.meshcat_viz import body_dimensions
+    from cmd_drake.model.geometry import inertia_cuboid
     params = params if params is not None else CmdParameters.prototype()
-    w, d, h = body_dimensions(params)["cuboid"]
+    w, d, h = inertia_cuboid(params)
     if w is None or d is None or h is None:
         raise ScenarioError("plant: the inertias admit no bounding cuboid (4.4.8)")
     l = np.asarray(params.l, dtype=float)
