@@ -32,13 +32,13 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import LogVectorOutput
 
 from cmd_drake import CmdParameters
+from cmd_drake.control.tvlqr import AUTHOR_Q_DIAG, AUTHOR_R, design_tvlqr
 from cmd_drake.planning.trajectory import (ReferenceTrajectory, Waypoint, clearance,
                                            footprint_size, plan_waypoints)
 from cmd_drake.systems.plant import CmdPlant
-from cmd_drake.systems.trajectory_source import (TrajectoryReferenceSource, plot_top_view,
-                                                 plot_tracking)
-from cmd_drake.control.tvlqr import AUTHOR_Q_DIAG, AUTHOR_R, design_tvlqr
+from cmd_drake.systems.trajectory_source import TrajectoryReferenceSource
 from cmd_drake.systems.tvlqr import TvlqrController
+from cmd_drake.visualization.tracking import plot_top_view, plot_tracking
 
 H = math.pi / 2
 WAYPOINTS = [Waypoint(0.0, 0.0, 0.0, 0.0, at_rest=True),

@@ -21,7 +21,8 @@ Scenario references (registered in `cmd_drake.scenario`):
 Both provide ``trajectory(params)`` (the `ReferenceTrajectory`, planned once
 and cached), ``make_source(params)``, and the runner hooks ``draw`` (waypoints,
 planned path and walls in Meshcat), ``summary_extras`` and ``write_outputs``
-(thesis-style tracking figures, Figs 7.18-7.19).
+(thesis-style tracking figures, Figs 7.16 and 7.18-7.19, drawn by
+`cmd_drake.visualization.tracking`).
 """
 
 
@@ -38,7 +39,7 @@ from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 
 __all__ = ["TrajectoryReferenceSource", "WaypointConfig", "WallConfig", "WaypointsReference",
-           "TrajectoryFileReference", "plot_tracking", "plot_top_view"]
+           "TrajectoryFileReference"]
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -204,6 +205,7 @@ class _TrajectoryReferenceMixin:
     def write_outputs(self, result, directory) -> dict:
         """Thesis-style figures: ``tracking.png`` (Figs 7.18-7.19) and
         ``top_view.png`` (Fig 7.16: the path, footprints and walls)."""
+        from cmd_drake.visualization.tracking import plot_top_view, plot_tracking
         ref = self.trajectory(result.scenario.plant)
         d = Path(directory)
         plot_tracking(result, ref, d / "tracking.png")
@@ -326,82 +328,3 @@ class TrajectoryFileReference(_TrajectoryReferenceMixin):
     def _plan(self, params):
         from cmd_drake.planning.trajectory import load_trj
         return load_trj(self.path(), n_w=params.n_w).with_settle(self.settle_s)
-
-
-# ----------------------------------------------------------------------------
-# thesis-style figures
-# ----------------------------------------------------------------------------
-_LABELS = (("x", "x_r"), ("y", "y_r"), (r"\phi", r"\phi_r"), (r"\theta_p", r"\theta_{p,r}"),
-           ("v_x", "v_{x,r}"), ("v_y", "v_{y,r}"), (r"\dot\phi", r"\dot\phi_r"),
-           (r"\dot\theta_p", r"\dot\theta_{p,r}"))
-
-
-def plot_tracking(result, reference, path):
-    """State and torque tracking in the layout of the thesis' Figs 7.18-7.19:
-    four rows of (position, velocity) with their references, and the wheel
-    torques ``tau_i`` with the feed-forward ``tau_ff,i`` below."""
-    from matplotlib.figure import Figure
-
-    from cmd_drake.visualization.plots import _save
-    t, x = result.times, result.states
-    t_r = reference.times
-    step = max(1, len(t_r) // 3000)
-    tr, xr = t_r[::step], reference.states[::step]
-    fig = Figure(figsize=(10, 11))
-    gs = fig.add_gridspec(5, 2, height_ratios=[1, 1, 1, 1, 1.2])
-    for row in range(4):
-        for col, k in enumerate((row, row + 4)):
-            name, ref_name = _LABELS[k]
-            ax = fig.add_subplot(gs[row, col])
-            ax.plot(t, x[:, k], color="C0", lw=1.4, label=f"${name}$")
-            ax.plot(tr, xr[:, k], color="C3", lw=1.1, ls="--", label=f"${ref_name}$")
-            ax.legend(loc="best", fontsize="small")
-            ax.grid(True, alpha=0.3)
-    ax = fig.add_subplot(gs[4, :])
-    tt, tau = result.torque_times, result.torques
-    for i in range(tau.shape[1]):
-        ax.plot(tt, tau[:, i], lw=1.1, color=f"C{i}", label=rf"$\tau_{{{i + 1}}}$")
-    for i in range(reference.tau.shape[1]):
-        ax.plot(tr, reference.tau[::step, i], lw=1.0, ls="--", color=f"C{i}",
-                label=rf"$\tau_{{ff,{i + 1}}}$")
-    ax.set_xlabel(r"$t$ (s)")
-    ax.set_ylabel(r"$\tau$ (N m)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="small", frameon=False)
-    fig.suptitle(f"{result.scenario.name}: TVLQR tracking (SI units)")
-    fig.tight_layout()
-    return _save(fig, path)
-
-
-def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
-    """Top view (Fig 7.16): planned and travelled paths, waypoints, the walls
-    and the robot's footprint at ``n_footprints`` instants."""
-    from matplotlib.figure import Figure
-    from matplotlib.patches import Polygon, Rectangle
-
-    from cmd_drake.planning.trajectory import footprint_polygon, footprint_size
-    from cmd_drake.visualization.plots import _save
-    fig = Figure(figsize=(7, 7))
-    ax = fig.subplots()
-    plan = reference.path_xy()
-    ax.plot(plan[:, 0], plan[:, 1], color="C3", ls="--", lw=1.2, label="planned")
-    ax.plot(result.states[:, 0], result.states[:, 1], color="C0", lw=1.5, label="tracked")
-    if reference.waypoints:
-        w = np.array([[p.x, p.y] for p in reference.waypoints])
-        ax.plot(w[:, 0], w[:, 1], "x", color="C2", ms=9, mew=2, label="waypoints")
-    for k, (c, s) in enumerate(walls):
-        ax.add_patch(Rectangle((c[0] - s[0] / 2, c[1] - s[1] / 2), s[0], s[1], color="0.45",
-                               label="walls" if k == 0 else None))
-    size = footprint_size(result.scenario.plant)
-    idx = np.linspace(0, len(result.times) - 1, n_footprints).astype(int)
-    for n, i in enumerate(idx):
-        ax.add_patch(Polygon(footprint_polygon(result.states[i], size), closed=True, fill=False,
-                             ec="C1", lw=0.9, label="footprint" if n == 0 else None))
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.set_xlabel(r"$x$ (m)")
-    ax.set_ylabel(r"$y$ (m)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
-    ax.set_title(f"{result.scenario.name}: top view")
-    fig.tight_layout()
-    return _save(fig, path)
