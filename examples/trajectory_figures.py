@@ -15,6 +15,7 @@ trapezoidal minimum-time profiles (blue) and the full-degree smooth flat outputs
 """
 
 import argparse
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -80,6 +81,11 @@ def main(argv=None):
         sorted(FIGURES) if args.figure == "all" else [args.figure])
     for key in names:
         scenario = load_scenario(REPO / "diagrams" / f"{FIGURES[key]}.yaml")
+        if key == "trj" and not args.trj:
+            # diagrams/track_trj.yaml names its file relative to the repository root
+            ref = dataclasses.replace(scenario.reference,
+                                      file=str(REPO / scenario.reference.file))
+            scenario = scenario.replace(reference=ref)
         if key == "trj" and args.trj:
             from cmd_drake.systems.trajectory_source import TrajectoryFileReference
             ref = TrajectoryFileReference(file=str(Path(args.trj).resolve()))

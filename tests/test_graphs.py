@@ -4,7 +4,8 @@ numbering and edge order, so the SVG is reproducible).
 
 Skipped only when graphviz ``dot`` is missing (CI installs graphviz); a
 scenario reading ../shared (``track_trj.yaml``: the author's ``gap1.trj``) is
-skipped with a message only when that file is absent.  Regenerate with
+skipped with a message only when that file is absent, and otherwise read from
+the tests' ../shared (``CMD_DRAKE_SHARED``), not relative to the current directory.  Regenerate with
 ``python -m cmd_drake.runner --render-graphs``.
 """
 
@@ -27,6 +28,16 @@ def _shared_files(yaml_text):
     return [SHARED / m for m in re.findall(r"\.\./shared/([^\s,\]}'\"]+)", code)]
 
 
+def _load(yaml_file):
+    """The scenario, with a ``../shared/...`` reference file pointed at `SHARED`
+    (the file `require` found), whatever the current directory."""
+    scenario = load_scenario(yaml_file)
+    file = getattr(scenario.reference, "file", None)
+    if isinstance(file, str) and file.startswith("../shared/"):
+        scenario.reference.file = str(SHARED / file[len("../shared/"):])
+    return scenario
+
+
 class CommittedGraphsTest(unittest.TestCase):
 
     def test_every_committed_graph_is_current(self):
@@ -42,7 +53,7 @@ class CommittedGraphsTest(unittest.TestCase):
                     committed = yaml_file.with_suffix(".svg")
                     self.assertTrue(committed.is_file(), f"{committed.name} is missing; "
                                     f"{REGENERATE}")
-                    fresh = render_graph(load_scenario(yaml_file),
+                    fresh = render_graph(_load(yaml_file),
                                          Path(d) / f"{yaml_file.stem}.svg").read_text()
                     self.assertEqual(committed.read_text(), fresh,
                                      f"{committed.name}: {REGENERATE}")

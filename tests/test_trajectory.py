@@ -2,6 +2,7 @@
 states and torques, the .trj format, the footprint and the gap clearance."""
 
 import math
+import os
 import tempfile
 import unittest
 from pathlib import Path
@@ -13,7 +14,7 @@ from cmd_drake.params import CmdParameters
 from cmd_drake.planning.trajectory import (ReferenceTrajectory, Waypoint, clearance,
                                            footprint_polygon, footprint_size, load_trj,
                                            plan_flat_outputs, plan_waypoints, polygon_distance)
-from tests._shared import DATA, require
+from tests._shared import DATA, REPO, require
 
 H = math.pi / 2
 GAP_WAYPOINTS = [Waypoint(0, 0, 0, 0, at_rest=True), Waypoint(1, 0, 2 / 3, H, yaw_at_rest=True),
@@ -200,6 +201,37 @@ class FootprintTest(unittest.TestCase):
         poly = footprint_polygon(along, size)
         self.assertAlmostEqual(np.ptp(poly[:, 0]), size[1])
         self.assertAlmostEqual(np.ptp(poly[:, 1]), size[0])
+
+
+
+class TrajectoryFileReferenceTest(unittest.TestCase):
+    """``type: trajectory``: a relative ``file`` is relative to the current directory only."""
+
+    def _in(self, directory, fn):
+        old = os.getcwd()
+        os.chdir(directory)
+        try:
+            return fn()
+        finally:
+            os.chdir(old)
+
+    def test_relative_to_the_current_directory(self):
+        from cmd_drake.systems.trajectory_source import TrajectoryFileReference
+        S, _ = plan_flat_outputs(GAP_WAYPOINTS[:2])
+        with tempfile.TemporaryDirectory() as d:
+            ReferenceTrajectory.from_flat(S).to_trj(Path(d) / "sub" / "a.trj")
+            ref = TrajectoryFileReference(file="sub/a.trj")
+            traj = self._in(d, ref.trajectory)
+            self.assertEqual(traj.name, "a")
+            self.assertEqual(ref.path(), Path("sub/a.trj"))
+
+    def test_not_relative_to_the_source_checkout(self):
+        from cmd_drake.systems.trajectory_source import TrajectoryFileReference
+        self.assertTrue((REPO / "diagrams" / "track_trj.yaml").is_file())
+        ref = TrajectoryFileReference(file="diagrams/track_trj.yaml")
+        with tempfile.TemporaryDirectory() as d:
+            with self.assertRaisesRegex(ScenarioError, r"^diagrams/track_trj\.yaml: no such file"):
+                self._in(d, ref.trajectory)
 
 
 if __name__ == "__main__":

@@ -41,8 +41,6 @@ from cmd_drake.params import CmdParameters
 __all__ = ["TrajectoryReferenceSource", "WaypointConfig", "WallConfig", "WaypointsReference",
            "TrajectoryFileReference"]
 
-REPO = Path(__file__).resolve().parents[2]
-
 
 class TrajectoryReferenceSource(LeafSystem):
     """Outputs ``reference`` (8) = ``x_r(t)`` and ``feedforward`` (n_w) = ``tau_ff(t)``.
@@ -301,8 +299,8 @@ class WaypointsReference(_TrajectoryReferenceMixin):
 class TrajectoryFileReference(_TrajectoryReferenceMixin):
     """``type: trajectory``: track a ``.trj`` file (`cmd_drake.planning.trajectory.load_trj`).
 
-    ``file``: the path; a relative path is looked up from the current
-    directory, then from the repository root.  ``settle_s``: time at rest
+    ``file``: the path; a relative path is taken from the current
+    directory.  ``settle_s``: time at rest
     appended after the file's last sample (the reference holds it anyway).
     ``walls``: optional, as for ``waypoints``.
     """
@@ -319,11 +317,9 @@ class TrajectoryFileReference(_TrajectoryReferenceMixin):
         _validate_walls(where, self.walls)
 
     def path(self) -> Path:
-        p = Path(self.file).expanduser()
-        if p.is_absolute() or p.exists():
-            return p
-        alt = REPO / p
-        return alt if alt.exists() else p
+        """The file's path (``~`` expanded; a relative path is relative to the
+        current directory)."""
+        return Path(self.file).expanduser()
 
     def _plan(self, params):
         from cmd_drake.planning.trajectory import load_trj
