@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake import CmdParameters
-from cmd_drake.control.mpc import (MpcSettings, design_mpc, maximal_admissible_set,
-                                   tracking_error)
+from cmd_drake.control.mpc import MpcSettings, design_mpc, tracking_error
+from cmd_drake.control.terminal_set import maximal_admissible_set
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.scenario import load_scenario
 from cmd_drake.control.lqr import linearize_upright, zoh_discretize
