@@ -16,8 +16,8 @@ import numpy as np
 import scipy.linalg
 
 from cmd_drake import ScenarioError
-from cmd_drake.planning.polynomials import (PolynomialOptimization, Vertex, _hermite_structure,
-                                            _kkt_structure)
+from cmd_drake.planning.closed_form import _hermite_structure, _kkt_structure
+from cmd_drake.planning.polynomials import PolynomialOptimization, Vertex
 from tests._shared import rel_err
 
 WAYPOINTS = (2, 3, 5, 10, 20, 50)

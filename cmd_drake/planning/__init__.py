@@ -3,9 +3,10 @@
 * `FlatModel` (flatness.py): the flat outputs of (7.1.2) and the map from
   their derivatives to states, accelerations and wheel torques (7.1.3-6).
 * `Vertex`, `Segment`, `PolynomialOptimization` (polynomials.py): optimally
-  smooth piecewise polynomials through waypoints (7.3), by the QR-nullspace
-  closed form or a `MathematicalProgram` QP; `solve_closed_form` and
-  `solve_qp` return Drake `PiecewisePolynomial` s.
+  smooth piecewise polynomials through waypoints (7.3), by a closed form
+  (banded KKT, reduced or QR-nullspace: closed_form.py) or a
+  `MathematicalProgram` QP; `solve_closed_form` and `solve_qp` return Drake
+  `PiecewisePolynomial` s.
 * `optimize_segment_times` (timing.py): segment durations by gradient descent
   on (7.3.16).
 * `solve_recursive`, `solve_sos` (constrained.py, sos.py): velocity-constrained
