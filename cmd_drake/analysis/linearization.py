@@ -33,6 +33,7 @@ import numpy as np
 from cmd_drake.errors import DomainError
 from cmd_drake.params import CmdParameters
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.validation import check_number
 
 #: |sin(theta_p)| below this counts as an equilibrium pitch (theta_p = k pi).
 EQUILIBRIUM_TOL = 1e-9
@@ -109,10 +110,8 @@ def equilibrium_state(theta_p: float = 0.0, x: float = 0.0, y: float = 0.0,
     DomainError
         If ``theta_p`` is not a multiple of pi (the pendulum would fall).
     """
-    values = dict(theta_p=theta_p, x=x, y=y, phi=phi)
-    for name, value in values.items():
-        if not (isinstance(value, (int, float, np.floating)) and math.isfinite(value)):
-            raise DomainError(f"{name}: must be a finite number, got {value!r}")
+    for name, value in dict(theta_p=theta_p, x=x, y=y, phi=phi).items():
+        check_number(name, value, error=DomainError)
     if abs(math.sin(theta_p)) > EQUILIBRIUM_TOL:
         raise DomainError(
             f"theta_p: {theta_p!r} rad is not an equilibrium; the equilibria (3.2.42) have "

@@ -56,6 +56,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from cmd_drake.errors import DomainError, ParameterError
+from cmd_drake.validation import check_number
 
 #: |theta_pr - theta_ss| below which the removable singularity of (5.3.14) is
 #: replaced by its limit (5.3.22).
@@ -65,8 +66,7 @@ LIMIT_TOL = 1e-7
 def _validate_positive(obj, allow_zero=()):
     for f in fields(obj):
         v = getattr(obj, f.name)
-        if not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ParameterError(f"{f.name}: must be a finite number, got {v!r}")
+        check_number(f.name, v)
         if f.name in allow_zero:
             if v < 0:
                 raise ParameterError(f"{f.name}: must be >= 0, got {v!r}")

@@ -46,6 +46,7 @@ import numpy as np
 from cmd_drake.errors import DomainError
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
+from cmd_drake.validation import check_number
 
 #: Rows of (vx, dphi, dtheta_p) inside v (the thesis' x5, x7, x8).
 ROWS_W = (0, 2, 3)
@@ -96,8 +97,7 @@ class PartialFeedbackLinearization:
                  lean_margin: float = 1e-6):
         self.model = model if model is not None else CmdModel(params)
         self.params = self.model.params
-        if not (lean_margin >= 0.0 and math.isfinite(lean_margin)):
-            raise DomainError(f"lean_margin: must be finite and >= 0, got {lean_margin!r}")
+        check_number("lean_margin", lean_margin, nonnegative=True, error=DomainError)
         m = self.model
         r_w = self.params.r_w
         self.B_hat = m.B_hat.copy()

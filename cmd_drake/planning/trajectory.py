@@ -43,6 +43,7 @@ import numpy as np
 
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
+from cmd_drake.validation import finite_number
 
 __all__ = ["Waypoint", "ReferenceTrajectory", "plan_flat_outputs", "plan_waypoints", "load_trj",
            "TRJ_RATE_HZ", "footprint_size", "footprint_polygon", "polygon_distance", "clearance"]
@@ -82,9 +83,7 @@ def _check_waypoints(waypoints) -> list:
         if not isinstance(w, Waypoint):
             raise ScenarioError(f"waypoints[{i}]: must be a Waypoint, got {type(w).__name__}")
         for name in ("t", "x", "y", "phi"):
-            v = getattr(w, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ScenarioError(f"waypoints[{i}].{name}: must be a finite number, got {v!r}")
+            finite_number(f"waypoints[{i}].{name}", getattr(w, name))
         if i and not w.t > wps[i - 1].t:
             raise ScenarioError(f"waypoints[{i}].t: must be greater than waypoints[{i - 1}].t "
                                 f"({wps[i - 1].t:g}), got {w.t:g}")
@@ -299,8 +298,7 @@ class ReferenceTrajectory:
             A yaw rate near the flat model's singularity (`FlatModel`).
         """
         from cmd_drake.planning.flatness import FlatModel
-        if not (isinstance(rate_hz, (int, float)) and math.isfinite(rate_hz) and rate_hz > 0):
-            raise ScenarioError(f"rate_hz: must be a positive number, got {rate_hz!r}")
+        finite_number("rate_hz", rate_hz, positive=True)
         fm = flat_model if flat_model is not None else FlatModel(params)
         parts = list(S) if isinstance(S, (list, tuple)) else [S]
         t = _grid(max(p.start_time() for p in parts), min(p.end_time() for p in parts), rate_hz)
@@ -323,9 +321,7 @@ class ReferenceTrajectory:
     def with_settle(self, settle_s: float, rate_hz: float = TRJ_RATE_HZ):
         """A copy with ``settle_s`` seconds of the last sample appended (at rest
         for a rest-to-rest plan)."""
-        if not (isinstance(settle_s, (int, float)) and math.isfinite(settle_s)
-                and settle_s >= 0):
-            raise ScenarioError(f"settle_s: must be a number >= 0, got {settle_s!r}")
+        finite_number("settle_s", settle_s, nonnegative=True)
         if settle_s == 0:
             return self
         extra = _grid(self.end_time, self.end_time + settle_s, rate_hz)[1:]
