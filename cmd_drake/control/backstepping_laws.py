@@ -45,8 +45,9 @@ with ``s_x = exp(-K_slow |dxr - dx|)`` (5.5.7), etc. (dx, dy inertial).
 The inertial-frame velocity law (5.4) is in
 `cmd_drake.control.inertial_velocity_law`.  `SteadyStateModel` evaluates
 ``f_dvy,ss``, its derivatives and the steady lean from precomputed
-coefficients (the same values as `cmd_drake.control.steady_state`, about 10x
-faster); pass it as ``ss_model`` to `body_velocity_law` in control loops.
+coefficients (the same values as `cmd_drake.control.steady_state`, at a
+fraction of the cost); pass it as ``ss_model`` to `body_velocity_law` in control
+loops.
 """
 
 import math
@@ -192,7 +193,8 @@ def body_velocity_law(pfl, x, w, theta_pr, reference, gains: BodyVelocityGains,
         Refuse states outside the constraint set (`check_body_velocity_state`).
     ss_model : SteadyStateModel, optional
         Evaluate f_ss, its derivatives and the steady lean with the precomputed
-        `SteadyStateModel` (the same values to rounding, about 10x faster);
+        `SteadyStateModel` (the same values to rounding, several times faster:
+        benchmarks/BENCHMARKS.md);
         default: the reference functions of `cmd_drake.control.steady_state`.
     """
     from cmd_drake.control.steady_state import steady_lean, steady_lean_rate

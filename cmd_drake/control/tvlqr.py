@@ -37,7 +37,7 @@ Gains
 -----
 The control law is ``tau = sat(tau_ff(t) + K(t) e)`` (the thesis' ``u = K e +
 u_r``).  The linearisation is evaluated on a ``design_rate_hz`` grid (100 Hz,
-AutoDiffXd, ~0.2 ms a point) and interpolated linearly.  Three designs
+AutoDiffXd) and interpolated linearly.  Three designs
 (`design_tvlqr`), all precomputed on the control grid before the simulation:
 
 * ``finite_horizon`` (default): the TVLQR of the sampled-data loop.  At every
@@ -51,7 +51,7 @@ AutoDiffXd, ~0.2 ms a point) and interpolated linearly.  Three designs
   ``TrajectoryLinearSystem``); it is done here in numpy because Drake's
   version would need the error dynamics as an AutoDiff-convertible system
   and re-linearise it at every step.  The recursion keeps S positive
-  semi-definite by construction, and takes 0.15-0.5 s for the scenarios.
+  semi-definite by construction.
 * ``continuous``: the Riccati ODE ``-dS/dt = Q + A'S + SA - S B R^-1 B'S``
   integrated backwards with scipy's RK45 from the continuous algebraic
   solution (`solve_riccati_backward`).  Kept for comparison: on the author's
@@ -61,7 +61,8 @@ AutoDiffXd, ~0.2 ms a point) and interpolated linearly.  Three designs
   Where both work they agree (gap_navigation.yaml: rms error 2.15 vs 2.17 mm).
 * ``frozen``: the thesis' "time-varying infinite-horizon LQR": the continuous
   algebraic Riccati equation of the frozen ``(A(t), B(t))`` at every design
-  time, interpolated (4 s of design time for gap_navigation.yaml).
+  time, interpolated (the slowest design: one algebraic Riccati solution per
+  design point).
 
 Weights (over the 11 error states): the author's ``Q = blkdiag(I2, 0.01, I2,
 0.01, 0_5)`` and ``R = 1000 I`` are the defaults (`AUTHOR_Q_DIAG`,
