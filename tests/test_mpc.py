@@ -7,12 +7,12 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake import CmdParameters
-from cmd_drake.control.mpc import (MpcSettings, design_mpc, maximal_admissible_set,
-                                   tracking_error)
+from cmd_drake.control.mpc import MpcSettings, design_mpc, tracking_error
+from cmd_drake.control.terminal_set import maximal_admissible_set
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.lqr import (LqrBalanceController, linearize_upright,
-                                   zoh_discretize)
+from cmd_drake.control.lqr import linearize_upright, zoh_discretize
+from cmd_drake.systems.lqr import LqrBalanceController
 from cmd_drake.config.lqr import LqrControllerConfig
 from cmd_drake.config.mpc import MpcControllerConfig, cached_design
 from cmd_drake.config.references import SetpointReference

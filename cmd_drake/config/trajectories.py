@@ -20,8 +20,7 @@ import numpy as np
 from cmd_drake.config.registry import ReferenceConfigBase, register_reference
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.systems.trajectory_source import (REPO, TrajectoryReferenceSource, plot_top_view,
-                                                 plot_tracking)
+from cmd_drake.systems.trajectory_source import TrajectoryReferenceSource
 from cmd_drake.validation import finite_number as _number, finite_vector as _numbers
 
 __all__ = ["WaypointConfig", "WallConfig", "WaypointsReference", "TrajectoryFileReference"]
@@ -151,6 +150,7 @@ class _TrajectoryReferenceMixin(ReferenceConfigBase):
     def write_outputs(self, result, directory) -> dict:
         """Thesis-style figures: ``tracking.png`` (Figs 7.18-7.19) and
         ``top_view.png`` (Fig 7.16: the path, footprints and walls)."""
+        from cmd_drake.visualization.tracking import plot_top_view, plot_tracking
         ref = self.trajectory(result.scenario.plant)
         d = Path(directory)
         plot_tracking(result, ref, d / "tracking.png")
@@ -248,8 +248,8 @@ class WaypointsReference(_TrajectoryReferenceMixin):
 class TrajectoryFileReference(_TrajectoryReferenceMixin):
     """``type: trajectory``: track a ``.trj`` file (`cmd_drake.planning.trajectory.load_trj`).
 
-    ``file``: the path; a relative path is looked up from the current
-    directory, then from the repository root.  ``settle_s``: time at rest
+    ``file``: the path; a relative path is taken from the current
+    directory.  ``settle_s``: time at rest
     appended after the file's last sample (the reference holds it anyway).
     ``walls``: optional, as for ``waypoints``.
     """
@@ -266,11 +266,9 @@ class TrajectoryFileReference(_TrajectoryReferenceMixin):
         _validate_walls(where, self.walls)
 
     def path(self) -> Path:
-        p = Path(self.file).expanduser()
-        if p.is_absolute() or p.exists():
-            return p
-        alt = REPO / p
-        return alt if alt.exists() else p
+        """The file's path (``~`` expanded; a relative path is relative to the
+        current directory)."""
+        return Path(self.file).expanduser()
 
     def _plan(self, params):
         from cmd_drake.planning.trajectory import load_trj

@@ -9,9 +9,10 @@ import numpy as np
 from cmd_drake.config.registry import ControllerConfigBase, register_controller
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.systems.tvlqr import (AUTHOR_Q_DIAG, AUTHOR_R, DEFAULT_DESIGN_RATE_HZ,
+from cmd_drake.control.tvlqr import (AUTHOR_Q_DIAG, AUTHOR_R, DEFAULT_DESIGN_RATE_HZ,
                                      DEFAULT_RATE_HZ, DEFAULT_TORQUE_LIMIT, METHODS,
-                                     TvlqrController, design_tvlqr)
+                                     design_tvlqr)
+from cmd_drake.systems.tvlqr import TvlqrController
 from cmd_drake.validation import finite_number as _check_number
 
 @register_controller("tvlqr")
@@ -23,7 +24,7 @@ class TvlqrControllerConfig(ControllerConfigBase):
     states and feed-forward torques).  ``Q``: the diagonal over the 11 error
     states of (7.2.1) (default: the author's ``blkdiag(I2, 0.01, I2, 0.01,
     0_5)``); ``R``: ``R I`` (default 1000); ``method``: ``finite_horizon``
-    (default), ``continuous`` or ``frozen`` (module docstring); ``rate_hz`` (500), ``design_rate_hz`` (100) and
+    (default), ``continuous`` or ``frozen`` (`cmd_drake.control.tvlqr`); ``rate_hz`` (500), ``design_rate_hz`` (100) and
     ``torque_limit`` (N m, default 0.1845: the prototype's 5 A motor
     controllers, ``params.motor.controller_torque_limit``).
     """

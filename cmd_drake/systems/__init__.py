@@ -1,8 +1,9 @@
 """cmd_drake.systems: the CMD as Drake systems.
 
 - `CmdPlant` (`cmd_drake.systems.plant`): the dynamics (3.2.34) as a LeafSystem.
-- `LqrBalanceController`, `design_lqr`, `make_lqr_controller`
-  (`cmd_drake.systems.lqr`): the discrete LQR balance-and-position controller.
+- `LqrBalanceController`, `make_lqr_controller` (`cmd_drake.systems.lqr`): the
+  discrete LQR balance-and-position controller (its design, `design_lqr`, is
+  pure math in `cmd_drake.control.lqr`).
 - `WheelEncoders`, `Gyroscope`, `Accelerometer` (`cmd_drake.systems.sensors`) and
   `SensorSuite` (all three in one 1 kHz event, `cmd_drake.systems.sensor_suite`):
   the sensors of 4.5; `WheelMotors`, `MotorCompensation`
@@ -10,9 +11,10 @@
 - `CmdEkf`, `SensorEkf` (sensors and filter in one event), `EkfParameters`,
   `add_ekf_estimator` (`cmd_drake.systems.ekf`): the EKF of 4.6; `SensorFault`,
   `FaultSchedule` (`cmd_drake.systems.faults`): scheduled sensor faults.
-- `TvlqrController`, `design_tvlqr` (`cmd_drake.systems.tvlqr`) and
-  `TrajectoryReferenceSource` (`cmd_drake.systems.trajectory_source`): TVLQR
-  tracking of planned trajectories (7.2).
+- `TvlqrController` (`cmd_drake.systems.tvlqr`; its gains, `design_tvlqr`, are
+  pure math in `cmd_drake.control.tvlqr`) and `TrajectoryReferenceSource`
+  (`cmd_drake.systems.trajectory_source`): TVLQR tracking of planned
+  trajectories (7.2).
 - `BacksteppingController` (`cmd_drake.systems.backstepping`): the controllers of
   5.3-5.5; `MpcController` (`cmd_drake.systems.mpc`): dual-mode MPC (ch. 6).
 
@@ -25,10 +27,7 @@ _LAZY = {
     "CmdPlant": "cmd_drake.systems.plant",
     "CmdPlant_": "cmd_drake.systems.plant",
     "LqrBalanceController": "cmd_drake.systems.lqr",
-    "LqrDesign": "cmd_drake.systems.lqr",
-    "design_lqr": "cmd_drake.systems.lqr",
     "make_lqr_controller": "cmd_drake.systems.lqr",
-    "linearize_upright": "cmd_drake.systems.lqr",
     # sensors (4.5), actuator effects (4.3), the EKF (4.6)
     "WheelEncoders": "cmd_drake.systems.sensors",
     "Gyroscope": "cmd_drake.systems.sensors",
@@ -51,7 +50,6 @@ _LAZY = {
     "FaultSchedule": "cmd_drake.systems.faults",
     # controllers
     "TvlqrController": "cmd_drake.systems.tvlqr",
-    "design_tvlqr": "cmd_drake.systems.tvlqr",
     "TrajectoryReferenceSource": "cmd_drake.systems.trajectory_source",
     "BacksteppingController": "cmd_drake.systems.backstepping",
     "MpcController": "cmd_drake.systems.mpc",
