@@ -58,23 +58,23 @@ def loop_rates(scenario, repeat):
 def recorded_readings(scenario):
     """Readings, time stamps and torques the fused system filtered in a run,
     and the filter it ran (for a standalone replay of `EkfCore.step`)."""
-    from cmd_drake.systems import ekf as E
+    from cmd_drake.estimation.ekf import EkfCore
     calls = []
-    step = E.EkfCore.step
+    step = EkfCore.step
 
     def spy(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None):
         calls.append((t, list(theta_e), np.array(gyro), np.array(accel),
                       None if tau is None else list(tau), t_encoder))
         return step(self, s, t, theta_e, gyro, accel, tau, t_encoder)
 
-    E.EkfCore.step = spy
+    EkfCore.step = spy
     try:
         built = build_diagram(scenario)
         simulator, _ = _make_simulator(scenario, built, 0.0)
         simulator.Initialize()
         simulator.AdvanceTo(scenario.duration)
     finally:
-        E.EkfCore.step = step
+        EkfCore.step = step
     return calls, built.estimation.ekf
 
 
@@ -94,9 +94,10 @@ def step_time_standalone(calls, ekf, repeat):
 def step_time_in_loop(scenario):
     """Mean wall time (us) of `EkfCore.step` and of the whole fused event
     inside the simulated loop (timers around each call)."""
-    from cmd_drake.systems import ekf as E
+    from cmd_drake.estimation.ekf import EkfCore
+    from cmd_drake.systems.ekf import SensorEkf
     acc = {"step": [0.0, 0], "event": [0.0, 0]}
-    step, event = E.EkfCore.step, E.SensorEkf._on_update
+    step, event = EkfCore.step, SensorEkf._on_update
 
     def timed(name, f):
         def g(*a, **k):
@@ -107,11 +108,11 @@ def step_time_in_loop(scenario):
             return out
         return g
 
-    E.EkfCore.step, E.SensorEkf._on_update = timed("step", step), timed("event", event)
+    EkfCore.step, SensorEkf._on_update = timed("step", step), timed("event", event)
     try:
         loop_rates(scenario, 1)
     finally:
-        E.EkfCore.step, E.SensorEkf._on_update = step, event
+        EkfCore.step, SensorEkf._on_update = step, event
     return {k: v[0] / max(v[1], 1) * 1e6 for k, v in acc.items()}
 
 

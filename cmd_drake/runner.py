@@ -164,7 +164,7 @@ def build_diagram(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     # actuators: controller -> (compensation) -> motors -> plant (4.3)
     applied_port, actuators = _add_actuators(builder, scenario, plant, command_port)
     if scenario.estimator == "ekf":  # plant -> sensors -> EKF -> controller (4.5-4.6)
-        from cmd_drake.systems.ekf import add_ekf_estimator
+        from cmd_drake.config.ekf import add_ekf_estimator
         applied = scenario.actuators is not None and \
             scenario.actuators.filter_torques == "applied"
         estimation = add_ekf_estimator(builder, plant, applied_port, params, scenario.ekf,
@@ -403,7 +403,7 @@ def _collect(scenario, built, simulator, wall, fell, max_step):
         summary["actuators"] = dataclasses.asdict(scenario.actuators)
     estimation = None
     if built.estimation is not None:
-        from cmd_drake.systems.ekf import estimation_summary
+        from cmd_drake.config.ekf import estimation_summary
         estimation = built.estimation.collect(context, times)
         summary.update(estimation_summary(times, states, estimation))
         summary["estimator_info"] = built.estimation.info

@@ -81,7 +81,7 @@ from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.actuators import (PROTOTYPE_KINETIC_FRICTION, CoggingParameters,
                                          WheelMotorParameters)
-from cmd_drake.systems.ekf import EkfEstimatorConfig
+from cmd_drake.config.ekf import EkfEstimatorConfig
 from cmd_drake.systems.lqr import (DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ,
                                    DEFAULT_TORQUE_LIMIT)
 
@@ -211,7 +211,7 @@ from cmd_drake.systems.trajectory_source import (TrajectoryFileReference,  # noq
 REFERENCE_TYPES.update({"waypoints": WaypointsReference, "trajectory": TrajectoryFileReference})
 ReferenceConfig = Union[ReferenceConfig, WaypointsReference, TrajectoryFileReference]
 # A seeded random drive back to the start, for dead-reckoning drift (4.6, Fig 4.20).
-from cmd_drake.systems.ekf import RandomDriveReference  # noqa: E402
+from cmd_drake.config.random_drive import RandomDriveReference  # noqa: E402
 REFERENCE_TYPES["random_drive"] = RandomDriveReference
 ReferenceConfig = Union[ReferenceConfig, RandomDriveReference]
 

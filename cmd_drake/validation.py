@@ -1,37 +1,71 @@
-"""Checks of scenario values: one-line `ScenarioError` messages naming the field.
+"""Checks of configuration values: one-line messages ``<field>: <reason>``.
 
-Shared by the scenario loader and the controller and reference configs it
-registers (`cmd_drake.scenario`, `cmd_drake.systems.*`).
+Shared by the scenario loader, the controller and reference configs it
+registers (`cmd_drake.scenario`, `cmd_drake.systems.*`, `cmd_drake.config.*`)
+and the sensor, fault and filter parameters.  Each check raises ``error``
+(default `ScenarioError`; the parameter dataclasses pass `ParameterError`)
+and returns the checked value as a float or array.
 """
 
 import math
 
+import numpy as np
+
 from cmd_drake.errors import ScenarioError
 
+_REAL = (int, float, np.integer, np.floating)
 
-def finite_number(where, value, positive=False, nonnegative=False):
-    """Raise unless ``value`` is a finite real number (not a bool), optionally
-    ``> 0`` (``positive``) or ``>= 0`` (``nonnegative``)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ScenarioError(f"{where}: must be a finite number, got {value!r}")
+
+def finite_number(where, value, positive=False, nonnegative=False, *,
+                  error=ScenarioError) -> float:
+    """``float(value)`` unless it is not a finite real number (a bool is
+    not), optionally ``> 0`` (``positive``) or ``>= 0`` (``nonnegative``)."""
+    if isinstance(value, bool) or not isinstance(value, _REAL) or not math.isfinite(value):
+        raise error(f"{where}: must be a finite number, got {value!r}")
     if positive and not value > 0:
-        raise ScenarioError(f"{where}: must be positive, got {value!r}")
+        raise error(f"{where}: must be positive, got {value!r}")
     if nonnegative and not value >= 0:
-        raise ScenarioError(f"{where}: must be >= 0, got {value!r}")
+        raise error(f"{where}: must be >= 0, got {value!r}")
+    return float(value)
 
 
-def finite_vector(where, value, n):
-    """Raise unless ``value`` holds exactly ``n`` finite numbers."""
+def finite_vector(where, value, n, *, error=ScenarioError) -> list:
+    """The ``n`` numbers of ``value`` as floats, unless it holds another count
+    or one is not finite (named ``where[i]``)."""
     if len(value) != n:
-        raise ScenarioError(f"{where}: needs {n} numbers, got {len(value)}")
-    for i, v in enumerate(value):
-        finite_number(f"{where}[{i}]", v)
+        raise error(f"{where}: needs {n} numbers, got {len(value)}")
+    return [finite_number(f"{where}[{i}]", v, error=error) for i, v in enumerate(value)]
 
 
-def real_number(where, value, positive=False):
-    """Raise unless ``value`` is a real number that is not NaN (infinity is
-    allowed: e.g. an unlimited torque), optionally ``> 0``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or math.isnan(value):
-        raise ScenarioError(f"{where}: must be a number, got {value!r}")
+def real_number(where, value, positive=False, *, error=ScenarioError) -> float:
+    """``float(value)`` unless it is not a real number or NaN (infinity is
+    allowed: e.g. an unlimited torque or a fault lasting to the end),
+    optionally ``> 0``."""
+    if isinstance(value, bool) or not isinstance(value, _REAL) or math.isnan(value):
+        raise error(f"{where}: must be a number, got {value!r}")
     if positive and not value > 0:
-        raise ScenarioError(f"{where}: must be positive, got {value!r}")
+        raise error(f"{where}: must be positive, got {value!r}")
+    return float(value)
+
+
+def finite_array(where, value, shape, *, error=ScenarioError) -> np.ndarray:
+    """``value`` as a float array of ``shape`` (e.g. ``(3,)``, ``(3, 3)``),
+    unless it does not hold numbers, has another shape or a non-finite entry."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise error(f"{where}: must hold numbers, got {value!r}") from None
+    if arr.shape != tuple(shape) or not np.all(np.isfinite(arr)):
+        raise error(f"{where}: must be {' x '.join(map(str, shape))} finite numbers, "
+                    f"got {value!r}")
+    return arr
+
+
+def count(where, value, minimum=0, *, error=ScenarioError) -> int:
+    """``int(value)`` unless it is not an integer ``>= minimum`` (a bool is
+    not; e.g. a seed, ``minimum = 0``)."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        what = {0: "a non-negative integer", 1: "a positive integer"}.get(
+            minimum, f"an integer >= {minimum}")
+        raise error(f"{where}: must be {what}, got {value!r}")
+    return int(value)

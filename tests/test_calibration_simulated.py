@@ -29,7 +29,7 @@ from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
 from cmd_drake.runner import run_scenario
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.ekf import EkfEstimatorConfig
+from cmd_drake.config.ekf import EkfEstimatorConfig
 from cmd_drake.systems.sensor_suite import SensorModels
 
 REPO = Path(__file__).resolve().parents[1]

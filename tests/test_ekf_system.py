@@ -17,8 +17,11 @@ from cmd_drake.errors import ParameterError
 from cmd_drake.estimation import ekf_model
 from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.params import CmdParameters, load_typed
-from cmd_drake.systems.ekf import (AUTHOR_Q, DIAGNOSTICS, CmdEkf, EkfCore, EkfEstimatorConfig,
-                                   EkfParameters, RandomDriveReference)
+from cmd_drake.config.ekf import EkfEstimatorConfig
+from cmd_drake.config.random_drive import RandomDriveReference
+from cmd_drake.estimation.ekf import DIAGNOSTICS, EkfCore
+from cmd_drake.estimation.ekf_parameters import AUTHOR_Q, EkfParameters
+from cmd_drake.systems.ekf import CmdEkf
 from cmd_drake.systems.plant import CmdPlant
 from cmd_drake.systems.sensor_suite import SensorSuite
 from cmd_drake.systems.sensors import (Accelerometer, AccelerometerParameters,
@@ -60,10 +63,10 @@ class TestFilterStep(unittest.TestCase):
                 s[0:5] = x
                 A = rng.standard_normal((5, 5))
                 Pm = A @ A.T * 1e-2 + np.eye(5) * 1e-3
-                s[core.I_P:] = Pm.ravel()
+                s[core.layout.P] = Pm.ravel()
                 theta_prev = rng.uniform(-3, 3, n_w)
-                s[core.I_THETA:core.I_THETA + n_w] = theta_prev
-                s[core.I_T], s[core.I_T_ENC], s[core.I_INIT] = 0.5, 0.5, 1
+                s[core.layout.theta] = theta_prev
+                s[core.layout.t], s[core.layout.t_enc], s[core.layout.init] = 0.5, 0.5, 1
                 u = np.array([0.4, 0.3, -1.2])
                 z_enc = theta_prev + rng.normal(0, 0.01, n_w)
                 a = np.array([0.3, G * math.sin(0.21) + 0.5, G * math.cos(0.21) - 0.2])
@@ -71,15 +74,15 @@ class TestFilterStep(unittest.TestCase):
                 x_ref, P_ref = _reference_step(x, Pm, u, theta_prev, z_enc, a, DT, ekf, params)
                 np.testing.assert_allclose(s[0:5], x_ref, rtol=0, atol=1e-12)
                 np.testing.assert_allclose(core.covariance(s), P_ref, rtol=0, atol=1e-12)
-                np.testing.assert_allclose(s[core.I_THETA:core.I_THETA + n_w], z_enc)
-                self.assertEqual(s[core.I_STEPS], 1)
+                np.testing.assert_allclose(s[core.layout.theta], z_enc)
+                self.assertEqual(s[core.layout.steps], 1)
 
     def test_gap_scales_q_and_uses_the_elapsed_time(self):
         ekf = EkfParameters(acceleration_compensation="none", initial_covariance=1e-3,
                             velocity_model="body")
         core = EkfCore(P, ekf)
         s = core.initial_state()
-        s[core.I_T], s[core.I_T_ENC], s[core.I_INIT] = 0.0, 0.0, 1
+        s[core.layout.t], s[core.layout.t_enc], s[core.layout.init] = 0.0, 0.0, 1
         Pm = core.covariance(s).copy()
         x = s[0:5].copy()
         u, a = np.array([0.1, 0.0, 0.0]), np.array([0.0, 0.0, G])
@@ -102,31 +105,31 @@ class TestFilterStep(unittest.TestCase):
         before = s.copy()
         self.assertEqual(core.step(s, DT, good[0], np.array([np.inf, 0, 0.0]), good[2],
                                    np.zeros(4)), -1)
-        self.assertEqual(s[core.I_REJECTED], 1)
+        self.assertEqual(s[core.layout.rejected], 1)
         mask = np.ones(len(s), bool)
-        mask[core.I_REJECTED] = False
+        mask[core.layout.rejected] = False
         np.testing.assert_array_equal(s[mask], before[mask])
         # the next good gyro reading spans the gap (2 periods)
         self.assertEqual(core.step(s, 2 * DT, *good, np.zeros(4)), 1)
-        self.assertEqual(s[core.I_T], 2 * DT)
+        self.assertEqual(s[core.layout.t], 2 * DT)
         # an encoder NaN: step done, encoder rows skipped, previous angles kept
-        theta_before = s[core.I_THETA:core.I_THETA + 4].copy()
+        theta_before = s[core.layout.theta].copy()
         self.assertEqual(core.step(s, 3 * DT, np.array([0, np.nan, 0, 0.0]), *good[1:],
                                    np.zeros(4)), 1)
-        np.testing.assert_array_equal(s[core.I_THETA:core.I_THETA + 4], theta_before)
-        self.assertEqual((s[core.I_REJECTED], s[core.I_SKIP_ENC]), (2, 1))
+        np.testing.assert_array_equal(s[core.layout.theta], theta_before)
+        self.assertEqual((s[core.layout.rejected], s[core.layout.skip_enc]), (2, 1))
         # the next finite angles only re-synchronise (no increment over a gap)
         moved = np.full(4, 0.5)
         self.assertEqual(core.step(s, 4 * DT, moved, *good[1:], np.zeros(4)), 1)
-        self.assertEqual(s[core.I_SKIP_ENC], 2)
-        np.testing.assert_array_equal(s[core.I_THETA:core.I_THETA + 4], moved)
+        self.assertEqual(s[core.layout.skip_enc], 2)
+        np.testing.assert_array_equal(s[core.layout.theta], moved)
         self.assertLess(np.max(np.abs(s[1:3])), 1e-6)      # not read as a 0.5 rad jump
         # an accelerometer -inf: its rows skipped
         self.assertEqual(core.step(s, 5 * DT, moved, good[1], np.array([0, -np.inf, G]),
                                    np.zeros(4)), 1)
-        self.assertEqual((s[core.I_REJECTED], s[core.I_SKIP_ACC]), (3, 1))
+        self.assertEqual((s[core.layout.rejected], s[core.layout.skip_acc]), (3, 1))
         self.assertTrue(np.all(np.isfinite(s)))
-        self.assertEqual(s[core.I_STEPS], 4)
+        self.assertEqual(s[core.layout.steps], 4)
         self.assertEqual(core.step(s, 5 * DT, *good, np.zeros(4)), 0)  # same time stamp
         self.assertEqual(core.diagnostics(s), [4, 3, 2, 1, 0, 0])
 
@@ -146,10 +149,10 @@ class TestFilterStep(unittest.TestCase):
         for k in range(300, 400):                           # 100 ms dropout
             core.step(s, k * DT, held, np.zeros(3), a, t_encoder=t_held)
         self.assertAlmostEqual(s[1], 0.4, delta=1e-3)        # still moving
-        self.assertEqual(s[core.I_SKIP_ENC], 100)
+        self.assertEqual(s[core.layout.skip_enc], 100)
         for k in range(400, 500):
             core.step(s, k * DT, rate * k * DT, np.zeros(3), a)
-        self.assertEqual(s[core.I_SKIP_ENC], 101)            # one re-synchronisation
+        self.assertEqual(s[core.layout.skip_enc], 101)            # one re-synchronisation
         self.assertAlmostEqual(s[1], 0.4, delta=1e-3)
         # reading the held angles as fresh data would have stopped it (at this
         # speed the innovation gate would catch the zero increments too: off)
@@ -191,8 +194,8 @@ class TestFilterStep(unittest.TestCase):
         def predict(x5, u):
             s = core.initial_state()
             s[0:5] = x5
-            s[core.I_P:] = np.eye(5).ravel() * 1e-300       # no update: K ~ 0
-            s[core.I_T], s[core.I_T_ENC], s[core.I_INIT] = 0.0, 0.0, 1
+            s[core.layout.P] = np.eye(5).ravel() * 1e-300       # no update: K ~ 0
+            s[core.layout.t], s[core.layout.t_enc], s[core.layout.init] = 0.0, 0.0, 1
             core.step(s, DT, np.zeros(4), u, np.array([0.0, 0.0, G]))
             return s[0:5].copy()
 
@@ -204,9 +207,9 @@ class TestFilterStep(unittest.TestCase):
         # the covariance is propagated with that map's Jacobian
         s = core.initial_state()
         s[0:5] = x5
-        s[core.I_T], s[core.I_T_ENC], s[core.I_INIT] = 0.0, 0.0, 1
+        s[core.layout.t], s[core.layout.t_enc], s[core.layout.init] = 0.0, 0.0, 1
         P0 = np.diag([1.0, 2.0, 3.0, 4.0, 5.0])
-        s[core.I_P:] = P0.ravel()
+        s[core.layout.P] = P0.ravel()
         core._Rm[np.diag_indices(core.n_z)] = 1e300       # no update either
         core._r_acc = 1e300
         core.step(s, DT, np.zeros(4), u, np.array([0.0, 0.0, G]))
@@ -240,7 +243,7 @@ class TestFilterStep(unittest.TestCase):
         # With the true state and torques, the compensated reading of an
         # ideal accelerometer is g (0, sin theta_p, cos theta_p) (4.5.3).
         from cmd_drake.model.dynamics import CmdModel
-        from cmd_drake.systems.sensors import specific_force
+        from cmd_drake.estimation.sensor_kinematics import specific_force
         core = EkfCore(P, EkfParameters(accelerometer_position=[0.01, -0.02, 0.12]))
         x = np.array([0.0, 0.0, 0.3, 0.25, 0.4, -0.3, 1.2, -0.8])
         tau = np.array([0.05, -0.03, 0.02, 0.01])
@@ -323,7 +326,7 @@ class TestSystems(unittest.TestCase):
     def test_estimate_is_propagated_to_the_current_time(self):
         core = EkfCore(P, EkfParameters())
         s = core.initial_state([1.0, 2.0, 0.5, 0.1, 0.3, -0.2, 0.7, 0.4])
-        s[core.I_INIT], s[core.I_T] = 1, 2.0
+        s[core.layout.init], s[core.layout.t] = 1, 2.0
         e0, e1 = core.estimate(s), core.estimate(s, 2.002)
         self.assertAlmostEqual(e1[3] - e0[3], 0.002 * 0.4)
         self.assertAlmostEqual(e1[2] - e0[2], 0.002 * 0.7)

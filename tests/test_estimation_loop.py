@@ -34,7 +34,8 @@ import numpy as np
 
 from cmd_drake.runner import build_diagram, run_scenario
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.ekf import EkfParameters, RandomDriveReference
+from cmd_drake.config.random_drive import RandomDriveReference
+from cmd_drake.estimation.ekf_parameters import EkfParameters
 
 REPO = Path(__file__).resolve().parents[1]
 BALANCE = REPO / "diagrams" / "balance.yaml"

@@ -27,7 +27,9 @@ from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.runner import run_scenario
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.ekf import CmdEkf, EkfCore, EkfParameters
+from cmd_drake.estimation.ekf import EkfCore
+from cmd_drake.estimation.ekf_parameters import EkfParameters
+from cmd_drake.systems.ekf import CmdEkf
 from cmd_drake.systems.faults import FaultSchedule, SensorFault, validate_faults
 
 REPO = Path(__file__).resolve().parents[1]
@@ -154,7 +156,7 @@ class TestFilterRules(unittest.TestCase):
             for k in range(50):
                 core.step(s, k * 1e-3, np.zeros(4), 1e-3 * rng.standard_normal(3),
                           a if k >= 10 else a + 0.01 * rng.standard_normal(3))
-            self.assertEqual(s[core.I_SKIP_ACC], 39 if reject else 0)
+            self.assertEqual(s[core.layout.skip_acc], 39 if reject else 0)
 
     def test_bias_step_reopens_the_bias_covariance(self):
         # Held still (no torques) at theta_p = 0.1: after convergence a

@@ -16,10 +16,11 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters, load_typed
 from cmd_drake.systems.plant import CmdPlant
+from cmd_drake.estimation.sensor_kinematics import (pendulum_rates, point_position,
+                                                    specific_force, world_to_pendulum)
 from cmd_drake.systems.sensors import (
     Accelerometer, AccelerometerParameters, EncoderParameters, Gyroscope,
-    GyroscopeParameters, WheelEncoders, pendulum_rates, point_position,
-    specific_force, world_to_pendulum)
+    GyroscopeParameters, WheelEncoders)
 
 P = CmdParameters.prototype()
 H = 1e-3  # sample period of the default sensors

@@ -1,7 +1,7 @@
 """The calibration procedures of 4.5 run on the simulated sensors (``calibrated: fitted``).
 
 The EKF can be given three calibrations of the sensors it reads
-(`cmd_drake.systems.ekf.EkfEstimatorConfig.calibrated`): ``ideal`` (the exact
+(`cmd_drake.config.ekf.EkfEstimatorConfig.calibrated`): ``ideal`` (the exact
 inverse of the simulated errors, which no procedure delivers), ``none`` (no
 correction) and ``fitted``: the result of the thesis' procedures carried out
 on the *same seeded sensor models* the scenario then runs with, noise
@@ -282,7 +282,7 @@ def simulate_accelerometer_hanging(distortion, bias, noise_std: float, g: float,
     """Accelerometer readings (N, 3) in m/s^2 while the robot hangs at rest
     from its wheel axis (procedure (d)): ``theta_p = pi`` exactly (the CoM
     straight below the axis), so ``f = (0, 0, -g)`` in the pendulum frame
-    (`cmd_drake.systems.sensors.specific_force` at rest)."""
+    (`cmd_drake.estimation.sensor_kinematics.specific_force` at rest)."""
     n = max(1, int(round(duration_s * rate_hz)))
     f = np.tile([0.0, 0.0, -float(g)], (n, 1))
     D = np.asarray(distortion, dtype=float)

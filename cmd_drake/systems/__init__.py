@@ -7,9 +7,10 @@
   `SensorSuite` (all three in one 1 kHz event, `cmd_drake.systems.sensor_suite`):
   the sensors of 4.5; `WheelMotors`, `MotorCompensation`
   (`cmd_drake.systems.actuators`): the motor effects of 4.3.
-- `CmdEkf`, `SensorEkf` (sensors and filter in one event), `EkfParameters`,
-  `add_ekf_estimator` (`cmd_drake.systems.ekf`): the EKF of 4.6; `SensorFault`,
-  `FaultSchedule` (`cmd_drake.systems.faults`): scheduled sensor faults.
+- `CmdEkf`, `SensorEkf` (sensors and filter in one event) (`cmd_drake.systems.ekf`):
+  the EKF of 4.6 (its math: `cmd_drake.estimation.ekf`; its scenario wiring:
+  `cmd_drake.config.ekf`); `SensorFault`, `FaultSchedule`
+  (`cmd_drake.systems.faults`): scheduled sensor faults.
 - `TvlqrController`, `design_tvlqr` (`cmd_drake.systems.tvlqr`) and
   `TrajectoryReferenceSource` (`cmd_drake.systems.trajectory_source`): TVLQR
   tracking of planned trajectories (7.2).
@@ -40,11 +41,6 @@ _LAZY = {
     "WheelMotors": "cmd_drake.systems.actuators",
     "MotorCompensation": "cmd_drake.systems.actuators",
     "CmdEkf": "cmd_drake.systems.ekf",
-    "EkfCore": "cmd_drake.systems.ekf",
-    "EkfParameters": "cmd_drake.systems.ekf",
-    "EkfEstimatorConfig": "cmd_drake.systems.ekf",
-    "add_ekf_estimator": "cmd_drake.systems.ekf",
-    "RandomDriveReference": "cmd_drake.systems.ekf",
     "SensorEkf": "cmd_drake.systems.ekf",
     "SensorModels": "cmd_drake.systems.sensor_suite",
     "SensorFault": "cmd_drake.systems.faults",

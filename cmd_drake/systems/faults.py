@@ -20,7 +20,7 @@ not on the filter, and is active for ``start_s <= t < start_s + duration_s``
     (output ``reading_times[0]`` of the sensors) stay those of the last good
     sample, as on a bus whose encoder frames stop arriving.  A filter that
     read the held angles as fresh would see a zero increment, i.e. "the
-    wheels stopped"; `cmd_drake.systems.ekf` checks the time stamp instead.
+    wheels stopped"; `cmd_drake.estimation.ekf` checks the time stamp instead.
 ``gyro_bias_step``
     ``magnitude`` (rad/s) is added to the gyro's bias about ``axis``
     (0, 1, 2 = p_x, p_y, p_z) from ``start_s`` on (the true bias output
@@ -42,7 +42,7 @@ A faulted sample never changes the sensors' noise streams or bias random
 walk (the noise is drawn first, the fault applied after), so a run with a
 fault and one without share every other sample exactly.
 
-What the filter does with each is in `cmd_drake.systems.ekf` (and
+What the filter does with each is in `cmd_drake.estimation.ekf` (and
 tests/test_faults.py).  One limit: a bias step about p_z (``axis: 2``) is
 not observable (4.6: ``b_r`` is fixed), so the heading drifts at the step's
 rate and the dead reckoning with it (0.05 rad/s on balance.yaml: 42 mm of
@@ -55,11 +55,13 @@ position-estimate error 8 s later; the pitch estimate is unaffected).
 
 import math
 from dataclasses import dataclass, field
+from functools import partial
 from typing import List, Optional
 
 import numpy as np
 
 from cmd_drake.errors import ParameterError
+from cmd_drake.validation import count, finite_number, real_number
 
 #: ``SensorFault.type`` choices.
 FAULT_TYPES = ("encoder_dropout", "gyro_bias_step", "accelerometer_vibration", "stuck",
@@ -67,19 +69,7 @@ FAULT_TYPES = ("encoder_dropout", "gyro_bias_step", "accelerometer_vibration", "
 #: ``SensorFault.sensor`` choices (``stuck``, ``non_finite``), index = reading group.
 SENSORS = ("encoders", "gyroscope", "accelerometer")
 _NON_FINITE = {"nan": math.nan, "inf": math.inf, "-inf": -math.inf}
-
-
-def _number(where, value, *, positive=False, nonnegative=False, allow_inf=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ParameterError(f"{where}: must be a number, got {value!r}")
-    value = float(value)
-    if math.isnan(value) or (math.isinf(value) and not (allow_inf and value > 0)):
-        raise ParameterError(f"{where}: must be finite, got {value!r}")
-    if positive and value <= 0:
-        raise ParameterError(f"{where}: must be positive, got {value!r}")
-    if nonnegative and value < 0:
-        raise ParameterError(f"{where}: must be >= 0, got {value!r}")
-    return value
+_number = partial(finite_number, error=ParameterError)
 
 
 @dataclass
@@ -159,8 +149,9 @@ class SensorFault:
             raise ParameterError(f"{where}.type: must be one of {', '.join(FAULT_TYPES)}, "
                                  f"got {self.type!r}")
         _number(f"{where}.start_s", self.start_s, nonnegative=True)
-        if self.duration_s is not None:
-            _number(f"{where}.duration_s", self.duration_s, positive=True, allow_inf=True)
+        if self.duration_s is not None:    # .inf: to the end of the run
+            real_number(f"{where}.duration_s", self.duration_s, positive=True,
+                        error=ParameterError)
         if self.type in ("stuck", "non_finite") and self.sensor not in SENSORS:
             raise ParameterError(f"{where}.sensor: {self.type} needs one of "
                                  f"{', '.join(SENSORS)}, got {self.sensor!r}")
@@ -168,9 +159,7 @@ class SensorFault:
             _number(f"{where}.magnitude", self.magnitude,
                     nonnegative=self.type == "accelerometer_vibration")
         for i, c in enumerate(self.channels):
-            if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 0:
-                raise ParameterError(f"{where}.channels[{i}]: must be a non-negative index, "
-                                     f"got {c!r}")
+            count(f"{where}.channels[{i}]", c, error=ParameterError)
         if isinstance(self.axis, bool) or self.axis not in (0, 1, 2):
             raise ParameterError(f"{where}.axis: must be 0, 1 or 2, got {self.axis!r}")
         _number(f"{where}.burst_s", self.burst_s, positive=True)
@@ -180,10 +169,7 @@ class SensorFault:
                                  f"got {self.burst_s} > {self.burst_period_s}")
         if self.value not in _NON_FINITE:
             raise ParameterError(f"{where}.value: must be nan, inf or -inf, got {self.value!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
-                or self.seed < 0:
-            raise ParameterError(f"{where}.seed: must be a non-negative integer, "
-                                 f"got {self.seed!r}")
+        count(f"{where}.seed", self.seed, error=ParameterError)
 
     def active(self, t: float) -> bool:
         """True while the fault acts at time ``t``."""

@@ -37,10 +37,8 @@ and without them.
 
 The sampling itself is the pure method `SensorSuite.sample` (no Drake
 context), shared with the fused sensors-and-filter system
-`cmd_drake.systems.ekf.SensorEkf`.  The dynamics at the sample
-(`specific_force_function`) is one scalar function that reproduces
-`CmdModel.forward_dynamics` followed by `cmd_drake.systems.sensors.specific_force`
-bit for bit (a test checks it) at about a third of their cost.
+`cmd_drake.systems.ekf.SensorEkf`.  The dynamics at the sample is
+`cmd_drake.estimation.sensor_kinematics.specific_force_function`.
 
 Timing is that of the separate sensors: an initialization sample at the
 start, then periodic samples at ``t_k = k / rate_hz`` (including t = 0), each
@@ -56,66 +54,14 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
+from cmd_drake.estimation.sensor_kinematics import specific_force_function
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
+from cmd_drake.validation import finite_number
 from cmd_drake.systems.faults import FaultSchedule
 from cmd_drake.systems.sensors import (DEFAULT_RATE_HZ, AccelerometerParameters,
                                        EncoderParameters, GyroscopeParameters,
                                        _draw_linear_errors)
-
-
-def specific_force_function(model: CmdModel, position, g: float):
-    """A fast ``f(x, tau) -> (fx, fy, fz)``: the specific force at
-    ``position`` (pendulum frame, m) for the state ``x`` (8, list or array)
-    under the wheel torques ``tau`` (n_w).
-
-    Exactly ``specific_force(x, model.forward_dynamics(x[:4], x[4:], tau),
-    position, g)`` (3.2.36, 4.5.3) -- the same floating-point operations in
-    the same order, so the same bits (a test checks it) -- written out in
-    scalars with the model's constants bound once: the sensors' and the
-    filter's hot path, about 3x cheaper than the two calls (4.5 us against
-    15 us measured standalone).
-    """
-    m = model
-    FB_F, FB_B = m.F, m.B
-    dv_scalar = m._dv_scalar  # the model's own scalar dynamics (3.2.36)
-    matvec = np.ndarray.__matmul__
-    asarray = np.asarray
-    rx, ry, rz = (float(v) for v in position)
-    g = float(g)
-    sin, cos = math.sin, math.cos
-
-    def f(x, tau):
-        v = asarray(x[4:8], dtype=float)
-        r0, r1, r2, r3 = (matvec(FB_F, v) + matvec(FB_B, asarray(tau, dtype=float))).tolist()
-        vx, vy, w, dth = v.tolist()
-        th = float(x[3])
-        s, c = sin(th), cos(th)
-        dvx, dvy, ddphi, ddth = dv_scalar(s, c, vx, vy, w, dth, r0, r1, r2, r3)
-        # specific force (cmd_drake.systems.sensors.specific_force)
-        ax_b = dvx - w * vy
-        ay_b = dvy + w * vx
-        fx, fy, fz = ax_b, c * ay_b + s * g, -s * ay_b + c * g
-        w1, w2 = s * w, c * w
-        al1, al2 = c * dth * w + s * ddphi, -s * dth * w + c * ddphi
-        fx += al1 * rz - al2 * ry
-        fy += al2 * rx - ddth * rz
-        fz += ddth * ry - al1 * rx
-        wr = dth * rx + w1 * ry + w2 * rz
-        ww = dth * dth + w1 * w1 + w2 * w2
-        fx += dth * wr - rx * ww
-        fy += w1 * wr - ry * ww
-        fz += w2 * wr - rz * ww
-        return fx, fy, fz
-
-    return f
-
-
-def dynamic_specific_force(model: CmdModel, x, tau, position, g: float):
-    """``specific_force(x, model.forward_dynamics(x[:4], x[4:], tau),
-    position, g)`` bit for bit (`specific_force_function`, built per call:
-    keep the function for repeated use)."""
-    return specific_force_function(model, position, g)(x, tau)
 
 
 #: Samples of gyro and accelerometer noise drawn per call of the generators.
@@ -147,9 +93,7 @@ class SensorModels:
         accelerometer = accelerometer if accelerometer is not None else AccelerometerParameters()
         for p in (encoders, gyroscope, accelerometer):
             p.validate()
-        if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) \
-                or not math.isfinite(rate_hz) or rate_hz <= 0:
-            raise ParameterError(f"sensors.rate_hz: must be a positive number, got {rate_hz!r}")
+        finite_number("sensors.rate_hz", rate_hz, positive=True, error=ParameterError)
         self.params = params
         self.encoders, self.gyroscope, self.accelerometer = encoders, gyroscope, accelerometer
         self.rate_hz = float(rate_hz)

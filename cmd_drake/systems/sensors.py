@@ -15,37 +15,8 @@ output depends directly on an input (no algebraic loops):
     ``specific_force`` (3): the specific force at the sensor's mounting point
     in the pendulum frame with scale, misalignment, bias and vibration noise.
 
-Frames and signs
-----------------
-World W; yaw frame b = W rotated by ``phi`` about z (origin on the wheel axis
-at (x, y)); pendulum frame p = b rotated by ``theta_p`` about ``b_x = p_x``:
-``R_bp = Rx(theta_p)``, so ``p_z = (0, -sin theta_p, cos theta_p)`` in b
-(positive ``theta_p`` leans the CoM toward -y, as in `CmdModel`).  The same
-frame and signs are used by `cmd_drake.estimation.ekf_model`.
-
-Gyroscope kinematics.  The pendulum's angular velocity is ``(dtheta_p, 0, dphi)``
-in b; in p it is (4.6.6)
-
-    Omega = R_bp^T (dtheta_p, 0, dphi) = (dtheta_p, sin(theta_p) dphi, cos(theta_p) dphi).
-
-Accelerometer kinematics (`specific_force`).  With ``r`` the mounting point in
-p relative to the b origin, ``omega = Omega`` above and the body-frame velocity
-``v = (vx, vy, dphi, dtheta_p)``, the point's inertial acceleration in p is
-
-    a_O = R_bp^T (dvx - dphi vy, dvy + dphi vx, 0)     (origin; d/dt(R v) = R(dv + w x v))
-    alpha = d/dt Omega = (ddtheta_p, cos(theta_p) dtheta_p dphi + sin(theta_p) ddphi,
-                          -sin(theta_p) dtheta_p dphi + cos(theta_p) ddphi)
-    a_r = a_O + alpha x r + omega x (omega x r)        (Euler + centripetal terms)
-
-(``alpha`` is the inertial angular acceleration in p: differentiating the
-p-components of omega adds ``omega x omega = 0``.)  The accelerometer measures
-the specific force ``f = a_r - g_W`` with ``g_W = (0, 0, -g)``:
-
-    f = a_r + g (0, sin theta_p, cos theta_p)        [m/s^2]
-
-so **at rest upright it reads +g along p_z** (the convention of the EKF's
-gravity rows).  ``dv`` is computed from the plant state and the actual wheel
-torques with `CmdModel.forward_dynamics` at each sample.
+The kinematics (frames, signs, what each sensor measures) are the pure
+functions of `cmd_drake.estimation.sensor_kinematics`.
 
 Error models
 ------------
@@ -82,25 +53,22 @@ Timing.  The initialization event stores a first sample; the periodic events
 then sample at ``t_k = k / rate_hz`` (including t = 0).  As for any Drake
 discrete update, a value sampled at ``t_k`` is visible from just after ``t_k``
 on; a logger publishing at ``t_k`` sees the sample of ``t_{k-1}``.
-
-Cost (measured on this machine, Drake 1.51.1, standalone with constant inputs,
-including the simulator's event handling): encoders ~9 us, gyro ~14 us,
-accelerometer ~27 us per sample (the last evaluates the forward dynamics).
-The larger price of 1 kHz sensors is that the integrator must stop at every
-sample: plant alone ~120 simulated s per wall s, with the three sensors ~8.
 """
 
 
 import math
 from dataclasses import dataclass, field
+from functools import partial
 from typing import List, Optional
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
+from cmd_drake.estimation.sensor_kinematics import specific_force
 from cmd_drake.model.dynamics import CmdModel
-from cmd_drake.params import CmdParameters, check_number
+from cmd_drake.params import CmdParameters
+from cmd_drake.validation import count, finite_array, finite_number
 
 #: Default sample rate of every sensor (Hz): the prototype's 1 kHz loop.
 DEFAULT_RATE_HZ = 1000.0
@@ -109,24 +77,15 @@ DEFAULT_RATE_HZ = 1000.0
 # ---------------------------------------------------------------------------
 # Validation helpers
 # ---------------------------------------------------------------------------
-def _array(name, value):
-    try:
-        return np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name}: must hold numbers, got {value!r}") from None
+_number = partial(finite_number, error=ParameterError)
 
 
 def _vec3(name, value):
-    arr = _array(name, value)
-    if arr.shape != (3,) or not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name}: must be 3 finite numbers, got {value!r}")
-    return arr
+    return finite_array(name, value, (3,), error=ParameterError)
 
 
 def _mat3(name, value):
-    arr = _array(name, value)
-    if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name}: must be a finite 3 x 3 matrix, got {value!r}")
+    arr = finite_array(name, value, (3, 3), error=ParameterError)
     if not np.allclose(np.diag(arr), 1.0):
         raise ParameterError(f"{name}: must have a unit diagonal (4.5.2), got {np.diag(arr)}")
     if abs(np.linalg.det(arr)) < 1e-6:
@@ -134,21 +93,16 @@ def _mat3(name, value):
     return arr
 
 
-def _check_seed(name, seed):
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ParameterError(f"{name}: must be a non-negative integer, got {seed!r}")
-
-
 def _check_common(prefix, p):
-    check_number(f"{prefix}.rate_hz", p.rate_hz, positive=True)
-    _check_seed(f"{prefix}.seed", p.seed)
-    check_number(f"{prefix}.noise_std", p.noise_std, nonnegative=True)
+    _number(f"{prefix}.rate_hz", p.rate_hz, positive=True)
+    count(f"{prefix}.seed", p.seed, error=ParameterError)
+    _number(f"{prefix}.noise_std", p.noise_std, nonnegative=True)
 
 
 def _check_linear_errors(prefix, p):
-    check_number(f"{prefix}.bias_std", p.bias_std, nonnegative=True)
-    check_number(f"{prefix}.scale_error_max", p.scale_error_max, nonnegative=True)
-    check_number(f"{prefix}.cross_axis_max", p.cross_axis_max, nonnegative=True)
+    _number(f"{prefix}.bias_std", p.bias_std, nonnegative=True)
+    _number(f"{prefix}.scale_error_max", p.scale_error_max, nonnegative=True)
+    _number(f"{prefix}.cross_axis_max", p.cross_axis_max, nonnegative=True)
     if p.scale_error_max >= 1:
         raise ParameterError(f"{prefix}.scale_error_max: must be below 1, got {p.scale_error_max}")
     if p.bias is not None:
@@ -208,10 +162,7 @@ class EncoderParameters:
     def validate(self) -> None:
         _check_common("encoders", self)
         if self.counts_per_rev is not None:
-            c = self.counts_per_rev
-            if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c <= 0:
-                raise ParameterError(
-                    f"encoders.counts_per_rev: must be a positive integer, got {c!r}")
+            count("encoders.counts_per_rev", self.counts_per_rev, 1, error=ParameterError)
 
 
 @dataclass
@@ -261,7 +212,7 @@ class GyroscopeParameters:
     def validate(self) -> None:
         _check_common("gyroscope", self)
         _check_linear_errors("gyroscope", self)
-        check_number("gyroscope.bias_random_walk", self.bias_random_walk, nonnegative=True)
+        _number("gyroscope.bias_random_walk", self.bias_random_walk, nonnegative=True)
 
     @classmethod
     def ideal(cls, **overrides) -> "GyroscopeParameters":
@@ -338,79 +289,6 @@ class AccelerometerParameters:
                   misalignment=np.asarray(calibration.misalignment, dtype=float).tolist())
         kw.update(overrides)
         return cls(**kw)
-
-
-# ---------------------------------------------------------------------------
-# Pure kinematics
-# ---------------------------------------------------------------------------
-def pendulum_rates(x) -> np.ndarray:
-    """True angular velocity of the pendulum in the pendulum frame (4.6.6):
-    ``(dtheta_p, sin(theta_p) dphi, cos(theta_p) dphi)`` from ``x = [p, v]``."""
-    th, dphi, dth = x[3], x[6], x[7]
-    return np.array([dth, math.sin(th) * dphi, math.cos(th) * dphi])
-
-
-def specific_force(x, dv, position, g: float) -> np.ndarray:
-    """Specific force at ``position`` (pendulum frame, m) in the pendulum frame.
-
-    Parameters
-    ----------
-    x : array_like (8,)
-        State ``[x, y, phi, theta_p, vx, vy, dphi, dtheta_p]``.
-    dv : array_like (4,)
-        ``(dvx, dvy, ddphi, ddtheta_p)`` (e.g. `CmdModel.forward_dynamics`).
-    position : array_like (3,)
-        Mounting point in p relative to the yaw frame's origin (m).
-    g : float
-        Gravitational acceleration (m/s^2).
-
-    Returns
-    -------
-    ndarray (3,)
-        ``f = a - g_W`` in p (module docstring); ``(0, 0, g)`` at rest upright.
-    """
-    th = x[3]
-    vx, vy, dphi, dth = x[4], x[5], x[6], x[7]
-    dvx, dvy, ddphi, ddth = dv[0], dv[1], dv[2], dv[3]
-    s, c = math.sin(th), math.cos(th)
-    rx, ry, rz = position[0], position[1], position[2]
-    # origin acceleration in b, rotated into p, plus gravity's specific force
-    ax_b = dvx - dphi * vy
-    ay_b = dvy + dphi * vx
-    fx, fy, fz = ax_b, c * ay_b + s * g, -s * ay_b + c * g
-    w = (dth, s * dphi, c * dphi)
-    al = (ddth, c * dth * dphi + s * ddphi, -s * dth * dphi + c * ddphi)
-    # alpha x r
-    fx += al[1] * rz - al[2] * ry
-    fy += al[2] * rx - al[0] * rz
-    fz += al[0] * ry - al[1] * rx
-    # omega x (omega x r) = omega (omega . r) - r |omega|^2
-    wr = w[0] * rx + w[1] * ry + w[2] * rz
-    ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
-    fx += w[0] * wr - rx * ww
-    fy += w[1] * wr - ry * ww
-    fz += w[2] * wr - rz * ww
-    return np.array([fx, fy, fz])
-
-
-def point_position(x, position) -> np.ndarray:
-    """World position of a point fixed in the pendulum frame (relative to the
-    yaw frame's origin, whose height is taken as 0): ``(x, y, 0) + Rz(phi) Rx(theta_p) r``."""
-    phi, th = x[2], x[3]
-    r = np.asarray(position, dtype=float)
-    cth, sth = math.cos(th), math.sin(th)
-    rb = np.array([r[0], cth * r[1] - sth * r[2], sth * r[1] + cth * r[2]])
-    cp, sp = math.cos(phi), math.sin(phi)
-    return np.array([x[0] + cp * rb[0] - sp * rb[1], x[1] + sp * rb[0] + cp * rb[1], rb[2]])
-
-
-def world_to_pendulum(phi, theta_p) -> np.ndarray:
-    """``R_Wp^T = (Rz(phi) Rx(theta_p))^T``: rotates world vectors into p."""
-    cp, sp = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(theta_p), math.sin(theta_p)
-    Rz = np.array([[cp, -sp, 0.0], [sp, cp, 0.0], [0.0, 0.0, 1.0]])
-    Rx = np.array([[1.0, 0.0, 0.0], [0.0, ct, -st], [0.0, st, ct]])
-    return (Rz @ Rx).T
 
 
 # ---------------------------------------------------------------------------

@@ -1,0 +1,1 @@
+"""Scenario configuration: the configs that add their part to a diagram."""

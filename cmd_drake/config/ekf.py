@@ -1,0 +1,381 @@
+"""The EKF section of a scenario and its wiring into a diagram (thesis 4.5-4.6).
+
+`EkfEstimatorConfig` is a scenario's ``estimator: {type: ekf, ...}``: the
+sensors' models, what the filter knows of their errors, the filter's
+parameters and the sensor faults.  `add_ekf_estimator` adds the sensors and
+the filter (`cmd_drake.systems.sensor_suite`, `cmd_drake.systems.ekf`) to a
+diagram builder, wired plant -> sensors -> EKF; `EkfEstimator` is what it
+added, with its loggers, and `estimation_summary` the run's summary entries.
+"""
+
+import dataclasses
+from dataclasses import dataclass, field
+from functools import partial
+from typing import List, Optional, Union
+
+import numpy as np
+
+from cmd_drake.errors import ParameterError
+from cmd_drake.estimation.ekf_parameters import EkfParameters
+from cmd_drake.params import CmdParameters
+from cmd_drake.systems.faults import SensorFault, validate_faults
+from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
+                                       GyroscopeParameters)
+from cmd_drake.validation import count, finite_array, finite_number
+
+#: ``EkfEstimatorConfig.calibrated`` choices (``true`` is ``"ideal"``, ``false`` ``"none"``).
+CALIBRATION_MODES = ("ideal", "fitted", "none")
+
+_number = partial(finite_number, error=ParameterError)
+_array = partial(finite_array, error=ParameterError)
+
+
+@dataclass
+class EkfEstimatorConfig:
+    """A scenario's ``estimator: {type: ekf, ...}``: sensors and filter.
+
+    Attributes
+    ----------
+    type : str
+        ``"ekf"``.
+    seed : int
+        Seeds all three sensors: the encoders get ``3 seed``, the gyroscope
+        ``3 seed + 1``, the accelerometer ``3 seed + 2`` (their own ``seed``
+        fields are overridden, so one number reproduces a run).
+    rate_hz : float
+        Rate of the sensors and of the filter (Hz), 1 kHz as on the prototype.
+    calibrated : {true, "ideal", "fitted", false, "none"}
+        What the filter knows of the sensors' errors (`CALIBRATION_MODES`).
+        ``true`` / ``"ideal"`` (default): the exact inverse of the simulated
+        sensors' scale and misalignment (gyro and accelerometer), the
+        accelerometer's bias and, as ``b_r``, the gyro's bias about p_z at
+        the start -- more than any procedure delivers.  ``"fitted"``: the
+        result of the thesis' procedures (4.5) run on the same seeded sensors
+        (`cmd_drake.calibration.simulated`): an ellipsoid fit of the
+        accelerometer at rest in 200 orientations, its tilt about p_x and p_y
+        aligned hanging at rest from the wheel axis (theta_p = pi; the
+        rotation about p_z stays unobservable), the gyro matrix from a free
+        swing against the encoders and one known turn about p_y and p_z,
+        ``b_r`` and the initial ``(b_p, b_q)`` from a 2 s standstill average.
+        ``false`` / ``"none"``: ``filter``'s corrections as given (identity
+        by default) and ``filter.b_r``.  Seed 0, ideal / fitted / none:
+        balance_ekf.yaml theta_p RMS estimate error 4.1e-4 / 1.2e-3 /
+        3.0e-2 rad, final ``|y - 1|`` 0.7 / 12.7 / 401 mm; gap_navigation
+        tracking RMS 7.1 / 9.99 / 113 mm.  ``fitted`` meets the bounds for
+        seed 0 but gap's 1 cm only by 8 um, a margin set by the assumed
+        turn-axis error (2 mrad), so the default stays ``ideal`` (the full
+        table is in `cmd_drake.calibration.simulated`).
+    initial_estimate : list of 8 float or None
+        The filter's initial estimate.  None: the true initial pose
+        ``(x, y, phi)`` (the robot starts where it is told it is) with
+        ``theta_p`` and every velocity 0 (unknown, as in Fig 4.20).
+    filter : EkfParameters
+        Noise, P_0 and corrections.
+    encoders, gyroscope, accelerometer :
+        The sensor models (`cmd_drake.systems.sensors`).
+    accelerometer_calibration : str or None
+        A YAML written by ``cmd-drake calibrate accelerometer`` (path relative
+        to the working directory): the simulated accelerometer takes its bias,
+        scale and misalignment from it (the prototype's measured errors) and
+        the filter corrects with it.
+    pendulum_calibration : str or None
+        A YAML written by ``cmd-drake calibrate pendulum``: the simulated
+        gyro's scale about p_x is its ``gyro_scale`` and the filter divides
+        by it (the other axes keep the gyroscope section's scale, or 1).
+    faults : list of SensorFault
+        Faults of the sensors' readings, scheduled in time
+        (`cmd_drake.systems.faults`; default none).
+    fused : bool
+        True (default): sensors and filter as one system (`SensorEkf`, one
+        event per period, ~2x faster); False: `SensorSuite` -> `CmdEkf`.
+        Same readings and estimate either way.
+    """
+
+    type: str = "ekf"
+    seed: int = 0
+    rate_hz: float = 1000.0
+    calibrated: Union[bool, str] = True
+    initial_estimate: Optional[List[float]] = None
+    filter: EkfParameters = field(default_factory=EkfParameters)
+    encoders: EncoderParameters = field(default_factory=EncoderParameters)
+    gyroscope: GyroscopeParameters = field(default_factory=GyroscopeParameters)
+    accelerometer: AccelerometerParameters = field(default_factory=AccelerometerParameters)
+    accelerometer_calibration: Optional[str] = None
+    pendulum_calibration: Optional[str] = None
+    faults: List[SensorFault] = field(default_factory=list)
+    fused: bool = True
+
+    def validate(self, where: str = "estimator") -> None:
+        if self.type != "ekf":
+            raise ParameterError(f"{where}.type: must be 'ekf', got {self.type!r}")
+        count(f"{where}.seed", self.seed, error=ParameterError)
+        _number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        self.calibration_mode(where)
+        if self.initial_estimate is not None:
+            _array(f"{where}.initial_estimate", self.initial_estimate, (8,))
+        self.filter.validate(f"{where}.filter")
+        for name in ("encoders", "gyroscope", "accelerometer"):
+            try:
+                getattr(self, name).validate()
+            except ParameterError as e:
+                raise ParameterError(f"{where}.{e}") from None
+        for name in ("accelerometer_calibration", "pendulum_calibration"):
+            value = getattr(self, name)
+            if value is not None and (not isinstance(value, str) or not value.strip()):
+                raise ParameterError(f"{where}.{name}: must be a file name, got {value!r}")
+        if not isinstance(self.fused, bool):
+            raise ParameterError(f"{where}.fused: must be true or false, got {self.fused!r}")
+        # channel ranges need n_w: checked again when the sensors are built
+        validate_faults(self.faults, 1 << 30, f"{where}.faults")
+
+    def calibration_mode(self, where: str = "estimator") -> str:
+        """``calibrated`` as one of ``"ideal"``, ``"fitted"``, ``"none"``."""
+        c = self.calibrated
+        if c is True or c is False:
+            return "ideal" if c else "none"
+        if isinstance(c, str) and c in CALIBRATION_MODES:
+            return c
+        raise ParameterError(f"{where}.calibrated: must be true, false or one of "
+                             f"{', '.join(CALIBRATION_MODES)}, got {c!r}")
+
+    def calibrations(self):
+        """``(AccelerometerCalibration or None, PendulumCalibration or None)``
+        loaded from the files (`CalibrationError`, one line, if one is bad)."""
+        from cmd_drake.calibration import AccelerometerCalibration, PendulumCalibration
+        acc = pend = None
+        if self.accelerometer_calibration is not None:
+            acc = AccelerometerCalibration.load(self.accelerometer_calibration)
+        if self.pendulum_calibration is not None:
+            pend = PendulumCalibration.load(self.pendulum_calibration)
+        return acc, pend
+
+    def sensor_parameters(self, g: float = 9.81, calibrations=None):
+        """(encoders, gyroscope, accelerometer) with the seeds of ``seed`` and
+        the errors of the calibration files."""
+        s = int(self.seed)
+        acc_cal, pend_cal = calibrations if calibrations is not None else self.calibrations()
+        enc = dataclasses.replace(self.encoders, seed=3 * s)
+        gyro = dataclasses.replace(self.gyroscope, seed=3 * s + 1)
+        acc = dataclasses.replace(self.accelerometer, seed=3 * s + 2)
+        if acc_cal is not None:
+            from_cal = AccelerometerParameters.from_calibration(acc_cal, g=g)
+            acc = dataclasses.replace(acc, bias=from_cal.bias, scale=from_cal.scale,
+                                      misalignment=from_cal.misalignment)
+        if pend_cal is not None:
+            scale = [1.0, 1.0, 1.0] if gyro.scale is None else list(gyro.scale)
+            scale[0] = float(pend_cal.gyro_scale)
+            gyro = dataclasses.replace(gyro, scale=scale)
+        return enc, gyro, acc
+
+
+#: Start of the window of the summary's estimate errors (s): the filter's
+#: initial convergence from P_0 is left out (`estimation_summary`).
+SETTLE_S = 1.0
+
+
+@dataclass
+class EkfEstimator:
+    """The pieces `add_ekf_estimator` adds to a diagram (and its loggers)."""
+
+    sensors: object
+    ekf: object
+    filter: EkfParameters
+    info: dict
+    loggers: dict = field(default_factory=dict)
+
+    def add_loggers(self, builder, period: float) -> None:
+        """Log the estimate, the bias estimates, the true gyro bias, the
+        covariance diagonal and the diagnostics every ``period`` (s), named
+        ``*_logger``."""
+        from pydrake.systems.primitives import LogVectorOutput
+        ports = {"estimated_state": self.ekf.get_estimated_state_output_port(),
+                 "bias_estimates": self.ekf.get_bias_estimates_output_port(),
+                 "covariance": self.ekf.get_covariance_output_port(),
+                 "diagnostics": self.ekf.get_diagnostics_output_port(),
+                 "true_gyro_bias": self.sensors.get_gyro_bias_output_port()}
+        for name, port in ports.items():
+            logger = LogVectorOutput(port, builder, period)
+            logger.set_name(f"{name}_logger")
+            self.loggers[name] = (logger, port)
+
+    def collect(self, root_context, times) -> dict:
+        """The logs at ``times`` (the state log's times; a final sample at
+        the end time is evaluated from the ports when the loggers miss it)."""
+        out = {}
+        for name, (logger, port) in self.loggers.items():
+            log = logger.FindLog(root_context)
+            data = log.data().T.copy()
+            if data.shape[0] < len(times):
+                sys_ctx = port.get_system().GetMyContextFromRoot(root_context)
+                data = np.vstack([data, port.Eval(sys_ctx)[None, :]])
+            out[name] = data[:len(times)]
+        out["true_gyro_bias_filter_frame"] = self.bias_in_filter_frame(out["true_gyro_bias"])
+        diag = self.ekf.get_diagnostics_output_port()
+        d = diag.Eval(self.ekf.GetMyContextFromRoot(root_context))
+        out["steps"], out["rejected"] = int(d[0]), int(d[1])
+        out["encoder_skipped"], out["accelerometer_skipped"] = int(d[2]), int(d[3])
+        out["bias_resets"], out["encoder_rows_gated"] = int(d[4]), int(d[5])
+        return out
+
+    def bias_in_filter_frame(self, gyro_bias) -> np.ndarray:
+        """The gyro bias (rows (N, 3) or (3,)) as the filter estimates it: the
+        bias of the corrected rates, ``T_g b``."""
+        T = self.ekf.core.Tg
+        b = np.asarray(gyro_bias, dtype=float)
+        return b if T is None else b @ T.T
+
+
+def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
+    """Summary entries of an EKF run (`cmd_drake.runner`'s summary.json).
+
+    ``rms_theta_p_estimate_error_rad`` and ``max_abs_theta_p_estimate_error_rad``
+    over ``t >= min(settle_s, t_end / 2)``; ``final_position_estimate_error_m``
+    (dead reckoning: ``|(x, y)_hat - (x, y)|`` at the end),
+    ``final_yaw_estimate_error_rad``, ``rms_velocity_estimate_error_m_s``
+    (``vx``, ``vy``), ``final_gyro_bias_estimate_error_rad_s`` (``b_p``, ``b_q``
+    against the true bias in the filter's frame), ``ekf_steps``,
+    ``ekf_rejected_readings`` (non-finite readings, never used),
+    ``ekf_encoder_updates_skipped`` and ``ekf_accelerometer_updates_skipped``
+    (no new data, a non-finite or an unusable reading: see `EkfCore.step`),
+    ``ekf_bias_resets`` (bias-step detections, `EkfCore._detect_bias_fault`).
+    """
+    times = np.asarray(times)
+    est = logs["estimated_state"]
+    err = est - states
+    window = times >= min(settle_s, times[-1] / 2)
+    e_th = err[window, 3]
+    b_err = logs["bias_estimates"][-1, :2] - logs["true_gyro_bias_filter_frame"][-1, :2]
+    return {
+        "estimator": "ekf",
+        "estimate_error_window_s": [float(times[window][0]), float(times[-1])],
+        "rms_theta_p_estimate_error_rad": float(np.sqrt(np.mean(e_th ** 2))),
+        "max_abs_theta_p_estimate_error_rad": float(np.max(np.abs(e_th))),
+        "final_position_estimate_error_m": float(np.hypot(err[-1, 0], err[-1, 1])),
+        "final_yaw_estimate_error_rad": float(abs(err[-1, 2])),
+        "rms_velocity_estimate_error_m_s": [float(v) for v in
+                                            np.sqrt(np.mean(err[window, 4:6] ** 2, axis=0))],
+        "final_gyro_bias_estimate_error_rad_s": [float(v) for v in b_err],
+        "ekf_steps": logs["steps"],
+        "ekf_rejected_readings": logs["rejected"],
+        "ekf_encoder_updates_skipped": logs.get("encoder_skipped", 0),
+        "ekf_accelerometer_updates_skipped": logs.get("accelerometer_skipped", 0),
+        "ekf_bias_resets": logs.get("bias_resets", 0),
+        "ekf_encoder_rows_gated": logs.get("encoder_rows_gated", 0),
+    }
+
+
+def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
+                      config: EkfEstimatorConfig | None = None,
+                      initial_state=None, commanded_torques=None) -> EkfEstimator:
+    """Add the sensors and the EKF to ``builder``, wired plant -> sensors ->
+    EKF: one `SensorEkf` ("sensors_ekf", ``config.fused``, default) or a
+    `SensorSuite` ("sensors") and a `CmdEkf` ("ekf").
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+    plant : CmdPlant (with wheel angles)
+    applied_torques : OutputPort
+        The port that drives the plant's ``wheel_torques`` (the accelerometer
+        needs the applied torque for ``dv``).
+    commanded_torques : OutputPort, optional
+        The torque command the filter's acceleration compensation uses
+        (default: ``applied_torques``).  With wheel-motor effects in the loop
+        this is the controller's command, the torque the robot means to apply
+        (it cannot measure cogging or friction).
+    params : CmdParameters
+    config : EkfEstimatorConfig, optional
+    initial_state : array_like (8), optional
+        The true initial state (only its pose is used, for the default
+        initial estimate).
+
+    Returns
+    -------
+    EkfEstimator
+        Connect ``ekf.get_estimated_state_output_port()`` to the controller
+        (``sensors`` and ``ekf`` are the same `SensorEkf` when fused).
+    """
+    from cmd_drake.systems.ekf import CmdEkf, SensorEkf
+    from cmd_drake.systems.sensor_suite import SensorModels, SensorSuite
+    config = config if config is not None else EkfEstimatorConfig()
+    config.validate()
+    calibrations = config.calibrations()
+    enc, gyro, acc = config.sensor_parameters(params.g, calibrations)
+    faults = list(config.faults)
+    if config.fused:
+        suite = SensorModels(params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults)
+    else:
+        suite = SensorSuite(params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults)
+        suite.set_name("sensors")
+    filt = config.filter.replace(rate_hz=config.rate_hz,
+                                 accelerometer_position=list(map(float, acc.position)))
+    mode = config.calibration_mode()
+    fitted = None
+    if mode == "fitted":
+        from cmd_drake.calibration.simulated import fit_sensor_calibration
+        fitted = fit_sensor_calibration(suite, int(config.seed))
+        filt = filt.replace(gyro_correction=fitted.gyro_correction.tolist(),
+                            accelerometer_correction=fitted.accelerometer_correction.tolist(),
+                            accelerometer_bias=fitted.accelerometer_bias.tolist(),
+                            b_r=fitted.b_r,
+                            initial_bias=[float(v) for v in fitted.initial_bias])
+    elif mode == "ideal":
+        Tg = suite.gyro_correction()
+        Ta, ba = suite.accelerometer_correction()
+        filt = filt.replace(gyro_correction=Tg.tolist(), accelerometer_correction=Ta.tolist(),
+                            accelerometer_bias=ba.tolist(),
+                            b_r=float((Tg @ suite.gyro_initial_bias)[2]))
+    else:
+        if calibrations[0] is not None:
+            filt = filt.with_accelerometer_calibration(calibrations[0], params.g)
+        if calibrations[1] is not None:
+            filt = filt.with_pendulum_calibration(calibrations[1])
+    if config.initial_estimate is not None:
+        x_hat0 = np.asarray(config.initial_estimate, dtype=float)
+    else:
+        x_hat0 = np.zeros(8)
+        if initial_state is not None:
+            x_hat0[:3] = np.asarray(initial_state, dtype=float)[:3]
+    command = commanded_torques if commanded_torques is not None else applied_torques
+    if config.fused:
+        ekf = SensorEkf(params, suite, filt, initial_state=x_hat0)
+        ekf.set_name("sensors_ekf")
+        builder.AddSystem(ekf)
+        builder.Connect(plant.get_state_output_port(), ekf.get_state_input_port())
+        builder.Connect(plant.get_wheel_angles_output_port(), ekf.get_wheel_angles_input_port())
+        builder.Connect(applied_torques, ekf.get_wheel_torques_input_port())
+        builder.Connect(command, ekf.get_torque_command_input_port())
+        suite = ekf
+    else:
+        ekf = CmdEkf(params, filt, initial_state=x_hat0)
+        ekf.set_name("ekf")
+        builder.AddSystem(suite)
+        builder.AddSystem(ekf)
+        builder.Connect(plant.get_state_output_port(), suite.get_state_input_port())
+        builder.Connect(plant.get_wheel_angles_output_port(),
+                        suite.get_wheel_angles_input_port())
+        builder.Connect(applied_torques, suite.get_wheel_torques_input_port())
+        for out, inp in ((suite.get_encoder_angles_output_port(),
+                          ekf.get_encoder_angles_input_port()),
+                         (suite.get_gyro_rates_output_port(), ekf.get_gyro_rates_input_port()),
+                         (suite.get_specific_force_output_port(),
+                          ekf.get_specific_force_input_port()),
+                         (suite.get_sample_time_output_port(), ekf.get_sample_time_input_port()),
+                         (suite.get_reading_times_output_port(),
+                          ekf.get_reading_times_input_port())):
+            builder.Connect(out, inp)
+        builder.Connect(command, ekf.get_wheel_torques_input_port())
+    info = {"type": "ekf", "seed": int(config.seed), "rate_hz": float(config.rate_hz),
+            "fused": bool(config.fused),
+            "calibrated": mode, "Q": list(map(float, filt.Q)),
+            "fitted_calibration": None if fitted is None else fitted.summary(),
+            "accelerometer_calibration": config.accelerometer_calibration,
+            "pendulum_calibration": config.pendulum_calibration,
+            "r_encoder": filt.r_encoder, "r_accelerometer": filt.r_accelerometer,
+            "r_pseudo": filt.r_pseudo, "accelerometer_gain": filt.accelerometer_gain,
+            "acceleration_compensation": filt.acceleration_compensation,
+            "initial_covariance": filt.initial_covariance, "b_r": filt.b_r,
+            "initial_estimate": [float(v) for v in x_hat0],
+            "true_gyro_initial_bias": [float(v) for v in suite.gyro_initial_bias],
+            "faults": [dataclasses.asdict(f) for f in faults]}
+    return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info)

@@ -1,0 +1,554 @@
+"""The thesis' extended Kalman filter (4.6), pure numpy: `EkfCore`.
+
+`EkfCore` runs the filter on a flat state vector ``s`` (its map:
+`EkfCore.layout`), the discrete state of the Drake system that wraps it
+(`cmd_drake.systems.ekf.CmdEkf`); its parameters are `EkfParameters`
+(`cmd_drake.estimation.ekf_parameters`).
+
+Filter
+------
+State ``x = (theta_p, vx, vy, b_p, b_q)``, input the gyro rates
+``u = (p, q, r)``, measurements the ``n_w`` encoder angles, the gravity
+direction ``(a_y, a_z) / ||(a_y, a_z)||`` of the accelerometer and the
+pseudo-measurement "no rotation about b_y" (4.6.7) -- the process and
+measurement models ``f, F, h, H`` of `cmd_drake.estimation.ekf_model` (which
+match the author's generated functions), evaluated inline here for speed and
+checked against that module by the tests.  One step, at each new sensor
+sample (time ``t``, ``dt = t - t_prev``):
+
+1. correct the readings with the calibration the filter is given:
+   ``u = T_g m_g`` (gyro, bias left to the filter), ``a = T_a (m_a - b_a)``
+   (4.5.2-4.5.3); identity by default; with ``acceleration_compensation =
+   "model"`` (default; not in the thesis) subtract from ``a`` the specific
+   force of the body's own motion predicted by the dynamics;
+2. predict ``x- = f(x, u)``, ``P- = F P F^T + Q dt / T`` (``Q`` is per step
+   at the nominal period ``T = 1 / rate_hz``; a longer gap scales it).  With
+   ``velocity_model = "body"`` this is the author's ``f``; the default
+   ``"inertial"`` (not in the thesis) also rotates ``(vx, vy)`` by
+   ``-dt dphi`` (see `EkfParameters`);
+3. update with ``z = (theta_e, a_y / n, a_z / n, 0)``: ``S = H P- H^T + R``,
+   ``K = P- H^T S^-1``, ``x = x- + K (z - h(x-))``, ``P = (I - K H) P-``
+   (symmetrised), the accelerometer rows of ``R`` scaled by
+   ``1 + exp(K_a | ||a|| - g |)`` (4.6: "the accelerometer is trusted less
+   when acceleration other than that due to gravity is measured");
+4. the pose by dead reckoning (4.6): ``phi`` integrated from the gyro's yaw
+   rate ``dphi = sin(theta_p)(q - b_q) + cos(theta_p)(r - b_r)`` (4.6.7), and
+   ``(x, y)`` by the inertial-frame inverse kinematics evaluated at the
+   time-varying ``phi``: over the step the body velocity ``(vx, vy)`` (the
+   updated estimate) is held and ``phi`` moves linearly by
+   ``delta = dphi dt``, which integrates exactly to
+
+       (x, y) += dt R(phi_prev) [[s(delta), -c(delta)], [c(delta), s(delta)]] (vx, vy),
+       s(delta) = sin(delta) / delta,  c(delta) = (1 - cos(delta)) / delta.
+
+``b_r`` is unobservable (4.6) and fixed: "set to a constant value measured
+while the system is stationary" (`EkfParameters.b_r`).  The encoders alone do
+not separate ``vy`` from ``b_p`` (their columns of H are both constant across
+the wheels), so ``b_p`` is learnt through the accelerometer's pitch.
+
+Faulty readings (`cmd_drake.systems.faults` injects them; `EkfCore.step`
+documents each rule; every rule is counted in the ``diagnostics`` output and
+the run's summary, and none fires on the nominal scenarios):
+
+* a non-finite reading is rejected, never used: a non-finite gyro reading
+  skips the whole step (it is the filter's input; the next good step spans
+  the gap, ``dt`` from the time stamps), a non-finite encoder or
+  accelerometer reading only that sensor's rows;
+* encoder angles whose time stamp (the sensors' ``reading_times``) is not
+  newer than the last ones are no new data (a dropout): the encoder rows are
+  skipped instead of reading a zero increment as "the wheels stopped", and
+  the first new angles after a gap only re-synchronise;
+* an encoder row whose residual is more than ``encoder_gate_sigmas`` (6)
+  standard deviations of its innovation off is gated out (a stuck encoder,
+  and its jump when it comes free; nominal residuals stay below 2.1 sigma on
+  every scenario in diagrams/);
+* an accelerometer reading that repeats the previous one bit for bit is
+  stale (a stuck sensor: a MEMS reading has noise), its rows skipped
+  (``reject_repeated_accelerometer``; switch off for noise-free sensors);
+* a gyro bias step is detected from a persistent pitch (or zero-rate)
+  residual and the bias covariance re-opened (`EkfCore._detect_bias_fault`).
+
+A sample with the same time stamp as the previous one is ignored.
+
+Noise (`EkfParameters`; rows of Q and R in the units of the state and of z)
+---------------------------------------------------------------------------
+The author's values (`AUTHOR_Q`, `AUTHOR_R_*`, issue 4): ``Q = diag(1e-11, 5,
+5, 1e-15, 1e-15)`` per step, ``R = 100`` per encoder, 10 per accelerometer row
+and 10 for the pseudo-measurement.  They are not physical variances (an
+encoder increment's quantisation variance is ``step^2 / 6 = 1e-7 rad^2``);
+only ratios within a group matter and the author tuned them "by trial and
+error".  The defaults here (`DEFAULT_Q` etc.) are tuned in simulation
+against the sensor models of `cmd_drake.systems.sensors`; how, and what each
+choice costs, is in the docstring of `EkfParameters`.
+"""
+
+import math
+
+import numpy as np
+from scipy.linalg.lapack import dposv as _dposv
+
+from cmd_drake.estimation.ekf_parameters import N_X, EkfParameters
+from cmd_drake.estimation.sensor_kinematics import specific_force_function
+from cmd_drake.errors import ParameterError
+from cmd_drake.layout import VectorLayout
+from cmd_drake.params import CmdParameters
+from cmd_drake.validation import finite_array
+
+#: The bias-step detector's margin over the residual mean's noise (`EkfCore`).
+DETECTION_SIGMAS = 5.0
+#: Entries of `EkfCore.diagnostics` (the ``diagnostics`` output of the filter systems).
+DIAGNOSTICS = ("steps", "rejected_readings", "encoder_updates_skipped",
+               "accelerometer_updates_skipped", "bias_resets", "encoder_rows_gated")
+
+
+def _all_finite(values) -> bool:
+    """True when every float of the list ``values`` is finite (a sum first:
+    one call in the common case)."""
+    return math.isfinite(sum(values)) or all(map(math.isfinite, values))
+
+
+class EkfCore:
+    """One EKF (module docstring) operating on a flat state vector ``s``.
+
+    The state vector ``s`` (`layout`, a `VectorLayout` of ``size`` =
+    2 n_w + 50 numbers): ``theta_p, vx, vy, b_p, b_q`` (the filtered state,
+    group ``state``); ``px, py, phi`` (the dead-reckoned pose, ``pose``);
+    ``dtheta_p, dphi`` (the last bias-corrected rates, ``rates``); ``t``
+    (time of the last processed sample), ``init`` (1 once a first sample is
+    held), ``steps`` (steps done), ``rejected`` (non-finite readings; the
+    fields so far are group ``head``); ``theta`` (n_w, the previous encoder
+    angles), ``tau`` (n_w, the wheel torques held when that sample was
+    taken); ``t_enc`` (the time stamp of the previous encoder angles),
+    ``skip_enc``, ``skip_acc`` (encoder and accelerometer updates skipped:
+    no new data, or a non-finite or unusable reading), ``m_th``, ``m_q``,
+    ``v_th`` (the bias-fault detector's low-passed residuals and variance),
+    ``resets`` (its resets), ``acc_prev`` (3, the previous accelerometer
+    reading), ``gated`` (encoder rows gated out; ``t_enc`` to here is group
+    ``book``); ``P`` (5 x 5, row-major).
+
+    Parameters
+    ----------
+    params : CmdParameters
+        Wheel layout (W of (3.1.8)) and ``g``.
+    ekf : EkfParameters
+    """
+
+    def __init__(self, params: CmdParameters, ekf: EkfParameters):
+        from cmd_drake.model.kinematics import CmdKinematics
+        ekf.validate()
+        self.params, self.ekf = params, ekf
+        n = params.n_w
+        self.n_w = n
+        self.n_z = n + 3
+        self.W = np.ascontiguousarray(CmdKinematics(params).wheel_matrix)
+        self.layout = L = VectorLayout(
+            ("theta_p", None), ("vx", None), ("vy", None), ("b_p", None), ("b_q", None),
+            ("px", None), ("py", None), ("phi", None), ("dtheta_p", None), ("dphi", None),
+            ("t", None), ("init", None), ("steps", None), ("rejected", None),
+            ("theta", n), ("tau", n),
+            ("t_enc", None), ("skip_enc", None), ("skip_acc", None),
+            ("m_th", None), ("m_q", None), ("v_th", None), ("resets", None),
+            ("acc_prev", 3), ("gated", None),
+            ("P", N_X * N_X))
+        L.group("state", "theta_p", "b_q")
+        L.group("pose", "px", "phi")
+        L.group("rates", "dtheta_p", "dphi")
+        L.group("head", "theta_p", "rejected")     # read and written in one go by `step`
+        L.group("book", "t_enc", "gated")
+        self.size = L.size
+        self.period = 1.0 / ekf.rate_hz
+        self.Q = np.asarray(ekf.Q, dtype=float)
+        self.g = float(ekf.g if ekf.g is not None else params.g)
+        self.K_a = float(ekf.accelerometer_gain)
+        self.b_r = float(ekf.b_r)
+        self.Tg = None if ekf.gyro_correction is None else np.asarray(ekf.gyro_correction, float)
+        self.Ta = (None if ekf.accelerometer_correction is None
+                   else np.asarray(ekf.accelerometer_correction, float))
+        self.ba = None if ekf.accelerometer_bias is None else np.asarray(ekf.accelerometer_bias,
+                                                                         float)
+        # preallocated work arrays
+        self._H = np.zeros((self.n_z, N_X))
+        self._y = np.zeros(self.n_z)
+        self._R = np.zeros(self.n_z)
+        self._R[:n] = ekf.r_encoder
+        self._R[n + 2] = ekf.r_pseudo
+        self._r_acc = float(ekf.r_accelerometer)
+        self._v3 = np.zeros(3)
+        self._F = np.eye(N_X)
+        self._FT = self._F.T                     # a view: follows F
+        self._ye = self._y[:n]                   # views into the work arrays
+        self._H0 = self._H[:n, 0]
+        self._H4 = self._H[:n, 4]
+        self._Hn = self._H[:n]
+        self._Rm = np.diag(self._R)              # R as a matrix: S = H P H^T + R_m
+        self._Qm = np.zeros((N_X, N_X))
+        self.inertial_velocity = ekf.velocity_model == "inertial"
+        self._dt = None
+        self._set_step(self.period)
+        self.compensate = ekf.acceleration_compensation == "model"
+        self.r_acc_mount = np.asarray(ekf.accelerometer_position, dtype=float)
+        self._r_mount = [float(v) for v in ekf.accelerometer_position]
+        self._x8 = [0.0] * 8
+        self.detect = ekf.bias_fault_detection
+        self.reject_repeated = ekf.reject_repeated_accelerometer
+        self.gate2 = float(ekf.encoder_gate_sigmas) ** 2
+        self._gate_floor = self.gate2 * float(ekf.r_encoder)
+        self._alpha = self.period / float(ekf.residual_time_constant_s)
+        # variance of a white residual's low-passed mean: var(e) alpha / 2;
+        # a reset needs |mean| > DETECTION_SIGMAS of its standard deviation
+        self._k2 = DETECTION_SIGMAS ** 2 * 0.5 * self._alpha
+        self._thr_th = float(ekf.pitch_residual_threshold)
+        self._thr_q = float(ekf.rate_residual_threshold)
+        self._reset_var = float(ekf.bias_reset_std) ** 2
+        self._armed_var = 1e-2 * self._reset_var
+        if self.compensate:
+            from cmd_drake.model.dynamics import CmdModel
+            self.model = CmdModel(params)
+            self._body_force = specific_force_function(self.model, self._r_mount, 0.0)
+
+    def _set_step(self, dt):
+        """Cache the parts of F, Q and H that depend on dt only."""
+        n = self.n_w
+        self._dt = dt
+        self._F[0, 3] = -dt
+        self._Q_step = self.Q * (dt / self.period)
+        self._Qm[np.diag_indices(N_X)] = self._Q_step
+        self._W_dt = dt * self.W
+        self._W_dt_rows = [tuple(row) for row in self._W_dt.tolist()]
+        self._Wphi_dt = dt * self.W[:, 2]
+        H = self._H
+        H[:n, 1] = dt * self.W[:, 0]
+        H[:n, 2] = dt * self.W[:, 1]
+        H[:n, 3] = dt
+        self._HT = H.T                           # a view: follows H
+
+    # -- state ---------------------------------------------------------------
+    def initial_state(self, initial_state=None) -> np.ndarray:
+        """``s`` for an initial estimate ``[x, y, phi, theta_p, vx, vy, dphi,
+        dtheta_p]`` (8; default zeros) and ``P_0``, no sample held yet."""
+        x8 = np.zeros(8) if initial_state is None else finite_array(
+            "initial_state", initial_state, (8,), error=ParameterError)
+        L = self.layout
+        s = np.zeros(self.size)
+        s[L.theta_p], s[L.vx], s[L.vy] = x8[3:6]
+        s[L.b_p], s[L.b_q] = self.ekf.initial_bias
+        s[L.pose] = x8[0:3]
+        s[L.dtheta_p], s[L.dphi] = x8[7], x8[6]
+        s[L.t] = -math.inf
+        s[L.t_enc] = -math.inf
+        s[L.P] = (self.ekf.initial_covariance * np.eye(N_X)).ravel()
+        return s
+
+    def forget_sample(self, s) -> None:
+        """Keep the estimate in ``s`` but forget any held sample (the next
+        one is taken as the first)."""
+        L = self.layout
+        s[L.init] = 0
+        s[L.t] = -math.inf
+        s[L.t_enc] = -math.inf
+
+    def diagnostics(self, s) -> list:
+        """The `DIAGNOSTICS` counters of ``s``."""
+        L = self.layout
+        return [s[L.steps], s[L.rejected], s[L.skip_enc], s[L.skip_acc], s[L.resets],
+                s[L.gated]]
+
+    def estimate(self, s, t=None) -> np.ndarray:
+        """The full state estimate ``[p, v]`` (8) from ``s``, propagated from
+        the sample time to ``t`` (module docstring) when ``t`` is given."""
+        L = self.layout
+        th, vx, vy = s[L.theta_p], s[L.vx], s[L.vy]
+        x, y, phi = s[L.pose]
+        dth, dphi = s[L.rates]
+        if t is not None and s[L.init] > 0:
+            tau = t - s[L.t]
+            if tau > 0:
+                c, sn = math.cos(phi), math.sin(phi)
+                x += tau * (c * vx - sn * vy)
+                y += tau * (sn * vx + c * vy)
+                phi += tau * dphi
+                th += tau * dth
+        return np.array([x, y, phi, th, vx, vy, dphi, dth])
+
+    def _dynamic_acceleration(self, s, dt, u, tau) -> np.ndarray:
+        """The specific force the accelerometer senses besides gravity,
+        predicted by the model (3.2.36) at the estimate with the commanded
+        torques: ``specific_force(x, dv, r, g=0)`` (`cmd_drake.systems.sensors`),
+        ``dv = forward_dynamics(p, v, tau)``, with ``theta_p`` propagated to
+        the sample and the gyro's bias-corrected rates."""
+        L = self.layout
+        b_p, b_q = s[L.b_p], s[L.b_q]
+        th = s[L.theta_p] + dt * (u[0] - b_p)
+        sn, cs = math.sin(th), math.cos(th)
+        dphi = sn * (u[1] - b_q) + cs * (u[2] - self.b_r)
+        x8 = [0.0, 0.0, 0.0, th, s[L.vx], s[L.vy], dphi, u[0] - b_p]
+        return np.array(self._body_force(x8, tau))
+
+    def covariance(self, s) -> np.ndarray:
+        return s[self.layout.P].reshape(N_X, N_X)
+
+    def _detect_bias_fault(self, P, m_th, m_q, v_th, resets, e_th, weight, e_q):
+        """Bias-step detection and covariance reset (an addition to the thesis).
+
+        With the default Q the bias estimates are nearly frozen (``Q_b`` is
+        the gyro's slow random walk) and the pitch follows the gyro (the
+        accelerometer's gain is ~1e-4 per step), so a gyro bias *step* would
+        be learnt over tens of seconds while the pitch estimate drifts with
+        it.  A step shows as a persistent residual: the pitch residual of
+        the (compensated) accelerometer ``sin(theta_a - theta_p-)`` and the
+        zero-rate pseudo-measurement's ``-omega_by``, each low-passed with
+        ``residual_time_constant_s`` (the accelerometer's weighted by its
+        trust ``2 / (1 + exp(K | ||a|| - g |))``, so vibration and hard
+        accelerations count less).  The pitch residual must also stand out
+        of its own noise: its low-passed mean must exceed `DETECTION_SIGMAS`
+        standard deviations of such a mean, estimated from the residual's
+        running variance (vibration raises the variance, a bias step only the
+        mean).  When one passes its threshold while its
+        bias is "known" (variance below 1 % of ``bias_reset_std^2``: not
+        during the initial convergence from P_0, nor right after a reset),
+        the filter re-opens ``P`` for that bias (``bias_reset_std^2``) and,
+        for b_p, the pitch (twice the residual, squared): the bias is re-learnt
+        as from an unknown start.  Nominal runs never reach the thresholds
+        (the tests check that no reset happens there), so they are unaffected.
+        """
+        a = self._alpha
+        if e_th is not None:
+            d = weight * (e_th - m_th)
+            m_th += a * d
+            v_th += a * (d * (e_th - m_th) - v_th)
+        m_q += a * (e_q - m_q)
+        if abs(m_th) > self._thr_th and m_th * m_th > self._k2 * v_th \
+                and P[3, 3] < self._armed_var:
+            P[3, 3] += self._reset_var
+            P[0, 0] += 4.0 * m_th * m_th
+            resets += 1
+            m_th = 0.0
+        if abs(m_q) > self._thr_q and P[4, 4] < self._armed_var:
+            P[4, 4] += self._reset_var
+            resets += 1
+            m_q = 0.0
+        return m_th, m_q, v_th, resets
+
+    # -- one step --------------------------------------------------------------
+    def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
+        """Process one sample taken at time ``t``, updating ``s`` in place.
+
+        Parameters
+        ----------
+        s : ndarray (`size`)
+        t : float
+            Time the readings were taken.
+        theta_e, gyro, accel : ndarray (n_w), (3), (3)
+            Encoder angles, gyro rates, specific force.
+        tau : ndarray (n_w), optional
+            The wheel-torque command in effect when the sample was taken
+            (for ``acceleration_compensation = "model"``; None: no
+            compensation this step).
+        t_encoder : float, optional
+            Time stamp of the encoder angles (default ``t``).  Angles no
+            newer than the previous ones are not new data (a dropout): the
+            encoder rows are skipped, not read as a zero increment; the first
+            new angles after a gap only re-synchronise the previous angles.
+
+        Returns
+        -------
+        int
+            1 filtered, 0 ignored (first sample or a repeated time stamp),
+            -1 rejected (a non-finite gyro reading or time: the step is
+            skipped; the next one spans the gap).  A non-finite encoder or
+            accelerometer reading only skips its own rows.  Every non-finite
+            reading counts in ``s[layout.rejected]``; skipped encoder and
+            accelerometer updates in ``s[layout.skip_enc]`` / ``s[layout.skip_acc]``.
+        """
+        n = self.n_w
+        p_, q_, r_ = (gyro if self.Tg is None else self.Tg @ gyro).tolist()
+        isfinite = math.isfinite
+        if not (isfinite(t) and (isfinite(p_ + q_ + r_) or _all_finite([p_, q_, r_]))):
+            s[self.layout.rejected] += 1
+            return -1
+        te = theta_e if isinstance(theta_e, list) else theta_e.tolist()
+        enc_ok = isfinite(sum(te)) or _all_finite(te)
+        t_enc = t if t_encoder is None else float(t_encoder)
+        L = self.layout
+        (th, vx, vy, b_p, b_q, xp, yp, phi, _, _, t_prev, init, steps,
+         rejected) = s[L.head].tolist()
+        if init == 0:
+            if enc_ok:
+                s[L.theta] = te
+                s[L.t_enc] = t_enc
+            else:
+                s[L.rejected] += 1
+            s[L.t] = t
+            s[L.init] = 1
+            return 0
+        dt = t - t_prev
+        if not dt > 0:
+            return 0
+        # the bookkeeping scalars after the angles and torques (group "book")
+        (t_enc_prev, skip_enc, skip_acc, m_th, m_q, v_th, resets, ap0, ap1, ap2,
+         gated) = s[L.book].tolist()
+        # which measurement groups this step uses
+        use_enc = False
+        if not enc_ok:
+            rejected += 1
+            skip_enc += 1
+        elif t_enc > t_enc_prev:                # new encoder data
+            if t_enc_prev == t_prev:
+                use_enc = True
+            else:                               # after a gap: re-synchronise
+                s[L.theta] = te
+                t_enc_prev = t_enc
+                skip_enc += 1
+        else:                                   # no new data (a dropout)
+            skip_enc += 1
+        a_x, a_y, a_z = accel.tolist() if isinstance(accel, np.ndarray) else accel
+        use_acc = isfinite(a_x + a_y + a_z) or _all_finite([a_x, a_y, a_z])
+        if use_acc and (self.ba is not None or self.Ta is not None):
+            a = accel if self.ba is None else accel - self.ba
+            if self.Ta is not None:
+                a = self.Ta @ a
+            a_x, a_y, a_z = a.tolist()
+        if not use_acc:
+            rejected += 1
+        elif self.reject_repeated:
+            if ap0 == a_x and ap1 == a_y and ap2 == a_z:
+                use_acc = False                 # a stuck sensor: no new data
+            else:
+                ap0, ap1, ap2 = a_x, a_y, a_z
+        if abs(dt - self._dt) > 1e-9 * self._dt:   # a gap (or a new rate)
+            self._set_step(dt)
+        b_r = self.b_r
+        if use_acc and tau is not None and self.compensate:
+            # subtract the specific force of the body's own motion (3.2.36)
+            tp = th + dt * (p_ - b_p)
+            sn, cs = math.sin(tp), math.cos(tp)
+            x8 = self._x8
+            x8[3], x8[4], x8[5] = tp, vx, vy
+            x8[6] = sn * (q_ - b_q) + cs * (r_ - b_r)
+            x8[7] = p_ - b_p
+            fx, fy, fz = self._body_force(x8, tau)
+            a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
+        P = s[L.P].reshape(N_X, N_X)           # P, row-major (a view)
+
+        # -- predict: x- = f(x, u), P- = F P F^T + Q
+        if self.inertial_velocity:
+            # (vx, vy) rotated by -delta, delta = dt dphi (module docstring)
+            sn, cs = math.sin(th), math.cos(th)
+            qq, rr = q_ - b_q, r_ - b_r
+            d = dt * (sn * qq + cs * rr)
+            sd, cd = math.sin(d), math.cos(d)
+            dvx_dd = -sd * vx + cd * vy
+            dvy_dd = -cd * vx - sd * vy
+            vx, vy = cd * vx + sd * vy, -sd * vx + cd * vy
+            F = self._F
+            F[1, 1] = F[2, 2] = cd
+            F[1, 2], F[2, 1] = sd, -sd
+            dd_dth, dd_dbq = dt * (cs * qq - sn * rr), -dt * sn
+            F[1, 0], F[1, 4] = dvx_dd * dd_dth, dvx_dd * dd_dbq
+            F[2, 0], F[2, 4] = dvy_dd * dd_dth, dvy_dd * dd_dbq
+            np.add(F @ P @ self._FT, self._Qm, out=P)
+        else:   # the author's f: F = I with F[0, 3] = -dt
+            P[0, :] -= dt * P[3, :]
+            P[:, 0] -= dt * P[:, 3]
+            P += self._Qm
+        th += dt * (p_ - b_p)
+
+        # -- measurement model at x- (cmd_drake.estimation.ekf_model.h, H)
+        sn, cs = math.sin(th), math.cos(th)
+        qq, rr = q_ - b_q, r_ - b_r
+        dphi = sn * qq + cs * rr
+        omega_by = cs * qq - sn * rr
+        dthp = p_ - b_p
+        y = self._y
+        H = self._H
+        if use_enc:
+            # h_i = theta_prev_i + dt (W_i (vx, vy, dphi) - dtheta_p), in scalars
+            c0 = dt * dthp
+            ye = [(e_ - p0) - (w0 * vx + w1 * vy + w2 * dphi) + c0 for e_, p0, (w0, w1, w2)
+                  in zip(te, s[L.theta].tolist(), self._W_dt_rows)]
+            y[:n] = ye
+            np.multiply(self._Wphi_dt, omega_by, out=self._H0)
+            np.multiply(self._Wphi_dt, -sn, out=self._H4)
+        else:   # no encoder rows this step: zero rows leave P and x untouched
+            self._ye[:] = 0.0
+            self._Hn[:] = 0.0
+        ayz = math.hypot(a_y, a_z) if use_acc else 0.0
+        if ayz > 0:
+            y[n] = a_y / ayz - sn
+            y[n + 1] = a_z / ayz - cs
+            dev = abs(math.sqrt(a_x * a_x + ayz * ayz) - self.g)
+            trust = 1.0 + math.exp(min(self.K_a * dev, 700.0))
+            r_acc = self._r_acc * trust
+            H[n, 0] = cs
+            H[n + 1, 0] = -sn
+        else:   # no (usable) pitch information in this reading: drop the rows
+            y[n] = y[n + 1] = 0.0
+            H[n, 0] = H[n + 1, 0] = 0.0
+            r_acc = self._r_acc
+            skip_acc += 1
+        if self.detect:
+            m_th, m_q, v_th, resets = self._detect_bias_fault(
+                P, m_th, m_q, v_th, resets, (a_y * cs - a_z * sn) / ayz if ayz > 0 else None,
+                2.0 / trust if ayz > 0 else 0.0, -omega_by)
+        Rm = self._Rm
+        Rm[n, n] = Rm[n + 1, n + 1] = r_acc
+        y[n + 2] = -omega_by
+        H[n + 2, 0] = -sn * qq - cs * rr
+        H[n + 2, 4] = -cs
+
+        # -- update: S = H P H^T + R, K^T = S^-1 H P, x += K y, P -= K H P
+        HP = H @ P                              # nz x 5
+        S = HP @ self._HT
+        S += Rm
+        if use_enc and self.gate2 > 0 and max(map(abs, ye)) ** 2 > self._gate_floor:
+            # innovation gate: an encoder row whose residual is more than
+            # encoder_gate_sigmas standard deviations off is an outlier (a
+            # stuck encoder, or its jump when it comes free): skip that row.
+            # (S_ii >= r_encoder, so below gate * sqrt(r_encoder) no row can be.)
+            d = S.diagonal().tolist()
+            out = [i for i in range(n) if ye[i] * ye[i] > self.gate2 * d[i]]
+            for i in out:
+                HP[i, :] = 0.0
+                S[i, :] = 0.0
+                S[:, i] = 0.0
+                S[i, i] = Rm[i, i]
+                y[i] = 0.0
+            gated += len(out)
+        _, Kt, info = _dposv(S, HP)
+        if not use_enc:                         # restore the cached encoder columns
+            self._set_step(dt)
+        s[L.book] = (t_enc_prev, skip_enc, skip_acc, m_th, m_q, v_th, resets, ap0, ap1, ap2,
+                     gated)
+        if info != 0:                           # not positive definite: skip the update
+            s[L.rejected] = rejected + 1
+            return -1
+        dx0, dx1, dx2, dx3, dx4 = (y @ Kt).tolist()
+        P -= HP.T @ Kt
+        P += P.T
+        P *= 0.5
+        th += dx0
+        vx += dx1
+        vy += dx2
+        b_p += dx3
+        b_q += dx4
+
+        # -- dead reckoning of the pose with the posterior (4.6)
+        sn, cs = math.sin(th), math.cos(th)
+        dphi = sn * (q_ - b_q) + cs * rr
+        d = dphi * dt
+        if abs(d) > 1e-4:
+            sd, cd = math.sin(d) / d, (1.0 - math.cos(d)) / d
+        else:
+            d2 = d * d
+            sd, cd = 1.0 - d2 / 6.0, d * (0.5 - d2 / 24.0)
+        bx = dt * (sd * vx - cd * vy)
+        by = dt * (cd * vx + sd * vy)
+        cp, sp = math.cos(phi), math.sin(phi)
+        s[L.head] = (th, vx, vy, b_p, b_q, xp + (cp * bx - sp * by), yp + (sp * bx + cp * by),
+                   phi + d, p_ - b_p, dphi, t, 1.0, steps + 1, rejected)
+        if use_enc:
+            s[L.theta] = te
+            s[L.t_enc] = t_enc
+        return 1
+
+

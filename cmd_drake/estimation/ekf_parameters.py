@@ -1,0 +1,245 @@
+"""Parameters of the thesis' EKF (4.6): noise, initial covariance, sensor
+corrections and the additions to the thesis, with their tuned defaults.
+
+`EkfParameters` is what `cmd_drake.estimation.ekf.EkfCore` runs with (and a
+scenario's ``estimator.filter`` section); the constants are the author's
+values (issue 4) and the tuned defaults.  Why each default is what it is, and
+what it was measured to change, is in the attribute documentation.
+"""
+
+import dataclasses
+from dataclasses import dataclass, field
+from functools import partial
+from typing import List, Optional
+
+import numpy as np
+
+from cmd_drake.errors import ParameterError
+from cmd_drake.validation import finite_array, finite_number
+
+#: Size of the filtered state ``(theta_p, vx, vy, b_p, b_q)``.
+N_X = 5
+
+#: The author's process noise (issue 4), per 1 kHz step.
+AUTHOR_Q = (1e-11, 5.0, 5.0, 1e-15, 1e-15)
+#: The author's measurement noise: per encoder, per accelerometer row, pseudo-measurement.
+AUTHOR_R_ENCODER, AUTHOR_R_ACCELEROMETER, AUTHOR_R_PSEUDO = 100.0, 10.0, 10.0
+
+#: Tuned defaults (see `EkfParameters`).
+DEFAULT_Q = (1e-10, 1e-5, 1e-5, 1e-13, 1e-13)
+DEFAULT_R_ENCODER = 1e-6
+DEFAULT_R_ACCELEROMETER = 1e-2
+DEFAULT_R_PSEUDO = 1e-4
+DEFAULT_ACCELEROMETER_GAIN = 1.0
+#: ``EkfParameters.acceleration_compensation`` choices.
+ACCELERATION_COMPENSATION = ("none", "model")
+#: ``EkfParameters.velocity_model`` choices.
+VELOCITY_MODELS = ("body", "inertial")
+
+
+_number = partial(finite_number, error=ParameterError)
+_array = partial(finite_array, error=ParameterError)
+
+
+@dataclass
+class EkfParameters:
+    """Noise, initial covariance and sensor corrections of the EKF (4.6).
+
+    Attributes
+    ----------
+    rate_hz : float
+        Update rate (Hz); 1 kHz as on the prototype.
+    Q : list of 5 float
+        Process-noise diagonal per step at ``rate_hz`` for
+        ``(theta_p, vx, vy, b_p, b_q)`` (rad^2, (m/s)^2, (m/s)^2, (rad/s)^2,
+        (rad/s)^2).  Default ``(1e-10, 1e-5, 1e-5, 1e-13, 1e-13)``:
+        ``theta_p``: 3e-12 is the integrated gyro noise (1.75e-3 rad/s for
+        1 ms); 1e-10 also covers the gyro's residual scale error.  Velocity:
+        a random walk of 3.2 mm/s per ms, i.e. accelerations of ~3 m/s^2.
+        Biases: the gyro's random walk (2e-5 rad/s/sqrt(s) gives 4e-13 per
+        ms) rounded down, so the bias estimates settle.
+    r_encoder : float
+        Variance of each encoder row (rad^2).  Default 1e-6: 10x the
+        quantisation variance of an increment (``step^2 / 6``, step =
+        2 pi / 8192) to cover the velocity's change within a step.
+    r_accelerometer : float
+        Variance of each of the two gravity-direction rows at ``|a| = g``
+        (before the factor ``1 + exp(...)``, which is 2 there).  Default 1e-2.
+        The sensor's own noise (0.1 m/s^2) is 1e-4 in these rows, but the
+        reading is dominated by the body's acceleration (``dvy / g`` and the
+        lever arm's ``r ddtheta_p / g``: up to 0.5 rad of apparent tilt while
+        the LQR catches a 0.3 rad lean).  With ``acceleration_compensation =
+        "model"`` most of that is removed; 1e-2 leaves a factor 100 for model
+        error (friction, cogging, the estimate's own error).  Measured on
+        balance.yaml (6 seeds) and a 30 s random drive: 0.1 / 1e-2 / 1e-3
+        give a worst final |y - 1| of 14 / 9 / 7 mm and a drive RMS pitch
+        error of 6.2e-4 / 2.2e-4 / 1.9e-4 rad; ``Q[0]`` 1e-10 or 1e-9 makes
+        no measurable difference.
+    r_pseudo : float
+        Variance of the zero-rate pseudo-measurement ((rad/s)^2); sets the
+        rate of ``b_q -> b_q`` (4.6).  Default 1e-4 (the gyro's noise is
+        3e-6; a CMD pitched on rough ground would need more).
+    accelerometer_gain : float
+        ``K`` of ``1 + exp(K | ||a|| - g |)`` in s^2/m (the thesis' "K >> 1"
+        with ``|a|`` in g would be ``K / g`` here).  Default 1.
+    initial_covariance : float
+        ``P_0 = initial_covariance I`` (thesis Fig 4.20: 1e2, "unknown
+        initial conditions").
+    initial_bias : list of 2 float
+        Initial ``(b_p, b_q)`` estimate (rad/s).
+    b_r : float
+        The fixed gyro bias about p_z (rad/s), measured at rest (4.6).
+    gyro_correction : 3 x 3 or None
+        ``T_g = M S^-1`` of the gyro (4.5.2); the filter estimates the biases
+        of the corrected rates.  None: identity.
+    accelerometer_correction : 3 x 3 or None, accelerometer_bias : 3 or None
+        ``T_a = M S^-1`` and ``b`` (m/s^2) of the accelerometer (4.5.3),
+        e.g. from `with_accelerometer_calibration`.  None: identity / zero.
+    g : float or None
+        Gravity (m/s^2) for the noise scale; None: the robot's ``g``.
+    acceleration_compensation : {"model", "none"}
+        ``"none"`` is the thesis' filter: the accelerometer's reading is
+        taken as gravity plus noise.  ``"model"`` (default, an addition to
+        the thesis) first subtracts the specific force the body's own motion
+        produces at the sensor, predicted by the dynamics (3.2.36) at the
+        estimate with the torque command (`EkfCore._dynamic_acceleration`).
+        It assumes the robot is free on its wheels: held by hand or lying on
+        the ground, use ``"none"``.  Without it the balance scenario (a
+        0.3 rad lean, unknown initial state) falls: the catch accelerates the
+        base at ~5 m/s^2 and tilts the apparent vertical by up to 0.5 rad
+        (see the module docstring of `tests/test_estimation_loop.py`).
+    accelerometer_position : list of 3 float
+        The accelerometer's mounting point in the pendulum frame (m), for the
+        compensation's lever-arm terms (the scenario passes the sensor's).
+    velocity_model : {"inertial", "body"}
+        ``"body"`` is the author's process model: the body-frame velocity
+        ``(vx, vy)`` is a random walk (``f`` leaves it unchanged).  A robot
+        driving straight while it turns then has a body-frame velocity that
+        rotates, which the random walk tracks with a lag (~7 ms with the
+        default noise); in the world frame that lag is a constant velocity
+        error, and the dead reckoning drifts: 0.19 m in 6 s on
+        inertial_velocity.yaml (1.4 m/s at 6 rad/s).  ``"inertial"``
+        (default, an addition to the thesis) makes the *inertial* velocity the
+        random walk: the prediction rotates ``(vx, vy)`` by ``-dt dphi`` with
+        the gyro's yaw rate, ``F`` gaining the rotation and its derivatives
+        in ``theta_p`` and ``b_q``.  Final dead-reckoning error body ->
+        inertial: inertial_velocity.yaml 0.188 -> 0.020 m, pirouette.yaml
+        0.055 -> 0.006 m, square.yaml 0.038 -> 0.004 m, balance.yaml 1.4 mm
+        either way.
+    bias_fault_detection : bool
+        Detect gyro bias steps and re-open the bias covariance
+        (`EkfCore._detect_bias_fault`; an addition to the thesis).  Without
+        it a 0.05 rad/s step about p_x during balance.yaml leaves the pitch
+        estimate 0.03 rad off for the rest of the run and the robot 0.39 m
+        off its target; with it the error peaks at 0.013 rad and is below
+        0.01 rad 0.4 s after the step.
+    pitch_residual_threshold : float
+        Threshold of the low-passed accelerometer pitch residual (rad).
+        Default 0.006; a 0.05 rad/s step reaches it in ~0.2 s.
+    rate_residual_threshold : float
+        Threshold of the low-passed zero-rate residual (rad/s).
+    residual_time_constant_s : float
+        Time constant of both low-pass filters (s).
+    bias_reset_std : float
+        Std the bias covariance is re-opened with (rad/s).
+    reject_repeated_accelerometer : bool
+        Skip an accelerometer reading equal, bit for bit, to the previous
+        one (a stuck sensor; noise makes a repeat impossible otherwise).
+        Switch off for noise-free simulated accelerometers.
+    encoder_gate_sigmas : float
+        Innovation gate of each encoder row, in standard deviations of its
+        innovation (0: off).  Default 6; nominal residuals stay below 2.1.
+    """
+
+    rate_hz: float = 1000.0
+    Q: List[float] = field(default_factory=lambda: list(DEFAULT_Q))
+    r_encoder: float = DEFAULT_R_ENCODER
+    r_accelerometer: float = DEFAULT_R_ACCELEROMETER
+    r_pseudo: float = DEFAULT_R_PSEUDO
+    accelerometer_gain: float = DEFAULT_ACCELEROMETER_GAIN
+    initial_covariance: float = 100.0
+    initial_bias: List[float] = field(default_factory=lambda: [0.0, 0.0])
+    b_r: float = 0.0
+    gyro_correction: Optional[List[List[float]]] = None
+    accelerometer_correction: Optional[List[List[float]]] = None
+    accelerometer_bias: Optional[List[float]] = None
+    g: Optional[float] = None
+    acceleration_compensation: str = "model"
+    velocity_model: str = "inertial"
+    accelerometer_position: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.1])
+    bias_fault_detection: bool = True
+    pitch_residual_threshold: float = 0.006
+    rate_residual_threshold: float = 0.01
+    residual_time_constant_s: float = 0.1
+    bias_reset_std: float = 0.1
+    reject_repeated_accelerometer: bool = True
+    encoder_gate_sigmas: float = 6.0
+
+    def __post_init__(self):
+        self.validate()
+
+    def validate(self, where: str = "ekf") -> None:
+        _number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        q = _array(f"{where}.Q", self.Q, (N_X,))
+        if np.any(q < 0):
+            raise ParameterError(f"{where}.Q: the diagonal must be >= 0, got {list(self.Q)}")
+        for name in ("r_encoder", "r_accelerometer", "r_pseudo", "initial_covariance"):
+            _number(f"{where}.{name}", getattr(self, name), positive=True)
+        _number(f"{where}.accelerometer_gain", self.accelerometer_gain, nonnegative=True)
+        _array(f"{where}.initial_bias", self.initial_bias, (2,))
+        _number(f"{where}.b_r", self.b_r)
+        for name in ("gyro_correction", "accelerometer_correction"):
+            value = getattr(self, name)
+            if value is not None:
+                T = _array(f"{where}.{name}", value, (3, 3))
+                if abs(np.linalg.det(T)) < 1e-6:
+                    raise ParameterError(f"{where}.{name}: is singular")
+        if self.accelerometer_bias is not None:
+            _array(f"{where}.accelerometer_bias", self.accelerometer_bias, (3,))
+        if self.g is not None:
+            _number(f"{where}.g", self.g, positive=True)
+        if self.acceleration_compensation not in ACCELERATION_COMPENSATION:
+            raise ParameterError(
+                f"{where}.acceleration_compensation: must be one of "
+                f"{', '.join(ACCELERATION_COMPENSATION)}, got {self.acceleration_compensation!r}")
+        _array(f"{where}.accelerometer_position", self.accelerometer_position, (3,))
+        if self.velocity_model not in VELOCITY_MODELS:
+            raise ParameterError(f"{where}.velocity_model: must be one of "
+                                 f"{', '.join(VELOCITY_MODELS)}, got {self.velocity_model!r}")
+        for name in ("bias_fault_detection", "reject_repeated_accelerometer"):
+            if not isinstance(getattr(self, name), bool):
+                raise ParameterError(f"{where}.{name}: must be true or false, "
+                                     f"got {getattr(self, name)!r}")
+        _number(f"{where}.encoder_gate_sigmas", self.encoder_gate_sigmas, nonnegative=True)
+        for name in ("pitch_residual_threshold", "rate_residual_threshold",
+                     "residual_time_constant_s", "bias_reset_std"):
+            _number(f"{where}.{name}", getattr(self, name), positive=True)
+
+    @classmethod
+    def author(cls, **overrides) -> "EkfParameters":
+        """The author's Q and R (issue 4), otherwise the defaults."""
+        kw = dict(Q=list(AUTHOR_Q), r_encoder=AUTHOR_R_ENCODER,
+                  r_accelerometer=AUTHOR_R_ACCELEROMETER, r_pseudo=AUTHOR_R_PSEUDO)
+        kw.update(overrides)
+        return cls(**kw)
+
+    def replace(self, **changes) -> "EkfParameters":
+        return dataclasses.replace(self, **changes)
+
+    def with_accelerometer_calibration(self, calibration, g: float = 9.81) -> "EkfParameters":
+        """A copy correcting the accelerometer with a calibration of
+        `cmd_drake.calibration.accelerometer` (``a = M S^-1 (a_m - b)``; its
+        bias is in g, converted with ``g``)."""
+        k = g if getattr(calibration, "units", "g") == "g" else 1.0
+        return self.replace(
+            accelerometer_correction=np.asarray(calibration.matrix, dtype=float).tolist(),
+            accelerometer_bias=(k * np.asarray(calibration.bias, dtype=float)).tolist())
+
+    def with_pendulum_calibration(self, calibration) -> "EkfParameters":
+        """A copy dividing the gyro's p axis by the scale identified on the
+        free swing (`cmd_drake.calibration.pendulum`, ``gyro_scale`` =
+        measured / true about the wheel axis), composed with any existing
+        ``gyro_correction``."""
+        T = np.eye(3) if self.gyro_correction is None else np.asarray(self.gyro_correction)
+        D = np.diag([1.0 / float(calibration.gyro_scale), 1.0, 1.0])
+        return self.replace(gyro_correction=(D @ T).tolist())
