@@ -13,8 +13,7 @@ Printed, never asserted:
    * on the true state (plant -> controller);
    * on the true state through the wheel motors (cogging, friction,
      saturation, compensation);
-   * on the EKF (plant -> sensors -> EKF -> controller), the fused
-     `SensorEkf` (default) and the separate `SensorSuite` -> `CmdEkf`;
+   * on the EKF (plant -> `SensorSuite` -> `CmdEkf` -> controller);
    * the full loop: plant, actuators with compensation, sensors, EKF,
      controller;
 
@@ -28,7 +27,6 @@ Run::
 """
 
 import argparse
-import dataclasses
 import time
 from pathlib import Path
 
@@ -56,7 +54,7 @@ def loop_rates(scenario, repeat):
 
 
 def recorded_readings(scenario):
-    """Readings, time stamps and torques the fused system filtered in a run,
+    """Readings, time stamps and torques the filter processed in a run,
     and the filter it ran (for a standalone replay of `EkfCore.step`)."""
     from cmd_drake.estimation.ekf import EkfCore
     calls = []
@@ -92,12 +90,14 @@ def step_time_standalone(calls, ekf, repeat):
 
 
 def step_time_in_loop(scenario):
-    """Mean wall time (us) of `EkfCore.step` and of the whole fused event
-    inside the simulated loop (timers around each call)."""
+    """Mean wall time (us) of `EkfCore.step`, of the filter's whole event
+    and of the sensors' sample inside the simulated loop (timers around each
+    call)."""
     from cmd_drake.estimation.ekf import EkfCore
-    from cmd_drake.systems.ekf import SensorEkf
-    acc = {"step": [0.0, 0], "event": [0.0, 0]}
-    step, event = EkfCore.step, SensorEkf._on_update
+    from cmd_drake.systems.ekf import CmdEkf
+    from cmd_drake.systems.sensor_suite import SensorSuite
+    acc = {"step": [0.0, 0], "event": [0.0, 0], "sample": [0.0, 0]}
+    step, event, sample = EkfCore.step, CmdEkf._on_update, SensorSuite._store
 
     def timed(name, f):
         def g(*a, **k):
@@ -108,11 +108,12 @@ def step_time_in_loop(scenario):
             return out
         return g
 
-    EkfCore.step, SensorEkf._on_update = timed("step", step), timed("event", event)
+    EkfCore.step, CmdEkf._on_update = timed("step", step), timed("event", event)
+    SensorSuite._store = timed("sample", sample)
     try:
         loop_rates(scenario, 1)
     finally:
-        EkfCore.step, SensorEkf._on_update = step, event
+        EkfCore.step, CmdEkf._on_update, SensorSuite._store = step, event, sample
     return {k: v[0] / max(v[1], 1) * 1e6 for k, v in acc.items()}
 
 
@@ -142,9 +143,7 @@ def main(argv=None):
     loops = {
         "ground truth (plant, controller)": base,
         "ground truth + actuators": base.replace(actuators=actuators),
-        "EKF, fused SensorEkf": ekf,
-        "EKF, separate SensorSuite -> CmdEkf":
-            ekf.replace(ekf=dataclasses.replace(ekf.ekf, fused=False)),
+        "EKF (SensorSuite -> CmdEkf)": ekf,
         "full (plant, actuators, sensors, EKF, controller)": ekf.replace(actuators=actuators),
     }
 
@@ -153,7 +152,8 @@ def main(argv=None):
     print(f"  standalone                 {step_time_standalone(calls, filt, args.repeat):7.1f} us")
     inside = step_time_in_loop(ekf)
     print(f"  inside the simulated loop  {inside['step']:7.1f} us  "
-          f"(whole sensors + filter event: {inside['event']:.1f} us)")
+          f"(the filter's whole event: {inside['event']:.1f} us; the sensors' sample: "
+          f"{inside['sample']:.1f} us)")
 
     print(f"\nclosed loops, {args.duration:g} s of diagrams/balance.yaml, best of {args.repeat}:")
     print(f"  {'loop':52s} {'sim s / wall s':>14s} {'sim s / CPU s':>14s} {'slower':>8s}")

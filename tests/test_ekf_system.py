@@ -2,8 +2,8 @@
 sensor system: one step against the model functions of
 `cmd_drake.estimation.ekf_model` (which match the author's code), the dead
 reckoning against the exact arc, convergence on synthetic readings, rejection
-of non-finite readings, ports, parameters, and the suite against the three
-separate sensors."""
+of non-finite readings, ports, parameters, and the filter system on the
+sensors' measurements."""
 
 import math
 import unittest
@@ -24,9 +24,8 @@ from cmd_drake.estimation.ekf_parameters import AUTHOR_Q, EkfParameters
 from cmd_drake.systems.ekf import CmdEkf
 from cmd_drake.systems.plant import CmdPlant
 from cmd_drake.systems.sensor_suite import SensorSuite
-from cmd_drake.systems.sensors import (Accelerometer, AccelerometerParameters,
-                                       EncoderParameters, Gyroscope, GyroscopeParameters,
-                                       WheelEncoders)
+from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
+                                       GyroscopeParameters)
 
 P = CmdParameters.prototype()
 DT = 1e-3
@@ -309,8 +308,7 @@ class TestSystems(unittest.TestCase):
 
     def test_ekf_ports_and_no_feedthrough(self):
         ekf = CmdEkf(P)
-        for name, size in (("encoder_angles", 4), ("gyro_rates", 3), ("specific_force", 3),
-                           ("sample_time", 1), ("wheel_torques", 4)):
+        for name, size in (("measurements", 4 + 10), ("torque_command", 4)):
             self.assertEqual(ekf.GetInputPort(name).size(), size)
         for name, size in (("estimated_state", 8), ("bias_estimates", 3), ("covariance", 5),
                            ("diagnostics", len(DIAGNOSTICS))):
@@ -335,46 +333,46 @@ class TestSystems(unittest.TestCase):
                                                                       sn * 0.3 - c * 0.2]))
         np.testing.assert_array_equal(e1[4:], e0[4:])
 
-    def test_suite_reproduces_the_separate_sensors(self):
-        enc_p = EncoderParameters(seed=5, noise_std=1e-4)
-        gyro_p = GyroscopeParameters(seed=6)
-        acc_p = AccelerometerParameters(seed=7)
+    def test_the_filter_runs_ekfcore_on_the_sensors_measurements(self):
+        # SensorSuite -> CmdEkf in a diagram: the filter's state is EkfCore
+        # stepped on the logged measurements (a logger at t_k sees what the
+        # filter processes at t_k: the sample of t_{k-1}) with the command it
+        # read one update earlier, bit for bit.
+        tau = np.array([0.03, -0.02, 0.015, 0.005])
         b = DiagramBuilder()
         plant = b.AddSystem(CmdPlant(P))
-        src = b.AddSystem(ConstantVectorSource(np.array([0.03, -0.02, 0.015, 0.005])))
+        src = b.AddSystem(ConstantVectorSource(tau))
         b.Connect(src.get_output_port(0), plant.get_wheel_torques_input_port())
-        suite = b.AddSystem(SensorSuite(P, enc_p, gyro_p, acc_p))
-        separate = [b.AddSystem(WheelEncoders(P, enc_p)), b.AddSystem(Gyroscope(P, gyro_p)),
-                    b.AddSystem(Accelerometer(P, acc_p))]
-        for sys_ in [suite] + separate:
-            b.Connect(plant.get_state_output_port(), sys_.GetInputPort("state"))
-            if sys_.HasInputPort("wheel_angles"):
-                b.Connect(plant.get_wheel_angles_output_port(), sys_.GetInputPort("wheel_angles"))
-            if sys_.HasInputPort("wheel_torques"):
-                b.Connect(src.get_output_port(0), sys_.GetInputPort("wheel_torques"))
-        pairs = [(suite.GetOutputPort("encoder_angles"), separate[0].GetOutputPort("encoder_angles")),
-                 (suite.GetOutputPort("gyro_rates"), separate[1].GetOutputPort("rates")),
-                 (suite.GetOutputPort("gyro_bias"), separate[1].GetOutputPort("bias")),
-                 (suite.GetOutputPort("specific_force"),
-                  separate[2].GetOutputPort("specific_force"))]
-        loggers = [(LogVectorOutput(a, b, DT), LogVectorOutput(c, b, DT)) for a, c in pairs]
-        t_log = LogVectorOutput(suite.GetOutputPort("sample_time"), b, DT)
-        diagram = b.Build()
-        sim = Simulator(diagram)
+        suite = b.AddSystem(SensorSuite(P, EncoderParameters(seed=5, noise_std=1e-4),
+                                        GyroscopeParameters(seed=6),
+                                        AccelerometerParameters(seed=7)))
+        ekf = b.AddSystem(CmdEkf(P, EkfParameters(accelerometer_position=[0.0, 0.0, 0.1])))
+        b.Connect(plant.get_state_output_port(), suite.get_state_input_port())
+        b.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())
+        b.Connect(src.get_output_port(0), suite.get_wheel_torques_input_port())
+        b.Connect(suite.get_measurements_output_port(), ekf.get_measurements_input_port())
+        b.Connect(src.get_output_port(0), ekf.get_torque_command_input_port())
+        log = LogVectorOutput(suite.get_measurements_output_port(), b, DT)
+        sim = Simulator(b.Build())
         ctx = sim.get_mutable_context()
         plant.SetState(plant.GetMyMutableContextFromRoot(ctx), [0, 0, 0.3, 0.05, 0.2, -0.1, 2, 0.5],
                        np.zeros(4))
         sim.Initialize()
-        sim.AdvanceTo(0.05)
-        for la, lc in loggers:
-            A, C = la.FindLog(ctx).data(), lc.FindLog(ctx).data()
-            self.assertGreater(np.ptp(A), 0)
-            np.testing.assert_array_equal(A, C)
-        t = t_log.FindLog(ctx)
-        np.testing.assert_allclose(t.data()[0, 2:], t.sample_times()[2:] - DT, atol=1e-12)
-        # the filter's view of the gyro: the exact correction inverts S M^-1
-        np.testing.assert_allclose(suite.gyro_correction() @ separate[1].distortion, np.eye(3),
-                                   atol=1e-12)
+        sim.AdvanceTo(0.2)
+        m = log.FindLog(ctx).data().T
+        self.assertEqual(len(m), 201)
+        M = suite.measurement_layout
+        core = ekf.core
+        s = core.initial_state()
+        for k, row in enumerate(m[:-1]):                 # the updates at t_0 .. t_199
+            core.step(s, row[M.sample_time], row[M.encoder_angles], row[M.gyro_rates],
+                      row[M.specific_force], [0.0] * 4 if k == 0 else tau.tolist(),
+                      row[M.t_encoders])
+        got = ekf.GetMyContextFromRoot(ctx).get_discrete_state(0).value()
+        self.assertEqual(s[core.layout.steps], 198)        # t_0: first sample, t_1: same stamp
+        np.testing.assert_array_equal(np.delete(got, core.layout.tau),
+                                      np.delete(s, core.layout.tau))
+        np.testing.assert_array_equal(got[core.layout.tau], tau)
 
 
 class TestRandomDrive(unittest.TestCase):

@@ -14,7 +14,7 @@ EKF -> controller, through `cmd_drake.runner.run_scenario` with
   balance scenario's catch (why the default compensates);
 * the wheel motors' cogging and friction in the loop (``actuators:``) with the
   thesis' compensation: still upright and within the bound;
-* the fused sensors-and-filter system and the separate pair agree;
+* the sensors feed the filter (one pipeline; the old ``fused:`` is refused);
 * another controller type on the estimate, the ground-truth summary, and the
   CLI's ``--estimator``.
 
@@ -187,16 +187,24 @@ class TestActuatorsInTheLoop(unittest.TestCase):
         self.assertIsNone(built.actuators)
 
 
-class TestFusedAndSeparateSystems(unittest.TestCase):
+class TestOnePipeline(unittest.TestCase):
 
-    def test_same_estimate(self):
-        # SensorEkf (one event) and SensorSuite -> CmdEkf (two): same loop
-        runs = [run_scenario(_with_ekf(_on_estimate(duration=2.0), fused=f), plots=False)
-                for f in (True, False)]
-        for key in ("estimated_state", "bias_estimates", "covariance"):
-            np.testing.assert_allclose(runs[0].estimation[key], runs[1].estimation[key],
-                                       rtol=0, atol=1e-12)
-        np.testing.assert_array_equal(runs[0].states, runs[1].states)
+    def test_sensors_feed_the_filter(self):
+        # plant -> SensorSuite ("sensors") -> measurements -> CmdEkf ("ekf")
+        built = build_diagram(_on_estimate(duration=0.1))
+        sensors, ekf = built.estimation.sensors, built.estimation.ekf
+        self.assertEqual((sensors.get_name(), ekf.get_name()), ("sensors", "ekf"))
+        conn = built.diagram.connection_map()
+        src = conn[(ekf, ekf.get_measurements_input_port().get_index())]
+        self.assertEqual((src[0].get_name(), src[1]),
+                         ("sensors", sensors.get_measurements_output_port().get_index()))
+
+    def test_the_fused_option_was_removed(self):
+        text = BALANCE.read_text().replace("estimator: none",
+                                           "estimator: {type: ekf, fused: true}")
+        with self.assertRaisesRegex(Exception, r"estimator\.fused: was removed") as cm:
+            load_scenario(text=text)
+        self.assertNotIn("\n", str(cm.exception))
 
 
 class TestThesisFilter(unittest.TestCase):

@@ -267,25 +267,26 @@ class TestClosedLoop(unittest.TestCase):
         self.assertGreater(np.max(np.hypot(e[:, 0], e[:, 1])), 0.02)
 
 
-class TestSystemsAgree(unittest.TestCase):
+class TestSensorsToFilter(unittest.TestCase):
 
-    def test_fused_and_separate_systems_handle_faults_alike(self):
+    def test_the_filter_sees_the_faults_through_the_measurements(self):
+        # the dropout's stale time stamp and the NaN gyro readings reach the
+        # filter through the sensors' measurements vector
         faults = [SensorFault(type="encoder_dropout", start_s=0.5, duration_s=0.1),
                   SensorFault(type="non_finite", sensor="gyroscope", start_s=0.8,
                               duration_s=0.005),
                   SensorFault(type="gyro_bias_step", start_s=1.0, magnitude=0.05)]
-        a = _run(faults, duration=1.5, fused=True)
-        b = _run(faults, duration=1.5, fused=False)
-        self.assertIsInstance(b.estimation, dict)
-        for key in ("estimated_state", "bias_estimates", "covariance"):
-            np.testing.assert_allclose(a.estimation[key], b.estimation[key], rtol=0, atol=1e-12)
-        for key in ("ekf_rejected_readings", "ekf_encoder_updates_skipped"):
-            self.assertEqual(a.summary[key], b.summary[key])
-        self.assertEqual(a.summary["ekf_rejected_readings"], 5)
+        r = _run(faults, duration=1.5)
+        self.assertIsInstance(r.estimation, dict)
+        self.assertEqual(r.summary["ekf_rejected_readings"], 5)
+        self.assertEqual(r.summary["ekf_encoder_updates_skipped"], 101)
+        self.assertTrue(np.all(np.isfinite(r.estimation["estimated_state"])))
 
-    def test_separate_filter_reads_the_encoder_time_stamps(self):
+    def test_the_filter_reads_the_encoder_time_stamps(self):
         ekf = CmdEkf(P)
-        self.assertEqual(ekf.GetInputPort("reading_times").size(), 3)
+        M = ekf.measurement_layout
+        self.assertEqual(M.reading_times, slice(4 + 7, 4 + 10))
+        self.assertEqual(M.t_encoders, M.reading_times.start)
 
 
 if __name__ == "__main__":

@@ -1,8 +1,8 @@
-"""Sensor systems (thesis 4.5): encoders, gyroscope, accelerometer.
+"""The sensors (thesis 4.5) as the package samples them: `SensorSuite`.
 
-Quantisation, seeding, noise statistics, the bias random walk, and the
-kinematics of noise-free sensors against finite differences of a simulated
-CmdPlant run.
+Per sensor (encoders, gyroscope, accelerometer): ports, quantisation, seeding,
+noise statistics, the bias random walk, the error models, and the kinematics
+of noise-free sensors against finite differences of a simulated CmdPlant run.
 """
 
 import math
@@ -15,12 +15,12 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters, load_typed
-from cmd_drake.systems.plant import CmdPlant
 from cmd_drake.estimation.sensor_kinematics import (pendulum_rates, point_position,
                                                     specific_force, world_to_pendulum)
-from cmd_drake.systems.sensors import (
-    Accelerometer, AccelerometerParameters, EncoderParameters, Gyroscope,
-    GyroscopeParameters, WheelEncoders)
+from cmd_drake.systems.plant import CmdPlant
+from cmd_drake.systems.sensor_suite import SensorSuite
+from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
+                                       GyroscopeParameters)
 
 P = CmdParameters.prototype()
 H = 1e-3  # sample period of the default sensors
@@ -29,26 +29,39 @@ X0 = np.array([0.0, 0.0, 0.3, 0.05, 0.2, -0.1, 2.0, 0.5])
 MOUNT = [0.02, -0.03, 0.12]
 
 
-def _sample_once(system, inputs):
-    """Run the initialization event of a standalone sensor with fixed inputs
-    and return its output."""
-    ctx = system.CreateDefaultContext()
-    for name, value in inputs.items():
-        system.GetInputPort(name).FixValue(ctx, np.asarray(value, dtype=float))
-    sim = Simulator(system, ctx)
+def _suite(params=P, encoders=None, gyroscope=None, accelerometer=None, **kw):
+    """A `SensorSuite`; the sensors not under test keep their defaults."""
+    return SensorSuite(params, encoders, gyroscope, accelerometer, **kw)
+
+
+def _sample_once(suite, inputs, port):
+    """Run the initialization event of a standalone suite with fixed inputs
+    (``state``, ``wheel_angles``, ``wheel_torques``; zeros by default) and
+    return the output ``port``."""
+    ctx = suite.CreateDefaultContext()
+    n = suite.n_w
+    values = {"state": np.zeros(8), "wheel_angles": np.zeros(n), "wheel_torques": np.zeros(n)}
+    values.update(inputs)
+    for name, value in values.items():
+        suite.GetInputPort(name).FixValue(ctx, np.asarray(value, dtype=float))
+    sim = Simulator(suite, ctx)
     sim.Initialize()
-    return system.get_output_port(0).Eval(ctx).copy()
+    return suite.GetOutputPort(port).Eval(ctx).copy()
 
 
-def _static_run(system, state, duration, ports=(0,)):
-    """Sample a sensor fed a constant state for ``duration``; logs of its
-    outputs (sample k at row k, the initialization sample dropped)."""
+def _static_run(suite, state, duration, ports):
+    """Sample a suite fed a constant state (wheels at 0, no torque) for
+    ``duration``; logs of its output ``ports`` (sample k at row k, the
+    initialization sample dropped)."""
     b = DiagramBuilder()
-    sensor = b.AddSystem(system)
-    src = b.AddSystem(ConstantVectorSource(np.asarray(state, dtype=float)))
-    b.Connect(src.get_output_port(0), sensor.GetInputPort("state"))
-    loggers = [LogVectorOutput(sensor.get_output_port(i), b, publish_period=system.period)
-               for i in ports]
+    sensor = b.AddSystem(suite)
+    n = suite.n_w
+    for name, value in (("state", state), ("wheel_angles", np.zeros(n)),
+                        ("wheel_torques", np.zeros(n))):
+        src = b.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
+        b.Connect(src.get_output_port(0), sensor.GetInputPort(name))
+    loggers = [LogVectorOutput(sensor.GetOutputPort(p), b, publish_period=suite.period)
+               for p in ports]
     diagram = b.Build()
     sim = Simulator(diagram)
     sim.Initialize()
@@ -56,28 +69,22 @@ def _static_run(system, state, duration, ports=(0,)):
     return [lg.FindLog(sim.get_context()).data().T[1:] for lg in loggers]
 
 
-def _simulated_run(gyro, accel, duration=0.4, encoders=None, accuracy=1e-10):
+def _simulated_run(suite, duration=0.4, accuracy=1e-10):
     """CmdPlant under constant torques from X0 (it leans and spins), with the
-    given sensors; returns (states at t_k, gyro rates at t_k, accel at t_k,
-    encoder angles at t_k or None), t_k = k H."""
+    suite; returns (states at t_k, gyro rates at t_k, accel at t_k, encoder
+    angles at t_k), t_k = k H."""
     b = DiagramBuilder()
     plant = b.AddSystem(CmdPlant(P))
     src = b.AddSystem(ConstantVectorSource(TAU))
     b.Connect(src.get_output_port(0), plant.get_input_port(0))
     state = plant.GetOutputPort("state")
     lx = LogVectorOutput(state, b, publish_period=H)
-    logs = []
-    for s in (gyro, accel, encoders):
-        if s is None:
-            logs.append(None)
-            continue
-        b.AddSystem(s)
-        b.Connect(state, s.GetInputPort("state"))
-        if s.HasInputPort("wheel_torques"):
-            b.Connect(src.get_output_port(0), s.GetInputPort("wheel_torques"))
-        if s.HasInputPort("wheel_angles"):
-            b.Connect(plant.GetOutputPort("wheel_angles"), s.GetInputPort("wheel_angles"))
-        logs.append(LogVectorOutput(s.get_output_port(0), b, publish_period=H))
+    b.AddSystem(suite)
+    b.Connect(state, suite.get_state_input_port())
+    b.Connect(src.get_output_port(0), suite.get_wheel_torques_input_port())
+    b.Connect(plant.GetOutputPort("wheel_angles"), suite.get_wheel_angles_input_port())
+    logs = [LogVectorOutput(suite.GetOutputPort(name), b, publish_period=H)
+            for name in ("gyro_rates", "specific_force", "encoder_angles")]
     diagram = b.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
@@ -87,7 +94,7 @@ def _simulated_run(gyro, accel, duration=0.4, encoders=None, accuracy=1e-10):
     sim.AdvanceTo(duration)
     X = lx.FindLog(ctx).data().T[:-1]
     # A logger publishing at t_k sees the sample of t_{k-1}: drop row 0.
-    out = [None if lg is None else lg.FindLog(ctx).data().T[1:] for lg in logs]
+    out = [lg.FindLog(ctx).data().T[1:] for lg in logs]
     return (X, *out)
 
 
@@ -107,52 +114,56 @@ def _richardson_first_difference(y, h):
 class TestEncoders(unittest.TestCase):
 
     def test_ports_and_no_feedthrough(self):
-        enc = WheelEncoders(P)
-        self.assertEqual(enc.GetInputPort("state").size(), 8)
-        self.assertEqual(enc.GetInputPort("wheel_angles").size(), 4)
-        self.assertEqual(enc.GetOutputPort("encoder_angles").size(), 4)
-        self.assertFalse(enc.HasAnyDirectFeedthrough())
-        self.assertEqual(enc.period, 1e-3)
+        suite = _suite()
+        for name, size in (("state", 8), ("wheel_angles", 4), ("wheel_torques", 4)):
+            self.assertEqual(suite.GetInputPort(name).size(), size)
+        for name, size in (("measurements", 14), ("encoder_angles", 4), ("gyro_rates", 3),
+                           ("specific_force", 3), ("sample_time", 1), ("reading_times", 3),
+                           ("gyro_bias", 3), ("sampled_state", 8)):
+            self.assertEqual(suite.GetOutputPort(name).size(), size)
+        self.assertFalse(suite.HasAnyDirectFeedthrough())
+        self.assertEqual(suite.period, 1e-3)
 
     def test_quantisation_step_is_2pi_over_8192(self):
-        enc = WheelEncoders(P)
+        enc = _suite()
         self.assertEqual(enc.counts_per_rev, 8192)
-        self.assertEqual(enc.step, 2 * math.pi / 8192)
+        self.assertEqual(enc.encoder_step, 2 * math.pi / 8192)
+        step = enc.encoder_step
         theta_p = 0.0123
         # Sweep wheel 0 across ~10 counts in sub-count increments.
-        angles = 1.0 + np.linspace(0.0, 10.3 * enc.step, 97)
+        angles = 1.0 + np.linspace(0.0, 10.3 * step, 97)
         readings = []
         for a in angles:
             out = _sample_once(enc, {"state": [0, 0, 0, theta_p, 0, 0, 0, 0],
-                                     "wheel_angles": [a, -a, 2 * a, 0.0]})
+                                     "wheel_angles": [a, -a, 2 * a, 0.0]}, "encoder_angles")
             readings.append(out)
         readings = np.array(readings)
-        counts = readings / enc.step
+        counts = readings / step
         np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
         theta_e = angles - theta_p
         # floor quantisation: reading <= true < reading + step
         self.assertTrue(np.all(readings[:, 0] <= theta_e + 1e-12))
-        self.assertTrue(np.all(theta_e < readings[:, 0] + enc.step))
+        self.assertTrue(np.all(theta_e < readings[:, 0] + step))
         levels = np.unique(np.round(counts[:, 0]))
         self.assertGreaterEqual(len(levels), 10)
         np.testing.assert_array_equal(np.diff(levels), 1.0)
         steps = np.diff(np.unique(readings[:, 0]))
         np.testing.assert_allclose(steps, 2 * math.pi / 8192, rtol=1e-9)
         # reads theta_i - theta_p: wheel 3 is at 0, so -theta_p quantised
-        np.testing.assert_allclose(readings[:, 3], enc.step * math.floor(-theta_p / enc.step))
+        np.testing.assert_allclose(readings[:, 3], step * math.floor(-theta_p / step))
 
     def test_counts_override_and_held_between_samples(self):
-        enc = WheelEncoders(P, EncoderParameters(counts_per_rev=100, rate_hz=200.0))
-        self.assertEqual(enc.step, 2 * math.pi / 100)
-        X, _, _, E = _simulated_run(None, None, duration=0.05, encoders=enc)
+        enc = _suite(encoders=EncoderParameters(counts_per_rev=100), rate_hz=200.0)
+        self.assertEqual(enc.encoder_step, 2 * math.pi / 100)
+        X, _, _, E = _simulated_run(enc, duration=0.05)
         # Logged at 1 kHz, sampled at 200 Hz: each sample held for 5 log rows.
         changes = np.flatnonzero(np.any(np.diff(E, axis=0) != 0, axis=1)) + 1
         self.assertTrue(np.all(changes % 5 == 0), changes)
         self.assertGreater(len(changes), 3)
 
     def test_encoders_follow_simulated_wheels(self):
-        enc = WheelEncoders(P)
-        X, _, _, E = _simulated_run(None, None, duration=0.2, encoders=enc)
+        enc = _suite()
+        X, _, _, E = _simulated_run(enc, duration=0.2)
         # integrate the true encoder rates W v - dtheta_p from the logged states
         from cmd_drake.model.kinematics import CmdKinematics
         kin = CmdKinematics(P)
@@ -161,43 +172,70 @@ class TestEncoders(unittest.TestCase):
         theta_e = -X[0, 3] + cumulative_trapezoid(rates, dx=H, axis=0, initial=0.0)
         err = E - theta_e
         self.assertTrue(np.all(err <= 1e-6))
-        self.assertTrue(np.all(err > -enc.step - 1e-6))
+        self.assertTrue(np.all(err > -enc.encoder_step - 1e-6))
 
     def test_noise_is_seeded(self):
         inputs = {"state": np.zeros(8), "wheel_angles": [0.1, 0.2, 0.3, 0.4]}
-        a = _sample_once(WheelEncoders(P, EncoderParameters(noise_std=1e-2, seed=3)), inputs)
-        b = _sample_once(WheelEncoders(P, EncoderParameters(noise_std=1e-2, seed=3)), inputs)
-        c = _sample_once(WheelEncoders(P, EncoderParameters(noise_std=1e-2, seed=4)), inputs)
+        a, b, c = (_sample_once(_suite(encoders=EncoderParameters(noise_std=1e-2, seed=seed)),
+                                inputs, "encoder_angles") for seed in (3, 3, 4))
         np.testing.assert_array_equal(a, b)
         self.assertFalse(np.array_equal(a, c))
 
     def test_bad_parameters(self):
         with self.assertRaisesRegex(ParameterError, "encoders.counts_per_rev"):
-            WheelEncoders(P, EncoderParameters(counts_per_rev=0))
+            _suite(encoders=EncoderParameters(counts_per_rev=0))
         with self.assertRaisesRegex(ParameterError, "encoders.rate_hz"):
-            WheelEncoders(P, EncoderParameters(rate_hz=-1.0))
+            _suite(encoders=EncoderParameters(rate_hz=-1.0))
+        with self.assertRaisesRegex(ParameterError, "sensors.rate_hz"):
+            _suite(rate_hz=0.0)
 
     def test_general_wheel_count(self):
         p3 = CmdParameters.prototype(alpha=[0.7, -0.7, 0.7], l=[-0.1, 0.0, 0.1])
-        enc = WheelEncoders(p3)
-        out = _sample_once(enc, {"state": np.zeros(8), "wheel_angles": [0.5, 1.0, -1.0]})
+        enc = _suite(p3)
+        out = _sample_once(enc, {"wheel_angles": [0.5, 1.0, -1.0]}, "encoder_angles")
         self.assertEqual(out.shape, (3,))
 
 
 class TestGyroscope(unittest.TestCase):
 
-    def test_ports(self):
-        gyro = Gyroscope(P)
-        self.assertEqual(gyro.GetInputPort("state").size(), 8)
-        self.assertEqual(gyro.GetOutputPort("rates").size(), 3)
-        self.assertEqual(gyro.GetOutputPort("bias").size(), 3)
-        self.assertFalse(gyro.HasAnyDirectFeedthrough())
+    def test_measurements_hold_the_readings_and_their_time(self):
+        # the filter's input is the taps in one vector, stamped one period
+        # behind a logger (it sees the sample of t_{k-1} at t_k)
+        suite = _suite(encoders=EncoderParameters(noise_std=1e-4))
+        b = DiagramBuilder()
+        plant = b.AddSystem(CmdPlant(P))
+        src = b.AddSystem(ConstantVectorSource(TAU))
+        b.Connect(src.get_output_port(0), plant.get_wheel_torques_input_port())
+        b.AddSystem(suite)
+        b.Connect(plant.get_state_output_port(), suite.get_state_input_port())
+        b.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())
+        b.Connect(src.get_output_port(0), suite.get_wheel_torques_input_port())
+        names = ("measurements", "encoder_angles", "gyro_rates", "specific_force",
+                 "sample_time", "reading_times")
+        logs = {n: LogVectorOutput(suite.GetOutputPort(n), b, H) for n in names}
+        sim = Simulator(b.Build())
+        ctx = sim.get_mutable_context()
+        plant.SetState(plant.GetMyMutableContextFromRoot(ctx), X0, np.zeros(4))
+        sim.Initialize()
+        sim.AdvanceTo(0.05)
+        data = {n: lg.FindLog(ctx).data() for n, lg in logs.items()}
+        M = suite.measurement_layout
+        fields = {"encoder_angles": M.encoder_angles, "gyro_rates": M.gyro_rates,
+                  "specific_force": M.specific_force, "reading_times": M.reading_times,
+                  "sample_time": slice(M.sample_time, M.sample_time + 1)}
+        for n, sl in fields.items():
+            self.assertGreater(np.ptp(data[n]), 0)
+            np.testing.assert_array_equal(data["measurements"][sl], data[n])
+        times = logs["sample_time"].FindLog(ctx).sample_times()
+        np.testing.assert_allclose(data["sample_time"][0, 2:], times[2:] - H, atol=1e-12)
+        np.testing.assert_array_equal(data["reading_times"], np.repeat(data["sample_time"], 3, 0))
 
     def test_same_seed_identical_different_seed_different(self):
         def run(seed):
-            X, G, A, _ = _simulated_run(Gyroscope(P, GyroscopeParameters(seed=seed)),
-                                        Accelerometer(P, AccelerometerParameters(seed=seed)),
-                                        duration=0.05, accuracy=1e-6)
+            X, G, A, _ = _simulated_run(
+                _suite(gyroscope=GyroscopeParameters(seed=seed),
+                       accelerometer=AccelerometerParameters(seed=seed)),
+                duration=0.05, accuracy=1e-6)
             return G, A
         g1, a1 = run(7)
         g2, a2 = run(7)
@@ -209,10 +247,11 @@ class TestGyroscope(unittest.TestCase):
 
     def test_reinitialising_restarts_the_noise_stream(self):
         b = DiagramBuilder()
-        gyro = b.AddSystem(Gyroscope(P, GyroscopeParameters(seed=5)))
-        src = b.AddSystem(ConstantVectorSource(np.zeros(8)))
-        b.Connect(src.get_output_port(0), gyro.GetInputPort("state"))
-        lg = LogVectorOutput(gyro.get_output_port(0), b, publish_period=H)
+        gyro = b.AddSystem(_suite(gyroscope=GyroscopeParameters(seed=5)))
+        for name, n in (("state", 8), ("wheel_angles", 4), ("wheel_torques", 4)):
+            src = b.AddSystem(ConstantVectorSource(np.zeros(n)))
+            b.Connect(src.get_output_port(0), gyro.GetInputPort(name))
+        lg = LogVectorOutput(gyro.GetOutputPort("gyro_rates"), b, publish_period=H)
         diagram = b.Build()
         runs = []
         for _ in range(2):  # the same diagram, two simulations
@@ -224,9 +263,9 @@ class TestGyroscope(unittest.TestCase):
         np.testing.assert_array_equal(runs[0], runs[1])
 
     def test_drawn_errors_within_mpu9250_bounds(self):
-        draws = [Gyroscope(P, GyroscopeParameters(seed=s)) for s in range(20)]
-        S = np.array([g.scale for g in draws])
-        M = np.array([g.misalignment for g in draws])
+        draws = [_suite(gyroscope=GyroscopeParameters(seed=s)) for s in range(20)]
+        S = np.array([g.gyro_scale for g in draws])
+        M = np.array([g.gyro_misalignment for g in draws])
         self.assertTrue(np.all(np.abs(S - 1) <= 0.03))
         off = ~np.eye(3, dtype=bool)
         self.assertTrue(np.all(np.abs(M[:, off]) <= 0.02))
@@ -239,20 +278,23 @@ class TestGyroscope(unittest.TestCase):
         S = [1.02, 0.97, 1.01]
         M = [[1.0, 0.015, -0.01], [0.02, 1.0, 0.005], [-0.012, 0.018, 1.0]]
         b = [0.01, -0.02, 0.03]
-        gyro = Gyroscope(P, GyroscopeParameters.ideal(scale=S, misalignment=M, bias=b))
+        gyro = _suite(gyroscope=GyroscopeParameters.ideal(scale=S, misalignment=M, bias=b))
         x = np.array([0, 0, 0, 0.3, 0, 0, 1.5, -0.7])
-        m = _sample_once(gyro, {"state": x})
+        m = _sample_once(gyro, {"state": x}, "gyro_rates")
         # (4.5.2): Omega = M S^-1 (m - b)
         omega = np.array(M) @ np.diag(1 / np.array(S)) @ (m - b)
         np.testing.assert_allclose(omega, pendulum_rates(x), rtol=0, atol=1e-14)
         np.testing.assert_allclose(pendulum_rates(x),
                                    [-0.7, math.sin(0.3) * 1.5, math.cos(0.3) * 1.5])
+        # the exact correction (calibrated: ideal) inverts S M^-1
+        np.testing.assert_allclose(gyro.gyro_correction(), np.array(M) @ np.diag(1 / np.array(S)),
+                                   atol=1e-15)
 
     def test_white_noise_std(self):
         sigma = 2e-3
-        gyro = Gyroscope(P, GyroscopeParameters.ideal(noise_std=sigma, seed=11))
+        gyro = _suite(gyroscope=GyroscopeParameters.ideal(noise_std=sigma, seed=11))
         x = np.array([0, 0, 0, 0.0, 0, 0, 0.0, 0.0])
-        (G,) = _static_run(gyro, x, 10.0)
+        (G,) = _static_run(gyro, x, 10.0, ("gyro_rates",))
         self.assertGreaterEqual(len(G), 9999)
         std = G.std(axis=0)
         np.testing.assert_allclose(std, sigma, rtol=0.1)
@@ -263,8 +305,8 @@ class TestGyroscope(unittest.TestCase):
 
     def test_bias_random_walk_variance_grows_linearly(self):
         rw = 1e-3  # rad/s / sqrt(s)
-        gyro = Gyroscope(P, GyroscopeParameters.ideal(bias_random_walk=rw, seed=2))
-        (R, B) = _static_run(gyro, np.zeros(8), 20.0, ports=(0, 1))
+        gyro = _suite(gyroscope=GyroscopeParameters.ideal(bias_random_walk=rw, seed=2))
+        (R, B) = _static_run(gyro, np.zeros(8), 20.0, ("gyro_rates", "gyro_bias"))
         # the rate output carries the bias exactly (no noise, ideal scale)
         np.testing.assert_array_equal(R, B)
         for lag in (1, 10, 100):
@@ -276,7 +318,7 @@ class TestGyroscope(unittest.TestCase):
         self.assertLess(abs(np.mean(np.diff(B, axis=0))), 4 * rw * math.sqrt(H) / math.sqrt(len(B)))
 
     def test_noise_free_gyro_against_simulated_kinematics(self):
-        X, G, _, _ = _simulated_run(Gyroscope(P, GyroscopeParameters.ideal()), None)
+        X, G, _, _ = _simulated_run(_suite(gyroscope=GyroscopeParameters.ideal()))
         self.assertGreater(np.ptp(X[:, 3]), 0.5)   # it really leans and yaws
         self.assertGreater(np.ptp(X[:, 2]), 0.3)
         # integrate the gyro (Simpson) and compare with theta_p, phi
@@ -295,10 +337,10 @@ class TestGyroscope(unittest.TestCase):
 
     def test_conventions_match_the_ekf_model(self):
         from cmd_drake.estimation import ekf_model
-        gyro = Gyroscope(P, GyroscopeParameters.ideal())
+        gyro = _suite(gyroscope=GyroscopeParameters.ideal())
         for x in (np.array([0, 0, 0.4, 0.3, 0.1, -0.2, 1.5, -0.7]),
                   np.array([0, 0, -2.0, -0.8, 0.0, 0.3, -0.6, 2.0])):
-            u = _sample_once(gyro, {"state": x})
+            u = _sample_once(gyro, {"state": x}, "gyro_rates")
             x_ekf = np.array([x[3], x[4], x[5], 0.0, 0.0])
             dtheta_p, dphi, omega_by = ekf_model.body_rates(x_ekf, u)
             np.testing.assert_allclose([dtheta_p, dphi, omega_by], [x[7], x[6], 0.0],
@@ -311,37 +353,30 @@ class TestGyroscope(unittest.TestCase):
 
     def test_bad_parameters(self):
         with self.assertRaisesRegex(ParameterError, "gyroscope.noise_std"):
-            Gyroscope(P, GyroscopeParameters(noise_std=-1.0))
+            _suite(gyroscope=GyroscopeParameters(noise_std=-1.0))
         with self.assertRaisesRegex(ParameterError, "gyroscope.misalignment"):
-            Gyroscope(P, GyroscopeParameters(misalignment=[[2, 0, 0], [0, 1, 0], [0, 0, 1]]))
+            _suite(gyroscope=GyroscopeParameters(misalignment=[[2, 0, 0], [0, 1, 0], [0, 0, 1]]))
         with self.assertRaisesRegex(ParameterError, "gyroscope.bias"):
-            Gyroscope(P, GyroscopeParameters(bias=[0.0, 1.0]))
+            _suite(gyroscope=GyroscopeParameters(bias=[0.0, 1.0]))
         with self.assertRaisesRegex(ParameterError, "gyroscope.seed"):
-            Gyroscope(P, GyroscopeParameters(seed=-1))
+            _suite(gyroscope=GyroscopeParameters(seed=-1))
 
     def test_yaml(self):
         text = "noise_std: 0.002\nbias: [0.01, 0.0, -0.01]\nseed: 4\n"
         p = load_typed(GyroscopeParameters, text=text)
         self.assertEqual(p.bias, [0.01, 0.0, -0.01])
         self.assertIsNone(p.scale)
-        gyro = Gyroscope(P, p)
-        np.testing.assert_array_equal(gyro.initial_bias, [0.01, 0.0, -0.01])
+        gyro = _suite(gyroscope=p)
+        np.testing.assert_array_equal(gyro.gyro_initial_bias, [0.01, 0.0, -0.01])
         with self.assertRaisesRegex(ParameterError, "noise_std"):
             load_typed(GyroscopeParameters, text="noise_std: -3\n")
 
 
 class TestAccelerometer(unittest.TestCase):
 
-    def test_ports(self):
-        acc = Accelerometer(P)
-        self.assertEqual(acc.GetInputPort("state").size(), 8)
-        self.assertEqual(acc.GetInputPort("wheel_torques").size(), 4)
-        self.assertEqual(acc.GetOutputPort("specific_force").size(), 3)
-        self.assertFalse(acc.HasAnyDirectFeedthrough())
-
     def test_reads_plus_g_along_pz_at_rest_upright(self):
-        acc = Accelerometer(P, AccelerometerParameters.ideal())
-        f = _sample_once(acc, {"state": np.zeros(8), "wheel_torques": np.zeros(4)})
+        acc = _suite(accelerometer=AccelerometerParameters.ideal())
+        f = _sample_once(acc, {}, "specific_force")
         np.testing.assert_allclose(f, [0.0, 0.0, P.g], atol=1e-15)
 
     def test_pure_kinematics_cases(self):
@@ -369,8 +404,8 @@ class TestAccelerometer(unittest.TestCase):
                                    [0, 0.5 * w, g], atol=1e-15)
 
     def test_noise_free_accelerometer_against_finite_differences(self):
-        acc = Accelerometer(P, AccelerometerParameters.ideal(position=MOUNT))
-        X, _, A, _ = _simulated_run(None, acc)
+        acc = _suite(accelerometer=AccelerometerParameters.ideal(position=MOUNT))
+        X, _, A, _ = _simulated_run(acc)
         self.assertGreater(np.abs(A - [0, 0, P.g]).max(), 3.0)  # far from static
         Pw = np.array([point_position(x, MOUNT) for x in X])
         a_world = _richardson_second_difference(Pw, H)
@@ -380,18 +415,8 @@ class TestAccelerometer(unittest.TestCase):
 
     def test_vibration_noise_std_and_seed(self):
         sigma = 0.2
-        acc = Accelerometer(P, AccelerometerParameters.ideal(noise_std=sigma, seed=9))
-        b = DiagramBuilder()
-        b.AddSystem(acc)
-        xs = b.AddSystem(ConstantVectorSource(np.zeros(8)))
-        ts = b.AddSystem(ConstantVectorSource(np.zeros(4)))
-        b.Connect(xs.get_output_port(0), acc.GetInputPort("state"))
-        b.Connect(ts.get_output_port(0), acc.GetInputPort("wheel_torques"))
-        lg = LogVectorOutput(acc.get_output_port(0), b, publish_period=H)
-        sim = Simulator(b.Build())
-        sim.Initialize()
-        sim.AdvanceTo(5.0)
-        A = lg.FindLog(sim.get_context()).data().T[1:]
+        acc = _suite(accelerometer=AccelerometerParameters.ideal(noise_std=sigma, seed=9))
+        (A,) = _static_run(acc, np.zeros(8), 5.0, ("specific_force",))
         np.testing.assert_allclose(A.std(axis=0), sigma, rtol=0.1)
         np.testing.assert_allclose(A.mean(axis=0), [0, 0, P.g], atol=4 * sigma / math.sqrt(len(A)))
 
@@ -399,13 +424,16 @@ class TestAccelerometer(unittest.TestCase):
         S = [1.02, 0.98, 1.03]
         M = [[1.0, 0.01, -0.02], [0.015, 1.0, 0.01], [0.0, -0.01, 1.0]]
         b = [0.1, -0.2, 0.05]
-        acc = Accelerometer(P, AccelerometerParameters.ideal(scale=S, misalignment=M, bias=b))
-        m = _sample_once(acc, {"state": np.zeros(8), "wheel_torques": np.zeros(4)})
+        acc = _suite(accelerometer=AccelerometerParameters.ideal(scale=S, misalignment=M, bias=b))
+        m = _sample_once(acc, {}, "specific_force")
         np.testing.assert_allclose(np.array(M) @ np.diag(1 / np.array(S)) @ (m - b),
                                    [0, 0, P.g], atol=1e-14)
-        drawn = [Accelerometer(P, AccelerometerParameters(seed=s)) for s in range(10)]
-        self.assertTrue(all(np.all(np.abs(a.scale - 1) <= 0.03) for a in drawn))
-        self.assertGreater(np.ptp([a.bias for a in drawn]), 0.01)
+        Ta, ba = acc.accelerometer_correction()         # calibrated: ideal
+        np.testing.assert_allclose(Ta, np.array(M) @ np.diag(1 / np.array(S)), atol=1e-15)
+        np.testing.assert_array_equal(ba, b)
+        drawn = [_suite(accelerometer=AccelerometerParameters(seed=s)) for s in range(10)]
+        self.assertTrue(all(np.all(np.abs(a.accel_scale - 1) <= 0.03) for a in drawn))
+        self.assertGreater(np.ptp([a.accel_bias for a in drawn]), 0.01)
 
     def test_from_calibration(self):
         class Cal:  # the fields of calibration.accelerometer.AccelerometerCalibration
@@ -416,13 +444,13 @@ class TestAccelerometer(unittest.TestCase):
         p = AccelerometerParameters.from_calibration(Cal, g=P.g, noise_std=0.0)
         np.testing.assert_allclose(p.bias, np.array(Cal.bias) * P.g)
         self.assertEqual(p.scale, Cal.scale)
-        Accelerometer(P, p)
+        _suite(accelerometer=p)
 
     def test_bad_parameters(self):
         with self.assertRaisesRegex(ParameterError, "accelerometer.position"):
-            Accelerometer(P, AccelerometerParameters(position=[0.0, math.nan, 0.1]))
+            _suite(accelerometer=AccelerometerParameters(position=[0.0, math.nan, 0.1]))
         with self.assertRaisesRegex(ParameterError, "accelerometer.scale"):
-            Accelerometer(P, AccelerometerParameters(scale=[1.0, -1.0, 1.0]))
+            _suite(accelerometer=AccelerometerParameters(scale=[1.0, -1.0, 1.0]))
 
 
 if __name__ == "__main__":

@@ -85,10 +85,10 @@ class EkfEstimatorConfig:
     faults : list of SensorFault
         Faults of the sensors' readings, scheduled in time
         (`cmd_drake.systems.faults`; default none).
-    fused : bool
-        True (default): sensors and filter as one system (`SensorEkf`, one
-        event per period, ~2x faster); False: `SensorSuite` -> `CmdEkf`.
-        Same readings and estimate either way.
+    fused : None
+        Removed: sensors and filter are always the separate `SensorSuite`
+        and `CmdEkf`; a scenario that still sets it is refused with a
+        one-line error.
     """
 
     type: str = "ekf"
@@ -103,7 +103,7 @@ class EkfEstimatorConfig:
     accelerometer_calibration: Optional[str] = None
     pendulum_calibration: Optional[str] = None
     faults: List[SensorFault] = field(default_factory=list)
-    fused: bool = True
+    fused: Optional[bool] = None
 
     def validate(self, where: str = "estimator") -> None:
         if self.type != "ekf":
@@ -123,8 +123,9 @@ class EkfEstimatorConfig:
             value = getattr(self, name)
             if value is not None and (not isinstance(value, str) or not value.strip()):
                 raise ParameterError(f"{where}.{name}: must be a file name, got {value!r}")
-        if not isinstance(self.fused, bool):
-            raise ParameterError(f"{where}.fused: must be true or false, got {self.fused!r}")
+        if self.fused is not None:
+            raise ParameterError(f"{where}.fused: was removed (sensors and filter are always "
+                                 f"the separate systems SensorSuite -> CmdEkf); delete the line")
         # channel ranges need n_w: checked again when the sensors are built
         validate_faults(self.faults, 1 << 30, f"{where}.faults")
 
@@ -268,8 +269,8 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
                       config: EkfEstimatorConfig | None = None,
                       initial_state=None, commanded_torques=None) -> EkfEstimator:
     """Add the sensors and the EKF to ``builder``, wired plant -> sensors ->
-    EKF: one `SensorEkf` ("sensors_ekf", ``config.fused``, default) or a
-    `SensorSuite` ("sensors") and a `CmdEkf` ("ekf").
+    EKF: a `SensorSuite` ("sensors") whose ``measurements`` feed a `CmdEkf`
+    ("ekf").
 
     Parameters
     ----------
@@ -292,21 +293,17 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
     Returns
     -------
     EkfEstimator
-        Connect ``ekf.get_estimated_state_output_port()`` to the controller
-        (``sensors`` and ``ekf`` are the same `SensorEkf` when fused).
+        Connect ``ekf.get_estimated_state_output_port()`` to the controller.
     """
-    from cmd_drake.systems.ekf import CmdEkf, SensorEkf
-    from cmd_drake.systems.sensor_suite import SensorModels, SensorSuite
+    from cmd_drake.systems.ekf import CmdEkf
+    from cmd_drake.systems.sensor_suite import SensorSuite
     config = config if config is not None else EkfEstimatorConfig()
     config.validate()
     calibrations = config.calibrations()
     enc, gyro, acc = config.sensor_parameters(params.g, calibrations)
     faults = list(config.faults)
-    if config.fused:
-        suite = SensorModels(params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults)
-    else:
-        suite = SensorSuite(params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults)
-        suite.set_name("sensors")
+    suite = SensorSuite(params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults)
+    suite.set_name("sensors")
     filt = config.filter.replace(rate_hz=config.rate_hz,
                                  accelerometer_position=list(map(float, acc.position)))
     mode = config.calibration_mode()
@@ -337,36 +334,16 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
         if initial_state is not None:
             x_hat0[:3] = np.asarray(initial_state, dtype=float)[:3]
     command = commanded_torques if commanded_torques is not None else applied_torques
-    if config.fused:
-        ekf = SensorEkf(params, suite, filt, initial_state=x_hat0)
-        ekf.set_name("sensors_ekf")
-        builder.AddSystem(ekf)
-        builder.Connect(plant.get_state_output_port(), ekf.get_state_input_port())
-        builder.Connect(plant.get_wheel_angles_output_port(), ekf.get_wheel_angles_input_port())
-        builder.Connect(applied_torques, ekf.get_wheel_torques_input_port())
-        builder.Connect(command, ekf.get_torque_command_input_port())
-        suite = ekf
-    else:
-        ekf = CmdEkf(params, filt, initial_state=x_hat0)
-        ekf.set_name("ekf")
-        builder.AddSystem(suite)
-        builder.AddSystem(ekf)
-        builder.Connect(plant.get_state_output_port(), suite.get_state_input_port())
-        builder.Connect(plant.get_wheel_angles_output_port(),
-                        suite.get_wheel_angles_input_port())
-        builder.Connect(applied_torques, suite.get_wheel_torques_input_port())
-        for out, inp in ((suite.get_encoder_angles_output_port(),
-                          ekf.get_encoder_angles_input_port()),
-                         (suite.get_gyro_rates_output_port(), ekf.get_gyro_rates_input_port()),
-                         (suite.get_specific_force_output_port(),
-                          ekf.get_specific_force_input_port()),
-                         (suite.get_sample_time_output_port(), ekf.get_sample_time_input_port()),
-                         (suite.get_reading_times_output_port(),
-                          ekf.get_reading_times_input_port())):
-            builder.Connect(out, inp)
-        builder.Connect(command, ekf.get_wheel_torques_input_port())
+    ekf = CmdEkf(params, filt, initial_state=x_hat0)
+    ekf.set_name("ekf")
+    builder.AddSystem(suite)
+    builder.AddSystem(ekf)
+    builder.Connect(plant.get_state_output_port(), suite.get_state_input_port())
+    builder.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())
+    builder.Connect(applied_torques, suite.get_wheel_torques_input_port())
+    builder.Connect(suite.get_measurements_output_port(), ekf.get_measurements_input_port())
+    builder.Connect(command, ekf.get_torque_command_input_port())
     info = {"type": "ekf", "seed": int(config.seed), "rate_hz": float(config.rate_hz),
-            "fused": bool(config.fused),
             "calibrated": mode, "Q": list(map(float, filt.Q)),
             "fitted_calibration": None if fitted is None else fitted.summary(),
             "accelerometer_calibration": config.accelerometer_calibration,

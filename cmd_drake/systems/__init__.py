@@ -3,12 +3,12 @@
 - `CmdPlant` (`cmd_drake.systems.plant`): the dynamics (3.2.34) as a LeafSystem.
 - `LqrBalanceController`, `design_lqr`, `make_lqr_controller`
   (`cmd_drake.systems.lqr`): the discrete LQR balance-and-position controller.
-- `WheelEncoders`, `Gyroscope`, `Accelerometer` (`cmd_drake.systems.sensors`) and
-  `SensorSuite` (all three in one 1 kHz event, `cmd_drake.systems.sensor_suite`):
-  the sensors of 4.5; `WheelMotors`, `MotorCompensation`
+- `SensorSuite` (encoders, gyroscope and accelerometer in one 1 kHz event,
+  `cmd_drake.systems.sensor_suite`) with the parameters of
+  `cmd_drake.systems.sensors`: the sensors of 4.5; `WheelMotors`, `MotorCompensation`
   (`cmd_drake.systems.actuators`): the motor effects of 4.3.
-- `CmdEkf`, `SensorEkf` (sensors and filter in one event) (`cmd_drake.systems.ekf`):
-  the EKF of 4.6 (its math: `cmd_drake.estimation.ekf`; its scenario wiring:
+- `CmdEkf` (`cmd_drake.systems.ekf`): the EKF of 4.6, fed by the sensors'
+  ``measurements`` (its math: `cmd_drake.estimation.ekf`; its scenario wiring:
   `cmd_drake.config.ekf`); `SensorFault`, `FaultSchedule`
   (`cmd_drake.systems.faults`): scheduled sensor faults.
 - `TvlqrController`, `design_tvlqr` (`cmd_drake.systems.tvlqr`) and
@@ -31,9 +31,6 @@ _LAZY = {
     "make_lqr_controller": "cmd_drake.systems.lqr",
     "linearize_upright": "cmd_drake.systems.lqr",
     # sensors (4.5), actuator effects (4.3), the EKF (4.6)
-    "WheelEncoders": "cmd_drake.systems.sensors",
-    "Gyroscope": "cmd_drake.systems.sensors",
-    "Accelerometer": "cmd_drake.systems.sensors",
     "EncoderParameters": "cmd_drake.systems.sensors",
     "GyroscopeParameters": "cmd_drake.systems.sensors",
     "AccelerometerParameters": "cmd_drake.systems.sensors",
@@ -41,7 +38,6 @@ _LAZY = {
     "WheelMotors": "cmd_drake.systems.actuators",
     "MotorCompensation": "cmd_drake.systems.actuators",
     "CmdEkf": "cmd_drake.systems.ekf",
-    "SensorEkf": "cmd_drake.systems.ekf",
     "SensorModels": "cmd_drake.systems.sensor_suite",
     "SensorFault": "cmd_drake.systems.faults",
     "FaultSchedule": "cmd_drake.systems.faults",

@@ -49,8 +49,7 @@ rate and the dead reckoning with it (0.05 rad/s on balance.yaml: 42 mm of
 position-estimate error 8 s later; the pitch estimate is unaffected).
 
 `FaultSchedule` is the pure, per-sample implementation used by
-`cmd_drake.systems.sensor_suite.SensorSuite` and the fused
-`cmd_drake.systems.ekf.SensorEkf`.
+`cmd_drake.systems.sensor_suite.SensorSuite`.
 """
 
 import math

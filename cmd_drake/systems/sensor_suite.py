@@ -1,17 +1,14 @@
-"""All three of the prototype's sensors (thesis 4.5) in one sampled LeafSystem.
+"""The prototype's three sensors (thesis 4.5) as one sampled LeafSystem.
 
 `SensorSuite` samples the wheel encoders, the gyroscope and the accelerometer
-in a single periodic discrete update (1 kHz by default).  It reproduces the
-three separate systems of `cmd_drake.systems.sensors` exactly: the same error
-models, the same fixed errors drawn from each sensor's seed, and the same
-noise streams (``SeedSequence([seed, 2])`` per sensor, re-created at
-initialization), so a suite and the separate ``WheelEncoders``, ``Gyroscope``
-and ``Accelerometer`` with the same parameters give bit-identical readings
-(``tests/test_ekf_system.py`` checks it).
-
-Why one system: every periodic event of a Python system costs a callback,
-and every event time stops the integrator.  The three separate 1 kHz sensors
-cost three callbacks per millisecond; the suite costs one.
+in a single periodic discrete update (1 kHz by default) with the error models
+of `cmd_drake.systems.sensors`: fixed errors drawn from each sensor's seed
+(``SeedSequence([seed, 1])``) and noise streams from ``SeedSequence([seed,
+2])``, re-created at initialization, so every simulation that starts with
+``Simulator.Initialize()`` reproduces its readings.  (The streams live on the
+system: one suite must not drive two simulations at the same time.)  One
+system for the three because every periodic event of a Python system costs a
+callback and every event time stops the integrator.
 
 Ports
 -----
@@ -19,31 +16,33 @@ inputs
     ``state`` (8) and ``wheel_angles`` (n_w) of `CmdPlant`; ``wheel_torques``
     (n_w), the torques applied to the plant (the accelerometer's ``dv``).
 outputs (held between samples, from discrete state: no direct feedthrough)
+    ``measurements`` (n_w + 10): the readings and their time stamps in one
+    vector, the input of `cmd_drake.systems.ekf.CmdEkf`; its fields
+    (`measurement_layout`) are also outputs of their own, to tap:
     ``encoder_angles`` (n_w) rad, ``gyro_rates`` (3) rad/s,
-    ``specific_force`` (3) m/s^2 (the readings, see `cmd_drake.systems.sensors`);
+    ``specific_force`` (3) m/s^2 (the readings);
     ``sample_time`` (1) s, the time the held readings were taken;
     ``reading_times`` (3) s, the time stamp of each sensor's held reading
     (encoders, gyro, accelerometer): equal to ``sample_time`` except for
     the encoders during a dropout (`cmd_drake.systems.faults`), whose
-    stamp stays that of their last delivered sample;
-    ``gyro_bias`` (3) rad/s, the gyro's true current bias (with any bias-step
-    fault), and
-    ``sampled_state`` (8), the true plant state at ``sample_time`` (both for
-    evaluating an estimator, never for feeding one).
+    stamp stays that of their last delivered sample.
+    For evaluating an estimator, never for feeding one: ``gyro_bias`` (3)
+    rad/s, the gyro's true current bias (with any bias-step fault), and
+    ``sampled_state`` (8), the true plant state at ``sample_time``.
 
 Faults (``faults``, a list of `cmd_drake.systems.faults.SensorFault`) act on
 the readings after the noise is drawn, so the noise streams are the same with
 and without them.
 
-The sampling itself is the pure method `SensorSuite.sample` (no Drake
-context), shared with the fused sensors-and-filter system
-`cmd_drake.systems.ekf.SensorEkf`.  The dynamics at the sample is
+The sampling itself is the pure method `SensorModels.sample` (no Drake
+context).  The dynamics at the sample is
 `cmd_drake.estimation.sensor_kinematics.specific_force_function`.
 
-Timing is that of the separate sensors: an initialization sample at the
-start, then periodic samples at ``t_k = k / rate_hz`` (including t = 0), each
-visible from just after ``t_k``.  All three sensors share one rate (the
-suite's ``rate_hz``; the per-sensor ``rate_hz`` fields are ignored).
+Timing: an initialization sample at the start, then periodic samples at
+``t_k = k / rate_hz`` (including t = 0), each visible from just after
+``t_k`` (a logger publishing at ``t_k`` sees the sample of ``t_{k-1}``).
+All three sensors share one rate (the suite's ``rate_hz``; the per-sensor
+``rate_hz`` fields are ignored).
 """
 
 from __future__ import annotations
@@ -55,6 +54,7 @@ from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.sensor_kinematics import specific_force_function
+from cmd_drake.layout import VectorLayout
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import finite_number
@@ -240,6 +240,22 @@ class SensorModels:
         return np.linalg.inv(self._accel_D), self.accel_bias.copy()
 
 
+def measurement_layout(n_w: int) -> VectorLayout:
+    """The fields of the ``measurements`` vector (`SensorSuite`'s output,
+    `cmd_drake.systems.ekf.CmdEkf`'s input): ``encoder_angles`` (n_w),
+    ``gyro_rates`` (3), ``specific_force`` (3), ``sample_time`` and the
+    ``reading_times`` ``t_encoders``, ``t_gyro``, ``t_accelerometer``."""
+    L = VectorLayout(("encoder_angles", n_w), ("gyro_rates", 3), ("specific_force", 3),
+                     ("sample_time", None), ("t_encoders", None), ("t_gyro", None),
+                     ("t_accelerometer", None))
+    L.group("reading_times", "t_encoders", "t_accelerometer")
+    return L
+
+
+#: The truth held with each sample (`SensorSuite`'s second state group).
+TRUTH_LAYOUT = VectorLayout(("gyro_bias", 3), ("sampled_state", 8), ("walk", 3))
+
+
 class SensorSuite(SensorModels, LeafSystem):
     """Wheel encoders (4.5.1), gyroscope (4.5.2) and accelerometer (4.5.3)
     sampled together (module docstring).
@@ -262,6 +278,8 @@ class SensorSuite(SensorModels, LeafSystem):
         The gyro's ``S`` (3), ``M`` (3 x 3) and ``b_0`` (3) in use.
     accel_scale, accel_misalignment, accel_bias : ndarray
         The accelerometer's ``S``, ``M`` and constant ``b`` in use.
+    measurement_layout : VectorLayout
+        The fields of ``measurements`` (`measurement_layout`).
     """
 
     def __init__(self, params: CmdParameters | None = None,
@@ -275,56 +293,55 @@ class SensorSuite(SensorModels, LeafSystem):
         self._state_port = self.DeclareVectorInputPort("state", 8)
         self._wheel_port = self.DeclareVectorInputPort("wheel_angles", n)
         self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
-
-        self._i_enc = self.DeclareDiscreteState(n)
-        self._i_gyro = self.DeclareDiscreteState(3)
-        self._i_acc = self.DeclareDiscreteState(3)
-        self._i_time = self.DeclareDiscreteState(1)
-        self._i_bias = self.DeclareDiscreteState(3)
-        self._i_x = self.DeclareDiscreteState(8)
-        # the random-walk part of the bias and the per-sensor time stamps
-        self._i_walk = self.DeclareDiscreteState(3)
-        self._i_stamps = self.DeclareDiscreteState(3)
+        # two state groups, each written whole per sample: the measurements
+        # (a state output port, cheap to read for the filter) and the truth
+        self.measurement_layout = M = measurement_layout(n)
+        self._i_meas = self.DeclareDiscreteState(M.size)
+        self._i_truth = self.DeclareDiscreteState(TRUTH_LAYOUT.size)
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_sample)
+        self._meas_out = self.DeclareStateOutputPort("measurements", self._i_meas)
+        xd = {self.xd_ticket()}
 
-        self._enc_out = self.DeclareStateOutputPort("encoder_angles", self._i_enc)
-        self._gyro_out = self.DeclareStateOutputPort("gyro_rates", self._i_gyro)
-        self._acc_out = self.DeclareStateOutputPort("specific_force", self._i_acc)
-        self._time_out = self.DeclareStateOutputPort("sample_time", self._i_time)
-        self._stamps_out = self.DeclareStateOutputPort("reading_times", self._i_stamps)
-        self._bias_out = self.DeclareStateOutputPort("gyro_bias", self._i_bias)
-        self._x_out = self.DeclareStateOutputPort("sampled_state", self._i_x)
+        def field_port(name, index, sl):
+            def calc(context, output):
+                output.SetFromVector(context.get_discrete_state(index).value()[sl])
+            return self.DeclareVectorOutputPort(name, sl.stop - sl.start, calc,
+                                                prerequisites_of_calc=xd)
 
-    def _store(self, context, discrete_state, walk):
+        self._taps = {name: field_port(name, self._i_meas, sl) for name, sl in (
+            ("encoder_angles", M.encoder_angles), ("gyro_rates", M.gyro_rates),
+            ("specific_force", M.specific_force),
+            ("sample_time", slice(M.sample_time, M.sample_time + 1)),
+            ("reading_times", M.reading_times))}
+        T = TRUTH_LAYOUT
+        self._taps["gyro_bias"] = field_port("gyro_bias", self._i_truth, T.gyro_bias)
+        self._taps["sampled_state"] = field_port("sampled_state", self._i_truth, T.sampled_state)
+
+    def _store(self, context, discrete_state, first):
+        M, T = self.measurement_layout, TRUTH_LAYOUT
+        meas = discrete_state.get_mutable_vector(self._i_meas).get_mutable_value()
+        truth = discrete_state.get_mutable_vector(self._i_truth).get_mutable_value()
         t = context.get_time()
-        x = self._state_port.Eval(context)
         previous = None
-        if walk is not None and not self.faults.empty:
-            previous = tuple(context.get_discrete_state(i).value()
-                             for i in (self._i_enc, self._i_gyro, self._i_acc))
+        if not first and not self.faults.empty:
+            previous = (meas[M.encoder_angles].copy(), meas[M.gyro_rates].copy(),
+                        meas[M.specific_force].copy())
+        x = self._state_port.Eval(context)
         enc, gyro, acc, walk, bias, fresh = self.sample(
-            t, x, self._wheel_port.Eval(context), self._torque_port.Eval(context), walk,
-            previous)
-        discrete_state.get_mutable_vector(self._i_enc).SetFromVector(enc)
-        discrete_state.get_mutable_vector(self._i_gyro).SetFromVector(gyro)
-        discrete_state.get_mutable_vector(self._i_acc).SetFromVector(acc)
-        discrete_state.get_mutable_vector(self._i_time).SetAtIndex(0, t)
-        discrete_state.get_mutable_vector(self._i_bias).SetFromVector(bias)
-        discrete_state.get_mutable_vector(self._i_walk).SetFromVector(walk)
-        discrete_state.get_mutable_vector(self._i_x).SetFromVector(x)
-        stamps = discrete_state.get_mutable_vector(self._i_stamps)
-        stamps.SetAtIndex(1, t)
-        stamps.SetAtIndex(2, t)
-        if fresh:
-            stamps.SetAtIndex(0, t)
+            t, x, self._wheel_port.Eval(context), self._torque_port.Eval(context),
+            None if first else truth[T.walk].tolist(), previous)
+        t_enc = t if fresh else float(meas[M.t_encoders])
+        # one write per group, in the layouts' order
+        meas[:] = enc + gyro + acc + [t, t_enc, t, t]
+        truth[:] = bias + x.tolist() + walk
 
     def _on_initialize(self, context, discrete_state):
         self.reset()
-        self._store(context, discrete_state, None)
+        self._store(context, discrete_state, True)
 
     def _on_sample(self, context, discrete_state):
-        self._store(context, discrete_state, context.get_discrete_state(self._i_walk).value())
+        self._store(context, discrete_state, False)
 
     # -- ports ---------------------------------------------------------------
     def get_state_input_port(self):
@@ -336,23 +353,26 @@ class SensorSuite(SensorModels, LeafSystem):
     def get_wheel_torques_input_port(self):
         return self._torque_port
 
+    def get_measurements_output_port(self):
+        return self._meas_out
+
     def get_encoder_angles_output_port(self):
-        return self._enc_out
+        return self._taps["encoder_angles"]
 
     def get_gyro_rates_output_port(self):
-        return self._gyro_out
+        return self._taps["gyro_rates"]
 
     def get_specific_force_output_port(self):
-        return self._acc_out
+        return self._taps["specific_force"]
 
     def get_sample_time_output_port(self):
-        return self._time_out
+        return self._taps["sample_time"]
 
     def get_reading_times_output_port(self):
-        return self._stamps_out
+        return self._taps["reading_times"]
 
     def get_gyro_bias_output_port(self):
-        return self._bias_out
+        return self._taps["gyro_bias"]
 
     def get_sampled_state_output_port(self):
-        return self._x_out
+        return self._taps["sampled_state"]

@@ -1,22 +1,23 @@
-"""The prototype's sensors (thesis 4.5) as sampled Drake LeafSystems.
+"""The prototype's sensors (thesis 4.5): their parameters and error models.
 
-Three systems, each sampled by a periodic discrete update (1 kHz by default,
-the prototype's rate) and holding its last sample in discrete state, so no
-output depends directly on an input (no algebraic loops):
+One parameter set per sensor, each a scenario section
+(``estimator: {encoders: ..., gyroscope: ..., accelerometer: ...}``):
 
-`WheelEncoders` (4.5.1)
-    ``encoder_angles`` (n_w): ``theta_ei = theta_i - theta_p + omega_i``, the
-    wheel angle relative to the pendulum body, quantised to
-    ``2 pi / counts_per_rev`` (2048 lines x 4 = 8192 counts/rev).
-`Gyroscope` (4.5.2)
-    ``rates`` (3): the pendulum's angular velocity in the pendulum frame with
-    scale, cross-axis misalignment, a random-walk bias and white noise.
-`Accelerometer` (4.5.3)
-    ``specific_force`` (3): the specific force at the sensor's mounting point
-    in the pendulum frame with scale, misalignment, bias and vibration noise.
+`EncoderParameters` (4.5.1)
+    ``theta_ei = theta_i - theta_p + omega_i``, the wheel angle relative to
+    the pendulum body, quantised to ``2 pi / counts_per_rev`` (2048 lines x
+    4 = 8192 counts/rev).
+`GyroscopeParameters` (4.5.2)
+    The pendulum's angular velocity in the pendulum frame with scale,
+    cross-axis misalignment, a random-walk bias and white noise.
+`AccelerometerParameters` (4.5.3)
+    The specific force at the sensor's mounting point in the pendulum frame
+    with scale, misalignment, bias and vibration noise.
 
-The kinematics (frames, signs, what each sensor measures) are the pure
-functions of `cmd_drake.estimation.sensor_kinematics`.
+The Drake system that samples all three is
+`cmd_drake.systems.sensor_suite.SensorSuite`; what each sensor measures
+(frames, signs, kinematics) are the pure functions of
+`cmd_drake.estimation.sensor_kinematics`.
 
 Error models
 ------------
@@ -40,34 +41,19 @@ time and temperature invariant").  `GyroscopeParameters.ideal()` and
 
 Randomness and reproducibility
 ------------------------------
-Each system owns a ``numpy.random.Generator``.  The fixed errors (scale,
-misalignment, initial bias) are drawn once at construction from
-``SeedSequence([seed, 1])``; the per-sample noise stream is re-created from
-``SeedSequence([seed, 2])`` by an initialization event, so every simulation
-that starts with ``Simulator.Initialize()`` is reproducible: same seed,
-identical outputs.  (Drake's own idiom, `RandomSource` with the seed in the
-context, would also survive cloned contexts; here the stream lives on the
-system, so one system must not drive two simulations at the same time.)
-
-Timing.  The initialization event stores a first sample; the periodic events
-then sample at ``t_k = k / rate_hz`` (including t = 0).  As for any Drake
-discrete update, a value sampled at ``t_k`` is visible from just after ``t_k``
-on; a logger publishing at ``t_k`` sees the sample of ``t_{k-1}``.
+The fixed errors (scale, misalignment, initial bias) are drawn from
+``SeedSequence([seed, 1])`` of each sensor's seed (`_draw_linear_errors`), the
+per-sample noise from ``SeedSequence([seed, 2])`` (`SensorSuite`).
 """
 
 
-import math
 from dataclasses import dataclass, field
 from functools import partial
 from typing import List, Optional
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.estimation.sensor_kinematics import specific_force
-from cmd_drake.model.dynamics import CmdModel
-from cmd_drake.params import CmdParameters
 from cmd_drake.validation import count, finite_array, finite_number
 
 #: Default sample rate of every sensor (Hz): the prototype's 1 kHz loop.
@@ -289,203 +275,3 @@ class AccelerometerParameters:
                   misalignment=np.asarray(calibration.misalignment, dtype=float).tolist())
         kw.update(overrides)
         return cls(**kw)
-
-
-# ---------------------------------------------------------------------------
-# Systems
-# ---------------------------------------------------------------------------
-class _SampledSensor(LeafSystem):
-    """A sensor sampled by a periodic discrete update.
-
-    Discrete state group 0 holds the output (``n_out``), group 1 (optional)
-    internal state (``n_internal``).  Subclasses implement
-    ``_sample(context, internal, initial) -> (output, internal)``.
-    """
-
-    def __init__(self, rate_hz, seed, n_out, out_name, n_internal=0, internal_name=None):
-        LeafSystem.__init__(self)
-        self.rate_hz = float(rate_hz)
-        self.period = 1.0 / self.rate_hz
-        self.seed = int(seed)
-        self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2]))
-        self._out_index = self.DeclareDiscreteState(n_out)
-        self._n_internal = n_internal
-        if n_internal:
-            self._int_index = self.DeclareDiscreteState(n_internal)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_sample)
-        self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
-        self._output_port = self.DeclareStateOutputPort(out_name, self._out_index)
-        self._internal_port = None
-        if n_internal and internal_name:
-            self._internal_port = self.DeclareStateOutputPort(internal_name, self._int_index)
-
-    def _initial_internal(self):
-        return np.zeros(self._n_internal)
-
-    def _on_initialize(self, context, discrete_state):
-        self._rng = np.random.default_rng(np.random.SeedSequence([self.seed, 2]))
-        out, internal = self._sample(context, self._initial_internal(), True)
-        discrete_state.get_mutable_vector(self._out_index).SetFromVector(out)
-        if self._n_internal:
-            discrete_state.get_mutable_vector(self._int_index).SetFromVector(internal)
-
-    def _on_sample(self, context, discrete_state):
-        internal = (context.get_discrete_state(self._int_index).value()
-                    if self._n_internal else None)
-        out, internal = self._sample(context, internal, False)
-        discrete_state.get_mutable_vector(self._out_index).SetFromVector(out)
-        if self._n_internal:
-            discrete_state.get_mutable_vector(self._int_index).SetFromVector(internal)
-
-
-class WheelEncoders(_SampledSensor):
-    """Quadrature wheel encoders (4.5.1).
-
-    Input ports ``state`` (8) and ``wheel_angles`` (n_w, relative to the yaw
-    frame, from `CmdPlant`); output ``encoder_angles`` (n_w):
-    ``step * floor((theta_i - theta_p + omega_i) / step)``, ``step = 2 pi /
-    counts_per_rev``, i.e. the count an incremental encoder accumulates from
-    zero angle, times the step (floor: a count changes as a line edge is
-    crossed).  Held between samples.
-
-    Parameters
-    ----------
-    params : CmdParameters
-        Wheel count and the default ``motor.encoder_counts_per_rev``.
-    sensor : EncoderParameters, optional
-    """
-
-    def __init__(self, params: CmdParameters | None = None,
-                 sensor: EncoderParameters | None = None):
-        params = params if params is not None else CmdParameters.prototype()
-        sensor = sensor if sensor is not None else EncoderParameters()
-        sensor.validate()
-        self.params, self.sensor = params, sensor
-        n = params.n_w
-        self.n_w = n
-        counts = sensor.counts_per_rev or params.motor.encoder_counts_per_rev
-        self.counts_per_rev = int(counts)
-        self.step = 2.0 * math.pi / self.counts_per_rev
-        super().__init__(sensor.rate_hz, sensor.seed, n, "encoder_angles")
-        self._state_port = self.DeclareVectorInputPort("state", 8)
-        self._wheel_port = self.DeclareVectorInputPort("wheel_angles", n)
-
-    def _sample(self, context, internal, initial):
-        theta_p = self._state_port.Eval(context)[3]
-        theta_e = self._wheel_port.Eval(context) - theta_p
-        if self.sensor.noise_std > 0:
-            theta_e = theta_e + self.sensor.noise_std * self._rng.standard_normal(self.n_w)
-        return self.step * np.floor(theta_e / self.step), None
-
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_wheel_angles_input_port(self):
-        return self._wheel_port
-
-    def get_encoder_angles_output_port(self):
-        return self._output_port
-
-
-class Gyroscope(_SampledSensor):
-    """Three-axis rate gyro on the pendulum (4.5.2).
-
-    Input ``state`` (8); outputs ``rates`` (3), the measured
-    ``m = S M^-1 Omega + b + n`` in the pendulum frame (rad/s, module
-    docstring), and ``bias`` (3), the true current bias ``b`` (for
-    evaluating an estimator).  Attributes ``scale`` (S), ``misalignment`` (M),
-    ``initial_bias`` hold the errors in use.
-
-    Parameters
-    ----------
-    params : CmdParameters
-        Unused by the kinematics; kept for a uniform signature.
-    sensor : GyroscopeParameters, optional
-    """
-
-    def __init__(self, params: CmdParameters | None = None,
-                 sensor: GyroscopeParameters | None = None):
-        sensor = sensor if sensor is not None else GyroscopeParameters()
-        sensor.validate()
-        self.params, self.sensor = params, sensor
-        S, M, b0 = _draw_linear_errors(
-            sensor, np.random.default_rng(np.random.SeedSequence([sensor.seed, 1])))
-        self.scale, self.misalignment, self.initial_bias = S, M, b0
-        self.distortion = np.diag(S) @ np.linalg.inv(M)  # S M^-1
-        super().__init__(sensor.rate_hz, sensor.seed, 3, "rates", 3, "bias")
-        self._state_port = self.DeclareVectorInputPort("state", 8)
-        self._walk = sensor.bias_random_walk * math.sqrt(self.period)
-
-    def _initial_internal(self):
-        return self.initial_bias.copy()
-
-    def _sample(self, context, bias, initial):
-        x = self._state_port.Eval(context)
-        w = self._rng.standard_normal(6)
-        if not initial:
-            bias = bias + self._walk * w[3:]
-        th, dphi = x[3], x[6]
-        omega = np.array([x[7], math.sin(th) * dphi, math.cos(th) * dphi])
-        m = self.distortion @ omega + bias + self.sensor.noise_std * w[:3]
-        return m, bias
-
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_rates_output_port(self):
-        return self._output_port
-
-    def get_bias_output_port(self):
-        return self._internal_port
-
-
-class Accelerometer(_SampledSensor):
-    """Three-axis accelerometer on the pendulum (4.5.3).
-
-    Inputs ``state`` (8) and ``wheel_torques`` (n_w, the torques actually
-    applied to the plant, i.e. the plant's input); output
-    ``specific_force`` (3) in m/s^2, ``m = S M^-1 f + b + n`` with ``f`` of
-    `specific_force` (reads ``+g`` along p_z at rest upright).  ``dv`` is
-    evaluated with `CmdModel.forward_dynamics` at each sample.
-
-    Parameters
-    ----------
-    params : CmdParameters
-        The robot (for the dynamics and ``g``).
-    sensor : AccelerometerParameters, optional
-    """
-
-    def __init__(self, params: CmdParameters | None = None,
-                 sensor: AccelerometerParameters | None = None):
-        params = params if params is not None else CmdParameters.prototype()
-        sensor = sensor if sensor is not None else AccelerometerParameters()
-        sensor.validate()
-        self.params, self.sensor = params, sensor
-        self.model = CmdModel(params)
-        self.position = np.asarray(sensor.position, dtype=float)
-        S, M, b = _draw_linear_errors(
-            sensor, np.random.default_rng(np.random.SeedSequence([sensor.seed, 1])))
-        self.scale, self.misalignment, self.bias = S, M, b
-        self.distortion = np.diag(S) @ np.linalg.inv(M)
-        super().__init__(sensor.rate_hz, sensor.seed, 3, "specific_force")
-        self._state_port = self.DeclareVectorInputPort("state", 8)
-        self._torque_port = self.DeclareVectorInputPort("wheel_torques", params.n_w)
-
-    def _sample(self, context, internal, initial):
-        x = self._state_port.Eval(context)
-        tau = self._torque_port.Eval(context)
-        dv = self.model.forward_dynamics(x[:4], x[4:8], tau)
-        f = specific_force(x, dv, self.position, self.params.g)
-        m = self.distortion @ f + self.bias
-        if self.sensor.noise_std > 0:
-            m = m + self.sensor.noise_std * self._rng.standard_normal(3)
-        return m, None
-
-    def get_state_input_port(self):
-        return self._state_port
-
-    def get_wheel_torques_input_port(self):
-        return self._torque_port
-
-    def get_specific_force_output_port(self):
-        return self._output_port
