@@ -95,7 +95,7 @@ from cmd_drake.validation import finite_number as _finite, finite_vector as _vec
 
 load_registry()
 
-from cmd_drake.systems.ekf import EkfEstimatorConfig  # noqa: E402
+from cmd_drake.config.ekf import EkfEstimatorConfig  # noqa: E402
 from cmd_drake.model.state import STATE_NAMES  # noqa: E402,F401  (the runner imports it from here)
 
 #: Kept for existing importers: the registries of `cmd_drake.config`.

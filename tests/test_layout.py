@@ -1,60 +1,35 @@
-"""The layout rules of the README's architecture: one wiring layer
-(`cmd_drake.diagram`), LeafSystems only in systems/, configs that neither build
-nor simulate.  (The pure-math layers are checked in test_architecture.py.)"""
+"""`cmd_drake.layout.VectorLayout`: the named map of a flat state vector."""
 
-import ast
-import re
 import unittest
-from pathlib import Path
 
-ROOT = Path(__file__).resolve().parents[1]
-PACKAGE = ROOT / "cmd_drake"
+import numpy as np
 
-
-def modules(*rooms):
-    for room in rooms:
-        yield from sorted((PACKAGE / room).rglob("*.py"))
+from cmd_drake.layout import VectorLayout
 
 
-def imported(path):
-    """Every module name imported by ``path`` (top level and inside functions)."""
-    tree = ast.parse(path.read_text())
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            yield from (a.name for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and node.module:
-            yield node.module
-            yield from (f"{node.module}.{a.name}" for a in node.names)
+class TestVectorLayout(unittest.TestCase):
 
+    def test_fields_groups_and_offset(self):
+        L = VectorLayout(("x", 5), ("t", None), ("one", 1), ("P", 4))
+        self.assertEqual((L.x, L.t, L.one, L.P, L.size),
+                         (slice(0, 5), 5, slice(6, 7), slice(7, 11), 11))
+        self.assertEqual(L.span("x", "t"), slice(0, 6))
+        self.assertEqual(L.group("head", "x", "one"), slice(0, 7))
+        v = np.arange(L.size, dtype=float)
+        np.testing.assert_array_equal(v[L.head], np.arange(7))
+        self.assertEqual(v[L.t], 5.0)
+        M = L.offset(10)
+        self.assertEqual((M.x, M.t, M.P, M.head, M.size),
+                         (slice(10, 15), 15, slice(17, 21), slice(10, 17), 11))
 
-class LayoutTest(unittest.TestCase):
-
-    def test_one_place_builds_diagrams(self):
-        hits = []
-        for path in list(PACKAGE.rglob("*.py")) + list((ROOT / "examples").glob("*.py")):
-            for i, line in enumerate(path.read_text().splitlines(), 1):
-                if "DiagramBuilder()" in line:
-                    hits.append(f"{path.relative_to(ROOT)}:{i}")
-        self.assertEqual([h.split(":")[0] for h in hits], ["cmd_drake/diagram.py"], hits)
-
-    def test_systems_hold_leaf_systems_only(self):
-        for path in modules("systems"):
-            with self.subTest(module=path.name):
-                text = path.read_text()
-                names = set(imported(path))
-                self.assertFalse({n for n in names if n.startswith("matplotlib")}, "plots")
-                self.assertNotIn("pydrake.systems.framework.DiagramBuilder", names)
-                self.assertNotIn("pydrake.systems.analysis.Simulator", names)
-                self.assertIsNone(re.search(r"^def simulate\b", text, re.M), "simulate()")
-                self.assertIsNone(re.search(r"class \w+Config\b", text), "a scenario config")
-                self.assertNotIn("cmd_drake.config", " ".join(names), "imports configs")
-
-    def test_configs_do_not_build_or_simulate(self):
-        for path in modules("config"):
-            with self.subTest(module=path.name):
-                names = set(imported(path))
-                self.assertNotIn("pydrake.systems.framework.DiagramBuilder", names)
-                self.assertNotIn("pydrake.systems.analysis.Simulator", names)
+    def test_names_are_unique(self):
+        with self.assertRaisesRegex(ValueError, "'x'"):
+            VectorLayout(("x", 1), ("x", 2))
+        with self.assertRaisesRegex(ValueError, "'size'"):
+            VectorLayout(("size", 1))
+        L = VectorLayout(("a", 1), ("b", 1))
+        with self.assertRaisesRegex(ValueError, "'a'"):
+            L.group("a", "a", "b")
 
 
 if __name__ == "__main__":

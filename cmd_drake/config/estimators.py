@@ -1,12 +1,12 @@
 """``estimator: ekf``: the thesis' sensors and extended Kalman filter (4.5-4.6).
 
 The config (`EkfEstimatorConfig`) and its wiring (`add_ekf_estimator`) live in
-`cmd_drake.systems.ekf` for now; this module gives it the `EstimatorConfig`
+`cmd_drake.config.ekf` for now; this module gives it the `EstimatorConfig`
 hooks and registers it.
 """
 
 from cmd_drake.config.registry import register_estimator
-from cmd_drake.systems.ekf import EkfEstimatorConfig, add_ekf_estimator, estimation_summary
+from cmd_drake.config.ekf import EkfEstimatorConfig, add_ekf_estimator, estimation_summary
 
 
 def _add_to(self, builder, plant, applied_torques, params, initial_state, commanded_torques):

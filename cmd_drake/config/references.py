@@ -85,7 +85,7 @@ class SquareWaveReference(ReferenceConfigBase):
 
 # A seeded random drive that returns to its start (4.6, Fig 4.20); its class lives
 # with the EKF for now and gets the neutral hooks here.
-from cmd_drake.systems.ekf import RandomDriveReference  # noqa: E402
+from cmd_drake.config.random_drive import RandomDriveReference  # noqa: E402
 
 for _hook in ("planned", "draw", "summary_extras", "write_outputs", "wall_boxes", "has_position"):
     if not hasattr(RandomDriveReference, _hook):

@@ -4,13 +4,14 @@
 - `LqrBalanceController`, `make_lqr_controller` (`cmd_drake.systems.lqr`): the
   discrete LQR balance-and-position controller (its design, `design_lqr`, is
   pure math in `cmd_drake.control.lqr`).
-- `WheelEncoders`, `Gyroscope`, `Accelerometer` (`cmd_drake.systems.sensors`) and
-  `SensorSuite` (all three in one 1 kHz event, `cmd_drake.systems.sensor_suite`):
-  the sensors of 4.5; `WheelMotors`, `MotorCompensation`
+- `SensorSuite` (encoders, gyroscope and accelerometer in one 1 kHz event,
+  `cmd_drake.systems.sensor_suite`) with the parameters of
+  `cmd_drake.systems.sensors`: the sensors of 4.5; `WheelMotors`, `MotorCompensation`
   (`cmd_drake.systems.actuators`): the motor effects of 4.3.
-- `CmdEkf`, `SensorEkf` (sensors and filter in one event), `EkfParameters`,
-  `add_ekf_estimator` (`cmd_drake.systems.ekf`): the EKF of 4.6; `SensorFault`,
-  `FaultSchedule` (`cmd_drake.systems.faults`): scheduled sensor faults.
+- `CmdEkf` (`cmd_drake.systems.ekf`): the EKF of 4.6, fed by the sensors'
+  ``measurements`` (its math: `cmd_drake.estimation.ekf`; its scenario wiring:
+  `cmd_drake.config.ekf`); `SensorFault`, `FaultSchedule`
+  (`cmd_drake.systems.faults`): scheduled sensor faults.
 - `TvlqrController` (`cmd_drake.systems.tvlqr`; its gains, `design_tvlqr`, are
   pure math in `cmd_drake.control.tvlqr`) and `TrajectoryReferenceSource`
   (`cmd_drake.systems.trajectory_source`): TVLQR tracking of planned
@@ -29,9 +30,6 @@ _LAZY = {
     "LqrBalanceController": "cmd_drake.systems.lqr",
     "make_lqr_controller": "cmd_drake.systems.lqr",
     # sensors (4.5), actuator effects (4.3), the EKF (4.6)
-    "WheelEncoders": "cmd_drake.systems.sensors",
-    "Gyroscope": "cmd_drake.systems.sensors",
-    "Accelerometer": "cmd_drake.systems.sensors",
     "EncoderParameters": "cmd_drake.systems.sensors",
     "GyroscopeParameters": "cmd_drake.systems.sensors",
     "AccelerometerParameters": "cmd_drake.systems.sensors",
@@ -39,12 +37,6 @@ _LAZY = {
     "WheelMotors": "cmd_drake.systems.actuators",
     "MotorCompensation": "cmd_drake.systems.actuators",
     "CmdEkf": "cmd_drake.systems.ekf",
-    "EkfCore": "cmd_drake.systems.ekf",
-    "EkfParameters": "cmd_drake.systems.ekf",
-    "EkfEstimatorConfig": "cmd_drake.systems.ekf",
-    "add_ekf_estimator": "cmd_drake.systems.ekf",
-    "RandomDriveReference": "cmd_drake.systems.ekf",
-    "SensorEkf": "cmd_drake.systems.ekf",
     "SensorModels": "cmd_drake.systems.sensor_suite",
     "SensorFault": "cmd_drake.systems.faults",
     "FaultSchedule": "cmd_drake.systems.faults",
