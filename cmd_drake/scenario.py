@@ -80,7 +80,6 @@ controller or reference type, invalid robot parameter) is a `ScenarioError`
 with a one-line message ``<source>: <field>: <reason>``.
 """
 
-import copy
 import dataclasses
 import math
 from dataclasses import dataclass, field
@@ -90,8 +89,9 @@ from typing import List, Optional, Sequence, get_args, get_origin, get_type_hint
 from cmd_drake.config import CONTROLLERS, ESTIMATORS, REFERENCES, load_registry
 from cmd_drake.config.actuators import ActuatorsConfig
 from cmd_drake.errors import ParameterError, ScenarioError
+from cmd_drake.overrides import apply_overrides
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import finite_number as _finite, finite_vector as _vector
+from cmd_drake.validation import finite_number, finite_vector
 
 load_registry()
 
@@ -145,7 +145,7 @@ class Scenario:
             raise ScenarioError(f"name: must be a non-empty string, got {self.name!r}")
         if any(c in self.name for c in "/\\") or self.name in (".", ".."):
             raise ScenarioError(f"name: must not contain path separators, got {self.name!r}")
-        _finite("duration", self.duration, positive=True)
+        finite_number("duration", self.duration, positive=True)
         if not isinstance(self.controller, tuple(CONTROLLERS.values())):
             raise ScenarioError(f"controller: must be one of the controller configs, "
                                 f"got {type(self.controller).__name__}")
@@ -161,8 +161,8 @@ class Scenario:
             self.plant.validate()
         except ParameterError as e:
             raise ScenarioError(f"plant.{e}") from None
-        _vector("initial_state", self.initial_state, 8)
-        _finite("upright_limit_rad", self.upright_limit_rad, positive=True)
+        finite_vector("initial_state", self.initial_state, 8)
+        finite_number("upright_limit_rad", self.upright_limit_rad, positive=True)
         if abs(self.initial_state[3]) >= self.upright_limit_rad:
             raise ScenarioError(f"initial_state[3]: theta_p = {self.initial_state[3]!r} is "
                                 f"already past upright_limit_rad = {self.upright_limit_rad!r}")
@@ -181,7 +181,7 @@ class Scenario:
                 raise ScenarioError(f"actuators: must be an ActuatorsConfig, "
                                     f"got {type(self.actuators).__name__}")
             self.actuators.validate("actuators")
-        _finite("log_rate_hz", self.log_rate_hz, positive=True)
+        finite_number("log_rate_hz", self.log_rate_hz, positive=True)
         if self.simulator is not None:
             _validate_simulator(self.simulator)
         if isinstance(self.random_seed, bool) or not isinstance(self.random_seed, int) \
@@ -220,9 +220,9 @@ def _validate_simulator(config):
     if config.integration_scheme not in schemes:
         raise ScenarioError(f"simulator.integration_scheme: unknown integrator "
                             f"{config.integration_scheme!r} (known: {', '.join(schemes)})")
-    _finite("simulator.max_step_size", config.max_step_size, positive=True)
-    _finite("simulator.accuracy", config.accuracy, positive=True)
-    _finite("simulator.target_realtime_rate", config.target_realtime_rate, nonnegative=True)
+    finite_number("simulator.max_step_size", config.max_step_size, positive=True)
+    finite_number("simulator.accuracy", config.accuracy, positive=True)
+    finite_number("simulator.target_realtime_rate", config.target_realtime_rate, nonnegative=True)
 
 
 # ----------------------------------------------------------------------------
@@ -352,65 +352,6 @@ def _load_variant(registry, raw, where, source, what):
         raise ScenarioError(f"{source}: {where}.type: unknown {what} {kind!r} "
                             f"(known: {', '.join(registry)})")
     return _load_section(registry[kind], raw, where, source)
-
-
-def _parse_override(text: str, source: str):
-    """``"a.b.c=VALUE"`` -> (["a", "b", "c"], value parsed as YAML)."""
-    import yaml
-    if "=" not in text:
-        raise ScenarioError(f"{source}: --set {text!r}: expected KEY=VALUE "
-                            f"(e.g. controller.R=10)")
-    key, value = text.split("=", 1)
-    parts = key.strip().split(".")
-    if not all(p.strip() for p in parts):
-        raise ScenarioError(f"{source}: --set {text!r}: empty field name in {key!r}")
-    try:
-        parsed = _yaml(value) if value.strip() else None
-    except yaml.YAMLError as e:
-        raise ScenarioError(f"{source}: --set {key}: not valid YAML ({_one_line(e)})") from None
-    return [p.strip() for p in parts], parsed
-
-
-def _merge(base: dict, over: dict) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        if isinstance(v, dict) and isinstance(out.get(k), dict):
-            out[k] = _merge(out[k], v)
-        else:
-            out[k] = v
-    return out
-
-
-def apply_overrides(raw: dict, overrides: Sequence[str] = (), scenario_text: str = None,
-                    source: str = "scenario") -> dict:
-    """The raw scenario mapping with ``scenario_text`` (YAML, merged field by
-    field, as hardware_sim's ``--scenario_text``) and then each ``KEY=VALUE``
-    of ``overrides`` applied (a dotted key into nested mappings)."""
-    import yaml
-    raw = copy.deepcopy(raw)
-    if scenario_text:
-        try:
-            over = _yaml(scenario_text)
-        except yaml.YAMLError as e:
-            raise ScenarioError(f"--scenario-text: not valid YAML ({_one_line(e)})") from None
-        if over is not None and not isinstance(over, dict):
-            raise ScenarioError("--scenario-text: must be a mapping of scenario fields")
-        raw = _merge(raw, over or {})
-    for text in overrides:
-        parts, value = _parse_override(text, source)
-        node = raw
-        for i, p in enumerate(parts[:-1]):
-            child = node.get(p)
-            if child is None or isinstance(child, str):
-                # e.g. estimator: ekf -> a mapping with its type kept
-                child = {} if child is None else {"type": child}
-                node[p] = child
-            if not isinstance(child, dict):
-                raise ScenarioError(f"--set {'.'.join(parts)}: {'.'.join(parts[:i + 1])} "
-                                    f"is not a mapping")
-            node = child
-        node[parts[-1]] = value
-    return raw
 
 
 def read_scenario_text(filename) -> str:

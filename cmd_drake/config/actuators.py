@@ -7,7 +7,7 @@ from typing import Optional
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.systems.actuators import (PROTOTYPE_KINETIC_FRICTION, CoggingParameters,
                                          WheelMotorParameters)
-from cmd_drake.validation import finite_number as _finite
+from cmd_drake.validation import finite_number
 
 
 @dataclass
@@ -52,9 +52,9 @@ class ActuatorsConfig:
                 raise ScenarioError(f"{where}.{name}: must be true or false, "
                                     f"got {getattr(self, name)!r}")
         if self.torque_limit is not None:
-            _finite(f"{where}.torque_limit", self.torque_limit, positive=True)
-        _finite(f"{where}.kinetic_friction", self.kinetic_friction, nonnegative=True)
-        _finite(f"{where}.friction_rate_width", self.friction_rate_width, positive=True)
+            finite_number(f"{where}.torque_limit", self.torque_limit, positive=True)
+        finite_number(f"{where}.kinetic_friction", self.kinetic_friction, nonnegative=True)
+        finite_number(f"{where}.friction_rate_width", self.friction_rate_width, positive=True)
         if self.filter_torques not in ("command", "applied"):
             raise ScenarioError(f"{where}.filter_torques: must be command or applied, "
                                 f"got {self.filter_torques!r}")

@@ -17,7 +17,7 @@ from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.backstepping import (DEFAULT_RATE_HZ, BacksteppingController,
                                             BacksteppingLaw, InnerLoopGains)
-from cmd_drake.validation import real_number as _check_number
+from cmd_drake.validation import real_number
 
 def _validate_dataclass(obj, where):
     try:
@@ -46,10 +46,10 @@ class _BacksteppingConfigBase(ControllerConfigBase):
     def _validate_common(self, where):
         _validate_dataclass(self.gains, f"{where}.gains")
         _validate_dataclass(self.inner, f"{where}.inner")
-        _check_number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        real_number(f"{where}.rate_hz", self.rate_hz, positive=True)
         if not math.isfinite(self.rate_hz):
             raise ScenarioError(f"{where}.rate_hz: must be finite, got {self.rate_hz!r}")
-        _check_number(f"{where}.torque_limit", self.torque_limit, positive=True)
+        real_number(f"{where}.torque_limit", self.torque_limit, positive=True)
         if self.rate_at not in ("theta_pr", "theta_ss"):
             raise ScenarioError(f"{where}.rate_at: must be 'theta_pr' or 'theta_ss', "
                                 f"got {self.rate_at!r}")

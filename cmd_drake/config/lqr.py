@@ -8,7 +8,7 @@ import numpy as np
 from cmd_drake.config.registry import ControllerConfigBase, register_controller
 from cmd_drake.params import CmdParameters
 from cmd_drake.control.lqr import DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ, DEFAULT_TORQUE_LIMIT
-from cmd_drake.validation import finite_number as _finite, finite_vector as _vector
+from cmd_drake.validation import finite_number, finite_vector
 
 
 @register_controller("lqr")
@@ -30,14 +30,14 @@ class LqrControllerConfig(ControllerConfigBase):
     torque_limit: float = DEFAULT_TORQUE_LIMIT
 
     def validate(self, where="controller"):
-        _vector(f"{where}.Q", self.Q, 8)
+        finite_vector(f"{where}.Q", self.Q, 8)
         if any(q < 0 for q in self.Q):
             raise_error = f"{where}.Q: the diagonal must be >= 0, got {list(self.Q)}"
             from cmd_drake.errors import ScenarioError
             raise ScenarioError(raise_error)
-        _finite(f"{where}.R", self.R, positive=True)
-        _finite(f"{where}.rate_hz", self.rate_hz, positive=True)
-        _finite(f"{where}.torque_limit", self.torque_limit, positive=True)
+        finite_number(f"{where}.R", self.R, positive=True)
+        finite_number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        finite_number(f"{where}.torque_limit", self.torque_limit, positive=True)
 
     def make_controller(self, params: CmdParameters, reference=None):
         """Design the gain and build the system; returns ``(system, info)``."""

@@ -16,7 +16,7 @@ from cmd_drake.control.mpc import (AGGRESSIVE_Q_DIAG, AGGRESSIVE_R, DEFAULT_LAMB
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.mpc import SOLVERS, MpcController
-from cmd_drake.validation import real_number as _number
+from cmd_drake.validation import real_number
 
 _DESIGN_CACHE: dict = {}
 
@@ -84,11 +84,11 @@ class MpcControllerConfig(ControllerConfigBase):
         if len(self.Q) != 8:
             raise ScenarioError(f"{where}.Q: needs 8 numbers, got {len(self.Q)}")
         for i, q in enumerate(self.Q):
-            _number(f"{where}.Q[{i}]", q)
+            real_number(f"{where}.Q[{i}]", q)
             if not (math.isfinite(q) and q >= 0):
                 raise ScenarioError(f"{where}.Q[{i}]: must be finite and >= 0, got {q!r}")
         for name in ("R", "rate_hz", "torque_limit", "offset_weight", "lambda_margin"):
-            _number(f"{where}.{name}", getattr(self, name), positive=True)
+            real_number(f"{where}.{name}", getattr(self, name), positive=True)
         if isinstance(self.nc, bool) or not isinstance(self.nc, int) or self.nc < 1:
             raise ScenarioError(f"{where}.nc: must be an integer >= 1, got {self.nc!r}")
         if isinstance(self.mas_max_steps, bool) or not isinstance(self.mas_max_steps, int) \

@@ -9,7 +9,7 @@ from typing import List
 import numpy as np
 
 from cmd_drake.config.registry import ReferenceConfigBase, register_reference
-from cmd_drake.validation import finite_number as _finite, finite_vector as _vector
+from cmd_drake.validation import finite_number, finite_vector
 
 
 def step_source(before, after, time_s: float):
@@ -38,8 +38,8 @@ class SetpointReference(ReferenceConfigBase):
     time_s: float = 0.0
 
     def validate(self, where="reference"):
-        _vector(f"{where}.target", self.target, 3)
-        _finite(f"{where}.time_s", self.time_s, nonnegative=True)
+        finite_vector(f"{where}.target", self.target, 3)
+        finite_number(f"{where}.time_s", self.time_s, nonnegative=True)
 
     def state(self, t: float = math.inf) -> np.ndarray:
         """Reference state (8) at time t."""
@@ -75,8 +75,8 @@ class SquareWaveReference(ReferenceConfigBase):
     amplitude: float = 1.0
 
     def validate(self, where="reference"):
-        _finite(f"{where}.frequency_hz", self.frequency_hz, positive=True)
-        _finite(f"{where}.amplitude", self.amplitude)
+        finite_number(f"{where}.frequency_hz", self.frequency_hz, positive=True)
+        finite_number(f"{where}.amplitude", self.amplitude)
 
     def make_source(self, params=None):
         from cmd_drake.systems.sources import SquareWave

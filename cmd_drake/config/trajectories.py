@@ -21,7 +21,7 @@ from cmd_drake.config.registry import ReferenceConfigBase, register_reference
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.trajectory_source import TrajectoryReferenceSource
-from cmd_drake.validation import finite_number as _number, finite_vector as _numbers
+from cmd_drake.validation import finite_number, finite_vector
 
 __all__ = ["WaypointConfig", "WallConfig", "WaypointsReference", "TrajectoryFileReference"]
 
@@ -49,12 +49,12 @@ def _validate_walls(where, walls):
     for i, w in enumerate(walls):
         if not isinstance(w, WallConfig):
             raise ScenarioError(f"{where}.walls[{i}]: must be a mapping of center, size")
-        _numbers(f"{where}.walls[{i}].center", w.center, 2)
-        _numbers(f"{where}.walls[{i}].size", w.size, 2)
+        finite_vector(f"{where}.walls[{i}].center", w.center, 2)
+        finite_vector(f"{where}.walls[{i}].size", w.size, 2)
         if min(w.size) <= 0:
             raise ScenarioError(f"{where}.walls[{i}].size: must be positive, got "
                                 f"{list(w.size)}")
-        _number(f"{where}.walls[{i}].height", w.height, positive=True)
+        finite_number(f"{where}.walls[{i}].height", w.height, positive=True)
 
 
 @dataclass
@@ -197,7 +197,7 @@ class WaypointsReference(_TrajectoryReferenceMixin):
                 raise ScenarioError(f"{where}.waypoints[{i}]: must be a mapping of t, x, y, phi, "
                                     f"kind")
             for name in ("t", "x", "y", "phi"):
-                _number(f"{where}.waypoints[{i}].{name}", getattr(w, name))
+                finite_number(f"{where}.waypoints[{i}].{name}", getattr(w, name))
             if w.kind not in WAYPOINT_KINDS:
                 raise ScenarioError(f"{where}.waypoints[{i}].kind: must be one of "
                                     f"{', '.join(WAYPOINT_KINDS)}, got {w.kind!r}")
@@ -216,8 +216,8 @@ class WaypointsReference(_TrajectoryReferenceMixin):
             raise ScenarioError(f"{where}.smooth: must be one of {', '.join(SMOOTHING)}, "
                                 f"got {self.smooth!r}")
         for name in ("v_max", "a_max", "dphi_max", "ddphi_max", "rate_hz"):
-            _number(f"{where}.{name}", getattr(self, name), positive=True)
-        _number(f"{where}.settle_s", self.settle_s, nonnegative=True)
+            finite_number(f"{where}.{name}", getattr(self, name), positive=True)
+        finite_number(f"{where}.settle_s", self.settle_s, nonnegative=True)
         _validate_walls(where, self.walls)
 
     def planning_waypoints(self):
@@ -262,7 +262,7 @@ class TrajectoryFileReference(_TrajectoryReferenceMixin):
     def validate(self, where="reference"):
         if not isinstance(self.file, str) or not self.file.strip():
             raise ScenarioError(f"{where}.file: must name a .trj file, got {self.file!r}")
-        _number(f"{where}.settle_s", self.settle_s, nonnegative=True)
+        finite_number(f"{where}.settle_s", self.settle_s, nonnegative=True)
         _validate_walls(where, self.walls)
 
     def path(self) -> Path:

@@ -13,7 +13,7 @@ from cmd_drake.control.tvlqr import (AUTHOR_Q_DIAG, AUTHOR_R, DEFAULT_DESIGN_RAT
                                      DEFAULT_RATE_HZ, DEFAULT_TORQUE_LIMIT, METHODS,
                                      design_tvlqr)
 from cmd_drake.systems.tvlqr import TvlqrController
-from cmd_drake.validation import finite_number as _check_number
+from cmd_drake.validation import finite_number
 
 @register_controller("tvlqr")
 @dataclass
@@ -42,16 +42,16 @@ class TvlqrControllerConfig(ControllerConfigBase):
             raise ScenarioError(f"{where}.Q: needs 11 numbers (the error states of 7.2.1), "
                                 f"got {len(self.Q)}")
         for i, q in enumerate(self.Q):
-            _check_number(f"{where}.Q[{i}]", q)
+            finite_number(f"{where}.Q[{i}]", q)
             if q < 0:
                 raise ScenarioError(f"{where}.Q[{i}]: must be >= 0, got {q!r}")
-        _check_number(f"{where}.R", self.R, positive=True)
+        finite_number(f"{where}.R", self.R, positive=True)
         if self.method not in METHODS:
             raise ScenarioError(f"{where}.method: must be one of {', '.join(METHODS)}, "
                                 f"got {self.method!r}")
-        _check_number(f"{where}.rate_hz", self.rate_hz, positive=True)
-        _check_number(f"{where}.design_rate_hz", self.design_rate_hz, positive=True)
-        _check_number(f"{where}.torque_limit", self.torque_limit, positive=True)
+        finite_number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        finite_number(f"{where}.design_rate_hz", self.design_rate_hz, positive=True)
+        finite_number(f"{where}.torque_limit", self.torque_limit, positive=True)
 
     def make_controller(self, params: CmdParameters, reference=None):
         """Design the gains along ``reference.trajectory(params)`` and build

@@ -11,7 +11,7 @@ from cmd_drake.config.registry import ControllerConfigBase, register_controller
 from cmd_drake.control.velocity_lqr import (DEFAULT_Q_DIAG, DEFAULT_Q_INTEGRAL, DEFAULT_R,
                                             design_velocity_lqr)
 from cmd_drake.errors import ParameterError, ScenarioError
-from cmd_drake.validation import finite_number as _finite, finite_vector as _vector
+from cmd_drake.validation import finite_number, finite_vector
 
 
 @register_controller("velocity_lqr")
@@ -29,13 +29,13 @@ class VelocityLqrControllerConfig(ControllerConfigBase):
     torque_limit: float = 0.1
 
     def validate(self, where="controller"):
-        _vector(f"{where}.Q", self.Q, 5)
+        finite_vector(f"{where}.Q", self.Q, 5)
         if any(q < 0 for q in self.Q):
             raise ScenarioError(f"{where}.Q: the diagonal must be >= 0, got {list(self.Q)}")
-        _finite(f"{where}.Q_integral", self.Q_integral, nonnegative=True)
-        _finite(f"{where}.R", self.R, positive=True)
-        _finite(f"{where}.rate_hz", self.rate_hz, positive=True)
-        _finite(f"{where}.torque_limit", self.torque_limit, positive=True)
+        finite_number(f"{where}.Q_integral", self.Q_integral, nonnegative=True)
+        finite_number(f"{where}.R", self.R, positive=True)
+        finite_number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        finite_number(f"{where}.torque_limit", self.torque_limit, positive=True)
 
     def check_scenario(self, scenario):
         ref = scenario.reference
