@@ -55,12 +55,15 @@ def loop_rates(scenario, repeat):
 
 def recorded_readings(scenario):
     """Readings, time stamps and torques the filter processed in a run,
-    and the filter it ran (for a standalone replay of `EkfCore.step`)."""
+    the filter it ran and the run's calibration (its state's ``calibration``
+    block; for a standalone replay of `EkfCore.step`)."""
     from cmd_drake.estimation.ekf import EkfCore
-    calls = []
+    calls, calibration = [], []
     step = EkfCore.step
 
     def spy(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None):
+        if not calibration:
+            calibration.append(s[self.layout.calibration].copy())
         calls.append((t, list(theta_e), np.array(gyro), np.array(accel),
                       None if tau is None else list(tau), t_encoder))
         return step(self, s, t, theta_e, gyro, accel, tau, t_encoder)
@@ -73,15 +76,16 @@ def recorded_readings(scenario):
         simulator.AdvanceTo(scenario.duration)
     finally:
         EkfCore.step = step
-    return calls, built.estimation.ekf
+    return calls, built.estimation.ekf, calibration[0]
 
 
-def step_time_standalone(calls, ekf, repeat):
+def step_time_standalone(calls, ekf, calibration, repeat):
     """Best mean wall time (us) of `EkfCore.step` replaying ``calls``."""
     core = ekf.core
     best = float("inf")
     for _ in range(repeat):
         s = core.initial_state()
+        s[core.layout.calibration] = calibration
         t0 = time.perf_counter()
         for c in calls:
             core.step(s, *c)
@@ -147,9 +151,10 @@ def main(argv=None):
         "full (plant, actuators, sensors, EKF, controller)": ekf.replace(actuators=actuators),
     }
 
-    calls, filt = recorded_readings(ekf)
+    calls, filt, calibration = recorded_readings(ekf)
     print(f"EKF step ({len(calls)} steps of a balance run replayed, loop configuration):")
-    print(f"  standalone                 {step_time_standalone(calls, filt, args.repeat):7.1f} us")
+    standalone = step_time_standalone(calls, filt, calibration, args.repeat)
+    print(f"  standalone                 {standalone:7.1f} us")
     inside = step_time_in_loop(ekf)
     print(f"  inside the simulated loop  {inside['step']:7.1f} us  "
           f"(the filter's whole event: {inside['event']:.1f} us; the sensors' sample: "

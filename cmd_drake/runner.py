@@ -266,6 +266,11 @@ def _make_simulator(scenario, built, realtime_rate):
     except Exception as e:
         raise ScenarioError(f"integrator: {' '.join(str(e).split())}") from None
     context = simulator.get_mutable_context()
+    # every random element (the sensors' errors and noise) is drawn in the
+    # Context: one seed, one reproducible run (before the plant's state,
+    # which SetRandomContext resets to its default)
+    from pydrake.common import RandomGenerator
+    built.diagram.SetRandomContext(context, RandomGenerator(int(scenario.ekf.seed)))
     plant = built.plant
     plant_context = plant.GetMyContextFromRoot(context)
     plant.SetState(plant_context, np.asarray(scenario.initial_state, dtype=float),

@@ -9,6 +9,7 @@ import math
 import unittest
 
 import numpy as np
+from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
@@ -23,7 +24,7 @@ from cmd_drake.estimation.ekf import DIAGNOSTICS, EkfCore
 from cmd_drake.estimation.ekf_parameters import AUTHOR_Q, EkfParameters
 from cmd_drake.systems.ekf import CmdEkf
 from cmd_drake.systems.plant import CmdPlant
-from cmd_drake.systems.sensor_suite import SensorSuite
+from cmd_drake.systems.sensor_suite import SensorSuite, add_random_sources
 from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
                                        GyroscopeParameters)
 
@@ -289,7 +290,7 @@ class TestParameters(unittest.TestCase):
         self.assertEqual(c.filter.Q, [1, 2, 3, 4, 5])
         self.assertEqual(c.gyroscope.noise_std, 0.002)
         enc, gyro, acc = c.sensor_parameters()
-        self.assertEqual((enc.seed, gyro.seed, acc.seed), (9, 10, 11))
+        self.assertEqual((enc, gyro.noise_std, acc), (c.encoders, 0.002, c.accelerometer))
         with self.assertRaisesRegex(ParameterError, r"estimator\.seed"):
             EkfEstimatorConfig(seed=-1).validate()
 
@@ -308,18 +309,18 @@ class TestSystems(unittest.TestCase):
 
     def test_ekf_ports_and_no_feedthrough(self):
         ekf = CmdEkf(P)
-        for name, size in (("measurements", 4 + 10), ("torque_command", 4)):
+        for name, size in (("measurements", 4 + 10), ("torque_command", 4), ("sensor_errors", 30),
+                           ("calibration_seed", 1)):
             self.assertEqual(ekf.GetInputPort(name).size(), size)
         for name, size in (("estimated_state", 8), ("bias_estimates", 3), ("covariance", 5),
                            ("diagnostics", len(DIAGNOSTICS))):
             self.assertEqual(ekf.GetOutputPort(name).size(), size)
         self.assertFalse(ekf.HasAnyDirectFeedthrough())
         self.assertEqual(ekf.period, 1e-3)
-        suite = SensorSuite(P)
-        self.assertFalse(suite.HasAnyDirectFeedthrough())
-        for name in ("encoder_angles", "gyro_rates", "specific_force", "sample_time",
-                     "gyro_bias", "sampled_state"):
-            self.assertTrue(suite.HasOutputPort(name))
+        with self.assertRaisesRegex(ParameterError, r"^ekf\.calibration"):
+            CmdEkf(P, calibration="perfect")
+        with self.assertRaisesRegex(ParameterError, r"^ekf\.calibration: 'fitted' needs"):
+            CmdEkf(P, calibration="fitted")
 
     def test_estimate_is_propagated_to_the_current_time(self):
         core = EkfCore(P, EkfParameters())
@@ -343,9 +344,9 @@ class TestSystems(unittest.TestCase):
         plant = b.AddSystem(CmdPlant(P))
         src = b.AddSystem(ConstantVectorSource(tau))
         b.Connect(src.get_output_port(0), plant.get_wheel_torques_input_port())
-        suite = b.AddSystem(SensorSuite(P, EncoderParameters(seed=5, noise_std=1e-4),
-                                        GyroscopeParameters(seed=6),
-                                        AccelerometerParameters(seed=7)))
+        suite = b.AddSystem(SensorSuite(P, EncoderParameters(noise_std=1e-4),
+                                        GyroscopeParameters(), AccelerometerParameters()))
+        add_random_sources(b, suite)
         ekf = b.AddSystem(CmdEkf(P, EkfParameters(accelerometer_position=[0.0, 0.0, 0.1])))
         b.Connect(plant.get_state_output_port(), suite.get_state_input_port())
         b.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())
@@ -353,8 +354,10 @@ class TestSystems(unittest.TestCase):
         b.Connect(suite.get_measurements_output_port(), ekf.get_measurements_input_port())
         b.Connect(src.get_output_port(0), ekf.get_torque_command_input_port())
         log = LogVectorOutput(suite.get_measurements_output_port(), b, DT)
-        sim = Simulator(b.Build())
+        diagram = b.Build()
+        sim = Simulator(diagram)
         ctx = sim.get_mutable_context()
+        diagram.SetRandomContext(ctx, RandomGenerator(5))
         plant.SetState(plant.GetMyMutableContextFromRoot(ctx), [0, 0, 0.3, 0.05, 0.2, -0.1, 2, 0.5],
                        np.zeros(4))
         sim.Initialize()

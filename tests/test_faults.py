@@ -87,23 +87,26 @@ class TestSchedule(unittest.TestCase):
         for a in r:
             np.testing.assert_array_equal(a, 0.0)
 
-    def test_vibration_bursts_are_seeded_and_scheduled(self):
+    def test_vibration_bursts_are_scheduled(self):
+        # the bursts scale the sensors' "vibration" noise channels (standard
+        # normals drawn in the Context; here from a local generator)
         f = SensorFault(type="accelerometer_vibration", start_s=1.0, duration_s=1.0,
-                        magnitude=3.0, burst_s=0.05, burst_period_s=0.2, seed=4)
+                        magnitude=3.0, burst_s=0.05, burst_period_s=0.2)
         prev = (np.zeros(4), np.zeros(3), np.zeros(3))
+        noise = np.random.default_rng(4).standard_normal((2500, 3))
 
         def record(sched):
             out = []
             for k in range(2500):
                 r = (np.zeros(4), np.zeros(3), np.zeros(3))
-                sched.apply(k * 1e-3, r, prev)
+                sched.apply(k * 1e-3, r, prev, noise[k])
                 out.append(r[2].copy())
             return np.array(out)
 
-        a, b = record(FaultSchedule([f], 4)), record(FaultSchedule([f], 4))
-        np.testing.assert_array_equal(a, b)                      # same seed, same bursts
-        c = record(FaultSchedule([dataclasses.replace(f, seed=5)], 4))
-        self.assertFalse(np.array_equal(a, c))
+        a = record(FaultSchedule([f], 4))
+        b = record(FaultSchedule([dataclasses.replace(f, channels=[1])], 4))
+        np.testing.assert_array_equal(b[:, [0, 2]], 0.0)
+        np.testing.assert_array_equal(b[:, 1], a[:, 1])
         t = np.arange(2500) * 1e-3
         on = (t >= 1.0) & (t < 2.0) & (((t - 1.0) % 0.2) < 0.05)
         self.assertTrue(np.all(a[~on] == 0.0))
@@ -243,7 +246,7 @@ class TestClosedLoop(unittest.TestCase):
 
     def test_accelerometer_vibration_bursts(self):
         r = _run([SensorFault(type="accelerometer_vibration", start_s=1.5, duration_s=2.0,
-                              magnitude=5.0, seed=2)])
+                              magnitude=5.0)])
         self.check_recovers(r, 1.5, 3.5, "vibration")
         self.assertEqual(r.summary["ekf_bias_resets"], 0)         # no false alarm
 

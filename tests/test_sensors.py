@@ -1,14 +1,19 @@
 """The sensors (thesis 4.5) as the package samples them: `SensorSuite`.
 
-Per sensor (encoders, gyroscope, accelerometer): ports, quantisation, seeding,
-noise statistics, the bias random walk, the error models, and the kinematics
-of noise-free sensors against finite differences of a simulated CmdPlant run.
+Per sensor (encoders, gyroscope, accelerometer): ports, quantisation, noise
+statistics, the bias random walk, the error models and their per-run draws,
+and the kinematics of noise-free sensors against finite differences of a
+simulated CmdPlant run.  The randomness is Drake's, in the Context: the
+suite's ``noise`` and ``errors`` inputs come from ``RandomSource`` systems
+(`add_random_sources`) and a seed is ``SetRandomContext(context,
+RandomGenerator(seed))``; unconnected, the sensors are noise- and error-free.
 """
 
 import math
 import unittest
 
 import numpy as np
+from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
@@ -18,9 +23,10 @@ from cmd_drake.params import CmdParameters, load_typed
 from cmd_drake.estimation.sensor_kinematics import (pendulum_rates, point_position,
                                                     specific_force, world_to_pendulum)
 from cmd_drake.systems.plant import CmdPlant
-from cmd_drake.systems.sensor_suite import SensorSuite
-from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
-                                       GyroscopeParameters)
+from cmd_drake.systems.sensor_suite import SensorSuite, add_random_sources
+from cmd_drake.systems.sensors import (N_ERROR_DRAWS, AccelerometerParameters,
+                                       EncoderParameters, GyroscopeParameters, SensorErrors,
+                                       draw_sensor_errors)
 
 P = CmdParameters.prototype()
 H = 1e-3  # sample period of the default sensors
@@ -49,30 +55,57 @@ def _sample_once(suite, inputs, port):
     return suite.GetOutputPort(port).Eval(ctx).copy()
 
 
-def _static_run(suite, state, duration, ports):
-    """Sample a suite fed a constant state (wheels at 0, no torque) for
-    ``duration``; logs of its output ``ports`` (sample k at row k, the
-    initialization sample dropped)."""
+def _static_diagram(suite, state, ports, wheel_angles=None):
+    """A suite fed a constant state (wheels at ``wheel_angles``, default 0;
+    no torque) with its random sources; ``(diagram, loggers of ports)``."""
     b = DiagramBuilder()
     sensor = b.AddSystem(suite)
     n = suite.n_w
-    for name, value in (("state", state), ("wheel_angles", np.zeros(n)),
+    wheels = np.zeros(n) if wheel_angles is None else wheel_angles
+    for name, value in (("state", state), ("wheel_angles", wheels),
                         ("wheel_torques", np.zeros(n))):
         src = b.AddSystem(ConstantVectorSource(np.asarray(value, dtype=float)))
         b.Connect(src.get_output_port(0), sensor.GetInputPort(name))
+    add_random_sources(b, sensor)
     loggers = [LogVectorOutput(sensor.GetOutputPort(p), b, publish_period=suite.period)
                for p in ports]
-    diagram = b.Build()
+    return b.Build(), loggers
+
+
+def _run(diagram, loggers, duration, seed):
+    """Simulate ``diagram`` for ``duration`` with the Context drawn from
+    ``seed``; the logs (sample k at row k, the initialization sample
+    dropped)."""
     sim = Simulator(diagram)
+    diagram.SetRandomContext(sim.get_mutable_context(), RandomGenerator(seed))
     sim.Initialize()
     sim.AdvanceTo(duration)
     return [lg.FindLog(sim.get_context()).data().T[1:] for lg in loggers]
 
 
-def _simulated_run(suite, duration=0.4, accuracy=1e-10):
+def _static_run(suite, state, duration, ports, seed=0, wheel_angles=None):
+    """`_run` of `_static_diagram`."""
+    return _run(*_static_diagram(suite, state, ports, wheel_angles), duration, seed)
+
+
+def _drawn_errors(suite, seeds):
+    """The run's `SensorErrors` the suite reports for each Context seed (one
+    diagram, re-randomised per seed)."""
+    diagram, _ = _static_diagram(suite, np.zeros(8), ())
+    ctx = diagram.CreateDefaultContext()
+    sctx = suite.GetMyContextFromRoot(ctx)
+    out = []
+    for seed in seeds:
+        diagram.SetRandomContext(ctx, RandomGenerator(seed))
+        out.append(SensorErrors.from_vector(suite.get_sensor_errors_output_port().Eval(sctx)))
+    return out
+
+
+def _simulated_run(suite, duration=0.4, accuracy=1e-10, seed=None):
     """CmdPlant under constant torques from X0 (it leans and spins), with the
-    suite; returns (states at t_k, gyro rates at t_k, accel at t_k, encoder
-    angles at t_k), t_k = k H."""
+    suite (noise- and error-free, or with its random sources drawn from
+    ``seed``); returns (states at t_k, gyro rates at t_k, accel at t_k,
+    encoder angles at t_k), t_k = k H."""
     b = DiagramBuilder()
     plant = b.AddSystem(CmdPlant(P))
     src = b.AddSystem(ConstantVectorSource(TAU))
@@ -85,9 +118,13 @@ def _simulated_run(suite, duration=0.4, accuracy=1e-10):
     b.Connect(plant.GetOutputPort("wheel_angles"), suite.get_wheel_angles_input_port())
     logs = [LogVectorOutput(suite.GetOutputPort(name), b, publish_period=H)
             for name in ("gyro_rates", "specific_force", "encoder_angles")]
+    if seed is not None:
+        add_random_sources(b, suite)
     diagram = b.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
+    if seed is not None:
+        diagram.SetRandomContext(ctx, RandomGenerator(seed))
     sim.get_mutable_integrator().set_target_accuracy(accuracy)
     plant.SetState(plant.GetMyMutableContextFromRoot(ctx), X0, np.zeros(P.n_w))
     sim.Initialize()
@@ -121,7 +158,16 @@ class TestEncoders(unittest.TestCase):
                            ("specific_force", 3), ("sample_time", 1), ("reading_times", 3),
                            ("gyro_bias", 3), ("sampled_state", 8)):
             self.assertEqual(suite.GetOutputPort(name).size(), size)
-        self.assertFalse(suite.HasAnyDirectFeedthrough())
+        # no output depends directly on an input (no algebraic loop through
+        # the plant), except the run's errors before they are latched
+        for i in range(suite.num_input_ports()):
+            for o in range(suite.num_output_ports()):
+                expected = (suite.get_input_port(i).get_name(),
+                            suite.get_output_port(o).get_name()) == ("errors", "sensor_errors")
+                self.assertEqual(suite.HasDirectFeedthrough(i, o), expected)
+        self.assertEqual(suite.GetInputPort("noise").size(), 12 + 4)
+        self.assertEqual(suite.GetInputPort("errors").size(), N_ERROR_DRAWS)
+        self.assertEqual(suite.GetOutputPort("sensor_errors").size(), SensorErrors.SIZE)
         self.assertEqual(suite.period, 1e-3)
 
     def test_quantisation_step_is_2pi_over_8192(self):
@@ -174,12 +220,25 @@ class TestEncoders(unittest.TestCase):
         self.assertTrue(np.all(err <= 1e-6))
         self.assertTrue(np.all(err > -enc.encoder_step - 1e-6))
 
-    def test_noise_is_seeded(self):
-        inputs = {"state": np.zeros(8), "wheel_angles": [0.1, 0.2, 0.3, 0.4]}
-        a, b, c = (_sample_once(_suite(encoders=EncoderParameters(noise_std=1e-2, seed=seed)),
-                                inputs, "encoder_angles") for seed in (3, 3, 4))
+    def test_noise_is_drawn_in_the_context(self):
+        # the angle noise is the suite's "encoders" noise channels: the same
+        # Context seed gives the same readings, another seed others
+        diagram, loggers = _static_diagram(_suite(encoders=EncoderParameters(noise_std=1e-2)),
+                                           np.zeros(8), ("encoder_angles",),
+                                           wheel_angles=[0.1, 0.2, 0.3, 0.4])
+        (a,), (b,), (c,) = (_run(diagram, loggers, 0.01, seed) for seed in (3, 3, 4))
         np.testing.assert_array_equal(a, b)
         self.assertFalse(np.array_equal(a, c))
+        self.assertGreater(np.ptp(a, axis=0).min(), 0)          # it is noise
+        # a fixed noise input: theta + noise_std * n, then quantised
+        enc = _suite(encoders=EncoderParameters(noise_std=1e-2))
+        n = np.zeros(enc.noise_layout.size)
+        n[enc.noise_layout.encoders] = [1.0, -1.0, 0.5, 0.0]
+        got = _sample_once(enc, {"wheel_angles": [0.1, 0.2, 0.3, 0.4], "noise": n},
+                           "encoder_angles")
+        step = enc.encoder_step
+        np.testing.assert_array_equal(
+            got, step * np.floor((np.array([0.1, 0.2, 0.3, 0.4]) + 1e-2 * n[-4:]) / step))
 
     def test_bad_parameters(self):
         with self.assertRaisesRegex(ParameterError, "encoders.counts_per_rev"):
@@ -232,10 +291,7 @@ class TestGyroscope(unittest.TestCase):
 
     def test_same_seed_identical_different_seed_different(self):
         def run(seed):
-            X, G, A, _ = _simulated_run(
-                _suite(gyroscope=GyroscopeParameters(seed=seed),
-                       accelerometer=AccelerometerParameters(seed=seed)),
-                duration=0.05, accuracy=1e-6)
+            X, G, A, _ = _simulated_run(_suite(), duration=0.05, accuracy=1e-6, seed=seed)
             return G, A
         g1, a1 = run(7)
         g2, a2 = run(7)
@@ -245,25 +301,41 @@ class TestGyroscope(unittest.TestCase):
         self.assertGreater(np.abs(g1 - g3).max(), 1e-4)
         self.assertGreater(np.abs(a1 - a3).max(), 1e-3)
 
-    def test_reinitialising_restarts_the_noise_stream(self):
-        b = DiagramBuilder()
-        gyro = b.AddSystem(_suite(gyroscope=GyroscopeParameters(seed=5)))
-        for name, n in (("state", 8), ("wheel_angles", 4), ("wheel_torques", 4)):
-            src = b.AddSystem(ConstantVectorSource(np.zeros(n)))
-            b.Connect(src.get_output_port(0), gyro.GetInputPort(name))
-        lg = LogVectorOutput(gyro.GetOutputPort("gyro_rates"), b, publish_period=H)
-        diagram = b.Build()
-        runs = []
-        for _ in range(2):  # the same diagram, two simulations
-            sim = Simulator(diagram)
-            sim.Initialize()
-            sim.AdvanceTo(0.02)
-            runs.append(lg.FindLog(sim.get_context()).data().copy())
-        self.assertEqual(runs[0].shape[1], 21)
-        np.testing.assert_array_equal(runs[0], runs[1])
+    def test_the_same_diagram_runs_any_seed_again(self):
+        # nothing random lives on the systems: one diagram, simulations in
+        # any order, each seed its own readings
+        diagram, loggers = _static_diagram(_suite(), np.zeros(8), ("gyro_rates",))
+        runs = [_run(diagram, loggers, 0.02, seed)[0] for seed in (5, 6, 5)]
+        self.assertEqual(runs[0].shape[0], 20)
+        np.testing.assert_array_equal(runs[0], runs[2])
+        self.assertFalse(np.array_equal(runs[0], runs[1]))
+        # and a default Context (no SetRandomContext) is reproducible too
+        a, b = (Simulator(diagram) for _ in range(2))
+        for sim in (a, b):
+            sim.AdvanceTo(0.01)
+        np.testing.assert_array_equal(loggers[0].FindLog(a.get_context()).data(),
+                                      loggers[0].FindLog(b.get_context()).data())
+
+    def test_run_errors_are_latched_at_initialization(self):
+        # the errors' RandomSource (interval 1e9 s) draws again at t = 0; the
+        # suite keeps the errors the run started with, and reports them
+        suite = _suite()
+        diagram, _ = _static_diagram(suite, np.zeros(8), ())
+        sim = Simulator(diagram)
+        ctx = sim.get_mutable_context()
+        diagram.SetRandomContext(ctx, RandomGenerator(3))
+        sctx = suite.GetMyContextFromRoot(ctx)
+        before = suite.get_sensor_errors_output_port().Eval(sctx).copy()
+        source = diagram.GetSubsystemByName("sensor_errors")
+        u0 = source.get_output_port().Eval(source.GetMyContextFromRoot(ctx)).copy()
+        np.testing.assert_array_equal(before, suite.draw_errors(u0).to_vector())
+        sim.AdvanceTo(0.01)
+        u1 = source.get_output_port().Eval(source.GetMyContextFromRoot(ctx))
+        self.assertFalse(np.array_equal(u0, u1))                 # the source moved on
+        np.testing.assert_array_equal(suite.get_sensor_errors_output_port().Eval(sctx), before)
 
     def test_drawn_errors_within_mpu9250_bounds(self):
-        draws = [_suite(gyroscope=GyroscopeParameters(seed=s)) for s in range(20)]
+        draws = _drawn_errors(_suite(), range(20))
         S = np.array([g.gyro_scale for g in draws])
         M = np.array([g.gyro_misalignment for g in draws])
         self.assertTrue(np.all(np.abs(S - 1) <= 0.03))
@@ -273,6 +345,20 @@ class TestGyroscope(unittest.TestCase):
         # they do vary with the seed and use most of the range
         self.assertGreater(np.ptp(S), 0.03)
         self.assertGreater(np.ptp(M[:, off]), 0.02)
+        # the transform of the uniform draws: ends of the ranges, none at 0.5
+        p = GyroscopeParameters()
+        lo = draw_sensor_errors(p, p.ideal(), np.zeros(N_ERROR_DRAWS))
+        np.testing.assert_allclose(lo.gyro_scale, 0.97)
+        np.testing.assert_allclose(lo.gyro_misalignment[off], -0.02)
+        self.assertTrue(np.all(np.isfinite(lo.gyro_initial_bias)))
+        mid = draw_sensor_errors(p, p.ideal(), np.full(N_ERROR_DRAWS, 0.5))
+        np.testing.assert_array_equal(mid.gyro_scale, 1.0)
+        np.testing.assert_array_equal(mid.gyro_misalignment, np.eye(3))
+        np.testing.assert_array_equal(mid.gyro_initial_bias, 0.0)
+        # the bias is N(0, bias_std^2): its draws over many runs
+        u = np.random.default_rng(0).uniform(size=(4000, N_ERROR_DRAWS))
+        b = np.array([draw_sensor_errors(p, p.ideal(), ui).gyro_initial_bias for ui in u])
+        np.testing.assert_allclose(b.std(axis=0), p.bias_std, rtol=0.05)
 
     def test_explicit_linear_model_inverts_as_in_4_5_2(self):
         S = [1.02, 0.97, 1.01]
@@ -280,21 +366,22 @@ class TestGyroscope(unittest.TestCase):
         b = [0.01, -0.02, 0.03]
         gyro = _suite(gyroscope=GyroscopeParameters.ideal(scale=S, misalignment=M, bias=b))
         x = np.array([0, 0, 0, 0.3, 0, 0, 1.5, -0.7])
-        m = _sample_once(gyro, {"state": x}, "gyro_rates")
+        u = np.random.default_rng(1).uniform(size=N_ERROR_DRAWS)   # given errors win
+        m = _sample_once(gyro, {"state": x, "errors": u}, "gyro_rates")
         # (4.5.2): Omega = M S^-1 (m - b)
         omega = np.array(M) @ np.diag(1 / np.array(S)) @ (m - b)
         np.testing.assert_allclose(omega, pendulum_rates(x), rtol=0, atol=1e-14)
         np.testing.assert_allclose(pendulum_rates(x),
                                    [-0.7, math.sin(0.3) * 1.5, math.cos(0.3) * 1.5])
         # the exact correction (calibrated: ideal) inverts S M^-1
-        np.testing.assert_allclose(gyro.gyro_correction(), np.array(M) @ np.diag(1 / np.array(S)),
-                                   atol=1e-15)
+        np.testing.assert_allclose(gyro.draw_errors(u).gyro_correction(),
+                                   np.array(M) @ np.diag(1 / np.array(S)), atol=1e-15)
 
     def test_white_noise_std(self):
         sigma = 2e-3
-        gyro = _suite(gyroscope=GyroscopeParameters.ideal(noise_std=sigma, seed=11))
+        gyro = _suite(gyroscope=GyroscopeParameters.ideal(noise_std=sigma))
         x = np.array([0, 0, 0, 0.0, 0, 0, 0.0, 0.0])
-        (G,) = _static_run(gyro, x, 10.0, ("gyro_rates",))
+        (G,) = _static_run(gyro, x, 10.0, ("gyro_rates",), seed=11)
         self.assertGreaterEqual(len(G), 9999)
         std = G.std(axis=0)
         np.testing.assert_allclose(std, sigma, rtol=0.1)
@@ -305,8 +392,8 @@ class TestGyroscope(unittest.TestCase):
 
     def test_bias_random_walk_variance_grows_linearly(self):
         rw = 1e-3  # rad/s / sqrt(s)
-        gyro = _suite(gyroscope=GyroscopeParameters.ideal(bias_random_walk=rw, seed=2))
-        (R, B) = _static_run(gyro, np.zeros(8), 20.0, ("gyro_rates", "gyro_bias"))
+        gyro = _suite(gyroscope=GyroscopeParameters.ideal(bias_random_walk=rw))
+        (R, B) = _static_run(gyro, np.zeros(8), 20.0, ("gyro_rates", "gyro_bias"), seed=2)
         # the rate output carries the bias exactly (no noise, ideal scale)
         np.testing.assert_array_equal(R, B)
         for lag in (1, 10, 100):
@@ -358,18 +445,19 @@ class TestGyroscope(unittest.TestCase):
             _suite(gyroscope=GyroscopeParameters(misalignment=[[2, 0, 0], [0, 1, 0], [0, 0, 1]]))
         with self.assertRaisesRegex(ParameterError, "gyroscope.bias"):
             _suite(gyroscope=GyroscopeParameters(bias=[0.0, 1.0]))
-        with self.assertRaisesRegex(ParameterError, "gyroscope.seed"):
-            _suite(gyroscope=GyroscopeParameters(seed=-1))
 
     def test_yaml(self):
-        text = "noise_std: 0.002\nbias: [0.01, 0.0, -0.01]\nseed: 4\n"
+        text = "noise_std: 0.002\nbias: [0.01, 0.0, -0.01]\n"
         p = load_typed(GyroscopeParameters, text=text)
         self.assertEqual(p.bias, [0.01, 0.0, -0.01])
         self.assertIsNone(p.scale)
         gyro = _suite(gyroscope=p)
-        np.testing.assert_array_equal(gyro.gyro_initial_bias, [0.01, 0.0, -0.01])
+        np.testing.assert_array_equal(gyro.draw_errors().gyro_initial_bias, [0.01, 0.0, -0.01])
         with self.assertRaisesRegex(ParameterError, "noise_std"):
             load_typed(GyroscopeParameters, text="noise_std: -3\n")
+        # the per-sensor seed is gone: the run's seed is the Context's
+        with self.assertRaises(Exception):
+            load_typed(GyroscopeParameters, text="seed: 4\n")
 
 
 class TestAccelerometer(unittest.TestCase):
@@ -413,10 +501,10 @@ class TestAccelerometer(unittest.TestCase):
                       for x, a in zip(X[2:-2], a_world)])
         np.testing.assert_allclose(A[2:-2], f, rtol=0, atol=1e-7)
 
-    def test_vibration_noise_std_and_seed(self):
+    def test_vibration_noise_std(self):
         sigma = 0.2
-        acc = _suite(accelerometer=AccelerometerParameters.ideal(noise_std=sigma, seed=9))
-        (A,) = _static_run(acc, np.zeros(8), 5.0, ("specific_force",))
+        acc = _suite(accelerometer=AccelerometerParameters.ideal(noise_std=sigma))
+        (A,) = _static_run(acc, np.zeros(8), 5.0, ("specific_force",), seed=9)
         np.testing.assert_allclose(A.std(axis=0), sigma, rtol=0.1)
         np.testing.assert_allclose(A.mean(axis=0), [0, 0, P.g], atol=4 * sigma / math.sqrt(len(A)))
 
@@ -428,10 +516,10 @@ class TestAccelerometer(unittest.TestCase):
         m = _sample_once(acc, {}, "specific_force")
         np.testing.assert_allclose(np.array(M) @ np.diag(1 / np.array(S)) @ (m - b),
                                    [0, 0, P.g], atol=1e-14)
-        Ta, ba = acc.accelerometer_correction()         # calibrated: ideal
+        Ta, ba = acc.draw_errors().accelerometer_correction()         # calibrated: ideal
         np.testing.assert_allclose(Ta, np.array(M) @ np.diag(1 / np.array(S)), atol=1e-15)
         np.testing.assert_array_equal(ba, b)
-        drawn = [_suite(accelerometer=AccelerometerParameters(seed=s)) for s in range(10)]
+        drawn = _drawn_errors(_suite(), range(10))
         self.assertTrue(all(np.all(np.abs(a.accel_scale - 1) <= 0.03) for a in drawn))
         self.assertGreater(np.ptp([a.accel_bias for a in drawn]), 0.01)
 

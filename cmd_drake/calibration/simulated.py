@@ -64,10 +64,12 @@ code that calibrates the real logs:
     gap_navigation (90 deg turns) it alone gives 0.020 rad RMS pitch error
     and 0.10 m tracking RMS even with (d).
 
-The procedures' noise comes from its own stream, ``SeedSequence([seed, 3])``
-(the sensors' fixed errors use ``[seed, 1]``, their run-time noise
-``[seed, 2]``), so a scenario stays reproducible and the run's readings are
-unchanged by the calibration.
+The procedures run on the run's drawn errors (`SensorErrors`), at the
+filter's initialization (`cmd_drake.systems.ekf.CmdEkf`); their own noise
+comes from a local generator, ``SeedSequence([seed, 3])`` with ``seed`` a
+number drawn in the Context, used only inside that one computation, so a
+run stays reproducible from its Context and its readings are unchanged by
+the calibration.
 
 What it recovers (default sensors, `tests/test_calibration_simulated.py`
 checks seeds 0-4): the accelerometer bias within 3.3e-3 m/s^2 (drawn std
@@ -78,7 +80,12 @@ checks seeds 0-4): the accelerometer bias within 3.3e-3 m/s^2 (drawn std
 rotation about p_z (up to 0.019 rad) and the turns' axis error.
 
 Effect on the estimate (seed 0; ideal / fitted / none; fitted with (d) and
-(e), before them in brackets):
+(e), before them in brackets).  Measured with the sensors' earlier draws
+from seeded numpy generators; since the draws moved into the Drake Context
+a seed draws other errors (seed 0 now: balance theta_p RMS 3.2e-4 /
+8.8e-4 / 5.1e-3 rad, final ``|y - 1|`` 3.4 / 11.7 / 60 mm; gap tracking RMS
+5.2 / 6.3 / 50.5 mm; gap over seeds 0-4, ideal / fitted: 5.2-8.6 /
+4.9-12.7 mm, the fitted seed 1 over the 1 cm bound):
 
 =====================================  ==========  ===================  =========
 balance_ekf.yaml  theta_p RMS (rad)     4.1e-4      1.2e-3  (2.16e-2)    3.05e-2
@@ -358,7 +365,7 @@ def _rotation_vector(R) -> np.ndarray:
     return Rotation.from_matrix(Q).as_rotvec()
 
 
-def fit_sensor_calibration(sensors, seed: int = 0, *,
+def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
                            n_orientations: int = N_ORIENTATIONS,
                            samples_per_orientation: int = SAMPLES_PER_ORIENTATION,
                            swing_s: float = SWING_S,
@@ -373,11 +380,15 @@ def fit_sensor_calibration(sensors, seed: int = 0, *,
     Parameters
     ----------
     sensors : cmd_drake.systems.sensor_suite.SensorModels
-        The scenario's sensors (their fixed errors, noise levels, rate and
-        encoder resolution are used; their run-time noise streams are not
-        touched).
+        The scenario's sensors (their noise levels, bias random walk, rate
+        and encoder resolution are used).
+    errors : cmd_drake.systems.sensors.SensorErrors
+        The run's errors of the gyroscope and the accelerometer (what the
+        procedures measure).
     seed : int
-        Seed of the procedures' noise (``SeedSequence([seed, 3])``).
+        Seed of the procedures' own noise (``SeedSequence([seed, 3])``); in a
+        diagram a number drawn in the Context
+        (`cmd_drake.systems.ekf.CmdEkf`, ``calibration_seed``).
     n_orientations, samples_per_orientation, swing_s, standstill_s, hang_s :
         Sizes of the procedures (defaults: the module's constants).
     align_hanging : bool
@@ -398,7 +409,7 @@ def fit_sensor_calibration(sensors, seed: int = 0, *,
     g = float(sensors.params.g)
     rate = float(sensors.rate_hz)
     # (a) accelerometer: ellipsoid fit of readings at rest (4.5.3)
-    Ta_true, ba_true = sensors.accelerometer_correction()
+    Ta_true, ba_true = errors.accelerometer_correction()
     Da = np.linalg.inv(Ta_true)
     m = simulate_accelerometer_calibration(Da, ba_true, float(sensors.accelerometer.noise_std), g,
                                            rng, n_orientations, samples_per_orientation)
@@ -406,8 +417,8 @@ def fit_sensor_calibration(sensors, seed: int = 0, *,
     Ta = acc.matrix
     ba = g * np.asarray(acc.bias)
     # (b) gyro scale about p from the swing against the encoders (4.5.2)
-    Dg = np.linalg.inv(sensors.gyro_correction())
-    b0 = np.asarray(sensors.gyro_initial_bias, dtype=float)
+    Dg = np.linalg.inv(errors.gyro_correction())
+    b0 = np.asarray(errors.gyro_initial_bias, dtype=float)
     gyro, enc = simulate_gyro_swing(Dg, b0, float(sensors.gyroscope.noise_std),
                                     float(sensors.encoder_step), int(sensors.n_w), rng,
                                     rate_hz=rate, duration_s=swing_s)

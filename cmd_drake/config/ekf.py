@@ -19,6 +19,7 @@ from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.faults import SensorFault, validate_faults
+from cmd_drake.systems.sensor_suite import RUN_CONSTANT_INTERVAL_S
 from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
                                        GyroscopeParameters)
 from cmd_drake.validation import count, finite_array, finite_number
@@ -39,9 +40,12 @@ class EkfEstimatorConfig:
     type : str
         ``"ekf"``.
     seed : int
-        Seeds all three sensors: the encoders get ``3 seed``, the gyroscope
-        ``3 seed + 1``, the accelerometer ``3 seed + 2`` (their own ``seed``
-        fields are overridden, so one number reproduces a run).
+        The run's seed: the runner draws every random element of the
+        diagram (the sensors' errors and noise, the fitted calibration's
+        noise) with ``Diagram.SetRandomContext(context,
+        RandomGenerator(seed))`` (`cmd_drake.runner`; a scenario-level
+        ``random_seed`` is to replace it).  Nothing random is held on the
+        systems: each seed is its own reproducible run.
     rate_hz : float
         Rate of the sensors and of the filter (Hz), 1 kHz as on the prototype.
     calibrated : {true, "ideal", "fitted", false, "none"}
@@ -50,7 +54,8 @@ class EkfEstimatorConfig:
         sensors' scale and misalignment (gyro and accelerometer), the
         accelerometer's bias and, as ``b_r``, the gyro's bias about p_z at
         the start -- more than any procedure delivers.  ``"fitted"``: the
-        result of the thesis' procedures (4.5) run on the same seeded sensors
+        result of the thesis' procedures (4.5) run on the same run's sensor
+        errors at the filter's initialization
         (`cmd_drake.calibration.simulated`): an ellipsoid fit of the
         accelerometer at rest in 200 orientations, its tilt about p_x and p_y
         aligned hanging at rest from the wheel axis (theta_p = pi; the
@@ -58,13 +63,13 @@ class EkfEstimatorConfig:
         swing against the encoders and one known turn about p_y and p_z,
         ``b_r`` and the initial ``(b_p, b_q)`` from a 2 s standstill average.
         ``false`` / ``"none"``: ``filter``'s corrections as given (identity
-        by default) and ``filter.b_r``.  Seed 0, ideal / fitted / none:
-        balance_ekf.yaml theta_p RMS estimate error 4.1e-4 / 1.2e-3 /
-        3.0e-2 rad, final ``|y - 1|`` 0.7 / 12.7 / 401 mm; gap_navigation
-        tracking RMS 7.1 / 9.99 / 113 mm.  ``fitted`` meets the bounds for
-        seed 0 but gap's 1 cm only by 8 um, a margin set by the assumed
-        turn-axis error (2 mrad), so the default stays ``ideal`` (the full
-        table is in `cmd_drake.calibration.simulated`).
+        by default) and ``filter.b_r``.  Measured (with the sensors' earlier
+        seeded draws, seed 0), ideal / fitted / none: balance_ekf.yaml
+        theta_p RMS estimate error 4.1e-4 / 1.2e-3 / 3.0e-2 rad, final
+        ``|y - 1|`` 0.7 / 12.7 / 401 mm; gap_navigation tracking RMS 7.1 /
+        9.99 / 113 mm.  ``fitted`` met gap's 1 cm only by a margin set by the
+        assumed turn-axis error (2 mrad), so the default stays ``ideal`` (the
+        full table is in `cmd_drake.calibration.simulated`).
     initial_estimate : list of 8 float or None
         The filter's initial estimate.  None: the true initial pose
         ``(x, y, phi)`` (the robot starts where it is told it is) with
@@ -151,13 +156,10 @@ class EkfEstimatorConfig:
         return acc, pend
 
     def sensor_parameters(self, g: float = 9.81, calibrations=None):
-        """(encoders, gyroscope, accelerometer) with the seeds of ``seed`` and
-        the errors of the calibration files."""
-        s = int(self.seed)
+        """(encoders, gyroscope, accelerometer) with the errors of the
+        calibration files."""
         acc_cal, pend_cal = calibrations if calibrations is not None else self.calibrations()
-        enc = dataclasses.replace(self.encoders, seed=3 * s)
-        gyro = dataclasses.replace(self.gyroscope, seed=3 * s + 1)
-        acc = dataclasses.replace(self.accelerometer, seed=3 * s + 2)
+        enc, gyro, acc = self.encoders, self.gyroscope, self.accelerometer
         if acc_cal is not None:
             from_cal = AccelerometerParameters.from_calibration(acc_cal, g=g)
             acc = dataclasses.replace(acc, bias=from_cal.bias, scale=from_cal.scale,
@@ -176,12 +178,16 @@ SETTLE_S = 1.0
 
 @dataclass
 class EkfEstimator:
-    """The pieces `add_ekf_estimator` adds to a diagram (and its loggers)."""
+    """The pieces `add_ekf_estimator` adds to a diagram (and its loggers):
+    the `SensorSuite` ``sensors``, the `CmdEkf` ``ekf``, the filter's
+    parameters, the configuration's ``info`` and the ``random_sources``
+    (name -> `RandomSource`)."""
 
     sensors: object
     ekf: object
     filter: EkfParameters
     info: dict
+    random_sources: dict = field(default_factory=dict)
     loggers: dict = field(default_factory=dict)
 
     def add_loggers(self, builder, period: float) -> None:
@@ -210,20 +216,24 @@ class EkfEstimator:
                 sys_ctx = port.get_system().GetMyContextFromRoot(root_context)
                 data = np.vstack([data, port.Eval(sys_ctx)[None, :]])
             out[name] = data[:len(times)]
-        out["true_gyro_bias_filter_frame"] = self.bias_in_filter_frame(out["true_gyro_bias"])
-        diag = self.ekf.get_diagnostics_output_port()
-        d = diag.Eval(self.ekf.GetMyContextFromRoot(root_context))
+        ekf_ctx = self.ekf.GetMyContextFromRoot(root_context)
+        out["filter_calibration"] = self.ekf.core.calibration(
+            ekf_ctx.get_discrete_state(0).value())
+        out["sensor_errors"] = self.sensors.errors_in(
+            self.sensors.GetMyContextFromRoot(root_context))
+        out["true_gyro_bias_filter_frame"] = self.bias_in_filter_frame(
+            out["true_gyro_bias"], out["filter_calibration"]["gyro_correction"])
+        d = self.ekf.get_diagnostics_output_port().Eval(ekf_ctx)
         out["steps"], out["rejected"] = int(d[0]), int(d[1])
         out["encoder_skipped"], out["accelerometer_skipped"] = int(d[2]), int(d[3])
         out["bias_resets"], out["encoder_rows_gated"] = int(d[4]), int(d[5])
         return out
 
-    def bias_in_filter_frame(self, gyro_bias) -> np.ndarray:
+    @staticmethod
+    def bias_in_filter_frame(gyro_bias, gyro_correction) -> np.ndarray:
         """The gyro bias (rows (N, 3) or (3,)) as the filter estimates it: the
         bias of the corrected rates, ``T_g b``."""
-        T = self.ekf.core.Tg
-        b = np.asarray(gyro_bias, dtype=float)
-        return b if T is None else b @ T.T
+        return np.asarray(gyro_bias, dtype=float) @ np.asarray(gyro_correction).T
 
 
 def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
@@ -238,7 +248,10 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
     ``ekf_rejected_readings`` (non-finite readings, never used),
     ``ekf_encoder_updates_skipped`` and ``ekf_accelerometer_updates_skipped``
     (no new data, a non-finite or an unusable reading: see `EkfCore.step`),
-    ``ekf_bias_resets`` (bias-step detections, `EkfCore._detect_bias_fault`).
+    ``ekf_bias_resets`` (bias-step detections, `EkfCore._detect_bias_fault`),
+    ``ekf_encoder_rows_gated``; and what this run drew and used:
+    ``sensor_errors`` (`SensorErrors.summary`) and ``filter_calibration``
+    (the corrections and ``b_r`` the filter ran with).
     """
     times = np.asarray(times)
     est = logs["estimated_state"]
@@ -262,6 +275,11 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
         "ekf_accelerometer_updates_skipped": logs.get("accelerometer_skipped", 0),
         "ekf_bias_resets": logs.get("bias_resets", 0),
         "ekf_encoder_rows_gated": logs.get("encoder_rows_gated", 0),
+        **({} if "sensor_errors" not in logs else
+           {"sensor_errors": logs["sensor_errors"].summary()}),
+        **({} if "filter_calibration" not in logs else
+           {"filter_calibration": {k: np.asarray(v).tolist()
+                                   for k, v in logs["filter_calibration"].items()}}),
     }
 
 
@@ -290,39 +308,36 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
         The true initial state (only its pose is used, for the default
         initial estimate).
 
+    The randomness is Drake's, in the Context: a ``RandomSource`` named
+    "sensor_noise" (standard normals, one vector per sensor period) and one
+    named "sensor_errors" (uniform numbers, sampling interval
+    `RUN_CONSTANT_INTERVAL_S`, longer than any run) feed the sensors; with
+    ``calibrated: fitted`` a third, "calibration_seed" (uniform), seeds the
+    simulated calibration procedures at the filter's initialization.
+    ``Diagram.SetRandomContext(context, RandomGenerator(seed))`` draws them.
+
     Returns
     -------
     EkfEstimator
         Connect ``ekf.get_estimated_state_output_port()`` to the controller.
     """
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.primitives import RandomSource
+
     from cmd_drake.systems.ekf import CmdEkf
-    from cmd_drake.systems.sensor_suite import SensorSuite
+    from cmd_drake.systems.sensor_suite import SensorSuite, add_random_sources
     config = config if config is not None else EkfEstimatorConfig()
     config.validate()
     calibrations = config.calibrations()
     enc, gyro, acc = config.sensor_parameters(params.g, calibrations)
     faults = list(config.faults)
-    suite = SensorSuite(params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults)
-    suite.set_name("sensors")
+    suite = builder.AddNamedSystem("sensors", SensorSuite(
+        params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults))
+    sources = add_random_sources(builder, suite)
     filt = config.filter.replace(rate_hz=config.rate_hz,
                                  accelerometer_position=list(map(float, acc.position)))
     mode = config.calibration_mode()
-    fitted = None
-    if mode == "fitted":
-        from cmd_drake.calibration.simulated import fit_sensor_calibration
-        fitted = fit_sensor_calibration(suite, int(config.seed))
-        filt = filt.replace(gyro_correction=fitted.gyro_correction.tolist(),
-                            accelerometer_correction=fitted.accelerometer_correction.tolist(),
-                            accelerometer_bias=fitted.accelerometer_bias.tolist(),
-                            b_r=fitted.b_r,
-                            initial_bias=[float(v) for v in fitted.initial_bias])
-    elif mode == "ideal":
-        Tg = suite.gyro_correction()
-        Ta, ba = suite.accelerometer_correction()
-        filt = filt.replace(gyro_correction=Tg.tolist(), accelerometer_correction=Ta.tolist(),
-                            accelerometer_bias=ba.tolist(),
-                            b_r=float((Tg @ suite.gyro_initial_bias)[2]))
-    else:
+    if mode == "none":
         if calibrations[0] is not None:
             filt = filt.with_accelerometer_calibration(calibrations[0], params.g)
         if calibrations[1] is not None:
@@ -334,25 +349,32 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
         if initial_state is not None:
             x_hat0[:3] = np.asarray(initial_state, dtype=float)[:3]
     command = commanded_torques if commanded_torques is not None else applied_torques
-    ekf = CmdEkf(params, filt, initial_state=x_hat0)
-    ekf.set_name("ekf")
-    builder.AddSystem(suite)
-    builder.AddSystem(ekf)
+    ekf = builder.AddNamedSystem("ekf", CmdEkf(
+        params, filt, initial_state=x_hat0, sensors=suite,
+        calibration={"none": "given"}.get(mode, mode)))
     builder.Connect(plant.get_state_output_port(), suite.get_state_input_port())
     builder.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())
     builder.Connect(applied_torques, suite.get_wheel_torques_input_port())
     builder.Connect(suite.get_measurements_output_port(), ekf.get_measurements_input_port())
     builder.Connect(command, ekf.get_torque_command_input_port())
+    if mode != "none":
+        builder.Connect(suite.get_sensor_errors_output_port(), ekf.get_sensor_errors_input_port())
+    if mode == "fitted":
+        sources["calibration_seed"] = RandomSource(RandomDistribution.kUniform, 1,
+                                                   RUN_CONSTANT_INTERVAL_S)
+        builder.AddNamedSystem("calibration_seed", sources["calibration_seed"])
+        builder.Connect(sources["calibration_seed"].get_output_port(),
+                        ekf.get_calibration_seed_input_port())
     info = {"type": "ekf", "seed": int(config.seed), "rate_hz": float(config.rate_hz),
             "calibrated": mode, "Q": list(map(float, filt.Q)),
-            "fitted_calibration": None if fitted is None else fitted.summary(),
             "accelerometer_calibration": config.accelerometer_calibration,
             "pendulum_calibration": config.pendulum_calibration,
             "r_encoder": filt.r_encoder, "r_accelerometer": filt.r_accelerometer,
             "r_pseudo": filt.r_pseudo, "accelerometer_gain": filt.accelerometer_gain,
             "acceleration_compensation": filt.acceleration_compensation,
-            "initial_covariance": filt.initial_covariance, "b_r": filt.b_r,
+            "initial_covariance": filt.initial_covariance,
+            "b_r": filt.b_r if mode == "none" else None,     # else per run: filter_calibration
             "initial_estimate": [float(v) for v in x_hat0],
-            "true_gyro_initial_bias": [float(v) for v in suite.gyro_initial_bias],
+            "random_sources": sorted(sources),
             "faults": [dataclasses.asdict(f) for f in faults]}
-    return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info)
+    return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info, random_sources=sources)

@@ -16,7 +16,8 @@ match the author's generated functions), evaluated inline here for speed and
 checked against that module by the tests.  One step, at each new sensor
 sample (time ``t``, ``dt = t - t_prev``):
 
-1. correct the readings with the calibration the filter is given:
+1. correct the readings with the calibration the filter is given (held in
+   ``s``, `EkfCore.set_calibration`, so that each run may bring its own):
    ``u = T_g m_g`` (gyro, bias left to the filter), ``a = T_a (m_a - b_a)``
    (4.5.2-4.5.3); identity by default; with ``acceleration_compensation =
    "model"`` (default; not in the thesis) subtract from ``a`` the specific
@@ -111,7 +112,7 @@ class EkfCore:
     """One EKF (module docstring) operating on a flat state vector ``s``.
 
     The state vector ``s`` (`layout`, a `VectorLayout` of ``size`` =
-    2 n_w + 50 numbers): ``theta_p, vx, vy, b_p, b_q`` (the filtered state,
+    2 n_w + 72 numbers): ``theta_p, vx, vy, b_p, b_q`` (the filtered state,
     group ``state``); ``px, py, phi`` (the dead-reckoned pose, ``pose``);
     ``dtheta_p, dphi`` (the last bias-corrected rates, ``rates``); ``t``
     (time of the last processed sample), ``init`` (1 once a first sample is
@@ -124,7 +125,10 @@ class EkfCore:
     ``v_th`` (the bias-fault detector's low-passed residuals and variance),
     ``resets`` (its resets), ``acc_prev`` (3, the previous accelerometer
     reading), ``gated`` (encoder rows gated out; ``t_enc`` to here is group
-    ``book``); ``P`` (5 x 5, row-major).
+    ``book``); the calibration in use (group ``calibration``, `set_calibration`):
+    ``Tg`` (3 x 3, row-major) the gyro's correction ``T_g``, ``Ta`` (3 x 3)
+    and ``ba`` (3) the accelerometer's ``T_a`` and ``b_a``, ``b_r`` the fixed
+    gyro bias about p_z; ``P`` (5 x 5, row-major).
 
     Parameters
     ----------
@@ -149,23 +153,19 @@ class EkfCore:
             ("t_enc", None), ("skip_enc", None), ("skip_acc", None),
             ("m_th", None), ("m_q", None), ("v_th", None), ("resets", None),
             ("acc_prev", 3), ("gated", None),
+            ("Tg", 9), ("Ta", 9), ("ba", 3), ("b_r", None),
             ("P", N_X * N_X))
         L.group("state", "theta_p", "b_q")
         L.group("pose", "px", "phi")
         L.group("rates", "dtheta_p", "dphi")
         L.group("head", "theta_p", "rejected")     # read and written in one go by `step`
         L.group("book", "t_enc", "gated")
+        L.group("calibration", "Tg", "b_r")
         self.size = L.size
         self.period = 1.0 / ekf.rate_hz
         self.Q = np.asarray(ekf.Q, dtype=float)
         self.g = float(ekf.g if ekf.g is not None else params.g)
         self.K_a = float(ekf.accelerometer_gain)
-        self.b_r = float(ekf.b_r)
-        self.Tg = None if ekf.gyro_correction is None else np.asarray(ekf.gyro_correction, float)
-        self.Ta = (None if ekf.accelerometer_correction is None
-                   else np.asarray(ekf.accelerometer_correction, float))
-        self.ba = None if ekf.accelerometer_bias is None else np.asarray(ekf.accelerometer_bias,
-                                                                         float)
         # preallocated work arrays
         self._H = np.zeros((self.n_z, N_X))
         self._y = np.zeros(self.n_z)
@@ -236,8 +236,32 @@ class EkfCore:
         s[L.dtheta_p], s[L.dphi] = x8[7], x8[6]
         s[L.t] = -math.inf
         s[L.t_enc] = -math.inf
+        e = self.ekf
+        self.set_calibration(s, e.gyro_correction, e.accelerometer_correction,
+                             e.accelerometer_bias, e.b_r)
         s[L.P] = (self.ekf.initial_covariance * np.eye(N_X)).ravel()
         return s
+
+    def set_calibration(self, s, gyro_correction=None, accelerometer_correction=None,
+                        accelerometer_bias=None, b_r=0.0) -> None:
+        """Set the calibration the filter corrects the readings with, in ``s``:
+        ``u = T_g m_g``, ``a = T_a (m_a - b_a)`` (4.5.2-4.5.3; None: identity,
+        zero) and the fixed gyro bias ``b_r`` (rad/s)."""
+        L = self.layout
+        s[L.Tg] = np.ravel(np.eye(3) if gyro_correction is None else gyro_correction)
+        s[L.Ta] = np.ravel(np.eye(3) if accelerometer_correction is None
+                           else accelerometer_correction)
+        s[L.ba] = np.zeros(3) if accelerometer_bias is None else accelerometer_bias
+        s[L.b_r] = b_r
+
+    def calibration(self, s) -> dict:
+        """The calibration in ``s`` (`set_calibration`): ``gyro_correction``,
+        ``accelerometer_correction`` (3 x 3), ``accelerometer_bias`` (3),
+        ``b_r``."""
+        L = self.layout
+        return {"gyro_correction": s[L.Tg].reshape(3, 3).copy(),
+                "accelerometer_correction": s[L.Ta].reshape(3, 3).copy(),
+                "accelerometer_bias": s[L.ba].copy(), "b_r": float(s[L.b_r])}
 
     def forget_sample(self, s) -> None:
         """Keep the estimate in ``s`` but forget any held sample (the next
@@ -273,14 +297,14 @@ class EkfCore:
     def _dynamic_acceleration(self, s, dt, u, tau) -> np.ndarray:
         """The specific force the accelerometer senses besides gravity,
         predicted by the model (3.2.36) at the estimate with the commanded
-        torques: ``specific_force(x, dv, r, g=0)`` (`cmd_drake.systems.sensors`),
+        torques: ``specific_force(x, dv, r, g=0)`` (`sensor_kinematics`),
         ``dv = forward_dynamics(p, v, tau)``, with ``theta_p`` propagated to
         the sample and the gyro's bias-corrected rates."""
         L = self.layout
         b_p, b_q = s[L.b_p], s[L.b_q]
         th = s[L.theta_p] + dt * (u[0] - b_p)
         sn, cs = math.sin(th), math.cos(th)
-        dphi = sn * (u[1] - b_q) + cs * (u[2] - self.b_r)
+        dphi = sn * (u[1] - b_q) + cs * (u[2] - s[L.b_r])
         x8 = [0.0, 0.0, 0.0, th, s[L.vx], s[L.vy], dphi, u[0] - b_p]
         return np.array(self._body_force(x8, tau))
 
@@ -361,15 +385,21 @@ class EkfCore:
             accelerometer updates in ``s[layout.skip_enc]`` / ``s[layout.skip_acc]``.
         """
         n = self.n_w
-        p_, q_, r_ = (gyro if self.Tg is None else self.Tg @ gyro).tolist()
+        L = self.layout
+        # the calibration in use (set_calibration): u = T_g m_g, in scalars
+        (g00, g01, g02, g10, g11, g12, g20, g21, g22, t00, t01, t02, t10, t11, t12, t20, t21,
+         t22, ba0, ba1, ba2, b_r) = s[L.calibration].tolist()
+        m0, m1, m2 = gyro.tolist() if isinstance(gyro, np.ndarray) else gyro
+        p_ = g00 * m0 + g01 * m1 + g02 * m2
+        q_ = g10 * m0 + g11 * m1 + g12 * m2
+        r_ = g20 * m0 + g21 * m1 + g22 * m2
         isfinite = math.isfinite
         if not (isfinite(t) and (isfinite(p_ + q_ + r_) or _all_finite([p_, q_, r_]))):
-            s[self.layout.rejected] += 1
+            s[L.rejected] += 1
             return -1
         te = theta_e if isinstance(theta_e, list) else theta_e.tolist()
         enc_ok = isfinite(sum(te)) or _all_finite(te)
         t_enc = t if t_encoder is None else float(t_encoder)
-        L = self.layout
         (th, vx, vy, b_p, b_q, xp, yp, phi, _, _, t_prev, init, steps,
          rejected) = s[L.head].tolist()
         if init == 0:
@@ -403,21 +433,20 @@ class EkfCore:
             skip_enc += 1
         a_x, a_y, a_z = accel.tolist() if isinstance(accel, np.ndarray) else accel
         use_acc = isfinite(a_x + a_y + a_z) or _all_finite([a_x, a_y, a_z])
-        if use_acc and (self.ba is not None or self.Ta is not None):
-            a = accel if self.ba is None else accel - self.ba
-            if self.Ta is not None:
-                a = self.Ta @ a
-            a_x, a_y, a_z = a.tolist()
         if not use_acc:
             rejected += 1
-        elif self.reject_repeated:
-            if ap0 == a_x and ap1 == a_y and ap2 == a_z:
-                use_acc = False                 # a stuck sensor: no new data
-            else:
-                ap0, ap1, ap2 = a_x, a_y, a_z
+        else:                                   # a = T_a (m_a - b_a)
+            c0, c1, c2 = a_x - ba0, a_y - ba1, a_z - ba2
+            a_x = t00 * c0 + t01 * c1 + t02 * c2
+            a_y = t10 * c0 + t11 * c1 + t12 * c2
+            a_z = t20 * c0 + t21 * c1 + t22 * c2
+            if self.reject_repeated:
+                if ap0 == a_x and ap1 == a_y and ap2 == a_z:
+                    use_acc = False             # a stuck sensor: no new data
+                else:
+                    ap0, ap1, ap2 = a_x, a_y, a_z
         if abs(dt - self._dt) > 1e-9 * self._dt:   # a gap (or a new rate)
             self._set_step(dt)
-        b_r = self.b_r
         if use_acc and tau is not None and self.compensate:
             # subtract the specific force of the body's own motion (3.2.36)
             tp = th + dt * (p_ - b_p)

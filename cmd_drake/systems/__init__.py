@@ -5,7 +5,8 @@
   (`cmd_drake.systems.lqr`): the discrete LQR balance-and-position controller.
 - `SensorSuite` (encoders, gyroscope and accelerometer in one 1 kHz event,
   `cmd_drake.systems.sensor_suite`) with the parameters of
-  `cmd_drake.systems.sensors`: the sensors of 4.5; `WheelMotors`, `MotorCompensation`
+  `cmd_drake.systems.sensors`: the sensors of 4.5, their randomness drawn in
+  the Context (`add_random_sources`, `SensorErrors`); `WheelMotors`, `MotorCompensation`
   (`cmd_drake.systems.actuators`): the motor effects of 4.3.
 - `CmdEkf` (`cmd_drake.systems.ekf`): the EKF of 4.6, fed by the sensors'
   ``measurements`` (its math: `cmd_drake.estimation.ekf`; its scenario wiring:
@@ -35,6 +36,8 @@ _LAZY = {
     "GyroscopeParameters": "cmd_drake.systems.sensors",
     "AccelerometerParameters": "cmd_drake.systems.sensors",
     "SensorSuite": "cmd_drake.systems.sensor_suite",
+    "add_random_sources": "cmd_drake.systems.sensor_suite",
+    "SensorErrors": "cmd_drake.systems.sensors",
     "WheelMotors": "cmd_drake.systems.actuators",
     "MotorCompensation": "cmd_drake.systems.actuators",
     "CmdEkf": "cmd_drake.systems.ekf",

@@ -8,6 +8,19 @@ and their time stamps) can take the suite's place, and the suite's readings
 can be tapped on their own ports.  The scenario-level wiring is
 `cmd_drake.config.ekf.add_ekf_estimator`.
 
+Calibration (what the filter knows of the sensors' errors)
+---------------------------------------------------------
+``calibration = "given"``: the corrections of its `EkfParameters`.
+``"ideal"``: the exact inverse of the run's drawn errors, read at
+initialization from the sensors' ``sensor_errors`` output (its
+``sensor_errors`` input) and kept in the filter's state for the run.
+``"fitted"``: the thesis' calibration procedures (4.5) simulated at
+initialization on the run's errors (`cmd_drake.calibration.simulated`), their
+own noise from a local generator seeded by the ``calibration_seed`` input (a
+uniform number drawn in the Context).  Either way the calibration is a
+function of the Context, so `Diagram.SetRandomContext` gives each run its
+own.
+
 Timing
 ------
 `CmdEkf` updates periodically at ``rate_hz`` and processes the held readings
@@ -24,10 +37,15 @@ ago.
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.ekf import DIAGNOSTICS, N_X, EkfCore
 from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.sensor_suite import measurement_layout
+from cmd_drake.systems.sensors import SensorErrors
+
+#: `CmdEkf`'s ``calibration`` choices (module docstring).
+FILTER_CALIBRATIONS = ("given", "ideal", "fitted")
 
 
 class CmdEkf(LeafSystem):
@@ -40,7 +58,11 @@ class CmdEkf(LeafSystem):
         ``sample_time`` (s, when the readings were taken) and the
         ``reading_times`` (3, s) of each sensor, of which the filter uses the
         encoders' to notice a dropout); ``torque_command`` (n_w, N m),
-        optional: the torque command (for the acceleration compensation).
+        optional: the torque command (for the acceleration compensation);
+        ``sensor_errors`` (30, `SensorErrors.to_vector`), read at
+        initialization with ``calibration`` ``"ideal"`` or ``"fitted"``;
+        ``calibration_seed`` (1, uniform in [0, 1)), read at initialization
+        with ``"fitted"``.
     Output ports
         ``estimated_state`` (8): ``[x, y, phi, theta_p, vx, vy, dphi,
         dtheta_p]`` propagated to the current time; ``bias_estimates`` (3):
@@ -57,20 +79,33 @@ class CmdEkf(LeafSystem):
     initial_state : array_like (8), optional
         The initial estimate (default zeros: "all states initialised at the
         origin", Fig 4.20).
+    calibration : {"given", "ideal", "fitted"}
+        Where the filter's sensor calibration comes from (module docstring).
+    sensors : SensorModels, optional
+        The sensors' models (noise levels, rate, encoder resolution): needed
+        by ``"fitted"``.
     """
 
     def __init__(self, params: CmdParameters | None = None, ekf: EkfParameters | None = None,
-                 initial_state=None):
+                 initial_state=None, calibration: str = "given", sensors=None):
         LeafSystem.__init__(self)
         params = params if params is not None else CmdParameters.prototype()
         ekf = ekf if ekf is not None else EkfParameters()
         self.params, self.ekf = params, ekf
+        if calibration not in FILTER_CALIBRATIONS:
+            raise ParameterError(f"ekf.calibration: must be one of "
+                                 f"{', '.join(FILTER_CALIBRATIONS)}, got {calibration!r}")
+        if calibration == "fitted" and sensors is None:
+            raise ParameterError("ekf.calibration: 'fitted' needs the sensors' models")
+        self.calibration, self.sensor_models = calibration, sensors
         self.core = core = EkfCore(params, ekf)
         self.n_w = n = params.n_w
         self.period = core.period
         self.measurement_layout = measurement_layout(n)
         self._meas_port = self.DeclareVectorInputPort("measurements", self.measurement_layout.size)
         self._torque_port = self.DeclareVectorInputPort("torque_command", n)
+        self._errors_port = self.DeclareVectorInputPort("sensor_errors", SensorErrors.SIZE)
+        self._seed_port = self.DeclareVectorInputPort("calibration_seed", 1)
         self._index = self.DeclareDiscreteState(core.initial_state(initial_state))
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_update)
@@ -85,7 +120,7 @@ class CmdEkf(LeafSystem):
 
         def calc_bias(context, output):
             s = context.get_discrete_state(index).value()
-            output.SetFromVector([s[L.b_p], s[L.b_q], core.b_r])
+            output.SetFromVector([s[L.b_p], s[L.b_q], s[L.b_r]])
 
         def calc_covariance(context, output):
             output.SetFromVector(np.diag(core.covariance(
@@ -112,8 +147,29 @@ class CmdEkf(LeafSystem):
 
     def _on_initialize(self, context, discrete_state):
         # Keep whatever estimate the context was given (set_initial_estimate)
-        # but forget any held sample.
-        self.core.forget_sample(discrete_state.get_mutable_vector(self._index).get_mutable_value())
+        # but forget any held sample; take this run's calibration.
+        s = discrete_state.get_mutable_vector(self._index).get_mutable_value()
+        self.core.forget_sample(s)
+        if self.calibration == "given":
+            return
+        for port in (self._errors_port,) + ((self._seed_port,) if self.calibration == "fitted"
+                                            else ()):
+            if not port.HasValue(context):
+                raise RuntimeError(f"{self.get_name()}: calibration {self.calibration!r} needs "
+                                   f"the input port {port.get_name()!r} connected")
+        errors = SensorErrors.from_vector(self._errors_port.Eval(context))
+        if self.calibration == "ideal":
+            Tg = errors.gyro_correction()
+            Ta, ba = errors.accelerometer_correction()
+            self.core.set_calibration(s, Tg, Ta, ba, float((Tg @ errors.gyro_initial_bias)[2]))
+            return
+        from cmd_drake.calibration.simulated import fit_sensor_calibration
+        fitted = fit_sensor_calibration(self.sensor_models, errors,
+                                        calibration_seed(self._seed_port.Eval(context)[0]))
+        self.core.set_calibration(s, fitted.gyro_correction, fitted.accelerometer_correction,
+                                  fitted.accelerometer_bias, fitted.b_r)
+        L = self.core.layout
+        s[L.b_p], s[L.b_q] = fitted.initial_bias
 
     def _on_update(self, context, discrete_state):
         # discrete_state holds a copy of the current state: update it in place
@@ -137,6 +193,12 @@ class CmdEkf(LeafSystem):
     def get_torque_command_input_port(self):
         return self._torque_port
 
+    def get_sensor_errors_input_port(self):
+        return self._errors_port
+
+    def get_calibration_seed_input_port(self):
+        return self._seed_port
+
     def get_estimated_state_output_port(self):
         return self._est_port
 
@@ -148,3 +210,9 @@ class CmdEkf(LeafSystem):
 
     def get_diagnostics_output_port(self):
         return self._diag_port
+
+
+def calibration_seed(u: float) -> int:
+    """The integer seed (0 .. 2^32 - 1) of the fitted calibration's local
+    generator from a uniform draw ``u`` in [0, 1)."""
+    return int(float(u) * 2.0 ** 32) % (1 << 32)

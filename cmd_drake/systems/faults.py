@@ -1,4 +1,4 @@
-"""Sensor faults, typed, seeded and scheduled in time (issue 4, "Faults").
+"""Sensor faults, typed and scheduled in time (issue 4, "Faults").
 
 A scenario switches faults on in its estimator section::
 
@@ -29,8 +29,9 @@ not on the filter, and is active for ``start_s <= t < start_s + duration_s``
     Bursts of white vibration: during ``[start_s, start_s + duration_s)``,
     within each ``burst_period_s`` the first ``burst_s`` seconds add
     ``N(0, magnitude^2)`` (m/s^2) to the ``channels`` (default all three).
-    Seeded by ``seed`` (its own stream, so a fault leaves the sensors' noise
-    streams untouched).
+    The normals are the sensors' ``vibration`` noise channels, drawn in the
+    Context like all their noise (`cmd_drake.systems.sensor_suite`) and
+    used by nothing else, so a fault leaves the other noise untouched.
 ``stuck``
     ``sensor`` (encoders, gyroscope or accelerometer) repeats its last value
     on ``channels`` (default all), still time-stamped as new: the hardware
@@ -38,9 +39,9 @@ not on the filter, and is active for ``start_s <= t < start_s + duration_s``
 ``non_finite``
     ``sensor``'s ``channels`` read ``value`` (``nan``, ``inf`` or ``-inf``).
 
-A faulted sample never changes the sensors' noise streams or bias random
-walk (the noise is drawn first, the fault applied after), so a run with a
-fault and one without share every other sample exactly.
+A faulted sample never changes the sensors' noise or bias random walk (the
+noise is drawn first, the fault applied after), so a run with a fault and one
+without share every other sample exactly.
 
 What the filter does with each is in `cmd_drake.estimation.ekf` (and
 tests/test_faults.py).  One limit: a bias step about p_z (``axis: 2``) is
@@ -99,8 +100,6 @@ class SensorFault:
         ``accelerometer_vibration``: burst length and repetition (s).
     value : str
         ``non_finite``: ``nan``, ``inf`` or ``-inf``.
-    seed : int
-        ``accelerometer_vibration``: seed of the burst noise.
     """
 
     type: str = "encoder_dropout"
@@ -113,7 +112,6 @@ class SensorFault:
     burst_s: float = 0.05
     burst_period_s: float = 0.2
     value: str = "nan"
-    seed: int = 0
 
     def __post_init__(self):
         self.validate()
@@ -168,7 +166,6 @@ class SensorFault:
                                  f"got {self.burst_s} > {self.burst_period_s}")
         if self.value not in _NON_FINITE:
             raise ParameterError(f"{where}.value: must be nan, inf or -inf, got {self.value!r}")
-        count(f"{where}.seed", self.seed, error=ParameterError)
 
     def active(self, t: float) -> bool:
         """True while the fault acts at time ``t``."""
@@ -217,13 +214,6 @@ class FaultSchedule:
         self._channels = [np.asarray(f.channels, dtype=int) if f.channels
                           else np.arange(sizes[f.sensor_index]) for f in faults]
         self._windows = [(float(f.start_s), float(f.start_s) + f.duration) for f in faults]
-        self.reset()
-
-    def reset(self) -> None:
-        """Re-create the vibration streams (at the simulation's initialization)."""
-        self._rngs = [np.random.default_rng(np.random.SeedSequence([int(f.seed), 3, i]))
-                      if f.type == "accelerometer_vibration" else None
-                      for i, f in enumerate(self.faults)]
 
     def bias_step(self, t: float) -> np.ndarray | None:
         """The gyro bias added by active ``gyro_bias_step`` faults at ``t``
@@ -236,7 +226,7 @@ class FaultSchedule:
                 out[f.axis] += f.amount
         return out
 
-    def apply(self, t: float, readings, previous) -> bool:
+    def apply(self, t: float, readings, previous, vibration=(0.0, 0.0, 0.0)) -> bool:
         """Apply the faults active at ``t`` in place.
 
         Parameters
@@ -249,6 +239,9 @@ class FaultSchedule:
         previous : tuple of 3 ndarray
             The readings held from the previous sample (for ``stuck`` and
             ``encoder_dropout``).
+        vibration : sequence of 3 float
+            Standard normals for ``accelerometer_vibration`` (one per
+            accelerometer axis, shared by all such faults).
 
         Returns
         -------
@@ -271,5 +264,5 @@ class FaultSchedule:
                 readings[k][ch] = _NON_FINITE[f.value]
             elif f.type == "accelerometer_vibration":
                 if (t - t0) % f.burst_period_s < f.burst_s:
-                    readings[2][ch] += f.amount * self._rngs[i].standard_normal(len(ch))
+                    readings[2][ch] += f.amount * np.asarray(vibration, dtype=float)[ch]
         return fresh

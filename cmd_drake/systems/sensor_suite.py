@@ -2,20 +2,43 @@
 
 `SensorSuite` samples the wheel encoders, the gyroscope and the accelerometer
 in a single periodic discrete update (1 kHz by default) with the error models
-of `cmd_drake.systems.sensors`: fixed errors drawn from each sensor's seed
-(``SeedSequence([seed, 1])``) and noise streams from ``SeedSequence([seed,
-2])``, re-created at initialization, so every simulation that starts with
-``Simulator.Initialize()`` reproduces its readings.  (The streams live on the
-system: one suite must not drive two simulations at the same time.)  One
-system for the three because every periodic event of a Python system costs a
-callback and every event time stops the integrator.
+of `cmd_drake.systems.sensors`.  One system for the three because every
+periodic event of a Python system costs a callback and every event time stops
+the integrator.
+
+Randomness in the Context
+-------------------------
+The suite holds no random generator: its randomness comes in on two input
+ports, which `cmd_drake.config.ekf.add_ekf_estimator` connects to Drake
+``RandomSource`` systems, so ``Diagram.SetRandomContext(context,
+RandomGenerator(seed))`` draws a run and ``RandomSimulation`` /
+``MonteCarloSimulation`` work:
+
+``noise`` (`noise_layout`: 12 + n_w standard normals, a new vector each sample)
+    the gyro's white noise and bias random-walk increments, the
+    accelerometer's noise, the vibration of an ``accelerometer_vibration``
+    fault and the encoders' angle noise, each scaled by its ``*_std``;
+``errors`` (`N_ERROR_DRAWS` uniform numbers, constant over a run)
+    the run's scale, misalignment and bias errors, `draw_sensor_errors`.  The
+    suite transforms and latches them at initialization (a ``RandomSource``
+    with a sampling interval longer than any run still draws once more at
+    t = 0; the latch keeps the value the run started with), and reports the
+    errors in use on its ``sensor_errors`` output (`SensorErrors.to_vector`),
+    from which the filter takes an ``ideal`` or ``fitted`` calibration at its
+    own initialization.
+
+Unconnected, ``noise`` reads as zeros (noise-free sensors) and ``errors`` as
+0.5 everywhere (no scale, misalignment or bias error), unless the sensor
+parameters give the errors explicitly.
 
 Ports
 -----
 inputs
     ``state`` (8) and ``wheel_angles`` (n_w) of `CmdPlant`; ``wheel_torques``
-    (n_w), the torques applied to the plant (the accelerometer's ``dv``).
-outputs (held between samples, from discrete state: no direct feedthrough)
+    (n_w), the torques applied to the plant (the accelerometer's ``dv``);
+    ``noise``, ``errors`` (above).
+outputs (held between samples, from discrete state: no direct feedthrough
+from the plant)
     ``measurements`` (n_w + 10): the readings and their time stamps in one
     vector, the input of `cmd_drake.systems.ekf.CmdEkf`; its fields
     (`measurement_layout`) are also outputs of their own, to tap:
@@ -27,12 +50,13 @@ outputs (held between samples, from discrete state: no direct feedthrough)
     the encoders during a dropout (`cmd_drake.systems.faults`), whose
     stamp stays that of their last delivered sample.
     For evaluating an estimator, never for feeding one: ``gyro_bias`` (3)
-    rad/s, the gyro's true current bias (with any bias-step fault), and
-    ``sampled_state`` (8), the true plant state at ``sample_time``.
+    rad/s, the gyro's true current bias (with any bias-step fault),
+    ``sampled_state`` (8), the true plant state at ``sample_time``, and
+    ``sensor_errors`` (30), the run's errors.
 
 Faults (``faults``, a list of `cmd_drake.systems.faults.SensorFault`) act on
-the readings after the noise is drawn, so the noise streams are the same with
-and without them.
+the readings after the noise is added, so a run with a fault and one without
+share every other sample.
 
 The sampling itself is the pure method `SensorModels.sample` (no Drake
 context).  The dynamics at the sample is
@@ -59,23 +83,38 @@ from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import finite_number
 from cmd_drake.systems.faults import FaultSchedule
-from cmd_drake.systems.sensors import (DEFAULT_RATE_HZ, AccelerometerParameters,
-                                       EncoderParameters, GyroscopeParameters,
-                                       _draw_linear_errors)
+from cmd_drake.systems.sensors import (DEFAULT_RATE_HZ, N_ERROR_DRAWS, AccelerometerParameters,
+                                       EncoderParameters, GyroscopeParameters, SensorErrors,
+                                       draw_sensor_errors)
 
 
-#: Samples of gyro and accelerometer noise drawn per call of the generators.
-NOISE_BLOCK = 250
+def noise_layout(n_w: int) -> VectorLayout:
+    """The fields of the ``noise`` input (standard normals, one vector per
+    sample): ``gyro`` (3), ``gyro_walk`` (3, the bias random walk's
+    increments), ``accelerometer`` (3), ``vibration`` (3, an
+    ``accelerometer_vibration`` fault's) and ``encoders`` (n_w)."""
+    return VectorLayout(("gyro", 3), ("gyro_walk", 3), ("accelerometer", 3), ("vibration", 3),
+                        ("encoders", n_w))
+
+
+#: The errors latched at initialization (`SensorSuite`'s third state group):
+#: the 30 numbers of `SensorErrors.to_vector` (group ``drawn``), the two
+#: distortions ``S M^-1`` the samples use, and 1 once latched.
+ERRORS_LAYOUT = VectorLayout(
+    ("gyro_scale", 3), ("gyro_misalignment", 9), ("gyro_initial_bias", 3),
+    ("accel_scale", 3), ("accel_misalignment", 9), ("accel_bias", 3),
+    ("gyro_distortion", 9), ("accel_distortion", 9), ("latched", None))
+ERRORS_LAYOUT.group("drawn", "gyro_scale", "accel_bias")
 
 
 class SensorModels:
-    """The error models, fixed errors, noise streams and faults of the three
-    sensors, and their sampling as a pure method (no Drake context).
+    """The error models, noise levels and faults of the three sensors, and
+    their sampling as a pure method (no Drake context, no random state).
 
-    Parameters are those of `SensorSuite`; attributes ``gyro_scale``,
-    ``gyro_misalignment``, ``gyro_initial_bias``, ``accel_scale``,
-    ``accel_misalignment``, ``accel_bias`` (the errors in use), ``n_w``,
-    ``period``, ``faults`` (a `FaultSchedule`).
+    Parameters are those of `SensorSuite`; attributes ``params``,
+    ``encoders``, ``gyroscope``, ``accelerometer`` (the parameters), ``n_w``,
+    ``rate_hz``, ``period``, ``counts_per_rev``, ``encoder_step``,
+    ``faults`` (a `FaultSchedule`), ``noise_layout`` (`noise_layout`).
     """
 
     def __init__(self, params: CmdParameters | None = None,
@@ -86,7 +125,6 @@ class SensorModels:
         self._setup(params, encoders, gyroscope, accelerometer, rate_hz, faults)
 
     def _setup(self, params, encoders, gyroscope, accelerometer, rate_hz, faults):
-        """Parameters, fixed errors and noise streams."""
         params = params if params is not None else CmdParameters.prototype()
         encoders = encoders if encoders is not None else EncoderParameters()
         gyroscope = gyroscope if gyroscope is not None else GyroscopeParameters()
@@ -102,47 +140,24 @@ class SensorModels:
         self.n_w = n
         self.model = CmdModel(params)
         self.faults = FaultSchedule(faults, n)
-
+        self.noise_layout = noise_layout(n)
         counts = encoders.counts_per_rev or params.motor.encoder_counts_per_rev
         self.counts_per_rev = int(counts)
         self.encoder_step = 2.0 * math.pi / self.counts_per_rev
-
-        S, M, b0 = _draw_linear_errors(
-            gyroscope, np.random.default_rng(np.random.SeedSequence([gyroscope.seed, 1])))
-        self.gyro_scale, self.gyro_misalignment, self.gyro_initial_bias = S, M, b0
-        self._gyro_D = np.diag(S) @ np.linalg.inv(M)
         self._gyro_walk = gyroscope.bias_random_walk * math.sqrt(self.period)
-
-        S, M, b = _draw_linear_errors(
-            accelerometer,
-            np.random.default_rng(np.random.SeedSequence([accelerometer.seed, 1])))
-        self.accel_scale, self.accel_misalignment, self.accel_bias = S, M, b
-        self._accel_D = np.diag(S) @ np.linalg.inv(M)
-        self._accel_bias_list = [float(v) for v in b]
         self._accel_r = [float(v) for v in accelerometer.position]
         self._g = float(params.g)
         self._specific_force = specific_force_function(self.model, self._accel_r, self._g)
-        self.reset()
+
+    def draw_errors(self, u=None) -> SensorErrors:
+        """The run's errors for the `N_ERROR_DRAWS` uniform draws ``u``
+        (None: 0.5 everywhere, i.e. only the explicitly given errors)."""
+        u = np.full(N_ERROR_DRAWS, 0.5) if u is None else u
+        return draw_sensor_errors(self.gyroscope, self.accelerometer, u)
 
     # -- sampling (pure) -------------------------------------------------------
-    def reset(self):
-        """Re-create the noise streams (at the simulation's initialization)."""
-        self._rng_enc = np.random.default_rng(np.random.SeedSequence([self.encoders.seed, 2]))
-        self._rng_gyro = np.random.default_rng(np.random.SeedSequence([self.gyroscope.seed, 2]))
-        self._rng_acc = np.random.default_rng(
-            np.random.SeedSequence([self.accelerometer.seed, 2]))
-        # The gyro's and the accelerometer's normals are drawn in blocks of
-        # NOISE_BLOCK samples: a Generator fills an array sequentially, so the
-        # stream is the one of one draw per sample, at a fraction of the calls.
-        self._gyro_noise, self._acc_noise = [], []
-        self._i_noise_gyro = self._i_noise_acc = 0
-        self.faults.reset()
-
-    _reset_streams = reset
-
-    def sample(self, t, x, theta, tau, walk=None, previous=None):
-        """One sample of all three sensors at time ``t`` (pure; advances the
-        noise streams).
+    def sample(self, t, x, theta, tau, noise, errors, walk=None, previous=None):
+        """One sample of all three sensors at time ``t`` (pure).
 
         Parameters
         ----------
@@ -153,7 +168,12 @@ class SensorModels:
             True wheel angles (relative to the yaw frame).
         tau : ndarray (n_w)
             Wheel torques applied to the plant.
-        walk : ndarray (3) or None
+        noise : list of float
+            Standard normals, fields `noise_layout`.
+        errors : list of float
+            The latched errors, fields `ERRORS_LAYOUT` (the distortions and
+            biases are used; the gyro's initial bias on the first sample).
+        walk : list of 3 float or None
             The gyro bias's random-walk state at the previous sample; None:
             the first sample (the initial bias).
         previous : tuple of 3 ndarray or None
@@ -166,37 +186,31 @@ class SensorModels:
             bias (walk plus any bias step) and False when the encoders
             delivered no new data.
         """
+        N, E = self.noise_layout, ERRORS_LAYOUT
         xl = x.tolist()
         th, dphi = xl[3], xl[6]
-        # encoders (4.5.1): theta_i - theta_p (+ noise), quantised.  Written
-        # in scalars: the same operations as step * floor((theta - th) / step)
-        # elementwise (math.floor is exact), at a third of numpy's cost.
+        # encoders (4.5.1): theta_i - theta_p (+ noise), quantised, in scalars
+        # (math.floor is exact; numpy for non-finite angles: its NaN)
         step = self.encoder_step
-        enc = None
-        if self.encoders.noise_std == 0:
-            try:
-                floor = math.floor
-                enc = [step * floor((v - th) / step) for v in theta.tolist()]
-            except (ValueError, OverflowError):     # a non-finite angle: numpy's NaN
-                enc = None
-        if enc is None:
-            theta_e = theta - th
-            if self.encoders.noise_std > 0:
-                theta_e = theta_e + self.encoders.noise_std * self._rng_enc.standard_normal(
-                    self.n_w)
-            enc = (step * np.floor(theta_e / step)).tolist()
+        se = self.encoders.noise_std
+        th_list = theta.tolist()
+        if se > 0:
+            th_list = [(v - th) + se * w for v, w in zip(th_list, noise[N.encoders])]
+        else:
+            th_list = [v - th for v in th_list]
+        try:
+            floor = math.floor
+            enc = [step * floor(v / step) for v in th_list]
+        except (ValueError, OverflowError):
+            enc = (step * np.floor(np.array(th_list) / step)).tolist()
         # gyroscope (4.5.2): S M^-1 Omega + b + n, random-walk bias
-        i = self._i_noise_gyro
-        if i == len(self._gyro_noise):
-            self._gyro_noise = self._rng_gyro.standard_normal((NOISE_BLOCK, 6)).tolist()
-            i = 0
-        w0, w1, w2, w3, w4, w5 = self._gyro_noise[i]
-        self._i_noise_gyro = i + 1
+        w0, w1, w2 = noise[N.gyro]
+        w3, w4, w5 = noise[N.gyro_walk]
         if walk is None:
-            walk = self.gyro_initial_bias.tolist()
+            walk = errors[E.gyro_initial_bias]
         else:
             gw = self._gyro_walk
-            b0, b1, b2 = walk.tolist() if isinstance(walk, np.ndarray) else walk
+            b0, b1, b2 = walk
             walk = [b0 + gw * w3, b1 + gw * w4, b2 + gw * w5]
         bias = walk
         faults = self.faults
@@ -204,40 +218,27 @@ class SensorModels:
             step_b = faults.bias_step(t)
             if step_b is not None:
                 bias = [walk[i] + float(step_b[i]) for i in range(3)]
-        omega = np.array([xl[7], math.sin(th) * dphi, math.cos(th) * dphi])
-        d0, d1, d2 = (self._gyro_D @ omega).tolist()
+        o0, o1, o2 = xl[7], math.sin(th) * dphi, math.cos(th) * dphi
+        g00, g01, g02, g10, g11, g12, g20, g21, g22 = errors[E.gyro_distortion]
         sg = self.gyroscope.noise_std
-        gyro = [d0 + bias[0] + sg * w0, d1 + bias[1] + sg * w1, d2 + bias[2] + sg * w2]
+        gyro = [g00 * o0 + g01 * o1 + g02 * o2 + bias[0] + sg * w0,
+                g10 * o0 + g11 * o1 + g12 * o2 + bias[1] + sg * w1,
+                g20 * o0 + g21 * o1 + g22 * o2 + bias[2] + sg * w2]
         # accelerometer (4.5.3): S M^-1 f + b + n
-        f0, f1, f2 = (self._accel_D @ np.array(self._specific_force(x, tau))).tolist()
-        ab = self._accel_bias_list
-        acc = [f0 + ab[0], f1 + ab[1], f2 + ab[2]]
+        f0, f1, f2 = self._specific_force(x, tau)
+        a00, a01, a02, a10, a11, a12, a20, a21, a22 = errors[E.accel_distortion]
+        ab0, ab1, ab2 = errors[E.accel_bias]
         sa = self.accelerometer.noise_std
-        if sa > 0:
-            i = self._i_noise_acc
-            if i == len(self._acc_noise):
-                self._acc_noise = self._rng_acc.standard_normal((NOISE_BLOCK, 3)).tolist()
-                i = 0
-            n0, n1, n2 = self._acc_noise[i]
-            self._i_noise_acc = i + 1
-            acc = [acc[0] + sa * n0, acc[1] + sa * n1, acc[2] + sa * n2]
+        n0, n1, n2 = noise[N.accelerometer]
+        acc = [a00 * f0 + a01 * f1 + a02 * f2 + ab0 + sa * n0,
+               a10 * f0 + a11 * f1 + a12 * f2 + ab1 + sa * n1,
+               a20 * f0 + a21 * f1 + a22 * f2 + ab2 + sa * n2]
         fresh = True
         if not faults.empty and previous is not None:
             enc, gyro, acc = np.array(enc), np.array(gyro), np.array(acc)
-            fresh = faults.apply(t, (enc, gyro, acc), previous)
+            fresh = faults.apply(t, (enc, gyro, acc), previous, noise[N.vibration])
             enc, gyro, acc = enc.tolist(), gyro.tolist(), acc.tolist()
         return enc, gyro, acc, walk, bias, fresh
-
-    # -- calibration the estimator may be given ------------------------------
-    def gyro_correction(self) -> np.ndarray:
-        """``M S^-1`` of the gyro (4.5.2): the matrix a perfect calibration
-        applies to the readings, ``Omega = M S^-1 (m - b)``."""
-        return np.linalg.inv(self._gyro_D)
-
-    def accelerometer_correction(self):
-        """``(M S^-1, b)`` of the accelerometer (4.5.3): a perfect calibration,
-        ``f = M S^-1 (m - b)``."""
-        return np.linalg.inv(self._accel_D), self.accel_bias.copy()
 
 
 def measurement_layout(n_w: int) -> VectorLayout:
@@ -274,12 +275,10 @@ class SensorSuite(SensorModels, LeafSystem):
 
     Attributes
     ----------
-    gyro_scale, gyro_misalignment, gyro_initial_bias : ndarray
-        The gyro's ``S`` (3), ``M`` (3 x 3) and ``b_0`` (3) in use.
-    accel_scale, accel_misalignment, accel_bias : ndarray
-        The accelerometer's ``S``, ``M`` and constant ``b`` in use.
     measurement_layout : VectorLayout
         The fields of ``measurements`` (`measurement_layout`).
+    noise_layout : VectorLayout
+        The fields of the ``noise`` input (`noise_layout`).
     """
 
     def __init__(self, params: CmdParameters | None = None,
@@ -293,11 +292,16 @@ class SensorSuite(SensorModels, LeafSystem):
         self._state_port = self.DeclareVectorInputPort("state", 8)
         self._wheel_port = self.DeclareVectorInputPort("wheel_angles", n)
         self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
-        # two state groups, each written whole per sample: the measurements
-        # (a state output port, cheap to read for the filter) and the truth
+        self._noise_port = self.DeclareVectorInputPort("noise", self.noise_layout.size)
+        self._errors_port = self.DeclareVectorInputPort("errors", N_ERROR_DRAWS)
+        self._no_noise = [0.0] * self.noise_layout.size
+        # three state groups, each written whole: the measurements (a state
+        # output port, cheap to read for the filter) and the truth per
+        # sample, the latched errors at initialization
         self.measurement_layout = M = measurement_layout(n)
         self._i_meas = self.DeclareDiscreteState(M.size)
         self._i_truth = self.DeclareDiscreteState(TRUTH_LAYOUT.size)
+        self._i_errors = self.DeclareDiscreteState(ERRORS_LAYOUT.size)
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_sample)
         self._meas_out = self.DeclareStateOutputPort("measurements", self._i_meas)
@@ -317,8 +321,26 @@ class SensorSuite(SensorModels, LeafSystem):
         T = TRUTH_LAYOUT
         self._taps["gyro_bias"] = field_port("gyro_bias", self._i_truth, T.gyro_bias)
         self._taps["sampled_state"] = field_port("sampled_state", self._i_truth, T.sampled_state)
+        self._errors_out = self.DeclareVectorOutputPort(
+            "sensor_errors", SensorErrors.SIZE, self._calc_sensor_errors,
+            prerequisites_of_calc={self.xd_ticket(),
+                                   self.input_port_ticket(self._errors_port.get_index())})
 
-    def _store(self, context, discrete_state, first):
+    # -- the run's errors ----------------------------------------------------
+    def errors_in(self, context) -> SensorErrors:
+        """The errors this context's run uses: latched at initialization, or
+        before it the transform of the ``errors`` input (what it will latch)."""
+        latched = context.get_discrete_state(self._i_errors).value()
+        if latched[ERRORS_LAYOUT.latched] > 0:
+            return SensorErrors.from_vector(latched[ERRORS_LAYOUT.drawn])
+        u = self._errors_port.Eval(context) if self._errors_port.HasValue(context) else None
+        return self.draw_errors(u)
+
+    def _calc_sensor_errors(self, context, output):
+        output.SetFromVector(self.errors_in(context).to_vector())
+
+    # -- sampling ------------------------------------------------------------
+    def _store(self, context, discrete_state, errors, first):
         M, T = self.measurement_layout, TRUTH_LAYOUT
         meas = discrete_state.get_mutable_vector(self._i_meas).get_mutable_value()
         truth = discrete_state.get_mutable_vector(self._i_truth).get_mutable_value()
@@ -327,9 +349,11 @@ class SensorSuite(SensorModels, LeafSystem):
         if not first and not self.faults.empty:
             previous = (meas[M.encoder_angles].copy(), meas[M.gyro_rates].copy(),
                         meas[M.specific_force].copy())
+        noise = (self._noise_port.Eval(context).tolist() if self._noise_port.HasValue(context)
+                 else self._no_noise)
         x = self._state_port.Eval(context)
         enc, gyro, acc, walk, bias, fresh = self.sample(
-            t, x, self._wheel_port.Eval(context), self._torque_port.Eval(context),
+            t, x, self._wheel_port.Eval(context), self._torque_port.Eval(context), noise, errors,
             None if first else truth[T.walk].tolist(), previous)
         t_enc = t if fresh else float(meas[M.t_encoders])
         # one write per group, in the layouts' order
@@ -337,11 +361,15 @@ class SensorSuite(SensorModels, LeafSystem):
         truth[:] = bias + x.tolist() + walk
 
     def _on_initialize(self, context, discrete_state):
-        self.reset()
-        self._store(context, discrete_state, True)
+        e = self.errors_in(context)
+        errors = e.to_vector() + e.gyro_distortion.ravel().tolist() \
+            + e.accel_distortion.ravel().tolist() + [1.0]
+        discrete_state.get_mutable_vector(self._i_errors).SetFromVector(errors)
+        self._store(context, discrete_state, errors, True)
 
     def _on_sample(self, context, discrete_state):
-        self._store(context, discrete_state, False)
+        self._store(context, discrete_state,
+                    context.get_discrete_state(self._i_errors).value().tolist(), False)
 
     # -- ports ---------------------------------------------------------------
     def get_state_input_port(self):
@@ -352,6 +380,12 @@ class SensorSuite(SensorModels, LeafSystem):
 
     def get_wheel_torques_input_port(self):
         return self._torque_port
+
+    def get_noise_input_port(self):
+        return self._noise_port
+
+    def get_errors_input_port(self):
+        return self._errors_port
 
     def get_measurements_output_port(self):
         return self._meas_out
@@ -376,3 +410,29 @@ class SensorSuite(SensorModels, LeafSystem):
 
     def get_sampled_state_output_port(self):
         return self._taps["sampled_state"]
+
+    def get_sensor_errors_output_port(self):
+        return self._errors_out
+
+
+#: Sampling interval (s) of the random source of per-run constants: longer
+#: than any run, so the run's errors are drawn once (`add_random_sources`).
+RUN_CONSTANT_INTERVAL_S = 1e9
+
+
+def add_random_sources(builder, suite: SensorSuite, prefix: str = "") -> dict:
+    """Add and connect the suite's randomness: a ``RandomSource`` of standard
+    normals sampled every sensor period into ``noise`` (named
+    ``prefix + "sensor_noise"``) and one of uniform numbers sampled every
+    `RUN_CONSTANT_INTERVAL_S` into ``errors`` (``prefix + "sensor_errors"``).
+    Returns ``{name: RandomSource}``; ``Diagram.SetRandomContext`` draws
+    them."""
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.primitives import RandomSource
+    noise = builder.AddNamedSystem(prefix + "sensor_noise", RandomSource(
+        RandomDistribution.kGaussian, suite.get_noise_input_port().size(), suite.period))
+    errors = builder.AddNamedSystem(prefix + "sensor_errors", RandomSource(
+        RandomDistribution.kUniform, N_ERROR_DRAWS, RUN_CONSTANT_INTERVAL_S))
+    builder.Connect(noise.get_output_port(), suite.get_noise_input_port())
+    builder.Connect(errors.get_output_port(), suite.get_errors_input_port())
+    return {noise.get_name(): noise, errors.get_name(): errors}

@@ -29,21 +29,28 @@ misalignment matrix (unit diagonal).  The sensors therefore report
     m = S M^-1 y + b + n,      n ~ N(0, noise_std^2 I) each sample,
 
 the same direction as `cmd_drake.calibration.accelerometer`'s ``distort``, so a
-calibration fitted to this sensor recovers ``b``, ``S`` and ``M``.  Scale and
-misalignment are given explicitly or drawn from the seed: ``S_j - 1`` uniform
-in ``+-scale_error_max`` (MPU9250: +-3 %) and each off-diagonal of ``M``
-uniform in ``+-cross_axis_max`` (MPU9250: +-2 %).  The gyro bias follows a
+calibration fitted to this sensor recovers ``b``, ``S`` and ``M``.  Scale,
+misalignment and bias are given explicitly or drawn per run: ``S_j - 1``
+uniform in ``+-scale_error_max`` (MPU9250: +-3 %), each off-diagonal of ``M``
+uniform in ``+-cross_axis_max`` (MPU9250: +-2 %), the bias ``N(0,
+bias_std^2)`` per axis (`draw_sensor_errors`; `SensorErrors` holds a run's
+errors).  The gyro bias follows a
 random walk (4.5.2: "largely follow a random walk about zero"),
 ``b_{k+1} = b_k + bias_random_walk sqrt(dt) w_k``, so ``Var(b_k - b_0) =
 bias_random_walk^2 k dt``; the accelerometer bias is constant (4.5.3: "relatively
 time and temperature invariant").  `GyroscopeParameters.ideal()` and
 `AccelerometerParameters.ideal()` give noise- and error-free sensors.
 
-Randomness and reproducibility
-------------------------------
-The fixed errors (scale, misalignment, initial bias) are drawn from
-``SeedSequence([seed, 1])`` of each sensor's seed (`_draw_linear_errors`), the
-per-sample noise from ``SeedSequence([seed, 2])`` (`SensorSuite`).
+Randomness lives in the Drake Context
+-------------------------------------
+Nothing here holds a random generator.  A run's errors are the transform
+`draw_sensor_errors` of `N_ERROR_DRAWS` uniform numbers, and the per-sample
+noise is standard normal numbers, both read by `SensorSuite` from input ports
+that `cmd_drake.config.ekf.add_ekf_estimator` connects to Drake
+``RandomSource`` systems; ``Diagram.SetRandomContext(context,
+RandomGenerator(seed))`` draws them, so every seed gives its own
+reproducible run and Drake's ``RandomSimulation`` / ``MonteCarloSimulation``
+work.
 """
 
 
@@ -52,6 +59,7 @@ from functools import partial
 from typing import List, Optional
 
 import numpy as np
+from scipy.special import ndtri
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.validation import count, finite_array, finite_number
@@ -81,7 +89,6 @@ def _mat3(name, value):
 
 def _check_common(prefix, p):
     _number(f"{prefix}.rate_hz", p.rate_hz, positive=True)
-    count(f"{prefix}.seed", p.seed, error=ParameterError)
     _number(f"{prefix}.noise_std", p.noise_std, nonnegative=True)
 
 
@@ -99,20 +106,6 @@ def _check_linear_errors(prefix, p):
             raise ParameterError(f"{prefix}.scale: must be positive, got {p.scale!r}")
     if p.misalignment is not None:
         _mat3(f"{prefix}.misalignment", p.misalignment)
-
-
-def _draw_linear_errors(p, rng):
-    """(scale S (3), misalignment M (3 x 3), initial bias b0 (3)) given or drawn."""
-    # Always draw all three so an explicit value for one leaves the others unchanged.
-    s_draw = 1.0 + rng.uniform(-p.scale_error_max, p.scale_error_max, 3)
-    m_draw = np.eye(3)
-    off = ~np.eye(3, dtype=bool)
-    m_draw[off] = rng.uniform(-p.cross_axis_max, p.cross_axis_max, 6)
-    b_draw = p.bias_std * rng.standard_normal(3)
-    S = s_draw if p.scale is None else np.asarray(p.scale, dtype=float)
-    M = m_draw if p.misalignment is None else np.asarray(p.misalignment, dtype=float)
-    b = b_draw if p.bias is None else np.asarray(p.bias, dtype=float)
-    return S, M, b
 
 
 # ---------------------------------------------------------------------------
@@ -133,14 +126,11 @@ class EncoderParameters:
         Std of the white angle noise ``omega_i`` of (4.5.1) added before
         quantisation (rad); 0 by default (the thesis: "no drift, and only a
         small amount of quantization error").
-    seed : int
-        Seed of the noise stream.
     """
 
     rate_hz: float = DEFAULT_RATE_HZ
     counts_per_rev: Optional[int] = None
     noise_std: float = 0.0
-    seed: int = 0
 
     def __post_init__(self):
         self.validate()
@@ -164,7 +154,7 @@ class GyroscopeParameters:
         MPU9250's total RMS rate noise at its 92 Hz filter setting.
     bias : list of 3 float or None
         Initial bias ``b_0`` (rad/s) about (p_x, p_y, p_z); None draws
-        ``N(0, bias_std^2)`` per axis from the seed.
+        ``N(0, bias_std^2)`` per axis per run.
     bias_std : float
         Std of the drawn initial bias (rad/s); 0.01 rad/s ~ 0.6 deg/s, the
         residual of a start-up calibration (uncalibrated MPU9250: +-5 deg/s).
@@ -174,11 +164,9 @@ class GyroscopeParameters:
         author's EKF assumes a nearly constant bias (Q_b = 1e-15 per step).
     scale, misalignment : optional
         ``(S_x, S_y, S_z)`` and ``M`` (unit diagonal) of (4.5.2); None draws
-        them from the seed within ``scale_error_max`` / ``cross_axis_max``.
+        them per run within ``scale_error_max`` / ``cross_axis_max``.
     scale_error_max, cross_axis_max : float
         Bounds of the drawn errors: 0.03 and 0.02 (MPU9250).
-    seed : int
-        Seed of the drawn errors and of the noise.
     """
 
     rate_hz: float = DEFAULT_RATE_HZ
@@ -190,7 +178,6 @@ class GyroscopeParameters:
     misalignment: Optional[list[list[float]]] = None
     scale_error_max: float = 0.03
     cross_axis_max: float = 0.02
-    seed: int = 0
 
     def __post_init__(self):
         self.validate()
@@ -227,13 +214,11 @@ class AccelerometerParameters:
         (MPU9250 noise density 300 ug/sqrt(Hz) gives ~0.03 m/s^2; the thesis
         describes vibration in motion as the dominant noise).
     bias : list of 3 float or None
-        Constant bias (m/s^2); None draws ``N(0, bias_std^2)`` from the seed.
+        Constant bias (m/s^2); None draws ``N(0, bias_std^2)`` per run.
     bias_std : float
         Std of the drawn bias (m/s^2): 0.05 (~5 mg, a calibrated residual).
     scale, misalignment, scale_error_max, cross_axis_max :
         As for `GyroscopeParameters` (MPU9250: +-3 %, +-2 %).
-    seed : int
-        Seed of the drawn errors and of the noise.
     """
 
     rate_hz: float = DEFAULT_RATE_HZ
@@ -245,7 +230,6 @@ class AccelerometerParameters:
     misalignment: Optional[list[list[float]]] = None
     scale_error_max: float = 0.03
     cross_axis_max: float = 0.02
-    seed: int = 0
 
     def __post_init__(self):
         self.validate()
@@ -275,3 +259,113 @@ class AccelerometerParameters:
                   misalignment=np.asarray(calibration.misalignment, dtype=float).tolist())
         kw.update(overrides)
         return cls(**kw)
+
+
+# ---------------------------------------------------------------------------
+# A run's errors
+# ---------------------------------------------------------------------------
+#: Uniform draws per run (`draw_sensor_errors`): for the gyroscope, then the
+#: accelerometer, 3 scale, 6 misalignment and 3 bias draws.
+N_ERROR_DRAWS = 24
+#: Uniform draws are kept this far from 0 and 1 (the bias's inverse normal).
+_U_MARGIN = 1e-15
+_OFF_DIAGONAL = ~np.eye(3, dtype=bool)
+
+
+def _linear_errors(p, u):
+    """(scale S (3), misalignment M (3 x 3), bias b (3)) of the parameters
+    ``p`` for the 12 uniform draws ``u``: given values win, the others are
+    drawn (always from the same draws, so giving one leaves the others)."""
+    u = np.clip(np.asarray(u, dtype=float), _U_MARGIN, 1.0 - _U_MARGIN)
+    S = 1.0 + p.scale_error_max * (2.0 * u[0:3] - 1.0)
+    M = np.eye(3)
+    M[_OFF_DIAGONAL] = p.cross_axis_max * (2.0 * u[3:9] - 1.0)
+    b = p.bias_std * ndtri(u[9:12])
+    if p.scale is not None:
+        S = np.asarray(p.scale, dtype=float)
+    if p.misalignment is not None:
+        M = np.asarray(p.misalignment, dtype=float)
+    if p.bias is not None:
+        b = np.asarray(p.bias, dtype=float)
+    return S, M, b
+
+
+@dataclass
+class SensorErrors:
+    """The errors of one run of the gyroscope (4.5.2) and the accelerometer
+    (4.5.3): scale ``S`` (3), misalignment ``M`` (3 x 3, unit diagonal) and
+    bias (3) each; the gyro's bias is its value at the start (it then walks)."""
+
+    gyro_scale: np.ndarray
+    gyro_misalignment: np.ndarray
+    gyro_initial_bias: np.ndarray
+    accel_scale: np.ndarray
+    accel_misalignment: np.ndarray
+    accel_bias: np.ndarray
+
+    #: Length of `to_vector`.
+    SIZE = 30
+
+    @classmethod
+    def none(cls) -> "SensorErrors":
+        """No errors: unit scale, no misalignment, no bias."""
+        z, one, eye = np.zeros(3), np.ones(3), np.eye(3)
+        return cls(one, eye, z, one.copy(), eye.copy(), z.copy())
+
+    @property
+    def gyro_distortion(self) -> np.ndarray:
+        """``S M^-1``: the reading of a true rate ``Omega`` is ``S M^-1 Omega + b``."""
+        return np.diag(self.gyro_scale) @ np.linalg.inv(self.gyro_misalignment)
+
+    @property
+    def accel_distortion(self) -> np.ndarray:
+        """``S M^-1`` of the accelerometer."""
+        return np.diag(self.accel_scale) @ np.linalg.inv(self.accel_misalignment)
+
+    def gyro_correction(self) -> np.ndarray:
+        """``M S^-1`` of the gyro (4.5.2): the matrix a perfect calibration
+        applies to the readings, ``Omega = M S^-1 (m - b)``."""
+        return np.linalg.inv(self.gyro_distortion)
+
+    def accelerometer_correction(self):
+        """``(M S^-1, b)`` of the accelerometer (4.5.3): a perfect calibration,
+        ``f = M S^-1 (m - b)``."""
+        return np.linalg.inv(self.accel_distortion), np.array(self.accel_bias, dtype=float)
+
+    def to_vector(self) -> list:
+        """The 30 numbers ``S_g, M_g (row-major), b_g, S_a, M_a, b_a``."""
+        return [float(v) for part in (self.gyro_scale, self.gyro_misalignment,
+                                      self.gyro_initial_bias, self.accel_scale,
+                                      self.accel_misalignment, self.accel_bias)
+                for v in np.ravel(part)]
+
+    @classmethod
+    def from_vector(cls, v) -> "SensorErrors":
+        """The inverse of `to_vector`."""
+        v = np.asarray(v, dtype=float)
+        return cls(v[0:3].copy(), v[3:12].reshape(3, 3).copy(), v[12:15].copy(),
+                   v[15:18].copy(), v[18:27].reshape(3, 3).copy(), v[27:30].copy())
+
+    def summary(self) -> dict:
+        """JSON-friendly entries for a run's summary."""
+        return {"gyro_scale": [float(v) for v in self.gyro_scale],
+                "gyro_misalignment": np.asarray(self.gyro_misalignment).tolist(),
+                "gyro_initial_bias_rad_s": [float(v) for v in self.gyro_initial_bias],
+                "accelerometer_scale": [float(v) for v in self.accel_scale],
+                "accelerometer_misalignment": np.asarray(self.accel_misalignment).tolist(),
+                "accelerometer_bias_m_s2": [float(v) for v in self.accel_bias]}
+
+
+def draw_sensor_errors(gyroscope: "GyroscopeParameters", accelerometer: "AccelerometerParameters",
+                       u) -> SensorErrors:
+    """A run's `SensorErrors` from `N_ERROR_DRAWS` uniform numbers in [0, 1)
+    (module docstring): ``S_j = 1 + scale_error_max (2 u - 1)``, each
+    off-diagonal of ``M`` ``cross_axis_max (2 u - 1)``, the bias ``bias_std
+    Phi^-1(u)``; explicit ``scale``, ``misalignment`` or ``bias`` are used as
+    given.  ``u = 0.5`` everywhere gives no error."""
+    u = np.asarray(u, dtype=float)
+    if u.shape != (N_ERROR_DRAWS,):
+        raise ParameterError(f"sensor error draws: need {N_ERROR_DRAWS} numbers, got {u.shape}")
+    Sg, Mg, bg = _linear_errors(gyroscope, u[:12])
+    Sa, Ma, ba = _linear_errors(accelerometer, u[12:])
+    return SensorErrors(Sg, Mg, bg, Sa, Ma, ba)
