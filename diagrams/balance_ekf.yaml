@@ -24,16 +24,16 @@ reference:
   target: [0.0, 1.0, 0.0]
 estimator:
   type: ekf
-  seed: 0            # seeds all three sensors (3 seed, 3 seed + 1, 3 seed + 2)
+  seed: 0            # the run's seed: every random draw (sensor errors, noise) is made in the Context
   rate_hz: 1000.0    # sensors and filter, as on the prototype
   # true / ideal: the filter knows the sensors' exact errors.  fitted: the 4.5
-  # procedures simulated on these sensors (ellipsoid fit, tilt aligned hanging
-  # from the wheel axis, gyro swing + turns, standstill biases): theta_p RMS
-  # error 1.2e-3 rad and |y - 1| 12.7 mm (ideal: 4.1e-4 rad, 0.7 mm).
+  # procedures simulated on this run's sensor errors (ellipsoid fit, tilt aligned
+  # hanging from the wheel axis, gyro swing + turns, standstill biases): theta_p
+  # RMS error 8.8e-4 rad and |y - 1| 11.7 mm (ideal: 3.2e-4 rad, 3.4 mm).
   calibrated: true
   initial_estimate: null   # null: the true start pose, theta_p and velocities 0
   filter:
-    # Tuned defaults (cmd_drake.systems.ekf.EkfParameters documents each);
+    # Tuned defaults (cmd_drake.estimation.ekf_parameters.EkfParameters documents each);
     # the author's were Q = [1e-11, 5, 5, 1e-15, 1e-15], R = 100 / 10 / 10.
     Q: [1.0e-10, 1.0e-5, 1.0e-5, 1.0e-13, 1.0e-13]
     r_encoder: 1.0e-6

@@ -23,7 +23,8 @@ controller:
   # integral (x, y, phi), position (x, y, phi), theta_p, vx, vy, dphi, dtheta_p
   Q: [1.0, 1.0, 0.01, 1.0, 1.0, 0.01, 0.0, 0.0, 0.0, 0.0, 0.0]
   # R = 100 instead of the author's 1000: on the EKF's estimate, sensor seeds 0-4
-  # give RMS errors 5.6-8.5 mm (1000: 6.6-12.0 mm, two seeds over 1 cm) for the
+  # gave RMS errors 5.6-8.5 mm (1000: 6.6-12.0 mm, two seeds over 1 cm; measured
+  # with the sensors' earlier seeded draws; now, drawn in the Context: 5.2-8.6 mm) for the
   # same peak torque (0.128 N m); on the true state 1.5 mm (1000: 2.2 mm).
   R: 100.0
   method: finite_horizon

@@ -2,9 +2,10 @@
 
 The thesis' experiment: random movements in all states for ~48 s, ending
 where they began, to measure the dead-reckoning drift (0.073 m on the
-prototype over 68 s).  Here the LQR tracks a seeded random drive
-(`RandomDriveReference`) closed on the EKF's estimate (plant -> encoders,
-gyroscope, accelerometer at 1 kHz -> EKF -> controller), and the figure shows
+prototype over 68 s).  Here the LQR tracks a random drive
+(`RandomDriveReference`, drawn with the sensors from the run's seed) closed
+on the EKF's estimate (plant -> encoders, gyroscope, accelerometer at 1 kHz
+-> EKF -> controller), and the figure shows
 position, heading, velocity, pitch, the gyro-bias estimates against the
 true biases and the covariance diagonal, like Fig 4.20::
 
@@ -57,9 +58,9 @@ def scenario(duration: float, seed: int, estimator: str = "ekf", faults=()) -> S
     """The random drive as a scenario (upright start at the origin)."""
     return Scenario(name="estimation_drive", duration=duration,
                     controller=LqrControllerConfig(),
-                    reference=RandomDriveReference(seed=seed, duration_s=duration),
+                    reference=RandomDriveReference(duration_s=duration),
                     estimator=estimator, ekf=EkfEstimatorConfig(seed=seed, faults=list(faults)),
-                    description="LQR on a seeded random drive back to the start")
+                    description="LQR on a random drive back to the start")
 
 
 def ekf_step_time_us(n: int = 3000) -> float:
@@ -128,7 +129,7 @@ def main(argv=None):
     from cmd_drake.runner import run_scenario
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--duration", type=float, default=60.0, help="simulated time (s)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the drive and the sensors")
+    parser.add_argument("--seed", type=int, default=0, help="the run's seed (drive and sensors)")
     parser.add_argument("--out", default="out/examples/estimation", help="output folder")
     parser.add_argument("--benchmark", action="store_true",
                         help="also run the ground-truth loop and time the EKF step")

@@ -381,20 +381,44 @@ class TestSystems(unittest.TestCase):
 class TestRandomDrive(unittest.TestCase):
 
     def test_starts_and_ends_at_rest_at_the_origin(self):
-        ref = RandomDriveReference(seed=2, duration_s=20.0)
+        ref = RandomDriveReference(duration_s=20.0)
         ref.validate()
+        u = np.random.default_rng(2).uniform(size=ref.n_draws)
         for t in (0.0, 20.0, 25.0):
-            np.testing.assert_allclose(ref.state(t), np.zeros(8), atol=1e-12)
+            np.testing.assert_allclose(ref.state(t, u), np.zeros(8), atol=1e-12)
         t = np.linspace(0, 20, 2001)
-        pose, rate = ref.pose_and_rate(t)
+        pose, rate = ref.pose_and_rate(t, u)
         self.assertGreater(np.max(np.abs(pose[:, :2])), 0.1)
         np.testing.assert_allclose(np.gradient(pose, t, axis=0)[5:-5], rate[5:-5], atol=2e-3)
-        x = ref.state(7.3)
+        x = ref.state(7.3, u)
         phi = x[2]
-        _, r = ref.pose_and_rate([7.3])
+        _, r = ref.pose_and_rate([7.3], u)
         np.testing.assert_allclose(x[4:6], [[math.cos(phi), math.sin(phi)],
                                             [-math.sin(phi), math.cos(phi)]] @ r[0, :2])
-        self.assertFalse(np.allclose(RandomDriveReference(seed=3).state(7.3), x))
+        self.assertFalse(np.allclose(ref.state(7.3, 1.0 - u), x))
+
+    def test_the_drive_is_drawn_in_the_context(self):
+        # the source's RandomSource draws the terms: each seed its drive, the
+        # same seed the same, and the output is the pure drive of those draws
+        ref = RandomDriveReference(duration_s=20.0)
+        source = ref.make_source()
+        drive = source.GetSubsystemByName("random_drive")
+        draws = source.GetSubsystemByName("drive_draws")
+        out = {}
+        for seed in (4, 4, 5):
+            sim = Simulator(source)
+            ctx = sim.get_mutable_context()
+            source.SetRandomContext(ctx, RandomGenerator(seed))
+            u = draws.get_output_port().Eval(draws.GetMyContextFromRoot(ctx)).copy()
+            sim.AdvanceTo(7.3)                                  # the source redraws at t = 0
+            y = source.get_output_port().Eval(ctx)
+            np.testing.assert_allclose(y, ref.state(7.3, u), rtol=0, atol=1e-12)
+            self.assertFalse(np.array_equal(
+                u, draws.get_output_port().Eval(draws.GetMyContextFromRoot(ctx))))
+            out.setdefault(seed, []).append(y)
+        np.testing.assert_array_equal(out[4][0], out[4][1])
+        self.assertFalse(np.allclose(out[4][0], out[5][0]))
+        self.assertEqual(drive.get_draws_input_port().size(), ref.n_draws)
 
 
 if __name__ == "__main__":

@@ -113,8 +113,12 @@ class TestWrongInitialEstimate(unittest.TestCase):
 class TestRandomDrive(unittest.TestCase):
 
     def test_sixty_second_drive_back_to_the_start(self):
-        s = _on_estimate(duration=60.0, initial_state=[0.0] * 8,
-                         reference=RandomDriveReference(seed=0, duration_s=60.0))
+        # run seed 1: drive and sensors are drawn in the Context from it, and
+        # its gyro biases (9e-3, -2.5e-2 rad/s in the filter's frame) are worth
+        # estimating (seed 0 draws a p-axis bias of 5e-4 rad/s, so a 10 %
+        # bound would ask for 5e-5 rad/s)
+        s = _with_ekf(_on_estimate(duration=60.0, initial_state=[0.0] * 8,
+                                   reference=RandomDriveReference(duration_s=60.0)), seed=1)
         r = run_scenario(s, plots=False)
         summ = r.summary
         x = r.states
@@ -131,6 +135,7 @@ class TestRandomDrive(unittest.TestCase):
         self.assertLess(summ["final_position_estimate_error_m"], 0.03)
         self.assertLess(summ["rms_theta_p_estimate_error_rad"], 0.005)
         est = r.estimation
+        self.assertTrue(np.all(np.abs(est["true_gyro_bias_filter_frame"][-1, :2]) > 1e-3))
         np.testing.assert_array_less(
             np.abs(est["bias_estimates"][-1, :2] - est["true_gyro_bias_filter_frame"][-1, :2]),
             0.1 * np.abs(est["true_gyro_bias_filter_frame"][-1, :2]))
