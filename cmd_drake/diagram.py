@@ -147,11 +147,10 @@ def apply_reference_config(config, builder, params):
     state (8); a constant upright origin when ``config`` is None."""
     if config is None:
         from pydrake.systems.primitives import ConstantVectorSource
-        source = ConstantVectorSource(np.zeros(8))
+        source = builder.AddSystem(ConstantVectorSource(np.zeros(8)))
     else:
-        source = config.make_source(params)
+        source = config.add_source(builder, params)
     source.set_name("reference")
-    builder.AddSystem(source)
     return source
 
 
@@ -186,14 +185,22 @@ def apply_actuators_config(config, builder, plant, command_port, params):
     return motors.get_wheel_torques_output_port(), parts
 
 
-def apply_estimator_config(config, builder, plant, applied_port, command_port, params,
-                           initial_state):
-    """Sensors and the state estimator (plant -> sensors -> filter); returns its
-    wiring (with ``ekf.get_estimated_state_output_port()``), or None when
-    ``config`` is None (the controller sees the true state)."""
+def apply_sensor_config(config, builder, plant, applied_port, params):
+    """The sensors the estimator ``config`` reads, wired to the plant (their
+    errors and noise drawn in the Context); None without an estimator."""
     if config is None:
         return None
-    return config.add_to(builder, plant, applied_port, params, initial_state, command_port)
+    return config.add_sensors(builder, plant, applied_port, params)
+
+
+def apply_estimator_config(config, builder, sensors, command_port, params, initial_state):
+    """The state estimator on ``sensors``; returns its wiring (with
+    ``ekf.get_estimated_state_output_port()``), or None when ``config`` is
+    None (the controller sees the true state).  ``command_port`` is the torque
+    command its model uses."""
+    if config is None:
+        return None
+    return config.add_filter(builder, sensors, command_port, params, initial_state)
 
 
 def connect_compensation(builder, comp, plant, estimation, params):
@@ -245,9 +252,10 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     filter_torques = command_port
     if scenario.actuators is not None and scenario.actuators.filter_torques == "applied":
         filter_torques = applied_port
-    estimation = apply_estimator_config(scenario.estimator_config, builder, plant,
-                                        applied_port, filter_torques, params,
-                                        scenario.initial_state)
+    sensors = apply_sensor_config(scenario.estimator_config, builder, plant, applied_port,
+                                  params)
+    estimation = apply_estimator_config(scenario.estimator_config, builder, sensors,
+                                        filter_torques, params, scenario.initial_state)
     state_port = plant.get_state_output_port() if estimation is None else \
         estimation.ekf.get_estimated_state_output_port()
     if actuators is not None and "compensation" in actuators:

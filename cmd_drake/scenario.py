@@ -47,9 +47,9 @@ Fields
     -> sensors -> EKF -> controller, the controller's ``state`` input the
     filter's estimate (thesis 4.5-4.6, `cmd_drake.systems.ekf`).  Either the
     word ``ekf`` (default sensors and filter) or a mapping
-    ``{type: ekf, seed: ..., filter: {...}, encoders: {...}, gyroscope: {...},
+    ``{type: ekf, calibrated: ..., filter: {...}, encoders: {...}, gyroscope: {...},
     accelerometer: {...}, ...}`` with the fields of
-    `cmd_drake.systems.ekf.EkfEstimatorConfig` (kept in ``Scenario.ekf``).
+    `cmd_drake.config.ekf.EkfEstimatorConfig` (kept in ``Scenario.ekf``).
 ``actuators``
     Absent or null (default): the controller's torques drive the plant
     directly.  A mapping (`ActuatorsConfig`): the wheel-motor effects of 4.3

@@ -131,6 +131,49 @@ class RunTest(unittest.TestCase):
         np.testing.assert_allclose(table[:, i:i + 4], log["tau"], rtol=1e-9, atol=1e-12)
 
 
+class SeedAndOverrideTest(unittest.TestCase):
+    """``--seed`` picks the run's randomness (the same seed: the same summary bit
+    for bit; another: a different one); ``--set`` / ``--scenario-text`` override
+    scenario fields, checked like the file."""
+
+    EKF = REPO / "diagrams" / "balance_ekf.yaml"
+    VOLATILE = ("wall_s", "realtime_factor", "files")
+
+    def summary(self, *args):
+        with tempfile.TemporaryDirectory() as d:
+            code, out, err = run_cli("run", self.EKF, "--duration", "0.3", "--out", d, *args)
+            self.assertEqual(code, 0, err)
+            s = json.loads((Path(d) / "summary.json").read_text())
+        return {k: v for k, v in s.items() if k not in self.VOLATILE}
+
+    def test_seed(self):
+        a, b, c = self.summary("--seed", "3"), self.summary("--seed", "3"), \
+            self.summary("--seed", "4")
+        self.assertEqual(a, b)
+        self.assertEqual(a["random_seed"], 3)
+        self.assertNotEqual(a["final_state"], c["final_state"])
+        self.assertNotEqual(a["sensor_errors"], c["sensor_errors"])
+        self.assertEqual(self.summary()["random_seed"], 0)        # the scenario's
+
+    def test_set_and_scenario_text(self):
+        s = self.summary("--set", "controller.R=10", "--scenario-text",
+                         "{reference: {target: [0, 0.5, 0]}}")
+        self.assertEqual(s["controller_info"]["R"], 10.0)
+        self.assertEqual(s["reference"], "setpoint")
+
+    def test_bad_values_are_one_line_errors(self):
+        for args, regex in ((["--set", 'controller.R="5"'], r"controller.R: must be a number"),
+                            (["--set", "controller.nope=1"], r"controller.nope: unknown field"),
+                            (["--seed", "-1"], r"--seed: .*must be in"),
+                            (["--scenario-text", "[1, 2]"], r"--scenario-text: must be a mapping")):
+            with self.subTest(args=args), tempfile.TemporaryDirectory() as d:
+                code, out, err = run_cli("run", self.EKF, "--out", Path(d) / "o", *args)
+                self.assertEqual(code, 2, err)
+                self.assertRegex(err.strip(), regex)
+                self.assertEqual(err.strip().count("\n"), 0, err)
+                self.assertFalse((Path(d) / "o").exists())
+
+
 class ErrorTest(unittest.TestCase):
     """Errors exit 2 with one line on stderr and write nothing."""
 

@@ -9,6 +9,7 @@ import math
 import unittest
 
 import numpy as np
+from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
@@ -23,7 +24,7 @@ from cmd_drake.estimation.ekf import DIAGNOSTICS, EkfCore
 from cmd_drake.estimation.ekf_parameters import AUTHOR_Q, EkfParameters
 from cmd_drake.systems.ekf import CmdEkf
 from cmd_drake.systems.plant import CmdPlant
-from cmd_drake.systems.sensor_suite import SensorSuite
+from cmd_drake.systems.sensor_suite import SensorSuite, add_random_sources
 from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
                                        GyroscopeParameters)
 
@@ -281,17 +282,17 @@ class TestParameters(unittest.TestCase):
                     EkfParameters(**kw)
 
     def test_estimator_config_loads_from_yaml(self):
-        text = ("seed: 3\nfilter: {r_pseudo: 0.5, Q: [1, 2, 3, 4, 5]}\n"
+        text = ("filter: {r_pseudo: 0.5, Q: [1, 2, 3, 4, 5]}\n"
                 "gyroscope: {noise_std: 0.002}\n")
         c = load_typed(EkfEstimatorConfig, text=text)
-        self.assertEqual(c.seed, 3)
         self.assertEqual(c.filter.r_pseudo, 0.5)
         self.assertEqual(c.filter.Q, [1, 2, 3, 4, 5])
         self.assertEqual(c.gyroscope.noise_std, 0.002)
         enc, gyro, acc = c.sensor_parameters()
-        self.assertEqual((enc.seed, gyro.seed, acc.seed), (9, 10, 11))
-        with self.assertRaisesRegex(ParameterError, r"estimator\.seed"):
-            EkfEstimatorConfig(seed=-1).validate()
+        self.assertEqual((enc, gyro.noise_std, acc), (c.encoders, 0.002, c.accelerometer))
+        with self.assertRaisesRegex(ParameterError, r"^estimator\.seed: moved: the run's seed "
+                                                    r"is the scenario's random_seed"):
+            EkfEstimatorConfig(seed=3).validate()
 
     def test_calibration_corrections(self):
         from cmd_drake.calibration import AccelerometerCalibration, PendulumCalibration
@@ -308,18 +309,18 @@ class TestSystems(unittest.TestCase):
 
     def test_ekf_ports_and_no_feedthrough(self):
         ekf = CmdEkf(P)
-        for name, size in (("measurements", 4 + 10), ("torque_command", 4)):
+        for name, size in (("measurements", 4 + 10), ("torque_command", 4), ("sensor_errors", 30),
+                           ("calibration_seed", 1)):
             self.assertEqual(ekf.GetInputPort(name).size(), size)
         for name, size in (("estimated_state", 8), ("bias_estimates", 3), ("covariance", 5),
                            ("diagnostics", len(DIAGNOSTICS))):
             self.assertEqual(ekf.GetOutputPort(name).size(), size)
         self.assertFalse(ekf.HasAnyDirectFeedthrough())
         self.assertEqual(ekf.period, 1e-3)
-        suite = SensorSuite(P)
-        self.assertFalse(suite.HasAnyDirectFeedthrough())
-        for name in ("encoder_angles", "gyro_rates", "specific_force", "sample_time",
-                     "gyro_bias", "sampled_state"):
-            self.assertTrue(suite.HasOutputPort(name))
+        with self.assertRaisesRegex(ParameterError, r"^ekf\.calibration"):
+            CmdEkf(P, calibration="perfect")
+        with self.assertRaisesRegex(ParameterError, r"^ekf\.calibration: 'fitted' needs"):
+            CmdEkf(P, calibration="fitted")
 
     def test_estimate_is_propagated_to_the_current_time(self):
         core = EkfCore(P, EkfParameters())
@@ -343,9 +344,9 @@ class TestSystems(unittest.TestCase):
         plant = b.AddSystem(CmdPlant(P))
         src = b.AddSystem(ConstantVectorSource(tau))
         b.Connect(src.get_output_port(0), plant.get_wheel_torques_input_port())
-        suite = b.AddSystem(SensorSuite(P, EncoderParameters(seed=5, noise_std=1e-4),
-                                        GyroscopeParameters(seed=6),
-                                        AccelerometerParameters(seed=7)))
+        suite = b.AddSystem(SensorSuite(P, EncoderParameters(noise_std=1e-4),
+                                        GyroscopeParameters(), AccelerometerParameters()))
+        add_random_sources(b, suite)
         ekf = b.AddSystem(CmdEkf(P, EkfParameters(accelerometer_position=[0.0, 0.0, 0.1])))
         b.Connect(plant.get_state_output_port(), suite.get_state_input_port())
         b.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())
@@ -353,8 +354,10 @@ class TestSystems(unittest.TestCase):
         b.Connect(suite.get_measurements_output_port(), ekf.get_measurements_input_port())
         b.Connect(src.get_output_port(0), ekf.get_torque_command_input_port())
         log = LogVectorOutput(suite.get_measurements_output_port(), b, DT)
-        sim = Simulator(b.Build())
+        diagram = b.Build()
+        sim = Simulator(diagram)
         ctx = sim.get_mutable_context()
+        diagram.SetRandomContext(ctx, RandomGenerator(5))
         plant.SetState(plant.GetMyMutableContextFromRoot(ctx), [0, 0, 0.3, 0.05, 0.2, -0.1, 2, 0.5],
                        np.zeros(4))
         sim.Initialize()
@@ -378,20 +381,48 @@ class TestSystems(unittest.TestCase):
 class TestRandomDrive(unittest.TestCase):
 
     def test_starts_and_ends_at_rest_at_the_origin(self):
-        ref = RandomDriveReference(seed=2, duration_s=20.0)
+        ref = RandomDriveReference(duration_s=20.0)
         ref.validate()
+        u = np.random.default_rng(2).uniform(size=ref.n_draws)
         for t in (0.0, 20.0, 25.0):
-            np.testing.assert_allclose(ref.state(t), np.zeros(8), atol=1e-12)
+            np.testing.assert_allclose(ref.state(t, u), np.zeros(8), atol=1e-12)
         t = np.linspace(0, 20, 2001)
-        pose, rate = ref.pose_and_rate(t)
+        pose, rate = ref.pose_and_rate(t, u)
         self.assertGreater(np.max(np.abs(pose[:, :2])), 0.1)
         np.testing.assert_allclose(np.gradient(pose, t, axis=0)[5:-5], rate[5:-5], atol=2e-3)
-        x = ref.state(7.3)
+        x = ref.state(7.3, u)
         phi = x[2]
-        _, r = ref.pose_and_rate([7.3])
+        _, r = ref.pose_and_rate([7.3], u)
         np.testing.assert_allclose(x[4:6], [[math.cos(phi), math.sin(phi)],
                                             [-math.sin(phi), math.cos(phi)]] @ r[0, :2])
-        self.assertFalse(np.allclose(RandomDriveReference(seed=3).state(7.3), x))
+        self.assertFalse(np.allclose(ref.state(7.3, 1.0 - u), x))
+
+    def test_the_drive_is_drawn_in_the_context(self):
+        # the reference's RandomSource ("drive_draws", added with the source by the
+        # wiring layer) draws the terms: each seed its drive, the same seed the
+        # same, and the output is the pure drive of those draws
+        from cmd_drake.config.lqr import LqrControllerConfig
+        from cmd_drake.diagram import build, make_simulator
+        from cmd_drake.scenario import Scenario
+        ref = RandomDriveReference(duration_s=20.0)
+        built = build(Scenario(name="drive", duration=8.0, controller=LqrControllerConfig(),
+                               reference=ref))
+        source = built.reference_source
+        draws = built.diagram.GetSubsystemByName("drive_draws")
+        out = {}
+        for seed in (4, 4, 5):
+            sim = make_simulator(built, RandomGenerator(seed))
+            ctx = sim.get_mutable_context()
+            u = draws.get_output_port().Eval(draws.GetMyContextFromRoot(ctx)).copy()
+            sim.AdvanceTo(7.3)                                  # the source redraws at t = 0
+            y = source.get_output_port().Eval(source.GetMyContextFromRoot(ctx))
+            np.testing.assert_allclose(y, ref.state(7.3, u), rtol=0, atol=1e-12)
+            self.assertFalse(np.array_equal(
+                u, draws.get_output_port().Eval(draws.GetMyContextFromRoot(ctx))))
+            out.setdefault(seed, []).append(y)
+        np.testing.assert_array_equal(out[4][0], out[4][1])
+        self.assertFalse(np.allclose(out[4][0], out[5][0]))
+        self.assertEqual(source.get_draws_input_port().size(), ref.n_draws)
 
 
 if __name__ == "__main__":

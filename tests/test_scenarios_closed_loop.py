@@ -7,7 +7,6 @@ gives no numbers for the square and nine-waypoint runs, so those carry the
 1 cm bound of the gap scenario on the true state.
 """
 
-import dataclasses
 import math
 import unittest
 
@@ -64,8 +63,7 @@ class GapNavigationSeedsTest(unittest.TestCase):
         scenario = load_scenario(DIAGRAMS / "gap_navigation.yaml")
         for seed in range(1, 5):
             with self.subTest(seed=seed):
-                ekf = dataclasses.replace(scenario.ekf, seed=seed)
-                s = run_scenario(scenario.replace(ekf=ekf)).summary
+                s = run_scenario(scenario.replace(random_seed=seed)).summary
                 self.assertTrue(s["upright"])
                 self.assertLess(s["rms_position_error_m"], 0.01)
                 self.assertGreater(s["min_clearance_m"], 0.02)

@@ -15,13 +15,15 @@ from typing import List, Optional, Union
 
 import numpy as np
 
+from cmd_drake.config.registry import register_estimator
 from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.faults import SensorFault, validate_faults
+from cmd_drake.systems.sensor_suite import RUN_CONSTANT_INTERVAL_S
 from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
                                        GyroscopeParameters)
-from cmd_drake.validation import count, finite_array, finite_number
+from cmd_drake.validation import finite_array, finite_number
 
 #: ``EkfEstimatorConfig.calibrated`` choices (``true`` is ``"ideal"``, ``false`` ``"none"``).
 CALIBRATION_MODES = ("ideal", "fitted", "none")
@@ -30,6 +32,7 @@ _number = partial(finite_number, error=ParameterError)
 _array = partial(finite_array, error=ParameterError)
 
 
+@register_estimator("ekf")
 @dataclass
 class EkfEstimatorConfig:
     """A scenario's ``estimator: {type: ekf, ...}``: sensors and filter.
@@ -38,10 +41,14 @@ class EkfEstimatorConfig:
     ----------
     type : str
         ``"ekf"``.
-    seed : int
-        Seeds all three sensors: the encoders get ``3 seed``, the gyroscope
-        ``3 seed + 1``, the accelerometer ``3 seed + 2`` (their own ``seed``
-        fields are overridden, so one number reproduces a run).
+    seed : None
+        Moved: the run's seed is the scenario's ``random_seed``
+        (`cmd_drake.diagram.simulate` draws every random element of the
+        diagram -- the sensors' errors and noise, the fitted calibration's
+        noise -- with ``Diagram.SetRandomContext(context,
+        RandomGenerator(random_seed))``; nothing random is held on the
+        systems).  A scenario that still sets it is refused with a one-line
+        error saying so.
     rate_hz : float
         Rate of the sensors and of the filter (Hz), 1 kHz as on the prototype.
     calibrated : {true, "ideal", "fitted", false, "none"}
@@ -50,7 +57,8 @@ class EkfEstimatorConfig:
         sensors' scale and misalignment (gyro and accelerometer), the
         accelerometer's bias and, as ``b_r``, the gyro's bias about p_z at
         the start -- more than any procedure delivers.  ``"fitted"``: the
-        result of the thesis' procedures (4.5) run on the same seeded sensors
+        result of the thesis' procedures (4.5) run on the same run's sensor
+        errors at the filter's initialization
         (`cmd_drake.calibration.simulated`): an ellipsoid fit of the
         accelerometer at rest in 200 orientations, its tilt about p_x and p_y
         aligned hanging at rest from the wheel axis (theta_p = pi; the
@@ -58,13 +66,13 @@ class EkfEstimatorConfig:
         swing against the encoders and one known turn about p_y and p_z,
         ``b_r`` and the initial ``(b_p, b_q)`` from a 2 s standstill average.
         ``false`` / ``"none"``: ``filter``'s corrections as given (identity
-        by default) and ``filter.b_r``.  Seed 0, ideal / fitted / none:
-        balance_ekf.yaml theta_p RMS estimate error 4.1e-4 / 1.2e-3 /
-        3.0e-2 rad, final ``|y - 1|`` 0.7 / 12.7 / 401 mm; gap_navigation
-        tracking RMS 7.1 / 9.99 / 113 mm.  ``fitted`` meets the bounds for
-        seed 0 but gap's 1 cm only by 8 um, a margin set by the assumed
-        turn-axis error (2 mrad), so the default stays ``ideal`` (the full
-        table is in `cmd_drake.calibration.simulated`).
+        by default) and ``filter.b_r``.  Measured (with the sensors' earlier
+        seeded draws, seed 0), ideal / fitted / none: balance_ekf.yaml
+        theta_p RMS estimate error 4.1e-4 / 1.2e-3 / 3.0e-2 rad, final
+        ``|y - 1|`` 0.7 / 12.7 / 401 mm; gap_navigation tracking RMS 7.1 /
+        9.99 / 113 mm.  ``fitted`` met gap's 1 cm only by a margin set by the
+        assumed turn-axis error (2 mrad), so the default stays ``ideal`` (the
+        full table is in `cmd_drake.calibration.simulated`).
     initial_estimate : list of 8 float or None
         The filter's initial estimate.  None: the true initial pose
         ``(x, y, phi)`` (the robot starts where it is told it is) with
@@ -92,7 +100,7 @@ class EkfEstimatorConfig:
     """
 
     type: str = "ekf"
-    seed: int = 0
+    seed: Optional[int] = None
     rate_hz: float = 1000.0
     calibrated: Union[bool, str] = True
     initial_estimate: Optional[List[float]] = None
@@ -108,7 +116,10 @@ class EkfEstimatorConfig:
     def validate(self, where: str = "estimator") -> None:
         if self.type != "ekf":
             raise ParameterError(f"{where}.type: must be 'ekf', got {self.type!r}")
-        count(f"{where}.seed", self.seed, error=ParameterError)
+        if self.seed is not None:
+            raise ParameterError(f"{where}.seed: moved: the run's seed is the scenario's "
+                                 f"random_seed (write random_seed: {self.seed!r} at the top "
+                                 f"level, or pass --seed)")
         _number(f"{where}.rate_hz", self.rate_hz, positive=True)
         self.calibration_mode(where)
         if self.initial_estimate is not None:
@@ -128,6 +139,20 @@ class EkfEstimatorConfig:
                                  f"the separate systems SensorSuite -> CmdEkf); delete the line")
         # channel ranges need n_w: checked again when the sensors are built
         validate_faults(self.faults, 1 << 30, f"{where}.faults")
+
+    # -- the wiring layer's hooks (`cmd_drake.config.EstimatorConfig`) ----------
+    def add_sensors(self, builder, plant, applied_torques, params):
+        """The sensors and their random sources (`add_ekf_sensors`)."""
+        return add_ekf_sensors(builder, plant, applied_torques, params, self)
+
+    def add_filter(self, builder, sensors, commanded_torques, params, initial_state=None):
+        """The filter on those sensors (`add_ekf_filter`)."""
+        return add_ekf_filter(builder, sensors, commanded_torques, params, self, initial_state)
+
+    @staticmethod
+    def summary(times, states, logs) -> dict:
+        """``summary.json`` entries of the run (`estimation_summary`)."""
+        return estimation_summary(times, states, logs)
 
     def calibration_mode(self, where: str = "estimator") -> str:
         """``calibrated`` as one of ``"ideal"``, ``"fitted"``, ``"none"``."""
@@ -151,13 +176,10 @@ class EkfEstimatorConfig:
         return acc, pend
 
     def sensor_parameters(self, g: float = 9.81, calibrations=None):
-        """(encoders, gyroscope, accelerometer) with the seeds of ``seed`` and
-        the errors of the calibration files."""
-        s = int(self.seed)
+        """(encoders, gyroscope, accelerometer) with the errors of the
+        calibration files."""
         acc_cal, pend_cal = calibrations if calibrations is not None else self.calibrations()
-        enc = dataclasses.replace(self.encoders, seed=3 * s)
-        gyro = dataclasses.replace(self.gyroscope, seed=3 * s + 1)
-        acc = dataclasses.replace(self.accelerometer, seed=3 * s + 2)
+        enc, gyro, acc = self.encoders, self.gyroscope, self.accelerometer
         if acc_cal is not None:
             from_cal = AccelerometerParameters.from_calibration(acc_cal, g=g)
             acc = dataclasses.replace(acc, bias=from_cal.bias, scale=from_cal.scale,
@@ -176,12 +198,16 @@ SETTLE_S = 1.0
 
 @dataclass
 class EkfEstimator:
-    """The pieces `add_ekf_estimator` adds to a diagram (and its loggers)."""
+    """The pieces `add_ekf_estimator` adds to a diagram (and its loggers):
+    the `SensorSuite` ``sensors``, the `CmdEkf` ``ekf``, the filter's
+    parameters, the configuration's ``info`` and the ``random_sources``
+    (name -> `RandomSource`)."""
 
     sensors: object
     ekf: object
     filter: EkfParameters
     info: dict
+    random_sources: dict = field(default_factory=dict)
     loggers: dict = field(default_factory=dict)
 
     def add_loggers(self, builder, period: float) -> None:
@@ -210,20 +236,24 @@ class EkfEstimator:
                 sys_ctx = port.get_system().GetMyContextFromRoot(root_context)
                 data = np.vstack([data, port.Eval(sys_ctx)[None, :]])
             out[name] = data[:len(times)]
-        out["true_gyro_bias_filter_frame"] = self.bias_in_filter_frame(out["true_gyro_bias"])
-        diag = self.ekf.get_diagnostics_output_port()
-        d = diag.Eval(self.ekf.GetMyContextFromRoot(root_context))
+        ekf_ctx = self.ekf.GetMyContextFromRoot(root_context)
+        out["filter_calibration"] = self.ekf.core.calibration(
+            ekf_ctx.get_discrete_state(0).value())
+        out["sensor_errors"] = self.sensors.errors_in(
+            self.sensors.GetMyContextFromRoot(root_context))
+        out["true_gyro_bias_filter_frame"] = self.bias_in_filter_frame(
+            out["true_gyro_bias"], out["filter_calibration"]["gyro_correction"])
+        d = self.ekf.get_diagnostics_output_port().Eval(ekf_ctx)
         out["steps"], out["rejected"] = int(d[0]), int(d[1])
         out["encoder_skipped"], out["accelerometer_skipped"] = int(d[2]), int(d[3])
         out["bias_resets"], out["encoder_rows_gated"] = int(d[4]), int(d[5])
         return out
 
-    def bias_in_filter_frame(self, gyro_bias) -> np.ndarray:
+    @staticmethod
+    def bias_in_filter_frame(gyro_bias, gyro_correction) -> np.ndarray:
         """The gyro bias (rows (N, 3) or (3,)) as the filter estimates it: the
         bias of the corrected rates, ``T_g b``."""
-        T = self.ekf.core.Tg
-        b = np.asarray(gyro_bias, dtype=float)
-        return b if T is None else b @ T.T
+        return np.asarray(gyro_bias, dtype=float) @ np.asarray(gyro_correction).T
 
 
 def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
@@ -238,7 +268,10 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
     ``ekf_rejected_readings`` (non-finite readings, never used),
     ``ekf_encoder_updates_skipped`` and ``ekf_accelerometer_updates_skipped``
     (no new data, a non-finite or an unusable reading: see `EkfCore.step`),
-    ``ekf_bias_resets`` (bias-step detections, `EkfCore._detect_bias_fault`).
+    ``ekf_bias_resets`` (bias-step detections, `EkfCore._detect_bias_fault`),
+    ``ekf_encoder_rows_gated``; and what this run drew and used:
+    ``sensor_errors`` (`SensorErrors.summary`) and ``filter_calibration``
+    (the corrections and ``b_r`` the filter ran with).
     """
     times = np.asarray(times)
     est = logs["estimated_state"]
@@ -262,67 +295,69 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
         "ekf_accelerometer_updates_skipped": logs.get("accelerometer_skipped", 0),
         "ekf_bias_resets": logs.get("bias_resets", 0),
         "ekf_encoder_rows_gated": logs.get("encoder_rows_gated", 0),
+        **({} if "sensor_errors" not in logs else
+           {"sensor_errors": logs["sensor_errors"].summary()}),
+        **({} if "filter_calibration" not in logs else
+           {"filter_calibration": {k: np.asarray(v).tolist()
+                                   for k, v in logs["filter_calibration"].items()}}),
     }
 
 
-def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
-                      config: EkfEstimatorConfig | None = None,
-                      initial_state=None, commanded_torques=None) -> EkfEstimator:
-    """Add the sensors and the EKF to ``builder``, wired plant -> sensors ->
-    EKF: a `SensorSuite` ("sensors") whose ``measurements`` feed a `CmdEkf`
-    ("ekf").
+@dataclass
+class EkfSensors:
+    """What `add_ekf_sensors` adds: the `SensorSuite` ``suite``, its random
+    sources by name and the calibration files' contents."""
 
-    Parameters
-    ----------
-    builder : DiagramBuilder
-    plant : CmdPlant (with wheel angles)
-    applied_torques : OutputPort
-        The port that drives the plant's ``wheel_torques`` (the accelerometer
-        needs the applied torque for ``dv``).
-    commanded_torques : OutputPort, optional
-        The torque command the filter's acceleration compensation uses
-        (default: ``applied_torques``).  With wheel-motor effects in the loop
-        this is the controller's command, the torque the robot means to apply
-        (it cannot measure cogging or friction).
-    params : CmdParameters
-    config : EkfEstimatorConfig, optional
-    initial_state : array_like (8), optional
-        The true initial state (only its pose is used, for the default
-        initial estimate).
+    suite: object
+    random_sources: dict
+    calibrations: tuple
 
-    Returns
-    -------
-    EkfEstimator
-        Connect ``ekf.get_estimated_state_output_port()`` to the controller.
-    """
-    from cmd_drake.systems.ekf import CmdEkf
-    from cmd_drake.systems.sensor_suite import SensorSuite
-    config = config if config is not None else EkfEstimatorConfig()
+
+def add_ekf_sensors(builder, plant, applied_torques, params: CmdParameters,
+                    config: EkfEstimatorConfig) -> EkfSensors:
+    """Add the sensors (a `SensorSuite` named "sensors") wired to the plant, and
+    their randomness: Drake ``RandomSource`` s in the Context, "sensor_noise"
+    (standard normals, one vector per sensor period) and "sensor_errors"
+    (uniform numbers, sampling interval `RUN_CONSTANT_INTERVAL_S`, longer than
+    any run).  ``applied_torques`` is the port that drives the plant's
+    ``wheel_torques`` (the accelerometer needs the applied torque for ``dv``)."""
+    from cmd_drake.systems.sensor_suite import SensorSuite, add_random_sources
     config.validate()
     calibrations = config.calibrations()
     enc, gyro, acc = config.sensor_parameters(params.g, calibrations)
-    faults = list(config.faults)
-    suite = SensorSuite(params, enc, gyro, acc, rate_hz=config.rate_hz, faults=faults)
-    suite.set_name("sensors")
+    suite = builder.AddNamedSystem("sensors", SensorSuite(
+        params, enc, gyro, acc, rate_hz=config.rate_hz, faults=list(config.faults)))
+    sources = add_random_sources(builder, suite)
+    builder.Connect(plant.get_state_output_port(), suite.get_state_input_port())
+    builder.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())
+    builder.Connect(applied_torques, suite.get_wheel_torques_input_port())
+    return EkfSensors(suite=suite, random_sources=sources, calibrations=calibrations)
+
+
+def add_ekf_filter(builder, sensors: EkfSensors, commanded_torques, params: CmdParameters,
+                   config: EkfEstimatorConfig, initial_state=None) -> EkfEstimator:
+    """Add the EKF (a `CmdEkf` named "ekf") fed by the sensors' ``measurements``.
+
+    ``commanded_torques`` is the torque command the filter's acceleration
+    compensation uses: the controller's command, the torque the robot means
+    to apply (it cannot measure cogging or friction), unless the scenario's
+    ``actuators.filter_torques`` says ``applied``.  ``initial_state`` is the
+    true initial state (only its pose is used, for the default initial
+    estimate).  With ``calibrated: fitted`` a "calibration_seed" source
+    (uniform, in the Context) seeds the simulated calibration procedures at
+    the filter's initialization.
+    """
+    from pydrake.common import RandomDistribution
+    from pydrake.systems.primitives import RandomSource
+
+    from cmd_drake.systems.ekf import CmdEkf
+    suite, sources, calibrations = sensors.suite, dict(sensors.random_sources), \
+        sensors.calibrations
+    acc = config.sensor_parameters(params.g, calibrations)[2]
     filt = config.filter.replace(rate_hz=config.rate_hz,
                                  accelerometer_position=list(map(float, acc.position)))
     mode = config.calibration_mode()
-    fitted = None
-    if mode == "fitted":
-        from cmd_drake.calibration.simulated import fit_sensor_calibration
-        fitted = fit_sensor_calibration(suite, int(config.seed))
-        filt = filt.replace(gyro_correction=fitted.gyro_correction.tolist(),
-                            accelerometer_correction=fitted.accelerometer_correction.tolist(),
-                            accelerometer_bias=fitted.accelerometer_bias.tolist(),
-                            b_r=fitted.b_r,
-                            initial_bias=[float(v) for v in fitted.initial_bias])
-    elif mode == "ideal":
-        Tg = suite.gyro_correction()
-        Ta, ba = suite.accelerometer_correction()
-        filt = filt.replace(gyro_correction=Tg.tolist(), accelerometer_correction=Ta.tolist(),
-                            accelerometer_bias=ba.tolist(),
-                            b_r=float((Tg @ suite.gyro_initial_bias)[2]))
-    else:
+    if mode == "none":
         if calibrations[0] is not None:
             filt = filt.with_accelerometer_calibration(calibrations[0], params.g)
         if calibrations[1] is not None:
@@ -333,26 +368,41 @@ def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
         x_hat0 = np.zeros(8)
         if initial_state is not None:
             x_hat0[:3] = np.asarray(initial_state, dtype=float)[:3]
-    command = commanded_torques if commanded_torques is not None else applied_torques
-    ekf = CmdEkf(params, filt, initial_state=x_hat0)
-    ekf.set_name("ekf")
-    builder.AddSystem(suite)
-    builder.AddSystem(ekf)
-    builder.Connect(plant.get_state_output_port(), suite.get_state_input_port())
-    builder.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())
-    builder.Connect(applied_torques, suite.get_wheel_torques_input_port())
+    ekf = builder.AddNamedSystem("ekf", CmdEkf(
+        params, filt, initial_state=x_hat0, sensors=suite,
+        calibration={"none": "given"}.get(mode, mode)))
     builder.Connect(suite.get_measurements_output_port(), ekf.get_measurements_input_port())
-    builder.Connect(command, ekf.get_torque_command_input_port())
-    info = {"type": "ekf", "seed": int(config.seed), "rate_hz": float(config.rate_hz),
+    builder.Connect(commanded_torques, ekf.get_torque_command_input_port())
+    if mode != "none":
+        builder.Connect(suite.get_sensor_errors_output_port(), ekf.get_sensor_errors_input_port())
+    if mode == "fitted":
+        sources["calibration_seed"] = RandomSource(RandomDistribution.kUniform, 1,
+                                                   RUN_CONSTANT_INTERVAL_S)
+        builder.AddNamedSystem("calibration_seed", sources["calibration_seed"])
+        builder.Connect(sources["calibration_seed"].get_output_port(),
+                        ekf.get_calibration_seed_input_port())
+    info = {"type": "ekf", "rate_hz": float(config.rate_hz),
             "calibrated": mode, "Q": list(map(float, filt.Q)),
-            "fitted_calibration": None if fitted is None else fitted.summary(),
             "accelerometer_calibration": config.accelerometer_calibration,
             "pendulum_calibration": config.pendulum_calibration,
             "r_encoder": filt.r_encoder, "r_accelerometer": filt.r_accelerometer,
             "r_pseudo": filt.r_pseudo, "accelerometer_gain": filt.accelerometer_gain,
             "acceleration_compensation": filt.acceleration_compensation,
-            "initial_covariance": filt.initial_covariance, "b_r": filt.b_r,
+            "initial_covariance": filt.initial_covariance,
+            "b_r": filt.b_r if mode == "none" else None,     # else per run: filter_calibration
             "initial_estimate": [float(v) for v in x_hat0],
-            "true_gyro_initial_bias": [float(v) for v in suite.gyro_initial_bias],
-            "faults": [dataclasses.asdict(f) for f in faults]}
-    return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info)
+            "random_sources": sorted(sources),
+            "faults": [dataclasses.asdict(f) for f in config.faults]}
+    return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info, random_sources=sources)
+
+
+def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
+                      config: EkfEstimatorConfig | None = None,
+                      initial_state=None, commanded_torques=None) -> EkfEstimator:
+    """`add_ekf_sensors` then `add_ekf_filter` (plant -> sensors -> EKF);
+    ``commanded_torques`` defaults to ``applied_torques``.  Connect the
+    result's ``ekf.get_estimated_state_output_port()`` to the controller."""
+    config = config if config is not None else EkfEstimatorConfig()
+    sensors = add_ekf_sensors(builder, plant, applied_torques, params, config)
+    command = commanded_torques if commanded_torques is not None else applied_torques
+    return add_ekf_filter(builder, sensors, command, params, config, initial_state)

@@ -1,6 +1,6 @@
 """Set-point and test-signal references: ``reference: {type: setpoint}`` (a pose
-step), ``{type: square_wave}`` (the PFL input test of Fig 5.1) and
-``{type: random_drive}`` (a seeded drive back to the start, Fig 4.20)."""
+step) and ``{type: square_wave}`` (the PFL input test of Fig 5.1).  The random
+drive of Fig 4.20 is in `cmd_drake.config.random_drive`."""
 
 import math
 from dataclasses import dataclass, field
@@ -81,16 +81,3 @@ class SquareWaveReference(ReferenceConfigBase):
     def make_source(self, params=None):
         from cmd_drake.systems.sources import SquareWave
         return SquareWave(self.frequency_hz, self.amplitude, size=8, active=3)
-
-
-# A seeded random drive that returns to its start (4.6, Fig 4.20); its class lives
-# with the EKF for now and gets the neutral hooks here.
-from cmd_drake.config.random_drive import RandomDriveReference  # noqa: E402
-
-for _hook in ("planned", "draw", "summary_extras", "write_outputs", "wall_boxes", "has_position"):
-    if not hasattr(RandomDriveReference, _hook):
-        setattr(RandomDriveReference, _hook, getattr(ReferenceConfigBase, _hook))
-if RandomDriveReference.make_source.__code__.co_argcount == 1:
-    _make = RandomDriveReference.make_source
-    RandomDriveReference.make_source = lambda self, params=None: _make(self)
-register_reference("random_drive")(RandomDriveReference)

@@ -32,7 +32,8 @@ CONFIG_MODULES = (
     "cmd_drake.config.pfl",
     "cmd_drake.config.references",
     "cmd_drake.config.trajectories",
-    "cmd_drake.config.estimators",
+    "cmd_drake.config.random_drive",
+    "cmd_drake.config.ekf",
 )
 
 
@@ -71,6 +72,8 @@ class ReferenceConfig(Protocol):
 
     ``make_source(params)`` returns a source system whose output port 0 is the
     reference state (8) and which may have a ``feedforward`` output;
+    ``add_source(builder, params)`` adds it to a builder (with whatever feeds
+    it, e.g. its random draws) and returns it;
     ``has_position`` says whether slots 0-2 of that vector are a pose (else
     the summary reports no position error); ``planned(params)`` the planned
     `ReferenceTrajectory` or None; ``draw`` draws it into a Meshcat;
@@ -86,6 +89,8 @@ class ReferenceConfig(Protocol):
 
     def make_source(self, params): ...
 
+    def add_source(self, builder, params): ...
+
     def planned(self, params): ...
 
     def draw(self, meshcat, params) -> None: ...
@@ -99,13 +104,23 @@ class ReferenceConfig(Protocol):
 
 @runtime_checkable
 class EstimatorConfig(Protocol):
-    """What the wiring layer needs of an ``estimator:`` config: ``add_to``
-    wires sensors and filter into a builder and returns an object with
-    ``estimated_state_port``, ``info``, ``add_loggers(builder, period)`` and
-    ``collect(context, times)``; ``summary`` turns those logs into
-    ``summary.json`` entries."""
+    """What the wiring layer needs of an ``estimator:`` config and the sensors
+    it reads.  ``add_sensors(builder, plant, applied_torques, params)`` adds
+    the sensors (and their randomness, in the Context) and returns their
+    wiring; ``add_filter(builder, sensors, commanded_torques, params,
+    initial_state)`` adds the filter on them and returns an object with
+    ``ekf.get_estimated_state_output_port()``, ``sensors``, ``info``,
+    ``add_loggers(builder, period)`` and ``collect(context, times)``;
+    ``summary(times, states, logs)`` turns those logs into ``summary.json``
+    entries."""
 
     def validate(self, where: str) -> None: ...
+
+    def add_sensors(self, builder, plant, applied_torques, params): ...
+
+    def add_filter(self, builder, sensors, commanded_torques, params, initial_state): ...
+
+    def summary(self, times, states, logs) -> dict: ...
 
 
 class ControllerConfigBase:
@@ -130,6 +145,10 @@ class ReferenceConfigBase:
 
     #: Slots 0-2 of the reference vector are a pose (x, y, phi).
     has_position = True
+
+    def add_source(self, builder, params):
+        """Add ``make_source(params)`` to ``builder`` and return it."""
+        return builder.AddSystem(self.make_source(params))
 
     def planned(self, params):
         """The planned trajectory, or None (a set point, a velocity)."""
@@ -159,9 +178,10 @@ _HOOKS = {
     "controller": (CONTROLLERS, ControllerConfig,
                    ("validate", "check_scenario", "make_controller", "logged_outputs", "period")),
     "reference": (REFERENCES, ReferenceConfig,
-                  ("validate", "make_source", "planned", "draw", "summary_extras",
+                  ("validate", "make_source", "add_source", "planned", "draw", "summary_extras",
                    "write_outputs", "wall_boxes", "has_position")),
-    "estimator": (ESTIMATORS, EstimatorConfig, ("validate", "add_to", "summary")),
+    "estimator": (ESTIMATORS, EstimatorConfig, ("validate", "add_sensors", "add_filter",
+                                                  "summary")),
 }
 
 
