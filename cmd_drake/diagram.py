@@ -162,11 +162,13 @@ def apply_controller_config(config, builder, params, reference=None):
     return controller, info
 
 
-def apply_actuators_config(config, builder, plant, command_port, params):
+def apply_actuators_config(config, builder, plant, command_port, params, model=None):
     """Wheel motors (and the thesis' compensation) between the command and the
     plant (4.3): controller -> [motor_compensation] -> wheel_motors -> plant.
     Returns ``(port that drives the plant, parts or None)``; the compensation's
-    state inputs are wired by `connect_compensation`."""
+    state inputs are wired by `connect_compensation`.  The motors are physics
+    (``params``, the plant's); the compensation assumes ``model`` (what the
+    robot's software believes, default ``params``)."""
     if config is None:
         return command_port, None
     from cmd_drake.systems.actuators import (MotorCompensation, MotorCompensationParameters,
@@ -177,7 +179,8 @@ def apply_actuators_config(config, builder, plant, command_port, params):
     parts = {"motors": motors}
     if config.compensation:
         comp = builder.AddNamedSystem("motor_compensation", MotorCompensation(
-            params, MotorCompensationParameters(model=config.motors())))
+            params if model is None else model,
+            MotorCompensationParameters(model=config.motors())))
         builder.Connect(command_port, comp.get_torque_command_input_port())
         command_port = comp.get_compensated_command_output_port()
         parts["compensation"] = comp
@@ -240,26 +243,27 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     from pydrake.systems.framework import DiagramBuilder
 
     scenario.validate()
-    params = scenario.plant
+    params = scenario.plant          # the physics: plant, sensors, motors
+    model = scenario.model_params    # what controller, planner and filter assume
     builder = DiagramBuilder()
     plant = apply_plant_config(params, builder, scenario.initial_state)
-    controller, info = apply_controller_config(scenario.controller, builder, params,
+    controller, info = apply_controller_config(scenario.controller, builder, model,
                                                scenario.reference)
-    source = apply_reference_config(scenario.reference, builder, params)
+    source = apply_reference_config(scenario.reference, builder, model)
     command_port = controller.GetOutputPort("wheel_torques")
     applied_port, actuators = apply_actuators_config(scenario.actuators, builder, plant,
-                                                     command_port, params)
+                                                     command_port, params, model)
     filter_torques = command_port
     if scenario.actuators is not None and scenario.actuators.filter_torques == "applied":
         filter_torques = applied_port
     sensors = apply_sensor_config(scenario.estimator_config, builder, plant, applied_port,
                                   params)
     estimation = apply_estimator_config(scenario.estimator_config, builder, sensors,
-                                        filter_torques, params, scenario.initial_state)
+                                        filter_torques, model, scenario.initial_state)
     state_port = plant.get_state_output_port() if estimation is None else \
         estimation.ekf.get_estimated_state_output_port()
     if actuators is not None and "compensation" in actuators:
-        connect_compensation(builder, actuators["compensation"], plant, estimation, params)
+        connect_compensation(builder, actuators["compensation"], plant, estimation, model)
     builder.Connect(state_port, controller.GetInputPort("state"))
     builder.Connect(source.get_output_port(), controller.GetInputPort("reference"))
     if controller.HasInputPort("feedforward"):

@@ -31,7 +31,12 @@ Fields
 ``description``
     Free text.
 ``plant``
-    `CmdParameters` fields (default: the thesis prototype).
+    `CmdParameters` fields (default: the thesis prototype): the physics of
+    the simulated robot (plant, sensors, motors).
+``model``
+    `CmdParameters` fields over ``plant``'s: what the model-based parts
+    (controller, planner, EKF, motor compensation) assume, for parameter
+    mismatch; absent: they know the plant exactly.
 ``initial_state``
     8 numbers ``[x, y, phi, theta_p, vx, vy, dphi, dtheta_p]`` (default zeros).
 ``reference``
@@ -127,6 +132,7 @@ class Scenario:
     controller: object
     description: str = ""
     plant: CmdParameters = field(default_factory=CmdParameters.prototype)
+    model: Optional[CmdParameters] = None
     initial_state: List[float] = field(default_factory=lambda: [0.0] * 8)
     reference: Optional[object] = None
     upright_limit_rad: float = math.pi / 2
@@ -161,6 +167,17 @@ class Scenario:
             self.plant.validate()
         except ParameterError as e:
             raise ScenarioError(f"plant.{e}") from None
+        if self.model is not None:
+            if not isinstance(self.model, CmdParameters):
+                raise ScenarioError(f"model: must be CmdParameters, got "
+                                    f"{type(self.model).__name__}")
+            try:
+                self.model.validate()
+            except ParameterError as e:
+                raise ScenarioError(f"model.{e}") from None
+            if self.model.n_w != self.plant.n_w:
+                raise ScenarioError(f"model: has {self.model.n_w} wheels, the plant "
+                                    f"{self.plant.n_w}")
         finite_vector("initial_state", self.initial_state, 8)
         finite_number("upright_limit_rad", self.upright_limit_rad, positive=True)
         if abs(self.initial_state[3]) >= self.upright_limit_rad:
@@ -193,6 +210,11 @@ class Scenario:
     @property
     def torque_limit(self) -> float:
         return float(self.controller.torque_limit)
+
+    @property
+    def model_params(self) -> CmdParameters:
+        """The parameters the model-based parts assume (``model``, else ``plant``)."""
+        return self.plant if self.model is None else self.model
 
     @property
     def estimator_config(self):
@@ -446,6 +468,10 @@ def override_scenario(scenario: Scenario, overrides: Sequence[str] = (),
         elif key == "simulator":
             changes[key] = _load_section(_simulator_schema(), value, key, source,
                                          defaults=scenario.simulator_config())
+        elif key == "model":
+            changes[key] = None if value is None else _load_section(
+                CmdParameters, value, key, source,
+                defaults=current if current is not None else scenario.plant)
         elif key in ("plant", "actuators", "ekf"):
             schema = {"plant": CmdParameters, "actuators": ActuatorsConfig,
                       "ekf": EkfEstimatorConfig}[key]
@@ -488,6 +514,13 @@ def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
                                             defaults=CmdParameters.prototype())
         except ParameterError as e:
             raise ScenarioError(f"{source}: plant.{e}") from None
+    if raw.get("model") is not None:
+        try:
+            kwargs["model"] = _load_section(CmdParameters, raw["model"], "model", source,
+                                            defaults=kwargs.get("plant",
+                                                                CmdParameters.prototype()))
+        except ParameterError as e:
+            raise ScenarioError(f"{source}: model.{e}") from None
     if raw.get("actuators") is not None:
         kwargs["actuators"] = _load_section(ActuatorsConfig, raw["actuators"], "actuators",
                                             source)

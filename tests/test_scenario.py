@@ -95,6 +95,31 @@ class BalanceYamlTest(unittest.TestCase):
         self.assertIs(CONTROLLER_TYPES["lqr"], LqrControllerConfig)
 
 
+class ModelMismatchTest(unittest.TestCase):
+    """``model:``: what controller, planner and filter assume, over the plant's
+    parameters (parameter mismatch); the plant, sensors and motors stay physics."""
+
+    def test_model_fields_over_the_plant(self):
+        s = load_scenario(text=MINIMAL + "plant: {m_p: 3.0}\nmodel: {h_p: 0.1}\n")
+        self.assertEqual(s.model.m_p, 3.0)          # the plant's value, not the prototype's
+        self.assertEqual(s.model.h_p, 0.1)
+        self.assertEqual(s.plant.h_p, CmdParameters.prototype().h_p)
+        self.assertIsNone(load_scenario(text=MINIMAL).model)
+        with self.assertRaisesRegex(ScenarioError, r"model.m_p: must be positive"):
+            load_scenario(text=MINIMAL + "model: {m_p: -1}\n")
+
+    def test_the_controller_designs_on_the_model(self):
+        from cmd_drake.diagram import build, simulate
+        base = load_scenario(DIAGRAMS / "balance.yaml").replace(duration=2.0)
+        exact = build(base)
+        wrong = build(override_scenario(base, ["model.h_p=0.11", "model.m_p=3.1"]))
+        self.assertFalse(np.allclose(exact.controller.K, wrong.controller.K))
+        self.assertEqual(wrong.plant.params, base.plant)          # the physics unchanged
+        a, b = simulate(exact), simulate(wrong)
+        self.assertTrue(b.summary["upright"])                      # robust to this mismatch
+        self.assertFalse(np.allclose(a.states, b.states))
+
+
 class OverrideTest(unittest.TestCase):
     """``--set KEY=VALUE`` / ``--scenario-text``: typed and checked like the file."""
 
