@@ -78,6 +78,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cmd_drake.control import kernels as _kernels
 from cmd_drake.control.lqr import weight_matrices
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
@@ -117,18 +118,11 @@ def tracking_error(x, x_r, integral) -> np.ndarray:
         State and reference ``[x, y, phi, theta_p, vx, vy, dphi, dtheta_p]``.
     integral : (3,) array
         World-frame integrals ``int (x_r - x, y_r - y, phi_r - phi) dt`` (7.2.5).
+
+    The arithmetic is the compiled `cmd_drake.control.kernels.tracking_error`.
     """
-    c, s = math.cos(x[2]), math.sin(x[2])
-    dx, dy = x_r[0] - x[0], x_r[1] - x[1]
-    e = np.empty(11)
-    e[0] = c * integral[0] + s * integral[1]
-    e[1] = -s * integral[0] + c * integral[1]
-    e[2] = integral[2]
-    e[3] = c * dx + s * dy
-    e[4] = -s * dx + c * dy
-    e[5] = wrap_angle(x_r[2] - x[2])
-    e[6:11] = np.asarray(x_r[3:8]) - np.asarray(x[3:8])
-    return e
+    return _kernels.tracking_error(np.asarray(x, dtype=float), np.asarray(x_r, dtype=float),
+                                   np.asarray(integral, dtype=float))
 
 
 def error_dynamics(model, e, du, x_r, dv_r, tau_r):

@@ -45,6 +45,7 @@ import math
 import numpy as np
 
 from cmd_drake.params import CmdParameters
+from cmd_drake.model import kernels as _kernels
 from cmd_drake.model.kinematics import CmdKinematics
 
 
@@ -116,6 +117,14 @@ class CmdModel:
         self.F = F
         self._rows_wheel = A
         self._rows_roller = Bq
+        self._kernel_args = (self.kernel_constants(), np.ascontiguousarray(F),
+                             np.ascontiguousarray(self.B), np.ascontiguousarray(A))
+
+    def kernel_constants(self) -> np.ndarray:
+        """The model's constants as the compiled kernels take them
+        (`cmd_drake.model.kernels`, indices ``MPHP ... MJ0``)."""
+        return np.array([self._mphp, self._m_t, self._mw_sum_l, self._J_s2, self._mgh,
+                         *self._mass_consts], dtype=float)
 
     # ------------------------------------------------------------------ M, C, G
     def mass_matrix(self, p) -> np.ndarray:
@@ -207,48 +216,17 @@ class CmdModel:
         (c, J, f depend on theta_p): eliminate the pitch row, then solve the
         symmetric 3x3 system by cofactors, about 4x faster than LAPACK here.
         The one implementation of the float dynamics: `forward_dynamics`,
-        `plant_derivative` and the sensors' specific force all call it.
+        `plant_derivative` and the sensors' specific force all call it.  The
+        arithmetic is the compiled `cmd_drake.model.kernels.dv_scalar`.
         """
-        hs, hc = self._mphp * s, self._mphp * c
-        # mu = M_b v; the theta-dependence M_b' dth v - 1/2 e4 v^T M_b' v
-        mu_x = self._m_t * vx + hs * w
-        mu_y = self._m_t * vy + self._mw_sum_l * w - hc * dth
-        ds = 2.0 * self._J_s2 * s * c
-        r0 = r0 - (hc * w * dth - w * mu_y)
-        r1 = r1 - (hs * dth * dth + w * mu_x)
-        r2 = r2 - ((hc * vx + ds * w) * dth + vx * mu_y - vy * mu_x)
-        r3 = r3 - (-(hc * vx * w + 0.5 * ds * w * w) - self._mgh * s)
-        a, b, c0, d, e, k, J0 = self._mass_consts
-        cc = c0 + hs
-        ff = -hc
-        J = J0 + self._J_s2 * s * s
-        d2 = d - ff * ff / k
-        r1b = r1 - ff * r3 / k
-        A00 = d2 * J - e * e
-        A01 = cc * e - b * J
-        A02 = b * e - cc * d2
-        A11 = a * J - cc * cc
-        A12 = b * cc - a * e
-        A22 = a * d2 - b * b
-        det = a * A00 + b * A01 + cc * A02
-        dvx = (A00 * r0 + A01 * r1b + A02 * r2) / det
-        dvy = (A01 * r0 + A11 * r1b + A12 * r2) / det
-        ddphi = (A02 * r0 + A12 * r1b + A22 * r2) / det
-        return dvx, dvy, ddphi, (r3 - ff * dvy) / k
+        return _kernels.dv_scalar(self._kernel_args[0], s, c, vx, vy, w, dth, r0, r1, r2, r3)
 
     def plant_derivative(self, s, tau, wheel_angles: bool = True) -> np.ndarray:
-        """d/dt of the plant state ``s = [p, v(, theta_1..n)]`` in one fused,
-        scalar float evaluation (the Simulator's hot path; equal to
-        `state_derivative` plus the wheel rates ``a_i . v``)."""
-        x_, y_, phi, th, vx, vy, w, dth = s[:8].tolist()
-        v = s[4:8]
-        r = (self.F @ v + self.B @ tau).tolist()
-        dv = self._dv_scalar(math.sin(th), math.cos(th), vx, vy, w, dth, *r)
-        cp, sp = math.cos(phi), math.sin(phi)
-        head = [cp * vx - sp * vy, sp * vx + cp * vy, w, dth, *dv]
-        if wheel_angles:
-            return np.concatenate([head, self._A @ v])
-        return np.array(head)
+        """d/dt of the plant state ``s = [p, v(, theta_1..n)]`` in one compiled
+        float evaluation (the Simulator's hot path, `cmd_drake.model.kernels`;
+        equal to `state_derivative` plus the wheel rates ``a_i . v``).  ``s``
+        and ``tau`` are float arrays."""
+        return _kernels.plant_derivative(s, tau, *self._kernel_args, wheel_angles)
 
     def state_derivative(self, x, tau) -> np.ndarray:
         """d/dt [p, v] (8,) for the state x = [p, v]."""

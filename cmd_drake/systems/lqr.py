@@ -27,10 +27,11 @@ import numpy as np
 
 from cmd_drake.control.lqr import (DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ,  # noqa: F401
                                    DEFAULT_TORQUE_LIMIT, design_lqr)
+from cmd_drake.control import kernels
 from cmd_drake.control.regulation import regulation_error
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
-from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
+from cmd_drake.systems.discrete_controller import DiscreteTorqueController
 from cmd_drake.validation import check_number
 
 # DEFAULT_Q_DIAG and DEFAULT_R are not used here: cmd_drake.scenario imports them from this module.
@@ -64,8 +65,8 @@ class LqrBalanceController(DiscreteTorqueController):
     Notes
     -----
     The error is formed as described in the module docstring (body-frame
-    position error, wrapped yaw).  The update is a single vectorised numpy
-    expression (a few microseconds).
+    position error, wrapped yaw).  The update is one call of the compiled
+    `cmd_drake.control.kernels.lqr_torques` (about a microsecond).
     """
 
     def __init__(self, K, rate_hz: float = DEFAULT_RATE_HZ,
@@ -77,12 +78,13 @@ class LqrBalanceController(DiscreteTorqueController):
         check_number("torque_limit", torque_limit, positive=True, allow_inf=True)
         n = K.shape[0]
         DiscreteTorqueController.__init__(self, n, 1.0 / float(rate_hz))
-        self.K = K
+        self.K = np.ascontiguousarray(K)
         self.rate_hz = float(rate_hz)
         self.torque_limit = float(torque_limit)
         self.tau_ff = np.zeros(n) if tau_ff is None else np.asarray(tau_ff, dtype=float).copy()
         if self.tau_ff.shape != (n,):
             raise ParameterError(f"tau_ff: must have n_w = {n} entries, got {self.tau_ff.shape}")
+        self._origin = np.zeros(8)
 
     # -- control law -----------------------------------------------------
     def error(self, x, x_ref=None) -> np.ndarray:
@@ -91,13 +93,15 @@ class LqrBalanceController(DiscreteTorqueController):
 
     def control(self, x, x_ref=None) -> np.ndarray:
         """``sat(tau_ff - K e)`` for state ``x`` and reference ``x_ref``."""
-        return saturate(self.tau_ff - self.K @ self.error(x, x_ref), self.torque_limit)
+        x_ref = self._origin if x_ref is None else np.asarray(x_ref, dtype=float)
+        return kernels.lqr_torques(np.asarray(x, dtype=float), x_ref, self.K, self.tau_ff,
+                                   self.torque_limit)
 
     def _update(self, context, discrete_state):
-        x = self._state_port.Eval(context)
-        x_ref = self._reference_port.Eval(context) if self._reference_port.HasValue(context) \
-            else None
-        discrete_state.set_value(self._tau_index, self.control(x, x_ref))
+        ref = self._reference_port
+        x_ref = ref.Eval(context) if ref.HasValue(context) else self._origin
+        discrete_state.set_value(self._tau_index, kernels.lqr_torques(
+            self._state_port.Eval(context), x_ref, self.K, self.tau_ff, self.torque_limit))
 
 
 def make_lqr_controller(params: CmdParameters | None = None, Q=None, R=None,

@@ -18,8 +18,8 @@ linearisation), so an LQR is designed on the plant without them.  The plant is a
 `TemplateSystem`, so it converts to AutoDiffXd (and symbolic Expression):
 Drake's ``Linearize``, ``LinearQuadraticRegulator(system, context, Q, R)`` and
 ``FiniteHorizonLinearQuadraticRegulator`` work on it directly.  The float
-instantiation evaluates `CmdModel.forward_dynamics` (fast numpy); the others
-evaluate `CmdModel.forward_dynamics_generic` (pydrake.math).
+instantiation evaluates `CmdModel.plant_derivative` (compiled, numba); the
+others evaluate `CmdModel.forward_dynamics_generic` (pydrake.math).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.kernels import plant_derivative as _plant_derivative
 from cmd_drake.params import CmdParameters
 
 
@@ -83,11 +84,11 @@ def CmdPlant_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             s = context.get_continuous_state_vector().CopyToVector()
             tau = self._torque_port.Eval(context)
-            model = self.model
-            if self._is_float:
+            if self._is_float:  # the compiled kernel (cmd_drake.model.kernels)
                 derivatives.get_mutable_vector().SetFromVector(
-                    model.plant_derivative(s, tau, self._n_z > 0))
+                    _plant_derivative(s, tau, *self.model._kernel_args, self._n_z > 0))
                 return
+            model = self.model
             from pydrake.math import cos, sin
             v = s[4:8]
             c, si = cos(s[2]), sin(s[2])

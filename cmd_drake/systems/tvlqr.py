@@ -9,16 +9,17 @@ Controller
 state holds the held torques and the three world-frame integrals ``I``
 (forward Euler, updated after the torque is computed).  Per step it reads
 three ports, looks the gain up by index (``k = round((t - t_0) / T)``,
-clamped to the grid; after ``t_f`` the last gain) and does one 4 x 11
-matrix-vector product.
+clamped to the grid; after ``t_f`` the last gain) and makes one call of the
+compiled `cmd_drake.control.kernels.tvlqr_step` (error, gain product,
+saturation and the integrals' Euler step).
 """
 
 
 import numpy as np
 
-from cmd_drake.control.tvlqr import (DEFAULT_TORQUE_LIMIT, TvlqrDesign,
-                                     tracking_error, wrap_angle)
-from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
+from cmd_drake.control import kernels
+from cmd_drake.control.tvlqr import DEFAULT_TORQUE_LIMIT, TvlqrDesign, tracking_error
+from cmd_drake.systems.discrete_controller import DiscreteTorqueController
 from cmd_drake.validation import check_number
 
 __all__ = ["TvlqrController"]
@@ -50,7 +51,8 @@ class TvlqrController(DiscreteTorqueController):
         DiscreteTorqueController.__init__(self, design.K.shape[1], design.period)
         self.design = design
         self.torque_limit = float(torque_limit)
-        self._K = design.K
+        self._K = np.ascontiguousarray(design.K, dtype=float)
+        self._zero_ff = np.zeros(self.n_w)
         self._t0 = float(design.times[0])
         self._last = len(design.times) - 1
         self._ff_port = self.DeclareVectorInputPort("feedforward", self.n_w)
@@ -61,18 +63,22 @@ class TvlqrController(DiscreteTorqueController):
 
     def control(self, t, x, x_r, tau_ff, integral):
         """``(tau, e)`` at time t (pure function of its arguments)."""
-        k = int(round((t - self._t0) / self.period))
-        k = 0 if k < 0 else (self._last if k > self._last else k)
         e = tracking_error(x, x_r, integral)
-        return saturate(tau_ff + self._K[k] @ e, self.torque_limit), e
+        return kernels.saturated_affine(np.asarray(tau_ff, dtype=float), 1.0,
+                                        self._K[self._gain_index(t)], e, self.torque_limit), e
+
+    def _gain_index(self, t):
+        k = int(round((t - self._t0) / self.period))
+        return 0 if k < 0 else (self._last if k > self._last else k)
 
     def _update(self, context, discrete_state):
         x = self._state_port.Eval(context)
         x_r = self._reference_port.Eval(context)
         tau_ff = self._ff_port.Eval(context) if self._ff_port.HasValue(context) \
-            else np.zeros(self.n_w)
+            else self._zero_ff
         integral = context.get_discrete_state(self._int_index).get_value()
-        tau, _ = self.control(context.get_time(), x, x_r, tau_ff, integral)
+        tau, integral = kernels.tvlqr_step(x, x_r, tau_ff, integral,
+                                           self._K[self._gain_index(context.get_time())],
+                                           self.torque_limit, self.period)
         discrete_state.set_value(self._tau_index, tau)
-        d = np.array([x_r[0] - x[0], x_r[1] - x[1], wrap_angle(x_r[2] - x[2])])
-        discrete_state.set_value(self._int_index, integral + self.period * d)
+        discrete_state.set_value(self._int_index, integral)

@@ -1,0 +1,200 @@
+"""Benchmark: the ground-truth and controller loops of issue 9, a baseline commit
+and the current code side by side, in one run.
+
+Printed, never asserted.  Simulated seconds per wall second (``AdvanceTo`` only,
+after a warm-up run that also loads the compiled kernels) of
+
+* ground truth: ``diagrams/balance.yaml`` (plant, 500 Hz LQR);
+* ground truth + actuators: the same through the wheel motors (saturation,
+  cogging, friction) and the thesis' compensation, fed the true state;
+* backstepping: ``body_velocity.yaml``, ``inertial_velocity.yaml``,
+  ``position.yaml``;
+* TVLQR on the true state: ``gap_navigation.yaml`` with ``estimator: none``,
+  ``pirouette.yaml``, ``square.yaml``.
+
+The baseline (``--baseline REF``, default the commit this work started from) is
+checked out into a temporary ``git worktree add --detach`` and measured in a
+subprocess whose ``PYTHONPATH`` points at it, so no old code is kept in the
+package; the worktree is removed afterwards.  Baseline and current runs are
+interleaved round by round (``--rounds``, best kept), since the machine is
+shared.  ``--profile`` instead prints, for the current code, the callbacks per
+simulated second and the own time per call of the Python callbacks (cProfile;
+the profiler roughly doubles each call's cost, compare them with each other).
+
+Run::
+
+    python benchmarks/bench_loops.py [--baseline REF] [--rounds 3] [--loops a,b] [--profile]
+"""
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+#: The commit the issue-9 work on the plant and the controllers started from.
+DEFAULT_BASELINE = "96ac450"
+
+LOOPS = {  # name: (scenario file, overrides)
+    "ground truth (balance, LQR)": ("balance.yaml", {}),
+    "ground truth + actuators": ("balance.yaml", {"actuators": True}),
+    "backstepping body velocity": ("body_velocity.yaml", {}),
+    "backstepping inertial velocity": ("inertial_velocity.yaml", {}),
+    "backstepping position": ("position.yaml", {}),
+    "TVLQR gap navigation (true state)": ("gap_navigation.yaml", {"estimator": "none"}),
+    "TVLQR pirouette": ("pirouette.yaml", {}),
+    "TVLQR square": ("square.yaml", {}),
+}
+
+
+# ----------------------------------------------------------------------------
+# worker: measures the loops of the cmd_drake on sys.path (baseline or current)
+# ----------------------------------------------------------------------------
+def _scenario(name):
+    from cmd_drake.scenario import load_scenario
+    file, overrides = LOOPS[name]
+    diagrams = Path(os.environ.get("BENCH_DIAGRAMS", ROOT / "diagrams"))
+    scenario = load_scenario(diagrams / file)
+    if overrides.get("estimator"):
+        scenario = scenario.replace(estimator=overrides["estimator"])
+    if overrides.get("actuators"):
+        from cmd_drake.config.actuators import ActuatorsConfig
+        scenario = scenario.replace(actuators=ActuatorsConfig(compensation=True))
+    return scenario
+
+
+def _simulator(scenario):
+    from pydrake.common import RandomGenerator
+    from cmd_drake.diagram import build, make_simulator
+    built = build(scenario)
+    simulator = make_simulator(built, RandomGenerator(scenario.random_seed))
+    simulator.Initialize()
+    return simulator
+
+
+def run_once(name):
+    """Simulated seconds per wall second of one run of loop ``name``."""
+    scenario = _scenario(name)
+    simulator = _simulator(scenario)
+    t0 = time.perf_counter()
+    simulator.AdvanceTo(scenario.duration)
+    return scenario.duration / (time.perf_counter() - t0)
+
+
+def worker(names):
+    out = {}
+    for name in names:
+        run_once(name)  # warm-up: imports, kernels loaded (or compiled) once
+        out[name] = run_once(name)
+    print(json.dumps(out))
+
+
+def profile(names, top):
+    """Callbacks per simulated second and own time per call (cProfile)."""
+    import cProfile
+    import pstats
+    for name in names:
+        run_once(name)
+        scenario = _scenario(name)
+        simulator = _simulator(scenario)
+        prof = cProfile.Profile()
+        prof.enable()
+        simulator.AdvanceTo(scenario.duration)
+        prof.disable()
+        stats = pstats.Stats(prof).stats
+        rows = sorted(stats.items(), key=lambda kv: -kv[1][2])[:top]
+        total = sum(v[2] for v in stats.values())
+        print(f"\n{name} ({scenario.duration:g} s simulated; {total / scenario.duration * 1e3:.1f} "
+              f"ms of profiled time per simulated s)")
+        print(f"  {'function':58s} {'calls/sim s':>11s} {'us/call':>8s} {'ms/sim s':>9s}")
+        for (file, line, func), (cc, nc, tt, ct, _) in rows:
+            where = f"{Path(file).name}:{line}({func})" if line else func
+            if nc == 1:  # AdvanceTo's own time: the framework (integrator, events, ports)
+                print(f"  {where[:58]:58s} {'-':>11s} {'-':>8s} {tt / scenario.duration * 1e3:9.2f}")
+                continue
+            print(f"  {where[:58]:58s} {nc / scenario.duration:11.0f} {tt / nc * 1e6:8.2f} "
+                  f"{tt / scenario.duration * 1e3:9.2f}")
+
+
+# ----------------------------------------------------------------------------
+# driver
+# ----------------------------------------------------------------------------
+def _measure(tree, names, extra_path=()):
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([str(tree), *extra_path])
+    env["BENCH_DIAGRAMS"] = str(Path(tree) / "diagrams")
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--loops", ",".join(names)]
+    res = subprocess.run(cmd, env=env, cwd=tree, capture_output=True, text=True)
+    if res.returncode != 0:
+        raise RuntimeError(f"worker in {tree} failed:\n{res.stderr[-3000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def _python_path_rest():
+    """PYTHONPATH entries other than this checkout (e.g. site directories)."""
+    here = str(ROOT)
+    return [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep)
+            if p and os.path.realpath(p) != os.path.realpath(here)]
+
+
+def compare(baseline, names, rounds):
+    tmp = Path(tempfile.mkdtemp(prefix="cmd_drake_baseline_"))
+    tree = tmp / "tree"
+    subprocess.run(["git", "-C", str(ROOT), "worktree", "add", "--detach", str(tree), baseline],
+                   check=True, capture_output=True)
+    try:
+        rev = subprocess.run(["git", "-C", str(tree), "rev-parse", "--short", "HEAD"],
+                             capture_output=True, text=True).stdout.strip()
+        head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                              capture_output=True, text=True).stdout.strip()
+        best = {"baseline": {}, "current": {}}
+        rest = _python_path_rest()
+        for r in range(rounds):
+            for label, where in (("baseline", tree), ("current", ROOT)):
+                rates = _measure(where, names, rest)
+                for name, v in rates.items():
+                    best[label][name] = max(best[label].get(name, 0.0), v)
+            print(f"round {r + 1}/{rounds} done", file=sys.stderr, flush=True)
+    finally:
+        subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
+                       capture_output=True)
+        shutil.rmtree(tmp, ignore_errors=True)
+    print(f"simulated s per wall s, best of {rounds} (interleaved), baseline {rev} vs "
+          f"current {head} (working tree):\n")
+    print(f"| loop | baseline {rev} | current | speed-up |")
+    print("|---|---:|---:|---:|")
+    for name in names:
+        b, c = best["baseline"][name], best["current"][name]
+        print(f"| {name} | {b:.1f} | {c:.1f} | {c / b:.2f}x |")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--baseline", default=DEFAULT_BASELINE, help="git ref of the baseline")
+    parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds (best kept)")
+    parser.add_argument("--loops", default=None,
+                        help="comma-separated subset of the loop names (default: all)")
+    parser.add_argument("--profile", action="store_true",
+                        help="profile the current code's loops instead of comparing")
+    parser.add_argument("--top", type=int, default=12, help="rows per profile")
+    parser.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    names = list(LOOPS) if args.loops is None else [n.strip() for n in args.loops.split(",")]
+    unknown = [n for n in names if n not in LOOPS]
+    if unknown:
+        parser.error(f"unknown loops {unknown}; choose from {list(LOOPS)}")
+    if args.worker:
+        worker(names)
+    elif args.profile:
+        profile(names, args.top)
+    else:
+        compare(args.baseline, names, args.rounds)
+
+
+if __name__ == "__main__":
+    main()

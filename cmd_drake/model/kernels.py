@@ -1,0 +1,90 @@
+"""Compiled (numba) kernels of the float dynamics: the Simulator's hot path.
+
+`CmdModel` keeps the readable, scalar-generic equations; these kernels are
+the float arithmetic it runs per call, compiled once with ``@njit(cache=True)``
+(the machine code is cached next to this file in ``__pycache__``, so only the
+first use on a machine compiles: README "Benchmarks").  They take the model's
+constants packed into one float array (`CmdModel.kernel_constants`) and plain
+float arrays, and perform the same floating-point operations in the same order
+as the Python code they replace (a test compares the bits of `dv_scalar`).
+
+Why: a Python `plant_derivative` cost ~9 us per call, 1,500 calls per
+simulated second under fixed-step RK3 at 2 ms; compiled it is ~1 us
+(benchmarks/BENCHMARKS.md, "Speed of the ground-truth and controller loops").
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+#: Indices into the constant array of `CmdModel.kernel_constants`.
+MPHP, M_T, MW_SUM_L, J_S2, MGH, MA, MB, MC, MD, ME, MK, MJ0 = range(12)
+N_CONSTANTS = 12
+
+
+@njit(cache=True)
+def dv_scalar(k, s, c, vx, vy, w, dth, r0, r1, r2, r3):
+    """dv from ``r = F v + B tau`` for ``s, c = sin, cos(theta_p)``
+    (`CmdModel._dv_scalar` documents the block elimination)."""
+    mphp = k[MPHP]
+    hs, hc = mphp * s, mphp * c
+    m_t, mw_sum_l, J_s2 = k[M_T], k[MW_SUM_L], k[J_S2]
+    # mu = M_b v; the theta-dependence M_b' dth v - 1/2 e4 v^T M_b' v
+    mu_x = m_t * vx + hs * w
+    mu_y = m_t * vy + mw_sum_l * w - hc * dth
+    ds = 2.0 * J_s2 * s * c
+    r0 = r0 - (hc * w * dth - w * mu_y)
+    r1 = r1 - (hs * dth * dth + w * mu_x)
+    r2 = r2 - ((hc * vx + ds * w) * dth + vx * mu_y - vy * mu_x)
+    r3 = r3 - (-(hc * vx * w + 0.5 * ds * w * w) - k[MGH] * s)
+    a, b, c0, d, e, kk, J0 = k[MA], k[MB], k[MC], k[MD], k[ME], k[MK], k[MJ0]
+    cc = c0 + hs
+    ff = -hc
+    J = J0 + J_s2 * s * s
+    d2 = d - ff * ff / kk
+    r1b = r1 - ff * r3 / kk
+    A00 = d2 * J - e * e
+    A01 = cc * e - b * J
+    A02 = b * e - cc * d2
+    A11 = a * J - cc * cc
+    A12 = b * cc - a * e
+    A22 = a * d2 - b * b
+    det = a * A00 + b * A01 + cc * A02
+    dvx = (A00 * r0 + A01 * r1b + A02 * r2) / det
+    dvy = (A01 * r0 + A11 * r1b + A12 * r2) / det
+    ddphi = (A02 * r0 + A12 * r1b + A22 * r2) / det
+    return dvx, dvy, ddphi, (r3 - ff * dvy) / kk
+
+
+@njit(cache=True)
+def plant_derivative(state, tau, k, F, B, A, wheel_angles):
+    """d/dt of ``state = [p, v(, theta_1..n)]`` under the torques ``tau``
+    (`CmdModel.plant_derivative`): the kinematics, `dv_scalar` of
+    ``F v + B tau`` and, with ``wheel_angles``, the wheel rates ``A v``."""
+    n = tau.shape[0]
+    phi, th = state[2], state[3]
+    vx, vy, w, dth = state[4], state[5], state[6], state[7]
+    r = np.empty(4)
+    for i in range(4):
+        acc = F[i, 0] * vx + F[i, 1] * vy + F[i, 2] * w + F[i, 3] * dth
+        bt = 0.0
+        for j in range(n):
+            bt += B[i, j] * tau[j]
+        r[i] = acc + bt
+    dvx, dvy, ddphi, ddth = dv_scalar(k, math.sin(th), math.cos(th), vx, vy, w, dth,
+                                      r[0], r[1], r[2], r[3])
+    cp, sp = math.cos(phi), math.sin(phi)
+    out = np.empty(8 + n if wheel_angles else 8)
+    out[0] = cp * vx - sp * vy
+    out[1] = sp * vx + cp * vy
+    out[2] = w
+    out[3] = dth
+    out[4] = dvx
+    out[5] = dvy
+    out[6] = ddphi
+    out[7] = ddth
+    if wheel_angles:
+        for i in range(n):
+            out[8 + i] = A[i, 0] * vx + A[i, 1] * vy + A[i, 2] * w + A[i, 3] * dth
+    return out
