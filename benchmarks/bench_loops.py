@@ -40,15 +40,16 @@ ROOT = Path(__file__).resolve().parents[1]
 #: The commit the issue-9 work on the plant and the controllers started from.
 DEFAULT_BASELINE = "96ac450"
 
-LOOPS = {  # name: (scenario file, overrides)
-    "ground truth (balance, LQR)": ("balance.yaml", {}),
-    "ground truth + actuators": ("balance.yaml", {"actuators": True}),
-    "backstepping body velocity": ("body_velocity.yaml", {}),
-    "backstepping inertial velocity": ("inertial_velocity.yaml", {}),
-    "backstepping position": ("position.yaml", {}),
-    "TVLQR gap navigation (true state)": ("gap_navigation.yaml", {"estimator": "none"}),
-    "TVLQR pirouette": ("pirouette.yaml", {}),
-    "TVLQR square": ("square.yaml", {}),
+LOOPS = {  # key: (label, scenario file, overrides)
+    "truth": ("ground truth (balance.yaml: plant, 500 Hz LQR)", "balance.yaml", {}),
+    "actuators": ("ground truth + actuators (motors, compensation)", "balance.yaml",
+                  {"actuators": True}),
+    "body": ("backstepping body velocity", "body_velocity.yaml", {}),
+    "inertial": ("backstepping inertial velocity", "inertial_velocity.yaml", {}),
+    "position": ("backstepping position", "position.yaml", {}),
+    "gap": ("TVLQR gap navigation, true state", "gap_navigation.yaml", {"estimator": "none"}),
+    "pirouette": ("TVLQR pirouette", "pirouette.yaml", {}),
+    "square": ("TVLQR square", "square.yaml", {}),
 }
 
 
@@ -57,7 +58,7 @@ LOOPS = {  # name: (scenario file, overrides)
 # ----------------------------------------------------------------------------
 def _scenario(name):
     from cmd_drake.scenario import load_scenario
-    file, overrides = LOOPS[name]
+    _, file, overrides = LOOPS[name]
     diagrams = Path(os.environ.get("BENCH_DIAGRAMS", ROOT / "diagrams"))
     scenario = load_scenario(diagrams / file)
     if overrides.get("estimator"):
@@ -109,7 +110,7 @@ def profile(names, top):
         stats = pstats.Stats(prof).stats
         rows = sorted(stats.items(), key=lambda kv: -kv[1][2])[:top]
         total = sum(v[2] for v in stats.values())
-        print(f"\n{name} ({scenario.duration:g} s simulated; {total / scenario.duration * 1e3:.1f} "
+        print(f"\n{LOOPS[name][0]} ({scenario.duration:g} s simulated; {total / scenario.duration * 1e3:.1f} "
               f"ms of profiled time per simulated s)")
         print(f"  {'function':58s} {'calls/sim s':>11s} {'us/call':>8s} {'ms/sim s':>9s}")
         for (file, line, func), (cc, nc, tt, ct, _) in rows:
@@ -170,7 +171,7 @@ def compare(baseline, names, rounds):
     print("|---|---:|---:|---:|")
     for name in names:
         b, c = best["baseline"][name], best["current"][name]
-        print(f"| {name} | {b:.1f} | {c:.1f} | {c / b:.2f}x |")
+        print(f"| {LOOPS[name][0]} | {b:.1f} | {c:.1f} | {c / b:.2f}x |")
 
 
 def main(argv=None):
@@ -178,7 +179,7 @@ def main(argv=None):
     parser.add_argument("--baseline", default=DEFAULT_BASELINE, help="git ref of the baseline")
     parser.add_argument("--rounds", type=int, default=3, help="interleaved rounds (best kept)")
     parser.add_argument("--loops", default=None,
-                        help="comma-separated subset of the loop names (default: all)")
+                        help=f"comma-separated subset of {','.join(LOOPS)} (default: all)")
     parser.add_argument("--profile", action="store_true",
                         help="profile the current code's loops instead of comparing")
     parser.add_argument("--top", type=int, default=12, help="rows per profile")

@@ -57,11 +57,12 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from cmd_drake.errors import DomainError, ParameterError
+from cmd_drake.control.backstepping_kernel import LIMIT_TOL as _LIMIT_TOL
 from cmd_drake.validation import check_number
 
 #: |theta_pr - theta_ss| below which the removable singularity of (5.3.14) is
-#: replaced by its limit (5.3.22).
-LIMIT_TOL = 1e-7
+#: replaced by its limit (5.3.22); one constant with the compiled update's.
+LIMIT_TOL = _LIMIT_TOL
 
 
 def _validate_positive(obj, allow_zero=()):

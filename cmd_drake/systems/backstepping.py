@@ -76,6 +76,7 @@ from typing import Optional
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from cmd_drake.control import backstepping_kernel as _kernel
 from cmd_drake.control.backstepping_laws import (BodyVelocityGains, PositionGains,
                                                  SteadyStateModel, body_velocity_law,
                                                  body_velocity_lyapunov, position_law,
@@ -87,7 +88,7 @@ from cmd_drake.control.inertial_velocity_law import (InertialVelocityGains,
 from cmd_drake.control.pfl import PartialFeedbackLinearization
 from cmd_drake.errors import DomainError, ParameterError
 from cmd_drake.params import CmdParameters
-from cmd_drake.systems.discrete_controller import DiscreteTorqueController, saturate
+from cmd_drake.systems.discrete_controller import DiscreteTorqueController
 
 MODES = ("body_velocity", "inertial_velocity", "position")
 DEFAULT_RATE_HZ = 500.0
@@ -175,6 +176,18 @@ class BacksteppingLaw:
         self.ss_model = SteadyStateModel.for_pfl(self.pfl)
         self.n_w = params.n_w
         self._last_reference = None
+        # The compiled update (cmd_drake.control.backstepping_kernel): its parameters
+        # and the model's arrays, contiguous floats.
+        model = self.pfl.model
+        self._kernel_parameters = _kernel.law_parameters(
+            mode, gains, position_gains, inner, rate_at, self.period, self.torque_limit,
+            self.max_substeps, params.r_w)
+        self._kernel_ss = (np.ascontiguousarray(self.ss_model._C),
+                           np.ascontiguousarray(self.ss_model._c_d))
+        self._kernel_model = (np.ascontiguousarray(self.pfl._M_coef), model.kernel_constants(),
+                              np.ascontiguousarray(model.F))
+        self._kernel_input = (np.ascontiguousarray(self.pfl.B_hat),
+                              np.ascontiguousarray(model.Lambda_pinv))
 
     @property
     def _bound(self):
@@ -324,10 +337,7 @@ class BacksteppingLaw:
             if ok:
                 return z, n
             n *= 2
-        raise DomainError(
-            f"law_state: the controller states {np.round(s, 6).tolist()} leave the constraint "
-            f"set within one period even with {self.max_substeps} Euler substeps (gains too "
-            f"aggressive for rate_hz = {self.rate_hz:g}, or the state left A_ss)")
+        self._raise_left_constraints(s)
 
     def lyapunov(self, x, s, ref3, theta_ss):
         """(V, V_position) at ``x`` and the law state ``s``."""
@@ -346,32 +356,51 @@ class BacksteppingLaw:
         ``theta_ss_guess`` (the previous update's steady lean) lets the steady
         lean be found by Newton's method instead of the exact bracketing search
         (`SteadyStateModel.lean`); the controller passes it except at every
-        `EXACT_LEAN_EVERY`-th update.
+        `EXACT_LEAN_EVERY`-th update.  After the checks and the steady lean the
+        update is one call of the compiled
+        `cmd_drake.control.backstepping_kernel.step`, which evaluates `rates`,
+        `advance` and `lyapunov` and the PFL torques (tests pin it to them).
         """
-        x = self.pfl.check_state(x, "state")
+        x = np.asarray(x, dtype=float)
+        if x.shape != (8,) or not _kernel.state_ok(x, self.pfl.max_lean):
+            x = self.pfl.check_state(x, "state")  # raises the documented error
         ref3 = self.reference_triple(r8)
-        if self._last_reference is None or not np.array_equal(ref3, self._last_reference):
+        key = tuple(ref3.tolist())
+        if key != self._last_reference:
             if self.mode != "position":
                 self.check_reference(ref3)
-            self._last_reference = ref3
+            self._last_reference = key
         try:
-            theta_ss = self.steady_lean(x, theta_ss_guess)
+            theta_ss = self._steady_lean_fast(x, theta_ss_guess)
         except DomainError as e:
             raise DomainError(f"state: the velocity left A_ss ({e})") from None
         if not abs(theta_ss) < self._bound:
             raise DomainError(f"state: the steady lean {theta_ss:.4g} rad of the current velocity "
                               f"is not below theta_p_max = {self._bound:.4g} (the state left the "
                               f"constraint set)")
-        w3 = self.inner_loop(x, s[2])
-        w = np.array([s[0], s[1], w3])
-        tau = saturate(self.pfl.torques(x, w), self.torque_limit)
-        V, Vp = self.lyapunov(x, s, ref3, theta_ss)
-        g = self.gains
-        slow = math.exp(-g.K_slow_theta_p * abs(x[3] - s[2]) - g.K_slow_dtheta_p * abs(x[7]))
-        u1 = s[0] if self.mode == "body_velocity" else s[0] - x[5] * x[6]
-        s_next, n = self.advance(x, s, ref3, theta_ss, self.period)
-        diag = np.array([w3, theta_ss, V, Vp, slow, u1, n], dtype=float)
+        s = np.asarray(s, dtype=float)
+        tau, s_next, diag, status = _kernel.step(
+            self._kernel_parameters, x, s, ref3, theta_ss, *self._kernel_ss,
+            *self._kernel_model, *self._kernel_input)
+        if status != _kernel.OK:
+            self._raise_left_constraints(s)
         return tau, s_next, diag
+
+    def _steady_lean_fast(self, x, guess):
+        """`steady_lean` with the Newton iteration compiled (same fallback)."""
+        target = 0.0 if self.mode == "body_velocity" else -x[4] * x[6]
+        if guess is not None and math.isfinite(guess):
+            ok, theta = _kernel.newton_lean(*self._kernel_ss, x, target, float(guess),
+                                            self.ss_model.bound)
+            if ok:
+                return theta
+        return self.ss_model.lean(x, target)
+
+    def _raise_left_constraints(self, s):
+        raise DomainError(
+            f"law_state: the controller states {np.round(s, 6).tolist()} leave the constraint "
+            f"set within one period even with {self.max_substeps} Euler substeps (gains too "
+            f"aggressive for rate_hz = {self.rate_hz:g}, or the state left A_ss)")
 
 class BacksteppingController(DiscreteTorqueController):
     """Discrete backstepping controller (module docstring).
@@ -426,7 +455,7 @@ class BacksteppingController(DiscreteTorqueController):
             self.law.check_position_bounds()
         else:
             self.law.check_reference(ref3)
-        self.law._last_reference = ref3
+        self.law._last_reference = tuple(ref3.tolist())
         discrete_state.set_value(self._law_index, s)
         discrete_state.set_value(self._tau_index, np.zeros(self.n_w))
         discrete_state.set_value(self._diag_index, np.zeros(len(DIAGNOSTICS)))
