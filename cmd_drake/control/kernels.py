@@ -51,8 +51,15 @@ def regulation_error(x, x_ref):
 def saturated_affine(tau0, sign, K, e, limit):
     """``clip(tau0 + sign K e, -limit, limit)`` per wheel (``sign = +-1``), the
     products summed left to right; NaN passes through as with ``np.clip``."""
+    tau = np.empty(K.shape[0])
+    saturated_affine_into(tau0, sign, K, e, limit, tau)
+    return tau
+
+
+@njit(cache=True)
+def saturated_affine_into(tau0, sign, K, e, limit, tau):
+    """`saturated_affine` written into ``tau``."""
     n, m = K.shape
-    tau = np.empty(n)
     for i in range(n):
         acc = 0.0
         for j in range(m):
@@ -63,13 +70,13 @@ def saturated_affine(tau0, sign, K, e, limit):
         elif t < -limit:
             t = -limit
         tau[i] = t
-    return tau
 
 
 @njit(cache=True)
-def lqr_torques(x, x_ref, K, tau_ff, limit):
-    """``sat(tau_ff - K e(x, x_ref))`` of `LqrBalanceController`."""
-    return saturated_affine(tau_ff, -1.0, K, regulation_error(x, x_ref), limit)
+def lqr_torques(x, x_ref, K, tau_ff, limit, tau):
+    """``sat(tau_ff - K e(x, x_ref))`` of `LqrBalanceController`, written into ``tau``
+    (a caller's buffer: no returned array to box, ~0.3 us a call)."""
+    saturated_affine_into(tau_ff, -1.0, K, regulation_error(x, x_ref), limit, tau)
 
 
 @njit(cache=True)

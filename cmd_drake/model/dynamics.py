@@ -117,8 +117,9 @@ class CmdModel:
         self.F = F
         self._rows_wheel = A
         self._rows_roller = Bq
-        self._kernel_args = (self.kernel_constants(), np.ascontiguousarray(F),
-                             np.ascontiguousarray(self.B), np.ascontiguousarray(A))
+        self._kernel_constants = self.kernel_constants()
+        #: The model as `cmd_drake.model.kernels.plant_derivative` takes it.
+        self.kernel_pack = _kernels.pack(self._kernel_constants, F, self.B, A)
 
     def kernel_constants(self) -> np.ndarray:
         """The model's constants as the compiled kernels take them
@@ -219,14 +220,18 @@ class CmdModel:
         `plant_derivative` and the sensors' specific force all call it.  The
         arithmetic is the compiled `cmd_drake.model.kernels.dv_scalar`.
         """
-        return _kernels.dv_scalar(self._kernel_args[0], s, c, vx, vy, w, dth, r0, r1, r2, r3)
+        return _kernels.dv_scalar(self._kernel_constants, s, c, vx, vy, w, dth, r0, r1, r2, r3)
 
     def plant_derivative(self, s, tau, wheel_angles: bool = True) -> np.ndarray:
         """d/dt of the plant state ``s = [p, v(, theta_1..n)]`` in one compiled
         float evaluation (the Simulator's hot path, `cmd_drake.model.kernels`;
         equal to `state_derivative` plus the wheel rates ``a_i . v``).  ``s``
         and ``tau`` are float arrays."""
-        return _kernels.plant_derivative(s, tau, *self._kernel_args, wheel_angles)
+        s = np.asarray(s, dtype=float)
+        out = np.empty(8 + self.n_w if wheel_angles else 8)
+        _kernels.plant_derivative(s, np.asarray(tau, dtype=float), self.kernel_pack,
+                                  bool(wheel_angles), out)
+        return out
 
     def state_derivative(self, x, tau) -> np.ndarray:
         """d/dt [p, v] (8,) for the state x = [p, v]."""

@@ -57,25 +57,37 @@ def dv_scalar(k, s, c, vx, vy, w, dth, r0, r1, r2, r3):
     return dvx, dvy, ddphi, (r3 - ff * dvy) / kk
 
 
+def pack(constants, F, B, A):
+    """One float array ``[constants (12), F (4x4), B (4 x n), A (n x 4)]``, row-major:
+    the argument of `plant_derivative` (one array converts faster than four)."""
+    return np.ascontiguousarray(np.concatenate(
+        [constants, np.ravel(F), np.ravel(B), np.ravel(A)]), dtype=float)
+
+
 @njit(cache=True)
-def plant_derivative(state, tau, k, F, B, A, wheel_angles):
+def plant_derivative(state, tau, packed, wheel_angles, out):
     """d/dt of ``state = [p, v(, theta_1..n)]`` under the torques ``tau``
-    (`CmdModel.plant_derivative`): the kinematics, `dv_scalar` of
-    ``F v + B tau`` and, with ``wheel_angles``, the wheel rates ``A v``."""
+    (`CmdModel.plant_derivative`), written into ``out``: the kinematics,
+    `dv_scalar` of ``F v + B tau`` and, with ``wheel_angles``, the wheel rates
+    ``A v``.  ``packed`` is `pack` of the model's arrays.  Writing into a
+    caller's buffer saves the boxing of a returned array (~0.3 us a call)."""
     n = tau.shape[0]
+    k = packed[:N_CONSTANTS]
+    F = packed[N_CONSTANTS:N_CONSTANTS + 16]
+    B = packed[N_CONSTANTS + 16:N_CONSTANTS + 16 + 4 * n]
+    A = packed[N_CONSTANTS + 16 + 4 * n:N_CONSTANTS + 16 + 8 * n]
     phi, th = state[2], state[3]
     vx, vy, w, dth = state[4], state[5], state[6], state[7]
     r = np.empty(4)
     for i in range(4):
-        acc = F[i, 0] * vx + F[i, 1] * vy + F[i, 2] * w + F[i, 3] * dth
+        acc = F[4 * i] * vx + F[4 * i + 1] * vy + F[4 * i + 2] * w + F[4 * i + 3] * dth
         bt = 0.0
         for j in range(n):
-            bt += B[i, j] * tau[j]
+            bt += B[n * i + j] * tau[j]
         r[i] = acc + bt
     dvx, dvy, ddphi, ddth = dv_scalar(k, math.sin(th), math.cos(th), vx, vy, w, dth,
                                       r[0], r[1], r[2], r[3])
     cp, sp = math.cos(phi), math.sin(phi)
-    out = np.empty(8 + n if wheel_angles else 8)
     out[0] = cp * vx - sp * vy
     out[1] = sp * vx + cp * vy
     out[2] = w
@@ -86,5 +98,5 @@ def plant_derivative(state, tau, k, F, B, A, wheel_angles):
     out[7] = ddth
     if wheel_angles:
         for i in range(n):
-            out[8 + i] = A[i, 0] * vx + A[i, 1] * vy + A[i, 2] * w + A[i, 3] * dth
-    return out
+            out[8 + i] = (A[4 * i] * vx + A[4 * i + 1] * vy + A[4 * i + 2] * w
+                          + A[4 * i + 3] * dth)

@@ -94,14 +94,18 @@ class LqrBalanceController(DiscreteTorqueController):
     def control(self, x, x_ref=None) -> np.ndarray:
         """``sat(tau_ff - K e)`` for state ``x`` and reference ``x_ref``."""
         x_ref = self._origin if x_ref is None else np.asarray(x_ref, dtype=float)
-        return kernels.lqr_torques(np.asarray(x, dtype=float), x_ref, self.K, self.tau_ff,
-                                   self.torque_limit)
+        tau = np.empty(self.n_w)
+        kernels.lqr_torques(np.asarray(x, dtype=float), x_ref, self.K, self.tau_ff,
+                            self.torque_limit, tau)
+        return tau
 
     def _update(self, context, discrete_state):
         ref = self._reference_port
         x_ref = ref.Eval(context) if ref.HasValue(context) else self._origin
-        discrete_state.set_value(self._tau_index, kernels.lqr_torques(
-            self._state_port.Eval(context), x_ref, self.K, self.tau_ff, self.torque_limit))
+        tau = np.empty(self.n_w)
+        kernels.lqr_torques(self._state_port.Eval(context), x_ref, self.K, self.tau_ff,
+                            self.torque_limit, tau)
+        discrete_state.set_value(self._tau_index, tau)
 
 
 def make_lqr_controller(params: CmdParameters | None = None, Q=None, R=None,

@@ -48,6 +48,9 @@ def CmdPlant_(T):
             n = params.n_w
             self.n_w = n
             self._is_float = T == float
+            if self._is_float:  # the compiled derivative's arguments
+                self._pack = self.model.kernel_pack
+                self._n_x = 8 + (n if wheel_angles else 0)
             self.has_wheel_angles = bool(wheel_angles)
             self._n_z = n if wheel_angles else 0
             # A plain continuous state [p, v, theta]: no (q, v) split, since
@@ -74,20 +77,21 @@ def CmdPlant_(T):
                             initial_state=other.initial_state)
 
         def _calc_state(self, context, output):
-            s = context.get_continuous_state_vector().CopyToVector()
-            output.SetFromVector(s[:8])
+            output.SetFromVector(context.get_continuous_state().CopyToVector()[:8])
 
         def _calc_wheel_angles(self, context, output):
-            s = context.get_continuous_state_vector().CopyToVector()
-            output.SetFromVector(s[8:])
+            output.SetFromVector(context.get_continuous_state().CopyToVector()[8:])
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if self._is_float:  # the compiled kernel (cmd_drake.model.kernels)
+                out = np.empty(self._n_x)  # per call: the system may serve several threads
+                _plant_derivative(context.get_continuous_state().CopyToVector(),
+                                  self._torque_port.Eval(context), self._pack,
+                                  self.has_wheel_angles, out)
+                derivatives.SetFromVector(out)
+                return
             s = context.get_continuous_state_vector().CopyToVector()
             tau = self._torque_port.Eval(context)
-            if self._is_float:  # the compiled kernel (cmd_drake.model.kernels)
-                derivatives.get_mutable_vector().SetFromVector(
-                    _plant_derivative(s, tau, *self.model._kernel_args, self._n_z > 0))
-                return
             model = self.model
             from pydrake.math import cos, sin
             v = s[4:8]
