@@ -57,199 +57,48 @@ loop-free as long as the estimator's output is held in discrete state.
 Both blocks are float-only (not scalar-convertible); linearise the plant
 without them.
 
-Cost: `WheelMotors.torques` ~8 us, the output port ~21 us per evaluation
-(three input evaluations); it is evaluated at every integrator stage.  The
-48 cycles/rev cogging also shortens the error-controlled steps: plant alone
-~120 simulated s per wall s, plant + motors ~17 (measured, Drake 1.51.1).
+The arithmetic (and the parameter dataclasses) are pure math in
+`cmd_drake.model.motors`; the blocks evaluate its compiled kernels
+(`motor_torques`, `compensated_command`), one call per output evaluation.
+Both outputs are evaluated at every integrator stage (they depend on the
+plant's continuous state).  They are not held per control tick: cogging
+changes with the wheel angle within a tick (48 cycles/rev at 33 rad/s is a
+250 Hz ripple against the 500 Hz control rate) and the friction with the
+wheel rate, so holding them would change the physics, not only the rounding.
+Cost: ~21 us per output evaluation in numpy, now ~3 us plus the port
+evaluations (benchmarks/BENCHMARKS.md, "Speed of the ground-truth and
+controller loops").  The 48 cycles/rev cogging also shortens the
+error-controlled steps: plant alone ~120 simulated s per wall s, plant +
+motors ~17 (measured with numpy, Drake 1.51.1).
 """
 
-
-from dataclasses import dataclass, field
-from typing import List, Optional
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from cmd_drake.errors import ParameterError
 from cmd_drake.model.kinematics import CmdKinematics
-from cmd_drake.params import CmdParameters, check_number
+from cmd_drake.model.motors import (
+    COGGING_CYCLES_PER_REV, DEFAULT_COGGING_AMPLITUDE, PROTOTYPE_KINETIC_FRICTION,
+    CoggingModel, CoggingParameters, MotorCompensationParameters, WheelMotorParameters,
+    compensated_command, kinetic_friction, motor_torques, pack_motor_model)
+from cmd_drake.params import CmdParameters
 
-#: Kinetic friction torque of the prototype's motors, F_N mu_k (N m), 4.3.
-PROTOTYPE_KINETIC_FRICTION = 3.5e-3
-#: Dominant cogging frequency (cycles per revolution), Fig 4.9b.
-COGGING_CYCLES_PER_REV = 48
-#: Default amplitude of the 48 cycles/rev component (N m), read off Fig 4.9a.
-DEFAULT_COGGING_AMPLITUDE = 2.5e-3
-
-
-def _bool(name, value):
-    if not isinstance(value, bool):
-        raise ParameterError(f"{name}: must be true or false, got {value!r}")
-
-
-@dataclass
-class CoggingParameters:
-    """Cogging torque as a Fourier series in the wheel angle relative to the body.
-
-    Attributes
-    ----------
-    harmonics : list of int
-        Frequencies ``n_k`` in cycles per revolution (default ``[48]``).
-    amplitudes : list of float
-        ``A_k`` (N m), one per harmonic.
-    phases : list of float
-        ``phase_k`` (rad), one per harmonic.
-    wheel_offsets : list of float
-        Angle offset of each motor's pattern (rad), n_w entries or empty (zeros).
-    """
-
-    harmonics: List[int] = field(default_factory=lambda: [COGGING_CYCLES_PER_REV])
-    amplitudes: List[float] = field(default_factory=lambda: [DEFAULT_COGGING_AMPLITUDE])
-    phases: List[float] = field(default_factory=lambda: [0.0])
-    wheel_offsets: List[float] = field(default_factory=list)
-
-    def __post_init__(self):
-        self.validate()
-
-    def validate(self) -> None:
-        k = len(self.harmonics)
-        if len(self.amplitudes) != k or len(self.phases) != k:
-            raise ParameterError(
-                f"cogging: harmonics, amplitudes and phases must have equal lengths, got "
-                f"{k}, {len(self.amplitudes)}, {len(self.phases)}")
-        for i, n in enumerate(self.harmonics):
-            if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n <= 0:
-                raise ParameterError(
-                    f"cogging.harmonics[{i}]: must be a positive integer (cycles/rev), got {n!r}")
-        for i, a in enumerate(self.amplitudes):
-            check_number(f"cogging.amplitudes[{i}]", a)
-        for i, a in enumerate(self.phases):
-            check_number(f"cogging.phases[{i}]", a)
-        for i, a in enumerate(self.wheel_offsets):
-            check_number(f"cogging.wheel_offsets[{i}]", a)
-
-
-@dataclass
-class WheelMotorParameters:
-    """Switches and constants of `WheelMotors` (module docstring).
-
-    Attributes
-    ----------
-    saturation : bool
-        Clip the command to ``+-torque_limit``.
-    torque_limit : float or None
-        N m; None takes ``params.motor.controller_torque_limit``.
-    cogging : bool
-        Add the cogging torque.
-    cogging_model : CoggingParameters
-    friction : bool
-        Add the kinetic friction.
-    kinetic_friction : float
-        ``F_N mu_k`` (N m), 3.5e-3 on the prototype.
-    friction_rate_width : float
-        Width of the tanh sign (rad/s).
-    """
-
-    saturation: bool = True
-    torque_limit: Optional[float] = None
-    cogging: bool = True
-    cogging_model: CoggingParameters = field(default_factory=CoggingParameters)
-    friction: bool = True
-    kinetic_friction: float = PROTOTYPE_KINETIC_FRICTION
-    friction_rate_width: float = 0.1
-
-    def __post_init__(self):
-        self.validate()
-
-    def validate(self) -> None:
-        _bool("motors.saturation", self.saturation)
-        _bool("motors.cogging", self.cogging)
-        _bool("motors.friction", self.friction)
-        if self.torque_limit is not None:
-            check_number("motors.torque_limit", self.torque_limit, positive=True)
-        self.cogging_model.validate()
-        check_number("motors.kinetic_friction", self.kinetic_friction, nonnegative=True)
-        check_number("motors.friction_rate_width", self.friction_rate_width, positive=True)
-
-    @classmethod
-    def ideal(cls, **overrides) -> "WheelMotorParameters":
-        """Motors without saturation, cogging or friction (a pass-through)."""
-        kw = dict(saturation=False, cogging=False, friction=False)
-        kw.update(overrides)
-        return cls(**kw)
-
-
-@dataclass
-class MotorCompensationParameters:
-    """Switches of `MotorCompensation` and the motor model it assumes.
-
-    Attributes
-    ----------
-    cogging : bool
-        Add the cogging feed-forward ``-tau_c(theta_e)``.
-    friction : bool
-        Add the friction offset ``+tau_k0 tanh(dtheta_e / width)``.
-    model : WheelMotorParameters
-        The motor model (its ``cogging_model``, ``kinetic_friction`` and
-        ``friction_rate_width``; its switches and saturation are ignored).
-    """
-
-    cogging: bool = True
-    friction: bool = True
-    model: WheelMotorParameters = field(default_factory=WheelMotorParameters)
-
-    def __post_init__(self):
-        self.validate()
-
-    def validate(self) -> None:
-        _bool("compensation.cogging", self.cogging)
-        _bool("compensation.friction", self.friction)
-        self.model.validate()
-
-
-class CoggingModel:
-    """Vectorised ``tau_c(theta_e)`` for n_w wheels (pure math)."""
-
-    def __init__(self, cogging: CoggingParameters, n_w: int):
-        cogging.validate()
-        self.n = np.asarray(cogging.harmonics, dtype=float)
-        self.A = np.asarray(cogging.amplitudes, dtype=float)
-        self.phase = np.asarray(cogging.phases, dtype=float)
-        offsets = np.asarray(cogging.wheel_offsets, dtype=float)
-        if offsets.size not in (0, n_w):
-            raise ParameterError(
-                f"cogging.wheel_offsets: must hold 0 or n_w = {n_w} angles, got {offsets.size}")
-        self.offsets = offsets if offsets.size else np.zeros(n_w)
-        # Fast path for the common one-harmonic model (a few us per call).
-        self._single = len(self.n) == 1
-        if self._single:
-            self._n0, self._A0 = float(self.n[0]), float(self.A[0])
-            self._phase_i = self._n0 * self.offsets + float(self.phase[0])
-
-    def __call__(self, theta_e) -> np.ndarray:
-        """Cogging torque on each wheel (N m) at the relative angles ``theta_e``
-        (shape (..., n_w))."""
-        theta_e = np.asarray(theta_e, dtype=float)
-        if self._single:
-            return self._A0 * np.sin(self._n0 * theta_e + self._phase_i)
-        arg = np.multiply.outer(theta_e + self.offsets, self.n)
-        return np.sin(arg + self.phase) @ self.A
-
-
-def kinetic_friction(dtheta_e, tau_k0: float, width: float) -> np.ndarray:
-    """Smoothed (4.3.1): ``-tau_k0 tanh(dtheta_e / width)`` (N m)."""
-    return -tau_k0 * np.tanh(np.asarray(dtheta_e, dtype=float) / width)
-
+# The parameters and the vectorised models live in cmd_drake.model.motors and are
+# imported from here too (cmd_drake.config.actuators, the tests).
+__all__ = ["WheelMotors", "MotorCompensation", "CoggingModel", "CoggingParameters",
+           "WheelMotorParameters", "MotorCompensationParameters", "kinetic_friction",
+           "PROTOTYPE_KINETIC_FRICTION", "COGGING_CYCLES_PER_REV", "DEFAULT_COGGING_AMPLITUDE"]
 
 class _WheelTorqueBlock(LeafSystem):
     """Inputs ``torque_command`` (n_w), ``state`` (8), ``wheel_angles`` (n_w);
     output ``wheel_torques`` (n_w) depending on exactly those inputs."""
 
-    def __init__(self, params: CmdParameters, out_name: str):
+    def __init__(self, params: CmdParameters, out_name: str, kernel, packed):
         LeafSystem.__init__(self)
         n = params.n_w
         self.n_w = n
         self._W = CmdKinematics(params).wheel_matrix
+        self._kernel, self._packed = kernel, packed
         self._command_port = self.DeclareVectorInputPort("torque_command", n)
         self._state_port = self.DeclareVectorInputPort("state", 8)
         self._wheel_port = self.DeclareVectorInputPort("wheel_angles", n)
@@ -264,11 +113,18 @@ class _WheelTorqueBlock(LeafSystem):
         dtheta_e = self._W @ x[4:7] - x[7]
         return theta_e, dtheta_e
 
+    def torques(self, command, x, wheel_angles) -> np.ndarray:
+        """The output for these inputs (pure; the compiled kernel)."""
+        out = np.empty(self.n_w)
+        self._kernel(np.asarray(command, dtype=float), np.asarray(x, dtype=float),
+                     np.asarray(wheel_angles, dtype=float), self._packed, out)
+        return out
+
     def _calc(self, context, output):
-        cmd = self._command_port.Eval(context)
-        x = self._state_port.Eval(context)
-        theta = self._wheel_port.Eval(context)
-        output.SetFromVector(self.torques(cmd, x, theta))
+        out = np.empty(self.n_w)
+        self._kernel(self._command_port.Eval(context), self._state_port.Eval(context),
+                     self._wheel_port.Eval(context), self._packed, out)
+        output.SetFromVector(out)
 
     def get_torque_command_input_port(self):
         return self._command_port
@@ -302,21 +158,12 @@ class WheelMotors(_WheelTorqueBlock):
         self.torque_limit = (motors.torque_limit if motors.torque_limit is not None
                              else params.motor.controller_torque_limit)
         self.cogging_model = CoggingModel(motors.cogging_model, params.n_w)
-        super().__init__(params, "wheel_torques")
-
-    def torques(self, command, x, wheel_angles) -> np.ndarray:
-        """Wheel torques for a command at state ``x`` and wheel angles (pure)."""
-        m = self.motors
-        tau = np.asarray(command, dtype=float)
-        x = np.asarray(x, dtype=float)
-        if m.saturation:
-            tau = np.minimum(np.maximum(tau, -self.torque_limit), self.torque_limit)
-        if m.cogging:
-            tau = tau + self.cogging_model(np.asarray(wheel_angles, dtype=float) - x[3])
-        if m.friction:
-            dtheta_e = self._W @ x[4:7] - x[7]
-            tau = tau - m.kinetic_friction * np.tanh(dtheta_e * (1.0 / m.friction_rate_width))
-        return tau
+        packed = pack_motor_model(
+            CmdKinematics(params).wheel_matrix, self.cogging_model, motors.kinetic_friction,
+            motors.friction_rate_width, saturation=motors.saturation,
+            torque_limit=self.torque_limit, use_cogging=motors.cogging,
+            use_friction=motors.friction)
+        super().__init__(params, "wheel_torques", motor_torques, packed)
 
     def get_wheel_torques_output_port(self):
         return self._output_port
@@ -347,20 +194,12 @@ class MotorCompensation(_WheelTorqueBlock):
         compensation.validate()
         self.params, self.compensation = params, compensation
         self.cogging_model = CoggingModel(compensation.model.cogging_model, params.n_w)
-        super().__init__(params, "compensated_command")
-
-    def torques(self, command, x, wheel_angles) -> np.ndarray:
-        """Compensated command (pure)."""
-        c = self.compensation
-        tau = np.asarray(command, dtype=float)
-        if c.cogging or c.friction:
-            theta_e, dtheta_e = self.relative_motion(x, wheel_angles)
-            if c.cogging:
-                tau = tau - self.cogging_model(theta_e)
-            if c.friction:
-                tau = tau - kinetic_friction(dtheta_e, c.model.kinetic_friction,
-                                             c.model.friction_rate_width)
-        return tau
+        model = compensation.model
+        packed = pack_motor_model(
+            CmdKinematics(params).wheel_matrix, self.cogging_model, model.kinetic_friction,
+            model.friction_rate_width, use_cogging=compensation.cogging,
+            use_friction=compensation.friction)
+        super().__init__(params, "compensated_command", compensated_command, packed)
 
     def get_compensated_command_output_port(self):
         return self._output_port
