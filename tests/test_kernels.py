@@ -1,0 +1,161 @@
+"""The compiled (numba) kernels against the readable definitions they evaluate
+(issue 9): the plant derivative, the LQR and TVLQR errors, the backstepping
+update and the wheel motors.  Rounding-level agreement (the kernels sum small
+products left to right where numpy uses BLAS)."""
+
+import math
+import unittest
+from pathlib import Path
+
+import numpy as np
+
+from cmd_drake.control import backstepping_kernel as bk
+from cmd_drake.control import kernels as ck
+from cmd_drake.control.regulation import regulation_error
+from cmd_drake.control.tvlqr import tracking_error
+from cmd_drake.model import kernels as mk
+from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.params import CmdParameters
+from cmd_drake.scenario import load_scenario
+from cmd_drake.systems.actuators import (CoggingModel, CoggingParameters, WheelMotorParameters,
+                                         WheelMotors, kinetic_friction)
+from cmd_drake.systems.discrete_controller import saturate
+
+DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
+RNG = np.random.default_rng(9)
+
+
+def _wrap(a):
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class PlantKernelTest(unittest.TestCase):
+
+    def test_plant_derivative_is_the_model(self):
+        for params in (CmdParameters.prototype(),
+                       CmdParameters.prototype(alpha=[0.9, -0.7, 0.8], l=[-0.09, 0.01, 0.1])):
+            m = CmdModel(params)
+            for _ in range(200):
+                s = RNG.normal(size=8 + m.n_w)
+                tau = 0.1 * RNG.normal(size=m.n_w)
+                ref = np.concatenate([m.state_derivative(s[:8], tau), m.wheel_rates(s[4:8])])
+                got = m.plant_derivative(s, tau)
+                np.testing.assert_allclose(got, ref, rtol=1e-12, atol=1e-12)
+                np.testing.assert_array_equal(m.plant_derivative(s, tau, False), got[:8])
+                generic = m.forward_dynamics_generic(s[:4], s[4:8], tau).astype(float)
+                np.testing.assert_allclose(got[4:8], generic, rtol=1e-11, atol=1e-11)
+
+    def test_dv_scalar_is_deterministic_and_matches_forward_dynamics(self):
+        m = CmdModel()
+        p, v, tau = RNG.normal(size=4), RNG.normal(size=4), RNG.normal(size=4)
+        r = (m.F @ v + m.B @ tau).tolist()
+        a = m._dv_scalar(math.sin(p[3]), math.cos(p[3]), *v.tolist(), *r)
+        self.assertEqual(a, mk.dv_scalar(m.kernel_constants(), math.sin(p[3]),
+                                         math.cos(p[3]), *v.tolist(), *r))
+        np.testing.assert_array_equal(np.array(a), m.forward_dynamics(p, v, tau))
+
+
+class ControlKernelTest(unittest.TestCase):
+
+    def test_regulation_error_bits(self):
+        for _ in range(200):
+            x, r = RNG.normal(size=8) * 3, RNG.normal(size=8) * 3
+            X, Y, phi, th, vx, vy, dphi, dth = x
+            d = phi - r[2]
+            cd, sd = math.cos(d), math.sin(d)
+            c, s = math.cos(phi), math.sin(phi)
+            dx, dy = X - r[0], Y - r[1]
+            ref = [c * dx + s * dy, -s * dx + c * dy, _wrap(d), th - r[3],
+                   vx - (cd * r[4] + sd * r[5]), vy - (-sd * r[4] + cd * r[5]),
+                   dphi - r[6], dth - r[7]]
+            np.testing.assert_array_equal(regulation_error(x, r), ref)
+            e0 = [c * X + s * Y, -s * X + c * Y, _wrap(phi), th, vx, vy, dphi, dth]
+            np.testing.assert_array_equal(regulation_error(x), e0)
+
+    def test_tracking_error_and_tvlqr_step(self):
+        K = RNG.normal(size=(4, 11))
+        for _ in range(100):
+            x, r, integral = RNG.normal(size=8) * 3, RNG.normal(size=8) * 3, RNG.normal(size=3)
+            ff = 0.01 * RNG.normal(size=4)
+            e = tracking_error(x, r, integral)
+            c, s = math.cos(x[2]), math.sin(x[2])
+            self.assertEqual(e[0], c * integral[0] + s * integral[1])
+            self.assertEqual(e[5], _wrap(r[2] - x[2]))
+            np.testing.assert_array_equal(e[6:], r[3:] - x[3:])
+            tau, nxt = ck.tvlqr_step(x, r, ff, integral, K, 0.1, 0.002)
+            np.testing.assert_allclose(tau, saturate(ff + K @ e, 0.1), rtol=0, atol=1e-13)
+            np.testing.assert_array_equal(nxt, integral + 0.002 * np.array(
+                [r[0] - x[0], r[1] - x[1], _wrap(r[2] - x[2])]))
+
+    def test_lqr_torques(self):
+        K = RNG.normal(size=(4, 8))
+        out = np.empty(4)
+        for limit in (0.1, math.inf):
+            x, r = RNG.normal(size=8), RNG.normal(size=8)
+            ff = 0.01 * RNG.normal(size=4)
+            ck.lqr_torques(x, r, K, ff, limit, out)
+            np.testing.assert_allclose(out, saturate(ff - K @ regulation_error(x, r), limit),
+                                       rtol=0, atol=1e-13)
+
+
+class BacksteppingKernelTest(unittest.TestCase):
+    """One update of the compiled kernel against `BacksteppingLaw`'s Python
+    `rates`, `advance`, `lyapunov` and the PFL's torques."""
+
+    def test_every_mode(self):
+        for name in ("body_velocity", "inertial_velocity", "position"):
+            sc = load_scenario(DIAGRAMS / f"{name}.yaml")
+            law = sc.controller.make_controller(sc.plant)[0].law
+            args = (*law._kernel_ss, *law._kernel_model)
+            checked = 0
+            for _ in range(60):
+                x = np.concatenate([RNG.uniform(-1, 1, 3), RNG.uniform(-0.2, 0.2, 1),
+                                    RNG.uniform(-0.5, 0.5, 3), RNG.uniform(-0.3, 0.3, 1)])
+                s = np.concatenate([RNG.uniform(-0.3, 0.3, 2), [x[3] + RNG.uniform(-0.02, 0.02)],
+                                    RNG.uniform(-0.3, 0.3, 3) if name == "position"
+                                    else np.zeros(3)])
+                ref3 = law.reference_triple(np.concatenate(
+                    [RNG.uniform(-1, 1, 3), [0.0], RNG.uniform(-0.5, 0.5, 3), [0.0]]))
+                th = law.steady_lean(x)
+                with self.subTest(mode=name, x=x.tolist()):
+                    s_ref, n = law.advance(x, s, ref3, th, law.period)
+                    tau, s_next, diag, status = bk.step(law._kernel_parameters, x, s, ref3, th,
+                                                        *args, *law._kernel_input)
+                    self.assertEqual(status, bk.OK)
+                    w = np.array([s[0], s[1], law.inner_loop(x, s[2])])
+                    np.testing.assert_allclose(tau, law.pfl.torques(x, w), rtol=1e-12,
+                                               atol=1e-14)
+                    np.testing.assert_allclose(s_next, s_ref, rtol=1e-12, atol=1e-14)
+                    np.testing.assert_allclose(diag[2:4], law.lyapunov(x, s, ref3, th),
+                                               rtol=1e-12)
+                    self.assertEqual(diag[-1], n)
+                    np.testing.assert_allclose(bk.rates(law._kernel_parameters, x, s, ref3, th,
+                                                        *args), law.rates(x, s, ref3, th),
+                                               rtol=1e-12, atol=1e-12)
+                    guessed = law._steady_lean_fast(x, th + 1e-3)
+                    self.assertAlmostEqual(guessed, law.ss_model.lean(
+                        x, 0.0 if name == "body_velocity" else -x[4] * x[6], guess=th + 1e-3),
+                        delta=1e-14)
+                    checked += 1
+            self.assertGreater(checked, 50)
+
+
+class MotorKernelTest(unittest.TestCase):
+
+    def test_multi_harmonic_motors(self):
+        P = CmdParameters.prototype()
+        cog = CoggingParameters(harmonics=[48, 96, 12], amplitudes=[2e-3, 5e-4, 1e-4],
+                                phases=[0.1, -0.4, 2.0], wheel_offsets=[0.0, 0.3, -0.2, 1.0])
+        motors = WheelMotors(P, WheelMotorParameters(cogging_model=cog, torque_limit=0.05))
+        model = CoggingModel(cog, P.n_w)
+        for _ in range(50):
+            x = RNG.uniform(-1, 1, 8)
+            theta = RNG.uniform(-20, 20, 4)
+            u = RNG.uniform(-0.1, 0.1, 4)
+            theta_e, rate = motors.relative_motion(x, theta)
+            ref = np.clip(u, -0.05, 0.05) + model(theta_e) + kinetic_friction(rate, 3.5e-3, 0.1)
+            np.testing.assert_allclose(motors.torques(u, x, theta), ref, rtol=0, atol=1e-16)
+
+
+if __name__ == "__main__":
+    unittest.main()
