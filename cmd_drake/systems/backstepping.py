@@ -56,11 +56,14 @@ position: zero forced acceleration), the position mode's velocity reference
 = the initial inertial velocity.  A start outside the constraint set raises
 DomainError (the controller cannot recover from a violation, thesis 5.3).
 
-Cost: about 0.19 ms (body), 0.21 ms (inertial), 0.27 ms (position) per update
-on a shared core, 6-8x real time with the plant at 500 Hz: f_ss is evaluated
-from precomputed coefficients (`SteadyStateModel`) and the steady lean by
-Newton's method from the last update's, with the exact bracketing search
-every `EXACT_LEAN_EVERY` updates (the reference functions alone cost ~0.8 ms).
+Cost: about 6 us per update in `BacksteppingLaw.step` (it was 0.19-0.27 ms in
+numpy), ~40x real time with the plant at 500 Hz: after the checks the update
+is one call of the compiled `cmd_drake.control.backstepping_kernel.step`;
+f_ss is evaluated from precomputed coefficients (`SteadyStateModel`) and the
+steady lean by Newton's method from the last update's (compiled), with the
+exact bracketing search (Python, ~85 us) every `EXACT_LEAN_EVERY` updates.
+The Python `rates`, `advance` and `lyapunov` below are the readable
+definitions the kernel evaluates (tests/test_kernels.py compares them).
 
 Also here: the scenario configs (``type: body_velocity``, ``inertial_velocity``,
 ``backstepping_position``; registered in `cmd_drake.scenario`) and the
