@@ -1,8 +1,9 @@
 """Benchmark: the ground-truth and controller loops of issue 9, a baseline commit
 and the current code side by side, in one run.
 
-Printed, never asserted.  Simulated seconds per wall second (``AdvanceTo`` only,
-after a warm-up run that also loads the compiled kernels) of
+Printed, never asserted.  Simulated seconds per wall second and per CPU second
+of the process (one core's time: steadier when other work shares the machine;
+``AdvanceTo`` only, after a warm-up run that also loads the compiled kernels) of
 
 * ground truth: ``diagrams/balance.yaml`` (plant, 500 Hz LQR);
 * ground truth + actuators: the same through the wheel motors (saturation,
@@ -17,7 +18,7 @@ checked out into a temporary ``git worktree add --detach`` and measured in a
 subprocess whose ``PYTHONPATH`` points at it, so no old code is kept in the
 package; the worktree is removed afterwards.  Baseline and current runs are
 interleaved round by round (``--rounds``, best kept), since the machine is
-shared.  ``--profile`` instead prints, for the current code, the callbacks per
+shared (each round: the best of two runs after the warm-up).  ``--profile`` instead prints, for the current code, the callbacks per
 simulated second and the own time per call of the Python callbacks (cProfile;
 the profiler roughly doubles each call's cost, compare them with each other).
 
@@ -79,19 +80,22 @@ def _simulator(scenario):
 
 
 def run_once(name):
-    """Simulated seconds per wall second of one run of loop ``name``."""
+    """Simulated seconds per wall second and per CPU second (this process's, i.e.
+    one core's: steadier when other work shares the machine) of one run of ``name``."""
     scenario = _scenario(name)
     simulator = _simulator(scenario)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(scenario.duration)
-    return scenario.duration / (time.perf_counter() - t0)
+    return (scenario.duration / (time.perf_counter() - t0),
+            scenario.duration / (time.process_time() - c0))
 
 
 def worker(names):
     out = {}
     for name in names:
         run_once(name)  # warm-up: imports, kernels loaded (or compiled) once
-        out[name] = run_once(name)
+        a, b = run_once(name), run_once(name)
+        out[name] = (max(a[0], b[0]), max(a[1], b[1]))
     print(json.dumps(out))
 
 
@@ -158,20 +162,22 @@ def compare(baseline, names, rounds):
         for r in range(rounds):
             for label, where in (("baseline", tree), ("current", ROOT)):
                 rates = _measure(where, names, rest)
-                for name, v in rates.items():
-                    best[label][name] = max(best[label].get(name, 0.0), v)
+                for name, (wall, cpu) in rates.items():
+                    old = best[label].get(name, (0.0, 0.0))
+                    best[label][name] = (max(old[0], wall), max(old[1], cpu))
             print(f"round {r + 1}/{rounds} done", file=sys.stderr, flush=True)
     finally:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
                        capture_output=True)
         shutil.rmtree(tmp, ignore_errors=True)
-    print(f"simulated s per wall s, best of {rounds} (interleaved), baseline {rev} vs "
-          f"current {head} (working tree):\n")
-    print(f"| loop | baseline {rev} | current | speed-up |")
-    print("|---|---:|---:|---:|")
+    print(f"simulated s per wall s and per CPU s, best of {rounds} (interleaved), baseline {rev} "
+          f"vs current {head} (working tree):\n")
+    print(f"| loop | baseline {rev} wall | current wall | baseline {rev} CPU | current CPU "
+          f"| speed-up (CPU) |")
+    print("|---|---:|---:|---:|---:|---:|")
     for name in names:
-        b, c = best["baseline"][name], best["current"][name]
-        print(f"| {LOOPS[name][0]} | {b:.1f} | {c:.1f} | {c / b:.2f}x |")
+        (bw, bc), (cw, cc) = best["baseline"][name], best["current"][name]
+        print(f"| {LOOPS[name][0]} | {bw:.1f} | {cw:.1f} | {bc:.1f} | {cc:.1f} | {cc / bc:.2f}x |")
 
 
 def main(argv=None):
