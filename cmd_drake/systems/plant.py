@@ -18,8 +18,8 @@ linearisation), so an LQR is designed on the plant without them.  The plant is a
 `TemplateSystem`, so it converts to AutoDiffXd (and symbolic Expression):
 Drake's ``Linearize``, ``LinearQuadraticRegulator(system, context, Q, R)`` and
 ``FiniteHorizonLinearQuadraticRegulator`` work on it directly.  The float
-instantiation evaluates `CmdModel.forward_dynamics` (fast numpy); the others
-evaluate `CmdModel.forward_dynamics_generic` (pydrake.math).
+instantiation evaluates `CmdModel.plant_derivative` (compiled, numba); the
+others evaluate `CmdModel.forward_dynamics_generic` (pydrake.math).
 """
 
 from __future__ import annotations
@@ -29,6 +29,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.kernels import plant_derivative as _plant_derivative
 from cmd_drake.params import CmdParameters
 
 
@@ -47,6 +48,9 @@ def CmdPlant_(T):
             n = params.n_w
             self.n_w = n
             self._is_float = T == float
+            if self._is_float:  # the compiled derivative's arguments
+                self._pack = self.model.kernel_pack
+                self._n_x = 8 + (n if wheel_angles else 0)
             self.has_wheel_angles = bool(wheel_angles)
             self._n_z = n if wheel_angles else 0
             # A plain continuous state [p, v, theta]: no (q, v) split, since
@@ -73,21 +77,22 @@ def CmdPlant_(T):
                             initial_state=other.initial_state)
 
         def _calc_state(self, context, output):
-            s = context.get_continuous_state_vector().CopyToVector()
-            output.SetFromVector(s[:8])
+            output.SetFromVector(context.get_continuous_state().CopyToVector()[:8])
 
         def _calc_wheel_angles(self, context, output):
-            s = context.get_continuous_state_vector().CopyToVector()
-            output.SetFromVector(s[8:])
+            output.SetFromVector(context.get_continuous_state().CopyToVector()[8:])
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if self._is_float:  # the compiled kernel (cmd_drake.model.kernels)
+                out = np.empty(self._n_x)  # per call: the system may serve several threads
+                _plant_derivative(context.get_continuous_state().CopyToVector(),
+                                  self._torque_port.Eval(context), self._pack,
+                                  self.has_wheel_angles, out)
+                derivatives.SetFromVector(out)
+                return
             s = context.get_continuous_state_vector().CopyToVector()
             tau = self._torque_port.Eval(context)
             model = self.model
-            if self._is_float:
-                derivatives.get_mutable_vector().SetFromVector(
-                    model.plant_derivative(s, tau, self._n_z > 0))
-                return
             from pydrake.math import cos, sin
             v = s[4:8]
             c, si = cos(s[2]), sin(s[2])
