@@ -16,17 +16,28 @@ from cmd_drake.errors import ScenarioError
 _REAL = (int, float, np.integer, np.floating)
 
 
-def finite_number(where, value, positive=False, nonnegative=False, *,
-                  error=ScenarioError) -> float:
-    """``float(value)`` unless it is not a finite real number (a bool is
-    not), optionally ``> 0`` (``positive``) or ``>= 0`` (``nonnegative``)."""
-    if isinstance(value, bool) or not isinstance(value, _REAL) or not math.isfinite(value):
-        raise error(f"{where}: must be a finite number, got {value!r}")
+def _number(where, value, positive, nonnegative, allow_inf, error) -> float:
+    """The one number check behind `finite_number`, `real_number` and
+    `check_number`: ``float(value)`` unless it is not a real number (a bool is
+    not; numpy scalars are), NaN, infinite (unless ``allow_inf``), ``<= 0``
+    with ``positive`` or ``< 0`` with ``nonnegative``."""
+    if isinstance(value, bool) or not isinstance(value, _REAL):
+        raise error(f"{where}: must be a number, got {value!r}")
+    if math.isnan(value) or (not allow_inf and not math.isfinite(value)):
+        raise error(f"{where}: must be a finite number, got {value!r}" if not allow_inf
+                    else f"{where}: must be a number, got {value!r}")
     if positive and not value > 0:
         raise error(f"{where}: must be positive, got {value!r}")
     if nonnegative and not value >= 0:
         raise error(f"{where}: must be >= 0, got {value!r}")
     return float(value)
+
+
+def finite_number(where, value, positive=False, nonnegative=False, *,
+                  error=ScenarioError) -> float:
+    """``float(value)`` unless it is not a finite real number (a bool is
+    not), optionally ``> 0`` (``positive``) or ``>= 0`` (``nonnegative``)."""
+    return _number(where, value, positive, nonnegative, False, error)
 
 
 def finite_vector(where, value, n, *, error=ScenarioError) -> list:
@@ -41,11 +52,7 @@ def real_number(where, value, positive=False, *, error=ScenarioError) -> float:
     """``float(value)`` unless it is not a real number or NaN (infinity is
     allowed: e.g. an unlimited torque or a fault lasting to the end),
     optionally ``> 0``."""
-    if isinstance(value, bool) or not isinstance(value, _REAL) or math.isnan(value):
-        raise error(f"{where}: must be a number, got {value!r}")
-    if positive and not value > 0:
-        raise error(f"{where}: must be positive, got {value!r}")
-    return float(value)
+    return _number(where, value, positive, False, True, error)
 
 
 def finite_array(where, value, shape, *, error=ScenarioError) -> np.ndarray:
@@ -80,25 +87,11 @@ def check_number(where, value, *, positive=False, nonnegative=False, allow_inf=F
     scalars count) that is finite (or infinite, with ``allow_inf``: e.g. an
     unlimited torque), optionally ``> 0`` (``positive``) or ``>= 0``
     (``nonnegative``).  Otherwise a one-line ``error`` (an exception class,
-    default `ParameterError`) naming ``where``: ``must be a number``, ``must be finite``, ``must be positive`` or
-    ``must be non-negative``.
-
-    `finite_number` and `real_number` are the scenario loader's checks
-    (`ScenarioError`, one message for "not a finite number").
+    default `ParameterError`) naming ``where``: ``must be a number``,
+    ``must be a finite number``, ``must be positive`` or ``must be >= 0`` --
+    the messages of `finite_number` and `real_number` (the scenario loader's
+    checks, `ScenarioError` by default): one check, one wording.
     """
-    import numbers
-
     from cmd_drake.errors import ParameterError
-    error = ParameterError if error is None else error
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise error(f"{where}: must be a number, got {value!r}")
-    value = float(value)
-    if math.isnan(value) and allow_inf:
-        raise error(f"{where}: must be a number, got {value!r}")
-    if not allow_inf and not math.isfinite(value):
-        raise error(f"{where}: must be finite, got {value!r}")
-    if positive and value <= 0:
-        raise error(f"{where}: must be positive, got {value!r}")
-    if nonnegative and value < 0:
-        raise error(f"{where}: must be non-negative, got {value!r}")
-    return value
+    return _number(where, value, positive, nonnegative, allow_inf,
+                   ParameterError if error is None else error)

@@ -82,7 +82,7 @@ class TestValidation(unittest.TestCase):
         for name in ("r_w", "r_r", "m_p", "m_w", "h_p", "I_pbx", "I_wx", "k_vr", "g"):
             for bad in (math.nan, math.inf, -math.inf):
                 with self.subTest(field=name, value=bad):
-                    self.assertRejected(rf"^{name}: must be finite", **{name: bad})
+                    self.assertRejected(rf"^{name}: must be a finite number", **{name: bad})
         for name in ("alpha", "l"):
             value = list(getattr(CmdParameters(), name))
             value[1] = math.nan

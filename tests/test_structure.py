@@ -31,7 +31,8 @@ class LayoutTest(unittest.TestCase):
 
     def test_one_place_builds_diagrams(self):
         hits = []
-        for path in list(PACKAGE.rglob("*.py")) + list((ROOT / "examples").glob("*.py")):
+        for path in (list(PACKAGE.rglob("*.py")) + list((ROOT / "examples").glob("*.py"))
+                     + list((ROOT / "benchmarks").glob("*.py"))):
             for i, line in enumerate(path.read_text().splitlines(), 1):
                 if "DiagramBuilder()" in line:
                     hits.append(f"{path.relative_to(ROOT)}:{i}")

@@ -20,10 +20,10 @@ class CheckNumberTest(unittest.TestCase):
 
     def test_messages_name_the_field_and_the_reason(self):
         cases = [("x", {}, r"^a: must be a number"), (True, {}, r"^a: must be a number"),
-                 (None, {}, r"^a: must be a number"), (math.nan, {}, r"^a: must be finite"),
-                 (math.inf, {}, r"^a: must be finite"), (0.0, {"positive": True},
+                 (None, {}, r"^a: must be a number"), (math.nan, {}, r"^a: must be a finite number"),
+                 (math.inf, {}, r"^a: must be a finite number"), (0.0, {"positive": True},
                                                           r"^a: must be positive"),
-                 (-1e-9, {"nonnegative": True}, r"^a: must be non-negative")]
+                 (-1e-9, {"nonnegative": True}, r"^a: must be >= 0")]
         for value, options, pattern in cases:
             with self.subTest(value=value, options=options):
                 with self.assertRaisesRegex(ParameterError, pattern):
