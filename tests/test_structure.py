@@ -58,5 +58,28 @@ class LayoutTest(unittest.TestCase):
                 self.assertNotIn("pydrake.systems.analysis.Simulator", names)
 
 
+class ReadmeArchitectureTest(unittest.TestCase):
+    """The README's architecture table names every room and module of the package."""
+
+    def test_every_module_is_in_the_table(self):
+        text = (ROOT / "README.md").read_text()
+        table = text[text.index("| room | what |"):]
+        table = table[:table.index("\n\n")]
+        rows = table.splitlines()
+        for room in sorted(p for p in PACKAGE.iterdir() if p.is_dir() and
+                           (p / "__init__.py").exists()):
+            row = [r for r in rows if f"`cmd_drake/{room.name}/`" in r or
+                   f"`{room.name}/`" in r]
+            with self.subTest(room=room.name):
+                self.assertTrue(row, f"cmd_drake/{room.name}/ is not in the table")
+                for module in sorted(room.glob("*.py")):
+                    if module.stem != "__init__":
+                        self.assertIn(f"`{module.stem}", " ".join(row), module.name)
+        for module in sorted(PACKAGE.glob("*.py")):
+            if module.stem not in ("__init__", "__main__", "_lazy"):
+                with self.subTest(module=module.name):
+                    self.assertIn(f"{module.name}`", table)
+
+
 if __name__ == "__main__":
     unittest.main()
