@@ -475,4 +475,5 @@ def run_summary(built, times, states, refs, torques, t_end, wall, fell) -> dict:
         s["rms_position_error_m"] = float(np.sqrt(np.mean(pos_err ** 2))) if has_position \
             else None
         s.update(scenario.reference.summary_extras(times, states, scenario.plant))
+    s.update(scenario.controller.summary_extras(built.controller_info))
     return s

@@ -121,7 +121,7 @@ def csv_header(n_w: int):
 
 #: Files every run may write (the optional ones included); see `_previous_outputs`.
 KNOWN_OUTPUTS = ("log.npz", "log.csv", "states.png", "torques.png", "path.png",
-                 "tracking.png", "top_view.png", "replay.html", "summary.json")
+                 "tracking.png", "top_view.png", "mpc.png", "replay.html", "summary.json")
 
 
 def _previous_outputs(out_dir):
@@ -216,6 +216,7 @@ def _write_all(result, d, meshcat, plots):
         names.update(states_png="states.png", torques_png="torques.png", path_png="path.png")
         if s.reference is not None:  # e.g. thesis-style tracking figures
             names.update(s.reference.write_outputs(result, d))
+        names.update(s.controller.write_outputs(result, d))  # e.g. the MPC's panels
     if meshcat is not None:
         from cmd_drake.visualization.meshcat_viz import save_replay_html
         save_replay_html(meshcat, d / "replay.html")

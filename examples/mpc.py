@@ -40,7 +40,8 @@ def plot(run, settings, path, title):
     import matplotlib.pyplot as plt
     t, x, tau, D = run["t"], run["x"], run["tau"], run["diagnostics"]
     n = tau.shape[1]
-    c0, cinf = D[:, len(DIAGNOSTICS):len(DIAGNOSTICS) + n], D[:, len(DIAGNOSTICS) + n:]
+    k = len(DIAGNOSTICS)
+    c0, cinf = D[:, k:k + n], D[:, k + n:k + 2 * n]
     fig, ax = plt.subplots(4, 2, figsize=(10, 10), sharex=True)
     lim = settings.torque_limit
     ax[0, 0].step(t, tau, where="post")

@@ -1,9 +1,30 @@
 """``controller: {type: mpc}``: the dual-mode MPC of thesis ch. 6
-(`cmd_drake.control.mpc`, `cmd_drake.systems.mpc`)."""
+(`cmd_drake.control.mpc`, `cmd_drake.control.mpc_preview`, `cmd_drake.systems.mpc`).
 
+Two formulations, chosen by ``formulation`` (or a ``preset``):
+
+``c_inf`` (the thesis' own, 6.1; presets ``thesis_simulation``, ``thesis_experimental``)
+    The autonomous prediction model with reference preview over ``nr`` steps,
+    the infinite-horizon perturbation ``c_inf``, the cost by the discrete
+    Lyapunov equation, hard torques, softened theta_p / (vx, vy) polygon /
+    dphi, the maximal admissible set by the LP algorithm, a named slack
+    scheme (`cmd_drake.control.mpc_constraints.SLACK_SCHEMES`).
+``pseudo_reference`` (the first increment, the default preset ``""``)
+    Simon's pseudo-reference with an exact L1 offset penalty, the LQR's terminal
+    set on the error; no preview (`diagrams/mpc_balance.yaml`).
+
+Every tuning field defaults to None, meaning "the preset's value"; a field
+given in the scenario overrides the preset (`MpcControllerConfig.resolved`).
+"""
+
+import dataclasses
+import hashlib
 import math
-from dataclasses import dataclass, field
-from typing import List
+import os
+import pickle
+from dataclasses import dataclass
+from pathlib import Path
+from typing import List, Optional
 
 import numpy as np
 
@@ -12,132 +33,308 @@ from cmd_drake.control.mpc import (AGGRESSIVE_Q_DIAG, AGGRESSIVE_R, DEFAULT_LAMB
                                    DEFAULT_NC, DEFAULT_OFFSET_WEIGHT, DEFAULT_OUTPUT_LIMITS,
                                    DEFAULT_RATE_HZ, DEFAULT_SLACK_WEIGHTS,
                                    DEFAULT_TERMINAL_SLACK_WEIGHTS, DEFAULT_TORQUE_LIMIT,
-                                   MpcDesign, MpcSettings, design_mpc)
+                                   MpcSettings, design_mpc)
+from cmd_drake.control.mpc_constraints import SLACK_SCHEMES
+from cmd_drake.control.mpc_preview import PreviewMpcSettings, design_preview_mpc
+from cmd_drake.control.qp_solvers import SOLVERS
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.systems.mpc import SOLVERS, MpcController
+from cmd_drake.systems.mpc import MpcController
 from cmd_drake.validation import real_number
 
+FORMULATIONS = ("pseudo_reference", "c_inf")
+
+#: The named presets.  ``""``: the first increment (diagrams/mpc_balance.yaml).
+#: ``thesis_simulation``: the author's simulation controller (thesis 6.2):
+#: Ts = 0.035 s, n_c = n_r = 10, Q = diag(1, 1, 1, 0, 0, 0, 0, 0.01), R = 0.2 I,
+#: |tau| <= 0.1 N m, theta_p <= 0.3 rad, vx, vy <= 1 m/s, dphi <= 4 rad/s, MAS
+#: tolerance 1e-9 (redundant rows removed), slacks "individual to n_i for theta_p
+#: and vy, then shared" with n_i = 3, W = 1e-12, slack weights (1e4, 1e-5, 1e-5,
+#: 1e-5), shared (1e5, 1e5, 1e2, 1e2).  ``thesis_experimental``: the same with
+#: |tau| <= 0.08 N m, n_r = 12, R = 0.5 I (the thesis' experimental figure of
+#: eight also raised n_c to 12; set ``nc: 12`` for that).
+PRESETS = {
+    "": dict(formulation="pseudo_reference", Q=list(AGGRESSIVE_Q_DIAG), R=AGGRESSIVE_R,
+             rate_hz=DEFAULT_RATE_HZ, nc=DEFAULT_NC, torque_limit=DEFAULT_TORQUE_LIMIT,
+             output_limits=list(DEFAULT_OUTPUT_LIMITS),
+             slack_weights=list(DEFAULT_SLACK_WEIGHTS),
+             terminal_slack_weights=list(DEFAULT_TERMINAL_SLACK_WEIGHTS),
+             offset_weight=DEFAULT_OFFSET_WEIGHT, lambda_margin=DEFAULT_LAMBDA_MARGIN,
+             mas_max_steps=200),
+    "thesis_simulation": dict(
+        formulation="c_inf", Q=[1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.01], R=0.2,
+        rate_hz=1.0 / 0.035, nc=10, nr=10, torque_limit=0.1,
+        output_limits=[0.3, 1.0, 1.0, 4.0], facets=8,
+        slack_scheme="individual_to_ni_for_theta_p_and_vy_then_shared", ni=3, n_block=5,
+        individual_slack_weights=[1e4, 1e-5, 1e-5, 1e-5],
+        shared_slack_weights=[1e5, 1e5, 1e2, 1e2], cinf_weight=1e-12, mas_tolerance=1e-9,
+        mas_max_steps=400),
+}
+PRESETS["thesis_experimental"] = dict(PRESETS["thesis_simulation"], torque_limit=0.08,
+                                      nr=12, R=0.5)
+
+_PSEUDO_ONLY = ("slack_weights", "terminal_slack_weights", "offset_weight", "lambda_margin")
+_CINF_ONLY = ("nr", "facets", "slack_scheme", "ni", "n_block", "individual_slack_weights",
+              "shared_slack_weights", "cinf_weight", "mas_tolerance")
+
 _DESIGN_CACHE: dict = {}
+#: Designs of the c_inf formulation are also kept on disk (the maximal
+#: admissible set takes seconds to minutes of LPs): ``$CMD_DRAKE_CACHE`` or
+#: ``~/.cache/cmd_drake``; ``CMD_DRAKE_CACHE=off`` disables it.
+_CACHE_VERSION = "mpc-preview-1"
 
 
-def cached_design(params: CmdParameters, settings: MpcSettings) -> MpcDesign:
-    """`design_mpc`, cached on (params, settings): the terminal set takes ~1 s of LPs."""
+def _disk_cache_dir():
+    where = os.environ.get("CMD_DRAKE_CACHE", "")
+    if where.lower() == "off":
+        return None
+    return Path(where) if where else Path.home() / ".cache" / "cmd_drake"
+
+
+def cached_design(params: CmdParameters, settings):
+    """`design_mpc` / `design_preview_mpc` by the settings' type, cached on
+    (params, settings) in memory and, for the previewing design, on disk."""
     key = (params.to_yaml(), repr(settings))
     design = _DESIGN_CACHE.get(key)
-    if design is None:
+    if design is not None:
+        return design
+    if isinstance(settings, PreviewMpcSettings):
+        folder = _disk_cache_dir()
+        digest = hashlib.sha256((_CACHE_VERSION + repr(key)).encode()).hexdigest()[:24]
+        path = folder / f"{digest}.pkl" if folder is not None else None
+        if path is not None and path.is_file():
+            try:
+                design = pickle.loads(path.read_bytes())
+            except Exception:  # a stale or broken file: design afresh
+                design = None
+        if design is None:
+            design = design_preview_mpc(params, settings)
+            if path is not None:
+                try:
+                    folder.mkdir(parents=True, exist_ok=True)
+                    tmp = path.with_suffix(f".{os.getpid()}.tmp")
+                    tmp.write_bytes(pickle.dumps(design))
+                    os.replace(tmp, path)
+                except OSError:
+                    pass
+    else:
         design = design_mpc(params, settings)
-        if len(_DESIGN_CACHE) >= 4:
-            _DESIGN_CACHE.pop(next(iter(_DESIGN_CACHE)))
-        _DESIGN_CACHE[key] = design
+    if len(_DESIGN_CACHE) >= 6:
+        _DESIGN_CACHE.pop(next(iter(_DESIGN_CACHE)))
+    _DESIGN_CACHE[key] = design
     return design
 
 
 @register_controller("mpc")
 @dataclass
 class MpcControllerConfig(ControllerConfigBase):
-    """``type: mpc``: the dual-mode MPC of thesis chapter 6 (`cmd_drake.control.mpc`).
+    """``type: mpc``: the dual-mode MPC of thesis chapter 6 (module docstring).
 
-    ``Q`` (8, diagonal) and ``R`` (``R I``) the weights of the LQR that is the
-    terminal law and cost (default: the aggressive ``Q = (10, 10, 10, 1, 0.1,
-    ...)``, ``R = 0.01``); ``rate_hz`` (50: Ts = 20 ms), ``nc`` (10),
-    ``torque_limit`` (0.1 N m, hard); ``output_limits`` of (theta_p, vx, vy,
-    dphi) (0.3 rad, 1 m/s, 1 m/s, 4 rad/s; soft; ``.inf`` for none);
-    ``slack_weights`` / ``terminal_slack_weights`` (linear, quadratic);
-    ``offset_weight`` (W of the pseudo-reference); ``lambda_margin`` (L1
-    offset weight / its exact-penalty minimum); ``solver`` (``osqp`` or
-    ``clarabel``); ``dual_mode`` (LQR without a QP inside the terminal set);
-    ``mas_max_steps`` (cap of the terminal-set recursion, 200: the aggressive
-    weights need 20 steps at 50 Hz, the gentle ones 73; at 500 Hz the
-    aggressive set is not determined within 200 steps).
+    ``preset`` (``""``, ``thesis_simulation``, ``thesis_experimental``:
+    `PRESETS`) gives every tuning field that the scenario leaves out (None).
+    Shared fields: ``formulation`` (``c_inf`` or ``pseudo_reference``), ``Q``
+    (8, diagonal), ``R`` (``R I``), ``rate_hz``, ``nc``, ``torque_limit`` (N m,
+    hard), ``output_limits`` (theta_p, vx, vy, dphi; soft; ``.inf`` for none),
+    ``mas_max_steps``.  ``c_inf`` only: ``nr`` (reference preview), ``facets``
+    (of the (vx, vy) polygon), ``slack_scheme`` (one of
+    `cmd_drake.control.mpc_constraints.SLACK_SCHEMES`), ``ni``, ``n_block``,
+    ``individual_slack_weights`` / ``shared_slack_weights`` (4 each: theta_p,
+    vx, vy, dphi), ``cinf_weight`` (W), ``mas_tolerance``.
+    ``pseudo_reference`` only: ``slack_weights`` / ``terminal_slack_weights``
+    (linear, quadratic), ``offset_weight``, ``lambda_margin``.  ``solver``: one
+    of `cmd_drake.control.qp_solvers.SOLVERS` (``clarabel``, the reference
+    MathematicalProgram path; ``daqp``; ``proxsuite``; ``osqp_direct``;
+    ``osqp``).  ``dual_mode``: skip the QP when its answer is known.
     """
 
     type: str = "mpc"
-    Q: List[float] = field(default_factory=lambda: list(AGGRESSIVE_Q_DIAG))
-    R: float = AGGRESSIVE_R
-    rate_hz: float = DEFAULT_RATE_HZ
-    nc: int = DEFAULT_NC
-    torque_limit: float = DEFAULT_TORQUE_LIMIT
-    output_limits: List[float] = field(default_factory=lambda: list(DEFAULT_OUTPUT_LIMITS))
-    slack_weights: List[float] = field(default_factory=lambda: list(DEFAULT_SLACK_WEIGHTS))
-    terminal_slack_weights: List[float] = field(
-        default_factory=lambda: list(DEFAULT_TERMINAL_SLACK_WEIGHTS))
-    offset_weight: float = DEFAULT_OFFSET_WEIGHT
-    lambda_margin: float = DEFAULT_LAMBDA_MARGIN
+    preset: str = ""
+    formulation: Optional[str] = None
+    Q: Optional[List[float]] = None
+    R: Optional[float] = None
+    rate_hz: Optional[float] = None
+    nc: Optional[int] = None
+    torque_limit: Optional[float] = None
+    output_limits: Optional[List[float]] = None
+    mas_max_steps: Optional[int] = None
+    nr: Optional[int] = None
+    facets: Optional[int] = None
+    slack_scheme: Optional[str] = None
+    ni: Optional[int] = None
+    n_block: Optional[int] = None
+    individual_slack_weights: Optional[List[float]] = None
+    shared_slack_weights: Optional[List[float]] = None
+    cinf_weight: Optional[float] = None
+    mas_tolerance: Optional[float] = None
+    slack_weights: Optional[List[float]] = None
+    terminal_slack_weights: Optional[List[float]] = None
+    offset_weight: Optional[float] = None
+    lambda_margin: Optional[float] = None
     solver: str = "clarabel"
     dual_mode: bool = True
-    mas_max_steps: int = 200
 
-    def settings(self) -> MpcSettings:
-        return MpcSettings(Q=tuple(float(q) for q in self.Q), R=float(self.R),
-                           rate_hz=float(self.rate_hz), nc=int(self.nc),
-                           torque_limit=float(self.torque_limit),
-                           output_limits=tuple(float(v) for v in self.output_limits),
-                           slack_weights=tuple(float(v) for v in self.slack_weights),
+    def __getattribute__(self, name):
+        # A tuning field left out (None) reads as the preset's value, so that the
+        # scenario layer (torque_limit, the period from rate_hz) and callers see
+        # the values in force; `resolved` reads the raw fields.
+        value = object.__getattribute__(self, name)
+        if value is None and name in _TUNING:
+            return object.__getattribute__(self, "resolved")()[name]
+        return value
+
+    def resolved(self) -> dict:
+        """Every tuning field: the scenario's value, else the preset's."""
+        if self.preset not in PRESETS:
+            raise ScenarioError(f"preset: unknown preset {self.preset!r} (known: "
+                                f"{', '.join(repr(k) for k in PRESETS)})")
+        out = dict(PRESETS[self.preset])
+        for name in _TUNING:
+            value = object.__getattribute__(self, name)
+            if value is not None:
+                out[name] = value
+        defaults = PRESETS["thesis_simulation"] if out["formulation"] == "c_inf" else PRESETS[""]
+        for k, v in defaults.items():
+            out.setdefault(k, v)
+        return out
+
+    def settings(self):
+        """`MpcSettings` (pseudo_reference) or `PreviewMpcSettings` (c_inf)."""
+        r = self.resolved()
+        common = dict(Q=tuple(float(q) for q in r["Q"]), R=float(r["R"]),
+                      rate_hz=float(r["rate_hz"]), nc=r["nc"],
+                      torque_limit=float(r["torque_limit"]),
+                      output_limits=tuple(float(v) for v in r["output_limits"]),
+                      mas_max_steps=r["mas_max_steps"])
+        if r["formulation"] == "c_inf":
+            return PreviewMpcSettings(
+                nr=r["nr"], facets=r["facets"], slack_scheme=r["slack_scheme"], ni=r["ni"],
+                n_block=r["n_block"],
+                slack_weights=tuple(float(v) for v in r["individual_slack_weights"]),
+                shared_slack_weights=tuple(float(v) for v in r["shared_slack_weights"]),
+                cinf_weight=float(r["cinf_weight"]), mas_tolerance=float(r["mas_tolerance"]),
+                **common)
+        return MpcSettings(slack_weights=tuple(float(v) for v in r["slack_weights"]),
                            terminal_slack_weights=tuple(float(v)
-                                                        for v in self.terminal_slack_weights),
-                           offset_weight=float(self.offset_weight),
-                           lambda_margin=float(self.lambda_margin),
-                           mas_max_steps=self.mas_max_steps)
+                                                        for v in r["terminal_slack_weights"]),
+                           offset_weight=float(r["offset_weight"]),
+                           lambda_margin=float(r["lambda_margin"]), **common)
 
     def validate(self, where="controller"):
-        if len(self.Q) != 8:
-            raise ScenarioError(f"{where}.Q: needs 8 numbers, got {len(self.Q)}")
-        for i, q in enumerate(self.Q):
+        if self.preset not in PRESETS:
+            raise ScenarioError(f"{where}.preset: unknown preset {self.preset!r} (known: "
+                                f"{', '.join(repr(k) for k in PRESETS)})")
+        r = self.resolved()
+        if r["formulation"] not in FORMULATIONS:
+            raise ScenarioError(f"{where}.formulation: must be one of {', '.join(FORMULATIONS)}, "
+                                f"got {r['formulation']!r}")
+        foreign = _PSEUDO_ONLY if r["formulation"] == "c_inf" else _CINF_ONLY
+        for name in foreign:
+            if object.__getattribute__(self, name) is not None:
+                raise ScenarioError(f"{where}.{name}: not a field of the {r['formulation']} "
+                                    f"formulation")
+        if len(r["Q"]) != 8:
+            raise ScenarioError(f"{where}.Q: needs 8 numbers, got {len(r['Q'])}")
+        for i, q in enumerate(r["Q"]):
             real_number(f"{where}.Q[{i}]", q)
             if not (math.isfinite(q) and q >= 0):
                 raise ScenarioError(f"{where}.Q[{i}]: must be finite and >= 0, got {q!r}")
-        for name in ("R", "rate_hz", "torque_limit", "offset_weight", "lambda_margin"):
-            real_number(f"{where}.{name}", getattr(self, name), positive=True)
-        if isinstance(self.nc, bool) or not isinstance(self.nc, int) or self.nc < 1:
-            raise ScenarioError(f"{where}.nc: must be an integer >= 1, got {self.nc!r}")
-        if isinstance(self.mas_max_steps, bool) or not isinstance(self.mas_max_steps, int) \
-                or self.mas_max_steps < 1:
-            raise ScenarioError(f"{where}.mas_max_steps: must be an integer >= 1, "
-                                f"got {self.mas_max_steps!r}")
+        for name in ("R", "rate_hz", "torque_limit"):
+            real_number(f"{where}.{name}", r[name], positive=True)
+        ints = ("nc", "mas_max_steps") + (("nr", "facets", "ni", "n_block")
+                                          if r["formulation"] == "c_inf" else ())
+        for name in ints:
+            v = r[name]
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ScenarioError(f"{where}.{name}: must be an integer >= 1, got {v!r}")
         if self.solver not in SOLVERS:
             raise ScenarioError(f"{where}.solver: must be one of {', '.join(SOLVERS)}, "
                                 f"got {self.solver!r}")
-        if len(self.output_limits) != 4:
+        if len(r["output_limits"]) != 4:
             raise ScenarioError(f"{where}.output_limits: needs 4 numbers (theta_p, vx, vy, "
-                                f"dphi), got {len(self.output_limits)}")
-        for name in ("slack_weights", "terminal_slack_weights"):
-            if len(getattr(self, name)) != 2:
-                raise ScenarioError(f"{where}.{name}: needs 2 numbers (linear, quadratic), "
-                                    f"got {len(getattr(self, name))}")
+                                f"dphi), got {len(r['output_limits'])}")
+        if r["formulation"] == "c_inf":
+            if r["slack_scheme"] not in SLACK_SCHEMES:
+                raise ScenarioError(f"{where}.slack_scheme: must be one of "
+                                    f"{', '.join(SLACK_SCHEMES)}, got {r['slack_scheme']!r}")
+        else:
+            for name in ("offset_weight", "lambda_margin"):
+                real_number(f"{where}.{name}", r[name], positive=True)
+            for name in ("slack_weights", "terminal_slack_weights"):
+                if len(r[name]) != 2:
+                    raise ScenarioError(f"{where}.{name}: needs 2 numbers (linear, quadratic), "
+                                        f"got {len(r[name])}")
         try:
             self.settings().validate()
         except ParameterError as e:
             raise ScenarioError(f"{where}.{e}") from None
 
     def logged_outputs(self):
-        """The per-update diagnostics (cost, mode, solve time, ...)."""
+        """The per-update diagnostics (cost, mode, solve time, c_0, c_inf, ...)."""
         return ("diagnostics",)
 
     def make_controller(self, params: CmdParameters, reference=None):
         """Design (cached) and build the controller; returns ``(system, info)``.
 
-        ``info["solve_stats"]`` is the system's `MpcController.stats`, updated
-        in place during the run (so summary.json reports the solve times).
+        The previewing design reads the reference's future poses through the
+        reference config's ``preview(params)`` hook.  ``info["solve_stats"]`` is
+        the system's `MpcController.stats`, updated in place during the run.
         """
+        settings = self.settings()
         try:
-            design = cached_design(params, self.settings())
+            design = cached_design(params, settings)
         except ParameterError as e:
             raise ScenarioError(f"controller.{e}") from None
         except DomainError as e:  # e.g. a terminal set not determined (a high rate_hz)
             raise ScenarioError(f"controller: {e}") from None
-        system = MpcController(design, solver=self.solver, dual_mode=self.dual_mode)
-        tset = design.terminal_set
-        info = {"type": self.type, "rate_hz": self.rate_hz, "nc": self.nc,
-                "torque_limit_Nm": self.torque_limit, "Q_diag": list(self.Q), "R": self.R,
-                "solver": self.solver, "dual_mode": self.dual_mode,
-                "qp_variables": design.n_z, "qp_constraints": int(design.qp.A.shape[0]),
-                "terminal_set_rows": int(tset.G.shape[0]),
-                "terminal_set_steps": int(tset.steps),
-                "lambda_min": design.lambda_min, "lambda": design.lam,
+        preview = None
+        if design.formulation == "c_inf" and reference is not None:
+            preview = reference.preview(params)
+        try:
+            system = MpcController(design, solver=self.solver, dual_mode=self.dual_mode,
+                                   preview=preview)
+        except ParameterError as e:
+            raise ScenarioError(f"controller.{e}") from None
+        r = self.resolved()
+        info = {"type": self.type, "preset": self.preset, "formulation": design.formulation,
+                "rate_hz": float(r["rate_hz"]), "nc": design.nc,
+                "torque_limit_Nm": float(r["torque_limit"]), "Q_diag": list(r["Q"]),
+                "R": float(r["R"]), "solver": self.solver, "dual_mode": self.dual_mode,
+                "qp_variables": int(design.n_z), "qp_constraints": int(design.qp.A.shape[0]),
                 "closed_loop_max_abs_eigenvalue":
                     float(np.max(np.abs(np.linalg.eigvals(design.Phi)))),
                 "solve_stats": system.stats}
+        if design.formulation == "c_inf":
+            mas = design.mas
+            info.update({"nr": design.nr, "slack_scheme": settings.slack_scheme,
+                         "slack_variables": int(design.slacks.n),
+                         "terminal_set_rows": int(mas.G.shape[0]),
+                         "terminal_set_output_rows": design.mas_output_rows,
+                         "terminal_set_rows_before_pruning": int(mas.rows_before_pruning),
+                         "terminal_set_steps": int(mas.steps),
+                         "previewing": preview is not None})
+        else:
+            tset = design.terminal_set
+            info.update({"terminal_set_rows": int(tset.G.shape[0]),
+                         "terminal_set_steps": int(tset.steps),
+                         "lambda_min": design.lambda_min, "lambda": design.lam})
+        info["_solve_times"] = system.solve_times
         return system, info
 
+    def summary_extras(self, info) -> dict:
+        """``mpc_solve_ms_median`` / ``_p99`` / ``_max`` over the run's QP solves
+        (null without one), the fallback count and the QP's and terminal set's sizes."""
+        times = np.asarray(info.pop("_solve_times", []), dtype=float) * 1e3
+        stats = info.get("solve_stats", {})
+        out = {"mpc_solve_ms_median": float(np.median(times)) if times.size else None,
+               "mpc_solve_ms_p99": float(np.percentile(times, 99)) if times.size else None,
+               "mpc_solve_ms_max": float(np.max(times)) if times.size else None,
+               "mpc_qp_solves": int(times.size),
+               "mpc_fallback_steps": int(stats.get("fallback_steps", 0)),
+               "terminal_set_rows": info.get("terminal_set_rows"),
+               "qp_variables": info.get("qp_variables"),
+               "qp_constraints": info.get("qp_constraints")}
+        return out
 
+
+_TUNING = frozenset(f.name for f in dataclasses.fields(MpcControllerConfig)
+                    if f.name not in ("type", "preset", "solver", "dual_mode"))

@@ -58,6 +58,17 @@ class SetpointReference(ReferenceConfigBase):
         """A Drake source system with an 8-vector output: the reference state."""
         return step_source(np.zeros(8), self.state(), self.time_s)
 
+    def preview(self, params=None):
+        """The pose at any times: the origin before ``time_s``, the target from then
+        on (what the source outputs), so a previewing MPC sees the step coming."""
+        target = np.asarray(self.target, dtype=float)
+        time_s = float(self.time_s)
+
+        def poses(t):
+            t = np.atleast_1d(np.asarray(t, dtype=float))
+            return np.where((t >= time_s)[:, None], target[None, :], 0.0)
+        return poses
+
 
 @register_reference("square_wave")
 @dataclass
@@ -87,7 +98,8 @@ class SquareWaveReference(ReferenceConfigBase):
 # with the EKF for now and gets the neutral hooks here.
 from cmd_drake.config.random_drive import RandomDriveReference  # noqa: E402
 
-for _hook in ("planned", "draw", "summary_extras", "write_outputs", "wall_boxes", "has_position"):
+for _hook in ("planned", "draw", "summary_extras", "write_outputs", "wall_boxes", "has_position",
+              "preview"):
     if not hasattr(RandomDriveReference, _hook):
         setattr(RandomDriveReference, _hook, getattr(ReferenceConfigBase, _hook))
 if RandomDriveReference.make_source.__code__.co_argcount == 1:

@@ -31,6 +31,7 @@ CONFIG_MODULES = (
     "cmd_drake.config.mpc",
     "cmd_drake.config.pfl",
     "cmd_drake.config.references",
+    "cmd_drake.config.mpc_references",
     "cmd_drake.config.trajectories",
     "cmd_drake.config.estimators",
 )
@@ -47,7 +48,10 @@ class ControllerConfig(Protocol):
     JSON-safe dict for ``summary.json``.  ``period`` is the update period (s;
     0 for a continuous law), ``torque_limit`` the per-wheel saturation (N m,
     ``inf`` for none).  ``logged_outputs`` names further controller output
-    ports to log at every update (e.g. ``law_state``, ``diagnostics``).
+    ports to log at every update (e.g. ``law_state``, ``diagnostics``);
+    ``summary_extras(info)`` adds ``summary.json`` entries from ``info`` after
+    the run (e.g. the MPC's solve-time percentiles); ``write_outputs(result,
+    directory)`` writes extra files (e.g. the MPC's thesis-style panels).
     """
 
     type: str
@@ -64,6 +68,10 @@ class ControllerConfig(Protocol):
 
     def logged_outputs(self) -> Tuple[str, ...]: ...
 
+    def summary_extras(self, info: dict) -> dict: ...
+
+    def write_outputs(self, result, directory) -> dict: ...
+
 
 @runtime_checkable
 class ReferenceConfig(Protocol):
@@ -76,7 +84,10 @@ class ReferenceConfig(Protocol):
     `ReferenceTrajectory` or None; ``draw`` draws it into a Meshcat;
     ``summary_extras`` adds ``summary.json`` entries; ``write_outputs`` writes
     extra files and returns ``{key: file name}``; ``wall_boxes`` the walls
-    ``[(center, size), ...]``.
+    ``[(center, size), ...]``; ``preview(params)`` a function ``times ->
+    (len(times), 3)`` of the reference pose (x, y, phi) at any time, which a
+    previewing controller (the MPC of thesis 6.1.3) reads ahead, or None
+    (then the controller holds the current reference over its preview).
     """
 
     type: str
@@ -95,6 +106,8 @@ class ReferenceConfig(Protocol):
     def write_outputs(self, result, directory) -> dict: ...
 
     def wall_boxes(self) -> list: ...
+
+    def preview(self, params): ...
 
 
 @runtime_checkable
@@ -124,6 +137,14 @@ class ControllerConfigBase:
         """Controller outputs logged at every update (default: none)."""
         return ()
 
+    def summary_extras(self, info: dict) -> dict:
+        """Extra ``summary.json`` entries from the controller's ``info`` (default: none)."""
+        return {}
+
+    def write_outputs(self, result, directory) -> dict:
+        """Extra output files of the run, ``{key: file name}`` (default: none)."""
+        return {}
+
 
 class ReferenceConfigBase:
     """Neutral defaults of the optional `ReferenceConfig` hooks."""
@@ -150,6 +171,11 @@ class ReferenceConfigBase:
         """Walls as ``[(center_xy, size_xy), ...]`` (default: none)."""
         return []
 
+    def preview(self, params):
+        """The reference pose as a function of time, for previewing controllers
+        (default: None, no preview: the controller holds the current reference)."""
+        return None
+
 
 CONTROLLERS: Dict[str, type] = {}
 REFERENCES: Dict[str, type] = {}
@@ -157,10 +183,11 @@ ESTIMATORS: Dict[str, type] = {}
 
 _HOOKS = {
     "controller": (CONTROLLERS, ControllerConfig,
-                   ("validate", "check_scenario", "make_controller", "logged_outputs", "period")),
+                   ("validate", "check_scenario", "make_controller", "logged_outputs", "period",
+                    "summary_extras", "write_outputs")),
     "reference": (REFERENCES, ReferenceConfig,
                   ("validate", "make_source", "planned", "draw", "summary_extras",
-                   "write_outputs", "wall_boxes", "has_position")),
+                   "write_outputs", "wall_boxes", "has_position", "preview")),
     "estimator": (ESTIMATORS, EstimatorConfig, ("validate", "add_to", "summary")),
 }
 

@@ -288,6 +288,20 @@ class MpcDesign:
         """``-K e``: the mode-2 law."""
         return -self.K @ np.asarray(e, dtype=float)
 
+    # -- the controller's interface (shared with PreviewMpcDesign) ------------
+    formulation = "pseudo_reference"
+
+    def parameter(self, x, x_ref=None, preview=None) -> np.ndarray:
+        """The QP's parameter: the error ``e`` (`tracking_error`); no preview."""
+        return tracking_error(x, x_ref)
+
+    def dual_mode_solution(self, e, tol: float = 1e-9):
+        """``(z, margin)``: the plan ``c = 0, delta = 0`` (the LQR) when ``e`` lies
+        in the terminal set (it is the QP's optimum there), else None; ``margin``
+        the terminal set's (<= 0 inside)."""
+        margin = self.terminal_set.margin(np.asarray(e, dtype=float))
+        return (np.zeros(self.n_z) if margin <= tol else None), margin
+
     # -- decoding ----------------------------------------------------------
     def split(self, z) -> dict:
         """The parts of a solution ``z``: ``c`` (nc x n_w), ``delta``, ``t``,
