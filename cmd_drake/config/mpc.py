@@ -192,9 +192,8 @@ class MpcControllerConfig(ControllerConfigBase):
             value = object.__getattribute__(self, name)
             if value is not None:
                 out[name] = value
-        defaults = PRESETS["thesis_simulation"] if out["formulation"] == "c_inf" else PRESETS[""]
-        for k, v in defaults.items():
-            out.setdefault(k, v)
+        for k, v in {**PRESETS["thesis_simulation"], **PRESETS[""]}.items():
+            out.setdefault(k, v)  # the other formulation's fields (unused)
         return out
 
     def settings(self):

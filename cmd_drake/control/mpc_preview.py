@@ -332,15 +332,16 @@ def discrete_lyapunov(F, W, tol: float = 1e-15, max_doublings: int = 60) -> np.n
     (``S = sum_k F'^k W F^k``, two terms per doubling; quadratic convergence,
     and exact for the nilpotent shift blocks of the autonomous model)."""
     S, A = np.array(W, dtype=float), np.array(F, dtype=float)
-    for _ in range(max_doublings):
-        step = A.T @ S @ A
-        S = S + step
-        A = A @ A
-        if np.abs(step).max() <= tol * max(np.abs(S).max(), 1e-300):
-            break
-    else:
-        raise ParameterError("Lyapunov equation: the predicted loop is not stable")
-    return 0.5 * (S + S.T)
+    with np.errstate(over="ignore", invalid="ignore"):
+        for _ in range(max_doublings):
+            step = A.T @ S @ A
+            S = S + step
+            A = A @ A
+            if not np.all(np.isfinite(S)):
+                break
+            if np.abs(step).max() <= tol * max(np.abs(S).max(), 1e-300):
+                return 0.5 * (S + S.T)
+    raise ParameterError("Lyapunov equation: the predicted loop is not stable")
 
 
 def _blocks(nc, nr, nu):
@@ -382,9 +383,12 @@ def _merge_pairs(A, lb, ub, L, U, hard):
 
 
 def design_preview_mpc(params: CmdParameters | None = None,
-                       settings: PreviewMpcSettings | None = None) -> PreviewMpcDesign:
+                       settings: PreviewMpcSettings | None = None,
+                       mas: AdmissibleSet | None = None) -> PreviewMpcDesign:
     """Autonomous model, Lyapunov cost, maximal admissible set and condensed QP
-    of the thesis' MPC (module docstring).  Any n_w >= 3."""
+    of the thesis' MPC (module docstring).  Any n_w >= 3.  ``mas``: the maximal
+    admissible set of a design that differs only in its slacks (the set does not
+    depend on them), to skip its LPs."""
     from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
     from cmd_drake.control.lqr import linearize_upright, zoh_discretize
 
@@ -468,9 +472,10 @@ def design_preview_mpc(params: CmdParameters | None = None,
     G_stage = np.vstack([U_row / tau, -U_row / tau, Y_row])
     kind = np.concatenate([np.zeros(2 * nu, int), np.ones(Gy.shape[0], int)])
     index = np.concatenate([np.arange(nu), np.arange(nu), groups])
-    mas = maximal_admissible_set(Psi, G_stage, np.ones(G_stage.shape[0]), kind, index,
-                                 max_steps=settings.mas_max_steps, tol=settings.mas_tolerance,
-                                 marginal=True)
+    if mas is None or mas.G.shape[1] != nZ:
+        mas = maximal_admissible_set(Psi, G_stage, np.ones(G_stage.shape[0]), kind, index,
+                                     max_steps=settings.mas_max_steps,
+                                     tol=settings.mas_tolerance, marginal=True)
 
     # QP rows: the MAS without the depth-0 output rows, slacks by the scheme.
     rows = np.nonzero(~((mas.kind == 1) & (mas.step == 0)))[0]
