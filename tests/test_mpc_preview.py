@@ -195,9 +195,10 @@ class ConstraintsTest(unittest.TestCase):
         self.assertEqual(counts["none"], 0)
         self.assertEqual(counts["individual"], int(out.sum()))
         self.assertEqual(counts["shared"], 4)
-        # theta_p and vy: n_i = 3 steps each, vx and dphi one; then 4 shared.
-        self.assertEqual(counts["individual_to_ni_for_theta_p_and_vy_then_shared"], 12)
-        self.assertEqual(counts["individual_to_nc_then_shared"], 4 * 4 + 4)
+        # theta_p and vy: their own at d = 1, 2 (n_i = 3 counts d = 0, the current
+        # state, whose rows are dropped); vx and dphi shared from d = 1; 4 shared.
+        self.assertEqual(counts["individual_to_ni_for_theta_p_and_vy_then_shared"], 8)
+        self.assertEqual(counts["individual_to_nc_then_shared"], 4 * 3 + 4)
         with self.assertRaisesRegex(ParameterError, "^slack_scheme: unknown"):
             design_preview_mpc(PARAMS, PreviewMpcSettings(slack_scheme="some"))
 
@@ -218,7 +219,7 @@ class ThesisNumbersTest(unittest.TestCase):
         self.assertEqual(d.mas.G.shape[0], 498)
         individual = int(np.sum((d.mas.kind == 1) & (d.mas.step > 0)))
         self.assertEqual(44 + individual, 242)              # thesis: 109
-        self.assertEqual(d.n_z, 44 + 12)                    # the preset's scheme: 12 slacks
+        self.assertEqual(d.n_z, 44 + 8)                     # the preset's scheme: 8 slacks
 
 
 class SolverTest(unittest.TestCase):

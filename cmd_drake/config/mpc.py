@@ -79,9 +79,18 @@ _CINF_ONLY = ("nr", "facets", "slack_scheme", "ni", "n_block", "individual_slack
 
 _DESIGN_CACHE: dict = {}
 #: Designs of the c_inf formulation are also kept on disk (the maximal
-#: admissible set takes seconds to minutes of LPs): ``$CMD_DRAKE_CACHE`` or
-#: ``~/.cache/cmd_drake``; ``CMD_DRAKE_CACHE=off`` disables it.
-_CACHE_VERSION = "mpc-preview-1"
+#: admissible set takes seconds to a minute of LPs): ``$CMD_DRAKE_CACHE`` or
+#: ``~/.cache/cmd_drake``; ``CMD_DRAKE_CACHE=off`` disables it.  The key holds
+#: the source of the design modules, so a changed design is never read back.
+_DESIGN_SOURCES = ("mpc_preview.py", "mpc_constraints.py", "terminal_set.py", "lqr.py", "mpc.py")
+
+
+def _code_version() -> str:
+    control = Path(__file__).resolve().parents[1] / "control"
+    h = hashlib.sha256()
+    for name in _DESIGN_SOURCES:
+        h.update((control / name).read_bytes())
+    return h.hexdigest()[:16]
 
 
 def _disk_cache_dir():
@@ -100,7 +109,7 @@ def cached_design(params: CmdParameters, settings):
         return design
     if isinstance(settings, PreviewMpcSettings):
         folder = _disk_cache_dir()
-        digest = hashlib.sha256((_CACHE_VERSION + repr(key)).encode()).hexdigest()[:24]
+        digest = hashlib.sha256((_code_version() + repr(key)).encode()).hexdigest()[:24]
         path = folder / f"{digest}.pkl" if folder is not None else None
         if path is not None and path.is_file():
             try:
@@ -318,6 +327,16 @@ class MpcControllerConfig(ControllerConfigBase):
                          "lambda_min": design.lambda_min, "lambda": design.lam})
         info["_solve_times"] = system.solve_times
         return system, info
+
+    def write_outputs(self, result, directory) -> dict:
+        """``mpc.png``: the thesis-style panels (`cmd_drake.visualization.mpc_panels`)."""
+        from cmd_drake.visualization.mpc_panels import plot_mpc_panels
+        r = self.resolved()
+        plot_mpc_panels(result, Path(directory) / "mpc.png", float(r["torque_limit"]),
+                        [float(v) for v in r["output_limits"]],
+                        title=f"{result.scenario.name}: mpc ({r['formulation']}, "
+                              f"n_c = {r['nc']}, solver {self.solver})")
+        return {"mpc_png": "mpc.png"}
 
     def summary_extras(self, info) -> dict:
         """``mpc_solve_ms_median`` / ``_p99`` / ``_max`` over the run's QP solves

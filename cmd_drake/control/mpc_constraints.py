@@ -22,9 +22,17 @@ maximal admissible set's LPs.
 Slack schemes
 -------------
 A softened row ``g' x_{k+d} <= 1 + s`` of the maximal admissible set (depth
-``d`` >= 1: the predicted step it constrains) gets its slack ``s`` from the
-scheme (`SLACK_SCHEMES`; thesis 6.1.8, items 1-8, and the author's code's
-variants).  ``n_i`` and ``n_block`` are the scheme's horizons.  Slacks that
+``d``: the predicted step it constrains) gets its slack ``s`` from the scheme
+(`SLACK_SCHEMES`; thesis 6.1.8, items 1-8, and the author's code's variants).
+``n_i`` and ``n_block`` are the scheme's horizons, counted as the author's slack
+shift counts them: "per step for k <= n_i" covers the first ``n_i`` constraint
+instants ``d = 0 .. n_i - 1``, ``d = 0`` being the current state, whose rows the
+QP drops (no decision changes them).  So the preset's "individual to n_i = 3
+for theta_p and vy" gives theta_p and vy their own slacks at d = 1, 2, and vx
+and dphi (individual at d = 0 only) the shared slack from d = 1 on.  (Counting
+``d = 1 .. n_i`` instead let vx overshoot its limit by 14 % in Fig 6.7's x
+step: a slack weighted 1e-5 on the first predicted step makes that constraint
+free in closed loop.)  Slacks that
 end up in no row are dropped (as the author's code trims them).  Weights:
 ``individual`` (per group) for the per-step and blocked slacks (times the
 block length for a block, as in the author's code), ``shared`` for the slack
@@ -48,20 +56,20 @@ SLACK_GROUPS = ("theta_p", "vx", "vy", "dphi")
 SLACK_SCHEMES = {
     "none": "no softening: every output row hard",
     "individual": "one slack per row of the maximal admissible set (thesis: 65 rows, 44 -> 109 DoF)",
-    "individual_to_nc": "one slack per constraint per step for d <= n_c, hard after (item 2)",
+    "individual_to_nc": "one slack per constraint per step for d < n_c, hard after (item 2)",
     "shared": "one slack per constraint shared over the entire horizon (item 3)",
-    "individual_to_ni": "one slack per constraint per step for d <= n_i, hard after",
-    "individual_to_nc_then_shared": "per step for d <= n_c, one shared for d > n_c (item 5)",
-    "blocked_to_nc_then_shared": "one per n_block steps for d <= n_c, one shared for d > n_c "
+    "individual_to_ni": "one slack per constraint per step for d < n_i, hard after",
+    "individual_to_nc_then_shared": "per step for d < n_c, one shared for d >= n_c (item 5)",
+    "blocked_to_nc_then_shared": "one per n_block steps for d < n_c, one shared for d >= n_c "
                                  "(item 6)",
-    "individual_to_ni_then_shared": "per step for d <= n_i, one shared for d > n_i (item 7)",
-    "individual_to_ni_blocked_to_nc_then_shared": "per step for d <= n_i, per n_block steps "
-                                                  "for n_i < d <= n_c, shared for d > n_c "
+    "individual_to_ni_then_shared": "per step for d < n_i, one shared for d >= n_i (item 7)",
+    "individual_to_ni_blocked_to_nc_then_shared": "per step for d < n_i, per n_block steps "
+                                                  "for n_i <= d < n_c, shared for d >= n_c "
                                                   "(item 8)",
     "individual_to_ni_for_theta_p_and_vy_then_shared":
-        "theta_p and vy: per step for d <= n_i; vx and dphi: one for d = 1; then one shared "
+        "theta_p and vy: per step for d < n_i; vx and dphi: shared from d = 1; then one shared "
         "per constraint (the thesis' simulation preset)",
-    "shared_to_nc_then_shared": "one shared for d <= n_c, another shared for d > n_c",
+    "shared_to_nc_then_shared": "one shared for d < n_c, another shared for d >= n_c",
 }
 
 
@@ -115,34 +123,36 @@ class SlackLayout:
 
 def _key(scheme, g, d, nc, ni, nb):
     """The slack key of group g at depth d (None: hard), and its weight kind
-    ``("individual" | "shared", multiplier)``."""
+    ``("individual" | "shared", multiplier)``.  Depths count as the author's
+    slack shift does: the first ``n`` constraint instants are ``d = 0 .. n-1``,
+    ``d = 0`` the current state (whose rows the QP drops)."""
     if scheme == "none":
         return None, None
     if scheme == "shared":
         return ("shared",), ("shared", 1)
     if scheme == "individual_to_nc":
-        return ((d,), ("individual", 1)) if d <= nc else (None, None)
+        return ((d,), ("individual", 1)) if d < nc else (None, None)
     if scheme == "individual_to_ni":
-        return ((d,), ("individual", 1)) if d <= ni else (None, None)
+        return ((d,), ("individual", 1)) if d < ni else (None, None)
     if scheme == "individual_to_nc_then_shared":
-        return ((d,), ("individual", 1)) if d <= nc else (("shared",), ("shared", 1))
+        return ((d,), ("individual", 1)) if d < nc else (("shared",), ("shared", 1))
     if scheme == "individual_to_ni_then_shared":
-        return ((d,), ("individual", 1)) if d <= ni else (("shared",), ("shared", 1))
+        return ((d,), ("individual", 1)) if d < ni else (("shared",), ("shared", 1))
     if scheme == "blocked_to_nc_then_shared":
-        if d <= nc:
-            return ("block", (d - 1) // nb), ("individual", nb)
+        if d < nc:
+            return ("block", d // nb), ("individual", nb)
         return ("shared",), ("shared", 1)
     if scheme == "individual_to_ni_blocked_to_nc_then_shared":
-        if d <= ni:
+        if d < ni:
             return (d,), ("individual", 1)
-        if d <= nc:
-            return ("block", (d - ni - 1) // nb), ("individual", nb)
+        if d < nc:
+            return ("block", (d - ni) // nb), ("individual", nb)
         return ("shared",), ("shared", 1)
     if scheme == "individual_to_ni_for_theta_p_and_vy_then_shared":
         last = ni if g in (0, 2) else 1
-        return ((d,), ("individual", 1)) if d <= last else (("shared",), ("shared", 1))
+        return ((d,), ("individual", 1)) if d < last else (("shared",), ("shared", 1))
     if scheme == "shared_to_nc_then_shared":
-        return (("horizon",), ("individual", nc)) if d <= nc else (("shared",), ("shared", 1))
+        return (("horizon",), ("individual", nc)) if d < nc else (("shared",), ("shared", 1))
     raise ParameterError(f"slack_scheme: unknown scheme {scheme!r} (known: "
                          f"{', '.join(SLACK_SCHEMES)})")
 
