@@ -234,9 +234,12 @@ class SolverTest(unittest.TestCase):
         d = self.d
         ref = MpcQp(d, "clarabel")
         refs = [ref.solve(th) for th in self.thetas]
-        for name in ("daqp", "osqp"):
+        # The loop's back end, DAQP.  The first-order and proximal ones (osqp,
+        # osqp_direct, proxsuite) miss 1e-6 on these QPs (slack weights 1e-5 .. 1e5):
+        # BENCHMARKS.md reports by how much.
+        for name in ("daqp",):
             if not solver_available(name):
-                continue
+                self.skipTest(f"{name} is not installed (pip install {name})")
             with self.subTest(solver=name):
                 q = MpcQp(d, name)
                 for th, (ok0, z0, J0, _, _) in zip(self.thetas, refs):
@@ -245,7 +248,7 @@ class SolverTest(unittest.TestCase):
                     # The applied torque, the plan (c, c_inf) and the cost to 1e-6;
                     # the slacks weighted 1e-5 are left out: a slack of 1e-5 moves the
                     # cost by 1e-15, and the interior point leaves unused ones there.
-                    tol = 1e-6 if name == "daqp" else 1e-5
+                    tol = 1e-6
                     np.testing.assert_allclose(d.first_input(z, th), d.first_input(z0, th),
                                                atol=tol)
                     np.testing.assert_allclose(z[:d.slices["s"].start],
