@@ -35,10 +35,13 @@ def parameters(name, nc):
                                   "controller.dual_mode=false", "controller.solver=daqp"])
     built = build(sc)
     r = simulate(built)
-    u = r.per_update()
     ctrl = built.controller
-    return [ctrl.parameter(x, ref, t) for t, x, ref in zip(u["t"], u["x"], u["reference"])], \
-        ctrl.design
+    out = []
+    for t in r.torque_times:  # the state logged at each control update
+        i = int(np.argmin(np.abs(r.times - t)))
+        if abs(r.times[i] - t) < 1e-9:
+            out.append(ctrl.parameter(r.states[i], r.references[i], t))
+    return out, ctrl.design
 
 
 def measure(design, thetas, name, reference):

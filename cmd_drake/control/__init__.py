@@ -7,8 +7,12 @@
 - `design_lqr`, `linearize_upright`, `LqrDesign` (`cmd_drake.control.lqr`): the
   discrete LQR balance design; `design_tvlqr`, `TvlqrDesign`
   (`cmd_drake.control.tvlqr`): the TVLQR tracking gains of 7.2;
-  `cmd_drake.control.mpc`: the dual-mode MPC of chapter 6 (prediction model,
-  terminal set, condensed QP).
+  `cmd_drake.control.mpc`: the first dual-mode MPC (pseudo-reference);
+  `cmd_drake.control.mpc_preview`: the thesis' MPC of 6.1 (reference preview,
+  c_inf, the Lyapunov cost, the maximal admissible set of the autonomous model)
+  with its output constraints and slack schemes (`mpc_constraints`), the
+  maximal admissible set's LP algorithm (`terminal_set`) and the QP back ends
+  (`qp_solvers`: Clarabel, OSQP, DAQP, ProxQP).
 - The Drake systems built on them live in `cmd_drake.systems` (`lqr`, `tvlqr`,
   `backstepping`, `mpc`).
 
@@ -35,6 +39,8 @@ _LAZY = {
     "linearize_upright": "cmd_drake.control.lqr",
     "TvlqrDesign": "cmd_drake.control.tvlqr",
     "design_tvlqr": "cmd_drake.control.tvlqr",
+    "PreviewMpcSettings": "cmd_drake.control.mpc_preview",
+    "design_preview_mpc": "cmd_drake.control.mpc_preview",
 }
 
 

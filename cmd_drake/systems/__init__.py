@@ -17,7 +17,9 @@
   (`cmd_drake.systems.trajectory_source`): TVLQR tracking of planned
   trajectories (7.2).
 - `BacksteppingController` (`cmd_drake.systems.backstepping`): the controllers of
-  5.3-5.5; `MpcController` (`cmd_drake.systems.mpc`): dual-mode MPC (ch. 6).
+  5.3-5.5; `MpcController` (`cmd_drake.systems.mpc`): dual-mode MPC (ch. 6),
+  `PoseFunctionSource` (`cmd_drake.systems.pose_source`): a reference pose
+  from a function of time (the ramp and the figure of eight of 6.2).
 
 Imported lazily, so ``import cmd_drake.systems`` stays cheap.
 """
@@ -45,6 +47,7 @@ _LAZY = {
     "TrajectoryReferenceSource": "cmd_drake.systems.trajectory_source",
     "BacksteppingController": "cmd_drake.systems.backstepping",
     "MpcController": "cmd_drake.systems.mpc",
+    "PoseFunctionSource": "cmd_drake.systems.pose_source",
 }
 
 
