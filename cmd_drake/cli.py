@@ -6,6 +6,7 @@ Subcommands::
     cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
     cmd-drake calibrate accelerometer|pendulum CSV --out FILE.yaml
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]
+    cmd-drake teleop [--controller mpc|backstepping] [--duration T]
     cmd-drake params show [--yaml FILE]
     cmd-drake analyze controllability [--params FILE]
 
@@ -93,6 +94,18 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--meshcat", action="store_true",
                        help="serve a live Meshcat on localhost (as for 'run')")
     _add_estimator_option(track)
+
+    teleop = sub.add_parser(
+        "teleop", help="drive the CMD live from the Meshcat browser viewer",
+        description="Serve Meshcat on localhost, print its URL and drive the simulated CMD at "
+                    "real time with the sliders vx, vy (m/s, body frame) and dphi (rad/s), or "
+                    "the keys A/D, S/W, E/Q (X zeroes them); the Stop button (Escape) ends it. "
+                    "The MPC (default: the thesis' preset) follows a pose moved by the "
+                    "command; the body-velocity backstepping controller follows the velocity.")
+    teleop.add_argument("--controller", choices=("mpc", "backstepping"), default="mpc",
+                        help="the controller that keeps the CMD upright (default: mpc)")
+    teleop.add_argument("--duration", metavar="T", type=_positive_float, default=None,
+                        help="stop after T simulated seconds (default: at the Stop button)")
 
     calibrate = sub.add_parser(
         "calibrate", help="sensor calibration from the prototype's logs (thesis 4.4-4.5)",
@@ -341,7 +354,31 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
-_COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
+def _cmd_teleop(args) -> int:
+    import logging
+
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from cmd_drake.teleop import run_teleop
+    logger = logging.getLogger("drake")
+    level = logger.level
+    logger.setLevel(logging.WARNING)
+    try:
+        meshcat = Meshcat(MeshcatParams(host="localhost", port=None))
+    finally:
+        logger.setLevel(level)
+    print(f"meshcat: {meshcat.web_url()}  (sliders vx, vy, dphi; keys A/D, S/W, E/Q; "
+          f"X: zero; Stop or Escape: quit)", flush=True)
+    result = run_teleop(meshcat, args.controller, duration=args.duration)
+    s = result.summary
+    x = s["final_state"]
+    print(f"{args.controller}: {s['duration_s']:.1f} s, final pose ({x[0]:.3f}, {x[1]:.3f}, "
+          f"{x[2]:.3f}), max |theta_p| {s['max_abs_theta_p_rad']:.3f} rad, max |tau| "
+          f"{s['max_abs_tau_Nm']:.4f} N m, upright: {s['upright']}")
+    return 0 if s["upright"] else 1
+
+
+_COMMANDS = {"teleop": _cmd_teleop, "run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate}
 
 

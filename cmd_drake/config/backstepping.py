@@ -75,8 +75,8 @@ class _BacksteppingConfigBase(ControllerConfigBase):
         want = self._reference_kind
         kind = None if ref is None else getattr(ref, "type", None)
         frame = getattr(ref, "frame", None)
-        ok = (kind == "setpoint") if want == "setpoint" else (kind == "velocity" and
-                                                              frame == want)
+        ok = (kind == "setpoint") if want == "setpoint" else (
+            kind in ("velocity", "teleop") and frame == want)  # teleop: sliders, body frame
         if not ok:
             need = "type: setpoint" if want == "setpoint" else f"type: velocity, frame: {want}"
             got = "none" if ref is None else f"{kind}" + (f" ({frame})" if frame else "")

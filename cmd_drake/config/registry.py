@@ -32,6 +32,7 @@ CONFIG_MODULES = (
     "cmd_drake.config.pfl",
     "cmd_drake.config.references",
     "cmd_drake.config.mpc_references",
+    "cmd_drake.config.teleop",
     "cmd_drake.config.trajectories",
     "cmd_drake.config.estimators",
 )
