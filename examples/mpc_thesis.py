@@ -13,9 +13,10 @@ Runs the scenarios of diagrams/mpc_*.yaml on the nonlinear plant and prints
   (the thesis: it vanishes near n_r = 18);
 * ``figure8``: the lemniscate of Figs 6.12-6.13 with n_c = n_r = 10 and 28: peak
   theta_p, RMS and largest position error over the lap;
-* ``steps``: Figs 6.5 and 6.7 (y and x steps) and the infeasible start.
+* ``steps``: Figs 6.5 and 6.7 (y and x steps) and the infeasible start;
+* ``ekf``: every MPC scenario closed on the EKF's estimate (``estimator=ekf``).
 
-    python examples/mpc_thesis.py [--case all|stopping|ramp_sweep|figure8|steps] [--out DIR]
+    python examples/mpc_thesis.py [--case all|stopping|ramp_sweep|figure8|steps|ekf] [--out DIR]
     python examples/mpc_thesis.py --smoke            # one short run (tests)
 
 The designs of long horizons take up to a minute of LPs the first time (then
@@ -127,10 +128,21 @@ def steps(out):
     return rows
 
 
+def ekf(out):
+    rows = {}
+    for name in ("mpc_y_step", "mpc_x_step", "mpc_vy_disturbance", "mpc_ramp", "mpc_figure8",
+                 "mpc_infeasible_start"):
+        r = run(name, out, ["estimator=ekf"], plots=False)
+        rows[name] = dict(checks(r), final_position_error_m=r.summary["final_position_error_m"],
+                          rms_theta_p_estimate_error_rad=r.summary.get(
+                              "rms_theta_p_estimate_error_rad"))
+    return rows
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="all",
-                    choices=("all", "stopping", "ramp_sweep", "figure8", "steps"))
+                    choices=("all", "stopping", "ramp_sweep", "figure8", "steps", "ekf"))
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--smoke", action="store_true", help="one short run (for the tests)")
     args = ap.parse_args(argv)
@@ -141,7 +153,7 @@ def main(argv=None):
         results = {"smoke": checks(r)}
     else:
         cases = {"stopping": stopping, "ramp_sweep": ramp_sweep, "figure8": figure8,
-                 "steps": steps}
+                 "steps": steps, "ekf": ekf}
         chosen = cases if args.case == "all" else {args.case: cases[args.case]}
         results = {name: fn(args.out) for name, fn in chosen.items()}
     text = json.dumps(results, indent=2, default=str)
