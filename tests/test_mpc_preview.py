@@ -222,6 +222,30 @@ class ThesisNumbersTest(unittest.TestCase):
         self.assertEqual(d.n_z, 44 + 8)                     # the preset's scheme: 8 slacks
 
 
+    def test_c_inf_makes_every_step_feasible(self):
+        # 6.1.5: without c_inf "this limits step translations to approximately 0.1 m for
+        # n_c = 10"; with it S_MCAS spans every (x, y, phi).  Not reproduced: with the
+        # preset (soft outputs, hard torques) steps from rest stay feasible without
+        # c_inf up to 0.43 m in x and 0.86 m in y (bisection), not 0.1 m.
+        import dataclasses
+        d = preset_design()
+        zl, zu = d.qp.z_lb.copy(), d.qp.z_ub.copy()
+        zl[d.slices["c_inf"]] = zu[d.slices["c_inf"]] = 0.0
+        plain = MpcQp(dataclasses.replace(d, qp=dataclasses.replace(d.qp, z_lb=zl, z_ub=zu)),
+                      "clarabel")
+        full = MpcQp(d, "clarabel")
+
+        def th(axis, size):
+            target = np.zeros(3)
+            target[axis] = size
+            return d.parameter(np.zeros(8), None, np.tile(target, (d.nr, 1)))
+
+        for axis, ok, bad in ((0, 0.40, 0.45), (1, 0.83, 0.89)):
+            self.assertTrue(plain.solve(th(axis, ok))[0])
+            self.assertFalse(plain.solve(th(axis, bad))[0])
+            self.assertTrue(full.solve(th(axis, 100.0))[0])
+
+
 class SolverTest(unittest.TestCase):
     """Every back end on the same QPs as the MathematicalProgram (Clarabel) reference."""
 
