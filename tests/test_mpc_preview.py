@@ -279,6 +279,18 @@ class SolverTest(unittest.TestCase):
                                                z0[:d.slices["s"].start], atol=tol)
                     self.assertAlmostEqual(J, J0, delta=tol * max(1.0, abs(J0)))
 
+    def test_daqp_is_hot_started_from_the_previous_working_set(self):
+        if not solver_available("daqp"):
+            self.skipTest("daqp is not installed")
+        from cmd_drake.control.qp_solvers import DaqpQp
+        d = self.d
+        hot, it_hot, it_cold = DaqpQp(d.qp), 0, 0
+        for th in self.thetas[:25]:
+            g, lb, ub, _ = d.qp.update(th)
+            it_hot += hot.solve(g, lb, ub).iterations
+            it_cold += DaqpQp(d.qp).solve(g, lb, ub).iterations
+        self.assertLess(it_hot, 0.7 * it_cold)
+
     def test_unknown_and_missing_back_ends_are_one_line_errors(self):
         with self.assertRaisesRegex(ParameterError, "^solver: must be one of"):
             MpcQp(self.d, "qpoases")
