@@ -80,8 +80,10 @@ against the true reference (so ``e_0 = e_hat - E delta``)::
 the linear cost and the constraint bounds change (`CondensedQp.update`),
 which is what `cmd_drake.systems.mpc` pushes into its MathematicalProgram.
 
-Not (yet) here: the thesis' reference preview over ``n_r`` future samples
-(6.1.3, Fig 6.11), its per-step and blocked slack variants, and qpOASES.
+The thesis' own construction (reference preview over ``n_r`` samples, ``c_inf``,
+the maximal admissible set of the autonomous model, the slack schemes) is
+`cmd_drake.control.mpc_preview`; this one stays as the ``pseudo_reference``
+formulation (``diagrams/mpc_balance.yaml``).
 """
 
 from __future__ import annotations

@@ -189,6 +189,7 @@ class ProxsuiteQp:
         self.solver.settings.eps_abs = 1e-9
         self.solver.settings.eps_rel = 0.0
         self.solver.settings.max_iter = MAX_ITER
+        self.solver.settings.max_iter_in = 100  # inner (semi-smooth Newton) iterations
         self.solver.settings.verbose = False
         self._ready = False
 
