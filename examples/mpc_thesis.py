@@ -103,15 +103,32 @@ def ramp_sweep(out, nrs=RAMP_NR):
 
 
 def figure8(out, ncs=(10, 28)):
-    rows = {}
+    rows, paths = {}, {}
+    ref = load_scenario(DIAGRAMS / "mpc_figure8.yaml").reference
     for n in ncs:
         r = run("mpc_figure8", out, [f"controller.nc={n}", f"controller.nr={n}"])
-        ref = load_scenario(DIAGRAMS / "mpc_figure8.yaml").reference
         lap = r.times <= ref.period_s
         err = np.linalg.norm(r.states[:, :2] - ref.poses(r.times)[:, :2], axis=1)
         rows[n] = dict(checks(r), peak_theta_p_rad=float(np.max(np.abs(r.states[:, 3]))),
                        rms_error_lap_m=float(np.sqrt(np.mean(err[lap] ** 2))),
                        max_error_lap_m=float(np.max(err[lap])))
+        paths[n] = r.states[:, :2]
+    if out is not None:  # Fig 6.12: the paths against the lemniscate
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for n, xy in paths.items():
+            ax.plot(xy[:, 0], xy[:, 1], label=f"n_c = n_r = {n}")
+        rp = ref.planned_path()
+        ax.plot(rp[:, 0], rp[:, 1], "k--", label="r")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        ax.set_title("Fig 6.12: the figure of eight")
+        fig.savefig(out / "figure8_paths.png", dpi=110)
     return rows
 
 
