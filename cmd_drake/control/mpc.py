@@ -80,8 +80,10 @@ against the true reference (so ``e_0 = e_hat - E delta``)::
 the linear cost and the constraint bounds change (`CondensedQp.update`),
 which is what `cmd_drake.systems.mpc` pushes into its MathematicalProgram.
 
-Not (yet) here: the thesis' reference preview over ``n_r`` future samples
-(6.1.3, Fig 6.11), its per-step and blocked slack variants, and qpOASES.
+The thesis' own construction (reference preview over ``n_r`` samples, ``c_inf``,
+the maximal admissible set of the autonomous model, the slack schemes) is
+`cmd_drake.control.mpc_preview`; this one stays as the ``pseudo_reference``
+formulation (``diagrams/mpc_balance.yaml``).
 """
 
 from __future__ import annotations
@@ -287,6 +289,20 @@ class MpcDesign:
     def lqr_input(self, e) -> np.ndarray:
         """``-K e``: the mode-2 law."""
         return -self.K @ np.asarray(e, dtype=float)
+
+    # -- the controller's interface (shared with PreviewMpcDesign) ------------
+    formulation = "pseudo_reference"
+
+    def parameter(self, x, x_ref=None, preview=None) -> np.ndarray:
+        """The QP's parameter: the error ``e`` (`tracking_error`); no preview."""
+        return tracking_error(x, x_ref)
+
+    def dual_mode_solution(self, e, tol: float = 1e-9):
+        """``(z, margin)``: the plan ``c = 0, delta = 0`` (the LQR) when ``e`` lies
+        in the terminal set (it is the QP's optimum there), else None; ``margin``
+        the terminal set's (<= 0 inside)."""
+        margin = self.terminal_set.margin(np.asarray(e, dtype=float))
+        return (np.zeros(self.n_z) if margin <= tol else None), margin
 
     # -- decoding ----------------------------------------------------------
     def split(self, z) -> dict:
