@@ -8,6 +8,7 @@ Subcommands::
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]
     cmd-drake params show [--yaml FILE]
     cmd-drake analyze controllability [--params FILE]
+    cmd-drake campaign SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS] [--only k]
 
 Every user error (bad or missing scenario file, unknown controller, missing
 field, invalid parameter, bad option, an output location that cannot be
@@ -142,7 +143,27 @@ def build_parser() -> argparse.ArgumentParser:
                     "(thesis 3.2.2).")
     ctrb.add_argument("--params", metavar="FILE", default=None,
                       help="a parameter YAML (default: the prototype)")
+
+    campaign = sub.add_parser(
+        "campaign", help="many seeded runs of a scenario: ledger, report, plots",
+        description="Run the campaign SPEC.yaml (diagrams/campaigns/) on local worker "
+                    "processes or a Dask cluster, append one record per run to "
+                    "DIR/results.jsonl as it finishes, then write DIR/report.md, plots and "
+                    "results.parquet. The same command resumes an interrupted campaign; a "
+                    "larger --runs extends it.")
+    from cmd_drake.campaign.command import add_arguments
+    add_arguments(campaign, _positive_int)
     return parser
+
+
+def _positive_int(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
 
 
 def _add_scenario_options(parser):
@@ -341,8 +362,13 @@ def _cmd_calibrate(args) -> int:
     return 0
 
 
+def _cmd_campaign(args) -> int:
+    from cmd_drake.campaign.command import main as campaign
+    return campaign(args)
+
+
 _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
-             "analyze": _cmd_analyze, "calibrate": _cmd_calibrate}
+             "analyze": _cmd_analyze, "calibrate": _cmd_calibrate, "campaign": _cmd_campaign}
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):

@@ -1,0 +1,495 @@
+"""Campaign specs: a YAML file naming a base scenario and what varies per run.
+
+Example (``diagrams/campaigns/balance_robustness.yaml``)::
+
+    name: balance_robustness
+    base: ../balance_ekf.yaml          # the base scenario, relative to this file
+    overrides: ["duration=8"]          # --set style overrides of the base
+    runs: 1000                         # default run count (--runs N overrides)
+    seed: 11                           # the campaign seed: run k draws from (seed, k)
+    random_seed: per_run               # the run's sensor seed: drawn per run, or one integer
+    initial_state:                     # uniform [low, high] (or one number), replacing the base's
+      theta_p: [-0.4, 0.4]
+      vy: [-1.0, 1.0]
+    mismatch:
+      apply_to: plant                  # plant: the physics is drawn, the model-based parts
+                                       # assume the nominal; model: the other way round
+      relative: {m_p: 0.2, h_p: 0.2}   # factor 1 + U(-r, r) on the nominal value
+    vary: {controller.R: [3, 8]}       # any scalar scenario field, uniform
+    faults:                            # the EKF's fault kinds with random timing
+      - fault: {type: encoder_dropout, duration_s: 0.1}
+        probability: 0.3
+        start_s: [1.0, 6.0]
+    pushes: []                         # not yet supported (the plant has no disturbance input)
+    success:
+      upright: true                    # a fall is status "fell"
+      max: {final_position_error_m: 0.05}   # a bound broken is "limit_violated"
+      min: {}
+    report:
+      plane: [theta_p, vy]             # the heat map's axes (initial-state names)
+      worst: 10
+      worst_by: final_position_error_m
+
+Every field but ``name`` and ``base`` is optional.  Loading (`load_campaign`)
+also loads the base scenario and checks every section against it (a field
+that does not exist, a fault on a scenario without the EKF, ...), so a bad
+spec fails before anything is created: one line ``<spec>: <field>: <reason>``
+(`CampaignError`).
+"""
+
+import hashlib
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Dict, List, Optional, Tuple, Union
+
+from cmd_drake.errors import CmdError
+
+#: State names for ``initial_state`` (the order of the state vector).
+STATE_NAMES = ("x", "y", "phi", "theta_p", "vx", "vy", "dphi", "dtheta_p")
+
+#: CmdParameters fields a mismatch can scale (the scalar physical ones).
+MISMATCH_FIELDS = ("r_w", "r_r", "m_p", "m_w", "h_p", "I_pbx", "I_pby", "I_pbz", "I_wx",
+                   "I_wyz", "k_vw", "k_vr", "k_rw")
+
+#: Summary numbers a success criterion can bound (those marked ``ekf`` need
+#: the EKF; ``min_clearance_m`` a trajectory reference; the velocity errors a
+#: velocity reference).
+METRICS = ("final_position_error_m", "rms_position_error_m", "final_yaw_error_rad",
+           "max_abs_theta_p_rad", "final_abs_theta_p_rad", "max_abs_tau_Nm",
+           "saturated_steps", "min_clearance_m", "final_velocity_error_mps",
+           "rms_velocity_error_last_third_mps", "rms_theta_p_estimate_error_rad",
+           "max_abs_theta_p_estimate_error_rad", "final_position_estimate_error_m",
+           "final_yaw_estimate_error_rad")
+EKF_METRICS = ("rms_theta_p_estimate_error_rad", "max_abs_theta_p_estimate_error_rad",
+               "final_position_estimate_error_m", "final_yaw_estimate_error_rad")
+
+#: Scenario fields that ``vary`` may not touch (they have their own section).
+_OWN_SECTION = {"initial_state": "initial_state", "random_seed": "random_seed",
+                "estimator.faults": "faults", "plant": "mismatch", "model": "mismatch"}
+
+_TOP = ("name", "description", "base", "overrides", "runs", "seed", "random_seed",
+        "initial_state", "mismatch", "vary", "faults", "pushes", "success", "report")
+
+
+class CampaignError(CmdError, ValueError):
+    """A campaign spec, its options or its output folder is invalid (one line)."""
+
+
+@dataclass(frozen=True)
+class Range:
+    """A uniform range ``[low, high]`` (``low == high``: a fixed value)."""
+
+    low: float
+    high: float
+
+    @property
+    def mid(self) -> float:
+        return 0.5 * (self.low + self.high)
+
+    def to_json(self):
+        return [self.low, self.high]
+
+
+@dataclass
+class Mismatch:
+    """``apply_to``: ``plant`` (the drawn parameters are the physics, the
+    controller, planner, EKF and compensation assume the base's) or ``model``
+    (the physics is the base's, the model-based parts assume the drawn
+    ones); ``relative``: field -> r, the factor ``1 + U(-r, r)``."""
+
+    apply_to: str = "plant"
+    relative: Dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class FaultDraw:
+    """A fault template (`cmd_drake.systems.faults.SensorFault` fields but
+    ``start_s``) switched on with ``probability``, starting at ``U(start_s)``;
+    ``duration_s`` / ``magnitude`` ranges, when given, are drawn too."""
+
+    fault: dict
+    probability: float = 1.0
+    start_s: Range = Range(0.0, 0.0)
+    duration_s: Optional[Range] = None
+    magnitude: Optional[Range] = None
+
+
+@dataclass
+class PushDraw:
+    """An external impulse on the body (format only: not yet supported)."""
+
+    probability: float = 1.0
+    start_s: Range = Range(0.0, 0.0)
+    duration_s: Range = Range(0.05, 0.05)
+    force_N: Tuple[Range, Range, Range] = (Range(0, 0), Range(0, 0), Range(0, 0))
+    torque_Nm: Tuple[Range, Range, Range] = (Range(0, 0), Range(0, 0), Range(0, 0))
+
+
+@dataclass
+class Success:
+    """``upright``: a fall fails the run; ``max`` / ``min``: metric bounds."""
+
+    upright: bool = True
+    max: Dict[str, float] = field(default_factory=dict)
+    min: Dict[str, float] = field(default_factory=dict)
+
+
+@dataclass
+class ReportOptions:
+    plane: Tuple[str, str] = ("theta_p", "vy")
+    worst: int = 10
+    worst_by: str = "max_abs_theta_p_rad"
+
+
+@dataclass
+class CampaignSpec:
+    """A loaded, checked campaign (module docstring for the fields).
+
+    ``base_text`` is the base scenario file's text, carried to the workers
+    with the spec (they need no access to the spec's folder; paths inside the
+    base scenario, e.g. calibration files, are taken from the worker's
+    working directory as for ``cmd-drake run``)."""
+
+    name: str
+    source: str
+    base: str
+    base_text: str
+    description: str = ""
+    overrides: List[str] = field(default_factory=list)
+    runs: int = 100
+    seed: int = 0
+    random_seed: Union[str, int] = "per_run"
+    initial_state: Dict[str, Range] = field(default_factory=dict)
+    mismatch: Mismatch = field(default_factory=Mismatch)
+    vary: Dict[str, Range] = field(default_factory=dict)
+    faults: List[FaultDraw] = field(default_factory=list)
+    pushes: List[PushDraw] = field(default_factory=list)
+    success: Success = field(default_factory=Success)
+    report: ReportOptions = field(default_factory=ReportOptions)
+
+    def results_fields(self) -> dict:
+        """Everything that decides a run's record (not ``runs``, ``report``,
+        ``description`` or where the files are)."""
+        d = asdict(self)
+        for k in ("source", "base", "runs", "report", "description", "name"):
+            d.pop(k)
+        return d
+
+    def identity(self) -> str:
+        """sha256 of `results_fields`: two specs with the same identity give
+        the same record for every run index."""
+        text = json.dumps(self.results_fields(), sort_keys=True, default=str)
+        return hashlib.sha256(text.encode()).hexdigest()
+
+    def base_scenario(self):
+        """The base `Scenario` (the base file with ``overrides``)."""
+        from cmd_drake.scenario import load_scenario
+        return load_scenario(text=self.base_text, overrides=self.overrides)
+
+
+# ----------------------------------------------------------------------------
+# Loading
+# ----------------------------------------------------------------------------
+def _one_line(e) -> str:
+    return " ".join(str(e).split()) or type(e).__name__
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _mapping(value, where, empty_ok=True) -> dict:
+    if value is None and empty_ok:
+        return {}
+    if not isinstance(value, dict):
+        raise CampaignError(f"{where}: must be a mapping, got {value!r}")
+    return value
+
+
+def _keys(value: dict, known, where):
+    for k in value:
+        if k not in known:
+            raise CampaignError(f"{where}.{k}: unknown field (known: {', '.join(known)})")
+
+
+def _number(value, where, lo=None, hi=None, lo_open=False, hi_open=False) -> float:
+    if not _is_number(value):
+        raise CampaignError(f"{where}: must be a finite number, got {value!r}")
+    if lo is not None and (value < lo or (lo_open and value == lo)):
+        raise CampaignError(f"{where}: must be {'>' if lo_open else '>='} {lo:g}, got {value!r}")
+    if hi is not None and (value > hi or (hi_open and value == hi)):
+        raise CampaignError(f"{where}: must be {'<' if hi_open else '<='} {hi:g}, got {value!r}")
+    return float(value)
+
+
+def _integer(value, where, lo=0, hi=None) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise CampaignError(f"{where}: must be an integer, got {value!r}")
+    if value < lo or (hi is not None and value >= hi):
+        raise CampaignError(f"{where}: must be in [{lo}, {hi if hi is not None else 'inf'}), "
+                            f"got {value!r}")
+    return value
+
+
+def _range(value, where, lo=None) -> Range:
+    """``[low, high]`` or one number."""
+    if _is_number(value):
+        value = [value, value]
+    if not isinstance(value, list) or len(value) != 2:
+        raise CampaignError(f"{where}: must be [low, high] or one number, got {value!r}")
+    low = _number(value[0], f"{where}[0]", lo=lo)
+    high = _number(value[1], f"{where}[1]", lo=lo)
+    if low > high:
+        raise CampaignError(f"{where}: low must be <= high, got [{low:g}, {high:g}]")
+    return Range(low, high)
+
+
+def _probability(value, where) -> float:
+    return _number(value, where, lo=0.0, hi=1.0)
+
+
+def load_campaign(path, *, runs: Optional[int] = None) -> CampaignSpec:
+    """Load and check a campaign spec (module docstring); ``runs`` overrides
+    the spec's.  Raises `CampaignError` (one line, naming the field)."""
+    from cmd_drake.errors import ScenarioError
+    from cmd_drake.scenario import _yaml, read_scenario_text
+    source = str(path)
+    try:
+        text = read_scenario_text(path)
+    except ScenarioError as e:
+        raise CampaignError(_one_line(e)) from None
+    try:
+        raw = _yaml(text)
+    except Exception as e:
+        raise CampaignError(f"{source}: not valid YAML ({_one_line(e)})") from None
+    if not isinstance(raw, dict):
+        raise CampaignError(f"{source}: the document must be a mapping of campaign fields "
+                            f"(at least name and base)")
+    try:
+        spec = _from_dict(raw, source, Path(path).resolve().parent)
+        if runs is not None:
+            spec.runs = _integer(runs, "--runs", lo=1)
+        _check_against_base(spec)
+    except CampaignError as e:
+        message = str(e)
+        raise CampaignError(message if message.startswith(("--", source)) else
+                            f"{source}: {message}") from None
+    return spec
+
+
+def _from_dict(raw: dict, source: str, folder: Path) -> CampaignSpec:
+    _keys(raw, _TOP, "")
+    for key in ("name", "base"):
+        if raw.get(key) is None:
+            raise CampaignError(f"{key}: missing required field")
+    name = raw["name"]
+    if not isinstance(name, str) or not name.strip() or any(c in name for c in "/\\"):
+        raise CampaignError(f"name: must be a non-empty name without path separators, "
+                            f"got {name!r}")
+    base = raw["base"]
+    if not isinstance(base, str) or not base.strip():
+        raise CampaignError(f"base: must be the path of a scenario file, got {base!r}")
+    base_path = (folder / base).resolve()
+    from cmd_drake.errors import ScenarioError
+    from cmd_drake.scenario import read_scenario_text
+    try:
+        base_text = read_scenario_text(base_path)
+    except ScenarioError as e:
+        raise CampaignError(f"base: {_one_line(e)}") from None
+    description = raw.get("description") or ""
+    if not isinstance(description, str):
+        raise CampaignError(f"description: must be text, got {description!r}")
+    overrides = raw.get("overrides") or []
+    if not isinstance(overrides, list) or not all(isinstance(o, str) for o in overrides):
+        raise CampaignError(f"overrides: must be a list of KEY=VALUE strings, got {overrides!r}")
+    spec = CampaignSpec(name=name, source=source, base=str(base_path), base_text=base_text,
+                        description=description, overrides=list(overrides))
+    if "runs" in raw:
+        spec.runs = _integer(raw["runs"], "runs", lo=1)
+    if "seed" in raw:
+        spec.seed = _integer(raw["seed"], "seed", lo=0, hi=2 ** 63)
+    rs = raw.get("random_seed", "per_run")
+    if rs != "per_run":
+        rs = _integer(rs, "random_seed", lo=0, hi=2 ** 32) if not isinstance(rs, str) else None
+        if rs is None:
+            raise CampaignError(f"random_seed: must be per_run or an integer in [0, 2^32), "
+                                f"got {raw.get('random_seed')!r}")
+    spec.random_seed = rs
+    init = _mapping(raw.get("initial_state"), "initial_state")
+    _keys(init, STATE_NAMES, "initial_state")
+    spec.initial_state = {k: _range(v, f"initial_state.{k}") for k, v in init.items()}
+    spec.mismatch = _mismatch(_mapping(raw.get("mismatch"), "mismatch"))
+    vary = _mapping(raw.get("vary"), "vary")
+    for k in vary:
+        if not isinstance(k, str) or not k.strip():
+            raise CampaignError(f"vary: keys must be dotted scenario fields, got {k!r}")
+        for prefix, section in _OWN_SECTION.items():
+            if k == prefix or k.startswith(prefix + "."):
+                raise CampaignError(f"vary.{k}: set it in the {section} section")
+    spec.vary = {k: _range(v, f"vary.{k}") for k, v in vary.items()}
+    faults = raw.get("faults") or []
+    if not isinstance(faults, list):
+        raise CampaignError(f"faults: must be a list, got {faults!r}")
+    spec.faults = [_fault(f, f"faults[{i}]") for i, f in enumerate(faults)]
+    pushes = raw.get("pushes") or []
+    if not isinstance(pushes, list):
+        raise CampaignError(f"pushes: must be a list, got {pushes!r}")
+    spec.pushes = [_push(p, f"pushes[{i}]") for i, p in enumerate(pushes)]
+    if spec.pushes:
+        raise CampaignError("pushes: not yet supported (the plant has no disturbance input "
+                            "yet); remove the section or leave it empty")
+    spec.success = _success(_mapping(raw.get("success"), "success"))
+    spec.report = _report(_mapping(raw.get("report"), "report"))
+    return spec
+
+
+def _mismatch(raw: dict) -> Mismatch:
+    _keys(raw, ("apply_to", "relative"), "mismatch")
+    apply_to = raw.get("apply_to", "plant")
+    if apply_to not in ("plant", "model"):
+        raise CampaignError(f"mismatch.apply_to: must be plant or model, got {apply_to!r}")
+    rel = _mapping(raw.get("relative"), "mismatch.relative")
+    _keys(rel, MISMATCH_FIELDS, "mismatch.relative")
+    return Mismatch(apply_to=apply_to, relative={
+        k: _number(v, f"mismatch.relative.{k}", lo=0.0, hi=1.0, hi_open=True)
+        for k, v in rel.items()})
+
+
+def _fault(raw, where) -> FaultDraw:
+    raw = _mapping(raw, where, empty_ok=False)
+    _keys(raw, ("fault", "probability", "start_s", "duration_s", "magnitude"), where)
+    template = _mapping(raw.get("fault"), f"{where}.fault", empty_ok=False)
+    if "start_s" in template:
+        raise CampaignError(f"{where}.fault.start_s: give the range as {where}.start_s")
+    if "start_s" not in raw:
+        raise CampaignError(f"{where}.start_s: missing (the range the start is drawn from)")
+    fd = FaultDraw(fault=dict(template), start_s=_range(raw["start_s"], f"{where}.start_s",
+                                                        lo=0.0))
+    if "probability" in raw:
+        fd.probability = _probability(raw["probability"], f"{where}.probability")
+    if raw.get("duration_s") is not None:
+        fd.duration_s = _range(raw["duration_s"], f"{where}.duration_s", lo=0.0)
+        if fd.duration_s.low <= 0:
+            raise CampaignError(f"{where}.duration_s: must be > 0, got {raw['duration_s']!r}")
+    if raw.get("magnitude") is not None:
+        fd.magnitude = _range(raw["magnitude"], f"{where}.magnitude")
+    fd.fault = _fault_template(fd, where)
+    return fd
+
+
+def _fault_template(fd: FaultDraw, where) -> dict:
+    """The template loaded as a `SensorFault` (midpoint values) to check it."""
+    from cmd_drake.errors import ParameterError, ScenarioError
+    from cmd_drake.scenario import _load_section
+    from cmd_drake.systems.faults import SensorFault
+    trial = dict(fd.fault, start_s=fd.start_s.mid)
+    if fd.duration_s is not None:
+        trial["duration_s"] = fd.duration_s.mid
+    if fd.magnitude is not None:
+        trial["magnitude"] = fd.magnitude.mid
+    try:
+        fault = _load_section(SensorFault, trial, f"{where}.fault", "campaign")
+        fault.validate(f"{where}.fault")
+    except (ScenarioError, ParameterError) as e:
+        message = _one_line(e)
+        raise CampaignError(message[len("campaign: "):] if message.startswith("campaign: ")
+                            else message) from None
+    return fd.fault
+
+
+def _push(raw, where) -> PushDraw:
+    raw = _mapping(raw, where, empty_ok=False)
+    _keys(raw, ("probability", "start_s", "duration_s", "force_N", "torque_Nm"), where)
+    p = PushDraw()
+    if "probability" in raw:
+        p.probability = _probability(raw["probability"], f"{where}.probability")
+    if "start_s" not in raw:
+        raise CampaignError(f"{where}.start_s: missing (the range the push time is drawn from)")
+    p.start_s = _range(raw["start_s"], f"{where}.start_s", lo=0.0)
+    if "duration_s" in raw:
+        p.duration_s = _range(raw["duration_s"], f"{where}.duration_s", lo=0.0)
+    for name in ("force_N", "torque_Nm"):
+        if name in raw:
+            v = raw[name]
+            if not isinstance(v, list) or len(v) != 3:
+                raise CampaignError(f"{where}.{name}: must be 3 ranges (body x, y, z), got {v!r}")
+            setattr(p, name, tuple(_range(r, f"{where}.{name}[{i}]") for i, r in enumerate(v)))
+    return p
+
+
+def _success(raw: dict) -> Success:
+    _keys(raw, ("upright", "max", "min"), "success")
+    s = Success()
+    if "upright" in raw:
+        if not isinstance(raw["upright"], bool):
+            raise CampaignError(f"success.upright: must be true or false, got {raw['upright']!r}")
+        s.upright = raw["upright"]
+    for side in ("max", "min"):
+        bounds = _mapping(raw.get(side), f"success.{side}")
+        _keys(bounds, METRICS, f"success.{side}")
+        setattr(s, side, {k: _number(v, f"success.{side}.{k}") for k, v in bounds.items()})
+    return s
+
+
+def _report(raw: dict) -> ReportOptions:
+    _keys(raw, ("plane", "worst", "worst_by"), "report")
+    r = ReportOptions()
+    if "plane" in raw:
+        plane = raw["plane"]
+        if not isinstance(plane, list) or len(plane) != 2 or \
+                not all(p in STATE_NAMES for p in plane) or plane[0] == plane[1]:
+            raise CampaignError(f"report.plane: must be two different state names "
+                                f"({', '.join(STATE_NAMES)}), got {plane!r}")
+        r.plane = tuple(plane)
+    if "worst" in raw:
+        r.worst = _integer(raw["worst"], "report.worst", lo=0, hi=10 ** 6)
+    if "worst_by" in raw:
+        if raw["worst_by"] not in METRICS:
+            raise CampaignError(f"report.worst_by: must be one of {', '.join(METRICS)}, "
+                                f"got {raw['worst_by']!r}")
+        r.worst_by = raw["worst_by"]
+    return r
+
+
+def _check_against_base(spec: CampaignSpec) -> None:
+    """The base loads and every section fits it (one line naming the field)."""
+    from cmd_drake.errors import ParameterError, ScenarioError
+    from cmd_drake.scenario import override_scenario
+    try:
+        base = spec.base_scenario()
+    except (ScenarioError, ParameterError) as e:
+        raise CampaignError(f"base: {_one_line(e)}") from None
+    for key, r in spec.vary.items():
+        try:
+            override_scenario(base, [f"{key}={r.mid!r}"], source="campaign")
+        except (ScenarioError, ParameterError) as e:
+            message = _one_line(e)
+            if message.startswith("campaign: "):
+                message = message[len("campaign: "):]
+            raise CampaignError(f"vary.{key}: {message}") from None
+    if spec.faults and base.estimator == "none":
+        raise CampaignError("faults: the base scenario has no estimator (sensor faults need "
+                            "estimator: ekf)")
+    for i, f in enumerate(spec.faults):
+        channels = f.fault.get("channels") or []
+        from cmd_drake.systems.faults import SENSORS
+        kind = f.fault.get("type")
+        sensor = {"encoder_dropout": "encoders", "gyro_bias_step": "gyroscope",
+                  "accelerometer_vibration": "accelerometer"}.get(kind, f.fault.get("sensor"))
+        size = base.plant.n_w if sensor == SENSORS[0] else 3
+        for c in channels:
+            if c >= size:
+                raise CampaignError(f"faults[{i}].fault.channels: index {c} out of range for "
+                                    f"{sensor} ({size} channels)")
+    for side in ("max", "min"):
+        for k in getattr(spec.success, side):
+            if k in EKF_METRICS and base.estimator == "none":
+                raise CampaignError(f"success.{side}.{k}: needs the EKF (the base scenario "
+                                    f"has estimator: none)")
+    limit = base.upright_limit_rad
+    r = spec.initial_state.get("theta_p")
+    if r is not None and max(abs(r.low), abs(r.high)) >= limit:
+        raise CampaignError(f"initial_state.theta_p: the range reaches the base's "
+                            f"upright_limit_rad = {limit:g}")

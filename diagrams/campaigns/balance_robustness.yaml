@@ -1,0 +1,52 @@
+# Balance robustness (issue 11): the EKF balance loop of balance_ekf.yaml (gentle LQR,
+# 0.1 N m limit, 1 m step to y = 1) from random initial leans and velocities, on robots
+# whose physics differs from what the controller and the filter assume by up to +-20%,
+# with random sensor seeds and random sensor faults.
+#
+#   cmd-drake campaign diagrams/campaigns/balance_robustness.yaml --out out/balance_robustness
+#   cmd-drake campaign diagrams/campaigns/balance_robustness.yaml --out out/balance_robustness --only 17
+name: balance_robustness
+description: >-
+  EKF balance and 1 m step from |theta_p| <= 0.4 rad, |vx|, |vy| <= 1 m/s, with +-20%
+  mismatch of mass, CoM height, inertias, friction and wheel radius between the
+  simulated robot and the controller's and filter's model, random sensor seeds and
+  random encoder dropouts, gyro bias steps and accelerometer vibration.
+base: ../balance_ekf.yaml
+overrides: ["duration=8.0"]
+runs: 1000
+seed: 11
+random_seed: per_run          # every run its own sensor errors and noise
+initial_state:
+  theta_p: [-0.4, 0.4]        # rad
+  vx: [-1.0, 1.0]             # m/s, along the wheel axis
+  vy: [-1.0, 1.0]             # m/s, across it (the direction the robot balances in)
+mismatch:
+  # The physics (plant) is drawn; the controller, the EKF and the motor compensation
+  # keep the nominal prototype: one design, tested on a population of robots that
+  # differ from its datasheet, as a built robot does.
+  apply_to: plant
+  relative: {m_p: 0.2, h_p: 0.2, I_pbx: 0.2, I_pby: 0.2, I_pbz: 0.2,
+             k_vw: 0.2, k_vr: 0.2, k_rw: 0.2, r_w: 0.2}
+faults:
+  - fault: {type: encoder_dropout}
+    probability: 0.2
+    start_s: [1.0, 6.0]
+    duration_s: [0.02, 0.2]
+  - fault: {type: gyro_bias_step, axis: 0}
+    probability: 0.2
+    start_s: [1.0, 6.0]
+    magnitude: [-0.05, 0.05]  # rad/s
+  - fault: {type: accelerometer_vibration}
+    probability: 0.2
+    start_s: [1.0, 6.0]
+    duration_s: [0.2, 1.0]
+pushes: []                    # not yet supported: the plant has no disturbance input yet
+success:
+  upright: true
+  max:
+    final_position_error_m: 0.05          # within 5 cm of the target after 8 s
+    rms_theta_p_estimate_error_rad: 0.005 # the thesis' bound on the lean estimate
+report:
+  plane: [theta_p, vy]
+  worst: 12
+  worst_by: final_position_error_m
