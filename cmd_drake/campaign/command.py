@@ -165,7 +165,7 @@ def _comparable(record):
 
 def _only(spec, out: Path, k: int) -> int:
     from cmd_drake.campaign import store
-    from cmd_drake.campaign.execute import run_record
+    from cmd_drake.campaign.execute import run_record, write_replay
     from cmd_drake.fileio import check_output_dir, write_atomically
     if (out / store.IDENTITY_FILE).is_file():
         store.check_identity(out, spec, write=False)
@@ -177,6 +177,7 @@ def _only(spec, out: Path, k: int) -> int:
         print(record.get("traceback", ""), file=sys.stderr, end="")
         return 1
     write_atomically(run_dir / "record.json", json.dumps(record, indent=2, sort_keys=True))
+    write_replay(result.scenario, run_dir)
     from cmd_drake.cli import format_summary
     print(f"run {k} of {spec.name}: {record['status']}"
           + (f" ({'; '.join(record['violations'])})" if record["violations"] else ""))

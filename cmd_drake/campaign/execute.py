@@ -63,7 +63,9 @@ def _one_line(e) -> str:
 
 def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
     """``(record, RunResult or None)`` of run k; with ``out_dir`` the run's
-    full outputs and replay are written there (`cmd_drake.runner.run_scenario`)."""
+    logs, plots and summary are written there too (`cmd_drake.runner.run_scenario`
+    without the replay, whose visualiser would add integration steps at its
+    frames: see `write_replay`)."""
     t0 = time.perf_counter()
     record = {"run": int(k), "format": RECORD_FORMAT}
     result = None
@@ -77,7 +79,7 @@ def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
             result = simulate(build(scenario))
         else:
             from cmd_drake.runner import run_scenario
-            result = run_scenario(scenario, out_dir=out_dir)
+            result = run_scenario(scenario, out_dir=out_dir, replay=False)
         metrics = metrics_from_summary(result.summary)
         status, violations = judge(spec, metrics)
         record.update(status=status, violations=violations, message=None, metrics=metrics)
@@ -91,6 +93,27 @@ def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
     record["wall_s"] = time.perf_counter() - t0
     record["worker"] = f"{os.uname().nodename}:{os.getpid()}"
     return record, result
+
+
+def write_replay(scenario, out_dir) -> str:
+    """``out_dir/replay.html`` of ``scenario``, from a second run with the
+    meshcat visualiser.  Its 30 fps frames split the fixed 2 ms steps, so
+    this run differs from the recorded one by rounding (measured ~1e-10 m
+    and rad on the balance loop): the logs, plots and record come from the
+    exact run, the replay from this one."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    from cmd_drake.runner import run_scenario
+    out_dir = Path(out_dir)
+    tmp = Path(tempfile.mkdtemp(prefix=".replay-", dir=out_dir.parent))
+    try:
+        files = run_scenario(scenario, out_dir=tmp / "run", plots=False).files
+        os.replace(files["replay"], out_dir / "replay.html")
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    return str(out_dir / "replay.html")
 
 
 def execute_run(spec: CampaignSpec, k: int) -> dict:
@@ -241,6 +264,25 @@ def _run_local(spec, todo, sink, bar, workers, recycle_every):
 # ----------------------------------------------------------------------------
 # Dask distributed
 # ----------------------------------------------------------------------------
+def _probe_tcp(scheduler: str, timeout_s: float):
+    """Fail fast (one line) when nothing listens at a tcp:// address
+    (distributed itself retries until its timeout)."""
+    import socket
+    from urllib.parse import urlsplit
+    parts = urlsplit(scheduler)
+    if parts.scheme != "tcp":
+        return
+    try:
+        host, port = parts.hostname, parts.port or 8786
+    except ValueError as e:
+        raise CampaignError(f"--scheduler {scheduler}: {_one_line(e)}") from None
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as e:
+        raise CampaignError(f"--scheduler {scheduler}: cannot connect "
+                            f"({e.strerror or _one_line(e)})") from None
+
+
 def connect(scheduler: str, timeout_s: float = 10.0):
     """A ``distributed.Client`` on ``scheduler`` with at least one worker
     (`CampaignError`, one line, if there is none or it cannot be reached)."""
@@ -251,6 +293,7 @@ def connect(scheduler: str, timeout_s: float = 10.0):
         raise CampaignError("--scheduler: needs Dask's distributed (pip install "
                             "'dask[distributed]')") from None
     logging.getLogger("distributed").setLevel(logging.ERROR)
+    _probe_tcp(scheduler, timeout_s)
     try:
         client = Client(scheduler, timeout=timeout_s)
     except Exception as e:
