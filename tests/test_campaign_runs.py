@@ -5,7 +5,6 @@ without the EKF, under a second of simulated time per run."""
 
 import json
 import os
-import shutil
 import signal
 import subprocess
 import sys

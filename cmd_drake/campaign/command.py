@@ -112,7 +112,7 @@ def _campaign(spec, out: Path, args) -> int:
                 print(f"cmd-drake: warning: {ledger.path} holds {ledger.duplicates} duplicate "
                       f"record(s); the first of each run is kept", file=sys.stderr)
             todo = [k for k in range(spec.runs) if k not in ledger.records]
-            workers = args.workers or _cpus()
+            workers = max(1, min(args.workers or _cpus(), len(todo)))
             where = (f"the Dask cluster at {args.scheduler}" if client is not None else
                      f"{workers} local worker process{'es' if workers > 1 else ''}")
             held = sum(1 for k in ledger.records if k < spec.runs)
