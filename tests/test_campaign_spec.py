@@ -287,6 +287,30 @@ class StatisticsAndLedgerTest(unittest.TestCase):
                                    ["x"] or float("nan")))
 
 
+class ProgressTest(unittest.TestCase):
+
+    def _feed(self, enabled):
+        from cmd_drake.campaign.execute import Progress
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err):
+            bar = Progress(10, "p", enabled=enabled)
+            for k in range(10):
+                bar.update({"run": k, "status": ("fell" if k == 3 else "error" if k == 5
+                                                 else "ok")})
+            bar.close()
+        return err.getvalue()
+
+    def test_runs_done_failures_and_eta(self):
+        log = self._feed(False)          # not a terminal: one line per tenth
+        lines = log.strip().splitlines()
+        self.assertEqual(len(lines), 10)
+        self.assertRegex(lines[-1], r"^p: 10/10 runs, failed 2 \(fell 1, limit 0, error 1\), "
+                                    r"\d+ s, ETA 0 s$")
+        bar = self._feed(True)           # the tqdm bar
+        self.assertIn("10/10", bar)
+        self.assertIn("failed 2 (fell 1, limit 0, error 1)", bar)
+
+
 class CampaignCliErrorTest(unittest.TestCase):
     """Bad input: one line, exit 2, no traceback, nothing written."""
 
