@@ -142,9 +142,10 @@ def _plot_plane(records, spec, path, bins=8):
             if total[i, j]:
                 ax.text(0.5 * (ex[i] + ex[i + 1]), 0.5 * (ey[j] + ey[j + 1]),
                         f"{int(good[i, j])}/{int(total[i, j])}", ha="center", va="center",
-                        fontsize=7)
-    ax.scatter(x[ok == 1], y[ok == 1], s=4, c="k", marker=".", label="ok")
-    ax.scatter(x[ok == 0], y[ok == 0], s=14, c="k", marker="x", linewidths=0.7,
+                        fontsize=7, zorder=3,
+                        bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.7))
+    ax.scatter(x[ok == 1], y[ok == 1], s=3, c="k", marker=".", alpha=0.35, label="ok")
+    ax.scatter(x[ok == 0], y[ok == 0], s=10, c="k", marker="x", linewidths=0.6, alpha=0.5,
                label="failed")
     units = {"theta_p": "rad", "phi": "rad", "x": "m", "y": "m", "vx": "m/s", "vy": "m/s",
              "dphi": "rad/s", "dtheta_p": "rad/s"}
@@ -198,6 +199,15 @@ def write_report(spec: CampaignSpec, records, out_dir, *, requested: int,
           "| status | runs | share |", "|---|---:|---:|"]
     L += [f"| {s} | {counts[s]} | {counts[s] / n:.1%} |" if n else f"| {s} | 0 | - |"
           for s in STATUSES]
+    broken = {}
+    for r in records:
+        for v in r.get("violations") or []:
+            key = v.split(" ")[0] if r["status"] == "limit_violated" else "fell"
+            broken[key] = broken.get(key, 0) + 1
+    if broken:
+        L += ["", "Failed criteria (a run can break several):", "",
+              "| criterion | runs |", "|---|---:|"]
+        L += [f"| {k} | {v} |" for k, v in sorted(broken.items(), key=lambda kv: -kv[1])]
     L += ["", "## What varied", ""]
     for name, r in spec.initial_state.items():
         L.append(f"- initial {name}: U[{r.low:g}, {r.high:g}]")
