@@ -283,9 +283,10 @@ def _probe_tcp(scheduler: str, timeout_s: float):
                             f"({e.strerror or _one_line(e)})") from None
 
 
-def connect(scheduler: str, timeout_s: float = 10.0):
-    """A ``distributed.Client`` on ``scheduler`` with at least one worker
-    (`CampaignError`, one line, if there is none or it cannot be reached)."""
+def connect(scheduler: str, timeout_s: float = 10.0, workers_timeout_s: float = 60.0):
+    """A ``distributed.Client`` on ``scheduler`` once at least one worker has
+    joined (`CampaignError`, one line, if the scheduler cannot be reached
+    within ``timeout_s`` or no worker joins within ``workers_timeout_s``)."""
     import logging
     try:
         from distributed import Client
@@ -300,11 +301,12 @@ def connect(scheduler: str, timeout_s: float = 10.0):
         raise CampaignError(f"--scheduler {scheduler}: cannot connect ({_one_line(e)})") \
             from None
     try:
-        client.wait_for_workers(1, timeout=timeout_s)
+        client.wait_for_workers(1, timeout=workers_timeout_s)
     except Exception:
         client.close()
         raise CampaignError(f"--scheduler {scheduler}: no worker joined within "
-                            f"{timeout_s:g} s (start one: dask worker {scheduler})") from None
+                            f"{workers_timeout_s:g} s (start one: dask worker {scheduler})") \
+            from None
     return client
 
 
