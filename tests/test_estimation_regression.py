@@ -1,0 +1,152 @@
+"""The estimation loops give the results they gave before their speed-up
+(issue 9), seed for seed.
+
+`tests/data/pre_issue9_estimation.json` holds, for the cases in `CASES`, the
+summaries and every 10th logged sample of the true state and the estimate
+recorded with commit c459466 (before the sensors' and the filter's arithmetic
+was compiled; ``python -m tests.test_estimation_regression --record``
+rewrites it with the code on the path).  Same seed, same draws: every random
+number comes from the Context's ``RandomSource`` s, so the runs differ only
+by floating-point rounding (compiled arithmetic instead of numpy and Python
+scalars: other operation orders, no BLAS), which the closed loop carries
+along but does not grow.  `TOLERANCE` states how far they may differ.
+"""
+
+import dataclasses
+import json
+import math
+import sys
+import unittest
+from pathlib import Path
+
+import numpy as np
+
+from cmd_drake.config.actuators import ActuatorsConfig
+from cmd_drake.runner import run_scenario
+from cmd_drake.scenario import load_scenario
+from cmd_drake.systems.faults import SensorFault
+
+ROOT = Path(__file__).resolve().parents[1]
+DIAGRAMS = ROOT / "diagrams"
+RECORD_FILE = ROOT / "tests" / "data" / "pre_issue9_estimation.json"
+#: Largest absolute difference allowed in any logged state, estimate or
+#: summary number (m, rad, m/s, rad/s, N m).  Measured after the change
+#: (benchmarks/BENCHMARKS.md, "Estimation loops"): see `MEASURED`.
+TOLERANCE = 1e-9
+#: Counts (steps, skipped updates, saturated steps) must be equal.
+COUNTS = ("ekf_steps", "ekf_rejected_readings", "ekf_encoder_updates_skipped",
+          "ekf_accelerometer_updates_skipped", "ekf_bias_resets", "ekf_encoder_rows_gated",
+          "saturated_steps", "control_steps", "upright")
+NUMBERS = ("max_abs_theta_p_rad", "max_abs_tau_Nm", "final_position_error_m",
+           "rms_position_error_m", "min_clearance_m", "rms_theta_p_estimate_error_rad",
+           "max_abs_theta_p_estimate_error_rad", "final_position_estimate_error_m",
+           "final_yaw_estimate_error_rad")
+
+FAULTS = [SensorFault(type="encoder_dropout", start_s=1.5, duration_s=0.1),
+          SensorFault(type="stuck", sensor="accelerometer", start_s=2.0, duration_s=0.5),
+          SensorFault(type="non_finite", sensor="gyroscope", start_s=2.6, duration_s=0.01),
+          SensorFault(type="non_finite", sensor="accelerometer", value="inf", start_s=2.7,
+                      duration_s=0.02),
+          SensorFault(type="non_finite", sensor="encoders", channels=[1], start_s=2.8,
+                      duration_s=0.03),
+          SensorFault(type="gyro_bias_step", start_s=3.0, magnitude=0.05, axis=0),
+          SensorFault(type="accelerometer_vibration", start_s=3.5, duration_s=1.0,
+                      magnitude=5.0),
+          SensorFault(type="stuck", sensor="encoders", channels=[0], start_s=4.8,
+                      duration_s=0.1)]
+
+
+def _balance_ekf(**changes):
+    return load_scenario(DIAGRAMS / "balance_ekf.yaml").replace(**changes)
+
+
+def _full():
+    return _balance_ekf(name="balance_full", actuators=ActuatorsConfig(compensation=True))
+
+
+def _faults():
+    s = _balance_ekf(duration=6.0)
+    return s.replace(ekf=dataclasses.replace(s.ekf, faults=list(FAULTS)))
+
+
+def _fitted():
+    s = _balance_ekf(duration=3.0)
+    return s.replace(ekf=dataclasses.replace(s.ekf, calibrated="fitted"))
+
+
+#: name -> (scenario factory, seed)
+CASES = {
+    "balance_ekf_seed0": (_balance_ekf, 0),
+    "balance_ekf_seed1": (_balance_ekf, 1),
+    "gap_navigation_seed0": (lambda: load_scenario(DIAGRAMS / "gap_navigation.yaml"), 0),
+    "gap_navigation_seed3": (lambda: load_scenario(DIAGRAMS / "gap_navigation.yaml"), 3),
+    "balance_full_seed0": (_full, 0),
+    "balance_ekf_faults_seed0": (_faults, 0),
+    "balance_ekf_fitted_seed2": (_fitted, 2),
+}
+
+
+def run_case(name, scenario=None):
+    """``(summary, states every 10th, estimates every 10th)`` of a case."""
+    factory, seed = CASES[name]
+    scenario = factory() if scenario is None else scenario
+    r = run_scenario(scenario, plots=False, replay=False, seed=seed)
+    return r.summary, r.states[::10], r.estimation["estimated_state"][::10]
+
+
+def _jsonable(summary):
+    return {k: summary.get(k) for k in NUMBERS + COUNTS + ("final_state",)
+            if summary.get(k) is not None}
+
+
+def record(names=None):
+    out = {"commit": None, "cases": {}}
+    try:
+        import subprocess
+        out["commit"] = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
+                                       capture_output=True, text=True).stdout.strip()
+    except OSError:
+        pass
+    for name in names or CASES:
+        summary, states, est = run_case(name)
+        out["cases"][name] = {"summary": _jsonable(summary), "states_every_10": states.tolist(),
+                              "estimates_every_10": est.tolist()}
+        print(name, "recorded", file=sys.stderr)
+    RECORD_FILE.write_text(json.dumps(out, indent=0))
+
+
+def differences(name, summary, states, est, old):
+    """The largest absolute differences against the record ``old``."""
+    d = {"states": float(np.max(np.abs(states - np.asarray(old["states_every_10"])))),
+         "estimates": float(np.max(np.abs(est - np.asarray(old["estimates_every_10"]))))}
+    for key in NUMBERS:
+        if key in old["summary"]:
+            d[key] = abs(summary[key] - old["summary"][key])
+    return d
+
+
+class SameEstimationResultsAsBeforeTest(unittest.TestCase):
+
+    @classmethod
+    def setUpClass(cls):
+        cls.record = json.loads(RECORD_FILE.read_text())["cases"]
+
+    def test_every_case(self):
+        for name in CASES:
+            with self.subTest(case=name):
+                old = self.record[name]
+                summary, states, est = run_case(name)
+                self.assertEqual(states.shape, np.shape(old["states_every_10"]))
+                for key, value in differences(name, summary, states, est, old).items():
+                    self.assertLessEqual(value, TOLERANCE, f"{name}: {key}")
+                for key in COUNTS:
+                    if key in old["summary"]:
+                        self.assertEqual(summary[key], old["summary"][key], f"{name}: {key}")
+                self.assertTrue(all(math.isfinite(v) for v in summary["final_state"]))
+
+
+if __name__ == "__main__":
+    if "--record" in sys.argv:
+        record([a for a in sys.argv[1:] if a != "--record"] or None)
+    else:
+        unittest.main()
