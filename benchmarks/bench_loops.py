@@ -51,6 +51,11 @@ LOOPS = {  # key: (label, scenario file, overrides)
     "gap": ("TVLQR gap navigation, true state", "gap_navigation.yaml", {"estimator": "none"}),
     "pirouette": ("TVLQR pirouette", "pirouette.yaml", {}),
     "square": ("TVLQR square", "square.yaml", {}),
+    "ekf": ("balance on the EKF (balance_ekf.yaml: sensors, EKF at 1 kHz)", "balance_ekf.yaml",
+            {}),
+    "gap_ekf": ("gap navigation on the EKF (gap_navigation.yaml)", "gap_navigation.yaml", {}),
+    "full": ("full: actuators + compensation, sensors, EKF, LQR", "balance_ekf.yaml",
+             {"actuators": True}),
 }
 
 

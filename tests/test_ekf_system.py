@@ -210,12 +210,18 @@ class TestFilterStep(unittest.TestCase):
         s[core.layout.t], s[core.layout.t_enc], s[core.layout.init] = 0.0, 0.0, 1
         P0 = np.diag([1.0, 2.0, 3.0, 4.0, 5.0])
         s[core.layout.P] = P0.ravel()
-        core._Rm[np.diag_indices(core.n_z)] = 1e300       # no update either
-        core._r_acc = 1e300
-        core.step(s, DT, np.zeros(4), u, np.array([0.0, 0.0, G]))
         J = np.column_stack([(predict(x5 + e, u) - predict(x5 - e, u)) / 2e-6
                              for e in 1e-6 * np.eye(5)])
-        np.testing.assert_allclose(core.covariance(s), J @ P0 @ J.T, atol=1e-7)
+        # no update either: every R huge, for the compiled step (its
+        # constants) and the Python reference step (its matrices)
+        core._Rm[np.diag_indices(core.n_z)] = 1e300
+        core._r_acc = 1e300
+        from cmd_drake.estimation import kernels as ek
+        core._kc[[ek.K_RENC, ek.K_RACC, ek.K_RPSEUDO]] = 1e300
+        for step in (core.step, core.reference_step):
+            s1 = s.copy()
+            step(s1, DT, np.zeros(4), u, np.array([0.0, 0.0, G]))
+            np.testing.assert_allclose(core.covariance(s1), J @ P0 @ J.T, atol=1e-7)
 
     def test_converges_on_synthetic_readings_from_the_origin(self):
         # Held at theta_p = 0.2 (by hand: no torque information, so no model

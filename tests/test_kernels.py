@@ -157,5 +157,142 @@ class MotorKernelTest(unittest.TestCase):
             np.testing.assert_allclose(motors.torques(u, x, theta), ref, rtol=0, atol=1e-16)
 
 
+class EstimationKernelTest(unittest.TestCase):
+    """The sensors' sample and the filter's step (`cmd_drake.estimation.kernels`)
+    against `SensorModels.sample` and `EkfCore.reference_step`."""
+
+    def test_specific_force_is_the_function(self):
+        from cmd_drake.estimation import kernels as ek
+        from cmd_drake.estimation.sensor_kinematics import specific_force_function
+        m = CmdModel()
+        f = specific_force_function(m, [0.01, -0.02, 0.1], 9.81)
+        for _ in range(200):
+            x, tau = RNG.normal(size=8), 0.1 * RNG.normal(size=4)
+            got = ek.specific_force(m.kernel_pack, tau, x[3], x[4], x[5], x[6], x[7], 0.01,
+                                    -0.02, 0.1, 9.81)
+            np.testing.assert_allclose(got, f(x, tau), rtol=1e-13, atol=1e-13)
+
+    def test_sensor_sample_is_the_model(self):
+        from cmd_drake.estimation import kernels as ek
+        from cmd_drake.systems.sensor_suite import ERRORS_LAYOUT, SensorModels, SensorSuite
+        from cmd_drake.systems.sensors import EncoderParameters
+        suite = SensorSuite(encoders=EncoderParameters(noise_std=1e-4))
+        models = SensorModels(encoders=EncoderParameters(noise_std=1e-4))
+        e = suite.draw_errors(RNG.uniform(size=24))
+        errors = np.array(e.to_vector() + e.gyro_distortion.ravel().tolist()
+                          + e.accel_distortion.ravel().tolist() + [1.0])
+        self.assertEqual(errors.size, ERRORS_LAYOUT.size)
+        walk = None
+        truth = np.zeros(14)
+        meas = np.zeros(suite.measurement_layout.size)
+        for k in range(100):
+            x, theta, tau = RNG.normal(size=8), RNG.normal(size=4), 0.1 * RNG.normal(size=4)
+            noise = RNG.normal(size=suite.noise_layout.size)
+            step = np.array([0.05, 0.0, 0.0]) if k % 3 == 0 else np.zeros(3)
+            enc, gyro, acc, walk_ref, bias, _ = models.sample(0.001 * k, x, theta, tau,
+                                                              noise.tolist(), errors.tolist(),
+                                                              walk)
+            if step[0]:
+                bias = [bias[0] + 0.05, bias[1], bias[2]]
+                gyro[0] += 0.05
+            ek.sensor_sample(0.001 * k, x, theta, tau, noise, errors, walk is None, step,
+                             suite._kc, suite._pack, meas, truth)
+            np.testing.assert_array_equal(meas[:4], enc)
+            np.testing.assert_allclose(meas[4:7], gyro, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(meas[7:10], acc, rtol=1e-14, atol=1e-13)
+            np.testing.assert_array_equal(meas[10:], [0.001 * k] * 4)
+            np.testing.assert_allclose(truth, bias + x.tolist() + walk_ref, rtol=0, atol=1e-16)
+            walk = walk_ref
+
+    def test_ekf_layout_offsets(self):
+        from cmd_drake.estimation import kernels as ek
+        from cmd_drake.estimation.ekf import EkfCore
+        from cmd_drake.estimation.ekf_parameters import EkfParameters
+        for n in (3, 4, 5):
+            params = CmdParameters.prototype() if n == 4 else CmdParameters.prototype(
+                alpha=[0.7, -0.7, 0.7, -0.7, 0.7][:n], l=list(np.linspace(-0.1, 0.1, n)))
+            L = EkfCore(params, EkfParameters()).layout
+            theta, tau, book, cal, P, size = ek.ekf_offsets(n)
+            self.assertEqual((L.theta.start, L.tau.start, L.t_enc, L.Tg.start, L.P.start, L.size),
+                             (theta, tau, book, cal, P, size))
+            self.assertEqual((L.theta_p, L.b_q, L.px, L.phi, L.dtheta_p, L.dphi, L.t, L.init,
+                              L.steps, L.rejected), (0, 4, 5, 7, 8, 9, 10, 11, 12, 13))
+            self.assertEqual((L.gated, L.b_r), (book + 10, cal + 21))
+
+    def test_ekf_step_is_the_reference_step(self):
+        """The readings a short closed loop with every fault type fed the
+        filter, replayed through both steps from the same state, step by step."""
+        from cmd_drake.estimation.ekf import EkfCore
+        from tests.test_estimation_regression import CASES
+        calls, first = [], []
+        reference = EkfCore.reference_step
+
+        def spy(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None):
+            if not first:
+                first.append((core, s.copy()))
+            calls.append((t, np.array(theta_e), np.array(gyro), np.array(accel),
+                          None if tau is None else np.array(tau), t_encoder))
+            return reference(core, s, t, theta_e, gyro, accel, tau, t_encoder)
+
+        factory, seed = CASES["balance_ekf_faults_seed0"]
+        from cmd_drake.estimation import kernels as ek
+        from cmd_drake.runner import run_scenario
+        scenario = factory().replace(duration=5.0)
+        import cmd_drake.systems.ekf as system
+        update = system._ekf_update
+
+        def python_update(s, meas, tau, has_tau, kc, W, pack):   # the system, in Python
+            core = first[0][0] if first else None
+            n = W.shape[0]
+            held = s[14 + n:14 + 2 * n].tolist() if has_tau else None
+            if has_tau:
+                s[14 + n:14 + 2 * n] = tau
+            return spy(core_of[0], s, float(meas[n + 6]), meas[:n], meas[n:n + 3],
+                       meas[n + 3:n + 6], held, float(meas[n + 7]))
+
+        core_of = []
+        init = system.CmdEkf._on_initialize
+
+        def on_init(self, context, discrete_state):
+            core_of[:] = [self.core]
+            return init(self, context, discrete_state)
+
+        system._ekf_update, system.CmdEkf._on_initialize = python_update, on_init
+        try:
+            run_scenario(scenario, plots=False, replay=False, seed=seed)
+        finally:
+            system._ekf_update, system.CmdEkf._on_initialize = update, init
+        core, s0 = first[0]
+        L = core.layout
+        a, b = s0.copy(), s0.copy()
+        codes = set()
+        for t, te, gyro, acc, tau, t_enc in calls:
+            r = reference(core, a, t, te, gyro, acc, tau, t_enc)
+            self.assertEqual(core.step(b, t, te, gyro, acc, tau, t_enc), r)
+            codes.add(r)
+            # a few ulp of the covariance's scale (P_0 = 100 I at the start),
+            # more where the solve with S (encoder rows of R 1e-6, the
+            # accelerometer's 1e-2: ill-conditioned) amplifies them
+            np.testing.assert_allclose(b, a, rtol=1e-10,
+                                       atol=2e-15 * max(1.0, np.max(np.abs(a[L.P]))))
+            b[:] = a
+        self.assertEqual(codes, {-1, 0, 1})
+        L = core.layout
+        self.assertGreater(a[L.resets] + a[L.gated] + a[L.skip_enc] + a[L.skip_acc], 0)
+
+    def test_ekf_estimate_is_the_core_estimate(self):
+        from cmd_drake.estimation import kernels as ek
+        from cmd_drake.estimation.ekf import EkfCore
+        from cmd_drake.estimation.ekf_parameters import EkfParameters
+        core = EkfCore(CmdParameters.prototype(), EkfParameters())
+        s = core.initial_state(RNG.normal(size=8))
+        s[:10] = RNG.normal(size=10)
+        s[core.layout.t], s[core.layout.init] = 0.25, 1.0
+        out = np.empty(8)
+        for t in (None, 0.2, 0.25, 0.2513):
+            ek.ekf_estimate(s, 0.0 if t is None else t, t is not None, out)
+            np.testing.assert_array_equal(out, core.estimate(s, t))
+
+
 if __name__ == "__main__":
     unittest.main()

@@ -201,10 +201,14 @@ class EkfCore:
         self._thr_q = float(ekf.rate_residual_threshold)
         self._reset_var = float(ekf.bias_reset_std) ** 2
         self._armed_var = 1e-2 * self._reset_var
+        from cmd_drake.model.dynamics import CmdModel
         if self.compensate:
-            from cmd_drake.model.dynamics import CmdModel
             self.model = CmdModel(params)
             self._body_force = specific_force_function(self.model, self._r_mount, 0.0)
+        # the compiled step's arguments (`step`, `cmd_drake.systems.ekf.CmdEkf`)
+        self._pack = (self.model if self.compensate else CmdModel(params)).kernel_pack
+        self._kc = self.kernel_constants()
+        self._no_tau = np.zeros(n)
 
     def _set_step(self, dt):
         """Cache the parts of F, Q and H that depend on dt only."""
@@ -354,8 +358,45 @@ class EkfCore:
         return m_th, m_q, v_th, resets
 
     # -- one step --------------------------------------------------------------
+    def kernel_constants(self) -> np.ndarray:
+        """The filter's constants as `cmd_drake.estimation.kernels.ekf_step`
+        takes them (indices ``K_*`` there)."""
+        from cmd_drake.estimation import kernels as ek
+        k = np.zeros(ek.N_EKF_CONSTANTS)
+        k[ek.K_PERIOD], k[ek.K_G], k[ek.K_KA] = self.period, self.g, self.K_a
+        k[ek.K_RACC], k[ek.K_RENC] = self._r_acc, float(self.ekf.r_encoder)
+        k[ek.K_RPSEUDO] = float(self.ekf.r_pseudo)
+        k[ek.K_GATE2], k[ek.K_GATEFLOOR] = self.gate2, self._gate_floor
+        k[ek.K_ALPHA], k[ek.K_K2] = self._alpha, self._k2
+        k[ek.K_THR_TH], k[ek.K_THR_Q] = self._thr_th, self._thr_q
+        k[ek.K_RESET_VAR], k[ek.K_ARMED_VAR] = self._reset_var, self._armed_var
+        k[ek.K_Q:ek.K_Q + N_X] = self.Q
+        k[ek.K_INERTIAL], k[ek.K_COMPENSATE] = float(self.inertial_velocity), \
+            float(self.compensate)
+        k[ek.K_DETECT], k[ek.K_REJECT] = float(self.detect), float(self.reject_repeated)
+        k[ek.K_MOUNT:ek.K_MOUNT + 3] = self._r_mount
+        return k
+
     def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
-        """Process one sample taken at time ``t``, updating ``s`` in place.
+        """Process one sample taken at time ``t``, updating ``s`` in place:
+        the compiled `cmd_drake.estimation.kernels.ekf_step` (one call), the
+        same rules and arithmetic as `reference_step` to rounding.  Parameters
+        and return value as `reference_step`."""
+        from cmd_drake.estimation.kernels import ekf_step
+        n = self.n_w
+        meas = np.empty(n + 6)
+        meas[:n] = theta_e
+        meas[n:n + 3] = gyro
+        meas[n + 3:] = accel
+        has_tau = tau is not None
+        tau = np.asarray(tau, dtype=float) if has_tau else self._no_tau
+        return int(ekf_step(s, float(t), meas, float(t if t_encoder is None else t_encoder),
+                            tau, has_tau, self._kc, self.W, self._pack))
+
+    def reference_step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
+        """Process one sample taken at time ``t``, updating ``s`` in place
+        (the readable Python definition of the step; `step` runs the
+        compiled kernel of the same rules).
 
         Parameters
         ----------

@@ -40,6 +40,8 @@ from pydrake.systems.framework import LeafSystem
 from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.ekf import DIAGNOSTICS, N_X, EkfCore
 from cmd_drake.estimation.ekf_parameters import EkfParameters
+from cmd_drake.estimation.kernels import ekf_estimate as _ekf_estimate
+from cmd_drake.estimation.kernels import ekf_update as _ekf_update
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.sensor_suite import measurement_layout
 from cmd_drake.systems.sensors import SensorErrors
@@ -114,9 +116,9 @@ class CmdEkf(LeafSystem):
     def _declare_outputs(self):
         core, index, L = self.core, self._index, self.core.layout
 
-        def calc_estimate(context, output):
-            output.SetFromVector(core.estimate(context.get_discrete_state(index).value(),
-                                               context.get_time()))
+        def calc_estimate(context, output):   # `EkfCore.estimate`, compiled
+            _ekf_estimate(context.get_discrete_state(index).value(), context.get_time(), True,
+                          output.get_mutable_value())
 
         def calc_bias(context, output):
             s = context.get_discrete_state(index).value()
@@ -172,19 +174,18 @@ class CmdEkf(LeafSystem):
         s[L.b_p], s[L.b_q] = fitted.initial_bias
 
     def _on_update(self, context, discrete_state):
-        # discrete_state holds a copy of the current state: update it in place
+        # discrete_state holds a copy of the current state: update it in place,
+        # one compiled call (`cmd_drake.estimation.kernels.ekf_update`): the
+        # command read now is held for the next step, the one read at the
+        # previous update was in effect when the held sample was taken
         s = discrete_state.get_mutable_vector(self._index).get_mutable_value()
-        m, M = self._meas_port.Eval(context), self.measurement_layout
         core = self.core
-        held_tau = core.layout.tau
-        tau = None
         if self._torque_port.HasValue(context):
-            # the command in effect when the held sample was taken is the one
-            # read at the previous update (module docstring)
-            tau = s[held_tau].tolist()
-            s[held_tau] = self._torque_port.Eval(context)
-        core.step(s, float(m[M.sample_time]), m[M.encoder_angles], m[M.gyro_rates],
-                  m[M.specific_force], tau, float(m[M.t_encoders]))
+            _ekf_update(s, self._meas_port.Eval(context), self._torque_port.Eval(context), True,
+                        core._kc, core.W, core._pack)
+        else:
+            _ekf_update(s, self._meas_port.Eval(context), core._no_tau, False, core._kc, core.W,
+                        core._pack)
 
     # -- ports ---------------------------------------------------------------
     def get_measurements_input_port(self):

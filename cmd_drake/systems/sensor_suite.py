@@ -77,6 +77,7 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
+from cmd_drake.estimation.kernels import sensor_sample as _sensor_sample
 from cmd_drake.estimation.sensor_kinematics import specific_force_function
 from cmd_drake.layout import VectorLayout
 from cmd_drake.model.dynamics import CmdModel
@@ -148,6 +149,19 @@ class SensorModels:
         self._accel_r = [float(v) for v in accelerometer.position]
         self._g = float(params.g)
         self._specific_force = specific_force_function(self.model, self._accel_r, self._g)
+        self._pack = self.model.kernel_pack
+        self._kc = self.kernel_constants()
+
+    def kernel_constants(self) -> np.ndarray:
+        """The constants of `cmd_drake.estimation.kernels.sensor_sample`
+        (indices ``S_*`` there)."""
+        from cmd_drake.estimation import kernels as ek
+        k = np.zeros(ek.N_SENSOR_CONSTANTS)
+        k[ek.S_STEP], k[ek.S_ENC_STD] = self.encoder_step, self.encoders.noise_std
+        k[ek.S_GYRO_WALK], k[ek.S_GYRO_STD] = self._gyro_walk, self.gyroscope.noise_std
+        k[ek.S_ACC_STD], k[ek.S_G] = self.accelerometer.noise_std, self._g
+        k[ek.S_MOUNT:ek.S_MOUNT + 3] = self._accel_r
+        return k
 
     def draw_errors(self, u=None) -> SensorErrors:
         """The run's errors for the `N_ERROR_DRAWS` uniform draws ``u``
@@ -294,7 +308,8 @@ class SensorSuite(SensorModels, LeafSystem):
         self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
         self._noise_port = self.DeclareVectorInputPort("noise", self.noise_layout.size)
         self._errors_port = self.DeclareVectorInputPort("errors", N_ERROR_DRAWS)
-        self._no_noise = [0.0] * self.noise_layout.size
+        self._no_noise = np.zeros(self.noise_layout.size)
+        self._no_step = np.zeros(3)
         # three state groups, each written whole: the measurements (a state
         # output port, cheap to read for the filter) and the truth per
         # sample, the latched errors at initialization
@@ -341,35 +356,48 @@ class SensorSuite(SensorModels, LeafSystem):
 
     # -- sampling ------------------------------------------------------------
     def _store(self, context, discrete_state, errors, first):
-        M, T = self.measurement_layout, TRUTH_LAYOUT
+        # one compiled sample (`cmd_drake.estimation.kernels.sensor_sample`,
+        # the arithmetic of `SensorModels.sample`) into the two state groups,
+        # then the faults on the readings in place
         meas = discrete_state.get_mutable_vector(self._i_meas).get_mutable_value()
         truth = discrete_state.get_mutable_vector(self._i_truth).get_mutable_value()
         t = context.get_time()
+        faults = self.faults
+        noise = (self._noise_port.Eval(context) if self._noise_port.HasValue(context)
+                 else self._no_noise)
+        if faults.empty:
+            _sensor_sample(t, self._state_port.Eval(context), self._wheel_port.Eval(context),
+                           self._torque_port.Eval(context), noise, errors, first,
+                           self._no_step, self._kc, self._pack, meas, truth)
+            return
+        M = self.measurement_layout
         previous = None
-        if not first and not self.faults.empty:
+        if not first:
             previous = (meas[M.encoder_angles].copy(), meas[M.gyro_rates].copy(),
                         meas[M.specific_force].copy())
-        noise = (self._noise_port.Eval(context).tolist() if self._noise_port.HasValue(context)
-                 else self._no_noise)
-        x = self._state_port.Eval(context)
-        enc, gyro, acc, walk, bias, fresh = self.sample(
-            t, x, self._wheel_port.Eval(context), self._torque_port.Eval(context), noise, errors,
-            None if first else truth[T.walk].tolist(), previous)
-        t_enc = t if fresh else float(meas[M.t_encoders])
-        # one write per group, in the layouts' order
-        meas[:] = enc + gyro + acc + [t, t_enc, t, t]
-        truth[:] = bias + x.tolist() + walk
+            t_enc = float(meas[M.t_encoders])
+        step = faults.bias_step(t)
+        _sensor_sample(t, self._state_port.Eval(context), self._wheel_port.Eval(context),
+                       self._torque_port.Eval(context), noise, errors, first,
+                       self._no_step if step is None else step, self._kc, self._pack, meas,
+                       truth)
+        if previous is not None:
+            fresh = faults.apply(t, (meas[M.encoder_angles], meas[M.gyro_rates],
+                                     meas[M.specific_force]), previous,
+                                 noise[self.noise_layout.vibration])
+            if not fresh:
+                meas[M.t_encoders] = t_enc
 
     def _on_initialize(self, context, discrete_state):
         e = self.errors_in(context)
         errors = e.to_vector() + e.gyro_distortion.ravel().tolist() \
             + e.accel_distortion.ravel().tolist() + [1.0]
         discrete_state.get_mutable_vector(self._i_errors).SetFromVector(errors)
-        self._store(context, discrete_state, errors, True)
+        self._store(context, discrete_state, np.array(errors), True)
 
     def _on_sample(self, context, discrete_state):
-        self._store(context, discrete_state,
-                    context.get_discrete_state(self._i_errors).value().tolist(), False)
+        self._store(context, discrete_state, context.get_discrete_state(self._i_errors).value(),
+                    False)
 
     # -- ports ---------------------------------------------------------------
     def get_state_input_port(self):

@@ -1,0 +1,510 @@
+"""Compiled (numba) kernels of the sensors' sample and the EKF's step (issue 9).
+
+The readable definitions stay where they are documented: what the sensors
+measure in `cmd_drake.estimation.sensor_kinematics` and
+`cmd_drake.systems.sensor_suite.SensorModels.sample`, the filter in
+`cmd_drake.estimation.ekf` (`EkfCore.reference_step`, the Python step these
+kernels replaced, kept as the definition the tests compare them with).  The
+LeafSystems (`SensorSuite`, `CmdEkf`) call one kernel per event; `EkfCore.step`
+calls the same kernel.  Compiled once with ``@njit(cache=True)`` (machine code
+cached in ``__pycache__``, README "Benchmarks").
+
+Same floating-point operations in the same order as the Python they replaced,
+except the small matrix products and the Cholesky solve of the filter's update
+(``F P F^T``, ``H P``, ``H P H^T``, ``S^-1``, numpy/BLAS and LAPACK ``dposv``
+there), which are summed left to right here: differences of a few ulp
+(tests/test_kernels.py, tests/test_estimation_regression.py).
+
+Why: the filter's Python step cost ~40 us and the sensors' sample ~30 us per
+simulated millisecond, more than the rest of the loop together
+(benchmarks/BENCHMARKS.md, "Estimation loops").
+"""
+
+import math
+
+import numpy as np
+from numba import njit
+
+from cmd_drake.model.kernels import N_CONSTANTS, dv_scalar
+
+# -- the filter's constants (`ekf_constants`), indices into one float array --
+K_PERIOD, K_G, K_KA, K_RACC, K_RENC, K_RPSEUDO, K_GATE2, K_GATEFLOOR, K_ALPHA, K_K2, \
+    K_THR_TH, K_THR_Q, K_RESET_VAR, K_ARMED_VAR = range(14)
+K_Q = 14            # 5 entries: the per-step Q at the nominal period
+K_INERTIAL, K_COMPENSATE, K_DETECT, K_REJECT = 19, 20, 21, 22
+K_MOUNT = 23        # 3 entries: the accelerometer's mounting point
+N_EKF_CONSTANTS = 26
+N_X = 5
+
+# -- the sensors' constants (`sensor_constants`) --
+S_STEP, S_ENC_STD, S_GYRO_WALK, S_GYRO_STD, S_ACC_STD, S_G = range(6)
+S_MOUNT = 6         # 3 entries
+N_SENSOR_CONSTANTS = 9
+
+
+def ekf_offsets(n):
+    """Offsets of the fields of `EkfCore.layout` for ``n`` wheels (the kernel
+    computes the same; a test checks them against the layout):
+    ``(theta, tau, book, calibration, P, size)``."""
+    theta = 14
+    tau = theta + n
+    book = tau + n
+    cal = book + 11
+    P = cal + 22
+    return theta, tau, book, cal, P, P + N_X * N_X
+
+
+@njit(cache=True)
+def specific_force(pack, tau, th, vx, vy, w, dth, rx, ry, rz, g):
+    """``(fx, fy, fz)``: the specific force at ``r = (rx, ry, rz)`` (pendulum
+    frame) for the state (``theta_p``, ``v``) under the torques ``tau``
+    (`cmd_drake.estimation.sensor_kinematics.specific_force_function`; the
+    forward dynamics from ``pack``, the model's `CmdModel.kernel_pack`)."""
+    n = tau.shape[0]
+    k = pack[:N_CONSTANTS]
+    F = pack[N_CONSTANTS:N_CONSTANTS + 16]
+    B = pack[N_CONSTANTS + 16:N_CONSTANTS + 16 + 4 * n]
+    r = np.empty(4)
+    for i in range(4):
+        acc = F[4 * i] * vx + F[4 * i + 1] * vy + F[4 * i + 2] * w + F[4 * i + 3] * dth
+        bt = 0.0
+        for j in range(n):
+            bt += B[n * i + j] * tau[j]
+        r[i] = acc + bt
+    s, c = math.sin(th), math.cos(th)
+    dvx, dvy, ddphi, ddth = dv_scalar(k, s, c, vx, vy, w, dth, r[0], r[1], r[2], r[3])
+    ax_b = dvx - w * vy
+    ay_b = dvy + w * vx
+    fx, fy, fz = ax_b, c * ay_b + s * g, -s * ay_b + c * g
+    w1, w2 = s * w, c * w
+    al1, al2 = c * dth * w + s * ddphi, -s * dth * w + c * ddphi
+    fx += al1 * rz - al2 * ry
+    fy += al2 * rx - ddth * rz
+    fz += ddth * ry - al1 * rx
+    wr = dth * rx + w1 * ry + w2 * rz
+    ww = dth * dth + w1 * w1 + w2 * w2
+    fx += dth * wr - rx * ww
+    fy += w1 * wr - ry * ww
+    fz += w2 * wr - rz * ww
+    return fx, fy, fz
+
+
+# ----------------------------------------------------------------------------
+# sensors
+# ----------------------------------------------------------------------------
+@njit(cache=True)
+def sensor_sample(t, x, theta, tau, noise, errors, first, bias_step, kc, pack, meas, truth):
+    """One sample of the three sensors (`SensorModels.sample` without the
+    faults' reading changes, which the caller applies after), written into
+    ``meas`` (`measurement_layout`: readings, ``t`` as every time stamp) and
+    ``truth`` (`TRUTH_LAYOUT`: the true bias, the sampled state, the walk).
+
+    ``noise``: standard normals (`noise_layout`: gyro 0-2, walk 3-5,
+    accelerometer 6-8, vibration 9-11, encoders 12-); ``errors`` the latched
+    `ERRORS_LAYOUT` (initial bias 12-14, accelerometer bias 27-29, the two
+    distortions 30-38 and 39-47); ``truth`` holds on entry the previous
+    sample's truth, whose random walk the gyro's bias continues (unless
+    ``first``: the initial bias); ``bias_step`` (3) the faults' bias step
+    (zeros: none).
+    """
+    n = theta.shape[0]
+    th, dphi = x[3], x[6]
+    step = kc[S_STEP]
+    se = kc[S_ENC_STD]
+    for i in range(n):
+        if se > 0:
+            v = (theta[i] - th) + se * noise[12 + i]
+        else:
+            v = theta[i] - th
+        meas[i] = step * np.floor(v / step)
+    if first:
+        w0, w1, w2 = errors[12], errors[13], errors[14]
+    else:
+        gw = kc[S_GYRO_WALK]
+        w0 = truth[11] + gw * noise[3]
+        w1 = truth[12] + gw * noise[4]
+        w2 = truth[13] + gw * noise[5]
+    b0, b1, b2 = w0, w1, w2
+    if bias_step[0] != 0.0 or bias_step[1] != 0.0 or bias_step[2] != 0.0:
+        b0, b1, b2 = w0 + bias_step[0], w1 + bias_step[1], w2 + bias_step[2]
+    o0, o1, o2 = x[7], math.sin(th) * dphi, math.cos(th) * dphi
+    sg = kc[S_GYRO_STD]
+    G = errors[30:39]
+    meas[n] = G[0] * o0 + G[1] * o1 + G[2] * o2 + b0 + sg * noise[0]
+    meas[n + 1] = G[3] * o0 + G[4] * o1 + G[5] * o2 + b1 + sg * noise[1]
+    meas[n + 2] = G[6] * o0 + G[7] * o1 + G[8] * o2 + b2 + sg * noise[2]
+    f0, f1, f2 = specific_force(pack, tau, th, x[4], x[5], dphi, x[7], kc[S_MOUNT],
+                                kc[S_MOUNT + 1], kc[S_MOUNT + 2], kc[S_G])
+    A = errors[39:48]
+    sa = kc[S_ACC_STD]
+    meas[n + 3] = A[0] * f0 + A[1] * f1 + A[2] * f2 + errors[27] + sa * noise[6]
+    meas[n + 4] = A[3] * f0 + A[4] * f1 + A[5] * f2 + errors[28] + sa * noise[7]
+    meas[n + 5] = A[6] * f0 + A[7] * f1 + A[8] * f2 + errors[29] + sa * noise[8]
+    meas[n + 6] = t
+    meas[n + 7] = t
+    meas[n + 8] = t
+    meas[n + 9] = t
+    truth[0], truth[1], truth[2] = b0, b1, b2
+    for i in range(8):
+        truth[3 + i] = x[i]
+    truth[11], truth[12], truth[13] = w0, w1, w2
+
+
+# ----------------------------------------------------------------------------
+# the filter
+# ----------------------------------------------------------------------------
+@njit(cache=True)
+def _all_finite(a, i0, i1):
+    for i in range(i0, i1):
+        if not math.isfinite(a[i]):
+            return False
+    return True
+
+
+@njit(cache=True)
+def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
+    """One filter step on the state ``s`` (`EkfCore.layout`, updated in
+    place) for the readings ``meas`` (encoders n, gyro 3, accelerometer 3, as
+    in `measurement_layout`) taken at ``t``, the encoders' time stamp
+    ``t_encoder`` and the torques ``tau`` in effect when they were taken
+    (``has_tau`` False: no acceleration compensation this step).  Returns 1,
+    0 or -1 as `EkfCore.step`; every rule is that of `EkfCore.reference_step`.
+    ``kc``: `EkfCore.kernel_constants`; ``W`` the wheel matrix (n x 3);
+    ``pack``: the model (`CmdModel.kernel_pack`)."""
+    n = W.shape[0]
+    o_th = 14
+    o_tau = o_th + n
+    o_bk = o_tau + n
+    o_cal = o_bk + 11
+    o_P = o_cal + 22
+    # the calibration: u = T_g m_g
+    g00, g01, g02 = s[o_cal], s[o_cal + 1], s[o_cal + 2]
+    g10, g11, g12 = s[o_cal + 3], s[o_cal + 4], s[o_cal + 5]
+    g20, g21, g22 = s[o_cal + 6], s[o_cal + 7], s[o_cal + 8]
+    m0, m1, m2 = meas[n], meas[n + 1], meas[n + 2]
+    p_ = g00 * m0 + g01 * m1 + g02 * m2
+    q_ = g10 * m0 + g11 * m1 + g12 * m2
+    r_ = g20 * m0 + g21 * m1 + g22 * m2
+    if not (math.isfinite(t) and math.isfinite(p_) and math.isfinite(q_)
+            and math.isfinite(r_)):
+        s[13] += 1
+        return -1
+    enc_ok = _all_finite(meas, 0, n)
+    t_enc = t_encoder
+    th, vx, vy, b_p, b_q = s[0], s[1], s[2], s[3], s[4]
+    xp, yp, phi = s[5], s[6], s[7]
+    t_prev, init, steps, rejected = s[10], s[11], s[12], s[13]
+    if init == 0:
+        if enc_ok:
+            for i in range(n):
+                s[o_th + i] = meas[i]
+            s[o_bk] = t_enc
+        else:
+            s[13] += 1
+        s[10] = t
+        s[11] = 1.0
+        return 0
+    dt = t - t_prev
+    if not dt > 0:
+        return 0
+    t_enc_prev, skip_enc, skip_acc = s[o_bk], s[o_bk + 1], s[o_bk + 2]
+    m_th, m_q, v_th, resets = s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6]
+    ap0, ap1, ap2, gated = s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10]
+    use_enc = False
+    if not enc_ok:
+        rejected += 1
+        skip_enc += 1
+    elif t_enc > t_enc_prev:                 # new encoder data
+        if t_enc_prev == t_prev:
+            use_enc = True
+        else:                                # after a gap: re-synchronise
+            for i in range(n):
+                s[o_th + i] = meas[i]
+            t_enc_prev = t_enc
+            skip_enc += 1
+    else:                                    # no new data (a dropout)
+        skip_enc += 1
+    a_x, a_y, a_z = meas[n + 3], meas[n + 4], meas[n + 5]
+    use_acc = math.isfinite(a_x) and math.isfinite(a_y) and math.isfinite(a_z)
+    if not use_acc:
+        rejected += 1
+    else:                                    # a = T_a (m_a - b_a)
+        c0 = a_x - s[o_cal + 18]
+        c1 = a_y - s[o_cal + 19]
+        c2 = a_z - s[o_cal + 20]
+        a_x = s[o_cal + 9] * c0 + s[o_cal + 10] * c1 + s[o_cal + 11] * c2
+        a_y = s[o_cal + 12] * c0 + s[o_cal + 13] * c1 + s[o_cal + 14] * c2
+        a_z = s[o_cal + 15] * c0 + s[o_cal + 16] * c1 + s[o_cal + 17] * c2
+        if kc[K_REJECT] != 0:
+            if ap0 == a_x and ap1 == a_y and ap2 == a_z:
+                use_acc = False              # a stuck sensor: no new data
+            else:
+                ap0, ap1, ap2 = a_x, a_y, a_z
+    b_r = s[o_cal + 21]
+    period = kc[K_PERIOD]
+    # the step of F, Q and H: the nominal period unless this step is a gap
+    dt_c = period if abs(dt - period) <= 1e-9 * period else dt
+    if use_acc and has_tau and kc[K_COMPENSATE] != 0:
+        tp = th + dt * (p_ - b_p)
+        sn, cs = math.sin(tp), math.cos(tp)
+        fx, fy, fz = specific_force(pack, tau, tp, vx, vy, sn * (q_ - b_q) + cs * (r_ - b_r),
+                                    p_ - b_p, kc[K_MOUNT], kc[K_MOUNT + 1], kc[K_MOUNT + 2],
+                                    0.0)
+        a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
+    P = s[o_P:o_P + 25].reshape((5, 5))       # a view: updated in place
+
+    # -- predict: x- = f(x, u), P- = F P F^T + Q
+    q_scale = dt_c / period
+    if kc[K_INERTIAL] != 0:
+        sn, cs = math.sin(th), math.cos(th)
+        qq, rr = q_ - b_q, r_ - b_r
+        d = dt * (sn * qq + cs * rr)
+        sd, cd = math.sin(d), math.cos(d)
+        dvx_dd = -sd * vx + cd * vy
+        dvy_dd = -cd * vx - sd * vy
+        vx, vy = cd * vx + sd * vy, -sd * vx + cd * vy
+        F = np.eye(5)
+        F[0, 3] = -dt_c
+        F[1, 1] = cd
+        F[2, 2] = cd
+        F[1, 2] = sd
+        F[2, 1] = -sd
+        dd_dth, dd_dbq = dt * (cs * qq - sn * rr), -dt * sn
+        F[1, 0], F[1, 4] = dvx_dd * dd_dth, dvx_dd * dd_dbq
+        F[2, 0], F[2, 4] = dvy_dd * dd_dth, dvy_dd * dd_dbq
+        FP = np.zeros((5, 5))
+        for i in range(5):
+            for j in range(5):
+                acc = 0.0
+                for k in range(5):
+                    acc += F[i, k] * P[k, j]
+                FP[i, j] = acc
+        for i in range(5):
+            for j in range(5):
+                acc = 0.0
+                for k in range(5):
+                    acc += FP[i, k] * F[j, k]
+                P[i, j] = acc
+        for i in range(5):
+            P[i, i] += kc[K_Q + i] * q_scale
+    else:   # the author's f: F = I with F[0, 3] = -dt
+        for j in range(5):
+            P[0, j] -= dt * P[3, j]
+        for i in range(5):
+            P[i, 0] -= dt * P[i, 3]
+        for i in range(5):
+            P[i, i] += kc[K_Q + i] * q_scale
+    th += dt * (p_ - b_p)
+
+    # -- measurement model at x-
+    nz = n + 3
+    sn, cs = math.sin(th), math.cos(th)
+    qq, rr = q_ - b_q, r_ - b_r
+    dphi = sn * qq + cs * rr
+    omega_by = cs * qq - sn * rr
+    dthp = p_ - b_p
+    y = np.zeros(nz)
+    H = np.zeros((nz, 5))
+    R = np.empty(nz)
+    r_enc = kc[K_RENC]
+    ye_max = 0.0
+    if use_enc:
+        c0 = dt * dthp
+        for i in range(n):
+            w0, w1, w2 = dt_c * W[i, 0], dt_c * W[i, 1], dt_c * W[i, 2]
+            ye = (meas[i] - s[o_th + i]) - (w0 * vx + w1 * vy + w2 * dphi) + c0
+            y[i] = ye
+            if abs(ye) > ye_max:
+                ye_max = abs(ye)
+            H[i, 0] = w2 * omega_by
+            H[i, 1] = w0
+            H[i, 2] = w1
+            H[i, 3] = dt_c
+            H[i, 4] = w2 * -sn
+    for i in range(n):
+        R[i] = r_enc
+    ayz = math.hypot(a_y, a_z) if use_acc else 0.0
+    trust = 1.0
+    r_acc = kc[K_RACC]
+    if ayz > 0:
+        y[n] = a_y / ayz - sn
+        y[n + 1] = a_z / ayz - cs
+        dev = abs(math.sqrt(a_x * a_x + ayz * ayz) - kc[K_G])
+        trust = 1.0 + math.exp(min(kc[K_KA] * dev, 700.0))
+        r_acc = r_acc * trust
+        H[n, 0] = cs
+        H[n + 1, 0] = -sn
+    else:   # no (usable) pitch information in this reading: drop the rows
+        skip_acc += 1
+    if kc[K_DETECT] != 0:
+        # the bias-step detector (`EkfCore._detect_bias_fault`)
+        a = kc[K_ALPHA]
+        if ayz > 0:
+            e_th = (a_y * cs - a_z * sn) / ayz
+            d = (2.0 / trust) * (e_th - m_th)
+            m_th += a * d
+            v_th += a * (d * (e_th - m_th) - v_th)
+        m_q += a * (-omega_by - m_q)
+        if abs(m_th) > kc[K_THR_TH] and m_th * m_th > kc[K_K2] * v_th \
+                and P[3, 3] < kc[K_ARMED_VAR]:
+            P[3, 3] += kc[K_RESET_VAR]
+            P[0, 0] += 4.0 * m_th * m_th
+            resets += 1
+            m_th = 0.0
+        if abs(m_q) > kc[K_THR_Q] and P[4, 4] < kc[K_ARMED_VAR]:
+            P[4, 4] += kc[K_RESET_VAR]
+            resets += 1
+            m_q = 0.0
+    R[n] = r_acc
+    R[n + 1] = r_acc
+    R[n + 2] = kc[K_RPSEUDO]
+    y[n + 2] = -omega_by
+    H[n + 2, 0] = -sn * qq - cs * rr
+    H[n + 2, 4] = -cs
+
+    # -- update: S = H P H^T + R, K^T = S^-1 H P, x += K y, P -= K H P
+    HP = np.zeros((nz, 5))
+    for i in range(nz):
+        for j in range(5):
+            acc = 0.0
+            for k in range(5):
+                acc += H[i, k] * P[k, j]
+            HP[i, j] = acc
+    S = np.zeros((nz, nz))
+    for i in range(nz):
+        for j in range(nz):
+            acc = 0.0
+            for k in range(5):
+                acc += HP[i, k] * H[j, k]
+            S[i, j] = acc
+        S[i, i] += R[i]
+    gate2 = kc[K_GATE2]
+    if use_enc and gate2 > 0 and ye_max * ye_max > kc[K_GATEFLOOR]:
+        # innovation gate: an encoder row more than encoder_gate_sigmas off
+        out = np.zeros(n, dtype=np.bool_)
+        for i in range(n):
+            out[i] = y[i] * y[i] > gate2 * S[i, i]
+        for i in range(n):
+            if out[i]:
+                for j in range(5):
+                    HP[i, j] = 0.0
+                for j in range(nz):
+                    S[i, j] = 0.0
+                    S[j, i] = 0.0
+                S[i, i] = R[i]
+                y[i] = 0.0
+                gated += 1
+    # Cholesky S = L L^T, then K^T = S^-1 HP
+    L = np.zeros((nz, nz))
+    ok = True
+    for j in range(nz):
+        acc = S[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        if not acc > 0:
+            ok = False
+            break
+        ljj = math.sqrt(acc)
+        L[j, j] = ljj
+        for i in range(j + 1, nz):
+            acc = S[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / ljj
+    s[o_bk], s[o_bk + 1], s[o_bk + 2] = t_enc_prev, skip_enc, skip_acc
+    s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6] = m_th, m_q, v_th, resets
+    s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10] = ap0, ap1, ap2, gated
+    if not ok:                               # not positive definite: skip the update
+        s[13] = rejected + 1
+        return -1
+    Kt = HP.copy()                           # solved in place, column by column
+    for c in range(5):
+        for i in range(nz):
+            acc = Kt[i, c]
+            for k in range(i):
+                acc -= L[i, k] * Kt[k, c]
+            Kt[i, c] = acc / L[i, i]
+        for i in range(nz - 1, -1, -1):
+            acc = Kt[i, c]
+            for k in range(i + 1, nz):
+                acc -= L[k, i] * Kt[k, c]
+            Kt[i, c] = acc / L[i, i]
+    dx = np.zeros(5)
+    for c in range(5):
+        acc = 0.0
+        for i in range(nz):
+            acc += y[i] * Kt[i, c]
+        dx[c] = acc
+    for i in range(5):
+        for j in range(5):
+            acc = 0.0
+            for k in range(nz):
+                acc += HP[k, i] * Kt[k, j]
+            P[i, j] -= acc
+    for i in range(5):
+        for j in range(i, 5):
+            v = (P[i, j] + P[j, i]) * 0.5
+            P[i, j] = v
+            P[j, i] = v
+    th += dx[0]
+    vx += dx[1]
+    vy += dx[2]
+    b_p += dx[3]
+    b_q += dx[4]
+
+    # -- dead reckoning of the pose with the posterior (4.6)
+    sn, cs = math.sin(th), math.cos(th)
+    dphi = sn * (q_ - b_q) + cs * rr
+    d = dphi * dt
+    if abs(d) > 1e-4:
+        sd, cd = math.sin(d) / d, (1.0 - math.cos(d)) / d
+    else:
+        d2 = d * d
+        sd, cd = 1.0 - d2 / 6.0, d * (0.5 - d2 / 24.0)
+    bx = dt * (sd * vx - cd * vy)
+    by = dt * (cd * vx + sd * vy)
+    cp, sp = math.cos(phi), math.sin(phi)
+    s[0], s[1], s[2], s[3], s[4] = th, vx, vy, b_p, b_q
+    s[5] = xp + (cp * bx - sp * by)
+    s[6] = yp + (sp * bx + cp * by)
+    s[7] = phi + d
+    s[8], s[9], s[10], s[11], s[12], s[13] = p_ - b_p, dphi, t, 1.0, steps + 1, rejected
+    if use_enc:
+        for i in range(n):
+            s[o_th + i] = meas[i]
+        s[o_bk] = t_enc
+    return 1
+
+
+@njit(cache=True)
+def ekf_update(s, meas, tau_command, has_tau, kc, W, pack):
+    """`CmdEkf`'s periodic update: the command read now is held for the next
+    step (in ``s``), the one held before is the command in effect when the
+    sample in ``meas`` (`measurement_layout`) was taken; then `ekf_step`."""
+    n = W.shape[0]
+    o_tau = 14 + n
+    tau = np.empty(n)
+    if has_tau:
+        for i in range(n):
+            tau[i] = s[o_tau + i]
+            s[o_tau + i] = tau_command[i]
+    return ekf_step(s, meas[n + 6], meas, meas[n + 7], tau, has_tau, kc, W, pack)
+
+
+@njit(cache=True)
+def ekf_estimate(s, t, propagate, out):
+    """`EkfCore.estimate` into ``out`` (8): the posterior propagated from the
+    sample time to ``t`` when ``propagate``."""
+    th, vx, vy = s[0], s[1], s[2]
+    x, y, phi = s[5], s[6], s[7]
+    dth, dphi = s[8], s[9]
+    if propagate and s[11] > 0:
+        tau = t - s[10]
+        if tau > 0:
+            c, sn = math.cos(phi), math.sin(phi)
+            x += tau * (c * vx - sn * vy)
+            y += tau * (sn * vx + c * vy)
+            phi += tau * dphi
+            th += tau * dth
+    out[0], out[1], out[2], out[3] = x, y, phi, th
+    out[4], out[5], out[6], out[7] = vx, vy, dphi, dth
