@@ -183,11 +183,16 @@ class EstimationKernelTest(unittest.TestCase):
                           + e.accel_distortion.ravel().tolist() + [1.0])
         self.assertEqual(errors.size, ERRORS_LAYOUT.size)
         walk = None
-        truth = np.zeros(14)
+        B = suite.book_layout
+        book = np.zeros(B.size)
+        book[B.errors] = errors
+        truth = book[B.truth]
+        self.assertEqual((B.errors.start, B.noise_count, B.noise.start), (14, 63, 64))
         meas = np.zeros(suite.measurement_layout.size)
         for k in range(100):
             x, theta, tau = RNG.normal(size=8), RNG.normal(size=4), 0.1 * RNG.normal(size=4)
             noise = RNG.normal(size=suite.noise_layout.size)
+            book[B.noise] = noise
             step = np.array([0.05, 0.0, 0.0]) if k % 3 == 0 else np.zeros(3)
             enc, gyro, acc, walk_ref, bias, _ = models.sample(0.001 * k, x, theta, tau,
                                                               noise.tolist(), errors.tolist(),
@@ -195,8 +200,8 @@ class EstimationKernelTest(unittest.TestCase):
             if step[0]:
                 bias = [bias[0] + 0.05, bias[1], bias[2]]
                 gyro[0] += 0.05
-            ek.sensor_sample(0.001 * k, x, theta, tau, noise, errors, walk is None, step,
-                             suite._kc, suite._pack, meas, truth)
+            ek.sensor_sample(0.001 * k, x, theta, tau, book, B.noise.start, walk is None, step,
+                             suite._kc, suite._pack, meas)
             np.testing.assert_array_equal(meas[:4], enc)
             np.testing.assert_allclose(meas[4:7], gyro, rtol=0, atol=1e-15)
             np.testing.assert_allclose(meas[7:10], acc, rtol=1e-14, atol=1e-13)
@@ -234,7 +239,7 @@ class EstimationKernelTest(unittest.TestCase):
                           None if tau is None else np.array(tau), t_encoder))
             return reference(core, s, t, theta_e, gyro, accel, tau, t_encoder)
 
-        factory, seed = CASES["balance_ekf_faults_seed0"]
+        factory, seed = CASES["balance_ekf_faults_seed0"][:2]
         from cmd_drake.estimation import kernels as ek
         from cmd_drake.runner import run_scenario
         scenario = factory().replace(duration=5.0)

@@ -321,12 +321,13 @@ def add_ekf_sensors(builder, plant, applied_torques, params: CmdParameters,
     (uniform numbers, sampling interval `RUN_CONSTANT_INTERVAL_S`, longer than
     any run).  ``applied_torques`` is the port that drives the plant's
     ``wheel_torques`` (the accelerometer needs the applied torque for ``dv``)."""
-    from cmd_drake.systems.sensor_suite import SensorSuite, add_random_sources
+    from cmd_drake.systems.sensor_suite import NOISE_BLOCK, SensorSuite, add_random_sources
     config.validate()
     calibrations = config.calibrations()
     enc, gyro, acc = config.sensor_parameters(params.g, calibrations)
     suite = builder.AddNamedSystem("sensors", SensorSuite(
-        params, enc, gyro, acc, rate_hz=config.rate_hz, faults=list(config.faults)))
+        params, enc, gyro, acc, rate_hz=config.rate_hz, faults=list(config.faults),
+        noise_block=NOISE_BLOCK))
     sources = add_random_sources(builder, suite)
     builder.Connect(plant.get_state_output_port(), suite.get_state_input_port())
     builder.Connect(plant.get_wheel_angles_output_port(), suite.get_wheel_angles_input_port())

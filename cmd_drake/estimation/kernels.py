@@ -93,27 +93,31 @@ def specific_force(pack, tau, th, vx, vy, w, dth, rx, ry, rz, g):
 # sensors
 # ----------------------------------------------------------------------------
 @njit(cache=True)
-def sensor_sample(t, x, theta, tau, noise, errors, first, bias_step, kc, pack, meas, truth):
+def sensor_sample(t, x, theta, tau, book, off, first, bias_step, kc, pack, meas):
     """One sample of the three sensors (`SensorModels.sample` without the
     faults' reading changes, which the caller applies after), written into
     ``meas`` (`measurement_layout`: readings, ``t`` as every time stamp) and
-    ``truth`` (`TRUTH_LAYOUT`: the true bias, the sampled state, the walk).
+    the truth at the head of ``book`` (`SensorSuite`'s `book_layout`: the
+    true bias, the sampled state, the walk, then the latched `ERRORS_LAYOUT`
+    at 14).
 
-    ``noise``: standard normals (`noise_layout`: gyro 0-2, walk 3-5,
-    accelerometer 6-8, vibration 9-11, encoders 12-); ``errors`` the latched
-    `ERRORS_LAYOUT` (initial bias 12-14, accelerometer bias 27-29, the two
-    distortions 30-38 and 39-47); ``truth`` holds on entry the previous
-    sample's truth, whose random walk the gyro's bias continues (unless
-    ``first``: the initial bias); ``bias_step`` (3) the faults' bias step
-    (zeros: none).
+    ``book[off:]``: this sample's standard normals (`noise_layout`: gyro 0-2,
+    walk 3-5, accelerometer 6-8, vibration 9-11, encoders 12-); of the
+    errors the initial bias (12-14), the accelerometer bias (27-29) and the
+    two distortions (30-38, 39-47) are used; the gyro's bias continues the
+    random walk held in the book (unless ``first``: the initial bias);
+    ``bias_step`` (3) is the faults' bias step (zeros: none).
     """
+    noise = book
+    errors = book[14:14 + 49]
+    truth = book
     n = theta.shape[0]
     th, dphi = x[3], x[6]
     step = kc[S_STEP]
     se = kc[S_ENC_STD]
     for i in range(n):
         if se > 0:
-            v = (theta[i] - th) + se * noise[12 + i]
+            v = (theta[i] - th) + se * noise[off + 12 + i]
         else:
             v = theta[i] - th
         meas[i] = step * np.floor(v / step)
@@ -121,25 +125,25 @@ def sensor_sample(t, x, theta, tau, noise, errors, first, bias_step, kc, pack, m
         w0, w1, w2 = errors[12], errors[13], errors[14]
     else:
         gw = kc[S_GYRO_WALK]
-        w0 = truth[11] + gw * noise[3]
-        w1 = truth[12] + gw * noise[4]
-        w2 = truth[13] + gw * noise[5]
+        w0 = truth[11] + gw * noise[off + 3]
+        w1 = truth[12] + gw * noise[off + 4]
+        w2 = truth[13] + gw * noise[off + 5]
     b0, b1, b2 = w0, w1, w2
     if bias_step[0] != 0.0 or bias_step[1] != 0.0 or bias_step[2] != 0.0:
         b0, b1, b2 = w0 + bias_step[0], w1 + bias_step[1], w2 + bias_step[2]
     o0, o1, o2 = x[7], math.sin(th) * dphi, math.cos(th) * dphi
     sg = kc[S_GYRO_STD]
     G = errors[30:39]
-    meas[n] = G[0] * o0 + G[1] * o1 + G[2] * o2 + b0 + sg * noise[0]
-    meas[n + 1] = G[3] * o0 + G[4] * o1 + G[5] * o2 + b1 + sg * noise[1]
-    meas[n + 2] = G[6] * o0 + G[7] * o1 + G[8] * o2 + b2 + sg * noise[2]
+    meas[n] = G[0] * o0 + G[1] * o1 + G[2] * o2 + b0 + sg * noise[off]
+    meas[n + 1] = G[3] * o0 + G[4] * o1 + G[5] * o2 + b1 + sg * noise[off + 1]
+    meas[n + 2] = G[6] * o0 + G[7] * o1 + G[8] * o2 + b2 + sg * noise[off + 2]
     f0, f1, f2 = specific_force(pack, tau, th, x[4], x[5], dphi, x[7], kc[S_MOUNT],
                                 kc[S_MOUNT + 1], kc[S_MOUNT + 2], kc[S_G])
     A = errors[39:48]
     sa = kc[S_ACC_STD]
-    meas[n + 3] = A[0] * f0 + A[1] * f1 + A[2] * f2 + errors[27] + sa * noise[6]
-    meas[n + 4] = A[3] * f0 + A[4] * f1 + A[5] * f2 + errors[28] + sa * noise[7]
-    meas[n + 5] = A[6] * f0 + A[7] * f1 + A[8] * f2 + errors[29] + sa * noise[8]
+    meas[n + 3] = A[0] * f0 + A[1] * f1 + A[2] * f2 + errors[27] + sa * noise[off + 6]
+    meas[n + 4] = A[3] * f0 + A[4] * f1 + A[5] * f2 + errors[28] + sa * noise[off + 7]
+    meas[n + 5] = A[6] * f0 + A[7] * f1 + A[8] * f2 + errors[29] + sa * noise[off + 8]
     meas[n + 6] = t
     meas[n + 7] = t
     meas[n + 8] = t

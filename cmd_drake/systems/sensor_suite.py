@@ -267,8 +267,27 @@ def measurement_layout(n_w: int) -> VectorLayout:
     return L
 
 
-#: The truth held with each sample (`SensorSuite`'s second state group).
+#: The truth held with each sample (the head of `SensorSuite`'s book).
 TRUTH_LAYOUT = VectorLayout(("gyro_bias", 3), ("sampled_state", 8), ("walk", 3))
+
+
+def book_layout(noise_size: int) -> VectorLayout:
+    """`SensorSuite`'s second state group: the truth of the held sample
+    (`TRUTH_LAYOUT` fields), the ``errors`` latched at initialization
+    (`ERRORS_LAYOUT`), ``noise_count`` (the number of the held sample since
+    initialization) and the ``noise`` block in use (``noise_size`` normals:
+    the last ``noise`` input read)."""
+    L = VectorLayout(("gyro_bias", 3), ("sampled_state", 8), ("walk", 3),
+                     ("errors", ERRORS_LAYOUT.size), ("noise_count", None),
+                     ("noise", noise_size))
+    L.group("truth", "gyro_bias", "walk")
+    return L
+
+
+#: Offsets in the book that the compiled sample relies on (a test checks them).
+_ERRORS = TRUTH_LAYOUT.size
+_NOISE_COUNT = _ERRORS + ERRORS_LAYOUT.size
+_NOISE = _NOISE_COUNT + 1
 
 
 class SensorSuite(SensorModels, LeafSystem):
@@ -299,24 +318,30 @@ class SensorSuite(SensorModels, LeafSystem):
                  encoders: EncoderParameters | None = None,
                  gyroscope: GyroscopeParameters | None = None,
                  accelerometer: AccelerometerParameters | None = None,
-                 rate_hz: float = DEFAULT_RATE_HZ, faults=None):
+                 rate_hz: float = DEFAULT_RATE_HZ, faults=None, noise_block: int = 1):
         LeafSystem.__init__(self)
         self._setup(params, encoders, gyroscope, accelerometer, rate_hz, faults)
         n = self.n_w
+        if isinstance(noise_block, bool) or not isinstance(noise_block, int) or noise_block < 1:
+            raise ParameterError(f"sensors.noise_block: must be a positive integer, "
+                                 f"got {noise_block!r}")
+        self.noise_block = B = noise_block
+        m = self.noise_layout.size
         self._state_port = self.DeclareVectorInputPort("state", 8)
         self._wheel_port = self.DeclareVectorInputPort("wheel_angles", n)
         self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
-        self._noise_port = self.DeclareVectorInputPort("noise", self.noise_layout.size)
+        self._noise_port = self.DeclareVectorInputPort("noise", B * m)
         self._errors_port = self.DeclareVectorInputPort("errors", N_ERROR_DRAWS)
-        self._no_noise = np.zeros(self.noise_layout.size)
+        self._no_noise = np.zeros(B * m)
         self._no_step = np.zeros(3)
-        # three state groups, each written whole: the measurements (a state
-        # output port, cheap to read for the filter) and the truth per
-        # sample, the latched errors at initialization
+        # two state groups: the measurements (a state output port, cheap to
+        # read for the filter) and the book (`book_layout`: the truth per
+        # sample, the errors latched at initialization, the noise in use), each
+        # read and written through one view per sample
         self.measurement_layout = M = measurement_layout(n)
+        self.book_layout = book_layout(B * m)
         self._i_meas = self.DeclareDiscreteState(M.size)
-        self._i_truth = self.DeclareDiscreteState(TRUTH_LAYOUT.size)
-        self._i_errors = self.DeclareDiscreteState(ERRORS_LAYOUT.size)
+        self._i_book = self.DeclareDiscreteState(self.book_layout.size)
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_sample)
         self._meas_out = self.DeclareStateOutputPort("measurements", self._i_meas)
@@ -334,8 +359,8 @@ class SensorSuite(SensorModels, LeafSystem):
             ("sample_time", slice(M.sample_time, M.sample_time + 1)),
             ("reading_times", M.reading_times))}
         T = TRUTH_LAYOUT
-        self._taps["gyro_bias"] = field_port("gyro_bias", self._i_truth, T.gyro_bias)
-        self._taps["sampled_state"] = field_port("sampled_state", self._i_truth, T.sampled_state)
+        self._taps["gyro_bias"] = field_port("gyro_bias", self._i_book, T.gyro_bias)
+        self._taps["sampled_state"] = field_port("sampled_state", self._i_book, T.sampled_state)
         self._errors_out = self.DeclareVectorOutputPort(
             "sensor_errors", SensorErrors.SIZE, self._calc_sensor_errors,
             prerequisites_of_calc={self.xd_ticket(),
@@ -345,7 +370,7 @@ class SensorSuite(SensorModels, LeafSystem):
     def errors_in(self, context) -> SensorErrors:
         """The errors this context's run uses: latched at initialization, or
         before it the transform of the ``errors`` input (what it will latch)."""
-        latched = context.get_discrete_state(self._i_errors).value()
+        latched = context.get_discrete_state(self._i_book).value()[self.book_layout.errors]
         if latched[ERRORS_LAYOUT.latched] > 0:
             return SensorErrors.from_vector(latched[ERRORS_LAYOUT.drawn])
         u = self._errors_port.Eval(context) if self._errors_port.HasValue(context) else None
@@ -355,20 +380,27 @@ class SensorSuite(SensorModels, LeafSystem):
         output.SetFromVector(self.errors_in(context).to_vector())
 
     # -- sampling ------------------------------------------------------------
-    def _store(self, context, discrete_state, errors, first):
+    def _store(self, context, discrete_state, first):
         # one compiled sample (`cmd_drake.estimation.kernels.sensor_sample`,
         # the arithmetic of `SensorModels.sample`) into the two state groups,
         # then the faults on the readings in place
-        meas = discrete_state.get_mutable_vector(self._i_meas).get_mutable_value()
-        truth = discrete_state.get_mutable_vector(self._i_truth).get_mutable_value()
+        meas = discrete_state.get_mutable_value(self._i_meas)
+        book = discrete_state.get_mutable_value(self._i_book)
         t = context.get_time()
+        # this sample's normals: the ``noise`` input (zeros unconnected) is
+        # read into the book every ``noise_block`` samples (module docstring)
+        k = 0 if first else int(book[_NOISE_COUNT]) + 1
+        slot = k % self.noise_block
+        if slot == 0:
+            port = self._noise_port
+            book[_NOISE:] = port.Eval(context) if port.HasValue(context) else self._no_noise
+        book[_NOISE_COUNT] = k
+        off = _NOISE + slot * self.noise_layout.size
         faults = self.faults
-        noise = (self._noise_port.Eval(context) if self._noise_port.HasValue(context)
-                 else self._no_noise)
         if faults.empty:
             _sensor_sample(t, self._state_port.Eval(context), self._wheel_port.Eval(context),
-                           self._torque_port.Eval(context), noise, errors, first,
-                           self._no_step, self._kc, self._pack, meas, truth)
+                           self._torque_port.Eval(context), book, off, first, self._no_step,
+                           self._kc, self._pack, meas)
             return
         M = self.measurement_layout
         previous = None
@@ -378,13 +410,13 @@ class SensorSuite(SensorModels, LeafSystem):
             t_enc = float(meas[M.t_encoders])
         step = faults.bias_step(t)
         _sensor_sample(t, self._state_port.Eval(context), self._wheel_port.Eval(context),
-                       self._torque_port.Eval(context), noise, errors, first,
-                       self._no_step if step is None else step, self._kc, self._pack, meas,
-                       truth)
+                       self._torque_port.Eval(context), book, off, first,
+                       self._no_step if step is None else step, self._kc, self._pack, meas)
         if previous is not None:
+            v = self.noise_layout.vibration
             fresh = faults.apply(t, (meas[M.encoder_angles], meas[M.gyro_rates],
                                      meas[M.specific_force]), previous,
-                                 noise[self.noise_layout.vibration])
+                                 book[off + v.start:off + v.stop])
             if not fresh:
                 meas[M.t_encoders] = t_enc
 
@@ -392,12 +424,11 @@ class SensorSuite(SensorModels, LeafSystem):
         e = self.errors_in(context)
         errors = e.to_vector() + e.gyro_distortion.ravel().tolist() \
             + e.accel_distortion.ravel().tolist() + [1.0]
-        discrete_state.get_mutable_vector(self._i_errors).SetFromVector(errors)
-        self._store(context, discrete_state, np.array(errors), True)
+        discrete_state.get_mutable_value(self._i_book)[self.book_layout.errors] = errors
+        self._store(context, discrete_state, True)
 
     def _on_sample(self, context, discrete_state):
-        self._store(context, discrete_state, context.get_discrete_state(self._i_errors).value(),
-                    False)
+        self._store(context, discrete_state, False)
 
     # -- ports ---------------------------------------------------------------
     def get_state_input_port(self):
@@ -443,6 +474,11 @@ class SensorSuite(SensorModels, LeafSystem):
         return self._errors_out
 
 
+#: Samples per block of the ``noise`` input in the diagrams the scenarios
+#: build (`add_random_sources`, `cmd_drake.config.ekf.add_ekf_sensors`): one
+#: RandomSource event per 10 samples instead of per sample (module docstring).
+NOISE_BLOCK = 10
+
 #: Sampling interval (s) of the random source of per-run constants: longer
 #: than any run, so the run's errors are drawn once (`add_random_sources`).
 RUN_CONSTANT_INTERVAL_S = 1e9
@@ -458,7 +494,8 @@ def add_random_sources(builder, suite: SensorSuite, prefix: str = "") -> dict:
     from pydrake.common import RandomDistribution
     from pydrake.systems.primitives import RandomSource
     noise = builder.AddNamedSystem(prefix + "sensor_noise", RandomSource(
-        RandomDistribution.kGaussian, suite.get_noise_input_port().size(), suite.period))
+        RandomDistribution.kGaussian, suite.get_noise_input_port().size(),
+        suite.period * suite.noise_block))
     errors = builder.AddNamedSystem(prefix + "sensor_errors", RandomSource(
         RandomDistribution.kUniform, N_ERROR_DRAWS, RUN_CONSTANT_INTERVAL_S))
     builder.Connect(noise.get_output_port(), suite.get_noise_input_port())
