@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+from pydrake.systems.framework import Diagram
 
 from cmd_drake.errors import ScenarioError
 from cmd_drake.scenario import Scenario
@@ -131,15 +132,126 @@ def held_samples(logged: np.ndarray) -> np.ndarray:
     return np.asarray(logged)[1:]
 
 
+class DiscreteCmdPlant(Diagram):
+    """The CMD plant, discrete in time (``plant_mode: discrete``,
+    `cmd_drake.systems.discrete_plant` explains it): the stepper
+    (`DiscretePlantStepper`, the integration over the tick as an output), a
+    Drake ``ZeroOrderHold`` that holds its result at every tick and a
+    ``Demultiplexer`` that splits it into the ports of `CmdPlant`.  Assembled
+    here, in the one place that builds diagrams.
+
+    Parameters
+    ----------
+    params : CmdParameters
+    period : float
+        The tick (s): the hold's update period.
+    max_step : float
+        The largest integration step within a tick (s).
+    initial_state : array_like (8), optional
+        The default state (wheel angles zero), as `CmdPlant`'s.
+    motors : ndarray, optional
+        The wheel motors inside the plant: `cmd_drake.model.motors.pack_motor_model`
+        of `WheelMotors` (its ``_packed``).
+    compensation : ndarray, optional
+        The compensation fed the true state, inside the plant (needs ``motors``).
+    """
+
+    def __init__(self, params=None, period: float = 1e-3,
+                 max_step: float | None = None, initial_state=None, motors=None,
+                 compensation=None):
+        from pydrake.systems.framework import DiagramBuilder
+        from pydrake.systems.primitives import Demultiplexer, ZeroOrderHold
+
+        from cmd_drake.model.dynamics import CmdModel
+        from cmd_drake.params import CmdParameters
+        from cmd_drake.systems.discrete_plant import DiscretePlantStepper
+        Diagram.__init__(self)
+        params = params if params is not None else CmdParameters.prototype()
+        if compensation is not None and motors is None:
+            raise ValueError("DiscreteCmdPlant: a fused compensation needs the motors")
+        self.params = params
+        self.model = CmdModel(params)
+        n = params.n_w
+        self.n_w = n
+        self.period = float(period)
+        self.max_step = float(period if max_step is None else min(max_step, period))
+        self.has_wheel_angles = True
+        self.has_motors = motors is not None
+        self.has_compensation = compensation is not None
+        self.initial_state = np.zeros(8) if initial_state is None else \
+            np.array(initial_state, dtype=float).reshape(8)
+        builder = DiagramBuilder()
+        stepper = builder.AddNamedSystem("stepper", DiscretePlantStepper(
+            params, self.initial_state, self.max_step, motors, compensation))
+        hold = builder.AddNamedSystem("hold", ZeroOrderHold(self.period, stepper.size))
+        sizes = [8, n] + ([n] if motors is not None else []) + [2]
+        split = builder.AddNamedSystem("split", Demultiplexer(sizes))
+        builder.Connect(stepper.get_next_output_port(), hold.get_input_port())
+        builder.Connect(hold.get_output_port(), stepper.get_held_input_port())
+        builder.Connect(stepper.get_next_output_port(), split.get_input_port())
+        self.stepper, self.hold = stepper, hold
+        builder.ExportInput(stepper.get_wheel_torques_input_port(), "wheel_torques")
+        builder.ExportOutput(split.get_output_port(0), "state")
+        builder.ExportOutput(split.get_output_port(1), "wheel_angles")
+        if motors is not None:
+            builder.ExportOutput(split.get_output_port(2), "applied_torques")
+        builder.BuildInto(self)
+
+    # -- ports (as CmdPlant's) ------------------------------------------------
+    def get_wheel_torques_input_port(self):
+        return self.GetInputPort("wheel_torques")
+
+    def get_state_output_port(self):
+        return self.GetOutputPort("state")
+
+    def get_wheel_angles_output_port(self):
+        return self.GetOutputPort("wheel_angles")
+
+    def get_applied_torques_output_port(self):
+        """The motors' torques (with motors inside)."""
+        return self.GetOutputPort("applied_torques")
+
+    def SetState(self, context, x, wheel_angles=None):
+        """Set the plant in its ``context`` to ``x = [p, v]`` (8) and optional
+        wheel angles at the context's time."""
+        n = self.n_w
+        v = np.zeros(self.stepper.size)
+        v[:8] = x
+        if wheel_angles is not None:
+            v[8:8 + n] = wheel_angles
+        v[-2], v[-1] = context.get_time(), 1.0
+        self.hold.SetVectorState(self.GetMutableSubsystemContext(self.hold, context), v)
+
+
+
 # ----------------------------------------------------------------------------
 # apply_*_config: each adds what its config describes
 # ----------------------------------------------------------------------------
-def apply_plant_config(params, builder, initial_state):
-    """The CMD plant (`CmdPlant` with wheel angles), its default state the run's
-    initial state."""
-    from cmd_drake.systems.plant import CmdPlant
-    return builder.AddNamedSystem("cmd_plant", CmdPlant(params, wheel_angles=True,
-                                                        initial_state=initial_state))
+def apply_plant_config(params, builder, initial_state, scenario=None, model=None):
+    """The CMD plant, its default state the run's initial state: `CmdPlant`
+    with wheel angles, or with the ``scenario``'s ``plant_mode: discrete`` a
+    `DiscreteCmdPlant` ticking at `plant_period` with steps of at most the
+    simulator's ``max_step_size``; the scenario's wheel motors (and their
+    compensation when it is fed the true state) are then inside it, its input
+    their command (`apply_actuators_config`).  ``model``: what the
+    compensation assumes (default ``params``)."""
+    if scenario is None or scenario.plant_mode == "continuous":
+        from cmd_drake.systems.plant import CmdPlant
+        return builder.AddNamedSystem("cmd_plant", CmdPlant(params, wheel_angles=True,
+                                                            initial_state=initial_state))
+    from cmd_drake.systems.discrete_plant import plant_period
+    motors = compensation = None
+    if scenario.actuators is not None:
+        from cmd_drake.systems.actuators import (MotorCompensationParameters,
+                                                 compensation_model, wheel_motor_model)
+        motors = wheel_motor_model(params, scenario.actuators.motors())
+        if scenario.actuators.compensation and scenario.estimator_config is None:
+            compensation = compensation_model(params if model is None else model,
+                                              MotorCompensationParameters(
+                                                  model=scenario.actuators.motors()))
+    return builder.AddNamedSystem("cmd_plant", DiscreteCmdPlant(
+        params, plant_period(scenario), scenario.simulator_config().max_step_size,
+        initial_state, motors=motors, compensation=compensation))
 
 
 def apply_reference_config(config, builder, params):
@@ -173,6 +285,19 @@ def apply_actuators_config(config, builder, plant, command_port, params, model=N
         return command_port, None
     from cmd_drake.systems.actuators import (MotorCompensation, MotorCompensationParameters,
                                              WheelMotors)
+    if getattr(plant, "has_motors", False):
+        # a discrete plant with the motors (and a compensation on the truth)
+        # inside: the command drives it, it gives the applied torques
+        parts = {"motors": plant}
+        if config.compensation and not plant.has_compensation:
+            comp = builder.AddNamedSystem("motor_compensation", MotorCompensation(
+                params if model is None else model,
+                MotorCompensationParameters(model=config.motors())))
+            builder.Connect(command_port, comp.get_torque_command_input_port())
+            command_port = comp.get_compensated_command_output_port()
+            parts["compensation"] = comp
+        builder.Connect(command_port, plant.get_wheel_torques_input_port())
+        return plant.get_applied_torques_output_port(), parts
     motors = builder.AddNamedSystem("wheel_motors", WheelMotors(params, config.motors()))
     builder.Connect(plant.get_state_output_port(), motors.get_state_input_port())
     builder.Connect(plant.get_wheel_angles_output_port(), motors.get_wheel_angles_input_port())
@@ -217,13 +342,17 @@ def connect_compensation(builder, comp, plant, estimation, params):
     from pydrake.systems.primitives import MatrixGain, Multiplexer
     n = params.n_w
     est = estimation.ekf.get_estimated_state_output_port()
-    mux = builder.AddNamedSystem("estimated_wheel_angles_mux", Multiplexer([8, n]))
-    D = np.zeros((n, 8 + n))
-    D[:, 3] = 1.0                      # + theta_p_hat
-    D[:, 8:] = np.eye(n)               # encoder angles
+    # the encoder angles from the sensors' measurements vector (a state output:
+    # no Python callback per tick), fields `measurement_layout`
+    meas = estimation.sensors.get_measurements_output_port()
+    angles = estimation.sensors.measurement_layout.encoder_angles
+    mux = builder.AddNamedSystem("estimated_wheel_angles_mux", Multiplexer([8, meas.size()]))
+    D = np.zeros((n, 8 + meas.size()))
+    D[:, 3] = 1.0                                        # + theta_p_hat
+    D[:, 8 + angles.start:8 + angles.stop] = np.eye(n)   # encoder angles
     gain = builder.AddNamedSystem("estimated_wheel_angles", MatrixGain(D))
     builder.Connect(est, mux.get_input_port(0))
-    builder.Connect(estimation.sensors.get_encoder_angles_output_port(), mux.get_input_port(1))
+    builder.Connect(meas, mux.get_input_port(1))
     builder.Connect(mux.get_output_port(0), gain.get_input_port())
     builder.Connect(est, comp.get_state_input_port())
     builder.Connect(gain.get_output_port(), comp.get_wheel_angles_input_port())
@@ -246,7 +375,7 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     params = scenario.plant          # the physics: plant, sensors, motors
     model = scenario.model_params    # what controller, planner and filter assume
     builder = DiagramBuilder()
-    plant = apply_plant_config(params, builder, scenario.initial_state)
+    plant = apply_plant_config(params, builder, scenario.initial_state, scenario, model)
     controller, info = apply_controller_config(scenario.controller, builder, model,
                                                scenario.reference)
     source = apply_reference_config(scenario.reference, builder, model)
@@ -272,7 +401,8 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
                                 f"feed-forward torque, which a {scenario.reference.type!r} "
                                 f"reference does not give")
         builder.Connect(source.GetOutputPort("feedforward"), controller.GetInputPort("feedforward"))
-    builder.Connect(applied_port, plant.get_wheel_torques_input_port())
+    if not getattr(plant, "has_motors", False):   # else connected by apply_actuators_config
+        builder.Connect(applied_port, plant.get_wheel_torques_input_port())
 
     log_period = 1.0 / scenario.log_rate_hz
     control_period = controller.period if controller.period > 0 else log_period
@@ -332,12 +462,24 @@ def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[
         built.diagram.SetRandomContext(context, generator)
     plant = built.plant
     limit = scenario.upright_limit_rad
-    state_vector = plant.GetMyContextFromRoot(context).get_continuous_state_vector()
+    plant_context = plant.GetMyContextFromRoot(context)
+    if scenario.plant_mode == "continuous":
+        state_vector = plant_context.get_continuous_state_vector()
+
+        def pitch():
+            return state_vector.GetAtIndex(3)
+    else:   # the discrete plant's state now (its output, evaluated once per tick)
+        state_port = plant.get_state_output_port()
+
+        def pitch():
+            return state_port.Eval(plant_context)[3]
+
+    upright = EventStatus.Succeeded()   # returned by value: one object serves every step
 
     def monitor(root_context):
-        if abs(state_vector.GetAtIndex(3)) > limit:
+        if abs(pitch()) > limit:
             return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
-        return EventStatus.Succeeded()
+        return upright
 
     simulator.set_monitor(monitor)
     return simulator
@@ -474,6 +616,7 @@ def run_summary(built, times, states, refs, torques, t_end, wall, fell) -> dict:
         "fell_at_s": t_end if fell else None,
         "control_rate_hz": 1.0 / built.period if built.period > 0 else None,
         "log_rate_hz": scenario.log_rate_hz,
+        "plant_mode": scenario.plant_mode,
         "simulator": {"integration_scheme": sim.integration_scheme,
                       "use_error_control": sim.use_error_control,
                       "max_step_size": sim.max_step_size,

@@ -252,7 +252,10 @@ def _canonical_dot(src: str) -> str:
             ids[key] = len([k for k in ids if k[0] == m.group(1)]) + 1
         return f"{m.group(1)}{ids[key]}"
 
-    src = re.sub(r"\b(s|cluster|_)(\d+)(?=[:\s\[;{]|diagram|subsystems)", renumber, src)
+    # nodes s<id>, clusters cluster<id>, _<id>; a nested diagram's port
+    # clusters clusters<id>in / out and their nodes s<id>in / out
+    src = re.sub(r"\b(s|clusters|cluster|_)(\d+)(?=[:\s\[;{]|diagram|subsystems|in\b|out\b)",
+                 renumber, src)
     lines = src.splitlines()
     edge = [i for i, line in enumerate(lines) if " -> " in line]
     if edge:

@@ -61,6 +61,14 @@ Fields
     (saturation, cogging, kinetic friction, each switchable) between
     controller and plant, optionally with the thesis' compensation:
     controller -> (compensation) -> motors -> plant.
+``plant_mode``
+    ``continuous`` (default: `CmdPlant`, integrated by the Simulator with
+    the ``simulator`` settings; the reference) or ``discrete``
+    (`cmd_drake.diagram.DiscreteCmdPlant`: one compiled
+    fixed-step RK3 integration per tick of the loop, the same scheme and
+    steps, so no continuous steps and no derivative callbacks: the same states
+    to rounding, several times faster).  ``discrete`` needs a discrete-time
+    controller and ``simulator`` fixed-step ``runge_kutta3``.
 ``log_rate_hz``
     Sample rate of the state log (default 100 Hz); the torques are logged at
     every control step.
@@ -106,6 +114,8 @@ from cmd_drake.model.state import STATE_NAMES  # noqa: E402,F401  (the runner im
 #: Kept for existing importers: the registries of `cmd_drake.config`.
 CONTROLLER_TYPES, REFERENCE_TYPES = CONTROLLERS, REFERENCES
 ESTIMATOR_NAMES = ("none",) + tuple(ESTIMATORS)
+#: ``Scenario.plant_mode`` choices.
+PLANT_MODES = ("continuous", "discrete")
 
 
 def default_simulator_config(period: float):
@@ -142,6 +152,7 @@ class Scenario:
     log_rate_hz: float = 100.0
     simulator: Optional[object] = None
     random_seed: int = 0
+    plant_mode: str = "continuous"
 
     def __post_init__(self):
         self.validate()
@@ -205,6 +216,18 @@ class Scenario:
                 or not 0 <= self.random_seed < 2 ** 32:
             raise ScenarioError(f"random_seed: must be an integer in [0, 2^32), "
                                 f"got {self.random_seed!r}")
+        if self.plant_mode not in PLANT_MODES:
+            raise ScenarioError(f"plant_mode: must be one of {', '.join(PLANT_MODES)}, "
+                                f"got {self.plant_mode!r}")
+        if self.plant_mode == "discrete":
+            if not self.controller.period > 0:
+                raise ScenarioError(f"plant_mode: discrete needs a discrete-time controller "
+                                    f"(the {self.controller.type} controller is continuous)")
+            sim = self.simulator_config()
+            if sim.integration_scheme != "runge_kutta3" or sim.use_error_control:
+                raise ScenarioError("plant_mode: discrete integrates with fixed-step "
+                                    "runge_kutta3 (set simulator.integration_scheme: "
+                                    "runge_kutta3 and use_error_control: false)")
         self.controller.check_scenario(self)  # cross-checks of controller, reference, start
 
     @property
@@ -586,6 +609,7 @@ class _ScalarFields:
     estimator: str = "none"
     log_rate_hz: float = 100.0
     random_seed: int = 0
+    plant_mode: str = "continuous"
 
 
 _SCALAR_NAMES = [f.name for f in dataclasses.fields(_ScalarFields)]

@@ -35,7 +35,8 @@ class LayoutTest(unittest.TestCase):
             for i, line in enumerate(path.read_text().splitlines(), 1):
                 if "DiagramBuilder()" in line:
                     hits.append(f"{path.relative_to(ROOT)}:{i}")
-        self.assertEqual([h.split(":")[0] for h in hits], ["cmd_drake/diagram.py"], hits)
+        # one module (the closed loop and the discrete plant's inner diagram)
+        self.assertEqual(sorted({h.split(":")[0] for h in hits}), ["cmd_drake/diagram.py"], hits)
 
     def test_systems_hold_leaf_systems_only(self):
         for path in modules("systems"):

@@ -18,6 +18,8 @@ import math
 import numpy as np
 from numba import njit
 
+from cmd_drake.model.motors import compensated_command, motor_torques
+
 #: Indices into the constant array of `CmdModel.kernel_constants`.
 MPHP, M_T, MW_SUM_L, J_S2, MGH, MA, MB, MC, MD, ME, MK, MJ0 = range(12)
 N_CONSTANTS = 12
@@ -100,3 +102,81 @@ def plant_derivative(state, tau, packed, wheel_angles, out):
         for i in range(n):
             out[8 + i] = (A[4 * i] * vx + A[4 * i + 1] * vy + A[4 * i + 2] * w
                           + A[4 * i + 3] * dth)
+
+
+# ----------------------------------------------------------------------------
+# the discrete-time plant (`cmd_drake.systems.discrete_plant`)
+# ----------------------------------------------------------------------------
+@njit(cache=True)
+def _stage_torques(y, u, mode, motors, comp, tau, cmd):
+    """The torques on the plant at the stage state ``y``: ``u`` (mode 0), the
+    wheel motors of the command ``u`` (1), or of its compensation (2)."""
+    n = u.shape[0]
+    if mode == 0:
+        for i in range(n):
+            tau[i] = u[i]
+    elif mode == 1:
+        motor_torques(u, y[:8], y[8:8 + n], motors, tau)
+    else:
+        compensated_command(u, y[:8], y[8:8 + n], comp, cmd)
+        motor_torques(cmd, y[:8], y[8:8 + n], motors, tau)
+
+
+@njit(cache=True)
+def plant_step(held, t, u, x0, packed, max_step, mode, motors, comp, out):
+    """The discrete plant's state at ``t`` into ``out``
+    (`cmd_drake.systems.discrete_plant`): from ``held = [x (8), theta (n),
+    (applied torques (n),) t_k, started]`` (``started`` 0: the default
+    ``x0 = [x, theta]`` at ``t``), integrated over ``t - t_k`` by Drake's
+    ``RungeKutta3Integrator`` step (stages ``x0 + h/2 k0``, ``x0 + (-h k0 + 2h
+    k_a)``; ``x1 = x0 + ((h/6 k0 + 4 h/6 k_a) + h/6 k_b)``, summed in that order
+    as a diagram's continuous state does, ``VectorBase::DoPlusEqScaled``) in
+    equal steps of at most ``max_step``, the torques of ``_stage_torques`` at
+    every stage.  ``out``: ``[x, theta, (applied torques at t,) t, 1]``."""
+    n = u.shape[0]
+    m = 8 + n
+    y = np.empty(m)
+    if held[held.shape[0] - 1] == 0.0:
+        for i in range(m):
+            y[i] = x0[i]
+        total = 0.0
+    else:
+        for i in range(m):
+            y[i] = held[i]
+        total = t - held[held.shape[0] - 2]
+    tau = np.empty(n)
+    cmd = np.empty(n)
+    if total > 0.0:
+        steps = int(math.ceil(total / max_step * (1.0 - 1e-12)))
+        if steps < 1:
+            steps = 1
+        h = total / steps
+        k0 = np.empty(m)
+        ka = np.empty(m)
+        kb = np.empty(m)
+        ys = np.empty(m)
+        for _ in range(steps):
+            _stage_torques(y, u, mode, motors, comp, tau, cmd)
+            plant_derivative(y, tau, packed, True, k0)
+            h2 = h / 2
+            for i in range(m):
+                ys[i] = y[i] + h2 * k0[i]
+            _stage_torques(ys, u, mode, motors, comp, tau, cmd)
+            plant_derivative(ys, tau, packed, True, ka)
+            for i in range(m):
+                ys[i] = y[i] + (k0[i] * -h + ka[i] * (2 * h))
+            _stage_torques(ys, u, mode, motors, comp, tau, cmd)
+            plant_derivative(ys, tau, packed, True, kb)
+            h6 = h / 6.0
+            for i in range(m):
+                y[i] = y[i] + ((k0[i] * h6 + ka[i] * (4 * h6)) + kb[i] * h6)
+    for i in range(m):
+        out[i] = y[i]
+    j = m
+    if mode != 0:
+        _stage_torques(y, u, mode, motors, comp, tau, cmd)
+        for i in range(n):
+            out[m + i] = tau[i]
+        j = m + n
+    out[j] = t
+    out[j + 1] = 1.0

@@ -89,6 +89,27 @@ __all__ = ["WheelMotors", "MotorCompensation", "CoggingModel", "CoggingParameter
            "WheelMotorParameters", "MotorCompensationParameters", "kinetic_friction",
            "PROTOTYPE_KINETIC_FRICTION", "COGGING_CYCLES_PER_REV", "DEFAULT_COGGING_AMPLITUDE"]
 
+def wheel_motor_model(params: CmdParameters, motors: WheelMotorParameters) -> np.ndarray:
+    """`WheelMotors`' model as its kernel (`motor_torques`) takes it: also the
+    motors inside a discrete plant (`cmd_drake.systems.discrete_plant`)."""
+    limit = (motors.torque_limit if motors.torque_limit is not None
+             else params.motor.controller_torque_limit)
+    return pack_motor_model(
+        CmdKinematics(params).wheel_matrix, CoggingModel(motors.cogging_model, params.n_w),
+        motors.kinetic_friction, motors.friction_rate_width, saturation=motors.saturation,
+        torque_limit=limit, use_cogging=motors.cogging, use_friction=motors.friction)
+
+
+def compensation_model(params: CmdParameters,
+                       compensation: MotorCompensationParameters) -> np.ndarray:
+    """`MotorCompensation`'s model as its kernel (`compensated_command`) takes it."""
+    model = compensation.model
+    return pack_motor_model(
+        CmdKinematics(params).wheel_matrix, CoggingModel(model.cogging_model, params.n_w),
+        model.kinetic_friction, model.friction_rate_width, use_cogging=compensation.cogging,
+        use_friction=compensation.friction)
+
+
 class _WheelTorqueBlock(LeafSystem):
     """Inputs ``torque_command`` (n_w), ``state`` (8), ``wheel_angles`` (n_w);
     output ``wheel_torques`` (n_w) depending on exactly those inputs."""
@@ -120,11 +141,9 @@ class _WheelTorqueBlock(LeafSystem):
                      np.asarray(wheel_angles, dtype=float), self._packed, out)
         return out
 
-    def _calc(self, context, output):
-        out = np.empty(self.n_w)
+    def _calc(self, context, output):   # the kernel writes the output's own storage
         self._kernel(self._command_port.Eval(context), self._state_port.Eval(context),
-                     self._wheel_port.Eval(context), self._packed, out)
-        output.SetFromVector(out)
+                     self._wheel_port.Eval(context), self._packed, output.get_mutable_value())
 
     def get_torque_command_input_port(self):
         return self._command_port
@@ -158,12 +177,7 @@ class WheelMotors(_WheelTorqueBlock):
         self.torque_limit = (motors.torque_limit if motors.torque_limit is not None
                              else params.motor.controller_torque_limit)
         self.cogging_model = CoggingModel(motors.cogging_model, params.n_w)
-        packed = pack_motor_model(
-            CmdKinematics(params).wheel_matrix, self.cogging_model, motors.kinetic_friction,
-            motors.friction_rate_width, saturation=motors.saturation,
-            torque_limit=self.torque_limit, use_cogging=motors.cogging,
-            use_friction=motors.friction)
-        super().__init__(params, "wheel_torques", motor_torques, packed)
+        super().__init__(params, "wheel_torques", motor_torques, wheel_motor_model(params, motors))
 
     def get_wheel_torques_output_port(self):
         return self._output_port
@@ -194,12 +208,8 @@ class MotorCompensation(_WheelTorqueBlock):
         compensation.validate()
         self.params, self.compensation = params, compensation
         self.cogging_model = CoggingModel(compensation.model.cogging_model, params.n_w)
-        model = compensation.model
-        packed = pack_motor_model(
-            CmdKinematics(params).wheel_matrix, self.cogging_model, model.kinetic_friction,
-            model.friction_rate_width, use_cogging=compensation.cogging,
-            use_friction=compensation.friction)
-        super().__init__(params, "compensated_command", compensated_command, packed)
+        super().__init__(params, "compensated_command", compensated_command,
+                         compensation_model(params, compensation))
 
     def get_compensated_command_output_port(self):
         return self._output_port

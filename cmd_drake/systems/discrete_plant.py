@@ -1,0 +1,105 @@
+"""The CMD plant as a discrete-time system (a scenario's ``plant_mode:
+discrete``): `DiscretePlantStepper`, the LeafSystem of
+`cmd_drake.diagram.DiscreteCmdPlant` (which the wiring layer assembles from it
+and two Drake primitives, a ``ZeroOrderHold`` and a ``Demultiplexer``).
+
+The continuous `cmd_drake.systems.plant.CmdPlant` is the reference.  This
+plant has no continuous state: every ``period`` (the tick, the finest event
+period of the loop) it integrates the same dynamics over the tick with the
+same fixed-step scheme Drake's Simulator runs on the continuous plant --
+Drake's ``RungeKutta3Integrator`` step (its stages and the order of its
+additions), steps of at most ``max_step`` -- compiled in one call
+(`cmd_drake.model.kernels.plant_step`), so the Simulator takes no continuous
+steps and calls no derivative callbacks.  With a torque input held over the
+tick (a discrete controller's output) it therefore gives the continuous
+plant's states to rounding; tests/test_discrete_plant.py checks every scenario.
+
+Timing: the plant's outputs at time ``t`` are always the state *at* ``t``:
+integrated from the state held at the last tick ``t_k <= t`` with the torques
+on the input (which a discrete controller holds over ``[t_k, t_k+1)``), so
+what the sensors sample and the controller reads at ``t_k+1`` is the state
+the continuous plant reaches there.  The held state lives in a C++
+``ZeroOrderHold`` that samples this integration at every tick (one Python
+output callback per tick, cached for every reader; no Python update event).
+
+Wheel motors (``motors``, ``compensation``): an input that depends on the
+plant's own state within the tick (cogging, friction) cannot be held; they
+are evaluated inside the integration at every stage, as the continuous
+plant's ``WheelMotors`` block is, and the input is then the motors' command.
+The output ``applied_torques`` is the motors' torque at ``t`` (what the
+accelerometer's dynamics need).  A compensation fed the true state is fused
+the same way; one fed the estimate stays its own block (its output is read
+once per tick: the estimate it reads is propagated to the tick, not to each
+stage as with the continuous plant).
+
+Ports (the names of `CmdPlant`'s): input ``wheel_torques`` (n_w; with motors
+inside, their command), outputs ``state`` (8), ``wheel_angles`` (n_w) and,
+with motors, ``applied_torques`` (n_w).  Float only (no scalar conversion:
+linearise the continuous plant).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import LeafSystem
+
+from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.kernels import plant_step as _plant_step
+from cmd_drake.params import CmdParameters
+
+
+class DiscretePlantStepper(LeafSystem):
+    """The integration over the tick (module docstring) as an output: inputs
+    ``wheel_torques`` (n_w) and ``held`` (the held vector,
+    `cmd_drake.diagram.DiscreteCmdPlant`),
+    output ``next``: ``[x (8), theta (n_w), applied torques (n_w, with
+    motors), t, 1]`` at the context's time."""
+
+    def __init__(self, params: CmdParameters, initial_state, max_step: float,
+                 motors=None, compensation=None):
+        LeafSystem.__init__(self)
+        n = params.n_w
+        self.n_w = n
+        self.model = CmdModel(params)
+        self._pack = self.model.kernel_pack
+        self._x0 = np.zeros(8 + n)
+        self._x0[:8] = initial_state
+        self.max_step = float(max_step)
+        self._mode = 0 if motors is None else (1 if compensation is None else 2)
+        empty = np.zeros(0)
+        self._motors = empty if motors is None else motors
+        self._comp = empty if compensation is None else compensation
+        self.size = 8 + n + (n if motors is not None else 0) + 2
+        self._u_port = self.DeclareVectorInputPort("wheel_torques", n)
+        self._held_port = self.DeclareVectorInputPort("held", self.size)
+        self._next_port = self.DeclareVectorOutputPort(
+            "next", self.size, self._calc, prerequisites_of_calc={
+                self.time_ticket(), self.input_port_ticket(self._u_port.get_index()),
+                self.input_port_ticket(self._held_port.get_index())})
+
+    def _calc(self, context, output):
+        _plant_step(self._held_port.Eval(context), context.get_time(),
+                    self._u_port.Eval(context), self._x0, self._pack, self.max_step, self._mode,
+                    self._motors, self._comp, output.get_mutable_value())
+
+    def get_wheel_torques_input_port(self):
+        return self._u_port
+
+    def get_held_input_port(self):
+        return self._held_port
+
+    def get_next_output_port(self):
+        return self._next_port
+
+
+def plant_period(scenario) -> float:
+    """The tick of a scenario's discrete plant: the finest of the simulator's
+    ``max_step_size``, the controller's period, the sensors' period (with an
+    estimator) and the log period, the steps the Simulator takes on the
+    continuous plant of the same scenario."""
+    periods = [scenario.simulator_config().max_step_size, 1.0 / scenario.log_rate_hz]
+    if scenario.controller.period > 0:
+        periods.append(scenario.controller.period)
+    if scenario.estimator_config is not None:
+        periods.append(1.0 / scenario.estimator_config.rate_hz)
+    return float(min(periods))
