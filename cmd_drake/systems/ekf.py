@@ -178,7 +178,7 @@ class CmdEkf(LeafSystem):
         # one compiled call (`cmd_drake.estimation.kernels.ekf_update`): the
         # command read now is held for the next step, the one read at the
         # previous update was in effect when the held sample was taken
-        s = discrete_state.get_mutable_vector(self._index).get_mutable_value()
+        s = discrete_state.get_mutable_value(self._index)
         core = self.core
         if self._torque_port.HasValue(context):
             _ekf_update(s, self._meas_port.Eval(context), self._torque_port.Eval(context), True,

@@ -102,10 +102,9 @@ class LqrBalanceController(DiscreteTorqueController):
     def _update(self, context, discrete_state):
         ref = self._reference_port
         x_ref = ref.Eval(context) if ref.HasValue(context) else self._origin
-        tau = np.empty(self.n_w)
+        # written into the new state's view (discrete_state holds a copy)
         kernels.lqr_torques(self._state_port.Eval(context), x_ref, self.K, self.tau_ff,
-                            self.torque_limit, tau)
-        discrete_state.set_value(self._tau_index, tau)
+                            self.torque_limit, discrete_state.get_mutable_value(self._tau_index))
 
 
 def make_lqr_controller(params: CmdParameters | None = None, Q=None, R=None,
