@@ -13,6 +13,10 @@ description: >-
 duration: 10.0
 initial_state: [0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0, 0.0]
 plant: {}
+# the plant integrated once per 1 ms tick by compiled fixed-step RK3 (the steps the
+# Simulator takes on the continuous plant: the same states to rounding, several
+# times faster); plant_mode: continuous is the reference (tests/test_discrete_plant.py)
+plant_mode: discrete
 controller:
   type: lqr
   Q: [0.05, 0.05, 0.05, 1.0, 0.1, 0.1, 0.1, 0.1]

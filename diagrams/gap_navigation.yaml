@@ -17,6 +17,10 @@ description: >-
   along the wheel axis; 2 m in 3 s, TVLQR tracking of a flat-output plan.
 duration: 3.5
 initial_state: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+# the plant integrated once per 1 ms tick by compiled fixed-step RK3 (the steps the
+# Simulator takes on the continuous plant: the same states bit for bit here,
+# several times faster); plant_mode: continuous is the reference
+plant_mode: discrete
 controller:
   type: tvlqr
   # the author's Q over the 11 error states of (7.2.1):

@@ -30,9 +30,16 @@ ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
 RECORD_FILE = ROOT / "tests" / "data" / "pre_issue9_estimation.json"
 #: Largest absolute difference allowed in any logged state, estimate or
-#: summary number (m, rad, m/s, rad/s, N m).  Measured after the change
-#: (benchmarks/BENCHMARKS.md, "Estimation loops"): see `MEASURED`.
+#: summary number (m, rad, m/s, rad/s, N m), the same loop before and after:
+#: rounding (measured after the change: 2.0e-10 on the full loop, whose
+#: cogging and friction at rest amplify it, 4e-13 elsewhere).
 TOLERANCE = 1e-9
+#: The full loop as `diagrams/balance_full.yaml` runs it (``plant_mode:
+#: discrete``) against the record of the continuous loop: more than rounding,
+#: since the compensation then reads the estimate once per tick instead of at
+#: every integrator stage (tests/test_discrete_plant.py, `FULL_LOOP` there):
+#: largest state difference, and summary numbers.
+FULL_DISCRETE = {"states": 3e-3, "estimates": 3e-3, "numbers": 5e-5}
 #: Counts (steps, skipped updates, saturated steps) must be equal.
 COUNTS = ("ekf_steps", "ekf_rejected_readings", "ekf_encoder_updates_skipped",
           "ekf_accelerometer_updates_skipped", "ekf_bias_resets", "ekf_encoder_rows_gated",
@@ -61,7 +68,10 @@ def _balance_ekf(**changes):
 
 
 def _full():
-    return _balance_ekf(name="balance_full", actuators=ActuatorsConfig(compensation=True))
+    """The full loop as recorded: balance_ekf.yaml through the motors with
+    compensation, the continuous plant (the pre-change code had no other)."""
+    return _balance_ekf(name="balance_full", actuators=ActuatorsConfig(compensation=True),
+                        plant_mode="continuous")
 
 
 def _faults():
@@ -74,21 +84,36 @@ def _fitted():
     return s.replace(ekf=dataclasses.replace(s.ekf, calibrated="fitted"))
 
 
-#: name -> (scenario factory, seed)
+def _gap():
+    return load_scenario(DIAGRAMS / "gap_navigation.yaml")
+
+
+#: name -> (scenario factory, seed, the record to compare with (default: the
+#: name), the tolerance (default `TOLERANCE`)).  The scenario files run as they
+#: ship (balance_ekf.yaml and gap_navigation.yaml: ``plant_mode: discrete``);
+#: ``*_continuous`` the same loops on the continuous plant.
 CASES = {
-    "balance_ekf_seed0": (_balance_ekf, 0),
-    "balance_ekf_seed1": (_balance_ekf, 1),
-    "gap_navigation_seed0": (lambda: load_scenario(DIAGRAMS / "gap_navigation.yaml"), 0),
-    "gap_navigation_seed3": (lambda: load_scenario(DIAGRAMS / "gap_navigation.yaml"), 3),
-    "balance_full_seed0": (_full, 0),
-    "balance_ekf_faults_seed0": (_faults, 0),
-    "balance_ekf_fitted_seed2": (_fitted, 2),
+    "balance_ekf_seed0": (_balance_ekf, 0, None, None),
+    "balance_ekf_seed1": (_balance_ekf, 1, None, None),
+    "balance_ekf_continuous_seed0": (lambda: _balance_ekf(plant_mode="continuous"), 0,
+                                     "balance_ekf_seed0", None),
+    "gap_navigation_seed0": (_gap, 0, None, None),
+    "gap_navigation_seed3": (_gap, 3, None, None),
+    "gap_navigation_continuous_seed3": (lambda: _gap().replace(plant_mode="continuous"), 3,
+                                        "gap_navigation_seed3", None),
+    "balance_full_seed0": (_full, 0, None, None),
+    "balance_full_discrete_seed0": (lambda: load_scenario(DIAGRAMS / "balance_full.yaml"), 0,
+                                    "balance_full_seed0", FULL_DISCRETE),
+    "balance_ekf_faults_seed0": (_faults, 0, None, None),
+    "balance_ekf_fitted_seed2": (_fitted, 2, None, None),
 }
+#: The cases recorded (`record`): those without a record of another name.
+RECORDED = [name for name, case in CASES.items() if case[2] is None]
 
 
 def run_case(name, scenario=None):
     """``(summary, states every 10th, estimates every 10th)`` of a case."""
-    factory, seed = CASES[name]
+    factory, seed = CASES[name][:2]
     scenario = factory() if scenario is None else scenario
     r = run_scenario(scenario, plots=False, replay=False, seed=seed)
     return r.summary, r.states[::10], r.estimation["estimated_state"][::10]
@@ -107,7 +132,7 @@ def record(names=None):
                                        capture_output=True, text=True).stdout.strip()
     except OSError:
         pass
-    for name in names or CASES:
+    for name in names or RECORDED:
         summary, states, est = run_case(name)
         out["cases"][name] = {"summary": _jsonable(summary), "states_every_10": states.tolist(),
                               "estimates_every_10": est.tolist()}
@@ -132,13 +157,15 @@ class SameEstimationResultsAsBeforeTest(unittest.TestCase):
         cls.record = json.loads(RECORD_FILE.read_text())["cases"]
 
     def test_every_case(self):
-        for name in CASES:
+        for name, (_, _, recorded, tolerance) in CASES.items():
             with self.subTest(case=name):
-                old = self.record[name]
+                old = self.record[recorded or name]
                 summary, states, est = run_case(name)
                 self.assertEqual(states.shape, np.shape(old["states_every_10"]))
+                tol = tolerance or {}
                 for key, value in differences(name, summary, states, est, old).items():
-                    self.assertLessEqual(value, TOLERANCE, f"{name}: {key}")
+                    limit = tol.get(key, tol.get("numbers", TOLERANCE))
+                    self.assertLessEqual(value, limit, f"{name}: {key}")
                 for key in COUNTS:
                     if key in old["summary"]:
                         self.assertEqual(summary[key], old["summary"][key], f"{name}: {key}")

@@ -121,9 +121,10 @@ class TestMonteCarlo(unittest.TestCase):
         return make_simulator(self.built)
 
     def final_y(self, system, context):
+        # the plant's state output: the continuous or the discrete plant
+        # (balance_ekf.yaml ships with plant_mode: discrete)
         plant = self.built.plant
-        return float(plant.GetMyContextFromRoot(context).get_continuous_state_vector()
-                     .GetAtIndex(1))
+        return float(plant.get_state_output_port().Eval(plant.GetMyContextFromRoot(context))[1])
 
     def test_distinct_reproducible_outcomes(self):
         def campaign(seed):
@@ -158,8 +159,8 @@ class TestMonteCarloGapNavigation(unittest.TestCase):
         goal = (last.x, last.y)
 
         def final_error(system, context):
-            x = plant.GetMyContextFromRoot(context).get_continuous_state_vector()
-            return float(np.hypot(x.GetAtIndex(0) - goal[0], x.GetAtIndex(1) - goal[1]))
+            x = plant.get_state_output_port().Eval(plant.GetMyContextFromRoot(context))
+            return float(np.hypot(x[0] - goal[0], x[1] - goal[1]))
 
         def campaign():
             return [r.output for r in MonteCarloSimulation(
