@@ -1,26 +1,39 @@
-"""Benchmark: the ground-truth and controller loops of issue 9, a baseline commit
-and the current code side by side, in one run.
+"""Benchmark: the loops of issue 9, a baseline commit and the current code side
+by side, in one run.
 
 Printed, never asserted.  Simulated seconds per wall second and per CPU second
 of the process (one core's time: steadier when other work shares the machine;
 ``AdvanceTo`` only, after a warm-up run that also loads the compiled kernels) of
 
-* ground truth: ``diagrams/balance.yaml`` (plant, 500 Hz LQR);
+* ground truth: ``diagrams/balance.yaml`` (plant, 500 Hz LQR), also with
+  ``plant_mode: discrete``;
 * ground truth + actuators: the same through the wheel motors (saturation,
   cogging, friction) and the thesis' compensation, fed the true state;
 * backstepping: ``body_velocity.yaml``, ``inertial_velocity.yaml``,
   ``position.yaml``;
 * TVLQR on the true state: ``gap_navigation.yaml`` with ``estimator: none``,
-  ``pirouette.yaml``, ``square.yaml``.
+  ``pirouette.yaml``, ``square.yaml``;
+* the estimation loops: ``balance_ekf.yaml`` and ``gap_navigation.yaml`` (on
+  the EKF) as they ship, and the full loop ``balance_full.yaml`` (motors with
+  compensation, sensors, EKF, LQR; in a baseline without that file:
+  ``balance_ekf.yaml`` with the same actuators), each also with
+  ``plant_mode: continuous``.  A baseline without ``plant_mode`` runs the
+  scenario as it is there (its only, continuous, plant): the same job before.
 
-The baseline (``--baseline REF``, default the commit this work started from) is
-checked out into a temporary ``git worktree add --detach`` and measured in a
-subprocess whose ``PYTHONPATH`` points at it, so no old code is kept in the
-package; the worktree is removed afterwards.  Baseline and current runs are
-interleaved round by round (``--rounds``, best kept), since the machine is
-shared (each round: the best of two runs after the warm-up).  ``--profile`` instead prints, for the current code, the callbacks per
-simulated second and the own time per call of the Python callbacks (cProfile;
-the profiler roughly doubles each call's cost, compare them with each other).
+The baseline (``--baseline REF``, default the commit the estimation work
+started from; ``96ac450`` is where the work on the plant and the controllers
+started) is checked out into a temporary ``git worktree add --detach`` and
+measured in a subprocess whose ``PYTHONPATH`` points at it, so no old code is
+kept in the package; the worktree is removed afterwards.  Baseline and current
+runs are interleaved round by round (``--rounds``, best kept), since the
+machine is shared (each round: the best of two runs after the warm-up).  Both
+run with ``OPENBLAS_NUM_THREADS=1``: OpenBLAS's worker threads spin for a while
+after every BLAS call (the controllers' designs at build time), which would be
+counted in the process's CPU time and take the second core (measured: 45 ->
+34 us per simulated ms on balance_ekf.yaml).  ``--profile`` instead prints, for
+the current code, the callbacks per simulated second and the own time per call
+of the Python callbacks (cProfile; the profiler roughly doubles each call's
+cost, compare them with each other).
 
 Run::
 
@@ -37,12 +50,18 @@ import tempfile
 import time
 from pathlib import Path
 
+# before numpy loads (this process's --profile; the workers get it in their environment)
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 ROOT = Path(__file__).resolve().parents[1]
-#: The commit the issue-9 work on the plant and the controllers started from.
-DEFAULT_BASELINE = "96ac450"
+#: The commit the issue-9 work on the estimation loops started from (the
+#: plant and the controllers: ``96ac450``).
+DEFAULT_BASELINE = "c459466"
+_FULL_FALLBACK = ("balance_ekf.yaml", {"actuators": True})
 
-LOOPS = {  # key: (label, scenario file, overrides)
+LOOPS = {  # key: (label, scenario file, overrides[, (file, overrides) where it is absent])
     "truth": ("ground truth (balance.yaml: plant, 500 Hz LQR)", "balance.yaml", {}),
+    "truth_discrete": ("ground truth, plant_mode: discrete", "balance.yaml",
+                       {"plant_mode": "discrete"}),
     "actuators": ("ground truth + actuators (motors, compensation)", "balance.yaml",
                   {"actuators": True}),
     "body": ("backstepping body velocity", "body_velocity.yaml", {}),
@@ -53,9 +72,15 @@ LOOPS = {  # key: (label, scenario file, overrides)
     "square": ("TVLQR square", "square.yaml", {}),
     "ekf": ("balance on the EKF (balance_ekf.yaml: sensors, EKF at 1 kHz)", "balance_ekf.yaml",
             {}),
+    "ekf_continuous": ("balance on the EKF, plant_mode: continuous", "balance_ekf.yaml",
+                       {"plant_mode": "continuous"}),
     "gap_ekf": ("gap navigation on the EKF (gap_navigation.yaml)", "gap_navigation.yaml", {}),
-    "full": ("full: actuators + compensation, sensors, EKF, LQR", "balance_ekf.yaml",
-             {"actuators": True}),
+    "gap_ekf_continuous": ("gap navigation on the EKF, plant_mode: continuous",
+                           "gap_navigation.yaml", {"plant_mode": "continuous"}),
+    "full": ("full: motors + compensation, sensors, EKF, LQR (balance_full.yaml)",
+             "balance_full.yaml", {}, _FULL_FALLBACK),
+    "full_continuous": ("full, plant_mode: continuous", "balance_full.yaml",
+                        {"plant_mode": "continuous"}, _FULL_FALLBACK),
 }
 
 
@@ -63,16 +88,24 @@ LOOPS = {  # key: (label, scenario file, overrides)
 # worker: measures the loops of the cmd_drake on sys.path (baseline or current)
 # ----------------------------------------------------------------------------
 def _scenario(name):
-    from cmd_drake.scenario import load_scenario
-    _, file, overrides = LOOPS[name]
+    """The scenario of loop ``name`` in the tree on the path, and its plant mode."""
+    import dataclasses
+    from cmd_drake.scenario import Scenario, load_scenario
+    file, overrides = LOOPS[name][1:3]
     diagrams = Path(os.environ.get("BENCH_DIAGRAMS", ROOT / "diagrams"))
+    if not (diagrams / file).is_file():
+        file, extra = LOOPS[name][3]
+        overrides = {**extra, **overrides}
     scenario = load_scenario(diagrams / file)
     if overrides.get("estimator"):
         scenario = scenario.replace(estimator=overrides["estimator"])
     if overrides.get("actuators"):
         from cmd_drake.config.actuators import ActuatorsConfig
         scenario = scenario.replace(actuators=ActuatorsConfig(compensation=True))
-    return scenario
+    has_mode = "plant_mode" in {f.name for f in dataclasses.fields(Scenario)}
+    if overrides.get("plant_mode") and has_mode:
+        scenario = scenario.replace(plant_mode=overrides["plant_mode"])
+    return scenario, (scenario.plant_mode if has_mode else "continuous")
 
 
 def _simulator(scenario):
@@ -87,12 +120,12 @@ def _simulator(scenario):
 def run_once(name):
     """Simulated seconds per wall second and per CPU second (this process's, i.e.
     one core's: steadier when other work shares the machine) of one run of ``name``."""
-    scenario = _scenario(name)
+    scenario, mode = _scenario(name)
     simulator = _simulator(scenario)
     t0, c0 = time.perf_counter(), time.process_time()
     simulator.AdvanceTo(scenario.duration)
     return (scenario.duration / (time.perf_counter() - t0),
-            scenario.duration / (time.process_time() - c0))
+            scenario.duration / (time.process_time() - c0), mode)
 
 
 def worker(names):
@@ -100,7 +133,7 @@ def worker(names):
     for name in names:
         run_once(name)  # warm-up: imports, kernels loaded (or compiled) once
         a, b = run_once(name), run_once(name)
-        out[name] = (max(a[0], b[0]), max(a[1], b[1]))
+        out[name] = (max(a[0], b[0]), max(a[1], b[1]), a[2])
     print(json.dumps(out))
 
 
@@ -110,7 +143,7 @@ def profile(names, top):
     import pstats
     for name in names:
         run_once(name)
-        scenario = _scenario(name)
+        scenario = _scenario(name)[0]
         simulator = _simulator(scenario)
         prof = cProfile.Profile()
         prof.enable()
@@ -136,6 +169,7 @@ def profile(names, top):
 # ----------------------------------------------------------------------------
 def _measure(tree, names, extra_path=()):
     env = dict(os.environ)
+    env["OPENBLAS_NUM_THREADS"] = "1"   # no spinning BLAS threads in the CPU time (docstring)
     env["PYTHONPATH"] = os.pathsep.join([str(tree), *extra_path])
     env["BENCH_DIAGRAMS"] = str(Path(tree) / "diagrams")
     cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", "--loops", ",".join(names)]
@@ -167,9 +201,9 @@ def compare(baseline, names, rounds):
         for r in range(rounds):
             for label, where in (("baseline", tree), ("current", ROOT)):
                 rates = _measure(where, names, rest)
-                for name, (wall, cpu) in rates.items():
-                    old = best[label].get(name, (0.0, 0.0))
-                    best[label][name] = (max(old[0], wall), max(old[1], cpu))
+                for name, (wall, cpu, mode) in rates.items():
+                    old = best[label].get(name, (0.0, 0.0, mode))
+                    best[label][name] = (max(old[0], wall), max(old[1], cpu), mode)
             print(f"round {r + 1}/{rounds} done", file=sys.stderr, flush=True)
     finally:
         subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(tree)],
@@ -177,12 +211,13 @@ def compare(baseline, names, rounds):
         shutil.rmtree(tmp, ignore_errors=True)
     print(f"simulated s per wall s and per CPU s, best of {rounds} (interleaved), baseline {rev} "
           f"vs current {head} (working tree):\n")
-    print(f"| loop | baseline {rev} wall | current wall | baseline {rev} CPU | current CPU "
-          f"| speed-up (CPU) |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print(f"| loop | plant (baseline / current) | baseline {rev} wall | current wall "
+          f"| baseline {rev} CPU | current CPU | speed-up (CPU) |")
+    print("|---|---|---:|---:|---:|---:|---:|")
     for name in names:
-        (bw, bc), (cw, cc) = best["baseline"][name], best["current"][name]
-        print(f"| {LOOPS[name][0]} | {bw:.1f} | {cw:.1f} | {bc:.1f} | {cc:.1f} | {cc / bc:.2f}x |")
+        (bw, bc, bm), (cw, cc, cm) = best["baseline"][name], best["current"][name]
+        print(f"| {LOOPS[name][0]} | {bm} / {cm} | {bw:.1f} | {cw:.1f} | {bc:.1f} | {cc:.1f} "
+              f"| {cc / bc:.2f}x |")
 
 
 def main(argv=None):

@@ -463,23 +463,21 @@ def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[
     plant = built.plant
     limit = scenario.upright_limit_rad
     plant_context = plant.GetMyContextFromRoot(context)
+    upright = EventStatus.Succeeded()   # returned by value: one object serves every step
     if scenario.plant_mode == "continuous":
         state_vector = plant_context.get_continuous_state_vector()
 
-        def pitch():
-            return state_vector.GetAtIndex(3)
+        def monitor(root_context):
+            if abs(state_vector.GetAtIndex(3)) > limit:
+                return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
+            return upright
     else:   # the discrete plant's state now (its output, evaluated once per tick)
         state_port = plant.get_state_output_port()
 
-        def pitch():
-            return state_port.Eval(plant_context)[3]
-
-    upright = EventStatus.Succeeded()   # returned by value: one object serves every step
-
-    def monitor(root_context):
-        if abs(pitch()) > limit:
-            return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
-        return upright
+        def monitor(root_context):
+            if abs(state_port.Eval(plant_context)[3]) > limit:
+                return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
+            return upright
 
     simulator.set_monitor(monitor)
     return simulator

@@ -97,6 +97,17 @@ def tracking_error(x, x_r, integral):
 
 
 @njit(cache=True)
+def tvlqr_step_into(x, x_r, tau_ff, integral, K, limit, period, tau, nxt):
+    """`tvlqr_step` written into ``tau`` and ``nxt`` (``nxt`` may be
+    ``integral``: read before it is written)."""
+    saturated_affine_into(tau_ff, 1.0, K, tracking_error(x, x_r, integral), limit, tau)
+    i0 = integral[0] + period * (x_r[0] - x[0])
+    i1 = integral[1] + period * (x_r[1] - x[1])
+    i2 = integral[2] + period * wrap(x_r[2] - x[2])
+    nxt[0], nxt[1], nxt[2] = i0, i1, i2
+
+
+@njit(cache=True)
 def tvlqr_step(x, x_r, tau_ff, integral, K, limit, period):
     """One TVLQR update: ``(sat(tau_ff + K e), integral + period (x_r - x, y_r - y,
     wrap(phi_r - phi)))`` (`TvlqrController`)."""

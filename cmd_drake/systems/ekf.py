@@ -120,16 +120,20 @@ class CmdEkf(LeafSystem):
             _ekf_estimate(context.get_discrete_state(index).value(), context.get_time(), True,
                           output.get_mutable_value())
 
+        # the logged outputs pick their entries of s with one index array each
+        # (`EkfCore.covariance`'s diagonal, `EkfCore.diagnostics`)
+        bias = np.array([L.b_p, L.b_q, L.b_r])
+        cov = L.P.start + (N_X + 1) * np.arange(N_X)
+        diag = np.array([L.steps, L.rejected, L.skip_enc, L.skip_acc, L.resets, L.gated])
+
         def calc_bias(context, output):
-            s = context.get_discrete_state(index).value()
-            output.SetFromVector([s[L.b_p], s[L.b_q], s[L.b_r]])
+            output.SetFromVector(context.get_discrete_state(index).value()[bias])
 
         def calc_covariance(context, output):
-            output.SetFromVector(np.diag(core.covariance(
-                context.get_discrete_state(index).value())))
+            output.SetFromVector(context.get_discrete_state(index).value()[cov])
 
         def calc_diagnostics(context, output):
-            output.SetFromVector(core.diagnostics(context.get_discrete_state(index).value()))
+            output.SetFromVector(context.get_discrete_state(index).value()[diag])
 
         xd = {self.xd_ticket()}
         self._est_port = self.DeclareVectorOutputPort(

@@ -76,9 +76,10 @@ class TvlqrController(DiscreteTorqueController):
         x_r = self._reference_port.Eval(context)
         tau_ff = self._ff_port.Eval(context) if self._ff_port.HasValue(context) \
             else self._zero_ff
-        integral = context.get_discrete_state(self._int_index).get_value()
-        tau, integral = kernels.tvlqr_step(x, x_r, tau_ff, integral,
-                                           self._K[self._gain_index(context.get_time())],
-                                           self.torque_limit, self.period)
-        discrete_state.set_value(self._tau_index, tau)
-        discrete_state.set_value(self._int_index, integral)
+        # discrete_state holds a copy of the current state: read the integral
+        # from it and write both groups through their views
+        integral = discrete_state.get_mutable_value(self._int_index)
+        kernels.tvlqr_step_into(x, x_r, tau_ff, integral,
+                                self._K[self._gain_index(context.get_time())],
+                                self.torque_limit, self.period,
+                                discrete_state.get_mutable_value(self._tau_index), integral)
