@@ -1,9 +1,13 @@
-"""The thesis' extended Kalman filter (4.6), pure numpy: `EkfCore`.
+"""The thesis' extended Kalman filter (4.6): `EkfCore`.
 
 `EkfCore` runs the filter on a flat state vector ``s`` (its map:
 `EkfCore.layout`), the discrete state of the Drake system that wraps it
 (`cmd_drake.systems.ekf.CmdEkf`); its parameters are `EkfParameters`
-(`cmd_drake.estimation.ekf_parameters`).
+(`cmd_drake.estimation.ekf_parameters`).  `EkfCore.reference_step` is the
+filter step below in Python and numpy, the readable definition;
+`EkfCore.step` and the system run the same step compiled
+(`cmd_drake.estimation.kernels.ekf_step`, one call per sample, equal to the
+definition to rounding: tests/test_kernels.py).
 
 Filter
 ------

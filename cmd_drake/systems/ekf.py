@@ -1,6 +1,7 @@
 """The thesis' EKF (4.6) as a discrete Drake LeafSystem: `CmdEkf`.
 
-`CmdEkf` runs the filter (`cmd_drake.estimation.ekf.EkfCore`) on the
+`CmdEkf` runs the filter (`cmd_drake.estimation.ekf.EkfCore`, its compiled
+step `cmd_drake.estimation.kernels.ekf_update`: one call per update) on the
 ``measurements`` of a sensor system, by default
 `cmd_drake.systems.sensor_suite.SensorSuite`; any system that produces the
 same vector (`cmd_drake.systems.sensor_suite.measurement_layout`: readings

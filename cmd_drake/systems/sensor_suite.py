@@ -14,10 +14,21 @@ ports, which `cmd_drake.config.ekf.add_ekf_estimator` connects to Drake
 RandomGenerator(seed))`` draws a run and ``RandomSimulation`` /
 ``MonteCarloSimulation`` work:
 
-``noise`` (`noise_layout`: 12 + n_w standard normals, a new vector each sample)
+``noise`` (`noise_layout`: 12 + n_w standard normals per sample)
     the gyro's white noise and bias random-walk increments, the
     accelerometer's noise, the vibration of an ``accelerometer_vibration``
-    fault and the encoders' angle noise, each scaled by its ``*_std``;
+    fault and the encoders' angle noise, each scaled by its ``*_std``.  With
+    ``noise_block = B`` (default 1) the input holds B samples' normals, read
+    and held in the suite's state every B samples (the initialization sample
+    takes the first slot of the block its source drew at ``SetRandomContext``,
+    periodic sample k slot (k + 1) mod B, a new block read whenever the slot is
+    0): the source then samples every B periods and, drawing the same normals
+    in the same order, gives the same numbers per sample as a source of one
+    sample per period.  The scenarios' diagrams use `NOISE_BLOCK` (10): every
+    ``RandomSource`` event (an unrestricted update) makes the Simulator
+    redetermine the witness functions of every system, ~1 us per Python
+    system, so one event per 10 ms instead of per millisecond
+    (benchmarks/BENCHMARKS.md, "Speed of the estimation loops");
 ``errors`` (`N_ERROR_DRAWS` uniform numbers, constant over a run)
     the run's scale, misalignment and bias errors, `draw_sensor_errors`.  The
     suite transforms and latches them at initialization (a ``RandomSource``
@@ -36,7 +47,7 @@ Ports
 inputs
     ``state`` (8) and ``wheel_angles`` (n_w) of `CmdPlant`; ``wheel_torques``
     (n_w), the torques applied to the plant (the accelerometer's ``dv``);
-    ``noise``, ``errors`` (above).
+    ``noise`` (``noise_block`` x (12 + n_w)), ``errors`` (above).
 outputs (held between samples, from discrete state: no direct feedthrough
 from the plant)
     ``measurements`` (n_w + 10): the readings and their time stamps in one
@@ -59,7 +70,9 @@ the readings after the noise is added, so a run with a fault and one without
 share every other sample.
 
 The sampling itself is the pure method `SensorModels.sample` (no Drake
-context).  The dynamics at the sample is
+context); the system evaluates the same arithmetic compiled, one call per
+sample (`cmd_drake.estimation.kernels.sensor_sample`), and applies the faults
+to its readings in Python.  The dynamics at the sample is
 `cmd_drake.estimation.sensor_kinematics.specific_force_function`.
 
 Timing: an initialization sample at the start, then periodic samples at
@@ -305,13 +318,17 @@ class SensorSuite(SensorModels, LeafSystem):
         Sample rate of all three (Hz).
     faults : list of SensorFault, optional
         Faults of the readings (`cmd_drake.systems.faults`).
+    noise_block : int
+        Samples per block of the ``noise`` input (module docstring).
 
     Attributes
     ----------
     measurement_layout : VectorLayout
         The fields of ``measurements`` (`measurement_layout`).
     noise_layout : VectorLayout
-        The fields of the ``noise`` input (`noise_layout`).
+        The fields of one sample's normals in the ``noise`` input (`noise_layout`).
+    book_layout : VectorLayout
+        The fields of the second state group (`book_layout`).
     """
 
     def __init__(self, params: CmdParameters | None = None,
