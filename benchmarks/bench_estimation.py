@@ -3,10 +3,12 @@ next to the ground-truth loop, in one run.
 
 Printed, never asserted:
 
-1. `EkfCore.step` per step (us): the filter as the loop configures it (the
-   sensors' exact calibration, the model's acceleration compensation, the
-   inertial velocity model, fault rules on), on readings of a balance run
-   replayed standalone, and the same step timed inside the simulated loop.
+1. The filter's update per step (us): the compiled update the loop runs
+   (`cmd_drake.estimation.kernels.ekf_update`; the sensors' exact
+   calibration, the model's acceleration compensation, the inertial velocity
+   model, fault rules on) and the Python `EkfCore.reference_step`, on the
+   updates of a balance run replayed standalone, and the update timed inside
+   the simulated loop.
 2. Simulated seconds per wall second (and per CPU second, steadier on a
    shared machine) of diagrams/balance.yaml closed
 
@@ -16,6 +18,7 @@ Printed, never asserted:
    * on the EKF (plant -> `SensorSuite` -> `CmdEkf` -> controller);
    * the full loop: plant, actuators with compensation, sensors, EKF,
      controller;
+   * the last two also with ``plant_mode: discrete``;
 
    each the best of ``--repeat`` runs, with how many times slower than the
    ground truth it is (CPU rates).
@@ -57,54 +60,66 @@ def loop_rates(scenario, repeat):
 
 
 def recorded_readings(scenario):
-    """Readings, time stamps and torques the filter processed in a run,
-    the filter it ran and the run's calibration (its state's ``calibration``
-    block; for a standalone replay of `EkfCore.step`)."""
-    from cmd_drake.estimation.ekf import EkfCore
-    calls, calibration = [], []
-    step = EkfCore.step
+    """What the filter's updates processed in a run (measurements, torque
+    commands), the filter and its state at the first update: for a
+    standalone replay of the compiled update and of `EkfCore.reference_step`."""
+    import cmd_drake.systems.ekf as system
+    calls, first = [], []
+    update = system._ekf_update
 
-    def spy(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None):
-        if not calibration:
-            calibration.append(s[self.layout.calibration].copy())
-        calls.append((t, list(theta_e), np.array(gyro), np.array(accel),
-                      None if tau is None else list(tau), t_encoder))
-        return step(self, s, t, theta_e, gyro, accel, tau, t_encoder)
+    def spy(s, meas, tau, has_tau, kc, W, pack):
+        if not first:
+            first.append(s.copy())
+        calls.append((meas.copy(), np.array(tau), bool(has_tau)))
+        return update(s, meas, tau, has_tau, kc, W, pack)
 
-    EkfCore.step = spy
+    system._ekf_update = spy
     try:
         built = build_diagram(scenario)
         simulator = make_simulator(built, RandomGenerator(scenario.random_seed))
         simulator.Initialize()
         simulator.AdvanceTo(scenario.duration)
     finally:
-        EkfCore.step = step
-    return calls, built.estimation.ekf, calibration[0]
+        system._ekf_update = update
+    return calls, built.estimation.ekf, first[0]
 
 
-def step_time_standalone(calls, ekf, calibration, repeat):
-    """Best mean wall time (us) of `EkfCore.step` replaying ``calls``."""
+def step_time_standalone(calls, ekf, s0, repeat):
+    """Best mean wall time (us) per update of the compiled update
+    (`cmd_drake.estimation.kernels.ekf_update`) and of the Python
+    `EkfCore.reference_step`, replaying ``calls`` from the state ``s0``."""
+    from cmd_drake.estimation.kernels import ekf_update
     core = ekf.core
-    best = float("inf")
+    n = core.n_w
+    best = {"compiled": float("inf"), "reference": float("inf")}
     for _ in range(repeat):
-        s = core.initial_state()
-        s[core.layout.calibration] = calibration
+        s = s0.copy()
         t0 = time.perf_counter()
-        for c in calls:
-            core.step(s, *c)
-        best = min(best, (time.perf_counter() - t0) / len(calls))
-    return best * 1e6
+        for meas, tau, has in calls:
+            ekf_update(s, meas, tau, has, core._kc, core.W, core._pack)
+        best["compiled"] = min(best["compiled"], (time.perf_counter() - t0) / len(calls))
+        s = s0.copy()
+        held = core.layout.tau
+        t0 = time.perf_counter()
+        for meas, tau, has in calls:
+            old = s[held].tolist() if has else None
+            if has:
+                s[held] = tau
+            core.reference_step(s, float(meas[n + 6]), meas[:n], meas[n:n + 3],
+                                meas[n + 3:n + 6], old, float(meas[n + 7]))
+        best["reference"] = min(best["reference"], (time.perf_counter() - t0) / len(calls))
+    return {k: v * 1e6 for k, v in best.items()}
 
 
 def step_time_in_loop(scenario):
-    """Mean wall time (us) of `EkfCore.step`, of the filter's whole event
-    and of the sensors' sample inside the simulated loop (timers around each
-    call)."""
-    from cmd_drake.estimation.ekf import EkfCore
+    """Mean wall time (us) of the compiled filter update, of the filter's
+    whole event and of the sensors' sample inside the simulated loop (timers
+    around each call)."""
+    import cmd_drake.systems.ekf as system
     from cmd_drake.systems.ekf import CmdEkf
     from cmd_drake.systems.sensor_suite import SensorSuite
     acc = {"step": [0.0, 0], "event": [0.0, 0], "sample": [0.0, 0]}
-    step, event, sample = EkfCore.step, CmdEkf._on_update, SensorSuite._store
+    step, event, sample = system._ekf_update, CmdEkf._on_update, SensorSuite._store
 
     def timed(name, f):
         def g(*a, **k):
@@ -115,12 +130,12 @@ def step_time_in_loop(scenario):
             return out
         return g
 
-    EkfCore.step, CmdEkf._on_update = timed("step", step), timed("event", event)
+    system._ekf_update, CmdEkf._on_update = timed("step", step), timed("event", event)
     SensorSuite._store = timed("sample", sample)
     try:
         loop_rates(scenario, 1)
     finally:
-        EkfCore.step, CmdEkf._on_update, SensorSuite._store = step, event, sample
+        system._ekf_update, CmdEkf._on_update, SensorSuite._store = step, event, sample
     return {k: v[0] / max(v[1], 1) * 1e6 for k, v in acc.items()}
 
 
@@ -147,17 +162,21 @@ def main(argv=None):
     base = load_scenario(BALANCE).replace(duration=args.duration)
     ekf = base.replace(estimator="ekf")
     actuators = ActuatorsConfig(compensation=True)
+    full = ekf.replace(actuators=actuators)
     loops = {
         "ground truth (plant, controller)": base,
         "ground truth + actuators": base.replace(actuators=actuators),
         "EKF (SensorSuite -> CmdEkf)": ekf,
-        "full (plant, actuators, sensors, EKF, controller)": ekf.replace(actuators=actuators),
+        "EKF, plant_mode: discrete": ekf.replace(plant_mode="discrete"),
+        "full (plant, actuators, sensors, EKF, controller)": full,
+        "full, plant_mode: discrete": full.replace(plant_mode="discrete"),
     }
 
-    calls, filt, calibration = recorded_readings(ekf)
-    print(f"EKF step ({len(calls)} steps of a balance run replayed, loop configuration):")
-    standalone = step_time_standalone(calls, filt, calibration, args.repeat)
-    print(f"  standalone                 {standalone:7.1f} us")
+    calls, filt, s0 = recorded_readings(ekf)
+    print(f"EKF update ({len(calls)} updates of a balance run replayed, loop configuration):")
+    standalone = step_time_standalone(calls, filt, s0, args.repeat)
+    print(f"  standalone, compiled       {standalone['compiled']:7.1f} us  "
+          f"(EkfCore.reference_step, Python: {standalone['reference']:.1f} us)")
     inside = step_time_in_loop(ekf)
     print(f"  inside the simulated loop  {inside['step']:7.1f} us  "
           f"(the filter's whole event: {inside['event']:.1f} us; the sensors' sample: "
