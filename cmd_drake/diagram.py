@@ -30,6 +30,11 @@ held from ``torque_times[k] = k T``.
 
 The run stops early when ``|theta_p|`` passes ``upright_limit_rad`` (a Simulator
 monitor); the summary then says ``upright: false`` and ``fell_at_s``.
+
+The plant is the continuous `CmdPlant` or, with the scenario's ``plant_mode:
+discrete``, `DiscreteCmdPlant` (assembled here from
+`cmd_drake.systems.discrete_plant.DiscretePlantStepper`): the same ports, the
+wheel motors then inside it (`apply_actuators_config`).
 """
 
 import dataclasses
@@ -150,10 +155,12 @@ class DiscreteCmdPlant(Diagram):
     initial_state : array_like (8), optional
         The default state (wheel angles zero), as `CmdPlant`'s.
     motors : ndarray, optional
-        The wheel motors inside the plant: `cmd_drake.model.motors.pack_motor_model`
-        of `WheelMotors` (its ``_packed``).
+        The wheel motors inside the plant, as their kernel takes them
+        (`cmd_drake.systems.actuators.wheel_motor_model`); the input is then
+        their command and the output ``applied_torques`` their torques.
     compensation : ndarray, optional
-        The compensation fed the true state, inside the plant (needs ``motors``).
+        The compensation fed the true state, inside the plant (needs ``motors``;
+        `cmd_drake.systems.actuators.compensation_model`).
     """
 
     def __init__(self, params=None, period: float = 1e-3,
@@ -221,7 +228,6 @@ class DiscreteCmdPlant(Diagram):
             v[8:8 + n] = wheel_angles
         v[-2], v[-1] = context.get_time(), 1.0
         self.hold.SetVectorState(self.GetMutableSubsystemContext(self.hold, context), v)
-
 
 
 # ----------------------------------------------------------------------------

@@ -21,6 +21,9 @@ what the sensors sample and the controller reads at ``t_k+1`` is the state
 the continuous plant reaches there.  The held state lives in a C++
 ``ZeroOrderHold`` that samples this integration at every tick (one Python
 output callback per tick, cached for every reader; no Python update event).
+The hold's default value (zeros, its last element 0: "not started") stands
+for the scenario's initial state, so ``SetDefaultContext`` /
+``SetRandomContext`` and Drake's Monte Carlo start there.
 
 Wheel motors (``motors``, ``compensation``): an input that depends on the
 plant's own state within the tick (cogging, friction) cannot be held; they
