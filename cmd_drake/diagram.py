@@ -289,19 +289,13 @@ def apply_actuators_config(config, builder, plant, command_port, params, model=N
     robot's software believes, default ``params``)."""
     if config is None:
         return command_port, None
-    from cmd_drake.systems.actuators import (MotorCompensation, MotorCompensationParameters,
-                                             WheelMotors)
+    from cmd_drake.systems.actuators import WheelMotors
     if getattr(plant, "has_motors", False):
         # a discrete plant with the motors (and a compensation on the truth)
         # inside: the command drives it, it gives the applied torques
         parts = {"motors": plant}
         if config.compensation and not plant.has_compensation:
-            comp = builder.AddNamedSystem("motor_compensation", MotorCompensation(
-                params if model is None else model,
-                MotorCompensationParameters(model=config.motors())))
-            builder.Connect(command_port, comp.get_torque_command_input_port())
-            command_port = comp.get_compensated_command_output_port()
-            parts["compensation"] = comp
+            command_port = _add_compensation(builder, config, command_port, params, model, parts)
         builder.Connect(command_port, plant.get_wheel_torques_input_port())
         return plant.get_applied_torques_output_port(), parts
     motors = builder.AddNamedSystem("wheel_motors", WheelMotors(params, config.motors()))
@@ -309,14 +303,20 @@ def apply_actuators_config(config, builder, plant, command_port, params, model=N
     builder.Connect(plant.get_wheel_angles_output_port(), motors.get_wheel_angles_input_port())
     parts = {"motors": motors}
     if config.compensation:
-        comp = builder.AddNamedSystem("motor_compensation", MotorCompensation(
-            params if model is None else model,
-            MotorCompensationParameters(model=config.motors())))
-        builder.Connect(command_port, comp.get_torque_command_input_port())
-        command_port = comp.get_compensated_command_output_port()
-        parts["compensation"] = comp
+        command_port = _add_compensation(builder, config, command_port, params, model, parts)
     builder.Connect(command_port, motors.get_torque_command_input_port())
     return motors.get_wheel_torques_output_port(), parts
+
+
+def _add_compensation(builder, config, command_port, params, model, parts):
+    """The thesis' cogging and friction compensation on ``command_port`` (it
+    assumes ``model``, default ``params``); returns the compensated port."""
+    from cmd_drake.systems.actuators import MotorCompensation, MotorCompensationParameters
+    comp = builder.AddNamedSystem("motor_compensation", MotorCompensation(
+        params if model is None else model, MotorCompensationParameters(model=config.motors())))
+    builder.Connect(command_port, comp.get_torque_command_input_port())
+    parts["compensation"] = comp
+    return comp.get_compensated_command_output_port()
 
 
 def apply_sensor_config(config, builder, plant, applied_port, params):
