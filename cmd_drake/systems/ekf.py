@@ -115,7 +115,7 @@ class CmdEkf(LeafSystem):
         self._declare_outputs()
 
     def _declare_outputs(self):
-        core, index, L = self.core, self._index, self.core.layout
+        index, L = self._index, self.core.layout
 
         def calc_estimate(context, output):   # `EkfCore.estimate`, compiled
             _ekf_estimate(context.get_discrete_state(index).value(), context.get_time(), True,
