@@ -457,63 +457,6 @@ def load_scenario(filename=None, *, text=None, overrides: Sequence[str] = (),
     return scenario_from_dict(raw, source)
 
 
-def override_scenario(scenario: Scenario, overrides: Sequence[str] = (),
-                      scenario_text: str = None, source: str = "scenario") -> Scenario:
-    """``scenario`` with ``KEY=VALUE`` overrides and ``scenario_text`` (YAML)
-    loaded over its current values, typed and checked as in a file (a section
-    without a ``type`` is loaded over the scenario's own section)."""
-    raw = apply_overrides({}, overrides, scenario_text, source)
-    if not raw:
-        return scenario
-    known = [f.name for f in dataclasses.fields(Scenario)]
-    changes = {}
-    for key, value in raw.items():
-        if key in _RENAMED:
-            raise ScenarioError(f"{source}: {key}: renamed: {_RENAMED[key]}")
-        if key not in known:
-            raise ScenarioError(f"{source}: {key}: unknown field (known: {', '.join(known)})")
-        current = getattr(scenario, key)
-        registry = {"controller": CONTROLLERS, "reference": REFERENCES}.get(key)
-        if registry is not None:
-            if isinstance(value, dict) and "type" not in value and current is not None:
-                changes[key] = _load_section(type(current), value, key, source, defaults=current)
-            else:
-                changes[key] = _load_variant(registry, value, key, source, key)
-        elif key == "estimator":
-            if isinstance(value, dict):
-                kind = value.get("type", scenario.estimator if scenario.estimator != "none"
-                                 else "ekf")
-                body = {k: v for k, v in value.items() if k != "type"}
-                changes["ekf"] = _load_section(EkfEstimatorConfig, body, key, source,
-                                               defaults=scenario.ekf)
-                value = kind
-            changes["estimator"] = value
-        elif key == "simulator":
-            changes[key] = _load_section(_simulator_schema(), value, key, source,
-                                         defaults=scenario.simulator_config())
-        elif key == "model":
-            changes[key] = None if value is None else _load_section(
-                CmdParameters, value, key, source,
-                defaults=current if current is not None else scenario.plant)
-        elif key in ("plant", "actuators", "ekf"):
-            schema = {"plant": CmdParameters, "actuators": ActuatorsConfig,
-                      "ekf": EkfEstimatorConfig}[key]
-            changes[key] = None if value is None and key == "actuators" else _load_section(
-                schema, value, key, source, defaults=current if current is not None else schema())
-        else:
-            scalars = _ScalarFields(**{n: getattr(scenario, n) for n in _SCALAR_NAMES})
-            try:
-                _check_types(_ScalarFields, key, value, key)
-            except ScenarioError as e:
-                raise ScenarioError(f"{source}: {e}") from None
-            changes[key] = getattr(_load_section(_ScalarFields, {key: value}, "", source,
-                                                 defaults=scalars), key)
-    try:
-        return scenario.replace(**changes)
-    except ScenarioError as e:
-        raise ScenarioError(f"{source}: {e}") from None
-
-
 def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
     """A validated `Scenario` from a mapping of its YAML fields."""
     known = [f.name for f in dataclasses.fields(Scenario)]
@@ -613,3 +556,6 @@ class _ScalarFields:
 
 
 _SCALAR_NAMES = [f.name for f in dataclasses.fields(_ScalarFields)]
+
+
+from cmd_drake.overrides import override_scenario  # noqa: E402,F401  (re-exported)
