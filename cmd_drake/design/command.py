@@ -1,0 +1,152 @@
+"""``cmd-drake design report [--params FILE] --out DIR`` and
+``cmd-drake design optimize SPEC.yaml --out DIR`` (thesis 3.3, co-design).
+
+``report`` writes Figs 3.2-3.10 as PNGs and ``design.json``
+(`cmd_drake.design.summary`).  ``optimize`` writes ``design.json`` (the best
+design, its objectives and the prototype's), ``params.yaml`` (the best
+design's `CmdParameters`, loadable by ``--params`` and by a scenario's
+``plant:``), ``designs.csv`` (the best design of every motor) and, with a
+``pareto`` section, ``pareto.csv`` and ``pareto.png``.  Bad input is one line
+``cmd-drake: error: ...`` (exit 2) before anything is written; files are
+written whole (temp file, then rename).
+"""
+
+import csv
+import io
+import json
+import sys
+from pathlib import Path
+
+
+def add_parser(subparsers):
+    """Register ``design`` with its two subcommands."""
+    design = subparsers.add_parser("design", help="design analysis (thesis 3.3) and co-design",
+                                   description="Design analysis of CMD layouts (thesis 3.3) "
+                                               "and co-design of layout and motors.")
+    dsub = design.add_subparsers(dest="design_command", metavar="ACTION",
+                                 parser_class=type(design))
+    dsub.required = True
+    rep = dsub.add_parser("report", help="Figs 3.2-3.10 and design.json",
+                          description="Write Figs 3.2-3.10 (PNG) and design.json into DIR.")
+    rep.add_argument("--params", metavar="FILE", default=None,
+                     help="robot parameters YAML (default: the prototype)")
+    rep.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    rep.add_argument("--fast", action="store_true", help="coarser grids (quick look)")
+    opt = dsub.add_parser("optimize", help="co-design of roller angles, wheel positions, "
+                                           "wheel radius and motor",
+                          description="Optimise the design of SPEC.yaml (diagrams/design/) "
+                                      "and write design.json, params.yaml, designs.csv "
+                                      "(and pareto.csv, pareto.png) into DIR.")
+    opt.add_argument("spec", metavar="SPEC.yaml", help="the design spec")
+    opt.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    opt.add_argument("--starts", metavar="N", type=_positive_int, default=None,
+                     help="starts per motor (default: the spec's)")
+
+
+def _positive_int(text):
+    import argparse
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value
+
+
+def run(args) -> int:
+    """Run ``design report`` or ``design optimize``; returns the exit status."""
+    if args.design_command == "report":
+        return _report(args)
+    return _optimize(args)
+
+
+def _report(args) -> int:
+    from cmd_drake.cli import _load_params
+    from cmd_drake.design.figures import report_figures
+    from cmd_drake.design.summary import design_summary
+    from cmd_drake.fileio import check_output_dir, write_atomically
+    base = _load_params(args.params)
+    out = check_output_dir(args.out)
+    summary = design_summary(base)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = report_figures(out, base, fast=args.fast)
+    summary["files"] = sorted(list(paths) + ["design.json"])
+    write_atomically(out / "design.json", json.dumps(summary, indent=2) + "\n")
+    print(f"design report: {len(paths)} figures and design.json in {out}")
+    for k in ("best_accel_roller_angle_deg", "best_power_roller_angle_deg",
+              "equal_power_roller_angle_deg", "ordering_dvx_gain_percent",
+              "central_wheel_gain_percent", "accel_set_volume"):
+        print(f"  {k}: {_fmt(summary[k])}")
+    return 0
+
+
+def _fmt(v):
+    if isinstance(v, dict):
+        return "{" + ", ".join(f"{k}: {_fmt(x)}" for k, x in v.items()) + "}"
+    return f"{v:.4g}" if isinstance(v, float) else str(v)
+
+
+def _csv_text(rows):
+    if not rows:
+        return ""
+    keys = list(rows[0])
+    for r in rows[1:]:
+        keys += [k for k in r if k not in keys]
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=keys)
+    w.writeheader()
+    w.writerows(rows)
+    return buf.getvalue()
+
+
+def _optimize(args) -> int:
+    from cmd_drake.design.optimize import DesignSpec, optimize, pareto_front, prototype_objectives
+    from cmd_drake.errors import ParameterError
+    from cmd_drake.fileio import check_output_dir, write_atomically
+    if not Path(args.spec).is_file():
+        raise ParameterError(f"{args.spec}: no such file")
+    spec = DesignSpec.load(args.spec)
+    if args.starts is not None:
+        spec.starts = args.starts
+    motors = spec.motor_list()
+    out = check_output_dir(args.out)
+    from tqdm import tqdm
+    bar = tqdm(total=len(motors), desc="design optimize", unit="motor", file=sys.stderr,
+               disable=None)
+    try:
+        results = optimize(spec, progress=lambda name: bar.update(1))
+    finally:
+        bar.close()
+    if not results:
+        raise ParameterError(f"{args.spec}: no motor of the table fits the bounds "
+                             "(total_mass, r_w)")
+    reference = prototype_objectives(spec)
+    best = results[0]
+    out.mkdir(parents=True, exist_ok=True)
+    files = ["design.json", "params.yaml", "designs.csv"]
+    record = {"spec": str(args.spec), "best": best.row(), "prototype": reference,
+              "gain_over_prototype_percent": {
+                  k: 100.0 * (best.values[k] / reference[k] - 1.0) for k in reference},
+              "solver": spec.solver, "starts_per_motor": spec.starts,
+              "torque_margin": "not implemented (closed-loop objective left out)"}
+    if spec.pareto is not None:
+        pbar = tqdm(total=spec.pareto.points, desc="pareto", unit="point", file=sys.stderr,
+                    disable=None)
+        try:
+            rows = pareto_front(spec, progress=lambda w: pbar.update(1))
+        finally:
+            pbar.close()
+        from cmd_drake.design.figures import pareto_figure
+        write_atomically(out / "pareto.csv", _csv_text(rows))
+        pareto_figure(out / "pareto.png", rows, spec.pareto.objectives, reference)
+        files += ["pareto.csv", "pareto.png"]
+        record["pareto_objectives"] = list(spec.pareto.objectives)
+    record["files"] = sorted(files)
+    best.params.save(out / "params.yaml")
+    write_atomically(out / "designs.csv", _csv_text([r.row() for r in results]))
+    write_atomically(out / "design.json", json.dumps(record, indent=2) + "\n")
+    print(f"design optimize: best {best.motor}: " + ", ".join(
+        f"{k} {best.values[k]:.4g} (prototype {reference[k]:.4g})" for k in reference))
+    print(f"  written to {out}")
+    return 0
