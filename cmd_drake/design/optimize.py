@@ -97,6 +97,27 @@ class DesignBounds:
 
 
 @dataclass
+class DesignLimits:
+    """Bounds on the objectives relative to the prototype's (0: unused):
+    ``accel_volume: 1.0`` keeps the volume >= the prototype's,
+    ``cruise_power: 1.0`` the power <= the prototype's (epsilon constraints)."""
+
+    accel_volume: float = 0.0
+    cruise_power: float = 0.0
+    yaw_authority: float = 0.0
+
+    def validate(self) -> None:
+        for k in OBJECTIVES:
+            v = getattr(self, k)
+            if not (math.isfinite(v) and v >= 0):
+                raise ParameterError(f"limits.{k}: must be a ratio >= 0 (0: unused), got {v!r}")
+
+    def active(self) -> dict:
+        """{objective: ratio} of the limits in use."""
+        return {k: getattr(self, k) for k in OBJECTIVES if getattr(self, k) > 0}
+
+
+@dataclass
 class ParetoSpec:
     """A Pareto front of two objectives by a sweep of their weights."""
 
@@ -120,6 +141,7 @@ class DesignSpec(TypedYaml):
     weights: DesignWeights = field(default_factory=DesignWeights)
     cruise_velocity: List[float] = field(default_factory=lambda: [0.5, 0.0, 0.0, 0.0])
     bounds: DesignBounds = field(default_factory=DesignBounds)
+    limits: DesignLimits = field(default_factory=DesignLimits)
     current_limit: float = 5.0
     motor_table: str = ""            # a YAML file; empty: the shipped table
     motors: List[str] = field(default_factory=list)  # names to use; empty: all
@@ -300,8 +322,33 @@ def optimize_motor(spec: DesignSpec, motor: Motor, weights: dict, reference: dic
     prog.AddLinearConstraint(z[2 * n - 1] - z[n] <= b.max_wheel_span)
     prog.AddLinearConstraint(z[2 * n - 1] + z[n] == 0.0)  # centred on the CoM
     prog.AddCost(_with_fd_gradient(f), vars=z)
+    limits = spec.limits.active()
+    for name, ratio in limits.items():
+        def g(zz, name=name):
+            a, l, r = unpack(zz)
+            try:
+                P = design_params(signs, a, l, r, motor, spec.current_limit)
+            except ParameterError:
+                return -1e3 * _SENSE[name]
+            value = objectives(P, spec.cruise_velocity, tau_max)[name]
+            return math.log(max(value, 1e-300) / reference[name])
+        bound = math.log(ratio)
+        lb, ub = (bound, np.inf) if _SENSE[name] < 0 else (-np.inf, bound)
+        scalar = _with_fd_gradient(g)
+        prog.AddConstraint(lambda zz, scalar=scalar: np.array([scalar(zz)]),
+                           np.array([lb]), np.array([ub]), z, description=f"limit_{name}")
     solver = SnoptSolver() if spec.solver == "snopt" else IpoptSolver()
     rng = rng if rng is not None else np.random.default_rng(spec.seed)
+
+    def _within_limits(zz, tol=1e-6):
+        a, l, r = unpack(zz)
+        try:
+            v = objectives(design_params(signs, a, l, r, motor, spec.current_limit),
+                           spec.cruise_velocity, tau_max)
+        except ParameterError:
+            return False
+        return all(_SENSE[k] * math.log(v[k] / reference[k]) <= _SENSE[k] * math.log(q) + tol
+                   for k, q in limits.items())
     best = None
     for k in range(spec.starts):
         if k == 0:  # the prototype's layout (clipped into the bounds)
@@ -317,10 +364,12 @@ def optimize_motor(spec: DesignSpec, motor: Motor, weights: dict, reference: dic
             z0 = np.concatenate([rng.uniform(a_lo, a_hi, n), l0, [rng.uniform(b.r_w[0], r_hi)]])
         res = solver.Solve(prog, z0)
         zs = res.GetSolution(z)
-        ok = res.is_success() or _feasible(zs, lo, hi, n, b)
+        ok = res.is_success() or (not limits and _feasible(zs, lo, hi, n, b))
         if not ok:
             continue
         zs = np.clip(zs, lo, hi)
+        if not _within_limits(zs):
+            continue
         cost = f(zs)
         if best is None or cost < best[0]:
             best = (cost, zs, res.is_success())
