@@ -205,7 +205,7 @@ class ComHeightTest(unittest.TestCase):
         th = 0.3
         dvy = A.dvy_constant_lean(th, P.h_p, P.replace(I_pbx=2 / 3 * P.h_p ** 2 * P.m_p))
         mm = CmdModel(P.replace(I_pbx=2 / 3 * P.h_p ** 2 * P.m_p))
-        tau, residual = mm.inverse_dynamics([0, 0, 0, th], np.zeros(4), [0, dvy, 0, 0])
+        _tau, residual = mm.inverse_dynamics([0, 0, 0, th], np.zeros(4), [0, dvy, 0, 0])
         self.assertAlmostEqual(residual, 0.0, places=9)
         del m
 

@@ -103,7 +103,7 @@ class DesignCliTest(unittest.TestCase):
 
     def test_report_fast(self):
         with tempfile.TemporaryDirectory() as d:
-            code, out, err = _run("design", "report", "--fast", "--out", d)
+            code, _out, err = _run("design", "report", "--fast", "--out", d)
             self.assertEqual(code, 0, err)
             rec = json.loads((Path(d) / "design.json").read_text())
             for k in ("best_accel_roller_angle_deg", "best_power_roller_angle_deg",
@@ -129,7 +129,7 @@ class DesignCliTest(unittest.TestCase):
                                  f"{d}/o"), "no such file"),
                                (("design", "frobnicate"), "invalid choice")):
                 with self.subTest(argv=argv):
-                    code, out, err = _run(*argv)
+                    code, _out, err = _run(*argv)
                     self.assertEqual(code, 2)
                     self.assertEqual(len(err.strip().splitlines()), 1, err)
                     self.assertIn(what, err)

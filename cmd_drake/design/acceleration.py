@@ -91,6 +91,7 @@ def best_accel_angle(signs, base=None, l=None, row: int = 0, lo_deg=0.5, hi_deg=
     """Roller angle (rad) maximising ``sum_i |(M^-1 B)_row,i|`` (golden-section
     refinement of a 1-degree grid)."""
     def total(a):
+        """The row's 1-norm at roller angle ``a``."""
         return float(np.abs(acceleration_matrix(layout(signs, a, base, l, **changes))[row]).sum())
     grid = np.radians(np.arange(lo_deg, hi_deg + 1e-9, 1.0))
     k = int(np.argmax([total(a) for a in grid]))

@@ -101,7 +101,12 @@ def _csv_text(rows):
 
 
 def _optimize(args) -> int:
-    from cmd_drake.design.optimize import DesignSpec, optimize, pareto_front, prototype_objectives
+    from cmd_drake.design.optimize import (
+        DesignSpec,
+        optimize,
+        pareto_front,
+        prototype_objectives,
+    )
     from cmd_drake.errors import ParameterError
     from cmd_drake.fileio import check_output_dir, write_atomically
     if not Path(args.spec).is_file():

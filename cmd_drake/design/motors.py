@@ -10,7 +10,6 @@ limit (the prototype's ESCON 50/5: 5 A, so 0.1845 N m for the prototype motor).
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import List
 
 from cmd_drake.errors import ParameterError
 
@@ -46,7 +45,7 @@ class Motor:
 class MotorTable:
     """The YAML file's schema: a list of motors."""
 
-    motors: List[Motor] = field(default_factory=list)
+    motors: list[Motor] = field(default_factory=list)
 
     def validate(self) -> None:
         """At least one motor, distinct names."""
@@ -57,7 +56,7 @@ class MotorTable:
             raise ParameterError("motors: names must be distinct")
 
 
-def load_motors(filename=None) -> List[Motor]:
+def load_motors(filename=None) -> list[Motor]:
     """The motors of ``filename`` (default: the shipped table)."""
     from cmd_drake.params import load_typed
     table = load_typed(MotorTable, filename=filename or DEFAULT_TABLE)

@@ -34,7 +34,6 @@ motors).  Total mass ``m_p + n_w m_w`` must not exceed the bound.
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from typing import List, Optional
 
 import numpy as np
 
@@ -58,6 +57,7 @@ class DesignWeights:
     torque_margin: float = 0.0
 
     def validate(self) -> None:
+        """Check every field; raise `ParameterError` naming the first bad one."""
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
             if not (math.isfinite(v) and v >= 0):
@@ -75,13 +75,14 @@ class DesignWeights:
 class DesignBounds:
     """Bounds of the design."""
 
-    roller_angle_deg: List[float] = field(default_factory=lambda: [5.0, 85.0])
-    r_w: List[float] = field(default_factory=lambda: [0.025, 0.04])
+    roller_angle_deg: list[float] = field(default_factory=lambda: [5.0, 85.0])
+    r_w: list[float] = field(default_factory=lambda: [0.025, 0.04])
     max_wheel_span: float = 0.21     # l_n - l_1 (m); the prototype's
     min_wheel_gap: float = 0.04      # between neighbouring wheel centres (m)
     total_mass: float = 3.22         # kg; the prototype's
 
     def validate(self) -> None:
+        """Check every field; raise `ParameterError` naming the first bad one."""
         for name in ("roller_angle_deg", "r_w"):
             lo_hi = getattr(self, name)
             if len(lo_hi) != 2 or not all(math.isfinite(v) for v in lo_hi) or \
@@ -107,6 +108,7 @@ class DesignLimits:
     yaw_authority: float = 0.0
 
     def validate(self) -> None:
+        """Check every field; raise `ParameterError` naming the first bad one."""
         for k in OBJECTIVES:
             v = getattr(self, k)
             if not (math.isfinite(v) and v >= 0):
@@ -121,10 +123,11 @@ class DesignLimits:
 class ParetoSpec:
     """A Pareto front of two objectives by a sweep of their weights."""
 
-    objectives: List[str] = field(default_factory=lambda: ["accel_volume", "cruise_power"])
+    objectives: list[str] = field(default_factory=lambda: ["accel_volume", "cruise_power"])
     points: int = 7
 
     def validate(self) -> None:
+        """Check every field; raise `ParameterError` naming the first bad one."""
         if len(self.objectives) != 2 or len(set(self.objectives)) != 2 or \
                 not set(self.objectives) <= set(OBJECTIVES):
             raise ParameterError(f"pareto.objectives: must be two different of "
@@ -137,20 +140,21 @@ class ParetoSpec:
 class DesignSpec(TypedYaml):
     """``cmd-drake design optimize SPEC.yaml`` (diagrams/design/*.yaml)."""
 
-    signs: List[int] = field(default_factory=lambda: [1, -1, -1, 1])
+    signs: list[int] = field(default_factory=lambda: [1, -1, -1, 1])
     weights: DesignWeights = field(default_factory=DesignWeights)
-    cruise_velocity: List[float] = field(default_factory=lambda: [0.5, 0.0, 0.0, 0.0])
+    cruise_velocity: list[float] = field(default_factory=lambda: [0.5, 0.0, 0.0, 0.0])
     bounds: DesignBounds = field(default_factory=DesignBounds)
     limits: DesignLimits = field(default_factory=DesignLimits)
     current_limit: float = 5.0
     motor_table: str = ""            # a YAML file; empty: the shipped table
-    motors: List[str] = field(default_factory=list)  # names to use; empty: all
+    motors: list[str] = field(default_factory=list)  # names to use; empty: all
     starts: int = 4
     seed: int = 0
     solver: str = "snopt"
-    pareto: Optional[ParetoSpec] = None
+    pareto: ParetoSpec | None = None
 
     def validate(self) -> None:
+        """Check every field; raise `ParameterError` naming the first bad one."""
         if len(self.signs) < 3 or any(s not in (-1, 1) for s in self.signs):
             raise ParameterError(f"signs: must be >= 3 entries of +1 or -1, got {self.signs!r}")
         if len(self.cruise_velocity) != 4 or not all(math.isfinite(v) for v in self.cruise_velocity):
@@ -168,7 +172,7 @@ class DesignSpec(TypedYaml):
         if self.solver not in ("snopt", "ipopt"):
             raise ParameterError(f"solver: must be 'snopt' or 'ipopt', got {self.solver!r}")
 
-    def motor_list(self) -> List[Motor]:
+    def motor_list(self) -> list[Motor]:
         """The motors to enumerate (the table, restricted to ``motors``)."""
         table = load_motors(self.motor_table or None)
         if not self.motors:
@@ -244,6 +248,7 @@ def _with_fd_gradient(f, h=1e-6):
     from pydrake.autodiffutils import AutoDiffXd
 
     def cost(z):
+        """The cost at ``z`` (floats or AutoDiffXd)."""
         if z.dtype != object:
             return f(np.asarray(z, dtype=float))
         zv = np.array([zi.value() for zi in z])
@@ -263,9 +268,9 @@ class DesignResult:
     """One optimised design."""
 
     motor: str
-    signs: List[int]
-    a: List[float]
-    l: List[float]
+    signs: list[int]
+    a: list[float]
+    l: list[float]
     r_w: float
     values: dict
     cost: float
@@ -283,7 +288,7 @@ class DesignResult:
 
 
 def optimize_motor(spec: DesignSpec, motor: Motor, weights: dict, reference: dict,
-                   rng=None) -> Optional[DesignResult]:
+                   rng=None) -> DesignResult | None:
     """Best design for one motor (None when the mass bound leaves no wheel)."""
     from pydrake.solvers import IpoptSolver, MathematicalProgram, SnoptSolver
     signs = list(spec.signs)
@@ -302,9 +307,11 @@ def optimize_motor(spec: DesignSpec, motor: Motor, weights: dict, reference: dic
     a_lo, a_hi = np.radians(b.roller_angle_deg)
 
     def unpack(z):
+        """(a, l, r_w) from the decision vector."""
         return z[:n], z[n:2 * n], z[2 * n]
 
     def f(z):
+        """The weighted cost of the decision vector."""
         a, l, r = unpack(z)
         try:
             P = design_params(signs, a, l, r, motor, spec.current_limit)
@@ -325,6 +332,7 @@ def optimize_motor(spec: DesignSpec, motor: Motor, weights: dict, reference: dic
     limits = spec.limits.active()
     for name, ratio in limits.items():
         def g(zz, name=name):
+            """log(objective / prototype's) of the decision vector."""
             a, l, r = unpack(zz)
             try:
                 P = design_params(signs, a, l, r, motor, spec.current_limit)
@@ -389,7 +397,7 @@ def _feasible(z, lo, hi, n, b, tol=1e-6):
             and l[-1] - l[0] <= b.max_wheel_span + tol)
 
 
-def optimize(spec: DesignSpec, weights: Optional[dict] = None, progress=None) -> List[DesignResult]:
+def optimize(spec: DesignSpec, weights: dict | None = None, progress=None) -> list[DesignResult]:
     """Optimise for every motor of the spec; results sorted by cost (best first).
 
     ``progress(motor_name)`` is called after each motor (e.g. a tqdm update).
@@ -408,7 +416,7 @@ def optimize(spec: DesignSpec, weights: Optional[dict] = None, progress=None) ->
     return sorted(out, key=lambda r: r.cost)
 
 
-def pareto_front(spec: DesignSpec, progress=None) -> List[dict]:
+def pareto_front(spec: DesignSpec, progress=None) -> list[dict]:
     """Designs of a sweep of the two Pareto objectives' weights, each marked
     ``dominated`` or not among all the sweep's designs."""
     o1, o2 = spec.pareto.objectives

@@ -99,6 +99,7 @@ def equal_power_angle(signs, K_t, R, base=None, l=None, n_dir: int = 72, **chang
     V = directions(n_dir)
 
     def spread(a):
+        """max / min power over directions at roller angle ``a``."""
         P = power(layout(signs, a, base, l, **changes), V, K_t, R)
         return float(P.max() / P.min())
     return _refine(spread, np.radians(np.arange(5.0, 85.0 + 1e-9, 1.0)))
