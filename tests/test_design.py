@@ -112,6 +112,16 @@ class AccelerationSetsTest(unittest.TestCase):
         self.assertAlmostEqual(v["maximal"], 10213.5, delta=0.5)
         self.assertAlmostEqual(v["least_squares"], 6809.0, delta=0.5)
 
+    def test_a_minus_a_minus_a_a_has_larger_planar_sets(self):
+        """Thesis (Fig 3.6): [pi/4, -pi/4, -pi/4, pi/4] gives greater (dvx, dvy)
+        sets at ddphi = 0 than [a, -a, a, -a].  Ours: maximal 164.8 vs 158.9,
+        least-squares 164.8 vs 133.6 (m/s^2)^2."""
+        Ta = S.torque_map(A.layout(S4A, math.pi / 4))
+        Tb = S.torque_map(A.layout(S4B, math.pi / 4))
+        for kind in ("maximal", "least_squares"):
+            self.assertGreater(S.plane_slice_area(Tb, 0.1845, kind, 120),
+                               1.02 * S.plane_slice_area(Ta, 0.1845, kind, 120))
+
     def test_ray_along_yaw(self):
         T = S.torque_map(CmdParameters.prototype())
         r = S.max_along(T, 0.1, [0, 0, 1])

@@ -101,3 +101,22 @@ def max_along(T, tau_max: float, direction) -> float:
     res = linprog(c, A_eq=A_eq, b_eq=np.zeros(3),
                   bounds=[(-tau_max, tau_max)] * n + [(0, None)], method="highs")
     return float(res.x[-1]) if res.status == 0 else 0.0
+
+
+def plane_slice_area(T, tau_max: float, kind: str = "maximal", n: int = 360) -> float:
+    """Area of a set's slice by the plane ``ddphi = 0`` (the red plane of
+    Fig 3.6), in (m/s^2)^2: ``1/2 sum r(theta)^2 dtheta`` over ``n`` rays in
+    (dvx, dvy) (both sets are convex and contain the origin)."""
+    T = np.asarray(T, dtype=float)
+    th = np.linspace(0.0, 2.0 * np.pi, n, endpoint=False)
+    H = np.linalg.pinv(T)
+    r = []
+    for t in th:
+        d = np.array([np.cos(t), np.sin(t), 0.0])
+        if kind == "maximal":
+            r.append(max_along(T, tau_max, d))
+        elif kind == "least_squares":
+            r.append(tau_max / np.abs(H @ d).max())
+        else:
+            raise ValueError(f"kind: must be 'maximal' or 'least_squares', got {kind!r}")
+    return float(0.5 * np.sum(np.square(r)) * (2.0 * np.pi / n))
