@@ -138,3 +138,27 @@ class DesignCliTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class ParetoAndInterruptTest(unittest.TestCase):
+
+    def test_mark_dominated(self):
+        rows = [{"accel_volume": 10.0, "cruise_power": 2.0},
+                {"accel_volume": 20.0, "cruise_power": 3.0},
+                {"accel_volume": 15.0, "cruise_power": 3.5},   # worse than the second
+                {"accel_volume": 10.0, "cruise_power": 2.5}]   # worse than the first
+        O.mark_dominated(rows, ("accel_volume", "cruise_power"))
+        self.assertEqual([r["dominated"] for r in rows], [False, False, True, True])
+
+    def test_interrupt_keeps_what_finished(self):
+        spec = O.DesignSpec.from_yaml(f"motors: ['{PROTO_MOTOR}', 'thesis 3.3.7 smaller motor "
+                                      "(hypothetical)']\nstarts: 1")
+        status = {}
+        done = []
+
+        def progress(name):
+            done.append(name)
+            status["interrupted"] = True  # as the SIGINT handler does
+        results = O.optimize(spec, progress=progress, status=status)
+        self.assertEqual(done, [PROTO_MOTOR])
+        self.assertEqual([r.motor for r in results], [PROTO_MOTOR])

@@ -100,15 +100,24 @@ def _csv_text(rows):
     return buf.getvalue()
 
 
+def _stop_on_sigint(status):
+    """Ctrl-C sets ``status["interrupted"]`` (the optimisation stops after the
+    solve in progress and keeps what had finished); returns the restorer."""
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        return lambda: None
+    previous = signal.getsignal(signal.SIGINT)
+    if previous in (signal.SIG_IGN, None):
+        return lambda: None
+    signal.signal(signal.SIGINT, lambda signum, frame: status.__setitem__("interrupted", True))
+    return lambda: signal.signal(signal.SIGINT, previous)
+
+
 def _optimize(args) -> int:
-    from cmd_drake.design.optimize import (
-        DesignSpec,
-        optimize,
-        pareto_front,
-        prototype_objectives,
-    )
+    from cmd_drake.design.optimize import DesignSpec
     from cmd_drake.errors import ParameterError
-    from cmd_drake.fileio import check_output_dir, write_atomically
+    from cmd_drake.fileio import check_output_dir
     if not Path(args.spec).is_file():
         raise ParameterError(f"{args.spec}: no such file")
     spec = DesignSpec.load(args.spec)
@@ -116,13 +125,29 @@ def _optimize(args) -> int:
         spec.starts = args.starts
     motors = spec.motor_list()
     out = check_output_dir(args.out)
+    status = {}
+    restore = _stop_on_sigint(status)
+    try:
+        return _optimize_run(args, spec, motors, out, status)
+    finally:
+        restore()
+
+
+def _optimize_run(args, spec, motors, out, status) -> int:
     from tqdm import tqdm
+
+    from cmd_drake.design.figures import pareto_figure
+    from cmd_drake.design.optimize import optimize, pareto_front, prototype_objectives
+    from cmd_drake.errors import ParameterError
+    from cmd_drake.fileio import write_atomically
     bar = tqdm(total=len(motors), desc="design optimize", unit="motor", file=sys.stderr,
                disable=None)
     try:
-        results = optimize(spec, progress=lambda name: bar.update(1))
+        results = optimize(spec, progress=lambda name: bar.update(1), status=status)
     finally:
         bar.close()
+    if status.get("interrupted") and not results:
+        raise KeyboardInterrupt
     if not results:
         raise ParameterError(f"{args.spec}: no motor of the table fits the bounds "
                              "(total_mass, r_w)")
@@ -135,14 +160,17 @@ def _optimize(args) -> int:
                   k: 100.0 * (best.values[k] / reference[k] - 1.0) for k in reference},
               "solver": spec.solver, "starts_per_motor": spec.starts,
               "torque_margin": "not implemented (closed-loop objective left out)"}
-    if spec.pareto is not None:
+    if status.get("interrupted"):
+        record["interrupted"] = "Ctrl-C: the motors that finished only"
+    if spec.pareto is not None and not status.get("interrupted"):
         pbar = tqdm(total=spec.pareto.points, desc="pareto", unit="point", file=sys.stderr,
                     disable=None)
         try:
-            rows = pareto_front(spec, progress=lambda w: pbar.update(1))
+            rows = pareto_front(spec, progress=lambda w: pbar.update(1), status=status)
         finally:
             pbar.close()
-        from cmd_drake.design.figures import pareto_figure
+        if status.get("interrupted"):
+            record["interrupted"] = "Ctrl-C: the Pareto points that finished only"
         write_atomically(out / "pareto.csv", _csv_text(rows))
         pareto_figure(out / "pareto.png", rows, spec.pareto.objectives, reference)
         files += ["pareto.csv", "pareto.png"]
@@ -154,4 +182,7 @@ def _optimize(args) -> int:
     print(f"design optimize: best {best.motor}: " + ", ".join(
         f"{k} {best.values[k]:.4g} (prototype {reference[k]:.4g})" for k in reference))
     print(f"  written to {out}")
+    if status.get("interrupted"):
+        print("cmd-drake: interrupted (kept what had finished)", file=sys.stderr)
+        return 130
     return 0

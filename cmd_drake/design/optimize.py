@@ -397,10 +397,14 @@ def _feasible(z, lo, hi, n, b, tol=1e-6):
             and l[-1] - l[0] <= b.max_wheel_span + tol)
 
 
-def optimize(spec: DesignSpec, weights: dict | None = None, progress=None) -> list[DesignResult]:
+def optimize(spec: DesignSpec, weights: dict | None = None, progress=None,
+             status: dict | None = None) -> list[DesignResult]:
     """Optimise for every motor of the spec; results sorted by cost (best first).
 
     ``progress(motor_name)`` is called after each motor (e.g. a tqdm update).
+    With a ``status`` dict, the loop stops before the next motor once
+    ``status["interrupted"]`` is set (the command's SIGINT handler sets it), and
+    a KeyboardInterrupt sets it and stops (without ``status`` it propagates).
     """
     weights = weights if weights is not None else {
         k: getattr(spec.weights, k) for k in OBJECTIVES}
@@ -408,7 +412,15 @@ def optimize(spec: DesignSpec, weights: dict | None = None, progress=None) -> li
     rng = np.random.default_rng(spec.seed)
     out = []
     for motor in spec.motor_list():
-        r = optimize_motor(spec, motor, weights, reference, rng)
+        if status is not None and status.get("interrupted"):
+            break
+        try:
+            r = optimize_motor(spec, motor, weights, reference, rng)
+        except KeyboardInterrupt:
+            if status is None:
+                raise
+            status["interrupted"] = True
+            break
         if r is not None:
             out.append(r)
         if progress is not None:
@@ -416,20 +428,32 @@ def optimize(spec: DesignSpec, weights: dict | None = None, progress=None) -> li
     return sorted(out, key=lambda r: r.cost)
 
 
-def pareto_front(spec: DesignSpec, progress=None) -> list[dict]:
+def pareto_front(spec: DesignSpec, progress=None, status: dict | None = None) -> list[dict]:
     """Designs of a sweep of the two Pareto objectives' weights, each marked
-    ``dominated`` or not among all the sweep's designs."""
+    ``dominated`` or not among all the sweep's designs (`mark_dominated`).
+    ``status``: as in `optimize` (Ctrl-C keeps the points that finished)."""
     o1, o2 = spec.pareto.objectives
     rows = []
     for w in np.linspace(0.0, 1.0, spec.pareto.points):
+        if status is not None and status.get("interrupted"):
+            break
         weights = {o1: float(w), o2: float(1.0 - w)}
-        results = optimize(spec, weights)
+        results = optimize(spec, weights, status=status)
+        if status is not None and status.get("interrupted"):
+            break
         if results:
             row = results[0].row()
             row.update(weight_1=float(w), weight_2=float(1.0 - w))
             rows.append(row)
         if progress is not None:
             progress(w)
+    return mark_dominated(rows, (o1, o2))
+
+
+def mark_dominated(rows: list[dict], objectives) -> list[dict]:
+    """Set ``row["dominated"]``: another row is at least as good in both
+    objectives and differs (volume and yaw: larger is better; power: smaller)."""
+    o1, o2 = objectives
     for r in rows:
         better = [_SENSE[o1] * q[o1] <= _SENSE[o1] * r[o1] and _SENSE[o2] * q[o2] <= _SENSE[o2] * r[o2]
                   and (q[o1] != r[o1] or q[o2] != r[o2]) for q in rows]
