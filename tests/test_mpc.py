@@ -323,6 +323,7 @@ class ScenarioTest(unittest.TestCase):
         base = "name: m\nduration: 1\ncontroller:\n  type: mpc\n"
         for extra, pattern in (("  nc: 0\n", r"controller\.nc: "),
                                ("  solver: qpoases\n", r"controller\.solver: "),
+                               ("  solver: osqp\n", r"controller\.solver: osqp is benchmark-only"),
                                ("  output_limits: [1, 2]\n", r"controller\.output_limits: "),
                                ("  horizon: 3\n", r"controller\.horizon: unknown field")):
             with self.subTest(extra=extra):

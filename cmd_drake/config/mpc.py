@@ -36,7 +36,7 @@ from cmd_drake.control.mpc import (AGGRESSIVE_Q_DIAG, AGGRESSIVE_R, DEFAULT_LAMB
                                    MpcSettings, design_mpc)
 from cmd_drake.control.mpc_constraints import SLACK_SCHEMES
 from cmd_drake.control.mpc_preview import PreviewMpcSettings, design_preview_mpc
-from cmd_drake.control.qp_solvers import SOLVERS
+from cmd_drake.control.qp_solvers import LOOP_SOLVERS, check_loop_solver
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.mpc import MpcController
@@ -68,14 +68,15 @@ PRESETS = {
         slack_scheme="individual_to_ni_for_theta_p_and_vy_then_shared", ni=3, n_block=5,
         individual_slack_weights=[1e4, 1e-5, 1e-5, 1e-5],
         shared_slack_weights=[1e5, 1e5, 1e2, 1e2], cinf_weight=1e-12, mas_tolerance=1e-9,
-        mas_max_steps=400),
+        mas_max_steps=400, hard_first=True, output_margins=[0.01, 0.005, 0.01, 0.0]),
 }
 PRESETS["thesis_experimental"] = dict(PRESETS["thesis_simulation"], torque_limit=0.08,
                                       nr=12, R=0.5)
 
 _PSEUDO_ONLY = ("slack_weights", "terminal_slack_weights", "offset_weight", "lambda_margin")
 _CINF_ONLY = ("nr", "facets", "slack_scheme", "ni", "n_block", "individual_slack_weights",
-              "shared_slack_weights", "cinf_weight", "mas_tolerance")
+              "shared_slack_weights", "cinf_weight", "mas_tolerance", "hard_first",
+              "output_margins")
 
 _DESIGN_CACHE: dict = {}
 #: Designs of the c_inf formulation are also kept on disk (the maximal
@@ -151,9 +152,9 @@ class MpcControllerConfig(ControllerConfigBase):
     vx, vy, dphi), ``cinf_weight`` (W), ``mas_tolerance``.
     ``pseudo_reference`` only: ``slack_weights`` / ``terminal_slack_weights``
     (linear, quadratic), ``offset_weight``, ``lambda_margin``.  ``solver``: one
-    of `cmd_drake.control.qp_solvers.SOLVERS` (``clarabel``, the reference
-    MathematicalProgram path; ``daqp``; ``proxsuite``; ``osqp_direct``;
-    ``osqp``).  ``dual_mode``: skip the QP when its answer is known.
+    of `cmd_drake.control.qp_solvers.LOOP_SOLVERS` (``clarabel``, the reference
+    MathematicalProgram path; ``daqp``): the back ends that agree with it to
+    1e-6; ``osqp``, ``proxsuite`` and ``osqp_direct`` are benchmark-only.  ``dual_mode``: skip the QP when its answer is known.
     """
 
     type: str = "mpc"
@@ -175,6 +176,8 @@ class MpcControllerConfig(ControllerConfigBase):
     shared_slack_weights: Optional[List[float]] = None
     cinf_weight: Optional[float] = None
     mas_tolerance: Optional[float] = None
+    hard_first: Optional[bool] = None
+    output_margins: Optional[List[float]] = None
     slack_weights: Optional[List[float]] = None
     terminal_slack_weights: Optional[List[float]] = None
     offset_weight: Optional[float] = None
@@ -220,7 +223,8 @@ class MpcControllerConfig(ControllerConfigBase):
                 slack_weights=tuple(float(v) for v in r["individual_slack_weights"]),
                 shared_slack_weights=tuple(float(v) for v in r["shared_slack_weights"]),
                 cinf_weight=float(r["cinf_weight"]), mas_tolerance=float(r["mas_tolerance"]),
-                **common)
+                hard_first=r["hard_first"],
+                output_margins=tuple(float(v) for v in r["output_margins"]), **common)
         return MpcSettings(slack_weights=tuple(float(v) for v in r["slack_weights"]),
                            terminal_slack_weights=tuple(float(v)
                                                         for v in r["terminal_slack_weights"]),
@@ -254,13 +258,22 @@ class MpcControllerConfig(ControllerConfigBase):
             v = r[name]
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise ScenarioError(f"{where}.{name}: must be an integer >= 1, got {v!r}")
-        if self.solver not in SOLVERS:
-            raise ScenarioError(f"{where}.solver: must be one of {', '.join(SOLVERS)}, "
-                                f"got {self.solver!r}")
+        try:
+            check_loop_solver(self.solver)
+        except ParameterError as e:
+            raise ScenarioError(f"{where}.{e}") from None
         if len(r["output_limits"]) != 4:
             raise ScenarioError(f"{where}.output_limits: needs 4 numbers (theta_p, vx, vy, "
                                 f"dphi), got {len(r['output_limits'])}")
         if r["formulation"] == "c_inf":
+            if not isinstance(r["hard_first"], bool):
+                raise ScenarioError(f"{where}.hard_first: must be true or false, "
+                                    f"got {r['hard_first']!r}")
+            if not isinstance(r["output_margins"], (list, tuple)) or len(r["output_margins"]) != 4:
+                raise ScenarioError(f"{where}.output_margins: needs 4 numbers (theta_p, vx, vy, "
+                                    f"dphi)")
+            for i, v in enumerate(r["output_margins"]):
+                real_number(f"{where}.output_margins[{i}]", v)
             if r["slack_scheme"] not in SLACK_SCHEMES:
                 raise ScenarioError(f"{where}.slack_scheme: must be one of "
                                     f"{', '.join(SLACK_SCHEMES)}, got {r['slack_scheme']!r}")

@@ -90,7 +90,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 
@@ -210,7 +210,10 @@ class MpcSettings:
 class CondensedQp:
     """``min 0.5 z'Hz + g'z + const`` s.t. ``lb <= A z <= ub``, ``z_lb <= z <= z_ub``
     with ``g = g0 + G_e e``, ``const = e' P e``, ``lb = lb0 + L_e e``, ``ub = ub0 + U_e e``
-    (``e`` the error against the true reference; module docstring)."""
+    (``e`` the error against the true reference; module docstring).
+    ``hard_first``: mask of the slack variables that a back end first holds at
+    zero, solving the softened QP only when that one is infeasible (None: off;
+    `cmd_drake.control.qp_solvers.HardFirstQp`)."""
 
     H: np.ndarray
     g0: np.ndarray
@@ -223,6 +226,7 @@ class CondensedQp:
     z_lb: np.ndarray
     z_ub: np.ndarray
     P: np.ndarray
+    hard_first: Optional[np.ndarray] = None
 
     def update(self, e):
         """``(g, lb, ub, const)`` for the error ``e`` (8)."""

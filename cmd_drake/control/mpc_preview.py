@@ -124,6 +124,21 @@ class PreviewMpcSettings:
     slack_weights, shared_slack_weights : 4 quadratic weights each (theta_p, vx, vy, dphi).
     cinf_weight : ``W`` of (6.1.28).
     mas_tolerance, mas_max_steps : of the maximal admissible set's recursion.
+    hard_first : solve the QP with every slack held at zero first, and the
+        softened QP (the thesis' weights) only when that is infeasible (not in
+        the thesis; False is the author's controller).  The output
+        constraints are then violated only when they must be (a disturbance,
+        an infeasible start), and recovery keeps the thesis' near-free
+        short-horizon slacks (6.1.8, "to allow the controller to worsen
+        constraint violation over a short horizon").  An exact L1 penalty
+        would also give "hard whenever feasible", but it also prices the
+        recovery: with a weight of 1e3 the vy = 2 m/s disturbance was not
+        recovered in 4 s (measured).
+    output_margins : 4 numbers (theta_p, vx, vy, dphi) by which the predicted
+        outputs' limits are tightened (not in the thesis; 0 is the author's):
+        the linear prediction model's error on the nonlinear plant, measured,
+        so that the plant stays within ``output_limits`` (README, "Output
+        constraints").
     """
 
     Q: Tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.01)
@@ -142,6 +157,8 @@ class PreviewMpcSettings:
     cinf_weight: float = 1e-12
     mas_tolerance: float = 1e-9
     mas_max_steps: int = 400
+    hard_first: bool = False
+    output_margins: Tuple[float, ...] = (0.0, 0.0, 0.0, 0.0)
 
     def validate(self):
         q = np.asarray(self.Q, dtype=float).ravel()
@@ -152,6 +169,13 @@ class PreviewMpcSettings:
         for name in ("nc", "nr", "ni", "n_block", "mas_max_steps"):
             _positive_int(name, getattr(self, name))
         _positive_int("facets", self.facets, 3)
+        if not isinstance(self.hard_first, bool):
+            raise ParameterError(f"hard_first: must be true or false, got {self.hard_first!r}")
+        marg = tuple(float(v) for v in self.output_margins)
+        if len(marg) != 4 or any(not (math.isfinite(v) and v >= 0) for v in marg) or \
+                any(m >= lim for m, lim in zip(marg, self.output_limits)):
+            raise ParameterError(f"output_margins: must be 4 finite numbers >= 0 and below "
+                                 f"output_limits, got {marg!r}")
         lim = tuple(float(v) for v in self.output_limits)
         if len(lim) != 4 or any(math.isnan(v) or not v > 0 for v in lim):
             raise ParameterError(f"output_limits: must be 4 positive numbers (theta_p, vx, vy, "
@@ -171,6 +195,11 @@ class PreviewMpcSettings:
     @property
     def dt(self) -> float:
         return 1.0 / self.rate_hz
+
+    @property
+    def tightened_limits(self) -> tuple:
+        """The output limits the prediction is held to: ``output_limits - output_margins``."""
+        return tuple(float(v) - float(m) for v, m in zip(self.output_limits, self.output_margins))
 
 
 @dataclass
@@ -463,7 +492,7 @@ def design_preview_mpc(params: CmdParameters | None = None,
     K_free = -np.linalg.solve(S_c, lin)
 
     # Stage constraints G Z <= 1: torques (kind 0, wheel), outputs (kind 1, slack group).
-    Gy, groups = output_rows(*settings.output_limits, facets=settings.facets)
+    Gy, groups = output_rows(*settings.tightened_limits, facets=settings.facets)
     tau = settings.torque_limit
     U_row = np.zeros((nu, nZ))
     U_row[:, sx], U_row[:, sc], U_row[:, sr] = -K, E0, (K @ Mx + Mu) @ E1
@@ -507,8 +536,12 @@ def design_preview_mpc(params: CmdParameters | None = None,
     G_th[zc] = 2.0 * lin
     z_lb = np.full(nz, -np.inf)
     z_lb[zs] = 0.0
+    hard = None
+    if settings.hard_first and ns:
+        hard = np.zeros(nz, bool)
+        hard[zs] = True
     qp = CondensedQp(H=H, g0=np.zeros(nz), G_e=G_th, A=Aq, lb0=lb0, ub0=ub0, L_e=Lq, U_e=Uq,
-                     z_lb=z_lb, z_ub=np.full(nz, np.inf), P=Tth.T @ S_xi @ Tth)
+                     z_lb=z_lb, z_ub=np.full(nz, np.inf), P=Tth.T @ S_xi @ Tth, hard_first=hard)
     return PreviewMpcDesign(
         settings=settings, A=A, B=B, K=K, P=P, Phi=Phi, Mx=Mx, Mu=Mu, Psi=Psi,
         G_stage=G_stage, stage_kind=kind, stage_index=index, mas=mas, rows=rows[kept],

@@ -25,6 +25,19 @@ the box are the design's constants), and returns a `QpResult`.
 
 The back ends beyond Clarabel and Drake's OSQP are optional packages: asking
 for one that is not installed raises `ParameterError` naming the package.
+
+Which back ends the loop may use
+--------------------------------
+Only those that agree with the reference to 1e-6 (applied torque u_0 and plan
+c, c_inf) on the QPs the closed loop generates: `LOOP_SOLVERS` (``clarabel``,
+``daqp``; `tests.test_mpc_scenarios` checks it on QPs of real closed-loop
+runs).  The others are `BENCHMARK_ONLY`: `benchmarks/bench_mpc.py` measures
+and prints their disagreement.  They miss 1e-6 however tuned: on the thesis
+preset's QP (slack weights 1e-5 .. 1e5, i.e. a Hessian condition number near
+1e10) ADMM (OSQP) and the proximal method (ProxQP) need thousands of
+iterations for 1e-6 and stop "inaccurate" at their iteration cap, and OSQP's
+polishing (an active-set refinement, which does reach 1e-8 when it succeeds)
+fails on those same hard steps.
 """
 
 from __future__ import annotations
@@ -37,11 +50,20 @@ import numpy as np
 
 from cmd_drake.errors import ParameterError
 
-__all__ = ["QpResult", "SOLVERS", "make_solver", "MathProgQp", "solver_available"]
+__all__ = ["QpResult", "HardFirstQp", "SOLVERS", "LOOP_SOLVERS", "BENCHMARK_ONLY", "check_loop_solver", "make_solver", "MathProgQp", "solver_available"]
 
 #: Back-end names (module docstring) and the package each needs.
 SOLVERS = {"clarabel": "drake", "osqp": "drake", "daqp": "daqp", "proxsuite": "proxsuite",
            "osqp_direct": "osqp"}
+#: Back ends the closed loop may use: they agree with the reference to 1e-6.
+LOOP_SOLVERS = ("clarabel", "daqp")
+#: The others, benchmark-only, with why (measured by benchmarks/bench_mpc.py on
+#: 627 closed-loop QPs, n_c = 10; BENCHMARKS.md).
+BENCHMARK_ONLY = {
+    "osqp": "ADMM at eps 1e-6 is 4e-6 N m off in u_0 and 4e-5 in the plan; 4 of 627 QPs failed",
+    "proxsuite": "1.4e-3 N m off in u_0; 8 of 627 QPs did not converge in 4000 iterations",
+    "osqp_direct": "polished to 1e-7 where it converges, but 20 of 627 QPs stopped inaccurate",
+}
 _BIG = 1e20  # "infinite" bound for back ends that want finite numbers
 #: Iteration cap of the first-order / proximal back ends (proxsuite, osqp_direct):
 #: on the thesis preset's QP (slack weights 1e-5 .. 1e5) they otherwise ran for
@@ -263,14 +285,61 @@ class OsqpDirectQp:
         return QpResult(True, z, float(res.info.obj_val), wall, it, _active(self.qp, z, lb, ub))
 
 
+def check_loop_solver(name: str) -> None:
+    """Raise `ParameterError` (one line) unless ``name`` is one of `LOOP_SOLVERS`."""
+    if name in BENCHMARK_ONLY:
+        raise ParameterError(f"solver: {name} is benchmark-only ({BENCHMARK_ONLY[name]}; "
+                             f"the loop takes {', '.join(LOOP_SOLVERS)})")
+    if name not in LOOP_SOLVERS:
+        raise ParameterError(f"solver: must be one of {', '.join(LOOP_SOLVERS)}, got {name!r}")
+
+
+class HardFirstQp:
+    """Back end ``name`` first on the QP with the slacks of ``qp.hard_first``
+    held at zero, then, only if that is infeasible (or fails), on the softened
+    QP itself (`cmd_drake.control.mpc_preview.PreviewMpcSettings.hard_first`).
+    Each has its own solver instance, so each keeps its own warm / hot start.
+    ``wall_s`` and ``iterations`` of a result count both solves; ``softened``
+    tells which QP answered the last call."""
+
+    def __init__(self, name: str, qp, tolerance: float = 1e-6):
+        import dataclasses
+        z_ub = np.array(qp.z_ub, dtype=float)
+        z_ub[np.asarray(qp.hard_first, bool)] = 0.0
+        hard = dataclasses.replace(qp, z_ub=z_ub, hard_first=None)
+        soft = dataclasses.replace(qp, hard_first=None)
+        self.qp = qp
+        self.hard = _make(name, hard, tolerance)
+        self.soft = _make(name, soft, tolerance)
+        self.softened = False
+
+    def solve(self, g, lb, ub, guess=None) -> QpResult:
+        r = self.hard.solve(g, lb, ub, guess)
+        self.softened = not r.ok
+        if r.ok:
+            return r
+        r2 = self.soft.solve(g, lb, ub, guess)
+        r2.wall_s += r.wall_s
+        r2.iterations += max(r.iterations, 0)
+        return r2
+
+
+def _make(name, qp, tolerance):
+    if name in ("clarabel", "osqp"):
+        return MathProgQp(qp, name, tolerance)
+    return {"daqp": DaqpQp, "proxsuite": ProxsuiteQp, "osqp_direct": OsqpDirectQp}[name](
+        qp, tolerance)
+
+
 def make_solver(name: str, qp, tolerance: float = 1e-6):
-    """The back end ``name`` (`SOLVERS`) for the condensed QP ``qp``."""
+    """The back end ``name`` (`SOLVERS`) for the condensed QP ``qp`` (a
+    `HardFirstQp` pair when ``qp.hard_first`` marks slacks)."""
     if name not in SOLVERS:
         raise ParameterError(f"solver: must be one of {', '.join(SOLVERS)}, got {name!r}")
     if not solver_available(name):
         raise ParameterError(f"solver: {name} needs the Python package {SOLVERS[name]!r} "
                              f"(pip install {SOLVERS[name]})")
-    if name in ("clarabel", "osqp"):
-        return MathProgQp(qp, name, tolerance)
-    return {"daqp": DaqpQp, "proxsuite": ProxsuiteQp, "osqp_direct": OsqpDirectQp}[name](
-        qp, tolerance)
+    mask = getattr(qp, "hard_first", None)
+    if mask is not None and np.any(mask):
+        return HardFirstQp(name, qp, tolerance)
+    return _make(name, qp, tolerance)
