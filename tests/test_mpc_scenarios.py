@@ -1,7 +1,12 @@
 """The MPC scenarios of thesis 6.2 (diagrams/mpc_*.yaml) on the nonlinear plant.
 
-Every run: 0 wheel-torque limit violations at every control step, no fallback;
-the numbers the thesis prints are compared where we have them (stated
+Every run: 0 wheel-torque limit violations at every control step, no fallback,
+and the output constraints (theta_p, the (vx, vy) octagon, dphi, at their
+un-tightened limits) satisfied at every logged step outside a recovery window:
+none at all where nothing disturbs the robot, and after a disturbance only
+until the state is first back within the limits, and never again after.  The
+loop's QP back ends agree with the reference on the QPs of these runs to 1e-6.
+The numbers the thesis prints are compared where we have them (stated
 tolerances), our own are pinned so that a change shows.  Short runs, one
 design (the preset's, n_c = n_r = 10, cached) for all but the ramp's n_r = 3.
 """
@@ -11,20 +16,34 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.control.qp_solvers import solver_available
-from cmd_drake.runner import run_scenario
+from cmd_drake.control.mpc_constraints import output_rows
+from cmd_drake.control.qp_solvers import LOOP_SOLVERS, solver_available
+from cmd_drake.diagram import build, simulate
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.mpc import DIAGNOSTICS, MODE_LQR
+from cmd_drake.systems.mpc import DIAGNOSTICS, MODE_LQR, MpcQp
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 TAU = 0.1
 TS = 0.035
+#: The output constraints at the preset's limits (theta_p 0.3 rad, |v| 1 m/s on
+#: the 8-facet polygon, dphi 4 rad/s), not the tightened ones the QP plans with.
+G_OUT, _ = output_rows(0.3, 1.0, 1.0, 4.0, facets=8)
 
 
 def run(name, *overrides, duration=None):
     sc = load_scenario(DIAGRAMS / f"{name}.yaml", overrides=list(overrides)
                        + ([] if solver_available("daqp") else ["controller.solver=clarabel"]))
-    return run_scenario(sc, duration=duration)
+    if duration is not None:
+        sc = sc.replace(duration=duration)
+    built = build(sc)
+    r = simulate(built)
+    r.mpc = built.controller
+    return r
+
+
+def output_violation(r):
+    """Per logged step, the largest output-constraint violation (<= 0: satisfied)."""
+    return (r.states @ G_OUT.T - 1.0).max(axis=1)
 
 
 class Runs:
@@ -42,10 +61,16 @@ class Runs:
 
 class CommonTest(unittest.TestCase):
 
-    def assert_within_limits(self, r):
+    def assert_within_limits(self, r, recovery_s=0.0):
+        """Torques at every step; outputs at every step after the first
+        ``recovery_s`` seconds (0: every step), never again violated after."""
         s = r.summary
         self.assertTrue(s["upright"])
         self.assertEqual(int(np.sum(np.abs(r.torques) > TAU * (1 + 1e-12))), 0)
+        v = output_violation(r)
+        after = r.times > recovery_s + 1e-9 if recovery_s > 0 else np.ones(v.size, bool)
+        self.assertLessEqual(float(v[after].max()), 1e-9,
+                             f"output constraint violated at t = {r.times[after][v[after] > 1e-9]}")
         self.assertEqual(s["mpc_fallback_steps"], 0)
         for key in ("terminal_set_rows", "qp_variables", "qp_constraints"):
             self.assertIsNotNone(s[key], key)
@@ -62,48 +87,48 @@ class CommonTest(unittest.TestCase):
         before = (t > 2.0 - 10 * TS) & (t < 2.0)
         self.assertGreater(np.max(np.abs(x[before, 3])), 0.02)
         self.assertLess(abs(x[-1, 1] - 1.0), 1e-4)
-        self.assertLess(x[:, 1].max() - 1.0, 0.02)                         # 12.8 mm
+        self.assertLess(x[:, 1].max() - 1.0, 0.02)                         # 16.0 mm
         self.assertGreaterEqual(int(np.sum(np.any(np.abs(r.torques) >= TAU * (1 - 1e-9),
                                                   axis=1))), 3)
         c_inf = D[:, len(DIAGNOSTICS) + n:len(DIAGNOSTICS) + 2 * n]
         self.assertGreater(np.abs(c_inf).max(), 1e-3)                      # at the step
         self.assertLess(np.abs(c_inf[-20:]).max(), 1e-9)                   # and back to 0
-        # Soft limits: exceeded by a little while braking (theta_p 0.307 rad, vy 1.046
-        # m/s), then re-established.
-        self.assertLess(np.max(np.abs(x[:, 3])), 0.3 * 1.03)
-        self.assertLess(np.max(np.abs(x[:, 5])), 1.0 * 1.06)
-        late = t > 4.0
-        self.assertTrue(np.all(np.abs(x[late, 3]) <= 0.3) and np.all(np.abs(x[late, 5]) <= 1.0))
+        # The limits are reached (theta_p 0.294 rad against its 0.29 rad planning
+        # limit, vy 0.99 m/s) and never exceeded (assert_within_limits): the
+        # author's controller (hard_first off, no margins) exceeded them by 2.4 % and
+        # 4.6 % here (README).
+        self.assertGreater(np.max(np.abs(x[:, 3])), 0.28)
+        self.assertGreater(np.max(np.abs(x[:, 5])), 0.98)
 
     def test_fig_6_7_x_step_close_to_bang_bang_without_violation(self):
         r = Runs.get("mpc_x_step")
         self.assert_within_limits(r)
         x = r.states
         self.assertLess(abs(x[-1, 0] - 1.0), 1e-4)
-        self.assertLess(np.max(np.abs(x[:, 4])), 1.0 * 1.001)               # vx <= 1 m/s
         n_sat = np.sum(np.abs(r.torques) >= TAU * (1 - 1e-9), axis=1)
         self.assertGreaterEqual(int(np.sum(n_sat >= 2)), 8)
 
     def test_stopping_distance_from_vy_1(self):
         # Thesis 6.2: from vy = vy_max = 1 m/s "a stopping distance of 0.53 m, taking
-        # 0.56 s for the system to enter S_MAS".  Ours: 0.377 m (not reproduced:
-        # 29 % shorter), entering the MAS (the unconstrained optimum feasible for good)
-        # at 0.595 s, one 35 ms step after the thesis' 0.56 s.
+        # 0.56 s for the system to enter S_MAS".  Ours: 0.556 m (5 % longer), entering
+        # the MAS (the unconstrained optimum feasible for good) at 0.945 s, not 0.56 s
+        # (README: the author's controller gives 0.377 m and 0.595 s).  vy = 1 m/s is
+        # past the 0.99 m/s planning limit: the hard QP is infeasible, and the softened
+        # one first raises vy (to 1.2 m/s at 35 ms, the non-minimum phase start of 6.1.8).
         r = Runs.get("mpc_vy_disturbance", "initial_state=[0,0,0,0,0,1.0,0,0]", duration=2.0)
-        self.assert_within_limits(r)
-        self.assertAlmostEqual(float(np.max(np.abs(r.states[:, 1]))), 0.377, delta=0.01)
+        self.assert_within_limits(r, recovery_s=0.1)
+        self.assertAlmostEqual(float(np.max(np.abs(r.states[:, 1]))), 0.556, delta=0.01)
         modes = r.held("diagnostics")[:, 2]
         last_qp = np.nonzero(modes != MODE_LQR)[0][-1]
         entered = r.torque_times[last_qp + 1]
-        self.assertAlmostEqual(entered, 0.56, delta=TS + 1e-9)
+        self.assertAlmostEqual(entered, 0.945, delta=TS + 1e-9)
 
     def test_vy_2_disturbance_is_recovered(self):
         r = Runs.get("mpc_vy_disturbance")
-        self.assert_within_limits(r)
+        self.assert_within_limits(r, recovery_s=0.55)     # the last violation at 0.49 s
         x = r.states
+        self.assertGreater(output_violation(r)[0], 0.5)   # it did start outside
         self.assertLess(np.abs(x[-1, :2]).max(), 5e-3)
-        late = r.times > 2.5
-        self.assertTrue(np.all(np.abs(x[late, 5]) <= 1.0))
 
     def test_figure_of_eight_n_c_10(self):
         # Figs 6.12-6.13, n_c = 10: a lag in y; the thesis prints no number.  Ours:
@@ -124,7 +149,6 @@ class CommonTest(unittest.TestCase):
         r = Runs.get("mpc_infeasible_start")
         self.assert_within_limits(r)
         self.assertLess(r.summary["final_position_error_m"], 1e-3)
-        self.assertLess(np.max(np.abs(r.states[:, 4:6])), 1.0 * 1.01)
 
     def test_ramp_lag_shrinks_with_the_preview(self):
         # Fig 6.11: a steady lag that shrinks as n_r (= n_c) grows.
@@ -137,9 +161,44 @@ class CommonTest(unittest.TestCase):
         self.assertGreater(errs[0], errs[1])
         self.assertGreater(errs[1], 0.05)
 
+    def test_loop_solvers_agree_with_the_reference_on_closed_loop_qps(self):
+        # The QPs of two real closed loops (the y step; the vy = 2 m/s disturbance,
+        # whose first steps need the softened QP): every QP step's parameter from
+        # the logged state, solved in order by each loop back end and by the
+        # reference (Clarabel through MathematicalProgram).
+        for name in ("mpc_y_step", "mpc_vy_disturbance"):
+            r = Runs.get(name)
+            ctrl, d = r.mpc, r.mpc.design
+            modes = r.held("diagnostics")[:, 2]
+            thetas = []
+            for k, t in enumerate(r.torque_times):
+                i = int(np.argmin(np.abs(r.times - t)))
+                if modes[i] != MODE_LQR and abs(r.times[i] - t) < 1e-9:
+                    thetas.append(ctrl.parameter(r.states[i], r.references[i], t))
+            self.assertGreater(len(thetas), 10)
+            ref = MpcQp(d, "clarabel")
+            refs = [ref.solve(th) for th in thetas]
+            nplan = d.slices["s"].start
+            for solver in LOOP_SOLVERS:
+                if solver == "clarabel" or not solver_available(solver):
+                    continue
+                with self.subTest(scenario=name, solver=solver):
+                    q = MpcQp(d, solver)
+                    for th, (ok0, z0, J0, _, _) in zip(thetas, refs):
+                        ok, z, J, _, _ = q.solve(th)
+                        self.assertTrue(ok0 and ok)
+                        np.testing.assert_allclose(d.first_input(z, th),
+                                                   d.first_input(z0, th), atol=1e-6)
+                        np.testing.assert_allclose(z[:nplan], z0[:nplan], atol=1e-6)
+                        self.assertAlmostEqual(J, J0, delta=1e-6 * max(1.0, abs(J0)))
+
     def test_closed_on_the_ekf(self):
+        # Closed on the EKF the estimate's error is a disturbance the margins do not
+        # cover: the hard QP turns infeasible after the step and the softened one lets
+        # vy reach 1.046 m/s (README); the torques stay within their limit.
         r = Runs.get("mpc_y_step", "estimator=ekf", duration=4.0)
-        self.assert_within_limits(r)
+        self.assert_within_limits(r, recovery_s=2.5)
+        self.assertLess(float(output_violation(r).max()), 0.06)
         self.assertIn("rms_theta_p_estimate_error_rad", r.summary)
 
 

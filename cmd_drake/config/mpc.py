@@ -68,7 +68,7 @@ PRESETS = {
         slack_scheme="individual_to_ni_for_theta_p_and_vy_then_shared", ni=3, n_block=5,
         individual_slack_weights=[1e4, 1e-5, 1e-5, 1e-5],
         shared_slack_weights=[1e5, 1e5, 1e2, 1e2], cinf_weight=1e-12, mas_tolerance=1e-9,
-        mas_max_steps=400, hard_first=True, output_margins=[0.01, 0.005, 0.01, 0.0]),
+        mas_max_steps=400, hard_first=True, output_margins=[0.01, 0.01, 0.01, 0.0]),
 }
 PRESETS["thesis_experimental"] = dict(PRESETS["thesis_simulation"], torque_limit=0.08,
                                       nr=12, R=0.5)

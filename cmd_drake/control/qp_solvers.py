@@ -182,7 +182,9 @@ class DaqpQp:
         if not self._ready:
             self.model.setup(self.qp.H, np.asarray(g, float), self.qp.A, bu, bl)
             s = self.model.settings
-            s["primal_tol"] = 1e-9
+            # 1e-9 left one closed-loop QP of the vy disturbance 2e-6 off the
+            # reference in the plan (a flat direction of the cost); 1e-12 agrees.
+            s["primal_tol"] = 1e-12
             self.model.settings = s
             self._ready = True
         else:
