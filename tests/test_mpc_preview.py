@@ -291,6 +291,40 @@ class SolverTest(unittest.TestCase):
             it_cold += DaqpQp(d.qp).solve(g, lb, ub).iterations
         self.assertLess(it_hot, 0.7 * it_cold)
 
+    def test_hard_first_is_hard_whenever_that_is_feasible(self):
+        # The thesis' weights let the softened QP use its near-free short-horizon
+        # slacks although every constraint could hold; hard_first does not, and
+        # softens only where the hard QP is infeasible (vy = 2 m/s).
+        import dataclasses
+        d = self.d
+        dh = cached_design(PARAMS, dataclasses.replace(SMALL, hard_first=True))
+        self.assertIsNone(d.qp.hard_first)
+        soft, hard = MpcQp(d, "clarabel"), MpcQp(dh, "clarabel")
+        s = d.slices["s"]
+        used = 0
+        for th in self.thetas:
+            ok0, z0, J0, _, _ = soft.solve(th)
+            ok, z, J, _, _ = hard.solve(th)
+            self.assertTrue(ok0 and ok)
+            self.assertFalse(hard.backend.softened)
+            self.assertLessEqual(np.abs(z[s]).max(), 1e-7)
+            self.assertGreaterEqual(J, J0 - 1e-6 * max(1.0, abs(J0)))
+            used += bool(z0[s].max() > 1e-4)
+        self.assertGreater(used, 0)
+        x = np.zeros(8)
+        x[5] = 2.0
+        ok, z, *_ = hard.solve(dh.parameter(x))
+        self.assertTrue(ok)
+        self.assertTrue(hard.backend.softened)
+        self.assertGreater(z[s].max(), 1e-3)
+
+    def test_output_margins_tighten_the_planned_limits(self):
+        import dataclasses
+        st = dataclasses.replace(SMALL, output_margins=(0.01, 0.01, 0.01, 0.0))
+        self.assertEqual(st.tightened_limits, (0.29, 0.99, 0.99, 4.0))
+        with self.assertRaisesRegex(ParameterError, "^output_margins: "):
+            dataclasses.replace(SMALL, output_margins=(0.3, 0.0, 0.0, 0.0)).validate()
+
     def test_unknown_and_missing_back_ends_are_one_line_errors(self):
         with self.assertRaisesRegex(ParameterError, "^solver: must be one of"):
             MpcQp(self.d, "qpoases")
@@ -341,6 +375,8 @@ class ConfigTest(unittest.TestCase):
         self.assertEqual((s.ni, s.cinf_weight, s.mas_tolerance), (3, 1e-12, 1e-9))
         self.assertEqual(s.slack_weights, (1e4, 1e-5, 1e-5, 1e-5))
         self.assertEqual(s.shared_slack_weights, (1e5, 1e5, 1e2, 1e2))
+        # Ours, not the thesis' (README "Output constraints"):
+        self.assertEqual((s.hard_first, s.output_margins), (True, (0.01, 0.01, 0.01, 0.0)))
         exp = MpcControllerConfig(preset="thesis_experimental").settings()
         self.assertEqual((exp.torque_limit, exp.nr, exp.R), (0.08, 12, 0.5))
         over = MpcControllerConfig(preset="thesis_simulation", nc=28, nr=28)
@@ -353,7 +389,13 @@ class ConfigTest(unittest.TestCase):
         for extra, pattern in (("  slack_scheme: few\n", r"controller\.slack_scheme: "),
                                ("  offset_weight: 3\n", r"controller\.offset_weight: not a "),
                                ("  nr: 0\n", r"controller\.nr: "),
-                               ("  formulation: qp\n", r"controller\.formulation: ")):
+                               ("  formulation: qp\n", r"controller\.formulation: "),
+                               ("  solver: proxsuite\n", r"controller\.solver: proxsuite is "
+                                                         r"benchmark-only"),
+                               ("  hard_first: 2\n", r"controller\.hard_first: "),
+                               ("  output_margins: [0.1]\n", r"controller\.output_margins: "),
+                               ("  output_margins: [0.5, 0, 0, 0]\n",
+                                r"controller\.output_margins: must be")):
             with self.subTest(extra=extra):
                 with self.assertRaisesRegex(ScenarioError, pattern) as cm:
                     load_scenario(text=base + extra)
