@@ -5,10 +5,14 @@ every control step of three closed loops on the nonlinear plant (the figure of
 eight, the vy = 2 m/s disturbance and the y step; dual mode off, so every step
 is a QP) are recorded, then every back end solves that same sequence in order
 (so the warm and hot starts see what they would in the loop).  Printed per
-back end: the solve time median / p99 / max (wall time around the back end's
-solve call), failures, and the largest deviation from the reference
+back end: the solve time median / p99 / max (CPU time, ``time.process_time``,
+around `MpcQp.solve`: the bound update included; the machine is shared),
+failures, and the largest deviation from the reference
 (Clarabel through MathematicalProgram, today's path) in the applied torque
-u_0, in the plan (c, c_inf) and in the cost.  Never asserted.
+u_0, in the plan (c, c_inf) and in the cost, and whether the back end may run
+in the loop (`cmd_drake.control.qp_solvers.LOOP_SOLVERS`: those within 1e-6;
+the others are benchmark-only).  Never asserted.  The preset's QP is solved
+hard first (`PreviewMpcSettings.hard_first`), so a softened step is two solves.
 
     python benchmarks/bench_mpc.py [--nc 10 28] [--solvers clarabel daqp proxsuite osqp_direct osqp]
 """
@@ -18,7 +22,7 @@ import time
 
 import numpy as np
 
-from cmd_drake.control.qp_solvers import SOLVERS, solver_available
+from cmd_drake.control.qp_solvers import LOOP_SOLVERS, SOLVERS, solver_available
 from cmd_drake.diagram import build, simulate
 from cmd_drake.scenario import load_scenario
 from cmd_drake.systems.mpc import MpcQp
@@ -48,8 +52,9 @@ def measure(design, thetas, name, reference):
     times, fails, du, dz, dJ = [], 0, 0.0, 0.0, 0.0
     nplan = design.slices["s"].start
     for th, ref in zip(thetas, reference):
-        ok, z, J, wall, _ = qp.solve(th)
-        times.append(wall)
+        t0 = time.process_time()
+        ok, z, J, _, _ = qp.solve(th)
+        times.append(time.process_time() - t0)
         if not ok:
             fails += 1
             continue
@@ -82,15 +87,16 @@ def main(argv=None):
         for th in thetas:
             ok, z, J, _, _ = ref_qp.solve(th)
             reference.append((z, J) if ok else None)
-        print("| solver | median (ms) | p99 (ms) | max (ms) | failed | max dev. u_0 (N m) "
-              "| max dev. c, c_inf | max rel. dev. J |")
-        print("|---|---:|---:|---:|---:|---:|---:|---:|")
+        print("| solver | in the loop | median (ms) | p99 (ms) | max (ms) | failed "
+              "| max dev. u_0 (N m) | max dev. c, c_inf | max rel. dev. J |")
+        print("|---|---|---:|---:|---:|---:|---:|---:|---:|")
         for name in args.solvers:
             if not solver_available(name):
-                print(f"| {name} | not installed | | | | | | |")
+                print(f"| {name} | | not installed | | | | | | |")
                 continue
             m = measure(design, thetas, name, reference)
-            print(f"| {name} | {m['median']:.3f} | {m['p99']:.3f} | {m['max']:.3f} | "
+            where = "yes" if name in LOOP_SOLVERS else "benchmark-only"
+            print(f"| {name} | {where} | {m['median']:.3f} | {m['p99']:.3f} | {m['max']:.3f} | "
                   f"{m['fails']} | {m['du']:.1e} | {m['dz']:.1e} | {m['dJ']:.1e} |", flush=True)
 
 

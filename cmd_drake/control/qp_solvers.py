@@ -194,7 +194,10 @@ class DaqpQp:
         ok = flag >= 1
         it = int(info.get("iterations", -1))
         if not ok:
-            self._ready = False  # start afresh next time
+            # Start afresh next time, except after a proven infeasibility (flag
+            # -1, the hard-first QP's usual answer while recovering): the
+            # setup and factorisation of H stay valid.
+            self._ready = flag == -1
             return QpResult(False, None, math.nan, wall, it, 0)
         lam = np.asarray(info.get("lam", []))
         return QpResult(True, np.array(z, dtype=float), float(fval), wall, it,
