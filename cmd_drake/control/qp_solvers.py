@@ -32,12 +32,12 @@ Only those that agree with the reference to 1e-6 (applied torque u_0 and plan
 c, c_inf) on the QPs the closed loop generates: `LOOP_SOLVERS` (``clarabel``,
 ``daqp``; `tests.test_mpc_scenarios` checks it on QPs of real closed-loop
 runs).  The others are `BENCHMARK_ONLY`: `benchmarks/bench_mpc.py` measures
-and prints their disagreement.  They miss 1e-6 however tuned: on the thesis
-preset's QP (slack weights 1e-5 .. 1e5, i.e. a Hessian condition number near
-1e10) ADMM (OSQP) and the proximal method (ProxQP) need thousands of
-iterations for 1e-6 and stop "inaccurate" at their iteration cap, and OSQP's
-polishing (an active-set refinement, which does reach 1e-8 when it succeeds)
-fails on those same hard steps.
+and prints their disagreement.  At the settings tried they miss 1e-6: on the
+thesis preset's QP (slack weights 1e-5 .. 1e5) ADMM (OSQP, eps 1e-6 and 1e-9,
+polished, up to 20000 iterations) and the proximal method (ProxQP, eps 1e-9,
+4000 iterations) stop short of their tolerance on the hard steps, and OSQP's
+polishing (an active-set refinement, which reaches 1e-7 where it succeeds)
+fails on those same steps.
 """
 
 from __future__ import annotations
@@ -58,9 +58,10 @@ SOLVERS = {"clarabel": "drake", "osqp": "drake", "daqp": "daqp", "proxsuite": "p
 #: Back ends the closed loop may use: they agree with the reference to 1e-6.
 LOOP_SOLVERS = ("clarabel", "daqp")
 #: The others, benchmark-only, with why (measured by benchmarks/bench_mpc.py on
-#: 627 closed-loop QPs, n_c = 10; BENCHMARKS.md).
+#: 627 closed-loop QPs, n_c = 10; BENCHMARKS.md; proxsuite and osqp_direct in an
+#: earlier run, before hard_first: their packages are not in this venv).
 BENCHMARK_ONLY = {
-    "osqp": "ADMM at eps 1e-6 is 4e-6 N m off in u_0 and 4e-5 in the plan; 4 of 627 QPs failed",
+    "osqp": "ADMM at eps 1e-6 is up to 1.5e-2 N m off the reference in u_0",
     "proxsuite": "1.4e-3 N m off in u_0; 8 of 627 QPs did not converge in 4000 iterations",
     "osqp_direct": "polished to 1e-7 where it converges, but 20 of 627 QPs stopped inaccurate",
 }
