@@ -36,7 +36,7 @@ from cmd_drake.control.mpc import (AGGRESSIVE_Q_DIAG, AGGRESSIVE_R, DEFAULT_LAMB
                                    MpcSettings, design_mpc)
 from cmd_drake.control.mpc_constraints import SLACK_SCHEMES
 from cmd_drake.control.mpc_preview import PreviewMpcSettings, design_preview_mpc
-from cmd_drake.control.qp_solvers import LOOP_SOLVERS, check_loop_solver
+from cmd_drake.control.qp_solvers import check_loop_solver
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.mpc import MpcController
@@ -52,7 +52,12 @@ FORMULATIONS = ("pseudo_reference", "c_inf")
 #: and vy, then shared" with n_i = 3, W = 1e-12, slack weights (1e4, 1e-5, 1e-5,
 #: 1e-5), shared (1e5, 1e5, 1e2, 1e2).  ``thesis_experimental``: the same with
 #: |tau| <= 0.08 N m, n_r = 12, R = 0.5 I (the thesis' experimental figure of
-#: eight also raised n_c to 12; set ``nc: 12`` for that).
+#: eight also raised n_c to 12; set ``nc: 12`` for that).  Both add two things
+#: that are ours, not the author's (README, "Output constraints"): ``hard_first``
+#: (the slacks held at zero unless that QP is infeasible) and ``output_margins``
+#: (0.01 rad, 0.01, 0.01 m/s, 0: the planned limits tightened by the measured
+#: error of the linear prediction on the nonlinear plant).  ``hard_first: false``
+#: with ``output_margins: [0, 0, 0, 0]`` is the author's controller.
 PRESETS = {
     "": dict(formulation="pseudo_reference", Q=list(AGGRESSIVE_Q_DIAG), R=AGGRESSIVE_R,
              rate_hz=DEFAULT_RATE_HZ, nc=DEFAULT_NC, torque_limit=DEFAULT_TORQUE_LIMIT,
@@ -154,7 +159,12 @@ class MpcControllerConfig(ControllerConfigBase):
     (linear, quadratic), ``offset_weight``, ``lambda_margin``.  ``solver``: one
     of `cmd_drake.control.qp_solvers.LOOP_SOLVERS` (``clarabel``, the reference
     MathematicalProgram path; ``daqp``): the back ends that agree with it to
-    1e-6; ``osqp``, ``proxsuite`` and ``osqp_direct`` are benchmark-only.  ``dual_mode``: skip the QP when its answer is known.
+    1e-6; ``osqp``, ``proxsuite`` and ``osqp_direct`` are benchmark-only.
+    ``dual_mode``: skip the QP when its answer is known.  ``c_inf`` also:
+    ``hard_first`` and ``output_margins`` (ours, not the thesis': the slacks
+    held at zero unless that is infeasible, and the planned output limits
+    tightened by the measured model error;
+    `cmd_drake.control.mpc_preview.PreviewMpcSettings`).
     """
 
     type: str = "mpc"

@@ -50,7 +50,8 @@ import numpy as np
 
 from cmd_drake.errors import ParameterError
 
-__all__ = ["QpResult", "HardFirstQp", "SOLVERS", "LOOP_SOLVERS", "BENCHMARK_ONLY", "check_loop_solver", "make_solver", "MathProgQp", "solver_available"]
+__all__ = ["QpResult", "HardFirstQp", "SOLVERS", "LOOP_SOLVERS", "BENCHMARK_ONLY",
+           "check_loop_solver", "make_solver", "MathProgQp", "solver_available"]
 
 #: Back-end names (module docstring) and the package each needs.
 SOLVERS = {"clarabel": "drake", "osqp": "drake", "daqp": "daqp", "proxsuite": "proxsuite",
