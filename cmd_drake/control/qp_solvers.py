@@ -173,22 +173,29 @@ class DaqpQp:
         self._ready = False
         self._daqp = daqp
         self.tolerance = tolerance
+        # Set up (H factorised) here, at the parameter theta = 0, rather than in
+        # the loop's first solve: that first setup took 24-31 ms of one control
+        # step (measured in the y step and the figure of eight).
+        self._setup(np.zeros(self.n), *self._bounds(qp.lb0, qp.ub0))
 
     def _bounds(self, lb, ub):
         return (np.concatenate([self._ub_box, _finite(ub)]),
                 np.concatenate([self._lb_box, _finite(lb)]))
 
+    def _setup(self, g, bu, bl):
+        self.model.setup(self.qp.H, g, self.qp.A, bu, bl)
+        s = self.model.settings
+        # 1e-9 left one closed-loop QP of the vy disturbance 2e-6 off the
+        # reference in the plan (a flat direction of the cost); 1e-12 agrees.
+        s["primal_tol"] = 1e-12
+        self.model.settings = s
+        self._ready = True
+
     def solve(self, g, lb, ub, guess=None) -> QpResult:
         bu, bl = self._bounds(lb, ub)
         t0 = time.perf_counter()
         if not self._ready:
-            self.model.setup(self.qp.H, np.asarray(g, float), self.qp.A, bu, bl)
-            s = self.model.settings
-            # 1e-9 left one closed-loop QP of the vy disturbance 2e-6 off the
-            # reference in the plan (a flat direction of the cost); 1e-12 agrees.
-            s["primal_tol"] = 1e-12
-            self.model.settings = s
-            self._ready = True
+            self._setup(np.asarray(g, float), bu, bl)
         else:
             self.model.update(f=np.asarray(g, float), bupper=bu, blower=bl)
         z, fval, flag, info = self.model.solve()
