@@ -312,6 +312,10 @@ class MpcControllerConfig(ControllerConfigBase):
         """
         settings = self.settings()
         try:
+            check_loop_solver(self.solver)
+        except ParameterError as e:
+            raise ScenarioError(f"controller.{e}") from None
+        try:
             design = cached_design(params, settings)
         except ParameterError as e:
             raise ScenarioError(f"controller.{e}") from None
