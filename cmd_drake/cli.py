@@ -2,7 +2,9 @@
 
 Subcommands::
 
-    cmd-drake run SCENARIO.yaml [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none] [--seed N] [--set KEY=VALUE]
+    cmd-drake --version
+    cmd-drake scenarios
+    cmd-drake run SCENARIO.yaml|NAME [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none] [--seed N] [--set KEY=VALUE]
     cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
     cmd-drake calibrate accelerometer|pendulum CSV --out FILE.yaml
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]
@@ -60,6 +62,8 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG,
         description="The Collinear Mecanum Drive (CMD) in Drake: run scenarios, show the "
                     "parameters, analyse the model.")
+    from cmd_drake import __version__
+    parser.add_argument("--version", action="version", version=f"{PROG} {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
 
@@ -70,7 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "scenarios also tracking.png and top_view.png), replay.html and "
                     "summary.json into DIR. Nothing is written if the run fails or is "
                     "interrupted (Ctrl-C: exit status 130).")
-    run.add_argument("scenario", metavar="SCENARIO.yaml", help="the scenario file")
+    run.add_argument("scenario", metavar="SCENARIO.yaml",
+                     help="the scenario file, or a bundled scenario's name (cmd-drake scenarios)")
     run.add_argument("--out", metavar="DIR", default=None,
                      help="output folder (default: out/<scenario name>)")
     run.add_argument("--duration", metavar="T", type=_positive_float, default=None,
@@ -130,7 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
         "graph", help="render a scenario's diagram graph as SVG (graphviz dot)",
         description="Build the scenario's closed loop and render Diagram.GetGraphvizString() "
                     "with graphviz 'dot -Tsvg'.")
-    graph.add_argument("scenario", metavar="SCENARIO.yaml")
+    graph.add_argument("scenario", metavar="SCENARIO.yaml", help="a file or a bundled name")
     graph.add_argument("--out", metavar="FILE.svg", default=None,
                        help="output file (default: the scenario path with .svg)")
 
@@ -166,6 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "larger --runs extends it.")
     from cmd_drake.campaign.command import add_arguments
     add_arguments(campaign, _positive_int)
+    from cmd_drake.scenarios_index import add_parser as add_scenarios_parser
+    add_scenarios_parser(sub)
     return parser
 
 
@@ -233,7 +240,8 @@ def _load_params(filename):
 
 def _cmd_run(args) -> int:
     from cmd_drake.scenario import load_scenario
-    scenario = load_scenario(args.scenario, overrides=args.overrides,
+    from cmd_drake.scenarios_index import resolve_scenario
+    scenario = load_scenario(resolve_scenario(args.scenario), overrides=args.overrides,
                              scenario_text=args.scenario_text)
     if args.duration is not None:
         scenario = scenario.replace(duration=args.duration)
@@ -330,7 +338,8 @@ def _cmd_graph(args) -> int:
     from cmd_drake.fileio import OutputPathError, check_output_file
     from cmd_drake.runner import render_graph
     from cmd_drake.scenario import load_scenario
-    scenario = load_scenario(args.scenario)
+    from cmd_drake.scenarios_index import resolve_scenario
+    scenario = load_scenario(resolve_scenario(args.scenario))
     out = Path(args.out) if args.out else Path(args.scenario).with_suffix(".svg")
     check_output_file(out, "--out" if args.out else "output file")  # before building
     try:
@@ -399,6 +408,11 @@ def _cmd_teleop(args) -> int:
     return 0 if s["upright"] else 1
 
 
+def _cmd_scenarios(args) -> int:
+    from cmd_drake.scenarios_index import run
+    return run(args)
+
+
 def _cmd_campaign(args) -> int:
     from cmd_drake.campaign.command import main as campaign
     return campaign(args)
@@ -406,7 +420,7 @@ def _cmd_campaign(args) -> int:
 
 _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate, "campaign": _cmd_campaign,
-             "teleop": _cmd_teleop}
+             "teleop": _cmd_teleop, "scenarios": _cmd_scenarios}
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):

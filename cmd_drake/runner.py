@@ -28,9 +28,10 @@ import numpy as np
 from cmd_drake.diagram import BuiltDiagram, RunResult, build, simulate  # noqa: F401
 from cmd_drake.errors import CmdError
 from cmd_drake.scenario import STATE_NAMES, Scenario, load_scenario
+from cmd_drake.scenarios_index import diagrams_dir
 
-REPO = Path(__file__).resolve().parents[1]
-DIAGRAMS = REPO / "diagrams"
+#: The bundled scenarios (the checkout's diagrams/, or cmd_drake/diagrams in a wheel).
+DIAGRAMS = diagrams_dir()
 
 
 def _recording_meshcat():

@@ -420,7 +420,7 @@ def read_scenario_text(filename) -> str:
 
 
 def load_scenario(filename=None, *, text=None, overrides: Sequence[str] = (),
-                  scenario_text: str = None) -> Scenario:
+                  scenario_text: str = None, base_dir=None) -> Scenario:
     """Load and validate a scenario from a YAML file or text.
 
     Parameters
@@ -432,6 +432,13 @@ def load_scenario(filename=None, *, text=None, overrides: Sequence[str] = (),
         ``KEY=VALUE`` strings applied over the file (``controller.R=10``).
     scenario_text : str, optional
         YAML merged over the file's fields.
+    base_dir : path, optional
+        What the file's relative paths (``reference.file``, the EKF's
+        calibration files: `cmd_drake.scenarios_index.PATH_FIELDS`) are
+        relative to (default: the file's folder; with ``text``, the current
+        directory).
+        Paths given in ``overrides`` and ``scenario_text`` stay relative to
+        the current directory.
 
     Raises
     ------
@@ -453,6 +460,11 @@ def load_scenario(filename=None, *, text=None, overrides: Sequence[str] = (),
                             f"{', '.join(_REQUIRED)})")
     if not isinstance(raw, dict):
         raise ScenarioError(f"{source}: the document must be a mapping of scenario fields")
+    folder = base_dir if base_dir is not None else (
+        Path(filename).parent if filename is not None else None)
+    if folder is not None:
+        from cmd_drake.scenarios_index import resolve_relative_paths
+        raw = resolve_relative_paths(raw, Path(folder))
     raw = apply_overrides(raw, overrides, scenario_text, source)
     return scenario_from_dict(raw, source)
 

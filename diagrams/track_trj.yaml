@@ -14,4 +14,4 @@ controller:
   R: 1000.0
 reference:
   type: trajectory
-  file: ../shared/data/trajectories/gap1.trj   # relative to the current directory (the repository root)
+  file: ../../shared/data/trajectories/gap1.trj   # relative to this file (diagrams/)

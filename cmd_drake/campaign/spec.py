@@ -148,9 +148,9 @@ class CampaignSpec:
     """A loaded, checked campaign (module docstring for the fields).
 
     ``base_text`` is the base scenario file's text, carried to the workers
-    with the spec (they need no access to the spec's folder; paths inside the
-    base scenario, e.g. calibration files, are taken from the worker's
-    working directory as for ``cmd-drake run``)."""
+    with the spec (they need no access to the spec's folder; relative paths
+    inside the base scenario, e.g. a ``.trj`` file, are taken from the base
+    file's folder, as for ``cmd-drake run``)."""
 
     name: str
     source: str
@@ -186,7 +186,8 @@ class CampaignSpec:
     def base_scenario(self):
         """The base `Scenario` (the base file with ``overrides``)."""
         from cmd_drake.scenario import load_scenario
-        return load_scenario(text=self.base_text, overrides=self.overrides)
+        return load_scenario(text=self.base_text, overrides=self.overrides,
+                             base_dir=Path(self.base).parent)
 
 
 # ----------------------------------------------------------------------------

@@ -248,8 +248,10 @@ class WaypointsReference(_TrajectoryReferenceMixin):
 class TrajectoryFileReference(_TrajectoryReferenceMixin):
     """``type: trajectory``: track a ``.trj`` file (`cmd_drake.planning.trajectory.load_trj`).
 
-    ``file``: the path; a relative path is taken from the current
-    directory.  ``settle_s``: time at rest
+    ``file``: the path; a relative path written in a scenario file is taken
+    from that file's folder (`cmd_drake.scenario.load_scenario`), otherwise
+    (``--set``, a config made in code) from the current directory.
+    ``settle_s``: time at rest
     appended after the file's last sample (the reference holds it anyway).
     ``walls``: optional, as for ``waypoints``.
     """
@@ -266,8 +268,8 @@ class TrajectoryFileReference(_TrajectoryReferenceMixin):
         _validate_walls(where, self.walls)
 
     def path(self) -> Path:
-        """The file's path (``~`` expanded; a relative path is relative to the
-        current directory)."""
+        """The file's path (``~`` expanded; a relative path left here is
+        relative to the current directory)."""
         return Path(self.file).expanduser()
 
     def _plan(self, params):
