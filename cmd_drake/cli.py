@@ -58,6 +58,7 @@ def _positive_float(text):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``cmd-drake`` argument parser (every subcommand)."""
     parser = _Parser(
         prog=PROG,
         description="The Collinear Mecanum Drive (CMD) in Drake: run scenarios, show the "

@@ -300,6 +300,7 @@ def render_all_graphs(directory=DIAGRAMS):
 
 
 def main(argv=None):
+    """``python -m cmd_drake.runner``: ``--render-graphs`` or run one scenario."""
     import argparse
     parser = argparse.ArgumentParser(
         prog="python -m cmd_drake.runner",

@@ -26,6 +26,8 @@ VOLATILE = ("wall_s", "worker", "traceback")
 
 
 def add_arguments(parser, positive_int):
+    """The ``cmd-drake campaign`` options on ``parser`` (``positive_int``: the CLI's
+    argparse type for counts)."""
     parser.add_argument("spec", metavar="SPEC.yaml", help="the campaign spec "
                         "(diagrams/campaigns/*.yaml)")
     parser.add_argument("--out", metavar="DIR", required=True,
@@ -86,6 +88,7 @@ def _cpus() -> int:
 
 
 def main(args) -> int:
+    """Run ``cmd-drake campaign`` with the parsed ``args``; returns the exit status."""
     from cmd_drake.campaign.spec import load_campaign
     from cmd_drake.fileio import check_output_dir
     _check_flags(args)

@@ -42,6 +42,7 @@ def wilson_interval(successes: int, n: int, z: float = 1.959963984540054):
 
 
 def replay_command(spec: CampaignSpec, out_dir, k: int) -> str:
+    """The command line that reruns run ``k`` of the campaign (``--only k``)."""
     return (f"cmd-drake campaign {shlex.quote(spec.source)} --out {shlex.quote(str(out_dir))} "
             f"--only {k}")
 
@@ -60,6 +61,7 @@ def _badness(record, worst_by):
 
 
 def worst_runs(records, spec: CampaignSpec, n=None):
+    """The ``n`` worst records (default ``spec.report.worst``) by ``spec.report.worst_by``."""
     n = spec.report.worst if n is None else n
     return sorted(records, key=lambda r: _badness(r, spec.report.worst_by))[:n]
 

@@ -138,6 +138,9 @@ class Success:
 
 @dataclass
 class ReportOptions:
+    """The spec's ``report:`` section: the plot's ``plane`` (two drawn quantities), how
+    many ``worst`` runs to list and the summary entry ``worst_by`` that ranks them."""
+
     plane: Tuple[str, str] = ("theta_p", "vy")
     worst: int = 10
     worst_by: str = "max_abs_theta_p_rad"

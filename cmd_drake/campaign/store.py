@@ -73,6 +73,8 @@ class FolderLock:
 
 
 def identity_record(spec: CampaignSpec) -> dict:
+    """The campaign folder's identity record: name, `CampaignSpec.identity`, files and
+    the fields that decide every run's record."""
     return {"name": spec.name, "identity": spec.identity(), "spec": spec.source,
             "base": spec.base, "fields": _json_safe(spec.results_fields())}
 

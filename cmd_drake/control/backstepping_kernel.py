@@ -126,12 +126,14 @@ def numerator(C, x):
 
 @njit(cache=True)
 def f_ss(c_n, c_d, theta):
+    """The steady-state lean ratio ``f_ss(theta)`` from its coefficients ``c_n``, ``c_d``."""
     b, _ = _basis(theta)
     return _dot(c_n, b) / _dot(c_d, b)
 
 
 @njit(cache=True)
 def df_dtheta(c_n, c_d, theta):
+    """``d f_ss / d theta`` (the quotient rule on `f_ss`)."""
     b, db = _basis(theta)
     n, d = _dot(c_n, b), _dot(c_d, b)
     return (_dot(c_n, db) * d - n * _dot(c_d, db)) / (d * d)

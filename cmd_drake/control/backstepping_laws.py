@@ -2,7 +2,7 @@
 
 Body-frame velocity (5.3).  The inner loop ``w3 = K_theta_p (theta_pr - theta_p)
 - K_dtheta_p dtheta_p`` (not here) drives theta_p to the internal reference
-theta_pr; the outer laws integrate ``(w1, w2, theta_pr)``:
+theta_pr; the outer laws integrate ``(w1, w2, theta_pr)``::
 
     dw1 = -Kw1 w1 + Kv (vxr - vx) (w1_max^2 - w1^2)^2                       (5.3.15)
     dw2 = -Kw2 w2 + Kdphi (dphir - dphi) (w2_max^2 - w2^2)^2                 (5.3.16)

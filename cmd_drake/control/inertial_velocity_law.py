@@ -31,7 +31,7 @@ as in 5.3.  Along the flow (inner loop converged: ``theta_p = theta_pr``,
 * d/dt of the first term is ``(d B / Q^2) dtheta_pr - (d / Q) dth_ss``,
   ``d = theta_pr - th_ss``.
 
-Choosing
+Choosing::
 
     du1 = -Kw1 u1 + Kv (vxr - vx) (a^2 - u1^2)^2
     dw1 = du1 + dvy dphi + vy w2                                      (5.4.13)

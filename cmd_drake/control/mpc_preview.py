@@ -23,7 +23,7 @@ ever)::
     r+     = D_r r                                      (shift, the last sample held)
 
 Infinite-horizon cost by the Lyapunov equation (6.1.13-6.1.20)
--------------------------------------------------------------
+--------------------------------------------------------------
 ``J = sum_{i>=0} |x_{i+1} - M_x r_{i+1}|_Q^2 + |u_i - M_u r_{i+1}|_R^2``.  ``Psi``
 has unit eigenvalues (``c_inf`` and the held reference), so the Lyapunov
 equation of ``Psi`` itself is singular; the author's code moves them to

@@ -19,7 +19,7 @@ in b; in p it is (4.6.6)
 
 Accelerometer kinematics (`specific_force`).  With ``r`` the mounting point in
 p relative to the b origin, ``omega = Omega`` above and the body-frame velocity
-``v = (vx, vy, dphi, dtheta_p)``, the point's inertial acceleration in p is
+``v = (vx, vy, dphi, dtheta_p)``, the point's inertial acceleration in p is::
 
     a_O = R_bp^T (dvx - dphi vy, dvy + dphi vx, 0)     (origin; d/dt(R v) = R(dv + w x v))
     alpha = d/dt Omega = (ddtheta_p, cos(theta_p) dtheta_p dphi + sin(theta_p) ddphi,

@@ -43,6 +43,7 @@ input ``reference`` (8), slots by mode (the rest is ignored):
     inertial_velocity: ``reference[4:7] = (dxr, dyr, dphir)`` (inertial frame);
     position: ``reference[0:3] = (xr, yr, phir)`` (the ``setpoint`` layout).
 output ``wheel_torques`` (n_w)
+    the torques (N m), held between updates.
 output ``law_state`` (6)
     ``(w1, w2, theta_pr, dxr, dyr, dphir)`` after the last update (the last
     three: the position mode's velocity reference, else 0).

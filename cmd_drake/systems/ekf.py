@@ -10,7 +10,7 @@ can be tapped on their own ports.  The scenario-level wiring is
 `cmd_drake.config.ekf.add_ekf_estimator`.
 
 Calibration (what the filter knows of the sensors' errors)
----------------------------------------------------------
+----------------------------------------------------------
 ``calibration = "given"``: the corrections of its `EkfParameters`.
 ``"ideal"``: the exact inverse of the run's drawn errors, read at
 initialization from the sensors' ``sensor_errors`` output (its

@@ -35,6 +35,7 @@ from cmd_drake.params import CmdParameters
 
 @TemplateSystem.define("CmdPlant_")
 def CmdPlant_(T):
+    """The `CmdPlant` template: the plant class for the scalar type ``T``."""
 
     class Impl(LeafSystem_[T]):
         """The CMD plant for scalar type T (see module docstring)."""

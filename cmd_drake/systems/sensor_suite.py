@@ -48,8 +48,7 @@ inputs
     ``state`` (8) and ``wheel_angles`` (n_w) of `CmdPlant`; ``wheel_torques``
     (n_w), the torques applied to the plant (the accelerometer's ``dv``);
     ``noise`` (``noise_block`` x (12 + n_w)), ``errors`` (above).
-outputs (held between samples, from discrete state: no direct feedthrough
-from the plant)
+outputs (held between samples, from discrete state: no direct feedthrough from the plant)
     ``measurements`` (n_w + 10): the readings and their time stamps in one
     vector, the input of `cmd_drake.systems.ekf.CmdEkf`; its fields
     (`measurement_layout`) are also outputs of their own, to tap:

@@ -1,0 +1,228 @@
+"""Every public name of cmd_drake has a docstring, and the API reference's
+scenario reference lists every YAML field of every scenario type.
+
+Public: a module, or a module-level class or function whose name does not
+start with ``_`` (read from the source with `ast`: no imports, fast).  Public
+methods of public classes are held to the same rule, except Drake's port
+accessors (``get_<name>_input_port`` / ``get_<name>_output_port``, documented by
+the system's Ports section), a `typing.Protocol`'s stubs (the protocol's
+docstring names its hooks) and overrides of a documented method of a
+cmd_drake base class; the methods that lacked one when this test was written
+are listed in ``tests/data/undocumented_methods.txt`` (a list that may only
+shrink: a method listed there that gains a docstring must leave it).
+"""
+
+import ast
+import re
+import sys
+import unittest
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGE = ROOT / "cmd_drake"
+KNOWN_METHODS = ROOT / "tests" / "data" / "undocumented_methods.txt"
+PORT_ACCESSOR = re.compile(r"^get_\w+_(input|output)_port$")
+
+
+def _trees():
+    for path in sorted(PACKAGE.rglob("*.py")):
+        yield path, ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+
+
+def _where(path, node=None) -> str:
+    return f"{path.relative_to(ROOT).as_posix()}:{node.lineno if node else 1}"
+
+
+def missing_docstrings():
+    """``(names, methods)``: the modules, classes and functions without a docstring,
+    and the public methods without one, each as ``path:line: kind qualified.name``
+    / ``path: Class.method``."""
+    names, methods = [], []
+    classes = {}   # class name -> (base names, {method: documented})
+    found = []
+    for path, tree in _trees():
+        module = ".".join(path.relative_to(ROOT).with_suffix("").parts)
+        if module.endswith(".__init__"):
+            module = module[:-len(".__init__")]
+        if not ast.get_docstring(tree):
+            names.append(f"{_where(path)}: module {module}")
+        for node in tree.body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) \
+                    and not node.name.startswith("_") and not ast.get_docstring(node):
+                names.append(f"{_where(path, node)}: function {module}.{node.name}")
+            if isinstance(node, ast.ClassDef):
+                bases = [b.id if isinstance(b, ast.Name) else getattr(b, "attr", "")
+                         for b in node.bases]
+                own = {}
+                for sub in node.body:
+                    if isinstance(sub, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                        own[sub.name] = bool(ast.get_docstring(sub))
+                classes.setdefault(node.name, (bases, own))
+                if node.name.startswith("_"):
+                    continue
+                if not ast.get_docstring(node):
+                    names.append(f"{_where(path, node)}: class {module}.{node.name}")
+                found.append((path, node, bases))
+
+    def documented_in_a_base(bases, method, seen=()):
+        for b in bases:
+            if b in classes and b not in seen:
+                base_bases, own = classes[b]
+                if own.get(method) or documented_in_a_base(base_bases, method, seen + (b,)):
+                    return True
+        return False
+
+    for path, node, bases in found:
+        if "Protocol" in bases:
+            continue
+        for sub in node.body:
+            if not isinstance(sub, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            if sub.name.startswith("_") or ast.get_docstring(sub) or \
+                    PORT_ACCESSOR.match(sub.name) or documented_in_a_base(bases, sub.name):
+                continue
+            methods.append(f"{path.relative_to(ROOT).as_posix()}: {node.name}.{sub.name}")
+    return names, methods
+
+
+def known_undocumented_methods():
+    """The methods listed in ``tests/data/undocumented_methods.txt``."""
+    if not KNOWN_METHODS.is_file():
+        return set()
+    return {line.strip() for line in KNOWN_METHODS.read_text().splitlines()
+            if line.strip() and not line.startswith("#")}
+
+
+class DocstringsTest(unittest.TestCase):
+
+    def test_every_public_module_class_and_function(self):
+        names, _ = missing_docstrings()
+        self.assertEqual(names, [], "\n" + "\n".join(
+            [f"{len(names)} public names without a docstring (write a numpydoc docstring):"]
+            + names))
+
+    def test_every_public_method_or_known(self):
+        _, methods = missing_docstrings()
+        known = known_undocumented_methods()
+        new = [m for m in methods if m not in known]
+        self.assertEqual(new, [], "\n" + "\n".join(
+            [f"{len(new)} public methods without a docstring (write one; port accessors "
+             f"get_*_input/output_port are exempt):"] + new))
+        gone = sorted(known - set(methods))
+        self.assertEqual(gone, [], "\n" + "\n".join(
+            ["documented or removed now: delete these lines from "
+             f"{KNOWN_METHODS.relative_to(ROOT)}:"] + gone))
+
+    def test_the_check_finds_what_it_should(self):
+        import tempfile
+        global PACKAGE
+        old = PACKAGE
+        with tempfile.TemporaryDirectory(dir=ROOT / "tests") as d:
+            pkg = Path(d) / "cmd_drake"
+            pkg.mkdir()
+            (pkg / "a.py").write_text('"""Doc."""\n\ndef f():\n    pass\n\n\ndef _g():\n    pass\n\n\n'
+                                      'class C:\n    """Doc."""\n\n    def m(self):\n        pass\n\n'
+                                      '    def get_x_output_port(self):\n        pass\n')
+            (pkg / "b.py").write_text("class D:\n    pass\n")
+            PACKAGE = pkg
+            try:
+                names, methods = missing_docstrings()
+            finally:
+                PACKAGE = old
+        rel = Path(d).relative_to(ROOT).as_posix()
+        self.assertEqual(sorted(n.split(": ", 1)[1] for n in names),
+                         ["class tests." + Path(d).name + ".cmd_drake.b.D",
+                          "function tests." + Path(d).name + ".cmd_drake.a.f",
+                          "module tests." + Path(d).name + ".cmd_drake.b"])
+        self.assertEqual(methods, [f"{rel}/cmd_drake/a.py: C.m"])
+
+
+class ScenarioReferenceTest(unittest.TestCase):
+    """docs/api's generated scenario reference has a row for every field of every
+    scenario section, controller, reference and estimator type (found here by
+    walking the registries and the dataclasses, independently of the generator)."""
+
+    @classmethod
+    def setUpClass(cls):
+        sys.path.insert(0, str(ROOT / "docs" / "api" / "_ext"))
+        try:
+            import cmd_drake_docs
+        finally:
+            sys.path.pop(0)
+        cls.docs = cmd_drake_docs
+        cls.rst = cmd_drake_docs.scenario_reference_rst()
+
+    def _table(self, title):
+        heading = f"``{title}``" if title else "Top level"
+        m = re.search(rf"^{re.escape(heading)}\n-+\n(.*?)(?=^\S[^\n]*\n-+\n|\Z)", self.rst,
+                      re.S | re.M)
+        self.assertIsNotNone(m, f"no table {heading!r} in the scenario reference")
+        return set(re.findall(r"^   \* - ``(\w+)``$", m.group(1), re.M))
+
+    def test_every_field_of_every_type(self):
+        import dataclasses
+
+        from cmd_drake.config import CONTROLLERS, ESTIMATORS, REFERENCES
+        from cmd_drake.scenario import Scenario, _simulator_schema
+        top = {f.name for f in dataclasses.fields(Scenario)}
+        self.assertEqual(self._table(""), top)
+        checked = len(top)
+        for kind, registry in (("controller", CONTROLLERS), ("reference", REFERENCES),
+                               ("estimator", ESTIMATORS)):
+            self.assertTrue(registry, kind)
+            for name, cls in registry.items():
+                with self.subTest(kind=kind, type=name):
+                    fields = {f.name for f in dataclasses.fields(cls)
+                              if not f.name.startswith("_")}
+                    self.assertEqual(self._table(f"{kind} (type: {name})"), fields)
+                    checked += len(fields)
+        for title, cls in (("plant", Scenario.__dataclass_fields__["plant"].default_factory()),
+                           ("simulator", _simulator_schema())):
+            names = ({f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls)
+                     else {f.name for f in cls.__fields__})
+            self.assertEqual(self._table(title), names)
+            checked += len(names)
+        self.assertGreater(checked, 150)
+
+    def test_nested_sections(self):
+        import dataclasses
+        for section, cls, _, rows in self.docs.scenario_tables():
+            with self.subTest(section=section):
+                for f in rows:
+                    nested = self.docs._nested_class(f.type) if not isinstance(f.type, str) \
+                        else None
+                    if nested is None or not dataclasses.is_dataclass(nested):
+                        continue
+                    sub = f"{section}.{f.name}" if section else f.name
+                    # the top level's model: has plant's fields, ekf: the estimator's
+                    sub = {"model": "plant", "ekf": "estimator (type: ekf)"}.get(sub, sub)
+                    if self.docs._is_list(f.type):
+                        sub += "[i]"
+                    fields = {g.name for g in dataclasses.fields(nested)
+                              if not g.name.startswith("_")}
+                    self.assertEqual(self._table(sub), fields, sub)
+
+    def test_types_defaults_units(self):
+        rows = {f.name: f for s, _, _, fs in self.docs.scenario_tables() if s == "" for f in fs}
+        self.assertEqual(rows["duration"].default, "required")
+        self.assertEqual(rows["duration"].unit, "s")
+        self.assertEqual(rows["log_rate_hz"].default, "100.0")
+        self.assertEqual(rows["log_rate_hz"].unit, "Hz")
+        plant = {f.name: f for s, _, _, fs in self.docs.scenario_tables() if s == "plant"
+                 for f in fs}
+        self.assertEqual((plant["r_w"].unit, plant["r_w"].default), ("m", "0.02975"))
+        self.assertEqual(plant["I_pbx"].unit, "kg m^2")
+        self.assertEqual(self.docs.type_text(rows["model"].type),
+                         "mapping (CmdParameters) or null")
+
+    def test_bars_are_escaped_outside_literals(self):
+        lines = ["max |theta_p| < ``|x|``", "", "====  ====", "a |x|  b", "====  ====", "",
+                 "| a line block"]
+        out = self.docs.escape_bars(lines)
+        self.assertEqual(out[0], "max \\|theta_p\\| < ``|x|``")
+        self.assertEqual(out[3], "a \u2223x\u2223  b")   # same width inside a simple table
+        self.assertEqual(out[6], "| a line block")
+
+
+if __name__ == "__main__":
+    unittest.main()
