@@ -103,7 +103,7 @@ def run(seconds=1.0, n_w=4, rounds=5):
     ]
     best = [0.0] * len(methods)
     for _ in range(rounds):
-        for k, (name, fn, samples) in enumerate(methods):
+        for k, (_name, fn, samples) in enumerate(methods):
             best[k] = max(best[k], _rate(fn, samples, seconds / rounds))
     return [(m[0], rate) for m, rate in zip(methods, best)], agreement
 

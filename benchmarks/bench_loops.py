@@ -155,7 +155,7 @@ def profile(names, top):
         print(f"\n{LOOPS[name][0]} ({scenario.duration:g} s simulated; {total / scenario.duration * 1e3:.1f} "
               f"ms of profiled time per simulated s)")
         print(f"  {'function':58s} {'calls/sim s':>11s} {'us/call':>8s} {'ms/sim s':>9s}")
-        for (file, line, func), (cc, nc, tt, ct, _) in rows:
+        for (file, line, func), (_cc, nc, tt, _ct, _) in rows:
             where = f"{Path(file).name}:{line}({func})" if line else func
             if nc == 1:  # AdvanceTo's own time: the framework (integrator, events, ports)
                 print(f"  {where[:58]:58s} {'-':>11s} {'-':>8s} {tt / scenario.duration * 1e3:9.2f}")

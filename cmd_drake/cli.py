@@ -4,7 +4,8 @@ Subcommands::
 
     cmd-drake --version
     cmd-drake scenarios
-    cmd-drake run SCENARIO.yaml|NAME [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none] [--seed N] [--set KEY=VALUE]
+    cmd-drake run SCENARIO.yaml|NAME [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
+                  [--seed N] [--set KEY=VALUE]
     cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
     cmd-drake calibrate accelerometer|pendulum CSV --out FILE.yaml
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]

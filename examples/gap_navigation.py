@@ -112,4 +112,4 @@ if __name__ == "__main__":
         raise SystemExit(main())
     except CmdError as e:  # e.g. --torque-limit 0: one line, as cmd-drake prints it
         print(f"{Path(sys.argv[0]).name}: error: {' '.join(str(e).split())}", file=sys.stderr)
-        raise SystemExit(2)
+        raise SystemExit(2) from None

@@ -186,7 +186,7 @@ class ScenarioReferenceTest(unittest.TestCase):
 
     def test_nested_sections(self):
         import dataclasses
-        for section, cls, _, rows in self.docs.scenario_tables():
+        for section, _cls, _, rows in self.docs.scenario_tables():
             with self.subTest(section=section):
                 for f in rows:
                     nested = self.docs._nested_class(f.type) if not isinstance(f.type, str) \

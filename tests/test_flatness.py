@@ -99,7 +99,7 @@ class TestSingularity(unittest.TestCase):
         print(f"  singular yaw rate (h_cm = 0.072): {w72:.4f} rad/s")
 
     def test_denominator_vanishes_there(self):
-        for n, kw in LAYOUTS.items():
+        for kw in LAYOUTS.values():
             fm = FlatModel(CmdParameters.prototype(**kw))
             for r in fm.singular_yaw_rates():
                 self.assertAlmostEqual(float(fm.denominator_ratio(r)), 0.0, delta=1e-12)

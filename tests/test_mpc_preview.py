@@ -266,7 +266,7 @@ class SolverTest(unittest.TestCase):
                 self.skipTest(f"{name} is not installed (pip install {name})")
             with self.subTest(solver=name):
                 q = MpcQp(d, name)
-                for th, (ok0, z0, J0, _, _) in zip(self.thetas, refs):
+                for th, (_ok0, z0, J0, _, _) in zip(self.thetas, refs):
                     ok, z, J, _, _ = q.solve(th)
                     self.assertTrue(ok)
                     # The applied torque, the plan (c, c_inf) and the cost to 1e-6;

@@ -456,7 +456,7 @@ class TestGyroscope(unittest.TestCase):
         with self.assertRaisesRegex(ParameterError, "noise_std"):
             load_typed(GyroscopeParameters, text="noise_std: -3\n")
         # the per-sensor seed is gone: the run's seed is the Context's
-        with self.assertRaises(Exception):
+        with self.assertRaisesRegex(ParameterError, r"^seed: .*unknown"):
             load_typed(GyroscopeParameters, text="seed: 4\n")
 
 

@@ -439,7 +439,8 @@ class TestPlots(unittest.TestCase):
                 img = mpimg.imread(out)
                 self.assertGreater(img.shape[0], 300)
                 self.assertGreater(float(img[..., :3].std()), 0.05)  # not blank
-            self.assertEqual(sorted(os.listdir(d)), ["path.png", "plots", "states.png", "states_T.png", "target.png"])
+            self.assertEqual(sorted(os.listdir(d)),
+                             ["path.png", "plots", "states.png", "states_T.png", "target.png"])
         with self.assertRaisesRegex(ScenarioError, "x:"):
             plots.plot_states(t, x[:, :7], "/tmp/never.png")
         with self.assertRaisesRegex(ScenarioError, "limit"):

@@ -244,7 +244,7 @@ def _run_local(spec, todo, sink, bar, workers, recycle_every):
             if broken:
                 # A worker died: every run in flight is lost with the pool.
                 breaks += 1
-                for fut, k in in_flight.items():
+                for k in in_flight.values():
                     queue.appendleft(k)
                 in_flight.clear()
                 _stop_pool(pool, kill=True)

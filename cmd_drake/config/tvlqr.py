@@ -24,7 +24,8 @@ class TvlqrControllerConfig(ControllerConfigBase):
     states and feed-forward torques).  ``Q``: the diagonal over the 11 error
     states of (7.2.1) (default: the author's ``blkdiag(I2, 0.01, I2, 0.01,
     0_5)``); ``R``: ``R I`` (default 1000); ``method``: ``finite_horizon``
-    (default), ``continuous`` or ``frozen`` (`cmd_drake.control.tvlqr`); ``rate_hz`` (500), ``design_rate_hz`` (100) and
+    (default), ``continuous`` or ``frozen`` (`cmd_drake.control.tvlqr`);
+    ``rate_hz`` (500), ``design_rate_hz`` (100) and
     ``torque_limit`` (N m, default 0.1845: the prototype's 5 A motor
     controllers, ``params.motor.controller_torque_limit``).
     """

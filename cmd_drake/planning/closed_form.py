@@ -154,7 +154,7 @@ def qr_nullspace_solve(problem, T):
         except np.linalg.LinAlgError:
             raise ScenarioError(
                 "vertices: the problem is under-constrained (the cost has a flat "
-                "direction); fix more derivatives at the first and last vertex")
+                "direction); fix more derivatives at the first and last vertex") from None
         if np.min(np.diag(cho[0])) ** 2 <= 1e-12 * np.max(np.abs(np.diag(H_N))):
             raise ScenarioError(
                 "vertices: the problem is under-constrained (the cost has a flat "

@@ -87,7 +87,8 @@ class TrapezoidalLimits:
             try:
                 v = float(value)
             except (TypeError, ValueError):
-                raise ScenarioError(f"{where}.{name}: must be a positive number, got {value!r}")
+                raise ScenarioError(f"{where}.{name}: must be a positive number, "
+                                    f"got {value!r}") from None
             if math.isnan(v) or v <= 0 or v == -math.inf:
                 raise ScenarioError(f"{where}.{name}: must be positive, got {value!r}")
             if name in ("v_max", "a_max") and math.isinf(v):
@@ -108,7 +109,7 @@ def _as_limits(limits) -> TrapezoidalLimits:
         values = [float(x) for x in limits]
     except (TypeError, ValueError):
         raise ScenarioError(f"limits: must be TrapezoidalLimits or (v_max, a_max, dphi_max, "
-                            f"ddphi_max), got {limits!r}")
+                            f"ddphi_max), got {limits!r}") from None
     if len(values) not in (2, 4):
         raise ScenarioError(f"limits: need (v_max, a_max[, dphi_max, ddphi_max]), "
                             f"got {len(values)} values")
@@ -119,7 +120,8 @@ def _as_waypoints(waypoints) -> np.ndarray:
     try:
         W = np.asarray(waypoints, dtype=float)
     except (TypeError, ValueError):
-        raise ScenarioError(f"waypoints: must be an (n, 3) array of (x, y, phi), got {waypoints!r}")
+        raise ScenarioError(f"waypoints: must be an (n, 3) array of (x, y, phi), "
+                            f"got {waypoints!r}") from None
     if W.ndim != 2 or W.shape[1] not in (2, 3):
         raise ScenarioError(f"waypoints: must have shape (n, 3) (x, y, phi), got {W.shape}")
     if W.shape[0] < 2:

@@ -79,7 +79,8 @@ def _finite_vector(value, name, dim=None):
     try:
         a = np.atleast_1d(np.asarray(value, dtype=float))
     except (TypeError, ValueError):
-        raise ScenarioError(f"{name}: must be a number or a 1-D array of numbers, got {value!r}")
+        raise ScenarioError(f"{name}: must be a number or a 1-D array of numbers, "
+                            f"got {value!r}") from None
     if a.ndim != 1:
         raise ScenarioError(f"{name}: must be a number or a 1-D array, got shape {a.shape}")
     if dim is not None and a.shape[0] != dim:
@@ -107,7 +108,7 @@ class Vertex:
         try:
             self.time = float(time)
         except (TypeError, ValueError):
-            raise ScenarioError(f"vertex.time: must be a number, got {time!r}")
+            raise ScenarioError(f"vertex.time: must be a number, got {time!r}") from None
         if not math.isfinite(self.time):
             raise ScenarioError(f"vertex.time: must be finite, got {time!r}")
         pos = _finite_vector(position, "vertex.position")

@@ -115,7 +115,7 @@ def optimize_segment_times(problem: PolynomialOptimization, K_t: float | None = 
     s = np.log(T0)
     F, grad, sol, g = evaluate(s)
     step, converged, it = 1e-2, False, 0
-    for it in range(1, max_iterations + 1):
+    for it in range(1, max_iterations + 1):  # noqa: B007  (the count is returned)
         if np.max(np.abs(grad)) <= tolerance * abs(F):
             converged = True
             break

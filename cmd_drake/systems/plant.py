@@ -48,7 +48,7 @@ def CmdPlant_(T):
             self.model = CmdModel(params)
             n = params.n_w
             self.n_w = n
-            self._is_float = T == float
+            self._is_float = T is float
             if self._is_float:  # the compiled derivative's arguments
                 self._pack = self.model.kernel_pack
                 self._n_x = 8 + (n if wheel_angles else 0)
