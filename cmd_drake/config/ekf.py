@@ -82,8 +82,8 @@ class EkfEstimatorConfig:
     encoders, gyroscope, accelerometer :
         The sensor models (`cmd_drake.systems.sensors`).
     accelerometer_calibration : str or None
-        A YAML written by ``cmd-drake calibrate accelerometer`` (path relative
-        to the working directory): the simulated accelerometer takes its bias,
+        A YAML written by ``cmd-drake calibrate accelerometer`` (a relative
+        path is relative to the scenario file): the simulated accelerometer takes its bias,
         scale and misalignment from it (the prototype's measured errors) and
         the filter corrects with it.
     pendulum_calibration : str or None
