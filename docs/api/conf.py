@@ -2,7 +2,7 @@
 
 Build (from the repository root; ``pip install -e ".[docs]"`` first)::
 
-    python -m sphinx -W --keep-going -b html docs/api out/docs
+    python -m sphinx -W --keep-going -E -b html docs/api out/docs
 
 ``_ext/cmd_drake_docs.py`` generates the scenario reference, the conventions
 page and one page per room into ``_generated/`` when the build starts.
