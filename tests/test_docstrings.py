@@ -215,6 +215,12 @@ class ScenarioReferenceTest(unittest.TestCase):
         self.assertEqual(self.docs.type_text(rows["model"].type),
                          "mapping (CmdParameters) or null")
 
+    def test_every_module_is_on_a_room_page(self):
+        listed = {m for room in self.docs.ROOMS for m in self.docs.room_modules(room)}
+        missing = sorted(set(self.docs.all_modules()) - listed - self.docs.UNLISTED)
+        self.assertEqual(missing, [], "modules on no page of the API reference: add their "
+                                      "room (a glob) to ROOMS in docs/api/_ext/cmd_drake_docs.py")
+
     def test_bars_are_escaped_outside_literals(self):
         lines = ["max |theta_p| < ``|x|``", "", "====  ====", "a |x|  b", "====  ====", "",
                  "| a line block"]

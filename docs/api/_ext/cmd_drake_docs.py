@@ -57,8 +57,9 @@ ROOMS = {
                       ["visualization/*.py"]),
 }
 
-#: Modules that no room lists on purpose (the package's own plumbing).
-UNLISTED = {"cmd_drake.__main__", "cmd_drake._lazy"}
+#: Modules that no room lists on purpose: the package itself (on the index page)
+#: and its own plumbing.
+UNLISTED = {"cmd_drake", "cmd_drake.__main__", "cmd_drake._lazy"}
 
 #: Units of fields whose name says it by the package's conventions (SI, radians),
 #: used only when neither the field's metadata nor its description gives one.
