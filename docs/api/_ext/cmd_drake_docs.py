@@ -496,35 +496,25 @@ def _md_inline(text: str) -> str:
             out.append("``" + p[1:-1] + "``")
         else:
             out.append(re.sub(r"(?<![\\*])\*(?!\*)", r"\\*", p))
-    return "\\ ".join(out) if False else "".join(out)
+    return "".join(out)
+
+
+def _module_name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
 def room_modules(room: str):
-    """The module names of a room (`ROOMS`), found on disk."""
-    package = ROOT / "cmd_drake"
-    names = []
-    for pattern in ROOMS[room][2]:
-        for path in sorted(package.glob(pattern)):
-            rel = path.relative_to(ROOT).with_suffix("")
-            parts = list(rel.parts)
-            if parts[-1] == "__init__":
-                parts = parts[:-1]
-            names.append(".".join(parts))
-    # a room's package first
-    return sorted(dict.fromkeys(names), key=lambda n: (n.count(".") > 1 and
-                                                       not n.endswith(room), n))
+    """The module names of a room (`ROOMS`), found on disk, in the globs' order (a
+    package's ``__init__`` sorts first)."""
+    names = [_module_name(p) for pattern in ROOMS[room][2]
+             for p in sorted((ROOT / "cmd_drake").glob(pattern))]
+    return list(dict.fromkeys(names))
 
 
 def all_modules():
     """Every module of the package (``cmd_drake.x.y``)."""
-    package = ROOT / "cmd_drake"
-    out = []
-    for path in sorted(package.rglob("*.py")):
-        parts = list(path.relative_to(ROOT).with_suffix("").parts)
-        if parts[-1] == "__init__":
-            parts = parts[:-1]
-        out.append(".".join(parts))
-    return out
+    return [_module_name(p) for p in sorted((ROOT / "cmd_drake").rglob("*.py"))]
 
 
 def room_rst(room: str) -> str:
