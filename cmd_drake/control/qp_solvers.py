@@ -328,6 +328,8 @@ class HardFirstQp:
         self.softened = False
 
     def solve(self, g, lb, ub, guess=None) -> QpResult:
+        """Solve with every slack held at zero; only if that is infeasible, solve the
+        softened QP. ``softened`` records which of the two answered."""
         r = self.hard.solve(g, lb, ub, guess)
         self.softened = not r.ok
         if r.ok:

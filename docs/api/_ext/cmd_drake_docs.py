@@ -53,6 +53,9 @@ ROOMS = {
              "validation.py", "errors.py"]),
     "campaign": ("Campaigns", "Many seeded runs: spec, draws, ledger, engines, report.",
                  ["campaign/*.py"]),
+    "design": ("Design analysis and co-design",
+               "Layouts of the CMD (thesis 3.3): accelerations, sets, power, optimisation.",
+               ["design/*.py"]),
     "visualization": ("Visualisation", "Meshcat, replays and plots.",
                       ["visualization/*.py"]),
 }
