@@ -126,7 +126,7 @@ class _WheelTorqueBlock(LeafSystem):
         tickets = {self.input_port_ticket(p.get_index())
                    for p in (self._command_port, self._state_port, self._wheel_port)}
         self._output_port = self.DeclareVectorOutputPort(
-            out_name, n, self._calc, prerequisites_of_calc=tickets)
+            out_name, n, self._bind_calc(), prerequisites_of_calc=tickets)
 
     def relative_motion(self, x, wheel_angles):
         """``(theta_e, dtheta_e)``: wheel angles and rates relative to the body."""
@@ -141,9 +141,17 @@ class _WheelTorqueBlock(LeafSystem):
                      np.asarray(wheel_angles, dtype=float), self._packed, out)
         return out
 
-    def _calc(self, context, output):   # the kernel writes the output's own storage
-        self._kernel(self._command_port.Eval(context), self._state_port.Eval(context),
-                     self._wheel_port.Eval(context), self._packed, output.get_mutable_value())
+    def _bind_calc(self):
+        """The output callback, its ports and the packed model bound once: one
+        compiled call writing the output's own storage, no attribute look-ups."""
+        command, state, wheel = (p.Eval for p in (self._command_port, self._state_port,
+                                                  self._wheel_port))
+        kernel, packed = self._kernel, self._packed
+
+        def calc(context, output):
+            kernel(command(context), state(context), wheel(context), packed,
+                   output.get_mutable_value())
+        return calc
 
     def get_torque_command_input_port(self):
         return self._command_port

@@ -111,15 +111,15 @@ class CmdEkf(LeafSystem):
         self._seed_port = self.DeclareVectorInputPort("calibration_seed", 1)
         self._index = self.DeclareDiscreteState(core.initial_state(initial_state))
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_update)
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._bind_update())
         self._declare_outputs()
 
     def _declare_outputs(self):
         index, L = self._index, self.core.layout
 
-        def calc_estimate(context, output):   # `EkfCore.estimate`, compiled
-            _ekf_estimate(context.get_discrete_state(index).value(), context.get_time(), True,
-                          output.get_mutable_value())
+        def calc_estimate(context, output, estimate=_ekf_estimate):   # `EkfCore.estimate`
+            estimate(context.get_discrete_state(index).value(), context.get_time(), True,
+                     output.get_mutable_value())
 
         # the logged outputs pick their entries of s with one index array each
         # (`EkfCore.covariance`'s diagonal, `EkfCore.diagnostics`)
@@ -178,19 +178,25 @@ class CmdEkf(LeafSystem):
         L = self.core.layout
         s[L.b_p], s[L.b_q] = fitted.initial_bias
 
-    def _on_update(self, context, discrete_state):
-        # discrete_state holds a copy of the current state: update it in place,
-        # one compiled call (`cmd_drake.estimation.kernels.ekf_update`): the
-        # command read now is held for the next step, the one read at the
-        # previous update was in effect when the held sample was taken
-        s = discrete_state.get_mutable_value(self._index)
-        core = self.core
-        if self._torque_port.HasValue(context):
-            _ekf_update(s, self._meas_port.Eval(context), self._torque_port.Eval(context), True,
-                        core._kc, core.W, core._pack)
-        else:
-            _ekf_update(s, self._meas_port.Eval(context), core._no_tau, False, core._kc, core.W,
-                        core._pack)
+    def _bind_update(self):
+        """The periodic update as one callback, its ports, arrays and constants
+        bound once (no attribute look-ups per step)."""
+        core, index = self.core, self._index
+        meas, torque, has_torque = (self._meas_port.Eval, self._torque_port.Eval,
+                                    self._torque_port.HasValue)
+        kc, W, pack, no_tau, update = core._kc, core.W, core._pack, core._no_tau, _ekf_update
+
+        def on_update(context, discrete_state):
+            # discrete_state holds a copy of the current state: update it in
+            # place, one compiled call (`cmd_drake.estimation.kernels.ekf_update`):
+            # the command read now is held for the next step, the one read at
+            # the previous update was in effect when the held sample was taken
+            s = discrete_state.get_mutable_value(index)
+            if has_torque(context):
+                update(s, meas(context), torque(context), True, kc, W, pack)
+            else:
+                update(s, meas(context), no_tau, False, kc, W, pack)
+        return on_update
 
     # -- ports ---------------------------------------------------------------
     def get_measurements_input_port(self):

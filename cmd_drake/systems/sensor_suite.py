@@ -360,7 +360,9 @@ class SensorSuite(SensorModels, LeafSystem):
         self._i_meas = self.DeclareDiscreteState(M.size)
         self._i_book = self.DeclareDiscreteState(self.book_layout.size)
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._on_sample)
+        # without faults, the periodic sample is one bound callback (`_bind_sample`)
+        self.DeclarePeriodicDiscreteUpdateEvent(
+            self.period, 0.0, self._bind_sample() if self.faults.empty else self._on_sample)
         self._meas_out = self.DeclareStateOutputPort("measurements", self._i_meas)
         xd = {self.xd_ticket()}
 
@@ -436,6 +438,31 @@ class SensorSuite(SensorModels, LeafSystem):
                                  book[off + v.start:off + v.stop])
             if not fresh:
                 meas[M.t_encoders] = t_enc
+
+    def _bind_sample(self):
+        """`_store` of a periodic sample without faults as one callback, its
+        ports, arrays and constants bound once: per sample the block's noise
+        slot, one compiled call (`cmd_drake.estimation.kernels.sensor_sample`)
+        and no attribute look-ups (benchmarks/BENCHMARKS.md, "Speed of the
+        estimation loops")."""
+        i_meas, i_book = self._i_meas, self._i_book
+        state, wheel, torque, noise = (p.Eval for p in (
+            self._state_port, self._wheel_port, self._torque_port, self._noise_port))
+        has_noise, no_noise, no_step = self._noise_port.HasValue, self._no_noise, self._no_step
+        block, size, kc, pack = self.noise_block, self.noise_layout.size, self._kc, self._pack
+        count, start, sample = _NOISE_COUNT, _NOISE, _sensor_sample
+
+        def on_sample(context, discrete_state):
+            book = discrete_state.get_mutable_value(i_book)
+            k = int(book[count]) + 1
+            slot = k % block
+            if slot == 0:
+                book[start:] = noise(context) if has_noise(context) else no_noise
+            book[count] = k
+            sample(context.get_time(), state(context), wheel(context), torque(context), book,
+                   start + slot * size, False, no_step, kc, pack,
+                   discrete_state.get_mutable_value(i_meas))
+        return on_sample
 
     def _on_initialize(self, context, discrete_state):
         e = self.errors_in(context)

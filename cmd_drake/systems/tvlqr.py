@@ -8,10 +8,10 @@ Controller
 `TvlqrController` is a discrete LeafSystem (default 500 Hz).  Its discrete
 state holds the held torques and the three world-frame integrals ``I``
 (forward Euler, updated after the torque is computed).  Per step it reads
-three ports, looks the gain up by index (``k = round((t - t_0) / T)``,
-clamped to the grid; after ``t_f`` the last gain) and makes one call of the
-compiled `cmd_drake.control.kernels.tvlqr_step` (error, gain product,
-saturation and the integrals' Euler step).
+three ports and makes one call of the compiled
+`cmd_drake.control.kernels.tvlqr_update`: the gain looked up by index (``k =
+round((t - t_0) / T)``, clamped to the grid; after ``t_f`` the last gain),
+the error, gain product, saturation and the integrals' Euler step.
 """
 
 
@@ -57,6 +57,7 @@ class TvlqrController(DiscreteTorqueController):
         self._last = len(design.times) - 1
         self._ff_port = self.DeclareVectorInputPort("feedforward", self.n_w)
         self._int_index = self.DeclareDiscreteState(3)
+        self._step = self._bind_update()
 
     def get_feedforward_input_port(self):
         return self._ff_port
@@ -68,18 +69,27 @@ class TvlqrController(DiscreteTorqueController):
                                         self._K[self._gain_index(t)], e, self.torque_limit), e
 
     def _gain_index(self, t):
-        k = int(round((t - self._t0) / self.period))
-        return 0 if k < 0 else (self._last if k > self._last else k)
+        return kernels.gain_index(float(t), self._t0, self.period, self._last)
+
+    def _bind_update(self):
+        """The update callback, its ports, arrays and constants bound once
+        (one compiled call per update, no attribute look-ups)."""
+        state, reference, ff = (p.Eval for p in (self._state_port, self._reference_port,
+                                                 self._ff_port))
+        has_ff, zero_ff = self._ff_port.HasValue, self._zero_ff
+        i_tau, i_int = self._tau_index, self._int_index
+        K, t0, period, limit = self._K, self._t0, self.period, self.torque_limit
+        update = kernels.tvlqr_update
+
+        def on_update(context, discrete_state):
+            # discrete_state holds a copy of the current state: read the
+            # integral from it and write both groups through their views
+            integral = discrete_state.get_mutable_value(i_int)
+            update(state(context), reference(context),
+                   ff(context) if has_ff(context) else zero_ff, integral, K,
+                   context.get_time(), t0, period, limit,
+                   discrete_state.get_mutable_value(i_tau), integral)
+        return on_update
 
     def _update(self, context, discrete_state):
-        x = self._state_port.Eval(context)
-        x_r = self._reference_port.Eval(context)
-        tau_ff = self._ff_port.Eval(context) if self._ff_port.HasValue(context) \
-            else self._zero_ff
-        # discrete_state holds a copy of the current state: read the integral
-        # from it and write both groups through their views
-        integral = discrete_state.get_mutable_value(self._int_index)
-        kernels.tvlqr_step_into(x, x_r, tau_ff, integral,
-                                self._K[self._gain_index(context.get_time())],
-                                self.torque_limit, self.period,
-                                discrete_state.get_mutable_value(self._tau_index), integral)
+        self._step(context, discrete_state)
