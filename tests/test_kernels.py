@@ -240,14 +240,12 @@ class EstimationKernelTest(unittest.TestCase):
             return reference(core, s, t, theta_e, gyro, accel, tau, t_encoder)
 
         factory, seed = CASES["balance_ekf_faults_seed0"][:2]
-        from cmd_drake.estimation import kernels as ek
         from cmd_drake.runner import run_scenario
         scenario = factory().replace(duration=5.0)
         import cmd_drake.systems.ekf as system
         update = system._ekf_update
 
         def python_update(s, meas, tau, has_tau, kc, W, pack):   # the system, in Python
-            core = first[0][0] if first else None
             n = W.shape[0]
             held = s[14 + n:14 + 2 * n].tolist() if has_tau else None
             if has_tau:
