@@ -10,6 +10,7 @@ Subcommands::
     cmd-drake params show [--yaml FILE]
     cmd-drake analyze controllability [--params FILE]
     cmd-drake campaign SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS] [--only k]
+    cmd-drake navigate MAP.yaml --start X,Y,PHI --goal X,Y,PHI [--out DIR]
 
 Every user error (bad or missing scenario file, unknown controller, missing
 field, invalid parameter, bad option, an output location that cannot be
@@ -166,6 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "larger --runs extends it.")
     from cmd_drake.campaign.command import add_arguments
     add_arguments(campaign, _positive_int)
+    from cmd_drake import navigate
+    navigate.add_parser(sub)
     return parser
 
 
@@ -406,7 +409,8 @@ def _cmd_campaign(args) -> int:
 
 _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate, "campaign": _cmd_campaign,
-             "teleop": _cmd_teleop}
+             "teleop": _cmd_teleop,
+             "navigate": lambda args: __import__("cmd_drake.navigate").navigate.run(args)}
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):

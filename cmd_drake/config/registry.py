@@ -36,6 +36,7 @@ CONFIG_MODULES = (
     "cmd_drake.config.trajectories",
     "cmd_drake.config.random_drive",
     "cmd_drake.config.ekf",
+    "cmd_drake.config.map_plan",
 )
 
 

@@ -1,0 +1,196 @@
+"""``reference: {type: map_plan}``: a trajectory planned on a map from start to goal.
+
+The pipeline (issue 13): the map (`cmd_drake.navigation.maps.load_map`) ->
+collision-free regions in (x, y, phi) by IRIS-ZO on the model file's collision
+geometry, cached per map (`cmd_drake.navigation.regions`) -> a GCS path
+through them -> optimally smooth flat outputs with minimum-time timing kept in
+the regions (`cmd_drake.planning.gcs`) -> the reference of the flat map (7.1),
+tracked by whatever controller the scenario names (TVLQR on the EKF in
+``cmd-drake navigate``)::
+
+    reference:
+      type: map_plan
+      map: diagrams/maps/corridor_door.yaml   # relative to the current directory
+      start: [0.8, 0.6, 1.5707963267948966]   # x, y, phi
+      goal: [4.2, 0.6, 1.5707963267948966]
+
+The map's boxes are the scenario's walls, so ``summary.json`` reports the true
+footprint's ``min_clearance_m`` and ``collision_free`` like any walled
+reference, plus ``plan_time_s``, ``path_length_m`` and the regions used;
+``write_outputs`` adds ``regions.png`` (the regions' (x, y) shadows over the
+map), ``plan.json`` and ``plan.trj``.
+"""
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import List
+
+import numpy as np
+
+from cmd_drake.config.registry import register_reference
+from cmd_drake.config.trajectories import WallConfig, _TrajectoryReferenceMixin
+from cmd_drake.errors import ScenarioError
+from cmd_drake.params import CmdParameters
+from cmd_drake.validation import finite_number, finite_vector
+
+__all__ = ["MapPlanReference"]
+
+
+@register_reference("map_plan")
+@dataclass
+class MapPlanReference(_TrajectoryReferenceMixin):
+    """``type: map_plan``: plan on ``map`` from ``start`` to ``goal`` (x, y, phi).
+
+    Fields: ``map`` (a map YAML file); ``start``, ``goal`` (poses); the
+    minimum-time limits ``v_max``, ``a_max``, ``dphi_max``, ``ddphi_max``
+    (also GCS's velocity bounds); ``margin`` (m) and ``lean_max`` (rad) of the
+    footprint kept clear (`cmd_drake.model_file.footprint_box`);
+    ``regions_dir``: the region cache's folder (default: ``cache/`` beside the
+    map); ``rate_hz`` of the sampled reference; ``settle_s`` at rest after
+    the goal; ``wall_height`` (m) of the drawn obstacles.
+    """
+
+    type: str = "map_plan"
+    map: str = ""
+    start: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    goal: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    v_max: float = 0.5
+    a_max: float = 0.5
+    dphi_max: float = 1.5
+    ddphi_max: float = 1.5
+    margin: float = 0.01
+    lean_max: float = 0.03
+    regions_dir: str = ""
+    rate_hz: float = 1000.0
+    settle_s: float = 0.5
+    wall_height: float = 0.3
+
+    def validate(self, where="reference"):
+        if not isinstance(self.map, str) or not self.map.strip():
+            raise ScenarioError(f"{where}.map: must name a map YAML file, got {self.map!r}")
+        finite_vector(f"{where}.start", self.start, 3)
+        finite_vector(f"{where}.goal", self.goal, 3)
+        for name in ("v_max", "a_max", "dphi_max", "ddphi_max", "rate_hz", "wall_height"):
+            finite_number(f"{where}.{name}", getattr(self, name), positive=True)
+        for name in ("margin", "lean_max", "settle_s"):
+            finite_number(f"{where}.{name}", getattr(self, name), nonnegative=True)
+        if self.lean_max >= math.pi / 2:
+            raise ScenarioError(f"{where}.lean_max: must be below pi/2, got {self.lean_max:g}")
+
+    # -- the map and its regions ---------------------------------------------------
+    def occupancy_map(self):
+        """The `OccupancyMap` (read once)."""
+        m = self.__dict__.get("_map")
+        if m is None:
+            from cmd_drake.navigation.maps import load_map
+            m = load_map(Path(self.map).expanduser())
+            self.__dict__["_map"] = m
+        return m
+
+    @property
+    def walls(self):
+        """The map's boxes as `WallConfig` s (border walls included)."""
+        return [WallConfig(center=list(c), size=list(s), height=self.wall_height)
+                for c, s in self.occupancy_map().boxes]
+
+    def settings(self):
+        """The `RegionSettings` of this reference."""
+        from cmd_drake.navigation.regions import RegionSettings
+        return RegionSettings(margin=float(self.margin), lean_max=float(self.lean_max))
+
+    def free_space(self, params: CmdParameters | None = None, progress=None):
+        """The map's regions (`load_or_compute_regions`, cached per map)."""
+        from cmd_drake.navigation.regions import load_or_compute_regions
+        params = params if params is not None else CmdParameters.prototype()
+        return load_or_compute_regions(self.occupancy_map(), params, self.settings(),
+                                       directory=self.regions_dir or None, progress=progress)
+
+    def _plan(self, params):
+        from cmd_drake.planning.gcs import gcs_path, path_length, plan_through_regions
+        from cmd_drake.planning.trajectory import ReferenceTrajectory
+        space = self.free_space(params)
+        t0 = time.process_time()
+        path = gcs_path(space.regions, self.start, self.goal, v_max=self.v_max,
+                        dphi_max=self.dphi_max)
+        S, info = plan_through_regions(space.regions, path,
+                                       (self.v_max, self.a_max, self.dphi_max, self.ddphi_max))
+        plan_s = time.process_time() - t0
+        ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz, name="map_plan",
+                                            waypoints=info["waypoints"], settle_s=self.settle_s)
+        info.update(gcs=path, plan_time_s=plan_s, regions_time_s=space.seconds,
+                    regions_cached=space.cached, n_regions=len(space.regions),
+                    regions_file=str(space.path) if space.path else None,
+                    path_length_m=path_length(S), space=space)
+        ref.planning = info
+        return ref
+
+    # -- wiring-layer hooks ----------------------------------------------------------
+    def draw(self, meshcat, params: CmdParameters | None = None):
+        """Draw the map's boxes, the regions' outlines, the waypoints and the plan."""
+        super().draw(meshcat, params)
+        from pydrake.geometry import Rgba
+        space = self.trajectory(params).planning["space"]
+        for k, hull in enumerate(region_outlines(space.regions)):
+            pts = np.vstack([hull, hull[:1]])
+            xyz = np.vstack([pts.T, np.full(len(pts), 2e-3)])
+            meshcat.SetLine(f"cmd/regions/r{k:03d}", xyz, 2.0, Rgba(0.2, 0.7, 0.3, 0.8))
+
+    def summary_extras(self, times, states, params: CmdParameters | None = None) -> dict:
+        """The walled reference's entries plus the plan's (time, length, regions)
+        and ``success`` (collision free, upright by the lean limit, at the goal)."""
+        out = super().summary_extras(times, states, params)
+        info = self.trajectory(params).planning
+        final = np.asarray(states[-1], dtype=float)
+        goal_err = float(np.hypot(final[0] - self.goal[0], final[1] - self.goal[1]))
+        out.update({"map": self.map, "start": [float(v) for v in self.start],
+                    "goal": [float(v) for v in self.goal],
+                    "plan_time_s": float(info["plan_time_s"]),
+                    "regions_time_s": float(info["regions_time_s"]),
+                    "regions_cached": bool(info["regions_cached"]),
+                    "n_regions": int(info["n_regions"]),
+                    "path_length_m": float(info["path_length_m"]),
+                    "gcs_path_length_m": float(info["gcs"].length),
+                    "plan_refinements": int(info["refinements"]),
+                    "final_goal_error_m": goal_err,
+                    "max_abs_phi_change_rad": float(np.ptp(np.asarray(states)[:, 2]))})
+        out["success"] = bool(out.get("collision_free", False)) and goal_err < 0.05
+        return out
+
+    def write_outputs(self, result, directory) -> dict:
+        """The tracking figures plus ``regions.png``, ``plan.json`` and ``plan.trj``."""
+        from cmd_drake.fileio import write_atomically
+        from cmd_drake.navigation.plots import plot_regions
+        files = super().write_outputs(result, directory)
+        d = Path(directory)
+        ref = self.trajectory(result.scenario.plant)
+        info = ref.planning
+        plot_regions(self.occupancy_map(), region_outlines(info["space"].regions),
+                     info["gcs"].vertices, ref.states, result, d / "regions.png")
+        plan = {"map": self.map, "start": list(map(float, self.start)),
+                "goal": list(map(float, self.goal)),
+                "gcs_vertices": np.asarray(info["gcs"].vertices).tolist(),
+                "gcs_durations_s": np.asarray(info["gcs"].durations).tolist(),
+                "waypoints": [[w.t, w.x, w.y, w.phi] for w in info["waypoints"]],
+                "durations_s": np.asarray(info["durations"]).tolist(),
+                "plan_time_s": info["plan_time_s"], "regions_file": info["regions_file"]}
+        write_atomically(d / "plan.json", json.dumps(plan, indent=1))
+        ref.to_trj(d / "plan.trj")
+        files.update(regions_png="regions.png", plan_json="plan.json", plan_trj="plan.trj")
+        return files
+
+
+def region_outlines(regions) -> list:
+    """The (x, y) shadow of each region: its vertices' convex hull, (k, 2) each."""
+    from pydrake.geometry.optimization import VPolytope
+    from scipy.spatial import ConvexHull
+    out = []
+    for r in regions:
+        V = np.asarray(VPolytope(r).vertices()).T[:, :2]
+        try:
+            out.append(V[ConvexHull(V).vertices])
+        except Exception:   # a degenerate shadow (a segment): its extreme points
+            out.append(V[[np.argmin(V[:, 0]), np.argmax(V[:, 0])]])
+    return out

@@ -1,0 +1,100 @@
+"""``cmd-drake navigate MAP.yaml --start X,Y,PHI --goal X,Y,PHI --out DIR``.
+
+Plans on the map (``reference: {type: map_plan}``, `cmd_drake.config.map_plan`:
+IRIS-ZO regions cached per map, GCS, flat outputs with minimum-time timing)
+and drives the plan in closed loop: the TVLQR of thesis 7.2 (the gap
+navigation's weights) on the EKF's estimate from the simulated encoders,
+gyroscope and accelerometer, the wheel torques saturated at the motor
+controllers' 0.1845 N m.  Writes what ``cmd-drake run`` writes (logs, plots,
+``replay.html`` with the map's boxes and the regions) plus ``regions.png``,
+``plan.json``, ``plan.trj`` and, in ``summary.json``, ``success``,
+``path_length_m``, ``plan_time_s``, ``duration_s``, ``min_clearance_m``,
+``collision_free`` and ``rms_position_error_m``.  No path: one line
+``cmd-drake: error: ...``, exit status 2, nothing written.
+"""
+
+import argparse
+import math
+from pathlib import Path
+
+__all__ = ["add_parser", "run", "navigation_scenario", "parse_pose"]
+
+
+def parse_pose(text):
+    """``"X,Y,PHI"`` -> three floats (argparse type)."""
+    parts = str(text).split(",")
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be X,Y,PHI (numbers), got {text!r}") from None
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"must be X,Y,PHI (3 finite numbers), got {text!r}")
+    return values
+
+
+def add_parser(subparsers):
+    """Add the ``navigate`` subcommand to ``subparsers``."""
+    p = subparsers.add_parser(
+        "navigate", help="plan on a map (IRIS regions, GCS, flat outputs) and drive it on the EKF",
+        description="Plan from --start to --goal on MAP.yaml (a ROS map_server map or a box "
+                    "list, see diagrams/maps/) and drive the plan with TVLQR on the EKF; "
+                    "write the plan, regions.png, the run and summary.json to --out.")
+    p.add_argument("map", metavar="MAP.yaml", help="the map")
+    p.add_argument("--start", required=True, type=parse_pose, metavar="X,Y,PHI")
+    p.add_argument("--goal", required=True, type=parse_pose, metavar="X,Y,PHI")
+    p.add_argument("--out", metavar="DIR", default=None,
+                   help="output folder (default out/navigate_<map>)")
+    p.add_argument("--estimator", choices=("ekf", "none"), default="ekf",
+                   help="close the loop on the EKF (default) or on the true state")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="the run's random seed")
+    p.add_argument("--v-max", type=float, default=0.5, dest="v_max", metavar="M_S",
+                   help="speed limit of the plan (m/s, default 0.5)")
+    return p
+
+
+def navigation_scenario(map_file, start, goal, estimator: str = "ekf", v_max: float = 0.5,
+                        regions_dir: str = "", params=None):
+    """The ``Scenario`` of a navigation run (planned once, here, so that a map
+    without a path fails before anything is written)."""
+    from cmd_drake.config.map_plan import MapPlanReference
+    from cmd_drake.config.tvlqr import TvlqrControllerConfig
+    from cmd_drake.errors import ScenarioError
+    from cmd_drake.params import CmdParameters
+    from cmd_drake.scenario import Scenario
+    params = params if params is not None else CmdParameters.prototype()
+    if not (math.isfinite(v_max) and v_max > 0):
+        raise ScenarioError(f"--v-max: must be a positive number, got {v_max!r}")
+    reference = MapPlanReference(map=str(map_file), start=list(start), goal=list(goal),
+                                 v_max=v_max, regions_dir=regions_dir)
+    reference.validate()
+    ref = reference.trajectory(params)
+    controller = TvlqrControllerConfig(Q=[1.0, 1.0, 0.01, 1.0, 1.0, 0.01, 0, 0, 0, 0, 0],
+                                       R=100.0, method="finite_horizon", rate_hz=500.0,
+                                       torque_limit=0.1845)
+    x0 = [float(v) for v in ref.initial_state]
+    name = "navigate_" + "".join(c if c.isalnum() or c in "-_" else "_"
+                                 for c in Path(map_file).stem)
+    return Scenario(name=name, description=f"navigate {map_file} from {list(start)} to "
+                                           f"{list(goal)}",
+                    duration=float(ref.duration + 0.5), initial_state=x0, plant=params,
+                    plant_mode="discrete", controller=controller, reference=reference,
+                    estimator=estimator, random_seed=0)
+
+
+def run(args) -> int:
+    """Run ``cmd-drake navigate``; returns the exit status."""
+    from cmd_drake.cli import format_summary
+    from cmd_drake.fileio import check_output_dir
+    from cmd_drake.runner import run_scenario
+    out = Path(args.out) if args.out is not None else Path("out") / f"navigate_{Path(args.map).stem}"
+    check_output_dir(out, "--out" if args.out is not None else "output folder")
+    scenario = navigation_scenario(args.map, args.start, args.goal, args.estimator, args.v_max)
+    result = run_scenario(scenario, out_dir=out, seed=args.seed)
+    s = result.summary
+    print(format_summary(s))
+    print(f"plan: {s['plan_time_s']:.2f} s CPU ({s['n_regions']} regions"
+          f"{', cached' if s['regions_cached'] else ''}), path {s['path_length_m']:.2f} m; "
+          f"min clearance {s['min_clearance_m'] * 1000:.1f} mm; "
+          f"{'success' if s['success'] else 'FAILED'}")
+    print(f"wrote {out}/: {', '.join(Path(p).name for p in result.files.values())}")
+    return 0 if s["success"] else 1

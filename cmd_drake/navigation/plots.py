@@ -1,0 +1,46 @@
+"""The navigation figure: the regions' (x, y) shadows over the map, the GCS
+path, the plan and the driven path (matplotlib, PNG)."""
+
+import numpy as np
+
+__all__ = ["plot_regions"]
+
+
+def plot_regions(omap, outlines, gcs_vertices, plan_states, result, path):
+    """``regions.png``: occupied cells (or the map's boxes), each region's
+    shadow (its vertices' hull in (x, y)), the GCS polyline, the planned and
+    the driven (x, y) paths and the footprint at a few instants."""
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Polygon, Rectangle
+
+    from cmd_drake.planning.trajectory import footprint_polygon, footprint_size
+    from cmd_drake.visualization.plots import _save
+    fig = Figure(figsize=(8, 8 * max(0.3, min(2.0, omap.size[1] / omap.size[0]))))
+    ax = fig.subplots()
+    x0, y0, x1, y1 = omap.bounds
+    if omap.occupied is not None:
+        ax.imshow(omap.occupied, origin="lower", extent=(x0, x1, y0, y1), cmap="Greys",
+                  vmin=0, vmax=1.4, interpolation="nearest")
+    for k, (c, s) in enumerate(omap.boxes):
+        ax.add_patch(Rectangle((c[0] - s[0] / 2, c[1] - s[1] / 2), s[0], s[1], color="0.35",
+                               label="obstacles" if k == 0 else None))
+    for k, hull in enumerate(outlines):
+        ax.add_patch(Polygon(hull, closed=True, fc=(0.2, 0.7, 0.3, 0.12), ec=(0.1, 0.5, 0.2, 0.7),
+                             lw=0.6, label=f"regions ({len(outlines)})" if k == 0 else None))
+    V = np.asarray(gcs_vertices)
+    ax.plot(V[:, 0], V[:, 1], "o-", color="C2", ms=3, lw=1.0, label="GCS path")
+    ax.plot(plan_states[:, 0], plan_states[:, 1], color="C3", ls="--", lw=1.2, label="planned")
+    ax.plot(result.states[:, 0], result.states[:, 1], color="C0", lw=1.4, label="driven (EKF)")
+    size = footprint_size(result.scenario.plant)
+    for n, i in enumerate(np.linspace(0, len(result.times) - 1, 16).astype(int)):
+        ax.add_patch(Polygon(footprint_polygon(result.states[i], size), closed=True, fill=False,
+                             ec="C1", lw=0.8, label="footprint" if n == 0 else None))
+    ax.set_xlim(x0 - 0.15, x1 + 0.15)
+    ax.set_ylim(y0 - 0.15, y1 + 0.15)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$x$ (m)")
+    ax.set_ylabel(r"$y$ (m)")
+    ax.legend(loc="upper right", fontsize="x-small")
+    ax.set_title(f"{omap.name}: free-space regions (x, y shadows) and the plan")
+    fig.tight_layout()
+    return _save(fig, path)

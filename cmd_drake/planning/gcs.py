@@ -1,0 +1,217 @@
+"""Obstacle-aware planning in (x, y, phi): GCS through convex regions, then flat outputs.
+
+Stage 1 (`gcs_path`): Drake's `GcsTrajectoryOptimization` (Marcucci et al.)
+over the collision-free regions (`cmd_drake.navigation.regions`): a
+piecewise-linear path (Bezier order 1, one segment per visited region, so
+every segment lies in its region and every junction in the intersection of
+two) from the start pose to the goal pose, minimising time plus the path
+length ``||diag(1, 1, w_phi) dq||`` (``w_phi`` m per rad: a turn of 1 rad
+sweeps the footprint's corners about that far), under the velocity bounds
+``|dx|, |dy| <= v_max``, ``|dphi| <= dphi_max`` (the flat model's limits).
+
+Stage 2 (`plan_through_regions`): the path's vertices become waypoints of the
+optimally smooth flat outputs of thesis 7.3 (rest at start and goal, position
+only in between: C^4 in x, y and phi, what the flat map 7.1 needs), timed by
+the two-stage minimum-time scheme of 7.4 (`plan_waypoints` with ``timing:
+min_time``).  A smooth curve through the vertices may leave the regions
+between them; wherever a sample of it does, the midpoint of that GCS segment
+is inserted as another waypoint and the flat outputs are planned again, so the
+curve is pulled onto the polyline until every sample lies in a region.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cmd_drake.errors import ScenarioError
+
+__all__ = ["GcsPath", "gcs_path", "in_regions", "plan_through_regions", "NoPathError"]
+
+
+class NoPathError(ScenarioError):
+    """No collision-free path between the start and the goal (one line)."""
+
+
+@dataclass
+class GcsPath:
+    """The GCS stage's result.
+
+    Attributes
+    ----------
+    vertices : (n, 3) array
+        The path's vertices (x, y, phi), start and goal included.
+    durations : (n - 1,) array
+        GCS's time in each segment (s).
+    regions : list of int
+        Index of the region of each segment.
+    seconds : float
+        CPU time of the solve (s).
+    """
+
+    vertices: np.ndarray
+    durations: np.ndarray
+    regions: list = field(default_factory=list)
+    seconds: float = 0.0
+
+    @property
+    def length(self) -> float:
+        """Length (m) of the path in (x, y)."""
+        return float(np.sum(np.linalg.norm(np.diff(self.vertices[:, :2], axis=0), axis=1)))
+
+
+def in_regions(regions, points, tol: float = 1e-7) -> np.ndarray:
+    """Which rows of ``points`` (N, 3) lie in at least one of the HPolyhedra."""
+    points = np.atleast_2d(points)
+    hit = np.zeros(len(points), dtype=bool)
+    for r in regions:
+        hit |= np.all(points @ r.A().T <= r.b() + tol, axis=1)
+    return hit
+
+
+def _check_pose(name, q, regions):
+    q = np.asarray(q, dtype=float)
+    if q.shape != (3,) or not np.all(np.isfinite(q)):
+        raise ScenarioError(f"{name}: must be x, y, phi (3 finite numbers), got {q.tolist()}")
+    if not in_regions(regions, q[None])[0]:
+        raise NoPathError(f"{name}: ({q[0]:g}, {q[1]:g}, {q[2]:g}) is not in the free space "
+                          f"(in collision or outside the map)")
+    return q
+
+
+def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
+             w_phi: float = 0.2, time_weight: float = 1.0) -> GcsPath:
+    """A shortest collision-free polyline through the regions by GCS.
+
+    Parameters
+    ----------
+    regions : list of HPolyhedron in (x, y, phi)
+    start, goal : (3,) poses
+        Each must lie in a region.
+    v_max, dphi_max : float
+        Velocity bounds (m/s, rad/s).
+    w_phi : float
+        Weight (m/rad) of the yaw in the path length.
+    time_weight : float
+        Weight of the total time.
+
+    Raises
+    ------
+    NoPathError
+        Start or goal outside the regions, or no path in the graph.
+    """
+    from pydrake.geometry.optimization import GraphOfConvexSetsOptions, Point
+    from pydrake.planning import GcsTrajectoryOptimization
+    if not regions:
+        raise NoPathError("no free-space regions: the map leaves no room for the robot")
+    start = _check_pose("start", start, regions)
+    goal = _check_pose("goal", goal, regions)
+    t0 = time.process_time()
+    gcs = GcsTrajectoryOptimization(3)
+    main = gcs.AddRegions(list(regions), order=1, h_min=1e-3, h_max=60.0, name="free")
+    src = gcs.AddRegions([Point(start)], order=0, name="start")
+    dst = gcs.AddRegions([Point(goal)], order=0, name="goal")
+    gcs.AddEdges(src, main)
+    gcs.AddEdges(main, dst)
+    gcs.AddTimeCost(time_weight)
+    gcs.AddPathLengthCost(np.diag([1.0, 1.0, w_phi]))
+    main.AddVelocityBounds(-np.array([v_max, v_max, dphi_max]),
+                           np.array([v_max, v_max, dphi_max]))
+    options = GraphOfConvexSetsOptions()
+    options.convex_relaxation = True
+    options.max_rounded_paths = 10
+    options.preprocessing = True
+    traj, result = gcs.SolvePath(src, dst, options)
+    seconds = time.process_time() - t0
+    if not result.is_success():
+        raise NoPathError(f"no collision-free path from ({start[0]:g}, {start[1]:g}, "
+                          f"{start[2]:g}) to ({goal[0]:g}, {goal[1]:g}, {goal[2]:g}) through "
+                          f"the {len(regions)} free-space regions")
+    verts, durs = [start], []
+    for i in range(traj.get_number_of_segments()):
+        seg = traj.segment(i)
+        cps = np.asarray(seg.control_points()) if hasattr(seg, "control_points") else None
+        end = np.asarray(seg.value(seg.end_time())).reshape(-1) if cps is None \
+            else cps[:, -1]
+        d = seg.end_time() - seg.start_time()
+        if d <= 1e-9 or np.linalg.norm(end - verts[-1]) < 1e-3:   # a region passed in no time
+            continue
+        verts.append(end)
+        durs.append(d)
+    if np.linalg.norm(verts[-1] - goal) > 1e-9:   # the goal itself (it may have been merged)
+        verts[-1] = goal
+    V = np.array(verts)
+    owners = [int(np.argmax(in_regions([r], 0.5 * (V[k] + V[k + 1])[None])[0]
+                            for r in regions)) for k in range(len(V) - 1)]
+    return GcsPath(V, np.array(durs), owners, seconds)
+
+
+def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
+                         max_refinements: int = 8, check_rate_hz: float = 100.0):
+    """Flat outputs (7.3, min-time timing 7.4) through the GCS vertices, kept in the regions.
+
+    Parameters
+    ----------
+    regions : list of HPolyhedron
+    path : GcsPath
+    limits : (v_max, a_max, dphi_max, ddphi_max)
+        Of the minimum-time timing (7.4.22-30).
+    max_refinements : int
+        Rounds of midpoint insertion.
+    check_rate_hz : float
+        Rate at which the curve is checked against the regions.
+
+    Returns
+    -------
+    (S, info)
+        As `cmd_drake.planning.trajectory.plan_waypoints`; ``info`` also has
+        ``vertices`` (the waypoints used), ``refinements`` and
+        ``outside_fraction`` (of the samples outside every region: 0 on success).
+
+    Raises
+    ------
+    NoPathError
+        The curve still leaves the regions after ``max_refinements`` rounds.
+    """
+    from cmd_drake.planning.trajectory import Waypoint, plan_waypoints
+    V = np.array(path.vertices, dtype=float)
+    for rounds in range(max_refinements + 1):
+        wps = [Waypoint(float(k), *map(float, q), at_rest=k in (0, len(V) - 1))
+               for k, q in enumerate(V)]
+        S, info = plan_waypoints(wps, 4, timing="min_time", limits=tuple(limits))
+        parts = list(S)
+        t0 = max(p.start_time() for p in parts)
+        t1 = min(p.end_time() for p in parts)
+        ts = np.linspace(t0, t1, max(int((t1 - t0) * check_rate_hz), 2))
+        Q = np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in parts])
+        outside = ~in_regions(regions, Q)
+        if not outside.any():
+            info.update(vertices=V, refinements=rounds, outside_fraction=0.0)
+            return S, info
+        times = np.array([w.t for w in info["waypoints"]])
+        bad = np.unique(np.clip(np.searchsorted(times, ts[outside]) - 1, 0, len(V) - 2))
+        mids = [(k, 0.5 * (V[k] + V[k + 1])) for k in bad]
+        for k, m in reversed(mids):
+            V = np.insert(V, k + 1, m, axis=0)
+    raise NoPathError(f"the smooth plan leaves the free space on {outside.mean():.1%} of its "
+                      f"samples after {max_refinements} refinements")
+
+
+def path_length(S, rate_hz: float = 200.0) -> float:
+    """Length (m) of the flat outputs' (x, y) curve."""
+    parts = list(S) if isinstance(S, (list, tuple)) else [S]
+    t0 = max(p.start_time() for p in parts)
+    t1 = min(p.end_time() for p in parts)
+    ts = np.linspace(t0, t1, max(int((t1 - t0) * rate_hz), 2))
+    if len(parts) == 1:
+        Q = np.asarray(parts[0].vector_values(ts)).T
+    else:
+        Q = np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in parts])
+    return float(np.sum(np.linalg.norm(np.diff(Q[:, :2], axis=0), axis=1)))
+
+
+__all__.append("path_length")
+_ = math
