@@ -8,6 +8,10 @@ two) from the start pose to the goal pose, minimising time plus the path
 length ``||diag(1, 1, w_phi) dq||`` (``w_phi`` m per rad: a turn of 1 rad
 sweeps the footprint's corners about that far), under the velocity bounds
 ``|dx|, |dy| <= v_max``, ``|dphi| <= dphi_max`` (the flat model's limits).
+GCS sees only the regions near a shortest chain of intersecting regions from
+start to goal (`corridor_of_regions`: the chain and its neighbours), which
+keeps the convex relaxation small on maps of many regions (regions in
+(x, y, phi) overlap a lot: one hop of neighbours is already most of a map).
 
 Stage 2 (`plan_through_regions`): the path's vertices become waypoints of the
 optimally smooth flat outputs of thesis 7.3 (rest at start and goal, position
@@ -29,7 +33,7 @@ import numpy as np
 
 from cmd_drake.errors import ScenarioError
 
-__all__ = ["GcsPath", "gcs_path", "in_regions", "plan_through_regions", "NoPathError"]
+__all__ = ["GcsPath", "gcs_path", "corridor_of_regions", "region_graph", "in_regions", "plan_through_regions", "NoPathError"]
 
 
 class NoPathError(ScenarioError):
@@ -82,6 +86,68 @@ def _check_pose(name, q, regions):
     return q
 
 
+def region_graph(regions) -> list:
+    """Directed edges ``(i, j)`` between every two intersecting regions."""
+    n = len(regions)
+    out = []
+    for i in range(n):
+        for j in range(i + 1, n):
+            if regions[i].IntersectsWith(regions[j]):
+                out += [(i, j), (j, i)]
+    return out
+
+
+def corridor_of_regions(regions, start, goal, w_phi: float = 0.2, hops: int = 0):
+    """The regions GCS needs: a shortest chain of intersecting regions from a
+    region of ``start`` to one of ``goal`` (Dijkstra between Chebyshev centres,
+    yaw weighted by ``w_phi``) and every region within ``hops`` of it.
+
+    Returns
+    -------
+    (keep, edges)
+        Indices of the kept regions (empty: no chain) and the edges among them
+        (indices into ``keep``).
+    """
+    import heapq
+    n = len(regions)
+    W = np.array([1.0, 1.0, w_phi])
+    centres = [np.asarray(r.ChebyshevCenter()) for r in regions]
+    edges = region_graph(regions)
+    adj = {i: [] for i in range(n)}
+    for i, j in edges:
+        adj[i].append(j)
+    sources = np.flatnonzero([in_regions([r], start[None])[0] for r in regions])
+    targets = set(np.flatnonzero([in_regions([r], goal[None])[0] for r in regions]).tolist())
+    dist = {int(i): float(np.linalg.norm(W * (centres[i] - start))) for i in sources}
+    prev = {}
+    heap = [(d, i) for i, d in dist.items()]
+    heapq.heapify(heap)
+    end = None
+    while heap:
+        d, i = heapq.heappop(heap)
+        if d > dist.get(i, math.inf):
+            continue
+        if i in targets:
+            end = i
+            break
+        for j in adj[i]:
+            nd = d + float(np.linalg.norm(W * (centres[j] - centres[i])))
+            if nd < dist.get(j, math.inf):
+                dist[j], prev[j] = nd, i
+                heapq.heappush(heap, (nd, j))
+    if end is None:
+        return [], []
+    chain = [end]
+    while chain[-1] in prev:
+        chain.append(prev[chain[-1]])
+    keep = set(chain)
+    for _ in range(hops):
+        keep |= {j for i in list(keep) for j in adj[i]}
+    keep = sorted(keep)
+    index = {k: m for m, k in enumerate(keep)}
+    return keep, [(index[i], index[j]) for i, j in edges if i in index and j in index]
+
+
 def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
              w_phi: float = 0.2, time_weight: float = 1.0) -> GcsPath:
     """A shortest collision-free polyline through the regions by GCS.
@@ -110,8 +176,14 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
     start = _check_pose("start", start, regions)
     goal = _check_pose("goal", goal, regions)
     t0 = time.process_time()
+    keep, edges = corridor_of_regions(regions, start, goal, w_phi)
+    if not keep:
+        raise NoPathError(f"no collision-free path from ({start[0]:g}, {start[1]:g}, "
+                          f"{start[2]:g}) to ({goal[0]:g}, {goal[1]:g}, {goal[2]:g}): the "
+                          f"free-space regions around them are not connected")
+    regions = [regions[k] for k in keep]
     gcs = GcsTrajectoryOptimization(3)
-    main = gcs.AddRegions(list(regions), order=1, h_min=1e-3, h_max=60.0, name="free")
+    main = gcs.AddRegions(regions, edges, order=1, h_min=1e-3, h_max=60.0, name="free")
     src = gcs.AddRegions([Point(start)], order=0, name="start")
     dst = gcs.AddRegions([Point(goal)], order=0, name="goal")
     gcs.AddEdges(src, main)

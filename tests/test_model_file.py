@@ -1,0 +1,112 @@
+"""The CMD as an SDFormat model file (cmd_drake.model_file): parsed by Drake's
+Parser into a MultibodyPlant, joints and dimensions as body_dimensions gives."""
+
+import math
+import unittest
+
+import numpy as np
+from pydrake.geometry import Box, Cylinder, Role
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.geometry import SceneGraph
+
+from cmd_drake.errors import ScenarioError
+from cmd_drake.model_file import cmd_sdf, footprint_box, obstacles_sdf
+from cmd_drake.params import CmdParameters
+from cmd_drake.planning.trajectory import footprint_size
+from cmd_drake.visualization.meshcat_viz import N_ROLLERS, body_dimensions
+
+
+def _plant(text, obstacles=None):
+    plant = MultibodyPlant(0.0)
+    scene_graph = SceneGraph()
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    (robot,) = Parser(plant).AddModelsFromString(text, "sdf")
+    if obstacles is not None:
+        Parser(plant).AddModelsFromString(obstacles, "sdf")
+    plant.Finalize()
+    return plant, scene_graph, robot
+
+
+def _shapes(plant, scene_graph, body_name, role):
+    inspector = scene_graph.model_inspector()
+    ids = inspector.GetGeometries(plant.GetBodyFrameIdOrThrow(
+        plant.GetBodyByName(body_name).index()), role)
+    return {inspector.GetName(g).split("::")[-1]: inspector.GetShape(g) for g in ids}
+
+
+class ModelFileTest(unittest.TestCase):
+
+    def test_joints_of_the_drawing_model(self):
+        for params in (CmdParameters.prototype(),
+                       CmdParameters.prototype(alpha=[0.7, -0.7, 0.7], l=[-0.1, 0.0, 0.1])):
+            with self.subTest(n_w=params.n_w):
+                plant, _, robot = _plant(cmd_sdf(params))
+                # planar (x, y, phi) + lean + one per wheel
+                self.assertEqual(plant.num_positions(), 4 + params.n_w)
+                planar = plant.GetJointByName("planar")
+                self.assertEqual(planar.type_name(), "planar")
+                self.assertEqual(planar.num_positions(), 3)
+                self.assertEqual(plant.GetJointByName("lean").type_name(), "revolute")
+                for i in range(params.n_w):
+                    self.assertEqual(plant.GetJointByName(f"spin_{i}").type_name(), "revolute")
+
+    def test_planning_model_has_three_positions(self):
+        plant, _, _ = _plant(cmd_sdf(joints="fixed"))
+        self.assertEqual(plant.num_positions(), 3)
+        with self.assertRaisesRegex(ScenarioError, "joints: must be revolute or fixed"):
+            cmd_sdf(joints="ball")
+
+    def test_dimensions_match_body_dimensions(self):
+        p = CmdParameters.prototype()
+        dims = body_dimensions(p)
+        plant, sg, _ = _plant(cmd_sdf(p))
+        body = _shapes(plant, sg, "body", Role.kIllustration)
+        self.assertIsInstance(body["box"], Box)
+        np.testing.assert_allclose([body["box"].width(), body["box"].depth(),
+                                    body["box"].height()],
+                                   [dims["width"], dims["depth"], dims["height"]], rtol=1e-8)
+        self.assertEqual(plant.GetBodyByName("body").default_mass(), p.m_p)
+        wheel = _shapes(plant, sg, "wheel_0", Role.kIllustration)
+        rollers = [k for k in wheel if k.startswith("roller_")]
+        self.assertEqual(len(rollers), N_ROLLERS)
+        self.assertAlmostEqual(wheel["roller_1"].radius(), p.r_r)
+        rim = _shapes(plant, sg, "wheel_0", Role.kProximity)["rim"]
+        self.assertIsInstance(rim, Cylinder)
+        self.assertAlmostEqual(rim.radius(), p.r_w)
+        self.assertAlmostEqual(rim.length(), dims["wheel_width"])
+        # the wheels sit at l_i on the wheel axis, r_w above the ground
+        context = plant.CreateDefaultContext()
+        for i, l_i in enumerate(p.l):
+            X = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName(f"wheel_{i}"))
+            np.testing.assert_allclose(X.translation(), [l_i, 0.0, p.r_w], atol=1e-12)
+
+    def test_footprint_collision_box(self):
+        p = CmdParameters.prototype()
+        w, d, h = footprint_size(p)
+        plant, sg, _ = _plant(cmd_sdf(p, joints="fixed", margin=0.01, lean_max=0.05))
+        box = _shapes(plant, sg, "yaw", Role.kProximity)["footprint"]
+        np.testing.assert_allclose([box.width(), box.depth(), box.height()],
+                                   [w + 0.02, d + 0.02 + 2 * h * math.sin(0.05), h], rtol=1e-8)
+        self.assertEqual(footprint_box(p), (w, d, h))
+        with self.assertRaisesRegex(ScenarioError, "margin"):
+            footprint_box(p, margin=-1.0)
+
+    def test_pose_moves_the_robot(self):
+        plant, _, _ = _plant(cmd_sdf())
+        context = plant.CreateDefaultContext()
+        planar = plant.GetJointByName("planar")
+        planar.set_translation(context, [1.0, 2.0])
+        planar.set_rotation(context, 0.5)
+        X = plant.EvalBodyPoseInWorld(context, plant.GetBodyByName("yaw"))
+        np.testing.assert_allclose(X.translation(), [1.0, 2.0, 0.0], atol=1e-12)
+        self.assertAlmostEqual(X.rotation().ToRollPitchYaw().yaw_angle(), 0.5)
+
+    def test_obstacles(self):
+        plant, sg, _ = _plant(cmd_sdf(), obstacles_sdf([((1.0, 0.5), (0.2, 0.4))], height=0.3))
+        box = _shapes(plant, sg, "obstacles", Role.kProximity)["box_0"]
+        np.testing.assert_allclose([box.width(), box.depth(), box.height()], [0.2, 0.4, 0.3])
+
+
+if __name__ == "__main__":
+    unittest.main()

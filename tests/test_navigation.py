@@ -1,0 +1,257 @@
+"""Maps, free-space regions, GCS planning and navigation runs (issue 13).
+
+The regions of the maps in diagrams/maps/ are read from their cache
+(diagrams/maps/cache/, written by `load_or_compute_regions`; regenerate with
+``python -m cmd_drake.navigation.regions diagrams/maps/*.yaml``); the test that
+the cache is current fails when a map, the robot or the settings change.
+"""
+
+import json
+import math
+import subprocess
+import sys
+import tempfile
+import unittest
+from pathlib import Path
+
+import numpy as np
+
+from cmd_drake.errors import ScenarioError
+from cmd_drake.navigation.maps import grid_to_boxes, load_map
+from cmd_drake.navigation.regions import RegionSettings, cache_path, components
+from cmd_drake.params import CmdParameters
+from cmd_drake.planning.trajectory import clearance, footprint_size
+
+ROOT = Path(__file__).resolve().parents[1]
+MAPS = ROOT / "diagrams" / "maps"
+SCENARIOS = ROOT / "diagrams" / "navigation"
+NAMES = ("corridor_door", "shelf_aisle", "cluttered_room")
+
+
+def _scenario(name):
+    from cmd_drake.scenario import load_scenario
+    s = load_scenario(SCENARIOS / f"{name}.yaml")
+    s.reference.map = str(MAPS / f"{name}.yaml")   # independent of the current directory
+    return s
+
+
+class MapFileTest(unittest.TestCase):
+
+    def _write(self, d, text, name="m.yaml"):
+        p = Path(d) / name
+        p.write_text(text)
+        return p
+
+    def test_map_server_map(self):
+        m = load_map(MAPS / "corridor_door.yaml")
+        self.assertEqual(m.bounds, (0.0, 0.0, 5.0, 1.2))
+        self.assertEqual(m.resolution, 0.02)
+        self.assertEqual(len(m.obstacles), 2)   # the wall on either side of the door
+        (c0, s0), (c1, s1) = sorted(m.obstacles, key=lambda b: b[0][1])
+        door = (c1[1] - 0.5 * s1[1]) - (c0[1] + 0.5 * s0[1])
+        self.assertAlmostEqual(door, 0.22, places=9)
+        self.assertEqual(len(m.boxes), 6)       # plus four border walls
+        self.assertEqual(len(m.digest), 64)
+
+    def test_box_map(self):
+        m = load_map(MAPS / "shelf_aisle.yaml")
+        self.assertEqual(m.bounds, (0.0, 0.0, 6.0, 6.1))
+        self.assertEqual(len(m.obstacles), 4)
+
+    def test_grid_to_boxes_covers_exactly_the_occupied_cells(self):
+        rng = np.random.default_rng(3)
+        occ = rng.random((30, 40)) < 0.3
+        boxes = grid_to_boxes(occ, 0.1, (1.0, -2.0))
+        cover = np.zeros_like(occ, dtype=int)
+        for (cx, cy), (sx, sy) in boxes:
+            c0, r0 = int(round((cx - 0.5 * sx - 1.0) / 0.1)), int(round((cy - 0.5 * sy + 2.0) / 0.1))
+            cover[r0:r0 + int(round(sy / 0.1)), c0:c0 + int(round(sx / 0.1))] += 1
+        np.testing.assert_array_equal(cover, occ.astype(int))
+
+    def test_negate_and_thresholds(self):
+        from PIL import Image
+        with tempfile.TemporaryDirectory() as d:
+            img = np.full((10, 20), 254, np.uint8)
+            img[0:2, :] = 0          # top rows black
+            img[5, 5] = 150          # unknown: counts as occupied
+            Image.fromarray(img, mode="L").save(Path(d) / "a.png")
+            base = "image: a.png\nresolution: 0.1\norigin: [1.0, 2.0, 0.0]\n" \
+                   "occupied_thresh: 0.65\nfree_thresh: 0.196\n"
+            m = load_map(self._write(d, base + "negate: 0\n"))
+            self.assertEqual(m.bounds, (1.0, 2.0, 3.0, 3.0))
+            self.assertEqual(int(m.occupied.sum()), 41)
+            self.assertTrue(m.occupied[-1].all())   # image row 0 is the top: y = ymax
+            n = load_map(self._write(d, base + "negate: 1\n"))
+            self.assertEqual(int(n.occupied.sum()), 200 - 40)
+
+    def test_bad_maps_name_the_field(self):
+        cases = [
+            ("resolution: 0.1\n", "image"),
+            ("image: a.png\nresolution: -1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\n"
+             "free_thresh: 0.2\nnegate: 0\n", "resolution: must be positive"),
+            ("image: a.png\nresolution: 0.1\norigin: [0, 0]\noccupied_thresh: 0.65\n"
+             "free_thresh: 0.2\nnegate: 0\n", "origin: must be a list of 3 numbers"),
+            ("image: a.png\nresolution: 0.1\norigin: [0, 0, 0.5]\noccupied_thresh: 0.65\n"
+             "free_thresh: 0.2\nnegate: 0\n", "origin: a rotated map"),
+            ("image: a.png\nresolution: 0.1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\n"
+             "free_thresh: 0.7\nnegate: 0\n", "free_thresh: must be below occupied_thresh"),
+            ("image: a.png\nresolution: 0.1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\n"
+             "free_thresh: 0.2\nnegate: 2\n", "negate: must be 0 or 1"),
+            ("image: a.png\nresolution: 0.1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\n"
+             "free_thresh: 0.2\n", "negate: missing"),
+            ("image: nothere.png\nresolution: 0.1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\n"
+             "free_thresh: 0.2\nnegate: 0\n", "image: no such file"),
+            ("image: a.png\nresolution: 0.1\norigin: [0, 0, 0]\noccupied_thresh: 0.65\n"
+             "free_thresh: 0.2\nnegate: 0\ncolour: 1\n", "colour: unknown key"),
+            ("bounds: [0, 0, 1]\nboxes: []\n", "bounds: must be a list of 4 numbers"),
+            ("bounds: [0, 0, 1, 1]\nboxes: [{center: [0, 0], size: [0, 1]}]\n",
+             r"boxes\[0\].size: must be positive"),
+            ("bounds: [0, 0, 1, 1]\nboxes: [{centre: [0, 0]}]\n", r"boxes\[0\]: must be"),
+            ("[1, 2]\n", "a map must be a mapping"),
+            (": : :\n", "not valid YAML"),
+        ]
+        with tempfile.TemporaryDirectory() as d:
+            (Path(d) / "a.png").write_bytes(b"not an image")
+            for text, message in cases:
+                with self.subTest(message=message):
+                    with self.assertRaisesRegex(ScenarioError, message) as cm:
+                        load_map(self._write(d, text))
+                    self.assertNotIn("\n", str(cm.exception))
+            with self.assertRaisesRegex(ScenarioError, "image: cannot read"):
+                load_map(self._write(d, "image: a.png\nresolution: 0.1\norigin: [0, 0, 0]\n"
+                                        "occupied_thresh: 0.65\nfree_thresh: 0.2\nnegate: 0\n"))
+        with self.assertRaisesRegex(ScenarioError, "no such map file"):
+            load_map("/nonexistent/map.yaml")
+
+    def test_maps_are_what_the_script_writes(self):
+        with tempfile.TemporaryDirectory() as d:
+            script = (MAPS / "make_maps.py").read_text()
+            tmp = Path(d) / "make_maps.py"
+            tmp.write_text(script)
+            subprocess.run([sys.executable, str(tmp)], check=True)
+            for f in sorted(Path(d).iterdir()):
+                if f.name != "make_maps.py":
+                    with self.subTest(file=f.name):
+                        self.assertEqual((MAPS / f.name).read_bytes(), f.read_bytes(),
+                                         f"{f.name}: run python diagrams/maps/make_maps.py")
+
+
+class RegionCacheTest(unittest.TestCase):
+
+    def test_every_map_has_current_connected_regions(self):
+        from cmd_drake.navigation.regions import load_or_compute_regions
+        p = CmdParameters.prototype()
+        for name in NAMES:
+            with self.subTest(map=name):
+                m = load_map(MAPS / f"{name}.yaml")
+                path = cache_path(m, p, RegionSettings())
+                self.assertTrue(path.is_file(), f"{path.name} missing: the regions are stale; "
+                                f"regenerate with python -m cmd_drake.navigation.regions")
+                space = load_or_compute_regions(m, p, RegionSettings(), write=False)
+                self.assertTrue(space.cached)
+                self.assertEqual(len(components(space.regions)), 1)
+
+    def test_regions_are_collision_free(self):
+        """Samples of the regions are collision-free for the grown footprint
+        (IRIS-ZO's guarantee is probabilistic: at most 2% in collision here)."""
+        from cmd_drake.navigation.regions import load_or_compute_regions, make_checker
+        from pydrake.common import RandomGenerator
+        m = load_map(MAPS / "corridor_door.yaml")
+        settings = RegionSettings()
+        space = load_or_compute_regions(m, settings=settings, write=False)
+        checker = make_checker(m, CmdParameters.prototype(), settings)
+        gen = RandomGenerator(0)
+        for k, r in enumerate(space.regions):
+            x = r.ChebyshevCenter()
+            samples = []
+            for _ in range(100):
+                x = r.UniformSample(gen, x)
+                samples.append(x)
+            free = np.array(checker.CheckConfigsCollisionFree(np.array(samples)))
+            self.assertGreaterEqual(free.mean(), 0.98, f"region {k}")
+
+
+class PlanningTest(unittest.TestCase):
+
+    def test_each_map_planned_clear_of_the_obstacles(self):
+        p = CmdParameters.prototype()
+        size = footprint_size(p)
+        for name in NAMES:
+            with self.subTest(map=name):
+                ref_cfg = _scenario(name).reference
+                ref = ref_cfg.trajectory(p)
+                info = ref.planning
+                self.assertLess(info["plan_time_s"], 15.0)   # CPU s, cached regions
+                c = clearance(ref.states[::20], ref_cfg.wall_boxes(), size)
+                self.assertGreater(float(c.min()), 0.0)
+                np.testing.assert_allclose(ref.states[0, :3], ref_cfg.start, atol=1e-9)
+                np.testing.assert_allclose(ref.states[-1, :3], ref_cfg.goal, atol=1e-9)
+
+    def test_the_door_is_passed_with_the_heading_turned(self):
+        ref_cfg = _scenario("corridor_door").reference
+        ref = ref_cfg.trajectory()
+        x, phi = ref.states[:, 0], ref.states[:, 2]
+        at_door = np.abs(x - 2.5) < 0.06
+        self.assertTrue(at_door.any())
+        # the wheel axis (body x, 0.334 m) along the door's axis: phi near 0 (mod pi)
+        turned = np.abs(np.angle(np.exp(2j * phi[at_door]))) / 2
+        self.assertLess(float(turned.max()), 0.15)
+        self.assertAlmostEqual(ref_cfg.start[2], math.pi / 2)   # it starts and ends across
+
+    def test_no_path_is_one_line(self):
+        from cmd_drake.planning.gcs import NoPathError
+        ref_cfg = _scenario("corridor_door").reference
+        ref_cfg.goal = [2.5, 0.1, 0.0]   # inside the wall
+        with self.assertRaisesRegex(NoPathError, r"goal: \(2.5, 0.1, 0\) is not in the free "
+                                                 r"space"):
+            ref_cfg.trajectory()
+
+
+class DoorRunTest(unittest.TestCase):
+    """The corridor driven on the EKF (TVLQR): collision free and upright."""
+
+    def test_corridor_door_on_the_ekf(self):
+        from cmd_drake.runner import run_scenario
+        s = _scenario("corridor_door")
+        r = run_scenario(s)
+        summary = r.summary
+        self.assertTrue(summary["upright"])
+        self.assertTrue(summary["collision_free"])
+        self.assertGreater(summary["min_clearance_m"], 0.01)
+        self.assertLess(summary["rms_position_error_m"], 0.02)
+        self.assertTrue(summary["success"])
+        self.assertGreater(summary["max_abs_phi_change_rad"], 1.3)   # turned by ~90 deg
+
+
+class NavigateCommandTest(unittest.TestCase):
+
+    def _run(self, *argv):
+        from cmd_drake.cli import main
+        import contextlib
+        import io
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = main(list(argv))
+        return code, err.getvalue()
+
+    def test_bad_input_is_one_line(self):
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "out"
+            code, err = self._run("navigate", str(MAPS / "corridor_door.yaml"), "--start",
+                                  "0.8,0.6", "--goal", "4.2,0.6,0", "--out", str(out))
+            self.assertEqual(code, 2)
+            self.assertIn("--start", err)
+            code, err = self._run("navigate", str(MAPS / "corridor_door.yaml"), "--start",
+                                  "0.8,0.6,0", "--goal", "2.5,0.1,0", "--out", str(out))
+            self.assertEqual(code, 2)
+            self.assertEqual(err.count("\n"), 1)
+            self.assertIn("not in the free space", err)
+            self.assertFalse(out.exists())
+            code, err = self._run("navigate", str(Path(d) / "none.yaml"), "--start", "0,0,0",
+                                  "--goal", "1,1,0", "--out", str(out))
+            self.assertEqual(code, 2)
+            self.assertIn("no such map file", err)
+
+
+if __name__ == "__main__":
+    unittest.main()
