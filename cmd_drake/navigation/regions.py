@@ -428,3 +428,22 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
         tmp.replace(path)
         space.path = path
     return space
+
+
+def main(argv=None) -> int:
+    """``python -m cmd_drake.navigation.regions MAP.yaml ...``: compute (or
+    read) and cache each map's regions for the prototype; prints the count and
+    the CPU time."""
+    import sys
+    from cmd_drake.navigation.maps import load_map
+    for name in (sys.argv[1:] if argv is None else argv):
+        space = load_or_compute_regions(
+            load_map(name), progress=lambda n, left: print(f"  {n} regions, {left} seeds left",
+                                                           flush=True))
+        print(f"{name}: {len(space.regions)} regions ({'cached' if space.cached else 'computed'}"
+              f" in {space.seconds:.1f} s CPU) -> {space.path}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -13,7 +13,7 @@
 name: cluttered_room
 description: >-
   A 10 m x 10 m room (5 cm cells) with tables, a partition, pillars and a sofa.
-duration: DURATION
+duration: 13.4
 initial_state: [1.0, 3.5, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 plant_mode: discrete
 controller:

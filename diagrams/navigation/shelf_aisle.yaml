@@ -13,7 +13,7 @@
 name: shelf_aisle
 description: >-
   A store's 0.7 m shelf aisle with a 90 deg turn.
-duration: DURATION
+duration: 17.1
 initial_state: [3.85, 0.6, 1.5707963267948966, 0.0, 0.0, 0.0, 0.0, 0.0]
 plant_mode: discrete
 controller:
