@@ -39,7 +39,7 @@ import numpy as np
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 
-__all__ = ["cmd_sdf", "obstacles_sdf", "footprint_box", "add_cmd_model", "MODEL_NAME"]
+__all__ = ["MODEL_NAME", "add_cmd_model", "cmd_sdf", "footprint_box", "obstacles_sdf"]
 
 MODEL_NAME = "cmd"
 

@@ -17,7 +17,7 @@ import argparse
 import math
 from pathlib import Path
 
-__all__ = ["add_parser", "run", "navigation_scenario", "parse_pose"]
+__all__ = ["add_parser", "navigation_scenario", "parse_pose", "run"]
 
 
 def parse_pose(text):

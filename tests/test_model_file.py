@@ -5,10 +5,9 @@ import math
 import unittest
 
 import numpy as np
-from pydrake.geometry import Box, Cylinder, Role
+from pydrake.geometry import Box, Cylinder, Role, SceneGraph
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
-from pydrake.geometry import SceneGraph
 
 from cmd_drake.errors import ScenarioError
 from cmd_drake.model_file import cmd_sdf, footprint_box, obstacles_sdf

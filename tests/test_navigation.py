@@ -157,8 +157,9 @@ class RegionCacheTest(unittest.TestCase):
         iteration cap of 2 the worst region measured had 4 of 100 samples in
         collision (of the grown box); the plans are checked against the
         true footprint separately)."""
-        from cmd_drake.navigation.regions import load_or_compute_regions, make_checker
         from pydrake.common import RandomGenerator
+
+        from cmd_drake.navigation.regions import load_or_compute_regions, make_checker
         m = load_map(MAPS / "corridor_door.yaml")
         settings = RegionSettings()
         space = load_or_compute_regions(m, settings=settings, write=False)
@@ -255,12 +256,29 @@ class DoorRunTest(unittest.TestCase):
         self.assertGreater(wall, 1000, "walls")
 
 
+class MapRunsTest(unittest.TestCase):
+    """The shelf aisle and the cluttered room driven on the EKF: collision free
+    (the true footprint, lean included), upright, at the goal."""
+
+    def test_every_other_map_on_the_ekf(self):
+        from cmd_drake.runner import run_scenario
+        for name in ("shelf_aisle", "cluttered_room"):
+            with self.subTest(map=name):
+                s = run_scenario(_scenario(name)).summary
+                self.assertTrue(s["upright"])
+                self.assertTrue(s["collision_free"])
+                self.assertGreater(s["min_clearance_m"], 0.01)
+                self.assertLess(s["rms_position_error_m"], 0.02)
+                self.assertTrue(s["success"])
+
+
 class NavigateCommandTest(unittest.TestCase):
 
     def _run(self, *argv):
-        from cmd_drake.cli import main
         import contextlib
         import io
+
+        from cmd_drake.cli import main
         err = io.StringIO()
         with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
             code = main(list(argv))

@@ -26,7 +26,6 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import List
 
 import numpy as np
 
@@ -55,8 +54,8 @@ class MapPlanReference(_TrajectoryReferenceMixin):
 
     type: str = "map_plan"
     map: str = ""
-    start: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    goal: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    start: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    goal: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     v_max: float = 0.5
     a_max: float = 0.5
     dphi_max: float = 1.5
@@ -185,12 +184,12 @@ class MapPlanReference(_TrajectoryReferenceMixin):
 def region_outlines(regions) -> list:
     """The (x, y) shadow of each region: its vertices' convex hull, (k, 2) each."""
     from pydrake.geometry.optimization import VPolytope
-    from scipy.spatial import ConvexHull
+    from scipy.spatial import ConvexHull, QhullError
     out = []
     for r in regions:
         V = np.asarray(VPolytope(r).vertices()).T[:, :2]
         try:
             out.append(V[ConvexHull(V).vertices])
-        except Exception:   # a degenerate shadow (a segment): its extreme points
+        except QhullError:   # a degenerate shadow (a segment): its extreme points
             out.append(V[[np.argmin(V[:, 0]), np.argmax(V[:, 0])]])
     return out

@@ -35,13 +35,12 @@ import hashlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import List, Optional, Tuple
 
 import numpy as np
 
 from cmd_drake.errors import ScenarioError
 
-__all__ = ["OccupancyMap", "load_map", "grid_to_boxes", "BORDER_THICKNESS"]
+__all__ = ["BORDER_THICKNESS", "OccupancyMap", "grid_to_boxes", "load_map"]
 
 #: Thickness (m) of the walls that close the map's rectangle.
 BORDER_THICKNESS = 0.1
@@ -72,16 +71,16 @@ class OccupancyMap:
         SHA-256 of the map's content (the region cache's key).
     """
 
-    bounds: Tuple[float, float, float, float]
-    obstacles: List[Tuple[Tuple[float, float], Tuple[float, float]]] = field(default_factory=list)
+    bounds: tuple[float, float, float, float]
+    obstacles: list[tuple[tuple[float, float], tuple[float, float]]] = field(default_factory=list)
     name: str = "map"
     source: str = ""
-    occupied: Optional[np.ndarray] = None
-    resolution: Optional[float] = None
+    occupied: np.ndarray | None = None
+    resolution: float | None = None
     digest: str = ""
 
     @property
-    def size(self) -> Tuple[float, float]:
+    def size(self) -> tuple[float, float]:
         """Extent ``(width, height)`` of the map (m)."""
         x0, y0, x1, y1 = self.bounds
         return x1 - x0, y1 - y0

@@ -43,8 +43,16 @@ import numpy as np
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 
-__all__ = ["RegionSettings", "FreeSpace", "collision_model", "compute_regions", "components",
-           "load_or_compute_regions", "cache_path", "SEED_HEADINGS"]
+__all__ = [
+    "SEED_HEADINGS",
+    "FreeSpace",
+    "RegionSettings",
+    "cache_path",
+    "collision_model",
+    "components",
+    "compute_regions",
+    "load_or_compute_regions",
+]
 
 #: Headings (rad) tried at each candidate seed position.
 SEED_HEADINGS = (0.0, math.pi / 2, -math.pi / 2)
@@ -129,6 +137,7 @@ class FreeSpace:
 def collision_model(omap, params: CmdParameters, settings: RegionSettings):
     """``(diagram, plant, robot_instance)``: the 3-dof robot among the map's boxes."""
     from pydrake.planning import RobotDiagramBuilder
+
     from cmd_drake.model_file import cmd_sdf, obstacles_sdf
     rdb = RobotDiagramBuilder(time_step=0.0)
     parser = rdb.parser()
@@ -238,8 +247,8 @@ def compute_regions(omap, params: CmdParameters | None = None,
     -------
     FreeSpace
     """
-    from pydrake.geometry.optimization import Hyperellipsoid
-    from pydrake.planning import IrisZo, IrisZoOptions
+    from pydrake.planning import IrisZoOptions
+
     from cmd_drake.model_file import footprint_box
     params = params if params is not None else CmdParameters.prototype()
     settings = settings if settings is not None else RegionSettings()
@@ -408,8 +417,11 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
                             write: bool = True, progress=None) -> FreeSpace:
     """The map's regions from the cache (`cache_path`), else `compute_regions`
     (and, with ``write``, saved there atomically)."""
-    from pydrake.geometry.optimization import (HPolyhedron, LoadIrisRegionsYamlFile,
-                                               SaveIrisRegionsYamlFile)
+    from pydrake.geometry.optimization import (
+        LoadIrisRegionsYamlFile,
+        SaveIrisRegionsYamlFile,
+    )
+
     from cmd_drake.model_file import footprint_box
     params = params if params is not None else CmdParameters.prototype()
     settings = settings if settings is not None else RegionSettings()
@@ -435,6 +447,7 @@ def main(argv=None) -> int:
     read) and cache each map's regions for the prototype; prints the count and
     the CPU time."""
     import sys
+
     from cmd_drake.navigation.maps import load_map
     for name in (sys.argv[1:] if argv is None else argv):
         space = load_or_compute_regions(

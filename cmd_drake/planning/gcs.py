@@ -33,7 +33,7 @@ import numpy as np
 
 from cmd_drake.errors import ScenarioError
 
-__all__ = ["GcsPath", "gcs_path", "corridor_of_regions", "region_graph", "in_regions", "plan_through_regions", "NoPathError"]
+__all__ = ["GcsPath", "NoPathError", "corridor_of_regions", "gcs_path", "in_regions", "path_length", "plan_through_regions", "region_graph"]
 
 
 class NoPathError(ScenarioError):
@@ -284,6 +284,3 @@ def path_length(S, rate_hz: float = 200.0) -> float:
         Q = np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in parts])
     return float(np.sum(np.linalg.norm(np.diff(Q[:, :2], axis=0), axis=1)))
 
-
-__all__.append("path_length")
-_ = math
