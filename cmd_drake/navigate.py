@@ -67,6 +67,7 @@ def navigation_scenario(map_file, start, goal, estimator: str = "ekf", v_max: fl
     reference = MapPlanReference(map=str(map_file), start=list(start), goal=list(goal),
                                  v_max=v_max, regions_dir=regions_dir)
     reference.validate()
+    _regions_with_progress(reference, params)
     ref = reference.trajectory(params)
     controller = TvlqrControllerConfig(Q=[1.0, 1.0, 0.01, 1.0, 1.0, 0.01, 0, 0, 0, 0, 0],
                                        R=100.0, method="finite_horizon", rate_hz=500.0,
@@ -79,6 +80,23 @@ def navigation_scenario(map_file, start, goal, estimator: str = "ekf", v_max: fl
                     duration=float(ref.duration + 0.5), initial_state=x0, plant=params,
                     plant_mode="discrete", controller=controller, reference=reference,
                     estimator=estimator, random_seed=0)
+
+
+def _regions_with_progress(reference, params):
+    """Compute the map's regions with a progress bar unless they are cached."""
+    from cmd_drake.navigation.regions import cache_path
+    omap = reference.occupancy_map()
+    if cache_path(omap, params, reference.settings(), reference.regions_dir or None).is_file():
+        return
+    from tqdm import tqdm
+    settings = reference.settings()
+    with tqdm(total=settings.max_regions, desc=f"IRIS regions of {omap.name}", unit="region",
+              leave=False) as bar:
+        def progress(n, left):
+            bar.n = n
+            bar.set_postfix(seeds_left=left)
+            bar.refresh()
+        reference.free_space(params, progress=progress)
 
 
 def run(args) -> int:
