@@ -68,6 +68,7 @@ class MapPlanReference(_TrajectoryReferenceMixin):
     wall_height: float = 0.3
 
     def validate(self, where="reference"):
+        """One-line `ScenarioError` naming the field for a bad value."""
         if not isinstance(self.map, str) or not self.map.strip():
             raise ScenarioError(f"{where}.map: must name a map YAML file, got {self.map!r}")
         finite_vector(f"{where}.start", self.start, 3)
