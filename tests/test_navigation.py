@@ -211,6 +211,34 @@ class PlanningTest(unittest.TestCase):
             ref_cfg.trajectory()
 
 
+class GcsOnBoxesTest(unittest.TestCase):
+    """GCS and the smooth plan on hand-made box regions (no map, no IRIS)."""
+
+    def setUp(self):
+        from pydrake.geometry.optimization import HPolyhedron
+        box = HPolyhedron.MakeBox
+        self.regions = [box([0, 0, -1], [2, 1, 1]), box([1.5, 0, -1], [2.5, 3, 1]),
+                        box([5, 5, -1], [6, 6, 1])]   # the third one is apart
+
+    def test_path_turns_the_corner_inside_the_regions(self):
+        from cmd_drake.planning.gcs import gcs_path, in_regions, plan_through_regions
+        path = gcs_path(self.regions, [0.5, 0.5, 0.0], [2.0, 2.5, 0.5])
+        self.assertTrue(in_regions(self.regions, path.vertices).all())
+        self.assertGreater(len(path.vertices), 2)           # a corner
+        self.assertLess(path.length, 0.5 + 1.5 + 2.0 + 1e-6)
+        S, info = plan_through_regions(self.regions, path)
+        self.assertEqual(info["outside_fraction"], 0.0)
+        end = np.array([float(p.value(p.end_time())[0, 0]) for p in S])
+        np.testing.assert_allclose(end, [2.0, 2.5, 0.5], atol=1e-9)
+
+    def test_disconnected_goal_is_no_path(self):
+        from cmd_drake.planning.gcs import NoPathError, gcs_path
+        with self.assertRaisesRegex(NoPathError, "no collision-free path .* not connected"):
+            gcs_path(self.regions, [0.5, 0.5, 0.0], [5.5, 5.5, 0.0])
+        with self.assertRaisesRegex(NoPathError, "start: .* is not in the free space"):
+            gcs_path(self.regions, [3.5, 0.5, 0.0], [5.5, 5.5, 0.0])
+
+
 class DoorRunTest(unittest.TestCase):
     """The corridor driven on the EKF (TVLQR): collision free and upright; its
     replay shows the map, the regions and the robot (headless chromium)."""
