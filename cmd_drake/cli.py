@@ -14,6 +14,7 @@ Subcommands::
     cmd-drake analyze controllability [--params FILE]
     cmd-drake campaign SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS] [--only k]
     cmd-drake design report [--params FILE] --out DIR | design optimize SPEC.yaml --out DIR
+    cmd-drake navigate MAP.yaml --start X,Y,PHI --goal X,Y,PHI [--out DIR]
 
 Every user error (bad or missing scenario file, unknown controller, missing
 field, invalid parameter, bad option, an output location that cannot be
@@ -178,6 +179,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_design(sub)  # cmd-drake design report|optimize (thesis 3.3)
     from cmd_drake.scenarios_index import add_parser as add_scenarios_parser
     add_scenarios_parser(sub)
+    from cmd_drake import navigate
+    navigate.add_parser(sub)
     return parser
 
 
@@ -425,7 +428,8 @@ def _cmd_campaign(args) -> int:
 
 _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate, "campaign": _cmd_campaign,
-             "teleop": _cmd_teleop, "scenarios": _cmd_scenarios, "design": lambda args: _design(args)}
+             "teleop": _cmd_teleop, "scenarios": _cmd_scenarios, "design": lambda args: _design(args),
+             "navigate": lambda args: __import__("cmd_drake.navigate").navigate.run(args)}
 
 
 def _design(args) -> int:

@@ -56,6 +56,9 @@ ROOMS = {
     "design": ("Design analysis and co-design",
                "Layouts of the CMD (thesis 3.3): accelerations, sets, power, optimisation.",
                ["design/*.py"]),
+    "navigation": ("Navigation on maps",
+                   "Maps, IRIS free-space regions, the CMD as a model file, cmd-drake navigate.",
+                   ["navigation/*.py", "model_file.py", "navigate.py"]),
     "visualization": ("Visualisation", "Meshcat, replays and plots.",
                       ["visualization/*.py"]),
 }
