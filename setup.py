@@ -17,7 +17,8 @@ setup(
     # and data files a scenario may name next to it.
     package_data={"cmd_drake.diagrams": ["*.yaml", "*.svg", "**/*.yaml", "**/*.yml",
                                          "**/*.csv", "**/*.json", "**/*.trj", "**/*.npz",
-                                         "**/*.pgm", "**/*.png"],
+                                         "**/*.pgm", "**/*.png",
+                                         "maps/*.py"],  # the maps' generator
                   # the co-design's motor table
                   "cmd_drake.design": ["*.yaml"]},
     include_package_data=False,
