@@ -6,7 +6,9 @@
 design, its objectives and the prototype's), ``params.yaml`` (the best
 design's `CmdParameters`, loadable by ``--params`` and by a scenario's
 ``plant:``), ``designs.csv`` (the best design of every motor) and, with a
-``pareto`` section, ``pareto.csv`` and ``pareto.png``.  Bad input is one line
+``pareto`` section, ``pareto.csv`` and ``pareto.png``; with a ``torque_margin``
+section the per-motor designs are re-ranked by their closed-loop torque margin
+(`cmd_drake.design.margin`; a tqdm bar per design).  Bad input is one line
 ``cmd-drake: error: ...`` (exit 2) before anything is written; files are
 written whole (temp file, then rename).
 """
@@ -100,6 +102,43 @@ def _csv_text(rows):
     return buf.getvalue()
 
 
+def _fmt_margin(m):
+    import math
+    return "failed (-inf)" if m is None or not math.isfinite(m) else f"{m:.4g}"
+
+
+def _torque_margin(args, spec, results, status):
+    """Closed-loop torque margins of the per-motor designs (re-ranks
+    ``results``); the ``torque_margin`` record of design.json, or None."""
+    if spec.torque_margin is None:
+        return None
+    from tqdm import tqdm
+
+    from cmd_drake.design.margin import json_margin
+    from cmd_drake.design.optimize import apply_torque_margin
+    bar = tqdm(total=len(results), desc="torque margin", unit="design", file=sys.stderr,
+               disable=None)
+    try:
+        ref = apply_torque_margin(spec, results, Path(args.spec).resolve().parent,
+                                  progress=lambda name: bar.update(1), status=status)
+    finally:
+        bar.close()
+    tm = spec.torque_margin
+    best = results[0].margin
+    return {
+        "definition": "min over runs and control steps of (tau_max - max_i |tau_i|) / tau_max, "
+                      "unsaturated closed-loop demand; a fallen or off-track run: null (-inf)",
+        "scenarios": list(tm.scenarios), "seeds": list(tm.seeds),
+        "min_margin": tm.min_margin, "weight": spec.weights.torque_margin,
+        "prototype": {**ref, "torque_margin": json_margin(ref["torque_margin"]),
+                      "runs": [{**r, "margin": json_margin(r["margin"])} for r in ref["runs"]]},
+        "best": None if best is None else {
+            **best, "torque_margin": json_margin(best["torque_margin"]),
+            "cost": json_margin(best["cost"]),
+            "runs": [{**r, "margin": json_margin(r["margin"])} for r in best["runs"]]},
+    }
+
+
 def _stop_on_sigint(status):
     """Ctrl-C sets ``status["interrupted"]`` (the optimisation stops after the
     solve in progress and keeps what had finished); returns the restorer."""
@@ -124,6 +163,8 @@ def _optimize(args) -> int:
     if args.starts is not None:
         spec.starts = args.starts
     motors = spec.motor_list()
+    if spec.torque_margin is not None:  # bad base scenarios fail before the optimisation
+        spec.torque_margin.load_scenarios(Path(args.spec).resolve().parent)
     out = check_output_dir(args.out)
     status = {}
     restore = _stop_on_sigint(status)
@@ -152,6 +193,7 @@ def _optimize_run(args, spec, motors, out, status) -> int:
         raise ParameterError(f"{args.spec}: no motor of the table fits the bounds "
                              "(total_mass, r_w)")
     reference = prototype_objectives(spec)
+    margin_record = _torque_margin(args, spec, results, status)
     best = results[0]
     out.mkdir(parents=True, exist_ok=True)
     files = ["design.json", "params.yaml", "designs.csv"]
@@ -159,7 +201,7 @@ def _optimize_run(args, spec, motors, out, status) -> int:
               "gain_over_prototype_percent": {
                   k: 100.0 * (best.values[k] / reference[k] - 1.0) for k in reference},
               "solver": spec.solver, "starts_per_motor": spec.starts,
-              "torque_margin": "not implemented (closed-loop objective left out)"}
+              "torque_margin": margin_record or "not evaluated (no torque_margin section)"}
     if status.get("interrupted"):
         record["interrupted"] = "Ctrl-C: the motors that finished only"
     if spec.pareto is not None and not status.get("interrupted"):
@@ -181,6 +223,14 @@ def _optimize_run(args, spec, motors, out, status) -> int:
     write_atomically(out / "design.json", json.dumps(record, indent=2) + "\n")
     print(f"design optimize: best {best.motor}: " + ", ".join(
         f"{k} {best.values[k]:.4g} (prototype {reference[k]:.4g})" for k in reference))
+    if margin_record:
+        m = best.margin
+        print(f"  torque margin (closed loop, {len(m['runs']) if m else 0} runs): "
+              + (f"{_fmt_margin(m['torque_margin'])}, peak {m['peak_tau_Nm']:.4g} of "
+                 f"{m['tau_max_Nm']:.4g} N m" if m else "not evaluated")
+              + f" (prototype {_fmt_margin(margin_record['prototype']['torque_margin'])})"
+              + ("" if m and m["feasible"] else
+                 f"; no design reaches min_margin {spec.torque_margin.min_margin}"))
     print(f"  written to {out}")
     if status.get("interrupted"):
         print("cmd-drake: interrupted (kept what had finished)", file=sys.stderr)

@@ -22,8 +22,11 @@ Objectives (all at the upright equilibrium; `objectives`):
 
 The cost is ``sum_k w_k s_k log(f_k / f_k(prototype))`` with ``s_k = -1`` for
 objectives to maximise and ``+1`` for power, so the weights are scale-free.
-The closed-loop torque margin along flat trajectories is not implemented
-(a spec that weights it is rejected, README "Design analysis").
+The closed-loop torque margin along flat trajectories (`cmd_drake.design.margin`,
+a spec's ``torque_margin`` section) is expensive and not smooth, so it is no
+part of the cost SNOPT sees: `apply_torque_margin` evaluates it on the
+per-motor designs the multistart returns, drops those under its
+``min_margin`` and re-ranks the rest by ``cost - w_tm (margin - margin_prototype)``.
 
 Scaling with ``r_w`` (a wheel of fixed width): ``m_w ~ r_w^2``,
 ``I_wx, I_wyz ~ r_w^4``, ``r_r ~ r_w``.  Motor mass: the body mass is
@@ -39,6 +42,7 @@ import numpy as np
 
 from cmd_drake.design import power as _power
 from cmd_drake.design import sets as _sets
+from cmd_drake.design.margin import TorqueMarginSpec, json_margin, run_margin
 from cmd_drake.design.motors import Motor, load_motors
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters, MotorParameters, TypedYaml
@@ -62,10 +66,6 @@ class DesignWeights:
             v = getattr(self, f.name)
             if not (math.isfinite(v) and v >= 0):
                 raise ParameterError(f"weights.{f.name}: must be a finite number >= 0, got {v!r}")
-        if self.torque_margin > 0:
-            raise ParameterError(
-                "weights.torque_margin: the closed-loop torque margin along flat trajectories "
-                "is not implemented; set it to 0 (README 'Design analysis')")
         if not any(getattr(self, k) > 0 for k in OBJECTIVES):
             raise ParameterError("weights: at least one of accel_volume, cruise_power, "
                                  "yaw_authority must be positive")
@@ -152,9 +152,13 @@ class DesignSpec(TypedYaml):
     seed: int = 0
     solver: str = "snopt"
     pareto: ParetoSpec | None = None
+    torque_margin: TorqueMarginSpec | None = None
 
     def validate(self) -> None:
         """Check every field; raise `ParameterError` naming the first bad one."""
+        if self.weights.torque_margin > 0 and self.torque_margin is None:
+            raise ParameterError("weights.torque_margin: needs a torque_margin section (the "
+                                 "base scenarios the closed-loop margin is measured on)")
         if len(self.signs) < 3 or any(s not in (-1, 1) for s in self.signs):
             raise ParameterError(f"signs: must be >= 3 entries of +1 or -1, got {self.signs!r}")
         if len(self.cruise_velocity) != 4 or not all(math.isfinite(v) for v in self.cruise_velocity):
@@ -276,6 +280,7 @@ class DesignResult:
     cost: float
     success: bool
     params: CmdParameters = None
+    margin: dict | None = None   # `margin.run_margin` of the design (apply_torque_margin)
 
     def row(self) -> dict:
         """A flat record (JSON / CSV)."""
@@ -284,7 +289,14 @@ class DesignResult:
                 **{f"alpha_{i + 1}_deg": math.degrees(s * a)
                    for i, (s, a) in enumerate(zip(self.signs, self.a))},
                 **{f"l_{i + 1}": x for i, x in enumerate(self.l)}, "r_w": self.r_w,
-                "total_mass": total_mass(self.params)}
+                "total_mass": total_mass(self.params),
+                **({} if self.margin is None else {
+                    "torque_margin": json_margin(self.margin["torque_margin"]),
+                    "peak_tau_Nm": self.margin["peak_tau_Nm"],
+                    "tau_max_Nm": self.margin["tau_max_Nm"],
+                    "margin_failed": self.margin["failed"],
+                    "margin_feasible": self.margin["feasible"],
+                    "margin_cost": json_margin(self.margin["cost"])})}
 
 
 def optimize_motor(spec: DesignSpec, motor: Motor, weights: dict, reference: dict,
@@ -426,6 +438,49 @@ def optimize(spec: DesignSpec, weights: dict | None = None, progress=None,
         if progress is not None:
             progress(motor.name)
     return sorted(out, key=lambda r: r.cost)
+
+
+def prototype_margin(spec: DesignSpec, scenarios) -> dict:
+    """`margin.run_margin` of the prototype with its motor (the reference)."""
+    motor = load_motors()[0]
+    return run_margin(_prototype(), motor.torque_limit(spec.current_limit), scenarios,
+                      spec.torque_margin)
+
+
+def apply_torque_margin(spec: DesignSpec, results: list[DesignResult], folder,
+                        progress=None, status: dict | None = None) -> dict:
+    """Closed-loop torque margin of each design of ``results`` (in place), then
+    re-rank: designs with ``margin >= min_margin`` first, by ``cost -
+    w_tm (margin - margin_prototype)`` (``w_tm = weights.torque_margin``), the
+    others after them by cost.  Returns the prototype's margin record.
+
+    ``status``: as in `optimize` (the designs not yet evaluated keep
+    ``margin = None`` and rank last)."""
+    tm = spec.torque_margin
+    scenarios = tm.load_scenarios(folder)
+    reference = prototype_margin(spec, scenarios)
+    m_ref = reference["torque_margin"]
+    w = spec.weights.torque_margin
+    for r in results:
+        if status is not None and status.get("interrupted"):
+            break
+        tau_max = next(m for m in spec.motor_list() if m.name == r.motor).torque_limit(
+            spec.current_limit)
+        rec = run_margin(r.params, tau_max, scenarios, tm)
+        m = rec["torque_margin"]
+        rec["feasible"] = bool(math.isfinite(m) and m >= tm.min_margin)
+        rec["cost"] = float(r.cost - w * (m - m_ref)) if math.isfinite(m) and \
+            math.isfinite(m_ref) else math.inf
+        r.margin = rec
+        if progress is not None:
+            progress(r.motor)
+
+    def rank(r):
+        if r.margin is None:
+            return (2, r.cost)
+        return (0, r.margin["cost"]) if r.margin["feasible"] else (1, r.cost)
+    results.sort(key=rank)
+    return reference
 
 
 def pareto_front(spec: DesignSpec, progress=None, status: dict | None = None) -> list[dict]:
