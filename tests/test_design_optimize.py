@@ -116,6 +116,7 @@ class DesignCliTest(unittest.TestCase):
             for f in rec["files"]:
                 self.assertTrue((Path(d) / f).is_file(), f)
             self.assertEqual(len([f for f in rec["files"] if f.endswith(".png")]), 9)
+            self.assertIn("accel_sets.html", rec["files"])  # the meshcat view of Figs 3.5-3.6
 
     def test_errors_are_one_line(self):
         with tempfile.TemporaryDirectory() as d:

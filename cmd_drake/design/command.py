@@ -1,8 +1,9 @@
 """``cmd-drake design report [--params FILE] --out DIR`` and
 ``cmd-drake design optimize SPEC.yaml --out DIR`` (thesis 3.3, co-design).
 
-``report`` writes Figs 3.2-3.10 as PNGs and ``design.json``
-(`cmd_drake.design.summary`).  ``optimize`` writes ``design.json`` (the best
+``report`` writes Figs 3.2-3.10 as PNGs, the acceleration sets of Figs 3.5-3.6
+as a standalone meshcat page ``accel_sets.html`` (`cmd_drake.design.meshcat_sets`)
+and ``design.json`` (`cmd_drake.design.summary`).  ``optimize`` writes ``design.json`` (the best
 design, its objectives and the prototype's), ``params.yaml`` (the best
 design's `CmdParameters`, loadable by ``--params`` and by a scenario's
 ``plant:``), ``designs.csv`` (the best design of every motor) and, with a
@@ -28,7 +29,7 @@ def add_parser(subparsers):
     dsub = design.add_subparsers(dest="design_command", metavar="ACTION",
                                  parser_class=type(design))
     dsub.required = True
-    rep = dsub.add_parser("report", help="Figs 3.2-3.10 and design.json",
+    rep = dsub.add_parser("report", help="Figs 3.2-3.10, accel_sets.html and design.json",
                           description="Write Figs 3.2-3.10 (PNG) and design.json into DIR.")
     rep.add_argument("--params", metavar="FILE", default=None,
                      help="robot parameters YAML (default: the prototype)")
@@ -73,9 +74,15 @@ def _report(args) -> int:
     summary = design_summary(base)
     out.mkdir(parents=True, exist_ok=True)
     paths = report_figures(out, base, fast=args.fast)
-    summary["files"] = sorted(list(paths) + ["design.json"])
+    from cmd_drake.design.meshcat_sets import write_accel_sets_html
+    tau_max = base.motor.controller_torque_limit
+    scene = write_accel_sets_html(out / "accel_sets.html", tau_max=tau_max, base=base)
+    summary["accel_sets_html_scale"] = {"dvx": scene["scale"][0], "dvy": scene["scale"][1],
+                                        "ddphi": scene["scale"][2]}
+    summary["files"] = sorted(list(paths) + ["accel_sets.html", "design.json"])
     write_atomically(out / "design.json", json.dumps(summary, indent=2) + "\n")
-    print(f"design report: {len(paths)} figures and design.json in {out}")
+    print(f"design report: {len(paths)} figures, accel_sets.html (meshcat) and design.json "
+          f"in {out}")
     for k in ("best_accel_roller_angle_deg", "best_power_roller_angle_deg",
               "equal_power_roller_angle_deg", "ordering_dvx_gain_percent",
               "central_wheel_gain_percent", "accel_set_volume"):
