@@ -2,6 +2,7 @@
 
     python examples/design_optimize.py                        # diagrams/design/prototype_motor.yaml
     python examples/design_optimize.py --spec diagrams/design/all_motors.yaml
+    python examples/design_optimize.py --spec diagrams/design/torque_margin.yaml  # + closed-loop margin
     python examples/design_optimize.py --smoke --out /tmp/o   # one start, 3 Pareto points (tests)
 
 Writes ``design.json`` (best design and the prototype's objectives),

@@ -130,6 +130,7 @@ class MarginSpecTest(unittest.TestCase):
 
     def test_cli_reports_the_margin(self):
         import json
+
         from tests.test_design_optimize import _run
         with tempfile.TemporaryDirectory() as d:
             spec = Path(d) / "s.yaml"

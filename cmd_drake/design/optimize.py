@@ -476,6 +476,7 @@ def apply_torque_margin(spec: DesignSpec, results: list[DesignResult], folder,
             progress(r.motor)
 
     def rank(r):
+        """Sort key: feasible by re-ranked cost, then infeasible, then not evaluated."""
         if r.margin is None:
             return (2, r.cost)
         return (0, r.margin["cost"]) if r.margin["feasible"] else (1, r.cost)
