@@ -135,7 +135,8 @@ class MarginSpecTest(unittest.TestCase):
         with tempfile.TemporaryDirectory() as d:
             spec = Path(d) / "s.yaml"
             spec.write_text(f"motors: ['{PROTO}']\nstarts: 1\nweights: {{torque_margin: 1.0}}\n"
-                            f"torque_margin: {{scenarios: [{DESIGN / 'margin_track.yaml'}]}}\n")
+                            f"torque_margin: {{scenarios: [{DESIGN / 'margin_track.yaml'}]}}\n"
+                            "pareto: {objectives: [accel_volume, cruise_power], points: 2}\n")
             code, out, err = _run("design", "optimize", str(spec), "--out", f"{d}/o")
             self.assertEqual(code, 0, err)
             self.assertIn("torque margin (closed loop, 1 runs)", out)
@@ -145,6 +146,12 @@ class MarginSpecTest(unittest.TestCase):
             self.assertEqual(tm["best"]["torque_margin"], rec["best"]["torque_margin"])
             self.assertTrue(0 < tm["best"]["torque_margin"] < 1)
             self.assertIn("torque_margin", (Path(d) / "o" / "designs.csv").read_text())
+            import csv
+            with open(Path(d) / "o" / "pareto.csv") as f:
+                rows = list(csv.DictReader(f))
+            self.assertEqual(len(rows), 2)
+            for row in rows:   # every Pareto point's design tracked the plan
+                self.assertTrue(0 < float(row["torque_margin"]) < 1, row)
 
 
 if __name__ == "__main__":

@@ -215,7 +215,8 @@ def _optimize_run(args, spec, motors, out, status) -> int:
         pbar = tqdm(total=spec.pareto.points, desc="pareto", unit="point", file=sys.stderr,
                     disable=None)
         try:
-            rows = pareto_front(spec, progress=lambda w: pbar.update(1), status=status)
+            rows = pareto_front(spec, progress=lambda w: pbar.update(1), status=status,
+                                margin_folder=Path(args.spec).resolve().parent)
         finally:
             pbar.close()
         if status.get("interrupted"):

@@ -447,6 +447,22 @@ def prototype_margin(spec: DesignSpec, scenarios) -> dict:
                       spec.torque_margin)
 
 
+def evaluate_margin(spec: DesignSpec, result: DesignResult, scenarios, m_ref: float) -> dict:
+    """Set ``result.margin`` to its `margin.run_margin` record plus
+    ``feasible`` (``margin >= min_margin``) and the re-ranked ``cost``
+    (``cost - w_tm (margin - m_ref)``, inf when either margin is -inf)."""
+    tm = spec.torque_margin
+    tau_max = next(m for m in spec.motor_list() if m.name == result.motor).torque_limit(
+        spec.current_limit)
+    rec = run_margin(result.params, tau_max, scenarios, tm)
+    m = rec["torque_margin"]
+    rec["feasible"] = bool(math.isfinite(m) and m >= tm.min_margin)
+    rec["cost"] = float(result.cost - spec.weights.torque_margin * (m - m_ref)) \
+        if math.isfinite(m) and math.isfinite(m_ref) else math.inf
+    result.margin = rec
+    return rec
+
+
 def apply_torque_margin(spec: DesignSpec, results: list[DesignResult], folder,
                         progress=None, status: dict | None = None) -> dict:
     """Closed-loop torque margin of each design of ``results`` (in place), then
@@ -460,18 +476,10 @@ def apply_torque_margin(spec: DesignSpec, results: list[DesignResult], folder,
     scenarios = tm.load_scenarios(folder)
     reference = prototype_margin(spec, scenarios)
     m_ref = reference["torque_margin"]
-    w = spec.weights.torque_margin
     for r in results:
         if status is not None and status.get("interrupted"):
             break
-        tau_max = next(m for m in spec.motor_list() if m.name == r.motor).torque_limit(
-            spec.current_limit)
-        rec = run_margin(r.params, tau_max, scenarios, tm)
-        m = rec["torque_margin"]
-        rec["feasible"] = bool(math.isfinite(m) and m >= tm.min_margin)
-        rec["cost"] = float(r.cost - w * (m - m_ref)) if math.isfinite(m) and \
-            math.isfinite(m_ref) else math.inf
-        r.margin = rec
+        evaluate_margin(spec, r, scenarios, m_ref)
         if progress is not None:
             progress(r.motor)
 
@@ -484,12 +492,20 @@ def apply_torque_margin(spec: DesignSpec, results: list[DesignResult], folder,
     return reference
 
 
-def pareto_front(spec: DesignSpec, progress=None, status: dict | None = None) -> list[dict]:
+def pareto_front(spec: DesignSpec, progress=None, status: dict | None = None,
+                 margin_folder=None) -> list[dict]:
     """Designs of a sweep of the two Pareto objectives' weights, each marked
     ``dominated`` or not among all the sweep's designs (`mark_dominated`).
-    ``status``: as in `optimize` (Ctrl-C keeps the points that finished)."""
+    ``status``: as in `optimize` (Ctrl-C keeps the points that finished).
+    With ``margin_folder`` (the spec's folder) and a ``torque_margin`` section,
+    each point's design also gets its closed-loop torque margin (`evaluate_margin`;
+    reported, not used by the sweep)."""
     o1, o2 = spec.pareto.objectives
     rows = []
+    scenarios = m_ref = None
+    if margin_folder is not None and spec.torque_margin is not None:
+        scenarios = spec.torque_margin.load_scenarios(margin_folder)
+        m_ref = prototype_margin(spec, scenarios)["torque_margin"]
     for w in np.linspace(0.0, 1.0, spec.pareto.points):
         if status is not None and status.get("interrupted"):
             break
@@ -498,6 +514,8 @@ def pareto_front(spec: DesignSpec, progress=None, status: dict | None = None) ->
         if status is not None and status.get("interrupted"):
             break
         if results:
+            if scenarios is not None:
+                evaluate_margin(spec, results[0], scenarios, m_ref)
             row = results[0].row()
             row.update(weight_1=float(w), weight_2=float(1.0 - w))
             rows.append(row)
