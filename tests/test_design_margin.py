@@ -3,6 +3,7 @@ margin comes from real closed-loop runs of diagrams/design/margin_track.yaml
 (2.2 s, TVLQR on flat outputs), a weaker motor leaves less of it, a fallen or
 off-track run is infeasible, and `apply_torque_margin` drops and re-ranks."""
 
+import copy
 import math
 import tempfile
 import unittest
@@ -75,6 +76,13 @@ class MarginTest(unittest.TestCase):
         self.assertTrue(rec["failed"])
         self.assertEqual(rec["torque_margin"], -math.inf)
         self.assertIsNone(M.json_margin(rec["torque_margin"]))
+        # a run that cannot be built for the design fails too (the error is kept)
+        broken = copy.copy(self.scenarios[0])
+        broken.duration = -1.0
+        rec = M.run_margin(P, 0.1845, [broken], self.spec)
+        self.assertEqual(rec["torque_margin"], -math.inf)
+        self.assertIn("duration", rec["runs"][0]["error"])
+        self.assertIsNone(rec["peak_tau_Nm"])
         strict = M.TorqueMarginSpec(max_rms_position_error_m=1e-6)
         rec = M.run_margin(P, 0.1845, self.scenarios, strict)
         self.assertTrue(rec["runs"][0]["upright"])

@@ -234,8 +234,8 @@ def _optimize_run(args, spec, motors, out, status) -> int:
     if margin_record:
         m = best.margin
         print(f"  torque margin (closed loop, {len(m['runs']) if m else 0} runs): "
-              + (f"{_fmt_margin(m['torque_margin'])}, peak {m['peak_tau_Nm']:.4g} of "
-                 f"{m['tau_max_Nm']:.4g} N m" if m else "not evaluated")
+              + (f"{_fmt_margin(m['torque_margin'])}, peak {_fmt_margin(m['peak_tau_Nm'])} "
+                 f"of {m['tau_max_Nm']:.4g} N m" if m else "not evaluated")
               + f" (prototype {_fmt_margin(margin_record['prototype']['torque_margin'])})"
               + ("" if m and m["feasible"] else
                  f"; no design reaches min_margin {spec.torque_margin.min_margin}"))

@@ -21,8 +21,9 @@ for each seed of ``seeds``.  The margin of a design is
 
 (1: no torque used, 0: the motor is at its limit somewhere, < 0: the loop
 demands more than the motor gives).  A run that falls (``upright`` false) or
-tracks worse than ``max_rms_position_error_m`` counts as failed: its margin,
-and so the design's, is ``-inf`` (infeasible).
+tracks worse than ``max_rms_position_error_m`` counts as failed, as does one
+that cannot be built or run for the design (its ``error`` is kept): its
+margin, and so the design's, is ``-inf`` (infeasible).
 
 It is expensive (one simulation per scenario and seed) and not smooth, so it is
 not part of SNOPT's cost: `optimize.apply_torque_margin` evaluates it on the
@@ -37,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.errors import ParameterError
+from cmd_drake.errors import CmdError, ParameterError
 
 #: The controller torque limit of the margin runs (N m): far above any motor's.
 UNSATURATED = 1.0e3
@@ -104,10 +105,16 @@ def run_margin(params, tau_max: float, scenarios, spec: TorqueMarginSpec) -> dic
     from cmd_drake.runner import run_scenario
     runs = []
     for base in scenarios:
-        s = margin_scenario(base, params)
         for seed in spec.seeds:
-            r = run_scenario(s, seed=int(seed), duration=spec.duration or None,
-                             replay=False, plots=False)
+            try:
+                r = run_scenario(margin_scenario(base, params), seed=int(seed),
+                                 duration=spec.duration or None, replay=False, plots=False)
+            except (CmdError, RuntimeError, ValueError) as e:  # e.g. no TVLQR for the design
+                runs.append({"scenario": base.name, "seed": int(seed), "peak_tau_Nm": None,
+                             "rms_position_error_m": None, "upright": False, "failed": True,
+                             "error": str(e).splitlines()[0] if str(e) else type(e).__name__,
+                             "margin": -math.inf})
+                continue
             tau = np.asarray(r.torques, dtype=float)
             peak = float(np.abs(tau).max()) if tau.size else 0.0
             rms = r.summary.get("rms_position_error_m")
@@ -119,8 +126,9 @@ def run_margin(params, tau_max: float, scenarios, spec: TorqueMarginSpec) -> dic
                          "failed": failed,
                          "margin": -math.inf if failed else (tau_max - peak) / tau_max})
     margin = min(run["margin"] for run in runs)
+    peaks = [run["peak_tau_Nm"] for run in runs if run["peak_tau_Nm"] is not None]
     return {"torque_margin": margin, "tau_max_Nm": float(tau_max),
-            "peak_tau_Nm": max(run["peak_tau_Nm"] for run in runs),
+            "peak_tau_Nm": max(peaks) if peaks else None,
             "failed": any(run["failed"] for run in runs), "runs": runs}
 
 
