@@ -53,7 +53,9 @@ _SENSE = {"accel_volume": -1.0, "cruise_power": 1.0, "yaw_authority": -1.0}
 
 @dataclass
 class DesignWeights:
-    """Weights of the objectives (>= 0, at least one positive)."""
+    """Weights of the objectives (>= 0, at least one smooth one positive);
+    ``torque_margin`` re-ranks the multistart's designs (needs a ``torque_margin``
+    section, `apply_torque_margin`)."""
 
     accel_volume: float = 1.0
     cruise_power: float = 0.0
