@@ -18,7 +18,7 @@ setup(
     package_data={"cmd_drake.diagrams": ["*.yaml", "*.svg", "**/*.yaml", "**/*.yml",
                                          "**/*.csv", "**/*.json", "**/*.trj", "**/*.npz",
                                          "**/*.pgm", "**/*.png",
-                                         "maps/*.py"],  # the maps' generator
+                                         "**/*.py"],  # maps/make_maps.py, the maps' generator
                   # the co-design's motor table
                   "cmd_drake.design": ["*.yaml"]},
     include_package_data=False,
