@@ -111,6 +111,7 @@ def collect(built, context, wall: float = 0.0, fell: bool = False) -> RunResult:
     controller_logs = {name: _logged(lg, context)[1]
                        for name, lg in built.controller_loggers.items()}
     summary = run_summary(built, times, states, refs, torques, t_end, wall, fell)
+    summary.update(_comparison_metrics(built, times, states, refs, torque_times, torques, t_end))
     estimation = None
     if built.estimation is not None:
         estimation = built.estimation.collect(context, times)
@@ -120,6 +121,18 @@ def collect(built, context, wall: float = 0.0, fell: bool = False) -> RunResult:
                      references=refs, torque_times=torque_times, torques=torques,
                      torques_at_log=torques[idx], summary=summary, estimation=estimation,
                      controller=controller_logs, fell=bool(fell), wall_s=wall)
+
+
+def _comparison_metrics(built, times, states, refs, torque_times, torques, t_end) -> dict:
+    """The controller comparison's metrics (`cmd_drake.campaign.metrics`): from the
+    logs, and the controller's own compute per update when it timed them."""
+    from cmd_drake.campaign.metrics import LOG_METRICS, log_metrics, update_time_summary
+    ref = built.scenario.reference
+    out = (log_metrics(times, states, refs, torque_times, torques, t_end)
+           if ref is None or ref.has_position else dict.fromkeys(LOG_METRICS))
+    wall = list(getattr(built.controller, "update_wall_s", None) or [])
+    out.update(update_time_summary(wall[-len(torques):]))
+    return out
 
 
 def run_summary(built, times, states, refs, torques, t_end, wall, fell) -> dict:

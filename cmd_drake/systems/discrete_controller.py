@@ -10,11 +10,17 @@ controller type offers the runner (`cmd_drake.runner`):
   subclass's ``_update(context, discrete_state)``;
 * the output port ``wheel_torques`` (n_w), read from that discrete state, so
   the torques are held between updates (a zero-order hold) and the output has
-  no direct feedthrough from any input.
+  no direct feedthrough from any input;
+* ``update_wall_s``: the wall time (``time.perf_counter``) of every update,
+  its input ports evaluated first so what feeds it (e.g. the EKF's estimate)
+  is not counted: the controller's own compute per control step, which the
+  run's summary reports (`cmd_drake.campaign.metrics.update_time_summary`).
 
 Subclasses declare their extra ports and state groups after calling
 ``DiscreteTorqueController.__init__`` (their indices then follow these).
 """
+
+import time
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
@@ -38,6 +44,8 @@ class DiscreteTorqueController(LeafSystem):
     Attributes
     ----------
     n_w, period.
+    update_wall_s : list of float
+        Wall time (s) of each update so far (module docstring).
     """
 
     def __init__(self, n_w: int, period: float):
@@ -47,7 +55,8 @@ class DiscreteTorqueController(LeafSystem):
         self._state_port = self.DeclareVectorInputPort("state", 8)
         self._reference_port = self.DeclareVectorInputPort("reference", 8)
         self._tau_index = self.DeclareDiscreteState(n_w)
-        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._update)
+        self.update_wall_s = []
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._timed_update)
         self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
 
     def get_state_input_port(self):
@@ -58,6 +67,18 @@ class DiscreteTorqueController(LeafSystem):
 
     def get_wheel_torques_output_port(self):
         return self._torque_port
+
+    def _timed_update(self, context, discrete_state):
+        """`_update`, timed (``update_wall_s``); the inputs are evaluated
+        before the clock starts (the update's own ``Eval`` then reads the cache)."""
+        for i in range(self.num_input_ports()):
+            port = self.get_input_port(i)
+            if port.HasValue(context):
+                port.Eval(context)
+        t0 = time.perf_counter()
+        result = self._update(context, discrete_state)
+        self.update_wall_s.append(time.perf_counter() - t0)
+        return result
 
     def _update(self, context, discrete_state):
         """One control update: set the ``_tau_index`` group (and the subclass's own)."""

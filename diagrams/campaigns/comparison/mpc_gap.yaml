@@ -1,0 +1,29 @@
+# cmd-drake compare (issue 11 item 5): controller mpc, task gap, on the EKF.
+name: mpc_gap
+duration: 5.0
+initial_state: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+controller:            # the thesis' dual-mode MPC (6.2, thesis_simulation preset)
+  type: mpc
+  preset: thesis_simulation
+  solver: daqp
+  torque_limit: 0.1845   # N m: the prototype's 5 A motor controllers (every controller)
+simulator:
+  integration_scheme: runge_kutta3
+  use_error_control: false
+  max_step_size: 0.0035  # 10 RK3 steps per 35 ms control period
+reference:               # gap_navigation.yaml's plan: turn 90 deg, through the gap along the wheel axis
+  type: waypoints
+  timing: optimize
+  settle_s: 2.0
+  waypoints:
+    - {t: 0.0, x: 0.0, y: 0.0, phi: 0.0, kind: rest}
+    - {t: 1.0, x: 0.0, y: 0.6666666666666666, phi: 1.5707963267948966, kind: yaw_rest}
+    - {t: 2.0, x: 0.0, y: 1.3333333333333333, phi: 1.5707963267948966, kind: yaw_rest}
+    - {t: 3.0, x: 0.0, y: 2.0, phi: 0.0, kind: rest}
+  walls:                 # gap_navigation.yaml's wall: 0.1 m thick across the path at y = 1 m, 0.2 m gap
+    - {center: [-0.35, 1.0], size: [0.5, 0.1], height: 0.3}
+    - {center: [0.35, 1.0], size: [0.5, 0.1], height: 0.3}
+estimator:
+  type: ekf          # every controller closes on the EKF's estimate (defaults of cmd_drake.config.ekf)
+log_rate_hz: 100.0   # the same for every controller: the jerk is differenced at this rate
+random_seed: 0       # the campaign draws one per run
