@@ -10,6 +10,7 @@ Subcommands::
     cmd-drake params show [--yaml FILE]
     cmd-drake analyze controllability [--params FILE]
     cmd-drake campaign SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS] [--only k]
+    cmd-drake compare SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS]
 
 Every user error (bad or missing scenario file, unknown controller, missing
 field, invalid parameter, bad option, an output location that cannot be
@@ -166,6 +167,8 @@ def build_parser() -> argparse.ArgumentParser:
                     "larger --runs extends it.")
     from cmd_drake.campaign.command import add_arguments
     add_arguments(campaign, _positive_int)
+    from cmd_drake.campaign.compare_command import add_parser as add_compare
+    add_compare(sub)
     return parser
 
 
@@ -406,7 +409,13 @@ def _cmd_campaign(args) -> int:
 
 _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate, "campaign": _cmd_campaign,
-             "teleop": _cmd_teleop}
+             "teleop": _cmd_teleop,
+             "compare": lambda args: _compare_command().run(args)}
+
+
+def _compare_command():
+    from cmd_drake.campaign import compare_command
+    return compare_command
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):
