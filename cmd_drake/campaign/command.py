@@ -21,8 +21,9 @@ from pathlib import Path
 
 from cmd_drake.campaign.spec import CampaignError
 
-#: Record fields that depend on where and when a run ran, not on what it is.
-VOLATILE = ("wall_s", "worker", "traceback")
+#: Record fields that depend on where and when a run ran, not on what it is
+#: (``timing``: the controller's and solver's wall times, `metrics.split_timing`).
+VOLATILE = ("wall_s", "worker", "traceback", "timing")
 
 
 def add_arguments(parser, positive_int):

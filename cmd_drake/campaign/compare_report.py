@@ -55,7 +55,7 @@ def _values(records, key):
     for r in records:
         if r.get("status") == "error":
             continue
-        v = (r.get("metrics") or {}).get(key)
+        v = (r.get("timing") or {}).get(key, (r.get("metrics") or {}).get(key))
         if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
             out.append(float(v))
         elif key == "time_to_goal_1cm_s" and r.get("metrics"):
@@ -124,7 +124,7 @@ def table_8_1(comparison, stats: dict) -> list:
     units = {key: unit for key, _, unit, _ in COLUMNS}
     rows = []
     for row in comparison.table:
-        values, texts, notes = {}, {}, []
+        values, texts, notes = {}, {}, ([row.note] if row.note else [])
         for t in row.tasks:
             task = comparison.tasks[t]
             if task.pending:

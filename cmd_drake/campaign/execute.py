@@ -38,6 +38,7 @@ import traceback
 from collections import deque
 
 from cmd_drake.campaign.draws import draw_run, judge, metrics_from_summary, scenario_for_run
+from cmd_drake.campaign.metrics import split_timing
 from cmd_drake.campaign.spec import CampaignError, CampaignSpec
 from cmd_drake.campaign.store import RECORD_FORMAT
 
@@ -81,11 +82,13 @@ def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
             from cmd_drake.runner import run_scenario
             result = run_scenario(scenario, out_dir=out_dir, replay=False)
         metrics = metrics_from_summary(result.summary)
+        timing = split_timing(metrics)        # wall times: not part of what run k is
         status, violations = judge(spec, metrics)
-        record.update(status=status, violations=violations, message=None, metrics=metrics)
+        record.update(status=status, violations=violations, message=None, metrics=metrics,
+                      timing=timing)
     except Exception as e:
         tb = traceback.format_exception(type(e), e, e.__traceback__)
-        record.update(status="error", violations=[], metrics={},
+        record.update(status="error", violations=[], metrics={}, timing={},
                       message=f"{type(e).__name__}: {_one_line(e)}",
                       traceback="".join(tb[-6:]))
         record.setdefault("seed", None)

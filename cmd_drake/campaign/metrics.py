@@ -28,7 +28,10 @@ reference and torques of `cmd_drake.results.RunResult`:
 
 `update_time_summary` turns a controller's per-update wall times
 (`cmd_drake.systems.discrete_controller.DiscreteTorqueController.update_wall_s`)
-into ``control_update_median_s`` / ``control_update_p99_s``.
+into ``control_update_median_s`` / ``control_update_p99_s``.  Wall times
+differ from one execution of a run to the next, so a campaign record keeps
+them apart from its metrics, in ``timing`` (`split_timing`), which the
+record comparisons ignore (`cmd_drake.campaign.command.VOLATILE`).
 """
 
 import math
@@ -126,6 +129,16 @@ def log_metrics(times, states, references, torque_times, torques, t_end) -> dict
         "rms_jerk_mps3": rms_jerk(times, states),
         "constraint_violation_s": constraint_violation_time(times, states),
     }
+
+
+#: Summary numbers that are wall times (the MPC's solve times too).
+TIMING_METRICS = ("control_update_median_s", "control_update_p99_s", "mpc_solve_ms_median",
+                  "mpc_solve_ms_p99", "mpc_solve_ms_max")
+
+
+def split_timing(metrics: dict) -> dict:
+    """Remove the `TIMING_METRICS` from ``metrics`` (in place) and return them."""
+    return {k: metrics.pop(k) for k in TIMING_METRICS if k in metrics}
 
 
 def update_time_summary(update_wall_s) -> dict:

@@ -117,6 +117,10 @@ table:
     task: point_to_point
     better: lower
     thesis: {backstepping: 1, mpc: 2, tvlqr: 3}
+    note: >-
+      per control step only; what is computed before the run is not in it (the MPC's
+      design and terminal set, the flat-output plan and the TVLQR's gains along it; see
+      the README for those times)
   - criterion: Power requirements
     metric: energy_tau2_Nm2s
     task: point_to_point

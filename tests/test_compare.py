@@ -1,0 +1,237 @@
+"""The measured controller comparison (`cmd_drake.campaign.compare`, issue 11 item 5):
+its metrics, its spec checks, and a tiny comparison (2 controllers x 2 tasks x 2
+runs) run, checked and resumed."""
+
+import csv
+import io
+import math
+import tempfile
+import unittest
+from contextlib import redirect_stderr, redirect_stdout
+from pathlib import Path
+from unittest import mock
+
+import numpy as np
+
+from cmd_drake.campaign import metrics
+from cmd_drake.campaign.compare_report import rank_values
+from cmd_drake.campaign.spec import CampaignError
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = ROOT / "diagrams" / "campaigns" / "comparison"
+
+TINY = f"""
+name: tiny
+runs: 2
+seed: 5
+controllers:
+  lqr: {{label: LQR}}
+  mpc: {{label: MPC, thesis: MPC}}
+tasks:
+  step:
+    label: short step
+    scenario: {SCENARIOS}/{{controller}}_point_to_point.yaml
+    campaign:
+      overrides: ["duration=1.5"]
+      success: {{upright: true, max: {{final_position_error_m: 0.5}}}}
+  lean:
+    label: random lean
+    scenario: {SCENARIOS}/{{controller}}_point_to_point.yaml
+    campaign:
+      overrides: ["duration=1.5"]
+      initial_state: {{theta_p: [-0.1, 0.1]}}
+      success: {{upright: true, max: {{final_position_error_m: 0.02}}}}
+  gap:
+    label: gap
+    scenario: {SCENARIOS}/{{controller}}_gap.yaml
+    not_applicable: {{lqr: no path, mpc: not in the tiny test}}
+  push:
+    label: push
+    pending: no disturbance input yet
+table:
+  - {{criterion: Aggressiveness, metric: time_to_goal_1cm_s, task: step, better: lower,
+     thesis: {{mpc: 1}}}}
+  - {{criterion: Power, metric: energy_tau2_Nm2s, task: step, better: lower}}
+  - {{criterion: Safety, metric: success_rate, task: [step, lean, push], better: higher}}
+  - {{criterion: Map Navigation, metric: success_rate, task: [gap], better: higher}}
+"""
+
+
+class TestLogMetrics(unittest.TestCase):
+    def test_time_to_goal_and_overshoot(self):
+        t = np.linspace(0.0, 4.0, 401)
+        y = 1.0 - np.exp(-2.0 * t) * np.cos(3.0 * t)       # overshoots, then settles
+        p = np.column_stack([np.zeros_like(t), y])
+        t_in = metrics.time_to_goal(t, p, [0.0, 1.0])
+        err = np.abs(y - 1.0)
+        self.assertTrue(np.all(err[t >= t_in] <= 0.01))
+        self.assertGreater(err[np.searchsorted(t, t_in) - 1], 0.01)
+        self.assertAlmostEqual(metrics.overshoot(p, p[0], [0.0, 1.0]), float(np.max(y) - 1.0))
+        self.assertIsNone(metrics.time_to_goal(t, p, [0.0, 2.0]))
+        self.assertEqual(metrics.overshoot(p, [0.0, 1.0], [0.0, 1.0]), 0.0)
+
+    def test_energy_of_held_torques(self):
+        tt = np.array([0.0, 0.5, 1.0])
+        tau = np.array([[1.0, 0.0, 0.0], [0.0, 2.0, 0.0], [0.0, 0.0, 3.0]])
+        # 1 * 0.5 + 4 * 0.5 + 9 * (2 - 1)
+        self.assertAlmostEqual(metrics.energy(tt, tau, 2.0), 11.5)
+
+    def test_rms_jerk_of_a_cubic(self):
+        t = np.linspace(0.0, 1.0, 101)
+        x = np.zeros((t.size, 8))
+        x[:, 2] = 0.7                       # any yaw: the jerk is of the world-frame motion
+        vw = 3.0 * t ** 2                   # y = t^3 in the world frame: jerk 6
+        x[:, 4] = np.sin(0.7) * vw          # body (vx, vy) = R(phi)^T (0, vw)
+        x[:, 5] = np.cos(0.7) * vw
+        self.assertAlmostEqual(metrics.rms_jerk(t, x), 6.0, places=6)
+        self.assertIsNone(metrics.rms_jerk(t[:2], x[:2]))
+
+    def test_constraint_violation_time(self):
+        t = np.arange(0.0, 1.01, 0.1)
+        x = np.zeros((t.size, 8))
+        x[3:5, 3] = 0.31                    # two samples over the lean limit: 0.2 s
+        x[7, 5] = -1.5                      # one over the speed limit: 0.1 s
+        self.assertAlmostEqual(metrics.constraint_violation_time(t, x), 0.3)
+
+    def test_update_times(self):
+        s = metrics.update_time_summary([1.0, 2.0, 3.0])
+        self.assertEqual(s["control_update_median_s"], 2.0)
+        self.assertAlmostEqual(s["control_update_p99_s"], 2.98)
+        self.assertEqual(metrics.update_time_summary([]), {})
+
+    def test_ranks(self):
+        self.assertEqual(rank_values({"a": 2.0, "b": 1.0, "c": 2.0, "d": None}, "lower"),
+                         {"a": 2, "b": 1, "c": 2})
+        self.assertEqual(rank_values({"a": math.inf, "b": 3.0}, "lower"), {"a": 2, "b": 1})
+        self.assertEqual(rank_values({"a": 0.5, "b": 1.0}, "higher"), {"a": 2, "b": 1})
+
+
+class TestSpecErrors(unittest.TestCase):
+    def _error(self, text):
+        from cmd_drake.campaign.compare import load_comparison
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "c.yaml"
+            path.write_text(text)
+            with self.assertRaises(CampaignError) as cm:
+                load_comparison(path)
+        message = str(cm.exception)
+        self.assertNotIn("\n", message)
+        self.assertTrue(message.startswith(str(path)), message)
+        return message
+
+    def test_bad_fields_name_the_field(self):
+        self.assertIn("colour: unknown field", self._error(TINY + "colour: red\n"))
+        self.assertIn("table[0].metric", self._error(TINY.replace(
+            "metric: time_to_goal_1cm_s", "metric: speed")))
+        self.assertIn("tasks.gap.not_applicable.pfl", self._error(TINY.replace(
+            "lqr: no path", "pfl: no path")))
+        self.assertIn("tasks.step (controller lqr): initial_state.yaw", self._error(TINY.replace(
+            'overrides: ["duration=1.5"]\n      success: {upright: true, max: '
+            '{final_position_error_m: 0.5}}',
+            'overrides: ["duration=1.5"]\n      initial_state: {yaw: 1.0}', 1)))
+
+
+class TestTinyComparison(unittest.TestCase):
+    """2 controllers x 2 tasks x 2 runs in this process, then resumed."""
+
+    @classmethod
+    def setUpClass(cls):
+        from cmd_drake.campaign.compare_command import add_parser, run
+        import argparse
+        cls.tmp = tempfile.TemporaryDirectory()
+        cls.dir = Path(cls.tmp.name)
+        (cls.dir / "tiny.yaml").write_text(TINY)
+        parser = argparse.ArgumentParser()
+        add_parser(parser.add_subparsers(dest="command"))
+        cls.args = parser.parse_args(["compare", str(cls.dir / "tiny.yaml"), "--out",
+                                      str(cls.dir / "out"), "--workers", "1"])
+        cls.compare = staticmethod(run)
+        with redirect_stdout(io.StringIO()) as out, redirect_stderr(io.StringIO()):
+            cls.status = run(cls.args)
+        cls.stdout = out.getvalue()
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def _rows(self):
+        with open(self.dir / "out" / "comparison.csv") as f:
+            return list(csv.DictReader(f))
+
+    def test_outputs_have_a_row_per_controller_and_task(self):
+        self.assertEqual(self.status, 0)
+        rows = self._rows()
+        self.assertEqual({(r["controller"], r["task"]) for r in rows},
+                         {(c, t) for c in ("lqr", "mpc") for t in ("step", "lean", "gap", "push")})
+        for r in rows:
+            if r["task"] in ("step", "lean"):
+                self.assertEqual(r["status"], "run")
+                self.assertEqual(int(r["runs"]), 2)
+                self.assertEqual(int(r["ok"]) + int(r["fell"]) + int(r["limit_violated"])
+                                 + int(r["error"]), 2)
+                self.assertEqual(int(r["error"]), 0, r)
+                for col in ("energy_tau2_Nm2s", "peak_torque_Nm", "rms_jerk_mps3",
+                            "compute_median_s", "compute_p99_s"):
+                    self.assertGreater(float(r[col]), 0.0, col)
+                self.assertTrue((self.dir / "out" / r["campaign"]).is_file())
+            else:
+                self.assertEqual(r["status"], "n/a" if r["task"] == "gap" else "pending")
+                self.assertTrue(r["reason"])
+        md = (self.dir / "out" / "comparison.md").read_text()
+        self.assertIn("## Table 8.1, measured", md)
+        self.assertIn("n/a: no path", md)
+        self.assertIn("push pending: no disturbance input yet", md)
+        self.assertIn("(thesis 1)", md)
+        self.assertIn("pending: no disturbance input yet", self.stdout)
+        self.assertTrue((self.dir / "out" / "step" / "mpc" / "spec.yaml").is_file())
+        self.assertTrue((self.dir / "out" / "step" / "mpc" / "report.md").is_file())
+
+    def test_ranks_follow_the_numbers(self):
+        from cmd_drake.campaign.compare import load_comparison
+        from cmd_drake.campaign.compare_report import table_8_1
+        rows = {(r["controller"], r["task"]): r for r in self._rows()}
+        with redirect_stdout(io.StringIO()):
+            comparison = load_comparison(self.dir / "tiny.yaml")
+        from cmd_drake.campaign.compare_report import cell_stats
+        from cmd_drake.campaign.store import Ledger
+        stats = {(c.task, c.controller): cell_stats(list(Ledger(c.folder(self.dir / "out"))
+                                                         .records.values()))
+                 for c in comparison.cells if c.status == "run"}
+        table = table_8_1(comparison, stats)
+        energy = table[1]["cells"]
+        e = {c: float(rows[(c, "step")]["energy_tau2_Nm2s"]) for c in ("lqr", "mpc")}
+        best = min(e, key=e.get)
+        self.assertEqual(energy[best]["rank"], 1)
+        self.assertEqual(energy[max(e, key=e.get)]["rank"], 2 if e["lqr"] != e["mpc"] else 1)
+        safety = table[2]["cells"]
+        pooled = {c: (int(rows[(c, "step")]["ok"]) + int(rows[(c, "lean")]["ok"])) / 4
+                  for c in ("lqr", "mpc")}
+        for c in pooled:
+            self.assertAlmostEqual(safety[c]["value"], pooled[c])
+            other = "mpc" if c == "lqr" else "lqr"
+            self.assertEqual(safety[c]["rank"], 1 if pooled[c] >= pooled[other] else 2)
+        self.assertIsNone(table[3]["cells"]["lqr"]["rank"])
+        self.assertTrue(table[3]["cells"]["lqr"]["text"].startswith("n/a: no path"))
+
+    def test_rerun_resumes_without_recomputing(self):
+        before = (self.dir / "out" / "comparison.csv").read_text()
+        ledger = self.dir / "out" / "lean" / "lqr" / "results.jsonl"
+        lines = ledger.read_text().splitlines()
+        ledger.write_text(lines[0] + "\n")                   # as if run 1 had been lost
+        from cmd_drake.campaign import execute
+        real = execute.execute_run
+        with mock.patch.object(execute, "execute_run", side_effect=real) as calls, \
+                redirect_stdout(io.StringIO()), redirect_stderr(io.StringIO()):
+            self.assertEqual(self.compare(self.args), 0)
+        self.assertEqual(calls.call_count, 1)              # only the lost run
+        self.assertEqual(calls.call_args.args[1], 1)
+        self.assertEqual(len(ledger.read_text().splitlines()), 2)
+        after = self._rows()
+        old = list(csv.DictReader(io.StringIO(before)))
+        keep = ("controller", "task", "runs", "ok", "success_rate", "energy_tau2_Nm2s")
+        self.assertEqual([{k: r[k] for k in keep} for r in after],
+                         [{k: r[k] for k in keep} for r in old])
+
+
+if __name__ == "__main__":
+    unittest.main()
