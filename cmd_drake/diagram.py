@@ -137,6 +137,7 @@ class DiscreteCmdPlant(Diagram):
         builder.Connect(stepper.get_next_output_port(), split.get_input_port())
         self.stepper, self.hold = stepper, hold
         builder.ExportInput(stepper.get_wheel_torques_input_port(), "wheel_torques")
+        builder.ExportInput(stepper.get_disturbance_input_port(), "disturbance")
         builder.ExportOutput(split.get_output_port(0), "state")
         builder.ExportOutput(split.get_output_port(1), "wheel_angles")
         if motors is not None:
@@ -146,6 +147,10 @@ class DiscreteCmdPlant(Diagram):
     # -- ports (as CmdPlant's) ------------------------------------------------
     def get_wheel_torques_input_port(self):
         return self.GetInputPort("wheel_torques")
+
+    def get_disturbance_input_port(self):
+        """The optional push on the body (`CmdPlant`'s ``disturbance``)."""
+        return self.GetInputPort("disturbance")
 
     def get_state_output_port(self):
         return self.GetOutputPort("state")
@@ -197,6 +202,24 @@ def apply_plant_config(params, builder, initial_state, scenario=None, model=None
     return builder.AddNamedSystem("cmd_plant", DiscreteCmdPlant(
         params, plant_period(scenario), scenario.simulator_config().max_step_size,
         initial_state, motors=motors, compensation=compensation))
+
+
+def apply_pushes_config(pushes, builder, plant, params, period):
+    """The scenario's ``pushes`` (`cmd_drake.systems.push`): a `PushSource`
+    and a ``ZeroOrderHold`` at the plant tick ``period`` into the plant's
+    ``disturbance`` input (so both plant modes hold the push over whole ticks).
+    No pushes: nothing is added and the input stays unconnected (zero)."""
+    if not pushes:
+        return None
+    from pydrake.systems.primitives import ZeroOrderHold
+
+    from cmd_drake.model.disturbance import DISTURBANCE_SIZE
+    from cmd_drake.systems.push import PushSource
+    source = builder.AddNamedSystem("push_source", PushSource(pushes, params.h_p))
+    hold = builder.AddNamedSystem("push_hold", ZeroOrderHold(period, DISTURBANCE_SIZE))
+    builder.Connect(source.get_disturbance_output_port(), hold.get_input_port())
+    builder.Connect(hold.get_output_port(), plant.get_disturbance_input_port())
+    return source
 
 
 def apply_reference_config(config, builder, params):
@@ -321,6 +344,8 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     model = scenario.model_params    # what controller, planner and filter assume
     builder = DiagramBuilder()
     plant = apply_plant_config(params, builder, scenario.initial_state, scenario, model)
+    from cmd_drake.systems.discrete_plant import plant_period
+    apply_pushes_config(scenario.pushes, builder, plant, params, plant_period(scenario))
     controller, info = apply_controller_config(scenario.controller, builder, model,
                                                scenario.reference)
     source = apply_reference_config(scenario.reference, builder, model)

@@ -80,6 +80,12 @@ Fields
     (`default_simulator_config`): fixed-step RK3 with the step equal to the
     control period, as fast as possible.  (Renamed from ``integrator`` /
     ``realtime_rate``: old files get a one-line error saying what to write.)
+``pushes``
+    A list of pushes on the body (`cmd_drake.systems.push.Push`), each
+    ``{time_s, duration_s, force_n: [f_x, f_y], height_m, torque_nm}``: a
+    rectangular impulse of a horizontal yaw-frame force (N) at ``height_m``
+    on the pendulum (default null: its CoM) and a yaw torque (N m), held
+    over whole plant ticks; they may not overlap.  Default none.
 ``random_seed``
     The seed of the run's randomness (sensor errors and noise live in the
     Context: ``diagram.SetRandomContext(context, RandomGenerator(seed))``).
@@ -109,6 +115,7 @@ from cmd_drake.validation import finite_number, finite_vector
 load_registry()
 
 from cmd_drake.config.ekf import EkfEstimatorConfig  # noqa: E402
+from cmd_drake.systems.push import Push, validate_pushes  # noqa: E402
 from cmd_drake.model.state import STATE_NAMES  # noqa: E402,F401  (the runner imports it from here)
 
 #: Kept for existing importers: the registries of `cmd_drake.config`.
@@ -153,6 +160,7 @@ class Scenario:
     simulator: Optional[object] = None
     random_seed: int = 0
     plant_mode: str = "continuous"
+    pushes: List[Push] = field(default_factory=list)
 
     def __post_init__(self):
         self.validate()
@@ -228,6 +236,7 @@ class Scenario:
                 raise ScenarioError("plant_mode: discrete integrates with fixed-step "
                                     "runge_kutta3 (set simulator.integration_scheme: "
                                     "runge_kutta3 and use_error_control: false)")
+        validate_pushes(self.pushes)
         self.controller.check_scenario(self)  # cross-checks of controller, reference, start
 
     @property
@@ -498,6 +507,8 @@ def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
                                              and rate > 0 else 100.0))
         kwargs["simulator"] = _load_section(_simulator_schema(), raw["simulator"], "simulator",
                                             source, defaults=default)
+    if raw.get("pushes") is not None:
+        kwargs["pushes"] = _load_pushes(raw["pushes"], source)
     raw = _load_estimator(raw, kwargs, source)
     scalars = {k: v for k, v in raw.items() if k in _SCALAR_NAMES}
     for k, v in scalars.items():
@@ -512,6 +523,19 @@ def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
         return Scenario(**kwargs)
     except ScenarioError as e:
         raise ScenarioError(f"{source}: {e}") from None
+
+
+def _load_pushes(raw, source) -> list:
+    """``pushes:``, a list of `Push` mappings, each checked (one line)."""
+    if not isinstance(raw, list):
+        raise ScenarioError(f"{source}: pushes: must be a list of pushes "
+                            f"({{time_s, duration_s, force_n, height_m, torque_nm}}), got {raw!r}")
+    pushes = [_load_section(Push, item, f"pushes[{i}]", source) for i, item in enumerate(raw)]
+    try:
+        validate_pushes(pushes)
+    except ScenarioError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+    return pushes
 
 
 def _load_estimator(raw, kwargs, source):

@@ -74,17 +74,32 @@ class SpecTest(unittest.TestCase):
         self.assertNotEqual(a.identity(), b.identity())
         self.assertEqual(a.identity(), c.identity())
 
-    def test_pushes_are_validated_then_refused_in_one_line(self):
-        message = self.error("pushes:\n  - {start_s: [1, 2], force_N: [[0, 0], [-5, 5], 0]}\n")
-        self.assertTrue(message.endswith("pushes: not yet supported (the plant has no "
-                                         "disturbance input yet); remove the section or "
-                                         "leave it empty"), message)
-        self.assertIn("pushes[0].force_N: must be 3 ranges",
-                      self.error("pushes:\n  - {start_s: 1, force_N: [1, 2]}\n"))
-        self.assertIn("pushes[0].start_s: missing", self.error("pushes:\n  - {probability: 1}\n"))
-        self.assertIn("pushes[0].speed: unknown field",
-                      self.error("pushes:\n  - {start_s: 1, speed: 2}\n"))
+    def test_bad_push_fields_give_one_line_errors(self):
+        cases = {
+            "pushes:\n  - {time_s: 1, force_n: [1, 2, 3]}\n": "pushes[0].force_n: must be 2 ranges",
+            "pushes:\n  - {probability: 1}\n": "pushes[0].time_s: missing",
+            "pushes:\n  - {time_s: 1, speed: 2}\n": "pushes[0].speed: unknown field",
+            "pushes:\n  - {time_s: 1, duration_s: 0}\n": "pushes[0].duration_s: must be > 0",
+            "pushes:\n  - {time_s: [-1, 1]}\n": "pushes[0].time_s[0]: must be >= 0",
+            "pushes:\n  - {time_s: 1, force_n: [0, 1], magnitude_n: 3}\n": "not both",
+            "pushes:\n  - {time_s: 1, direction_rad: 1}\n": "direction_rad: needs magnitude_n",
+            "pushes:\n  - {time_s: 1, magnitude_n: [-1, 2]}\n": "magnitude_n[0]: must be >= 0",
+            "pushes:\n  - {time_s: 1, height_m: [0.2, 0.1]}\n": "height_m: low must be <= high",
+            "pushes:\n  - {time_s: 1, probability: 2}\n": "probability: must be <= 1",
+            "pushes:\n  - {time_s: 99}\n": "pushes[0].time_s: starts at or after the base's "
+                                             "duration",
+            "pushes:\n  - {time_s: [1, 2]}\n  - {time_s: [2, 3]}\n":
+                "pushes[1]: its window [2, 3.1) s can overlap pushes[0]'s",
+            "pushes: {time_s: 1}\n": "pushes: must be a list",
+        }
+        for text, expected in cases.items():
+            with self.subTest(text=text):
+                message = self.error(text)
+                self.assertIn(expected, message)
+                self.assertEqual(len(message.splitlines()), 1)
         load_campaign(self.spec("pushes: []\n"))        # empty: fine
+        spec = load_campaign(self.spec("pushes:\n  - {time_s: [1, 2], magnitude_n: [5, 10]}\n"))
+        self.assertEqual(spec.pushes[0].magnitude_n.to_json(), [5.0, 10.0])
 
     def test_bad_fields_name_the_field_and_the_reason(self):
         cases = {
@@ -317,7 +332,7 @@ class CampaignCliErrorTest(unittest.TestCase):
     def test_bad_flags_and_specs(self):
         with tempfile.TemporaryDirectory() as d:
             out = Path(d) / "out"
-            pushes = write_spec(Path(d), f"name: t\nbase: {BALANCE}\npushes: [{{start_s: 1}}]\n")
+            pushes = write_spec(Path(d), f"name: t\nbase: {BALANCE}\npushes: [{{time_s: -1}}]\n")
             cases = [
                 (["--runs", "0"], "--runs: must be a positive integer"),
                 (["--workers", "x"], "--workers: must be a positive integer"),
@@ -339,7 +354,7 @@ class CampaignCliErrorTest(unittest.TestCase):
                     self.assertFalse(out.exists())
             code, _, err = run_cli("campaign", pushes, "--out", out)
             self.assertEqual(code, 2)
-            self.assertIn("pushes: not yet supported", err)
+            self.assertIn("pushes[0].time_s[0]: must be >= 0", err)
             self.assertFalse(out.exists())
             code, _, err = run_cli("campaign", ROBUSTNESS, "--out", pushes)
             self.assertEqual(code, 2)

@@ -6,7 +6,7 @@ crc32(key)))``, one per drawn quantity, so run k depends on nothing but the
 spec and k (not on the run count, the order runs are executed in, the
 engine, or which other quantities the spec varies: adding a varied field
 leaves every other draw as it was).  Sections: 0 initial state, 1 mismatch,
-2 ``vary``, 3 faults, 4 the sensor seed, 5 pushes (reserved).
+2 ``vary``, 3 faults, 4 the sensor seed, 5 pushes.
 
 `scenario_for_run` turns the draws into the run's `Scenario`; `judge` turns
 the run's summary into its status: ``ok``, ``fell`` (the robot fell while
@@ -60,6 +60,7 @@ class RunDraw:
     mismatch_applied_to: str = "plant"
     vary: Dict[str, float] = field(default_factory=dict)
     faults: List[dict] = field(default_factory=list)
+    pushes: List[dict] = field(default_factory=list)   # `Push` fields
 
     def to_json(self) -> dict:
         d = dataclasses.asdict(self)
@@ -102,14 +103,38 @@ def draw_run(spec: CampaignSpec, k: int) -> RunDraw:
             if magnitude is not None:
                 fault["magnitude"] = magnitude
             d.faults.append(fault)
+    for i, p in enumerate(spec.pushes):
+        push = _draw_push(p, _generator(spec.seed, k, "pushes", str(i)))
+        if push is not None:
+            d.pushes.append(push)
     return d
+
+
+def _draw_push(p, rng) -> Optional[dict]:
+    """One `PushDraw`'s push (the `Push` fields) or None when it is off.
+    Every quantity is drawn whether used or not, in a fixed order, so the
+    stream does not depend on the spec's other choices."""
+    on = float(rng.random()) < p.probability
+    time_s = _uniform(rng, p.time_s)
+    duration_s = _uniform(rng, p.duration_s)
+    fx, fy = _uniform(rng, p.force_n[0]), _uniform(rng, p.force_n[1])
+    magnitude = None if p.magnitude_n is None else _uniform(rng, p.magnitude_n)
+    direction = _uniform(rng, p.direction_rad)
+    height = None if p.height_m is None else _uniform(rng, p.height_m)
+    torque = _uniform(rng, p.torque_nm)
+    if not on:
+        return None
+    if magnitude is not None:
+        fx, fy = magnitude * math.cos(direction), magnitude * math.sin(direction)
+    return {"time_s": time_s, "duration_s": duration_s, "force_n": [fx, fy],
+            "height_m": height, "torque_nm": torque}
 
 
 def scenario_for_run(spec: CampaignSpec, draw: RunDraw, base=None):
     """The `Scenario` of a run: the base with the drawn initial state, the
     mismatch (``apply_to: plant``: ``plant`` scaled and ``model`` the base's
     nominal; ``model``: the other way round), the ``vary`` fields, the faults
-    appended to the base's and the sensor seed.  Raises what an invalid
+    and pushes appended to the base's and the sensor seed.  Raises what an invalid
     drawn value raises (`ScenarioError`, `ParameterError`): the run's error."""
     from cmd_drake.scenario import override_scenario
     from cmd_drake.systems.faults import SensorFault
@@ -131,6 +156,10 @@ def scenario_for_run(spec: CampaignSpec, draw: RunDraw, base=None):
     if draw.vary:
         scenario = override_scenario(scenario, [f"{k}={v!r}" for k, v in draw.vary.items()],
                                      source=f"run {draw.run}")
+    if draw.pushes:
+        from cmd_drake.systems.push import Push
+        scenario = scenario.replace(pushes=list(base.pushes) + [
+            Push(**{**p, "force_n": list(p["force_n"])}) for p in draw.pushes])
     if draw.faults:
         faults = list(base.ekf.faults) + [SensorFault(**f) for f in draw.faults]
         scenario = scenario.replace(ekf=dataclasses.replace(scenario.ekf, faults=faults))

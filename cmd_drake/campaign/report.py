@@ -218,6 +218,18 @@ def write_report(spec: CampaignSpec, records, out_dir, *, requested: int,
     for i, f in enumerate(spec.faults):
         L.append(f"- fault {i} `{f.fault.get('type')}`: probability {f.probability:g}, start "
                  f"U[{f.start_s.low:g}, {f.start_s.high:g}] s")
+    for i, p in enumerate(spec.pushes):
+        force = (f"|f| U[{p.magnitude_n.low:g}, {p.magnitude_n.high:g}] N at direction "
+                 f"U[{p.direction_rad.low:.3g}, {p.direction_rad.high:.3g}] rad"
+                 if p.magnitude_n is not None else
+                 f"f_x U[{p.force_n[0].low:g}, {p.force_n[0].high:g}] N, "
+                 f"f_y U[{p.force_n[1].low:g}, {p.force_n[1].high:g}] N")
+        where = "the CoM" if p.height_m is None else \
+            f"height U[{p.height_m.low:g}, {p.height_m.high:g}] m"
+        L.append(f"- push {i}: probability {p.probability:g}, at U[{p.time_s.low:g}, "
+                 f"{p.time_s.high:g}] s for U[{p.duration_s.low:g}, {p.duration_s.high:g}] s, "
+                 f"{force} at {where}, yaw torque U[{p.torque_nm.low:g}, "
+                 f"{p.torque_nm.high:g}] N m")
     L.append(f"- sensor seed: {'drawn per run' if spec.random_seed == 'per_run' else spec.random_seed}")
     L += ["", "## Metrics", "", "| metric | runs | median | p5 | p95 | max |",
           "|---|---:|---:|---:|---:|---:|"]

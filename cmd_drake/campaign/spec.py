@@ -20,7 +20,15 @@ Example (``diagrams/campaigns/balance_robustness.yaml``)::
       - fault: {type: encoder_dropout, duration_s: 0.1}
         probability: 0.3
         start_s: [1.0, 6.0]
-    pushes: []                         # not yet supported (the plant has no disturbance input)
+    pushes:                            # pushes on the body (cmd_drake.systems.push)
+      - probability: 1.0
+        time_s: [1.0, 6.0]             # when (a range), ...
+        duration_s: 0.1                # how long
+        magnitude_n: [10, 20]          # |f| (N), in a direction drawn from direction_rad
+        direction_rad: [-3.1416, 3.1416]   # angle of f from the yaw frame's +x (default all)
+        # or force_n: [[fx_low, fx_high], [fy_low, fy_high]] (N, yaw frame)
+        height_m: null                 # where on the pendulum (null: its CoM; or a range)
+        torque_nm: 0                   # yaw torque (N m), a range or one number
     success:
       upright: true                    # a fall is status "fell"
       max: {final_position_error_m: 0.05}   # a bound broken is "limit_violated"
@@ -118,13 +126,21 @@ class FaultDraw:
 
 @dataclass
 class PushDraw:
-    """An external impulse on the body (format only: not yet supported)."""
+    """A push (`cmd_drake.systems.push.Push`) switched on with
+    ``probability``: its ``time_s``, ``duration_s``, force, ``height_m``
+    (None: the pendulum's CoM) and ``torque_nm`` drawn uniformly.  The force
+    is either ``force_n`` (ranges of f_x and f_y, yaw frame) or, when
+    ``magnitude_n`` is given, ``|f|`` from it in a direction (from +x) drawn
+    from ``direction_rad``."""
 
     probability: float = 1.0
-    start_s: Range = Range(0.0, 0.0)
-    duration_s: Range = Range(0.05, 0.05)
-    force_N: Tuple[Range, Range, Range] = (Range(0, 0), Range(0, 0), Range(0, 0))
-    torque_Nm: Tuple[Range, Range, Range] = (Range(0, 0), Range(0, 0), Range(0, 0))
+    time_s: Range = Range(0.0, 0.0)
+    duration_s: Range = Range(0.1, 0.1)
+    force_n: Tuple[Range, Range] = (Range(0.0, 0.0), Range(0.0, 0.0))
+    magnitude_n: Optional[Range] = None
+    direction_rad: Range = Range(-math.pi, math.pi)
+    height_m: Optional[Range] = None
+    torque_nm: Range = Range(0.0, 0.0)
 
 
 @dataclass
@@ -337,9 +353,6 @@ def _from_dict(raw: dict, source: str, folder: Path) -> CampaignSpec:
     if not isinstance(pushes, list):
         raise CampaignError(f"pushes: must be a list, got {pushes!r}")
     spec.pushes = [_push(p, f"pushes[{i}]") for i, p in enumerate(pushes)]
-    if spec.pushes:
-        raise CampaignError("pushes: not yet supported (the plant has no disturbance input "
-                            "yet); remove the section or leave it empty")
     spec.success = _success(_mapping(raw.get("success"), "success"))
     spec.report = _report(_mapping(raw.get("report"), "report"))
     return spec
@@ -399,23 +412,42 @@ def _fault_template(fd: FaultDraw, where) -> dict:
     return fd.fault
 
 
+_PUSH_FIELDS = ("probability", "time_s", "duration_s", "force_n", "magnitude_n",
+                "direction_rad", "height_m", "torque_nm")
+
+
 def _push(raw, where) -> PushDraw:
     raw = _mapping(raw, where, empty_ok=False)
-    _keys(raw, ("probability", "start_s", "duration_s", "force_N", "torque_Nm"), where)
+    _keys(raw, _PUSH_FIELDS, where)
     p = PushDraw()
     if "probability" in raw:
         p.probability = _probability(raw["probability"], f"{where}.probability")
-    if "start_s" not in raw:
-        raise CampaignError(f"{where}.start_s: missing (the range the push time is drawn from)")
-    p.start_s = _range(raw["start_s"], f"{where}.start_s", lo=0.0)
+    if "time_s" not in raw:
+        raise CampaignError(f"{where}.time_s: missing (the range the push time is drawn from)")
+    p.time_s = _range(raw["time_s"], f"{where}.time_s", lo=0.0)
     if "duration_s" in raw:
         p.duration_s = _range(raw["duration_s"], f"{where}.duration_s", lo=0.0)
-    for name in ("force_N", "torque_Nm"):
-        if name in raw:
-            v = raw[name]
-            if not isinstance(v, list) or len(v) != 3:
-                raise CampaignError(f"{where}.{name}: must be 3 ranges (body x, y, z), got {v!r}")
-            setattr(p, name, tuple(_range(r, f"{where}.{name}[{i}]") for i, r in enumerate(v)))
+        if p.duration_s.low <= 0:
+            raise CampaignError(f"{where}.duration_s: must be > 0, got {raw['duration_s']!r}")
+    if "force_n" in raw and "magnitude_n" in raw:
+        raise CampaignError(f"{where}: give force_n or magnitude_n (with direction_rad), "
+                            f"not both")
+    if "direction_rad" in raw and "magnitude_n" not in raw:
+        raise CampaignError(f"{where}.direction_rad: needs magnitude_n")
+    if "force_n" in raw:
+        v = raw["force_n"]
+        if not isinstance(v, list) or len(v) != 2:
+            raise CampaignError(f"{where}.force_n: must be 2 ranges [f_x, f_y] (N, yaw frame), "
+                                f"got {v!r}")
+        p.force_n = tuple(_range(r, f"{where}.force_n[{i}]") for i, r in enumerate(v))
+    if "magnitude_n" in raw:
+        p.magnitude_n = _range(raw["magnitude_n"], f"{where}.magnitude_n", lo=0.0)
+        if "direction_rad" in raw:
+            p.direction_rad = _range(raw["direction_rad"], f"{where}.direction_rad")
+    if raw.get("height_m") is not None:
+        p.height_m = _range(raw["height_m"], f"{where}.height_m", lo=0.0)
+    if "torque_nm" in raw:
+        p.torque_nm = _range(raw["torque_nm"], f"{where}.torque_nm")
     return p
 
 
@@ -488,8 +520,27 @@ def _check_against_base(spec: CampaignSpec) -> None:
             if k in EKF_METRICS and base.estimator == "none":
                 raise CampaignError(f"success.{side}.{k}: needs the EKF (the base scenario "
                                     f"has estimator: none)")
+    _check_pushes(spec, base)
     limit = base.upright_limit_rad
     r = spec.initial_state.get("theta_p")
     if r is not None and max(abs(r.low), abs(r.high)) >= limit:
         raise CampaignError(f"initial_state.theta_p: the range reaches the base's "
                             f"upright_limit_rad = {limit:g}")
+
+
+def _check_pushes(spec: CampaignSpec, base) -> None:
+    """Every drawn push acts within the run, and no two can overlap (a
+    scenario's pushes may not: `cmd_drake.systems.push.validate_pushes`)."""
+    windows = list(base.pushes and [(p.time_s, p.end_s) for p in base.pushes] or [])
+    for i, p in enumerate(spec.pushes):
+        if p.time_s.low >= base.duration:
+            raise CampaignError(f"pushes[{i}].time_s: starts at or after the base's duration "
+                                f"({base.duration:g} s): the push would never act")
+        lo, hi = p.time_s.low, p.time_s.high + p.duration_s.high
+        for j, (a, b) in enumerate(windows):
+            if lo < b and a < hi:
+                other = f"pushes[{j - len(base.pushes)}]" if j >= len(base.pushes) else \
+                    f"the base's pushes[{j}]"
+                raise CampaignError(f"pushes[{i}]: its window [{lo:g}, {hi:g}) s can overlap "
+                                    f"{other}'s (pushes may not overlap)")
+        windows.append((lo, hi))

@@ -247,9 +247,11 @@ class CmdModel:
         out[4:] = self.forward_dynamics(x[:4], x[4:], tau)
         return out
 
-    def forward_dynamics_generic(self, p, v, tau):
+    def forward_dynamics_generic(self, p, v, tau, q=None):
         """`forward_dynamics` for any scalar type (float, AutoDiffXd, Expression):
-        uses only ``pydrake.math`` functions, so derivatives propagate."""
+        uses only ``pydrake.math`` functions, so derivatives propagate.  ``q``
+        (4), optional: an external generalised force added to the right-hand
+        side (a push, `cmd_drake.model.disturbance`)."""
         from pydrake.math import sin, cos, inv
         theta_p = p[3]
         s, c = sin(theta_p), cos(theta_p)
@@ -276,6 +278,8 @@ class CmdModel:
             -(hc * vx * w + 0.5 * ds * w * w) - self._mgh * s,
         ], dtype=object)
         rhs = self.F @ np.asarray(v, dtype=object) + self.B @ np.asarray(tau, dtype=object) - bias
+        if q is not None:
+            rhs = rhs + np.asarray(q, dtype=object)
         return inv(M) @ rhs
 
     # ------------------------------------------------------------------ energy

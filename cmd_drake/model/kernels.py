@@ -18,7 +18,11 @@ import math
 import numpy as np
 from numba import njit
 
+from cmd_drake.model.disturbance import generalized_push, is_zero
 from cmd_drake.model.motors import compensated_command, motor_torques
+
+#: The disturbance of a plant without a push (`cmd_drake.model.disturbance`).
+NO_PUSH = np.zeros(4)
 
 #: Indices into the constant array of `CmdModel.kernel_constants`.
 MPHP, M_T, MW_SUM_L, J_S2, MGH, MA, MB, MC, MD, ME, MK, MJ0 = range(12)
@@ -73,6 +77,14 @@ def plant_derivative(state, tau, packed, wheel_angles, out):
     `dv_scalar` of ``F v + B tau`` and, with ``wheel_angles``, the wheel rates
     ``A v``.  ``packed`` is `pack` of the model's arrays.  Writing into a
     caller's buffer saves the boxing of a returned array (~0.3 us a call)."""
+    plant_derivative_pushed(state, tau, NO_PUSH, packed, wheel_angles, out)
+
+
+@njit(cache=True)
+def plant_derivative_pushed(state, tau, d, packed, wheel_angles, out):
+    """`plant_derivative` with the push ``d = (f_x, f_y, h, tau_z)`` on the
+    body: ``F v + B tau + Q(theta_p, d)`` (`cmd_drake.model.disturbance`;
+    a zero ``d`` adds nothing, so the result is bit for bit the unpushed one)."""
     n = tau.shape[0]
     k = packed[:N_CONSTANTS]
     F = packed[N_CONSTANTS:N_CONSTANTS + 16]
@@ -87,6 +99,11 @@ def plant_derivative(state, tau, packed, wheel_angles, out):
         for j in range(n):
             bt += B[n * i + j] * tau[j]
         r[i] = acc + bt
+    if not is_zero(d):
+        q = np.empty(4)
+        generalized_push(th, d, q)
+        for i in range(4):
+            r[i] = r[i] + q[i]
     dvx, dvy, ddphi, ddth = dv_scalar(k, math.sin(th), math.cos(th), vx, vy, w, dth,
                                       r[0], r[1], r[2], r[3])
     cp, sp = math.cos(phi), math.sin(phi)
@@ -123,7 +140,7 @@ def _stage_torques(y, u, mode, motors, comp, tau, cmd):
 
 
 @njit(cache=True)
-def plant_step(held, t, u, x0, packed, max_step, mode, motors, comp, out):
+def plant_step(held, t, u, d, x0, packed, max_step, mode, motors, comp, out):
     """The discrete plant's state at ``t`` into ``out``
     (`cmd_drake.systems.discrete_plant`): from ``held = [x (8), theta (n),
     (applied torques (n),) t_k, started]`` (``started`` 0: the default
@@ -132,7 +149,8 @@ def plant_step(held, t, u, x0, packed, max_step, mode, motors, comp, out):
     k_a)``; ``x1 = x0 + ((h/6 k0 + 4 h/6 k_a) + h/6 k_b)``, summed in that order
     as a diagram's continuous state does, ``VectorBase::DoPlusEqScaled``) in
     equal steps of at most ``max_step``, the torques of ``_stage_torques`` at
-    every stage.  ``out``: ``[x, theta, (applied torques at t,) t, 1]``."""
+    every stage, and the push ``d`` (`plant_derivative_pushed`, held over
+    the tick).  ``out``: ``[x, theta, (applied torques at t,) t, 1]``."""
     n = u.shape[0]
     m = 8 + n
     y = np.empty(m)
@@ -157,16 +175,16 @@ def plant_step(held, t, u, x0, packed, max_step, mode, motors, comp, out):
         ys = np.empty(m)
         for _ in range(steps):
             _stage_torques(y, u, mode, motors, comp, tau, cmd)
-            plant_derivative(y, tau, packed, True, k0)
+            plant_derivative_pushed(y, tau, d, packed, True, k0)
             h2 = h / 2
             for i in range(m):
                 ys[i] = y[i] + h2 * k0[i]
             _stage_torques(ys, u, mode, motors, comp, tau, cmd)
-            plant_derivative(ys, tau, packed, True, ka)
+            plant_derivative_pushed(ys, tau, d, packed, True, ka)
             for i in range(m):
                 ys[i] = y[i] + (k0[i] * -h + ka[i] * (2 * h))
             _stage_torques(ys, u, mode, motors, comp, tau, cmd)
-            plant_derivative(ys, tau, packed, True, kb)
+            plant_derivative_pushed(ys, tau, d, packed, True, kb)
             h6 = h / 6.0
             for i in range(m):
                 y[i] = y[i] + ((k0[i] * h6 + ka[i] * (4 * h6)) + kb[i] * h6)

@@ -35,8 +35,14 @@ the same way; one fed the estimate stays its own block (its output is read
 once per tick: the estimate it reads is propagated to the tick, not to each
 stage as with the continuous plant).
 
-Ports (the names of `CmdPlant`'s): input ``wheel_torques`` (n_w; with motors
-inside, their command), outputs ``state`` (8), ``wheel_angles`` (n_w) and,
+Pushes: the optional input ``disturbance`` (4, `CmdPlant`'s) is read like
+the torques, at the context's time, and held over the tick inside the
+integration; the wiring layer feeds it through a hold at the tick (as it does
+for the continuous plant), so both plants see the same push.  Unconnected:
+no push (bit for bit the plant without the port).
+
+Ports (the names of `CmdPlant`'s): inputs ``wheel_torques`` (n_w; with motors
+inside, their command) and ``disturbance`` (4, optional), outputs ``state`` (8), ``wheel_angles`` (n_w) and,
 with motors, ``applied_torques`` (n_w).  Float only (no scalar conversion:
 linearise the continuous plant).
 """
@@ -47,13 +53,15 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.disturbance import DISTURBANCE_SIZE
+from cmd_drake.model.kernels import NO_PUSH
 from cmd_drake.model.kernels import plant_step as _plant_step
 from cmd_drake.params import CmdParameters
 
 
 class DiscretePlantStepper(LeafSystem):
     """The integration over the tick (module docstring) as an output: inputs
-    ``wheel_torques`` (n_w) and ``held`` (the held vector,
+    ``wheel_torques`` (n_w), ``disturbance`` (4, optional) and ``held`` (the held vector,
     `cmd_drake.diagram.DiscreteCmdPlant`),
     output ``next``: ``[x (8), theta (n_w), applied torques (n_w, with
     motors), t, 1]`` at the context's time."""
@@ -75,18 +83,24 @@ class DiscretePlantStepper(LeafSystem):
         self.size = 8 + n + (n if motors is not None else 0) + 2
         self._u_port = self.DeclareVectorInputPort("wheel_torques", n)
         self._held_port = self.DeclareVectorInputPort("held", self.size)
+        self._d_port = self.DeclareVectorInputPort("disturbance", DISTURBANCE_SIZE)
         self._next_port = self.DeclareVectorOutputPort(
             "next", self.size, self._calc, prerequisites_of_calc={
                 self.time_ticket(), self.input_port_ticket(self._u_port.get_index()),
-                self.input_port_ticket(self._held_port.get_index())})
+                self.input_port_ticket(self._held_port.get_index()),
+                self.input_port_ticket(self._d_port.get_index())})
 
     def _calc(self, context, output):
+        d = self._d_port.Eval(context) if self._d_port.HasValue(context) else NO_PUSH
         _plant_step(self._held_port.Eval(context), context.get_time(),
-                    self._u_port.Eval(context), self._x0, self._pack, self.max_step, self._mode,
-                    self._motors, self._comp, output.get_mutable_value())
+                    self._u_port.Eval(context), d, self._x0, self._pack, self.max_step,
+                    self._mode, self._motors, self._comp, output.get_mutable_value())
 
     def get_wheel_torques_input_port(self):
         return self._u_port
+
+    def get_disturbance_input_port(self):
+        return self._d_port
 
     def get_held_input_port(self):
         return self._held_port

@@ -4,6 +4,12 @@ Ports
 -----
 input ``wheel_torques`` (n_w)
     Motor torques tau (N m); positive accelerates wheel i about +x.
+input ``disturbance`` (4), optional
+    A push on the body ``d = (f_x, f_y, h, tau_z)``: a horizontal force in
+    the yaw frame (N) at height ``h`` (m) on the pendulum axis and a yaw
+    torque (N m), entering the dynamics as the generalised force
+    ``Q(theta_p, d)`` of `cmd_drake.model.disturbance`.  Unconnected: no push
+    (the derivative is then bit for bit the one without the port).
 output ``state`` (8)
     ``[x, y, phi, theta_p, vx, vy, dphi, dtheta_p]``.
 output ``wheel_angles`` (n_w)
@@ -29,7 +35,9 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.disturbance import DISTURBANCE_SIZE, generalized_force_generic
 from cmd_drake.model.kernels import plant_derivative as _plant_derivative
+from cmd_drake.model.kernels import plant_derivative_pushed as _plant_derivative_pushed
 from cmd_drake.params import CmdParameters
 
 
@@ -63,6 +71,8 @@ def CmdPlant_(T):
             s0[:8] = self.initial_state
             self.DeclareContinuousState(BasicVector_[T](s0.tolist()), 0, 0, 8 + self._n_z)
             self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
+            self._disturbance_port = self.DeclareVectorInputPort("disturbance",
+                                                                 DISTURBANCE_SIZE)
             state_ticket = {self.all_state_ticket()}
             self._state_port = self.DeclareVectorOutputPort(
                 "state", 8, self._calc_state, prerequisites_of_calc=state_ticket)
@@ -85,9 +95,15 @@ def CmdPlant_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             if self._is_float:  # the compiled kernel (cmd_drake.model.kernels)
                 out = np.empty(self._n_x)  # per call: the system may serve several threads
-                _plant_derivative(context.get_continuous_state().CopyToVector(),
-                                  self._torque_port.Eval(context), self._pack,
-                                  self.has_wheel_angles, out)
+                if self._disturbance_port.HasValue(context):
+                    _plant_derivative_pushed(context.get_continuous_state().CopyToVector(),
+                                             self._torque_port.Eval(context),
+                                             self._disturbance_port.Eval(context), self._pack,
+                                             self.has_wheel_angles, out)
+                else:
+                    _plant_derivative(context.get_continuous_state().CopyToVector(),
+                                      self._torque_port.Eval(context), self._pack,
+                                      self.has_wheel_angles, out)
                 derivatives.SetFromVector(out)
                 return
             s = context.get_continuous_state_vector().CopyToVector()
@@ -97,7 +113,10 @@ def CmdPlant_(T):
             v = s[4:8]
             c, si = cos(s[2]), sin(s[2])
             out = np.empty(8 + self._n_z, dtype=object)
-            out[4:8] = model.forward_dynamics_generic(s[:4], v, tau)
+            q = None
+            if self._disturbance_port.HasValue(context):
+                q = generalized_force_generic(s[3], self._disturbance_port.Eval(context))
+            out[4:8] = model.forward_dynamics_generic(s[:4], v, tau, q)
             out[0] = c * v[0] - si * v[1]
             out[1] = si * v[0] + c * v[1]
             out[2] = v[2]
@@ -109,6 +128,9 @@ def CmdPlant_(T):
         # -- convenience ---------------------------------------------------
         def get_wheel_torques_input_port(self):
             return self._torque_port
+
+        def get_disturbance_input_port(self):
+            return self._disturbance_port
 
         def get_state_output_port(self):
             return self._state_port

@@ -1,0 +1,119 @@
+"""Pushes on the robot: a scenario's ``pushes:`` entries and `PushSource`,
+the LeafSystem that emits them as the plant's ``disturbance`` input.
+
+A push (`Push`) is a rectangular impulse: from ``time_s`` for
+``duration_s``, a horizontal force ``force_n = [f_x, f_y]`` (N, in the yaw
+frame: x along the wheel axis, y forward) at ``height_m`` above the wheel
+axis on the pendulum (default null: its CoM, ``h_p`` of the plant), and a
+yaw torque ``torque_nm`` (N m).  The plant turns it into generalised forces
+(`cmd_drake.model.disturbance`, the derivation).  Pushes may not overlap
+(two forces at different heights are not one ``(f, h)``).
+
+`PushSource` outputs ``disturbance = (f_x, f_y, h, tau_z)`` at the context's
+time (zero outside every push).  The wiring layer (`cmd_drake.diagram`)
+samples it with a ``ZeroOrderHold`` at the plant's tick
+(`cmd_drake.systems.discrete_plant.plant_period`), so that the push is held
+over whole ticks, as the controller's torques are: it starts at the first
+tick at or after ``time_s`` (within 1 ns) and the continuous and discrete
+plants integrate the same force.  The impulse is ``force_n`` times the held
+duration, ``duration_s`` rounded to whole ticks.
+"""
+
+import math
+from dataclasses import dataclass, field
+from typing import List, Optional
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+from cmd_drake.errors import ScenarioError
+from cmd_drake.model.disturbance import DISTURBANCE_SIZE
+
+#: Tolerance on the push window's edges (s): a tick within it of an edge is on it.
+EDGE_TOL = 1e-9
+
+
+def _finite(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and \
+        math.isfinite(value)
+
+
+@dataclass
+class Push:
+    """One ``pushes:`` entry (module docstring)."""
+
+    time_s: float = 0.0
+    duration_s: float = 0.1
+    force_n: List[float] = field(default_factory=lambda: [0.0, 0.0])
+    height_m: Optional[float] = None
+    torque_nm: float = 0.0
+
+    def validate(self, where: str = "pushes[0]") -> None:
+        """Raise `ScenarioError` (one line naming the field) on a bad value."""
+        if not _finite(self.time_s) or self.time_s < 0:
+            raise ScenarioError(f"{where}.time_s: must be a finite number >= 0, "
+                                f"got {self.time_s!r}")
+        if not _finite(self.duration_s) or self.duration_s <= 0:
+            raise ScenarioError(f"{where}.duration_s: must be a finite number > 0, "
+                                f"got {self.duration_s!r}")
+        f = self.force_n
+        if not isinstance(f, (list, tuple)) or len(f) != 2 or not all(_finite(v) for v in f):
+            raise ScenarioError(f"{where}.force_n: must be 2 finite numbers [f_x, f_y] (N), "
+                                f"got {f!r}")
+        if self.height_m is not None and (not _finite(self.height_m) or self.height_m < 0):
+            raise ScenarioError(f"{where}.height_m: must be a finite number >= 0 or null "
+                                f"(the pendulum's CoM), got {self.height_m!r}")
+        if not _finite(self.torque_nm):
+            raise ScenarioError(f"{where}.torque_nm: must be a finite number, "
+                                f"got {self.torque_nm!r}")
+
+    @property
+    def end_s(self) -> float:
+        return float(self.time_s) + float(self.duration_s)
+
+    def disturbance(self, h_p: float) -> np.ndarray:
+        """``(f_x, f_y, h, tau_z)`` while the push acts (``h_p``: the default height)."""
+        h = h_p if self.height_m is None else self.height_m
+        return np.array([self.force_n[0], self.force_n[1], h, self.torque_nm], dtype=float)
+
+
+def validate_pushes(pushes, where: str = "pushes") -> None:
+    """Each push valid, none overlapping another (one-line `ScenarioError`)."""
+    if not isinstance(pushes, (list, tuple)):
+        raise ScenarioError(f"{where}: must be a list of pushes, got {pushes!r}")
+    for i, p in enumerate(pushes):
+        if not isinstance(p, Push):
+            raise ScenarioError(f"{where}[{i}]: must be a push, got {type(p).__name__}")
+        p.validate(f"{where}[{i}]")
+    order = sorted(range(len(pushes)), key=lambda i: pushes[i].time_s)
+    for a, b in zip(order, order[1:]):
+        if pushes[b].time_s < pushes[a].end_s - EDGE_TOL:
+            raise ScenarioError(f"{where}[{b}]: overlaps {where}[{a}] (pushes may not overlap: "
+                                f"[{pushes[a].time_s:g}, {pushes[a].end_s:g}) s)")
+
+
+class PushSource(LeafSystem):
+    """The pushes as the plant's ``disturbance`` (module docstring): output
+    ``disturbance`` (4), a function of time only."""
+
+    def __init__(self, pushes, h_p: float):
+        LeafSystem.__init__(self)
+        validate_pushes(list(pushes))
+        self.pushes = list(pushes)
+        self._windows = [(float(p.time_s), p.end_s, p.disturbance(h_p)) for p in self.pushes]
+        self._port = self.DeclareVectorOutputPort(
+            "disturbance", BasicVector(DISTURBANCE_SIZE), self._calc,
+            prerequisites_of_calc={self.time_ticket()})
+
+    def value_at(self, t: float) -> np.ndarray:
+        """The disturbance at time ``t`` (zero outside every push)."""
+        for start, end, d in self._windows:
+            if start - EDGE_TOL <= t < end - EDGE_TOL:
+                return d
+        return np.zeros(DISTURBANCE_SIZE)
+
+    def _calc(self, context, output):
+        output.SetFromVector(self.value_at(context.get_time()))
+
+    def get_disturbance_output_port(self):
+        return self._port
