@@ -49,15 +49,20 @@ class TestPlantPorts(unittest.TestCase):
 
     def test_ports_and_sizes(self):
         plant = CmdPlant(CmdParameters.prototype())
-        self.assertEqual(plant.num_input_ports(), 1)
+        self.assertEqual(plant.num_input_ports(), 2)
         self.assertEqual(plant.get_input_port(0).get_name(), "wheel_torques")
         self.assertEqual(plant.get_input_port(0).size(), 4)
+        # the optional push (tests/test_push.py), after the torques: Linearize and
+        # the LQR designs take the first input
+        self.assertEqual(plant.get_input_port(1).get_name(), "disturbance")
+        self.assertEqual(plant.get_input_port(1).size(), 4)
         self.assertEqual(plant.GetOutputPort("state").size(), 8)
         self.assertEqual(plant.GetOutputPort("wheel_angles").size(), 4)
         ctx = plant.CreateDefaultContext()
         self.assertEqual(ctx.num_continuous_states(), 12)
         # Outputs do not depend on the input (no algebraic loops).
         self.assertFalse(plant.HasDirectFeedthrough(0, 0))
+        self.assertFalse(plant.HasDirectFeedthrough(1, 0))
         self.assertFalse(plant.HasDirectFeedthrough(0, 1))
 
     def test_without_wheel_angles(self):
