@@ -118,6 +118,11 @@ class SpecTest(unittest.TestCase):
                                                "initial_state section",
             "success: {max: {speed: 1}}\n": "success.max.speed: unknown field",
             "success: {upright: 1}\n": "success.upright: must be true or false",
+            "success: {settle_s: -1}\n": "success.settle_s: must be >= 0",
+            "overrides: [estimator=ekf]\n"
+            "success: {settle_s: 10, max: {rms_theta_p_estimate_error_settled_rad: 1}}\n":
+                "success.settle_s: must be below the base's duration (10 s) to judge "
+                "rms_theta_p_estimate_error_settled_rad",
             "random_seed: often\n": "random_seed: must be per_run or an integer",
             "report: {plane: [theta_p, theta_p]}\n": "report.plane: must be two different",
             "overrides: [duration=-1]\n": "base: scenario: duration: must be positive",
@@ -239,8 +244,13 @@ vary: {{controller.R: [2, 8]}}
     def test_status_from_the_metrics(self):
         spec = load_campaign(ROBUSTNESS)
         ok = {"upright": True, "final_position_error_m": 0.01, "final_abs_theta_p_rad": 0.001,
-              "max_abs_theta_p_rad": 0.3, "rms_theta_p_estimate_error_rad": 0.001}
+              "max_abs_theta_p_rad": 0.3, "rms_theta_p_estimate_error_rad": 0.001,
+              "rms_theta_p_estimate_error_settled_rad": 0.001}
         self.assertEqual(judge(spec, ok), ("ok", []))
+        # the lean estimate is judged after the transient (settle_s), not from 1 s
+        self.assertEqual(judge(spec, dict(ok, rms_theta_p_estimate_error_rad=0.02)), ("ok", []))
+        self.assertEqual(judge(spec, dict(ok, rms_theta_p_estimate_error_settled_rad=0.006))[0],
+                         "limit_violated")
         self.assertEqual(judge(spec, dict(ok, upright=False, fell_at_s=1.25)),
                          ("fell", ["fell at 1.250 s"]))
         status, why = judge(spec, dict(ok, final_position_error_m=3.0))

@@ -171,5 +171,86 @@ class PushScenarioTest(unittest.TestCase):
         self.assertIn("pushes: must be a list", str(e.exception))
 
 
+class PushCampaignTest(unittest.TestCase):
+    """A campaign's ``pushes:`` drawn per run, recorded, and run."""
+
+    @classmethod
+    def setUpClass(cls):
+        import tempfile
+        from pathlib import Path
+
+        from cmd_drake.campaign.spec import load_campaign
+        cls.tmp = tempfile.TemporaryDirectory()
+        text = """
+name: pushed
+base: {base}
+overrides: ["duration=1.0", "initial_state=[0, 0, 0, 0, 0, 0, 0, 0]"]
+seed: 5
+initial_state: {{vy: [-0.2, 0.2]}}
+pushes:
+  - {{time_s: [0.2, 0.4], duration_s: [0.05, 0.1], magnitude_n: [10, 20],
+     direction_rad: [0.5, 1.0], height_m: [0.05, 0.1], torque_nm: [-0.1, 0.1]}}
+  - {{probability: 0.5, time_s: [0.6, 0.7], force_n: [[-5, 5], [1, 2]]}}
+success: {{max: {{final_abs_theta_p_rad: 0.3}}}}
+"""
+        folder = Path(cls.tmp.name)
+        (folder / "pushed.yaml").write_text(text.format(base=PushScenarioTest.BASE))
+        (folder / "plain.yaml").write_text(text.format(base=PushScenarioTest.BASE)
+                                           .split("pushes:")[0] + "success: {max: {}}\n")
+        cls.spec = load_campaign(folder / "pushed.yaml")
+        cls.plain = load_campaign(folder / "plain.yaml")
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def test_pushes_are_drawn_in_their_ranges_per_run(self):
+        from cmd_drake.campaign.draws import draw_run
+        seconds = 0
+        for k in range(200):
+            d = draw_run(self.spec, k)
+            self.assertEqual(d, draw_run(self.spec, k))
+            first = d.pushes[0]
+            self.assertTrue(0.2 <= first["time_s"] <= 0.4 and 0.05 <= first["duration_s"] <= 0.1)
+            fx, fy = first["force_n"]
+            self.assertTrue(10 - 1e-9 <= math.hypot(fx, fy) <= 20 + 1e-9)
+            self.assertTrue(0.5 <= math.atan2(fy, fx) <= 1.0)
+            self.assertTrue(0.05 <= first["height_m"] <= 0.1 and abs(first["torque_nm"]) <= 0.1)
+            if len(d.pushes) == 2:
+                seconds += 1
+                second = d.pushes[1]
+                self.assertIsNone(second["height_m"])
+                self.assertTrue(abs(second["force_n"][0]) <= 5 and 1 <= second["force_n"][1] <= 2)
+            # the pushes' draws leave the others as they were
+            self.assertEqual(d.initial_state, draw_run(self.plain, k).initial_state)
+        self.assertTrue(70 < seconds < 130, seconds)     # probability 0.5 of 200
+
+    def test_a_push_campaign_runs_and_records_the_draw(self):
+        from cmd_drake.campaign.draws import draw_run
+        from cmd_drake.campaign.execute import execute_run
+        record = execute_run(self.spec, 1)
+        self.assertIn(record["status"], ("ok", "limit_violated"), record.get("message"))
+        self.assertEqual(record["params"]["pushes"], draw_run(self.spec, 1).to_json()["pushes"])
+        plain = execute_run(self.plain, 1)
+        self.assertEqual(plain["params"]["pushes"], [])
+        self.assertNotEqual(record["metrics"]["max_abs_theta_p_rad"],
+                            plain["metrics"]["max_abs_theta_p_rad"])
+
+    def test_settled_metrics_start_at_settle_s(self):
+        from types import SimpleNamespace
+
+        from cmd_drake.campaign.draws import settled_metrics
+        t = np.arange(0, 4.0, 0.5)
+        states = np.zeros((t.size, 8))
+        est = np.zeros((t.size, 8))
+        est[:, 3] = np.where(t < 3.0, 1.0, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.003, -0.004])
+        result = SimpleNamespace(times=t, states=states, estimation={"estimated_state": est})
+        m = settled_metrics(result, 3.0)
+        self.assertAlmostEqual(m["rms_theta_p_estimate_error_settled_rad"], 0.0035355339059327)
+        self.assertAlmostEqual(m["max_abs_theta_p_estimate_error_settled_rad"], 0.004)
+        self.assertIsNone(settled_metrics(result, 9.0)["rms_theta_p_estimate_error_settled_rad"])
+        self.assertEqual(settled_metrics(SimpleNamespace(estimation=None), 3.0), {})
+
+
 if __name__ == "__main__":
     unittest.main()

@@ -194,6 +194,25 @@ def metrics_from_summary(summary: dict) -> dict:
     return out
 
 
+def settled_metrics(result, settle_s: float) -> dict:
+    """The lean-estimate error after the initial transient: RMS and max of
+    ``theta_p_hat - theta_p`` over ``t >= settle_s`` of a run with the EKF
+    (``rms_theta_p_estimate_error_settled_rad``,
+    ``max_abs_theta_p_estimate_error_settled_rad``; the summary's own
+    ``rms_theta_p_estimate_error_rad`` starts at 1 s).  None when the run has
+    no estimator or ended (fell) before ``settle_s``."""
+    if result is None or result.estimation is None:
+        return {}
+    t = np.asarray(result.times)
+    e = np.asarray(result.estimation["estimated_state"])[:, 3] - np.asarray(result.states)[:, 3]
+    w = t >= settle_s - 1e-9
+    if not w.any():
+        return {"rms_theta_p_estimate_error_settled_rad": None,
+                "max_abs_theta_p_estimate_error_settled_rad": None}
+    return {"rms_theta_p_estimate_error_settled_rad": _plain(float(np.sqrt(np.mean(e[w] ** 2)))),
+            "max_abs_theta_p_estimate_error_settled_rad": _plain(float(np.max(np.abs(e[w]))))}
+
+
 def judge(spec: CampaignSpec, metrics: dict):
     """``(status, violations)`` of a finished run (module docstring).  A
     bounded metric the run's summary lacks (or that is not finite) counts

@@ -37,7 +37,8 @@ import time
 import traceback
 from collections import deque
 
-from cmd_drake.campaign.draws import draw_run, judge, metrics_from_summary, scenario_for_run
+from cmd_drake.campaign.draws import (draw_run, judge, metrics_from_summary, scenario_for_run,
+                                      settled_metrics)
 from cmd_drake.campaign.spec import CampaignError, CampaignSpec
 from cmd_drake.campaign.store import RECORD_FORMAT
 
@@ -81,6 +82,7 @@ def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
             from cmd_drake.runner import run_scenario
             result = run_scenario(scenario, out_dir=out_dir, replay=False)
         metrics = metrics_from_summary(result.summary)
+        metrics.update(settled_metrics(result, spec.success.settle_s))
         status, violations = judge(spec, metrics)
         record.update(status=status, violations=violations, message=None, metrics=metrics)
     except Exception as e:

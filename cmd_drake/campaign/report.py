@@ -26,6 +26,7 @@ from cmd_drake.campaign.spec import CampaignSpec
 #: Metrics drawn in ``plots/metrics.png`` when the runs have them.
 PLOTTED = ("max_abs_theta_p_rad", "final_position_error_m", "max_abs_tau_Nm",
            "saturated_steps", "rms_theta_p_estimate_error_rad",
+           "rms_theta_p_estimate_error_settled_rad",
            "final_position_estimate_error_m", "rms_position_error_m", "min_clearance_m")
 
 

@@ -33,6 +33,7 @@ Example (``diagrams/campaigns/balance_robustness.yaml``)::
       upright: true                    # a fall is status "fell"
       max: {final_position_error_m: 0.05}   # a bound broken is "limit_violated"
       min: {}
+      settle_s: 3.0                    # the *_settled_* metrics are over t >= settle_s
     report:
       plane: [theta_p, vy]             # the heat map's axes (initial-state names)
       worst: 10
@@ -69,9 +70,14 @@ METRICS = ("final_position_error_m", "rms_position_error_m", "final_yaw_error_ra
            "saturated_steps", "min_clearance_m", "final_velocity_error_mps",
            "rms_velocity_error_last_third_mps", "rms_theta_p_estimate_error_rad",
            "max_abs_theta_p_estimate_error_rad", "final_position_estimate_error_m",
-           "final_yaw_estimate_error_rad")
+           "final_yaw_estimate_error_rad", "rms_theta_p_estimate_error_settled_rad",
+           "max_abs_theta_p_estimate_error_settled_rad")
 EKF_METRICS = ("rms_theta_p_estimate_error_rad", "max_abs_theta_p_estimate_error_rad",
-               "final_position_estimate_error_m", "final_yaw_estimate_error_rad")
+               "final_position_estimate_error_m", "final_yaw_estimate_error_rad",
+               "rms_theta_p_estimate_error_settled_rad",
+               "max_abs_theta_p_estimate_error_settled_rad")
+#: Default ``success.settle_s`` (s): where the ``*_settled_*`` metrics start.
+SETTLE_S = 3.0
 
 #: Scenario fields that ``vary`` may not touch (they have their own section).
 _OWN_SECTION = {"initial_state": "initial_state", "random_seed": "random_seed",
@@ -145,11 +151,15 @@ class PushDraw:
 
 @dataclass
 class Success:
-    """``upright``: a fall fails the run; ``max`` / ``min``: metric bounds."""
+    """``upright``: a fall fails the run; ``max`` / ``min``: metric bounds;
+    ``settle_s``: the start of the window of the ``*_settled_*`` metrics
+    (the lean-estimate error after the initial transient,
+    `cmd_drake.campaign.draws.settled_metrics`)."""
 
     upright: bool = True
     max: Dict[str, float] = field(default_factory=dict)
     min: Dict[str, float] = field(default_factory=dict)
+    settle_s: float = SETTLE_S
 
 
 @dataclass
@@ -452,8 +462,10 @@ def _push(raw, where) -> PushDraw:
 
 
 def _success(raw: dict) -> Success:
-    _keys(raw, ("upright", "max", "min"), "success")
+    _keys(raw, ("upright", "max", "min", "settle_s"), "success")
     s = Success()
+    if "settle_s" in raw:
+        s.settle_s = _number(raw["settle_s"], "success.settle_s", lo=0.0)
     if "upright" in raw:
         if not isinstance(raw["upright"], bool):
             raise CampaignError(f"success.upright: must be true or false, got {raw['upright']!r}")
@@ -521,6 +533,12 @@ def _check_against_base(spec: CampaignSpec) -> None:
                 raise CampaignError(f"success.{side}.{k}: needs the EKF (the base scenario "
                                     f"has estimator: none)")
     _check_pushes(spec, base)
+    settled = [k for side in ("max", "min") for k in getattr(spec.success, side)
+               if "_settled_" in k]
+    if settled and spec.success.settle_s >= base.duration:
+        raise CampaignError(f"success.settle_s: must be below the base's duration "
+                            f"({base.duration:g} s) to judge {settled[0]}, "
+                            f"got {spec.success.settle_s:g}")
     limit = base.upright_limit_rad
     r = spec.initial_state.get("theta_p")
     if r is not None and max(abs(r.low), abs(r.high)) >= limit:
