@@ -100,6 +100,7 @@ class DiscretePlantStepper(LeafSystem):
         return self._u_port
 
     def get_disturbance_input_port(self):
+        """The optional push (4, `CmdPlant`'s ``disturbance``)."""
         return self._d_port
 
     def get_held_input_port(self):

@@ -130,6 +130,7 @@ def CmdPlant_(T):
             return self._torque_port
 
         def get_disturbance_input_port(self):
+            """The optional push ``(f_x, f_y, h, tau_z)`` (module docstring)."""
             return self._disturbance_port
 
         def get_state_output_port(self):

@@ -17,6 +17,14 @@ over whole ticks, as the controller's torques are: it starts at the first
 tick at or after ``time_s`` (within 1 ns) and the continuous and discrete
 plants integrate the same force.  The impulse is ``force_n`` times the held
 duration, ``duration_s`` rounded to whole ticks.
+
+Not yet seen by the accelerometer: the sensor suite's specific force is the
+model's acceleration under the applied wheel torques
+(`cmd_drake.systems.sensor_suite`), without the push, so during a push the
+simulated accelerometer misses the push's share (``M^-1 Q``; ~5 m/s^2 for
+15 N on the 3.2 kg robot, for the push's 0.1 s).  The EKF's own prediction
+misses it too (it cannot know the push), so with the EKF the simulated
+reading agrees with the filter better than a real one would.
 """
 
 import math
@@ -69,6 +77,7 @@ class Push:
 
     @property
     def end_s(self) -> float:
+        """When the push stops (s)."""
         return float(self.time_s) + float(self.duration_s)
 
     def disturbance(self, h_p: float) -> np.ndarray:
@@ -116,4 +125,5 @@ class PushSource(LeafSystem):
         output.SetFromVector(self.value_at(context.get_time()))
 
     def get_disturbance_output_port(self):
+        """The ``disturbance`` output (4)."""
         return self._port

@@ -42,12 +42,14 @@ faults:
     start_s: [1.0, 6.0]
     duration_s: [0.2, 1.0]
 pushes:
-  # One shove per run at a random time after the catch, in a random horizontal direction,
-  # at the pendulum's CoM: 10-20 N for 0.1 s (1-2 N s on the 3.2 kg robot).  Measured on
+  # One shove per run at a random time during or after the catch, in a random
+  # horizontal direction, at the pendulum's CoM: 10-20 N for 0.1 s (1-2 N s on the
+  # 3.2 kg robot).  Measured on
   # the nominal robot at rest on this loop (diagrams/balance_push.yaml): a 0.1 s forward
   # push of 20 N leans it 0.13 rad; it survives up to 70 N (0.51 rad).
   - probability: 1.0
-    time_s: [2.0, 6.0]
+    time_s: [1.5, 3.0]        # leaves >= 5 s to return to the target (measured: a
+                              # push at up to 6 s left up to 0.52 m of final error)
     duration_s: 0.1
     magnitude_n: [10.0, 20.0]
     direction_rad: [-3.141592653589793, 3.141592653589793]
