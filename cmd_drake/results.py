@@ -25,7 +25,9 @@ class RunResult:
     ``torque_times`` (M) on, one row per control step; ``torques_at_log``
     (N x n_w) the torque in effect at each ``times`` sample; ``controller``
     the logged controller outputs by name, raw (row k: the value visible at
-    ``k T``, before the update at ``k T``; see `RunResult.held`).
+    ``k T``, before the update at ``k T``; see `RunResult.held`); ``timing``
+    the controller's wall time per update (median, p99; not in ``summary``,
+    which is the same for the same seed, bit for bit).
     """
 
     scenario: Scenario
@@ -42,6 +44,7 @@ class RunResult:
     controller: dict = field(default_factory=dict)
     fell: bool = False
     wall_s: float = 0.0
+    timing: dict = field(default_factory=dict)  # wall times per control update (volatile)
 
     def held(self, name: str) -> np.ndarray:
         """Controller output ``name`` as computed by the update at ``torque_times[k]``
@@ -112,6 +115,7 @@ def collect(built, context, wall: float = 0.0, fell: bool = False) -> RunResult:
                        for name, lg in built.controller_loggers.items()}
     summary = run_summary(built, times, states, refs, torques, t_end, wall, fell)
     summary.update(_comparison_metrics(built, times, states, refs, torque_times, torques, t_end))
+    timing = _update_timing(built, len(torques))
     estimation = None
     if built.estimation is not None:
         estimation = built.estimation.collect(context, times)
@@ -120,19 +124,24 @@ def collect(built, context, wall: float = 0.0, fell: bool = False) -> RunResult:
     return RunResult(scenario=scenario, times=times, states=states, wheel_angles=wheel,
                      references=refs, torque_times=torque_times, torques=torques,
                      torques_at_log=torques[idx], summary=summary, estimation=estimation,
-                     controller=controller_logs, fell=bool(fell), wall_s=wall)
+                     controller=controller_logs, fell=bool(fell), wall_s=wall, timing=timing)
 
 
 def _comparison_metrics(built, times, states, refs, torque_times, torques, t_end) -> dict:
-    """The controller comparison's metrics (`cmd_drake.campaign.metrics`): from the
-    logs, and the controller's own compute per update when it timed them."""
-    from cmd_drake.campaign.metrics import LOG_METRICS, log_metrics, update_time_summary
+    """The controller comparison's metrics from the logs (`cmd_drake.campaign.metrics`)."""
+    from cmd_drake.campaign.metrics import LOG_METRICS, log_metrics
     ref = built.scenario.reference
-    out = (log_metrics(times, states, refs, torque_times, torques, t_end)
-           if ref is None or ref.has_position else dict.fromkeys(LOG_METRICS))
+    if ref is None or ref.has_position:
+        return log_metrics(times, states, refs, torque_times, torques, t_end)
+    return dict.fromkeys(LOG_METRICS)
+
+
+def _update_timing(built, steps: int) -> dict:
+    """The controller's own compute per update over the run's last ``steps``
+    updates, when it timed them (`cmd_drake.campaign.metrics.update_time_summary`)."""
+    from cmd_drake.campaign.metrics import update_time_summary
     wall = list(getattr(built.controller, "update_wall_s", None) or [])
-    out.update(update_time_summary(wall[-len(torques):]))
-    return out
+    return update_time_summary(wall[-steps:] if steps else [])
 
 
 def run_summary(built, times, states, refs, torques, t_end, wall, fell) -> dict:

@@ -84,7 +84,7 @@ def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
             result = run_scenario(scenario, out_dir=out_dir, replay=False)
         metrics = metrics_from_summary(result.summary)
         metrics.update(settled_metrics(result, spec.success.settle_s))
-        timing = split_timing(metrics)        # wall times: not part of what run k is
+        timing = dict(result.timing, **split_timing(metrics))   # wall times: volatile
         status, violations = judge(spec, metrics)
         record.update(status=status, violations=violations, message=None, metrics=metrics,
                       timing=timing)

@@ -28,10 +28,12 @@ reference and torques of `cmd_drake.results.RunResult`:
 
 `update_time_summary` turns a controller's per-update wall times
 (`cmd_drake.systems.discrete_controller.DiscreteTorqueController.update_wall_s`)
-into ``control_update_median_s`` / ``control_update_p99_s``.  Wall times
+into ``control_update_median_s`` / ``control_update_p99_s``
+(`cmd_drake.results.RunResult.timing`, not in the summary).  Wall times
 differ from one execution of a run to the next, so a campaign record keeps
-them apart from its metrics, in ``timing`` (`split_timing`), which the
-record comparisons ignore (`cmd_drake.campaign.command.VOLATILE`).
+them apart from its metrics, in ``timing`` (with the MPC's solve times,
+`split_timing`), which the record comparisons ignore
+(`cmd_drake.campaign.command.VOLATILE`).
 """
 
 import math

@@ -64,7 +64,19 @@ tasks:
         max: {final_position_error_m: 0.05}
   push_recovery:
     label: push recovery
-    pending: needs the plant's disturbance input and the campaigns' pushes section (branch helper-c, not merged)
+    scenario: comparison/{controller}_point_to_point.yaml
+    campaign:
+      random_seed: per_run
+      pushes:                                # cmd_drake.systems.push: a force on the body
+        - probability: 1.0
+          time_s: [3.0, 5.0]                 # during or after the arrival at the goal
+          duration_s: 0.1
+          magnitude_n: [10.0, 30.0]          # 1-3 N s, in any direction of the yaw frame
+          direction_rad: [-3.1416, 3.1416]
+          height_m: null                     # at the pendulum's CoM
+      success:
+        upright: true
+        max: {final_position_error_m: 0.05}  # back within 5 cm of the goal by t = 8 s
   mismatch:
     label: random initial state, +-20% mismatch
     scenario: comparison/{controller}_point_to_point.yaml
