@@ -15,7 +15,7 @@ description: >-
   The LQR, the position backstepping controller, the dual-mode MPC and flatness
   planning + TVLQR on the EKF, on a 1 m point to point, the lemniscate, the 0.2 m
   gap, random initial states with +-20% parameter mismatch and sensor faults.
-runs: 20                      # per cell (--runs N overrides)
+runs: 10                      # per cell (--runs N overrides; the README's numbers: 10)
 seed: 81                      # every cell's campaign seed: the same draws for every controller
 controllers:                  # the columns, in this order
   lqr:
