@@ -233,5 +233,54 @@ class TestTinyComparison(unittest.TestCase):
                          [{k: r[k] for k in keep} for r in old])
 
 
+
+class TestCommittedComparison(unittest.TestCase):
+    """The committed measurement (docs/comparison/) is what its ledgers say, and the
+    README's Table 8.1 is the one in docs/comparison/comparison.md (no simulation)."""
+
+    DOCS = ROOT / "docs" / "comparison"
+
+    def test_spec_names_existing_scenarios(self):
+        from cmd_drake.campaign.compare import _from_dict
+        from cmd_drake.scenario import _yaml
+        spec = ROOT / "diagrams" / "campaigns" / "comparison.yaml"
+        comparison = _from_dict(_yaml(spec.read_text()), str(spec))
+        for t, task in comparison.tasks.items():
+            for c in comparison.controllers:
+                if task.pending or c in task.not_applicable:
+                    continue
+                path = spec.parent / task.scenario.replace("{controller}", c)
+                self.assertTrue(path.is_file(), path)
+
+    def test_csv_and_readme_follow_the_ledgers(self):
+        import yaml
+
+        from cmd_drake.campaign.compare_report import cell_stats
+        from cmd_drake.campaign.store import Ledger
+        with open(self.DOCS / "comparison.csv") as f:
+            rows = list(csv.DictReader(f))
+        self.assertTrue(rows)
+        for r in rows:
+            if r["status"] != "run":
+                self.assertTrue(r["reason"], r)
+                continue
+            folder = self.DOCS / r["task"] / r["controller"]
+            n = yaml.safe_load((folder / "spec.yaml").read_text())["runs"]
+            records = [v for k, v in Ledger(folder).records.items() if k < n]
+            st = cell_stats(records)
+            self.assertEqual(int(r["runs"]), n)
+            self.assertEqual(int(r["ok"]), st["ok"], folder)
+            for col, key in (("energy_tau2_Nm2s", "energy_tau2_Nm2s"),
+                             ("peak_lean_rad", "max_abs_theta_p_rad"),
+                             ("compute_median_s", "control_update_median_s")):
+                self.assertAlmostEqual(float(r[col]), st[key], delta=1e-12 * abs(st[key]),
+                                       msg=f"{folder} {col}")
+        md = (self.DOCS / "comparison.md").read_text()
+        table = md[md.index("| criterion | ranked by"):].split("\n\n")[0]
+        readme = (ROOT / "README.md").read_text()
+        for line in table.splitlines():
+            self.assertIn(line, readme)
+
+
 if __name__ == "__main__":
     unittest.main()
