@@ -117,6 +117,12 @@ def scenario_schema():
     queue.append(("simulator", _simulator_schema(), "Drake's ``SimulatorConfig`` "
                   "(``ApplySimulatorConfig``); the defaults are the scenario's "
                   "(:func:`cmd_drake.scenario.default_simulator_config`), not Drake's."))
+    # Other sections of the top level (e.g. ``pushes[i]``); ``model`` is ``plant``'s
+    # table and ``ekf`` the estimator's, both listed above.
+    for f in fields_of(Scenario):
+        nested = _nested_class(f.type)
+        if nested is not None and f.name not in ("model", "ekf"):
+            queue.append((f.name + ("[i]" if _is_list(f.type) else ""), nested, None))
     seen = set()
     while queue:
         section, cls, note = queue.pop(0)
