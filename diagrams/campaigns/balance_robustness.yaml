@@ -64,15 +64,17 @@ success:
     final_abs_theta_p_rad: 0.01           # settled upright at the end
     # The lean estimate within 0.005 rad RMS once the initial transient is over (t >= 3 s,
     # settle_s below): as the thesis judges its estimator (4.6, Fig 4.20: "theta_p is
-    # seen to quickly converge"), not during the catch.  Judged from 1 s (the summary's
-    # rms_theta_p_estimate_error_rad), 52 of 200 runs failed it (seed 11, no pushes):
-    # the error is the catch of a lean up to 0.4 rad and a velocity up to 1 m/s on a
-    # robot whose m_p, h_p, r_w, I_pbx are up to 20% off the EKF's model (its
-    # acceleration compensation predicts the accelerometer with the nominal model: the
-    # log of the error correlates r = 0.60 with that prediction's tilt error, r = 0.73
-    # with the bias-step detector's false resets it causes; without mismatch 0 of 200
-    # runs fail).  Over t >= 3 s the error of those runs is 0.0004-0.006 rad: most of
-    # them settle, a few keep a steady offset and still fail (README "Campaigns").
+    # seen to quickly converge"), not during the catch.  Measured on 200 runs of this
+    # spec without the push (seed 11): judged from 1 s (the summary's
+    # rms_theta_p_estimate_error_rad), 52 fail; the error is the catch of a lean up to
+    # 0.4 rad and a velocity up to 1 m/s on a robot whose m_p, h_p, r_w, I_pbx are up to
+    # 20% off the EKF's model: its acceleration compensation predicts the accelerometer
+    # with the nominal model, and the log of the error correlates r = 0.60 with that
+    # prediction's tilt error and r = 0.73 with the false resets of the gyro-bias-step
+    # detector that the persistent residual causes.  Without the mismatch 0 of 200 fail
+    # (median 0.0006 rad); with the detector off 97 of 200 (the real bias steps go
+    # unnoticed).  From 3 s, 13 of 200 fail (12 of them with false resets): 185 of 200
+    # succeed instead of 148.  The rest is the EKF's model (README "Campaigns").
     rms_theta_p_estimate_error_settled_rad: 0.005
   settle_s: 3.0                           # the *_settled_* metrics are over t >= 3 s
 report:
