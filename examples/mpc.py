@@ -21,6 +21,7 @@ import numpy as np
 
 from cmd_drake.config.mpc import MpcControllerConfig
 from cmd_drake.config.references import SetpointReference
+from cmd_drake.control.qp_solvers import LOOP_SOLVERS
 from cmd_drake.diagram import build, simulate
 from cmd_drake.scenario import Scenario, default_simulator_config
 from cmd_drake.systems.mpc import DIAGNOSTICS, MODE_LQR, MODE_QP
@@ -84,7 +85,8 @@ def main(argv=None):
     parser.add_argument("--case", choices=sorted(CASES), default="lean_step")
     parser.add_argument("--duration", type=float, default=6.0, help="simulated time (s)")
     parser.add_argument("--nc", type=int, default=10, help="control horizon n_c")
-    parser.add_argument("--solver", choices=("clarabel", "osqp"), default="clarabel")
+    parser.add_argument("--solver", choices=LOOP_SOLVERS, default="clarabel",
+                        help="loop QP back end (those agreeing with the reference to 1e-6)")
     parser.add_argument("--out", default="out/examples/mpc", help="folder for the plot")
     parser.add_argument("--smoke", "--headless", action="store_true", dest="smoke",
                         help="a very short run (0.3 s) for tests")

@@ -13,9 +13,11 @@ hook).  At every update it forms the parameter and
   unconstrained optimum feasible for the previewing design), that answer is
   applied;
 * **mode 1** (``MODE_QP``): otherwise the condensed QP is solved by the chosen
-  back end (`cmd_drake.control.qp_solvers`: ``clarabel``, the reference
-  MathematicalProgram path; ``osqp``; ``daqp`` hot-started; ``proxsuite`` and
-  ``osqp_direct`` warm-started) and its first move applied.
+  back end (`cmd_drake.control.qp_solvers.LOOP_SOLVERS`: ``clarabel``, the
+  reference MathematicalProgram path, or ``daqp`` hot-started from the previous
+  working set; the back ends that agree with the reference to 1e-6) and its
+  first move applied.  ``osqp``, ``proxsuite`` and ``osqp_direct`` are
+  benchmark-only (`benchmarks/bench_mpc.py`) and refused in the loop.
 
 If the solver fails (``mode = 2``, ``MODE_SHIFTED``) the shifted previous plan
 is applied; with no plan yet (``mode = 3``) the saturated underlying law.
