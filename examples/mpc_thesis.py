@@ -29,12 +29,15 @@ from pathlib import Path
 
 import numpy as np
 
+from cmd_drake.control.mpc_constraints import output_rows
 from cmd_drake.runner import run_scenario
 from cmd_drake.scenario import load_scenario
 from cmd_drake.systems.mpc import MODE_LQR
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 RAMP_NR = (1, 2, 3, 5, 8, 12, 18, 25, 35)
+#: The output constraints at the thesis preset's limits (not the tightened ones).
+G_OUT, _ = output_rows(0.3, 1.0, 1.0, 4.0, facets=8)
 
 
 def run(name, out, overrides=(), duration=None, plots=True):
@@ -56,12 +59,22 @@ def entered_mas_at(result):
 
 
 def checks(result):
+    """Torque limit, fallbacks and solve times; the output constraints at their
+    un-tightened limits: the largest violation (relative, <= 0: none), the
+    first and last logged time it was violated, and the steps whose hard QP was
+    infeasible (the softened one answered: a slack > 1e-9)."""
     s = result.summary
     lim = s["torque_limit_Nm"]
+    viol = (result.states @ G_OUT.T - 1.0).max(axis=1)
+    bad = result.times[viol > 1e-9]
+    slack = result.held("diagnostics")[:, -1]
     return {"upright": s["upright"], "max_abs_tau_Nm": s["max_abs_tau_Nm"],
             "torque_violations": int(np.sum(np.abs(result.torques) > lim * (1 + 1e-9))),
             "fallbacks": s["mpc_fallback_steps"], "solve_ms_median": s["mpc_solve_ms_median"],
-            "solve_ms_p99": s["mpc_solve_ms_p99"], "solve_ms_max": s["mpc_solve_ms_max"]}
+            "solve_ms_p99": s["mpc_solve_ms_p99"], "solve_ms_max": s["mpc_solve_ms_max"],
+            "max_output_violation": float(viol.max()),
+            "output_violated_s": [float(bad[0]), float(bad[-1])] if bad.size else None,
+            "softened_steps": int(np.sum(slack > 1e-9))}
 
 
 def stopping(out):
@@ -150,7 +163,11 @@ def ekf(out):
     for name in ("mpc_y_step", "mpc_x_step", "mpc_vy_disturbance", "mpc_ramp", "mpc_figure8",
                  "mpc_infeasible_start"):
         r = run(name, out, ["estimator=ekf"], plots=False)
+        est = r.estimation["estimated_state"][:, 3:7] - r.states[:, 3:7]
+        after = r.times >= 0.2
         rows[name] = dict(checks(r), final_position_error_m=r.summary["final_position_error_m"],
+                          max_abs_estimate_error_after_0p2s=[
+                              float(v) for v in np.abs(est[after]).max(axis=0)],
                           rms_theta_p_estimate_error_rad=r.summary.get(
                               "rms_theta_p_estimate_error_rad"))
     return rows

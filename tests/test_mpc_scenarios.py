@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cmd_drake.config.mpc import ESTIMATE_MARGINS
 from cmd_drake.control.mpc_constraints import output_rows
 from cmd_drake.control.qp_solvers import LOOP_SOLVERS, solver_available
 from cmd_drake.diagram import build, simulate
@@ -193,14 +194,29 @@ class CommonTest(unittest.TestCase):
                         self.assertAlmostEqual(J, J0, delta=1e-6 * max(1.0, abs(J0)))
 
     def test_closed_on_the_ekf(self):
-        # Closed on the EKF the estimate's error is a disturbance the margins do not
-        # cover: the hard QP turns infeasible after the step and the softened one lets
-        # vy reach 1.046 m/s (README); the torques stay within their limit.
-        r = Runs.get("mpc_y_step", "estimator=ekf", duration=4.0)
-        self.assert_within_limits(r, recovery_s=2.5)
-        self.assertLess(float(output_violation(r).max()), 0.06)
-        self.assertIn("rms_theta_p_estimate_error_rad", r.summary)
-
+        # Every scenario closed on the EKF (seed 0): 0 torque violations, no fallback,
+        # the outputs within their limits outside the recovery windows of the true
+        # state's runs (the vy = 2 m/s start: the filter also starts at rest, 2 m/s
+        # off, so the window is the first 0.6 s; the last violation is at 0.56 s).
+        # The planned limits are tightened by the model's and the estimator's
+        # measured errors (`ESTIMATE_MARGINS`); the estimate's error stays within
+        # the latter after the filter's first 0.2 s (outside the recovery window):
+        # without them, the y step exceeded vy by 4.6 %, the x step by 0.7 %, the
+        # infeasible start by 0.3 % (README).
+        margins = np.asarray(ESTIMATE_MARGINS["ekf"])
+        cases = {"mpc_y_step": 0.0, "mpc_x_step": 0.0, "mpc_vy_disturbance": 0.6,
+                 "mpc_ramp": 0.0, "mpc_figure8": 0.0, "mpc_infeasible_start": 0.0}
+        for name, recovery_s in cases.items():
+            with self.subTest(scenario=name):
+                r = Runs.get(name, "estimator=ekf")
+                np.testing.assert_allclose(r.mpc.design.settings.output_margins,
+                                           [0.012, 0.04, 0.06, 0.07], atol=1e-12)
+                self.assert_within_limits(r, recovery_s=recovery_s)
+                err = np.abs(r.estimation["estimated_state"] - r.states)[:, 3:7]
+                after = r.times >= max(0.2, recovery_s)
+                self.assertTrue(np.all(err[after].max(axis=0) <= margins),
+                                f"estimate error {err[after].max(axis=0)} over {margins}")
+                self.assertIn("rms_theta_p_estimate_error_rad", r.summary)
 
 if __name__ == "__main__":
     unittest.main()

@@ -78,10 +78,19 @@ PRESETS = {
 PRESETS["thesis_experimental"] = dict(PRESETS["thesis_simulation"], torque_limit=0.08,
                                       nr=12, R=0.5)
 
+#: The estimator's share of the output margins (theta_p, vx, vy, dphi), added to
+#: ``output_margins`` when the controller is closed on that estimator and the
+#: scenario leaves ``estimate_margins`` out: the largest ``|x_hat - x|`` of each
+#: output after the filter's first 0.2 s, measured over the six MPC scenarios
+#: closed on the EKF (seed 0, README "Output constraints": 1.6 mrad, 0.023,
+#: 0.043 m/s, 0.067 rad/s), rounded up (theta_p to 1 mrad, the rest to 0.01).
+#: The true state (``none``) has no estimate error.
+ESTIMATE_MARGINS = {"none": (0.0, 0.0, 0.0, 0.0), "ekf": (0.002, 0.03, 0.05, 0.07)}
+
 _PSEUDO_ONLY = ("slack_weights", "terminal_slack_weights", "offset_weight", "lambda_margin")
 _CINF_ONLY = ("nr", "facets", "slack_scheme", "ni", "n_block", "individual_slack_weights",
               "shared_slack_weights", "cinf_weight", "mas_tolerance", "hard_first",
-              "output_margins")
+              "output_margins", "estimate_margins")
 
 _DESIGN_CACHE: dict = {}
 #: Designs of the c_inf formulation are also kept on disk (the maximal
@@ -164,7 +173,12 @@ class MpcControllerConfig(ControllerConfigBase):
     ``hard_first`` and ``output_margins`` (ours, not the thesis': the slacks
     held at zero unless that is infeasible, and the planned output limits
     tightened by the measured model error;
-    `cmd_drake.control.mpc_preview.PreviewMpcSettings`).
+    `cmd_drake.control.mpc_preview.PreviewMpcSettings`) and
+    ``estimate_margins`` (4 numbers added to ``output_margins``: the measured
+    error of the state estimate; left out, `ESTIMATE_MARGINS` of the
+    scenario's ``estimator``, recorded by `check_scenario`; the true state's
+    are 0).  ``estimate_margins: [0, 0, 0, 0]`` with ``hard_first: false`` and
+    ``output_margins: [0, 0, 0, 0]`` is the author's controller on any estimator.
     """
 
     type: str = "mpc"
@@ -188,6 +202,7 @@ class MpcControllerConfig(ControllerConfigBase):
     mas_tolerance: Optional[float] = None
     hard_first: Optional[bool] = None
     output_margins: Optional[List[float]] = None
+    estimate_margins: Optional[List[float]] = None
     slack_weights: Optional[List[float]] = None
     terminal_slack_weights: Optional[List[float]] = None
     offset_weight: Optional[float] = None
@@ -218,6 +233,21 @@ class MpcControllerConfig(ControllerConfigBase):
             out.setdefault(k, v)  # the other formulation's fields (unused)
         return out
 
+    def check_scenario(self, scenario) -> None:
+        """Record the scenario's estimator (``none`` or ``ekf``): it chooses the
+        `ESTIMATE_MARGINS` that ``estimate_margins`` left out stands for."""
+        object.__setattr__(self, "_estimator", scenario.estimator)
+
+    def total_output_margins(self) -> tuple:
+        """``output_margins + estimate_margins`` (theta_p, vx, vy, dphi): what the
+        c_inf formulation's planned output limits are tightened by."""
+        r = self.resolved()
+        est = object.__getattribute__(self, "estimate_margins")
+        if est is None:
+            est = ESTIMATE_MARGINS.get(getattr(self, "_estimator", "none"),
+                                       ESTIMATE_MARGINS["none"])
+        return tuple(round(float(m) + float(e), 12) for m, e in zip(r["output_margins"], est))
+
     def settings(self):
         """`MpcSettings` (pseudo_reference) or `PreviewMpcSettings` (c_inf)."""
         r = self.resolved()
@@ -234,7 +264,7 @@ class MpcControllerConfig(ControllerConfigBase):
                 shared_slack_weights=tuple(float(v) for v in r["shared_slack_weights"]),
                 cinf_weight=float(r["cinf_weight"]), mas_tolerance=float(r["mas_tolerance"]),
                 hard_first=r["hard_first"],
-                output_margins=tuple(float(v) for v in r["output_margins"]), **common)
+                output_margins=self.total_output_margins(), **common)
         return MpcSettings(slack_weights=tuple(float(v) for v in r["slack_weights"]),
                            terminal_slack_weights=tuple(float(v)
                                                         for v in r["terminal_slack_weights"]),
@@ -284,6 +314,16 @@ class MpcControllerConfig(ControllerConfigBase):
                                     f"dphi)")
             for i, v in enumerate(r["output_margins"]):
                 real_number(f"{where}.output_margins[{i}]", v)
+            est = object.__getattribute__(self, "estimate_margins")
+            if est is not None:
+                if not isinstance(est, (list, tuple)) or len(est) != 4:
+                    raise ScenarioError(f"{where}.estimate_margins: needs 4 numbers (theta_p, "
+                                        f"vx, vy, dphi)")
+                for i, v in enumerate(est):
+                    real_number(f"{where}.estimate_margins[{i}]", v)
+                    if not v >= 0:
+                        raise ScenarioError(f"{where}.estimate_margins[{i}]: must be >= 0, "
+                                            f"got {v!r}")
             if r["slack_scheme"] not in SLACK_SCHEMES:
                 raise ScenarioError(f"{where}.slack_scheme: must be one of "
                                     f"{', '.join(SLACK_SCHEMES)}, got {r['slack_scheme']!r}")
@@ -382,4 +422,5 @@ class MpcControllerConfig(ControllerConfigBase):
 
 
 _TUNING = frozenset(f.name for f in dataclasses.fields(MpcControllerConfig)
-                    if f.name not in ("type", "preset", "solver", "dual_mode"))
+                    if f.name not in ("type", "preset", "solver", "dual_mode",
+                                      "estimate_margins"))
