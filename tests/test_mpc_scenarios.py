@@ -152,7 +152,13 @@ class CommonTest(unittest.TestCase):
         self.assertLess(r.summary["final_position_error_m"], 1e-3)
 
     def test_ramp_lag_shrinks_with_the_preview(self):
-        # Fig 6.11: a steady lag that shrinks as n_r (= n_c) grows.
+        # Fig 6.11: a steady lag that shrinks as n_r (= n_c) grows.  Not tested here
+        # (the n_c = 25 design and run cost about a minute): at n_r = 25 on the true
+        # state the output limits are exceeded (vy 1.015 m/s for 0.6 s), and that is
+        # NOT a recovery window.  The hard QP turns infeasible from model error (from
+        # the linearly predicted state it is feasible, from the actual one not;
+        # README "The ramp at n_c = n_r = 25 is not a recovery"): a known exception
+        # reported by examples/mpc_thesis.py --case ramp_sweep.
         errs = []
         for n in (3, 10):
             r = Runs.get("mpc_ramp", f"controller.nc={n}", f"controller.nr={n}")
