@@ -6,7 +6,7 @@ import unittest
 import numpy as np
 
 from cmd_drake import CmdParameters
-from cmd_drake.config.mpc import PRESETS, MpcControllerConfig, cached_design
+from cmd_drake.config.mpc import ESTIMATE_MARGINS, PRESETS, MpcControllerConfig, cached_design
 from cmd_drake.control.mpc_constraints import SLACK_SCHEMES, output_rows
 from cmd_drake.control.mpc_preview import (CONSTANT_MODE_EPS, PreviewMpcSettings,
                                            design_preview_mpc, discrete_lyapunov)
@@ -383,6 +383,29 @@ class ConfigTest(unittest.TestCase):
         self.assertEqual((over.settings().nc, over.nc, over.torque_limit), (28, 28, 0.1))
         self.assertEqual(MpcControllerConfig().formulation, "pseudo_reference")
         self.assertEqual(set(PRESETS), {"", "thesis_simulation", "thesis_experimental"})
+
+    def test_estimate_margins_follow_the_estimator(self):
+        # Left out: ESTIMATE_MARGINS of the scenario's estimator, added to the
+        # model's output_margins; given: that value; the pseudo-reference refuses it.
+        base = "name: m\nduration: 1\ncontroller:\n  type: mpc\n  preset: thesis_simulation\n"
+        truth = load_scenario(text=base).controller.settings()
+        self.assertEqual(truth.output_margins, (0.01, 0.01, 0.01, 0.0))
+        ekf = load_scenario(text=base, overrides=["estimator=ekf"]).controller.settings()
+        np.testing.assert_allclose(ekf.output_margins, np.add((0.01, 0.01, 0.01, 0.0),
+                                                              ESTIMATE_MARGINS["ekf"]))
+        own = load_scenario(text=base + "  estimate_margins: [0, 0, 0.02, 0]\n",
+                            overrides=["estimator=ekf"]).controller.settings()
+        np.testing.assert_allclose(own.output_margins, (0.01, 0.01, 0.03, 0.0))
+        for extra, pattern in (("  estimate_margins: [0.1]\n", r"controller\.estimate_margins: "),
+                               ("  estimate_margins: [0, -1, 0, 0]\n",
+                                r"controller\.estimate_margins\[1\]: must be >= 0")):
+            with self.subTest(extra=extra):
+                with self.assertRaisesRegex(ScenarioError, pattern) as cm:
+                    load_scenario(text=base + extra)
+                self.assertNotIn("\n", str(cm.exception))
+        with self.assertRaisesRegex(ScenarioError, r"controller\.estimate_margins: not a field"):
+            load_scenario(text="name: m\nduration: 1\ncontroller:\n  type: mpc\n"
+                               "  estimate_margins: [0, 0, 0, 0]\n")
 
     def test_bad_fields_are_one_line_errors(self):
         base = "name: m\nduration: 1\ncontroller:\n  type: mpc\n  preset: thesis_simulation\n"

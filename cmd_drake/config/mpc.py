@@ -175,7 +175,7 @@ class MpcControllerConfig(ControllerConfigBase):
     tightened by the measured model error;
     `cmd_drake.control.mpc_preview.PreviewMpcSettings`) and
     ``estimate_margins`` (4 numbers added to ``output_margins``: the measured
-    error of the state estimate; left out, `ESTIMATE_MARGINS` of the
+    error of the state estimate; left out (``[]``), `ESTIMATE_MARGINS` of the
     scenario's ``estimator``, recorded by `check_scenario`; the true state's
     are 0).  ``estimate_margins: [0, 0, 0, 0]`` with ``hard_first: false`` and
     ``output_margins: [0, 0, 0, 0]`` is the author's controller on any estimator.
@@ -202,7 +202,7 @@ class MpcControllerConfig(ControllerConfigBase):
     mas_tolerance: Optional[float] = None
     hard_first: Optional[bool] = None
     output_margins: Optional[List[float]] = None
-    estimate_margins: Optional[List[float]] = None
+    estimate_margins: List[float] = dataclasses.field(default_factory=list)
     slack_weights: Optional[List[float]] = None
     terminal_slack_weights: Optional[List[float]] = None
     offset_weight: Optional[float] = None
@@ -243,7 +243,7 @@ class MpcControllerConfig(ControllerConfigBase):
         c_inf formulation's planned output limits are tightened by."""
         r = self.resolved()
         est = object.__getattribute__(self, "estimate_margins")
-        if est is None:
+        if not est:  # left out (empty): the scenario's estimator's
             est = ESTIMATE_MARGINS.get(getattr(self, "_estimator", "none"),
                                        ESTIMATE_MARGINS["none"])
         return tuple(round(float(m) + float(e), 12) for m, e in zip(r["output_margins"], est))
@@ -281,7 +281,8 @@ class MpcControllerConfig(ControllerConfigBase):
                                 f"got {r['formulation']!r}")
         foreign = _PSEUDO_ONLY if r["formulation"] == "c_inf" else _CINF_ONLY
         for name in foreign:
-            if object.__getattribute__(self, name) is not None:
+            value = object.__getattribute__(self, name)
+            if value is not None and not (name == "estimate_margins" and len(value) == 0):
                 raise ScenarioError(f"{where}.{name}: not a field of the {r['formulation']} "
                                     f"formulation")
         if len(r["Q"]) != 8:
@@ -315,10 +316,10 @@ class MpcControllerConfig(ControllerConfigBase):
             for i, v in enumerate(r["output_margins"]):
                 real_number(f"{where}.output_margins[{i}]", v)
             est = object.__getattribute__(self, "estimate_margins")
-            if est is not None:
-                if not isinstance(est, (list, tuple)) or len(est) != 4:
-                    raise ScenarioError(f"{where}.estimate_margins: needs 4 numbers (theta_p, "
-                                        f"vx, vy, dphi)")
+            if not isinstance(est, (list, tuple)) or len(est) not in (0, 4):
+                raise ScenarioError(f"{where}.estimate_margins: needs 4 numbers (theta_p, "
+                                    f"vx, vy, dphi), or none for the estimator's")
+            if len(est):
                 for i, v in enumerate(est):
                     real_number(f"{where}.estimate_margins[{i}]", v)
                     if not v >= 0:
