@@ -56,8 +56,10 @@ FORMULATIONS = ("pseudo_reference", "c_inf")
 #: that are ours, not the author's (README, "Output constraints"): ``hard_first``
 #: (the slacks held at zero unless that QP is infeasible) and ``output_margins``
 #: (0.01 rad, 0.01, 0.01 m/s, 0: the planned limits tightened by the measured
-#: error of the linear prediction on the nonlinear plant).  ``hard_first: false``
-#: with ``output_margins: [0, 0, 0, 0]`` is the author's controller.
+#: error of the linear prediction on the nonlinear plant); on an estimator the
+#: limits are tightened further by its `ESTIMATE_MARGINS`.  ``hard_first: false``
+#: with ``output_margins: [0, 0, 0, 0]`` (and ``estimate_margins: [0, 0, 0, 0]``
+#: on the EKF) is the author's controller.
 PRESETS = {
     "": dict(formulation="pseudo_reference", Q=list(AGGRESSIVE_Q_DIAG), R=AGGRESSIVE_R,
              rate_hz=DEFAULT_RATE_HZ, nc=DEFAULT_NC, torque_limit=DEFAULT_TORQUE_LIMIT,
