@@ -84,10 +84,10 @@ PRESETS["thesis_experimental"] = dict(PRESETS["thesis_simulation"], torque_limit
 #: ``output_margins`` when the controller is closed on that estimator and the
 #: scenario leaves ``estimate_margins`` out: the largest ``|x_hat - x|`` of each
 #: output after the filter's first 0.2 s, measured over the six MPC scenarios
-#: closed on the EKF (seed 0, README "Output constraints": 1.6 mrad, 0.023,
+#: closed on the EKF (seeds 0-2, README "Output constraints": 3.1 mrad, 0.026,
 #: 0.043 m/s, 0.067 rad/s), rounded up (theta_p to 1 mrad, the rest to 0.01).
 #: The true state (``none``) has no estimate error.
-ESTIMATE_MARGINS = {"none": (0.0, 0.0, 0.0, 0.0), "ekf": (0.002, 0.03, 0.05, 0.07)}
+ESTIMATE_MARGINS = {"none": (0.0, 0.0, 0.0, 0.0), "ekf": (0.004, 0.03, 0.05, 0.07)}
 
 _PSEUDO_ONLY = ("slack_weights", "terminal_slack_weights", "offset_weight", "lambda_margin")
 _CINF_ONLY = ("nr", "facets", "slack_scheme", "ni", "n_block", "individual_slack_weights",
