@@ -210,11 +210,15 @@ class CommonTest(unittest.TestCase):
         # without them, the y step exceeded vy by 4.6 %, the x step by 0.7 %, the
         # infeasible start by 0.3 % (README).
         margins = np.asarray(ESTIMATE_MARGINS["ekf"])
-        cases = {"mpc_y_step": 0.0, "mpc_x_step": 0.0, "mpc_vy_disturbance": 0.6,
-                 "mpc_ramp": 0.0, "mpc_figure8": 0.0, "mpc_infeasible_start": 0.0}
-        for name, recovery_s in cases.items():
-            with self.subTest(scenario=name):
-                r = Runs.get(name, "estimator=ekf")
+        # The stop from vy = 1 m/s (2 s): outputs violated at 0.07 and 0.14 s only.
+        vy1 = ("initial_state=[0,0,0,0,0,1.0,0,0]",)
+        cases = {("mpc_y_step", ()): 0.0, ("mpc_x_step", ()): 0.0,
+                 ("mpc_vy_disturbance", ()): 0.6, ("mpc_vy_disturbance", vy1): 0.2,
+                 ("mpc_ramp", ()): 0.0, ("mpc_figure8", ()): 0.0,
+                 ("mpc_infeasible_start", ()): 0.0}
+        for (name, extra), recovery_s in cases.items():
+            with self.subTest(scenario=name, overrides=extra):
+                r = Runs.get(name, "estimator=ekf", *extra, duration=2.0 if extra else None)
                 np.testing.assert_allclose(r.mpc.design.settings.output_margins,
                                            [0.014, 0.04, 0.06, 0.07], atol=1e-12)
                 self.assert_within_limits(r, recovery_s=recovery_s)
