@@ -247,7 +247,7 @@ class EkfCore:
         e = self.ekf
         self.set_calibration(s, e.gyro_correction, e.accelerometer_correction,
                              e.accelerometer_bias, e.b_r)
-        s[L.P] = (self.ekf.initial_covariance * np.eye(N_X)).ravel()
+        s[L.P] = np.diag(self.ekf.initial_covariance_diagonal()).ravel()   # P_0
         return s
 
     def set_calibration(self, s, gyro_correction=None, accelerometer_correction=None,

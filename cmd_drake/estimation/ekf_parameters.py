@@ -26,11 +26,12 @@ AUTHOR_Q = (1e-11, 5.0, 5.0, 1e-15, 1e-15)
 AUTHOR_R_ENCODER, AUTHOR_R_ACCELEROMETER, AUTHOR_R_PSEUDO = 100.0, 10.0, 10.0
 
 #: Tuned defaults (see `EkfParameters`).
-DEFAULT_Q = (1e-10, 1e-5, 1e-5, 1e-13, 1e-13)
+DEFAULT_Q = (1e-10, 1e-4, 1e-4, 1e-13, 1e-13)
 DEFAULT_R_ENCODER = 1e-6
 DEFAULT_R_ACCELEROMETER = 1e-2
 DEFAULT_R_PSEUDO = 1e-4
 DEFAULT_ACCELEROMETER_GAIN = 1.0
+DEFAULT_INITIAL_BIAS_STD = 0.01
 #: ``EkfParameters.acceleration_compensation`` choices.
 ACCELERATION_COMPENSATION = ("none", "model")
 #: ``EkfParameters.velocity_model`` choices.
@@ -83,8 +84,22 @@ class EkfParameters:
         ``K`` of ``1 + exp(K | ||a|| - g |)`` in s^2/m (the thesis' "K >> 1"
         with ``|a|`` in g would be ``K / g`` here).  Default 1.
     initial_covariance : float
-        ``P_0 = initial_covariance I`` (thesis Fig 4.20: 1e2, "unknown
-        initial conditions").
+        ``P_0`` of ``(theta_p, vx, vy)`` (thesis Fig 4.20: 1e2, "unknown
+        initial conditions"); also of the biases when ``initial_bias_std``
+        is None.
+    initial_bias_std : float or None
+        Std (rad/s) of the initial ``(b_p, b_q)`` estimate: ``P_0`` of the
+        bias states is its square (`initial_covariance_diagonal`).  None:
+        ``initial_covariance`` (the thesis' ``P_0 = 1e2 I``).  Default 0.01,
+        the gyro's drawn bias std (`GyroscopeParameters.bias_std`) and the
+        error of the zero the filter starts from; a standstill average
+        (``calibrated: fitted``) is better than that, so 0.01 is the
+        conservative bound for both.  Why: with 1e2 (a bias std of 10 rad/s)
+        the filter's first 50 ms take the accelerometer's noise (0.01 rad per
+        reading) as gyro bias (measured on gap_navigation, seed 5: bias
+        estimate 0.69 rad/s off at 20 ms, lean estimate 9 mrad off at 40 ms),
+        the controller answers with a 25 mrad lean, and that start costs the
+        run up to 5 mm of RMS tracking error (issue 11 item 6).
     initial_bias : list of 2 float
         Initial ``(b_p, b_q)`` estimate (rad/s).
     b_r : float
@@ -158,6 +173,7 @@ class EkfParameters:
     r_pseudo: float = DEFAULT_R_PSEUDO
     accelerometer_gain: float = DEFAULT_ACCELEROMETER_GAIN
     initial_covariance: float = 100.0
+    initial_bias_std: Optional[float] = DEFAULT_INITIAL_BIAS_STD
     initial_bias: List[float] = field(default_factory=lambda: [0.0, 0.0])
     b_r: float = 0.0
     gyro_correction: Optional[List[List[float]]] = None
@@ -186,6 +202,8 @@ class EkfParameters:
         for name in ("r_encoder", "r_accelerometer", "r_pseudo", "initial_covariance"):
             _number(f"{where}.{name}", getattr(self, name), positive=True)
         _number(f"{where}.accelerometer_gain", self.accelerometer_gain, nonnegative=True)
+        if self.initial_bias_std is not None:
+            _number(f"{where}.initial_bias_std", self.initial_bias_std, positive=True)
         _array(f"{where}.initial_bias", self.initial_bias, (2,))
         _number(f"{where}.b_r", self.b_r)
         for name in ("gyro_correction", "accelerometer_correction"):
@@ -217,11 +235,21 @@ class EkfParameters:
 
     @classmethod
     def author(cls, **overrides) -> "EkfParameters":
-        """The author's Q and R (issue 4), otherwise the defaults."""
+        """The author's Q, R and P_0 (issue 4, Fig 4.20), otherwise the defaults."""
         kw = dict(Q=list(AUTHOR_Q), r_encoder=AUTHOR_R_ENCODER,
-                  r_accelerometer=AUTHOR_R_ACCELEROMETER, r_pseudo=AUTHOR_R_PSEUDO)
+                  r_accelerometer=AUTHOR_R_ACCELEROMETER, r_pseudo=AUTHOR_R_PSEUDO,
+                  initial_bias_std=None)
         kw.update(overrides)
         return cls(**kw)
+
+    def initial_covariance_diagonal(self) -> np.ndarray:
+        """The diagonal of ``P_0`` over ``(theta_p, vx, vy, b_p, b_q)``:
+        ``initial_covariance`` for the first three, ``initial_bias_std^2``
+        (or ``initial_covariance`` when it is None) for the biases."""
+        d = np.full(N_X, float(self.initial_covariance))
+        if self.initial_bias_std is not None:
+            d[3:] = float(self.initial_bias_std) ** 2
+        return d
 
     def replace(self, **changes) -> "EkfParameters":
         return dataclasses.replace(self, **changes)
