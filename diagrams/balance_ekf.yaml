@@ -29,21 +29,23 @@ reference:
 estimator:
   type: ekf
   rate_hz: 1000.0    # sensors and filter, as on the prototype
-  # true / ideal: the filter knows the sensors' exact errors.  fitted: the 4.5
-  # procedures simulated on this run's sensor errors (ellipsoid fit, tilt aligned
-  # hanging from the wheel axis, gyro swing + turns, standstill biases): theta_p
-  # RMS error 8.8e-4 rad and |y - 1| 11.7 mm (ideal: 3.2e-4 rad, 3.4 mm).
-  calibrated: true
+  # fitted (the default of the EKF scenarios): the 4.5 procedures simulated on this
+  # run's sensor errors (ellipsoid fit, tilt aligned hanging from the wheel axis,
+  # gyro swing + turns on a rig, each turn repeated with the robot reversed,
+  # standstill biases).  true / ideal: the filter knows the sensors' exact errors
+  # (no procedure delivers that); false / none: no correction.
+  calibrated: fitted
   initial_estimate: null   # null: the true start pose, theta_p and velocities 0
   filter:
     # Tuned defaults (cmd_drake.estimation.ekf_parameters.EkfParameters documents each);
     # the author's were Q = [1e-11, 5, 5, 1e-15, 1e-15], R = 100 / 10 / 10.
-    Q: [1.0e-10, 1.0e-5, 1.0e-5, 1.0e-13, 1.0e-13]
+    Q: [1.0e-10, 1.0e-4, 1.0e-4, 1.0e-13, 1.0e-13]
     r_encoder: 1.0e-6
     r_accelerometer: 1.0e-2
     r_pseudo: 1.0e-4
     accelerometer_gain: 1.0         # K of 1 + exp(K | |a| - g |), s^2/m
-    initial_covariance: 100.0       # P_0 = 1e2 I (Fig 4.20)
+    initial_covariance: 100.0       # P_0 of theta_p, vx, vy: 1e2 (Fig 4.20)
+    initial_bias_std: 0.01          # rad/s: P_0 of b_p, b_q (the drawn bias std)
     acceleration_compensation: model  # none: the thesis' filter (loses this catch)
     velocity_model: inertial          # body: the author's random walk of (vx, vy)
 log_rate_hz: 100.0

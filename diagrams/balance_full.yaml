@@ -37,7 +37,7 @@ actuators:
 estimator:
   type: ekf
   rate_hz: 1000.0
-  calibrated: true
+  calibrated: fitted        # the 4.5 procedures on this run's sensors (balance_ekf.yaml)
 log_rate_hz: 100.0
 simulator:
   integration_scheme: runge_kutta3

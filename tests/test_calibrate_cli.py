@@ -192,10 +192,10 @@ class TestCalibrationInAScenario(unittest.TestCase):
             code, _, err = _cli("calibrate", "accelerometer", str(csv), "--out", str(cal))
             self.assertEqual(code, 0, err)
             text = (repo / "diagrams" / "balance_ekf.yaml").read_text()
-            self.assertIn("  calibrated: true\n", text)
+            self.assertIn("  calibrated: fitted\n", text)
             scenario = d / "s.yaml"
             scenario.write_text(text.replace(
-                "  calibrated: true\n",
+                "  calibrated: fitted\n",
                 f"  calibrated: false\n  accelerometer_calibration: {cal}\n"))
             code, _, err = _cli("run", str(scenario), "--duration", "0.2", "--out", str(d / "out"))
             self.assertEqual(code, 0, err)

@@ -11,18 +11,19 @@
   (theta_p = pi) removes its tilt about p_x and p_y to below 1e-3 rad
   (measured <= 8.1e-4 over seeds 0-4) and leaves the part about p_z (the
   gravity axis of that pose) unchanged;
-* the gyro matrix from the swing and one known turn about p_y and p_z is
-  within 6e-3 of the true one (measured <= 5.0e-3 with the 2 mrad axis
-  error assumed);
+* the gyro matrix from the swing and the turns about p_y and p_z, each
+  repeated with the robot reversed on the rig, is within 1e-3 of the true
+  one (measured <= 4.4e-4 with the 2 mrad rig tilt and 0.3 mrad placement
+  error assumed; one turn each: <= 5.5e-3);
 * the seeds are the scenario's: a run's errors are drawn in the Context
   (``Diagram.SetRandomContext(context, RandomGenerator(seed))`` on the
   balance_ekf diagram, read from the sensors' ``sensor_errors`` output; the
   numbers above were re-measured when the draws moved there);
-* ``calibrated: fitted`` on balance_ekf.yaml (seed 0) meets issue 4's
-  0.005 rad (measured 1.2e-3) and the scenario's 2 cm (measured 12.7 mm).
+* ``calibrated: fitted``, the calibration balance_ekf.yaml runs with, on
+  seed 0 meets issue 4's 0.005 rad (measured 2.4e-4) and the scenario's
+  2 cm (measured 3.2 mm).
 """
 
-import dataclasses
 import unittest
 from pathlib import Path
 
@@ -103,10 +104,13 @@ class TestFittedCalibration(unittest.TestCase):
                 s, e = _sensors(seed)
                 f = fit_sensor_calibration(s, e, seed)
                 Tg = e.gyro_correction()
-                np.testing.assert_allclose(f.gyro_correction, Tg, rtol=0, atol=6e-3)
+                np.testing.assert_allclose(f.gyro_correction, Tg, rtol=0, atol=1e-3)
                 self.assertGreater(np.abs(Tg - np.diag(np.diag(Tg))).max(), 1e-2)
                 np.testing.assert_allclose(f.initial_bias, (Tg @ e.gyro_initial_bias)[:2],
                                            rtol=0, atol=2e-4)
+        one_turn = fit_sensor_calibration(*_sensors(0), 0, turn_reversal=False)
+        self.assertGreater(np.abs(one_turn.gyro_correction - _sensors(0)[1].gyro_correction())
+                           .max(), 2e-3)                       # measured 4.5e-3
         only_p = fit_sensor_calibration(*_sensors(0), 0, gyro_turns=False)
         np.testing.assert_allclose(only_p.gyro_correction,
                                    np.diag([1.0 / only_p.gyro_scale_p, 1.0, 1.0]))
@@ -131,8 +135,7 @@ class TestBalanceWithFittedCalibration(unittest.TestCase):
 
     def test_balance_ekf_fitted(self):
         s = load_scenario(REPO / "diagrams" / "balance_ekf.yaml")
-        self.assertEqual(s.ekf.calibration_mode(), "ideal")     # the documented default
-        s = s.replace(ekf=dataclasses.replace(s.ekf, calibrated="fitted"))
+        self.assertEqual(s.ekf.calibration_mode(), "fitted")    # what the scenario says
         r = run_scenario(s, plots=False)
         m = r.summary
         self.assertTrue(m["upright"])
@@ -144,9 +147,10 @@ class TestBalanceWithFittedCalibration(unittest.TestCase):
                                    rtol=0, atol=6e-3)
         self.assertGreater(np.abs(np.subtract(cal["accelerometer_bias"],
                                               drawn["accelerometer_bias_m_s2"])).max(), 0)
-        # issue 4's bound (measured 1.2e-3 rad; without the hanging alignment 2.16e-2)
+        # issue 4's bound (measured 2.4e-4 rad; before the P_0 and velocity Q
+        # of issue 11 item 6 1.2e-3; without the hanging alignment 2.16e-2)
         self.assertLess(m["rms_theta_p_estimate_error_rad"], 0.005)
-        # the scenario's 2 cm (measured 12.7 mm; the ideal calibration 0.7 mm)
+        # the scenario's 2 cm (measured 3.2 mm; before issue 11 item 6 12.7 mm)
         self.assertLess(abs(r.states[-1, 1] - 1.0), 0.02)
         self.assertLess(m["final_position_estimate_error_m"], 0.01)
 

@@ -10,6 +10,14 @@ number comes from the Context's ``RandomSource`` s, so the runs differ only
 by floating-point rounding (compiled arithmetic instead of numpy and Python
 scalars: other operation orders, no BLAS), which the closed loop carries
 along but does not grow.  `TOLERANCE` states how far they may differ.
+
+Re-recorded deliberately for issue 11 item 6 (branch helper-d, on 0da2c84
+plus the calibration commit): the filter's defaults changed (``P_0`` of the
+gyro biases from ``initial_bias_std``, velocity ``Q`` 1e-4) and the EKF
+scenarios run ``calibrated: fitted`` with the reversed rig turns, so every
+case's numbers moved (e.g. gap_navigation seed 0 RMS tracking 5.18 ->
+3.68 mm, balance_ekf seed 0 theta_p estimate RMS 3.1e-4 -> 2.4e-4 rad);
+the record checks the compiled loops against themselves from there on.
 """
 
 import dataclasses

@@ -275,11 +275,13 @@ class EstimationKernelTest(unittest.TestCase):
             r = reference(core, a, t, te, gyro, acc, tau, t_enc)
             self.assertEqual(core.step(b, t, te, gyro, acc, tau, t_enc), r)
             codes.add(r)
-            # a few ulp of the covariance's scale (P_0 = 100 I at the start),
-            # more where the solve with S (encoder rows of R 1e-6, the
-            # accelerometer's 1e-2: ill-conditioned) amplifies them
-            np.testing.assert_allclose(b, a, rtol=1e-10,
-                                       atol=2e-15 * max(1.0, np.max(np.abs(a[L.P]))))
+            # a few ulp of the covariance's scale (P_0 = 100 for theta_p and
+            # the velocities at the start: rounding there stays in the cross
+            # terms, e.g. cov(vx, b_q), after P has shrunk), more where the
+            # solve with S (encoder rows of R 1e-6, the accelerometer's 1e-2:
+            # ill-conditioned) amplifies them
+            np.testing.assert_allclose(b, a, rtol=1e-10, atol=2e-15 * max(
+                1.0, np.max(np.abs(a[L.P])), np.max(np.abs(s0[L.P]))))
             b[:] = a
         self.assertEqual(codes, {-1, 0, 1})
         L = core.layout

@@ -63,6 +63,24 @@ code that calibrates the real logs:
     0.012``) is a pitch-rate error of ~1 % of the yaw rate: on
     gap_navigation (90 deg turns) it alone gives 0.020 rad RMS pitch error
     and 0.10 m tracking RMS even with (d).
+(f) turn reversal (issue 11 item 6; `simulate_gyro_turn` twice per axis):
+    the turn rig's axis is off the body axis by a tilt ``delta`` that is the
+    rig's (drawn once per axis, std ``turn_axis_error_rad``), so one turn
+    measures ``D (e_k + delta)`` and leaves ``D delta`` (up to 5e-3) in the
+    gyro matrix: a yaw-into-pitch coupling the lean estimate feels in every
+    turn.  Each turn is repeated with the robot set on the rig rotated by
+    180 deg about ``e_k``: in the body frame the tilt changes sign, the mean
+    of the two turns is ``D e_k`` and half their difference is the rig's
+    tilt, estimated from the data (``turn_rig_tilt``).  What stays is the
+    error of each placement on the rig (std ``turn_mount_error_rad``, 0.3
+    mrad assumed: a robot set against the rig's stops) and the noise: the
+    gyro matrix within 4.4e-4 (seeds 0-4 of the test's sensors; without
+    the reversal 5.3e-3).  The 100-seed gap campaign
+    (``diagrams/campaigns/gap_seeds.yaml``) showed the gyro matrix was what
+    limited ``fitted``: with the true gyro matrix and biases the gap's
+    tracking RMS over seeds 0-7 was 4.2 mm median (max 5.1), with the fitted
+    one-turn matrix 5.7 (max 13.7), with the true accelerometer correction
+    (and the fitted gyro) still 6.2 (max 10.7).
 
 The procedures run on the run's drawn errors (`SensorErrors`), at the
 filter's initialization (`cmd_drake.systems.ekf.CmdEkf`); their own noise
@@ -79,36 +97,39 @@ checks seeds 0-4): the accelerometer bias within 3.3e-3 m/s^2 (drawn std
 ``b_r`` within 8e-5 rad/s (drawn std 1e-2).  What it cannot recover: the
 rotation about p_z (up to 0.019 rad) and the turns' axis error.
 
-Effect on the estimate (seed 0; ideal / fitted / none; fitted with (d) and
-(e), before them in brackets).  Measured with the sensors' earlier draws
-from seeded numpy generators; since the draws moved into the Drake Context
-a seed draws other errors (seed 0 now: balance theta_p RMS 3.2e-4 /
-8.8e-4 / 5.1e-3 rad, final ``|y - 1|`` 3.4 / 11.7 / 60 mm; gap tracking RMS
-5.2 / 6.3 / 50.5 mm; gap over seeds 0-4, ideal / fitted: 5.2-8.6 /
-4.9-12.7 mm, the fitted seed 1 over the 1 cm bound):
+Effect on the estimate, the history (seed 0; ideal / fitted / none;
+fitted with (d) and (e), before them in brackets; measured with the sensors'
+earlier draws from seeded numpy generators and the filter's earlier P_0 and
+velocity Q, `cmd_drake.estimation.ekf_parameters.EkfParameters`):
 
 =====================================  ==========  ===================  =========
 balance_ekf.yaml  theta_p RMS (rad)     4.1e-4      1.2e-3  (2.16e-2)    3.05e-2
                   final |y - 1| (m)     0.0007      0.0127  (0.277)      0.401
-                  dead reckoning (m)    0.0014      0.0014  (0.0023)     0.027
 gap_navigation    theta_p RMS (rad)     8.6e-4      1.39e-3 (1.96e-2)    2.21e-2
                   tracking RMS (m)      0.0071      0.00999 (0.088)      0.113
-                  min clearance (m)     0.040       0.039   (-0.039)     -0.058
-                  dead reckoning (m)    0.00016     0.0014  (0.0025)     0.025
 60 s random drive theta_p RMS (rad)     2.7e-4      4.9e-4  (4.5e-2)     3.7e-2
-                  final |(x, y)| (m)    0.0031      0.0050  (0.242)      0.365
-                  dead reckoning (m)    0.00018     0.00008 (0.027)      0.023
 =====================================  ==========  ===================  =========
 
-Only (d): balance 1.9e-3 rad / 11 mm, but gap 2.0e-2 rad / 0.104 m (wall
-contact) and the drive 2.7e-2 rad: the gyro's cross-axis error, not the
-accelerometer's tilt, limits the turning scenarios.  With (d) and (e)
-``fitted`` meets issue 4's 0.005 rad and balance's 2 cm, and gap's 1 cm
-only just (9.99 mm), a margin that depends on the assumed turn-axis error
-(gap tracking RMS 6.7 / 8.3 / 10.0 / 15.2 mm for 0 / 1 / 2 / 5 mrad) and on
-the seed (seeds 1-4 at 2 mrad: 9.6 / 10.4 / 8.7 / 16.8 mm; the ideal
-calibration 11.9 / 12.0 / 6.8 / 6.6 mm).  ``ideal`` therefore stays the
-default.
+Only (d): balance 1.9e-3 rad / 11 mm, but gap 2.0e-2 rad / 0.104 m: the
+gyro's cross-axis error, not the accelerometer's tilt, limits the turning
+scenarios.  With (d) and (e) ``fitted`` met gap's 1 cm only on some seeds.
+
+Now (issue 11 item 6), the 100-seed campaign ``diagrams/campaigns/gap_seeds.yaml``
+(RMS tracking error, median / p95 / max, fraction under 1 cm):
+
+==============================================  ======================  ======================
+                                                ideal                   fitted
+==============================================  ======================  ======================
+before (P_0 = 1e2 I, velocity Q 1e-5, (a)-(e))   6.56 / 10.99 / 13.25   9.71 / 15.33 / 20.07
+                                                 mm, 90 %               mm, 52 %
++ P_0 of the biases 1e-4, velocity Q 1e-4        4.31 / 6.59 / 7.40     7.38 / 12.54 / 15.09
+                                                 mm, 100 %              mm, 77 %
++ (f) turn reversal                              (unchanged)            4.25 / 5.81 / 7.62
+                                                                        mm, 100 %
+==============================================  ======================  ======================
+
+so ``fitted`` is the calibration the EKF scenarios (balance_ekf.yaml,
+balance_full.yaml, gap_navigation.yaml) run with.
 """
 
 from __future__ import annotations
@@ -132,7 +153,8 @@ SWING_DAMPING_RATIO = 0.0125        # c / (2 I omega_n) with c = 6.4e-3, I = 0.0
 STANDSTILL_S = 2.0
 HANG_S = 2.0                        # at rest hanging from the wheel axis after the swing
 TURN_S = 10.0                       # one full turn about p_y / p_z (4.5.2, Fig 4.18)
-TURN_AXIS_ERROR_RAD = 2.0e-3        # std of each turn's axis against the body axis
+TURN_AXIS_ERROR_RAD = 2.0e-3        # std of the rig's axis against the body axis
+TURN_MOUNT_ERROR_RAD = 3.0e-4       # std of one placement of the robot on the rig
 
 
 @dataclass
@@ -172,6 +194,11 @@ class FittedCalibration:
     initial_bias : ndarray (2)
         ``(b_p, b_q)`` of the corrected standstill average, the filter's
         initial bias estimate.
+    turn_rig_tilt : ndarray (2, 3) or None
+        The turn rig's axis error estimated from the data of (f): for the
+        turns about p_y (row 0) and p_z (row 1), half the difference of the
+        two turns' integrated rates (rad; the component along the turn axis
+        is 0).  None without the reversal.
     """
 
     accelerometer: AccelerometerCalibration
@@ -186,6 +213,7 @@ class FittedCalibration:
     ellipsoid_residual_rotation: np.ndarray = None
     hanging_alignment: np.ndarray = None
     initial_bias: np.ndarray = None
+    turn_rig_tilt: np.ndarray = None
 
     def summary(self) -> dict:
         """JSON-friendly entries for the run's info."""
@@ -203,7 +231,9 @@ class FittedCalibration:
                     None if self.hanging_alignment is None
                     else [float(v) for v in self.hanging_alignment],
                 "initial_bias_rad_s": None if self.initial_bias is None
-                else [float(v) for v in self.initial_bias]}
+                else [float(v) for v in self.initial_bias],
+                "turn_rig_tilt_rad": None if self.turn_rig_tilt is None
+                else np.asarray(self.turn_rig_tilt).tolist()}
 
 
 def _rng(seed: int):
@@ -320,6 +350,26 @@ def _tilted_axis(k: int, error_std: float, rng) -> np.ndarray:
     return a / np.linalg.norm(a)
 
 
+def _reversed(axis, k: int) -> np.ndarray:
+    """The rig's axis ``axis`` (body frame) after the robot is set on the
+    rig rotated by 180 deg about its body axis ``e_k``: the components
+    perpendicular to ``e_k`` change sign (procedure (f))."""
+    a = -np.asarray(axis, dtype=float)
+    a[k] = -a[k]
+    return a
+
+
+def _placed(axis, error_std: float, rng) -> np.ndarray:
+    """``axis`` after one placement of the robot on the rig: a small random
+    rotation (std ``error_std`` about each body axis), the placement's own
+    error, which the reversal of (f) does not cancel."""
+    if error_std == 0.0:
+        return np.asarray(axis, dtype=float)
+    from scipy.spatial.transform import Rotation
+    R = Rotation.from_rotvec(error_std * rng.standard_normal(3)).as_matrix()
+    return R @ np.asarray(axis, dtype=float)
+
+
 def hanging_alignment(correction, bias, readings, g: float):
     """Tilt alignment from the hanging pose (procedure (d)).
 
@@ -374,7 +424,10 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
                            align_hanging: bool = True,
                            gyro_turns: bool = True,
                            turn_s: float = TURN_S,
-                           turn_axis_error_rad: float = TURN_AXIS_ERROR_RAD) -> FittedCalibration:
+                           turn_axis_error_rad: float = TURN_AXIS_ERROR_RAD,
+                           turn_reversal: bool = True,
+                           turn_mount_error_rad: float = TURN_MOUNT_ERROR_RAD
+                           ) -> FittedCalibration:
     """Run the procedures (a)-(e) on ``sensors`` and fit them.
 
     Parameters
@@ -399,13 +452,25 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
         known turn about each of p_y and p_z (default).  False: only the
         scale about p from the swing, ``T_g = diag(1 / S_p, 1, 1)``.
     turn_s, turn_axis_error_rad : float
-        Duration of each turn and the std of its axis error (rad).
+        Duration of each turn and the std of the rig's axis error against
+        the body axis (rad, per perpendicular direction).
+    turn_reversal : bool
+        Turn about each of p_y and p_z twice, the second time with the robot
+        set on the rig rotated by 180 deg about that axis (default, (f) of
+        the module docstring): the rig's tilt changes sign in the body frame
+        and the mean of the two turns cancels it; their half difference is
+        the rig's tilt, estimated from the data (``turn_rig_tilt``).  False:
+        one turn each, the rig's error stays in ``T_g``.
+    turn_mount_error_rad : float
+        Std of the error of each placement of the robot on the rig (rad, per
+        perpendicular direction), which the reversal does not cancel.
 
     Returns
     -------
     FittedCalibration
     """
     rng = _rng(seed)
+    rig_tilt = {}
     g = float(sensors.params.g)
     rate = float(sensors.rate_hz)
     # (a) accelerometer: ellipsoid fit of readings at rest (4.5.3)
@@ -441,10 +506,19 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
         for i in (1, 2):
             Dg_fit[i, 0] = _gyro_scale(gyro[:, i], theta_enc, 1.0 / rate)[0]
         for k in (1, 2):
-            axis = _tilted_axis(k, float(turn_axis_error_rad), rng)
-            w = simulate_gyro_turn(Dg, b0, float(sensors.gyroscope.noise_std), axis, rng,
-                                   rate_hz=rate, duration_s=turn_s)
-            Dg_fit[:, k] = (w - b_rest).sum(axis=0) / rate / (2.0 * math.pi)
+            rig = _tilted_axis(k, float(turn_axis_error_rad), rng)   # the rig's axis, mount 1
+            mounts = [rig, _reversed(rig, k)] if turn_reversal else [rig]
+            cols = []
+            for axis in mounts:
+                axis = _placed(axis, float(turn_mount_error_rad), rng)
+                w = simulate_gyro_turn(Dg, b0, float(sensors.gyroscope.noise_std), axis, rng,
+                                       rate_hz=rate, duration_s=turn_s)
+                cols.append((w - b_rest).sum(axis=0) / rate / (2.0 * math.pi))
+            Dg_fit[:, k] = np.mean(cols, axis=0)
+            if turn_reversal:   # the rig's tilt against the body axis, from the two turns
+                tilt = 0.5 * (cols[0] - cols[1])
+                tilt[k] = 0.0
+                rig_tilt[k] = tilt
         Tg = np.linalg.inv(Dg_fit)
     # (d) after the swing: hanging at rest, theta_p = pi, f = (0, 0, -g)
     hang = simulate_accelerometer_hanging(Da, ba_true, float(sensors.accelerometer.noise_std), g,
@@ -460,4 +534,5 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
         ellipsoid_correction=Ta_ell,
         ellipsoid_residual_rotation=_rotation_vector(Ta_ell @ np.linalg.inv(Ta_true)),
         hanging_alignment=_rotation_vector(Rh),
-        initial_bias=(Tg @ b_rest)[:2].copy())
+        initial_bias=(Tg @ b_rest)[:2].copy(),
+        turn_rig_tilt=None if not rig_tilt else np.array([rig_tilt[1], rig_tilt[2]]))

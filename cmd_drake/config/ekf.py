@@ -53,26 +53,31 @@ class EkfEstimatorConfig:
         Rate of the sensors and of the filter (Hz), 1 kHz as on the prototype.
     calibrated : {true, "ideal", "fitted", false, "none"}
         What the filter knows of the sensors' errors (`CALIBRATION_MODES`).
-        ``true`` / ``"ideal"`` (default): the exact inverse of the simulated
-        sensors' scale and misalignment (gyro and accelerometer), the
-        accelerometer's bias and, as ``b_r``, the gyro's bias about p_z at
-        the start -- more than any procedure delivers.  ``"fitted"``: the
-        result of the thesis' procedures (4.5) run on the same run's sensor
-        errors at the filter's initialization
-        (`cmd_drake.calibration.simulated`): an ellipsoid fit of the
-        accelerometer at rest in 200 orientations, its tilt about p_x and p_y
-        aligned hanging at rest from the wheel axis (theta_p = pi; the
-        rotation about p_z stays unobservable), the gyro matrix from a free
-        swing against the encoders and one known turn about p_y and p_z,
-        ``b_r`` and the initial ``(b_p, b_q)`` from a 2 s standstill average.
+        ``"fitted"`` (what the EKF scenarios, balance_ekf.yaml,
+        balance_full.yaml and gap_navigation.yaml, say): the result of the
+        thesis' procedures (4.5) run on the same run's sensor errors at the
+        filter's initialization (`cmd_drake.calibration.simulated`): an
+        ellipsoid fit of the accelerometer at rest in 200 orientations, its
+        tilt about p_x and p_y aligned hanging at rest from the wheel axis
+        (theta_p = pi; the rotation about p_z stays unobservable), the gyro
+        matrix from a free swing against the encoders and turns about p_y and
+        p_z on a rig, each repeated with the robot reversed on the rig (which
+        cancels the rig's tilt), ``b_r`` and the initial ``(b_p, b_q)`` from a
+        2 s standstill average.  ``true`` / ``"ideal"`` (the default of this
+        class, for the filter's own tests and for comparisons): the exact
+        inverse of the simulated sensors' scale and misalignment (gyro and
+        accelerometer), the accelerometer's bias and, as ``b_r``, the gyro's
+        bias about p_z at the start -- more than any procedure delivers.
         ``false`` / ``"none"``: ``filter``'s corrections as given (identity
-        by default) and ``filter.b_r``.  Measured (with the sensors' earlier
-        seeded draws, seed 0), ideal / fitted / none: balance_ekf.yaml
-        theta_p RMS estimate error 4.1e-4 / 1.2e-3 / 3.0e-2 rad, final
-        ``|y - 1|`` 0.7 / 12.7 / 401 mm; gap_navigation tracking RMS 7.1 /
-        9.99 / 113 mm.  ``fitted`` met gap's 1 cm only by a margin set by the
-        assumed turn-axis error (2 mrad), so the default stays ``ideal`` (the
-        full table is in `cmd_drake.calibration.simulated`).
+        by default) and ``filter.b_r``.  Measured on the 100 sensor seeds of
+        ``diagrams/campaigns/gap_seeds.yaml`` (RMS tracking error under 1 cm):
+        ideal 100 %, fitted 100 % (before issue 11 item 6: 90 % / 52 %; the
+        numbers are in `cmd_drake.calibration.simulated` and the README).
+        Why the scenarios say ``fitted`` rather than this default changing:
+        a scenario is what a user runs, and should calibrate as a built
+        robot does; code that builds a filter directly (the filter's tests,
+        `add_ekf_estimator` with no config) keeps the exact corrections, so
+        what it measures is the filter, not the calibration.
     initial_estimate : list of 8 float or None
         The filter's initial estimate.  None: the true initial pose
         ``(x, y, phi)`` (the robot starts where it is told it is) with

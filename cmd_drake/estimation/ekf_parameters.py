@@ -53,10 +53,18 @@ class EkfParameters:
     Q : list of 5 float
         Process-noise diagonal per step at ``rate_hz`` for
         ``(theta_p, vx, vy, b_p, b_q)`` (rad^2, (m/s)^2, (m/s)^2, (rad/s)^2,
-        (rad/s)^2).  Default ``(1e-10, 1e-5, 1e-5, 1e-13, 1e-13)``:
+        (rad/s)^2).  Default ``(1e-10, 1e-4, 1e-4, 1e-13, 1e-13)``:
         ``theta_p``: 3e-12 is the integrated gyro noise (1.75e-3 rad/s for
         1 ms); 1e-10 also covers the gyro's residual scale error.  Velocity:
-        a random walk of 3.2 mm/s per ms, i.e. accelerations of ~3 m/s^2.
+        a random walk of 10 mm/s per ms, i.e. accelerations of ~10 m/s^2.
+        It was 1e-5 (3.2 mm/s per ms): against encoder rows of variance
+        ``r_encoder`` the random walk then lagged the true velocity by ~9 ms
+        while the robot accelerated (gap_navigation, every sensor seed: vx
+        estimate 14 mm/s off at 1.5 m/s^2, the position estimate 3.5 mm RMS
+        off in y); 1e-4 cuts that to 0.9 mm and the gap's RMS tracking error
+        by ~1.3 mm on every seed (seeds 0-7, 1e-3: another 0.2 mm, but
+        noisier velocities), balance_ekf.yaml's final error unchanged
+        (seeds 0-3 within 0.2 mm).
         Biases: the gyro's random walk (2e-5 rad/s/sqrt(s) gives 4e-13 per
         ms) rounded down, so the bias estimates settle.
     r_encoder : float
