@@ -45,7 +45,7 @@ estimator:
     r_pseudo: 1.0e-4
     accelerometer_gain: 1.0         # K of 1 + exp(K | |a| - g |), s^2/m
     initial_covariance: 100.0       # P_0 of theta_p, vx, vy: 1e2 (Fig 4.20)
-    initial_bias_std: 0.01          # rad/s: P_0 of b_p, b_q (the drawn bias std)
+    initial_bias_std: 0.03          # rad/s: P_0 of b_p, b_q (3x the drawn bias std)
     acceleration_compensation: model  # none: the thesis' filter (loses this catch)
     velocity_model: inertial          # body: the author's random walk of (vx, vy)
 log_rate_hz: 100.0

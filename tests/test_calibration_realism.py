@@ -11,9 +11,8 @@ simulated calibration procedures (``calibrated: fitted``) and still track.
 * a 10-run version of ``diagrams/campaigns/gap_seeds.yaml`` (gap navigation
   on the EKF with the fitted calibration, each run its own sensor seed)
   keeps the RMS tracking error under 1 cm.  The 100-run campaign measured
-  100 of 100 under 1 cm (median 4.25 mm, p95 5.81,
-  max 7.62); the 10 runs here
-  measured 2.6-5.0 mm.  Tolerance: at least 9 of 10 under 1 cm (the goal
+  100 of 100 under 1 cm (median 4.28 mm, p95 5.72,
+  max 7.59; runs 0-9, the runs here, 2.7-5.1 mm).  Tolerance: at least 9 of 10 under 1 cm (the goal
   is >= 95 %; 9 of 10 is what a 95 % population gives with probability
   0.91, 10 of 10 only 0.60), and every run under 1.5 cm.
 """
@@ -90,7 +89,7 @@ class TestInitialBiasCovariance(unittest.TestCase):
 
     def test_p0_diagonal(self):
         np.testing.assert_array_equal(EkfParameters().initial_covariance_diagonal(),
-                                      [100.0, 100.0, 100.0, 1e-4, 1e-4])
+                                      [100.0, 100.0, 100.0, 9e-4, 9e-4])
         np.testing.assert_array_equal(EkfParameters.author().initial_covariance_diagonal(),
                                       [100.0] * 5)              # Fig 4.20: 1e2 I
         np.testing.assert_array_equal(

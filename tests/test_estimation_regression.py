@@ -16,7 +16,7 @@ plus the calibration commit): the filter's defaults changed (``P_0`` of the
 gyro biases from ``initial_bias_std``, velocity ``Q`` 1e-4) and the EKF
 scenarios run ``calibrated: fitted`` with the reversed rig turns, so every
 case's numbers moved (e.g. gap_navigation seed 0 RMS tracking 5.18 ->
-3.68 mm, balance_ekf seed 0 theta_p estimate RMS 3.1e-4 -> 2.4e-4 rad);
+3.66 mm, balance_ekf seed 0 theta_p estimate RMS 3.1e-4 -> 2.4e-4 rad);
 the record checks the compiled loops against themselves from there on.
 """
 

@@ -15,6 +15,7 @@ works on a diagram built once.
     reproduced by ``RandomSimulation`` from its generator snapshot.
 """
 
+import dataclasses
 import unittest
 
 import numpy as np
@@ -57,6 +58,16 @@ def _summary(scenario, seed):
     return run_scenario(s, plots=False, replay=False).summary
 
 
+def _as_measured(scenario):
+    """``scenario`` with the filter and calibration `OLD_RANGES` were measured
+    with (before issue 11 item 6 the scenarios ran ``calibrated: true``, the
+    filter ``P_0 = 1e2 I`` and velocity ``Q`` 1e-5), so (b) still compares
+    the draws alone."""
+    ekf = scenario.ekf
+    filt = ekf.filter.replace(initial_bias_std=None, Q=[1e-10, 1e-5, 1e-5, 1e-13, 1e-13])
+    return scenario.replace(ekf=dataclasses.replace(ekf, calibrated="ideal", filter=filt))
+
+
 def _without_timing(summary):
     return {k: v for k, v in summary.items() if k not in TIMING}
 
@@ -65,6 +76,8 @@ class TestSeedInTheContext(unittest.TestCase):
 
     def test_same_seed_same_summary_other_seed_other_summary(self):
         scenario = load_scenario(BALANCE_EKF).replace(duration=2.0)
+        ekf = dataclasses.replace(scenario.ekf, calibrated="ideal")
+        scenario = scenario.replace(ekf=ekf)
         a, b, c = (_without_timing(_summary(scenario, seed)) for seed in (3, 3, 4))
         self.assertEqual(a, b)                                   # bit-identical
         for key in ("rms_theta_p_estimate_error_rad", "final_state", "sensor_errors",
@@ -82,8 +95,8 @@ class TestSeedInTheContext(unittest.TestCase):
 class TestSpreadOverSeeds(unittest.TestCase):
 
     def test_statistics_stay_within_the_old_spread(self):
-        runs = {"balance_ekf": load_scenario(BALANCE_EKF).replace(duration=10.0),
-                "gap_navigation": load_scenario(GAP)}
+        runs = {"balance_ekf": _as_measured(load_scenario(BALANCE_EKF).replace(duration=10.0)),
+                "gap_navigation": _as_measured(load_scenario(GAP))}
         values = {}
         for name, scenario in runs.items():
             for seed in SEEDS:

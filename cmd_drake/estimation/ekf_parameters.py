@@ -31,7 +31,7 @@ DEFAULT_R_ENCODER = 1e-6
 DEFAULT_R_ACCELEROMETER = 1e-2
 DEFAULT_R_PSEUDO = 1e-4
 DEFAULT_ACCELEROMETER_GAIN = 1.0
-DEFAULT_INITIAL_BIAS_STD = 0.01
+DEFAULT_INITIAL_BIAS_STD = 0.03
 #: ``EkfParameters.acceleration_compensation`` choices.
 ACCELERATION_COMPENSATION = ("none", "model")
 #: ``EkfParameters.velocity_model`` choices.
@@ -98,16 +98,20 @@ class EkfParameters:
     initial_bias_std : float or None
         Std (rad/s) of the initial ``(b_p, b_q)`` estimate: ``P_0`` of the
         bias states is its square (`initial_covariance_diagonal`).  None:
-        ``initial_covariance`` (the thesis' ``P_0 = 1e2 I``).  Default 0.01,
-        the gyro's drawn bias std (`GyroscopeParameters.bias_std`) and the
-        error of the zero the filter starts from; a standstill average
-        (``calibrated: fitted``) is better than that, so 0.01 is the
-        conservative bound for both.  Why: with 1e2 (a bias std of 10 rad/s)
-        the filter's first 50 ms take the accelerometer's noise (0.01 rad per
+        ``initial_covariance`` (the thesis' ``P_0 = 1e2 I``).  Default 0.03,
+        three times the gyro's drawn bias std (`GyroscopeParameters.bias_std`,
+        0.01): the error of the zero the filter starts from with
+        ``calibrated: ideal`` (the standstill average of ``fitted`` is far
+        better, and 0.01 or 0.03 made no measurable difference there).
+        Measured with ``ideal``: 0.01 slows the bias's convergence on
+        balance_ekf.yaml (seed 0: theta_p RMS estimate error 1.4e-3 rad;
+        0.03: 4.2e-4; 0.1: 2.6e-4); the gap runs alike for 0.01-1 (seeds
+        0-7: 3.2-5.4 mm).  Why not 1e2: with a bias std of 10 rad/s the
+        filter's first 50 ms take the accelerometer's noise (0.01 rad per
         reading) as gyro bias (measured on gap_navigation, seed 5: bias
-        estimate 0.69 rad/s off at 20 ms, lean estimate 9 mrad off at 40 ms),
-        the controller answers with a 25 mrad lean, and that start costs the
-        run up to 5 mm of RMS tracking error (issue 11 item 6).
+        estimate 0.69 rad/s off at 20 ms, lean estimate 9 mrad off at
+        40 ms), the controller answers with a 25 mrad lean, and that start
+        costs the run up to 5 mm of RMS tracking error (issue 11 item 6).
     initial_bias : list of 2 float
         Initial ``(b_p, b_q)`` estimate (rad/s).
     b_r : float
