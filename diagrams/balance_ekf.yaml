@@ -31,7 +31,8 @@ estimator:
   rate_hz: 1000.0    # sensors and filter, as on the prototype
   # fitted (the default of the EKF scenarios): the 4.5 procedures simulated on this
   # run's sensor errors (ellipsoid fit, tilt aligned hanging from the wheel axis,
-  # gyro swing + turns on a rig, each turn repeated with the robot reversed,
+  # bias from that pose and hanging upright, gyro swing + turns on a rig, each
+  # turn repeated with the robot reversed,
   # standstill biases).  true / ideal: the filter knows the sensors' exact errors
   # (no procedure delivers that); false / none: no correction.
   calibrated: fitted

@@ -5,14 +5,17 @@ simulated calibration procedures (``calibrated: fitted``) and still track.
   one turn per axis leaves the rig's axis error in the gyro matrix; the same
   turn repeated with the robot reversed on the rig cancels it, and the half
   difference of the two turns recovers it (pure math, known errors);
+* the second gravity-fixed pose (procedure (g)): hanging upright as well
+  as from the wheel axis gives the accelerometer's bias free of the tilt,
+  so an ellipsoid fit's bias error no longer shows as a lean;
 * the filter's initial bias covariance comes from the bias prior
   (`EkfParameters.initial_bias_std`), the thesis' ``P_0 = 1e2 I`` stays the
   author's;
 * a 10-run version of ``diagrams/campaigns/gap_seeds.yaml`` (gap navigation
   on the EKF with the fitted calibration, each run its own sensor seed)
   keeps the RMS tracking error under 1 cm.  The 100-run campaign measured
-  100 of 100 under 1 cm (median 4.28 mm, p95 5.72,
-  max 7.59; runs 0-9, the runs here, 2.7-5.1 mm).  Tolerance: at least 9 of 10 under 1 cm (the goal
+  100 of 100 under 1 cm (median 4.29 mm, p95 5.72,
+  max 7.59; runs 0-9, the runs here, 2.7-5.0 mm).  Tolerance: at least 9 of 10 under 1 cm (the goal
   is >= 95 %; 9 of 10 is what a 95 % population gives with probability
   0.91, 10 of 10 only 0.60), and every run under 1.5 cm.
 """
@@ -27,7 +30,7 @@ from cmd_drake.calibration.simulated import fit_sensor_calibration
 from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.systems.sensor_suite import SensorModels
-from cmd_drake.systems.sensors import SensorErrors
+from cmd_drake.systems.sensors import AccelerometerParameters, SensorErrors
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -48,7 +51,7 @@ class TestTurnReversal(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.sensors, cls.errors = SensorModels(), _errors()
-        kw = dict(turn_axis_error_rad=5e-3, turn_mount_error_rad=0.0)
+        kw = {"turn_axis_error_rad": 5e-3, "turn_mount_error_rad": 0.0}
         cls.one = fit_sensor_calibration(cls.sensors, cls.errors, 7, turn_reversal=False, **kw)
         cls.two = fit_sensor_calibration(cls.sensors, cls.errors, 7, turn_reversal=True, **kw)
         cls.T_true = cls.errors.gyro_correction()
@@ -83,6 +86,40 @@ class TestTurnReversal(unittest.TestCase):
         err = np.abs(f.gyro_correction - self.T_true).max()
         self.assertGreater(err, 1e-4)
         self.assertLess(err, 5e-3)
+
+
+class TestUprightPose(unittest.TestCase):
+    """The second gravity-fixed pose (procedure (g)): the bias from the two
+    hanging poses, so it no longer tilts the upright lean."""
+
+    @staticmethod
+    def _upright_tilt(f, errors, g=9.81):
+        """The lean (rad) the corrected reading shows at theta_p = 0."""
+        Ta, ba = errors.accelerometer_correction()
+        m = np.linalg.solve(Ta, [0.0, 0.0, g]) + ba
+        c = f.accelerometer_correction @ (m - f.accelerometer_bias)
+        return abs(math.atan2(c[1], c[2]))
+
+    def test_bias_no_longer_tilts_the_upright_lean(self):
+        sensors, errors = SensorModels(), _errors()
+        # a large bias the ellipsoid fit recovers poorly from few orientations
+        errors.accel_bias = np.array([0.2, -0.25, 0.15])
+        kw = {"n_orientations": 20, "samples_per_orientation": 20}
+        one = [self._upright_tilt(fit_sensor_calibration(sensors, errors, s, upright_pose=False,
+                                                         **kw), errors) for s in range(4)]
+        two = [self._upright_tilt(fit_sensor_calibration(sensors, errors, s, **kw), errors)
+               for s in range(4)]
+        # measured: hanging pose only 1.6e-4 - 3.1e-3 rad; both poses <= 3.8e-4
+        # (the noise of two 2 s averages, 0.1 m/s^2 / sqrt(2000) / g ~ 2.3e-4)
+        self.assertGreater(max(one), 1e-3)
+        self.assertLess(max(two), 6e-4)
+
+    def test_noise_free_poses_give_the_bias(self):
+        sensors = SensorModels(accelerometer=AccelerometerParameters(noise_std=0.0))
+        errors = _errors()
+        f = fit_sensor_calibration(sensors, errors, 3)
+        np.testing.assert_allclose(f.accelerometer_bias, errors.accel_bias, rtol=0, atol=1e-12)
+        self.assertLess(self._upright_tilt(f, errors), 1e-9)
 
 
 class TestInitialBiasCovariance(unittest.TestCase):

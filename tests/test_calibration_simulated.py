@@ -20,8 +20,8 @@
   balance_ekf diagram, read from the sensors' ``sensor_errors`` output; the
   numbers above were re-measured when the draws moved there);
 * ``calibrated: fitted``, the calibration balance_ekf.yaml runs with, on
-  seed 0 meets issue 4's 0.005 rad (measured 2.4e-4) and the scenario's
-  2 cm (measured 3.3 mm).
+  seed 0 meets issue 4's 0.005 rad (measured 3.0e-4) and the scenario's
+  2 cm (measured 0.6 mm).
 """
 
 import unittest
@@ -147,10 +147,10 @@ class TestBalanceWithFittedCalibration(unittest.TestCase):
                                    rtol=0, atol=6e-3)
         self.assertGreater(np.abs(np.subtract(cal["accelerometer_bias"],
                                               drawn["accelerometer_bias_m_s2"])).max(), 0)
-        # issue 4's bound (measured 2.4e-4 rad; before the P_0 and velocity Q
+        # issue 4's bound (measured 3.0e-4 rad; before the P_0 and velocity Q
         # of issue 11 item 6 1.2e-3; without the hanging alignment 2.16e-2)
         self.assertLess(m["rms_theta_p_estimate_error_rad"], 0.005)
-        # the scenario's 2 cm (measured 3.3 mm; before issue 11 item 6 12.7 mm)
+        # the scenario's 2 cm (measured 0.6 mm; before issue 11 item 6 12.7 mm)
         self.assertLess(abs(r.states[-1, 1] - 1.0), 0.02)
         self.assertLess(m["final_position_estimate_error_m"], 0.01)
 

@@ -14,9 +14,10 @@ along but does not grow.  `TOLERANCE` states how far they may differ.
 Re-recorded deliberately for issue 11 item 6 (branch helper-d, on 0da2c84
 plus the calibration commit): the filter's defaults changed (``P_0`` of the
 gyro biases from ``initial_bias_std``, velocity ``Q`` 1e-4) and the EKF
-scenarios run ``calibrated: fitted`` with the reversed rig turns, so every
+scenarios run ``calibrated: fitted`` with the reversed rig turns and the
+upright pose, so every
 case's numbers moved (e.g. gap_navigation seed 0 RMS tracking 5.18 ->
-3.66 mm, balance_ekf seed 0 theta_p estimate RMS 3.1e-4 -> 2.4e-4 rad);
+3.69 mm, balance_ekf seed 0 final error 3.4 -> 0.57 mm);
 the record checks the compiled loops against themselves from there on.
 """
 
@@ -46,8 +47,11 @@ TOLERANCE = 1e-9
 #: discrete``) against the record of the continuous loop: more than rounding,
 #: since the compensation then reads the estimate once per tick instead of at
 #: every integrator stage (tests/test_discrete_plant.py, `FULL_LOOP` there):
-#: largest state difference, and summary numbers.
-FULL_DISCRETE = {"states": 3e-3, "estimates": 3e-3, "numbers": 5e-5}
+#: largest state difference, and summary numbers.  Estimates 6e-3: since
+#: issue 11 item 6 the velocity estimate follows the encoders more closely
+#: (velocity Q 1e-4), and with the fitted calibration the two loops' vy
+#: estimates differ by up to 4.2e-3 m/s (vx 2.7e-3; the positions 1e-5).
+FULL_DISCRETE = {"states": 3e-3, "estimates": 6e-3, "numbers": 5e-5}
 #: Counts (steps, skipped updates, saturated steps) must be equal.
 COUNTS = ("ekf_steps", "ekf_rejected_readings", "ekf_encoder_updates_skipped",
           "ekf_accelerometer_updates_skipped", "ekf_bias_resets", "ekf_encoder_rows_gated",

@@ -50,7 +50,8 @@ code that calibrates the real logs:
     (gap_navigation, seeds 2 and 3 with 0.019 rad about p_z: tracking RMS
     10.4 / 8.7 mm, against 12.0 / 6.8 mm with the ideal calibration).  The
     bias error of (a) is not separated from the tilt in one pose: it enters
-    the upright reading twice, ``2 db / g`` (seed 0: ~6e-4 rad about p_x).
+    the upright reading twice, ``2 db / g`` (seed 0: ~6e-4 rad about p_x),
+    until (g) separates them.
 (e) gyro matrix, 4.5.2 / Fig 4.18 ("rotated exactly about its body axes",
     integrated, compared with the known angle; `simulate_gyro_turn`): the
     column for p_x from the swing of (b) (all three channels regressed on
@@ -63,6 +64,16 @@ code that calibrates the real logs:
     0.012``) is a pitch-rate error of ~1 % of the yaw rate: on
     gap_navigation (90 deg turns) it alone gives 0.020 rad RMS pitch error
     and 0.10 m tracking RMS even with (d).
+(g) the second gravity-fixed pose (issue 11 item 6): after (d) the robot
+    hangs upright from a pivot on its body axis above the CoM (``theta_p =
+    0``, ``f = (0, 0, g)``) for another ``hang_s`` seconds.  The two poses'
+    readings are ``D (0, 0, +-g) + b``: their mean is the bias ``b``, free of
+    the tilt, and replaces the ellipsoid fit's (whose error (d) would take
+    for a tilt, and which then entered the upright lean twice); (d)'s
+    alignment uses it.  On balance_ekf.yaml it was the fitted
+    accelerometer, not the gyro, that set the final error (seeds 1 and 5:
+    6.6 / 17.3 mm, with the true accelerometer correction 3.5 / 7.4 mm, with
+    the true gyro matrix unchanged).
 (f) turn reversal (issue 11 item 6; `simulate_gyro_turn` twice per axis):
     the turn rig's axis is off the body axis by a tilt ``delta`` that is the
     rig's (drawn once per axis, std ``turn_axis_error_rad``), so one turn
@@ -90,12 +101,15 @@ run stays reproducible from its Context and its readings are unchanged by
 the calibration.
 
 What it recovers (default sensors, `tests/test_calibration_simulated.py`
-checks seeds 0-4): the accelerometer bias within 3.3e-3 m/s^2 (drawn std
-0.05), ``T^T T`` within 1.6e-3, the tilt about p_x and p_y within 8e-4 rad
-(the ellipsoid fit alone: up to 0.02 rad), the gyro's scale about p within
-4e-5 (drawn error up to 3 %), the gyro matrix within 4.9e-3, the standstill
-``b_r`` within 8e-5 rad/s (drawn std 1e-2).  What it cannot recover: the
-rotation about p_z (up to 0.019 rad) and the turns' axis error.
+checks seeds 0-4): the accelerometer bias within 4.0e-3 m/s^2 with (g)
+(3.4e-3 from the ellipsoid fit; drawn std 0.05) and the lean an upright
+reading shows within 3.2e-4 rad (without (g): 9.9e-4), ``T^T T`` within
+1.6e-3, the tilt about p_x and p_y within 8e-4 rad (the ellipsoid fit
+alone: up to 0.02 rad), the gyro's scale about p within 4e-5 (drawn error
+up to 3 %), the gyro matrix within 4.4e-4 with (f) (one turn each: 5.5e-3),
+the standstill ``b_r`` within 8e-5 rad/s (drawn std 1e-2).  What it cannot
+recover: the
+rotation about p_z (up to 0.019 rad) and the rig placements' error.
 
 Effect on the estimate, the history (seed 0; ideal / fitted / none;
 fitted with (d) and (e), before them in brackets; measured with the sensors'
@@ -127,6 +141,8 @@ before (P_0 = 1e2 I, velocity Q 1e-5, (a)-(e))   6.56 / 10.99 / 13.25   9.71 / 1
 + (f) turn reversal                              (unchanged)            4.25 / 5.81 / 7.62
                                                                         mm, 100 %
 + bias P_0 (0.03 rad/s)^2 (the default)          (not re-run)           4.28 / 5.72 / 7.59
+                                                                        mm, 100 %
++ (g) upright pose (what the scenarios run)                             4.29 / 5.72 / 7.59
                                                                         mm, 100 %
 ==============================================  ======================  ======================
 
@@ -317,13 +333,16 @@ def simulate_gyro_standstill(bias_at_start, noise_std: float, random_walk: float
 
 
 def simulate_accelerometer_hanging(distortion, bias, noise_std: float, g: float, rng,
-                                   rate_hz: float = 1000.0, duration_s: float = HANG_S):
+                                   rate_hz: float = 1000.0, duration_s: float = HANG_S,
+                                   upright: bool = False):
     """Accelerometer readings (N, 3) in m/s^2 while the robot hangs at rest
     from its wheel axis (procedure (d)): ``theta_p = pi`` exactly (the CoM
     straight below the axis), so ``f = (0, 0, -g)`` in the pendulum frame
-    (`cmd_drake.estimation.sensor_kinematics.specific_force` at rest)."""
+    (`cmd_drake.estimation.sensor_kinematics.specific_force` at rest).
+    ``upright``: hanging instead from a pivot on the body's axis above the
+    CoM (procedure (g)), ``theta_p = 0``, ``f = (0, 0, g)``."""
     n = max(1, int(round(duration_s * rate_hz)))
-    f = np.tile([0.0, 0.0, -float(g)], (n, 1))
+    f = np.tile([0.0, 0.0, float(g) if upright else -float(g)], (n, 1))
     D = np.asarray(distortion, dtype=float)
     return f @ D.T + np.asarray(bias, dtype=float) + noise_std * rng.standard_normal(f.shape)
 
@@ -428,8 +447,8 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
                            turn_s: float = TURN_S,
                            turn_axis_error_rad: float = TURN_AXIS_ERROR_RAD,
                            turn_reversal: bool = True,
-                           turn_mount_error_rad: float = TURN_MOUNT_ERROR_RAD
-                           ) -> FittedCalibration:
+                           turn_mount_error_rad: float = TURN_MOUNT_ERROR_RAD,
+                           upright_pose: bool = True) -> FittedCalibration:
     """Run the procedures (a)-(e) on ``sensors`` and fit them.
 
     Parameters
@@ -447,7 +466,8 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
     n_orientations, samples_per_orientation, swing_s, standstill_s, hang_s :
         Sizes of the procedures (defaults: the module's constants).
     align_hanging : bool
-        Apply (d), the tilt alignment from the hanging pose (default).
+        Apply (d), the tilt alignment from the hanging pose (default; (g)
+        needs it).
         False: the ellipsoid fit's ``T`` as it is (its tilt stays).
     gyro_turns : bool
         Apply (e), the full gyro matrix from the swing (column p) and one
@@ -466,6 +486,10 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
     turn_mount_error_rad : float
         Std of the error of each placement of the robot on the rig (rad, per
         perpendicular direction), which the reversal does not cancel.
+    upright_pose : bool
+        With (d), also hang the robot upright (procedure (g), default): the
+        accelerometer's bias is the mean of the two poses' readings instead
+        of the ellipsoid fit's, so it no longer enters the tilt.
 
     Returns
     -------
@@ -526,6 +550,13 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
     hang = simulate_accelerometer_hanging(Da, ba_true, float(sensors.accelerometer.noise_std), g,
                                           rng, rate_hz=rate, duration_s=hang_s)
     Ta_ell = Ta
+    if align_hanging and upright_pose:
+        # (g) the second gravity-fixed pose, upright (theta_p = 0): the mean of
+        # the two poses' readings is the bias, free of the tilt
+        up = simulate_accelerometer_hanging(Da, ba_true, float(sensors.accelerometer.noise_std),
+                                            g, rng, rate_hz=rate, duration_s=hang_s,
+                                            upright=True)
+        ba = 0.5 * (up.mean(axis=0) + hang.mean(axis=0))
     Rh = hanging_alignment(Ta, ba, hang, g) if align_hanging else np.eye(3)
     Ta = Rh @ Ta_ell
     return FittedCalibration(

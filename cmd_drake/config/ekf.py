@@ -59,7 +59,8 @@ class EkfEstimatorConfig:
         filter's initialization (`cmd_drake.calibration.simulated`): an
         ellipsoid fit of the accelerometer at rest in 200 orientations, its
         tilt about p_x and p_y aligned hanging at rest from the wheel axis
-        (theta_p = pi; the rotation about p_z stays unobservable), the gyro
+        (theta_p = pi; the rotation about p_z stays unobservable) with its
+        bias from that pose and a second one hanging upright, the gyro
         matrix from a free swing against the encoders and turns about p_y and
         p_z on a rig, each repeated with the robot reversed on the rig (which
         cancels the rig's tilt), ``b_r`` and the initial ``(b_p, b_q)`` from a
