@@ -22,7 +22,8 @@ of the process (one core's time: steadier when other work shares the machine;
 
 The baseline (``--baseline REF``, default the commit the estimation work
 started from; ``96ac450`` is where the work on the plant and the controllers
-started) is checked out into a temporary ``git worktree add --detach`` and
+started, ``d93ed6c`` where part 3 -- the compiled trajectory hold, the bound
+callbacks -- started: benchmarks/BENCHMARKS.md) is checked out into a temporary ``git worktree add --detach`` and
 measured in a subprocess whose ``PYTHONPATH`` points at it, so no old code is
 kept in the package; the worktree is removed afterwards.  Baseline and current
 runs are interleaved round by round (``--rounds``, best kept), since the
@@ -155,7 +156,7 @@ def profile(names, top):
         print(f"\n{LOOPS[name][0]} ({scenario.duration:g} s simulated; {total / scenario.duration * 1e3:.1f} "
               f"ms of profiled time per simulated s)")
         print(f"  {'function':58s} {'calls/sim s':>11s} {'us/call':>8s} {'ms/sim s':>9s}")
-        for (file, line, func), (cc, nc, tt, ct, _) in rows:
+        for (file, line, func), (_cc, nc, tt, _ct, _) in rows:
             where = f"{Path(file).name}:{line}({func})" if line else func
             if nc == 1:  # AdvanceTo's own time: the framework (integrator, events, ports)
                 print(f"  {where[:58]:58s} {'-':>11s} {'-':>8s} {tt / scenario.duration * 1e3:9.2f}")

@@ -25,6 +25,19 @@ the box are the design's constants), and returns a `QpResult`.
 
 The back ends beyond Clarabel and Drake's OSQP are optional packages: asking
 for one that is not installed raises `ParameterError` naming the package.
+
+Which back ends the loop may use
+--------------------------------
+Only those that agree with the reference to 1e-6 (applied torque u_0 and plan
+c, c_inf) on the QPs the closed loop generates: `LOOP_SOLVERS` (``clarabel``,
+``daqp``; `tests.test_mpc_scenarios` checks it on QPs of real closed-loop
+runs).  The others are `BENCHMARK_ONLY`: `benchmarks/bench_mpc.py` measures
+and prints their disagreement.  At the settings tried they miss 1e-6: on the
+thesis preset's QP (slack weights 1e-5 .. 1e5) ADMM (OSQP, eps 1e-6 and 1e-9,
+polished, up to 20000 iterations) and the proximal method (ProxQP, eps 1e-9,
+4000 iterations) stop short of their tolerance on the hard steps, and OSQP's
+polishing (an active-set refinement, which reaches 1e-7 where it succeeds)
+fails on those same steps.
 """
 
 from __future__ import annotations
@@ -37,11 +50,22 @@ import numpy as np
 
 from cmd_drake.errors import ParameterError
 
-__all__ = ["QpResult", "SOLVERS", "make_solver", "MathProgQp", "solver_available"]
+__all__ = ["QpResult", "HardFirstQp", "SOLVERS", "LOOP_SOLVERS", "BENCHMARK_ONLY",
+           "check_loop_solver", "make_solver", "MathProgQp", "solver_available"]
 
 #: Back-end names (module docstring) and the package each needs.
 SOLVERS = {"clarabel": "drake", "osqp": "drake", "daqp": "daqp", "proxsuite": "proxsuite",
            "osqp_direct": "osqp"}
+#: Back ends the closed loop may use: they agree with the reference to 1e-6.
+LOOP_SOLVERS = ("clarabel", "daqp")
+#: The others, benchmark-only, with why (measured by benchmarks/bench_mpc.py on
+#: 627 closed-loop QPs, n_c = 10; BENCHMARKS.md; proxsuite and osqp_direct in an
+#: earlier run, before hard_first: their packages are not in this venv).
+BENCHMARK_ONLY = {
+    "osqp": "ADMM at eps 1e-6 is up to 1.5e-2 N m off the reference in u_0",
+    "proxsuite": "1.4e-3 N m off in u_0; 8 of 627 QPs did not converge in 4000 iterations",
+    "osqp_direct": "polished to 1e-7 where it converges, but 20 of 627 QPs stopped inaccurate",
+}
 _BIG = 1e20  # "infinite" bound for back ends that want finite numbers
 #: Iteration cap of the first-order / proximal back ends (proxsuite, osqp_direct):
 #: on the thesis preset's QP (slack weights 1e-5 .. 1e5) they otherwise ran for
@@ -149,20 +173,29 @@ class DaqpQp:
         self._ready = False
         self._daqp = daqp
         self.tolerance = tolerance
+        # Set up (H factorised) here, at the parameter theta = 0, rather than in
+        # the loop's first solve: that first setup took 24-31 ms of one control
+        # step (measured in the y step and the figure of eight).
+        self._setup(np.zeros(self.n), *self._bounds(qp.lb0, qp.ub0))
 
     def _bounds(self, lb, ub):
         return (np.concatenate([self._ub_box, _finite(ub)]),
                 np.concatenate([self._lb_box, _finite(lb)]))
 
+    def _setup(self, g, bu, bl):
+        self.model.setup(self.qp.H, g, self.qp.A, bu, bl)
+        s = self.model.settings
+        # 1e-9 left one closed-loop QP of the vy disturbance 2e-6 off the
+        # reference in the plan (a flat direction of the cost); 1e-12 agrees.
+        s["primal_tol"] = 1e-12
+        self.model.settings = s
+        self._ready = True
+
     def solve(self, g, lb, ub, guess=None) -> QpResult:
         bu, bl = self._bounds(lb, ub)
         t0 = time.perf_counter()
         if not self._ready:
-            self.model.setup(self.qp.H, np.asarray(g, float), self.qp.A, bu, bl)
-            s = self.model.settings
-            s["primal_tol"] = 1e-9
-            self.model.settings = s
-            self._ready = True
+            self._setup(np.asarray(g, float), bu, bl)
         else:
             self.model.update(f=np.asarray(g, float), bupper=bu, blower=bl)
         z, fval, flag, info = self.model.solve()
@@ -170,7 +203,10 @@ class DaqpQp:
         ok = flag >= 1
         it = int(info.get("iterations", -1))
         if not ok:
-            self._ready = False  # start afresh next time
+            # Start afresh next time, except after a proven infeasibility (flag
+            # -1, the hard-first QP's usual answer while recovering): the
+            # setup and factorisation of H stay valid.
+            self._ready = flag == -1
             return QpResult(False, None, math.nan, wall, it, 0)
         lam = np.asarray(info.get("lam", []))
         return QpResult(True, np.array(z, dtype=float), float(fval), wall, it,
@@ -263,14 +299,63 @@ class OsqpDirectQp:
         return QpResult(True, z, float(res.info.obj_val), wall, it, _active(self.qp, z, lb, ub))
 
 
+def check_loop_solver(name: str) -> None:
+    """Raise `ParameterError` (one line) unless ``name`` is one of `LOOP_SOLVERS`."""
+    if name in BENCHMARK_ONLY:
+        raise ParameterError(f"solver: {name} is benchmark-only ({BENCHMARK_ONLY[name]}; "
+                             f"the loop takes {', '.join(LOOP_SOLVERS)})")
+    if name not in LOOP_SOLVERS:
+        raise ParameterError(f"solver: must be one of {', '.join(LOOP_SOLVERS)}, got {name!r}")
+
+
+class HardFirstQp:
+    """Back end ``name`` first on the QP with the slacks of ``qp.hard_first``
+    held at zero, then, only if that is infeasible (or fails), on the softened
+    QP itself (`cmd_drake.control.mpc_preview.PreviewMpcSettings.hard_first`).
+    Each has its own solver instance, so each keeps its own warm / hot start.
+    ``wall_s`` and ``iterations`` of a result count both solves; ``softened``
+    tells which QP answered the last call."""
+
+    def __init__(self, name: str, qp, tolerance: float = 1e-6):
+        import dataclasses
+        z_ub = np.array(qp.z_ub, dtype=float)
+        z_ub[np.asarray(qp.hard_first, bool)] = 0.0
+        hard = dataclasses.replace(qp, z_ub=z_ub, hard_first=None)
+        soft = dataclasses.replace(qp, hard_first=None)
+        self.qp = qp
+        self.hard = _make(name, hard, tolerance)
+        self.soft = _make(name, soft, tolerance)
+        self.softened = False
+
+    def solve(self, g, lb, ub, guess=None) -> QpResult:
+        """Solve with every slack held at zero; only if that is infeasible, solve the
+        softened QP. ``softened`` records which of the two answered."""
+        r = self.hard.solve(g, lb, ub, guess)
+        self.softened = not r.ok
+        if r.ok:
+            return r
+        r2 = self.soft.solve(g, lb, ub, guess)
+        r2.wall_s += r.wall_s
+        r2.iterations += max(r.iterations, 0)
+        return r2
+
+
+def _make(name, qp, tolerance):
+    if name in ("clarabel", "osqp"):
+        return MathProgQp(qp, name, tolerance)
+    return {"daqp": DaqpQp, "proxsuite": ProxsuiteQp, "osqp_direct": OsqpDirectQp}[name](
+        qp, tolerance)
+
+
 def make_solver(name: str, qp, tolerance: float = 1e-6):
-    """The back end ``name`` (`SOLVERS`) for the condensed QP ``qp``."""
+    """The back end ``name`` (`SOLVERS`) for the condensed QP ``qp`` (a
+    `HardFirstQp` pair when ``qp.hard_first`` marks slacks)."""
     if name not in SOLVERS:
         raise ParameterError(f"solver: must be one of {', '.join(SOLVERS)}, got {name!r}")
     if not solver_available(name):
         raise ParameterError(f"solver: {name} needs the Python package {SOLVERS[name]!r} "
                              f"(pip install {SOLVERS[name]})")
-    if name in ("clarabel", "osqp"):
-        return MathProgQp(qp, name, tolerance)
-    return {"daqp": DaqpQp, "proxsuite": ProxsuiteQp, "osqp_direct": OsqpDirectQp}[name](
-        qp, tolerance)
+    mask = getattr(qp, "hard_first", None)
+    if mask is not None and np.any(mask):
+        return HardFirstQp(name, qp, tolerance)
+    return _make(name, qp, tolerance)

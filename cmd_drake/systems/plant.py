@@ -35,6 +35,7 @@ from cmd_drake.params import CmdParameters
 
 @TemplateSystem.define("CmdPlant_")
 def CmdPlant_(T):
+    """The `CmdPlant` template: the plant class for the scalar type ``T``."""
 
     class Impl(LeafSystem_[T]):
         """The CMD plant for scalar type T (see module docstring)."""
@@ -47,7 +48,7 @@ def CmdPlant_(T):
             self.model = CmdModel(params)
             n = params.n_w
             self.n_w = n
-            self._is_float = T == float
+            self._is_float = T is float
             if self._is_float:  # the compiled derivative's arguments
                 self._pack = self.model.kernel_pack
                 self._n_x = 8 + (n if wheel_angles else 0)
