@@ -14,6 +14,8 @@ Subcommands::
     cmd-drake analyze controllability [--params FILE]
     cmd-drake campaign SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS] [--only k]
     cmd-drake design report [--params FILE] --out DIR | design optimize SPEC.yaml --out DIR
+    cmd-drake navigate MAP.yaml --start X,Y,PHI --goal X,Y,PHI [--out DIR]
+    cmd-drake compare SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS]
 
 Every user error (bad or missing scenario file, unknown controller, missing
 field, invalid parameter, bad option, an output location that cannot be
@@ -178,6 +180,10 @@ def build_parser() -> argparse.ArgumentParser:
     add_design(sub)  # cmd-drake design report|optimize (thesis 3.3)
     from cmd_drake.scenarios_index import add_parser as add_scenarios_parser
     add_scenarios_parser(sub)
+    from cmd_drake import navigate
+    navigate.add_parser(sub)
+    from cmd_drake.campaign.compare_command import add_parser as add_compare
+    add_compare(sub)
     return parser
 
 
@@ -425,12 +431,19 @@ def _cmd_campaign(args) -> int:
 
 _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate, "campaign": _cmd_campaign,
-             "teleop": _cmd_teleop, "scenarios": _cmd_scenarios, "design": lambda args: _design(args)}
+             "teleop": _cmd_teleop, "scenarios": _cmd_scenarios, "design": lambda args: _design(args),
+             "navigate": lambda args: __import__("cmd_drake.navigate").navigate.run(args),
+             "compare": lambda args: _compare_command().run(args)}
 
 
 def _design(args) -> int:
     from cmd_drake.design.command import run
     return run(args)
+
+
+def _compare_command():
+    from cmd_drake.campaign import compare_command
+    return compare_command
 
 
 def _show_warning(message, category, filename, lineno, file=None, line=None):

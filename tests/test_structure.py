@@ -30,14 +30,20 @@ def imported(path):
 class LayoutTest(unittest.TestCase):
 
     def test_one_place_builds_diagrams(self):
-        hits = []
+        hits, planning_models = [], []
         for path in (list(PACKAGE.rglob("*.py")) + list((ROOT / "examples").glob("*.py"))
                      + list((ROOT / "benchmarks").glob("*.py"))):
             for i, line in enumerate(path.read_text().splitlines(), 1):
-                if "DiagramBuilder()" in line:
+                if re.search(r"(?<!Robot)DiagramBuilder\(", line):
                     hits.append(f"{path.relative_to(ROOT)}:{i}")
+                elif "RobotDiagramBuilder(" in line:
+                    planning_models.append(str(path.relative_to(ROOT)))
         # one module (the closed loop and the discrete plant's inner diagram)
         self.assertEqual(sorted({h.split(":")[0] for h in hits}), ["cmd_drake/diagram.py"], hits)
+        # The one exception, on purpose: the collision checker's MultibodyPlant for IRIS
+        # (Drake's RobotDiagramBuilder, the checker's own model; never a closed loop).
+        self.assertLessEqual(set(planning_models), {"cmd_drake/navigation/regions.py"},
+                             planning_models)
 
     def test_systems_hold_leaf_systems_only(self):
         for path in modules("systems"):
