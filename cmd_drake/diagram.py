@@ -206,9 +206,11 @@ def apply_plant_config(params, builder, initial_state, scenario=None, model=None
 
 def apply_pushes_config(pushes, builder, plant, params, period):
     """The scenario's ``pushes`` (`cmd_drake.systems.push`): a `PushSource`
-    and a ``ZeroOrderHold`` at the plant tick ``period`` into the plant's
-    ``disturbance`` input (so both plant modes hold the push over whole ticks).
-    No pushes: nothing is added and the input stays unconnected (zero)."""
+    and a ``ZeroOrderHold`` at the plant tick ``period`` (named
+    ``push_hold``) into the plant's ``disturbance`` input (so both plant modes
+    hold the push over whole ticks).  No pushes: nothing is added and the
+    input stays unconnected (zero).  Returns the hold (its output is the push
+    the plant integrates; `connect_pushes_to_sensors`) or None."""
     if not pushes:
         return None
     from pydrake.systems.primitives import ZeroOrderHold
@@ -219,7 +221,18 @@ def apply_pushes_config(pushes, builder, plant, params, period):
     hold = builder.AddNamedSystem("push_hold", ZeroOrderHold(period, DISTURBANCE_SIZE))
     builder.Connect(source.get_disturbance_output_port(), hold.get_input_port())
     builder.Connect(hold.get_output_port(), plant.get_disturbance_input_port())
-    return source
+    return hold
+
+
+def connect_pushes_to_sensors(builder, push_hold, sensors):
+    """The plant's held push (``push_hold``, `apply_pushes_config`) into the
+    sensor suite's ``disturbance`` (`cmd_drake.systems.sensor_suite`), so the
+    accelerometer measures the pushed plant's acceleration, in both plant
+    modes.  Nothing without pushes or sensors (their input stays zero)."""
+    suite = getattr(sensors, "suite", None)
+    if push_hold is None or suite is None:
+        return
+    builder.Connect(push_hold.get_output_port(), suite.get_disturbance_input_port())
 
 
 def apply_reference_config(config, builder, params):
@@ -345,7 +358,8 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     builder = DiagramBuilder()
     plant = apply_plant_config(params, builder, scenario.initial_state, scenario, model)
     from cmd_drake.systems.discrete_plant import plant_period
-    apply_pushes_config(scenario.pushes, builder, plant, params, plant_period(scenario))
+    push_hold = apply_pushes_config(scenario.pushes, builder, plant, params,
+                                    plant_period(scenario))
     controller, info = apply_controller_config(scenario.controller, builder, model,
                                                scenario.reference)
     source = apply_reference_config(scenario.reference, builder, model)
@@ -357,6 +371,7 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
         filter_torques = applied_port
     sensors = apply_sensor_config(scenario.estimator_config, builder, plant, applied_port,
                                   params)
+    connect_pushes_to_sensors(builder, push_hold, sensors)
     estimation = apply_estimator_config(scenario.estimator_config, builder, sensors,
                                         filter_torques, model, scenario.initial_state)
     state_port = plant.get_state_output_port() if estimation is None else \

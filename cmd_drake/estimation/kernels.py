@@ -25,7 +25,8 @@ import math
 import numpy as np
 from numba import njit
 
-from cmd_drake.model.kernels import N_CONSTANTS, dv_scalar
+from cmd_drake.model.disturbance import generalized_push, is_zero
+from cmd_drake.model.kernels import N_CONSTANTS, NO_PUSH, dv_scalar
 
 # -- the filter's constants (`ekf_constants`), indices into one float array --
 K_PERIOD, K_G, K_KA, K_RACC, K_RENC, K_RPSEUDO, K_GATE2, K_GATEFLOOR, K_ALPHA, K_K2, \
@@ -59,7 +60,18 @@ def specific_force(pack, tau, th, vx, vy, w, dth, rx, ry, rz, g):
     """``(fx, fy, fz)``: the specific force at ``r = (rx, ry, rz)`` (pendulum
     frame) for the state (``theta_p``, ``v``) under the torques ``tau``
     (`cmd_drake.estimation.sensor_kinematics.specific_force_function`; the
-    forward dynamics from ``pack``, the model's `CmdModel.kernel_pack`)."""
+    forward dynamics from ``pack``, the model's `CmdModel.kernel_pack`):
+    `specific_force_pushed` without a push."""
+    return specific_force_pushed(pack, tau, NO_PUSH, th, vx, vy, w, dth, rx, ry, rz, g)
+
+
+@njit(cache=True)
+def specific_force_pushed(pack, tau, d, th, vx, vy, w, dth, rx, ry, rz, g):
+    """`specific_force` with the push ``d = (f_x, f_y, h, tau_z)`` on the body
+    (`cmd_drake.model.disturbance`): the forward dynamics' right-hand side
+    ``F v + B tau + Q(theta_p, d)``, as the plant's
+    (`cmd_drake.model.kernels.plant_derivative_pushed`); a zero ``d`` adds
+    nothing, so the result is bit for bit the unpushed one."""
     n = tau.shape[0]
     k = pack[:N_CONSTANTS]
     F = pack[N_CONSTANTS:N_CONSTANTS + 16]
@@ -71,6 +83,11 @@ def specific_force(pack, tau, th, vx, vy, w, dth, rx, ry, rz, g):
         for j in range(n):
             bt += B[n * i + j] * tau[j]
         r[i] = acc + bt
+    if not is_zero(d):
+        q = np.empty(4)
+        generalized_push(th, d, q)
+        for i in range(4):
+            r[i] = r[i] + q[i]
     s, c = math.sin(th), math.cos(th)
     dvx, dvy, ddphi, ddth = dv_scalar(k, s, c, vx, vy, w, dth, r[0], r[1], r[2], r[3])
     ax_b = dvx - w * vy
@@ -94,6 +111,12 @@ def specific_force(pack, tau, th, vx, vy, w, dth, rx, ry, rz, g):
 # ----------------------------------------------------------------------------
 @njit(cache=True)
 def sensor_sample(t, x, theta, tau, book, off, first, bias_step, kc, pack, meas):
+    """`sensor_sample_pushed` without a push (the same bits as with a zero one)."""
+    sensor_sample_pushed(t, x, theta, tau, NO_PUSH, book, off, first, bias_step, kc, pack, meas)
+
+
+@njit(cache=True)
+def sensor_sample_pushed(t, x, theta, tau, d, book, off, first, bias_step, kc, pack, meas):
     """One sample of the three sensors (`SensorModels.sample` without the
     faults' reading changes, which the caller applies after), written into
     ``meas`` (`measurement_layout`: readings, ``t`` as every time stamp) and
@@ -106,7 +129,10 @@ def sensor_sample(t, x, theta, tau, book, off, first, bias_step, kc, pack, meas)
     errors the initial bias (12-14), the accelerometer bias (27-29) and the
     two distortions (30-38, 39-47) are used; the gyro's bias continues the
     random walk held in the book (unless ``first``: the initial bias);
-    ``bias_step`` (3) is the faults' bias step (zeros: none).
+    ``bias_step`` (3) is the faults' bias step (zeros: none).  The
+    accelerometer's specific force is that of the plant's acceleration under
+    the torques ``tau`` and the push ``d`` (4, `cmd_drake.model.disturbance`;
+    zeros: none), `specific_force_pushed`.
     """
     noise = book
     errors = book[14:14 + 49]
@@ -137,8 +163,8 @@ def sensor_sample(t, x, theta, tau, book, off, first, bias_step, kc, pack, meas)
     meas[n] = G[0] * o0 + G[1] * o1 + G[2] * o2 + b0 + sg * noise[off]
     meas[n + 1] = G[3] * o0 + G[4] * o1 + G[5] * o2 + b1 + sg * noise[off + 1]
     meas[n + 2] = G[6] * o0 + G[7] * o1 + G[8] * o2 + b2 + sg * noise[off + 2]
-    f0, f1, f2 = specific_force(pack, tau, th, x[4], x[5], dphi, x[7], kc[S_MOUNT],
-                                kc[S_MOUNT + 1], kc[S_MOUNT + 2], kc[S_G])
+    f0, f1, f2 = specific_force_pushed(pack, tau, d, th, x[4], x[5], dphi, x[7], kc[S_MOUNT],
+                                       kc[S_MOUNT + 1], kc[S_MOUNT + 2], kc[S_G])
     A = errors[39:48]
     sa = kc[S_ACC_STD]
     meas[n + 3] = A[0] * f0 + A[1] * f1 + A[2] * f2 + errors[27] + sa * noise[off + 6]

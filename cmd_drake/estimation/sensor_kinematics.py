@@ -45,6 +45,7 @@ import math
 
 import numpy as np
 
+from cmd_drake.model.disturbance import generalized_force
 from cmd_drake.model.dynamics import CmdModel
 
 
@@ -122,7 +123,11 @@ def world_to_pendulum(phi, theta_p) -> np.ndarray:
 def specific_force_function(model: CmdModel, position, g: float):
     """A fast ``f(x, tau) -> (fx, fy, fz)``: the specific force at
     ``position`` (pendulum frame, m) for the state ``x`` (8, list or array)
-    under the wheel torques ``tau`` (n_w).
+    under the wheel torques ``tau`` (n_w) and, optionally, a push ``d =
+    (f_x, f_y, h, tau_z)`` on the body (third argument; None or zero: none),
+    which adds its generalised force ``Q(theta_p, d)``
+    (`cmd_drake.model.disturbance`) to the forward dynamics' right-hand side
+    as the plant does.
 
     Exactly ``specific_force(x, model.forward_dynamics(x[:4], x[4:], tau),
     position, g)`` (3.2.36, 4.5.3) -- the same floating-point operations in
@@ -140,11 +145,14 @@ def specific_force_function(model: CmdModel, position, g: float):
     g = float(g)
     sin, cos = math.sin, math.cos
 
-    def f(x, tau):
+    def f(x, tau, d=None):
         v = asarray(x[4:8], dtype=float)
         r0, r1, r2, r3 = (matvec(FB_F, v) + matvec(FB_B, asarray(tau, dtype=float))).tolist()
         vx, vy, w, dth = v.tolist()
         th = float(x[3])
+        if d is not None and not (d[0] == 0.0 and d[1] == 0.0 and d[3] == 0.0):
+            q0, q1, q2, q3 = generalized_force(th, d).tolist()
+            r0, r1, r2, r3 = r0 + q0, r1 + q1, r2 + q2, r3 + q3
         s, c = sin(th), cos(th)
         dvx, dvy, ddphi, ddth = dv_scalar(s, c, vx, vy, w, dth, r0, r1, r2, r3)
         # specific force (`specific_force`)

@@ -47,7 +47,17 @@ Ports
 inputs
     ``state`` (8) and ``wheel_angles`` (n_w) of `CmdPlant`; ``wheel_torques``
     (n_w), the torques applied to the plant (the accelerometer's ``dv``);
-    ``noise`` (``noise_block`` x (12 + n_w)), ``errors`` (above).
+    ``noise`` (``noise_block`` x (12 + n_w)), ``errors`` (above);
+    ``disturbance`` (4, optional), the push on the body that the plant's
+    ``disturbance`` input receives (`cmd_drake.systems.push`), so that the
+    accelerometer's ``dv`` is the plant's: ``M^-1 (F v + B tau + Q - C v -
+    G)`` with the push's generalised force ``Q``
+    (`cmd_drake.model.disturbance`).  Unconnected: no push (bit for bit the
+    suite without the port).  The wiring layer connects the plant's own held
+    push (`cmd_drake.diagram.apply_pushes_config`): at a sample ``t_k`` both
+    it and the torques are read before that instant's updates, i.e. the
+    sample sees the acceleration at ``t_k^-`` under the push held over the
+    tick that ends there.
 outputs (held between samples, from discrete state: no direct feedthrough from the plant)
     ``measurements`` (n_w + 10): the readings and their time stamps in one
     vector, the input of `cmd_drake.systems.ekf.CmdEkf`; its fields
@@ -89,9 +99,10 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.estimation.kernels import sensor_sample as _sensor_sample
+from cmd_drake.estimation.kernels import sensor_sample_pushed as _sensor_sample
 from cmd_drake.estimation.sensor_kinematics import specific_force_function
 from cmd_drake.layout import VectorLayout
+from cmd_drake.model.disturbance import DISTURBANCE_SIZE
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import finite_number
@@ -182,7 +193,7 @@ class SensorModels:
         return draw_sensor_errors(self.gyroscope, self.accelerometer, u)
 
     # -- sampling (pure) -------------------------------------------------------
-    def sample(self, t, x, theta, tau, noise, errors, walk=None, previous=None):
+    def sample(self, t, x, theta, tau, noise, errors, walk=None, previous=None, d=None):
         """One sample of all three sensors at time ``t`` (pure).
 
         Parameters
@@ -204,6 +215,9 @@ class SensorModels:
             the first sample (the initial bias).
         previous : tuple of 3 ndarray or None
             The readings held from the previous sample (needed by faults).
+        d : ndarray (4) or None
+            The push on the body ``(f_x, f_y, h, tau_z)``
+            (`cmd_drake.model.disturbance`); None: none.
 
         Returns
         -------
@@ -251,7 +265,7 @@ class SensorModels:
                 g10 * o0 + g11 * o1 + g12 * o2 + bias[1] + sg * w1,
                 g20 * o0 + g21 * o1 + g22 * o2 + bias[2] + sg * w2]
         # accelerometer (4.5.3): S M^-1 f + b + n
-        f0, f1, f2 = self._specific_force(x, tau)
+        f0, f1, f2 = self._specific_force(x, tau, d)
         a00, a01, a02, a10, a11, a12, a20, a21, a22 = errors[E.accel_distortion]
         ab0, ab1, ab2 = errors[E.accel_bias]
         sa = self.accelerometer.noise_std
@@ -348,6 +362,8 @@ class SensorSuite(SensorModels, LeafSystem):
         self._torque_port = self.DeclareVectorInputPort("wheel_torques", n)
         self._noise_port = self.DeclareVectorInputPort("noise", B * m)
         self._errors_port = self.DeclareVectorInputPort("errors", N_ERROR_DRAWS)
+        self._d_port = self.DeclareVectorInputPort("disturbance", DISTURBANCE_SIZE)
+        self._no_push = np.zeros(DISTURBANCE_SIZE)
         self._no_noise = np.zeros(B * m)
         self._no_step = np.zeros(3)
         # two state groups: the measurements (a state output port, cheap to
@@ -415,9 +431,10 @@ class SensorSuite(SensorModels, LeafSystem):
         book[_NOISE_COUNT] = k
         off = _NOISE + slot * self.noise_layout.size
         faults = self.faults
+        d = self._d_port.Eval(context) if self._d_port.HasValue(context) else self._no_push
         if faults.empty:
             _sensor_sample(t, self._state_port.Eval(context), self._wheel_port.Eval(context),
-                           self._torque_port.Eval(context), book, off, first, self._no_step,
+                           self._torque_port.Eval(context), d, book, off, first, self._no_step,
                            self._kc, self._pack, meas)
             return
         M = self.measurement_layout
@@ -428,7 +445,7 @@ class SensorSuite(SensorModels, LeafSystem):
             t_enc = float(meas[M.t_encoders])
         step = faults.bias_step(t)
         _sensor_sample(t, self._state_port.Eval(context), self._wheel_port.Eval(context),
-                       self._torque_port.Eval(context), book, off, first,
+                       self._torque_port.Eval(context), d, book, off, first,
                        self._no_step if step is None else step, self._kc, self._pack, meas)
         if previous is not None:
             v = self.noise_layout.vibration
@@ -448,6 +465,7 @@ class SensorSuite(SensorModels, LeafSystem):
         state, wheel, torque, noise = (p.Eval for p in (
             self._state_port, self._wheel_port, self._torque_port, self._noise_port))
         has_noise, no_noise, no_step = self._noise_port.HasValue, self._no_noise, self._no_step
+        push, has_push, no_push = self._d_port.Eval, self._d_port.HasValue, self._no_push
         block, size, kc, pack = self.noise_block, self.noise_layout.size, self._kc, self._pack
         count, start, sample = _NOISE_COUNT, _NOISE, _sensor_sample
 
@@ -458,7 +476,8 @@ class SensorSuite(SensorModels, LeafSystem):
             if slot == 0:
                 book[start:] = noise(context) if has_noise(context) else no_noise
             book[count] = k
-            sample(context.get_time(), state(context), wheel(context), torque(context), book,
+            sample(context.get_time(), state(context), wheel(context), torque(context),
+                   push(context) if has_push(context) else no_push, book,
                    start + slot * size, False, no_step, kc, pack,
                    discrete_state.get_mutable_value(i_meas))
         return on_sample
@@ -488,6 +507,10 @@ class SensorSuite(SensorModels, LeafSystem):
 
     def get_errors_input_port(self):
         return self._errors_port
+
+    def get_disturbance_input_port(self):
+        """The optional push on the body (4, the plant's ``disturbance``; module docstring)."""
+        return self._d_port
 
     def get_measurements_output_port(self):
         return self._meas_out
