@@ -18,13 +18,17 @@ tick at or after ``time_s`` (within 1 ns) and the continuous and discrete
 plants integrate the same force.  The impulse is ``force_n`` times the held
 duration, ``duration_s`` rounded to whole ticks.
 
-Not yet seen by the accelerometer: the sensor suite's specific force is the
-model's acceleration under the applied wheel torques
-(`cmd_drake.systems.sensor_suite`), without the push, so during a push the
-simulated accelerometer misses the push's share (``M^-1 Q``; ~5 m/s^2 for
-15 N on the 3.2 kg robot, for the push's 0.1 s).  The EKF's own prediction
-misses it too (it cannot know the push), so with the EKF the simulated
-reading agrees with the filter better than a real one would.
+The accelerometer feels the push: the wiring layer also feeds the held
+push into the sensor suite's ``disturbance`` input
+(`cmd_drake.diagram.connect_pushes_to_sensors`), whose specific force is
+then that of the plant's acceleration ``M^-1 (F v + B tau + Q - C v - G)``
+(`cmd_drake.systems.sensor_suite`; ~9 m/s^2 more at the sensor for 30 N at
+the CoM of the 3.2 kg robot, tests/test_push_accelerometer.py), in both
+plant modes.  The EKF's own prediction still cannot know the push, so during
+one the reading disagrees with the filter's model-compensated prediction as
+a real one would (balance_push.yaml, seed 0: lean estimate error up to
+1.7e-2 rad during and after the 30 N push, 4e-4 rad while the accelerometer
+missed it; back to 2.9e-4 rad RMS over 5-7 s).
 """
 
 import math
