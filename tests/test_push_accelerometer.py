@@ -117,7 +117,7 @@ class PushedAccelerometerLoopTest(unittest.TestCase):
         pushed = [i for i, row in enumerate(rows) if row[2][1] != 0.0]
         self.assertEqual(len(pushed), 100)          # 0.1 s at the 1 ms tick
         model_err, fd_err, effect = [], [], []
-        for i, (t, tau, d, x, meas) in enumerate(rows):
+        for i, (_t, tau, d, x, meas) in enumerate(rows):
             f_model = specific_force(x, _plant_dv(plant, context, x, tau, d), r, g)
             model_err.append(np.abs(meas - f_model).max())
             if i in pushed:
