@@ -4,8 +4,9 @@
 # horizontal force (yaw frame: x along the wheel axis, y forward) at a height on the
 # pendulum (null: its CoM, h_p = 8.5 cm) and a yaw torque, held over whole 1 ms plant
 # ticks; the plant takes it as the generalised force Q = J(theta_p)^T f
-# (cmd_drake.model.disturbance).  Measured on this loop (0.1 s forward pushes at the
-# CoM from rest): 30 N (3 N s) leans it 0.20 rad; it survives up to 70 N (0.51 rad,
+# (cmd_drake.model.disturbance); the accelerometer feels the same push.  Measured on
+# this loop (0.1 s forward pushes at the CoM from rest, seed 0): 30 N (3 N s) leans it
+# 0.19 rad (lean estimate error up to 0.017 rad); it survives up to 70 N (0.51 rad,
 # saturating the 0.1 N m wheels), and the loop on the true state falls at 80 N.
 #
 #   cmd-drake run diagrams/balance_push.yaml          # writes out/balance_push/
