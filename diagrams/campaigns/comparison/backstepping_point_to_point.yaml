@@ -17,6 +17,7 @@ reference:
   type: setpoint
   target: [0.0, 1.0, 0.0]   # 1 m across the wheel axis (the direction the robot balances in)
 estimator:
-  type: ekf          # every controller closes on the EKF's estimate (defaults of cmd_drake.config.ekf)
+  type: ekf          # every controller closes on the EKF's estimate (cmd_drake.config.ekf)
+  calibrated: fitted # the 4.5 procedures simulated on each run's sensor errors (as the shipped EKF scenarios)
 log_rate_hz: 100.0   # the same for every controller: the jerk is differenced at this rate
 random_seed: 0       # the campaign draws one per run

@@ -14,6 +14,7 @@ reference:               # Figs 6.12-6.13: one 10 s lap, a = 1 m
   a: 1.0
   period_s: 10.0
 estimator:
-  type: ekf          # every controller closes on the EKF's estimate (defaults of cmd_drake.config.ekf)
+  type: ekf          # every controller closes on the EKF's estimate (cmd_drake.config.ekf)
+  calibrated: fitted # the 4.5 procedures simulated on each run's sensor errors (as the shipped EKF scenarios)
 log_rate_hz: 100.0   # the same for every controller: the jerk is differenced at this rate
 random_seed: 0       # the campaign draws one per run

@@ -23,6 +23,7 @@ reference:               # gap_navigation.yaml's plan: turn 90 deg, through the 
     - {center: [-0.35, 1.0], size: [0.5, 0.1], height: 0.3}
     - {center: [0.35, 1.0], size: [0.5, 0.1], height: 0.3}
 estimator:
-  type: ekf          # every controller closes on the EKF's estimate (defaults of cmd_drake.config.ekf)
+  type: ekf          # every controller closes on the EKF's estimate (cmd_drake.config.ekf)
+  calibrated: fitted # the 4.5 procedures simulated on each run's sensor errors (as the shipped EKF scenarios)
 log_rate_hz: 100.0   # the same for every controller: the jerk is differenced at this rate
 random_seed: 0       # the campaign draws one per run

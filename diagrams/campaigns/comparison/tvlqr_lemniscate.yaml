@@ -37,6 +37,7 @@ reference:               # flatness planning (7.3) through 21 samples of the sam
     - {t: 9.5000, x: 0.229464, y: 0.218233, phi: 0.0, kind: position}
     - {t: 10.0000, x: 0.000000, y: 0.000000, phi: 0.0, kind: rest}
 estimator:
-  type: ekf          # every controller closes on the EKF's estimate (defaults of cmd_drake.config.ekf)
+  type: ekf          # every controller closes on the EKF's estimate (cmd_drake.config.ekf)
+  calibrated: fitted # the 4.5 procedures simulated on each run's sensor errors (as the shipped EKF scenarios)
 log_rate_hz: 100.0   # the same for every controller: the jerk is differenced at this rate
 random_seed: 0       # the campaign draws one per run

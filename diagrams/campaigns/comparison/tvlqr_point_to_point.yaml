@@ -17,6 +17,7 @@ reference:               # flatness planning (7.3): rest to rest over 1 m in 2.5
     - {t: 2.5, x: 0.0, y: 1.0, phi: 0.0, kind: rest}
   settle_s: 5.5
 estimator:
-  type: ekf          # every controller closes on the EKF's estimate (defaults of cmd_drake.config.ekf)
+  type: ekf          # every controller closes on the EKF's estimate (cmd_drake.config.ekf)
+  calibrated: fitted # the 4.5 procedures simulated on each run's sensor errors (as the shipped EKF scenarios)
 log_rate_hz: 100.0   # the same for every controller: the jerk is differenced at this rate
 random_seed: 0       # the campaign draws one per run
