@@ -25,7 +25,9 @@
 
 ``joints="fixed"`` welds the lean and the wheels (a 3-dof model for planning
 in ``(x, y, phi)``); ``joints="revolute"`` (default) leaves them movable for
-drawing.  `obstacles_sdf` describes axis-aligned boxes welded to the world.
+drawing.  `obstacles_sdf` describes axis-aligned boxes welded to the world (one height,
+for the collision checker), `boxes_sdf` boxes of their own heights (the walls
+drawn by `cmd_drake.diagram.add_scene_visualizer`).
 The dynamics never use this file: they stay in `cmd_drake.model` and `CmdPlant`.
 """
 
@@ -39,7 +41,7 @@ import numpy as np
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 
-__all__ = ["MODEL_NAME", "add_cmd_model", "cmd_sdf", "footprint_box", "obstacles_sdf"]
+__all__ = ["MODEL_NAME", "add_cmd_model", "boxes_sdf", "cmd_sdf", "footprint_box", "obstacles_sdf"]
 
 MODEL_NAME = "cmd"
 
@@ -203,6 +205,22 @@ def obstacles_sdf(boxes, height: float = 0.5, name: str = "obstacles") -> str:
     for k, (c, s) in enumerate(boxes):
         pose = _pose(xyz=(c[0], c[1], 0.5 * height))
         geometry = _box((s[0], s[1], height))
+        out.append(_visual(f"box_{k}", geometry, pose, _RGBA["wall"])
+                   + _collision(f"box_{k}", geometry, pose))
+    out.append("</link></model>\n</sdf>\n")
+    return "\n".join(out)
+
+
+def boxes_sdf(boxes, name: str = "walls") -> str:
+    """SDFormat text of boxes ``(center_xyz, size_xyz)`` (m) welded to the world
+    (walls and map obstacles drawn on SceneGraph, with their own heights)."""
+    out = [f'<?xml version="1.0"?>\n<sdf version="1.9">\n<model name="{escape(name)}">'
+           '<static>true</static><link name="walls">']
+    for k, (c, s) in enumerate(boxes):
+        c, s = np.asarray(c, float).reshape(3), np.asarray(s, float).reshape(3)
+        if not (np.all(np.isfinite(c)) and np.all(s > 0)):
+            raise ScenarioError(f"walls[{k}]: center must be finite and size positive")
+        pose, geometry = _pose(xyz=c), _box(s)
         out.append(_visual(f"box_{k}", geometry, pose, _RGBA["wall"])
                    + _collision(f"box_{k}", geometry, pose))
     out.append("</link></model>\n</sdf>\n")

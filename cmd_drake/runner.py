@@ -91,14 +91,26 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
     from cmd_drake.visualization import meshcat_viz as viz
     if meshcat is not None:
         scenario.reference is not None and scenario.reference.draw(meshcat, scenario.plant)
+        planned = _planned_xy(scenario)
+        viz.frame_camera(meshcat, planned)   # the live view: the start and the plan
     on_init = (lambda simulator: viz.start_recording(meshcat, fps=30)) if recording else None
     result = simulate(built, seed=seed, realtime_rate=realtime_rate, on_initialized=on_init)
     if recording:
         viz.finish_recording(meshcat)
+        viz.frame_camera(meshcat, np.vstack([planned, result.states[:, :2]]))   # the replay
     if out_dir is not None:
         result.files = _write_outputs(result, Path(out_dir), meshcat if recording else None,
                                       plots)
     return result
+
+
+def _planned_xy(scenario) -> np.ndarray:
+    """The initial (x, y) and, for a planned reference, its path: what the camera frames."""
+    xy = [np.asarray(scenario.initial_state, dtype=float)[:2].reshape(1, 2)]
+    trajectory = getattr(scenario.reference, "trajectory", None)
+    if callable(trajectory):
+        xy.append(np.asarray(trajectory(scenario.model_params).path_xy(), dtype=float)[:, :2])
+    return np.vstack(xy)
 
 
 def _json_safe(obj):

@@ -111,15 +111,13 @@ class _TrajectoryReferenceMixin(ReferenceConfigBase):
 
     # -- wiring-layer hooks --------------------------------------------------------
     def draw(self, meshcat, params: CmdParameters | None = None):
-        """Draw the waypoints, the planned path and the walls into ``meshcat``."""
+        """Draw the waypoints and the planned path into ``meshcat`` (the walls are
+        SceneGraph geometry: `cmd_drake.diagram.scene_boxes`)."""
         from cmd_drake.visualization import meshcat_viz as viz
         ref = self.trajectory(params)
         viz.draw_planned_path(meshcat, ref.path_xy())
         if ref.waypoints:
             viz.draw_waypoints(meshcat, [[w.x, w.y] for w in ref.waypoints])
-        if self.walls:
-            viz.draw_walls(meshcat, [([w.center[0], w.center[1], 0.5 * w.height],
-                                      [w.size[0], w.size[1], w.height]) for w in self.walls])
 
     def summary_extras(self, times, states, params: CmdParameters | None = None) -> dict:
         """Extra ``summary.json`` entries: the reference's size and feasibility

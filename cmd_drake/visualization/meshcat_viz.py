@@ -249,6 +249,10 @@ class CmdMeshcatVisualizer(LeafSystem):
     camera : bool
         At the first initialization, point Meshcat's camera at the robot's
         initial position with `look_at` (later runs keep the camera).
+    robot : bool
+        Draw the robot (hand-written transforms, used by the standalone
+        tests); ``False`` draws the trail only: the runs draw the robot on
+        SceneGraph (`cmd_drake.diagram.add_scene_visualizer`).
 
     Ports
     -----
@@ -266,7 +270,8 @@ class CmdMeshcatVisualizer(LeafSystem):
     """
 
     def __init__(self, meshcat: Meshcat, params: CmdParameters, publish_period: float = 1 / 30,
-                 path_points: int = 2000, prefix: str = "cmd", camera: bool = True):
+                 path_points: int = 2000, prefix: str = "cmd", camera: bool = True,
+                 robot: bool = True):
         LeafSystem.__init__(self)
         if not (publish_period > 0 and math.isfinite(publish_period)):
             raise ScenarioError(f"publish_period: must be positive and finite, got {publish_period!r}")
@@ -289,7 +294,9 @@ class CmdMeshcatVisualizer(LeafSystem):
         self._wheel_paths = [f"{self.prefix}/yaw/wheel_{i}" for i in range(n)]
         self._trail_path = f"{self.prefix}/trail"
         self._aim_camera = bool(camera)
-        _draw_robot_geometry(meshcat, params, self.prefix)
+        self._robot = bool(robot)
+        if self._robot:
+            _draw_robot_geometry(meshcat, params, self.prefix)
         self._reset_trail()
 
     # -- ports -------------------------------------------------------------
@@ -313,7 +320,7 @@ class CmdMeshcatVisualizer(LeafSystem):
 
     def _on_initialize(self, context):
         self._meshcat.Delete(self._trail_path)
-        if not self._meshcat.HasPath(f"{self._body_path}/box"):
+        if self._robot and not self._meshcat.HasPath(f"{self._body_path}/box"):
             _draw_robot_geometry(self._meshcat, self.params, self.prefix)
         self._reset_trail()
         if self._aim_camera:
@@ -330,12 +337,13 @@ class CmdMeshcatVisualizer(LeafSystem):
             meshcat.Delete(self._trail_path)
             self._reset_trail()
         self._last_t = t
-        th = self._wheel_port.Eval(context) if self._wheel_port.HasValue(context) else None
-        X_WB, X_BP, X_BW = robot_poses(self.params, x, th)
-        meshcat.SetTransform(self._yaw_path, X_WB, t)
-        meshcat.SetTransform(self._body_path, X_BP, t)
-        for path, X in zip(self._wheel_paths, X_BW):
-            meshcat.SetTransform(path, X, t)
+        if self._robot:
+            th = self._wheel_port.Eval(context) if self._wheel_port.HasValue(context) else None
+            X_WB, X_BP, X_BW = robot_poses(self.params, x, th)
+            meshcat.SetTransform(self._yaw_path, X_WB, t)
+            meshcat.SetTransform(self._body_path, X_BP, t)
+            for path, X in zip(self._wheel_paths, X_BW):
+                meshcat.SetTransform(path, X, t)
         self._extend_trail(float(x[0]), float(x[1]), t)
         meshcat.SetSimulationTime(t)
         return EventStatus.Succeeded()
@@ -459,6 +467,32 @@ def look_at(meshcat: Meshcat, target_xyz=(0.0, 0.0, 0.15), offset_xyz=(1.1, -1.3
     """Place the camera at ``target + offset`` looking at ``target`` (world, z up)."""
     target = np.asarray(target_xyz, dtype=float)
     meshcat.SetCameraPose(target + np.asarray(offset_xyz, dtype=float), target)
+
+
+def frame_camera(meshcat: Meshcat, xy_points, height: float = 0.12,
+                 direction=(0.55, -0.75, 0.5), min_span: float = 0.5) -> tuple:
+    """Point the camera so the whole run is in view, the robot large.
+
+    The target is the centre of the bounding box of ``xy_points`` (the run's
+    or the plan's path, at ``height``); the camera looks at it from
+    ``direction`` at distance ``0.75 s + 0.45`` m, with ``s`` the box's larger
+    side (at least ``min_span``): Meshcat's default camera has a 75 degree
+    vertical field of view, so a span ``s`` fills at most ``s / (2 D tan 37.5)``
+    of the picture (about 0.9 for large runs, and the 0.33 m robot about a
+    quarter of it for a run in place).
+
+    Returns
+    -------
+    (camera_xyz, target_xyz)
+    """
+    p = _points(xy_points, "xy_points")[:, :2]
+    lo, hi = p.min(axis=0), p.max(axis=0)
+    span = max(float(np.max(hi - lo)), float(min_span))
+    target = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), float(height)])
+    d = np.asarray(direction, dtype=float)
+    camera = target + (0.75 * span + 0.45) * d / np.linalg.norm(d)
+    meshcat.SetCameraPose(camera, target)
+    return camera, target
 
 
 # ---------------------------------------------------------------------------
