@@ -93,8 +93,9 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
         scenario.reference is not None and scenario.reference.draw(meshcat, scenario.plant)
         planned = _planned_xy(scenario)
         viz.frame_camera(meshcat, planned)   # the live view: the start and the plan
-    on_init = (lambda simulator: viz.start_recording(meshcat, fps=30)) if recording else None
-    result = simulate(built, seed=seed, realtime_rate=realtime_rate, on_initialized=on_init)
+    if recording:   # before Initialize: its publish is the replay's frame 0
+        viz.start_recording(meshcat, fps=30)
+    result = simulate(built, seed=seed, realtime_rate=realtime_rate)
     if recording:
         viz.finish_recording(meshcat)
         viz.frame_camera(meshcat, np.vstack([planned, result.states[:, :2]]))   # the replay

@@ -117,9 +117,22 @@ class MapPlanReference(_TrajectoryReferenceMixin):
                         dphi_max=self.dphi_max)
         S, info = plan_through_regions(space.regions, path,
                                        (self.v_max, self.a_max, self.dphi_max, self.ddphi_max))
-        plan_s = time.process_time() - t0
         ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz, name="map_plan",
                                             waypoints=info["waypoints"], settle_s=self.settle_s)
+        # The regions keep clear a footprint grown for |theta_p| <= lean_max only; the
+        # flat model's planned lean can be larger (turns), so the plan is checked with
+        # its own lean against the true footprint (`clearance`, lean included), every
+        # 25 samples (25 ms at 1 kHz: the footprint moves at most v_max 25 ms plus
+        # dphi_max 25 ms times its half diagonal, 13 + 6 mm, between two checks).
+        from cmd_drake.planning.trajectory import clearance, footprint_size
+        lean = float(np.max(np.abs(ref.states[:, 3])))
+        c = float(np.min(clearance(ref.states[::25], self.wall_boxes(), footprint_size(params))))
+        plan_s = time.process_time() - t0
+        if not c > 0.0:
+            raise ScenarioError(f"reference.map: no path: the plan leans up to {lean:.3f} rad "
+                                f"(lean_max {self.lean_max:g}) and its footprint then reaches "
+                                f"an obstacle ({1e3 * c:.0f} mm); raise lean_max or margin")
+        info.update(planned_max_abs_lean_rad=lean, planned_min_clearance_m=c)
         info.update(gcs=path, plan_time_s=plan_s, regions_time_s=space.seconds,
                     regions_cached=space.cached, n_regions=len(space.regions),
                     regions_file=str(space.path) if space.path else None,
@@ -154,6 +167,8 @@ class MapPlanReference(_TrajectoryReferenceMixin):
                     "path_length_m": float(info["path_length_m"]),
                     "gcs_path_length_m": float(info["gcs"].length),
                     "plan_refinements": int(info["refinements"]),
+                    "planned_max_abs_lean_rad": float(info["planned_max_abs_lean_rad"]),
+                    "planned_min_clearance_m": float(info["planned_min_clearance_m"]),
                     "final_goal_error_m": goal_err,
                     "max_abs_phi_change_rad": float(np.ptp(np.asarray(states)[:, 2]))})
         out["success"] = bool(out.get("collision_free", False)) and goal_err < 0.05

@@ -83,8 +83,18 @@ class RegionSettings:
         IRIS-ZO's samples per iteration.
     epsilon, delta : float
         IRIS-ZO's admissible fraction in collision and its confidence.
+    max_iterations : int
+        IRIS-ZO's iteration cap (it stops earlier once its test of
+        ``epsilon`` at confidence ``1 - delta`` passes).
+    certify_samples : int
+        After IRIS-ZO, each region is sampled uniformly this many times
+        (hit-and-run, seeded) and shrunk about its seed by ``shrink`` until
+        every sample is collision-free (`certify`).
+    shrink : float
+        Scale factor of one shrinking step.
     seed : int
-        IRIS-ZO's random seed.
+        IRIS-ZO's random seed (and, plus the region's index, the seed of its
+        certification samples).
     """
 
     margin: float = 0.01
@@ -97,12 +107,15 @@ class RegionSettings:
     num_particles: int = 250
     epsilon: float = 0.01
     delta: float = 0.05
+    max_iterations: int = 4
+    certify_samples: int = 200
+    shrink: float = 0.9
     seed: int = 0
 
     def key(self, digest: str, box) -> str:
         """Cache key of these settings for a map ``digest`` and footprint ``box``."""
         text = json.dumps({"map": digest, "box": [round(b, 9) for b in box],
-                           "settings": asdict(self), "version": 1}, sort_keys=True)
+                           "settings": asdict(self), "version": 2}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -231,8 +244,44 @@ def _contains(region, points, tol=1e-9):
     return np.all(points @ region.A().T <= region.b() + tol, axis=1)
 
 
+def certify(region, seed_point, checker, settings: RegionSettings, index: int):
+    """``region`` shrunk about ``seed_point`` until ``settings.certify_samples``
+    uniform samples of it are all collision-free, or None.
+
+    The samples are hit-and-run (``HPolyhedron.UniformSample``, 5 mixing
+    steps) from ``RandomGenerator(settings.seed + index)``; one shrinking step
+    maps the region to ``{c + s (q - c)}`` (``s = settings.shrink``, ``c`` the
+    seed), ``A q <= s b + (1 - s) A c``, so the seed stays inside.  At most 30
+    steps (the region then has 0.04 of its size along each axis); a region
+    still not clean is dropped (None).  With 0 of N = 200 samples in
+    collision, the fraction of the region in collision is below
+    ``3 / N = 1.5 %`` at 95 % confidence (the rule of three), on top of
+    IRIS-ZO's own test of ``epsilon = 1 %``.
+    """
+    from pydrake.common import RandomGenerator
+    from pydrake.geometry.optimization import HPolyhedron
+    n = int(settings.certify_samples)
+    if n <= 0:
+        return region
+    c = np.asarray(seed_point, dtype=float)
+    A, b = region.A(), region.b()
+    for _ in range(31):
+        r = HPolyhedron(A, b)
+        gen = RandomGenerator(int(settings.seed) + int(index))
+        x = c if r.PointInSet(c, 1e-9) else r.ChebyshevCenter()
+        samples = np.empty((n, c.size))
+        for k in range(n):
+            x = r.UniformSample(gen, x, 5)
+            samples[k] = x
+        if all(checker.CheckConfigsCollisionFree(samples)):
+            return r
+        b = settings.shrink * b + (1.0 - settings.shrink) * (A @ c)
+    return None
+
+
 def compute_regions(omap, params: CmdParameters | None = None,
-                    settings: RegionSettings | None = None, progress=None) -> FreeSpace:
+                    settings: RegionSettings | None = None, progress=None,
+                    regions: list | None = None) -> FreeSpace:
     """Grow IRIS-ZO regions over the map until every seed candidate is covered.
 
     Parameters
@@ -242,6 +291,10 @@ def compute_regions(omap, params: CmdParameters | None = None,
     settings : RegionSettings, optional
     progress : callable(n_regions, n_left), optional
         Called after each region.
+    regions : list, optional
+        Regions found so far (a resumed computation: the candidates they
+        cover are skipped); the new ones are appended to this list as they
+        are certified, so an interrupted caller keeps them.
 
     Returns
     -------
@@ -260,14 +313,14 @@ def compute_regions(omap, params: CmdParameters | None = None,
     so = options.sampled_iris_options
     so.epsilon, so.delta, so.random_seed = settings.epsilon, settings.delta, settings.seed
     so.num_particles = settings.num_particles
-    so.max_iterations = 2
+    so.max_iterations = int(settings.max_iterations)
     pending = []
     for cands in seed_candidates(omap, settings, 0.5 * box[1]):
         configs = np.array([[x, y, h] for x, y, _ in cands for h in SEED_HEADINGS]).reshape(-1, 3)
         free = np.array(checker.CheckConfigsCollisionFree(configs), dtype=bool) \
             if len(configs) else np.zeros(0, bool)
         pending.append(configs[free])
-    regions = []
+    regions = [] if regions is None else regions
     logger = logging.getLogger("drake")
     level = logger.level
     logger.setLevel(logging.WARNING)   # IRIS-ZO logs every iteration at INFO
@@ -364,7 +417,11 @@ def _connect(checker, domain, options, regions, settings, progress):
         finally:
             options.sampled_iris_options.containment_points = None
         if region.PointInSet(p, 1e-7) and region.PointInSet(q, 1e-7):
-            regions.append(region.ReduceInequalities())
+            region = certify(region.ReduceInequalities(), 0.5 * (p + q), checker, settings,
+                             len(regions))
+            if region is None or not (region.PointInSet(p, 1e-7) and region.PointInSet(q, 1e-7)):
+                continue
+            regions.append(region)
             if progress is not None:
                 progress(len(regions), 0)
 
@@ -374,6 +431,8 @@ def _grow(checker, domain, options, pending, regions, settings, progress):
     from pydrake.planning import IrisZo
     ridge, grid = pending
     n_grid = len(grid)
+    for region in regions:   # resumed: what the regions so far cover is done
+        ridge, grid = ridge[~_contains(region, ridge)], grid[~_contains(region, grid)]
 
     def done():
         return not len(ridge) and len(grid) <= (1.0 - settings.coverage) * n_grid
@@ -385,9 +444,11 @@ def _grow(checker, domain, options, pending, regions, settings, progress):
         q = points[pick]
         try:
             region = IrisZo(checker, Hyperellipsoid.MakeHypersphere(1e-3, q), domain, options)
-            regions.append(region.ReduceInequalities())
+            region = certify(region.ReduceInequalities(), q, checker, settings, len(regions))
         except RuntimeError:   # a seed IRIS-ZO rejects: dropped
             region = None
+        if region is not None:
+            regions.append(region)
         left = []
         for k, points in enumerate((ridge, grid)):
             inside = _contains(region, points) if region is not None \
@@ -416,7 +477,13 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
                             settings: RegionSettings | None = None, directory=None,
                             write: bool = True, progress=None) -> FreeSpace:
     """The map's regions from the cache (`cache_path`), else `compute_regions`
-    (and, with ``write``, saved there atomically)."""
+    (and, with ``write``, saved there atomically).
+
+    Interrupted (Ctrl-C, ``KeyboardInterrupt``) while computing, the regions
+    certified so far are saved (with ``write``) beside the cache as
+    ``<stem>.<key>.partial.yaml`` and the interrupt is re-raised; the next
+    call resumes from them (IRIS-ZO is seeded, so the resumed result is the
+    one an uninterrupted run gives) and deletes the partial file."""
     from pydrake.geometry.optimization import (
         LoadIrisRegionsYamlFile,
         SaveIrisRegionsYamlFile,
@@ -432,12 +499,29 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
         return FreeSpace(regions, domain_of(omap),
                          footprint_box(params, settings.margin, settings.lean_max),
                          cached=True, path=path)
-    space = compute_regions(omap, params, settings, progress)
+    partial = path.with_name(path.name.replace(".regions.yaml", ".partial.yaml"))
+    regions = []
+    if partial.is_file():   # an interrupted computation: resumed from its regions
+        named = LoadIrisRegionsYamlFile(str(partial))
+        regions = [named[k] for k in sorted(named)]
+
+    def save(target, found):
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(target.name + ".tmp")
+        SaveIrisRegionsYamlFile(str(tmp), {f"r{k:03d}": r for k, r in enumerate(found)})
+        tmp.replace(target)
+
+    try:
+        space = compute_regions(omap, params, settings, progress, regions=regions)
+    except KeyboardInterrupt:
+        if write and regions:
+            save(partial, regions)
+            logging.getLogger("cmd_drake").warning(
+                "interrupted: %d regions kept in %s (resumed next time)", len(regions), partial)
+        raise
     if write and space.regions:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(path.name + ".tmp")
-        SaveIrisRegionsYamlFile(str(tmp), {f"r{k:03d}": r for k, r in enumerate(space.regions)})
-        tmp.replace(path)
+        save(path, space.regions)
+        partial.unlink(missing_ok=True)
         space.path = path
     return space
 
