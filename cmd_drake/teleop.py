@@ -49,6 +49,8 @@ def run_teleop(meshcat, controller: str = "mpc", duration=None, realtime_rate: f
     scenario = teleop_scenario(controller)
     scenario.reference.attach(meshcat)
     built = build(scenario, meshcat=meshcat)
+    from cmd_drake.visualization.meshcat_viz import frame_camera
+    frame_camera(meshcat, [scenario.initial_state[:2]])   # the robot at the start, large
     source = built.reference_source
     simulator = make_simulator(built, realtime_rate=realtime_rate)
     simulator.Initialize()

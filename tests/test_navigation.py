@@ -152,27 +152,65 @@ class RegionCacheTest(unittest.TestCase):
                 self.assertEqual(len(components(space.regions)), 1)
 
     def test_regions_are_collision_free(self):
-        """Samples of the regions are collision-free for the grown footprint
-        (IRIS-ZO certifies a fraction epsilon only when it converges; with its
-        iteration cap of 2 the worst region measured had 4 of 100 samples in
-        collision (of the grown box); the plans are checked against the
-        true footprint separately)."""
+        """Every region of every map is certified (`certify`: 0 of 200 seeded
+        samples in collision for the grown footprint, i.e. under 1.5 % at 95 %
+        confidence); 400 fresh samples per region (another seed) find at most
+        1 (0.25 %) in collision."""
         from pydrake.common import RandomGenerator
 
         from cmd_drake.navigation.regions import load_or_compute_regions, make_checker
-        m = load_map(MAPS / "corridor_door.yaml")
         settings = RegionSettings()
-        space = load_or_compute_regions(m, settings=settings, write=False)
-        checker = make_checker(m, CmdParameters.prototype(), settings)
-        gen = RandomGenerator(0)
-        for k, r in enumerate(space.regions):
-            x = r.ChebyshevCenter()
-            samples = []
-            for _ in range(100):
-                x = r.UniformSample(gen, x)
-                samples.append(x)
-            free = np.array(checker.CheckConfigsCollisionFree(np.array(samples)))
-            self.assertGreaterEqual(free.mean(), 0.9, f"region {k}")
+        self.assertEqual(settings.certify_samples, 200)
+        for name in NAMES:
+            m = load_map(MAPS / f"{name}.yaml")
+            space = load_or_compute_regions(m, settings=settings, write=False)
+            checker = make_checker(m, CmdParameters.prototype(), settings)
+            gen = RandomGenerator(987)
+            for k, r in enumerate(space.regions):
+                x = r.ChebyshevCenter()
+                samples = []
+                for _ in range(400):
+                    x = r.UniformSample(gen, x, 5)
+                    samples.append(x)
+                free = np.array(checker.CheckConfigsCollisionFree(np.array(samples)), bool)
+                self.assertLessEqual(int(np.sum(~free)), 1, f"{name} region {k}")
+
+    def test_interrupted_regions_are_kept_and_resumed(self):
+        """Ctrl-C while the regions grow keeps the certified ones in a partial
+        cache; the next call starts from them (they are not recomputed)."""
+        from cmd_drake.navigation.regions import load_or_compute_regions
+        with tempfile.TemporaryDirectory() as d:
+            mp = Path(d) / "tiny.yaml"
+            mp.write_text("bounds: [0.0, 0.0, 3.0, 1.5]\nboxes:\n"
+                          "  - {center: [1.5, 0.3], size: [0.4, 0.6]}\n")
+            m = load_map(mp)
+            cheap = RegionSettings(num_particles=100, max_iterations=1, certify_samples=50)
+            seen = []
+
+            def stop_at(n_stop):
+                def progress(n, left):
+                    seen.append(n)
+                    if n >= n_stop:
+                        raise KeyboardInterrupt
+                return progress
+
+            with self.assertRaises(KeyboardInterrupt):
+                load_or_compute_regions(m, settings=cheap, directory=d, progress=stop_at(1))
+            partial = list(Path(d).glob("*.partial.yaml"))
+            self.assertEqual(len(partial), 1)
+            from pydrake.geometry.optimization import LoadIrisRegionsYamlFile
+            first = LoadIrisRegionsYamlFile(str(partial[0]))
+            self.assertEqual(len(first), 1)
+            self.assertFalse(list(Path(d).glob("*.regions.yaml")))
+            seen.clear()
+            with self.assertRaises(KeyboardInterrupt):
+                load_or_compute_regions(m, settings=cheap, directory=d, progress=stop_at(2))
+            self.assertEqual(seen, [2])   # resumed at the second region
+            again = LoadIrisRegionsYamlFile(str(partial[0]))
+            self.assertEqual(len(again), 2)
+            for k in first:   # kept as they were
+                np.testing.assert_array_equal(again[k].A(), first[k].A())
+                np.testing.assert_array_equal(again[k].b(), first[k].b())
 
 
 class PlanningTest(unittest.TestCase):
