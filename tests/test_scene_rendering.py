@@ -108,7 +108,7 @@ class SceneRenderingTest(unittest.TestCase):
         centre = 0.5 * (xy.min(axis=0) + xy.max(axis=0))
         span = float(np.max(xy.max(axis=0) - xy.min(axis=0)))
         d = np.linalg.norm(camera - np.array([*centre, 0.12]))
-        self.assertLess(d, 0.75 * max(span, 0.5) + 0.46)
+        self.assertLess(d, 0.9 * max(span, 0.5) + 0.46)
         self.assertGreater(camera[2], 0.1)
 
     def test_replay_renders_the_robot_large(self):

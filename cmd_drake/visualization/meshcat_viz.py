@@ -475,10 +475,10 @@ def frame_camera(meshcat: Meshcat, xy_points, height: float = 0.12,
 
     The target is the centre of the bounding box of ``xy_points`` (the run's
     or the plan's path, at ``height``); the camera looks at it from
-    ``direction`` at distance ``0.75 s + 0.45`` m, with ``s`` the box's larger
+    ``direction`` at distance ``0.9 s + 0.45`` m, with ``s`` the box's larger
     side (at least ``min_span``): Meshcat's default camera has a 75 degree
     vertical field of view, so a span ``s`` fills at most ``s / (2 D tan 37.5)``
-    of the picture (about 0.9 for large runs, and the 0.33 m robot about a
+    of the picture (about 0.75 for large runs, and the 0.33 m robot about a
     quarter of it for a run in place).
 
     Returns
@@ -490,7 +490,7 @@ def frame_camera(meshcat: Meshcat, xy_points, height: float = 0.12,
     span = max(float(np.max(hi - lo)), float(min_span))
     target = np.array([0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), float(height)])
     d = np.asarray(direction, dtype=float)
-    camera = target + (0.75 * span + 0.45) * d / np.linalg.norm(d)
+    camera = target + (0.9 * span + 0.45) * d / np.linalg.norm(d)
     meshcat.SetCameraPose(camera, target)
     return camera, target
 
