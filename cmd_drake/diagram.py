@@ -11,7 +11,9 @@ describes::
 plus named vector loggers of the plant state and wheel angles and of the
 reference at ``log_rate_hz``, of the wheel torques (and the controller
 outputs its config lists in ``logged_outputs``) at every control step, and,
-with a Meshcat, the CMD visualiser.  Every system is named.  Nothing else in
+with a Meshcat only, the drawing on SceneGraph (`add_scene_visualizer`: the
+model file's MultibodyPlant, never stepped, and Drake's ``MeshcatVisualizer``).
+Every system is named.  Nothing else in
 the package builds a closed loop.
 
 `simulate` owns the rest of a run: the simulator (the scenario's Drake

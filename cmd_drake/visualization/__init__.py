@@ -1,7 +1,9 @@
 """cmd_drake.visualization: Meshcat rendering, standalone HTML replays and plots.
 
-`meshcat_viz` draws the robot (`CmdMeshcatVisualizer`, `add_cmd_visualizer`),
-static extras (`draw_waypoints`, `draw_planned_path`, `draw_walls`) and
+`meshcat_viz` draws the trail (and, standalone, the robot: `CmdMeshcatVisualizer`,
+`add_cmd_visualizer`; the runs draw the robot on SceneGraph,
+`cmd_drake.diagram.add_scene_visualizer`), static extras (`draw_waypoints`,
+`draw_planned_path`, `draw_walls`), frames the camera (`frame_camera`) and
 handles recordings (`start_recording`, `finish_recording`,
 `save_replay_html`).  `plots` writes PNG figures (`plot_states`,
 `plot_torques`, `plot_path`).  Typical use::
@@ -22,6 +24,7 @@ from cmd_drake.visualization.meshcat_viz import (
     draw_walls,
     draw_waypoints,
     finish_recording,
+    frame_camera,
     look_at,
     robot_poses,
     save_replay_html,
@@ -31,6 +34,6 @@ from cmd_drake.visualization.plots import plot_path, plot_states, plot_torques
 
 __all__ = [
     "CmdMeshcatVisualizer", "add_cmd_visualizer", "body_dimensions", "draw_planned_path",
-    "draw_walls", "draw_waypoints", "finish_recording", "look_at", "robot_poses",
+    "draw_walls", "draw_waypoints", "finish_recording", "frame_camera", "look_at", "robot_poses",
     "save_replay_html", "start_recording", "plot_path", "plot_states", "plot_torques",
 ]

@@ -1,5 +1,11 @@
 """Meshcat rendering of a CMD: body, wheels with rollers, lean, yaw and path.
 
+The runs (`cmd_drake.runner`, ``--meshcat``, the replays) draw the robot and
+the walls on SceneGraph with Drake's ``MeshcatVisualizer`` from the model file
+(`cmd_drake.diagram.add_scene_visualizer`); there this module's visualizer
+draws the trail only (``robot=False``), and `frame_camera` points the camera.
+The hand-written robot below stays for standalone use and its tests.
+
 `CmdMeshcatVisualizer` is a Drake LeafSystem that reads the plant's ``state``
 (8) and ``wheel_angles`` (n_w) and draws the robot with Drake's own
 `pydrake.geometry.Meshcat` API (``SetObject`` once, ``SetTransform`` of
