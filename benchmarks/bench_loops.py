@@ -23,7 +23,8 @@ of the process (one core's time: steadier when other work shares the machine;
 The baseline (``--baseline REF``, default the commit the estimation work
 started from; ``96ac450`` is where the work on the plant and the controllers
 started, ``d93ed6c`` where part 3 -- the compiled trajectory hold, the bound
-callbacks -- started: benchmarks/BENCHMARKS.md) is checked out into a temporary ``git worktree add --detach`` and
+callbacks -- started: benchmarks/BENCHMARKS.md) is checked out into a temporary
+``git worktree add --detach`` and
 measured in a subprocess whose ``PYTHONPATH`` points at it, so no old code is
 kept in the package; the worktree is removed afterwards.  Baseline and current
 runs are interleaved round by round (``--rounds``, best kept), since the

@@ -245,7 +245,7 @@ class TestCommittedComparison(unittest.TestCase):
         from cmd_drake.scenario import _yaml
         spec = ROOT / "diagrams" / "campaigns" / "comparison.yaml"
         comparison = _from_dict(_yaml(spec.read_text()), str(spec))
-        for t, task in comparison.tasks.items():
+        for task in comparison.tasks.values():
             for c in comparison.controllers:
                 if task.pending or c in task.not_applicable:
                     continue

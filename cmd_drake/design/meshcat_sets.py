@@ -4,9 +4,10 @@ scene: ``cmd-drake design report`` writes it as the standalone HTML
 
 One panel per ordering (``3: a,-a,a``, ``3: a,a,-a``, ``4: a,-a,a,-a``,
 ``4: a,-a,-a,a`` at ``a`` = 45 deg, the figures' angle), side by side along
-the world's x axis (each panel's own frame: x, y, z = dvx, dvy, ddphi): the maximal set (the zonotope ``{T tau : |tau|_inf <=
-tau_max}``, light blue, translucent) around the least-squares set (``{a :
-|T^+ a|_inf <= tau_max}``, navy), each the convex hull (scipy's Qhull) of
+the world's x axis (each panel's own frame: x, y, z = dvx, dvy, ddphi): the
+maximal set (the zonotope ``{T tau : |tau|_inf <= tau_max}``, light blue,
+translucent) around the least-squares set (``{a : |T^+ a|_inf <= tau_max}``,
+navy), each the convex hull (scipy's Qhull) of
 `sets.maximal_set_vertices` / `sets.least_squares_set_vertices` drawn with
 `Meshcat.SetTriangleMesh`, the plane ``ddphi = 0`` in red (Fig 3.6's) and the
 axes (red dvx, green dvy, blue ddphi).

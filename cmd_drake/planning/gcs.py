@@ -33,7 +33,8 @@ import numpy as np
 
 from cmd_drake.errors import ScenarioError
 
-__all__ = ["GcsPath", "NoPathError", "corridor_of_regions", "gcs_path", "in_regions", "path_length", "plan_through_regions", "region_graph"]
+__all__ = ["GcsPath", "NoPathError", "corridor_of_regions", "gcs_path", "in_regions", "path_length",
+           "plan_through_regions", "region_graph"]
 
 
 class NoPathError(ScenarioError):
