@@ -376,7 +376,7 @@ class ConfigTest(unittest.TestCase):
         self.assertEqual(s.slack_weights, (1e4, 1e-5, 1e-5, 1e-5))
         self.assertEqual(s.shared_slack_weights, (1e5, 1e5, 1e2, 1e2))
         # Ours, not the thesis' (README "Output constraints"):
-        self.assertEqual((s.hard_first, s.output_margins), (True, (0.01, 0.01, 0.01, 0.0)))
+        self.assertEqual((s.hard_first, s.output_margins), (True, (0.01, 0.01, 0.02, 0.0)))
         exp = MpcControllerConfig(preset="thesis_experimental").settings()
         self.assertEqual((exp.torque_limit, exp.nr, exp.R), (0.08, 12, 0.5))
         over = MpcControllerConfig(preset="thesis_simulation", nc=28, nr=28)
@@ -389,13 +389,13 @@ class ConfigTest(unittest.TestCase):
         # model's output_margins; given: that value; the pseudo-reference refuses it.
         base = "name: m\nduration: 1\ncontroller:\n  type: mpc\n  preset: thesis_simulation\n"
         truth = load_scenario(text=base).controller.settings()
-        self.assertEqual(truth.output_margins, (0.01, 0.01, 0.01, 0.0))
+        self.assertEqual(truth.output_margins, (0.01, 0.01, 0.02, 0.0))
         ekf = load_scenario(text=base, overrides=["estimator=ekf"]).controller.settings()
-        np.testing.assert_allclose(ekf.output_margins, np.add((0.01, 0.01, 0.01, 0.0),
+        np.testing.assert_allclose(ekf.output_margins, np.add((0.01, 0.01, 0.02, 0.0),
                                                               ESTIMATE_MARGINS["ekf"]))
         own = load_scenario(text=base + "  estimate_margins: [0, 0, 0.02, 0]\n",
                             overrides=["estimator=ekf"]).controller.settings()
-        np.testing.assert_allclose(own.output_margins, (0.01, 0.01, 0.03, 0.0))
+        np.testing.assert_allclose(own.output_margins, (0.01, 0.01, 0.04, 0.0))
         for extra, pattern in (("  estimate_margins: [0.1]\n", r"controller\.estimate_margins: "),
                                ("  estimate_margins: [0, -1, 0, 0]\n",
                                 r"controller\.estimate_margins\[1\]: must be >= 0")):

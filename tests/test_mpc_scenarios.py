@@ -113,14 +113,15 @@ class CommonTest(unittest.TestCase):
 
     def test_stopping_distance_from_vy_1(self):
         # Thesis 6.2: from vy = vy_max = 1 m/s "a stopping distance of 0.53 m, taking
-        # 0.56 s for the system to enter S_MAS".  Ours: 0.556 m (5 % longer), entering
+        # 0.56 s for the system to enter S_MAS".  Ours: 0.579 m (9 % longer; 0.556 m
+        # with the vy margin 0.01 before the ramp at n_r = 25 needed 0.02), entering
         # the MAS (the unconstrained optimum feasible for good) at 0.945 s, not 0.56 s
         # (README: the author's controller gives 0.377 m and 0.595 s).  vy = 1 m/s is
-        # past the 0.99 m/s planning limit: the hard QP is infeasible, and the softened
+        # past the 0.98 m/s planning limit: the hard QP is infeasible, and the softened
         # one first raises vy (to 1.2 m/s at 35 ms, the non-minimum phase start of 6.1.8).
         r = Runs.get("mpc_vy_disturbance", "initial_state=[0,0,0,0,0,1.0,0,0]", duration=2.0)
         self.assert_within_limits(r, recovery_s=0.1)
-        self.assertAlmostEqual(float(np.max(np.abs(r.states[:, 1]))), 0.556, delta=0.01)
+        self.assertAlmostEqual(float(np.max(np.abs(r.states[:, 1]))), 0.579, delta=0.01)
         modes = r.held("diagnostics")[:, 2]
         last_qp = np.nonzero(modes != MODE_LQR)[0][-1]
         entered = r.torque_times[last_qp + 1]
@@ -154,13 +155,7 @@ class CommonTest(unittest.TestCase):
         self.assertLess(r.summary["final_position_error_m"], 1e-3)
 
     def test_ramp_lag_shrinks_with_the_preview(self):
-        # Fig 6.11: a steady lag that shrinks as n_r (= n_c) grows.  Not tested here
-        # (the n_c = 25 design and run cost about a minute): at n_r = 25 on the true
-        # state the output limits are exceeded (vy 1.015 m/s for 0.6 s), and that is
-        # NOT a recovery window.  The hard QP turns infeasible from model error (from
-        # the linearly predicted state it is feasible, from the actual one not;
-        # README "The ramp at n_c = n_r = 25 is not a recovery"): a known exception
-        # reported by examples/mpc_thesis.py --case ramp_sweep.
+        # Fig 6.11: a steady lag that shrinks as n_r (= n_c) grows (n_r = 25 below).
         errs = []
         for n in (3, 10):
             r = Runs.get("mpc_ramp", f"controller.nc={n}", f"controller.nr={n}")
@@ -169,6 +164,16 @@ class CommonTest(unittest.TestCase):
             errs.append(float(np.mean(r.references[last, 1] - r.states[last, 1])))
         self.assertGreater(errs[0], errs[1])
         self.assertGreater(errs[1], 0.05)
+
+    def test_ramp_long_preview_keeps_the_output_limits(self):
+        # At n_r = n_c = 25 the hard QP turns infeasible from model error, and the
+        # thesis' softened QP (near-free vy slacks) rode vy 1.5 % over the limit
+        # (0.56-1.155 s; n_r = 35: 3.5 %).  Not a recovery: the state is within
+        # the limits, so the softened QP prices its slacks (PRICED_SLACK_SCALE)
+        # and the vy margin covers the 3-step model error (README "The ramp at
+        # n_c = n_r = 25").  The first 2 s hold every step where it went over.
+        r = Runs.get("mpc_ramp", "controller.nc=25", "controller.nr=25", duration=2.0)
+        self.assert_within_limits(r)
 
     def test_loop_solvers_agree_with_the_reference_on_closed_loop_qps(self):
         # The QPs of two real closed loops (the y step; the vy = 2 m/s disturbance,
@@ -222,7 +227,7 @@ class CommonTest(unittest.TestCase):
             with self.subTest(scenario=name, overrides=extra):
                 r = Runs.get(name, "estimator=ekf", *extra, duration=2.0 if extra else None)
                 np.testing.assert_allclose(r.mpc.design.settings.output_margins,
-                                           [0.014, 0.04, 0.06, 0.07], atol=1e-12)
+                                           [0.014, 0.04, 0.07, 0.07], atol=1e-12)
                 self.assert_within_limits(r, recovery_s=recovery_s)
                 err = np.abs(r.estimation["estimated_state"] - r.states)[:, 3:7]
                 after = r.times >= max(0.2, recovery_s)

@@ -55,8 +55,9 @@ FORMULATIONS = ("pseudo_reference", "c_inf")
 #: eight also raised n_c to 12; set ``nc: 12`` for that).  Both add two things
 #: that are ours, not the author's (README, "Output constraints"): ``hard_first``
 #: (the slacks held at zero unless that QP is infeasible) and ``output_margins``
-#: (0.01 rad, 0.01, 0.01 m/s, 0: the planned limits tightened by the measured
-#: error of the linear prediction on the nonlinear plant); on an estimator the
+#: (0.01 rad, 0.01, 0.02 m/s, 0: the planned limits tightened by the measured
+#: error of the linear prediction on the nonlinear plant; vy: its 3-step error,
+#: `examples/mpc_model_error.py`); on an estimator the
 #: limits are tightened further by its `ESTIMATE_MARGINS`.  ``hard_first: false``
 #: with ``output_margins: [0, 0, 0, 0]`` (and ``estimate_margins: [0, 0, 0, 0]``
 #: on the EKF) is the author's controller.
@@ -75,7 +76,7 @@ PRESETS = {
         slack_scheme="individual_to_ni_for_theta_p_and_vy_then_shared", ni=3, n_block=5,
         individual_slack_weights=[1e4, 1e-5, 1e-5, 1e-5],
         shared_slack_weights=[1e5, 1e5, 1e2, 1e2], cinf_weight=1e-12, mas_tolerance=1e-9,
-        mas_max_steps=400, hard_first=True, output_margins=[0.01, 0.01, 0.01, 0.0]),
+        mas_max_steps=400, hard_first=True, output_margins=[0.01, 0.01, 0.02, 0.0]),
 }
 PRESETS["thesis_experimental"] = dict(PRESETS["thesis_simulation"], torque_limit=0.08,
                                       nr=12, R=0.5)

@@ -213,7 +213,9 @@ class CondensedQp:
     (``e`` the error against the true reference; module docstring).
     ``hard_first``: mask of the slack variables that a back end first holds at
     zero, solving the softened QP only when that one is infeasible (None: off;
-    `cmd_drake.control.qp_solvers.HardFirstQp`)."""
+    `cmd_drake.control.qp_solvers.HardFirstQp`).  ``priced_H``: the Hessian of
+    the softened QP solved instead when the state is within the true output
+    limits (not a recovery; None: the softened QP always)."""
 
     H: np.ndarray
     g0: np.ndarray
@@ -227,6 +229,7 @@ class CondensedQp:
     z_ub: np.ndarray
     P: np.ndarray
     hard_first: Optional[np.ndarray] = None
+    priced_H: Optional[np.ndarray] = None
 
     def update(self, e):
         """``(g, lb, ub, const)`` for the error ``e`` (8)."""

@@ -133,7 +133,12 @@ class PreviewMpcSettings:
         constraint violation over a short horizon").  An exact L1 penalty
         would also give "hard whenever feasible", but it also prices the
         recovery: with a weight of 1e3 the vy = 2 m/s disturbance was not
-        recovered in 4 s (measured).
+        recovered in 4 s (measured).  So the thesis' softened QP answers
+        only while the state is outside the true output limits (a recovery);
+        when the hard QP is infeasible from a state within them (model
+        error), the softened QP with every slack weight times
+        `PRICED_SLACK_SCALE` answers: with the thesis' weights the ramp at
+        n_r = 25 and 35 rode vy 1.5 and 3.5 % over the limit (measured).
     output_margins : 4 numbers (theta_p, vx, vy, dphi) by which the predicted
         outputs' limits are tightened (not in the thesis; 0 is the author's):
         the linear prediction model's error on the nonlinear plant, measured,
@@ -356,6 +361,13 @@ class PreviewMpcDesign:
         return self.qp.cost(z, theta)
 
 
+#: ``hard_first``: the factor on every slack weight of the softened QP solved
+#: when the hard one is infeasible but the state is within the true output
+#: limits (no recovery to make; README, "The ramp at n_c = n_r = 25"): the
+#: violation is then priced near-hard instead of near-free.
+PRICED_SLACK_SCALE = 1e4
+
+
 def discrete_lyapunov(F, W, tol: float = 1e-15, max_doublings: int = 60) -> np.ndarray:
     """``S = F' S F + W`` for a Schur-stable ``F`` by the doubling algorithm
     (``S = sum_k F'^k W F^k``, two terms per doubling; quadratic convergence,
@@ -536,12 +548,15 @@ def design_preview_mpc(params: CmdParameters | None = None,
     G_th[zc] = 2.0 * lin
     z_lb = np.full(nz, -np.inf)
     z_lb[zs] = 0.0
-    hard = None
+    hard, priced = None, None
     if settings.hard_first and ns:
         hard = np.zeros(nz, bool)
         hard[zs] = True
+        priced = H.copy()
+        priced[zs, zs] *= PRICED_SLACK_SCALE
     qp = CondensedQp(H=H, g0=np.zeros(nz), G_e=G_th, A=Aq, lb0=lb0, ub0=ub0, L_e=Lq, U_e=Uq,
-                     z_lb=z_lb, z_ub=np.full(nz, np.inf), P=Tth.T @ S_xi @ Tth, hard_first=hard)
+                     z_lb=z_lb, z_ub=np.full(nz, np.inf), P=Tth.T @ S_xi @ Tth, hard_first=hard,
+                     priced_H=priced)
     return PreviewMpcDesign(
         settings=settings, A=A, B=B, K=K, P=P, Phi=Phi, Mx=Mx, Mu=Mu, Psi=Psi,
         G_stage=G_stage, stage_kind=kind, stage_index=index, mas=mas, rows=rows[kept],

@@ -311,7 +311,8 @@ def check_loop_solver(name: str) -> None:
 class HardFirstQp:
     """Back end ``name`` first on the QP with the slacks of ``qp.hard_first``
     held at zero, then, only if that is infeasible (or fails), on the softened
-    QP itself (`cmd_drake.control.mpc_preview.PreviewMpcSettings.hard_first`).
+    QP (``qp.priced_H``'s when the caller says the state is ``inside`` the
+    true output limits) (`cmd_drake.control.mpc_preview.PreviewMpcSettings.hard_first`).
     Each has its own solver instance, so each keeps its own warm / hot start.
     ``wall_s`` and ``iterations`` of a result count both solves; ``softened``
     tells which QP answered the last call."""
@@ -320,21 +321,28 @@ class HardFirstQp:
         import dataclasses
         z_ub = np.array(qp.z_ub, dtype=float)
         z_ub[np.asarray(qp.hard_first, bool)] = 0.0
-        hard = dataclasses.replace(qp, z_ub=z_ub, hard_first=None)
-        soft = dataclasses.replace(qp, hard_first=None)
+        hard = dataclasses.replace(qp, z_ub=z_ub, hard_first=None, priced_H=None)
+        soft = dataclasses.replace(qp, hard_first=None, priced_H=None)
         self.qp = qp
         self.hard = _make(name, hard, tolerance)
         self.soft = _make(name, soft, tolerance)
+        self.priced = None
+        if getattr(qp, "priced_H", None) is not None:
+            self.priced = _make(name, dataclasses.replace(qp, H=qp.priced_H, hard_first=None,
+                                                          priced_H=None), tolerance)
         self.softened = False
 
-    def solve(self, g, lb, ub, guess=None) -> QpResult:
+    def solve(self, g, lb, ub, guess=None, inside: bool = False) -> QpResult:
         """Solve with every slack held at zero; only if that is infeasible, solve the
-        softened QP. ``softened`` records which of the two answered."""
+        softened QP (its slacks priced by ``qp.priced_H`` when ``inside``: the
+        state within the true output limits). ``softened`` records whether the
+        hard QP did not answer."""
         r = self.hard.solve(g, lb, ub, guess)
         self.softened = not r.ok
         if r.ok:
             return r
-        r2 = self.soft.solve(g, lb, ub, guess)
+        soft = self.priced if (inside and self.priced is not None) else self.soft
+        r2 = soft.solve(g, lb, ub, guess)
         r2.wall_s += r.wall_s
         r2.iterations += max(r.iterations, 0)
         return r2

@@ -71,10 +71,19 @@ class MpcQp:
         self.solver_name = solver
         self.backend = make_solver(solver, design.qp, tolerance)
         self.last = None
+        self._G_true = None
+        if getattr(design.qp, "priced_H", None) is not None:
+            from cmd_drake.control.mpc_constraints import output_rows
+            self._G_true, _ = output_rows(*design.settings.output_limits,
+                                          facets=design.settings.facets)
 
     def solve(self, theta, guess=None):
         g, lb, ub, const = self.design.qp.update(theta)
-        r = self.backend.solve(g, lb, ub, guess)
+        if self._G_true is not None:
+            inside = bool(np.all(self._G_true @ np.asarray(theta, float)[:8] <= 1.0 + 1e-12))
+            r = self.backend.solve(g, lb, ub, guess, inside=inside)
+        else:
+            r = self.backend.solve(g, lb, ub, guess)
         self.last = r
         return r.ok, r.z, (r.objective + const) if r.ok else math.nan, r.wall_s, r.iterations
 
