@@ -8,7 +8,8 @@ until the state is first back within the limits, and never again after.  The
 loop's QP back ends agree with the reference on the QPs of these runs to 1e-6.
 The numbers the thesis prints are compared where we have them (stated
 tolerances), our own are pinned so that a change shows.  Short runs, one
-design (the preset's, n_c = n_r = 10, cached) for all but the ramp's n_r = 3,
+design (the preset's, n_c = n_r = 10, cached) for all but the ramp's n_r = 3
+and n_r = 25 (about 20 s of LPs on a clean cache, then on disk),
 and one more for every scenario closed on the EKF (the planned limits also
 tightened by the estimator's measured error, `ESTIMATE_MARGINS`).
 """
