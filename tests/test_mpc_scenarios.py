@@ -186,7 +186,7 @@ class CommonTest(unittest.TestCase):
             ctrl, d = r.mpc, r.mpc.design
             modes = r.held("diagnostics")[:, 2]
             thetas = []
-            for k, t in enumerate(r.torque_times):
+            for t in r.torque_times:
                 i = int(np.argmin(np.abs(r.times - t)))
                 if modes[i] != MODE_LQR and abs(r.times[i] - t) < 1e-9:
                     thetas.append(ctrl.parameter(r.states[i], r.references[i], t))
