@@ -13,7 +13,7 @@ the largest ``|w|`` over the steps with an output beyond 90 % of its limit;
 with the inputs that were applied; all next to the
 preset's ``output_margins`` (0.01 rad, 0.01, 0.01 m/s, 0).
 
-    python examples/mpc_model_error.py [--cases steps,stopping,figure8,ramp] [--ramp-nr 10,25,35]
+    python examples/mpc_model_error.py [--cases steps,stopping,figure8,ramp] [--ramp-nr 10,25,35] [--out DIR]
 
 Scenarios: the y and x steps, the infeasible start, the stops from vy = 1 and
 2 m/s (recovering steps included: they are model error too), the
@@ -123,7 +123,14 @@ def main(argv=None):
     ap.add_argument("--cases", default="steps,stopping,figure8,ramp")
     ap.add_argument("--ramp-nr", default="10,25,35")
     ap.add_argument("--set", action="append", default=[], help="extra override for every run")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="also write the printed rows to OUT/model_error.jsonl")
+    ap.add_argument("--smoke", action="store_true",
+                    help="one short case (the y step, 2.6 s: the step is at 2 s): a quick check that the script runs")
     a = ap.parse_args(argv)
+    if a.smoke:
+        a.cases, a.set = "steps", a.set + ["duration=2.6"]
+        CASES["steps"] = CASES["steps"][:1]
     todo = []
     for c in a.cases.split(","):
         if c == "ramp":
@@ -137,9 +144,14 @@ def main(argv=None):
         rows.append(row)
         worst = wmax if worst is None else np.maximum(worst, wmax)
         print(json.dumps(row), flush=True)
-    print(json.dumps({"worst_max_abs": {n: float(worst[i]) for n, i in zip(NAMES, IDX)},
-                      "worst_tube": {n: float(v) for n, v in
-                                     zip(NAMES[:4], tube(design, worst))}}), flush=True)
+    summary = {"worst_max_abs": {n: float(worst[i]) for n, i in zip(NAMES, IDX)},
+               "worst_tube": {n: float(v) for n, v in zip(NAMES[:4], tube(design, worst))}}
+    print(json.dumps(summary), flush=True)
+    if a.out is not None:
+        a.out.mkdir(parents=True, exist_ok=True)
+        tmp = a.out / "model_error.jsonl.tmp"
+        tmp.write_text("".join(json.dumps(r) + "\n" for r in rows + [summary]))
+        tmp.replace(a.out / "model_error.jsonl")
     return 0
 
 
