@@ -126,7 +126,7 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, default=None,
                     help="also write the printed rows to OUT/model_error.jsonl")
     ap.add_argument("--smoke", action="store_true",
-                    help="one short case (the y step, 2.6 s: the step is at 2 s): a quick check that the script runs")
+                    help="one short case (the y step, 2.6 s: the step is at 2 s), a quick check")
     a = ap.parse_args(argv)
     if a.smoke:
         a.cases, a.set = "steps", a.set + ["duration=2.6"]
