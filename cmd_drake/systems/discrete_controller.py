@@ -25,6 +25,8 @@ import time
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+_clock = time.perf_counter
+
 
 def saturate(tau, limit):
     """Clip each wheel torque to ``[-limit, limit]``; ``limit = inf`` leaves it unchanged."""
@@ -56,6 +58,8 @@ class DiscreteTorqueController(LeafSystem):
         self._reference_port = self.DeclareVectorInputPort("reference", 8)
         self._tau_index = self.DeclareDiscreteState(n_w)
         self.update_wall_s = []
+        self._append_wall = self.update_wall_s.append
+        self._timed_inputs = None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._timed_update)
         self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
 
@@ -69,15 +73,22 @@ class DiscreteTorqueController(LeafSystem):
         return self._torque_port
 
     def _timed_update(self, context, discrete_state):
-        """`_update`, timed (``update_wall_s``); the inputs are evaluated
-        before the clock starts (the update's own ``Eval`` then reads the cache)."""
-        for i in range(self.num_input_ports()):
-            port = self.get_input_port(i)
-            if port.HasValue(context):
-                port.Eval(context)
-        t0 = time.perf_counter()
+        """`_update`, timed (``update_wall_s``); the connected inputs are evaluated
+        before the clock starts (the update's own ``Eval`` then reads the cache).
+
+        Which inputs are connected is read on the first update and kept (a
+        diagram's connections do not change once it is built): the per-tick
+        cost is one bound ``Eval`` per connected input and two clock reads.
+        """
+        inputs = self._timed_inputs
+        if inputs is None:
+            ports = [self.get_input_port(i) for i in range(self.num_input_ports())]
+            inputs = self._timed_inputs = tuple(p.Eval for p in ports if p.HasValue(context))
+        for evaluate in inputs:
+            evaluate(context)
+        t0 = _clock()
         result = self._update(context, discrete_state)
-        self.update_wall_s.append(time.perf_counter() - t0)
+        self._append_wall(_clock() - t0)
         return result
 
     def _update(self, context, discrete_state):

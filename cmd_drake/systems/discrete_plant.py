@@ -84,6 +84,9 @@ class DiscretePlantStepper(LeafSystem):
         self._u_port = self.DeclareVectorInputPort("wheel_torques", n)
         self._held_port = self.DeclareVectorInputPort("held", self.size)
         self._d_port = self.DeclareVectorInputPort("disturbance", DISTURBANCE_SIZE)
+        # bound once: the step runs every tick (issue 9)
+        self._u_eval, self._held_eval = self._u_port.Eval, self._held_port.Eval
+        self._d_eval, self._d_has = self._d_port.Eval, self._d_port.HasValue
         self._next_port = self.DeclareVectorOutputPort(
             "next", self.size, self._calc, prerequisites_of_calc={
                 self.time_ticket(), self.input_port_ticket(self._u_port.get_index()),
@@ -91,9 +94,9 @@ class DiscretePlantStepper(LeafSystem):
                 self.input_port_ticket(self._d_port.get_index())})
 
     def _calc(self, context, output):
-        d = self._d_port.Eval(context) if self._d_port.HasValue(context) else NO_PUSH
-        _plant_step(self._held_port.Eval(context), context.get_time(),
-                    self._u_port.Eval(context), d, self._x0, self._pack, self.max_step,
+        d = self._d_eval(context) if self._d_has(context) else NO_PUSH
+        _plant_step(self._held_eval(context), context.get_time(),
+                    self._u_eval(context), d, self._x0, self._pack, self.max_step,
                     self._mode, self._motors, self._comp, output.get_mutable_value())
 
     def get_wheel_torques_input_port(self):
