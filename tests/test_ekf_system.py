@@ -131,7 +131,7 @@ class TestFilterStep(unittest.TestCase):
         self.assertTrue(np.all(np.isfinite(s)))
         self.assertEqual(s[core.layout.steps], 4)
         self.assertEqual(core.step(s, 5 * DT, *good, np.zeros(4)), 0)  # same time stamp
-        self.assertEqual(core.diagnostics(s), [4, 3, 2, 1, 0, 0])
+        self.assertEqual(core.diagnostics(s), [4, 3, 2, 1, 0, 0, 0])
 
     def test_stale_encoder_time_stamp_skips_the_rows(self):
         # A dropout: the held angles come with their old time stamp.  The

@@ -19,6 +19,14 @@ upright pose, so every
 case's numbers moved (e.g. gap_navigation seed 0 RMS tracking 5.18 ->
 3.69 mm, balance_ekf seed 0 final error 3.4 -> 0.57 mm);
 the record checks the compiled loops against themselves from there on.
+
+Re-recorded deliberately for issue 11's pushes (branch helper-j), the case
+``balance_ekf_faults_seed0`` only: the filter's accelerometer chi-square gate
+and the bias-step detector's persistence (`EkfParameters`) change the fault
+run (18 vibrating accelerometer readings gated, the bias-step reset 0.15 s
+later): final position error 72.3 -> 15.9 mm, RMS lean estimate error
+5.67e-3 -> 4.09e-3 rad (max 0.0200 -> 0.0161), final dead-reckoning error
+0.6 -> 3.5 mm; every other case unchanged (the gate never fires there).
 """
 
 import dataclasses

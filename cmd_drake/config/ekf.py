@@ -253,6 +253,7 @@ class EkfEstimator:
         out["steps"], out["rejected"] = int(d[0]), int(d[1])
         out["encoder_skipped"], out["accelerometer_skipped"] = int(d[2]), int(d[3])
         out["bias_resets"], out["encoder_rows_gated"] = int(d[4]), int(d[5])
+        out["accelerometer_rows_gated"] = int(d[6])
         return out
 
     @staticmethod
@@ -275,7 +276,8 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
     ``ekf_encoder_updates_skipped`` and ``ekf_accelerometer_updates_skipped``
     (no new data, a non-finite or an unusable reading: see `EkfCore.step`),
     ``ekf_bias_resets`` (bias-step detections, `EkfCore._detect_bias_fault`),
-    ``ekf_encoder_rows_gated``; and what this run drew and used:
+    ``ekf_encoder_rows_gated``, ``ekf_accelerometer_rows_gated``
+    (accelerometer readings the chi-square gate skipped); and what this run drew and used:
     ``sensor_errors`` (`SensorErrors.summary`) and ``filter_calibration``
     (the corrections and ``b_r`` the filter ran with).
     """
@@ -301,6 +303,7 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
         "ekf_accelerometer_updates_skipped": logs.get("accelerometer_skipped", 0),
         "ekf_bias_resets": logs.get("bias_resets", 0),
         "ekf_encoder_rows_gated": logs.get("encoder_rows_gated", 0),
+        "ekf_accelerometer_rows_gated": logs.get("accelerometer_rows_gated", 0),
         **({} if "sensor_errors" not in logs else
            {"sensor_errors": logs["sensor_errors"].summary()}),
         **({} if "filter_calibration" not in logs else

@@ -71,8 +71,14 @@ the run's summary, and none fires on the nominal scenarios):
 * an accelerometer reading that repeats the previous one bit for bit is
   stale (a stuck sensor: a MEMS reading has noise), its rows skipped
   (``reject_repeated_accelerometer``; switch off for noise-free sensors);
+* an accelerometer reading whose normalised innovation exceeds the
+  chi-square quantile of ``accelerometer_gate_probability`` (2 degrees of
+  freedom) is gated out, counted (``accelerometer_rows_gated``), and holds
+  the bias-step detector off for ``accelerometer_gate_holdoff_s``;
 * a gyro bias step is detected from a persistent pitch (or zero-rate)
-  residual and the bias covariance re-opened (`EkfCore._detect_bias_fault`).
+  residual -- the pitch test held for ``bias_step_persistence_s``, longer
+  than a push -- and the bias covariance re-opened
+  (`EkfCore._detect_bias_fault`).
 
 A sample with the same time stamp as the previous one is ignored.
 
@@ -103,14 +109,15 @@ from cmd_drake.validation import finite_array
 DETECTION_SIGMAS = 5.0
 #: Entries of `EkfCore.diagnostics` (the ``diagnostics`` output of the filter systems).
 DIAGNOSTICS = ("steps", "rejected_readings", "encoder_updates_skipped",
-               "accelerometer_updates_skipped", "bias_resets", "encoder_rows_gated")
+               "accelerometer_updates_skipped", "bias_resets", "encoder_rows_gated",
+               "accelerometer_rows_gated")
 
 
 class EkfCore:
     """One EKF (module docstring) operating on a flat state vector ``s``.
 
     The state vector ``s`` (`layout`, a `VectorLayout` of ``size`` =
-    2 n_w + 72 numbers): ``theta_p, vx, vy, b_p, b_q`` (the filtered state,
+    2 n_w + 75 numbers): ``theta_p, vx, vy, b_p, b_q`` (the filtered state,
     group ``state``); ``px, py, phi`` (the dead-reckoned pose, ``pose``);
     ``dtheta_p, dphi`` (the last bias-corrected rates, ``rates``); ``t``
     (time of the last processed sample), ``init`` (1 once a first sample is
@@ -122,8 +129,10 @@ class EkfCore:
     no new data, or a non-finite or unusable reading), ``m_th``, ``m_q``,
     ``v_th`` (the bias-fault detector's low-passed residuals and variance),
     ``resets`` (its resets), ``acc_prev`` (3, the previous accelerometer
-    reading), ``gated`` (encoder rows gated out; ``t_enc`` to here is group
-    ``book``); the calibration in use (group ``calibration``, `set_calibration`):
+    reading), ``gated`` (encoder rows gated out), ``acc_gated``
+    (accelerometer readings gated out), ``hold`` (the time until which the
+    detector is held off), ``persist`` (how long its pitch test has held;
+    ``t_enc`` to here is group ``book``); the calibration in use (group ``calibration``, `set_calibration`):
     ``Tg`` (3 x 3, row-major) the gyro's correction ``T_g``, ``Ta`` (3 x 3)
     and ``ba`` (3) the accelerometer's ``T_a`` and ``b_a``, ``b_r`` the fixed
     gyro bias about p_z; ``P`` (5 x 5, row-major).
@@ -150,14 +159,15 @@ class EkfCore:
             ("theta", n), ("tau", n),
             ("t_enc", None), ("skip_enc", None), ("skip_acc", None),
             ("m_th", None), ("m_q", None), ("v_th", None), ("resets", None),
-            ("acc_prev", 3), ("gated", None),
+            ("acc_prev", 3), ("gated", None), ("acc_gated", None), ("hold", None),
+            ("persist", None),
             ("Tg", 9), ("Ta", 9), ("ba", 3), ("b_r", None),
             ("P", N_X * N_X))
         L.group("state", "theta_p", "b_q")
         L.group("pose", "px", "phi")
         L.group("rates", "dtheta_p", "dphi")
         L.group("head", "theta_p", "rejected")     # read and written in one go by `step`
-        L.group("book", "t_enc", "gated")
+        L.group("book", "t_enc", "persist")
         L.group("calibration", "Tg", "b_r")
         self.size = L.size
         self.period = 1.0 / ekf.rate_hz
@@ -199,6 +209,11 @@ class EkfCore:
         self._thr_q = float(ekf.rate_residual_threshold)
         self._reset_var = float(ekf.bias_reset_std) ** 2
         self._armed_var = 1e-2 * self._reset_var
+        p_gate = float(ekf.accelerometer_gate_probability)
+        # chi-square quantile with 2 degrees of freedom: -2 ln(1 - p) (0: off)
+        self._acc_gate = -2.0 * math.log1p(-p_gate) if p_gate > 0 else 0.0
+        self._holdoff = float(ekf.accelerometer_gate_holdoff_s)
+        self._persistence = float(ekf.bias_step_persistence_s)
         from cmd_drake.model.dynamics import CmdModel
         if self.compensate:
             self.model = CmdModel(params)
@@ -277,7 +292,7 @@ class EkfCore:
         """The `DIAGNOSTICS` counters of ``s``."""
         L = self.layout
         return [s[L.steps], s[L.rejected], s[L.skip_enc], s[L.skip_acc], s[L.resets],
-                s[L.gated]]
+                s[L.gated], s[L.acc_gated]]
 
     def estimate(self, s, t=None) -> np.ndarray:
         """The full state estimate ``[p, v]`` (8) from ``s``, propagated from
@@ -313,7 +328,8 @@ class EkfCore:
     def covariance(self, s) -> np.ndarray:
         return s[self.layout.P].reshape(N_X, N_X)
 
-    def _detect_bias_fault(self, P, m_th, m_q, v_th, resets, e_th, weight, e_q):
+    def _detect_bias_fault(self, P, m_th, m_q, v_th, resets, e_th, weight, e_q, held,
+                           persist, dt):
         """Bias-step detection and covariance reset (an addition to the thesis).
 
         With the default Q the bias estimates are nearly frozen (``Q_b`` is
@@ -325,7 +341,8 @@ class EkfCore:
         zero-rate pseudo-measurement's ``-omega_by``, each low-passed with
         ``residual_time_constant_s`` (the accelerometer's weighted by its
         trust ``2 / (1 + exp(K | ||a|| - g |))``, so vibration and hard
-        accelerations count less).  The pitch residual must also stand out
+        accelerations count less).  The
+        pitch residual must also stand out
         of its own noise: its low-passed mean must exceed `DETECTION_SIGMAS`
         standard deviations of such a mean, estimated from the residual's
         running variance (vibration raises the variance, a bias step only the
@@ -334,26 +351,38 @@ class EkfCore:
         during the initial convergence from P_0, nor right after a reset),
         the filter re-opens ``P`` for that bias (``bias_reset_std^2``) and,
         for b_p, the pitch (twice the residual, squared): the bias is re-learnt
-        as from an unknown start.  Nominal runs never reach the thresholds
+        as from an unknown start.  The pitch test must have held for
+        ``bias_step_persistence_s`` first (``persist``, the time it has held,
+        restarted only when ``|m_th|`` falls below half the threshold: a
+        push's residual passes, a step's stays), and is
+        suspended while ``held`` (a gated accelerometer reading within the
+        last ``accelerometer_gate_holdoff_s``: the low-pass takes no input and
+        ``persist`` restarts).  Nominal runs never reach the thresholds
         (the tests check that no reset happens there), so they are unaffected.
+        Returns ``(m_th, m_q, v_th, resets, persist)``.
         """
         a = self._alpha
-        if e_th is not None:
+        if e_th is not None and not held:
             d = weight * (e_th - m_th)
             m_th += a * d
             v_th += a * (d * (e_th - m_th) - v_th)
         m_q += a * (e_q - m_q)
-        if abs(m_th) > self._thr_th and m_th * m_th > self._k2 * v_th \
+        if not held and abs(m_th) > self._thr_th and m_th * m_th > self._k2 * v_th \
                 and P[3, 3] < self._armed_var:
-            P[3, 3] += self._reset_var
-            P[0, 0] += 4.0 * m_th * m_th
-            resets += 1
-            m_th = 0.0
+            persist += dt
+            if persist >= self._persistence:
+                P[3, 3] += self._reset_var
+                P[0, 0] += 4.0 * m_th * m_th
+                resets += 1
+                m_th = 0.0
+                persist = 0.0
+        elif held or abs(m_th) < 0.5 * self._thr_th:
+            persist = 0.0                   # hysteresis: a flicker is no break
         if abs(m_q) > self._thr_q and P[4, 4] < self._armed_var:
             P[4, 4] += self._reset_var
             resets += 1
             m_q = 0.0
-        return m_th, m_q, v_th, resets
+        return m_th, m_q, v_th, resets, persist
 
     # -- one step --------------------------------------------------------------
     def kernel_constants(self) -> np.ndarray:
@@ -373,6 +402,8 @@ class EkfCore:
             float(self.compensate)
         k[ek.K_DETECT], k[ek.K_REJECT] = float(self.detect), float(self.reject_repeated)
         k[ek.K_MOUNT:ek.K_MOUNT + 3] = self._r_mount
+        k[ek.K_ACC_GATE], k[ek.K_HOLDOFF] = self._acc_gate, self._holdoff
+        k[ek.K_PERSIST] = self._persistence
         return k
 
     def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:

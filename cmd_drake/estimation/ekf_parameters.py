@@ -176,6 +176,42 @@ class EkfParameters:
     encoder_gate_sigmas : float
         Innovation gate of each encoder row, in standard deviations of its
         innovation (0: off).  Default 6; nominal residuals stay below 2.1.
+    accelerometer_gate_probability : float
+        Chi-square innovation gate of the two accelerometer rows (0: off):
+        a reading whose normalised innovation ``y_a^T S_a^-1 y_a`` (``S_a``
+        their 2 x 2 block of ``S``, with the trust factor) exceeds the
+        quantile of chi-square with 2 degrees of freedom at this probability,
+        ``-2 ln(1 - p)``, is an outlier (a push's unexplained specific force,
+        a knock): its rows are skipped, it is counted
+        (``accelerometer_rows_gated``) and it holds the bias-step detector
+        off for ``accelerometer_gate_holdoff_s`` (`EkfCore._detect_bias_fault`).
+        Default 0.999 (a threshold of 13.8).  It never fires on the nominal
+        scenarios (tests/test_estimation_regression.py: every nominal case
+        unchanged bit for bit); in the push campaign
+        (diagrams/campaigns/balance_robustness.yaml, first 60 runs) it fires
+        ~2.3 times a run, mostly in the accelerometer-vibration faults.  It
+        rarely fires on a push itself: the trust factor already inflates the
+        rows' variance by ``exp(K | ||a|| - g |)``, so a 20 N push's apparent
+        tilt (~0.5 rad) stays inside the gate.  Measured alone (60 runs) it
+        does not change the push campaign (23 / 60 against 22 / 60); on the
+        regression's fault case (a 0.05 rad/s bias step at 3 s, vibration at
+        3.5 s) it gates 17 vibrating readings and halves the final error
+        (0.072 -> 0.031 m, persistence 0).
+    accelerometer_gate_holdoff_s : float
+        How long a gated accelerometer reading holds the pitch-residual
+        bias-step detector (s, default 0.5): the residual of a transient is
+        not a bias step.
+    bias_step_persistence_s : float
+        How long the pitch-residual test must hold without a break before the
+        detector resets the bias (s; 0: at once, as before issue 11's pushes).
+        A bias step is persistent; a push's residual is not.  Default 0.15,
+        longer than the campaign's 0.1 s pushes.  Measured on the first 60
+        runs of the push campaign (with the gate): 0 -> 23 / 60 succeed,
+        0.15 -> 48 / 60, 0.3 -> 41 / 60, 0.4 -> 40 / 60; no run falls with
+        any of them (6 fall with 0).  Longer delays the reaction to a real
+        step: on the regression's fault case 0.3 s moves the reset into the
+        vibration that follows and the lean estimate ends 0.044 rad off
+        (0.15: 0.004 rad, 0: 0.004 rad; final error 0.016 / 0.072 m).
     """
 
     rate_hz: float = 1000.0
@@ -202,6 +238,9 @@ class EkfParameters:
     bias_reset_std: float = 0.1
     reject_repeated_accelerometer: bool = True
     encoder_gate_sigmas: float = 6.0
+    accelerometer_gate_probability: float = 0.999
+    accelerometer_gate_holdoff_s: float = 0.5
+    bias_step_persistence_s: float = 0.15
 
     def __post_init__(self):
         self.validate()
@@ -241,6 +280,13 @@ class EkfParameters:
                 raise ParameterError(f"{where}.{name}: must be true or false, "
                                      f"got {getattr(self, name)!r}")
         _number(f"{where}.encoder_gate_sigmas", self.encoder_gate_sigmas, nonnegative=True)
+        p = _number(f"{where}.accelerometer_gate_probability",
+                    self.accelerometer_gate_probability, nonnegative=True)
+        if not p < 1.0:
+            raise ParameterError(f"{where}.accelerometer_gate_probability: must be in "
+                                 f"[0, 1) (0: off), got {self.accelerometer_gate_probability!r}")
+        for name in ("accelerometer_gate_holdoff_s", "bias_step_persistence_s"):
+            _number(f"{where}.{name}", getattr(self, name), nonnegative=True)
         for name in ("pitch_residual_threshold", "rate_residual_threshold",
                      "residual_time_constant_s", "bias_reset_std"):
             _number(f"{where}.{name}", getattr(self, name), positive=True)

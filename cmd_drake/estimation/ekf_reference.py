@@ -63,7 +63,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -
         return 0
     # the bookkeeping scalars after the angles and torques (group "book")
     (t_enc_prev, skip_enc, skip_acc, m_th, m_q, v_th, resets, ap0, ap1, ap2,
-     gated) = s[L.book].tolist()
+     gated, acc_gated, hold, persist) = s[L.book].tolist()
     # which measurement groups this step uses
     use_enc = False
     if not enc_ok:
@@ -157,15 +157,31 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -
         r_acc = core._r_acc * trust
         H[n, 0] = cs
         H[n + 1, 0] = -sn
+        if core._acc_gate > 0:
+            # chi-square gate of the two rows: S_a = P00 h h^T + r_acc I with
+            # h = (cs, -sn), |h| = 1, so y^T S_a^-1 y = (|y|^2 - P00 (h.y)^2
+            # / (r_acc + P00)) / r_acc
+            y0, y1 = y[n], y[n + 1]
+            hy = cs * y0 - sn * y1
+            p00 = P[0, 0]
+            nis = (y0 * y0 + y1 * y1 - p00 * hy * hy / (r_acc + p00)) / r_acc
+            if nis > core._acc_gate:        # an outlier: skip the rows, hold the detector
+                y[n] = y[n + 1] = 0.0
+                H[n, 0] = H[n + 1, 0] = 0.0
+                r_acc = core._r_acc
+                acc_gated += 1
+                hold = t + core._holdoff
+                m_th = 0.0
     else:   # no (usable) pitch information in this reading: drop the rows
         y[n] = y[n + 1] = 0.0
         H[n, 0] = H[n + 1, 0] = 0.0
         r_acc = core._r_acc
         skip_acc += 1
     if core.detect:
-        m_th, m_q, v_th, resets = core._detect_bias_fault(
+        m_th, m_q, v_th, resets, persist = core._detect_bias_fault(
             P, m_th, m_q, v_th, resets, (a_y * cs - a_z * sn) / ayz if ayz > 0 else None,
-            2.0 / trust if ayz > 0 else 0.0, -omega_by)
+            2.0 / trust if ayz > 0 else 0.0, -omega_by, t < hold,
+            persist, dt)
     Rm = core._Rm
     Rm[n, n] = Rm[n + 1, n + 1] = r_acc
     y[n + 2] = -omega_by
@@ -194,7 +210,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -
     if not use_enc:                         # restore the cached encoder columns
         core._set_step(dt)
     s[L.book] = (t_enc_prev, skip_enc, skip_acc, m_th, m_q, v_th, resets, ap0, ap1, ap2,
-                 gated)
+                 gated, acc_gated, hold, persist)
     if info != 0:                           # not positive definite: skip the update
         s[L.rejected] = rejected + 1
         return -1

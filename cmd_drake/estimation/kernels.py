@@ -34,7 +34,8 @@ K_PERIOD, K_G, K_KA, K_RACC, K_RENC, K_RPSEUDO, K_GATE2, K_GATEFLOOR, K_ALPHA, K
 K_Q = 14            # 5 entries: the per-step Q at the nominal period
 K_INERTIAL, K_COMPENSATE, K_DETECT, K_REJECT = 19, 20, 21, 22
 K_MOUNT = 23        # 3 entries: the accelerometer's mounting point
-N_EKF_CONSTANTS = 26
+K_ACC_GATE, K_HOLDOFF, K_PERSIST = 26, 27, 28
+N_EKF_CONSTANTS = 29
 N_X = 5
 
 # -- the sensors' constants (`sensor_constants`) --
@@ -50,7 +51,7 @@ def ekf_offsets(n):
     theta = 14
     tau = theta + n
     book = tau + n
-    cal = book + 11
+    cal = book + 14
     P = cal + 22
     return theta, tau, book, cal, P, P + N_X * N_X
 
@@ -205,7 +206,7 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
     o_th = 14
     o_tau = o_th + n
     o_bk = o_tau + n
-    o_cal = o_bk + 11
+    o_cal = o_bk + 14
     o_P = o_cal + 22
     # the calibration: u = T_g m_g
     g00, g01, g02 = s[o_cal], s[o_cal + 1], s[o_cal + 2]
@@ -240,6 +241,7 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
     t_enc_prev, skip_enc, skip_acc = s[o_bk], s[o_bk + 1], s[o_bk + 2]
     m_th, m_q, v_th, resets = s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6]
     ap0, ap1, ap2, gated = s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10]
+    acc_gated, hold, persist = s[o_bk + 11], s[o_bk + 12], s[o_bk + 13]
     use_enc = False
     if not enc_ok:
         rejected += 1
@@ -364,23 +366,44 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
         r_acc = r_acc * trust
         H[n, 0] = cs
         H[n + 1, 0] = -sn
+        if kc[K_ACC_GATE] > 0:
+            # chi-square gate of the two rows (`EkfCore.reference_step`)
+            y0, y1 = y[n], y[n + 1]
+            hy = cs * y0 - sn * y1
+            p00 = P[0, 0]
+            nis = (y0 * y0 + y1 * y1 - p00 * hy * hy / (r_acc + p00)) / r_acc
+            if nis > kc[K_ACC_GATE]:
+                y[n] = 0.0
+                y[n + 1] = 0.0
+                H[n, 0] = 0.0
+                H[n + 1, 0] = 0.0
+                r_acc = kc[K_RACC]
+                acc_gated += 1
+                hold = t + kc[K_HOLDOFF]
+                m_th = 0.0
     else:   # no (usable) pitch information in this reading: drop the rows
         skip_acc += 1
     if kc[K_DETECT] != 0:
         # the bias-step detector (`EkfCore._detect_bias_fault`)
         a = kc[K_ALPHA]
-        if ayz > 0:
+        held = t < hold
+        if ayz > 0 and not held:
             e_th = (a_y * cs - a_z * sn) / ayz
             d = (2.0 / trust) * (e_th - m_th)
             m_th += a * d
             v_th += a * (d * (e_th - m_th) - v_th)
         m_q += a * (-omega_by - m_q)
-        if abs(m_th) > kc[K_THR_TH] and m_th * m_th > kc[K_K2] * v_th \
+        if not held and abs(m_th) > kc[K_THR_TH] and m_th * m_th > kc[K_K2] * v_th \
                 and P[3, 3] < kc[K_ARMED_VAR]:
-            P[3, 3] += kc[K_RESET_VAR]
-            P[0, 0] += 4.0 * m_th * m_th
-            resets += 1
-            m_th = 0.0
+            persist += dt
+            if persist >= kc[K_PERSIST]:
+                P[3, 3] += kc[K_RESET_VAR]
+                P[0, 0] += 4.0 * m_th * m_th
+                resets += 1
+                m_th = 0.0
+                persist = 0.0
+        elif held or abs(m_th) < 0.5 * kc[K_THR_TH]:
+            persist = 0.0                    # hysteresis: a flicker is no break
         if abs(m_q) > kc[K_THR_Q] and P[4, 4] < kc[K_ARMED_VAR]:
             P[4, 4] += kc[K_RESET_VAR]
             resets += 1
@@ -444,6 +467,7 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
     s[o_bk], s[o_bk + 1], s[o_bk + 2] = t_enc_prev, skip_enc, skip_acc
     s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6] = m_th, m_q, v_th, resets
     s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10] = ap0, ap1, ap2, gated
+    s[o_bk + 11], s[o_bk + 12], s[o_bk + 13] = acc_gated, hold, persist
     if not ok:                               # not positive definite: skip the update
         s[13] = rejected + 1
         return -1

@@ -72,7 +72,8 @@ class CmdEkf(LeafSystem):
         ``(b_p, b_q, b_r)`` (rad/s; ``b_r`` fixed); ``covariance`` (5): the
         diagonal of P; ``diagnostics`` (len `DIAGNOSTICS`): steps filtered,
         readings rejected (non-finite), encoder and accelerometer updates
-        skipped, bias resets, encoder rows gated.  None depends on an input
+        skipped, bias resets, encoder rows gated, accelerometer readings
+        gated (`EkfParameters.accelerometer_gate_probability`).  None depends on an input
         (no feedthrough).
 
     Parameters
@@ -125,7 +126,8 @@ class CmdEkf(LeafSystem):
         # (`EkfCore.covariance`'s diagonal, `EkfCore.diagnostics`)
         bias = np.array([L.b_p, L.b_q, L.b_r])
         cov = L.P.start + (N_X + 1) * np.arange(N_X)
-        diag = np.array([L.steps, L.rejected, L.skip_enc, L.skip_acc, L.resets, L.gated])
+        diag = np.array([L.steps, L.rejected, L.skip_enc, L.skip_acc, L.resets, L.gated,
+                         L.acc_gated])
 
         def calc_bias(context, output):
             output.SetFromVector(context.get_discrete_state(index).value()[bias])

@@ -1,0 +1,116 @@
+"""The EKF survives pushes (issue 11): the accelerometer's chi-square gate and
+the bias-step detector's persistence (`EkfParameters.accelerometer_gate_probability`,
+``bias_step_persistence_s``; `EkfCore._detect_bias_fault`).
+
+A push's unexplained specific force reads as tilt for as long as it lasts
+(0.1 s in the campaigns).  Before, the detector re-opened the pitch and the
+bias at the first samples of it and the lean estimate followed the pushed
+reading (measured below: 0.4 rad off); now its pitch test must hold for
+0.15 s without a break, so a push is at most one late reset, after the
+reading is clean again.  Measured on 200 runs of
+diagrams/campaigns/balance_robustness.yaml: 62 -> 147 succeed, 27 -> 0 fall
+(README "Campaigns").
+"""
+
+import dataclasses
+import math
+import unittest
+
+import numpy as np
+
+from cmd_drake.estimation.ekf import EkfCore
+from cmd_drake.estimation.ekf_parameters import EkfParameters
+from cmd_drake.params import CmdParameters
+from cmd_drake.runner import DIAGRAMS, run_scenario
+from cmd_drake.scenario import load_scenario
+from cmd_drake.systems.push import Push
+
+P = CmdParameters.prototype()
+#: The detector as it was before (no gate, a reset at the first sample over the threshold).
+LEGACY = dict(accelerometer_gate_probability=0.0, bias_step_persistence_s=0.0)
+
+
+def _pulse_run(**changes):
+    """Held still at theta_p = 0.1 rad for 5 s; at 3 s the accelerometer reads
+    an extra 5 m/s^2 along b_y for 0.1 s (a push's unexplained specific force;
+    the gyro sees nothing).  Returns (bias resets, max |lean estimate error|
+    from 3 s)."""
+    rng = np.random.default_rng(1)
+    th = 0.1
+    a0 = P.g * np.array([0.0, math.sin(th), math.cos(th)])
+    core = EkfCore(P, EkfParameters(**changes))
+    s = core.initial_state([0, 0, 0, th, 0, 0, 0, 0])
+    err = []
+    for k in range(5000):
+        a = a0 + 0.1 * rng.standard_normal(3)
+        if 3000 <= k < 3100:
+            a[1] += 5.0
+        core.step(s, k * 1e-3, np.zeros(4), 1.75e-3 * rng.standard_normal(3), a)
+        err.append(s[0] - th)
+    return int(core.diagnostics(s)[4]), float(np.max(np.abs(err[3000:])))
+
+
+class TransientTest(unittest.TestCase):
+    """A 0.1 s accelerometer transient is not a bias step."""
+
+    def test_a_pulse_does_not_pull_the_lean_estimate(self):
+        resets, err = _pulse_run()
+        self.assertLessEqual(resets, 1)
+        self.assertLess(err, 0.03)                  # measured 0.020 rad
+        resets_old, err_old = _pulse_run(**LEGACY)
+        self.assertEqual(resets_old, 2)
+        self.assertGreater(err_old, 0.2)            # measured 0.40 rad
+
+    def test_gate_parameters_are_checked(self):
+        from cmd_drake.errors import ParameterError
+        for bad in (dict(accelerometer_gate_probability=1.0),
+                    dict(accelerometer_gate_probability=-0.1),
+                    dict(bias_step_persistence_s=-1.0),
+                    dict(accelerometer_gate_holdoff_s=math.nan)):
+            name = next(iter(bad))
+            with self.assertRaisesRegex(ParameterError, rf"^ekf\.{name}"):
+                EkfParameters(**bad)
+
+    def test_gate_skips_an_outlier_and_holds_the_detector(self):
+        # one reading 90 degrees off: far outside the chi-square gate
+        core = EkfCore(P, EkfParameters())
+        s = core.initial_state()
+        for k in range(300):
+            core.step(s, k * 1e-3, np.zeros(4), np.zeros(3),
+                      np.array([0.0, 0.0, P.g]) + 0.01 * np.sin(k) * np.ones(3))
+        th = s[0]
+        t = 0.3
+        core.step(s, t, np.zeros(4), np.zeros(3), np.array([0.0, P.g, 0.0]))
+        self.assertEqual(core.diagnostics(s)[6], 1)
+        self.assertAlmostEqual(s[0], th, delta=1e-6)
+        self.assertEqual(s[core.layout.hold], t + 0.5)
+        ref = core.initial_state()
+        for k in range(300):
+            core.reference_step(ref, k * 1e-3, np.zeros(4), np.zeros(3),
+                                np.array([0.0, 0.0, P.g]) + 0.01 * np.sin(k) * np.ones(3))
+        core.reference_step(ref, t, np.zeros(4), np.zeros(3), np.array([0.0, P.g, 0.0]))
+        np.testing.assert_allclose(ref, s, rtol=0, atol=1e-12)
+
+
+class PushWithMismatchTest(unittest.TestCase):
+    """diagrams/balance_push.yaml's loop, a 20 N forward push at the CoM for
+    0.1 s at 1 s, on a robot 15 % lighter with its CoM 10 % lower than the
+    filter and the controller assume."""
+
+    def test_stays_up_and_the_lean_estimate_recovers(self):
+        base = load_scenario(DIAGRAMS / "balance_push.yaml")
+        plant = dataclasses.replace(base.plant, m_p=0.85 * base.plant.m_p,
+                                    h_p=0.9 * base.plant.h_p)
+        s = base.replace(duration=3.0, plant=plant, model=base.model_params,
+                         pushes=[Push(time_s=1.0, duration_s=0.1, force_n=[0.0, 20.0])])
+        r = run_scenario(s, plots=False, replay=False, seed=0)
+        m = r.summary
+        self.assertTrue(m["upright"])
+        self.assertLess(m["max_abs_theta_p_rad"], 0.2)               # measured 0.14
+        e = np.abs(r.estimation["estimated_state"][:, 3] - r.states[:, 3])
+        self.assertLess(np.max(e[r.times >= 2.5]), 0.005)
+        self.assertLessEqual(m["ekf_bias_resets"], 1)
+
+
+if __name__ == "__main__":
+    unittest.main()
