@@ -206,9 +206,14 @@ class EkfParameters:
         detector resets the bias (s; 0: at once, as before issue 11's pushes).
         A bias step is persistent; a push's residual is not.  Default 0.15,
         longer than the campaign's 0.1 s pushes.  Measured on the first 60
-        runs of the push campaign (with the gate): 0 -> 23 / 60 succeed,
-        0.15 -> 48 / 60, 0.3 -> 41 / 60, 0.4 -> 40 / 60; no run falls with
-        any of them (6 fall with 0).  Longer delays the reaction to a real
+        runs of the push campaign (with the gate; a break in the test then
+        restarted the count): 0 -> 23 / 60 succeed, 0.15 -> 48 / 60, 0.3 ->
+        41 / 60, 0.4 -> 40 / 60; no run falls with any of them (6 fall with
+        0).  The count restarts only when the residual's mean falls below half
+        the threshold (hysteresis: noise around the threshold is no break;
+        without it, 2 of the no-push campaign's 41 real bias steps were never
+        detected).  200 runs with the defaults: 149 / 200 (62 before, 0 and
+        no gate), without the push 178 / 200 (185 before: resets later).  Longer delays the reaction to a real
         step: on the regression's fault case 0.3 s moves the reset into the
         vibration that follows and the lean estimate ends 0.044 rad off
         (0.15: 0.004 rad, 0: 0.004 rad; final error 0.016 / 0.072 m).
