@@ -211,9 +211,11 @@ class EkfParameters:
         41 / 60, 0.4 -> 40 / 60; no run falls with any of them (6 fall with
         0).  The count restarts only when the residual's mean falls below half
         the threshold (hysteresis: noise around the threshold is no break;
-        without it, 2 of the no-push campaign's 41 real bias steps were never
-        detected).  200 runs with the defaults: 149 / 200 (62 before, 0 and
-        no gate), without the push 178 / 200 (185 before: resets later).  Longer delays the reaction to a real
+        200 runs without / with it: 147 / 149 succeed, without the push
+        175 / 178).  With the defaults: 149 / 200 (62 before, with 0 and no
+        gate), without the push 178 / 200 (185 before: the resets come
+        later; 3 of its 41 real bias steps, of up to 0.05 rad/s, are never
+        reset, 1 before).  Longer delays the reaction to a real
         step: on the regression's fault case 0.3 s moves the reset into the
         vibration that follows and the lean estimate ends 0.044 rad off
         (0.15: 0.004 rad, 0: 0.004 rad; final error 0.016 / 0.072 m).
