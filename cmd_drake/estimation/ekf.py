@@ -132,7 +132,8 @@ class EkfCore:
     reading), ``gated`` (encoder rows gated out), ``acc_gated``
     (accelerometer readings gated out), ``hold`` (the time until which the
     detector is held off), ``persist`` (how long its pitch test has held;
-    ``t_enc`` to here is group ``book``); the calibration in use (group ``calibration``, `set_calibration`):
+    ``t_enc`` to here is group ``book``); the calibration in use (group
+    ``calibration``, `set_calibration`):
     ``Tg`` (3 x 3, row-major) the gyro's correction ``T_g``, ``Ta`` (3 x 3)
     and ``ba`` (3) the accelerometer's ``T_a`` and ``b_a``, ``b_r`` the fixed
     gyro bias about p_z; ``P`` (5 x 5, row-major).
