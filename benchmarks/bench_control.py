@@ -20,8 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.control.backstepping_laws import (BodyVelocityGains, SteadyStateModel,
-                                               body_velocity_law)
+from cmd_drake.control.backstepping_laws import BodyVelocityGains, SteadyStateModel, body_velocity_law
 from cmd_drake.control.pfl import PartialFeedbackLinearization
 from cmd_drake.control.steady_state import steady_lean
 from cmd_drake.control.tvlqr import design_tvlqr, linearize_error_dynamics

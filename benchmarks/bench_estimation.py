@@ -34,11 +34,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from pydrake.common import RandomGenerator
 
-from cmd_drake.diagram import build as build_diagram, make_simulator
 from cmd_drake.config.actuators import ActuatorsConfig
+from cmd_drake.diagram import build as build_diagram, make_simulator
 from cmd_drake.scenario import load_scenario
 
 BALANCE = Path(__file__).resolve().parents[1] / "diagrams" / "balance.yaml"

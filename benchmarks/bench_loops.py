@@ -92,6 +92,7 @@ LOOPS = {  # key: (label, scenario file, overrides[, (file, overrides) where it 
 def _scenario(name):
     """The scenario of loop ``name`` in the tree on the path, and its plant mode."""
     import dataclasses
+
     from cmd_drake.scenario import Scenario, load_scenario
     file, overrides = LOOPS[name][1:3]
     diagrams = Path(os.environ.get("BENCH_DIAGRAMS", ROOT / "diagrams"))
@@ -112,6 +113,7 @@ def _scenario(name):
 
 def _simulator(scenario):
     from pydrake.common import RandomGenerator
+
     from cmd_drake.diagram import build, make_simulator
     built = build(scenario)
     simulator = make_simulator(built, RandomGenerator(scenario.random_seed))

@@ -51,10 +51,10 @@ from pathlib import Path  # noqa: E402
 
 import numpy as np  # noqa: E402
 
+from cmd_drake.errors import ScenarioError  # noqa: E402
 from cmd_drake.planning.constrained import VelocityConstrainedProblem, velocity_bounds  # noqa
 from cmd_drake.planning.min_time import TrapezoidalLimits, trapezoidal_timing  # noqa: E402
 from cmd_drake.planning.polynomials import PolynomialOptimization, Vertex  # noqa: E402
-from cmd_drake.errors import ScenarioError  # noqa: E402
 from cmd_drake.planning.timing import optimize_segment_times  # noqa: E402
 
 DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "trajectories"

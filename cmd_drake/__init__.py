@@ -5,9 +5,9 @@ Data flow: parameters -> model (pure math) -> Drake systems -> diagrams -> runs.
 
 from cmd_drake._lazy import lazy_getattr
 from cmd_drake.errors import CmdError, DomainError, ParameterError, ScenarioError
-from cmd_drake.params import CmdParameters, MotorParameters
-from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.kinematics import CmdKinematics
+from cmd_drake.params import CmdParameters, MotorParameters
 
 __version__ = "0.1.0"
 

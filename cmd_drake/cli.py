@@ -368,8 +368,7 @@ def _cmd_params(args) -> int:
 
 def _cmd_analyze(args) -> int:
     params = _load_params(args.params)
-    from cmd_drake.analysis.controllability import (controllability_report,
-                                                    format_controllability_report)
+    from cmd_drake.analysis.controllability import controllability_report, format_controllability_report
     print(format_controllability_report(controllability_report(params)))
     return 0
 

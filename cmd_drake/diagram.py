@@ -194,8 +194,11 @@ def apply_plant_config(params, builder, initial_state, scenario=None, model=None
     from cmd_drake.systems.discrete_plant import plant_period
     motors = compensation = None
     if scenario.actuators is not None:
-        from cmd_drake.systems.actuators import (MotorCompensationParameters,
-                                                 compensation_model, wheel_motor_model)
+        from cmd_drake.systems.actuators import (
+            MotorCompensationParameters,
+            compensation_model,
+            wheel_motor_model,
+        )
         motors = wheel_motor_model(params, scenario.actuators.motors())
         if scenario.actuators.compensation and scenario.estimator_config is None:
             compensation = compensation_model(params if model is None else model,

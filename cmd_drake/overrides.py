@@ -86,10 +86,20 @@ def override_scenario(scenario, overrides: Sequence[str] = (),
     loaded over its current values, typed and checked as in a file (a section
     without a ``type`` is loaded over the scenario's own section)."""
     from cmd_drake.config.ekf import EkfEstimatorConfig
-    from cmd_drake.scenario import (_RENAMED, _SCALAR_NAMES, ActuatorsConfig, CmdParameters,
-                                    CONTROLLERS, REFERENCES, Scenario, _check_types,
-                                    _load_section, _load_variant, _ScalarFields,
-                                    _simulator_schema)
+    from cmd_drake.scenario import (
+        _RENAMED,
+        _SCALAR_NAMES,
+        CONTROLLERS,
+        REFERENCES,
+        ActuatorsConfig,
+        CmdParameters,
+        Scenario,
+        _check_types,
+        _load_section,
+        _load_variant,
+        _ScalarFields,
+        _simulator_schema,
+    )
     raw = apply_overrides({}, overrides, scenario_text, source)
     if not raw:
         return scenario

@@ -115,8 +115,8 @@ from cmd_drake.validation import finite_number, finite_vector
 load_registry()
 
 from cmd_drake.config.ekf import EkfEstimatorConfig  # noqa: E402
-from cmd_drake.systems.push import Push, validate_pushes  # noqa: E402
 from cmd_drake.model.state import STATE_NAMES  # noqa: E402,F401  (the runner imports it from here)
+from cmd_drake.systems.push import Push, validate_pushes  # noqa: E402
 
 #: Kept for existing importers: the registries of `cmd_drake.config`.
 CONTROLLER_TYPES, REFERENCE_TYPES = CONTROLLERS, REFERENCES

@@ -16,6 +16,7 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+
 from cmd_drake.config.lqr import LqrControllerConfig
 from cmd_drake.config.references import SetpointReference
 from cmd_drake.diagram import build, simulate

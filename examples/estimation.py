@@ -32,10 +32,10 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake.config.ekf import EkfEstimatorConfig
+from cmd_drake.config.lqr import LqrControllerConfig
 from cmd_drake.config.random_drive import RandomDriveReference
 from cmd_drake.estimation.ekf import EkfCore
 from cmd_drake.estimation.ekf_parameters import EkfParameters
-from cmd_drake.config.lqr import LqrControllerConfig
 from cmd_drake.scenario import Scenario
 from cmd_drake.systems.faults import SensorFault
 

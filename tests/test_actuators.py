@@ -12,8 +12,14 @@ from cmd_drake.errors import ParameterError
 from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.params import CmdParameters, load_typed
 from cmd_drake.systems.actuators import (
-    CoggingModel, CoggingParameters, MotorCompensation, MotorCompensationParameters,
-    WheelMotorParameters, WheelMotors, kinetic_friction)
+    CoggingModel,
+    CoggingParameters,
+    MotorCompensation,
+    MotorCompensationParameters,
+    WheelMotorParameters,
+    WheelMotors,
+    kinetic_friction,
+)
 from cmd_drake.systems.plant import CmdPlant
 
 P = CmdParameters.prototype()

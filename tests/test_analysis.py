@@ -9,10 +9,24 @@ import numpy as np
 
 from cmd_drake import CmdModel, CmdParameters, DomainError
 from cmd_drake.analysis import (
-    ACCESSIBILITY_RTOL, KALMAN_RTOL, THESIS_SET, LieBracketEvaluator, accessibility_rank,
-    bracket_levels, bracket_name, controllability_rank, controllability_report,
-    equilibrium_state, format_controllability_report, linearize, linearize_at, numerical_rank,
-    parse_bracket, stability, uncontrollable_modes)
+    ACCESSIBILITY_RTOL,
+    KALMAN_RTOL,
+    THESIS_SET,
+    LieBracketEvaluator,
+    accessibility_rank,
+    bracket_levels,
+    bracket_name,
+    controllability_rank,
+    controllability_report,
+    equilibrium_state,
+    format_controllability_report,
+    linearize,
+    linearize_at,
+    numerical_rank,
+    parse_bracket,
+    stability,
+    uncontrollable_modes,
+)
 from cmd_drake.analysis.accessibility import random_states
 from tests._shared import rel_err
 

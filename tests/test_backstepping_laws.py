@@ -6,9 +6,7 @@ import unittest
 import numpy as np
 
 from cmd_drake import DomainError, ParameterError
-from cmd_drake.control import PartialFeedbackLinearization
-from cmd_drake.control import backstepping_laws as bl
-from cmd_drake.control import steady_state as ss
+from cmd_drake.control import PartialFeedbackLinearization, backstepping_laws as bl, steady_state as ss
 from tests._shared import load_oracle, rel_err
 
 TOL = 1e-10

@@ -10,14 +10,15 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake import CmdParameters, DomainError, ScenarioError
-from cmd_drake.control import PartialFeedbackLinearization
-from cmd_drake.control import backstepping_laws as bl
-from cmd_drake.control import inertial_velocity_law as iv
-from cmd_drake.control import steady_state as ss
-from cmd_drake.scenario import CONTROLLER_TYPES, REFERENCE_TYPES, load_scenario
+from cmd_drake.control import (
+    PartialFeedbackLinearization,
+    backstepping_laws as bl,
+    inertial_velocity_law as iv,
+    steady_state as ss,
+)
 from cmd_drake.diagram import build, simulate as simulate_built
-from cmd_drake.systems.backstepping import (DIAGNOSTICS, LAW_STATE, BacksteppingController,
-                                            BacksteppingLaw)
+from cmd_drake.scenario import CONTROLLER_TYPES, REFERENCE_TYPES, load_scenario
+from cmd_drake.systems.backstepping import DIAGNOSTICS, LAW_STATE, BacksteppingController, BacksteppingLaw
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 CONVERGED = 3e-3  # |theta_p - theta_pr| (rad) below which the inner loop counts as converged

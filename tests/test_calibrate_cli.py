@@ -51,8 +51,8 @@ class TestCalibrateAccelerometer(unittest.TestCase):
 
     def test_spread_shrinks_and_the_systems_accept_it(self):
         from cmd_drake.calibration import AccelerometerCalibration
-        from cmd_drake.params import CmdParameters
         from cmd_drake.estimation.ekf_parameters import EkfParameters
+        from cmd_drake.params import CmdParameters
         from cmd_drake.systems.sensors import AccelerometerParameters
         cal = AccelerometerCalibration.load(self.out)
         self.assertLess(cal.calibrated_norm_std, 0.6 * cal.raw_norm_std)   # Fig 4.19

@@ -8,9 +8,14 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.calibration import (AccelerometerCalibration, CalibrationError,
-                                   PendulumCalibration, calibrate_accelerometer,
-                                   calibrate_pendulum, fit_accelerometer)
+from cmd_drake.calibration import (
+    AccelerometerCalibration,
+    CalibrationError,
+    PendulumCalibration,
+    calibrate_accelerometer,
+    calibrate_pendulum,
+    fit_accelerometer,
+)
 from cmd_drake.errors import CmdError
 from cmd_drake.params import CmdParameters
 from tests._shared import DATA, require

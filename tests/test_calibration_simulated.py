@@ -28,13 +28,12 @@ import unittest
 from pathlib import Path
 
 import numpy as np
-
 from pydrake.common import RandomGenerator
 
 from cmd_drake.calibration.simulated import fit_sensor_calibration
 from cmd_drake.config.ekf import EkfEstimatorConfig
-from cmd_drake.errors import ParameterError
 from cmd_drake.diagram import build as build_diagram
+from cmd_drake.errors import ParameterError
 from cmd_drake.runner import run_scenario
 from cmd_drake.scenario import load_scenario
 from cmd_drake.systems.sensors import SensorErrors

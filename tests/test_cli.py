@@ -449,8 +449,7 @@ class OtherCommandsTest(unittest.TestCase):
     def test_analyze_controllability(self):
         code, out, err = run_cli("analyze", "controllability")
         self.assertEqual(code, 0, err)
-        from cmd_drake.analysis.controllability import (controllability_report,
-                                                        format_controllability_report)
+        from cmd_drake.analysis.controllability import controllability_report, format_controllability_report
         expected = format_controllability_report(controllability_report(CmdParameters.prototype()))
         self.assertEqual(out.strip(), expected.strip())
         self.assertIn("8/8", out)

@@ -136,8 +136,9 @@ class TestTinyComparison(unittest.TestCase):
 
     @classmethod
     def setUpClass(cls):
-        from cmd_drake.campaign.compare_command import add_parser, run
         import argparse
+
+        from cmd_drake.campaign.compare_command import add_parser, run
         cls.tmp = tempfile.TemporaryDirectory()
         cls.dir = Path(cls.tmp.name)
         (cls.dir / "tiny.yaml").write_text(TINY)

@@ -11,9 +11,16 @@ from numpy.polynomial import polynomial as npoly
 from pydrake.trajectories import PiecewisePolynomial
 
 from cmd_drake import ScenarioError
-from cmd_drake.planning.constrained import (LinearBound, VelocityConstrainedProblem,
-                                            polygon_bounds, polynomial_maximum, solve_recursive,
-                                            solve_sos, subdivide, velocity_bounds)
+from cmd_drake.planning.constrained import (
+    LinearBound,
+    VelocityConstrainedProblem,
+    polygon_bounds,
+    polynomial_maximum,
+    solve_recursive,
+    solve_sos,
+    subdivide,
+    velocity_bounds,
+)
 from cmd_drake.planning.polynomials import PolynomialOptimization, Vertex
 
 

@@ -11,9 +11,7 @@ import warnings
 
 import numpy as np
 
-from cmd_drake.design import acceleration as A
-from cmd_drake.design import power as W
-from cmd_drake.design import sets as S
+from cmd_drake.design import acceleration as A, power as W, sets as S
 from cmd_drake.params import CmdParameters
 
 EX, EY = [1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]

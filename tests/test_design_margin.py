@@ -11,8 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.design import margin as M
-from cmd_drake.design import optimize as O
+from cmd_drake.design import margin as M, optimize as O
 from cmd_drake.design.motors import load_motors
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters

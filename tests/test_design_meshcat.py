@@ -10,8 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.design import meshcat_sets as MS
-from cmd_drake.design import sets as S
+from cmd_drake.design import meshcat_sets as MS, sets as S
 
 
 def _mesh_volume(V, F):

@@ -10,8 +10,7 @@ import numpy as np
 from pydrake.common import RandomGenerator
 from pydrake.systems.analysis import RandomSimulation, Simulator
 
-from cmd_drake.config import (CONTROLLERS, REFERENCES, ControllerConfig, ReferenceConfig,
-                              register_controller)
+from cmd_drake.config import CONTROLLERS, REFERENCES, ControllerConfig, ReferenceConfig, register_controller
 from cmd_drake.config.registry import ControllerConfigBase
 from cmd_drake.diagram import build, held_samples, make_simulator, simulate
 from cmd_drake.scenario import load_scenario

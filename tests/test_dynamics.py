@@ -22,8 +22,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.params import CmdParameters
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.params import CmdParameters
 from tests._shared import load_oracle, rel_err
 
 LAYOUTS = {
@@ -364,7 +364,7 @@ class TestEnergy(unittest.TestCase):
 class TestGenericAndInverse(unittest.TestCase):
 
     def test_autodiff_matches_float_and_finite_differences(self):
-        from pydrake.autodiffutils import InitializeAutoDiff, ExtractValue, ExtractGradient
+        from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoDiff
         rng = np.random.default_rng(17)
         for n_w in (3, 4, 5):
             model = _model(n_w, roller_self_friction=(n_w == 5))
@@ -500,6 +500,7 @@ class TestBenchmarkScript(unittest.TestCase):
         import contextlib
         import io
         import runpy
+
         from tests._shared import REPO
         module = runpy.run_path(str(REPO / "benchmarks" / "bench_dynamics.py"))
         out = io.StringIO()

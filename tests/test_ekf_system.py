@@ -14,19 +14,18 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from cmd_drake.errors import ParameterError
-from cmd_drake.estimation import ekf_model
-from cmd_drake.model.kinematics import CmdKinematics
-from cmd_drake.params import CmdParameters, load_typed
 from cmd_drake.config.ekf import EkfEstimatorConfig
 from cmd_drake.config.random_drive import RandomDriveReference
+from cmd_drake.errors import ParameterError
+from cmd_drake.estimation import ekf_model
 from cmd_drake.estimation.ekf import DIAGNOSTICS, EkfCore
 from cmd_drake.estimation.ekf_parameters import AUTHOR_Q, EkfParameters
+from cmd_drake.model.kinematics import CmdKinematics
+from cmd_drake.params import CmdParameters, load_typed
 from cmd_drake.systems.ekf import CmdEkf
 from cmd_drake.systems.plant import CmdPlant
 from cmd_drake.systems.sensor_suite import SensorSuite, add_random_sources
-from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
-                                       GyroscopeParameters)
+from cmd_drake.systems.sensors import AccelerometerParameters, EncoderParameters, GyroscopeParameters
 
 P = CmdParameters.prototype()
 DT = 1e-3
@@ -248,8 +247,8 @@ class TestFilterStep(unittest.TestCase):
     def test_model_compensation_leaves_gravity(self):
         # With the true state and torques, the compensated reading of an
         # ideal accelerometer is g (0, sin theta_p, cos theta_p) (4.5.3).
-        from cmd_drake.model.dynamics import CmdModel
         from cmd_drake.estimation.sensor_kinematics import specific_force
+        from cmd_drake.model.dynamics import CmdModel
         core = EkfCore(P, EkfParameters(accelerometer_position=[0.01, -0.02, 0.12]))
         x = np.array([0.0, 0.0, 0.3, 0.25, 0.4, -0.3, 1.2, -0.8])
         tau = np.array([0.05, -0.03, 0.02, 0.01])

@@ -32,11 +32,11 @@ from pathlib import Path
 
 import numpy as np
 
+from cmd_drake.config.random_drive import RandomDriveReference
 from cmd_drake.diagram import build as build_diagram
+from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.runner import run_scenario
 from cmd_drake.scenario import load_scenario
-from cmd_drake.config.random_drive import RandomDriveReference
-from cmd_drake.estimation.ekf_parameters import EkfParameters
 
 REPO = Path(__file__).resolve().parents[1]
 BALANCE = REPO / "diagrams" / "balance.yaml"

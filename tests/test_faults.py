@@ -24,11 +24,11 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake.errors import ParameterError, ScenarioError
+from cmd_drake.estimation.ekf import EkfCore
+from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.params import CmdParameters
 from cmd_drake.runner import run_scenario
 from cmd_drake.scenario import load_scenario
-from cmd_drake.estimation.ekf import EkfCore
-from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.systems.ekf import CmdEkf
 from cmd_drake.systems.faults import FaultSchedule, SensorFault, validate_faults
 

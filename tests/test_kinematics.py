@@ -12,8 +12,8 @@ import unittest
 
 import numpy as np
 
-from cmd_drake.params import CmdParameters
 from cmd_drake.model.kinematics import CmdKinematics, rotation
+from cmd_drake.params import CmdParameters
 
 LAYOUTS = {
     3: dict(alpha=[0.6, -0.9, 0.45], l=[-0.09, 0.01, 0.12]),

@@ -7,9 +7,9 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake import CmdParameters
-from cmd_drake.errors import ParameterError
 from cmd_drake.config.references import SetpointReference
 from cmd_drake.control.lqr import design_lqr, linearize_upright
+from cmd_drake.errors import ParameterError
 from cmd_drake.scenario import load_scenario
 from cmd_drake.systems.lqr import LqrBalanceController, make_lqr_controller
 

@@ -8,8 +8,13 @@ import numpy as np
 from pydrake.trajectories import PiecewisePolynomial
 
 from cmd_drake import ScenarioError
-from cmd_drake.planning.min_time import (TrapezoidalLimits, naive_timing, plan_min_time,
-                                         solve_min_time, trapezoidal_timing)
+from cmd_drake.planning.min_time import (
+    TrapezoidalLimits,
+    naive_timing,
+    plan_min_time,
+    solve_min_time,
+    trapezoidal_timing,
+)
 from tests.test_constrained import max_abs_velocity, max_speed
 
 S = 0.25

@@ -7,17 +7,16 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake import CmdParameters
-from cmd_drake.control.mpc import MpcSettings, design_mpc, tracking_error
-from cmd_drake.control.terminal_set import maximal_admissible_set
-from cmd_drake.errors import DomainError, ParameterError, ScenarioError
-from cmd_drake.scenario import load_scenario
-from cmd_drake.control.lqr import linearize_upright, zoh_discretize
-from cmd_drake.systems.lqr import LqrBalanceController
 from cmd_drake.config.lqr import LqrControllerConfig
 from cmd_drake.config.mpc import MpcControllerConfig, cached_design
 from cmd_drake.config.references import SetpointReference
+from cmd_drake.control.lqr import linearize_upright, zoh_discretize
+from cmd_drake.control.mpc import MpcSettings, design_mpc, tracking_error
+from cmd_drake.control.terminal_set import maximal_admissible_set
 from cmd_drake.diagram import build, simulate
-from cmd_drake.scenario import Scenario, default_simulator_config
+from cmd_drake.errors import DomainError, ParameterError, ScenarioError
+from cmd_drake.scenario import Scenario, default_simulator_config, load_scenario
+from cmd_drake.systems.lqr import LqrBalanceController
 from cmd_drake.systems.mpc import MODE_LQR, MODE_QP, MpcQp
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"

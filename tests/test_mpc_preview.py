@@ -8,8 +8,12 @@ import numpy as np
 from cmd_drake import CmdParameters
 from cmd_drake.config.mpc import ESTIMATE_MARGINS, PRESETS, MpcControllerConfig, cached_design
 from cmd_drake.control.mpc_constraints import SLACK_SCHEMES, output_rows
-from cmd_drake.control.mpc_preview import (CONSTANT_MODE_EPS, PreviewMpcSettings,
-                                           design_preview_mpc, discrete_lyapunov)
+from cmd_drake.control.mpc_preview import (
+    CONSTANT_MODE_EPS,
+    PreviewMpcSettings,
+    design_preview_mpc,
+    discrete_lyapunov,
+)
 from cmd_drake.control.qp_solvers import solver_available
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.scenario import load_scenario

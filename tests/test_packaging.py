@@ -19,8 +19,13 @@ import cmd_drake
 from cmd_drake.cli import main
 from cmd_drake.errors import ScenarioError
 from cmd_drake.scenario import load_scenario
-from cmd_drake.scenarios_index import (diagrams_dir, format_scenarios, resolve_scenario,
-                                       scenario_description, scenario_files)
+from cmd_drake.scenarios_index import (
+    diagrams_dir,
+    format_scenarios,
+    resolve_scenario,
+    scenario_description,
+    scenario_files,
+)
 
 PACKAGE = Path(cmd_drake.__file__).resolve().parent
 ROOT = PACKAGE.parent

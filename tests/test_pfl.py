@@ -6,8 +6,7 @@ import unittest
 import numpy as np
 
 from cmd_drake import CmdModel, CmdParameters, DomainError
-from cmd_drake.control import PartialFeedbackLinearization
-from cmd_drake.control import steady_state as ss
+from cmd_drake.control import PartialFeedbackLinearization, steady_state as ss
 from cmd_drake.control.pfl import trig_basis
 from tests._shared import load_oracle, rel_err
 

@@ -9,8 +9,14 @@ from numpy.polynomial import polynomial as npoly
 from pydrake.trajectories import PiecewisePolynomial
 
 from cmd_drake import ScenarioError
-from cmd_drake.planning import (Derivative, PolynomialOptimization, Vertex, optimize_segment_times,
-                                solve_closed_form, solve_qp)
+from cmd_drake.planning import (
+    Derivative,
+    PolynomialOptimization,
+    Vertex,
+    optimize_segment_times,
+    solve_closed_form,
+    solve_qp,
+)
 from tests._shared import rel_err
 
 

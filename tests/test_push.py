@@ -11,7 +11,7 @@ from pydrake.systems.framework import DiagramBuilder
 
 from cmd_drake.diagram import DiscreteCmdPlant, build, simulate
 from cmd_drake.errors import ScenarioError
-from cmd_drake.model.disturbance import (generalized_force, point_jacobian, point_position)
+from cmd_drake.model.disturbance import generalized_force, point_jacobian, point_position
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
 from cmd_drake.runner import DIAGRAMS

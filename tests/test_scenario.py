@@ -9,11 +9,16 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake import CmdParameters
-from cmd_drake.errors import ScenarioError
 from cmd_drake.config.lqr import LqrControllerConfig
 from cmd_drake.config.references import SetpointReference
-from cmd_drake.scenario import (CONTROLLER_TYPES, Scenario, default_simulator_config,
-                                load_scenario, override_scenario)
+from cmd_drake.errors import ScenarioError
+from cmd_drake.scenario import (
+    CONTROLLER_TYPES,
+    Scenario,
+    default_simulator_config,
+    load_scenario,
+    override_scenario,
+)
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 

@@ -19,14 +19,23 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from cmd_drake.errors import ParameterError
+from cmd_drake.estimation.sensor_kinematics import (
+    pendulum_rates,
+    point_position,
+    specific_force,
+    world_to_pendulum,
+)
 from cmd_drake.params import CmdParameters, load_typed
-from cmd_drake.estimation.sensor_kinematics import (pendulum_rates, point_position,
-                                                    specific_force, world_to_pendulum)
 from cmd_drake.systems.plant import CmdPlant
 from cmd_drake.systems.sensor_suite import SensorSuite, add_random_sources
-from cmd_drake.systems.sensors import (N_ERROR_DRAWS, AccelerometerParameters,
-                                       EncoderParameters, GyroscopeParameters, SensorErrors,
-                                       draw_sensor_errors)
+from cmd_drake.systems.sensors import (
+    N_ERROR_DRAWS,
+    AccelerometerParameters,
+    EncoderParameters,
+    GyroscopeParameters,
+    SensorErrors,
+    draw_sensor_errors,
+)
 
 P = CmdParameters.prototype()
 H = 1e-3  # sample period of the default sensors

@@ -210,8 +210,9 @@ class TeleopTest(unittest.TestCase):
             def GetButtonClicks(self, name):
                 return self.buttons.get(name, 0)
 
-        from cmd_drake.systems.teleop import MeshcatTeleop
         from pydrake.systems.analysis import Simulator
+
+        from cmd_drake.systems.teleop import MeshcatTeleop
         fake = FakeMeshcat()
         src = MeshcatTeleop(fake)
         self.assertFalse(src.stop_requested())

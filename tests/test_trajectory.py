@@ -11,9 +11,17 @@ import numpy as np
 
 from cmd_drake.errors import DomainError, ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.planning.trajectory import (ReferenceTrajectory, Waypoint, clearance,
-                                           footprint_polygon, footprint_size, load_trj,
-                                           plan_flat_outputs, plan_waypoints, polygon_distance)
+from cmd_drake.planning.trajectory import (
+    ReferenceTrajectory,
+    Waypoint,
+    clearance,
+    footprint_polygon,
+    footprint_size,
+    load_trj,
+    plan_flat_outputs,
+    plan_waypoints,
+    polygon_distance,
+)
 from tests._shared import DATA, REPO, require
 
 H = math.pi / 2

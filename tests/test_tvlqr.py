@@ -26,12 +26,18 @@ from pathlib import Path
 
 import numpy as np
 
+from cmd_drake.control.tvlqr import (
+    design_tvlqr,
+    error_dynamics,
+    linearize_error_dynamics,
+    riccati_recursion,
+    tracking_error,
+    zoh_discretize_batch,
+)
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
 from cmd_drake.planning.trajectory import ReferenceTrajectory
-from cmd_drake.control.tvlqr import (design_tvlqr, error_dynamics, linearize_error_dynamics,
-                                     riccati_recursion, tracking_error, zoh_discretize_batch)
 from cmd_drake.systems.tvlqr import TvlqrController
 from tests._shared import DATA, require
 
@@ -138,8 +144,10 @@ class RiccatiTest(unittest.TestCase):
     def test_recursion_matches_drakes_finite_horizon_lqr(self):
         """Drake's FiniteHorizonLinearQuadraticRegulator on a discrete-time
         TrajectoryLinearSystem gives the same gains (measured 5e-16)."""
-        from pydrake.systems.controllers import (FiniteHorizonLinearQuadraticRegulator,
-                                                 FiniteHorizonLinearQuadraticRegulatorOptions)
+        from pydrake.systems.controllers import (
+            FiniteHorizonLinearQuadraticRegulator,
+            FiniteHorizonLinearQuadraticRegulatorOptions,
+        )
         from pydrake.systems.primitives import TrajectoryLinearSystem
         from pydrake.trajectories import PiecewisePolynomial
         rng = np.random.default_rng(0)
@@ -281,10 +289,10 @@ class TrackTrjTest(unittest.TestCase):
 
     def test_every_author_trajectory_is_tracked(self):
         require(TRJ_DIR)
-        from cmd_drake.runner import run_scenario
-        from cmd_drake.scenario import Scenario
         from cmd_drake.config.trajectories import TrajectoryFileReference
         from cmd_drake.config.tvlqr import TvlqrControllerConfig
+        from cmd_drake.runner import run_scenario
+        from cmd_drake.scenario import Scenario
         rms = {}
         for f in sorted(TRJ_DIR.glob("*.trj")):
             with self.subTest(file=f.name):

@@ -27,8 +27,7 @@ from cmd_drake.errors import ScenarioError
 from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.plant import CmdPlant
-from cmd_drake.visualization import meshcat_viz as mv
-from cmd_drake.visualization import plots
+from cmd_drake.visualization import meshcat_viz as mv, plots
 
 _MESHCAT = None
 

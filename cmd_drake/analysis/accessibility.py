@@ -70,10 +70,14 @@ from typing import Sequence, Tuple, Union
 
 import numpy as np
 
-from cmd_drake.errors import DomainError
 from cmd_drake.analysis.controllability import numerical_rank
 from cmd_drake.analysis.linearization import (
-    as_model, autodiff_jacobian, equilibrium_state, state_derivative_generic)
+    as_model,
+    autodiff_jacobian,
+    equilibrium_state,
+    state_derivative_generic,
+)
+from cmd_drake.errors import DomainError
 
 #: Relative rank tolerance of the accessibility distributions (see module notes).
 ACCESSIBILITY_RTOL = 1e-7

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from cmd_drake.errors import DomainError
-from cmd_drake.params import CmdParameters
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.params import CmdParameters
 from cmd_drake.validation import check_number
 
 #: |sin(theta_p)| below this counts as an equilibrium pitch (theta_p = k pi).

@@ -137,9 +137,16 @@ def _raise_bad_line(path: Path, header, usecols, row=None):
 
 
 from cmd_drake.calibration.accelerometer import (  # noqa: E402
-    AccelerometerCalibration, calibrate_accelerometer, fit_accelerometer)
+    AccelerometerCalibration,
+    calibrate_accelerometer,
+    fit_accelerometer,
+)
 from cmd_drake.calibration.pendulum import (  # noqa: E402
-    PendulumCalibration, calibrate_pendulum, fit_pendulum, simulate_pendulum)
+    PendulumCalibration,
+    calibrate_pendulum,
+    fit_pendulum,
+    simulate_pendulum,
+)
 
 __all__ = [
     "CalibrationError", "read_csv_columns", "read_csv_header",

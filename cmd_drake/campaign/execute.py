@@ -37,8 +37,7 @@ import time
 import traceback
 from collections import deque
 
-from cmd_drake.campaign.draws import (draw_run, judge, metrics_from_summary, scenario_for_run,
-                                      settled_metrics)
+from cmd_drake.campaign.draws import draw_run, judge, metrics_from_summary, scenario_for_run, settled_metrics
 from cmd_drake.campaign.metrics import split_timing
 from cmd_drake.campaign.spec import CampaignError, CampaignSpec
 from cmd_drake.campaign.store import RECORD_FORMAT

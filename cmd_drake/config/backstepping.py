@@ -9,15 +9,24 @@ from typing import List
 import numpy as np
 
 from cmd_drake.config.references import step_source
-from cmd_drake.config.registry import (ControllerConfigBase, ReferenceConfigBase,
-                                       register_controller, register_reference)
+from cmd_drake.config.registry import (
+    ControllerConfigBase,
+    ReferenceConfigBase,
+    register_controller,
+    register_reference,
+)
 from cmd_drake.control.backstepping_laws import BodyVelocityGains, PositionGains
 from cmd_drake.control.inertial_velocity_law import InertialVelocityGains
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.systems.backstepping import (DEFAULT_RATE_HZ, BacksteppingController,
-                                            BacksteppingLaw, InnerLoopGains)
+from cmd_drake.systems.backstepping import (
+    DEFAULT_RATE_HZ,
+    BacksteppingController,
+    BacksteppingLaw,
+    InnerLoopGains,
+)
 from cmd_drake.validation import real_number
+
 
 def _validate_dataclass(obj, where):
     try:

@@ -21,8 +21,7 @@ from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.faults import SensorFault, validate_faults
 from cmd_drake.systems.sensor_suite import RUN_CONSTANT_INTERVAL_S
-from cmd_drake.systems.sensors import (AccelerometerParameters, EncoderParameters,
-                                       GyroscopeParameters)
+from cmd_drake.systems.sensors import AccelerometerParameters, EncoderParameters, GyroscopeParameters
 from cmd_drake.validation import finite_array, finite_number
 
 #: ``EkfEstimatorConfig.calibrated`` choices (``true`` is ``"ideal"``, ``false`` ``"none"``).

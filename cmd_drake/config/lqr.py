@@ -6,8 +6,8 @@ from typing import List
 import numpy as np
 
 from cmd_drake.config.registry import ControllerConfigBase, register_controller
-from cmd_drake.params import CmdParameters
 from cmd_drake.control.lqr import DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ, DEFAULT_TORQUE_LIMIT
+from cmd_drake.params import CmdParameters
 from cmd_drake.validation import finite_number, finite_vector
 
 

@@ -29,11 +29,20 @@ from typing import List, Optional
 import numpy as np
 
 from cmd_drake.config.registry import ControllerConfigBase, register_controller
-from cmd_drake.control.mpc import (AGGRESSIVE_Q_DIAG, AGGRESSIVE_R, DEFAULT_LAMBDA_MARGIN,
-                                   DEFAULT_NC, DEFAULT_OFFSET_WEIGHT, DEFAULT_OUTPUT_LIMITS,
-                                   DEFAULT_RATE_HZ, DEFAULT_SLACK_WEIGHTS,
-                                   DEFAULT_TERMINAL_SLACK_WEIGHTS, DEFAULT_TORQUE_LIMIT,
-                                   MpcSettings, design_mpc)
+from cmd_drake.control.mpc import (
+    AGGRESSIVE_Q_DIAG,
+    AGGRESSIVE_R,
+    DEFAULT_LAMBDA_MARGIN,
+    DEFAULT_NC,
+    DEFAULT_OFFSET_WEIGHT,
+    DEFAULT_OUTPUT_LIMITS,
+    DEFAULT_RATE_HZ,
+    DEFAULT_SLACK_WEIGHTS,
+    DEFAULT_TERMINAL_SLACK_WEIGHTS,
+    DEFAULT_TORQUE_LIMIT,
+    MpcSettings,
+    design_mpc,
+)
 from cmd_drake.control.mpc_constraints import SLACK_SCHEMES
 from cmd_drake.control.mpc_preview import PreviewMpcSettings, design_preview_mpc
 from cmd_drake.control.qp_solvers import check_loop_solver

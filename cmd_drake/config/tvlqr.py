@@ -7,13 +7,20 @@ from typing import List
 import numpy as np
 
 from cmd_drake.config.registry import ControllerConfigBase, register_controller
+from cmd_drake.control.tvlqr import (
+    AUTHOR_Q_DIAG,
+    AUTHOR_R,
+    DEFAULT_DESIGN_RATE_HZ,
+    DEFAULT_RATE_HZ,
+    DEFAULT_TORQUE_LIMIT,
+    METHODS,
+    design_tvlqr,
+)
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.control.tvlqr import (AUTHOR_Q_DIAG, AUTHOR_R, DEFAULT_DESIGN_RATE_HZ,
-                                     DEFAULT_RATE_HZ, DEFAULT_TORQUE_LIMIT, METHODS,
-                                     design_tvlqr)
 from cmd_drake.systems.tvlqr import TvlqrController
 from cmd_drake.validation import finite_number
+
 
 @register_controller("tvlqr")
 @dataclass

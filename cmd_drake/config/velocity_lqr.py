@@ -8,8 +8,7 @@ from typing import List
 import numpy as np
 
 from cmd_drake.config.registry import ControllerConfigBase, register_controller
-from cmd_drake.control.velocity_lqr import (DEFAULT_Q_DIAG, DEFAULT_Q_INTEGRAL, DEFAULT_R,
-                                            design_velocity_lqr)
+from cmd_drake.control.velocity_lqr import DEFAULT_Q_DIAG, DEFAULT_Q_INTEGRAL, DEFAULT_R, design_velocity_lqr
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.validation import finite_number, finite_vector
 

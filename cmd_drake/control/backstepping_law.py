@@ -16,14 +16,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from cmd_drake.control import backstepping_kernel as _kernel
-from cmd_drake.control.backstepping_laws import (BodyVelocityGains, PositionGains,
-                                                 SteadyStateModel, body_velocity_law,
-                                                 body_velocity_lyapunov, position_law,
-                                                 position_lyapunov)
-from cmd_drake.control.inertial_velocity_law import (InertialVelocityGains,
-                                                     inertial_velocity_law,
-                                                     inertial_velocity_lyapunov,
-                                                     steady_inertial_leans)
+from cmd_drake.control.backstepping_laws import (
+    BodyVelocityGains,
+    PositionGains,
+    SteadyStateModel,
+    body_velocity_law,
+    body_velocity_lyapunov,
+    position_law,
+    position_lyapunov,
+)
+from cmd_drake.control.inertial_velocity_law import (
+    InertialVelocityGains,
+    inertial_velocity_law,
+    inertial_velocity_lyapunov,
+    steady_inertial_leans,
+)
 from cmd_drake.control.pfl import PartialFeedbackLinearization
 from cmd_drake.errors import DomainError, ParameterError
 from cmd_drake.params import CmdParameters

@@ -56,8 +56,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from cmd_drake.errors import DomainError, ParameterError
 from cmd_drake.control.backstepping_kernel import LIMIT_TOL as _LIMIT_TOL
+from cmd_drake.errors import DomainError, ParameterError
 from cmd_drake.validation import check_number
 
 #: |theta_pr - theta_ss| below which the removable singularity of (5.3.14) is

@@ -81,9 +81,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cmd_drake.control.backstepping_laws import (LIMIT_TOL, SteadyStateModel,
-                                                 _check_w2_and_leans, _lean_rate_at,
-                                                 _VelocityLawGains)
+from cmd_drake.control.backstepping_laws import (
+    LIMIT_TOL,
+    SteadyStateModel,
+    _check_w2_and_leans,
+    _lean_rate_at,
+    _VelocityLawGains,
+)
 from cmd_drake.errors import DomainError
 
 

@@ -189,8 +189,7 @@ def design_lqr(params: CmdParameters | None = None, Q=None, R=None, dt: float = 
     -------
     LqrDesign
     """
-    from pydrake.systems.controllers import (DiscreteTimeLinearQuadraticRegulator,
-                                             LinearQuadraticRegulator)
+    from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator, LinearQuadraticRegulator
     params = params if params is not None else CmdParameters.prototype()
     check_number("dt", dt, nonnegative=True)
     Q, R = weight_matrices(DEFAULT_Q_DIAG if Q is None else Q, DEFAULT_R if R is None else R,

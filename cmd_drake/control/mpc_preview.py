@@ -89,8 +89,13 @@ from typing import Tuple
 import numpy as np
 
 from cmd_drake.control.mpc import CondensedQp
-from cmd_drake.control.mpc_constraints import (SLACK_GROUPS, SLACK_SCHEMES, SlackLayout,
-                                               output_rows, slack_layout)
+from cmd_drake.control.mpc_constraints import (
+    SLACK_GROUPS,
+    SLACK_SCHEMES,
+    SlackLayout,
+    output_rows,
+    slack_layout,
+)
 from cmd_drake.control.terminal_set import AdmissibleSet, maximal_admissible_set
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
@@ -431,6 +436,7 @@ def design_preview_mpc(params: CmdParameters | None = None,
     admissible set of a design that differs only in its slacks (the set does not
     depend on them), to skip its LPs."""
     from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
+
     from cmd_drake.control.lqr import linearize_upright, zoh_discretize
 
     params = params if params is not None else CmdParameters.prototype()

@@ -112,8 +112,7 @@ class MathProgQp:
     """The reference path: a `MathematicalProgram` built once (module docstring)."""
 
     def __init__(self, qp, solver: str = "clarabel", tolerance: float = 1e-6):
-        from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
-                                     SolverOptions)
+        from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
         if solver not in ("clarabel", "osqp"):
             raise ParameterError(f"solver: MathProgQp takes clarabel or osqp, got {solver!r}")
         self.qp = qp

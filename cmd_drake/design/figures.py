@@ -6,9 +6,7 @@ import math
 
 import numpy as np
 
-from cmd_drake.design import acceleration as _acc
-from cmd_drake.design import power as _pow
-from cmd_drake.design import sets as _sets
+from cmd_drake.design import acceleration as _acc, power as _pow, sets as _sets
 
 #: The roller angles of the thesis' polar plots (degrees).
 POLAR_ANGLES_4 = list(range(36, 81, 4))

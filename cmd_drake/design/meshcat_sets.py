@@ -25,8 +25,7 @@ import math
 
 import numpy as np
 
-from cmd_drake.design import acceleration as _acc
-from cmd_drake.design import sets as _sets
+from cmd_drake.design import acceleration as _acc, sets as _sets
 
 #: The panels of the scene (orderings of `acceleration.ORDERINGS`).
 PANELS = ("3: a,-a,a", "3: a,a,-a", "4: a,-a,a,-a", "4: a,-a,-a,a")

@@ -40,8 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cmd_drake.design import power as _power
-from cmd_drake.design import sets as _sets
+from cmd_drake.design import power as _power, sets as _sets
 from cmd_drake.design.margin import TorqueMarginSpec, json_margin, run_margin
 from cmd_drake.design.motors import Motor, load_motors
 from cmd_drake.errors import ParameterError

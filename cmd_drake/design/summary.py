@@ -8,9 +8,7 @@ code disagree", item 1).
 
 import math
 
-from cmd_drake.design import acceleration as _acc
-from cmd_drake.design import power as _pow
-from cmd_drake.design import sets as _sets
+from cmd_drake.design import acceleration as _acc, power as _pow, sets as _sets
 
 #: The motors of Figs 3.7 (label -> (K_t, R)).
 THESIS_MOTORS = {"Kt 0.037, R 0.61": (0.037, 0.61), "Kt 0.01, R 1.2": (0.01, 1.2)}

@@ -11,5 +11,16 @@ The Drake systems built on top are in `cmd_drake.systems.ekf` and
 """
 
 from cmd_drake.estimation.ekf_model import (  # noqa: F401
-    EkfMeasurementModel, F, H, N_X, PROCESS_NOISE, STATE_NAMES, accelerometer_measurement,
-    accelerometer_noise_scale, body_rates, f, h, measurement_noise)
+    N_X,
+    PROCESS_NOISE,
+    STATE_NAMES,
+    EkfMeasurementModel,
+    F,
+    H,
+    accelerometer_measurement,
+    accelerometer_noise_scale,
+    body_rates,
+    f,
+    h,
+    measurement_noise,
+)

@@ -98,9 +98,9 @@ import math
 
 import numpy as np
 
+from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.ekf_parameters import N_X, EkfParameters
 from cmd_drake.estimation.sensor_kinematics import specific_force_function
-from cmd_drake.errors import ParameterError
 from cmd_drake.layout import VectorLayout
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import finite_array

@@ -2,8 +2,8 @@
 names of the state entries (`STATE_NAMES`) and the inertia cuboid (4.4.8,
 `cmd_drake.model.geometry`)."""
 
-from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.model.state import STATE_NAMES
 
 __all__ = ["CmdKinematics", "CmdModel", "STATE_NAMES"]

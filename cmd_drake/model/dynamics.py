@@ -44,9 +44,9 @@ import math
 
 import numpy as np
 
-from cmd_drake.params import CmdParameters
 from cmd_drake.model import kernels as _kernels
 from cmd_drake.model.kinematics import CmdKinematics
+from cmd_drake.params import CmdParameters
 
 
 class CmdModel:
@@ -252,7 +252,7 @@ class CmdModel:
         uses only ``pydrake.math`` functions, so derivatives propagate.  ``q``
         (4), optional: an external generalised force added to the right-hand
         side (a push, `cmd_drake.model.disturbance`)."""
-        from pydrake.math import sin, cos, inv
+        from pydrake.math import cos, inv, sin
         theta_p = p[3]
         s, c = sin(theta_p), cos(theta_p)
         vx, vy, w, dth = v[0], v[1], v[2], v[3]

@@ -21,13 +21,19 @@
 Pure math: nothing here builds Drake systems.
 """
 
-from cmd_drake.planning.flatness import FlatModel
-from cmd_drake.planning.polynomials import (Derivative, PolynomialOptimization,
-                                            PolynomialSolution, Segment, Vertex,
-                                            solve_closed_form, solve_qp)
-from cmd_drake.planning.timing import TimingResult, optimize_segment_times
 from cmd_drake.planning.constrained import solve_recursive, solve_sos
+from cmd_drake.planning.flatness import FlatModel
 from cmd_drake.planning.min_time import TrapezoidalLimits, plan_min_time, solve_min_time
+from cmd_drake.planning.polynomials import (
+                                            Derivative,
+                                            PolynomialOptimization,
+                                            PolynomialSolution,
+                                            Segment,
+                                            Vertex,
+                                            solve_closed_form,
+                                            solve_qp,
+)
+from cmd_drake.planning.timing import TimingResult, optimize_segment_times
 from cmd_drake.planning.trajectory import ReferenceTrajectory, Waypoint, load_trj, plan_waypoints
 
 __all__ = ["FlatModel", "Derivative", "Vertex", "Segment", "PolynomialOptimization",

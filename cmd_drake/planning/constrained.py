@@ -49,8 +49,13 @@ from typing import List, Sequence
 import numpy as np
 
 from cmd_drake.errors import ScenarioError
-from cmd_drake.planning.polynomials import (Derivative, PolynomialOptimization,
-                                            PolynomialSolution, Segment, Vertex)
+from cmd_drake.planning.polynomials import (
+    Derivative,
+    PolynomialOptimization,
+    PolynomialSolution,
+    Segment,
+    Vertex,
+)
 
 __all__ = ["LinearBound", "axis_bounds", "polygon_bounds", "velocity_bounds", "subdivide",
            "VelocityConstrainedProblem", "ConstrainedSolution", "polynomial_maximum",

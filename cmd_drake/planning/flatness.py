@@ -65,8 +65,8 @@ import math
 import numpy as np
 
 from cmd_drake.errors import DomainError
-from cmd_drake.params import CmdParameters
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.params import CmdParameters
 
 __all__ = ["FlatModel"]
 

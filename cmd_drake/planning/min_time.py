@@ -56,8 +56,7 @@ from typing import List, Tuple
 import numpy as np
 
 from cmd_drake.errors import ScenarioError
-from cmd_drake.planning.constrained import (LinearBound, axis_bounds,
-                                            VelocityConstrainedProblem)
+from cmd_drake.planning.constrained import LinearBound, VelocityConstrainedProblem, axis_bounds
 from cmd_drake.planning.polynomials import Vertex
 
 __all__ = ["TrapezoidalLimits", "TrapezoidalTiming", "MinTimePlan", "naive_timing",

@@ -56,8 +56,7 @@ from typing import Dict, List, Sequence
 import numpy as np
 
 from cmd_drake.errors import ScenarioError
-from cmd_drake.planning.closed_form import (_unit_matrices, banded_kkt_solve,
-                                            qr_nullspace_solve, reduced_solve)
+from cmd_drake.planning.closed_form import _unit_matrices, banded_kkt_solve, qr_nullspace_solve, reduced_solve
 
 __all__ = ["Derivative", "Vertex", "Segment", "PolynomialSolution", "PolynomialOptimization",
            "solve_closed_form", "solve_qp"]
@@ -453,8 +452,7 @@ class PolynomialOptimization:
             see `derivative_rows`) and the durations, to add constraints (the
             velocity constraints of 7.4).
         """
-        from pydrake.solvers import (ClarabelSolver, MathematicalProgram, OsqpSolver,
-                                     SolverOptions)
+        from pydrake.solvers import ClarabelSolver, MathematicalProgram, OsqpSolver, SolverOptions
         T = self._check_durations(durations)
         A, b, _ = self._constraints(T)
         H = self._cost_matrix(T)

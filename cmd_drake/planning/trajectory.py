@@ -108,8 +108,7 @@ def plan_flat_outputs(waypoints: Sequence[Waypoint], derivative_to_optimize: int
     (PiecewisePolynomial, PolynomialSolution)
         The 3-row trajectory ``(S1, S2, S3)`` and the solution (cost, segments).
     """
-    from cmd_drake.planning.polynomials import (PolynomialOptimization, PolynomialSolution,
-                                                Segment, Vertex)
+    from cmd_drake.planning.polynomials import PolynomialOptimization, PolynomialSolution, Segment, Vertex
     wps = _check_waypoints(waypoints)
     if not any(w.yaw_at_rest and not w.at_rest for w in wps):
         verts = [Vertex.start_or_end(w.t, w.pose) if w.at_rest else

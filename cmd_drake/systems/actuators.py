@@ -78,9 +78,18 @@ from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.model.motors import (
-    COGGING_CYCLES_PER_REV, DEFAULT_COGGING_AMPLITUDE, PROTOTYPE_KINETIC_FRICTION,
-    CoggingModel, CoggingParameters, MotorCompensationParameters, WheelMotorParameters,
-    compensated_command, kinetic_friction, motor_torques, pack_motor_model)
+    COGGING_CYCLES_PER_REV,
+    DEFAULT_COGGING_AMPLITUDE,
+    PROTOTYPE_KINETIC_FRICTION,
+    CoggingModel,
+    CoggingParameters,
+    MotorCompensationParameters,
+    WheelMotorParameters,
+    compensated_command,
+    kinetic_friction,
+    motor_torques,
+    pack_motor_model,
+)
 from cmd_drake.params import CmdParameters
 
 # The parameters and the vectorised models live in cmd_drake.model.motors and are

@@ -78,12 +78,19 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.control.backstepping_law import (  # noqa: F401  (re-exported)
-    DEFAULT_RATE_HZ, DIAGNOSTICS, EXACT_LEAN_EVERY, LAW_STATE, MODES, BacksteppingLaw,
-    InnerLoopGains)
+    DEFAULT_RATE_HZ,
+    DIAGNOSTICS,
+    EXACT_LEAN_EVERY,
+    LAW_STATE,
+    MODES,
+    BacksteppingLaw,
+    InnerLoopGains,
+)
 from cmd_drake.control.pfl import PartialFeedbackLinearization
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.discrete_controller import DiscreteTorqueController
+
 
 class BacksteppingController(DiscreteTorqueController):
     """Discrete backstepping controller (module docstring).

@@ -52,10 +52,9 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.model.disturbance import DISTURBANCE_SIZE
-from cmd_drake.model.kernels import NO_PUSH
-from cmd_drake.model.kernels import plant_step as _plant_step
+from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.kernels import NO_PUSH, plant_step as _plant_step
 from cmd_drake.params import CmdParameters
 
 

@@ -41,8 +41,7 @@ from pydrake.systems.framework import LeafSystem
 from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.ekf import DIAGNOSTICS, N_X, EkfCore
 from cmd_drake.estimation.ekf_parameters import EkfParameters
-from cmd_drake.estimation.kernels import ekf_estimate as _ekf_estimate
-from cmd_drake.estimation.kernels import ekf_update as _ekf_update
+from cmd_drake.estimation.kernels import ekf_estimate as _ekf_estimate, ekf_update as _ekf_update
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.sensor_suite import measurement_layout
 from cmd_drake.systems.sensors import SensorErrors

@@ -25,9 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from cmd_drake.control.lqr import (DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ,  # noqa: F401
-                                   DEFAULT_TORQUE_LIMIT, design_lqr)
 from cmd_drake.control import kernels
+from cmd_drake.control.lqr import DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ, DEFAULT_TORQUE_LIMIT, design_lqr  # noqa: F401
 from cmd_drake.control.regulation import regulation_error
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters

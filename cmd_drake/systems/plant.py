@@ -34,10 +34,12 @@ import numpy as np
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.model.disturbance import DISTURBANCE_SIZE, generalized_force_generic
-from cmd_drake.model.kernels import plant_derivative as _plant_derivative
-from cmd_drake.model.kernels import plant_derivative_pushed as _plant_derivative_pushed
+from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.kernels import (
+    plant_derivative as _plant_derivative,
+    plant_derivative_pushed as _plant_derivative_pushed,
+)
 from cmd_drake.params import CmdParameters
 
 

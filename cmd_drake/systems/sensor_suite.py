@@ -105,11 +105,17 @@ from cmd_drake.layout import VectorLayout
 from cmd_drake.model.disturbance import DISTURBANCE_SIZE
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import finite_number
 from cmd_drake.systems.faults import FaultSchedule
-from cmd_drake.systems.sensors import (DEFAULT_RATE_HZ, N_ERROR_DRAWS, AccelerometerParameters,
-                                       EncoderParameters, GyroscopeParameters, SensorErrors,
-                                       draw_sensor_errors)
+from cmd_drake.systems.sensors import (
+    DEFAULT_RATE_HZ,
+    N_ERROR_DRAWS,
+    AccelerometerParameters,
+    EncoderParameters,
+    GyroscopeParameters,
+    SensorErrors,
+    draw_sensor_errors,
+)
+from cmd_drake.validation import finite_number
 
 
 def noise_layout(n_w: int) -> VectorLayout:

@@ -21,7 +21,6 @@ from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.control.kernels import first_order_hold_into, first_order_hold_slopes
 
-
 __all__ = ["TrajectoryReferenceSource"]
 
 
