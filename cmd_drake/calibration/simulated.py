@@ -64,16 +64,6 @@ code that calibrates the real logs:
     0.012``) is a pitch-rate error of ~1 % of the yaw rate: on
     gap_navigation (90 deg turns) it alone gives 0.020 rad RMS pitch error
     and 0.10 m tracking RMS even with (d).
-(g) the second gravity-fixed pose (issue 11 item 6): after (d) the robot
-    hangs upright from a pivot on its body axis above the CoM (``theta_p =
-    0``, ``f = (0, 0, g)``) for another ``hang_s`` seconds.  The two poses'
-    readings are ``D (0, 0, +-g) + b``: their mean is the bias ``b``, free of
-    the tilt, and replaces the ellipsoid fit's (whose error (d) would take
-    for a tilt, and which then entered the upright lean twice); (d)'s
-    alignment uses it.  On balance_ekf.yaml it was the fitted
-    accelerometer, not the gyro, that set the final error (seeds 1 and 5:
-    6.6 / 17.3 mm, with the true accelerometer correction 3.5 / 7.4 mm, with
-    the true gyro matrix unchanged).
 (f) turn reversal (issue 11 item 6; `simulate_gyro_turn` twice per axis):
     the turn rig's axis is off the body axis by a tilt ``delta`` that is the
     rig's (drawn once per axis, std ``turn_axis_error_rad``), so one turn
@@ -92,6 +82,16 @@ code that calibrates the real logs:
     tracking RMS over seeds 0-7 was 4.2 mm median (max 5.1), with the fitted
     one-turn matrix 5.7 (max 13.7), with the true accelerometer correction
     (and the fitted gyro) still 6.2 (max 10.7).
+(g) the second gravity-fixed pose (issue 11 item 6): after (d) the robot
+    hangs upright from a pivot on its body axis above the CoM (``theta_p =
+    0``, ``f = (0, 0, g)``) for another ``hang_s`` seconds.  The two poses'
+    readings are ``D (0, 0, +-g) + b``: their mean is the bias ``b``, free of
+    the tilt, and replaces the ellipsoid fit's (whose error (d) would take
+    for a tilt, and which then entered the upright lean twice); (d)'s
+    alignment uses it.  On balance_ekf.yaml it was the fitted
+    accelerometer, not the gyro, that set the final error (seeds 1 and 5:
+    6.6 / 17.3 mm, with the true accelerometer correction 3.5 / 7.4 mm, with
+    the true gyro matrix unchanged).
 
 The procedures run on the run's drawn errors (`SensorErrors`), at the
 filter's initialization (`cmd_drake.systems.ekf.CmdEkf`); their own noise

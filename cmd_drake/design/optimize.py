@@ -139,7 +139,7 @@ class ParetoSpec:
 
 @dataclass
 class DesignSpec(TypedYaml):
-    """``cmd-drake design optimize SPEC.yaml`` (diagrams/design/*.yaml)."""
+    """``cmd-drake design optimize SPEC.yaml`` (``diagrams/design/*.yaml``)."""
 
     signs: list[int] = field(default_factory=lambda: [1, -1, -1, 1])
     weights: DesignWeights = field(default_factory=DesignWeights)
