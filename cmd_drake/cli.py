@@ -29,6 +29,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from cmd_drake.validation import positive_int_argument
+
 PROG = "cmd-drake"
 
 #: Exit status after Ctrl-C (128 + SIGINT, as shells report it).
@@ -175,7 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "results.parquet. The same command resumes an interrupted campaign; a "
                     "larger --runs extends it.")
     from cmd_drake.campaign.command import add_arguments
-    add_arguments(campaign, _positive_int)
+    add_arguments(campaign, positive_int_argument)
     from cmd_drake.design.command import add_parser as add_design
     add_design(sub)  # cmd-drake design report|optimize (thesis 3.3)
     from cmd_drake.scenarios_index import add_parser as add_scenarios_parser
@@ -187,14 +189,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _positive_int(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
 
 
 def _add_scenario_options(parser):

@@ -95,3 +95,16 @@ def check_number(where, value, *, positive=False, nonnegative=False, allow_inf=F
     from cmd_drake.errors import ParameterError
     return _number(where, value, positive, nonnegative, allow_inf,
                    ParameterError if error is None else error)
+
+
+def positive_int_argument(text) -> int:
+    """An argparse ``type``: ``text`` as an integer >= 1, else argparse's one-line
+    error (``argument --runs: must be a positive integer, got '0'``)."""
+    import argparse
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
+    return value

@@ -8,20 +8,10 @@ Runs every cell's missing runs (so the same command resumes, and a larger
 holding another campaign) is one line with exit status 2, before any run.
 """
 
-import argparse
 import sys
 
 from cmd_drake.campaign.spec import CampaignError
-
-
-def _positive_int(text):
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+from cmd_drake.validation import positive_int_argument
 
 
 def add_parser(subparsers):
@@ -34,13 +24,13 @@ def add_parser(subparsers):
                     "DIR/comparison.csv. The same command resumes; a larger --runs extends.")
     p.add_argument("spec", metavar="SPEC.yaml", help="the comparison spec")
     p.add_argument("--out", metavar="DIR", required=True, help="the comparison folder")
-    p.add_argument("--runs", metavar="N", type=_positive_int, default=None,
+    p.add_argument("--runs", metavar="N", type=positive_int_argument, default=None,
                    help="runs per cell (default: the spec's 'runs')")
-    p.add_argument("--workers", metavar="K", type=_positive_int, default=None,
+    p.add_argument("--workers", metavar="K", type=positive_int_argument, default=None,
                    help="local worker processes (default: every core; 1: in this process)")
     p.add_argument("--scheduler", metavar="ADDRESS", default=None,
                    help="run on a Dask distributed cluster, e.g. tcp://127.0.0.1:8786")
-    p.add_argument("--recycle-every", metavar="N", type=_positive_int, default=None,
+    p.add_argument("--recycle-every", metavar="N", type=positive_int_argument, default=None,
                    help="replace each worker process after N runs (default 200)")
     return p
 

@@ -20,6 +20,8 @@ import json
 import sys
 from pathlib import Path
 
+from cmd_drake.validation import positive_int_argument
+
 
 def add_parser(subparsers):
     """Register ``design`` with its two subcommands."""
@@ -42,19 +44,10 @@ def add_parser(subparsers):
                                       "(and pareto.csv, pareto.png) into DIR.")
     opt.add_argument("spec", metavar="SPEC.yaml", help="the design spec")
     opt.add_argument("--out", metavar="DIR", required=True, help="output folder")
-    opt.add_argument("--starts", metavar="N", type=_positive_int, default=None,
+    opt.add_argument("--starts", metavar="N", type=positive_int_argument, default=None,
                      help="starts per motor (default: the spec's)")
 
 
-def _positive_int(text):
-    import argparse
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
 
 
 def run(args) -> int:
