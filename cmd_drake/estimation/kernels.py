@@ -25,8 +25,7 @@ import math
 import numpy as np
 from numba import njit
 
-from cmd_drake.model.disturbance import generalized_push, is_zero
-from cmd_drake.model.kernels import N_CONSTANTS, NO_PUSH, dv_scalar
+from cmd_drake.model.kernels import N_CONSTANTS, NO_PUSH, dv_scalar, forward_rhs
 
 # -- the filter's constants (`ekf_constants`), indices into one float array --
 K_PERIOD, K_G, K_KA, K_RACC, K_RENC, K_RPSEUDO, K_GATE2, K_GATEFLOOR, K_ALPHA, K_K2, \
@@ -73,22 +72,8 @@ def specific_force_pushed(pack, tau, d, th, vx, vy, w, dth, rx, ry, rz, g):
     ``F v + B tau + Q(theta_p, d)``, as the plant's
     (`cmd_drake.model.kernels.plant_derivative_pushed`); a zero ``d`` adds
     nothing, so the result is bit for bit the unpushed one."""
-    n = tau.shape[0]
     k = pack[:N_CONSTANTS]
-    F = pack[N_CONSTANTS:N_CONSTANTS + 16]
-    B = pack[N_CONSTANTS + 16:N_CONSTANTS + 16 + 4 * n]
-    r = np.empty(4)
-    for i in range(4):
-        acc = F[4 * i] * vx + F[4 * i + 1] * vy + F[4 * i + 2] * w + F[4 * i + 3] * dth
-        bt = 0.0
-        for j in range(n):
-            bt += B[n * i + j] * tau[j]
-        r[i] = acc + bt
-    if not is_zero(d):
-        q = np.empty(4)
-        generalized_push(th, d, q)
-        for i in range(4):
-            r[i] = r[i] + q[i]
+    r = forward_rhs(pack, tau, d, th, vx, vy, w, dth)
     s, c = math.sin(th), math.cos(th)
     dvx, dvy, ddphi, ddth = dv_scalar(k, s, c, vx, vy, w, dth, r[0], r[1], r[2], r[3])
     ax_b = dvx - w * vy

@@ -81,17 +81,15 @@ def plant_derivative(state, tau, packed, wheel_angles, out):
 
 
 @njit(cache=True)
-def plant_derivative_pushed(state, tau, d, packed, wheel_angles, out):
-    """`plant_derivative` with the push ``d = (f_x, f_y, h, tau_z)`` on the
-    body: ``F v + B tau + Q(theta_p, d)`` (`cmd_drake.model.disturbance`;
-    a zero ``d`` adds nothing, so the result is bit for bit the unpushed one)."""
+def forward_rhs(packed, tau, d, th, vx, vy, w, dth):
+    """The right-hand side ``F v + B tau + Q(theta_p, d)`` of the forward
+    dynamics (3.2.34 with the push of `cmd_drake.model.disturbance`), from the
+    model's `CmdModel.kernel_pack` ``packed``: what the plant's derivative and
+    the accelerometer's specific force both solve ``M dv = r - C v - G`` with
+    (a zero ``d`` adds nothing: bit for bit the unpushed sum)."""
     n = tau.shape[0]
-    k = packed[:N_CONSTANTS]
     F = packed[N_CONSTANTS:N_CONSTANTS + 16]
     B = packed[N_CONSTANTS + 16:N_CONSTANTS + 16 + 4 * n]
-    A = packed[N_CONSTANTS + 16 + 4 * n:N_CONSTANTS + 16 + 8 * n]
-    phi, th = state[2], state[3]
-    vx, vy, w, dth = state[4], state[5], state[6], state[7]
     r = np.empty(4)
     for i in range(4):
         acc = F[4 * i] * vx + F[4 * i + 1] * vy + F[4 * i + 2] * w + F[4 * i + 3] * dth
@@ -104,6 +102,20 @@ def plant_derivative_pushed(state, tau, d, packed, wheel_angles, out):
         generalized_push(th, d, q)
         for i in range(4):
             r[i] = r[i] + q[i]
+    return r
+
+
+@njit(cache=True)
+def plant_derivative_pushed(state, tau, d, packed, wheel_angles, out):
+    """`plant_derivative` with the push ``d = (f_x, f_y, h, tau_z)`` on the
+    body: ``F v + B tau + Q(theta_p, d)`` (`cmd_drake.model.disturbance`;
+    a zero ``d`` adds nothing, so the result is bit for bit the unpushed one)."""
+    n = tau.shape[0]
+    k = packed[:N_CONSTANTS]
+    A = packed[N_CONSTANTS + 16 + 4 * n:N_CONSTANTS + 16 + 8 * n]
+    phi, th = state[2], state[3]
+    vx, vy, w, dth = state[4], state[5], state[6], state[7]
+    r = forward_rhs(packed, tau, d, th, vx, vy, w, dth)
     dvx, dvy, ddphi, ddth = dv_scalar(k, math.sin(th), math.cos(th), vx, vy, w, dth,
                                       r[0], r[1], r[2], r[3])
     cp, sp = math.cos(phi), math.sin(phi)
