@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional
 
-from cmd_drake.campaign.spec import CampaignError, _integer, _keys, _mapping, _one_line
+from cmd_drake.campaign.spec import CampaignError, _integer, _keys, _mapping, read_spec_yaml
 
 #: Campaign sections a task may give (those of `cmd_drake.campaign.spec`).
 CAMPAIGN_SECTIONS = ("overrides", "random_seed", "initial_state", "mismatch", "vary", "faults",
@@ -129,17 +129,8 @@ def _name(value, where) -> str:
 def load_comparison(path, *, runs: Optional[int] = None) -> Comparison:
     """Load and check a comparison spec and every cell's campaign (module
     docstring).  Raises `CampaignError` (one line ``<spec>: <field>: ...``)."""
-    from cmd_drake.errors import ScenarioError
-    from cmd_drake.scenario import _yaml, read_scenario_text
     source = str(path)
-    try:
-        text = read_scenario_text(path)
-    except ScenarioError as e:
-        raise CampaignError(_one_line(e)) from None
-    try:
-        raw = _yaml(text)
-    except Exception as e:
-        raise CampaignError(f"{source}: not valid YAML ({_one_line(e)})") from None
+    raw = read_spec_yaml(path)
     try:
         if not isinstance(raw, dict):
             raise CampaignError("the document must be a mapping (name, controllers, tasks, "

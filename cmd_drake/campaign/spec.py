@@ -280,20 +280,26 @@ def _probability(value, where) -> float:
     return _number(value, where, lo=0.0, hi=1.0)
 
 
-def load_campaign(path, *, runs: Optional[int] = None) -> CampaignSpec:
-    """Load and check a campaign spec (module docstring); ``runs`` overrides
-    the spec's.  Raises `CampaignError` (one line, naming the field)."""
+def read_spec_yaml(path):
+    """The parsed YAML of the spec file ``path`` (a campaign's or a comparison's).
+    Raises `CampaignError` (one line) for a missing file or invalid YAML."""
     from cmd_drake.errors import ScenarioError
     from cmd_drake.scenario import _yaml, read_scenario_text
-    source = str(path)
     try:
         text = read_scenario_text(path)
     except ScenarioError as e:
         raise CampaignError(_one_line(e)) from None
     try:
-        raw = _yaml(text)
+        return _yaml(text)
     except Exception as e:
-        raise CampaignError(f"{source}: not valid YAML ({_one_line(e)})") from None
+        raise CampaignError(f"{path}: not valid YAML ({_one_line(e)})") from None
+
+
+def load_campaign(path, *, runs: Optional[int] = None) -> CampaignSpec:
+    """Load and check a campaign spec (module docstring); ``runs`` overrides
+    the spec's.  Raises `CampaignError` (one line, naming the field)."""
+    source = str(path)
+    raw = read_spec_yaml(path)
     if not isinstance(raw, dict):
         raise CampaignError(f"{source}: the document must be a mapping of campaign fields "
                             f"(at least name and base)")
