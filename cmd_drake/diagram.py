@@ -8,10 +8,12 @@ describes::
                                          ^                                           |
                                          +--- state (truth, or the estimator's) -----+
 
-plus named vector loggers of the plant state and wheel angles and of the
-reference at ``log_rate_hz``, of the wheel torques (and the controller
-outputs its config lists in ``logged_outputs``) at every control step, and,
-with a Meshcat only, the drawing on SceneGraph (`add_scene_visualizer`: the
+plus logs of the plant state and wheel angles and of the reference at
+``log_rate_hz``, of the wheel torques (and the controller outputs its config
+lists in ``logged_outputs``) at every control step (one ``VectorLogSink`` per
+period, `cmd_drake.signal_logs`; each signal's `SignalLog` is read like
+Drake's logger), and,
+with a Meshcat only, the drawing on SceneGraph (`cmd_drake.visualization.scene.add_scene_visualizer`: the
 model file's MultibodyPlant, never stepped, and Drake's ``MeshcatVisualizer``).
 Every system is named.  Nothing else in
 the package builds a closed loop.
@@ -49,6 +51,7 @@ from pydrake.systems.framework import Diagram
 from cmd_drake.errors import ScenarioError
 from cmd_drake.results import RunResult, collect, held_samples, run_summary  # noqa: F401
 from cmd_drake.scenario import Scenario
+from cmd_drake.visualization.scene import add_scene_visualizer, scene_boxes  # noqa: F401
 
 
 @dataclass
@@ -174,6 +177,47 @@ class DiscreteCmdPlant(Diagram):
             v[8:8 + n] = wheel_angles
         v[-2], v[-1] = context.get_time(), 1.0
         self.hold.SetVectorState(self.GetMutableSubsystemContext(self.hold, context), v)
+
+
+class TrajectoryReference(Diagram):
+    """A planned trajectory as the reference source (``reference: waypoints |
+    trajectory | map_plan``): output ``reference`` (8) = ``x_r(t)`` and
+    ``feedforward`` (n_w) = ``tau_ff(t)``, the `ReferenceTrajectory`'s
+    first-order holds (``state_trajectory``, ``tau_trajectory``), each a
+    Drake ``TrajectorySource`` (C++; before and after the trajectory it holds
+    the first and last sample).  Reading it costs about 1.0 us from Python
+    against 4.0 us of a Python LeafSystem with a compiled hold, the same
+    numbers bit for bit (benchmarks/BENCHMARKS.md, "Fewer port reads per
+    tick").  `get_output_port()` without an index is ``reference`` (the wiring
+    layer's contract for every reference source).
+
+    Parameters
+    ----------
+    trajectory : ReferenceTrajectory
+    """
+
+    def __init__(self, trajectory):
+        from pydrake.systems.framework import DiagramBuilder
+        from pydrake.systems.primitives import TrajectorySource
+        Diagram.__init__(self)
+        self.trajectory = trajectory
+        self.n_w = trajectory.n_w
+        builder = DiagramBuilder()
+        for name, pp in (("reference", trajectory.state_trajectory),
+                         ("feedforward", trajectory.tau_trajectory)):
+            source = builder.AddNamedSystem(name, TrajectorySource(pp))
+            builder.ExportOutput(source.get_output_port(), name)
+        builder.BuildInto(self)
+
+    def get_output_port(self, port_index=0):
+        """Port ``port_index`` (default 0: ``reference``)."""
+        return Diagram.get_output_port(self, port_index)
+
+    def get_reference_output_port(self):
+        return self.GetOutputPort("reference")
+
+    def get_feedforward_output_port(self):
+        return self.GetOutputPort("feedforward")
 
 
 # ----------------------------------------------------------------------------
@@ -344,74 +388,6 @@ def connect_compensation(builder, comp, plant, estimation, params):
     builder.Connect(gain.get_output_port(), comp.get_wheel_angles_input_port())
 
 
-def _log(builder, port, period, name):
-    from pydrake.systems.primitives import LogVectorOutput
-    logger = LogVectorOutput(port, builder, period)
-    logger.set_name(name)
-    return logger
-
-
-def scene_boxes(reference) -> list:
-    """The reference's walls as ``(center_xyz, size_xyz)`` boxes (none without walls)."""
-    walls = getattr(reference, "walls", None) or []
-    return [((w.center[0], w.center[1], 0.5 * w.height), (w.size[0], w.size[1], w.height))
-            for w in walls]
-
-
-def add_scene_visualizer(builder, plant, meshcat, params, boxes=(), publish_period=1 / 30):
-    """Draw the run on SceneGraph with Drake's ``MeshcatVisualizer``.
-
-    A ``MultibodyPlant`` holding `cmd_drake.model_file.cmd_sdf` and the
-    ``boxes`` (walls, map obstacles: `cmd_drake.model_file.boxes_sdf`) is
-    registered with a ``SceneGraph`` and finalized but never added to the
-    diagram (never stepped: the dynamics stay in ``plant``);
-    `CmdModelPositions` maps the plant's state and wheel angles to its
-    positions, Drake's ``MultibodyPositionToGeometryPose`` to SceneGraph
-    poses, and ``MeshcatVisualizer`` (prefix ``visualizer``) draws them.  The
-    trail is `CmdMeshcatVisualizer` with ``robot=False``.  Returns the
-    ``MeshcatVisualizer``; its ``model_plant`` attribute keeps the
-    MultibodyPlant alive (``MultibodyPositionToGeometryPose`` does not own it).
-    """
-    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, SceneGraph
-    from pydrake.multibody.parsing import Parser
-    from pydrake.multibody.plant import MultibodyPlant
-    from pydrake.systems.rendering import MultibodyPositionToGeometryPose
-
-    from cmd_drake.model_file import add_cmd_model, boxes_sdf
-    from cmd_drake.systems.model_positions import CmdModelPositions
-    from cmd_drake.visualization.meshcat_viz import add_cmd_visualizer
-
-    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-    model = MultibodyPlant(0.0)
-    model.RegisterAsSourceForSceneGraph(scene_graph)
-    instance = add_cmd_model(model, params)
-    if boxes:
-        Parser(model).AddModelsFromString(boxes_sdf(boxes), "sdf")
-    model.Finalize()
-    index = {"x": model.GetJointByName("planar", instance).position_start(),
-             "lean": model.GetJointByName("lean", instance).position_start(),
-             "wheels": [model.GetJointByName(f"spin_{i}", instance).position_start()
-                        for i in range(params.n_w)]}
-    index.update(y=index["x"] + 1, phi=index["x"] + 2)
-    positions = builder.AddNamedSystem("model_positions", CmdModelPositions(
-        params, model.num_positions(), index, publish_period))
-    to_pose = builder.AddNamedSystem("model_geometry_pose",
-                                     MultibodyPositionToGeometryPose(model))
-    builder.Connect(plant.get_state_output_port(), positions.get_state_input_port())
-    if plant.HasOutputPort("wheel_angles"):
-        builder.Connect(plant.GetOutputPort("wheel_angles"),
-                        positions.get_wheel_angles_input_port())
-    builder.Connect(positions.get_output_port(), to_pose.get_input_port())
-    builder.Connect(to_pose.get_output_port(), scene_graph.get_source_pose_port(
-        model.get_source_id()))
-    visualizer = MeshcatVisualizer.AddToBuilder(
-        builder, scene_graph, meshcat, MeshcatVisualizerParams(publish_period=publish_period))
-    visualizer.model_plant = model
-    visualizer.trail = add_cmd_visualizer(builder, plant, meshcat, params, publish_period,
-                                          robot=False, camera=False)
-    return visualizer
-
-
 def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     """Wire the scenario's closed loop (module docstring) and its loggers, and a
     visualiser when a ``meshcat`` is given.  Raises `ScenarioError` /
@@ -457,16 +433,18 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
 
     log_period = 1.0 / scenario.log_rate_hz
     control_period = controller.period if controller.period > 0 else log_period
-    state_logger = _log(builder, plant.get_state_output_port(), log_period, "state_logger")
-    wheel_logger = _log(builder, plant.get_wheel_angles_output_port(), log_period,
-                        "wheel_angle_logger")
-    reference_logger = _log(builder, source.get_output_port(), log_period, "reference_logger")
-    torque_logger = _log(builder, command_port, control_period, "torque_logger")
-    controller_loggers = {name: _log(builder, controller.GetOutputPort(name), control_period,
-                                     f"controller_{name}_logger")
+    from cmd_drake.signal_logs import LogBook
+    log = LogBook(log_period)
+    state_logger = log(plant.get_state_output_port(), log_period, "state_logger")
+    wheel_logger = log(plant.get_wheel_angles_output_port(), log_period, "wheel_angle_logger")
+    reference_logger = log(source.get_output_port(), log_period, "reference_logger")
+    torque_logger = log(command_port, control_period, "torque_logger")
+    controller_loggers = {name: log(controller.GetOutputPort(name), control_period,
+                                    f"controller_{name}_logger")
                           for name in scenario.controller.logged_outputs()}
     if estimation is not None:
-        estimation.add_loggers(builder, log_period)
+        estimation.add_loggers(log, log_period)
+    log.add_to(builder)
     visualizer = None
     if meshcat is not None:
         visualizer = add_scene_visualizer(builder, plant, meshcat, params,

@@ -27,7 +27,7 @@
 in ``(x, y, phi)``); ``joints="revolute"`` (default) leaves them movable for
 drawing.  `obstacles_sdf` describes axis-aligned boxes welded to the world (one height,
 for the collision checker), `boxes_sdf` boxes of their own heights (the walls
-drawn by `cmd_drake.diagram.add_scene_visualizer`).
+drawn by `cmd_drake.visualization.scene.add_scene_visualizer`).
 The dynamics never use this file: they stay in `cmd_drake.model` and `CmdPlant`.
 """
 

@@ -463,7 +463,7 @@ class OtherCommandsTest(unittest.TestCase):
             self.assertEqual(code, 0, err)
             text = svg.read_text()
         self.assertIn("<svg", text)
-        for name in ("cmd_plant", "lqr_controller", "reference", "state_logger", "torque_logger"):
+        for name in ("cmd_plant", "lqr_controller", "reference", "logs", "logs_500hz"):
             self.assertIn(name, text)
 
     # The committed diagrams/*.svg are checked against fresh renders in tests/test_graphs.py.

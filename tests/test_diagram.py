@@ -67,8 +67,8 @@ class BuildTest(unittest.TestCase):
         s = load_scenario(DIAGRAMS / "balance.yaml").replace(duration=1.0)
         built = build(s)
         names = {built.diagram.GetSubsystemByName(n).get_name()
-                 for n in ("cmd_plant", "lqr_controller", "reference", "state_logger",
-                           "torque_logger")}
+                 for n in ("cmd_plant", "lqr_controller", "reference", "logs",
+                           "logs_500hz")}
         self.assertEqual(len(names), 5)
         # Drake's own Simulator on the default context starts at the scenario's
         # initial state (the plant's default state) and gives simulate()'s run.

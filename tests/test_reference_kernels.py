@@ -1,8 +1,9 @@
-"""The compiled kernels of the TVLQR loop's reference path (issue 9): the
-trajectory source's first-order hold against Drake's
-``PiecewisePolynomial.FirstOrderHold(...).value`` (bit for bit, also at the
-breaks and outside the range, where it clamps), and the TVLQR update's gain
-look-up against the Python rule it replaced (``round`` half to even, clamped)."""
+"""The TVLQR loop's reference path (issue 9): the trajectory reference (two
+Drake ``TrajectorySource`` s) against the `ReferenceTrajectory`'s first-order
+holds (bit for bit, also at the breaks and outside the range, where it
+clamps) and against linear interpolation of the samples, and the TVLQR
+update's compiled gain look-up against the Python rule it replaced (``round``
+half to even, clamped)."""
 
 import unittest
 
@@ -13,38 +14,32 @@ from cmd_drake.control import kernels as ck
 RNG = np.random.default_rng(90)
 
 
-class FirstOrderHoldTest(unittest.TestCase):
+class TrajectoryReferenceTest(unittest.TestCase):
 
-    def test_first_order_hold_is_drakes(self):
-        from pydrake.trajectories import PiecewisePolynomial
-        for n, m, uniform in ((2, 1, False), (7, 3, False), (301, 8, True)):
-            times = np.cumsum(np.r_[0.0, RNG.uniform(1e-3, 0.5, n - 1)]) if not uniform \
-                else np.arange(n) * 1e-3 + 0.25
-            values = RNG.normal(size=(n, m))
-            pp = PiecewisePolynomial.FirstOrderHold(times, values.T)
-            slopes = ck.first_order_hold_slopes(times, values)
-            out = np.empty(m)
-            queries = np.concatenate([times, RNG.uniform(times[0] - 1, times[-1] + 1, 500),
-                                      (times[:-1] + times[1:]) / 2, [-np.inf, np.inf]])
-            for t in queries:
-                ck.first_order_hold_into(times, values, slopes, t, out)
-                np.testing.assert_array_equal(out, pp.value(t)[:, 0], err_msg=f"t = {t}")
-
-    def test_trajectory_source_outputs(self):
+    def test_trajectory_reference_outputs(self):
+        # Drake's TrajectorySource on the ReferenceTrajectory's first-order holds:
+        # the holds' values bit for bit, clamped before and after the samples
+        from cmd_drake.diagram import TrajectoryReference
         from cmd_drake.planning.trajectory import ReferenceTrajectory
-        from cmd_drake.systems.trajectory_source import TrajectoryReferenceSource
         times = np.arange(50) * 0.002
         traj = ReferenceTrajectory(times, RNG.normal(size=(50, 8)), RNG.normal(size=(50, 4)),
                                    RNG.normal(size=(50, 4)))
-        source = TrajectoryReferenceSource(traj)
+        source = TrajectoryReference(traj)
         context = source.CreateDefaultContext()
+        self.assertEqual(source.get_output_port().get_name(), "reference")
         for t in np.r_[-0.01, times, 0.0031, 0.2]:
             context.SetTime(t)
+            clamped = min(max(t, times[0]), times[-1])
             np.testing.assert_array_equal(source.get_output_port().Eval(context),
                                           traj.state_trajectory.value(t)[:, 0])
             np.testing.assert_array_equal(
                 source.get_feedforward_output_port().Eval(context),
                 traj.tau_trajectory.value(t)[:, 0])
+            i = min(np.searchsorted(times, clamped, side="right") - 1, len(times) - 2)
+            w = (clamped - times[i]) / (times[i + 1] - times[i])
+            np.testing.assert_allclose(source.get_output_port().Eval(context),
+                                       traj.states[i] + w * (traj.states[i + 1] - traj.states[i]),
+                                       atol=1e-12)
 
 
 class TvlqrUpdateTest(unittest.TestCase):

@@ -1,6 +1,6 @@
 """The runs draw the robot and the walls on SceneGraph + Drake's MeshcatVisualizer.
 
-`cmd_drake.diagram.add_scene_visualizer` (a never-stepped MultibodyPlant of the
+`cmd_drake.visualization.scene.add_scene_visualizer` (a never-stepped MultibodyPlant of the
 model file, `CmdModelPositions`, ``MultibodyPositionToGeometryPose``,
 ``SceneGraph``, ``MeshcatVisualizer``), the camera framed from the run
 (`frame_camera`), and the replay rendered in headless chromium.

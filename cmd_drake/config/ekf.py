@@ -215,20 +215,18 @@ class EkfEstimator:
     random_sources: dict = field(default_factory=dict)
     loggers: dict = field(default_factory=dict)
 
-    def add_loggers(self, builder, period: float) -> None:
+    def add_loggers(self, log, period: float) -> None:
         """Log the estimate, the bias estimates, the true gyro bias, the
         covariance diagonal and the diagnostics every ``period`` (s), named
-        ``*_logger``."""
-        from pydrake.systems.primitives import LogVectorOutput
+        ``*_logger``, through ``log(port, period, name)`` (the wiring layer's
+        logs, `cmd_drake.signal_logs`)."""
         ports = {"estimated_state": self.ekf.get_estimated_state_output_port(),
                  "bias_estimates": self.ekf.get_bias_estimates_output_port(),
                  "covariance": self.ekf.get_covariance_output_port(),
                  "diagnostics": self.ekf.get_diagnostics_output_port(),
                  "true_gyro_bias": self.sensors.get_gyro_bias_output_port()}
         for name, port in ports.items():
-            logger = LogVectorOutput(port, builder, period)
-            logger.set_name(f"{name}_logger")
-            self.loggers[name] = (logger, port)
+            self.loggers[name] = (log(port, period, f"{name}_logger"), port)
 
     def collect(self, root_context, times) -> dict:
         """The logs at ``times`` (the state log's times; a final sample at

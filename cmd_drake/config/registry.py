@@ -125,7 +125,8 @@ class EstimatorConfig(Protocol):
     wiring; ``add_filter(builder, sensors, commanded_torques, params,
     initial_state)`` adds the filter on them and returns an object with
     ``ekf.get_estimated_state_output_port()``, ``sensors``, ``info``,
-    ``add_loggers(builder, period)`` and ``collect(context, times)``;
+    ``add_loggers(log, period)`` (``log(port, period, name)`` gives a logger) and
+    ``collect(context, times)``;
     ``summary(times, states, logs)`` turns those logs into ``summary.json``
     entries."""
 

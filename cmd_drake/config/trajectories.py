@@ -1,7 +1,7 @@
 """Planned-trajectory references of thesis ch. 7: ``reference: {type: waypoints}``
 (optimally smooth flat outputs through waypoints, 7.3-7.4, optionally with walls)
 and ``reference: {type: trajectory}`` (a ``.trj`` file); their source is
-`cmd_drake.systems.trajectory_source.TrajectoryReferenceSource`.
+`cmd_drake.diagram.TrajectoryReference` (two Drake ``TrajectorySource`` s).
 
 Both provide ``trajectory(params)`` (the `ReferenceTrajectory`, planned once
 and cached) and the wiring-layer hooks of `cmd_drake.config.ReferenceConfig`:
@@ -20,7 +20,6 @@ import numpy as np
 from cmd_drake.config.registry import ReferenceConfigBase, register_reference
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.systems.trajectory_source import TrajectoryReferenceSource
 from cmd_drake.validation import finite_number, finite_vector
 
 __all__ = ["WaypointConfig", "WallConfig", "WaypointsReference", "TrajectoryFileReference"]
@@ -98,7 +97,9 @@ class _TrajectoryReferenceMixin(ReferenceConfigBase):
         return self.trajectory(params)
 
     def make_source(self, params: CmdParameters | None = None):
-        return TrajectoryReferenceSource(self.trajectory(params))
+        """The reference source: `cmd_drake.diagram.TrajectoryReference`."""
+        from cmd_drake.diagram import TrajectoryReference
+        return TrajectoryReference(self.trajectory(params))
 
     def position(self, t, params: CmdParameters | None = None):
         return self.trajectory(params).position(t)
@@ -112,7 +113,7 @@ class _TrajectoryReferenceMixin(ReferenceConfigBase):
     # -- wiring-layer hooks --------------------------------------------------------
     def draw(self, meshcat, params: CmdParameters | None = None):
         """Draw the waypoints and the planned path into ``meshcat`` (the walls are
-        SceneGraph geometry: `cmd_drake.diagram.scene_boxes`)."""
+        SceneGraph geometry: `cmd_drake.visualization.scene.scene_boxes`)."""
         from cmd_drake.visualization import meshcat_viz as viz
         ref = self.trajectory(params)
         viz.draw_planned_path(meshcat, ref.path_xy())

@@ -133,37 +133,3 @@ def tvlqr_step(x, x_r, tau_ff, integral, K, limit, period):
     nxt[1] = integral[1] + period * (x_r[1] - x[1])
     nxt[2] = integral[2] + period * wrap(x_r[2] - x[2])
     return tau, nxt
-
-
-@njit(cache=True)
-def first_order_hold_into(times, values, slopes, t, out):
-    """The first-order hold through the samples ``values`` (N, m) at ``times``
-    (N, strictly increasing) at time ``t``, written into ``out`` (m): Drake's
-    ``PiecewisePolynomial.FirstOrderHold(times, values.T).value(t)`` bit for
-    bit (tests/test_kernels.py), i.e. ``t`` clamped to ``[times[0],
-    times[-1]]``, the segment ``i`` with ``times[i] <= t < times[i + 1]`` (the
-    last one at the end) and ``values[i] + slopes[i] (t - times[i])`` with
-    ``slopes[i] = (values[i + 1] - values[i]) / (times[i + 1] - times[i])``
-    (`first_order_hold_slopes`).  Bisection: O(log N)."""
-    n = times.shape[0]
-    if t <= times[0]:
-        t = times[0]
-    elif t >= times[n - 1]:
-        t = times[n - 1]
-    lo, hi = 0, n - 1
-    while hi - lo > 1:
-        mid = (lo + hi) >> 1
-        if times[mid] <= t:
-            lo = mid
-        else:
-            hi = mid
-    d = t - times[lo]
-    for j in range(values.shape[1]):
-        out[j] = values[lo, j] + slopes[lo, j] * d
-
-
-def first_order_hold_slopes(times, values):
-    """The segment slopes (N - 1, m) `first_order_hold_into` takes."""
-    times = np.asarray(times, dtype=float)
-    values = np.asarray(values, dtype=float)
-    return np.ascontiguousarray((values[1:] - values[:-1]) / (times[1:] - times[:-1])[:, None])

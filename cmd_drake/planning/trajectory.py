@@ -28,8 +28,8 @@ in the thesis' planner: at a waypoint at rest (``theta_p = 0``) the flat
 outputs are the pose; elsewhere the body's ``(x, y)`` differs from ``(S1,
 S2)`` by ``lam theta_p`` (7.1.2), a few mm for the prototype.
 
-Pure math: nothing here builds Drake systems (`cmd_drake.systems.
-trajectory_source` does).
+Pure math: nothing here builds Drake systems (`cmd_drake.diagram.
+TrajectoryReference` does).
 """
 
 from __future__ import annotations

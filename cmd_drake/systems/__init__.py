@@ -14,9 +14,9 @@
   `cmd_drake.config.ekf`); `SensorFault`, `FaultSchedule`
   (`cmd_drake.systems.faults`): scheduled sensor faults.
 - `TvlqrController` (`cmd_drake.systems.tvlqr`; its gains, `design_tvlqr`, are
-  pure math in `cmd_drake.control.tvlqr`) and `TrajectoryReferenceSource`
-  (`cmd_drake.systems.trajectory_source`): TVLQR tracking of planned
-  trajectories (7.2).
+  pure math in `cmd_drake.control.tvlqr`): TVLQR tracking of planned
+  trajectories (7.2), fed by `cmd_drake.diagram.TrajectoryReference` (Drake's
+  ``TrajectorySource`` s).
 - `BacksteppingController` (`cmd_drake.systems.backstepping`): the controllers of
   5.3-5.5; `MpcController` (`cmd_drake.systems.mpc`): dual-mode MPC (ch. 6),
   `PoseFunctionSource` (`cmd_drake.systems.pose_source`): a reference pose
@@ -47,7 +47,6 @@ _LAZY = {
     "FaultSchedule": "cmd_drake.systems.faults",
     # controllers
     "TvlqrController": "cmd_drake.systems.tvlqr",
-    "TrajectoryReferenceSource": "cmd_drake.systems.trajectory_source",
     "BacksteppingController": "cmd_drake.systems.backstepping",
     "MpcController": "cmd_drake.systems.mpc",
     "PoseFunctionSource": "cmd_drake.systems.pose_source",

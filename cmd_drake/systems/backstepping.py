@@ -150,9 +150,8 @@ class BacksteppingController(DiscreteTorqueController):
         discrete_state.set_value(self._tau_index, np.zeros(self.n_w))
         discrete_state.set_value(self._diag_index, np.zeros(len(DIAGNOSTICS)))
 
-    def _update(self, context, discrete_state):
-        x = self._state_port.Eval(context)
-        r8 = self._reference_port.Eval(context)
+    def _update(self, context, discrete_state, inputs):
+        x, r8 = inputs[0], inputs[1]   # ports state, reference
         s = context.get_discrete_state(self._law_index).get_value()
         prev = context.get_discrete_state(self._diag_index).get_value()
         k = int(round(context.get_time() / self.period))

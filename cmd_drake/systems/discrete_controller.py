@@ -7,7 +7,8 @@ controller type offers the runner (`cmd_drake.runner`):
 * input ports ``state`` (8, the plant state) and ``reference`` (8);
 * the held wheel torques as discrete state group 0 (n_w);
 * one periodic discrete update every ``period`` s from t = 0, which calls the
-  subclass's ``_update(context, discrete_state)``;
+  subclass's ``_update(context, discrete_state, inputs)`` with the values of
+  its input ports (``inputs[i]`` of port ``i``, None where a port has none);
 * the output port ``wheel_torques`` (n_w), read from that discrete state, so
   the torques are held between updates (a zero-order hold) and the output has
   no direct feedthrough from any input;
@@ -24,6 +25,8 @@ import time
 
 import numpy as np
 from pydrake.systems.framework import LeafSystem
+
+from cmd_drake.systems.ports import OptionalInput
 
 _clock = time.perf_counter
 
@@ -59,7 +62,7 @@ class DiscreteTorqueController(LeafSystem):
         self._tau_index = self.DeclareDiscreteState(n_w)
         self.update_wall_s = []
         self._append_wall = self.update_wall_s.append
-        self._timed_inputs = None
+        self._readers = None
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._timed_update)
         self._torque_port = self.DeclareStateOutputPort("wheel_torques", self._tau_index)
 
@@ -73,24 +76,26 @@ class DiscreteTorqueController(LeafSystem):
         return self._torque_port
 
     def _timed_update(self, context, discrete_state):
-        """`_update`, timed (``update_wall_s``); the connected inputs are evaluated
-        before the clock starts (the update's own ``Eval`` then reads the cache).
+        """`_update`, timed (``update_wall_s``); the inputs are evaluated before
+        the clock starts and handed to it, so what feeds them (e.g. the EKF's
+        estimate) is not counted and no port is read twice.
 
-        Which inputs are connected is read on the first update and kept (a
-        diagram's connections do not change once it is built): the per-tick
-        cost is one bound ``Eval`` per connected input and two clock reads.
+        Whether each input is connected is asked on its first read and kept
+        (`cmd_drake.systems.ports.OptionalInput`: a diagram's connections do
+        not change once it is built): the per-update cost is one ``Eval`` per
+        connected input and two clock reads.
         """
-        inputs = self._timed_inputs
-        if inputs is None:
-            ports = [self.get_input_port(i) for i in range(self.num_input_ports())]
-            inputs = self._timed_inputs = tuple(p.Eval for p in ports if p.HasValue(context))
-        for evaluate in inputs:
-            evaluate(context)
+        readers = self._readers
+        if readers is None:
+            readers = self._readers = [OptionalInput(self.get_input_port(i))
+                                       for i in range(self.num_input_ports())]
+        inputs = [reader.read(context) for reader in readers]
         t0 = _clock()
-        result = self._update(context, discrete_state)
+        result = self._update(context, discrete_state, inputs)
         self._append_wall(_clock() - t0)
         return result
 
-    def _update(self, context, discrete_state):
-        """One control update: set the ``_tau_index`` group (and the subclass's own)."""
+    def _update(self, context, discrete_state, inputs):
+        """One control update: set the ``_tau_index`` group (and the subclass's
+        own).  ``inputs[i]``: the value of input port ``i`` (None when it has none)."""
         raise NotImplementedError

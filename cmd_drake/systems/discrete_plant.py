@@ -56,6 +56,7 @@ from cmd_drake.model.disturbance import DISTURBANCE_SIZE
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.model.kernels import NO_PUSH, plant_step as _plant_step
 from cmd_drake.params import CmdParameters
+from cmd_drake.systems.ports import OptionalInput
 
 
 class DiscretePlantStepper(LeafSystem):
@@ -85,7 +86,7 @@ class DiscretePlantStepper(LeafSystem):
         self._d_port = self.DeclareVectorInputPort("disturbance", DISTURBANCE_SIZE)
         # bound once: the step runs every tick (issue 9)
         self._u_eval, self._held_eval = self._u_port.Eval, self._held_port.Eval
-        self._d_eval, self._d_has = self._d_port.Eval, self._d_port.HasValue
+        self._d = OptionalInput(self._d_port, NO_PUSH)
         self._next_port = self.DeclareVectorOutputPort(
             "next", self.size, self._calc, prerequisites_of_calc={
                 self.time_ticket(), self.input_port_ticket(self._u_port.get_index()),
@@ -93,9 +94,8 @@ class DiscretePlantStepper(LeafSystem):
                 self.input_port_ticket(self._d_port.get_index())})
 
     def _calc(self, context, output):
-        d = self._d_eval(context) if self._d_has(context) else NO_PUSH
         _plant_step(self._held_eval(context), context.get_time(),
-                    self._u_eval(context), d, self._x0, self._pack, self.max_step,
+                    self._u_eval(context), self._d.read(context), self._x0, self._pack, self.max_step,
                     self._mode, self._motors, self._comp, output.get_mutable_value())
 
     def get_wheel_torques_input_port(self):

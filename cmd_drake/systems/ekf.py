@@ -43,6 +43,7 @@ from cmd_drake.estimation.ekf import DIAGNOSTICS, N_X, EkfCore
 from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.estimation.kernels import ekf_estimate as _ekf_estimate, ekf_update as _ekf_update
 from cmd_drake.params import CmdParameters
+from cmd_drake.systems.ports import OptionalInput
 from cmd_drake.systems.sensor_suite import measurement_layout
 from cmd_drake.systems.sensors import SensorErrors
 
@@ -183,8 +184,7 @@ class CmdEkf(LeafSystem):
         """The periodic update as one callback, its ports, arrays and constants
         bound once (no attribute look-ups per step)."""
         core, index = self.core, self._index
-        meas, torque, has_torque = (self._meas_port.Eval, self._torque_port.Eval,
-                                    self._torque_port.HasValue)
+        meas, torque = self._meas_port.Eval, OptionalInput(self._torque_port)
         kc, W, pack, no_tau, update = core._kc, core.W, core._pack, core._no_tau, _ekf_update
 
         def on_update(context, discrete_state):
@@ -193,8 +193,9 @@ class CmdEkf(LeafSystem):
             # the command read now is held for the next step, the one read at
             # the previous update was in effect when the held sample was taken
             s = discrete_state.get_mutable_value(index)
-            if has_torque(context):
-                update(s, meas(context), torque(context), True, kc, W, pack)
+            tau = torque.read(context)
+            if tau is not None:
+                update(s, meas(context), tau, True, kc, W, pack)
             else:
                 update(s, meas(context), no_tau, False, kc, W, pack)
         return on_update

@@ -98,11 +98,10 @@ class LqrBalanceController(DiscreteTorqueController):
                             self.torque_limit, tau)
         return tau
 
-    def _update(self, context, discrete_state):
-        ref = self._reference_port
-        x_ref = ref.Eval(context) if ref.HasValue(context) else self._origin
+    def _update(self, context, discrete_state, inputs):
+        x, x_ref = inputs[0], inputs[1]   # ports state, reference (optional)
         # written into the new state's view (discrete_state holds a copy)
-        kernels.lqr_torques(self._state_port.Eval(context), x_ref, self.K, self.tau_ff,
+        kernels.lqr_torques(x, self._origin if x_ref is None else x_ref, self.K, self.tau_ff,
                             self.torque_limit, discrete_state.get_mutable_value(self._tau_index))
 
 

@@ -187,10 +187,8 @@ class MpcController(DiscreteTorqueController):
         diag[0], diag[2] = math.nan, MODE_SATURATED_LQR
         return saturate(d.lqr_input(theta), self.torque_limit), None, diag
 
-    def _update(self, context, discrete_state):
-        x = self._state_port.Eval(context)
-        x_ref = self._reference_port.Eval(context) if self._reference_port.HasValue(context) \
-            else None
+    def _update(self, context, discrete_state, inputs):
+        x, x_ref = inputs[0], inputs[1]   # ports state, reference (optional)
         theta = self.parameter(x, x_ref, context.get_time())
         stored = context.get_discrete_state(self._plan_index).get_value()
         plan = stored[:-1] if stored[-1] > 0.5 else None

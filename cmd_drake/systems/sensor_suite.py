@@ -106,6 +106,7 @@ from cmd_drake.model.disturbance import DISTURBANCE_SIZE
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.faults import FaultSchedule
+from cmd_drake.systems.ports import OptionalInput
 from cmd_drake.systems.sensors import (
     DEFAULT_RATE_HZ,
     N_ERROR_DRAWS,
@@ -372,6 +373,9 @@ class SensorSuite(SensorModels, LeafSystem):
         self._no_push = np.zeros(DISTURBANCE_SIZE)
         self._no_noise = np.zeros(B * m)
         self._no_step = np.zeros(3)
+        # optional inputs read every sample: connected or not is asked once
+        self._noise = OptionalInput(self._noise_port, self._no_noise)
+        self._push = OptionalInput(self._d_port, self._no_push)
         # two state groups: the measurements (a state output port, cheap to
         # read for the filter) and the book (`book_layout`: the truth per
         # sample, the errors latched at initialization, the noise in use), each
@@ -432,12 +436,11 @@ class SensorSuite(SensorModels, LeafSystem):
         k = 0 if first else int(book[_NOISE_COUNT]) + 1
         slot = k % self.noise_block
         if slot == 0:
-            port = self._noise_port
-            book[_NOISE:] = port.Eval(context) if port.HasValue(context) else self._no_noise
+            book[_NOISE:] = self._noise.read(context)
         book[_NOISE_COUNT] = k
         off = _NOISE + slot * self.noise_layout.size
         faults = self.faults
-        d = self._d_port.Eval(context) if self._d_port.HasValue(context) else self._no_push
+        d = self._push.read(context)
         if faults.empty:
             _sensor_sample(t, self._state_port.Eval(context), self._wheel_port.Eval(context),
                            self._torque_port.Eval(context), d, book, off, first, self._no_step,
@@ -468,10 +471,9 @@ class SensorSuite(SensorModels, LeafSystem):
         and no attribute look-ups (benchmarks/BENCHMARKS.md, "Speed of the
         estimation loops")."""
         i_meas, i_book = self._i_meas, self._i_book
-        state, wheel, torque, noise = (p.Eval for p in (
-            self._state_port, self._wheel_port, self._torque_port, self._noise_port))
-        has_noise, no_noise, no_step = self._noise_port.HasValue, self._no_noise, self._no_step
-        push, has_push, no_push = self._d_port.Eval, self._d_port.HasValue, self._no_push
+        state, wheel, torque = (p.Eval for p in (
+            self._state_port, self._wheel_port, self._torque_port))
+        noise, push, no_step = self._noise, self._push, self._no_step
         block, size, kc, pack = self.noise_block, self.noise_layout.size, self._kc, self._pack
         count, start, sample = _NOISE_COUNT, _NOISE, _sensor_sample
 
@@ -480,10 +482,10 @@ class SensorSuite(SensorModels, LeafSystem):
             k = int(book[count]) + 1
             slot = k % block
             if slot == 0:
-                book[start:] = noise(context) if has_noise(context) else no_noise
+                book[start:] = noise.read(context)
             book[count] = k
             sample(context.get_time(), state(context), wheel(context), torque(context),
-                   push(context) if has_push(context) else no_push, book,
+                   push.read(context), book,
                    start + slot * size, False, no_step, kc, pack,
                    discrete_state.get_mutable_value(i_meas))
         return on_sample

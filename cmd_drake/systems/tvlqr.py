@@ -31,7 +31,7 @@ class TvlqrController(DiscreteTorqueController):
     Ports
     -----
     input ``state`` (8):  the plant state.
-    input ``reference`` (8):  ``x_r(t)`` (e.g. `TrajectoryReferenceSource`).
+    input ``reference`` (8):  ``x_r(t)`` (e.g. `cmd_drake.diagram.TrajectoryReference`).
     input ``feedforward`` (n_w, optional):  ``tau_ff(t)``; unconnected means zero.
     output ``wheel_torques`` (n_w):  held between updates (no feedthrough).
 
@@ -72,24 +72,24 @@ class TvlqrController(DiscreteTorqueController):
         return kernels.gain_index(float(t), self._t0, self.period, self._last)
 
     def _bind_update(self):
-        """The update callback, its ports, arrays and constants bound once
-        (one compiled call per update, no attribute look-ups)."""
-        state, reference, ff = (p.Eval for p in (self._state_port, self._reference_port,
-                                                 self._ff_port))
-        has_ff, zero_ff = self._ff_port.HasValue, self._zero_ff
+        """The update callback, its arrays and constants bound once (one
+        compiled call per update, no attribute look-ups); ``inputs`` as
+        `DiscreteTorqueController._update` gives them (state, reference,
+        feedforward)."""
+        zero_ff = self._zero_ff
         i_tau, i_int = self._tau_index, self._int_index
         K, t0, period, limit = self._K, self._t0, self.period, self.torque_limit
         update = kernels.tvlqr_update
 
-        def on_update(context, discrete_state):
+        def on_update(context, discrete_state, inputs):
             # discrete_state holds a copy of the current state: read the
             # integral from it and write both groups through their views
             integral = discrete_state.get_mutable_value(i_int)
-            update(state(context), reference(context),
-                   ff(context) if has_ff(context) else zero_ff, integral, K,
+            ff = inputs[2]
+            update(inputs[0], inputs[1], zero_ff if ff is None else ff, integral, K,
                    context.get_time(), t0, period, limit,
                    discrete_state.get_mutable_value(i_tau), integral)
         return on_update
 
-    def _update(self, context, discrete_state):
-        self._step(context, discrete_state)
+    def _update(self, context, discrete_state, inputs):
+        self._step(context, discrete_state, inputs)

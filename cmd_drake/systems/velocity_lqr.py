@@ -33,8 +33,8 @@ class VelocityLqrController(DiscreteTorqueController):
         and integral ``q`` (3)."""
         return self._N @ x_ref[4:7] - self._K @ x[3:8] - self._Kq @ q
 
-    def _update(self, context, discrete_state):
-        x, x_ref = self._state_port.Eval(context), self._reference_port.Eval(context)
+    def _update(self, context, discrete_state, inputs):
+        x, x_ref = inputs[0], inputs[1]   # ports state, reference
         q = context.get_discrete_state(self._q_index).get_value()
         tau = self.control(x, x_ref, q)
         held = saturate(tau, self.torque_limit)

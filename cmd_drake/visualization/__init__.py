@@ -2,7 +2,7 @@
 
 `meshcat_viz` draws the trail (and, standalone, the robot: `CmdMeshcatVisualizer`,
 `add_cmd_visualizer`; the runs draw the robot on SceneGraph,
-`cmd_drake.diagram.add_scene_visualizer`), static extras (`draw_waypoints`,
+`cmd_drake.visualization.scene.add_scene_visualizer`), static extras (`draw_waypoints`,
 `draw_planned_path`, `draw_walls`), frames the camera (`frame_camera`) and
 handles recordings (`start_recording`, `finish_recording`,
 `save_replay_html`).  `plots` writes PNG figures (`plot_states`,

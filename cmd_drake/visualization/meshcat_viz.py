@@ -2,7 +2,7 @@
 
 The runs (`cmd_drake.runner`, ``--meshcat``, the replays) draw the robot and
 the walls on SceneGraph with Drake's ``MeshcatVisualizer`` from the model file
-(`cmd_drake.diagram.add_scene_visualizer`); there this module's visualizer
+(`cmd_drake.visualization.scene.add_scene_visualizer`); there this module's visualizer
 draws the trail only (``robot=False``), and `frame_camera` points the camera.
 The hand-written robot below stays for standalone use and its tests.
 
@@ -258,7 +258,7 @@ class CmdMeshcatVisualizer(LeafSystem):
     robot : bool
         Draw the robot (hand-written transforms, used by the standalone
         tests); ``False`` draws the trail only: the runs draw the robot on
-        SceneGraph (`cmd_drake.diagram.add_scene_visualizer`).
+        SceneGraph (`cmd_drake.visualization.scene.add_scene_visualizer`).
 
     Ports
     -----

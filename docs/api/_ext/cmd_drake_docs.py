@@ -47,7 +47,7 @@ ROOMS = {
     "wiring": ("Scenarios and the wiring layer",
                "Scenario files, their configs and the one place that builds diagrams.",
                ["scenario.py", "overrides.py", "config/*.py", "diagram.py", "results.py",
-                "layout.py"]),
+                "signal_logs.py", "layout.py"]),
     "cli": ("Command line and runs", "``cmd-drake``, runs and their output files.",
             ["cli.py", "runner.py", "scenarios_index.py", "fileio.py", "teleop.py",
              "validation.py", "errors.py"]),

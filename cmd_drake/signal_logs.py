@@ -1,0 +1,145 @@
+"""The run's logs: every signal logged at one period through one Drake
+``VectorLogSink``.
+
+The wiring layer (`cmd_drake.diagram.build`) logs the plant state, the wheel
+angles, the reference and the estimator's outputs at ``log_rate_hz``, the
+torques and the controller's logged outputs at every control step.  One
+``VectorLogSink`` per signal costs the Simulator about 0.25 us per step for
+each of them, whether it samples at that step or not (each leaf with a
+periodic event is asked for its next event at every step; measured with a
+1 kHz hold and nine 100 Hz loggers: 1.0 -> 3.7 ms per simulated second,
+benchmarks/BENCHMARKS.md, "Fewer port reads per tick").  `SignalLogs` instead
+stacks all the signals of one period with a ``Multiplexer`` (no event, no
+state: evaluated only when its logger samples) into one ``VectorLogSink``,
+and hands out a `SignalLog` per signal that reads its rows back, with the
+interface of Drake's logger (``FindLog(context)`` -> ``sample_times()``,
+``data()``, ``num_samples()``), so the readers (`cmd_drake.results.collect`,
+the estimator's ``collect``) do not see the difference.  The samples are the
+same: each signal is evaluated at the same publish times as before.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["LogBook", "SignalLog", "SignalLogs"]
+
+
+class SignalLog:
+    """One signal of a `SignalLogs` bundle, read like a Drake ``VectorLogSink``.
+
+    Attributes
+    ----------
+    name : str
+        The signal's name (e.g. ``"state_logger"``).
+    rows : slice
+        Its rows in the bundle's log.
+    bundle : SignalLogs
+    """
+
+    def __init__(self, bundle: "SignalLogs", name: str, rows: slice):
+        self.bundle, self.name, self.rows = bundle, name, rows
+
+    def get_name(self) -> str:
+        """The signal's name."""
+        return self.name
+
+    def FindLog(self, context) -> "SignalLogView":  # noqa: N802 (Drake's name)
+        """This signal's samples in the root ``context``'s log (Drake's
+        ``VectorLogSink.FindLog``)."""
+        return SignalLogView(self.bundle.sink.FindLog(context), self.rows)
+
+
+class SignalLogView:
+    """The rows of one signal in a ``VectorLog`` (``sample_times``, ``data``,
+    ``num_samples``, as Drake's ``VectorLog`` has them)."""
+
+    def __init__(self, log, rows: slice):
+        self._log, self._rows = log, rows
+
+    def sample_times(self) -> np.ndarray:
+        """The times of the samples (s)."""
+        return self._log.sample_times()
+
+    def data(self) -> np.ndarray:
+        """The samples, one column per sample (Drake's layout)."""
+        return self._log.data()[self._rows]
+
+    def num_samples(self) -> int:
+        """How many samples were taken."""
+        return self._log.num_samples()
+
+
+class SignalLogs:
+    """All signals logged at one ``period`` (module docstring).
+
+    Use: `add` each output port (returns its `SignalLog`), then `add_to` a
+    builder once before ``Build()``.
+
+    Parameters
+    ----------
+    period : float
+        The sample period (s).
+    name : str
+        The name of the bundle's ``VectorLogSink`` (the multiplexer is
+        ``name + "_mux"``).
+    """
+
+    def __init__(self, period: float, name: str):
+        self.period, self.name = float(period), name
+        self._ports, self.logs, self.sink = [], [], None
+
+    def add(self, port, name: str) -> SignalLog:
+        """Log the output ``port`` under ``name``; returns its `SignalLog`."""
+        if self.sink is not None:
+            raise RuntimeError(f"{self.name}: signals must be added before add_to")
+        start = sum(p.size() for p in self._ports)
+        log = SignalLog(self, name, slice(start, start + port.size()))
+        self._ports.append(port)
+        self.logs.append(log)
+        return log
+
+    def add_to(self, builder) -> None:
+        """Add the multiplexer and the logger to ``builder`` and connect them
+        (nothing without signals)."""
+        from pydrake.systems.primitives import Multiplexer, VectorLogSink
+        if not self._ports:
+            return
+        sizes = [p.size() for p in self._ports]
+        sink = VectorLogSink(sum(sizes), self.period)
+        self.sink = builder.AddNamedSystem(self.name, sink)
+        if len(sizes) == 1:
+            builder.Connect(self._ports[0], sink.get_input_port())
+            return
+        mux = builder.AddNamedSystem(self.name + "_mux", Multiplexer(sizes))
+        for i, port in enumerate(self._ports):
+            builder.Connect(port, mux.get_input_port(i))
+        builder.Connect(mux.get_output_port(0), sink.get_input_port())
+
+
+class LogBook:
+    """The run's logs as the wiring layer keeps them: one `SignalLogs` bundle
+    per sample period (``logs`` at the log period, ``logs_<rate>hz`` at
+    others, e.g. the control period), one ``VectorLogSink`` each.
+
+    Parameters
+    ----------
+    log_period : float
+        The scenario's log period (s): its bundle is named ``logs``.
+    """
+
+    def __init__(self, log_period: float):
+        self._log_period, self.bundles = float(log_period), {}
+
+    def __call__(self, port, period: float, name: str) -> SignalLog:
+        """Log the output ``port`` every ``period`` s as ``name``; returns its `SignalLog`."""
+        period = float(period)
+        if period not in self.bundles:
+            self.bundles[period] = SignalLogs(
+                period, "logs" if period == self._log_period else f"logs_{1.0 / period:g}hz")
+        return self.bundles[period].add(port, name)
+
+    def add_to(self, builder) -> None:
+        """Add every bundle to ``builder`` (once, before ``Build()``)."""
+        for bundle in self.bundles.values():
+            bundle.add_to(builder)
