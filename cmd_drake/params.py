@@ -100,7 +100,7 @@ class MotorParameters:
     nominal_current: float = 3.21  # A
     controller_current_limit: float = 5.0  # A, ESCON 50/5 rating
     encoder_lines: int = 2048  # lines per revolution
-    encoder_counts_per_rev: int = 8192  # quadrature: 4 counts per line
+    encoder_counts_per_rev: int = 8192  # counts per revolution; quadrature: 4 per line
 
     def validate(self) -> None:
         for f in dataclasses.fields(self):

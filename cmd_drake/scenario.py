@@ -158,7 +158,7 @@ class Scenario:
     actuators: Optional[ActuatorsConfig] = None
     log_rate_hz: float = 100.0
     simulator: Optional[object] = None
-    random_seed: int = 0
+    random_seed: int = field(default=0, metadata={"unit": "— (seed)"})
     plant_mode: str = "continuous"
     pushes: List[Push] = field(default_factory=list)
 

@@ -15,6 +15,7 @@ shrink: a method listed there that gains a docstring must leave it).
 import ast
 import re
 import sys
+import typing
 import unittest
 from pathlib import Path
 
@@ -150,7 +151,9 @@ class ScenarioReferenceTest(unittest.TestCase):
         finally:
             sys.path.pop(0)
         cls.docs = cmd_drake_docs
+        cls.units = sys.modules["cmd_drake_units"]
         cls.rst = cmd_drake_docs.scenario_reference_rst()
+        cls.tables = cmd_drake_docs.scenario_tables()
 
     def _table(self, title):
         heading = f"``{title}``" if title else "Top level"
@@ -214,6 +217,106 @@ class ScenarioReferenceTest(unittest.TestCase):
         self.assertEqual(plant["I_pbx"].unit, "kg m^2")
         self.assertEqual(self.docs.type_text(rows["model"].type),
                          "mapping (CmdParameters) or null")
+
+    def _rows(self):
+        for section, cls, _, rows in self.tables:
+            for f in rows:
+                yield section, cls, f
+
+    def test_every_field_has_a_unit(self):
+        empty = [f"{s or '(top level)'}.{f.name} ({self.docs.type_text(f.type)}, "
+                 f"{cls.__module__}.{cls.__qualname__})"
+                 for s, cls, f in self._rows() if not f.unit.strip()]
+        self.assertEqual(empty, [], "\n" + "\n".join(
+            [f"{len(empty)} fields of the scenario reference have no unit: give each "
+             f'field(..., metadata={{"unit": ...}}) (or its unit in parentheses in its '
+             f"description; docs/api/_ext/cmd_drake_units.py says how units are found):"]
+            + empty))
+        # and the page shows them: every row's fourth cell (the unit) is not blank
+        cells = re.findall(r"^   \* - ``(\w+)``\n     - .*\n     - .*\n     - (.*)$", self.rst,
+                           re.M)
+        self.assertEqual(len(cells), sum(1 for _ in self._rows()))
+        self.assertEqual([n for n, unit in cells if not unit.strip()], [])
+
+    def test_no_unit_only_where_no_number_is(self):
+        """``—`` comes from the type for strings, switches and sections; a number
+        says why it has no unit (``— (seed)``), explicitly."""
+        no = self.units.NO_UNIT
+        bare = []
+        for s, _, f in self._rows():
+            holds = self.units.holds_number(f.type)
+            if f.unit_source == "type":
+                self.assertFalse(holds, f"{s}.{f.name}")
+                self.assertEqual(f.unit, no)
+            elif holds and f.unit.startswith(no) and not f.unit.startswith(no + " ("):
+                bare.append(f"{s}.{f.name}")
+        self.assertEqual(bare, [], "numbers with a bare no-unit cell: say why, e.g. '— (seed)'")
+        for tp, holds in ((str, False), (bool, False), (typing.Optional[str], False),
+                          (typing.List[str], False), (typing.Union[bool, str], False),
+                          (int, True), (typing.Optional[float], True),
+                          (typing.List[typing.List[float]], True), (object, True)):
+            with self.subTest(tp=tp):
+                self.assertEqual(self.units.holds_number(tp), holds)
+
+    def test_list_units_match_the_entries(self):
+        """A list's unit written entry by entry has as many entries as its default."""
+        def top_level_entries(unit):
+            depth, parts, cur = 0, [], ""
+            for c in unit:
+                depth += (c == "(") - (c == ")")
+                if c == "," and depth == 0:
+                    parts.append(cur)
+                    cur = ""
+                else:
+                    cur += c
+            return parts + [cur]
+        checked = 0
+        for s, _, f in self._rows():
+            if not self.docs._is_list(f.type) or not f.default.startswith("["):
+                continue
+            n = f.default.count(",") + 1 if "..." not in f.default else \
+                int(re.search(r"\((\d+) entries\)", f.default).group(1))
+            k = len(top_level_entries(f.unit))
+            if k > 1 and n > 1:
+                self.assertEqual(k, n, f"{s}.{f.name}: unit {f.unit!r}, default {f.default}")
+                checked += 1
+        self.assertGreaterEqual(checked, 8)
+
+    def test_external_units_name_fields_of_the_reference(self):
+        fields = {(f"{cls.__module__}.{cls.__qualname__}", f.name) for _, cls, f in self._rows()}
+        for where, names in self.units.EXTERNAL_UNITS.items():
+            for name in names:
+                self.assertIn((where, name), fields, "a stale entry of EXTERNAL_UNITS")
+
+    def test_units_chosen(self):
+        rows = {(s, f.name): f.unit for s, _, f in self._rows()}
+        self.assertEqual(rows[("", "random_seed")], "\u2014 (seed)")
+        self.assertEqual(rows[("", "pushes")], "\u2014")   # a list of sections
+        self.assertEqual(rows[("controller (type: lqr)", "R")], "1/(N m)^2")
+        self.assertEqual(rows[("controller (type: lqr)", "Q")].split(", ")[3], "1/rad^2")
+        self.assertEqual(rows[("controller (type: velocity_lqr)", "torque_limit")], "N m")
+        self.assertEqual(rows[("controller (type: mpc)", "cinf_weight")][0], "1")
+        self.assertEqual(rows[("controller (type: body_velocity).inner", "K_theta_p")], "1/s^2")
+        self.assertEqual(rows[("estimator (type: ekf).filter", "accelerometer_correction")], "1")
+        self.assertEqual(rows[("estimator (type: ekf).filter", "accelerometer_bias")], "m/s^2")
+        self.assertEqual(rows[("simulator", "accuracy")], "1 (relative)")
+
+    def test_the_unit_rules_find_what_they_should(self):
+        import dataclasses
+
+        @dataclasses.dataclass
+        class Probe:
+            """``a`` a weight, ``b`` the limit (0.1 N m), ``c`` the name."""
+            a: float = 1.0
+            b: float = 0.1
+            c: str = ""
+            d: float = dataclasses.field(default=2.0, metadata={"unit": "1/s"})
+            rate_hz: float = 1.0
+            inner: typing.Optional[typing.List[float]] = None
+        got = {f.name: (f.unit, f.unit_source) for f in self.docs.fields_of(Probe)}
+        self.assertEqual(got, {"a": ("", ""), "b": ("N m", "doc"),
+                               "c": (self.units.NO_UNIT, "type"), "d": ("1/s", "metadata"),
+                               "rate_hz": ("Hz", "name"), "inner": ("", "")})
 
     def test_every_module_is_on_a_room_page(self):
         listed = {m for room in self.docs.ROOMS for m in self.docs.room_modules(room)}

@@ -216,7 +216,8 @@ class VelocityReference(ReferenceConfigBase):
 
     type: str = "velocity"
     frame: str = "body"
-    velocity: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    velocity: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0], metadata={
+        "unit": "m/s, m/s, rad/s"})
     time_s: float = 0.0
 
     def validate(self, where="reference"):

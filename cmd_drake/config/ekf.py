@@ -105,10 +105,11 @@ class EkfEstimatorConfig:
     """
 
     type: str = "ekf"
-    seed: Optional[int] = None
+    seed: Optional[int] = field(default=None, metadata={"unit": "— (seed)"})
     rate_hz: float = 1000.0
     calibrated: Union[bool, str] = True
-    initial_estimate: Optional[List[float]] = None
+    initial_estimate: Optional[List[float]] = field(default=None, metadata={
+        "unit": "m, m, rad, rad, m/s, m/s, rad/s, rad/s"})
     filter: EkfParameters = field(default_factory=EkfParameters)
     encoders: EncoderParameters = field(default_factory=EncoderParameters)
     gyroscope: GyroscopeParameters = field(default_factory=GyroscopeParameters)

@@ -24,8 +24,9 @@ class LqrControllerConfig(ControllerConfigBase):
     """
 
     type: str = "lqr"
-    Q: List[float] = field(default_factory=lambda: list(DEFAULT_Q_DIAG))
-    R: float = DEFAULT_R
+    Q: List[float] = field(default_factory=lambda: list(DEFAULT_Q_DIAG), metadata={
+        "unit": "1/m^2, 1/m^2, 1/rad^2, 1/rad^2, (s/m)^2, (s/m)^2, (s/rad)^2, (s/rad)^2"})
+    R: float = field(default=DEFAULT_R, metadata={"unit": "1/(N m)^2"})
     rate_hz: float = DEFAULT_RATE_HZ
     torque_limit: float = DEFAULT_TORQUE_LIMIT
 

@@ -54,12 +54,14 @@ class MapPlanReference(_TrajectoryReferenceMixin):
 
     type: str = "map_plan"
     map: str = ""
-    start: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    goal: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    v_max: float = 0.5
-    a_max: float = 0.5
-    dphi_max: float = 1.5
-    ddphi_max: float = 1.5
+    start: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0], metadata={
+        "unit": "m, m, rad"})
+    goal: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0], metadata={
+        "unit": "m, m, rad"})
+    v_max: float = field(default=0.5, metadata={"unit": "m/s"})
+    a_max: float = field(default=0.5, metadata={"unit": "m/s^2"})
+    dphi_max: float = field(default=1.5, metadata={"unit": "rad/s"})
+    ddphi_max: float = field(default=1.5, metadata={"unit": "rad/s^2"})
     margin: float = 0.01
     lean_max: float = 0.03
     regions_dir: str = ""

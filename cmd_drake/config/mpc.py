@@ -22,7 +22,7 @@ import hashlib
 import math
 import os
 import pickle
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional
 
@@ -196,29 +196,41 @@ class MpcControllerConfig(ControllerConfigBase):
     type: str = "mpc"
     preset: str = ""
     formulation: Optional[str] = None
-    Q: Optional[List[float]] = None
-    R: Optional[float] = None
+    Q: Optional[List[float]] = field(default=None, metadata={
+        "unit": "1/m^2, 1/m^2, 1/rad^2, 1/rad^2, (s/m)^2, (s/m)^2, (s/rad)^2, (s/rad)^2"})
+    R: Optional[float] = field(default=None, metadata={"unit": "1/(N m)^2"})
     rate_hz: Optional[float] = None
-    nc: Optional[int] = None
+    nc: Optional[int] = field(default=None, metadata={"unit": "1 (count: steps)"})
     torque_limit: Optional[float] = None
-    output_limits: Optional[List[float]] = None
-    mas_max_steps: Optional[int] = None
-    nr: Optional[int] = None
-    facets: Optional[int] = None
+    output_limits: Optional[List[float]] = field(default=None, metadata={
+        "unit": "rad, m/s, m/s, rad/s"})
+    mas_max_steps: Optional[int] = field(default=None, metadata={"unit": "1 (count: steps)"})
+    nr: Optional[int] = field(default=None, metadata={"unit": "1 (count: steps)"})
+    facets: Optional[int] = field(default=None, metadata={"unit": "1 (count: sides)"})
     slack_scheme: Optional[str] = None
-    ni: Optional[int] = None
-    n_block: Optional[int] = None
-    individual_slack_weights: Optional[List[float]] = None
-    shared_slack_weights: Optional[List[float]] = None
-    cinf_weight: Optional[float] = None
-    mas_tolerance: Optional[float] = None
+    ni: Optional[int] = field(default=None, metadata={"unit": "1 (count: steps)"})
+    n_block: Optional[int] = field(default=None, metadata={"unit": "1 (count: steps)"})
+    individual_slack_weights: Optional[List[float]] = field(default=None, metadata={
+        "unit": "1 (slacks in fractions of the limits)"})
+    shared_slack_weights: Optional[List[float]] = field(default=None, metadata={
+        "unit": "1 (slacks in fractions of the limits)"})
+    cinf_weight: Optional[float] = field(default=None, metadata={
+        "unit": "1 (a factor on c_inf's cost)"})
+    mas_tolerance: Optional[float] = field(default=None, metadata={
+        "unit": "1 (rows normalised to 1)"})
     hard_first: Optional[bool] = None
-    output_margins: Optional[List[float]] = None
-    estimate_margins: List[float] = dataclasses.field(default_factory=list)
-    slack_weights: Optional[List[float]] = None
-    terminal_slack_weights: Optional[List[float]] = None
-    offset_weight: Optional[float] = None
-    lambda_margin: Optional[float] = None
+    output_margins: Optional[List[float]] = field(default=None, metadata={
+        "unit": "rad, m/s, m/s, rad/s"})
+    estimate_margins: List[float] = dataclasses.field(default_factory=list, metadata={
+        "unit": "rad, m/s, m/s, rad/s"})
+    slack_weights: Optional[List[float]] = field(default=None, metadata={
+        "unit": "1/y, 1/y^2 (y: the output's unit, as output_limits)"})
+    terminal_slack_weights: Optional[List[float]] = field(default=None, metadata={
+        "unit": "1/y, 1/y^2 (y: the output's unit, as output_limits)"})
+    offset_weight: Optional[float] = field(default=None, metadata={
+        "unit": "1/m^2 (x, y), 1/rad^2 (phi)"})
+    lambda_margin: Optional[float] = field(default=None, metadata={
+        "unit": "1 (a multiple of lambda_min)"})
     solver: str = "clarabel"
     dual_mode: bool = True
 

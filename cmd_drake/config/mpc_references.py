@@ -39,8 +39,10 @@ class RampReference(_PoseFunctionReference):
     35 ms step, is ``velocity: [0, 0.857142857142857, 0]``."""
 
     type: str = "ramp"
-    start: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
-    velocity: List[float] = field(default_factory=lambda: [0.0, 0.03 / 0.035, 0.0])
+    start: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0], metadata={
+        "unit": "m, m, rad"})
+    velocity: List[float] = field(default_factory=lambda: [0.0, 0.03 / 0.035, 0.0], metadata={
+        "unit": "m/s, m/s, rad/s"})
     start_s: float = 0.0
 
     def validate(self, where="reference"):
@@ -67,9 +69,9 @@ class LemniscateReference(_PoseFunctionReference):
     It starts and ends at the origin, crossing it at half a lap."""
 
     type: str = "lemniscate"
-    a: float = 1.0
+    a: float = field(default=1.0, metadata={"unit": "m"})
     period_s: float = 10.0
-    laps: int = 1
+    laps: int = field(default=1, metadata={"unit": "1 (count)"})
     start_s: float = 0.0
 
     def validate(self, where="reference"):

@@ -2,7 +2,7 @@
 start (thesis 4.6, Fig 4.20), for measuring dead-reckoning drift; drawn in
 the Drake Context (`cmd_drake.systems.random_drive`)."""
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from cmd_drake.config.registry import ReferenceConfigBase, register_reference
 from cmd_drake.errors import ScenarioError
@@ -36,7 +36,7 @@ class RandomDriveReference(ReferenceConfigBase):
     duration_s: float = 60.0
     amplitude_m: float = 0.3
     yaw_amplitude_rad: float = 0.8
-    harmonics: int = 3
+    harmonics: int = field(default=3, metadata={"unit": "1 (count)"})
     min_frequency_hz: float = 0.02
     max_frequency_hz: float = 0.1
 

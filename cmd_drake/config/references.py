@@ -83,7 +83,8 @@ class SquareWaveReference(ReferenceConfigBase):
 
     type: str = "square_wave"
     frequency_hz: float = 0.25
-    amplitude: float = 1.0
+    amplitude: float = field(default=1.0, metadata={
+        "unit": "m/s^2 (dvx), rad/s^2 (ddphi, ddtheta_p)"})
 
     def validate(self, where="reference"):
         finite_number(f"{where}.frequency_hz", self.frequency_hz, positive=True)

@@ -28,10 +28,12 @@ class TeleopReference(ReferenceConfigBase):
 
     type: str = "teleop"
     mode: str = "position"
-    limits: List[float] = field(default_factory=lambda: [0.5, 0.5, 1.5])
+    limits: List[float] = field(default_factory=lambda: [0.5, 0.5, 1.5], metadata={
+        "unit": "m/s, m/s, rad/s"})
     rate_hz: float = 50.0
     frame: str = "body"
-    velocity: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    velocity: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.0], metadata={
+        "unit": "m/s, m/s, rad/s"})
 
     @property
     def has_position(self):

@@ -176,12 +176,12 @@ class WaypointsReference(_TrajectoryReferenceMixin):
 
     type: str = "waypoints"
     waypoints: List[WaypointConfig] = field(default_factory=list)
-    derivative_to_optimize: int = 4
+    derivative_to_optimize: int = field(default=4, metadata={"unit": "1 (derivative order)"})
     timing: str = "fixed"
-    v_max: float = 1.0
-    a_max: float = 1.0
-    dphi_max: float = 4.0
-    ddphi_max: float = 2.0
+    v_max: float = field(default=1.0, metadata={"unit": "m/s"})
+    a_max: float = field(default=1.0, metadata={"unit": "m/s^2"})
+    dphi_max: float = field(default=4.0, metadata={"unit": "rad/s"})
+    ddphi_max: float = field(default=2.0, metadata={"unit": "rad/s^2"})
     smooth: str = "closed_form"
     rate_hz: float = 1000.0
     settle_s: float = 0.0

@@ -38,8 +38,10 @@ class TvlqrControllerConfig(ControllerConfigBase):
     """
 
     type: str = "tvlqr"
-    Q: List[float] = field(default_factory=lambda: list(AUTHOR_Q_DIAG))
-    R: float = AUTHOR_R
+    Q: List[float] = field(default_factory=lambda: list(AUTHOR_Q_DIAG), metadata={
+        "unit": "1/(m s)^2, 1/(m s)^2, 1/(rad s)^2, 1/m^2, 1/m^2, 1/rad^2, 1/rad^2, (s/m)^2, "
+                "(s/m)^2, (s/rad)^2, (s/rad)^2"})
+    R: float = field(default=AUTHOR_R, metadata={"unit": "1/(N m)^2"})
     method: str = "finite_horizon"
     rate_hz: float = DEFAULT_RATE_HZ
     design_rate_hz: float = DEFAULT_DESIGN_RATE_HZ

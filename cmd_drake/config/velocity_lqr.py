@@ -21,9 +21,11 @@ class VelocityLqrControllerConfig(ControllerConfigBase):
     (0: none), ``R`` (``R I``), ``rate_hz`` (500), ``torque_limit`` (0.1 N m)."""
 
     type: str = "velocity_lqr"
-    Q: List[float] = field(default_factory=lambda: list(DEFAULT_Q_DIAG))
-    Q_integral: float = DEFAULT_Q_INTEGRAL
-    R: float = DEFAULT_R
+    Q: List[float] = field(default_factory=lambda: list(DEFAULT_Q_DIAG), metadata={
+        "unit": "1/rad^2, (s/m)^2, (s/m)^2, (s/rad)^2, (s/rad)^2"})
+    Q_integral: float = field(default=DEFAULT_Q_INTEGRAL, metadata={
+        "unit": "1/m^2, 1/m^2, 1/rad^2 (the integrals of vx, vy, dphi)"})
+    R: float = field(default=DEFAULT_R, metadata={"unit": "1/(N m)^2"})
     rate_hz: float = 500.0
     torque_limit: float = 0.1
 

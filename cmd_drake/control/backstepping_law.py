@@ -11,7 +11,7 @@ compiled, or the exact bracketing search) one update is one call of the compiled
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -62,8 +62,8 @@ def _triple(v) -> str:
 @dataclass
 class InnerLoopGains:
     """The linear inner lean loop ``w3 = K_theta_p (theta_pr - theta_p) - K_dtheta_p dtheta_p``."""
-    K_theta_p: float = 1000.0
-    K_dtheta_p: float = 60.0
+    K_theta_p: float = field(default=1000.0, metadata={"unit": "1/s^2"})
+    K_dtheta_p: float = field(default=60.0, metadata={"unit": "1/s"})
 
     def validate(self):
         for f in dataclasses.fields(self):

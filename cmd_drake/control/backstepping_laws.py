@@ -52,7 +52,7 @@ loops.
 
 import math
 import weakref
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 
@@ -80,13 +80,20 @@ def _validate_positive(obj, allow_zero=()):
 class _VelocityLawGains:
     """The gains both velocity controllers (5.3, 5.4) have, with the author's
     Simulink defaults (issue 5); each subclass appends its bounds and
-    slow-down gains."""
-    Kv: float = 4.0
-    Kdphi: float = 0.1
-    Kr: float = 60.0
-    Kw1: float = 5.0
-    Kw2: float = 150.0
-    theta_p_max: float = 0.4
+    slow-down gains.
+
+    Units: the laws are evaluated in SI units, and they are not dimensionally
+    homogeneous: ``Kv`` is in s^6/m^4 where it multiplies the x velocity error
+    in dw1 (5.3.15, 5.4.13: the barrier factor ``(w1_max^2 - w1^2)^2`` carries
+    m^4/s^8) and in s^2/m^2 where it multiplies the y velocity error in
+    dtheta_pr (5.3.14, 5.4.15), so a tuning holds for SI values only.
+    """
+    Kv: float = field(default=4.0, metadata={"unit": "s^6/m^4 in dw1, s^2/m^2 in dtheta_pr"})
+    Kdphi: float = field(default=0.1, metadata={"unit": "s^6/rad^4"})
+    Kr: float = field(default=60.0, metadata={"unit": "1/(rad^2 s)"})
+    Kw1: float = field(default=5.0, metadata={"unit": "1/s"})
+    Kw2: float = field(default=150.0, metadata={"unit": "1/s"})
+    theta_p_max: float = field(default=0.4, metadata={"unit": "rad"})
 
     def validate(self):
         """Raise ParameterError unless every gain and bound is > 0 (slow-downs >= 0)."""
@@ -106,22 +113,22 @@ class BodyVelocityGains(_VelocityLawGains):
     thesis' figures are not published.  ``Kr > 0`` is stabilising (the
     author's code uses ``-Kr``).
     """
-    w1_max: float = 3.0
-    w2_max: float = 15.0
-    K_slow_theta_p: float = 20.0
-    K_slow_dtheta_p: float = 0.0
+    w1_max: float = field(default=3.0, metadata={"unit": "m/s^2"})
+    w2_max: float = field(default=15.0, metadata={"unit": "rad/s^2"})
+    K_slow_theta_p: float = field(default=20.0, metadata={"unit": "1/rad"})
+    K_slow_dtheta_p: float = field(default=0.0, metadata={"unit": "s/rad"})
 
 
 @dataclass
 class PositionGains:
     """Gains and bounds of the position controller (5.5); defaults from issue 5."""
-    K_vr: float = 80.0
-    K_p: float = 100.0
-    K_dphir: float = 200.0
-    K_phi: float = 1.0
-    v_max: float = 1.0
-    dphi_max: float = 6.0
-    K_slow: float = 0.0
+    K_vr: float = field(default=80.0, metadata={"unit": "1/s"})
+    K_p: float = field(default=100.0, metadata={"unit": "s^2/m^4"})
+    K_dphir: float = field(default=200.0, metadata={"unit": "1/s"})
+    K_phi: float = field(default=1.0, metadata={"unit": "s^2/rad^4"})
+    v_max: float = field(default=1.0, metadata={"unit": "m/s"})
+    dphi_max: float = field(default=6.0, metadata={"unit": "rad/s"})
+    K_slow: float = field(default=0.0, metadata={"unit": "s/m (x, y), s/rad (phi)"})
 
     def validate(self):
         """Raise ParameterError unless every gain and bound is > 0 (K_slow >= 0)."""

@@ -77,7 +77,7 @@ Choices the text leaves open (documented, configurable where it matters):
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -102,10 +102,10 @@ class InertialVelocityGains(_VelocityLawGains):
     and the slow-down gains.  ``theta_p_max`` bounds the lean reference;
     ``Kr > 0`` is stabilising.
     """
-    vxf_max: float = 2.0
-    w2_max: float = 4.0
-    K_slow_theta_p: float = 20.0
-    K_slow_dtheta_p: float = 0.0
+    vxf_max: float = field(default=2.0, metadata={"unit": "m/s^2"})
+    w2_max: float = field(default=4.0, metadata={"unit": "rad/s^2"})
+    K_slow_theta_p: float = field(default=20.0, metadata={"unit": "1/rad"})
+    K_slow_dtheta_p: float = field(default=0.0, metadata={"unit": "s/rad"})
 
 
 @dataclass(frozen=True)

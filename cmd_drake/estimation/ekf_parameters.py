@@ -222,18 +222,24 @@ class EkfParameters:
     """
 
     rate_hz: float = 1000.0
-    Q: List[float] = field(default_factory=lambda: list(DEFAULT_Q))
+    Q: List[float] = field(default_factory=lambda: list(DEFAULT_Q), metadata={
+        "unit": "rad^2, (m/s)^2, (m/s)^2, (rad/s)^2, (rad/s)^2"})
     r_encoder: float = DEFAULT_R_ENCODER
-    r_accelerometer: float = DEFAULT_R_ACCELEROMETER
+    r_accelerometer: float = field(default=DEFAULT_R_ACCELEROMETER, metadata={
+        "unit": "1 (rows of a unit vector)"})
     r_pseudo: float = DEFAULT_R_PSEUDO
-    accelerometer_gain: float = DEFAULT_ACCELEROMETER_GAIN
-    initial_covariance: float = 100.0
+    accelerometer_gain: float = field(default=DEFAULT_ACCELEROMETER_GAIN, metadata={
+        "unit": "s^2/m"})
+    initial_covariance: float = field(default=100.0, metadata={
+        "unit": "rad^2 (theta_p), (m/s)^2 (vx, vy), (rad/s)^2 (biases, if initial_bias_std is "
+                "null)"})
     initial_bias_std: Optional[float] = DEFAULT_INITIAL_BIAS_STD
     initial_bias: List[float] = field(default_factory=lambda: [0.0, 0.0])
     b_r: float = 0.0
-    gyro_correction: Optional[List[List[float]]] = None
-    accelerometer_correction: Optional[List[List[float]]] = None
-    accelerometer_bias: Optional[List[float]] = None
+    gyro_correction: Optional[List[List[float]]] = field(default=None, metadata={"unit": "1"})
+    accelerometer_correction: Optional[List[List[float]]] = field(default=None, metadata={
+        "unit": "1"})
+    accelerometer_bias: Optional[List[float]] = field(default=None, metadata={"unit": "m/s^2"})
     g: Optional[float] = None
     acceleration_compensation: str = "model"
     velocity_model: str = "inertial"
@@ -244,8 +250,9 @@ class EkfParameters:
     residual_time_constant_s: float = 0.1
     bias_reset_std: float = 0.1
     reject_repeated_accelerometer: bool = True
-    encoder_gate_sigmas: float = 6.0
-    accelerometer_gate_probability: float = 0.999
+    encoder_gate_sigmas: float = field(default=6.0, metadata={"unit": "1 (standard deviations)"})
+    accelerometer_gate_probability: float = field(default=0.999, metadata={
+        "unit": "1 (probability)"})
     accelerometer_gate_holdoff_s: float = 0.5
     bias_step_persistence_s: float = 0.15
 

@@ -49,7 +49,8 @@ class CoggingParameters:
         Angle offset of each motor's pattern (rad), n_w entries or empty (zeros).
     """
 
-    harmonics: List[int] = field(default_factory=lambda: [COGGING_CYCLES_PER_REV])
+    harmonics: List[int] = field(default_factory=lambda: [COGGING_CYCLES_PER_REV], metadata={
+        "unit": "1/rev (cycles per revolution)"})
     amplitudes: List[float] = field(default_factory=lambda: [DEFAULT_COGGING_AMPLITUDE])
     phases: List[float] = field(default_factory=lambda: [0.0])
     wheel_offsets: List[float] = field(default_factory=list)

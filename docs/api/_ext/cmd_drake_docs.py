@@ -5,7 +5,8 @@ At ``builder-inited`` it writes, into ``docs/api/_generated/`` (not committed):
 - ``scenario_reference.rst``: every YAML field of a scenario, of every
   controller, reference and estimator type and of every nested section, with
   its type, default, unit and description, read from the typed dataclasses
-  themselves (`scenario_schema`), so the reference cannot drift from the code;
+  themselves (`scenario_schema`), so the reference cannot drift from the code
+  (the units: ``cmd_drake_units.py`` beside this file);
 - ``conventions.rst``: the README's "Conventions" section (symbols, units,
   the dynamics), converted from Markdown, so there is one copy;
 - one page per room of the package (`ROOMS`), an ``automodule`` for every
@@ -23,6 +24,8 @@ import re
 import sys
 import typing
 from pathlib import Path
+
+from cmd_drake_units import field_unit
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -67,15 +70,6 @@ ROOMS = {
 #: and its own plumbing.
 UNLISTED = {"cmd_drake", "cmd_drake.__main__", "cmd_drake._lazy"}
 
-#: Units of fields whose name says it by the package's conventions (SI, radians),
-#: used only when neither the field's metadata nor its description gives one.
-_NAME_UNITS = {
-    "duration": "s", "torque_limit": "N m", "initial_state": "m, m, rad, rad, m/s, m/s, "
-    "rad/s, rad/s", "target": "m, m, rad", "g": "m/s^2", "t": "s", "x": "m", "y": "m",
-    "phi": "rad", "center": "m", "size": "m", "height": "m", "max_step_size": "s",
-    "start_time": "s",
-}
-
 #: What the dataclasses cannot say of a few top-level fields (their YAML forms).
 _TOP_LEVEL = {
     "controller": ("mapping with a ``type``", None),
@@ -86,11 +80,6 @@ _TOP_LEVEL = {
             "instead of ``estimator: {type: ekf, ...}`` (give them in one place only); the "
             "fields are those of ``estimator (type: ekf)``."),
 }
-_SUFFIX_UNITS = (("_hz", "Hz"), ("_rad_s", "rad/s"), ("_mps", "m/s"), ("_m_s", "m/s"),
-                 ("_Nm", "N m"), ("_rad", "rad"), ("_s", "s"), ("_m", "m"), ("_deg", "deg"))
-_UNIT_WORDS = {"m", "mm", "rad", "s", "ms", "Hz", "N", "kg", "A", "Ohm", "V", "W", "g", "deg",
-               "sqrt(s)", "sqrt(Hz)", "counts", "lines", "per", "rev", "revolution"}
-
 
 # ----------------------------------------------------------------------------
 # The schema
@@ -142,13 +131,15 @@ def scenario_schema():
 
 @dataclasses.dataclass
 class Field:
-    """One YAML field: name, type, default text, unit, description."""
+    """One YAML field: name, type, default text, unit, description, and where
+    the unit came from (`cmd_drake_units.field_unit`)."""
 
     name: str
     type: object
     default: str
     unit: str
     doc: str
+    unit_source: str = ""
 
 
 def fields_of(cls):
@@ -166,7 +157,8 @@ def fields_of(cls):
             if cls is Scenario and f.name in _TOP_LEVEL:
                 tp, extra = _TOP_LEVEL[f.name]
                 doc = doc or extra or ""
-            rows.append(Field(f.name, tp, _default_text(f), _unit(f.name, doc, f.metadata), doc))
+            unit, source = field_unit(cls, f.name, tp, doc, f.metadata)
+            rows.append(Field(f.name, tp, _default_text(f), unit, doc, source))
     else:  # pydrake's serializable structs
         from cmd_drake.scenario import _simulator_schema, default_simulator_config
         scenario_defaults = cls is _simulator_schema()
@@ -177,7 +169,8 @@ def fields_of(cls):
             default = _value_text(getattr(instance, f.name))
             if scenario_defaults and f.name == "max_step_size":
                 default = "the control period"
-            rows.append(Field(f.name, f.type, default, _unit(f.name, doc, {}), doc))
+            unit, source = field_unit(cls, f.name, f.type, doc, {})
+            rows.append(Field(f.name, f.type, default, unit, doc, source))
     return rows
 
 
@@ -250,7 +243,7 @@ def _default_text(f) -> str:
 
 
 # ----------------------------------------------------------------------------
-# Descriptions and units, from the code's own documentation
+# Descriptions, from the code's own documentation (units: cmd_drake_units)
 # ----------------------------------------------------------------------------
 def field_docs(cls) -> dict:
     """name -> one-line description of each field of ``cls`` (and its bases), from
@@ -363,46 +356,6 @@ def _clause_naming(doc: str, name: str, others) -> str:
     return ""
 
 
-def _is_unit(text: str) -> bool:
-    words = re.split(r"[ /*^()\-0-9.]+", text.strip())
-    words = [w for w in words if w]
-    return bool(words) and all(w in _UNIT_WORDS for w in words) and len(text) < 24
-
-
-def _top_parentheses(text: str):
-    """The contents of the outermost parentheses of ``text``."""
-    depth, start = 0, 0
-    for i, c in enumerate(text):
-        if c == "(":
-            if depth == 0:
-                start = i + 1
-            depth += 1
-        elif c == ")" and depth:
-            depth -= 1
-            if depth == 0:
-                yield text[start:i].strip()
-
-
-def _unit(name: str, doc: str, metadata) -> str:
-    if metadata and metadata.get("unit"):
-        return str(metadata["unit"])
-    head = re.split(r"[,;]", doc, maxsplit=1)[0].strip()
-    if head and _is_unit(head):  # an inline comment that starts with the unit
-        return head
-    for inner in _top_parentheses(doc):
-        first = re.split(r"[,;]", inner)[0].strip()
-        if "(" not in inner and _is_unit(first):
-            return first
-        if _is_unit(inner):
-            return inner
-    if name in _NAME_UNITS:
-        return _NAME_UNITS[name]
-    for suffix, unit in _SUFFIX_UNITS:
-        if name.endswith(suffix):
-            return unit
-    return ""
-
-
 # ----------------------------------------------------------------------------
 # The pages
 # ----------------------------------------------------------------------------
@@ -420,11 +373,13 @@ def scenario_reference_rst() -> str:
     out = ["Scenario reference", "==================", "",
            "Every field of a scenario YAML file (``diagrams/*.yaml``, loaded by",
            ":func:`cmd_drake.scenario.load_scenario`), generated from the typed dataclasses",
-           "when the documentation is built.  Defaults are what a field left out takes;",
-           "units are SI and radians (README, Conventions): the unit column gives the one",
-           "the field's own documentation or name states; a blank cell is dimensionless, a",
-           "count, a name or a choice, or described in the text.  A relative path written",
-           "in a scenario file is relative to that file.", ""]
+           "when the documentation is built.  Defaults are what a field left out takes.",
+           "Units are SI and radians (README, Conventions).  In the unit column, \u2014 is",
+           "no unit (a name, a switch, a choice, a file, a seed, an index or a section of",
+           "its own); ``1`` a pure number (a count, a probability, a factor); a list has",
+           "one unit per entry, in order; the weight of a quadratic cost is per (unit of",
+           "what it weighs)^2, so that the cost is a pure number.  A relative path",
+           "written in a scenario file is relative to that file.", ""]
     for section, cls, note, rows in scenario_tables():
         title = f"``{section}``" if section else "Top level"
         out += [title, "-" * len(title), ""]
@@ -435,7 +390,7 @@ def scenario_reference_rst() -> str:
             out += [f"Read into ``{where}``.", ""]
         if note:
             out += [note, ""]
-        out += [".. list-table::", "   :header-rows: 1", "   :widths: 18 16 18 10 38", "",
+        out += [".. list-table::", "   :header-rows: 1", "   :widths: 18 16 16 14 36", "",
                 "   * - field", "     - type", "     - default", "     - unit",
                 "     - description"]
         for f in rows:
