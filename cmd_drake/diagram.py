@@ -361,9 +361,10 @@ def apply_estimator_config(config, builder, sensors, command_port, params, initi
     return config.add_filter(builder, sensors, command_port, params, initial_state)
 
 
-def connect_compensation(builder, comp, plant, estimation, params):
+def connect_compensation(builder, comp, plant, estimation, params, estimate=None):
     """The compensation's state and wheel angles: the truth, or with an
-    estimator the estimate and ``encoder_angles + theta_p_hat`` (the encoders
+    estimator the estimate (``estimate``, default the filter's
+    ``estimated_state``) and ``encoder_angles + theta_p_hat`` (the encoders
     read the wheel angle relative to the body, which is what cogging depends on)."""
     if estimation is None:
         builder.Connect(plant.get_state_output_port(), comp.get_state_input_port())
@@ -371,7 +372,7 @@ def connect_compensation(builder, comp, plant, estimation, params):
         return
     from pydrake.systems.primitives import MatrixGain, Multiplexer
     n = params.n_w
-    est = estimation.ekf.get_estimated_state_output_port()
+    est = estimate if estimate is not None else estimation.ekf.get_estimated_state_output_port()
     # the encoder angles from the sensors' measurements vector (a state output:
     # no Python callback per tick), fields `measurement_layout`
     meas = estimation.sensors.get_measurements_output_port()
@@ -416,10 +417,17 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     connect_pushes_to_sensors(builder, push_hold, sensors)
     estimation = apply_estimator_config(scenario.estimator_config, builder, sensors,
                                         filter_torques, model, scenario.initial_state)
-    state_port = plant.get_state_output_port() if estimation is None else \
-        estimation.ekf.get_estimated_state_output_port()
-    if actuators is not None and "compensation" in actuators:
-        connect_compensation(builder, actuators["compensation"], plant, estimation, model)
+    log_period = 1.0 / scenario.log_rate_hz
+    compensation = actuators.get("compensation") if actuators is not None else None
+    if estimation is None:
+        state_port = plant.get_state_output_port()
+    else:   # the readers of the estimate and their periods (0: at any time)
+        readers = [controller.period, log_period]
+        if compensation is not None:   # read where the plant reads its input
+            readers.append(plant.period if scenario.plant_mode == "discrete" else 0.0)
+        state_port = estimation.estimate_port(builder, readers, scenario.duration)
+    if compensation is not None:
+        connect_compensation(builder, compensation, plant, estimation, model, state_port)
     builder.Connect(state_port, controller.GetInputPort("state"))
     builder.Connect(source.get_output_port(), controller.GetInputPort("reference"))
     if controller.HasInputPort("feedforward"):
@@ -431,7 +439,6 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     if not getattr(plant, "has_motors", False):   # else connected by apply_actuators_config
         builder.Connect(applied_port, plant.get_wheel_torques_input_port())
 
-    log_period = 1.0 / scenario.log_rate_hz
     control_period = controller.period if controller.period > 0 else log_period
     from cmd_drake.signal_logs import LogBook
     log = LogBook(log_period)
@@ -500,11 +507,16 @@ def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[
             if abs(state_vector.GetAtIndex(3)) > limit:
                 return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
             return upright
-    else:   # the discrete plant's state now (its output, evaluated once per tick)
-        state_port = plant.get_state_output_port()
+    else:
+        # the discrete plant's state now (its output) is read only once the
+        # state held at the last tick leans past half the limit: the lean cannot
+        # cover the other half within one tick (a port evaluation per step was
+        # ~4 % of the full loop), so the stop is the continuous plant's
+        held = plant.hold.GetMyContextFromRoot(context).get_discrete_state_vector()
+        state_port, half = plant.get_state_output_port(), 0.5 * limit
 
         def monitor(root_context):
-            if abs(state_port.Eval(plant_context)[3]) > limit:
+            if abs(held.GetAtIndex(3)) > half and abs(state_port.Eval(plant_context)[3]) > limit:
                 return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
             return upright
 

@@ -32,12 +32,12 @@ class SignalLog:
     ----------
     name : str
         The signal's name (e.g. ``"state_logger"``).
-    rows : slice
+    rows : slice or ndarray of int
         Its rows in the bundle's log.
     bundle : SignalLogs
     """
 
-    def __init__(self, bundle: "SignalLogs", name: str, rows: slice):
+    def __init__(self, bundle: "SignalLogs", name: str, rows):
         self.bundle, self.name, self.rows = bundle, name, rows
 
     def get_name(self) -> str:
@@ -54,7 +54,7 @@ class SignalLogView:
     """The rows of one signal in a ``VectorLog`` (``sample_times``, ``data``,
     ``num_samples``, as Drake's ``VectorLog`` has them)."""
 
-    def __init__(self, log, rows: slice):
+    def __init__(self, log, rows):
         self._log, self._rows = log, rows
 
     def sample_times(self) -> np.ndarray:
@@ -87,15 +87,27 @@ class SignalLogs:
 
     def __init__(self, period: float, name: str):
         self.period, self.name = float(period), name
-        self._ports, self.logs, self.sink = [], [], None
+        self._ports, self._starts, self.logs, self.sink = [], {}, [], None
 
-    def add(self, port, name: str) -> SignalLog:
-        """Log the output ``port`` under ``name``; returns its `SignalLog`."""
+    def add(self, port, name: str, rows=None) -> SignalLog:
+        """Log the output ``port`` under ``name``; returns its `SignalLog`.
+        ``rows`` (indices into the port's vector) logs those entries only: the
+        port is then logged once for every signal that selects from it (e.g.
+        the bias estimates, covariance and diagnostics of the EKF's state)."""
         if self.sink is not None:
             raise RuntimeError(f"{self.name}: signals must be added before add_to")
-        start = sum(p.size() for p in self._ports)
-        log = SignalLog(self, name, slice(start, start + port.size()))
-        self._ports.append(port)
+        key = (id(port.get_system()), port.get_index())
+        if rows is None or key not in self._starts:
+            start = sum(p.size() for p in self._ports)
+            self._ports.append(port)
+            if rows is not None:
+                self._starts[key] = start
+        else:
+            start = self._starts[key]
+        if rows is None:
+            log = SignalLog(self, name, slice(start, start + port.size()))
+        else:
+            log = SignalLog(self, name, start + np.asarray(rows, dtype=int))
         self.logs.append(log)
         return log
 
@@ -131,13 +143,14 @@ class LogBook:
     def __init__(self, log_period: float):
         self._log_period, self.bundles = float(log_period), {}
 
-    def __call__(self, port, period: float, name: str) -> SignalLog:
-        """Log the output ``port`` every ``period`` s as ``name``; returns its `SignalLog`."""
+    def __call__(self, port, period: float, name: str, rows=None) -> SignalLog:
+        """Log the output ``port`` (its entries ``rows``, `SignalLogs.add`)
+        every ``period`` s as ``name``; returns its `SignalLog`."""
         period = float(period)
         if period not in self.bundles:
             self.bundles[period] = SignalLogs(
                 period, "logs" if period == self._log_period else f"logs_{1.0 / period:g}hz")
-        return self.bundles[period].add(port, name)
+        return self.bundles[period].add(port, name, rows)
 
     def add_to(self, builder) -> None:
         """Add every bundle to ``builder`` (once, before ``Build()``)."""

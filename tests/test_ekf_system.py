@@ -378,9 +378,18 @@ class TestSystems(unittest.TestCase):
                       row[M.t_encoders])
         got = ekf.GetMyContextFromRoot(ctx).get_discrete_state(0).value()
         self.assertEqual(s[core.layout.steps], 198)        # t_0: first sample, t_1: same stamp
-        np.testing.assert_array_equal(np.delete(got, core.layout.tau),
-                                      np.delete(s, core.layout.tau))
-        np.testing.assert_array_equal(got[core.layout.tau], tau)
+        L = core.layout
+        kept = np.r_[L.tau, L.next.start:L.next.stop]
+        np.testing.assert_array_equal(np.delete(got, kept), np.delete(s, kept))
+        np.testing.assert_array_equal(got[L.tau], tau)
+        # the held estimate: for the next update time, 0.2 s (the context's time:
+        # the updates there have not run), so equal to the propagated output now
+        self.assertEqual(ctx.get_time(), 0.2)
+        ekf_ctx = ekf.GetMyContextFromRoot(ctx)
+        np.testing.assert_array_equal(got[L.next], core.estimate(s, 0.2))
+        np.testing.assert_array_equal(
+            ekf.get_filter_state_output_port().Eval(ekf_ctx)[L.next],
+            ekf.get_estimated_state_output_port().Eval(ekf_ctx))
 
 
 class TestRandomDrive(unittest.TestCase):

@@ -232,10 +232,43 @@ class TestWiring(unittest.TestCase):
         built = build_diagram(s)
         conn = built.diagram.connection_map()
         src = conn[(built.controller, built.controller.GetInputPort("state").get_index())]
+        if src[0] is not built.estimation.ekf:   # the held estimate, from the filter's state
+            self.assertEqual(src[0].get_name(), "held_estimate")
+            src = next(v for (system, i), v in conn.items()
+                       if system.get_name() == "held_estimate" and i == 0)
+            self.assertEqual(src[1], built.estimation.ekf.get_filter_state_output_port().get_index())
         self.assertIs(src[0], built.estimation.ekf)
         r = run_scenario(s, plots=False)
         self.assertTrue(r.summary["upright"])
         self.assertLess(r.summary["rms_theta_p_estimate_error_rad"], 0.005)
+
+    def test_the_held_estimate_only_where_every_reader_is_on_the_filters_grid(self):
+        # `EkfEstimator.estimate_port`: the held entries of the filter's state
+        # (a C++ Demultiplexer) when the controller, the logs and a
+        # compensation all read at the filter's update times, else the
+        # propagated ``estimated_state``
+        from cmd_drake.config.ekf import _on_grid
+
+        def source(scenario):
+            built = build_diagram(scenario)
+            conn = built.diagram.connection_map()
+            c = built.controller
+            return conn[(c, c.GetInputPort("state").get_index())][0].get_name()
+
+        s = load_scenario(REPO / "diagrams" / "balance_ekf.yaml")
+        self.assertEqual(source(s), "held_estimate")
+        self.assertEqual(source(s.replace(plant_mode="continuous")), "held_estimate")
+        self.assertEqual(source(s.replace(log_rate_hz=300.0)), "ekf")    # logs off the grid
+        off = load_scenario(REPO / "diagrams" / "balance_ekf.yaml",
+                            overrides=["controller.rate_hz=300"])
+        self.assertEqual(source(off), "ekf")
+        full = load_scenario(REPO / "diagrams" / "balance_full.yaml")
+        self.assertEqual(source(full), "held_estimate")
+        # the compensation of a continuous plant reads at the integrator's stages
+        self.assertEqual(source(full.replace(plant_mode="continuous")), "ekf")
+        self.assertTrue(_on_grid(0.002, 0.001, 10.0) and _on_grid(0.01, 0.001, 100.0))
+        self.assertFalse(_on_grid(1 / 300, 0.001, 1.0) or _on_grid(0.0, 0.001, 1.0)
+                         or _on_grid(0.0005, 0.001, 1.0))
 
     def test_ground_truth_run_has_no_estimate(self):
         s = load_scenario(BALANCE).replace(duration=0.2)

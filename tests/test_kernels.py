@@ -249,13 +249,16 @@ class EstimationKernelTest(unittest.TestCase):
         import cmd_drake.systems.ekf as system
         update = system._ekf_update
 
-        def python_update(s, meas, tau, has_tau, kc, W, pack):   # the system, in Python
+        def python_update(s, meas, tau, has_tau, t, period, kc, W, pack):   # the system, in Python
             n = W.shape[0]
             held = s[14 + n:14 + 2 * n].tolist() if has_tau else None
             if has_tau:
                 s[14 + n:14 + 2 * n] = tau
-            return spy(core_of[0], s, float(meas[n + 6]), meas[:n], meas[n:n + 3],
-                       meas[n + 3:n + 6], held, float(meas[n + 7]))
+            r = spy(core_of[0], s, float(meas[n + 6]), meas[:n], meas[n:n + 3],
+                    meas[n + 3:n + 6], held, float(meas[n + 7]))
+            L = core_of[0].layout     # the held estimate at the next update time
+            s[L.next] = core_of[0].estimate(s, (np.floor(t / period + 0.5) + 1) * period)
+            return r
 
         core_of = []
         init = system.CmdEkf._on_initialize

@@ -9,6 +9,7 @@ added, with its loggers, and `estimation_summary` the run's summary entries.
 """
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from functools import partial
 from typing import List, Optional, Union
@@ -215,19 +216,56 @@ class EkfEstimator:
     info: dict
     random_sources: dict = field(default_factory=dict)
     loggers: dict = field(default_factory=dict)
+    #: the estimate the loop reads (`estimate_port`), once chosen
+    estimate: object = None
+
+    def estimate_port(self, builder, read_periods, duration: float):
+        """The estimate for the loop's readers (the controller, a compensation,
+        the logs), each reading every period of ``read_periods`` (s; 0: at any
+        time, e.g. at the integrator's stages) over ``duration`` s.
+
+        When every reader reads at update times of the filter (each period a
+        whole multiple of the filter's, the event times equal to the
+        filter's to the bit over the run), the held estimate of the filter's
+        state (`cmd_drake.systems.ekf`: the last 8 entries of
+        ``filter_state``, picked by a C++ ``Demultiplexer`` named
+        ``held_estimate``): the same numbers without a Python callback per
+        read.  Otherwise the ``estimated_state`` output, propagated to the time
+        of each read."""
+        if self.estimate is not None:
+            return self.estimate
+        ekf = self.ekf
+        port = ekf.get_estimated_state_output_port()
+        if all(_on_grid(T, ekf.period, duration) for T in read_periods):
+            from pydrake.systems.primitives import Demultiplexer
+            full = ekf.get_filter_state_output_port()
+            split = builder.AddNamedSystem("held_estimate",
+                                           Demultiplexer([full.size() - 8, 8]))
+            builder.Connect(full, split.get_input_port())
+            port = split.get_output_port(1)
+        self.estimate = port
+        return port
 
     def add_loggers(self, log, period: float) -> None:
-        """Log the estimate, the bias estimates, the true gyro bias, the
-        covariance diagonal and the diagnostics every ``period`` (s), named
-        ``*_logger``, through ``log(port, period, name)`` (the wiring layer's
-        logs, `cmd_drake.signal_logs`)."""
-        ports = {"estimated_state": self.ekf.get_estimated_state_output_port(),
-                 "bias_estimates": self.ekf.get_bias_estimates_output_port(),
-                 "covariance": self.ekf.get_covariance_output_port(),
-                 "diagnostics": self.ekf.get_diagnostics_output_port(),
-                 "true_gyro_bias": self.sensors.get_gyro_bias_output_port()}
-        for name, port in ports.items():
-            self.loggers[name] = (log(port, period, f"{name}_logger"), port)
+        """Log the estimate (the one the loop reads, `estimate_port`), the bias
+        estimates, the true gyro bias, the covariance diagonal and the
+        diagnostics every ``period`` (s), named ``*_logger``, through ``log(port,
+        period, name[, rows])`` (the wiring layer's logs, `cmd_drake.signal_logs`):
+        the bias estimates, covariance and diagnostics as entries of the
+        filter's state (``filter_state``, logged once, no Python callback)."""
+        ekf = self.ekf
+        est = self.estimate if self.estimate is not None else \
+            ekf.get_estimated_state_output_port()
+        self.loggers["estimated_state"] = (log(est, period, "estimated_state_logger"),
+                                           ekf.get_estimated_state_output_port())
+        state = ekf.get_filter_state_output_port()
+        for name, port in (("bias_estimates", ekf.get_bias_estimates_output_port()),
+                           ("covariance", ekf.get_covariance_output_port()),
+                           ("diagnostics", ekf.get_diagnostics_output_port())):
+            self.loggers[name] = (log(state, period, f"{name}_logger",
+                                      ekf.filter_state_rows[name]), port)
+        gyro = self.sensors.get_gyro_bias_output_port()
+        self.loggers["true_gyro_bias"] = (log(gyro, period, "true_gyro_bias_logger"), gyro)
 
     def collect(self, root_context, times) -> dict:
         """The logs at ``times`` (the state log's times; a final sample at
@@ -259,6 +297,20 @@ class EkfEstimator:
         """The gyro bias (rows (N, 3) or (3,)) as the filter estimates it: the
         bias of the corrected rates, ``T_g b``."""
         return np.asarray(gyro_bias, dtype=float) @ np.asarray(gyro_correction).T
+
+
+def _on_grid(period: float, filter_period: float, duration: float) -> bool:
+    """Whether a reader every ``period`` s reads at the filter's update
+    times over ``duration`` s: ``period`` a whole multiple ``k`` of
+    ``filter_period`` and ``j period == (j k) filter_period`` for every read ``j``
+    (the times Drake gives both periodic events, to the bit)."""
+    if not period > 0:
+        return False
+    k = round(period / filter_period)
+    if k < 1 or k * filter_period != period:
+        return False
+    j = np.arange(int(math.ceil(duration / period)) + 2, dtype=float)
+    return bool(np.array_equal(j * period, (j * k) * filter_period))
 
 
 def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:

@@ -117,7 +117,7 @@ class EkfCore:
     """One EKF (module docstring) operating on a flat state vector ``s``.
 
     The state vector ``s`` (`layout`, a `VectorLayout` of ``size`` =
-    2 n_w + 75 numbers): ``theta_p, vx, vy, b_p, b_q`` (the filtered state,
+    2 n_w + 83 numbers): ``theta_p, vx, vy, b_p, b_q`` (the filtered state,
     group ``state``); ``px, py, phi`` (the dead-reckoned pose, ``pose``);
     ``dtheta_p, dphi`` (the last bias-corrected rates, ``rates``); ``t``
     (time of the last processed sample), ``init`` (1 once a first sample is
@@ -136,7 +136,10 @@ class EkfCore:
     ``calibration``, `set_calibration`):
     ``Tg`` (3 x 3, row-major) the gyro's correction ``T_g``, ``Ta`` (3 x 3)
     and ``ba`` (3) the accelerometer's ``T_a`` and ``b_a``, ``b_r`` the fixed
-    gyro bias about p_z; ``P`` (5 x 5, row-major).
+    gyro bias about p_z; ``P`` (5 x 5, row-major); ``next`` (8): the estimate
+    (`estimate`) propagated to the next update time, written by the Drake
+    system's update (`cmd_drake.estimation.kernels.ekf_update_held`) for
+    readers at the update times.
 
     Parameters
     ----------
@@ -163,7 +166,7 @@ class EkfCore:
             ("acc_prev", 3), ("gated", None), ("acc_gated", None), ("hold", None),
             ("persist", None),
             ("Tg", 9), ("Ta", 9), ("ba", 3), ("b_r", None),
-            ("P", N_X * N_X))
+            ("P", N_X * N_X), ("next", 8))
         L.group("state", "theta_p", "b_q")
         L.group("pose", "px", "phi")
         L.group("rates", "dtheta_p", "dphi")

@@ -46,13 +46,14 @@ N_SENSOR_CONSTANTS = 9
 def ekf_offsets(n):
     """Offsets of the fields of `EkfCore.layout` for ``n`` wheels (the kernel
     computes the same; a test checks them against the layout):
-    ``(theta, tau, book, calibration, P, size)``."""
+    ``(theta, tau, book, calibration, P, size)`` (``next``, 8, is the last 8
+    entries: `ekf_update_held`)."""
     theta = 14
     tau = theta + n
     book = tau + n
     cal = book + 14
     P = cal + 22
-    return theta, tau, book, cal, P, P + N_X * N_X
+    return theta, tau, book, cal, P, P + N_X * N_X + 8
 
 
 @njit(cache=True)
@@ -547,3 +548,16 @@ def ekf_estimate(s, t, propagate, out):
             th += tau * dth
     out[0], out[1], out[2], out[3] = x, y, phi, th
     out[4], out[5], out[6], out[7] = vx, vy, dphi, dth
+
+
+@njit(cache=True)
+def ekf_update_held(s, meas, tau_command, has_tau, t, period, kc, W, pack):
+    """`ekf_update` at the update time ``t`` of a filter updated every
+    ``period`` s from 0, then `ekf_estimate` propagated to the next update
+    time ``(k + 1) period`` (``k = round(t / period)``: the time Drake's
+    Simulator gives the next periodic event) into the last 8 entries of ``s``
+    (``EkfCore.layout.next``).  Returns `ekf_update`'s result."""
+    r = ekf_update(s, meas, tau_command, has_tau, kc, W, pack)
+    o = s.shape[0] - 8
+    ekf_estimate(s, (math.floor(t / period + 0.5) + 1.0) * period, True, s[o:])
+    return r

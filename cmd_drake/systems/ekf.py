@@ -33,6 +33,17 @@ propagated from the sample time to the current time with the last rates
 (vx, vy)``, ``tau = t - t_sample`` <= 2 periods), so a consumer (the
 controller) and a logger see an estimate of *now*, not of one or two samples
 ago.
+
+The same estimate for the readers at the update times, without a Python
+callback per read: every update also writes the estimate propagated to the
+*next* update time into the state (``EkfCore.layout.next``, the last 8
+entries of the ``filter_state`` output, a state output port).  Drake runs
+every reader at an update time -- periodic updates and the loggers' publish
+alike -- on the state before that update, so there the held entries equal
+``estimated_state`` bit for bit; between update times they are stale.  The
+wiring layer (`cmd_drake.config.ekf.EkfEstimator.estimate_port`) feeds them
+to the controller, the compensation and the logs when every one of them reads
+on the filter's grid (benchmarks/BENCHMARKS.md, "Fewer port reads per tick").
 """
 
 import numpy as np
@@ -41,7 +52,7 @@ from pydrake.systems.framework import LeafSystem
 from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.ekf import DIAGNOSTICS, N_X, EkfCore
 from cmd_drake.estimation.ekf_parameters import EkfParameters
-from cmd_drake.estimation.kernels import ekf_estimate as _ekf_estimate, ekf_update as _ekf_update
+from cmd_drake.estimation.kernels import ekf_estimate as _ekf_estimate, ekf_update_held as _ekf_update
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.ports import OptionalInput
 from cmd_drake.systems.sensor_suite import measurement_layout
@@ -73,8 +84,10 @@ class CmdEkf(LeafSystem):
         diagonal of P; ``diagnostics`` (len `DIAGNOSTICS`): steps filtered,
         readings rejected (non-finite), encoder and accelerometer updates
         skipped, bias resets, encoder rows gated, accelerometer readings
-        gated (`EkfParameters.accelerometer_gate_probability`).  None depends on an input
-        (no feedthrough).
+        gated (`EkfParameters.accelerometer_gate_probability`); ``filter_state``
+        (`EkfCore.layout`): the whole state ``s``, a state output port (its last 8
+        entries: the estimate at the next update time, module docstring).  None
+        depends on an input (no feedthrough).
 
     Parameters
     ----------
@@ -110,7 +123,9 @@ class CmdEkf(LeafSystem):
         self._torque_port = self.DeclareVectorInputPort("torque_command", n)
         self._errors_port = self.DeclareVectorInputPort("sensor_errors", SensorErrors.SIZE)
         self._seed_port = self.DeclareVectorInputPort("calibration_seed", 1)
-        self._index = self.DeclareDiscreteState(core.initial_state(initial_state))
+        s0 = core.initial_state(initial_state)
+        _ekf_estimate(s0, 0.0, True, s0[core.layout.next])
+        self._index = self.DeclareDiscreteState(s0)
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._bind_update())
         self._declare_outputs()
@@ -148,17 +163,31 @@ class CmdEkf(LeafSystem):
             "covariance", N_X, calc_covariance, prerequisites_of_calc=xd)
         self._diag_port = self.DeclareVectorOutputPort(
             "diagnostics", len(DIAGNOSTICS), calc_diagnostics, prerequisites_of_calc=xd)
+        self._filter_state_port = self.DeclareStateOutputPort("filter_state", index)
+        #: where the logged outputs sit in ``filter_state`` (`EkfEstimator`'s logs)
+        self.filter_state_rows = {"estimated_state_next": np.arange(L.next.start, L.next.stop),
+                                  "bias_estimates": bias, "covariance": cov,
+                                  "diagnostics": diag}
+
+    def _hold_next(self, s, t) -> None:
+        # the estimate for the readers at time t (the current one: before any update there)
+        _ekf_estimate(s, t, True, s[self.core.layout.next])
 
     def set_initial_estimate(self, context, initial_state) -> None:
         """Reset the filter in ``context`` to an initial estimate (8) and P_0."""
-        context.get_mutable_discrete_state(self._index).SetFromVector(
-            self.core.initial_state(initial_state))
+        s = self.core.initial_state(initial_state)
+        self._hold_next(s, context.get_time())
+        context.get_mutable_discrete_state(self._index).SetFromVector(s)
 
     def _on_initialize(self, context, discrete_state):
         # Keep whatever estimate the context was given (set_initial_estimate)
         # but forget any held sample; take this run's calibration.
         s = discrete_state.get_mutable_vector(self._index).get_mutable_value()
         self.core.forget_sample(s)
+        self._calibrate(context, s)
+        self._hold_next(s, context.get_time())
+
+    def _calibrate(self, context, s):
         if self.calibration == "given":
             return
         for port in (self._errors_port,) + ((self._seed_port,) if self.calibration == "fitted"
@@ -186,6 +215,7 @@ class CmdEkf(LeafSystem):
         core, index = self.core, self._index
         meas, torque = self._meas_port.Eval, OptionalInput(self._torque_port)
         kc, W, pack, no_tau, update = core._kc, core.W, core._pack, core._no_tau, _ekf_update
+        period = self.period
 
         def on_update(context, discrete_state):
             # discrete_state holds a copy of the current state: update it in
@@ -193,11 +223,11 @@ class CmdEkf(LeafSystem):
             # the command read now is held for the next step, the one read at
             # the previous update was in effect when the held sample was taken
             s = discrete_state.get_mutable_value(index)
-            tau = torque.read(context)
+            tau, t = torque.read(context), context.get_time()
             if tau is not None:
-                update(s, meas(context), tau, True, kc, W, pack)
+                update(s, meas(context), tau, True, t, period, kc, W, pack)
             else:
-                update(s, meas(context), no_tau, False, kc, W, pack)
+                update(s, meas(context), no_tau, False, t, period, kc, W, pack)
         return on_update
 
     # -- ports ---------------------------------------------------------------
@@ -224,6 +254,10 @@ class CmdEkf(LeafSystem):
 
     def get_diagnostics_output_port(self):
         return self._diag_port
+
+    def get_filter_state_output_port(self):
+        """The whole filter state ``s`` (a state output port, module docstring)."""
+        return self._filter_state_port
 
 
 def calibration_seed(u: float) -> int:
