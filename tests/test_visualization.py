@@ -336,13 +336,15 @@ def _chromium():
         "/usr/bin/chromium" if os.path.exists("/usr/bin/chromium") else None)
 
 
-def screenshot(html: Path, png: Path, budget_ms: int, chromium: str, attempts: int = 3,
-               timeout_s: float = 90.0) -> np.ndarray:
+def screenshot(html: Path, png: Path, budget_ms: int, chromium: str, attempts: int = 5,
+               timeout_s: float = 45.0) -> np.ndarray:
     """A headless-chromium screenshot of ``html`` after ``budget_ms`` of
-    virtual time.  Chromium occasionally stalls in headless screenshot mode;
-    each attempt runs in its own process group, which is killed whole on a
+    virtual time.  Chromium occasionally stalls in headless screenshot mode
+    (measured: 1 attempt in 12 never exits; the others take 3-14 s); each
+    attempt runs in its own process group, which is killed whole on a
     time-out (its helper processes would otherwise hold the pipes open), and
-    a fresh attempt starts with a fresh profile."""
+    a fresh attempt starts with a fresh profile.  Five attempts of at most
+    45 s: a stall costs 45 s, not 90, and five in a row are unlikely."""
     import signal
 
     import matplotlib.image as mpimg
