@@ -254,21 +254,23 @@ def apply_plant_config(params, builder, initial_state, scenario=None, model=None
 
 
 def apply_pushes_config(pushes, builder, plant, params, period):
-    """The scenario's ``pushes`` (`cmd_drake.systems.push`): a `PushSource`
-    and a ``ZeroOrderHold`` at the plant tick ``period`` (named
+    """The scenario's ``pushes`` (`cmd_drake.systems.push`): a Drake
+    ``TrajectorySource`` of `push_trajectory` (named ``push_source``) and a
+    ``ZeroOrderHold`` at the plant tick ``period`` (named
     ``push_hold``) into the plant's ``disturbance`` input (so both plant modes
     hold the push over whole ticks).  No pushes: nothing is added and the
     input stays unconnected (zero).  Returns the hold (its output is the push
     the plant integrates; `connect_pushes_to_sensors`) or None."""
     if not pushes:
         return None
-    from pydrake.systems.primitives import ZeroOrderHold
+    from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
 
     from cmd_drake.model.disturbance import DISTURBANCE_SIZE
-    from cmd_drake.systems.push import PushSource
-    source = builder.AddNamedSystem("push_source", PushSource(pushes, params.h_p))
+    from cmd_drake.systems.push import push_trajectory
+    source = builder.AddNamedSystem("push_source", TrajectorySource(
+        push_trajectory(pushes, params.h_p)))
     hold = builder.AddNamedSystem("push_hold", ZeroOrderHold(period, DISTURBANCE_SIZE))
-    builder.Connect(source.get_disturbance_output_port(), hold.get_input_port())
+    builder.Connect(source.get_output_port(), hold.get_input_port())
     builder.Connect(hold.get_output_port(), plant.get_disturbance_input_port())
     return hold
 

@@ -17,7 +17,7 @@ from cmd_drake.params import CmdParameters
 from cmd_drake.runner import DIAGRAMS
 from cmd_drake.scenario import load_scenario
 from cmd_drake.systems.plant import CmdPlant, CmdPlant_
-from cmd_drake.systems.push import Push, PushSource
+from cmd_drake.systems.push import Push, push_trajectory
 
 RNG = np.random.default_rng(11)
 
@@ -140,10 +140,22 @@ class PushScenarioTest(unittest.TestCase):
         np.testing.assert_array_equal(zero.states, plain.states)
 
     def test_the_push_is_held_over_whole_ticks(self):
-        source = PushSource([Push(time_s=0.5, duration_s=0.1, force_n=[1.0, 2.0])], h_p=0.1)
-        self.assertEqual(list(source.value_at(0.5 - 1e-12)), [1.0, 2.0, 0.1, 0.0])
-        self.assertEqual(list(source.value_at(0.6 - 1e-12)), [0.0] * 4)
-        self.assertEqual(list(source.value_at(0.4999)), [0.0] * 4)
+        pp = push_trajectory([Push(time_s=0.5, duration_s=0.1, force_n=[1.0, 2.0])], h_p=0.1)
+        self.assertEqual(list(pp.value(0.5 - 1e-12)[:, 0]), [1.0, 2.0, 0.1, 0.0])
+        self.assertEqual(list(pp.value(0.6 - 1e-12)[:, 0]), [0.0] * 4)
+        self.assertEqual(list(pp.value(0.4999)[:, 0]), [0.0] * 4)
+        self.assertEqual(list(pp.value(-1.0)[:, 0]) + list(pp.value(1e6)[:, 0]), [0.0] * 8)
+        # pushes back to back, in any order, a torque and a height: the windows
+        # [t0 - 1e-9, t1 - 1e-9) of each, zero elsewhere, at every 1 ms tick
+        pushes = [Push(time_s=1.2, duration_s=0.3, force_n=[0.0, -3.0], torque_nm=0.2),
+                  Push(time_s=0.7, duration_s=0.5, force_n=[4.0, 0.0], height_m=0.2)]
+        pp = push_trajectory(pushes, h_p=0.1)
+        for t in np.arange(2001) * 1e-3:
+            want = np.zeros(4)
+            for p in pushes:
+                if p.time_s - 1e-9 <= t < p.end_s - 1e-9:
+                    want = p.disturbance(0.1)
+            np.testing.assert_array_equal(pp.value(t)[:, 0], want, err_msg=f"t = {t}")
         built = build(load_scenario(self.BASE, overrides=[
             "pushes=[{time_s: 0.5, duration_s: 0.1, force_n: [1, 2]}]"]))
         hold = built.diagram.GetSubsystemByName("push_hold")

@@ -215,6 +215,14 @@ class FaultSchedule:
                           else np.arange(sizes[f.sensor_index]) for f in faults]
         self._windows = [(float(f.start_s), float(f.start_s) + f.duration) for f in faults]
 
+    def any_active(self, t: float) -> bool:
+        """True when some fault acts at ``t`` (outside every window a sample is
+        the fault-free one: the sensor suite then takes its fast path)."""
+        for t0, t1 in self._windows:
+            if t0 <= t < t1:
+                return True
+        return False
+
     def bias_step(self, t: float) -> np.ndarray | None:
         """The gyro bias added by active ``gyro_bias_step`` faults at ``t``
         (3), or None when there is none."""

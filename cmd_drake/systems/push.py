@@ -1,5 +1,5 @@
-"""Pushes on the robot: a scenario's ``pushes:`` entries and `PushSource`,
-the LeafSystem that emits them as the plant's ``disturbance`` input.
+"""Pushes on the robot: a scenario's ``pushes:`` entries and
+`push_trajectory`, their signal for the plant's ``disturbance`` input.
 
 A push (`Push`) is a rectangular impulse: from ``time_s`` for
 ``duration_s``, a horizontal force ``force_n = [f_x, f_y]`` (N, in the yaw
@@ -9,9 +9,10 @@ yaw torque ``torque_nm`` (N m).  The plant turns it into generalised forces
 (`cmd_drake.model.disturbance`, the derivation).  Pushes may not overlap
 (two forces at different heights are not one ``(f, h)``).
 
-`PushSource` outputs ``disturbance = (f_x, f_y, h, tau_z)`` at the context's
-time (zero outside every push).  The wiring layer (`cmd_drake.diagram`)
-samples it with a ``ZeroOrderHold`` at the plant's tick
+`push_trajectory` gives ``disturbance = (f_x, f_y, h, tau_z)`` as a function
+of time (zero outside every push), played by Drake's ``TrajectorySource``.
+The wiring layer (`cmd_drake.diagram`) samples it with a ``ZeroOrderHold`` at
+the plant's tick
 (`cmd_drake.systems.discrete_plant.plant_period`), so that the push is held
 over whole ticks, as the controller's torques are: it starts at the first
 tick at or after ``time_s`` (within 1 ns) and the continuous and discrete
@@ -36,7 +37,6 @@ from dataclasses import dataclass, field
 from typing import List, Optional
 
 import numpy as np
-from pydrake.systems.framework import BasicVector, LeafSystem
 
 from cmd_drake.errors import ScenarioError
 from cmd_drake.model.disturbance import DISTURBANCE_SIZE
@@ -105,29 +105,29 @@ def validate_pushes(pushes, where: str = "pushes") -> None:
                                 f"[{pushes[a].time_s:g}, {pushes[a].end_s:g}) s)")
 
 
-class PushSource(LeafSystem):
-    """The pushes as the plant's ``disturbance`` (module docstring): output
-    ``disturbance`` (4), a function of time only."""
-
-    def __init__(self, pushes, h_p: float):
-        LeafSystem.__init__(self)
-        validate_pushes(list(pushes))
-        self.pushes = list(pushes)
-        self._windows = [(float(p.time_s), p.end_s, p.disturbance(h_p)) for p in self.pushes]
-        self._port = self.DeclareVectorOutputPort(
-            "disturbance", BasicVector(DISTURBANCE_SIZE), self._calc,
-            prerequisites_of_calc={self.time_ticket()})
-
-    def value_at(self, t: float) -> np.ndarray:
-        """The disturbance at time ``t`` (zero outside every push)."""
-        for start, end, d in self._windows:
-            if start - EDGE_TOL <= t < end - EDGE_TOL:
-                return d
-        return np.zeros(DISTURBANCE_SIZE)
-
-    def _calc(self, context, output):
-        output.SetFromVector(self.value_at(context.get_time()))
-
-    def get_disturbance_output_port(self):
-        """The ``disturbance`` output (4)."""
-        return self._port
+def push_trajectory(pushes, h_p: float):
+    """The pushes as a zero-order-hold ``PiecewisePolynomial`` of ``disturbance
+    = (f_x, f_y, h, tau_z)`` (4; ``h_p``: the default height): the push on
+    ``[time_s, time_s + duration_s)`` (both edges moved ``EDGE_TOL`` earlier,
+    so a tick within it of an edge is on it), zero outside every push.  The
+    wiring layer (`cmd_drake.diagram.apply_pushes_config`) plays it with
+    Drake's C++ ``TrajectorySource`` (a Python source cost a callback per
+    tick)."""
+    from pydrake.trajectories import PiecewisePolynomial
+    validate_pushes(list(pushes))
+    windows = sorted((float(p.time_s) - EDGE_TOL, p.end_s - EDGE_TOL, p.disturbance(h_p))
+                     for p in pushes)
+    zero = np.zeros(DISTURBANCE_SIZE)
+    start = min([0.0] + [w[0] for w in windows]) - 1.0
+    breaks, values = [start], [zero]
+    for t0, t1, d in windows:
+        if t0 > breaks[-1]:
+            breaks.append(t0)
+            values.append(d)
+        else:                 # a push that starts where the previous one ended
+            values[-1] = d
+        breaks.append(t1)
+        values.append(zero)
+    breaks.append(breaks[-1] + 1.0)   # the last segment (zero) and its end
+    values.append(zero)
+    return PiecewisePolynomial.ZeroOrderHold(breaks, np.array(values).T)

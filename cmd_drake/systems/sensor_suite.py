@@ -385,9 +385,9 @@ class SensorSuite(SensorModels, LeafSystem):
         self._i_meas = self.DeclareDiscreteState(M.size)
         self._i_book = self.DeclareDiscreteState(self.book_layout.size)
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
-        # without faults, the periodic sample is one bound callback (`_bind_sample`)
-        self.DeclarePeriodicDiscreteUpdateEvent(
-            self.period, 0.0, self._bind_sample() if self.faults.empty else self._on_sample)
+        # the periodic sample is one bound callback (`_bind_sample`); with faults,
+        # the general `_store` only while one of them acts
+        self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._bind_sample())
         self._meas_out = self.DeclareStateOutputPort("measurements", self._i_meas)
         xd = {self.xd_ticket()}
 
@@ -469,13 +469,15 @@ class SensorSuite(SensorModels, LeafSystem):
         ports, arrays and constants bound once: per sample the block's noise
         slot, one compiled call (`cmd_drake.estimation.kernels.sensor_sample`)
         and no attribute look-ups (benchmarks/BENCHMARKS.md, "Speed of the
-        estimation loops")."""
+        estimation loops").  With faults, that callback wherever no fault acts
+        (`FaultSchedule.any_active`: the same sample), `_store` where one does."""
         i_meas, i_book = self._i_meas, self._i_book
         state, wheel, torque = (p.Eval for p in (
             self._state_port, self._wheel_port, self._torque_port))
         noise, push, no_step = self._noise, self._push, self._no_step
         block, size, kc, pack = self.noise_block, self.noise_layout.size, self._kc, self._pack
         count, start, sample = _NOISE_COUNT, _NOISE, _sensor_sample
+        faults, general = self.faults, self._on_sample
 
         def on_sample(context, discrete_state):
             book = discrete_state.get_mutable_value(i_book)
@@ -488,7 +490,14 @@ class SensorSuite(SensorModels, LeafSystem):
                    push.read(context), book,
                    start + slot * size, False, no_step, kc, pack,
                    discrete_state.get_mutable_value(i_meas))
-        return on_sample
+
+        def on_sample_with_faults(context, discrete_state):
+            # outside every fault's window the sample is the fault-free one
+            if faults.any_active(context.get_time()):
+                general(context, discrete_state)
+            else:
+                on_sample(context, discrete_state)
+        return on_sample if faults.empty else on_sample_with_faults
 
     def _on_initialize(self, context, discrete_state):
         e = self.errors_in(context)
