@@ -425,8 +425,12 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
         state_port = plant.get_state_output_port()
     else:   # the readers of the estimate and their periods (0: at any time)
         readers = [controller.period, log_period]
-        if compensation is not None:   # read where the plant reads its input
+        if scenario.simulator_config().publish_every_time_step:
+            readers.append(0.0)                # the loggers then publish at every step
+        if compensation is not None:   # read wherever the plant's output is read
             readers.append(plant.period if scenario.plant_mode == "discrete" else 0.0)
+            if meshcat is not None:            # the drawing reads the plant at its frames
+                readers.append(0.0)
         state_port = estimation.estimate_port(builder, readers, scenario.duration)
     if compensation is not None:
         connect_compensation(builder, compensation, plant, estimation, model, state_port)
@@ -552,6 +556,8 @@ def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
     seed = scenario.random_seed if seed is None else int(seed)
     simulator = make_simulator(built, RandomGenerator(seed), realtime_rate)
     duration = scenario.duration if duration is None else float(duration)
+    if built.estimation is not None and hasattr(built.estimation, "check_duration"):
+        built.estimation.check_duration(duration)   # the held estimate's grid (one-line error)
     simulator.Initialize()
     if on_initialized is not None:
         on_initialized(simulator)

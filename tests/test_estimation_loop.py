@@ -266,9 +266,25 @@ class TestWiring(unittest.TestCase):
         self.assertEqual(source(full), "held_estimate")
         # the compensation of a continuous plant reads at the integrator's stages
         self.assertEqual(source(full.replace(plant_mode="continuous")), "ekf")
+        # loggers that publish at every step read between the filter's updates
+        every_step = load_scenario(REPO / "diagrams" / "balance_ekf.yaml", overrides=[
+            "plant_mode=continuous", "simulator.publish_every_time_step=true"])
+        self.assertEqual(source(every_step), "ekf")
         self.assertTrue(_on_grid(0.002, 0.001, 10.0) and _on_grid(0.01, 0.001, 100.0))
         self.assertFalse(_on_grid(1 / 300, 0.001, 1.0) or _on_grid(0.0, 0.001, 1.0)
                          or _on_grid(0.0005, 0.001, 1.0))
+        self.assertFalse(_on_grid(0.001, 0.001, 1e6))   # beyond MAX_GRID_READS: not checked
+
+    def test_a_longer_simulate_than_the_build_checked_is_refused_off_the_grid(self):
+        # 41 ms logs: 25 x 0.041 s is one ulp after the filter's 1025th update,
+        # past the 0.9 s the grid was checked for (found by review)
+        from cmd_drake.diagram import simulate
+        from cmd_drake.errors import ScenarioError
+        s = _on_estimate(duration=0.9, log_rate_hz=1.0 / 0.041)
+        built = build_diagram(s)
+        self.assertIsNotNone(built.estimation.grid)
+        with self.assertRaisesRegex(ScenarioError, "^duration: 1.1 s is longer than the 0.9 s"):
+            simulate(built, duration=1.1)
 
     def test_ground_truth_run_has_no_estimate(self):
         s = load_scenario(BALANCE).replace(duration=0.2)

@@ -108,6 +108,20 @@ class ControlLawTest(unittest.TestCase):
         self.assertFalse(c.HasAnyDirectFeedthrough())
         self.assertEqual(c.period, 0.002)
 
+    def test_an_unconnected_state_is_a_clear_error_and_the_reference_optional(self):
+        from pydrake.systems.analysis import Simulator
+        c, _ = make_lqr_controller(CmdParameters.prototype())
+        c.set_name("lqr")
+        with self.assertRaisesRegex(RuntimeError, "lqr: the input port 'state' is not connected"):
+            Simulator(c).AdvanceTo(0.01)
+        c, _ = make_lqr_controller(CmdParameters.prototype())
+        sim = Simulator(c)
+        x = np.array([0.0, 0.0, 0.0, 0.05, 0.0, 0.0, 0.0, 0.0])
+        c.GetInputPort("state").FixValue(sim.get_mutable_context(), x)
+        sim.AdvanceTo(0.01)       # no reference: the upright origin
+        np.testing.assert_array_equal(c.GetOutputPort("wheel_torques").Eval(sim.get_context()),
+                                      c.control(x))
+
     def test_unconnected_reference_is_the_origin(self):
         c = self.controller
         ctx = c.CreateDefaultContext()

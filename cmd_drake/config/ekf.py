@@ -17,7 +17,7 @@ from typing import List, Optional, Union
 import numpy as np
 
 from cmd_drake.config.registry import register_estimator
-from cmd_drake.errors import ParameterError
+from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.estimation.ekf_parameters import EkfParameters
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.faults import SensorFault, validate_faults
@@ -218,6 +218,8 @@ class EkfEstimator:
     loggers: dict = field(default_factory=dict)
     #: the estimate the loop reads (`estimate_port`), once chosen
     estimate: object = None
+    #: with the held estimate: the readers' periods and the horizon checked (s)
+    grid: tuple = None
 
     def estimate_port(self, builder, read_periods, duration: float):
         """The estimate for the loop's readers (the controller, a compensation,
@@ -237,6 +239,7 @@ class EkfEstimator:
         ekf = self.ekf
         port = ekf.get_estimated_state_output_port()
         if all(_on_grid(T, ekf.period, duration) for T in read_periods):
+            self.grid = (tuple(read_periods), float(duration))
             from pydrake.systems.primitives import Demultiplexer
             full = ekf.get_filter_state_output_port()
             split = builder.AddNamedSystem("held_estimate",
@@ -245,6 +248,18 @@ class EkfEstimator:
             port = split.get_output_port(1)
         self.estimate = port
         return port
+
+    def check_duration(self, duration: float) -> None:
+        """Raise `ScenarioError` (one line) when the held estimate was chosen for
+        a shorter run and a reader would leave the filter's grid before
+        ``duration`` s (`estimate_port` checked the scenario's duration)."""
+        if self.grid is None or duration <= self.grid[1]:
+            return
+        if not all(_on_grid(T, self.ekf.period, duration) for T in self.grid[0]):
+            raise ScenarioError(f"duration: {duration:g} s is longer than the {self.grid[1]:g} s "
+                                f"the loop was built for, and its readers leave the filter's "
+                                f"update times before it: build with that duration")
+        self.grid = (self.grid[0], float(duration))
 
     def add_loggers(self, log, period: float) -> None:
         """Log the estimate (the one the loop reads, `estimate_port`), the bias
@@ -299,18 +314,29 @@ class EkfEstimator:
         return np.asarray(gyro_bias, dtype=float) @ np.asarray(gyro_correction).T
 
 
+#: The most reads `_on_grid` checks (a longer run reads the propagated estimate).
+MAX_GRID_READS = 10_000_000
+
+
 def _on_grid(period: float, filter_period: float, duration: float) -> bool:
     """Whether a reader every ``period`` s reads at the filter's update
     times over ``duration`` s: ``period`` a whole multiple ``k`` of
     ``filter_period`` and ``j period == (j k) filter_period`` for every read ``j``
-    (the times Drake gives both periodic events, to the bit)."""
+    (the times Drake gives both periodic events, to the bit), checked in
+    chunks; False beyond `MAX_GRID_READS` reads."""
     if not period > 0:
         return False
     k = round(period / filter_period)
     if k < 1 or k * filter_period != period:
         return False
-    j = np.arange(int(math.ceil(duration / period)) + 2, dtype=float)
-    return bool(np.array_equal(j * period, (j * k) * filter_period))
+    n = int(math.ceil(duration / period)) + 2
+    if n > MAX_GRID_READS:
+        return False
+    for start in range(0, n, 100_000):
+        j = np.arange(start, min(n, start + 100_000), dtype=float)
+        if not np.array_equal(j * period, (j * k) * filter_period):
+            return False
+    return True
 
 
 def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:

@@ -111,6 +111,8 @@ class BacksteppingController(DiscreteTorqueController):
         Most Euler substeps per period before a constraint violation is an error.
     """
 
+    required_inputs = ("state", "reference")
+
     def __init__(self, params: CmdParameters, mode: str, gains, position_gains=None,
                  inner: InnerLoopGains | None = None, rate_hz: float = DEFAULT_RATE_HZ,
                  torque_limit: float = math.inf, rate_at: str = "theta_pr",

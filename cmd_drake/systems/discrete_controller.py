@@ -53,6 +53,9 @@ class DiscreteTorqueController(LeafSystem):
         Wall time (s) of each update so far (module docstring).
     """
 
+    #: input ports an update cannot do without (checked on the first update)
+    required_inputs = ("state",)
+
     def __init__(self, n_w: int, period: float):
         LeafSystem.__init__(self)
         self.n_w = n_w
@@ -87,6 +90,10 @@ class DiscreteTorqueController(LeafSystem):
         """
         readers = self._readers
         if readers is None:
+            for name in self.required_inputs:   # as Eval would: a clear error
+                if not self.GetInputPort(name).HasValue(context):
+                    raise RuntimeError(f"{self.get_name()}: the input port {name!r} is not "
+                                       f"connected")
             readers = self._readers = [OptionalInput(self.get_input_port(i))
                                        for i in range(self.num_input_ports())]
         inputs = [reader.read(context) for reader in readers]

@@ -46,6 +46,8 @@ class TvlqrController(DiscreteTorqueController):
     period, torque_limit, n_w, design.
     """
 
+    required_inputs = ("state", "reference")
+
     def __init__(self, design: TvlqrDesign, torque_limit: float = DEFAULT_TORQUE_LIMIT):
         check_number("torque_limit", torque_limit, positive=True, allow_inf=True)
         DiscreteTorqueController.__init__(self, design.K.shape[1], design.period)

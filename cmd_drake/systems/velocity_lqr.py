@@ -21,6 +21,8 @@ class VelocityLqrController(DiscreteTorqueController):
         Per-wheel saturation (N m).
     """
 
+    required_inputs = ("state", "reference")
+
     def __init__(self, design, torque_limit: float):
         DiscreteTorqueController.__init__(self, design.K.shape[0], design.dt)
         self.design = design
