@@ -233,7 +233,11 @@ class EkfEstimator:
         ``filter_state``, picked by a C++ ``Demultiplexer`` named
         ``held_estimate``): the same numbers without a Python callback per
         read.  Otherwise the ``estimated_state`` output, propagated to the time
-        of each read."""
+        of each read.  The wiring layer (`cmd_drake.diagram.build`) lists the
+        controller's and the logs' periods, 0 for loggers that publish at every
+        step, and with a compensation on the estimate the plant's tick (0 for
+        the continuous plant or when a Meshcat drawing reads the plant);
+        `check_duration` guards a later, longer ``simulate``."""
         if self.estimate is not None:
             return self.estimate
         ekf = self.ekf
