@@ -65,14 +65,20 @@ def _index(text):
 _ADDRESS = re.compile(r"^(tcp|tls)://[^\s/:]+(:\d{1,5})?$|^(tcp|tls)://\[[0-9a-fA-F:]+\](:\d{1,5})?$")
 
 
-def _check_flags(args):
+def check_cluster_flags(args, what: str = "campaign") -> None:
+    """``--scheduler`` a ``tcp://host:port`` address and not given with
+    ``--workers`` (one-line `CampaignError`; ``what`` names what the cluster runs)."""
     if args.scheduler is not None:
         if not _ADDRESS.match(args.scheduler):
             raise CampaignError(f"--scheduler: must be tcp://host:port (e.g. "
                                 f"tcp://127.0.0.1:8786), got {args.scheduler!r}")
         if args.workers is not None:
-            raise CampaignError("--workers: the cluster's workers run the campaign; give "
-                                "--workers or --scheduler, not both")
+            raise CampaignError(f"--workers: the cluster's workers run the {what}; give "
+                                f"--workers or --scheduler, not both")
+
+
+def _check_flags(args):
+    check_cluster_flags(args)
     if args.only is not None:
         for flag, value in (("--scheduler", args.scheduler), ("--workers", args.workers),
                             ("--runs", args.runs)):

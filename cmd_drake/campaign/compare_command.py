@@ -10,7 +10,6 @@ holding another campaign) is one line with exit status 2, before any run.
 
 import sys
 
-from cmd_drake.campaign.spec import CampaignError
 from cmd_drake.validation import positive_int_argument
 
 
@@ -38,17 +37,11 @@ def add_parser(subparsers):
 def run(args) -> int:
     """Run the comparison (module docstring); 0 when every run was recorded."""
     from cmd_drake.campaign import execute
-    from cmd_drake.campaign.command import _ADDRESS, _cpus
+    from cmd_drake.campaign.command import _cpus, check_cluster_flags
     from cmd_drake.campaign.compare import load_comparison, run_comparison
     from cmd_drake.campaign.compare_report import write_outputs
     from cmd_drake.fileio import check_output_dir
-    if args.scheduler is not None:
-        if not _ADDRESS.match(args.scheduler):
-            raise CampaignError(f"--scheduler: must be tcp://host:port (e.g. "
-                                f"tcp://127.0.0.1:8786), got {args.scheduler!r}")
-        if args.workers is not None:
-            raise CampaignError("--workers: the cluster's workers run the comparison; give "
-                                "--workers or --scheduler, not both")
+    check_cluster_flags(args, "comparison")
     comparison = load_comparison(args.spec, runs=args.runs)
     out = check_output_dir(args.out, "--out")
     client = execute.connect(args.scheduler) if args.scheduler is not None else None
