@@ -556,7 +556,7 @@ def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
     seed = scenario.random_seed if seed is None else int(seed)
     simulator = make_simulator(built, RandomGenerator(seed), realtime_rate)
     duration = scenario.duration if duration is None else float(duration)
-    if built.estimation is not None and hasattr(built.estimation, "check_duration"):
+    if built.estimation is not None:
         built.estimation.check_duration(duration)   # the held estimate's grid (one-line error)
     simulator.Initialize()
     if on_initialized is not None:

@@ -125,7 +125,8 @@ class EstimatorConfig(Protocol):
     wiring; ``add_filter(builder, sensors, commanded_torques, params,
     initial_state)`` adds the filter on them and returns an object with
     ``ekf.get_estimated_state_output_port()``, ``estimate_port(builder,
-    read_periods, duration)`` (the estimate the loop's readers take), ``sensors``, ``info``,
+    read_periods, duration)`` (the estimate the loop's readers take),
+    ``check_duration(duration)`` (before a run of that length), ``sensors``, ``info``,
     ``add_loggers(log, period)`` (``log(port, period, name)`` gives a logger) and
     ``collect(context, times)``;
     ``summary(times, states, logs)`` turns those logs into ``summary.json``

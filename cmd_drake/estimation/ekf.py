@@ -139,7 +139,8 @@ class EkfCore:
     gyro bias about p_z; ``P`` (5 x 5, row-major); ``next`` (8): the estimate
     (`estimate`) propagated to the next update time, written by the Drake
     system's update (`cmd_drake.estimation.kernels.ekf_update_held`) for
-    readers at the update times.
+    readers at the update times (`initial_state` and `forget_sample`, with
+    no sample held, write the estimate itself: the same at any time).
 
     Parameters
     ----------
@@ -261,6 +262,7 @@ class EkfCore:
         self.set_calibration(s, e.gyro_correction, e.accelerometer_correction,
                              e.accelerometer_bias, e.b_r)
         s[L.P] = np.diag(self.ekf.initial_covariance_diagonal()).ravel()   # P_0
+        s[L.next] = self.estimate(s)    # no sample held: the same at any time
         return s
 
     def set_calibration(self, s, gyro_correction=None, accelerometer_correction=None,
@@ -291,6 +293,7 @@ class EkfCore:
         s[L.init] = 0
         s[L.t] = -math.inf
         s[L.t_enc] = -math.inf
+        s[L.next] = self.estimate(s)    # no sample held: the same at any time
 
     def diagnostics(self, s) -> list:
         """The `DIAGNOSTICS` counters of ``s``."""

@@ -123,9 +123,7 @@ class CmdEkf(LeafSystem):
         self._torque_port = self.DeclareVectorInputPort("torque_command", n)
         self._errors_port = self.DeclareVectorInputPort("sensor_errors", SensorErrors.SIZE)
         self._seed_port = self.DeclareVectorInputPort("calibration_seed", 1)
-        s0 = core.initial_state(initial_state)
-        _ekf_estimate(s0, 0.0, True, s0[core.layout.next])
-        self._index = self.DeclareDiscreteState(s0)
+        self._index = self.DeclareDiscreteState(core.initial_state(initial_state))
         self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(self.period, 0.0, self._bind_update())
         self._declare_outputs()
@@ -165,29 +163,19 @@ class CmdEkf(LeafSystem):
             "diagnostics", len(DIAGNOSTICS), calc_diagnostics, prerequisites_of_calc=xd)
         self._filter_state_port = self.DeclareStateOutputPort("filter_state", index)
         #: where the logged outputs sit in ``filter_state`` (`EkfEstimator`'s logs)
-        self.filter_state_rows = {"estimated_state_next": np.arange(L.next.start, L.next.stop),
-                                  "bias_estimates": bias, "covariance": cov,
+        self.filter_state_rows = {"bias_estimates": bias, "covariance": cov,
                                   "diagnostics": diag}
-
-    def _hold_next(self, s, t) -> None:
-        # the estimate for the readers at time t (the current one: before any update there)
-        _ekf_estimate(s, t, True, s[self.core.layout.next])
 
     def set_initial_estimate(self, context, initial_state) -> None:
         """Reset the filter in ``context`` to an initial estimate (8) and P_0."""
-        s = self.core.initial_state(initial_state)
-        self._hold_next(s, context.get_time())
-        context.get_mutable_discrete_state(self._index).SetFromVector(s)
+        context.get_mutable_discrete_state(self._index).SetFromVector(
+            self.core.initial_state(initial_state))
 
     def _on_initialize(self, context, discrete_state):
         # Keep whatever estimate the context was given (set_initial_estimate)
         # but forget any held sample; take this run's calibration.
         s = discrete_state.get_mutable_vector(self._index).get_mutable_value()
         self.core.forget_sample(s)
-        self._calibrate(context, s)
-        self._hold_next(s, context.get_time())
-
-    def _calibrate(self, context, s):
         if self.calibration == "given":
             return
         for port in (self._errors_port,) + ((self._seed_port,) if self.calibration == "fitted"

@@ -41,17 +41,15 @@ class OptionalInput:
         call (``reader.read(context)``): the first call replaces it.
     """
 
-    __slots__ = ("port", "default", "read", "_connected")
+    __slots__ = ("port", "default", "read")
 
     def __init__(self, port, default=None):
         self.port = port
         self.default = default
         self.read = self._first_read
-        self._connected = None
 
     def _first_read(self, context):
-        self._connected = bool(self.port.HasValue(context))
-        if self._connected:
+        if self.port.HasValue(context):
             self.read = self.port.Eval
         else:
             default = self.default
@@ -60,7 +58,3 @@ class OptionalInput:
                 return default
             self.read = read_default
         return self.read(context)
-
-    def connected(self) -> bool | None:
-        """Whether the first read found a value (None before the first read)."""
-        return self._connected
