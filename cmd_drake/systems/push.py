@@ -115,8 +115,8 @@ def push_trajectory(pushes, h_p: float):
     tick)."""
     from pydrake.trajectories import PiecewisePolynomial
     validate_pushes(list(pushes))
-    windows = sorted((float(p.time_s) - EDGE_TOL, p.end_s - EDGE_TOL, p.disturbance(h_p))
-                     for p in pushes)
+    windows = sorted(((float(p.time_s) - EDGE_TOL, p.end_s - EDGE_TOL, p.disturbance(h_p))
+                      for p in pushes), key=lambda w: w[0])
     zero = np.zeros(DISTURBANCE_SIZE)
     start = min([0.0] + [w[0] for w in windows]) - 1.0
     breaks, values = [start], [zero]
