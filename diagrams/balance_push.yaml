@@ -30,7 +30,7 @@ reference:
 estimator:
   type: ekf
   rate_hz: 1000.0
-  calibrated: true
+  calibrated: fitted   # the 4.5 procedures on this run's sensors, as a built robot
 pushes:
   - {time_s: 1.0, duration_s: 0.1, force_n: [0.0, 30.0]}          # forward, at the CoM
   - {time_s: 4.0, duration_s: 0.1, force_n: [15.0, 0.0], height_m: 0.15, torque_nm: 0.1}

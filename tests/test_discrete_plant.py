@@ -40,10 +40,10 @@ TOLERANCE = 1e-7
 WHEEL_ANGLES = 1e-5
 #: The full loop (`balance_full.yaml`): largest state difference (the stick-slip
 #: of cogging and friction at rest amplifies the per-tick compensation;
-#: measured 8.5e-4 rad/s in dtheta_p, 3e-5 rad in theta_p, 1e-5 m in y) and
-#: summary difference (measured: final position error 2.134 / 2.124 mm, theta_p
-#: estimate RMS 3.408e-4 / 3.410e-4 rad).
-FULL_LOOP = {"states": 3e-3, "position": 1e-4, "summary": 5e-5}
+#: measured 2.2e-3 in the velocities, 5.4e-5 m in the position) and summary
+#: difference (measured: final position error 0.587 / 0.638 mm): about twice
+#: the measured values.
+FULL_LOOP = {"states": 5e-3, "position": 1e-4, "summary": 1e-4}
 NUMBERS = ("max_abs_theta_p_rad", "max_abs_tau_Nm", "final_position_error_m",
            "rms_position_error_m", "min_clearance_m", "rms_theta_p_estimate_error_rad",
            "final_position_estimate_error_m", "rms_velocity_error_rel")
@@ -62,41 +62,36 @@ def _shared_reference_missing(scenario):
 
 class EveryScenarioTest(unittest.TestCase):
 
-    def test_discrete_plant_agrees_with_the_continuous_plant(self):
-        checked = 0
-        for path in sorted(DIAGRAMS.glob("*.yaml")):
-            scenario = load_scenario(path)
-            with self.subTest(scenario=path.stem):
-                if scenario.controller.period <= 0:      # pfl: a continuous law
-                    with self.assertRaisesRegex(ScenarioError, "plant_mode: discrete needs a "
-                                                "discrete-time controller"):
-                        scenario.replace(plant_mode="discrete")
-                    continue
-                if _shared_reference_missing(scenario):
-                    self.skipTest(f"{scenario.reference.path()} is absent (../shared)")
-                if scenario.actuators is not None and scenario.estimator != "none":
-                    continue                              # the full loop: below
-                a, b = _both(scenario)
-                self.assertEqual(a.states.shape, b.states.shape)
-                np.testing.assert_allclose(b.states, a.states, rtol=0, atol=TOLERANCE)
-                np.testing.assert_allclose(b.wheel_angles, a.wheel_angles, rtol=0,
-                                           atol=WHEEL_ANGLES)
-                np.testing.assert_allclose(b.torques, a.torques, rtol=0, atol=TOLERANCE)
-                if a.estimation is not None:
-                    np.testing.assert_allclose(b.estimation["estimated_state"],
-                                               a.estimation["estimated_state"], rtol=0,
-                                               atol=TOLERANCE)
-                for key in NUMBERS:
-                    if a.summary.get(key) is not None:
-                        self.assertAlmostEqual(b.summary[key], a.summary[key],
-                                               delta=TOLERANCE, msg=key)
-                for key in COUNTS:
-                    if key in a.summary:
-                        self.assertEqual(b.summary[key], a.summary[key], key)
-                self.assertEqual((b.summary["plant_mode"], a.summary["plant_mode"]),
-                                 ("discrete", "continuous"))
-                checked += 1
-        self.assertGreaterEqual(checked, 15)
+    def test_enough_scenarios_compared(self):
+        self.assertGreaterEqual(len(_COMPARED), 15)
+
+    def check_scenario(self, path):
+        scenario = load_scenario(path)
+        if scenario.controller.period <= 0:      # pfl: a continuous law
+            with self.assertRaisesRegex(ScenarioError, "plant_mode: discrete needs a "
+                                        "discrete-time controller"):
+                scenario.replace(plant_mode="discrete")
+            return
+        if _shared_reference_missing(scenario):
+            self.skipTest(f"{scenario.reference.path()} is absent (../shared)")
+        a, b = _both(scenario)
+        self.assertEqual(a.states.shape, b.states.shape)
+        np.testing.assert_allclose(b.states, a.states, rtol=0, atol=TOLERANCE)
+        np.testing.assert_allclose(b.wheel_angles, a.wheel_angles, rtol=0, atol=WHEEL_ANGLES)
+        np.testing.assert_allclose(b.torques, a.torques, rtol=0, atol=TOLERANCE)
+        if a.estimation is not None:
+            np.testing.assert_allclose(b.estimation["estimated_state"],
+                                       a.estimation["estimated_state"], rtol=0,
+                                       atol=TOLERANCE)
+        for key in NUMBERS:
+            if a.summary.get(key) is not None:
+                self.assertAlmostEqual(b.summary[key], a.summary[key], delta=TOLERANCE,
+                                       msg=key)
+        for key in COUNTS:
+            if key in a.summary:
+                self.assertEqual(b.summary[key], a.summary[key], key)
+        self.assertEqual((b.summary["plant_mode"], a.summary["plant_mode"]),
+                         ("discrete", "continuous"))
 
     def test_ground_truth_with_the_motors_inside(self):
         # motors and a compensation fed the true state: evaluated at every
@@ -127,6 +122,22 @@ class EveryScenarioTest(unittest.TestCase):
         built = build(scenario)
         self.assertEqual(set(built.actuators), {"motors", "compensation"})
         self.assertFalse(built.plant.has_compensation)         # fed the estimate: a block
+
+
+def _compared(path):
+    """Whether `EveryScenarioTest` compares the two plants on ``path`` (every
+    scenario but the full loop, which `EveryScenarioTest.test_the_full_loop`
+    compares with its own tolerance)."""
+    scenario = load_scenario(path)
+    return not (scenario.actuators is not None and scenario.estimator != "none")
+
+
+#: The scenarios compared, one test each (test_<name>), so that a parallel
+#: runner spreads them over its workers.
+_COMPARED = [p for p in sorted(DIAGRAMS.glob("*.yaml")) if _compared(p)]
+for _path in _COMPARED:
+    setattr(EveryScenarioTest, f"test_{_path.stem}",
+            lambda self, path=_path: self.check_scenario(path))
 
 
 class DiscretePlantSystemTest(unittest.TestCase):

@@ -1,32 +1,24 @@
-"""The estimation loops give the results they gave before their speed-up
-(issue 9), seed for seed.
+"""The estimation loops give the results they were recorded with, seed for
+seed, on any machine.
 
 `tests/data/pre_issue9_estimation.json` holds, for the cases in `CASES`, the
 summaries and every 10th logged sample of the true state and the estimate
-recorded with commit c459466 (before the sensors' and the filter's arithmetic
-was compiled; ``python -m tests.test_estimation_regression --record``
-rewrites it with the code on the path).  Same seed, same draws: every random
-number comes from the Context's ``RandomSource`` s, so the runs differ only
-by floating-point rounding (compiled arithmetic instead of numpy and Python
-scalars: other operation orders, no BLAS), which the closed loop carries
-along but does not grow.  `TOLERANCE` states how far they may differ.
+(``python -m tests.test_estimation_regression --record [CASE ...]`` rewrites
+the named cases, default all, with the code on the path; CHANGELOG.md says
+when and why each re-recording was made).  Same seed, same draws: every
+random number comes from the Context's ``RandomSource`` s, so two runs differ
+only by floating-point rounding, which the closed loop carries along but does
+not grow, and which the BLAS kernel changes (OpenBLAS picks one per CPU; CI
+runs these tests under ``OPENBLAS_CORETYPE`` Haswell and Sandybridge).
+`TOLERANCE` states how far they may differ; BENCHMARKS.md ("Results on
+other BLAS kernels") has the measured spread.
 
-Re-recorded deliberately for issue 11 item 6 (branch helper-d, on 0da2c84
-plus the calibration commit): the filter's defaults changed (``P_0`` of the
-gyro biases from ``initial_bias_std``, velocity ``Q`` 1e-4) and the EKF
-scenarios run ``calibrated: fitted`` with the reversed rig turns and the
-upright pose, so every
-case's numbers moved (e.g. gap_navigation seed 0 RMS tracking 5.18 ->
-3.69 mm, balance_ekf seed 0 final error 3.4 -> 0.57 mm);
-the record checks the compiled loops against themselves from there on.
-
-Re-recorded deliberately for issue 11's pushes (branch helper-j), the case
-``balance_ekf_faults_seed0`` only: the filter's accelerometer chi-square gate
-and the bias-step detector's persistence (`EkfParameters`) change the fault
-run (18 vibrating accelerometer readings gated, the bias-step reset 0.15 s
-later): final position error 72.3 -> 15.9 mm, RMS lean estimate error
-5.67e-3 -> 4.09e-3 rad (max 0.0200 -> 0.0161), final dead-reckoning error
-0.6 -> 3.5 mm; every other case unchanged (the gate never fires there).
+Two computations were made independent of rounding so that this holds:
+the ``timing: optimize`` durations are taken to the optimum itself
+(`cmd_drake.planning.timing.optimize_segment_times`, Newton polish), not
+only to the descent's tolerance, and the encoders quantise to the nearest
+count (a robot at rest at zero sits mid-count, not on an edge where a
+torque of 1e-16 N m decides the first count).
 """
 
 import dataclasses
@@ -47,19 +39,20 @@ ROOT = Path(__file__).resolve().parents[1]
 DIAGRAMS = ROOT / "diagrams"
 RECORD_FILE = ROOT / "tests" / "data" / "pre_issue9_estimation.json"
 #: Largest absolute difference allowed in any logged state, estimate or
-#: summary number (m, rad, m/s, rad/s, N m), the same loop before and after:
-#: rounding (measured after the change: 2.0e-10 on the full loop, whose
-#: cogging and friction at rest amplify it, 4e-13 elsewhere).
+#: summary number (m, rad, m/s, rad/s, N m): rounding.  Measured across the
+#: OpenBLAS kernels Haswell, Sandybridge, SkylakeX and Prescott (the
+#: largest pairwise difference of any case): 8e-11 on gap_navigation (its
+#: plan's durations), 2e-11 on the full loop (cogging and friction at rest
+#: amplify rounding), 3e-14 elsewhere.
 TOLERANCE = 1e-9
 #: The full loop as `diagrams/balance_full.yaml` runs it (``plant_mode:
 #: discrete``) against the record of the continuous loop: more than rounding,
 #: since the compensation then reads the estimate once per tick instead of at
 #: every integrator stage (tests/test_discrete_plant.py, `FULL_LOOP` there):
-#: largest state difference, and summary numbers.  Estimates 6e-3: since
-#: issue 11 item 6 the velocity estimate follows the encoders more closely
-#: (velocity Q 1e-4), and with the fitted calibration the two loops' vy
-#: estimates differ by up to 4.2e-3 m/s (vx 2.7e-3; the positions 1e-5).
-FULL_DISCRETE = {"states": 3e-3, "estimates": 6e-3, "numbers": 5e-5}
+#: largest state difference, estimate difference and summary numbers, about
+#: twice the measured differences (1.4e-3, 4.2e-3 (vy, m/s), and 5.1e-5 m in
+#: the final position error: 0.587 / 0.638 mm).
+FULL_DISCRETE = {"states": 3e-3, "estimates": 8e-3, "numbers": 1e-4}
 #: Counts (steps, skipped updates, saturated steps) must be equal.
 COUNTS = ("ekf_steps", "ekf_rejected_readings", "ekf_encoder_updates_skipped",
           "ekf_accelerometer_updates_skipped", "ekf_bias_resets", "ekf_encoder_rows_gated",
@@ -145,7 +138,10 @@ def _jsonable(summary):
 
 
 def record(names=None):
-    out = {"commit": None, "cases": {}}
+    """Record ``names`` (default: every case in `RECORDED`) into `RECORD_FILE`,
+    keeping the record of every other case."""
+    out = json.loads(RECORD_FILE.read_text()) if names and RECORD_FILE.is_file() else {}
+    out = {"commit": None, "cases": out.get("cases", {})}
     try:
         import subprocess
         out["commit"] = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "--short", "HEAD"],
@@ -176,20 +172,25 @@ class SameEstimationResultsAsBeforeTest(unittest.TestCase):
     def setUpClass(cls):
         cls.record = json.loads(RECORD_FILE.read_text())["cases"]
 
-    def test_every_case(self):
-        for name, (_, _, recorded, tolerance) in CASES.items():
-            with self.subTest(case=name):
-                old = self.record[recorded or name]
-                summary, states, est = run_case(name)
-                self.assertEqual(states.shape, np.shape(old["states_every_10"]))
-                tol = tolerance or {}
-                for key, value in differences(name, summary, states, est, old).items():
-                    limit = tol.get(key, tol.get("numbers", TOLERANCE))
-                    self.assertLessEqual(value, limit, f"{name}: {key}")
-                for key in COUNTS:
-                    if key in old["summary"]:
-                        self.assertEqual(summary[key], old["summary"][key], f"{name}: {key}")
-                self.assertTrue(all(math.isfinite(v) for v in summary["final_state"]))
+    def check_case(self, name):
+        _, _, recorded, tolerance = CASES[name]
+        old = self.record[recorded or name]
+        summary, states, est = run_case(name)
+        self.assertEqual(states.shape, np.shape(old["states_every_10"]))
+        tol = tolerance or {}
+        for key, value in differences(name, summary, states, est, old).items():
+            limit = tol.get(key, tol.get("numbers", TOLERANCE))
+            self.assertLessEqual(value, limit, f"{name}: {key}")
+        for key in COUNTS:
+            if key in old["summary"]:
+                self.assertEqual(summary[key], old["summary"][key], f"{name}: {key}")
+        self.assertTrue(all(math.isfinite(v) for v in summary["final_state"]))
+
+
+# One test per case (test_<case>), so that a parallel runner spreads them.
+for _name in CASES:
+    setattr(SameEstimationResultsAsBeforeTest, f"test_{_name}",
+            lambda self, name=_name: self.check_case(name))
 
 
 if __name__ == "__main__":

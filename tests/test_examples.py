@@ -45,16 +45,19 @@ class ExamplesTest(unittest.TestCase):
     def test_there_are_examples(self):
         self.assertIn("balance_lqr.py", [p.name for p in EXAMPLES])
 
-    def test_every_example_runs_headless(self):
-        for script in EXAMPLES:
-            with self.subTest(example=script.name), tempfile.TemporaryDirectory() as d:
-                env = _env()
-                p = subprocess.run([sys.executable, str(script), "--smoke", "--out", d],
-                                   capture_output=True, text=True, timeout=300, env=env,
-                                   cwd=d)
-                self.assertEqual(p.returncode, 0, f"{script.name} failed:\n{p.stderr[-3000:]}")
-                self.assertTrue(any(Path(d).iterdir()), f"{script.name} wrote nothing to --out")
+    def _runs_headless(self, script):
+        with tempfile.TemporaryDirectory() as d:
+            p = subprocess.run([sys.executable, str(script), "--smoke", "--out", d],
+                               capture_output=True, text=True, timeout=300, env=_env(), cwd=d)
+            self.assertEqual(p.returncode, 0, f"{script.name} failed:\n{p.stderr[-3000:]}")
+            self.assertTrue(any(Path(d).iterdir()), f"{script.name} wrote nothing to --out")
 
+
+# One test per script (test_runs_headless_<name>), so that a parallel runner
+# spreads them over its workers.
+for _script in EXAMPLES:
+    setattr(ExamplesTest, f"test_runs_headless_{_script.stem}",
+            lambda self, script=_script: self._runs_headless(script))
 
 
 class GapNavigationExampleTest(unittest.TestCase):

@@ -269,6 +269,28 @@ class TestTiming(unittest.TestCase):
         for r in (a, b):
             self.assertAlmostEqual(7 * r.cost / (r.K_t * r.durations.sum()), 1.0, delta=1e-4)
 
+    def test_polished_durations_are_the_optimum_from_any_start(self):
+        # The descent stops where rounding takes it; the Newton polish goes on
+        # to the stationary point itself: the same durations to ~1e-12 from
+        # other starts and descent tolerances, with dJ/dT_j equal for every j
+        # far below the descent's 1e-5 (the descent alone: 1e-4, above).
+        opt = PolynomialOptimization(self.five_waypoints())
+        rng = np.random.default_rng(3)
+        runs = [optimize_segment_times(opt, total_time=4.0)]
+        for tol in (1e-3, 1e-4):
+            start = rng.uniform(0.5, 1.5, len(opt.durations))
+            runs.append(optimize_segment_times(opt, total_time=4.0, durations=start,
+                                               tolerance=tol))
+        for r in runs:
+            self.assertTrue(r.converged)
+            g = opt.cost_gradient(r.solution)
+            self.assertLess(np.max(np.abs(g + r.K_t)) / r.K_t, 1e-9)
+            self.assertLess(rel_err(r.durations, runs[0].durations), 1e-11)
+        unpolished = optimize_segment_times(opt, total_time=4.0, polish=False)
+        self.assertGreater(rel_err(unpolished.durations, runs[0].durations), 1e-9)
+        free = optimize_segment_times(opt, K_t=runs[0].K_t)        # (7.3.16) itself
+        self.assertLess(rel_err(free.durations, runs[0].durations), 1e-9)
+
     def test_bad_timing_input(self):
         opt = PolynomialOptimization(self.five_waypoints())
         for kw, pattern in [({}, "exactly one"), (dict(K_t=1.0, total_time=4.0), "exactly one"),

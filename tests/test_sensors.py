@@ -196,16 +196,30 @@ class TestEncoders(unittest.TestCase):
         counts = readings / step
         np.testing.assert_allclose(counts, np.round(counts), atol=1e-9)
         theta_e = angles - theta_p
-        # floor quantisation: reading <= true < reading + step
-        self.assertTrue(np.all(readings[:, 0] <= theta_e + 1e-12))
-        self.assertTrue(np.all(theta_e < readings[:, 0] + step))
+        # to the nearest count: |reading - true| <= step / 2
+        self.assertTrue(np.all(np.abs(readings[:, 0] - theta_e) <= step / 2 + 1e-12))
         levels = np.unique(np.round(counts[:, 0]))
         self.assertGreaterEqual(len(levels), 10)
         np.testing.assert_array_equal(np.diff(levels), 1.0)
         steps = np.diff(np.unique(readings[:, 0]))
         np.testing.assert_allclose(steps, 2 * math.pi / 8192, rtol=1e-9)
         # reads theta_i - theta_p: wheel 3 is at 0, so -theta_p quantised
-        np.testing.assert_allclose(readings[:, 3], step * math.floor(-theta_p / step))
+        np.testing.assert_allclose(readings[:, 3], step * math.floor(-theta_p / step + 0.5))
+
+    def test_at_rest_at_zero_the_encoders_read_mid_count(self):
+        # A robot at rest at theta_i - theta_p = 0 sits in the middle of a count,
+        # not on its edge: a rounding-sized motion either way reads the same.
+        enc = _suite()
+        step = enc.encoder_step
+        for a in (0.0, 1e-16, -1e-16, 0.49 * step, -0.49 * step):
+            with self.subTest(angle=a):
+                out = _sample_once(enc, {"state": [0] * 8, "wheel_angles": [a, -a, 0.0, 0.0]},
+                                   "encoder_angles")
+                np.testing.assert_array_equal(out, 0.0)
+        out = _sample_once(enc, {"state": [0] * 8, "wheel_angles": [0.51 * step, -0.51 * step,
+                                                                    0.0, 0.0]},
+                           "encoder_angles")
+        np.testing.assert_allclose(out[:2], [step, -step], rtol=1e-12)
 
     def test_counts_override_and_held_between_samples(self):
         enc = _suite(encoders=EncoderParameters(counts_per_rev=100), rate_hz=200.0)
@@ -225,9 +239,11 @@ class TestEncoders(unittest.TestCase):
         rates = np.array([kin.encoder_rates(x[4:]) for x in X])
         from scipy.integrate import cumulative_trapezoid
         theta_e = -X[0, 3] + cumulative_trapezoid(rates, dx=H, axis=0, initial=0.0)
+        # to the nearest count, plus the motion within a held sample (measured
+        # 2e-6 rad; the trapezoidal integral of the logged rates lags by that)
         err = E - theta_e
-        self.assertTrue(np.all(err <= 1e-6))
-        self.assertTrue(np.all(err > -enc.encoder_step - 1e-6))
+        self.assertTrue(np.all(np.abs(err) <= enc.encoder_step / 2 + 1e-5))
+        self.assertGreater(np.max(np.abs(err)), 0.4 * enc.encoder_step)   # quantised
 
     def test_noise_is_drawn_in_the_context(self):
         # the angle noise is the suite's "encoders" noise channels: the same
@@ -247,7 +263,7 @@ class TestEncoders(unittest.TestCase):
                            "encoder_angles")
         step = enc.encoder_step
         np.testing.assert_array_equal(
-            got, step * np.floor((np.array([0.1, 0.2, 0.3, 0.4]) + 1e-2 * n[-4:]) / step))
+            got, step * np.floor((np.array([0.1, 0.2, 0.3, 0.4]) + 1e-2 * n[-4:]) / step + 0.5))
 
     def test_bad_parameters(self):
         with self.assertRaisesRegex(ParameterError, "encoders.counts_per_rev"):

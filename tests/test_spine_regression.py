@@ -37,29 +37,35 @@ class SameStatesAsBeforeTest(unittest.TestCase):
         names = {p.stem for p in (ROOT / "diagrams").glob("*.yaml")}
         self.assertLessEqual(set(RECORD["scenarios"]), names)
 
-    def test_deterministic_scenarios(self):
-        checked = 0
-        for name, old in sorted(RECORD["scenarios"].items()):
-            scenario = load_scenario(ROOT / "diagrams" / f"{name}.yaml")
-            if random_elements(scenario):
-                continue
-            with self.subTest(scenario=name):
-                planned = scenario.reference is not None and scenario.reference.type == "trajectory"
-                if planned and not scenario.reference.path().is_file():
-                    self.skipTest(f"reference file {scenario.reference.path()} is absent (it "
-                                  f"ships in ../shared, not in the repository)")
-                r = run_scenario(scenario, plots=False, replay=False)
-                np.testing.assert_allclose(r.states[::100], old["states_every_100"],
-                                           rtol=0, atol=TOL)
-                np.testing.assert_allclose(r.summary["final_state"], old["final_state"],
-                                           rtol=0, atol=TOL)
-                for key in NUMBERS:
-                    if old.get(key) is not None:
-                        self.assertAlmostEqual(r.summary[key], old[key], delta=TOL, msg=key)
-                for key in ("saturated_steps", "control_steps", "upright"):
-                    self.assertEqual(r.summary[key], old[key], key)
-                checked += 1
-        self.assertGreaterEqual(checked, 11)
+    def test_enough_deterministic_scenarios(self):
+        names = [n for n in RECORD["scenarios"]
+                 if not random_elements(load_scenario(ROOT / "diagrams" / f"{n}.yaml"))]
+        self.assertGreaterEqual(len(names), 11)
+
+    def check_scenario(self, name):
+        old = RECORD["scenarios"][name]
+        scenario = load_scenario(ROOT / "diagrams" / f"{name}.yaml")
+        planned = scenario.reference is not None and scenario.reference.type == "trajectory"
+        if planned and not scenario.reference.path().is_file():
+            self.skipTest(f"reference file {scenario.reference.path()} is absent (it "
+                          f"ships in ../shared, not in the repository)")
+        r = run_scenario(scenario, plots=False, replay=False)
+        np.testing.assert_allclose(r.states[::100], old["states_every_100"], rtol=0, atol=TOL)
+        np.testing.assert_allclose(r.summary["final_state"], old["final_state"], rtol=0,
+                                   atol=TOL)
+        for key in NUMBERS:
+            if old.get(key) is not None:
+                self.assertAlmostEqual(r.summary[key], old[key], delta=TOL, msg=key)
+        for key in ("saturated_steps", "control_steps", "upright"):
+            self.assertEqual(r.summary[key], old[key], key)
+
+
+# One test per recorded deterministic scenario (test_<name>), so that a
+# parallel runner spreads them over its workers.
+for _name in sorted(RECORD["scenarios"]):
+    if not random_elements(load_scenario(ROOT / "diagrams" / f"{_name}.yaml")):
+        setattr(SameStatesAsBeforeTest, f"test_{_name}",
+                lambda self, name=_name: self.check_scenario(name))
 
 
 if __name__ == "__main__":

@@ -299,7 +299,7 @@ def simulate_gyro_swing(distortion, bias, noise_std: float, encoder_step: float,
     """Gyro readings (N, 3) and encoder angles (N, n_w) of a free swing with
     the wheels held (procedure (b)): ``theta_p = pi + A e^(-z w t) cos(w_d t)``
     about the hanging equilibrium, ``Omega = (dtheta_p, 0, 0)``, encoders
-    ``theta_i - theta_p`` quantised to ``encoder_step`` (the wheels' held
+    ``theta_i - theta_p`` to the nearest count of ``encoder_step`` (the wheels' held
     angles ``theta_i`` drawn at random)."""
     dt = 1.0 / float(rate_hz)
     t = np.arange(int(round(duration_s * rate_hz))) * dt
@@ -315,7 +315,7 @@ def simulate_gyro_swing(distortion, bias, noise_std: float, encoder_step: float,
     gyro = omega @ D.T + np.asarray(bias, dtype=float) \
         + noise_std * rng.standard_normal(omega.shape)
     held = rng.uniform(-math.pi, math.pi, n_w)
-    enc = encoder_step * np.floor((held[None, :] - theta_p[:, None]) / encoder_step)
+    enc = encoder_step * np.floor((held[None, :] - theta_p[:, None]) / encoder_step + 0.5)
     return gyro, enc
 
 

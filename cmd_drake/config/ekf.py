@@ -53,8 +53,7 @@ class EkfEstimatorConfig:
         Rate of the sensors and of the filter (Hz), 1 kHz as on the prototype.
     calibrated : {true, "ideal", "fitted", false, "none"}
         What the filter knows of the sensors' errors (`CALIBRATION_MODES`).
-        ``"fitted"`` (what the EKF scenarios, balance_ekf.yaml,
-        balance_full.yaml and gap_navigation.yaml, say): the result of the
+        ``"fitted"`` (the default: what a robot can know): the result of the
         thesis' procedures (4.5) run on the same run's sensor errors at the
         filter's initialization (`cmd_drake.calibration.simulated`): an
         ellipsoid fit of the accelerometer at rest in 200 orientations, its
@@ -64,21 +63,20 @@ class EkfEstimatorConfig:
         matrix from a free swing against the encoders and turns about p_y and
         p_z on a rig, each repeated with the robot reversed on the rig (which
         cancels the rig's tilt), ``b_r`` and the initial ``(b_p, b_q)`` from a
-        2 s standstill average.  ``true`` / ``"ideal"`` (the default of this
-        class, for the filter's own tests and for comparisons): the exact
+        2 s standstill average.  ``true`` / ``"ideal"`` (an idealised mode,
+        opt-in: for the filter's own tests and for comparisons, never a
+        robot's): the exact
         inverse of the simulated sensors' scale and misalignment (gyro and
         accelerometer), the accelerometer's bias and, as ``b_r``, the gyro's
         bias about p_z at the start -- more than any procedure delivers.
         ``false`` / ``"none"``: ``filter``'s corrections as given (identity
         by default) and ``filter.b_r``.  Measured on the 100 sensor seeds of
         ``diagrams/campaigns/gap_seeds.yaml`` (RMS tracking error under 1 cm):
-        ideal 100 %, fitted 100 % (before issue 11 item 6: 90 % / 52 %; the
-        numbers are in `cmd_drake.calibration.simulated` and the README).
-        Why the scenarios say ``fitted`` rather than this default changing:
-        a scenario is what a user runs, and should calibrate as a built
-        robot does; code that builds a filter directly (the filter's tests,
-        `add_ekf_estimator` with no config) keeps the exact corrections, so
-        what it measures is the filter, not the calibration.
+        ideal 100 %, fitted 100 % (the numbers are in
+        `cmd_drake.calibration.simulated` and the estimation guide).  A
+        scenario, a campaign or a filter built in code without this field
+        calibrates as a built robot does (``fitted``); ``ideal`` only where
+        it is written, with the reason beside it.
     initial_estimate : list of 8 float or None
         The filter's initial estimate.  None: the true initial pose
         ``(x, y, phi)`` (the robot starts where it is told it is) with
@@ -108,7 +106,7 @@ class EkfEstimatorConfig:
     type: str = "ekf"
     seed: Optional[int] = field(default=None, metadata={"unit": "— (seed)"})
     rate_hz: float = 1000.0
-    calibrated: Union[bool, str] = True
+    calibrated: Union[bool, str] = "fitted"
     initial_estimate: Optional[List[float]] = field(default=None, metadata={
         "unit": "m, m, rad, rad, m/s, m/s, rad/s, rad/s"})
     filter: EkfParameters = field(default_factory=EkfParameters)

@@ -133,7 +133,7 @@ def sensor_sample_pushed(t, x, theta, tau, d, book, off, first, bias_step, kc, p
             v = (theta[i] - th) + se * noise[off + 12 + i]
         else:
             v = theta[i] - th
-        meas[i] = step * np.floor(v / step)
+        meas[i] = step * np.floor(v / step + 0.5)
     if first:
         w0, w1, w2 = errors[12], errors[13], errors[14]
     else:

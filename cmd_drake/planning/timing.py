@@ -59,8 +59,17 @@ class TimingResult:
 
 def optimize_segment_times(problem: PolynomialOptimization, K_t: float | None = None,
                            total_time: float | None = None, durations=None,
-                           max_iterations: int = 5000, tolerance: float = 1e-5) -> TimingResult:
-    """Gradient descent on (7.3.16) over the closed form.
+                           max_iterations: int = 5000, tolerance: float = 1e-5,
+                           polish: bool = True) -> TimingResult:
+    """Gradient descent on (7.3.16) over the closed form, then Newton steps.
+
+    The descent stops at ``tolerance``; where it stops depends on rounding
+    (another BLAS kernel takes another path to the same optimum).  With
+    ``polish`` (default), Newton steps on the exact gradient (a
+    central-difference Hessian of it, the ``total_time`` constraint kept by
+    a Lagrange row) then take the durations to the optimum itself, to
+    rounding: the result is the same on any machine to ~1e-12 relative,
+    not only to ``tolerance``.
 
     Parameters
     ----------
@@ -75,8 +84,11 @@ def optimize_segment_times(problem: PolynomialOptimization, K_t: float | None = 
         ``total_time`` if given).
     max_iterations : int
     tolerance : float
-        Stop when the largest relative gradient ``|T_j dF/dT_j| / F`` falls
-        below this.
+        Stop the descent when the largest relative gradient
+        ``|T_j dF/dT_j| / F`` falls below this.
+    polish : bool
+        Newton steps from where the descent stopped (`_newton_polish`);
+        ``converged`` then also requires them to converge.
 
     Returns
     -------
@@ -133,6 +145,9 @@ def optimize_segment_times(problem: PolynomialOptimization, K_t: float | None = 
         s, F, grad, sol, g = s_new, F_new, grad_new, sol_new, g_new
         step = min(step * 2.0, 1e3)
     T = durations_of(s)
+    if polish:
+        T, sol, g, polished = _newton_polish(problem, T, K_t, total_time)
+        converged = converged and polished
     if total_time is not None:
         K_t_out = float(-np.dot(g, T) / total_time)
         objective = sol.total_cost + K_t_out * T.sum()
@@ -140,3 +155,58 @@ def optimize_segment_times(problem: PolynomialOptimization, K_t: float | None = 
         K_t_out, objective = float(K_t), F
     return TimingResult(T, sol, sol.total_cost, initial.total_cost, K_t_out, float(objective),
                         it, converged)
+
+
+def _newton_polish(problem: PolynomialOptimization, T: np.ndarray, K_t: float | None,
+                   total_time: float | None, max_steps: int = 12, step_tol: float = 1e-13):
+    """Newton's method on the stationarity of (7.3.16) from ``T``.
+
+    Solves ``H dT + g + K_t = 0`` (``K_t`` given) or the KKT system of
+    ``min J(T) s.t. sum T = total_time``, with ``g = dJ/dT`` exact
+    (`PolynomialOptimization.cost_gradient`) and ``H`` its central
+    difference (relative step 1e-5).  A step that would make a duration
+    non-positive is halved; the iteration ends when the largest step is
+    below ``step_tol`` relative to the durations (it then moves them by
+    rounding only).  Returns ``(T, solution, g, converged)``; on a singular
+    or non-descending Hessian the input durations are returned unchanged
+    (with ``converged = False``).
+    """
+    M = len(T)
+
+    def grad(T):
+        sol = problem.solve_closed_form(T)
+        return sol, problem.cost_gradient(sol)
+
+    sol, g = grad(T)
+    start = (T, sol, g)
+    for _ in range(max_steps):
+        H = np.empty((M, M))
+        for j in range(M):
+            h = 1e-5 * T[j]
+            up, down = T.copy(), T.copy()
+            up[j] += h
+            down[j] -= h
+            H[:, j] = (grad(up)[1] - grad(down)[1]) / (2.0 * h)
+        H = 0.5 * (H + H.T)
+        if total_time is None:
+            A, rhs = H, -(g + K_t)
+        else:
+            A = np.zeros((M + 1, M + 1))
+            A[:M, :M], A[:M, M], A[M, :M] = H, 1.0, 1.0
+            rhs = np.concatenate([-g, [total_time - T.sum()]])
+        try:
+            dT = np.linalg.solve(A, rhs)[:M]
+        except np.linalg.LinAlgError:
+            return (*start, False)
+        if not np.all(np.isfinite(dT)):
+            return (*start, False)
+        scale = 1.0
+        while np.any(T + scale * dT <= 0.0) and scale > 1e-8:
+            scale *= 0.5
+        T = T + scale * dT
+        if total_time is not None:
+            T = T * (total_time / T.sum())
+        sol, g = grad(T)
+        if np.max(np.abs(scale * dT) / T) <= step_tol:
+            return T, sol, g, True
+    return T, sol, g, False

@@ -236,7 +236,7 @@ class SensorModels:
         N, E = self.noise_layout, ERRORS_LAYOUT
         xl = x.tolist()
         th, dphi = xl[3], xl[6]
-        # encoders (4.5.1): theta_i - theta_p (+ noise), quantised, in scalars
+        # encoders (4.5.1): theta_i - theta_p (+ noise), to the nearest count, in scalars
         # (math.floor is exact; numpy for non-finite angles: its NaN)
         step = self.encoder_step
         se = self.encoders.noise_std
@@ -247,9 +247,9 @@ class SensorModels:
             th_list = [v - th for v in th_list]
         try:
             floor = math.floor
-            enc = [step * floor(v / step) for v in th_list]
+            enc = [step * floor(v / step + 0.5) for v in th_list]
         except (ValueError, OverflowError):
-            enc = (step * np.floor(np.array(th_list) / step)).tolist()
+            enc = (step * np.floor(np.array(th_list) / step + 0.5)).tolist()
         # gyroscope (4.5.2): S M^-1 Omega + b + n, random-walk bias
         w0, w1, w2 = noise[N.gyro]
         w3, w4, w5 = noise[N.gyro_walk]

@@ -5,8 +5,10 @@ One parameter set per sensor, each a scenario section
 
 `EncoderParameters` (4.5.1)
     ``theta_ei = theta_i - theta_p + omega_i``, the wheel angle relative to
-    the pendulum body, quantised to ``2 pi / counts_per_rev`` (2048 lines x
-    4 = 8192 counts/rev).
+    the pendulum body, quantised to the nearest count of ``2 pi /
+    counts_per_rev`` (2048 lines x 4 = 8192 counts/rev): the count's edges
+    lie half a count either side of the power-up angle, so a robot at rest
+    there reads 0 whatever rounding-sized motion it makes.
 `GyroscopeParameters` (4.5.2)
     The pendulum's angular velocity in the pendulum frame with scale,
     cross-axis misalignment, a random-walk bias and white noise.

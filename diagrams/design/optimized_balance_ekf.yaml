@@ -36,11 +36,11 @@ reference:
 estimator:
   type: ekf
   rate_hz: 1000.0    # sensors and filter, as on the prototype
-  # true / ideal: the filter knows the sensors' exact errors.  fitted: the 4.5
-  # procedures simulated on this run's sensor errors (ellipsoid fit, tilt aligned
-  # hanging from the wheel axis, gyro swing + turns, standstill biases): theta_p
-  # RMS error 8.8e-4 rad and |y - 1| 11.7 mm (ideal: 3.2e-4 rad, 3.4 mm).
-  calibrated: true
+  # fitted: the 4.5 procedures simulated on this run's sensor errors (ellipsoid
+  # fit, tilt aligned hanging from the wheel axis, gyro swing + turns, standstill
+  # biases), as a built robot calibrates.  (true / ideal, the filter knowing the
+  # sensors' exact errors, is an idealised comparison only.)
+  calibrated: fitted
   initial_estimate: null   # null: the true start pose, theta_p and velocities 0
   filter:
     # Tuned defaults (cmd_drake.estimation.ekf_parameters.EkfParameters documents each);

@@ -1,0 +1,33 @@
+"""pytest's view of the unittest suite (the README's test command).
+
+The tests are plain `unittest.TestCase` s; pytest runs them unchanged, and
+pytest-xdist (``-n auto``) spreads them over the cores.  A class whose
+``setUpClass`` builds an expensive shared fixture (a run, a campaign, a map's
+regions) is kept on one worker (``--dist loadgroup``): spread over two, each
+worker would build the fixture again.  Every other test is distributed on its
+own.
+
+Each worker (and every process a test starts) runs BLAS on one thread: two
+workers on two cores already use them all, and OpenBLAS's idle threads spin
+(``OPENBLAS_NUM_THREADS`` is read when numpy loads, after this file).
+"""
+
+import os
+import unittest
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import pytest
+
+
+def _shares_a_fixture(cls) -> bool:
+    own = getattr(cls, "setUpClass", None)
+    return own is not None and getattr(own, "__func__", None) is not unittest.TestCase.setUpClass.__func__
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        cls = getattr(item, "cls", None)
+        if cls is not None and isinstance(cls, type) and issubclass(cls, unittest.TestCase) \
+                and _shares_a_fixture(cls):
+            item.add_marker(pytest.mark.xdist_group(f"{cls.__module__}.{cls.__qualname__}"))
