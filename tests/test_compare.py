@@ -237,7 +237,8 @@ class TestTinyComparison(unittest.TestCase):
 
 class TestCommittedComparison(unittest.TestCase):
     """The committed measurement (docs/comparison/) is what its ledgers say, and the
-    README's Table 8.1 is the one in docs/comparison/comparison.md (no simulation)."""
+    Table 8.1 of the comparison page (docs/api/guide/comparison.md) is the one in
+    docs/comparison/comparison.md (no simulation)."""
 
     DOCS = ROOT / "docs" / "comparison"
 
@@ -253,7 +254,7 @@ class TestCommittedComparison(unittest.TestCase):
                 path = spec.parent / task.scenario.replace("{controller}", c)
                 self.assertTrue(path.is_file(), path)
 
-    def test_csv_and_readme_follow_the_ledgers(self):
+    def test_csv_and_guide_follow_the_ledgers(self):
         import yaml
 
         from cmd_drake.campaign.compare_report import cell_stats
@@ -278,9 +279,9 @@ class TestCommittedComparison(unittest.TestCase):
                                        msg=f"{folder} {col}")
         md = (self.DOCS / "comparison.md").read_text()
         table = md[md.index("| criterion | ranked by"):].split("\n\n")[0]
-        readme = (ROOT / "README.md").read_text()
+        guide = (ROOT / "docs" / "api" / "guide" / "comparison.md").read_text()
         for line in table.splitlines():
-            self.assertIn(line, readme)
+            self.assertIn(line, guide)
 
 
 if __name__ == "__main__":

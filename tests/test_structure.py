@@ -1,4 +1,4 @@
-"""The layout rules of the README's architecture: one wiring layer
+"""The layout rules of the architecture (docs/api/guide/architecture.md): one wiring layer
 (`cmd_drake.diagram`), LeafSystems only in systems/, configs that neither build
 nor simulate.  (The pure-math layers are checked in test_architecture.py.)"""
 
@@ -65,11 +65,12 @@ class LayoutTest(unittest.TestCase):
                 self.assertNotIn("pydrake.systems.analysis.Simulator", names)
 
 
-class ReadmeArchitectureTest(unittest.TestCase):
-    """The README's architecture table names every room and module of the package."""
+class ArchitectureTableTest(unittest.TestCase):
+    """The architecture page's table (docs/api/guide/architecture.md) names every
+    room and module of the package."""
 
     def test_every_module_is_in_the_table(self):
-        text = (ROOT / "README.md").read_text()
+        text = (ROOT / "docs" / "api" / "guide" / "architecture.md").read_text()
         table = text[text.index("| room | what |"):]
         table = table[:table.index("\n\n")]
         rows = table.splitlines()

@@ -4,8 +4,9 @@ Build (from the repository root; ``pip install -e ".[docs]"`` first)::
 
     python -m sphinx -W --keep-going -E -b html docs/api out/docs
 
-``_ext/cmd_drake_docs.py`` generates the scenario reference, the conventions
-page and one page per room into ``_generated/`` when the build starts.
+The user guide is Markdown (``guide/*.md``, read by MyST); the README is its
+first page.  ``_ext/cmd_drake_docs.py`` generates the scenario reference, the
+README's page and one page per room into ``_generated/`` when the build starts.
 """
 
 import sys
@@ -28,8 +29,15 @@ extensions = [
     "sphinx.ext.mathjax",
     "sphinx.ext.viewcode",
     "sphinx.ext.napoleon",
+    "myst_parser",
     "cmd_drake_docs",
 ]
+
+# The user guide and the README are Markdown (MyST).  A link to a page, or to a
+# heading of one (its GitHub-style anchor, down to ###), is resolved and a broken
+# one is a warning, so a -W build fails on it.
+source_suffix = {".rst": "restructuredtext", ".md": "markdown"}
+myst_heading_anchors = 3
 
 # `name` in a docstring is a cross-reference where one resolves, plain code otherwise
 # (unresolved references are not warnings: nitpicky stays off).

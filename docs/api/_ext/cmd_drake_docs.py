@@ -7,10 +7,13 @@ At ``builder-inited`` it writes, into ``docs/api/_generated/`` (not committed):
   its type, default, unit and description, read from the typed dataclasses
   themselves (`scenario_schema`), so the reference cannot drift from the code
   (the units: ``cmd_drake_units.py`` beside this file);
-- ``conventions.rst``: the README's "Conventions" section (symbols, units,
-  the dynamics), converted from Markdown, so there is one copy;
+- ``readme.md``: the README, its relative links made relative to that folder,
+  so the build resolves (and, with ``-W``, checks) every link the README has;
 - one page per room of the package (`ROOMS`), an ``automodule`` for every
   module found in it, so a new module is documented without editing the docs.
+
+`RepositoryFileLinks` turns a Markdown link to a repository file outside the
+docs into a download of it (a missing file stays a warning).
 
 Run alone (``python docs/api/_ext/cmd_drake_docs.py OUT_DIR``) it writes the
 same files.  `scenario_tables` is what ``tests/test_docstrings.py`` checks for
@@ -20,12 +23,19 @@ coverage.
 import dataclasses
 import inspect
 import math
+import os
 import re
 import sys
 import typing
 from pathlib import Path
 
 from cmd_drake_units import field_unit
+
+try:  # Sphinx is needed only to build; the page generators run without it
+    from sphinx import addnodes
+    from sphinx.transforms import SphinxTransform
+except ImportError:
+    SphinxTransform = object
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -374,7 +384,7 @@ def scenario_reference_rst() -> str:
            "Every field of a scenario YAML file (``diagrams/*.yaml``, loaded by",
            ":func:`cmd_drake.scenario.load_scenario`), generated from the typed dataclasses",
            "when the documentation is built.  Defaults are what a field left out takes.",
-           "Units are SI and radians (README, Conventions).  In the unit column, \u2014 is",
+           "Units are SI and radians (:doc:`../guide/conventions`).  In the unit column, \u2014 is",
            "no unit (a name, a switch, a choice, a file, a seed, an index or a section of",
            "its own); ``1`` a pure number (a count, a probability, a factor); a list has",
            "one unit per entry, in order; the weight of a quadratic cost is per (unit of",
@@ -412,58 +422,70 @@ def _rst_safe(text: str) -> str:
     return text
 
 
-def conventions_rst() -> str:
-    """The README's "Conventions" section as reStructuredText."""
-    readme = (ROOT / "README.md").read_text(encoding="utf-8")
-    start = readme.index("## Conventions")
-    end = readme.index("\n## ", start + 3)
-    body = readme[start:end].splitlines()[1:]
-    out = ["Conventions", "===========", "",
-           "From the README (the one copy): the state, the units, the signs and the",
-           "dynamics every module uses.", ""]
-    i = 0
-    while i < len(body):
-        line = body[i]
-        if line.startswith("|"):
-            rows = []
-            while i < len(body) and body[i].startswith("|"):
-                cells = [c.strip() for c in body[i].strip().strip("|").split("|")]
-                if not all(re.fullmatch(r":?-+:?", c) for c in cells):
-                    rows.append(cells)
-                i += 1
-            out += [".. list-table::", "   :header-rows: 1", ""]
-            for row in rows:
-                out.append(f"   * - {_md_inline(row[0]) or ' '}")
-                out += [f"     - {_md_inline(c) or ' '}" for c in row[1:]]
-            out.append("")
-            continue
-        m = re.match(r"^(#+)\s+(.*)$", line)
-        if m:
-            title = _md_inline(m.group(2))
-            out += [title, "-" * len(title), ""]
-        elif line.startswith("- "):
-            item = [line[2:]]
-            while i + 1 < len(body) and body[i + 1].startswith("  ") and body[i + 1].strip():
-                i += 1
-                item.append(body[i].strip())
-            out += ["- " + _md_inline(" ".join(item)), ""]
-        else:
-            out.append(_md_inline(line))
-        i += 1
-    return "\n".join(out) + "\n"
+#: A Markdown link or image target: ``](target)`` or ``](target "title")``.
+_MD_TARGET = re.compile(r"(\]\()([^)\s]+)((?:\s+\"[^\"]*\")?\))")
 
 
-def _md_inline(text: str) -> str:
-    text = re.sub(r"\*\*(.+?)\*\*", r"**\1**", text)
-    text = re.sub(r"\[([^\]]+)\]\(([^)]+)\)", r"`\1 <\2>`__", text)
-    parts = re.split(r"(`[^`]+`(?!_))", text)
-    out = []
-    for p in parts:
-        if p.startswith("`") and p.endswith("`") and not p.endswith(">`"):
-            out.append("``" + p[1:-1] + "``")
-        else:
-            out.append(re.sub(r"(?<![\\*])\*(?!\*)", r"\\*", p))
-    return "".join(out)
+def _is_relative(target: str) -> bool:
+    return not (target.startswith(("#", "/")) or re.match(r"^[a-zA-Z][\w+.-]*:", target))
+
+
+def markdown_links(text: str):
+    """The relative link and image targets of a Markdown text, in order, without
+    their ``#anchor`` (URLs, ``mailto:`` and in-page ``#`` links left out; code
+    spans and fenced blocks are not links)."""
+    prose = re.sub(r"^```.*?^```", "", text, flags=re.S | re.M)
+    prose = re.sub(r"`[^`\n]*`", "", prose)
+    return [m.group(2).split("#")[0] for m in _MD_TARGET.finditer(prose)
+            if _is_relative(m.group(2)) and m.group(2).split("#")[0]]
+
+
+def readme_md(directory) -> str:
+    """The README as a page of the docs placed in ``directory``: the same text with
+    its relative link and image targets (written from the repository root, as
+    GitHub reads them) made relative to ``directory``, so that Sphinx resolves,
+    and checks, every one of them."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    directory = Path(directory).resolve()
+
+    def move(m):
+        target = m.group(2)
+        if not _is_relative(target):
+            return m.group(0)
+        path, _, anchor = target.partition("#")
+        moved = Path(os.path.relpath(ROOT / path, directory)).as_posix()
+        return m.group(1) + moved + ("#" + anchor if anchor else "") + m.group(3)
+
+    return _MD_TARGET.sub(move, text)
+
+
+class RepositoryFileLinks(SphinxTransform):
+    """A Markdown link to a file of the repository outside the docs (``LICENSE``,
+    ``benchmarks/BENCHMARKS.md``) becomes a download of that file.  MyST makes
+    one of a file that is not a page already, except of a Markdown file, which
+    it takes for a page of the docs that does not exist.  A link to a file that
+    does not exist is left alone, so MyST warns about it and a ``-W`` build
+    fails."""
+
+    default_priority = 400
+
+    def apply(self, **kwargs):
+        srcdir = Path(self.env.srcdir).resolve()
+        for node in list(self.document.findall(addnodes.pending_xref)):
+            target = node.get("reftarget") or ""
+            if (node.get("reftype") != "myst" or node.get("refdomain") != "doc"
+                    or target in self.env.found_docs or not Path(target).is_absolute()):
+                continue
+            files = [Path(target + s) for s in self.config.source_suffix]
+            found = [f for f in files if f.is_file()]
+            if not found or srcdir in found[0].resolve().parents:
+                continue
+            here = Path(self.env.doc2path(self.env.docname)).parent
+            download = addnodes.download_reference(
+                "", "", *node.children, refdomain=None, reftype="myst", refexplicit=True,
+                refdoc=self.env.docname,
+                reftarget=Path(os.path.relpath(found[0], here)).as_posix())
+            node.replace_self(download)
 
 
 def _module_name(path: Path) -> str:
@@ -493,14 +515,22 @@ def room_rst(room: str) -> str:
     return "\n".join(out) + "\n"
 
 
+def generated_pages() -> list:
+    """The file names `write_pages` writes (into ``docs/api/_generated/``)."""
+    return ["readme.md", "scenario_reference.rst"] + [f"{room}.rst" for room in ROOMS]
+
+
 def write_pages(directory) -> list:
     """Write every generated page into ``directory``; return the paths written."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    pages = {"scenario_reference.rst": scenario_reference_rst(),
-             "conventions.rst": conventions_rst()}
+    pages = {"readme.md": readme_md(directory), "scenario_reference.rst": scenario_reference_rst()}
     for room in ROOMS:
         pages[f"{room}.rst"] = room_rst(room)
+    assert list(pages) == generated_pages()
+    for stale in directory.iterdir():   # a page no longer generated would be an orphan
+        if stale.suffix in (".rst", ".md") and stale.name not in pages:
+            stale.unlink()
     written = []
     for name, text in pages.items():
         path = directory / name
@@ -551,6 +581,7 @@ def _process_docstring(app, what, name, obj, options, lines):
 def setup(app):
     """The Sphinx extension's entry point."""
     app.connect("builder-inited", _builder_inited)
+    app.add_transform(RepositoryFileLinks)
     # before napoleon (priority 500) turns the sections into reStructuredText
     app.connect("autodoc-process-docstring", _process_docstring, priority=400)
     return {"version": "1", "parallel_read_safe": True}
