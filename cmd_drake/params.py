@@ -16,7 +16,7 @@ Symbols follow the thesis:
 ``m_p``      pendulum (body) mass, without wheels (kg)
 ``m_w``      mass of one wheel (kg)
 ``h_p``      height of the pendulum CoM above the wheel axis (m)
-``I_pb*``    pendulum inertias about its CoM (kg m^2), see README on item 5
+``I_pb*``    pendulum inertias about its CoM (kg m^2), see the conventions' item 5
 ``I_wx``     wheel inertia about its rotation axis (kg m^2)
 ``I_wyz``    wheel inertia about a diameter (kg m^2)
 ``k_vw``     viscous friction body-to-wheel joint (N m s/rad)
@@ -126,7 +126,7 @@ class CmdParameters(TypedYaml):
     then only rank 7 controllable (Section 3.2.2).
 
     Modelling options (where the thesis text and the author's code differ;
-    the defaults follow the code, see README "Conventions"):
+    the defaults follow the code, see docs/api/guide/conventions.md):
 
     ``roller_self_friction``
         False (code, Appendix A.3): the roller's own viscous term

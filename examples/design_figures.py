@@ -6,7 +6,7 @@
     python examples/design_figures.py --smoke --out /tmp/d  # coarse grids (tests)
 
 The same as ``cmd-drake design report [--params FILE] --out DIR``; the numbers
-against the thesis: README "Design analysis (thesis 3.3)".
+against the thesis: docs/api/guide/design.md.
 """
 
 import argparse

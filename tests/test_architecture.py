@@ -1,4 +1,4 @@
-"""The layering rule of README "Architecture": parameters -> model (pure math) ->
+"""The layering rule of docs/api/guide/architecture.md: parameters -> model (pure math) ->
 Drake systems -> one wiring layer -> runs.
 
 The pure-math layers never import the systems, visualisation or wiring layers

@@ -174,7 +174,7 @@ class TestErrors(unittest.TestCase):
 
 
 class TestCalibrationInAScenario(unittest.TestCase):
-    """The README's recipe: a YAML written by 'calibrate' named in a scenario's
+    """The recipe of docs/api/guide/estimation.md: a YAML written by 'calibrate' named in a scenario's
     estimator section is what the simulated sensor and the filter use."""
 
     def test_scenario_with_the_written_accelerometer_calibration(self):

@@ -3,7 +3,7 @@ acceleration sets, power, CoM height.  Pure math, no Simulator.
 
 Thesis numbers are checked with a stated tolerance where we reproduce them;
 where we do not, the test pins our number and the docstring gives the reason
-(README "Design analysis (thesis 3.3)")."""
+(docs/api/guide/design.md)."""
 
 import math
 import unittest
@@ -154,7 +154,7 @@ class PowerTest(unittest.TestCase):
         self.assertAlmostEqual(py[0], py[1], places=9)
 
     def test_thesis_optima_with_a_tenth_of_k_vr(self):
-        """Hypothesis (README): the thesis' Figs 3.7 used k_vr ten times smaller
+        """Hypothesis (docs/api/guide/design.md): the thesis' Figs 3.7 used k_vr ten times smaller
         than the author's code.  One parameter then gives all three numbers:
         74 deg and 65 deg (tolerance 1 deg), equal power at 56 deg (ours 54.7,
         tolerance 2 deg), and Fig 3.7a's ~3 W scale."""

@@ -56,7 +56,7 @@ class MarginTest(unittest.TestCase):
                                    places=12)
             self.assertGreater(peak, 0.05)   # the plan needs real torque
             self.assertLess(rec["runs"][0]["rms_position_error_m"], 0.01)
-        # the prototype keeps 47 % of its 0.1845 N m (README "Design analysis")
+        # the prototype keeps 47 % of its 0.1845 N m (docs/api/guide/design.md)
         self.assertAlmostEqual(margins[PROTO], 0.468, delta=0.01)
         self.assertLess(margins[WEAK], margins[PROTO])
         self.assertLess(margins[TINY], 0.0)  # 0.05 N m cannot deliver the plan's ~0.09 N m

@@ -17,7 +17,7 @@ class BeatPrototypeTest(unittest.TestCase):
 
     def test_stated_margins(self):
         """+8.1 % acceleration-set volume, +8.2 % yaw authority, cruise power no
-        higher than the prototype's (0.5 m/s along b_x): README "Design analysis"."""
+        higher than the prototype's (0.5 m/s along b_x): docs/api/guide/design.md."""
         spec = O.DesignSpec.load(DESIGN / "beat_prototype.yaml")
         P = CmdParameters.load(DESIGN / "beat_prototype_params.yaml")
         tau = load_motors()[0].torque_limit(spec.current_limit)

@@ -218,7 +218,7 @@ class ThesisNumbersTest(unittest.TestCase):
         # then 10, 6 and 4 to depth 23) and 288 torque rows, 498 in all (504 before
         # pruning, determined at t* = 35 at tolerance 1e-9).  Every output row up to
         # depth n_c is needed: c_{i-1} moves x_i, so no other row bounds it.  The
-        # thesis' 65 could not be matched by any variant tried (README).
+        # thesis' 65 could not be matched by any variant tried (docs/api/guide/control.md).
         self.assertEqual(d.mas_output_rows, 210)
         self.assertEqual(d.mas.G.shape[0], 498)
         individual = int(np.sum((d.mas.kind == 1) & (d.mas.step > 0)))
@@ -379,7 +379,7 @@ class ConfigTest(unittest.TestCase):
         self.assertEqual((s.ni, s.cinf_weight, s.mas_tolerance), (3, 1e-12, 1e-9))
         self.assertEqual(s.slack_weights, (1e4, 1e-5, 1e-5, 1e-5))
         self.assertEqual(s.shared_slack_weights, (1e5, 1e5, 1e2, 1e2))
-        # Ours, not the thesis' (README "Output constraints"):
+        # Ours, not the thesis' (docs/api/guide/control.md, "Output constraints"):
         self.assertEqual((s.hard_first, s.output_margins), (True, (0.01, 0.01, 0.02, 0.0)))
         exp = MpcControllerConfig(preset="thesis_experimental").settings()
         self.assertEqual((exp.torque_limit, exp.nr, exp.R), (0.08, 12, 0.5))

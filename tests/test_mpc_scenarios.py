@@ -100,7 +100,7 @@ class CommonTest(unittest.TestCase):
         # The limits are reached (theta_p 0.294 rad against its 0.29 rad planning
         # limit, vy 0.99 m/s) and never exceeded (assert_within_limits): the
         # author's controller (hard_first off, no margins) exceeded them by 2.4 % and
-        # 4.6 % here (README).
+        # 4.6 % here (docs/api/guide/results.md).
         self.assertGreater(np.max(np.abs(x[:, 3])), 0.28)
         self.assertGreater(np.max(np.abs(x[:, 5])), 0.98)
 
@@ -138,7 +138,7 @@ class CommonTest(unittest.TestCase):
     def test_figure_of_eight_n_c_10(self):
         # Figs 6.12-6.13, n_c = 10: a lag in y; the thesis prints no number.  Ours:
         # peak theta_p 0.160 rad, RMS error over the lap 0.119 m (n_c = 28: 0.216 rad,
-        # 0.034 m; README).
+        # 0.034 m; docs/api/guide/results.md).
         r = Runs.get("mpc_figure8")
         self.assert_within_limits(r)
         ref = load_scenario(DIAGRAMS / "mpc_figure8.yaml").reference
@@ -171,7 +171,7 @@ class CommonTest(unittest.TestCase):
         # thesis' softened QP (near-free vy slacks) rode vy 1.5 % over the limit
         # (0.56-1.155 s; n_r = 35: 3.5 %).  Not a recovery: the state is within
         # the limits, so the softened QP prices its slacks (PRICED_SLACK_SCALE)
-        # and the vy margin covers the 3-step model error (README "The ramp at
+        # and the vy margin covers the 3-step model error (docs/api/guide/control.md, "The ramp at
         # n_c = n_r = 25").  The first 2 s hold every step where it went over.
         r = Runs.get("mpc_ramp", "controller.nc=25", "controller.nr=25", duration=2.0)
         self.assert_within_limits(r)
@@ -216,7 +216,7 @@ class CommonTest(unittest.TestCase):
         # measured errors (`ESTIMATE_MARGINS`); the estimate's error stays within
         # the latter after the filter's first 0.2 s (outside the recovery window):
         # without them, the y step exceeded vy by 4.6 %, the x step by 0.7 %, the
-        # infeasible start by 0.3 % (README).
+        # infeasible start by 0.3 % (docs/api/guide/results.md).
         margins = np.asarray(ESTIMATE_MARGINS["ekf"])
         # The stop from vy = 1 m/s (2 s): outputs violated at 0.07 and 0.14 s only.
         vy1 = ("initial_state=[0,0,0,0,0,1.0,0,0]",)

@@ -9,7 +9,7 @@ reading (measured below: 0.4 rad off); now its pitch test must hold for
 0.15 s without a break, so a push is at most one late reset, after the
 reading is clean again.  Measured on 200 runs of
 diagrams/campaigns/balance_robustness.yaml: 62 -> 147 succeed, 27 -> 0 fall
-(README "Campaigns").
+(docs/api/guide/campaigns.md).
 """
 
 import dataclasses

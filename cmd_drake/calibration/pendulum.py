@@ -63,7 +63,7 @@ decaying to 0.02 rad; defaults ``h_cm = 0.07``, ``m_p = 2.64`` kg,
   pendulum experiment"; with ``h_cm = 0.072`` m the fit gives 0.0306).  This
   strongly suggests that the author's ``I_pbx`` is the inertia *about the
   wheel axis*, and that the model (code and Appendix A.3) adds ``m_p h_p^2``
-  a second time (README item 5 is the same double count); the CoM
+  a second time (item 5 of docs/api/guide/conventions.md is the same double count); the CoM
   inertia consistent with this log is ``I - m_p h_p^2 = 0.0105 kg m^2``
   (``com_inertia_kgm2``).  No model file is changed here.
 * Gyro scale about p: 1.038 against the mean encoder (1.024 to 1.045

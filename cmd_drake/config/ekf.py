@@ -73,7 +73,7 @@ class EkfEstimatorConfig:
         by default) and ``filter.b_r``.  Measured on the 100 sensor seeds of
         ``diagrams/campaigns/gap_seeds.yaml`` (RMS tracking error under 1 cm):
         ideal 100 %, fitted 100 % (before issue 11 item 6: 90 % / 52 %; the
-        numbers are in `cmd_drake.calibration.simulated` and the README).
+        numbers are in `cmd_drake.calibration.simulated` and docs/api/guide/estimation.md).
         Why the scenarios say ``fitted`` rather than this default changing:
         a scenario is what a user runs, and should calibrate as a built
         robot does; code that builds a filter directly (the filter's tests,

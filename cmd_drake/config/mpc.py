@@ -62,7 +62,7 @@ FORMULATIONS = ("pseudo_reference", "c_inf")
 #: 1e-5), shared (1e5, 1e5, 1e2, 1e2).  ``thesis_experimental``: the same with
 #: |tau| <= 0.08 N m, n_r = 12, R = 0.5 I (the thesis' experimental figure of
 #: eight also raised n_c to 12; set ``nc: 12`` for that).  Both add two things
-#: that are ours, not the author's (README, "Output constraints"): ``hard_first``
+#: that are ours, not the author's (docs/api/guide/control.md, "Output constraints"): ``hard_first``
 #: (the slacks held at zero unless that QP is infeasible) and ``output_margins``
 #: (0.01 rad, 0.01, 0.02 m/s, 0: the planned limits tightened by the measured
 #: error of the linear prediction on the nonlinear plant; vy: its 3-step error,
@@ -94,7 +94,7 @@ PRESETS["thesis_experimental"] = dict(PRESETS["thesis_simulation"], torque_limit
 #: ``output_margins`` when the controller is closed on that estimator and the
 #: scenario leaves ``estimate_margins`` out: the largest ``|x_hat - x|`` of each
 #: output after the filter's first 0.2 s, measured over the six MPC scenarios
-#: closed on the EKF (seeds 0-2, README "Output constraints": 3.1 mrad, 0.026,
+#: closed on the EKF (seeds 0-2, docs/api/guide/control.md: 3.1 mrad, 0.026,
 #: 0.043 m/s, 0.067 rad/s), rounded up (theta_p to 1 mrad, the rest to 0.01).
 #: The true state (``none``) has no estimate error.
 ESTIMATE_MARGINS = {"none": (0.0, 0.0, 0.0, 0.0), "ekf": (0.004, 0.03, 0.05, 0.07)}

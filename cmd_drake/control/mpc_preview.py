@@ -147,8 +147,8 @@ class PreviewMpcSettings:
     output_margins : 4 numbers (theta_p, vx, vy, dphi) by which the predicted
         outputs' limits are tightened (not in the thesis; 0 is the author's):
         the linear prediction model's error on the nonlinear plant, measured,
-        so that the plant stays within ``output_limits`` (README, "Output
-        constraints").
+        so that the plant stays within ``output_limits`` (docs/api/guide/control.md,
+        "Output constraints").
     """
 
     Q: Tuple[float, ...] = (1.0, 1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.01)
@@ -368,7 +368,7 @@ class PreviewMpcDesign:
 
 #: ``hard_first``: the factor on every slack weight of the softened QP solved
 #: when the hard one is infeasible but the state is within the true output
-#: limits (no recovery to make; README, "The ramp at n_c = n_r = 25"): the
+#: limits (no recovery to make; docs/api/guide/control.md, "The ramp at n_c = n_r = 25"): the
 #: violation is then priced near-hard instead of near-free.
 PRICED_SLACK_SCALE = 1e4
 

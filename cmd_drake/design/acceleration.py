@@ -6,7 +6,7 @@ torque to ``dvx``, row 1 to ``dvy`` (3.3.1).  The thesis' layouts: three wheels
 evenly spaced with the middle one under the CoM, ``l = (-d, 0, d)``, and the
 prototype's four positions; roller angles ``alpha = a * signs``.
 
-Definitions (the thesis does not state them; README "Design analysis"):
+Definitions (the thesis does not state them; docs/api/guide/design.md):
 
 * the *total* acceleration of a layout along ``b_x`` is ``sum_i |(M^-1 B)_0i|``,
   the ``dvx`` reached when every wheel applies a unit torque of the sign that

@@ -8,8 +8,8 @@ dissipation plus the motors' copper losses:
     P(v) = -v^T F v  +  sum_i R (B^+ F v)_i^2 / K_t^2          (3.3.6) + (3.3.7)
 
 ``F`` is the model's friction: by default the author's code's (no roller
-self-friction, README "Where the thesis text and the author's code disagree",
-item 1); ``roller_self_friction=True`` in the parameters gives the text's.
+self-friction, docs/api/guide/conventions.md, "Where the thesis text and the
+author's code disagree", item 1); ``roller_self_friction=True`` in the parameters gives the text's.
 
 Definitions used by `design report` (the thesis does not state them):
 

@@ -1,9 +1,9 @@
 """The numbers of thesis 3.3 in one dictionary (``design.json``).
 
-Every key is defined in README "Design analysis (thesis 3.3)"; ``thesis``
+Every key is defined in docs/api/guide/design.md; ``thesis``
 holds the printed value next to ours, and ``friction`` names the friction
-variant the power numbers use (README "Where the thesis text and the author's
-code disagree", item 1).
+variant the power numbers use (docs/api/guide/conventions.md,
+"Where the thesis text and the author's code disagree", item 1).
 """
 
 import math
@@ -65,7 +65,7 @@ def design_summary(base=None) -> dict:
     out["pendulum_inertia"] = base.pendulum_inertia
     out["three_wheel_l"] = [-_acc.THREE_WHEEL_D, 0.0, _acc.THREE_WHEEL_D]
     # Sensitivity: one tenth of the code's roller friction k_vr reproduces the
-    # thesis' power optima (README "Design analysis"); reported, not the default.
+    # thesis' power optima (docs/api/guide/design.md); reported, not the default.
     low = base.replace(k_vr=base.k_vr / 10.0)
     out["power_with_k_vr_over_10"] = {
         "k_vr": low.k_vr,

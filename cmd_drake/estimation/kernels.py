@@ -7,7 +7,7 @@ measure in `cmd_drake.estimation.sensor_kinematics` and
 kernels replaced, kept as the definition the tests compare them with).  The
 LeafSystems (`SensorSuite`, `CmdEkf`) call one kernel per event; `EkfCore.step`
 calls the same kernel.  Compiled once with ``@njit(cache=True)`` (machine code
-cached in ``__pycache__``, README "Benchmarks").
+cached in ``__pycache__``, docs/api/guide/simulation.md).
 
 Same floating-point operations in the same order as the Python they replaced,
 except the small matrix products and the Cholesky solve of the filter's update

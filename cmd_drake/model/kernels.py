@@ -3,7 +3,7 @@
 `CmdModel` keeps the readable, scalar-generic equations; these kernels are
 the float arithmetic it runs per call, compiled once with ``@njit(cache=True)``
 (the machine code is cached next to this file in ``__pycache__``, so only the
-first use on a machine compiles: README "Benchmarks").  They take the model's
+first use on a machine compiles: docs/api/guide/simulation.md).  They take the model's
 constants packed into one float array (`CmdModel.kernel_constants`) and plain
 float arrays, and perform the same floating-point operations in the same order
 as the Python code they replace (a test compares the bits of `dv_scalar`).

@@ -1,6 +1,6 @@
 """Inverse and forward kinematics of the CMD (thesis 3.1, the rows of Phi in 3.2.18).
 
-Conventions (README "Conventions"):
+Conventions (docs/api/guide/conventions.md):
 
 * body-frame velocity ``v = (vx, vy, dphi, dtheta_p)``, with
   ``(vx, vy) = R(phi)^T (dx, dy)``;

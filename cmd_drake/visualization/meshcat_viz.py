@@ -19,8 +19,8 @@ Scene tree (under ``prefix``, default ``"cmd"``)
     The pendulum: origin on the wheel axis (height ``r_w``), rotation
     ``R_x(theta_p)``.  A point ``(0, 0, h)`` of the body is then at
     ``(0, -h sin theta_p, h cos theta_p)`` in b, so a positive ``theta_p``
-    moves the CoM toward body -y, as in the model (`CmdModel`, README
-    "Conventions").  Children: the body box, the axle, a strut and a CoM
+    moves the CoM toward body -y, as in the model (`CmdModel`,
+    docs/api/guide/conventions.md).  Children: the body box, the axle, a strut and a CoM
     marker (a disk through the box at height ``h_p``).
 ``yaw/wheel_i``
     Wheel i at ``(l_i, 0, r_w)`` in b, rotated by its wheel angle

@@ -4,7 +4,7 @@ Every function renders off-screen (the Agg canvas; no window ever opens),
 writes a PNG atomically (a temporary file in the same directory, then
 ``os.replace``), creates missing parent directories and returns the path.
 
-State order (README "Conventions"): ``x = [x, y, phi, theta_p, vx, vy, dphi,
+State order (docs/api/guide/conventions.md): ``x = [x, y, phi, theta_p, vx, vy, dphi,
 dtheta_p]`` with ``(vx, vy)`` in the body (yaw) frame (3.2.34).
 """
 
