@@ -73,7 +73,7 @@ class EkfEstimatorConfig:
         by default) and ``filter.b_r``.  Measured on the 100 sensor seeds of
         ``diagrams/campaigns/gap_seeds.yaml`` (RMS tracking error under 1 cm):
         ideal 100 %, fitted 100 % (the numbers are in
-        `cmd_drake.calibration.simulated` and the estimation guide).  A
+        `cmd_drake.calibration.simulated` and docs/api/guide/estimation.md).  A
         scenario, a campaign or a filter built in code without this field
         calibrates as a built robot does (``fitted``); ``ideal`` only where
         it is written, with the reason beside it.
