@@ -18,7 +18,8 @@ Subcommands::
     cmd-drake compare SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS]
 
 Every user error (bad or missing scenario file, unknown controller, missing
-field, invalid parameter, bad option, an output location that cannot be
+field, invalid parameter, a run too long to finish or to hold in memory, bad
+option, an output location that cannot be
 written) exits with status 2 and one line ``cmd-drake: error: ...`` on
 stderr, without a traceback and without writing anything.  Ctrl-C (SIGINT)
 exits with status 130 and the one line ``cmd-drake: interrupted``, also
@@ -509,6 +510,8 @@ def main(argv=None) -> int:
             return _interrupted()
         if isinstance(e, CmdError):
             return _fail(e)
+        if isinstance(e, MemoryError):  # not foreseen by the checks (a huge grid or table)
+            return _fail(f"out of memory ({' '.join(str(e).split()) or 'MemoryError'})")
         if isinstance(e, OSError):  # not foreseen by the checks (e.g. a disk that fills up)
             return _fail(f"{e.filename}: {e.strerror or e}" if e.filename else
                          (e.strerror or f"{type(e).__name__}: {e}"))

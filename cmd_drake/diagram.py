@@ -74,6 +74,7 @@ class BuiltDiagram:
     visualizer: object = None
     estimation: object = None  # the estimator's wiring (EkfEstimator) when there is one
     actuators: dict = None  # {"motors": WheelMotors, "compensation": ...} with actuators:
+    logs: object = None  # the run's `cmd_drake.signal_logs.LogBook`
 
     @property
     def period(self) -> float:
@@ -469,7 +470,7 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
                         wheel_angle_logger=wheel_logger, torque_logger=torque_logger,
                         reference_logger=reference_logger, controller_info=info,
                         controller_loggers=controller_loggers, visualizer=visualizer,
-                        estimation=estimation, actuators=actuators)
+                        estimation=estimation, actuators=actuators, logs=log)
 
 
 # ----------------------------------------------------------------------------
@@ -549,6 +550,13 @@ def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
     on_initialized : callable, optional
         Called with the simulator after ``Initialize`` (e.g. to start a
         Meshcat recording).
+
+    Raises
+    ------
+    ScenarioError
+        Before the simulator starts, naming ``duration``: the logs of a run
+        that long would not fit in the memory available
+        (`cmd_drake.signal_logs.LogBook.check_memory`).
     """
     from pydrake.common import RandomGenerator
 
@@ -558,6 +566,8 @@ def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
     duration = scenario.duration if duration is None else float(duration)
     if built.estimation is not None:
         built.estimation.check_duration(duration)   # the held estimate's grid (one-line error)
+    if built.logs is not None:
+        built.logs.check_memory(duration)   # before anything is allocated (one-line error)
     simulator.Initialize()
     if on_initialized is not None:
         on_initialized(simulator)

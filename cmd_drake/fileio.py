@@ -1,4 +1,8 @@
-"""Writing output files atomically.
+"""Reading input text files with one-line errors; writing output files atomically.
+
+`read_text` reads a text input (a scenario, a parameter or spec YAML, a
+``.trj``, a map) or raises the caller's one-line error naming the file: no
+such file, a directory, unreadable, binary data (a NUL byte) or not UTF-8.
 
 A file is written to a temporary file in the same directory, which then
 replaces the target with ``os.replace`` (atomic on POSIX and Windows), so a
@@ -25,6 +29,29 @@ from cmd_drake.errors import CmdError
 
 class OutputPathError(CmdError, OSError):
     """An output cannot be written where it was asked for (one-line message)."""
+
+
+def read_text(path, what: str = "file", fmt: str = "text", error=CmdError) -> str:
+    """The UTF-8 text of the file ``path``, else ``error`` (an exception class)
+    with one line ``<path>: <reason>``: ``no such file``, ``is a directory,
+    not a <what>``, ``cannot read (...)``, ``not a <fmt> text file (binary
+    data)`` (a NUL byte) or ``not a UTF-8 text file (byte N)``."""
+    source = str(path)
+    path = Path(path)
+    if _is_dir(path):
+        raise error(f"{source}: is a directory, not a {what}")
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise error(f"{source}: no such file") from None
+    except OSError as e:
+        raise error(f"{source}: cannot read ({_reason(e)})") from None
+    if b"\0" in data:
+        raise error(f"{source}: not a {fmt} text file (binary data)")
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise error(f"{source}: not a UTF-8 text file (byte {e.start})") from None
 
 
 def _label(what) -> str:

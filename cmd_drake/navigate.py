@@ -64,6 +64,8 @@ def navigation_scenario(map_file, start, goal, estimator: str = "ekf", v_max: fl
     params = params if params is not None else CmdParameters.prototype()
     if not (math.isfinite(v_max) and v_max > 0):
         raise ScenarioError(f"--v-max: must be a positive number, got {v_max!r}")
+    from cmd_drake.planning.gcs import check_separation
+    check_separation(start, goal, "--start", "--goal")   # before the regions are computed
     reference = MapPlanReference(map=str(map_file), start=list(start), goal=list(goal),
                                  v_max=v_max, regions_dir=regions_dir)
     reference.validate()

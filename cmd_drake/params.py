@@ -54,6 +54,25 @@ def _prototype_h_p(h_cm: float, n_w: int = 4) -> float:
     return n_w * _PROTOTYPE_WHEEL_MASS * h_cm / m_p + h_cm
 
 
+#: The range of the robot's dimensional parameters (SI units): every scalar and
+#: every entry of ``l`` at most `MAX_MAGNITUDE` in size, every positive-only
+#: one (radii, masses, inertias, ``g``, the motor data) at least `MIN_POSITIVE`,
+#: so that the model's products and inverses (``m_p h_p^2``, ``1 / r_w``, the
+#: inverse mass matrix, the linearisation) stay finite in double precision.
+MAX_MAGNITUDE = 1e6
+MIN_POSITIVE = 1e-9
+
+
+def _check_range(name, value, positive) -> None:
+    """`MAX_MAGNITUDE` / `MIN_POSITIVE` for one checked number (one line naming ``name``)."""
+    if abs(value) > MAX_MAGNITUDE:
+        raise ParameterError(f"{name}: must be at most {MAX_MAGNITUDE:g} in size (SI units; "
+                             f"larger values overflow the model's products), got {value!r}")
+    if positive and value < MIN_POSITIVE:
+        raise ParameterError(f"{name}: must be at least {MIN_POSITIVE:g} (SI units; smaller "
+                             f"values underflow the model's products), got {value!r}")
+
+
 class TypedYaml:
     """YAML round trip of a validated dataclass (mixin).
 
@@ -109,6 +128,8 @@ class MotorParameters:
                 raise ParameterError(f"motor.{f.name}: must be a finite number, got {value!r}")
             if value <= 0:
                 raise ParameterError(f"motor.{f.name}: must be positive, got {value!r}")
+            if isinstance(value, float):
+                _check_range(f"motor.{f.name}", value, positive=True)
 
     @property
     def controller_torque_limit(self) -> float:
@@ -122,7 +143,8 @@ class CmdParameters(TypedYaml):
 
     Defaults are the thesis prototype (Appendix B).  Construction validates
     every field and raises `ParameterError` (a ValueError) naming the field
-    and the reason.  ``h_p == 0`` is allowed but warns: the linearisation is
+    and the reason; the dimensional ones lie within `MAX_MAGNITUDE` and
+    (positive-only ones) `MIN_POSITIVE`, SI units.  ``h_p == 0`` is allowed but warns: the linearisation is
     then only rank 7 controllable (Section 3.2.2).
 
     Modelling options (where the thesis text and the author's code differ;
@@ -214,6 +236,8 @@ class CmdParameters(TypedYaml):
                 raise ParameterError(
                     f"alpha[{i}]: must lie strictly inside (-pi/2, 0) or (0, pi/2) so that "
                     f"cot(alpha) exists and is non-zero, got {a!r}")
+        for i, x in enumerate(self.l):
+            _check_range(f"l[{i}]", x, positive=False)
         l_sorted = sorted(self.l)
         for a, b in zip(l_sorted, l_sorted[1:]):
             if b - a < 1e-9:
@@ -231,6 +255,9 @@ class CmdParameters(TypedYaml):
         for name in ("r_w", "r_r", "m_p", "m_w", "I_pbx", "I_pby", "I_pbz", "I_wx", "I_wyz", "g"):
             if getattr(self, name) <= 0:
                 raise ParameterError(f"{name}: must be positive, got {getattr(self, name)!r}")
+        for name in scalars:
+            _check_range(name, getattr(self, name),
+                         positive=name not in ("h_p", "k_vw", "k_vr", "k_rw"))
         if not self.r_r < self.r_w:
             raise ParameterError(
                 f"r_r: the roller radius must be smaller than the wheel radius r_w = {self.r_w!r}, "
@@ -265,17 +292,28 @@ class CmdParameters(TypedYaml):
 
 
 def load_typed(schema, *, text=None, filename=None, child_name=None, error=ParameterError):
-    """`yaml_load_typed` with one-line errors, then each dataclass's validate()."""
+    """`yaml_load_typed` with one-line errors, then each dataclass's validate().
+
+    A file is read with `cmd_drake.fileio.read_text` (missing, binary or not
+    UTF-8: one line naming it); keys the schema does not know are named with
+    the fields it does (`unknown_fields`), like the scenario loader does;
+    every other error of Drake's loader names the (dotted) field it rejected.
+    """
     from pydrake.common.yaml import yaml_load_typed
+    if filename is not None:
+        from cmd_drake.fileio import read_text
+        text = read_text(filename, "YAML file", "YAML", error)
+    prefix = f"{filename}: " if filename is not None else ""
+    data = _safe_yaml(text, child_name, prefix, error)
+    unknown = unknown_fields(schema, data)
+    if unknown is not None:
+        where, names, known = unknown
+        raise error(f"{prefix}{', '.join(where + n for n in names)}: unknown "
+                    f"field{'s' if len(names) > 1 else ''} (known: {', '.join(known)})")
     try:
-        if filename is not None:
-            obj = yaml_load_typed(schema=schema, filename=str(filename), child_name=child_name)
-        else:
-            obj = yaml_load_typed(schema=schema, data=text, child_name=child_name)
-    except FileNotFoundError:
-        raise error(f"{filename}: no such file") from None
+        obj = yaml_load_typed(schema=schema, data=text, child_name=child_name)
     except Exception as e:  # yaml and type errors from Drake's loader
-        where = _locate_yaml_error(schema, text, filename, child_name)
+        where = _first_bad_key(schema, data, "") if data is not None else None
         msg = " ".join(str(e).split())
         prefix = ": ".join(str(x) for x in (filename, where) if x) or "yaml"
         raise error(f"{prefix}: {msg}") from None
@@ -283,21 +321,52 @@ def load_typed(schema, *, text=None, filename=None, child_name=None, error=Param
     return obj
 
 
-def _locate_yaml_error(schema, text, filename, child_name):
-    """Name the (dotted) field whose value Drake's loader rejected, if we can:
-    re-load each top-level entry on its own until one fails."""
+def _safe_yaml(text, child_name, prefix, error):
+    """The YAML document (its ``child_name`` entry, None if it has none);
+    ``error`` ``<prefix>not valid YAML (...)`` if it does not parse."""
     import yaml
     try:
-        if filename is not None:
-            with open(filename) as f:
-                data = yaml.safe_load(f)
-        else:
-            data = yaml.safe_load(text)
-        if child_name is not None:
-            data = data[child_name]
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise error(f"{prefix}not valid YAML ({' '.join(str(e).split())})") from None
+    if child_name is not None:
+        return data.get(child_name) if isinstance(data, dict) else None
+    return data
+
+
+def unknown_fields(schema, data, prefix: str = ""):
+    """The first mapping in ``data`` (parsed YAML) with keys the dataclass
+    ``schema`` does not know, as ``(where, unknown keys, known fields)``
+    (``where`` the dotted path of that mapping with a trailing dot, ``""`` at
+    the top), or None.  Nested dataclasses and lists of them are walked."""
+    import typing
+    if not dataclasses.is_dataclass(schema) or not isinstance(data, dict):
+        return None
+    fields = {f.name: f for f in dataclasses.fields(schema)}
+    unknown = [str(k) for k in data if k not in fields]
+    if unknown:
+        return prefix, unknown, list(fields)
+    try:
+        hints = typing.get_type_hints(schema)
     except Exception:
         return None
-    return _first_bad_key(schema, data, "")
+    for key, value in data.items():
+        kind = hints.get(key)
+        args = [a for a in typing.get_args(kind) if a is not type(None)]
+        if typing.get_origin(kind) is typing.Union and len(args) == 1:   # Optional[X]
+            kind = args[0]
+        if dataclasses.is_dataclass(kind):
+            found = unknown_fields(kind, value, f"{prefix}{key}.")
+        elif typing.get_origin(kind) is list and typing.get_args(kind) \
+                and dataclasses.is_dataclass(typing.get_args(kind)[0]) and isinstance(value, list):
+            item = typing.get_args(kind)[0]
+            found = next((f for i, v in enumerate(value)
+                          if (f := unknown_fields(item, v, f"{prefix}{key}[{i}]."))), None)
+        else:
+            found = None
+        if found is not None:
+            return found
+    return None
 
 
 def _first_bad_key(schema, data, prefix):

@@ -22,7 +22,15 @@ Fields
 ``name`` (required)
     Identifier; the CLI's default output folder is ``out/<name>``.
 ``duration`` (required)
-    Simulated time (s), > 0.
+    Simulated time (s), > 0.  Bounded by what a run can finish and hold:
+    ``duration`` times the run's fastest rate (`Scenario.update_rates`: the
+    logs, the controller, the estimator, ``1 / simulator.max_step_size``) is
+    at most `cmd_drake.validation.MAX_UPDATES` (1e9 updates: e.g. 1e6 s at
+    1 kHz), and before it starts a run checks that its logs fit in the memory
+    available (`cmd_drake.signal_logs.LogBook.check_memory`).  Every rate of a
+    scenario (``*rate_hz``, ``frequency_hz``) is at most
+    `cmd_drake.validation.MAX_RATE_HZ` (1 MHz), ``simulator.max_step_size``
+    at least its inverse.
 ``controller`` (required)
     A mapping with a ``type``: one of the registered controller configs
     (`cmd_drake.config.CONTROLLERS`: ``lqr``, ``velocity_lqr``,
@@ -110,7 +118,7 @@ from cmd_drake.config.actuators import ActuatorsConfig
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.overrides import apply_overrides
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import finite_number, finite_vector
+from cmd_drake.validation import MAX_RATE_HZ, MAX_UPDATES, check_rate, finite_number, finite_vector
 
 load_registry()
 
@@ -217,7 +225,7 @@ class Scenario:
                 raise ScenarioError(f"actuators: must be an ActuatorsConfig, "
                                     f"got {type(self.actuators).__name__}")
             self.actuators.validate("actuators")
-        finite_number("log_rate_hz", self.log_rate_hz, positive=True)
+        check_rate("log_rate_hz", self.log_rate_hz)
         if self.simulator is not None:
             _validate_simulator(self.simulator)
         if isinstance(self.random_seed, bool) or not isinstance(self.random_seed, int) \
@@ -237,7 +245,32 @@ class Scenario:
                                     "runge_kutta3 (set simulator.integration_scheme: "
                                     "runge_kutta3 and use_error_control: false)")
         validate_pushes(self.pushes)
+        self._check_run_length()
         self.controller.check_scenario(self)  # cross-checks of controller, reference, start
+
+    def update_rates(self) -> dict:
+        """The run's rates (Hz) by the field that sets them: the logs, the
+        controller (a discrete one), the estimator (with ``estimator: ekf``)
+        and the integrator's steps (``1 / simulator.max_step_size``)."""
+        rates = {"log_rate_hz": float(self.log_rate_hz)}
+        if self.controller.period > 0:
+            rates["controller.rate_hz"] = 1.0 / self.controller.period
+        if self.estimator != "none":
+            rates["estimator.rate_hz"] = float(self.ekf.rate_hz)
+        rates["simulator.max_step_size"] = 1.0 / self.simulator_config().max_step_size
+        return rates
+
+    def _check_run_length(self):
+        """``duration`` times the fastest of `update_rates` at most `MAX_UPDATES`."""
+        name, rate = max(self.update_rates().items(), key=lambda item: item[1])
+        updates = self.duration * rate
+        if updates > MAX_UPDATES:
+            given = (f"{name} = {1.0 / rate:g} s" if name == "simulator.max_step_size"
+                     else f"{name} = {rate:g} Hz")
+            raise ScenarioError(
+                f"duration: {self.duration:g} s is {updates:.3g} updates at the run's fastest "
+                f"rate ({given}), more than the {MAX_UPDATES:g} a run may take (duration x "
+                f"fastest rate <= {MAX_UPDATES:g}: here at most {MAX_UPDATES / rate:g} s)")
 
     @property
     def torque_limit(self) -> float:
@@ -275,6 +308,9 @@ def _validate_simulator(config):
         raise ScenarioError(f"simulator.integration_scheme: unknown integrator "
                             f"{config.integration_scheme!r} (known: {', '.join(schemes)})")
     finite_number("simulator.max_step_size", config.max_step_size, positive=True)
+    if config.max_step_size < 1.0 / MAX_RATE_HZ:
+        raise ScenarioError(f"simulator.max_step_size: must be at least {1.0 / MAX_RATE_HZ:g} s "
+                            f"(the fastest step a run takes), got {config.max_step_size!r}")
     finite_number("simulator.accuracy", config.accuracy, positive=True)
     finite_number("simulator.target_realtime_rate", config.target_realtime_rate, nonnegative=True)
 
@@ -405,27 +441,19 @@ def _load_variant(registry, raw, where, source, what):
     if kind not in registry:
         raise ScenarioError(f"{source}: {where}.type: unknown {what} {kind!r} "
                             f"(known: {', '.join(registry)})")
-    return _load_section(registry[kind], raw, where, source)
+    config = _load_section(registry[kind], raw, where, source)
+    try:   # checked here: the loader reads the controller's period before Scenario does
+        config.validate(where)
+    except (ScenarioError, ParameterError) as e:
+        raise ScenarioError(f"{source}: {e}") from None
+    return config
 
 
 def read_scenario_text(filename) -> str:
-    """The text of a scenario file (`ScenarioError` naming the file if unreadable)."""
-    source = str(filename)
-    path = Path(filename)
-    if path.is_dir():
-        raise ScenarioError(f"{source}: is a directory, not a scenario file")
-    if not path.exists():
-        raise ScenarioError(f"{source}: no such file")
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise ScenarioError(f"{source}: cannot read ({e.strerror or _one_line(e)})") from None
-    if b"\0" in data:
-        raise ScenarioError(f"{source}: not a YAML text file (binary data)")
-    try:
-        return data.decode("utf-8")
-    except UnicodeDecodeError as e:
-        raise ScenarioError(f"{source}: not a UTF-8 text file (byte {e.start})") from None
+    """The text of a scenario file (`ScenarioError` naming the file if unreadable,
+    `cmd_drake.fileio.read_text`)."""
+    from cmd_drake.fileio import read_text
+    return read_text(filename, "scenario file", "YAML", ScenarioError)
 
 
 def load_scenario(filename=None, *, text=None, overrides: Sequence[str] = (),

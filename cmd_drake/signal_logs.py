@@ -20,9 +20,34 @@ same: each signal is evaluated at the same publish times as before.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
-__all__ = ["LogBook", "SignalLog", "SignalLogs"]
+__all__ = ["LogBook", "SignalLog", "SignalLogs", "available_memory", "MEMORY_FACTOR"]
+
+#: A run's peak memory for its logs, in multiples of what they hold at the end:
+#: Drake's ``VectorLog`` grows by doubling its capacity (old and new storage
+#: while it copies) and the samples are copied once more when collected.
+MEMORY_FACTOR = 3
+
+
+def available_memory():
+    """The bytes of memory available to a new allocation now (Linux:
+    ``MemAvailable`` of ``/proc/meminfo``; else the free physical pages of
+    ``os.sysconf``), or None where neither is known."""
+    import os
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return int(os.sysconf("SC_AVPHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (AttributeError, ValueError, OSError):
+        return None
 
 
 class SignalLog:
@@ -111,6 +136,17 @@ class SignalLogs:
         self.logs.append(log)
         return log
 
+    @property
+    def width(self) -> int:
+        """Numbers per sample: the signals' entries and the time."""
+        return sum(p.size() for p in self._ports) + 1
+
+    def samples(self, duration: float) -> float:
+        """How many samples the bundle takes over ``duration`` s (a float: it
+        may exceed any integer size): one every ``period`` from 0, plus the
+        initialisation sample."""
+        return math.floor(duration / self.period) + 2 if self._ports else 0
+
     def add_to(self, builder) -> None:
         """Add the multiplexer and the logger to ``builder`` and connect them
         (nothing without signals)."""
@@ -151,6 +187,27 @@ class LogBook:
             self.bundles[period] = SignalLogs(
                 period, "logs" if period == self._log_period else f"logs_{1.0 / period:g}hz")
         return self.bundles[period].add(port, name, rows)
+
+    def nbytes(self, duration: float) -> float:
+        """The bytes the logs hold after ``duration`` s (8 per number)."""
+        return sum(8.0 * b.samples(duration) * b.width for b in self.bundles.values())
+
+    def check_memory(self, duration: float, available=None) -> None:
+        """Refuse (`ScenarioError` naming ``duration``) a run whose logs cannot
+        fit: `MEMORY_FACTOR` times `nbytes` more than ``available`` (default:
+        `available_memory`; no check where that is unknown)."""
+        available = available_memory() if available is None else available
+        need = MEMORY_FACTOR * self.nbytes(duration)
+        if available is None or need <= available:
+            return
+        from cmd_drake.errors import ScenarioError
+        parts = ", ".join(f"{b.samples(duration):.3g} samples of {b.width} numbers at "
+                          f"{1.0 / b.period:g} Hz" for b in self.bundles.values() if b._ports)
+        raise ScenarioError(
+            f"duration: {duration:g} s needs {need / 2**30:.3g} GiB for its logs ({parts}; "
+            f"{MEMORY_FACTOR} x 8 bytes a number while they grow and are collected), more "
+            f"than the {available / 2**30:.3g} GiB of memory available: shorten the run or "
+            f"lower log_rate_hz")
 
     def add_to(self, builder) -> None:
         """Add every bundle to ``builder`` (once, before ``Build()``)."""

@@ -40,6 +40,29 @@ def finite_number(where, value, positive=False, nonnegative=False, *,
     return _number(where, value, positive, nonnegative, False, error)
 
 
+#: The fastest any part of a run may update or sample (Hz; a period of 1 us):
+#: `check_rate`'s bound on every rate of a scenario (controller, estimator,
+#: sensors, references, logs) and the shortest ``simulator.max_step_size``.
+MAX_RATE_HZ = 1e6
+#: The most updates a run may take: its ``duration`` times its fastest rate
+#: (the controller, the estimator, the logs, the integrator's ``1 /
+#: max_step_size``) is at most this (`cmd_drake.scenario.Scenario` checks it;
+#: e.g. at most 1e6 s at 1 kHz).  More would run for days.
+MAX_UPDATES = 1e9
+
+
+def check_rate(where, value, *, error=ScenarioError) -> float:
+    """``float(value)`` for a rate in Hz: a finite number ``> 0`` and at most
+    `MAX_RATE_HZ` (a faster update is beyond any run's step budget, and
+    ``1 / value`` is the period the run steps at); otherwise a one-line
+    ``error`` naming ``where``."""
+    value = _number(where, value, True, False, False, error)
+    if value > MAX_RATE_HZ:
+        raise error(f"{where}: must be at most {MAX_RATE_HZ:g} Hz (a period of at least "
+                    f"{1.0 / MAX_RATE_HZ:g} s), got {value!r}")
+    return value
+
+
 def finite_vector(where, value, n, *, error=ScenarioError) -> list:
     """The ``n`` numbers of ``value`` as floats, unless it holds another count
     or one is not finite (named ``where[i]``)."""

@@ -25,7 +25,7 @@ from cmd_drake.systems.backstepping import (
     BacksteppingLaw,
     InnerLoopGains,
 )
-from cmd_drake.validation import real_number
+from cmd_drake.validation import check_rate, real_number
 
 
 def _validate_dataclass(obj, where):
@@ -55,9 +55,7 @@ class _BacksteppingConfigBase(ControllerConfigBase):
     def _validate_common(self, where):
         _validate_dataclass(self.gains, f"{where}.gains")
         _validate_dataclass(self.inner, f"{where}.inner")
-        real_number(f"{where}.rate_hz", self.rate_hz, positive=True)
-        if not math.isfinite(self.rate_hz):
-            raise ScenarioError(f"{where}.rate_hz: must be finite, got {self.rate_hz!r}")
+        check_rate(f"{where}.rate_hz", self.rate_hz)
         real_number(f"{where}.torque_limit", self.torque_limit, positive=True)
         if self.rate_at not in ("theta_pr", "theta_ss"):
             raise ScenarioError(f"{where}.rate_at: must be 'theta_pr' or 'theta_ss', "

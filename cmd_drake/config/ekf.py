@@ -23,7 +23,7 @@ from cmd_drake.params import CmdParameters
 from cmd_drake.systems.faults import SensorFault, validate_faults
 from cmd_drake.systems.sensor_suite import RUN_CONSTANT_INTERVAL_S
 from cmd_drake.systems.sensors import AccelerometerParameters, EncoderParameters, GyroscopeParameters
-from cmd_drake.validation import finite_array, finite_number
+from cmd_drake.validation import check_rate, finite_array, finite_number
 
 #: ``EkfEstimatorConfig.calibrated`` choices (``true`` is ``"ideal"``, ``false`` ``"none"``).
 CALIBRATION_MODES = ("ideal", "fitted", "none")
@@ -127,7 +127,7 @@ class EkfEstimatorConfig:
             raise ParameterError(f"{where}.seed: moved: the run's seed is the scenario's "
                                  f"random_seed (write random_seed: {self.seed!r} at the top "
                                  f"level, or pass --seed)")
-        _number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        check_rate(f"{where}.rate_hz", self.rate_hz, error=ParameterError)
         self.calibration_mode(where)
         if self.initial_estimate is not None:
             _array(f"{where}.initial_estimate", self.initial_estimate, (8,))

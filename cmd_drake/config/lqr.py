@@ -5,10 +5,11 @@ from typing import List
 
 import numpy as np
 
-from cmd_drake.config.registry import ControllerConfigBase, register_controller
+from cmd_drake.config.registry import ControllerConfigBase, design_error, register_controller
 from cmd_drake.control.lqr import DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ, DEFAULT_TORQUE_LIMIT
+from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import finite_number, finite_vector
+from cmd_drake.validation import check_rate, finite_number, finite_vector
 
 
 @register_controller("lqr")
@@ -37,15 +38,18 @@ class LqrControllerConfig(ControllerConfigBase):
             from cmd_drake.errors import ScenarioError
             raise ScenarioError(raise_error)
         finite_number(f"{where}.R", self.R, positive=True)
-        finite_number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        check_rate(f"{where}.rate_hz", self.rate_hz)
         finite_number(f"{where}.torque_limit", self.torque_limit, positive=True)
 
     def make_controller(self, params: CmdParameters, reference=None):
         """Design the gain and build the system; returns ``(system, info)``."""
         from cmd_drake.systems.lqr import make_lqr_controller
-        system, design = make_lqr_controller(params, np.asarray(self.Q), self.R,
-                                             rate_hz=self.rate_hz,
-                                             torque_limit=self.torque_limit)
+        try:
+            system, design = make_lqr_controller(params, np.asarray(self.Q), self.R,
+                                                 rate_hz=self.rate_hz,
+                                                 torque_limit=self.torque_limit)
+        except ParameterError as e:
+            raise design_error(e) from None
         info = {"type": self.type, "rate_hz": self.rate_hz, "torque_limit_Nm": self.torque_limit,
                 "Q_diag": list(self.Q), "R": self.R,
                 "closed_loop_max_abs_eigenvalue":

@@ -33,7 +33,7 @@ from cmd_drake.config.registry import register_reference
 from cmd_drake.config.trajectories import WallConfig, _TrajectoryReferenceMixin
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import finite_number, finite_vector
+from cmd_drake.validation import check_rate, finite_number, finite_vector
 
 __all__ = ["MapPlanReference"]
 
@@ -75,8 +75,11 @@ class MapPlanReference(_TrajectoryReferenceMixin):
             raise ScenarioError(f"{where}.map: must name a map YAML file, got {self.map!r}")
         finite_vector(f"{where}.start", self.start, 3)
         finite_vector(f"{where}.goal", self.goal, 3)
-        for name in ("v_max", "a_max", "dphi_max", "ddphi_max", "rate_hz", "wall_height"):
+        from cmd_drake.planning.gcs import check_separation
+        check_separation(self.start, self.goal, f"{where}.start", f"{where}.goal")
+        for name in ("v_max", "a_max", "dphi_max", "ddphi_max", "wall_height"):
             finite_number(f"{where}.{name}", getattr(self, name), positive=True)
+        check_rate(f"{where}.rate_hz", self.rate_hz)
         for name in ("margin", "lean_max", "settle_s"):
             finite_number(f"{where}.{name}", getattr(self, name), nonnegative=True)
         if self.lean_max >= math.pi / 2:

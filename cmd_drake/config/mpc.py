@@ -28,7 +28,7 @@ from typing import List, Optional
 
 import numpy as np
 
-from cmd_drake.config.registry import ControllerConfigBase, register_controller
+from cmd_drake.config.registry import ControllerConfigBase, design_error, register_controller
 from cmd_drake.control.mpc import (
     AGGRESSIVE_Q_DIAG,
     AGGRESSIVE_R,
@@ -49,7 +49,7 @@ from cmd_drake.control.qp_solvers import check_loop_solver
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.mpc import MpcController
-from cmd_drake.validation import real_number
+from cmd_drake.validation import check_rate, real_number
 
 FORMULATIONS = ("pseudo_reference", "c_inf")
 
@@ -315,8 +315,9 @@ class MpcControllerConfig(ControllerConfigBase):
             real_number(f"{where}.Q[{i}]", q)
             if not (math.isfinite(q) and q >= 0):
                 raise ScenarioError(f"{where}.Q[{i}]: must be finite and >= 0, got {q!r}")
-        for name in ("R", "rate_hz", "torque_limit"):
+        for name in ("R", "torque_limit"):
             real_number(f"{where}.{name}", r[name], positive=True)
+        check_rate(f"{where}.rate_hz", r["rate_hz"])
         ints = ("nc", "mas_max_steps") + (("nr", "facets", "ni", "n_block")
                                           if r["formulation"] == "c_inf" else ())
         for name in ints:
@@ -383,7 +384,7 @@ class MpcControllerConfig(ControllerConfigBase):
         try:
             design = cached_design(params, settings)
         except ParameterError as e:
-            raise ScenarioError(f"controller.{e}") from None
+            raise design_error(e) from None
         except DomainError as e:  # e.g. a terminal set not determined (a high rate_hz)
             raise ScenarioError(f"controller: {e}") from None
         preview = None

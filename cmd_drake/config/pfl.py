@@ -9,7 +9,7 @@ from typing import Optional
 from cmd_drake.config.registry import ControllerConfigBase, register_controller
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import finite_number
+from cmd_drake.validation import check_rate
 
 
 @register_controller("pfl")
@@ -30,7 +30,7 @@ class PflControllerConfig(ControllerConfigBase):
 
     def validate(self, where="controller"):
         if self.rate_hz is not None:
-            finite_number(f"{where}.rate_hz", self.rate_hz, positive=True)
+            check_rate(f"{where}.rate_hz", self.rate_hz)
 
     @property
     def period(self) -> float:

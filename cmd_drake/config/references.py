@@ -9,7 +9,7 @@ from typing import List
 import numpy as np
 
 from cmd_drake.config.registry import ReferenceConfigBase, register_reference
-from cmd_drake.validation import finite_number, finite_vector
+from cmd_drake.validation import check_rate, finite_number, finite_vector
 
 
 def step_source(before, after, time_s: float):
@@ -87,7 +87,7 @@ class SquareWaveReference(ReferenceConfigBase):
         "unit": "m/s^2 (dvx), rad/s^2 (ddphi, ddtheta_p)"})
 
     def validate(self, where="reference"):
-        finite_number(f"{where}.frequency_hz", self.frequency_hz, positive=True)
+        check_rate(f"{where}.frequency_hz", self.frequency_hz)
         finite_number(f"{where}.amplitude", self.amplitude)
 
     def make_source(self, params=None):

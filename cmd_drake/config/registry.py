@@ -141,6 +141,19 @@ class EstimatorConfig(Protocol):
     def summary(self, times, states, logs) -> dict: ...
 
 
+def design_error(e: Exception, where: str = "controller"):
+    """A controller design's one-line error (a `ParameterError` naming the
+    design's own argument, ``Q, R: ...``, ``rate_hz: ...``) as the scenario's
+    `ScenarioError` naming the config field, ``controller.Q, R: ...``.  A
+    message about the plant (``plant...``) or one naming ``where`` already is
+    kept as it is."""
+    from cmd_drake.errors import ScenarioError
+    message = " ".join(str(e).split())
+    if not message.startswith(("plant", f"{where}.", f"{where}:")):
+        message = f"{where}.{message}"
+    return ScenarioError(message)
+
+
 class ControllerConfigBase:
     """Neutral defaults of the optional `ControllerConfig` hooks."""
 

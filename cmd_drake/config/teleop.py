@@ -15,7 +15,7 @@ from typing import List
 
 from cmd_drake.config.registry import ReferenceConfigBase, register_reference
 from cmd_drake.errors import ScenarioError
-from cmd_drake.validation import finite_number, finite_vector
+from cmd_drake.validation import check_rate, finite_vector
 
 
 @register_reference("teleop")
@@ -45,7 +45,7 @@ class TeleopReference(ReferenceConfigBase):
         finite_vector(f"{where}.limits", self.limits, 3)
         if min(self.limits) <= 0:
             raise ScenarioError(f"{where}.limits: must be positive, got {list(self.limits)}")
-        finite_number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        check_rate(f"{where}.rate_hz", self.rate_hz)
         if self.frame != "body" or list(self.velocity) != [0.0, 0.0, 0.0]:
             raise ScenarioError(f"{where}: frame and velocity are fixed (body, zero) for teleop")
 

@@ -20,7 +20,7 @@ import numpy as np
 from cmd_drake.config.registry import ReferenceConfigBase, register_reference
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import finite_number, finite_vector
+from cmd_drake.validation import check_rate, finite_number, finite_vector
 
 __all__ = ["WaypointConfig", "WallConfig", "WaypointsReference", "TrajectoryFileReference"]
 
@@ -214,8 +214,9 @@ class WaypointsReference(_TrajectoryReferenceMixin):
         if self.smooth not in SMOOTHING:
             raise ScenarioError(f"{where}.smooth: must be one of {', '.join(SMOOTHING)}, "
                                 f"got {self.smooth!r}")
-        for name in ("v_max", "a_max", "dphi_max", "ddphi_max", "rate_hz"):
+        for name in ("v_max", "a_max", "dphi_max", "ddphi_max"):
             finite_number(f"{where}.{name}", getattr(self, name), positive=True)
+        check_rate(f"{where}.rate_hz", self.rate_hz)
         finite_number(f"{where}.settle_s", self.settle_s, nonnegative=True)
         _validate_walls(where, self.walls)
 

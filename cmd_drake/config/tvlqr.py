@@ -6,7 +6,7 @@ from typing import List
 
 import numpy as np
 
-from cmd_drake.config.registry import ControllerConfigBase, register_controller
+from cmd_drake.config.registry import ControllerConfigBase, design_error, register_controller
 from cmd_drake.control.tvlqr import (
     AUTHOR_Q_DIAG,
     AUTHOR_R,
@@ -19,7 +19,7 @@ from cmd_drake.control.tvlqr import (
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.tvlqr import TvlqrController
-from cmd_drake.validation import finite_number
+from cmd_drake.validation import check_rate, finite_number
 
 
 @register_controller("tvlqr")
@@ -59,8 +59,8 @@ class TvlqrControllerConfig(ControllerConfigBase):
         if self.method not in METHODS:
             raise ScenarioError(f"{where}.method: must be one of {', '.join(METHODS)}, "
                                 f"got {self.method!r}")
-        finite_number(f"{where}.rate_hz", self.rate_hz, positive=True)
-        finite_number(f"{where}.design_rate_hz", self.design_rate_hz, positive=True)
+        check_rate(f"{where}.rate_hz", self.rate_hz)
+        check_rate(f"{where}.design_rate_hz", self.design_rate_hz)
         finite_number(f"{where}.torque_limit", self.torque_limit, positive=True)
 
     def make_controller(self, params: CmdParameters, reference=None):
@@ -83,7 +83,7 @@ class TvlqrControllerConfig(ControllerConfigBase):
                                       rate_hz=self.rate_hz, method=self.method,
                                       design_rate_hz=self.design_rate_hz)
             except ParameterError as e:
-                raise ScenarioError(f"controller.{e}") from None
+                raise design_error(e) from None
             cache.clear()
             cache[key] = design
         system = TvlqrController(design, torque_limit=self.torque_limit)

@@ -7,10 +7,10 @@ from typing import List
 
 import numpy as np
 
-from cmd_drake.config.registry import ControllerConfigBase, register_controller
+from cmd_drake.config.registry import ControllerConfigBase, design_error, register_controller
 from cmd_drake.control.velocity_lqr import DEFAULT_Q_DIAG, DEFAULT_Q_INTEGRAL, DEFAULT_R, design_velocity_lqr
 from cmd_drake.errors import ParameterError, ScenarioError
-from cmd_drake.validation import finite_number, finite_vector
+from cmd_drake.validation import check_rate, finite_number, finite_vector
 
 
 @register_controller("velocity_lqr")
@@ -35,7 +35,7 @@ class VelocityLqrControllerConfig(ControllerConfigBase):
             raise ScenarioError(f"{where}.Q: the diagonal must be >= 0, got {list(self.Q)}")
         finite_number(f"{where}.Q_integral", self.Q_integral, nonnegative=True)
         finite_number(f"{where}.R", self.R, positive=True)
-        finite_number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        check_rate(f"{where}.rate_hz", self.rate_hz)
         finite_number(f"{where}.torque_limit", self.torque_limit, positive=True)
 
     def check_scenario(self, scenario):
@@ -54,7 +54,7 @@ class VelocityLqrControllerConfig(ControllerConfigBase):
             design = design_velocity_lqr(A, B, self.Q, self.R, dt=self.period,
                                          Q_integral=self.Q_integral)
         except ParameterError as e:
-            raise ScenarioError(f"controller.{e}") from None
+            raise design_error(e) from None
         system = VelocityLqrController(design, self.torque_limit)
         info = {"type": self.type, "rate_hz": self.rate_hz, "torque_limit_Nm": self.torque_limit,
                 "Q_diag": list(self.Q), "Q_integral": self.Q_integral, "R": self.R,

@@ -51,7 +51,8 @@ from cmd_drake.params import CmdParameters
 from cmd_drake.validation import check_number
 
 __all__ = ["DEFAULT_Q_DIAG", "DEFAULT_R", "DEFAULT_RATE_HZ", "DEFAULT_TORQUE_LIMIT", "LqrDesign",
-           "linearize_upright", "zoh_discretize", "weight_matrices", "design_lqr"]
+           "linearize_upright", "zoh_discretize", "stabilising_lqr", "weight_matrices",
+           "design_lqr"]
 
 #: Gentle default weights (x, y, phi, theta_p, vx, vy, dphi, dtheta_p): see module docstring.
 DEFAULT_Q_DIAG = (0.05, 0.05, 0.05, 1.0, 0.1, 0.1, 0.1, 0.1)
@@ -107,18 +108,108 @@ def linearize_upright(params: CmdParameters):
     """
     from cmd_drake.analysis.linearization import linearize
     lin = linearize(params)
+    if not (np.all(np.isfinite(lin.A)) and np.all(np.isfinite(lin.B))):
+        raise ParameterError("plant: the upright linearisation is not finite (the parameters "
+                             "overflow the model's products)")
     return lin.A, lin.B
 
 
 def zoh_discretize(A, B, dt):
-    """Exact zero-order-hold discretisation: ``expm([[A, B], [0, 0]] dt)``."""
+    """Exact zero-order-hold discretisation: ``expm([[A, B], [0, 0]] dt)``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``rate_hz`` (the designs sample at ``dt = 1 / rate_hz``) if the
+        sampled pair is not finite: a sample period so long that the unstable
+        modes' growth ``exp(lambda dt)`` overflows.
+    """
     from scipy.linalg import expm
     n, m = B.shape
     M = np.zeros((n + m, n + m))
     M[:n, :n] = A
     M[:n, n:] = B
-    E = expm(M * dt)
+    with np.errstate(all="ignore"):
+        try:
+            E = expm(M * dt)
+        except (ValueError, OverflowError, np.linalg.LinAlgError):
+            E = np.full((n + m, n + m), np.nan)
+    if not np.all(np.isfinite(E)):
+        raise ParameterError(f"rate_hz: sampled every 1/rate_hz = {dt:g} s the model "
+                             f"overflows (the upright's unstable modes grow beyond double "
+                             f"precision within one period)")
     return E[:n, :n], E[:n, n:]
+
+
+def _pbh_rank_deficient(M) -> bool:
+    """Whether the PBH matrix ``M`` (``[A - z I, B]`` or ``[A - z I; Q]``) has
+    lost rank (relative to its largest singular value)."""
+    sv = np.linalg.svd(M, compute_uv=False)
+    return not sv[0] > 0 or sv[-1] < 1e-6 * sv[0]
+
+
+def stabilising_lqr(Ad, Bd, Q, R, dt: float, solve=None):
+    """The discrete LQR ``tau = -K x`` of the sampled pair ``(Ad, Bd)`` (period
+    ``dt``), checked so that every failure is one line naming its cause.
+
+    ``solve(Ad, Bd, Q, R) -> (K, S)`` is the Riccati solver (default: Drake's
+    ``DiscreteTimeLinearQuadraticRegulator``).  Before it runs, the sampled
+    pair must be finite, stabilisable and detectable through ``Q`` (PBH tests
+    of every mode with ``|z| >= 1``): Drake's solver ends the process rather
+    than raise on those.  After it, ``K`` and ``S`` must be finite and the
+    closed loop ``Ad - Bd K`` Schur stable (``|z| < 1``): for weights many
+    orders of magnitude apart (e.g. ``R = 1e300`` against ``Q ~ 1``) the
+    solvers return a gain that does not stabilise the loop, or none.
+
+    Returns
+    -------
+    (K, S, eigenvalues of Ad - Bd K)
+
+    Raises
+    ------
+    ParameterError
+        ``rate_hz: ...`` when the sampled pair (not the plant: its continuous
+        linearisation is checked where it is made) loses stabilisability, or
+        ``Q, R: ...`` when no stabilising solution is found.
+    """
+    n = Ad.shape[0]
+    if not (np.all(np.isfinite(Ad)) and np.all(np.isfinite(Bd))):
+        raise ParameterError(f"rate_hz: sampled every 1/rate_hz = {dt:g} s the model is "
+                             f"not finite")
+    for z in np.linalg.eigvals(Ad):
+        if abs(z) < 1.0 - 1e-12:
+            continue
+        shifted = Ad - z * np.eye(n)
+        if _pbh_rank_deficient(np.hstack([shifted, Bd])):
+            raise ParameterError(
+                f"rate_hz: sampled every 1/rate_hz = {dt:g} s the model is not stabilisable "
+                f"(the torques' effect within one period is lost to rounding or a mode "
+                f"aliases); choose a rate nearer the dynamics' time scales")
+        if _pbh_rank_deficient(np.vstack([shifted, Q])):
+            raise ParameterError(
+                f"Q: the weights leave the sampled mode at |z| = {abs(z):.6g} unpenalised "
+                f"(not detectable)")
+    if solve is None:
+        from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator as solve
+    try:
+        with np.errstate(all="ignore"):
+            K, S = solve(Ad, Bd, Q, R)
+            K, S = np.asarray(K, dtype=float), np.asarray(S, dtype=float)
+            ok = np.all(np.isfinite(K)) and np.all(np.isfinite(S))
+            ev = np.linalg.eigvals(Ad - Bd @ K) if ok else None
+    except (RuntimeError, ValueError, np.linalg.LinAlgError, SystemExit) as e:
+        # (pydrake reports a failed internal check as SystemExit)
+        raise ParameterError(f"Q, R: the Riccati equation has no stabilising solution "
+                             f"({' '.join(str(e).split())})") from None
+    if ev is None:
+        raise ParameterError("Q, R: the Riccati solution is not finite (weights too far apart "
+                             "for double precision)")
+    worst = float(np.max(np.abs(ev)))
+    if not worst < 1.0:
+        raise ParameterError(f"Q, R: the Riccati solution does not stabilise the sampled "
+                             f"loop (largest closed-loop |z| = {worst:.6g}, must be < 1): "
+                             f"the weights are too far apart for double precision")
+    return K, S, ev
 
 
 def weight_matrices(Q, R, n_x: int, n_u: int):
@@ -150,7 +241,7 @@ def weight_matrices(Q, R, n_x: int, n_u: int):
     if Q.shape != (n_x, n_x):
         raise ParameterError(f"Q: must be {n_x} x {n_x} or a diagonal of {n_x}, "
                              f"got shape {Q.shape}")
-    if not np.all(np.isfinite(Q)) or np.any(np.linalg.eigvalsh(0.5 * (Q + Q.T)) < -1e-12):
+    if not np.all(np.isfinite(Q)) or np.any(np.linalg.eigvalsh(0.5 * Q + 0.5 * Q.T) < -1e-12):
         raise ParameterError("Q: must be finite and positive semi-definite")
     R = np.asarray(R, dtype=float)
     if R.ndim == 0:
@@ -162,7 +253,7 @@ def weight_matrices(Q, R, n_x: int, n_u: int):
     if R.shape != (n_u, n_u):
         raise ParameterError(f"R: must be a scalar, a diagonal of n_w or n_w x n_w, "
                              f"got {R.shape}")
-    if not np.all(np.isfinite(R)) or np.any(np.linalg.eigvalsh(0.5 * (R + R.T)) <= 0):
+    if not np.all(np.isfinite(R)) or np.any(np.linalg.eigvalsh(0.5 * R + 0.5 * R.T) <= 0):
         raise ParameterError("R: must be finite and positive definite")
     return Q, R
 
@@ -189,25 +280,24 @@ def design_lqr(params: CmdParameters | None = None, Q=None, R=None, dt: float = 
     -------
     LqrDesign
     """
-    from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator, LinearQuadraticRegulator
+    from pydrake.systems.controllers import LinearQuadraticRegulator
     params = params if params is not None else CmdParameters.prototype()
     check_number("dt", dt, nonnegative=True)
     Q, R = weight_matrices(DEFAULT_Q_DIAG if Q is None else Q, DEFAULT_R if R is None else R,
                            8, params.n_w)
     A, B = linearize_upright(params)
     _check_stabilizable_detectable(A, B, Q, params)
-    try:
-        if dt > 0:
-            Ad, Bd = zoh_discretize(A, B, dt)
-            K, S = DiscreteTimeLinearQuadraticRegulator(Ad, Bd, Q, R)
-            ev = np.linalg.eigvals(Ad - Bd @ K)
-        else:
-            Ad = Bd = None
+    if dt > 0:
+        Ad, Bd = zoh_discretize(A, B, dt)
+        K, S, ev = stabilising_lqr(Ad, Bd, Q, R, dt)
+    else:
+        Ad = Bd = None
+        try:
             K, S = LinearQuadraticRegulator(A, B, Q, R)
-            ev = np.linalg.eigvals(A - B @ K)
-    except RuntimeError as e:
-        raise ParameterError(f"Q, R: the Riccati equation has no stabilising solution "
-                             f"({' '.join(str(e).split())})") from None
+        except (RuntimeError, SystemExit) as e:
+            raise ParameterError(f"Q, R: the Riccati equation has no stabilising solution "
+                                 f"({' '.join(str(e).split())})") from None
+        ev = np.linalg.eigvals(A - B @ K)
     return LqrDesign(K=np.asarray(K), S=np.asarray(S), A=A, B=B, Ad=Ad, Bd=Bd, Q=Q, R=R,
                      dt=float(dt), closed_loop_eigenvalues=ev)
 

@@ -98,7 +98,7 @@ from cmd_drake.control.regulation import regulation_error
 from cmd_drake.control.terminal_set import AdmissibleSet, maximal_admissible_set
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import check_number
+from cmd_drake.validation import check_number, check_rate
 
 #: Control rate (Hz): Ts = 20 ms, inferred from 6.2 (0.56 s = 28 steps).
 DEFAULT_RATE_HZ = 50.0
@@ -180,8 +180,9 @@ class MpcSettings:
         q = np.asarray(self.Q, dtype=float).ravel()
         if q.shape != (8,) or not np.all(np.isfinite(q)) or np.any(q < 0):
             raise ParameterError(f"Q: must be 8 finite numbers >= 0, got {list(self.Q)!r}")
-        for name in ("R", "rate_hz", "torque_limit", "offset_weight"):
+        for name in ("R", "torque_limit", "offset_weight"):
             check_number(name, getattr(self, name), positive=True)
+        check_rate("rate_hz", self.rate_hz, error=ParameterError)
         if isinstance(self.nc, bool) or not isinstance(self.nc, int) or self.nc < 1:
             raise ParameterError(f"nc: must be an integer >= 1, got {self.nc!r}")
         if isinstance(self.mas_max_steps, bool) or not isinstance(self.mas_max_steps, int) \
@@ -387,9 +388,7 @@ def design_mpc(params: CmdParameters | None = None,
     -------
     MpcDesign
     """
-    from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
-
-    from cmd_drake.control.lqr import linearize_upright, zoh_discretize
+    from cmd_drake.control.lqr import linearize_upright, stabilising_lqr, zoh_discretize
 
     params = params if params is not None else CmdParameters.prototype()
     settings = settings if settings is not None else MpcSettings()
@@ -399,11 +398,7 @@ def design_mpc(params: CmdParameters | None = None,
     A, B = zoh_discretize(Ac, Bc, settings.dt)
     Q = np.diag(np.asarray(settings.Q, dtype=float))
     R = settings.R * np.eye(n_w)
-    try:
-        K, P = DiscreteTimeLinearQuadraticRegulator(A, B, Q, R)
-    except RuntimeError as e:
-        raise ParameterError(f"Q, R: the Riccati equation has no stabilising solution "
-                             f"({' '.join(str(e).split())})") from None
+    K, P, _ = stabilising_lqr(A, B, Q, R, settings.dt)
     K, P = np.asarray(K), np.asarray(P)
     P = 0.5 * (P + P.T)
     Phi = A - B @ K

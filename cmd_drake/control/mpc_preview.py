@@ -99,7 +99,7 @@ from cmd_drake.control.mpc_constraints import (
 from cmd_drake.control.terminal_set import AdmissibleSet, maximal_admissible_set
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import check_number
+from cmd_drake.validation import check_number, check_rate
 
 __all__ = ["PreviewMpcSettings", "PreviewMpcDesign", "design_preview_mpc"]
 
@@ -174,8 +174,9 @@ class PreviewMpcSettings:
         q = np.asarray(self.Q, dtype=float).ravel()
         if q.shape != (8,) or not np.all(np.isfinite(q)) or np.any(q < 0):
             raise ParameterError(f"Q: must be 8 finite numbers >= 0, got {list(self.Q)!r}")
-        for name in ("R", "rate_hz", "torque_limit", "cinf_weight", "mas_tolerance"):
+        for name in ("R", "torque_limit", "cinf_weight", "mas_tolerance"):
             check_number(name, getattr(self, name), positive=True)
+        check_rate("rate_hz", self.rate_hz, error=ParameterError)
         for name in ("nc", "nr", "ni", "n_block", "mas_max_steps"):
             _positive_int(name, getattr(self, name))
         _positive_int("facets", self.facets, 3)
@@ -435,9 +436,7 @@ def design_preview_mpc(params: CmdParameters | None = None,
     of the thesis' MPC (module docstring).  Any n_w >= 3.  ``mas``: the maximal
     admissible set of a design that differs only in its slacks (the set does not
     depend on them), to skip its LPs."""
-    from pydrake.systems.controllers import DiscreteTimeLinearQuadraticRegulator
-
-    from cmd_drake.control.lqr import linearize_upright, zoh_discretize
+    from cmd_drake.control.lqr import linearize_upright, stabilising_lqr, zoh_discretize
 
     params = params if params is not None else CmdParameters.prototype()
     settings = settings if settings is not None else PreviewMpcSettings()
@@ -447,11 +446,7 @@ def design_preview_mpc(params: CmdParameters | None = None,
     A, B = zoh_discretize(Ac, Bc, settings.dt)
     Q = np.diag(np.asarray(settings.Q, dtype=float))
     R = settings.R * np.eye(nu)
-    try:
-        K, P = DiscreteTimeLinearQuadraticRegulator(A, B, Q, R)
-    except RuntimeError as e:
-        raise ParameterError(f"Q, R: the Riccati equation has no stabilising solution "
-                             f"({' '.join(str(e).split())})") from None
+    K, P, _ = stabilising_lqr(A, B, Q, R, settings.dt)
     K, P = np.asarray(K), 0.5 * (np.asarray(P) + np.asarray(P).T)
     Phi = A - B @ K
     C = np.hstack([np.eye(NY), np.zeros((NY, nx - NY))])

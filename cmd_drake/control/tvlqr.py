@@ -82,7 +82,7 @@ from cmd_drake.control import kernels as _kernels
 from cmd_drake.control.lqr import weight_matrices
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
-from cmd_drake.validation import check_number
+from cmd_drake.validation import check_rate
 
 __all__ = ["AUTHOR_Q_DIAG", "AUTHOR_R", "DEFAULT_RATE_HZ", "DEFAULT_DESIGN_RATE_HZ",
            "DEFAULT_TORQUE_LIMIT", "ERROR_NAMES", "METHODS", "wrap_angle", "tracking_error",
@@ -383,15 +383,15 @@ def design_tvlqr(reference, params: CmdParameters | None = None, Q=None, R=None,
     params = params if params is not None else CmdParameters.prototype()
     if method not in METHODS:
         raise ParameterError(f"method: must be one of {', '.join(METHODS)}, got {method!r}")
-    check_number("rate_hz", rate_hz, positive=True)
-    check_number("design_rate_hz", design_rate_hz, positive=True)
+    check_rate("rate_hz", rate_hz, error=ParameterError)
+    check_rate("design_rate_hz", design_rate_hz, error=ParameterError)
     n = params.n_w
     if reference.n_w != n:
         raise ParameterError(f"reference: has {reference.n_w} wheel torques, the plant has "
                              f"n_w = {n}")
     Q, R = weight_matrices(AUTHOR_Q_DIAG if Q is None else Q, AUTHOR_R if R is None else R,
                            11, n)
-    Q, R = 0.5 * (Q + Q.T), 0.5 * (R + R.T)
+    Q, R = 0.5 * Q + 0.5 * Q.T, 0.5 * R + 0.5 * R.T   # (Q + Q.T) would overflow at 1e308
     model = CmdModel(params)
     t0, tf = reference.start_time, reference.end_time
     m = max(int(math.ceil((tf - t0) * design_rate_hz)), 1)

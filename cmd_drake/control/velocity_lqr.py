@@ -55,12 +55,19 @@ class VelocityLqrDesign:
         return self.S_z @ v_r, self.S_u @ v_r
 
 
+def _scipy_lqr(A, B, Q, R):
+    """``(K, S)`` of the discrete LQR from scipy's ``solve_discrete_are``."""
+    from scipy.linalg import solve_discrete_are
+    S = solve_discrete_are(A, B, Q, R)
+    return np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A), S
+
+
 def design_velocity_lqr(A, B, Q=None, R=None, dt: float = 0.002,
                         Q_integral: float = DEFAULT_Q_INTEGRAL) -> VelocityLqrDesign:
     """Design the law from the continuous upright linearisation ``(A, B)``
     (8 x 8, 8 x n_w) at the sample time ``dt``; ``Q`` weighs ``z`` (5),
     ``Q_integral`` each velocity-error integral (0: no integral action)."""
-    from scipy.linalg import expm, solve_discrete_are
+    from cmd_drake.control.lqr import stabilising_lqr, zoh_discretize
     A, B = np.asarray(A, dtype=float), np.asarray(B, dtype=float)
     n_w = B.shape[1]
     idx = list(VELOCITY_STATES)
@@ -74,10 +81,7 @@ def design_velocity_lqr(A, B, Q=None, R=None, dt: float = 0.002,
     R = float(DEFAULT_R if R is None else R)
     if not R > 0:
         raise ParameterError(f"R: must be positive, got {R!r}")
-    M = np.zeros((5 + n_w, 5 + n_w))
-    M[:5, :5], M[:5, 5:] = Az, Bz
-    E = expm(M * dt)
-    Ad, Bd = E[:5, :5], E[:5, 5:]
+    Ad, Bd = zoh_discretize(Az, Bz, dt)
     if not (np.isfinite(Q_integral) and Q_integral >= 0):
         raise ParameterError(f"Q_integral: must be >= 0, got {Q_integral!r}")
     Rm = R * np.eye(n_w)
@@ -90,15 +94,11 @@ def design_velocity_lqr(A, B, Q=None, R=None, dt: float = 0.002,
         Qa = np.zeros((8, 8))
         Qa[:5, :5] = Q
         Qa[5:, 5:] = Q_integral * np.eye(3)
-        S = solve_discrete_are(Aa, Ba, Qa, Rm)
-        Ka = np.linalg.solve(Rm + Ba.T @ S @ Ba, Ba.T @ S @ Aa)
+        Ka, S, eig = stabilising_lqr(Aa, Ba, Qa, Rm, dt, solve=_scipy_lqr)
         K, K_q = Ka[:, :5], Ka[:, 5:]
-        eig = np.linalg.eigvals(Aa - Ba @ Ka)
     else:
-        S = solve_discrete_are(Ad, Bd, Q, Rm)
-        K = np.linalg.solve(Rm + Bd.T @ S @ Bd, Bd.T @ S @ Ad)
+        K, S, eig = stabilising_lqr(Ad, Bd, Q, Rm, dt, solve=_scipy_lqr)
         K_q = np.zeros((n_w, 3))
-        eig = np.linalg.eigvals(Ad - Bd @ K)
     # steady state: rows 1..4 (the accelerations) of A_z z + B_z u = 0 with
     # z = (theta, v_r, 0): unknowns (theta, u), right-hand side -A_z[:, v] v_r
     lhs = np.column_stack([Az[1:, 0], Bz[1:, :]])

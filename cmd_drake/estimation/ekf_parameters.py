@@ -15,7 +15,7 @@ from typing import List, Optional
 import numpy as np
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.validation import finite_array, finite_number
+from cmd_drake.validation import check_rate, finite_array, finite_number
 
 #: Size of the filtered state ``(theta_p, vx, vy, b_p, b_q)``.
 N_X = 5
@@ -260,7 +260,7 @@ class EkfParameters:
         self.validate()
 
     def validate(self, where: str = "ekf") -> None:
-        _number(f"{where}.rate_hz", self.rate_hz, positive=True)
+        check_rate(f"{where}.rate_hz", self.rate_hz, error=ParameterError)
         q = _array(f"{where}.Q", self.Q, (N_X,))
         if np.any(q < 0):
             raise ParameterError(f"{where}.Q: the diagonal must be >= 0, got {list(self.Q)}")

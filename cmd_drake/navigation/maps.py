@@ -142,13 +142,12 @@ def load_map(filename) -> OccupancyMap:
     import yaml
     path = Path(filename).expanduser()
     source = str(filename)
-    if not path.is_file():
+    from cmd_drake.fileio import read_text
+    if not path.is_file() and not path.is_dir():
         raise ScenarioError(f"{source}: no such map file")
+    text = read_text(path, "map file", "YAML", ScenarioError)
     try:
-        text = path.read_text()
         raw = yaml.safe_load(text)
-    except (OSError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{source}: cannot read the map: {e}") from None
     except yaml.YAMLError as e:
         raise ScenarioError(f"{source}: not valid YAML: {' '.join(str(e).split())}") from None
     if not isinstance(raw, dict):

@@ -33,12 +33,33 @@ import numpy as np
 
 from cmd_drake.errors import ScenarioError
 
-__all__ = ["GcsPath", "NoPathError", "corridor_of_regions", "gcs_path", "in_regions", "path_length",
-           "plan_through_regions", "region_graph"]
+__all__ = ["GcsPath", "MERGE_TOLERANCE", "MIN_SEPARATION", "NoPathError", "check_separation",
+           "corridor_of_regions", "gcs_path", "in_regions", "path_length", "plan_through_regions",
+           "region_graph"]
+
+#: Path vertices closer than this in (x, y, phi) (m, m, rad: the Euclidean
+#: norm of the difference) are one vertex.
+MERGE_TOLERANCE = 1e-3
+#: The least distance of the goal from the start in (x, y, phi) that leaves
+#: something to plan (`check_separation`): twice `MERGE_TOLERANCE`, so that the
+#: solver's rounding of the path's end cannot merge the goal into the start.
+MIN_SEPARATION = 2 * MERGE_TOLERANCE
 
 
 class NoPathError(ScenarioError):
     """No collision-free path between the start and the goal (one line)."""
+
+
+def check_separation(start, goal, start_name: str = "start", goal_name: str = "goal") -> None:
+    """A one-line `ScenarioError` naming ``goal_name`` unless the goal pose
+    lies at least `MIN_SEPARATION` from the start pose in (x, y, phi)."""
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    d = float(np.linalg.norm(goal - start))
+    if not d >= MIN_SEPARATION:
+        raise ScenarioError(
+            f"{goal_name}: ({', '.join(f'{v:g}' for v in goal)}) is {d:.3g} from {start_name} "
+            f"in (x, y, phi): nothing to plan (a plan needs them at least {MIN_SEPARATION:g} "
+            f"apart, m and rad)")
 
 
 @dataclass
@@ -176,6 +197,7 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
         raise NoPathError("no free-space regions: the map leaves no room for the robot")
     start = _check_pose("start", start, regions)
     goal = _check_pose("goal", goal, regions)
+    check_separation(start, goal)
     t0 = time.process_time()
     keep, edges = corridor_of_regions(regions, start, goal, w_phi)
     if not keep:
@@ -210,7 +232,7 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
         end = np.asarray(seg.value(seg.end_time())).reshape(-1) if cps is None \
             else cps[:, -1]
         d = seg.end_time() - seg.start_time()
-        if d <= 1e-9 or np.linalg.norm(end - verts[-1]) < 1e-3:   # a region passed in no time
+        if d <= 1e-9 or np.linalg.norm(end - verts[-1]) < MERGE_TOLERANCE:   # passed in no time
             continue
         verts.append(end)
         durs.append(d)

@@ -430,14 +430,9 @@ def load_trj(filename, n_w: int | None = None, rate_hz: float = TRJ_RATE_HZ,
         with the wrong number of columns, a non-number, NaN/inf, or fewer than
         two rows.
     """
-    path = Path(filename)
+    from cmd_drake.fileio import read_text
     where = str(filename)
-    if not path.is_file():
-        raise ScenarioError(f"{where}: no such file")
-    try:
-        text = path.read_text()
-    except (OSError, UnicodeDecodeError) as e:
-        raise ScenarioError(f"{where}: cannot read ({' '.join(str(e).split())})") from None
+    text = read_text(filename, ".trj file", "CSV", ScenarioError)
     rows, ncol = [], None
     for lineno, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
@@ -468,7 +463,7 @@ def load_trj(filename, n_w: int | None = None, rate_hz: float = TRJ_RATE_HZ,
     t = np.arange(a.shape[0]) / rate_hz
     x, tau = a[:, :8], a[:, 8:]
     dv = np.gradient(x[:, 4:8], t, axis=0, edge_order=2)
-    return ReferenceTrajectory(t, x, dv, tau, name=name or path.stem, source=where)
+    return ReferenceTrajectory(t, x, dv, tau, name=name or Path(filename).stem, source=where)
 
 
 def _is_float(text) -> bool:

@@ -31,7 +31,7 @@ from cmd_drake.control.regulation import regulation_error
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.discrete_controller import DiscreteTorqueController
-from cmd_drake.validation import check_number
+from cmd_drake.validation import check_number, check_rate
 
 # DEFAULT_Q_DIAG and DEFAULT_R are not used here: cmd_drake.scenario imports them from this module.
 
@@ -73,7 +73,7 @@ class LqrBalanceController(DiscreteTorqueController):
         K = np.asarray(K, dtype=float)
         if K.ndim != 2 or K.shape[1] != 8 or K.shape[0] < 3:
             raise ParameterError(f"K: must be n_w x 8 with n_w >= 3, got shape {K.shape}")
-        check_number("rate_hz", rate_hz, positive=True)
+        check_rate("rate_hz", rate_hz, error=ParameterError)
         check_number("torque_limit", torque_limit, positive=True, allow_inf=True)
         n = K.shape[0]
         DiscreteTorqueController.__init__(self, n, 1.0 / float(rate_hz))
@@ -114,6 +114,6 @@ def make_lqr_controller(params: CmdParameters | None = None, Q=None, R=None,
     -------
     (LqrBalanceController, LqrDesign)
     """
-    check_number("rate_hz", rate_hz, positive=True)
+    check_rate("rate_hz", rate_hz, error=ParameterError)
     design = design_lqr(params, Q, R, dt=1.0 / rate_hz)
     return LqrBalanceController(design.K, rate_hz=rate_hz, torque_limit=torque_limit), design

@@ -116,7 +116,7 @@ from cmd_drake.systems.sensors import (
     SensorErrors,
     draw_sensor_errors,
 )
-from cmd_drake.validation import finite_number
+from cmd_drake.validation import check_rate
 
 
 def noise_layout(n_w: int) -> VectorLayout:
@@ -162,7 +162,7 @@ class SensorModels:
         accelerometer = accelerometer if accelerometer is not None else AccelerometerParameters()
         for p in (encoders, gyroscope, accelerometer):
             p.validate()
-        finite_number("sensors.rate_hz", rate_hz, positive=True, error=ParameterError)
+        check_rate("sensors.rate_hz", rate_hz, error=ParameterError)
         self.params = params
         self.encoders, self.gyroscope, self.accelerometer = encoders, gyroscope, accelerometer
         self.rate_hz = float(rate_hz)

@@ -62,7 +62,7 @@ import numpy as np
 from scipy.special import ndtri
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.validation import count, finite_array, finite_number
+from cmd_drake.validation import check_rate, count, finite_array, finite_number
 
 #: Default sample rate of every sensor (Hz): the prototype's 1 kHz loop.
 DEFAULT_RATE_HZ = 1000.0
@@ -88,7 +88,7 @@ def _mat3(name, value):
 
 
 def _check_common(prefix, p):
-    _number(f"{prefix}.rate_hz", p.rate_hz, positive=True)
+    check_rate(f"{prefix}.rate_hz", p.rate_hz, error=ParameterError)
     _number(f"{prefix}.noise_std", p.noise_std, nonnegative=True)
 
 
