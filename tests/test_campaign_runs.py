@@ -12,6 +12,7 @@ import tempfile
 import time
 import unittest
 from pathlib import Path
+from unittest import mock
 
 from cmd_drake.campaign.command import VOLATILE
 from cmd_drake.campaign.draws import draw_run
@@ -202,6 +203,55 @@ class LocalAndDaskTest(unittest.TestCase):
         self.assertIn(f"run {self.bad} raised: ScenarioError", err)
         self.assertFalse((self.local / "runs" / str(self.bad)).exists())
         self.assertEqual(len(ledger(self.local)), RUNS)       # --only never appends
+
+    def test_a_finished_campaign_leaves_no_lock_file(self):
+        self.assertEqual(self.code, 0, self.stderr)
+        self.assertFalse((self.local / ".lock").exists())
+        self.assertEqual(sorted(p.name for p in self.local.iterdir() if p.name.startswith(".")),
+                         [])
+
+
+class FolderLockTest(unittest.TestCase):
+    """``DIR/.lock``: held while a campaign writes, gone when it is done."""
+
+    def test_a_held_lock_refuses_a_second_writer_and_is_removed_on_release(self):
+        from cmd_drake.campaign.spec import CampaignError
+        from cmd_drake.campaign.store import LOCK_FILE, FolderLock
+        with tempfile.TemporaryDirectory() as d:
+            lock = FolderLock(Path(d))
+            self.assertTrue((Path(d) / LOCK_FILE).is_file())
+            with self.assertRaisesRegex(CampaignError, "another campaign is writing there"):
+                FolderLock(Path(d))
+            lock.release()
+            self.assertFalse((Path(d) / LOCK_FILE).exists())
+            lock.release()                                     # a second release: nothing
+            # A file left by a killed campaign (not locked) is taken over, then removed.
+            (Path(d) / LOCK_FILE).write_text("")
+            again = FolderLock(Path(d))
+            again.release()
+            self.assertEqual(list(Path(d).iterdir()), [])
+
+    def test_a_lock_file_removed_between_open_and_flock_is_not_trusted(self):
+        import fcntl
+
+        from cmd_drake.campaign.store import LOCK_FILE, FolderLock
+        real_flock, calls = fcntl.flock, []
+
+        def flock(fd, op):
+            calls.append(fd)
+            if len(calls) == 1:   # its holder releases it just after this process opened it
+                os.unlink(Path(d) / LOCK_FILE)
+            return real_flock(fd, op)
+
+        with tempfile.TemporaryDirectory() as d:
+            (Path(d) / LOCK_FILE).write_text("")
+            with mock.patch("fcntl.flock", flock):
+                lock = FolderLock(Path(d))
+            self.assertEqual(len(calls), 2)                    # retried with a new file
+            held = os.fstat(lock._fd)
+            here = os.stat(Path(d) / LOCK_FILE)
+            self.assertEqual((held.st_dev, held.st_ino), (here.st_dev, here.st_ino))
+            lock.release()
 
 
 class ResumeTest(unittest.TestCase):

@@ -100,6 +100,9 @@ def main(args) -> int:
     from cmd_drake.fileio import check_output_dir
     _check_flags(args)
     spec = load_campaign(args.spec, runs=args.runs)
+    if args.only is not None and args.only >= spec.runs:
+        raise CampaignError(f"--only: run {args.only} is beyond the spec's {spec.runs} runs "
+                            f"(indices 0 to {spec.runs - 1})")
     out = check_output_dir(args.out, "--out")
     if args.only is not None:
         return _only(spec, out, args.only)
@@ -174,20 +177,43 @@ def _comparable(record):
 
 
 def _only(spec, out: Path, k: int) -> int:
+    """``--only k``: run k's outputs, record and replay are written into a
+    temporary folder beside ``DIR/runs/<k>`` and moved in once all are
+    written, so a failure leaves no part of them (nor a folder it created)."""
+    import shutil
+    import tempfile
+
     from cmd_drake.campaign import store
     from cmd_drake.campaign.execute import run_record, write_replay
     from cmd_drake.fileio import check_output_dir, write_atomically
     if (out / store.IDENTITY_FILE).is_file():
         store.check_identity(out, spec, write=False)
     run_dir = check_output_dir(out / "runs" / str(k), "--out")
-    record, result = run_record(spec, k, out_dir=run_dir)
-    record = json.loads(store.dumps_record(record))     # as the ledger holds it
-    if record["status"] == "error":
-        print(f"cmd-drake: run {k} raised: {record['message']}", file=sys.stderr)
-        print(record.get("traceback", ""), file=sys.stderr, end="")
-        return 1
-    write_atomically(run_dir / "record.json", json.dumps(record, indent=2, sort_keys=True))
-    write_replay(result.scenario, run_dir)
+    created = [p for p in (out, out / "runs") if not p.exists()]
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".run-{k}-", dir=run_dir.parent))
+    done = False
+    try:
+        record, result = run_record(spec, k, out_dir=tmp)
+        record = json.loads(store.dumps_record(record))     # as the ledger holds it
+        if record["status"] == "error":
+            print(f"cmd-drake: run {k} raised: {record['message']}", file=sys.stderr)
+            print(record.get("traceback", ""), file=sys.stderr, end="")
+            return 1
+        write_atomically(tmp / "record.json", json.dumps(record, indent=2, sort_keys=True))
+        write_replay(result.scenario, tmp)
+        run_dir.mkdir(exist_ok=True)
+        for f in sorted(tmp.iterdir()):
+            os.replace(f, run_dir / f.name)
+        done = True
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+        if not done:
+            for p in reversed(created):
+                try:
+                    p.rmdir()
+                except OSError:
+                    pass
     from cmd_drake.cli import format_summary
     print(f"run {k} of {spec.name}: {record['status']}"
           + (f" ({'; '.join(record['violations'])})" if record["violations"] else ""))

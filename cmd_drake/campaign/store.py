@@ -17,8 +17,10 @@
     table ``results.parquet`` (pyarrow) is derived from the ledger after
     each invocation, for analysis (`export_parquet`).
 ``DIR/.lock``
-    ``flock``-ed while a campaign writes: a second invocation on the same
-    folder is refused.
+    Exists, ``flock``-ed, only while a campaign writes: a second invocation
+    on the same folder is refused; removed when the campaign is done (a
+    process killed meanwhile leaves it unlocked, and the next invocation takes
+    it over).
 """
 
 import json
@@ -52,22 +54,45 @@ def dumps_record(record: dict) -> str:
 
 
 class FolderLock:
-    """An exclusive ``flock`` on ``DIR/.lock`` (released by `release` or at exit)."""
+    """An exclusive ``flock`` on ``DIR/.lock``, which exists only while it is
+    held: `release` removes the file, then lets the lock go (the OS lets it go
+    at exit too, leaving the file for the next holder to take over).
+
+    A holder may remove the file between another process's ``open`` and its
+    ``flock``; that process then holds a lock on a file no longer at
+    ``DIR/.lock``, which it detects (the path's inode is not the one it
+    locked) and retries with a new file, so two holders never overlap.
+    """
 
     def __init__(self, directory: Path):
         import fcntl
         self.path = Path(directory) / LOCK_FILE
-        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(self._fd)
-            self._fd = None
-            raise CampaignError(f"--out {directory}: another campaign is writing there "
-                                f"(its lock {self.path} is held)") from None
+        self._fd = None
+        while self._fd is None:
+            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                os.close(fd)
+                raise CampaignError(f"--out {directory}: another campaign is writing there "
+                                    f"(its lock {self.path} is held)") from None
+            try:
+                here, mine = os.stat(self.path), os.fstat(fd)
+                current = (here.st_dev, here.st_ino) == (mine.st_dev, mine.st_ino)
+            except FileNotFoundError:
+                current = False
+            if current:
+                self._fd = fd
+            else:   # removed by its last holder after we opened it: lock the new one
+                os.close(fd)
 
     def release(self):
+        """Remove ``DIR/.lock`` and let the lock go (once; later calls do nothing)."""
         if self._fd is not None:
+            try:
+                os.unlink(self.path)
+            except FileNotFoundError:
+                pass
             os.close(self._fd)
             self._fd = None
 
