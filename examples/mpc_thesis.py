@@ -70,8 +70,12 @@ def checks(result):
     slack = result.held("diagnostics")[:, -1]
     return {"upright": s["upright"], "max_abs_tau_Nm": s["max_abs_tau_Nm"],
             "torque_violations": int(np.sum(np.abs(result.torques) > lim * (1 + 1e-9))),
-            "fallbacks": s["mpc_fallback_steps"], "solve_ms_median": s["mpc_solve_ms_median"],
-            "solve_ms_p99": s["mpc_solve_ms_p99"], "solve_ms_max": s["mpc_solve_ms_max"],
+            "fallbacks": s["mpc_fallback_steps"], "qp_steps": s["mpc_qp_steps"],
+            "qp_solve_ms_median": s["mpc_qp_solve_ms_median"],
+            "qp_solve_ms_p99": s["mpc_qp_solve_ms_p99"], "qp_solve_ms_max": s["mpc_qp_solve_ms_max"],
+            "update_ms_median": s["controller_update_ms_median"],
+            "update_ms_p99": s["controller_update_ms_p99"],
+            "update_ms_max": s["controller_update_ms_max"],
             "max_output_violation": float(viol.max()),
             "output_violated_s": [float(bad[0]), float(bad[-1])] if bad.size else None,
             "softened_steps": int(np.sum(slack > 1e-9))}

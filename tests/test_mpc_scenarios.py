@@ -14,6 +14,7 @@ and one more for every scenario closed on the EKF (the planned limits also
 tightened by the estimator's measured error, `ESTIMATE_MARGINS`).
 """
 
+import math
 import unittest
 from pathlib import Path
 
@@ -78,8 +79,11 @@ class CommonTest(unittest.TestCase):
         self.assertEqual(s["mpc_fallback_steps"], 0)
         for key in ("terminal_set_rows", "qp_variables", "qp_constraints"):
             self.assertIsNotNone(s[key], key)
-        for key in ("mpc_solve_ms_median", "mpc_solve_ms_p99", "mpc_solve_ms_max"):
+        for key in ("mpc_qp_solve_ms_median", "mpc_qp_solve_ms_p99", "mpc_qp_solve_ms_max"):
             self.assertIn(key, s)   # null when no step needed a QP
+        for key in ("controller_update_ms_median", "controller_update_ms_p99",
+                    "controller_update_ms_max"):
+            self.assertGreater(s[key], 0.0)   # every control step has an update
 
     def test_fig_6_5_y_step(self):
         r = Runs.get("mpc_y_step")
@@ -149,6 +153,43 @@ class CommonTest(unittest.TestCase):
         self.assertLess(err[-1], 1e-3)
         # The source and the preview hook are the same function.
         np.testing.assert_allclose(r.references[:, :3], ref.poses(r.times), atol=1e-12)
+
+    def test_solve_and_update_times_cover_what_their_names_say(self):
+        # The figure of eight solves a QP on a minority of its control steps: the QP
+        # statistics cover those steps (the back-end call), the update statistics
+        # every control step (the whole update, the LQR-mode steps included).
+        r = Runs.get("mpc_figure8")
+        s, mpc, stats = r.summary, r.mpc, r.mpc.stats
+        # 12 s at 35 ms: updates at k Ts for k = 0..342; the torques logged: 342.
+        duration = load_scenario(DIAGRAMS / "mpc_figure8.yaml").duration
+        self.assertEqual(s["controller_updates"], len(mpc.update_wall_s))
+        self.assertEqual(s["controller_updates"], math.ceil(duration / TS))
+        self.assertEqual(s["control_steps"], s["controller_updates"] - 1)
+        self.assertEqual(s["mpc_qp_steps"], len(mpc.solve_times))
+        self.assertEqual(s["mpc_qp_steps"], stats["qp_steps"] + stats["fallback_steps"])
+        self.assertEqual(s["mpc_qp_steps"] + stats["lqr_steps"], s["controller_updates"])
+        self.assertLess(0, s["mpc_qp_steps"])
+        self.assertLess(s["mpc_qp_steps"], s["controller_updates"] // 2)   # 61 of 343
+        solves, updates = np.asarray(mpc.solve_times) * 1e3, np.asarray(mpc.update_wall_s) * 1e3
+        self.assertEqual(s["mpc_qp_solve_ms_max"], float(np.max(solves)))
+        self.assertEqual(s["mpc_qp_solve_ms_median"], float(np.median(solves)))
+        self.assertEqual(s["controller_update_ms_max"], float(np.max(updates)))
+        self.assertEqual(s["controller_update_ms_median"], float(np.median(updates)))
+        # Each QP step's update contains its solve call (the logged steps' modes).
+        modes = r.held("diagnostics")[:, DIAGNOSTICS.index("mode")]
+        qp = modes != MODE_LQR
+        qp_updates = updates[:modes.size][qp]
+        self.assertTrue(np.all(qp_updates >= solves[:qp_updates.size]),
+                        (qp_updates - solves[:qp_updates.size]).min())
+        # Wall times stay out of the campaign's metrics.
+        from cmd_drake.campaign.draws import metrics_from_summary
+        from cmd_drake.campaign.metrics import split_timing
+        metrics = metrics_from_summary(s)
+        timing = split_timing(metrics)
+        self.assertEqual(sorted(k for k in metrics if k.endswith("_ms_median")), [])
+        self.assertIn("controller_update_ms_p99", timing)
+        self.assertIn("mpc_qp_solve_ms_p99", timing)
+        self.assertEqual(metrics["mpc_qp_steps"], s["mpc_qp_steps"])   # a count: a metric
 
     def test_infeasible_start_stays_feasible(self):
         r = Runs.get("mpc_infeasible_start")

@@ -133,9 +133,11 @@ def log_metrics(times, states, references, torque_times, torques, t_end) -> dict
     }
 
 
-#: Summary numbers that are wall times (the MPC's solve times too).
-TIMING_METRICS = ("control_update_median_s", "control_update_p99_s", "mpc_solve_ms_median",
-                  "mpc_solve_ms_p99", "mpc_solve_ms_max")
+#: Summary numbers that are wall times (the MPC's QP solves and whole updates too).
+TIMING_METRICS = ("control_update_median_s", "control_update_p99_s",
+                  "mpc_qp_solve_ms_median", "mpc_qp_solve_ms_p99", "mpc_qp_solve_ms_max",
+                  "controller_update_ms_median", "controller_update_ms_p99",
+                  "controller_update_ms_max")
 
 
 def split_timing(metrics: dict) -> dict:

@@ -419,6 +419,7 @@ class MpcControllerConfig(ControllerConfigBase):
                          "terminal_set_steps": int(tset.steps),
                          "lambda_min": design.lambda_min, "lambda": design.lam})
         info["_solve_times"] = system.solve_times
+        info["_update_times"] = system.update_wall_s
         return system, info
 
     def write_outputs(self, result, directory) -> dict:
@@ -432,19 +433,42 @@ class MpcControllerConfig(ControllerConfigBase):
         return {"mpc_png": "mpc.png"}
 
     def summary_extras(self, info) -> dict:
-        """``mpc_solve_ms_median`` / ``_p99`` / ``_max`` over the run's QP solves
-        (null without one), the fallback count and the QP's and terminal set's sizes."""
-        times = np.asarray(info.pop("_solve_times", []), dtype=float) * 1e3
+        """The MPC's ``summary.json`` entries.  Two wall times (ms), each as
+        ``_median`` / ``_p99`` / ``_max`` (null without a sample):
+
+        * ``mpc_qp_solve_ms_*``: the QP back end's solve call alone, over the
+          ``mpc_qp_steps`` control steps that called it (the dual mode skips
+          it where the QP's answer is known);
+        * ``controller_update_ms_*``: the controller's whole update over every
+          control step, the ``controller_updates`` it ran (``control_steps``
+          counts the logged torques, one fewer when the last update's torque
+          is held past the log's end): forming the parameter, the dual-mode
+          check, building and solving the QP or applying the known answer
+          (the LQR-mode steps), the diagnostics; what feeds its inputs (e.g.
+          the EKF) is not counted.
+
+        Then ``mpc_fallback_steps`` and the QP's and the terminal set's sizes.
+        The timings change from run to run; the campaign records keep them
+        apart from the metrics (`cmd_drake.campaign.metrics.TIMING_METRICS`)."""
+        solves = np.asarray(info.pop("_solve_times", []), dtype=float) * 1e3
+        updates = np.asarray(info.pop("_update_times", []), dtype=float) * 1e3
         stats = info.get("solve_stats", {})
-        out = {"mpc_solve_ms_median": float(np.median(times)) if times.size else None,
-               "mpc_solve_ms_p99": float(np.percentile(times, 99)) if times.size else None,
-               "mpc_solve_ms_max": float(np.max(times)) if times.size else None,
-               "mpc_qp_solves": int(times.size),
+        out = {**_ms_stats("mpc_qp_solve_ms", solves), "mpc_qp_steps": int(solves.size),
+               **_ms_stats("controller_update_ms", updates),
+               "controller_updates": int(updates.size),
                "mpc_fallback_steps": int(stats.get("fallback_steps", 0)),
                "terminal_set_rows": info.get("terminal_set_rows"),
                "qp_variables": info.get("qp_variables"),
                "qp_constraints": info.get("qp_constraints")}
         return out
+
+
+def _ms_stats(prefix: str, ms) -> dict:
+    """``<prefix>_median`` / ``_p99`` / ``_max`` of the times ``ms`` (None if empty)."""
+    if not ms.size:
+        return dict.fromkeys((f"{prefix}_median", f"{prefix}_p99", f"{prefix}_max"))
+    return {f"{prefix}_median": float(np.median(ms)), f"{prefix}_p99": float(np.percentile(ms, 99)),
+            f"{prefix}_max": float(np.max(ms))}
 
 
 _TUNING = frozenset(f.name for f in dataclasses.fields(MpcControllerConfig)

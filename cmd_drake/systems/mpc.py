@@ -28,9 +28,13 @@ is recorded).
 
 Ports: inputs ``state`` (8), ``reference`` (8); outputs ``wheel_torques``
 (n_w, held) and ``diagnostics`` (`DIAGNOSTICS`, then ``c_0`` (n_w), ``c_inf``
-(n_w) and `EXTRA_DIAGNOSTICS`, held from the last update).  ``stats`` holds
-the QP steps' solve-time totals and ``solve_times`` every solve's wall time
-(``time.perf_counter`` around the back end's solve call).
+(n_w) and `EXTRA_DIAGNOSTICS`, held from the last update).  Two timings,
+both ``time.perf_counter`` wall times (s): ``solve_times`` holds the back
+end's solve call alone, one entry per step that called it (the QP steps and
+the failed solves; ``stats`` has their total and max), and ``update_wall_s``
+(`DiscreteTorqueController`) the whole update of every control step:
+forming the parameter, the dual-mode check, updating and solving the QP or
+applying the known answer (the LQR-mode steps), the diagnostics.
 """
 
 import math
@@ -132,9 +136,11 @@ class MpcController(DiscreteTorqueController):
         return self._diag_port
 
     def reset_stats(self):
+        """Zero ``stats`` and empty ``solve_times`` and ``update_wall_s``."""
         for k in self.stats:
             self.stats[k] = 0 if k.endswith("steps") else 0.0
         self.solve_times.clear()
+        self.update_wall_s.clear()
 
     def parameter(self, x, x_ref=None, t: float = 0.0):
         """The QP's parameter at time ``t`` for state ``x`` and reference ``x_ref``."""
