@@ -59,8 +59,8 @@ def _prototype_h_p(h_cm: float, n_w: int = 4) -> float:
 #: one (radii, masses, inertias, ``g``, the motor data) at least `MIN_POSITIVE`,
 #: so that the model's products and inverses (``m_p h_p^2``, ``1 / r_w``, the
 #: inverse mass matrix, the linearisation) stay finite in double precision.
-MAX_MAGNITUDE = 1e6
-MIN_POSITIVE = 1e-9
+MAX_MAGNITUDE = 1e12
+MIN_POSITIVE = 1e-12
 
 
 def _check_range(name, value, positive) -> None:

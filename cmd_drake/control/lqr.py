@@ -42,6 +42,7 @@ of ``Q`` and ``R`` into checked matrices (also for the TVLQR,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -135,9 +136,13 @@ def zoh_discretize(A, B, dt):
         except (ValueError, OverflowError, np.linalg.LinAlgError):
             E = np.full((n + m, n + m), np.nan)
     if not np.all(np.isfinite(E)):
+        with np.errstate(all="ignore"):
+            fastest = float(np.max(np.linalg.eigvals(A).real)) if np.all(np.isfinite(A)) \
+                else math.inf
         raise ParameterError(f"rate_hz: sampled every 1/rate_hz = {dt:g} s the model "
-                             f"overflows (the upright's unstable modes grow beyond double "
-                             f"precision within one period)")
+                             f"overflows: its fastest unstable mode ({fastest:.3g} 1/s) grows "
+                             f"beyond double precision within one period (a faster rate, or "
+                             f"other plant parameters)")
     return E[:n, :n], E[:n, n:]
 
 
@@ -184,7 +189,8 @@ def stabilising_lqr(Ad, Bd, Q, R, dt: float, solve=None):
             raise ParameterError(
                 f"rate_hz: sampled every 1/rate_hz = {dt:g} s the model is not stabilisable "
                 f"(the torques' effect within one period is lost to rounding or a mode "
-                f"aliases); choose a rate nearer the dynamics' time scales")
+                f"aliases): a rate nearer the dynamics' time scales, or other plant "
+                f"parameters")
         if _pbh_rank_deficient(np.vstack([shifted, Q])):
             raise ParameterError(
                 f"Q: the weights leave the sampled mode at |z| = {abs(z):.6g} unpenalised "
