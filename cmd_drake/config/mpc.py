@@ -28,7 +28,7 @@ from typing import List, Optional
 
 import numpy as np
 
-from cmd_drake.config.registry import ControllerConfigBase, register_controller
+from cmd_drake.config.registry import ControllerConfigBase, design_error, register_controller
 from cmd_drake.control.mpc import (
     AGGRESSIVE_Q_DIAG,
     AGGRESSIVE_R,
@@ -49,7 +49,7 @@ from cmd_drake.control.qp_solvers import check_loop_solver
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.mpc import MpcController
-from cmd_drake.validation import real_number
+from cmd_drake.validation import check_rate, real_number
 
 FORMULATIONS = ("pseudo_reference", "c_inf")
 
@@ -315,8 +315,9 @@ class MpcControllerConfig(ControllerConfigBase):
             real_number(f"{where}.Q[{i}]", q)
             if not (math.isfinite(q) and q >= 0):
                 raise ScenarioError(f"{where}.Q[{i}]: must be finite and >= 0, got {q!r}")
-        for name in ("R", "rate_hz", "torque_limit"):
+        for name in ("R", "torque_limit"):
             real_number(f"{where}.{name}", r[name], positive=True)
+        check_rate(f"{where}.rate_hz", r["rate_hz"])
         ints = ("nc", "mas_max_steps") + (("nr", "facets", "ni", "n_block")
                                           if r["formulation"] == "c_inf" else ())
         for name in ints:
@@ -383,7 +384,7 @@ class MpcControllerConfig(ControllerConfigBase):
         try:
             design = cached_design(params, settings)
         except ParameterError as e:
-            raise ScenarioError(f"controller.{e}") from None
+            raise design_error(e) from None
         except DomainError as e:  # e.g. a terminal set not determined (a high rate_hz)
             raise ScenarioError(f"controller: {e}") from None
         preview = None
@@ -418,6 +419,7 @@ class MpcControllerConfig(ControllerConfigBase):
                          "terminal_set_steps": int(tset.steps),
                          "lambda_min": design.lambda_min, "lambda": design.lam})
         info["_solve_times"] = system.solve_times
+        info["_update_times"] = system.update_wall_s
         return system, info
 
     def write_outputs(self, result, directory) -> dict:
@@ -431,19 +433,42 @@ class MpcControllerConfig(ControllerConfigBase):
         return {"mpc_png": "mpc.png"}
 
     def summary_extras(self, info) -> dict:
-        """``mpc_solve_ms_median`` / ``_p99`` / ``_max`` over the run's QP solves
-        (null without one), the fallback count and the QP's and terminal set's sizes."""
-        times = np.asarray(info.pop("_solve_times", []), dtype=float) * 1e3
+        """The MPC's ``summary.json`` entries.  Two wall times (ms), each as
+        ``_median`` / ``_p99`` / ``_max`` (null without a sample):
+
+        * ``mpc_qp_solve_ms_*``: the QP back end's solve call alone, over the
+          ``mpc_qp_steps`` control steps that called it (the dual mode skips
+          it where the QP's answer is known);
+        * ``controller_update_ms_*``: the controller's whole update over every
+          control step, the ``controller_updates`` it ran (``control_steps``
+          counts the logged torques, one fewer when the last update's torque
+          is held past the log's end): forming the parameter, the dual-mode
+          check, building and solving the QP or applying the known answer
+          (the LQR-mode steps), the diagnostics; what feeds its inputs (e.g.
+          the EKF) is not counted.
+
+        Then ``mpc_fallback_steps`` and the QP's and the terminal set's sizes.
+        The timings change from run to run; the campaign records keep them
+        apart from the metrics (`cmd_drake.campaign.metrics.TIMING_METRICS`)."""
+        solves = np.asarray(info.pop("_solve_times", []), dtype=float) * 1e3
+        updates = np.asarray(info.pop("_update_times", []), dtype=float) * 1e3
         stats = info.get("solve_stats", {})
-        out = {"mpc_solve_ms_median": float(np.median(times)) if times.size else None,
-               "mpc_solve_ms_p99": float(np.percentile(times, 99)) if times.size else None,
-               "mpc_solve_ms_max": float(np.max(times)) if times.size else None,
-               "mpc_qp_solves": int(times.size),
+        out = {**_ms_stats("mpc_qp_solve_ms", solves), "mpc_qp_steps": int(solves.size),
+               **_ms_stats("controller_update_ms", updates),
+               "controller_updates": int(updates.size),
                "mpc_fallback_steps": int(stats.get("fallback_steps", 0)),
                "terminal_set_rows": info.get("terminal_set_rows"),
                "qp_variables": info.get("qp_variables"),
                "qp_constraints": info.get("qp_constraints")}
         return out
+
+
+def _ms_stats(prefix: str, ms) -> dict:
+    """``<prefix>_median`` / ``_p99`` / ``_max`` of the times ``ms`` (None if empty)."""
+    if not ms.size:
+        return dict.fromkeys((f"{prefix}_median", f"{prefix}_p99", f"{prefix}_max"))
+    return {f"{prefix}_median": float(np.median(ms)), f"{prefix}_p99": float(np.percentile(ms, 99)),
+            f"{prefix}_max": float(np.max(ms))}
 
 
 _TUNING = frozenset(f.name for f in dataclasses.fields(MpcControllerConfig)
