@@ -18,7 +18,10 @@ the ``timing: optimize`` durations are taken to the optimum itself
 (`cmd_drake.planning.timing.optimize_segment_times`, Newton polish), not
 only to the descent's tolerance, and the encoders quantise to the nearest
 count (a robot at rest at zero sits mid-count, not on an edge where a
-torque of 1e-16 N m decides the first count).
+torque of 1e-16 N m decides the first count).  What stays machine-dependent
+is a quantised loop at rest: a nearly still wheel at a count's edge ticks
+when rounding says; gap navigation's settled end is held to that measured
+spread (`AT_REST`).
 """
 
 import dataclasses
@@ -53,6 +56,17 @@ TOLERANCE = 1e-9
 #: twice the measured differences (1.4e-3, 4.2e-3 (vy, m/s), and 5.1e-5 m in
 #: the final position error: 0.587 / 0.638 mm).
 FULL_DISCRETE = {"states": 3e-3, "estimates": 8e-3, "numbers": 1e-4}
+#: Gap navigation after its plan (t >= 3 s: the robot balancing at the goal,
+#: its wheels all but still): a quantised loop at rest dithers about an encoder
+#: count's edge, and when a nearly still wheel crosses it, rounding decides
+#: the tick (measured: the Prescott kernel against the three others, seed 0,
+#: a count 38 ms after the plan's end: states 7.9e-4 (velocities), estimates
+#: 6.9e-3 (velocities), summary numbers 1.0e-6 (the final position estimate);
+#: every other pair and case 8e-11).  These samples and the summary numbers
+#: are held to about three times that spread; the motion before, to
+#: `TOLERANCE`.
+AT_REST = {"states": 3e-3, "estimates": 2e-2, "numbers": 5e-6}
+GAP_PLAN_END_S = 3.0
 #: Counts (steps, skipped updates, saturated steps) must be equal.
 COUNTS = ("ekf_steps", "ekf_rejected_readings", "ekf_encoder_updates_skipped",
           "ekf_accelerometer_updates_skipped", "ekf_bias_resets", "ekf_encoder_rows_gated",
@@ -102,7 +116,8 @@ def _gap():
 
 
 #: name -> (scenario factory, seed, the record to compare with (default: the
-#: name), the tolerance (default `TOLERANCE`)).  The scenario files run as they
+#: name), the tolerances (default `TOLERANCE`; ``at_rest_from``: the time from
+#: which `AT_REST` holds)).  The scenario files run as they
 #: ship (balance_ekf.yaml and gap_navigation.yaml: ``plant_mode: discrete``);
 #: ``*_continuous`` the same loops on the continuous plant.
 CASES = {
@@ -110,10 +125,11 @@ CASES = {
     "balance_ekf_seed1": (_balance_ekf, 1, None, None),
     "balance_ekf_continuous_seed0": (lambda: _balance_ekf(plant_mode="continuous"), 0,
                                      "balance_ekf_seed0", None),
-    "gap_navigation_seed0": (_gap, 0, None, None),
-    "gap_navigation_seed3": (_gap, 3, None, None),
+    "gap_navigation_seed0": (_gap, 0, None, {"at_rest_from": GAP_PLAN_END_S}),
+    "gap_navigation_seed3": (_gap, 3, None, {"at_rest_from": GAP_PLAN_END_S}),
     "gap_navigation_continuous_seed3": (lambda: _gap().replace(plant_mode="continuous"), 3,
-                                        "gap_navigation_seed3", None),
+                                        "gap_navigation_seed3",
+                                        {"at_rest_from": GAP_PLAN_END_S}),
     "balance_full_seed0": (_full, 0, None, None),
     "balance_full_discrete_seed0": (lambda: load_scenario(DIAGRAMS / "balance_full.yaml"), 0,
                                     "balance_full_seed0", FULL_DISCRETE),
@@ -124,12 +140,14 @@ CASES = {
 RECORDED = [name for name, case in CASES.items() if case[2] is None]
 
 
-def run_case(name, scenario=None):
-    """``(summary, states every 10th, estimates every 10th)`` of a case."""
+def run_case(name, scenario=None, times=False):
+    """``(summary, states every 10th, estimates every 10th)`` of a case, and
+    their times with ``times``."""
     factory, seed = CASES[name][:2]
     scenario = factory() if scenario is None else scenario
     r = run_scenario(scenario, plots=False, replay=False, seed=seed)
-    return r.summary, r.states[::10], r.estimation["estimated_state"][::10]
+    out = (r.summary, r.states[::10], r.estimation["estimated_state"][::10])
+    return out + (r.times[::10],) if times else out
 
 
 def _jsonable(summary):
@@ -156,10 +174,19 @@ def record(names=None):
     RECORD_FILE.write_text(json.dumps(out, indent=0))
 
 
-def differences(name, summary, states, est, old):
-    """The largest absolute differences against the record ``old``."""
-    d = {"states": float(np.max(np.abs(states - np.asarray(old["states_every_10"])))),
-         "estimates": float(np.max(np.abs(est - np.asarray(old["estimates_every_10"]))))}
+def differences(name, summary, states, est, old, moving=None):
+    """The largest absolute differences against the record ``old``; with
+    ``moving`` (a mask of the samples), also ``states_at_rest`` and
+    ``estimates_at_rest`` over the other samples, which ``states`` and
+    ``estimates`` then leave out."""
+    moving = np.ones(len(states), dtype=bool) if moving is None else np.asarray(moving)
+    d = {}
+    for key, new, rec in (("states", states, old["states_every_10"]),
+                          ("estimates", est, old["estimates_every_10"])):
+        diff = np.max(np.abs(new - np.asarray(rec)), axis=1)
+        d[key] = float(np.max(diff[moving], initial=0.0))
+        if not moving.all():
+            d[f"{key}_at_rest"] = float(np.max(diff[~moving]))
     for key in NUMBERS:
         if key in old["summary"]:
             d[key] = abs(summary[key] - old["summary"][key])
@@ -175,10 +202,17 @@ class SameEstimationResultsAsBeforeTest(unittest.TestCase):
     def check_case(self, name):
         _, _, recorded, tolerance = CASES[name]
         old = self.record[recorded or name]
-        summary, states, est = run_case(name)
+        summary, states, est, times = run_case(name, times=True)
         self.assertEqual(states.shape, np.shape(old["states_every_10"]))
-        tol = tolerance or {}
-        for key, value in differences(name, summary, states, est, old).items():
+        tol = dict(tolerance or {})
+        moving = None
+        if "at_rest_from" in tol:
+            moving = times < tol.pop("at_rest_from") - 1e-9
+            self.assertTrue(moving.any() and not moving.all())
+            tol.update({"states_at_rest": AT_REST["states"],
+                        "estimates_at_rest": AT_REST["estimates"],
+                        "numbers": AT_REST["numbers"]})
+        for key, value in differences(name, summary, states, est, old, moving).items():
             limit = tol.get(key, tol.get("numbers", TOLERANCE))
             self.assertLessEqual(value, limit, f"{name}: {key}")
         for key in COUNTS:

@@ -101,8 +101,10 @@ def _plot_metrics(records, path):
         a, b = _metric_values(ok, key), _metric_values(bad, key)
         both = np.concatenate([a, b])
         bins = np.histogram_bin_edges(both, bins=30) if np.ptp(both) > 0 else 10
-        ax.hist([a, b], bins=bins, stacked=True, color=["tab:green", "tab:red"],
-                label=[f"ok ({a.size})", f"failed ({b.size})"])
+        # stepfilled: one polygon per stack instead of a rectangle per bin (the
+        # figure draws in about half the time, BENCHMARKS.md "The test suite")
+        ax.hist([a, b], bins=bins, stacked=True, histtype="stepfilled",
+                color=["tab:green", "tab:red"], label=[f"ok ({a.size})", f"failed ({b.size})"])
         ax.set_title(key, fontsize=10)
         ax.legend(fontsize=8)
     for ax in list(axes.flat)[len(keys):]:
