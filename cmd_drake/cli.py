@@ -29,6 +29,7 @@ import argparse
 import sys
 from pathlib import Path
 
+from cmd_drake.progress import add_output_options
 from cmd_drake.validation import positive_int_argument
 
 PROG = "cmd-drake"
@@ -91,6 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="serve a live Meshcat on localhost, print its URL and run at real "
                           "time (in a terminal it then waits for Enter before quitting)")
     _add_estimator_option(run)
+    add_output_options(run)
 
     track = sub.add_parser(
         "track", help="track a planned .trj trajectory with the TVLQR (thesis 7.2)",
@@ -107,6 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     track.add_argument("--meshcat", action="store_true",
                        help="serve a live Meshcat on localhost (as for 'run')")
     _add_estimator_option(track)
+    add_output_options(track)
 
     teleop = sub.add_parser(
         "teleop", help="drive the CMD live from the Meshcat browser viewer",
@@ -119,6 +122,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the controller that keeps the CMD upright (default: mpc)")
     teleop.add_argument("--duration", metavar="T", type=_positive_float, default=None,
                         help="stop after T simulated seconds (default: at the Stop button)")
+    add_output_options(teleop)
 
     calibrate = sub.add_parser(
         "calibrate", help="sensor calibration from the prototype's logs (thesis 4.4-4.5)",
@@ -183,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
     from cmd_drake.scenarios_index import add_parser as add_scenarios_parser
     add_scenarios_parser(sub)
     from cmd_drake import navigate
-    navigate.add_parser(sub)
+    add_output_options(navigate.add_parser(sub))
     from cmd_drake.campaign.compare_command import add_parser as add_compare
     add_compare(sub)
     return parser
@@ -243,7 +247,19 @@ def _load_params(filename):
         raise ParameterError(message) from None
 
 
+def _first_run_notice(args):
+    """On a machine where the kernels of `cmd_drake.kernel_cache.KERNELS` are
+    not compiled yet, say so at once (before the scenario is loaded and built)."""
+    if getattr(args, "quiet", False):
+        return
+    from cmd_drake.kernel_cache import any_missing
+    if any_missing():
+        print(f"{PROG}: first run on this machine: the simulation's kernels are compiled "
+              f"once the scenario is built (cached afterwards)", file=sys.stderr, flush=True)
+
+
 def _cmd_run(args) -> int:
+    _first_run_notice(args)
     from cmd_drake.scenario import load_scenario
     from cmd_drake.scenarios_index import resolve_scenario
     scenario = load_scenario(resolve_scenario(args.scenario), overrides=args.overrides,
@@ -254,6 +270,7 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_track(args) -> int:
+    _first_run_notice(args)
     from cmd_drake.config.trajectories import TrajectoryFileReference
     from cmd_drake.config.tvlqr import TvlqrControllerConfig
     from cmd_drake.params import CmdParameters
@@ -275,7 +292,6 @@ def _run(scenario, args) -> int:
     """Build, simulate and write a scenario's outputs (``run`` and ``track``)."""
     from cmd_drake.diagram import build
     from cmd_drake.fileio import check_output_dir
-    from cmd_drake.runner import run_scenario
     if getattr(args, "estimator", None) is not None:
         scenario = scenario.replace(estimator=args.estimator)
     out = Path(args.out) if args.out is not None else Path("out") / scenario.name
@@ -292,8 +308,9 @@ def _run(scenario, args) -> int:
         print(f"Meshcat: {meshcat.web_url()}  (open it in a browser; running at real time)",
               flush=True)
         realtime = 1.0
-    result = run_scenario(scenario, out_dir=out, meshcat=meshcat, realtime_rate=realtime,
-                          seed=getattr(args, "seed", None))
+    result = run_with_progress(scenario, out_dir=out, meshcat=meshcat, realtime_rate=realtime,
+                               seed=getattr(args, "seed", None),
+                               quiet=getattr(args, "quiet", False))
     print(format_summary(result.summary))
     print(f"wrote {out}/: {', '.join(Path(p).name for p in result.files.values())}")
     if meshcat is not None and sys.stdin.isatty():
@@ -302,6 +319,57 @@ def _run(scenario, args) -> int:
         except (EOFError, KeyboardInterrupt):  # the outputs are written: Ctrl-C quits too
             print()
     return 0
+
+
+def run_with_progress(scenario, *, quiet: bool = False, **kwargs):
+    """`cmd_drake.runner.run_scenario` with what a command shows on stderr meanwhile
+    (nothing with ``quiet``): the run's kernels that are not cached yet compiled
+    before the simulation with a report per kernel
+    (`cmd_drake.kernel_cache.compile_kernels`; a kernel outside its tables is
+    named when numba compiles it), then the simulated time
+    (`cmd_drake.progress.Progress`)."""
+    from cmd_drake.kernel_cache import report_other_compiles
+    from cmd_drake.progress import Progress
+    from cmd_drake.runner import run_scenario
+    duration = float(kwargs.get("duration") or scenario.duration)
+    bar = None
+
+    def on_built(built):
+        nonlocal bar
+        _compile_kernels(built, quiet)
+        bar = Progress(f"simulating {scenario.name}", duration, "s simulated", quiet=quiet,
+                       delay=1.0, fmt=".1f")
+    try:
+        with report_other_compiles(quiet=quiet):
+            return run_scenario(scenario, on_built=on_built,
+                                progress=lambda t: bar.update_to(t), **kwargs)
+    finally:
+        if bar is not None:
+            bar.close()
+
+
+def _compile_kernels(built, quiet: bool):
+    """Compile the kernels of ``built`` that are not cached, one report line (or
+    a bar) per kernel (`cmd_drake.kernel_cache.compile_kernels`)."""
+    from cmd_drake.kernel_cache import COMPILING, compile_kernels, kernels_of
+    from cmd_drake.progress import Progress
+    bar = None
+
+    def start(missing):
+        nonlocal bar
+        bar = Progress(COMPILING, len(missing), "", quiet=quiet)
+        bar.line("; ".join(missing))
+        done = []
+
+        def step(name):
+            done.append(name)
+            bar.update_to(len(done), name)
+        return step
+    try:
+        compile_kernels(kernels_of(built.diagram), start)
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def format_summary(s: dict) -> str:
@@ -477,6 +545,23 @@ class _Sigint:
             self._previous = None
 
 
+#: The commands that simulate or design controllers: one BLAS thread (`cmd_drake.runtime`).
+SIMULATING = ("run", "track", "teleop", "campaign", "compare", "design", "navigate")
+
+
+def _process_settings(args):
+    """The command's process settings: Drake's log at WARNING unless ``-v``, and
+    for `SIMULATING` commands one BLAS thread (`cmd_drake.runtime`)."""
+    import contextlib
+
+    from cmd_drake.runtime import drake_log_level, single_blas_thread
+    stack = contextlib.ExitStack()
+    stack.enter_context(drake_log_level(getattr(args, "verbose", False)))
+    if args.command in SIMULATING:
+        stack.enter_context(single_blas_thread())
+    return stack
+
+
 def _interrupted() -> int:
     print(f"{PROG}: interrupted", file=sys.stderr)
     return EXIT_INTERRUPTED
@@ -495,7 +580,7 @@ def main(argv=None) -> int:
         return _fail(e)
     sigint = _Sigint()
     try:
-        with warnings.catch_warnings():
+        with warnings.catch_warnings(), _process_settings(args):
             warnings.simplefilter("default")
             shown = warnings.showwarning
             warnings.showwarning = _show_warning  # one line each, like the errors

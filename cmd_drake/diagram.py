@@ -475,12 +475,16 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
 # ----------------------------------------------------------------------------
 # Simulation
 # ----------------------------------------------------------------------------
-def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[float] = None):
+def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[float] = None,
+                   progress=None, progress_step: float = 0.0):
     """A Simulator of ``built.diagram`` with the scenario's ``SimulatorConfig``
     and the fall monitor.  With a ``generator`` (Drake's ``RandomGenerator``)
     the context is randomised from it; this is the ``make_simulator`` that
     Drake's ``RandomSimulation`` / ``MonteCarloSimulation`` take (they then
-    randomise the context again from the same generator)."""
+    randomise the context again from the same generator).  With ``progress``
+    the monitor also calls ``progress(t)`` with the simulated time whenever it
+    has advanced by ``progress_step`` s since the last call (the steps the
+    Simulator takes are the same with or without it)."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import EventStatus
 
@@ -526,13 +530,28 @@ def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[
                 return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
             return upright
 
+    if progress is not None:
+        monitor = _with_progress(monitor, progress, progress_step)
     simulator.set_monitor(monitor)
     return simulator
 
 
+def _with_progress(monitor, progress, step):
+    """``monitor`` that first calls ``progress(t)`` every ``step`` simulated seconds."""
+    due = [0.0]
+
+    def monitor_with_progress(root_context):
+        t = root_context.get_time()
+        if t >= due[0]:
+            due[0] = t + step
+            progress(t)
+        return monitor(root_context)
+    return monitor_with_progress
+
+
 def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
              seed: Optional[int] = None, realtime_rate: Optional[float] = None,
-             on_initialized=None) -> RunResult:
+             on_initialized=None, progress=None) -> RunResult:
     """Simulate a built closed loop and collect its logs and summary.
 
     Parameters
@@ -549,13 +568,17 @@ def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
     on_initialized : callable, optional
         Called with the simulator after ``Initialize`` (e.g. to start a
         Meshcat recording).
+    progress : callable, optional
+        Called with the simulated time (s) every 1/200 of ``duration`` while
+        simulating and once at the end (e.g. `cmd_drake.progress.Progress.update_to`).
     """
     from pydrake.common import RandomGenerator
 
     scenario = built.scenario
     seed = scenario.random_seed if seed is None else int(seed)
-    simulator = make_simulator(built, RandomGenerator(seed), realtime_rate)
     duration = scenario.duration if duration is None else float(duration)
+    simulator = make_simulator(built, RandomGenerator(seed), realtime_rate, progress,
+                               duration / 200.0)
     if built.estimation is not None:
         built.estimation.check_duration(duration)   # the held estimate's grid (one-line error)
     simulator.Initialize()
@@ -564,6 +587,8 @@ def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
     wall0 = time.perf_counter()
     status = simulator.AdvanceTo(duration)
     wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(simulator.get_context().get_time())
     fell = status.reason() == status.ReturnReason.kReachedTerminationCondition
     result = collect(built, simulator.get_context(), wall, fell)
     result.summary["random_seed"] = seed

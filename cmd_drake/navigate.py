@@ -101,13 +101,13 @@ def _regions_with_progress(reference, params):
 
 def run(args) -> int:
     """Run ``cmd-drake navigate``; returns the exit status."""
-    from cmd_drake.cli import format_summary
+    from cmd_drake.cli import format_summary, run_with_progress
     from cmd_drake.fileio import check_output_dir
-    from cmd_drake.runner import run_scenario
     out = Path(args.out) if args.out is not None else Path("out") / f"navigate_{Path(args.map).stem}"
     check_output_dir(out, "--out" if args.out is not None else "output folder")
     scenario = navigation_scenario(args.map, args.start, args.goal, args.estimator, args.v_max)
-    result = run_scenario(scenario, out_dir=out, seed=args.seed)
+    result = run_with_progress(scenario, out_dir=out, seed=args.seed,
+                               quiet=getattr(args, "quiet", False))
     s = result.summary
     print(format_summary(s))
     print(f"plan: {s['plan_time_s']:.2f} s CPU ({s['n_regions']} regions"

@@ -56,7 +56,7 @@ _MESHCAT = None
 
 def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
                  realtime_rate=None, replay: bool = True, plots: bool = True,
-                 seed=None) -> RunResult:
+                 seed=None, on_built=None, progress=None) -> RunResult:
     """Build, simulate and (optionally) write the outputs of a scenario.
 
     Parameters
@@ -75,6 +75,13 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
         Write the HTML replay / the PNG plots (with ``out_dir``).
     seed : int, optional
         Overrides ``scenario.random_seed``.
+    on_built : callable, optional
+        Called with the `BuiltDiagram` before the simulation starts (the
+        command line compiles the run's kernels there,
+        `cmd_drake.kernel_cache.compile_kernels`).
+    progress : callable, optional
+        ``progress(t)`` with the simulated time while simulating
+        (`cmd_drake.diagram.simulate`).
 
     Returns
     -------
@@ -87,6 +94,8 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
         meshcat = _recording_meshcat()
         meshcat.Delete()
     built = build(scenario, meshcat=meshcat)
+    if on_built is not None:
+        on_built(built)
     recording = meshcat is not None and (out_dir is not None and replay)
     from cmd_drake.visualization import meshcat_viz as viz
     if meshcat is not None:
@@ -95,7 +104,7 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
         viz.frame_camera(meshcat, planned)   # the live view: the start and the plan
     if recording:   # before Initialize: its publish is the replay's frame 0
         viz.start_recording(meshcat, fps=30)
-    result = simulate(built, seed=seed, realtime_rate=realtime_rate)
+    result = simulate(built, seed=seed, realtime_rate=realtime_rate, progress=progress)
     if recording:
         viz.finish_recording(meshcat)
         viz.frame_camera(meshcat, np.vstack([planned, result.states[:, :2]]))   # the replay

@@ -45,6 +45,13 @@ def _receive(stream):
     return pickle.loads(data)
 
 
+def _child_env(**extra):
+    """The environment of a child: this one's, one BLAS thread unless set
+    (`cmd_drake.runtime`), and ``extra``."""
+    from cmd_drake.runtime import THREAD_VARIABLES
+    return {**{name: "1" for name in THREAD_VARIABLES}, **os.environ, **extra}
+
+
 class ChildRunner:
     """One child process for one worker thread; `run` sends it a run."""
 
@@ -59,7 +66,7 @@ class ChildRunner:
         path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
         self.proc = subprocess.Popen([sys.executable, "-m", "cmd_drake.campaign.child"],
                                      stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                     env=dict(os.environ, PYTHONPATH=path, MPLBACKEND="Agg"))
+                                     env=_child_env(PYTHONPATH=path, MPLBACKEND="Agg"))
         self.runs = 0
 
     def stop(self):

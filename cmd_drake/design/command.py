@@ -9,7 +9,7 @@ design's `CmdParameters`, loadable by ``--params`` and by a scenario's
 ``plant:``), ``designs.csv`` (the best design of every motor) and, with a
 ``pareto`` section, ``pareto.csv`` and ``pareto.png``; with a ``torque_margin``
 section the per-motor designs are re-ranked by their closed-loop torque margin
-(`cmd_drake.design.margin`; a tqdm bar per design).  Bad input is one line
+(`cmd_drake.design.margin`; progress per design on stderr).  Bad input is one line
 ``cmd-drake: error: ...`` (exit 2) before anything is written; files are
 written whole (temp file, then rename).
 """
@@ -20,6 +20,7 @@ import json
 import sys
 from pathlib import Path
 
+from cmd_drake.progress import add_output_options
 from cmd_drake.validation import positive_int_argument
 
 
@@ -37,6 +38,7 @@ def add_parser(subparsers):
                      help="robot parameters YAML (default: the prototype)")
     rep.add_argument("--out", metavar="DIR", required=True, help="output folder")
     rep.add_argument("--fast", action="store_true", help="coarser grids (quick look)")
+    add_output_options(rep)
     opt = dsub.add_parser("optimize", help="co-design of roller angles, wheel positions, "
                                            "wheel radius and motor",
                           description="Optimise the design of SPEC.yaml (diagrams/design/) "
@@ -46,6 +48,7 @@ def add_parser(subparsers):
     opt.add_argument("--out", metavar="DIR", required=True, help="output folder")
     opt.add_argument("--starts", metavar="N", type=positive_int_argument, default=None,
                      help="starts per motor (default: the spec's)")
+    add_output_options(opt)
 
 
 
@@ -112,17 +115,11 @@ def _torque_margin(args, spec, results, status):
     ``results``); the ``torque_margin`` record of design.json, or None."""
     if spec.torque_margin is None:
         return None
-    from tqdm import tqdm
-
     from cmd_drake.design.margin import json_margin
     from cmd_drake.design.optimize import apply_torque_margin
-    bar = tqdm(total=len(results), desc="torque margin", unit="design", file=sys.stderr,
-               disable=None)
-    try:
+    with _progress(args, "torque margin", len(results), "designs") as bar:
         ref = apply_torque_margin(spec, results, Path(args.spec).resolve().parent,
-                                  progress=lambda name: bar.update(1), status=status)
-    finally:
-        bar.close()
+                                  progress=bar.step, status=status)
     tm = spec.torque_margin
     best = results[0].margin
     return {
@@ -153,6 +150,28 @@ def _stop_on_sigint(status):
     return lambda: signal.signal(signal.SIGINT, previous)
 
 
+class _progress:
+    """A `cmd_drake.progress.Progress` of ``total`` items (a bar on a terminal,
+    a line per tenth otherwise; nothing with ``-q``); ``step(item)`` counts one."""
+
+    def __init__(self, args, desc, total, unit):
+        from cmd_drake.progress import Progress
+        self.bar = Progress(desc, total, unit, quiet=getattr(args, "quiet", False))
+        self.done = 0
+
+    def step(self, item=None):
+        self.done += 1
+        self.bar.update_to(self.done, None if item is None else
+                           f"{item:.3g}" if isinstance(item, float) else str(item))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.bar.close()
+        return False
+
+
 def _optimize(args) -> int:
     from cmd_drake.design.optimize import DesignSpec
     from cmd_drake.errors import ParameterError
@@ -175,18 +194,12 @@ def _optimize(args) -> int:
 
 
 def _optimize_run(args, spec, motors, out, status) -> int:
-    from tqdm import tqdm
-
     from cmd_drake.design.figures import pareto_figure
     from cmd_drake.design.optimize import optimize, pareto_front, prototype_objectives
     from cmd_drake.errors import ParameterError
     from cmd_drake.fileio import write_atomically
-    bar = tqdm(total=len(motors), desc="design optimize", unit="motor", file=sys.stderr,
-               disable=None)
-    try:
-        results = optimize(spec, progress=lambda name: bar.update(1), status=status)
-    finally:
-        bar.close()
+    with _progress(args, "design optimize", len(motors), "motors") as bar:
+        results = optimize(spec, progress=bar.step, status=status)
     if status.get("interrupted") and not results:
         raise KeyboardInterrupt
     if not results:
@@ -205,13 +218,9 @@ def _optimize_run(args, spec, motors, out, status) -> int:
     if status.get("interrupted"):
         record["interrupted"] = "Ctrl-C: the motors that finished only"
     if spec.pareto is not None and not status.get("interrupted"):
-        pbar = tqdm(total=spec.pareto.points, desc="pareto", unit="point", file=sys.stderr,
-                    disable=None)
-        try:
-            rows = pareto_front(spec, progress=lambda w: pbar.update(1), status=status,
+        with _progress(args, "pareto", spec.pareto.points, "points") as pbar:
+            rows = pareto_front(spec, progress=pbar.step, status=status,
                                 margin_folder=Path(args.spec).resolve().parent)
-        finally:
-            pbar.close()
         if status.get("interrupted"):
             record["interrupted"] = "Ctrl-C: the Pareto points that finished only"
         write_atomically(out / "pareto.csv", _csv_text(rows))
