@@ -87,6 +87,8 @@ class Progress:
             if note is not None:
                 self.bar.set_postfix_str(note, refresh=False)
             self.bar.update(self.value - self.bar.n)
+            if self.value >= self.total:
+                self.bar.refresh()   # the end is shown even within tqdm's mininterval
             return
         tenth = int(10.0 * self.value / self.total + 1e-9) if self.total > 0 else 10
         if tenth < self._next_tenth or time.monotonic() - self._last < self.delay:
@@ -107,12 +109,12 @@ class Progress:
 
     def close(self):
         """End the report: the bar is removed; a plain report that printed a line
-        and did not reach the total yet prints where it ended."""
+        but not the last one prints where the work ended."""
         if self.bar is not None:
             self.bar.close()
             self.bar = None
         elif self.lines and self._next_tenth <= 10 and not self.quiet:
-            self.line("stopped")
+            self.line(None if self.value >= self.total else "stopped")
 
     def __enter__(self):
         return self

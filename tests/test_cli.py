@@ -4,6 +4,7 @@ import contextlib
 import io
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -27,6 +28,10 @@ SUMMARY_KEYS = ("scenario", "controller", "duration_s", "wall_s", "realtime_fact
                 "max_abs_theta_p_rad", "max_abs_tau_Nm", "torque_limit_Nm", "upright")
 OUTPUTS = ("log.npz", "log.csv", "states.png", "torques.png", "path.png", "replay.html",
            "summary.json")
+
+
+#: The progress lines a piped run prints on stderr (cmd_drake.progress).
+PROGRESS = re.compile(r"cmd-drake: (simulating |compiling |first run on this machine)")
 
 
 def subprocess_env() -> dict:
@@ -373,7 +378,8 @@ class InterruptTest(unittest.TestCase):
         self.assertEqual(code, 130, stderr)
         self.assertNotIn("Traceback", stderr)
         lines = [l for l in stderr.strip().splitlines()
-                 if not l.startswith("INFO:drake:Meshcat listening")]  # Drake's log, --meshcat
+                 if not l.startswith("INFO:drake:Meshcat listening")  # Drake's log, --meshcat
+                 and not PROGRESS.match(l)]
         self.assertEqual(lines, ["cmd-drake: interrupted"], stderr)
         self.assertEqual(list(self.dir.iterdir()), [], "something was written")
 
