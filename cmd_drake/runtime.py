@@ -56,17 +56,19 @@ def single_blas_thread():
 @contextlib.contextmanager
 def drake_log_level(verbose: bool = False):
     """Drake's log at WARNING (INFO too with ``verbose``) for the ``with`` block."""
+    import pydrake.common  # noqa: F401  (its import sets the logger's level: set it after)
     logger = logging.getLogger("drake")
     previous = logger.level
     logger.setLevel(logging.INFO if verbose else logging.WARNING)
-    handler = None
+    root = logging.getLogger()
+    added = []
     if verbose and not logger.hasHandlers():   # Python's last resort shows WARNING only
-        handler = logging.StreamHandler()
-        handler.setFormatter(logging.Formatter("[%(name)s] [%(levelname)s] %(message)s"))
-        logger.addHandler(handler)
+        before = list(root.handlers)
+        logging.basicConfig()                   # ``INFO:drake:...`` on stderr
+        added = [h for h in root.handlers if h not in before]
     try:
         yield logger
     finally:
         logger.setLevel(previous)
-        if handler is not None:
-            logger.removeHandler(handler)
+        for handler in added:
+            root.removeHandler(handler)

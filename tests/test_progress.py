@@ -219,21 +219,24 @@ class ProcessSettingsTest(unittest.TestCase):
         self.assertEqual(self._inside_a_run("-v")["level"], logging.INFO)
 
     def test_no_drake_info_line_without_verbose(self):
-        # a Drake C++ INFO message, as the GCS solver logs them in cmd-drake navigate
-        script = ("import sys; from cmd_drake.runtime import drake_log_level\n"
-                  "from pydrake.common import configure_logging; configure_logging()\n"
-                  "from pydrake.geometry import Meshcat\n"
-                  "with drake_log_level(verbose=len(sys.argv) > 1):\n"
-                  "    Meshcat(port=None)   # logs 'Meshcat listening for connections' at INFO\n")
-        quiet = subprocess.run([sys.executable, "-c", script], env=subprocess_env(),
-                               capture_output=True, text=True, timeout=120)
-        loud = subprocess.run([sys.executable, "-c", script, "-v"], env=subprocess_env(),
-                              capture_output=True, text=True, timeout=120)
-        self.assertEqual(quiet.returncode, 0, quiet.stderr)
-        self.assertIn("Meshcat listening", loud.stderr)        # the probe logs INFO
+        # Meshcat logs "Meshcat listening for connections" at INFO, as the GCS
+        # solver of cmd-drake navigate logs its steps
+        from tests.test_cli import BALANCE
+        runs = {}
+        with tempfile.TemporaryDirectory() as d:
+            for options in ((), ("-v",)):
+                runs[options] = subprocess.run(
+                    [sys.executable, "-m", "cmd_drake", "run", str(BALANCE), "--meshcat",
+                     "--duration", "0.05", "--out", str(Path(d) / "out"), *options],
+                    env=subprocess_env(), stdin=subprocess.DEVNULL, capture_output=True,
+                    text=True, timeout=300)
+        for proc in runs.values():
+            self.assertEqual(proc.returncode, 0, proc.stderr)
+            self.assertIn("Meshcat: http://localhost:", proc.stdout)
+        self.assertIn("Meshcat listening", runs[("-v",)].stderr)   # the probe logs INFO
+        quiet = runs[()]
         self.assertNotIn("Meshcat listening", quiet.stderr + quiet.stdout)
-        self.assertNotRegex(quiet.stderr, r"\[(console|drake)\] \[info\]")
-
+        self.assertNotRegex(quiet.stderr, r"\[(console|drake)\] \[info\]|INFO")
 
 if __name__ == "__main__":
     unittest.main()

@@ -21,6 +21,7 @@ from cmd_drake.planning.trajectory import (
     plan_flat_outputs,
     plan_waypoints,
     polygon_distance,
+    rectangle_polygon,
 )
 from tests._shared import DATA, REPO, require
 
@@ -191,6 +192,21 @@ class FootprintTest(unittest.TestCase):
         self.assertAlmostEqual(polygon_distance(sq, sq + [0.75, 0.1]), -0.25)
         diamond = np.array([[0, -1], [1, 0], [0, 1], [-1, 0]], dtype=float) * 0.5 + [2.0, 0.5]
         self.assertAlmostEqual(polygon_distance(sq, diamond), 0.5)
+
+    def test_clearance_is_polygon_distance_at_every_state(self):
+        # the array computation against the one-polygon definition, on random
+        # poses (apart, touching the walls and overlapping them)
+        rng = np.random.default_rng(3)
+        size = footprint_size()
+        walls = [((-0.35, 1.0), (0.5, 0.1)), ((0.35, 1.0), (0.5, 0.1)), ((0.0, 2.0), (0.05, 0.05))]
+        X = np.zeros((400, 8))
+        X[:, 0], X[:, 1] = rng.uniform(-1, 1, 400), rng.uniform(0, 2.5, 400)
+        X[:, 2], X[:, 3] = rng.uniform(-4, 4, 400), rng.uniform(-0.3, 0.3, 400)
+        expected = [min(polygon_distance(footprint_polygon(x, size), rectangle_polygon(c, s))
+                        for c, s in walls) for x in X]
+        got = clearance(X, walls, size)
+        self.assertLess(np.max(np.abs(got - expected)), 1e-12)
+        self.assertTrue(np.any(got < 0) and np.any(got > 0))
 
     def test_gap_clearance_needs_the_turn(self):
         size = footprint_size()

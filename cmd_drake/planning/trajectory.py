@@ -46,7 +46,8 @@ from cmd_drake.params import CmdParameters
 from cmd_drake.validation import finite_number
 
 __all__ = ["Waypoint", "ReferenceTrajectory", "plan_flat_outputs", "plan_waypoints", "load_trj",
-           "TRJ_RATE_HZ", "footprint_size", "footprint_polygon", "polygon_distance", "clearance"]
+           "TRJ_RATE_HZ", "footprint_size", "footprint_polygon", "footprint_polygons", "polygon_distance",
+           "polygon_distances", "clearance"]
 
 #: Sample rate of the author's .trj files (Hz).
 TRJ_RATE_HZ = 1000.0
@@ -563,14 +564,81 @@ def polygon_distance(P, Q) -> float:
     return best
 
 
+def footprint_polygons(states, size, lean: bool = True) -> np.ndarray:
+    """`footprint_polygon` of every row of ``states`` at once: (N, 4, 2) corners."""
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    w, d, h = size
+    th = states[:, 3] if lean else np.zeros(states.shape[0])
+    c, s = np.cos(th), np.sin(th)
+    y_lo = -0.5 * d * c + np.minimum(0.0, -h * s)
+    y_hi = 0.5 * d * c + np.maximum(0.0, -h * s)
+    bx = np.broadcast_to(np.array([-0.5 * w, 0.5 * w, 0.5 * w, -0.5 * w]), (len(th), 4))
+    by = np.column_stack([y_lo, y_lo, y_hi, y_hi])
+    cp, sp = np.cos(states[:, 2])[:, None], np.sin(states[:, 2])[:, None]
+    return np.stack([bx * cp - by * sp + states[:, :1], bx * sp + by * cp + states[:, 1:2]],
+                    axis=-1)
+
+
+def _unit_normals(polys):
+    """Outward-or-inward unit edge normals (..., 4, 2) of polygons (..., 4, 2)."""
+    edges = np.roll(polys, -1, axis=-2) - polys
+    normals = np.stack([edges[..., 1], -edges[..., 0]], axis=-1)
+    return normals / np.linalg.norm(normals, axis=-1)[..., None]
+
+
+def _overlaps(P, Q, normals):
+    """Overlap of the projections of P (N, k, 2) and Q (N or 1, m, 2) on each of
+    ``normals`` (N or 1, j, 2): (N, j)."""
+    pp = np.einsum("nkd,njd->nkj", P, np.broadcast_to(normals, (P.shape[0],) + normals.shape[1:]))
+    qq = np.einsum("nkd,njd->nkj", np.broadcast_to(Q, (P.shape[0],) + Q.shape[1:]),
+                   np.broadcast_to(normals, (P.shape[0],) + normals.shape[1:]))
+    return np.minimum(pp.max(1), qq.max(1)) - np.maximum(pp.min(1), qq.min(1))
+
+
+def _point_segment_distances(points, a, b):
+    """Distance from each point (N, k, 2) to each segment a-b (N or 1, m, 2): (N, k, m)."""
+    p = points[:, :, None, :]
+    a, b = a[:, None, :, :], b[:, None, :, :]
+    ab = b - a
+    t = np.clip(np.sum((p - a) * ab, axis=-1) / np.sum(ab * ab, axis=-1), 0.0, 1.0)
+    r = p - (a + t[..., None] * ab)
+    return np.sqrt(np.sum(r * r, axis=-1))
+
+
+def polygon_distances(P, Q) -> np.ndarray:
+    """`polygon_distance` of each convex polygon of ``P`` (N, k, 2) to the convex
+    polygon ``Q`` (m, 2), at once: (N,)."""
+    P = np.asarray(P, dtype=float)
+    Q = np.asarray(Q, dtype=float)[None]
+    ov = np.concatenate([_overlaps(P, Q, _unit_normals(P)), _overlaps(P, Q, _unit_normals(Q))],
+                        axis=1)
+    apart = np.any(ov <= 0, axis=1)
+    out = -ov.min(axis=1)
+    if np.any(apart):
+        Pa = P[apart]
+        gap = np.minimum(
+            _point_segment_distances(Pa, Q, np.roll(Q, -1, axis=1)).min(axis=(1, 2)),
+            _point_segment_distances(np.broadcast_to(Q, (len(Pa),) + Q.shape[1:]), Pa,
+                                     np.roll(Pa, -1, axis=1)).min(axis=(1, 2)))
+        out[apart] = gap
+    return out
+
+
 def clearance(states, walls, size, lean: bool = True) -> np.ndarray:
     """Signed distance (m) from the robot's footprint to the nearest wall at
     every state (rows of ``states``); ``walls`` is a list of ``(center_xy,
-    size_xy)`` axis-aligned rectangles.  ``inf`` without walls."""
+    size_xy)`` axis-aligned rectangles.  ``inf`` without walls.  The
+    footprints (`footprint_polygons`) and their distances to each wall
+    (`polygon_distances`, `polygon_distance` for all states at once) are
+    computed as arrays."""
     states = np.atleast_2d(np.asarray(states, dtype=float))
     out = np.full(states.shape[0], math.inf)
-    if not walls:
+    if not walls or states.shape[0] == 0:
         return out
+    F = footprint_polygons(states, size, lean)
+    for c, s in walls:
+        out = np.minimum(out, polygon_distances(F, rectangle_polygon(c, s)))
+    return out
     rects = [rectangle_polygon(c, s) for c, s in walls]
     reach = 0.5 * math.hypot(size[0], size[1]) + size[2]
     for i, x in enumerate(states):
