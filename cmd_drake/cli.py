@@ -336,6 +336,7 @@ def run_with_progress(scenario, *, quiet: bool = False, **kwargs):
 
     def on_built(built):
         nonlocal bar
+        _freeze_if_program()   # what is imported and built stays: the collector skips it
         _compile_kernels(built, quiet)
         bar = Progress(f"simulating {scenario.name}", duration, "s simulated", quiet=quiet,
                        delay=1.0, fmt=".1f")
@@ -346,6 +347,21 @@ def run_with_progress(scenario, *, quiet: bool = False, **kwargs):
     finally:
         if bar is not None:
             bar.close()
+
+
+#: True while `main` runs as the program (``cmd-drake``, ``python -m cmd_drake``).
+_PROGRAM = [False]
+
+
+def _freeze_if_program():
+    """As the program, move every object tracked so far into the garbage
+    collector's permanent generation (``gc.freeze``): the modules, the built
+    diagram and its data stay until exit, and each collection then skips them,
+    the exit's too (benchmarks/BENCHMARKS.md, "First run and main job").  Not
+    when `main` is called by other code."""
+    if _PROGRAM[0]:
+        import gc
+        gc.freeze()
 
 
 def _compile_kernels(built, quiet: bool):
@@ -573,6 +589,7 @@ def main(argv=None) -> int:
     import warnings
 
     from cmd_drake.errors import CmdError
+    _PROGRAM[0] = argv is None
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -602,6 +619,7 @@ def main(argv=None) -> int:
         raise
     finally:
         sigint.restore()
+        _freeze_if_program()
 
 
 if __name__ == "__main__":
