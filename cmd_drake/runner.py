@@ -20,6 +20,7 @@ import math
 import os
 import shutil
 import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -200,6 +201,20 @@ def _write_outputs(result, out_dir, meshcat, plots):
 
 def _write_all(result, d, meshcat, plots):
     s = result.scenario
+    extra = None
+    if plots and s.reference is not None:
+        # the reference's figures (the largest: tracking.png, top_view.png) in
+        # another process while this one writes the rest
+        extra = _Beside(lambda: s.reference.write_outputs(result, d))
+    try:
+        return _write_files(result, d, meshcat, plots, extra)
+    finally:
+        if extra is not None:
+            extra.cancel()
+
+
+def _write_files(result, d, meshcat, plots, extra):
+    s = result.scenario
     n = s.plant.n_w
     names = {}
     np.savez(d / "log.npz", t=result.times, x=result.states, wheel_angles=result.wheel_angles,
@@ -237,13 +252,13 @@ def _write_all(result, d, meshcat, plots):
                     reference_xy=ref_xy, waypoints=waypoints, title=title,
                     walls=None if wall_boxes is None else wall_boxes())
         names.update(states_png="states.png", torques_png="torques.png", path_png="path.png")
-        if s.reference is not None:  # e.g. thesis-style tracking figures
-            names.update(s.reference.write_outputs(result, d))
         names.update(s.controller.write_outputs(result, d))  # e.g. the MPC's panels
     if meshcat is not None:
         from cmd_drake.visualization.meshcat_viz import save_replay_html
         save_replay_html(meshcat, d / "replay.html")
         names["replay"] = "replay.html"
+    if extra is not None:  # e.g. thesis-style tracking figures
+        names.update(extra.result())
     summary = dict(result.summary)
     summary["files"] = sorted(names.values()) + ["summary.json"]
     with open(d / "summary.json", "w") as f:
@@ -251,6 +266,65 @@ def _write_all(result, d, meshcat, plots):
     result.summary = summary
     names["summary"] = "summary.json"
     return names
+
+
+class _Beside:
+    """``job()`` (files written, returning a dict of names) run beside this
+    process: in a forked child on Linux with two or more cores, else (or when
+    the child fails) here, when `result` is asked for.  The child has this
+    process's memory as it was (the run's result, the imported modules), writes
+    the files and sends back ``job()``'s dict; it never returns into the
+    caller (``os._exit``)."""
+
+    #: Seconds to wait for a child before its job is done here instead.
+    TIMEOUT_S = 300.0
+
+    def __init__(self, job):
+        self.job = job
+        self.pid = None
+        if sys.platform != "linux" or (os.cpu_count() or 1) < 2:
+            return
+        import warnings
+        read, write = os.pipe()
+        with warnings.catch_warnings():   # Python >= 3.12 warns about threads and fork
+            warnings.simplefilter("ignore", DeprecationWarning)
+            pid = os.fork()
+        if pid == 0:   # the child
+            os.close(read)
+            code = 1
+            try:
+                with os.fdopen(write, "w") as f:
+                    json.dump(job(), f)
+                code = 0
+            finally:
+                os._exit(code)
+        os.close(write)
+        self.pid, self.read = pid, read
+
+    def cancel(self):
+        """End the child if it still runs (its result is not wanted)."""
+        if self.pid is not None:
+            try:
+                os.kill(self.pid, 9)
+            except ProcessLookupError:
+                pass
+            os.waitpid(self.pid, 0)
+            os.close(self.read)
+            self.pid = None
+
+    def result(self) -> dict:
+        if self.pid is not None:
+            pid, self.pid = self.pid, None
+            import select
+            with os.fdopen(self.read) as f:
+                ready, _, _ = select.select([f], [], [], self.TIMEOUT_S)
+                text = f.read() if ready else ""
+            if not ready:
+                os.kill(pid, 9)
+            _, status = os.waitpid(pid, 0)
+            if os.waitstatus_to_exitcode(status) == 0 and text:
+                return json.loads(text)
+        return self.job()   # no child, or it failed: here
 
 
 # ----------------------------------------------------------------------------
