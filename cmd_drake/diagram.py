@@ -510,10 +510,20 @@ def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[
     limit = scenario.upright_limit_rad
     plant_context = plant.GetMyContextFromRoot(context)
     upright = EventStatus.Succeeded()   # returned by value: one object serves every step
+    due = [0.0]   # with progress: the simulated time of its next call
     if scenario.plant_mode == "continuous":
         state_vector = plant_context.get_continuous_state_vector()
 
         def monitor(root_context):
+            if abs(state_vector.GetAtIndex(3)) > limit:
+                return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
+            return upright
+
+        def monitor_with_progress(root_context):
+            t = root_context.get_time()
+            if t >= due[0]:
+                due[0] = t + progress_step
+                progress(t)
             if abs(state_vector.GetAtIndex(3)) > limit:
                 return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
             return upright
@@ -530,23 +540,17 @@ def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[
                 return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
             return upright
 
-    if progress is not None:
-        monitor = _with_progress(monitor, progress, progress_step)
-    simulator.set_monitor(monitor)
+        def monitor_with_progress(root_context):
+            t = root_context.get_time()
+            if t >= due[0]:
+                due[0] = t + progress_step
+                progress(t)
+            if abs(held.GetAtIndex(3)) > half and abs(state_port.Eval(plant_context)[3]) > limit:
+                return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
+            return upright
+
+    simulator.set_monitor(monitor if progress is None else monitor_with_progress)
     return simulator
-
-
-def _with_progress(monitor, progress, step):
-    """``monitor`` that first calls ``progress(t)`` every ``step`` simulated seconds."""
-    due = [0.0]
-
-    def monitor_with_progress(root_context):
-        t = root_context.get_time()
-        if t >= due[0]:
-            due[0] = t + step
-            progress(t)
-        return monitor(root_context)
-    return monitor_with_progress
 
 
 def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
