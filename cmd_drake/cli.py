@@ -17,6 +17,14 @@ Subcommands::
     cmd-drake navigate MAP.yaml --start X,Y,PHI --goal X,Y,PHI [--out DIR]
     cmd-drake compare SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS]
 
+While ``run``, ``track``, ``navigate`` and ``design optimize`` work they show
+their progress on stderr (`cmd_drake.progress`: a bar on a terminal, plain
+lines in a pipe or a log; ``-q`` silences it): on a machine's first run the
+compilation of the simulation's kernels, one step per kernel
+(`cmd_drake.kernel_cache`), then the simulated time.  Drake's INFO log is
+shown only with ``-v``; the simulating commands run with one BLAS thread
+(`cmd_drake.runtime`).
+
 Every user error (bad or missing scenario file, unknown controller, missing
 field, invalid parameter, bad option, an output location that cannot be
 written) exits with status 2 and one line ``cmd-drake: error: ...`` on
@@ -122,7 +130,6 @@ def build_parser() -> argparse.ArgumentParser:
                         help="the controller that keeps the CMD upright (default: mpc)")
     teleop.add_argument("--duration", metavar="T", type=_positive_float, default=None,
                         help="stop after T simulated seconds (default: at the Stop button)")
-    add_output_options(teleop)
 
     calibrate = sub.add_parser(
         "calibrate", help="sensor calibration from the prototype's logs (thesis 4.4-4.5)",
@@ -247,7 +254,7 @@ def _load_params(filename):
         raise ParameterError(message) from None
 
 
-def _first_run_notice(args):
+def first_run_notice(args):
     """On a machine where the kernels of `cmd_drake.kernel_cache.KERNELS` are
     not compiled yet, say so at once (before the scenario is loaded and built)."""
     if getattr(args, "quiet", False):
@@ -259,7 +266,7 @@ def _first_run_notice(args):
 
 
 def _cmd_run(args) -> int:
-    _first_run_notice(args)
+    first_run_notice(args)
     from cmd_drake.scenario import load_scenario
     from cmd_drake.scenarios_index import resolve_scenario
     scenario = load_scenario(resolve_scenario(args.scenario), overrides=args.overrides,
@@ -270,7 +277,7 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_track(args) -> int:
-    _first_run_notice(args)
+    first_run_notice(args)
     from cmd_drake.config.trajectories import TrajectoryFileReference
     from cmd_drake.config.tvlqr import TvlqrControllerConfig
     from cmd_drake.params import CmdParameters

@@ -54,10 +54,12 @@ class Kernel:
     after: str = ""
 
     def dispatcher(self):
+        """The numba dispatcher (imports its module)."""
         import importlib
         return getattr(importlib.import_module(self.module), self.function)
 
     def signature(self) -> tuple:
+        """The argument types as numba types (the key of numba's cache)."""
         from numba import types
         codes = {"f8": types.float64, "i8": types.int64, "b1": types.boolean}
         for n in (1, 2, 3):

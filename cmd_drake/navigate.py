@@ -101,8 +101,9 @@ def _regions_with_progress(reference, params):
 
 def run(args) -> int:
     """Run ``cmd-drake navigate``; returns the exit status."""
-    from cmd_drake.cli import format_summary, run_with_progress
+    from cmd_drake.cli import first_run_notice, format_summary, run_with_progress
     from cmd_drake.fileio import check_output_dir
+    first_run_notice(args)
     out = Path(args.out) if args.out is not None else Path("out") / f"navigate_{Path(args.map).stem}"
     check_output_dir(out, "--out" if args.out is not None else "output folder")
     scenario = navigation_scenario(args.map, args.start, args.goal, args.estimator, args.v_max)

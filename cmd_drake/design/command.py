@@ -38,7 +38,6 @@ def add_parser(subparsers):
                      help="robot parameters YAML (default: the prototype)")
     rep.add_argument("--out", metavar="DIR", required=True, help="output folder")
     rep.add_argument("--fast", action="store_true", help="coarser grids (quick look)")
-    add_output_options(rep)
     opt = dsub.add_parser("optimize", help="co-design of roller angles, wheel positions, "
                                            "wheel radius and motor",
                           description="Optimise the design of SPEC.yaml (diagrams/design/) "
