@@ -133,8 +133,9 @@ def compile_kernel(name: str):
 
 
 def any_missing(names=None) -> bool:
-    """Whether any of ``names`` (default: every kernel of `KERNELS`) is not cached."""
-    return any(not is_cached(n) for n in (KERNELS if names is None else names))
+    """Whether any of ``names`` (default: every kernel of `KERNELS`) is known not
+    to be cached (`is_cached` False)."""
+    return any(is_cached(n) is False for n in (KERNELS if names is None else names))
 
 
 class _Helper:
@@ -199,8 +200,9 @@ def compile_kernels(names, progress=None, workers=None) -> list:
         The kernels that were missing (compiled now).
     """
     cached = {n: is_cached(n) for n in names}
-    # a kernel that only a cached kernel calls is not needed (the caller's code has it)
-    missing = [n for n in names if not cached[n] and not any(
+    # a kernel that only a cached kernel calls is not needed (the caller's code has it);
+    # one whose cache cannot be read (None) is left to numba, as without this module
+    missing = [n for n in names if cached[n] is False and not any(
         KERNELS[m].after == n and cached[m] for m in names)]
     if not missing:
         return []
@@ -216,7 +218,10 @@ def compile_kernels(names, progress=None, workers=None) -> list:
     helper = None
     if workers >= 2 and len(missing) >= 2:
         first = max(missing, key=lambda n: KERNELS[n].weight)
-        helper = _Helper([first], done)
+        try:
+            helper = _Helper([first], done)
+        except OSError:   # no second process: all here
+            helper = None
     _WARMING[0] += 1
     try:
         for name in missing:

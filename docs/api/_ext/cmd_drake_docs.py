@@ -53,7 +53,7 @@ ROOMS = {
                 "signal_logs.py", "layout.py"]),
     "cli": ("Command line and runs", "``cmd-drake``, runs and their output files.",
             ["cli.py", "runner.py", "scenarios_index.py", "fileio.py", "teleop.py",
-             "validation.py", "errors.py"]),
+             "progress.py", "kernel_cache.py", "runtime.py", "validation.py", "errors.py"]),
     "campaign": ("Campaigns", "Many seeded runs: spec, draws, ledger, engines, report.",
                  ["campaign/*.py"]),
     "design": ("Design analysis and co-design",
