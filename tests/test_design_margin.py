@@ -147,6 +147,11 @@ class MarginSpecTest(unittest.TestCase):
             code, out, err = _run("design", "optimize", str(spec), "--out", f"{d}/o")
             self.assertEqual(code, 0, err)
             self.assertIn("torque margin (closed loop, 1 runs)", out)
+            # stderr is not a terminal: plain progress lines, one per tenth of each stage
+            self.assertRegex(err, r"(?m)^cmd-drake: design optimize: 1/1 motors \(.+\), [\d.]+ s elapsed$")
+            self.assertRegex(err, r"(?m)^cmd-drake: torque margin: 1/1 designs ")
+            self.assertRegex(err, r"(?m)^cmd-drake: pareto: 2/2 points ")
+            self.assertNotIn("\r", err)
             rec = json.loads((Path(d) / "o" / "design.json").read_text())
             tm = rec["torque_margin"]
             self.assertAlmostEqual(tm["prototype"]["torque_margin"], 0.468, delta=0.01)
