@@ -380,7 +380,7 @@ def _compile_kernels(built, quiet: bool):
 
     def start(missing):
         nonlocal bar
-        bar = Progress(COMPILING, len(missing), "", quiet=quiet)
+        bar = Progress(COMPILING, len(missing), "", quiet=quiet, bar_desc="compiling kernels")
         bar.line("; ".join(missing))
         done = []
 

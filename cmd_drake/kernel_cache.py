@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 #: What the plain progress lines and the bar say.
-COMPILING = "compiling the simulation's kernels (first run on this machine, cached afterwards)"
+COMPILING = "compiling the simulation's kernels (once per machine)"
 
 
 @dataclass(frozen=True)

@@ -52,10 +52,13 @@ class Progress:
         Where to write (default: ``sys.stderr`` at construction).
     fmt : str
         Format of value and total in the plain lines (e.g. ``".0f"``, ``".1f"``).
+    bar_desc : str, optional
+        A shorter label for the bar (default ``desc``).
     """
 
     def __init__(self, desc: str, total: float, unit: str = "", *, quiet: bool = False,
-                 delay: float = 0.0, tty=None, file=None, fmt: str = ".0f"):
+                 delay: float = 0.0, tty=None, file=None, fmt: str = ".0f",
+                 bar_desc: str | None = None):
         self.file = sys.stderr if file is None else file
         self.desc, self.total, self.unit, self.fmt = desc, float(total), unit, fmt
         self.delay = float(delay)
@@ -72,7 +75,7 @@ class Progress:
         if self.tty:
             from tqdm import tqdm
             unit_text = f" {unit}" if unit else ""
-            self.bar = tqdm(total=self.total, desc=desc, file=self.file, leave=False,
+            self.bar = tqdm(total=self.total, desc=bar_desc or desc, file=self.file, leave=False,
                             dynamic_ncols=True, mininterval=0.2,
                             bar_format="{desc}: {percentage:3.0f}%|{bar}| "
                                        "{n:" + fmt + "}/{total:" + fmt + "}" + unit_text +

@@ -429,10 +429,11 @@ class InterruptTest(unittest.TestCase):
         self.assertInterrupted(code, stderr)
 
     def test_sigint_during_a_long_run(self):
-        # Gap navigation on the EKF, 60 s simulated (several times 6 s of wall
-        # time on the 2-core machine): 6 s in, it is in Simulator.AdvanceTo.
+        # Gap navigation on the EKF, 600 s simulated (20 s of wall time or more on
+        # the 2-core machine, at under 30x real time): 6 s in, it is in
+        # Simulator.AdvanceTo.
         code, stderr = self._interrupt_child(
-            ["run", REPO / "diagrams" / "gap_navigation.yaml", "--duration", "60",
+            ["run", REPO / "diagrams" / "gap_navigation.yaml", "--duration", "600",
              "--out", self.dir / "out"], started=None, delay=6.0)
         self.assertInterrupted(code, stderr)
 

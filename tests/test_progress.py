@@ -100,7 +100,7 @@ class FirstRunTest(unittest.TestCase):
         from cmd_drake.scenario import load_scenario
         n = len(kernels_of(build(load_scenario(GAP)).diagram))
         self.assertGreaterEqual(n, 4)   # plant, sensors, controller, filter
-        self.assertIn("compiling the simulation's kernels", self.plain)
+        self.assertRegex(self.plain, r"compiling kernels: +\d+%\|")
         counts = {int(k) for k in re.findall(rf"\| (\d+)/{n} \[", self.plain)}
         self.assertLessEqual({0, n}, counts, self.plain[-3000:])
         self.assertGreaterEqual(len(counts), 3, self.plain[-3000:])
