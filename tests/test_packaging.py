@@ -227,6 +227,7 @@ class NothingReadsTheCheckoutTest(unittest.TestCase):
     ALLOWED = {
         "scenarios_index.py": "diagrams_dir: the checkout's diagrams/ when not installed",
         "campaign/child.py": "the child's PYTHONPATH: the folder holding cmd_drake",
+        "kernel_cache.py": "the compiling helper's PYTHONPATH: the folder holding cmd_drake",
     }
 
     def test_no_paths_out_of_the_package(self):
