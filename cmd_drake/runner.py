@@ -9,7 +9,9 @@ finished; the files are first written into a temporary folder next to
 ``out_dir`` and then moved in one by one with ``os.replace``, so a failure
 leaves ``out_dir`` as it was; files of an earlier run in ``out_dir`` that
 the new run does not write are then removed (only this tool's files:
-`KNOWN_OUTPUTS` and what the old ``summary.json`` lists).
+`KNOWN_OUTPUTS` and what the old ``summary.json`` lists).  On Linux with two
+or more cores the reference's figures are drawn by a forked child while this
+process writes the rest (`_Beside`).
 
 Run ``python -m cmd_drake.runner --render-graphs`` to regenerate the diagram
 graphs ``diagrams/<scenario>.svg`` (needs graphviz ``dot``).
