@@ -99,21 +99,26 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
     built = build(scenario, meshcat=meshcat)
     if on_built is not None:
         on_built(built)
-    recording = meshcat is not None and (out_dir is not None and replay)
-    from cmd_drake.visualization import meshcat_viz as viz
-    if meshcat is not None:
-        scenario.reference is not None and scenario.reference.draw(meshcat, scenario.plant)
-        planned = _planned_xy(scenario)
-        viz.frame_camera(meshcat, planned)   # the live view: the start and the plan
-    if recording:   # before Initialize: its publish is the replay's frame 0
-        viz.start_recording(meshcat, fps=30)
-    result = simulate(built, seed=seed, realtime_rate=realtime_rate, progress=progress)
-    if recording:
-        viz.finish_recording(meshcat)
-        viz.frame_camera(meshcat, np.vstack([planned, result.states[:, :2]]))   # the replay
-    if out_dir is not None:
-        result.files = _write_outputs(result, Path(out_dir), meshcat if recording else None,
-                                      plots)
+    figures = _Figures.start(scenario) if out_dir is not None and plots else None
+    try:
+        recording = meshcat is not None and (out_dir is not None and replay)
+        from cmd_drake.visualization import meshcat_viz as viz
+        if meshcat is not None:
+            scenario.reference is not None and scenario.reference.draw(meshcat, scenario.plant)
+            planned = _planned_xy(scenario)
+            viz.frame_camera(meshcat, planned)   # the live view: the start and the plan
+        if recording:   # before Initialize: its publish is the replay's frame 0
+            viz.start_recording(meshcat, fps=30)
+        result = simulate(built, seed=seed, realtime_rate=realtime_rate, progress=progress)
+        if recording:
+            viz.finish_recording(meshcat)
+            viz.frame_camera(meshcat, np.vstack([planned, result.states[:, :2]]))   # the replay
+        if out_dir is not None:
+            result.files = _write_outputs(result, Path(out_dir), meshcat if recording else None,
+                                          plots, figures)
+    finally:
+        if figures is not None:
+            figures.cancel()
     return result
 
 
@@ -166,7 +171,7 @@ def _previous_outputs(out_dir):
     return names
 
 
-def _write_outputs(result, out_dir, meshcat, plots):
+def _write_outputs(result, out_dir, meshcat, plots, figures=None):
     """Write every output into a temp folder, then move each file into ``out_dir``;
     files of an earlier run there that this run does not write (e.g. a
     ``top_view.png`` or a ``replay.html`` written with other options) are then
@@ -179,7 +184,7 @@ def _write_outputs(result, out_dir, meshcat, plots):
     except OSError as e:
         raise OutputPathError(f"cannot create {out_dir}: {e.strerror or e}") from None
     try:
-        names = _write_all(result, tmp, meshcat, plots)
+        names = _write_all(result, tmp, meshcat, plots, figures)
         out_dir.mkdir(parents=True, exist_ok=True)
         stale = _previous_outputs(out_dir) - set(names.values())
         umask = os.umask(0)
@@ -201,23 +206,13 @@ def _write_outputs(result, out_dir, meshcat, plots):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _write_all(result, d, meshcat, plots):
-    s = result.scenario
-    extra = None
-    if plots and s.reference is not None:
-        # the reference's figures (the largest: tracking.png, top_view.png) in
-        # another process while this one writes the rest
-        extra = _Beside(lambda: s.reference.write_outputs(result, d))
-    try:
-        return _write_files(result, d, meshcat, plots, extra)
-    finally:
-        if extra is not None:
-            extra.cancel()
-
-
-def _write_files(result, d, meshcat, plots, extra):
+def _write_all(result, d, meshcat, plots, figures=None):
+    """Every output into the folder ``d``; the figures by ``figures`` (a
+    `_Figures` child) while this process writes the logs and the replay, or here."""
     s = result.scenario
     n = s.plant.n_w
+    if plots and figures is not None and not figures.draw(result, d):
+        figures = None   # the child is gone: drawn here
     names = {}
     np.savez(d / "log.npz", t=result.times, x=result.states, wheel_angles=result.wheel_angles,
              x_ref=result.references, tau=result.torques_at_log,
@@ -234,33 +229,15 @@ def _write_files(result, d, meshcat, plots, extra):
     np.savetxt(d / "log.csv", table, delimiter=",", header=",".join(csv_header(n)),
                comments="", fmt="%.10g")
     names["csv"] = "log.csv"
-    if plots:
-        from cmd_drake.visualization import plots as P
-        title = f"{s.name}: {s.controller.type}"
-        P.plot_states(result.times, result.states, d / "states.png",
-                      reference=result.references, title=title)
-        P.plot_torques(result.torque_times, result.torques, d / "torques.png",
-                       limit=s.torque_limit if math.isfinite(s.torque_limit) else None,
-                       title=title)
-        ref_xy = None if s.reference is None else result.references[-1, :2]
-        waypoints = None
-        planned = None if s.reference is None else s.reference.planned(s.plant)
-        if planned is not None:  # a planned path, not a set point
-            ref_xy = planned.path_xy()
-            waypoints = None if not planned.waypoints else \
-                [[w.x, w.y] for w in planned.waypoints]
-        wall_boxes = getattr(s.reference, "wall_boxes", None)  # trajectory references
-        P.plot_path(result.states[:, 0], result.states[:, 1], d / "path.png",
-                    reference_xy=ref_xy, waypoints=waypoints, title=title,
-                    walls=None if wall_boxes is None else wall_boxes())
-        names.update(states_png="states.png", torques_png="torques.png", path_png="path.png")
-        names.update(s.controller.write_outputs(result, d))  # e.g. the MPC's panels
+    if plots and figures is None:
+        names.update(_draw_figures(result, d))
     if meshcat is not None:
         from cmd_drake.visualization.meshcat_viz import save_replay_html
         save_replay_html(meshcat, d / "replay.html")
         names["replay"] = "replay.html"
-    if extra is not None:  # e.g. thesis-style tracking figures
-        names.update(extra.result())
+    if plots and figures is not None:
+        drawn = figures.names()
+        names.update(drawn if drawn is not None else _draw_figures(result, d))
     summary = dict(result.summary)
     summary["files"] = sorted(names.values()) + ["summary.json"]
     with open(d / "summary.json", "w") as f:
@@ -268,6 +245,175 @@ def _write_files(result, d, meshcat, plots, extra):
     result.summary = summary
     names["summary"] = "summary.json"
     return names
+
+
+def _draw_figures(result, d) -> dict:
+    """Every figure of the run into ``d`` (`_run_figures`, `_reference_figures`);
+    the reference's by a forked child meanwhile (`_Beside`).  Returns the names."""
+    extra = None
+    if result.scenario.reference is not None:
+        extra = _Beside(lambda: _reference_figures(result, d))
+    try:
+        names = _run_figures(result, d)
+        if extra is not None:
+            names.update(extra.result())
+    finally:
+        if extra is not None:
+            extra.cancel()
+    return names
+
+
+def _run_figures(result, d) -> dict:
+    """``states.png``, ``torques.png``, ``path.png`` and the controller's figures."""
+    from cmd_drake.visualization import plots as P
+    s = result.scenario
+    title = f"{s.name}: {s.controller.type}"
+    P.plot_states(result.times, result.states, d / "states.png",
+                  reference=result.references, title=title)
+    P.plot_torques(result.torque_times, result.torques, d / "torques.png",
+                   limit=s.torque_limit if math.isfinite(s.torque_limit) else None,
+                   title=title)
+    ref_xy = None if s.reference is None else result.references[-1, :2]
+    waypoints = None
+    planned = None if s.reference is None else s.reference.planned(s.plant)
+    if planned is not None:  # a planned path, not a set point
+        ref_xy = planned.path_xy()
+        waypoints = None if not planned.waypoints else \
+            [[w.x, w.y] for w in planned.waypoints]
+    wall_boxes = getattr(s.reference, "wall_boxes", None)  # trajectory references
+    P.plot_path(result.states[:, 0], result.states[:, 1], d / "path.png",
+                reference_xy=ref_xy, waypoints=waypoints, title=title,
+                walls=None if wall_boxes is None else wall_boxes())
+    names = {"states_png": "states.png", "torques_png": "torques.png", "path_png": "path.png"}
+    names.update(s.controller.write_outputs(result, d))  # e.g. the MPC's panels
+    return names
+
+
+def _reference_figures(result, d) -> dict:
+    """The reference's figures (e.g. the thesis-style tracking figures)."""
+    s = result.scenario
+    return {} if s.reference is None else s.reference.write_outputs(result, d)
+
+
+def _parallel() -> bool:
+    """Whether figures are drawn in forked children (Linux, two or more cores)."""
+    return sys.platform == "linux" and (os.cpu_count() or 1) >= 2
+
+
+def _fork() -> int:
+    import warnings
+    with warnings.catch_warnings():   # Python >= 3.12 warns about threads and fork
+        warnings.simplefilter("ignore", DeprecationWarning)
+        return os.fork()
+
+
+class _Figures:
+    """A forked child that draws the run's figures (`_draw_figures`), started
+    before the simulation (`start`): it imports matplotlib while this process
+    simulates (which then never imports it), receives the result (`draw`: its
+    arrays pickled; the child has the scenario already) and sends back the
+    names of the files it wrote (`names`).  None of it raises: a child that
+    fails or is stuck is ended and the figures are drawn here."""
+
+    #: Seconds to wait for the child's figures before drawing them here instead.
+    TIMEOUT_S = 300.0
+
+    @classmethod
+    def start(cls, scenario):
+        """The child for ``scenario``, or None (no fork here)."""
+        if not _parallel():
+            return None
+        try:
+            return cls(scenario)
+        except OSError:
+            return None
+
+    def __init__(self, scenario):
+        down_r, down_w = os.pipe()
+        up_r, up_w = os.pipe()
+        pid = _fork()
+        if pid == 0:   # the child
+            os.close(down_w)
+            os.close(up_r)
+            code = 1
+            try:
+                _figures_child(scenario, down_r, up_w)
+                code = 0
+            finally:
+                os._exit(code)
+        os.close(down_r)
+        os.close(up_w)
+        self.pid, self.down, self.up = pid, down_w, up_r
+
+    def draw(self, result, d) -> bool:
+        """Send the result to the child (False: it is gone; `cancel` done)."""
+        import dataclasses
+        import pickle
+        fields = {f.name: getattr(result, f.name) for f in dataclasses.fields(result)
+                  if f.name != "scenario"}
+        try:
+            data = pickle.dumps((str(d), fields), protocol=pickle.HIGHEST_PROTOCOL)
+            with os.fdopen(self.down, "wb") as f:
+                self.down = None
+                f.write(data)
+            return True
+        except Exception:
+            self.cancel()
+            return False
+
+    def names(self):
+        """The names of the files the child wrote, or None (it failed or took
+        longer than `TIMEOUT_S`: ended)."""
+        import select
+        if self.pid is None:
+            return None
+        with os.fdopen(self.up) as f:
+            self.up = None
+            ready, _, _ = select.select([f], [], [], self.TIMEOUT_S)
+            text = f.read() if ready else ""
+        pid, self.pid = self.pid, None
+        if not ready:
+            os.kill(pid, 9)
+        _, status = os.waitpid(pid, 0)
+        if os.waitstatus_to_exitcode(status) == 0 and text:
+            return json.loads(text)
+        return None
+
+    def cancel(self):
+        """End the child if it still runs; close the pipes."""
+        if self.pid is not None:
+            try:
+                os.kill(self.pid, 9)
+            except ProcessLookupError:
+                pass
+            os.waitpid(self.pid, 0)
+            self.pid = None
+        for fd in (self.down, self.up):
+            if fd is not None:
+                os.close(fd)
+        self.down = self.up = None
+
+
+def _figures_child(scenario, down, up):
+    """`_Figures`' child: import and warm matplotlib, wait for the result, draw."""
+    import pickle
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from cmd_drake.visualization import plots, tracking  # noqa: F401
+    fig = Figure(figsize=(1, 1))     # the fonts and mathtext, loaded while waiting
+    fig.subplots().set_xlabel(r"$\dot\theta_p$ (rad/s)")
+    FigureCanvasAgg(fig).draw()
+    with os.fdopen(down, "rb") as f:
+        data = f.read()
+    if not data:   # no result: the run failed
+        return
+    d, fields = pickle.loads(data)
+    from cmd_drake.results import RunResult
+    names = _draw_figures(RunResult(scenario=scenario, **fields), Path(d))
+    with os.fdopen(up, "w") as f:
+        json.dump(names, f)
 
 
 class _Beside:

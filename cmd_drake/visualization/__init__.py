@@ -16,6 +16,7 @@ handles recordings (`start_recording`, `finish_recording`,
     save_replay_html(meshcat, out / "replay.html")
 """
 
+from cmd_drake._lazy import lazy_getattr
 from cmd_drake.visualization.meshcat_viz import (
     CmdMeshcatVisualizer,
     add_cmd_visualizer,
@@ -30,7 +31,11 @@ from cmd_drake.visualization.meshcat_viz import (
     save_replay_html,
     start_recording,
 )
-from cmd_drake.visualization.plots import plot_path, plot_states, plot_torques
+
+# matplotlib is imported on first use of a plot (a run's process that draws no
+# figure, or draws them in a child, never imports it)
+__getattr__ = lazy_getattr(__name__, {name: "cmd_drake.visualization.plots"
+                                      for name in ("plot_path", "plot_states", "plot_torques")})
 
 __all__ = [
     "CmdMeshcatVisualizer", "add_cmd_visualizer", "body_dimensions", "draw_planned_path",
