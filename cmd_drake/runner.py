@@ -296,7 +296,8 @@ def _reference_figures(result, d) -> dict:
 
 
 def _parallel() -> bool:
-    """Whether figures are drawn in forked children (Linux, two or more cores)."""
+    """Whether figures are drawn in forked children (Linux, two or more cores;
+    tests that look at the figures in this process patch it to False)."""
     return sys.platform == "linux" and (os.cpu_count() or 1) >= 2
 
 
@@ -430,13 +431,10 @@ class _Beside:
     def __init__(self, job):
         self.job = job
         self.pid = None
-        if sys.platform != "linux" or (os.cpu_count() or 1) < 2:
+        if not _parallel():
             return
-        import warnings
         read, write = os.pipe()
-        with warnings.catch_warnings():   # Python >= 3.12 warns about threads and fork
-            warnings.simplefilter("ignore", DeprecationWarning)
-            pid = os.fork()
+        pid = _fork()
         if pid == 0:   # the child
             os.close(read)
             code = 1

@@ -465,7 +465,9 @@ class TestPathWalls(unittest.TestCase):
             figures[Path(path).name] = fig
             return real(fig, path)
 
-        with mock.patch.object(plots, "_save", capture), tempfile.TemporaryDirectory() as d:
+        # drawn in this process (not in forked children: cmd_drake.runner._Figures)
+        with mock.patch.object(plots, "_save", capture), tempfile.TemporaryDirectory() as d, \
+                mock.patch("cmd_drake.runner._parallel", return_value=False):
             call(Path(d))
         return figures
 
