@@ -14,8 +14,10 @@ by the helper is then loaded from the cache.  What a kernel compiles to is the
 same whoever compiles it: numba's cache key is the function's code and its
 argument types.
 
-A kernel missing from the tables is compiled on first call as before;
-`report_other_compiles` names it while it compiles.
+A kernel missing from the tables (or called with other argument types than
+they list) is compiled on first call as before; `report_other_compiles` names
+it while it compiles, and tests/test_progress.py checks on an empty cache that
+the main job compiles none.
 """
 
 import os
@@ -25,7 +27,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-#: What the plain progress lines and the bar say.
+#: What the plain progress lines say (the bar: ``compiling kernels``).
 COMPILING = "compiling the simulation's kernels (once per machine)"
 
 
