@@ -476,12 +476,16 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
 # ----------------------------------------------------------------------------
 # Simulation
 # ----------------------------------------------------------------------------
-def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[float] = None):
+def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[float] = None,
+                   progress=None, progress_step: float = 0.0):
     """A Simulator of ``built.diagram`` with the scenario's ``SimulatorConfig``
     and the fall monitor.  With a ``generator`` (Drake's ``RandomGenerator``)
     the context is randomised from it; this is the ``make_simulator`` that
     Drake's ``RandomSimulation`` / ``MonteCarloSimulation`` take (they then
-    randomise the context again from the same generator)."""
+    randomise the context again from the same generator).  With ``progress``
+    the monitor also calls ``progress(t)`` with the simulated time whenever it
+    has advanced by ``progress_step`` s since the last call (the steps the
+    Simulator takes are the same with or without it)."""
     from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
     from pydrake.systems.framework import EventStatus
 
@@ -507,10 +511,20 @@ def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[
     limit = scenario.upright_limit_rad
     plant_context = plant.GetMyContextFromRoot(context)
     upright = EventStatus.Succeeded()   # returned by value: one object serves every step
+    due = [0.0]   # with progress: the simulated time of its next call
     if scenario.plant_mode == "continuous":
         state_vector = plant_context.get_continuous_state_vector()
 
         def monitor(root_context):
+            if abs(state_vector.GetAtIndex(3)) > limit:
+                return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
+            return upright
+
+        def monitor_with_progress(root_context):
+            t = root_context.get_time()
+            if t >= due[0]:
+                due[0] = t + progress_step
+                progress(t)
             if abs(state_vector.GetAtIndex(3)) > limit:
                 return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
             return upright
@@ -527,13 +541,22 @@ def make_simulator(built: BuiltDiagram, generator=None, realtime_rate: Optional[
                 return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
             return upright
 
-    simulator.set_monitor(monitor)
+        def monitor_with_progress(root_context):
+            t = root_context.get_time()
+            if t >= due[0]:
+                due[0] = t + progress_step
+                progress(t)
+            if abs(held.GetAtIndex(3)) > half and abs(state_port.Eval(plant_context)[3]) > limit:
+                return EventStatus.ReachedTermination(plant, "fell: |theta_p| > upright_limit_rad")
+            return upright
+
+    simulator.set_monitor(monitor if progress is None else monitor_with_progress)
     return simulator
 
 
 def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
              seed: Optional[int] = None, realtime_rate: Optional[float] = None,
-             on_initialized=None) -> RunResult:
+             on_initialized=None, progress=None) -> RunResult:
     """Simulate a built closed loop and collect its logs and summary.
 
     Parameters
@@ -550,6 +573,9 @@ def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
     on_initialized : callable, optional
         Called with the simulator after ``Initialize`` (e.g. to start a
         Meshcat recording).
+    progress : callable, optional
+        Called with the simulated time (s) every 1/200 of ``duration`` while
+        simulating and once at the end (e.g. `cmd_drake.progress.Progress.update_to`).
 
     Raises
     ------
@@ -562,8 +588,9 @@ def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
 
     scenario = built.scenario
     seed = scenario.random_seed if seed is None else int(seed)
-    simulator = make_simulator(built, RandomGenerator(seed), realtime_rate)
     duration = scenario.duration if duration is None else float(duration)
+    simulator = make_simulator(built, RandomGenerator(seed), realtime_rate, progress,
+                               duration / 200.0)
     if built.estimation is not None:
         built.estimation.check_duration(duration)   # the held estimate's grid (one-line error)
     if built.logs is not None:
@@ -574,6 +601,8 @@ def simulate(built: BuiltDiagram, *, duration: Optional[float] = None,
     wall0 = time.perf_counter()
     status = simulator.AdvanceTo(duration)
     wall = time.perf_counter() - wall0
+    if progress is not None:
+        progress(simulator.get_context().get_time())
     fell = status.reason() == status.ReturnReason.kReachedTerminationCondition
     result = collect(built, simulator.get_context(), wall, fell)
     result.summary["random_seed"] = seed
