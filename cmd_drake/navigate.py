@@ -112,8 +112,9 @@ def run(args) -> int:
     result = run_scenario(scenario, out_dir=out, seed=args.seed)
     s = result.summary
     print(format_summary(s))
-    print(f"plan: {s['plan_time_s']:.2f} s CPU ({s['n_regions']} regions"
-          f"{', cached' if s['regions_cached'] else ''}), path {s['path_length_m']:.2f} m; "
+    print(f"plan: {s['plan_time_s']:.2f} s CPU ({s['n_regions']} regions "
+          f"{'read from the cache' if s['regions_cached'] else 'computed'} in "
+          f"{s['regions_time_s']:.1f} s CPU), path {s['path_length_m']:.2f} m; "
           f"min clearance {s['min_clearance_m'] * 1000:.1f} mm; "
           f"{'success' if s['success'] else 'FAILED'}")
     print(f"wrote {out}/: {', '.join(Path(p).name for p in result.files.values())}")

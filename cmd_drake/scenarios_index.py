@@ -7,7 +7,9 @@ the installed package (a wheel), or next to the package in a source checkout
 (an editable install or ``PYTHONPATH``).
 
 A scenario is named by its file stem (``gap_navigation`` for
-``diagrams/gap_navigation.yaml``); campaigns by their stem in
+``diagrams/gap_navigation.yaml``), or, in a subfolder of run scenarios
+(`RUN_FOLDERS`), by its path below ``diagrams/`` without the suffix
+(``navigation/corridor_door``); campaigns by their stem in
 ``diagrams/campaigns/``.  `resolve_scenario` turns what the user typed on
 the command line into a path: an existing file is taken as it is, anything
 else is looked up by name.
@@ -27,10 +29,15 @@ __all__ = ["diagrams_dir", "scenario_files", "scenario_description", "resolve_sc
 #: scenarios (campaign specs and the like); `scenario_files` lists them apart.
 KIND_FOLDERS = ("campaigns", "maps", "design")
 
+#: The subfolders of ``diagrams/`` that hold run scenarios too (listed and run
+#: by name as ``<folder>/<stem>``).
+RUN_FOLDERS = ("navigation",)
+
 
 #: The scenario fields that name files (section, key): a relative path written in
 #: a scenario file is relative to that file's folder.
-PATH_FIELDS = (("reference", "file"), ("estimator", "accelerometer_calibration"),
+PATH_FIELDS = (("reference", "file"), ("reference", "map"), ("reference", "regions_dir"),
+               ("estimator", "accelerometer_calibration"),
                ("estimator", "pendulum_calibration"), ("ekf", "accelerometer_calibration"),
                ("ekf", "pendulum_calibration"))
 
@@ -83,18 +90,24 @@ def scenario_files(kind: Optional[str] = None) -> Dict[str, Path]:
     Parameters
     ----------
     kind : str, optional
-        None: the run scenarios (``diagrams/*.yaml``); one of `KIND_FOLDERS`
-        (e.g. ``"campaigns"``): the files of that subfolder.
+        None: the run scenarios (``diagrams/*.yaml``, then those of each
+        `RUN_FOLDERS` subfolder); one of `KIND_FOLDERS` (e.g.
+        ``"campaigns"``): the files of that subfolder.
 
     Returns
     -------
     dict of str to pathlib.Path
-        File stem -> path.
+        Name -> path: the file stem, ``<folder>/<stem>`` in a `RUN_FOLDERS`
+        subfolder.
     """
     folder = diagrams_dir() if kind is None else diagrams_dir() / kind
     if not folder.is_dir():
         return {}
-    return {p.stem: p for p in sorted(folder.glob("*.yaml"))}
+    files = {p.stem: p for p in sorted(folder.glob("*.yaml"))}
+    if kind is None:
+        for sub in RUN_FOLDERS:
+            files.update({f"{sub}/{p.stem}": p for p in sorted((folder / sub).glob("*.yaml"))})
+    return files
 
 
 def scenario_description(path) -> str:
@@ -114,8 +127,10 @@ def resolve_scenario(text, kind: Optional[str] = None) -> Path:
     Parameters
     ----------
     text : str or path
-        An existing file, or the name of a bundled scenario (the file stem,
-        with or without ``.yaml``).
+        An existing file, or the name of a bundled scenario (as
+        `scenario_files` names it, with or without ``.yaml``; the bare stem
+        of a scenario in a `RUN_FOLDERS` subfolder too, when no other
+        bundled scenario has it).
     kind : str, optional
         As for `scenario_files` (``"campaigns"`` for campaign specs).
 
@@ -130,12 +145,17 @@ def resolve_scenario(text, kind: Optional[str] = None) -> Path:
         file nor a bundled name.
     """
     path = Path(text)
-    if path.exists() or len(path.parts) != 1:
-        return path  # a path: the loader reports what is wrong with it
+    if path.exists():
+        return path
     files = scenario_files(kind)
-    name = path.stem if path.suffix in (".yaml", ".yml") else path.name
+    name = (path.with_suffix("") if path.suffix in (".yaml", ".yml") else path).as_posix()
     if name in files:
         return files[name]
+    if len(path.parts) != 1:
+        return path  # a path: the loader reports what is wrong with it
+    stems = [p for n, p in files.items() if n.rsplit("/", 1)[-1] == name]
+    if len(stems) == 1:
+        return stems[0]
     names = ", ".join(files) or "none found"
     raise ScenarioError(f"{text}: no such file or bundled "
                         f"{'scenario' if kind is None else kind[:-1]} (bundled: {names}; "
@@ -167,8 +187,8 @@ def add_parser(subparsers):
     subparsers.add_parser(
         "scenarios", help="list the bundled scenarios, one line each",
         description="List the scenario files that ship with cmd_drake (run one by name: "
-                    "'cmd-drake run gap_navigation') and the bundled campaign specs, each "
-                    "with its description.")
+                    "'cmd-drake run gap_navigation', 'cmd-drake run navigation/corridor_door') "
+                    "and the bundled campaign specs, each with its description.")
 
 
 def run(args) -> int:

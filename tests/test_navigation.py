@@ -30,9 +30,7 @@ NAMES = ("corridor_door", "shelf_aisle", "cluttered_room")
 
 def _scenario(name):
     from cmd_drake.scenario import load_scenario
-    s = load_scenario(SCENARIOS / f"{name}.yaml")
-    s.reference.map = str(MAPS / f"{name}.yaml")   # independent of the current directory
-    return s
+    return load_scenario(SCENARIOS / f"{name}.yaml")   # its map relative to the file
 
 
 class MapFileTest(unittest.TestCase):
@@ -336,6 +334,72 @@ class MapRunsTest(unittest.TestCase):
                 self.assertGreater(s["min_clearance_m"], 0.01)
                 self.assertLess(s["rms_position_error_m"], 0.02)
                 self.assertTrue(s["success"])
+
+
+class ScenariosTravelTest(unittest.TestCase):
+    """The navigation scenarios run from any folder, by path and by bundled
+    name, and summary.json says how the regions were obtained."""
+
+    def test_run_by_path_and_by_name_from_another_folder(self):
+        from tests.test_packaging import cwd, run_cli
+        with tempfile.TemporaryDirectory() as d, cwd(d):
+            for k, arg in enumerate((str(SCENARIOS / "corridor_door.yaml"),
+                                     "navigation/corridor_door", "corridor_door")):
+                with self.subTest(scenario=arg):
+                    status, _, err = run_cli("run", arg, "--duration", "0.2", "--out", f"o{k}")
+                    self.assertEqual(status, 0, err)
+                    s = json.loads((Path(d) / f"o{k}" / "summary.json").read_text())
+                    self.assertEqual(Path(s["map"]), (MAPS / "corridor_door.yaml").resolve())
+                    self.assertTrue(s["regions_cached"])   # the shipped cache, not recomputed
+                    self.assertLess(s["regions_time_s"], 1.0)
+
+    def test_map_and_regions_dir_relative_to_the_scenario_file(self):
+        from cmd_drake.scenario import load_scenario
+        from tests.test_packaging import cwd
+        with tempfile.TemporaryDirectory() as d:
+            d = Path(d).resolve()
+            (d / "scen").mkdir()
+            (d / "scen" / "s.yaml").write_text(
+                (SCENARIOS / "corridor_door.yaml").read_text().replace(
+                    "map: ../maps/corridor_door.yaml",
+                    f"map: {MAPS / 'corridor_door.yaml'}\n  regions_dir: cache"))
+            with cwd(d):
+                s = load_scenario(Path("scen") / "s.yaml")
+            self.assertEqual(s.reference.map, str(MAPS / "corridor_door.yaml"))   # absolute: kept
+            self.assertEqual(s.reference.regions_dir, str(d / "scen" / "cache"))
+
+    def test_scenarios_lists_them(self):
+        from tests.test_packaging import run_cli
+        status, out, _ = run_cli("scenarios")
+        self.assertEqual(status, 0)
+        for name in NAMES:
+            with self.subTest(scenario=name):
+                row = [line for line in out.splitlines()
+                       if line.split()[:1] == [f"navigation/{name}"]]
+                self.assertEqual(len(row), 1, out)
+
+    def test_regions_cached_and_time_say_what_happened(self):
+        """A first ``cmd-drake navigate`` on a fresh map computes the regions
+        (``regions_cached`` false, their CPU time); the second reads them."""
+        from tests.test_packaging import run_cli
+        with tempfile.TemporaryDirectory() as d:
+            mp = Path(d) / "tiny.yaml"
+            mp.write_text("bounds: [0.0, 0.0, 1.6, 0.8]\nboxes: []\n")
+            runs = []
+            for k in range(2):
+                out = Path(d) / f"out{k}"
+                status, _, err = run_cli("navigate", str(mp), "--start", "0.4,0.4,0",
+                                         "--goal", "1.2,0.4,0", "--out", str(out))
+                self.assertEqual(status, 0, err)
+                runs.append(json.loads((out / "summary.json").read_text()))
+            cold, warm = runs
+            self.assertFalse(cold["regions_cached"])
+            self.assertGreater(cold["regions_time_s"], 0.5)   # IRIS-ZO: seconds of CPU
+            self.assertEqual(len(list((Path(d) / "cache").glob("tiny.*.regions.yaml"))), 1)
+            self.assertTrue(warm["regions_cached"])
+            self.assertGreater(warm["regions_time_s"], 0.0)   # reading the file
+            self.assertLess(warm["regions_time_s"], 0.2 * cold["regions_time_s"])
+            self.assertEqual(warm["n_regions"], cold["n_regions"])
 
 
 class NavigateCommandTest(unittest.TestCase):

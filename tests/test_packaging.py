@@ -83,7 +83,7 @@ class BundledScenariosTest(unittest.TestCase):
     def test_every_bundled_scenario_loads_and_has_a_description(self):
         for name, path in scenario_files().items():
             with self.subTest(scenario=name):
-                self.assertEqual(load_scenario(path).name, name)
+                self.assertEqual(load_scenario(path).name, Path(name).name)
                 self.assertTrue(scenario_description(path), f"{path.name}: no description:")
 
     def test_by_name_and_by_path(self):
@@ -121,6 +121,32 @@ class BundledScenariosTest(unittest.TestCase):
             status, out, err = run_cli("run", "balance", "--duration", "0.05", "--out", "o")
             self.assertEqual(status, 0, err)
             self.assertTrue((Path(d) / "o" / "summary.json").is_file())
+
+    def test_navigation_scenarios_ship_their_maps_and_regions(self):
+        """Each bundled navigation scenario's map (its YAML and image) and its
+        current region cache ship beside it (without the cache a first run
+        would compute the regions for minutes)."""
+        from cmd_drake.navigation.regions import cache_path
+        nav = {n: p for n, p in scenario_files().items() if n.startswith("navigation/")}
+        self.assertGreaterEqual(len(nav), 3, sorted(scenario_files()))
+        for name, path in nav.items():
+            with self.subTest(scenario=name):
+                s = load_scenario(path)
+                ref = s.reference
+                self.assertTrue(Path(ref.map).is_relative_to(diagrams_dir().resolve()), ref.map)
+                omap = ref.occupancy_map()   # the YAML and its image are read
+                cache = cache_path(omap, s.plant, ref.settings(), ref.regions_dir or None)
+                self.assertTrue(cache.is_file(), f"{cache}: not shipped or stale")
+
+    def test_run_navigation_by_name_from_anywhere(self):
+        import json
+        with tempfile.TemporaryDirectory() as d, cwd(d):
+            status, out, err = run_cli("run", "navigation/corridor_door", "--duration", "0.1",
+                                       "--out", "o")
+            self.assertEqual(status, 0, err)
+            summary = json.loads((Path(d) / "o" / "summary.json").read_text())
+            self.assertTrue(summary["regions_cached"])
+            self.assertEqual(summary["n_regions"], 23)
 
 
 class RelativePathsTest(unittest.TestCase):

@@ -10,7 +10,7 @@ tracked by whatever controller the scenario names (TVLQR on the EKF in
 
     reference:
       type: map_plan
-      map: diagrams/maps/corridor_door.yaml   # relative to the current directory
+      map: ../maps/corridor_door.yaml         # relative to the scenario file
       start: [0.8, 0.6, 1.5707963267948966]   # x, y, phi
       goal: [4.2, 0.6, 1.5707963267948966]
 
@@ -43,7 +43,8 @@ __all__ = ["MapPlanReference"]
 class MapPlanReference(_TrajectoryReferenceMixin):
     """``type: map_plan``: plan on ``map`` from ``start`` to ``goal`` (x, y, phi).
 
-    Fields: ``map`` (a map YAML file); ``start``, ``goal`` (poses); the
+    Fields: ``map`` (a map YAML file; in a scenario file, a relative path is
+    relative to that file, as ``regions_dir`` is); ``start``, ``goal`` (poses); the
     minimum-time limits ``v_max``, ``a_max``, ``dphi_max``, ``ddphi_max``
     (also GCS's velocity bounds); ``margin`` (m) and ``lean_max`` (rad) of the
     footprint kept clear (`cmd_drake.model_file.footprint_box`);
@@ -107,11 +108,24 @@ class MapPlanReference(_TrajectoryReferenceMixin):
         return RegionSettings(margin=float(self.margin), lean_max=float(self.lean_max))
 
     def free_space(self, params: CmdParameters | None = None, progress=None):
-        """The map's regions (`load_or_compute_regions`, cached per map)."""
+        """The map's regions (`load_or_compute_regions`, cached per map).
+
+        Kept on this reference for the robot ``params``: later calls return
+        the same `FreeSpace`, so that its ``cached`` and ``seconds`` say how
+        the regions of this run were obtained (computed, or read from the
+        region cache), not that a second call found what the first wrote.
+        """
         from cmd_drake.navigation.regions import load_or_compute_regions
         params = params if params is not None else CmdParameters.prototype()
-        return load_or_compute_regions(self.occupancy_map(), params, self.settings(),
-                                       directory=self.regions_dir or None, progress=progress)
+        key = (params.to_yaml(), repr(self.settings()), self.regions_dir)
+        kept = self.__dict__.get("_free_space")
+        if kept is None or kept[0] != key:
+            space = load_or_compute_regions(self.occupancy_map(), params, self.settings(),
+                                            directory=self.regions_dir or None,
+                                            progress=progress)
+            kept = (key, space)
+            self.__dict__["_free_space"] = kept
+        return kept[1]
 
     def _plan(self, params):
         from cmd_drake.planning.gcs import gcs_path, path_length, plan_through_regions

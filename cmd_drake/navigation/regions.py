@@ -132,7 +132,7 @@ class FreeSpace:
     footprint : (w, d, h)
         The collision box (m).
     seconds : float
-        CPU time (s) to compute them (0 when read from the cache).
+        CPU time (s) to compute them, or to read them from the cache.
     cached : bool
         Read from the cache.
     path : Path or None
@@ -483,7 +483,9 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
     certified so far are saved (with ``write``) beside the cache as
     ``<stem>.<key>.partial.yaml`` and the interrupt is re-raised; the next
     call resumes from them (IRIS-ZO is seeded, so the resumed result is the
-    one an uninterrupted run gives) and deletes the partial file."""
+    one an uninterrupted run gives) and deletes the partial file.  A cache
+    folder that cannot be written (a read-only install) only logs a warning:
+    the regions are returned, not cached."""
     from pydrake.geometry.optimization import (
         LoadIrisRegionsYamlFile,
         SaveIrisRegionsYamlFile,
@@ -494,11 +496,12 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
     settings = settings if settings is not None else RegionSettings()
     path = cache_path(omap, params, settings, directory)
     if path.is_file():
+        t0 = time.process_time()
         named = LoadIrisRegionsYamlFile(str(path))
         regions = [named[k] for k in sorted(named)]
         return FreeSpace(regions, domain_of(omap),
                          footprint_box(params, settings.margin, settings.lean_max),
-                         cached=True, path=path)
+                         seconds=time.process_time() - t0, cached=True, path=path)
     partial = path.with_name(path.name.replace(".regions.yaml", ".partial.yaml"))
     regions = []
     if partial.is_file():   # an interrupted computation: resumed from its regions
@@ -520,7 +523,13 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
                 "interrupted: %d regions kept in %s (resumed next time)", len(regions), partial)
         raise
     if write and space.regions:
-        save(path, space.regions)
+        try:
+            save(path, space.regions)
+        except OSError as e:   # e.g. a read-only folder (an installed package's maps)
+            logging.getLogger("cmd_drake").warning(
+                "regions not cached: cannot write %s (%s); set regions_dir to a writable "
+                "folder", path, e.strerror or e)
+            return space
         partial.unlink(missing_ok=True)
         space.path = path
     return space

@@ -2,10 +2,10 @@
 # (x, y, phi) on the model file's collision geometry (cached in
 # diagrams/maps/cache/), a GCS path through them, optimally smooth flat outputs
 # with minimum-time timing kept in the regions, TVLQR (gap navigation's weights)
-# on the EKF's estimate.  Run from the repository root (the map's path is
-# relative to the current directory):
+# on the EKF's estimate.  The map's path is relative to this file; run it by
+# name from any folder (or by its path):
 #
-#   cmd-drake run diagrams/navigation/cluttered_room.yaml --out out/cluttered_room
+#   cmd-drake run navigation/cluttered_room --out out/cluttered_room
 #
 # (the same as: cmd-drake navigate diagrams/maps/cluttered_room.yaml --start ... --goal ...)
 # initial_state must be the start pose at rest; duration covers the plan
@@ -25,7 +25,7 @@ controller:
   torque_limit: 0.1845
 reference:
   type: map_plan
-  map: diagrams/maps/cluttered_room.yaml
+  map: ../maps/cluttered_room.yaml
   start: [1.0, 3.5, 0.0]
   goal: [6.5, 5.0, 1.5707963267948966]
 estimator:

@@ -2,10 +2,10 @@
 # (x, y, phi) on the model file's collision geometry (cached in
 # diagrams/maps/cache/), a GCS path through them, optimally smooth flat outputs
 # with minimum-time timing kept in the regions, TVLQR (gap navigation's weights)
-# on the EKF's estimate.  Run from the repository root (the map's path is
-# relative to the current directory):
+# on the EKF's estimate.  The map's path is relative to this file; run it by
+# name from any folder (or by its path):
 #
-#   cmd-drake run diagrams/navigation/shelf_aisle.yaml --out out/shelf_aisle
+#   cmd-drake run navigation/shelf_aisle --out out/shelf_aisle
 #
 # (the same as: cmd-drake navigate diagrams/maps/shelf_aisle.yaml --start ... --goal ...)
 # initial_state must be the start pose at rest; duration covers the plan
@@ -25,7 +25,7 @@ controller:
   torque_limit: 0.1845
 reference:
   type: map_plan
-  map: diagrams/maps/shelf_aisle.yaml
+  map: ../maps/shelf_aisle.yaml
   start: [3.85, 0.6, 1.5707963267948966]
   goal: [1.0, 5.3, 0.0]
 estimator:
