@@ -40,7 +40,7 @@ import numpy as np
 
 from cmd_drake.errors import ScenarioError
 
-__all__ = ["BORDER_THICKNESS", "OccupancyMap", "grid_to_boxes", "load_map"]
+__all__ = ["BORDER_THICKNESS", "OccupancyMap", "grid_map", "grid_to_boxes", "load_map"]
 
 #: Thickness (m) of the walls that close the map's rectangle.
 BORDER_THICKNESS = 0.1
@@ -226,12 +226,36 @@ def _load_grid(path, source, raw, text) -> OccupancyMap:
     p = grey / 255.0 if negate else (255.0 - grey) / 255.0
     occupied = ~(p < free)           # occupied and unknown
     occupied = occupied[::-1, :]     # row 0 at the bottom (y = origin y)
+    return grid_map(occupied, res, (origin[0], origin[1]), name=path.stem, source=source,
+                    text=text)
+
+
+def grid_map(occupied, resolution: float, origin=(0.0, 0.0), name: str = "map",
+             source: str = "", text: str = "") -> OccupancyMap:
+    """The `OccupancyMap` of an occupancy grid, as `load_map` builds it.
+
+    Parameters
+    ----------
+    occupied : (rows, cols) bool array
+        Row 0 at the bottom (``y = origin[1]``); unknown cells count as occupied.
+    resolution : float
+        Cell size (m).
+    origin : (x, y)
+        Lower-left corner of cell (0, 0).
+    name, source : str
+        The map's name and the file it comes from.
+    text : str
+        The map's YAML text (with the grid, it makes the ``digest``: a map
+        built here and the same map written and read back share their digest,
+        so their region cache).
+    """
+    occupied = np.ascontiguousarray(occupied, dtype=bool)
     rows, cols = occupied.shape
-    x0, y0 = origin[0], origin[1]
-    bounds = (x0, y0, x0 + cols * res, y0 + rows * res)
+    x0, y0 = float(origin[0]), float(origin[1])
+    bounds = (x0, y0, x0 + cols * resolution, y0 + rows * resolution)
     digest = hashlib.sha256(text.encode() + np.packbits(occupied).tobytes()).hexdigest()
-    return OccupancyMap(bounds, grid_to_boxes(occupied, res, (x0, y0)), name=path.stem,
-                        source=source, occupied=occupied, resolution=res, digest=digest)
+    return OccupancyMap(bounds, grid_to_boxes(occupied, resolution, (x0, y0)), name=name,
+                        source=source, occupied=occupied, resolution=resolution, digest=digest)
 
 
 def grid_to_boxes(occupied, resolution: float, origin=(0.0, 0.0)) -> list:
