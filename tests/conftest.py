@@ -7,6 +7,10 @@ regions) is kept on one worker (``--dist loadgroup``): spread over two, each
 worker would build the fixture again.  Every other test is distributed on its
 own.
 
+On an empty numba cache (a fresh clone), the controller compiles the
+kernels of `cmd_drake.kernel_cache.KERNELS` before the workers start, two at
+a time, so that the workers load them instead of each compiling them.
+
 Each worker (and every process a test starts) runs BLAS on one thread: two
 workers on two cores already use them all, and OpenBLAS's idle threads spin
 (``OPENBLAS_NUM_THREADS`` is read when numpy loads, after this file).
@@ -31,3 +35,13 @@ def pytest_collection_modifyitems(config, items):
         if cls is not None and isinstance(cls, type) and issubclass(cls, unittest.TestCase) \
                 and _shares_a_fixture(cls):
             item.add_marker(pytest.mark.xdist_group(f"{cls.__module__}.{cls.__qualname__}"))
+
+
+def pytest_configure(config):
+    if hasattr(config, "workerinput"):          # an xdist worker: the controller did it
+        return
+    from cmd_drake import kernel_cache
+    if kernel_cache.any_missing():
+        names = list(kernel_cache.KERNELS)
+        print(f"conftest: {kernel_cache.COMPILING}: {', '.join(names)}", flush=True)
+        kernel_cache.compile_kernels(names)
