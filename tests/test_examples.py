@@ -1,8 +1,9 @@
 """Every script in examples/ runs in its short headless mode (``--smoke``).
 
-Each script runs in its own process (MPLBACKEND=Agg, a temporary output folder,
-this checkout's cmd_drake) and must exit 0 and write at least one file into that
-folder.  ``gap_navigation.py`` runs exactly what ``cmd-drake run
+Each script's ``main`` runs in the test's process (matplotlib's Agg backend,
+a temporary output folder, this checkout's cmd_drake) and must return 0 and
+write at least one file into that folder.  ``gap_navigation.py`` runs as a
+script in its own process, exactly what ``cmd-drake run
 diagrams/gap_navigation.yaml`` runs.
 """
 
@@ -46,10 +47,26 @@ class ExamplesTest(unittest.TestCase):
         self.assertIn("balance_lqr.py", [p.name for p in EXAMPLES])
 
     def _runs_headless(self, script):
+        # In this process (the book's figure tests run their scripts with runpy
+        # the same way): its main() with the script's own arguments, from a
+        # temporary folder, with matplotlib's Agg backend.  That the files also
+        # run as scripts in their own process: GapNavigationExampleTest.
+        import contextlib
+        import io
+
+        import matplotlib
+        matplotlib.use("Agg")
+        module = _import_example(script.name)
+        cwd = os.getcwd()
+        out, err = io.StringIO(), io.StringIO()
         with tempfile.TemporaryDirectory() as d:
-            p = subprocess.run([sys.executable, str(script), "--smoke", "--out", d],
-                               capture_output=True, text=True, timeout=300, env=_env(), cwd=d)
-            self.assertEqual(p.returncode, 0, f"{script.name} failed:\n{p.stderr[-3000:]}")
+            try:
+                os.chdir(d)
+                with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+                    code = module.main(["--smoke", "--out", d])
+            finally:
+                os.chdir(cwd)
+            self.assertIn(code, (0, None), f"{script.name} failed:\n{err.getvalue()[-3000:]}")
             self.assertTrue(any(Path(d).iterdir()), f"{script.name} wrote nothing to --out")
 
 
