@@ -94,22 +94,23 @@ def _plot_metrics(records, path):
         return None
     cols = 2
     rows = math.ceil(len(keys) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(10, 3.0 * rows), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(10, 3.0 * rows), squeeze=False,
+                             layout="constrained")
     ok = [r for r in records if r["status"] == "ok"]
     bad = [r for r in records if r["status"] in ("fell", "limit_violated")]
     for ax, key in zip(axes.flat, keys):
         a, b = _metric_values(ok, key), _metric_values(bad, key)
         both = np.concatenate([a, b])
         bins = np.histogram_bin_edges(both, bins=30) if np.ptp(both) > 0 else 10
-        # stepfilled: one polygon per stack instead of a rectangle per bin (the
-        # figure draws in about half the time, BENCHMARKS.md "The test suite")
+        # stepfilled: one polygon per stack instead of a rectangle per bin; with
+        # the constrained layout (no second draw for tight_layout) the figure
+        # draws in about half the time (BENCHMARKS.md, "The test suite")
         ax.hist([a, b], bins=bins, stacked=True, histtype="stepfilled",
                 color=["tab:green", "tab:red"], label=[f"ok ({a.size})", f"failed ({b.size})"])
         ax.set_title(key, fontsize=10)
         ax.legend(fontsize=8)
     for ax in list(axes.flat)[len(keys):]:
         ax.axis("off")
-    fig.tight_layout()
     with atomic_open(path, "wb") as f:
         fig.savefig(f, format="png", dpi=90)
     plt.close(fig)
