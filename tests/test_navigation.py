@@ -341,10 +341,14 @@ class ScenariosTravelTest(unittest.TestCase):
     name, and summary.json says how the regions were obtained."""
 
     def test_run_by_path_and_by_name_from_another_folder(self):
+        from cmd_drake.scenarios_index import resolve_scenario
         from tests.test_packaging import cwd, run_cli
         with tempfile.TemporaryDirectory() as d, cwd(d):
+            # a bare stem names the same file as its navigation/ name (run below)
+            self.assertEqual(resolve_scenario("corridor_door"),
+                             resolve_scenario("navigation/corridor_door"))
             for k, arg in enumerate((str(SCENARIOS / "corridor_door.yaml"),
-                                     "navigation/corridor_door", "corridor_door")):
+                                     "navigation/corridor_door")):
                 with self.subTest(scenario=arg):
                     status, _, err = run_cli("run", arg, "--duration", "0.2", "--out", f"o{k}")
                     self.assertEqual(status, 0, err)
@@ -389,7 +393,8 @@ class ScenariosTravelTest(unittest.TestCase):
             for k in range(2):
                 out = Path(d) / f"out{k}"
                 status, _, err = run_cli("navigate", str(mp), "--start", "0.4,0.4,0",
-                                         "--goal", "1.2,0.4,0", "--out", str(out))
+                                         "--goal", "1.2,0.4,0", "--out", str(out),
+                                         "--estimator", "none")   # the regions are the point
                 self.assertEqual(status, 0, err)
                 runs.append(json.loads((out / "summary.json").read_text()))
             cold, warm = runs
