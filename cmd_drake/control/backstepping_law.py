@@ -173,11 +173,13 @@ class BacksteppingLaw:
             except DomainError as e:
                 raise DomainError(f"reference: (dxr, dyr, dphir) = {_triple(ref3)} is "
                                   f"outside A_ss at some heading ({e})") from None
-            worst = float(th[np.argmax(np.abs(th))])
-            if not abs(worst) < b:
+            # the size only: opposite headings give opposite leans of one size,
+            # and which of the two rounding makes larger is no property of the reference
+            worst = float(np.max(np.abs(th)))
+            if not worst < b:
                 raise DomainError(f"reference: (dxr, dyr, dphir) = {_triple(ref3)} "
-                                  f"needs steady leans up to {worst:.4g} rad over the headings, "
-                                  f"not below theta_p_max = {b:.4g}")
+                                  f"needs steady leans up to {worst:.4g} rad in size over the "
+                                  f"headings, not below theta_p_max = {b:.4g}")
 
     def check_position_bounds(self):
         """Position mode: every inertial velocity reference the position law can
