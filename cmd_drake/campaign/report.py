@@ -102,9 +102,8 @@ def _plot_metrics(records, path):
         a, b = _metric_values(ok, key), _metric_values(bad, key)
         both = np.concatenate([a, b])
         bins = np.histogram_bin_edges(both, bins=30) if np.ptp(both) > 0 else 10
-        # stepfilled: one polygon per stack instead of a rectangle per bin; with
-        # the constrained layout (no second draw for tight_layout) the figure
-        # draws in about half the time (BENCHMARKS.md, "The test suite")
+        # stepfilled: one polygon per stack instead of a rectangle per bin (with
+        # the constrained layout: BENCHMARKS.md, "The test suite")
         ax.hist([a, b], bins=bins, stacked=True, histtype="stepfilled",
                 color=["tab:green", "tab:red"], label=[f"ok ({a.size})", f"failed ({b.size})"])
         ax.set_title(key, fontsize=10)
