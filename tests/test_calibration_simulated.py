@@ -19,6 +19,13 @@
   (``Diagram.SetRandomContext(context, RandomGenerator(seed))`` on the
   balance_ekf diagram, read from the sensors' ``sensor_errors`` output; the
   numbers above were re-measured when the draws moved there);
+* the wheel radius from a turn on the spot on the floor each way (the
+  calibrated gyro's yaw against the wheels' angles, simulated on the true
+  robot, fitted with the drawing's wheel layout) is within 0.5 % of the
+  true robot's for r_w 20 % above and below the model's (measured <= 1.3e-4
+  over seeds 0-3), and a filter given it ends the 1 m step of
+  balance_ekf.yaml within 2 cm of the truth on a robot whose wheels are
+  20 % larger than its model's (measured 1.4 mm; with the model's r_w 206 mm);
 * ``calibrated: fitted``, the calibration balance_ekf.yaml runs with, on
   seed 0 meets issue 4's 0.005 rad (measured 3.0e-4) and the scenario's
   2 cm (measured 0.6 mm).
@@ -42,13 +49,24 @@ REPO = Path(__file__).resolve().parents[1]
 _BUILT = []
 
 
-def _sensors(seed):
+_BUILT_RW = {}
+
+
+def _sensors(seed, plant_r_w=None):
     """(the balance_ekf scenario's sensors, the errors its run with ``seed``
     draws); the diagram is built once (pitfall: systems with input ports are
-    never garbage-collected)."""
-    if not _BUILT:
+    never garbage-collected).  ``plant_r_w``: the true robot's wheel radius
+    instead (the model keeps the prototype's)."""
+    if plant_r_w is not None:
+        if plant_r_w not in _BUILT_RW:
+            _BUILT_RW[plant_r_w] = build_diagram(load_scenario(
+                REPO / "diagrams" / "balance_ekf.yaml",
+                overrides=[f"plant.r_w={plant_r_w}", "model.r_w=0.02975"]))
+        built = _BUILT_RW[plant_r_w]
+    elif not _BUILT:
         _BUILT.append(build_diagram(load_scenario(REPO / "diagrams" / "balance_ekf.yaml")))
-    built = _BUILT[0]
+    if plant_r_w is None:
+        built = _BUILT[0]
     ctx = built.diagram.CreateDefaultContext()
     built.diagram.SetRandomContext(ctx, RandomGenerator(seed))
     suite = built.estimation.sensors
@@ -114,6 +132,48 @@ class TestFittedCalibration(unittest.TestCase):
         np.testing.assert_allclose(only_p.gyro_correction,
                                    np.diag([1.0 / only_p.gyro_scale_p, 1.0, 1.0]))
 
+    def test_wheel_radius_from_turns_on_the_floor(self):
+        from cmd_drake.params import CmdParameters
+        drawing = CmdParameters.prototype()           # the wheel layout as built
+        for r_w in (0.0357, 0.0238):                  # the model's 0.02975 +-20 %
+            for seed in range(3):
+                with self.subTest(r_w=r_w, seed=seed):
+                    s, e = _sensors(seed, r_w)
+                    self.assertEqual(s.params.r_w, r_w)               # the true robot
+                    f = fit_sensor_calibration(s, e, seed, drawing=drawing)
+                    self.assertAlmostEqual(f.wheel_radius / r_w, 1.0, delta=5e-3)
+        # the other procedures' results do not depend on the floor turns
+        s, e = _sensors(0)
+        a = fit_sensor_calibration(s, e, 0)
+        b = fit_sensor_calibration(s, e, 0, floor_turns=False)
+        self.assertIsNone(b.wheel_radius)
+        np.testing.assert_array_equal(a.gyro_correction, b.gyro_correction)
+        np.testing.assert_array_equal(a.accelerometer_correction, b.accelerometer_correction)
+
+    def test_wheel_radius_fit_uses_the_gyro_yaw_and_the_drawing(self):
+        from cmd_drake.calibration.simulated import fit_wheel_radius, simulate_floor_turn
+        from cmd_drake.params import CmdParameters
+        plant = CmdParameters.prototype(r_w=0.0357)
+        rng = np.random.default_rng(0)
+        turns = [simulate_floor_turn(plant, np.eye(3), np.zeros(3), 0.0, 1e-6, rng,
+                                     angle_rad=a) for a in (2 * np.pi, -2 * np.pi)]
+        drawing = CmdParameters.prototype()
+        self.assertAlmostEqual(fit_wheel_radius(turns, np.eye(3), np.zeros(3), drawing,
+                                                1000.0), 0.0357, delta=1e-6)
+        # a gyro reading 2 % high about p_z, uncorrected: the radius 2 % high;
+        # corrected with its matrix: right again
+        D = np.diag([1.0, 1.0, 1.02])
+        turns = [simulate_floor_turn(plant, D, np.zeros(3), 0.0, 1e-6, rng, angle_rad=a)
+                 for a in (2 * np.pi, -2 * np.pi)]
+        self.assertAlmostEqual(fit_wheel_radius(turns, np.eye(3), np.zeros(3), drawing,
+                                                1000.0), 0.0357 * 1.02, delta=1e-6)
+        self.assertAlmostEqual(fit_wheel_radius(turns, np.linalg.inv(D), np.zeros(3), drawing,
+                                                1000.0), 0.0357, delta=1e-6)
+        # wheels drawn 10 % further out than built: r_w / l is what a turn measures
+        wide = CmdParameters.prototype(l=[1.1 * v for v in drawing.l])
+        self.assertAlmostEqual(fit_wheel_radius(turns, np.linalg.inv(D), np.zeros(3), wide,
+                                                1000.0), 0.0357 * 1.1, delta=1e-6)
+
     def test_reproducible_and_seeded(self):
         a = fit_sensor_calibration(*_sensors(1), 1)
         b = fit_sensor_calibration(*_sensors(1), 1)
@@ -152,6 +212,18 @@ class TestBalanceWithFittedCalibration(unittest.TestCase):
         # the scenario's 2 cm (measured 0.6 mm; before issue 11 item 6 12.7 mm)
         self.assertLess(abs(r.states[-1, 1] - 1.0), 0.02)
         self.assertLess(m["final_position_estimate_error_m"], 0.01)
+
+    def test_dead_reckoning_learns_the_wheel(self):
+        """Wheels 20 % larger than the model's: with the fitted wheel radius
+        the estimate ends within 2 cm of the truth (with the model's 206 mm)."""
+        s = load_scenario(REPO / "diagrams" / "balance_ekf.yaml",
+                          overrides=["plant.r_w=0.0357", "model.r_w=0.02975"])
+        self.assertEqual((s.plant.r_w, s.model_params.r_w), (0.0357, 0.02975))
+        m = run_scenario(s, plots=False).summary
+        self.assertTrue(m["upright"])
+        k_w = m["filter_calibration"]["wheel_scale"]
+        self.assertAlmostEqual(k_w, 0.02975 / 0.0357, delta=5e-3 * 0.02975 / 0.0357)
+        self.assertLess(m["final_position_estimate_error_m"], 0.02)
 
 if __name__ == "__main__":
     unittest.main()

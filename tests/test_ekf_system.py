@@ -184,6 +184,36 @@ class TestFilterStep(unittest.TestCase):
         np.testing.assert_allclose(est[:3], [x, y, phi], atol=1e-9)
         np.testing.assert_allclose(est[4:8], [vx, vy, w, 0.0], atol=1e-9)
 
+    def test_wheel_scale_reads_larger_wheels(self):
+        # Readings of a robot whose wheels are 20 % larger than the filter's
+        # model: with k_w = r_w / r_w_true the arc is the true one (as with
+        # the model's own wheels above); with k_w = 1 the velocity and the
+        # pose are 1 / 1.2 of it.  Compiled and reference step alike.
+        vx, vy, w, phi0 = 0.3, -0.2, 1.5, 0.4
+        true = CmdParameters.prototype(r_w=1.2 * P.r_w)
+        rate = CmdKinematics(true).wheel_matrix @ np.array([vx, vy, w])
+        n = 2000
+        for k_w, scale in ((1.0 / 1.2, 1.0), (1.0, 1.0 / 1.2)):
+            core = EkfCore(P, EkfParameters(acceleration_compensation="none",
+                                            initial_covariance=1e-12, Q=[1e-20] * 5,
+                                            velocity_model="body"))
+            ests = []
+            for step in (core.step, core.reference_step):
+                s = core.initial_state([0.0, 0.0, phi0, 0.0, scale * vx, scale * vy, w, 0.0])
+                core.set_calibration(s, wheel_scale=k_w)
+                self.assertEqual(core.calibration(s)["wheel_scale"], k_w)
+                for k in range(n + 1):
+                    step(s, k * DT, rate * k * DT, np.array([0.0, 0.0, w]), np.array([0, 0, G]))
+                ests.append(core.estimate(s))
+            T = n * DT
+            phi = phi0 + w * T
+            x = (vx * (math.sin(phi) - math.sin(phi0)) + vy * (math.cos(phi) - math.cos(phi0))) / w
+            y = (-vx * (math.cos(phi) - math.cos(phi0)) + vy * (math.sin(phi) - math.sin(phi0))) / w
+            for est in ests:
+                np.testing.assert_allclose(est[:2], [scale * x, scale * y], atol=1e-6)
+                np.testing.assert_allclose(est[4:6], [scale * vx, scale * vy], atol=1e-6)
+            np.testing.assert_allclose(ests[0], ests[1], atol=1e-12)
+
     def test_inertial_velocity_model_predicts_the_rotation(self):
         # "inertial": the prediction rotates (vx, vy) by -dt dphi, with F the
         # Jacobian of that map (checked by finite differences of one predict).

@@ -173,6 +173,9 @@ HANG_S = 2.0                        # at rest hanging from the wheel axis after 
 TURN_S = 10.0                       # one full turn about p_y / p_z (4.5.2, Fig 4.18)
 TURN_AXIS_ERROR_RAD = 2.0e-3        # std of the rig's axis against the body axis
 TURN_MOUNT_ERROR_RAD = 3.0e-4       # std of one placement of the robot on the rig
+FLOOR_TURN_S = 10.0                 # one full turn on the spot on the floor, each way
+FLOOR_LEAN_RAD = 0.01               # amplitude of the balancing sway during it
+FLOOR_DRIFT_M_S = 0.02              # amplitude of its drift along and across the axis
 
 
 @dataclass
@@ -217,6 +220,9 @@ class FittedCalibration:
         turns about p_y (row 0) and p_z (row 1), half the difference of the
         two turns' integrated rates (rad; the component along the turn axis
         is 0).  None without the reversal.
+    wheel_radius : float or None
+        The wheel radius (m) fitted by the turns on the floor of (h); None
+        without them.
     """
 
     accelerometer: AccelerometerCalibration
@@ -232,6 +238,7 @@ class FittedCalibration:
     hanging_alignment: np.ndarray = None
     initial_bias: np.ndarray = None
     turn_rig_tilt: np.ndarray = None
+    wheel_radius: float = None
 
     def summary(self) -> dict:
         """JSON-friendly entries for the run's info."""
@@ -251,7 +258,9 @@ class FittedCalibration:
                 "initial_bias_rad_s": None if self.initial_bias is None
                 else [float(v) for v in self.initial_bias],
                 "turn_rig_tilt_rad": None if self.turn_rig_tilt is None
-                else np.asarray(self.turn_rig_tilt).tolist()}
+                else np.asarray(self.turn_rig_tilt).tolist(),
+                "wheel_radius_m": None if self.wheel_radius is None
+                else float(self.wheel_radius)}
 
 
 def _rng(seed: int):
@@ -391,6 +400,89 @@ def _placed(axis, error_std: float, rng) -> np.ndarray:
     return R @ np.asarray(axis, dtype=float)
 
 
+def simulate_floor_turn(plant, distortion, bias, noise_std: float, encoder_step: float, rng,
+                        rate_hz: float = 1000.0, duration_s: float = FLOOR_TURN_S,
+                        angle_rad: float = 2.0 * math.pi, lean_rad: float = FLOOR_LEAN_RAD,
+                        drift_m_s: float = FLOOR_DRIFT_M_S):
+    """Gyro readings (N, 3) and encoder angles (N, n_w) of one turn on the
+    spot on the floor through ``angle_rad`` (procedure (h)), balancing.
+
+    The yaw follows the profile of `simulate_gyro_turn`; the robot sways
+    ``theta_p = lean sin(.)`` and drifts along and across its axis
+    (``vx``, ``vy`` up to ``drift_m_s``, random phases), as a balancing
+    robot does.  The wheels roll without slip on the floor, ``dtheta_i =
+    -(cot(alpha_i) vx + vy + l_i dphi) / r_w`` with the *true* robot's
+    ``plant`` (r_w, l, alpha); the encoders read ``theta_i - theta_p`` to the
+    nearest count; the gyro ``D (dtheta_p, sin(theta_p) dphi, cos(theta_p)
+    dphi) + b + n`` (no rotation about b_y)."""
+    dt = 1.0 / float(rate_hz)
+    T = float(duration_s)
+    t = np.arange(int(round(T * rate_hz)) + 1) * dt
+    w = 2.0 * math.pi / T
+    dphi = angle_rad / T * (1.0 - np.cos(w * t))
+    ph = rng.uniform(0.0, 2.0 * math.pi, 3)
+    theta_p = lean_rad * np.sin(3.0 * w * t + ph[0])
+    dtheta_p = lean_rad * 3.0 * w * np.cos(3.0 * w * t + ph[0])
+    vx = drift_m_s * np.sin(w * t + ph[1])
+    vy = drift_m_s * np.sin(2.0 * w * t + ph[2])
+    from cmd_drake.model.kinematics import CmdKinematics
+    W = CmdKinematics(plant).wheel_matrix                       # (n_w, 3), the true r_w
+    rates = np.column_stack([vx, vy, dphi]) @ W.T
+    # the wheel angles: trapezoidal integral of their rates from random start angles
+    theta = np.vstack([np.zeros((1, W.shape[0])),
+                       np.cumsum(0.5 * (rates[1:] + rates[:-1]) * dt, axis=0)])
+    theta += rng.uniform(-math.pi, math.pi, W.shape[0])[None, :]
+    enc = encoder_step * np.floor((theta - theta_p[:, None]) / encoder_step + 0.5)
+    omega = np.column_stack([dtheta_p, np.sin(theta_p) * dphi, np.cos(theta_p) * dphi])
+    D = np.asarray(distortion, dtype=float)
+    gyro = omega @ D.T + np.asarray(bias, dtype=float) \
+        + noise_std * rng.standard_normal(omega.shape)
+    return gyro, enc
+
+
+def fit_wheel_radius(turns, gyro_correction, bias, drawing, rate_hz: float) -> float:
+    """The wheel radius (m) from turns on the spot on the floor (procedure (h)).
+
+    Each turn's encoder increments (end minus start) are regressed on the
+    columns ``(cot(alpha_i), 1, l_i)`` of the ``drawing``'s wheel layout
+    (the no-slip kinematics, its displacements along and across the axis and
+    the lean's change absorbed by the first two): the ``l_i`` coefficient is
+    ``-dphi / r_w``.  The yaw ``dphi`` is the corrected gyro's ``r``
+    (``gyro_correction (m - bias)``) integrated (the lean is small: its
+    cosine is 1 to 5e-5).  With turns both ways the fit uses their
+    difference, ``r_w = -(dphi_1 - dphi_2) / (c_1 - c_2)``, which cancels a
+    constant error of ``bias``.
+
+    Parameters
+    ----------
+    turns : sequence of (gyro (N, 3), encoders (N, n_w))
+    gyro_correction : array_like (3, 3)
+    bias : array_like (3)
+        The gyro's bias removed before integrating (rad/s, sensor frame).
+    drawing : CmdParameters
+        The wheel layout ``alpha``, ``l`` as built (its ``r_w`` is not used).
+    rate_hz : float
+    """
+    alpha = np.asarray(drawing.alpha, dtype=float)
+    A = np.column_stack([1.0 / np.tan(alpha), np.ones(len(alpha)),
+                         np.asarray(drawing.l, dtype=float)])
+    Tg = np.asarray(gyro_correction, dtype=float)
+    b = np.asarray(bias, dtype=float)
+    yaw, coef = [], []
+    for gyro, enc in turns:
+        r = (np.asarray(gyro, dtype=float) - b) @ Tg[2]
+        yaw.append(float(np.sum(0.5 * (r[1:] + r[:-1]))) / float(rate_hz))
+        d = np.asarray(enc[-1], dtype=float) - np.asarray(enc[0], dtype=float)
+        coef.append(float(np.linalg.lstsq(A, d, rcond=None)[0][2]))
+    if len(turns) >= 2:
+        r_w = -(yaw[0] - yaw[1]) / (coef[0] - coef[1])
+    else:
+        r_w = -yaw[0] / coef[0]
+    if not (math.isfinite(r_w) and r_w > 0):
+        raise CalibrationError(f"floor turn: the fitted wheel radius {r_w!r} is not positive")
+    return float(r_w)
+
+
 def hanging_alignment(correction, bias, readings, g: float):
     """Tilt alignment from the hanging pose (procedure (d)).
 
@@ -448,8 +540,11 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
                            turn_axis_error_rad: float = TURN_AXIS_ERROR_RAD,
                            turn_reversal: bool = True,
                            turn_mount_error_rad: float = TURN_MOUNT_ERROR_RAD,
-                           upright_pose: bool = True) -> FittedCalibration:
-    """Run the procedures (a)-(e) on ``sensors`` and fit them.
+                           upright_pose: bool = True,
+                           floor_turns: bool = True,
+                           floor_turn_s: float = FLOOR_TURN_S,
+                           drawing=None) -> FittedCalibration:
+    """Run the procedures (a)-(h) on ``sensors`` and fit them.
 
     Parameters
     ----------
@@ -490,6 +585,16 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
         With (d), also hang the robot upright (procedure (g), default): the
         accelerometer's bias is the mean of the two poses' readings instead
         of the ellipsoid fit's, so it no longer enters the tilt.
+    floor_turns : bool
+        Procedure (h) (default): a turn on the spot on the floor each way,
+        ``floor_turn_s`` seconds each, simulated on the true robot
+        (``sensors.params``: its r_w, l, alpha) and fitted with the wheel
+        layout of the ``drawing`` (`fit_wheel_radius`); sets
+        ``wheel_radius``.  Its draws come after the other procedures', which
+        it leaves unchanged.
+    drawing : CmdParameters, optional
+        The wheel layout the fit assumes (the filter's model; default
+        ``sensors.params``).
 
     Returns
     -------
@@ -559,6 +664,17 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
         ba = 0.5 * (up.mean(axis=0) + hang.mean(axis=0))
     Rh = hanging_alignment(Ta, ba, hang, g) if align_hanging else np.eye(3)
     Ta = Rh @ Ta_ell
+    r_w = None
+    if floor_turns:
+        # (h) on the floor: a turn on the spot each way, the calibrated gyro's
+        # yaw against the wheels' angles (r_w / l_i)
+        turns = [simulate_floor_turn(sensors.params, Dg, b0,
+                                     float(sensors.gyroscope.noise_std),
+                                     float(sensors.encoder_step), rng, rate_hz=rate,
+                                     duration_s=floor_turn_s, angle_rad=sign * 2.0 * math.pi)
+                 for sign in (1.0, -1.0)]
+        r_w = fit_wheel_radius(turns, Tg, b_rest,
+                               sensors.params if drawing is None else drawing, rate)
     return FittedCalibration(
         accelerometer=acc, accelerometer_correction=Ta, accelerometer_bias=ba,
         gyro_scale_p=float(scale_p), gyro_correction=Tg, gyro_standstill_bias=b_rest,
@@ -568,4 +684,5 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
         ellipsoid_residual_rotation=_rotation_vector(Ta_ell @ np.linalg.inv(Ta_true)),
         hanging_alignment=_rotation_vector(Rh),
         initial_bias=(Tg @ b_rest)[:2].copy(),
-        turn_rig_tilt=None if not rig_tilt else np.array([rig_tilt[1], rig_tilt[2]]))
+        turn_rig_tilt=None if not rig_tilt else np.array([rig_tilt[1], rig_tilt[2]]),
+        wheel_radius=r_w)

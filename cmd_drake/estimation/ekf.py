@@ -117,7 +117,7 @@ class EkfCore:
     """One EKF (module docstring) operating on a flat state vector ``s``.
 
     The state vector ``s`` (`layout`, a `VectorLayout` of ``size`` =
-    2 n_w + 83 numbers): ``theta_p, vx, vy, b_p, b_q`` (the filtered state,
+    2 n_w + 84 numbers): ``theta_p, vx, vy, b_p, b_q`` (the filtered state,
     group ``state``); ``px, py, phi`` (the dead-reckoned pose, ``pose``);
     ``dtheta_p, dphi`` (the last bias-corrected rates, ``rates``); ``t``
     (time of the last processed sample), ``init`` (1 once a first sample is
@@ -136,7 +136,9 @@ class EkfCore:
     ``calibration``, `set_calibration`):
     ``Tg`` (3 x 3, row-major) the gyro's correction ``T_g``, ``Ta`` (3 x 3)
     and ``ba`` (3) the accelerometer's ``T_a`` and ``b_a``, ``b_r`` the fixed
-    gyro bias about p_z; ``P`` (5 x 5, row-major); ``next`` (8): the estimate
+    gyro bias about p_z, ``k_w`` the wheel-rate scale (the encoder model
+    uses ``k_w W``: ``r_w / r_w_fitted``, 1 unless a calibration fitted the
+    wheel radius); ``P`` (5 x 5, row-major); ``next`` (8): the estimate
     (`estimate`) propagated to the next update time, written by the Drake
     system's update (`cmd_drake.estimation.kernels.ekf_update_held`) for
     readers at the update times (`initial_state` and `forget_sample`, with
@@ -166,14 +168,14 @@ class EkfCore:
             ("m_th", None), ("m_q", None), ("v_th", None), ("resets", None),
             ("acc_prev", 3), ("gated", None), ("acc_gated", None), ("hold", None),
             ("persist", None),
-            ("Tg", 9), ("Ta", 9), ("ba", 3), ("b_r", None),
+            ("Tg", 9), ("Ta", 9), ("ba", 3), ("b_r", None), ("k_w", None),
             ("P", N_X * N_X), ("next", 8))
         L.group("state", "theta_p", "b_q")
         L.group("pose", "px", "phi")
         L.group("rates", "dtheta_p", "dphi")
         L.group("head", "theta_p", "rejected")     # read and written in one go by `step`
         L.group("book", "t_enc", "persist")
-        L.group("calibration", "Tg", "b_r")
+        L.group("calibration", "Tg", "k_w")
         self.size = L.size
         self.period = 1.0 / ekf.rate_hz
         self.Q = np.asarray(ekf.Q, dtype=float)
@@ -228,19 +230,21 @@ class EkfCore:
         self._kc = self.kernel_constants()
         self._no_tau = np.zeros(n)
 
-    def _set_step(self, dt):
-        """Cache the parts of F, Q and H that depend on dt only."""
+    def _set_step(self, dt, k_w=1.0):
+        """Cache the parts of F, Q and H that depend on dt (and the wheel-rate
+        scale ``k_w``) only."""
         n = self.n_w
-        self._dt = dt
+        self._dt, self._k_w = dt, k_w
         self._F[0, 3] = -dt
         self._Q_step = self.Q * (dt / self.period)
         self._Qm[np.diag_indices(N_X)] = self._Q_step
-        self._W_dt = dt * self.W
+        dt_w = dt * k_w
+        self._W_dt = dt_w * self.W
         self._W_dt_rows = [tuple(row) for row in self._W_dt.tolist()]
-        self._Wphi_dt = dt * self.W[:, 2]
+        self._Wphi_dt = dt_w * self.W[:, 2]
         H = self._H
-        H[:n, 1] = dt * self.W[:, 0]
-        H[:n, 2] = dt * self.W[:, 1]
+        H[:n, 1] = dt_w * self.W[:, 0]
+        H[:n, 2] = dt_w * self.W[:, 1]
         H[:n, 3] = dt
         self._HT = H.T                           # a view: follows H
 
@@ -260,31 +264,35 @@ class EkfCore:
         s[L.t_enc] = -math.inf
         e = self.ekf
         self.set_calibration(s, e.gyro_correction, e.accelerometer_correction,
-                             e.accelerometer_bias, e.b_r)
+                             e.accelerometer_bias, e.b_r, 1.0)
         s[L.P] = np.diag(self.ekf.initial_covariance_diagonal()).ravel()   # P_0
         s[L.next] = self.estimate(s)    # no sample held: the same at any time
         return s
 
     def set_calibration(self, s, gyro_correction=None, accelerometer_correction=None,
-                        accelerometer_bias=None, b_r=0.0) -> None:
+                        accelerometer_bias=None, b_r=0.0, wheel_scale=1.0) -> None:
         """Set the calibration the filter corrects the readings with, in ``s``:
         ``u = T_g m_g``, ``a = T_a (m_a - b_a)`` (4.5.2-4.5.3; None: identity,
-        zero) and the fixed gyro bias ``b_r`` (rad/s)."""
+        zero), the fixed gyro bias ``b_r`` (rad/s) and the wheel-rate scale
+        ``k_w`` (the encoders' model ``k_w W``: ``r_w / r_w_fitted`` for a
+        fitted wheel radius ``r_w_fitted``, ``r_w`` the filter's model's)."""
         L = self.layout
         s[L.Tg] = np.ravel(np.eye(3) if gyro_correction is None else gyro_correction)
         s[L.Ta] = np.ravel(np.eye(3) if accelerometer_correction is None
                            else accelerometer_correction)
         s[L.ba] = np.zeros(3) if accelerometer_bias is None else accelerometer_bias
         s[L.b_r] = b_r
+        s[L.k_w] = wheel_scale
 
     def calibration(self, s) -> dict:
         """The calibration in ``s`` (`set_calibration`): ``gyro_correction``,
         ``accelerometer_correction`` (3 x 3), ``accelerometer_bias`` (3),
-        ``b_r``."""
+        ``b_r``, ``wheel_scale``."""
         L = self.layout
         return {"gyro_correction": s[L.Tg].reshape(3, 3).copy(),
                 "accelerometer_correction": s[L.Ta].reshape(3, 3).copy(),
-                "accelerometer_bias": s[L.ba].copy(), "b_r": float(s[L.b_r])}
+                "accelerometer_bias": s[L.ba].copy(), "b_r": float(s[L.b_r]),
+                "wheel_scale": float(s[L.k_w])}
 
     def forget_sample(self, s) -> None:
         """Keep the estimate in ``s`` but forget any held sample (the next

@@ -35,7 +35,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -
     L = core.layout
     # the calibration in use (set_calibration): u = T_g m_g, in scalars
     (g00, g01, g02, g10, g11, g12, g20, g21, g22, t00, t01, t02, t10, t11, t12, t20, t21,
-     t22, ba0, ba1, ba2, b_r) = s[L.calibration].tolist()
+     t22, ba0, ba1, ba2, b_r, k_w) = s[L.calibration].tolist()
     m0, m1, m2 = gyro.tolist() if isinstance(gyro, np.ndarray) else gyro
     p_ = g00 * m0 + g01 * m1 + g02 * m2
     q_ = g10 * m0 + g11 * m1 + g12 * m2
@@ -92,8 +92,8 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -
                 use_acc = False             # a stuck sensor: no new data
             else:
                 ap0, ap1, ap2 = a_x, a_y, a_z
-    if abs(dt - core._dt) > 1e-9 * core._dt:   # a gap (or a new rate)
-        core._set_step(dt)
+    if abs(dt - core._dt) > 1e-9 * core._dt or k_w != core._k_w:   # a gap (or a new rate)
+        core._set_step(dt, k_w)
     if use_acc and tau is not None and core.compensate:
         # subtract the specific force of the body's own motion (3.2.36)
         tp = th + dt * (p_ - b_p)
@@ -208,7 +208,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -
         gated += len(out)
     _, Kt, info = _dposv(S, HP)
     if not use_enc:                         # restore the cached encoder columns
-        core._set_step(dt)
+        core._set_step(dt, k_w)
     s[L.book] = (t_enc_prev, skip_enc, skip_acc, m_th, m_q, v_th, resets, ap0, ap1, ap2,
                  gated, acc_gated, hold, persist)
     if info != 0:                           # not positive definite: skip the update

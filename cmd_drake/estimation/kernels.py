@@ -52,7 +52,7 @@ def ekf_offsets(n):
     tau = theta + n
     book = tau + n
     cal = book + 14
-    P = cal + 22
+    P = cal + 23
     return theta, tau, book, cal, P, P + N_X * N_X + 8
 
 
@@ -193,7 +193,7 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
     o_tau = o_th + n
     o_bk = o_tau + n
     o_cal = o_bk + 14
-    o_P = o_cal + 22
+    o_P = o_cal + 23
     # the calibration: u = T_g m_g
     g00, g01, g02 = s[o_cal], s[o_cal + 1], s[o_cal + 2]
     g10, g11, g12 = s[o_cal + 3], s[o_cal + 4], s[o_cal + 5]
@@ -328,8 +328,9 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
     ye_max = 0.0
     if use_enc:
         c0 = dt * dthp
+        dt_w = dt_c * s[o_cal + 22]          # k_w: the fitted wheel radius's scale of W
         for i in range(n):
-            w0, w1, w2 = dt_c * W[i, 0], dt_c * W[i, 1], dt_c * W[i, 2]
+            w0, w1, w2 = dt_w * W[i, 0], dt_w * W[i, 1], dt_w * W[i, 2]
             ye = (meas[i] - s[o_th + i]) - (w0 * vx + w1 * vy + w2 * dphi) + c0
             y[i] = ye
             if abs(ye) > ye_max:

@@ -18,7 +18,10 @@ initialization from the sensors' ``sensor_errors`` output (its
 ``"fitted"``: the thesis' calibration procedures (4.5) simulated at
 initialization on the run's errors (`cmd_drake.calibration.simulated`), their
 own noise from a local generator seeded by the ``calibration_seed`` input (a
-uniform number drawn in the Context).  Either way the calibration is a
+uniform number drawn in the Context), including the wheel radius from turns on
+the spot on the floor, simulated on the true robot (the sensors' ``params``)
+and fitted with this filter's wheel layout: the encoders' model becomes
+``k_w W`` with ``k_w = r_w / r_w_fitted``.  Either way the calibration is a
 function of the Context, so `Diagram.SetRandomContext` gives each run its
 own.
 
@@ -191,9 +194,11 @@ class CmdEkf(LeafSystem):
             return
         from cmd_drake.calibration.simulated import fit_sensor_calibration
         fitted = fit_sensor_calibration(self.sensor_models, errors,
-                                        calibration_seed(self._seed_port.Eval(context)[0]))
+                                        calibration_seed(self._seed_port.Eval(context)[0]),
+                                        drawing=self.params)
         self.core.set_calibration(s, fitted.gyro_correction, fitted.accelerometer_correction,
-                                  fitted.accelerometer_bias, fitted.b_r)
+                                  fitted.accelerometer_bias, fitted.b_r,
+                                  float(self.params.r_w) / fitted.wheel_radius)
         L = self.core.layout
         s[L.b_p], s[L.b_q] = fitted.initial_bias
 
