@@ -213,6 +213,23 @@ class TestFilterStep(unittest.TestCase):
                 np.testing.assert_allclose(est[:2], [scale * x, scale * y], atol=1e-6)
                 np.testing.assert_allclose(est[4:6], [scale * vx, scale * vy], atol=1e-6)
             np.testing.assert_allclose(ests[0], ests[1], atol=1e-12)
+        # with the acceleration compensation (the model given k_w (vx, vy)):
+        # compiled and reference step alike, and k_w changes the estimate
+        out = {}
+        for k_w in (1.0, 1.0 / 1.2):
+            core = EkfCore(P, EkfParameters())
+            for step in (core.step, core.reference_step):
+                s = core.initial_state([0.0, 0.0, 0.0, 0.05, 0.2, 0.1, 0.3, 0.0])
+                core.set_calibration(s, wheel_scale=k_w)
+                r = np.random.default_rng(2)
+                for k in range(300):
+                    step(s, k * DT, rate * k * DT + 1e-4 * r.standard_normal(4),
+                         np.array([0.0, 0.0, w]) + 1e-3 * r.standard_normal(3),
+                         np.array([0.0, G * math.sin(0.05), G * math.cos(0.05)]),
+                         tau=0.02 * np.ones(4))
+                out[k_w, step.__name__] = s[:5].copy()
+            np.testing.assert_allclose(out[k_w, "step"], out[k_w, "reference_step"], atol=1e-9)
+        self.assertGreater(np.abs(out[1.0, "step"] - out[1.0 / 1.2, "step"]).max(), 1e-3)
 
     def test_inertial_velocity_model_predicts_the_rotation(self):
         # "inertial": the prediction rotates (vx, vy) by -dt dphi, with F the

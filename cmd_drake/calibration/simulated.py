@@ -92,6 +92,27 @@ code that calibrates the real logs:
     accelerometer, not the gyro, that set the final error (seeds 1 and 5:
     6.6 / 17.3 mm, with the true accelerometer correction 3.5 / 7.4 mm, with
     the true gyro matrix unchanged).
+(h) the wheel radius, on the floor (`simulate_floor_turn`,
+    `fit_wheel_radius`): after (e) the robot balances and turns on the spot
+    through one full turn each way (``FLOOR_TURN_S`` seconds each) while it
+    sways (``FLOOR_LEAN_RAD``) and drifts (``FLOOR_DRIFT_M_S``) as a
+    balancing robot does.  The no-slip kinematics ``dtheta_i = -(cot(alpha_i)
+    vx + vy + l_i dphi) / r_w`` give each wheel's increment over a turn; the
+    increments regressed on ``(cot(alpha_i), 1, l_i)`` (the drift along and
+    across the axis and the change of lean take the first two columns) leave
+    ``-dphi / r_w``, and the calibrated gyro's yaw gives ``dphi``: a turn
+    measures ``r_w / l_i``, so with the wheel positions ``l_i`` known from
+    the drawing (the filter's model) it gives the wheel radius.  The
+    readings come from the *true* robot (the sensors' ``params``, its r_w, l
+    and alpha), the gyro with the run's errors and noise, the encoders
+    quantised; the two turns' difference cancels the standstill bias's
+    error.  It recovers r_w within 1.3e-4 (relative; seeds 0-3, true r_w
+    20 % above and below the model's); the filter then reads the encoders
+    with ``k_w W``, ``k_w = r_w(model) / r_w(fitted)``
+    (`cmd_drake.estimation.ekf.EkfCore.set_calibration`).  What it assumes:
+    the wheels roll without slip and the effective radius is that of the
+    floor the robot then drives on; an error of the drawing's ``l_i`` enters
+    the radius one to one.
 
 The procedures run on the run's drawn errors (`SensorErrors`), at the
 filter's initialization (`cmd_drake.systems.ekf.CmdEkf`); their own noise
@@ -107,7 +128,8 @@ reading shows within 3.2e-4 rad (without (g): 9.9e-4), ``T^T T`` within
 1.6e-3, the tilt about p_x and p_y within 8e-4 rad (the ellipsoid fit
 alone: up to 0.02 rad), the gyro's scale about p within 4e-5 (drawn error
 up to 3 %), the gyro matrix within 4.4e-4 with (f) (one turn each: 5.5e-3),
-the standstill ``b_r`` within 8e-5 rad/s (drawn std 1e-2).  What it cannot
+the standstill ``b_r`` within 8e-5 rad/s (drawn std 1e-2), the wheel
+radius within 1.3e-4 (relative).  What it cannot
 recover: the
 rotation about p_z (up to 0.019 rad) and the rig placements' error.
 

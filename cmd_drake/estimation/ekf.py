@@ -26,13 +26,20 @@ sample (time ``t``, ``dt = t - t_prev``):
    ``u = T_g m_g`` (gyro, bias left to the filter), ``a = T_a (m_a - b_a)``
    (4.5.2-4.5.3); identity by default; with ``acceleration_compensation =
    "model"`` (default; not in the thesis) subtract from ``a`` the specific
-   force of the body's own motion predicted by the dynamics;
+   force of the body's own motion predicted by the dynamics (the filter's
+   model, in its own coordinates: with a fitted wheel radius, ``k_w`` below,
+   it is given ``k_w (vx, vy)``, the velocity whose wheel rates under the
+   model's ``W`` are the measured ones, so that its velocity-dependent terms,
+   the wheels' friction, see the wheel rates the robot has);
 2. predict ``x- = f(x, u)``, ``P- = F P F^T + Q dt / T`` (``Q`` is per step
    at the nominal period ``T = 1 / rate_hz``; a longer gap scales it).  With
    ``velocity_model = "body"`` this is the author's ``f``; the default
    ``"inertial"`` (not in the thesis) also rotates ``(vx, vy)`` by
    ``-dt dphi`` (see `EkfParameters`);
-3. update with ``z = (theta_e, a_y / n, a_z / n, 0)``: ``S = H P- H^T + R``,
+3. update with ``z = (theta_e, a_y / n, a_z / n, 0)`` (the encoders' rows
+   with ``k_w W``: ``k_w = r_w / r_w_fitted``, 1 unless the calibration
+   fitted the wheel radius, `set_calibration`, so that ``(vx, vy)`` and the
+   dead-reckoned pose are those of the robot's true wheels): ``S = H P- H^T + R``,
    ``K = P- H^T S^-1``, ``x = x- + K (z - h(x-))``, ``P = (I - K H) P-``
    (symmetrised), the accelerometer rows of ``R`` scaled by
    ``1 + exp(K_a | ||a|| - g |)`` (4.6: "the accelerometer is trusted less
@@ -331,13 +338,15 @@ class EkfCore:
         predicted by the model (3.2.36) at the estimate with the commanded
         torques: ``specific_force(x, dv, r, g=0)`` (`sensor_kinematics`),
         ``dv = forward_dynamics(p, v, tau)``, with ``theta_p`` propagated to
-        the sample and the gyro's bias-corrected rates."""
+        the sample and the gyro's bias-corrected rates; ``(vx, vy)`` enter
+        as ``k_w (vx, vy)``, the model's coordinates (module docstring)."""
         L = self.layout
         b_p, b_q = s[L.b_p], s[L.b_q]
         th = s[L.theta_p] + dt * (u[0] - b_p)
         sn, cs = math.sin(th), math.cos(th)
         dphi = sn * (u[1] - b_q) + cs * (u[2] - s[L.b_r])
-        x8 = [0.0, 0.0, 0.0, th, s[L.vx], s[L.vy], dphi, u[0] - b_p]
+        k_w = s[L.k_w]
+        x8 = [0.0, 0.0, 0.0, th, k_w * s[L.vx], k_w * s[L.vy], dphi, u[0] - b_p]
         return np.array(self._body_force(x8, tau))
 
     def covariance(self, s) -> np.ndarray:

@@ -99,7 +99,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -
         tp = th + dt * (p_ - b_p)
         sn, cs = math.sin(tp), math.cos(tp)
         x8 = core._x8
-        x8[3], x8[4], x8[5] = tp, vx, vy
+        x8[3], x8[4], x8[5] = tp, k_w * vx, k_w * vy     # in the model's coordinates
         x8[6] = sn * (q_ - b_q) + cs * (r_ - b_r)
         x8[7] = p_ - b_p
         fx, fy, fz = core._body_force(x8, tau)

@@ -265,7 +265,9 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
     if use_acc and has_tau and kc[K_COMPENSATE] != 0:
         tp = th + dt * (p_ - b_p)
         sn, cs = math.sin(tp), math.cos(tp)
-        fx, fy, fz = specific_force(pack, tau, tp, vx, vy, sn * (q_ - b_q) + cs * (r_ - b_r),
+        k_w = s[o_cal + 22]
+        fx, fy, fz = specific_force(pack, tau, tp, k_w * vx, k_w * vy,
+                                    sn * (q_ - b_q) + cs * (r_ - b_r),
                                     p_ - b_p, kc[K_MOUNT], kc[K_MOUNT + 1], kc[K_MOUNT + 2],
                                     0.0)
         a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
