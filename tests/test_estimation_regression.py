@@ -54,8 +54,10 @@ TOLERANCE = 1e-9
 #: every integrator stage (tests/test_discrete_plant.py, `FULL_LOOP` there):
 #: largest state difference, estimate difference and summary numbers, about
 #: twice the measured differences (1.4e-3, 4.2e-3 (vy, m/s), and 5.1e-5 m in
-#: the final position error: 0.587 / 0.638 mm).
-FULL_DISCRETE = {"states": 3e-3, "estimates": 8e-3, "numbers": 1e-4}
+#: the final position error: 0.587 / 0.638 mm; with the fitted wheel radius
+#: 2.2e-3, 5.4e-3 and 1.5e-4 m: 1.906 / 1.758 mm -- that end error moves by
+#: 0.7 mm when the wheel radius the filter is given moves by 1e-5).
+FULL_DISCRETE = {"states": 3e-3, "estimates": 8e-3, "numbers": 3e-4}
 #: Gap navigation after its plan (t >= 3 s: the robot balancing at the goal,
 #: its wheels all but still): a quantised loop at rest dithers about an encoder
 #: count's edge, and when a nearly still wheel crosses it, rounding decides
