@@ -42,8 +42,11 @@ WHEEL_ANGLES = 1e-5
 #: of cogging and friction at rest amplifies the per-tick compensation;
 #: measured 2.2e-3 in the velocities, 5.4e-5 m in the position) and summary
 #: difference (measured: final position error 0.587 / 0.638 mm): about twice
-#: the measured values.
-FULL_LOOP = {"states": 5e-3, "position": 1e-4, "summary": 1e-4}
+#: the measured values.  With the fitted wheel radius (the filter given
+#: r_w 7.5e-5 off the truth, this seed's fit) the position differs by 1.5e-4 m
+#: and the final position error is 1.906 / 1.758 mm; a change of 1e-5 in the
+#: wheel radius the filter is given moves that end error by 0.7 mm.
+FULL_LOOP = {"states": 5e-3, "position": 3e-4, "summary": 3e-4}
 NUMBERS = ("max_abs_theta_p_rad", "max_abs_tau_Nm", "final_position_error_m",
            "rms_position_error_m", "min_clearance_m", "rms_theta_p_estimate_error_rad",
            "final_position_estimate_error_m", "rms_velocity_error_rel")
