@@ -63,7 +63,10 @@ class EkfEstimatorConfig:
         matrix from a free swing against the encoders and turns about p_y and
         p_z on a rig, each repeated with the robot reversed on the rig (which
         cancels the rig's tilt), ``b_r`` and the initial ``(b_p, b_q)`` from a
-        2 s standstill average.  ``true`` / ``"ideal"`` (an idealised mode,
+        2 s standstill average, and the wheel radius from a turn on the spot
+        on the floor each way (the gyro's yaw against the wheels' angles,
+        simulated on the true robot, fitted with the model's wheel
+        positions), which the filter's encoder model then uses.  ``true`` / ``"ideal"`` (an idealised mode,
         opt-in: for the filter's own tests and for comparisons, never a
         robot's): the exact
         inverse of the simulated sensors' scale and misalignment (gyro and

@@ -57,9 +57,11 @@ pushes:
 success:
   upright: true                           # a fall is status "fell"
   max:                                    # a bound broken is "limit_violated"
-    # Within 25 cm of the 1 m target after 8 s: the EKF's odometry uses the nominal
-    # wheel radius, so a robot whose r_w is off by up to 20% ends up to 20 cm off
-    # (measured: the final error follows |r_w factor - 1| x 1 m); 5 cm on top.
+    # Within 25 cm of the 1 m target after 8 s: set when the EKF's odometry used the
+    # nominal wheel radius, so a robot whose r_w is off by up to 20% ended up to 20 cm
+    # off (the final error followed |r_w factor - 1| x 1 m); 5 cm on top.  The fitted
+    # calibration now learns r_w (benchmarks/BENCHMARKS.md, "Dead reckoning that learns
+    # the wheel": on 1000 runs the estimate ends 1.1 mm off, median, the robot 18 mm).
     final_position_error_m: 0.25
     final_abs_theta_p_rad: 0.01           # settled upright at the end
     # The lean estimate within 0.005 rad RMS once the initial transient is over (t >= 3 s,
