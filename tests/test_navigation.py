@@ -433,5 +433,82 @@ class NavigateCommandTest(unittest.TestCase):
             self.assertIn("no such map file", err)
 
 
+class GeneratedDoorTest(unittest.TestCase):
+    """A 3 m x 2 m map nobody tuned the planner for: a wall along x at y = 1
+    with one 0.22 m door (the footprint is 0.334 m along its wheel axis, so it
+    passes only with that axis along the wall), planned cold from no regions
+    (grown for the query: seeded at start and goal, then along the passability
+    oracle's path) into a temporary region cache shared by the tests."""
+
+    START, GOAL = [0.8, 0.5, math.pi / 2], [2.2, 1.5, math.pi / 2]
+
+    @classmethod
+    def setUpClass(cls):
+        from cmd_drake.config.map_plan import MapPlanReference
+        from cmd_drake.navigation.generate import Door, Wall, build_map
+        cls.tmp = tempfile.TemporaryDirectory()
+        d = Path(cls.tmp.name)
+        wall = Wall((0.0, 1.0), (3.0, 1.0), 0.1, [Door(1.9, 0.22)])
+        cls.map_file = build_map(3.0, 2.0, 0.02, [wall], name="door22").write(d)
+        cls.reference = MapPlanReference(map=str(cls.map_file), start=cls.START, goal=cls.GOAL,
+                                         regions_dir=str(d / "cache"))
+        cls.ref = cls.reference.trajectory()
+
+    @classmethod
+    def tearDownClass(cls):
+        cls.tmp.cleanup()
+
+    def test_planned_through_the_door_collision_free(self):
+        from cmd_drake.navigation.oracle import check_path
+        info = self.ref.planning
+        self.assertFalse(info["regions_cached"])
+        self.assertLessEqual(info["n_regions"], RegionSettings().max_regions)
+        omap = self.reference.occupancy_map()
+        self.assertEqual(check_path(omap, info["gcs"].vertices), 0)
+        self.assertEqual(check_path(omap, self.ref.states[::10, :3]), 0)
+        np.testing.assert_allclose(self.ref.states[-1, :3], self.GOAL, atol=1e-9)
+        y, phi = self.ref.states[:, 1], self.ref.states[:, 2]
+        at_door = np.abs(y - 1.0) < 0.03
+        self.assertTrue(at_door.any())
+        turned = np.abs(np.angle(np.exp(2j * phi[at_door]))) / 2   # wheel axis off the wall
+        self.assertLess(float(turned.max()), 0.25)
+
+    def test_cached_regions_serve_the_next_query(self):
+        from cmd_drake.config.map_plan import MapPlanReference
+        ref = MapPlanReference(map=str(self.map_file), start=[0.5, 0.4, 0.0],
+                               goal=[2.5, 1.6, 0.0], regions_dir=self.reference.regions_dir)
+        space = ref.free_space()
+        self.assertEqual(len(list(Path(ref.regions_dir).glob("door22.*.regions.yaml"))), 1)
+        self.assertGreaterEqual(len(space.regions), self.ref.planning["n_regions"])
+        ref.trajectory()   # plans (raises otherwise)
+
+    def test_collision_free_pose_outside_the_regions_is_said_so(self):
+        from cmd_drake.navigation.regions import outside_message
+        omap = self.reference.occupancy_map()
+        regions = self.ref.planning["space"].regions
+        far = [r for r in regions if not r.PointInSet(self.GOAL, 1e-7)]
+        msg = outside_message(omap, far[:1], self.GOAL, "goal")
+        self.assertRegex(msg, r"^goal: \(2.2, 1.5, 1.5708\) is collision-free but in none of "
+                              r"the 1 free-space regions; they stop [0-9.]+ m away")
+        self.assertNotIn("\n", msg)
+        self.assertIsNone(outside_message(omap, regions, self.GOAL, "goal"))
+        self.assertIn("in collision", outside_message(omap, regions, [1.0, 1.0, 0.0], "goal"))
+
+    def test_impassable_door_names_the_bottleneck(self):
+        from cmd_drake.config.map_plan import MapPlanReference
+        from cmd_drake.navigation.generate import Door, Wall, build_map
+        from cmd_drake.planning.gcs import NoPathError
+        d = Path(self.tmp.name) / "narrow"
+        wall = Wall((0.0, 1.0), (3.0, 1.0), 0.1, [Door(1.9, 0.12)])
+        mp = build_map(3.0, 2.0, 0.02, [wall], name="door12").write(d)
+        ref = MapPlanReference(map=str(mp), start=self.START, goal=self.GOAL,
+                               regions_dir=str(d / "cache"))
+        with self.assertRaisesRegex(NoPathError, r"no collision-free path .* narrowest place "
+                                                 r"between them is at \(1\.[89]\d, [01]\.\d\d\), "
+                                                 r"0\.1[0-9]* m wide") as cm:
+            ref.trajectory()
+        self.assertNotIn("\n", str(cm.exception))
+
+
 if __name__ == "__main__":
     unittest.main()

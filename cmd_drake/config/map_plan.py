@@ -122,7 +122,8 @@ class MapPlanReference(_TrajectoryReferenceMixin):
         if kept is None or kept[0] != key:
             space = load_or_compute_regions(self.occupancy_map(), params, self.settings(),
                                             directory=self.regions_dir or None,
-                                            progress=progress)
+                                            progress=progress,
+                                            query=(list(self.start), list(self.goal)))
             kept = (key, space)
             self.__dict__["_free_space"] = kept
         return kept[1]
@@ -131,6 +132,7 @@ class MapPlanReference(_TrajectoryReferenceMixin):
         from cmd_drake.planning.gcs import gcs_path, path_length, plan_through_regions
         from cmd_drake.planning.trajectory import ReferenceTrajectory
         space = self.free_space(params)
+        self._check_query(space, params)
         t0 = time.process_time()
         path = gcs_path(space.regions, self.start, self.goal, v_max=self.v_max,
                         dphi_max=self.dphi_max)
@@ -158,6 +160,35 @@ class MapPlanReference(_TrajectoryReferenceMixin):
                     path_length_m=path_length(S), space=space)
         ref.planning = info
         return ref
+
+    def _check_query(self, space, params):
+        """One-line `NoPathError` unless start and goal are in one connected
+        component of the regions: the pose outside every region and why, or
+        where the map blocks (the passability oracle's bottleneck), or where
+        the regions stop along the oracle's path."""
+        from cmd_drake.navigation.regions import outside_message, query_component
+        from cmd_drake.planning.gcs import NoPathError
+        omap, settings = self.occupancy_map(), self.settings()
+        for name, pose in (("start", self.start), ("goal", self.goal)):
+            msg = outside_message(omap, space.regions, pose, name, params, settings)
+            if msg is not None:
+                raise NoPathError(msg)
+        s, g = query_component(space.regions, self.start, self.goal)
+        if s and s == g:
+            return
+        oracle = (space.query or {}).get("oracle")
+        ends = (f"no collision-free path from ({self.start[0]:g}, {self.start[1]:g}, "
+                f"{self.start[2]:g}) to ({self.goal[0]:g}, {self.goal[1]:g}, {self.goal[2]:g})")
+        if oracle is not None and oracle.verdict != "passable":
+            raise NoPathError(f"{ends}: {oracle.reason.removeprefix('no collision-free path: ')}")
+        if oracle is not None:
+            from cmd_drake.navigation.regions import where_regions_stop
+            at = where_regions_stop([space.regions[k] for k in sorted(s)], oracle.path)
+            raise NoPathError(f"{ends} through the {len(space.regions)} free-space regions "
+                              f"(the limit is {settings.max_regions}), although the map has one: "
+                              f"the start's regions stop at ({at[0]:.2f}, {at[1]:.2f}, "
+                              f"{at[2]:.2f}) along it")
+        raise NoPathError(f"{ends}: the free-space regions around them are not connected")
 
     # -- wiring-layer hooks ----------------------------------------------------------
     def draw(self, meshcat, params: CmdParameters | None = None):

@@ -51,11 +51,24 @@ __all__ = [
     "collision_model",
     "components",
     "compute_regions",
+    "grow_for_query",
     "load_or_compute_regions",
+    "outside_message",
+    "query_component",
+    "where_regions_stop",
 ]
 
 #: Headings (rad) tried at each candidate seed position.
 SEED_HEADINGS = (0.0, math.pi / 2, -math.pi / 2)
+
+#: How far ahead (poses of 2 cm along the oracle's path) a region grown for a
+#: query is asked to reach past the last pose the start's regions cover,
+#: farthest first.
+LOOKAHEAD = (48, 24, 12, 6, 0)
+
+#: Raster cells a query's seed climbs up the clearance (toward the middle of
+#: the free space around the oracle's path).
+CLIMB_STEPS = 15
 
 
 @dataclass
@@ -137,6 +150,9 @@ class FreeSpace:
         Read from the cache.
     path : Path or None
         The cache file.
+    query : dict or None
+        What `grow_for_query` reported when the regions were grown for a
+        start and goal (None: no growth was needed, or none was asked).
     """
 
     regions: list
@@ -145,6 +161,7 @@ class FreeSpace:
     seconds: float = 0.0
     cached: bool = False
     path: Path | None = None
+    query: dict | None = None
 
 
 def collision_model(omap, params: CmdParameters, settings: RegionSettings):
@@ -300,20 +317,12 @@ def compute_regions(omap, params: CmdParameters | None = None,
     -------
     FreeSpace
     """
-    from pydrake.planning import IrisZoOptions
-
     from cmd_drake.model_file import footprint_box
     params = params if params is not None else CmdParameters.prototype()
     settings = settings if settings is not None else RegionSettings()
     t0 = time.process_time()
     box = footprint_box(params, settings.margin, settings.lean_max)
-    checker = make_checker(omap, params, settings)
-    domain = domain_of(omap)
-    options = IrisZoOptions()
-    so = options.sampled_iris_options
-    so.epsilon, so.delta, so.random_seed = settings.epsilon, settings.delta, settings.seed
-    so.num_particles = settings.num_particles
-    so.max_iterations = int(settings.max_iterations)
+    checker, domain, options = _iris_setup(omap, params, settings)
     pending = []
     for cands in seed_candidates(omap, settings, 0.5 * box[1]):
         configs = np.array([[x, y, h] for x, y, _ in cands for h in SEED_HEADINGS]).reshape(-1, 3)
@@ -321,15 +330,268 @@ def compute_regions(omap, params: CmdParameters | None = None,
             if len(configs) else np.zeros(0, bool)
         pending.append(configs[free])
     regions = [] if regions is None else regions
-    logger = logging.getLogger("drake")
-    level = logger.level
-    logger.setLevel(logging.WARNING)   # IRIS-ZO logs every iteration at INFO
-    try:
+    with _quiet_drake():
         _grow(checker, domain, options, pending, regions, settings, progress)
         _connect(checker, domain, options, regions, settings, progress)
-    finally:
-        logger.setLevel(level)
     return FreeSpace(regions, domain, box, seconds=time.process_time() - t0)
+
+
+def _iris_setup(omap, params, settings):
+    """``(checker, domain, options)`` of a region computation."""
+    from pydrake.planning import IrisZoOptions
+    checker = make_checker(omap, params, settings)
+    options = IrisZoOptions()
+    so = options.sampled_iris_options
+    so.epsilon, so.delta, so.random_seed = settings.epsilon, settings.delta, settings.seed
+    so.num_particles = settings.num_particles
+    so.max_iterations = int(settings.max_iterations)
+    return checker, domain_of(omap), options
+
+
+def _quiet_drake():
+    """Context manager: Drake's logger at WARNING (IRIS-ZO logs every iteration at INFO)."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def quiet():
+        logger = logging.getLogger("drake")
+        level = logger.level
+        logger.setLevel(logging.WARNING)
+        try:
+            yield
+        finally:
+            logger.setLevel(level)
+    return quiet()
+
+
+def _grow_one(checker, domain, options, settings, seed, index, contain=None):
+    """One certified IRIS-ZO region grown from ``seed`` (asked to contain the
+    points ``contain``, columns, which certification may shrink away), or
+    None (IRIS-ZO refused the seed)."""
+    from pydrake.geometry.optimization import Hyperellipsoid
+    from pydrake.planning import IrisZo
+    seed = np.asarray(seed, dtype=float)
+    if contain is not None:
+        options.sampled_iris_options.containment_points = np.asarray(contain, dtype=float)
+    try:
+        region = IrisZo(checker, Hyperellipsoid.MakeHypersphere(1e-3, seed), domain, options)
+    except RuntimeError as e:
+        logging.getLogger("cmd_drake").debug("IRIS-ZO refused the seed %s: %s", seed, e)
+        return None
+    finally:
+        options.sampled_iris_options.containment_points = None
+    region = certify(region.ReduceInequalities(), seed, checker, settings, index)
+    if region is None or not region.PointInSet(seed, 1e-7):
+        return None
+    return region
+
+
+def _covered(regions, points, tol=1e-7):
+    """Which rows of ``points`` lie in at least one of ``regions``."""
+    hit = np.zeros(len(points), dtype=bool)
+    for r in regions:
+        hit |= _contains(r, points, tol)
+    return hit
+
+
+def query_component(regions, start, goal):
+    """``(start_comp, goal_comp)``: the indices of the regions connected to a
+    region containing ``start`` (to one containing ``goal``); empty when no
+    region contains it."""
+    comps = components(regions)
+    out = []
+    for pose in (start, goal):
+        p = np.asarray(pose, dtype=float)[None]
+        comp = set()
+        for c in comps:
+            if _covered([regions[k] for k in c], p)[0]:
+                comp |= set(c)
+        out.append(comp)
+    return out[0], out[1]
+
+
+def _densify(path, step=0.02, dphi=0.05):
+    """The polyline ``path`` (k, 3) sampled every ``step`` m and ``dphi`` rad,
+    its headings wrapped to ``[-pi, pi]``."""
+    P = np.asarray(path, dtype=float)
+    out = [P[:1]]
+    for a, b in zip(P[:-1], P[1:]):
+        k = max(1, int(math.ceil(max(np.hypot(*(b[:2] - a[:2])) / step,
+                                     abs(b[2] - a[2]) / dphi))))
+        out.append(a + np.linspace(0.0, 1.0, k + 1)[1:, None] * (b - a))
+    Q = np.vstack(out)
+    Q[:, 2] = np.angle(np.exp(1j * Q[:, 2]))
+    return Q
+
+
+def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = None,
+                   settings: RegionSettings | None = None, progress=None) -> dict:
+    """Add regions to ``regions`` (in place) until ``start`` and ``goal`` are in
+    one connected component of the region graph, or ``settings.max_regions``.
+
+    Seeds, in this order: ``start`` and ``goal`` when collision-free and in no
+    region; then, along the lattice path of the passability oracle
+    (`cmd_drake.navigation.oracle.passability`, densified to 2 cm and 0.05
+    rad), the first pose that the start's component does not cover, the region
+    required to contain it and the pose before it (so that it overlaps the
+    start's component; IRIS-ZO's ``containment_points``), until the goal's
+    pose is reached: the farthest pose within `LOOKAHEAD` whose straight
+    segment from the covered pose is collision-free, the region seeded midway,
+    moved up to `CLIMB_STEPS` raster cells up the clearance (the distance to
+    the nearest obstacle) when both ends stay in sight.
+    A pose whose region fails is skipped (the next one along the path is
+    tried).
+
+    Returns
+    -------
+    dict
+        ``added`` (regions added), ``connected`` (bool), ``oracle`` (the
+        `Passability`, or None when start and goal were connected without it),
+        ``blocked`` (a message: why a pose is not usable, or None).
+    """
+    params = params if params is not None else CmdParameters.prototype()
+    settings = settings if settings is not None else RegionSettings()
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    n0 = len(regions)
+    info = {"added": 0, "connected": False, "oracle": None, "blocked": None}
+    checker, domain, options = _iris_setup(omap, params, settings)
+
+    def add(region):
+        regions.append(region)
+        if progress is not None:
+            progress(len(regions), 0)
+
+    def connected():
+        s, g = query_component(regions, start, goal)
+        return bool(s) and s == g
+
+    with _quiet_drake():
+        for name, pose in (("start", start), ("goal", goal)):
+            if _covered(regions, pose[None])[0] or len(regions) >= settings.max_regions:
+                continue
+            if not checker.CheckConfigCollisionFree(pose):
+                info["blocked"] = f"{name} in collision"
+                continue
+            region = _grow_one(checker, domain, options, settings, pose, len(regions))
+            if region is not None:
+                add(region)
+        if connected() or info["blocked"]:
+            info.update(added=len(regions) - n0, connected=connected())
+            return info
+        from cmd_drake.navigation.oracle import passability
+        oracle = passability(omap, start, goal, params=params, margin=settings.margin,
+                             lean_max=settings.lean_max)
+        info["oracle"] = oracle
+        if oracle.path is None:
+            info["added"] = len(regions) - n0
+            return info
+        path = _densify(oracle.path)
+        free = np.asarray(checker.CheckConfigsCollisionFree(path), dtype=bool)
+        skipped = np.zeros(len(path), dtype=bool)
+        from scipy.ndimage import distance_transform_edt
+        occ, xs, ys = _raster(omap, settings.raster)
+        clear = distance_transform_edt(~occ)
+
+        def climb(q, steps=CLIMB_STEPS):
+            """``q`` moved up the clearance's gradient, cell by cell (heading kept)."""
+            i = int(np.clip(np.searchsorted(ys, q[1]), 0, len(ys) - 1))
+            k = int(np.clip(np.searchsorted(xs, q[0]), 0, len(xs) - 1))
+            for _ in range(steps):
+                r0, r1 = max(i - 1, 0), min(i + 2, len(ys))
+                c0, c1 = max(k - 1, 0), min(k + 2, len(xs))
+                win = clear[r0:r1, c0:c1]
+                a, b = np.unravel_index(int(np.argmax(win)), win.shape)
+                if win[a, b] <= clear[i, k]:
+                    break
+                i, k = r0 + a, c0 + b
+            return np.array([xs[k], ys[i], q[2]])
+
+        while len(regions) < settings.max_regions:
+            comp_s, comp_g = query_component(regions, start, goal)
+            if comp_s and comp_s == comp_g:
+                break
+            mine = [regions[k] for k in sorted(comp_s)]
+            ok = _covered(mine, path) | skipped
+            ok[0] = True
+            todo = np.flatnonzero(~ok)
+            if not len(todo):
+                break
+            i = int(todo[0])
+            region = None
+            if free[i] and _covered(mine, path[i - 1:i])[0]:
+                p = _inward_to(mine, path[i - 1])
+                for ahead in LOOKAHEAD:   # the farthest pose ahead the segment from p reaches
+                    j = min(i + ahead, len(path) - 1)
+                    if ahead > 0 and (j == i or not checker.CheckEdgeCollisionFree(p, path[j])):
+                        continue
+                    mid = 0.5 * (p + path[j])
+                    seed = climb(mid)
+                    if not (checker.CheckEdgeCollisionFree(seed, p)
+                            and checker.CheckEdgeCollisionFree(seed, path[j])):
+                        seed = mid
+                    region = _grow_one(checker, domain, options, settings, seed,
+                                       len(regions), np.column_stack([p, path[j], seed]))
+                    if region is not None and any(region.IntersectsWith(r) for r in mine):
+                        if region.PointInSet(p, 1e-7) and region.PointInSet(path[j], 1e-7):
+                            skipped[:j + 1] = True   # the path up to j joins the start's
+                        break
+                    region = None
+            if region is None and free[i]:
+                region = _grow_one(checker, domain, options, settings, path[i], len(regions))
+            if region is None:
+                skipped[i] = True
+                continue
+            add(region)
+        info.update(added=len(regions) - n0, connected=connected())
+    return info
+
+
+def where_regions_stop(regions, path):
+    """The first pose along the polyline ``path`` (densified as in
+    `grow_for_query`) that none of ``regions`` contains (its last pose if
+    they contain all)."""
+    P = _densify(path)
+    out = np.flatnonzero(~_covered(regions, P))
+    return P[out[0]] if len(out) else P[-1]
+
+
+def _inward_to(regions, point):
+    """``point`` moved 2 mm toward the Chebyshev centre of a region containing it."""
+    for r in regions:
+        if r.PointInSet(point, 1e-7):
+            return _inward(r, point)
+    return point
+
+
+def outside_message(omap, regions, pose, name, params: CmdParameters | None = None,
+                    settings: RegionSettings | None = None, checker=None):
+    """None when ``pose`` lies in a region, else the one line that says why
+    not: in collision (or outside the map), or collision-free but in none of
+    the regions, with the nearest point where the regions stop."""
+    from pydrake.geometry.optimization import HPolyhedron
+    q = np.asarray(pose, dtype=float)
+    if _covered(regions, q[None])[0]:
+        return None
+    where = f"{name}: ({q[0]:g}, {q[1]:g}, {q[2]:g})"
+    if not omap.contains(float(q[0]), float(q[1])):
+        return f"{where} is not in the free space (outside the map {omap.bounds})"
+    params = params if params is not None else CmdParameters.prototype()
+    settings = settings if settings is not None else RegionSettings()
+    checker = checker if checker is not None else make_checker(omap, params, settings)
+    if not checker.CheckConfigCollisionFree(q):
+        return f"{where} is not in the free space (in collision or outside the map)"
+    if not regions:
+        return f"{where} is collision-free but there are no free-space regions"
+    point = HPolyhedron.MakeBox(q, q)
+    best = None
+    for i, r in enumerate(regions):
+        dist, p, _ = nearest_points(r, point)
+        if best is None or dist < best[0]:
+            best = (dist, i, p)
+    d, k, near = best
+    return (f"{where} is collision-free but in none of the {len(regions)} free-space regions; "
+            f"they stop {d:.2f} m away (region {k} at ({near[0]:.2f}, {near[1]:.2f}, "
+            f"{near[2]:.2f}))")
 
 
 def components(regions) -> list:
@@ -475,9 +737,15 @@ def cache_path(omap, params: CmdParameters | None = None,
 
 def load_or_compute_regions(omap, params: CmdParameters | None = None,
                             settings: RegionSettings | None = None, directory=None,
-                            write: bool = True, progress=None) -> FreeSpace:
+                            write: bool = True, progress=None, query=None) -> FreeSpace:
     """The map's regions from the cache (`cache_path`), else `compute_regions`
     (and, with ``write``, saved there atomically).
+
+    With ``query = (start, goal)``, the regions are those the query needs: a
+    cache whose regions do not join start and goal is grown by
+    `grow_for_query` (and rewritten; ``cached`` is then false), and a map
+    without a cache gets only `grow_for_query` 's regions, not the whole
+    map's.  The cache then holds the regions of the queries so far.
 
     Interrupted (Ctrl-C, ``KeyboardInterrupt``) while computing, the regions
     certified so far are saved (with ``write``) beside the cache as
@@ -495,18 +763,7 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
     params = params if params is not None else CmdParameters.prototype()
     settings = settings if settings is not None else RegionSettings()
     path = cache_path(omap, params, settings, directory)
-    if path.is_file():
-        t0 = time.process_time()
-        named = LoadIrisRegionsYamlFile(str(path))
-        regions = [named[k] for k in sorted(named)]
-        return FreeSpace(regions, domain_of(omap),
-                         footprint_box(params, settings.margin, settings.lean_max),
-                         seconds=time.process_time() - t0, cached=True, path=path)
-    partial = path.with_name(path.name.replace(".regions.yaml", ".partial.yaml"))
-    regions = []
-    if partial.is_file():   # an interrupted computation: resumed from its regions
-        named = LoadIrisRegionsYamlFile(str(partial))
-        regions = [named[k] for k in sorted(named)]
+    box = footprint_box(params, settings.margin, settings.lean_max)
 
     def save(target, found):
         target.parent.mkdir(parents=True, exist_ok=True)
@@ -514,8 +771,45 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
         SaveIrisRegionsYamlFile(str(tmp), {f"r{k:03d}": r for k, r in enumerate(found)})
         tmp.replace(target)
 
+    def save_or_warn(found):
+        try:
+            save(path, found)
+        except OSError as e:   # e.g. a read-only folder (an installed package's maps)
+            logging.getLogger("cmd_drake").warning(
+                "regions not cached: cannot write %s (%s); set regions_dir to a writable "
+                "folder", path, e.strerror or e)
+            return False
+        return True
+
+    if path.is_file():
+        t0 = time.process_time()
+        named = LoadIrisRegionsYamlFile(str(path))
+        regions = [named[k] for k in sorted(named)]
+        space = FreeSpace(regions, domain_of(omap), box, cached=True, path=path)
+        if query is not None:
+            s, g = query_component(regions, *query)
+            if not (s and s == g):
+                space.query = grow_for_query(omap, regions, query[0], query[1], params,
+                                             settings, progress)
+                space.cached = not space.query["added"]
+                if write and space.query["added"] and not save_or_warn(regions):
+                    space.path = None
+        space.seconds = time.process_time() - t0
+        return space
+    partial = path.with_name(path.name.replace(".regions.yaml", ".partial.yaml"))
+    regions = []
+    if partial.is_file():   # an interrupted computation: resumed from its regions
+        named = LoadIrisRegionsYamlFile(str(partial))
+        regions = [named[k] for k in sorted(named)]
+
     try:
-        space = compute_regions(omap, params, settings, progress, regions=regions)
+        if query is None:
+            space = compute_regions(omap, params, settings, progress, regions=regions)
+        else:
+            t0 = time.process_time()
+            info = grow_for_query(omap, regions, query[0], query[1], params, settings, progress)
+            space = FreeSpace(regions, domain_of(omap), box,
+                              seconds=time.process_time() - t0, query=info)
     except KeyboardInterrupt:
         if write and regions:
             save(partial, regions)
@@ -523,12 +817,7 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
                 "interrupted: %d regions kept in %s (resumed next time)", len(regions), partial)
         raise
     if write and space.regions:
-        try:
-            save(path, space.regions)
-        except OSError as e:   # e.g. a read-only folder (an installed package's maps)
-            logging.getLogger("cmd_drake").warning(
-                "regions not cached: cannot write %s (%s); set regions_dir to a writable "
-                "folder", path, e.strerror or e)
+        if not save_or_warn(space.regions):
             return space
         partial.unlink(missing_ok=True)
         space.path = path
