@@ -436,7 +436,7 @@ class NavigateCommandTest(unittest.TestCase):
 class GeneratedDoorTest(unittest.TestCase):
     """A 3 m x 2 m map nobody tuned the planner for: a wall along x at y = 1
     with one 0.22 m door (the footprint is 0.334 m along its wheel axis, so it
-    passes only with that axis along the wall), planned cold from no regions
+    passes only with that axis across the wall), planned cold from no regions
     (grown for the query: seeded at start and goal, then along the passability
     oracle's path) into a temporary region cache shared by the tests."""
 
@@ -470,7 +470,8 @@ class GeneratedDoorTest(unittest.TestCase):
         y, phi = self.ref.states[:, 1], self.ref.states[:, 2]
         at_door = np.abs(y - 1.0) < 0.03
         self.assertTrue(at_door.any())
-        turned = np.abs(np.angle(np.exp(2j * phi[at_door]))) / 2   # wheel axis off the wall
+        # the wheel axis (body x, 0.334 m) across the wall, along y: phi near pi/2 (mod pi)
+        turned = np.abs(np.angle(np.exp(2j * (phi[at_door] - math.pi / 2)))) / 2
         self.assertLess(float(turned.max()), 0.25)
 
     def test_cached_regions_serve_the_next_query(self):

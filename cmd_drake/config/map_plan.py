@@ -132,7 +132,7 @@ class MapPlanReference(_TrajectoryReferenceMixin):
         from cmd_drake.planning.gcs import gcs_path, path_length, plan_through_regions
         from cmd_drake.planning.trajectory import ReferenceTrajectory
         space = self.free_space(params)
-        self._check_query(space, params)
+        self.check_query(space, params)
         t0 = time.process_time()
         path = gcs_path(space.regions, self.start, self.goal, v_max=self.v_max,
                         dphi_max=self.dphi_max)
@@ -161,7 +161,7 @@ class MapPlanReference(_TrajectoryReferenceMixin):
         ref.planning = info
         return ref
 
-    def _check_query(self, space, params):
+    def check_query(self, space, params):
         """One-line `NoPathError` unless start and goal are in one connected
         component of the regions: the pose outside every region and why, or
         where the map blocks (the passability oracle's bottleneck), or where
