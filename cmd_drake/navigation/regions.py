@@ -22,6 +22,12 @@ is reached.  A door narrower than the robot is a
 ridge cell where only the headings that turn the wheel axis into the door
 are collision-free: its region is found by this rule, nobody places it.
 
+Seeding for a query (`grow_for_query`, what ``cmd-drake navigate`` uses):
+regions at the start and the goal, then along the passability oracle's
+lattice path (`cmd_drake.navigation.oracle`), each required to overlap the
+start's regions and to reach ahead along the path, until start and goal are
+connected; the rest of the map gets no regions.
+
 The regions are saved with `SaveIrisRegionsYamlFile` in
 ``MAP_DIR/cache/<map stem>.<key>.regions.yaml``; ``key`` hashes the map's
 content, the footprint box and the settings, so a changed map or robot never
