@@ -400,15 +400,19 @@ class InterruptTest(unittest.TestCase):
             code, _, stderr = run_cli("track", trj, "--out", self.dir / "out")
         self.assertInterrupted(code, stderr)
 
-    def _interrupt_child(self, argv, started, delay):
-        """Start ``python -m cmd_drake ARGV``, wait for the stdout line ``started``
-        (or none), then ``delay`` s, then send SIGINT."""
+    def _interrupt_child(self, argv, started, delay, stream="stdout"):
+        """Start ``python -m cmd_drake ARGV``, wait for the line ``started`` on
+        ``stream`` (or none), then ``delay`` s, then send SIGINT (the lines read
+        from stderr are part of the returned stderr)."""
         p = subprocess.Popen([PY, "-m", "cmd_drake", *map(str, argv)], cwd=self.dir,
                              env=subprocess_env(), stdin=subprocess.DEVNULL,
                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        head = ""
         try:
             if started is not None:
-                line = p.stdout.readline()
+                line = getattr(p, stream).readline()
+                if stream == "stderr":
+                    head = line
                 self.assertRegex(line, started)
             time.sleep(delay)
             self.assertIsNone(p.poll(), "the run ended before it was interrupted")
@@ -418,7 +422,7 @@ class InterruptTest(unittest.TestCase):
             if p.poll() is None:
                 p.kill()
                 p.communicate()
-        return p.returncode, stderr
+        return p.returncode, head + stderr
 
     def test_sigint_while_simulating_with_meshcat(self):
         # --meshcat paces at real time: 60 s of simulation, interrupted 2 s in;
@@ -430,11 +434,12 @@ class InterruptTest(unittest.TestCase):
 
     def test_sigint_during_a_long_run(self):
         # Gap navigation on the EKF, 600 s simulated (20 s of wall time or more on
-        # the 2-core machine, at under 30x real time): 6 s in, it is in
-        # Simulator.AdvanceTo.
+        # the 2-core machine, at under 30x real time), interrupted at its first
+        # progress line, which it prints from Simulator.AdvanceTo a second in.
         code, stderr = self._interrupt_child(
             ["run", REPO / "diagrams" / "gap_navigation.yaml", "--duration", "600",
-             "--out", self.dir / "out"], started=None, delay=6.0)
+             "--out", self.dir / "out"], started=r"^cmd-drake: simulating gap_navigation: ",
+            delay=0.0, stream="stderr")
         self.assertInterrupted(code, stderr)
 
 
