@@ -29,7 +29,17 @@ def _shares_a_fixture(cls) -> bool:
     return own is not None and getattr(own, "__func__", None) is not unittest.TestCase.setUpClass.__func__
 
 
+#: Modules whose tests take longest (the suite's slowest tests, measured:
+#: docs/api/guide/testing.md): scheduled first, so that the workers do not end
+#: waiting for one of them.
+SLOW_FIRST = ("test_progress", "test_analysis", "test_campaign_runs", "test_navigation",
+              "test_design_margin", "test_examples", "test_visualization", "test_cli")
+
+
 def pytest_collection_modifyitems(config, items):
+    rank = {name: k for k, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.module.__name__.rpartition(".")[2],
+                                         len(SLOW_FIRST)))   # stable: the rest in order
     for item in items:
         cls = getattr(item, "cls", None)
         if cls is not None and isinstance(cls, type) and issubclass(cls, unittest.TestCase) \
