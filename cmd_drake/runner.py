@@ -295,6 +295,15 @@ def _reference_figures(result, d) -> dict:
     return {} if s.reference is None else s.reference.write_outputs(result, d)
 
 
+def _end_child(pid: int) -> None:
+    """Kill the forked child ``pid`` (if it still runs) and reap it."""
+    try:
+        os.kill(pid, 9)
+    except ProcessLookupError:
+        pass
+    os.waitpid(pid, 0)
+
+
 def _parallel() -> bool:
     """Whether figures are drawn in forked children (Linux, two or more cores;
     tests that look at the figures in this process patch it to False)."""
@@ -383,11 +392,7 @@ class _Figures:
     def cancel(self):
         """End the child if it still runs; close the pipes."""
         if self.pid is not None:
-            try:
-                os.kill(self.pid, 9)
-            except ProcessLookupError:
-                pass
-            os.waitpid(self.pid, 0)
+            _end_child(self.pid)
             self.pid = None
         for fd in (self.down, self.up):
             if fd is not None:
@@ -450,11 +455,7 @@ class _Beside:
     def cancel(self):
         """End the child if it still runs (its result is not wanted)."""
         if self.pid is not None:
-            try:
-                os.kill(self.pid, 9)
-            except ProcessLookupError:
-                pass
-            os.waitpid(self.pid, 0)
+            _end_child(self.pid)
             os.close(self.read)
             self.pid = None
 
