@@ -304,6 +304,22 @@ def _end_child(pid: int) -> None:
     os.waitpid(pid, 0)
 
 
+def _child_result(pid: int, fd: int, timeout: float):
+    """The JSON the forked child ``pid`` writes to the pipe ``fd`` (closed
+    here), or None when it failed or wrote nothing within ``timeout`` s (it is
+    then killed); the child is reaped either way."""
+    import select
+    with os.fdopen(fd) as f:
+        ready, _, _ = select.select([f], [], [], timeout)
+        text = f.read() if ready else ""
+    if not ready:
+        os.kill(pid, 9)
+    _, status = os.waitpid(pid, 0)
+    if os.waitstatus_to_exitcode(status) == 0 and text:
+        return json.loads(text)
+    return None
+
+
 def _parallel() -> bool:
     """Whether figures are drawn in forked children (Linux, two or more cores;
     tests that look at the figures in this process patch it to False)."""
@@ -374,20 +390,10 @@ class _Figures:
     def names(self):
         """The names of the files the child wrote, or None (it failed or took
         longer than `TIMEOUT_S`: ended)."""
-        import select
         if self.pid is None:
             return None
-        with os.fdopen(self.up) as f:
-            self.up = None
-            ready, _, _ = select.select([f], [], [], self.TIMEOUT_S)
-            text = f.read() if ready else ""
-        pid, self.pid = self.pid, None
-        if not ready:
-            os.kill(pid, 9)
-        _, status = os.waitpid(pid, 0)
-        if os.waitstatus_to_exitcode(status) == 0 and text:
-            return json.loads(text)
-        return None
+        (pid, self.pid), (up, self.up) = (self.pid, None), (self.up, None)
+        return _child_result(pid, up, self.TIMEOUT_S)
 
     def cancel(self):
         """End the child if it still runs; close the pipes."""
@@ -462,15 +468,9 @@ class _Beside:
     def result(self) -> dict:
         if self.pid is not None:
             pid, self.pid = self.pid, None
-            import select
-            with os.fdopen(self.read) as f:
-                ready, _, _ = select.select([f], [], [], self.TIMEOUT_S)
-                text = f.read() if ready else ""
-            if not ready:
-                os.kill(pid, 9)
-            _, status = os.waitpid(pid, 0)
-            if os.waitstatus_to_exitcode(status) == 0 and text:
-                return json.loads(text)
+            got = _child_result(pid, self.read, self.TIMEOUT_S)
+            if got is not None:
+                return got
         return self.job()   # no child, or it failed: here
 
 
