@@ -6,7 +6,7 @@ and scipy's OpenBLAS) to one thread with threadpoolctl, and sets
 starts, unless the user set them.  The runs' matrices are small (8 to 12
 states): a second BLAS thread gains nothing, and OpenBLAS's idle worker keeps
 spinning after each controller design and takes the second core from the
-simulation (benchmarks/BENCHMARKS.md, "Speed without knowing a trick").
+simulation (benchmarks/BENCHMARKS.md, "First run and main job").
 
 `drake_log_level` keeps Drake's log (the ``drake`` Python logger, which pydrake
 feeds from the C++ ``spdlog`` and whose level it passes back to it) at

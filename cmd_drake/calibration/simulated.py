@@ -64,7 +64,7 @@ code that calibrates the real logs:
     0.012``) is a pitch-rate error of ~1 % of the yaw rate: on
     gap_navigation (90 deg turns) it alone gives 0.020 rad RMS pitch error
     and 0.10 m tracking RMS even with (d).
-(f) turn reversal (issue 11 item 6; `simulate_gyro_turn` twice per axis):
+(f) turn reversal (`simulate_gyro_turn` twice per axis):
     the turn rig's axis is off the body axis by a tilt ``delta`` that is the
     rig's (drawn once per axis, std ``turn_axis_error_rad``), so one turn
     measures ``D (e_k + delta)`` and leaves ``D delta`` (up to 5e-3) in the
@@ -82,7 +82,7 @@ code that calibrates the real logs:
     tracking RMS over seeds 0-7 was 4.2 mm median (max 5.1), with the fitted
     one-turn matrix 5.7 (max 13.7), with the true accelerometer correction
     (and the fitted gyro) still 6.2 (max 10.7).
-(g) the second gravity-fixed pose (issue 11 item 6): after (d) the robot
+(g) the second gravity-fixed pose: after (d) the robot
     hangs upright from a pivot on its body axis above the CoM (``theta_p =
     0``, ``f = (0, 0, g)``) for another ``hang_s`` seconds.  The two poses'
     readings are ``D (0, 0, +-g) + b``: their mean is the bias ``b``, free of
@@ -150,7 +150,7 @@ Only (d): balance 1.9e-3 rad / 11 mm, but gap 2.0e-2 rad / 0.104 m: the
 gyro's cross-axis error, not the accelerometer's tilt, limits the turning
 scenarios.  With (d) and (e) ``fitted`` met gap's 1 cm only on some seeds.
 
-Now (issue 11 item 6), the 100-seed campaign ``diagrams/campaigns/gap_seeds.yaml``
+With (f) and (g), the 100-seed campaign ``diagrams/campaigns/gap_seeds.yaml``
 (RMS tracking error, median / p95 / max, fraction under 1 cm):
 
 ==============================================  ======================  ======================

@@ -1,6 +1,6 @@
 """``reference: {type: map_plan}``: a trajectory planned on a map from start to goal.
 
-The pipeline (issue 13): the map (`cmd_drake.navigation.maps.load_map`) ->
+The pipeline: the map (`cmd_drake.navigation.maps.load_map`) ->
 collision-free regions in (x, y, phi) by IRIS-ZO on the model file's collision
 geometry, cached per map (`cmd_drake.navigation.regions`) -> a GCS path
 through them -> optimally smooth flat outputs with minimum-time timing kept in

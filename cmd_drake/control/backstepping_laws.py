@@ -79,7 +79,7 @@ def _validate_positive(obj, allow_zero=()):
 @dataclass
 class _VelocityLawGains:
     """The gains both velocity controllers (5.3, 5.4) have, with the author's
-    Simulink defaults (issue 5); each subclass appends its bounds and
+    Simulink defaults; each subclass appends its bounds and
     slow-down gains.
 
     Units: the laws are evaluated in SI units, and they are not dimensionally
@@ -109,7 +109,7 @@ class BodyVelocityGains(_VelocityLawGains):
 
     ``Kv, Kdphi, Kr, Kw1, Kw2, theta_p_max`` (first, from `_VelocityLawGains`),
     then ``w1_max, w2_max, K_slow_theta_p, K_slow_dtheta_p``.  Defaults: the
-    author's Simulink values for the prototype (issue 5); the gains behind the
+    author's Simulink values for the prototype; the gains behind the
     thesis' figures are not published.  ``Kr > 0`` is stabilising (the
     author's code uses ``-Kr``).
     """
@@ -121,7 +121,7 @@ class BodyVelocityGains(_VelocityLawGains):
 
 @dataclass
 class PositionGains:
-    """Gains and bounds of the position controller (5.5); defaults from issue 5."""
+    """Gains and bounds of the position controller (5.5); defaults: the author's Simulink values."""
     K_vr: float = field(default=80.0, metadata={"unit": "1/s"})
     K_p: float = field(default=100.0, metadata={"unit": "s^2/m^4"})
     K_dphir: float = field(default=200.0, metadata={"unit": "1/s"})

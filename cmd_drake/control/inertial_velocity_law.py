@@ -96,8 +96,8 @@ class InertialVelocityGains(_VelocityLawGains):
     """Gains and bounds of the inertial-frame velocity controller (5.4).
 
     ``Kv, Kdphi, Kr, Kw1, Kw2, theta_p_max`` (first, from
-    `backstepping_laws._VelocityLawGains`: the body law's Simulink values,
-    issue 5), then ``vxf_max``, which bounds the forced acceleration
+    `backstepping_laws._VelocityLawGains`: the body law's Simulink values),
+    then ``vxf_max``, which bounds the forced acceleration
     ``|w1 - vy dphi|`` (the thesis' ``v̇xf``), ``w2_max`` the yaw acceleration,
     and the slow-down gains.  ``theta_p_max`` bounds the lean reference;
     ``Kr > 0`` is stabilising.

@@ -1,5 +1,5 @@
 """The co-design's closed-loop torque margin: how much of a design's motor
-torque is left while it tracks a set of flat trajectories (issue 12 item 5).
+torque is left while it tracks a set of flat trajectories.
 
 Not pure math: each evaluation runs real closed-loop simulations through the
 one wiring layer (`cmd_drake.runner.run_scenario` -> `cmd_drake.diagram.build`

@@ -91,7 +91,7 @@ A sample with the same time stamp as the previous one is ignored.
 
 Noise (`EkfParameters`; rows of Q and R in the units of the state and of z)
 ---------------------------------------------------------------------------
-The author's values (`AUTHOR_Q`, `AUTHOR_R_*`, issue 4): ``Q = diag(1e-11, 5,
+The author's values (`AUTHOR_Q`, `AUTHOR_R_*`): ``Q = diag(1e-11, 5,
 5, 1e-15, 1e-15)`` per step, ``R = 100`` per encoder, 10 per accelerometer row
 and 10 for the pseudo-measurement.  They are not physical variances (an
 encoder increment's quantisation variance is ``step^2 / 6 = 1e-7 rad^2``);

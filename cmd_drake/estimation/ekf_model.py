@@ -24,7 +24,7 @@ Inverting with the biases removed:
 measured at rest; the author's filter (and the oracle) use ``b_r = 0``.
 
 Process model (random walk for the velocities and biases, the gyro
-integrated for the pitch; Q of issue 4 = diag(1e-11, 5, 5, 1e-15, 1e-15)):
+integrated for the pitch; the author's Q = diag(1e-11, 5, 5, 1e-15, 1e-15)):
 
     f(x, u) = (theta_p + dt (p - b_p), vx, vy, b_p, b_q)
     F = df/dx = I_5 with F[0, 3] = -dt
@@ -232,7 +232,7 @@ def measurement_noise(n_w: int, r_encoder: float = 100.0, r_accelerometer: float
                       K: float = 1.0) -> np.ndarray:
     """Diagonal measurement covariance R ((n_w + 3) x (n_w + 3)).
 
-    Defaults are the author's values (issue 4): 100 per encoder, 10 for each
+    Defaults are the author's values: 100 per encoder, 10 for each
     accelerometer row (times `accelerometer_noise_scale` when ``a_norm`` is
     given) and 10 for the zero-rate pseudo-measurement.  ``K`` is the
     thesis' "K >> 1" gain; its value was not published (1 is a placeholder
@@ -242,5 +242,5 @@ def measurement_noise(n_w: int, r_encoder: float = 100.0, r_accelerometer: float
     return np.diag([r_encoder] * n_w + [r_accelerometer * scale] * 2 + [r_pseudo])
 
 
-# The author's process noise (issue 4).
+# The author's process noise.
 PROCESS_NOISE = np.diag([1e-11, 5.0, 5.0, 1e-15, 1e-15])

@@ -3,7 +3,7 @@ corrections and the additions to the thesis, with their tuned defaults.
 
 `EkfParameters` is what `cmd_drake.estimation.ekf.EkfCore` runs with (and a
 scenario's ``estimator.filter`` section); the constants are the author's
-values (issue 4) and the tuned defaults.  Why each default is what it is, and
+values and the tuned defaults.  Why each default is what it is, and
 what it was measured to change, is in the attribute documentation.
 """
 
@@ -20,7 +20,7 @@ from cmd_drake.validation import check_rate, finite_array, finite_number
 #: Size of the filtered state ``(theta_p, vx, vy, b_p, b_q)``.
 N_X = 5
 
-#: The author's process noise (issue 4), per 1 kHz step.
+#: The author's process noise, per 1 kHz step.
 AUTHOR_Q = (1e-11, 5.0, 5.0, 1e-15, 1e-15)
 #: The author's measurement noise: per encoder, per accelerometer row, pseudo-measurement.
 AUTHOR_R_ENCODER, AUTHOR_R_ACCELEROMETER, AUTHOR_R_PSEUDO = 100.0, 10.0, 10.0
@@ -111,7 +111,7 @@ class EkfParameters:
         reading) as gyro bias (measured on gap_navigation, seed 5: bias
         estimate 0.69 rad/s off at 20 ms, lean estimate 9 mrad off at
         40 ms), the controller answers with a 25 mrad lean, and that start
-        costs the run up to 5 mm of RMS tracking error (issue 11 item 6).
+        costs the run up to 5 mm of RMS tracking error.
     initial_bias : list of 2 float
         Initial ``(b_p, b_q)`` estimate (rad/s).
     b_r : float
@@ -203,7 +203,7 @@ class EkfParameters:
         not a bias step.
     bias_step_persistence_s : float
         How long the pitch-residual test must hold without a break before the
-        detector resets the bias (s; 0: at once, as before issue 11's pushes).
+        detector resets the bias (s; 0: at once).
         A bias step is persistent; a push's residual is not.  Default 0.15,
         longer than the campaign's 0.1 s pushes.  Measured on the first 60
         runs of the push campaign (with the gate; a break in the test then
@@ -307,7 +307,7 @@ class EkfParameters:
 
     @classmethod
     def author(cls, **overrides) -> "EkfParameters":
-        """The author's Q, R and P_0 (issue 4, Fig 4.20), otherwise the defaults."""
+        """The author's Q, R and P_0 (Fig 4.20), otherwise the defaults."""
         kw = dict(Q=list(AUTHOR_Q), r_encoder=AUTHOR_R_ENCODER,
                   r_accelerometer=AUTHOR_R_ACCELEROMETER, r_pseudo=AUTHOR_R_PSEUDO,
                   initial_bias_std=None)

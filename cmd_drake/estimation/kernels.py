@@ -1,4 +1,4 @@
-"""Compiled (numba) kernels of the sensors' sample and the EKF's step (issue 9).
+"""Compiled (numba) kernels of the sensors' sample and the EKF's step.
 
 The readable definitions stay where they are documented: what the sensors
 measure in `cmd_drake.estimation.sensor_kinematics` and

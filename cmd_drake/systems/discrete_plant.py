@@ -84,7 +84,7 @@ class DiscretePlantStepper(LeafSystem):
         self._u_port = self.DeclareVectorInputPort("wheel_torques", n)
         self._held_port = self.DeclareVectorInputPort("held", self.size)
         self._d_port = self.DeclareVectorInputPort("disturbance", DISTURBANCE_SIZE)
-        # bound once: the step runs every tick (issue 9)
+        # bound once: the step runs every tick
         self._u_eval, self._held_eval = self._u_port.Eval, self._held_port.Eval
         self._d = OptionalInput(self._d_port, NO_PUSH)
         self._next_port = self.DeclareVectorOutputPort(

@@ -1,4 +1,4 @@
-"""Sensor faults, typed and scheduled in time (issue 4, "Faults").
+"""Sensor faults, typed and scheduled in time.
 
 A scenario switches faults on in its estimator section::
 

@@ -1,4 +1,4 @@
-"""Teleoperation from Meshcat's browser controls (issue 10, item 5).
+"""Teleoperation from Meshcat's browser controls.
 
 `MeshcatTeleop` is a LeafSystem without inputs that reads three Meshcat
 sliders, ``vx``, ``vy`` (m/s, body frame) and ``dphi`` (rad/s), at a fixed
