@@ -449,6 +449,31 @@ class TestPlots(unittest.TestCase):
         self.assertFalse(os.path.exists("/tmp/never.png"))
 
 
+class TestQuietCorner(unittest.TestCase):
+    """The legend goes where the lines leave room (the stand-in for ``loc="best"``)."""
+
+    def _axes(self):
+        from matplotlib.figure import Figure
+        return Figure().subplots()
+
+    def test_each_corner_by_counts(self):
+        rng = np.random.default_rng(4)
+        for corner in plots.CORNERS:
+            ax = self._axes()
+            u, v = rng.uniform(0, 1, 400), rng.uniform(0, 1, 400)
+            keep = ~((u >= 0.7 if "right" in corner else u <= 0.3)
+                     & (v >= 0.7 if "upper" in corner else v <= 0.3))
+            ax.plot(u[keep], v[keep], "."), ax.plot([0, 1], [0, 1], lw=0)
+            ax.set_xlim(0, 1), ax.set_ylim(0, 1)
+            self.assertEqual(plots.quiet_corner(ax), corner)
+
+    def test_degenerate_axes(self):
+        ax = self._axes()
+        self.assertEqual(plots.quiet_corner(ax), plots.CORNERS[0])   # no lines
+        ax.plot([0.0, 1.0], [np.nan, np.nan])
+        self.assertIn(plots.quiet_corner(ax), plots.CORNERS)
+
+
 class TestPathWalls(unittest.TestCase):
     """path.png draws a scenario's walls (inspected on the matplotlib axes)."""
 

@@ -35,6 +35,36 @@ def _save(fig: Figure, path) -> Path:
     return path
 
 
+#: The four corners a legend goes in, in the order ties are broken.
+CORNERS = ("upper right", "upper left", "lower left", "lower right")
+
+
+def quiet_corner(ax, width: float = 0.3, height: float = 0.3) -> str:
+    """The corner of ``ax`` (one of `CORNERS`) whose ``width`` x ``height``
+    box, in axes fractions, holds the fewest samples of the axes' lines: where
+    a legend hides the least data.  Counted on the data with the limits the
+    axes will draw, so it is cheap where matplotlib's ``loc="best"`` tests
+    every vertex against every candidate box at draw time."""
+    ax.autoscale_view()
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    if not (x1 > x0 and y1 > y0):
+        return CORNERS[0]
+    counts = np.zeros(4)
+    with np.errstate(invalid="ignore"):
+        for line in ax.get_lines():
+            xy = np.asarray(line.get_xydata(), dtype=float)
+            if xy.ndim != 2 or xy.shape[0] == 0:
+                continue
+            u = (xy[:, 0] - x0) / (x1 - x0)
+            v = (xy[:, 1] - y0) / (y1 - y0)
+            right, left = u >= 1 - width, u <= width
+            top, bottom = v >= 1 - height, v <= height
+            for k, inside in enumerate((right & top, left & top, left & bottom,
+                                        right & bottom)):
+                counts[k] += np.count_nonzero(inside)
+    return CORNERS[int(np.argmin(counts))]
+
+
 def _series(t, values, name, rows=None):
     """``t`` (N,) and ``values`` as (N, k); accepts (k, N) too when N != k."""
     t = np.asarray(t, dtype=float).reshape(-1)
@@ -100,10 +130,13 @@ def plot_states(t, x, path, reference=None, title=None) -> Path:
     for ax in (axes[3], axes[7]):
         ax.set_xlabel(r"$t$ (s)")
     if ref is not None:
-        axes[0].legend(loc="best", fontsize="small")
+        axes[0].legend(loc=quiet_corner(axes[0]), fontsize="small")
     if title:
         fig.suptitle(title)
-    fig.tight_layout()
+    # Fixed margins: the grid and its labels are the same on every run, and
+    # tight_layout would draw the whole figure once more to measure them.
+    fig.subplots_adjust(left=0.09, right=0.98, bottom=0.06, top=0.94 if title else 0.97,
+                        wspace=0.3, hspace=0.12)
     return _save(fig, path)
 
 
@@ -208,7 +241,7 @@ def plot_path(x, y, path, reference_xy=None, waypoints=None, title=None, walls=N
     ax.set_xlabel(r"$x$ (m)")
     ax.set_ylabel(r"$y$ (m)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    ax.legend(loc=quiet_corner(ax), fontsize="small")
     if title:
         ax.set_title(title)
     fig.tight_layout()

@@ -9,7 +9,7 @@ and the robot's footprint (Fig 7.16).  Both take a run's result (``times``,
 
 import numpy as np
 
-from cmd_drake.visualization.plots import _save
+from cmd_drake.visualization.plots import _save, quiet_corner
 
 __all__ = ["plot_tracking", "plot_top_view"]
 
@@ -30,15 +30,19 @@ def plot_tracking(result, reference, path):
     tr, xr = t_r[::step], reference.states[::step]
     fig = Figure(figsize=(10, 11))
     gs = fig.add_gridspec(5, 2, height_ratios=[1, 1, 1, 1, 1.2])
+    top = None
     for row in range(4):
         for col, k in enumerate((row, row + 4)):
             name, ref_name = _LABELS[k]
-            ax = fig.add_subplot(gs[row, col])
+            ax = fig.add_subplot(gs[row, col], sharex=top)
+            top = top or ax
+            if row < 3:   # one time axis per column, under the grid
+                ax.tick_params(labelbottom=False)
             ax.plot(t, x[:, k], color="C0", lw=1.4, label=f"${name}$")
             ax.plot(tr, xr[:, k], color="C3", lw=1.1, ls="--", label=f"${ref_name}$")
-            ax.legend(loc="best", fontsize="small")
+            ax.legend(loc=quiet_corner(ax), fontsize="small")
             ax.grid(True, alpha=0.3)
-    ax = fig.add_subplot(gs[4, :])
+    ax = fig.add_subplot(gs[4, :], sharex=top)
     tt, tau = result.torque_times, result.torques
     for i in range(tau.shape[1]):
         ax.plot(tt, tau[:, i], lw=1.1, color=f"C{i}", label=rf"$\tau_{{{i + 1}}}$")
@@ -50,7 +54,9 @@ def plot_tracking(result, reference, path):
     ax.grid(True, alpha=0.3)
     ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="small", frameon=False)
     fig.suptitle(f"{result.scenario.name}: TVLQR tracking (SI units)")
-    fig.tight_layout()
+    # Fixed margins (the layout is the same on every run; tight_layout would
+    # draw the figure once more to measure it); the torque legend sits outside.
+    fig.subplots_adjust(left=0.085, right=0.89, bottom=0.05, top=0.955, wspace=0.2, hspace=0.22)
     return _save(fig, path)
 
 
@@ -81,7 +87,7 @@ def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
     ax.set_xlabel(r"$x$ (m)")
     ax.set_ylabel(r"$y$ (m)")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize="small")
+    ax.legend(loc=quiet_corner(ax), fontsize="small")
     ax.set_title(f"{result.scenario.name}: top view")
     fig.tight_layout()
     return _save(fig, path)
