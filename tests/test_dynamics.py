@@ -493,6 +493,27 @@ class TestGenericAndInverse(unittest.TestCase):
                 self.assertLessEqual(cost, np.linalg.norm(L @ scaled - u))
 
 
+class TestBatchedResidual(unittest.TestCase):
+    """`generalized_force_residuals` is `generalized_force_residual` row by row."""
+
+    def test_rows_match_the_scalar_residual(self):
+        rng = np.random.default_rng(11)
+        for n_w in (3, 4, 5):
+            params = CmdParameters(l=list(np.linspace(-0.12, 0.12, n_w)),
+                                   alpha=[(-1) ** i * math.pi / 4 for i in range(n_w)],
+                                   m_p=float(rng.uniform(1.0, 3.0)),
+                                   h_p=float(rng.uniform(0.1, 0.3)))
+            model = CmdModel(params)
+            p, v, dv = (rng.normal(scale=2.0, size=(40, 4)) for _ in range(3))
+            batched = model.generalized_force_residuals(p, v, dv)
+            rows = np.array([model.generalized_force_residual(p[i], v[i], dv[i])
+                             for i in range(len(p))])
+            self.assertEqual(batched.shape, (40, 4))
+            np.testing.assert_allclose(batched, rows, rtol=1e-13, atol=1e-12 * np.abs(rows).max())
+            one = model.generalized_force_residuals(p[0], v[0], dv[0])
+            np.testing.assert_allclose(one[0], rows[0], rtol=1e-13, atol=1e-13)
+
+
 class TestBenchmarkScript(unittest.TestCase):
 
     def test_bench_dynamics_runs(self):

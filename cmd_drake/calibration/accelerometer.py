@@ -16,8 +16,9 @@ stages:
 1. an algebraic least-squares fit of the quadric
    ``a_m^T Q a_m + 2 q^T a_m = 1`` (linear in the 9 coefficients) gives the
    centre ``b = -Q^-1 q`` and the shape ``Q / (1 + b^T Q b) = T^T T``;
-2. a Gauss-Newton refinement (``scipy.optimize.least_squares``) of the
-   geometric residuals ``||T (a_m - b)|| - 1`` over ``b`` and ``T``.
+2. a Gauss-Newton refinement (`gauss_newton`, with step halving) of the
+   geometric residuals ``||T (a_m - b)|| - 1`` over ``b`` and ``T``, to
+   convergence (a step that no longer lowers the cost).
 
 A norm fit fixes only ``T^T T`` (6 numbers) and ``b`` (3): a rotation of the
 sensor frame is unobservable.  The rotation is fixed by taking ``T`` upper
@@ -164,6 +165,36 @@ def _algebraic_ellipsoid(a: np.ndarray):
 _TRIU = np.triu_indices(3)
 
 
+def gauss_newton(residuals, jacobian, p0, xtol: float = 1e-8, max_iterations: int = 100):
+    """Minimise ``0.5 ||residuals(p)||^2`` from ``p0`` by Gauss-Newton steps
+    (least-squares solves of ``J dp = -r``), each halved until it lowers the
+    cost; stops after a step shorter than ``xtol (1 + |p|)``, when no halving
+    lowers the cost, or after ``max_iterations``.  Returns the parameters.
+
+    Written here rather than taken from ``scipy.optimize.least_squares``:
+    importing ``scipy.optimize`` costs a run more than the fit itself, and the
+    nine-parameter problem starts next to its minimum (the algebraic fit)."""
+    p = np.asarray(p0, dtype=float).copy()
+    r = residuals(p)
+    cost = 0.5 * float(r @ r)
+    for _ in range(max_iterations):
+        step, *_ = np.linalg.lstsq(jacobian(p), -r, rcond=None)
+        t = 1.0
+        while t >= 2.0 ** -20:
+            trial = p + t * step
+            r_trial = residuals(trial)
+            cost_trial = 0.5 * float(r_trial @ r_trial)
+            if cost_trial < cost:
+                break
+            t *= 0.5
+        else:
+            return p   # no step lowers the cost: converged to rounding
+        p, r, cost = trial, r_trial, cost_trial
+        if t * np.linalg.norm(step) <= xtol * (1.0 + np.linalg.norm(p)):
+            return p
+    return p
+
+
 def fit_accelerometer(samples) -> AccelerometerCalibration:
     """Ellipsoid fit of accelerometer readings (in g) taken at rest in many
     orientations (module docstring).
@@ -182,8 +213,6 @@ def fit_accelerometer(samples) -> AccelerometerCalibration:
     CalibrationError
         Too few readings, or readings that do not determine an ellipsoid.
     """
-    from scipy.optimize import least_squares
-
     a = np.asarray(samples, dtype=float)
     if a.ndim != 2 or a.shape[1] != 3 or a.shape[0] < _MIN_ROWS:
         raise CalibrationError(
@@ -211,8 +240,7 @@ def fit_accelerometer(samples) -> AccelerometerCalibration:
         J[:, 3:] = u[:, rows] * d[:, cols]   # d/dT_ij = u_i d_j
         return J
 
-    sol = least_squares(residuals, np.concatenate([b0, T0[_TRIU]]), jac=jacobian, method="lm")
-    b, T = unpack(sol.x)
+    b, T = unpack(gauss_newton(residuals, jacobian, np.concatenate([b0, T0[_TRIU]])))
     if np.any(np.diag(T) < 0):          # fix the sign convention: positive diagonal
         signs = np.sign(np.diag(T))
         T = signs[:, None] * T

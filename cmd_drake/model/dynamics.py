@@ -200,6 +200,39 @@ class CmdModel:
         return (self.mass_matrix(p) @ np.asarray(dv, dtype=float) + self.coriolis_vector(p, v)
                 + self.gravity(p) - self.F @ v)
 
+    def generalized_force_residuals(self, p, v, dv) -> np.ndarray:
+        """`generalized_force_residual` of N samples at once: ``p``, ``v``,
+        ``dv`` are (N, 4) arrays (one sample a row), the result (N, 4); the
+        same terms as `mass_matrix`, `coriolis` and `gravity`, batched."""
+        p, v, dv = (np.atleast_2d(np.asarray(a, dtype=float)) for a in (p, v, dv))
+        th = p[:, 3]
+        s, c = np.sin(th), np.cos(th)
+        n = len(th)
+        hs, hc = self._mphp * s, self._mphp * c
+        Mb = np.zeros((n, 4, 4))                 # M - M_spin (`_mass_matrix_theta`)
+        Mb[:, 0, 0] = Mb[:, 1, 1] = self._m_t
+        Mb[:, 0, 2] = Mb[:, 2, 0] = hs
+        Mb[:, 1, 2] = Mb[:, 2, 1] = self._mw_sum_l
+        Mb[:, 1, 3] = Mb[:, 3, 1] = -hc
+        Mb[:, 2, 2] = self._J0 + self.params.I_pbz + self._J_s2 * s * s
+        Mb[:, 3, 3] = self._M44
+        D = np.zeros((n, 4, 4))                  # dM/dtheta_p (`_dMb_dtheta`)
+        D[:, 0, 2] = D[:, 2, 0] = hc
+        D[:, 1, 3] = D[:, 3, 1] = hs
+        D[:, 2, 2] = 2.0 * self._J_s2 * s * c
+        Dv = np.einsum("nij,nj->ni", D, v)
+        C = 0.5 * D * v[:, 3, None, None]        # `coriolis`
+        C[:, :, 3] += 0.5 * Dv
+        C[:, 3, :] -= 0.5 * Dv
+        mu = np.einsum("nij,nj->ni", Mb, v)
+        C[:, 0, 2] -= mu[:, 1]
+        C[:, 1, 2] += mu[:, 0]
+        C[:, 2, 0] += mu[:, 1]
+        C[:, 2, 1] -= mu[:, 0]
+        h = np.einsum("nij,nj->ni", Mb + self.M_spin, dv) + np.einsum("nij,nj->ni", C, v)
+        h[:, 3] -= self._mgh * s
+        return h - v @ self.F.T
+
     def forward_dynamics(self, p, v, tau) -> np.ndarray:
         """dv = M^-1 (F v + B tau - C v - G)  (3.2.36)."""
         theta_p = float(p[3])

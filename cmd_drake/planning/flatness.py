@@ -365,7 +365,7 @@ class FlatModel:
         m = self.model
         one = p.ndim == 1
         p, v, dv = np.atleast_2d(p), np.atleast_2d(v), np.atleast_2d(dv)
-        h = np.array([m.generalized_force_residual(p[i], v[i], dv[i]) for i in range(len(p))])
+        h = m.generalized_force_residuals(p, v, dv)
         res = h[:, 3] - self.params.r_w * h[:, 1]
         if self.torques == "code":
             tau = h @ self._B_pinv.T
