@@ -74,6 +74,23 @@ def _sensors(seed, plant_r_w=None):
     return suite, SensorErrors.from_vector(port.Eval(suite.GetMyContextFromRoot(ctx)))
 
 
+class TestRotations(unittest.TestCase):
+    """The calibration's rotation helpers agree with scipy's Rotation."""
+
+    def test_against_scipy(self):
+        from scipy.spatial.transform import Rotation
+
+        from cmd_drake.calibration.simulated import rotation_from_vector, rotation_vector
+        rng = np.random.default_rng(7)
+        for scale in (1e-9, 1e-3, 0.3, 2.5):
+            v = scale * rng.normal(size=3)
+            R = Rotation.from_rotvec(v).as_matrix()
+            np.testing.assert_allclose(rotation_from_vector(v), R, rtol=0, atol=1e-15)
+            np.testing.assert_allclose(rotation_vector(R), v, rtol=1e-12, atol=1e-15)
+        np.testing.assert_array_equal(rotation_from_vector(np.zeros(3)), np.eye(3))
+        np.testing.assert_allclose(rotation_vector(np.eye(3)), np.zeros(3), atol=0)
+
+
 class TestFittedCalibration(unittest.TestCase):
 
     def test_recovers_bias_scale_and_b_r(self):

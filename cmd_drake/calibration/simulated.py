@@ -417,9 +417,28 @@ def _placed(axis, error_std: float, rng) -> np.ndarray:
     error, which the reversal of (f) does not cancel."""
     if error_std == 0.0:
         return np.asarray(axis, dtype=float)
-    from scipy.spatial.transform import Rotation
-    R = Rotation.from_rotvec(error_std * rng.standard_normal(3)).as_matrix()
-    return R @ np.asarray(axis, dtype=float)
+    return rotation_from_vector(error_std * rng.standard_normal(3)) @ np.asarray(axis, dtype=float)
+
+
+# The rotations below are Drake's (loaded with the simulation) rather than
+# scipy.spatial.transform's, whose import cost every run with a fitted
+# calibration 0.18 s for a handful of 3 x 3 matrices.
+def rotation_from_vector(rotvec) -> np.ndarray:
+    """The 3 x 3 rotation matrix of the rotation vector ``rotvec`` (rad)."""
+    from pydrake.common.eigen_geometry import AngleAxis
+    from pydrake.math import RotationMatrix
+    v = np.asarray(rotvec, dtype=float)
+    angle = float(np.linalg.norm(v))
+    if angle == 0.0:
+        return np.eye(3)
+    return RotationMatrix(AngleAxis(angle, v / angle)).matrix()
+
+
+def rotation_vector(R) -> np.ndarray:
+    """The rotation vector (rad) of the rotation matrix ``R`` (orthonormal)."""
+    from pydrake.math import RotationMatrix
+    aa = RotationMatrix(np.asarray(R, dtype=float)).ToAngleAxis()
+    return aa.angle() * np.asarray(aa.axis())
 
 
 def simulate_floor_turn(plant, distortion, bias, noise_std: float, encoder_step: float, rng,
@@ -537,17 +556,13 @@ def hanging_alignment(correction, bias, readings, g: float):
     axis = np.cross(u, e)
     s = float(np.linalg.norm(axis))
     angle = math.atan2(s, float(u @ e))
-    from scipy.spatial.transform import Rotation
-    rotvec = np.zeros(3) if s == 0.0 else axis / s * angle
-    return Rotation.from_rotvec(rotvec).as_matrix()
+    return np.eye(3) if s == 0.0 else rotation_from_vector(axis / s * angle)
 
 
 def _rotation_vector(R) -> np.ndarray:
     """Rotation vector of the orthogonal polar factor of ``R`` (rad)."""
     U, _, Vt = np.linalg.svd(R)
-    Q = U @ Vt
-    from scipy.spatial.transform import Rotation
-    return Rotation.from_matrix(Q).as_rotvec()
+    return rotation_vector(U @ Vt)
 
 
 def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
