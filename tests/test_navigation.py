@@ -263,9 +263,13 @@ class GcsOnBoxesTest(unittest.TestCase):
         self.assertGreater(len(path.vertices), 2)           # a corner
         self.assertLess(path.length, 0.5 + 1.5 + 2.0 + 1e-6)
         S, info = plan_through_regions(self.regions, path)
-        self.assertEqual(info["outside_fraction"], 0.0)
-        end = np.array([float(p.value(p.end_time())[0, 0]) for p in S])
+        self.assertIn(info["method"], ("min_time", "corridor"))
+        parts = list(S) if isinstance(S, tuple) else [S]
+        end = np.concatenate([np.asarray(p.value(p.end_time())).reshape(-1) for p in parts])
         np.testing.assert_allclose(end, [2.0, 2.5, 0.5], atol=1e-9)
+        ts = np.linspace(parts[0].start_time(), parts[0].end_time(), 2000)
+        Q = np.column_stack([np.asarray(p.vector_values(ts)).T for p in parts])
+        self.assertTrue(in_regions(self.regions, Q).all())
 
     def test_disconnected_goal_is_no_path(self):
         from cmd_drake.planning.gcs import NoPathError, gcs_path

@@ -216,7 +216,7 @@ class MapPlanReference(_TrajectoryReferenceMixin):
                     "n_regions": int(info["n_regions"]),
                     "path_length_m": float(info["path_length_m"]),
                     "gcs_path_length_m": float(info["gcs"].length),
-                    "plan_refinements": int(info["refinements"]),
+                    "plan_method": str(info["method"]),
                     "planned_max_abs_lean_rad": float(info["planned_max_abs_lean_rad"]),
                     "planned_min_clearance_m": float(info["planned_min_clearance_m"]),
                     "final_goal_error_m": goal_err,

@@ -16,11 +16,11 @@ keeps the convex relaxation small on maps of many regions (regions in
 Stage 2 (`plan_through_regions`): the path's vertices become waypoints of the
 optimally smooth flat outputs of thesis 7.3 (rest at start and goal, position
 only in between: C^4 in x, y and phi, what the flat map 7.1 needs), timed by
-the two-stage minimum-time scheme of 7.4 (`plan_waypoints` with ``timing:
-min_time``).  A smooth curve through the vertices may leave the regions
-between them; wherever a sample of it does, the midpoint of that GCS segment
-is inserted as another waypoint and the flat outputs are planned again, so the
-curve is pulled onto the polyline until every sample lies in a region.
+the two-stage minimum-time scheme of 7.4.  Where that curve leaves the
+regions between the vertices, the corridor plan replaces it: the smoothest
+curve through the same vertices at the same times with every piece a Bezier
+curve whose control points lie in the region of its GCS segment
+(`cmd_drake.planning.corridor`), inside the regions by construction.
 """
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ from cmd_drake.errors import ScenarioError
 
 __all__ = ["GcsPath", "MERGE_TOLERANCE", "MIN_SEPARATION", "NoPathError", "check_separation",
            "corridor_of_regions", "gcs_path", "in_regions", "path_length", "plan_through_regions",
-           "region_graph"]
+           "region_graph", "segment_regions", "split_pieces"]
 
 #: Path vertices closer than this in (x, y, phi) (m, m, rad: the Euclidean
 #: norm of the difference) are one vertex.
@@ -244,9 +244,70 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
     return GcsPath(V, np.array(durs), owners, seconds)
 
 
+def segment_regions(regions, vertices, tol: float = 1e-6) -> list:
+    """For each segment of the polyline ``vertices`` (n, 3), the index of a
+    region of ``regions`` that holds both its ends (the one with the most
+    slack at the segment's midpoint).  A GCS path of order 1 has one: each
+    segment is in the region it was planned in.
+
+    Raises
+    ------
+    NoPathError
+        A segment no region holds whole."""
+    V = np.asarray(vertices, dtype=float)
+    owners = []
+    for k in range(len(V) - 1):
+        best, slack = None, -np.inf
+        for i, r in enumerate(regions):
+            A, b = np.asarray(r.A()), np.asarray(r.b())
+            if np.all(A @ V[k] <= b + tol) and np.all(A @ V[k + 1] <= b + tol):
+                s = float(np.min(b - A @ (0.5 * (V[k] + V[k + 1]))))
+                if s > slack:
+                    best, slack = i, s
+        if best is None:
+            raise NoPathError(f"the path's segment {k} from ({V[k][0]:.3f}, {V[k][1]:.3f}, "
+                              f"{V[k][2]:.3f}) to ({V[k + 1][0]:.3f}, {V[k + 1][1]:.3f}, "
+                              f"{V[k + 1][2]:.3f}) lies in no single free-space region")
+        owners.append(best)
+    return owners
+
+
+#: The shortest piece of the corridor plan (s): shorter segments of the
+#: minimum-time timing are slowed to it.
+MIN_PIECE_S = 0.1
+#: Pieces of the corridor plan are at most this many times longer than the shortest.
+PIECE_RATIO = 2.0
+#: At most this many pieces (longer ones then, where the plan is long).
+MAX_PIECES = 240
+def split_pieces(durations, min_piece: float = MIN_PIECE_S, ratio: float = PIECE_RATIO,
+                 max_pieces: int = MAX_PIECES):
+    """The corridor plan's pieces for segments of ``durations``: each segment
+    (at least ``min_piece`` long) cut into equal pieces at most ``ratio`` times
+    the shortest segment, so that the pieces' durations, and with them the
+    weights ``T^-7`` of the snap cost and ``T^-m`` of the continuity rows, stay
+    within a small range (the quadratic program is then well conditioned).
+    Returns ``(segment of each piece, the pieces' durations)``."""
+    T = np.maximum(np.asarray(durations, dtype=float), min_piece)
+    longest = max(ratio * float(T.min()), float(T.sum()) / max_pieces)
+    counts = np.maximum(np.ceil(T / longest - 1e-9).astype(int), 1)
+    pieces = np.repeat(np.arange(len(T)), counts)
+    return [int(k) for k in pieces], np.repeat(T / counts, counts)
+
+
 def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
-                         max_refinements: int = 8, check_rate_hz: float = 100.0):
-    """Flat outputs (7.3, min-time timing 7.4) through the GCS vertices, kept in the regions.
+                         check_rate_hz: float = 100.0):
+    """Flat outputs (7.3, minimum-time timing 7.4) through the GCS path, inside the regions.
+
+    First the thesis' plan: the optimally smooth flat outputs through the
+    path's vertices (rest at start and goal, position only in between),
+    timed by the two-stage minimum-time scheme (`plan_waypoints` with
+    ``timing: min_time``), taken when every sample of it at
+    ``check_rate_hz`` lies in a region.  Otherwise the corridor plan, inside
+    the regions by construction: the smoothest (minimum snap) piecewise
+    Bezier curve through the same vertices at the same times whose piece
+    ``k`` has every control point in the region of the path's segment ``k``
+    (`cmd_drake.planning.corridor`; long segments cut into several pieces in
+    their region, `split_pieces`).
 
     Parameters
     ----------
@@ -254,45 +315,53 @@ def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
     path : GcsPath
     limits : (v_max, a_max, dphi_max, ddphi_max)
         Of the minimum-time timing (7.4.22-30).
-    max_refinements : int
-        Rounds of midpoint insertion.
     check_rate_hz : float
-        Rate at which the curve is checked against the regions.
+        Rate at which the thesis' plan is checked against the regions.
 
     Returns
     -------
     (S, info)
-        As `cmd_drake.planning.trajectory.plan_waypoints`; ``info`` also has
-        ``vertices`` (the waypoints used), ``refinements`` and
-        ``outside_fraction`` (of the samples outside every region: 0 on success).
+        As `cmd_drake.planning.trajectory.plan_waypoints` gives them, with
+        ``method`` ("min_time" or "corridor"), ``vertices``,
+        ``segment_regions`` (the region of each path segment) and
+        ``outside_fraction`` (of the thesis plan's samples outside every
+        region; 0 when it was taken); for the corridor plan also
+        ``piece_segments`` (the segment of each piece) and ``control_points``.
 
     Raises
     ------
     NoPathError
-        The curve still leaves the regions after ``max_refinements`` rounds.
+        A segment of the path lies in no single region, or the corridor
+        program has no solution.
     """
+    from cmd_drake.planning.corridor import corridor_flat_outputs
     from cmd_drake.planning.trajectory import Waypoint, plan_waypoints
     V = np.array(path.vertices, dtype=float)
-    for rounds in range(max_refinements + 1):
-        wps = [Waypoint(float(k), *map(float, q), at_rest=k in (0, len(V) - 1))
-               for k, q in enumerate(V)]
-        S, info = plan_waypoints(wps, 4, timing="min_time", limits=tuple(limits))
-        parts = list(S)
-        t0 = max(p.start_time() for p in parts)
-        t1 = min(p.end_time() for p in parts)
-        ts = np.linspace(t0, t1, max(int((t1 - t0) * check_rate_hz), 2))
-        Q = np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in parts])
-        outside = ~in_regions(regions, Q)
-        if not outside.any():
-            info.update(vertices=V, refinements=rounds, outside_fraction=0.0)
-            return S, info
-        times = np.array([w.t for w in info["waypoints"]])
-        bad = np.unique(np.clip(np.searchsorted(times, ts[outside]) - 1, 0, len(V) - 2))
-        mids = [(k, 0.5 * (V[k] + V[k + 1])) for k in bad]
-        for k, m in reversed(mids):
-            V = np.insert(V, k + 1, m, axis=0)
-    raise NoPathError(f"the smooth plan leaves the free space on {outside.mean():.1%} of its "
-                      f"samples after {max_refinements} refinements")
+    owners = segment_regions(regions, V)
+    wps = [Waypoint(float(k), *map(float, q), at_rest=k in (0, len(V) - 1))
+           for k, q in enumerate(V)]
+    S, info = plan_waypoints(wps, 4, timing="min_time", limits=tuple(limits))
+    parts = list(S)
+    t0 = max(p.start_time() for p in parts)
+    t1 = min(p.end_time() for p in parts)
+    ts = np.linspace(t0, t1, max(int((t1 - t0) * check_rate_hz), 2))
+    Q = np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in parts])
+    outside = float(np.mean(~in_regions(regions, Q)))
+    info.update(vertices=V, segment_regions=owners, outside_fraction=outside)
+    if outside == 0.0:
+        info.update(method="min_time")
+        return S, info
+    pieces, T = split_pieces(np.asarray(info["durations"], dtype=float))
+    through = {j: V[pieces[j] + 1] for j in range(len(pieces) - 1)
+               if pieces[j + 1] != pieces[j]}
+    try:
+        S, cinfo = corridor_flat_outputs([regions[owners[k]] for k in pieces], V[0], V[-1], T,
+                                         start_time=t0, through=through)
+    except ScenarioError as e:
+        raise NoPathError(str(e)) from None
+    info.update(method="corridor", durations=T, cost=cinfo["cost"], piece_segments=pieces,
+                control_points=cinfo["control_points"])
+    return S, info
 
 
 def path_length(S, rate_hz: float = 200.0) -> float:

@@ -1,0 +1,84 @@
+"""The corridor plan (`cmd_drake.planning.corridor`): a minimum-snap curve whose
+pieces stay in their convex regions by construction, and its use by
+`plan_through_regions` where the thesis' plan cuts a corner."""
+
+import unittest
+
+import numpy as np
+
+from cmd_drake.errors import ScenarioError
+
+
+def _boxes():
+    from pydrake.geometry.optimization import HPolyhedron
+    box = HPolyhedron.MakeBox
+    # a thin L: along x, then up along y, 0.1 m wide; phi free in [-1, 1]
+    return [box([0.0, 0.0, -1.0], [2.0, 0.1, 1.0]), box([1.9, 0.0, -1.0], [2.0, 2.0, 1.0])]
+
+
+def _samples(S, n=4000):
+    ts = np.linspace(S.start_time(), S.end_time(), n)
+    return np.asarray(S.vector_values(ts)).T
+
+
+class CorridorTest(unittest.TestCase):
+
+    def setUp(self):
+        self.regions = _boxes()
+        self.start, self.corner, self.goal = [0.05, 0.05, 0.0], [1.95, 0.05, 0.5], [1.95, 1.95, 0.0]
+
+    def test_inside_at_every_instant_and_smooth(self):
+        from cmd_drake.planning.corridor import corridor_flat_outputs
+        from cmd_drake.planning.gcs import in_regions
+        S, info = corridor_flat_outputs(self.regions, self.start, self.goal, [4.0, 4.0],
+                                        through={0: self.corner})
+        Q = _samples(S)
+        self.assertTrue(in_regions(self.regions, Q, tol=1e-9).all())
+        for k, region in enumerate(self.regions):   # the hull of each piece in its region
+            P = info["control_points"][k]
+            self.assertTrue(np.all(region.A() @ P <= region.b()[:, None] + 1e-12))
+        np.testing.assert_allclose(S.value(S.start_time()).reshape(-1), self.start, atol=1e-9)
+        np.testing.assert_allclose(S.value(4.0).reshape(-1), self.corner, atol=1e-9)
+        np.testing.assert_allclose(S.value(S.end_time()).reshape(-1), self.goal, atol=1e-9)
+        for m in range(1, 5):
+            Sm = S.derivative(m)
+            for t in (S.start_time(), S.end_time()):
+                np.testing.assert_allclose(Sm.value(t).reshape(-1), 0.0, atol=1e-7)
+            a, b = Sm.value(4.0 - 1e-12).reshape(-1), Sm.value(4.0 + 1e-12).reshape(-1)
+            np.testing.assert_allclose(a, b, atol=1e-6 * max(1.0, np.abs(a).max()))
+
+    def test_the_thesis_plan_cuts_the_corner_and_the_corridor_does_not(self):
+        from cmd_drake.planning.gcs import GcsPath, in_regions, plan_through_regions
+        from cmd_drake.planning.trajectory import Waypoint, plan_waypoints
+        V = np.array([self.start, self.corner, self.goal])
+        wps = [Waypoint(float(k), *q, at_rest=k in (0, 2)) for k, q in enumerate(V)]
+        S0, _ = plan_waypoints(wps, 4, timing="min_time", limits=(0.5, 0.5, 1.5, 1.5))
+        ts = np.linspace(S0[0].start_time(), S0[0].end_time(), 2000)
+        Q0 = np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in S0])
+        self.assertFalse(in_regions(self.regions, Q0).all())   # the corner is cut
+        S, info = plan_through_regions(self.regions, GcsPath(V, np.ones(2), [0, 1]))
+        self.assertEqual(info["method"], "corridor")
+        self.assertGreater(info["outside_fraction"], 0.0)
+        self.assertTrue(in_regions(self.regions, _samples(S), tol=1e-9).all())
+
+    def test_regions_that_do_not_meet(self):
+        from pydrake.geometry.optimization import HPolyhedron
+
+        from cmd_drake.planning.corridor import corridor_flat_outputs
+        apart = [self.regions[0], HPolyhedron.MakeBox([3, 3, -1], [4, 4, 1])]
+        with self.assertRaisesRegex(ScenarioError, "no smooth curve inside the 2 regions"):
+            corridor_flat_outputs(apart, self.start, [3.5, 3.5, 0.0], [2.0, 2.0])
+        with self.assertRaisesRegex(ScenarioError, "durations: need 2 positive"):
+            corridor_flat_outputs(self.regions, self.start, self.goal, [2.0, -1.0])
+
+    def test_split_pieces_keep_durations_close(self):
+        from cmd_drake.planning.gcs import split_pieces
+        pieces, T = split_pieces([0.2, 3.4, 0.05, 1.0])
+        self.assertAlmostEqual(float(T.sum()), 0.2 + 3.4 + 0.1 + 1.0)
+        self.assertLessEqual(T.max() / T.min(), 2.0 + 1e-9)
+        self.assertEqual(sorted(set(pieces)), [0, 1, 2, 3])
+        self.assertEqual(pieces, sorted(pieces))
+
+
+if __name__ == "__main__":
+    unittest.main()
