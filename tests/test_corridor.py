@@ -80,5 +80,17 @@ class CorridorTest(unittest.TestCase):
         self.assertEqual(pieces, sorted(pieces))
 
 
+class GcsGraphFieldTest(unittest.TestCase):
+
+    def test_bad_gcs_graph_is_one_line(self):
+        from cmd_drake.config.map_plan import MapPlanReference
+        ref = MapPlanReference(map="m.yaml", start=[0, 0, 0], goal=[1, 0, 0], gcs_graph="every")
+        with self.assertRaisesRegex(ScenarioError,
+                                    r"^reference\.gcs_graph: must be one of corridor, all, "
+                                    r"got 'every'$"):
+            ref.validate()
+        MapPlanReference(map="m.yaml", start=[0, 0, 0], goal=[1, 0, 0], gcs_graph="all").validate()
+
+
 if __name__ == "__main__":
     unittest.main()

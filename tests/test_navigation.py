@@ -271,6 +271,20 @@ class GcsOnBoxesTest(unittest.TestCase):
         Q = np.column_stack([np.asarray(p.vector_values(ts)).T for p in parts])
         self.assertTrue(in_regions(self.regions, Q).all())
 
+    def test_whole_graph_and_the_relaxation_gap(self):
+        from cmd_drake.errors import ScenarioError
+        from cmd_drake.planning.gcs import gcs_path
+        corridor = gcs_path(self.regions, [0.5, 0.5, 0.0], [2.0, 2.5, 0.5])
+        whole = gcs_path(self.regions, [0.5, 0.5, 0.0], [2.0, 2.5, 0.5], graph="all")
+        self.assertEqual(whole.graph_regions, 3)
+        self.assertLessEqual(corridor.graph_regions, 2)
+        for p in (corridor, whole):   # the relaxation bounds the rounded path from below
+            self.assertGreaterEqual(p.cost, p.relaxed_cost - 1e-6 * abs(p.cost))
+            self.assertGreaterEqual(p.relaxation_gap, -1e-6)
+        self.assertLessEqual(whole.relaxed_cost, corridor.relaxed_cost + 1e-6)
+        with self.assertRaisesRegex(ScenarioError, "graph: must be one of corridor, all"):
+            gcs_path(self.regions, [0.5, 0.5, 0.0], [2.0, 2.5, 0.5], graph="every")
+
     def test_disconnected_goal_is_no_path(self):
         from cmd_drake.planning.gcs import NoPathError, gcs_path
         with self.assertRaisesRegex(NoPathError, "no collision-free path .* not connected"):

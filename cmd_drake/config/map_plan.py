@@ -49,8 +49,11 @@ class MapPlanReference(_TrajectoryReferenceMixin):
     (also GCS's velocity bounds); ``margin`` (m) and ``lean_max`` (rad) of the
     footprint kept clear (`cmd_drake.model_file.footprint_box`);
     ``regions_dir``: the region cache's folder (default: ``cache/`` beside the
-    map); ``rate_hz`` of the sampled reference; ``settle_s`` at rest after
-    the goal; ``wall_height`` (m) of the drawn obstacles.
+    map); ``gcs_graph``: the regions GCS sees (``corridor``: the shortest
+    chain of regions and its neighbours; ``all``: the whole region graph,
+    `cmd_drake.planning.gcs.gcs_path`); ``rate_hz`` of the sampled reference;
+    ``settle_s`` at rest after the goal; ``wall_height`` (m) of the drawn
+    obstacles.
     """
 
     type: str = "map_plan"
@@ -66,6 +69,7 @@ class MapPlanReference(_TrajectoryReferenceMixin):
     margin: float = 0.01
     lean_max: float = 0.03
     regions_dir: str = ""
+    gcs_graph: str = "corridor"
     rate_hz: float = 1000.0
     settle_s: float = 0.5
     wall_height: float = 0.3
@@ -85,6 +89,10 @@ class MapPlanReference(_TrajectoryReferenceMixin):
             finite_number(f"{where}.{name}", getattr(self, name), nonnegative=True)
         if self.lean_max >= math.pi / 2:
             raise ScenarioError(f"{where}.lean_max: must be below pi/2, got {self.lean_max:g}")
+        from cmd_drake.planning.gcs import GRAPHS
+        if self.gcs_graph not in GRAPHS:
+            raise ScenarioError(f"{where}.gcs_graph: must be one of {', '.join(GRAPHS)}, "
+                                f"got {self.gcs_graph!r}")
 
     # -- the map and its regions ---------------------------------------------------
     def occupancy_map(self):
@@ -135,7 +143,7 @@ class MapPlanReference(_TrajectoryReferenceMixin):
         self.check_query(space, params)
         t0 = time.process_time()
         path = gcs_path(space.regions, self.start, self.goal, v_max=self.v_max,
-                        dphi_max=self.dphi_max)
+                        dphi_max=self.dphi_max, graph=self.gcs_graph)
         S, info = plan_through_regions(space.regions, path,
                                        (self.v_max, self.a_max, self.dphi_max, self.ddphi_max))
         ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz, name="map_plan",
@@ -216,6 +224,9 @@ class MapPlanReference(_TrajectoryReferenceMixin):
                     "n_regions": int(info["n_regions"]),
                     "path_length_m": float(info["path_length_m"]),
                     "gcs_path_length_m": float(info["gcs"].length),
+                    "gcs_graph": self.gcs_graph,
+                    "gcs_graph_regions": int(info["gcs"].graph_regions),
+                    "gcs_relaxation_gap": float(info["gcs"].relaxation_gap),
                     "plan_method": str(info["method"]),
                     "planned_max_abs_lean_rad": float(info["planned_max_abs_lean_rad"]),
                     "planned_min_clearance_m": float(info["planned_min_clearance_m"]),

@@ -33,7 +33,7 @@ import numpy as np
 
 from cmd_drake.errors import ScenarioError
 
-__all__ = ["GcsPath", "MERGE_TOLERANCE", "MIN_SEPARATION", "NoPathError", "check_separation",
+__all__ = ["GRAPHS", "GcsPath", "MERGE_TOLERANCE", "MIN_SEPARATION", "NoPathError", "check_separation",
            "corridor_of_regions", "gcs_path", "in_regions", "path_length", "plan_through_regions",
            "region_graph", "segment_regions", "split_pieces"]
 
@@ -76,12 +76,29 @@ class GcsPath:
         Index of the region of each segment.
     seconds : float
         CPU time of the solve (s).
+    graph_regions : int
+        How many regions the GCS graph had.
+    cost, relaxed_cost : float
+        The rounded path's cost and the convex relaxation's optimum (a lower
+        bound on every path's cost); NaN when not computed.
     """
 
     vertices: np.ndarray
     durations: np.ndarray
     regions: list = field(default_factory=list)
     seconds: float = 0.0
+    graph_regions: int = 0
+    cost: float = math.nan
+    relaxed_cost: float = math.nan
+
+    @property
+    def relaxation_gap(self) -> float:
+        """``(cost - relaxed_cost) / relaxed_cost``: how far the rounded path
+        may be from the best through these regions (0: optimal)."""
+        if not (math.isfinite(self.cost) and math.isfinite(self.relaxed_cost)
+                and self.relaxed_cost > 0):
+            return math.nan
+        return (self.cost - self.relaxed_cost) / self.relaxed_cost
 
     @property
     def length(self) -> float:
@@ -170,8 +187,13 @@ def corridor_of_regions(regions, start, goal, w_phi: float = 0.2, hops: int = 0)
     return keep, [(index[i], index[j]) for i, j in edges if i in index and j in index]
 
 
+#: The region graphs `gcs_path` can solve on.
+GRAPHS = ("corridor", "all")
+
+
 def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
-             w_phi: float = 0.2, time_weight: float = 1.0) -> GcsPath:
+             w_phi: float = 0.2, time_weight: float = 1.0, graph: str = "corridor",
+             relaxation_gap: bool = True) -> GcsPath:
     """A shortest collision-free polyline through the regions by GCS.
 
     Parameters
@@ -185,6 +207,12 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
         Weight (m/rad) of the yaw in the path length.
     time_weight : float
         Weight of the total time.
+    graph : {"corridor", "all"}
+        The regions GCS sees: ``corridor`` the shortest chain of intersecting
+        regions and its neighbours (`corridor_of_regions`), ``all`` every
+        region (the whole graph; convex relaxation and rounding over it).
+    relaxation_gap : bool
+        Also solve the convex relaxation alone, for `GcsPath.relaxation_gap`.
 
     Raises
     ------
@@ -198,8 +226,13 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
     start = _check_pose("start", start, regions)
     goal = _check_pose("goal", goal, regions)
     check_separation(start, goal)
+    if graph not in GRAPHS:
+        raise ScenarioError(f"graph: must be one of {', '.join(GRAPHS)}, got {graph!r}")
     t0 = time.process_time()
     keep, edges = corridor_of_regions(regions, start, goal, w_phi)
+    if keep and graph == "all":
+        keep = list(range(len(regions)))
+        edges = region_graph(regions)
     if not keep:
         raise NoPathError(f"no collision-free path from ({start[0]:g}, {start[1]:g}, "
                           f"{start[2]:g}) to ({goal[0]:g}, {goal[1]:g}, {goal[2]:g}): the "
@@ -220,6 +253,12 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
     options.max_rounded_paths = 10
     options.preprocessing = True
     traj, result = gcs.SolvePath(src, dst, options)
+    relaxed = math.nan
+    if relaxation_gap and result.is_success():
+        options.max_rounded_paths = 0
+        _, relaxation = gcs.SolvePath(src, dst, options)
+        if relaxation.is_success():
+            relaxed = float(relaxation.get_optimal_cost())
     seconds = time.process_time() - t0
     if not result.is_success():
         raise NoPathError(f"no collision-free path from ({start[0]:g}, {start[1]:g}, "
@@ -241,7 +280,8 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
     V = np.array(verts)
     owners = [int(np.argmax(in_regions([r], 0.5 * (V[k] + V[k + 1])[None])[0]
                             for r in regions)) for k in range(len(V) - 1)]
-    return GcsPath(V, np.array(durs), owners, seconds)
+    return GcsPath(V, np.array(durs), owners, seconds, graph_regions=len(regions),
+                   cost=float(result.get_optimal_cost()), relaxed_cost=relaxed)
 
 
 def segment_regions(regions, vertices, tol: float = 1e-6) -> list:
