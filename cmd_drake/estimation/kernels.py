@@ -179,105 +179,80 @@ def _all_finite(a, i0, i1):
 
 
 @njit(cache=True)
-def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
-    """One filter step on the state ``s`` (`EkfCore.layout`, updated in
-    place) for the readings ``meas`` (encoders n, gyro 3, accelerometer 3, as
-    in `measurement_layout`) taken at ``t``, the encoders' time stamp
-    ``t_encoder`` and the torques ``tau`` in effect when they were taken
-    (``has_tau`` False: no acceleration compensation this step).  Returns 1,
-    0 or -1 as `EkfCore.step`; every rule is that of `EkfCore.reference_step`.
-    ``kc``: `EkfCore.kernel_constants`; ``W`` the wheel matrix (n x 3);
-    ``pack``: the model (`CmdModel.kernel_pack`)."""
-    n = W.shape[0]
-    o_th = 14
-    o_tau = o_th + n
-    o_bk = o_tau + n
-    o_cal = o_bk + 14
-    o_P = o_cal + 23
-    # the calibration: u = T_g m_g
+def _corrected_gyro(s, o_cal, m0, m1, m2):
+    """The filter's input ``u = T_g m_g`` (the calibration in ``s[o_cal:]``)."""
     g00, g01, g02 = s[o_cal], s[o_cal + 1], s[o_cal + 2]
     g10, g11, g12 = s[o_cal + 3], s[o_cal + 4], s[o_cal + 5]
     g20, g21, g22 = s[o_cal + 6], s[o_cal + 7], s[o_cal + 8]
-    m0, m1, m2 = meas[n], meas[n + 1], meas[n + 2]
     p_ = g00 * m0 + g01 * m1 + g02 * m2
     q_ = g10 * m0 + g11 * m1 + g12 * m2
     r_ = g20 * m0 + g21 * m1 + g22 * m2
-    if not (math.isfinite(t) and math.isfinite(p_) and math.isfinite(q_)
-            and math.isfinite(r_)):
-        s[13] += 1
-        return -1
-    enc_ok = _all_finite(meas, 0, n)
-    t_enc = t_encoder
-    th, vx, vy, b_p, b_q = s[0], s[1], s[2], s[3], s[4]
-    xp, yp, phi = s[5], s[6], s[7]
-    t_prev, init, steps, rejected = s[10], s[11], s[12], s[13]
-    if init == 0:
-        if enc_ok:
-            for i in range(n):
-                s[o_th + i] = meas[i]
-            s[o_bk] = t_enc
-        else:
-            s[13] += 1
-        s[10] = t
-        s[11] = 1.0
-        return 0
-    dt = t - t_prev
-    if not dt > 0:
-        return 0
-    t_enc_prev, skip_enc, skip_acc = s[o_bk], s[o_bk + 1], s[o_bk + 2]
-    m_th, m_q, v_th, resets = s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6]
-    ap0, ap1, ap2, gated = s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10]
-    acc_gated, hold, persist = s[o_bk + 11], s[o_bk + 12], s[o_bk + 13]
-    use_enc = False
-    if not enc_ok:
-        rejected += 1
-        skip_enc += 1
-    elif t_enc > t_enc_prev:                 # new encoder data
-        if t_enc_prev == t_prev:
-            use_enc = True
-        else:                                # after a gap: re-synchronise
-            for i in range(n):
-                s[o_th + i] = meas[i]
-            t_enc_prev = t_enc
-            skip_enc += 1
-    else:                                    # no new data (a dropout)
-        skip_enc += 1
-    a_x, a_y, a_z = meas[n + 3], meas[n + 4], meas[n + 5]
-    use_acc = math.isfinite(a_x) and math.isfinite(a_y) and math.isfinite(a_z)
-    if not use_acc:
-        rejected += 1
-    else:                                    # a = T_a (m_a - b_a)
-        c0 = a_x - s[o_cal + 18]
-        c1 = a_y - s[o_cal + 19]
-        c2 = a_z - s[o_cal + 20]
-        a_x = s[o_cal + 9] * c0 + s[o_cal + 10] * c1 + s[o_cal + 11] * c2
-        a_y = s[o_cal + 12] * c0 + s[o_cal + 13] * c1 + s[o_cal + 14] * c2
-        a_z = s[o_cal + 15] * c0 + s[o_cal + 16] * c1 + s[o_cal + 17] * c2
-        if kc[K_REJECT] != 0:
-            if ap0 == a_x and ap1 == a_y and ap2 == a_z:
-                use_acc = False              # a stuck sensor: no new data
-            else:
-                ap0, ap1, ap2 = a_x, a_y, a_z
-    b_r = s[o_cal + 21]
-    period = kc[K_PERIOD]
-    # the step of F, Q and H: the nominal period unless this step is a gap
-    dt_c = period if abs(dt - period) <= 1e-9 * period else dt
-    if use_acc and has_tau and kc[K_COMPENSATE] != 0:
-        tp = th + dt * (p_ - b_p)
-        sn, cs = math.sin(tp), math.cos(tp)
-        k_w = s[o_cal + 22]
-        fx, fy, fz = specific_force(pack, tau, tp, k_w * vx, k_w * vy,
-                                    sn * (q_ - b_q) + cs * (r_ - b_r),
-                                    p_ - b_p, kc[K_MOUNT], kc[K_MOUNT + 1], kc[K_MOUNT + 2],
-                                    0.0)
-        a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
-    P = s[o_P:o_P + 25].reshape((5, 5))       # a view: updated in place
+    return p_, q_, r_
 
-    # -- predict: x- = f(x, u), P- = F P F^T + Q
-    q_scale = dt_c / period
+
+@njit(cache=True)
+def _encoder_use(s, meas, o_th, n, enc_ok, t_enc, t_enc_prev, t_prev):
+    """Whether this step uses the encoders' rows: finite angles newer than
+    the previous ones (``t_enc > t_enc_prev``) that follow the previous step
+    without a gap; the first new angles after a gap only re-synchronise the
+    previous angles (in ``s``).  Returns ``(use, t_enc_prev, skipped)``."""
+    if not enc_ok:
+        return False, t_enc_prev, 1.0
+    if t_enc > t_enc_prev:                   # new encoder data
+        if t_enc_prev == t_prev:
+            return True, t_enc_prev, 0.0
+        for i in range(n):                   # after a gap: re-synchronise
+            s[o_th + i] = meas[i]
+        return False, t_enc, 1.0
+    return False, t_enc_prev, 1.0            # no new data (a dropout)
+
+
+@njit(cache=True)
+def _corrected_accel(s, o_cal, a_x, a_y, a_z):
+    """The accelerometer's reading corrected, ``a = T_a (m_a - b_a)``."""
+    c0 = a_x - s[o_cal + 18]
+    c1 = a_y - s[o_cal + 19]
+    c2 = a_z - s[o_cal + 20]
+    a_x = s[o_cal + 9] * c0 + s[o_cal + 10] * c1 + s[o_cal + 11] * c2
+    a_y = s[o_cal + 12] * c0 + s[o_cal + 13] * c1 + s[o_cal + 14] * c2
+    a_z = s[o_cal + 15] * c0 + s[o_cal + 16] * c1 + s[o_cal + 17] * c2
+    return a_x, a_y, a_z
+
+
+@njit(cache=True)
+def _product(A, B, transpose_b, out):
+    """``out = A B`` (``A B^T`` when ``transpose_b``), each entry summed left to right."""
+    for i in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            acc = 0.0
+            for k in range(A.shape[1]):
+                acc += A[i, k] * (B[j, k] if transpose_b else B[k, j])
+            out[i, j] = acc
+
+
+@njit(cache=True)
+def body_specific_force(pack, tau, kc, dt, th, vx, vy, pp, qq, rr, k_w):
+    """The specific force the accelerometer senses besides gravity, predicted
+    by the model (3.2.36) under the torques ``tau`` at the estimate: ``theta_p``
+    propagated by ``dt`` with the bias-corrected gyro rates ``(pp, qq, rr)``,
+    the velocity as ``k_w (vx, vy)`` (the model's coordinates,
+    `cmd_drake.estimation.ekf`), at the mounting point ``kc[K_MOUNT:]``."""
+    tp = th + dt * pp
+    sn, cs = math.sin(tp), math.cos(tp)
+    return specific_force(pack, tau, tp, k_w * vx, k_w * vy, sn * qq + cs * rr, pp,
+                          kc[K_MOUNT], kc[K_MOUNT + 1], kc[K_MOUNT + 2], 0.0)
+
+
+@njit(cache=True)
+def predict_covariance(P, kc, dt, dt_c, th, vx, vy, qq, rr):
+    """The prediction of the velocity and the covariance (4.6), ``P`` in
+    place: ``P- = F P F^T + Q dt_c / T`` and, with the inertial velocity
+    model (``kc[K_INERTIAL]``), ``(vx, vy)`` rotated by ``-dt dphi``; ``qq, rr``
+    are the bias-corrected gyro rates about p_y and p_z, ``dt_c`` the step of
+    F and Q.  Returns the predicted ``(vx, vy)``."""
+    q_scale = dt_c / kc[K_PERIOD]
     if kc[K_INERTIAL] != 0:
         sn, cs = math.sin(th), math.cos(th)
-        qq, rr = q_ - b_q, r_ - b_r
         d = dt * (sn * qq + cs * rr)
         sd, cd = math.sin(d), math.cos(d)
         dvx_dd = -sd * vx + cd * vy
@@ -293,159 +268,164 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
         F[1, 0], F[1, 4] = dvx_dd * dd_dth, dvx_dd * dd_dbq
         F[2, 0], F[2, 4] = dvy_dd * dd_dth, dvy_dd * dd_dbq
         FP = np.zeros((5, 5))
-        for i in range(5):
-            for j in range(5):
-                acc = 0.0
-                for k in range(5):
-                    acc += F[i, k] * P[k, j]
-                FP[i, j] = acc
-        for i in range(5):
-            for j in range(5):
-                acc = 0.0
-                for k in range(5):
-                    acc += FP[i, k] * F[j, k]
-                P[i, j] = acc
-        for i in range(5):
-            P[i, i] += kc[K_Q + i] * q_scale
+        _product(F, P, False, FP)
+        _product(FP, F, True, P)
     else:   # the author's f: F = I with F[0, 3] = -dt
         for j in range(5):
             P[0, j] -= dt * P[3, j]
         for i in range(5):
             P[i, 0] -= dt * P[i, 3]
-        for i in range(5):
-            P[i, i] += kc[K_Q + i] * q_scale
-    th += dt * (p_ - b_p)
+    for i in range(5):
+        P[i, i] += kc[K_Q + i] * q_scale
+    return vx, vy
 
-    # -- measurement model at x-
-    nz = n + 3
-    sn, cs = math.sin(th), math.cos(th)
-    qq, rr = q_ - b_q, r_ - b_r
-    dphi = sn * qq + cs * rr
-    omega_by = cs * qq - sn * rr
-    dthp = p_ - b_p
-    y = np.zeros(nz)
-    H = np.zeros((nz, 5))
-    R = np.empty(nz)
-    r_enc = kc[K_RENC]
+
+@njit(cache=True)
+def encoder_rows(y, H, meas, s, o_th, W, dt, dt_w, dt_c, dthp, vx, vy, dphi, omega_by, sn):
+    """The encoders' rows of the residual ``y`` and of ``H`` at the
+    prediction (`cmd_drake.estimation.ekf_model`: ``h_i = theta_prev_i + dt
+    (W_i (vx, vy, dphi) - dtheta_p)`` with ``dt_w W``, ``dt_w = dt_c k_w``).
+    Returns the largest residual's magnitude."""
+    c0 = dt * dthp
     ye_max = 0.0
-    if use_enc:
-        c0 = dt * dthp
-        dt_w = dt_c * s[o_cal + 22]          # k_w: the fitted wheel radius's scale of W
-        for i in range(n):
-            w0, w1, w2 = dt_w * W[i, 0], dt_w * W[i, 1], dt_w * W[i, 2]
-            ye = (meas[i] - s[o_th + i]) - (w0 * vx + w1 * vy + w2 * dphi) + c0
-            y[i] = ye
-            if abs(ye) > ye_max:
-                ye_max = abs(ye)
-            H[i, 0] = w2 * omega_by
-            H[i, 1] = w0
-            H[i, 2] = w1
-            H[i, 3] = dt_c
-            H[i, 4] = w2 * -sn
-    for i in range(n):
-        R[i] = r_enc
-    ayz = math.hypot(a_y, a_z) if use_acc else 0.0
-    trust = 1.0
-    r_acc = kc[K_RACC]
-    if ayz > 0:
-        y[n] = a_y / ayz - sn
-        y[n + 1] = a_z / ayz - cs
-        dev = abs(math.sqrt(a_x * a_x + ayz * ayz) - kc[K_G])
-        trust = 1.0 + math.exp(min(kc[K_KA] * dev, 700.0))
-        r_acc = r_acc * trust
-        H[n, 0] = cs
-        H[n + 1, 0] = -sn
-        if kc[K_ACC_GATE] > 0:
-            # chi-square gate of the two rows (`EkfCore.reference_step`)
-            y0, y1 = y[n], y[n + 1]
-            hy = cs * y0 - sn * y1
-            p00 = P[0, 0]
-            nis = (y0 * y0 + y1 * y1 - p00 * hy * hy / (r_acc + p00)) / r_acc
-            if nis > kc[K_ACC_GATE]:
-                y[n] = 0.0
-                y[n + 1] = 0.0
-                H[n, 0] = 0.0
-                H[n + 1, 0] = 0.0
-                r_acc = kc[K_RACC]
-                acc_gated += 1
-                hold = t + kc[K_HOLDOFF]
-                m_th = 0.0
-    else:   # no (usable) pitch information in this reading: drop the rows
-        skip_acc += 1
-    if kc[K_DETECT] != 0:
-        # the bias-step detector (`EkfCore._detect_bias_fault`)
-        a = kc[K_ALPHA]
-        held = t < hold
-        if ayz > 0 and not held:
-            e_th = (a_y * cs - a_z * sn) / ayz
-            d = (2.0 / trust) * (e_th - m_th)
-            m_th += a * d
-            v_th += a * (d * (e_th - m_th) - v_th)
-        m_q += a * (-omega_by - m_q)
-        if not held and abs(m_th) > kc[K_THR_TH] and m_th * m_th > kc[K_K2] * v_th \
-                and P[3, 3] < kc[K_ARMED_VAR]:
-            persist += dt
-            if persist >= kc[K_PERSIST]:
-                P[3, 3] += kc[K_RESET_VAR]
-                P[0, 0] += 4.0 * m_th * m_th
-                resets += 1
-                m_th = 0.0
-                persist = 0.0
-        elif held or abs(m_th) < 0.5 * kc[K_THR_TH]:
-            persist = 0.0                    # hysteresis: a flicker is no break
-        if abs(m_q) > kc[K_THR_Q] and P[4, 4] < kc[K_ARMED_VAR]:
-            P[4, 4] += kc[K_RESET_VAR]
-            resets += 1
-            m_q = 0.0
-    R[n] = r_acc
-    R[n + 1] = r_acc
-    R[n + 2] = kc[K_RPSEUDO]
-    y[n + 2] = -omega_by
-    H[n + 2, 0] = -sn * qq - cs * rr
-    H[n + 2, 4] = -cs
+    for i in range(W.shape[0]):
+        w0, w1, w2 = dt_w * W[i, 0], dt_w * W[i, 1], dt_w * W[i, 2]
+        ye = (meas[i] - s[o_th + i]) - (w0 * vx + w1 * vy + w2 * dphi) + c0
+        y[i] = ye
+        if abs(ye) > ye_max:
+            ye_max = abs(ye)
+        H[i, 0] = w2 * omega_by
+        H[i, 1] = w0
+        H[i, 2] = w1
+        H[i, 3] = dt_c
+        H[i, 4] = w2 * -sn
+    return ye_max
 
-    # -- update: S = H P H^T + R, K^T = S^-1 H P, x += K y, P -= K H P
-    HP = np.zeros((nz, 5))
-    for i in range(nz):
-        for j in range(5):
-            acc = 0.0
-            for k in range(5):
-                acc += H[i, k] * P[k, j]
-            HP[i, j] = acc
-    S = np.zeros((nz, nz))
-    for i in range(nz):
-        for j in range(nz):
-            acc = 0.0
-            for k in range(5):
-                acc += HP[i, k] * H[j, k]
-            S[i, j] = acc
-        S[i, i] += R[i]
-    gate2 = kc[K_GATE2]
-    if use_enc and gate2 > 0 and ye_max * ye_max > kc[K_GATEFLOOR]:
-        # innovation gate: an encoder row more than encoder_gate_sigmas off
-        out = np.zeros(n, dtype=np.bool_)
-        for i in range(n):
-            out[i] = y[i] * y[i] > gate2 * S[i, i]
-        for i in range(n):
-            if out[i]:
-                for j in range(5):
-                    HP[i, j] = 0.0
-                for j in range(nz):
-                    S[i, j] = 0.0
-                    S[j, i] = 0.0
-                S[i, i] = R[i]
-                y[i] = 0.0
-                gated += 1
-    # Cholesky S = L L^T, then K^T = S^-1 HP
-    L = np.zeros((nz, nz))
-    ok = True
+
+@njit(cache=True)
+def accelerometer_rows(y, H, P, kc, n, a_x, a_y, a_z, ayz, sn, cs):
+    """The accelerometer's two gravity-direction rows of ``y`` and ``H``
+    (rows ``n``, ``n + 1``; ``ayz = |(a_y, a_z)| > 0``), its noise scaled by
+    the trust ``1 + exp(K_a | ||a|| - g |)``, and the chi-square gate of the
+    two rows (``kc[K_ACC_GATE] > 0``: ``S_a = P00 h h^T + r_acc I`` with ``h =
+    (cs, -sn)``, ``|h| = 1``, so ``y^T S_a^-1 y = (|y|^2 - P00 (h.y)^2 / (r_acc
+    + P00)) / r_acc``; an outlier's rows are zeroed).  Returns ``(r_acc,
+    trust, gated)``."""
+    y[n] = a_y / ayz - sn
+    y[n + 1] = a_z / ayz - cs
+    dev = abs(math.sqrt(a_x * a_x + ayz * ayz) - kc[K_G])
+    trust = 1.0 + math.exp(min(kc[K_KA] * dev, 700.0))
+    r_acc = kc[K_RACC] * trust
+    H[n, 0] = cs
+    H[n + 1, 0] = -sn
+    gated = False
+    if kc[K_ACC_GATE] > 0:
+        y0, y1 = y[n], y[n + 1]
+        hy = cs * y0 - sn * y1
+        p00 = P[0, 0]
+        nis = (y0 * y0 + y1 * y1 - p00 * hy * hy / (r_acc + p00)) / r_acc
+        if nis > kc[K_ACC_GATE]:
+            y[n] = 0.0
+            y[n + 1] = 0.0
+            H[n, 0] = 0.0
+            H[n + 1, 0] = 0.0
+            r_acc = kc[K_RACC]
+            gated = True
+    return r_acc, trust, gated
+
+
+@njit(cache=True)
+def detect_bias_step(P, kc, held, e_th, has_e_th, weight, e_q, m_th, m_q, v_th, resets,
+                     persist, dt):
+    """Bias-step detection and covariance reset (an addition to the thesis),
+    ``P`` in place; returns ``(m_th, m_q, v_th, resets, persist)``.
+
+    With the default Q the bias estimates are nearly frozen (``Q_b`` is the
+    gyro's slow random walk) and the pitch follows the gyro (the
+    accelerometer's gain is ~1e-4 per step), so a gyro bias *step* would be
+    learnt over tens of seconds while the pitch estimate drifts with it.  A
+    step shows as a persistent residual: the pitch residual ``e_th`` of the
+    (compensated) accelerometer ``sin(theta_a - theta_p-)`` (when
+    ``has_e_th``) and the zero-rate pseudo-measurement's ``e_q = -omega_by``,
+    each low-passed with ``residual_time_constant_s`` (``m_th``, ``m_q``; the
+    accelerometer's weighted by ``weight``, its trust ``2 / (1 + exp(K | ||a||
+    - g |))``, so vibration and hard accelerations count less).  The pitch
+    residual must also stand out of its own noise: its low-passed mean must
+    exceed `cmd_drake.estimation.ekf.DETECTION_SIGMAS` standard deviations of
+    such a mean, estimated from the residual's running variance ``v_th``
+    (vibration raises the variance, a bias step only the mean).  When one
+    passes its threshold while its bias is "known" (variance below 1 % of
+    ``bias_reset_std^2``: not during the initial convergence from P_0, nor
+    right after a reset), the filter re-opens ``P`` for that bias
+    (``bias_reset_std^2``) and, for b_p, the pitch (twice the residual,
+    squared): the bias is re-learnt as from an unknown start.  The pitch test
+    must have held for ``bias_step_persistence_s`` first (``persist``, the
+    time it has held, restarted only when ``|m_th|`` falls below half the
+    threshold: a push's residual passes, a step's stays), and is suspended
+    while ``held`` (a gated accelerometer reading within the last
+    ``accelerometer_gate_holdoff_s``: the low-pass takes no input and
+    ``persist`` restarts).  Nominal runs never reach the thresholds (the tests
+    check that no reset happens there).
+    """
+    a = kc[K_ALPHA]
+    if has_e_th and not held:
+        d = weight * (e_th - m_th)
+        m_th += a * d
+        v_th += a * (d * (e_th - m_th) - v_th)
+    m_q += a * (e_q - m_q)
+    if not held and abs(m_th) > kc[K_THR_TH] and m_th * m_th > kc[K_K2] * v_th \
+            and P[3, 3] < kc[K_ARMED_VAR]:
+        persist += dt
+        if persist >= kc[K_PERSIST]:
+            P[3, 3] += kc[K_RESET_VAR]
+            P[0, 0] += 4.0 * m_th * m_th
+            resets += 1
+            m_th = 0.0
+            persist = 0.0
+    elif held or abs(m_th) < 0.5 * kc[K_THR_TH]:
+        persist = 0.0                        # hysteresis: a flicker is no break
+    if abs(m_q) > kc[K_THR_Q] and P[4, 4] < kc[K_ARMED_VAR]:
+        P[4, 4] += kc[K_RESET_VAR]
+        resets += 1
+        m_q = 0.0
+    return m_th, m_q, v_th, resets, persist
+
+
+@njit(cache=True)
+def gate_encoder_rows(HP, S, R, y, n, gate2):
+    """The innovation gate: an encoder row whose residual is more than
+    ``sqrt(gate2)`` standard deviations of its innovation off is an outlier
+    (a stuck encoder, or its jump when it comes free): its rows of ``HP`` and
+    ``y`` and its row and column of ``S`` are cleared (``S_ii = R_i``).
+    Returns how many rows were gated."""
+    nz = S.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        out[i] = y[i] * y[i] > gate2 * S[i, i]
+    gated = 0
+    for i in range(n):
+        if out[i]:
+            for j in range(5):
+                HP[i, j] = 0.0
+            for j in range(nz):
+                S[i, j] = 0.0
+                S[j, i] = 0.0
+            S[i, i] = R[i]
+            y[i] = 0.0
+            gated += 1
+    return gated
+
+
+@njit(cache=True)
+def cholesky(S, L):
+    """``S = L L^T`` into ``L`` (lower); False when ``S`` is not positive definite."""
+    nz = S.shape[0]
     for j in range(nz):
         acc = S[j, j]
         for k in range(j):
             acc -= L[j, k] * L[j, k]
         if not acc > 0:
-            ok = False
-            break
+            return False
         ljj = math.sqrt(acc)
         L[j, j] = ljj
         for i in range(j + 1, nz):
@@ -453,13 +433,14 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
             for k in range(j):
                 acc -= L[i, k] * L[j, k]
             L[i, j] = acc / ljj
-    s[o_bk], s[o_bk + 1], s[o_bk + 2] = t_enc_prev, skip_enc, skip_acc
-    s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6] = m_th, m_q, v_th, resets
-    s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10] = ap0, ap1, ap2, gated
-    s[o_bk + 11], s[o_bk + 12], s[o_bk + 13] = acc_gated, hold, persist
-    if not ok:                               # not positive definite: skip the update
-        s[13] = rejected + 1
-        return -1
+    return True
+
+
+@njit(cache=True)
+def kalman_update(P, HP, L, y):
+    """The update with ``S = L L^T``: ``K^T = S^-1 H P`` (two triangular
+    solves), ``P -= K H P`` in place, then symmetrised; returns ``dx = K y``."""
+    nz = HP.shape[0]
     Kt = HP.copy()                           # solved in place, column by column
     for c in range(5):
         for i in range(nz):
@@ -489,15 +470,14 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
             v = (P[i, j] + P[j, i]) * 0.5
             P[i, j] = v
             P[j, i] = v
-    th += dx[0]
-    vx += dx[1]
-    vy += dx[2]
-    b_p += dx[3]
-    b_q += dx[4]
+    return dx
 
-    # -- dead reckoning of the pose with the posterior (4.6)
-    sn, cs = math.sin(th), math.cos(th)
-    dphi = sn * (q_ - b_q) + cs * rr
+
+@njit(cache=True)
+def dead_reckoning(xp, yp, phi, vx, vy, dphi, dt):
+    """The pose by dead reckoning (4.6, `cmd_drake.estimation.ekf`): ``(x,
+    y, phi)`` after ``dt`` at the body velocity ``(vx, vy)`` held, ``phi``
+    moving by ``dphi dt``."""
     d = dphi * dt
     if abs(d) > 1e-4:
         sd, cd = math.sin(d) / d, (1.0 - math.cos(d)) / d
@@ -507,10 +487,152 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
     bx = dt * (sd * vx - cd * vy)
     by = dt * (cd * vx + sd * vy)
     cp, sp = math.cos(phi), math.sin(phi)
+    return xp + (cp * bx - sp * by), yp + (sp * bx + cp * by), phi + d
+
+
+@njit(cache=True)
+def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
+    """One filter step on the state ``s`` (`EkfCore.layout`, updated in
+    place) for the readings ``meas`` (encoders n, gyro 3, accelerometer 3, as
+    in `measurement_layout`) taken at ``t``, the encoders' time stamp
+    ``t_encoder`` and the torques ``tau`` in effect when they were taken
+    (``has_tau`` False: no acceleration compensation this step).  Returns 1,
+    0 or -1 as `EkfCore.step`, whose docstring gives the rules.
+    ``kc``: `EkfCore.kernel_constants`; ``W`` the wheel matrix (n x 3);
+    ``pack``: the model (`CmdModel.kernel_pack`)."""
+    n = W.shape[0]
+    o_th = 14
+    o_bk = o_th + 2 * n
+    o_cal = o_bk + 14
+    o_P = o_cal + 23
+    p_, q_, r_ = _corrected_gyro(s, o_cal, meas[n], meas[n + 1], meas[n + 2])
+    if not (math.isfinite(t) and math.isfinite(p_) and math.isfinite(q_)
+            and math.isfinite(r_)):
+        s[13] += 1
+        return -1
+    enc_ok = _all_finite(meas, 0, n)
+    t_enc = t_encoder
+    th, vx, vy, b_p, b_q = s[0], s[1], s[2], s[3], s[4]
+    t_prev, init, steps, rejected = s[10], s[11], s[12], s[13]
+    if init == 0:
+        if enc_ok:
+            for i in range(n):
+                s[o_th + i] = meas[i]
+            s[o_bk] = t_enc
+        else:
+            s[13] += 1
+        s[10] = t
+        s[11] = 1.0
+        return 0
+    dt = t - t_prev
+    if not dt > 0:
+        return 0
+    t_enc_prev, skip_enc, skip_acc = s[o_bk], s[o_bk + 1], s[o_bk + 2]
+    m_th, m_q, v_th, resets = s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6]
+    ap0, ap1, ap2, gated = s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10]
+    acc_gated, hold, persist = s[o_bk + 11], s[o_bk + 12], s[o_bk + 13]
+    # -- which measurement groups this step uses
+    if not enc_ok:
+        rejected += 1
+    use_enc, t_enc_prev, skipped = _encoder_use(s, meas, o_th, n, enc_ok, t_enc, t_enc_prev,
+                                                t_prev)
+    skip_enc += skipped
+    a_x, a_y, a_z = meas[n + 3], meas[n + 4], meas[n + 5]
+    use_acc = math.isfinite(a_x) and math.isfinite(a_y) and math.isfinite(a_z)
+    if not use_acc:
+        rejected += 1
+    else:
+        a_x, a_y, a_z = _corrected_accel(s, o_cal, a_x, a_y, a_z)
+        if kc[K_REJECT] != 0:
+            if ap0 == a_x and ap1 == a_y and ap2 == a_z:
+                use_acc = False              # a stuck sensor: no new data
+            else:
+                ap0, ap1, ap2 = a_x, a_y, a_z
+    b_r, k_w = s[o_cal + 21], s[o_cal + 22]
+    period = kc[K_PERIOD]
+    # the step of F, Q and H: the nominal period unless this step is a gap
+    dt_c = period if abs(dt - period) <= 1e-9 * period else dt
+    if use_acc and has_tau and kc[K_COMPENSATE] != 0:
+        fx, fy, fz = body_specific_force(pack, tau, kc, dt, th, vx, vy, p_ - b_p, q_ - b_q,
+                                         r_ - b_r, k_w)
+        a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
+    P = s[o_P:o_P + 25].reshape((5, 5))       # a view: updated in place
+
+    # -- predict: x- = f(x, u), P- = F P F^T + Q
+    qq, rr = q_ - b_q, r_ - b_r
+    vx, vy = predict_covariance(P, kc, dt, dt_c, th, vx, vy, qq, rr)
+    th += dt * (p_ - b_p)
+
+    # -- measurement model at x- (cmd_drake.estimation.ekf_model.h, H)
+    nz = n + 3
+    sn, cs = math.sin(th), math.cos(th)
+    dphi = sn * qq + cs * rr
+    omega_by = cs * qq - sn * rr
+    y = np.zeros(nz)
+    H = np.zeros((nz, 5))
+    R = np.empty(nz)
+    ye_max = 0.0
+    if use_enc:
+        ye_max = encoder_rows(y, H, meas, s, o_th, W, dt, dt_c * k_w, dt_c, p_ - b_p,
+                              vx, vy, dphi, omega_by, sn)
+    for i in range(n):
+        R[i] = kc[K_RENC]
+    ayz = math.hypot(a_y, a_z) if use_acc else 0.0
+    trust = 1.0
+    r_acc = kc[K_RACC]
+    if ayz > 0:
+        r_acc, trust, outlier = accelerometer_rows(y, H, P, kc, n, a_x, a_y, a_z, ayz, sn, cs)
+        if outlier:                          # skip the rows, hold the detector off
+            acc_gated += 1
+            hold = t + kc[K_HOLDOFF]
+            m_th = 0.0
+    else:   # no (usable) pitch information in this reading: drop the rows
+        skip_acc += 1
+    if kc[K_DETECT] != 0:
+        has_e_th = ayz > 0
+        e_th = (a_y * cs - a_z * sn) / ayz if has_e_th else 0.0
+        m_th, m_q, v_th, resets, persist = detect_bias_step(
+            P, kc, t < hold, e_th, has_e_th, 2.0 / trust, -omega_by, m_th, m_q, v_th, resets,
+            persist, dt)
+    R[n] = r_acc
+    R[n + 1] = r_acc
+    R[n + 2] = kc[K_RPSEUDO]
+    y[n + 2] = -omega_by
+    H[n + 2, 0] = -sn * qq - cs * rr
+    H[n + 2, 4] = -cs
+
+    # -- update: S = H P H^T + R, K^T = S^-1 H P, x += K y, P -= K H P
+    HP = np.zeros((nz, 5))
+    _product(H, P, False, HP)
+    S = np.zeros((nz, nz))
+    _product(HP, H, True, S)
+    for i in range(nz):
+        S[i, i] += R[i]
+    gate2 = kc[K_GATE2]
+    if use_enc and gate2 > 0 and ye_max * ye_max > kc[K_GATEFLOOR]:
+        # (S_ii >= r_encoder, so below gate * sqrt(r_encoder) no row can be gated)
+        gated += gate_encoder_rows(HP, S, R, y, n, gate2)
+    L = np.zeros((nz, nz))
+    ok = cholesky(S, L)
+    s[o_bk], s[o_bk + 1], s[o_bk + 2] = t_enc_prev, skip_enc, skip_acc
+    s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6] = m_th, m_q, v_th, resets
+    s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10] = ap0, ap1, ap2, gated
+    s[o_bk + 11], s[o_bk + 12], s[o_bk + 13] = acc_gated, hold, persist
+    if not ok:                               # not positive definite: skip the update
+        s[13] = rejected + 1
+        return -1
+    dx = kalman_update(P, HP, L, y)
+    th += dx[0]
+    vx += dx[1]
+    vy += dx[2]
+    b_p += dx[3]
+    b_q += dx[4]
+
+    # -- dead reckoning of the pose with the posterior (4.6)
+    sn, cs = math.sin(th), math.cos(th)
+    dphi = sn * (q_ - b_q) + cs * rr
     s[0], s[1], s[2], s[3], s[4] = th, vx, vy, b_p, b_q
-    s[5] = xp + (cp * bx - sp * by)
-    s[6] = yp + (sp * bx + cp * by)
-    s[7] = phi + d
+    s[5], s[6], s[7] = dead_reckoning(s[5], s[6], s[7], vx, vy, dphi, dt)
     s[8], s[9], s[10], s[11], s[12], s[13] = p_ - b_p, dphi, t, 1.0, steps + 1, rejected
     if use_enc:
         for i in range(n):
