@@ -6,7 +6,7 @@ Printed, never asserted:
 1. The filter's update per step (us): the compiled update the loop runs
    (`cmd_drake.estimation.kernels.ekf_update`; the sensors' exact
    calibration, the model's acceleration compensation, the inertial velocity
-   model, fault rules on) and the Python `EkfCore.reference_step`, on the
+   model, fault rules on) and the tests' Python oracle (tests/ekf_oracle.py), on the
    updates of a balance run replayed standalone, and the update timed inside
    the simulated loop.
 2. Simulated seconds per wall second (and per CPU second, steadier on a
@@ -61,16 +61,16 @@ def loop_rates(scenario, repeat):
 def recorded_readings(scenario):
     """What the filter's updates processed in a run (measurements, torque
     commands), the filter and its state at the first update: for a
-    standalone replay of the compiled update and of `EkfCore.reference_step`."""
+    standalone replay of the compiled update and of the Python oracle."""
     import cmd_drake.systems.ekf as system
     calls, first = [], []
     update = system._ekf_update
 
-    def spy(s, meas, tau, has_tau, kc, W, pack):
+    def spy(s, meas, tau, has_tau, t, period, kc, W, pack):
         if not first:
             first.append(s.copy())
         calls.append((meas.copy(), np.array(tau), bool(has_tau)))
-        return update(s, meas, tau, has_tau, kc, W, pack)
+        return update(s, meas, tau, has_tau, t, period, kc, W, pack)
 
     system._ekf_update = spy
     try:
@@ -85,10 +85,15 @@ def recorded_readings(scenario):
 
 def step_time_standalone(calls, ekf, s0, repeat):
     """Best mean wall time (us) per update of the compiled update
-    (`cmd_drake.estimation.kernels.ekf_update`) and of the Python
-    `EkfCore.reference_step`, replaying ``calls`` from the state ``s0``."""
+    (`cmd_drake.estimation.kernels.ekf_update`) and of the
+    Python oracle (tests/ekf_oracle.py), replaying ``calls`` from the state ``s0``."""
+    import sys
+
     from cmd_drake.estimation.kernels import ekf_update
+    sys.path.insert(0, str(BALANCE.parents[1]))      # the repository: tests/ekf_oracle.py
+    from tests.ekf_oracle import ReferenceEkf
     core = ekf.core
+    oracle = ReferenceEkf(core)
     n = core.n_w
     best = {"compiled": float("inf"), "reference": float("inf")}
     for _ in range(repeat):
@@ -104,8 +109,8 @@ def step_time_standalone(calls, ekf, s0, repeat):
             old = s[held].tolist() if has else None
             if has:
                 s[held] = tau
-            core.reference_step(s, float(meas[n + 6]), meas[:n], meas[n:n + 3],
-                                meas[n + 3:n + 6], old, float(meas[n + 7]))
+            oracle.step(s, float(meas[n + 6]), meas[:n], meas[n:n + 3],
+                        meas[n + 3:n + 6], old, float(meas[n + 7]))
         best["reference"] = min(best["reference"], (time.perf_counter() - t0) / len(calls))
     return {k: v * 1e6 for k, v in best.items()}
 
@@ -175,7 +180,7 @@ def main(argv=None):
     print(f"EKF update ({len(calls)} updates of a balance run replayed, loop configuration):")
     standalone = step_time_standalone(calls, filt, s0, args.repeat)
     print(f"  standalone, compiled       {standalone['compiled']:7.1f} us  "
-          f"(EkfCore.reference_step, Python: {standalone['reference']:.1f} us)")
+          f"(the Python oracle: {standalone['reference']:.1f} us)")
     inside = step_time_in_loop(ekf)
     print(f"  inside the simulated loop  {inside['step']:7.1f} us  "
           f"(the filter's whole event: {inside['event']:.1f} us; the sensors' sample: "

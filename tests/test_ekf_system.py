@@ -26,6 +26,7 @@ from cmd_drake.systems.ekf import CmdEkf
 from cmd_drake.systems.plant import CmdPlant
 from cmd_drake.systems.sensor_suite import SensorSuite, add_random_sources
 from cmd_drake.systems.sensors import AccelerometerParameters, EncoderParameters, GyroscopeParameters
+from tests.ekf_oracle import ReferenceEkf
 
 P = CmdParameters.prototype()
 DT = 1e-3
@@ -198,7 +199,7 @@ class TestFilterStep(unittest.TestCase):
                                             initial_covariance=1e-12, Q=[1e-20] * 5,
                                             velocity_model="body"))
             ests = []
-            for step in (core.step, core.reference_step):
+            for step in (core.step, ReferenceEkf(core).step):
                 s = core.initial_state([0.0, 0.0, phi0, 0.0, scale * vx, scale * vy, w, 0.0])
                 core.set_calibration(s, wheel_scale=k_w)
                 self.assertEqual(core.calibration(s)["wheel_scale"], k_w)
@@ -218,7 +219,7 @@ class TestFilterStep(unittest.TestCase):
         out = {}
         for k_w in (1.0, 1.0 / 1.2):
             core = EkfCore(P, EkfParameters())
-            for step in (core.step, core.reference_step):
+            for name, step in (("step", core.step), ("oracle", ReferenceEkf(core).step)):
                 s = core.initial_state([0.0, 0.0, 0.0, 0.05, 0.2, 0.1, 0.3, 0.0])
                 core.set_calibration(s, wheel_scale=k_w)
                 r = np.random.default_rng(2)
@@ -227,8 +228,8 @@ class TestFilterStep(unittest.TestCase):
                          np.array([0.0, 0.0, w]) + 1e-3 * r.standard_normal(3),
                          np.array([0.0, G * math.sin(0.05), G * math.cos(0.05)]),
                          tau=0.02 * np.ones(4))
-                out[k_w, step.__name__] = s[:5].copy()
-            np.testing.assert_allclose(out[k_w, "step"], out[k_w, "reference_step"], atol=1e-9)
+                out[k_w, name] = s[:5].copy()
+            np.testing.assert_allclose(out[k_w, "step"], out[k_w, "oracle"], atol=1e-9)
         self.assertGreater(np.abs(out[1.0, "step"] - out[1.0 / 1.2, "step"]).max(), 1e-3)
 
     def test_inertial_velocity_model_predicts_the_rotation(self):
@@ -259,12 +260,13 @@ class TestFilterStep(unittest.TestCase):
         J = np.column_stack([(predict(x5 + e, u) - predict(x5 - e, u)) / 2e-6
                              for e in 1e-6 * np.eye(5)])
         # no update either: every R huge, for the compiled step (its
-        # constants) and the Python reference step (its matrices)
-        core._Rm[np.diag_indices(core.n_z)] = 1e300
-        core._r_acc = 1e300
+        # constants) and the Python oracle (its matrices)
+        oracle = ReferenceEkf(core)
+        oracle._Rm[np.diag_indices(core.n_z)] = 1e300
+        oracle._r_acc = 1e300
         from cmd_drake.estimation import kernels as ek
         core._kc[[ek.K_RENC, ek.K_RACC, ek.K_RPSEUDO]] = 1e300
-        for step in (core.step, core.reference_step):
+        for step in (core.step, oracle.step):
             s1 = s.copy()
             step(s1, DT, np.zeros(4), u, np.array([0.0, 0.0, G]))
             np.testing.assert_allclose(core.covariance(s1), J @ P0 @ J.T, atol=1e-7)
@@ -306,7 +308,11 @@ class TestFilterStep(unittest.TestCase):
         s[3:5] = [b_p, b_q]                         # biases, removed from the rates
         s[0] = x[3] - DT * x[7]                     # theta_p one step before the sample
         u = np.array([x[7] + b_p, math.sin(x[3]) * x[6] + b_q, math.cos(x[3]) * x[6]])
-        comp = a - core._dynamic_acceleration(s, DT, u, tau)
+        from cmd_drake.estimation.kernels import body_specific_force
+        L = core.layout
+        comp = a - np.array(body_specific_force(
+            core._pack, tau, core._kc, DT, s[L.theta_p], s[L.vx], s[L.vy], u[0] - b_p,
+            u[1] - b_q, u[2] - s[L.b_r], s[L.k_w]))
         np.testing.assert_allclose(comp, G * np.array([0, math.sin(x[3]), math.cos(x[3])]),
                                    atol=1e-9)
 

@@ -163,18 +163,20 @@ class MotorKernelTest(unittest.TestCase):
 
 class EstimationKernelTest(unittest.TestCase):
     """The sensors' sample and the filter's step (`cmd_drake.estimation.kernels`)
-    against `SensorModels.sample` and `EkfCore.reference_step`."""
+    against `SensorModels.sample` and the Python oracle of the filter's step
+    (tests/ekf_oracle.py)."""
 
     def test_specific_force_is_the_function(self):
+        """The fused kernel is `specific_force` after `CmdModel.forward_dynamics`."""
         from cmd_drake.estimation import kernels as ek
-        from cmd_drake.estimation.sensor_kinematics import specific_force_function
+        from cmd_drake.estimation.sensor_kinematics import specific_force
         m = CmdModel()
-        f = specific_force_function(m, [0.01, -0.02, 0.1], 9.81)
+        r = [0.01, -0.02, 0.1]
         for _ in range(200):
             x, tau = RNG.normal(size=8), 0.1 * RNG.normal(size=4)
-            got = ek.specific_force(m.kernel_pack, tau, x[3], x[4], x[5], x[6], x[7], 0.01,
-                                    -0.02, 0.1, 9.81)
-            np.testing.assert_allclose(got, f(x, tau), rtol=1e-13, atol=1e-13)
+            got = ek.specific_force(m.kernel_pack, tau, x[3], x[4], x[5], x[6], x[7], *r, 9.81)
+            want = specific_force(x, m.forward_dynamics(x[:4], x[4:], tau), r, 9.81)
+            np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
 
     def test_sensor_sample_is_the_model(self):
         from cmd_drake.estimation import kernels as ek
@@ -228,13 +230,15 @@ class EstimationKernelTest(unittest.TestCase):
                               L.steps, L.rejected), (0, 4, 5, 7, 8, 9, 10, 11, 12, 13))
             self.assertEqual((L.gated, L.b_r), (book + 10, cal + 21))
 
-    def test_ekf_step_is_the_reference_step(self):
+    def test_ekf_step_is_the_oracle(self):
         """The readings a short closed loop with every fault type fed the
         filter, replayed through both steps from the same state, step by step."""
-        from cmd_drake.estimation.ekf import EkfCore
+        from tests.ekf_oracle import ReferenceEkf
         from tests.test_estimation_regression import CASES
         calls, first = [], []
-        reference = EkfCore.reference_step
+
+        def reference(core, s, *args):
+            return ReferenceEkf(core).step(s, *args)
 
         def spy(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None):
             if not first:
@@ -273,11 +277,12 @@ class EstimationKernelTest(unittest.TestCase):
         finally:
             system._ekf_update, system.CmdEkf._on_initialize = update, init
         core, s0 = first[0]
+        oracle = ReferenceEkf(core).step
         L = core.layout
         a, b = s0.copy(), s0.copy()
         codes = set()
         for t, te, gyro, acc, tau, t_enc in calls:
-            r = reference(core, a, t, te, gyro, acc, tau, t_enc)
+            r = oracle(a, t, te, gyro, acc, tau, t_enc)
             self.assertEqual(core.step(b, t, te, gyro, acc, tau, t_enc), r)
             codes.add(r)
             # a few ulp of the covariance's scale (P_0 = 100 for theta_p and

@@ -1,6 +1,6 @@
 """The EKF survives pushes (issue 11): the accelerometer's chi-square gate and
 the bias-step detector's persistence (`EkfParameters.accelerometer_gate_probability`,
-``bias_step_persistence_s``; `EkfCore._detect_bias_fault`).
+``bias_step_persistence_s``; `cmd_drake.estimation.kernels.detect_bias_step`).
 
 A push's unexplained specific force reads as tilt for as long as it lasts
 (0.1 s in the campaigns).  Before, the detector re-opened the pitch and the
@@ -84,11 +84,13 @@ class TransientTest(unittest.TestCase):
         self.assertEqual(core.diagnostics(s)[6], 1)
         self.assertAlmostEqual(s[0], th, delta=1e-6)
         self.assertEqual(s[core.layout.hold], t + 0.5)
+        from tests.ekf_oracle import ReferenceEkf
+        oracle = ReferenceEkf(core)
         ref = core.initial_state()
         for k in range(300):
-            core.reference_step(ref, k * 1e-3, np.zeros(4), np.zeros(3),
-                                np.array([0.0, 0.0, P.g]) + 0.01 * np.sin(k) * np.ones(3))
-        core.reference_step(ref, t, np.zeros(4), np.zeros(3), np.array([0.0, P.g, 0.0]))
+            oracle.step(ref, k * 1e-3, np.zeros(4), np.zeros(3),
+                        np.array([0.0, 0.0, P.g]) + 0.01 * np.sin(k) * np.ones(3))
+        oracle.step(ref, t, np.zeros(4), np.zeros(3), np.array([0.0, P.g, 0.0]))
         np.testing.assert_allclose(ref, s, rtol=0, atol=1e-12)
 
 

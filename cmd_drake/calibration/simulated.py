@@ -550,6 +550,34 @@ def _rotation_vector(R) -> np.ndarray:
     return Rotation.from_matrix(Q).as_rotvec()
 
 
+def _gyro_sensitivity(sensors, Dg, b0, b_rest, gyro, theta_enc, scale_p, rng, rate, turn_s,
+                      turn_axis_error_rad, turn_reversal, turn_mount_error_rad, rig_tilt):
+    """Procedure (e): the gyro's sensitivity matrix, column p from the swing
+    (q, r regressed on the encoders' angle like p), p_y and p_z from one known
+    turn each (two with ``turn_reversal``), integrated after removing the
+    standstill bias ``b_rest`` (4.5.2, Fig 4.18); the rig's tilt per axis into
+    ``rig_tilt`` (with the reversal)."""
+    Dg_fit = np.eye(3)
+    Dg_fit[0, 0] = scale_p
+    for i in (1, 2):
+        Dg_fit[i, 0] = _gyro_scale(gyro[:, i], theta_enc, 1.0 / rate)[0]
+    for k in (1, 2):
+        rig = _tilted_axis(k, float(turn_axis_error_rad), rng)   # the rig's axis, mount 1
+        mounts = [rig, _reversed(rig, k)] if turn_reversal else [rig]
+        cols = []
+        for axis in mounts:
+            axis = _placed(axis, float(turn_mount_error_rad), rng)
+            w = simulate_gyro_turn(Dg, b0, float(sensors.gyroscope.noise_std), axis, rng,
+                                   rate_hz=rate, duration_s=turn_s)
+            cols.append((w - b_rest).sum(axis=0) / rate / (2.0 * math.pi))
+        Dg_fit[:, k] = np.mean(cols, axis=0)
+        if turn_reversal:   # the rig's tilt against the body axis, from the two turns
+            tilt = 0.5 * (cols[0] - cols[1])
+            tilt[k] = 0.0
+            rig_tilt[k] = tilt
+    return Dg_fit
+
+
 def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
                            n_orientations: int = N_ORIENTATIONS,
                            samples_per_orientation: int = SAMPLES_PER_ORIENTATION,
@@ -651,28 +679,9 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
                                     rate_hz=rate, duration_s=standstill_s)
     b_rest = rest.mean(axis=0)
     if gyro_turns:
-        # (e) sensitivity columns: p from the swing (q, r regressed on the
-        # encoders' angle like p), p_y and p_z from one known turn each,
-        # integrated after removing the standstill bias (4.5.2, Fig 4.18)
-        Dg_fit = np.eye(3)
-        Dg_fit[0, 0] = scale_p
-        for i in (1, 2):
-            Dg_fit[i, 0] = _gyro_scale(gyro[:, i], theta_enc, 1.0 / rate)[0]
-        for k in (1, 2):
-            rig = _tilted_axis(k, float(turn_axis_error_rad), rng)   # the rig's axis, mount 1
-            mounts = [rig, _reversed(rig, k)] if turn_reversal else [rig]
-            cols = []
-            for axis in mounts:
-                axis = _placed(axis, float(turn_mount_error_rad), rng)
-                w = simulate_gyro_turn(Dg, b0, float(sensors.gyroscope.noise_std), axis, rng,
-                                       rate_hz=rate, duration_s=turn_s)
-                cols.append((w - b_rest).sum(axis=0) / rate / (2.0 * math.pi))
-            Dg_fit[:, k] = np.mean(cols, axis=0)
-            if turn_reversal:   # the rig's tilt against the body axis, from the two turns
-                tilt = 0.5 * (cols[0] - cols[1])
-                tilt[k] = 0.0
-                rig_tilt[k] = tilt
-        Tg = np.linalg.inv(Dg_fit)
+        Tg = np.linalg.inv(_gyro_sensitivity(
+            sensors, Dg, b0, b_rest, gyro, theta_enc, scale_p, rng, rate, turn_s,
+            turn_axis_error_rad, turn_reversal, turn_mount_error_rad, rig_tilt))
     # (d) after the swing: hanging at rest, theta_p = pi, f = (0, 0, -g)
     hang = simulate_accelerometer_hanging(Da, ba_true, float(sensors.accelerometer.noise_std), g,
                                           rng, rate_hz=rate, duration_s=hang_s)

@@ -356,7 +356,7 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
     ``ekf_rejected_readings`` (non-finite readings, never used),
     ``ekf_encoder_updates_skipped`` and ``ekf_accelerometer_updates_skipped``
     (no new data, a non-finite or an unusable reading: see `EkfCore.step`),
-    ``ekf_bias_resets`` (bias-step detections, `EkfCore._detect_bias_fault`),
+    ``ekf_bias_resets`` (bias-step detections, `cmd_drake.estimation.kernels.detect_bias_step`),
     ``ekf_encoder_rows_gated``, ``ekf_accelerometer_rows_gated``
     (accelerometer readings the chi-square gate skipped); and what this run drew and used:
     ``sensor_errors`` (`SensorErrors.summary`) and ``filter_calibration``

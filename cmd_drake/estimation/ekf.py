@@ -3,12 +3,10 @@
 `EkfCore` runs the filter on a flat state vector ``s`` (its map:
 `EkfCore.layout`), the discrete state of the Drake system that wraps it
 (`cmd_drake.systems.ekf.CmdEkf`); its parameters are `EkfParameters`
-(`cmd_drake.estimation.ekf_parameters`).  `EkfCore.reference_step` is the
-filter step below in Python and numpy, the readable definition (its body in
-`cmd_drake.estimation.ekf_reference`);
-`EkfCore.step` and the system run the same step compiled
-(`cmd_drake.estimation.kernels.ekf_step`, one call per sample, equal to the
-definition to rounding: tests/test_kernels.py).
+(`cmd_drake.estimation.ekf_parameters`).  `EkfCore.step` and the system run
+the filter step below compiled (`cmd_drake.estimation.kernels.ekf_step`, one
+call per sample, made of one named function per part of the step); the tests
+check it against a statement-by-statement Python oracle (tests/ekf_oracle.py).
 
 Filter
 ------
@@ -85,7 +83,7 @@ the run's summary, and none fires on the nominal scenarios):
 * a gyro bias step is detected from a persistent pitch (or zero-rate)
   residual -- the pitch test held for ``bias_step_persistence_s``, longer
   than a push -- and the bias covariance re-opened
-  (`EkfCore._detect_bias_fault`).
+  (`cmd_drake.estimation.kernels.detect_bias_step`).
 
 A sample with the same time stamp as the previous one is ignored.
 
@@ -107,7 +105,6 @@ import numpy as np
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.estimation.ekf_parameters import N_X, EkfParameters
-from cmd_drake.estimation.sensor_kinematics import specific_force_function
 from cmd_drake.layout import VectorLayout
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import finite_array
@@ -188,29 +185,10 @@ class EkfCore:
         self.Q = np.asarray(ekf.Q, dtype=float)
         self.g = float(ekf.g if ekf.g is not None else params.g)
         self.K_a = float(ekf.accelerometer_gain)
-        # preallocated work arrays
-        self._H = np.zeros((self.n_z, N_X))
-        self._y = np.zeros(self.n_z)
-        self._R = np.zeros(self.n_z)
-        self._R[:n] = ekf.r_encoder
-        self._R[n + 2] = ekf.r_pseudo
         self._r_acc = float(ekf.r_accelerometer)
-        self._v3 = np.zeros(3)
-        self._F = np.eye(N_X)
-        self._FT = self._F.T                     # a view: follows F
-        self._ye = self._y[:n]                   # views into the work arrays
-        self._H0 = self._H[:n, 0]
-        self._H4 = self._H[:n, 4]
-        self._Hn = self._H[:n]
-        self._Rm = np.diag(self._R)              # R as a matrix: S = H P H^T + R_m
-        self._Qm = np.zeros((N_X, N_X))
         self.inertial_velocity = ekf.velocity_model == "inertial"
-        self._dt = None
-        self._set_step(self.period)
         self.compensate = ekf.acceleration_compensation == "model"
-        self.r_acc_mount = np.asarray(ekf.accelerometer_position, dtype=float)
         self._r_mount = [float(v) for v in ekf.accelerometer_position]
-        self._x8 = [0.0] * 8
         self.detect = ekf.bias_fault_detection
         self.reject_repeated = ekf.reject_repeated_accelerometer
         self.gate2 = float(ekf.encoder_gate_sigmas) ** 2
@@ -229,31 +207,10 @@ class EkfCore:
         self._holdoff = float(ekf.accelerometer_gate_holdoff_s)
         self._persistence = float(ekf.bias_step_persistence_s)
         from cmd_drake.model.dynamics import CmdModel
-        if self.compensate:
-            self.model = CmdModel(params)
-            self._body_force = specific_force_function(self.model, self._r_mount, 0.0)
         # the compiled step's arguments (`step`, `cmd_drake.systems.ekf.CmdEkf`)
-        self._pack = (self.model if self.compensate else CmdModel(params)).kernel_pack
+        self._pack = CmdModel(params).kernel_pack
         self._kc = self.kernel_constants()
         self._no_tau = np.zeros(n)
-
-    def _set_step(self, dt, k_w=1.0):
-        """Cache the parts of F, Q and H that depend on dt (and the wheel-rate
-        scale ``k_w``) only."""
-        n = self.n_w
-        self._dt, self._k_w = dt, k_w
-        self._F[0, 3] = -dt
-        self._Q_step = self.Q * (dt / self.period)
-        self._Qm[np.diag_indices(N_X)] = self._Q_step
-        dt_w = dt * k_w
-        self._W_dt = dt_w * self.W
-        self._W_dt_rows = [tuple(row) for row in self._W_dt.tolist()]
-        self._Wphi_dt = dt_w * self.W[:, 2]
-        H = self._H
-        H[:n, 1] = dt_w * self.W[:, 0]
-        H[:n, 2] = dt_w * self.W[:, 1]
-        H[:n, 3] = dt
-        self._HT = H.T                           # a view: follows H
 
     # -- state ---------------------------------------------------------------
     def initial_state(self, initial_state=None) -> np.ndarray:
@@ -333,80 +290,8 @@ class EkfCore:
                 th += tau * dth
         return np.array([x, y, phi, th, vx, vy, dphi, dth])
 
-    def _dynamic_acceleration(self, s, dt, u, tau) -> np.ndarray:
-        """The specific force the accelerometer senses besides gravity,
-        predicted by the model (3.2.36) at the estimate with the commanded
-        torques: ``specific_force(x, dv, r, g=0)`` (`sensor_kinematics`),
-        ``dv = forward_dynamics(p, v, tau)``, with ``theta_p`` propagated to
-        the sample and the gyro's bias-corrected rates; ``(vx, vy)`` enter
-        as ``k_w (vx, vy)``, the model's coordinates (module docstring)."""
-        L = self.layout
-        b_p, b_q = s[L.b_p], s[L.b_q]
-        th = s[L.theta_p] + dt * (u[0] - b_p)
-        sn, cs = math.sin(th), math.cos(th)
-        dphi = sn * (u[1] - b_q) + cs * (u[2] - s[L.b_r])
-        k_w = s[L.k_w]
-        x8 = [0.0, 0.0, 0.0, th, k_w * s[L.vx], k_w * s[L.vy], dphi, u[0] - b_p]
-        return np.array(self._body_force(x8, tau))
-
     def covariance(self, s) -> np.ndarray:
         return s[self.layout.P].reshape(N_X, N_X)
-
-    def _detect_bias_fault(self, P, m_th, m_q, v_th, resets, e_th, weight, e_q, held,
-                           persist, dt):
-        """Bias-step detection and covariance reset (an addition to the thesis).
-
-        With the default Q the bias estimates are nearly frozen (``Q_b`` is
-        the gyro's slow random walk) and the pitch follows the gyro (the
-        accelerometer's gain is ~1e-4 per step), so a gyro bias *step* would
-        be learnt over tens of seconds while the pitch estimate drifts with
-        it.  A step shows as a persistent residual: the pitch residual of
-        the (compensated) accelerometer ``sin(theta_a - theta_p-)`` and the
-        zero-rate pseudo-measurement's ``-omega_by``, each low-passed with
-        ``residual_time_constant_s`` (the accelerometer's weighted by its
-        trust ``2 / (1 + exp(K | ||a|| - g |))``, so vibration and hard
-        accelerations count less).  The
-        pitch residual must also stand out
-        of its own noise: its low-passed mean must exceed `DETECTION_SIGMAS`
-        standard deviations of such a mean, estimated from the residual's
-        running variance (vibration raises the variance, a bias step only the
-        mean).  When one passes its threshold while its
-        bias is "known" (variance below 1 % of ``bias_reset_std^2``: not
-        during the initial convergence from P_0, nor right after a reset),
-        the filter re-opens ``P`` for that bias (``bias_reset_std^2``) and,
-        for b_p, the pitch (twice the residual, squared): the bias is re-learnt
-        as from an unknown start.  The pitch test must have held for
-        ``bias_step_persistence_s`` first (``persist``, the time it has held,
-        restarted only when ``|m_th|`` falls below half the threshold: a
-        push's residual passes, a step's stays), and is
-        suspended while ``held`` (a gated accelerometer reading within the
-        last ``accelerometer_gate_holdoff_s``: the low-pass takes no input and
-        ``persist`` restarts).  Nominal runs never reach the thresholds
-        (the tests check that no reset happens there), so they are unaffected.
-        Returns ``(m_th, m_q, v_th, resets, persist)``.
-        """
-        a = self._alpha
-        if e_th is not None and not held:
-            d = weight * (e_th - m_th)
-            m_th += a * d
-            v_th += a * (d * (e_th - m_th) - v_th)
-        m_q += a * (e_q - m_q)
-        if not held and abs(m_th) > self._thr_th and m_th * m_th > self._k2 * v_th \
-                and P[3, 3] < self._armed_var:
-            persist += dt
-            if persist >= self._persistence:
-                P[3, 3] += self._reset_var
-                P[0, 0] += 4.0 * m_th * m_th
-                resets += 1
-                m_th = 0.0
-                persist = 0.0
-        elif held or abs(m_th) < 0.5 * self._thr_th:
-            persist = 0.0                   # hysteresis: a flicker is no break
-        if abs(m_q) > self._thr_q and P[4, 4] < self._armed_var:
-            P[4, 4] += self._reset_var
-            resets += 1
-            m_q = 0.0
-        return m_th, m_q, v_th, resets, persist
 
     # -- one step --------------------------------------------------------------
     def kernel_constants(self) -> np.ndarray:
@@ -432,24 +317,7 @@ class EkfCore:
 
     def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
         """Process one sample taken at time ``t``, updating ``s`` in place:
-        the compiled `cmd_drake.estimation.kernels.ekf_step` (one call), the
-        same rules and arithmetic as `reference_step` to rounding.  Parameters
-        and return value as `reference_step`."""
-        from cmd_drake.estimation.kernels import ekf_step
-        n = self.n_w
-        meas = np.empty(n + 6)
-        meas[:n] = theta_e
-        meas[n:n + 3] = gyro
-        meas[n + 3:] = accel
-        has_tau = tau is not None
-        tau = np.asarray(tau, dtype=float) if has_tau else self._no_tau
-        return int(ekf_step(s, float(t), meas, float(t if t_encoder is None else t_encoder),
-                            tau, has_tau, self._kc, self.W, self._pack))
-
-    def reference_step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
-        """Process one sample taken at time ``t``, updating ``s`` in place
-        (the readable Python definition of the step; `step` runs the
-        compiled kernel of the same rules).
+        the compiled `cmd_drake.estimation.kernels.ekf_step` (one call).
 
         Parameters
         ----------
@@ -478,5 +346,13 @@ class EkfCore:
             reading counts in ``s[layout.rejected]``; skipped encoder and
             accelerometer updates in ``s[layout.skip_enc]`` / ``s[layout.skip_acc]``.
         """
-        from cmd_drake.estimation.ekf_reference import reference_step
-        return reference_step(self, s, t, theta_e, gyro, accel, tau, t_encoder)
+        from cmd_drake.estimation.kernels import ekf_step
+        n = self.n_w
+        meas = np.empty(n + 6)
+        meas[:n] = theta_e
+        meas[n:n + 3] = gyro
+        meas[n + 3:] = accel
+        has_tau = tau is not None
+        tau = np.asarray(tau, dtype=float) if has_tau else self._no_tau
+        return int(ekf_step(s, float(t), meas, float(t if t_encoder is None else t_encoder),
+                            tau, has_tau, self._kc, self.W, self._pack))

@@ -155,7 +155,7 @@ class EkfParameters:
         either way.
     bias_fault_detection : bool
         Detect gyro bias steps and re-open the bias covariance
-        (`EkfCore._detect_bias_fault`; an addition to the thesis).  Without
+        (`cmd_drake.estimation.kernels.detect_bias_step`; an addition to the thesis).  Without
         it a 0.05 rad/s step about p_x during balance.yaml leaves the pitch
         estimate 0.03 rad off for the rest of the run and the robot 0.39 m
         off its target; with it the error peaks at 0.013 rad and is below
@@ -184,7 +184,7 @@ class EkfParameters:
         ``-2 ln(1 - p)``, is an outlier (a push's unexplained specific force,
         a knock): its rows are skipped, it is counted
         (``accelerometer_rows_gated``) and it holds the bias-step detector
-        off for ``accelerometer_gate_holdoff_s`` (`EkfCore._detect_bias_fault`).
+        off for ``accelerometer_gate_holdoff_s`` (`cmd_drake.estimation.kernels.detect_bias_step`).
         Default 0.999 (a threshold of 13.8).  It never fires on the nominal
         scenarios (tests/test_estimation_regression.py: every nominal case
         unchanged bit for bit); in the push campaign

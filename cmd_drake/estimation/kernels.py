@@ -1,23 +1,21 @@
 """Compiled (numba) kernels of the sensors' sample and the EKF's step.
 
-The readable definitions stay where they are documented: what the sensors
-measure in `cmd_drake.estimation.sensor_kinematics` and
+What the sensors measure is documented in
+`cmd_drake.estimation.sensor_kinematics` and
 `cmd_drake.systems.sensor_suite.SensorModels.sample`, the filter in
-`cmd_drake.estimation.ekf` (`EkfCore.reference_step`, the Python step these
-kernels replaced, kept as the definition the tests compare them with).  The
-LeafSystems (`SensorSuite`, `CmdEkf`) call one kernel per event; `EkfCore.step`
-calls the same kernel.  Compiled once with ``@njit(cache=True)`` (machine code
+`cmd_drake.estimation.ekf`.  The LeafSystems (`SensorSuite`, `CmdEkf`) call
+one kernel per event; `EkfCore.step` calls the same kernel.  The filter's step
+`ekf_step` is a sequence of named parts, each its own compiled function
+(`predict_covariance`, `encoder_rows`, `accelerometer_rows`,
+`detect_bias_step`, `gate_encoder_rows`, `cholesky`, `kalman_update`,
+`dead_reckoning`).  Compiled once with ``@njit(cache=True)`` (machine code
 cached in ``__pycache__``, docs/api/guide/simulation.md).
 
-Same floating-point operations in the same order as the Python they replaced,
-except the small matrix products and the Cholesky solve of the filter's update
-(``F P F^T``, ``H P``, ``H P H^T``, ``S^-1``, numpy/BLAS and LAPACK ``dposv``
-there), which are summed left to right here: differences of a few ulp
-(tests/test_kernels.py, tests/test_estimation_regression.py).
-
-Why: the filter's Python step cost ~40 us and the sensors' sample ~30 us per
-simulated millisecond, more than the rest of the loop together
-(benchmarks/BENCHMARKS.md, "Estimation loops").
+The small matrix products and the Cholesky solve of the filter's update are
+summed left to right; the tests' Python oracle (tests/ekf_oracle.py) uses
+numpy/BLAS and LAPACK ``dposv`` there, so the two agree to a few ulp
+(tests/test_kernels.py).  The per-step costs are in benchmarks/BENCHMARKS.md
+("Estimation loops").
 """
 
 import math
@@ -25,6 +23,7 @@ import math
 import numpy as np
 from numba import njit
 
+from cmd_drake.estimation.sensor_kinematics import specific_force_scalars
 from cmd_drake.model.kernels import N_CONSTANTS, NO_PUSH, dv_scalar, forward_rhs
 
 # -- the filter's constants (`ekf_constants`), indices into one float array --
@@ -60,8 +59,8 @@ def ekf_offsets(n):
 def specific_force(pack, tau, th, vx, vy, w, dth, rx, ry, rz, g):
     """``(fx, fy, fz)``: the specific force at ``r = (rx, ry, rz)`` (pendulum
     frame) for the state (``theta_p``, ``v``) under the torques ``tau``
-    (`cmd_drake.estimation.sensor_kinematics.specific_force_function`; the
-    forward dynamics from ``pack``, the model's `CmdModel.kernel_pack`):
+    (`cmd_drake.estimation.sensor_kinematics.specific_force` after the forward
+    dynamics from ``pack``, the model's `CmdModel.kernel_pack`):
     `specific_force_pushed` without a push."""
     return specific_force_pushed(pack, tau, NO_PUSH, th, vx, vy, w, dth, rx, ry, rz, g)
 
@@ -77,20 +76,7 @@ def specific_force_pushed(pack, tau, d, th, vx, vy, w, dth, rx, ry, rz, g):
     r = forward_rhs(pack, tau, d, th, vx, vy, w, dth)
     s, c = math.sin(th), math.cos(th)
     dvx, dvy, ddphi, ddth = dv_scalar(k, s, c, vx, vy, w, dth, r[0], r[1], r[2], r[3])
-    ax_b = dvx - w * vy
-    ay_b = dvy + w * vx
-    fx, fy, fz = ax_b, c * ay_b + s * g, -s * ay_b + c * g
-    w1, w2 = s * w, c * w
-    al1, al2 = c * dth * w + s * ddphi, -s * dth * w + c * ddphi
-    fx += al1 * rz - al2 * ry
-    fy += al2 * rx - ddth * rz
-    fz += ddth * ry - al1 * rx
-    wr = dth * rx + w1 * ry + w2 * rz
-    ww = dth * dth + w1 * w1 + w2 * w2
-    fx += dth * wr - rx * ww
-    fy += w1 * wr - ry * ww
-    fz += w2 * wr - rz * ww
-    return fx, fy, fz
+    return specific_force_scalars(th, vx, vy, w, dth, dvx, dvy, ddphi, ddth, rx, ry, rz, g)
 
 
 # ----------------------------------------------------------------------------

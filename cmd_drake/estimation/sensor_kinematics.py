@@ -36,17 +36,16 @@ so **at rest upright it reads +g along p_z** (the convention of the EKF's
 gravity rows).  ``dv`` comes from the plant state and the wheel torques
 applied (`CmdModel.forward_dynamics`).
 
-`specific_force_function` is the same computation with the forward dynamics
-(3.2.36) fused in, written in scalars: the hot path of the sensors and the
-filter, bit-identical to `specific_force` after `CmdModel.forward_dynamics`.
+The formula is written once, in scalars, compiled (`specific_force_scalars`):
+`specific_force` and the kernels of the sensors and the filter
+(`cmd_drake.estimation.kernels.specific_force_pushed`, the forward dynamics
+(3.2.36) fused in) call it.
 """
 
 import math
 
 import numpy as np
-
-from cmd_drake.model.disturbance import generalized_force
-from cmd_drake.model.dynamics import CmdModel
+from numba import njit
 
 
 def pendulum_rates(x) -> np.ndarray:
@@ -75,28 +74,35 @@ def specific_force(x, dv, position, g: float) -> np.ndarray:
     ndarray (3,)
         ``f = a - g_W`` in p (module docstring); ``(0, 0, g)`` at rest upright.
     """
-    th = x[3]
-    vx, vy, dphi, dth = x[4], x[5], x[6], x[7]
-    dvx, dvy, ddphi, ddth = dv[0], dv[1], dv[2], dv[3]
+    f = specific_force_scalars(*(float(x[i]) for i in range(3, 8)),
+                               *(float(v) for v in dv[:4]),
+                               *(float(v) for v in position[:3]), float(g))
+    return np.array(f)
+
+
+@njit(cache=True)
+def specific_force_scalars(th, vx, vy, dphi, dth, dvx, dvy, ddphi, ddth, rx, ry, rz, g):
+    """`specific_force` in scalars: ``(fx, fy, fz)`` for ``theta_p``, the
+    velocity ``(vx, vy, dphi, dtheta_p)``, its derivative ``dv`` and the
+    mounting point ``r``."""
     s, c = math.sin(th), math.cos(th)
-    rx, ry, rz = position[0], position[1], position[2]
     # origin acceleration in b, rotated into p, plus gravity's specific force
     ax_b = dvx - dphi * vy
     ay_b = dvy + dphi * vx
     fx, fy, fz = ax_b, c * ay_b + s * g, -s * ay_b + c * g
-    w = (dth, s * dphi, c * dphi)
-    al = (ddth, c * dth * dphi + s * ddphi, -s * dth * dphi + c * ddphi)
-    # alpha x r
-    fx += al[1] * rz - al[2] * ry
-    fy += al[2] * rx - al[0] * rz
-    fz += al[0] * ry - al[1] * rx
+    w1, w2 = s * dphi, c * dphi                  # omega = (dth, w1, w2)
+    al1, al2 = c * dth * dphi + s * ddphi, -s * dth * dphi + c * ddphi
+    # alpha x r, alpha = (ddth, al1, al2)
+    fx += al1 * rz - al2 * ry
+    fy += al2 * rx - ddth * rz
+    fz += ddth * ry - al1 * rx
     # omega x (omega x r) = omega (omega . r) - r |omega|^2
-    wr = w[0] * rx + w[1] * ry + w[2] * rz
-    ww = w[0] * w[0] + w[1] * w[1] + w[2] * w[2]
-    fx += w[0] * wr - rx * ww
-    fy += w[1] * wr - ry * ww
-    fz += w[2] * wr - rz * ww
-    return np.array([fx, fy, fz])
+    wr = dth * rx + w1 * ry + w2 * rz
+    ww = dth * dth + w1 * w1 + w2 * w2
+    fx += dth * wr - rx * ww
+    fy += w1 * wr - ry * ww
+    fz += w2 * wr - rz * ww
+    return fx, fy, fz
 
 
 def point_position(x, position) -> np.ndarray:
@@ -117,65 +123,3 @@ def world_to_pendulum(phi, theta_p) -> np.ndarray:
     Rz = np.array([[cp, -sp, 0.0], [sp, cp, 0.0], [0.0, 0.0, 1.0]])
     Rx = np.array([[1.0, 0.0, 0.0], [0.0, ct, -st], [0.0, st, ct]])
     return (Rz @ Rx).T
-
-
-
-def specific_force_function(model: CmdModel, position, g: float):
-    """A fast ``f(x, tau) -> (fx, fy, fz)``: the specific force at
-    ``position`` (pendulum frame, m) for the state ``x`` (8, list or array)
-    under the wheel torques ``tau`` (n_w) and, optionally, a push ``d =
-    (f_x, f_y, h, tau_z)`` on the body (third argument; None or zero: none),
-    which adds its generalised force ``Q(theta_p, d)``
-    (`cmd_drake.model.disturbance`) to the forward dynamics' right-hand side
-    as the plant does.
-
-    Exactly ``specific_force(x, model.forward_dynamics(x[:4], x[4:], tau),
-    position, g)`` (3.2.36, 4.5.3) -- the same floating-point operations in
-    the same order, so the same bits (a test checks it) -- written out in
-    scalars with the model's constants bound once: the sensors' and the
-    filter's hot path, about 3x cheaper than the two calls
-    (benchmarks/BENCHMARKS.md).
-    """
-    m = model
-    FB_F, FB_B = m.F, m.B
-    dv_scalar = m._dv_scalar  # the model's own scalar dynamics (3.2.36)
-    matvec = np.ndarray.__matmul__
-    asarray = np.asarray
-    rx, ry, rz = (float(v) for v in position)
-    g = float(g)
-    sin, cos = math.sin, math.cos
-
-    def f(x, tau, d=None):
-        v = asarray(x[4:8], dtype=float)
-        r0, r1, r2, r3 = (matvec(FB_F, v) + matvec(FB_B, asarray(tau, dtype=float))).tolist()
-        vx, vy, w, dth = v.tolist()
-        th = float(x[3])
-        if d is not None and not (d[0] == 0.0 and d[1] == 0.0 and d[3] == 0.0):
-            q0, q1, q2, q3 = generalized_force(th, d).tolist()
-            r0, r1, r2, r3 = r0 + q0, r1 + q1, r2 + q2, r3 + q3
-        s, c = sin(th), cos(th)
-        dvx, dvy, ddphi, ddth = dv_scalar(s, c, vx, vy, w, dth, r0, r1, r2, r3)
-        # specific force (`specific_force`)
-        ax_b = dvx - w * vy
-        ay_b = dvy + w * vx
-        fx, fy, fz = ax_b, c * ay_b + s * g, -s * ay_b + c * g
-        w1, w2 = s * w, c * w
-        al1, al2 = c * dth * w + s * ddphi, -s * dth * w + c * ddphi
-        fx += al1 * rz - al2 * ry
-        fy += al2 * rx - ddth * rz
-        fz += ddth * ry - al1 * rx
-        wr = dth * rx + w1 * ry + w2 * rz
-        ww = dth * dth + w1 * w1 + w2 * w2
-        fx += dth * wr - rx * ww
-        fy += w1 * wr - ry * ww
-        fz += w2 * wr - rz * ww
-        return fx, fy, fz
-
-    return f
-
-
-def dynamic_specific_force(model: CmdModel, x, tau, position, g: float):
-    """``specific_force(x, model.forward_dynamics(x[:4], x[4:], tau),
-    position, g)`` bit for bit (`specific_force_function`, built per call:
-    keep the function for repeated use)."""
-    return specific_force_function(model, position, g)(x, tau)

@@ -314,6 +314,95 @@ def _segment_distance(p, a, b):
     return float(np.hypot(*(p - a - t * e)))
 
 
+def _draw_wall(rng, rooms, walls, kind, r, door_width, wall_thickness, min_room):
+    """One wall of ``kind`` (``"x"``, ``"y"`` or ``"oblique"``) with its door,
+    splitting one of ``rooms`` (in place) clear of the doors of ``walls``; None
+    when 200 draws find no room for it."""
+    for _attempt in range(200):
+        areas = np.array([_area(p) for p in rooms])
+        k = int(rng.choice(len(rooms), p=areas / areas.sum()))
+        room = rooms[k]
+        n_t = max(1, int(round(rng.uniform(*wall_thickness) / r)))
+        lo, hi = room.min(axis=0), room.max(axis=0)
+        if kind in ("x", "y"):   # y = c (x = c), the band on cell edges, inside the room
+            across = 1 if kind == "x" else 0
+            normal = np.eye(2)[across]
+            first = math.ceil((lo[across] + min_room) / r - 1e-9)
+            last = math.floor((hi[across] - min_room) / r + 1e-9) - n_t
+            if last < first:
+                continue
+            c = (rng.integers(first, last + 1) + 0.5 * n_t) * r
+        else:
+            a = math.radians(rng.uniform(15.0, 75.0)) + (math.pi / 2 if rng.random() < 0.5
+                                                         else 0.0)
+            normal = np.array([-math.sin(a), math.cos(a)])
+            c = float(np.dot(normal, rng.uniform(lo, hi)))
+        cut = _split(room, normal, c)
+        if cut is None:
+            continue
+        a_half, b_half, (q0, q1) = cut
+        if min(_min_width(a_half), _min_width(b_half)) < min_room:
+            continue
+        if any(_segment_distance(dc, q0, q1) < 0.5 for w in walls for dc in w.door_centers()):
+            continue   # keep clear of the doors cut so far
+        L = float(np.hypot(*(q1 - q0)))
+        u = (q1 - q0) / L
+        dw = float(rng.uniform(*door_width))
+        room_for_door = L - 2 * JAMB - dw
+        if room_for_door < 0:
+            continue
+        off = JAMB + 0.5 * dw + float(rng.uniform(0.0, room_for_door))
+        if kind != "oblique":   # the jambs on cell edges, the width whole cells
+            axis = 0 if kind == "x" else 1
+            n_lo = math.ceil(door_width[0] / r - 1e-9)
+            n_hi = math.floor(door_width[1] / r + 1e-9)
+            n_w = int(min(max(round(dw / r), n_lo), n_hi))
+            if n_w < n_lo:
+                raise ScenarioError(f"door_width: {door_width} holds no whole number of "
+                                    f"{r:g} m cells")
+            dw = n_w * r
+            lower = round((q0[axis] + u[axis] * off - 0.5 * dw) / r) * r   # a cell edge
+            off = (lower + 0.5 * dw - q0[axis]) / u[axis]
+            if not (JAMB <= off - 0.5 * dw and off + 0.5 * dw <= L - JAMB):
+                continue
+        wall = Wall(tuple(map(float, q0)), tuple(map(float, q1)), n_t * r if kind != "oblique"
+                    else float(rng.uniform(*wall_thickness)), [Door(float(off), float(dw))],
+                    clip=room.tolist())
+        rooms[k:k + 1] = [a_half, b_half]
+        return wall
+    return None
+
+
+def _room_hops(rooms, walls):
+    """``(graph, hops)``: which rooms a door joins (room index -> set of
+    indices) and the fewest doors ``hops[(i, j)]`` between two connected
+    rooms."""
+    graph = {i: set() for i in range(len(rooms))}
+    for w in walls:
+        u = (np.asarray(w.p1) - np.asarray(w.p0)) / w.length
+        n = np.array([-u[1], u[0]])
+        for dc in w.door_centers():
+            sides = []
+            for sgn in (-1.0, 1.0):
+                q = np.asarray(dc) + sgn * (0.5 * w.thickness + 0.05) * n
+                sides.append(next((i for i, p in enumerate(rooms)
+                                   if _inside_convex(p, q[0], q[1])), None))
+            if None not in sides and sides[0] != sides[1]:
+                graph[sides[0]].add(sides[1])
+                graph[sides[1]].add(sides[0])
+    hops = {}
+    for i in graph:
+        seen, frontier, h = {i: 0}, [i], 0
+        while frontier:
+            h += 1
+            frontier = [j for f in frontier for j in graph[f] if j not in seen]
+            for j in frontier:
+                seen[j] = h
+        for j, hj in seen.items():
+            hops[(i, j)] = hj
+    return graph, hops
+
+
 def generate_map(seed: int, width: float = 5.0, height: float = 4.0, resolution: float = 0.02,
                  *, n_walls: int | None = None, door_width=(0.12, 0.40), oblique: float = 0.2,
                  wall_thickness=(0.06, 0.12), n_boxes: int | None = None,
@@ -380,60 +469,8 @@ def generate_map(seed: int, width: float = 5.0, height: float = 4.0, resolution:
     walls: list[Wall] = []
     n_walls = int(rng.integers(1, 4)) if n_walls is None else int(n_walls)
     for _ in range(n_walls):
-        wall = None
         kind = "oblique" if rng.random() < oblique else ("x" if rng.random() < 0.5 else "y")
-        for _attempt in range(200):
-            areas = np.array([_area(p) for p in rooms])
-            k = int(rng.choice(len(rooms), p=areas / areas.sum()))
-            room = rooms[k]
-            n_t = max(1, int(round(rng.uniform(*wall_thickness) / r)))
-            lo, hi = room.min(axis=0), room.max(axis=0)
-            if kind in ("x", "y"):   # y = c (x = c), the band on cell edges, inside the room
-                across = 1 if kind == "x" else 0
-                normal = np.eye(2)[across]
-                first = math.ceil((lo[across] + min_room) / r - 1e-9)
-                last = math.floor((hi[across] - min_room) / r + 1e-9) - n_t
-                if last < first:
-                    continue
-                c = (rng.integers(first, last + 1) + 0.5 * n_t) * r
-            else:
-                a = math.radians(rng.uniform(15.0, 75.0)) + (math.pi / 2 if rng.random() < 0.5
-                                                             else 0.0)
-                normal = np.array([-math.sin(a), math.cos(a)])
-                c = float(np.dot(normal, rng.uniform(lo, hi)))
-            cut = _split(room, normal, c)
-            if cut is None:
-                continue
-            a_half, b_half, (q0, q1) = cut
-            if min(_min_width(a_half), _min_width(b_half)) < min_room:
-                continue
-            if any(_segment_distance(dc, q0, q1) < 0.5 for w in walls for dc in w.door_centers()):
-                continue   # keep clear of the doors cut so far
-            L = float(np.hypot(*(q1 - q0)))
-            u = (q1 - q0) / L
-            dw = float(rng.uniform(*door_width))
-            room_for_door = L - 2 * JAMB - dw
-            if room_for_door < 0:
-                continue
-            off = JAMB + 0.5 * dw + float(rng.uniform(0.0, room_for_door))
-            if kind != "oblique":   # the jambs on cell edges, the width whole cells
-                axis = 0 if kind == "x" else 1
-                n_lo = math.ceil(door_width[0] / r - 1e-9)
-                n_hi = math.floor(door_width[1] / r + 1e-9)
-                n_w = int(min(max(round(dw / r), n_lo), n_hi))
-                if n_w < n_lo:
-                    raise ScenarioError(f"door_width: {door_width} holds no whole number of "
-                                        f"{r:g} m cells")
-                dw = n_w * r
-                lower = round((q0[axis] + u[axis] * off - 0.5 * dw) / r) * r   # a cell edge
-                off = (lower + 0.5 * dw - q0[axis]) / u[axis]
-                if not (JAMB <= off - 0.5 * dw and off + 0.5 * dw <= L - JAMB):
-                    continue
-            wall = Wall(tuple(map(float, q0)), tuple(map(float, q1)), n_t * r if kind != "oblique"
-                        else float(rng.uniform(*wall_thickness)), [Door(float(off), float(dw))],
-                        clip=room.tolist())
-            rooms[k:k + 1] = [a_half, b_half]
-            break
+        wall = _draw_wall(rng, rooms, walls, kind, r, door_width, wall_thickness, min_room)
         if wall is not None:   # else no room left for a wall of this kind
             walls.append(wall)
     # boxes, clear of the doors
@@ -461,29 +498,7 @@ def generate_map(seed: int, width: float = 5.0, height: float = 4.0, resolution:
     X, Y = np.meshgrid(xs, ys)
     ok = dist >= clearance
     room_of = [ok & _inside_convex(p, X, Y, tol=-1e-9) for p in rooms]
-    graph = {i: set() for i in range(len(rooms))}
-    for w in walls:
-        u = (np.asarray(w.p1) - np.asarray(w.p0)) / w.length
-        n = np.array([-u[1], u[0]])
-        for dc in w.door_centers():
-            sides = []
-            for sgn in (-1.0, 1.0):
-                q = np.asarray(dc) + sgn * (0.5 * w.thickness + 0.05) * n
-                sides.append(next((i for i, p in enumerate(rooms)
-                                   if _inside_convex(p, q[0], q[1])), None))
-            if None not in sides and sides[0] != sides[1]:
-                graph[sides[0]].add(sides[1])
-                graph[sides[1]].add(sides[0])
-    hops = {}
-    for i in graph:
-        seen, frontier, h = {i: 0}, [i], 0
-        while frontier:
-            h += 1
-            frontier = [j for f in frontier for j in graph[f] if j not in seen]
-            for j in frontier:
-                seen[j] = h
-        for j, hj in seen.items():
-            hops[(i, j)] = hj
+    graph, hops = _room_hops(rooms, walls)
     pairs = sorted(hops, key=lambda ij: (-hops[ij], ij))
     pairs += [(i, j) for i in graph for j in graph if (i, j) not in hops]   # not connected
     for i, j in pairs:

@@ -82,7 +82,7 @@ The sampling itself is the pure method `SensorModels.sample` (no Drake
 context); the system evaluates the same arithmetic compiled, one call per
 sample (`cmd_drake.estimation.kernels.sensor_sample`), and applies the faults
 to its readings in Python.  The dynamics at the sample is
-`cmd_drake.estimation.sensor_kinematics.specific_force_function`.
+`cmd_drake.estimation.kernels.specific_force_pushed`.
 
 Timing: an initialization sample at the start, then periodic samples at
 ``t_k = k / rate_hz`` (including t = 0), each visible from just after
@@ -99,11 +99,11 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.estimation.kernels import sensor_sample_pushed as _sensor_sample
-from cmd_drake.estimation.sensor_kinematics import specific_force_function
+from cmd_drake.estimation.kernels import sensor_sample_pushed as _sensor_sample, specific_force_pushed
 from cmd_drake.layout import VectorLayout
 from cmd_drake.model.disturbance import DISTURBANCE_SIZE
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.kernels import NO_PUSH
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.faults import FaultSchedule
 from cmd_drake.systems.ports import OptionalInput
@@ -178,7 +178,6 @@ class SensorModels:
         self._gyro_walk = gyroscope.bias_random_walk * math.sqrt(self.period)
         self._accel_r = [float(v) for v in accelerometer.position]
         self._g = float(params.g)
-        self._specific_force = specific_force_function(self.model, self._accel_r, self._g)
         self._pack = self.model.kernel_pack
         self._kc = self.kernel_constants()
 
@@ -272,7 +271,11 @@ class SensorModels:
                 g10 * o0 + g11 * o1 + g12 * o2 + bias[1] + sg * w1,
                 g20 * o0 + g21 * o1 + g22 * o2 + bias[2] + sg * w2]
         # accelerometer (4.5.3): S M^-1 f + b + n
-        f0, f1, f2 = self._specific_force(x, tau, d)
+        rx, ry, rz = self._accel_r
+        f0, f1, f2 = specific_force_pushed(
+            self._pack, np.asarray(tau, dtype=float), NO_PUSH if d is None else
+            np.asarray(d, dtype=float), float(x[3]), float(x[4]), float(x[5]), float(x[6]),
+            float(x[7]), rx, ry, rz, self._g)
         a00, a01, a02, a10, a11, a12, a20, a21, a22 = errors[E.accel_distortion]
         ab0, ab1, ab2 = errors[E.accel_bias]
         sa = self.accelerometer.noise_std

@@ -1,15 +1,13 @@
-"""The readable definition of one step of the thesis' EKF (4.6): `reference_step`.
-
-`cmd_drake.estimation.ekf.EkfCore` runs the filter on its flat state vector
-``s``; its module docstring states the filter (the four steps, the rules for
-faulty readings, the noise).  This module holds that step in Python and numpy,
-statement by statement, as `EkfCore.reference_step` calls it: the definition
-the compiled step (`cmd_drake.estimation.kernels.ekf_step`, what `EkfCore.step`
+"""The EKF step in Python and numpy, statement by statement: the oracle the
+compiled step (`cmd_drake.estimation.kernels.ekf_step`, what `EkfCore.step`
 and the `cmd_drake.systems.ekf.CmdEkf` system run) is checked against
-(tests/test_kernels.py, tests/test_ekf_system.py).  It reads the core's
-constants and work arrays (``core._H``, ``core._Qm``, ...) and updates ``s`` in
-place; split from `cmd_drake.estimation.ekf` to keep that module under 600
-lines.
+(tests/test_kernels.py, tests/test_ekf_system.py, tests/test_push_robust_ekf.py).
+
+`ReferenceEkf(core).step` takes the arguments of `EkfCore.step` and updates
+``s`` in place.  It is written independently of the kernel: numpy/BLAS
+products and LAPACK's ``dposv`` for the update, the specific force as
+`cmd_drake.estimation.sensor_kinematics.specific_force` after
+`CmdModel.forward_dynamics`, so the two agree to rounding, not bit for bit.
 """
 
 import math
@@ -18,8 +16,94 @@ import numpy as np
 from scipy.linalg.lapack import dposv as _dposv
 
 from cmd_drake.estimation.ekf_parameters import N_X
+from cmd_drake.estimation.sensor_kinematics import specific_force
+from cmd_drake.model.dynamics import CmdModel
 
-__all__ = ["reference_step"]
+__all__ = ["ReferenceEkf"]
+
+
+class ReferenceEkf:
+    """The filter of ``core`` (an `EkfCore`: its constants) with its own work
+    arrays: `step` is `EkfCore.step` in Python."""
+
+    def __init__(self, core):
+        self.core = core
+        ekf, n = core.ekf, core.n_w
+        self._H = np.zeros((n + 3, N_X))
+        self._y = np.zeros(n + 3)
+        R = np.zeros(n + 3)
+        R[:n] = ekf.r_encoder
+        R[n + 2] = ekf.r_pseudo
+        self._r_acc = float(ekf.r_accelerometer)
+        self._F = np.eye(N_X)
+        self._FT = self._F.T                     # a view: follows F
+        self._ye = self._y[:n]                   # views into the work arrays
+        self._H0 = self._H[:n, 0]
+        self._H4 = self._H[:n, 4]
+        self._Hn = self._H[:n]
+        self._Rm = np.diag(R)                    # R as a matrix: S = H P H^T + R_m
+        self._Qm = np.zeros((N_X, N_X))
+        self._dt = None
+        self._set_step(core.period)
+        self._x8 = [0.0] * 8
+        if core.compensate:
+            model, r = CmdModel(core.params), list(core._r_mount)
+
+            def body_force(x8, tau):
+                x = np.asarray(x8, dtype=float)
+                return specific_force(x, model.forward_dynamics(x[:4], x[4:], tau), r, 0.0)
+            self._body_force = body_force
+
+    def __getattr__(self, name):
+        return getattr(self.core, name)          # the filter's constants
+
+    def _set_step(self, dt, k_w=1.0):
+        """Cache the parts of F, Q and H that depend on dt (and the wheel-rate
+        scale ``k_w``) only."""
+        n, W = self.core.n_w, self.core.W
+        self._dt, self._k_w = dt, k_w
+        self._F[0, 3] = -dt
+        self._Qm[np.diag_indices(N_X)] = self.core.Q * (dt / self.core.period)
+        dt_w = dt * k_w
+        self._W_dt_rows = [tuple(row) for row in (dt_w * W).tolist()]
+        self._Wphi_dt = dt_w * W[:, 2]
+        H = self._H
+        H[:n, 1] = dt_w * W[:, 0]
+        H[:n, 2] = dt_w * W[:, 1]
+        H[:n, 3] = dt
+        self._HT = H.T                           # a view: follows H
+
+    def _detect_bias_fault(self, P, m_th, m_q, v_th, resets, e_th, weight, e_q, held,
+                           persist, dt):
+        """`cmd_drake.estimation.kernels.detect_bias_step` (its docstring) with
+        ``e_th`` None for no pitch residual."""
+        c = self.core
+        a = c._alpha
+        if e_th is not None and not held:
+            d = weight * (e_th - m_th)
+            m_th += a * d
+            v_th += a * (d * (e_th - m_th) - v_th)
+        m_q += a * (e_q - m_q)
+        if not held and abs(m_th) > c._thr_th and m_th * m_th > c._k2 * v_th \
+                and P[3, 3] < c._armed_var:
+            persist += dt
+            if persist >= c._persistence:
+                P[3, 3] += c._reset_var
+                P[0, 0] += 4.0 * m_th * m_th
+                resets += 1
+                m_th = 0.0
+                persist = 0.0
+        elif held or abs(m_th) < 0.5 * c._thr_th:
+            persist = 0.0                   # hysteresis: a flicker is no break
+        if abs(m_q) > c._thr_q and P[4, 4] < c._armed_var:
+            P[4, 4] += c._reset_var
+            resets += 1
+            m_q = 0.0
+        return m_th, m_q, v_th, resets, persist
+
+    def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
+        """`EkfCore.step` (its docstring: parameters and return value)."""
+        return reference_step(self, s, t, theta_e, gyro, accel, tau, t_encoder)
 
 
 def _all_finite(values) -> bool:
@@ -29,8 +113,7 @@ def _all_finite(values) -> bool:
 
 
 def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
-    """`EkfCore.reference_step` of ``core`` (its docstring: parameters and
-    return value): one filter step on ``s`` in place."""
+    """One filter step on ``s`` in place (``core``: a `ReferenceEkf`)."""
     n = core.n_w
     L = core.layout
     # the calibration in use (set_calibration): u = T_g m_g, in scalars
