@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake import CmdParameters, DomainError, ScenarioError
+from cmd_drake import CmdParameters, DomainError, ParameterError, ScenarioError
 from cmd_drake.control import (
     PartialFeedbackLinearization,
     backstepping_laws as bl,
@@ -58,6 +58,17 @@ class SteadyStateModelTest(unittest.TestCase):
     def setUpClass(cls):
         cls.pfl = PartialFeedbackLinearization()
         cls.m = bl.SteadyStateModel(cls.pfl)
+
+    def test_a_model_it_cannot_represent_is_a_parameter_error(self):
+        # lean coefficients cubic in the velocity: one clear line, not an assertion
+        class Cubic:
+            max_lean = self.pfl.max_lean
+
+            def lean_coefficients(self, x, w):
+                c_n, c_d = PartialFeedbackLinearization().lean_coefficients(x, w)
+                return c_n + x[4] ** 3, c_d
+        with self.assertRaisesRegex(ParameterError, r"^pfl: .* not quadratic .*off by [^\n]*$"):
+            bl.SteadyStateModel(Cubic())
 
     def states(self, n=6, seed=0):
         rng = np.random.default_rng(seed)

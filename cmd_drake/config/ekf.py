@@ -2,10 +2,10 @@
 
 `EkfEstimatorConfig` is a scenario's ``estimator: {type: ekf, ...}``: the
 sensors' models, what the filter knows of their errors, the filter's
-parameters and the sensor faults.  `add_ekf_estimator` adds the sensors and
-the filter (`cmd_drake.systems.sensor_suite`, `cmd_drake.systems.ekf`) to a
-diagram builder, wired plant -> sensors -> EKF; `EkfEstimator` is what it
-added, with its loggers, and `estimation_summary` the run's summary entries.
+parameters and the sensor faults.  `add_ekf_sensors` and `add_ekf_filter`
+add the sensors and the filter (`cmd_drake.systems.sensor_suite`,
+`cmd_drake.systems.ekf`) to a diagram builder, wired plant -> sensors -> EKF;
+`EkfEstimator` is what they added, with its loggers, and `estimation_summary` the run's summary entries.
 """
 
 import dataclasses
@@ -206,7 +206,7 @@ SETTLE_S = 1.0
 
 @dataclass
 class EkfEstimator:
-    """The pieces `add_ekf_estimator` adds to a diagram (and its loggers):
+    """The pieces `add_ekf_sensors` and `add_ekf_filter` add to a diagram (and its loggers):
     the `SensorSuite` ``sensors``, the `CmdEkf` ``ekf``, the filter's
     parameters, the configuration's ``info`` and the ``random_sources``
     (name -> `RandomSource`)."""
@@ -486,14 +486,3 @@ def add_ekf_filter(builder, sensors: EkfSensors, commanded_torques, params: CmdP
             "faults": [dataclasses.asdict(f) for f in config.faults]}
     return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info, random_sources=sources)
 
-
-def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
-                      config: EkfEstimatorConfig | None = None,
-                      initial_state=None, commanded_torques=None) -> EkfEstimator:
-    """`add_ekf_sensors` then `add_ekf_filter` (plant -> sensors -> EKF);
-    ``commanded_torques`` defaults to ``applied_torques``.  Connect the
-    result's ``ekf.get_estimated_state_output_port()`` to the controller."""
-    config = config if config is not None else EkfEstimatorConfig()
-    sensors = add_ekf_sensors(builder, plant, applied_torques, params, config)
-    command = commanded_torques if commanded_torques is not None else applied_torques
-    return add_ekf_filter(builder, sensors, command, params, config, initial_state)

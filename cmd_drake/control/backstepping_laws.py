@@ -380,8 +380,9 @@ class SteadyStateModel:
             ref = self._exact(v, position=rng.uniform(-2.0, 2.0, 3))[0]
             err = np.max(np.abs(_monomials(v) @ self._C - ref))
             if err > 1e-9 * (1.0 + np.max(np.abs(ref))):
-                raise AssertionError("f_dvy,ss is not quadratic in (vx, vy, dphi) or depends on "
-                                     "the position; SteadyStateModel needs updating")
+                raise ParameterError(
+                    f"pfl: its steady-lean coefficients are not quadratic in (vx, vy, dphi) or "
+                    f"depend on the position (off by {err:.3g}), which SteadyStateModel assumes")
 
     def _exact(self, v, position=(0.0, 0.0, 0.0)):
         x = np.array([*position, 0.0, v[0], v[1], v[2], 0.0])

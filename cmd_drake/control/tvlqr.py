@@ -85,7 +85,7 @@ from cmd_drake.params import CmdParameters
 from cmd_drake.validation import check_rate
 
 __all__ = ["AUTHOR_Q_DIAG", "AUTHOR_R", "DEFAULT_RATE_HZ", "DEFAULT_DESIGN_RATE_HZ",
-           "DEFAULT_TORQUE_LIMIT", "ERROR_NAMES", "METHODS", "wrap_angle", "tracking_error",
+           "DEFAULT_TORQUE_LIMIT", "ERROR_NAMES", "METHODS", "tracking_error",
            "error_dynamics", "linearize_error_dynamics", "zoh_discretize_batch",
            "riccati_recursion", "solve_riccati_backward", "TvlqrDesign", "design_tvlqr"]
 
@@ -102,11 +102,6 @@ DEFAULT_TORQUE_LIMIT = 0.1845
 ERROR_NAMES = ("int_ex", "int_ey", "int_ephi", "ex", "ey", "ephi", "etheta_p", "evx", "evy",
                "edphi", "edtheta_p")
 METHODS = ("finite_horizon", "continuous", "frozen")
-
-
-def wrap_angle(a):
-    """``a`` wrapped into ``[-pi, pi)``."""
-    return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def tracking_error(x, x_r, integral) -> np.ndarray:

@@ -58,13 +58,6 @@ def power(params, V, K_t=None, R=None) -> np.ndarray:
     return f + c
 
 
-def power_map(signs, angles, K_t, R, n_dir: int = 360, base=None, l=None, **changes):
-    """Power over (roller angle, direction): shape (len(angles), n_dir)."""
-    V = directions(n_dir)
-    return np.array([power(layout(signs, a, base, l, **changes), V, K_t, R)
-                     for a in np.asarray(angles, dtype=float)])
-
-
 def _refine(fun, grid):
     vals = [fun(a) for a in grid]
     k = int(np.argmin(vals))

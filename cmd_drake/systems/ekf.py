@@ -7,7 +7,7 @@ step `cmd_drake.estimation.kernels.ekf_update`: one call per update) on the
 same vector (`cmd_drake.systems.sensor_suite.measurement_layout`: readings
 and their time stamps) can take the suite's place, and the suite's readings
 can be tapped on their own ports.  The scenario-level wiring is
-`cmd_drake.config.ekf.add_ekf_estimator`.
+`cmd_drake.config.ekf.add_ekf_filter`.
 
 Calibration (what the filter knows of the sensors' errors)
 ----------------------------------------------------------
@@ -169,13 +169,8 @@ class CmdEkf(LeafSystem):
         self.filter_state_rows = {"bias_estimates": bias, "covariance": cov,
                                   "diagnostics": diag}
 
-    def set_initial_estimate(self, context, initial_state) -> None:
-        """Reset the filter in ``context`` to an initial estimate (8) and P_0."""
-        context.get_mutable_discrete_state(self._index).SetFromVector(
-            self.core.initial_state(initial_state))
-
     def _on_initialize(self, context, discrete_state):
-        # Keep whatever estimate the context was given (set_initial_estimate)
+        # Keep whatever estimate the context was given
         # but forget any held sample; take this run's calibration.
         s = discrete_state.get_mutable_vector(self._index).get_mutable_value()
         self.core.forget_sample(s)

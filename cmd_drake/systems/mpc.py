@@ -135,13 +135,6 @@ class MpcController(DiscreteTorqueController):
     def get_diagnostics_output_port(self):
         return self._diag_port
 
-    def reset_stats(self):
-        """Zero ``stats`` and empty ``solve_times`` and ``update_wall_s``."""
-        for k in self.stats:
-            self.stats[k] = 0 if k.endswith("steps") else 0.0
-        self.solve_times.clear()
-        self.update_wall_s.clear()
-
     def parameter(self, x, x_ref=None, t: float = 0.0):
         """The QP's parameter at time ``t`` for state ``x`` and reference ``x_ref``."""
         preview = None

@@ -9,7 +9,7 @@ the integrator.
 Randomness in the Context
 -------------------------
 The suite holds no random generator: its randomness comes in on two input
-ports, which `cmd_drake.config.ekf.add_ekf_estimator` connects to Drake
+ports, which `cmd_drake.config.ekf.add_ekf_sensors` connects to Drake
 ``RandomSource`` systems, so ``Diagram.SetRandomContext(context,
 RandomGenerator(seed))`` draws a run and ``RandomSimulation`` /
 ``MonteCarloSimulation`` work:

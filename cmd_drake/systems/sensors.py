@@ -48,7 +48,7 @@ Randomness lives in the Drake Context
 Nothing here holds a random generator.  A run's errors are the transform
 `draw_sensor_errors` of `N_ERROR_DRAWS` uniform numbers, and the per-sample
 noise is standard normal numbers, both read by `SensorSuite` from input ports
-that `cmd_drake.config.ekf.add_ekf_estimator` connects to Drake
+that `cmd_drake.config.ekf.add_ekf_sensors` connects to Drake
 ``RandomSource`` systems; ``Diagram.SetRandomContext(context,
 RandomGenerator(seed))`` draws them, so every seed gives its own
 reproducible run and Drake's ``RandomSimulation`` / ``MonteCarloSimulation``
