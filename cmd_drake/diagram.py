@@ -43,15 +43,21 @@ wheel motors then inside it (`apply_actuators_config`).
 
 import time
 from dataclasses import dataclass, field
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import numpy as np
-from pydrake.systems.framework import Diagram
+from pydrake.systems.framework import Diagram, System
 
 from cmd_drake.errors import ScenarioError
 from cmd_drake.results import RunResult, collect, held_samples, run_summary  # noqa: F401
 from cmd_drake.scenario import Scenario
 from cmd_drake.visualization.scene import add_scene_visualizer, scene_boxes  # noqa: F401
+
+if TYPE_CHECKING:   # for the annotations only
+    from pydrake.geometry import MeshcatVisualizer
+
+    from cmd_drake.config.ekf import EkfEstimator
+    from cmd_drake.signal_logs import LogBook, SignalLog
 
 
 @dataclass
@@ -61,20 +67,22 @@ class BuiltDiagram:
     ``MonteCarloSimulation``)."""
 
     scenario: Scenario
-    diagram: object
-    plant: object
-    controller: object
-    reference_source: object
-    state_logger: object
-    wheel_angle_logger: object
-    torque_logger: object
-    reference_logger: object
+    diagram: Diagram
+    plant: System                 # CmdPlant or DiscreteCmdPlant
+    controller: System
+    reference_source: System
+    state_logger: "SignalLog"
+    wheel_angle_logger: "SignalLog"
+    torque_logger: "SignalLog"
+    reference_logger: "SignalLog"
     controller_info: dict
-    controller_loggers: dict = field(default_factory=dict)
-    visualizer: object = None
-    estimation: object = None  # the estimator's wiring (EkfEstimator) when there is one
-    actuators: dict = None  # {"motors": WheelMotors, "compensation": ...} with actuators:
-    logs: object = None  # the run's `cmd_drake.signal_logs.LogBook`
+    controller_loggers: "dict[str, SignalLog]" = field(default_factory=dict)
+    visualizer: "Optional[MeshcatVisualizer]" = None
+    #: the estimator's wiring (what its config's ``add_filter`` returned) when there is one
+    estimation: "Optional[EkfEstimator]" = None
+    #: ``{"motors": WheelMotors, "compensation": ...}`` with actuators
+    actuators: Optional[dict] = None
+    logs: "Optional[LogBook]" = None   # the run's loggers
 
     @property
     def period(self) -> float:

@@ -63,6 +63,34 @@ class RegistryTest(unittest.TestCase):
 
 class BuildTest(unittest.TestCase):
 
+    def test_built_diagram_fields_have_their_declared_types(self):
+        import dataclasses
+        import typing
+
+        from pydrake.geometry import MeshcatVisualizer
+
+        import cmd_drake.diagram as wiring
+        from cmd_drake.config.ekf import EkfEstimator
+        from cmd_drake.signal_logs import LogBook, SignalLog
+        hints = typing.get_type_hints(wiring.BuiltDiagram, dict(
+            vars(wiring), EkfEstimator=EkfEstimator, LogBook=LogBook, SignalLog=SignalLog,
+            MeshcatVisualizer=MeshcatVisualizer))
+        self.assertNotIn(object, hints.values())
+        built = build(load_scenario(DIAGRAMS / "balance_ekf.yaml").replace(duration=0.1))
+        for f in dataclasses.fields(built):
+            value, hint = getattr(built, f.name), hints[f.name]
+            with self.subTest(field=f.name):
+                if typing.get_origin(hint) is typing.Union:      # Optional[X]
+                    hint = typing.get_args(hint)[0]
+                    if value is None:
+                        continue
+                if typing.get_origin(hint) is dict:
+                    self.assertTrue(all(isinstance(v, typing.get_args(hint)[1])
+                                        for v in value.values()))
+                    hint = dict
+                self.assertIsInstance(value, hint)
+        self.assertIsNotNone(built.estimation)
+
     def test_build_returns_a_plain_drake_diagram(self):
         s = load_scenario(DIAGRAMS / "balance.yaml").replace(duration=1.0)
         built = build(s)
