@@ -194,10 +194,9 @@ class TrajectoryReference(Diagram):
     ``feedforward`` (n_w) = ``tau_ff(t)``, the `ReferenceTrajectory`'s
     first-order holds (``state_trajectory``, ``tau_trajectory``), each a
     Drake ``TrajectorySource`` (C++; before and after the trajectory it holds
-    the first and last sample).  Reading it costs about 1.0 us from Python
-    against 4.0 us of a Python LeafSystem with a compiled hold, the same
-    numbers bit for bit (benchmarks/BENCHMARKS.md, "Fewer port reads per
-    tick").  `get_output_port()` without an index is ``reference`` (the wiring
+    the first and last sample; the same numbers bit for bit as a Python
+    LeafSystem with a compiled hold, cheaper to read: benchmarks/BENCHMARKS.md,
+    "Fewer port reads per tick").  `get_output_port()` without an index is ``reference`` (the wiring
     layer's contract for every reference source).
 
     Parameters

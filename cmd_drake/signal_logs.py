@@ -4,18 +4,17 @@
 The wiring layer (`cmd_drake.diagram.build`) logs the plant state, the wheel
 angles, the reference and the estimator's outputs at ``log_rate_hz``, the
 torques and the controller's logged outputs at every control step.  One
-``VectorLogSink`` per signal costs the Simulator about 0.25 us per step for
-each of them, whether it samples at that step or not (each leaf with a
-periodic event is asked for its next event at every step; measured with a
-1 kHz hold and nine 100 Hz loggers: 1.0 -> 3.7 ms per simulated second,
-benchmarks/BENCHMARKS.md, "Fewer port reads per tick").  `SignalLogs` instead
+``VectorLogSink`` per signal would cost the Simulator at every step, whether
+it samples at that step or not (each leaf with a periodic event is asked for
+its next event at every step; benchmarks/BENCHMARKS.md, "Fewer port reads per
+tick").  `SignalLogs` instead
 stacks all the signals of one period with a ``Multiplexer`` (no event, no
 state: evaluated only when its logger samples) into one ``VectorLogSink``,
 and hands out a `SignalLog` per signal that reads its rows back, with the
 interface of Drake's logger (``FindLog(context)`` -> ``sample_times()``,
 ``data()``, ``num_samples()``), so the readers (`cmd_drake.results.collect`,
-the estimator's ``collect``) do not see the difference.  The samples are the
-same: each signal is evaluated at the same publish times as before.
+the estimator's ``collect``) do not see the difference.  Each signal is
+evaluated at its logger's publish times, as a logger of its own would.
 """
 
 from __future__ import annotations

@@ -138,6 +138,73 @@ class DocstringsTest(unittest.TestCase):
         self.assertEqual(methods, [f"{rel}/cmd_drake/a.py: C.m"])
 
 
+#: What a docstring may not say: it names an issue, or states a measured time or
+#: speed-up (those go to CHANGELOG.md and benchmarks/BENCHMARKS.md).  A time
+#: that is part of the model (``Ts = 20 ms``, ``the first 50 ms``) is not a
+#: cost: ``ms`` counts only next to a cost word or as a rate (``ms per ...``).
+HISTORY_OR_TIMING = re.compile("|".join((
+    r"\bissues?\s*#?\d+",                                   # issue 11, issue #11
+    r"\b(before|after|since|until|in|from)\s+issue\b",      # before issue
+    r"\bthe issue's\b",
+    r"\d\s*(us|\u00b5s)\b",                                  # ~10 us: only ever a cost
+    r"\d\s*ms\s+(per|a call|an update|each)\b",              # 3.7 ms per simulated second
+    r"\b(costs?|takes|took)\b(?:[^.;]|\.(?=\d))*?\d\s*ms\b",              # a publish costs about 0.1 ms
+    r"\d+(\.\d+)?\s*(x|times)\s+(faster|slower|cheaper|quicker)\b",   # 4x faster
+    r"\bspeed-?ups?\b",
+    r"\d\s*->\s*\d+(\.\d+)?\s*ms\b",                         # 1.0 -> 3.7 ms
+)), re.I)
+
+
+def history_or_timings(trees=None):
+    """``path:line: text`` of every docstring line of the package that matches
+    `HISTORY_OR_TIMING`."""
+    out = []
+    for path, tree in (trees if trees is not None else _trees()):
+        nodes = [tree] + [n for n in ast.walk(tree) if isinstance(
+            n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))]
+        for node in nodes:
+            doc = ast.get_docstring(node, clean=False)
+            if not doc:
+                continue
+            first = node.body[0].lineno
+            for i, line in enumerate(doc.splitlines()):
+                if HISTORY_OR_TIMING.search(line):
+                    out.append(f"{_where(path)[:-2]}:{first + i}: {line.strip()}")
+    return out
+
+
+class DocstringContractTest(unittest.TestCase):
+    """Docstrings say what a thing is and promises: no issue numbers, no history,
+    no measured timings (docs/api/guide and /work/shared/STYLE.md)."""
+
+    def test_no_issue_or_timing_in_a_docstring(self):
+        hits = history_or_timings()
+        self.assertEqual(hits, [], "\n" + "\n".join(
+            [f"{len(hits)} docstring lines name an issue or state a measured time or "
+             f"speed-up (history goes to CHANGELOG.md, numbers to benchmarks/BENCHMARKS.md):"]
+            + hits))
+
+    def test_the_patterns_catch_offenders_and_spare_the_model(self):
+        offenders = ["Before issue 11 this was a loop.", "(issue #9, part 2)",
+                     "one compiled call (~10 us instead of ~190 us)",
+                     "1.0 -> 3.7 ms per simulated second", "about 4x faster than LAPACK",
+                     "A publish costs about 0.1 ms.", "SNOPT takes ~20-30 ms on these",
+                     "a 3 times faster loop", "the speed-up is", "0.4 us per call",
+                     "default, 0.1 s (the issue's encoder dropout)"]
+        fine = ["Ts = 20 ms (50 Hz) is not printed in the extracted text",
+                "With dt > 0 (the default, 2 ms = 500 Hz)", "the filter's first 50 ms",
+                "lagged the true velocity by ~9 ms", "a measured specific force a_m",
+                "theta is measured from the hanging equilibrium", "the 35 ms step",
+                "a status (us, them)", "2 x 3 matrix", "bus 4"]
+        for text in offenders:
+            self.assertRegex(text, HISTORY_OR_TIMING)
+        for text in fine:
+            self.assertNotRegex(text, HISTORY_OR_TIMING)
+        tree = ast.parse('"""Module."""\n\n\ndef f():\n    """Since issue 3: 5 us a call."""\n')
+        self.assertEqual(history_or_timings([(PACKAGE / "probe.py", tree)]),
+                         ["cmd_drake/probe.py:5: Since issue 3: 5 us a call."])
+
+
 class ScenarioReferenceTest(unittest.TestCase):
     """docs/api's generated scenario reference has a row for every field of every
     scenario section, controller, reference and estimator type (found here by

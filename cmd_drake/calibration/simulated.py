@@ -133,43 +133,10 @@ radius within 1.3e-4 (relative).  What it cannot
 recover: the
 rotation about p_z (up to 0.019 rad) and the rig placements' error.
 
-Effect on the estimate, the history (seed 0; ideal / fitted / none;
-fitted with (d) and (e), before them in brackets; measured with the sensors'
-earlier draws from seeded numpy generators and the filter's earlier P_0 and
-velocity Q, `cmd_drake.estimation.ekf_parameters.EkfParameters`):
-
-=====================================  ==========  ===================  =========
-balance_ekf.yaml  theta_p RMS (rad)     4.1e-4      1.2e-3  (2.16e-2)    3.05e-2
-                  final |y - 1| (m)     0.0007      0.0127  (0.277)      0.401
-gap_navigation    theta_p RMS (rad)     8.6e-4      1.39e-3 (1.96e-2)    2.21e-2
-                  tracking RMS (m)      0.0071      0.00999 (0.088)      0.113
-60 s random drive theta_p RMS (rad)     2.7e-4      4.9e-4  (4.5e-2)     3.7e-2
-=====================================  ==========  ===================  =========
-
-Only (d): balance 1.9e-3 rad / 11 mm, but gap 2.0e-2 rad / 0.104 m: the
-gyro's cross-axis error, not the accelerometer's tilt, limits the turning
-scenarios.  With (d) and (e) ``fitted`` met gap's 1 cm only on some seeds.
-
-With (f) and (g), the 100-seed campaign ``diagrams/campaigns/gap_seeds.yaml``
-(RMS tracking error, median / p95 / max, fraction under 1 cm):
-
-==============================================  ======================  ======================
-                                                ideal                   fitted
-==============================================  ======================  ======================
-before (P_0 = 1e2 I, velocity Q 1e-5, (a)-(e))   6.56 / 10.99 / 13.25   9.71 / 15.33 / 20.07
-                                                 mm, 90 %               mm, 52 %
-+ bias P_0 (0.01 rad/s)^2, velocity Q 1e-4       4.31 / 6.59 / 7.40     7.38 / 12.54 / 15.09
-                                                 mm, 100 %              mm, 77 %
-+ (f) turn reversal                              (unchanged)            4.25 / 5.81 / 7.62
-                                                                        mm, 100 %
-+ bias P_0 (0.03 rad/s)^2 (the default)          (not re-run)           4.28 / 5.72 / 7.59
-                                                                        mm, 100 %
-+ (g) upright pose (what the scenarios run)                             4.29 / 5.72 / 7.59
-                                                                        mm, 100 %
-==============================================  ======================  ======================
-
-so ``fitted`` is the calibration the EKF scenarios (balance_ekf.yaml,
-balance_full.yaml, gap_navigation.yaml) run with.
+``fitted`` is the calibration the EKF scenarios (balance_ekf.yaml,
+balance_full.yaml, gap_navigation.yaml) run with; what it does to the
+estimate, procedure by procedure, is in benchmarks/BENCHMARKS.md
+("Simulated calibration: effect on the estimate").
 """
 
 from __future__ import annotations

@@ -7,9 +7,9 @@ substeps over the period with step halving at the barriers.  The readable
 definitions are the functions of `cmd_drake.control.backstepping_laws`,
 `cmd_drake.control.inertial_velocity_law` and `cmd_drake.control.pfl` (with
 `SteadyStateModel` for f_ss); this module evaluates the same formulas in
-scalars, in the same order, so that one update is one compiled call (~10 us
-instead of ~190 us of small numpy operations: benchmarks/BENCHMARKS.md,
-"Speed of the ground-truth and controller loops").  tests/test_backstepping_kernel.py
+scalars, in the same order, so that one update is one compiled call instead
+of many small numpy operations (its cost: benchmarks/BENCHMARKS.md, "Speed of
+the ground-truth and controller loops").  tests/test_backstepping_kernel.py
 compares it with those functions (1e-12).  Only the small linear solves and dot
 products round differently (Gaussian elimination with partial pivoting here,
 LAPACK / BLAS there).

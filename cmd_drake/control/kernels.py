@@ -75,7 +75,7 @@ def saturated_affine_into(tau0, sign, K, e, limit, tau):
 @njit(cache=True)
 def lqr_torques(x, x_ref, K, tau_ff, limit, tau):
     """``sat(tau_ff - K e(x, x_ref))`` of `LqrBalanceController`, written into ``tau``
-    (a caller's buffer: no returned array to box, ~0.3 us a call)."""
+    (a caller's buffer: no returned array to box)."""
     saturated_affine_into(tau_ff, -1.0, K, regulation_error(x, x_ref), limit, tau)
 
 

@@ -215,7 +215,7 @@ class CmdModel:
             M = [[a, b, c, 0], [b, d, e, f], [c, e, J, 0], [0, f, 0, k]]
 
         (c, J, f depend on theta_p): eliminate the pitch row, then solve the
-        symmetric 3x3 system by cofactors, about 4x faster than LAPACK here.
+        symmetric 3x3 system by cofactors (cheaper than a LAPACK call here).
         The one implementation of the float dynamics: `forward_dynamics`,
         `plant_derivative` and the sensors' specific force all call it.  The
         arithmetic is the compiled `cmd_drake.model.kernels.dv_scalar`.

@@ -6,11 +6,10 @@ the float arithmetic it runs per call, compiled once with ``@njit(cache=True)``
 first use on a machine compiles: docs/api/guide/simulation.md).  They take the model's
 constants packed into one float array (`CmdModel.kernel_constants`) and plain
 float arrays, and perform the same floating-point operations in the same order
-as the Python code they replace (a test compares the bits of `dv_scalar`).
-
-Why: a Python `plant_derivative` cost ~9 us per call, 1,500 calls per
-simulated second under fixed-step RK3 at 2 ms; compiled it is ~1 us
-(benchmarks/BENCHMARKS.md, "Speed of the ground-truth and controller loops").
+as the readable Python code (a test compares the bits of `dv_scalar`).  The
+Simulator calls the derivative 1,500 times per simulated second under
+fixed-step RK3 at 2 ms; the costs are in benchmarks/BENCHMARKS.md ("Speed of
+the ground-truth and controller loops").
 """
 
 import math
@@ -76,7 +75,7 @@ def plant_derivative(state, tau, packed, wheel_angles, out):
     (`CmdModel.plant_derivative`), written into ``out``: the kinematics,
     `dv_scalar` of ``F v + B tau`` and, with ``wheel_angles``, the wheel rates
     ``A v``.  ``packed`` is `pack` of the model's arrays.  Writing into a
-    caller's buffer saves the boxing of a returned array (~0.3 us a call)."""
+    caller's buffer saves the boxing of a returned array."""
     plant_derivative_pushed(state, tau, NO_PUSH, packed, wheel_angles, out)
 
 

@@ -6,8 +6,8 @@ documents the physics and holds the LeafSystems).
 `motor_torques` and `compensated_command` are the per-sample kernels the
 systems evaluate at every integrator stage, compiled with numba
 (``@njit(cache=True)``): the same formulas, one call instead of a dozen small
-numpy operations (~8 us; benchmarks/BENCHMARKS.md, "Speed of the ground-truth
-and controller loops").  tests/test_actuators.py pins them to each other.
+numpy operations (their cost: benchmarks/BENCHMARKS.md, "Speed of the
+ground-truth and controller loops").  tests/test_actuators.py pins them to each other.
 """
 
 import math

@@ -252,8 +252,9 @@ def trapezoidal_timing(waypoints, limits, circular: str | None = "bound",
         How the circular limit ``dx^2 + dy^2 <= v_max^2`` is enforced (module
         notes).
     solver : {"snopt", "ipopt"}
-        SNOPT (default; ships with the Drake wheel) takes ~20-30 ms on these
-        problems, IPOPT (tol 1e-10) 0.1-2 s for the same optimum.
+        SNOPT (default; ships with the Drake wheel) or IPOPT (tol 1e-10),
+        which finds the same optimum more slowly (benchmarks/BENCHMARKS.md,
+        "Planning").
 
     Returns
     -------

@@ -65,11 +65,9 @@ plant's continuous state).  They are not held per control tick: cogging
 changes with the wheel angle within a tick (48 cycles/rev at 33 rad/s is a
 250 Hz ripple against the 500 Hz control rate) and the friction with the
 wheel rate, so holding them would change the physics, not only the rounding.
-Cost: ~21 us per output evaluation in numpy, now ~3 us plus the port
-evaluations (benchmarks/BENCHMARKS.md, "Speed of the ground-truth and
-controller loops").  The 48 cycles/rev cogging also shortens the
-error-controlled steps: plant alone ~120 simulated s per wall s, plant +
-motors ~17 (measured with numpy, Drake 1.51.1).
+The costs, and how much the 48 cycles/rev cogging shortens the
+error-controlled steps, are in benchmarks/BENCHMARKS.md ("Speed of the
+ground-truth and controller loops").
 """
 
 

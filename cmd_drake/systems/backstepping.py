@@ -57,12 +57,12 @@ position: zero forced acceleration), the position mode's velocity reference
 = the initial inertial velocity.  A start outside the constraint set raises
 DomainError (the controller cannot recover from a violation, thesis 5.3).
 
-Cost: about 6 us per update in `BacksteppingLaw.step` (it was 0.19-0.27 ms in
-numpy), ~40x real time with the plant at 500 Hz: after the checks the update
-is one call of the compiled `cmd_drake.control.backstepping_kernel.step`;
-f_ss is evaluated from precomputed coefficients (`SteadyStateModel`) and the
-steady lean by Newton's method from the last update's (compiled), with the
-exact bracketing search (Python, ~85 us) every `EXACT_LEAN_EVERY` updates.
+Cost (benchmarks/BENCHMARKS.md, "Speed of the ground-truth and controller
+loops"): after the checks the update is one call of the compiled
+`cmd_drake.control.backstepping_kernel.step`; f_ss is evaluated from
+precomputed coefficients (`SteadyStateModel`) and the steady lean by Newton's
+method from the last update's (compiled), with the exact bracketing search
+(Python) every `EXACT_LEAN_EVERY` updates.
 The numerics are `cmd_drake.control.backstepping_law.BacksteppingLaw` (pure
 math; its Python `rates`, `advance` and `lyapunov` are the readable definitions
 the kernel evaluates, tests/test_kernels.py compares them); its names are

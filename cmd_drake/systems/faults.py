@@ -84,7 +84,7 @@ class SensorFault:
         When it starts (s, simulated time).
     duration_s : float or None
         How long it lasts (s; ``.inf``: to the end).  None: the type's
-        default, 0.1 s (the issue's encoder dropout) except for
+        default, 0.1 s (an encoder dropout) except for
         ``gyro_bias_step`` (to the end).
     sensor : str
         ``stuck`` and ``non_finite``: which sensor (`SENSORS`).  Ignored by

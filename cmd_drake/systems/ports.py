@@ -3,9 +3,9 @@ is connected.
 
 An optional port (a plant's or the sensors' ``disturbance``, the sensors'
 ``noise``, a controller's ``reference``, the EKF's ``torque_command``) is read
-by an update that runs at every tick.  ``port.HasValue(context)`` costs about
-0.4 us per call from Python, as much as the rest of a small update
-(benchmarks/BENCHMARKS.md, "Fewer port reads per tick").  Whether a port has a
+by an update that runs at every tick.  ``port.HasValue(context)`` from Python
+costs as much as the rest of a small update (benchmarks/BENCHMARKS.md, "Fewer
+port reads per tick").  Whether a port has a
 value is a property of the diagram (its connections, fixed once it is built) or
 of a value fixed in the context before the simulation starts, so
 `OptionalInput` asks once, on the first read, and from then on reads the port

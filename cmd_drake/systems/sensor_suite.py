@@ -26,9 +26,9 @@ RandomGenerator(seed))`` draws a run and ``RandomSimulation`` /
     in the same order, gives the same numbers per sample as a source of one
     sample per period.  The scenarios' diagrams use `NOISE_BLOCK` (10): every
     ``RandomSource`` event (an unrestricted update) makes the Simulator
-    redetermine the witness functions of every system, ~1 us per Python
-    system, so one event per 10 ms instead of per millisecond
-    (benchmarks/BENCHMARKS.md, "Speed of the estimation loops");
+    redetermine the witness functions of every Python system, so one event
+    per 10 ms instead of per millisecond (benchmarks/BENCHMARKS.md, "Speed of
+    the estimation loops");
 ``errors`` (`N_ERROR_DRAWS` uniform numbers, constant over a run)
     the run's scale, misalignment and bias errors, `draw_sensor_errors`.  The
     suite transforms and latches them at initialization (a ``RandomSource``

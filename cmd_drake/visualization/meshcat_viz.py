@@ -64,8 +64,8 @@ animation (hidden at frame 0, shown from the frame of its newest point), so
 in the replay the trail lags the robot by at most ``TRAIL_CHUNK - 1``
 publishes (0.17 s at 30 Hz); the live view is never delayed.  The runner's
 sequence is ``start_recording`` -> simulate -> ``finish_recording`` ->
-``save_replay_html``.  A publish costs about 0.1 ms (measured: 83 us live,
-101 us while recording, prototype, n_w = 4).
+``save_replay_html``.  A publish's cost is in benchmarks/BENCHMARKS.md
+("Costs once quoted in docstrings").
 """
 
 from __future__ import annotations
