@@ -367,7 +367,53 @@ class SolverTest(unittest.TestCase):
         self.assertGreater(hits, 0)
 
 
+class StoredAdmissibleSetTest(unittest.TestCase):
+    """The maximal admissible set kept on disk as arrays, named by its inputs."""
+
+    def test_read_back_keyed_on_the_inputs(self):
+        import os
+        import tempfile
+        from pathlib import Path
+        from unittest import mock
+
+        from cmd_drake.config import mpc as config
+        from cmd_drake.control.terminal_set import maximal_admissible_set
+        Phi = np.array([[0.9, 0.2], [0.0, 0.7]])
+        F = np.vstack([np.eye(2), -np.eye(2)])
+        f = np.ones(4)
+        kind, index = np.zeros(4, int), np.arange(4)
+        with tempfile.TemporaryDirectory() as d, mock.patch.dict(os.environ,
+                                                                  {"CMD_DRAKE_CACHE": d}):
+            first = config.stored_admissible_set(Phi, F, f, kind, index, max_steps=50)
+            files = sorted(Path(d).iterdir())
+            self.assertEqual([p.suffix for p in files], [".npz"])
+            with mock.patch.object(config, "maximal_admissible_set",
+                                   side_effect=AssertionError("computed again")):
+                again = config.stored_admissible_set(Phi, F, f, kind, index, max_steps=50)
+            want = maximal_admissible_set(Phi, F, f, kind, index, max_steps=50)
+            for got in (first, again):
+                for name in ("G", "h", "kind", "index", "step"):
+                    np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+                self.assertEqual((got.steps, got.rows_before_pruning),
+                                 (want.steps, want.rows_before_pruning))
+            # other numbers, or other options: another file
+            config.stored_admissible_set(0.5 * Phi, F, f, kind, index, max_steps=50)
+            config.stored_admissible_set(Phi, F, f, kind, index, max_steps=60)
+            self.assertEqual(len(list(Path(d).iterdir())), 3)
+            # an unreadable file is computed afresh
+            files[0].write_bytes(b"not an npz file")
+            broken = config.stored_admissible_set(Phi, F, f, kind, index, max_steps=50)
+            np.testing.assert_array_equal(broken.G, want.G)
+
+
 class ConfigTest(unittest.TestCase):
+
+    def test_tuning_fields_read_the_preset_without_an_attribute_hook(self):
+        self.assertNotIn("__getattribute__", vars(MpcControllerConfig))
+        c = MpcControllerConfig(preset="thesis_experimental", nc=12)
+        self.assertEqual((c.torque_limit, c.nr, c.nc, c.period), (0.08, 12, 12, 0.035))
+        self.assertEqual((c.given("torque_limit"), c.given("nc")), (None, 12))
+        self.assertEqual(MpcControllerConfig().torque_limit, PRESETS[""]["torque_limit"])
 
     def test_presets(self):
         sim = MpcControllerConfig(preset="thesis_simulation")

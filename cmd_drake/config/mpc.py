@@ -15,13 +15,17 @@ Two formulations, chosen by ``formulation`` (or a ``preset``):
 
 Every tuning field defaults to None, meaning "the preset's value"; a field
 given in the scenario overrides the preset (`MpcControllerConfig.resolved`).
+Reading a tuning field gives the value in force (the scenario's, else the
+preset's: a data descriptor per tuning field, `_PresetDefault`), so the
+scenario layer (``torque_limit``, the period from ``rate_hz``) sees the values
+the controller runs with; the scenario's own value (None when left out) is
+`MpcControllerConfig.given`.
 """
 
 import dataclasses
 import hashlib
 import math
 import os
-import pickle
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional
@@ -46,6 +50,7 @@ from cmd_drake.control.mpc import (
 from cmd_drake.control.mpc_constraints import SLACK_SCHEMES
 from cmd_drake.control.mpc_preview import PreviewMpcSettings, design_preview_mpc
 from cmd_drake.control.qp_solvers import check_loop_solver
+from cmd_drake.control.terminal_set import AdmissibleSet, maximal_admissible_set
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.mpc import MpcController
@@ -105,19 +110,13 @@ _CINF_ONLY = ("nr", "facets", "slack_scheme", "ni", "n_block", "individual_slack
               "output_margins", "estimate_margins")
 
 _DESIGN_CACHE: dict = {}
-#: Designs of the c_inf formulation are also kept on disk (the maximal
-#: admissible set takes seconds to a minute of LPs): ``$CMD_DRAKE_CACHE`` or
-#: ``~/.cache/cmd_drake``; ``CMD_DRAKE_CACHE=off`` disables it.  The key holds
-#: the source of the design modules, so a changed design is never read back.
-_DESIGN_SOURCES = ("mpc_preview.py", "mpc_constraints.py", "terminal_set.py", "lqr.py", "mpc.py")
-
-
-def _code_version() -> str:
-    control = Path(__file__).resolve().parents[1] / "control"
-    h = hashlib.sha256()
-    for name in _DESIGN_SOURCES:
-        h.update((control / name).read_bytes())
-    return h.hexdigest()[:16]
+#: The c_inf formulation's maximal admissible set (seconds to a minute of LPs)
+#: is also kept on disk, as the arrays of its `AdmissibleSet` in a ``.npz``
+#: file named by a hash of the numbers it was computed from (the closed-loop
+#: matrix, the stage constraints and the recursion's options): the same inputs
+#: give the same set, any change of them another file.  ``$CMD_DRAKE_CACHE`` or
+#: ``~/.cache/cmd_drake``; ``CMD_DRAKE_CACHE=off`` disables it.
+_SET_ARRAYS = ("G", "h", "kind", "index", "step")
 
 
 def _disk_cache_dir():
@@ -127,32 +126,46 @@ def _disk_cache_dir():
     return Path(where) if where else Path.home() / ".cache" / "cmd_drake"
 
 
+def stored_admissible_set(Phi, F, f, kind=None, index=None, **options) -> AdmissibleSet:
+    """`maximal_admissible_set` ``(Phi, F, f, kind, index, **options)``, read from
+    the disk cache when these inputs were computed before (module notes)."""
+    folder = _disk_cache_dir()
+    if folder is None:
+        return maximal_admissible_set(Phi, F, f, kind, index, **options)
+    h = hashlib.sha256(repr(sorted(options.items())).encode())
+    for a in (Phi, F, f, kind, index):
+        a = np.ascontiguousarray(np.zeros(0) if a is None else a)
+        h.update(repr((a.dtype.str, a.shape)).encode())
+        h.update(a.tobytes())
+    path = folder / f"mas_{h.hexdigest()[:32]}.npz"
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            return AdmissibleSet(*(z[k] for k in _SET_ARRAYS), steps=int(z["steps"]),
+                                 rows_before_pruning=int(z["rows_before_pruning"]))
+    except (OSError, KeyError, ValueError):   # not there yet, or unreadable: compute
+        pass
+    mas = maximal_admissible_set(Phi, F, f, kind, index, **options)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        tmp = folder / f"{path.stem}.{os.getpid()}.tmp.npz"
+        np.savez(tmp, **{k: getattr(mas, k) for k in _SET_ARRAYS}, steps=mas.steps,
+                 rows_before_pruning=mas.rows_before_pruning)
+        os.replace(tmp, path)
+    except OSError:
+        pass
+    return mas
+
+
 def cached_design(params: CmdParameters, settings):
     """`design_mpc` / `design_preview_mpc` by the settings' type, cached on
-    (params, settings) in memory and, for the previewing design, on disk."""
+    (params, settings) in memory; the previewing design's maximal admissible
+    set also on disk (`stored_admissible_set`)."""
     key = (params.to_yaml(), repr(settings))
     design = _DESIGN_CACHE.get(key)
     if design is not None:
         return design
     if isinstance(settings, PreviewMpcSettings):
-        folder = _disk_cache_dir()
-        digest = hashlib.sha256((_code_version() + repr(key)).encode()).hexdigest()[:24]
-        path = folder / f"{digest}.pkl" if folder is not None else None
-        if path is not None and path.is_file():
-            try:
-                design = pickle.loads(path.read_bytes())
-            except Exception:  # a stale or broken file: design afresh
-                design = None
-        if design is None:
-            design = design_preview_mpc(params, settings)
-            if path is not None:
-                try:
-                    folder.mkdir(parents=True, exist_ok=True)
-                    tmp = path.with_suffix(f".{os.getpid()}.tmp")
-                    tmp.write_bytes(pickle.dumps(design))
-                    os.replace(tmp, path)
-                except OSError:
-                    pass
+        design = design_preview_mpc(params, settings, admissible_set=stored_admissible_set)
     else:
         design = design_mpc(params, settings)
     if len(_DESIGN_CACHE) >= 6:
@@ -234,15 +247,6 @@ class MpcControllerConfig(ControllerConfigBase):
     solver: str = "clarabel"
     dual_mode: bool = True
 
-    def __getattribute__(self, name):
-        # A tuning field left out (None) reads as the preset's value, so that the
-        # scenario layer (torque_limit, the period from rate_hz) and callers see
-        # the values in force; `resolved` reads the raw fields.
-        value = object.__getattribute__(self, name)
-        if value is None and name in _TUNING:
-            return object.__getattribute__(self, "resolved")()[name]
-        return value
-
     def resolved(self) -> dict:
         """Every tuning field: the scenario's value, else the preset's."""
         if self.preset not in PRESETS:
@@ -250,12 +254,16 @@ class MpcControllerConfig(ControllerConfigBase):
                                 f"{', '.join(repr(k) for k in PRESETS)})")
         out = dict(PRESETS[self.preset])
         for name in _TUNING:
-            value = object.__getattribute__(self, name)
+            value = self.given(name)
             if value is not None:
                 out[name] = value
         for k, v in {**PRESETS["thesis_simulation"], **PRESETS[""]}.items():
             out.setdefault(k, v)  # the other formulation's fields (unused)
         return out
+
+    def given(self, name: str):
+        """The tuning field ``name`` as the scenario gave it (None: left out)."""
+        return self.__dict__.get(name)
 
     def check_scenario(self, scenario) -> None:
         """Record the scenario's estimator (``none`` or ``ekf``): it chooses the
@@ -266,7 +274,7 @@ class MpcControllerConfig(ControllerConfigBase):
         """``output_margins + estimate_margins`` (theta_p, vx, vy, dphi): what the
         c_inf formulation's planned output limits are tightened by."""
         r = self.resolved()
-        est = object.__getattribute__(self, "estimate_margins")
+        est = self.estimate_margins
         if not est:  # left out (empty): the scenario's estimator's
             est = ESTIMATE_MARGINS.get(getattr(self, "_estimator", "none"),
                                        ESTIMATE_MARGINS["none"])
@@ -305,7 +313,7 @@ class MpcControllerConfig(ControllerConfigBase):
                                 f"got {r['formulation']!r}")
         foreign = _PSEUDO_ONLY if r["formulation"] == "c_inf" else _CINF_ONLY
         for name in foreign:
-            value = object.__getattribute__(self, name)
+            value = self.given(name) if name in _TUNING else getattr(self, name)
             if value is not None and not (name == "estimate_margins" and len(value) == 0):
                 raise ScenarioError(f"{where}.{name}: not a field of the {r['formulation']} "
                                     f"formulation")
@@ -340,7 +348,7 @@ class MpcControllerConfig(ControllerConfigBase):
                                     f"dphi)")
             for i, v in enumerate(r["output_margins"]):
                 real_number(f"{where}.output_margins[{i}]", v)
-            est = object.__getattribute__(self, "estimate_margins")
+            est = self.estimate_margins
             if not isinstance(est, (list, tuple)) or len(est) not in (0, 4):
                 raise ScenarioError(f"{where}.estimate_margins: needs 4 numbers (theta_p, "
                                     f"vx, vy, dphi), or none for the estimator's")
@@ -474,3 +482,26 @@ def _ms_stats(prefix: str, ms) -> dict:
 _TUNING = frozenset(f.name for f in dataclasses.fields(MpcControllerConfig)
                     if f.name not in ("type", "preset", "solver", "dual_mode",
                                       "estimate_margins"))
+
+
+class _PresetDefault:
+    """A tuning field of `MpcControllerConfig` (a data descriptor, as the
+    dataclasses documentation's "descriptor-typed fields"): it stores what is
+    assigned (the scenario's value, None when left out) and reads as that
+    value, or as the preset's when it is None."""
+
+    def __init__(self, name: str):
+        self.name = name
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return None                    # the field's default
+        value = obj.__dict__.get(self.name)
+        return obj.resolved()[self.name] if value is None else value
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.name] = value
+
+
+for _name in _TUNING:
+    setattr(MpcControllerConfig, _name, _PresetDefault(_name))

@@ -431,11 +431,14 @@ def _merge_pairs(A, lb, ub, L, U, hard):
 
 def design_preview_mpc(params: CmdParameters | None = None,
                        settings: PreviewMpcSettings | None = None,
-                       mas: AdmissibleSet | None = None) -> PreviewMpcDesign:
+                       mas: AdmissibleSet | None = None,
+                       admissible_set=maximal_admissible_set) -> PreviewMpcDesign:
     """Autonomous model, Lyapunov cost, maximal admissible set and condensed QP
     of the thesis' MPC (module docstring).  Any n_w >= 3.  ``mas``: the maximal
     admissible set of a design that differs only in its slacks (the set does not
-    depend on them), to skip its LPs."""
+    depend on them), to skip its LPs.  ``admissible_set``: the function that
+    computes the set, with `maximal_admissible_set`'s arguments (e.g. one that
+    keeps it on disk, `cmd_drake.config.mpc.stored_admissible_set`)."""
     from cmd_drake.control.lqr import linearize_upright, stabilising_lqr, zoh_discretize
 
     params = params if params is not None else CmdParameters.prototype()
@@ -515,9 +518,9 @@ def design_preview_mpc(params: CmdParameters | None = None,
     kind = np.concatenate([np.zeros(2 * nu, int), np.ones(Gy.shape[0], int)])
     index = np.concatenate([np.arange(nu), np.arange(nu), groups])
     if mas is None or mas.G.shape[1] != nZ:
-        mas = maximal_admissible_set(Psi, G_stage, np.ones(G_stage.shape[0]), kind, index,
-                                     max_steps=settings.mas_max_steps,
-                                     tol=settings.mas_tolerance, marginal=True)
+        mas = admissible_set(Psi, G_stage, np.ones(G_stage.shape[0]), kind, index,
+                             max_steps=settings.mas_max_steps, tol=settings.mas_tolerance,
+                             marginal=True)
 
     # QP rows: the MAS without the depth-0 output rows, slacks by the scheme.
     rows = np.nonzero(~((mas.kind == 1) & (mas.step == 0)))[0]
