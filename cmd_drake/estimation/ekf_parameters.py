@@ -3,8 +3,9 @@ corrections and the additions to the thesis, with their tuned defaults.
 
 `EkfParameters` is what `cmd_drake.estimation.ekf.EkfCore` runs with (and a
 scenario's ``estimator.filter`` section); the constants are the author's
-values and the tuned defaults.  Why each default is what it is, and
-what it was measured to change, is in the attribute documentation.
+values and the tuned defaults.  What each parameter does is in the
+attribute documentation; the measurements behind the defaults are in
+docs/api/guide/estimation.md ("Why the defaults").
 """
 
 import dataclasses
@@ -57,14 +58,7 @@ class EkfParameters:
         ``theta_p``: 3e-12 is the integrated gyro noise (1.75e-3 rad/s for
         1 ms); 1e-10 also covers the gyro's residual scale error.  Velocity:
         a random walk of 10 mm/s per ms, i.e. accelerations of ~10 m/s^2.
-        It was 1e-5 (3.2 mm/s per ms): against encoder rows of variance
-        ``r_encoder`` the random walk then lagged the true velocity by ~9 ms
-        while the robot accelerated (gap_navigation, every sensor seed: vx
-        estimate 14 mm/s off at 1.5 m/s^2, the position estimate 3.5 mm RMS
-        off in y); 1e-4 cuts that to 0.9 mm and the gap's RMS tracking error
-        by ~1.3 mm on every seed (seeds 0-7, 1e-3: another 0.2 mm, but
-        noisier velocities), balance_ekf.yaml's final error unchanged
-        (seeds 0-3 within 0.2 mm).
+        (why: docs/api/guide/estimation.md, "Why the defaults".)
         Biases: the gyro's random walk (2e-5 rad/s/sqrt(s) gives 4e-13 per
         ms) rounded down, so the bias estimates settle.
     r_encoder : float
@@ -79,11 +73,8 @@ class EkfParameters:
         lever arm's ``r ddtheta_p / g``: up to 0.5 rad of apparent tilt while
         the LQR catches a 0.3 rad lean).  With ``acceleration_compensation =
         "model"`` most of that is removed; 1e-2 leaves a factor 100 for model
-        error (friction, cogging, the estimate's own error).  Measured on
-        balance.yaml (6 seeds) and a 30 s random drive: 0.1 / 1e-2 / 1e-3
-        give a worst final |y - 1| of 14 / 9 / 7 mm and a drive RMS pitch
-        error of 6.2e-4 / 2.2e-4 / 1.9e-4 rad; ``Q[0]`` 1e-10 or 1e-9 makes
-        no measurable difference.
+        error (friction, cogging, the estimate's own error).
+        (why: docs/api/guide/estimation.md, "Why the defaults".)
     r_pseudo : float
         Variance of the zero-rate pseudo-measurement ((rad/s)^2); sets the
         rate of ``b_q -> b_q`` (4.6).  Default 1e-4 (the gyro's noise is
@@ -103,15 +94,7 @@ class EkfParameters:
         0.01): the error of the zero the filter starts from with
         ``calibrated: ideal`` (the standstill average of ``fitted`` is far
         better, and 0.01 or 0.03 made no measurable difference there).
-        Measured with ``ideal``: 0.01 slows the bias's convergence on
-        balance_ekf.yaml (seed 0: theta_p RMS estimate error 1.4e-3 rad;
-        0.03: 4.2e-4; 0.1: 2.6e-4); the gap runs alike for 0.01-1 (seeds
-        0-7: 3.2-5.4 mm).  Why not 1e2: with a bias std of 10 rad/s the
-        filter's first 50 ms take the accelerometer's noise (0.01 rad per
-        reading) as gyro bias (measured on gap_navigation, seed 5: bias
-        estimate 0.69 rad/s off at 20 ms, lean estimate 9 mrad off at
-        40 ms), the controller answers with a 25 mrad lean, and that start
-        costs the run up to 5 mm of RMS tracking error.
+        (why: docs/api/guide/estimation.md, "Why the defaults".)
     initial_bias : list of 2 float
         Initial ``(b_p, b_q)`` estimate (rad/s).
     b_r : float
@@ -129,7 +112,8 @@ class EkfParameters:
         taken as gravity plus noise.  ``"model"`` (default, an addition to
         the thesis) first subtracts the specific force the body's own motion
         produces at the sensor, predicted by the dynamics (3.2.36) at the
-        estimate with the torque command (`EkfCore._dynamic_acceleration`).
+        estimate with the torque command
+        (`cmd_drake.estimation.kernels.body_specific_force`).
         It assumes the robot is free on its wheels: held by hand or lying on
         the ground, use ``"none"``.  Without it the balance scenario (a
         0.3 rad lean, unknown initial state) falls: the catch accelerates the
@@ -142,24 +126,16 @@ class EkfParameters:
         ``"body"`` is the author's process model: the body-frame velocity
         ``(vx, vy)`` is a random walk (``f`` leaves it unchanged).  A robot
         driving straight while it turns then has a body-frame velocity that
-        rotates, which the random walk tracks with a lag (~7 ms with the
-        default noise); in the world frame that lag is a constant velocity
-        error, and the dead reckoning drifts: 0.19 m in 6 s on
-        inertial_velocity.yaml (1.4 m/s at 6 rad/s).  ``"inertial"``
+        rotates, which the random walk tracks with a lag; in the world frame that
+        lag is a constant velocity error, and the dead reckoning drifts.  ``"inertial"``
         (default, an addition to the thesis) makes the *inertial* velocity the
         random walk: the prediction rotates ``(vx, vy)`` by ``-dt dphi`` with
         the gyro's yaw rate, ``F`` gaining the rotation and its derivatives
-        in ``theta_p`` and ``b_q``.  Final dead-reckoning error body ->
-        inertial: inertial_velocity.yaml 0.188 -> 0.020 m, pirouette.yaml
-        0.055 -> 0.006 m, square.yaml 0.038 -> 0.004 m, balance.yaml 1.4 mm
-        either way.
+        in ``theta_p`` and ``b_q``.  (why: docs/api/guide/estimation.md, "Why the defaults".)
     bias_fault_detection : bool
         Detect gyro bias steps and re-open the bias covariance
-        (`cmd_drake.estimation.kernels.detect_bias_step`; an addition to the thesis).  Without
-        it a 0.05 rad/s step about p_x during balance.yaml leaves the pitch
-        estimate 0.03 rad off for the rest of the run and the robot 0.39 m
-        off its target; with it the error peaks at 0.013 rad and is below
-        0.01 rad 0.4 s after the step.
+        (`cmd_drake.estimation.kernels.detect_bias_step`; an addition to the thesis).
+        (why: docs/api/guide/estimation.md, "Why the defaults".)
     pitch_residual_threshold : float
         Threshold of the low-passed accelerometer pitch residual (rad).
         Default 0.006; a 0.05 rad/s step reaches it in ~0.2 s.
@@ -187,16 +163,9 @@ class EkfParameters:
         off for ``accelerometer_gate_holdoff_s`` (`cmd_drake.estimation.kernels.detect_bias_step`).
         Default 0.999 (a threshold of 13.8).  It never fires on the nominal
         scenarios (tests/test_estimation_regression.py: every nominal case
-        unchanged bit for bit); in the push campaign
-        (diagrams/campaigns/balance_robustness.yaml, first 60 runs) it fires
-        ~2.3 times a run, mostly in the accelerometer-vibration faults.  It
-        rarely fires on a push itself: the trust factor already inflates the
-        rows' variance by ``exp(K | ||a|| - g |)``, so a 20 N push's apparent
-        tilt (~0.5 rad) stays inside the gate.  Measured alone (60 runs) it
-        does not change the push campaign (23 / 60 against 22 / 60); on the
-        regression's fault case (a 0.05 rad/s bias step at 3 s, vibration at
-        3.5 s) it gates 17 vibrating readings and halves the final error
-        (0.072 -> 0.031 m, persistence 0).
+        unchanged bit for bit); it rarely fires on a push itself: the trust
+        factor already inflates the rows' variance by ``exp(K | ||a|| - g |)``
+        (why: docs/api/guide/estimation.md, "Why the defaults").
     accelerometer_gate_holdoff_s : float
         How long a gated accelerometer reading holds the pitch-residual
         bias-step detector (s, default 0.5): the residual of a transient is
@@ -205,20 +174,10 @@ class EkfParameters:
         How long the pitch-residual test must hold without a break before the
         detector resets the bias (s; 0: at once).
         A bias step is persistent; a push's residual is not.  Default 0.15,
-        longer than the campaign's 0.1 s pushes.  Measured on the first 60
-        runs of the push campaign (with the gate; a break in the test then
-        restarted the count): 0 -> 23 / 60 succeed, 0.15 -> 48 / 60, 0.3 ->
-        41 / 60, 0.4 -> 40 / 60; no run falls with any of them (6 fall with
-        0).  The count restarts only when the residual's mean falls below half
-        the threshold (hysteresis: noise around the threshold is no break;
-        200 runs without / with it: 147 / 149 succeed, without the push
-        175 / 178).  With the defaults: 149 / 200 (62 before, with 0 and no
-        gate), without the push 178 / 200 (185 before: the resets come
-        later; 3 of its 41 real bias steps, of up to 0.05 rad/s, are never
-        reset, 1 before).  Longer delays the reaction to a real
-        step: on the regression's fault case 0.3 s moves the reset into the
-        vibration that follows and the lean estimate ends 0.044 rad off
-        (0.15: 0.004 rad, 0: 0.004 rad; final error 0.016 / 0.072 m).
+        longer than the campaign's 0.1 s pushes.  The count restarts only when the
+        residual's mean falls below half the threshold (hysteresis: noise
+        around the threshold is no break).  Longer delays the reaction to a
+        real step (why: docs/api/guide/estimation.md, "Why the defaults").
     """
 
     rate_hz: float = 1000.0
