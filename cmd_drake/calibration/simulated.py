@@ -76,22 +76,14 @@ code that calibrates the real logs:
     error of each placement on the rig (std ``turn_mount_error_rad``, 0.3
     mrad assumed: a robot set against the rig's stops) and the noise: the
     gyro matrix within 4.4e-4 (seeds 0-4 of the test's sensors; without
-    the reversal 5.3e-3).  The 100-seed gap campaign
-    (``diagrams/campaigns/gap_seeds.yaml``) showed the gyro matrix was what
-    limited ``fitted``: with the true gyro matrix and biases the gap's
-    tracking RMS over seeds 0-7 was 4.2 mm median (max 5.1), with the fitted
-    one-turn matrix 5.7 (max 13.7), with the true accelerometer correction
-    (and the fitted gyro) still 6.2 (max 10.7).
+    the reversal 5.3e-3).
 (g) the second gravity-fixed pose: after (d) the robot
     hangs upright from a pivot on its body axis above the CoM (``theta_p =
     0``, ``f = (0, 0, g)``) for another ``hang_s`` seconds.  The two poses'
     readings are ``D (0, 0, +-g) + b``: their mean is the bias ``b``, free of
     the tilt, and replaces the ellipsoid fit's (whose error (d) would take
     for a tilt, and which then entered the upright lean twice); (d)'s
-    alignment uses it.  On balance_ekf.yaml it was the fitted
-    accelerometer, not the gyro, that set the final error (seeds 1 and 5:
-    6.6 / 17.3 mm, with the true accelerometer correction 3.5 / 7.4 mm, with
-    the true gyro matrix unchanged).
+    alignment uses it.
 (h) the wheel radius, on the floor (`simulate_floor_turn`,
     `fit_wheel_radius`): after (e) the robot balances and turns on the spot
     through one full turn each way (``FLOOR_TURN_S`` seconds each) while it

@@ -28,10 +28,8 @@ class ActuatorsConfig(WheelMotorParameters):
     acceleration compensation sees ``filter_torques``: ``command`` (default,
     the controller's command: what the robot means to apply, it cannot
     measure cogging or friction) or ``applied`` (the motors' output, an
-    oracle).  Measured on balance.yaml on the estimate: with compensation
-    both give a pitch-estimate RMS error of 4.3e-4 / 4.1e-4 rad; without,
-    the command's unmodelled cogging and friction raise it to 1.2e-2 rad
-    (applied: 4.1e-4).
+    oracle); what each costs the estimate: docs/api/guide/estimation.md
+    ("Why the defaults").
     """
 
     compensation: bool = False

@@ -73,10 +73,10 @@ class EkfEstimatorConfig:
         accelerometer), the accelerometer's bias and, as ``b_r``, the gyro's
         bias about p_z at the start -- more than any procedure delivers.
         ``false`` / ``"none"``: ``filter``'s corrections as given (identity
-        by default) and ``filter.b_r``.  Measured on the 100 sensor seeds of
-        ``diagrams/campaigns/gap_seeds.yaml`` (RMS tracking error under 1 cm):
-        ideal 100 %, fitted 100 % (the numbers are in
-        `cmd_drake.calibration.simulated` and docs/api/guide/estimation.md).  A
+        by default) and ``filter.b_r``.  How close ``fitted`` comes to
+        ``ideal`` on the 100 sensor seeds of ``diagrams/campaigns/gap_seeds.yaml``
+        is in docs/api/guide/estimation.md and benchmarks/BENCHMARKS.md
+        ("Simulated calibration: effect on the estimate").  A
         scenario, a campaign or a filter built in code without this field
         calibrates as a built robot does (``fitted``); ``ideal`` only where
         it is written, with the reason beside it.

@@ -137,13 +137,11 @@ class PreviewMpcSettings:
         short-horizon slacks (6.1.8, "to allow the controller to worsen
         constraint violation over a short horizon").  An exact L1 penalty
         would also give "hard whenever feasible", but it also prices the
-        recovery: with a weight of 1e3 the vy = 2 m/s disturbance was not
-        recovered in 4 s (measured).  So the thesis' softened QP answers
-        only while the state is outside the true output limits (a recovery);
-        when the hard QP is infeasible from a state within them (model
-        error), the softened QP with every slack weight times
-        `PRICED_SLACK_SCALE` answers: with the thesis' weights the ramp at
-        n_r = 25 and 35 rode vy 1.5 and 3.5 % over the limit (measured).
+        recovery.  So the thesis' softened QP answers only while the state is
+        outside the true output limits (a recovery); when the hard QP is
+        infeasible from a state within them (model error), the softened QP
+        with every slack weight times `PRICED_SLACK_SCALE` answers (why, with
+        the measurements: docs/api/guide/control.md, "Output constraints").
     output_margins : 4 numbers (theta_p, vx, vy, dphi) by which the predicted
         outputs' limits are tightened (not in the thesis; 0 is the author's):
         the linear prediction model's error on the nonlinear plant, measured,
