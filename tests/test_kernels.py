@@ -297,6 +297,47 @@ class EstimationKernelTest(unittest.TestCase):
         L = core.layout
         self.assertGreater(a[L.resets] + a[L.gated] + a[L.skip_enc] + a[L.skip_acc], 0)
 
+    def test_ekf_step_parts_are_the_model_functions(self):
+        """The kernel's prediction and measurement rows against `ekf_model`'s
+        ``F`` and ``h, H`` (the body velocity model, no gate)."""
+        from cmd_drake.estimation import ekf_model, kernels as ek
+        from cmd_drake.estimation.ekf import EkfCore
+        from cmd_drake.estimation.ekf_parameters import EkfParameters
+        params = CmdParameters.prototype()
+        core = EkfCore(params, EkfParameters(velocity_model="body"))
+        kc = core._kc.copy()
+        kc[ek.K_ACC_GATE] = 0.0
+        n, dt, b_r = core.n_w, 1e-3, 0.004
+        for _ in range(20):
+            x = np.concatenate([RNG.uniform(-0.3, 0.3, 1), RNG.normal(size=2),
+                                0.02 * RNG.normal(size=2)])
+            u, theta_prev = RNG.normal(size=3), RNG.normal(size=n)
+            z_enc = theta_prev + 0.01 * RNG.normal(size=n)
+            a = np.array([0.3, 9.81 * math.sin(0.1), 9.81 * math.cos(0.1)])
+            th, vx, vy, b_p, b_q = x
+            qq, rr = u[1] - b_q, u[2] - b_r
+            dthp, dphi, omega_by = ekf_model.body_rates(x, u, b_r)
+            P = np.diag(RNG.uniform(0.1, 1.0, 5))
+            P0 = P.copy()
+            self.assertEqual(ek.predict_covariance(P, kc, dt, dt, th, vx, vy, qq, rr), (vx, vy))
+            Fm = ekf_model.F(x, u, dt)
+            np.testing.assert_allclose(P, Fm @ P0 @ Fm.T + np.diag(core.Q), rtol=1e-15,
+                                       atol=1e-18)
+            y, Hk = np.zeros(n + 3), np.zeros((n + 3, 5))
+            s = np.zeros(14 + n)
+            s[14:] = theta_prev
+            meas = np.concatenate([z_enc, u, a])
+            ek.encoder_rows(y, Hk, meas, s, 14, core.W, dt, dt, dt, dthp, vx, vy, dphi,
+                            omega_by, math.sin(th))
+            ayz = math.hypot(a[1], a[2])
+            ek.accelerometer_rows(y, Hk, P, kc, n, a[0], a[1], a[2], ayz, math.sin(th),
+                                  math.cos(th))
+            h = ekf_model.h(x, u, theta_prev, dt, params, b_r)
+            Hm = ekf_model.H(x, u, theta_prev, dt, params, b_r)
+            np.testing.assert_allclose(y[:n], z_enc - h[:n], rtol=0, atol=1e-15)
+            np.testing.assert_allclose(y[n:n + 2], a[1:] / ayz - h[n:n + 2], rtol=0, atol=1e-15)
+            np.testing.assert_allclose(Hk[:n + 2], Hm[:n + 2], rtol=1e-14, atol=1e-17)
+
     def test_ekf_estimate_is_the_core_estimate(self):
         from cmd_drake.estimation import kernels as ek
         from cmd_drake.estimation.ekf import EkfCore
