@@ -44,8 +44,9 @@ beyond depth 2 treat small singular values with care.
 ``method="symbolic"`` (exact, slow).  The fields are built as
 `pydrake.symbolic.Expression` s of the 8 state variables and differentiated
 symbolically with `pydrake.symbolic.Jacobian`; values are exact to rounding,
-but the expressions grow quickly: a depth-2 bracket takes 0.2-1 s (millions of
-characters), a depth-3 one about 500 s.  Use it to cross-check depth <= 2.
+but the expressions grow quickly (millions of characters at depth 2; the
+times are in benchmarks/BENCHMARKS.md, "Costs once quoted in docstrings").  Use
+it to cross-check depth <= 2.
 
 Rank tolerance: `cmd_drake.analysis.controllability.numerical_rank` with
 ``ACCESSIBILITY_RTOL = 1e-7``: three decades above the central-difference error
