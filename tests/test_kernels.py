@@ -163,18 +163,20 @@ class MotorKernelTest(unittest.TestCase):
 
 class EstimationKernelTest(unittest.TestCase):
     """The sensors' sample and the filter's step (`cmd_drake.estimation.kernels`)
-    against `SensorModels.sample` and `EkfCore.reference_step`."""
+    against `SensorModels.sample` and the Python oracle of the filter's step
+    (tests/ekf_oracle.py)."""
 
     def test_specific_force_is_the_function(self):
+        """The fused kernel is `specific_force` after `CmdModel.forward_dynamics`."""
         from cmd_drake.estimation import kernels as ek
-        from cmd_drake.estimation.sensor_kinematics import specific_force_function
+        from cmd_drake.estimation.sensor_kinematics import specific_force
         m = CmdModel()
-        f = specific_force_function(m, [0.01, -0.02, 0.1], 9.81)
+        r = [0.01, -0.02, 0.1]
         for _ in range(200):
             x, tau = RNG.normal(size=8), 0.1 * RNG.normal(size=4)
-            got = ek.specific_force(m.kernel_pack, tau, x[3], x[4], x[5], x[6], x[7], 0.01,
-                                    -0.02, 0.1, 9.81)
-            np.testing.assert_allclose(got, f(x, tau), rtol=1e-13, atol=1e-13)
+            got = ek.specific_force(m.kernel_pack, tau, x[3], x[4], x[5], x[6], x[7], *r, 9.81)
+            want = specific_force(x, m.forward_dynamics(x[:4], x[4:], tau), r, 9.81)
+            np.testing.assert_allclose(got, want, rtol=1e-13, atol=1e-13)
 
     def test_sensor_sample_is_the_model(self):
         from cmd_drake.estimation import kernels as ek
@@ -228,13 +230,15 @@ class EstimationKernelTest(unittest.TestCase):
                               L.steps, L.rejected), (0, 4, 5, 7, 8, 9, 10, 11, 12, 13))
             self.assertEqual((L.gated, L.b_r), (book + 10, cal + 21))
 
-    def test_ekf_step_is_the_reference_step(self):
+    def test_ekf_step_is_the_oracle(self):
         """The readings a short closed loop with every fault type fed the
         filter, replayed through both steps from the same state, step by step."""
-        from cmd_drake.estimation.ekf import EkfCore
+        from tests.ekf_oracle import ReferenceEkf
         from tests.test_estimation_regression import CASES
         calls, first = [], []
-        reference = EkfCore.reference_step
+
+        def reference(core, s, *args):
+            return ReferenceEkf(core).step(s, *args)
 
         def spy(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None):
             if not first:
@@ -273,11 +277,12 @@ class EstimationKernelTest(unittest.TestCase):
         finally:
             system._ekf_update, system.CmdEkf._on_initialize = update, init
         core, s0 = first[0]
+        oracle = ReferenceEkf(core).step
         L = core.layout
         a, b = s0.copy(), s0.copy()
         codes = set()
         for t, te, gyro, acc, tau, t_enc in calls:
-            r = reference(core, a, t, te, gyro, acc, tau, t_enc)
+            r = oracle(a, t, te, gyro, acc, tau, t_enc)
             self.assertEqual(core.step(b, t, te, gyro, acc, tau, t_enc), r)
             codes.add(r)
             # a few ulp of the covariance's scale (P_0 = 100 for theta_p and
@@ -291,6 +296,47 @@ class EstimationKernelTest(unittest.TestCase):
         self.assertEqual(codes, {-1, 0, 1})
         L = core.layout
         self.assertGreater(a[L.resets] + a[L.gated] + a[L.skip_enc] + a[L.skip_acc], 0)
+
+    def test_ekf_step_parts_are_the_model_functions(self):
+        """The kernel's prediction and measurement rows against `ekf_model`'s
+        ``F`` and ``h, H`` (the body velocity model, no gate)."""
+        from cmd_drake.estimation import ekf_model, kernels as ek
+        from cmd_drake.estimation.ekf import EkfCore
+        from cmd_drake.estimation.ekf_parameters import EkfParameters
+        params = CmdParameters.prototype()
+        core = EkfCore(params, EkfParameters(velocity_model="body"))
+        kc = core._kc.copy()
+        kc[ek.K_ACC_GATE] = 0.0
+        n, dt, b_r = core.n_w, 1e-3, 0.004
+        for _ in range(20):
+            x = np.concatenate([RNG.uniform(-0.3, 0.3, 1), RNG.normal(size=2),
+                                0.02 * RNG.normal(size=2)])
+            u, theta_prev = RNG.normal(size=3), RNG.normal(size=n)
+            z_enc = theta_prev + 0.01 * RNG.normal(size=n)
+            a = np.array([0.3, 9.81 * math.sin(0.1), 9.81 * math.cos(0.1)])
+            th, vx, vy, b_p, b_q = x
+            qq, rr = u[1] - b_q, u[2] - b_r
+            dthp, dphi, omega_by = ekf_model.body_rates(x, u, b_r)
+            P = np.diag(RNG.uniform(0.1, 1.0, 5))
+            P0 = P.copy()
+            self.assertEqual(ek.predict_covariance(P, kc, dt, dt, th, vx, vy, qq, rr), (vx, vy))
+            Fm = ekf_model.F(x, u, dt)
+            np.testing.assert_allclose(P, Fm @ P0 @ Fm.T + np.diag(core.Q), rtol=1e-15,
+                                       atol=1e-18)
+            y, Hk = np.zeros(n + 3), np.zeros((n + 3, 5))
+            s = np.zeros(14 + n)
+            s[14:] = theta_prev
+            meas = np.concatenate([z_enc, u, a])
+            ek.encoder_rows(y, Hk, meas, s, 14, core.W, dt, dt, dt, dthp, vx, vy, dphi,
+                            omega_by, math.sin(th))
+            ayz = math.hypot(a[1], a[2])
+            ek.accelerometer_rows(y, Hk, P, kc, n, a[0], a[1], a[2], ayz, math.sin(th),
+                                  math.cos(th))
+            h = ekf_model.h(x, u, theta_prev, dt, params, b_r)
+            Hm = ekf_model.H(x, u, theta_prev, dt, params, b_r)
+            np.testing.assert_allclose(y[:n], z_enc - h[:n], rtol=0, atol=1e-15)
+            np.testing.assert_allclose(y[n:n + 2], a[1:] / ayz - h[n:n + 2], rtol=0, atol=1e-15)
+            np.testing.assert_allclose(Hk[:n + 2], Hm[:n + 2], rtol=1e-14, atol=1e-17)
 
     def test_ekf_estimate_is_the_core_estimate(self):
         from cmd_drake.estimation import kernels as ek

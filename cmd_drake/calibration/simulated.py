@@ -76,22 +76,14 @@ code that calibrates the real logs:
     error of each placement on the rig (std ``turn_mount_error_rad``, 0.3
     mrad assumed: a robot set against the rig's stops) and the noise: the
     gyro matrix within 4.4e-4 (seeds 0-4 of the test's sensors; without
-    the reversal 5.3e-3).  The 100-seed gap campaign
-    (``diagrams/campaigns/gap_seeds.yaml``) showed the gyro matrix was what
-    limited ``fitted``: with the true gyro matrix and biases the gap's
-    tracking RMS over seeds 0-7 was 4.2 mm median (max 5.1), with the fitted
-    one-turn matrix 5.7 (max 13.7), with the true accelerometer correction
-    (and the fitted gyro) still 6.2 (max 10.7).
+    the reversal 5.3e-3).
 (g) the second gravity-fixed pose: after (d) the robot
     hangs upright from a pivot on its body axis above the CoM (``theta_p =
     0``, ``f = (0, 0, g)``) for another ``hang_s`` seconds.  The two poses'
     readings are ``D (0, 0, +-g) + b``: their mean is the bias ``b``, free of
     the tilt, and replaces the ellipsoid fit's (whose error (d) would take
     for a tilt, and which then entered the upright lean twice); (d)'s
-    alignment uses it.  On balance_ekf.yaml it was the fitted
-    accelerometer, not the gyro, that set the final error (seeds 1 and 5:
-    6.6 / 17.3 mm, with the true accelerometer correction 3.5 / 7.4 mm, with
-    the true gyro matrix unchanged).
+    alignment uses it.
 (h) the wheel radius, on the floor (`simulate_floor_turn`,
     `fit_wheel_radius`): after (e) the robot balances and turns on the spot
     through one full turn each way (``FLOOR_TURN_S`` seconds each) while it
@@ -133,43 +125,10 @@ radius within 1.3e-4 (relative).  What it cannot
 recover: the
 rotation about p_z (up to 0.019 rad) and the rig placements' error.
 
-Effect on the estimate, the history (seed 0; ideal / fitted / none;
-fitted with (d) and (e), before them in brackets; measured with the sensors'
-earlier draws from seeded numpy generators and the filter's earlier P_0 and
-velocity Q, `cmd_drake.estimation.ekf_parameters.EkfParameters`):
-
-=====================================  ==========  ===================  =========
-balance_ekf.yaml  theta_p RMS (rad)     4.1e-4      1.2e-3  (2.16e-2)    3.05e-2
-                  final |y - 1| (m)     0.0007      0.0127  (0.277)      0.401
-gap_navigation    theta_p RMS (rad)     8.6e-4      1.39e-3 (1.96e-2)    2.21e-2
-                  tracking RMS (m)      0.0071      0.00999 (0.088)      0.113
-60 s random drive theta_p RMS (rad)     2.7e-4      4.9e-4  (4.5e-2)     3.7e-2
-=====================================  ==========  ===================  =========
-
-Only (d): balance 1.9e-3 rad / 11 mm, but gap 2.0e-2 rad / 0.104 m: the
-gyro's cross-axis error, not the accelerometer's tilt, limits the turning
-scenarios.  With (d) and (e) ``fitted`` met gap's 1 cm only on some seeds.
-
-With (f) and (g), the 100-seed campaign ``diagrams/campaigns/gap_seeds.yaml``
-(RMS tracking error, median / p95 / max, fraction under 1 cm):
-
-==============================================  ======================  ======================
-                                                ideal                   fitted
-==============================================  ======================  ======================
-before (P_0 = 1e2 I, velocity Q 1e-5, (a)-(e))   6.56 / 10.99 / 13.25   9.71 / 15.33 / 20.07
-                                                 mm, 90 %               mm, 52 %
-+ bias P_0 (0.01 rad/s)^2, velocity Q 1e-4       4.31 / 6.59 / 7.40     7.38 / 12.54 / 15.09
-                                                 mm, 100 %              mm, 77 %
-+ (f) turn reversal                              (unchanged)            4.25 / 5.81 / 7.62
-                                                                        mm, 100 %
-+ bias P_0 (0.03 rad/s)^2 (the default)          (not re-run)           4.28 / 5.72 / 7.59
-                                                                        mm, 100 %
-+ (g) upright pose (what the scenarios run)                             4.29 / 5.72 / 7.59
-                                                                        mm, 100 %
-==============================================  ======================  ======================
-
-so ``fitted`` is the calibration the EKF scenarios (balance_ekf.yaml,
-balance_full.yaml, gap_navigation.yaml) run with.
+``fitted`` is the calibration the EKF scenarios (balance_ekf.yaml,
+balance_full.yaml, gap_navigation.yaml) run with; what it does to the
+estimate, procedure by procedure, is in benchmarks/BENCHMARKS.md
+("Simulated calibration: effect on the estimate").
 """
 
 from __future__ import annotations
@@ -565,6 +524,34 @@ def _rotation_vector(R) -> np.ndarray:
     return rotation_vector(U @ Vt)
 
 
+def _gyro_sensitivity(sensors, Dg, b0, b_rest, gyro, theta_enc, scale_p, rng, rate, turn_s,
+                      turn_axis_error_rad, turn_reversal, turn_mount_error_rad, rig_tilt):
+    """Procedure (e): the gyro's sensitivity matrix, column p from the swing
+    (q, r regressed on the encoders' angle like p), p_y and p_z from one known
+    turn each (two with ``turn_reversal``), integrated after removing the
+    standstill bias ``b_rest`` (4.5.2, Fig 4.18); the rig's tilt per axis into
+    ``rig_tilt`` (with the reversal)."""
+    Dg_fit = np.eye(3)
+    Dg_fit[0, 0] = scale_p
+    for i in (1, 2):
+        Dg_fit[i, 0] = _gyro_scale(gyro[:, i], theta_enc, 1.0 / rate)[0]
+    for k in (1, 2):
+        rig = _tilted_axis(k, float(turn_axis_error_rad), rng)   # the rig's axis, mount 1
+        mounts = [rig, _reversed(rig, k)] if turn_reversal else [rig]
+        cols = []
+        for axis in mounts:
+            axis = _placed(axis, float(turn_mount_error_rad), rng)
+            w = simulate_gyro_turn(Dg, b0, float(sensors.gyroscope.noise_std), axis, rng,
+                                   rate_hz=rate, duration_s=turn_s)
+            cols.append((w - b_rest).sum(axis=0) / rate / (2.0 * math.pi))
+        Dg_fit[:, k] = np.mean(cols, axis=0)
+        if turn_reversal:   # the rig's tilt against the body axis, from the two turns
+            tilt = 0.5 * (cols[0] - cols[1])
+            tilt[k] = 0.0
+            rig_tilt[k] = tilt
+    return Dg_fit
+
+
 def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
                            n_orientations: int = N_ORIENTATIONS,
                            samples_per_orientation: int = SAMPLES_PER_ORIENTATION,
@@ -666,28 +653,9 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
                                     rate_hz=rate, duration_s=standstill_s)
     b_rest = rest.mean(axis=0)
     if gyro_turns:
-        # (e) sensitivity columns: p from the swing (q, r regressed on the
-        # encoders' angle like p), p_y and p_z from one known turn each,
-        # integrated after removing the standstill bias (4.5.2, Fig 4.18)
-        Dg_fit = np.eye(3)
-        Dg_fit[0, 0] = scale_p
-        for i in (1, 2):
-            Dg_fit[i, 0] = _gyro_scale(gyro[:, i], theta_enc, 1.0 / rate)[0]
-        for k in (1, 2):
-            rig = _tilted_axis(k, float(turn_axis_error_rad), rng)   # the rig's axis, mount 1
-            mounts = [rig, _reversed(rig, k)] if turn_reversal else [rig]
-            cols = []
-            for axis in mounts:
-                axis = _placed(axis, float(turn_mount_error_rad), rng)
-                w = simulate_gyro_turn(Dg, b0, float(sensors.gyroscope.noise_std), axis, rng,
-                                       rate_hz=rate, duration_s=turn_s)
-                cols.append((w - b_rest).sum(axis=0) / rate / (2.0 * math.pi))
-            Dg_fit[:, k] = np.mean(cols, axis=0)
-            if turn_reversal:   # the rig's tilt against the body axis, from the two turns
-                tilt = 0.5 * (cols[0] - cols[1])
-                tilt[k] = 0.0
-                rig_tilt[k] = tilt
-        Tg = np.linalg.inv(Dg_fit)
+        Tg = np.linalg.inv(_gyro_sensitivity(
+            sensors, Dg, b0, b_rest, gyro, theta_enc, scale_p, rng, rate, turn_s,
+            turn_axis_error_rad, turn_reversal, turn_mount_error_rad, rig_tilt))
     # (d) after the swing: hanging at rest, theta_p = pi, f = (0, 0, -g)
     hang = simulate_accelerometer_hanging(Da, ba_true, float(sensors.accelerometer.noise_std), g,
                                           rng, rate_hz=rate, duration_s=hang_s)

@@ -2,10 +2,10 @@
 
 `EkfEstimatorConfig` is a scenario's ``estimator: {type: ekf, ...}``: the
 sensors' models, what the filter knows of their errors, the filter's
-parameters and the sensor faults.  `add_ekf_estimator` adds the sensors and
-the filter (`cmd_drake.systems.sensor_suite`, `cmd_drake.systems.ekf`) to a
-diagram builder, wired plant -> sensors -> EKF; `EkfEstimator` is what it
-added, with its loggers, and `estimation_summary` the run's summary entries.
+parameters and the sensor faults.  `add_ekf_sensors` and `add_ekf_filter`
+add the sensors and the filter (`cmd_drake.systems.sensor_suite`,
+`cmd_drake.systems.ekf`) to a diagram builder, wired plant -> sensors -> EKF;
+`EkfEstimator` is what they added, with its loggers, and `estimation_summary` the run's summary entries.
 """
 
 import dataclasses
@@ -73,10 +73,10 @@ class EkfEstimatorConfig:
         accelerometer), the accelerometer's bias and, as ``b_r``, the gyro's
         bias about p_z at the start -- more than any procedure delivers.
         ``false`` / ``"none"``: ``filter``'s corrections as given (identity
-        by default) and ``filter.b_r``.  Measured on the 100 sensor seeds of
-        ``diagrams/campaigns/gap_seeds.yaml`` (RMS tracking error under 1 cm):
-        ideal 100 %, fitted 100 % (the numbers are in
-        `cmd_drake.calibration.simulated` and docs/api/guide/estimation.md).  A
+        by default) and ``filter.b_r``.  How close ``fitted`` comes to
+        ``ideal`` on the 100 sensor seeds of ``diagrams/campaigns/gap_seeds.yaml``
+        is in docs/api/guide/estimation.md and benchmarks/BENCHMARKS.md
+        ("Simulated calibration: effect on the estimate").  A
         scenario, a campaign or a filter built in code without this field
         calibrates as a built robot does (``fitted``); ``ideal`` only where
         it is written, with the reason beside it.
@@ -206,7 +206,7 @@ SETTLE_S = 1.0
 
 @dataclass
 class EkfEstimator:
-    """The pieces `add_ekf_estimator` adds to a diagram (and its loggers):
+    """The pieces `add_ekf_sensors` and `add_ekf_filter` add to a diagram (and its loggers):
     the `SensorSuite` ``sensors``, the `CmdEkf` ``ekf``, the filter's
     parameters, the configuration's ``info`` and the ``random_sources``
     (name -> `RandomSource`)."""
@@ -356,7 +356,7 @@ def estimation_summary(times, states, logs, settle_s: float = SETTLE_S) -> dict:
     ``ekf_rejected_readings`` (non-finite readings, never used),
     ``ekf_encoder_updates_skipped`` and ``ekf_accelerometer_updates_skipped``
     (no new data, a non-finite or an unusable reading: see `EkfCore.step`),
-    ``ekf_bias_resets`` (bias-step detections, `EkfCore._detect_bias_fault`),
+    ``ekf_bias_resets`` (bias-step detections, `cmd_drake.estimation.kernels.detect_bias_step`),
     ``ekf_encoder_rows_gated``, ``ekf_accelerometer_rows_gated``
     (accelerometer readings the chi-square gate skipped); and what this run drew and used:
     ``sensor_errors`` (`SensorErrors.summary`) and ``filter_calibration``
@@ -486,14 +486,3 @@ def add_ekf_filter(builder, sensors: EkfSensors, commanded_torques, params: CmdP
             "faults": [dataclasses.asdict(f) for f in config.faults]}
     return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info, random_sources=sources)
 
-
-def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,
-                      config: EkfEstimatorConfig | None = None,
-                      initial_state=None, commanded_torques=None) -> EkfEstimator:
-    """`add_ekf_sensors` then `add_ekf_filter` (plant -> sensors -> EKF);
-    ``commanded_torques`` defaults to ``applied_torques``.  Connect the
-    result's ``ekf.get_estimated_state_output_port()`` to the controller."""
-    config = config if config is not None else EkfEstimatorConfig()
-    sensors = add_ekf_sensors(builder, plant, applied_torques, params, config)
-    command = commanded_torques if commanded_torques is not None else applied_torques
-    return add_ekf_filter(builder, sensors, command, params, config, initial_state)

@@ -137,13 +137,11 @@ class PreviewMpcSettings:
         short-horizon slacks (6.1.8, "to allow the controller to worsen
         constraint violation over a short horizon").  An exact L1 penalty
         would also give "hard whenever feasible", but it also prices the
-        recovery: with a weight of 1e3 the vy = 2 m/s disturbance was not
-        recovered in 4 s (measured).  So the thesis' softened QP answers
-        only while the state is outside the true output limits (a recovery);
-        when the hard QP is infeasible from a state within them (model
-        error), the softened QP with every slack weight times
-        `PRICED_SLACK_SCALE` answers: with the thesis' weights the ramp at
-        n_r = 25 and 35 rode vy 1.5 and 3.5 % over the limit (measured).
+        recovery.  So the thesis' softened QP answers only while the state is
+        outside the true output limits (a recovery); when the hard QP is
+        infeasible from a state within them (model error), the softened QP
+        with every slack weight times `PRICED_SLACK_SCALE` answers (why, with
+        the measurements: docs/api/guide/control.md, "Output constraints").
     output_margins : 4 numbers (theta_p, vx, vy, dphi) by which the predicted
         outputs' limits are tightened (not in the thesis; 0 is the author's):
         the linear prediction model's error on the nonlinear plant, measured,
@@ -431,11 +429,14 @@ def _merge_pairs(A, lb, ub, L, U, hard):
 
 def design_preview_mpc(params: CmdParameters | None = None,
                        settings: PreviewMpcSettings | None = None,
-                       mas: AdmissibleSet | None = None) -> PreviewMpcDesign:
+                       mas: AdmissibleSet | None = None,
+                       admissible_set=maximal_admissible_set) -> PreviewMpcDesign:
     """Autonomous model, Lyapunov cost, maximal admissible set and condensed QP
     of the thesis' MPC (module docstring).  Any n_w >= 3.  ``mas``: the maximal
     admissible set of a design that differs only in its slacks (the set does not
-    depend on them), to skip its LPs."""
+    depend on them), to skip its LPs.  ``admissible_set``: the function that
+    computes the set, with `maximal_admissible_set`'s arguments (e.g. one that
+    keeps it on disk, `cmd_drake.config.mpc.stored_admissible_set`)."""
     from cmd_drake.control.lqr import linearize_upright, stabilising_lqr, zoh_discretize
 
     params = params if params is not None else CmdParameters.prototype()
@@ -515,9 +516,9 @@ def design_preview_mpc(params: CmdParameters | None = None,
     kind = np.concatenate([np.zeros(2 * nu, int), np.ones(Gy.shape[0], int)])
     index = np.concatenate([np.arange(nu), np.arange(nu), groups])
     if mas is None or mas.G.shape[1] != nZ:
-        mas = maximal_admissible_set(Psi, G_stage, np.ones(G_stage.shape[0]), kind, index,
-                                     max_steps=settings.mas_max_steps,
-                                     tol=settings.mas_tolerance, marginal=True)
+        mas = admissible_set(Psi, G_stage, np.ones(G_stage.shape[0]), kind, index,
+                             max_steps=settings.mas_max_steps, tol=settings.mas_tolerance,
+                             marginal=True)
 
     # QP rows: the MAS without the depth-0 output rows, slacks by the scheme.
     rows = np.nonzero(~((mas.kind == 1) & (mas.step == 0)))[0]
