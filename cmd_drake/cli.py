@@ -38,10 +38,16 @@ import argparse
 import sys
 from pathlib import Path
 
-from cmd_drake.progress import add_output_options
+from cmd_drake.cli_common import (
+    PROGRAM,
+    first_run_notice,
+    format_summary,
+    freeze_if_program,
+    load_params,
+    run_with_progress,
+)
+from cmd_drake.progress import PROG, add_output_options
 from cmd_drake.validation import positive_int_argument
-
-PROG = "cmd-drake"
 
 #: Exit status after Ctrl-C (128 + SIGINT, as shells report it).
 EXIT_INTERRUPTED = 130
@@ -235,37 +241,6 @@ def _add_estimator_option(parser):
 
 
 # ----------------------------------------------------------------------------
-def _load_params(filename):
-    """The prototype, or FILE with missing fields filled in; every error is one
-    line that starts with the file's name."""
-    from cmd_drake.errors import CmdError, ParameterError
-    from cmd_drake.params import CmdParameters
-    if filename is None:
-        return CmdParameters.prototype()
-    if Path(filename).is_dir():
-        raise ParameterError(f"{filename}: is a directory, not a parameter file")
-    if not Path(filename).is_file():
-        raise ParameterError(f"{filename}: no such file")
-    try:
-        return CmdParameters.from_yaml(filename=filename)
-    except CmdError as e:  # the loader names the file, the validation only the field
-        message = " ".join(str(e).split())
-        if not message.startswith(f"{filename}: "):
-            message = f"{filename}: {message}"
-        raise ParameterError(message) from None
-
-
-def first_run_notice(args):
-    """On a machine where the kernels of `cmd_drake.kernel_cache.KERNELS` are
-    not compiled yet, say so at once (before the scenario is loaded and built)."""
-    if getattr(args, "quiet", False):
-        return
-    from cmd_drake.kernel_cache import any_missing
-    if any_missing():
-        print(f"{PROG}: first run on this machine: the simulation's kernels are compiled "
-              f"once the scenario is built (cached afterwards)", file=sys.stderr, flush=True)
-
-
 def _cmd_run(args) -> int:
     first_run_notice(args)
     from cmd_drake.scenario import load_scenario
@@ -329,108 +304,6 @@ def _run(scenario, args) -> int:
     return 0
 
 
-def run_with_progress(scenario, *, quiet: bool = False, **kwargs):
-    """`cmd_drake.runner.run_scenario` with what a command shows on stderr meanwhile
-    (nothing with ``quiet``): the run's kernels that are not cached yet compiled
-    before the simulation with a report per kernel
-    (`cmd_drake.kernel_cache.compile_kernels`; a kernel outside its tables is
-    named when numba compiles it), then the simulated time
-    (`cmd_drake.progress.Progress`)."""
-    from cmd_drake.kernel_cache import report_other_compiles
-    from cmd_drake.progress import Progress
-    from cmd_drake.runner import run_scenario
-    duration = float(kwargs.get("duration") or scenario.duration)
-    bar = None
-
-    def on_built(built):
-        nonlocal bar
-        _freeze_if_program()   # what is imported and built stays: the collector skips it
-        _compile_kernels(built, quiet)
-        bar = Progress(f"simulating {scenario.name}", duration, "s simulated", quiet=quiet,
-                       delay=1.0, fmt=".1f")
-    try:
-        with report_other_compiles(quiet=quiet):
-            return run_scenario(scenario, on_built=on_built,
-                                progress=lambda t: bar.update_to(t), **kwargs)
-    finally:
-        if bar is not None:
-            bar.close()
-
-
-#: True while `main` runs as the program (``cmd-drake``, ``python -m cmd_drake``).
-_PROGRAM = [False]
-
-
-def _freeze_if_program():
-    """As the program, move every object tracked so far into the garbage
-    collector's permanent generation (``gc.freeze``): the modules, the built
-    diagram and its data stay until exit, and each collection then skips them,
-    the exit's too (benchmarks/BENCHMARKS.md, "First run and main job").  Not
-    when `main` is called by other code."""
-    if _PROGRAM[0]:
-        import gc
-        gc.freeze()
-
-
-def _compile_kernels(built, quiet: bool):
-    """Compile the kernels of ``built`` that are not cached, one report line (or
-    a bar) per kernel (`cmd_drake.kernel_cache.compile_kernels`)."""
-    from cmd_drake.kernel_cache import COMPILING, compile_kernels, kernels_of
-    from cmd_drake.progress import Progress
-    bar = None
-
-    def start(missing):
-        nonlocal bar
-        bar = Progress(COMPILING, len(missing), "", quiet=quiet, bar_desc="compiling kernels")
-        bar.line("; ".join(missing))
-        done = []
-
-        def step(name):
-            done.append(name)
-            bar.update_to(len(done), name)
-        return step
-    try:
-        compile_kernels(kernels_of(built.diagram), start)
-    finally:
-        if bar is not None:
-            bar.close()
-
-
-def format_summary(s: dict) -> str:
-    """A short table of a run's summary."""
-    rows = [
-        ("scenario", s["scenario"]),
-        ("controller", s["controller"]),
-        ("simulated", f"{s['duration_s']:.3f} s"),
-        ("wall", f"{s['wall_s']:.3f} s ({s['realtime_factor']:.1f}x real time)"),
-        ("upright", "yes" if s["upright"] else f"NO (fell at {s['fell_at_s']:.3f} s)"),
-        ("max |theta_p|", f"{s['max_abs_theta_p_rad']:.4f} rad"),
-    ]
-    if s.get("final_position_error_m") is not None:  # null: the reference has no position
-        rows.append(("final position error", f"{s['final_position_error_m'] * 100:.2f} cm"))
-    if s.get("rms_position_error_m") is not None:
-        rows.append(("rms position error", f"{s['rms_position_error_m'] * 100:.2f} cm"))
-    if s.get("final_velocity_error_mps") is not None:  # type: velocity (summary_extras)
-        rows.append(("final velocity error", f"{s['final_velocity_error_mps'] * 100:.2f} cm/s"))
-    if s.get("rms_velocity_error_last_third_mps") is not None:
-        rows.append(("rms velocity error", f"{s['rms_velocity_error_last_third_mps'] * 100:.2f} "
-                                           f"cm/s (last third)"))
-    if "rms_theta_p_estimate_error_rad" in s:  # estimator: ekf
-        rows.append(("theta_p estimate error",
-                     f"{s['rms_theta_p_estimate_error_rad']:.5f} rad rms (max "
-                     f"{s['max_abs_theta_p_estimate_error_rad']:.5f}) from "
-                     f"{s['estimate_error_window_s'][0]:g} s"))
-        rows.append(("position estimate error",
-                     f"{s['final_position_estimate_error_m'] * 100:.2f} cm at the end "
-                     f"(dead reckoning)"))
-    limit = s["torque_limit_Nm"]
-    limit = "none" if limit is None else f"{limit:g}"
-    rows.append(("max |tau|", f"{s['max_abs_tau_Nm']:.4f} N m (limit {limit}, "
-                              f"saturated {s['saturated_steps']}/{s['control_steps']} steps)"))
-    width = max(len(k) for k, _ in rows)
-    return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
-
-
 def _cmd_graph(args) -> int:
     from cmd_drake.fileio import OutputPathError, check_output_file
     from cmd_drake.runner import render_graph
@@ -447,13 +320,13 @@ def _cmd_graph(args) -> int:
 
 
 def _cmd_params(args) -> int:
-    params = _load_params(args.yaml)
+    params = load_params(args.yaml)
     sys.stdout.write(params.to_yaml())
     return 0
 
 
 def _cmd_analyze(args) -> int:
-    params = _load_params(args.params)
+    params = load_params(args.params)
     from cmd_drake.analysis.controllability import controllability_report, format_controllability_report
     print(format_controllability_report(controllability_report(params)))
     return 0
@@ -597,7 +470,7 @@ def main(argv=None) -> int:
     import warnings
 
     from cmd_drake.errors import CmdError
-    _PROGRAM[0] = argv is None
+    PROGRAM[0] = argv is None
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
@@ -629,7 +502,7 @@ def main(argv=None) -> int:
         raise
     finally:
         sigint.restore()
-        _freeze_if_program()
+        freeze_if_program()
 
 
 if __name__ == "__main__":

@@ -36,8 +36,7 @@ The run stops early when ``|theta_p|`` passes ``upright_limit_rad`` (a Simulator
 monitor); the summary then says ``upright: false`` and ``fell_at_s``.
 
 The plant is the continuous `CmdPlant` or, with the scenario's ``plant_mode:
-discrete``, `DiscreteCmdPlant` (assembled here from
-`cmd_drake.systems.discrete_plant.DiscretePlantStepper`): the same ports, the
+discrete``, `cmd_drake.systems.discrete_plant.DiscreteCmdPlant`: the same ports, the
 wheel motors then inside it (`apply_actuators_config`).
 """
 
@@ -46,11 +45,11 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
-from pydrake.systems.framework import Diagram
 
 from cmd_drake.errors import ScenarioError
 from cmd_drake.results import RunResult, collect, held_samples, run_summary  # noqa: F401
 from cmd_drake.scenario import Scenario
+from cmd_drake.systems.discrete_plant import DiscreteCmdPlant
 from cmd_drake.visualization.scene import add_scene_visualizer, scene_boxes  # noqa: F401
 
 
@@ -80,145 +79,6 @@ class BuiltDiagram:
     def period(self) -> float:
         """The controller's update period (s; 0 for a continuous law)."""
         return float(self.controller.period)
-
-
-class DiscreteCmdPlant(Diagram):
-    """The CMD plant, discrete in time (``plant_mode: discrete``,
-    `cmd_drake.systems.discrete_plant` explains it): the stepper
-    (`DiscretePlantStepper`, the integration over the tick as an output), a
-    Drake ``ZeroOrderHold`` that holds its result at every tick and a
-    ``Demultiplexer`` that splits it into the ports of `CmdPlant`.  Assembled
-    here, in the one place that builds diagrams.
-
-    Parameters
-    ----------
-    params : CmdParameters
-    period : float
-        The tick (s): the hold's update period.
-    max_step : float
-        The largest integration step within a tick (s).
-    initial_state : array_like (8), optional
-        The default state (wheel angles zero), as `CmdPlant`'s.
-    motors : ndarray, optional
-        The wheel motors inside the plant, as their kernel takes them
-        (`cmd_drake.systems.actuators.wheel_motor_model`); the input is then
-        their command and the output ``applied_torques`` their torques.
-    compensation : ndarray, optional
-        The compensation fed the true state, inside the plant (needs ``motors``;
-        `cmd_drake.systems.actuators.compensation_model`).
-    """
-
-    def __init__(self, params=None, period: float = 1e-3,
-                 max_step: float | None = None, initial_state=None, motors=None,
-                 compensation=None):
-        from pydrake.systems.framework import DiagramBuilder
-        from pydrake.systems.primitives import Demultiplexer, ZeroOrderHold
-
-        from cmd_drake.model.dynamics import CmdModel
-        from cmd_drake.params import CmdParameters
-        from cmd_drake.systems.discrete_plant import DiscretePlantStepper
-        Diagram.__init__(self)
-        params = params if params is not None else CmdParameters.prototype()
-        if compensation is not None and motors is None:
-            raise ValueError("DiscreteCmdPlant: a fused compensation needs the motors")
-        self.params = params
-        self.model = CmdModel(params)
-        n = params.n_w
-        self.n_w = n
-        self.period = float(period)
-        self.max_step = float(period if max_step is None else min(max_step, period))
-        self.has_wheel_angles = True
-        self.has_motors = motors is not None
-        self.has_compensation = compensation is not None
-        self.initial_state = np.zeros(8) if initial_state is None else \
-            np.array(initial_state, dtype=float).reshape(8)
-        builder = DiagramBuilder()
-        stepper = builder.AddNamedSystem("stepper", DiscretePlantStepper(
-            params, self.initial_state, self.max_step, motors, compensation))
-        hold = builder.AddNamedSystem("hold", ZeroOrderHold(self.period, stepper.size))
-        sizes = [8, n] + ([n] if motors is not None else []) + [2]
-        split = builder.AddNamedSystem("split", Demultiplexer(sizes))
-        builder.Connect(stepper.get_next_output_port(), hold.get_input_port())
-        builder.Connect(hold.get_output_port(), stepper.get_held_input_port())
-        builder.Connect(stepper.get_next_output_port(), split.get_input_port())
-        self.stepper, self.hold = stepper, hold
-        builder.ExportInput(stepper.get_wheel_torques_input_port(), "wheel_torques")
-        builder.ExportInput(stepper.get_disturbance_input_port(), "disturbance")
-        builder.ExportOutput(split.get_output_port(0), "state")
-        builder.ExportOutput(split.get_output_port(1), "wheel_angles")
-        if motors is not None:
-            builder.ExportOutput(split.get_output_port(2), "applied_torques")
-        builder.BuildInto(self)
-
-    # -- ports (as CmdPlant's) ------------------------------------------------
-    def get_wheel_torques_input_port(self):
-        return self.GetInputPort("wheel_torques")
-
-    def get_disturbance_input_port(self):
-        """The optional push on the body (`CmdPlant`'s ``disturbance``)."""
-        return self.GetInputPort("disturbance")
-
-    def get_state_output_port(self):
-        return self.GetOutputPort("state")
-
-    def get_wheel_angles_output_port(self):
-        return self.GetOutputPort("wheel_angles")
-
-    def get_applied_torques_output_port(self):
-        """The motors' torques (with motors inside)."""
-        return self.GetOutputPort("applied_torques")
-
-    def SetState(self, context, x, wheel_angles=None):
-        """Set the plant in its ``context`` to ``x = [p, v]`` (8) and optional
-        wheel angles at the context's time."""
-        n = self.n_w
-        v = np.zeros(self.stepper.size)
-        v[:8] = x
-        if wheel_angles is not None:
-            v[8:8 + n] = wheel_angles
-        v[-2], v[-1] = context.get_time(), 1.0
-        self.hold.SetVectorState(self.GetMutableSubsystemContext(self.hold, context), v)
-
-
-class TrajectoryReference(Diagram):
-    """A planned trajectory as the reference source (``reference: waypoints |
-    trajectory | map_plan``): output ``reference`` (8) = ``x_r(t)`` and
-    ``feedforward`` (n_w) = ``tau_ff(t)``, the `ReferenceTrajectory`'s
-    first-order holds (``state_trajectory``, ``tau_trajectory``), each a
-    Drake ``TrajectorySource`` (C++; before and after the trajectory it holds
-    the first and last sample).  Reading it costs about 1.0 us from Python
-    against 4.0 us of a Python LeafSystem with a compiled hold, the same
-    numbers bit for bit (benchmarks/BENCHMARKS.md, "Fewer port reads per
-    tick").  `get_output_port()` without an index is ``reference`` (the wiring
-    layer's contract for every reference source).
-
-    Parameters
-    ----------
-    trajectory : ReferenceTrajectory
-    """
-
-    def __init__(self, trajectory):
-        from pydrake.systems.framework import DiagramBuilder
-        from pydrake.systems.primitives import TrajectorySource
-        Diagram.__init__(self)
-        self.trajectory = trajectory
-        self.n_w = trajectory.n_w
-        builder = DiagramBuilder()
-        for name, pp in (("reference", trajectory.state_trajectory),
-                         ("feedforward", trajectory.tau_trajectory)):
-            source = builder.AddNamedSystem(name, TrajectorySource(pp))
-            builder.ExportOutput(source.get_output_port(), name)
-        builder.BuildInto(self)
-
-    def get_output_port(self, port_index=0):
-        """Port ``port_index`` (default 0: ``reference``)."""
-        return Diagram.get_output_port(self, port_index)
-
-    def get_reference_output_port(self):
-        return self.GetOutputPort("reference")
-
-    def get_feedforward_output_port(self):
-        return self.GetOutputPort("feedforward")
 
 
 # ----------------------------------------------------------------------------

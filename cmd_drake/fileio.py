@@ -15,6 +15,9 @@ that an output can be written where the user asked (an existing directory
 given as a file name, a path under a regular file, a folder that refuses new
 files), raising `OutputPathError` with a one-line message that names the path
 and the reason.
+
+`save_figure` writes a matplotlib figure as a PNG that way; `load_yaml` parses
+the YAML of the scenario, spec and override texts (YAML 1.2 floats).
 """
 
 from __future__ import annotations
@@ -192,3 +195,53 @@ def write_atomically(path, data, **kwargs) -> Path:
     with atomic_open(path, "wb" if isinstance(data, bytes) else "w", **kwargs) as f:
         f.write(data)
     return Path(path)
+
+
+def save_figure(fig, path) -> Path:
+    """Render the matplotlib figure ``fig`` with Agg and write it to ``path`` as
+    a PNG (110 dpi) atomically (`atomic_open`), creating its folder; returns
+    the path."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    FigureCanvasAgg(fig)
+    with atomic_open(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=110)
+    return path
+
+
+def _yaml_loader():
+    """The loader of `load_yaml`: PyYAML's safe loader reading ``1e-8`` as a number (YAML 1.2's float
+    syntax; YAML 1.1 wants ``1.0e-8``), so that a quoted ``"5"`` is the only
+    way a string reaches a numeric field -- and is rejected there."""
+    global _LOADER
+    if _LOADER is None:
+        import re
+
+        import yaml
+
+        class Loader(yaml.SafeLoader):
+            pass
+
+        Loader.add_implicit_resolver(
+            "tag:yaml.org,2002:float",
+            re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                        |[-+]?\.(?:inf|Inf|INF)
+                        |\.(?:nan|NaN|NAN))$""", re.X),
+            list("-+0123456789."))
+        _LOADER = Loader
+    return _LOADER
+
+
+_LOADER = None
+
+
+def load_yaml(text):
+    """The YAML document ``text`` parsed by PyYAML's safe loader, except that
+    ``1e-8`` is a number (YAML 1.2's float syntax; YAML 1.1 wants ``1.0e-8``):
+    a quoted ``"5"`` is then the only way a string reaches a numeric field.
+    Raises ``yaml.YAMLError`` for invalid YAML."""
+    import yaml
+    return yaml.load(text, Loader=_yaml_loader())

@@ -146,8 +146,7 @@ class _Helper:
     reported compiled."""
 
     def __init__(self, names, on_done):
-        import cmd_drake
-        root = str(Path(cmd_drake.__file__).resolve().parents[1])
+        root = str(Path(__file__).resolve().parents[1])   # the folder holding cmd_drake/
         path = os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)
         self.names = list(names)
         self.done = []

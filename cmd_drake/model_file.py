@@ -7,19 +7,19 @@
     The yaw frame b on the ground, moved by the ``planar`` joint (Drake's
     ``drake:joint type="planar"``: positions ``(x, y, phi)``, the pose of the
     model's first three state entries).  It carries the collision box
-    ``footprint``: the pendulum's bounding cuboid of `footprint_size`
+    ``footprint``: the pendulum's bounding cuboid of `cmd_drake.model.geometry.footprint_size`
     (0.334 x 0.109 m for the prototype), grown by ``margin`` on every side and
     by ``h sin(lean_max)`` across the wheel axis (the ground projection of a
-    box leaning by up to ``lean_max``, `footprint_polygon`).  This box is what
+    box leaning by up to ``lean_max``, `cmd_drake.model.geometry.footprint_polygon`).  This box is what
     a `SceneGraphCollisionChecker` tests against the obstacles.
 ``body`` (link)
     The pendulum, on the revolute joint ``lean`` about the wheel axis (body
-    x) at height ``r_w``: visual box, axle and CoM marker of `body_dimensions`
+    x) at height ``r_w``: visual box, axle and CoM marker of `cmd_drake.model.geometry.body_dimensions`
     (4.4.8), collision box of the drawn size, mass ``m_p`` at height ``h_p``
     with ``I_pbx, I_pby, I_pbz``.
 ``wheel_i`` (links)
     Wheel i at ``(l_i, 0, r_w)`` on the revolute joint ``spin_i`` (axis body
-    x): hub and the rollers of `roller_poses` as visual geometry (their axes at
+    x): hub and the rollers of `cmd_drake.model.geometry.roller_poses` as visual geometry (their axes at
     ``alpha_i`` from the wheel axis), a cylinder of radius ``r_w`` as
     collision geometry, mass ``m_w`` with ``I_wx, I_wyz``.
 
@@ -98,12 +98,12 @@ _ALONG_Y = (math.pi / 2, 0.0, 0.0)  # ... onto y
 def footprint_box(params: CmdParameters, margin: float = 0.0, lean_max: float = 0.0):
     """``(width, depth, height)`` (m) of the collision box ``footprint``.
 
-    The bounding cuboid of `cmd_drake.planning.trajectory.footprint_size`
+    The bounding cuboid of `cmd_drake.model.geometry.footprint_size`
     (width along the wheel axis), grown by ``margin`` on each side and, across
     the wheel axis, by ``h sin(lean_max)`` on each side (a lean of up to
     ``lean_max`` moves the top of the box that far, `footprint_polygon`).
     """
-    from cmd_drake.planning.trajectory import footprint_size
+    from cmd_drake.model.geometry import footprint_size
     if not (math.isfinite(margin) and margin >= 0):
         raise ScenarioError(f"margin: must be a non-negative number, got {margin!r}")
     if not (math.isfinite(lean_max) and 0 <= lean_max < math.pi / 2):
@@ -133,7 +133,7 @@ def cmd_sdf(params: CmdParameters | None = None, *, joints: str = "revolute",
     str
         The SDFormat document.
     """
-    from cmd_drake.visualization.meshcat_viz import body_dimensions, roller_poses
+    from cmd_drake.model.geometry import body_dimensions, roller_poses
     params = params if params is not None else CmdParameters.prototype()
     if joints not in ("revolute", "fixed"):
         raise ScenarioError(f"joints: must be revolute or fixed, got {joints!r}")

@@ -103,7 +103,7 @@ def _regions_with_progress(reference, params):
 
 def run(args) -> int:
     """Run ``cmd-drake navigate``; returns the exit status."""
-    from cmd_drake.cli import first_run_notice, format_summary, run_with_progress
+    from cmd_drake.cli_common import first_run_notice, format_summary, run_with_progress
     from cmd_drake.fileio import check_output_dir
     first_run_notice(args)
     out = Path(args.out) if args.out is not None else Path("out") / f"navigate_{Path(args.map).stem}"

@@ -128,8 +128,8 @@ def collect(built, context, wall: float = 0.0, fell: bool = False) -> RunResult:
 
 
 def _comparison_metrics(built, times, states, refs, torque_times, torques, t_end) -> dict:
-    """The controller comparison's metrics from the logs (`cmd_drake.campaign.metrics`)."""
-    from cmd_drake.campaign.metrics import LOG_METRICS, log_metrics
+    """The controller comparison's metrics from the logs (`cmd_drake.metrics`)."""
+    from cmd_drake.metrics import LOG_METRICS, log_metrics
     ref = built.scenario.reference
     if ref is None or ref.has_position:
         return log_metrics(times, states, refs, torque_times, torques, t_end)
@@ -138,8 +138,8 @@ def _comparison_metrics(built, times, states, refs, torque_times, torques, t_end
 
 def _update_timing(built, steps: int) -> dict:
     """The controller's own compute per update over the run's last ``steps``
-    updates, when it timed them (`cmd_drake.campaign.metrics.update_time_summary`)."""
-    from cmd_drake.campaign.metrics import update_time_summary
+    updates, when it timed them (`cmd_drake.metrics.update_time_summary`)."""
+    from cmd_drake.metrics import update_time_summary
     wall = list(getattr(built.controller, "update_wall_s", None) or [])
     return update_time_summary(wall[-steps:] if steps else [])
 

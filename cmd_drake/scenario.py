@@ -72,7 +72,7 @@ Fields
 ``plant_mode``
     ``continuous`` (default: `CmdPlant`, integrated by the Simulator with
     the ``simulator`` settings; the reference) or ``discrete``
-    (`cmd_drake.diagram.DiscreteCmdPlant`: one compiled
+    (`cmd_drake.systems.discrete_plant.DiscreteCmdPlant`: one compiled
     fixed-step RK3 integration per tick of the loop, the same scheme and
     steps, so no continuous steps and no derivative callbacks: the same states
     to rounding, several times faster).  ``discrete`` needs a discrete-time
@@ -116,6 +116,7 @@ from typing import List, Optional, Sequence, get_args, get_origin, get_type_hint
 from cmd_drake.config import CONTROLLERS, ESTIMATORS, REFERENCES, load_registry
 from cmd_drake.config.actuators import ActuatorsConfig
 from cmd_drake.errors import ParameterError, ScenarioError
+from cmd_drake.fileio import load_yaml
 from cmd_drake.overrides import apply_overrides
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import MAX_RATE_HZ, MAX_UPDATES, check_rate, finite_number, finite_vector
@@ -143,7 +144,9 @@ def default_simulator_config(period: float):
                            accuracy=1e-6, use_error_control=False, target_realtime_rate=0.0)
 
 
-def _simulator_schema():
+def simulator_config_schema():
+    """The schema of a scenario's ``simulator`` field: Drake's ``SimulatorConfig``
+    (imported on first use)."""
     from pydrake.systems.analysis import SimulatorConfig
     return SimulatorConfig
 
@@ -301,7 +304,7 @@ class Scenario:
 
 def _validate_simulator(config):
     from pydrake.systems.analysis import GetIntegrationSchemes
-    if not isinstance(config, _simulator_schema()):
+    if not isinstance(config, simulator_config_schema()):
         raise ScenarioError(f"simulator: must be a SimulatorConfig, got {type(config).__name__}")
     schemes = GetIntegrationSchemes()
     if config.integration_scheme not in schemes:
@@ -327,39 +330,6 @@ _RENAMED = {
                   "integrator: {scheme, fixed_step, max_step_s, accuracy}",
     "realtime_rate": "write simulator: {target_realtime_rate: ...} instead",
 }
-
-
-def _yaml_loader():
-    """PyYAML's safe loader reading ``1e-8`` as a number (YAML 1.2's float
-    syntax; YAML 1.1 wants ``1.0e-8``), so that a quoted ``"5"`` is the only
-    way a string reaches a numeric field -- and is rejected there."""
-    global _LOADER
-    if _LOADER is None:
-        import re
-
-        import yaml
-
-        class Loader(yaml.SafeLoader):
-            pass
-
-        Loader.add_implicit_resolver(
-            "tag:yaml.org,2002:float",
-            re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-                        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-                        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-                        |[-+]?\.(?:inf|Inf|INF)
-                        |\.(?:nan|NaN|NAN))$""", re.X),
-            list("-+0123456789."))
-        _LOADER = Loader
-    return _LOADER
-
-
-_LOADER = None
-
-
-def _yaml(text):
-    import yaml
-    return yaml.load(text, Loader=_yaml_loader())
 
 
 def _one_line(e) -> str:
@@ -396,9 +366,12 @@ def _check_types(schema, key, value, name):
             _check_types(want, k, v, f"{name}.{k}")
 
 
-def _load_section(schema, raw, where, source, defaults=None):
-    """Load the mapping ``raw`` into ``schema`` key by key with Drake's
-    ``yaml_load_typed`` so that every error names its field."""
+def load_section(schema, raw, where, source, defaults=None):
+    """The mapping ``raw`` loaded into the dataclass (or bound Drake config)
+    ``schema`` over ``defaults`` (default: ``schema()``), key by key with Drake's
+    ``yaml_load_typed``, so that every error is a one-line `ScenarioError`
+    ``<source>: <where>.<key>: <reason>``; a string where a number is wanted is
+    rejected."""
     import yaml
     from pydrake.common.yaml import yaml_load_typed
     if raw is None:
@@ -441,7 +414,7 @@ def _load_variant(registry, raw, where, source, what):
     if kind not in registry:
         raise ScenarioError(f"{source}: {where}.type: unknown {what} {kind!r} "
                             f"(known: {', '.join(registry)})")
-    config = _load_section(registry[kind], raw, where, source)
+    config = load_section(registry[kind], raw, where, source)
     try:   # checked here: the loader reads the controller's period before Scenario does
         config.validate(where)
     except (ScenarioError, ParameterError) as e:
@@ -489,7 +462,7 @@ def load_scenario(filename=None, *, text=None, overrides: Sequence[str] = (),
     if filename is not None:
         text = read_scenario_text(filename)
     try:
-        raw = _yaml(text)
+        raw = load_yaml(text)
     except yaml.YAMLError as e:
         raise ScenarioError(f"{source}: not valid YAML ({_one_line(e)})") from None
     if raw is None:
@@ -525,19 +498,19 @@ def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
                                         source, "reference")
     if "plant" in raw:
         try:
-            kwargs["plant"] = _load_section(CmdParameters, raw["plant"], "plant", source,
+            kwargs["plant"] = load_section(CmdParameters, raw["plant"], "plant", source,
                                             defaults=CmdParameters.prototype())
         except ParameterError as e:
             raise ScenarioError(f"{source}: plant.{e}") from None
     if raw.get("model") is not None:
         try:
-            kwargs["model"] = _load_section(CmdParameters, raw["model"], "model", source,
+            kwargs["model"] = load_section(CmdParameters, raw["model"], "model", source,
                                             defaults=kwargs.get("plant",
                                                                 CmdParameters.prototype()))
         except ParameterError as e:
             raise ScenarioError(f"{source}: model.{e}") from None
     if raw.get("actuators") is not None:
-        kwargs["actuators"] = _load_section(ActuatorsConfig, raw["actuators"], "actuators",
+        kwargs["actuators"] = load_section(ActuatorsConfig, raw["actuators"], "actuators",
                                             source)
     if raw.get("simulator") is not None:
         period = kwargs["controller"].period
@@ -545,7 +518,7 @@ def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
         default = default_simulator_config(
             period if period > 0 else 1.0 / (rate if isinstance(rate, (int, float))
                                              and rate > 0 else 100.0))
-        kwargs["simulator"] = _load_section(_simulator_schema(), raw["simulator"], "simulator",
+        kwargs["simulator"] = load_section(simulator_config_schema(), raw["simulator"], "simulator",
                                             source, defaults=default)
     if raw.get("pushes") is not None:
         kwargs["pushes"] = _load_pushes(raw["pushes"], source)
@@ -556,7 +529,7 @@ def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
             _check_types(_ScalarFields, k, v, k)
         except ScenarioError as e:
             raise ScenarioError(f"{source}: {e}") from None
-    loaded = _load_section(_ScalarFields, scalars, "", source)
+    loaded = load_section(_ScalarFields, scalars, "", source)
     for name in _SCALAR_NAMES:
         kwargs[name] = getattr(loaded, name)
     try:
@@ -570,7 +543,7 @@ def _load_pushes(raw, source) -> list:
     if not isinstance(raw, list):
         raise ScenarioError(f"{source}: pushes: must be a list of pushes "
                             f"({{time_s, duration_s, force_n, height_m, torque_nm}}), got {raw!r}")
-    pushes = [_load_section(Push, item, f"pushes[{i}]", source) for i, item in enumerate(raw)]
+    pushes = [load_section(Push, item, f"pushes[{i}]", source) for i, item in enumerate(raw)]
     try:
         validate_pushes(pushes)
     except ScenarioError as e:
@@ -596,7 +569,7 @@ def _load_estimator(raw, kwargs, source):
         raw = dict(raw, estimator=est["type"])
     if section is not None:
         try:
-            kwargs["ekf"] = _load_section(EkfEstimatorConfig, section,
+            kwargs["ekf"] = load_section(EkfEstimatorConfig, section,
                                           "estimator" if isinstance(est, dict) else "ekf",
                                           source)
         except ParameterError as e:
@@ -622,4 +595,58 @@ class _ScalarFields:
 _SCALAR_NAMES = [f.name for f in dataclasses.fields(_ScalarFields)]
 
 
-from cmd_drake.overrides import override_scenario  # noqa: E402,F401  (re-exported)
+def override_scenario(scenario, overrides: Sequence[str] = (),
+                      scenario_text: str = None, source: str = "scenario"):
+    """``scenario`` with ``KEY=VALUE`` overrides and ``scenario_text`` (YAML)
+    loaded over its current values, typed and checked as in a file (a section
+    without a ``type`` is loaded over the scenario's own section)."""
+    raw = apply_overrides({}, overrides, scenario_text, source)
+    if not raw:
+        return scenario
+    known = [f.name for f in dataclasses.fields(Scenario)]
+    changes = {}
+    for key, value in raw.items():
+        if key in _RENAMED:
+            raise ScenarioError(f"{source}: {key}: renamed: {_RENAMED[key]}")
+        if key not in known:
+            raise ScenarioError(f"{source}: {key}: unknown field (known: {', '.join(known)})")
+        current = getattr(scenario, key)
+        registry = {"controller": CONTROLLERS, "reference": REFERENCES}.get(key)
+        if registry is not None:
+            if isinstance(value, dict) and "type" not in value and current is not None:
+                changes[key] = load_section(type(current), value, key, source, defaults=current)
+            else:
+                changes[key] = _load_variant(registry, value, key, source, key)
+        elif key == "estimator":
+            if isinstance(value, dict):
+                kind = value.get("type", scenario.estimator if scenario.estimator != "none"
+                                 else "ekf")
+                body = {k: v for k, v in value.items() if k != "type"}
+                changes["ekf"] = load_section(EkfEstimatorConfig, body, key, source,
+                                               defaults=scenario.ekf)
+                value = kind
+            changes["estimator"] = value
+        elif key == "simulator":
+            changes[key] = load_section(simulator_config_schema(), value, key, source,
+                                         defaults=scenario.simulator_config())
+        elif key == "model":
+            changes[key] = None if value is None else load_section(
+                CmdParameters, value, key, source,
+                defaults=current if current is not None else scenario.plant)
+        elif key in ("plant", "actuators", "ekf"):
+            schema = {"plant": CmdParameters, "actuators": ActuatorsConfig,
+                      "ekf": EkfEstimatorConfig}[key]
+            changes[key] = None if value is None and key == "actuators" else load_section(
+                schema, value, key, source, defaults=current if current is not None else schema())
+        else:
+            scalars = _ScalarFields(**{n: getattr(scenario, n) for n in _SCALAR_NAMES})
+            try:
+                _check_types(_ScalarFields, key, value, key)
+            except ScenarioError as e:
+                raise ScenarioError(f"{source}: {e}") from None
+            changes[key] = getattr(load_section(_ScalarFields, {key: value}, "", source,
+                                                 defaults=scalars), key)
+    try:
+        return scenario.replace(**changes)
+    except ScenarioError as e:
+        raise ScenarioError(f"{source}: {e}") from None

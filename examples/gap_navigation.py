@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.cli import format_summary
+from cmd_drake.cli_common import format_summary
 from cmd_drake.diagram import build
 from cmd_drake.runner import run_scenario
 from cmd_drake.scenario import load_scenario

@@ -28,7 +28,7 @@ def plot_fig_7_14(reference_config, path):
     """Trapezoidal (stage 1) vs full-degree (stage 2) flat outputs, Fig 7.14."""
     from matplotlib.figure import Figure
 
-    from cmd_drake.visualization.plots import _save
+    from cmd_drake.fileio import save_figure
     ref = reference_config.trajectory()
     info = ref.planning
     plan = info["plan"]
@@ -62,7 +62,7 @@ def plot_fig_7_14(reference_config, path):
                  f"stage 2: {reference_config.smooth}), v = {reference_config.v_max:g}, "
                  f"a = {reference_config.a_max:g}; T = {timing.total_duration:.2f} s")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def main(argv=None):

@@ -13,7 +13,7 @@ from unittest import mock
 
 import numpy as np
 
-from cmd_drake.campaign import metrics
+from cmd_drake import metrics
 from cmd_drake.campaign.compare_report import rank_values
 from cmd_drake.campaign.spec import CampaignError
 
@@ -244,9 +244,9 @@ class TestCommittedComparison(unittest.TestCase):
 
     def test_spec_names_existing_scenarios(self):
         from cmd_drake.campaign.compare import _from_dict
-        from cmd_drake.scenario import _yaml
+        from cmd_drake.fileio import load_yaml
         spec = ROOT / "diagrams" / "campaigns" / "comparison.yaml"
-        comparison = _from_dict(_yaml(spec.read_text()), str(spec))
+        comparison = _from_dict(load_yaml(spec.read_text()), str(spec))
         for task in comparison.tasks.values():
             for c in comparison.controllers:
                 if task.pending or c in task.not_applicable:

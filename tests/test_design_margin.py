@@ -1,4 +1,5 @@
-"""The co-design's closed-loop torque margin (cmd_drake/design/margin.py): the
+"""The co-design's closed-loop torque margin (cmd_drake/design/margin.py,
+margin_runs.py): the
 margin comes from real closed-loop runs of diagrams/design/margin_track.yaml
 (2.2 s, TVLQR on flat outputs), a weaker motor leaves less of it, a fallen or
 off-track run is infeasible, and `apply_torque_margin` drops and re-ranks."""
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.design import margin as M, optimize as O
+from cmd_drake.design import margin as M, margin_runs as MR, optimize as O
 from cmd_drake.design.motors import load_motors
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
@@ -36,7 +37,7 @@ class MarginTest(unittest.TestCase):
     @classmethod
     def setUpClass(cls):
         cls.spec = M.TorqueMarginSpec()
-        cls.scenarios = cls.spec.load_scenarios(DESIGN)
+        cls.scenarios = MR.load_margin_scenarios(cls.spec, DESIGN)
 
     def test_margin_of_real_runs_and_weaker_motors(self):
         from cmd_drake.runner import run_scenario
@@ -44,11 +45,11 @@ class MarginTest(unittest.TestCase):
         for name in (PROTO, WEAK, TINY):
             motor = _motor(name)
             params = _layout(motor)
-            rec = M.run_margin(params, motor.torque_limit(5.0), self.scenarios, self.spec)
+            rec = MR.run_margin(params, motor.torque_limit(5.0), self.scenarios, self.spec)
             margins[name] = rec["torque_margin"]
             self.assertFalse(rec["failed"])
             # the same closed loop run directly: its peak demand defines the margin
-            r = run_scenario(M.margin_scenario(self.scenarios[0], params), replay=False,
+            r = run_scenario(MR.margin_scenario(self.scenarios[0], params), replay=False,
                              plots=False)
             peak = float(np.abs(r.torques).max())
             self.assertAlmostEqual(rec["peak_tau_Nm"], peak, places=12)
@@ -62,7 +63,7 @@ class MarginTest(unittest.TestCase):
         self.assertLess(margins[TINY], 0.0)  # 0.05 N m cannot deliver the plan's ~0.09 N m
 
     def test_the_controller_is_not_saturated(self):
-        s = M.margin_scenario(self.scenarios[0], CmdParameters.prototype())
+        s = MR.margin_scenario(self.scenarios[0], CmdParameters.prototype())
         self.assertEqual(s.controller.torque_limit, M.UNSATURATED)
         self.assertIsNone(s.model)
 
@@ -70,7 +71,7 @@ class MarginTest(unittest.TestCase):
         P = CmdParameters.prototype()
         falling = self.scenarios[0].replace(initial_state=[0, 0, 0, 0.3, 0, 0, 0, 3.0],
                                             upright_limit_rad=0.35)
-        rec = M.run_margin(P, 0.1845, [falling], M.TorqueMarginSpec(max_rms_position_error_m=10))
+        rec = MR.run_margin(P, 0.1845, [falling], M.TorqueMarginSpec(max_rms_position_error_m=10))
         self.assertFalse(rec["runs"][0]["upright"])
         self.assertTrue(rec["failed"])
         self.assertEqual(rec["torque_margin"], -math.inf)
@@ -78,12 +79,12 @@ class MarginTest(unittest.TestCase):
         # a run that cannot be built for the design fails too (the error is kept)
         broken = copy.copy(self.scenarios[0])
         broken.duration = -1.0
-        rec = M.run_margin(P, 0.1845, [broken], self.spec)
+        rec = MR.run_margin(P, 0.1845, [broken], self.spec)
         self.assertEqual(rec["torque_margin"], -math.inf)
         self.assertIn("duration", rec["runs"][0]["error"])
         self.assertIsNone(rec["peak_tau_Nm"])
         strict = M.TorqueMarginSpec(max_rms_position_error_m=1e-6)
-        rec = M.run_margin(P, 0.1845, self.scenarios, strict)
+        rec = MR.run_margin(P, 0.1845, self.scenarios, strict)
         self.assertTrue(rec["runs"][0]["upright"])
         self.assertEqual(rec["torque_margin"], -math.inf)
 
@@ -96,7 +97,7 @@ class MarginTest(unittest.TestCase):
             P = _layout(_motor(name))
             results.append(O.DesignResult(name, [1, -1, 1, -1], [math.pi / 4] * 4, list(P.l),
                                           P.r_w, {}, cost, True, P))
-        ref = O.apply_torque_margin(spec, results, DESIGN)
+        ref = MR.apply_torque_margin(spec, results, DESIGN)
         self.assertAlmostEqual(ref["torque_margin"], 0.468, delta=0.01)
         self.assertEqual([r.motor for r in results], [PROTO, TINY])
         self.assertTrue(results[0].margin["feasible"])
@@ -113,7 +114,7 @@ class MarginSpecTest(unittest.TestCase):
     def test_spec(self):
         spec = O.DesignSpec.load(DESIGN / "torque_margin.yaml")
         self.assertGreater(spec.weights.torque_margin, 0)
-        self.assertEqual(len(spec.torque_margin.load_scenarios(DESIGN)), 1)
+        self.assertEqual(len(MR.load_margin_scenarios(spec.torque_margin, DESIGN)), 1)
         for text, field in {
             "weights: {torque_margin: 1.0}": "weights.torque_margin",
             "torque_margin: {scenarios: []}": "torque_margin.scenarios",

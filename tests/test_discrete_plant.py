@@ -1,5 +1,5 @@
 """The discrete-time plant (``plant_mode: discrete``,
-`cmd_drake.diagram.DiscreteCmdPlant`) against the continuous
+`cmd_drake.systems.discrete_plant.DiscreteCmdPlant`) against the continuous
 `CmdPlant`, the reference, on every scenario in diagrams/.
 
 The discrete plant integrates each tick with the step of Drake's
@@ -25,11 +25,11 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from cmd_drake.config.actuators import ActuatorsConfig
-from cmd_drake.diagram import DiscreteCmdPlant, build, make_simulator
+from cmd_drake.diagram import build, make_simulator
 from cmd_drake.errors import ScenarioError
 from cmd_drake.runner import DIAGRAMS, run_scenario
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.discrete_plant import plant_period
+from cmd_drake.systems.discrete_plant import DiscreteCmdPlant, plant_period
 from cmd_drake.systems.plant import CmdPlant
 
 #: Largest difference of any logged state, estimate or summary number between

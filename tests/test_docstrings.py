@@ -166,7 +166,7 @@ class ScenarioReferenceTest(unittest.TestCase):
         import dataclasses
 
         from cmd_drake.config import CONTROLLERS, ESTIMATORS, REFERENCES
-        from cmd_drake.scenario import Scenario, _simulator_schema
+        from cmd_drake.scenario import Scenario, simulator_config_schema
         top = {f.name for f in dataclasses.fields(Scenario)}
         self.assertEqual(self._table(""), top)
         checked = len(top)
@@ -180,7 +180,7 @@ class ScenarioReferenceTest(unittest.TestCase):
                     self.assertEqual(self._table(f"{kind} (type: {name})"), fields)
                     checked += len(fields)
         for title, cls in (("plant", Scenario.__dataclass_fields__["plant"].default_factory()),
-                           ("simulator", _simulator_schema())):
+                           ("simulator", simulator_config_schema())):
             names = ({f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls)
                      else {f.name for f in cls.__fields__})
             self.assertEqual(self._table(title), names)

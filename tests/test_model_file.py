@@ -10,10 +10,9 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
 from cmd_drake.errors import ScenarioError
+from cmd_drake.model.geometry import N_ROLLERS, body_dimensions, footprint_size
 from cmd_drake.model_file import cmd_sdf, footprint_box, obstacles_sdf
 from cmd_drake.params import CmdParameters
-from cmd_drake.planning.trajectory import footprint_size
-from cmd_drake.visualization.meshcat_viz import N_ROLLERS, body_dimensions
 
 
 def _plant(text, obstacles=None):

@@ -183,7 +183,7 @@ class CommonTest(unittest.TestCase):
                         (qp_updates - solves[:qp_updates.size]).min())
         # Wall times stay out of the campaign's metrics.
         from cmd_drake.campaign.draws import metrics_from_summary
-        from cmd_drake.campaign.metrics import split_timing
+        from cmd_drake.metrics import split_timing
         metrics = metrics_from_summary(s)
         timing = split_timing(metrics)
         self.assertEqual(sorted(k for k in metrics if k.endswith("_ms_median")), [])

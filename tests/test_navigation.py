@@ -17,10 +17,11 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake.errors import ScenarioError
+from cmd_drake.model.geometry import footprint_size
 from cmd_drake.navigation.maps import grid_to_boxes, load_map
 from cmd_drake.navigation.regions import RegionSettings, cache_path, components
 from cmd_drake.params import CmdParameters
-from cmd_drake.planning.trajectory import clearance, footprint_size
+from cmd_drake.planning.trajectory import clearance
 
 ROOT = Path(__file__).resolve().parents[1]
 MAPS = ROOT / "diagrams" / "maps"

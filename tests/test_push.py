@@ -9,13 +9,14 @@ import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import DiagramBuilder
 
-from cmd_drake.diagram import DiscreteCmdPlant, build, simulate
+from cmd_drake.diagram import build, simulate
 from cmd_drake.errors import ScenarioError
 from cmd_drake.model.disturbance import generalized_force, point_jacobian, point_position
 from cmd_drake.model.dynamics import CmdModel
 from cmd_drake.params import CmdParameters
 from cmd_drake.runner import DIAGRAMS
 from cmd_drake.scenario import load_scenario
+from cmd_drake.systems.discrete_plant import DiscreteCmdPlant
 from cmd_drake.systems.plant import CmdPlant, CmdPlant_
 from cmd_drake.systems.push import Push, push_trajectory
 

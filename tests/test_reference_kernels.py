@@ -19,8 +19,8 @@ class TrajectoryReferenceTest(unittest.TestCase):
     def test_trajectory_reference_outputs(self):
         # Drake's TrajectorySource on the ReferenceTrajectory's first-order holds:
         # the holds' values bit for bit, clamped before and after the samples
-        from cmd_drake.diagram import TrajectoryReference
         from cmd_drake.planning.trajectory import ReferenceTrajectory
+        from cmd_drake.systems.trajectory_reference import TrajectoryReference
         times = np.arange(50) * 0.002
         traj = ReferenceTrajectory(times, RNG.normal(size=(50, 8)), RNG.normal(size=(50, 4)),
                                    RNG.normal(size=(50, 4)))

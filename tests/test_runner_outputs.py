@@ -39,7 +39,7 @@ class StaleOutputsTest(unittest.TestCase):
 class NoPositionReferenceTest(unittest.TestCase):
 
     def test_velocity_reference_has_no_position_error(self):
-        from cmd_drake.cli import format_summary
+        from cmd_drake.cli_common import format_summary
         r = run_scenario(load_scenario(DIAGRAMS / "inertial_velocity.yaml"), duration=0.05)
         s = r.summary
         self.assertIsNone(s["final_position_error_m"])

@@ -1,6 +1,7 @@
 """The layout rules of the architecture (docs/api/guide/architecture.md): one wiring layer
-(`cmd_drake.diagram`), LeafSystems only in systems/, configs that neither build
-nor simulate.  (The pure-math layers are checked in test_architecture.py.)"""
+(`cmd_drake.diagram`) builds the closed loop, systems/ holds LeafSystems and two
+named sub-diagrams of Drake primitives (`SUB_DIAGRAMS`), configs neither build
+nor simulate.  (The layer order is checked in test_architecture.py.)"""
 
 import ast
 import re
@@ -9,6 +10,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "cmd_drake"
+#: The systems that are sub-diagrams (a DiagramBuilder of Drake primitives and
+#: their own LeafSystem, never a closed loop), besides the wiring layer's builds.
+SUB_DIAGRAMS = ["cmd_drake/systems/discrete_plant.py", "cmd_drake/systems/trajectory_reference.py"]
 
 
 def modules(*rooms):
@@ -38,8 +42,9 @@ class LayoutTest(unittest.TestCase):
                     hits.append(f"{path.relative_to(ROOT)}:{i}")
                 elif "RobotDiagramBuilder(" in line:
                     planning_models.append(str(path.relative_to(ROOT)))
-        # one module (the closed loop and the discrete plant's inner diagram)
-        self.assertEqual(sorted({h.split(":")[0] for h in hits}), ["cmd_drake/diagram.py"], hits)
+        # the wiring layer (the closed loop) and the two sub-diagrams of systems/
+        self.assertEqual(sorted({h.split(":")[0] for h in hits}),
+                         sorted(["cmd_drake/diagram.py"] + SUB_DIAGRAMS), hits)
         # The one exception, on purpose: the collision checker's MultibodyPlant for IRIS
         # (Drake's RobotDiagramBuilder, the checker's own model; never a closed loop).
         self.assertLessEqual(set(planning_models), {"cmd_drake/navigation/regions.py"},
@@ -51,7 +56,8 @@ class LayoutTest(unittest.TestCase):
                 text = path.read_text()
                 names = set(imported(path))
                 self.assertFalse({n for n in names if n.startswith("matplotlib")}, "plots")
-                self.assertNotIn("pydrake.systems.framework.DiagramBuilder", names)
+                if path.relative_to(ROOT).as_posix() not in SUB_DIAGRAMS:
+                    self.assertNotIn("pydrake.systems.framework.DiagramBuilder", names)
                 self.assertNotIn("pydrake.systems.analysis.Simulator", names)
                 self.assertIsNone(re.search(r"^def simulate\b", text, re.M), "simulate()")
                 self.assertIsNone(re.search(r"class \w+Config\b", text), "a scenario config")
@@ -87,6 +93,22 @@ class ArchitectureTableTest(unittest.TestCase):
             if module.stem not in ("__init__", "__main__", "_lazy"):
                 with self.subTest(module=module.name):
                     self.assertIn(f"{module.name}`", table)
+
+    def test_every_row_names_files_that_exist(self):
+        """The first column's files and folders exist (a moved or deleted module
+        leaves no row behind); a short name is relative to the first one's folder."""
+        text = (ROOT / "docs" / "api" / "guide" / "architecture.md").read_text()
+        table = text[text.index("| room | what |"):]
+        rows = table[:table.index("\n\n")].splitlines()[2:]
+        self.assertGreater(len(rows), 20)
+        for row in rows:
+            names = re.findall(r"`([^`]+)`", row.split("|")[1])
+            base = Path(names[0].rstrip("/")).parent
+            for name in names:
+                path = Path(name) if name.startswith("cmd_drake/") or name == names[0] \
+                    else base / name
+                with self.subTest(row=names[0], name=name):
+                    self.assertTrue((ROOT / path).exists(), f"{path}: no such file or folder")
 
 
 if __name__ == "__main__":

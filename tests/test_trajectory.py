@@ -10,13 +10,12 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake.errors import DomainError, ScenarioError
+from cmd_drake.model.geometry import footprint_polygon, footprint_size
 from cmd_drake.params import CmdParameters
 from cmd_drake.planning.trajectory import (
     ReferenceTrajectory,
     Waypoint,
     clearance,
-    footprint_polygon,
-    footprint_size,
     load_trj,
     plan_flat_outputs,
     plan_waypoints,
@@ -178,8 +177,7 @@ class FootprintTest(unittest.TestCase):
         self.assertAlmostEqual(d, 0.1087, places=4)
 
     def test_inertia_cuboid_is_the_drawn_cuboid(self):
-        from cmd_drake.model.geometry import inertia_cuboid
-        from cmd_drake.visualization.meshcat_viz import body_dimensions
+        from cmd_drake.model.geometry import body_dimensions, inertia_cuboid
         for p in (CmdParameters.prototype(), CmdParameters.prototype(I_pbz=0.09)):
             with self.subTest(I_pbz=p.I_pbz):
                 self.assertEqual(inertia_cuboid(p), body_dimensions(p)["cuboid"])

@@ -24,6 +24,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
 from cmd_drake.errors import ScenarioError
+from cmd_drake.model import geometry
 from cmd_drake.model.kinematics import CmdKinematics
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.plant import CmdPlant
@@ -146,7 +147,7 @@ class TestGeometry(unittest.TestCase):
 
     def test_body_dimensions_from_cuboid_inertias(self):
         p = self.p
-        d = mv.body_dimensions(p)
+        d = geometry.body_dimensions(p)
         w_c, d_c, h_c = d["cuboid"]
         # The cuboid (4.4.8) reproduces the three inertias.
         self.assertAlmostEqual(p.m_p * (w_c**2 + h_c**2) / 12, p.I_pby, places=12)
@@ -205,11 +206,11 @@ class TestGeometry(unittest.TestCase):
             v = self.rng.normal(size=3)
             dtheta = kin.wheel_rates(v)
             for i in range(n):
-                rollers = mv.roller_poses(p, i)
+                rollers = geometry.roller_poses(p, i)
                 low = min(rollers, key=lambda X: X.translation()[2])
                 axis = low.rotation().col(2)
                 np.testing.assert_allclose(low.translation(), [0, 0, -(p.r_w - p.r_r)], atol=1e-12)
-                np.testing.assert_allclose(abs(axis @ mv.roller_axes(p)[i]), 1.0, atol=1e-12)
+                np.testing.assert_allclose(abs(axis @ geometry.roller_axes(p)[i]), 1.0, atol=1e-12)
                 v_contact = np.array([v[0], v[1] + p.l[i] * v[2] + p.r_w * dtheta[i], 0.0])
                 self.assertAlmostEqual(float(axis @ v_contact), 0.0, places=10)
                 self.assertGreater(axis[0] * axis[1] * alpha[i], 0.0)  # handedness
@@ -459,14 +460,14 @@ class TestPathWalls(unittest.TestCase):
         """Run ``call(folder)`` and return ``{file name: Figure}`` of every plot saved."""
         from unittest import mock
         figures = {}
-        real = plots._save
+        real = plots.save_figure
 
         def capture(fig, path):
             figures[Path(path).name] = fig
             return real(fig, path)
 
         # drawn in this process (not in forked children: cmd_drake.runner._Figures)
-        with mock.patch.object(plots, "_save", capture), tempfile.TemporaryDirectory() as d, \
+        with mock.patch.object(plots, "save_figure", capture), tempfile.TemporaryDirectory() as d, \
                 mock.patch("cmd_drake.runner._parallel", return_value=False):
             call(Path(d))
         return figures

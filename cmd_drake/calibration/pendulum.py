@@ -326,7 +326,7 @@ def fit_pendulum(theta, dt: float, *, friction: str = "viscous+coulomb"):
                 nrmse_fit_percent=100.0 * (1.0 - math.sqrt(float(e @ e) / sst)))
 
 
-def _gyro_scale(rate: np.ndarray, theta_p: np.ndarray, dt: float):
+def gyro_scale(rate: np.ndarray, theta_p: np.ndarray, dt: float):
     """``int rate dt = S theta_p + const + b t`` by least squares -> (S, b)."""
     integral = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * dt)])
     t = np.arange(len(rate)) * dt
@@ -405,8 +405,8 @@ def calibrate_pendulum(csv_path, params=None, *, friction: str = "viscous+coulom
         raise CalibrationError("params.h_p: must be positive to turn the swing into an inertia")
     inertia = m_p * g * h_p / fit["w2"]
     omega_n = math.sqrt(fit["w2"])
-    scale, bias = _gyro_scale(p, theta_p, dt)
-    per_encoder = [_gyro_scale(p, -enc[:, i], dt)[0] for i in range(enc.shape[1])]
+    scale, bias = gyro_scale(p, theta_p, dt)
+    per_encoder = [gyro_scale(p, -enc[:, i], dt)[0] for i in range(enc.shape[1])]
     cross = [float(np.polyfit(p, q, 1)[0]), float(np.polyfit(p, r, 1)[0])]
     return PendulumCalibration(
         inertia_kgm2=inertia,

@@ -181,7 +181,7 @@ import numpy as np
 
 from cmd_drake.calibration import CalibrationError
 from cmd_drake.calibration.accelerometer import AccelerometerCalibration, fit_accelerometer
-from cmd_drake.calibration.pendulum import _gyro_scale
+from cmd_drake.calibration.pendulum import gyro_scale
 
 #: Defaults of the simulated procedures.
 N_ORIENTATIONS = 200
@@ -641,7 +641,7 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
                                     float(sensors.encoder_step), int(sensors.n_w), rng,
                                     rate_hz=rate, duration_s=swing_s)
     theta_enc = -enc.mean(axis=1)
-    scale_p, _ = _gyro_scale(gyro[:, 0], theta_enc, 1.0 / rate)
+    scale_p, _ = gyro_scale(gyro[:, 0], theta_enc, 1.0 / rate)
     if not (math.isfinite(scale_p) and scale_p > 0):
         raise CalibrationError(f"gyro swing: the fitted scale {scale_p!r} is not positive")
     Tg = np.diag([1.0 / scale_p, 1.0, 1.0])
@@ -657,7 +657,7 @@ def fit_sensor_calibration(sensors, errors, seed: int = 0, *,
         Dg_fit = np.eye(3)
         Dg_fit[0, 0] = scale_p
         for i in (1, 2):
-            Dg_fit[i, 0] = _gyro_scale(gyro[:, i], theta_enc, 1.0 / rate)[0]
+            Dg_fit[i, 0] = gyro_scale(gyro[:, i], theta_enc, 1.0 / rate)[0]
         for k in (1, 2):
             rig = _tilted_axis(k, float(turn_axis_error_rad), rng)   # the rig's axis, mount 1
             mounts = [rig, _reversed(rig, k)] if turn_reversal else [rig]

@@ -87,7 +87,8 @@ def _check_flags(args):
                                     f"drop {flag}")
 
 
-def _cpus() -> int:
+def available_cpus() -> int:
+    """The CPUs this process may run on (its affinity mask; at least 1)."""
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:
@@ -125,7 +126,7 @@ def _campaign(spec, out: Path, args) -> int:
                 print(f"cmd-drake: warning: {ledger.path} holds {ledger.duplicates} duplicate "
                       f"record(s); the first of each run is kept", file=sys.stderr)
             todo = [k for k in range(spec.runs) if k not in ledger.records]
-            workers = max(1, min(args.workers or _cpus(), len(todo)))
+            workers = max(1, min(args.workers or available_cpus(), len(todo)))
             where = (f"the Dask cluster at {args.scheduler}" if client is not None else
                      f"{workers} local worker process{'es' if workers > 1 else ''}")
             held = sum(1 for k in ledger.records if k < spec.runs)
@@ -214,7 +215,7 @@ def _only(spec, out: Path, k: int) -> int:
                     p.rmdir()
                 except OSError:
                     pass
-    from cmd_drake.cli import format_summary
+    from cmd_drake.cli_common import format_summary
     print(f"run {k} of {spec.name}: {record['status']}"
           + (f" ({'; '.join(record['violations'])})" if record["violations"] else ""))
     print(f"  drawn: {json.dumps(record['params'], sort_keys=True)}")

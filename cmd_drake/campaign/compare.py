@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Dict, List, Optional
 
-from cmd_drake.campaign.spec import CampaignError, _integer, _keys, _mapping, read_spec_yaml
+from cmd_drake.campaign.spec import CampaignError, check_integer, check_keys, check_mapping, read_spec_yaml
 
 #: Campaign sections a task may give (those of `cmd_drake.campaign.spec`).
 CAMPAIGN_SECTIONS = ("overrides", "random_seed", "initial_state", "mismatch", "vary", "faults",
@@ -137,7 +137,7 @@ def load_comparison(path, *, runs: Optional[int] = None) -> Comparison:
                                 "table)")
         comparison = _from_dict(raw, source)
         if runs is not None:
-            comparison.runs = _integer(runs, "--runs", lo=1)
+            comparison.runs = check_integer(runs, "--runs", lo=1)
         comparison.cells = _cells(comparison, Path(path).resolve().parent)
     except CampaignError as e:
         message = str(e)
@@ -147,45 +147,45 @@ def load_comparison(path, *, runs: Optional[int] = None) -> Comparison:
 
 
 def _from_dict(raw: dict, source: str) -> Comparison:
-    _keys(raw, _TOP, "")
+    check_keys(raw, _TOP, "")
     for key in ("name", "controllers", "tasks"):
         if raw.get(key) is None:
             raise CampaignError(f"{key}: missing required field")
     name = _name(raw["name"], "name")
     controllers = {}
-    for c, entry in _mapping(raw["controllers"], "controllers", empty_ok=False).items():
+    for c, entry in check_mapping(raw["controllers"], "controllers", empty_ok=False).items():
         _name(c, f"controllers.{c}")
-        entry = _mapping(entry, f"controllers.{c}")
-        _keys(entry, ("label", "thesis"), f"controllers.{c}")
+        entry = check_mapping(entry, f"controllers.{c}")
+        check_keys(entry, ("label", "thesis"), f"controllers.{c}")
         controllers[c] = {"label": _text(entry.get("label", c), f"controllers.{c}.label"),
                           "thesis": _text(entry.get("thesis"), f"controllers.{c}.thesis",
                                           empty_ok=True)}
     if not controllers:
         raise CampaignError("controllers: name at least one controller")
     tasks = {}
-    for t, entry in _mapping(raw["tasks"], "tasks", empty_ok=False).items():
-        tasks[t] = _task(_name(t, f"tasks.{t}"), _mapping(entry, f"tasks.{t}"), controllers)
+    for t, entry in check_mapping(raw["tasks"], "tasks", empty_ok=False).items():
+        tasks[t] = _task(_name(t, f"tasks.{t}"), check_mapping(entry, f"tasks.{t}"), controllers)
     if not tasks:
         raise CampaignError("tasks: name at least one task")
     rows = raw.get("table") or []
     if not isinstance(rows, list):
         raise CampaignError(f"table: must be a list of rows, got {rows!r}")
-    table = [_row(_mapping(r, f"table[{i}]", empty_ok=False), f"table[{i}]", controllers, tasks)
+    table = [_row(check_mapping(r, f"table[{i}]", empty_ok=False), f"table[{i}]", controllers, tasks)
              for i, r in enumerate(rows)]
     comparison = Comparison(name=name, source=source,
                             description=_text(raw.get("description"), "description",
                                               empty_ok=True),
                             runs=20, seed=0, controllers=controllers, tasks=tasks, table=table)
     if "runs" in raw:
-        comparison.runs = _integer(raw["runs"], "runs", lo=1)
+        comparison.runs = check_integer(raw["runs"], "runs", lo=1)
     if "seed" in raw:
-        comparison.seed = _integer(raw["seed"], "seed", lo=0, hi=2 ** 63)
+        comparison.seed = check_integer(raw["seed"], "seed", lo=0, hi=2 ** 63)
     return comparison
 
 
 def _task(name, raw, controllers) -> Task:
     where = f"tasks.{name}"
-    _keys(raw, _TASK, where)
+    check_keys(raw, _TASK, where)
     task = Task(name=name, label=_text(raw.get("label", name), f"{where}.label"))
     if raw.get("pending") is not None:
         task.pending = _text(raw["pending"], f"{where}.pending")
@@ -193,9 +193,9 @@ def _task(name, raw, controllers) -> Task:
     if raw.get("scenario") is None:
         raise CampaignError(f"{where}.scenario: missing (or give pending: <reason>)")
     task.scenario = _text(raw["scenario"], f"{where}.scenario")
-    task.campaign = dict(_mapping(raw.get("campaign"), f"{where}.campaign"))
-    _keys(task.campaign, CAMPAIGN_SECTIONS, f"{where}.campaign")
-    na = _mapping(raw.get("not_applicable"), f"{where}.not_applicable")
+    task.campaign = dict(check_mapping(raw.get("campaign"), f"{where}.campaign"))
+    check_keys(task.campaign, CAMPAIGN_SECTIONS, f"{where}.campaign")
+    na = check_mapping(raw.get("not_applicable"), f"{where}.not_applicable")
     for c, reason in na.items():
         if c not in controllers:
             raise CampaignError(f"{where}.not_applicable.{c}: not one of the controllers "
@@ -206,7 +206,7 @@ def _task(name, raw, controllers) -> Task:
 
 def _row(raw, where, controllers, tasks) -> TableRow:
     from cmd_drake.campaign.compare_report import RANKABLE
-    _keys(raw, _ROW, where)
+    check_keys(raw, _ROW, where)
     for key in ("criterion", "metric", "task"):
         if raw.get(key) is None:
             raise CampaignError(f"{where}.{key}: missing required field")
@@ -225,11 +225,11 @@ def _row(raw, where, controllers, tasks) -> TableRow:
     better = raw.get("better", "lower")
     if better not in ("lower", "higher"):
         raise CampaignError(f"{where}.better: must be lower or higher, got {better!r}")
-    thesis = _mapping(raw.get("thesis"), f"{where}.thesis")
+    thesis = check_mapping(raw.get("thesis"), f"{where}.thesis")
     for c, r in thesis.items():
         if c not in controllers:
             raise CampaignError(f"{where}.thesis.{c}: not one of the controllers")
-        _integer(r, f"{where}.thesis.{c}", lo=1)
+        check_integer(r, f"{where}.thesis.{c}", lo=1)
     return TableRow(criterion=_text(raw["criterion"], f"{where}.criterion"), metric=metric,
                     tasks=list(row_tasks), better=better, thesis=dict(thesis),
                     note=_text(raw.get("note"), f"{where}.note", empty_ok=True))
@@ -402,10 +402,10 @@ def _run_pool(opened, workers, recycle_every, bar):
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    from cmd_drake.campaign.execute import _ignore_sigint, execute_run
+    from cmd_drake.campaign.execute import execute_run, ignore_sigint
     queue = [(o, k) for o in opened for k in o.todo]
     queue.reverse()
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_ignore_sigint,
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=ignore_sigint,
                                mp_context=multiprocessing.get_context("spawn"),
                                max_tasks_per_child=recycle_every or None)
     in_flight = {}

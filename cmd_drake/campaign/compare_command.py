@@ -37,7 +37,7 @@ def add_parser(subparsers):
 def run(args) -> int:
     """Run the comparison (module docstring); 0 when every run was recorded."""
     from cmd_drake.campaign import execute
-    from cmd_drake.campaign.command import _cpus, check_cluster_flags
+    from cmd_drake.campaign.command import available_cpus, check_cluster_flags
     from cmd_drake.campaign.compare import load_comparison, run_comparison
     from cmd_drake.campaign.compare_report import write_outputs
     from cmd_drake.fileio import check_output_dir
@@ -47,7 +47,7 @@ def run(args) -> int:
     client = execute.connect(args.scheduler) if args.scheduler is not None else None
     try:
         out.mkdir(parents=True, exist_ok=True)
-        results = run_comparison(comparison, out, workers=args.workers or _cpus(),
+        results = run_comparison(comparison, out, workers=args.workers or available_cpus(),
                                  client=client,
                                  recycle_every=args.recycle_every or execute.RECYCLE_EVERY)
     finally:

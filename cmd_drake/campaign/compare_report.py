@@ -8,7 +8,7 @@ metrics).  ``time_to_goal_1cm_s`` counts a run that never settled within
 1 cm of the goal as infinitely long (so the median is "never" when at least
 half never did) and ``arrived`` says how many did.  The compute per control
 step is each run's median and 99th percentile of the controller's update
-wall time (`cmd_drake.campaign.metrics`), their median over the runs.
+wall time (`cmd_drake.metrics`), their median over the runs.
 
 `rank_values` ranks one statistic across the controllers (1 = best; equal
 values share a rank, the next rank skips: 1, 1, 3); `table_8_1` does it for

@@ -38,9 +38,9 @@ import traceback
 from collections import deque
 
 from cmd_drake.campaign.draws import draw_run, judge, metrics_from_summary, scenario_for_run, settled_metrics
-from cmd_drake.campaign.metrics import split_timing
 from cmd_drake.campaign.spec import CampaignError, CampaignSpec
 from cmd_drake.campaign.store import RECORD_FORMAT
+from cmd_drake.metrics import split_timing
 
 #: Default runs per worker process before it is replaced (see module docstring:
 #: 200 EKF builds are ~280 MB).
@@ -132,7 +132,8 @@ def execute_run_in_child(spec: CampaignSpec, k: int, recycle_every: int) -> dict
     return run_in_child(spec, k, recycle_every)
 
 
-def _ignore_sigint():
+def ignore_sigint():
+    """Ignore SIGINT in this process (a worker: the parent handles Ctrl-C)."""
     import signal
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
@@ -201,7 +202,7 @@ def _new_pool(workers):
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
     return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_ignore_sigint)
+                               initializer=ignore_sigint)
 
 
 def _stop_pool(pool, kill: bool):

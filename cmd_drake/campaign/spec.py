@@ -230,7 +230,9 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def _mapping(value, where, empty_ok=True) -> dict:
+def check_mapping(value, where, empty_ok=True) -> dict:
+    """``value`` if it is a mapping (None: ``{}`` when ``empty_ok``), else a
+    one-line `CampaignError` naming ``where``."""
     if value is None and empty_ok:
         return {}
     if not isinstance(value, dict):
@@ -238,7 +240,8 @@ def _mapping(value, where, empty_ok=True) -> dict:
     return value
 
 
-def _keys(value: dict, known, where):
+def check_keys(value: dict, known, where):
+    """Raise a one-line `CampaignError` for the first key of ``value`` not in ``known``."""
     for k in value:
         if k not in known:
             raise CampaignError(f"{where}.{k}: unknown field (known: {', '.join(known)})")
@@ -254,7 +257,9 @@ def _number(value, where, lo=None, hi=None, lo_open=False, hi_open=False) -> flo
     return float(value)
 
 
-def _integer(value, where, lo=0, hi=None) -> int:
+def check_integer(value, where, lo=0, hi=None) -> int:
+    """``value`` if it is an integer (not a bool) in ``[lo, hi)``, else a one-line
+    `CampaignError` naming ``where``."""
     if isinstance(value, bool) or not isinstance(value, int):
         raise CampaignError(f"{where}: must be an integer, got {value!r}")
     if value < lo or (hi is not None and value >= hi):
@@ -284,13 +289,14 @@ def read_spec_yaml(path):
     """The parsed YAML of the spec file ``path`` (a campaign's or a comparison's).
     Raises `CampaignError` (one line) for a missing file or invalid YAML."""
     from cmd_drake.errors import ScenarioError
-    from cmd_drake.scenario import _yaml, read_scenario_text
+    from cmd_drake.fileio import load_yaml
+    from cmd_drake.scenario import read_scenario_text
     try:
         text = read_scenario_text(path)
     except ScenarioError as e:
         raise CampaignError(_one_line(e)) from None
     try:
-        return _yaml(text)
+        return load_yaml(text)
     except Exception as e:
         raise CampaignError(f"{path}: not valid YAML ({_one_line(e)})") from None
 
@@ -306,7 +312,7 @@ def load_campaign(path, *, runs: Optional[int] = None) -> CampaignSpec:
     try:
         spec = _from_dict(raw, source, Path(path).resolve().parent)
         if runs is not None:
-            spec.runs = _integer(runs, "--runs", lo=1)
+            spec.runs = check_integer(runs, "--runs", lo=1)
         _check_against_base(spec)
     except CampaignError as e:
         message = str(e)
@@ -316,7 +322,7 @@ def load_campaign(path, *, runs: Optional[int] = None) -> CampaignSpec:
 
 
 def _from_dict(raw: dict, source: str, folder: Path) -> CampaignSpec:
-    _keys(raw, _TOP, "")
+    check_keys(raw, _TOP, "")
     for key in ("name", "base"):
         if raw.get(key) is None:
             raise CampaignError(f"{key}: missing required field")
@@ -343,21 +349,21 @@ def _from_dict(raw: dict, source: str, folder: Path) -> CampaignSpec:
     spec = CampaignSpec(name=name, source=source, base=str(base_path), base_text=base_text,
                         description=description, overrides=list(overrides))
     if "runs" in raw:
-        spec.runs = _integer(raw["runs"], "runs", lo=1)
+        spec.runs = check_integer(raw["runs"], "runs", lo=1)
     if "seed" in raw:
-        spec.seed = _integer(raw["seed"], "seed", lo=0, hi=2 ** 63)
+        spec.seed = check_integer(raw["seed"], "seed", lo=0, hi=2 ** 63)
     rs = raw.get("random_seed", "per_run")
     if rs != "per_run":
-        rs = _integer(rs, "random_seed", lo=0, hi=2 ** 32) if not isinstance(rs, str) else None
+        rs = check_integer(rs, "random_seed", lo=0, hi=2 ** 32) if not isinstance(rs, str) else None
         if rs is None:
             raise CampaignError(f"random_seed: must be per_run or an integer in [0, 2^32), "
                                 f"got {raw.get('random_seed')!r}")
     spec.random_seed = rs
-    init = _mapping(raw.get("initial_state"), "initial_state")
-    _keys(init, STATE_NAMES, "initial_state")
+    init = check_mapping(raw.get("initial_state"), "initial_state")
+    check_keys(init, STATE_NAMES, "initial_state")
     spec.initial_state = {k: _range(v, f"initial_state.{k}") for k, v in init.items()}
-    spec.mismatch = _mismatch(_mapping(raw.get("mismatch"), "mismatch"))
-    vary = _mapping(raw.get("vary"), "vary")
+    spec.mismatch = _mismatch(check_mapping(raw.get("mismatch"), "mismatch"))
+    vary = check_mapping(raw.get("vary"), "vary")
     for k in vary:
         if not isinstance(k, str) or not k.strip():
             raise CampaignError(f"vary: keys must be dotted scenario fields, got {k!r}")
@@ -373,27 +379,27 @@ def _from_dict(raw: dict, source: str, folder: Path) -> CampaignSpec:
     if not isinstance(pushes, list):
         raise CampaignError(f"pushes: must be a list, got {pushes!r}")
     spec.pushes = [_push(p, f"pushes[{i}]") for i, p in enumerate(pushes)]
-    spec.success = _success(_mapping(raw.get("success"), "success"))
-    spec.report = _report(_mapping(raw.get("report"), "report"))
+    spec.success = _success(check_mapping(raw.get("success"), "success"))
+    spec.report = _report(check_mapping(raw.get("report"), "report"))
     return spec
 
 
 def _mismatch(raw: dict) -> Mismatch:
-    _keys(raw, ("apply_to", "relative"), "mismatch")
+    check_keys(raw, ("apply_to", "relative"), "mismatch")
     apply_to = raw.get("apply_to", "plant")
     if apply_to not in ("plant", "model"):
         raise CampaignError(f"mismatch.apply_to: must be plant or model, got {apply_to!r}")
-    rel = _mapping(raw.get("relative"), "mismatch.relative")
-    _keys(rel, MISMATCH_FIELDS, "mismatch.relative")
+    rel = check_mapping(raw.get("relative"), "mismatch.relative")
+    check_keys(rel, MISMATCH_FIELDS, "mismatch.relative")
     return Mismatch(apply_to=apply_to, relative={
         k: _number(v, f"mismatch.relative.{k}", lo=0.0, hi=1.0, hi_open=True)
         for k, v in rel.items()})
 
 
 def _fault(raw, where) -> FaultDraw:
-    raw = _mapping(raw, where, empty_ok=False)
-    _keys(raw, ("fault", "probability", "start_s", "duration_s", "magnitude"), where)
-    template = _mapping(raw.get("fault"), f"{where}.fault", empty_ok=False)
+    raw = check_mapping(raw, where, empty_ok=False)
+    check_keys(raw, ("fault", "probability", "start_s", "duration_s", "magnitude"), where)
+    template = check_mapping(raw.get("fault"), f"{where}.fault", empty_ok=False)
     if "start_s" in template:
         raise CampaignError(f"{where}.fault.start_s: give the range as {where}.start_s")
     if "start_s" not in raw:
@@ -415,7 +421,7 @@ def _fault(raw, where) -> FaultDraw:
 def _fault_template(fd: FaultDraw, where) -> dict:
     """The template loaded as a `SensorFault` (midpoint values) to check it."""
     from cmd_drake.errors import ParameterError, ScenarioError
-    from cmd_drake.scenario import _load_section
+    from cmd_drake.scenario import load_section
     from cmd_drake.systems.faults import SensorFault
     trial = dict(fd.fault, start_s=fd.start_s.mid)
     if fd.duration_s is not None:
@@ -423,7 +429,7 @@ def _fault_template(fd: FaultDraw, where) -> dict:
     if fd.magnitude is not None:
         trial["magnitude"] = fd.magnitude.mid
     try:
-        fault = _load_section(SensorFault, trial, f"{where}.fault", "campaign")
+        fault = load_section(SensorFault, trial, f"{where}.fault", "campaign")
         fault.validate(f"{where}.fault")
     except (ScenarioError, ParameterError) as e:
         message = _one_line(e)
@@ -437,8 +443,8 @@ _PUSH_FIELDS = ("probability", "time_s", "duration_s", "force_n", "magnitude_n",
 
 
 def _push(raw, where) -> PushDraw:
-    raw = _mapping(raw, where, empty_ok=False)
-    _keys(raw, _PUSH_FIELDS, where)
+    raw = check_mapping(raw, where, empty_ok=False)
+    check_keys(raw, _PUSH_FIELDS, where)
     p = PushDraw()
     if "probability" in raw:
         p.probability = _probability(raw["probability"], f"{where}.probability")
@@ -472,7 +478,7 @@ def _push(raw, where) -> PushDraw:
 
 
 def _success(raw: dict) -> Success:
-    _keys(raw, ("upright", "max", "min", "settle_s"), "success")
+    check_keys(raw, ("upright", "max", "min", "settle_s"), "success")
     s = Success()
     if "settle_s" in raw:
         s.settle_s = _number(raw["settle_s"], "success.settle_s", lo=0.0)
@@ -481,14 +487,14 @@ def _success(raw: dict) -> Success:
             raise CampaignError(f"success.upright: must be true or false, got {raw['upright']!r}")
         s.upright = raw["upright"]
     for side in ("max", "min"):
-        bounds = _mapping(raw.get(side), f"success.{side}")
-        _keys(bounds, METRICS, f"success.{side}")
+        bounds = check_mapping(raw.get(side), f"success.{side}")
+        check_keys(bounds, METRICS, f"success.{side}")
         setattr(s, side, {k: _number(v, f"success.{side}.{k}") for k, v in bounds.items()})
     return s
 
 
 def _report(raw: dict) -> ReportOptions:
-    _keys(raw, ("plane", "worst", "worst_by"), "report")
+    check_keys(raw, ("plane", "worst", "worst_by"), "report")
     r = ReportOptions()
     if "plane" in raw:
         plane = raw["plane"]
@@ -498,7 +504,7 @@ def _report(raw: dict) -> ReportOptions:
                                 f"({', '.join(STATE_NAMES)}), got {plane!r}")
         r.plane = tuple(plane)
     if "worst" in raw:
-        r.worst = _integer(raw["worst"], "report.worst", lo=0, hi=10 ** 6)
+        r.worst = check_integer(raw["worst"], "report.worst", lo=0, hi=10 ** 6)
     if "worst_by" in raw:
         if raw["worst_by"] not in METRICS:
             raise CampaignError(f"report.worst_by: must be one of {', '.join(METRICS)}, "

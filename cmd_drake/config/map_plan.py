@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake.config.registry import register_reference
-from cmd_drake.config.trajectories import WallConfig, _TrajectoryReferenceMixin
+from cmd_drake.config.trajectories import TrajectoryReferenceBase, WallConfig
 from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import check_rate, finite_number, finite_vector
@@ -40,7 +40,7 @@ __all__ = ["MapPlanReference"]
 
 @register_reference("map_plan")
 @dataclass
-class MapPlanReference(_TrajectoryReferenceMixin):
+class MapPlanReference(TrajectoryReferenceBase):
     """``type: map_plan``: plan on ``map`` from ``start`` to ``goal`` (x, y, phi).
 
     Fields: ``map`` (a map YAML file; in a scenario file, a relative path is
@@ -145,7 +145,8 @@ class MapPlanReference(_TrajectoryReferenceMixin):
         # its own lean against the true footprint (`clearance`, lean included), every
         # 25 samples (25 ms at 1 kHz: the footprint moves at most v_max 25 ms plus
         # dphi_max 25 ms times its half diagonal, 13 + 6 mm, between two checks).
-        from cmd_drake.planning.trajectory import clearance, footprint_size
+        from cmd_drake.model.geometry import footprint_size
+        from cmd_drake.planning.trajectory import clearance
         lean = float(np.max(np.abs(ref.states[:, 3])))
         c = float(np.min(clearance(ref.states[::25], self.wall_boxes(), footprint_size(params))))
         plan_s = time.process_time() - t0

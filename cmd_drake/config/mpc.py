@@ -449,7 +449,7 @@ class MpcControllerConfig(ControllerConfigBase):
 
         Then ``mpc_fallback_steps`` and the QP's and the terminal set's sizes.
         The timings change from run to run; the campaign records keep them
-        apart from the metrics (`cmd_drake.campaign.metrics.TIMING_METRICS`)."""
+        apart from the metrics (`cmd_drake.metrics.TIMING_METRICS`)."""
         solves = np.asarray(info.pop("_solve_times", []), dtype=float) * 1e3
         updates = np.asarray(info.pop("_update_times", []), dtype=float) * 1e3
         stats = info.get("solve_stats", {})

@@ -1,7 +1,7 @@
 """Planned-trajectory references of thesis ch. 7: ``reference: {type: waypoints}``
 (optimally smooth flat outputs through waypoints, 7.3-7.4, optionally with walls)
 and ``reference: {type: trajectory}`` (a ``.trj`` file); their source is
-`cmd_drake.diagram.TrajectoryReference` (two Drake ``TrajectorySource`` s).
+`cmd_drake.systems.trajectory_reference.TrajectoryReference` (two Drake ``TrajectorySource`` s).
 
 Both provide ``trajectory(params)`` (the `ReferenceTrajectory`, planned once
 and cached) and the wiring-layer hooks of `cmd_drake.config.ReferenceConfig`:
@@ -70,7 +70,7 @@ TIMINGS = ("fixed", "optimize", "min_time")
 SMOOTHING = ("closed_form", "recursive", "sos")
 
 
-class _TrajectoryReferenceMixin(ReferenceConfigBase):
+class TrajectoryReferenceBase(ReferenceConfigBase):
     """Shared behaviour of the trajectory references (caching, hooks)."""
 
     walls: list
@@ -97,14 +97,16 @@ class _TrajectoryReferenceMixin(ReferenceConfigBase):
         return self.trajectory(params)
 
     def make_source(self, params: CmdParameters | None = None):
-        """The reference source: `cmd_drake.diagram.TrajectoryReference`."""
-        from cmd_drake.diagram import TrajectoryReference
+        """The reference source: `cmd_drake.systems.trajectory_reference.TrajectoryReference`."""
+        from cmd_drake.systems.trajectory_reference import TrajectoryReference
         return TrajectoryReference(self.trajectory(params))
 
     def position(self, t, params: CmdParameters | None = None):
+        """The planned position ``(x, y)`` at the times ``t`` (array, s): (len(t), 2)."""
         return self.trajectory(params).position(t)
 
     def state(self, t: float = math.inf, params: CmdParameters | None = None):
+        """The planned state (8) at the time ``t`` (s; clamped: default the end)."""
         return self.trajectory(params).sample(t)[0][0]
 
     def wall_boxes(self):
@@ -123,7 +125,8 @@ class _TrajectoryReferenceMixin(ReferenceConfigBase):
     def summary_extras(self, times, states, params: CmdParameters | None = None) -> dict:
         """Extra ``summary.json`` entries: the reference's size and feasibility
         and, with walls, the footprint clearance."""
-        from cmd_drake.planning.trajectory import clearance, footprint_size
+        from cmd_drake.model.geometry import footprint_size
+        from cmd_drake.planning.trajectory import clearance
         ref = self.trajectory(params)
         out = {"reference_duration_s": ref.duration,
                "reference_max_abs_tau_ff_Nm": float(np.max(np.abs(ref.tau))),
@@ -159,7 +162,7 @@ class _TrajectoryReferenceMixin(ReferenceConfigBase):
 
 @register_reference("waypoints")
 @dataclass
-class WaypointsReference(_TrajectoryReferenceMixin):
+class WaypointsReference(TrajectoryReferenceBase):
     """``type: waypoints``: a trajectory planned through flat-output waypoints.
 
     Fields: ``waypoints`` (at least 2, `WaypointConfig`, strictly increasing
@@ -245,7 +248,7 @@ class WaypointsReference(_TrajectoryReferenceMixin):
 
 @register_reference("trajectory")
 @dataclass
-class TrajectoryFileReference(_TrajectoryReferenceMixin):
+class TrajectoryFileReference(TrajectoryReferenceBase):
     """``type: trajectory``: track a ``.trj`` file (`cmd_drake.planning.trajectory.load_trj`).
 
     ``file``: the path; a relative path written in a scenario file is taken

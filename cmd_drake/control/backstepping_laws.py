@@ -77,7 +77,7 @@ def _validate_positive(obj, allow_zero=()):
 
 
 @dataclass
-class _VelocityLawGains:
+class VelocityLawGains:
     """The gains both velocity controllers (5.3, 5.4) have, with the author's
     Simulink defaults; each subclass appends its bounds and
     slow-down gains.
@@ -104,10 +104,10 @@ class _VelocityLawGains:
 
 
 @dataclass
-class BodyVelocityGains(_VelocityLawGains):
+class BodyVelocityGains(VelocityLawGains):
     """Gains and bounds of the body-frame velocity controller (5.3).
 
-    ``Kv, Kdphi, Kr, Kw1, Kw2, theta_p_max`` (first, from `_VelocityLawGains`),
+    ``Kv, Kdphi, Kr, Kw1, Kw2, theta_p_max`` (first, from `VelocityLawGains`),
     then ``w1_max, w2_max, K_slow_theta_p, K_slow_dtheta_p``.  Defaults: the
     author's Simulink values for the prototype; the gains behind the
     thesis' figures are not published.  ``Kr > 0`` is stabilising (the
@@ -152,10 +152,10 @@ def check_body_velocity_state(w, theta_pr, theta_ss, gains: BodyVelocityGains):
     """
     if not abs(w[0]) < gains.w1_max:
         raise DomainError(f"w1: |w1| = {abs(w[0]):.6g} is not below w1_max = {gains.w1_max:.6g}")
-    _check_w2_and_leans(w, theta_pr, theta_ss, gains, "f^-1(0)")
+    check_w2_and_leans(w, theta_pr, theta_ss, gains, "f^-1(0)")
 
 
-def _check_w2_and_leans(w, theta_pr, theta_ss, gains, lean_name):
+def check_w2_and_leans(w, theta_pr, theta_ss, gains, lean_name):
     """The barriers both velocity laws share (5.3.11, 5.4.7): DomainError unless
     |w2| < w2_max, |theta_pr| < theta_p_max and |theta_ss| < theta_p_max;
     ``lean_name`` names the steady lean in the message."""
@@ -171,7 +171,7 @@ def _check_w2_and_leans(w, theta_pr, theta_ss, gains, lean_name):
             f"below theta_p_max = {T:.6g} (reference or state outside the constraint set)")
 
 
-def _lean_rate_at(rate_at, theta_pr, theta_ss):
+def lean_rate_at(rate_at, theta_pr, theta_ss):
     """The lean where the steady-lean drift (5.3.13) is evaluated: ``theta_pr``
     (the author's code) or ``theta_ss`` (the text)."""
     if rate_at == "theta_pr":
@@ -226,7 +226,7 @@ def body_velocity_law(pfl, x, w, theta_pr, reference, gains: BodyVelocityGains,
     x_r = x.copy()
     x_r[3] = theta_pr
     x_r[7] = 0.0  # f_ss: dtheta_p = 0, w = 0
-    th_rate = _lean_rate_at(rate_at, theta_pr, theta_ss)
+    th_rate = lean_rate_at(rate_at, theta_pr, theta_ss)
     d = theta_pr - theta_ss
     if ss_model is not None:
         dtheta_ss = ss_model.lean_rate(x, w, th_rate)
@@ -363,9 +363,9 @@ class SteadyStateModel:
     """
 
     def __init__(self, pfl, bound=None):
-        from cmd_drake.control.steady_state import DEFAULT_BOUND, _check_bound
+        from cmd_drake.control.steady_state import DEFAULT_BOUND, check_lean_bound
         self.pfl = pfl
-        self.bound = _check_bound(pfl, DEFAULT_BOUND if bound is None else bound)
+        self.bound = check_lean_bound(pfl, DEFAULT_BOUND if bound is None else bound)
         pts = [np.zeros(3)] + [e for e in np.eye(3)] + [-e for e in np.eye(3)] \
             + [np.eye(3)[i] + np.eye(3)[j] for i, j in ((0, 1), (0, 2), (1, 2))]
         A = np.array([_monomials(v) for v in pts])

@@ -84,15 +84,15 @@ import numpy as np
 from cmd_drake.control.backstepping_laws import (
     LIMIT_TOL,
     SteadyStateModel,
-    _check_w2_and_leans,
-    _lean_rate_at,
-    _VelocityLawGains,
+    VelocityLawGains,
+    check_w2_and_leans,
+    lean_rate_at,
 )
 from cmd_drake.errors import DomainError
 
 
 @dataclass
-class InertialVelocityGains(_VelocityLawGains):
+class InertialVelocityGains(VelocityLawGains):
     """Gains and bounds of the inertial-frame velocity controller (5.4).
 
     ``Kv, Kdphi, Kr, Kw1, Kw2, theta_p_max`` (first, from
@@ -131,7 +131,7 @@ def check_inertial_velocity_state(x, w, theta_pr, theta_ss, gains: InertialVeloc
     if not abs(u1) < gains.vxf_max:
         raise DomainError(f"w1: |w1 - vy dphi| = {abs(u1):.6g} is not below vxf_max = "
                           f"{gains.vxf_max:.6g}")
-    _check_w2_and_leans(w, theta_pr, theta_ss, gains, "f^-1(-vx dphi)")
+    check_w2_and_leans(w, theta_pr, theta_ss, gains, "f^-1(-vx dphi)")
 
 
 def inertial_velocity_law(pfl, x, w, theta_pr, reference, gains: InertialVelocityGains,
@@ -179,7 +179,7 @@ def inertial_velocity_law(pfl, x, w, theta_pr, reference, gains: InertialVelocit
     T = g.theta_p_max ** 2
     Q = T - theta_pr ** 2
     B = T - theta_ss * theta_pr
-    th_rate = _lean_rate_at(rate_at, theta_pr, theta_ss)
+    th_rate = lean_rate_at(rate_at, theta_pr, theta_ss)
     dtheta_ss = m.lean_rate(x, w, th_rate, dvy_rate=dvy, target_rate=-(w[0] * dphi + vx * w[1]))
     d = theta_pr - theta_ss
     if abs(d) > LIMIT_TOL:

@@ -54,7 +54,9 @@ def _trig_eval(c, theta):
     return c[0] + c[1] * co + c[2] * s + c[3] * s * s + c[4] * s * co
 
 
-def _check_bound(pfl, bound):
+def check_lean_bound(pfl, bound):
+    """The lean interval's half-width ``bound`` (None: `DEFAULT_BOUND`) as a float;
+    `DomainError` unless it lies in ``(0, pfl.max_lean)``."""
     bound = DEFAULT_BOUND if bound is None else float(bound)
     if not (0.0 < bound < pfl.max_lean):
         raise DomainError(
@@ -134,7 +136,7 @@ def existence_condition(pfl, x, w3, dvy, bound=None):
     f_lo, f_hi : float
         ``f = dvy(theta_p) - dvy_target`` at ``theta_p = -bound`` and ``+bound``.
     """
-    bound = _check_bound(pfl, bound)
+    bound = check_lean_bound(pfl, bound)
     x = _check_x(pfl, x)
     c_n, c_d = pfl.lean_coefficients(x, _as_w(w3))
     f = [_trig_eval(c_n, t) / _trig_eval(c_d, t) - float(dvy) for t in (-bound, bound)]
@@ -143,7 +145,7 @@ def existence_condition(pfl, x, w3, dvy, bound=None):
 
 def lean_roots(pfl, x, w3, dvy, bound=None):
     """Every theta_p in ``[-bound, bound]`` with dvy(x, w) = dvy (sorted)."""
-    bound = _check_bound(pfl, bound)
+    bound = check_lean_bound(pfl, bound)
     x = _check_x(pfl, x)
     return trig_roots(lean_function_coefficients(pfl, x, w3, dvy), bound)
 
@@ -169,7 +171,7 @@ def lean_for(pfl, x, w3, dvy, bound=None):
         When no lean in the interval gives dvy (the existence condition (5.3.6)
         fails), or when several do (f is not monotone there, 5.3.7).
     """
-    bound = _check_bound(pfl, bound)
+    bound = check_lean_bound(pfl, bound)
     if not math.isfinite(float(dvy)):
         raise DomainError(f"dvy: must be finite, got {dvy!r}")
     roots = lean_roots(pfl, x, w3, dvy, bound)
@@ -287,7 +289,7 @@ def steady_velocity_set(pfl, vx, dphi, vy=0.0, bound=None) -> SteadyVelocitySet:
     SteadyVelocitySet
         ``n_roots`` and ``theta_ss`` shaped (len(dphi), len(vx)).
     """
-    bound = _check_bound(pfl, bound)
+    bound = check_lean_bound(pfl, bound)
     vx = np.atleast_1d(np.asarray(vx, dtype=float))
     dphi = np.atleast_1d(np.asarray(dphi, dtype=float))
     n_roots = np.zeros((len(dphi), len(vx)), dtype=int)
@@ -315,7 +317,7 @@ def steady_velocity_boundary(pfl, dphi, vy=0.0, bound=None):
     -------
     vx_lo, vx_hi : ndarrays shaped like dphi
     """
-    bound = _check_bound(pfl, bound)
+    bound = check_lean_bound(pfl, bound)
     dphi = np.atleast_1d(np.asarray(dphi, dtype=float))
     lo = np.full(dphi.shape, np.nan)
     hi = np.full(dphi.shape, np.nan)

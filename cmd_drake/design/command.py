@@ -60,11 +60,11 @@ def run(args) -> int:
 
 
 def _report(args) -> int:
-    from cmd_drake.cli import _load_params
+    from cmd_drake.cli_common import load_params
     from cmd_drake.design.figures import report_figures
     from cmd_drake.design.summary import design_summary
     from cmd_drake.fileio import check_output_dir, write_atomically
-    base = _load_params(args.params)
+    base = load_params(args.params)
     out = check_output_dir(args.out)
     summary = design_summary(base)
     out.mkdir(parents=True, exist_ok=True)
@@ -115,7 +115,7 @@ def _torque_margin(args, spec, results, status):
     if spec.torque_margin is None:
         return None
     from cmd_drake.design.margin import json_margin
-    from cmd_drake.design.optimize import apply_torque_margin
+    from cmd_drake.design.margin_runs import apply_torque_margin
     with _progress(args, "torque margin", len(results), "designs") as bar:
         ref = apply_torque_margin(spec, results, Path(args.spec).resolve().parent,
                                   progress=bar.step, status=status)
@@ -172,6 +172,7 @@ class _progress:
 
 
 def _optimize(args) -> int:
+    from cmd_drake.design.margin_runs import load_margin_scenarios
     from cmd_drake.design.optimize import DesignSpec
     from cmd_drake.errors import ParameterError
     from cmd_drake.fileio import check_output_dir
@@ -182,7 +183,7 @@ def _optimize(args) -> int:
         spec.starts = args.starts
     motors = spec.motor_list()
     if spec.torque_margin is not None:  # bad base scenarios fail before the optimisation
-        spec.torque_margin.load_scenarios(Path(args.spec).resolve().parent)
+        load_margin_scenarios(spec.torque_margin, Path(args.spec).resolve().parent)
     out = check_output_dir(args.out)
     status = {}
     restore = _stop_on_sigint(status)
@@ -194,6 +195,7 @@ def _optimize(args) -> int:
 
 def _optimize_run(args, spec, motors, out, status) -> int:
     from cmd_drake.design.figures import pareto_figure
+    from cmd_drake.design.margin_runs import margin_evaluator
     from cmd_drake.design.optimize import optimize, pareto_front, prototype_objectives
     from cmd_drake.errors import ParameterError
     from cmd_drake.fileio import write_atomically
@@ -218,8 +220,8 @@ def _optimize_run(args, spec, motors, out, status) -> int:
         record["interrupted"] = "Ctrl-C: the motors that finished only"
     if spec.pareto is not None and not status.get("interrupted"):
         with _progress(args, "pareto", spec.pareto.points, "points") as pbar:
-            rows = pareto_front(spec, progress=pbar.step, status=status,
-                                margin_folder=Path(args.spec).resolve().parent)
+            margin = margin_evaluator(spec, Path(args.spec).resolve().parent)
+            rows = pareto_front(spec, progress=pbar.step, status=status, margin=margin)
         if status.get("interrupted"):
             record["interrupted"] = "Ctrl-C: the Pareto points that finished only"
         write_atomically(out / "pareto.csv", _csv_text(rows))

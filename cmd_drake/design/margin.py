@@ -1,7 +1,8 @@
 """The co-design's closed-loop torque margin: how much of a design's motor
 torque is left while it tracks a set of flat trajectories.
 
-Not pure math: each evaluation runs real closed-loop simulations through the
+This module holds the spec and the definitions (pure); the evaluation,
+`cmd_drake.design.margin_runs`, runs real closed-loop simulations through the
 one wiring layer (`cmd_drake.runner.run_scenario` -> `cmd_drake.diagram.build`
 / `simulate`).  For a candidate design (its `CmdParameters`, from
 `optimize.design_params`, and its motor's torque limit ``tau_max``), every
@@ -26,19 +27,15 @@ that cannot be built or run for the design (its ``error`` is kept): its
 margin, and so the design's, is ``-inf`` (infeasible).
 
 It is expensive (one simulation per scenario and seed) and not smooth, so it is
-not part of SNOPT's cost: `optimize.apply_torque_margin` evaluates it on the
+not part of SNOPT's cost: `margin_runs.apply_torque_margin` evaluates it on the
 per-motor designs the multistart returns, drops those under ``min_margin`` and
 re-ranks the rest by ``cost - w (margin - margin_prototype)``.
 """
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
-import numpy as np
-
-from cmd_drake.errors import CmdError, ParameterError
+from cmd_drake.errors import ParameterError
 
 #: The controller torque limit of the margin runs (N m): far above any motor's.
 UNSATURATED = 1.0e3
@@ -77,59 +74,6 @@ class TorqueMarginSpec:
                 and self.max_rms_position_error_m > 0):
             raise ParameterError("torque_margin.max_rms_position_error_m: must be positive, "
                                  f"got {self.max_rms_position_error_m!r}")
-
-    def load_scenarios(self, folder) -> list:
-        """The base scenarios, loaded (paths relative to ``folder``)."""
-        from cmd_drake.scenario import load_scenario
-        out = []
-        for name in self.scenarios:
-            path = Path(folder) / name
-            if not path.is_file():
-                raise ParameterError(f"torque_margin.scenarios: {path}: no such file")
-            out.append(load_scenario(path))
-        return out
-
-
-def margin_scenario(base, params):
-    """``base`` with the candidate's parameters as plant and model and the
-    controller's torque limit lifted (module docstring)."""
-    controller = base.controller
-    if hasattr(controller, "torque_limit"):
-        controller = dataclasses.replace(controller, torque_limit=UNSATURATED)
-    return base.replace(plant=params, model=None, controller=controller)
-
-
-def run_margin(params, tau_max: float, scenarios, spec: TorqueMarginSpec) -> dict:
-    """Run every scenario and seed on the design; returns ``{"torque_margin",
-    "peak_tau_Nm", "failed", "runs": [...]}`` (module docstring)."""
-    from cmd_drake.runner import run_scenario
-    runs = []
-    for base in scenarios:
-        for seed in spec.seeds:
-            try:
-                r = run_scenario(margin_scenario(base, params), seed=int(seed),
-                                 duration=spec.duration or None, replay=False, plots=False)
-            except (CmdError, RuntimeError, ValueError) as e:  # e.g. no TVLQR for the design
-                runs.append({"scenario": base.name, "seed": int(seed), "peak_tau_Nm": None,
-                             "rms_position_error_m": None, "upright": False, "failed": True,
-                             "error": str(e).splitlines()[0] if str(e) else type(e).__name__,
-                             "margin": -math.inf})
-                continue
-            tau = np.asarray(r.torques, dtype=float)
-            peak = float(np.abs(tau).max()) if tau.size else 0.0
-            rms = r.summary.get("rms_position_error_m")
-            failed = bool(r.fell or not r.summary.get("upright", True)
-                          or (rms is not None and not rms <= spec.max_rms_position_error_m)
-                          or not math.isfinite(peak))
-            runs.append({"scenario": base.name, "seed": int(seed), "peak_tau_Nm": peak,
-                         "rms_position_error_m": rms, "upright": bool(r.summary.get("upright")),
-                         "failed": failed,
-                         "margin": -math.inf if failed else (tau_max - peak) / tau_max})
-    margin = min(run["margin"] for run in runs)
-    peaks = [run["peak_tau_Nm"] for run in runs if run["peak_tau_Nm"] is not None]
-    return {"torque_margin": margin, "tau_max_Nm": float(tau_max),
-            "peak_tau_Nm": max(peaks) if peaks else None,
-            "failed": any(run["failed"] for run in runs), "runs": runs}
 
 
 def json_margin(value: float):

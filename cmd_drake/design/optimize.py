@@ -24,7 +24,8 @@ The cost is ``sum_k w_k s_k log(f_k / f_k(prototype))`` with ``s_k = -1`` for
 objectives to maximise and ``+1`` for power, so the weights are scale-free.
 The closed-loop torque margin along flat trajectories (`cmd_drake.design.margin`,
 a spec's ``torque_margin`` section) is expensive and not smooth, so it is no
-part of the cost SNOPT sees: `apply_torque_margin` evaluates it on the
+part of the cost SNOPT sees: `cmd_drake.design.margin_runs.apply_torque_margin`
+evaluates it on the
 per-motor designs the multistart returns, drops those under its
 ``min_margin`` and re-ranks the rest by ``cost - w_tm (margin - margin_prototype)``.
 
@@ -41,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from cmd_drake.design import power as _power, sets as _sets
-from cmd_drake.design.margin import TorqueMarginSpec, json_margin, run_margin
+from cmd_drake.design.margin import TorqueMarginSpec, json_margin
 from cmd_drake.design.motors import Motor, load_motors
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters, MotorParameters, TypedYaml
@@ -54,7 +55,7 @@ _SENSE = {"accel_volume": -1.0, "cruise_power": 1.0, "yaw_authority": -1.0}
 class DesignWeights:
     """Weights of the objectives (>= 0, at least one smooth one positive);
     ``torque_margin`` re-ranks the multistart's designs (needs a ``torque_margin``
-    section, `apply_torque_margin`)."""
+    section, `cmd_drake.design.margin_runs.apply_torque_margin`)."""
 
     accel_volume: float = 1.0
     cruise_power: float = 0.0
@@ -193,7 +194,8 @@ class DesignSpec(TypedYaml):
 _P0 = None
 
 
-def _prototype():
+def prototype_params():
+    """The prototype's `CmdParameters`, made once and shared (never modify it)."""
     global _P0
     if _P0 is None:
         _P0 = CmdParameters.prototype()
@@ -202,7 +204,7 @@ def _prototype():
 
 def design_params(signs, a, l, r_w, motor: Motor, current_limit=5.0, base=None) -> CmdParameters:
     """`CmdParameters` of a design (scaling rules: module docstring)."""
-    P0 = base if base is not None else _prototype()
+    P0 = base if base is not None else prototype_params()
     n = len(signs)
     k = r_w / P0.r_w
     m_motor0 = load_motors()[0].mass
@@ -236,7 +238,7 @@ def objectives(params: CmdParameters, cruise_velocity, torque_limit: float) -> d
 def prototype_objectives(spec: DesignSpec) -> dict:
     """The objectives of the prototype's layout with its motor, under the spec's
     current limit (the reference the cost is normalised by)."""
-    P = _prototype()
+    P = prototype_params()
     motor = load_motors()[0]
     return objectives(P, spec.cruise_velocity, motor.torque_limit(spec.current_limit))
 
@@ -281,7 +283,7 @@ class DesignResult:
     cost: float
     success: bool
     params: CmdParameters = None
-    margin: dict | None = None   # `margin.run_margin` of the design (apply_torque_margin)
+    margin: dict | None = None   # `margin_runs.run_margin` of the design
 
     def row(self) -> dict:
         """A flat record (JSON / CSV)."""
@@ -308,7 +310,7 @@ def optimize_motor(spec: DesignSpec, motor: Motor, weights: dict, reference: dic
     n = len(signs)
     b = spec.bounds
     tau_max = motor.torque_limit(spec.current_limit)
-    P0 = _prototype()
+    P0 = prototype_params()
     # mass: m_p(motor) + n m_w0 (r_w / r_w0)^2 <= total_mass
     m_p = P0.m_p + n * motor.mass - 4 * load_motors()[0].mass
     room = b.total_mass - m_p
@@ -441,72 +443,16 @@ def optimize(spec: DesignSpec, weights: dict | None = None, progress=None,
     return sorted(out, key=lambda r: r.cost)
 
 
-def prototype_margin(spec: DesignSpec, scenarios) -> dict:
-    """`margin.run_margin` of the prototype with its motor (the reference)."""
-    motor = load_motors()[0]
-    return run_margin(_prototype(), motor.torque_limit(spec.current_limit), scenarios,
-                      spec.torque_margin)
-
-
-def evaluate_margin(spec: DesignSpec, result: DesignResult, scenarios, m_ref: float) -> dict:
-    """Set ``result.margin`` to its `margin.run_margin` record plus
-    ``feasible`` (``margin >= min_margin``) and the re-ranked ``cost``
-    (``cost - w_tm (margin - m_ref)``, inf when either margin is -inf)."""
-    tm = spec.torque_margin
-    tau_max = next(m for m in spec.motor_list() if m.name == result.motor).torque_limit(
-        spec.current_limit)
-    rec = run_margin(result.params, tau_max, scenarios, tm)
-    m = rec["torque_margin"]
-    rec["feasible"] = bool(math.isfinite(m) and m >= tm.min_margin)
-    rec["cost"] = float(result.cost - spec.weights.torque_margin * (m - m_ref)) \
-        if math.isfinite(m) and math.isfinite(m_ref) else math.inf
-    result.margin = rec
-    return rec
-
-
-def apply_torque_margin(spec: DesignSpec, results: list[DesignResult], folder,
-                        progress=None, status: dict | None = None) -> dict:
-    """Closed-loop torque margin of each design of ``results`` (in place), then
-    re-rank: designs with ``margin >= min_margin`` first, by ``cost -
-    w_tm (margin - margin_prototype)`` (``w_tm = weights.torque_margin``), the
-    others after them by cost.  Returns the prototype's margin record.
-
-    ``status``: as in `optimize` (the designs not yet evaluated keep
-    ``margin = None`` and rank last)."""
-    tm = spec.torque_margin
-    scenarios = tm.load_scenarios(folder)
-    reference = prototype_margin(spec, scenarios)
-    m_ref = reference["torque_margin"]
-    for r in results:
-        if status is not None and status.get("interrupted"):
-            break
-        evaluate_margin(spec, r, scenarios, m_ref)
-        if progress is not None:
-            progress(r.motor)
-
-    def rank(r):
-        """Sort key: feasible by re-ranked cost, then infeasible, then not evaluated."""
-        if r.margin is None:
-            return (2, r.cost)
-        return (0, r.margin["cost"]) if r.margin["feasible"] else (1, r.cost)
-    results.sort(key=rank)
-    return reference
-
-
 def pareto_front(spec: DesignSpec, progress=None, status: dict | None = None,
-                 margin_folder=None) -> list[dict]:
+                 margin=None) -> list[dict]:
     """Designs of a sweep of the two Pareto objectives' weights, each marked
     ``dominated`` or not among all the sweep's designs (`mark_dominated`).
     ``status``: as in `optimize` (Ctrl-C keeps the points that finished).
-    With ``margin_folder`` (the spec's folder) and a ``torque_margin`` section,
-    each point's design also gets its closed-loop torque margin (`evaluate_margin`;
-    reported, not used by the sweep)."""
+    ``margin``: a function of a `DesignResult` called on each point's design
+    (e.g. `cmd_drake.design.margin_runs.margin_evaluator`: its closed-loop
+    torque margin, reported, not used by the sweep)."""
     o1, o2 = spec.pareto.objectives
     rows = []
-    scenarios = m_ref = None
-    if margin_folder is not None and spec.torque_margin is not None:
-        scenarios = spec.torque_margin.load_scenarios(margin_folder)
-        m_ref = prototype_margin(spec, scenarios)["torque_margin"]
     for w in np.linspace(0.0, 1.0, spec.pareto.points):
         if status is not None and status.get("interrupted"):
             break
@@ -515,8 +461,8 @@ def pareto_front(spec: DesignSpec, progress=None, status: dict | None = None,
         if status is not None and status.get("interrupted"):
             break
         if results:
-            if scenarios is not None:
-                evaluate_margin(spec, results[0], scenarios, m_ref)
+            if margin is not None:
+                margin(results[0])
             row = results[0].row()
             row.update(weight_1=float(w), weight_2=float(1.0 - w))
             rows.append(row)

@@ -13,8 +13,8 @@ def plot_regions(omap, outlines, gcs_vertices, plan_states, result, path):
     from matplotlib.figure import Figure
     from matplotlib.patches import Polygon, Rectangle
 
-    from cmd_drake.planning.trajectory import footprint_polygon, footprint_size
-    from cmd_drake.visualization.plots import _save
+    from cmd_drake.fileio import save_figure
+    from cmd_drake.model.geometry import footprint_polygon, footprint_size
     fig = Figure(figsize=(8, 8 * max(0.3, min(2.0, omap.size[1] / omap.size[0]))))
     ax = fig.subplots()
     x0, y0, x1, y1 = omap.bounds
@@ -43,4 +43,4 @@ def plot_regions(omap, outlines, gcs_vertices, plan_states, result, path):
     ax.legend(loc="upper right", fontsize="x-small")
     ax.set_title(f"{omap.name}: free-space regions (x, y shadows) and the plan")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -17,7 +17,7 @@ The first two return None when their pivots flag a (nearly) singular system
 (`_PIVOT_TOLERANCE`), and the caller falls back to the QR form.  Their index
 patterns depend only on ``(k, degree, M)`` and on which derivatives are fixed
 where, so they are cached (`_kkt_structure`, `_hermite_structure`), as are the
-unit-duration matrices (`_unit_matrices`, `_hermite_matrices`).  The solvers
+unit-duration matrices (`unit_matrices`, `_hermite_matrices`).  The solvers
 read the problem's row structure (``_skeleton``, ``_row_values``, ...) and
 return its `PolynomialSolution` (``problem._solution``).
 """
@@ -181,7 +181,7 @@ which then usually raises as it did before."""
 
 
 @functools.lru_cache(maxsize=64)
-def _unit_matrices(k, N):
+def unit_matrices(k, N):
     """``fall[j, m] = m! / (m - j)!`` and the unit-duration cost Hessian
     ``H[a, b] = int_0^1 d^k(s^a) d^k(s^b) ds`` (7.3.2), read-only."""
     m = np.arange(N + 1)
@@ -222,7 +222,7 @@ def _kkt_structure(k, N, M, skeleton):
     the rows of vertex 1, segment 1, ...  Every nonzero of
     ``[2H A^T; A 0]`` then lies within ``kl`` of the diagonal.
     """
-    fall, H = _unit_matrices(k, N)
+    fall, H = unit_matrices(k, N)
     N1 = N + 1
     # positions: vertex i's rows come before segment i's coefficients
     row_vertex = [i if kind == "start" else i + 1 for kind, i, _ in skeleton]

@@ -56,7 +56,7 @@ from typing import Dict, List, Sequence
 import numpy as np
 
 from cmd_drake.errors import ScenarioError
-from cmd_drake.planning.closed_form import _unit_matrices, banded_kkt_solve, qr_nullspace_solve, reduced_solve
+from cmd_drake.planning.closed_form import banded_kkt_solve, qr_nullspace_solve, reduced_solve, unit_matrices
 
 __all__ = ["Derivative", "Vertex", "Segment", "PolynomialSolution", "PolynomialOptimization",
            "solve_closed_form", "solve_qp"]
@@ -272,7 +272,7 @@ class PolynomialOptimization:
         self.durations = np.diff([v.time for v in vertices])
         self._build_structure()
         # Constant unit-time matrices (cached per (k, degree), read-only).
-        self._fall, self._H_unit = _unit_matrices(k, N)
+        self._fall, self._H_unit = unit_matrices(k, N)
         self._kkt = None                  # banded KKT structure, built on first use
         self._hermite = None              # reduced-form structure and fixed values
 

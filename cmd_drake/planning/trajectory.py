@@ -42,11 +42,12 @@ from typing import Sequence
 import numpy as np
 
 from cmd_drake.errors import ScenarioError
+from cmd_drake.model.geometry import footprint_polygon, footprint_polygons
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import finite_number
 
 __all__ = ["Waypoint", "ReferenceTrajectory", "plan_flat_outputs", "plan_waypoints", "load_trj",
-           "TRJ_RATE_HZ", "footprint_size", "footprint_polygon", "footprint_polygons", "polygon_distance",
+           "TRJ_RATE_HZ", "polygon_distance",
            "polygon_distances", "clearance"]
 
 #: Sample rate of the author's .trj files (Hz).
@@ -478,45 +479,6 @@ def _is_float(text) -> bool:
 # ----------------------------------------------------------------------------
 # Footprint and clearance (gap navigation, Fig 7.16)
 # ----------------------------------------------------------------------------
-def footprint_size(params: CmdParameters | None = None):
-    """``(width, depth, height)`` (m) of the pendulum's bounding cuboid.
-
-    The cuboid that reproduces ``I_pbx, I_pby, I_pbz`` under the thesis'
-    cuboid inertia model (4.4.8, `cmd_drake.model.geometry.inertia_cuboid`):
-    0.334 x 0.109 x 0.362 m for the prototype, widened to span the wheels.
-    The width lies along the wheel axis (body x).
-    """
-    from cmd_drake.model.geometry import inertia_cuboid
-    params = params if params is not None else CmdParameters.prototype()
-    w, d, h = inertia_cuboid(params)
-    if w is None or d is None or h is None:
-        raise ScenarioError("plant: the inertias admit no bounding cuboid (4.4.8)")
-    l = np.asarray(params.l, dtype=float)
-    w = max(w, float(l.max() - l.min()) + params.r_w)   # the wheels never stick out
-    d = max(d, 2.0 * params.r_w)
-    return float(w), float(d), float(h)
-
-
-def footprint_polygon(x, size, lean: bool = True) -> np.ndarray:
-    """Ground projection of the robot's bounding box at state ``x``: (4, 2) corners.
-
-    The box spans ``[-w/2, w/2]`` along the wheel axis (body x) and ``d``
-    across it (body y), from the wheel axis up to height ``h``.  With
-    ``lean`` its projection widens towards the lean: a body point ``(y0, z)``
-    projects to ``y0 cos(theta_p) - z sin(theta_p)`` (positive ``theta_p``
-    leans towards body -y, `CmdModel`).
-    """
-    w, d, h = size
-    th = float(x[3]) if lean else 0.0
-    c, s = math.cos(th), math.sin(th)
-    y_lo = -0.5 * d * c + min(0.0, -h * s)
-    y_hi = 0.5 * d * c + max(0.0, -h * s)
-    body = np.array([[-0.5 * w, y_lo], [0.5 * w, y_lo], [0.5 * w, y_hi], [-0.5 * w, y_hi]])
-    cp, sp = math.cos(x[2]), math.sin(x[2])
-    Rm = np.array([[cp, -sp], [sp, cp]])
-    return body @ Rm.T + np.asarray(x[:2], dtype=float)
-
-
 def rectangle_polygon(center, size) -> np.ndarray:
     """Corners (4, 2) of an axis-aligned rectangle."""
     cx, cy = center
@@ -557,21 +519,6 @@ def polygon_distance(P, Q) -> float:
             for k in range(len(Bp)):
                 best = min(best, _point_segment_distance(p, Bp[k], Bp[(k + 1) % len(Bp)]))
     return best
-
-
-def footprint_polygons(states, size, lean: bool = True) -> np.ndarray:
-    """`footprint_polygon` of every row of ``states`` at once: (N, 4, 2) corners."""
-    states = np.atleast_2d(np.asarray(states, dtype=float))
-    w, d, h = size
-    th = states[:, 3] if lean else np.zeros(states.shape[0])
-    c, s = np.cos(th), np.sin(th)
-    y_lo = -0.5 * d * c + np.minimum(0.0, -h * s)
-    y_hi = 0.5 * d * c + np.maximum(0.0, -h * s)
-    bx = np.broadcast_to(np.array([-0.5 * w, 0.5 * w, 0.5 * w, -0.5 * w]), (len(th), 4))
-    by = np.column_stack([y_lo, y_lo, y_hi, y_hi])
-    cp, sp = np.cos(states[:, 2])[:, None], np.sin(states[:, 2])[:, None]
-    return np.stack([bx * cp - by * sp + states[:, :1], bx * sp + by * cp + states[:, 1:2]],
-                    axis=-1)
 
 
 def _unit_normals(polys):

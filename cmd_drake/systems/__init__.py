@@ -15,7 +15,7 @@
   (`cmd_drake.systems.faults`): scheduled sensor faults.
 - `TvlqrController` (`cmd_drake.systems.tvlqr`; its gains, `design_tvlqr`, are
   pure math in `cmd_drake.control.tvlqr`): TVLQR tracking of planned
-  trajectories (7.2), fed by `cmd_drake.diagram.TrajectoryReference` (Drake's
+  trajectories (7.2), fed by `cmd_drake.systems.trajectory_reference.TrajectoryReference` (Drake's
   ``TrajectorySource`` s).
 - `BacksteppingController` (`cmd_drake.systems.backstepping`): the controllers of
   5.3-5.5; `MpcController` (`cmd_drake.systems.mpc`): dual-mode MPC (ch. 6),

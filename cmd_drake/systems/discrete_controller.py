@@ -15,7 +15,7 @@ controller type offers the runner (`cmd_drake.runner`):
 * ``update_wall_s``: the wall time (``time.perf_counter``) of every update,
   its input ports evaluated first so what feeds it (e.g. the EKF's estimate)
   is not counted: the controller's own compute per control step, which the
-  run reports in `RunResult.timing` (`cmd_drake.campaign.metrics.update_time_summary`).
+  run reports in `RunResult.timing` (`cmd_drake.metrics.update_time_summary`).
 
 Subclasses declare their extra ports and state groups after calling
 ``DiscreteTorqueController.__init__`` (their indices then follow these).

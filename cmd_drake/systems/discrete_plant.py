@@ -1,7 +1,7 @@
 """The CMD plant as a discrete-time system (a scenario's ``plant_mode:
 discrete``): `DiscretePlantStepper`, the LeafSystem of
-`cmd_drake.diagram.DiscreteCmdPlant` (which the wiring layer assembles from it
-and two Drake primitives, a ``ZeroOrderHold`` and a ``Demultiplexer``).
+`DiscreteCmdPlant` (a sub-diagram of it and two Drake primitives, a
+``ZeroOrderHold`` and a ``Demultiplexer``).
 
 The continuous `cmd_drake.systems.plant.CmdPlant` is the reference.  This
 plant has no continuous state: every ``period`` (the tick, the finest event
@@ -50,7 +50,7 @@ linearise the continuous plant).
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import Diagram, LeafSystem
 
 from cmd_drake.model.disturbance import DISTURBANCE_SIZE
 from cmd_drake.model.dynamics import CmdModel
@@ -62,7 +62,7 @@ from cmd_drake.systems.ports import OptionalInput
 class DiscretePlantStepper(LeafSystem):
     """The integration over the tick (module docstring) as an output: inputs
     ``wheel_torques`` (n_w), ``disturbance`` (4, optional) and ``held`` (the held vector,
-    `cmd_drake.diagram.DiscreteCmdPlant`),
+    `DiscreteCmdPlant`),
     output ``next``: ``[x (8), theta (n_w), applied torques (n_w, with
     motors), t, 1]`` at the context's time."""
 
@@ -123,3 +123,98 @@ def plant_period(scenario) -> float:
     if scenario.estimator_config is not None:
         periods.append(1.0 / scenario.estimator_config.rate_hz)
     return float(min(periods))
+
+
+class DiscreteCmdPlant(Diagram):
+    """The CMD plant, discrete in time (``plant_mode: discrete``,
+    `cmd_drake.systems.discrete_plant` explains it): the stepper
+    (`DiscretePlantStepper`, the integration over the tick as an output), a
+    Drake ``ZeroOrderHold`` that holds its result at every tick and a
+    ``Demultiplexer`` that splits it into the ports of `CmdPlant`: a
+    sub-diagram of three systems, never a closed loop.
+
+    Parameters
+    ----------
+    params : CmdParameters
+    period : float
+        The tick (s): the hold's update period.
+    max_step : float
+        The largest integration step within a tick (s).
+    initial_state : array_like (8), optional
+        The default state (wheel angles zero), as `CmdPlant`'s.
+    motors : ndarray, optional
+        The wheel motors inside the plant, as their kernel takes them
+        (`cmd_drake.systems.actuators.wheel_motor_model`); the input is then
+        their command and the output ``applied_torques`` their torques.
+    compensation : ndarray, optional
+        The compensation fed the true state, inside the plant (needs ``motors``;
+        `cmd_drake.systems.actuators.compensation_model`).
+    """
+
+    def __init__(self, params=None, period: float = 1e-3,
+                 max_step: float | None = None, initial_state=None, motors=None,
+                 compensation=None):
+        from pydrake.systems.framework import DiagramBuilder
+        from pydrake.systems.primitives import Demultiplexer, ZeroOrderHold
+
+        Diagram.__init__(self)
+        params = params if params is not None else CmdParameters.prototype()
+        if compensation is not None and motors is None:
+            raise ValueError("DiscreteCmdPlant: a fused compensation needs the motors")
+        self.params = params
+        self.model = CmdModel(params)
+        n = params.n_w
+        self.n_w = n
+        self.period = float(period)
+        self.max_step = float(period if max_step is None else min(max_step, period))
+        self.has_wheel_angles = True
+        self.has_motors = motors is not None
+        self.has_compensation = compensation is not None
+        self.initial_state = np.zeros(8) if initial_state is None else \
+            np.array(initial_state, dtype=float).reshape(8)
+        builder = DiagramBuilder()
+        stepper = builder.AddNamedSystem("stepper", DiscretePlantStepper(
+            params, self.initial_state, self.max_step, motors, compensation))
+        hold = builder.AddNamedSystem("hold", ZeroOrderHold(self.period, stepper.size))
+        sizes = [8, n] + ([n] if motors is not None else []) + [2]
+        split = builder.AddNamedSystem("split", Demultiplexer(sizes))
+        builder.Connect(stepper.get_next_output_port(), hold.get_input_port())
+        builder.Connect(hold.get_output_port(), stepper.get_held_input_port())
+        builder.Connect(stepper.get_next_output_port(), split.get_input_port())
+        self.stepper, self.hold = stepper, hold
+        builder.ExportInput(stepper.get_wheel_torques_input_port(), "wheel_torques")
+        builder.ExportInput(stepper.get_disturbance_input_port(), "disturbance")
+        builder.ExportOutput(split.get_output_port(0), "state")
+        builder.ExportOutput(split.get_output_port(1), "wheel_angles")
+        if motors is not None:
+            builder.ExportOutput(split.get_output_port(2), "applied_torques")
+        builder.BuildInto(self)
+
+    # -- ports (as CmdPlant's) ------------------------------------------------
+    def get_wheel_torques_input_port(self):
+        return self.GetInputPort("wheel_torques")
+
+    def get_disturbance_input_port(self):
+        """The optional push on the body (`CmdPlant`'s ``disturbance``)."""
+        return self.GetInputPort("disturbance")
+
+    def get_state_output_port(self):
+        return self.GetOutputPort("state")
+
+    def get_wheel_angles_output_port(self):
+        return self.GetOutputPort("wheel_angles")
+
+    def get_applied_torques_output_port(self):
+        """The motors' torques (with motors inside)."""
+        return self.GetOutputPort("applied_torques")
+
+    def SetState(self, context, x, wheel_angles=None):
+        """Set the plant in its ``context`` to ``x = [p, v]`` (8) and optional
+        wheel angles at the context's time."""
+        n = self.n_w
+        v = np.zeros(self.stepper.size)
+        v[:8] = x
+        if wheel_angles is not None:
+            v[8:8 + n] = wheel_angles
+        v[-2], v[-1] = context.get_time(), 1.0
+        self.hold.SetVectorState(self.GetMutableSubsystemContext(self.hold, context), v)

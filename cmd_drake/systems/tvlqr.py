@@ -31,7 +31,7 @@ class TvlqrController(DiscreteTorqueController):
     Ports
     -----
     input ``state`` (8):  the plant state.
-    input ``reference`` (8):  ``x_r(t)`` (e.g. `cmd_drake.diagram.TrajectoryReference`).
+    input ``reference`` (8):  ``x_r(t)`` (e.g. `cmd_drake.systems.trajectory_reference.TrajectoryReference`).
     input ``feedforward`` (n_w, optional):  ``tau_ff(t)``; unconnected means zero.
     output ``wheel_torques`` (n_w):  held between updates (no feedthrough).
 

@@ -20,7 +20,6 @@ from cmd_drake._lazy import lazy_getattr
 from cmd_drake.visualization.meshcat_viz import (
     CmdMeshcatVisualizer,
     add_cmd_visualizer,
-    body_dimensions,
     draw_planned_path,
     draw_walls,
     draw_waypoints,
@@ -38,7 +37,7 @@ __getattr__ = lazy_getattr(__name__, {name: "cmd_drake.visualization.plots"
                                       for name in ("plot_path", "plot_states", "plot_torques")})
 
 __all__ = [
-    "CmdMeshcatVisualizer", "add_cmd_visualizer", "body_dimensions", "draw_planned_path",
+    "CmdMeshcatVisualizer", "add_cmd_visualizer", "draw_planned_path",
     "draw_walls", "draw_waypoints", "finish_recording", "frame_camera", "look_at", "robot_poses",
     "save_replay_html", "start_recording", "plot_path", "plot_states", "plot_torques",
 ]

@@ -35,20 +35,11 @@ Scene tree (under ``prefix``, default ``"cmd"``)
     The travelled path ``(x, y)`` on the ground, as consecutive line chunks
     of at most `TRAIL_CHUNK` points.
 
-Dimensions (`body_dimensions`)
-------------------------------
-The thesis estimates ``I_pby`` and ``I_pbz`` by modelling the pendulum as a
-solid cuboid of bounding width w, depth d and height h (4.4.8,
-``I_py = m_p (w^2 + h^2) / 12``, ``I_pz = m_p (w^2 + d^2) / 12``); with
-``I_px = m_p (d^2 + h^2) / 12`` the three inertias invert to
-``h^2 = 6 (I_pbx + I_pby - I_pbz) / m_p`` and
-``d^2 = 6 (I_pbx + I_pbz - I_pby) / m_p``.  For the prototype this gives
-h = 0.362 m and d = 0.109 m.  The drawn body uses
-``height = max(h, 2 h_p)`` and ``depth = clip(d, 2 r_w, 3.4 r_w)``
-(0.06-0.10 m for the prototype), and its width spans the wheels,
-``max(l) - min(l) + t_w``, with the wheel width
-``t_w = min(r_w, 0.8 min_i(l_{i+1} - l_i))``.  The body box sits just above
-the wheels (from ``1.15 r_w`` above the axis), joined to the axle by a strut
+Dimensions
+----------
+The drawn sizes are those of `cmd_drake.model.geometry.body_dimensions` (the
+inertia cuboid of 4.4.8 widened to span the wheels, which the model file uses
+too).  The body box sits just above the wheels, joined to the axle by a strut
 in the widest gap between wheels, so no wheel is hidden.  This is an
 illustration only: the dynamics never use these sizes.
 
@@ -80,9 +71,9 @@ from pydrake.systems.framework import EventStatus, LeafSystem
 
 from cmd_drake.errors import ScenarioError
 from cmd_drake.fileio import write_atomically
+from cmd_drake.model.geometry import body_dimensions, cylinder_pose, roller_poses
 from cmd_drake.params import CmdParameters
 
-N_ROLLERS = 9
 TRAIL_CHUNK = 6  # points per trail line object (consecutive chunks share one point)
 TRAIL_MIN_SPACING = 1e-3  # m; samples closer than this to the last one are skipped
 TRAIL_HEIGHT = 1e-3  # m above the ground, to avoid z-fighting with the grid
@@ -104,50 +95,6 @@ WALL_RGBA = Rgba(0.55, 0.50, 0.45, 1.0)
 # ---------------------------------------------------------------------------
 # geometry (pure functions of the parameters and the state)
 # ---------------------------------------------------------------------------
-def wheel_width(params: CmdParameters) -> float:
-    """Drawn wheel width ``t_w = min(r_w, 0.8 min gap between wheel centres)`` (m)."""
-    l = np.sort(np.asarray(params.l, dtype=float))
-    gap = float(np.min(np.diff(l))) if l.size > 1 else params.r_w
-    return min(params.r_w, 0.8 * gap)
-
-
-def body_dimensions(params: CmdParameters) -> dict:
-    """Drawn body size from the cuboid inertia model (4.4.8), see module docstring.
-
-    Returns
-    -------
-    dict
-        ``width``, ``depth``, ``height`` of the drawn box, ``bottom`` (its lower
-        face above the wheel axis), ``wheel_width``, and ``cuboid`` = the
-        (w, d, h) that reproduce ``I_pbx, I_pby, I_pbz`` exactly (None where a
-        triangle inequality fails and the square would be negative).
-    """
-    m, ix, iy, iz = params.m_p, params.I_pbx, params.I_pby, params.I_pbz
-
-    def side(s):
-        return math.sqrt(6.0 * s / m) if s > 0 else None
-
-    w_c, d_c, h_c = side(iy + iz - ix), side(ix + iz - iy), side(ix + iy - iz)
-    r_w = params.r_w
-    t_w = wheel_width(params)
-    l = np.asarray(params.l, dtype=float)
-    height = max(h_c or 0.0, 2.0 * params.h_p, 2.0 * r_w)
-    depth = float(np.clip(d_c if d_c else 2.5 * r_w, 2.0 * r_w, 3.4 * r_w))
-    width = float(l.max() - l.min() + t_w)
-    return dict(width=width, depth=depth, height=height, bottom=1.15 * r_w,
-                wheel_width=t_w, cuboid=(w_c, d_c, h_c))
-
-
-def roller_axes(params: CmdParameters) -> np.ndarray:
-    """Roller axis at each wheel's contact point in the yaw frame, (n_w, 3).
-
-    ``(cos alpha_i, sin alpha_i, 0)``: the direction of the no-slip
-    constraint (3.1.5) in `CmdKinematics.constraint_residuals`.
-    """
-    a = np.asarray(params.alpha, dtype=float)
-    return np.column_stack([np.cos(a), np.sin(a), np.zeros_like(a)])
-
-
 def robot_poses(params: CmdParameters, x, wheel_angles=None):
     """World poses of the drawn frames for state ``x`` (8) and wheel angles.
 
@@ -170,12 +117,6 @@ def robot_poses(params: CmdParameters, x, wheel_angles=None):
     return X_WB, X_BP, X_BW
 
 
-def _cylinder_pose(axis, center) -> RigidTransform:
-    """Pose of a Drake Cylinder (axis along its z) with the given axis and centre."""
-    return RigidTransform(RotationMatrix.MakeFromOneVector(np.asarray(axis, float), 2),
-                          np.asarray(center, float))
-
-
 def _draw_robot_geometry(meshcat: Meshcat, params: CmdParameters, prefix: str) -> None:
     """``SetObject`` every static piece of the robot once (see module docstring)."""
     dims = body_dimensions(params)
@@ -187,7 +128,7 @@ def _draw_robot_geometry(meshcat: Meshcat, params: CmdParameters, prefix: str) -
     meshcat.SetObject(f"{body}/box", Box(W, D, H), BODY_RGBA)
     meshcat.SetTransform(f"{body}/box", RigidTransform([0.0, 0.0, z0 + 0.5 * H]))
     meshcat.SetObject(f"{body}/axle", Cylinder(0.3 * r_w, W), AXLE_RGBA)
-    meshcat.SetTransform(f"{body}/axle", _cylinder_pose([1, 0, 0], [0, 0, 0]))
+    meshcat.SetTransform(f"{body}/axle", cylinder_pose([1, 0, 0], [0, 0, 0]))
     ls = np.sort(l)
     gaps = np.diff(ls)
     k = int(np.argmax(gaps))
@@ -197,13 +138,13 @@ def _draw_robot_geometry(meshcat: Meshcat, params: CmdParameters, prefix: str) -
     meshcat.SetTransform(f"{body}/strut", RigidTransform([strut_x, 0.0, 0.5 * (z0 + 0.01)]))
     # CoM marker: a disk through the body at (0, 0, h_p), visible on both faces.
     meshcat.SetObject(f"{body}/com", Cylinder(0.35 * r_w, D * 1.04), COM_RGBA)
-    meshcat.SetTransform(f"{body}/com", _cylinder_pose([0, 1, 0], [0, 0, params.h_p]))
+    meshcat.SetTransform(f"{body}/com", cylinder_pose([0, 1, 0], [0, 0, params.h_p]))
     # Wheels: hub, rollers (tangent to the rim at alpha_i), marker roller, bar.
     hub_r = r_w - 1.6 * r_r
     for i in range(params.n_w):
         wheel = f"{prefix}/yaw/wheel_{i}"
         meshcat.SetObject(f"{wheel}/hub", Cylinder(hub_r, 0.85 * t_w), HUB_RGBA)
-        meshcat.SetTransform(f"{wheel}/hub", _cylinder_pose([1, 0, 0], [0, 0, 0]))
+        meshcat.SetTransform(f"{wheel}/hub", cylinder_pose([1, 0, 0], [0, 0, 0]))
         meshcat.SetObject(f"{wheel}/bar", Box(0.9 * t_w, 0.25 * hub_r, 1.9 * hub_r), STRIPE_RGBA)
         alpha = float(params.alpha[i])
         rgba = ROLLER_POS_RGBA if alpha > 0 else ROLLER_NEG_RGBA
@@ -212,25 +153,6 @@ def _draw_robot_geometry(meshcat: Meshcat, params: CmdParameters, prefix: str) -
             path = f"{wheel}/roller_{j}"
             meshcat.SetObject(path, Cylinder(r_r, length), MARKER_RGBA if j == 0 else rgba)
             meshcat.SetTransform(path, X)
-
-
-def roller_poses(params: CmdParameters, i: int) -> list:
-    """Poses of wheel i's drawn rollers in the wheel frame (Cylinder z = roller axis).
-
-    Roller j sits at rim angle ``psi_j = 2 pi j / N_ROLLERS`` from the
-    bottom, centre ``R_x(psi_j) (0, 0, -(r_w - r_r))``, axis
-    ``R_x(psi_j) (cos alpha_i, sin alpha_i, 0)``: tangent to the rim, at
-    ``alpha_i`` from the wheel axis.  Roller 0 (drawn red) touches the ground
-    at wheel angle 0, along the no-slip direction of (3.1.5).
-    """
-    alpha = float(params.alpha[i])
-    a0 = np.array([math.cos(alpha), math.sin(alpha), 0.0])
-    c0 = np.array([0.0, 0.0, -(params.r_w - params.r_r)])
-    poses = []
-    for j in range(N_ROLLERS):
-        R = RotationMatrix.MakeXRotation(2.0 * math.pi * j / N_ROLLERS)
-        poses.append(_cylinder_pose(R.multiply(a0), R.multiply(c0)))
-    return poses
 
 
 # ---------------------------------------------------------------------------

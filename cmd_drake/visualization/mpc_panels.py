@@ -12,7 +12,8 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from cmd_drake.visualization.plots import _floor_ylim, _save
+from cmd_drake.fileio import save_figure
+from cmd_drake.visualization.plots import floor_ylim
 
 __all__ = ["plot_mpc_panels"]
 
@@ -43,12 +44,12 @@ def plot_mpc_panels(result, path, torque_limit, output_limits, title=None):
     ax[4].plot(t, x[:, 0], label="x")
     ax[4].plot(t, r[:, 0], "--", label=r"$r_x$")
     ax[4].set_ylabel("x (m)")
-    _floor_ylim(ax[4], x[:, 0], r[:, 0], floor=1e-3)
+    floor_ylim(ax[4], x[:, 0], r[:, 0], floor=1e-3)
     ax[4].legend(fontsize=7)
     ax[5].plot(t, x[:, 1], label="y")
     ax[5].plot(t, r[:, 1], "--", label=r"$r_y$")
     ax[5].set_ylabel("y (m)")
-    _floor_ylim(ax[5], x[:, 1], r[:, 1], floor=1e-3)
+    floor_ylim(ax[5], x[:, 1], r[:, 1], floor=1e-3)
     ax[5].legend(fontsize=7)
     for i, (j, label) in enumerate(((3, r"$\theta_p$ (rad)"), (4, r"$v_x$ (m/s)"),
                                     (5, r"$v_y$ (m/s)"))):
@@ -59,7 +60,7 @@ def plot_mpc_panels(result, path, torque_limit, output_limits, title=None):
             for s in (1, -1):
                 a.axhline(s * lim, ls="--", c="k", lw=0.8)
         a.set_ylabel(label)
-        _floor_ylim(a, x[:, j], np.array([-lim, lim]) if np.isfinite(lim) else None, floor=1e-3)
+        floor_ylim(a, x[:, j], np.array([-lim, lim]) if np.isfinite(lim) else None, floor=1e-3)
     qp = D[:, 2] == 1
     ax[9].plot(tk[qp], 1e3 * D[qp, 1], ".", ms=3)
     ax[9].set_ylabel(r"$t_{exec}$ (ms)")
@@ -70,4 +71,4 @@ def plot_mpc_panels(result, path, torque_limit, output_limits, title=None):
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

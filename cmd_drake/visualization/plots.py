@@ -13,26 +13,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from cmd_drake.errors import ScenarioError
-from cmd_drake.fileio import atomic_open
+from cmd_drake.fileio import save_figure
 
 STATE_LABELS = (
     r"$x$ (m)", r"$y$ (m)", r"$\phi$ (rad)", r"$\theta_p$ (rad)",
     r"$v_x$ (m/s)", r"$v_y$ (m/s)", r"$\dot\phi$ (rad/s)", r"$\dot\theta_p$ (rad/s)",
 )
-
-
-def _save(fig: Figure, path) -> Path:
-    """Render ``fig`` with Agg and write it to ``path`` atomically."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    FigureCanvasAgg(fig)
-    with atomic_open(path, "wb") as f:
-        fig.savefig(f, format="png", dpi=110)
-    return path
 
 
 def _series(t, values, name, rows=None):
@@ -52,7 +41,7 @@ def _series(t, values, name, rows=None):
     return t, v
 
 
-def _floor_ylim(ax, values, ref=None, floor=1e-4):
+def floor_ylim(ax, values, ref=None, floor=1e-4):
     """Give an axis at least ``+-floor`` of span, so that round-off (1e-17)
     draws as a flat line rather than as magnified noise."""
     v = values[np.isfinite(values)]
@@ -96,7 +85,7 @@ def plot_states(t, x, path, reference=None, title=None) -> Path:
             ax.plot(ref[0], ref[1][:, k], color="C3", lw=1.2, ls="--", label="reference")
         ax.set_ylabel(STATE_LABELS[k])
         ax.grid(True, alpha=0.3)
-        _floor_ylim(ax, x[:, k], None if ref is None else ref[1][:, k])
+        floor_ylim(ax, x[:, k], None if ref is None else ref[1][:, k])
     for ax in (axes[3], axes[7]):
         ax.set_xlabel(r"$t$ (s)")
     if ref is not None:
@@ -104,7 +93,7 @@ def plot_states(t, x, path, reference=None, title=None) -> Path:
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_torques(t, tau, path, limit=None, title=None) -> Path:
@@ -140,7 +129,7 @@ def plot_torques(t, tau, path, limit=None, title=None) -> Path:
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def _wall_rectangles(walls):
@@ -212,4 +201,4 @@ def plot_path(x, y, path, reference_xy=None, waypoints=None, title=None, walls=N
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

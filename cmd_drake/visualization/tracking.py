@@ -9,7 +9,7 @@ and the robot's footprint (Fig 7.16).  Both take a run's result (``times``,
 
 import numpy as np
 
-from cmd_drake.visualization.plots import _save
+from cmd_drake.fileio import save_figure
 
 __all__ = ["plot_tracking", "plot_top_view"]
 
@@ -51,7 +51,7 @@ def plot_tracking(result, reference, path):
     ax.legend(loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize="small", frameon=False)
     fig.suptitle(f"{result.scenario.name}: TVLQR tracking (SI units)")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
@@ -60,7 +60,7 @@ def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
     from matplotlib.figure import Figure
     from matplotlib.patches import Polygon, Rectangle
 
-    from cmd_drake.planning.trajectory import footprint_polygon, footprint_size
+    from cmd_drake.model.geometry import footprint_polygon, footprint_size
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
     plan = reference.path_xy()
@@ -84,4 +84,4 @@ def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
     ax.legend(loc="best", fontsize="small")
     ax.set_title(f"{result.scenario.name}: top view")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)

@@ -60,9 +60,9 @@ ROOMS = {
     "wiring": ("Scenarios and the wiring layer",
                "Scenario files, their configs and the one place that builds diagrams.",
                ["scenario.py", "overrides.py", "config/*.py", "diagram.py", "results.py",
-                "signal_logs.py", "layout.py"]),
+                "signal_logs.py", "layout.py", "metrics.py"]),
     "cli": ("Command line and runs", "``cmd-drake``, runs and their output files.",
-            ["cli.py", "runner.py", "scenarios_index.py", "fileio.py", "teleop.py",
+            ["cli.py", "cli_common.py", "runner.py", "scenarios_index.py", "fileio.py", "teleop.py",
              "progress.py", "kernel_cache.py", "runtime.py", "validation.py", "errors.py"]),
     "campaign": ("Campaigns", "Many seeded runs: spec, draws, ledger, engines, report.",
                  ["campaign/*.py"]),
@@ -103,7 +103,7 @@ def scenario_schema():
     from cmd_drake.config import CONTROLLERS, ESTIMATORS, REFERENCES
     from cmd_drake.config.actuators import ActuatorsConfig
     from cmd_drake.params import CmdParameters
-    from cmd_drake.scenario import Scenario, _simulator_schema
+    from cmd_drake.scenario import Scenario, simulator_config_schema
     tables = [("", Scenario, "The top level of a scenario file.")]
     queue = []
     for kind, registry in (("controller", CONTROLLERS), ("reference", REFERENCES),
@@ -113,7 +113,7 @@ def scenario_schema():
     queue.append(("plant", CmdParameters, "The simulated robot; ``model`` takes the same "
                   "fields (what the model-based parts assume, over ``plant``'s values)."))
     queue.append(("actuators", ActuatorsConfig, None))
-    queue.append(("simulator", _simulator_schema(), "Drake's ``SimulatorConfig`` "
+    queue.append(("simulator", simulator_config_schema(), "Drake's ``SimulatorConfig`` "
                   "(``ApplySimulatorConfig``); the defaults are the scenario's "
                   "(:func:`cmd_drake.scenario.default_simulator_config`), not Drake's."))
     # Other sections of the top level (e.g. ``pushes[i]``); ``model`` is ``plant``'s
@@ -170,8 +170,8 @@ def fields_of(cls):
             unit, source = field_unit(cls, f.name, tp, doc, f.metadata)
             rows.append(Field(f.name, tp, _default_text(f), unit, doc, source))
     else:  # pydrake's serializable structs
-        from cmd_drake.scenario import _simulator_schema, default_simulator_config
-        scenario_defaults = cls is _simulator_schema()
+        from cmd_drake.scenario import default_simulator_config, simulator_config_schema
+        scenario_defaults = cls is simulator_config_schema()
         instance = default_simulator_config(1.0) if scenario_defaults else cls()
         for f in cls.__fields__:
             doc = " ".join((getattr(cls, f.name).__doc__ or "").split())
