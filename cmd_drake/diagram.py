@@ -47,10 +47,10 @@ from typing import Optional
 import numpy as np
 
 from cmd_drake.errors import ScenarioError
-from cmd_drake.results import RunResult, collect, held_samples, run_summary  # noqa: F401
+from cmd_drake.results import RunResult, collect
 from cmd_drake.scenario import Scenario
 from cmd_drake.systems.discrete_plant import DiscreteCmdPlant
-from cmd_drake.visualization.scene import add_scene_visualizer, scene_boxes  # noqa: F401
+from cmd_drake.visualization.scene import add_scene_visualizer, scene_boxes
 
 
 @dataclass
@@ -99,11 +99,8 @@ def apply_plant_config(params, builder, initial_state, scenario=None, model=None
     from cmd_drake.systems.discrete_plant import plant_period
     motors = compensation = None
     if scenario.actuators is not None:
-        from cmd_drake.systems.actuators import (
-            MotorCompensationParameters,
-            compensation_model,
-            wheel_motor_model,
-        )
+        from cmd_drake.model.motors import MotorCompensationParameters
+        from cmd_drake.systems.actuators import compensation_model, wheel_motor_model
         motors = wheel_motor_model(params, scenario.actuators.motors())
         if scenario.actuators.compensation and scenario.estimator_config is None:
             compensation = compensation_model(params if model is None else model,
@@ -198,7 +195,8 @@ def apply_actuators_config(config, builder, plant, command_port, params, model=N
 def _add_compensation(builder, config, command_port, params, model, parts):
     """The thesis' cogging and friction compensation on ``command_port`` (it
     assumes ``model``, default ``params``); returns the compensated port."""
-    from cmd_drake.systems.actuators import MotorCompensation, MotorCompensationParameters
+    from cmd_drake.model.motors import MotorCompensationParameters
+    from cmd_drake.systems.actuators import MotorCompensation
     comp = builder.AddNamedSystem("motor_compensation", MotorCompensation(
         params if model is None else model, MotorCompensationParameters(model=config.motors())))
     builder.Connect(command_port, comp.get_torque_command_input_port())

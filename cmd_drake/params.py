@@ -37,7 +37,7 @@ from typing import List
 import numpy as np
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.validation import check_number  # noqa: F401  (sensors, actuators import it here)
+from cmd_drake.validation import check_number
 
 _PROTOTYPE_TOTAL_MASS = 3.22  # kg, Appendix B
 _PROTOTYPE_WHEEL_MASS = 0.145  # kg

@@ -28,9 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.diagram import BuiltDiagram, RunResult, build, simulate  # noqa: F401
+from cmd_drake.diagram import build, simulate
 from cmd_drake.errors import CmdError
-from cmd_drake.scenario import STATE_NAMES, Scenario, load_scenario
+from cmd_drake.model.state import STATE_NAMES
+from cmd_drake.results import RunResult
+from cmd_drake.scenario import Scenario, load_scenario
 from cmd_drake.scenarios_index import diagrams_dir
 
 #: The bundled scenarios (the checkout's diagrams/, or cmd_drake/diagrams in a wheel).

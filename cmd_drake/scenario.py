@@ -124,11 +124,8 @@ from cmd_drake.validation import MAX_RATE_HZ, MAX_UPDATES, check_rate, finite_nu
 load_registry()
 
 from cmd_drake.config.ekf import EkfEstimatorConfig  # noqa: E402
-from cmd_drake.model.state import STATE_NAMES  # noqa: E402,F401  (the runner imports it from here)
 from cmd_drake.systems.push import Push, validate_pushes  # noqa: E402
 
-#: Kept for existing importers: the registries of `cmd_drake.config`.
-CONTROLLER_TYPES, REFERENCE_TYPES = CONTROLLERS, REFERENCES
 ESTIMATOR_NAMES = ("none",) + tuple(ESTIMATORS)
 #: ``Scenario.plant_mode`` choices.
 PLANT_MODES = ("continuous", "discrete")

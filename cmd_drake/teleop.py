@@ -7,7 +7,7 @@ reference a `cmd_drake.config.teleop.TeleopReference` (the sliders).
 `run_teleop` builds it with the one wiring layer (`cmd_drake.diagram.build`,
 the Meshcat visualiser included), then advances the simulator in short
 chunks at real time until the Stop button (or a ``duration``), and returns
-the run's logs and summary (`cmd_drake.diagram.collect`).  Meshcat serves on
+the run's logs and summary (`cmd_drake.results.collect`).  Meshcat serves on
 localhost only.
 """
 
@@ -45,7 +45,8 @@ def run_teleop(meshcat, controller: str = "mpc", duration=None, realtime_rate: f
     ``on_chunk(simulator, source)`` is called after every ``chunk`` s of
     simulated time (a test sets slider values there).  Returns the `RunResult`.
     """
-    from cmd_drake.diagram import build, collect, make_simulator
+    from cmd_drake.diagram import build, make_simulator
+    from cmd_drake.results import collect
     scenario = teleop_scenario(controller)
     scenario.reference.attach(meshcat)
     built = build(scenario, meshcat=meshcat)

@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from cmd_drake.control.backstepping_law import DIAGNOSTICS, LAW_STATE
 from cmd_drake.diagram import build, simulate
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.backstepping import DIAGNOSTICS, LAW_STATE
 
 REPO = Path(__file__).resolve().parents[1]
 DIAGRAMS = REPO / "diagrams"

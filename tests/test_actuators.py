@@ -10,16 +10,15 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.model.kinematics import CmdKinematics
-from cmd_drake.params import CmdParameters, load_typed
-from cmd_drake.systems.actuators import (
+from cmd_drake.model.motors import (
     CoggingModel,
     CoggingParameters,
-    MotorCompensation,
     MotorCompensationParameters,
     WheelMotorParameters,
-    WheelMotors,
     kinetic_friction,
 )
+from cmd_drake.params import CmdParameters, load_typed
+from cmd_drake.systems.actuators import MotorCompensation, WheelMotors
 from cmd_drake.systems.plant import CmdPlant
 
 P = CmdParameters.prototype()

@@ -9,7 +9,8 @@ architecture page and the import graph in the docs are the ones the code
 gives now (docs/api/_ext/cmd_drake_layers.py).  The AST checks below repeat
 the contract's core without the tool: the pure-math units never import a
 later layer (not even inside a function) nor build a Simulator or a diagram,
-and no module takes another module's ``_private`` name.
+no module takes another module's ``_private`` name, and every name is
+imported from the module that defines it (no stale re-exports).
 """
 
 import ast
@@ -185,6 +186,40 @@ class LayeringTest(unittest.TestCase):
                     private = [n for n in names if n.startswith("_") and not n.startswith("__")]
                     with self.subTest(module=rel, imports=module):
                         self.assertEqual(private, [], f"{rel} imports {module}.{private}")
+
+    def test_every_name_is_imported_from_the_module_that_defines_it(self):
+        """No module passes on a name it imports itself (a stale re-export);
+        a package's ``__init__`` may (its public API)."""
+        def names(module):
+            path = ROOT / Path(*module.split("."))
+            if not path.with_suffix(".py").is_file():
+                return None                     # a package (its __init__) or not ours
+            tree = ast.parse(path.with_suffix(".py").read_text())
+            defined = {n.name for n in tree.body
+                       if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef))}
+            for n in tree.body:
+                targets = n.targets if isinstance(n, ast.Assign) else \
+                    [n.target] if isinstance(n, ast.AnnAssign) else []
+                defined |= {x.id for tg in targets for x in ast.walk(tg) if isinstance(x, ast.Name)}
+            imported = {a.asname or a.name for m, a in
+                        ((m, a) for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+                         for m, a in ((n.module, a) for a in n.names))}
+            return imported - defined
+        cache = {}
+        files = [p for room in ("cmd_drake", "tests", "examples", "benchmarks")
+                 for p in sorted((ROOT / room).rglob("*.py"))]
+        self.assertGreater(len(files), 200)
+        for path in files:
+            rel = path.relative_to(ROOT).as_posix()
+            for node in ast.walk(ast.parse(path.read_text(), filename=rel)):
+                if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
+                        and node.module.startswith("cmd_drake."):
+                    passed_on = cache.setdefault(node.module, names(node.module)) or set()
+                    for alias in node.names:
+                        with self.subTest(module=rel, imports=f"{node.module}.{alias.name}"):
+                            self.assertNotIn(alias.name, passed_on,
+                                             f"{rel}: {alias.name} is imported into "
+                                             f"{node.module}, not defined there")
 
 
 if __name__ == "__main__":

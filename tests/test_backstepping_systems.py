@@ -10,15 +10,17 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake import CmdParameters, DomainError, ScenarioError
+from cmd_drake.config import CONTROLLERS, REFERENCES
 from cmd_drake.control import (
     PartialFeedbackLinearization,
     backstepping_laws as bl,
     inertial_velocity_law as iv,
     steady_state as ss,
 )
+from cmd_drake.control.backstepping_law import DIAGNOSTICS, LAW_STATE, BacksteppingLaw
 from cmd_drake.diagram import build, simulate as simulate_built
-from cmd_drake.scenario import CONTROLLER_TYPES, REFERENCE_TYPES, load_scenario
-from cmd_drake.systems.backstepping import DIAGNOSTICS, LAW_STATE, BacksteppingController, BacksteppingLaw
+from cmd_drake.scenario import load_scenario
+from cmd_drake.systems.backstepping import BacksteppingController
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"
 CONVERGED = 3e-3  # |theta_p - theta_pr| (rad) below which the inner loop counts as converged
@@ -155,8 +157,8 @@ class SystemTest(unittest.TestCase):
 
     def test_ports_and_registry(self):
         for kind in ("body_velocity", "inertial_velocity", "backstepping_position"):
-            self.assertIn(kind, CONTROLLER_TYPES)
-        self.assertIn("velocity", REFERENCE_TYPES)
+            self.assertIn(kind, CONTROLLERS)
+        self.assertIn("velocity", REFERENCES)
         s = load_scenario(DIAGRAMS / "position.yaml")
         c, info = s.controller.make_controller(s.plant)
         self.assertIsInstance(c, BacksteppingController)

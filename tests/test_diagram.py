@@ -12,7 +12,8 @@ from pydrake.systems.analysis import RandomSimulation, Simulator
 
 from cmd_drake.config import CONTROLLERS, REFERENCES, ControllerConfig, ReferenceConfig, register_controller
 from cmd_drake.config.registry import ControllerConfigBase
-from cmd_drake.diagram import build, held_samples, make_simulator, simulate
+from cmd_drake.diagram import build, make_simulator, simulate
+from cmd_drake.results import held_samples
 from cmd_drake.scenario import load_scenario
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"

@@ -14,15 +14,10 @@ from cmd_drake.control.regulation import regulation_error
 from cmd_drake.control.tvlqr import tracking_error
 from cmd_drake.model import kernels as mk
 from cmd_drake.model.dynamics import CmdModel
+from cmd_drake.model.motors import CoggingModel, CoggingParameters, WheelMotorParameters, kinetic_friction
 from cmd_drake.params import CmdParameters
 from cmd_drake.scenario import load_scenario
-from cmd_drake.systems.actuators import (
-    CoggingModel,
-    CoggingParameters,
-    WheelMotorParameters,
-    WheelMotors,
-    kinetic_friction,
-)
+from cmd_drake.systems.actuators import WheelMotors
 from cmd_drake.systems.discrete_controller import saturate
 
 DIAGRAMS = Path(__file__).resolve().parents[1] / "diagrams"

@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 
 from cmd_drake import CmdParameters
+from cmd_drake.config import CONTROLLERS
 from cmd_drake.config.lqr import LqrControllerConfig
 from cmd_drake.config.references import SetpointReference
 from cmd_drake.errors import ScenarioError
 from cmd_drake.scenario import (
-    CONTROLLER_TYPES,
     Scenario,
     default_simulator_config,
     load_scenario,
@@ -97,7 +97,7 @@ class BalanceYamlTest(unittest.TestCase):
             s.replace(initial_state=[0.0])
 
     def test_registry_has_lqr(self):
-        self.assertIs(CONTROLLER_TYPES["lqr"], LqrControllerConfig)
+        self.assertIs(CONTROLLERS["lqr"], LqrControllerConfig)
 
 
 class ModelMismatchTest(unittest.TestCase):

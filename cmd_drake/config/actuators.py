@@ -5,7 +5,7 @@ import dataclasses
 from dataclasses import dataclass
 
 from cmd_drake.errors import ParameterError, ScenarioError
-from cmd_drake.systems.actuators import WheelMotorParameters
+from cmd_drake.model.motors import WheelMotorParameters
 
 
 @dataclass
@@ -15,7 +15,7 @@ class ActuatorsConfig(WheelMotorParameters):
 
         controller -> [MotorCompensation] -> WheelMotors -> plant
 
-    The fields of `cmd_drake.systems.actuators.WheelMotorParameters` (it
+    The fields of `cmd_drake.model.motors.WheelMotorParameters` (it
     extends that class): ``saturation``, ``torque_limit`` (N m; null: the
     motor controllers' ``params.motor.controller_torque_limit``),
     ``cogging``, ``cogging_model`` (a Fourier series, default 2.5 mN m at 48

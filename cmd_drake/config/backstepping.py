@@ -15,16 +15,12 @@ from cmd_drake.config.registry import (
     register_controller,
     register_reference,
 )
+from cmd_drake.control.backstepping_law import DEFAULT_RATE_HZ, BacksteppingLaw, InnerLoopGains
 from cmd_drake.control.backstepping_laws import BodyVelocityGains, PositionGains
 from cmd_drake.control.inertial_velocity_law import InertialVelocityGains
 from cmd_drake.errors import DomainError, ParameterError, ScenarioError
 from cmd_drake.params import CmdParameters
-from cmd_drake.systems.backstepping import (
-    DEFAULT_RATE_HZ,
-    BacksteppingController,
-    BacksteppingLaw,
-    InnerLoopGains,
-)
+from cmd_drake.systems.backstepping import BacksteppingController
 from cmd_drake.validation import check_rate, real_number
 
 

@@ -20,7 +20,7 @@ class LqrControllerConfig(ControllerConfigBase):
     ``Q`` is the diagonal of the state weight (8, order of the state),
     ``R`` the input weight (``R I``), ``rate_hz`` the update rate and
     ``torque_limit`` the per-wheel saturation (N m).  Defaults: the gentle
-    weights of `cmd_drake.systems.lqr.DEFAULT_Q_DIAG` / `DEFAULT_R`, 500 Hz,
+    weights of `cmd_drake.control.lqr.DEFAULT_Q_DIAG` / `DEFAULT_R`, 500 Hz,
     0.1 N m.
     """
 

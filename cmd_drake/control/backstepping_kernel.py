@@ -1,6 +1,6 @@
 """The backstepping controllers' per-update arithmetic, compiled (numba).
 
-One control update of `cmd_drake.systems.backstepping.BacksteppingLaw` is the
+One control update of `cmd_drake.control.backstepping_law.BacksteppingLaw` is the
 PFL torques (5.1.4), the velocity laws (5.3.14-16 or the rebuilt 5.4.13-15)
 and the position law (5.5.3-7), their Lyapunov functions and the Euler
 substeps over the period with step halving at the barriers.  The readable

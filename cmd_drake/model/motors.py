@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.params import check_number
+from cmd_drake.validation import check_number
 
 #: Kinetic friction torque of the prototype's motors, F_N mu_k (N m), 4.3.
 PROTOTYPE_KINETIC_FRICTION = 3.5e-3

@@ -77,12 +77,11 @@ from typing import Optional
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from cmd_drake.control.backstepping_law import (  # noqa: F401  (re-exported)
+from cmd_drake.control.backstepping_law import (
     DEFAULT_RATE_HZ,
     DIAGNOSTICS,
     EXACT_LEAN_EVERY,
     LAW_STATE,
-    MODES,
     BacksteppingLaw,
     InnerLoopGains,
 )

@@ -53,8 +53,8 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.estimation.ekf import DIAGNOSTICS, N_X, EkfCore
-from cmd_drake.estimation.ekf_parameters import EkfParameters
+from cmd_drake.estimation.ekf import DIAGNOSTICS, EkfCore
+from cmd_drake.estimation.ekf_parameters import N_X, EkfParameters
 from cmd_drake.estimation.kernels import ekf_estimate as _ekf_estimate, ekf_update_held as _ekf_update
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.ports import OptionalInput

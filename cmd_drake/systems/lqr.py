@@ -26,14 +26,12 @@ from __future__ import annotations
 import numpy as np
 
 from cmd_drake.control import kernels
-from cmd_drake.control.lqr import DEFAULT_Q_DIAG, DEFAULT_R, DEFAULT_RATE_HZ, DEFAULT_TORQUE_LIMIT, design_lqr  # noqa: F401
+from cmd_drake.control.lqr import DEFAULT_RATE_HZ, DEFAULT_TORQUE_LIMIT, design_lqr
 from cmd_drake.control.regulation import regulation_error
 from cmd_drake.errors import ParameterError
 from cmd_drake.params import CmdParameters
 from cmd_drake.systems.discrete_controller import DiscreteTorqueController
 from cmd_drake.validation import check_number, check_rate
-
-# DEFAULT_Q_DIAG and DEFAULT_R are not used here: cmd_drake.scenario imports them from this module.
 
 
 class LqrBalanceController(DiscreteTorqueController):
