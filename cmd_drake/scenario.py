@@ -113,7 +113,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional, Sequence, get_args, get_origin, get_type_hints
 
-from cmd_drake.config import CONTROLLERS, ESTIMATORS, REFERENCES, load_registry
+from cmd_drake.config import (
+    CONTROLLERS,
+    ESTIMATORS,
+    REFERENCES,
+    ControllerConfig,
+    ReferenceConfig,
+    load_registry,
+)
 from cmd_drake.config.actuators import ActuatorsConfig
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.fileio import load_yaml
@@ -154,12 +161,12 @@ class Scenario:
 
     name: str
     duration: float
-    controller: object
+    controller: ControllerConfig
     description: str = ""
     plant: CmdParameters = field(default_factory=CmdParameters.prototype)
     model: Optional[CmdParameters] = None
     initial_state: List[float] = field(default_factory=lambda: [0.0] * 8)
-    reference: Optional[object] = None
+    reference: Optional[ReferenceConfig] = None
     upright_limit_rad: float = math.pi / 2
     estimator: str = "none"
     ekf: EkfEstimatorConfig = field(default_factory=EkfEstimatorConfig)
