@@ -32,7 +32,7 @@ def load_margin_scenarios(spec: TorqueMarginSpec, folder) -> list:
 
 def margin_scenario(base, params):
     """``base`` with the candidate's parameters as plant and model and the
-    controller's torque limit lifted (module docstring)."""
+    controller's torque limit lifted (`cmd_drake.design.margin` explains why)."""
     controller = base.controller
     if hasattr(controller, "torque_limit"):
         controller = dataclasses.replace(controller, torque_limit=UNSATURATED)
