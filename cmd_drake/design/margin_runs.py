@@ -41,7 +41,7 @@ def margin_scenario(base, params):
 
 def run_margin(params, tau_max: float, scenarios, spec: TorqueMarginSpec) -> dict:
     """Run every scenario and seed on the design; returns ``{"torque_margin",
-    "peak_tau_Nm", "failed", "runs": [...]}`` (module docstring)."""
+    "peak_tau_Nm", "failed", "runs": [...]}`` (`cmd_drake.design.margin`)."""
     from cmd_drake.runner import run_scenario
     runs = []
     for base in scenarios:
