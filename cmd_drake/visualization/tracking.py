@@ -9,7 +9,8 @@ and the robot's footprint (Fig 7.16).  Both take a run's result (``times``,
 
 import numpy as np
 
-from cmd_drake.visualization.plots import _save, quiet_corner
+from cmd_drake.fileio import save_figure
+from cmd_drake.visualization.plots import quiet_corner
 
 __all__ = ["plot_tracking", "plot_top_view"]
 
@@ -57,7 +58,7 @@ def plot_tracking(result, reference, path):
     # Fixed margins (the layout is the same on every run; tight_layout would
     # draw the figure once more to measure it); the torque legend sits outside.
     fig.subplots_adjust(left=0.085, right=0.89, bottom=0.05, top=0.955, wspace=0.2, hspace=0.22)
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
@@ -66,7 +67,7 @@ def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
     from matplotlib.figure import Figure
     from matplotlib.patches import Polygon, Rectangle
 
-    from cmd_drake.planning.trajectory import footprint_polygon, footprint_size
+    from cmd_drake.model.geometry import footprint_polygon, footprint_size
     fig = Figure(figsize=(7, 7))
     ax = fig.subplots()
     plan = reference.path_xy()
@@ -90,4 +91,4 @@ def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
     ax.legend(loc=quiet_corner(ax), fontsize="small")
     ax.set_title(f"{result.scenario.name}: top view")
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
