@@ -16,6 +16,7 @@ Subcommands::
     cmd-drake design report [--params FILE] --out DIR | design optimize SPEC.yaml --out DIR
     cmd-drake navigate MAP.yaml --start X,Y,PHI --goal X,Y,PHI [--out DIR]
     cmd-drake compare SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS]
+    cmd-drake export SCENARIO.yaml|NAME --out DIR [--set KEY=VALUE]
 
 While ``run``, ``track``, ``navigate`` and ``design optimize`` work they show
 their progress on stderr (`cmd_drake.progress`: a bar on a terminal, plain
@@ -198,6 +199,19 @@ def build_parser() -> argparse.ArgumentParser:
     add_output_options(navigate.add_parser(sub))
     from cmd_drake.campaign.compare_command import add_parser as add_compare
     add_compare(sub)
+    export = sub.add_parser(
+        "export", help="write the scenario's designed controller as C99 with a test harness",
+        description="Design SCENARIO's controller (lqr, velocity_lqr, tvlqr with its plan, "
+                    "mpc: its QP for DAQP) and write cmd_controller.h, cmd_controller.c "
+                    "(C99, no allocation) and the CSV test harness main.c into DIR. Nothing "
+                    "is written if it fails.")
+    export.add_argument("scenario", metavar="SCENARIO.yaml",
+                        help="the scenario file, or a bundled scenario's name")
+    export.add_argument("--out", metavar="DIR", required=True, help="output folder")
+    export.add_argument("--set", metavar="KEY=VALUE", action="append", default=[],
+                        dest="overrides", help="override a scenario field (as for 'run')")
+    export.add_argument("--scenario-text", metavar="YAML", default=None,
+                        help="YAML merged over the scenario's fields (as for 'run')")
     return parser
 
 
@@ -514,11 +528,25 @@ def _cmd_campaign(args) -> int:
     return campaign(args)
 
 
+def _cmd_export(args) -> int:
+    from cmd_drake.export import export_controller
+    from cmd_drake.fileio import check_output_dir
+    from cmd_drake.scenario import load_scenario
+    from cmd_drake.scenarios_index import resolve_scenario
+    scenario = load_scenario(resolve_scenario(args.scenario), overrides=args.overrides,
+                             scenario_text=args.scenario_text)
+    out = check_output_dir(args.out, "--out")
+    paths = export_controller(scenario, out)
+    print(f"export: the {scenario.controller.type} controller of {scenario.name} as C99: "
+          f"{', '.join(sorted(paths))} in {out}")
+    return 0
+
+
 _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params": _cmd_params,
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate, "campaign": _cmd_campaign,
              "teleop": _cmd_teleop, "scenarios": _cmd_scenarios, "design": lambda args: _design(args),
              "navigate": lambda args: __import__("cmd_drake.navigate").navigate.run(args),
-             "compare": lambda args: _compare_command().run(args)}
+             "compare": lambda args: _compare_command().run(args), "export": _cmd_export}
 
 
 def _design(args) -> int:

@@ -1,0 +1,313 @@
+"""``cmd-drake export``: the designed controller as C99, compiled with the system C
+compiler and compared with the Python controller on the states of real closed-loop
+runs (`cmd_drake.export`)."""
+
+import contextlib
+import io
+import math
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import unittest
+from pathlib import Path
+
+import numpy as np
+
+from cmd_drake.export import c_source
+from cmd_drake.export import export_controller, export_files
+
+REPO = Path(__file__).resolve().parents[1]
+DIAGRAMS = REPO / "diagrams"
+GCC = shutil.which("gcc")
+TOLERANCE = 1e-12
+
+#: A probe of cmd_controller_reference: one time per stdin line, prints x_ref and tau_ff.
+REFERENCE_PROBE = r"""#include <stdio.h>
+#include "cmd_controller.h"
+int main(void)
+{
+    double t, x_ref[CMD_N_X], tau_ff[CMD_N_W];
+    int i;
+    while (scanf("%lf", &t) == 1) {
+        if (!cmd_controller_reference(t, x_ref, tau_ff)) {
+            return 3;
+        }
+        for (i = 0; i < CMD_N_X; ++i) {
+            printf("%.17g,", x_ref[i]);
+        }
+        for (i = 0; i < CMD_N_W; ++i) {
+            printf("%.17g%s", tau_ff[i], i + 1 < CMD_N_W ? "," : "\n");
+        }
+    }
+    return 0;
+}
+"""
+
+
+def _rows(*columns) -> str:
+    table = np.column_stack(columns)
+    return "\n".join(",".join("%.17g" % v for v in row) for row in table) + "\n"
+
+
+def compile_export(directory: Path, *sources, program="controller") -> Path:
+    """Compile ``sources`` (default the harness) with ``cmd_controller.c`` by
+    ``gcc -std=c99 -Wall -Wextra -Werror -O2``; returns the program."""
+    sources = sources or (c_source.HARNESS,)
+    cmd = [GCC, *c_source.CFLAGS, *sources, c_source.SOURCE, "-lm", "-o", program]
+    done = subprocess.run(cmd, cwd=directory, capture_output=True, text=True)
+    if done.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed:\n{done.stderr[:4000]}")
+    return directory / program
+
+
+def run_program(program: Path, text: str) -> np.ndarray:
+    done = subprocess.run([str(program)], input=text, capture_output=True, text=True,
+                          cwd=program.parent)
+    if done.returncode != 0:
+        raise AssertionError(f"{program.name} exited {done.returncode}: {done.stderr}")
+    return np.loadtxt(io.StringIO(done.stdout), delimiter=",", ndmin=2)
+
+
+def closed_loop(name: str, duration: float, *overrides):
+    """A real run of the bundled scenario ``name`` logged at every control update
+    (``log_rate_hz`` = the controller's rate, the true state fed back) and its
+    rows per update (`RunResult.per_update`)."""
+    from cmd_drake.diagram import build, simulate
+    from cmd_drake.scenario import load_scenario
+    scenario = load_scenario(DIAGRAMS / f"{name}.yaml", overrides=["estimator=none", *overrides])
+    rate = 1.0 / scenario.controller.period
+    scenario = scenario.replace(duration=duration, log_rate_hz=rate)
+    built = build(scenario)
+    result = simulate(built)
+    return scenario, built, result, result.per_update()
+
+
+@unittest.skipIf(GCC is None, "gcc is not on PATH: the exported C is compiled with the system "
+                              "compiler gcc (install it, e.g. apt-get install -y gcc)")
+class CompiledAgainstPythonTest(unittest.TestCase):
+    """The compiled update against the Python controller on a run's logged states."""
+
+    #: max |C - Python| per controller, measured by the tests below
+    measured = {}
+
+    def setUp(self):
+        self.tmp = Path(tempfile.mkdtemp(prefix="cmd_export_test_"))
+        self.addCleanup(shutil.rmtree, self.tmp, True)
+
+    def export_and_compile(self, scenario):
+        out = self.tmp / scenario.name
+        export_controller(scenario, out)
+        return out, compile_export(out)
+
+    def check_against_run(self, name, duration, *overrides, saturates=True):
+        scenario, built, result, rows = closed_loop(name, duration, *overrides)
+        out, program = self.export_and_compile(scenario)
+        # the scenario's reference, from the export itself
+        c = run_program(program, _rows(rows["t"], rows["x"]))
+        self.assertEqual(c.shape, (len(rows["t"]), 2 + scenario.plant.n_w))
+        np.testing.assert_array_equal(c[:, 0], rows["t"])
+        np.testing.assert_array_equal(c[:, -1], 0)
+        error = float(np.max(np.abs(c[:, 1:-1] - rows["tau"])))
+        self.assertLessEqual(error, TOLERANCE, f"{name}: max |C - Python| = {error:.3g}")
+        limit = scenario.controller.torque_limit
+        tau = rows["tau"]
+        if saturates:   # the data reach the saturation, and also stay below it
+            self.assertTrue(np.any(np.abs(tau) == limit), "no saturated step in the run")
+        self.assertTrue(np.any(np.abs(tau) < 0.5 * limit), "no unsaturated step in the run")
+        self.assertGreater(float(np.max(np.abs(tau))), 1e-3)
+        self.measured[name] = error
+        return scenario, built, rows, out, program, error
+
+    def test_lqr_on_the_balance_run(self):
+        scenario, built, rows, out, program, _ = self.check_against_run("balance", 2.0)
+        # the logged reference given on each row gives the same torques
+        c = run_program(program, _rows(rows["t"], rows["x"], rows["reference"]))
+        self.assertLessEqual(float(np.max(np.abs(c[:, 1:-1] - rows["tau"]))), TOLERANCE)
+        # and the Python controller called on the same states
+        python = np.array([built.controller.control(x, r)
+                           for x, r in zip(rows["x"], rows["reference"])])
+        self.assertLessEqual(float(np.max(np.abs(c[:, 1:-1] - python))), TOLERANCE)
+        # a different reference changes them (the rows' reference is used)
+        moved = rows["reference"].copy()
+        moved[:, 1] += 0.5
+        c = run_program(program, _rows(rows["t"], rows["x"], moved))
+        self.assertGreater(float(np.max(np.abs(c[:, 1:-1] - rows["tau"]))), 1e-3)
+
+    def test_lqr_with_three_wheels(self):
+        self.check_against_run("balance_n3", 1.0)
+
+    def test_velocity_lqr_with_its_integral_state(self):
+        scenario, built, rows, out, program, _ = self.check_against_run("velocity_lqr", 2.0)
+        # the integral matters: the same rows without it (each row a fresh start)
+        fresh = [run_program(program, _rows(rows["t"][k:k + 1], rows["x"][k:k + 1]))[0, 1:-1]
+                 for k in range(len(rows["t"]) - 50, len(rows["t"]))]
+        self.assertGreater(float(np.max(np.abs(np.array(fresh) - rows["tau"][-50:]))), 1e-6)
+
+    def test_tvlqr_with_its_plan_past_the_end(self):
+        # a tighter limit than the motor controllers' so that some steps saturate
+        scenario, built, rows, out, program, _ = self.check_against_run(
+            "gap_navigation", 3.2, "controller.torque_limit=0.1")
+        design = built.controller.design
+        self.assertGreater(rows["t"][-1], design.times[-1], "the run outlives the plan")
+        # the exported plan is the reference the loop read, and the first-order
+        # hold of the plan between and beyond its samples
+        probe_dir = out
+        (probe_dir / "probe.c").write_text(REFERENCE_PROBE)
+        probe = compile_export(probe_dir, "probe.c", program="probe")
+        c = run_program(probe, _rows(rows["t"]))
+        self.assertLessEqual(float(np.max(np.abs(c[:, :8] - rows["reference"]))), TOLERANCE)
+        traj = built.reference_source.trajectory
+        times = np.concatenate([[-1.0, traj.times[0]],
+                                np.random.default_rng(0).uniform(-0.1, traj.times[-1] + 0.5,
+                                                                 400),
+                                traj.times[::97], [traj.times[-1], 100.0]])
+        c = run_program(probe, _rows(times))
+        want_x = np.array([traj.state_trajectory.value(t).ravel() for t in times])
+        want_tau = np.array([traj.tau_trajectory.value(t).ravel() for t in times])
+        self.assertLessEqual(float(np.max(np.abs(c[:, :8] - want_x))), TOLERANCE)
+        self.assertLessEqual(float(np.max(np.abs(c[:, 8:] - want_tau))), TOLERANCE)
+
+
+class NumbersTest(unittest.TestCase):
+
+    def test_doubles_round_trip(self):
+        rng = np.random.default_rng(1)
+        values = np.concatenate([rng.normal(size=200) * 10.0 ** rng.integers(-300, 300, 200),
+                                 [0.0, -0.0, 1.0, -2.0, 5e-324, 1.7976931348623157e308, 0.1,
+                                  1e16, 123456789012345678.0]])
+        for v in values:
+            text = c_source.c_double(v)
+            self.assertRegex(text, r"^-?[0-9.]+(e[-+][0-9]+)?$")
+            self.assertRegex(text, r"[.e]", "reads as a double, not an integer")
+            self.assertEqual(float(text), v)
+            self.assertEqual(math.copysign(1.0, float(text)), math.copysign(1.0, v))
+        self.assertEqual(c_source.c_double(math.inf), "HUGE_VAL")
+        self.assertEqual(c_source.c_double(-math.inf), "(-HUGE_VAL)")
+        from cmd_drake.errors import ParameterError
+        with self.assertRaises(ParameterError):
+            c_source.c_double(math.nan)
+
+    def test_tables_have_their_shape(self):
+        text = c_source.c_table("T", np.arange(24.0).reshape(2, 3, 4))
+        self.assertIn("static const double T[2][3][4] =", text)
+        self.assertEqual(len(re.findall(r"-?\d+\.0", text)), 24)
+
+
+class SourceRulesTest(unittest.TestCase):
+    """What every export promises: C99 text with only const tables at file scope,
+    no allocation, no include beyond <math.h> in the controller."""
+
+    def test_every_exportable_controller(self):
+        from cmd_drake.scenario import load_scenario
+        for name in ("balance", "velocity_lqr", "gap_navigation"):
+            with self.subTest(scenario=name):
+                files = export_files(load_scenario(DIAGRAMS / f"{name}.yaml"))
+                self.assertEqual(sorted(files), sorted([c_source.HEADER, c_source.SOURCE,
+                                                        c_source.HARNESS]))
+                src = files[c_source.SOURCE]
+                self.assertNotRegex(src, r"\b(malloc|calloc|realloc|free)\s*\(")
+                self.assertEqual(re.findall(r"#include <([^>]+)>", src), ["math.h"])
+                for line in src.splitlines():   # file scope: const tables or functions
+                    if re.match(r"^(static\s+)?(double|int|float|char|long)\b", line):
+                        self.assertTrue("(" in line or line.startswith("static const"),
+                                        line)
+                self.assertNotIn("np.float64", files[c_source.HEADER])
+
+
+class CommandTest(unittest.TestCase):
+    """``cmd-drake export``: what it writes and its one-line errors."""
+
+    def setUp(self):
+        self.tmp = Path(tempfile.mkdtemp(prefix="cmd_export_cli_"))
+        self.addCleanup(shutil.rmtree, self.tmp, True)
+
+    def cli(self, *argv):
+        from cmd_drake.cli import main
+        out, err = io.StringIO(), io.StringIO()
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            code = main(list(argv))
+        return code, out.getvalue(), err.getvalue()
+
+    def test_writes_the_three_files_and_nothing_else(self):
+        out = self.tmp / "a" / "balance_c"
+        code, stdout, err = self.cli("export", "balance", "--out", str(out),
+                                     "--set", "controller.R=10")
+        self.assertEqual(code, 0, err)
+        self.assertEqual(sorted(p.name for p in out.iterdir()),
+                         ["cmd_controller.c", "cmd_controller.h", "main.c"])
+        self.assertEqual(sorted(p.name for p in out.parent.iterdir()), ["balance_c"])
+        self.assertIn("lqr controller of balance", stdout)
+        # --set reaches the design: another R, another gain
+        code, _, err = self.cli("export", "balance", "--out", str(self.tmp / "b"))
+        self.assertEqual(code, 0, err)
+        self.assertNotEqual((out / "cmd_controller.c").read_text(),
+                            (self.tmp / "b" / "cmd_controller.c").read_text())
+        # again into the existing folder: replaced, other files kept, no temporary left
+        (out / "notes.txt").write_text("mine")
+        code, _, err = self.cli("export", "balance", "--out", str(out))
+        self.assertEqual(code, 0, err)
+        self.assertEqual((out / "cmd_controller.c").read_text(),
+                         (self.tmp / "b" / "cmd_controller.c").read_text())
+        self.assertEqual(sorted(p.name for p in out.parent.iterdir()), ["balance_c"])
+        self.assertEqual((out / "notes.txt").read_text(), "mine")
+
+    def assert_one_line_error(self, argv, *fragments):
+        code, stdout, err = self.cli(*argv)
+        self.assertEqual(code, 2)
+        self.assertEqual(len(err.strip().splitlines()), 1, err)
+        self.assertTrue(err.startswith("cmd-drake: error: "), err)
+        self.assertNotIn("Traceback", err)
+        for fragment in fragments:
+            self.assertIn(fragment, err)
+        return err
+
+    def test_a_controller_that_cannot_be_exported(self):
+        for name, kind in (("body_velocity", "body_velocity"), ("pfl_square_wave", "pfl")):
+            with self.subTest(scenario=name):
+                out = self.tmp / name
+                self.assert_one_line_error(["export", name, "--out", str(out)],
+                                           "controller.type", kind, "cannot be exported")
+                self.assertFalse(out.exists())
+        self.assertEqual(list(self.tmp.iterdir()), [])
+
+    def test_an_output_that_cannot_be_written(self):
+        blocker = self.tmp / "file"
+        blocker.write_text("x")
+        self.assert_one_line_error(["export", "balance", "--out", str(blocker)], "--out",
+                                   "not a directory")
+        self.assert_one_line_error(["export", "balance", "--out", str(blocker / "sub")],
+                                   "--out")
+        if os.geteuid() != 0:   # root writes anywhere
+            ro = self.tmp / "ro"
+            ro.mkdir()
+            ro.chmod(0o500)
+            self.addCleanup(ro.chmod, 0o700)
+            self.assert_one_line_error(["export", "balance", "--out", str(ro / "c")], "--out")
+        self.assertEqual(sorted(p.name for p in self.tmp.iterdir() if p.name != "ro"), ["file"])
+
+    def test_a_bad_scenario_value(self):
+        out = self.tmp / "c"
+        self.assert_one_line_error(["export", "balance", "--out", str(out),
+                                    "--set", "controller.R=-1"], "controller.R")
+        self.assertFalse(out.exists())
+
+    def test_a_failed_write_leaves_the_folder_as_it_was(self):
+        from cmd_drake.export import write_directory
+        out = self.tmp / "d"
+        out.mkdir()
+        (out / "cmd_controller.h").write_text("old")
+
+        class Boom(dict):
+            def items(self):
+                yield "cmd_controller.h", "new"
+                raise OSError("disk full")
+        with self.assertRaises(OSError):
+            write_directory(Boom(), out)
+        self.assertEqual((out / "cmd_controller.h").read_text(), "old")
+        self.assertEqual(sorted(p.name for p in self.tmp.iterdir()), ["d"])
+
+
+if __name__ == "__main__":
+    unittest.main()
