@@ -129,6 +129,13 @@ class CompiledAgainstPythonTest(unittest.TestCase):
         python = np.array([built.controller.control(x, r)
                            for x, r in zip(rows["x"], rows["reference"])])
         self.assertLessEqual(float(np.max(np.abs(c[:, 1:-1] - python))), TOLERANCE)
+        # any yaw, also many turns away from the reference's (the wrapped error)
+        x = rows["x"].copy()
+        x[:, 2] = np.random.default_rng(2).uniform(-40.0, 40.0, len(x))
+        c = run_program(program, _rows(rows["t"], x, rows["reference"]))
+        python = np.array([built.controller.control(xk, r) for xk, r in zip(x, rows["reference"])])
+        self.assertLessEqual(float(np.max(np.abs(c[:, 1:-1] - python))), TOLERANCE)
+        self.assertGreater(float(np.ptp(c[:, 1:-1])), 0.05)
         # a different reference changes them (the rows' reference is used)
         moved = rows["reference"].copy()
         moved[:, 1] += 0.5
@@ -151,6 +158,24 @@ class CompiledAgainstPythonTest(unittest.TestCase):
             "gap_navigation", 3.2, "controller.torque_limit=0.1")
         design = built.controller.design
         self.assertGreater(rows["t"][-1], design.times[-1], "the run outlives the plan")
+        # off the control grid, with a given reference and feed-forward: the gain
+        # looked up as the Python update does (kernels.tvlqr_update)
+        from cmd_drake.control import kernels
+        rng = np.random.default_rng(3)
+        t = np.sort(rng.uniform(-0.1, design.times[-1] + 0.3, 600))
+        t[:5] = design.times[0] + design.period * (np.arange(5) + 0.5)   # ties: half to even
+        pick = rng.integers(0, len(rows["x"]), len(t))
+        x, x_r = rows["x"][pick], rows["reference"][pick]
+        ff = rng.uniform(-0.05, 0.05, (len(t), scenario.plant.n_w))
+        c = run_program(program, _rows(t, x, x_r, ff))
+        K = np.ascontiguousarray(design.K)
+        integral, python = np.zeros(3), []
+        for k in range(len(t)):
+            tau = np.empty(scenario.plant.n_w)
+            kernels.tvlqr_update(x[k], x_r[k], ff[k], integral, K, t[k], design.times[0],
+                                 design.period, scenario.controller.torque_limit, tau, integral)
+            python.append(tau)
+        self.assertLessEqual(float(np.max(np.abs(c[:, 1:-1] - np.array(python)))), TOLERANCE)
         # the exported plan is the reference the loop read, and the first-order
         # hold of the plan between and beyond its samples
         probe_dir = out
