@@ -15,8 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cmd_drake.export import c_source
-from cmd_drake.export import export_controller, export_files
+from cmd_drake.export import c_source, export_controller, export_files
 
 REPO = Path(__file__).resolve().parents[1]
 DIAGRAMS = REPO / "diagrams"
@@ -44,6 +43,45 @@ int main(void)
     return 0;
 }
 """
+
+
+#: A probe of the MPC's QP steps.  Rows: mode, t, x (8), x_ref (8)[, z (n_z)]: mode 0
+#: the update alone, 1 then cmd_mpc_first_input(z), 2 then cmd_mpc_solve_failed; prints
+#: the status, tau, then the QP data f, bupper, blower of the state.
+MPC_PROBE = r"""#include <stdio.h>
+#include "cmd_controller.h"
+int main(void)
+{
+    static cmd_controller_state s;
+    double t, x[CMD_N_X], r[CMD_N_X], ff[CMD_N_W] = {0.0}, tau[CMD_N_W], z[CMD_MPC_NZ];
+    int i, mode;
+    cmd_controller_init(&s);
+    while (scanf("%d", &mode) == 1 && scanf("%lf", &t) == 1) {
+        int status;
+        for (i = 0; i < CMD_N_X; ++i) if (scanf("%lf", &x[i]) != 1) return 2;
+        for (i = 0; i < CMD_N_X; ++i) if (scanf("%lf", &r[i]) != 1) return 2;
+        if (mode == 1) for (i = 0; i < CMD_MPC_NZ; ++i) if (scanf("%lf", &z[i]) != 1) return 2;
+        status = cmd_controller_update(&s, t, x, r, ff, tau);
+        if (status == 1 && mode == 1) cmd_mpc_first_input(&s, z, tau);
+        if (status == 1 && mode == 2) status = cmd_mpc_solve_failed(&s, tau);
+        printf("%d", status);
+        for (i = 0; i < CMD_N_W; ++i) printf(",%.17g", tau[i]);
+        for (i = 0; i < CMD_MPC_NZ; ++i) printf(",%.17g", s.f[i]);
+        for (i = 0; i < CMD_MPC_NB; ++i) printf(",%.17g", s.bupper[i]);
+        for (i = 0; i < CMD_MPC_NB; ++i) printf(",%.17g", s.blower[i]);
+        printf("\n");
+    }
+    return 0;
+}
+"""
+
+
+def c_table_values(source: str, name: str) -> np.ndarray:
+    """The numbers of the exported table ``name``, read back from the C text."""
+    m = re.search(r"static const double %s((?:\[\d+\])+) =\s*(\{.*?\});" % name, source, re.S)
+    dims = [int(v) for v in re.findall(r"\d+", m.group(1))]
+    body = m.group(2).replace("{", " ").replace("}", " ").replace("(-HUGE_VAL)", "-inf")
+    return np.array([float(v) for v in body.replace("HUGE_VAL", "inf").split(",")]).reshape(dims)
 
 
 def _rows(*columns) -> str:
@@ -195,6 +233,97 @@ class CompiledAgainstPythonTest(unittest.TestCase):
         self.assertLessEqual(float(np.max(np.abs(c[:, 8:] - want_tau))), TOLERANCE)
 
 
+    def test_mpc_qp_for_daqp(self):
+        import daqp
+
+        from cmd_drake.control.regulation import regulation_error
+        from cmd_drake.export.mpc import DAQP_BIG, qp_layout
+        # the Python MPC solving with DAQP (hot-started), on the true state
+        scenario, built, result, rows = closed_loop("mpc_balance", 3.0, "controller.solver=daqp")
+        out, program = self.export_and_compile(scenario)
+        (out / "probe.c").write_text(MPC_PROBE)
+        probe = compile_export(out, "probe.c", program="probe")
+        d = built.controller.design
+        n, nz, m = d.n_w, d.n_z, d.qp.A.shape[0]
+        base = np.column_stack([rows["t"], rows["x"], rows["reference"]])
+
+        def run(modes, extra=None):
+            table = np.column_stack([modes, base] + ([] if extra is None else [extra]))
+            lines = [" ".join(["%d" % row[0]] + ["%.17g" % v for v in
+                                                 row[1:(18 + nz if row[0] == 1 else 18)]])
+                     for row in table]
+            c = run_program(probe, "\n".join(lines) + "\n")
+            return (c[:, 0].astype(int), c[:, 1:1 + n], c[:, 1 + n:1 + n + nz],
+                    c[:, 1 + n + nz:1 + 2 * nz + m + n], c[:, 1 + 2 * nz + m + n:])
+
+        status, tau, f, bu, bl = run(np.zeros(len(base)))
+        lqr = status == 0
+        self.assertTrue(lqr.any() and (~lqr).any(), np.bincount(status))
+        # the LQR steps (inside the terminal set): the run's torques
+        lqr_error = float(np.max(np.abs(tau[lqr] - rows["tau"][lqr])))
+        self.assertLessEqual(lqr_error, TOLERANCE)
+        # the exported matrices are the design's, and the per-step data its update's
+        src = (out / c_source.SOURCE).read_text()
+        for name, key in (("CMD_MPC_H", "H"), ("CMD_MPC_A", "A"), ("CMD_MPC_TG", "G")):
+            np.testing.assert_array_equal(c_table_values(src, name), qp_layout(d)[key])
+        H, A = d.qp.H, d.qp.A
+        zs, python_tau, data_error = np.zeros((len(base), nz)), [], 0.0
+        box_u = np.clip(d.qp.z_ub, -DAQP_BIG, DAQP_BIG)
+        box_l = np.clip(d.qp.z_lb, -DAQP_BIG, DAQP_BIG)
+
+        def solve(g, upper, lower):
+            model = daqp.Model()
+            model.setup(H, g, A, upper, lower)
+            settings = model.settings
+            settings["primal_tol"] = 1e-12   # as the loop's back end
+            model.settings = settings
+            z, _, flag, _ = model.solve()
+            self.assertGreaterEqual(flag, 1)
+            return z
+
+        steps = np.nonzero(~lqr)[0]
+        for k in steps:
+            e = regulation_error(rows["x"][k], rows["reference"][k])
+            g, lb, ub, _ = d.qp.update(e)
+            want_u = np.concatenate([box_u, np.clip(ub, -DAQP_BIG, DAQP_BIG)])
+            want_l = np.concatenate([box_l, np.clip(lb, -DAQP_BIG, DAQP_BIG)])
+            for got, want in ((f[k], g), (bu[k], want_u), (bl[k], want_l)):
+                data_error = max(data_error, float(np.max(np.abs(got - want)
+                                                          / np.maximum(1.0, np.abs(want)))))
+            zs[k] = solve(f[k], bu[k], bl[k])   # DAQP on the C's numbers
+            python_tau.append(np.clip(d.first_input(solve(g, want_u, want_l), e),
+                                      -d.settings.torque_limit, d.settings.torque_limit))
+        self.assertLessEqual(data_error, TOLERANCE)
+        status, tau, *_ = run(np.where(lqr, 0, 1), zs)
+        np.testing.assert_array_equal(status, np.where(lqr, 0, 1))
+        qp_error = float(np.max(np.abs(tau[steps] - np.array(python_tau))))
+        self.assertLessEqual(qp_error, TOLERANCE, "the same solver on the C's and Python's data")
+        # against the loop's command: the solver's tolerance (hot start against cold)
+        loop_error = float(np.max(np.abs(tau - rows["tau"])))
+        self.assertLessEqual(loop_error, 1e-8)
+        self.measured["mpc_balance (LQR steps)"] = lqr_error
+        self.measured["mpc_balance (QP steps, same solver)"] = qp_error
+        self.measured["mpc_balance (QP steps, against the loop)"] = loop_error
+        # a failed solve: the shifted previous plan, else the saturated LQR
+        k = steps[np.nonzero(np.diff(steps) == 1)[0][0]]
+        modes = np.zeros(len(base))
+        modes[k], modes[k + 1] = 1, 2
+        status, tau, *_ = run(modes, zs)
+        self.assertEqual(list(status[[k, k + 1]]), [1, 2])
+        e = regulation_error(rows["x"][k + 1], rows["reference"][k + 1])
+        want = np.clip(d.first_input(d.shifted(zs[k]), e), -0.1, 0.1)
+        self.assertLessEqual(float(np.max(np.abs(tau[k + 1] - want))), TOLERANCE)
+        first = steps[0]
+        modes = np.zeros(len(base))
+        modes[first] = 2
+        status, tau, *_ = run(modes)
+        # no plan yet only before the first update (the LQR steps keep theirs, zeros)
+        self.assertEqual(status[first], 3 if first == 0 else 2)
+        want = np.clip(d.lqr_input(regulation_error(rows["x"][first], rows["reference"][first])),
+                       -0.1, 0.1)
+        self.assertLessEqual(float(np.max(np.abs(tau[first] - want))), TOLERANCE)
+
+
 class NumbersTest(unittest.TestCase):
 
     def test_doubles_round_trip(self):
@@ -226,7 +355,7 @@ class SourceRulesTest(unittest.TestCase):
 
     def test_every_exportable_controller(self):
         from cmd_drake.scenario import load_scenario
-        for name in ("balance", "velocity_lqr", "gap_navigation"):
+        for name in ("balance", "velocity_lqr", "gap_navigation", "mpc_balance"):
             with self.subTest(scenario=name):
                 files = export_files(load_scenario(DIAGRAMS / f"{name}.yaml"))
                 self.assertEqual(sorted(files), sorted([c_source.HEADER, c_source.SOURCE,
@@ -289,11 +418,14 @@ class CommandTest(unittest.TestCase):
         return err
 
     def test_a_controller_that_cannot_be_exported(self):
-        for name, kind in (("body_velocity", "body_velocity"), ("pfl_square_wave", "pfl")):
+        for name, field, kind in (("body_velocity", "controller.type", "body_velocity"),
+                                  ("pfl_square_wave", "controller.type", "pfl"),
+                                  ("mpc_y_step", "controller.formulation", "c_inf")):
             with self.subTest(scenario=name):
                 out = self.tmp / name
                 self.assert_one_line_error(["export", name, "--out", str(out)],
-                                           "controller.type", kind, "cannot be exported")
+                                           f"cmd-drake: error: {field}: ", kind,
+                                           "cannot be exported")
                 self.assertFalse(out.exists())
         self.assertEqual(list(self.tmp.iterdir()), [])
 

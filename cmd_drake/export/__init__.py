@@ -35,7 +35,7 @@ from cmd_drake.errors import ScenarioError
 __all__ = ["EXPORTABLE", "export_files", "export_controller", "write_directory"]
 
 #: The controller kinds that can be exported, with the module that writes each.
-EXPORTABLE = ("lqr", "velocity_lqr", "tvlqr")
+EXPORTABLE = ("lqr", "velocity_lqr", "tvlqr", "mpc")
 
 
 def export_files(scenario) -> dict:
