@@ -74,6 +74,8 @@ ROOMS = {
                    ["navigation/*.py", "model_file.py", "navigate.py"]),
     "visualization": ("Visualisation", "Meshcat, replays and plots.",
                       ["visualization/*.py"]),
+    "export": ("Export to C", "The designed controllers as dependency-free C99 (cmd-drake export).",
+               ["export/*.py"]),
 }
 
 #: Modules that no room lists on purpose: the package itself (on the index page)
