@@ -46,8 +46,10 @@ int main(void)
 
 
 #: A probe of the MPC's QP steps.  Rows: mode, t, x (8), x_ref (8)[, z (n_z)]: mode 0
-#: the update alone, 1 then cmd_mpc_first_input(z), 2 then cmd_mpc_solve_failed; prints
-#: the status, tau, then the QP data f, bupper, blower of the state.
+#: the update alone, 1 then cmd_mpc_first_input(z), 2 then cmd_mpc_solve_failed, 3 the
+#: update with the previewed poses given (nr x 3 after x_ref); prints
+#: the status, tau, then the state's parameter p and QP data f, bupper, bupper_hard,
+#: blower, inside.
 MPC_PROBE = r"""#include <stdio.h>
 #include "cmd_controller.h"
 int main(void)
@@ -61,14 +63,21 @@ int main(void)
         for (i = 0; i < CMD_N_X; ++i) if (scanf("%lf", &x[i]) != 1) return 2;
         for (i = 0; i < CMD_N_X; ++i) if (scanf("%lf", &r[i]) != 1) return 2;
         if (mode == 1) for (i = 0; i < CMD_MPC_NZ; ++i) if (scanf("%lf", &z[i]) != 1) return 2;
+        if (mode == 3) {
+            for (i = 0; i < 3 * CMD_MPC_NR; ++i) if (scanf("%lf", &s.preview[i / 3][i % 3]) != 1) return 2;
+            s.preview_given = 1;
+        }
         status = cmd_controller_update(&s, t, x, r, ff, tau);
         if (status == 1 && mode == 1) cmd_mpc_first_input(&s, z, tau);
         if (status == 1 && mode == 2) status = cmd_mpc_solve_failed(&s, tau);
         printf("%d", status);
         for (i = 0; i < CMD_N_W; ++i) printf(",%.17g", tau[i]);
+        for (i = 0; i < CMD_MPC_NP; ++i) printf(",%.17g", s.p[i]);
         for (i = 0; i < CMD_MPC_NZ; ++i) printf(",%.17g", s.f[i]);
         for (i = 0; i < CMD_MPC_NB; ++i) printf(",%.17g", s.bupper[i]);
+        for (i = 0; i < CMD_MPC_NB; ++i) printf(",%.17g", s.bupper_hard[i]);
         for (i = 0; i < CMD_MPC_NB; ++i) printf(",%.17g", s.blower[i]);
+        printf(",%d", s.inside);
         printf("\n");
     }
     return 0;
@@ -115,8 +124,10 @@ def closed_loop(name: str, duration: float, *overrides):
     from cmd_drake.diagram import build, simulate
     from cmd_drake.scenario import load_scenario
     scenario = load_scenario(DIAGRAMS / f"{name}.yaml", overrides=["estimator=none", *overrides])
-    rate = 1.0 / scenario.controller.period
-    scenario = scenario.replace(duration=duration, log_rate_hz=rate)
+    period = scenario.controller.period
+    # a whole number of control periods, so that every update has its logged state
+    scenario = scenario.replace(duration=period * round(duration / period),
+                                log_rate_hz=1.0 / period)
     built = build(scenario)
     result = simulate(built)
     return scenario, built, result, result.per_update()
@@ -233,18 +244,23 @@ class CompiledAgainstPythonTest(unittest.TestCase):
         self.assertLessEqual(float(np.max(np.abs(c[:, 8:] - want_tau))), TOLERANCE)
 
 
-    def test_mpc_qp_for_daqp(self):
+    def check_mpc(self, name, duration):
+        """The MPC of scenario ``name``: the design's own answer exactly, the QP's data
+        for DAQP as the design's update gives it, DAQP's solution of the exported
+        numbers against the same solver on Python's and against the loop."""
         import daqp
 
-        from cmd_drake.control.regulation import regulation_error
-        from cmd_drake.export.mpc import DAQP_BIG, qp_layout
+        from cmd_drake.export.mpc import DAQP_BIG
         # the Python MPC solving with DAQP (hot-started), on the true state
-        scenario, built, result, rows = closed_loop("mpc_balance", 3.0, "controller.solver=daqp")
+        scenario, built, result, rows = closed_loop(name, duration, "controller.solver=daqp")
         out, program = self.export_and_compile(scenario)
         (out / "probe.c").write_text(MPC_PROBE)
         probe = compile_export(out, "probe.c", program="probe")
-        d = built.controller.design
+        ctrl = built.controller
+        d = ctrl.design
         n, nz, m = d.n_w, d.n_z, d.qp.A.shape[0]
+        n_p = d.qp.G_e.shape[1]
+        limit = d.settings.torque_limit
         base = np.column_stack([rows["t"], rows["x"], rows["reference"]])
 
         def run(modes, extra=None):
@@ -253,75 +269,115 @@ class CompiledAgainstPythonTest(unittest.TestCase):
                                                  row[1:(18 + nz if row[0] == 1 else 18)]])
                      for row in table]
             c = run_program(probe, "\n".join(lines) + "\n")
-            return (c[:, 0].astype(int), c[:, 1:1 + n], c[:, 1 + n:1 + n + nz],
-                    c[:, 1 + n + nz:1 + 2 * nz + m + n], c[:, 1 + 2 * nz + m + n:])
+            cols = np.cumsum([1, n, n_p, nz, nz + m, nz + m, nz + m, 1])
+            return dict(zip(("status", "tau", "p", "f", "bupper", "bupper_hard", "blower",
+                             "inside"), np.split(c, cols[:-1], axis=1)))
 
-        status, tau, f, bu, bl = run(np.zeros(len(base)))
-        lqr = status == 0
-        self.assertTrue(lqr.any() and (~lqr).any(), np.bincount(status))
-        # the LQR steps (inside the terminal set): the run's torques
-        lqr_error = float(np.max(np.abs(tau[lqr] - rows["tau"][lqr])))
-        self.assertLessEqual(lqr_error, TOLERANCE)
+        got = run(np.zeros(len(base)))
+        status = got["status"][:, 0].astype(int)
+        own = status == 0
+        self.assertTrue(own.any() and (~own).any(), np.bincount(status))
+        # the steps the design answers itself: the run's torques
+        own_error = float(np.max(np.abs(got["tau"][own] - rows["tau"][own])))
+        self.assertLessEqual(own_error, TOLERANCE)
         # the exported matrices are the design's, and the per-step data its update's
         src = (out / c_source.SOURCE).read_text()
-        for name, key in (("CMD_MPC_H", "H"), ("CMD_MPC_A", "A"), ("CMD_MPC_TG", "G")):
-            np.testing.assert_array_equal(c_table_values(src, name), qp_layout(d)[key])
+        np.testing.assert_array_equal(c_table_values(src, "CMD_MPC_H"), d.qp.H)
+        np.testing.assert_array_equal(c_table_values(src, "CMD_MPC_A"), d.qp.A)
         H, A = d.qp.H, d.qp.A
-        zs, python_tau, data_error = np.zeros((len(base), nz)), [], 0.0
+        priced = H if d.qp.priced_H is None else d.qp.priced_H
+        hard = np.zeros(nz, bool) if d.qp.hard_first is None else np.asarray(d.qp.hard_first)
         box_u = np.clip(d.qp.z_ub, -DAQP_BIG, DAQP_BIG)
         box_l = np.clip(d.qp.z_lb, -DAQP_BIG, DAQP_BIG)
 
-        def solve(g, upper, lower):
-            model = daqp.Model()
-            model.setup(H, g, A, upper, lower)
-            settings = model.settings
-            settings["primal_tol"] = 1e-12   # as the loop's back end
-            model.settings = settings
-            z, _, flag, _ = model.solve()
-            self.assertGreaterEqual(flag, 1)
-            return z
+        def solve(g, upper, upper_hard, lower, inside):
+            # hard_first: the slacks held at zero first, then the softened QP
+            for hessian, bound in (([(H, upper_hard)] if hard.any() else [])
+                                   + [(priced if inside else H, upper)]):
+                model = daqp.Model()
+                model.setup(hessian, g, A, bound, lower)
+                settings = model.settings
+                settings["primal_tol"] = 1e-12   # as the loop's back end
+                model.settings = settings
+                z, _, flag, _ = model.solve()
+                if flag >= 1:
+                    return z
+            self.fail("DAQP found no solution")
 
-        steps = np.nonzero(~lqr)[0]
+        zs, python_tau, data_error = np.zeros((len(base), nz)), [], 0.0
+        steps = np.nonzero(~own)[0]
         for k in steps:
-            e = regulation_error(rows["x"][k], rows["reference"][k])
-            g, lb, ub, _ = d.qp.update(e)
+            theta = ctrl.parameter(rows["x"][k], rows["reference"][k], rows["t"][k])
+            g, lb, ub, _ = d.qp.update(theta)
             want_u = np.concatenate([box_u, np.clip(ub, -DAQP_BIG, DAQP_BIG)])
+            want_uh = want_u.copy()
+            want_uh[:nz][hard] = 0.0
             want_l = np.concatenate([box_l, np.clip(lb, -DAQP_BIG, DAQP_BIG)])
-            for got, want in ((f[k], g), (bu[k], want_u), (bl[k], want_l)):
-                data_error = max(data_error, float(np.max(np.abs(got - want)
+            for key, want in (("p", theta), ("f", g), ("bupper", want_u),
+                              ("bupper_hard", want_uh), ("blower", want_l)):
+                data_error = max(data_error, float(np.max(np.abs(got[key][k] - want)
                                                           / np.maximum(1.0, np.abs(want)))))
-            zs[k] = solve(f[k], bu[k], bl[k])   # DAQP on the C's numbers
-            python_tau.append(np.clip(d.first_input(solve(g, want_u, want_l), e),
-                                      -d.settings.torque_limit, d.settings.torque_limit))
+            inside = bool(got["inside"][k, 0])
+            zs[k] = solve(got["f"][k], got["bupper"][k], got["bupper_hard"][k],
+                          got["blower"][k], inside)   # DAQP on the C's numbers
+            python_tau.append(np.clip(d.first_input(solve(g, want_u, want_uh, want_l, inside),
+                                                    theta), -limit, limit))
         self.assertLessEqual(data_error, TOLERANCE)
-        status, tau, *_ = run(np.where(lqr, 0, 1), zs)
-        np.testing.assert_array_equal(status, np.where(lqr, 0, 1))
+        got = run(np.where(own, 0, 1), zs)
+        np.testing.assert_array_equal(got["status"][:, 0], np.where(own, 0, 1))
+        tau = got["tau"]
         qp_error = float(np.max(np.abs(tau[steps] - np.array(python_tau))))
         self.assertLessEqual(qp_error, TOLERANCE, "the same solver on the C's and Python's data")
         # against the loop's command: the solver's tolerance (hot start against cold)
         loop_error = float(np.max(np.abs(tau - rows["tau"])))
         self.assertLessEqual(loop_error, 1e-8)
-        self.measured["mpc_balance (LQR steps)"] = lqr_error
-        self.measured["mpc_balance (QP steps, same solver)"] = qp_error
-        self.measured["mpc_balance (QP steps, against the loop)"] = loop_error
-        # a failed solve: the shifted previous plan, else the saturated LQR
+        self.measured[f"{name} (no QP)"] = own_error
+        self.measured[f"{name} (QP steps, same solver)"] = qp_error
+        self.measured[f"{name} (QP steps, against the loop)"] = loop_error
+        # a failed solve: the shifted previous plan, else the saturated underlying law
         k = steps[np.nonzero(np.diff(steps) == 1)[0][0]]
         modes = np.zeros(len(base))
         modes[k], modes[k + 1] = 1, 2
-        status, tau, *_ = run(modes, zs)
-        self.assertEqual(list(status[[k, k + 1]]), [1, 2])
-        e = regulation_error(rows["x"][k + 1], rows["reference"][k + 1])
-        want = np.clip(d.first_input(d.shifted(zs[k]), e), -0.1, 0.1)
-        self.assertLessEqual(float(np.max(np.abs(tau[k + 1] - want))), TOLERANCE)
+        got = run(modes, zs)
+        self.assertEqual(list(got["status"][[k, k + 1], 0]), [1, 2])
+        theta = ctrl.parameter(rows["x"][k + 1], rows["reference"][k + 1], rows["t"][k + 1])
+        want = np.clip(d.first_input(d.shifted(zs[k]), theta), -limit, limit)
+        self.assertLessEqual(float(np.max(np.abs(got["tau"][k + 1] - want))), TOLERANCE)
         first = steps[0]
         modes = np.zeros(len(base))
         modes[first] = 2
-        status, tau, *_ = run(modes)
-        # no plan yet only before the first update (the LQR steps keep theirs, zeros)
-        self.assertEqual(status[first], 3 if first == 0 else 2)
-        want = np.clip(d.lqr_input(regulation_error(rows["x"][first], rows["reference"][first])),
-                       -0.1, 0.1)
-        self.assertLessEqual(float(np.max(np.abs(tau[first] - want))), TOLERANCE)
+        got = run(modes)
+        # no plan only before the first update (the design's own answers are plans)
+        self.assertEqual(got["status"][first, 0], 3 if first == 0 else 2)
+        if first == 0:
+            theta = ctrl.parameter(rows["x"][0], rows["reference"][0], rows["t"][0])
+            want = np.clip(d.lqr_input(theta), -limit, limit)
+            self.assertLessEqual(float(np.max(np.abs(got["tau"][0] - want))), TOLERANCE)
+        return out, ctrl
+
+    def test_mpc_pseudo_reference(self):
+        self.check_mpc("mpc_balance", 3.0)
+
+    def test_mpc_thesis_c_inf_with_preview(self):
+        out, ctrl = self.check_mpc("mpc_y_step", 2.0)
+        # previewed poses given by the caller, their yaw across the +-pi cut and many
+        # turns away from the robot's: the parameter as the Python design forms it
+        rng = np.random.default_rng(4)
+        nr = ctrl.design.nr
+        lines, want = [], []
+        for _ in range(200):
+            x = rng.normal(size=8)
+            x[2] = rng.uniform(-30.0, 30.0)
+            poses = rng.normal(size=(nr, 3))
+            poses[:, 2] = np.cumsum(rng.uniform(-4.0, 4.0, nr)) + rng.uniform(-20.0, 20.0)
+            lines.append(" ".join(["3", "0.0"] + ["%.17g" % v for v in
+                                                  np.concatenate([x, np.zeros(8),
+                                                                  poses.ravel()])]))
+            want.append(ctrl.design.parameter(x, None, poses))
+        c = run_program(out / "probe", "\n".join(lines) + "\n")
+        n_p = ctrl.design.qp.G_e.shape[1]
+        got = c[:, 1 + ctrl.n_w:1 + ctrl.n_w + n_p]
+        self.assertLessEqual(float(np.max(np.abs(got - np.array(want)))), TOLERANCE)
 
 
 class NumbersTest(unittest.TestCase):
@@ -355,7 +411,7 @@ class SourceRulesTest(unittest.TestCase):
 
     def test_every_exportable_controller(self):
         from cmd_drake.scenario import load_scenario
-        for name in ("balance", "velocity_lqr", "gap_navigation", "mpc_balance"):
+        for name in ("balance", "velocity_lqr", "gap_navigation", "mpc_balance", "mpc_y_step"):
             with self.subTest(scenario=name):
                 files = export_files(load_scenario(DIAGRAMS / f"{name}.yaml"))
                 self.assertEqual(sorted(files), sorted([c_source.HEADER, c_source.SOURCE,
@@ -419,8 +475,7 @@ class CommandTest(unittest.TestCase):
 
     def test_a_controller_that_cannot_be_exported(self):
         for name, field, kind in (("body_velocity", "controller.type", "body_velocity"),
-                                  ("pfl_square_wave", "controller.type", "pfl"),
-                                  ("mpc_y_step", "controller.formulation", "c_inf")):
+                                  ("pfl_square_wave", "controller.type", "pfl")):
             with self.subTest(scenario=name):
                 out = self.tmp / name
                 self.assert_one_line_error(["export", name, "--out", str(out)],

@@ -50,9 +50,6 @@ def export_files(scenario) -> dict:
         raise ScenarioError(f"controller.type: a {kind} controller cannot be exported as C "
                             f"(exportable: {', '.join(EXPORTABLE)})")
     params = scenario.model_params
-    if kind == "mpc":
-        from cmd_drake.export.mpc import check_exportable
-        check_exportable(config, params)
     system, _ = config.make_controller(params, scenario.reference)
     reference = reference_code(scenario.reference, params)
     if kind == "lqr":
@@ -63,7 +60,10 @@ def export_files(scenario) -> dict:
         from cmd_drake.export.tvlqr import export_tvlqr as write
     else:
         from cmd_drake.export.mpc import export_mpc as write
-    files = write(system, scenario.name, reference)
+    if kind == "mpc":
+        files = write(system, scenario.name, reference, reference_config=scenario.reference)
+    else:
+        files = write(system, scenario.name, reference)
     files[c_source.HARNESS] = c_source.HARNESS_TEXT
     return files
 
