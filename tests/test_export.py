@@ -191,6 +191,30 @@ class CompiledAgainstPythonTest(unittest.TestCase):
         c = run_program(program, _rows(rows["t"], rows["x"], moved))
         self.assertGreater(float(np.max(np.abs(c[:, 1:-1] - rows["tau"]))), 1e-3)
 
+    def test_references_that_are_and_are_not_exported(self):
+        from cmd_drake.scenario import load_scenario
+        balance = load_scenario(DIAGRAMS / "balance.yaml")
+        cases = (("none", balance.replace(reference=None), np.zeros(8)),
+                 ("setpoint", balance, None),
+                 ("ramp", load_scenario(DIAGRAMS / "mpc_ramp.yaml"), None))
+        times = np.array([-1.0, 0.0, 0.3, 5.0])
+        for label, scenario, origin in cases:
+            with self.subTest(reference=label):
+                out = self.tmp / label
+                export_controller(scenario, out)
+                (out / "probe.c").write_text(REFERENCE_PROBE)
+                probe = compile_export(out, "probe.c", program="probe")
+                done = subprocess.run([str(probe)], input=_rows(times), capture_output=True,
+                                      text=True)
+                if label == "ramp":   # not exported: the caller gives it
+                    self.assertEqual(done.returncode, 3)
+                    continue
+                c = np.loadtxt(io.StringIO(done.stdout), delimiter=",", ndmin=2)
+                want = [origin if origin is not None else scenario.reference.state(t)
+                        for t in times]
+                np.testing.assert_array_equal(c[:, :8], np.array(want))
+                np.testing.assert_array_equal(c[:, 8:], 0.0)
+
     def test_lqr_with_three_wheels(self):
         self.check_against_run("balance_n3", 1.0)
 

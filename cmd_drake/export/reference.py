@@ -10,6 +10,7 @@
   ``i`` with ``breaks[i] <= t < breaks[i + 1]`` (the last one at the end),
   ``c0[i] + c1[i] (t - breaks[i])`` with ``c1 = (y[i+1] - y[i]) /
   (breaks[i+1] - breaks[i])``;
+* no reference: the upright origin, as the loop has it;
 * any other reference is not exported: ``cmd_controller_reference`` returns 0
   and the caller passes ``x_ref`` (and ``tau_ff``) itself.
 """
@@ -26,11 +27,13 @@ def reference_code(config, params):
     tables it needs, the body of ``cmd_controller_reference`` and one line
     saying what it is."""
     kind = getattr(config, "type", None)
+    if config is None:   # the loop's reference is then the upright origin
+        return "", step_reference(np.zeros(8), np.zeros(8), 0.0), "none: the upright origin"
     if kind == "setpoint" or (kind == "velocity" and hasattr(config, "state")):
         return "", step_reference(np.zeros(8), config.state(), float(config.time_s)), \
             f"{kind} step at t = {float(config.time_s):g} s to " \
             f"[{', '.join(f'{v:g}' for v in config.state())}]"
-    planned = config.planned(params) if config is not None else None
+    planned = config.planned(params)
     if planned is not None:
         return (*first_order_hold_code(planned),
                 f"planned {kind} reference, {len(planned.times)} samples from "
