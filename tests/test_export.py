@@ -85,6 +85,70 @@ int main(void)
 """
 
 
+#: The exported MPC closed with DAQP's C library (`daqp_quadprog`, hard_first as
+#: documented in cmd_controller.h): rows t, x (8), x_ref (8); prints t, tau, status.
+DAQP_LOOP = r"""/* the exported MPC closed with DAQP's C library: rows t, x (8), x_ref (8) on stdin,
+   t, tau, status on stdout */
+#include <stdio.h>
+#include <string.h>
+#include "api.h"
+#include "cmd_controller.h"
+
+int main(void)
+{
+    static cmd_controller_state s;
+    static double H[CMD_MPC_NZ * CMD_MPC_NZ], H_priced[CMD_MPC_NZ * CMD_MPC_NZ];
+    static double A[CMD_MPC_M * CMD_MPC_NZ], z[CMD_MPC_NZ], lam[CMD_MPC_NB];
+    static int sense[CMD_MPC_NB];
+    double t, x[CMD_N_X], r[CMD_N_X], ff[CMD_N_W] = {0.0}, tau[CMD_N_W];
+    DAQPSettings settings;
+    int i;
+    cmd_mpc_matrices(H, A);
+    cmd_mpc_priced_hessian(H_priced);
+    daqp_default_settings(&settings);
+    settings.primal_tol = 1e-12;
+    cmd_controller_init(&s);
+    while (scanf("%lf", &t) == 1) {
+        int status;
+        for (i = 0; i < CMD_N_X; ++i) if (scanf("%lf", &x[i]) != 1) return 2;
+        for (i = 0; i < CMD_N_X; ++i) if (scanf("%lf", &r[i]) != 1) return 2;
+        status = cmd_controller_update(&s, t, x, r, ff, tau);
+        if (status == 1) {
+            int pass, solved = 0;
+            for (pass = CMD_MPC_HARD_FIRST ? 0 : 1; pass < 2 && !solved; ++pass) {
+                DAQPProblem qp;
+                DAQPResult res;
+                memset(&qp, 0, sizeof qp);
+                memset(&res, 0, sizeof res);
+                memset(sense, 0, sizeof sense);
+                qp.n = CMD_MPC_NZ;
+                qp.m = CMD_MPC_NB;
+                qp.ms = CMD_MPC_NZ;
+                qp.H = (pass == 1 && s.inside) ? H_priced : H;
+                qp.f = s.f;
+                qp.A = A;
+                qp.bupper = pass == 0 ? s.bupper_hard : s.bupper;
+                qp.blower = s.blower;
+                qp.sense = sense;
+                res.x = z;
+                res.lam = lam;
+                daqp_quadprog(&res, &qp, &settings);
+                solved = res.exitflag >= 1;
+            }
+            status = solved ? cmd_mpc_first_input(&s, z, tau) : cmd_mpc_solve_failed(&s, tau);
+        }
+        printf("%.17g", t);
+        for (i = 0; i < CMD_N_W; ++i) printf(",%.17g", tau[i]);
+        printf(",%d\n", status);
+    }
+    return 0;
+}
+"""
+
+#: A DAQP source tree (its include/ and src/) for `DaqpLibraryTest`.
+DAQP_SOURCE = os.environ.get("CMD_DRAKE_DAQP_SOURCE")
+
+
 def c_table_values(source: str, name: str) -> np.ndarray:
     """The numbers of the exported table ``name``, read back from the C text."""
     m = re.search(r"static const double %s((?:\[\d+\])+) =\s*(\{.*?\});" % name, source, re.S)
@@ -402,6 +466,61 @@ class CompiledAgainstPythonTest(unittest.TestCase):
         n_p = ctrl.design.qp.G_e.shape[1]
         got = c[:, 1 + ctrl.n_w:1 + ctrl.n_w + n_p]
         self.assertLessEqual(float(np.max(np.abs(got - np.array(want)))), TOLERANCE)
+
+
+@unittest.skipIf(GCC is None or not DAQP_SOURCE,
+                 "the exported MPC is closed with DAQP's C library only when "
+                 "CMD_DRAKE_DAQP_SOURCE names a DAQP source tree (github.com/darnstrom/daqp: its "
+                 "include/ and src/) and gcc is on PATH; CompiledAgainstPythonTest solves the "
+                 "exported QPs with the daqp Python package instead")
+class DaqpLibraryTest(unittest.TestCase):
+    """The exported MPC and DAQP's C library together replay the loop's commands."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.tmp = Path(tempfile.mkdtemp(prefix="cmd_export_daqp_"))
+        source = Path(DAQP_SOURCE)
+        sources = sorted(str(p) for p in (source / "src").glob("*.c"))
+        done = subprocess.run([GCC, "-std=c99", "-O2", "-w", "-I", str(source / "include"), "-c",
+                               *sources], cwd=cls.tmp, capture_output=True, text=True)
+        if done.returncode != 0:
+            raise AssertionError(f"DAQP did not compile:\n{done.stderr[:3000]}")
+        cls.objects = sorted(str(p) for p in cls.tmp.glob("*.o"))
+        cls.include = str(source / "include")
+
+    @classmethod
+    def tearDownClass(cls):
+        shutil.rmtree(cls.tmp, True)
+
+    def check(self, name, duration):
+        scenario, built, result, rows = closed_loop(name, duration, "controller.solver=daqp")
+        out = self.tmp / name
+        export_controller(scenario, out)
+        (out / "daqp_loop.c").write_text(DAQP_LOOP)
+        cmd = [GCC, *c_source.CFLAGS, "-I", self.include, "daqp_loop.c", c_source.SOURCE,
+               *self.objects, "-lm", "-o", "daqp_loop"]
+        done = subprocess.run(cmd, cwd=out, capture_output=True, text=True)
+        self.assertEqual(done.returncode, 0, done.stderr[:3000])
+        c = run_program(out / "daqp_loop",
+                        _rows(rows["t"], rows["x"], rows["reference"]).replace(",", " "))
+        status = c[:, -1].astype(int)
+        self.assertTrue(np.any(status == 1), "no QP step")
+        error = float(np.max(np.abs(c[:, 1:-1] - rows["tau"])))
+        # the loop's back ends agree to 1e-6 (cmd_drake.control.qp_solvers.LOOP_SOLVERS)
+        self.assertLessEqual(error, 1e-6, f"{name}: max |C + DAQP - Python| = {error:.3g}")
+        return error
+
+    def test_pseudo_reference(self):
+        self.check("mpc_balance", 3.0)
+
+    def test_thesis_c_inf_y_step(self):
+        self.assertLessEqual(self.check("mpc_y_step", 2.0), 1e-9)
+
+    def test_thesis_c_inf_x_step(self):
+        self.assertLessEqual(self.check("mpc_x_step", 3.0), 1e-9)
+
+    def test_thesis_c_inf_recovering_from_a_disturbance(self):
+        self.check("mpc_vy_disturbance", 2.0)
 
 
 class NumbersTest(unittest.TestCase):

@@ -401,7 +401,8 @@ def export_mpc(controller, scenario_name: str, reference, reference_config=None)
              f"   DAQP's DAQPProblem: n = CMD_MPC_NZ, m = CMD_MPC_NB, ms = CMD_MPC_NZ,\n"
              f"   H = a copy of CMD_MPC_H (cmd_mpc_matrices), f = s.f, A = a copy of\n"
              f"   CMD_MPC_A (row-major, CMD_MPC_M x CMD_MPC_NZ), bupper = s.bupper,\n"
-             f"   blower = s.blower, sense = CMD_MPC_NB zeros, bin_ids = NULL, nb = 0.\n"
+             f"   blower = s.blower, sense = CMD_MPC_NB zeros (zeroed before each solve:\n"
+             f"   DAQP writes into it), every other field 0.\n"
              f"   CMD_MPC_HARD_FIRST: first bupper = s.bupper_hard (the slacks held at\n"
              f"   zero); only if that is infeasible s.bupper, with H = CMD_MPC_H_PRICED\n"
              f"   when s.inside.  tau_ff is not used.  Reference: {ref_text}.")
