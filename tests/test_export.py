@@ -447,7 +447,7 @@ class CompiledAgainstPythonTest(unittest.TestCase):
         self.check_mpc("mpc_balance", 3.0)
 
     def test_mpc_thesis_c_inf_with_preview(self):
-        out, ctrl = self.check_mpc("mpc_y_step", 2.0)
+        out, ctrl = self.check_mpc("mpc_y_step", 3.5)   # the step at 2 s
         # previewed poses given by the caller, their yaw across the +-pi cut and many
         # turns away from the robot's: the parameter as the Python design forms it
         rng = np.random.default_rng(4)
@@ -514,10 +514,10 @@ class DaqpLibraryTest(unittest.TestCase):
         self.check("mpc_balance", 3.0)
 
     def test_thesis_c_inf_y_step(self):
-        self.assertLessEqual(self.check("mpc_y_step", 2.0), 1e-9)
+        self.assertLessEqual(self.check("mpc_y_step", 3.5), 1e-9)
 
     def test_thesis_c_inf_x_step(self):
-        self.assertLessEqual(self.check("mpc_x_step", 3.0), 1e-9)
+        self.assertLessEqual(self.check("mpc_x_step", 3.5), 1e-9)
 
     def test_thesis_c_inf_recovering_from_a_disturbance(self):
         self.check("mpc_vy_disturbance", 2.0)
