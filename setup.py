@@ -20,6 +20,8 @@ setup(
                                          "**/*.pgm", "**/*.png",
                                          "**/*.py"],  # maps/make_maps.py, the maps' generator
                   # the co-design's motor table
-                  "cmd_drake.design": ["*.yaml"]},
+                  "cmd_drake.design": ["*.yaml"],
+                  # the Foxglove layout of a run's topics
+                  "cmd_drake.rosbridge": ["*.json"]},
     include_package_data=False,
 )

@@ -100,6 +100,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--meshcat", action="store_true",
                      help="serve a live Meshcat on localhost, print its URL and run at real "
                           "time (in a terminal it then waits for Enter before quitting)")
+    run.add_argument("--foxglove", action="store_true",
+                     help="serve the run's ROS 2 topics on a Foxglove WebSocket on 127.0.0.1, "
+                          "print its URL and run at real time (docs/api/guide/robot.md)")
+    run.add_argument("--foxglove-port", metavar="PORT", type=int, default=8765,
+                     help="the Foxglove WebSocket's port (default 8765; 0: any free port)")
+    run.add_argument("--no-mcap", dest="mcap", action="store_false",
+                     help="do not write run.mcap (the run as a ROS 2 recording)")
     _add_estimator_option(run)
     add_output_options(run)
 
@@ -316,11 +323,27 @@ def _run(scenario, args) -> int:
         print(f"Meshcat: {meshcat.web_url()}  (open it in a browser; running at real time)",
               flush=True)
         realtime = 1.0
-    result = run_with_progress(scenario, out_dir=out, meshcat=meshcat, realtime_rate=realtime,
-                               seed=getattr(args, "seed", None),
-                               quiet=getattr(args, "quiet", False))
+    live = None
+    if getattr(args, "foxglove", False):
+        build(scenario)   # as for --meshcat: a scenario that cannot be wired fails first
+        from cmd_drake.rosbridge.live import LiveView
+        live = LiveView.serve(port=args.foxglove_port)
+        print(f"Foxglove: {live.url}  (open it in Foxglove: Open connection, Foxglove "
+              f"WebSocket; running at real time)", flush=True)
+        realtime = 1.0
+    try:
+        result = run_with_progress(scenario, out_dir=out, meshcat=meshcat,
+                                   realtime_rate=realtime, seed=getattr(args, "seed", None),
+                                   quiet=getattr(args, "quiet", False),
+                                   mcap=getattr(args, "mcap", True), live=live)
+    except BaseException:
+        if live is not None:
+            live.stop()
+        raise
     print(format_summary(result.summary))
     print(f"wrote {out}/: {', '.join(Path(p).name for p in result.files.values())}")
+    if live is not None:
+        live.finish(wait=sys.stdin.isatty())
     if meshcat is not None and sys.stdin.isatty():
         try:
             input(f"Meshcat keeps serving the replay at {meshcat.web_url()}; press Enter to quit. ")

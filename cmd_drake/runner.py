@@ -2,7 +2,8 @@
 + `cmd_drake.diagram.simulate` + the files.
 
 Outputs (``out_dir``): ``log.npz``, ``log.csv``, ``states.png``,
-``torques.png``, ``path.png``, ``replay.html`` and ``summary.json`` (plus
+``torques.png``, ``path.png``, ``replay.html``, ``run.mcap`` (the run as a
+ROS 2 recording, `cmd_drake.rosbridge`) and ``summary.json`` (plus
 what the reference adds, e.g. ``tracking.png`` and ``top_view.png`` for
 trajectory references).  Nothing is written until the simulation has
 finished; the files are first written into a temporary folder next to
@@ -59,7 +60,8 @@ _MESHCAT = None
 
 def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
                  realtime_rate=None, replay: bool = True, plots: bool = True,
-                 seed=None, on_built=None, progress=None) -> RunResult:
+                 seed=None, on_built=None, progress=None, mcap: bool = True,
+                 live=None) -> RunResult:
     """Build, simulate and (optionally) write the outputs of a scenario.
 
     Parameters
@@ -85,6 +87,13 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
     progress : callable, optional
         ``progress(t)`` with the simulated time while simulating
         (`cmd_drake.diagram.simulate`).
+    mcap : bool
+        Write the ROS 2 recording ``run.mcap`` (with ``out_dir``;
+        `cmd_drake.rosbridge.from_run.write_run_mcap`).
+    live : optional
+        A live view fed while simulating (`cmd_drake.rosbridge.live.LiveView`):
+        ``live.start(built, simulator)`` after initialization, ``live.update(t)``
+        with each progress report.
 
     Returns
     -------
@@ -109,17 +118,33 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
             viz.frame_camera(meshcat, planned)   # the live view: the start and the plan
         if recording:   # before Initialize: its publish is the replay's frame 0
             viz.start_recording(meshcat, fps=30)
-        result = simulate(built, seed=seed, realtime_rate=realtime_rate, progress=progress)
+        on_initialized = None
+        if live is not None:
+            on_initialized = lambda simulator: live.start(built, simulator)  # noqa: E731
+            progress = _both(progress, live.update)
+        result = simulate(built, seed=seed, realtime_rate=realtime_rate, progress=progress,
+                          on_initialized=on_initialized)
         if recording:
             viz.finish_recording(meshcat)
             viz.frame_camera(meshcat, np.vstack([planned, result.states[:, :2]]))   # the replay
         if out_dir is not None:
             result.files = _write_outputs(result, Path(out_dir), meshcat if recording else None,
-                                          plots, figures)
+                                          plots, figures, mcap)
     finally:
         if figures is not None:
             figures.cancel()
     return result
+
+
+def _both(first, second):
+    """``first(t)`` (if any), then ``second(t)``."""
+    if first is None:
+        return second
+
+    def both(t):
+        first(t)
+        second(t)
+    return both
 
 
 def _planned_xy(scenario) -> np.ndarray:
@@ -152,7 +177,8 @@ def csv_header(n_w: int):
 
 #: Files every run may write (the optional ones included); see `_previous_outputs`.
 KNOWN_OUTPUTS = ("log.npz", "log.csv", "states.png", "torques.png", "path.png",
-                 "tracking.png", "top_view.png", "mpc.png", "replay.html", "summary.json")
+                 "tracking.png", "top_view.png", "mpc.png", "replay.html", "run.mcap",
+                 "summary.json")
 
 
 def _previous_outputs(out_dir):
@@ -171,7 +197,7 @@ def _previous_outputs(out_dir):
     return names
 
 
-def _write_outputs(result, out_dir, meshcat, plots, figures=None):
+def _write_outputs(result, out_dir, meshcat, plots, figures=None, mcap=False):
     """Write every output into a temp folder, then move each file into ``out_dir``;
     files of an earlier run there that this run does not write (e.g. a
     ``top_view.png`` or a ``replay.html`` written with other options) are then
@@ -184,7 +210,7 @@ def _write_outputs(result, out_dir, meshcat, plots, figures=None):
     except OSError as e:
         raise OutputPathError(f"cannot create {out_dir}: {e.strerror or e}") from None
     try:
-        names = _write_all(result, tmp, meshcat, plots, figures)
+        names = _write_all(result, tmp, meshcat, plots, figures, mcap)
         out_dir.mkdir(parents=True, exist_ok=True)
         stale = _previous_outputs(out_dir) - set(names.values())
         umask = os.umask(0)
@@ -206,13 +232,40 @@ def _write_outputs(result, out_dir, meshcat, plots, figures=None):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _write_all(result, d, meshcat, plots, figures=None):
+def _write_all(result, d, meshcat, plots, figures=None, mcap=False):
     """Every output into the folder ``d``; the figures by ``figures`` (a
-    `_Figures` child) while this process writes the logs and the replay, or here."""
+    `_Figures` child) and the MCAP recording by another (`_Beside`) while this
+    process writes the logs and the replay, or here."""
     s = result.scenario
     n = s.plant.n_w
     if plots and figures is not None and not figures.draw(result, d):
         figures = None   # the child is gone: drawn here
+    recorder = _Beside(lambda: _write_mcap(result, d)) if mcap else None
+    try:
+        names = _write_logs(result, d, meshcat, plots, figures, n)
+        if recorder is not None:
+            names.update(recorder.result())
+    finally:
+        if recorder is not None:
+            recorder.cancel()
+    summary = dict(result.summary)
+    summary["files"] = sorted(names.values()) + ["summary.json"]
+    with open(d / "summary.json", "w") as f:
+        json.dump(_json_safe(summary), f, indent=2, allow_nan=False)
+    result.summary = summary
+    names["summary"] = "summary.json"
+    return names
+
+
+def _write_mcap(result, d) -> dict:
+    """``run.mcap`` (`cmd_drake.rosbridge.from_run.write_run_mcap`) into ``d``."""
+    from cmd_drake.rosbridge.from_run import write_run_mcap
+    write_run_mcap(result, d / "run.mcap")
+    return {"mcap": "run.mcap"}
+
+
+def _write_logs(result, d, meshcat, plots, figures, n) -> dict:
+    """``log.npz``, ``log.csv``, the replay and the figures into ``d``; their names."""
     names = {}
     np.savez(d / "log.npz", t=result.times, x=result.states, wheel_angles=result.wheel_angles,
              x_ref=result.references, tau=result.torques_at_log,
@@ -238,12 +291,6 @@ def _write_all(result, d, meshcat, plots, figures=None):
     if plots and figures is not None:
         drawn = figures.names()
         names.update(drawn if drawn is not None else _draw_figures(result, d))
-    summary = dict(result.summary)
-    summary["files"] = sorted(names.values()) + ["summary.json"]
-    with open(d / "summary.json", "w") as f:
-        json.dump(_json_safe(summary), f, indent=2, allow_nan=False)
-    result.summary = summary
-    names["summary"] = "summary.json"
     return names
 
 

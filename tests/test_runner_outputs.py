@@ -20,18 +20,19 @@ class StaleOutputsTest(unittest.TestCase):
             out = Path(d) / "run"
             first = run_scenario(scenario, out_dir=out, duration=0.05, replay=False, plots=True)
             self.assertIn("states_png", first.files)
+            self.assertIn("mcap", first.files)
             (out / "top_view.png").write_bytes(b"stale figure of a trajectory run")
             (out / "notes.txt").write_text("the user's own file")
             (out / "figure.png").write_bytes(b"a png the tool never wrote")
             second = run_scenario(scenario, out_dir=out, duration=0.05, replay=False,
-                                  plots=False)
+                                  plots=False, mcap=False)
             names = sorted(p.name for p in out.iterdir())
             summary = json.loads((out / "summary.json").read_text())
             siblings = sorted(p.name for p in Path(d).iterdir())
         written = sorted(Path(f).name for f in second.files.values())
         self.assertEqual(written, ["log.csv", "log.npz", "summary.json"])
         self.assertEqual(summary["files"], written)
-        # the earlier run's plots and the stale top_view.png are gone; the rest stays
+        # the earlier run's plots, run.mcap and the stale top_view.png are gone; the rest stays
         self.assertEqual(names, sorted(written + ["figure.png", "notes.txt"]))
         self.assertEqual(siblings, ["run"])  # no temp folders left behind
 

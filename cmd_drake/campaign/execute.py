@@ -80,7 +80,7 @@ def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
             result = simulate(build(scenario))
         else:
             from cmd_drake.runner import run_scenario
-            result = run_scenario(scenario, out_dir=out_dir, replay=False)
+            result = run_scenario(scenario, out_dir=out_dir, replay=False, mcap=False)
         metrics = metrics_from_summary(result.summary)
         metrics.update(settled_metrics(result, spec.success.settle_s))
         timing = dict(result.timing, **split_timing(metrics))   # wall times: volatile
@@ -113,7 +113,7 @@ def write_replay(scenario, out_dir) -> str:
     out_dir = Path(out_dir)
     tmp = Path(tempfile.mkdtemp(prefix=".replay-", dir=out_dir.parent))
     try:
-        files = run_scenario(scenario, out_dir=tmp / "run", plots=False).files
+        files = run_scenario(scenario, out_dir=tmp / "run", plots=False, mcap=False).files
         os.replace(files["replay"], out_dir / "replay.html")
     finally:
         shutil.rmtree(tmp, ignore_errors=True)

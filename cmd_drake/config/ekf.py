@@ -217,10 +217,14 @@ class EkfEstimator:
     info: dict
     random_sources: dict = field(default_factory=dict)
     loggers: dict = field(default_factory=dict)
+    #: the filter's inputs logged at its period (`add_loggers`, `collect_inputs`)
+    input_loggers: dict = field(default_factory=dict)
     #: the estimate the loop reads (`estimate_port`), once chosen
     estimate: object = None
     #: with the held estimate: the readers' periods and the horizon checked (s)
     grid: tuple = None
+    #: the port of the torque command the filter reads (its ``torque_command`` input)
+    torque_command: object = None
 
     def estimate_port(self, builder, read_periods, duration: float):
         """The estimate for the loop's readers (the controller, a compensation,
@@ -286,6 +290,12 @@ class EkfEstimator:
                                       ekf.filter_state_rows[name]), port)
         gyro = self.sensors.get_gyro_bias_output_port()
         self.loggers["true_gyro_bias"] = (log(gyro, period, "true_gyro_bias_logger"), gyro)
+        # the filter's inputs as it reads them at each of its updates (a replay's input)
+        self.input_loggers = {"measurements": log(
+            self.sensors.get_measurements_output_port(), ekf.period, "ekf_measurements_logger")}
+        if self.torque_command is not None:
+            self.input_loggers["torque_command"] = log(
+                self.torque_command, ekf.period, "ekf_torque_command_logger")
 
     def collect(self, root_context, times) -> dict:
         """The logs at ``times`` (the state log's times; a final sample at
@@ -305,11 +315,27 @@ class EkfEstimator:
             self.sensors.GetMyContextFromRoot(root_context))
         out["true_gyro_bias_filter_frame"] = self.bias_in_filter_frame(
             out["true_gyro_bias"], out["filter_calibration"]["gyro_correction"])
+        out["filter_inputs"] = self.collect_inputs(root_context)
         d = self.ekf.get_diagnostics_output_port().Eval(ekf_ctx)
         out["steps"], out["rejected"] = int(d[0]), int(d[1])
         out["encoder_skipped"], out["accelerometer_skipped"] = int(d[2]), int(d[3])
         out["bias_resets"], out["encoder_rows_gated"] = int(d[4]), int(d[5])
         out["accelerometer_rows_gated"] = int(d[6])
+        return out
+
+    def collect_inputs(self, root_context) -> dict:
+        """What the filter read at each of its updates: ``t`` (M, the update
+        times), ``measurements`` (M x (n_w + 10), `measurement_layout`) and
+        ``torque_command`` (M x n_w; absent when the filter reads none); the
+        initialization's sample (at t = 0, before the first update) left out."""
+        logs = {name: lg.FindLog(root_context) for name, lg in self.input_loggers.items()}
+        t = logs["measurements"].sample_times().copy()
+        keep = np.ones(len(t), dtype=bool)
+        if len(t) > 1 and t[0] == t[1]:   # the initialization's publish and the first update
+            keep[0] = False
+        out = {"t": t[keep]}
+        for name, log in logs.items():
+            out[name] = log.data().T[keep].copy()
         return out
 
     @staticmethod
@@ -444,21 +470,9 @@ def add_ekf_filter(builder, sensors: EkfSensors, commanded_torques, params: CmdP
     from cmd_drake.systems.ekf import CmdEkf
     suite, sources, calibrations = sensors.suite, dict(sensors.random_sources), \
         sensors.calibrations
-    acc = config.sensor_parameters(params.g, calibrations)[2]
-    filt = config.filter.replace(rate_hz=config.rate_hz,
-                                 accelerometer_position=list(map(float, acc.position)))
+    filt = filter_parameters(config, params, calibrations)
     mode = config.calibration_mode()
-    if mode == "none":
-        if calibrations[0] is not None:
-            filt = filt.with_accelerometer_calibration(calibrations[0], params.g)
-        if calibrations[1] is not None:
-            filt = filt.with_pendulum_calibration(calibrations[1])
-    if config.initial_estimate is not None:
-        x_hat0 = np.asarray(config.initial_estimate, dtype=float)
-    else:
-        x_hat0 = np.zeros(8)
-        if initial_state is not None:
-            x_hat0[:3] = np.asarray(initial_state, dtype=float)[:3]
+    x_hat0 = initial_estimate(config, initial_state)
     ekf = builder.AddNamedSystem("ekf", CmdEkf(
         params, filt, initial_state=x_hat0, sensors=suite,
         calibration={"none": "given"}.get(mode, mode)))
@@ -484,7 +498,37 @@ def add_ekf_filter(builder, sensors: EkfSensors, commanded_torques, params: CmdP
             "initial_estimate": [float(v) for v in x_hat0],
             "random_sources": sorted(sources),
             "faults": [dataclasses.asdict(f) for f in config.faults]}
-    return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info, random_sources=sources)
+    return EkfEstimator(sensors=suite, ekf=ekf, filter=filt, info=info, random_sources=sources,
+                        torque_command=commanded_torques)
+
+
+def filter_parameters(config: EkfEstimatorConfig, params: CmdParameters,
+                      calibrations=None) -> EkfParameters:
+    """The `EkfParameters` the scenario's filter runs with: ``config.filter`` at
+    the sensors' rate, the accelerometer's mounting position, and with
+    ``calibrated: none`` the calibration files' corrections
+    (``calibrations``: `EkfEstimatorConfig.calibrations`, loaded when None)."""
+    calibrations = calibrations if calibrations is not None else config.calibrations()
+    acc = config.sensor_parameters(params.g, calibrations)[2]
+    filt = config.filter.replace(rate_hz=config.rate_hz,
+                                 accelerometer_position=list(map(float, acc.position)))
+    if config.calibration_mode() == "none":
+        if calibrations[0] is not None:
+            filt = filt.with_accelerometer_calibration(calibrations[0], params.g)
+        if calibrations[1] is not None:
+            filt = filt.with_pendulum_calibration(calibrations[1])
+    return filt
+
+
+def initial_estimate(config: EkfEstimatorConfig, initial_state=None) -> np.ndarray:
+    """The filter's initial estimate (8): ``config.initial_estimate``, or the
+    true initial pose ``initial_state[:3]`` with zero lean and velocities."""
+    if config.initial_estimate is not None:
+        return np.asarray(config.initial_estimate, dtype=float)
+    x_hat0 = np.zeros(8)
+    if initial_state is not None:
+        x_hat0[:3] = np.asarray(initial_state, dtype=float)[:3]
+    return x_hat0
 
 
 def add_ekf_estimator(builder, plant, applied_torques, params: CmdParameters,

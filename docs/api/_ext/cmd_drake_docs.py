@@ -72,6 +72,9 @@ ROOMS = {
     "navigation": ("Navigation on maps",
                    "Maps, IRIS free-space regions, the CMD as a model file, cmd-drake navigate.",
                    ["navigation/*.py", "model_file.py", "navigate.py"]),
+    "rosbridge": ("ROS 2 recordings, Foxglove and replay",
+                  "Runs as ROS 2 MCAP recordings, the live Foxglove view, logs replayed "
+                  "through the EKF.", ["rosbridge/*.py"]),
     "visualization": ("Visualisation", "Meshcat, replays and plots.",
                       ["visualization/*.py"]),
 }

@@ -1,0 +1,62 @@
+"""`Topic` s into an MCAP file that ROS 2 and Foxglove read: `write_mcap`.
+
+Pure of Drake.  The file has the ``ros2`` profile: one schema per message
+type (encoding ``ros2msg``, `cmd_drake.rosbridge.cdr.schema_text`), one
+channel per topic (message encoding ``cdr``; the latched topics with
+``offered_qos_profiles`` of durability *transient local* in the channel's
+metadata, as ``ros2 bag record`` writes them, so that ``ros2 bag play``
+re-publishes them latched), the messages in time order, zstd-compressed
+chunks, and the metadata records given (e.g. the scenario).  ROS 2 reads
+the file as a bag of the ``mcap`` storage plugin: ``ros2 bag info run.mcap``,
+``ros2 bag play run.mcap`` (Iron and later; Humble with
+``ros-humble-rosbag2-storage-mcap`` and ``-s mcap``).
+"""
+
+from __future__ import annotations
+
+import heapq
+
+__all__ = ["LATCHED_QOS", "write_mcap"]
+
+#: rosbag2's YAML of one transient-local (latched), reliable publisher.
+LATCHED_QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n"
+               "  deadline:\n    sec: 2147483647\n    nsec: 4294967295\n"
+               "  lifespan:\n    sec: 2147483647\n    nsec: 4294967295\n"
+               "  liveliness: 1\n  liveliness_lease_duration:\n"
+               "    sec: 2147483647\n    nsec: 4294967295\n"
+               "  avoid_ros_namespace_conventions: false\n")
+
+
+def write_mcap(stream, topics, metadata: dict | None = None) -> dict:
+    """Write ``topics`` (`cmd_drake.rosbridge.topics.Topic`) and the ``metadata``
+    records (name -> {key: text}) to the binary ``stream``.  Returns the
+    number of messages per topic."""
+    from mcap.writer import CompressionType, Writer
+
+    from cmd_drake import __version__
+    from cmd_drake.rosbridge.cdr import schema_text
+    writer = Writer(stream, compression=CompressionType.ZSTD)
+    writer.start(profile="ros2", library=f"cmd_drake {__version__}")
+    schemas, channels = {}, []
+    for topic in topics:
+        if topic.type not in schemas:
+            schemas[topic.type] = writer.register_schema(
+                topic.type, "ros2msg", schema_text(topic.type).encode())
+        meta = {"offered_qos_profiles": LATCHED_QOS} if topic.latched else {}
+        channels.append(writer.register_channel(topic.name, "cdr", schemas[topic.type], meta))
+    # every topic's messages are in time order: merge them
+    streams = [_keyed(topic.times, k) for k, topic in enumerate(topics)]
+    sequence = [0] * len(topics)
+    for t, k, j in heapq.merge(*streams):
+        writer.add_message(channels[k], log_time=t, data=topics[k].messages[j],
+                           publish_time=t, sequence=sequence[k])
+        sequence[k] += 1
+    for name, record in (metadata or {}).items():
+        writer.add_metadata(name, {str(k): str(v) for k, v in record.items()})
+    writer.finish()
+    return {topic.name: len(topic.messages) for topic in topics}
+
+
+def _keyed(times, k: int):
+    """``(time, k, j)`` for message j of topic k, in order."""
+    return ((int(t), k, j) for j, t in enumerate(times))
