@@ -5,7 +5,7 @@ Subcommands::
     cmd-drake --version
     cmd-drake scenarios
     cmd-drake run SCENARIO.yaml|NAME [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
-                  [--seed N] [--set KEY=VALUE]
+                  [--seed N] [--set KEY=VALUE] [--foxglove [--foxglove-port PORT]] [--no-mcap]
     cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
     cmd-drake calibrate accelerometer|pendulum CSV --out FILE.yaml
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]
@@ -103,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--foxglove", action="store_true",
                      help="serve the run's ROS 2 topics on a Foxglove WebSocket on 127.0.0.1, "
                           "print its URL and run at real time (docs/api/guide/robot.md)")
-    run.add_argument("--foxglove-port", metavar="PORT", type=int, default=8765,
+    run.add_argument("--foxglove-port", metavar="PORT", type=_port, default=8765,
                      help="the Foxglove WebSocket's port (default 8765; 0: any free port)")
     run.add_argument("--no-mcap", dest="mcap", action="store_false",
                      help="do not write run.mcap (the run as a ROS 2 recording)")
@@ -221,6 +221,16 @@ def _add_scenario_options(parser):
     parser.add_argument("--scenario-text", metavar="YAML", default=None,
                         help="YAML merged over the scenario's fields, e.g. "
                              "'{controller: {R: 10}}'")
+
+
+def _port(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be in 0..65535, got {value}")
+    return value
 
 
 def _seed(text):
