@@ -16,6 +16,7 @@ Subcommands::
     cmd-drake design report [--params FILE] --out DIR | design optimize SPEC.yaml --out DIR
     cmd-drake navigate MAP.yaml --start X,Y,PHI --goal X,Y,PHI [--out DIR]
     cmd-drake compare SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS]
+    cmd-drake replay LOG.mcap|LOG.csv --out DIR [--scenario FILE.yaml] [--rate HZ] [--pendulum]
 
 While ``run``, ``track``, ``navigate`` and ``design optimize`` work they show
 their progress on stderr (`cmd_drake.progress`: a bar on a terminal, plain
@@ -205,6 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_output_options(navigate.add_parser(sub))
     from cmd_drake.campaign.compare_command import add_parser as add_compare
     add_compare(sub)
+    from cmd_drake.rosbridge.replay import add_parser as add_replay
+    add_replay(sub)  # cmd-drake replay LOG --out DIR
     return parser
 
 
@@ -551,7 +554,8 @@ _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params"
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate, "campaign": _cmd_campaign,
              "teleop": _cmd_teleop, "scenarios": _cmd_scenarios, "design": lambda args: _design(args),
              "navigate": lambda args: __import__("cmd_drake.navigate").navigate.run(args),
-             "compare": lambda args: _compare_command().run(args)}
+             "compare": lambda args: _compare_command().run(args),
+             "replay": lambda args: __import__("cmd_drake.rosbridge.replay").rosbridge.replay.run(args)}
 
 
 def _design(args) -> int:

@@ -163,6 +163,142 @@ class MainJobMcapTest(unittest.TestCase):
         self.assertIn("initial_state", self.metadata["cmd_drake.ekf"])
 
 
+    def test_replay_round_trip(self):
+        """The MCAP's filter inputs through the filter again: the in-loop estimate
+        (the run's own log, not the recorded topic) to 1e-9, and the outputs."""
+        from cmd_drake.rosbridge.replay import read_mcap_log, replay, run_replay
+        from cmd_drake.rosbridge.topics import stamp_ns
+        log = read_mcap_log(self.path)
+        out = replay(log)
+        held = dict(zip(stamp_ns(log.t + log.core.period).tolist(), out["next"]))
+        est = self.result.estimation["estimated_state"]
+        keys = stamp_ns(self.result.times).tolist()
+        compared = [(held[k], e) for k, e in zip(keys, est) if k in held]
+        self.assertGreater(len(compared), 300)
+        err = max(float(np.max(np.abs(a - b))) for a, b in compared)
+        self.assertLessEqual(err, 1e-9)
+        summary = run_replay(self.path, self.tmp / "replay")
+        self.assertLessEqual(summary["max_abs_difference_from_recorded"], 1e-9)
+        self.assertGreater(summary["compared_with_recorded"], 300)
+        self.assertTrue(summary["torque_command"])
+        # a consistent filter: the NIS averages about its degrees of freedom or less
+        self.assertGreater(summary["steps_with_innovation"], 3000)
+        self.assertLess(summary["nis_mean_over_dof"], 2.0)
+        for name in ("estimate.csv", "innovations.csv", "estimate.png", "nis.png",
+                     "summary.json"):
+            self.assertTrue((self.tmp / "replay" / name).is_file(), name)
+        table = np.genfromtxt(self.tmp / "replay" / "estimate.csv", delimiter=",",
+                              names=True)
+        self.assertAlmostEqual(float(table["theta_p"][-1]), float(out["estimate"][-1, 3]),
+                               delta=1e-15)
+
+
+class CsvReplayTest(unittest.TestCase):
+    """A CSV log in the documented columns replays to the in-loop estimate: a run
+    whose filter has no calibration of its own (``calibrated: none``) written as
+    CSV (t, theta_i, p, q, r, a_x, a_y, a_z, tau_i), replayed with its scenario."""
+
+    def test_csv_round_trip(self):
+        from cmd_drake.rosbridge.replay import read_csv_log, replay
+        scenario = load_scenario(DIAGRAMS / "balance_ekf.yaml",
+                                 overrides=["estimator.calibrated=none", "duration=1.0"])
+        self.assertEqual(scenario.estimator_config.calibration_mode(), "none")
+        result = run_scenario(scenario)
+        inputs = result.estimation["filter_inputs"]
+        m, tau = inputs["measurements"], inputs["torque_command"]
+        # row j: the sample the update at t_j read (taken at t_j-1) and the command it
+        # read (in effect from t_j): the command in effect at row j's sample is row j-1's
+        rows = [j for j in range(1, len(m)) if m[j, 10] > m[j - 1, 10]]
+        rows = [0] + rows
+        table = np.column_stack([m[rows, 10], m[rows, :4], m[rows, 4:7], m[rows, 7:10],
+                                 np.vstack([tau[:1], tau[:-1]])[rows]])
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / "log.csv"
+            header = ("t,theta_1,theta_2,theta_3,theta_4,p,q,r,a_x,a_y,a_z,"
+                      "tau_1,tau_2,tau_3,tau_4")
+            np.savetxt(path, table, delimiter=",", header=header, comments="", fmt="%.17g")
+            log = read_csv_log(path, scenario)
+        out = replay(log)
+        # the sample taken at t_s is filtered at the update t_s + T, whose estimate held
+        # for the next update is what the loop reads at t_s + 2 T
+        period = log.core.period
+        after = dict(zip(np.round((out["t"] + 2 * period) * 1e9).astype(np.int64).tolist(),
+                         out["next"]))
+        keys = np.round(result.times * 1e9).astype(np.int64).tolist()
+        est = result.estimation["estimated_state"]
+        compared = [(after[k], e) for k, e in zip(keys, est) if k in after]
+        self.assertGreater(len(compared), 90)
+        err = max(float(np.max(np.abs(a - b))) for a, b in compared)
+        self.assertLessEqual(err, 1e-9)
+
+
+class RealLogReplayTest(unittest.TestCase):
+    """The prototype's free pendulum swing (../shared/data/calibration: p, q, r and
+    four encoders at 1 kHz, no accelerometer) through the filter, its lean against
+    the swing fitted by the calibration (4.4.7)."""
+
+    def test_pendulum_swing(self):
+        from cmd_drake.rosbridge.replay import run_replay
+        from tests._shared import DATA, require
+        log = require(DATA / "calibration" / "gyroscope_calibration_data.csv")
+        with tempfile.TemporaryDirectory() as d:
+            s = run_replay(log, Path(d) / "out", pendulum=True)
+            table = np.genfromtxt(Path(d) / "out" / "innovations.csv", delimiter=",",
+                                  names=True)
+        self.assertEqual(s["source"], "CSV gyroscope_calibration_data.csv")
+        self.assertEqual(s["samples"], 8722)
+        self.assertEqual(s["steps_filtered"], s["samples"] - 1)   # the first only initialises
+        self.assertFalse(s["torque_command"])
+        self.assertTrue(np.all(np.isfinite(s["final_estimate"])))
+        # no accelerometer: its rows are never used (encoders and the pseudo-measurement)
+        self.assertTrue(np.all(np.isnan(table["y_acc_y"])))
+        self.assertEqual(s["dof_mean"], 5.0)
+        p = s["pendulum"]
+        self.assertGreater(p["fit_percent"], 99.0)
+        self.assertAlmostEqual(p["natural_frequency_rad_s"], 8.62, delta=0.05)
+        # the swing's shape is followed (measured: rms 0.081 rad against a 0.065 rad rms
+        # swing, correlation 0.66: b_p is not observed without the accelerometer and drifts)
+        self.assertGreater(p["lean_fit_correlation"], 0.5)
+        self.assertLess(p["rms_lean_minus_fit_rad"], 0.12)
+
+
+class BadLogTest(unittest.TestCase):
+    """A log that cannot be replayed: one line naming the field, exit 2, nothing written."""
+
+    def _replay(self, name, text):
+        import contextlib
+        import io
+
+        from cmd_drake.cli import main
+        with tempfile.TemporaryDirectory() as d:
+            path = Path(d) / name
+            path.write_bytes(text) if isinstance(text, bytes) else path.write_text(text)
+            err = io.StringIO()
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                code = main(["replay", str(path), "--out", f"{d}/out"])
+            self.assertFalse((Path(d) / "out").exists())
+            self.assertEqual(sorted(p.name for p in Path(d).iterdir()), [name])
+        lines = err.getvalue().strip().splitlines()
+        self.assertEqual(code, 2)
+        self.assertEqual(len(lines), 1, lines)
+        return lines[0]
+
+    def test_not_a_log(self):
+        self.assertRegex(self._replay("log.bin", b"\x00\x01 not a log"),
+                         r"log\.bin: not an MCAP file")
+
+    def test_missing_columns(self):
+        self.assertRegex(self._replay("a.csv", "t,theta_1,theta_2,theta_3,theta_4,p,q\n"
+                                               "0,0,0,0,0,0,0\n"), r"a\.csv: r: missing column")
+        self.assertRegex(self._replay("b.csv", "t,p,q,r\n0,0,0,0\n"), r"theta_1\.\.theta_n")
+        self.assertRegex(self._replay("c.csv", "t,theta_1,theta_2,theta_3,theta_4,p,q,r,a_x\n"
+                                               "0,0,0,0,0,0,0,0,0\n"), r"a_x, a_y, a_z")
+
+    def test_a_truncated_mcap(self):
+        self.assertRegex(self._replay("run.mcap", b"\x89MCAP0\r\n" + b"\x00" * 20),
+                         r"run\.mcap: not a readable MCAP file")
+
+
 class BatchEncodingTest(unittest.TestCase):
     """`MessageBatch` writes the same bytes as the serialiser, message by message."""
 

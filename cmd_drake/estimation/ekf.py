@@ -446,7 +446,8 @@ class EkfCore:
         return int(ekf_step(s, float(t), meas, float(t if t_encoder is None else t_encoder),
                             tau, has_tau, self._kc, self.W, self._pack))
 
-    def reference_step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
+    def reference_step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
+                       innovation=None) -> int:
         """Process one sample taken at time ``t``, updating ``s`` in place
         (the readable Python definition of the step; `step` runs the
         compiled kernel of the same rules).
@@ -467,6 +468,10 @@ class EkfCore:
             newer than the previous ones are not new data (a dropout): the
             encoder rows are skipped, not read as a zero increment; the first
             new angles after a gap only re-synchronise the previous angles.
+        innovation : dict, optional
+            Filled with the step's innovation ``y``, its covariance ``S`` and
+            the rows used (``active``) when the step reaches the update
+            (`cmd_drake.estimation.ekf_reference.reference_step`).
 
         Returns
         -------
@@ -479,4 +484,4 @@ class EkfCore:
             accelerometer updates in ``s[layout.skip_enc]`` / ``s[layout.skip_acc]``.
         """
         from cmd_drake.estimation.ekf_reference import reference_step
-        return reference_step(self, s, t, theta_e, gyro, accel, tau, t_encoder)
+        return reference_step(self, s, t, theta_e, gyro, accel, tau, t_encoder, innovation)

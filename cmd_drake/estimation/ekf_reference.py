@@ -28,9 +28,14 @@ def _all_finite(values) -> bool:
     return math.isfinite(sum(values)) or all(map(math.isfinite, values))
 
 
-def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
+def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
+                   innovation=None) -> int:
     """`EkfCore.reference_step` of ``core`` (its docstring: parameters and
-    return value): one filter step on ``s`` in place."""
+    return value): one filter step on ``s`` in place.  With a dict
+    ``innovation``, a step that reaches the update stores there ``y`` (the
+    innovation ``z - h(x-)``, n_w + 3, zero in the rows not used), ``S``
+    (its covariance ``H P- H^T + R``) and ``active`` (bool, the rows used:
+    skipped and gated rows are not)."""
     n = core.n_w
     L = core.layout
     # the calibration in use (set_calibration): u = T_g m_g, in scalars
@@ -206,6 +211,9 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -
             S[i, i] = Rm[i, i]
             y[i] = 0.0
         gated += len(out)
+    if innovation is not None:
+        innovation["y"], innovation["S"] = y.copy(), S.copy()
+        innovation["active"] = np.any(HP != 0.0, axis=1)
     _, Kt, info = _dposv(S, HP)
     if not use_enc:                         # restore the cached encoder columns
         core._set_step(dt, k_w)
