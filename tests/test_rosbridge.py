@@ -192,6 +192,18 @@ class MainJobMcapTest(unittest.TestCase):
         self.assertAlmostEqual(float(table["theta_p"][-1]), float(out["estimate"][-1, 3]),
                                delta=1e-15)
 
+    def test_shadow_controller_commands_what_the_loop_did(self):
+        """The scenario's TVLQR on the replayed estimate commands the recorded
+        torques (its own run's, compared here with the run's log)."""
+        from cmd_drake.rosbridge.replay import read_mcap_log, replay, shadow
+        log = read_mcap_log(self.path)
+        out = shadow(log, replay(log), self.result.scenario)
+        n = len(self.result.torques)
+        self.assertGreaterEqual(len(out["tau"]), n)
+        np.testing.assert_allclose(out["t"][:n], self.result.torque_times, atol=1e-12)
+        self.assertLessEqual(float(np.max(np.abs(out["tau"][:n] - self.result.torques))),
+                             1e-9)
+
 
 class CsvReplayTest(unittest.TestCase):
     """A CSV log in the documented columns replays to the in-loop estimate: a run

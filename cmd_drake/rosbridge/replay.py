@@ -37,6 +37,12 @@ its covariance ``S`` and the consistency statistic ``NIS = y^T S^-1 y``
 over the rows used (``dof`` of them; a consistent filter's NIS averages
 ``dof``, and 95 % of the steps lie below the chi-square 95 % quantile).
 
+``--shadow`` (with ``--scenario``) runs the scenario's controller in shadow
+mode (`shadow`): at each of its updates it reads the replayed estimate as
+the loop would and the scenario's reference; what it would have commanded is
+``shadow.csv`` (``t, tau_1..n``) and, for a ``run.mcap``, compared with the
+recorded ``/cmd_torque``.
+
 Outputs (into DIR, moved in only when everything is written): ``estimate.csv``
 (``t`` and the 8-state estimate, the bias estimates and P's diagonal after
 each step), ``innovations.csv`` (``t``, the innovation of each row, ``nis``,
@@ -76,12 +82,14 @@ class Log:
     """What a replay feeds the filter: the filter (``core``, ``s0``), and per
     update ``t`` (K), ``measurements`` (K x (n_w + 10), `measurement_layout`),
     ``torque`` (K x n_w or None); ``recorded`` ((times, estimates) of the
-    in-loop filter, or None); ``source`` (a description)."""
+    in-loop filter, or None); ``commands`` ((times, torques) the in-loop
+    controller commanded, or None); ``source`` (a description)."""
 
     def __init__(self, core, s0, t, measurements, torque, source, recorded=None):
         self.core, self.s0, self.t, self.measurements, self.torque = core, s0, t, \
             measurements, torque
         self.source, self.recorded = source, recorded
+        self.commands = None    # (times in ns, commands) the in-loop controller gave
 
 
 def _fail(path, message):
@@ -95,14 +103,16 @@ def read_mcap_log(path) -> Log:
 
     from cmd_drake.rosbridge.cdr import TYPESTORE
     path = Path(path)
-    rows, est, meta = [], [], {}
+    rows, est, commands, meta = [], [], [], {}
     try:
         with open(path, "rb") as f:
             reader = make_reader(f)
             for _, channel, message in reader.iter_messages(
-                    topics=["/ekf/input", "/ekf/estimate"]):
+                    topics=["/ekf/input", "/ekf/estimate", "/cmd_torque"]):
                 if channel.topic == "/ekf/input":
                     rows.append(message.data)
+                elif channel.topic == "/cmd_torque":
+                    commands.append((message.log_time, message.data))
                 else:
                     est.append((message.log_time, message.data))
             f.seek(0)
@@ -141,8 +151,13 @@ def read_mcap_log(path) -> Log:
         values = np.array([TYPESTORE.deserialize_cdr(d, "std_msgs/msg/Float64MultiArray").data
                            for _, d in est])
         recorded = (np.array([t for t, _ in est], dtype=np.int64), values[:, :8])
-    return Log(core, s0, data[:, 0], data[:, 1:n + 11],
-               None if np.all(np.isnan(torque)) else torque, f"MCAP {path.name}", recorded)
+    log = Log(core, s0, data[:, 0], data[:, 1:n + 11],
+              None if np.all(np.isnan(torque)) else torque, f"MCAP {path.name}", recorded)
+    if commands:
+        log.commands = (np.array([t for t, _ in commands], dtype=np.int64), np.array(
+            [TYPESTORE.deserialize_cdr(d, "std_msgs/msg/Float64MultiArray").data
+             for _, d in commands]))
+    return log
 
 
 def read_csv_log(path, scenario=None, rate_hz: float = 1000.0) -> Log:
@@ -284,10 +299,8 @@ def _recorded_difference(log: Log, result) -> dict:
     update before (``next``), or the initial state's at the first."""
     if log.recorded is None:
         return {}
-    from cmd_drake.rosbridge.topics import stamp_ns
     times, values = log.recorded
-    held = {int(ns): row for ns, row in zip(stamp_ns(log.t + log.core.period), result["next"])}
-    held.setdefault(int(stamp_ns(log.t[0])), log.s0[log.core.layout.next])
+    held = held_estimates(log, result)
     diffs = [np.max(np.abs(held[int(t)] - v)) for t, v in zip(times, values) if int(t) in held]
     if not diffs:
         return {"compared_with_recorded": 0}
@@ -326,6 +339,74 @@ def _pendulum(log: Log, result) -> dict:
             "rms_swing_rad": float(np.sqrt(np.mean(swing ** 2))),
             "lean_fit_correlation": float(np.corrcoef(lean, fitted)[0, 1]),
             "_series": (t[window], fitted + offset)}
+
+
+def held_estimates(log: Log, result) -> dict:
+    """The estimate a reader of the filter sees at each update time (ns -> 8):
+    the one held after the update before it (the initial state's at the first)."""
+    from cmd_drake.rosbridge.topics import stamp_ns
+    held = dict(zip(stamp_ns(log.t + log.core.period).tolist(), result["next"]))
+    held.setdefault(int(stamp_ns(log.t[0])), log.s0[log.core.layout.next])
+    return held
+
+
+def shadow(log: Log, result, scenario) -> dict:
+    """The scenario's controller in shadow mode: at each of its update times
+    ``k T`` it reads the replayed estimate (as the loop reads it) and the
+    scenario's reference, and what it would command is kept; nothing acts.
+    Returns ``t`` (M) and ``tau`` (M x n_w, held from ``t``)."""
+    from cmd_drake.rosbridge.topics import stamp_ns
+    model = scenario.model_params
+    controller, _ = scenario.controller.make_controller(model, scenario.reference)
+    source = scenario.reference.make_source(model) if scenario.reference is not None else None
+    period = float(getattr(controller, "period", 0.0) or 0.0)
+    if not period > 0:
+        raise ReplayError(f"--shadow: the {scenario.controller.type} controller is not a "
+                          f"discrete controller with a period")
+    held = held_estimates(log, result)
+    ctx = controller.CreateDefaultContext()
+    sctx = source.CreateDefaultContext() if source is not None else None
+    state_in, ref_in = controller.GetInputPort("state"), controller.GetInputPort("reference")
+    ff_in = controller.GetInputPort("feedforward") if controller.HasInputPort("feedforward") \
+        else None
+    out = controller.GetOutputPort("wheel_torques")
+    controller.ExecuteInitializationEvents(ctx)
+    times, taus = [], []
+    k = 0
+    while True:
+        t = k * period
+        key = int(stamp_ns(t))
+        if key not in held:
+            break
+        ctx.SetTime(t)
+        state_in.FixValue(ctx, held[key])
+        if sctx is not None:
+            sctx.SetTime(t)
+            ref_in.FixValue(ctx, source.get_output_port(0).Eval(sctx))
+            if ff_in is not None:
+                ff_in.FixValue(ctx, source.GetOutputPort("feedforward").Eval(sctx))
+        else:
+            ref_in.FixValue(ctx, np.zeros(8))
+        ctx.SetDiscreteState(controller.EvalUniquePeriodicDiscreteUpdate(ctx))
+        times.append(t)
+        taus.append(np.array(out.Eval(ctx), dtype=float))
+        k += 1
+    return {"t": np.array(times), "tau": np.array(taus).reshape(len(times), log.core.n_w)}
+
+
+def _shadow_summary(log: Log, shadowed, controller_type: str) -> dict:
+    from cmd_drake.rosbridge.topics import stamp_ns
+    tau = shadowed["tau"]
+    s = {"controller": controller_type, "steps": int(len(tau)),
+         "max_abs_tau_Nm": float(np.max(np.abs(tau))) if tau.size else None}
+    if log.commands is not None and tau.size:
+        recorded = dict(zip(log.commands[0].tolist(), log.commands[1]))
+        diffs = [np.max(np.abs(recorded[k] - row)) for k, row in
+                 zip(stamp_ns(shadowed["t"]).tolist(), tau) if k in recorded]
+        if diffs:
+            s["compared_with_recorded"] = len(diffs)
+            s["max_abs_difference_from_recorded_Nm"] = float(np.max(diffs))
+    return s
 
 
 def _write(d: Path, log: Log, result, summary, pendulum) -> None:
@@ -378,11 +459,15 @@ def _clean(obj):
 
 
 def run_replay(log_path, out_dir, scenario=None, rate_hz: float = 1000.0,
-               pendulum: bool = False) -> dict:
-    """Read ``log_path`` (MCAP or CSV), replay it and write the outputs into
-    ``out_dir`` (all or nothing); returns the summary."""
+               pendulum: bool = False, shadow_controller: bool = False) -> dict:
+    """Read ``log_path`` (MCAP or CSV), replay it (with ``shadow_controller``,
+    also the ``scenario``'s controller in shadow mode, `shadow`) and write the
+    outputs into ``out_dir`` (all or nothing); returns the summary."""
     from cmd_drake.fileio import OutputPathError, check_output_dir
     out_dir = check_output_dir(out_dir, "--out")
+    if shadow_controller and scenario is None:
+        raise ReplayError("--shadow: needs --scenario FILE.yaml (the controller and its "
+                          "reference)")
     path = Path(log_path)
     if not path.is_file():
         _fail(path, "no such file" if not path.exists() else "not a file")
@@ -406,7 +491,13 @@ def run_replay(log_path, out_dir, scenario=None, rate_hz: float = 1000.0,
     pend = _pendulum(log, result) if pendulum else None
     if pend is not None:
         summary["pendulum"] = _clean(pend)
-    summary["files"] = list(OUTPUTS)
+    names = list(OUTPUTS)
+    shadowed = None
+    if shadow_controller:
+        shadowed = shadow(log, result, scenario)
+        summary["shadow"] = _shadow_summary(log, shadowed, scenario.controller.type)
+        names.insert(2, "shadow.csv")
+    summary["files"] = names
     summary = _clean(summary)
     try:
         out_dir.parent.mkdir(parents=True, exist_ok=True)
@@ -415,8 +506,12 @@ def run_replay(log_path, out_dir, scenario=None, rate_hz: float = 1000.0,
         raise OutputPathError(f"--out: cannot create {out_dir}: {e.strerror or e}") from None
     try:
         _write(tmp, log, result, summary, pend)
+        if shadowed is not None:
+            np.savetxt(tmp / "shadow.csv", np.column_stack([shadowed["t"], shadowed["tau"]]),
+                       delimiter=",", comments="", fmt="%.17g", header=",".join(
+                           ["t"] + [f"tau_{i + 1}" for i in range(log.core.n_w)]))
         out_dir.mkdir(parents=True, exist_ok=True)
-        for name in OUTPUTS:
+        for name in names:
             os.replace(tmp / name, out_dir / name)
     except OSError as e:
         raise OutputPathError(f"--out: cannot write {out_dir}: {e.strerror or e}") from None
@@ -443,6 +538,9 @@ def add_parser(sub):
     p.add_argument("--rate", metavar="HZ", type=float, default=1000.0,
                    help="a CSV log's sample rate without a t column, and the filter's rate "
                         "without --scenario (default 1000)")
+    p.add_argument("--shadow", action="store_true",
+                   help="also run the controller of --scenario in shadow mode on the replayed "
+                        "estimate: what it would have commanded (shadow.csv)")
     p.add_argument("--pendulum", action="store_true",
                    help="the log is a free pendulum swing with the wheels held: fit (4.4.7) "
                         "to the encoders and report the filter's lean against the fit")
@@ -458,7 +556,7 @@ def run(args) -> int:
         scenario = load_scenario(resolve_scenario(args.scenario))
     if not (math.isfinite(args.rate) and args.rate > 0):
         raise ReplayError(f"--rate: must be a positive number, got {args.rate!r}")
-    s = run_replay(args.log, Path(args.out), scenario, args.rate, args.pendulum)
+    s = run_replay(args.log, Path(args.out), scenario, args.rate, args.pendulum, args.shadow)
     lines = [f"replayed {s['source']}: {s['samples']} samples, {s['steps_filtered']} filtered"]
     if "nis_mean" in s:
         lines.append(f"  NIS mean {s['nis_mean']:.3g} over {s['dof_mean']:.3g} rows a step "
@@ -467,12 +565,20 @@ def run(args) -> int:
         lines.append(f"  against the recorded estimate: max |difference| "
                      f"{s['max_abs_difference_from_recorded']:.3g} over "
                      f"{s['compared_with_recorded']} samples")
+    if "shadow" in s:
+        sh = s["shadow"]
+        line = f"  shadow {sh['controller']}: {sh['steps']} commands, max |tau| " \
+               f"{sh['max_abs_tau_Nm']:.4f} N m"
+        if "max_abs_difference_from_recorded_Nm" in sh:
+            line += (f", max |difference| from the recorded "
+                     f"{sh['max_abs_difference_from_recorded_Nm']:.3g} N m")
+        lines.append(line)
     if "pendulum" in s:
         p = s["pendulum"]
         lines.append(f"  pendulum: lean - fit rms {p['rms_lean_minus_fit_rad']:.4f} rad from "
                      f"{p['window_start_s']:g} s (swing rms {p['rms_swing_rad']:.4f} rad, "
                      f"correlation {p['lean_fit_correlation']:.4f}, offset "
                      f"{p['lean_offset_rad']:.3f} rad)")
-    lines.append(f"wrote {args.out}/: {', '.join(OUTPUTS)}")
+    lines.append(f"wrote {args.out}/: {', '.join(s['files'])}")
     print("\n".join(lines))
     return 0
