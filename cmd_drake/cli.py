@@ -107,7 +107,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--foxglove-port", metavar="PORT", type=_port, default=8765,
                      help="the Foxglove WebSocket's port (default 8765; 0: any free port)")
     run.add_argument("--no-mcap", dest="mcap", action="store_false",
-                     help="do not write run.mcap (the run as a ROS 2 recording)")
+                     help="do not write run.mcap and metadata.yaml (the run as a ROS 2 bag)")
     _add_estimator_option(run)
     add_output_options(run)
 

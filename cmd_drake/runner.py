@@ -3,7 +3,8 @@
 
 Outputs (``out_dir``): ``log.npz``, ``log.csv``, ``states.png``,
 ``torques.png``, ``path.png``, ``replay.html``, ``run.mcap`` (the run as a
-ROS 2 recording, `cmd_drake.rosbridge`) and ``summary.json`` (plus
+ROS 2 recording, `cmd_drake.rosbridge`) with the rosbag2 ``metadata.yaml``
+that makes the folder a ROS 2 bag, and ``summary.json`` (plus
 what the reference adds, e.g. ``tracking.png`` and ``top_view.png`` for
 trajectory references).  Nothing is written until the simulation has
 finished; the files are first written into a temporary folder next to
@@ -178,7 +179,7 @@ def csv_header(n_w: int):
 #: Files every run may write (the optional ones included); see `_previous_outputs`.
 KNOWN_OUTPUTS = ("log.npz", "log.csv", "states.png", "torques.png", "path.png",
                  "tracking.png", "top_view.png", "mpc.png", "replay.html", "run.mcap",
-                 "summary.json")
+                 "metadata.yaml", "summary.json")
 
 
 def _previous_outputs(out_dir):
@@ -258,10 +259,11 @@ def _write_all(result, d, meshcat, plots, figures=None, mcap=False):
 
 
 def _write_mcap(result, d) -> dict:
-    """``run.mcap`` (`cmd_drake.rosbridge.from_run.write_run_mcap`) into ``d``."""
+    """``run.mcap`` and the rosbag2 ``metadata.yaml`` that makes the folder a ROS 2
+    bag (`cmd_drake.rosbridge.from_run.write_run_mcap`) into ``d``."""
     from cmd_drake.rosbridge.from_run import write_run_mcap
-    write_run_mcap(result, d / "run.mcap")
-    return {"mcap": "run.mcap"}
+    write_run_mcap(result, d / "run.mcap", d / "metadata.yaml")
+    return {"mcap": "run.mcap", "bag_metadata": "metadata.yaml"}
 
 
 def _write_logs(result, d, meshcat, plots, figures, n) -> dict:

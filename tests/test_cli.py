@@ -27,7 +27,7 @@ SUMMARY_KEYS = ("scenario", "controller", "duration_s", "wall_s", "realtime_fact
                 "final_state", "final_position_error_m", "rms_position_error_m",
                 "max_abs_theta_p_rad", "max_abs_tau_Nm", "torque_limit_Nm", "upright")
 OUTPUTS = ("log.npz", "log.csv", "states.png", "torques.png", "path.png", "replay.html",
-           "run.mcap", "summary.json")
+           "run.mcap", "metadata.yaml", "summary.json")
 
 
 #: The progress lines a piped run prints on stderr (cmd_drake.progress).

@@ -56,7 +56,23 @@ class MainJobMcapTest(unittest.TestCase):
 
     def test_the_run_lists_it(self):
         self.assertIn("run.mcap", self.result.summary["files"])
+        self.assertIn("metadata.yaml", self.result.summary["files"])
         self.assertEqual(Path(self.result.files["mcap"]), self.path)
+
+    def test_the_folder_is_a_rosbag2_bag(self):
+        """rosbags' rosbag2 reader (metadata.yaml + the mcap storage) reads the folder."""
+        from rosbags.rosbag2 import Reader
+        from rosbags.typesys import Stores, get_typestore
+        store = get_typestore(Stores.ROS2_HUMBLE)
+        with Reader(self.tmp) as reader:
+            counts = {c.topic: c.msgcount for c in reader.connections}
+            self.assertEqual(counts, {t: len(m) for t, m in self.topics.items()})
+            odom = [c for c in reader.connections if c.topic == "/ground_truth/odom"]
+            *_, (c, t, raw) = reader.messages(connections=odom)
+        last = store.deserialize_cdr(raw, c.msgtype)
+        np.testing.assert_allclose([last.pose.pose.position.x, last.pose.pose.position.y],
+                                   self.result.states[-1, :2], rtol=0, atol=1e-12)
+        self.assertEqual(t, round(self.result.times[-1] * 1e9))
 
     def test_topics_and_standard_types(self):
         from rosbags.typesys import Stores, get_typestore

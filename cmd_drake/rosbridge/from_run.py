@@ -122,12 +122,20 @@ def recording_from_result(result) -> Recording:
     return rec
 
 
-def write_run_mcap(result, path) -> dict:
+def write_run_mcap(result, path, bag_metadata=None) -> dict:
     """Write the run's MCAP (`recording_from_result`, `cmd_drake.rosbridge.topics.topics`,
-    `cmd_drake.rosbridge.mcap_file.write_mcap`) to ``path``; returns the
-    messages per topic."""
-    from cmd_drake.rosbridge.mcap_file import write_mcap
+    `cmd_drake.rosbridge.mcap_file.write_mcap`) to ``path``, and with
+    ``bag_metadata`` (a path) the rosbag2 ``metadata.yaml`` that makes its
+    folder a ROS 2 bag (`cmd_drake.rosbridge.mcap_file.bag_metadata`); returns
+    the messages per topic."""
+    from pathlib import Path
+
+    from cmd_drake.rosbridge import mcap_file
     from cmd_drake.rosbridge.topics import topics
     rec = recording_from_result(result)
+    listed = topics(rec)
     with open(path, "wb") as f:
-        return write_mcap(f, topics(rec), rec.metadata)
+        counts = mcap_file.write_mcap(f, listed, rec.metadata)
+    if bag_metadata is not None:
+        Path(bag_metadata).write_text(mcap_file.bag_metadata(listed, Path(path).name))
+    return counts

@@ -9,14 +9,16 @@ re-publishes them latched), the messages in time order, zstd-compressed
 chunks, and the metadata records given (e.g. the scenario).  ROS 2 reads
 the file as a bag of the ``mcap`` storage plugin: ``ros2 bag info run.mcap``,
 ``ros2 bag play run.mcap`` (Iron and later; Humble with
-``ros-humble-rosbag2-storage-mcap`` and ``-s mcap``).
+``ros-humble-rosbag2-storage-mcap`` and ``-s mcap``); `bag_metadata` is the
+rosbag2 ``metadata.yaml`` (format version 8) that makes the file's folder a
+bag, ``ros2 bag play DIR``.
 """
 
 from __future__ import annotations
 
 import heapq
 
-__all__ = ["LATCHED_QOS", "write_mcap"]
+__all__ = ["LATCHED_QOS", "bag_metadata", "write_mcap"]
 
 #: rosbag2's YAML of one transient-local (latched), reliable publisher.
 LATCHED_QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n"
@@ -60,3 +62,32 @@ def write_mcap(stream, topics, metadata: dict | None = None) -> dict:
 def _keyed(times, k: int):
     """``(time, k, j)`` for message j of topic k, in order."""
     return ((int(t), k, j) for j, t in enumerate(times))
+
+
+def bag_metadata(topics, filename: str = "run.mcap") -> str:
+    """rosbag2's ``metadata.yaml`` (version 8, storage ``mcap``) of the MCAP file
+    ``filename`` holding ``topics``: its folder is then a ROS 2 bag."""
+    import yaml
+
+    from cmd_drake.rosbridge.cdr import TYPESTORE
+    times = [int(t) for topic in topics for t in topic.times[:1]] + \
+        [int(topic.times[-1]) for topic in topics if len(topic.times)]
+    start = min(times) if times else 0
+    duration = (max(times) - start) if times else 0
+    count = sum(len(topic.messages) for topic in topics)
+    info = {
+        "version": 8, "storage_identifier": "mcap", "relative_file_paths": [filename],
+        "duration": {"nanoseconds": duration},
+        "starting_time": {"nanoseconds_since_epoch": start}, "message_count": count,
+        "topics_with_message_count": [
+            {"topic_metadata": {"name": topic.name, "type": topic.type,
+                                "serialization_format": "cdr",
+                                "offered_qos_profiles": LATCHED_QOS if topic.latched else "",
+                                "type_description_hash": TYPESTORE.hash_rihs01(topic.type)},
+             "message_count": len(topic.messages)} for topic in topics],
+        "compression_format": "", "compression_mode": "",
+        "files": [{"path": filename, "starting_time": {"nanoseconds_since_epoch": start},
+                   "duration": {"nanoseconds": duration}, "message_count": count}],
+        "custom_data": None, "ros_distro": "",
+    }
+    return yaml.safe_dump({"rosbag2_bagfile_information": info}, sort_keys=False)
