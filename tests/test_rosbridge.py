@@ -170,6 +170,29 @@ class MainJobMcapTest(unittest.TestCase):
         end = path.poses[-1].pose.position
         np.testing.assert_allclose([end.x, end.y], [0.0, 2.0], atol=1e-9)
 
+    def test_the_foxglove_layout_plots_recorded_fields(self):
+        """Every message path the shipped layout plots names a recorded topic and a
+        field its messages have; its 3D panel draws the robot from /robot_description."""
+        import json
+        import re
+
+        from cmd_drake.rosbridge import __file__ as package
+        layout = json.loads((Path(package).parent / "foxglove_layout.json").read_text())
+        paths = [p["value"] for c in layout["configById"].values() for p in c.get("paths", [])]
+        self.assertGreaterEqual(len(paths), 8)
+        for path in paths:
+            with self.subTest(path=path):
+                topic = max((t for t in self.topics if path.startswith(t + ".")), key=len)
+                value = self.topics[topic][-1][1]
+                for name, index in re.findall(r"\.(\w+)(?:\[(\d+)\])?", path[len(topic):]):
+                    value = getattr(value, name)
+                    if index:
+                        value = value[int(index)]
+                self.assertIsInstance(value, float)
+        urdf = [c for c in layout["configById"]["3D!cmd"]["layers"].values()
+                if c["layerId"] == "foxglove.Urdf"]
+        self.assertEqual(urdf[0]["topic"], "/robot_description")
+
     def test_scenario_metadata(self):
         import yaml
         scenario = yaml.safe_load(self.metadata["scenario"]["yaml"])
@@ -219,6 +242,31 @@ class MainJobMcapTest(unittest.TestCase):
         np.testing.assert_allclose(out["t"][:n], self.result.torque_times, atol=1e-12)
         self.assertLessEqual(float(np.max(np.abs(out["tau"][:n] - self.result.torques))),
                              1e-9)
+
+
+class NoEstimatorTest(unittest.TestCase):
+    """A run on the true state: no estimate, sensors or filter inputs to record,
+    and nothing for replay to feed the filter with."""
+
+    def test_balance_on_the_true_state(self):
+        import contextlib
+        import io
+
+        from cmd_drake.cli import main
+        with tempfile.TemporaryDirectory() as d:
+            result = run_scenario(load_scenario(DIAGRAMS / "balance.yaml"), out_dir=d,
+                                  duration=0.3, replay=False, plots=False)
+            topics, _, summary, _ = read_mcap(Path(d) / "run.mcap")
+            err = io.StringIO()
+            with contextlib.redirect_stderr(err):
+                code = main(["replay", f"{d}/run.mcap", "--out", f"{d}/replay"])
+            self.assertFalse((Path(d) / "replay").exists())
+        self.assertEqual(sorted(topics), ["/cmd_torque", "/ground_truth/odom", "/joint_states",
+                                          "/robot_description", "/tf"])
+        _, last = topics["/ground_truth/odom"][-1]
+        self.assertAlmostEqual(last.pose.pose.position.y, result.states[-1, 1], delta=1e-12)
+        self.assertEqual(code, 2)
+        self.assertIn("/ekf/input: no messages", err.getvalue())
 
 
 class CsvReplayTest(unittest.TestCase):

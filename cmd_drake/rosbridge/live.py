@@ -40,6 +40,7 @@ class LiveView:
         self.built = self.simulator = None
         self.sent = {}          # rows of each log already sent
         self.messages = 0
+        self._last_tau = None   # the last command sent (the effort of /joint_states)
 
     @classmethod
     def serve(cls, host: str = "127.0.0.1", port: int = 8765) -> "LiveView":
@@ -130,7 +131,8 @@ class LiveView:
         tt, tau = self._new_rows("torque", b.torque_logger.FindLog(ctx), 1)
         period = b.period if b.period > 0 else 1.0 / b.scenario.log_rate_hz
         tau_t = tt - period if b.period > 0 else tt
-        held = tau[-1:] if len(tau) else getattr(self, "_last_tau", np.zeros((1, n)))
+        held = tau[-1:] if len(tau) else (self._last_tau if self._last_tau is not None
+                                          else np.zeros((1, n)))
         self._last_tau = held
         rec = Recording(n_w=n, wheel_positions=np.asarray(params.l, dtype=float),
                         wheel_radius=float(params.r_w), t=times, state=states,
