@@ -340,7 +340,7 @@ def _run(scenario, args) -> int:
     if getattr(args, "foxglove", False):
         build(scenario)   # as for --meshcat: a scenario that cannot be wired fails first
         from cmd_drake.rosbridge.live import LiveView
-        live = LiveView.serve(port=args.foxglove_port)
+        live = LiveView.serve(port=args.foxglove_port, scenario=scenario)
         print(f"Foxglove: {live.url}  (open it in Foxglove: Open connection, Foxglove "
               f"WebSocket; running at real time)", flush=True)
         realtime = 1.0

@@ -20,11 +20,11 @@ SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
 
 async def _listen(url: str, proc, seconds: float):
-    """(advertised channels by id, {channel id: [payload, ...]}): subscribe to
-    every channel as it is advertised, collect message data until the run ends
-    (and ``seconds`` at most)."""
+    """(advertised channels by id, {channel id: [payload, ...]}, the server's
+    status messages): subscribe to every channel as it is advertised, collect
+    message data until the run ends (and ``seconds`` at most)."""
     import websockets
-    channels, received = {}, {}
+    channels, received, status = {}, {}, []
     async with websockets.connect(url, subprotocols=SUBPROTOCOLS, max_size=None) as ws:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
@@ -38,6 +38,8 @@ async def _listen(url: str, proc, seconds: float):
                 break
             if isinstance(frame, str):
                 msg = json.loads(frame)
+                if msg.get("op") == "status":
+                    status.append(msg)
                 if msg.get("op") == "advertise":
                     new = [c for c in msg["channels"] if c["id"] not in channels]
                     channels.update({c["id"]: c for c in new})
@@ -46,7 +48,7 @@ async def _listen(url: str, proc, seconds: float):
             elif frame and frame[0] == 1:    # message data: op, subscription, time, payload
                 sub, _ = struct.unpack_from("<IQ", frame, 1)
                 received.setdefault(sub, []).append(bytes(frame[13:]))
-    return channels, received
+    return channels, received, status
 
 
 class FoxgloveLiveTest(unittest.TestCase):
@@ -64,7 +66,7 @@ class FoxgloveLiveTest(unittest.TestCase):
                 line = proc.stdout.readline()
                 m = re.search(r"ws://127\.0\.0\.1:(\d+)", line)
                 self.assertIsNotNone(m, line + proc.stderr.read() if proc.poll() else line)
-                channels, received = asyncio.run(_listen(m.group(0), proc, 120.0))
+                channels, received, status = asyncio.run(_listen(m.group(0), proc, 120.0))
                 out, err = proc.communicate(timeout=120)
             finally:
                 if proc.poll() is None:
@@ -95,7 +97,9 @@ class FoxgloveLiveTest(unittest.TestCase):
                     self.assertGreater(stamps[-1], 1.0)       # the run's last second too
                 if topic == "/robot_description":
                     self.assertIn("<robot", decoded[0].data)
-        self.assertGreater(len(received[topics["/tf"]["id"]]), 100)
+        # every log sample of the 1.5 s at 100 Hz, none refused or dropped
+        self.assertEqual(len(received[topics["/tf"]["id"]]), 151)
+        self.assertEqual([m for m in status if m.get("level", 0) >= 2], [])
 
 
 if __name__ == "__main__":

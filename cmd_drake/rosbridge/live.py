@@ -2,10 +2,10 @@
 
 ``cmd-drake run --foxglove`` starts a Foxglove WebSocket server on
 127.0.0.1 (`foxglove-sdk`) before the run, which then paces at real time;
-`LiveView.start` (after the simulator's initialization) advertises the
-topics of `cmd_drake.rosbridge.topics` and sends the latched ones (the
-robot's URDF, the plan, the map; again to each client that subscribes
-later), and every `LiveView.update` (the run's progress reports, every
+the topics of `cmd_drake.rosbridge.topics` are advertised when it starts,
+`LiveView.start` (after the simulator's initialization) sends the latched
+ones (the robot's URDF, the plan, the map; again to each client that
+subscribes later), and every `LiveView.update` (the run's progress reports, every
 1/200 of the run) reads the rows the run's loggers took since the last
 update and sends them as the same messages ``run.mcap`` holds, with the
 simulated time as the log time.  Open it in Foxglove: Open connection,
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from cmd_drake.rosbridge.mcap_file import in_time_order
 from cmd_drake.rosbridge.topics import LATCHED, Recording, latched_topics, topics
 
 __all__ = ["LiveView"]
@@ -28,6 +29,11 @@ TOPIC_TYPES = {"/tf": "tf2_msgs/msg/TFMessage", "/joint_states": "sensor_msgs/ms
                "/imu/data": "sensor_msgs/msg/Imu", "/ekf/input": "std_msgs/msg/Float64MultiArray",
                "/robot_description": "std_msgs/msg/String", "/plan": "nav_msgs/msg/Path",
                "/map": "nav_msgs/msg/OccupancyGrid"}
+
+
+#: Messages the server queues per client before it drops the oldest: a few seconds of
+#: the run's topics (a slow client then loses messages rather than slowing the run).
+BACKLOG = 65536
 
 
 class LiveView:
@@ -43,19 +49,24 @@ class LiveView:
         self._last_tau = None   # the last command sent (the effort of /joint_states)
 
     @classmethod
-    def serve(cls, host: str = "127.0.0.1", port: int = 8765) -> "LiveView":
+    def serve(cls, host: str = "127.0.0.1", port: int = 8765, scenario=None) -> "LiveView":
         """Start the server on ``host:port`` (0: a free port); `CmdError` (one
-        line naming ``--foxglove-port``) when it cannot."""
+        line naming ``--foxglove-port``) when it cannot.  With the ``scenario``
+        its topics are advertised at once (`advertise`), before any client
+        connects."""
         import foxglove
         context = foxglove.Context()
         view = cls(None, context)
         try:
             view.server = foxglove.start_server(name="cmd_drake", host=host, port=int(port),
-                                                context=context, server_listener=_Listener(view))
+                                                context=context, server_listener=_Listener(view),
+                                                message_backlog_size=BACKLOG)
         except Exception as e:   # the port is taken or not ours to take
             from cmd_drake.errors import CmdError
             raise CmdError(f"--foxglove-port: cannot serve on {host}:{port}: "
                            f"{' '.join(str(e).split())}") from None
+        if scenario is not None:
+            view.advertise(scenario.estimator != "none")
         return view
 
     @property
@@ -64,23 +75,31 @@ class LiveView:
         return f"ws://127.0.0.1:{self.server.port}"
 
     # -- the run ----------------------------------------------------------------
-    def start(self, built, simulator) -> None:
-        """Advertise the topics of the run ``built`` (a `BuiltDiagram`) and send
-        the latched ones; ``simulator`` is read at each `update`."""
+    def advertise(self, estimator: bool) -> None:
+        """Create (advertise) the topics' channels, those of the estimator with
+        ``estimator``; ones already there are kept.  Done before clients connect,
+        a client receives them all in one advertisement (a client subscribing
+        while a channel is being advertised can be refused it by the server)."""
         import foxglove
 
         from cmd_drake.rosbridge.cdr import schema_text
         from cmd_drake.rosbridge.mcap_file import LATCHED_QOS
-        self.built, self.simulator = built, simulator
-        est = built.estimation
         for name, typename in TOPIC_TYPES.items():
-            if est is None and name in ("/odom", "/ekf/estimate", "/imu/data", "/ekf/input"):
+            if name in self.channels or (not estimator and name in (
+                    "/odom", "/ekf/estimate", "/imu/data", "/ekf/input")):
                 continue
             schema = foxglove.Schema(name=typename, encoding="ros2msg",
                                      data=schema_text(typename).encode())
             meta = {"offered_qos_profiles": LATCHED_QOS} if name in LATCHED else {}
             self.channels[name] = foxglove.Channel(name, schema=schema, message_encoding="cdr",
                                                    context=self.context, metadata=meta)
+
+    def start(self, built, simulator) -> None:
+        """Advertise the topics of the run ``built`` (a `BuiltDiagram`; those not
+        advertised yet) and send the latched ones; ``simulator`` is read at each
+        `update`."""
+        self.built, self.simulator = built, simulator
+        self.advertise(built.estimation is not None)
         for topic in latched_topics(self._static_recording(), 0):
             self.latched[topic.name] = topic.messages[0]
             self.channels[topic.name].log(topic.messages[0], log_time=0)
@@ -149,15 +168,12 @@ class LiveView:
             if "torque_command" in est.input_loggers:
                 rec.ekf_torque_command = self._new_rows(
                     "ekf_tau", est.input_loggers["torque_command"].FindLog(ctx))[1]
-        for topic in topics(rec):
-            if topic.latched:
-                continue
-            channel = self.channels.get(topic.name)
-            if channel is None:
-                continue
-            for when, data in zip(topic.times, topic.messages):
-                channel.log(data, log_time=int(max(when, 0)))
-                self.messages += 1
+        sent = [t for t in topics(rec) if not t.latched and t.name in self.channels]
+        logs = [self.channels[t.name].log for t in sent]
+        # in time order across the topics, as a recording plays
+        for when, k, j in in_time_order(sent):
+            logs[k](sent[k].messages[j], log_time=max(when, 0))
+            self.messages += 1
 
     def resend_latched(self, channel_id: int) -> None:
         """Send a latched topic's message again (a client subscribed to it)."""

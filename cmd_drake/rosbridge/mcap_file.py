@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import heapq
 
-__all__ = ["LATCHED_QOS", "bag_metadata", "write_mcap"]
+__all__ = ["LATCHED_QOS", "bag_metadata", "in_time_order", "write_mcap"]
 
 #: rosbag2's YAML of one transient-local (latched), reliable publisher.
 LATCHED_QOS = ("- history: 3\n  depth: 0\n  reliability: 1\n  durability: 1\n"
@@ -47,9 +47,8 @@ def write_mcap(stream, topics, metadata: dict | None = None) -> dict:
         meta = {"offered_qos_profiles": LATCHED_QOS} if topic.latched else {}
         channels.append(writer.register_channel(topic.name, "cdr", schemas[topic.type], meta))
     # every topic's messages are in time order: merge them
-    streams = [_keyed(topic.times, k) for k, topic in enumerate(topics)]
     sequence = [0] * len(topics)
-    for t, k, j in heapq.merge(*streams):
+    for t, k, j in in_time_order(topics):
         writer.add_message(channels[k], log_time=t, data=topics[k].messages[j],
                            publish_time=t, sequence=sequence[k])
         sequence[k] += 1
@@ -57,6 +56,12 @@ def write_mcap(stream, topics, metadata: dict | None = None) -> dict:
         writer.add_metadata(name, {str(k): str(v) for k, v in record.items()})
     writer.finish()
     return {topic.name: len(topic.messages) for topic in topics}
+
+
+def in_time_order(topics):
+    """``(time, k, j)`` for message j of topic k of ``topics``, every topic's messages
+    merged in time order (each topic's are in order already)."""
+    return heapq.merge(*(_keyed(topic.times, k) for k, topic in enumerate(topics)))
 
 
 def _keyed(times, k: int):
