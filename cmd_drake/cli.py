@@ -5,7 +5,7 @@ Subcommands::
     cmd-drake --version
     cmd-drake scenarios
     cmd-drake run SCENARIO.yaml|NAME [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
-                  [--seed N] [--set KEY=VALUE]
+                  [--seed N] [--set KEY=VALUE] [--foxglove [--foxglove-port PORT]] [--no-mcap]
     cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
     cmd-drake calibrate accelerometer|pendulum CSV --out FILE.yaml
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]
@@ -17,6 +17,7 @@ Subcommands::
     cmd-drake navigate MAP.yaml --start X,Y,PHI --goal X,Y,PHI [--out DIR]
     cmd-drake compare SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS]
     cmd-drake export SCENARIO.yaml|NAME --out DIR [--set KEY=VALUE]
+    cmd-drake replay LOG.mcap|LOG.csv --out DIR [--scenario FILE.yaml] [--rate HZ] [--pendulum]
 
 While ``run``, ``track``, ``navigate`` and ``design optimize`` work they show
 their progress on stderr (`cmd_drake.progress`: a bar on a terminal, plain
@@ -107,6 +108,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--meshcat", action="store_true",
                      help="serve a live Meshcat on localhost, print its URL and run at real "
                           "time (in a terminal it then waits for Enter before quitting)")
+    run.add_argument("--foxglove", action="store_true",
+                     help="serve the run's ROS 2 topics on a Foxglove WebSocket on 127.0.0.1, "
+                          "print its URL and run at real time (docs/api/guide/robot.md)")
+    run.add_argument("--foxglove-port", metavar="PORT", type=_port, default=8765,
+                     help="the Foxglove WebSocket's port (default 8765; 0: any free port)")
+    run.add_argument("--no-mcap", dest="mcap", action="store_false",
+                     help="do not write run.mcap and metadata.yaml (the run as a ROS 2 bag)")
     _add_estimator_option(run)
     add_output_options(run)
 
@@ -218,6 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
                         dest="overrides", help="override a scenario field (as for 'run')")
     export.add_argument("--scenario-text", metavar="YAML", default=None,
                         help="YAML merged over the scenario's fields (as for 'run')")
+    from cmd_drake.rosbridge.replay import add_parser as add_replay
+    add_replay(sub)  # cmd-drake replay LOG --out DIR
     return parser
 
 
@@ -234,6 +244,16 @@ def _add_scenario_options(parser):
     parser.add_argument("--scenario-text", metavar="YAML", default=None,
                         help="YAML merged over the scenario's fields, e.g. "
                              "'{controller: {R: 10}}'")
+
+
+def _port(text):
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 0 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be in 0..65535, got {value}")
+    return value
 
 
 def _seed(text):
@@ -305,11 +325,27 @@ def _run(scenario, args) -> int:
         print(f"Meshcat: {meshcat.web_url()}  (open it in a browser; running at real time)",
               flush=True)
         realtime = 1.0
-    result = run_with_progress(scenario, out_dir=out, meshcat=meshcat, realtime_rate=realtime,
-                               seed=getattr(args, "seed", None),
-                               quiet=getattr(args, "quiet", False))
+    live = None
+    if getattr(args, "foxglove", False):
+        build(scenario)   # as for --meshcat: a scenario that cannot be wired fails first
+        from cmd_drake.rosbridge.live import LiveView
+        live = LiveView.serve(port=args.foxglove_port, scenario=scenario)
+        print(f"Foxglove: {live.url}  (open it in Foxglove: Open connection, Foxglove "
+              f"WebSocket; running at real time)", flush=True)
+        realtime = 1.0
+    try:
+        result = run_with_progress(scenario, out_dir=out, meshcat=meshcat,
+                                   realtime_rate=realtime, seed=getattr(args, "seed", None),
+                                   quiet=getattr(args, "quiet", False),
+                                   mcap=getattr(args, "mcap", True), live=live)
+    except BaseException:
+        if live is not None:
+            live.stop()
+        raise
     print(format_summary(result.summary))
     print(f"wrote {out}/: {', '.join(Path(p).name for p in result.files.values())}")
+    if live is not None:
+        live.finish(wait=sys.stdin.isatty())
     if meshcat is not None and sys.stdin.isatty():
         try:
             input(f"Meshcat keeps serving the replay at {meshcat.web_url()}; press Enter to quit. ")
@@ -401,6 +437,11 @@ def _cmd_campaign(args) -> int:
     return campaign(args)
 
 
+def _cmd_replay(args) -> int:
+    from cmd_drake.rosbridge.replay import run
+    return run(args)
+
+
 def _cmd_export(args) -> int:
     from cmd_drake.export import export_controller
     from cmd_drake.fileio import check_output_dir
@@ -419,7 +460,8 @@ _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params"
              "analyze": _cmd_analyze, "calibrate": _cmd_calibrate, "campaign": _cmd_campaign,
              "teleop": _cmd_teleop, "scenarios": _cmd_scenarios, "design": lambda args: _design(args),
              "navigate": lambda args: __import__("cmd_drake.navigate").navigate.run(args),
-             "compare": lambda args: _compare_command().run(args), "export": _cmd_export}
+             "compare": lambda args: _compare_command().run(args), "export": _cmd_export,
+             "replay": _cmd_replay}
 
 
 def _design(args) -> int:

@@ -101,9 +101,10 @@ class ReferenceEkf:
             m_q = 0.0
         return m_th, m_q, v_th, resets, persist
 
-    def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
+    def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
+             innovation=None) -> int:
         """`EkfCore.step` (its docstring: parameters and return value)."""
-        return reference_step(self, s, t, theta_e, gyro, accel, tau, t_encoder)
+        return reference_step(self, s, t, theta_e, gyro, accel, tau, t_encoder, innovation)
 
 
 def _all_finite(values) -> bool:
@@ -112,8 +113,11 @@ def _all_finite(values) -> bool:
     return math.isfinite(sum(values)) or all(map(math.isfinite, values))
 
 
-def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
-    """One filter step on ``s`` in place (``core``: a `ReferenceEkf`)."""
+def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
+                   innovation=None) -> int:
+    """One filter step on ``s`` in place (``core``: a `ReferenceEkf`);
+    ``innovation`` (a dict) gets ``y``, ``S`` and ``active`` as `EkfCore.step`
+    gives them."""
     n = core.n_w
     L = core.layout
     # the calibration in use (set_calibration): u = T_g m_g, in scalars
@@ -289,6 +293,9 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -
             S[i, i] = Rm[i, i]
             y[i] = 0.0
         gated += len(out)
+    if innovation is not None:
+        innovation["y"], innovation["S"] = y.copy(), S.copy()
+        innovation["active"] = np.any(HP != 0.0, axis=1)
     _, Kt, info = _dposv(S, HP)
     if not use_enc:                         # restore the cached encoder columns
         core._set_step(dt, k_w)

@@ -486,6 +486,19 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
     0 or -1 as `EkfCore.step`, whose docstring gives the rules.
     ``kc``: `EkfCore.kernel_constants`; ``W`` the wheel matrix (n x 3);
     ``pack``: the model (`CmdModel.kernel_pack`)."""
+    none = np.empty(0)
+    return ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, none,
+                               np.empty((0, 0)), none)
+
+
+@njit(cache=True)
+def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out, S_out,
+                        active_out):
+    """`ekf_step`, also writing the update's innovation when the step reaches
+    it: ``y_out`` (n + 3) ``z - h(x-)`` (zero in rows not used), ``S_out``
+    ((n + 3) x (n + 3)) its covariance and ``active_out`` (n + 3) 1.0 for
+    the rows the update uses, 0.0 for the gated and absent ones.  Arrays of
+    another size (e.g. empty) are left alone."""
     n = W.shape[0]
     o_th = 14
     o_bk = o_th + 2 * n
@@ -598,6 +611,16 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
     if use_enc and gate2 > 0 and ye_max * ye_max > kc[K_GATEFLOOR]:
         # (S_ii >= r_encoder, so below gate * sqrt(r_encoder) no row can be gated)
         gated += gate_encoder_rows(HP, S, R, y, n, gate2)
+    if y_out.shape[0] == nz and S_out.shape[0] == nz and active_out.shape[0] == nz:
+        for i in range(nz):
+            y_out[i] = y[i]
+            used = 0.0
+            for j in range(5):
+                if HP[i, j] != 0.0:
+                    used = 1.0
+            active_out[i] = used
+            for j in range(nz):
+                S_out[i, j] = S[i, j]
     L = np.zeros((nz, nz))
     ok = cholesky(S, L)
     s[o_bk], s[o_bk + 1], s[o_bk + 2] = t_enc_prev, skip_enc, skip_acc
