@@ -492,6 +492,25 @@ def ekf_step(s, t, meas, t_encoder, tau, has_tau, kc, W, pack):
 
 
 @njit(cache=True)
+def _copy_innovation(y, S, HP, y_out, S_out, active_out):
+    """``y`` and ``S`` into ``y_out`` and ``S_out``, and which rows of ``HP``
+    the update uses into ``active_out`` (1.0 / 0.0), when the outputs have
+    the innovation's size (`ekf_step_innovation`)."""
+    nz = y.shape[0]
+    if not (y_out.shape[0] == nz and S_out.shape[0] == nz and active_out.shape[0] == nz):
+        return
+    for i in range(nz):
+        y_out[i] = y[i]
+        used = 0.0
+        for j in range(HP.shape[1]):
+            if HP[i, j] != 0.0:
+                used = 1.0
+        active_out[i] = used
+        for j in range(nz):
+            S_out[i, j] = S[i, j]
+
+
+@njit(cache=True)
 def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out, S_out,
                         active_out):
     """`ekf_step`, also writing the update's innovation when the step reaches
@@ -611,16 +630,7 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     if use_enc and gate2 > 0 and ye_max * ye_max > kc[K_GATEFLOOR]:
         # (S_ii >= r_encoder, so below gate * sqrt(r_encoder) no row can be gated)
         gated += gate_encoder_rows(HP, S, R, y, n, gate2)
-    if y_out.shape[0] == nz and S_out.shape[0] == nz and active_out.shape[0] == nz:
-        for i in range(nz):
-            y_out[i] = y[i]
-            used = 0.0
-            for j in range(5):
-                if HP[i, j] != 0.0:
-                    used = 1.0
-            active_out[i] = used
-            for j in range(nz):
-                S_out[i, j] = S[i, j]
+    _copy_innovation(y, S, HP, y_out, S_out, active_out)
     L = np.zeros((nz, nz))
     ok = cholesky(S, L)
     s[o_bk], s[o_bk + 1], s[o_bk + 2] = t_enc_prev, skip_enc, skip_acc

@@ -81,9 +81,9 @@ def _json_floats(values) -> list:
 def recording_from_result(result) -> Recording:
     """The run's `Recording` (module docstring)."""
     from cmd_drake import __version__
+    from cmd_drake.model.geometry import body_dimensions
     from cmd_drake.model.kinematics import CmdKinematics
     from cmd_drake.rosbridge.urdf import cmd_urdf
-    from cmd_drake.visualization.meshcat_viz import body_dimensions
     s = result.scenario
     params = s.plant
     n = params.n_w

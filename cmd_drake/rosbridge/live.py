@@ -106,8 +106,8 @@ class LiveView:
 
     def _static_recording(self) -> Recording:
         """The run's robot, plan and walls (for the latched topics)."""
+        from cmd_drake.model.geometry import body_dimensions
         from cmd_drake.rosbridge.urdf import cmd_urdf
-        from cmd_drake.visualization.meshcat_viz import body_dimensions
         s = self.built.scenario
         params = s.plant
         empty = np.zeros((0, params.n_w))
