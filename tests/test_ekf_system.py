@@ -232,6 +232,38 @@ class TestFilterStep(unittest.TestCase):
             np.testing.assert_allclose(out[k_w, "step"], out[k_w, "oracle"], atol=1e-9)
         self.assertGreater(np.abs(out[1.0, "step"] - out[1.0 / 1.2, "step"]).max(), 1e-3)
 
+    def test_innovation_of_the_compiled_step_is_the_oracles(self):
+        # EkfCore.step(..., innovation=...) (the compiled step, what the replay
+        # reports) gives the oracle's y, S and rows used, step by step, with a
+        # gated encoder row and an absent accelerometer reading among them.
+        core = EkfCore(P, EkfParameters())
+        oracle = ReferenceEkf(core)
+        r = np.random.default_rng(5)
+        s1 = core.initial_state([0.0, 0.0, 0.0, 0.05, 0.2, 0.1, 0.3, 0.0])
+        s2 = s1.copy()
+        seen_gate = seen_missing = 0
+        for k in range(400):
+            theta = 0.2 * k * DT + 1e-4 * r.standard_normal(4)
+            if k == 250:
+                theta[1] += 0.5                      # a jump: that row is gated
+            accel = np.array([0.0, G * math.sin(0.05), G * math.cos(0.05)])
+            if k % 97 == 5:
+                accel[:] = np.nan                    # no accelerometer rows
+            gyro = np.array([0.0, 0.0, 0.3]) + 1e-3 * r.standard_normal(3)
+            a, b = {}, {}
+            core.step(s1, k * DT, theta, gyro, accel, tau=0.02 * np.ones(4), innovation=a)
+            oracle.step(s2, k * DT, theta, gyro, accel, tau=0.02 * np.ones(4), innovation=b)
+            self.assertEqual(sorted(a), sorted(b))
+            if not a:
+                continue
+            np.testing.assert_array_equal(a["active"], b["active"])
+            np.testing.assert_allclose(a["y"], b["y"], rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(a["S"], b["S"], rtol=1e-9, atol=1e-15)
+            seen_gate += int(not a["active"][:4].all() and np.isfinite(accel).all())
+            seen_missing += int(not a["active"][4:6].any())
+        self.assertGreater(seen_gate, 0)
+        self.assertGreater(seen_missing, 0)
+
     def test_inertial_velocity_model_predicts_the_rotation(self):
         # "inertial": the prediction rotates (vx, vy) by -dt dphi, with F the
         # Jacobian of that map (checked by finite differences of one predict).

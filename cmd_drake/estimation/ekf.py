@@ -315,7 +315,8 @@ class EkfCore:
         k[ek.K_PERSIST] = self._persistence
         return k
 
-    def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None) -> int:
+    def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
+             innovation=None) -> int:
         """Process one sample taken at time ``t``, updating ``s`` in place:
         the compiled `cmd_drake.estimation.kernels.ekf_step` (one call).
 
@@ -335,6 +336,10 @@ class EkfCore:
             newer than the previous ones are not new data (a dropout): the
             encoder rows are skipped, not read as a zero increment; the first
             new angles after a gap only re-synchronise the previous angles.
+        innovation : dict, optional
+            Filled with the step's innovation ``y``, its covariance ``S`` and
+            the rows used (``active``, bool) when the step reaches the update
+            (`cmd_drake.estimation.kernels.ekf_step_innovation`).
 
         Returns
         -------
@@ -354,5 +359,15 @@ class EkfCore:
         meas[n + 3:] = accel
         has_tau = tau is not None
         tau = np.asarray(tau, dtype=float) if has_tau else self._no_tau
-        return int(ekf_step(s, float(t), meas, float(t if t_encoder is None else t_encoder),
-                            tau, has_tau, self._kc, self.W, self._pack))
+        t_enc = float(t if t_encoder is None else t_encoder)
+        if innovation is None:
+            return int(ekf_step(s, float(t), meas, t_enc, tau, has_tau, self._kc, self.W,
+                                self._pack))
+        from cmd_drake.estimation.kernels import ekf_step_innovation
+        nz = n + 3
+        y, S, active = np.full(nz, np.nan), np.full((nz, nz), np.nan), np.zeros(nz)
+        status = int(ekf_step_innovation(s, float(t), meas, t_enc, tau, has_tau, self._kc,
+                                         self.W, self._pack, y, S, active))
+        if np.all(np.isfinite(y)):   # the step reached the update
+            innovation.update(y=y, S=S, active=active != 0.0)
+        return status
