@@ -70,7 +70,12 @@ def navigation_scenario(map_file, start, goal, estimator: str = "ekf", v_max: fl
                                  v_max=v_max, regions_dir=regions_dir)
     reference.validate()
     _regions_with_progress(reference, params)
-    ref = reference.trajectory(params)
+    from cmd_drake.planning.gcs import NoPathError
+    try:
+        ref = reference.trajectory(params)
+    except NoPathError as e:
+        e.reference = reference   # what `draw_no_path` draws
+        raise
     controller = TvlqrControllerConfig(Q=[1.0, 1.0, 0.01, 1.0, 1.0, 0.01, 0, 0, 0, 0, 0],
                                        R=100.0, method="finite_horizon", rate_hz=500.0,
                                        torque_limit=0.1845)
@@ -101,6 +106,28 @@ def _regions_with_progress(reference, params):
         reference.free_space(params, progress=progress)
 
 
+def draw_no_path(reference, out: Path, message: str):
+    """Write ``out/regions.png`` for a query the map leaves no path for (the
+    regions grown, start, goal and the passability oracle's bottleneck,
+    `plot_no_path`); returns its path, or None: no figure when the query was
+    refused as bad input (a pose in collision or outside the map: nothing is
+    written then), when the oracle did not run, or when it cannot be written."""
+    from cmd_drake.config.map_plan import region_outlines
+    from cmd_drake.navigation.plots import plot_no_path
+    space = None if reference is None else reference.computed_free_space()
+    oracle = None if space is None else (space.query or {}).get("oracle")
+    if oracle is None or not message.startswith("no collision-free path"):
+        return None
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        return plot_no_path(reference.occupancy_map(), region_outlines(space.regions),
+                            reference.start, reference.goal,
+                            None if oracle is None else oracle.bottleneck, message,
+                            out / "regions.png")
+    except OSError:
+        return None
+
+
 def run(args) -> int:
     """Run ``cmd-drake navigate``; returns the exit status."""
     from cmd_drake.cli_common import first_run_notice, format_summary, run_with_progress
@@ -108,7 +135,13 @@ def run(args) -> int:
     first_run_notice(args)
     out = Path(args.out) if args.out is not None else Path("out") / f"navigate_{Path(args.map).stem}"
     check_output_dir(out, "--out" if args.out is not None else "output folder")
-    scenario = navigation_scenario(args.map, args.start, args.goal, args.estimator, args.v_max)
+    from cmd_drake.planning.gcs import NoPathError
+    try:
+        scenario = navigation_scenario(args.map, args.start, args.goal, args.estimator,
+                                       args.v_max)
+    except NoPathError as e:
+        drawn = draw_no_path(getattr(e, "reference", None), out, str(e))
+        raise NoPathError(f"{e} (drawn in {drawn})" if drawn else str(e)) from None
     result = run_with_progress(scenario, out_dir=out, seed=args.seed,
                                quiet=getattr(args, "quiet", False))
     s = result.summary

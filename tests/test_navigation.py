@@ -533,6 +533,25 @@ class GeneratedDoorTest(unittest.TestCase):
                                                  r"0\.1[0-9]* m wide") as cm:
             ref.trajectory()
         self.assertNotIn("\n", str(cm.exception))
+        # `cmd-drake navigate` says the same in one line and draws it in regions.png
+        import contextlib
+        import io
+
+        import matplotlib.image as mpimg
+
+        from cmd_drake.cli import main
+        out = d / "out"
+        err = io.StringIO()
+        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+            code = main(["navigate", str(mp), "--start", ",".join(map(str, self.START)),
+                         "--goal", ",".join(map(str, self.GOAL)), "--out", str(out)])
+        self.assertEqual(code, 2)
+        self.assertEqual(err.getvalue().count("\n"), 1)
+        self.assertRegex(err.getvalue(), r"narrowest place .* \(drawn in .*regions\.png\)")
+        self.assertEqual(sorted(p.name for p in out.iterdir()), ["regions.png"])
+        img = mpimg.imread(out / "regions.png")[..., :3]
+        red = (img[..., 0] > 0.8) & (img[..., 1] < 0.3) & (img[..., 2] < 0.3)
+        self.assertGreater(int(red.sum()), 50)   # the bottleneck's ring
 
 
 if __name__ == "__main__":

@@ -136,6 +136,12 @@ class MapPlanReference(TrajectoryReferenceBase):
             self.__dict__["_free_space"] = kept
         return kept[1]
 
+    def computed_free_space(self):
+        """The `FreeSpace` `free_space` computed or read for this reference,
+        or None when it has not been asked for yet."""
+        kept = self.__dict__.get("_free_space")
+        return None if kept is None else kept[1]
+
     def _plan(self, params):
         from cmd_drake.planning.gcs import gcs_path, path_length, plan_through_regions
         from cmd_drake.planning.trajectory import ReferenceTrajectory

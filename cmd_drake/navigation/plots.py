@@ -3,7 +3,7 @@ path, the plan and the driven path (matplotlib, PNG)."""
 
 import numpy as np
 
-__all__ = ["plot_regions"]
+__all__ = ["plot_no_path", "plot_regions"]
 
 
 def plot_regions(omap, outlines, gcs_vertices, plan_states, result, path):
@@ -42,5 +42,50 @@ def plot_regions(omap, outlines, gcs_vertices, plan_states, result, path):
     ax.set_ylabel(r"$y$ (m)")
     ax.legend(loc="upper right", fontsize="x-small")
     ax.set_title(f"{omap.name}: free-space regions (x, y shadows) and the plan")
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def plot_no_path(omap, outlines, start, goal, bottleneck, message, path):
+    """``regions.png`` of a query with no path: the map, the regions' (x, y)
+    shadows, the start and goal poses and, when the passability oracle found
+    one, the bottleneck (a red ring, its free width against the width the
+    footprint needs), with the one-line ``message`` as the title."""
+    import textwrap
+
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    from cmd_drake.fileio import save_figure
+    fig = Figure(figsize=(8, 8 * max(0.3, min(2.0, omap.size[1] / omap.size[0]))))
+    ax = fig.subplots()
+    x0, y0, x1, y1 = omap.bounds
+    if omap.occupied is not None:
+        ax.imshow(omap.occupied, origin="lower", extent=(x0, x1, y0, y1), cmap="Greys",
+                  vmin=0, vmax=1.4, interpolation="nearest")
+    for k, (c, s) in enumerate(omap.boxes):
+        ax.add_patch(Rectangle((c[0] - s[0] / 2, c[1] - s[1] / 2), s[0], s[1], color="0.35",
+                               label="obstacles" if k == 0 else None))
+    for k, hull in enumerate(outlines):
+        ax.add_patch(Polygon(hull, closed=True, fc=(0.2, 0.7, 0.3, 0.12), ec=(0.1, 0.5, 0.2, 0.7),
+                             lw=0.6, label=f"regions ({len(outlines)})" if k == 0 else None))
+    for pose, name, color in ((start, "start", "C0"), (goal, "goal", "C2")):
+        x, y, phi = (float(v) for v in pose)
+        ax.plot([x], [y], "o", color=color, ms=7, label=name)
+        ax.annotate("", xy=(x + 0.2 * np.cos(phi), y + 0.2 * np.sin(phi)), xytext=(x, y),
+                    arrowprops=dict(arrowstyle="->", color=color))
+    if bottleneck is not None:
+        r = max(0.08, 0.6 * float(bottleneck.needed_m))
+        ax.add_patch(Circle((bottleneck.x, bottleneck.y), r, fill=False, ec="red", lw=2.0,
+                            label=f"bottleneck: {bottleneck.gap_m:.3f} m free, "
+                                  f"{bottleneck.needed_m:.3f} m needed"))
+        ax.plot([bottleneck.x], [bottleneck.y], "+", color="red", ms=10, mew=2)
+    ax.set_xlim(x0 - 0.15, x1 + 0.15)
+    ax.set_ylim(y0 - 0.15, y1 + 0.15)
+    ax.set_aspect("equal")
+    ax.set_xlabel(r"$x$ (m)")
+    ax.set_ylabel(r"$y$ (m)")
+    ax.legend(loc="upper right", fontsize="x-small")
+    ax.set_title("\n".join(textwrap.wrap(f"{omap.name}: {message}", 90)), fontsize="small")
     fig.tight_layout()
     return save_figure(fig, path)
