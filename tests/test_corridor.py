@@ -91,6 +91,16 @@ class GcsGraphFieldTest(unittest.TestCase):
             ref.validate()
         MapPlanReference(map="m.yaml", start=[0, 0, 0], goal=[1, 0, 0], gcs_graph="all").validate()
 
+    def test_heading_outside_the_regions_range_is_one_line(self):
+        from cmd_drake.config.map_plan import MapPlanReference
+        ref = MapPlanReference(map="m.yaml", start=[0, 0, 0], goal=[1, 0, 4.0])
+        with self.assertRaisesRegex(ScenarioError,
+                                    r"^reference\.goal: phi 4 is outside \[-pi, pi\], the "
+                                    r"free-space regions' heading range; give the same heading "
+                                    r"as -2\.28319$"):
+            ref.validate()
+        MapPlanReference(map="m.yaml", start=[0, 0, -3.14159], goal=[1, 0, 3.14159]).validate()
+
 
 if __name__ == "__main__":
     unittest.main()

@@ -80,6 +80,13 @@ class MapPlanReference(TrajectoryReferenceBase):
             raise ScenarioError(f"{where}.map: must name a map YAML file, got {self.map!r}")
         finite_vector(f"{where}.start", self.start, 3)
         finite_vector(f"{where}.goal", self.goal, 3)
+        for name in ("start", "goal"):
+            phi = float(getattr(self, name)[2])
+            if not -math.pi <= phi <= math.pi:   # the regions' heading range (domain_of)
+                wrapped = math.remainder(phi, 2.0 * math.pi)
+                raise ScenarioError(f"{where}.{name}: phi {phi:g} is outside [-pi, pi], the "
+                                    f"free-space regions' heading range; give the same heading "
+                                    f"as {wrapped:.6g}")
         from cmd_drake.planning.gcs import check_separation
         check_separation(self.start, self.goal, f"{where}.start", f"{where}.goal")
         for name in ("v_max", "a_max", "dphi_max", "ddphi_max", "wall_height"):
