@@ -37,6 +37,7 @@ import numpy as np
 from pydrake.common import RandomGenerator
 
 from cmd_drake.config.actuators import ActuatorsConfig
+from cmd_drake.config.ekf import EkfEstimatorConfig
 from cmd_drake.diagram import build as build_diagram, make_simulator
 from cmd_drake.scenario import load_scenario
 
@@ -164,7 +165,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
 
     base = load_scenario(BALANCE).replace(duration=args.duration)
-    ekf = base.replace(estimator="ekf")
+    ekf = base.replace(estimator=EkfEstimatorConfig())
     actuators = ActuatorsConfig(compensation=True)
     full = ekf.replace(actuators=actuators)
     loops = {

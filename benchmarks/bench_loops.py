@@ -93,7 +93,7 @@ def _scenario(name):
     """The scenario of loop ``name`` in the tree on the path, and its plant mode."""
     import dataclasses
 
-    from cmd_drake.scenario import Scenario, load_scenario
+    from cmd_drake.scenario import Scenario, load_scenario, override_scenario
     file, overrides = LOOPS[name][1:3]
     diagrams = Path(os.environ.get("BENCH_DIAGRAMS", ROOT / "diagrams"))
     if not (diagrams / file).is_file():
@@ -101,7 +101,7 @@ def _scenario(name):
         overrides = {**extra, **overrides}
     scenario = load_scenario(diagrams / file)
     if overrides.get("estimator"):
-        scenario = scenario.replace(estimator=overrides["estimator"])
+        scenario = override_scenario(scenario, [f"estimator={overrides['estimator']}"])
     if overrides.get("actuators"):
         from cmd_drake.config.actuators import ActuatorsConfig
         scenario = scenario.replace(actuators=ActuatorsConfig(compensation=True))

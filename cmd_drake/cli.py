@@ -310,7 +310,8 @@ def _run(scenario, args) -> int:
     from cmd_drake.diagram import build
     from cmd_drake.fileio import check_output_dir
     if getattr(args, "estimator", None) is not None:
-        scenario = scenario.replace(estimator=args.estimator)
+        from cmd_drake.scenario import override_scenario
+        scenario = override_scenario(scenario, [f"estimator={args.estimator}"], source="--estimator")
     out = Path(args.out) if args.out is not None else Path("out") / scenario.name
     # Before simulating: a run that cannot write its outputs is not started.
     check_output_dir(out, "--out" if args.out is not None else "output folder")

@@ -111,7 +111,7 @@ def apply_plant_config(params, builder, initial_state, scenario=None, model=None
         from cmd_drake.model.motors import MotorCompensationParameters
         from cmd_drake.systems.actuators import compensation_model, wheel_motor_model
         motors = wheel_motor_model(params, scenario.actuators.motors())
-        if scenario.actuators.compensation and scenario.estimator_config is None:
+        if scenario.actuators.compensation and scenario.estimator is None:
             compensation = compensation_model(params if model is None else model,
                                               MotorCompensationParameters(
                                                   model=scenario.actuators.motors()))
@@ -282,10 +282,10 @@ def build(scenario: Scenario, meshcat=None) -> BuiltDiagram:
     filter_torques = command_port
     if scenario.actuators is not None and scenario.actuators.filter_torques == "applied":
         filter_torques = applied_port
-    sensors = apply_sensor_config(scenario.estimator_config, builder, plant, applied_port,
+    sensors = apply_sensor_config(scenario.estimator, builder, plant, applied_port,
                                   params)
     connect_pushes_to_sensors(builder, push_hold, sensors)
-    estimation = apply_estimator_config(scenario.estimator_config, builder, sensors,
+    estimation = apply_estimator_config(scenario.estimator, builder, sensors,
                                         filter_torques, model, scenario.initial_state)
     log_period = 1.0 / scenario.log_rate_hz
     compensation = actuators.get("compensation") if actuators is not None else None

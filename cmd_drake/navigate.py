@@ -56,6 +56,7 @@ def navigation_scenario(map_file, start, goal, estimator: str = "ekf", v_max: fl
                         regions_dir: str = "", params=None):
     """The ``Scenario`` of a navigation run (planned once, here, so that a map
     without a path fails before anything is written)."""
+    from cmd_drake.config import ESTIMATORS
     from cmd_drake.config.map_plan import MapPlanReference
     from cmd_drake.config.tvlqr import TvlqrControllerConfig
     from cmd_drake.errors import ScenarioError
@@ -81,7 +82,8 @@ def navigation_scenario(map_file, start, goal, estimator: str = "ekf", v_max: fl
                                            f"{list(goal)}",
                     duration=float(ref.duration + 0.5), initial_state=x0, plant=params,
                     plant_mode="discrete", controller=controller, reference=reference,
-                    estimator=estimator, random_seed=0)
+                    estimator=None if estimator == "none" else ESTIMATORS[estimator](),
+                    random_seed=0)
 
 
 def _regions_with_progress(reference, params):

@@ -119,7 +119,7 @@ def collect(built, context, wall: float = 0.0, fell: bool = False) -> RunResult:
     estimation = None
     if built.estimation is not None:
         estimation = built.estimation.collect(context, times)
-        summary.update(scenario.estimator_config.summary(times, states, estimation))
+        summary.update(scenario.estimator.summary(times, states, estimation))
         summary["estimator_info"] = built.estimation.info
     return RunResult(scenario=scenario, times=times, states=states, wheel_angles=wheel,
                      references=refs, torque_times=torque_times, torques=torques,
@@ -194,7 +194,7 @@ def run_summary(built, times, states, refs, torques, t_end, wall, fell) -> dict:
                       "use_error_control": sim.use_error_control,
                       "max_step_size": sim.max_step_size,
                       "accuracy": sim.accuracy if sim.use_error_control else None},
-        "estimator": scenario.estimator,
+        "estimator": scenario.estimator_name,
     }
     if scenario.actuators is not None:
         s["actuators"] = dataclasses.asdict(scenario.actuators)

@@ -56,13 +56,14 @@ Fields
     |theta_p| past which the robot counts as fallen (default pi/2: the body
     horizontal, where it would hit the ground).  The run stops there.
 ``estimator``
-    ``none`` (default: the controller sees the true state) or ``ekf``: plant
-    -> sensors -> EKF -> controller, the controller's ``state`` input the
-    filter's estimate (thesis 4.5-4.6, `cmd_drake.systems.ekf`).  Either the
-    word ``ekf`` (default sensors and filter) or a mapping
-    ``{type: ekf, calibrated: ..., filter: {...}, encoders: {...}, gyroscope: {...},
-    accelerometer: {...}, ...}`` with the fields of
-    `cmd_drake.config.ekf.EkfEstimatorConfig` (kept in ``Scenario.ekf``).
+    ``none`` (default: the controller sees the true state), or a mapping with
+    a ``type``: one of the registered estimator configs
+    (`cmd_drake.config.ESTIMATORS`: ``ekf``, plant -> sensors -> EKF ->
+    controller, the controller's ``state`` input the filter's estimate, thesis
+    4.5-4.6, `cmd_drake.systems.ekf`), e.g. ``{type: ekf, calibrated: ...,
+    filter: {...}, encoders: {...}, gyroscope: {...}, accelerometer: {...}}``
+    with the fields of `cmd_drake.config.ekf.EkfEstimatorConfig`.  The bare
+    type name (``estimator: ekf``) is that type with its defaults.
 ``actuators``
     Absent or null (default): the controller's torques drive the plant
     directly.  A mapping (`ActuatorsConfig`): the wheel-motor effects of 4.3
@@ -86,8 +87,7 @@ Fields
     ``target_realtime_rate``, ``publish_every_time_step``), applied with
     ``ApplySimulatorConfig``.  Fields left out take the scenario defaults
     (`default_simulator_config`): fixed-step RK3 with the step equal to the
-    control period, as fast as possible.  (Renamed from ``integrator`` /
-    ``realtime_rate``: old files get a one-line error saying what to write.)
+    control period, as fast as possible.
 ``pushes``
     A list of pushes on the body (`cmd_drake.systems.push.Push`), each
     ``{time_s, duration_s, force_n: [f_x, f_y], height_m, torque_nm}``: a
@@ -102,9 +102,12 @@ Any field can be overridden when loading (`load_scenario`'s ``overrides``:
 ``["controller.R=10", "duration=3"]``, each value YAML; or ``scenario_text``,
 YAML merged over the file), typed and validated like the file.
 
-Every error (unknown key, missing required field, bad value, unknown
-controller or reference type, invalid robot parameter) is a `ScenarioError`
-with a one-line message ``<source>: <field>: <reason>``.
+Each section is loaded with one call of Drake's ``yaml_load_typed`` on its
+dataclass (the controller, reference and estimator on the one their ``type``
+names); every error (unknown key, missing required field, bad value, unknown
+type, invalid robot parameter, a key scenario files no longer take such as
+``ekf:``) is a `ScenarioError` with a one-line message
+``<source>: <field>: <reason>``.
 """
 
 import dataclasses
@@ -113,11 +116,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import List, Optional, Sequence, get_args, get_origin, get_type_hints
 
+from pydrake.systems.analysis import SimulatorConfig
+
 from cmd_drake.config import (
     CONTROLLERS,
     ESTIMATORS,
     REFERENCES,
     ControllerConfig,
+    EstimatorConfig,
     ReferenceConfig,
     load_registry,
 )
@@ -130,29 +136,21 @@ from cmd_drake.validation import MAX_RATE_HZ, MAX_UPDATES, check_rate, finite_nu
 
 load_registry()
 
-from cmd_drake.config.ekf import EkfEstimatorConfig  # noqa: E402
 from cmd_drake.systems.push import Push, validate_pushes  # noqa: E402
 
-ESTIMATOR_NAMES = ("none",) + tuple(ESTIMATORS)
 #: ``Scenario.plant_mode`` choices.
 PLANT_MODES = ("continuous", "discrete")
+#: The fields whose mapping's ``type`` picks a registered config.
+VARIANTS = {"controller": CONTROLLERS, "reference": REFERENCES, "estimator": ESTIMATORS}
 
 
-def default_simulator_config(period: float):
+def default_simulator_config(period: float) -> SimulatorConfig:
     """The scenario's default ``SimulatorConfig``: fixed-step RK3 with the step
     equal to the control ``period`` (every step inside one zero-order-hold
     interval; BENCHMARKS.md has the accuracy of the alternatives), accuracy
     1e-6 (used only with error control), as fast as possible."""
-    from pydrake.systems.analysis import SimulatorConfig
     return SimulatorConfig(integration_scheme="runge_kutta3", max_step_size=float(period),
                            accuracy=1e-6, use_error_control=False, target_realtime_rate=0.0)
-
-
-def simulator_config_schema():
-    """The schema of a scenario's ``simulator`` field: Drake's ``SimulatorConfig``
-    (imported on first use)."""
-    from pydrake.systems.analysis import SimulatorConfig
-    return SimulatorConfig
 
 
 @dataclass
@@ -168,11 +166,10 @@ class Scenario:
     initial_state: List[float] = field(default_factory=lambda: [0.0] * 8)
     reference: Optional[ReferenceConfig] = None
     upright_limit_rad: float = math.pi / 2
-    estimator: str = "none"
-    ekf: EkfEstimatorConfig = field(default_factory=EkfEstimatorConfig)
+    estimator: Optional[EstimatorConfig] = None
     actuators: Optional[ActuatorsConfig] = None
     log_rate_hz: float = 100.0
-    simulator: Optional[object] = None
+    simulator: Optional[SimulatorConfig] = None
     random_seed: int = field(default=0, metadata={"unit": "— (seed)"})
     plant_mode: str = "continuous"
     pushes: List[Push] = field(default_factory=list)
@@ -186,47 +183,34 @@ class Scenario:
         if any(c in self.name for c in "/\\") or self.name in (".", ".."):
             raise ScenarioError(f"name: must not contain path separators, got {self.name!r}")
         finite_number("duration", self.duration, positive=True)
-        if not isinstance(self.controller, tuple(CONTROLLERS.values())):
-            raise ScenarioError(f"controller: must be one of the controller configs, "
-                                f"got {type(self.controller).__name__}")
-        self.controller.validate("controller")
-        if self.reference is not None:
-            if not isinstance(self.reference, tuple(REFERENCES.values())):
-                raise ScenarioError(f"reference: must be one of the reference configs, "
-                                    f"got {type(self.reference).__name__}")
-            self.reference.validate("reference")
-        if not isinstance(self.plant, CmdParameters):
-            raise ScenarioError(f"plant: must be CmdParameters, got {type(self.plant).__name__}")
-        try:
-            self.plant.validate()
-        except ParameterError as e:
-            raise ScenarioError(f"plant.{e}") from None
-        if self.model is not None:
-            if not isinstance(self.model, CmdParameters):
-                raise ScenarioError(f"model: must be CmdParameters, got "
-                                    f"{type(self.model).__name__}")
+        for key, registry in VARIANTS.items():
+            config = getattr(self, key)
+            if config is None and key != "controller":
+                continue
+            if not isinstance(config, tuple(registry.values())):
+                raise ScenarioError(f"{key}: must be one of the {key} configs "
+                                    f"({', '.join(registry)}), got {type(config).__name__}")
             try:
-                self.model.validate()
+                config.validate(key)
             except ParameterError as e:
-                raise ScenarioError(f"model.{e}") from None
-            if self.model.n_w != self.plant.n_w:
-                raise ScenarioError(f"model: has {self.model.n_w} wheels, the plant "
-                                    f"{self.plant.n_w}")
+                raise ScenarioError(str(e)) from None
+        for key in ("plant", "model"):
+            params = getattr(self, key)
+            if params is None and key == "model":
+                continue
+            if not isinstance(params, CmdParameters):
+                raise ScenarioError(f"{key}: must be CmdParameters, got {type(params).__name__}")
+            try:
+                params.validate()
+            except ParameterError as e:
+                raise ScenarioError(f"{key}.{e}") from None
+        if self.model is not None and self.model.n_w != self.plant.n_w:
+            raise ScenarioError(f"model: has {self.model.n_w} wheels, the plant {self.plant.n_w}")
         finite_vector("initial_state", self.initial_state, 8)
         finite_number("upright_limit_rad", self.upright_limit_rad, positive=True)
         if abs(self.initial_state[3]) >= self.upright_limit_rad:
             raise ScenarioError(f"initial_state[3]: theta_p = {self.initial_state[3]!r} is "
                                 f"already past upright_limit_rad = {self.upright_limit_rad!r}")
-        if self.estimator not in ESTIMATOR_NAMES:
-            raise ScenarioError(f"estimator: unknown estimator {self.estimator!r} "
-                                f"(known: {', '.join(ESTIMATOR_NAMES)})")
-        if not isinstance(self.ekf, EkfEstimatorConfig):
-            raise ScenarioError(f"estimator: the EKF's configuration must be an "
-                                f"EkfEstimatorConfig, got {type(self.ekf).__name__}")
-        try:
-            self.ekf.validate("estimator")
-        except ParameterError as e:
-            raise ScenarioError(str(e)) from None
         if self.actuators is not None:
             if not isinstance(self.actuators, ActuatorsConfig):
                 raise ScenarioError(f"actuators: must be an ActuatorsConfig, "
@@ -257,13 +241,13 @@ class Scenario:
 
     def update_rates(self) -> dict:
         """The run's rates (Hz) by the field that sets them: the logs, the
-        controller (a discrete one), the estimator (with ``estimator: ekf``)
-        and the integrator's steps (``1 / simulator.max_step_size``)."""
+        controller (a discrete one), the estimator (if any) and the
+        integrator's steps (``1 / simulator.max_step_size``)."""
         rates = {"log_rate_hz": float(self.log_rate_hz)}
         if self.controller.period > 0:
             rates["controller.rate_hz"] = 1.0 / self.controller.period
-        if self.estimator != "none":
-            rates["estimator.rate_hz"] = float(self.ekf.rate_hz)
+        if self.estimator is not None:
+            rates["estimator.rate_hz"] = float(self.estimator.rate_hz)
         rates["simulator.max_step_size"] = 1.0 / self.simulator_config().max_step_size
         return rates
 
@@ -289,11 +273,11 @@ class Scenario:
         return self.plant if self.model is None else self.model
 
     @property
-    def estimator_config(self):
-        """The estimator's config, or None when the controller sees the true state."""
-        return None if self.estimator == "none" else self.ekf
+    def estimator_name(self) -> str:
+        """The estimator's ``type``, or ``"none"`` when the controller sees the true state."""
+        return "none" if self.estimator is None else self.estimator.type
 
-    def simulator_config(self):
+    def simulator_config(self) -> SimulatorConfig:
         """The ``SimulatorConfig`` this scenario runs with (`default_simulator_config`
         when the file gives none)."""
         if self.simulator is not None:
@@ -308,7 +292,7 @@ class Scenario:
 
 def _validate_simulator(config):
     from pydrake.systems.analysis import GetIntegrationSchemes
-    if not isinstance(config, simulator_config_schema()):
+    if not isinstance(config, SimulatorConfig):
         raise ScenarioError(f"simulator: must be a SimulatorConfig, got {type(config).__name__}")
     schemes = GetIntegrationSchemes()
     if config.integration_scheme not in schemes:
@@ -327,12 +311,12 @@ def _validate_simulator(config):
 # ----------------------------------------------------------------------------
 _REQUIRED = ("name", "duration", "controller")
 
-#: Fields of earlier scenario files and what to write instead.
-_RENAMED = {
+#: Keys scenario files no longer take, and what to write instead.
+_RETIRED = {
+    "ekf": "write the EKF's fields in estimator: {type: ekf, ...}",
     "integrator": "write simulator: {integration_scheme: ..., use_error_control: ..., "
-                  "max_step_size: ..., accuracy: ...} (Drake's SimulatorConfig) instead of "
-                  "integrator: {scheme, fixed_step, max_step_s, accuracy}",
-    "realtime_rate": "write simulator: {target_realtime_rate: ...} instead",
+                  "max_step_size: ..., accuracy: ...} (Drake's SimulatorConfig)",
+    "realtime_rate": "write simulator: {target_realtime_rate: ...}",
 }
 
 
@@ -340,90 +324,123 @@ def _one_line(e) -> str:
     return " ".join(str(e).split()) or type(e).__name__
 
 
-def _check_types(schema, key, value, name):
-    """Reject a string where the schema wants a number (``R: "5"``): Drake's
-    loader would convert it silently."""
-    try:
+def _field_types(schema) -> dict:
+    """``{field: type}`` of a dataclass or of a bound Drake config (``__fields__``)."""
+    if dataclasses.is_dataclass(schema):
         hints = get_type_hints(schema)
-    except Exception:
-        return
-    want = hints.get(key)
-    if want is None:
-        return
-    origin, args = get_origin(want), get_args(want)
-    if origin is not None and type(None) in args:       # Optional[X]
+        return {f.name: hints.get(f.name, f.type) for f in dataclasses.fields(schema)}
+    return {f.name: f.type for f in schema.__fields__}
+
+
+def _is_schema(tp) -> bool:
+    return isinstance(tp, type) and (dataclasses.is_dataclass(tp) or hasattr(tp, "__fields__"))
+
+
+def _check_fields(schema, raw, where):
+    """Name the field of what ``yaml_load_typed`` would reject without naming it
+    (an unknown key, a list where a number goes) or take silently (``R: "5"``)."""
+    if not isinstance(raw, dict):
+        raise ScenarioError(f"{where or 'scenario'}: must be a mapping, got {raw!r}")
+    types = _field_types(schema)
+    for key, value in raw.items():
+        name = f"{where}.{key}" if where else str(key)
+        if key not in types:
+            raise ScenarioError(f"{name}: unknown field (known: {', '.join(types)})")
+        _check_value(types[key], value, name)
+
+
+def _check_value(want, value, name):
+    args = get_args(want)
+    if type(None) in args:       # Optional[X]
         rest = [a for a in args if a is not type(None)]
         if value is None or len(rest) != 1:
             return
-        want = rest[0]
-        origin, args = get_origin(want), get_args(want)
+        want, args = rest[0], get_args(rest[0])
     if want in (float, int):
-        if isinstance(value, str) or isinstance(value, bool):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ScenarioError(f"{name}: must be a number, got {value!r}")
-    elif origin in (list, List) and args and args[0] in (float, int) \
-            and isinstance(value, list):
-        for i, v in enumerate(value):
-            if isinstance(v, (str, bool)):
-                raise ScenarioError(f"{name}[{i}]: must be a number, got {v!r}")
-    elif dataclasses.is_dataclass(want) and isinstance(value, dict):
-        for k, v in value.items():
-            _check_types(want, k, v, f"{name}.{k}")
+        if want is int and not isinstance(value, int):
+            raise ScenarioError(f"{name}: must be an integer, got {value!r}")
+    elif want is bool and not isinstance(value, bool):
+        raise ScenarioError(f"{name}: must be true or false, got {value!r}")
+    elif want is str and not isinstance(value, str):
+        raise ScenarioError(f"{name}: must be a string, got {value!r}")
+    elif get_origin(want) is list:
+        if not isinstance(value, list):
+            raise ScenarioError(f"{name}: must be a list, got {value!r}")
+        for i, item in enumerate(value):
+            if args:
+                _check_value(args[0], item, f"{name}[{i}]")
+    elif _is_schema(want):
+        _check_fields(want, value, name)
 
 
-def load_section(schema, raw, where, source, defaults=None):
+def load_typed(schema, raw, where, source, defaults=None):
     """The mapping ``raw`` loaded into the dataclass (or bound Drake config)
-    ``schema`` over ``defaults`` (default: ``schema()``), key by key with Drake's
-    ``yaml_load_typed``, so that every error is a one-line `ScenarioError`
-    ``<source>: <where>.<key>: <reason>``; a string where a number is wanted is
-    rejected."""
+    ``schema`` over ``defaults`` (default: ``schema()``) by one call of Drake's
+    ``yaml_load_typed``; every error is a one-line `ScenarioError`
+    ``<source>: <where>.<key>: <reason>`` (`_check_fields` names the field)."""
     import yaml
     from pydrake.common.yaml import yaml_load_typed
-    if raw is None:
-        raw = {}
-    if not isinstance(raw, dict):
-        raise ScenarioError(f"{source}: {where}: must be a mapping, got {raw!r}")
-    obj = defaults if defaults is not None else schema()
-    if dataclasses.is_dataclass(schema):
-        known = [f.name for f in dataclasses.fields(schema)]
-    else:  # a bound Drake config (SimulatorConfig): its fields are in __fields__
-        types = {f.name: f.type for f in schema.__fields__}
-        known = list(types)
-    for key, value in raw.items():
-        name = f"{where}.{key}" if where else str(key)
-        if key not in known:
-            raise ScenarioError(f"{source}: {name}: unknown field (known: {', '.join(known)})")
-        if dataclasses.is_dataclass(schema):
-            try:
-                _check_types(schema, key, value, name)
-            except ScenarioError as e:
-                raise ScenarioError(f"{source}: {e}") from None
-        elif types[key] in (float, int) and isinstance(value, (str, bool)):
-            raise ScenarioError(f"{source}: {name}: must be a number, got {value!r}")
-        try:
-            obj = yaml_load_typed(schema=schema, data=yaml.safe_dump({key: value}),
-                                  defaults=obj)
-        except Exception as e:
-            raise ScenarioError(f"{source}: {name}: {_one_line(e)}") from None
-    return obj
+    raw = {} if raw is None else raw
+    try:
+        _check_fields(schema, raw, where)
+        return yaml_load_typed(schema=schema, data=yaml.safe_dump(raw),
+                               defaults=defaults if defaults is not None else schema())
+    except ScenarioError as e:
+        raise ScenarioError(f"{source}: {e}") from None
+    except ParameterError as e:
+        raise ScenarioError(f"{source}: {where + '.' if where else ''}{_one_line(e)}") from None
+    except Exception as e:   # anything Drake's loader refuses that the check let through
+        raise ScenarioError(f"{source}: {where or 'scenario'}: {_one_line(e)}") from None
 
 
-def _load_variant(registry, raw, where, source, what):
+def _load_variant(key, raw, source, current=None):
+    """``controller`` / ``reference`` / ``estimator``: the registered config
+    that ``raw["type"]`` names, loaded and validated (over ``current``, the
+    scenario's own config, when ``raw`` has no ``type``); ``estimator: none``
+    (or null) is None and a bare estimator type its defaults."""
+    registry = VARIANTS[key]
+    if key == "estimator" and isinstance(raw, str):
+        if raw == "none":
+            return None
+        if raw not in registry:
+            raise ScenarioError(f"{source}: estimator: unknown estimator {raw!r} "
+                                f"(known: none, {', '.join(registry)})")
+        if current is not None and current.type == raw:
+            return current
+        raw = {"type": raw}
     if raw is None:
         return None
     if not isinstance(raw, dict):
-        raise ScenarioError(f"{source}: {where}: must be a mapping with a 'type', got {raw!r}")
-    if "type" not in raw:
-        raise ScenarioError(f"{source}: {where}.type: missing (known: {', '.join(registry)})")
-    kind = raw["type"]
-    if kind not in registry:
-        raise ScenarioError(f"{source}: {where}.type: unknown {what} {kind!r} "
-                            f"(known: {', '.join(registry)})")
-    config = load_section(registry[kind], raw, where, source)
+        raise ScenarioError(f"{source}: {key}: must be a mapping with a 'type', got {raw!r}")
+    if "type" in raw:
+        kind = raw["type"]
+        if kind not in registry:
+            hint = "; or write estimator: none" if key == "estimator" else ""
+            raise ScenarioError(f"{source}: {key}.type: unknown {key} {kind!r} "
+                                f"(known: {', '.join(registry)}{hint})")
+        if key != "estimator" or current is None or current.type != kind:
+            current = None      # a new controller / reference: from its defaults
+        config = load_typed(registry[kind], raw, key, source, defaults=current)
+    elif current is not None:
+        config = load_typed(type(current), raw, key, source, defaults=current)
+    else:
+        raise ScenarioError(f"{source}: {key}.type: missing (known: {', '.join(registry)})")
     try:   # checked here: the loader reads the controller's period before Scenario does
-        config.validate(where)
+        config.validate(key)
     except (ScenarioError, ParameterError) as e:
         raise ScenarioError(f"{source}: {e}") from None
     return config
+
+
+def _check_keys(raw, source):
+    known = [f.name for f in dataclasses.fields(Scenario)]
+    for key in raw:
+        if key in _RETIRED:
+            raise ScenarioError(f"{source}: {key}: not a scenario field: {_RETIRED[key]} instead")
+        if key not in known:
+            raise ScenarioError(f"{source}: {key}: unknown field (known: {', '.join(known)})")
 
 
 def read_scenario_text(filename) -> str:
@@ -483,120 +500,75 @@ def load_scenario(filename=None, *, text=None, overrides: Sequence[str] = (),
     return scenario_from_dict(raw, source)
 
 
-def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
-    """A validated `Scenario` from a mapping of its YAML fields."""
-    known = [f.name for f in dataclasses.fields(Scenario)]
-    for key in raw:
-        if key in _RENAMED:
-            raise ScenarioError(f"{source}: {key}: renamed: {_RENAMED[key]}")
-        if key not in known:
-            raise ScenarioError(f"{source}: {key}: unknown field (known: {', '.join(known)})")
-    for key in _REQUIRED:
-        if key not in raw or raw[key] is None:
-            raise ScenarioError(f"{source}: {key}: missing required field")
-
-    kwargs = {}
-    kwargs["controller"] = _load_variant(CONTROLLERS, raw["controller"], "controller",
-                                         source, "controller")
-    kwargs["reference"] = _load_variant(REFERENCES, raw.get("reference"), "reference",
-                                        source, "reference")
-    if "plant" in raw:
-        try:
-            kwargs["plant"] = load_section(CmdParameters, raw["plant"], "plant", source,
-                                            defaults=CmdParameters.prototype())
-        except ParameterError as e:
-            raise ScenarioError(f"{source}: plant.{e}") from None
-    if raw.get("model") is not None:
-        try:
-            kwargs["model"] = load_section(CmdParameters, raw["model"], "model", source,
-                                            defaults=kwargs.get("plant",
-                                                                CmdParameters.prototype()))
-        except ParameterError as e:
-            raise ScenarioError(f"{source}: model.{e}") from None
-    if raw.get("actuators") is not None:
-        kwargs["actuators"] = load_section(ActuatorsConfig, raw["actuators"], "actuators",
-                                            source)
-    if raw.get("simulator") is not None:
-        period = kwargs["controller"].period
-        rate = raw.get("log_rate_hz", 100.0)
-        default = default_simulator_config(
-            period if period > 0 else 1.0 / (rate if isinstance(rate, (int, float))
-                                             and rate > 0 else 100.0))
-        kwargs["simulator"] = load_section(simulator_config_schema(), raw["simulator"], "simulator",
-                                            source, defaults=default)
-    if raw.get("pushes") is not None:
-        kwargs["pushes"] = _load_pushes(raw["pushes"], source)
-    raw = _load_estimator(raw, kwargs, source)
-    scalars = {k: v for k, v in raw.items() if k in _SCALAR_NAMES}
-    for k, v in scalars.items():
-        try:
-            _check_types(_ScalarFields, k, v, k)
-        except ScenarioError as e:
-            raise ScenarioError(f"{source}: {e}") from None
-    loaded = load_section(_ScalarFields, scalars, "", source)
-    for name in _SCALAR_NAMES:
-        kwargs[name] = getattr(loaded, name)
-    try:
-        return Scenario(**kwargs)
-    except ScenarioError as e:
-        raise ScenarioError(f"{source}: {e}") from None
-
-
-def _load_pushes(raw, source) -> list:
-    """``pushes:``, a list of `Push` mappings, each checked (one line)."""
-    if not isinstance(raw, list):
-        raise ScenarioError(f"{source}: pushes: must be a list of pushes "
-                            f"({{time_s, duration_s, force_n, height_m, torque_nm}}), got {raw!r}")
-    pushes = [load_section(Push, item, f"pushes[{i}]", source) for i, item in enumerate(raw)]
-    try:
-        validate_pushes(pushes)
-    except ScenarioError as e:
-        raise ScenarioError(f"{source}: {e}") from None
-    return pushes
-
-
-def _load_estimator(raw, kwargs, source):
-    """``estimator: none | ekf | {type: ekf, ...}`` (and an ``ekf:`` section):
-    sets ``kwargs["ekf"]``; returns ``raw`` with a mapping ``estimator``
-    replaced by its type."""
-    est, section = raw.get("estimator"), raw.get("ekf")
-    if isinstance(est, dict):
-        if "type" not in est:
-            raise ScenarioError(f"{source}: estimator.type: missing (known: ekf)")
-        if est["type"] not in ESTIMATORS:
-            raise ScenarioError(f"{source}: estimator.type: unknown estimator {est['type']!r} "
-                                f"(known: {', '.join(ESTIMATORS)}; or write estimator: none)")
-        if section is not None:
-            raise ScenarioError(f"{source}: ekf: give the EKF's fields either in "
-                                f"estimator: {{type: ekf, ...}} or in ekf:, not both")
-        section = {k: v for k, v in est.items()}
-        raw = dict(raw, estimator=est["type"])
-    if section is not None:
-        try:
-            kwargs["ekf"] = load_section(EkfEstimatorConfig, section,
-                                          "estimator" if isinstance(est, dict) else "ekf",
-                                          source)
-        except ParameterError as e:
-            raise ScenarioError(f"{source}: {e}") from None
-    return raw
-
-
 @dataclass
-class _ScalarFields:
-    """The plain fields of `Scenario`, for typed loading."""
+class _PlainFields:
+    """The fields of `Scenario` that are neither a registered config nor
+    defaulted from another field: loaded together, in one call."""
 
     name: str = ""
     duration: float = 0.0
     description: str = ""
+    plant: CmdParameters = field(default_factory=CmdParameters.prototype)
     initial_state: List[float] = field(default_factory=lambda: [0.0] * 8)
     upright_limit_rad: float = math.pi / 2
-    estimator: str = "none"
+    actuators: Optional[ActuatorsConfig] = None
     log_rate_hz: float = 100.0
     random_seed: int = 0
     plant_mode: str = "continuous"
+    pushes: List[Push] = field(default_factory=list)
 
 
-_SCALAR_NAMES = [f.name for f in dataclasses.fields(_ScalarFields)]
+_PLAIN_NAMES = [f.name for f in dataclasses.fields(_PlainFields)]
+
+
+def _load_rest(raw, changes, source, base):
+    """``changes`` (the registered configs, already loaded) completed with the
+    fields of ``raw`` loaded over ``base``: ``model`` over the plant, the
+    ``simulator`` over the scenario's default and the plain fields together."""
+    plain = {k: v for k, v in raw.items() if k in _PLAIN_NAMES}
+    if plain:
+        defaults = _PlainFields(**{n: getattr(base, n) for n in _PLAIN_NAMES}) \
+            if base is not None else None
+        loaded = load_typed(_PlainFields, plain, "", source, defaults=defaults)
+        changes.update({k: getattr(loaded, k) for k in plain})
+    plant = changes.get("plant", base.plant if base is not None else CmdParameters.prototype())
+    if raw.get("model") is not None:
+        current = base.model if base is not None else None
+        changes["model"] = load_typed(CmdParameters, raw["model"], "model", source,
+                                      defaults=current if current is not None else plant)
+    elif "model" in raw:
+        changes["model"] = None
+    if raw.get("simulator") is not None:
+        if base is not None:
+            default = base.simulator_config()
+        else:
+            period = changes["controller"].period
+            rate = changes.get("log_rate_hz", 100.0)
+            default = default_simulator_config(period if period > 0 else 1.0 / rate)
+        changes["simulator"] = load_typed(SimulatorConfig, raw["simulator"], "simulator",
+                                          source, defaults=default)
+    elif "simulator" in raw:
+        changes["simulator"] = None
+    if changes.get("pushes"):
+        try:
+            validate_pushes(changes["pushes"])
+        except ScenarioError as e:
+            raise ScenarioError(f"{source}: {e}") from None
+    return changes
+
+
+def scenario_from_dict(raw: dict, source: str = "scenario") -> Scenario:
+    """A validated `Scenario` from a mapping of its YAML fields."""
+    _check_keys(raw, source)
+    for key in _REQUIRED:
+        if key not in raw or raw[key] is None:
+            raise ScenarioError(f"{source}: {key}: missing required field")
+    changes = {key: _load_variant(key, raw.get(key), source) for key in VARIANTS}
+    changes = _load_rest(raw, changes, source, None)
+    try:
+        return Scenario(**changes)
+    except ScenarioError as e:
+        raise ScenarioError(f"{source}: {e}") from None
 
 
 def override_scenario(scenario, overrides: Sequence[str] = (),
@@ -607,49 +579,10 @@ def override_scenario(scenario, overrides: Sequence[str] = (),
     raw = apply_overrides({}, overrides, scenario_text, source)
     if not raw:
         return scenario
-    known = [f.name for f in dataclasses.fields(Scenario)]
-    changes = {}
-    for key, value in raw.items():
-        if key in _RENAMED:
-            raise ScenarioError(f"{source}: {key}: renamed: {_RENAMED[key]}")
-        if key not in known:
-            raise ScenarioError(f"{source}: {key}: unknown field (known: {', '.join(known)})")
-        current = getattr(scenario, key)
-        registry = {"controller": CONTROLLERS, "reference": REFERENCES}.get(key)
-        if registry is not None:
-            if isinstance(value, dict) and "type" not in value and current is not None:
-                changes[key] = load_section(type(current), value, key, source, defaults=current)
-            else:
-                changes[key] = _load_variant(registry, value, key, source, key)
-        elif key == "estimator":
-            if isinstance(value, dict):
-                kind = value.get("type", scenario.estimator if scenario.estimator != "none"
-                                 else "ekf")
-                body = {k: v for k, v in value.items() if k != "type"}
-                changes["ekf"] = load_section(EkfEstimatorConfig, body, key, source,
-                                               defaults=scenario.ekf)
-                value = kind
-            changes["estimator"] = value
-        elif key == "simulator":
-            changes[key] = load_section(simulator_config_schema(), value, key, source,
-                                         defaults=scenario.simulator_config())
-        elif key == "model":
-            changes[key] = None if value is None else load_section(
-                CmdParameters, value, key, source,
-                defaults=current if current is not None else scenario.plant)
-        elif key in ("plant", "actuators", "ekf"):
-            schema = {"plant": CmdParameters, "actuators": ActuatorsConfig,
-                      "ekf": EkfEstimatorConfig}[key]
-            changes[key] = None if value is None and key == "actuators" else load_section(
-                schema, value, key, source, defaults=current if current is not None else schema())
-        else:
-            scalars = _ScalarFields(**{n: getattr(scenario, n) for n in _SCALAR_NAMES})
-            try:
-                _check_types(_ScalarFields, key, value, key)
-            except ScenarioError as e:
-                raise ScenarioError(f"{source}: {e}") from None
-            changes[key] = getattr(load_section(_ScalarFields, {key: value}, "", source,
-                                                 defaults=scalars), key)
+    _check_keys(raw, source)
+    changes = {key: _load_variant(key, raw[key], source, getattr(scenario, key))
+               for key in VARIANTS if key in raw}
+    changes = _load_rest(raw, changes, source, scenario)
     try:
         return scenario.replace(**changes)
     except ScenarioError as e:

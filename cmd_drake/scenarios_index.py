@@ -38,8 +38,7 @@ RUN_FOLDERS = ("navigation",)
 #: a scenario file is relative to that file's folder.
 PATH_FIELDS = (("reference", "file"), ("reference", "map"), ("reference", "regions_dir"),
                ("estimator", "accelerometer_calibration"),
-               ("estimator", "pendulum_calibration"), ("ekf", "accelerometer_calibration"),
-               ("ekf", "pendulum_calibration"))
+               ("estimator", "pendulum_calibration"))
 
 
 def resolve_relative_paths(raw: dict, folder: Path) -> dict:

@@ -60,7 +60,7 @@ def scenario(duration: float, seed: int, estimator: str = "ekf", faults=()) -> S
     return Scenario(name="estimation_drive", duration=duration,
                     controller=LqrControllerConfig(),
                     reference=RandomDriveReference(duration_s=duration),
-                    estimator=estimator, ekf=EkfEstimatorConfig(faults=list(faults)),
+                    estimator=None if estimator == "none" else EkfEstimatorConfig(faults=list(faults)),
                     random_seed=seed,
                     description="LQR on a random drive back to the start")
 

@@ -85,7 +85,7 @@ def main(argv=None):
           f"max |tau_ff| = {np.max(np.abs(reference.tau)):.4f} N m, unactuated residual "
           f"<= {np.max(np.abs(reference.unactuated_residual(params))):.2e} N m")
     print(f"controller: {scenario.controller.type}, R = {scenario.controller.R:g}, "
-          f"torque limit {scenario.torque_limit:g} N m; estimator: {scenario.estimator}")
+          f"torque limit {scenario.torque_limit:g} N m; estimator: {scenario.estimator_name}")
 
     meshcat, realtime = None, None
     if args.meshcat:

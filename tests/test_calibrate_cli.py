@@ -208,7 +208,7 @@ class TestCalibrationInAScenario(unittest.TestCase):
             np.testing.assert_allclose(fitted.bias, [0.02, -0.03, 0.01], atol=2e-3)
             loaded = load_scenario(scenario)
             g = loaded.plant.g
-            _, _, sensor = loaded.ekf.sensor_parameters(g)  # the simulated accelerometer's errors
+            _, _, sensor = loaded.estimator.sensor_parameters(g)  # the simulated accelerometer's errors
             np.testing.assert_allclose(sensor.bias, g * np.asarray(fitted.bias))
 
 

@@ -154,7 +154,7 @@ class TestGapSeedsCampaign(unittest.TestCase):
         from cmd_drake.campaign.execute import run_record
         from cmd_drake.campaign.spec import load_campaign
         spec = load_campaign(REPO / "diagrams" / "campaigns" / "gap_seeds.yaml", runs=10)
-        self.assertEqual(spec.base_scenario().ekf.calibration_mode(), "fitted")
+        self.assertEqual(spec.base_scenario().estimator.calibration_mode(), "fitted")
         rms = []
         for k in range(10):
             record, _ = run_record(spec, k)

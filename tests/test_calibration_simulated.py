@@ -211,7 +211,7 @@ class TestBalanceWithFittedCalibration(unittest.TestCase):
 
     def test_balance_ekf_fitted(self):
         s = load_scenario(REPO / "diagrams" / "balance_ekf.yaml")
-        self.assertEqual(s.ekf.calibration_mode(), "fitted")    # what the scenario says
+        self.assertEqual(s.estimator.calibration_mode(), "fitted")    # what the scenario says
         r = run_scenario(s, plots=False)
         m = r.summary
         self.assertTrue(m["upright"])

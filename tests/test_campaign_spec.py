@@ -61,7 +61,7 @@ class SpecTest(unittest.TestCase):
                                                        "k_vw", "k_vr", "k_rw", "r_w"})
         self.assertTrue(all(v == 0.2 for v in spec.mismatch.relative.values()))
         self.assertEqual(spec.initial_state["theta_p"].to_json(), [-0.4, 0.4])
-        self.assertEqual(spec.base_scenario().estimator, "ekf")
+        self.assertEqual(spec.base_scenario().estimator.type, "ekf")
         self.assertEqual(load_campaign(ROBUSTNESS, runs=5).runs, 5)
         # The run count, the report options and the description are not part of
         # what decides a record: a larger --runs extends the same campaign.
@@ -232,7 +232,7 @@ vary: {{controller.R: [2, 8]}}
         self.assertEqual(s.model_params.m_p, base.plant.m_p)
         self.assertEqual(s.plant.h_p, base.plant.h_p)
         self.assertEqual(s.random_seed, d.random_seed)
-        self.assertEqual([f.start_s for f in s.ekf.faults], [f["start_s"] for f in d.faults])
+        self.assertEqual([f.start_s for f in s.estimator.faults], [f["start_s"] for f in d.faults])
         # apply_to model: the other way round.
         m = scenario_for_run(self.more, draw_run(self.more, 3), base)
         dm = draw_run(self.more, 3)

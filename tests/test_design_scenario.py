@@ -38,7 +38,7 @@ class OptimizedScenarioTest(unittest.TestCase):
         scenario = load_scenario(DESIGN / "optimized_balance_ekf.yaml").replace(duration=2.0)
         P = CmdParameters.load(DESIGN / "beat_prototype_params.yaml")
         self.assertEqual(scenario.plant.alpha, P.alpha)
-        self.assertEqual(scenario.estimator, "ekf")
+        self.assertEqual(scenario.estimator.type, "ekf")
         s = run_scenario(scenario).summary
         self.assertTrue(s["upright"])
         self.assertLess(s["rms_theta_p_estimate_error_rad"], 0.005)

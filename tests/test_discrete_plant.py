@@ -132,7 +132,7 @@ def _compared(path):
     scenario but the full loop, which `EveryScenarioTest.test_the_full_loop`
     compares with its own tolerance)."""
     scenario = load_scenario(path)
-    return not (scenario.actuators is not None and scenario.estimator != "none")
+    return not (scenario.actuators is not None and scenario.estimator is not None)
 
 
 #: The scenarios compared, one test each (test_<name>), so that a parallel

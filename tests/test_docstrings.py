@@ -232,8 +232,10 @@ class ScenarioReferenceTest(unittest.TestCase):
     def test_every_field_of_every_type(self):
         import dataclasses
 
+        from pydrake.systems.analysis import SimulatorConfig
+
         from cmd_drake.config import CONTROLLERS, ESTIMATORS, REFERENCES
-        from cmd_drake.scenario import Scenario, simulator_config_schema
+        from cmd_drake.scenario import Scenario
         top = {f.name for f in dataclasses.fields(Scenario)}
         self.assertEqual(self._table(""), top)
         checked = len(top)
@@ -247,7 +249,7 @@ class ScenarioReferenceTest(unittest.TestCase):
                     self.assertEqual(self._table(f"{kind} (type: {name})"), fields)
                     checked += len(fields)
         for title, cls in (("plant", Scenario.__dataclass_fields__["plant"].default_factory()),
-                           ("simulator", simulator_config_schema())):
+                           ("simulator", SimulatorConfig)):
             names = ({f.name for f in dataclasses.fields(cls)} if dataclasses.is_dataclass(cls)
                      else {f.name for f in cls.__fields__})
             self.assertEqual(self._table(title), names)
@@ -264,8 +266,8 @@ class ScenarioReferenceTest(unittest.TestCase):
                     if nested is None or not dataclasses.is_dataclass(nested):
                         continue
                     sub = f"{section}.{f.name}" if section else f.name
-                    # the top level's model: has plant's fields, ekf: the estimator's
-                    sub = {"model": "plant", "ekf": "estimator (type: ekf)"}.get(sub, sub)
+                    # the top level's model: has plant's fields
+                    sub = {"model": "plant"}.get(sub, sub)
                     if self.docs._is_list(f.type):
                         sub += "[i]"
                     fields = {g.name for g in dataclasses.fields(nested)

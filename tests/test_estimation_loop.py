@@ -32,6 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cmd_drake.config.ekf import EkfEstimatorConfig
 from cmd_drake.config.random_drive import RandomDriveReference
 from cmd_drake.diagram import build as build_diagram
 from cmd_drake.estimation.ekf_parameters import EkfParameters
@@ -44,11 +45,11 @@ BALANCE = REPO / "diagrams" / "balance.yaml"
 
 def _on_estimate(path=BALANCE, **changes):
     s = load_scenario(path)
-    return s.replace(estimator="ekf", **changes)
+    return s.replace(estimator=EkfEstimatorConfig(), **changes)
 
 
 def _with_ekf(scenario, **ekf_changes):
-    return scenario.replace(ekf=dataclasses.replace(scenario.ekf, **ekf_changes))
+    return scenario.replace(estimator=dataclasses.replace(scenario.estimator, **ekf_changes))
 
 
 class TestBalanceOnTheEstimate(unittest.TestCase):

@@ -105,12 +105,12 @@ def _full():
 
 def _faults():
     s = _balance_ekf(duration=6.0)
-    return s.replace(ekf=dataclasses.replace(s.ekf, faults=list(FAULTS)))
+    return s.replace(estimator=dataclasses.replace(s.estimator, faults=list(FAULTS)))
 
 
 def _fitted():
     s = _balance_ekf(duration=3.0)
-    return s.replace(ekf=dataclasses.replace(s.ekf, calibrated="fitted"))
+    return s.replace(estimator=dataclasses.replace(s.estimator, calibrated="fitted"))
 
 
 def _gap():

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cmd_drake.config.ekf import EkfEstimatorConfig
 from cmd_drake.errors import ParameterError, ScenarioError
 from cmd_drake.estimation.ekf import EkfCore
 from cmd_drake.estimation.ekf_parameters import EkfParameters
@@ -39,8 +40,8 @@ DURATION = 10.0
 
 
 def _run(faults, duration=DURATION, **ekf_changes):
-    s = load_scenario(BALANCE).replace(estimator="ekf", duration=duration)
-    return run_scenario(s.replace(ekf=dataclasses.replace(s.ekf, faults=faults, **ekf_changes)),
+    s = load_scenario(BALANCE).replace(estimator=EkfEstimatorConfig(), duration=duration)
+    return run_scenario(s.replace(estimator=dataclasses.replace(s.estimator, faults=faults, **ekf_changes)),
                         plots=False)
 
 
@@ -135,10 +136,10 @@ class TestSchedule(unittest.TestCase):
             "    - {type: gyro_bias_step, start_s: 4.0, magnitude: 0.05, duration_s: .inf}\n"
             "    - {type: stuck, sensor: accelerometer, start_s: 5.0, channels: [1, 2]}\n"))
         s = load_scenario(text=text)
-        kinds = [f.type for f in s.ekf.faults]
+        kinds = [f.type for f in s.estimator.faults]
         self.assertEqual(kinds, ["encoder_dropout", "gyro_bias_step", "stuck"])
-        self.assertEqual(s.ekf.faults[1].duration, math.inf)
-        self.assertEqual(s.ekf.faults[2].channels, [1, 2])
+        self.assertEqual(s.estimator.faults[1].duration, math.inf)
+        self.assertEqual(s.estimator.faults[2].channels, [1, 2])
         bad = text.replace("sensor: accelerometer", "sensor: magnetometer")
         with self.assertRaisesRegex(ScenarioError, r"estimator\.faults\[2\]\.sensor"):
             load_scenario(text=bad)
@@ -265,7 +266,7 @@ class TestClosedLoop(unittest.TestCase):
         # estimate off by > 1 m/s at the jump and the position by ~6 cm
         r = _run([SensorFault(type="stuck", sensor="encoders", channels=[0], start_s=2.5,
                               duration_s=0.5)], duration=3.2,
-                 filter=load_scenario(BALANCE).ekf.filter.replace(encoder_gate_sigmas=0.0))
+                 filter=load_scenario(BALANCE).estimator.filter.replace(encoder_gate_sigmas=0.0))
         e = r.estimation["estimated_state"] - r.states
         self.assertGreater(np.max(np.hypot(e[:, 0], e[:, 1])), 0.02)
 

@@ -180,7 +180,7 @@ class RelativePathsTest(unittest.TestCase):
         text = ("name: c\nduration: 0.01\ncontroller: {type: lqr}\n"
                 "estimator: {type: ekf, accelerometer_calibration: cal/acc.yaml}\n")
         s = load_scenario(text=text, base_dir="/base/dir")
-        self.assertEqual(s.ekf.accelerometer_calibration, str(Path("/base/dir/cal/acc.yaml")))
+        self.assertEqual(s.estimator.accelerometer_calibration, str(Path("/base/dir/cal/acc.yaml")))
 
     def test_campaign_base_and_its_paths_relative_to_the_files(self):
         from cmd_drake.campaign.spec import load_campaign

@@ -63,9 +63,9 @@ def _as_measured(scenario):
     with (before issue 11 item 6 the scenarios ran ``calibrated: true``, the
     filter ``P_0 = 1e2 I`` and velocity ``Q`` 1e-5), so (b) still compares
     the draws alone."""
-    ekf = scenario.ekf
+    ekf = scenario.estimator
     filt = ekf.filter.replace(initial_bias_std=None, Q=[1e-10, 1e-5, 1e-5, 1e-13, 1e-13])
-    return scenario.replace(ekf=dataclasses.replace(ekf, calibrated="ideal", filter=filt))
+    return scenario.replace(estimator=dataclasses.replace(ekf, calibrated="ideal", filter=filt))
 
 
 def _without_timing(summary):
@@ -76,8 +76,8 @@ class TestSeedInTheContext(unittest.TestCase):
 
     def test_same_seed_same_summary_other_seed_other_summary(self):
         scenario = load_scenario(BALANCE_EKF).replace(duration=2.0)
-        ekf = dataclasses.replace(scenario.ekf, calibrated="ideal")
-        scenario = scenario.replace(ekf=ekf)
+        ekf = dataclasses.replace(scenario.estimator, calibrated="ideal")
+        scenario = scenario.replace(estimator=ekf)
         a, b, c = (_without_timing(_summary(scenario, seed)) for seed in (3, 3, 4))
         self.assertEqual(a, b)                                   # bit-identical
         for key in ("rms_theta_p_estimate_error_rad", "final_state", "sensor_errors",

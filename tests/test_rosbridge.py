@@ -278,7 +278,7 @@ class CsvReplayTest(unittest.TestCase):
         from cmd_drake.rosbridge.replay import read_csv_log, replay
         scenario = load_scenario(DIAGRAMS / "balance_ekf.yaml",
                                  overrides=["estimator.calibrated=none", "duration=1.0"])
-        self.assertEqual(scenario.estimator_config.calibration_mode(), "none")
+        self.assertEqual(scenario.estimator.calibration_mode(), "none")
         result = run_scenario(scenario)
         inputs = result.estimation["filter_inputs"]
         m, tau = inputs["measurements"], inputs["torque_command"]

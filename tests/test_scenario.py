@@ -1,5 +1,6 @@
 """Scenario YAML -> typed dataclasses, and the one-line errors of bad files."""
 
+import dataclasses
 import math
 import tempfile
 import textwrap
@@ -40,7 +41,7 @@ class BalanceYamlTest(unittest.TestCase):
         self.assertIsInstance(s.reference, SetpointReference)
         self.assertEqual(s.reference.target, [0.0, 1.0, 0.0])
         self.assertEqual(s.upright_limit_rad, math.pi / 2)
-        self.assertEqual(s.estimator, "none")
+        self.assertIsNone(s.estimator)
         self.assertEqual(s.plant, CmdParameters.prototype())
 
     def test_every_yaml_in_diagrams_loads(self):
@@ -141,9 +142,32 @@ class OverrideTest(unittest.TestCase):
     def test_override_an_existing_scenario(self):
         s = load_scenario(DIAGRAMS / "balance.yaml")
         t = override_scenario(s, ["controller.R=7", "estimator=ekf", "random_seed=4"])
-        self.assertEqual((t.controller.R, t.estimator, t.random_seed), (7.0, "ekf", 4))
+        self.assertEqual((t.controller.R, t.estimator.type, t.random_seed), (7.0, "ekf", 4))
+        u = override_scenario(t, ["estimator.rate_hz=500"])     # over the scenario's own EKF
+        self.assertEqual((u.estimator.rate_hz, u.random_seed), (500.0, 4))
+        self.assertIsNone(override_scenario(u, ["estimator=none"]).estimator)
         self.assertEqual(s.controller.R, 5.0)            # the original is unchanged
         self.assertEqual(override_scenario(s, []), s)
+
+    def test_one_estimator_field(self):
+        """The estimator is one field holding its registered config: the word
+        ``ekf`` keeps a scenario's own EKF, a mapping loads over it."""
+        from cmd_drake.config import ESTIMATORS, EstimatorConfig
+        s = load_scenario(DIAGRAMS / "balance_ekf.yaml")
+        self.assertIsInstance(s.estimator, ESTIMATORS["ekf"])
+        self.assertIsInstance(s.estimator, EstimatorConfig)
+        self.assertEqual(s.estimator.calibrated, "fitted")
+        self.assertIs(override_scenario(s, ["estimator=ekf"]).estimator, s.estimator)
+        t = override_scenario(s, ["estimator.filter.r_encoder=2e-6"])
+        self.assertEqual((t.estimator.filter.r_encoder, t.estimator.calibrated), (2e-6, "fitted"))
+        fresh = load_scenario(DIAGRAMS / "balance_ekf.yaml", overrides=["estimator=ekf"])
+        self.assertEqual(fresh.estimator, ESTIMATORS["ekf"]())   # the bare type: its defaults
+        self.assertEqual(t.update_rates()["estimator.rate_hz"], 1000.0)
+        self.assertNotIn("estimator.rate_hz", t.replace(estimator=None).update_rates())
+        with self.assertRaisesRegex(ScenarioError, r"^estimator: must be one of the estimator "
+                                                   r"configs \(ekf\), got str$"):
+            s.replace(estimator="ekf")
+        self.assertNotIn("ekf", {f.name for f in dataclasses.fields(Scenario)})
 
     def test_bad_overrides(self):
         for overrides, regex in [(['controller.R="5"'], r"controller.R: must be a number"),
@@ -192,9 +216,18 @@ class ScenarioErrorTest(unittest.TestCase):
          r"simulator.integration_scheme: unknown integrator 'euler'"),
         (MINIMAL + "simulator: {step: 1}\n", r"simulator.step: unknown field"),
         (MINIMAL + "integrator: {scheme: runge_kutta3}\n",
-         r"integrator: renamed: write simulator: \{integration_scheme"),
-        (MINIMAL + "realtime_rate: 1\n", r"realtime_rate: renamed: write simulator: "
-                                         r"\{target_realtime_rate"),
+         r"integrator: not a scenario field: write simulator: \{integration_scheme"),
+        (MINIMAL + "realtime_rate: 1\n", r"realtime_rate: not a scenario field: write "
+                                         r"simulator: \{target_realtime_rate"),
+        (MINIMAL + "ekf: {rate_hz: 500}\n",
+         r"ekf: not a scenario field: write the EKF's fields in estimator: \{type: ekf"),
+        (MINIMAL + "estimator: {rate_hz: 500}\n", r"estimator.type: missing \(known: ekf\)"),
+        (MINIMAL + "estimator: {type: ekf, filter: 5}\n", r"estimator.filter: must be a mapping"),
+        (MINIMAL + "estimator: {type: ekf, filter: {gain: 1}}\n",
+         r"estimator.filter.gain: unknown field \(known: "),
+        (MINIMAL + "random_seed: 2.5\n", r"random_seed: must be an integer, got 2.5"),
+        (MINIMAL + "pushes: [{time_s: 1, force: 3}]\n", r"pushes\[0\].force: unknown field"),
+        (MINIMAL + "pushes: 3\n", r"pushes: must be a list"),
         ('name: t\nduration: 1\ncontroller: {type: lqr, R: "5"}\n',
          r"controller.R: must be a number, got '5'"),
         ('name: t\nduration: "1"\ncontroller: {type: lqr}\n', r"duration: must be a number"),

@@ -13,7 +13,7 @@ import unittest
 import numpy as np
 
 from cmd_drake.runner import DIAGRAMS, run_scenario
-from cmd_drake.scenario import load_scenario
+from cmd_drake.scenario import load_scenario, override_scenario
 
 # scenario -> (RMS bound on the true state, RMS bound on the estimate), m
 TRACKING_BOUNDS = {
@@ -24,7 +24,7 @@ TRACKING_BOUNDS = {
 
 
 def _run(name, estimator):
-    scenario = load_scenario(DIAGRAMS / f"{name}.yaml").replace(estimator=estimator)
+    scenario = override_scenario(load_scenario(DIAGRAMS / f"{name}.yaml"), [f"estimator={estimator}"])
     return run_scenario(scenario).summary
 
 

@@ -28,7 +28,7 @@ NUMBERS = ("max_abs_theta_p_rad", "max_abs_tau_Nm", "final_position_error_m",
 
 
 def random_elements(scenario) -> bool:
-    return scenario.estimator != "none"
+    return scenario.estimator is not None
 
 
 class SameStatesAsBeforeTest(unittest.TestCase):

@@ -251,7 +251,7 @@ class ClosedLoopTest(unittest.TestCase):
         self.assertLess(s["rms_theta_p_estimate_error_rad"], 0.005)  # measured 8.6e-4 rad
 
     def test_gap_navigation(self):
-        s = self._run("gap_navigation", estimator="none")
+        s = self._run("gap_navigation", estimator=None)
         self.assertTrue(s["upright"])
         self.assertLess(s["rms_position_error_m"], 0.005)          # measured 1.5 mm
         self.assertLess(s["max_abs_theta_p_rad"], 0.2)             # measured 0.163

@@ -535,7 +535,7 @@ class TestPathWalls(unittest.TestCase):
         from cmd_drake.runner import run_scenario
         from cmd_drake.scenario import load_scenario
         scenario = load_scenario(Path(__file__).resolve().parents[1] / "diagrams" /
-                                 "gap_navigation.yaml").replace(estimator="none")
+                                 "gap_navigation.yaml").replace(estimator=None)
         self.assertEqual(scenario.reference.wall_boxes(), self.WALLS)
         figs = self._saved_figures(lambda d: run_scenario(scenario, out_dir=d / "out",
                                                           duration=0.05, replay=False))

@@ -161,8 +161,9 @@ def scenario_for_run(spec: CampaignSpec, draw: RunDraw, base=None):
         scenario = scenario.replace(pushes=list(base.pushes) + [
             Push(**{**p, "force_n": list(p["force_n"])}) for p in draw.pushes])
     if draw.faults:
-        faults = list(base.ekf.faults) + [SensorFault(**f) for f in draw.faults]
-        scenario = scenario.replace(ekf=dataclasses.replace(scenario.ekf, faults=faults))
+        faults = list(base.estimator.faults) + [SensorFault(**f) for f in draw.faults]
+        scenario = scenario.replace(estimator=dataclasses.replace(scenario.estimator,
+                                                                  faults=faults))
     return scenario.replace(random_seed=draw.random_seed)
 
 

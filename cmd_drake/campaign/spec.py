@@ -421,7 +421,7 @@ def _fault(raw, where) -> FaultDraw:
 def _fault_template(fd: FaultDraw, where) -> dict:
     """The template loaded as a `SensorFault` (midpoint values) to check it."""
     from cmd_drake.errors import ParameterError, ScenarioError
-    from cmd_drake.scenario import load_section
+    from cmd_drake.scenario import load_typed
     from cmd_drake.systems.faults import SensorFault
     trial = dict(fd.fault, start_s=fd.start_s.mid)
     if fd.duration_s is not None:
@@ -429,7 +429,7 @@ def _fault_template(fd: FaultDraw, where) -> dict:
     if fd.magnitude is not None:
         trial["magnitude"] = fd.magnitude.mid
     try:
-        fault = load_section(SensorFault, trial, f"{where}.fault", "campaign")
+        fault = load_typed(SensorFault, trial, f"{where}.fault", "campaign")
         fault.validate(f"{where}.fault")
     except (ScenarioError, ParameterError) as e:
         message = _one_line(e)
@@ -529,7 +529,7 @@ def _check_against_base(spec: CampaignSpec) -> None:
             if message.startswith("campaign: "):
                 message = message[len("campaign: "):]
             raise CampaignError(f"vary.{key}: {message}") from None
-    if spec.faults and base.estimator == "none":
+    if spec.faults and base.estimator is None:
         raise CampaignError("faults: the base scenario has no estimator (sensor faults need "
                             "estimator: ekf)")
     for i, f in enumerate(spec.faults):
@@ -545,7 +545,7 @@ def _check_against_base(spec: CampaignSpec) -> None:
                                     f"{sensor} ({size} channels)")
     for side in ("max", "min"):
         for k in getattr(spec.success, side):
-            if k in EKF_METRICS and base.estimator == "none":
+            if k in EKF_METRICS and base.estimator is None:
                 raise CampaignError(f"success.{side}.{k}: needs the EKF (the base scenario "
                                     f"has estimator: none)")
     _check_pushes(spec, base)

@@ -268,7 +268,7 @@ class MpcControllerConfig(ControllerConfigBase):
     def check_scenario(self, scenario) -> None:
         """Record the scenario's estimator (``none`` or ``ekf``): it chooses the
         `ESTIMATE_MARGINS` that ``estimate_margins`` left out stands for."""
-        object.__setattr__(self, "_estimator", scenario.estimator)
+        object.__setattr__(self, "_estimator", scenario.estimator_name)
 
     def total_output_margins(self) -> tuple:
         """``output_margins + estimate_margins`` (theta_p, vx, vy, dphi): what the

@@ -130,7 +130,11 @@ class EstimatorConfig(Protocol):
     ``add_loggers(log, period)`` (``log(port, period, name)`` gives a logger) and
     ``collect(context, times)``;
     ``summary(times, states, logs)`` turns those logs into ``summary.json``
-    entries."""
+    entries.  ``type`` is its registered name, ``rate_hz`` the filter's update
+    rate (Hz)."""
+
+    type: str
+    rate_hz: float
 
     def validate(self, where: str) -> None: ...
 

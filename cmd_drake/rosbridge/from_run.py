@@ -71,7 +71,7 @@ def filter_initial_state(result) -> np.ndarray:
 def _filter_parameters(result):
     from cmd_drake.config.ekf import filter_parameters
     s = result.scenario
-    return filter_parameters(s.estimator_config, s.model_params)
+    return filter_parameters(s.estimator, s.model_params)
 
 
 def _json_floats(values) -> list:

@@ -66,7 +66,7 @@ class LiveView:
             raise CmdError(f"--foxglove-port: cannot serve on {host}:{port}: "
                            f"{' '.join(str(e).split())}") from None
         if scenario is not None:
-            view.advertise(scenario.estimator != "none")
+            view.advertise(scenario.estimator is not None)
         return view
 
     @property

@@ -231,7 +231,7 @@ def _filter_of(scenario, rate_hz):
     if scenario is None:
         return CmdParameters.prototype(), EkfParameters(rate_hz=float(rate_hz)), None
     from cmd_drake.config.ekf import filter_parameters, initial_estimate
-    config = scenario.estimator_config
+    config = scenario.estimator
     return (scenario.model_params, filter_parameters(config, scenario.model_params),
             initial_estimate(config, scenario.initial_state))
 

@@ -120,8 +120,8 @@ def plant_period(scenario) -> float:
     periods = [scenario.simulator_config().max_step_size, 1.0 / scenario.log_rate_hz]
     if scenario.controller.period > 0:
         periods.append(scenario.controller.period)
-    if scenario.estimator_config is not None:
-        periods.append(1.0 / scenario.estimator_config.rate_hz)
+    if scenario.estimator is not None:
+        periods.append(1.0 / scenario.estimator.rate_hz)
     return float(min(periods))
 
 

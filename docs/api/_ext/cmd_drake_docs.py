@@ -89,11 +89,8 @@ UNLISTED = {"cmd_drake", "cmd_drake.__main__", "cmd_drake._lazy"}
 _TOP_LEVEL = {
     "controller": ("mapping with a ``type``", None),
     "reference": ("mapping with a ``type``, or null", None),
-    "estimator": ("``none``, ``ekf`` or a mapping ``{type: ekf, ...}``", None),
+    "estimator": ("``none``, a mapping with a ``type`` or the bare type (``ekf``)", None),
     "simulator": ("mapping (SimulatorConfig) or null", None),
-    "ekf": ("mapping (EkfEstimatorConfig)", "The EKF's fields as a section of its own, "
-            "instead of ``estimator: {type: ekf, ...}`` (give them in one place only); the "
-            "fields are those of ``estimator (type: ekf)``."),
 }
 
 # ----------------------------------------------------------------------------
@@ -105,10 +102,12 @@ def scenario_schema():
     ``section`` is the YAML path of the mapping the class reads (``""`` for
     the top level, ``controller (type: lqr)``, ``estimator.filter``, ...).
     """
+    from pydrake.systems.analysis import SimulatorConfig
+
     from cmd_drake.config import CONTROLLERS, ESTIMATORS, REFERENCES
     from cmd_drake.config.actuators import ActuatorsConfig
     from cmd_drake.params import CmdParameters
-    from cmd_drake.scenario import Scenario, simulator_config_schema
+    from cmd_drake.scenario import Scenario
     tables = [("", Scenario, "The top level of a scenario file.")]
     queue = []
     for kind, registry in (("controller", CONTROLLERS), ("reference", REFERENCES),
@@ -118,14 +117,14 @@ def scenario_schema():
     queue.append(("plant", CmdParameters, "The simulated robot; ``model`` takes the same "
                   "fields (what the model-based parts assume, over ``plant``'s values)."))
     queue.append(("actuators", ActuatorsConfig, None))
-    queue.append(("simulator", simulator_config_schema(), "Drake's ``SimulatorConfig`` "
+    queue.append(("simulator", SimulatorConfig, "Drake's ``SimulatorConfig`` "
                   "(``ApplySimulatorConfig``); the defaults are the scenario's "
                   "(:func:`cmd_drake.scenario.default_simulator_config`), not Drake's."))
     # Other sections of the top level (e.g. ``pushes[i]``); ``model`` is ``plant``'s
-    # table and ``ekf`` the estimator's, both listed above.
+    # table, listed above.
     for f in fields_of(Scenario):
         nested = _nested_class(f.type)
-        if nested is not None and f.name not in ("model", "ekf"):
+        if nested is not None and f.name not in ("model", "simulator"):
             queue.append((f.name + ("[i]" if _is_list(f.type) else ""), nested, None))
     seen = set()
     while queue:
@@ -175,8 +174,10 @@ def fields_of(cls):
             unit, source = field_unit(cls, f.name, tp, doc, f.metadata)
             rows.append(Field(f.name, tp, _default_text(f), unit, doc, source))
     else:  # pydrake's serializable structs
-        from cmd_drake.scenario import default_simulator_config, simulator_config_schema
-        scenario_defaults = cls is simulator_config_schema()
+        from pydrake.systems.analysis import SimulatorConfig
+
+        from cmd_drake.scenario import default_simulator_config
+        scenario_defaults = cls is SimulatorConfig
         instance = default_simulator_config(1.0) if scenario_defaults else cls()
         for f in cls.__fields__:
             doc = " ".join((getattr(cls, f.name).__doc__ or "").split())
