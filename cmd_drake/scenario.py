@@ -580,8 +580,10 @@ def override_scenario(scenario, overrides: Sequence[str] = (),
     if not raw:
         return scenario
     _check_keys(raw, source)
-    changes = {key: _load_variant(key, raw[key], source, getattr(scenario, key))
-               for key in VARIANTS if key in raw}
+    changes = {}
+    for key in VARIANTS:
+        if key in raw:
+            changes[key] = _load_variant(key, raw[key], source, getattr(scenario, key))
     changes = _load_rest(raw, changes, source, scenario)
     try:
         return scenario.replace(**changes)

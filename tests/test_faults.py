@@ -266,7 +266,7 @@ class TestClosedLoop(unittest.TestCase):
         # estimate off by > 1 m/s at the jump and the position by ~6 cm
         r = _run([SensorFault(type="stuck", sensor="encoders", channels=[0], start_s=2.5,
                               duration_s=0.5)], duration=3.2,
-                 filter=load_scenario(BALANCE).estimator.filter.replace(encoder_gate_sigmas=0.0))
+                 filter=EkfEstimatorConfig().filter.replace(encoder_gate_sigmas=0.0))
         e = r.estimation["estimated_state"] - r.states
         self.assertGreater(np.max(np.hypot(e[:, 0], e[:, 1])), 0.02)
 
