@@ -149,6 +149,29 @@ class OverrideTest(unittest.TestCase):
         self.assertEqual(s.controller.R, 5.0)            # the original is unchanged
         self.assertEqual(override_scenario(s, []), s)
 
+    def test_one_typed_load_a_section(self):
+        """Each section is one ``yaml_load_typed`` call on its dataclass: the
+        controller, reference and estimator, the plain fields together (plant,
+        actuators among them) and the simulator; an override loads only what it sets."""
+        from unittest import mock
+
+        import pydrake.common.yaml as drake_yaml
+        calls = []
+        real = drake_yaml.yaml_load_typed
+
+        def counted(**kwargs):
+            calls.append(kwargs["schema"].__name__)
+            return real(**kwargs)
+
+        with mock.patch.object(drake_yaml, "yaml_load_typed", counted):
+            s = load_scenario(DIAGRAMS / "balance_full.yaml")
+            self.assertEqual(sorted(calls), sorted([
+                "LqrControllerConfig", "SetpointReference", "EkfEstimatorConfig",
+                "_PlainFields", "SimulatorConfig"]))
+            calls.clear()
+            override_scenario(s, ["controller.R=7", "estimator.filter.r_encoder=2e-6"])
+            self.assertEqual(sorted(calls), ["EkfEstimatorConfig", "LqrControllerConfig"])
+
     def test_one_estimator_field(self):
         """The estimator is one field holding its registered config: the word
         ``ekf`` keeps a scenario's own EKF, a mapping loads over it."""
