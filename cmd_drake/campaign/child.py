@@ -2,9 +2,10 @@
 
 A Dask worker keeps its process for its whole life, and every diagram built
 in it stays there (pydrake 1.51.1 never frees a Python LeafSystem with an
-input port: ~1.4 MB per EKF build).  Closing a worker to recycle it loses
-the results it still holds (measured: Dask then reschedules them and some
-are lost), so instead each worker thread runs its runs in a child process
+input port; the memory per build is in benchmarks/BENCHMARKS.md,
+"Campaigns").  Closing a worker to recycle it loses results it still holds
+(Dask reschedules them and some are lost), so instead each worker thread
+runs its runs in a child process
 of its own (`ChildRunner`: ``python -m cmd_drake.campaign.child``, pickled
 ``(spec, k)`` in on stdin, the pickled record out on stdout), replaced
 after ``recycle_every`` runs.  The worker itself never builds a diagram.

@@ -21,9 +21,9 @@ of memory) loses its run, which is not recorded and is run again by the
 next invocation.  Dask recomputes a task lost with its worker by itself.
 
 Memory: a Python LeafSystem with an input port is never freed in pydrake
-1.51.1 (STYLE.md), so every built diagram stays in its worker: measured
-~1.4 MB per EKF balance build (0.56 MB without the EKF), independent of the
-run's length.  Worker processes are therefore recycled: the local pool is
+1.51.1 (STYLE.md), so every built diagram stays in its worker, whatever the
+run's length (the memory per build: benchmarks/BENCHMARKS.md, "Campaigns").
+Worker processes are therefore recycled: the local pool is
 replaced after ``recycle_every`` runs per worker (a new generation of
 processes; the old one exits), and a Dask worker runs each run in a child
 process of its own that is replaced after ``recycle_every`` runs
@@ -102,9 +102,8 @@ def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
 def write_replay(scenario, out_dir) -> str:
     """``out_dir/replay.html`` of ``scenario``, from a second run with the
     meshcat visualiser.  Its 30 fps frames split the fixed 2 ms steps, so
-    this run differs from the recorded one by rounding (measured ~1e-10 m
-    and rad on the balance loop): the logs, plots and record come from the
-    exact run, the replay from this one."""
+    this run differs from the recorded one by rounding: the logs, plots and
+    record come from the exact run, the replay from this one."""
     import shutil
     import tempfile
     from pathlib import Path
