@@ -209,17 +209,21 @@ class LayeringTest(unittest.TestCase):
         files = [p for room in ("cmd_drake", "tests", "examples", "benchmarks")
                  for p in sorted((ROOT / room).rglob("*.py"))]
         self.assertGreater(len(files), 200)
+        wrong, checked = [], 0
         for path in files:
             rel = path.relative_to(ROOT).as_posix()
             for node in ast.walk(ast.parse(path.read_text(), filename=rel)):
                 if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module \
                         and node.module.startswith("cmd_drake."):
-                    passed_on = cache.setdefault(node.module, names(node.module)) or set()
+                    if node.module not in cache:      # each module parsed once
+                        cache[node.module] = names(node.module) or set()
                     for alias in node.names:
-                        with self.subTest(module=rel, imports=f"{node.module}.{alias.name}"):
-                            self.assertNotIn(alias.name, passed_on,
-                                             f"{rel}: {alias.name} is imported into "
-                                             f"{node.module}, not defined there")
+                        checked += 1
+                        if alias.name in cache[node.module]:
+                            wrong.append(f"{rel}: {alias.name} is imported into "
+                                         f"{node.module}, not defined there")
+        self.assertGreater(checked, 500)
+        self.assertEqual(wrong, [])
 
 
 if __name__ == "__main__":
