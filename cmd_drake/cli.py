@@ -18,6 +18,7 @@ Subcommands::
     cmd-drake compare SPEC.yaml --out DIR [--runs N] [--workers K] [--scheduler ADDRESS]
     cmd-drake export SCENARIO.yaml|NAME --out DIR [--set KEY=VALUE]
     cmd-drake replay LOG.mcap|LOG.csv --out DIR [--scenario FILE.yaml] [--rate HZ] [--pendulum]
+    cmd-drake identify LOG.npz|LOG.csv|run.mcap --out DIR [--model FILE.yaml] [--window S]
 
 While ``run``, ``track``, ``navigate`` and ``design optimize`` work they show
 their progress on stderr (`cmd_drake.progress`: a bar on a terminal, plain
@@ -228,6 +229,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="YAML merged over the scenario's fields (as for 'run')")
     from cmd_drake.rosbridge.replay import add_parser as add_replay
     add_replay(sub)  # cmd-drake replay LOG --out DIR
+    from cmd_drake.identify import add_parser as add_identify
+    add_identify(sub)  # cmd-drake identify LOG --out DIR
     return parser
 
 
@@ -461,7 +464,8 @@ _COMMANDS = {"run": _cmd_run, "track": _cmd_track, "graph": _cmd_graph, "params"
              "teleop": _cmd_teleop, "scenarios": _cmd_scenarios, "design": lambda args: _design(args),
              "navigate": lambda args: __import__("cmd_drake.navigate").navigate.run(args),
              "compare": lambda args: _compare_command().run(args), "export": _cmd_export,
-             "replay": _cmd_replay}
+             "replay": _cmd_replay,
+             "identify": lambda args: __import__("cmd_drake.identify").identify.run(args)}
 
 
 def _design(args) -> int:
