@@ -16,8 +16,9 @@ Three kinds of log, all written by this project:
     The sensors: the encoder angles of every filter update (``/ekf/input``,
     read with `cmd_drake.rosbridge.replay.read_mcap_log`), the torque
     commands (``/cmd_torque``, each held until the next) and the filter's
-    lean, pitch rate and yaw rate (``/ekf/estimate``, the calibrated gyro;
-    interpolated to the encoder times).  The nominal model is the one the
+    lean and bias-corrected pitch and yaw rates (``/ekf/estimate``,
+    interpolated to the sample times; the rates shifted back by the whole
+    samples they lag the raw gyro of ``/ekf/input``).  The nominal model is the one the
     filter ran with (metadata ``cmd_drake.ekf``).
 
 The nominal model (the fit's start and every field it does not fit) is
@@ -199,10 +200,29 @@ def _read_mcap(path):
 
     def at(col):
         return np.interp(ts, te, est[:, col])
+    # The rates: the filter's bias-corrected ones (``/ekf/estimate``), which come from
+    # an update a few samples after the gyro sample they were read from; that delay
+    # (whole samples, 0-5) is found by matching them to the raw gyro of each sample
+    # (``/ekf/input``, its p axis: the pitch rate) and undone.
+    lean = at(3)
+    raw = log.measurements[inside][last][:, n]
+    dth, dphi = at(7), at(6)
+    lag = max(range(6), key=lambda k: _correlation(dth[k:], raw[:len(raw) - k]))
+    if lag:
+        dth = np.concatenate([dth[lag:], np.full(lag, dth[-1])])
+        dphi = np.concatenate([dphi[lag:], np.full(lag, dphi[-1])])
+        ts, lean, enc, tau = ts[:-lag], lean[:-lag], enc[:-lag], tau[:-lag]
+        dth, dphi = dth[:-lag], dphi[:-lag]
     del t
     steps = (np.concatenate([[ts[0]], tc[first + 1:]]), np.vstack([cmd[first], cmd[first + 1:]]))
-    return IdentificationData(t=ts, theta_p=at(3), dtheta_p=at(7), dphi=at(6), encoders=enc,
+    return IdentificationData(t=ts, theta_p=lean, dtheta_p=dth, dphi=dphi, encoders=enc,
                               tau=tau, source=str(path), tau_steps=steps), log.core.params
+
+
+def _correlation(a, b) -> float:
+    a, b = a - np.mean(a), b - np.mean(b)
+    d = float(np.sqrt(np.sum(a * a) * np.sum(b * b)))
+    return float(np.sum(a * b)) / d if d > 0 else 0.0
 
 
 def run_identify(log_path, out_dir, model_path=None, window_s: float = 0.01):
