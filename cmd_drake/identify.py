@@ -192,6 +192,11 @@ def _read_mcap(path):
     if np.count_nonzero(inside) < 2:
         _fail(path, "/ekf/estimate, /cmd_torque: do not overlap the encoder samples")
     ts, enc = ts[inside], enc[inside]
+    if len(te) > 1 and float(np.median(np.diff(te))) > 1.5 * float(np.median(np.diff(ts))):
+        _fail(path, f"/ekf/estimate: logged at {1 / float(np.median(np.diff(te))):.4g} Hz, the "
+                    f"sensors at {1 / float(np.median(np.diff(ts))):.4g} Hz: the fit needs the "
+                    f"filter's rates at the sensor rate (the scenario's log_rate_hz equal to "
+                    f"the filter's rate_hz, as in diagrams/identify_excitation.yaml)")
     last = np.append(np.diff(ts) > 0, True)      # an update that repeats a sample: keep one
     ts, enc = ts[last], enc[last]
     held = np.searchsorted(tc, ts + 1e-9, side="right") - 1     # the command in effect

@@ -167,6 +167,14 @@ class BadLogTest(unittest.TestCase):
             return d / "run" / "run.mcap"
         self._bad(write, "/ekf/input")
 
+    def test_mcap_estimate_slower_than_the_sensors(self):
+        def write(d):
+            code, _, err = _cli("run", str(ROOT / "diagrams/balance_ekf.yaml"), "--set=duration=0.3",
+                                "--out", str(d / "run"), "-q")
+            assert code == 0, err
+            return d / "run" / "run.mcap"
+        self._bad(write, "/ekf/estimate: logged at 100 Hz, the sensors at 1000 Hz")
+
     def test_not_a_log(self):
         def write(d):
             (d / "x.txt").write_text("hello\n")

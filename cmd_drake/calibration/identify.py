@@ -158,6 +158,8 @@ class Identification:
         their units, the kinematics in rad/s m).
     samples : int
         Samples used.
+    notes : list
+        Remarks for the reader (which parameters kept their nominal value).
     """
 
     params: CmdParameters
