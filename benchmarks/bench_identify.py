@@ -14,13 +14,15 @@ truth lies in the reported 95 % interval.
     python benchmarks/bench_identify.py --seeds 5 [--out DIR]
     python benchmarks/bench_identify.py --substitute [--out DIR]
 
-``--substitute``: the identified model used as ``model:``.  Two robots: the
-first seed's drawn robot (every parameter off) and the prototype with
-``r_w`` +20 % (0.0357 m).  Each is identified from its excitation run's
+``--substitute``: the identified model used as ``model:``.  The robots: the
+seeds' drawn robots (every parameter off) and the prototype with ``r_w``
++20 % (0.0357 m).  Each is identified from its excitation run's
 ``run.mcap``; then ``diagrams/balance_ekf.yaml`` (same seed) is run on it
 with the prototype as the model (before) and with the identified model
 (after, its ``set_model.txt``); prints the final position error, the
-lean-estimate error and the dead-reckoning error of both.
+lean-estimate error and the dead-reckoning error of both, and how many
+runs break the bounds of ``balance_robustness`` (0.005 rad rms lean
+estimate, 25 cm) each way.
 """
 
 import argparse
@@ -54,9 +56,10 @@ def draw(seed, nominal):
             return truth
 
 
-def substitute(base, nominal, seed):
-    robots = {f"seed {seed} robot (all 9 drawn)": draw(seed, nominal),
-              "r_w +20 % (0.0357 m)": {"r_w": 0.0357}}
+def substitute(base, nominal, first, seeds):
+    robots = {f"seed {s} robot (all 9 drawn)": draw(s, nominal) for s in range(first, first + seeds)}
+    robots["r_w +20 % (0.0357 m)"] = {"r_w": 0.0357}
+    broken = {"model = prototype": 0, "model = identified": 0}
     keys = ("final_position_error_m", "rms_theta_p_estimate_error_rad",
             "final_position_estimate_error_m")
     for i, (label, truth) in enumerate(robots.items()):
@@ -76,6 +79,10 @@ def substitute(base, nominal, seed):
                   f"lean-estimate error {r[keys[1]]:.5f} rad rms   "
                   f"position estimate error {100 * r[keys[2]]:6.2f} cm   upright {r['upright']}",
                   flush=True)
+            # the balance_robustness campaign's bounds: 0.005 rad rms lean estimate, 25 cm
+            broken[name] += int(r[keys[1]] > 0.005 or r[keys[0]] > 0.25 or not r["upright"])
+    print(f"\nruns breaking the campaign's bounds (0.005 rad rms lean estimate, 25 cm, upright) of "
+          f"{len(robots)}: " + ", ".join(f"{k}: {v}" for k, v in broken.items()))
 
 
 def main():
@@ -89,7 +96,7 @@ def main():
     nominal = CmdParameters.prototype()
     base = Path(a.out or tempfile.mkdtemp())
     if a.substitute:
-        return substitute(base, nominal, a.first_seed)
+        return substitute(base, nominal, a.first_seed, a.seeds)
     errors = {"mcap": [], "npz": []}
     inside = {"mcap": [], "npz": []}
     for seed in range(a.first_seed, a.first_seed + a.seeds):

@@ -178,7 +178,6 @@ def _read_mcap(path):
         _fail(path, "/ekf/estimate: no messages (the filter's lean and rates)")
     if log.commands is None:
         _fail(path, "/cmd_torque: no messages (the torque commands)")
-    t = np.asarray(log.t, dtype=float)
     enc = log.measurements[:, :n]
     te, est = log.recorded
     te = np.asarray(te, dtype=float) * 1e-9
@@ -214,11 +213,8 @@ def _read_mcap(path):
     dth, dphi = at(7), at(6)
     lag = max(range(6), key=lambda k: _correlation(dth[k:], raw[:len(raw) - k]))
     if lag:
-        dth = np.concatenate([dth[lag:], np.full(lag, dth[-1])])
-        dphi = np.concatenate([dphi[lag:], np.full(lag, dphi[-1])])
+        dth, dphi = dth[lag:], dphi[lag:]
         ts, lean, enc, tau = ts[:-lag], lean[:-lag], enc[:-lag], tau[:-lag]
-        dth, dphi = dth[:-lag], dphi[:-lag]
-    del t
     steps = (np.concatenate([[ts[0]], tc[first + 1:]]), np.vstack([cmd[first], cmd[first + 1:]]))
     return IdentificationData(t=ts, theta_p=lean, dtheta_p=dth, dphi=dphi, encoders=enc,
                               tau=tau, source=str(path), tau_steps=steps), log.core.params

@@ -55,8 +55,9 @@ ROOMS = {
                 ["control/*.py"]),
     "estimation": ("Estimation", "Sensor kinematics and the EKF (4.5-4.6), pure math.",
                    ["estimation/*.py"]),
-    "calibration": ("Calibration", "Sensor calibration from logs and simulated (4.4-4.5).",
-                    ["calibration/*.py"]),
+    "calibration": ("Calibration", "Sensor calibration from logs and simulated (4.4-4.5); the "
+                    "robot's parameters identified from a log (cmd-drake identify).",
+                    ["calibration/*.py", "identify.py"]),
     "wiring": ("Scenarios and the wiring layer",
                "Scenario files, their configs and the one place that builds diagrams.",
                ["scenario.py", "overrides.py", "config/*.py", "diagram.py", "results.py",
