@@ -181,6 +181,22 @@ class BadLogTest(unittest.TestCase):
             return d / "x.txt"
         self._bad(write, "not a log.npz, log.csv or run.mcap")
 
+    def test_bad_model_and_window(self):
+        def bad_model(d):
+            (d / "m.yaml").write_text("m_p: -1.0\n")
+            (d / "log.npz").write_bytes(b"")
+            return d / "log.npz"
+        with tempfile.TemporaryDirectory() as d:
+            bad_model(Path(d))
+            code, _, err = _cli("identify", f"{d}/log.npz", "--out", f"{d}/id", "--model",
+                                f"{d}/m.yaml")
+            self.assertEqual(code, 2)
+            self.assertIn("--model: m_p: must be positive", err)
+            code, _, err = _cli("identify", f"{d}/log.npz", "--out", f"{d}/id", "--window", "-1")
+            self.assertEqual(code, 2)
+            self.assertIn("--window: must be a positive number", err)
+            self.assertFalse(Path(f"{d}/id").exists())
+
     def test_too_short(self):
         def write(d):
             np.savez(d / "log.npz", t=np.arange(20) * 1e-3, x=np.zeros((20, 8)),
