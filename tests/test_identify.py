@@ -32,7 +32,7 @@ def _cli(*args):
 class MismatchedRobotTest(unittest.TestCase):
     """A 6 s excitation run of a robot 15-20 % off the prototype (the
     controller and the EKF keep the prototype), identified from its
-    run.mcap (the sensors) and its log.npz (the logged state)."""
+    run.mcap (the sensors), its log.npz and its log.csv (the logged state)."""
 
     @classmethod
     def setUpClass(cls):
@@ -46,7 +46,7 @@ class MismatchedRobotTest(unittest.TestCase):
                             "--out", str(cls.tmp / "run"), "-q")
         assert code == 0, err
         cls.results = {}
-        for kind, log in (("mcap", "run.mcap"), ("npz", "log.npz")):
+        for kind, log in (("mcap", "run.mcap"), ("npz", "log.npz"), ("csv", "log.csv")):
             code, out, err = _cli("identify", str(cls.tmp / "run" / log), "--out",
                                   str(cls.tmp / kind))
             assert code == 0, err
@@ -72,6 +72,11 @@ class MismatchedRobotTest(unittest.TestCase):
 
     def test_the_logged_state_gives_every_parameter_within_1_percent(self):
         self._check("npz", PARAMETERS, 0.01)
+
+    def test_the_csv_log_gives_what_the_npz_gives(self):
+        # log.csv: the same samples at 10 significant digits, torques only at the log rate
+        # (here the control rate's multiple, so held exactly as in log.npz)
+        self._check("csv", PARAMETERS, 0.01)
 
     def test_intervals_contain_the_truth_on_the_logged_state(self):
         res = self.results["npz"][0]["parameters"]
