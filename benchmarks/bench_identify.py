@@ -11,8 +11,12 @@ from its ``log.npz`` (the logged state and wheel angles).  Prints each
 parameter's error per seed and the largest over the seeds, and whether the
 truth lies in the reported 95 % interval.
 
-    python benchmarks/bench_identify.py --seeds 5 [--out DIR]
-    python benchmarks/bench_identify.py --substitute [--out DIR]
+    python benchmarks/bench_identify.py --seeds 5 [--out DIR] [--set KEY=VALUE ...]
+    python benchmarks/bench_identify.py --substitute [--out DIR] [--set KEY=VALUE ...]
+
+``--set``: overrides of the excitation run (e.g. the 20 s version:
+``--set duration=20.0 --set reference.duration_s=20.0 --set
+reference.min_frequency_hz=0.15``).
 
 ``--substitute``: the identified model used as ``model:``.  The robots: the
 seeds' drawn robots (every parameter off) and the prototype with ``r_w``
@@ -56,7 +60,7 @@ def draw(seed, nominal):
             return truth
 
 
-def substitute(base, nominal, first, seeds):
+def substitute(base, nominal, first, seeds, extra=()):
     robots = {f"seed {s} robot (all 9 drawn)": draw(s, nominal) for s in range(first, first + seeds)}
     robots["r_w +20 % (0.0357 m)"] = {"r_w": 0.0357}
     broken = {"model = prototype": 0, "model = identified": 0}
@@ -66,8 +70,8 @@ def substitute(base, nominal, first, seeds):
         plant = [f"--set=plant.{k}={v!r}" for k, v in truth.items()]
         model = [f"--set=model.{k}={getattr(nominal, k)!r}" for k in NAMES]
         d = base / f"substitute{i}"
-        cli("run", "diagrams/identify_excitation.yaml", *plant, *model, "--out", str(d / "exc"),
-            "-q")
+        cli("run", "diagrams/identify_excitation.yaml", *plant, *model, *extra, "--out",
+            str(d / "exc"), "-q")
         cli("identify", str(d / "exc" / "run.mcap"), "--out", str(d / "id"))
         fitted = (d / "id" / "set_model.txt").read_text().split()
         print(f"\n{label}: balance_ekf.yaml, random_seed 0")
@@ -91,12 +95,14 @@ def main():
     ap.add_argument("--first-seed", type=int, default=1)
     ap.add_argument("--out", default=None)
     ap.add_argument("--substitute", action="store_true")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     a = ap.parse_args()
+    extra = [f"--set={x}" for x in a.set]
     from cmd_drake.params import CmdParameters
     nominal = CmdParameters.prototype()
     base = Path(a.out or tempfile.mkdtemp())
     if a.substitute:
-        return substitute(base, nominal, a.first_seed, a.seeds)
+        return substitute(base, nominal, a.first_seed, a.seeds, extra)
     errors = {"mcap": [], "npz": []}
     inside = {"mcap": [], "npz": []}
     for seed in range(a.first_seed, a.first_seed + a.seeds):
@@ -104,7 +110,7 @@ def main():
         sets = [f"--set=plant.{k}={v!r}" for k, v in truth.items()]
         sets += [f"--set=model.{k}={getattr(nominal, k)!r}" for k in NAMES]
         run = base / f"seed{seed}"
-        cli("run", "diagrams/identify_excitation.yaml", *sets, f"--set=random_seed={seed}",
+        cli("run", "diagrams/identify_excitation.yaml", *sets, *extra, f"--set=random_seed={seed}",
             "--out", str(run), "-q")
         for kind, log in (("mcap", run / "run.mcap"), ("npz", run / "log.npz")):
             cli("identify", str(log), "--out", str(run / f"id_{kind}"))

@@ -1,6 +1,6 @@
 # An excitation manoeuvre for `cmd-drake identify`: the balancing LQR tracks a smooth
 # multi-sine drive in x, y and yaw (reference type random_drive: three sines per axis at
-# 0.15-0.8 Hz under a sin^2 envelope, returning to the start), so the lean, the
+# 0.25-0.8 Hz under a sin^2 envelope, returning to the start), so the lean, the
 # accelerations along and across the wheel axis and the yaw rate all vary independently.
 # That excites every parameter the log can identify (docs/api/guide/robot.md,
 # "Identifying the robot from a log"); a balance-and-step run alone leaves the yaw
@@ -13,9 +13,9 @@
 #   cmd-drake run diagrams/identify_excitation.yaml --set plant.m_p=3.0 --out out/exc_mp
 name: identify_excitation
 description: >-
-  Balance while tracking a 20 s multi-sine drive in x, y and yaw (0.15-0.8 Hz), logged at
+  Balance while tracking an 8 s multi-sine drive in x, y and yaw (0.25-0.8 Hz), logged at
   1 kHz: the excitation run for cmd-drake identify.
-duration: 20.0
+duration: 8.0
 initial_state: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
 plant: {}
 plant_mode: discrete
@@ -27,11 +27,11 @@ controller:
   torque_limit: 0.15
 reference:
   type: random_drive
-  duration_s: 20.0
+  duration_s: 8.0
   amplitude_m: 0.15
   yaw_amplitude_rad: 1.0
   harmonics: 3
-  min_frequency_hz: 0.15
+  min_frequency_hz: 0.25
   max_frequency_hz: 0.8
 estimator:
   type: ekf          # the loop of a real robot: run.mcap then holds the sensors (/ekf/input)
