@@ -251,6 +251,18 @@ def run_map(seed, args, done_methods=()):
     return row
 
 
+def _preload():
+    """Import what every child needs once, before the first fork (OMPL's random
+    number generator is not started by an import)."""
+    import ompl.geometric  # noqa: F401
+    import pydrake.all  # noqa: F401
+
+    import cmd_drake.config.tvlqr  # noqa: F401
+    import cmd_drake.navigate  # noqa: F401
+    import cmd_drake.navigation.peer  # noqa: F401
+    import cmd_drake.runner  # noqa: F401
+
+
 def _done(path):
     rows = {}
     if Path(path).is_file():
@@ -370,6 +382,7 @@ def main(argv=None) -> int:
         if fails:
             print("\nOur planner on passable maps, not planned:\n" + fails)
         return 0
+    _preload()
     seeds = args.seeds or list(range(args.count))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

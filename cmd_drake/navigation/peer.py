@@ -192,7 +192,9 @@ def ompl_plan(omap, start, goal, planner: str = "rrtconnect", time_limit: float 
         The budget (s of this process's CPU time, so that other work on the
         machine does not shorten it) of the solve and the shortcutting.
     seed : int
-        OMPL's random seed (set before the planner is made).
+        OMPL's random seed, set before the planner is made (OMPL takes 0 as
+        1).  OMPL seeds once per process: the plan reproduces when it is the
+        process's first OMPL plan (the benchmark plans each in a child).
     params, margin, lean_max, step, dphi
         The footprint and the motion checks (`FootprintValidity`).
     simplify : bool
