@@ -267,7 +267,9 @@ def ompl_plan(omap, start, goal, planner: str = "rrtconnect", time_limit: float 
     ss.setup()
     w0, c0 = time.perf_counter(), time.process_time()
     budget = float(time_limit)
-    spent = ob.PlannerTerminationCondition(lambda: time.process_time() - c0 >= budget, 0.01)
+    # evaluated by the planner's own thread, which holds the GIL (a PTC with a period runs
+    # in a thread of its own, which waits for the GIL while the solve joins it: a deadlock)
+    spent = ob.PlannerTerminationCondition(lambda: time.process_time() - c0 >= budget)
     status = ss.solve(spent)
     solved = bool(ss.haveExactSolutionPath())
     vertices, length = None, math.nan
