@@ -45,8 +45,27 @@ from pathlib import Path
 METHODS = ("ours", "rrtconnect", "bitstar")
 
 
+#: Where a child says which stage it is in (read when it runs out of time).
+_STAGE = {"file": None}
+
+
+def _stage(name):
+    if _STAGE["file"] is not None:
+        Path(_STAGE["file"]).write_text(name)
+
+
 def _in_child(fn, timeout):
     """``fn()`` in a forked child; its JSON-able result, or ``{"ok": False, "error": ...}``."""
+    fd, _STAGE["file"] = tempfile.mkstemp(prefix="bench_navigation_stage_")
+    os.close(fd)
+    try:
+        return _run_child(fn, timeout)
+    finally:
+        os.unlink(_STAGE["file"])
+        _STAGE["file"] = None
+
+
+def _run_child(fn, timeout):
     import select
     r, w = os.pipe()
     pid = os.fork()
@@ -70,7 +89,9 @@ def _in_child(fn, timeout):
             if left <= 0:
                 os.kill(pid, 9)
                 os.waitpid(pid, 0)
-                return {"ok": False, "error": f"timeout: more than {timeout:g} s of wall time"}
+                stage = Path(_STAGE["file"]).read_text() or "the start"
+                return {"ok": False, "error": f"timeout: more than {timeout:g} s of wall time, "
+                                              f"in {stage}"}
             ready, _, _ = select.select([f], [], [], min(left, 5.0))
             if ready:
                 b = os.read(f.fileno(), 1 << 20)
@@ -101,6 +122,7 @@ def _drive(reference, params, omap, checker):
                         plant_mode="discrete", controller=controller, reference=reference,
                         estimator="ekf", random_seed=0)
     c0, w0 = time.process_time(), time.time()
+    _stage("the drive on the EKF")
     result = run_scenario(scenario, out_dir=None, replay=False, plots=False)
     s = result.summary
     X = np.asarray(result.states)
@@ -117,16 +139,21 @@ def _drive(reference, params, omap, checker):
 def _plan_ours(map_file, start, goal, drive):
     import numpy as np
 
-    from cmd_drake.navigate import navigation_scenario
+    from cmd_drake.config.map_plan import MapPlanReference
     from cmd_drake.navigation.oracle import check_path
     from cmd_drake.navigation.peer import FootprintValidity, path_clearance
     from cmd_drake.params import CmdParameters
     params = CmdParameters.prototype()
     c0, w0 = time.process_time(), time.time()
-    with tempfile.TemporaryDirectory() as d:
-        scenario = navigation_scenario(map_file, start, goal, regions_dir=d, params=params)
-    reference = scenario.reference
-    info = reference.trajectory(params).planning
+    with tempfile.TemporaryDirectory() as d:   # what `cmd-drake navigate` plans, cold
+        reference = MapPlanReference(map=str(map_file), start=list(start), goal=list(goal),
+                                     regions_dir=d)
+        reference.validate()
+        _stage("regions")
+        reference.free_space(params)
+        _stage("GCS and the smooth plan")
+        info = reference.trajectory(params).planning
+    _stage("checks of the plan")
     omap = reference.occupancy_map()
     row = dict(ok=True, plan_cpu_s=round(time.process_time() - c0, 2),
                plan_wall_s=round(time.time() - w0, 1),
@@ -154,6 +181,7 @@ def _plan_peer(planner, map_file, start, goal, seed, budget, drive):
     reference = _PeerReference(map=str(map_file), start=list(start), goal=list(goal))
     omap = reference.occupancy_map()
     validity = FootprintValidity(omap, params)
+    _stage(f"OMPL {planner}")
     plan = ompl_plan(omap, start, goal, planner, budget, seed, validity=validity)
     row = dict(ok=plan.solved, status=plan.status, plan_cpu_s=round(plan.cpu_seconds, 2),
                plan_wall_s=round(plan.seconds, 2), state_checks=plan.state_checks)
@@ -165,6 +193,7 @@ def _plan_peer(planner, map_file, start, goal, seed, budget, drive):
                clearance_m=round(path_clearance(omap, V, params), 4),
                plan_collisions=check_path(omap, V, checker=validity.checker))
     reference.peer_vertices, reference.validity = V, validity
+    _stage("the smooth plan")
     try:
         ref = reference.trajectory(params)
     except Exception as e:   # the smooth plan failed: the path stays counted, the drive not
