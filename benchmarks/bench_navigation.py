@@ -354,8 +354,10 @@ def table(rows, methods=METHODS) -> str:
     add("path clearance mm (true footprint), min / median",
         lambda m: (lambda v: f"{1e3 * min(v):.1f} / {1e3 * _median(v):.1f}" if v else "-")(
             [r[m]["clearance_m"] for r in ok_on(passable, m) if "clearance_m" in r[m]]))
-    add("plans with path poses in collision (checker, margin incl.)",
+    add("paths with poses in collision (checker, margin incl.)",
         lambda m: str(sum(1 for r in ok_on(passable, m) if r[m].get("plan_collisions", 0) > 0)))
+    add("smooth plans with poses in collision (checker, margin incl.)",
+        lambda m: str(sum(1 for r in ok_on(passable, m) if r[m].get("smooth_collisions", 0) > 0)))
     add("smooth plan failed", lambda m: str(sum(1 for r in ok_on(passable, m)
                                                  if "smooth_error" in r[m])))
     driven = {m: [r for r in ok_on(passable, m) if "drive_collisions" in r[m]] for m in methods}
