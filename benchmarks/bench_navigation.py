@@ -109,6 +109,7 @@ def _drive(reference, params, omap, checker):
     """Drive ``reference`` (planned already) with TVLQR on the EKF; the drive's entries."""
     import numpy as np
 
+    from cmd_drake.config import ESTIMATORS
     from cmd_drake.config.tvlqr import TvlqrControllerConfig
     from cmd_drake.navigation.oracle import check_path
     from cmd_drake.runner import run_scenario
@@ -120,7 +121,7 @@ def _drive(reference, params, omap, checker):
     scenario = Scenario(name="bench_navigation", description="", duration=float(ref.duration + 0.5),
                         initial_state=[float(v) for v in ref.initial_state], plant=params,
                         plant_mode="discrete", controller=controller, reference=reference,
-                        estimator="ekf", random_seed=0)
+                        estimator=ESTIMATORS["ekf"](), random_seed=0)
     c0, w0 = time.process_time(), time.time()
     _stage("the drive on the EKF")
     result = run_scenario(scenario, out_dir=None, replay=False, plots=False)
@@ -159,7 +160,7 @@ def _plan_ours(map_file, start, goal, drive):
                plan_wall_s=round(time.time() - w0, 1),
                regions=int(info["n_regions"]), regions_cpu_s=round(float(info["regions_time_s"]), 2),
                gcs_cpu_s=round(float(info["gcs"].seconds), 3),
-               smooth_refinements=int(info["refinements"]))
+               smooth_method=str(info["method"]))
     V = np.asarray(info["gcs"].vertices)
     checker = FootprintValidity(omap, params).checker
     ref = reference.trajectory(params)
@@ -199,7 +200,8 @@ def _plan_peer(planner, map_file, start, goal, seed, budget, drive):
     except Exception as e:   # the smooth plan failed: the path stays counted, the drive not
         row.update(smooth_error=str(e).splitlines()[0])
         return row
-    row.update(smooth_refinements=int(ref.planning["refinements"]),
+    row.update(smooth_method=str(ref.planning["method"]),
+               plan_slowed=float(ref.planning["slowed"]),
                smooth_length_m=round(float(ref.planning["path_length_m"]), 3),
                smooth_collisions=check_path(omap, ref.states[::10, :3], checker=validity.checker))
     if drive:
@@ -217,9 +219,10 @@ def _peer_reference_class():
         """`MapPlanReference` whose plan is the flat outputs through a peer's vertices."""
 
         def _plan(self, params):
+            from cmd_drake.model.geometry import footprint_size
             from cmd_drake.navigation.peer import smooth_through
             from cmd_drake.planning.gcs import GcsPath, path_length
-            from cmd_drake.planning.trajectory import ReferenceTrajectory as Ref, clearance, footprint_size
+            from cmd_drake.planning.trajectory import ReferenceTrajectory as Ref, clearance
             t0 = time.process_time()
             S, info = smooth_through(self.peer_vertices, self.validity,
                                      (self.v_max, self.a_max, self.dphi_max, self.ddphi_max))

@@ -35,7 +35,12 @@ from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import check_rate, finite_number, finite_vector
 
-__all__ = ["MapPlanReference"]
+__all__ = ["SLOWER", "MapPlanReference"]
+
+
+#: How many times slower the plan is made, in turn, until its leaning
+#: footprint stays clear of the obstacles (`MapPlanReference`).
+SLOWER = (1.0, 1.5, 2.25, 3.4)
 
 
 @register_reference("map_plan")
@@ -157,24 +162,35 @@ class MapPlanReference(TrajectoryReferenceBase):
         t0 = time.process_time()
         path = gcs_path(space.regions, self.start, self.goal, v_max=self.v_max,
                         dphi_max=self.dphi_max, graph=self.gcs_graph)
-        S, info = plan_through_regions(space.regions, path,
-                                       (self.v_max, self.a_max, self.dphi_max, self.ddphi_max))
-        ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz, name="map_plan",
-                                            waypoints=info["waypoints"], settle_s=self.settle_s)
         # The regions keep clear a footprint grown for |theta_p| <= lean_max only; the
-        # flat model's planned lean can be larger (turns), so the plan is checked with
-        # its own lean against the true footprint (`clearance`, lean included), every
-        # 25 samples (25 ms at 1 kHz: the footprint moves at most v_max 25 ms plus
-        # dphi_max 25 ms times its half diagonal, 13 + 6 mm, between two checks).
+        # flat model's planned lean can be larger (turns, accelerations), so the plan
+        # is checked with its own lean against the true footprint (`clearance`, lean
+        # included), every 25 samples (25 ms at 1 kHz: the footprint moves at most
+        # v_max 25 ms plus dphi_max 25 ms times its half diagonal, 13 + 6 mm, between
+        # two checks).  Where it reaches an obstacle the plan is made slower
+        # (`SLOWER`: velocity limits / s, accelerations / s^2, so the lean, which
+        # follows the accelerations, drops by s^2) and planned again.
         from cmd_drake.model.geometry import footprint_size
         from cmd_drake.planning.trajectory import clearance
-        lean = float(np.max(np.abs(ref.states[:, 3])))
-        c = float(np.min(clearance(ref.states[::25], self.wall_boxes(), footprint_size(params))))
+        size, walls = footprint_size(params), self.wall_boxes()
+        for slower in SLOWER:
+            limits = (self.v_max / slower, self.a_max / slower ** 2,
+                      self.dphi_max / slower, self.ddphi_max / slower ** 2)
+            S, info = plan_through_regions(space.regions, path, limits)
+            ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz,
+                                                name="map_plan", waypoints=info["waypoints"],
+                                                settle_s=self.settle_s)
+            lean = float(np.max(np.abs(ref.states[:, 3])))
+            c = float(np.min(clearance(ref.states[::25], walls, size)))
+            if c > 0.0:
+                break
         plan_s = time.process_time() - t0
         if not c > 0.0:
             raise ScenarioError(f"reference.map: no path: the plan leans up to {lean:.3f} rad "
                                 f"(lean_max {self.lean_max:g}) and its footprint then reaches "
-                                f"an obstacle ({1e3 * c:.0f} mm); raise lean_max or margin")
+                                f"an obstacle ({1e3 * c:.0f} mm), {SLOWER[-1]:g}x slower too; "
+                                f"raise lean_max or margin")
+        info.update(slowed=slower)
         info.update(planned_max_abs_lean_rad=lean, planned_min_clearance_m=c)
         info.update(gcs=path, plan_time_s=plan_s, regions_time_s=space.seconds,
                     regions_cached=space.cached, n_regions=len(space.regions),
@@ -242,6 +258,7 @@ class MapPlanReference(TrajectoryReferenceBase):
                     "gcs_graph_regions": int(info["gcs"].graph_regions),
                     "gcs_relaxation_gap": float(info["gcs"].relaxation_gap),
                     "plan_method": str(info["method"]),
+                    "plan_slowed": float(info["slowed"]),
                     "planned_max_abs_lean_rad": float(info["planned_max_abs_lean_rad"]),
                     "planned_min_clearance_m": float(info["planned_min_clearance_m"]),
                     "final_goal_error_m": goal_err,

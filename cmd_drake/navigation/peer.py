@@ -292,7 +292,8 @@ def path_clearance(omap, path, params=None, step: float = 0.005, dphi: float = 0
     """Least distance (m) of the true footprint (`footprint_size`, no margin,
     upright) to the map's boxes along the polyline ``path`` (x, y, phi rows),
     sampled every ``step`` m and ``dphi`` rad; negative: overlap."""
-    from cmd_drake.planning.trajectory import clearance, footprint_size
+    from cmd_drake.model.geometry import footprint_size
+    from cmd_drake.planning.trajectory import clearance
     P = np.asarray(path, float)
     samples = [P[:1]]
     for a, b in zip(P[:-1], P[1:]):

@@ -120,7 +120,7 @@ def corridor_flat_outputs(regions, start, goal, durations, degree: int = 9,
         Bad arguments, or no curve satisfies the constraints (regions that do
         not meet where the path passes, the start or the goal outside its region).
     """
-    from pydrake.solvers import ClarabelSolver, MathematicalProgram
+    from pydrake.solvers import ClarabelSolver, MathematicalProgram, ScsSolver
 
     from cmd_drake.planning.polynomials import PolynomialSolution, Segment
     K = len(regions)
@@ -179,7 +179,12 @@ def corridor_flat_outputs(regions, start, goal, durations, degree: int = 9,
             inner = np.maximum(inner, A @ np.asarray(q, dtype=float).reshape(3))
         for i in range(d + 1):
             prog.AddLinearConstraint(A, np.full(len(b), -np.inf), inner, P[j][:, i])
-    result = ClarabelSolver().Solve(prog)
+    # Clarabel first (interior point, fast); SCS (first order, slower) where
+    # Clarabel stops on a numerical error or its iteration limit
+    for solver in (ClarabelSolver(), ScsSolver()):
+        result = solver.Solve(prog)
+        if result.is_success():
+            break
     if not result.is_success():
         raise ScenarioError(f"no smooth curve inside the {K} regions of the path "
                             f"({result.get_solution_result().name}): consecutive regions "
@@ -196,4 +201,4 @@ def corridor_flat_outputs(regions, start, goal, durations, degree: int = 9,
                      for r in range(3)])
     sol = PolynomialSolution(segments, breaks, cost, "corridor")
     return sol.trajectory(), dict(control_points=cps, breaks=breaks, cost=float(cost.sum()),
-                                  solver="Clarabel")
+                                  solver=result.get_solver_id().name())
