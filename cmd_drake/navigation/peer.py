@@ -328,17 +328,14 @@ def smooth_through(vertices, validity: FootprintValidity, limits=(0.5, 0.5, 1.5,
         The curve still collides after ``max_refinements`` rounds (one line,
         with the fraction of samples in collision).
     """
+    from cmd_drake.planning.gcs import flat_samples
     from cmd_drake.planning.trajectory import Waypoint, plan_waypoints
     V = np.array(vertices, dtype=float)
     for rounds in range(max_refinements + 1):
         wps = [Waypoint(float(k), *map(float, q), at_rest=k in (0, len(V) - 1))
                for k, q in enumerate(V)]
         S, info = plan_waypoints(wps, 4, timing="min_time", limits=tuple(limits))
-        parts = list(S)
-        t0 = max(p.start_time() for p in parts)
-        t1 = min(p.end_time() for p in parts)
-        ts = np.linspace(t0, t1, max(int((t1 - t0) * check_rate_hz), 2))
-        Q = np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in parts])
+        ts, Q = flat_samples(S, check_rate_hz)
         hit = ~validity.poses_free(Q)
         if not hit.any():
             info.update(vertices=V, refinements=rounds)

@@ -35,7 +35,7 @@ from cmd_drake.errors import ScenarioError
 
 __all__ = ["GRAPHS", "GcsPath", "MERGE_TOLERANCE", "MIN_SEPARATION", "NoPathError", "check_separation",
            "corridor_of_regions", "gcs_path", "in_regions", "path_length", "plan_through_regions",
-           "region_graph", "segment_regions", "split_pieces"]
+           "flat_samples", "region_graph", "segment_regions", "split_pieces"]
 
 #: Path vertices closer than this in (x, y, phi) (m, m, rad: the Euclidean
 #: norm of the difference) are one vertex.
@@ -381,11 +381,7 @@ def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
     wps = [Waypoint(float(k), *map(float, q), at_rest=k in (0, len(V) - 1))
            for k, q in enumerate(V)]
     S, info = plan_waypoints(wps, 4, timing="min_time", limits=tuple(limits))
-    parts = list(S)
-    t0 = max(p.start_time() for p in parts)
-    t1 = min(p.end_time() for p in parts)
-    ts = np.linspace(t0, t1, max(int((t1 - t0) * check_rate_hz), 2))
-    Q = np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in parts])
+    ts, Q = flat_samples(S, check_rate_hz)
     outside = float(np.mean(~in_regions(regions, Q)))
     info.update(vertices=V, segment_regions=owners, outside_fraction=outside)
     if outside == 0.0:
@@ -396,7 +392,7 @@ def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
                if pieces[j + 1] != pieces[j]}
     try:
         S, cinfo = corridor_flat_outputs([regions[owners[k]] for k in pieces], V[0], V[-1], T,
-                                         start_time=t0, through=through)
+                                         start_time=float(ts[0]), through=through)
     except ScenarioError as e:
         raise NoPathError(str(e)) from None
     info.update(method="corridor", durations=T, cost=cinfo["cost"], piece_segments=pieces,
@@ -404,15 +400,21 @@ def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
     return S, info
 
 
-def path_length(S, rate_hz: float = 200.0) -> float:
-    """Length (m) of the flat outputs' (x, y) curve."""
+def flat_samples(S, rate_hz: float):
+    """``(ts, Q)``: the flat outputs ``S`` (a 3-row `PiecewisePolynomial` or a
+    tuple of three 1-row ones) sampled at ``rate_hz`` over the time they share,
+    ``Q`` (N, 3) the poses (x, y, phi)."""
     parts = list(S) if isinstance(S, (list, tuple)) else [S]
     t0 = max(p.start_time() for p in parts)
     t1 = min(p.end_time() for p in parts)
     ts = np.linspace(t0, t1, max(int((t1 - t0) * rate_hz), 2))
     if len(parts) == 1:
-        Q = np.asarray(parts[0].vector_values(ts)).T
-    else:
-        Q = np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in parts])
+        return ts, np.asarray(parts[0].vector_values(ts)).T
+    return ts, np.column_stack([np.asarray(p.vector_values(ts)).reshape(-1) for p in parts])
+
+
+def path_length(S, rate_hz: float = 200.0) -> float:
+    """Length (m) of the flat outputs' (x, y) curve."""
+    _, Q = flat_samples(S, rate_hz)
     return float(np.sum(np.linalg.norm(np.diff(Q[:, :2], axis=0), axis=1)))
 
