@@ -197,6 +197,22 @@ def write_atomically(path, data, **kwargs) -> Path:
     return Path(path)
 
 
+def staging_dir(out_dir, field: str = "") -> Path:
+    """A new hidden folder beside ``out_dir`` (``.NAME.tmp-*``, on the same
+    file system, so files written there move into ``out_dir`` with an atomic
+    ``os.replace``), its parent created as needed; `OutputPathError` (one line,
+    ``field: `` first when given) when it cannot be created.  The caller
+    removes it."""
+    import tempfile
+    out_dir = Path(out_dir)
+    try:
+        out_dir.parent.mkdir(parents=True, exist_ok=True)
+        return Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
+    except OSError as e:
+        where = f"{field}: " if field else ""
+        raise OutputPathError(f"{where}cannot create {out_dir}: {e.strerror or e}") from None
+
+
 def save_figure(fig, path) -> Path:
     """Render the matplotlib figure ``fig`` with Agg and write it to ``path`` as
     a PNG (110 dpi) atomically (`atomic_open`), creating its folder; returns

@@ -38,7 +38,6 @@ import json
 import math
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -232,7 +231,7 @@ def run_identify(log_path, out_dir, model_path=None, window_s: float = 0.01):
     from cmd_drake.calibration import CalibrationError
     from cmd_drake.calibration.identify import identify
     from cmd_drake.errors import ParameterError
-    from cmd_drake.fileio import OutputPathError, check_output_dir
+    from cmd_drake.fileio import OutputPathError, check_output_dir, staging_dir
     from cmd_drake.params import CmdParameters
     out_dir = check_output_dir(out_dir, "--out")
     if not (isinstance(window_s, float) and math.isfinite(window_s) and window_s > 0):
@@ -252,11 +251,7 @@ def run_identify(log_path, out_dir, model_path=None, window_s: float = 0.01):
     summary = {"log": str(log_path), **result.summary()}
     overrides = "".join(f"--set model.{k}={result.estimates[k]!r}\n"
                         for k in result.estimates if result.excited[k])
-    try:
-        out_dir.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
-    except OSError as e:
-        raise OutputPathError(f"--out: cannot create {out_dir}: {e.strerror or e}") from None
+    tmp = staging_dir(out_dir, "--out")
     try:
         (tmp / "model.yaml").write_text(result.params.to_yaml())
         (tmp / "identification.json").write_text(json.dumps(summary, indent=2, allow_nan=False))

@@ -25,7 +25,6 @@ import os
 import shutil
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -206,12 +205,8 @@ def _write_outputs(result, out_dir, meshcat, plots, figures=None, mcap=False):
     ``top_view.png`` or a ``replay.html`` written with other options) are then
     removed, so the folder holds one run's outputs only.  A folder that cannot
     be created or written raises `OutputPathError` (one line)."""
-    from cmd_drake.fileio import OutputPathError
-    try:
-        out_dir.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
-    except OSError as e:
-        raise OutputPathError(f"cannot create {out_dir}: {e.strerror or e}") from None
+    from cmd_drake.fileio import OutputPathError, staging_dir
+    tmp = staging_dir(out_dir)
     try:
         names = _write_all(result, tmp, meshcat, plots, figures, mcap)
         out_dir.mkdir(parents=True, exist_ok=True)

@@ -57,7 +57,6 @@ import math
 import os
 import shutil
 import struct
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -464,7 +463,7 @@ def run_replay(log_path, out_dir, scenario=None, rate_hz: float = 1000.0,
     """Read ``log_path`` (MCAP or CSV), replay it (with ``shadow_controller``,
     also the ``scenario``'s controller in shadow mode, `shadow`) and write the
     outputs into ``out_dir`` (all or nothing); returns the summary."""
-    from cmd_drake.fileio import OutputPathError, check_output_dir
+    from cmd_drake.fileio import OutputPathError, check_output_dir, staging_dir
     out_dir = check_output_dir(out_dir, "--out")
     if shadow_controller and scenario is None:
         raise ReplayError("--shadow: needs --scenario FILE.yaml (the controller and its "
@@ -500,11 +499,7 @@ def run_replay(log_path, out_dir, scenario=None, rate_hz: float = 1000.0,
         names.insert(2, "shadow.csv")
     summary["files"] = names
     summary = _clean(summary)
-    try:
-        out_dir.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.tmp-", dir=out_dir.parent))
-    except OSError as e:
-        raise OutputPathError(f"--out: cannot create {out_dir}: {e.strerror or e}") from None
+    tmp = staging_dir(out_dir, "--out")
     try:
         _write(tmp, log, result, summary, pend)
         if shadowed is not None:
