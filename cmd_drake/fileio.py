@@ -201,8 +201,8 @@ def staging_dir(out_dir, field: str = "") -> Path:
     """A new hidden folder beside ``out_dir`` (``.NAME.tmp-*``, on the same
     file system, so files written there move into ``out_dir`` with an atomic
     ``os.replace``), its parent created as needed; `OutputPathError` (one line,
-    ``field: `` first when given) when it cannot be created.  The caller
-    removes it."""
+    starting with the name ``field`` when given) when it cannot be created.
+    The caller removes it."""
     import tempfile
     out_dir = Path(out_dir)
     try:
