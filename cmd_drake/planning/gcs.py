@@ -362,31 +362,31 @@ def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
     -------
     (S, info)
         As `cmd_drake.planning.trajectory.plan_waypoints` gives them, with
-        ``method`` ("min_time" or "corridor"), ``vertices``,
-        ``segment_regions`` (the region of each path segment) and
+        ``method`` ("min_time" or "corridor"), ``vertices`` and
         ``outside_fraction`` (of the thesis plan's samples outside every
         region; 0 when it was taken); for the corridor plan also
+        ``segment_regions`` (the region of each path segment),
         ``piece_segments`` (the segment of each piece) and ``control_points``.
 
     Raises
     ------
     NoPathError
-        A segment of the path lies in no single region, or the corridor
-        program has no solution.
+        For the corridor plan: a segment of the path lies in no single
+        region, or the corridor program has no solution.
     """
     from cmd_drake.planning.corridor import corridor_flat_outputs
     from cmd_drake.planning.trajectory import Waypoint, plan_waypoints
     V = np.array(path.vertices, dtype=float)
-    owners = segment_regions(regions, V)
     wps = [Waypoint(float(k), *map(float, q), at_rest=k in (0, len(V) - 1))
            for k, q in enumerate(V)]
     S, info = plan_waypoints(wps, 4, timing="min_time", limits=tuple(limits))
     ts, Q = flat_samples(S, check_rate_hz)
     outside = float(np.mean(~in_regions(regions, Q)))
-    info.update(vertices=V, segment_regions=owners, outside_fraction=outside)
+    info.update(vertices=V, outside_fraction=outside)
     if outside == 0.0:
         info.update(method="min_time")
         return S, info
+    owners = segment_regions(regions, V)   # only the corridor plan needs them
     pieces, T = split_pieces(np.asarray(info["durations"], dtype=float))
     through = {j: V[pieces[j] + 1] for j in range(len(pieces) - 1)
                if pieces[j + 1] != pieces[j]}
@@ -395,8 +395,8 @@ def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
                                          start_time=float(ts[0]), through=through)
     except ScenarioError as e:
         raise NoPathError(str(e)) from None
-    info.update(method="corridor", durations=T, cost=cinfo["cost"], piece_segments=pieces,
-                control_points=cinfo["control_points"])
+    info.update(method="corridor", durations=T, cost=cinfo["cost"], segment_regions=owners,
+                piece_segments=pieces, control_points=cinfo["control_points"])
     return S, info
 
 
