@@ -1,9 +1,9 @@
 """Process settings of the simulating commands: one BLAS thread, Drake's log.
 
 `single_blas_thread` limits every BLAS library loaded in the process (numpy's
-and scipy's OpenBLAS) to one thread with threadpoolctl, and sets
-``OPENBLAS_NUM_THREADS`` (and the like) for the child processes the command
-starts, unless the user set them.  The runs' matrices are small (8 to 12
+OpenBLAS, and scipy's if it is loaded) to one thread with threadpoolctl, and sets
+``OPENBLAS_NUM_THREADS`` (and the like) for the libraries loaded later and the
+child processes the command starts, unless the user set them.  The runs' matrices are small (8 to 12
 states): a second BLAS thread gains nothing, and OpenBLAS's idle worker keeps
 spinning after each controller design and takes the second core from the
 simulation (benchmarks/BENCHMARKS.md, "First run and main job").
@@ -30,7 +30,9 @@ def limit_blas_threads():
     for name in THREAD_VARIABLES:
         os.environ.setdefault(name, "1")
     import numpy  # noqa: F401  (its OpenBLAS)
-    import scipy.linalg  # noqa: F401  (scipy's own OpenBLAS)
+
+    # scipy's own OpenBLAS, if the run loads it later, reads the variable set
+    # above when it loads (importing it here only for the limit costs ~0.25 s)
     from threadpoolctl import threadpool_limits
     return threadpool_limits(limits=1, user_api="blas")
 

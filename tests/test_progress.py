@@ -194,6 +194,9 @@ class ProcessSettingsTest(unittest.TestCase):
             from threadpoolctl import threadpool_info
             seen["blas"] = [i["num_threads"] for i in threadpool_info()
                             if i["user_api"] == "blas"]
+            import scipy.linalg  # noqa: F401  (loaded during a run: one thread too)
+            seen["blas_later"] = [i["num_threads"] for i in threadpool_info()
+                                  if i["user_api"] == "blas"]
             seen["env"] = os.environ.get("OPENBLAS_NUM_THREADS")
             seen["level"] = logging.getLogger("drake").getEffectiveLevel()
             raise KeyboardInterrupt   # nothing more to do: exits 130, writes nothing
@@ -208,6 +211,7 @@ class ProcessSettingsTest(unittest.TestCase):
         seen = self._inside_a_run()
         self.assertTrue(seen["blas"], "no BLAS library found")
         self.assertEqual(set(seen["blas"]), {1})
+        self.assertEqual(set(seen["blas_later"]), {1})
         self.assertEqual(seen["env"], "1")                     # for the children too
         if (os.cpu_count() or 1) > 1 and "OPENBLAS_NUM_THREADS" not in os.environ:
             # restored afterwards

@@ -58,10 +58,10 @@ work.
 
 from dataclasses import dataclass, field
 from functools import partial
+from statistics import NormalDist
 from typing import List, Optional
 
 import numpy as np
-from scipy.special import ndtri
 
 from cmd_drake.errors import ParameterError
 from cmd_drake.validation import check_rate, count, finite_array, finite_number
@@ -272,6 +272,9 @@ N_ERROR_DRAWS = 24
 #: Uniform draws are kept this far from 0 and 1 (the bias's inverse normal).
 _U_MARGIN = 1e-15
 _OFF_DIAGONAL = ~np.eye(3, dtype=bool)
+#: The standard normal's inverse CDF (the standard library's: importing
+#: scipy.special for three draws per sensor costs the run ~0.25 s of imports).
+_NORMAL = NormalDist()
 
 
 def _linear_errors(p, u):
@@ -282,7 +285,7 @@ def _linear_errors(p, u):
     S = 1.0 + p.scale_error_max * (2.0 * u[0:3] - 1.0)
     M = np.eye(3)
     M[_OFF_DIAGONAL] = p.cross_axis_max * (2.0 * u[3:9] - 1.0)
-    b = p.bias_std * ndtri(u[9:12])
+    b = p.bias_std * np.array([_NORMAL.inv_cdf(x) for x in u[9:12]])
     if p.scale is not None:
         S = np.asarray(p.scale, dtype=float)
     if p.misalignment is not None:
