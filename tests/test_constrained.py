@@ -22,6 +22,7 @@ from cmd_drake.planning.constrained import (
     velocity_bounds,
 )
 from cmd_drake.planning.polynomials import PolynomialOptimization, Vertex
+from cmd_drake.planning.reduced_qp import interval_maxima
 
 
 def random_vertices(rng, n, dim=2, speed=0.5):
@@ -195,6 +196,68 @@ class TestVelocityConstrained(unittest.TestCase):
         sol = VelocityConstrainedProblem(V, bounds).solve_recursive()
         a = max(max_abs_velocity(sol.trajectory().derivative(1), r) for r in (0, 1))
         self.assertLessEqual(a, a_max * (1 + 1e-7))
+
+
+class TestReducedRecursion(unittest.TestCase):
+    """The default recursion (DAQP on the free vertex derivatives) against the
+    full `MathematicalProgram` recursion (Clarabel) on the same problems."""
+
+    def test_interval_maxima_batch_against_dense_sampling(self):
+        rng = np.random.default_rng(11)
+        C = rng.normal(size=(200, 9))
+        C[:20, -1] = 0.0                           # lower degrees: the trimmed path
+        C[20:25, -3:] = 0.0
+        s, v = interval_maxima(C)
+        grid = np.linspace(0.0, 1.0, 20001)
+        dense = npoly.polyval(grid, C.T).max(axis=1)
+        self.assertTrue(np.all(v >= dense - 1e-12 * np.maximum(1, np.abs(dense))))
+        self.assertLess(np.max(v - dense), 1e-6)
+        np.testing.assert_allclose(npoly.polyval(s, C.T)[np.arange(200), np.arange(200)], v,
+                                   atol=1e-12)
+        # a Bernstein bound replaces a maximum only where it is below the threshold,
+        # and it is an upper bound
+        below = np.full(200, np.median(v))
+        s2, v2 = interval_maxima(C, below)
+        skipped = v2 != v
+        self.assertTrue(np.any(skipped))
+        self.assertTrue(np.all(v2[skipped] <= below[skipped]))
+        self.assertTrue(np.all(v2 >= v - 1e-12))
+        np.testing.assert_array_equal(v2[v > below], v[v > below])
+
+    def test_same_constraints_and_cost_as_the_mathematical_program(self):
+        rng = np.random.default_rng(20240602)
+        for n, bounds in ((6, velocity_bounds(2, 1.0)), (5, velocity_bounds(2, 1.0, (0, 1), 8)),
+                          (8, velocity_bounds(2, [0.8, 1.2]))):
+            V = random_vertices(rng, n, speed=0.7)
+            prob = VelocityConstrainedProblem(V, bounds)
+            fast = prob.solve_recursive()
+            ref = prob.solve_recursive(solver="clarabel")
+            with self.subTest(n=n, bounds=len(bounds)):
+                self.assertEqual(fast.method, "recursive:daqp")
+                self.assertGreater(fast.iterations, 1)
+                self.assertLessEqual(fast.max_violation, 1e-7)
+                self.assertAlmostEqual(fast.max_violation, prob.max_violation(fast.solution),
+                                       delta=1e-12)
+                self.assertLess(fast.cost, ref.cost * (1 + 1e-7))
+                self.assertLess(abs(fast.cost - ref.cost) / ref.cost, 1e-6)
+                t = np.linspace(V[0].time, V[-1].time, 400)
+                self.assertLess(np.abs(fast.trajectory().vector_values(t)
+                                       - ref.trajectory().vector_values(t)).max(), 1e-4)
+
+    def test_other_degrees_use_the_mathematical_program(self):
+        """Degree 11 with continuity 4 has no Hermite form: Clarabel solves it."""
+        rng = np.random.default_rng(3)
+        V = random_vertices(rng, 4, speed=0.7)
+        prob = VelocityConstrainedProblem(V, velocity_bounds(2, 1.0), degree=11)
+        sol = prob.solve_recursive()
+        self.assertEqual(sol.method, "recursive:clarabel")
+        self.assertLessEqual(sol.max_violation, 1e-7)
+
+    def test_bad_solver(self):
+        prob = VelocityConstrainedProblem(random_vertices(np.random.default_rng(1), 3),
+                                          velocity_bounds(2, 1.0))
+        with self.assertRaisesRegex(ScenarioError, "^solver: must be 'daqp', 'clarabel' or"):
+            prob.solve_recursive(solver="mosek")
 
 
 class TestCircularPolygon(unittest.TestCase):

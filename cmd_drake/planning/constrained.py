@@ -337,12 +337,14 @@ class VelocityConstrainedProblem:
         -------
         list of (segment, bound index, t_max, g_max - limit)
         """
-        out = []
-        for i, seg in enumerate(solution.segments):
-            for j, b in enumerate(self.bounds):
-                t, g = polynomial_maximum(b.coefficients(seg), seg.duration)
-                out.append((i, j, t, g - b.limit))
-        return out
+        if not self.bounds:
+            return []
+        T = np.array([seg.duration for seg in solution.segments])
+        C = np.stack([seg.coefficients for seg in solution.segments])   # (M, D, N1)
+        X = (C * T[:, None, None] ** np.arange(C.shape[2])).transpose(0, 2, 1)
+        t_max, excess = self._coefficient_maxima(X, T)
+        return [(i, j, float(t_max[i, j]), float(excess[i, j]))
+                for i in range(len(T)) for j in range(len(self.bounds))]
 
     def max_violation(self, solution: PolynomialSolution) -> float:
         """max over subsegments and bounds of (max g - L); <= 0 when feasible."""
@@ -362,8 +364,34 @@ class VelocityConstrainedProblem:
             h[r] = b.limit
         return G, h
 
+    def _coefficient_maxima(self, X, T, known_below=None):
+        """Exact maxima of every bound on every subsegment of the scaled
+        coefficients X (M, N1, D): ``(t_max, g_max - limit)`` as two (M, nb)
+        arrays.  With ``known_below`` (relative to each limit), a maximum
+        whose Bernstein bound shows it at most ``limit (1 + known_below)`` is
+        replaced by that bound (`interval_maxima`)."""
+        from cmd_drake.planning.reduced_qp import interval_maxima
+        M, N1, _ = X.shape
+        fall = self.problem._fall
+        t_max = np.zeros((M, len(self.bounds)))
+        excess = np.zeros_like(t_max)
+        orders = sorted({b.order for b in self.bounds})
+        for o in orders:
+            js = [j for j, b in enumerate(self.bounds) if b.order == o]
+            Wb = np.array([self.bounds[j].weights for j in js], dtype=float)   # (nb, D)
+            # g(s) = T^-o sum_m fall[o, m] (w . a_m) s^(m - o), s = t / T in [0, 1]
+            G = np.einsum("imd,bd->ibm", X[:, o:, :], Wb) * fall[o, o:] \
+                * (T ** -float(o))[:, None, None]
+            lim = np.array([self.bounds[j].limit for j in js])
+            below = None if known_below is None else \
+                np.tile(lim * (1.0 + known_below), M)
+            s, g = interval_maxima(G.reshape(-1, N1 - o), below)
+            t_max[:, js] = s.reshape(M, len(js)) * T[:, None]
+            excess[:, js] = g.reshape(M, len(js)) - lim
+        return t_max, excess
+
     # ----------------------------------------------------------- solvers
-    def solve_recursive(self, solver: str = "clarabel", tolerance: float | None = None,
+    def solve_recursive(self, solver: str = "daqp", tolerance: float | None = None,
                         max_iterations: int = 100,
                         qp_tolerance: float | None = None) -> ConstrainedSolution:
         """The recursively constrained QP (7.4.4-7).
@@ -376,18 +404,38 @@ class VelocityConstrainedProblem:
 
         Parameters
         ----------
-        solver : {"clarabel", "osqp"}
+        solver : {"daqp", "clarabel", "osqp"}
+            ``"daqp"`` (default): the QP in the free vertex derivatives
+            (`cmd_drake.planning.reduced_qp`, built once per problem; degree =
+            2 continuity + 1, else it falls back to Clarabel), solved exactly
+            by DAQP's dual active set, warm-started from the previous
+            recursion.  ``"clarabel"``, ``"osqp"``: the full program through
+            `MathematicalProgram` (`PolynomialOptimization.solve_qp`), built
+            anew every recursion.
         tolerance : float, optional
             Accepted violation, relative to each bound's limit (default 1e-7
-            with Clarabel, 1e-5 with OSQP, whose own tolerance is 1e-6).
+            with DAQP and Clarabel, 1e-5 with OSQP, whose own tolerance is 1e-6).
         max_iterations : int
             QP solves before giving up (ScenarioError).
         qp_tolerance : float, optional
-            The QP solver's tolerance (default 1e-9 for Clarabel, whose 1e-10
-            of the unconstrained QP sometimes stalls with many inequality
-            rows; a failed solve is retried once at 10x the tolerance; OSQP:
-            its default of `PolynomialOptimization.solve_qp`).
+            The QP solver's tolerance (DAQP: primal feasibility, default
+            1e-12; Clarabel: default 1e-9, whose 1e-10 of the unconstrained
+            QP sometimes stalls with many inequality rows; a failed solve is
+            retried once at 10x the tolerance; OSQP: its default of
+            `PolynomialOptimization.solve_qp`).
         """
+        if solver == "daqp":
+            from cmd_drake.planning.reduced_qp import ReducedProblem
+            try:
+                reduced = ReducedProblem(self.problem)
+            except ValueError:
+                solver = "clarabel"
+            else:
+                return self._solve_reduced(reduced, 1e-7 if tolerance is None else tolerance,
+                                           max_iterations,
+                                           1e-12 if qp_tolerance is None else qp_tolerance)
+        if solver not in ("clarabel", "osqp"):
+            raise ScenarioError(f"solver: must be 'daqp', 'clarabel' or 'osqp', got {solver!r}")
         if tolerance is None:
             tolerance = 1e-5 if solver == "osqp" else 1e-7
         if qp_tolerance is None and solver == "clarabel":
@@ -423,6 +471,41 @@ class VelocityConstrainedProblem:
                                     f"after {len(points)} point constraints ({e})") from None
         raise ScenarioError(f"velocity limits: still violated after {max_iterations} recursive "
                             f"QP iterations (max violation {self.max_violation(sol):.3g})")
+
+    def _solve_reduced(self, reduced, tolerance, max_iterations, qp_tolerance):
+        """`solve_recursive` on the `ReducedProblem` ``reduced`` with DAQP."""
+        T = reduced.T
+        limits = np.array([b.limit for b in self.bounds])
+        Y = reduced.unconstrained()
+        X = reduced.coefficients(Y)
+        points: list = []
+        G = np.zeros((0, reduced.D * reduced.n_free))
+        h = np.zeros(0)
+        lam = None
+        for it in range(max_iterations + 1):
+            t_max, excess = self._coefficient_maxima(X, T, known_below=tolerance)
+            hit = np.argwhere(excess > tolerance * limits[None, :])
+            if not len(hit):
+                _, excess = self._coefficient_maxima(X, T)       # exact, for max_violation
+                sol = self.problem._solution(X.reshape(-1, reduced.D), T, reduced.cost(X),
+                                             "qp:daqp")
+                return ConstrainedSolution(sol, "recursive:daqp", it, len(points),
+                                           float(excess.max()) if excess.size else -np.inf,
+                                           points)
+            if it == max_iterations:
+                break
+            new = [(int(i), int(j), float(t_max[i, j])) for i, j in hit]
+            points += new
+            Gn, hn = reduced.point_rows(new, self.bounds)
+            G, h = np.vstack([G, Gn]), np.concatenate([h, hn])
+            try:
+                Y, lam = reduced.solve(G, h, lam, qp_tolerance)
+            except ScenarioError as e:
+                raise ScenarioError(f"velocity limits: the constrained QP is infeasible or failed "
+                                    f"after {len(points)} point constraints ({e})") from None
+            X = reduced.coefficients(Y)
+        raise ScenarioError(f"velocity limits: still violated after {max_iterations} recursive "
+                            f"QP iterations (max violation {float(excess.max()):.3g})")
 
     def solve_sos(self, solver: str = "clarabel", tolerance: float = 1e-9) -> ConstrainedSolution:
         """The SOS-constrained SDP (7.4.8-21); see `cmd_drake.planning.sos`."""
