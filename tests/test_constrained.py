@@ -174,6 +174,20 @@ class TestVelocityConstrained(unittest.TestCase):
         self.assertGreater(self.rec.iterations, 1)
         self.assertEqual(self.sos.method, "sos:clarabel")
 
+    def test_sos_certificates_where_needed_match_the_thesis_program(self):
+        """Certificates only where an exact check finds a bound exceeded: the
+        same optimum as one on every subsegment and bound, with fewer."""
+        full = self.prob.solve_sos(certify="all")
+        M = self.prob.problem.n_segments * len(self.prob.bounds)
+        self.assertEqual((full.iterations, full.n_constraints), (1, M))
+        self.assertLess(self.sos.n_constraints, M // 4)
+        self.assertGreaterEqual(self.sos.n_constraints, 1)
+        self.assertLess(abs(full.cost - self.sos.cost) / full.cost, 1e-6)
+        self.assertLessEqual(self.sos.max_violation, 1e-7)
+        self.assertLessEqual(full.max_violation, 1e-7)
+        with self.assertRaisesRegex(ScenarioError, "^certify: must be 'needed' or 'all'"):
+            self.prob.solve_sos(certify="some")
+
     def test_osqp_recursive(self):
         sol = self.prob.solve_recursive(solver="osqp")
         for row in (0, 1):

@@ -507,10 +507,14 @@ class VelocityConstrainedProblem:
         raise ScenarioError(f"velocity limits: still violated after {max_iterations} recursive "
                             f"QP iterations (max violation {float(excess.max()):.3g})")
 
-    def solve_sos(self, solver: str = "clarabel", tolerance: float = 1e-9) -> ConstrainedSolution:
-        """The SOS-constrained SDP (7.4.8-21); see `cmd_drake.planning.sos`."""
+    def solve_sos(self, solver: str = "clarabel", tolerance: float = 1e-9,
+                  certify: str = "needed") -> ConstrainedSolution:
+        """The SOS-constrained SDP (7.4.8-21): ``certify="all"`` the thesis'
+        single program, ``"needed"`` (default) certificates only where an
+        exact check finds a bound exceeded; see
+        `cmd_drake.planning.sos.solve_sos_problem`."""
         from cmd_drake.planning.sos import solve_sos_problem
-        return solve_sos_problem(self, solver=solver, tolerance=tolerance)
+        return solve_sos_problem(self, solver=solver, tolerance=tolerance, certify=certify)
 
 
 def _velocity_problem(vertices, v_max, circular, sides, polygon, subsegment_durations):

@@ -459,9 +459,21 @@ class PolynomialOptimization:
         n, D = A.shape[1], self.dimension
         prog = MathematicalProgram()
         X = prog.NewContinuousVariables(n * D, "c")
-        HD = np.kron(np.eye(D), H)
-        prog.AddQuadraticCost(2.0 * HD, np.zeros(n * D), X, is_convex=True)
-        prog.AddLinearEqualityConstraint(np.kron(np.eye(D), A), b.T.reshape(-1), X)
+        # The cost block by block (segment, output; only the coefficients of
+        # degree >= k enter it) and the constraints as a sparse matrix: the
+        # program is then built in O(M), not from dense (D n)^2 arrays.
+        N1, k = self.degree + 1, self.k
+        Hk = np.asfortranarray(2.0 * self._H_unit[k:, k:])
+        zeros = np.zeros(N1 - k)
+        for d in range(D):
+            for i, Ti in enumerate(T):
+                at = d * n + i * N1
+                prog.AddQuadraticCost(Hk * Ti ** (1 - 2 * k), zeros, X[at + k:at + N1],
+                                      is_convex=True)
+        import scipy.sparse
+        prog.AddLinearEqualityConstraint(scipy.sparse.kron(scipy.sparse.eye(D),
+                                                           scipy.sparse.csr_matrix(A)).tocsc(),
+                                         b.T.reshape(-1), X)
         if augment is not None:
             augment(prog, X.reshape(D, n), T)
         options = SolverOptions()

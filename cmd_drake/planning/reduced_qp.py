@@ -241,23 +241,31 @@ class ReducedProblem:
         """
         import daqp
         nP, D = self.n_free, self.D
-        if self._fu is None:
-            self._fu = self._whiten(self.fy.T.reshape(1, -1))[0]
         kwargs = dict(primal_tol=tolerance, iter_limit=10000)
         if dual_start is not None:
             lam0 = np.zeros(len(h))
             lam0[:len(dual_start)] = dual_start
             kwargs["dual_start"] = lam0
-        u, _, flag, info = daqp.solve(np.eye(D * nP), self._fu, G, h, np.full(len(h), -1e30),
+        u, _, flag, info = daqp.solve(np.eye(D * nP), self.linear_cost(), G, h,
+                                      np.full(len(h), -1e30),
                                       np.zeros(len(h), dtype=np.intc), **kwargs)
         if flag == -1:
             raise ScenarioError("infeasible")
         if flag not in (1, 2):
             raise ScenarioError(f"daqp failed (exit flag {flag})")
-        U = np.asarray(u).reshape(D, nP).T / np.sqrt(2.0)
-        Y = scipy.linalg.solve_triangular(self.chol[0], U, lower=self.chol[1],
-                                          check_finite=False)
-        return Y, np.asarray(info["lam"], dtype=float)
+        return self.from_whitened(u), np.asarray(info["lam"], dtype=float)
+
+    def linear_cost(self) -> np.ndarray:
+        """``f`` of the whitened program: ``J = 0.5 |u|^2 + f . u + const``."""
+        if self._fu is None:
+            self._fu = self._whiten(self.fy.T.reshape(1, -1))[0]
+        return self._fu
+
+    def from_whitened(self, u) -> np.ndarray:
+        """Y (nP, D) of the whitened variables u (D nP,)."""
+        U = np.asarray(u, dtype=float).reshape(self.D, self.n_free).T / np.sqrt(2.0)
+        return scipy.linalg.solve_triangular(self.chol[0], U, lower=self.chol[1],
+                                             check_finite=False)
 
     def cost(self, X) -> np.ndarray:
         """J per flat output of the scaled coefficients X (M, N1, D)."""

@@ -93,9 +93,10 @@ def _nonneg_constant(prog, ind):
     return Polynomial(c[0, 0], ind), c
 
 
-def solve_sos_problem(problem, solver: str = "clarabel", tolerance: float = 1e-9):
-    """Solve a `VelocityConstrainedProblem` with SOS certificates on every
-    subsegment and bound (7.4.8-21), as one SDP.
+def solve_sos_problem(problem, solver: str = "clarabel", tolerance: float = 1e-9,
+                      certify: str = "needed", violation: float = 1e-7,
+                      max_iterations: int = 50):
+    """Solve a `VelocityConstrainedProblem` with SOS certificates (7.4.8-21).
 
     Parameters
     ----------
@@ -105,35 +106,78 @@ def solve_sos_problem(problem, solver: str = "clarabel", tolerance: float = 1e-9
         quadratic costs).
     tolerance : float
         Clarabel's gap/feasibility tolerance.
+    certify : {"needed", "all"}
+        ``"all"``: the thesis' program, a certificate on every subsegment and
+        bound, one SDP.  ``"needed"`` (default): certificates only where the
+        exact maximum (`VelocityConstrainedProblem.maxima`: the real roots of
+        the derivative) exceeds the limit: first where the unconstrained
+        optimum does, then, after each SDP, where its solution does, until no
+        bound is exceeded by more than ``violation`` (relative to its limit).
+        Every bound then holds (certified, or checked exactly), and the
+        result is the optimum of the full program: its feasible set lies
+        inside that of each smaller SDP, and the smaller SDP's optimum is in
+        it.
+    violation : float
+        With ``"needed"``: accepted violation of an uncertified bound,
+        relative to its limit.
+    max_iterations : int
+        With ``"needed"``: SDP solves before giving up (ScenarioError).
 
     Returns
     -------
     ConstrainedSolution
+        ``iterations``: SDP solves; ``n_constraints``: certificates.
     """
     from cmd_drake.planning.constrained import ConstrainedSolution
     if solver != "clarabel":
         raise ScenarioError(f"solver: the SOS program needs 'clarabel' (quadratic cost with PSD "
                             f"cones), got {solver!r}")
+    if certify not in ("needed", "all"):
+        raise ScenarioError(f"certify: must be 'needed' or 'all', got {certify!r}")
+    opt = problem.problem
+    M, nb = opt.n_segments, len(problem.bounds)
+    if certify == "all":
+        sol = _solve_certified(problem, [(i, j) for i in range(M) for j in range(nb)], tolerance)
+        return ConstrainedSolution(sol, "sos:clarabel", 1, M * nb, problem.max_violation(sol))
+    limits = np.array([b.limit for b in problem.bounds])
+    sol = problem.unconstrained()
+    pairs: list = []
+    for it in range(max_iterations + 1):
+        m = problem.maxima(sol)
+        new = [(i, j) for i, j, _, v in m if v > violation * limits[j]]
+        if not new:
+            if not pairs:
+                sol.method = "sos:clarabel"
+            return ConstrainedSolution(sol, "sos:clarabel", it, len(pairs),
+                                       max(v for *_, v in m) if m else -np.inf)
+        if it == max_iterations:
+            break
+        pairs += new
+        sol = _solve_certified(problem, pairs, tolerance)
+    raise ScenarioError(f"velocity limits: still violated after {max_iterations} SOS programs "
+                        f"(max violation {problem.max_violation(sol):.3g})")
+
+
+def _solve_certified(problem, pairs, tolerance):
+    """The SDP with certificates on the (subsegment, bound index) ``pairs``."""
     opt = problem.problem
     N1 = opt.degree + 1
     fall = opt._fall
-    count = [0]
 
     def augment(prog, X, T):
         s = prog.NewIndeterminates(1, "s")[0]
-        for i, Ti in enumerate(T):
+        for i, jb in pairs:
+            Ti, bnd = T[i], problem.bounds[jb]
             block = X[:, i * N1:(i + 1) * N1]
-            for bnd in problem.bounds:
-                j = bnd.order
-                dims = np.nonzero(bnd.weights)[0]
-                coeffs = []
-                for q in range(N1 - j):
-                    e = sum(-bnd.weights[d] * fall[j, q + j] * block[d, q + j] for d in dims)
-                    if q == 0:
-                        e = e + Ti ** j * bnd.limit
-                    coeffs.append(e)
-                add_interval_nonnegativity(prog, coeffs, s)
-                count[0] += 1
+            j = bnd.order
+            dims = np.nonzero(bnd.weights)[0]
+            coeffs = []
+            for q in range(N1 - j):
+                e = sum(-bnd.weights[d] * fall[j, q + j] * block[d, q + j] for d in dims)
+                if q == 0:
+                    e = e + Ti ** j * bnd.limit
+                coeffs.append(e)
+            add_interval_nonnegativity(prog, coeffs, s)
 
     try:
         sol = opt.solve_qp(opt.durations, solver="clarabel", tolerance=tolerance, augment=augment)
@@ -141,4 +185,4 @@ def solve_sos_problem(problem, solver: str = "clarabel", tolerance: float = 1e-9
         raise ScenarioError(f"velocity limits: the SOS program is infeasible or failed ({e})") \
             from None
     sol.method = "sos:clarabel"
-    return ConstrainedSolution(sol, "sos:clarabel", 1, count[0], problem.max_violation(sol))
+    return sol
