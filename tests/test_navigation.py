@@ -248,6 +248,57 @@ class PlanningTest(unittest.TestCase):
             ref_cfg.trajectory()
 
 
+class ReplanTest(unittest.TestCase):
+    """`MapPlanReference.replan` keeps the map, the regions and the region graph
+    in memory: a new goal is planned without reading or intersecting anything
+    again, and gives the plan a fresh reference gives."""
+
+    @classmethod
+    def setUpClass(cls):
+        cls.ref_cfg = _scenario("corridor_door").reference
+        cls.first = cls.ref_cfg.trajectory()
+        cls.goal = [float(v) for v in cls.first.states[int(0.6 * len(cls.first.states)), :3]]
+
+    def test_new_goal_on_the_same_regions(self):
+        from unittest import mock
+
+        from cmd_drake.config.map_plan import MapPlanReference
+        from cmd_drake.navigation import regions as regions_module
+        from cmd_drake.planning import gcs
+        new = self.ref_cfg.replan(goal=self.goal)
+        self.assertEqual(new.goal, self.goal)
+        self.assertEqual(self.ref_cfg.goal, _scenario("corridor_door").reference.goal)
+        with mock.patch.object(gcs, "region_graph", side_effect=AssertionError("recomputed")), \
+                mock.patch.object(regions_module, "load_or_compute_regions",
+                                  side_effect=AssertionError("read again")):
+            ref = new.trajectory()
+        self.assertIs(new.free_space(), self.ref_cfg.free_space())
+        np.testing.assert_allclose(ref.states[-1, :3], self.goal, atol=1e-9)
+        np.testing.assert_allclose(ref.states[0, :3], self.ref_cfg.start, atol=1e-9)
+        fresh = MapPlanReference(map=new.map, start=new.start, goal=new.goal)
+        want = fresh.trajectory()
+        np.testing.assert_allclose(ref.planning["gcs"].vertices, want.planning["gcs"].vertices,
+                                   atol=1e-6)
+        self.assertAlmostEqual(ref.duration, want.duration, delta=1e-6)
+        np.testing.assert_allclose(ref.states[::50], want.states[::50], atol=1e-6)
+
+    def test_new_start_and_goal_swapped(self):
+        back = self.ref_cfg.replan(start=self.ref_cfg.goal, goal=self.ref_cfg.start)
+        ref = back.trajectory()
+        np.testing.assert_allclose(ref.states[0, :3], self.ref_cfg.goal, atol=1e-9)
+        np.testing.assert_allclose(ref.states[-1, :3], self.ref_cfg.start, atol=1e-9)
+        size = footprint_size(CmdParameters.prototype())
+        self.assertGreater(float(clearance(ref.states[::20], back.wall_boxes(), size).min()), 0)
+
+    def test_bad_goals_are_one_line(self):
+        from cmd_drake.planning.gcs import NoPathError
+        with self.assertRaisesRegex(ScenarioError, r"^reference\.goal: phi 4 is outside"):
+            self.ref_cfg.replan(goal=[3.0, 0.6, 4.0])
+        with self.assertRaisesRegex(NoPathError, r"^goal: \(2.5, 0.1, 0\) is not in the free "
+                                                 r"space"):
+            self.ref_cfg.replan(goal=[2.5, 0.1, 0.0]).trajectory()
+
+
 class GcsOnBoxesTest(unittest.TestCase):
     """GCS and the smooth plan on hand-made box regions (no map, no IRIS)."""
 

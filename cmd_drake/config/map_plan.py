@@ -21,6 +21,7 @@ reference, plus ``plan_time_s``, ``path_length_m`` and the regions used;
 map), ``plan.json`` and ``plan.trj``.
 """
 
+import dataclasses
 import json
 import math
 import time
@@ -140,10 +141,21 @@ class MapPlanReference(TrajectoryReferenceBase):
         key = (params.to_yaml(), repr(self.settings()), self.regions_dir)
         kept = self.__dict__.get("_free_space")
         if kept is None or kept[0] != key:
-            space = load_or_compute_regions(self.occupancy_map(), params, self.settings(),
-                                            directory=self.regions_dir or None,
-                                            progress=progress,
-                                            query=(list(self.start), list(self.goal)))
+            args = (self.occupancy_map(), params, self.settings())
+            kwargs = dict(directory=self.regions_dir or None, progress=progress)
+            query = (list(self.start), list(self.goal))
+            from cmd_drake.navigation.regions import cache_path
+            space = None
+            if cache_path(*args, self.regions_dir or None).is_file():
+                # the cache as it is, its connectivity read off the region graph
+                # (computed once here and kept for the plan); grown only when
+                # the query needs it
+                space = load_or_compute_regions(*args, **kwargs)
+                s, g = _query_components(space.regions, self.region_graph(space)[2], *query)
+                if not (s and s == g):
+                    space = None
+            if space is None:
+                space = load_or_compute_regions(*args, **kwargs, query=query)
             kept = (key, space)
             self.__dict__["_free_space"] = kept
         return kept[1]
@@ -154,14 +166,59 @@ class MapPlanReference(TrajectoryReferenceBase):
         kept = self.__dict__.get("_free_space")
         return None if kept is None else kept[1]
 
+    def region_graph(self, space):
+        """``(edges, centres, components)`` of the regions of ``space``: the
+        directed edges between intersecting regions
+        (`cmd_drake.planning.gcs.region_graph`), their Chebyshev centres and the
+        connected components (sets of indices).  Computed once per `FreeSpace`
+        and number of regions, and shared with the references `replan` makes."""
+        from cmd_drake.planning.gcs import region_graph
+        kept = self.__dict__.get("_graph")
+        if kept is None or kept[0] is not space or kept[1] != len(space.regions):
+            edges = region_graph(space.regions)
+            centres = [np.asarray(r.ChebyshevCenter()) for r in space.regions]
+            kept = (space, len(space.regions), edges, centres,
+                    _components(len(space.regions), edges))
+            self.__dict__["_graph"] = kept
+        return kept[2:]
+
+    def replan(self, goal=None, start=None) -> "MapPlanReference":
+        """The same reference (map, limits, settings) for a new ``goal`` and/or
+        ``start``, sharing this one's map, regions and region graph in memory
+        (nothing read again, no intersection recomputed) when the new start
+        and goal lie in one connected component of them; otherwise the new
+        reference gets its regions as a fresh one does (the cache, grown for
+        the new query).  Its ``trajectory`` is planned on first use.
+
+        Raises
+        ------
+        ScenarioError
+            A bad pose (one line naming ``start`` or ``goal``).
+        """
+        new = dataclasses.replace(self, start=list(self.start if start is None else start),
+                                  goal=list(self.goal if goal is None else goal))
+        new.validate()
+        for name in ("_map", "_free_space", "_graph"):
+            if name in self.__dict__:
+                new.__dict__[name] = self.__dict__[name]
+        kept = self.__dict__.get("_free_space")
+        if kept is not None:
+            _, _, comps = new.region_graph(kept[1])
+            s, g = _query_components(kept[1].regions, comps, new.start, new.goal)
+            if not (s and s == g):
+                del new.__dict__["_free_space"]   # regions grown for the new query
+        return new
+
     def _plan(self, params):
         from cmd_drake.planning.gcs import gcs_path, path_length, plan_through_regions
         from cmd_drake.planning.trajectory import ReferenceTrajectory
         space = self.free_space(params)
         self.check_query(space, params)
+        edges, centres, _ = self.region_graph(space)
         t0 = time.process_time()
         path = gcs_path(space.regions, self.start, self.goal, v_max=self.v_max,
-                        dphi_max=self.dphi_max, graph=self.gcs_graph)
+                        dphi_max=self.dphi_max, graph=self.gcs_graph, edges=edges,
+                        centres=centres)
         # The regions keep clear a footprint grown for |theta_p| <= lean_max only; the
         # flat model's planned lean can be larger (turns, accelerations), so the plan
         # is checked with its own lean against the true footprint (`clearance`, lean
@@ -204,14 +261,15 @@ class MapPlanReference(TrajectoryReferenceBase):
         component of the regions: the pose outside every region and why, or
         where the map blocks (the passability oracle's bottleneck), or where
         the regions stop along the oracle's path."""
-        from cmd_drake.navigation.regions import outside_message, query_component
+        from cmd_drake.navigation.regions import outside_message
         from cmd_drake.planning.gcs import NoPathError
         omap, settings = self.occupancy_map(), self.settings()
         for name, pose in (("start", self.start), ("goal", self.goal)):
             msg = outside_message(omap, space.regions, pose, name, params, settings)
             if msg is not None:
                 raise NoPathError(msg)
-        s, g = query_component(space.regions, self.start, self.goal)
+        s, g = _query_components(space.regions, self.region_graph(space)[2], self.start,
+                                 self.goal)
         if s and s == g:
             return
         oracle = (space.query or {}).get("oracle")
@@ -301,3 +359,39 @@ def region_outlines(regions) -> list:
         except QhullError:   # a degenerate shadow (a segment): its extreme points
             out.append(V[[np.argmin(V[:, 0]), np.argmax(V[:, 0])]])
     return out
+
+
+def _components(n: int, edges) -> list:
+    """Connected components (sets of indices) of the graph on ``n`` nodes with ``edges``."""
+    parent = list(range(n))
+
+    def root(i):
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for i, j in edges:
+        a, b = root(i), root(j)
+        if a != b:
+            parent[a] = b
+    out = {}
+    for i in range(n):
+        out.setdefault(root(i), set()).add(i)
+    return list(out.values())
+
+
+def _query_components(regions, comps, start, goal):
+    """``(start_comp, goal_comp)``: the indices of the regions connected to a
+    region containing ``start`` (``goal``); empty when none contains it
+    (`cmd_drake.navigation.regions.query_component` on a known graph)."""
+    from cmd_drake.planning.gcs import in_regions
+    out = []
+    for pose in (start, goal):
+        p = np.asarray(pose, dtype=float)[None]
+        comp = set()
+        for c in comps:
+            if in_regions([regions[k] for k in c], p)[0]:
+                comp |= c
+        out.append(comp)
+    return out[0], out[1]

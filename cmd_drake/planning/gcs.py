@@ -136,10 +136,14 @@ def region_graph(regions) -> list:
     return out
 
 
-def corridor_of_regions(regions, start, goal, w_phi: float = 0.2, hops: int = 0):
+def corridor_of_regions(regions, start, goal, w_phi: float = 0.2, hops: int = 0,
+                        edges=None, centres=None):
     """The regions GCS needs: a shortest chain of intersecting regions from a
     region of ``start`` to one of ``goal`` (Dijkstra between Chebyshev centres,
     yaw weighted by ``w_phi``) and every region within ``hops`` of it.
+    ``edges`` (`region_graph`) and ``centres`` (the regions' Chebyshev
+    centres), when given, are those of ``regions``, computed once by the
+    caller (a planner replanning on the same regions).
 
     Returns
     -------
@@ -150,8 +154,10 @@ def corridor_of_regions(regions, start, goal, w_phi: float = 0.2, hops: int = 0)
     import heapq
     n = len(regions)
     W = np.array([1.0, 1.0, w_phi])
-    centres = [np.asarray(r.ChebyshevCenter()) for r in regions]
-    edges = region_graph(regions)
+    if centres is None:
+        centres = [np.asarray(r.ChebyshevCenter()) for r in regions]
+    if edges is None:
+        edges = region_graph(regions)
     adj = {i: [] for i in range(n)}
     for i, j in edges:
         adj[i].append(j)
@@ -193,7 +199,7 @@ GRAPHS = ("corridor", "all")
 
 def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
              w_phi: float = 0.2, time_weight: float = 1.0, graph: str = "corridor",
-             relaxation_gap: bool = True) -> GcsPath:
+             relaxation_gap: bool = True, edges=None, centres=None) -> GcsPath:
     """A shortest collision-free polyline through the regions by GCS.
 
     Parameters
@@ -213,6 +219,9 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
         region (the whole graph; convex relaxation and rounding over it).
     relaxation_gap : bool
         Also solve the convex relaxation alone, for `GcsPath.relaxation_gap`.
+    edges, centres : optional
+        The regions' `region_graph` and Chebyshev centres, computed once by a
+        caller that plans on the same regions again (`corridor_of_regions`).
 
     Raises
     ------
@@ -229,10 +238,12 @@ def gcs_path(regions, start, goal, v_max: float = 0.5, dphi_max: float = 1.5,
     if graph not in GRAPHS:
         raise ScenarioError(f"graph: must be one of {', '.join(GRAPHS)}, got {graph!r}")
     t0 = time.process_time()
-    keep, edges = corridor_of_regions(regions, start, goal, w_phi)
+    all_edges = edges
+    keep, edges = corridor_of_regions(regions, start, goal, w_phi, edges=all_edges,
+                                      centres=centres)
     if keep and graph == "all":
         keep = list(range(len(regions)))
-        edges = region_graph(regions)
+        edges = region_graph(regions) if all_edges is None else list(all_edges)
     if not keep:
         raise NoPathError(f"no collision-free path from ({start[0]:g}, {start[1]:g}, "
                           f"{start[2]:g}) to ({goal[0]:g}, {goal[1]:g}, {goal[2]:g}): the "

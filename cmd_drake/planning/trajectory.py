@@ -34,6 +34,7 @@ TrajectoryReference` does).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -248,7 +249,6 @@ class ReferenceTrajectory:
 
     def __init__(self, times, states, dv, tau, name: str = "", flat=None, waypoints=None,
                  source: str = ""):
-        from pydrake.trajectories import PiecewisePolynomial
         t = np.asarray(times, dtype=float).reshape(-1)
         where = source or name or "trajectory"
         if t.size < 2:
@@ -271,9 +271,23 @@ class ReferenceTrajectory:
         self.flat = flat
         self.waypoints = list(waypoints) if waypoints is not None else None
         self.source = source
-        self.state_trajectory = PiecewisePolynomial.FirstOrderHold(t, self.states.T)
-        self.dv_trajectory = PiecewisePolynomial.FirstOrderHold(t, self.dv.T)
-        self.tau_trajectory = PiecewisePolynomial.FirstOrderHold(t, self.tau.T)
+
+    # The first-order holds are built on first use (a plan that is slowed
+    # again, or settled into a copy, never needs its own).
+    @functools.cached_property
+    def state_trajectory(self):
+        from pydrake.trajectories import PiecewisePolynomial
+        return PiecewisePolynomial.FirstOrderHold(self.times, self.states.T)
+
+    @functools.cached_property
+    def dv_trajectory(self):
+        from pydrake.trajectories import PiecewisePolynomial
+        return PiecewisePolynomial.FirstOrderHold(self.times, self.dv.T)
+
+    @functools.cached_property
+    def tau_trajectory(self):
+        from pydrake.trajectories import PiecewisePolynomial
+        return PiecewisePolynomial.FirstOrderHold(self.times, self.tau.T)
 
     # ------------------------------------------------------------ constructors
     @classmethod
