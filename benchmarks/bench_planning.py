@@ -113,21 +113,114 @@ def bench_closed_form(repeats):
               f"{t_qp / t['reduced']:>11.0f} {t_qp / t_build:>18.0f} {t_qp / t['qr']:>6.1f}")
 
 
+# --- The implementations before the speed work (commit 66f949a), kept here so that one run
+# prints the baseline next to the current code: the recursion through a MathematicalProgram
+# built anew from dense (D n)^2 arrays each iteration, its maxima found one polynomial at a
+# time, and the SOS program with a certificate on every subsegment and bound.
+
+def _baseline_solve_qp(opt, T, tolerance, augment):
+    from pydrake.solvers import ClarabelSolver, MathematicalProgram, SolverOptions
+    A, b, _ = opt._constraints(T)
+    H = opt._cost_matrix(T)
+    n, D = A.shape[1], opt.dimension
+    prog = MathematicalProgram()
+    X = prog.NewContinuousVariables(n * D, "c")
+    prog.AddQuadraticCost(2.0 * np.kron(np.eye(D), H), np.zeros(n * D), X, is_convex=True)
+    prog.AddLinearEqualityConstraint(np.kron(np.eye(D), A), b.T.reshape(-1), X)
+    augment(prog, X.reshape(D, n), T)
+    options = SolverOptions()
+    s = ClarabelSolver()
+    for name in ("tol_gap_abs", "tol_gap_rel", "tol_feas", "tol_ktratio"):
+        options.SetOption(s.id(), name, tolerance)
+    result = s.Solve(prog, None, options)
+    if not result.is_success():
+        raise ScenarioError(f"solver: clarabel failed ({result.get_solution_result()})")
+    x = result.GetSolution(X).reshape(D, n).T
+    return opt._solution(x, T, np.einsum("id,ij,jd->d", x, H, x), "qp:clarabel")
+
+
+def _baseline_maxima(prob, sol):
+    from cmd_drake.planning.constrained import polynomial_maximum
+    out = []
+    for i, seg in enumerate(sol.segments):
+        for j, b in enumerate(prob.bounds):
+            t, g = polynomial_maximum(b.coefficients(seg), seg.duration)
+            out.append((i, j, t, g - b.limit))
+    return out
+
+
+def baseline_recursive(prob, tolerance=1e-7, qp_tolerance=1e-9, max_iterations=100):
+    """The recursion before the speed work: (cost, iterations)."""
+    T = prob.durations
+    sol = prob.unconstrained()
+    points = []
+    for it in range(max_iterations + 1):
+        new = [(i, j, t) for i, j, t, v in _baseline_maxima(prob, sol)
+               if v > tolerance * prob.bounds[j].limit]
+        if not new:
+            return sol.total_cost, it
+        points += new
+        G, h = prob._rows(points, T)
+
+        def augment(prog, X, T, G=G, h=h):
+            prog.AddLinearConstraint(G, np.full(len(h), -np.inf), h, X.reshape(-1))
+        try:
+            sol = _baseline_solve_qp(prob.problem, T, qp_tolerance, augment)
+        except ScenarioError:
+            sol = _baseline_solve_qp(prob.problem, T, 10 * qp_tolerance, augment)
+    raise ScenarioError("baseline recursion: not converged")
+
+
+def baseline_sos(prob, tolerance=1e-9):
+    """The SOS program before the speed work (every subsegment and bound): its cost."""
+    from cmd_drake.planning.sos import add_interval_nonnegativity
+    opt = prob.problem
+    N1, fall = opt.degree + 1, opt._fall
+
+    def augment(prog, X, T):
+        s = prog.NewIndeterminates(1, "s")[0]
+        for i, Ti in enumerate(T):
+            block = X[:, i * N1:(i + 1) * N1]
+            for bnd in prob.bounds:
+                j = bnd.order
+                dims = np.nonzero(bnd.weights)[0]
+                coeffs = []
+                for q in range(N1 - j):
+                    e = sum(-bnd.weights[d] * fall[j, q + j] * block[d, q + j] for d in dims)
+                    if q == 0:
+                        e = e + Ti ** j * bnd.limit
+                    coeffs.append(e)
+                add_interval_nonnegativity(prog, coeffs, s)
+    return _baseline_solve_qp(opt, opt.durations, tolerance, augment).total_cost
+
+
 def bench_solvers(repeats, slack=1.25):
     print("\n2. Velocity-constrained planners, 2-D, |dS/dt| <= 1, 3 subsegments per segment "
-          f"(median of {repeats}; ms)")
-    print(f"{'n_wp':>5} {'closed form':>12} {'QP':>9} {'recursive':>10} {'SOS':>9}  "
-          f"{'rec iters':>9} {'J free':>10} {'J rec':>10} {'J sos':>10} {'rel diff':>9}")
+          f"(median of {repeats}; ms).  'before': the code before the speed work (commit "
+          "66f949a, in this script); 'rec': the recursive QP (DAQP on the free vertex "
+          "derivatives, the default), 'rec clarabel' its MathematicalProgram option; 'SOS all': "
+          "the thesis' single SDP, 'SOS needed' (default) certificates only where a bound is "
+          "exceeded")
+    print(f"{'n_wp':>5} {'closed form':>12} {'QP':>7} {'rec before':>11} {'rec':>7} "
+          f"{'rec clarabel':>13} {'SOS before':>11} {'SOS all':>8} {'SOS needed':>11}  "
+          f"{'rec iters':>9} {'certs':>6} {'J free':>9} {'J rec':>10} {'dJ rec/before':>14} "
+          f"{'dJ SOS/rec':>11}")
     for n in (5, 10, 20):
         _, V = waypoint_problem(n, seed=n, slack=slack)
         prob = VelocityConstrainedProblem(V, velocity_bounds(2, 1.0))
         t_cf, cf = _median_time(prob.problem.solve_closed_form, max(repeats, 20))
         t_qp, _ = _median_time(prob.problem.solve_qp, repeats)
-        t_rec, rec = _median_time(prob.solve_recursive, repeats)
-        t_sos, sos = _median_time(prob.solve_sos, repeats)
-        print(f"{n:>5} {1e3 * t_cf:>12.3f} {1e3 * t_qp:>9.1f} {1e3 * t_rec:>10.1f} "
-              f"{1e3 * t_sos:>9.1f}  {rec.iterations:>9d} {cf.total_cost:>10.4g} "
-              f"{rec.cost:>10.6g} {sos.cost:>10.6g} {abs(sos.cost - rec.cost) / rec.cost:>9.1e}")
+        t_b, (j_b, _) = _median_time(lambda: baseline_recursive(prob), repeats)
+        t_rec, rec = _median_time(prob.solve_recursive, max(repeats, 20))
+        t_rc, _ = _median_time(lambda: prob.solve_recursive(solver="clarabel"), repeats)
+        t_sb, j_sb = _median_time(lambda: baseline_sos(prob), repeats)
+        t_sa, sa = _median_time(lambda: prob.solve_sos(certify="all"), repeats)
+        t_sos, sos = _median_time(prob.solve_sos, max(repeats, 10))
+        print(f"{n:>5} {1e3 * t_cf:>12.3f} {1e3 * t_qp:>7.1f} {1e3 * t_b:>11.1f} "
+              f"{1e3 * t_rec:>7.1f} {1e3 * t_rc:>13.1f} {1e3 * t_sb:>11.1f} {1e3 * t_sa:>8.1f} "
+              f"{1e3 * t_sos:>11.1f}  {rec.iterations:>9d} {sos.n_constraints:>6d} "
+              f"{cf.total_cost:>9.4g} {rec.cost:>10.6g} {(rec.cost - j_b) / j_b:>14.1e} "
+              f"{(sos.cost - rec.cost) / rec.cost:>11.1e}")
 
 
 def bench_monte_carlo(n_sets, slack=1.25, seed=712):
@@ -257,6 +350,98 @@ def bench_trj():
               f"{readme_T[name]:>9.0f} {v_f:>10.3f} {v_o:>6.3f} {w_f:>11.3f} {w_o:>6.3f}")
 
 
+def _baseline_map_plan(map_file, start, goal, params):
+    """`MapPlanReference`'s plan before the speed work (commit 66f949a): the regions
+    read with the query (their connectivity pair by pair), the region graph and the
+    Chebyshev centres recomputed by `gcs_path`, the reference's first-order holds
+    built eagerly (here: touched)."""
+    from cmd_drake.config.map_plan import SLOWER, MapPlanReference
+    from cmd_drake.model.geometry import footprint_size
+    from cmd_drake.navigation.regions import load_or_compute_regions, query_component
+    from cmd_drake.planning.gcs import gcs_path, plan_through_regions
+    from cmd_drake.planning.trajectory import ReferenceTrajectory, clearance
+    cfg = MapPlanReference(map=str(map_file), start=list(start), goal=list(goal))
+    space = load_or_compute_regions(cfg.occupancy_map(), params, cfg.settings(),
+                                    query=(list(start), list(goal)))
+    s, g = query_component(space.regions, start, goal)
+    assert s and s == g
+    path = gcs_path(space.regions, start, goal, v_max=cfg.v_max, dphi_max=cfg.dphi_max)
+    size, walls = footprint_size(params), cfg.wall_boxes()
+    for slower in SLOWER:
+        limits = (cfg.v_max / slower, cfg.a_max / slower ** 2, cfg.dphi_max / slower,
+                  cfg.ddphi_max / slower ** 2)
+        S, info = plan_through_regions(space.regions, path, limits)
+        ref = ReferenceTrajectory(*_flat_arrays(S, params, cfg.rate_hz))
+        ref.state_trajectory, ref.dv_trajectory, ref.tau_trajectory   # noqa: B018 (eager)
+        ref = ref.with_settle(cfg.settle_s, cfg.rate_hz)
+        ref.state_trajectory, ref.dv_trajectory, ref.tau_trajectory   # noqa: B018
+        if float(np.min(clearance(ref.states[::25], walls, size))) > 0.0:
+            return ref, path
+
+
+def _flat_arrays(S, params, rate_hz):
+    from cmd_drake.planning.flatness import FlatModel
+    from cmd_drake.planning.trajectory import _grid
+    fm = FlatModel(params)
+    parts = list(S) if isinstance(S, (list, tuple)) else [S]
+    t = _grid(max(p.start_time() for p in parts), min(p.end_time() for p in parts), rate_hz)
+    p, v, dv, tau = fm.state_from_trajectory(S, t)
+    return t, np.hstack([p, v]), dv, tau
+
+
+def _timed(fn):
+    w, c = time.perf_counter(), time.process_time()
+    out = fn()
+    return time.perf_counter() - w, time.process_time() - c, out
+
+
+def bench_map_plan(repeats):
+    """Section 6: a plan on each shipped map with its region cache warm, and
+    replanning to a new goal on the same regions."""
+    import yaml
+
+    from cmd_drake.config.map_plan import MapPlanReference
+    from cmd_drake.params import CmdParameters
+    root = Path(__file__).resolve().parents[1] / "diagrams"
+    params = CmdParameters.prototype()
+    print(f"\n6. Map plans with the region cache warm (diagrams/maps/cache), CPU s (wall s), "
+          f"median of {repeats}; the process warmed up by one plan first.  'before': the code "
+          f"before the speed work (commit 66f949a, in this script); 'plan': a new "
+          f"MapPlanReference for the scenario's start and goal (regions read from the cache, "
+          f"region graph, GCS, smooth plan, flat map at 1 kHz); 'replan': "
+          f"MapPlanReference.replan on the first reference's regions and graph, to a goal 60 % "
+          f"along the first plan ('new goal') and back to the start ('back'); 'before' "
+          f"replans are full plans")
+    print(f"{'map':>15} {'regions':>8} {'plan before':>14} {'plan':>14} "
+          f"{'new goal before':>16} {'new goal':>14} {'back':>14}")
+    for name in ("corridor_door", "shelf_aisle", "cluttered_room"):
+        r = yaml.safe_load((root / "navigation" / f"{name}.yaml").read_text())["reference"]
+        mp = root / "maps" / f"{name}.yaml"
+        start, goal = r["start"], r["goal"]
+
+        def plan(s=start, g=goal):
+            ref = MapPlanReference(map=str(mp), start=list(s), goal=list(g))
+            return ref, ref.trajectory(params)
+
+        first_ref, first = plan()                                   # warm-up
+        mid = [float(v) for v in first.states[int(0.6 * len(first.states)), :3]]
+        rows = {k: [] for k in ("before", "plan", "mid_before", "mid", "back")}
+        for _ in range(repeats):
+            rows["before"].append(_timed(lambda: _baseline_map_plan(mp, start, goal, params)))
+            rows["plan"].append(_timed(plan))
+            rows["mid_before"].append(_timed(lambda: _baseline_map_plan(mp, start, mid, params)))
+            rows["mid"].append(_timed(lambda: first_ref.replan(goal=mid).trajectory(params)))
+            rows["back"].append(_timed(lambda: first_ref.replan(start=goal, goal=start)
+                                       .trajectory(params)))
+
+        def cell(k):
+            w, c = np.median([x[0] for x in rows[k]]), np.median([x[1] for x in rows[k]])
+            return f"{c:.3f} ({w:.3f})"
+        n_regions = len(first_ref.free_space(params).regions)
+        print(f"{name:>15} {n_regions:>8d} {cell('before'):>14} {cell('plan'):>14} "
+              f"{cell('mid_before'):>16} {cell('mid'):>14} {cell('back'):>14}")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=5,
@@ -268,7 +453,7 @@ def main():
     parser.add_argument("--mc-slack", type=float, default=1.0,
                         help="durations / trapezoidal minimum time in the Monte Carlo (thesis: "
                              "the minimum itself, 1.0)")
-    parser.add_argument("--sections", default="1,2,3,4,5")
+    parser.add_argument("--sections", default="1,2,3,4,5,6")
     args = parser.parse_args()
     sections = {int(x) for x in args.sections.split(",")}
     logging.getLogger("drake").setLevel(logging.WARNING)
@@ -283,6 +468,8 @@ def main():
         bench_timing(args.repeats, args.slack)
     if 5 in sections:
         bench_trj()
+    if 6 in sections:
+        bench_map_plan(args.repeats)
 
 
 if __name__ == "__main__":

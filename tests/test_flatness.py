@@ -34,6 +34,39 @@ def _planned_trajectory():
     return PolynomialOptimization(V).solve_closed_form().trajectory()
 
 
+class TestDerivativeValues(unittest.TestCase):
+    """`derivative_values` (Horner on the coefficients) against Drake's own
+    evaluation of the trajectory and its derivatives."""
+
+    def test_matches_drake_inside_at_breaks_and_clamped(self):
+        from cmd_drake.planning.flatness import derivative_values
+        rng = np.random.default_rng(5)
+        P = rng.normal(size=(8, 3))
+        t = np.concatenate([[0.0], np.cumsum(rng.uniform(0.3, 1.0, 7))])
+        V = ([Vertex.start_or_end(t[0], P[0])] + [Vertex.waypoint(t[i], P[i]) for i in range(1, 7)]
+             + [Vertex.start_or_end(t[-1], P[-1])])
+        pp = PolynomialOptimization(V).solve_closed_form().trajectory()
+        times = np.concatenate([[-1.0], np.linspace(t[0], t[-1], 777), t, [t[-1] + 2.0]])
+        got = derivative_values(pp, times, 4)
+        want = [pp.vector_values(times)] + [pp.derivative(k).vector_values(times)
+                                            for k in range(1, 5)]
+        self.assertEqual(len(got), 5)
+        for k, (a, b) in enumerate(zip(got, want)):
+            with self.subTest(order=k):
+                self.assertEqual(a.shape, (3, times.size))
+                np.testing.assert_allclose(a, b, rtol=0, atol=1e-10 * max(1.0, np.abs(b).max()))
+
+    def test_other_trajectories_through_drake(self):
+        from pydrake.trajectories import BezierCurve
+
+        from cmd_drake.planning.flatness import derivative_values
+        curve = BezierCurve(0.0, 2.0, np.array([[0.0, 1.0, 3.0, 2.0]]))
+        times = np.linspace(0.0, 2.0, 11)
+        got = derivative_values(curve, times, 2)
+        np.testing.assert_allclose(got[1], curve.MakeDerivative(1).vector_values(times))
+        np.testing.assert_allclose(got[0], curve.vector_values(times))
+
+
 class TestOracle(unittest.TestCase):
     """The author's flat map (oracle_flatness.json), four-wheel prototype."""
 

@@ -33,7 +33,7 @@ from scipy.linalg import lapack
 
 from cmd_drake.errors import ScenarioError
 
-__all__ = ["banded_kkt_solve", "reduced_solve", "qr_nullspace_solve"]
+__all__ = ["banded_kkt_solve", "reduced_solve", "qr_nullspace_solve", "hermite_structure"]
 
 
 def banded_kkt_solve(problem, T):
@@ -339,6 +339,16 @@ class _HermiteStructure:
     row_lambda: np.ndarray     # per constraint row: flat index into (M, 2nv) multipliers
     fixed_rows: np.ndarray     # the "start" and "end" rows ...
     fixed_w: np.ndarray        # ... and the unknown each fixes
+
+
+def hermite_structure(problem):
+    """The (cached, read-only) pattern of the reduced free/fixed-derivative form
+    of ``problem`` (a `PolynomialOptimization` with degree = 2 continuity + 1):
+    the Hermite matrices ``Binv`` and ``G``, each segment's vertex-derivative
+    unknowns (``block``), the free ones (``free``) and the rows that fix the
+    others (``fixed_rows`` -> ``fixed_w``); see `_hermite_structure`."""
+    return _hermite_structure(problem.k, problem.continuity, problem.n_segments,
+                              problem._skeleton)
 
 
 @functools.lru_cache(maxsize=256)

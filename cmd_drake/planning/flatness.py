@@ -397,10 +397,46 @@ class FlatModel:
         parts = [S] if not isinstance(S, (list, tuple)) else list(S)
         rows = []
         for traj in parts:
-            ders = [traj] + [traj.derivative(k) for k in range(1, 5)]
-            vals = [d.vector_values(times) for d in ders]          # each (rows, N)
+            vals = derivative_values(traj, times, 4)               # each (rows, N)
             for r in range(traj.rows()):
                 rows.append([v[r] for v in vals])
         if len(rows) != 3:
             raise DomainError(f"S: needs 3 flat outputs (S1, S2, S3), got {len(rows)}")
         return self.state_from_flat(rows[0], rows[1], rows[2], check=check)
+
+
+def derivative_values(traj, times, n: int) -> list:
+    """``[traj^(k)(times) for k = 0..n]``, each (rows, N), with Drake's
+    conventions: times clamped to the trajectory's range, a break time
+    evaluated in the segment that starts there.  A `PiecewisePolynomial` is
+    evaluated from its coefficients by Horner's rule for all times at once;
+    any other Drake trajectory through ``MakeDerivative`` and ``vector_values``."""
+    from pydrake.trajectories import PiecewisePolynomial
+    times = np.atleast_1d(np.asarray(times, dtype=float))
+    if not isinstance(traj, PiecewisePolynomial) or traj.cols() != 1:
+        ders = [traj] + [traj.MakeDerivative(k) for k in range(1, n + 1)]
+        return [np.asarray(d.vector_values(times)) for d in ders]
+    breaks = np.asarray(traj.get_segment_times(), dtype=float)
+    M, R = traj.get_number_of_segments(), traj.rows()
+    polys = [[traj.getPolynomial(i, r, 0).GetCoefficients() for r in range(R)] for i in range(M)]
+    width = max(len(c) for row in polys for c in row)
+    C = np.zeros((M, R, max(width, 1)))
+    for i, row in enumerate(polys):
+        for r, c in enumerate(row):
+            C[i, r, :len(c)] = c
+    t = np.clip(times, breaks[0], breaks[-1])
+    seg = np.clip(np.searchsorted(breaks, t, side="right") - 1, 0, M - 1)
+    tau = (t - breaks[seg])[:, None]
+    G = C[seg]                                              # (N, R, d + 1)
+    out = []
+    for _ in range(n + 1):
+        if G.shape[2] == 0:
+            out.append(np.zeros((R, len(t))))
+            continue
+        v = G[:, :, -1].copy()
+        for m in range(G.shape[2] - 2, -1, -1):
+            v *= tau
+            v += G[:, :, m]
+        out.append(v.T)
+        G = G[:, :, 1:] * np.arange(1, G.shape[2])
+    return out

@@ -30,7 +30,7 @@ import numpy as np
 import scipy.linalg
 
 from cmd_drake.errors import ScenarioError
-from cmd_drake.planning.closed_form import _hermite_structure
+from cmd_drake.planning.closed_form import hermite_structure
 
 __all__ = ["ReducedProblem", "interval_maxima"]
 
@@ -147,7 +147,7 @@ class ReducedProblem:
             raise ValueError("the reduced form needs degree = 2 continuity + 1")
         self.problem = p = problem
         M, D, k = p.n_segments, p.dimension, p.k
-        st = _hermite_structure(k, p.continuity, M, p._skeleton)
+        st = hermite_structure(p)
         self.T = T = np.asarray(p.durations, dtype=float)
         N1 = p.degree + 1
         n_w = (M + 1) * st.nv

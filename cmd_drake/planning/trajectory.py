@@ -276,16 +276,19 @@ class ReferenceTrajectory:
     # again, or settled into a copy, never needs its own).
     @functools.cached_property
     def state_trajectory(self):
+        """First-order hold through the states (8 rows) at ``times``."""
         from pydrake.trajectories import PiecewisePolynomial
         return PiecewisePolynomial.FirstOrderHold(self.times, self.states.T)
 
     @functools.cached_property
     def dv_trajectory(self):
+        """First-order hold through the accelerations ``dv`` (4 rows) at ``times``."""
         from pydrake.trajectories import PiecewisePolynomial
         return PiecewisePolynomial.FirstOrderHold(self.times, self.dv.T)
 
     @functools.cached_property
     def tau_trajectory(self):
+        """First-order hold through the feed-forward torques (n_w rows) at ``times``."""
         from pydrake.trajectories import PiecewisePolynomial
         return PiecewisePolynomial.FirstOrderHold(self.times, self.tau.T)
 
