@@ -13,8 +13,13 @@
    |dx/dt|, |dy/dt| <= 1, every segment split into three equal subsegments,
    durations ``--slack`` (1.25) x the trapezoidal minimum time (v = a = 1; the
    minimum itself leaves a full-degree polynomial little room): closed form,
-   QP, recursive QP (7.4.4-7) and SOS SDP (7.4.8-21), both Clarabel.
-3. The Monte Carlo of Fig 7.12: SOS SDP vs recursive QP over 2..10 waypoints
+   QP, recursive QP (7.4.4-7; DAQP, the default, and Clarabel) and SOS SDP
+   (7.4.8-21; the thesis' single program and certificates where needed),
+   each next to the code before the speed work (commit 66f949a, kept in this
+   script), in one run.
+3. The Monte Carlo of Fig 7.12: SOS SDP (``certify="all"``, the thesis' single
+   program) vs recursive QP (``solver="clarabel"``, the thesis' QP through
+   `MathematicalProgram`) over 2..10 waypoints
    drawn from a standard normal (seeded), ``--sets`` sets per count (default
    20; the thesis used 1000), the problem of 2 but with the thesis' durations,
    the trapezoidal minimum itself (``--mc-slack 1``); a set where either
@@ -28,6 +33,9 @@
 5. Total durations planned for the waypoints of the author's .trj files
    (../shared/data/README.md; limits (1, 0.75, 4, 2)) next to the files'
    lengths (1 kHz samples).
+6. Map plans on the shipped maps with their region cache warm, and
+   replanning to a new goal on the same regions (`MapPlanReference.replan`),
+   CPU and wall time, next to the code before the speed work.
 
 BLAS threads are pinned to one (OPENBLAS_NUM_THREADS=1, set below before
 numpy is imported) so that the numbers do not depend on the machine's load
@@ -35,7 +43,7 @@ from other processes.  No asserts: this only prints.  Measured figures:
 benchmarks/BENCHMARKS_planning.md.
 
 Run:  /tmp/venv/bin/python benchmarks/bench_planning.py [--repeats 5] [--sets 20]
-      [--sections 1,2,3,4,5]   (``--sets 1000`` for the thesis' size: hours)
+      [--sections 1,2,3,4,5,6]   (``--sets 1000`` for the thesis' size: hours)
 """
 
 import os
@@ -224,7 +232,8 @@ def bench_solvers(repeats, slack=1.25):
 
 
 def bench_monte_carlo(n_sets, slack=1.25, seed=712):
-    print(f"\n3. Fig 7.12 Monte Carlo: SOS SDP vs recursive QP (both Clarabel), {n_sets} sets of "
+    print(f"\n3. Fig 7.12 Monte Carlo: the thesis' SOS SDP (certify='all') vs the recursive QP "
+          f"through MathematicalProgram (solver='clarabel'), {n_sets} sets of "
           f"standard-normal waypoints per count (seed {seed}), 2-D, |dS/dt| <= 1, durations "
           f"{slack} x trapezoidal minimum; ms")
     print(f"{'n_wp':>5} {'median rec':>11} {'median SOS':>11} {'mean rec':>9} {'mean SOS':>9} "
@@ -239,9 +248,9 @@ def bench_monte_carlo(n_sets, slack=1.25, seed=712):
             prob = VelocityConstrainedProblem(V, velocity_bounds(2, 1.0))
             try:
                 t0 = time.perf_counter()
-                rec = prob.solve_recursive()
+                rec = prob.solve_recursive(solver="clarabel")
                 t1 = time.perf_counter()
-                sos = prob.solve_sos()
+                sos = prob.solve_sos(certify="all")
                 t2 = time.perf_counter()
             except ScenarioError:
                 failed += 1

@@ -183,6 +183,7 @@ class ReducedProblem:
         self.cidx[free] = np.arange(free.size)
         self.n_free = free.size
         self._fu = None
+        self._eye = None
 
     # ------------------------------------------------------------------ maps
     def coefficients(self, Y) -> np.ndarray:
@@ -246,7 +247,9 @@ class ReducedProblem:
             lam0 = np.zeros(len(h))
             lam0[:len(dual_start)] = dual_start
             kwargs["dual_start"] = lam0
-        u, _, flag, info = daqp.solve(np.eye(D * nP), self.linear_cost(), G, h,
+        if self._eye is None:
+            self._eye = np.eye(D * nP)
+        u, _, flag, info = daqp.solve(self._eye, self.linear_cost(), G, h,
                                       np.full(len(h), -1e30),
                                       np.zeros(len(h), dtype=np.intc), **kwargs)
         if flag == -1:
