@@ -77,6 +77,17 @@ def _median_time(fn, repeats):
     return float(np.median(ts)), out
 
 
+def _median_cpu(fn, repeats):
+    """Like `_median_time` with CPU time (``time.process_time``): on a machine
+    shared with other work, wall time mostly measures the others."""
+    out, ts = None, []
+    for _ in range(repeats):
+        t0 = time.process_time()
+        out = fn()
+        ts.append(time.process_time() - t0)
+    return float(np.median(ts)), out
+
+
 def waypoint_problem(n, seed, slack=1.25):
     rng = np.random.default_rng(seed)
     P = rng.normal(size=(n, 2))
@@ -204,7 +215,7 @@ def baseline_sos(prob, tolerance=1e-9):
 
 def bench_solvers(repeats, slack=1.25):
     print("\n2. Velocity-constrained planners, 2-D, |dS/dt| <= 1, 3 subsegments per segment "
-          f"(median of {repeats}; ms).  'before': the code before the speed work (commit "
+          f"(median of {repeats}; CPU ms).  'before': the code before the speed work (commit "
           "66f949a, in this script); 'rec': the recursive QP (DAQP on the free vertex "
           "derivatives, the default), 'rec clarabel' its MathematicalProgram option; 'SOS all': "
           "the thesis' single SDP, 'SOS needed' (default) certificates only where a bound is "
@@ -216,14 +227,14 @@ def bench_solvers(repeats, slack=1.25):
     for n in (5, 10, 20):
         _, V = waypoint_problem(n, seed=n, slack=slack)
         prob = VelocityConstrainedProblem(V, velocity_bounds(2, 1.0))
-        t_cf, cf = _median_time(prob.problem.solve_closed_form, max(repeats, 20))
-        t_qp, _ = _median_time(prob.problem.solve_qp, repeats)
-        t_b, (j_b, _) = _median_time(lambda: baseline_recursive(prob), repeats)
-        t_rec, rec = _median_time(prob.solve_recursive, max(repeats, 20))
-        t_rc, _ = _median_time(lambda: prob.solve_recursive(solver="clarabel"), repeats)
-        t_sb, j_sb = _median_time(lambda: baseline_sos(prob), repeats)
-        t_sa, sa = _median_time(lambda: prob.solve_sos(certify="all"), repeats)
-        t_sos, sos = _median_time(prob.solve_sos, max(repeats, 10))
+        t_cf, cf = _median_cpu(prob.problem.solve_closed_form, max(repeats, 20))
+        t_qp, _ = _median_cpu(prob.problem.solve_qp, repeats)
+        t_b, (j_b, _) = _median_cpu(lambda: baseline_recursive(prob), repeats)
+        t_rec, rec = _median_cpu(prob.solve_recursive, max(repeats, 20))
+        t_rc, _ = _median_cpu(lambda: prob.solve_recursive(solver="clarabel"), repeats)
+        t_sb, j_sb = _median_cpu(lambda: baseline_sos(prob), repeats)
+        t_sa, sa = _median_cpu(lambda: prob.solve_sos(certify="all"), repeats)
+        t_sos, sos = _median_cpu(prob.solve_sos, max(repeats, 10))
         print(f"{n:>5} {1e3 * t_cf:>12.3f} {1e3 * t_qp:>7.1f} {1e3 * t_b:>11.1f} "
               f"{1e3 * t_rec:>7.1f} {1e3 * t_rc:>13.1f} {1e3 * t_sb:>11.1f} {1e3 * t_sa:>8.1f} "
               f"{1e3 * t_sos:>11.1f}  {rec.iterations:>9d} {sos.n_constraints:>6d} "
