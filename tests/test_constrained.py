@@ -188,6 +188,29 @@ class TestVelocityConstrained(unittest.TestCase):
         with self.assertRaisesRegex(ScenarioError, "^certify: must be 'needed' or 'all'"):
             self.prob.solve_sos(certify="some")
 
+    def test_sos_falls_back_to_the_full_program(self):
+        """Where Clarabel fails on a program with certificates where needed, the
+        thesis' program (every subsegment and bound) is solved instead."""
+        from unittest import mock
+
+        from cmd_drake.planning import sos as sos_module
+        real = sos_module._solve_certified
+        M = self.prob.problem.n_segments * len(self.prob.bounds)
+        sizes = []
+
+        def failing_when_partial(problem, pairs, tolerance):
+            sizes.append(len(pairs))
+            if len(pairs) < M:
+                raise ScenarioError("velocity limits: the SOS program is infeasible or failed")
+            return real(problem, pairs, tolerance)
+
+        with mock.patch.object(sos_module, "_solve_certified", failing_when_partial):
+            sol = self.prob.solve_sos()
+        self.assertEqual(sizes[-1], M)
+        self.assertLess(sizes[0], M)
+        self.assertEqual(sol.n_constraints, M)
+        self.assertLess(abs(sol.cost - self.sos.cost) / self.sos.cost, 1e-6)
+
     def test_osqp_recursive(self):
         sol = self.prob.solve_recursive(solver="osqp")
         for row in (0, 1):

@@ -116,7 +116,8 @@ def solve_sos_problem(problem, solver: str = "clarabel", tolerance: float = 1e-9
         Every bound then holds (certified, or checked exactly), and the
         result is the optimum of the full program: its feasible set lies
         inside that of each smaller SDP, and the smaller SDP's optimum is in
-        it.
+        it.  Where Clarabel fails on a smaller SDP, the full program is
+        solved instead.
     violation : float
         With ``"needed"``: accepted violation of an uncertified bound,
         relative to its limit.
@@ -153,7 +154,17 @@ def solve_sos_problem(problem, solver: str = "clarabel", tolerance: float = 1e-9
         if it == max_iterations:
             break
         pairs += new
-        sol = _solve_certified(problem, pairs, tolerance)
+        try:
+            sol = _solve_certified(problem, pairs, tolerance)
+        except ScenarioError:
+            # Clarabel can fail on a smaller program and solve the full one (seen on
+            # nearly infeasible limits): the thesis' program decides
+            everything = [(i, j) for i in range(M) for j in range(nb)]
+            if len(pairs) == len(everything):
+                raise
+            sol = _solve_certified(problem, everything, tolerance)
+            return ConstrainedSolution(sol, "sos:clarabel", it + 2, len(everything),
+                                       problem.max_violation(sol))
     raise ScenarioError(f"velocity limits: still violated after {max_iterations} SOS programs "
                         f"(max violation {problem.max_violation(sol):.3g})")
 
