@@ -11,7 +11,8 @@
   on (7.3.16).
 * `solve_recursive`, `solve_sos` (constrained.py, sos.py): velocity-constrained
   trajectories on three subsegments per segment (7.4.1-8), per axis or under a
-  circular limit through an M-gon.
+  circular limit through an M-gon; the recursion by default in the free vertex
+  derivatives with DAQP (reduced_qp.py).
 * `TrapezoidalLimits`, `plan_min_time`, `solve_min_time` (min_time.py): the
   two-stage trapezoidal minimum-time timing (7.4.22-30).
 * `Waypoint`, `plan_waypoints`, `ReferenceTrajectory`, `load_trj` (trajectory.py):
