@@ -32,9 +32,13 @@ Two exact ways to impose a bound on the whole interval:
   exactly (at the real roots of ``g'`` in the interval and at its ends, as
   mav_trajectory_generation checks feasibility), add a point constraint
   ``g(t*) <= L`` at each violated maximum, and repeat until no maximum exceeds
-  ``L + tolerance``;
+  ``L + tolerance``; by default each QP in the free vertex derivatives by DAQP
+  (`cmd_drake.planning.reduced_qp`), else through `MathematicalProgram`;
 * `VelocityConstrainedProblem.solve_sos` (7.4.8-21, in `cmd_drake.planning.sos`):
-  ``L - g >= 0`` on each interval by a sum-of-squares certificate, one SDP.
+  ``L - g >= 0`` on an interval by a sum-of-squares certificate: on every
+  interval in one SDP (``certify="all"``, the thesis' program), or only on
+  those where the exact maximum exceeds the limit, added until none does
+  (``certify="needed"``, the default; the same optimum).
 
 Both return a `ConstrainedSolution` whose ``trajectory()`` is a Drake
 `PiecewisePolynomial`.
