@@ -152,13 +152,13 @@ class SeedAndOverrideTest(unittest.TestCase):
         return {k: v for k, v in s.items() if k not in self.VOLATILE}
 
     def test_seed(self):
-        a, b, c = self.summary("--seed", "3"), self.summary("--seed", "3"), \
-            self.summary("--seed", "4")
+        # c: no --seed, the scenario's seed (0): another seed than a's
+        a, b, c = self.summary("--seed", "3"), self.summary("--seed", "3"), self.summary()
         self.assertEqual(a, b)
         self.assertEqual(a["random_seed"], 3)
         self.assertNotEqual(a["final_state"], c["final_state"])
         self.assertNotEqual(a["sensor_errors"], c["sensor_errors"])
-        self.assertEqual(self.summary()["random_seed"], 0)        # the scenario's
+        self.assertEqual(c["random_seed"], 0)        # the scenario's
 
     def test_set_and_scenario_text(self):
         s = self.summary("--set", "controller.R=10", "--scenario-text",

@@ -69,10 +69,12 @@ class OmplPeerTest(unittest.TestCase):
 
     def test_bit_star_plans_within_its_budget(self):
         from cmd_drake.navigation.peer import ompl_plan
-        p = ompl_plan(self.omap, self.start, self.goal, "bitstar", 8.0, seed=2,
+        # BIT* is anytime: it spends its whole budget, which is a few times what its
+        # first solution takes on this map (docs/api/guide/testing.md)
+        p = ompl_plan(self.omap, self.start, self.goal, "bitstar", 3.0, seed=2,
                       validity=self.validity)
         self.assertTrue(p.solved, p.status)
-        self.assertLess(p.cpu_seconds, 8.0 + 2.0)
+        self.assertLess(p.cpu_seconds, 3.0 + 2.0)
         self.assertEqual(check_path(self.omap, p.vertices, checker=self.validity.checker), 0)
 
     def test_closed_door_is_no_plan(self):

@@ -43,7 +43,8 @@ beyond depth 2 treat small singular values with care.
 
 ``method="symbolic"`` (exact, slow).  The fields are built as
 `pydrake.symbolic.Expression` s of the 8 state variables and differentiated
-symbolically with `pydrake.symbolic.Jacobian`; values are exact to rounding,
+symbolically with `pydrake.symbolic.Jacobian`; a bracket's value is its factors'
+exact Jacobians and values evaluated at the state and multiplied, exact to rounding,
 but the expressions grow quickly (millions of characters at depth 2; the
 times are in benchmarks/BENCHMARKS.md, "Costs once quoted in docstrings").  Use
 it to cross-check depth <= 2.
@@ -242,7 +243,7 @@ class LieBracketEvaluator:
         node = _as_node(node)
         x = self._check_state(x)
         if self.method == "symbolic":
-            return self._sym_eval(self._sym_expr(node), x)
+            return self._sym_value(node, x)
         return self._value(node, x).copy()
 
     def jacobian(self, node, x) -> np.ndarray:
@@ -331,6 +332,16 @@ class LieBracketEvaluator:
             exprs[name] = (self._sym_jac(Y) @ self._sym_expr(X)
                            - self._sym_jac(X) @ self._sym_expr(Y))
         return exprs[name]
+
+    def _sym_value(self, node, x):
+        """A field's value from exact symbolic Jacobians: ``[X, Y](x) = dY(x) X(x) - dX(x) Y(x)``
+        with each factor evaluated at ``x`` (the bracket's own expression, far larger than
+        its factors', is never built)."""
+        if isinstance(node, str):
+            return self._sym_eval(self._sym_expr(node), x)
+        X, Y = node
+        return (self._sym_eval(self._sym_jac(Y), x) @ self._sym_value(X, x)
+                - self._sym_eval(self._sym_jac(X), x) @ self._sym_value(Y, x))
 
     def _sym_eval(self, expr, x):
         from pydrake.symbolic import Evaluate

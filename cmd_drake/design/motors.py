@@ -8,7 +8,7 @@ limit (the prototype's ESCON 50/5: 5 A, so 0.1845 N m for the prototype motor).
 
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from cmd_drake.errors import ParameterError
@@ -56,11 +56,27 @@ class MotorTable:
             raise ParameterError("motors: names must be distinct")
 
 
+#: The tables read: ``(path, mtime_ns, size)`` -> their motors.
+_TABLES: dict = {}
+
+
 def load_motors(filename=None) -> list[Motor]:
-    """The motors of ``filename`` (default: the shipped table)."""
+    """The motors of ``filename`` (default: the shipped table), as new objects.
+
+    A file is parsed once while it is unchanged (same modification time and
+    size): the design optimisation asks for the table at every cost evaluation."""
     from cmd_drake.params import load_typed
-    table = load_typed(MotorTable, filename=filename or DEFAULT_TABLE)
-    return table.motors
+    try:
+        st = Path(filename or DEFAULT_TABLE).stat()
+        key = (str(Path(filename or DEFAULT_TABLE).resolve()), st.st_mtime_ns, st.st_size)
+    except OSError:   # load_typed says what is wrong with it
+        key = None
+    motors = _TABLES.get(key)
+    if motors is None:
+        motors = load_typed(MotorTable, filename=filename or DEFAULT_TABLE).motors
+        if key is not None:
+            _TABLES[key] = motors
+    return [replace(m) for m in motors]
 
 
 def prototype_motor() -> Motor:
