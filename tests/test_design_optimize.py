@@ -40,6 +40,22 @@ class MotorTableTest(unittest.TestCase):
         for m in motors:
             self.assertTrue(m.source)  # every row says where its numbers come from
 
+    def test_a_table_read_again_gives_new_motors_and_sees_an_edit(self):
+        from cmd_drake.design.motors import DEFAULT_TABLE
+        first = load_motors()
+        first[0].mass = 99.0                       # the caller's own copy
+        self.assertNotEqual(load_motors()[0].mass, 99.0)
+        with tempfile.TemporaryDirectory() as d:
+            table = Path(d) / "motors.yaml"
+            text = DEFAULT_TABLE.read_text()
+            table.write_text(text)
+            self.assertEqual([m.name for m in load_motors(table)], [m.name for m in first])
+            table.write_text(text.replace(PROTO_MOTOR, "renamed", 1) + "\n")   # size changed
+            self.assertEqual(load_motors(table)[0].name, "renamed")
+            table.write_text("motors: []\n")
+            with self.assertRaisesRegex(ParameterError, "empty"):
+                load_motors(table)
+
 
 class DesignParamsTest(unittest.TestCase):
 
