@@ -106,6 +106,77 @@ class TestLogMetrics(unittest.TestCase):
         self.assertEqual(rank_values({"a": 0.5, "b": 1.0}, "higher"), {"a": 2, "b": 1})
 
 
+def _record(k, status="ok", **values):
+    timing = {key: values.pop(key) for key in list(values) if key.startswith("control_update")}
+    return {"run": k, "status": status, "metrics": {} if status == "error" else values,
+            "timing": timing}
+
+
+class TestPairedTests(unittest.TestCase):
+    """compare_report's pairing of two cells' records by run index (no simulation)."""
+
+    def test_success_pairs_pool_the_tasks_by_run_index(self):
+        from cmd_drake import significance
+        from cmd_drake.campaign.compare_report import paired_test
+        first = {"a": [_record(k) for k in range(6)],
+                 "b": [_record(k, "fell" if k < 2 else "ok") for k in range(4)]}
+        second = {"a": [_record(k, "fell" if k < 3 else "ok") for k in range(6)]
+                  + [_record(6, "fell")],                      # run 6 has no partner
+                  "b": [_record(k) for k in reversed(range(4))]}   # order does not matter
+        t = paired_test("success_rate", ["a", "b"], first, second)
+        self.assertEqual((t.test, t.pairs, t.only_first, t.only_second), ("mcnemar", 10, 3, 2))
+        self.assertEqual(t.p, significance.mcnemar_exact(3, 2))
+        # an error run is a failure, paired like any other
+        first["b"][3] = _record(3, "error")
+        t = paired_test("success_rate", ["a", "b"], first, second)
+        self.assertEqual((t.only_first, t.only_second), (3, 3))
+
+    def test_metric_pairs_where_both_have_a_value(self):
+        from cmd_drake import significance
+        from cmd_drake.campaign.compare_report import paired_test
+        first = {"t": [_record(0, time_to_goal_1cm_s=2.0), _record(1, time_to_goal_1cm_s=2.5),
+                       _record(2, "error"), _record(3, "fell", other=1.0),   # never arrived
+                       _record(4, time_to_goal_1cm_s=3.0), _record(5, time_to_goal_1cm_s=2.2)]}
+        second = {"t": [_record(0, time_to_goal_1cm_s=2.4), _record(1, time_to_goal_1cm_s=2.4),
+                        _record(2, time_to_goal_1cm_s=2.0), _record(3, time_to_goal_1cm_s=2.1),
+                        _record(5, time_to_goal_1cm_s=2.9)]}             # no run 4
+        t = paired_test("time_to_goal_1cm_s", ["t"], first, second)
+        ref = significance.wilcoxon_paired([2.0, 2.5, math.inf, 2.2], [2.4, 2.4, 2.1, 2.9])
+        self.assertEqual((t.test, t.pairs), ("wilcoxon", 4))
+        self.assertEqual(t.p, ref.p)
+        self.assertEqual(t.statistic, ref.statistic)
+        # a timing is read from the record's timing
+        first = {"t": [_record(k, control_update_median_s=1e-6 * (k + 1)) for k in range(8)]}
+        second = {"t": [_record(k, control_update_median_s=2e-6 * (k + 1)) for k in range(8)]}
+        t = paired_test("control_update_median_s", ["t"], first, second)
+        self.assertEqual((t.pairs, t.nonzero, t.statistic), (8, 8, 0.0))
+        self.assertAlmostEqual(t.p, 2 / 2 ** 8)
+
+    def test_row_tests_adjust_over_the_row_and_name_the_next(self):
+        from cmd_drake import significance
+        from cmd_drake.campaign.compare_report import row_tests
+        rng = np.random.default_rng(5)
+        base = rng.uniform(1.0, 2.0, 30)
+        shift = {"x": 0.0, "y": 0.002, "z": 0.5}
+        records = {c: {"t": [_record(k, energy_tau2_Nm2s=float(base[k] + s
+                                                              + 0.01 * rng.normal()))
+                             for k in range(30)]}
+                   for c, s in shift.items()}
+        values = {"x": 1.5, "y": 1.502, "z": 2.0, "n": None}
+        records["n"] = {}
+        out = row_tests("energy_tau2_Nm2s", ["t"], "lower", values, records)
+        self.assertEqual(set(out["tests"]), {("x", "y"), ("x", "z"), ("y", "z")})
+        raw = [out["tests"][p][0].p for p in (("x", "y"), ("x", "z"), ("y", "z"))]
+        self.assertEqual([out["tests"][p][1] for p in (("x", "y"), ("x", "z"), ("y", "z"))],
+                         significance.holm(raw))
+        self.assertEqual(out["order"], ["x", "y", "z"])
+        self.assertEqual(out["ranks"], {"x": 1, "y": 1, "z": 3})    # x, y: noise apart
+        self.assertEqual(out["next"]["x"][0], "y")
+        self.assertGreater(out["next"]["x"][1], 0.05)
+        self.assertEqual(out["next"]["y"], ("z", out["tests"][("y", "z")][1]))
+        self.assertIsNone(out["next"]["z"])
+
+
 class TestSpecErrors(unittest.TestCase):
     def _error(self, text):
         from cmd_drake.campaign.compare import load_comparison
@@ -279,9 +350,35 @@ class TestCommittedComparison(unittest.TestCase):
                                        msg=f"{folder} {col}")
         md = (self.DOCS / "comparison.md").read_text()
         table = md[md.index("| criterion | ranked by"):].split("\n\n")[0]
+        self.assertIn("differs from", table)       # the ranks of the paired tests
         guide = (ROOT / "docs" / "api" / "guide" / "comparison.md").read_text()
         for line in table.splitlines():
             self.assertIn(line, guide)
+
+    def test_ranks_and_paired_tests_follow_the_ledgers(self):
+        """The committed Table 8.1 and its paired tests are what the ledgers give now."""
+        from cmd_drake.campaign.compare import load_comparison
+        from cmd_drake.campaign.compare_report import cell_stats, markdown
+        from cmd_drake.campaign.store import Ledger
+        with open(self.DOCS / "comparison.csv") as f:
+            runs = {int(r["runs"]) for r in csv.DictReader(f) if r["status"] == "run"}
+        self.assertEqual(len(runs), 1, runs)
+        spec = ROOT / "diagrams" / "campaigns" / "comparison.yaml"
+        with redirect_stdout(io.StringIO()):
+            comparison = load_comparison(spec, runs=runs.pop())
+        results = {}
+        for c in comparison.cells:
+            if c.status == "run":
+                records = Ledger(c.folder(self.DOCS)).records
+                results[(c.task, c.controller)] = [r for k, r in sorted(records.items())
+                                                   if k < comparison.runs]
+        stats = {key: cell_stats(records) for key, records in results.items()}
+        fresh = markdown(comparison, stats, "docs/comparison", results)
+        committed = (self.DOCS / "comparison.md").read_text()
+
+        def section(text):
+            return text[text.index("## Table 8.1"):text.index("## Every cell")]
+        self.assertEqual(section(committed), section(fresh))
 
 
 if __name__ == "__main__":

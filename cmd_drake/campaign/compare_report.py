@@ -13,6 +13,15 @@ wall time (`cmd_drake.metrics`), their median over the runs.
 `rank_values` ranks one statistic across the controllers (1 = best; equal
 values share a rank, the next rank skips: 1, 1, 3); `table_8_1` does it for
 every row of the spec's ``table`` and puts the thesis' rank next to each.
+Given the records too, it tests every pair of controllers of a row on the
+runs they share (the cells of a task share the campaign seed, so run k met
+the same draws for every controller; `cmd_drake.significance`): the exact
+McNemar test for a success rate (the pairs of its tasks pooled), the
+Wilcoxon signed-rank test for a metric (the runs where both have a value;
+a run that never arrived is later than any that did), Holm's adjustment
+over the row's pairs, and ranks that separate only what differs at
+`cmd_drake.significance.ALPHA` (`significance_ranks`; tied controllers
+share a rank).
 """
 
 import csv
@@ -22,6 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
+from cmd_drake import significance
 from cmd_drake.campaign.report import wilson_interval
 
 #: Per-cell statistics: (key in the record's metrics, column, unit, what it is).
@@ -50,17 +60,23 @@ COLUMNS = (
 RANKABLE = ("success_rate",) + tuple(key for key, *_ in COLUMNS)
 
 
+def run_value(record, key):
+    """A run's value of ``key`` (a timing or a metric): a float, inf for a
+    ``time_to_goal_1cm_s`` that never came, None where the run has none
+    (an ``error`` run has no metrics)."""
+    if record.get("status") == "error":
+        return None
+    v = (record.get("timing") or {}).get(key, (record.get("metrics") or {}).get(key))
+    if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
+        return float(v)
+    if key == "time_to_goal_1cm_s" and record.get("metrics"):
+        return math.inf                    # never settled within 1 cm of the goal
+    return None
+
+
 def _values(records, key):
-    out = []
-    for r in records:
-        if r.get("status") == "error":
-            continue
-        v = (r.get("timing") or {}).get(key, (r.get("metrics") or {}).get(key))
-        if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v):
-            out.append(float(v))
-        elif key == "time_to_goal_1cm_s" and r.get("metrics"):
-            out.append(math.inf)           # never settled within 1 cm of the goal
-    return np.array(out, dtype=float)
+    out = [run_value(r, key) for r in records]
+    return np.array([v for v in out if v is not None], dtype=float)
 
 
 def cell_stats(records) -> dict:
@@ -106,6 +122,52 @@ def rank_values(values: dict, better: str) -> dict:
     return ranks
 
 
+def paired_test(metric, tasks, first, second):
+    """The paired test of two controllers' records on ``tasks``
+    (``first``/``second``: ``{task: records}``): McNemar on success
+    (``status == ok``) for ``success_rate``, the pairs of every task pooled,
+    else Wilcoxon on ``metric`` of ``tasks[0]``; runs are paired by their
+    index, and only runs both cells recorded are used."""
+    if metric == "success_rate":
+        a, b = [], []
+        for t in tasks:
+            x = {r["run"]: r for r in first.get(t, [])}
+            y = {r["run"]: r for r in second.get(t, [])}
+            for k in sorted(x.keys() & y.keys()):
+                a.append(x[k].get("status") == "ok")
+                b.append(y[k].get("status") == "ok")
+        return significance.mcnemar_paired(a, b)
+    x = {r["run"]: run_value(r, metric) for r in first.get(tasks[0], [])}
+    y = {r["run"]: run_value(r, metric) for r in second.get(tasks[0], [])}
+    keys = [k for k in sorted(x.keys() & y.keys()) if x[k] is not None and y[k] is not None]
+    return significance.wilcoxon_paired([x[k] for k in keys], [y[k] for k in keys])
+
+
+def row_tests(metric, tasks, better, values, records_by_controller,
+              alpha=significance.ALPHA) -> dict:
+    """Every pair of the ranked controllers of one row tested
+    (`paired_test`), Holm-adjusted over the row: ``{"tests": {(a, b):
+    (PairedTest, adjusted p)}, "ranks": significance ranks, "order": best
+    first, "next": {c: (the next-ranked controller, adjusted p) or None}}``;
+    ``values``: ``{controller: point estimate or None}``."""
+    ranked = [c for c, v in values.items() if v is not None]
+    pairs = [(a, b) for i, a in enumerate(ranked) for b in ranked[i + 1:]]
+    raw = [paired_test(metric, tasks, records_by_controller[a], records_by_controller[b])
+           for a, b in pairs]
+    adjusted = significance.holm([t.p for t in raw])
+    tests = {pair: (t, q) for pair, t, q in zip(pairs, raw, adjusted)}
+    by_set = {frozenset(pair): q for pair, q in zip(pairs, adjusted)}
+    ranks, order = significance.significance_ranks(values, better, by_set, alpha)
+    nxt = {c: ((order[i + 1], by_set[frozenset((c, order[i + 1]))])
+               if i + 1 < len(order) else None) for i, c in enumerate(order)}
+    return {"tests": tests, "ranks": ranks, "order": order, "next": nxt, "alpha": alpha}
+
+
+def fmt_p(p) -> str:
+    """A p-value for the tables (2 significant digits)."""
+    return f"{p:.2g}"
+
+
 def fmt(value, unit="") -> str:
     """A number for the tables (4 significant digits; inf: never)."""
     if value is None:
@@ -118,9 +180,12 @@ def fmt(value, unit="") -> str:
     return f"{text} {unit}".strip() if unit else text
 
 
-def table_8_1(comparison, stats: dict) -> list:
+def table_8_1(comparison, stats: dict, results: dict = None) -> list:
     """Rows ``{criterion, metric, tasks, better, cells: {controller: {rank,
-    value, text, thesis}}, notes}``; ``stats``: ``{(task, controller): cell_stats}``."""
+    value, text, thesis}}, notes}``; ``stats``: ``{(task, controller): cell_stats}``.
+    With ``results`` (``{(task, controller): records}``) each row also has
+    ``significance`` (`row_tests`) and each cell ``sig_rank``, its rank by
+    the paired tests."""
     units = {key: unit for key, _, unit, _ in COLUMNS}
     rows = []
     for row in comparison.table:
@@ -152,11 +217,19 @@ def table_8_1(comparison, stats: dict) -> list:
                     st = stats[(run[0].task, c)]
                     texts[c] += f" ({st['arrived']}/{st['runs']} arrived)"
         ranks = rank_values(values, row.better)
-        rows.append({"criterion": row.criterion, "metric": row.metric, "tasks": row.tasks,
-                     "better": row.better, "notes": notes,
-                     "cells": {c: {"rank": ranks.get(c), "value": values[c], "text": texts[c],
-                                   "thesis": row.thesis.get(c)}
-                               for c in comparison.controllers}})
+        out = {"criterion": row.criterion, "metric": row.metric, "tasks": row.tasks,
+               "better": row.better, "notes": notes,
+               "cells": {c: {"rank": ranks.get(c), "value": values[c], "text": texts[c],
+                             "thesis": row.thesis.get(c)}
+                         for c in comparison.controllers}}
+        if results is not None:
+            by_controller = {c: {t: results[(t, c)] for t in row.tasks if (t, c) in results}
+                             for c in comparison.controllers}
+            sig = row_tests(row.metric, row.tasks, row.better, values, by_controller)
+            out["significance"] = sig
+            for c, cell in out["cells"].items():
+                cell["sig_rank"] = sig["ranks"].get(c)
+        rows.append(out)
     return rows
 
 
@@ -189,9 +262,12 @@ def _csv(v):
     return str(v)
 
 
-def markdown(comparison, stats: dict, out_dir) -> str:
+def markdown(comparison, stats: dict, out_dir, results: dict = None) -> str:
     """``comparison.md``: Table 8.1 measured next to the thesis, then every
-    cell's numbers per task, with where each comes from."""
+    cell's numbers per task, with where each comes from.  With ``results``
+    the table's ranks are those of the paired tests (`table_8_1`), each with
+    the adjusted p against the next-ranked controller, and a section lists
+    every pair's test."""
     ctrl = comparison.controllers
     L = [f"# Controller comparison `{comparison.name}`", ""]
     if comparison.description:
@@ -201,26 +277,66 @@ def markdown(comparison, stats: dict, out_dir) -> str:
           f"controller closed on the EKF",
           f"- every number below is a statistic of `{out_dir}/<task>/<controller>/results.jsonl`"
           f" (the cell's campaign spec beside it: `spec.yaml`, its report: `report.md`)", ""]
-    L += ["## Table 8.1, measured", "",
-          "Each cell: the measured rank (1 = most suitable) and the number behind it; in "
-          "brackets the thesis' qualitative rank (Table 8.1; the LQR is not in it).", ""]
+    table = table_8_1(comparison, stats, results)
+    tested = results is not None
+    L += ["## Table 8.1, measured", ""]
+    if tested:
+        alpha = significance.ALPHA
+        L += ["Each cell: the rank (1 = most suitable) by paired tests on the shared draws (run "
+              "k of every controller met the same draws): the exact McNemar test for a success "
+              "rate, the Wilcoxon signed-rank test for a median, Holm-adjusted over the pairs "
+              f"of the row; controllers whose difference is not significant at {alpha:g} "
+              "(family-wise) share a rank, marked `=`. Then the number behind it, in brackets "
+              "the thesis' qualitative rank (Table 8.1; the LQR is not in it), and the "
+              "adjusted p against the next-ranked controller (`differs from` below "
+              f"{alpha:g}, `tied with` above).", ""]
+    else:
+        L += ["Each cell: the measured rank (1 = most suitable) and the number behind it; in "
+              "brackets the thesis' qualitative rank (Table 8.1; the LQR is not in it).", ""]
     L += ["| criterion | ranked by | " + " | ".join(ctrl[c]["label"] for c in ctrl) + " |",
           "|---|---|" + "---|" * len(ctrl)]
-    for row in table_8_1(comparison, stats):
+    for row in table:
         by = (f"`{row['metric']}` on {' + '.join(row['tasks'])} "
               f"({row['better']} is better" + ("; median" if row["metric"] != "success_rate"
                                                else "; pooled") + ")")
         cells = []
+        sig = row.get("significance")
         for c in ctrl:
             x = row["cells"][c]
             thesis = f" (thesis {x['thesis']})" if x["thesis"] is not None else ""
             if x["rank"] is None:
                 cells.append(f"{x['text']}{thesis}")
-            else:
+            elif sig is None:
                 cells.append(f"**{x['rank']}**: {x['text']}{thesis}")
+            else:
+                rank = x["sig_rank"]
+                shared = sum(1 for v in sig["ranks"].values() if v == rank) > 1
+                text = f"**{rank}{'=' if shared else ''}**: {x['text']}{thesis}"
+                if sig["next"][c] is not None:
+                    d, q = sig["next"][c]
+                    word = "differs from" if q < sig["alpha"] else "tied with"
+                    text += f"; {word} {d}: p = {fmt_p(q)}"
+                cells.append(text)
         L.append(f"| {row['criterion']} | {by} | " + " | ".join(cells) + " |")
         for note in row["notes"]:
             L.append(f"|  | _{note}_ |" + " |" * len(ctrl))
+    if tested:
+        L += ["", "## Paired tests", "",
+              "Every pair of the controllers a row ranks, on the runs both recorded, paired by "
+              "run index (`cmd_drake.significance`). McNemar: `b` draws only the first "
+              "succeeded on, `c` only the second; Wilcoxon: the pairs with a non-zero "
+              "difference and the signed-rank statistic W. p: two-sided; Holm: adjusted over "
+              "the row's pairs.", "",
+              "| criterion | pair | test | pairs | b / c or non-zero | statistic | p | p (Holm) "
+              "| significant |",
+              "|---|---|---|---:|---:|---:|---:|---:|---|"]
+        for row in table:
+            for (a, b), (t, q) in row["significance"]["tests"].items():
+                counts = (f"{t.only_first} / {t.only_second}" if t.test == "mcnemar"
+                          else str(t.nonzero))
+                L.append(f"| {row['criterion']} | {a} - {b} | {t.test} | {t.pairs} | {counts} "
+                         f"| {t.statistic:.6g} | {fmt_p(t.p)} | {fmt_p(q)} "
+                         f"| {'yes' if q < row['significance']['alpha'] else 'no'} |")
     L += ["", "## Every cell", ""]
     units = {col: unit for _, col, unit, _ in COLUMNS}
     for t, task in comparison.tasks.items():
@@ -258,5 +374,6 @@ def write_outputs(comparison, results: dict, out_dir) -> tuple:
     out_dir = Path(out_dir)
     stats = {key: cell_stats(records) for key, records in results.items()}
     csv_path = write_atomically(out_dir / "comparison.csv", csv_text(comparison, stats))
-    md_path = write_atomically(out_dir / "comparison.md", markdown(comparison, stats, out_dir))
+    md_path = write_atomically(out_dir / "comparison.md",
+                               markdown(comparison, stats, out_dir, results))
     return md_path, csv_path, stats

@@ -65,8 +65,9 @@ ROOMS = {
     "cli": ("Command line and runs", "``cmd-drake``, runs and their output files.",
             ["cli.py", "cli_common.py", "runner.py", "scenarios_index.py", "fileio.py", "teleop.py",
              "progress.py", "kernel_cache.py", "runtime.py", "validation.py", "errors.py"]),
-    "campaign": ("Campaigns", "Many seeded runs: spec, draws, ledger, engines, report.",
-                 ["campaign/*.py"]),
+    "campaign": ("Campaigns", "Many seeded runs: spec, draws, ledger, engines, report; the "
+                 "paired tests that rank a comparison.",
+                 ["campaign/*.py", "significance.py"]),
     "design": ("Design analysis and co-design",
                "Layouts of the CMD (thesis 3.3): accelerations, sets, power, optimisation.",
                ["design/*.py"]),
