@@ -4,7 +4,7 @@
 # (seed, k) so every controller meets the same draws on a task.
 #
 #   cmd-drake compare diagrams/campaigns/comparison.yaml --out out/comparison
-#   cmd-drake compare diagrams/campaigns/comparison.yaml --out out/comparison --runs 50
+#   cmd-drake compare diagrams/campaigns/comparison.yaml --out out/comparison --runs 10
 #
 # Writes out/comparison/comparison.md, comparison.csv (one row per controller and task)
 # and out/comparison/<task>/<controller>/ (the cell's generated campaign spec spec.yaml,
@@ -15,7 +15,7 @@ description: >-
   The LQR, the position backstepping controller, the dual-mode MPC and flatness
   planning + TVLQR on the EKF, on a 1 m point to point, the lemniscate, the 0.2 m
   gap, random initial states with +-20% parameter mismatch and sensor faults.
-runs: 10                      # per cell (--runs N overrides; the README's numbers: 10)
+runs: 100                     # per cell (--runs N overrides; docs/comparison has 100; --runs 10 for a quick look)
 seed: 81                      # every cell's campaign seed: the same draws for every controller
 controllers:                  # the columns, in this order
   lqr:

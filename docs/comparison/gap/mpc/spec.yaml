@@ -2,7 +2,7 @@
 name: comparison-gap-mpc
 description: 'comparison: dual-mode MPC (ch. 6) on 0.2 m gap'
 base: ../../../../diagrams/campaigns/comparison/mpc_gap.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 success:

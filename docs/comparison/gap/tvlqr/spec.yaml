@@ -2,7 +2,7 @@
 name: comparison-gap-tvlqr
 description: 'comparison: flatness planning + TVLQR (ch. 7) on 0.2 m gap'
 base: ../../../../diagrams/campaigns/comparison/tvlqr_gap.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 success:

@@ -2,7 +2,7 @@
 name: comparison-lemniscate-mpc
 description: 'comparison: dual-mode MPC (ch. 6) on lemniscate, one 10 s lap'
 base: ../../../../diagrams/campaigns/comparison/mpc_lemniscate.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 success:

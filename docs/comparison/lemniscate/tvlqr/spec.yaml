@@ -2,7 +2,7 @@
 name: comparison-lemniscate-tvlqr
 description: 'comparison: flatness planning + TVLQR (ch. 7) on lemniscate, one 10 s lap'
 base: ../../../../diagrams/campaigns/comparison/tvlqr_lemniscate.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 success:

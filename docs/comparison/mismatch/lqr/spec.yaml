@@ -2,7 +2,7 @@
 name: comparison-mismatch-lqr
 description: 'comparison: LQR on random initial state, +-20% mismatch'
 base: ../../../../diagrams/campaigns/comparison/lqr_point_to_point.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 initial_state:

@@ -2,7 +2,7 @@
 name: comparison-point_to_point-lqr
 description: 'comparison: LQR on 1 m point to point'
 base: ../../../../diagrams/campaigns/comparison/lqr_point_to_point.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 success:

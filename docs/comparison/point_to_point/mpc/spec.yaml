@@ -2,7 +2,7 @@
 name: comparison-point_to_point-mpc
 description: 'comparison: dual-mode MPC (ch. 6) on 1 m point to point'
 base: ../../../../diagrams/campaigns/comparison/mpc_point_to_point.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 success:

@@ -2,7 +2,7 @@
 name: comparison-point_to_point-tvlqr
 description: 'comparison: flatness planning + TVLQR (ch. 7) on 1 m point to point'
 base: ../../../../diagrams/campaigns/comparison/tvlqr_point_to_point.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 success:

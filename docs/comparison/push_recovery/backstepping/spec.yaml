@@ -2,7 +2,7 @@
 name: comparison-push_recovery-backstepping
 description: 'comparison: position backstepping (ch. 5) on push recovery'
 base: ../../../../diagrams/campaigns/comparison/backstepping_point_to_point.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 pushes:

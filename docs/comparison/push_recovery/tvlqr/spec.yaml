@@ -2,7 +2,7 @@
 name: comparison-push_recovery-tvlqr
 description: 'comparison: flatness planning + TVLQR (ch. 7) on push recovery'
 base: ../../../../diagrams/campaigns/comparison/tvlqr_point_to_point.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 pushes:

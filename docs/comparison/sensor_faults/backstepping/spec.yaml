@@ -2,7 +2,7 @@
 name: comparison-sensor_faults-backstepping
 description: 'comparison: position backstepping (ch. 5) on sensor faults'
 base: ../../../../diagrams/campaigns/comparison/backstepping_point_to_point.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 faults:

@@ -2,7 +2,7 @@
 name: comparison-sensor_faults-tvlqr
 description: 'comparison: flatness planning + TVLQR (ch. 7) on sensor faults'
 base: ../../../../diagrams/campaigns/comparison/tvlqr_point_to_point.yaml
-runs: 10
+runs: 100
 seed: 81
 random_seed: per_run
 faults:
