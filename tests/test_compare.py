@@ -122,14 +122,15 @@ class TestPairedTests(unittest.TestCase):
                  "b": [_record(k, "fell" if k < 2 else "ok") for k in range(4)]}
         second = {"a": [_record(k, "fell" if k < 3 else "ok") for k in range(6)]
                   + [_record(6, "fell")],                      # run 6 has no partner
-                  "b": [_record(k) for k in reversed(range(4))]}   # order does not matter
+                  # listed in another order: paired by run index, not by position
+                  "b": [_record(k, "fell" if k == 0 else "ok") for k in reversed(range(4))]}
         t = paired_test("success_rate", ["a", "b"], first, second)
-        self.assertEqual((t.test, t.pairs, t.only_first, t.only_second), ("mcnemar", 10, 3, 2))
-        self.assertEqual(t.p, significance.mcnemar_exact(3, 2))
+        self.assertEqual((t.test, t.pairs, t.only_first, t.only_second), ("mcnemar", 10, 3, 1))
+        self.assertEqual(t.p, significance.mcnemar_exact(3, 1))
         # an error run is a failure, paired like any other
         first["b"][3] = _record(3, "error")
         t = paired_test("success_rate", ["a", "b"], first, second)
-        self.assertEqual((t.only_first, t.only_second), (3, 3))
+        self.assertEqual((t.only_first, t.only_second), (3, 2))
 
     def test_metric_pairs_where_both_have_a_value(self):
         from cmd_drake import significance
