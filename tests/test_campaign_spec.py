@@ -373,3 +373,17 @@ class CampaignCliErrorTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class ReportPathTest(unittest.TestCase):
+    """A report names its base scenario relative to the working directory (a
+    committed report then names no machine's folders)."""
+
+    def test_inside_the_working_directory_is_relative(self):
+        import os
+
+        from cmd_drake.campaign.report import _shown_path
+        inside = Path(os.getcwd()) / "diagrams" / "balance_ekf.yaml"
+        self.assertEqual(_shown_path(inside), os.path.join("diagrams", "balance_ekf.yaml"))
+        outside = Path(os.getcwd()).parent / "elsewhere" / "b.yaml"
+        self.assertEqual(_shown_path(outside), str(outside))

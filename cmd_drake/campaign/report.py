@@ -186,7 +186,7 @@ def write_report(spec: CampaignSpec, records, out_dir, *, requested: int,
     if spec.description:
         L += [" ".join(spec.description.split()), ""]
     L += [f"- spec: `{spec.source}` (identity `{spec.identity()[:12]}`), base scenario "
-          f"`{spec.base}`" + (f" with `{' '.join(spec.overrides)}`" if spec.overrides else ""),
+          f"`{_shown_path(spec.base)}`" + (f" with `{' '.join(spec.overrides)}`" if spec.overrides else ""),
           f"- campaign seed {spec.seed}; runs recorded: {n} of {requested}"
           + ("" if n == requested else " (incomplete: rerun the same command to resume)"),
           f"- mismatch applied to: `{spec.mismatch.apply_to}`"
@@ -284,3 +284,15 @@ def write_report(spec: CampaignSpec, records, out_dir, *, requested: int,
           "- `results.parquet`: the same records as one flat table",
           "- `runs/<k>/`: the full outputs of a replayed run (`--only k`)", ""]
     return write_atomically(out_dir / "report.md", "\n".join(L))
+
+
+def _shown_path(path) -> str:
+    """``path`` relative to the working directory when it lies inside it (as the
+    spec's own path is shown), else as given: a report names no machine's folders."""
+    import os
+    text = str(path)
+    try:
+        rel = os.path.relpath(text)
+    except ValueError:   # another drive
+        return text
+    return text if rel.startswith("..") else rel
