@@ -384,3 +384,26 @@ class TestCommittedComparison(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class TestOneWorkerEngine(unittest.TestCase):
+    """``--workers 1`` runs in the calling process only while that process stays
+    small: more runs than ``recycle_every`` go to one recycled worker process."""
+
+    def _engine(self, runs, recycle_every):
+        from types import SimpleNamespace
+
+        from cmd_drake.campaign import compare
+        cell = SimpleNamespace(spec=None, task="t", controller="c")
+        opened = [SimpleNamespace(cell=cell, todo=list(range(runs)),
+                                  ledger=SimpleNamespace(append=lambda r: None))]
+        with mock.patch("cmd_drake.campaign.execute.execute_run",
+                        return_value={"status": "ok"}) as here, \
+                mock.patch.object(compare, "_run_pool") as pool, \
+                mock.patch("cmd_drake.campaign.execute.Progress"):
+            compare._execute(opened, runs, "n", 1, None, recycle_every, None)
+        return here.call_count, pool.call_count
+
+    def test_few_runs_here_many_in_a_recycled_process(self):
+        self.assertEqual(self._engine(3, 200), (3, 0))
+        self.assertEqual(self._engine(201, 200), (0, 1))

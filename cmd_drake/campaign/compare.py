@@ -23,8 +23,9 @@ replays run k with ``cmd-drake campaign DIR/<task>/<controller>/spec.yaml
 shared by every cell (runs submitted cell by cell, so a worker rarely
 changes base scenario and keeps its cached plans and designs; processes
 replaced after ``recycle_every`` runs), the calling process itself for
-``workers == 1``, or a Dask cluster (`execute.run_campaign` per cell).  The
-tables come from the ledgers (`cmd_drake.campaign.compare_report`).
+``workers == 1`` and at most ``recycle_every`` runs (more: one recycled
+worker process, since a built diagram is never freed), or a Dask cluster
+(`execute.run_campaign` per cell).  The tables come from the ledgers (`cmd_drake.campaign.compare_report`).
 """
 
 import dataclasses
@@ -333,7 +334,8 @@ def run_comparison(comparison: Comparison, out, *, workers: int = 1, client=None
             opened.append(_Open(comparison, cell, out))
         total = sum(len(o.todo) for o in opened)
         where = ("the Dask cluster" if client is not None else
-                 "this process" if workers == 1 else f"{workers} local worker processes")
+                 "this process" if workers == 1 and (not recycle_every or total <= recycle_every)
+                 else f"{workers} local worker process" + ("es" if workers > 1 else ""))
         print(f"compare {comparison.name}: {len(opened)} campaigns x {comparison.runs} runs, "
               f"{total} to run on {where}", flush=True)
         lost = []
@@ -381,7 +383,8 @@ def _execute(opened, total, name, workers, client, recycle_every, progress):
         return lost
     bar = execute.Progress(total, name, progress)
     try:
-        if workers == 1:
+        if workers == 1 and (not recycle_every or total <= recycle_every):
+            # here; more runs go to one recycled process (a built diagram is never freed)
             for o in opened:
                 for k in o.todo:
                     record = execute.execute_run(o.cell.spec, k)
