@@ -35,7 +35,8 @@ from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import check_rate, finite_number, finite_vector
 
-__all__ = ["SLOWER", "MapPlanReference"]
+__all__ = ["CERTIFY_RATE_HZ", "CUT_ROUNDS", "SLOWER", "MapPlanReference", "certified_plan",
+           "cut_region"]
 
 
 #: How many times slower the plan is made, in turn, until its leaning
@@ -155,13 +156,17 @@ class MapPlanReference(TrajectoryReferenceBase):
         return None if kept is None else kept[1]
 
     def _plan(self, params):
-        from cmd_drake.planning.gcs import gcs_path, path_length, plan_through_regions
+        from cmd_drake.navigation.regions import goal_equivalent, make_checker
+        from cmd_drake.planning.gcs import path_length
         from cmd_drake.planning.trajectory import ReferenceTrajectory
         space = self.free_space(params)
         self.check_query(space, params)
         t0 = time.process_time()
-        path = gcs_path(space.regions, self.start, self.goal, v_max=self.v_max,
-                        dphi_max=self.dphi_max, graph=self.gcs_graph)
+        # the goal's heading as the regions reach it (+- 2 pi k where the path turns
+        # through +-pi: the same pose)
+        goal = goal_equivalent(space.regions, self.start, self.goal)
+        checker = make_checker(self.occupancy_map(), params, self.settings())
+        regions, cuts = list(space.regions), 0
         # The regions keep clear a footprint grown for |theta_p| <= lean_max only; the
         # flat model's planned lean can be larger (turns, accelerations), so the plan
         # is checked with its own lean against the true footprint (`clearance`, lean
@@ -176,7 +181,10 @@ class MapPlanReference(TrajectoryReferenceBase):
         for slower in SLOWER:
             limits = (self.v_max / slower, self.a_max / slower ** 2,
                       self.dphi_max / slower, self.ddphi_max / slower ** 2)
-            S, info = plan_through_regions(space.regions, path, limits)
+            S, info, path, regions, n = certified_plan(
+                regions, self.start, goal, checker, limits,
+                dict(v_max=self.v_max, dphi_max=self.dphi_max, graph=self.gcs_graph))
+            cuts += n
             ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz,
                                                 name="map_plan", waypoints=info["waypoints"],
                                                 settle_s=self.settle_s)
@@ -190,7 +198,7 @@ class MapPlanReference(TrajectoryReferenceBase):
                                 f"(lean_max {self.lean_max:g}) and its footprint then reaches "
                                 f"an obstacle ({1e3 * c:.0f} mm), {SLOWER[-1]:g}x slower too; "
                                 f"raise lean_max or margin")
-        info.update(slowed=slower)
+        info.update(slowed=slower, region_cuts=cuts)
         info.update(planned_max_abs_lean_rad=lean, planned_min_clearance_m=c)
         info.update(gcs=path, plan_time_s=plan_s, regions_time_s=space.seconds,
                     regions_cached=space.cached, n_regions=len(space.regions),
@@ -204,16 +212,22 @@ class MapPlanReference(TrajectoryReferenceBase):
         component of the regions: the pose outside every region and why, or
         where the map blocks (the passability oracle's bottleneck), or where
         the regions stop along the oracle's path."""
-        from cmd_drake.navigation.regions import outside_message, query_component
+        from cmd_drake.navigation.regions import (
+            goal_equivalent,
+            outside_message,
+            query_component,
+        )
         from cmd_drake.planning.gcs import NoPathError
         omap, settings = self.occupancy_map(), self.settings()
-        for name, pose in (("start", self.start), ("goal", self.goal)):
-            msg = outside_message(omap, space.regions, pose, name, params, settings)
-            if msg is not None:
-                raise NoPathError(msg)
-        s, g = query_component(space.regions, self.start, self.goal)
-        if s and s == g:
+        msg = outside_message(omap, space.regions, self.start, "start", params, settings)
+        if msg is not None:
+            raise NoPathError(msg)
+        if goal_equivalent(space.regions, self.start, self.goal) is not None:
             return
+        msg = outside_message(omap, space.regions, self.goal, "goal", params, settings)
+        if msg is not None:
+            raise NoPathError(msg)
+        s, g = query_component(space.regions, self.start, self.goal)
         oracle = (space.query or {}).get("oracle")
         ends = (f"no collision-free path from ({self.start[0]:g}, {self.start[1]:g}, "
                 f"{self.start[2]:g}) to ({self.goal[0]:g}, {self.goal[1]:g}, {self.goal[2]:g})")
@@ -287,6 +301,118 @@ class MapPlanReference(TrajectoryReferenceBase):
         ref.to_trj(d / "plan.trj")
         files.update(regions_png="regions.png", plan_json="plan.json", plan_trj="plan.trj")
         return files
+
+
+#: Rounds of `certified_plan` (each cuts the regions at the colliding poses
+#: of the plan and plans again).
+CUT_ROUNDS = 40
+#: Rate (Hz) at which `certified_plan` checks the flat outputs.
+CERTIFY_RATE_HZ = 100.0
+
+
+def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
+                   rounds: int = CUT_ROUNDS, rate_hz: float = CERTIFY_RATE_HZ):
+    """GCS and the flat plan through ``regions`` (`plan_through_regions`),
+    checked pose by pose with the footprint checker the regions were grown
+    for, the regions cut where it collides, until no pose collides.
+
+    The flat outputs are sampled at ``rate_hz`` (5 mm and 0.015 rad apart at
+    the default velocity limits) and each sample is asked of ``checker``
+    (`cmd_drake.navigation.regions.make_checker`).  For each run of colliding
+    samples, every region holding its middle sample ``q`` is cut by a
+    separating hyperplane (`cut_region`): normal from the path's nearest
+    collision-free point ``p`` in that region toward ``q``, through the last
+    collision-free point of the segment from ``p`` to ``q`` (bisection), so
+    the region keeps ``p`` and loses ``q`` and what lies beyond the plane.
+    Then GCS and the flat plan are solved again on the cut regions (the
+    counterexample-guided step of IRIS-ZO, here with the plan's own poses as
+    the counterexamples: the regions are certified by samples, which miss
+    thin colliding parts).
+
+    Returns
+    -------
+    (S, info, path, regions, cuts)
+        The flat outputs and their ``info`` (`plan_through_regions`), the GCS
+        path, the regions as cut (a new list; the given one is unchanged) and
+        the number of cuts made.
+
+    Raises
+    ------
+    NoPathError
+        GCS or the flat plan fail on the cut regions, a colliding pose cannot
+        be cut away, or ``rounds`` rounds leave the plan colliding.
+    """
+    from cmd_drake.planning.gcs import NoPathError, flat_samples, gcs_path, plan_through_regions
+    regions, cuts = list(regions), 0
+    for _ in range(int(rounds) + 1):
+        path = gcs_path(regions, start, goal, **(gcs_options or {}))
+        S, info = plan_through_regions(regions, path, limits)
+        _, Q = flat_samples(S, rate_hz)
+        bad = ~np.asarray(checker.CheckConfigsCollisionFree(Q), dtype=bool)
+        if not bad.any():
+            return S, info, path, regions, cuts
+        edges = np.flatnonzero(np.diff(np.r_[0, bad.astype(int), 0]))
+        made = 0
+        for a, b in zip(edges[::2], edges[1::2]):   # each run of colliding samples
+            q = Q[(a + b - 1) // 2]
+            for k, region in enumerate(regions):
+                if region.PointInSet(q, 1e-9):
+                    cut = cut_region(region, q, path.vertices, checker, (start, goal))
+                    if cut is not None:
+                        regions[k], made = cut, made + 1
+        if not made:
+            break
+        cuts += made
+    raise NoPathError(f"no path: the plan through the free-space regions still collides on "
+                      f"{int(bad.sum())} of its {len(Q)} poses after {cuts} cuts of the regions")
+
+
+def cut_region(region, q, vertices, checker, keep=(), steps: int = 12):
+    """``region`` intersected with a half-space that excludes the colliding
+    pose ``q`` (`certified_plan`), or None when no such cut keeps the poses of
+    ``keep`` that the region holds.
+
+    The kept side holds ``p``: the point of the polyline ``vertices`` nearest
+    to ``q`` among its segments inside the region, when collision-free, else
+    the region's Chebyshev centre.  The plane's normal is ``q - p``; it passes
+    through the last collision-free point of the segment from ``p`` to ``q``
+    (``steps`` bisections), or through ``p``'s side of ``q`` when ``p`` too
+    collides."""
+    from pydrake.geometry.optimization import HPolyhedron
+    A, b = np.asarray(region.A()), np.asarray(region.b())
+    q = np.asarray(q, dtype=float)
+    V = np.asarray(vertices, dtype=float)
+    best = None
+    for u, w in zip(V[:-1], V[1:]):
+        if not (region.PointInSet(u, 1e-7) and region.PointInSet(w, 1e-7)):
+            continue
+        d = w - u
+        t = float(np.clip((q - u) @ d / max(d @ d, 1e-18), 0.0, 1.0))
+        p = u + t * d
+        if best is None or np.linalg.norm(q - p) < np.linalg.norm(q - best):
+            best = p
+    free = checker.CheckConfigCollisionFree
+    if best is None or not free(best) or np.linalg.norm(q - best) < 1e-9:
+        best = np.asarray(region.ChebyshevCenter(), dtype=float)
+    n = q - best
+    if np.linalg.norm(n) < 1e-9:
+        return None
+    n = n / np.linalg.norm(n)
+    lo, hi = 0.0, 1.0
+    if free(best):
+        for _ in range(int(steps)):
+            mid = 0.5 * (lo + hi)
+            lo, hi = (mid, hi) if free(best + mid * (q - best)) else (lo, mid)
+    else:
+        lo = 0.5
+    c = float(n @ (best + lo * (q - best)))
+    for pose in keep:   # never cut away the start or the goal
+        pose = np.asarray(pose, dtype=float)
+        if region.PointInSet(pose, 1e-9):
+            c = max(c, float(n @ pose) + 1e-6)
+    if not c < float(n @ q):
+        return None
+    return HPolyhedron(np.vstack([A, n]), np.r_[b, c])
 
 
 def region_outlines(regions) -> list:

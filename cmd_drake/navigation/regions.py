@@ -57,6 +57,7 @@ __all__ = [
     "collision_model",
     "components",
     "compute_regions",
+    "goal_equivalent",
     "grow_for_query",
     "load_or_compute_regions",
     "outside_message",
@@ -71,6 +72,10 @@ SEED_HEADINGS = (0.0, math.pi / 2, -math.pi / 2)
 #: query is asked to reach past the last pose the start's regions cover,
 #: farthest first.
 LOOKAHEAD = (48, 24, 12, 6, 0)
+
+#: How far (rad) the regions of a query whose path turns through +-pi may
+#: reach past the path's headings (`grow_for_query`).
+PHI_PAD = 0.5
 
 #: Raster cells a query's seed climbs up the clearance (toward the middle of
 #: the free space around the oracle's path).
@@ -196,11 +201,13 @@ def make_checker(omap, params: CmdParameters, settings: RegionSettings):
                                       self_collision_padding=0.0)
 
 
-def domain_of(omap):
-    """The configuration box: the map's rectangle times ``[-pi, pi]``."""
+def domain_of(omap, phi_range=(-math.pi, math.pi)):
+    """The configuration box: the map's rectangle times ``phi_range`` (by
+    default ``[-pi, pi]``; a query whose path turns through +-pi gets a wider
+    one, `grow_for_query`)."""
     from pydrake.geometry.optimization import HPolyhedron
     x0, y0, x1, y1 = omap.bounds
-    return HPolyhedron.MakeBox([x0, y0, -math.pi], [x1, y1, math.pi])
+    return HPolyhedron.MakeBox([x0, y0, float(phi_range[0])], [x1, y1, float(phi_range[1])])
 
 
 def _raster(omap, cell):
@@ -386,10 +393,67 @@ def _grow_one(checker, domain, options, settings, seed, index, contain=None):
         return None
     finally:
         options.sampled_iris_options.containment_points = None
-    region = certify(region.ReduceInequalities(), seed, checker, settings, index)
+    region = certify_by_cuts(region.ReduceInequalities(), seed, checker, settings, index,
+                             keep=None if contain is None else np.asarray(contain).T)
     if region is None or not region.PointInSet(seed, 1e-7):
         return None
     return region
+
+
+def certify_by_cuts(region, seed_point, checker, settings: RegionSettings, index: int,
+                    keep=None, steps: int = 10):
+    """``region`` cut by separating hyperplanes until ``settings.certify_samples``
+    uniform samples of it are all collision-free, or None.
+
+    The samples are drawn as in `certify`.  Each colliding sample ``s`` still
+    in the region (nearest to the seed first) is cut away by a half-space
+    whose normal points from the seed ``c`` to ``s`` and whose plane passes
+    through the last collision-free point of the segment from ``c`` to ``s``
+    (``steps`` bisections): IRIS-ZO's own counterexample step, with the
+    collision boundary found along the ray from the seed.  A plane is moved
+    out (toward ``s``) to keep the poses of ``keep`` (rows) inside when that
+    still excludes ``s``.  The region only loses what lies beyond the
+    colliding samples, not a fraction of its size along every axis as
+    `certify`'s shrinking does, so the poses it was grown to contain (a
+    door's headings) stay in it.  At most 30 rounds of samples; a region
+    still not clean is dropped (None).
+    """
+    from pydrake.common import RandomGenerator
+    from pydrake.geometry.optimization import HPolyhedron
+    n = int(settings.certify_samples)
+    if n <= 0:
+        return region
+    c = np.asarray(seed_point, dtype=float)
+    if not checker.CheckConfigCollisionFree(c):
+        return None
+    keep = np.zeros((0, c.size)) if keep is None else np.atleast_2d(np.asarray(keep, float))
+    A, b = np.asarray(region.A()), np.asarray(region.b())
+    gen = RandomGenerator(int(settings.seed) + int(index))
+    for _ in range(30):
+        r = HPolyhedron(A, b)
+        x = c if r.PointInSet(c, 1e-9) else r.ChebyshevCenter()
+        samples = np.empty((n, c.size))
+        for k in range(n):
+            x = r.UniformSample(gen, x, 5)
+            samples[k] = x
+        bad = samples[~np.asarray(checker.CheckConfigsCollisionFree(samples), dtype=bool)]
+        if not len(bad):
+            return r
+        for s in bad[np.argsort(np.linalg.norm(bad - c, axis=1))]:
+            if np.any(A @ s > b):   # already cut away
+                continue
+            lo, hi = 0.0, 1.0
+            for _ in range(int(steps)):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if checker.CheckConfigCollisionFree(c + mid * (s - c)) \
+                    else (lo, mid)
+            normal = (s - c) / max(np.linalg.norm(s - c), 1e-12)
+            off = float(normal @ (c + lo * (s - c)))
+            if len(keep):
+                off = max(off, min(float(np.max(keep @ normal)) + 1e-6,
+                                   float(normal @ s) - 1e-6))
+            A, b = np.vstack([A, normal]), np.r_[b, off]
+    return None
 
 
 def _covered(regions, points, tol=1e-7):
@@ -417,17 +481,16 @@ def query_component(regions, start, goal):
 
 
 def _densify(path, step=0.02, dphi=0.05):
-    """The polyline ``path`` (k, 3) sampled every ``step`` m and ``dphi`` rad,
-    its headings wrapped to ``[-pi, pi]``."""
+    """The polyline ``path`` (k, 3) sampled every ``step`` m and ``dphi`` rad
+    (its headings as given: the oracle's are unwrapped, so a path that turns
+    through +-pi stays continuous)."""
     P = np.asarray(path, dtype=float)
     out = [P[:1]]
     for a, b in zip(P[:-1], P[1:]):
         k = max(1, int(math.ceil(max(np.hypot(*(b[:2] - a[:2])) / step,
                                      abs(b[2] - a[2]) / dphi))))
         out.append(a + np.linspace(0.0, 1.0, k + 1)[1:, None] * (b - a))
-    Q = np.vstack(out)
-    Q[:, 2] = np.angle(np.exp(1j * Q[:, 2]))
-    return Q
+    return np.vstack(out)
 
 
 def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = None,
@@ -446,7 +509,9 @@ def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = No
     moved up to `CLIMB_STEPS` raster cells up the clearance (the distance to
     the nearest obstacle) when both ends stay in sight.
     A pose whose region fails is skipped (the next one along the path is
-    tried).
+    tried).  The path's headings are unwrapped: where it turns through +-pi
+    the regions are grown in a heading range widened past it (by `PHI_PAD`),
+    and the path ends at an equivalent of ``goal`` (`goal_equivalent`).
 
     Returns
     -------
@@ -468,8 +533,7 @@ def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = No
             progress(len(regions), 0)
 
     def connected():
-        s, g = query_component(regions, start, goal)
-        return bool(s) and s == g
+        return goal_equivalent(regions, start, goal) is not None
 
     with _quiet_drake():
         for name, pose in (("start", start), ("goal", goal)):
@@ -491,7 +555,10 @@ def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = No
         if oracle.path is None:
             info["added"] = len(regions) - n0
             return info
-        path = _densify(oracle.path)
+        path = _densify(oracle.path)   # headings unwrapped: it ends at an equivalent of goal
+        lo, hi = float(path[:, 2].min()), float(path[:, 2].max())
+        if lo < -math.pi or hi > math.pi:   # it turns through +-pi: regions may cross it
+            domain = domain_of(omap, (min(-math.pi, lo - PHI_PAD), max(math.pi, hi + PHI_PAD)))
         free = np.asarray(checker.CheckConfigsCollisionFree(path), dtype=bool)
         skipped = np.zeros(len(path), dtype=bool)
         from scipy.ndimage import distance_transform_edt
@@ -513,7 +580,7 @@ def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = No
             return np.array([xs[k], ys[i], q[2]])
 
         while len(regions) < settings.max_regions:
-            comp_s, comp_g = query_component(regions, start, goal)
+            comp_s, comp_g = query_component(regions, start, path[-1])
             if comp_s and comp_s == comp_g:
                 break
             mine = [regions[k] for k in sorted(comp_s)]
@@ -548,8 +615,30 @@ def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = No
                 skipped[i] = True
                 continue
             add(region)
+            if not region.PointInSet(path[i], 1e-7):   # certification shrank it away:
+                skipped[i] = True                      # the next pose, not the same region
         info.update(added=len(regions) - n0, connected=connected())
     return info
+
+
+def goal_equivalent(regions, start, goal, turns: int = 2):
+    """The pose ``goal + (0, 0, 2 pi k)`` (``|k| <= turns``, the heading
+    nearest the start's first) that lies in a region connected to a region
+    of ``start``, or None.  The headings of the regions are not wrapped:
+    a path that turns through +-pi ends at an equivalent of a goal given in
+    ``[-pi, pi]``."""
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    comp_s, _ = query_component(regions, start, start)
+    if not comp_s:
+        return None
+    mine = [regions[k] for k in sorted(comp_s)]
+    ks = sorted(range(-turns, turns + 1),
+                key=lambda k: (abs(goal[2] + 2.0 * math.pi * k - start[2]), k))
+    for k in ks:
+        q = goal + np.array([0.0, 0.0, 2.0 * math.pi * k])
+        if _covered(mine, q[None])[0]:
+            return q
+    return None
 
 
 def where_regions_stop(regions, path):
@@ -793,8 +882,7 @@ def load_or_compute_regions(omap, params: CmdParameters | None = None,
         regions = [named[k] for k in sorted(named)]
         space = FreeSpace(regions, domain_of(omap), box, cached=True, path=path)
         if query is not None:
-            s, g = query_component(regions, *query)
-            if not (s and s == g):
+            if goal_equivalent(regions, *query) is None:
                 space.query = grow_for_query(omap, regions, query[0], query[1], params,
                                              settings, progress)
                 space.cached = not space.query["added"]
