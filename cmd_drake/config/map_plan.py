@@ -35,7 +35,7 @@ from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import check_rate, finite_number, finite_vector
 
-__all__ = ["CERTIFY_RATE_HZ", "CUT_ROUNDS", "SLOWER", "MapPlanReference", "certified_plan",
+__all__ = ["ACCEL_CAP", "CERTIFY_RATE_HZ", "CUT_ROUNDS", "SLOWER", "MapPlanReference", "certified_plan",
            "cut_region"]
 
 
@@ -178,12 +178,20 @@ class MapPlanReference(TrajectoryReferenceBase):
         from cmd_drake.model.geometry import footprint_size
         from cmd_drake.planning.trajectory import clearance
         size, walls = footprint_size(params), self.wall_boxes()
+        from cmd_drake.planning.gcs import NoPathError
+        accel = ACCEL_CAP * np.array([self.a_max, self.a_max, self.ddphi_max])
+        failed, S = None, None
         for slower in SLOWER:
             limits = (self.v_max / slower, self.a_max / slower ** 2,
                       self.dphi_max / slower, self.ddphi_max / slower ** 2)
-            S, info, path, regions, n = certified_plan(
-                regions, self.start, goal, checker, limits,
-                dict(v_max=self.v_max, dphi_max=self.dphi_max, graph=self.gcs_graph))
+            try:
+                S, info, path, regions, n = certified_plan(
+                    regions, self.start, goal, checker, limits,
+                    dict(v_max=self.v_max, dphi_max=self.dphi_max, graph=self.gcs_graph),
+                    corridor_accel=accel)
+            except NoPathError as e:   # e.g. no corridor plan within the acceleration cap
+                failed = e
+                continue
             cuts += n
             ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz,
                                                 name="map_plan", waypoints=info["waypoints"],
@@ -193,6 +201,8 @@ class MapPlanReference(TrajectoryReferenceBase):
             if c > 0.0:
                 break
         plan_s = time.process_time() - t0
+        if S is None:
+            raise failed
         if not c > 0.0:
             raise ScenarioError(f"reference.map: no path: the plan leans up to {lean:.3f} rad "
                                 f"(lean_max {self.lean_max:g}) and its footprint then reaches "
@@ -303,6 +313,11 @@ class MapPlanReference(TrajectoryReferenceBase):
         return files
 
 
+#: The corridor plan's acceleration is kept within this many times ``a_max``
+#: (x, y) and ``ddphi_max`` (phi), whatever the plan's slowing: its lean,
+#: which follows the acceleration, stays bounded (a corridor program
+#: infeasible within it is solved again slower).
+ACCEL_CAP = 2.0
 #: Rounds of `certified_plan` (each cuts the regions at the colliding poses
 #: of the plan and plans again).
 CUT_ROUNDS = 40
@@ -311,7 +326,8 @@ CERTIFY_RATE_HZ = 100.0
 
 
 def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
-                   rounds: int = CUT_ROUNDS, rate_hz: float = CERTIFY_RATE_HZ):
+                   rounds: int = CUT_ROUNDS, rate_hz: float = CERTIFY_RATE_HZ,
+                   corridor_accel=None):
     """GCS and the flat plan through ``regions`` (`plan_through_regions`),
     checked pose by pose with the footprint checker the regions were grown
     for, the regions cut where it collides, until no pose collides.
@@ -328,6 +344,9 @@ def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
     counterexample-guided step of IRIS-ZO, here with the plan's own poses as
     the counterexamples: the regions are certified by samples, which miss
     thin colliding parts).
+
+    ``corridor_accel`` bounds the corridor plan's acceleration
+    (`plan_through_regions`).
 
     Returns
     -------
@@ -346,7 +365,7 @@ def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
     regions, cuts = list(regions), 0
     for _ in range(int(rounds) + 1):
         path = gcs_path(regions, start, goal, **(gcs_options or {}))
-        S, info = plan_through_regions(regions, path, limits)
+        S, info = plan_through_regions(regions, path, limits, corridor_accel=corridor_accel)
         _, Q = flat_samples(S, rate_hz)
         bad = ~np.asarray(checker.CheckConfigsCollisionFree(Q), dtype=bool)
         if not bad.any():

@@ -21,11 +21,16 @@ The quadratic program over the control points:
   at rest (derivatives 1 to ``c`` zero); the junctions between pieces are
   free, each in both regions it joins, with derivatives 1 to ``c``
   continuous (C^4 by default: what the flat map 7.1 needs of x, y and phi);
-- every control point of piece ``k`` in region ``k``.
+- every control point of piece ``k`` in region ``k``;
+- optionally (``accel_max``), every control point of each piece's second
+  derivative, ``D_2 P_k / T_k^2``, within ``+-accel_max`` per output: the
+  whole curve's acceleration is then bounded (the hull property again), and
+  with it the lean of the flat map, which follows the acceleration.
 
-It is always feasible when consecutive regions intersect at the path's
-vertices: stopping at each vertex, with a straight piece between, satisfies
-every constraint.  The durations ``T_k`` are given (the minimum-time timing
+Without ``accel_max`` it is always feasible when consecutive regions
+intersect at the path's vertices: stopping at each vertex, with a straight
+piece between, satisfies every constraint (with it, only when the durations
+leave time enough for that).  The durations ``T_k`` are given (the minimum-time timing
 of 7.4 on the path's vertices, `cmd_drake.planning.gcs.plan_through_regions`).
 """
 
@@ -88,7 +93,7 @@ def _difference_matrix(d: int, k: int) -> np.ndarray:
 
 def corridor_flat_outputs(regions, start, goal, durations, degree: int = 9,
                           derivative_to_optimize: int = 4, continuity: int = 4,
-                          start_time: float = 0.0, through=None):
+                          start_time: float = 0.0, through=None, accel_max=None):
     """The smoothest piecewise Bezier curve in (x, y, phi) whose piece ``k``
     lies in ``regions[k]`` (module docstring).
 
@@ -106,6 +111,9 @@ def corridor_flat_outputs(regions, start, goal, durations, degree: int = 9,
     through : dict, optional
         ``{piece j: pose}``: the curve passes through ``pose`` at the end of
         piece ``j`` (e.g. the path's vertices); other junctions are free.
+    accel_max : (3,) array, optional
+        Bounds on the second derivative of x, y and phi (m/s^2, rad/s^2),
+        kept on its control points (module docstring).
 
     Returns
     -------
@@ -179,6 +187,15 @@ def corridor_flat_outputs(regions, start, goal, durations, degree: int = 9,
             inner = np.maximum(inner, A @ np.asarray(q, dtype=float).reshape(3))
         for i in range(d + 1):
             prog.AddLinearConstraint(A, np.full(len(b), -np.inf), inner, P[j][:, i])
+    if accel_max is not None:
+        amax = np.asarray(accel_max, dtype=float).reshape(3)
+        D2 = _difference_matrix(d, 2)   # control points of d2S/ds2; d2S/dt2 = that / T^2
+        scale = float(np.max(np.abs(D2)))
+        D2 = D2 / scale
+        for j in range(K):
+            for r in range(3):
+                bound = np.full(d - 1, amax[r] * T[j] ** 2 / scale)
+                prog.AddLinearConstraint(D2, -bound, bound, P[j][r, :])
     # Clarabel first (interior point, fast); SCS (first order, slower) where
     # Clarabel stops on a numerical error or its iteration limit
     for solver in (ClarabelSolver(), ScsSolver()):

@@ -335,7 +335,7 @@ def split_pieces(durations, min_piece: float = MIN_PIECE_S, ratio: float = PIECE
 
 
 def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
-                         check_rate_hz: float = 100.0):
+                         check_rate_hz: float = 100.0, corridor_accel=None):
     """Flat outputs (7.3, minimum-time timing 7.4) through the GCS path, inside the regions.
 
     First the thesis' plan: the optimally smooth flat outputs through the
@@ -357,6 +357,9 @@ def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
         Of the minimum-time timing (7.4.22-30).
     check_rate_hz : float
         Rate at which the thesis' plan is checked against the regions.
+    corridor_accel : (3,) array, optional
+        Bounds on the corridor plan's acceleration in x, y and phi (its
+        ``accel_max``); None: unbounded.
 
     Returns
     -------
@@ -392,7 +395,8 @@ def plan_through_regions(regions, path: GcsPath, limits=(0.5, 0.5, 1.5, 1.5),
                if pieces[j + 1] != pieces[j]}
     try:
         S, cinfo = corridor_flat_outputs([regions[owners[k]] for k in pieces], V[0], V[-1], T,
-                                         start_time=float(ts[0]), through=through)
+                                         start_time=float(ts[0]), through=through,
+                                         accel_max=corridor_accel)
     except ScenarioError as e:
         raise NoPathError(str(e)) from None
     info.update(method="corridor", durations=T, cost=cinfo["cost"], segment_regions=owners,
