@@ -170,14 +170,14 @@ class GeneratedMapsTest(_ColdPlan, unittest.TestCase):
         self.assertEqual(passability(g.omap, g.start, g.goal).verdict, "passable")
         self.plan_and_drive(g)
 
-    def test_seed_301(self):
-        self._seed(301)
+    def test_seed_300_door_along_y_four_boxes(self):
+        self._seed(300)
 
-    def test_seed_302(self):
+    def test_seed_302_door_along_y_through_pi(self):
         self._seed(302)
 
-    def test_seed_303(self):
-        self._seed(303)
+    def test_seed_329_oblique_door(self):
+        self._seed(329)
 
 
 if __name__ == "__main__":

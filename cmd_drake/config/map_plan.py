@@ -180,8 +180,9 @@ class MapPlanReference(TrajectoryReferenceBase):
         size, walls = footprint_size(params), self.wall_boxes()
         from cmd_drake.planning.gcs import NoPathError
         accel = ACCEL_CAP * np.array([self.a_max, self.a_max, self.ddphi_max])
-        failed, S = None, None
-        for slower in SLOWER:
+        failed, S, level, regrown = None, None, 0, False
+        while level < len(SLOWER):
+            slower = SLOWER[level]
             limits = (self.v_max / slower, self.a_max / slower ** 2,
                       self.dphi_max / slower, self.ddphi_max / slower ** 2)
             try:
@@ -190,8 +191,22 @@ class MapPlanReference(TrajectoryReferenceBase):
                     dict(v_max=self.v_max, dphi_max=self.dphi_max, graph=self.gcs_graph),
                     corridor_accel=accel)
             except NoPathError as e:   # e.g. no corridor plan within the acceleration cap
-                failed = e
+                failed, cut = e, getattr(e, "regions", None)
+                if (cut is not None and not regrown
+                        and goal_equivalent(cut, self.start, self.goal) is None):
+                    # the cuts split the regions where the path went: new regions across
+                    # the cut along the oracle's path, then the same timing again
+                    from cmd_drake.navigation.regions import grow_for_query
+                    regrown = True
+                    grow_for_query(self.occupancy_map(), cut, self.start, self.goal, params,
+                                   self.settings())
+                    found = goal_equivalent(cut, self.start, self.goal)
+                    if found is not None:
+                        regions, goal = cut, found
+                        continue
+                level += 1
                 continue
+            level += 1
             cuts += n
             ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz,
                                                 name="map_plan", waypoints=info["waypoints"],
@@ -359,13 +374,19 @@ def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
     ------
     NoPathError
         GCS or the flat plan fail on the cut regions, a colliding pose cannot
-        be cut away, or ``rounds`` rounds leave the plan colliding.
+        be cut away, or ``rounds`` rounds leave the plan colliding; its
+        ``regions`` are the regions as cut (`MapPlanReference` grows new
+        ones where the cuts split them and plans again, once).
     """
     from cmd_drake.planning.gcs import NoPathError, flat_samples, gcs_path, plan_through_regions
     regions, cuts = list(regions), 0
     for _ in range(int(rounds) + 1):
-        path = gcs_path(regions, start, goal, **(gcs_options or {}))
-        S, info = plan_through_regions(regions, path, limits, corridor_accel=corridor_accel)
+        try:
+            path = gcs_path(regions, start, goal, **(gcs_options or {}))
+            S, info = plan_through_regions(regions, path, limits, corridor_accel=corridor_accel)
+        except NoPathError as e:
+            e.regions = regions   # as cut so far (the caller may grow new ones across a cut)
+            raise
         _, Q = flat_samples(S, rate_hz)
         bad = ~np.asarray(checker.CheckConfigsCollisionFree(Q), dtype=bool)
         if not bad.any():
@@ -382,8 +403,10 @@ def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
         if not made:
             break
         cuts += made
-    raise NoPathError(f"no path: the plan through the free-space regions still collides on "
-                      f"{int(bad.sum())} of its {len(Q)} poses after {cuts} cuts of the regions")
+    e = NoPathError(f"no path: the plan through the free-space regions still collides on "
+                    f"{int(bad.sum())} of its {len(Q)} poses after {cuts} cuts of the regions")
+    e.regions = regions
+    raise e
 
 
 def cut_region(region, q, vertices, checker, keep=(), steps: int = 12):
