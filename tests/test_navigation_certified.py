@@ -120,6 +120,7 @@ class _ColdPlan:
     def plan_and_drive(self, gmap, start=None, goal=None):
         from cmd_drake.navigate import navigation_scenario
         from cmd_drake.navigation.oracle import check_path
+        from cmd_drake.planning.gcs import flat_samples
         from cmd_drake.runner import run_scenario
         with tempfile.TemporaryDirectory() as d:
             map_file = gmap.write(Path(d))
@@ -128,8 +129,12 @@ class _ColdPlan:
             scenario = navigation_scenario(map_file, start, goal,
                                            regions_dir=str(Path(d) / "cache"))
             ref = scenario.reference.trajectory(scenario.plant)
-            self.assertEqual(check_path(scenario.reference.occupancy_map(),
-                                        ref.planning["gcs"].vertices), 0)
+            info = ref.planning
+            self.assertGreater(info["planned_min_clearance_m"], 0.0)   # true footprint, lean
+            # the certified flat outputs: no pose in collision for the regions' checker
+            # (the states, a few mm off them while leaning, may enter its 1 cm margin)
+            _, Q = flat_samples(ref.flat, 100.0)
+            self.assertEqual(check_path(scenario.reference.occupancy_map(), Q), 0)
             result = run_scenario(scenario, out_dir=None, replay=False, plots=False)
         s = result.summary
         self.assertTrue(s["collision_free"], s["min_clearance_m"])

@@ -35,8 +35,8 @@ from cmd_drake.errors import ScenarioError
 from cmd_drake.params import CmdParameters
 from cmd_drake.validation import check_rate, finite_number, finite_vector
 
-__all__ = ["ACCEL_CAP", "CERTIFY_RATE_HZ", "CUT_ROUNDS", "SLOWER", "MapPlanReference", "certified_plan",
-           "cut_region"]
+__all__ = ["ACCEL_CAP", "CERTIFY_RATE_HZ", "CUT_ROUNDS", "REGROW", "SLOWER", "MapPlanReference",
+           "certified_plan", "cut_region"]
 
 
 #: How many times slower the plan is made, in turn, until its leaning
@@ -178,34 +178,44 @@ class MapPlanReference(TrajectoryReferenceBase):
         from cmd_drake.model.geometry import footprint_size
         from cmd_drake.planning.trajectory import clearance
         size, walls = footprint_size(params), self.wall_boxes()
-        from cmd_drake.planning.gcs import NoPathError
+        from cmd_drake.planning.gcs import NoPathError, gcs_path, plan_through_regions
         accel = ACCEL_CAP * np.array([self.a_max, self.a_max, self.ddphi_max])
-        failed, S, level, regrown = None, None, 0, False
+        failed, S, level, regrown, goal0 = None, None, 0, 0, goal
         while level < len(SLOWER):
             slower = SLOWER[level]
             limits = (self.v_max / slower, self.a_max / slower ** 2,
                       self.dphi_max / slower, self.ddphi_max / slower ** 2)
             try:
+                certified = True
                 S, info, path, regions, n = certified_plan(
                     regions, self.start, goal, checker, limits,
                     dict(v_max=self.v_max, dphi_max=self.dphi_max, graph=self.gcs_graph),
                     corridor_accel=accel)
             except NoPathError as e:   # e.g. no corridor plan within the acceleration cap
                 failed, cut = e, getattr(e, "regions", None)
-                if (cut is not None and not regrown
+                if (cut is not None and regrown < REGROW
                         and goal_equivalent(cut, self.start, self.goal) is None):
                     # the cuts split the regions where the path went: new regions across
                     # the cut along the oracle's path, then the same timing again
                     from cmd_drake.navigation.regions import grow_for_query
-                    regrown = True
+                    regrown += 1
                     grow_for_query(self.occupancy_map(), cut, self.start, self.goal, params,
                                    self.settings())
                     found = goal_equivalent(cut, self.start, self.goal)
                     if found is not None:
                         regions, goal = cut, found
                         continue
-                level += 1
-                continue
+                try:   # not certified: the plan through the regions as grown, taken only
+                    # when its true leaning footprint stays clear (below)
+                    path = gcs_path(space.regions, self.start, goal0, v_max=self.v_max,
+                                    dphi_max=self.dphi_max, graph=self.gcs_graph)
+                    S, info = plan_through_regions(space.regions, path, limits,
+                                                   corridor_accel=accel)
+                    n, certified = 0, False
+                except NoPathError as e2:
+                    failed = e2
+                    level += 1
+                    continue
             level += 1
             cuts += n
             ref = ReferenceTrajectory.from_flat(S, params, rate_hz=self.rate_hz,
@@ -223,7 +233,7 @@ class MapPlanReference(TrajectoryReferenceBase):
                                 f"(lean_max {self.lean_max:g}) and its footprint then reaches "
                                 f"an obstacle ({1e3 * c:.0f} mm), {SLOWER[-1]:g}x slower too; "
                                 f"raise lean_max or margin")
-        info.update(slowed=slower, region_cuts=cuts)
+        info.update(slowed=slower, region_cuts=cuts, certified=certified)
         info.update(planned_max_abs_lean_rad=lean, planned_min_clearance_m=c)
         info.update(gcs=path, plan_time_s=plan_s, regions_time_s=space.seconds,
                     regions_cached=space.cached, n_regions=len(space.regions),
@@ -298,6 +308,8 @@ class MapPlanReference(TrajectoryReferenceBase):
                     "gcs_relaxation_gap": float(info["gcs"].relaxation_gap),
                     "plan_method": str(info["method"]),
                     "plan_slowed": float(info["slowed"]),
+                    "plan_certified": bool(info["certified"]),
+                    "plan_region_cuts": int(info["region_cuts"]),
                     "planned_max_abs_lean_rad": float(info["planned_max_abs_lean_rad"]),
                     "planned_min_clearance_m": float(info["planned_min_clearance_m"]),
                     "final_goal_error_m": goal_err,
@@ -333,6 +345,9 @@ class MapPlanReference(TrajectoryReferenceBase):
 #: which follows the acceleration, stays bounded (a corridor program
 #: infeasible within it is solved again slower).
 ACCEL_CAP = 2.0
+#: How many times `MapPlanReference` grows new regions where the cuts of
+#: `certified_plan` split the regions, before it says there is no path.
+REGROW = 4
 #: Rounds of `certified_plan` (each cuts the regions at the colliding poses
 #: of the plan and plans again).
 CUT_ROUNDS = 40
@@ -376,7 +391,7 @@ def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
         GCS or the flat plan fail on the cut regions, a colliding pose cannot
         be cut away, or ``rounds`` rounds leave the plan colliding; its
         ``regions`` are the regions as cut (`MapPlanReference` grows new
-        ones where the cuts split them and plans again, once).
+        ones where the cuts split them and plans again, up to `REGROW` times).
     """
     from cmd_drake.planning.gcs import NoPathError, flat_samples, gcs_path, plan_through_regions
     regions, cuts = list(regions), 0
