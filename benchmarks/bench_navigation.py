@@ -160,7 +160,8 @@ def _plan_ours(map_file, start, goal, drive):
                plan_wall_s=round(time.time() - w0, 1),
                regions=int(info["n_regions"]), regions_cpu_s=round(float(info["regions_time_s"]), 2),
                gcs_cpu_s=round(float(info["gcs"].seconds), 3),
-               smooth_method=str(info["method"]))
+               smooth_method=str(info["method"]), plan_slowed=float(info["slowed"]),
+               plan_certified=bool(info["certified"]), region_cuts=int(info["region_cuts"]))
     V = np.asarray(info["gcs"].vertices)
     checker = FootprintValidity(omap, params).checker
     ref = reference.trajectory(params)
