@@ -166,63 +166,25 @@ def _read_csv(path):
 
 
 def _read_mcap(path):
-    from cmd_drake.calibration.identify import IdentificationData
+    from cmd_drake.calibration import CalibrationError
+    from cmd_drake.calibration.identify import sensor_data
     from cmd_drake.rosbridge.replay import ReplayError, read_mcap_log
     try:
         log = read_mcap_log(path)
     except ReplayError as e:
         raise IdentifyError(str(e)) from None
-    n = log.core.n_w
     if log.recorded is None:
         _fail(path, "/ekf/estimate: no messages (the filter's lean and rates)")
     if log.commands is None:
         _fail(path, "/cmd_torque: no messages (the torque commands)")
-    enc = log.measurements[:, :n]
     te, est = log.recorded
-    te = np.asarray(te, dtype=float) * 1e-9
     tc, cmd = log.commands
-    tc = np.asarray(tc, dtype=float) * 1e-9
-    if cmd.ndim != 2 or cmd.shape[1] != n:
-        _fail(path, f"/cmd_torque: {cmd.shape[-1]} numbers a message, the robot has {n} wheels")
-    # the encoders of each update were sampled at its sample time
-    ts = log.measurements[:, n + 6]
-    inside = (ts >= te[0]) & (ts <= te[-1]) & (ts >= tc[0])
-    if np.count_nonzero(inside) < 2:
-        _fail(path, "/ekf/estimate, /cmd_torque: do not overlap the encoder samples")
-    ts, enc = ts[inside], enc[inside]
-    if len(te) > 1 and float(np.median(np.diff(te))) > 1.5 * float(np.median(np.diff(ts))):
-        _fail(path, f"/ekf/estimate: logged at {1 / float(np.median(np.diff(te))):.4g} Hz, the "
-                    f"sensors at {1 / float(np.median(np.diff(ts))):.4g} Hz: the fit needs the "
-                    f"filter's rates at the sensor rate (the scenario's log_rate_hz equal to "
-                    f"the filter's rate_hz, as in diagrams/identify_excitation.yaml)")
-    last = np.append(np.diff(ts) > 0, True)      # an update that repeats a sample: keep one
-    ts, enc = ts[last], enc[last]
-    held = np.searchsorted(tc, ts + 1e-9, side="right") - 1     # the command in effect
-    tau = cmd[held]
-    first = max(int(held[0]), 0)
-
-    def at(col):
-        return np.interp(ts, te, est[:, col])
-    # The rates: the filter's bias-corrected ones (``/ekf/estimate``), which come from
-    # an update a few samples after the gyro sample they were read from; that delay
-    # (whole samples, 0-5) is found by matching them to the raw gyro of each sample
-    # (``/ekf/input``, its p axis: the pitch rate) and undone.
-    lean = at(3)
-    raw = log.measurements[inside][last][:, n]
-    dth, dphi = at(7), at(6)
-    lag = max(range(6), key=lambda k: _correlation(dth[k:], raw[:len(raw) - k]))
-    if lag:
-        dth, dphi = dth[lag:], dphi[lag:]
-        ts, lean, enc, tau = ts[:-lag], lean[:-lag], enc[:-lag], tau[:-lag]
-    steps = (np.concatenate([[ts[0]], tc[first + 1:]]), np.vstack([cmd[first], cmd[first + 1:]]))
-    return IdentificationData(t=ts, theta_p=lean, dtheta_p=dth, dphi=dphi, encoders=enc,
-                              tau=tau, source=str(path), tau_steps=steps), log.core.params
-
-
-def _correlation(a, b) -> float:
-    a, b = a - np.mean(a), b - np.mean(b)
-    d = float(np.sqrt(np.sum(a * a) * np.sum(b * b)))
-    return float(np.sum(a * b)) / d if d > 0 else 0.0
+    try:
+        data = sensor_data(log.measurements, log.core.n_w, np.asarray(te, dtype=float) * 1e-9,
+                           est, np.asarray(tc, dtype=float) * 1e-9, cmd, source=str(path))
+    except CalibrationError as e:
+        raise IdentifyError(str(e)) from None
+    return data, log.core.params
 
 
 def run_identify(log_path, out_dir, model_path=None, window_s: float = 0.01):

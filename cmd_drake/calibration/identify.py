@@ -56,7 +56,7 @@ from cmd_drake.calibration import CalibrationError
 from cmd_drake.params import CmdParameters
 
 __all__ = ["PARAMETERS", "PRIOR_STD", "UNEXCITED_REL_STD", "Identification",
-           "IdentificationData", "identify", "regressor_signals"]
+           "IdentificationData", "identify", "regressor_signals", "sensor_data"]
 
 #: The parameters fitted, in this order.
 PARAMETERS = ("m_p", "h_p", "I_pbx", "I_pby", "I_pbz", "k_vw", "k_vr", "k_rw", "r_w")
@@ -232,6 +232,73 @@ def regressor_signals(data: IdentificationData, window_s: float = 0.01):
     return out
 
 
+def sensor_data(measurements, n_w: int, estimate_t, estimate, command_t, commands,
+                source: str = "log") -> IdentificationData:
+    """The `IdentificationData` of a run on the EKF from its sensors: the
+    filter's inputs ``measurements`` (M x (n_w + 10), one row per update, the
+    layout of `cmd_drake.estimation.ekf.EkfCore`'s measurement vector: the
+    encoders first, the sample time in column ``n_w + 6``), its estimates
+    ``estimate`` (K x >= 8 at ``estimate_t``, s) and the torque
+    commands ``commands`` (C x n_w, each held from ``command_t`` on).
+
+    The encoders are taken at their sample times; the lean and the
+    bias-corrected pitch and yaw rates are the filter's, interpolated to
+    those times, the rates shifted back by the whole samples (0-5) they lag
+    the raw gyro (the filter's rates come from an update a few samples
+    after the gyro sample they were read from; the lag is found by
+    matching them to the raw pitch rate of the measurements, column
+    ``n_w``).  Raises `CalibrationError` (one line, naming ``source``) when
+    the estimate is logged slower than the sensors or the three do not
+    overlap."""
+    meas = np.asarray(measurements, dtype=float)
+    n = int(n_w)
+    te, est = np.asarray(estimate_t, dtype=float), np.asarray(estimate, dtype=float)
+    tc, cmd = np.asarray(command_t, dtype=float), np.asarray(commands, dtype=float)
+    if cmd.ndim != 2 or cmd.shape[1] != n:
+        raise CalibrationError(f"{source}: /cmd_torque: {cmd.shape[-1]} numbers a message, "
+                               f"the robot has {n} wheels")
+    if meas.ndim != 2 or meas.shape[1] < n + 7 or len(te) < 2 or len(tc) < 1:
+        raise CalibrationError(f"{source}: too few sensor samples, estimates or torque "
+                               f"commands to identify from")
+    enc = meas[:, :n]
+    ts = meas[:, n + 6]       # the encoders of each update were sampled at its sample time
+    inside = (ts >= te[0]) & (ts <= te[-1]) & (ts >= tc[0])
+    if np.count_nonzero(inside) < 2:
+        raise CalibrationError(f"{source}: /ekf/estimate, /cmd_torque: do not overlap the "
+                               f"encoder samples")
+    ts, enc = ts[inside], enc[inside]
+    if len(te) > 1 and float(np.median(np.diff(te))) > 1.5 * float(np.median(np.diff(ts))):
+        raise CalibrationError(
+            f"{source}: /ekf/estimate: logged at {1 / float(np.median(np.diff(te))):.4g} Hz, the "
+            f"sensors at {1 / float(np.median(np.diff(ts))):.4g} Hz: the fit needs the "
+            f"filter's rates at the sensor rate (the scenario's log_rate_hz equal to "
+            f"the filter's rate_hz, as in diagrams/identify_excitation.yaml)")
+    last = np.append(np.diff(ts) > 0, True)      # an update that repeats a sample: keep one
+    ts, enc = ts[last], enc[last]
+    held = np.searchsorted(tc, ts + 1e-9, side="right") - 1     # the command in effect
+    tau = cmd[held]
+    first = max(int(held[0]), 0)
+
+    def at(col):
+        return np.interp(ts, te, est[:, col])
+    lean = at(3)
+    raw = meas[inside][last][:, n]
+    dth, dphi = at(7), at(6)
+    lag = max(range(6), key=lambda k: _correlation(dth[k:], raw[:len(raw) - k]))
+    if lag:
+        dth, dphi = dth[lag:], dphi[lag:]
+        ts, lean, enc, tau = ts[:-lag], lean[:-lag], enc[:-lag], tau[:-lag]
+    steps = (np.concatenate([[ts[0]], tc[first + 1:]]), np.vstack([cmd[first], cmd[first + 1:]]))
+    return IdentificationData(t=ts, theta_p=lean, dtheta_p=dth, dphi=dphi, encoders=enc,
+                              tau=tau, source=source, tau_steps=steps)
+
+
+def _correlation(a, b) -> float:
+    a, b = a - np.mean(a), b - np.mean(b)
+    d = float(np.sqrt(np.sum(a * a) * np.sum(b * b)))
+    return float(np.sum(a * b)) / d if d > 0 else 0.0
+
+
 def _held_integral(ts, data):
     """The integral of the held torque from ``ts[0]`` to each of ``ts``
     (N x n_w): of ``data.tau_steps`` where given, else of ``data.tau``
@@ -308,10 +375,110 @@ class _Problem:
              - (cum_tau[e[1:]] - cum_tau[e[:-1]]))
         return h, kin
 
-    def residuals(self, z, prior=True):
-        h, kin = self.raw(z)
+    @property
+    def kinematic_moments(self):
+        """``(sum a.a, sum a.b, sum b.b, count)`` of the kinematic residuals
+        ``-(a + b / r_w)`` (`velocities`), computed once."""
+        if getattr(self, "_moments", None) is None:
+            s = self.sig
+            a = (s["de"] + s["dtheta"][:, None]) @ self.K_perp.T
+            b = (self.l[None, :] * s["dphi"][:, None]) @ self.K_perp.T
+            self._moments = (float(np.sum(a * a)), float(np.sum(a * b)), float(np.sum(b * b)),
+                             a.size)
+        return self._moments
+
+    def kinematic_log_radius(self) -> float:
+        """``log(r_w / nominal)`` that minimises the kinematic residuals alone
+        (closed form: they are affine in ``1 / r_w``), within ``+-BOUND``; 0
+        when the run does not turn (the wheels then agree at any ``r_w``)."""
+        aa, ab, bb, _ = self.kinematic_moments
+        if not bb > 1e-12 * max(aa, 1e-300):
+            return 0.0
+        u = -ab / bb          # 1 / r_w: kin = -(a + b / r_w)
+        if not u > 0:
+            return 0.0
+        return float(np.clip(math.log(1.0 / (u * self.nominal.r_w)), -BOUND, BOUND))
+
+    def residuals(self, z, prior=True, raw=None):
+        h, kin = (raw or self.raw)(z)
         w = self.weights
         parts = [(h / w[:4]).ravel(order="F"), kin.ravel(order="F") / w[4]]
+        if prior:
+            parts.append(np.asarray(z) / PRIOR_STD)
+        return np.concatenate(parts)
+
+
+class _Linear:
+    """The windows' dynamics residuals of `_Problem.raw` as an exact affine
+    function of the linear parameters (module docstring) at a fixed wheel
+    radius, and linearly interpolated in ``log r_w`` between two radii
+    ``delta`` apart; the kinematic residuals exactly (they depend on ``r_w``
+    only).  A trial ``z`` then costs a matrix product instead of the model's
+    evaluation at every sample."""
+
+    #: Relative changes of the physical parameters at which the affine map is sampled.
+    STEP = 0.1
+
+    def __init__(self, prob: "_Problem", z_r: float, delta: float = 1e-3):
+        self.prob, self.z_r, self.delta = prob, float(z_r), float(delta)
+        self.maps = [self._affine(self.z_r), self._affine(self.z_r + self.delta)]
+
+    @staticmethod
+    def theta(params) -> np.ndarray:
+        m, h = params.m_p, params.h_p
+        return np.array([m, m * h, m * h * h, params.I_pbx, params.I_pby, params.I_pbz,
+                         params.k_vw, params.k_vr, params.k_rw, 1.0])
+
+    def _affine(self, z_r):
+        n = len(PARAMETERS)
+        ir = PARAMETERS.index("r_w")
+        points = [np.zeros(n)]
+        for i, k in enumerate(PARAMETERS):
+            if k == "r_w":
+                continue
+            for sign in ((1.0, -1.0) if k == "h_p" else (1.0,)):
+                z = np.zeros(n)
+                z[i] = sign * math.log1p(self.STEP)
+                points.append(z)
+        rows, values = [], []
+        for z in points:
+            z = z.copy()
+            z[ir] = z_r
+            params = _params_of(self.prob.nominal, z)
+            rows.append(self.theta(params))
+            h = self.prob.raw(z)[0]
+            values.append(h.ravel())
+        # theta -> residuals; least squares: a parameter whose nominal value is 0
+        # (a friction coefficient, h_p) stays 0 in log space, its column with it
+        X = np.linalg.lstsq(np.array(rows), np.array(values), rcond=None)[0]
+        return X, h.shape
+
+    def dynamics(self, z) -> np.ndarray:
+        """The windows' dynamics residuals of ``z`` (W x 4) from the affine maps."""
+        ir = PARAMETERS.index("r_w")
+        theta = self.theta(_params_of(self.prob.nominal, z))
+        (X0, shape), (X1, _) = self.maps
+        w = (z[ir] - self.z_r) / self.delta
+        return (theta @ X0 + w * (theta @ (X1 - X0))).reshape(shape)
+
+    def rms(self, z) -> np.ndarray:
+        """The RMS of the four dynamics rows and of the kinematic residuals at ``z``."""
+        h = self.dynamics(z)
+        u = 1.0 / (self.prob.nominal.r_w * math.exp(z[PARAMETERS.index("r_w")]))
+        aa, ab, bb, n = self.prob.kinematic_moments
+        kin_ms = max(aa + 2 * u * ab + u * u * bb, 0.0) / max(n, 1)
+        return np.append(np.sqrt(np.mean(h ** 2, axis=0)), math.sqrt(kin_ms))
+
+    def residuals(self, z, prior=True):
+        """`_Problem.residuals` with the kinematic block condensed into one row
+        of the same sum of squares up to a constant (it is affine in
+        ``1 / r_w``: the same minimiser and the same Gauss-Newton matrix)."""
+        ir = PARAMETERS.index("r_w")
+        w = self.prob.weights
+        u = 1.0 / (self.prob.nominal.r_w * math.exp(z[ir]))
+        aa, ab, bb, n = self.prob.kinematic_moments
+        kin = math.sqrt(bb) * (u + ab / bb) if bb > 0 else 0.0
+        parts = [(self.dynamics(z) / w[:4]).ravel(order="F"), [kin / w[4]]]
         if prior:
             parts.append(np.asarray(z) / PRIOR_STD)
         return np.concatenate(parts)
@@ -338,27 +505,29 @@ def identify(data: IdentificationData, nominal: CmdParameters | None = None,
     sig = regressor_signals(data, window_s)
     span = max(2, int(round(span_s / sig['dt'])))
     prob = _Problem(nominal, sig, span)
+    ir = PARAMETERS.index("r_w")
     z = np.zeros(len(PARAMETERS))
+    z[ir] = prob.kinematic_log_radius()
+    lin = _Linear(prob, z[ir])
     for _ in range(3):   # reweight each row by its residual RMS at the current fit
-        h, kin = prob.raw(z)
-        rms = np.append(np.sqrt(np.mean(h ** 2, axis=0)), math.sqrt(float(np.mean(kin ** 2))))
+        rms = lin.rms(z)
         prob.weights = np.maximum(rms, 1e-9 * max(float(np.max(rms)), 1e-12))
-        z = least_squares(prob.residuals, z, method="trf", bounds=(-BOUND, BOUND),
+        z = least_squares(lin.residuals, z, method="trf", bounds=(-BOUND, BOUND),
                           x_scale=1.0, diff_step=1e-6).x
+        if abs(z[ir] - lin.z_r) > 10 * lin.delta:     # outside the interpolation: resample
+            lin = _Linear(prob, z[ir])
     # Data-only Fisher information at the solution (forward differences in z),
     # the rows weighted by their residual RMS there; the kinematic rows, one per
     # sample and correlated over the smoothing window, count 1 / window each.
-    h, kin = prob.raw(z)
-    prob.weights = np.maximum(np.append(np.sqrt(np.mean(h ** 2, axis=0)),
-                                        math.sqrt(float(np.mean(kin ** 2)))), 1e-300)
-    r0 = prob.residuals(z, prior=False)
+    prob.weights = np.maximum(lin.rms(z), 1e-300)
+    r0 = lin.residuals(z, prior=False)
     row_scale = np.ones(len(r0))
-    row_scale[h.size:] = 1.0 / math.sqrt(sig["window"])
+    row_scale[-1] = 1.0 / math.sqrt(sig["window"])
     J = np.empty((len(r0), len(z)))
     for j in range(len(z)):
         dz = np.zeros_like(z)
         dz[j] = 1e-6
-        J[:, j] = (prob.residuals(z + dz, prior=False) - r0) / 1e-6 * row_scale
+        J[:, j] = (lin.residuals(z + dz, prior=False) - r0) / 1e-6 * row_scale
     s2 = 1.0
     sv = np.linalg.svd(J, compute_uv=True, full_matrices=False)
     U, S, Vt = sv
