@@ -1,6 +1,7 @@
 """Running a campaign's runs: one run in a worker, and the two engines.
 
-`execute_run` is what a worker does for run k: draw, build the scenario,
+`execute_run` is what a worker does for run k: draw, build the scenario
+(with ``calibrate:``, identify the drawn robot first: `cmd_drake.campaign.calibrate`),
 `cmd_drake.diagram.build` + `simulate`, judge; it never raises: an exception
 becomes a record with ``status: error`` and its one-line message (plus the
 traceback's last lines).  It is a plain function of ``(spec, k)``, so the
@@ -75,6 +76,10 @@ def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
         record["seed"] = draw.random_seed
         record["params"] = draw.to_json()
         scenario = scenario_for_run(spec, draw, _base(spec))
+        if spec.calibrate is not None:
+            from cmd_drake.campaign.calibrate import calibrate_scenario
+            scenario, record["calibration"] = calibrate_scenario(spec, scenario,
+                                                                 draw.random_seed)
         if out_dir is None:
             from cmd_drake.diagram import build, simulate
             result = simulate(build(scenario))
@@ -83,6 +88,8 @@ def run_record(spec: CampaignSpec, k: int, *, out_dir=None):
             result = run_scenario(scenario, out_dir=out_dir, replay=False, mcap=False)
         metrics = metrics_from_summary(result.summary)
         metrics.update(settled_metrics(result, spec.success.settle_s))
+        if "calibration" in record:   # 1: the robot could not identify itself (nominal model)
+            metrics["calibration_fallback"] = int(record["calibration"]["status"] != "identified")
         timing = dict(result.timing, **split_timing(metrics))   # wall times: volatile
         status, violations = judge(spec, metrics)
         record.update(status=status, violations=violations, message=None, metrics=metrics,

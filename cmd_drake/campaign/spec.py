@@ -29,6 +29,9 @@ Example (``diagrams/campaigns/balance_robustness.yaml``)::
         # or force_n: [[fx_low, fx_high], [fy_low, fy_high]] (N, yaw frame)
         height_m: null                 # where on the pendulum (null: its CoM; or a range)
         torque_nm: 0                   # yaw torque (N m), a range or one number
+    calibrate:                         # each robot identifies itself before its run
+      excitation: ../identify_excitation.yaml   # the manoeuvre (a scenario on the EKF)
+      retry: ["reference.amplitude_m=0.1"]      # a second, gentler attempt after a fall
     success:
       upright: true                    # a fall is status "fell"
       max: {final_position_error_m: 0.05}   # a bound broken is "limit_violated"
@@ -84,7 +87,8 @@ _OWN_SECTION = {"initial_state": "initial_state", "random_seed": "random_seed",
                 "estimator.faults": "faults", "plant": "mismatch", "model": "mismatch"}
 
 _TOP = ("name", "description", "base", "overrides", "runs", "seed", "random_seed",
-        "initial_state", "mismatch", "vary", "faults", "pushes", "success", "report")
+        "initial_state", "mismatch", "vary", "faults", "pushes", "calibrate", "success",
+        "report")
 
 
 class CampaignError(CmdError, ValueError):
@@ -150,6 +154,30 @@ class PushDraw:
 
 
 @dataclass
+class Calibrate:
+    """``calibrate:``: before its run each drawn robot runs the scenario
+    ``excitation`` (its file's path, resolved, and text) on its own plant, with
+    the run's model as the nominal one, sensor errors from a seed derived from
+    the run's, and none of the campaign's faults or pushes; it is identified
+    from the filter's inputs and estimates (`cmd_drake.calibration.identify`,
+    Savitzky-Golay window ``window_s``) and the identified model becomes the
+    run's ``model`` (`cmd_drake.campaign.calibrate`).  ``retry``: ``KEY=VALUE``
+    overrides of the excitation for a second attempt when the first one
+    falls (a gentler manoeuvre; empty: no second attempt)."""
+
+    excitation: str
+    excitation_text: str
+    window_s: float = 0.01
+    retry: List[str] = field(default_factory=list)
+
+    def scenario(self, retry: bool = False):
+        """The excitation `Scenario` (with ``retry``: the second attempt's)."""
+        from cmd_drake.scenario import load_scenario
+        return load_scenario(text=self.excitation_text, base_dir=Path(self.excitation).parent,
+                             overrides=list(self.retry) if retry else [])
+
+
+@dataclass
 class Success:
     """``upright``: a fall fails the run; ``max`` / ``min``: metric bounds;
     ``settle_s``: the start of the window of the ``*_settled_*`` metrics
@@ -195,6 +223,7 @@ class CampaignSpec:
     vary: Dict[str, Range] = field(default_factory=dict)
     faults: List[FaultDraw] = field(default_factory=list)
     pushes: List[PushDraw] = field(default_factory=list)
+    calibrate: Optional[Calibrate] = None
     success: Success = field(default_factory=Success)
     report: ReportOptions = field(default_factory=ReportOptions)
 
@@ -204,6 +233,10 @@ class CampaignSpec:
         d = asdict(self)
         for k in ("source", "base", "runs", "report", "description", "name"):
             d.pop(k)
+        if d["calibrate"] is None:     # a spec without it keeps the identity it had
+            d.pop("calibrate")
+        else:
+            d["calibrate"].pop("excitation")      # where the file is: its text decides
         return d
 
     def identity(self) -> str:
@@ -379,6 +412,8 @@ def _from_dict(raw: dict, source: str, folder: Path) -> CampaignSpec:
     if not isinstance(pushes, list):
         raise CampaignError(f"pushes: must be a list, got {pushes!r}")
     spec.pushes = [_push(p, f"pushes[{i}]") for i, p in enumerate(pushes)]
+    if raw.get("calibrate") is not None:
+        spec.calibrate = _calibrate(raw["calibrate"], folder)
     spec.success = _success(check_mapping(raw.get("success"), "success"))
     spec.report = _report(check_mapping(raw.get("report"), "report"))
     return spec
@@ -394,6 +429,59 @@ def _mismatch(raw: dict) -> Mismatch:
     return Mismatch(apply_to=apply_to, relative={
         k: _number(v, f"mismatch.relative.{k}", lo=0.0, hi=1.0, hi_open=True)
         for k, v in rel.items()})
+
+
+def _calibrate(raw, folder: Path) -> Calibrate:
+    raw = check_mapping(raw, "calibrate", empty_ok=False)
+    check_keys(raw, ("excitation", "window_s", "retry"), "calibrate")
+    path = raw.get("excitation")
+    if not isinstance(path, str) or not path.strip():
+        raise CampaignError(f"calibrate.excitation: must be the path of a scenario file (the "
+                            f"excitation manoeuvre, e.g. ../identify_excitation.yaml), got "
+                            f"{path!r}")
+    from cmd_drake.errors import ScenarioError
+    from cmd_drake.scenario import read_scenario_text
+    resolved = (folder / path).resolve()
+    try:
+        text = read_scenario_text(resolved)
+    except ScenarioError as e:
+        raise CampaignError(f"calibrate.excitation: {_one_line(e)}") from None
+    window = _number(raw.get("window_s", 0.01), "calibrate.window_s", lo=0.0, lo_open=True,
+                     hi=1.0)
+    retry = raw.get("retry") or []
+    if not isinstance(retry, list) or not all(isinstance(o, str) for o in retry):
+        raise CampaignError(f"calibrate.retry: must be a list of KEY=VALUE strings (overrides "
+                            f"of the excitation), got {raw.get('retry')!r}")
+    return Calibrate(excitation=str(resolved), excitation_text=text, window_s=window,
+                     retry=list(retry))
+
+
+def _check_calibrate(spec: CampaignSpec, base) -> None:
+    """The excitation scenario loads, runs on the EKF with its estimate
+    logged at the filter's rate, and has the base's wheels."""
+    from cmd_drake.errors import ParameterError, ScenarioError
+    try:
+        exc = spec.calibrate.scenario()
+    except (ScenarioError, ParameterError) as e:
+        raise CampaignError(f"calibrate.excitation: {_one_line(e)}") from None
+    if spec.calibrate.retry:
+        try:
+            spec.calibrate.scenario(retry=True)
+        except (ScenarioError, ParameterError) as e:
+            raise CampaignError(f"calibrate.retry: {_one_line(e)}") from None
+    name = Path(spec.calibrate.excitation).name
+    from cmd_drake.config.ekf import EkfEstimatorConfig
+    if not isinstance(exc.estimator, EkfEstimatorConfig):
+        raise CampaignError(f"calibrate.excitation: {name} has no estimator (the "
+                            f"identification reads the EKF's inputs: estimator: ekf)")
+    if exc.log_rate_hz != exc.estimator.rate_hz:
+        raise CampaignError(f"calibrate.excitation: {name} logs at {exc.log_rate_hz:g} Hz, its "
+                            f"filter runs at {exc.estimator.rate_hz:g} Hz (the identification "
+                            f"needs the filter's rates at the sensor rate: log_rate_hz equal "
+                            f"to estimator.rate_hz)")
+    if exc.plant.n_w != base.plant.n_w:
+        raise CampaignError(f"calibrate.excitation: {name} has {exc.plant.n_w} wheels, the base "
+                            f"{base.plant.n_w}")
 
 
 def _fault(raw, where) -> FaultDraw:
@@ -549,6 +637,8 @@ def _check_against_base(spec: CampaignSpec) -> None:
                 raise CampaignError(f"success.{side}.{k}: needs the EKF (the base scenario "
                                     f"has estimator: none)")
     _check_pushes(spec, base)
+    if spec.calibrate is not None:
+        _check_calibrate(spec, base)
     settled = [k for side in ("max", "min") for k in getattr(spec.success, side)
                if "_settled_" in k]
     if settled and spec.success.settle_s >= base.duration:

@@ -1,0 +1,95 @@
+# Balance robustness with self-calibration: balance_robustness.yaml (the same 1000 robots,
+# initial states, sensor seeds, faults and pushes, the same bounds), but each drawn robot
+# first drives the excitation manoeuvre diagrams/identify_excitation.yaml on its own
+# plant (fresh sensor errors, no faults, no push), is identified from its filter's
+# inputs and estimates (cmd-drake identify's fit), and the identified model replaces the
+# prototype as its controller's, planner's and filter's model (docs/api/guide/campaigns.md,
+# "Robots that calibrate themselves").  A robot whose identification fails keeps the
+# prototype (metric calibration_fallback = 1).
+#
+#   cmd-drake campaign diagrams/campaigns/balance_robustness_calibrated.yaml --out out/balance_robustness_calibrated
+name: balance_robustness_calibrated
+description: >-
+  EKF balance and 1 m step from |theta_p| <= 0.4 rad, |vx|, |vy| <= 1 m/s, with +-20%
+  mismatch of mass, CoM height, inertias, friction and wheel radius between the
+  simulated robot and the controller's and filter's model, random sensor seeds and
+  random encoder dropouts, gyro bias steps and accelerometer vibration, and a
+  10-20 N, 0.1 s push at the CoM in a random direction at a random time; each robot
+  identified from an 8 s excitation run first, the identified model its controller's
+  and filter's.
+base: ../balance_ekf.yaml
+overrides: ["duration=8.0"]
+runs: 1000
+seed: 11
+random_seed: per_run          # every run its own sensor errors and noise
+initial_state:
+  theta_p: [-0.4, 0.4]        # rad
+  vx: [-1.0, 1.0]             # m/s, along the wheel axis
+  vy: [-1.0, 1.0]             # m/s, across it (the direction the robot balances in)
+mismatch:
+  # The physics (plant) is drawn; the prototype is the nominal model the
+  # identification starts from and keeps every field of that it does not fit.
+  apply_to: plant
+  relative: {m_p: 0.2, h_p: 0.2, I_pbx: 0.2, I_pby: 0.2, I_pbz: 0.2,
+             k_vw: 0.2, k_vr: 0.2, k_rw: 0.2, r_w: 0.2}
+faults:
+  - fault: {type: encoder_dropout}
+    probability: 0.2
+    start_s: [1.0, 6.0]
+    duration_s: [0.02, 0.2]
+  - fault: {type: gyro_bias_step, axis: 0}
+    probability: 0.2
+    start_s: [1.0, 6.0]
+    magnitude: [-0.05, 0.05]  # rad/s
+  - fault: {type: accelerometer_vibration}
+    probability: 0.2
+    start_s: [1.0, 6.0]
+    duration_s: [0.2, 1.0]
+pushes:
+  # One shove per run at a random time during or after the catch, in a random
+  # horizontal direction, at the pendulum's CoM: 10-20 N for 0.1 s (1-2 N s on the
+  # 3.2 kg robot).  Measured on
+  # the nominal robot at rest on this loop (diagrams/balance_push.yaml): a 0.1 s forward
+  # push of 20 N leans it 0.13 rad; it survives up to 70 N (0.51 rad).
+  - probability: 1.0
+    time_s: [1.5, 3.0]        # leaves >= 5 s to return to the target (measured: a
+                              # push at up to 6 s left up to 0.52 m of final error)
+    duration_s: 0.1
+    magnitude_n: [10.0, 20.0]
+    direction_rad: [-3.141592653589793, 3.141592653589793]
+    height_m: null            # the CoM
+calibrate:
+  excitation: ../identify_excitation.yaml   # 8 s multi-sine drive in x, y, yaw on the EKF
+  # A robot that falls during it (the prototype's LQR, 0.15 N m, on a robot up to 20 %
+  # off: 9 of the first 24 robots) repeats it gentler: 0.1 m and 0.7 rad instead of
+  # 0.15 m and 1 rad (none of those 9 fell then).
+  retry: ["reference.amplitude_m=0.1", "reference.yaw_amplitude_rad=0.7"]
+success:
+  upright: true                           # a fall is status "fell"
+  max:                                    # a bound broken is "limit_violated"
+    # Within 25 cm of the 1 m target after 8 s: set when the EKF's odometry used the
+    # nominal wheel radius, so a robot whose r_w is off by up to 20% ended up to 20 cm
+    # off (the final error followed |r_w factor - 1| x 1 m); 5 cm on top.  The fitted
+    # calibration now learns r_w (benchmarks/BENCHMARKS.md, "Dead reckoning that learns
+    # the wheel": on 1000 runs the estimate ends 1.1 mm off, median, the robot 18 mm).
+    final_position_error_m: 0.25
+    final_abs_theta_p_rad: 0.01           # settled upright at the end
+    # The lean estimate within 0.005 rad RMS once the initial transient is over (t >= 3 s,
+    # settle_s below): as the thesis judges its estimator (4.6, Fig 4.20: "theta_p is
+    # seen to quickly converge"), not during the catch.  Measured on 200 runs of this
+    # spec without the push (seed 11): judged from 1 s (the summary's
+    # rms_theta_p_estimate_error_rad), 52 fail; the error is the catch of a lean up to
+    # 0.4 rad and a velocity up to 1 m/s on a robot whose m_p, h_p, r_w, I_pbx are up to
+    # 20% off the EKF's model: its acceleration compensation predicts the accelerometer
+    # with the nominal model, and the log of the error correlates r = 0.60 with that
+    # prediction's tilt error and r = 0.73 with the false resets of the gyro-bias-step
+    # detector that the persistent residual causes.  Without the mismatch 0 of 200 fail
+    # (median 0.0006 rad); with the detector off 97 of 200 (the real bias steps go
+    # unnoticed).  From 3 s, 13 of 200 fail (12 of them with false resets): 185 of 200
+    # succeed instead of 148.  The rest is the EKF's model (README "Campaigns").
+    rms_theta_p_estimate_error_settled_rad: 0.005
+  settle_s: 3.0                           # the *_settled_* metrics are over t >= 3 s
+report:
+  plane: [theta_p, vy]
+  worst: 12
+  worst_by: final_position_error_m
