@@ -86,6 +86,25 @@ class MismatchedRobotTest(unittest.TestCase):
             self.assertTrue(lo - 1e-3 * abs(lo) <= self.truth[k] <= hi + 1e-3 * abs(hi),
                             f"{k}: {self.truth[k]} outside [{lo}, {hi}]")
 
+    def test_the_fit_s_affine_map_is_the_model(self):
+        # the fit's residuals at a fixed r_w from ten model evaluations, and between two
+        # radii by interpolation: against the model itself at trial points
+        from cmd_drake.calibration.identify import _Linear, _Problem, regressor_signals
+        from cmd_drake.identify import read_log
+        data, _ = read_log(self.tmp / "run" / "log.npz")
+        prob = _Problem(CmdParameters.prototype(), regressor_signals(data), 50)
+        lin = _Linear(prob, 0.1)
+        rng = np.random.default_rng(0)
+        for z_r in (0.1, 0.1005):
+            z = rng.uniform(-0.3, 0.3, len(PARAMETERS))
+            z[PARAMETERS.index("r_w")] = z_r
+            exact = prob.raw(z)[0]
+            scale = float(np.max(np.abs(exact)))
+            self.assertLess(float(np.max(np.abs(lin.dynamics(z) - exact))),
+                            (1e-9 if z_r == 0.1 else 1e-5) * scale)
+        h_kin = prob.raw(z)[1]
+        self.assertAlmostEqual(lin.rms(z)[4], float(np.sqrt(np.mean(h_kin ** 2))), places=12)
+
     def test_model_yaml_is_a_model_section(self):
         fitted = CmdParameters.load(self.tmp / "npz" / "model.yaml")
         self.assertAlmostEqual(fitted.m_p / self.truth["m_p"], 1.0, delta=0.01)

@@ -20,13 +20,13 @@ is one block of residuals.  The other is the dynamics (3.2.34) of
     M(p) dv + C(p, v) v + G(p) - F v - B tau = 0,
 
 row by row, each row scaled by its residual's RMS (iteratively reweighted
-least squares, two passes).  The dynamics are linear in the base parameters
+least squares, three passes).  The dynamics are linear in the base parameters
 ``m_p h_p`` (gravity and the lean's coupling to the acceleration across the
 axis), ``m_p + n_w m_w + I_wx sum cot^2 / r_w^2`` (translation),
 ``I_pbx + m_p h_p^2`` (pitch), ``I_pby - I_pbz + m_p h_p^2`` and
 ``n_w I_wyz + m_w sum l^2 + I_pbz`` (yaw) and the friction coefficients;
 ``r_w`` enters the input map and the kinematics nonlinearly.  The fit is
-therefore done in the physical parameters `PARAMETERS` directly
+done in the physical parameters `PARAMETERS` directly
 (`scipy.optimize.least_squares`, in ``log(value / nominal)`` within
 ``+-BOUND``, with a weak
 prior of `PRIOR_STD` towards the nominal model so that an unexcited
@@ -35,6 +35,16 @@ direction stays where it was), holding the wheels' mass and inertias
 nominal model's values.  With those held, ``m_p`` follows from the
 translational mass and ``h_p`` from ``m_p h_p``; the three inertias from the
 pitch and yaw base parameters.
+
+The linearity makes the fit cheap: at a fixed ``r_w`` the windows' dynamics
+residuals are an affine function of ``(m_p, m_p h_p, m_p h_p^2, I_pbx,
+I_pby, I_pbz, k_vw, k_vr, k_rw)``, which ten evaluations of the model at
+every sample determine exactly; two such maps ``1e-3`` apart in ``log r_w``,
+interpolated, carry the fit in ``r_w`` (resampled when the fit leaves
+them).  The kinematic residuals are affine in ``1 / r_w``: their sum of
+squares is a quadratic in it, computed once, which also gives the starting
+``r_w`` in closed form.  Each trial of the fit is then a small matrix
+product, not the model at every sample.
 
 Confidence intervals come from the data-only Fisher information ``J^T J``
 of the weighted residuals at the solution, inflated by the residuals'
