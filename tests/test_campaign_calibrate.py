@@ -79,6 +79,29 @@ class SelfCalibrationTest(unittest.TestCase):
         self.assertNotEqual(plain.identity(), self.spec.identity())
 
 
+class BundledSpecsTest(unittest.TestCase):
+
+    def test_the_variants_draw_the_original_s_robots(self):
+        folder = REPO / "diagrams" / "campaigns"
+        original = load_campaign(folder / "balance_robustness.yaml")
+        variants = {name: load_campaign(folder / f"{name}.yaml") for name in (
+            "balance_robustness_calibrated", "balance_robustness_5cm",
+            "balance_robustness_5cm_calibrated")}
+        for name, spec in variants.items():
+            with self.subTest(spec=name):
+                for k in (0, 7, 999):
+                    self.assertEqual(draw_run(spec, k), draw_run(original, k))
+                self.assertEqual(spec.calibrate is not None, name.endswith("calibrated"))
+                bound = spec.success.max["final_position_error_m"]
+                self.assertEqual(bound, 0.05 if "5cm" in name else 0.25)
+                others = {k: v for k, v in spec.success.max.items()
+                          if k != "final_position_error_m"}
+                self.assertEqual(others, {k: v for k, v in original.success.max.items()
+                                          if k != "final_position_error_m"})
+        self.assertEqual(variants["balance_robustness_calibrated"].calibrate.excitation,
+                         str(EXCITATION))
+
+
 class FallbackTest(unittest.TestCase):
 
     def test_an_excitation_too_short_to_identify_keeps_the_nominal_model(self):

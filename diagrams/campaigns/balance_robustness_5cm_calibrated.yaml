@@ -57,8 +57,8 @@ pushes:
 calibrate:
   excitation: ../identify_excitation.yaml   # 8 s multi-sine drive in x, y, yaw on the EKF
   # A robot that falls during it (the prototype's LQR, 0.15 N m, on a robot up to 20 %
-  # off: 9 of the first 24 robots) repeats it gentler: 0.1 m and 0.7 rad instead of
-  # 0.15 m and 1 rad (none of those 9 fell then).
+  # off: 46 of runs 0-199) repeats it gentler: 0.1 m and 0.7 rad instead of 0.15 m and
+  # 1 rad (45 of those 46 were then identified; the last keeps the prototype).
   retry: ["reference.amplitude_m=0.1", "reference.yaw_amplitude_rad=0.7"]
 success:
   upright: true                           # a fall is status "fell"
