@@ -150,7 +150,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
         return 0
     # the bookkeeping scalars after the angles and torques (group "book")
     (t_enc_prev, skip_enc, skip_acc, m_th, m_q, v_th, resets, ap0, ap1, ap2,
-     gated, acc_gated, hold, persist) = s[L.book].tolist()
+     gated, acc_gated, hold, persist, nis_lp) = s[L.book].tolist()
     # which measurement groups this step uses
     use_enc = False
     if not enc_ok:
@@ -181,6 +181,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
                 ap0, ap1, ap2 = a_x, a_y, a_z
     if abs(dt - core._dt) > 1e-9 * core._dt or k_w != core._k_w:   # a gap (or a new rate)
         core._set_step(dt, k_w)
+    comp_t = 0.0                            # the compensation's apparent tilt
     if use_acc and tau is not None and core.compensate:
         # subtract the specific force of the body's own motion (3.2.36)
         tp = th + dt * (p_ - b_p)
@@ -191,6 +192,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
         x8[7] = p_ - b_p
         fx, fy, fz = core._body_force(x8, tau)
         a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
+        comp_t = (fy * cs - fz * sn) / core.g
     P = s[L.P].reshape(N_X, N_X)           # P, row-major (a view)
 
     # -- predict: x- = f(x, u), P- = F P F^T + Q
@@ -241,18 +243,25 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
         y[n + 1] = a_z / ayz - cs
         dev = abs(math.sqrt(a_x * a_x + ayz * ayz) - core.g)
         trust = 1.0 + math.exp(min(core.K_a * dev, 700.0))
+        if core.compensate and core._comp_tilt > 0:
+            # the model's compensation is less certain the larger it is
+            trust *= 1.0 + (comp_t / core._comp_tilt) ** 2
         r_acc = core._r_acc * trust
         H[n, 0] = cs
         H[n + 1, 0] = -sn
-        if core._acc_gate > 0:
-            # chi-square gate of the two rows: S_a = P00 h h^T + r_acc I with
+        if core._acc_gate > 0 or core._nis_gate > 0:
+            # chi-square gates of the two rows: S_a = P00 h h^T + r_acc I with
             # h = (cs, -sn), |h| = 1, so y^T S_a^-1 y = (|y|^2 - P00 (h.y)^2
-            # / (r_acc + P00)) / r_acc
+            # / (r_acc + P00)) / r_acc; the second on its low pass
             y0, y1 = y[n], y[n + 1]
             hy = cs * y0 - sn * y1
             p00 = P[0, 0]
             nis = (y0 * y0 + y1 * y1 - p00 * hy * hy / (r_acc + p00)) / r_acc
-            if nis > core._acc_gate:        # an outlier: skip the rows, hold the detector
+            if core._nis_gate > 0:
+                nis_lp += core._nis_alpha * (nis - nis_lp)
+            if (core._acc_gate > 0 and nis > core._acc_gate) or \
+                    (core._nis_gate > 0 and nis_lp > core._nis_gate):
+                # an outlier: skip the rows, hold the detector
                 y[n] = y[n + 1] = 0.0
                 H[n, 0] = H[n + 1, 0] = 0.0
                 r_acc = core._r_acc
@@ -300,7 +309,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
     if not use_enc:                         # restore the cached encoder columns
         core._set_step(dt, k_w)
     s[L.book] = (t_enc_prev, skip_enc, skip_acc, m_th, m_q, v_th, resets, ap0, ap1, ap2,
-                 gated, acc_gated, hold, persist)
+                 gated, acc_gated, hold, persist, nis_lp)
     if info != 0:                           # not positive definite: skip the update
         s[L.rejected] = rejected + 1
         return -1

@@ -326,7 +326,7 @@ class EstimationKernelTest(unittest.TestCase):
                             omega_by, math.sin(th))
             ayz = math.hypot(a[1], a[2])
             ek.accelerometer_rows(y, Hk, P, kc, n, a[0], a[1], a[2], ayz, math.sin(th),
-                                  math.cos(th))
+                                  math.cos(th), 0.0, 0.0)
             h = ekf_model.h(x, u, theta_prev, dt, params, b_r)
             Hm = ekf_model.H(x, u, theta_prev, dt, params, b_r)
             np.testing.assert_allclose(y[:n], z_enc - h[:n], rtol=0, atol=1e-15)

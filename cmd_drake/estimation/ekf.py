@@ -41,7 +41,10 @@ sample (time ``t``, ``dt = t - t_prev``):
    ``K = P- H^T S^-1``, ``x = x- + K (z - h(x-))``, ``P = (I - K H) P-``
    (symmetrised), the accelerometer rows of ``R`` scaled by
    ``1 + exp(K_a | ||a|| - g |)`` (4.6: "the accelerometer is trusted less
-   when acceleration other than that due to gravity is measured");
+   when acceleration other than that due to gravity is measured") and, with
+   the compensation, by ``1 + (c / compensation_tilt_scale)^2``, ``c`` the
+   compensation's apparent tilt (the model's prediction is less certain the
+   larger it is: `EkfParameters.compensation_tilt_scale`);
 4. the pose by dead reckoning (4.6): ``phi`` integrated from the gyro's yaw
    rate ``dphi = sin(theta_p)(q - b_q) + cos(theta_p)(r - b_r)`` (4.6.7), and
    ``(x, y)`` by the inertial-frame inverse kinematics evaluated at the
@@ -79,7 +82,10 @@ the run's summary, and none fires on the nominal scenarios):
 * an accelerometer reading whose normalised innovation exceeds the
   chi-square quantile of ``accelerometer_gate_probability`` (2 degrees of
   freedom) is gated out, counted (``accelerometer_rows_gated``), and holds
-  the bias-step detector off for ``accelerometer_gate_holdoff_s``;
+  the bias-step detector off for ``accelerometer_gate_holdoff_s``; so is
+  one while the low pass of that innovation exceeds
+  ``accelerometer_persistent_gate`` (a push's unexplained specific force,
+  which persists);
 * a gyro bias step is detected from a persistent pitch (or zero-rate)
   residual -- the pitch test held for ``bias_step_persistence_s``, longer
   than a push -- and the bias covariance re-opened
@@ -171,14 +177,14 @@ class EkfCore:
             ("t_enc", None), ("skip_enc", None), ("skip_acc", None),
             ("m_th", None), ("m_q", None), ("v_th", None), ("resets", None),
             ("acc_prev", 3), ("gated", None), ("acc_gated", None), ("hold", None),
-            ("persist", None),
+            ("persist", None), ("nis_lp", None),
             ("Tg", 9), ("Ta", 9), ("ba", 3), ("b_r", None), ("k_w", None),
             ("P", N_X * N_X), ("next", 8))
         L.group("state", "theta_p", "b_q")
         L.group("pose", "px", "phi")
         L.group("rates", "dtheta_p", "dphi")
         L.group("head", "theta_p", "rejected")     # read and written in one go by `step`
-        L.group("book", "t_enc", "persist")
+        L.group("book", "t_enc", "nis_lp")
         L.group("calibration", "Tg", "k_w")
         self.size = L.size
         self.period = 1.0 / ekf.rate_hz
@@ -206,6 +212,9 @@ class EkfCore:
         self._acc_gate = -2.0 * math.log1p(-p_gate) if p_gate > 0 else 0.0
         self._holdoff = float(ekf.accelerometer_gate_holdoff_s)
         self._persistence = float(ekf.bias_step_persistence_s)
+        self._nis_gate = float(ekf.accelerometer_persistent_gate)
+        self._nis_alpha = min(1.0, self.period / float(ekf.accelerometer_persistent_gate_time_s))
+        self._comp_tilt = float(ekf.compensation_tilt_scale)
         from cmd_drake.model.dynamics import CmdModel
         # the compiled step's arguments (`step`, `cmd_drake.systems.ekf.CmdEkf`)
         self._pack = CmdModel(params).kernel_pack
@@ -313,6 +322,8 @@ class EkfCore:
         k[ek.K_MOUNT:ek.K_MOUNT + 3] = self._r_mount
         k[ek.K_ACC_GATE], k[ek.K_HOLDOFF] = self._acc_gate, self._holdoff
         k[ek.K_PERSIST] = self._persistence
+        k[ek.K_NIS_GATE], k[ek.K_NIS_ALPHA] = self._nis_gate, self._nis_alpha
+        k[ek.K_COMP_STD] = self._comp_tilt if self.compensate else 0.0
         return k
 
     def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,

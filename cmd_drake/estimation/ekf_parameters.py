@@ -178,6 +178,33 @@ class EkfParameters:
         residual's mean falls below half the threshold (hysteresis: noise
         around the threshold is no break).  Longer delays the reaction to a
         real step (why: docs/api/guide/estimation.md, "Why the defaults").
+    accelerometer_persistent_gate : float
+        Threshold of the low-passed normalised innovation of the two
+        accelerometer rows (0: off): a reading is skipped as by
+        ``accelerometer_gate_probability`` (counted, holding the detector off)
+        while the innovation's low pass (time constant
+        ``accelerometer_persistent_gate_time_s``, fed every reading's value)
+        exceeds it.  The rows' noise is sized for model error that varies from
+        step to step; a specific force the model does not explain that
+        persists over many steps (a push at the CoM: ~0.3 rad of apparent tilt
+        for 0.1 s, a normalised innovation of ~3 that the per-reading gate
+        passes) would otherwise pull the pitch and ``b_p`` with it.  Default
+        0.5; the low pass stays below 0.4 on the campaign's runs outside
+        the pushes (why: docs/api/guide/campaigns.md, "The EKF on a
+        mismatched robot").
+    accelerometer_persistent_gate_time_s : float
+        Time constant of that low pass (s, default 0.01).
+    compensation_tilt_scale : float
+        How far the acceleration compensation is trusted (rad; 0: fully).
+        With ``acceleration_compensation = "model"`` the accelerometer rows'
+        variance is multiplied by ``1 + (c / compensation_tilt_scale)^2``,
+        ``c`` the compensation's apparent tilt (its specific force across
+        gravity, over g): the nominal model's prediction is wrong by a part
+        of its size on a robot that differs from the model, and that error is
+        persistent, so the reading counts less while the model predicts hard
+        accelerations (the detector's weight ``2 / trust`` with it).  Default
+        0.02: a base acceleration of 0.2 m/s^2 doubles the variance (why:
+        docs/api/guide/campaigns.md, "The EKF on a mismatched robot").
     """
 
     rate_hz: float = 1000.0
@@ -214,6 +241,10 @@ class EkfParameters:
         "unit": "1 (probability)"})
     accelerometer_gate_holdoff_s: float = 0.5
     bias_step_persistence_s: float = 0.15
+    accelerometer_persistent_gate: float = field(default=0.5, metadata={
+        "unit": "1 (normalised innovation)"})
+    accelerometer_persistent_gate_time_s: float = 0.01
+    compensation_tilt_scale: float = field(default=0.02, metadata={"unit": "rad"})
 
     def __post_init__(self):
         self.validate()
@@ -258,10 +289,12 @@ class EkfParameters:
         if not p < 1.0:
             raise ParameterError(f"{where}.accelerometer_gate_probability: must be in "
                                  f"[0, 1) (0: off), got {self.accelerometer_gate_probability!r}")
-        for name in ("accelerometer_gate_holdoff_s", "bias_step_persistence_s"):
+        for name in ("accelerometer_gate_holdoff_s", "bias_step_persistence_s",
+                     "accelerometer_persistent_gate", "compensation_tilt_scale"):
             _number(f"{where}.{name}", getattr(self, name), nonnegative=True)
         for name in ("pitch_residual_threshold", "rate_residual_threshold",
-                     "residual_time_constant_s", "bias_reset_std"):
+                     "residual_time_constant_s", "bias_reset_std",
+                     "accelerometer_persistent_gate_time_s"):
             _number(f"{where}.{name}", getattr(self, name), positive=True)
 
     @classmethod

@@ -33,7 +33,8 @@ K_Q = 14            # 5 entries: the per-step Q at the nominal period
 K_INERTIAL, K_COMPENSATE, K_DETECT, K_REJECT = 19, 20, 21, 22
 K_MOUNT = 23        # 3 entries: the accelerometer's mounting point
 K_ACC_GATE, K_HOLDOFF, K_PERSIST = 26, 27, 28
-N_EKF_CONSTANTS = 29
+K_NIS_GATE, K_NIS_ALPHA, K_COMP_STD = 29, 30, 31
+N_EKF_CONSTANTS = 32
 N_X = 5
 
 # -- the sensors' constants (`sensor_constants`) --
@@ -50,7 +51,7 @@ def ekf_offsets(n):
     theta = 14
     tau = theta + n
     book = tau + n
-    cal = book + 14
+    cal = book + 15
     P = cal + 23
     return theta, tau, book, cal, P, P + N_X * N_X + 8
 
@@ -289,35 +290,50 @@ def encoder_rows(y, H, meas, s, o_th, W, dt, dt_w, dt_c, dthp, vx, vy, dphi, ome
 
 
 @njit(cache=True)
-def accelerometer_rows(y, H, P, kc, n, a_x, a_y, a_z, ayz, sn, cs):
+def accelerometer_rows(y, H, P, kc, n, a_x, a_y, a_z, ayz, sn, cs, nis_lp, comp_t):
     """The accelerometer's two gravity-direction rows of ``y`` and ``H``
     (rows ``n``, ``n + 1``; ``ayz = |(a_y, a_z)| > 0``), its noise scaled by
-    the trust ``1 + exp(K_a | ||a|| - g |)``, and the chi-square gate of the
-    two rows (``kc[K_ACC_GATE] > 0``: ``S_a = P00 h h^T + r_acc I`` with ``h =
-    (cs, -sn)``, ``|h| = 1``, so ``y^T S_a^-1 y = (|y|^2 - P00 (h.y)^2 / (r_acc
-    + P00)) / r_acc``; an outlier's rows are zeroed).  Returns ``(r_acc,
-    trust, gated)``."""
+    the trust ``1 + exp(K_a | ||a|| - g |)``, times ``1 + (comp_t /
+    kc[K_COMP_STD])^2`` when ``kc[K_COMP_STD] > 0`` (``comp_t`` the apparent
+    tilt of the model's compensation, its specific force across gravity over
+    g: the nominal model's error grows with it), and the two chi-square gates of
+    the two rows.  Their normalised innovation is ``y^T S_a^-1 y`` with ``S_a
+    = P00 h h^T + r_acc I``, ``h = (cs, -sn)``, ``|h| = 1``, so ``(|y|^2 -
+    P00 (h.y)^2 / (r_acc + P00)) / r_acc``.  The reading is an outlier (its
+    rows zeroed) when this exceeds ``kc[K_ACC_GATE]`` (> 0), or when its low
+    pass ``nis_lp`` (gain ``kc[K_NIS_ALPHA]`` per step, fed the ungated
+    value) exceeds ``kc[K_NIS_GATE]`` (> 0): the rows' noise ``r_acc`` is
+    sized for a model error that changes from step to step, so a specific
+    force the model does not explain that persists over many steps (a push,
+    whose 0.3 rad of apparent tilt the per-step gate passes) is no noise of
+    that size.  Returns ``(r_acc, trust, gated, nis_lp)``."""
     y[n] = a_y / ayz - sn
     y[n + 1] = a_z / ayz - cs
     dev = abs(math.sqrt(a_x * a_x + ayz * ayz) - kc[K_G])
     trust = 1.0 + math.exp(min(kc[K_KA] * dev, 700.0))
+    if kc[K_COMP_STD] > 0:
+        u = comp_t / kc[K_COMP_STD]
+        trust *= 1.0 + u * u
     r_acc = kc[K_RACC] * trust
     H[n, 0] = cs
     H[n + 1, 0] = -sn
     gated = False
-    if kc[K_ACC_GATE] > 0:
+    if kc[K_ACC_GATE] > 0 or kc[K_NIS_GATE] > 0:
         y0, y1 = y[n], y[n + 1]
         hy = cs * y0 - sn * y1
         p00 = P[0, 0]
         nis = (y0 * y0 + y1 * y1 - p00 * hy * hy / (r_acc + p00)) / r_acc
-        if nis > kc[K_ACC_GATE]:
+        if kc[K_NIS_GATE] > 0:
+            nis_lp += kc[K_NIS_ALPHA] * (nis - nis_lp)
+        if (kc[K_ACC_GATE] > 0 and nis > kc[K_ACC_GATE]) or \
+                (kc[K_NIS_GATE] > 0 and nis_lp > kc[K_NIS_GATE]):
             y[n] = 0.0
             y[n + 1] = 0.0
             H[n, 0] = 0.0
             H[n + 1, 0] = 0.0
             r_acc = kc[K_RACC]
             gated = True
-    return r_acc, trust, gated
+    return r_acc, trust, gated, nis_lp
 
 
 @njit(cache=True)
@@ -521,7 +537,7 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     n = W.shape[0]
     o_th = 14
     o_bk = o_th + 2 * n
-    o_cal = o_bk + 14
+    o_cal = o_bk + 15
     o_P = o_cal + 23
     p_, q_, r_ = _corrected_gyro(s, o_cal, meas[n], meas[n + 1], meas[n + 2])
     if not (math.isfinite(t) and math.isfinite(p_) and math.isfinite(q_)
@@ -548,7 +564,7 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     t_enc_prev, skip_enc, skip_acc = s[o_bk], s[o_bk + 1], s[o_bk + 2]
     m_th, m_q, v_th, resets = s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6]
     ap0, ap1, ap2, gated = s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10]
-    acc_gated, hold, persist = s[o_bk + 11], s[o_bk + 12], s[o_bk + 13]
+    acc_gated, hold, persist, nis_lp = s[o_bk + 11], s[o_bk + 12], s[o_bk + 13], s[o_bk + 14]
     # -- which measurement groups this step uses
     if not enc_ok:
         rejected += 1
@@ -570,10 +586,13 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     period = kc[K_PERIOD]
     # the step of F, Q and H: the nominal period unless this step is a gap
     dt_c = period if abs(dt - period) <= 1e-9 * period else dt
+    comp_t = 0.0
     if use_acc and has_tau and kc[K_COMPENSATE] != 0:
         fx, fy, fz = body_specific_force(pack, tau, kc, dt, th, vx, vy, p_ - b_p, q_ - b_q,
                                          r_ - b_r, k_w)
         a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
+        tp = th + dt * (p_ - b_p)
+        comp_t = (fy * math.cos(tp) - fz * math.sin(tp)) / kc[K_G]
     P = s[o_P:o_P + 25].reshape((5, 5))       # a view: updated in place
 
     # -- predict: x- = f(x, u), P- = F P F^T + Q
@@ -599,7 +618,8 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     trust = 1.0
     r_acc = kc[K_RACC]
     if ayz > 0:
-        r_acc, trust, outlier = accelerometer_rows(y, H, P, kc, n, a_x, a_y, a_z, ayz, sn, cs)
+        r_acc, trust, outlier, nis_lp = accelerometer_rows(y, H, P, kc, n, a_x, a_y, a_z, ayz,
+                                                           sn, cs, nis_lp, comp_t)
         if outlier:                          # skip the rows, hold the detector off
             acc_gated += 1
             hold = t + kc[K_HOLDOFF]
@@ -636,7 +656,7 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     s[o_bk], s[o_bk + 1], s[o_bk + 2] = t_enc_prev, skip_enc, skip_acc
     s[o_bk + 3], s[o_bk + 4], s[o_bk + 5], s[o_bk + 6] = m_th, m_q, v_th, resets
     s[o_bk + 7], s[o_bk + 8], s[o_bk + 9], s[o_bk + 10] = ap0, ap1, ap2, gated
-    s[o_bk + 11], s[o_bk + 12], s[o_bk + 13] = acc_gated, hold, persist
+    s[o_bk + 11], s[o_bk + 12], s[o_bk + 13], s[o_bk + 14] = acc_gated, hold, persist, nis_lp
     if not ok:                               # not positive definite: skip the update
         s[13] = rejected + 1
         return -1
