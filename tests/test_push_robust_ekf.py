@@ -1,6 +1,9 @@
-"""The EKF survives pushes (issue 11): the accelerometer's chi-square gate and
-the bias-step detector's persistence (`EkfParameters.accelerometer_gate_probability`,
-``bias_step_persistence_s``; `cmd_drake.estimation.kernels.detect_bias_step`).
+"""The EKF survives pushes (issue 11): the accelerometer's chi-square gates
+(per reading and on the innovation's low pass), the bias-step detector's
+persistence and the compensation's trust
+(`EkfParameters.accelerometer_gate_probability`, ``accelerometer_persistent_gate``,
+``bias_step_persistence_s``, ``compensation_tilt_scale``;
+`cmd_drake.estimation.kernels.detect_bias_step`).
 
 A push's unexplained specific force reads as tilt for as long as it lasts
 (0.1 s in the campaigns).  Before, the detector re-opened the pitch and the
@@ -27,7 +30,10 @@ from cmd_drake.systems.push import Push
 
 P = CmdParameters.prototype()
 #: The detector as it was before (no gate, a reset at the first sample over the threshold).
-LEGACY = dict(accelerometer_gate_probability=0.0, bias_step_persistence_s=0.0)
+LEGACY = dict(accelerometer_gate_probability=0.0, bias_step_persistence_s=0.0,
+              accelerometer_persistent_gate=0.0)
+#: The per-reading gate and the persistence, without the gate on the innovation's low pass.
+PER_READING = dict(accelerometer_persistent_gate=0.0)
 
 
 def _pulse_run(**changes):
@@ -56,17 +62,27 @@ class TransientTest(unittest.TestCase):
     def test_a_pulse_does_not_pull_the_lean_estimate(self):
         resets, err = _pulse_run()
         self.assertLessEqual(resets, 1)
-        self.assertLess(err, 0.03)                  # measured 0.020 rad
+        self.assertLess(err, 0.03)                  # measured 0.0006 rad (0.020 without
+        #                                             the low-pass gate)
         resets_old, err_old = _pulse_run(**LEGACY)
         self.assertEqual(resets_old, 2)
         self.assertGreater(err_old, 0.2)            # measured 0.40 rad
+
+    def test_the_persistent_gate_skips_the_pulse(self):
+        resets, err = _pulse_run()
+        resets_pr, err_pr = _pulse_run(**PER_READING)
+        self.assertEqual(resets, 0)
+        self.assertLess(err, 0.25 * err_pr)         # measured 0.0006 vs 0.020 rad
 
     def test_gate_parameters_are_checked(self):
         from cmd_drake.errors import ParameterError
         for bad in (dict(accelerometer_gate_probability=1.0),
                     dict(accelerometer_gate_probability=-0.1),
                     dict(bias_step_persistence_s=-1.0),
-                    dict(accelerometer_gate_holdoff_s=math.nan)):
+                    dict(accelerometer_gate_holdoff_s=math.nan),
+                    dict(accelerometer_persistent_gate=-1.0),
+                    dict(accelerometer_persistent_gate_time_s=0.0),
+                    dict(compensation_tilt_scale=math.inf)):
             name = next(iter(bad))
             with self.assertRaisesRegex(ParameterError, rf"^ekf\.{name}"):
                 EkfParameters(**bad)
@@ -112,6 +128,40 @@ class PushWithMismatchTest(unittest.TestCase):
         e = np.abs(r.estimation["estimated_state"][:, 3] - r.states[:, 3])
         self.assertLess(np.max(e[r.times >= 2.5]), 0.005)
         self.assertLessEqual(m["ekf_bias_resets"], 1)
+
+
+class CompensationTrustTest(unittest.TestCase):
+    """The accelerometer rows' variance grows with the model compensation's
+    apparent tilt (`EkfParameters.compensation_tilt_scale`)."""
+
+    def _innovation(self, tau, **changes):
+        core = EkfCore(P, EkfParameters(**changes))
+        s = core.initial_state()
+        a = np.array([0.0, 0.0, P.g])
+        core.step(s, 0.0, np.zeros(4), np.zeros(3), a, tau=np.asarray(tau))
+        inn = {}
+        core.step(s, 1e-3, np.zeros(4), np.zeros(3), a, tau=np.asarray(tau), innovation=inn)
+        return core, s, inn["S"][4, 4]
+
+    def test_the_rows_count_less_while_the_compensation_is_large(self):
+        from cmd_drake.estimation.kernels import body_specific_force
+        tau = [0.1, 0.1, 0.1, 0.1]
+        core, s, S_scaled = self._innovation(tau)
+        _, _, S_plain = self._innovation(tau, compensation_tilt_scale=0.0)
+        _, _, S_still = self._innovation([0.0] * 4)
+        # the compensation at the prior (theta_p = 0, at rest): its tilt across gravity
+        f = body_specific_force(core._pack, np.asarray(tau), core._kc, 1e-3, 0.0,
+                                0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+        c = f[1] / core.g
+        self.assertGreater(abs(c), 0.05)            # a hard acceleration
+        # S_a[0, 0] = P00 + r_acc trust at theta_p = 0, trust of the compensated reading
+        a_c = np.array([0.0, 0.0, core.g]) - np.asarray(f)
+        r_plain = core._r_acc * (1.0 + math.exp(core.K_a * abs(np.linalg.norm(a_c) - core.g)))
+        P00 = S_plain - r_plain
+        self.assertGreater(P00, 0.0)
+        self.assertAlmostEqual((S_scaled - P00) / r_plain, 1.0 + (c / 0.02) ** 2, places=6)
+        _, _, S_still_plain = self._innovation([0.0] * 4, compensation_tilt_scale=0.0)
+        self.assertEqual(S_still, S_still_plain)    # no compensation, no change
 
 
 if __name__ == "__main__":
