@@ -14,12 +14,21 @@ a time, so that the workers load them instead of each compiling them.
 Each worker (and every process a test starts) runs BLAS on one thread: two
 workers on two cores already use them all, and OpenBLAS's idle threads spin
 (``OPENBLAS_NUM_THREADS`` is read when numpy loads, after this file).
+
+Ctrl-C reaches every worker and the processes the tests start: a test run
+started in the background of a non-interactive shell inherits SIGINT ignored
+(POSIX), which the command line respects, so the interrupt tests would see
+no interrupt; Python's own handler is installed instead (a child process then
+starts with the default action).
 """
 
 import os
+import signal
 import unittest
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 import pytest
 
