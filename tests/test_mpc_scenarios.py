@@ -269,7 +269,7 @@ class CommonTest(unittest.TestCase):
             with self.subTest(scenario=name, overrides=extra):
                 r = Runs.get(name, "estimator=ekf", *extra, duration=2.0 if extra else None)
                 np.testing.assert_allclose(r.mpc.design.settings.output_margins,
-                                           [0.014, 0.04, 0.07, 0.07], atol=1e-12)
+                                           [0.015, 0.04, 0.07, 0.07], atol=1e-12)
                 self.assert_within_limits(r, recovery_s=recovery_s)
                 err = np.abs(r.estimation["estimated_state"] - r.states)[:, 3:7]
                 after = r.times >= max(0.2, recovery_s)

@@ -61,10 +61,12 @@ def _summary(scenario, seed):
 def _as_measured(scenario):
     """``scenario`` with the filter and calibration `OLD_RANGES` were measured
     with (before issue 11 item 6 the scenarios ran ``calibrated: true``, the
-    filter ``P_0 = 1e2 I`` and velocity ``Q`` 1e-5), so (b) still compares
-    the draws alone."""
+    filter ``P_0 = 1e2 I`` and velocity ``Q`` 1e-5; the accelerometer rows
+    trusted whatever the compensation's size and no persistent-innovation
+    gate), so (b) still compares the draws alone."""
     ekf = scenario.estimator
-    filt = ekf.filter.replace(initial_bias_std=None, Q=[1e-10, 1e-5, 1e-5, 1e-13, 1e-13])
+    filt = ekf.filter.replace(initial_bias_std=None, Q=[1e-10, 1e-5, 1e-5, 1e-13, 1e-13],
+                              compensation_tilt_scale=0.0, accelerometer_persistent_gate=0.0)
     return scenario.replace(estimator=dataclasses.replace(ekf, calibrated="ideal", filter=filt))
 
 

@@ -100,9 +100,11 @@ PRESETS["thesis_experimental"] = dict(PRESETS["thesis_simulation"], torque_limit
 #: scenario leaves ``estimate_margins`` out: the largest ``|x_hat - x|`` of each
 #: output after the filter's first 0.2 s, measured over the six MPC scenarios
 #: closed on the EKF (seeds 0-2, docs/api/guide/control.md: 3.1 mrad, 0.026,
-#: 0.043 m/s, 0.067 rad/s), rounded up (theta_p to 1 mrad, the rest to 0.01).
+#: 0.043 m/s, 0.067 rad/s; theta_p 4.2 mrad on the figure of eight since the
+#: filter trusts the accelerometer less while the compensation is large),
+#: rounded up (theta_p to 1 mrad, the rest to 0.01).
 #: The true state (``none``) has no estimate error.
-ESTIMATE_MARGINS = {"none": (0.0, 0.0, 0.0, 0.0), "ekf": (0.004, 0.03, 0.05, 0.07)}
+ESTIMATE_MARGINS = {"none": (0.0, 0.0, 0.0, 0.0), "ekf": (0.005, 0.03, 0.05, 0.07)}
 
 _PSEUDO_ONLY = ("slack_weights", "terminal_slack_weights", "offset_weight", "lambda_margin")
 _CINF_ONLY = ("nr", "facets", "slack_scheme", "ni", "n_block", "individual_slack_weights",

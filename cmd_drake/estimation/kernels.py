@@ -594,7 +594,6 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
         tp = th + dt * (p_ - b_p)
         comp_t = (fy * math.cos(tp) - fz * math.sin(tp)) / kc[K_G]
     P = s[o_P:o_P + 25].reshape((5, 5))       # a view: updated in place
-
     # -- predict: x- = f(x, u), P- = F P F^T + Q
     qq, rr = q_ - b_q, r_ - b_r
     vx, vy = predict_covariance(P, kc, dt, dt_c, th, vx, vy, qq, rr)
