@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+from cmd_drake.significance import mcnemar_exact
+
 #: The bounds of balance_robustness.yaml (the 5 cm variant: the first one 0.05).
 BOUNDS = {"final_position_error_m": 0.25, "final_abs_theta_p_rad": 0.01,
           "rms_theta_p_estimate_error_settled_rad": 0.005}
@@ -62,15 +64,6 @@ def judge(record, end_bound):
         if v is None or v > b:
             causes.append(k)
     return causes
-
-
-def mcnemar(b, c):
-    n = b + c
-    if n == 0:
-        return 1.0
-    k = min(b, c)
-    p = sum(math.comb(n, i) for i in range(k + 1)) / 2 ** n
-    return min(1.0, 2 * p)
 
 
 def describe(name, recs):
@@ -148,7 +141,7 @@ def main():
         lost = sum(fa[k] and not fb[k] for k in common)
         print(f"\npaired, end within {100 * bound:g} cm: {gained} runs fail without and succeed "
               f"with calibration, {lost} the other way (exact McNemar p = "
-              f"{mcnemar(gained, lost):.2g})")
+              f"{mcnemar_exact(gained, lost):.2g})")
 
 
 if __name__ == "__main__":
