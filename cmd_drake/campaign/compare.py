@@ -334,7 +334,7 @@ def run_comparison(comparison: Comparison, out, *, workers: int = 1, client=None
             opened.append(_Open(comparison, cell, out))
         total = sum(len(o.todo) for o in opened)
         where = ("the Dask cluster" if client is not None else
-                 "this process" if workers == 1 and (not recycle_every or total <= recycle_every)
+                 "this process" if _here(workers, total, recycle_every)
                  else f"{workers} local worker process" + ("es" if workers > 1 else ""))
         print(f"compare {comparison.name}: {len(opened)} campaigns x {comparison.runs} runs, "
               f"{total} to run on {where}", flush=True)
@@ -370,6 +370,12 @@ def run_comparison(comparison: Comparison, out, *, workers: int = 1, client=None
             o.close()
 
 
+def _here(workers, total, recycle_every) -> bool:
+    """Whether the runs go to this process: one worker and no more runs than
+    ``recycle_every`` (more go to one recycled process: a built diagram is never freed)."""
+    return workers == 1 and (not recycle_every or total <= recycle_every)
+
+
 def _execute(opened, total, name, workers, client, recycle_every, progress):
     """Run every opened cell's todo; returns the runs lost (``(task, controller, k)``)."""
     from cmd_drake.campaign import execute
@@ -383,8 +389,7 @@ def _execute(opened, total, name, workers, client, recycle_every, progress):
         return lost
     bar = execute.Progress(total, name, progress)
     try:
-        if workers == 1 and (not recycle_every or total <= recycle_every):
-            # here; more runs go to one recycled process (a built diagram is never freed)
+        if _here(workers, total, recycle_every):
             for o in opened:
                 for k in o.todo:
                     record = execute.execute_run(o.cell.spec, k)

@@ -152,7 +152,8 @@ class MapPlanReference(TrajectoryReferenceBase):
                 # (computed once here and kept for the plan); grown only when
                 # the query needs it
                 space = load_or_compute_regions(*args, **kwargs)
-                s, g = _query_components(space.regions, self.region_graph(space)[2], *query)
+                from cmd_drake.navigation.regions import query_component
+                s, g = query_component(space.regions, *query, comps=self.region_graph(space)[2])
                 if not (s and s == g):
                     space = None
             if space is None:
@@ -205,7 +206,8 @@ class MapPlanReference(TrajectoryReferenceBase):
         kept = self.__dict__.get("_free_space")
         if kept is not None:
             _, _, comps = new.region_graph(kept[1])
-            s, g = _query_components(kept[1].regions, comps, new.start, new.goal)
+            from cmd_drake.navigation.regions import query_component
+            s, g = query_component(kept[1].regions, new.start, new.goal, comps=comps)
             if not (s and s == g):
                 del new.__dict__["_free_space"]   # regions grown for the new query
         return new
@@ -567,19 +569,3 @@ def _components(n: int, edges) -> list:
     for i in range(n):
         out.setdefault(root(i), set()).add(i)
     return list(out.values())
-
-
-def _query_components(regions, comps, start, goal):
-    """``(start_comp, goal_comp)``: the indices of the regions connected to a
-    region containing ``start`` (``goal``); empty when none contains it
-    (`cmd_drake.navigation.regions.query_component` on a known graph)."""
-    from cmd_drake.planning.gcs import in_regions
-    out = []
-    for pose in (start, goal):
-        p = np.asarray(pose, dtype=float)[None]
-        comp = set()
-        for c in comps:
-            if in_regions([regions[k] for k in c], p)[0]:
-                comp |= c
-        out.append(comp)
-    return out[0], out[1]
