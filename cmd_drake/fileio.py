@@ -213,16 +213,23 @@ def staging_dir(out_dir, field: str = "") -> Path:
         raise OutputPathError(f"{where}cannot create {out_dir}: {e.strerror or e}") from None
 
 
+#: The resolution of every PNG figure (dots per inch).  Figures are created at
+#: it (``Figure(..., dpi=SAVE_DPI)``), so that ``tight_layout`` measures the
+#: text with the renderer and the text metrics the saved PNG then reuses
+#: (at another dpi the figure's text is laid out twice).
+SAVE_DPI = 110
+
+
 def save_figure(fig, path) -> Path:
     """Render the matplotlib figure ``fig`` with Agg and write it to ``path`` as
-    a PNG (110 dpi) atomically (`atomic_open`), creating its folder; returns
+    a PNG (`SAVE_DPI`) atomically (`atomic_open`), creating its folder; returns
     the path."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
     with atomic_open(path, "wb") as f:
-        fig.savefig(f, format="png", dpi=110)
+        fig.savefig(f, format="png", dpi=SAVE_DPI)
     return path
 
 

@@ -114,7 +114,8 @@ def footprint_box(params: CmdParameters, margin: float = 0.0, lean_max: float = 
 
 
 def cmd_sdf(params: CmdParameters | None = None, *, joints: str = "revolute",
-            margin: float = 0.0, lean_max: float = 0.0, name: str = MODEL_NAME) -> str:
+            margin: float = 0.0, lean_max: float = 0.0, name: str = MODEL_NAME,
+            footprint_only: bool = False) -> str:
     """SDFormat text of the CMD (see the module docstring).
 
     Parameters
@@ -127,6 +128,13 @@ def cmd_sdf(params: CmdParameters | None = None, *, joints: str = "revolute",
         Growth of the ``footprint`` collision box (`footprint_box`).
     name : str
         The model's name.
+    footprint_only : bool
+        Leave out the body's and the wheels' collision shapes wherever the
+        ``footprint`` box covers their ground projection (`_covered`): among
+        obstacles that stand on the ground (prisms from the floor up,
+        `obstacles_sdf`), such a shape can only touch an obstacle where the
+        footprint does, so a collision check answers the same with fewer
+        geometries (about half the time of a check on a generated map).
 
     Returns
     -------
@@ -158,7 +166,8 @@ def cmd_sdf(params: CmdParameters | None = None, *, joints: str = "revolute",
     body = ['<link name="body">', _pose(xyz=(0, 0, r_w)),
             _inertial(params.m_p, ixx, iyy, izz, xyz=(0, 0, params.h_p)),
             _visual("box", _box((W, D, H)), _pose(xyz=(0, 0, z0 + 0.5 * H)), _RGBA["body"]),
-            _collision("box", _box((W, D, H)), _pose(xyz=(0, 0, z0 + 0.5 * H))),
+            "" if footprint_only and _covered((fw, fd), 0.0, (W, D))
+            else _collision("box", _box((W, D, H)), _pose(xyz=(0, 0, z0 + 0.5 * H))),
             _visual("axle", _cylinder(0.3 * r_w, W), _pose(rpy=_ALONG_X), _RGBA["axle"]),
             _visual("com", _cylinder(0.35 * r_w, 1.04 * D), _pose(xyz=(0, 0, params.h_p),
                                                                    rpy=_ALONG_Y), _RGBA["com"]),
@@ -173,7 +182,8 @@ def cmd_sdf(params: CmdParameters | None = None, *, joints: str = "revolute",
         parts = [f'<link name="wheel_{i}">', _pose(xyz=(float(params.l[i]), 0, r_w)),
                  _inertial(params.m_w, params.I_wx, params.I_wyz, params.I_wyz),
                  _visual("hub", _cylinder(hub_r, 0.85 * t_w), _pose(rpy=_ALONG_X), _RGBA["hub"]),
-                 _collision("rim", _cylinder(r_w, t_w), _pose(rpy=_ALONG_X))]
+                 "" if footprint_only and _covered((fw, fd), float(params.l[i]), (t_w, 2 * r_w))
+                 else _collision("rim", _cylinder(r_w, t_w), _pose(rpy=_ALONG_X))]
         for j, X in enumerate(roller_poses(params, i)):
             parts.append(_visual(f"roller_{j}", _cylinder(r_r, length), _pose(X),
                                  _RGBA["marker"] if j == 0 else rgba))
@@ -182,6 +192,14 @@ def cmd_sdf(params: CmdParameters | None = None, *, joints: str = "revolute",
         out.append(_joint(f"spin_{i}", joints, "yaw", f"wheel_{i}"))
     out.append("</model>\n</sdf>\n")
     return "\n".join(out)
+
+
+def _covered(footprint, x, size) -> bool:
+    """Whether the rectangle ``size`` (along, across the wheel axis) centred at
+    ``x`` on the wheel axis lies inside the ``footprint`` rectangle (w, d)
+    centred at the origin of the yaw frame."""
+    (fw, fd), (sw, sd) = footprint, size
+    return abs(x) + 0.5 * sw <= 0.5 * fw and 0.5 * sd <= 0.5 * fd
 
 
 def _joint(name, kind, parent, child) -> str:

@@ -90,6 +90,59 @@ class ModelFileTest(unittest.TestCase):
         with self.assertRaisesRegex(ScenarioError, "margin"):
             footprint_box(p, margin=-1.0)
 
+    def test_footprint_only_leaves_out_the_covered_shapes(self):
+        p = CmdParameters.prototype()
+        text = cmd_sdf(p, joints="fixed", margin=0.01, lean_max=0.03, footprint_only=True)
+        plant, sg, _ = _plant(text)
+        self.assertEqual(set(_shapes(plant, sg, "yaw", Role.kProximity)), {"footprint"})
+        self.assertEqual(_shapes(plant, sg, "body", Role.kProximity), {})
+        self.assertEqual(_shapes(plant, sg, "wheel_0", Role.kProximity), {})
+        self.assertIn("box", _shapes(plant, sg, "body", Role.kIllustration))
+        # no margin: the wheels reach the footprint's ends (the prototype's wheel is
+        # as wide as its radius) and the drawn body box lies inside, so both go;
+        # a wheel wider than the footprint's end keeps its shape
+        wide = CmdParameters.prototype(l=[-0.2, -0.05, 0.05, 0.3])
+        plant, sg, _ = _plant(cmd_sdf(wide, joints="fixed", footprint_only=True))
+        kept = [i for i in range(4) if _shapes(plant, sg, f"wheel_{i}", Role.kProximity)]
+        w = footprint_size(wide)[0]
+        t_w = body_dimensions(wide)["wheel_width"]
+        expect = [i for i, l_i in enumerate(wide.l) if abs(l_i) + 0.5 * t_w > 0.5 * w]
+        self.assertEqual(kept, expect)
+        self.assertTrue(expect)
+
+    def test_footprint_only_checker_answers_the_same(self):
+        # the planner's checker (footprint only) against the full model's, among
+        # a generated map's boxes, on random poses of which about half collide
+        import re
+
+        from pydrake.planning import RobotDiagramBuilder, SceneGraphCollisionChecker
+
+        from cmd_drake.navigation.generate import generate_map
+        g = generate_map(17, 2.0, 1.6, 0.02, n_walls=1, door_width=(0.2, 0.3), oblique=0.5)
+        p = CmdParameters.prototype()
+
+        def checker(only):
+            rdb = RobotDiagramBuilder(time_step=0.0)
+            (robot,) = rdb.parser().AddModelsFromString(
+                cmd_sdf(p, joints="fixed", margin=0.01, lean_max=0.03, footprint_only=only),
+                "sdf")
+            rdb.parser().AddModelsFromString(obstacles_sdf(g.omap.boxes), "sdf")
+            rdb.plant().Finalize()
+            return SceneGraphCollisionChecker(model=rdb.Build(), robot_model_instances=[robot],
+                                              edge_step_size=0.01)
+
+        rng = np.random.default_rng(3)
+        x0, y0, x1, y1 = g.omap.bounds
+        Q = np.column_stack([rng.uniform(x0, x1, 3000), rng.uniform(y0, y1, 3000),
+                             rng.uniform(-math.pi, math.pi, 3000)])
+        full = np.asarray(checker(False).CheckConfigsCollisionFree(Q), bool)
+        only = np.asarray(checker(True).CheckConfigsCollisionFree(Q), bool)
+        self.assertTrue(300 < int(full.sum()) < 2700, int(full.sum()))
+        self.assertEqual(int(np.count_nonzero(full != only)), 0)
+        # the full model's body and rim shapes really are there to be left out
+        self.assertEqual(len(re.findall(r'<collision name="rim">', cmd_sdf(p, joints="fixed"))),
+                         p.n_w)
+
     def test_pose_moves_the_robot(self):
         plant, _, _ = _plant(cmd_sdf())
         context = plant.CreateDefaultContext()

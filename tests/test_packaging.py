@@ -146,7 +146,14 @@ class BundledScenariosTest(unittest.TestCase):
             self.assertEqual(status, 0, err)
             summary = json.loads((Path(d) / "o" / "summary.json").read_text())
             self.assertTrue(summary["regions_cached"])
-            self.assertEqual(summary["n_regions"], 23)
+        # the shipped cache's regions, read rather than computed
+        from pydrake.geometry.optimization import LoadIrisRegionsYamlFile
+
+        from cmd_drake.navigation.regions import cache_path
+        s = load_scenario(scenario_files()["navigation/corridor_door"])
+        cache = cache_path(s.reference.occupancy_map(), s.plant, s.reference.settings(),
+                           s.reference.regions_dir or None)
+        self.assertEqual(summary["n_regions"], len(LoadIrisRegionsYamlFile(str(cache))))
 
 
 class RelativePathsTest(unittest.TestCase):

@@ -11,7 +11,9 @@ def _map_figure(omap, outlines):
     regions' (x, y) shadows drawn; ``(fig, ax)``."""
     from matplotlib.figure import Figure
     from matplotlib.patches import Polygon, Rectangle
-    fig = Figure(figsize=(8, 8 * max(0.3, min(2.0, omap.size[1] / omap.size[0]))))
+
+    from cmd_drake.fileio import SAVE_DPI
+    fig = Figure(figsize=(8, 8 * max(0.3, min(2.0, omap.size[1] / omap.size[0]))), dpi=SAVE_DPI)
     ax = fig.subplots()
     x0, y0, x1, y1 = omap.bounds
     if omap.occupied is not None:

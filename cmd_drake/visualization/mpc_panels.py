@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.figure import Figure
 
-from cmd_drake.fileio import save_figure
+from cmd_drake.fileio import SAVE_DPI, save_figure
 from cmd_drake.visualization.plots import floor_ylim
 
 __all__ = ["plot_mpc_panels"]
@@ -29,7 +29,7 @@ def plot_mpc_panels(result, path, torque_limit, output_limits, title=None):
     D = result.held("diagnostics")[:len(tk)]
     k0 = len(DIAGNOSTICS)
     t, x, r = result.times, result.states, result.references
-    fig = Figure(figsize=(10, 12))
+    fig = Figure(figsize=(10, 12), dpi=SAVE_DPI)
     ax = fig.subplots(5, 2, sharex=True).ravel()
     ax[0].step(tk, tau, where="post")
     for s in (1, -1):

@@ -16,7 +16,7 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from cmd_drake.errors import ScenarioError
-from cmd_drake.fileio import save_figure
+from cmd_drake.fileio import SAVE_DPI, save_figure
 
 STATE_LABELS = (
     r"$x$ (m)", r"$y$ (m)", r"$\phi$ (rad)", r"$\theta_p$ (rad)",
@@ -107,7 +107,7 @@ def plot_states(t, x, path, reference=None, title=None) -> Path:
             ref = _series(reference[0], reference[1], "reference", rows=8)
         else:
             ref = _series(t, reference, "reference", rows=8)
-    fig = Figure(figsize=(10, 9))
+    fig = Figure(figsize=(10, 9), dpi=SAVE_DPI)
     axes = fig.subplots(4, 2, sharex=True).T.reshape(-1)  # positions left, velocities right
     for k, ax in enumerate(axes):
         ax.plot(t, x[:, k], color="C0", lw=1.4, label="state")
@@ -146,7 +146,7 @@ def plot_torques(t, tau, path, limit=None, title=None) -> Path:
     t, tau = _series(t, tau, "tau")
     if limit is not None and not (np.isfinite(limit) and limit > 0):
         raise ScenarioError(f"limit: must be a positive number, got {limit!r}")
-    fig = Figure(figsize=(9, 5))
+    fig = Figure(figsize=(9, 5), dpi=SAVE_DPI)
     ax = fig.subplots()
     for i in range(tau.shape[1]):
         ax.plot(t, tau[:, i], lw=1.2, label=rf"$\tau_{{{i + 1}}}$")
@@ -205,7 +205,7 @@ def plot_path(x, y, path, reference_xy=None, waypoints=None, title=None, walls=N
     if x.size != y.size or x.size == 0:
         raise ScenarioError(f"x, y: need equal non-zero lengths, got {x.size} and {y.size}")
     rectangles = _wall_rectangles(walls or [])
-    fig = Figure(figsize=(6, 6))
+    fig = Figure(figsize=(6, 6), dpi=SAVE_DPI)
     ax = fig.subplots()
     ax.plot(x, y, color="C0", lw=1.6, label="path")
     ax.plot(x[0], y[0], "o", color="C0", ms=6, label="start")

@@ -9,7 +9,7 @@ and the robot's footprint (Fig 7.16).  Both take a run's result (``times``,
 
 import numpy as np
 
-from cmd_drake.fileio import save_figure
+from cmd_drake.fileio import SAVE_DPI, save_figure
 from cmd_drake.visualization.plots import quiet_corner
 
 __all__ = ["plot_tracking", "plot_top_view"]
@@ -29,7 +29,7 @@ def plot_tracking(result, reference, path):
     t_r = reference.times
     step = max(1, len(t_r) // 3000)
     tr, xr = t_r[::step], reference.states[::step]
-    fig = Figure(figsize=(10, 11))
+    fig = Figure(figsize=(10, 11), dpi=SAVE_DPI)
     gs = fig.add_gridspec(5, 2, height_ratios=[1, 1, 1, 1, 1.2])
     top = None
     for row in range(4):
@@ -68,7 +68,7 @@ def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
     from matplotlib.patches import Polygon, Rectangle
 
     from cmd_drake.model.geometry import footprint_polygon, footprint_size
-    fig = Figure(figsize=(7, 7))
+    fig = Figure(figsize=(7, 7), dpi=SAVE_DPI)
     ax = fig.subplots()
     plan = reference.path_xy()
     ax.plot(plan[:, 0], plan[:, 1], color="C3", ls="--", lw=1.2, label="planned")
