@@ -236,6 +236,8 @@ def _peer_reference_class():
                 raise ScenarioError(f"the smooth plan leans up to {lean:.3f} rad and its "
                                     f"footprint then reaches an obstacle ({1e3 * c:.0f} mm)")
             V = np.asarray(self.peer_vertices)
+            # the entries `MapPlanReference.summary_extras` reads of a plan of ours
+            info.update(method="peer", slowed=1.0, certified=False, region_cuts=0)
             info.update(planned_max_abs_lean_rad=lean, planned_min_clearance_m=c,
                         gcs=GcsPath(V, np.ones(len(V) - 1)), plan_time_s=time.process_time() - t0,
                         regions_time_s=0.0, regions_cached=False, n_regions=0,

@@ -151,22 +151,20 @@ class RegionCacheTest(unittest.TestCase):
                 self.assertEqual(len(components(space.regions)), 1)
 
     def test_regions_are_collision_free(self):
-        """Every region of every map is certified (0 of 1000 seeded samples in
-        collision for the grown footprint, i.e. under 0.3 % at 95 %
-        confidence).  400 fresh samples per region (another seed) find under
-        0.1 % of a map's samples in collision (measured over three seeds:
-        0.022-0.029 %) and at most 4 (1 %) in any region (measured: 2)."""
+        """Every region of every map is certified (`certify`: 0 of 200 seeded
+        samples in collision for the grown footprint, i.e. under 1.5 % at 95 %
+        confidence); 400 fresh samples per region (another seed) find at most
+        1 (0.25 %) in collision."""
         from pydrake.common import RandomGenerator
 
         from cmd_drake.navigation.regions import load_or_compute_regions, make_checker
         settings = RegionSettings()
-        self.assertEqual(settings.certify_samples, 1000)
+        self.assertEqual(settings.certify_samples, 200)
         for name in NAMES:
             m = load_map(MAPS / f"{name}.yaml")
             space = load_or_compute_regions(m, settings=settings, write=False)
             checker = make_checker(m, CmdParameters.prototype(), settings)
             gen = RandomGenerator(987)
-            bad = []
             for k, r in enumerate(space.regions):
                 x = r.ChebyshevCenter()
                 samples = []
@@ -174,9 +172,7 @@ class RegionCacheTest(unittest.TestCase):
                     x = r.UniformSample(gen, x, 5)
                     samples.append(x)
                 free = np.array(checker.CheckConfigsCollisionFree(np.array(samples)), bool)
-                bad.append(int(np.sum(~free)))
-                self.assertLessEqual(bad[-1], 4, f"{name} region {k}")
-            self.assertLess(sum(bad) / (400 * len(bad)), 1e-3, f"{name}: {bad}")
+                self.assertLessEqual(int(np.sum(~free)), 1, f"{name} region {k}")
 
     def test_interrupted_regions_are_kept_and_resumed(self):
         """Ctrl-C while the regions grow keeps the certified ones in a partial

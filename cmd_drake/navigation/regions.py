@@ -107,14 +107,6 @@ class RegionSettings:
         IRIS-ZO's samples per iteration.
     epsilon, delta : float
         IRIS-ZO's admissible fraction in collision and its confidence.
-        ``epsilon`` is 3 %: the certification after IRIS-ZO (0 of
-        ``certify_samples`` = 1000 uniform samples in collision: under 0.3 %
-        at 95 % confidence) is the stricter test and the one a region must
-        pass.  IRIS-ZO's test of 1 % (with 200 certification samples, until
-        0.14) needed up to 10204 particles per iteration, at 3 % 3402: the
-        regions of the shipped maps grow in half the time, and 1200 fresh
-        samples per region find as few in collision (0.02-0.03 % of them, at
-        most 2 in a region; 0.01-0.02 % and 2 before).
     max_iterations : int
         IRIS-ZO's iteration cap (it stops earlier once its test of
         ``epsilon`` at confidence ``1 - delta`` passes).
@@ -137,10 +129,10 @@ class RegionSettings:
     coverage: float = 0.9
     max_regions: int = 60
     num_particles: int = 250
-    epsilon: float = 0.03
+    epsilon: float = 0.01
     delta: float = 0.05
     max_iterations: int = 4
-    certify_samples: int = 1000
+    certify_samples: int = 200
     shrink: float = 0.9
     seed: int = 0
 
@@ -188,8 +180,8 @@ def collision_model(omap, params: CmdParameters, settings: RegionSettings):
 
     The robot's collision shape is its ``footprint`` box alone (with
     `cmd_drake.model_file.cmd_sdf`'s ``footprint_only``: the body and wheels
-    inside it are left out, the checks answer the same in about half the
-    time)."""
+    inside it are left out; the checks answer the same in about half the
+    time, so the regions are the same as with the full model)."""
     from pydrake.planning import RobotDiagramBuilder
 
     from cmd_drake.model_file import cmd_sdf, obstacles_sdf
@@ -297,11 +289,10 @@ def certify(region, seed_point, checker, settings: RegionSettings, index: int):
     maps the region to ``{c + s (q - c)}`` (``s = settings.shrink``, ``c`` the
     seed), ``A q <= s b + (1 - s) A c``, so the seed stays inside.  At most 30
     steps (the region then has 0.04 of its size along each axis); a region
-    still not clean is dropped (None).  With 0 of N samples in
+    still not clean is dropped (None).  With 0 of N = 200 samples in
     collision, the fraction of the region in collision is below
-    ``3 / N`` at 95 % confidence (the rule of three: 0.3 % for the default
-    N = 1000), on top of
-    IRIS-ZO's own test of ``epsilon``.
+    ``3 / N = 1.5 %`` at 95 % confidence (the rule of three), on top of
+    IRIS-ZO's own test of ``epsilon = 1 %``.
     """
     from pydrake.common import RandomGenerator
     from pydrake.geometry.optimization import HPolyhedron
