@@ -5,7 +5,8 @@ Subcommands::
     cmd-drake --version
     cmd-drake scenarios
     cmd-drake run SCENARIO.yaml|NAME [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
-                  [--seed N] [--set KEY=VALUE] [--foxglove [--foxglove-port PORT]] [--no-mcap]
+                  [--seed N] [--set KEY=VALUE] [--foxglove [--foxglove-port PORT]]
+                  [--no-plots] [--no-replay] [--no-mcap]
     cmd-drake track FILE.trj [--out DIR] [--duration T] [--meshcat] [--estimator ekf|none]
     cmd-drake calibrate accelerometer|pendulum CSV --out FILE.yaml
     cmd-drake graph SCENARIO.yaml [--out FILE.svg]
@@ -43,6 +44,8 @@ from pathlib import Path
 
 from cmd_drake.cli_common import (
     PROGRAM,
+    add_file_options,
+    file_options,
     first_run_notice,
     format_summary,
     freeze_if_program,
@@ -114,8 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
                           "print its URL and run at real time (docs/api/guide/robot.md)")
     run.add_argument("--foxglove-port", metavar="PORT", type=_port, default=8765,
                      help="the Foxglove WebSocket's port (default 8765; 0: any free port)")
-    run.add_argument("--no-mcap", dest="mcap", action="store_false",
-                     help="do not write run.mcap and metadata.yaml (the run as a ROS 2 bag)")
+    add_file_options(run)
     _add_estimator_option(run)
     add_output_options(run)
 
@@ -133,6 +135,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="simulated time in s (default: the file's duration + 0.5 s)")
     track.add_argument("--meshcat", action="store_true",
                        help="serve a live Meshcat on localhost (as for 'run')")
+    add_file_options(track)
     _add_estimator_option(track)
     add_output_options(track)
 
@@ -341,7 +344,7 @@ def _run(scenario, args) -> int:
         result = run_with_progress(scenario, out_dir=out, meshcat=meshcat,
                                    realtime_rate=realtime, seed=getattr(args, "seed", None),
                                    quiet=getattr(args, "quiet", False),
-                                   mcap=getattr(args, "mcap", True), live=live)
+                                   live=live, **file_options(args))
     except BaseException:
         if live is not None:
             live.stop()

@@ -1,5 +1,6 @@
 """What the command modules share, below all of them: loading a parameter
-file (`load_params`), the first-run notice (`first_run_notice`), a run with
+file (`load_params`), the first-run notice (`first_run_notice`), the options
+that leave out a run's files (`add_file_options`, `file_options`), a run with
 its progress on stderr (`run_with_progress`) and the short table of its
 summary (`format_summary`).  Used by `cmd_drake.cli`, `cmd_drake.navigate`,
 `cmd_drake.campaign.command` and `cmd_drake.design.command`; imports nothing
@@ -30,6 +31,29 @@ def load_params(filename):
         if not message.startswith(f"{filename}: "):
             message = f"{filename}: {message}"
         raise ParameterError(message) from None
+
+
+def add_file_options(parser):
+    """Add ``--no-plots``, ``--no-replay`` and ``--no-mcap`` to a simulating
+    subcommand's parser: the run without its PNG figures, its ``replay.html``
+    or its ROS 2 recording (``run.mcap`` and ``metadata.yaml``).  The logs and
+    ``summary.json`` are always written; a reference's own files are written
+    with the figures (a map plan's ``plan.json`` and ``plan.trj``).  Each saves what writing that file
+    costs (gap navigation, CPU: the figures about 1.3 s, the replay about
+    0.3 s, the recording about 0.25 s), e.g. in a script of many runs."""
+    parser.add_argument("--no-plots", dest="plots", action="store_false",
+                        help="do not write the figures (the PNGs; a map plan's plan.json and "
+                             "plan.trj are written with them)")
+    parser.add_argument("--no-replay", dest="replay", action="store_false",
+                        help="do not write replay.html (the meshcat replay)")
+    parser.add_argument("--no-mcap", dest="mcap", action="store_false",
+                        help="do not write run.mcap and metadata.yaml (the run as a ROS 2 bag)")
+
+
+def file_options(args) -> dict:
+    """``plots``, ``replay`` and ``mcap`` of `add_file_options` (all True
+    where a parser has not got them), as `run_with_progress` takes them."""
+    return {k: getattr(args, k, True) for k in ("plots", "replay", "mcap")}
 
 
 def first_run_notice(args):

@@ -49,6 +49,8 @@ def add_parser(subparsers):
     p.add_argument("--seed", type=int, default=0, metavar="N", help="the run's random seed")
     p.add_argument("--v-max", type=float, default=0.5, dest="v_max", metavar="M_S",
                    help="speed limit of the plan (m/s, default 0.5)")
+    from cmd_drake.cli_common import add_file_options
+    add_file_options(p)
     return p
 
 
@@ -132,7 +134,12 @@ def draw_no_path(reference, out: Path, message: str):
 
 def run(args) -> int:
     """Run ``cmd-drake navigate``; returns the exit status."""
-    from cmd_drake.cli_common import first_run_notice, format_summary, run_with_progress
+    from cmd_drake.cli_common import (
+        file_options,
+        first_run_notice,
+        format_summary,
+        run_with_progress,
+    )
     from cmd_drake.fileio import check_output_dir
     first_run_notice(args)
     out = Path(args.out) if args.out is not None else Path("out") / f"navigate_{Path(args.map).stem}"
@@ -145,7 +152,7 @@ def run(args) -> int:
         drawn = draw_no_path(getattr(e, "reference", None), out, str(e))
         raise NoPathError(f"{e} (drawn in {drawn})" if drawn else str(e)) from None
     result = run_with_progress(scenario, out_dir=out, seed=args.seed,
-                               quiet=getattr(args, "quiet", False))
+                               quiet=getattr(args, "quiet", False), **file_options(args))
     s = result.summary
     print(format_summary(s))
     print(f"plan: {s['plan_time_s']:.2f} s CPU ({s['n_regions']} regions "

@@ -197,7 +197,8 @@ class TestCalibrationInAScenario(unittest.TestCase):
             scenario.write_text(text.replace(
                 "  calibrated: fitted\n",
                 f"  calibrated: false\n  accelerometer_calibration: {cal}\n"))
-            code, _, err = _cli("run", str(scenario), "--duration", "0.2", "--out", str(d / "out"))
+            code, _, err = _cli("run", str(scenario), "--duration", "0.2", "--out", str(d / "out"),
+                                "--no-plots", "--no-replay", "--no-mcap")
             self.assertEqual(code, 0, err)
             s = json.loads((d / "out" / "summary.json").read_text())
             self.assertEqual(s["estimator_info"]["accelerometer_calibration"], str(cal))

@@ -136,6 +136,37 @@ class RunTest(unittest.TestCase):
         np.testing.assert_allclose(table[:, i:i + 4], log["tau"], rtol=1e-9, atol=1e-12)
 
 
+class FileOptionsTest(unittest.TestCase):
+    """``--no-plots``, ``--no-replay`` and ``--no-mcap`` leave out just those files;
+    a rerun into the same folder with them removes the earlier run's."""
+
+    def test_lean_run_writes_the_logs_and_the_summary(self):
+        with tempfile.TemporaryDirectory() as d:
+            out = Path(d) / "o"
+            code, _, err = run_cli("run", BALANCE, "--duration", "0.2", "--out", out,
+                                   "--no-plots", "--no-mcap", "-q")
+            self.assertEqual(code, 0, err)
+            self.assertEqual(sorted(p.name for p in out.iterdir()),
+                             ["log.csv", "log.npz", "replay.html", "summary.json"])
+            code, _, err = run_cli("run", BALANCE, "--duration", "0.2", "--out", out,
+                                   "--no-plots", "--no-replay", "--no-mcap", "-q")
+            self.assertEqual(code, 0, err)
+            names = sorted(p.name for p in out.iterdir())
+            self.assertEqual(names, ["log.csv", "log.npz", "summary.json"])
+            self.assertEqual(json.loads((out / "summary.json").read_text())["files"], names)
+
+    def test_track_and_navigate_take_them(self):
+        from cmd_drake.cli import build_parser
+        for argv in (["track", "a.trj"], ["navigate", "m.yaml", "--start", "0,0,0",
+                                          "--goal", "1,0,0"]):
+            with self.subTest(command=argv[0]):
+                args = build_parser().parse_args(argv + ["--no-plots", "--no-replay",
+                                                         "--no-mcap"])
+                self.assertEqual((args.plots, args.replay, args.mcap), (False, False, False))
+                args = build_parser().parse_args(argv)
+                self.assertEqual((args.plots, args.replay, args.mcap), (True, True, True))
+
+
 class SeedAndOverrideTest(unittest.TestCase):
     """``--seed`` picks the run's randomness (the same seed: the same summary bit
     for bit; another: a different one); ``--set`` / ``--scenario-text`` override
@@ -146,7 +177,9 @@ class SeedAndOverrideTest(unittest.TestCase):
 
     def summary(self, *args):
         with tempfile.TemporaryDirectory() as d:
-            code, out, err = run_cli("run", self.EKF, "--duration", "0.3", "--out", d, *args)
+            # only the summary is compared
+            code, out, err = run_cli("run", self.EKF, "--duration", "0.3", "--out", d,
+                                     "--no-plots", "--no-replay", "--no-mcap", *args)
             self.assertEqual(code, 0, err)
             s = json.loads((Path(d) / "summary.json").read_text())
         return {k: v for k, v in s.items() if k not in self.VOLATILE}

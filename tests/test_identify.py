@@ -43,7 +43,7 @@ class MismatchedRobotTest(unittest.TestCase):
         sets += [f"--set=model.{k}={getattr(nominal, k)!r}" for k in SCALE]
         code, _, err = _cli("run", str(ROOT / "diagrams/identify_excitation.yaml"), *sets,
                             "--set=duration=6.0", "--set=reference.duration_s=6.0",
-                            "--out", str(cls.tmp / "run"), "-q")
+                            "--out", str(cls.tmp / "run"), "-q", "--no-plots", "--no-replay")
         assert code == 0, err
         cls.results = {}
         for kind, log in (("mcap", "run.mcap"), ("npz", "log.npz"), ("csv", "log.csv")):
@@ -186,7 +186,7 @@ class BadLogTest(unittest.TestCase):
     def test_mcap_without_the_filter(self):
         def write(d):
             code, _, err = _cli("run", str(ROOT / "diagrams/balance.yaml"), "--set=duration=0.2",
-                                "--out", str(d / "run"), "-q")
+                                "--out", str(d / "run"), "-q", "--no-plots", "--no-replay")
             assert code == 0, err
             return d / "run" / "run.mcap"
         self._bad(write, "/ekf/input")
@@ -194,7 +194,7 @@ class BadLogTest(unittest.TestCase):
     def test_mcap_estimate_slower_than_the_sensors(self):
         def write(d):
             code, _, err = _cli("run", str(ROOT / "diagrams/balance_ekf.yaml"), "--set=duration=0.3",
-                                "--out", str(d / "run"), "-q")
+                                "--out", str(d / "run"), "-q", "--no-plots", "--no-replay")
             assert code == 0, err
             return d / "run" / "run.mcap"
         self._bad(write, "/ekf/estimate: logged at 100 Hz, the sensors at 1000 Hz")

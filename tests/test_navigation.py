@@ -420,7 +420,8 @@ class ScenariosTravelTest(unittest.TestCase):
             for k, arg in enumerate((str(SCENARIOS / "corridor_door.yaml"),
                                      "navigation/corridor_door")):
                 with self.subTest(scenario=arg):
-                    status, _, err = run_cli("run", arg, "--duration", "0.2", "--out", f"o{k}")
+                    status, _, err = run_cli("run", arg, "--duration", "0.2", "--out", f"o{k}",
+                                             "--no-plots", "--no-replay", "--no-mcap")
                     self.assertEqual(status, 0, err)
                     s = json.loads((Path(d) / f"o{k}" / "summary.json").read_text())
                     self.assertEqual(Path(s["map"]), (MAPS / "corridor_door.yaml").resolve())
@@ -464,7 +465,8 @@ class ScenariosTravelTest(unittest.TestCase):
                 out = Path(d) / f"out{k}"
                 status, _, err = run_cli("navigate", str(mp), "--start", "0.4,0.4,0",
                                          "--goal", "1.2,0.4,0", "--out", str(out),
-                                         "--estimator", "none")   # the regions are the point
+                                         "--estimator", "none",   # the regions are the point
+                                         "--no-plots", "--no-replay", "--no-mcap")
                 self.assertEqual(status, 0, err)
                 runs.append(json.loads((out / "summary.json").read_text()))
             cold, warm = runs

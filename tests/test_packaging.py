@@ -118,7 +118,8 @@ class BundledScenariosTest(unittest.TestCase):
 
     def test_run_by_name_from_anywhere(self):
         with tempfile.TemporaryDirectory() as d, cwd(d):
-            status, out, err = run_cli("run", "balance", "--duration", "0.05", "--out", "o")
+            status, out, err = run_cli("run", "balance", "--duration", "0.05", "--out", "o",
+                                       "--no-plots", "--no-replay", "--no-mcap")
             self.assertEqual(status, 0, err)
             self.assertTrue((Path(d) / "o" / "summary.json").is_file())
 
@@ -142,7 +143,7 @@ class BundledScenariosTest(unittest.TestCase):
         import json
         with tempfile.TemporaryDirectory() as d, cwd(d):
             status, out, err = run_cli("run", "navigation/corridor_door", "--duration", "0.1",
-                                       "--out", "o")
+                                       "--out", "o", "--no-plots", "--no-replay", "--no-mcap")
             self.assertEqual(status, 0, err)
             summary = json.loads((Path(d) / "o" / "summary.json").read_text())
             self.assertTrue(summary["regions_cached"])

@@ -118,7 +118,8 @@ class FirstRunTest(unittest.TestCase):
         # the cache is warm now: 30 s simulated take a few seconds of wall time
         proc = subprocess.run(
             [sys.executable, "-m", "cmd_drake", "run", str(GAP), "--out",
-             str(self.dir / "piped"), "--set", "duration=30"], env=self.env, cwd=REPO,
+             str(self.dir / "piped"), "--set", "duration=30",
+             "--no-plots", "--no-replay", "--no-mcap"], env=self.env, cwd=REPO,   # the lines count
             stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=600)
         self.assertEqual(proc.returncode, 0, proc.stderr)
         lines = proc.stderr.splitlines()
