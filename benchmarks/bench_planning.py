@@ -377,7 +377,8 @@ def _baseline_map_plan(map_file, start, goal, params):
     built eagerly (here: touched)."""
     from cmd_drake.config.map_plan import SLOWER, MapPlanReference
     from cmd_drake.model.geometry import footprint_size
-    from cmd_drake.navigation.regions import load_or_compute_regions, query_component
+    from cmd_drake.navigation.query import query_component
+    from cmd_drake.navigation.regions import load_or_compute_regions
     from cmd_drake.planning.gcs import gcs_path, plan_through_regions
     from cmd_drake.planning.trajectory import ReferenceTrajectory, clearance
     cfg = MapPlanReference(map=str(map_file), start=list(start), goal=list(goal))

@@ -559,7 +559,7 @@ class GeneratedDoorTest(unittest.TestCase):
         ref.trajectory()   # plans (raises otherwise)
 
     def test_collision_free_pose_outside_the_regions_is_said_so(self):
-        from cmd_drake.navigation.regions import outside_message
+        from cmd_drake.navigation.query import outside_message
         omap = self.reference.occupancy_map()
         regions = self.ref.planning["space"].regions
         far = [r for r in regions if not r.PointInSet(self.GOAL, 1e-7)]

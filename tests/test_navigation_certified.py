@@ -67,7 +67,8 @@ class CutTest(unittest.TestCase):
         self.assertIsNone(cut_region(region, [1.0, 0.7, 0.0], V, checker, keep=(V[0], goal)))
 
     def test_certify_by_cuts_clears_the_region_and_keeps_the_poses(self):
-        from cmd_drake.navigation.regions import RegionSettings, certify, certify_by_cuts
+        from cmd_drake.navigation.certify import certify, certify_by_cuts
+        from cmd_drake.navigation.regions import RegionSettings
         region = _box([0.0, 0.0, -1.0], [2.0, 1.0, 1.0])
         checker = BallChecker([1.4, 0.5, 0.0], 0.2)
         # poses to keep in sight of the seed, the ball beyond them
@@ -85,7 +86,7 @@ class CutTest(unittest.TestCase):
         self.assertFalse(all(shrunk.PointInSet(q, 1e-9) for q in keep))
 
     def test_goal_equivalent_follows_the_regions_through_pi(self):
-        from cmd_drake.navigation.regions import goal_equivalent
+        from cmd_drake.navigation.query import goal_equivalent
         start, goal = np.array([0.2, 0.5, 2.9]), np.array([1.8, 0.5, -2.9])
         across = [_box([0.0, 0.0, 2.5], [1.2, 1.0, 3.5]),
                   _box([1.0, 0.0, 3.0], [2.0, 1.0, 3.6])]   # through pi, not through 0

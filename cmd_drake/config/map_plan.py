@@ -152,7 +152,7 @@ class MapPlanReference(TrajectoryReferenceBase):
                 # (computed once here and kept for the plan); grown only when
                 # the query needs it
                 space = load_or_compute_regions(*args, **kwargs)
-                from cmd_drake.navigation.regions import query_component
+                from cmd_drake.navigation.query import query_component
                 s, g = query_component(space.regions, *query, comps=self.region_graph(space)[2])
                 if not (s and s == g):
                     space = None
@@ -206,14 +206,15 @@ class MapPlanReference(TrajectoryReferenceBase):
         kept = self.__dict__.get("_free_space")
         if kept is not None:
             _, _, comps = new.region_graph(kept[1])
-            from cmd_drake.navigation.regions import query_component
+            from cmd_drake.navigation.query import query_component
             s, g = query_component(kept[1].regions, new.start, new.goal, comps=comps)
             if not (s and s == g):
                 del new.__dict__["_free_space"]   # regions grown for the new query
         return new
 
     def _plan(self, params):
-        from cmd_drake.navigation.regions import goal_equivalent, make_checker
+        from cmd_drake.navigation.query import goal_equivalent
+        from cmd_drake.navigation.regions import make_checker
         from cmd_drake.planning.gcs import path_length
         from cmd_drake.planning.trajectory import ReferenceTrajectory
         space = self.free_space(params)
@@ -258,7 +259,7 @@ class MapPlanReference(TrajectoryReferenceBase):
                         and goal_equivalent(cut, self.start, self.goal) is None):
                     # the cuts split the regions where the path went: new regions across
                     # the cut along the oracle's path, then the same timing again
-                    from cmd_drake.navigation.regions import grow_for_query
+                    from cmd_drake.navigation.query import grow_for_query
                     regrown += 1
                     grow_for_query(self.occupancy_map(), cut, self.start, self.goal, params,
                                    self.settings())
@@ -308,7 +309,7 @@ class MapPlanReference(TrajectoryReferenceBase):
         component of the regions: the pose outside every region and why, or
         where the map blocks (the passability oracle's bottleneck), or where
         the regions stop along the oracle's path."""
-        from cmd_drake.navigation.regions import (
+        from cmd_drake.navigation.query import (
             goal_equivalent,
             outside_message,
             query_component,
@@ -331,7 +332,7 @@ class MapPlanReference(TrajectoryReferenceBase):
         if oracle is not None and oracle.verdict != "passable":
             raise NoPathError(f"{ends}: {oracle.reason.removeprefix('no collision-free path: ')}")
         if oracle is not None:
-            from cmd_drake.navigation.regions import where_regions_stop
+            from cmd_drake.navigation.query import where_regions_stop
             at = where_regions_stop([space.regions[k] for k in sorted(s)], oracle.path)
             raise NoPathError(f"{ends} through the {len(space.regions)} free-space regions "
                               f"(the limit is {settings.max_regions}), although the map has one: "
