@@ -137,7 +137,7 @@ def _drive(reference, params, omap, checker):
                 drive_wall_s=round(time.time() - w0, 1))
 
 
-def _plan_ours(map_file, start, goal, drive):
+def _plan_ours(map_file, start, goal, drive, iris="zo"):
     import numpy as np
 
     from cmd_drake.config.map_plan import MapPlanReference
@@ -148,7 +148,7 @@ def _plan_ours(map_file, start, goal, drive):
     c0, w0 = time.process_time(), time.time()
     with tempfile.TemporaryDirectory() as d:   # what `cmd-drake navigate` plans, cold
         reference = MapPlanReference(map=str(map_file), start=list(start), goal=list(goal),
-                                     regions_dir=d)
+                                     regions_dir=d, iris=iris)
         reference.validate()
         _stage("regions")
         reference.free_space(params)
@@ -264,7 +264,7 @@ def run_map(seed, args, done_methods=()):
     map_file = g.write(Path(args.maps))
     c0 = time.process_time()
     o = passability(g.omap, g.start, g.goal)
-    row = dict(seed=seed, map=str(map_file), size=[args.width, args.height, args.resolution],
+    row = dict(seed=seed, iris=args.iris, map=str(map_file), size=[args.width, args.height, args.resolution],
                start=[round(v, 4) for v in g.start], goal=[round(v, 4) for v in g.goal],
                doors=[dict(orientation=w.orientation, width=round(d.width, 4)) for w, d in g.doors],
                boxes=len(g.boxes), oracle=o.verdict, oracle_reason=o.reason,
@@ -276,8 +276,8 @@ def run_map(seed, args, done_methods=()):
     for m in args.methods:
         t = time.time()
         if m == "ours":
-            res = _in_child(lambda: _plan_ours(map_file, g.start, g.goal, not args.no_drive),
-                            args.timeout)
+            res = _in_child(lambda: _plan_ours(map_file, g.start, g.goal, not args.no_drive,
+                                               args.iris), args.timeout)
         else:
             res = _in_child(lambda: _plan_peer(m, map_file, g.start, g.goal, seed, args.budget,
                                                not args.no_drive), args.timeout)
@@ -406,6 +406,8 @@ def main(argv=None) -> int:
                     help="wall time (s) after which a method's child is stopped (default 900)")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--no-drive", action="store_true", help="plan only")
+    ap.add_argument("--iris", choices=("zo", "np2"), default="zo",
+                    help="ours: the region-growing algorithm (RegionSettings.iris; default zo)")
     ap.add_argument("--maps", default="out/bench_navigation_maps", help="where the maps go")
     ap.add_argument("--out", default="out/bench_navigation.jsonl", help="the rows (appended)")
     ap.add_argument("--table", metavar="JSONL", help="print the summary of a results file")

@@ -212,6 +212,48 @@ class RegionCacheTest(unittest.TestCase):
                 np.testing.assert_array_equal(again[k].b(), first[k].b())
 
 
+class IrisAlgorithmTest(unittest.TestCase):
+    """``iris: np2`` grows the regions with IRIS-NP2 instead of IRIS-ZO; the
+    default keeps the caches' keys of before the setting."""
+
+    def test_np2_regions_are_certified_and_keyed_apart(self):
+        from pydrake.common import RandomGenerator
+        from pydrake.planning import IrisNp2Options, IrisZoOptions
+
+        from cmd_drake.navigation.regions import compute_regions, iris_setup, make_checker
+        with tempfile.TemporaryDirectory() as d:
+            (Path(d) / "m.yaml").write_text("bounds: [0.0, 0.0, 2.0, 1.0]\nboxes:\n"
+                                            "  - {center: [1.0, 0.2], size: [0.3, 0.4]}\n")
+            m = load_map(Path(d) / "m.yaml")
+        zo = RegionSettings(num_particles=100, max_iterations=1)
+        np2 = RegionSettings(num_particles=100, max_iterations=1, iris="np2")
+        self.assertIsInstance(iris_setup(m, CmdParameters.prototype(), zo)[2], IrisZoOptions)
+        self.assertIsInstance(iris_setup(m, CmdParameters.prototype(), np2)[2], IrisNp2Options)
+        self.assertNotEqual(zo.key("d", (1, 2, 3)), np2.key("d", (1, 2, 3)))
+        # (the default's key leaves the setting out: the shipped caches, whose keys
+        # are of before it, stay current, RegionCacheTest)
+        space = compute_regions(m, settings=np2)
+        self.assertGreaterEqual(len(space.regions), 1)
+        checker = make_checker(m, CmdParameters.prototype(), np2)
+        gen = RandomGenerator(3)
+        for r in space.regions:
+            x, samples = r.ChebyshevCenter(), []
+            for _ in range(200):
+                x = r.UniformSample(gen, x, 5)
+                samples.append(x)
+            free = np.asarray(checker.CheckConfigsCollisionFree(np.array(samples)), bool)
+            self.assertLessEqual(int(np.sum(~free)), 2)
+        with self.assertRaisesRegex(ScenarioError, r"iris: must be one of zo, np2"):
+            iris_setup(m, CmdParameters.prototype(), RegionSettings(iris="rrt"))
+
+    def test_a_map_plan_names_a_bad_algorithm(self):
+        from cmd_drake.config.map_plan import MapPlanReference
+        ref = MapPlanReference(map=str(MAPS / "corridor_door.yaml"), start=[0.8, 0.6, 0.0],
+                               goal=[4.2, 0.6, 0.0], iris="rrt")
+        with self.assertRaisesRegex(ScenarioError, r"^reference\.iris: must be one of zo, np2"):
+            ref.validate()
+
+
 class PlanningTest(unittest.TestCase):
 
     def test_each_map_planned_clear_of_the_obstacles(self):

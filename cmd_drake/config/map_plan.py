@@ -54,7 +54,8 @@ class MapPlanReference(TrajectoryReferenceBase):
     relative to that file, as ``regions_dir`` is); ``start``, ``goal`` (poses); the
     minimum-time limits ``v_max``, ``a_max``, ``dphi_max``, ``ddphi_max``
     (also GCS's velocity bounds); ``margin`` (m) and ``lean_max`` (rad) of the
-    footprint kept clear (`cmd_drake.model_file.footprint_box`);
+    footprint kept clear (`cmd_drake.model_file.footprint_box`); ``iris``
+    the region-growing algorithm (`RegionSettings.iris`: ``zo``, ``np2``);
     ``regions_dir``: the region cache's folder (default: ``cache/`` beside the
     map); ``gcs_graph``: the regions GCS sees (``corridor``: the shortest
     chain of regions and its neighbours; ``all``: the whole region graph,
@@ -75,6 +76,7 @@ class MapPlanReference(TrajectoryReferenceBase):
     ddphi_max: float = field(default=1.5, metadata={"unit": "rad/s^2"})
     margin: float = 0.01
     lean_max: float = 0.03
+    iris: str = "zo"
     regions_dir: str = ""
     gcs_graph: str = "corridor"
     rate_hz: float = 1000.0
@@ -103,6 +105,10 @@ class MapPlanReference(TrajectoryReferenceBase):
             finite_number(f"{where}.{name}", getattr(self, name), nonnegative=True)
         if self.lean_max >= math.pi / 2:
             raise ScenarioError(f"{where}.lean_max: must be below pi/2, got {self.lean_max:g}")
+        from cmd_drake.navigation.regions import IRIS_ALGORITHMS
+        if self.iris not in IRIS_ALGORITHMS:
+            raise ScenarioError(f"{where}.iris: must be one of {', '.join(IRIS_ALGORITHMS)}, "
+                                f"got {self.iris!r}")
         from cmd_drake.planning.gcs import GRAPHS
         if self.gcs_graph not in GRAPHS:
             raise ScenarioError(f"{where}.gcs_graph: must be one of {', '.join(GRAPHS)}, "
@@ -127,7 +133,8 @@ class MapPlanReference(TrajectoryReferenceBase):
     def settings(self):
         """The `RegionSettings` of this reference."""
         from cmd_drake.navigation.regions import RegionSettings
-        return RegionSettings(margin=float(self.margin), lean_max=float(self.lean_max))
+        return RegionSettings(margin=float(self.margin), lean_max=float(self.lean_max),
+                              iris=self.iris)
 
     def free_space(self, params: CmdParameters | None = None, progress=None):
         """The map's regions (`load_or_compute_regions`, cached per map).

@@ -30,6 +30,7 @@ from cmd_drake.navigation.regions import (
     components,
     contains,
     domain_of,
+    grow_region,
     inward,
     iris_setup,
     make_checker,
@@ -66,12 +67,12 @@ def _grow_one(checker, domain, options, settings, seed, index, contain=None):
     points ``contain``, columns, which certification may shrink away), or
     None (IRIS-ZO refused the seed)."""
     from pydrake.geometry.optimization import Hyperellipsoid
-    from pydrake.planning import IrisZo
     seed = np.asarray(seed, dtype=float)
     if contain is not None:
         options.sampled_iris_options.containment_points = np.asarray(contain, dtype=float)
     try:
-        region = IrisZo(checker, Hyperellipsoid.MakeHypersphere(1e-3, seed), domain, options)
+        region = grow_region(checker, Hyperellipsoid.MakeHypersphere(1e-3, seed), domain,
+                             options)
     except RuntimeError as e:
         logging.getLogger("cmd_drake").debug("IRIS-ZO refused the seed %s: %s", seed, e)
         return None

@@ -94,6 +94,15 @@ class RegionSettings:
     max_iterations : int
         IRIS-ZO's iteration cap (it stops earlier once its test of
         ``epsilon`` at confidence ``1 - delta`` passes).
+    iris : {"zo", "np2"}
+        The region-growing algorithm (Werner et al. 2024): ``zo`` Drake's
+        `IrisZo` (zero order: collision checks only; the default), ``np2``
+        its `IrisNp2` (the counterexamples found by nonlinear programming on
+        the same checker, with the same ``epsilon``, ``delta``, particles and
+        iterations).  Measured on generated maps: IRIS-NP2 grows a region in
+        about half the time, with fewer faces (BENCHMARKS.md, "IRIS-ZO and
+        IRIS-NP2"); not the default until a whole benchmark pass says it plans
+        as often.
     certify_samples : int
         After IRIS-ZO, each region is sampled uniformly this many times
         (hit-and-run, seeded) and shrunk about its seed by ``shrink`` until
@@ -117,14 +126,18 @@ class RegionSettings:
     epsilon: float = 0.01
     delta: float = 0.05
     max_iterations: int = 4
+    iris: str = "zo"
     certify_samples: int = 200
     shrink: float = 0.9
     seed: int = 0
 
     def key(self, digest: str, box) -> str:
         """Cache key of these settings for a map ``digest`` and footprint ``box``."""
+        settings = asdict(self)
+        if settings["iris"] == "zo":   # the regions of before this setting keep their key
+            del settings["iris"]
         text = json.dumps({"map": digest, "box": [round(b, 9) for b in box],
-                           "settings": asdict(self), "version": 2}, sort_keys=True)
+                           "settings": settings, "version": 2}, sort_keys=True)
         return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -306,16 +319,40 @@ def compute_regions(omap, params: CmdParameters | None = None,
     return FreeSpace(regions, domain, box, seconds=time.process_time() - t0)
 
 
+#: The region-growing algorithms of `RegionSettings.iris`.
+IRIS_ALGORITHMS = ("zo", "np2")
+
+
 def iris_setup(omap, params, settings):
-    """``(checker, domain, options)`` of a region computation."""
-    from pydrake.planning import IrisZoOptions
+    """``(checker, domain, options)`` of a region computation (options of
+    `IrisZo` or of `IrisNp2`, by ``settings.iris``; `grow_region` calls the
+    one they belong to)."""
+    from pydrake.planning import IrisNp2Options, IrisZoOptions
+    if settings.iris not in IRIS_ALGORITHMS:
+        raise ScenarioError(f"iris: must be one of {', '.join(IRIS_ALGORITHMS)}, "
+                            f"got {settings.iris!r}")
     checker = make_checker(omap, params, settings)
-    options = IrisZoOptions()
+    options = IrisZoOptions() if settings.iris == "zo" else IrisNp2Options()
     so = options.sampled_iris_options
     so.epsilon, so.delta, so.random_seed = settings.epsilon, settings.delta, settings.seed
     so.num_particles = settings.num_particles
     so.max_iterations = int(settings.max_iterations)
     return checker, domain_of(omap), options
+
+
+def grow_region(checker, ellipsoid, domain, options):
+    """One region grown from ``ellipsoid`` in ``domain``: `IrisZo`, or
+    `IrisNp2` for its options (`iris_setup`).  Raises RuntimeError where the
+    algorithm refuses the seed; IRIS-NP2's internal assertion that fails on
+    some seeds (``ComputeFaceTangentToDistCvxh``, which pydrake raises as
+    SystemExit) is such a refusal too."""
+    from pydrake.planning import IrisNp2, IrisNp2Options, IrisZo
+    if not isinstance(options, IrisNp2Options):
+        return IrisZo(checker, ellipsoid, domain, options)
+    try:
+        return IrisNp2(checker, ellipsoid, domain, options)
+    except SystemExit as e:   # a failed DRAKE_DEMAND inside IRIS-NP2, not an exit
+        raise RuntimeError(f"IRIS-NP2 failed: {e}") from None
 
 
 def quiet_drake():
@@ -387,7 +424,6 @@ def _connect(checker, domain, options, regions, settings, progress):
     (IRIS-ZO's ``containment_points``), while the segment between those points
     is collision-free."""
     from pydrake.geometry.optimization import Hyperellipsoid
-    from pydrake.planning import IrisZo
     tried = set()
     while len(regions) < settings.max_regions:
         comps = components(regions)
@@ -412,8 +448,8 @@ def _connect(checker, domain, options, regions, settings, progress):
             continue
         options.sampled_iris_options.containment_points = np.column_stack([p, q])
         try:
-            region = IrisZo(checker, Hyperellipsoid.MakeHypersphere(1e-3, 0.5 * (p + q)),
-                            domain, options)
+            region = grow_region(checker, Hyperellipsoid.MakeHypersphere(1e-3, 0.5 * (p + q)),
+                                 domain, options)
         except RuntimeError:
             continue
         finally:
@@ -430,7 +466,6 @@ def _connect(checker, domain, options, regions, settings, progress):
 
 def _grow(checker, domain, options, pending, regions, settings, progress):
     from pydrake.geometry.optimization import Hyperellipsoid
-    from pydrake.planning import IrisZo
     ridge, grid = pending
     n_grid = len(grid)
     for region in regions:   # resumed: what the regions so far cover is done
@@ -445,7 +480,8 @@ def _grow(checker, domain, options, pending, regions, settings, progress):
         pick = 0 if not regions else int(np.argmin(_distance(regions, points)))
         q = points[pick]
         try:
-            region = IrisZo(checker, Hyperellipsoid.MakeHypersphere(1e-3, q), domain, options)
+            region = grow_region(checker, Hyperellipsoid.MakeHypersphere(1e-3, q), domain,
+                                 options)
             region = certify(region.ReduceInequalities(), q, checker, settings, len(regions))
         except RuntimeError:   # a seed IRIS-ZO rejects: dropped
             region = None
