@@ -85,6 +85,15 @@ class CutTest(unittest.TestCase):
         shrunk = certify(region, seed, checker, settings, 0)
         self.assertFalse(all(shrunk.PointInSet(q, 1e-9) for q in keep))
 
+    def test_inradius_of_a_box_and_of_a_sliver(self):
+        from cmd_drake.navigation.query import MIN_INRADIUS, inradius
+        self.assertAlmostEqual(inradius(_box([0.0, 0.0, -1.0], [2.0, 0.4, 1.0])), 0.2, places=9)
+        sliver = _box([0.0, 0.0, -1.0], [2.0, 1e-5, 1.0])   # as GCS's bounds failed on
+        self.assertLess(inradius(sliver), MIN_INRADIUS)
+        from pydrake.geometry.optimization import HPolyhedron
+        empty = HPolyhedron(np.array([[1.0, 0, 0], [-1.0, 0, 0]]), np.array([-1.0, 0.0]))
+        self.assertEqual(inradius(empty), 0.0)
+
     def test_goal_equivalent_follows_the_regions_through_pi(self):
         from cmd_drake.navigation.query import goal_equivalent
         start, goal = np.array([0.2, 0.5, 2.9]), np.array([1.8, 0.5, -2.9])

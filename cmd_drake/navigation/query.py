@@ -61,6 +61,12 @@ PHI_PAD = 0.5
 #: the free space around the oracle's path).
 CLIMB_STEPS = 15
 
+#: A region grown for a query whose largest inscribed ball is smaller than
+#: this (m and rad) is dropped as a refused seed: a sliver holds no path GCS
+#: can use, and GCS's bounds of it fail (seen on a generated 5 m x 4 m map:
+#: a region of radius 6e-6 next to a door's frame).
+MIN_INRADIUS = 1e-4
+
 
 def _grow_one(checker, domain, options, settings, seed, index, contain=None):
     """One certified IRIS-ZO region grown from ``seed`` (asked to contain the
@@ -80,9 +86,20 @@ def _grow_one(checker, domain, options, settings, seed, index, contain=None):
         options.sampled_iris_options.containment_points = None
     region = certify_by_cuts(region.ReduceInequalities(), seed, checker, settings, index,
                              keep=None if contain is None else np.asarray(contain).T)
-    if region is None or not region.PointInSet(seed, 1e-7):
+    if region is None or not region.PointInSet(seed, 1e-7) or inradius(region) < MIN_INRADIUS:
         return None
     return region
+
+
+def inradius(region) -> float:
+    """The radius of the largest ball inside the HPolyhedron ``region`` (in
+    its own units, m and rad mixed; 0 for an empty one)."""
+    try:
+        c = region.ChebyshevCenter()
+    except RuntimeError:   # empty
+        return 0.0
+    A, b = region.A(), region.b()
+    return float(max(0.0, np.min((b - A @ c) / np.linalg.norm(A, axis=1))))
 
 
 def _covered(regions, points, tol=1e-7):
