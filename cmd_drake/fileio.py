@@ -268,3 +268,15 @@ def load_yaml(text):
     Raises ``yaml.YAMLError`` for invalid YAML."""
     import yaml
     return yaml.load(text, Loader=_yaml_loader())
+
+
+def shown_path(path) -> str:
+    """``path`` relative to the working directory when it lies inside it, else as
+    given: what a report or a record written into a folder others read names
+    (no machine's folders)."""
+    text = str(path)
+    try:
+        rel = os.path.relpath(text)
+    except ValueError:   # another drive
+        return text
+    return text if rel.startswith("..") else rel

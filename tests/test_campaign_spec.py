@@ -382,8 +382,8 @@ class ReportPathTest(unittest.TestCase):
     def test_inside_the_working_directory_is_relative(self):
         import os
 
-        from cmd_drake.campaign.report import _shown_path
+        from cmd_drake.fileio import shown_path
         inside = Path(os.getcwd()) / "diagrams" / "balance_ekf.yaml"
-        self.assertEqual(_shown_path(inside), os.path.join("diagrams", "balance_ekf.yaml"))
+        self.assertEqual(shown_path(inside), os.path.join("diagrams", "balance_ekf.yaml"))
         outside = Path(os.getcwd()).parent / "elsewhere" / "b.yaml"
-        self.assertEqual(_shown_path(outside), str(outside))
+        self.assertEqual(shown_path(outside), str(outside))

@@ -232,7 +232,8 @@ class ProcessSettingsTest(unittest.TestCase):
             for options in ((), ("-v",)):
                 runs[options] = subprocess.run(
                     [sys.executable, "-m", "cmd_drake", "run", str(BALANCE), "--meshcat",
-                     "--duration", "0.05", "--out", str(Path(d) / "out"), *options],
+                     "--duration", "0.05", "--out", str(Path(d) / "out"), "--no-plots",
+                     "--no-replay", "--no-mcap", *options],
                     env=subprocess_env(), stdin=subprocess.DEVNULL, capture_output=True,
                     text=True, timeout=300)
         for proc in runs.values():

@@ -22,6 +22,7 @@ import numpy as np
 
 from cmd_drake.campaign.draws import STATUSES, plane_value
 from cmd_drake.campaign.spec import CampaignSpec
+from cmd_drake.fileio import shown_path
 
 #: Metrics drawn in ``plots/metrics.png`` when the runs have them.
 PLOTTED = ("max_abs_theta_p_rad", "final_position_error_m", "max_abs_tau_Nm",
@@ -186,7 +187,7 @@ def write_report(spec: CampaignSpec, records, out_dir, *, requested: int,
     if spec.description:
         L += [" ".join(spec.description.split()), ""]
     L += [f"- spec: `{spec.source}` (identity `{spec.identity()[:12]}`), base scenario "
-          f"`{_shown_path(spec.base)}`" + (f" with `{' '.join(spec.overrides)}`" if spec.overrides else ""),
+          f"`{shown_path(spec.base)}`" + (f" with `{' '.join(spec.overrides)}`" if spec.overrides else ""),
           f"- campaign seed {spec.seed}; runs recorded: {n} of {requested}"
           + ("" if n == requested else " (incomplete: rerun the same command to resume)"),
           f"- mismatch applied to: `{spec.mismatch.apply_to}`"
@@ -286,13 +287,4 @@ def write_report(spec: CampaignSpec, records, out_dir, *, requested: int,
     return write_atomically(out_dir / "report.md", "\n".join(L))
 
 
-def _shown_path(path) -> str:
-    """``path`` relative to the working directory when it lies inside it (as the
-    spec's own path is shown), else as given: a report names no machine's folders."""
-    import os
-    text = str(path)
-    try:
-        rel = os.path.relpath(text)
-    except ValueError:   # another drive
-        return text
-    return text if rel.startswith("..") else rel
+

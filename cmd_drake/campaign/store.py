@@ -100,8 +100,9 @@ class FolderLock:
 def identity_record(spec: CampaignSpec) -> dict:
     """The campaign folder's identity record: name, `CampaignSpec.identity`, files and
     the fields that decide every run's record."""
-    return {"name": spec.name, "identity": spec.identity(), "spec": spec.source,
-            "base": spec.base, "fields": _json_safe(spec.results_fields())}
+    from cmd_drake.fileio import shown_path
+    return {"name": spec.name, "identity": spec.identity(), "spec": shown_path(spec.source),
+            "base": shown_path(spec.base), "fields": _json_safe(spec.results_fields())}
 
 
 def check_identity(directory: Path, spec: CampaignSpec, write: bool) -> None:
