@@ -159,10 +159,36 @@ class CompensationTrustTest(unittest.TestCase):
         r_plain = core._r_acc * (1.0 + math.exp(core.K_a * abs(np.linalg.norm(a_c) - core.g)))
         P00 = S_plain - r_plain
         self.assertGreater(P00, 0.0)
-        self.assertAlmostEqual((S_scaled - P00) / r_plain, 1.0 + (c / 0.02) ** 2, places=6)
+        scale = EkfParameters().compensation_tilt_scale
+        self.assertAlmostEqual((S_scaled - P00) / r_plain, 1.0 + (c / scale) ** 2, places=6)
         _, _, S_still_plain = self._innovation([0.0] * 4, compensation_tilt_scale=0.0)
         self.assertEqual(S_still, S_still_plain)    # no compensation, no change
 
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class MpcStartTest(unittest.TestCase):
+    """The dual-mode MPC closed on the EKF, from rest, 1 m to the side (the
+    comparison's point to point): with ``compensation_tilt_scale`` 0.02 the
+    accelerometer counted so little during the saturated start that 14 of 100
+    draws fell within 0.4 s; this one of them stays up with the default, and
+    it falls with 0.02 (so the test can tell)."""
+
+    SEEDS = (1814026777,)
+
+    def run_seed(self, seed, **filter_changes):
+        from cmd_drake.scenario import override_scenario
+        s = load_scenario(DIAGRAMS / "campaigns/comparison/mpc_point_to_point.yaml")
+        sets = [f"estimator.filter.{k}={v!r}" for k, v in filter_changes.items()]
+        if sets:
+            s = override_scenario(s, sets, source="test")
+        return run_scenario(s.replace(duration=1.0), seed=seed, plots=False, replay=False)
+
+    def test_upright_with_the_default_and_not_with_the_old_scale(self):
+        self.assertEqual(EkfParameters().compensation_tilt_scale, 0.05)
+        for seed in self.SEEDS:
+            with self.subTest(seed=seed):
+                self.assertFalse(self.run_seed(seed).fell)
+                self.assertTrue(self.run_seed(seed, compensation_tilt_scale=0.02).fell)

@@ -203,8 +203,11 @@ class EkfParameters:
         of its size on a robot that differs from the model, and that error is
         persistent, so the reading counts less while the model predicts hard
         accelerations (the detector's weight ``2 / trust`` with it).  Default
-        0.02: a base acceleration of 0.2 m/s^2 doubles the variance (why:
-        docs/api/guide/campaigns.md, "The EKF on a mismatched robot").
+        0.05: a base acceleration of 0.5 m/s^2 doubles the variance.  0.02
+        (the mismatch campaign's best) took the accelerometer from the dual-mode
+        MPC's saturated start of a 1 m step so far that 14 of 100 such runs
+        fell; 0.05 keeps all of them up (why: docs/api/guide/campaigns.md, "The
+        EKF on a mismatched robot").
     """
 
     rate_hz: float = 1000.0
@@ -244,7 +247,7 @@ class EkfParameters:
     accelerometer_persistent_gate: float = field(default=0.5, metadata={
         "unit": "1 (normalised innovation)"})
     accelerometer_persistent_gate_time_s: float = 0.01
-    compensation_tilt_scale: float = field(default=0.02, metadata={"unit": "rad"})
+    compensation_tilt_scale: float = field(default=0.05, metadata={"unit": "rad"})
 
     def __post_init__(self):
         self.validate()
