@@ -38,9 +38,9 @@ def add_file_options(parser):
     subcommand's parser: the run without its PNG figures, its ``replay.html``
     or its ROS 2 recording (``run.mcap`` and ``metadata.yaml``).  The logs and
     ``summary.json`` are always written; a reference's own files are written
-    with the figures (a map plan's ``plan.json`` and ``plan.trj``).  Each saves what writing that file
-    costs (gap navigation, CPU: the figures about 1.3 s, the replay about
-    0.3 s, the recording about 0.25 s), e.g. in a script of many runs."""
+    with the figures (a map plan's ``plan.json`` and ``plan.trj``).  Gap
+    navigation's process takes 5.2 s of CPU with all three and 1.9 s with
+    none, most of the difference the figures (docs/api/guide/simulation.md)."""
     parser.add_argument("--no-plots", dest="plots", action="store_false",
                         help="do not write the figures (the PNGs; a map plan's plan.json and "
                              "plan.trj are written with them)")

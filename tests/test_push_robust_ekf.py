@@ -176,7 +176,7 @@ class MpcStartTest(unittest.TestCase):
     draws fell within 0.4 s; this one of them stays up with the default, and
     it falls with 0.02 (so the test can tell)."""
 
-    SEEDS = (1814026777,)
+    SEED = 1814026777   # run 0 of the comparison's point to point for the MPC
 
     def run_seed(self, seed, **filter_changes):
         from cmd_drake.scenario import override_scenario
@@ -188,7 +188,5 @@ class MpcStartTest(unittest.TestCase):
 
     def test_upright_with_the_default_and_not_with_the_old_scale(self):
         self.assertEqual(EkfParameters().compensation_tilt_scale, 0.05)
-        for seed in self.SEEDS:
-            with self.subTest(seed=seed):
-                self.assertFalse(self.run_seed(seed).fell)
-                self.assertTrue(self.run_seed(seed, compensation_tilt_scale=0.02).fell)
+        self.assertFalse(self.run_seed(self.SEED).fell)
+        self.assertTrue(self.run_seed(self.SEED, compensation_tilt_scale=0.02).fell)

@@ -285,6 +285,3 @@ def write_report(spec: CampaignSpec, records, out_dir, *, requested: int,
           "- `results.parquet`: the same records as one flat table",
           "- `runs/<k>/`: the full outputs of a replayed run (`--only k`)", ""]
     return write_atomically(out_dir / "report.md", "\n".join(L))
-
-
-

@@ -226,11 +226,10 @@ class MapPlanReference(TrajectoryReferenceBase):
         from cmd_drake.planning.trajectory import ReferenceTrajectory
         space = self.free_space(params)
         self.check_query(space, params)
-        edges, centres, _ = self.region_graph(space)
+        edges, centres, comps = self.region_graph(space)
         t0 = time.process_time()
         # the goal's heading as the regions reach it (+- 2 pi k where the path turns
         # through +-pi: the same pose)
-        comps = self.region_graph(space)[2]
         goal = goal_equivalent(space.regions, self.start, self.goal, comps=comps)
         checker = make_checker(self.occupancy_map(), params, self.settings())
         regions, cuts = list(space.regions), 0
@@ -248,7 +247,6 @@ class MapPlanReference(TrajectoryReferenceBase):
         from cmd_drake.planning.gcs import NoPathError, gcs_path, plan_through_regions
         accel = ACCEL_CAP * np.array([self.a_max, self.a_max, self.ddphi_max])
         failed, S, level, regrown, goal0 = None, None, 0, 0, goal
-        edges, centres, _ = self.region_graph(space)
         while level < len(SLOWER):
             slower = SLOWER[level]
             limits = (self.v_max / slower, self.a_max / slower ** 2,

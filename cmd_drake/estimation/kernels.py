@@ -36,6 +36,8 @@ K_ACC_GATE, K_HOLDOFF, K_PERSIST = 26, 27, 28
 K_NIS_GATE, K_NIS_ALPHA, K_COMP_STD = 29, 30, 31
 N_EKF_CONSTANTS = 32
 N_X = 5
+#: Entries of the state's bookkeeping and calibration blocks (`ekf_offsets`).
+N_BOOK, N_CAL = 15, 23
 
 # -- the sensors' constants (`sensor_constants`) --
 S_STEP, S_ENC_STD, S_GYRO_WALK, S_GYRO_STD, S_ACC_STD, S_G = range(6)
@@ -51,8 +53,8 @@ def ekf_offsets(n):
     theta = 14
     tau = theta + n
     book = tau + n
-    cal = book + 15
-    P = cal + 23
+    cal = book + N_BOOK
+    P = cal + N_CAL
     return theta, tau, book, cal, P, P + N_X * N_X + 8
 
 
@@ -537,8 +539,8 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     n = W.shape[0]
     o_th = 14
     o_bk = o_th + 2 * n
-    o_cal = o_bk + 15
-    o_P = o_cal + 23
+    o_cal = o_bk + N_BOOK
+    o_P = o_cal + N_CAL
     p_, q_, r_ = _corrected_gyro(s, o_cal, meas[n], meas[n + 1], meas[n + 2])
     if not (math.isfinite(t) and math.isfinite(p_) and math.isfinite(q_)
             and math.isfinite(r_)):

@@ -100,9 +100,9 @@ class RegionSettings:
         its `IrisNp2` (the counterexamples found by nonlinear programming on
         the same checker, with the same ``epsilon``, ``delta``, particles and
         iterations).  Measured on generated maps: IRIS-NP2 grows a region in
-        about half the time, with fewer faces (BENCHMARKS.md, "IRIS-ZO and
-        IRIS-NP2"); not the default until a whole benchmark pass says it plans
-        as often.
+        about half the time, with fewer faces, but a whole cold plan took
+        longer (median 21 s of CPU against 15 s on ten maps: BENCHMARKS.md,
+        "IRIS-ZO and IRIS-NP2"), so it is not the default.
     certify_samples : int
         After IRIS-ZO, each region is sampled uniformly this many times
         (hit-and-run, seeded) and shrunk about its seed by ``shrink`` until
