@@ -41,8 +41,9 @@ def _shares_a_fixture(cls) -> bool:
 #: Modules whose tests take longest (the suite's slowest tests, measured:
 #: docs/api/guide/testing.md): scheduled first, so that the workers do not end
 #: waiting for one of them.
-SLOW_FIRST = ("test_progress", "test_analysis", "test_campaign_runs", "test_navigation",
-              "test_design_margin", "test_examples", "test_visualization", "test_cli")
+SLOW_FIRST = ("test_progress", "test_navigation_certified", "test_campaign_runs",
+              "test_navigation", "test_navigation_peer", "test_examples", "test_visualization",
+              "test_analysis", "test_design_margin", "test_discrete_plant", "test_cli")
 
 
 def pytest_collection_modifyitems(config, items):

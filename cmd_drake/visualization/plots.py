@@ -161,7 +161,9 @@ def plot_torques(t, tau, path, limit=None, title=None) -> Path:
               ncol=min(tau.shape[1] + 1, 8), frameon=False)
     if title:
         ax.set_title(title)
-    fig.tight_layout()
+    # Fixed margins, the legend's row under the time axis included (tight_layout
+    # would lay the figure out once more to measure it: 0.07 s of a 0.2 s figure).
+    fig.subplots_adjust(left=0.1, right=0.98, bottom=0.2, top=0.93 if title else 0.97)
     return save_figure(fig, path)
 
 
@@ -233,5 +235,7 @@ def plot_path(x, y, path, reference_xy=None, waypoints=None, title=None, walls=N
     ax.legend(loc=quiet_corner(ax), fontsize="small")
     if title:
         ax.set_title(title)
-    fig.tight_layout()
+    # Fixed margins: the equal-aspect axes fill the box between them (tight_layout
+    # would lay the figure out once more to measure it).
+    fig.subplots_adjust(left=0.14, right=0.97, bottom=0.09, top=0.93 if title else 0.97)
     return save_figure(fig, path)

@@ -90,5 +90,5 @@ def plot_top_view(result, reference, walls, path, n_footprints: int = 12):
     ax.grid(True, alpha=0.3)
     ax.legend(loc=quiet_corner(ax), fontsize="small")
     ax.set_title(f"{result.scenario.name}: top view")
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.12, right=0.97, bottom=0.08, top=0.94)   # fixed, as `plot_tracking`'s
     return save_figure(fig, path)
