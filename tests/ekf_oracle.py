@@ -245,7 +245,7 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
         trust = 1.0 + math.exp(min(core.K_a * dev, 700.0))
         if core.compensate and core._comp_tilt > 0:
             # the model's compensation is less certain the larger it is
-            trust *= 1.0 + (comp_t / core._comp_tilt) ** 2
+            trust *= min(1.0 + (comp_t / core._comp_tilt) ** 2, core._comp_cap)
         r_acc = core._r_acc * trust
         H[n, 0] = cs
         H[n + 1, 0] = -sn

@@ -82,7 +82,10 @@ class TransientTest(unittest.TestCase):
                     dict(accelerometer_gate_holdoff_s=math.nan),
                     dict(accelerometer_persistent_gate=-1.0),
                     dict(accelerometer_persistent_gate_time_s=0.0),
-                    dict(compensation_tilt_scale=math.inf)):
+                    dict(compensation_tilt_scale=math.inf),
+                    dict(compensation_trust_cap=0.5),
+                    dict(compensation_trust_cap=math.nan),
+                    dict(compensation_trust_cap="25")):
             name = next(iter(bad))
             with self.assertRaisesRegex(ParameterError, rf"^ekf\.{name}"):
                 EkfParameters(**bad)
@@ -132,7 +135,8 @@ class PushWithMismatchTest(unittest.TestCase):
 
 class CompensationTrustTest(unittest.TestCase):
     """The accelerometer rows' variance grows with the model compensation's
-    apparent tilt (`EkfParameters.compensation_tilt_scale`)."""
+    apparent tilt (`EkfParameters.compensation_tilt_scale`), up to
+    `EkfParameters.compensation_trust_cap`."""
 
     def _innovation(self, tau, **changes):
         core = EkfCore(P, EkfParameters(**changes))
@@ -159,34 +163,44 @@ class CompensationTrustTest(unittest.TestCase):
         r_plain = core._r_acc * (1.0 + math.exp(core.K_a * abs(np.linalg.norm(a_c) - core.g)))
         P00 = S_plain - r_plain
         self.assertGreater(P00, 0.0)
-        scale = EkfParameters().compensation_tilt_scale
-        self.assertAlmostEqual((S_scaled - P00) / r_plain, 1.0 + (c / scale) ** 2, places=6)
+        e = EkfParameters()
+        factor = 1.0 + (c / e.compensation_tilt_scale) ** 2
+        self.assertGreater(factor, e.compensation_trust_cap)    # this one is capped
+        self.assertAlmostEqual((S_scaled - P00) / r_plain, e.compensation_trust_cap, places=6)
+        _, _, S_uncapped = self._innovation(tau, compensation_trust_cap=math.inf)
+        self.assertAlmostEqual((S_uncapped - P00) / r_plain, factor, places=6)
+        _, _, S_wide = self._innovation(tau, compensation_tilt_scale=0.2)   # below the cap
+        self.assertAlmostEqual((S_wide - P00) / r_plain, 1.0 + (c / 0.2) ** 2, places=6)
         _, _, S_still_plain = self._innovation([0.0] * 4, compensation_tilt_scale=0.0)
         self.assertEqual(S_still, S_still_plain)    # no compensation, no change
 
 
-if __name__ == "__main__":
-    unittest.main()
-
 
 class MpcStartTest(unittest.TestCase):
     """The dual-mode MPC closed on the EKF, from rest, 1 m to the side (the
-    comparison's point to point): with ``compensation_tilt_scale`` 0.02 the
+    comparison's point to point): with ``compensation_tilt_scale`` 0.02 and no
+    cap on the factor it scales the accelerometer's variance by, the
     accelerometer counted so little during the saturated start that 14 of 100
-    draws fell within 0.4 s; this one of them stays up with the default, and
-    it falls with 0.02 (so the test can tell)."""
+    draws fell within 0.4 s; this one of them stays up with the default (0.02
+    with `compensation_trust_cap` 25), and it falls uncapped (so the test can
+    tell)."""
 
     SEED = 1814026777   # run 0 of the comparison's point to point for the MPC
 
     def run_seed(self, seed, **filter_changes):
         from cmd_drake.scenario import override_scenario
         s = load_scenario(DIAGRAMS / "campaigns/comparison/mpc_point_to_point.yaml")
-        sets = [f"estimator.filter.{k}={v!r}" for k, v in filter_changes.items()]
+        sets = [f"estimator.filter.{k}={v}" for k, v in filter_changes.items()]
         if sets:
             s = override_scenario(s, sets, source="test")
         return run_scenario(s.replace(duration=1.0), seed=seed, plots=False, replay=False)
 
-    def test_upright_with_the_default_and_not_with_the_old_scale(self):
-        self.assertEqual(EkfParameters().compensation_tilt_scale, 0.05)
+    def test_upright_with_the_default_and_not_uncapped(self):
+        e = EkfParameters()
+        self.assertEqual((e.compensation_tilt_scale, e.compensation_trust_cap), (0.02, 25.0))
         self.assertFalse(self.run_seed(self.SEED).fell)
-        self.assertTrue(self.run_seed(self.SEED, compensation_tilt_scale=0.02).fell)
+        self.assertTrue(self.run_seed(self.SEED, compensation_trust_cap=".inf").fell)
+
+
+if __name__ == "__main__":
+    unittest.main()

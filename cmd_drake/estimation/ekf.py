@@ -215,6 +215,7 @@ class EkfCore:
         self._nis_gate = float(ekf.accelerometer_persistent_gate)
         self._nis_alpha = min(1.0, self.period / float(ekf.accelerometer_persistent_gate_time_s))
         self._comp_tilt = float(ekf.compensation_tilt_scale)
+        self._comp_cap = float(ekf.compensation_trust_cap)
         from cmd_drake.model.dynamics import CmdModel
         # the compiled step's arguments (`step`, `cmd_drake.systems.ekf.CmdEkf`)
         self._pack = CmdModel(params).kernel_pack
@@ -324,6 +325,7 @@ class EkfCore:
         k[ek.K_PERSIST] = self._persistence
         k[ek.K_NIS_GATE], k[ek.K_NIS_ALPHA] = self._nis_gate, self._nis_alpha
         k[ek.K_COMP_STD] = self._comp_tilt if self.compensate else 0.0
+        k[ek.K_COMP_CAP] = self._comp_cap
         return k
 
     def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,

@@ -16,7 +16,7 @@ from typing import List, Optional
 import numpy as np
 
 from cmd_drake.errors import ParameterError
-from cmd_drake.validation import check_rate, finite_array, finite_number
+from cmd_drake.validation import check_rate, finite_array, finite_number, real_number
 
 #: Size of the filtered state ``(theta_p, vx, vy, b_p, b_q)``.
 N_X = 5
@@ -138,7 +138,10 @@ class EkfParameters:
         (why: docs/api/guide/estimation.md, "Why the defaults".)
     pitch_residual_threshold : float
         Threshold of the low-passed accelerometer pitch residual (rad).
-        Default 0.006; a 0.05 rad/s step reaches it in ~0.2 s.
+        Default 0.004 (0.006 before 2026-12-25: chosen with
+        `compensation_trust_cap` on a training seed of the mismatch campaign,
+        why: docs/api/guide/campaigns.md, "A cap on the compensation's
+        distrust"); a 0.05 rad/s step reaches it in ~0.15 s.
     rate_residual_threshold : float
         Threshold of the low-passed zero-rate residual (rad/s).
     residual_time_constant_s : float
@@ -202,12 +205,18 @@ class EkfParameters:
         gravity, over g): the nominal model's prediction is wrong by a part
         of its size on a robot that differs from the model, and that error is
         persistent, so the reading counts less while the model predicts hard
-        accelerations (the detector's weight ``2 / trust`` with it).  Default
-        0.05: a base acceleration of 0.5 m/s^2 doubles the variance.  0.02
-        (the mismatch campaign's best) took the accelerometer from the dual-mode
-        MPC's saturated start of a 1 m step so far that 14 of 100 such runs
-        fell; 0.05 keeps all of them up (why: docs/api/guide/campaigns.md, "The
-        EKF on a mismatched robot").
+        accelerations (the detector's weight ``2 / trust`` with it), up to
+        `compensation_trust_cap`.  Default 0.02: a base acceleration of 0.2
+        m/s^2 doubles the variance.  Uncapped, 0.02 took the accelerometer
+        from the dual-mode MPC's saturated start of a 1 m step so far that 14
+        of 100 such runs fell (0.05 was the default then); with the cap all of
+        them stay up (why: docs/api/guide/campaigns.md, "The EKF on a
+        mismatched robot" and "A cap on the compensation's distrust").
+    compensation_trust_cap : float
+        The largest factor ``1 + (c / compensation_tilt_scale)^2`` may reach
+        (>= 1; inf: no cap).  Default 25 (an apparent tilt of 0.1 rad and
+        more): the model's compensation is distrusted in proportion to its
+        size, but never so far that the accelerometer stops counting.
     """
 
     rate_hz: float = 1000.0
@@ -234,7 +243,7 @@ class EkfParameters:
     velocity_model: str = "inertial"
     accelerometer_position: List[float] = field(default_factory=lambda: [0.0, 0.0, 0.1])
     bias_fault_detection: bool = True
-    pitch_residual_threshold: float = 0.006
+    pitch_residual_threshold: float = 0.004
     rate_residual_threshold: float = 0.01
     residual_time_constant_s: float = 0.1
     bias_reset_std: float = 0.1
@@ -247,7 +256,8 @@ class EkfParameters:
     accelerometer_persistent_gate: float = field(default=0.5, metadata={
         "unit": "1 (normalised innovation)"})
     accelerometer_persistent_gate_time_s: float = 0.01
-    compensation_tilt_scale: float = field(default=0.05, metadata={"unit": "rad"})
+    compensation_tilt_scale: float = field(default=0.02, metadata={"unit": "rad"})
+    compensation_trust_cap: float = field(default=25.0, metadata={"unit": "1"})
 
     def __post_init__(self):
         self.validate()
@@ -299,6 +309,10 @@ class EkfParameters:
                      "residual_time_constant_s", "bias_reset_std",
                      "accelerometer_persistent_gate_time_s"):
             _number(f"{where}.{name}", getattr(self, name), positive=True)
+        if not real_number(f"{where}.compensation_trust_cap", self.compensation_trust_cap,
+                           error=ParameterError) >= 1.0:
+            raise ParameterError(f"{where}.compensation_trust_cap: must be >= 1 (inf: no cap), "
+                                 f"got {self.compensation_trust_cap!r}")
 
     @classmethod
     def author(cls, **overrides) -> "EkfParameters":

@@ -33,8 +33,8 @@ K_Q = 14            # 5 entries: the per-step Q at the nominal period
 K_INERTIAL, K_COMPENSATE, K_DETECT, K_REJECT = 19, 20, 21, 22
 K_MOUNT = 23        # 3 entries: the accelerometer's mounting point
 K_ACC_GATE, K_HOLDOFF, K_PERSIST = 26, 27, 28
-K_NIS_GATE, K_NIS_ALPHA, K_COMP_STD = 29, 30, 31
-N_EKF_CONSTANTS = 32
+K_NIS_GATE, K_NIS_ALPHA, K_COMP_STD, K_COMP_CAP = 29, 30, 31, 32
+N_EKF_CONSTANTS = 33
 N_X = 5
 #: Entries of the state's bookkeeping and calibration blocks (`ekf_offsets`).
 N_BOOK, N_CAL = 15, 23
@@ -296,7 +296,7 @@ def accelerometer_rows(y, H, P, kc, n, a_x, a_y, a_z, ayz, sn, cs, nis_lp, comp_
     """The accelerometer's two gravity-direction rows of ``y`` and ``H``
     (rows ``n``, ``n + 1``; ``ayz = |(a_y, a_z)| > 0``), its noise scaled by
     the trust ``1 + exp(K_a | ||a|| - g |)``, times ``1 + (comp_t /
-    kc[K_COMP_STD])^2`` when ``kc[K_COMP_STD] > 0`` (``comp_t`` the apparent
+    kc[K_COMP_STD])^2`` (at most ``kc[K_COMP_CAP]``) when ``kc[K_COMP_STD] > 0`` (``comp_t`` the apparent
     tilt of the model's compensation, its specific force across gravity over
     g: the nominal model's error grows with it), and the two chi-square gates of
     the two rows.  Their normalised innovation is ``y^T S_a^-1 y`` with ``S_a
@@ -315,7 +315,7 @@ def accelerometer_rows(y, H, P, kc, n, a_x, a_y, a_z, ayz, sn, cs, nis_lp, comp_
     trust = 1.0 + math.exp(min(kc[K_KA] * dev, 700.0))
     if kc[K_COMP_STD] > 0:
         u = comp_t / kc[K_COMP_STD]
-        trust *= 1.0 + u * u
+        trust *= min(1.0 + u * u, kc[K_COMP_CAP])
     r_acc = kc[K_RACC] * trust
     H[n, 0] = cs
     H[n + 1, 0] = -sn
