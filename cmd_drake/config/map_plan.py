@@ -247,6 +247,8 @@ class MapPlanReference(TrajectoryReferenceBase):
         from cmd_drake.planning.gcs import NoPathError, gcs_path, plan_through_regions
         accel = ACCEL_CAP * np.array([self.a_max, self.a_max, self.ddphi_max])
         failed, S, level, regrown, goal0 = None, None, 0, 0, goal
+        oracle = (space.query or {}).get("oracle")   # the query's passability, if computed
+        seen = np.zeros((0, 3))   # the colliding poses the cuts so far cut away
         while level < len(SLOWER):
             slower = SLOWER[level]
             limits = (self.v_max / slower, self.a_max / slower ** 2,
@@ -260,14 +262,23 @@ class MapPlanReference(TrajectoryReferenceBase):
                     graph=(edges, centres) if cuts == 0 and not regrown else None)
             except NoPathError as e:   # e.g. no corridor plan within the acceleration cap
                 failed, cut = e, getattr(e, "regions", None)
+                hit = np.reshape(getattr(e, "colliding", np.zeros((0, 3))), (-1, 3))
+                if regrown and len(hit) and _repeats(hit, seen):
+                    # the regions grown anew were cut where the plan before them collided:
+                    # IRIS-ZO grew the same regions from the same seeds again (seen on a
+                    # 5 m x 4 m map: four times the same pose, 8 s of CPU each), so
+                    # growing again would not change the answer
+                    regrown = REGROW
+                seen = np.vstack([seen, hit])
                 if (cut is not None and regrown < REGROW
                         and goal_equivalent(cut, self.start, self.goal) is None):
                     # the cuts split the regions where the path went: new regions across
                     # the cut along the oracle's path, then the same timing again
                     from cmd_drake.navigation.query import grow_for_query
                     regrown += 1
-                    grow_for_query(self.occupancy_map(), cut, self.start, self.goal, params,
-                                   self.settings())
+                    oracle = grow_for_query(self.occupancy_map(), cut, self.start, self.goal,
+                                            params, self.settings(),
+                                            oracle=oracle)["oracle"]   # computed once
                     found = goal_equivalent(cut, self.start, self.goal)
                     if found is not None:
                         regions, goal = cut, found
@@ -464,7 +475,7 @@ def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
         ones where the cuts split them and plans again, up to `REGROW` times).
     """
     from cmd_drake.planning.gcs import NoPathError, flat_samples, gcs_path, plan_through_regions
-    regions, cuts = list(regions), 0
+    regions, cuts, colliding = list(regions), 0, []
     for _ in range(int(rounds) + 1):
         try:
             known = {} if graph is None or cuts else dict(edges=graph[0], centres=graph[1])
@@ -472,6 +483,7 @@ def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
             S, info = plan_through_regions(regions, path, limits, corridor_accel=corridor_accel)
         except NoPathError as e:
             e.regions = regions   # as cut so far (the caller may grow new ones across a cut)
+            e.colliding = np.reshape(colliding, (-1, 3))   # the poses cut away
             raise
         _, Q = flat_samples(S, rate_hz)
         bad = ~np.asarray(checker.CheckConfigsCollisionFree(Q), dtype=bool)
@@ -481,6 +493,7 @@ def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
         made = 0
         for a, b in zip(edges[::2], edges[1::2]):   # each run of colliding samples
             q = Q[(a + b - 1) // 2]
+            colliding.append(q)
             for k, region in enumerate(regions):
                 if region.PointInSet(q, 1e-9):
                     cut = cut_region(region, q, path.vertices, checker, (start, goal))
@@ -491,7 +504,7 @@ def certified_plan(regions, start, goal, checker, limits, gcs_options=None,
         cuts += made
     e = NoPathError(f"no path: the plan through the free-space regions still collides on "
                     f"{int(bad.sum())} of its {len(Q)} poses after {cuts} cuts of the regions")
-    e.regions = regions
+    e.regions, e.colliding = regions, np.reshape(colliding, (-1, 3))
     raise e
 
 
@@ -555,6 +568,15 @@ def region_outlines(regions) -> list:
         except QhullError:   # a degenerate shadow (a segment): its extreme points
             out.append(V[[np.argmin(V[:, 0]), np.argmax(V[:, 0])]])
     return out
+
+
+def _repeats(poses, seen, tol: float = 1e-3) -> bool:
+    """Whether every row of ``poses`` lies within ``tol`` (the norm in (x, y,
+    phi)) of a row of ``seen``."""
+    if not len(seen):
+        return False
+    d = np.linalg.norm(np.asarray(poses)[:, None, :] - np.asarray(seen)[None, :, :], axis=2)
+    return bool(np.all(d.min(axis=1) <= tol))
 
 
 def _components(n: int, edges) -> list:

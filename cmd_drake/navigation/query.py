@@ -141,7 +141,8 @@ def _densify(path, step=0.02, dphi=0.05):
 
 
 def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = None,
-                   settings: RegionSettings | None = None, progress=None) -> dict:
+                   settings: RegionSettings | None = None, progress=None,
+                   oracle=None) -> dict:
     """Add regions to ``regions`` (in place) until ``start`` and ``goal`` are in
     one connected component of the region graph, or ``settings.max_regions``.
 
@@ -159,6 +160,10 @@ def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = No
     tried).  The path's headings are unwrapped: where it turns through +-pi
     the regions are grown in a heading range widened past it (by `PHI_PAD`),
     and the path ends at an equivalent of ``goal`` (`goal_equivalent`).
+
+    ``oracle``: the `Passability` of this query when known (a caller growing
+    the regions again for the same map, start, goal and settings), spared
+    recomputing it (2.7-4 s of CPU on a 5 m x 4 m map at 2 cm).
 
     Returns
     -------
@@ -195,9 +200,10 @@ def grow_for_query(omap, regions, start, goal, params: CmdParameters | None = No
         if connected() or info["blocked"]:
             info.update(added=len(regions) - n0, connected=connected())
             return info
-        from cmd_drake.navigation.oracle import passability
-        oracle = passability(omap, start, goal, params=params, margin=settings.margin,
-                             lean_max=settings.lean_max)
+        if oracle is None:
+            from cmd_drake.navigation.oracle import passability
+            oracle = passability(omap, start, goal, params=params, margin=settings.margin,
+                                 lean_max=settings.lean_max)
         info["oracle"] = oracle
         if oracle.path is None:
             info["added"] = len(regions) - n0

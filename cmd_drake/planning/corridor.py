@@ -197,15 +197,22 @@ def corridor_flat_outputs(regions, start, goal, durations, degree: int = 9,
                 bound = np.full(d - 1, amax[r] * T[j] ** 2 / scale)
                 prog.AddLinearConstraint(D2, -bound, bound, P[j][r, :])
     # Clarabel first (interior point, fast); SCS (first order, slower) where
-    # Clarabel stops on a numerical error or its iteration limit
+    # Clarabel stops on a numerical error or its iteration limit, not where it
+    # proves the program infeasible: SCS then runs to its iteration limit (30 s
+    # on a 49-piece program of a 5 m x 4 m map) and returns an "inaccurate"
+    # answer that breaks the constraints (there: the acceleration bound, by 2x)
+    from pydrake.solvers import SolutionResult
+    infeasible = (SolutionResult.kInfeasibleConstraints, SolutionResult.kInfeasibleOrUnbounded)
     for solver in (ClarabelSolver(), ScsSolver()):
         result = solver.Solve(prog)
-        if result.is_success():
+        if result.is_success() or result.get_solution_result() in infeasible:
             break
     if not result.is_success():
         raise ScenarioError(f"no smooth curve inside the {K} regions of the path "
                             f"({result.get_solution_result().name}): consecutive regions "
-                            f"do not meet where the path passes")
+                            f"do not meet where the path passes"
+                            + ("" if accel_max is None else ", or the durations leave too "
+                               "little time within the acceleration bound"))
     cps = np.array([result.GetSolution(P[j]) for j in range(K)])
     M = bernstein_to_monomial(d)
     segments = []
