@@ -71,6 +71,18 @@ class CorridorTest(unittest.TestCase):
         with self.assertRaisesRegex(ScenarioError, "durations: need 2 positive"):
             corridor_flat_outputs(self.regions, self.start, self.goal, [2.0, -1.0])
 
+    def test_an_infeasible_acceleration_bound_is_not_handed_to_scs(self):
+        # Clarabel proves it infeasible; SCS would run to its iteration limit and
+        # return an "inaccurate" answer beyond the bound (a 5 m x 4 m map: 30 s)
+        from unittest import mock
+
+        from cmd_drake.planning.corridor import corridor_flat_outputs
+        with mock.patch("pydrake.solvers.ScsSolver") as scs:
+            with self.assertRaisesRegex(ScenarioError, "kInfeasible.*acceleration bound"):
+                corridor_flat_outputs(self.regions, self.start, self.goal, [1.0, 1.0],
+                                      through={0: self.corner}, accel_max=[0.1, 0.1, 0.1])
+        scs.return_value.Solve.assert_not_called()
+
     def test_split_pieces_keep_durations_close(self):
         from cmd_drake.planning.gcs import split_pieces
         pieces, T = split_pieces([0.2, 3.4, 0.05, 1.0])

@@ -122,6 +122,13 @@ class CutTest(unittest.TestCase):
         self.assertEqual(len(cut), 2)
         self.assertEqual(regions[0].A().shape[0], 6)   # the caller's regions are not cut
 
+    def test_regrowing_stops_where_the_same_poses_collide_again(self):
+        from cmd_drake.config.map_plan import _repeats
+        seen = np.array([[3.8347, 2.8479, -1.5722]])
+        self.assertTrue(_repeats(seen + [1e-4, -1e-4, 0.0], seen))   # the same pose cut again
+        self.assertFalse(_repeats(np.vstack([seen, [[1.0, 1.0, 0.0]]]), seen))   # a new one too
+        self.assertFalse(_repeats(seen, np.zeros((0, 3))))   # nothing seen: regrow
+
 
 class _ColdPlan:
     """Plan cold (no regions) on a map, check the plan with the planner's
