@@ -35,7 +35,9 @@ option, an output location that cannot be
 written) exits with status 2 and one line ``cmd-drake: error: ...`` on
 stderr, without a traceback and without writing anything.  Ctrl-C (SIGINT)
 exits with status 130 and the one line ``cmd-drake: interrupted``, also
-without writing anything.
+without writing anything; SIGTERM (``kill``, a batch scheduler ending a job)
+takes the same path and exits with status 143 (a campaign keeps the runs it
+recorded and ends its worker processes).
 """
 
 import argparse
@@ -57,6 +59,8 @@ from cmd_drake.validation import positive_int_argument
 
 #: Exit status after Ctrl-C (128 + SIGINT, as shells report it).
 EXIT_INTERRUPTED = 130
+#: Exit status after SIGTERM (128 + SIGTERM).
+EXIT_TERMINATED = 143
 
 
 class _Parser(argparse.ArgumentParser):
@@ -487,37 +491,42 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
 
 
 class _Sigint:
-    """Ctrl-C while a command runs: remember it, then raise KeyboardInterrupt.
+    """Ctrl-C (or SIGTERM) while a command runs: remember it, then raise
+    KeyboardInterrupt, so that both end a command the same way (a campaign
+    keeps what it recorded and ends its workers).
 
     Raised inside a callback that Drake calls from C++ (a LeafSystem's publish
     building a ``RigidTransform``), pybind11 can turn the KeyboardInterrupt
     into another exception (a ``TypeError: incompatible constructor
     arguments``); `main` reports whatever ends a command after a Ctrl-C as the
-    interrupt.  Installed only in the main thread and only where SIGINT is not
-    ignored (a background job), and restored afterwards."""
+    interrupt.  Installed only in the main thread and only for a signal that
+    is not ignored (SIGINT in a background job), and restored afterwards."""
 
     def __init__(self):
         import signal
         import threading
         self.hit = False
-        self._previous = None
+        self.signum = None
+        self._previous = {}
         if threading.current_thread() is not threading.main_thread():
             return
-        previous = signal.getsignal(signal.SIGINT)
-        if previous in (signal.SIG_IGN, None):
-            return
-        self._previous = previous
-        signal.signal(signal.SIGINT, self._handle)
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous = signal.getsignal(signum)
+            if previous in (signal.SIG_IGN, None):
+                continue
+            self._previous[signum] = previous
+            signal.signal(signum, self._handle)
 
     def _handle(self, signum, frame):
         self.hit = True
+        self.signum = signum
         raise KeyboardInterrupt
 
     def restore(self):
-        if self._previous is not None:
-            import signal
-            signal.signal(signal.SIGINT, self._previous)
-            self._previous = None
+        import signal
+        for signum, previous in self._previous.items():
+            signal.signal(signum, previous)
+        self._previous = {}
 
 
 #: The commands that simulate or design controllers: one BLAS thread (`cmd_drake.runtime`).
@@ -537,14 +546,15 @@ def _process_settings(args):
     return stack
 
 
-def _interrupted() -> int:
+def _interrupted(signum=None) -> int:
+    import signal
     print(f"{PROG}: interrupted", file=sys.stderr)
-    return EXIT_INTERRUPTED
+    return EXIT_TERMINATED if signum == signal.SIGTERM else EXIT_INTERRUPTED
 
 
 def main(argv=None) -> int:
     """Entry point of ``cmd-drake``; returns the exit status (0 ok, 2 user
-    error, 130 interrupted by Ctrl-C)."""
+    error, 130 interrupted by Ctrl-C, 143 by SIGTERM)."""
     import warnings
 
     from cmd_drake.errors import CmdError
@@ -567,7 +577,7 @@ def main(argv=None) -> int:
     except BaseException as e:
         # After a Ctrl-C whatever ends the command is the interrupt (see _Sigint).
         if sigint.hit or isinstance(e, KeyboardInterrupt):
-            return _interrupted()
+            return _interrupted(sigint.signum)
         if isinstance(e, CmdError):
             return _fail(e)
         if isinstance(e, MemoryError):  # not foreseen by the checks (a huge grid or table)

@@ -254,6 +254,19 @@ class FolderLockTest(unittest.TestCase):
             lock.release()
 
 
+def _children(pid) -> list:
+    """The pids of the live processes whose parent is ``pid`` (Linux ``/proc``)."""
+    out = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            out.append(int(stat.parent.name))
+    return out
+
+
 class ResumeTest(unittest.TestCase):
 
     def test_an_interrupted_campaign_resumes_without_loss_or_duplication(self):
@@ -275,9 +288,18 @@ class ResumeTest(unittest.TestCase):
                                   proc.poll() is not None else "")
                 self.assertLess(time.monotonic(), deadline)
                 time.sleep(0.05)
-            proc.send_signal(signal.SIGINT)        # Ctrl-C
+            workers = _children(proc.pid)          # the worker process(es)
+            self.assertTrue(workers)
+            # SIGTERM (a scheduler ending the job) ends it as Ctrl-C does (tests/test_cli.py
+            # sends SIGINT): the records kept, the workers ended
+            proc.send_signal(signal.SIGTERM)
             stdout, stderr = proc.communicate(timeout=60)
-            self.assertEqual(proc.returncode, 130, stderr.decode())
+            self.assertEqual(proc.returncode, 143, stderr.decode())
+            deadline = time.monotonic() + 10
+            while any(Path(f"/proc/{p}").exists() for p in workers) and time.monotonic() < deadline:
+                time.sleep(0.05)
+            self.assertFalse([p for p in workers if Path(f"/proc/{p}").exists()],
+                             "worker processes outlived the campaign")
             self.assertIn("rerun the same command to resume", stderr.decode())
             self.assertTrue(stderr.decode().rstrip().endswith("cmd-drake: interrupted"))
             before = path.read_bytes()
