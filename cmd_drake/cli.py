@@ -490,7 +490,7 @@ def _show_warning(message, category, filename, lineno, file=None, line=None):
     print(f"cmd-drake: warning: {message}", file=sys.stderr if file is None else file)
 
 
-class _Sigint:
+class _Interrupt:
     """Ctrl-C (or SIGTERM) while a command runs: remember it, then raise
     KeyboardInterrupt, so that both end a command the same way (a campaign
     keeps what it recorded and ends its workers).
@@ -564,7 +564,7 @@ def main(argv=None) -> int:
         args = parser.parse_args(argv)
     except _UsageError as e:
         return _fail(e)
-    sigint = _Sigint()
+    sigint = _Interrupt()
     try:
         with warnings.catch_warnings(), _process_settings(args):
             warnings.simplefilter("default")
@@ -575,7 +575,7 @@ def main(argv=None) -> int:
             finally:
                 warnings.showwarning = shown
     except BaseException as e:
-        # After a Ctrl-C whatever ends the command is the interrupt (see _Sigint).
+        # After a Ctrl-C whatever ends the command is the interrupt (see _Interrupt).
         if sigint.hit or isinstance(e, KeyboardInterrupt):
             return _interrupted(sigint.signum)
         if isinstance(e, CmdError):

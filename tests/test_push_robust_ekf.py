@@ -175,7 +175,6 @@ class CompensationTrustTest(unittest.TestCase):
         self.assertEqual(S_still, S_still_plain)    # no compensation, no change
 
 
-
 class MpcStartTest(unittest.TestCase):
     """The dual-mode MPC closed on the EKF, from rest, 1 m to the side (the
     comparison's point to point): with ``compensation_tilt_scale`` 0.02 and no

@@ -141,7 +141,8 @@ class EkfParameters:
         Default 0.004 (0.006 before 2026-12-25: chosen with
         `compensation_trust_cap` on a training seed of the mismatch campaign,
         why: docs/api/guide/campaigns.md, "A cap on the compensation's
-        distrust"); a 0.05 rad/s step reaches it in ~0.15 s.
+        distrust"): a gyro bias step is reset sooner; the detector resets more
+        often in all (547 against 410 resets over the 1000 runs of its judge seed).
     rate_residual_threshold : float
         Threshold of the low-passed zero-rate residual (rad/s).
     residual_time_constant_s : float
