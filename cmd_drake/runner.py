@@ -12,8 +12,10 @@ finished; the files are first written into a temporary folder next to
 leaves ``out_dir`` as it was; files of an earlier run in ``out_dir`` that
 the new run does not write are then removed (only this tool's files:
 `KNOWN_OUTPUTS` and what the old ``summary.json`` lists).  On Linux with two
-or more cores the reference's figures are drawn by a forked child while this
-process writes the rest (`_Beside`).
+or more cores the figures and ``run.mcap`` are made by children forked before
+the simulation, which import what they need meanwhile (`_Prepared`), the
+reference's figures by a grandchild (`_Beside`), while this process writes
+the rest.
 
 Run ``python -m cmd_drake.runner --render-graphs`` to regenerate the diagram
 graphs ``diagrams/<scenario>.svg`` (needs graphviz ``dot``).
@@ -110,7 +112,12 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
     built = build(scenario, meshcat=meshcat)
     if on_built is not None:
         on_built(built)
-    figures = _Figures.start(scenario) if out_dir is not None and plots else None
+    # Children forked now prepare (imports, first-use setup) while this process
+    # simulates, then draw the figures and write run.mcap from the result.
+    figures = _Prepared.start(scenario, _warm_figures, _draw_figures) \
+        if out_dir is not None and plots else None
+    recorder = _Prepared.start(scenario, _warm_mcap, _write_mcap) \
+        if out_dir is not None and mcap else None
     try:
         recording = meshcat is not None and (out_dir is not None and replay)
         from cmd_drake.visualization import meshcat_viz as viz
@@ -131,10 +138,11 @@ def run_scenario(scenario: Scenario, out_dir=None, meshcat=None, duration=None,
             viz.frame_camera(meshcat, np.vstack([planned, result.states[:, :2]]))   # the replay
         if out_dir is not None:
             result.files = _write_outputs(result, Path(out_dir), meshcat if recording else None,
-                                          plots, figures, mcap)
+                                          plots, figures, mcap, recorder)
     finally:
-        if figures is not None:
-            figures.cancel()
+        for child in (figures, recorder):
+            if child is not None:
+                child.cancel()
     return result
 
 
@@ -199,7 +207,7 @@ def _previous_outputs(out_dir):
     return names
 
 
-def _write_outputs(result, out_dir, meshcat, plots, figures=None, mcap=False):
+def _write_outputs(result, out_dir, meshcat, plots, figures=None, mcap=False, recorder=None):
     """Write every output into a temp folder, then move each file into ``out_dir``;
     files of an earlier run there that this run does not write (e.g. a
     ``top_view.png`` or a ``replay.html`` written with other options) are then
@@ -208,7 +216,7 @@ def _write_outputs(result, out_dir, meshcat, plots, figures=None, mcap=False):
     from cmd_drake.fileio import OutputPathError, staging_dir
     tmp = staging_dir(out_dir)
     try:
-        names = _write_all(result, tmp, meshcat, plots, figures, mcap)
+        names = _write_all(result, tmp, meshcat, plots, figures, mcap, recorder)
         out_dir.mkdir(parents=True, exist_ok=True)
         stale = _previous_outputs(out_dir) - set(names.values())
         umask = os.umask(0)
@@ -230,22 +238,22 @@ def _write_outputs(result, out_dir, meshcat, plots, figures=None, mcap=False):
         shutil.rmtree(tmp, ignore_errors=True)
 
 
-def _write_all(result, d, meshcat, plots, figures=None, mcap=False):
-    """Every output into the folder ``d``; the figures by ``figures`` (a
-    `_Figures` child) and the MCAP recording by another (`_Beside`) while this
-    process writes the logs and the replay, or here."""
+def _write_all(result, d, meshcat, plots, figures=None, mcap=False, recorder=None):
+    """Every output into the folder ``d``; the figures by ``figures`` and the
+    MCAP recording by ``recorder`` (`_Prepared` children, sent the result
+    here) while this process writes the logs and the replay, or all here."""
     s = result.scenario
     n = s.plant.n_w
-    if plots and figures is not None and not figures.draw(result, d):
-        figures = None   # the child is gone: drawn here
-    recorder = _Beside(lambda: _write_mcap(result, d)) if mcap else None
-    try:
-        names = _write_logs(result, d, meshcat, plots, figures, n)
-        if recorder is not None:
-            names.update(recorder.result())
-    finally:
-        if recorder is not None:
-            recorder.cancel()
+    children = [c for c in (figures if plots else None, recorder if mcap else None)
+                if c is not None]
+    if children and not _Prepared.send(children, result, d):
+        children = []   # the children are gone: all here
+    figures = figures if figures in children else None
+    recorder = recorder if recorder in children else None
+    names = _write_logs(result, d, meshcat, plots, figures, n)
+    if mcap:
+        got = recorder.names() if recorder is not None else None
+        names.update(got if got is not None else _write_mcap(result, d))
     summary = dict(result.summary)
     summary["files"] = sorted(names.values()) + ["summary.json"]
     with open(d / "summary.json", "w") as f:
@@ -253,6 +261,12 @@ def _write_all(result, d, meshcat, plots, figures=None, mcap=False):
     result.summary = summary
     names["summary"] = "summary.json"
     return names
+
+
+def _warm_mcap(scenario) -> None:
+    """What `_write_mcap` does once per process (`cmd_drake.rosbridge.from_run.warm_up`)."""
+    from cmd_drake.rosbridge.from_run import warm_up
+    warm_up(scenario)
 
 
 def _write_mcap(result, d) -> dict:
@@ -379,28 +393,29 @@ def _fork() -> int:
         return os.fork()
 
 
-class _Figures:
-    """A forked child that draws the run's figures (`_draw_figures`), started
-    before the simulation (`start`): it imports matplotlib while this process
-    simulates (which then never imports it), receives the result (`draw`: its
-    arrays pickled; the child has the scenario already) and sends back the
-    names of the files it wrote (`names`).  None of it raises: a child that
-    fails or is stuck is ended and the figures are drawn here."""
+class _Prepared:
+    """A forked child, started before the simulation (`start`), that runs
+    ``warm(scenario)`` (imports, first-use setup) while this process simulates, then
+    ``job(result, d)`` on the result it is sent (`send`: its arrays pickled;
+    the child has the scenario already) and sends back ``job``'s dict of file
+    names (`names`).  The figures' child (`_warm_figures`, `_draw_figures`)
+    and the MCAP's (`_warm_mcap`, `_write_mcap`).  None of it raises: a child
+    that fails or is stuck is ended and its job is done here."""
 
-    #: Seconds to wait for the child's figures before drawing them here instead.
+    #: Seconds to wait for the child's files before doing its job here instead.
     TIMEOUT_S = 300.0
 
     @classmethod
-    def start(cls, scenario):
+    def start(cls, scenario, warm, job):
         """The child for ``scenario``, or None (no fork here)."""
         if not _parallel():
             return None
         try:
-            return cls(scenario)
+            return cls(scenario, warm, job)
         except OSError:
             return None
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, warm, job):
         down_r, down_w = os.pipe()
         up_r, up_w = os.pipe()
         pid = _fork()
@@ -409,7 +424,7 @@ class _Figures:
             os.close(up_r)
             code = 1
             try:
-                _figures_child(scenario, down_r, up_w)
+                _prepared_child(scenario, warm, job, down_r, up_w)
                 code = 0
             finally:
                 os._exit(code)
@@ -417,20 +432,24 @@ class _Figures:
         os.close(up_w)
         self.pid, self.down, self.up = pid, down_w, up_r
 
-    def draw(self, result, d) -> bool:
-        """Send the result to the child (False: it is gone; `cancel` done)."""
+    @staticmethod
+    def send(children, result, d) -> bool:
+        """Send the result (pickled once) to each child (False: one is gone;
+        all are then cancelled)."""
         import dataclasses
         import pickle
         fields = {f.name: getattr(result, f.name) for f in dataclasses.fields(result)
                   if f.name != "scenario"}
         try:
             data = pickle.dumps((str(d), fields), protocol=pickle.HIGHEST_PROTOCOL)
-            with os.fdopen(self.down, "wb") as f:
-                self.down = None
-                f.write(data)
+            for child in children:
+                with os.fdopen(child.down, "wb") as f:
+                    child.down = None
+                    f.write(data)
             return True
         except Exception:
-            self.cancel()
+            for child in children:
+                child.cancel()
             return False
 
     def names(self):
@@ -452,26 +471,30 @@ class _Figures:
         self.down = self.up = None
 
 
-def _figures_child(scenario, down, up):
-    """`_Figures`' child: import and warm matplotlib, wait for the result, draw."""
+def _prepared_child(scenario, warm, job, down, up):
+    """`_Prepared`'s child: ``warm(scenario)``, wait for the result, ``job`` it."""
     import pickle
-
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    from cmd_drake.visualization import plots, tracking  # noqa: F401
-    fig = Figure(figsize=(1, 1))     # the fonts and mathtext, loaded while waiting
-    fig.subplots().set_xlabel(r"$\dot\theta_p$ (rad/s)")
-    FigureCanvasAgg(fig).draw()
+    warm(scenario)
     with os.fdopen(down, "rb") as f:
         data = f.read()
     if not data:   # no result: the run failed
         return
     d, fields = pickle.loads(data)
     from cmd_drake.results import RunResult
-    names = _draw_figures(RunResult(scenario=scenario, **fields), Path(d))
+    names = job(RunResult(scenario=scenario, **fields), Path(d))
     with os.fdopen(up, "w") as f:
         json.dump(names, f)
+
+
+def _warm_figures(scenario) -> None:
+    """Import matplotlib and load its fonts and mathtext (what the first figure costs)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from cmd_drake.visualization import plots, tracking  # noqa: F401
+    fig = Figure(figsize=(1, 1))
+    fig.subplots().set_xlabel(r"$\dot\theta_p$ (rad/s)")
+    FigureCanvasAgg(fig).draw()
 
 
 class _Beside:

@@ -116,22 +116,16 @@ _DESIGN_CACHE: dict = {}
 #: is also kept on disk, as the arrays of its `AdmissibleSet` in a ``.npz``
 #: file named by a hash of the numbers it was computed from (the closed-loop
 #: matrix, the stage constraints and the recursion's options): the same inputs
-#: give the same set, any change of them another file.  ``$CMD_DRAKE_CACHE`` or
-#: ``~/.cache/cmd_drake``; ``CMD_DRAKE_CACHE=off`` disables it.
+#: give the same set, any change of them another file.  The folder is
+#: `cmd_drake.disk_cache.cache_dir` (``$CMD_DRAKE_CACHE``, ``off`` disables it).
 _SET_ARRAYS = ("G", "h", "kind", "index", "step")
-
-
-def _disk_cache_dir():
-    where = os.environ.get("CMD_DRAKE_CACHE", "")
-    if where.lower() == "off":
-        return None
-    return Path(where) if where else Path.home() / ".cache" / "cmd_drake"
 
 
 def stored_admissible_set(Phi, F, f, kind=None, index=None, **options) -> AdmissibleSet:
     """`maximal_admissible_set` ``(Phi, F, f, kind, index, **options)``, read from
     the disk cache when these inputs were computed before (module notes)."""
-    folder = _disk_cache_dir()
+    from cmd_drake.disk_cache import cache_dir
+    folder = cache_dir()
     if folder is None:
         return maximal_admissible_set(Phi, F, f, kind, index, **options)
     h = hashlib.sha256(repr(sorted(options.items())).encode())

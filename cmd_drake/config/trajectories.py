@@ -235,6 +235,17 @@ class WaypointsReference(TrajectoryReferenceBase):
         return out
 
     def _plan(self, params):
+        """The plan, kept on disk (`cmd_drake.disk_cache`): the same waypoints,
+        options, robot and planning code give the same plan.  (A ``min_time``
+        plan, whose second stage keeps Drake polynomials that do not pickle,
+        is computed every time.)"""
+        from cmd_drake.disk_cache import memoize, source_digest
+        code = source_digest("cmd_drake.planning", "cmd_drake.model", "cmd_drake.params",
+                             "cmd_drake.config.trajectories")
+        return memoize("plan", (repr(self), params.to_yaml()), lambda: self._plan_now(params),
+                       code=code)[0]
+
+    def _plan_now(self, params):
         from cmd_drake.planning.trajectory import ReferenceTrajectory, plan_waypoints
         wps = self.planning_waypoints()
         S, info = plan_waypoints(wps, self.derivative_to_optimize, timing=self.timing,

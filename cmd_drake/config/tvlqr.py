@@ -1,6 +1,7 @@
 """``controller: {type: tvlqr}``: TVLQR tracking of a planned trajectory (7.2,
 `cmd_drake.systems.tvlqr`)."""
 
+import time
 from dataclasses import dataclass, field
 from typing import List
 
@@ -76,20 +77,29 @@ class TvlqrControllerConfig(ControllerConfigBase):
         key = (tuple(self.Q), self.R, self.method, self.rate_hz, self.design_rate_hz,
                params.to_yaml(), id(ref))
         cache = self.__dict__.setdefault("_design_cache", {})
-        design = cache.get(key)
-        if design is None:
+        if key not in cache:
+            # ... and on disk (`cmd_drake.disk_cache`), by the reference's samples
+            # (all the design reads of it) and the weights.
+            from cmd_drake.disk_cache import memoize, source_digest
+            code = source_digest("cmd_drake.control.tvlqr", "cmd_drake.model", "cmd_drake.params")
+            wall0 = time.perf_counter()
             try:
-                design = design_tvlqr(ref, params, np.asarray(self.Q), self.R,
-                                      rate_hz=self.rate_hz, method=self.method,
-                                      design_rate_hz=self.design_rate_hz)
+                design, stored = memoize(
+                    "tvlqr", key[:-1] + (ref.times, ref.states, ref.dv, ref.tau),
+                    lambda: design_tvlqr(ref, params, np.asarray(self.Q), self.R,
+                                         rate_hz=self.rate_hz, method=self.method,
+                                         design_rate_hz=self.design_rate_hz), code=code)
             except ParameterError as e:
                 raise design_error(e) from None
             cache.clear()
-            cache[key] = design
+            cache[key] = design, stored, time.perf_counter() - wall0
+        design, stored, wall_s = cache[key]
         system = TvlqrController(design, torque_limit=self.torque_limit)
         info = {"type": self.type, "method": self.method, "rate_hz": self.rate_hz,
                 "design_rate_hz": self.design_rate_hz, "torque_limit_Nm": self.torque_limit,
-                "Q_diag": list(self.Q), "R": self.R, "design_wall_s": design.wall_s,
+                "Q_diag": list(self.Q), "R": self.R,
+                # this run's: the design's own time, or reading it from the disk cache
+                "design_wall_s": wall_s, "design_cached": stored,
                 "reference_max_abs_drift": design.max_abs_drift,
                 "final_closed_loop_max_real_eigenvalue": design.final_closed_loop_max_real,
                 "max_abs_gain": float(np.max(np.abs(design.K)))}

@@ -22,20 +22,26 @@
 Pure math: nothing here builds Drake systems.
 """
 
-from cmd_drake.planning.constrained import solve_recursive, solve_sos
-from cmd_drake.planning.flatness import FlatModel
-from cmd_drake.planning.min_time import TrapezoidalLimits, plan_min_time, solve_min_time
-from cmd_drake.planning.polynomials import (
-                                            Derivative,
-                                            PolynomialOptimization,
-                                            PolynomialSolution,
-                                            Segment,
-                                            Vertex,
-                                            solve_closed_form,
-                                            solve_qp,
-)
-from cmd_drake.planning.timing import TimingResult, optimize_segment_times
-from cmd_drake.planning.trajectory import ReferenceTrajectory, Waypoint, load_trj, plan_waypoints
+# Exported lazily (PEP 562): a plan read back from the disk cache needs only
+# `trajectory` and `flatness`, not the solvers' scipy (0.15-0.25 s to import).
+from cmd_drake._lazy import lazy_getattr
+
+_LAZY = {
+    "solve_recursive": "cmd_drake.planning.constrained",
+    "solve_sos": "cmd_drake.planning.constrained",
+    "FlatModel": "cmd_drake.planning.flatness",
+    "TrapezoidalLimits": "cmd_drake.planning.min_time",
+    "plan_min_time": "cmd_drake.planning.min_time",
+    "solve_min_time": "cmd_drake.planning.min_time",
+    **{name: "cmd_drake.planning.polynomials" for name in (
+        "Derivative", "PolynomialOptimization", "PolynomialSolution", "Segment", "Vertex",
+        "solve_closed_form", "solve_qp")},
+    "TimingResult": "cmd_drake.planning.timing",
+    "optimize_segment_times": "cmd_drake.planning.timing",
+    **{name: "cmd_drake.planning.trajectory" for name in (
+        "ReferenceTrajectory", "Waypoint", "load_trj", "plan_waypoints")},
+}
+__getattr__ = lazy_getattr(__name__, _LAZY)
 
 __all__ = ["FlatModel", "Derivative", "Vertex", "Segment", "PolynomialOptimization",
            "PolynomialSolution", "solve_closed_form", "solve_qp", "TimingResult",

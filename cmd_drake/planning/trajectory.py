@@ -213,6 +213,27 @@ def plan_waypoints(waypoints: Sequence[Waypoint], derivative_to_optimize: int = 
     raise ScenarioError(f"timing: must be fixed, optimize or min_time, got {timing!r}")
 
 
+def _polynomial_data(pp):
+    """A Drake `PiecewisePolynomial` as plain data: its breaks and, per
+    segment, the coefficients of every entry (`_polynomial_from_data`)."""
+    segments = []
+    for i in range(pp.get_number_of_segments()):
+        m = pp.getPolynomialMatrix(i)
+        segments.append([[np.asarray(m[r, c].GetCoefficients(), dtype=float)
+                          for c in range(m.shape[1])] for r in range(m.shape[0])])
+    return np.asarray(pp.get_segment_times(), dtype=float), segments
+
+
+def _polynomial_from_data(data):
+    """The `PiecewisePolynomial` of `_polynomial_data` (the same coefficients)."""
+    from pydrake.polynomial import Polynomial
+    from pydrake.trajectories import PiecewisePolynomial
+    breaks, segments = data
+    return PiecewisePolynomial(
+        [np.array([[Polynomial(c) for c in row] for row in seg], dtype=object)
+         for seg in segments], list(breaks))
+
+
 def _grid(t0, t1, rate_hz):
     n = max(int(round((t1 - t0) * rate_hz)), 1)
     return t0 + np.arange(n + 1) / rate_hz if abs(t0 + n / rate_hz - t1) < 1e-9 \
@@ -271,6 +292,28 @@ class ReferenceTrajectory:
         self.flat = flat
         self.waypoints = list(waypoints) if waypoints is not None else None
         self.source = source
+
+    # Pickling (a plan kept on disk, `cmd_drake.disk_cache`; a campaign's
+    # workers): Drake's PiecewisePolynomial does not pickle, so the flat
+    # outputs travel as their breaks and coefficients and are rebuilt exactly
+    # (the same doubles); the first-order holds are built again on first use.
+    def __getstate__(self):
+        state = {k: v for k, v in self.__dict__.items()
+                 if k not in ("state_trajectory", "dv_trajectory", "tau_trajectory")}
+        if self.flat is not None:
+            flat = self.flat
+            parts = list(flat) if isinstance(flat, (list, tuple)) else [flat]
+            kind = type(flat).__name__ if isinstance(flat, (list, tuple)) else ""
+            state["flat"] = (kind, [_polynomial_data(p) for p in parts])
+        return state
+
+    def __setstate__(self, state):
+        if state.get("flat") is not None:
+            kind, parts = state["flat"]
+            parts = [_polynomial_from_data(p) for p in parts]
+            flat = {"tuple": tuple, "list": list}[kind](parts) if kind else parts[0]
+            state = dict(state, flat=flat)
+        self.__dict__.update(state)
 
     # The first-order holds are built on first use (a plan that is slowed
     # again, or settled into a copy, never needs its own).

@@ -27,7 +27,8 @@ import numpy as np
 
 from cmd_drake.rosbridge.topics import Recording, ekf_input_columns
 
-__all__ = ["filter_initial_state", "recording_from_result", "scenario_yaml", "write_run_mcap"]
+__all__ = ["filter_initial_state", "recording_from_result", "scenario_yaml", "warm_up",
+           "write_run_mcap"]
 
 
 def _plain(obj):
@@ -139,3 +140,31 @@ def write_run_mcap(result, path, bag_metadata=None) -> dict:
     if bag_metadata is not None:
         Path(bag_metadata).write_text(mcap_file.bag_metadata(listed, Path(path).name))
     return counts
+
+
+def warm_up(scenario=None) -> None:
+    """Do ahead what the first `write_run_mcap` of a process costs besides its
+    data (0.3 s of a 0.4 s first recording): the imports, rosbags' type store
+    and its serializers, the schemas, the compressor, and with ``scenario``
+    its YAML and URDF.  Writes a two-sample recording with every topic to
+    memory (the run's MCAP child does this while the simulation runs,
+    `cmd_drake.runner`)."""
+    import io
+
+    from cmd_drake.rosbridge import mcap_file
+    from cmd_drake.rosbridge.topics import topics
+    n, t = 4, np.array([0.0, 0.01])
+    z = np.zeros((2, n))
+    rec = Recording(n_w=n, wheel_positions=np.zeros(n), wheel_radius=0.05, t=t,
+                    state=np.zeros((2, 8)), wheel_angles=z, wheel_rates=z, torque=z,
+                    torque_t=t, torque_command=z, estimate=np.zeros((2, 8)),
+                    estimate_variance=np.zeros((2, 5)), ekf_t=t,
+                    ekf_measurements=np.zeros((2, n + 10)), ekf_torque_command=z,
+                    plan=np.zeros((2, 3)), walls=[([0.0, 0.0], [0.1, 0.1])],
+                    robot_description="<robot/>")
+    mcap_file.write_mcap(io.BytesIO(), topics(rec), {"warm": {"up": "1"}})
+    if scenario is not None:
+        from cmd_drake.model.geometry import body_dimensions
+        from cmd_drake.rosbridge.urdf import cmd_urdf
+        scenario_yaml(scenario)
+        cmd_urdf(scenario.plant, body_dimensions(scenario.plant))

@@ -64,7 +64,8 @@ ROOMS = {
                 "signal_logs.py", "layout.py", "metrics.py"]),
     "cli": ("Command line and runs", "``cmd-drake``, runs and their output files.",
             ["cli.py", "cli_common.py", "runner.py", "scenarios_index.py", "fileio.py", "teleop.py",
-             "progress.py", "kernel_cache.py", "runtime.py", "validation.py", "errors.py"]),
+             "progress.py", "kernel_cache.py", "disk_cache.py", "runtime.py", "validation.py",
+             "errors.py"]),
     "campaign": ("Campaigns", "Many seeded runs: spec, draws, ledger, engines, report; the "
                  "paired tests that rank a comparison.",
                  ["campaign/*.py", "significance.py"]),
