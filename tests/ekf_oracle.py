@@ -89,7 +89,7 @@ class ReferenceEkf:
             persist += dt
             if persist >= c._persistence:
                 P[3, 3] += c._reset_var
-                P[0, 0] += 4.0 * m_th * m_th
+                P[0, 0] += c._reset_pitch * m_th * m_th
                 resets += 1
                 m_th = 0.0
                 persist = 0.0

@@ -85,7 +85,9 @@ class TransientTest(unittest.TestCase):
                     dict(compensation_tilt_scale=math.inf),
                     dict(compensation_trust_cap=0.5),
                     dict(compensation_trust_cap=math.nan),
-                    dict(compensation_trust_cap="25")):
+                    dict(compensation_trust_cap="25"),
+                    dict(bias_reset_pitch_factor=-1.0),
+                    dict(bias_reset_pitch_factor=math.inf)):
             name = next(iter(bad))
             with self.assertRaisesRegex(ParameterError, rf"^ekf\.{name}"):
                 EkfParameters(**bad)
@@ -111,6 +113,41 @@ class TransientTest(unittest.TestCase):
                         np.array([0.0, 0.0, P.g]) + 0.01 * np.sin(k) * np.ones(3))
         oracle.step(ref, t, np.zeros(4), np.zeros(3), np.array([0.0, P.g, 0.0]))
         np.testing.assert_allclose(ref, s, rtol=0, atol=1e-12)
+
+
+class ResetPitchTest(unittest.TestCase):
+    """`EkfParameters.bias_reset_pitch_factor`: a b_p reset opens the pitch's
+    variance by the factor times the pitch residual squared; the detection
+    itself does not depend on it."""
+
+    @staticmethod
+    def _reset(factor):
+        """(time of the first reset, growth of P[0, 0] over that step) after a
+        0.05 rad/s pitch-gyro bias step at 30 s, the encoders lost with it."""
+        core = EkfCore(P, EkfParameters(bias_reset_pitch_factor=factor))
+        s, L = core.initial_state(), core.layout
+        rng = np.random.default_rng(0)
+        for k in range(34000):
+            t = k * 1e-3
+            step = t >= 30.0
+            before, p00 = s[L.resets], core.covariance(s)[0, 0]
+            core.step(s, t, np.full(P.n_w, np.nan) if step else np.zeros(P.n_w),
+                      np.array([0.05 if step else 0.0, 0.0, 0.0]),
+                      np.array([0.0, 0.0, P.g]) + 1e-3 * rng.standard_normal(3),
+                      tau=np.zeros(P.n_w), t_encoder=t)
+            if s[L.resets] > before:
+                return t, core.covariance(s)[0, 0] - p00
+        return None, None
+
+    def test_the_factor_scales_the_pitch_variance_at_a_reset(self):
+        runs = {f: self._reset(f) for f in (0.0, 4.0, 64.0)}
+        times = {t for t, _ in runs.values()}
+        self.assertEqual(len(times), 1, runs)            # the same step for every factor
+        self.assertIsNotNone(next(iter(times)))
+        jumps = [runs[f][1] for f in (0.0, 4.0, 64.0)]
+        self.assertLess(jumps[0], 1e-5)                  # no opening: the update only
+        self.assertGreater(jumps[1], 1e-4)
+        self.assertGreater(jumps[2], 8 * jumps[1])       # measured 12.9x (the update follows)
 
 
 class PushWithMismatchTest(unittest.TestCase):

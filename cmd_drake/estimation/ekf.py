@@ -207,6 +207,7 @@ class EkfCore:
         self._thr_q = float(ekf.rate_residual_threshold)
         self._reset_var = float(ekf.bias_reset_std) ** 2
         self._armed_var = 1e-2 * self._reset_var
+        self._reset_pitch = float(ekf.bias_reset_pitch_factor)
         p_gate = float(ekf.accelerometer_gate_probability)
         # chi-square quantile with 2 degrees of freedom: -2 ln(1 - p) (0: off)
         self._acc_gate = -2.0 * math.log1p(-p_gate) if p_gate > 0 else 0.0
@@ -326,6 +327,7 @@ class EkfCore:
         k[ek.K_NIS_GATE], k[ek.K_NIS_ALPHA] = self._nis_gate, self._nis_alpha
         k[ek.K_COMP_STD] = self._comp_tilt if self.compensate else 0.0
         k[ek.K_COMP_CAP] = self._comp_cap
+        k[ek.K_RESET_PITCH] = self._reset_pitch
         return k
 
     def step(self, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,

@@ -149,6 +149,10 @@ class EkfParameters:
         Time constant of both low-pass filters (s).
     bias_reset_std : float
         Std the bias covariance is re-opened with (rad/s).
+    bias_reset_pitch_factor : float
+        With a b_p reset the pitch variance grows by this times the
+        low-passed pitch residual squared (1): 4 opens it to twice the
+        residual as a standard deviation.
     reject_repeated_accelerometer : bool
         Skip an accelerometer reading equal, bit for bit, to the previous
         one (a stuck sensor; noise makes a repeat impossible otherwise).
@@ -248,6 +252,7 @@ class EkfParameters:
     rate_residual_threshold: float = 0.01
     residual_time_constant_s: float = 0.1
     bias_reset_std: float = 0.1
+    bias_reset_pitch_factor: float = field(default=4.0, metadata={"unit": "1"})
     reject_repeated_accelerometer: bool = True
     encoder_gate_sigmas: float = field(default=6.0, metadata={"unit": "1 (standard deviations)"})
     accelerometer_gate_probability: float = field(default=0.999, metadata={
@@ -304,7 +309,8 @@ class EkfParameters:
             raise ParameterError(f"{where}.accelerometer_gate_probability: must be in "
                                  f"[0, 1) (0: off), got {self.accelerometer_gate_probability!r}")
         for name in ("accelerometer_gate_holdoff_s", "bias_step_persistence_s",
-                     "accelerometer_persistent_gate", "compensation_tilt_scale"):
+                     "accelerometer_persistent_gate", "compensation_tilt_scale",
+                     "bias_reset_pitch_factor"):
             _number(f"{where}.{name}", getattr(self, name), nonnegative=True)
         for name in ("pitch_residual_threshold", "rate_residual_threshold",
                      "residual_time_constant_s", "bias_reset_std",

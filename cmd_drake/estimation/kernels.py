@@ -33,8 +33,8 @@ K_Q = 14            # 5 entries: the per-step Q at the nominal period
 K_INERTIAL, K_COMPENSATE, K_DETECT, K_REJECT = 19, 20, 21, 22
 K_MOUNT = 23        # 3 entries: the accelerometer's mounting point
 K_ACC_GATE, K_HOLDOFF, K_PERSIST = 26, 27, 28
-K_NIS_GATE, K_NIS_ALPHA, K_COMP_STD, K_COMP_CAP = 29, 30, 31, 32
-N_EKF_CONSTANTS = 33
+K_NIS_GATE, K_NIS_ALPHA, K_COMP_STD, K_COMP_CAP, K_RESET_PITCH = 29, 30, 31, 32, 33
+N_EKF_CONSTANTS = 34
 N_X = 5
 #: Entries of the state's bookkeeping and calibration blocks (`ekf_offsets`).
 N_BOOK, N_CAL = 15, 23
@@ -361,8 +361,8 @@ def detect_bias_step(P, kc, held, e_th, has_e_th, weight, e_q, m_th, m_q, v_th, 
     passes its threshold while its bias is "known" (variance below 1 % of
     ``bias_reset_std^2``: not during the initial convergence from P_0, nor
     right after a reset), the filter re-opens ``P`` for that bias
-    (``bias_reset_std^2``) and, for b_p, the pitch (twice the residual,
-    squared): the bias is re-learnt as from an unknown start.  The pitch test
+    (``bias_reset_std^2``) and, for b_p, the pitch (``kc[K_RESET_PITCH]``
+    times the residual squared): the bias is re-learnt as from an unknown start.  The pitch test
     must have held for ``bias_step_persistence_s`` first (``persist``, the
     time it has held, restarted only when ``|m_th|`` falls below half the
     threshold: a push's residual passes, a step's stays), and is suspended
@@ -382,7 +382,7 @@ def detect_bias_step(P, kc, held, e_th, has_e_th, weight, e_q, m_th, m_q, v_th, 
         persist += dt
         if persist >= kc[K_PERSIST]:
             P[3, 3] += kc[K_RESET_VAR]
-            P[0, 0] += 4.0 * m_th * m_th
+            P[0, 0] += kc[K_RESET_PITCH] * m_th * m_th
             resets += 1
             m_th = 0.0
             persist = 0.0
