@@ -151,8 +151,12 @@ class EkfParameters:
         Std the bias covariance is re-opened with (rad/s).
     bias_reset_pitch_factor : float
         With a b_p reset the pitch variance grows by this times the
-        low-passed pitch residual squared (1): 4 opens it to twice the
-        residual as a standard deviation.
+        low-passed pitch residual squared (1).  Default 64 (4 before
+        2026-12-25, twice the residual as a standard deviation): after a
+        reset the pitch follows the accelerometer at once; chosen on a
+        training seed of the mismatch campaign (0 / 1 / 4 / 16 / 64 / 256),
+        judged on its own seed (why: docs/api/guide/campaigns.md, "Opening
+        the pitch at a reset").
     reject_repeated_accelerometer : bool
         Skip an accelerometer reading equal, bit for bit, to the previous
         one (a stuck sensor; noise makes a repeat impossible otherwise).
@@ -252,7 +256,7 @@ class EkfParameters:
     rate_residual_threshold: float = 0.01
     residual_time_constant_s: float = 0.1
     bias_reset_std: float = 0.1
-    bias_reset_pitch_factor: float = field(default=4.0, metadata={"unit": "1"})
+    bias_reset_pitch_factor: float = field(default=64.0, metadata={"unit": "1"})
     reject_repeated_accelerometer: bool = True
     encoder_gate_sigmas: float = field(default=6.0, metadata={"unit": "1 (standard deviations)"})
     accelerometer_gate_probability: float = field(default=0.999, metadata={
