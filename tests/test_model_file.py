@@ -161,3 +161,39 @@ class ModelFileTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class NonPhysicalInertiaTest(unittest.TestCase):
+    """A robot whose drawn inertias no rigid body can have (a campaign's ±20 %
+    draws give 274 of 1000) is simulated as drawn and replayed with the
+    nearest physical inertias (`physical_inertias`)."""
+
+    BAD = dict(I_pbx=0.0252, I_pby=0.064)     # I_pby > I_pbx + I_pbz = 0.0523
+
+    def test_the_largest_is_lowered_below_the_sum_of_the_others(self):
+        import dataclasses
+
+        from cmd_drake.model.geometry import physical_inertias
+        p = CmdParameters.prototype()
+        self.assertIs(physical_inertias(p), p)
+        bad = dataclasses.replace(p, **self.BAD)
+        with self.assertRaisesRegex(ScenarioError, "no bounding cuboid"):
+            footprint_size(bad)
+        fixed = physical_inertias(bad)
+        self.assertAlmostEqual(fixed.I_pby, 0.98 * (0.0252 + p.I_pbz))
+        self.assertEqual((fixed.I_pbx, fixed.I_pbz, fixed.m_p), (0.0252, p.I_pbz, p.m_p))
+        self.assertTrue(all(v is not None for v in footprint_size(fixed)))
+
+    def test_a_run_of_such_a_robot_writes_its_replay(self):
+        import tempfile
+        from pathlib import Path
+
+        from cmd_drake.runner import DIAGRAMS, run_scenario
+        from cmd_drake.scenario import load_scenario, override_scenario
+        s = override_scenario(load_scenario(DIAGRAMS / "balance_ekf.yaml"),
+                              [f"plant.{k}={v}" for k, v in self.BAD.items()] + ["duration=0.3"],
+                              source="test")
+        with tempfile.TemporaryDirectory() as d:
+            r = run_scenario(s, out_dir=Path(d), plots=False, mcap=False)
+            self.assertTrue((Path(d) / "replay.html").is_file())
+        self.assertEqual(r.scenario.plant.I_pby, 0.064)    # simulated as drawn

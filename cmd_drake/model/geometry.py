@@ -48,6 +48,23 @@ def inertia_cuboid(params: CmdParameters):
     return side(iy + iz - ix), side(ix + iz - iy), side(ix + iy - iz)
 
 
+def physical_inertias(params: CmdParameters) -> CmdParameters:
+    """``params`` with pendulum inertias that a rigid body can have: where
+    one of ``I_pbx, I_pby, I_pbz`` exceeds the sum of the other two (a
+    campaign's robot drawn within +-20 % of the prototype's can: its margin
+    is 10 %), that one is lowered to 0.98 of the sum; otherwise ``params``
+    itself.  For drawing (the replay's model): the simulation keeps the
+    inertias it is given."""
+    import dataclasses
+    names = ("I_pbx", "I_pby", "I_pbz")
+    values = [float(getattr(params, n)) for n in names]
+    k = int(np.argmax(values))
+    rest = sum(values) - values[k]
+    if values[k] < rest:
+        return params
+    return dataclasses.replace(params, **{names[k]: 0.98 * rest})
+
+
 def footprint_size(params: CmdParameters | None = None):
     """``(width, depth, height)`` (m) of the pendulum's bounding cuboid.
 

@@ -20,7 +20,9 @@ def add_scene_visualizer(builder, plant, meshcat, params, boxes=(), publish_peri
     A ``MultibodyPlant`` holding `cmd_drake.model_file.cmd_sdf` and the
     ``boxes`` (walls, map obstacles: `cmd_drake.model_file.boxes_sdf`) is
     registered with a ``SceneGraph`` and finalized but never added to the
-    diagram (never stepped: the dynamics stay in ``plant``);
+    diagram (never stepped: the dynamics stay in ``plant``; its inertias
+    made physical where the plant's are not,
+    `cmd_drake.model.geometry.physical_inertias`);
     `CmdModelPositions` maps the plant's state and wheel angles to its
     positions, Drake's ``MultibodyPositionToGeometryPose`` to SceneGraph
     poses, and ``MeshcatVisualizer`` (prefix ``visualizer``) draws them.  The
@@ -33,6 +35,7 @@ def add_scene_visualizer(builder, plant, meshcat, params, boxes=(), publish_peri
     from pydrake.multibody.plant import MultibodyPlant
     from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
+    from cmd_drake.model.geometry import physical_inertias
     from cmd_drake.model_file import add_cmd_model, boxes_sdf
     from cmd_drake.systems.model_positions import CmdModelPositions
     from cmd_drake.visualization.meshcat_viz import add_cmd_visualizer
@@ -40,7 +43,7 @@ def add_scene_visualizer(builder, plant, meshcat, params, boxes=(), publish_peri
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
     model = MultibodyPlant(0.0)
     model.RegisterAsSourceForSceneGraph(scene_graph)
-    instance = add_cmd_model(model, params)
+    instance = add_cmd_model(model, physical_inertias(params))   # drawn, never simulated
     if boxes:
         Parser(model).AddModelsFromString(boxes_sdf(boxes), "sdf")
     model.Finalize()
