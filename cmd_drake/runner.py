@@ -445,7 +445,7 @@ class _Prepared:
             for child in children:
                 with os.fdopen(child.down, "wb") as f:
                     child.down = None
-                    f.write(data)
+                    f.write(len(data).to_bytes(8, "little") + data)
             return True
         except Exception:
             for child in children:
@@ -475,9 +475,12 @@ def _prepared_child(scenario, warm, job, down, up):
     """`_Prepared`'s child: ``warm(scenario)``, wait for the result, ``job`` it."""
     import pickle
     warm(scenario)
+    # Length first, then exactly that much: a sibling forked later holds a copy
+    # of this pipe's write end, so its end of file comes only when that one exits.
     with os.fdopen(down, "rb") as f:
-        data = f.read()
-    if not data:   # no result: the run failed
+        size = int.from_bytes(f.read(8) or b"\0", "little")
+        data = f.read(size) if size else b""
+    if len(data) != size or not data:   # no result: the run failed
         return
     d, fields = pickle.loads(data)
     from cmd_drake.results import RunResult

@@ -15,6 +15,12 @@ Each worker (and every process a test starts) runs BLAS on one thread: two
 workers on two cores already use them all, and OpenBLAS's idle threads spin
 (``OPENBLAS_NUM_THREADS`` is read when numpy loads, after this file).
 
+The plans, designs and admissible sets the tests compute are kept in the
+checkout's own ``out/test-cache`` (`cmd_drake.disk_cache`; ``out/`` is ignored
+by git), never in the user's ``~/.cache/cmd_drake``: a fresh clone starts
+with it empty, as CI does, so what the suite finds there is what it made
+(``CMD_DRAKE_CACHE`` set in the environment is respected).
+
 Ctrl-C reaches every worker and the processes the tests start: a test run
 started in the background of a non-interactive shell inherits SIGINT ignored
 (POSIX), which the command line respects, so the interrupt tests would see
@@ -27,6 +33,8 @@ import signal
 import unittest
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("CMD_DRAKE_CACHE", os.path.join(os.path.dirname(os.path.dirname(
+    os.path.abspath(__file__))), "out", "test-cache"))
 if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
     signal.signal(signal.SIGINT, signal.default_int_handler)
 

@@ -74,3 +74,49 @@ class ReferenceMessageTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+def _write_marker(result, d) -> dict:
+    """A `_Prepared` job: a file, at once."""
+    (d / "first.txt").write_text("done")
+    return {"first": "first.txt"}
+
+
+def _wait_for_marker(result, d) -> dict:
+    """A `_Prepared` job that waits until the first child's file exists."""
+    import time
+    for _ in range(2000):
+        if (d / "first.txt").exists():
+            return {"second": "second.txt"}
+        time.sleep(0.005)
+    return {}
+
+
+@unittest.skipUnless(__import__("cmd_drake.runner", fromlist=["_parallel"])._parallel(),
+                     "forked children only on Linux with two or more cores")
+class PreparedSiblingsTest(unittest.TestCase):
+    """Two `_Prepared` children: the one forked later holds a copy of the
+    first's pipe, and the first still gets its result and finishes while the
+    later one is busy (it once waited for the sibling's exit: here, for ever)."""
+
+    def test_the_first_child_does_not_wait_for_its_sibling(self):
+        import numpy as np
+
+        from cmd_drake import runner
+        from cmd_drake.results import RunResult
+        scenario = load_scenario(DIAGRAMS / "balance.yaml")
+        z = np.zeros((2, 8))
+        result = RunResult(scenario=scenario, times=np.zeros(2), states=z, wheel_angles=z,
+                           references=z, torque_times=np.zeros(2), torques=z,
+                           torques_at_log=z, summary={})
+        with tempfile.TemporaryDirectory() as d:
+            first = runner._Prepared.start(scenario, lambda s: None, _write_marker)
+            second = runner._Prepared.start(scenario, lambda s: None, _wait_for_marker)
+            try:
+                first.TIMEOUT_S = second.TIMEOUT_S = 60.0
+                self.assertTrue(runner._Prepared.send([first, second], result, Path(d)))
+                self.assertEqual(first.names(), {"first": "first.txt"})
+                self.assertEqual(second.names(), {"second": "second.txt"})
+            finally:
+                first.cancel()
+                second.cancel()
