@@ -47,11 +47,14 @@ class ReferenceEkf:
         self._set_step(core.period)
         self._x8 = [0.0] * 8
         if core.compensate:
-            model, r = CmdModel(core.params), list(core._r_mount)
+            r, models = list(core._r_mount), {}
 
-            def body_force(x8, tau):
+            def body_force(x8, tau, k_w):
+                # the robot with the fitted wheel radius r_w / k_w, at the filter's velocity
+                if k_w not in models:
+                    models[k_w] = CmdModel(core.params.replace(r_w=core.params.r_w / k_w))
                 x = np.asarray(x8, dtype=float)
-                return specific_force(x, model.forward_dynamics(x[:4], x[4:], tau), r, 0.0)
+                return specific_force(x, models[k_w].forward_dynamics(x[:4], x[4:], tau), r, 0.0)
             self._body_force = body_force
 
     def __getattr__(self, name):
@@ -187,10 +190,10 @@ def reference_step(core, s, t, theta_e, gyro, accel, tau=None, t_encoder=None,
         tp = th + dt * (p_ - b_p)
         sn, cs = math.sin(tp), math.cos(tp)
         x8 = core._x8
-        x8[3], x8[4], x8[5] = tp, k_w * vx, k_w * vy     # in the model's coordinates
+        x8[3], x8[4], x8[5] = tp, vx, vy
         x8[6] = sn * (q_ - b_q) + cs * (r_ - b_r)
         x8[7] = p_ - b_p
-        fx, fy, fz = core._body_force(x8, tau)
+        fx, fy, fz = core._body_force(x8, tau, k_w)
         a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
         comp_t = (fy * cs - fz * sn) / core.g
     P = s[L.P].reshape(N_X, N_X)           # P, row-major (a view)

@@ -228,8 +228,28 @@ class EstimationKernelTest(unittest.TestCase):
     def test_ekf_step_is_the_oracle(self):
         """The readings a short closed loop with every fault type fed the
         filter, replayed through both steps from the same state, step by step."""
-        from tests.ekf_oracle import ReferenceEkf
         from tests.test_estimation_regression import CASES
+        factory, seed = CASES["balance_ekf_faults_seed0"][:2]
+        a = self._against_the_oracle(factory().replace(duration=5.0), seed, {-1, 0, 1})
+        L = self._core.layout
+        self.assertGreater(a[L.resets] + a[L.gated] + a[L.skip_enc] + a[L.skip_acc], 0)
+
+    def test_ekf_step_is_the_oracle_on_a_wheel_20_percent_larger(self):
+        """The same on a robot whose wheels are 20 % larger than the model's:
+        the fitted calibration's wheel scale (0.83) sets the compensation's
+        model (`EkfCore.pack_for`) and the encoders' rows."""
+        import dataclasses
+
+        from tests.test_estimation_regression import CASES
+        factory, seed = CASES["balance_ekf_fitted_seed2"][:2]
+        scenario = factory().replace(duration=2.0)
+        scenario = scenario.replace(plant=dataclasses.replace(
+            scenario.plant, r_w=1.2 * scenario.plant.r_w), model=scenario.model_params)
+        a = self._against_the_oracle(scenario, seed, {0, 1})
+        self.assertAlmostEqual(a[self._core.layout.k_w], 1 / 1.2, delta=2e-3)
+
+    def _against_the_oracle(self, scenario, seed, codes_expected):
+        from tests.ekf_oracle import ReferenceEkf
         calls, first = [], []
 
         def reference(core, s, *args):
@@ -242,10 +262,8 @@ class EstimationKernelTest(unittest.TestCase):
                           None if tau is None else np.array(tau), t_encoder))
             return reference(core, s, t, theta_e, gyro, accel, tau, t_encoder)
 
-        factory, seed = CASES["balance_ekf_faults_seed0"][:2]
-        from cmd_drake.runner import run_scenario
-        scenario = factory().replace(duration=5.0)
         import cmd_drake.systems.ekf as system
+        from cmd_drake.runner import run_scenario
         update = system._ekf_update
 
         def python_update(s, meas, tau, has_tau, t, period, kc, W, pack):   # the system, in Python
@@ -288,9 +306,9 @@ class EstimationKernelTest(unittest.TestCase):
             np.testing.assert_allclose(b, a, rtol=1e-10, atol=2e-15 * max(
                 1.0, np.max(np.abs(a[L.P])), np.max(np.abs(s0[L.P]))))
             b[:] = a
-        self.assertEqual(codes, {-1, 0, 1})
-        L = core.layout
-        self.assertGreater(a[L.resets] + a[L.gated] + a[L.skip_enc] + a[L.skip_acc], 0)
+        self.assertEqual(codes, codes_expected)
+        self._core = core
+        return a
 
     def test_ekf_step_parts_are_the_model_functions(self):
         """The kernel's prediction and measurement rows against `ekf_model`'s

@@ -24,11 +24,12 @@ sample (time ``t``, ``dt = t - t_prev``):
    ``u = T_g m_g`` (gyro, bias left to the filter), ``a = T_a (m_a - b_a)``
    (4.5.2-4.5.3); identity by default; with ``acceleration_compensation =
    "model"`` (default; not in the thesis) subtract from ``a`` the specific
-   force of the body's own motion predicted by the dynamics (the filter's
-   model, in its own coordinates: with a fitted wheel radius, ``k_w`` below,
-   it is given ``k_w (vx, vy)``, the velocity whose wheel rates under the
-   model's ``W`` are the measured ones, so that its velocity-dependent terms,
-   the wheels' friction, see the wheel rates the robot has);
+   force of the body's own motion predicted by the dynamics of the filter's
+   model with the fitted wheel radius (``r_w / k_w``, ``k_w`` below;
+   `EkfCore.pack_for`) at the estimate ``(vx, vy)``, the velocity of the
+   robot's true wheels: its torques' forces and its wheels' friction are
+   those of the robot with the radius its own motion measured (until
+   2026-12-25 the nominal model at ``k_w (vx, vy)``, its own coordinates);
 2. predict ``x- = f(x, u)``, ``P- = F P F^T + Q dt / T`` (``Q`` is per step
    at the nominal period ``T = 1 / rate_hz``; a longer gap scales it).  With
    ``velocity_model = "body"`` this is the author's ``f``; the default
@@ -220,6 +221,7 @@ class EkfCore:
         from cmd_drake.model.dynamics import CmdModel
         # the compiled step's arguments (`step`, `cmd_drake.systems.ekf.CmdEkf`)
         self._pack = CmdModel(params).kernel_pack
+        self._packs = {1.0: self._pack}
         self._kc = self.kernel_constants()
         self._no_tau = np.zeros(n)
 
@@ -258,6 +260,27 @@ class EkfCore:
         s[L.ba] = np.zeros(3) if accelerometer_bias is None else accelerometer_bias
         s[L.b_r] = b_r
         s[L.k_w] = wheel_scale
+
+    def pack_for(self, s):
+        """The model the compiled step predicts the accelerometer's compensation
+        with for the calibration in ``s``: the filter's robot with the fitted
+        wheel radius ``r_w / k_w`` (`set_calibration`'s ``wheel_scale``; the
+        model itself for ``k_w = 1``), as `CmdModel.kernel_pack` (kept per
+        ``k_w``).  The step's velocity is that of the robot's true wheels, so
+        the compensation is that robot's: its torques' forces, its wheels'
+        friction (measured on the mismatch campaign's training seed: docs/api/
+        guide/campaigns.md, "The compensation on the fitted wheel")."""
+        k_w = float(s[self.layout.k_w])
+        pack = self._packs.get(k_w)
+        if pack is None:
+            if not (math.isfinite(k_w) and k_w > 0):
+                raise ParameterError(f"wheel_scale: must be finite and > 0, got {k_w!r}")
+            from cmd_drake.model.dynamics import CmdModel
+            pack = CmdModel(self.params.replace(r_w=self.params.r_w / k_w)).kernel_pack
+            if len(self._packs) > 64:   # one robot per run: never many
+                self._packs = {1.0: self._pack}
+            self._packs[k_w] = pack
+        return pack
 
     def calibration(self, s) -> dict:
         """The calibration in ``s`` (`set_calibration`): ``gyro_correction``,
@@ -377,12 +400,12 @@ class EkfCore:
         t_enc = float(t if t_encoder is None else t_encoder)
         if innovation is None:
             return int(ekf_step(s, float(t), meas, t_enc, tau, has_tau, self._kc, self.W,
-                                self._pack))
+                                self.pack_for(s)))
         from cmd_drake.estimation.kernels import ekf_step_innovation
         nz = n + 3
         y, S, active = np.full(nz, np.nan), np.full((nz, nz), np.nan), np.zeros(nz)
         status = int(ekf_step_innovation(s, float(t), meas, t_enc, tau, has_tau, self._kc,
-                                         self.W, self._pack, y, S, active))
+                                         self.W, self.pack_for(s), y, S, active))
         if np.all(np.isfinite(y)):   # the step reached the update
             innovation.update(y=y, S=S, active=active != 0.0)
         return status

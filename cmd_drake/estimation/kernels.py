@@ -224,8 +224,9 @@ def body_specific_force(pack, tau, kc, dt, th, vx, vy, pp, qq, rr, k_w):
     """The specific force the accelerometer senses besides gravity, predicted
     by the model (3.2.36) under the torques ``tau`` at the estimate: ``theta_p``
     propagated by ``dt`` with the bias-corrected gyro rates ``(pp, qq, rr)``,
-    the velocity as ``k_w (vx, vy)`` (the model's coordinates,
-    `cmd_drake.estimation.ekf`), at the mounting point ``kc[K_MOUNT:]``."""
+    the velocity as ``k_w (vx, vy)``, at the mounting point ``kc[K_MOUNT:]``
+    (the filter's step passes the model with the fitted wheel radius and
+    ``k_w = 1``: `cmd_drake.estimation.ekf.EkfCore.pack_for`)."""
     tp = th + dt * pp
     sn, cs = math.sin(tp), math.cos(tp)
     return specific_force(pack, tau, tp, k_w * vx, k_w * vy, sn * qq + cs * rr, pp,
@@ -590,8 +591,10 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     dt_c = period if abs(dt - period) <= 1e-9 * period else dt
     comp_t = 0.0
     if use_acc and has_tau and kc[K_COMPENSATE] != 0:
+        # ``pack`` is the robot with the fitted wheel radius (`EkfCore.pack_for`),
+        # whose coordinates are the filter's own: the velocity as it is (k_w 1)
         fx, fy, fz = body_specific_force(pack, tau, kc, dt, th, vx, vy, p_ - b_p, q_ - b_q,
-                                         r_ - b_r, k_w)
+                                         r_ - b_r, 1.0)
         a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
         tp = th + dt * (p_ - b_p)
         comp_t = (fy * math.cos(tp) - fz * math.sin(tp)) / kc[K_G]

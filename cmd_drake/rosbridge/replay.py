@@ -267,7 +267,7 @@ def replay(log: Log) -> dict:
         core.step(copy, m[n + 6], m[:n], m[n:n + 3], m[n + 3:n + 6], held, m[n + 7],
                   innovation=record)
         out["status"][j] = ekf_update_held(s, m, tau, has_tau, log.t[j], core.period, core._kc,
-                                           core.W, core._pack)
+                                           core.W, core.pack_for(s))
         if record:
             y, S, active = record["y"], record["S"], record["active"]
             out["innovation"][j] = np.where(active, y, np.nan)
