@@ -536,7 +536,7 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     it: ``y_out`` (n + 3) ``z - h(x-)`` (zero in rows not used), ``S_out``
     ((n + 3) x (n + 3)) its covariance and ``active_out`` (n + 3) 1.0 for
     the rows the update uses, 0.0 for the gated and absent ones.  Arrays of
-    another size (e.g. empty) are left alone."""
+    another size (e.g. empty) are left alone; ``pack``: `EkfCore.pack_for`."""
     n = W.shape[0]
     o_th = 14
     o_bk = o_th + 2 * n
@@ -591,8 +591,6 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     dt_c = period if abs(dt - period) <= 1e-9 * period else dt
     comp_t = 0.0
     if use_acc and has_tau and kc[K_COMPENSATE] != 0:
-        # ``pack`` is the robot with the fitted wheel radius (`EkfCore.pack_for`),
-        # whose coordinates are the filter's own: the velocity as it is (k_w 1)
         fx, fy, fz = body_specific_force(pack, tau, kc, dt, th, vx, vy, p_ - b_p, q_ - b_q,
                                          r_ - b_r, 1.0)
         a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
