@@ -185,6 +185,13 @@ class TestFilterStep(unittest.TestCase):
         np.testing.assert_allclose(est[:3], [x, y, phi], atol=1e-9)
         np.testing.assert_allclose(est[4:8], [vx, vy, w, 0.0], atol=1e-9)
 
+    def test_wheel_scale_must_be_finite_and_positive(self):
+        core = EkfCore(P, EkfParameters())
+        s = core.initial_state()
+        for bad in (0.0, -1.0, math.inf, math.nan):
+            with self.assertRaisesRegex(ParameterError, "^wheel_scale: must be finite and > 0"):
+                core.set_calibration(s, wheel_scale=bad)
+
     def test_wheel_scale_reads_larger_wheels(self):
         # Readings of a robot whose wheels are 20 % larger than the filter's
         # model: with k_w = r_w / r_w_true the arc is the true one (as with
@@ -344,7 +351,7 @@ class TestFilterStep(unittest.TestCase):
         L = core.layout
         comp = a - np.array(body_specific_force(
             core._pack, tau, core._kc, DT, s[L.theta_p], s[L.vx], s[L.vy], u[0] - b_p,
-            u[1] - b_q, u[2] - s[L.b_r], s[L.k_w]))
+            u[1] - b_q, u[2] - s[L.b_r]))
         np.testing.assert_allclose(comp, G * np.array([0, math.sin(x[3]), math.cos(x[3])]),
                                    atol=1e-9)
 

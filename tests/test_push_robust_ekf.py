@@ -192,7 +192,7 @@ class CompensationTrustTest(unittest.TestCase):
         _, _, S_still = self._innovation([0.0] * 4)
         # the compensation at the prior (theta_p = 0, at rest): its tilt across gravity
         f = body_specific_force(core._pack, np.asarray(tau), core._kc, 1e-3, 0.0,
-                                0.0, 0.0, 0.0, 0.0, 0.0, 1.0)
+                                0.0, 0.0, 0.0, 0.0, 0.0)
         c = f[1] / core.g
         self.assertGreater(abs(c), 0.05)            # a hard acceleration
         # S_a[0, 0] = P00 + r_acc trust at theta_p = 0, trust of the compensated reading

@@ -221,7 +221,7 @@ class EkfCore:
         from cmd_drake.model.dynamics import CmdModel
         # the compiled step's arguments (`step`, `cmd_drake.systems.ekf.CmdEkf`)
         self._pack = CmdModel(params).kernel_pack
-        self._packs = {1.0: self._pack}
+        self._fitted_pack = (1.0, self._pack)   # (k_w, its model): `pack_for`
         self._kc = self.kernel_constants()
         self._no_tau = np.zeros(n)
 
@@ -259,28 +259,26 @@ class EkfCore:
                            else accelerometer_correction)
         s[L.ba] = np.zeros(3) if accelerometer_bias is None else accelerometer_bias
         s[L.b_r] = b_r
+        if not (math.isfinite(wheel_scale) and wheel_scale > 0):
+            raise ParameterError(f"wheel_scale: must be finite and > 0, got {wheel_scale!r}")
         s[L.k_w] = wheel_scale
 
     def pack_for(self, s):
         """The model the compiled step predicts the accelerometer's compensation
         with for the calibration in ``s``: the filter's robot with the fitted
         wheel radius ``r_w / k_w`` (`set_calibration`'s ``wheel_scale``; the
-        model itself for ``k_w = 1``), as `CmdModel.kernel_pack` (kept per
-        ``k_w``).  The step's velocity is that of the robot's true wheels, so
+        model itself for ``k_w = 1``), as `CmdModel.kernel_pack` (the last
+        one kept: a run has one robot).  The step's velocity is that of the robot's true wheels, so
         the compensation is that robot's: its torques' forces, its wheels'
         friction (measured on the mismatch campaign's training seed: docs/api/
         guide/campaigns.md, "The compensation on the fitted wheel")."""
         k_w = float(s[self.layout.k_w])
-        pack = self._packs.get(k_w)
-        if pack is None:
-            if not (math.isfinite(k_w) and k_w > 0):
-                raise ParameterError(f"wheel_scale: must be finite and > 0, got {k_w!r}")
+        if k_w != self._fitted_pack[0]:
             from cmd_drake.model.dynamics import CmdModel
-            pack = CmdModel(self.params.replace(r_w=self.params.r_w / k_w)).kernel_pack
-            if len(self._packs) > 64:   # one robot per run: never many
-                self._packs = {1.0: self._pack}
-            self._packs[k_w] = pack
-        return pack
+            pack = self._pack if k_w == 1.0 else \
+                CmdModel(self.params.replace(r_w=self.params.r_w / k_w)).kernel_pack
+            self._fitted_pack = (k_w, pack)
+        return self._fitted_pack[1]
 
     def calibration(self, s) -> dict:
         """The calibration in ``s`` (`set_calibration`): ``gyro_correction``,

@@ -220,16 +220,16 @@ def _product(A, B, transpose_b, out):
 
 
 @njit(cache=True)
-def body_specific_force(pack, tau, kc, dt, th, vx, vy, pp, qq, rr, k_w):
+def body_specific_force(pack, tau, kc, dt, th, vx, vy, pp, qq, rr):
     """The specific force the accelerometer senses besides gravity, predicted
-    by the model (3.2.36) under the torques ``tau`` at the estimate: ``theta_p``
-    propagated by ``dt`` with the bias-corrected gyro rates ``(pp, qq, rr)``,
-    the velocity as ``k_w (vx, vy)``, at the mounting point ``kc[K_MOUNT:]``
-    (the filter's step passes the model with the fitted wheel radius and
-    ``k_w = 1``: `cmd_drake.estimation.ekf.EkfCore.pack_for`)."""
+    by the model ``pack`` (3.2.36; the filter's with the fitted wheel radius,
+    `cmd_drake.estimation.ekf.EkfCore.pack_for`) under the torques ``tau`` at
+    the estimate: ``theta_p`` propagated by ``dt`` with the bias-corrected
+    gyro rates ``(pp, qq, rr)``, the velocity ``(vx, vy)``, at the mounting
+    point ``kc[K_MOUNT:]``."""
     tp = th + dt * pp
     sn, cs = math.sin(tp), math.cos(tp)
-    return specific_force(pack, tau, tp, k_w * vx, k_w * vy, sn * qq + cs * rr, pp,
+    return specific_force(pack, tau, tp, vx, vy, sn * qq + cs * rr, pp,
                           kc[K_MOUNT], kc[K_MOUNT + 1], kc[K_MOUNT + 2], 0.0)
 
 
@@ -592,7 +592,7 @@ def ekf_step_innovation(s, t, meas, t_encoder, tau, has_tau, kc, W, pack, y_out,
     comp_t = 0.0
     if use_acc and has_tau and kc[K_COMPENSATE] != 0:
         fx, fy, fz = body_specific_force(pack, tau, kc, dt, th, vx, vy, p_ - b_p, q_ - b_q,
-                                         r_ - b_r, 1.0)
+                                         r_ - b_r)
         a_x, a_y, a_z = a_x - fx, a_y - fy, a_z - fz
         tp = th + dt * (p_ - b_p)
         comp_t = (fy * math.cos(tp) - fz * math.sin(tp)) / kc[K_G]
