@@ -83,6 +83,44 @@ class CorridorTest(unittest.TestCase):
                                       through={0: self.corner}, accel_max=[0.1, 0.1, 0.1])
         scs.return_value.Solve.assert_not_called()
 
+    def test_a_numerical_error_is_solved_by_clarabel_again_not_scs(self):
+        # The 59-piece program of a generated 5 m x 4 m map (seed 4) at 3.4x
+        # slower (tests/data/corridor_numerical_error.npz: its regions, vertices
+        # and durations): Clarabel's default stops on a numerical error; SCS then
+        # took 45 s.  Clarabel with `CLARABEL_RETRY` solves it in a fraction of a second.
+        from pathlib import Path
+
+        from pydrake.geometry.optimization import HPolyhedron
+        from pydrake.solvers import ClarabelSolver, SolutionResult
+
+        from cmd_drake.planning import corridor
+        z = np.load(Path(__file__).parent / "data" / "corridor_numerical_error.npz")
+        edges = np.concatenate([[0], np.cumsum(z["rows"])])
+        regions = [HPolyhedron(z["A"][a:e], z["b"][a:e]) for a, e in zip(edges[:-1], edges[1:])]
+        through = {int(j): q for j, q in zip(z["through_pieces"], z["through_poses"])}
+        first = []
+        solve = ClarabelSolver.Solve
+
+        def record(solver, prog, *args):
+            result = solve(solver, prog, *args)
+            first.append(result.get_solution_result())
+            return result
+        from unittest import mock
+        with mock.patch.object(ClarabelSolver, "Solve", record), \
+                mock.patch("pydrake.solvers.ScsSolver") as scs:
+            S, info = corridor.corridor_flat_outputs(regions, z["start"], z["goal"],
+                                                     z["durations"], through=through,
+                                                     accel_max=z["accel_max"])
+        self.assertEqual(first[0], SolutionResult.kSolverSpecificError)   # still the case
+        self.assertEqual(info["solver"], "Clarabel")
+        scs.return_value.Solve.assert_not_called()
+        D2 = corridor._difference_matrix(9, 2)
+        for k, region in enumerate(regions):   # every control point inside, the bound held
+            P = info["control_points"][k]
+            self.assertTrue(np.all(region.A() @ P <= region.b()[:, None] + 1e-9))
+            acc = np.abs(P @ D2.T) / z["durations"][k] ** 2
+            self.assertTrue(np.all(acc <= z["accel_max"][:, None] * (1 + 1e-6) + 1e-9))
+
     def test_split_pieces_keep_durations_close(self):
         from cmd_drake.planning.gcs import split_pieces
         pieces, T = split_pieces([0.2, 3.4, 0.05, 1.0])

@@ -46,7 +46,11 @@ from cmd_drake.errors import ScenarioError
 #: control point is kept.
 MARGIN = 1e-6
 
-__all__ = ["MARGIN", "bernstein_gram", "bernstein_to_monomial", "corridor_flat_outputs",
+#: Clarabel's options for its second try where the first stopped on a numerical
+#: error (its default static regularisation is 1e-8).
+CLARABEL_RETRY = {"static_regularization_constant": 1e-7}
+
+__all__ = ["CLARABEL_RETRY", "MARGIN", "bernstein_gram", "bernstein_to_monomial", "corridor_flat_outputs",
            "end_derivative_rows"]
 
 
@@ -200,11 +204,19 @@ def corridor_flat_outputs(regions, start, goal, durations, degree: int = 9,
     # Clarabel stops on a numerical error or its iteration limit, not where it
     # proves the program infeasible: SCS then runs to its iteration limit (30 s
     # on a 49-piece program of a 5 m x 4 m map) and returns an "inaccurate"
-    # answer that breaks the constraints (there: the acceleration bound, by 2x)
-    from pydrake.solvers import SolutionResult
+    # answer that breaks the constraints (there: the acceleration bound, by 2x).
+    # Between them Clarabel again with a larger static regularisation
+    # (`CLARABEL_RETRY`): the pieces' cost weights T_k^(1-2k) span many decades on
+    # long region chains, and the numerical errors seen there (a 59-piece program
+    # of a 5 m x 4 m map: default error after 0.2 s, SCS 45 s) solve so in 0.2 s.
+    from pydrake.solvers import SolutionResult, SolverOptions
     infeasible = (SolutionResult.kInfeasibleConstraints, SolutionResult.kInfeasibleOrUnbounded)
-    for solver in (ClarabelSolver(), ScsSolver()):
-        result = solver.Solve(prog)
+    retry = SolverOptions()
+    for name, value in CLARABEL_RETRY.items():
+        retry.SetOption(ClarabelSolver.id(), name, value)
+    for solver, options in ((ClarabelSolver(), None), (ClarabelSolver(), retry),
+                            (ScsSolver(), None)):
+        result = solver.Solve(prog, None, options)
         if result.is_success() or result.get_solution_result() in infeasible:
             break
     if not result.is_success():
