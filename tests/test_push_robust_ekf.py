@@ -104,7 +104,7 @@ class TransientTest(unittest.TestCase):
         core.step(s, t, np.zeros(4), np.zeros(3), np.array([0.0, P.g, 0.0]))
         self.assertEqual(core.diagnostics(s)[6], 1)
         self.assertAlmostEqual(s[0], th, delta=1e-6)
-        self.assertEqual(s[core.layout.hold], t + 0.5)
+        self.assertEqual(s[core.layout.hold], t + EkfParameters().accelerometer_gate_holdoff_s)
         from tests.ekf_oracle import ReferenceEkf
         oracle = ReferenceEkf(core)
         ref = core.initial_state()
@@ -148,6 +148,44 @@ class ResetPitchTest(unittest.TestCase):
         self.assertLess(jumps[0], 1e-5)                  # no opening: the update only
         self.assertGreater(jumps[1], 1e-4)
         self.assertGreater(jumps[2], 8 * jumps[1])       # measured 12.9x (the update follows)
+
+
+class VibrationHoldTest(unittest.TestCase):
+    """`EkfParameters.accelerometer_gate_holdoff_s` and `bias_step_persistence_s`:
+    accelerometer vibration is gated reading after reading, and each gated
+    reading holds the bias-step detector; a bias step under the vibration is
+    reset soon after the vibration ends with the defaults (0.05 s, 0.1 s), not
+    the 0.5 s hold-off and 0.15 s later of the values before."""
+
+    @staticmethod
+    def _first_reset(**kw):
+        """(time of the first reset, accelerometer readings gated) for a 0.05
+        rad/s pitch-gyro bias step at 30 s under 0.6 s of vibration (3 m/s^2
+        per axis), the encoders lost with the step."""
+        core = EkfCore(P, EkfParameters(**kw))
+        s, L = core.initial_state(), core.layout
+        rng = np.random.default_rng(0)
+        for k in range(33000):
+            t = k * 1e-3
+            step, vibration = t >= 30.0, 30.0 <= t < 30.6
+            before = s[L.resets]
+            core.step(s, t, np.full(P.n_w, np.nan) if step else np.zeros(P.n_w),
+                      np.array([0.05 if step else 0.0, 0.0, 0.0]),
+                      np.array([0.0, 0.0, P.g])
+                      + (3.0 if vibration else 1e-3) * rng.standard_normal(3),
+                      tau=np.zeros(P.n_w), t_encoder=t)
+            if s[L.resets] > before:
+                return t, core.diagnostics(s)[6]
+        return None, core.diagnostics(s)[6]
+
+    def test_a_step_under_vibration_is_reset_soon_after_it(self):
+        t, gated = self._first_reset()
+        self.assertGreater(gated, 100)                   # the vibration is gated (574)
+        self.assertIsNotNone(t)
+        self.assertLess(t, 30.6 + 0.3)                   # measured 30.803
+        t_old, _ = self._first_reset(accelerometer_gate_holdoff_s=0.5,
+                                     bias_step_persistence_s=0.15)
+        self.assertGreater(t_old, 30.6 + 0.6)            # measured 31.292
 
 
 class PushWithMismatchTest(unittest.TestCase):

@@ -88,8 +88,8 @@ the run's summary, and none fires on the nominal scenarios):
   ``accelerometer_persistent_gate`` (a push's unexplained specific force,
   which persists);
 * a gyro bias step is detected from a persistent pitch (or zero-rate)
-  residual -- the pitch test held for ``bias_step_persistence_s``, longer
-  than a push -- and the bias covariance re-opened
+  residual -- the pitch test held for ``bias_step_persistence_s`` -- and
+  the bias covariance re-opened
   (`cmd_drake.estimation.kernels.detect_bias_step`).
 
 A sample with the same time stamp as the previous one is ignored.

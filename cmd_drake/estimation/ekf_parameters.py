@@ -180,13 +180,19 @@ class EkfParameters:
         (why: docs/api/guide/estimation.md, "Why the defaults").
     accelerometer_gate_holdoff_s : float
         How long a gated accelerometer reading holds the pitch-residual
-        bias-step detector (s, default 0.5): the residual of a transient is
-        not a bias step.
+        bias-step detector (s): the residual of a transient is not a bias
+        step.  Default 0.05 (0.5 before 2026-12-25): accelerometer vibration
+        is gated reading after reading, so each hold ran on for 0.5 s after
+        the vibration and a bias step under it was reset that much later;
+        chosen with ``bias_step_persistence_s`` on a training seed of the
+        mismatch campaign, judged on its own seed (why:
+        docs/api/guide/campaigns.md, "The detector after vibration").
     bias_step_persistence_s : float
         How long the pitch-residual test must hold without a break before the
         detector resets the bias (s; 0: at once).
-        A bias step is persistent; a push's residual is not.  Default 0.15,
-        longer than the campaign's 0.1 s pushes.  The count restarts only when the
+        A bias step is persistent; a push's residual is not.  Default 0.1
+        (0.15 before 2026-12-25, with the 0.5 s hold-off above; a gated
+        reading holds the detector during a push).  The count restarts only when the
         residual's mean falls below half the threshold (hysteresis: noise
         around the threshold is no break).  Longer delays the reaction to a
         real step (why: docs/api/guide/estimation.md, "Why the defaults").
@@ -261,8 +267,8 @@ class EkfParameters:
     encoder_gate_sigmas: float = field(default=6.0, metadata={"unit": "1 (standard deviations)"})
     accelerometer_gate_probability: float = field(default=0.999, metadata={
         "unit": "1 (probability)"})
-    accelerometer_gate_holdoff_s: float = 0.5
-    bias_step_persistence_s: float = 0.15
+    accelerometer_gate_holdoff_s: float = 0.05
+    bias_step_persistence_s: float = 0.1
     accelerometer_persistent_gate: float = field(default=0.5, metadata={
         "unit": "1 (normalised innovation)"})
     accelerometer_persistent_gate_time_s: float = 0.01
