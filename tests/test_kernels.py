@@ -230,8 +230,8 @@ class EstimationKernelTest(unittest.TestCase):
         filter, replayed through both steps from the same state, step by step."""
         from tests.test_estimation_regression import CASES
         factory, seed = CASES["balance_ekf_faults_seed0"][:2]
-        a = self._against_the_oracle(factory().replace(duration=5.0), seed, {-1, 0, 1})
-        L = self._core.layout
+        a, core = self._against_the_oracle(factory().replace(duration=5.0), seed, {-1, 0, 1})
+        L = core.layout
         self.assertGreater(a[L.resets] + a[L.gated] + a[L.skip_enc] + a[L.skip_acc], 0)
 
     def test_ekf_step_is_the_oracle_on_a_wheel_20_percent_larger(self):
@@ -245,8 +245,8 @@ class EstimationKernelTest(unittest.TestCase):
         scenario = factory().replace(duration=2.0)
         scenario = scenario.replace(plant=dataclasses.replace(
             scenario.plant, r_w=1.2 * scenario.plant.r_w), model=scenario.model_params)
-        a = self._against_the_oracle(scenario, seed, {0, 1})
-        self.assertAlmostEqual(a[self._core.layout.k_w], 1 / 1.2, delta=2e-3)
+        a, core = self._against_the_oracle(scenario, seed, {0, 1})
+        self.assertAlmostEqual(a[core.layout.k_w], 1 / 1.2, delta=2e-3)
 
     def _against_the_oracle(self, scenario, seed, codes_expected):
         from tests.ekf_oracle import ReferenceEkf
@@ -307,8 +307,7 @@ class EstimationKernelTest(unittest.TestCase):
                 1.0, np.max(np.abs(a[L.P])), np.max(np.abs(s0[L.P]))))
             b[:] = a
         self.assertEqual(codes, codes_expected)
-        self._core = core
-        return a
+        return a, core
 
     def test_ekf_step_parts_are_the_model_functions(self):
         """The kernel's prediction and measurement rows against `ekf_model`'s

@@ -115,6 +115,29 @@ class TransientTest(unittest.TestCase):
         np.testing.assert_allclose(ref, s, rtol=0, atol=1e-12)
 
 
+def _first_reset(params, vibration=None, steps=34000):
+    """(time of the first reset, growth of P[0, 0] over that step, accelerometer
+    readings gated) after a 0.05 rad/s pitch-gyro bias step at 30 s, the
+    encoders lost with it; ``vibration``: ``(start, end, std)`` of accelerometer
+    noise (m/s^2 per axis; 1e-3 otherwise).  (None, None, gated) without a reset."""
+    core = EkfCore(P, params)
+    s, L = core.initial_state(), core.layout
+    rng = np.random.default_rng(0)
+    for k in range(steps):
+        t = k * 1e-3
+        step = t >= 30.0
+        std = vibration[2] if vibration is not None and vibration[0] <= t < vibration[1] \
+            else 1e-3
+        before, p00 = s[L.resets], core.covariance(s)[0, 0]
+        core.step(s, t, np.full(P.n_w, np.nan) if step else np.zeros(P.n_w),
+                  np.array([0.05 if step else 0.0, 0.0, 0.0]),
+                  np.array([0.0, 0.0, P.g]) + std * rng.standard_normal(3),
+                  tau=np.zeros(P.n_w), t_encoder=t)
+        if s[L.resets] > before:
+            return t, core.covariance(s)[0, 0] - p00, core.diagnostics(s)[6]
+    return None, None, core.diagnostics(s)[6]
+
+
 class ResetPitchTest(unittest.TestCase):
     """`EkfParameters.bias_reset_pitch_factor`: a b_p reset opens the pitch's
     variance by the factor times the pitch residual squared; the detection
@@ -122,22 +145,8 @@ class ResetPitchTest(unittest.TestCase):
 
     @staticmethod
     def _reset(factor):
-        """(time of the first reset, growth of P[0, 0] over that step) after a
-        0.05 rad/s pitch-gyro bias step at 30 s, the encoders lost with it."""
-        core = EkfCore(P, EkfParameters(bias_reset_pitch_factor=factor))
-        s, L = core.initial_state(), core.layout
-        rng = np.random.default_rng(0)
-        for k in range(34000):
-            t = k * 1e-3
-            step = t >= 30.0
-            before, p00 = s[L.resets], core.covariance(s)[0, 0]
-            core.step(s, t, np.full(P.n_w, np.nan) if step else np.zeros(P.n_w),
-                      np.array([0.05 if step else 0.0, 0.0, 0.0]),
-                      np.array([0.0, 0.0, P.g]) + 1e-3 * rng.standard_normal(3),
-                      tau=np.zeros(P.n_w), t_encoder=t)
-            if s[L.resets] > before:
-                return t, core.covariance(s)[0, 0] - p00
-        return None, None
+        """(time of the first reset, growth of P[0, 0] over that step) (`_first_reset`)."""
+        return _first_reset(EkfParameters(bias_reset_pitch_factor=factor))[:2]
 
     def test_the_factor_scales_the_pitch_variance_at_a_reset(self):
         runs = {f: self._reset(f) for f in (0.0, 4.0, 64.0)}
@@ -159,24 +168,10 @@ class VibrationHoldTest(unittest.TestCase):
 
     @staticmethod
     def _first_reset(**kw):
-        """(time of the first reset, accelerometer readings gated) for a 0.05
-        rad/s pitch-gyro bias step at 30 s under 0.6 s of vibration (3 m/s^2
-        per axis), the encoders lost with the step."""
-        core = EkfCore(P, EkfParameters(**kw))
-        s, L = core.initial_state(), core.layout
-        rng = np.random.default_rng(0)
-        for k in range(33000):
-            t = k * 1e-3
-            step, vibration = t >= 30.0, 30.0 <= t < 30.6
-            before = s[L.resets]
-            core.step(s, t, np.full(P.n_w, np.nan) if step else np.zeros(P.n_w),
-                      np.array([0.05 if step else 0.0, 0.0, 0.0]),
-                      np.array([0.0, 0.0, P.g])
-                      + (3.0 if vibration else 1e-3) * rng.standard_normal(3),
-                      tau=np.zeros(P.n_w), t_encoder=t)
-            if s[L.resets] > before:
-                return t, core.diagnostics(s)[6]
-        return None, core.diagnostics(s)[6]
+        """(time of the first reset, accelerometer readings gated) for the bias
+        step of `_first_reset` under 0.6 s of vibration (3 m/s^2 per axis)."""
+        t, _, gated = _first_reset(EkfParameters(**kw), vibration=(30.0, 30.6, 3.0))
+        return t, gated
 
     def test_a_step_under_vibration_is_reset_soon_after_it(self):
         t, gated = self._first_reset()

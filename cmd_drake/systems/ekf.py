@@ -203,8 +203,7 @@ class CmdEkf(LeafSystem):
         core, index = self.core, self._index
         meas, torque = self._meas_port.Eval, OptionalInput(self._torque_port)
         kc, W, no_tau, update = core._kc, core.W, core._no_tau, _ekf_update
-        period, k_w = self.period, core.layout.k_w
-        held = [None, None]   # this context's wheel scale and its model (`EkfCore.pack_for`)
+        period, pack_for = self.period, core.pack_for   # (it keeps the model of the last k_w)
 
         def on_update(context, discrete_state):
             # discrete_state holds a copy of the current state: update it in
@@ -212,9 +211,7 @@ class CmdEkf(LeafSystem):
             # the command read now is held for the next step, the one read at
             # the previous update was in effect when the held sample was taken
             s = discrete_state.get_mutable_value(index)
-            if s[k_w] != held[0]:   # another context's calibration, or the first step
-                held[0], held[1] = float(s[k_w]), core.pack_for(s)
-            pack = held[1]
+            pack = pack_for(s)
             tau, t = torque.read(context), context.get_time()
             if tau is not None:
                 update(s, meas(context), tau, True, t, period, kc, W, pack)
