@@ -115,10 +115,12 @@ class FirstRunTest(unittest.TestCase):
         self.assertRegex(self.plain, r"\d\.\d/2\.0 s simulated")
 
     def test_piped_run_prints_plain_lines(self):
-        # the cache is warm now: 30 s simulated take a few seconds of wall time
+        # the cache is warm now: 60 s simulated take 2.4 s of wall time in a quick
+        # spell of this machine (30 s took 1.3 s, and under the 1 s a plain line
+        # waits for on a quicker one: no line at all)
         proc = subprocess.run(
             [sys.executable, "-m", "cmd_drake", "run", str(GAP), "--out",
-             str(self.dir / "piped"), "--set", "duration=30",
+             str(self.dir / "piped"), "--set", "duration=60",
              "--no-plots", "--no-replay", "--no-mcap"], env=self.env, cwd=REPO,   # the lines count
             stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=600)
         self.assertEqual(proc.returncode, 0, proc.stderr)
@@ -127,7 +129,7 @@ class FirstRunTest(unittest.TestCase):
             "cmd-drake: simulating gap_navigation: ")]
         self.assertTrue(progress, proc.stderr)
         for line in progress:
-            self.assertRegex(line, r": \d+\.\d/30\.0 s simulated, \d+\.\d s elapsed$")
+            self.assertRegex(line, r": \d+\.\d/60\.0 s simulated, \d+\.\d s elapsed$")
         self.assertNotIn("\r", proc.stderr)          # no bar
         self.assertNotIn("compiling", proc.stderr)   # nothing left to compile
         self.assertIn("wrote", proc.stdout)
